@@ -1,0 +1,125 @@
+//! The `pointwise` command line: argument types and the commands they run.
+
+pub mod paper;
+pub mod sim;
+
+use clap::{Args, Parser, Subcommand};
+use pointwise::config::{Config, ConfigError, Scenario};
+use pointwise::law::LawKind;
+use std::path::PathBuf;
+
+/// pointwise: bounded-torque control of a SCARA arm (pointwise PD-optimal, RMAC, pointwise optimal).
+#[derive(Debug, Parser)]
+#[command(name = "pointwise", version, about)]
+pub struct Cli {
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Offline lockstep simulation of one scenario, in-process.
+    Sim(SimArgs),
+    /// The paper's experiment: every law, gain pair and model error.
+    Paper(PaperArgs),
+}
+
+/// A scenario file plus the overrides every run command accepts.
+#[derive(Debug, Args, Clone)]
+pub struct ScenarioArgs {
+    /// Scenario TOML (default: the built-in paper scenario, as in config/paper.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Control law (overrides law.kind).
+    #[arg(long, value_parser = parse_law)]
+    pub law: Option<LawKind>,
+    /// Velocity gain on both axes, 1/s (overrides law.kv).
+    #[arg(long)]
+    pub kv: Option<f64>,
+    /// Position gain on both axes, 1/s² (overrides law.kp).
+    #[arg(long)]
+    pub kp: Option<f64>,
+    /// Factor on every mass of the controller's model (overrides controller_model.mass_scale).
+    #[arg(long)]
+    pub model_scale: Option<f64>,
+}
+
+fn parse_law(s: &str) -> Result<LawKind, String> {
+    LawKind::from_name(s)
+        .ok_or_else(|| format!("unknown law {s:?}; expected rmac, pointwise-optimal or pd-optimal"))
+}
+
+impl ScenarioArgs {
+    /// The configuration: the file (or the defaults) with the overrides applied.
+    pub fn config(&self) -> Result<Config, ConfigError> {
+        let mut c = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        if let Some(l) = self.law {
+            c.law.kind = l;
+        }
+        if let Some(v) = self.kv {
+            c.law.kv = [v; 2];
+        }
+        if let Some(v) = self.kp {
+            c.law.kp = [v; 2];
+        }
+        if let Some(s) = self.model_scale {
+            c.controller_model.mass_scale = s;
+        }
+        Ok(c)
+    }
+
+    /// The validated scenario.
+    pub fn scenario(&self) -> Result<Scenario, ConfigError> {
+        Ok(Scenario::new(self.config()?)?)
+    }
+}
+
+/// `pointwise sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Write DIR/trace.csv and DIR/summary.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// `pointwise paper`.
+#[derive(Debug, Args)]
+pub struct PaperArgs {
+    /// Base scenario (default: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Write DIR/paper.md and DIR/paper.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// A command's failure, printed as one line.
+pub type CliResult = Result<(), Box<dyn std::error::Error>>;
+
+/// One line describing a run summary.
+pub fn summary_line(s: &pointwise::sim::Summary) -> String {
+    format!(
+        "{}: {} steps, path error max {:.3} mm mean {:.3} mm, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}",
+        s.law,
+        s.steps,
+        s.max_path_error_mm,
+        s.mean_path_error_mm,
+        s.max_abs_torque_nm[0],
+        s.max_abs_torque_nm[1],
+        s.torque_bound_nm[0],
+        s.torque_bound_nm[1],
+        s.bound_active_fraction * 100.0,
+        s.qp_iterations_mean,
+        s.qp_iterations_max,
+        s.qp_capped,
+        s.qp_infeasible
+    )
+}

@@ -1,0 +1,16 @@
+//! `pointwise sim`: one offline run.
+
+use super::{summary_line, CliResult, SimArgs};
+
+/// Runs the scenario in-process and reports it.
+pub fn run(args: &SimArgs) -> CliResult {
+    let scenario = args.scenario.scenario()?;
+    let record = pointwise::sim::run_offline(&scenario);
+    if let Some(dir) = &args.out {
+        record
+            .write_to(dir)
+            .map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+    }
+    println!("{}", summary_line(&record.summary));
+    Ok(())
+}

@@ -1,0 +1,427 @@
+//! Scenario configuration: TOML files in `config/`, parsed with serde (unknown
+//! keys rejected) and validated once, before anything starts, into a
+//! [`Scenario`] of ready-to-run parts. Every error is one line naming the field.
+
+mod scenario;
+
+pub use scenario::{Scenario, ScenarioError};
+
+use crate::law::{LawKind, PdTarget, SingularityDamping};
+use crate::model::{Elbow, ScaraParams};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The whole configuration of a run: arm, controller, path, law, timing, plant, IPC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Robot identity (service namespace).
+    pub robot: RobotConfig,
+    /// The true arm, integrated by the plant.
+    pub arm: ScaraParams,
+    /// The controller's model of the arm.
+    pub controller_model: ModelConfig,
+    /// Actuator and joint limits.
+    pub limits: LimitsConfig,
+    /// The desired tip path.
+    pub path: PathConfig,
+    /// The control law.
+    pub law: LawConfig,
+    /// Rates and integration step.
+    pub timing: TimingConfig,
+    /// Non-ideal plant effects (all off in the paper scenario).
+    pub plant: PlantConfig,
+    /// Shared-memory transport.
+    pub ipc: IpcConfig,
+    /// Real-time settings of the daemons.
+    pub realtime: RealtimeConfig,
+}
+
+/// Robot identity.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// Robot name: services live under `pointwise/<name>/` (ASCII letters, digits, `-`, `_`).
+    pub name: String,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            name: "scara".into(),
+        }
+    }
+}
+
+/// The controller's model: the true arm with every mass scaled by `mass_scale`,
+/// unless a parameter is set on its own here.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    /// Factor on every mass of the true arm (dimensionless, > 0).
+    pub mass_scale: f64,
+    /// Link 1 mass override (kg).
+    pub m1_kg: Option<f64>,
+    /// Link 2 mass override (kg).
+    pub m2_kg: Option<f64>,
+    /// Payload override (kg).
+    pub mt_kg: Option<f64>,
+    /// Link 1 length override (m).
+    pub l1_m: Option<f64>,
+    /// Link 2 length override (m).
+    pub l2_m: Option<f64>,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            mass_scale: 1.0,
+            m1_kg: None,
+            m2_kg: None,
+            mt_kg: None,
+            l1_m: None,
+            l2_m: None,
+        }
+    }
+}
+
+/// Actuator and joint limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// Torque bound per joint (N·m, >= 0): the paper's (4, 2).
+    pub torque_max_nm: [f64; 2],
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        Self {
+            torque_max_nm: [4.0, 2.0],
+        }
+    }
+}
+
+/// Which path, and its parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
+pub enum PathConfig {
+    /// A circle at constant tip speed, counter-clockwise.
+    Circle {
+        /// Centre (m).
+        center_m: [f64; 2],
+        /// Radius (m).
+        radius_m: f64,
+        /// Tip speed (m/s).
+        speed_m_s: f64,
+        /// Angle of the start point about the centre (rad).
+        #[serde(default)]
+        start_angle_rad: f64,
+        /// Number of laps.
+        laps: f64,
+        /// Elbow branch of the start configuration.
+        #[serde(default)]
+        elbow: Elbow,
+    },
+    /// A straight line with a quintic time law, rest to rest.
+    Line {
+        /// Start point (m).
+        start_m: [f64; 2],
+        /// End point (m).
+        end_m: [f64; 2],
+        /// Travel time (s).
+        duration_s: f64,
+        /// Elbow branch of the start configuration.
+        #[serde(default)]
+        elbow: Elbow,
+    },
+}
+
+impl Default for PathConfig {
+    fn default() -> Self {
+        Self::Circle {
+            center_m: [0.45, 0.13],
+            radius_m: 0.03,
+            speed_m_s: 0.1902,
+            start_angle_rad: 0.0,
+            laps: 2.0,
+            elbow: Elbow::Positive,
+        }
+    }
+}
+
+/// The control law and its settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LawConfig {
+    /// Which law runs.
+    pub kind: LawKind,
+    /// Fixed velocity gains per axis for RMAC and pointwise optimal (1/s).
+    pub kv: [f64; 2],
+    /// Fixed position gains per axis for RMAC and pointwise optimal (1/s²).
+    pub kp: [f64; 2],
+    /// Diagonal of the objective weight Q of both QP laws.
+    pub q_weights: [f64; 2],
+    /// PD-optimal specifics.
+    pub pd_optimal: PdOptimalConfig,
+    /// Pointwise-optimal specifics.
+    pub pointwise_optimal: PointwiseOptimalConfig,
+    /// QP solver settings of both QP laws.
+    pub qp: QpConfig,
+    /// Inverse-Jacobian damping near singularities.
+    pub singularity: SingularityDamping,
+}
+
+impl Default for LawConfig {
+    fn default() -> Self {
+        Self {
+            kind: LawKind::PdOptimal,
+            kv: [12.0, 12.0],
+            kp: [36.0, 36.0],
+            q_weights: [1.0, 1.0],
+            pd_optimal: PdOptimalConfig::default(),
+            pointwise_optimal: PointwiseOptimalConfig::default(),
+            qp: QpConfig::default(),
+            singularity: SingularityDamping::default(),
+        }
+    }
+}
+
+/// PD-optimal settings (DESIGN.md section 2).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PdOptimalConfig {
+    /// Target acceleration: `horizon` (default) or `literal`.
+    pub target: PdTarget,
+    /// Horizon h (s); default 5 ms.
+    pub horizon_s: f64,
+    /// Hessian ridge relative to its trace; default 1e-4.
+    pub ridge_relative: f64,
+    /// Optional joint speed limit one period ahead (rad/s).
+    pub joint_velocity_limit_rad_s: Option<[f64; 2]>,
+    /// Optional torque rate limit (N·m/s).
+    pub torque_rate_limit_nm_s: Option<[f64; 2]>,
+}
+
+impl Default for PdOptimalConfig {
+    fn default() -> Self {
+        Self {
+            target: PdTarget::Horizon,
+            horizon_s: 0.005,
+            ridge_relative: 1e-4,
+            joint_velocity_limit_rad_s: None,
+            torque_rate_limit_nm_s: None,
+        }
+    }
+}
+
+/// Pointwise-optimal settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PointwiseOptimalConfig {
+    /// Hessian ridge relative to its trace; default 1e-9 (only guards rank loss).
+    pub ridge_relative: f64,
+}
+
+impl Default for PointwiseOptimalConfig {
+    fn default() -> Self {
+        Self {
+            ridge_relative: 1e-9,
+        }
+    }
+}
+
+/// Hildreth solver settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct QpConfig {
+    /// Stop when no multiplier moves by more than this in a sweep; default 1e-7 (the paper's).
+    pub tolerance: f64,
+    /// Sweep cap; default 1000.
+    pub max_sweeps: u32,
+    /// Start each solve from the previous cycle's multipliers; default true.
+    pub warm_start: bool,
+}
+
+impl Default for QpConfig {
+    fn default() -> Self {
+        let s = crate::qp::HildrethSettings::default();
+        Self {
+            tolerance: s.tolerance,
+            max_sweeps: s.max_sweeps,
+            warm_start: s.warm_start,
+        }
+    }
+}
+
+/// Rates and integration step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimingConfig {
+    /// Control period T (s); default 1 ms.
+    pub control_period_s: f64,
+    /// Plant RK4 step (s); must divide the control period; default 0.1 ms.
+    pub plant_step_s: f64,
+    /// Run length (s); default: the path's duration.
+    pub duration_s: Option<f64>,
+}
+
+impl Default for TimingConfig {
+    fn default() -> Self {
+        Self {
+            control_period_s: 0.001,
+            plant_step_s: 0.0001,
+            duration_s: None,
+        }
+    }
+}
+
+/// Non-ideal plant effects; all zero (off) by default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// Viscous friction per joint (N·m·s/rad).
+    pub viscous_friction_nm_s_rad: [f64; 2],
+    /// Coulomb friction per joint (N·m).
+    pub coulomb_friction_nm: [f64; 2],
+    /// Encoder resolution (rad); 0 = continuous.
+    pub encoder_resolution_rad: f64,
+    /// Standard deviation of joint position noise (rad).
+    pub position_noise_rad: f64,
+    /// Standard deviation of joint velocity noise (rad/s).
+    pub velocity_noise_rad_s: f64,
+    /// Seed of the sensor noise.
+    pub noise_seed: u64,
+}
+
+/// Who paces the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// Each process keeps its own rate on the wall clock.
+    #[default]
+    Realtime,
+    /// The plant waits for the answer to each state: deterministic, as fast as the CPU allows.
+    Lockstep,
+}
+
+/// How a daemon waits for new data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitMode {
+    /// Sleep on an iceoryx2 event until data arrives.
+    #[default]
+    Event,
+    /// Spin on the subscriber: lowest latency, one core busy.
+    BusyPoll,
+}
+
+/// Shared-memory transport settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcConfig {
+    /// Prefix before `pointwise/<robot>/...` (tests use a unique one).
+    pub prefix: String,
+    /// Clock mode.
+    pub clock: ClockMode,
+    /// Wait mode.
+    pub wait: WaitMode,
+}
+
+/// Real-time settings of the daemons; each falls back with one warning if refused.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// CPU core of the controller (None: not pinned).
+    pub controller_core: Option<usize>,
+    /// CPU core of the plant (None: not pinned).
+    pub plant_core: Option<usize>,
+    /// SCHED_FIFO priority 1..=99; 0 keeps the normal scheduler.
+    pub fifo_priority: u8,
+    /// Lock all memory (mlockall) to avoid page faults.
+    pub lock_memory: bool,
+    /// Spin this long before each deadline instead of sleeping (s); 0 = sleep only.
+    pub spin_finish_s: f64,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self {
+            controller_core: Some(1),
+            plant_core: Some(0),
+            fifo_priority: 80,
+            lock_memory: true,
+            spin_finish_s: 50e-6,
+        }
+    }
+}
+
+/// A configuration that could not be read or is invalid.
+#[derive(Debug)]
+pub enum ConfigError {
+    /// The file could not be read.
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed or has an unknown key.
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Parser message, on one line.
+        message: String,
+    },
+    /// A value is out of range.
+    Invalid(ScenarioError),
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Read { path, source } => write!(f, "cannot read {}: {source}", path.display()),
+            Self::Parse { path, message } => write!(f, "{}: {message}", path.display()),
+            Self::Invalid(e) => write!(f, "invalid config: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl From<ScenarioError> for ConfigError {
+    fn from(e: ScenarioError) -> Self {
+        Self::Invalid(e)
+    }
+}
+
+impl Config {
+    /// Reads and parses a TOML file (unknown keys are errors). Values are checked
+    /// later by [`Scenario::new`].
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text).map_err(|message| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message,
+        })
+    }
+
+    /// Parses TOML text; the error is the parser's message flattened to one line.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            match e.span() {
+                Some(span) => {
+                    let line = text[..span.start.min(text.len())].lines().count().max(1);
+                    format!("line {line}: {msg}")
+                }
+                None => msg,
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,70 @@
+use super::*;
+
+fn scenario_err(text: &str) -> String {
+    let c = Config::parse(text).expect("parses");
+    Scenario::new(c).unwrap_err().to_string()
+}
+
+#[test]
+fn paper_toml_is_the_default_and_gives_1982_steps() {
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml")).unwrap();
+    let c = Config::parse(&text).unwrap();
+    assert_eq!(c, Config::default());
+    let s = Scenario::new(c).unwrap();
+    assert_eq!(s.steps, 1982);
+    assert_eq!(s.substeps, 10);
+    let tip = s.true_model.forward_kinematics(&s.initial_state.q);
+    assert!((tip - crate::model::Task2::new(0.48, 0.13)).norm() < 1e-12);
+    assert!(s.initial_state.q[1] > 0.0);
+}
+
+#[test]
+fn unknown_keys_are_rejected_with_the_line() {
+    let e = Config::parse("[timing]\ncontrol_period = 0.001\n").unwrap_err();
+    assert!(e.contains("line 2") && e.contains("control_period"), "{e}");
+    assert!(Config::parse("[nonsense]\n").is_err());
+}
+
+#[test]
+fn bad_values_name_their_field() {
+    let cases = [
+        ("[arm]\nm1_kg = -1.0\n", "arm.m1_kg"),
+        ("[arm]\nl2_m = 0.0\n", "arm.l2_m"),
+        ("[controller_model]\nmass_scale = 0.0\n", "controller_model.mass_scale"),
+        ("[timing]\ncontrol_period_s = 0.0\n", "timing.control_period_s"),
+        ("[timing]\ncontrol_period_s = -0.001\n", "timing.control_period_s"),
+        ("[timing]\nplant_step_s = 0.0003\n", "timing.plant_step_s"),
+        ("[limits]\ntorque_max_nm = [-1.0, 2.0]\n", "limits.torque_max_nm[0]"),
+        ("[path]\nkind = \"circle\"\ncenter_m = [0.9, 0.0]\nradius_m = 0.03\nspeed_m_s = 0.1\nlaps = 1.0\n", "path"),
+        ("[path]\nkind = \"line\"\nstart_m = [0.6, 0.0]\nend_m = [0.7, 0.0]\nduration_s = 1.0\n", "path"),
+        ("[law]\nq_weights = [0.0, 1.0]\n", "law.q_weights"),
+        ("[law.pd_optimal]\nhorizon_s = 0.0\n", "law.pd_optimal.horizon_s"),
+        ("[law.qp]\nmax_sweeps = 0\n", "law.qp.max_sweeps"),
+        ("[realtime]\nspin_finish_s = 0.01\n", "realtime.spin_finish_s"),
+        ("[robot]\nname = \"a b\"\n", "robot.name"),
+    ];
+    for (text, field) in cases {
+        let e = scenario_err(text);
+        assert!(e.starts_with(&format!("{field}:")), "{text:?} gave {e:?}");
+        assert!(!e.contains('\n'));
+    }
+}
+
+#[test]
+fn a_line_through_the_stretched_arm_is_a_singularity() {
+    let e = scenario_err(
+        "[path]\nkind = \"line\"\nstart_m = [0.5, 0.0]\nend_m = [0.6999, 0.0]\nduration_s = 1.0\n",
+    );
+    assert!(e.contains("singularity"), "{e}");
+}
+
+#[test]
+fn controller_model_overrides_one_parameter() {
+    let c = Config::parse("[controller_model]\nmass_scale = 0.5\nl1_m = 0.41\n").unwrap();
+    let s = Scenario::new(c).unwrap();
+    let p = s.controller_model.params();
+    assert_eq!(p.m1_kg, 2.7 * 0.5);
+    assert_eq!(p.l1_m, 0.41);
+    assert_eq!(s.true_model.params().l1_m, 0.4);
+}

@@ -1,0 +1,81 @@
+//! One control cycle, shared by the offline simulator and the controller daemon:
+//! sample the path at t_k, run the law on the measured state, check the torque.
+
+use crate::config::Scenario;
+use crate::law::{AnyLaw, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
+use crate::model::{Joint2, JointState2, Scara, Task2};
+use crate::path::{AnyPath, Path, PathSample};
+
+/// What one cycle computed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlStep {
+    /// Control time t_k (s).
+    pub t_s: f64,
+    /// Desired tip motion at t_k.
+    pub desired: PathSample,
+    /// Measured tip position (m).
+    pub tip: Task2,
+    /// Tip error x_d − x (m).
+    pub error: Task2,
+    /// Torque to command (N·m): finite and within the bound, always.
+    pub tau: Joint2,
+    /// The law's diagnostics.
+    pub diagnostics: LawDiagnostics,
+}
+
+/// The controller's pure core: model, path, law and bound. No IPC, no logging,
+/// no allocation in [`Controller::step`].
+#[derive(Debug, Clone)]
+pub struct Controller {
+    model: Scara,
+    path: AnyPath,
+    law: AnyLaw,
+    limits: TorqueLimits,
+}
+
+impl Controller {
+    /// The controller of a scenario, with a fresh law.
+    pub fn new(scenario: &Scenario) -> Self {
+        Self {
+            model: scenario.controller_model,
+            path: scenario.path,
+            law: scenario.make_law(),
+            limits: scenario.limits,
+        }
+    }
+
+    /// The torque bound this controller enforces.
+    pub fn limits(&self) -> &TorqueLimits {
+        &self.limits
+    }
+
+    /// Runs one cycle at time `t_s` on the measured `state`.
+    pub fn step(&mut self, t_s: f64, state: &JointState2) -> ControlStep {
+        let desired = self.path.sample(t_s);
+        let out = self.law.step(&self.model, state, &desired);
+        let tip = self.model.forward_kinematics(&state.q);
+        let mut diagnostics = out.diagnostics;
+        // Last check before the torque leaves the core, whatever the law returned.
+        let (tau, at_bound, finite) = self.limits.clamp(&out.tau);
+        if !finite {
+            diagnostics.fallback = Fallback::ZeroTorque;
+        }
+        diagnostics.torque_at_bound = at_bound;
+        if !diagnostics.gains.iter().all(|g| g.is_finite()) {
+            diagnostics.gains = [0.0; 4];
+        }
+        ControlStep {
+            t_s,
+            desired,
+            tip,
+            error: desired.position - tip,
+            tau,
+            diagnostics,
+        }
+    }
+
+    /// Forgets the law's carried state (after a fault or a restart).
+    pub fn reset(&mut self) {
+        self.law.reset();
+    }
+}

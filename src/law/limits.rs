@@ -1,0 +1,74 @@
+//! The torque bound, the last line of defence before a torque leaves a law.
+
+use crate::model::Joint2;
+
+/// Elementwise actuator limits |tau_i| <= max_nm[i] (N·m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorqueLimits {
+    max_nm: Joint2,
+}
+
+/// A torque bound that is not a finite non-negative number.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorqueLimitsError {
+    /// Joint index (0-based).
+    pub joint: usize,
+    /// The bound given (N·m).
+    pub value: f64,
+}
+
+impl std::fmt::Display for TorqueLimitsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "torque bound of joint {} = {} N·m must be a finite number >= 0",
+            self.joint + 1,
+            self.value
+        )
+    }
+}
+
+impl std::error::Error for TorqueLimitsError {}
+
+impl TorqueLimits {
+    /// Builds the bound; every entry must be finite and >= 0.
+    pub fn new(max_nm: [f64; 2]) -> Result<Self, TorqueLimitsError> {
+        for (joint, &value) in max_nm.iter().enumerate() {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(TorqueLimitsError { joint, value });
+            }
+        }
+        Ok(Self {
+            max_nm: Joint2::from(max_nm),
+        })
+    }
+
+    /// The bound per joint (N·m).
+    pub fn max_nm(&self) -> Joint2 {
+        self.max_nm
+    }
+
+    /// Clips `tau` into the bound. A non-finite torque is replaced by zero on all
+    /// joints (the safe command), reported by the `false` in the result.
+    /// Returns (clipped torque, bit mask of joints at their bound, was finite).
+    pub fn clamp(&self, tau: &Joint2) -> (Joint2, u32, bool) {
+        if !tau.iter().all(|v| v.is_finite()) {
+            return (Joint2::zeros(), 0, false);
+        }
+        let mut out = *tau;
+        let mut at_bound = 0;
+        for i in 0..2 {
+            let m = self.max_nm[i];
+            out[i] = out[i].clamp(-m, m);
+            if out[i].abs() >= m * (1.0 - 1e-9) {
+                at_bound |= 1 << i;
+            }
+        }
+        (out, at_bound, true)
+    }
+
+    /// True when `tau` is finite and inside the bound.
+    pub fn contains(&self, tau: &Joint2) -> bool {
+        (0..2).all(|i| tau[i].is_finite() && tau[i].abs() <= self.max_nm[i])
+    }
+}

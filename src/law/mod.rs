@@ -1,0 +1,162 @@
+//! The three bounded-torque control laws behind one trait.
+//!
+//! Every law maps (desired tip motion, measured joint state) to a torque with
+//! `|tau_i| <= tau_max_i`, plus diagnostics. Laws are pure and deterministic and
+//! allocate nothing in [`ControlLaw::step`]; the QP scratch space lives in the law.
+
+mod limits;
+mod pd_optimal;
+mod pointwise_optimal;
+mod rmac;
+mod task_space;
+
+pub use limits::{TorqueLimits, TorqueLimitsError};
+pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdTarget};
+pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
+pub use rmac::{Rmac, RmacSettings};
+pub use task_space::{SingularityDamping, TaskSpace};
+
+use crate::model::{Joint2, JointState2, Scara};
+use crate::path::PathSample;
+use crate::qp::QpStatus;
+use serde::{Deserialize, Serialize};
+
+/// Which law to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LawKind {
+    /// Resolved motion acceleration control with elementwise saturation.
+    Rmac,
+    /// Spong's pointwise optimal control: a box-constrained QP in the torques.
+    PointwiseOptimal,
+    /// The paper's pointwise PD-optimal control: a QP in the four gains.
+    #[default]
+    PdOptimal,
+}
+
+impl LawKind {
+    /// The name used on the command line and in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rmac => "rmac",
+            Self::PointwiseOptimal => "pointwise-optimal",
+            Self::PdOptimal => "pd-optimal",
+        }
+    }
+
+    /// Parses a command-line name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::Rmac, Self::PointwiseOptimal, Self::PdOptimal]
+            .into_iter()
+            .find(|k| k.name() == name)
+    }
+}
+
+/// What a law did when its QP did not give a usable answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum Fallback {
+    /// No fallback: the law's own answer was used.
+    #[default]
+    None = 0,
+    /// The QP stopped early (iteration cap or infeasible); its last iterate,
+    /// projected onto k >= 0, was used and the torque clipped to the bound.
+    ClippedIterate = 1,
+    /// The QP could not be set up (non-finite or degenerate data); the law's
+    /// unconstrained answer (RMAC's torque; for PD-optimal the feed-forward with
+    /// zero gains) was clipped to the bound.
+    Saturated = 2,
+    /// The law's output was not finite; zero torque was commanded.
+    ZeroTorque = 3,
+}
+
+/// Diagnostics of one law step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LawDiagnostics {
+    /// Feedback gains used (kv1, kv2 in 1/s; kp1, kp2 in 1/s²).
+    pub gains: [f64; 4],
+    /// QP sweeps (Hildreth iterations); 0 for RMAC or an unconstrained optimum.
+    pub qp_iterations: u32,
+    /// QP outcome; `None` for RMAC.
+    pub qp_status: Option<QpStatus>,
+    /// Bit i set when the QP's constraint row i was active.
+    pub qp_active_rows: u32,
+    /// Bit i set when joint i's torque is at its bound.
+    pub torque_at_bound: u32,
+    /// Fallback used, if any.
+    pub fallback: Fallback,
+    /// Damping of the inverse Jacobian near a singularity (m); 0 away from it.
+    pub jacobian_damping_m: f64,
+}
+
+/// The result of one law step: a bounded torque and what happened.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LawOutput {
+    /// Commanded joint torque (N·m), always within the bounds and finite.
+    pub tau: Joint2,
+    /// What the law did.
+    pub diagnostics: LawDiagnostics,
+}
+
+/// A bounded-torque control law: pure, deterministic, allocation-free per step.
+pub trait ControlLaw {
+    /// Computes the torque for the measured `state` and the `desired` tip motion
+    /// with the controller's `model`.
+    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput;
+
+    /// Forgets state carried between cycles (QP warm start, previous torque).
+    fn reset(&mut self) {}
+}
+
+/// Any of the three laws, dispatched statically.
+#[derive(Debug, Clone)]
+pub enum AnyLaw {
+    /// See [`Rmac`].
+    Rmac(Rmac),
+    /// See [`PointwiseOptimal`].
+    PointwiseOptimal(PointwiseOptimal),
+    /// See [`PdOptimal`].
+    PdOptimal(PdOptimal),
+}
+
+impl AnyLaw {
+    /// Which law this is.
+    pub fn kind(&self) -> LawKind {
+        match self {
+            Self::Rmac(_) => LawKind::Rmac,
+            Self::PointwiseOptimal(_) => LawKind::PointwiseOptimal,
+            Self::PdOptimal(_) => LawKind::PdOptimal,
+        }
+    }
+}
+
+impl ControlLaw for AnyLaw {
+    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
+        match self {
+            Self::Rmac(l) => l.step(model, state, desired),
+            Self::PointwiseOptimal(l) => l.step(model, state, desired),
+            Self::PdOptimal(l) => l.step(model, state, desired),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Self::Rmac(l) => l.reset(),
+            Self::PointwiseOptimal(l) => l.reset(),
+            Self::PdOptimal(l) => l.reset(),
+        }
+    }
+}
+
+/// Diagonal weight of the task-space acceleration objective (Q = diag(q)).
+pub(crate) fn check_weights(q: &[f64; 2]) -> bool {
+    q.iter().all(|w| w.is_finite() && *w > 0.0)
+}
+
+/// Gains vector (kv1, kv2, kp1, kp2) from per-axis kv and kp.
+pub(crate) fn gains(kv: &[f64; 2], kp: &[f64; 2]) -> [f64; 4] {
+    [kv[0], kv[1], kp[0], kp[1]]
+}
+
+#[cfg(test)]
+mod tests;

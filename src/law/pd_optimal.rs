@@ -1,0 +1,210 @@
+//! The paper's pointwise PD-optimal control (Hyun, Suh, Suh, Lim, Kim 1988).
+//!
+//! The feedback gains k = (kv1, kv2, kp1, kp2) are re-optimised every cycle. With
+//! `E = [diag(edot) diag(e)]`, the reference `a(k) = xdd_d + E k` gives a torque
+//! affine in k, `tau(k) = M^ J# (a(k) − Jdot qd) + c^ = G k + r`. The QP is
+//! `min || E k − t ||²_Q` subject to `|G k + r| <= tau_max` and `k >= 0`, where
+//! the target t is the horizon target `(2/h) edot + (1/h²) e` (the acceleration
+//! that removes the error critically damped over the horizon h) or, read
+//! literally, 0 — which makes k = 0 the optimum and switches feedback off.
+//!
+//! The objective only sees the 2-vector E k, so its 4x4 Hessian has rank <= 2.
+//! The law solves in dimensionless gains ks = (h kv1, h kv2, h² kp1, h² kp2)
+//! with a ridge `eps = ridge_relative · trace(Ws) + 1e-12`; as eps → 0 this picks
+//! the minimum-norm optimal gains. Optional extra rows keep each joint velocity
+//! predicted one period ahead within a limit, and the torque change per period
+//! within a rate limit.
+
+use super::{
+    ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping, TaskSpace, TorqueLimits,
+};
+use crate::model::{Joint2, JointState2, Scara};
+use crate::path::PathSample;
+use crate::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
+use nalgebra::{Matrix2, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+/// Number of decision variables (kv1, kv2, kp1, kp2).
+const GAINS: usize = 4;
+/// Largest number of constraint rows: 4 torque, 4 sign, 4 velocity, 4 rate.
+const MAX_ROWS: usize = 16;
+
+/// The acceleration the PD-optimal objective aims for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PdTarget {
+    /// `xdd_d + (2/h) edot + (1/h²) e`: critically damped over the horizon h.
+    #[default]
+    Horizon,
+    /// The paper read literally, `xdd_d`: the optimum is k = 0 (no feedback).
+    Literal,
+}
+
+/// Settings of the PD-optimal law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PdOptimalSettings {
+    /// Diagonal of the objective weight Q (dimensionless, > 0).
+    pub q_weights: [f64; 2],
+    /// Which target acceleration.
+    pub target: PdTarget,
+    /// Horizon h of the target and of the gain scaling (s).
+    pub horizon_s: f64,
+    /// Ridge relative to the trace of the scaled Hessian (dimensionless).
+    pub ridge_relative: f64,
+    /// Control period, used to predict the joint velocity and the torque rate (s).
+    pub control_period_s: f64,
+    /// Optional joint speed limit one period ahead (rad/s per joint).
+    pub joint_velocity_limit_rad_s: Option<[f64; 2]>,
+    /// Optional torque rate limit (N·m/s per joint).
+    pub torque_rate_limit_nm_s: Option<[f64; 2]>,
+    /// Inverse-Jacobian damping near singularities.
+    pub damping: SingularityDamping,
+    /// Hildreth solver settings.
+    pub qp: HildrethSettings,
+}
+
+/// The PD-optimal law with its solver and the previous torque (for the rate rows).
+#[derive(Debug, Clone)]
+pub struct PdOptimal {
+    settings: PdOptimalSettings,
+    limits: TorqueLimits,
+    solver: Hildreth<GAINS, MAX_ROWS>,
+    previous_tau: Option<Joint2>,
+}
+
+impl PdOptimal {
+    /// A law with these settings and this torque bound.
+    pub fn new(settings: PdOptimalSettings, limits: TorqueLimits) -> Self {
+        Self {
+            settings,
+            limits,
+            solver: Hildreth::new(settings.qp),
+            previous_tau: None,
+        }
+    }
+}
+
+impl ControlLaw for PdOptimal {
+    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
+        let s = &self.settings;
+        let ts = TaskSpace::new(model, state, desired, &s.damping);
+        let h = s.horizon_s;
+        let scale = [h, h, h * h, h * h];
+        // E in scaled gains: E k = Es ks.
+        let es = SMatrix::<f64, 2, GAINS>::new(
+            ts.edot[0] / h,
+            0.0,
+            ts.e[0] / (h * h),
+            0.0,
+            0.0,
+            ts.edot[1] / h,
+            0.0,
+            ts.e[1] / (h * h),
+        );
+        let target = match s.target {
+            PdTarget::Horizon => ts.edot * (2.0 / h) + ts.e / (h * h),
+            PdTarget::Literal => Joint2::zeros(),
+        };
+        let q = Matrix2::from_diagonal(&Joint2::from(s.q_weights));
+        let mut w = es.transpose() * q * es;
+        w += SMatrix::<f64, GAINS, GAINS>::identity() * (s.ridge_relative * w.trace() + 1e-12);
+        let b = es.transpose() * q * target;
+
+        // tau(ks) = G ks + r.
+        let m_jinv = ts.mass * ts.jacobian_inverse;
+        let g = m_jinv * es;
+        let r = ts.torque_for(&desired.acceleration);
+        let tmax = self.limits.max_nm();
+
+        let mut a = SMatrix::<f64, MAX_ROWS, GAINS>::zeros();
+        let mut c = SVector::<f64, MAX_ROWS>::zeros();
+        let mut rows = 0;
+        let mut push = |a_row: &[f64; GAINS], bound: f64| {
+            for (j, v) in a_row.iter().enumerate() {
+                a[(rows, j)] = *v;
+            }
+            c[rows] = bound;
+            rows += 1;
+        };
+        let row_of = |m: &SMatrix<f64, 2, GAINS>, i: usize, sign: f64| {
+            [
+                sign * m[(i, 0)],
+                sign * m[(i, 1)],
+                sign * m[(i, 2)],
+                sign * m[(i, 3)],
+            ]
+        };
+        // Eq. 22 order: G ks <= tmax − r; −G ks <= tmax + r; −ks <= 0.
+        for i in 0..2 {
+            push(&row_of(&g, i, 1.0), tmax[i] - r[i]);
+        }
+        for i in 0..2 {
+            push(&row_of(&g, i, -1.0), tmax[i] + r[i]);
+        }
+        for j in 0..GAINS {
+            let mut e_j = [0.0; GAINS];
+            e_j[j] = -1.0;
+            push(&e_j, 0.0);
+        }
+        if let Some(vmax) = s.joint_velocity_limit_rad_s {
+            // qd_next = qd + T J# (xdd_d + Es ks − Jdot qd).
+            let t = s.control_period_s;
+            let vel_g = ts.jacobian_inverse * es * t;
+            let vel_r = state.qd + ts.jacobian_inverse * (desired.acceleration - ts.jdot_qdot) * t;
+            for i in 0..2 {
+                push(&row_of(&vel_g, i, 1.0), vmax[i] - vel_r[i]);
+                push(&row_of(&vel_g, i, -1.0), vmax[i] + vel_r[i]);
+            }
+        }
+        if let (Some(rate), Some(prev)) = (s.torque_rate_limit_nm_s, self.previous_tau) {
+            let t = s.control_period_s;
+            for i in 0..2 {
+                let step = rate[i] * t;
+                push(&row_of(&g, i, 1.0), prev[i] + step - r[i]);
+                push(&row_of(&g, i, -1.0), -(prev[i] - step) + r[i]);
+            }
+        }
+
+        let problem = QpProblem { w, b, a, c, rows };
+        let mut ks = SVector::<f64, GAINS>::zeros();
+        let report = self.solver.solve(&problem, &mut ks);
+        let fallback = match report.status {
+            QpStatus::Solved => Fallback::None,
+            QpStatus::IterationCap | QpStatus::Infeasible => Fallback::ClippedIterate,
+            _ => {
+                ks = SVector::zeros();
+                Fallback::Saturated
+            }
+        };
+        // k >= 0 holds to the solver's tolerance; make it exact.
+        ks.iter_mut().for_each(|v| *v = v.max(0.0));
+        let (tau, torque_at_bound, finite) = self.limits.clamp(&(g * ks + r));
+        let fallback = if finite {
+            fallback
+        } else {
+            Fallback::ZeroTorque
+        };
+        self.previous_tau = Some(tau);
+        let mut gains = [0.0; GAINS];
+        for j in 0..GAINS {
+            gains[j] = ks[j] / scale[j];
+        }
+        LawOutput {
+            tau,
+            diagnostics: LawDiagnostics {
+                gains,
+                qp_iterations: report.sweeps,
+                qp_status: Some(report.status),
+                qp_active_rows: report.active_rows,
+                torque_at_bound,
+                fallback,
+                jacobian_damping_m: ts.damping_m,
+            },
+        }
+    }
+
+    fn reset(&mut self) {
+        self.solver.reset();
+        self.previous_tau = None;
+    }
+}

@@ -1,0 +1,254 @@
+use super::*;
+use crate::model::{JointState2, Scara, ScaraParams, Task2};
+use crate::path::PathSample;
+use crate::qp::HildrethSettings;
+use proptest::prelude::*;
+
+fn limits(t: [f64; 2]) -> TorqueLimits {
+    TorqueLimits::new(t).unwrap()
+}
+
+fn pd_settings() -> PdOptimalSettings {
+    PdOptimalSettings {
+        q_weights: [1.0, 1.0],
+        target: PdTarget::Horizon,
+        horizon_s: 0.005,
+        ridge_relative: 1e-4,
+        control_period_s: 0.001,
+        joint_velocity_limit_rad_s: None,
+        torque_rate_limit_nm_s: None,
+        damping: SingularityDamping::default(),
+        qp: HildrethSettings::default(),
+    }
+}
+
+fn po_settings(kv: f64, kp: f64) -> PointwiseOptimalSettings {
+    PointwiseOptimalSettings {
+        kv: [kv; 2],
+        kp: [kp; 2],
+        q_weights: [1.0, 1.0],
+        ridge_relative: 1e-9,
+        damping: SingularityDamping::default(),
+        qp: HildrethSettings::default(),
+    }
+}
+
+fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 5] {
+    let mut literal = pd_settings();
+    literal.target = PdTarget::Literal;
+    let mut constrained = pd_settings();
+    constrained.joint_velocity_limit_rad_s = Some([3.0, 3.0]);
+    constrained.torque_rate_limit_nm_s = Some([500.0, 500.0]);
+    [
+        AnyLaw::Rmac(Rmac::new(
+            RmacSettings {
+                kv: [kv; 2],
+                kp: [kp; 2],
+                damping: SingularityDamping::default(),
+            },
+            limits(t),
+        )),
+        AnyLaw::PointwiseOptimal(PointwiseOptimal::new(po_settings(kv, kp), limits(t))),
+        AnyLaw::PdOptimal(PdOptimal::new(pd_settings(), limits(t))),
+        AnyLaw::PdOptimal(PdOptimal::new(constrained, limits(t))),
+        AnyLaw::PdOptimal(PdOptimal::new(literal, limits(t))),
+    ]
+}
+
+fn paper_desired() -> PathSample {
+    PathSample {
+        position: Task2::new(0.48, 0.13),
+        velocity: Task2::new(0.0, 0.1902),
+        acceleration: Task2::new(-1.2058, 0.0),
+    }
+}
+
+/// q2 values that include the stretched (0) and folded (±pi) singularities.
+fn elbow_angle() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        -3.2..3.2f64,
+        -1e-6..1e-6f64,
+        (std::f64::consts::PI - 1e-6)..(std::f64::consts::PI + 1e-6),
+        Just(0.0),
+        Just(std::f64::consts::PI),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(400))]
+
+    /// The safety property: every law's torque is finite and within its bound,
+    /// for any state, gains, model error, bound and desired motion, including
+    /// at the singular configurations.
+    #[test]
+    fn every_law_is_bounded_and_finite(
+        q1 in -7.0..7.0f64, q2 in elbow_angle(),
+        w1 in -50.0..50.0f64, w2 in -50.0..50.0f64,
+        xd in -1.0..1.0f64, yd in -1.0..1.0f64,
+        vx in -5.0..5.0f64, vy in -5.0..5.0f64,
+        ax in -100.0..100.0f64, ay in -100.0..100.0f64,
+        kv in 0.0..500.0f64, kp in 0.0..50_000.0f64,
+        scale in 0.1..3.0f64,
+        t1 in 0.0..10.0f64, t2 in 0.0..10.0f64,
+        steps in 1usize..4,
+    ) {
+        let model = Scara::new(ScaraParams::PAPER.with_masses_scaled(scale)).unwrap();
+        let state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
+        let desired = PathSample {
+            position: Task2::new(xd, yd),
+            velocity: Task2::new(vx, vy),
+            acceleration: Task2::new(ax, ay),
+        };
+        for mut law in all_laws([t1, t2], kv, kp) {
+            for _ in 0..steps {
+                let out = law.step(&model, &state, &desired);
+                prop_assert!(out.tau.iter().all(|v| v.is_finite()), "{:?}", out);
+                prop_assert!(out.tau[0].abs() <= t1 && out.tau[1].abs() <= t2, "{:?}", out);
+                prop_assert!(out.diagnostics.gains.iter().all(|g| *g >= 0.0 || g.is_nan()));
+            }
+        }
+    }
+
+    /// Non-finite inputs never leak into the torque.
+    #[test]
+    fn non_finite_state_gives_a_bounded_finite_torque(which in 0usize..4, bad in prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY)]) {
+        let model = Scara::new(ScaraParams::PAPER).unwrap();
+        let mut v = [0.2, 1.5, 0.1, -0.1];
+        v[which] = bad;
+        let state = JointState2 { q: Joint2::new(v[0], v[1]), qd: Joint2::new(v[2], v[3]) };
+        for mut law in all_laws([4.0, 2.0], 12.0, 36.0) {
+            let out = law.step(&model, &state, &paper_desired());
+            prop_assert!(out.tau.iter().all(|x| x.is_finite()));
+            prop_assert!(out.tau[0].abs() <= 4.0 && out.tau[1].abs() <= 2.0);
+        }
+    }
+}
+
+fn start_state(model: &Scara) -> JointState2 {
+    JointState2 {
+        q: model
+            .inverse_kinematics(&Task2::new(0.475, 0.128), crate::model::Elbow::Positive)
+            .unwrap(),
+        qd: Joint2::new(0.1, -0.2),
+    }
+}
+
+#[test]
+fn literal_target_switches_feedback_off() {
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let mut s = pd_settings();
+    s.target = PdTarget::Literal;
+    let mut law = PdOptimal::new(s, limits([100.0, 100.0]));
+    let out = law.step(&model, &start_state(&model), &paper_desired());
+    assert!(
+        out.diagnostics.gains.iter().all(|g| g.abs() < 1e-9),
+        "{out:?}"
+    );
+}
+
+#[test]
+fn unbounded_pd_optimal_realises_the_horizon_target() {
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let state = start_state(&model);
+    let desired = paper_desired();
+    let mut law = PdOptimal::new(pd_settings(), limits([1e6, 1e6]));
+    let out = law.step(&model, &state, &desired);
+    let ts = TaskSpace::new(&model, &state, &desired, &SingularityDamping::default());
+    let g = out.diagnostics.gains;
+    let fb = Task2::new(
+        g[0] * ts.edot[0] + g[2] * ts.e[0],
+        g[1] * ts.edot[1] + g[3] * ts.e[1],
+    );
+    let h = 0.005;
+    let target = ts.edot * (2.0 / h) + ts.e / (h * h);
+    assert!(
+        (fb - target).norm() < 1e-3 * target.norm(),
+        "fb {fb:?} target {target:?}"
+    );
+    assert_eq!(out.diagnostics.qp_status, Some(crate::qp::QpStatus::Solved));
+}
+
+#[test]
+fn unbounded_pointwise_optimal_equals_rmac() {
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let state = start_state(&model);
+    let big = limits([1e6, 1e6]);
+    let mut po = PointwiseOptimal::new(po_settings(12.0, 36.0), big);
+    let mut rmac = Rmac::new(
+        RmacSettings {
+            kv: [12.0; 2],
+            kp: [36.0; 2],
+            damping: SingularityDamping::default(),
+        },
+        big,
+    );
+    let a = po.step(&model, &state, &paper_desired()).tau;
+    let b = rmac.step(&model, &state, &paper_desired()).tau;
+    assert!((a - b).norm() < 1e-6 * b.norm(), "{a:?} vs {b:?}");
+}
+
+#[test]
+fn pointwise_optimal_beats_clipping_on_its_own_objective() {
+    // With a tight bound, Spong's torque is the constrained optimum: its predicted
+    // acceleration is at least as close to the reference as RMAC's clipped torque.
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let state = start_state(&model);
+    let desired = paper_desired();
+    let tight = limits([0.3, 0.1]);
+    let mut po = PointwiseOptimal::new(po_settings(54.0, 300.0), tight);
+    let mut rmac = Rmac::new(
+        RmacSettings {
+            kv: [54.0; 2],
+            kp: [300.0; 2],
+            damping: SingularityDamping::default(),
+        },
+        tight,
+    );
+    let ts = TaskSpace::new(&model, &state, &desired, &SingularityDamping::default());
+    let a_ref = rmac::reference_acceleration(&ts, &desired, &[54.0; 2], &[300.0; 2]);
+    let predicted = |tau: &Joint2| {
+        ts.jacobian * model.forward_dynamics(&state.q, &state.qd, tau) + ts.jdot_qdot
+    };
+    let t_po = po.step(&model, &state, &desired).tau;
+    let t_rmac = rmac.step(&model, &state, &desired).tau;
+    let (d_po, d_rmac) = (
+        (predicted(&t_po) - a_ref).norm(),
+        (predicted(&t_rmac) - a_ref).norm(),
+    );
+    assert!(d_po <= d_rmac + 1e-9, "pointwise {d_po} rmac {d_rmac}");
+    assert!(d_po < d_rmac, "the bound should bind here");
+}
+
+#[test]
+fn velocity_rows_keep_the_predicted_joint_speed_inside_the_limit() {
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let mut state = start_state(&model);
+    state.qd = Joint2::new(0.95, -0.95);
+    let mut s = pd_settings();
+    s.joint_velocity_limit_rad_s = Some([1.0, 1.0]);
+    // A large error asks for a large acceleration.
+    let mut desired = paper_desired();
+    desired.position += Task2::new(0.02, 0.02);
+    let mut law = PdOptimal::new(s, limits([50.0, 50.0]));
+    let out = law.step(&model, &state, &desired);
+    assert_eq!(
+        out.diagnostics.qp_status,
+        Some(crate::qp::QpStatus::Solved),
+        "{out:?}"
+    );
+    let qdd = model.forward_dynamics(&state.q, &state.qd, &out.tau);
+    let next = state.qd + qdd * 0.001;
+    assert!(next.amax() <= 1.0 + 1e-6, "{next:?}");
+}
+
+#[test]
+fn infeasible_bounds_fall_back_inside_the_bound() {
+    // A zero torque bound with a feed-forward that needs torque: no k >= 0 fits.
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let mut state = start_state(&model);
+    state.qd = Joint2::new(3.0, 3.0);
+    let mut law = PdOptimal::new(pd_settings(), limits([0.0, 0.0]));
+    let out = law.step(&model, &state, &paper_desired());
+    assert_eq!(out.tau, Joint2::zeros());
+    assert_ne!(out.diagnostics.fallback, Fallback::None, "{out:?}");
+}

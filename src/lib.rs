@@ -1,0 +1,19 @@
+//! pointwise: bounded-torque control of robot arms, after Hyun, Suh, Suh, Lim and
+//! Kim (1988), "A pointwise PD-optimal control of robotic manipulators for
+//! continuous path with bounded inputs".
+//!
+//! The pure control core — [`model`], [`path`], [`qp`], [`law`], [`control`] —
+//! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
+//! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
+//! simulator and the trace/summary formats) and [`experiment`] (the paper's
+//! experiment).
+
+pub mod config;
+pub mod control;
+pub mod experiment;
+pub mod law;
+pub mod model;
+pub mod path;
+pub mod plant;
+pub mod qp;
+pub mod sim;

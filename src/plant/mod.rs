@@ -1,0 +1,253 @@
+//! The simulated arm: the true model integrated with RK4 at a fine step under a
+//! zero-order-held torque, saturated at the actuator limits as a real drive
+//! does, with optional friction, encoder quantisation and seeded sensor noise.
+//!
+//! Used in-process by the offline simulator and wrapped by the `plant-sim` daemon,
+//! so both integrate the same floating-point sequence.
+
+use crate::law::TorqueLimits;
+use crate::model::{Joint2, JointState2, Scara};
+
+/// Plant options (all effects off when zero).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantOptions {
+    /// RK4 step (s).
+    pub step_s: f64,
+    /// RK4 steps per control period.
+    pub substeps: u32,
+    /// Viscous friction per joint (N·m·s/rad).
+    pub viscous_friction_nm_s_rad: [f64; 2],
+    /// Coulomb friction per joint (N·m).
+    pub coulomb_friction_nm: [f64; 2],
+    /// Encoder resolution (rad); 0 = continuous.
+    pub encoder_resolution_rad: f64,
+    /// Standard deviation of position noise (rad).
+    pub position_noise_rad: f64,
+    /// Standard deviation of velocity noise (rad/s).
+    pub velocity_noise_rad_s: f64,
+    /// Noise seed.
+    pub noise_seed: u64,
+}
+
+/// The simulated arm and its clock.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    model: Scara,
+    limits: TorqueLimits,
+    options: PlantOptions,
+    state: JointState2,
+    periods: u64,
+    out_of_bounds_commands: u64,
+    rng: SplitMix64,
+}
+
+impl Plant {
+    /// A plant at `initial` state, time 0.
+    pub fn new(
+        model: Scara,
+        limits: TorqueLimits,
+        options: PlantOptions,
+        initial: JointState2,
+    ) -> Self {
+        Self {
+            model,
+            limits,
+            options,
+            state: initial,
+            periods: 0,
+            out_of_bounds_commands: 0,
+            rng: SplitMix64(options.noise_seed),
+        }
+    }
+
+    /// The true state (no sensor effects).
+    pub fn true_state(&self) -> JointState2 {
+        self.state
+    }
+
+    /// Resets the true state (e.g. a hardware stand-in re-homed).
+    pub fn set_state(&mut self, state: JointState2) {
+        self.state = state;
+    }
+
+    /// Control periods integrated so far.
+    pub fn periods(&self) -> u64 {
+        self.periods
+    }
+
+    /// Commands that arrived outside the bound (or non-finite) and were saturated.
+    pub fn out_of_bounds_commands(&self) -> u64 {
+        self.out_of_bounds_commands
+    }
+
+    /// What the sensors report: the true state quantised and with noise.
+    pub fn measure(&mut self) -> JointState2 {
+        let o = self.options;
+        let mut m = self.state;
+        if o.encoder_resolution_rad > 0.0 {
+            let r = o.encoder_resolution_rad;
+            m.q = m.q.map(|v| (v / r).round() * r);
+        }
+        if o.position_noise_rad > 0.0 {
+            m.q += Joint2::new(self.rng.gaussian(), self.rng.gaussian()) * o.position_noise_rad;
+        }
+        if o.velocity_noise_rad_s > 0.0 {
+            m.qd += Joint2::new(self.rng.gaussian(), self.rng.gaussian()) * o.velocity_noise_rad_s;
+        }
+        m
+    }
+
+    /// The torque the drive actually applies for a command: saturated at the
+    /// bound, zero if non-finite. Returns (applied, was the command in bounds).
+    pub fn drive_torque(&self, command: &Joint2) -> (Joint2, bool) {
+        let in_bounds = self.limits.contains(command);
+        let (applied, _, _) = self.limits.clamp(command);
+        (applied, in_bounds)
+    }
+
+    /// Integrates one control period under the held `command` (N·m).
+    pub fn step(&mut self, command: &Joint2) {
+        let (tau, in_bounds) = self.drive_torque(command);
+        if !in_bounds {
+            self.out_of_bounds_commands += 1;
+        }
+        let dt = self.options.step_s;
+        for _ in 0..self.options.substeps {
+            self.state = self.rk4(&self.state, &tau, dt);
+        }
+        self.periods += 1;
+    }
+
+    fn derivative(&self, s: &JointState2, tau: &Joint2) -> JointState2 {
+        let o = &self.options;
+        let mut applied = *tau;
+        for i in 0..2 {
+            applied[i] -= o.viscous_friction_nm_s_rad[i] * s.qd[i];
+            if o.coulomb_friction_nm[i] > 0.0 && s.qd[i] != 0.0 {
+                applied[i] -= o.coulomb_friction_nm[i] * s.qd[i].signum();
+            }
+        }
+        JointState2 {
+            q: s.qd,
+            qd: self.model.forward_dynamics(&s.q, &s.qd, &applied),
+        }
+    }
+
+    fn rk4(&self, s: &JointState2, tau: &Joint2, dt: f64) -> JointState2 {
+        let add = |a: &JointState2, k: &JointState2, h: f64| JointState2 {
+            q: a.q + k.q * h,
+            qd: a.qd + k.qd * h,
+        };
+        let k1 = self.derivative(s, tau);
+        let k2 = self.derivative(&add(s, &k1, dt / 2.0), tau);
+        let k3 = self.derivative(&add(s, &k2, dt / 2.0), tau);
+        let k4 = self.derivative(&add(s, &k3, dt), tau);
+        JointState2 {
+            q: s.q + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * (dt / 6.0),
+            qd: s.qd + (k1.qd + k2.qd * 2.0 + k3.qd * 2.0 + k4.qd) * (dt / 6.0),
+        }
+    }
+}
+
+/// SplitMix64 with Box–Muller: a tiny deterministic noise source.
+#[derive(Debug, Clone)]
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in (0, 1].
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+    }
+
+    fn gaussian(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ScaraParams;
+
+    fn options() -> PlantOptions {
+        PlantOptions {
+            step_s: 1e-4,
+            substeps: 10,
+            viscous_friction_nm_s_rad: [0.0; 2],
+            coulomb_friction_nm: [0.0; 2],
+            encoder_resolution_rad: 0.0,
+            position_noise_rad: 0.0,
+            velocity_noise_rad_s: 0.0,
+            noise_seed: 7,
+        }
+    }
+
+    fn plant(o: PlantOptions) -> Plant {
+        let start = JointState2 {
+            q: Joint2::new(0.2, 1.5),
+            qd: Joint2::new(1.0, -1.0),
+        };
+        Plant::new(
+            Scara::new(ScaraParams::PAPER).unwrap(),
+            TorqueLimits::new([4.0, 2.0]).unwrap(),
+            o,
+            start,
+        )
+    }
+
+    #[test]
+    fn drive_saturates_and_counts_out_of_bounds_commands() {
+        let mut p = plant(options());
+        assert_eq!(
+            p.drive_torque(&Joint2::new(9.0, -9.0)).0,
+            Joint2::new(4.0, -2.0)
+        );
+        assert_eq!(
+            p.drive_torque(&Joint2::new(f64::NAN, 1.0)).0,
+            Joint2::zeros()
+        );
+        p.step(&Joint2::new(1.0, 1.0));
+        p.step(&Joint2::new(5.0, 1.0));
+        p.step(&Joint2::new(f64::INFINITY, 1.0));
+        assert_eq!(p.out_of_bounds_commands(), 2);
+        assert_eq!(p.periods(), 3);
+    }
+
+    #[test]
+    fn viscous_friction_dissipates_energy() {
+        let mut o = options();
+        o.viscous_friction_nm_s_rad = [0.05, 0.05];
+        let mut p = plant(o);
+        let m = Scara::new(ScaraParams::PAPER).unwrap();
+        let e0 = m.kinetic_energy(&p.true_state().q, &p.true_state().qd);
+        for _ in 0..100 {
+            p.step(&Joint2::zeros());
+        }
+        let s = p.true_state();
+        assert!(m.kinetic_energy(&s.q, &s.qd) < 0.9 * e0);
+    }
+
+    #[test]
+    fn sensor_effects_are_seeded_and_bounded() {
+        let mut o = options();
+        o.encoder_resolution_rad = 1e-3;
+        let mut p = plant(o);
+        let q = p.measure().q;
+        assert!((q[0] / 1e-3 - (q[0] / 1e-3).round()).abs() < 1e-9);
+        assert!((q - p.true_state().q).amax() <= 0.5e-3 + 1e-15);
+        o.position_noise_rad = 1e-3;
+        let (mut a, mut b) = (plant(o), plant(o));
+        let (ma, mb) = (a.measure(), b.measure());
+        assert_eq!(ma, mb);
+        assert_ne!(ma.q, a.measure().q);
+    }
+}

@@ -1,0 +1,1255 @@
+//! Hildreth's dual coordinate-ascent solver (see the parent module docs).
+
+use core::fmt;
+
+use nalgebra::{Cholesky, SMatrix, SVector};
+
+/// Default sweep-to-sweep multiplier change at which a solve counts as converged.
+const DEFAULT_TOLERANCE: f64 = 1e-7;
+/// Default bound on the number of Gauss-Seidel sweeps per solve.
+const DEFAULT_MAX_SWEEPS: u32 = 1000;
+/// A row is skipped when its pivot `P_ii` is not above this fraction of the
+/// largest pivot (a row norm, in the `W^-1` metric, below `1e-15` of the largest).
+const PIVOT_FLOOR: f64 = 1e-30;
+/// Infeasibility is declared when the Farkas bound puts every feasible point
+/// more than this many times farther from the unconstrained minimiser than the
+/// farthest single violated hyperplane.
+const INFEASIBILITY_RATIO: f64 = 1e8;
+/// Relative padding of `||G y||` covering rounding in the certificate test.
+const ROUNDING_PAD: f64 = 1e-14;
+/// Cholesky pivots `L_jj^2` at or below this fraction of `max_j W_jj` mean `W`
+/// is numerically singular.
+const SINGULAR_PIVOT: f64 = f64::EPSILON;
+
+/// Settings of the Hildreth solver. All quantities are dimensionless numbers
+/// (the solver does not know physical units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HildrethSettings {
+    /// Convergence threshold: a solve is `Solved` once no multiplier changed by
+    /// more than this (absolute) amount during one sweep. It is also the slack
+    /// allowed when checking the unconstrained minimiser against the rows, as
+    /// `tolerance * (1 + |c_i|)`. Must be finite and greater than zero.
+    /// Default `1e-7`.
+    pub tolerance: f64,
+    /// Maximum number of Gauss-Seidel sweeps per solve; the solve ends as
+    /// `IterationCap` when they are used up. Must be at least 1. Default `1000`.
+    pub max_sweeps: u32,
+    /// Start from the multipliers of the previous successful solve when it used
+    /// the same number of rows. Default `true`.
+    pub warm_start: bool,
+}
+
+impl Default for HildrethSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: DEFAULT_TOLERANCE,
+            max_sweeps: DEFAULT_MAX_SWEEPS,
+            warm_start: true,
+        }
+    }
+}
+
+impl HildrethSettings {
+    /// Checks that `tolerance` is finite and positive and `max_sweeps >= 1`.
+    pub fn validate(&self) -> Result<(), QpSettingsError> {
+        let tolerance_ok = self.tolerance.is_finite() && self.tolerance > 0.0;
+        if !tolerance_ok {
+            return Err(QpSettingsError::InvalidTolerance {
+                value: self.tolerance,
+            });
+        }
+        if self.max_sweeps < 1 {
+            return Err(QpSettingsError::ZeroMaxSweeps);
+        }
+        Ok(())
+    }
+}
+
+/// Why a [`HildrethSettings`] value was rejected.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum QpSettingsError {
+    /// `tolerance` was not a finite number greater than zero.
+    InvalidTolerance {
+        /// The rejected value.
+        value: f64,
+    },
+    /// `max_sweeps` was zero.
+    ZeroMaxSweeps,
+}
+
+impl fmt::Display for QpSettingsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidTolerance { value } => {
+                write!(f, "QP tolerance must be finite and > 0, got {value}")
+            }
+            Self::ZeroMaxSweeps => f.write_str("QP max_sweeps must be at least 1, got 0"),
+        }
+    }
+}
+
+impl std::error::Error for QpSettingsError {}
+
+/// Outcome of one [`Hildreth::solve`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpStatus {
+    /// Converged (or the unconstrained minimiser was feasible); the output is
+    /// the solution to within the tolerance.
+    Solved,
+    /// `max_sweeps` sweeps ran without convergence; the output is the last
+    /// iterate's primal point and may violate rows slightly.
+    IterationCap,
+    /// The constraints admit no (reasonably near) feasible point; the output
+    /// is the last iterate's primal point, which violates some rows.
+    Infeasible,
+    /// `W` is not (numerically) positive definite; the output is zero.
+    NotPositiveDefinite,
+    /// A used entry of `W`, `b`, `A` or `c` was NaN or infinite, or an
+    /// intermediate value overflowed; the output is zero.
+    NonFinite,
+}
+
+/// Summary of one [`Hildreth::solve`].
+#[must_use]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QpReport {
+    /// How the solve ended.
+    pub status: QpStatus,
+    /// Gauss-Seidel sweeps performed (0 on the unconstrained fast path and on
+    /// failures detected before iterating).
+    pub sweeps: u32,
+    /// Bit `i` is set when row `i` ended with a positive multiplier (is
+    /// active). Rows from 32 on are not represented. For `IterationCap` and
+    /// `Infeasible` it describes the last iterate; for `NonFinite` and
+    /// `NotPositiveDefinite` it is 0.
+    pub active_rows: u32,
+}
+
+/// One quadratic program `min 1/2 x'Wx - b'x  s.t.  A x <= c` (first `rows`
+/// rows only).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpProblem<const N: usize, const M: usize> {
+    /// Symmetric positive definite Hessian. Only its lower triangle
+    /// (diagonal included) is used by the factorisation; all entries must be
+    /// finite.
+    pub w: SMatrix<f64, N, N>,
+    /// Linear term, entering the objective as `-b'x`.
+    pub b: SVector<f64, N>,
+    /// Constraint matrix, one row per constraint; rows from `rows` on are ignored.
+    pub a: SMatrix<f64, M, N>,
+    /// Constraint right-hand sides; entries from `rows` on are ignored.
+    pub c: SVector<f64, M>,
+    /// Number of leading rows of `a` / `c` in use. Values above `M` are treated as `M`.
+    pub rows: usize,
+}
+
+/// Hildreth QP solver with fixed capacity: `N` variables, up to `M` rows.
+/// It keeps the multipliers of the last successful solve for warm starts and
+/// all scratch space, so solving never allocates.
+#[derive(Debug, Clone)]
+pub struct Hildreth<const N: usize, const M: usize> {
+    settings: HildrethSettings,
+    /// Multipliers; entries from the last solve's `rows` on are always zero.
+    beta: SVector<f64, M>,
+    /// Multipliers before the current sweep.
+    beta_prev: SVector<f64, M>,
+    /// Row count of the last successful solve (`None`: no warm start available).
+    warm_rows: Option<usize>,
+    /// `G = L^-1 A'` (unused columns zero).
+    g: SMatrix<f64, N, M>,
+    /// `H = W^-1 A'` (unused columns zero).
+    h: SMatrix<f64, N, M>,
+    /// `P = G'G = A W^-1 A'`.
+    p: SMatrix<f64, M, M>,
+    /// `d = c - A W^-1 b` (unused entries zero).
+    d: SVector<f64, M>,
+}
+
+impl<const N: usize, const M: usize> Default for Hildreth<N, M> {
+    /// A solver with [`HildrethSettings::default`].
+    fn default() -> Self {
+        Self::new(HildrethSettings::default())
+    }
+}
+
+impl<const N: usize, const M: usize> Hildreth<N, M> {
+    /// Creates a solver. The settings are not checked here (use
+    /// [`HildrethSettings::validate`] or [`Hildreth::try_new`]); with invalid
+    /// settings solves still terminate and return finite output, but a
+    /// non-positive or NaN tolerance can never converge and `max_sweeps = 0`
+    /// always ends in `IterationCap` unless the fast path applies.
+    pub fn new(settings: HildrethSettings) -> Self {
+        Self {
+            settings,
+            beta: SVector::zeros(),
+            beta_prev: SVector::zeros(),
+            warm_rows: None,
+            g: SMatrix::zeros(),
+            h: SMatrix::zeros(),
+            p: SMatrix::zeros(),
+            d: SVector::zeros(),
+        }
+    }
+
+    /// Creates a solver after validating the settings.
+    pub fn try_new(settings: HildrethSettings) -> Result<Self, QpSettingsError> {
+        settings.validate()?;
+        Ok(Self::new(settings))
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &HildrethSettings {
+        &self.settings
+    }
+
+    /// Multipliers of the last solve (one per row, `>= 0`). All zero after
+    /// [`Hildreth::reset`], after the fast path, and after any outcome other
+    /// than `Solved`.
+    pub fn multipliers(&self) -> &SVector<f64, M> {
+        &self.beta
+    }
+
+    /// Forgets the stored multipliers, so the next solve starts cold.
+    pub fn reset(&mut self) {
+        self.beta.fill(0.0);
+        self.warm_rows = None;
+    }
+
+    /// Solves `problem` and writes the primal answer into `x`.
+    ///
+    /// `x` is always finite: the solution when `Solved`, the last iterate's
+    /// primal point (or the unconstrained minimiser) on `IterationCap` /
+    /// `Infeasible`, and zero on `NonFinite` / `NotPositiveDefinite`. Performs
+    /// no heap allocation.
+    pub fn solve(&mut self, problem: &QpProblem<N, M>, x: &mut SVector<f64, N>) -> QpReport {
+        let rows = problem.rows.min(M);
+        let tol = self.settings.tolerance;
+
+        if !used_data_is_finite(problem, rows) {
+            return self.fail(QpStatus::NonFinite, 0, x);
+        }
+
+        // Factor W = L L' and reject numerically singular W.
+        let chol = match Cholesky::new(problem.w) {
+            Some(chol) => chol,
+            None => return self.fail(QpStatus::NotPositiveDefinite, 0, x),
+        };
+        let l = chol.l_dirty();
+        let mut max_w_diag = 0.0_f64;
+        let mut min_pivot = f64::INFINITY;
+        for j in 0..N {
+            max_w_diag = max_w_diag.max(problem.w[(j, j)]);
+            min_pivot = min_pivot.min(l[(j, j)] * l[(j, j)]);
+        }
+        if !(min_pivot > SINGULAR_PIVOT * max_w_diag) {
+            return self.fail(QpStatus::NotPositiveDefinite, 0, x);
+        }
+
+        // Unconstrained minimiser x_u = W^-1 b and d = c - A x_u.
+        let mut x_u = problem.b;
+        chol.solve_mut(&mut x_u);
+        if !all_finite(x_u.as_slice()) {
+            return self.fail(QpStatus::NonFinite, 0, x);
+        }
+        self.d.fill(0.0);
+        let mut unconstrained_ok = true;
+        for i in 0..rows {
+            let mut ax = 0.0;
+            for j in 0..N {
+                ax += problem.a[(i, j)] * x_u[j];
+            }
+            let c_i = problem.c[i];
+            let d_i = c_i - ax;
+            self.d[i] = d_i;
+            if !(d_i >= -tol * (1.0 + c_i.abs())) {
+                unconstrained_ok = false;
+            }
+        }
+        if !all_finite(self.d.as_slice()) {
+            return self.fail(QpStatus::NonFinite, 0, x);
+        }
+        if unconstrained_ok {
+            x.copy_from(&x_u);
+            self.beta.fill(0.0);
+            self.warm_rows = Some(rows);
+            return QpReport {
+                status: QpStatus::Solved,
+                sweeps: 0,
+                active_rows: 0,
+            };
+        }
+
+        // G = L^-1 A', H = W^-1 A' = L'^-1 G, P = G'G (unused rows zeroed).
+        for i in 0..M {
+            for j in 0..N {
+                self.g[(j, i)] = if i < rows { problem.a[(i, j)] } else { 0.0 };
+            }
+        }
+        if !l.solve_lower_triangular_mut(&mut self.g) {
+            return self.fail(QpStatus::NotPositiveDefinite, 0, x);
+        }
+        self.h.copy_from(&self.g);
+        if !l.tr_solve_lower_triangular_mut(&mut self.h) {
+            return self.fail(QpStatus::NotPositiveDefinite, 0, x);
+        }
+        self.g.tr_mul_to(&self.g, &mut self.p);
+        if !all_finite(self.g.as_slice())
+            || !all_finite(self.h.as_slice())
+            || !all_finite(self.p.as_slice())
+        {
+            return self.fail(QpStatus::NonFinite, 0, x);
+        }
+
+        // Pivot floor, degenerate rows, and the scale for the certificate test.
+        let mut max_pivot = 0.0_f64;
+        for i in 0..rows {
+            max_pivot = max_pivot.max(self.p[(i, i)]);
+        }
+        let floor = PIVOT_FLOOR * max_pivot;
+        let mut degenerate_violated = false;
+        let mut max_violation_distance = 0.0_f64;
+        for i in 0..rows {
+            let p_ii = self.p[(i, i)];
+            let d_i = self.d[i];
+            if p_ii > floor {
+                if d_i < 0.0 {
+                    max_violation_distance = max_violation_distance.max(-d_i / p_ii.sqrt());
+                }
+            } else if !(d_i >= -tol * (1.0 + problem.c[i].abs())) {
+                degenerate_violated = true;
+            }
+        }
+
+        // Starting multipliers.
+        let warm = self.settings.warm_start && self.warm_rows == Some(rows);
+        if warm {
+            for i in rows..M {
+                self.beta[i] = 0.0;
+            }
+        } else {
+            self.beta.fill(0.0);
+        }
+        self.warm_rows = None;
+
+        // Projected Gauss-Seidel sweeps.
+        let mut status = QpStatus::IterationCap;
+        let mut sweeps = 0_u32;
+        while sweeps < self.settings.max_sweeps {
+            sweeps += 1;
+            self.beta_prev.copy_from(&self.beta);
+            let mut max_delta = 0.0_f64;
+            let mut overflow = false;
+            for i in 0..rows {
+                let p_ii = self.p[(i, i)];
+                if !(p_ii > floor) {
+                    self.beta[i] = 0.0;
+                    continue;
+                }
+                let column = self.p.column(i);
+                let mut s = self.d[i];
+                for j in 0..rows {
+                    if j != i {
+                        s += column[j] * self.beta[j];
+                    }
+                }
+                let candidate = -s / p_ii;
+                if !candidate.is_finite() {
+                    overflow = true;
+                    break;
+                }
+                let new = if candidate > 0.0 { candidate } else { 0.0 };
+                max_delta = max_delta.max((new - self.beta[i]).abs());
+                self.beta[i] = new;
+            }
+            if overflow {
+                status = QpStatus::NonFinite;
+                break;
+            }
+            if max_delta <= tol {
+                status = QpStatus::Solved;
+                break;
+            }
+            if max_violation_distance > 0.0
+                && self.certifies_infeasible(rows, max_violation_distance)
+            {
+                status = QpStatus::Infeasible;
+                break;
+            }
+        }
+
+        if status == QpStatus::NonFinite {
+            return self.fail(status, sweeps, x);
+        }
+
+        // Primal recovery x = x_u - H beta.
+        x.copy_from(&x_u);
+        x.gemv(-1.0, &self.h, &self.beta, 1.0);
+        if !all_finite(x.as_slice()) {
+            if status == QpStatus::Solved {
+                return self.fail(QpStatus::NonFinite, sweeps, x);
+            }
+            x.copy_from(&x_u);
+        }
+        let active_rows = self.active_mask(rows);
+
+        if status == QpStatus::Solved && degenerate_violated {
+            status = QpStatus::Infeasible;
+        }
+        if status == QpStatus::Solved {
+            self.warm_rows = Some(rows);
+        } else {
+            self.reset();
+        }
+        QpReport {
+            status,
+            sweeps,
+            active_rows,
+        }
+    }
+
+    /// Farkas test on `y = max(beta - beta_prev, 0)`: true when every feasible
+    /// point would lie more than `INFEASIBILITY_RATIO * scale` from `x_u` in
+    /// the `W`-norm.
+    fn certifies_infeasible(&self, rows: usize, scale: f64) -> bool {
+        let mut dy = 0.0;
+        let mut pad = 0.0;
+        let mut gy = SVector::<f64, N>::zeros();
+        for i in 0..rows {
+            let y_i = self.beta[i] - self.beta_prev[i];
+            if y_i > 0.0 {
+                dy += self.d[i] * y_i;
+                pad += self.p[(i, i)].sqrt() * y_i;
+                gy.axpy(y_i, &self.g.column(i), 1.0);
+            }
+        }
+        if !(dy < 0.0) {
+            return false;
+        }
+        let denominator = gy.norm() + ROUNDING_PAD * pad;
+        -dy > INFEASIBILITY_RATIO * scale * denominator
+    }
+
+    /// Bit mask of rows with a positive multiplier (rows below 32 only).
+    fn active_mask(&self, rows: usize) -> u32 {
+        let mut mask = 0_u32;
+        for i in 0..rows.min(32) {
+            if self.beta[i] > 0.0 {
+                mask |= 1 << i;
+            }
+        }
+        mask
+    }
+
+    /// Ends a solve that produced no usable primal point: zero output, cold restart.
+    fn fail(&mut self, status: QpStatus, sweeps: u32, x: &mut SVector<f64, N>) -> QpReport {
+        x.fill(0.0);
+        self.reset();
+        QpReport {
+            status,
+            sweeps,
+            active_rows: 0,
+        }
+    }
+}
+
+/// True when every entry of `W`, `b` and the used rows of `A` and `c` is finite.
+fn used_data_is_finite<const N: usize, const M: usize>(
+    problem: &QpProblem<N, M>,
+    rows: usize,
+) -> bool {
+    if !all_finite(problem.w.as_slice()) || !all_finite(problem.b.as_slice()) {
+        return false;
+    }
+    for i in 0..rows {
+        if !problem.c[i].is_finite() {
+            return false;
+        }
+        for j in 0..N {
+            if !problem.a[(i, j)].is_finite() {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().all(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+    use proptest::prelude::*;
+
+    /// Tiny deterministic PRNG (SplitMix64) for the seeded loops.
+    struct SplitMix(u64);
+
+    impl SplitMix {
+        fn next_u64(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+
+        /// Uniform in [lo, hi).
+        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+            let unit = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            lo + (hi - lo) * unit
+        }
+
+        fn below(&mut self, n: usize) -> usize {
+            (self.next_u64() % n as u64) as usize
+        }
+    }
+
+    fn tight(max_sweeps: u32) -> HildrethSettings {
+        HildrethSettings {
+            tolerance: 1e-10,
+            max_sweeps,
+            warm_start: true,
+        }
+    }
+
+    /// `W = E'E + ridge * trace(E'E) * I`.
+    fn ridge_hessian<const N: usize>(e: &SMatrix<f64, N, N>, ridge: f64) -> SMatrix<f64, N, N> {
+        let ete = e.tr_mul(e);
+        let trace = ete.trace().max(1e-6);
+        ete + SMatrix::<f64, N, N>::identity() * (ridge * trace)
+    }
+
+    fn objective<const N: usize, const M: usize>(p: &QpProblem<N, M>, x: &SVector<f64, N>) -> f64 {
+        0.5 * x.dot(&(p.w * x)) - p.b.dot(x)
+    }
+
+    fn all_zero<const M: usize>(v: &SVector<f64, M>) -> bool {
+        v.iter().all(|&b| b == 0.0)
+    }
+
+    /// Checks the KKT conditions of a `Solved` answer with scale-aware bounds.
+    fn assert_kkt<const N: usize, const M: usize>(
+        p: &QpProblem<N, M>,
+        x: &SVector<f64, N>,
+        beta: &SVector<f64, M>,
+        report: &QpReport,
+    ) -> Result<(), TestCaseError> {
+        let rows = p.rows.min(M);
+        prop_assert_eq!(report.status, QpStatus::Solved);
+        let mut at_beta = SVector::<f64, N>::zeros();
+        for i in 0..rows {
+            prop_assert!(beta[i] >= 0.0, "dual infeasible beta[{}] = {}", i, beta[i]);
+            for j in 0..N {
+                at_beta[j] += p.a[(i, j)] * beta[i];
+            }
+        }
+        for i in rows..M {
+            prop_assert_eq!(beta[i], 0.0);
+        }
+        let stationarity = (p.w * x - p.b + at_beta).norm();
+        let scale = 1.0 + p.b.norm() + at_beta.norm() + (p.w * x).norm();
+        prop_assert!(
+            stationarity <= 1e-9 * scale,
+            "stationarity {stationarity:e}"
+        );
+        for i in 0..rows {
+            let ax: f64 = (0..N).map(|j| p.a[(i, j)] * x[j]).sum();
+            let row_norm: f64 = (0..N).map(|j| p.a[(i, j)].powi(2)).sum::<f64>().sqrt();
+            let slack_scale = 1.0 + p.c[i].abs() + row_norm * x.norm();
+            let residual = ax - p.c[i];
+            prop_assert!(
+                residual <= 1e-6 * slack_scale,
+                "row {i} violated by {residual:e}"
+            );
+            let compl = (beta[i] * residual).abs();
+            prop_assert!(
+                compl <= 1e-6 * slack_scale * (1.0 + beta[i]),
+                "row {i}: complementarity {compl:e} (beta {}, residual {residual:e})",
+                beta[i]
+            );
+            let bit = i < 32 && report.active_rows & (1 << i) != 0;
+            prop_assert_eq!(bit, beta[i] > 0.0);
+        }
+        Ok(())
+    }
+
+    /// Random feasible problem: `c = A x0 + slack`, slack >= 0 (sometimes 0).
+    #[allow(clippy::too_many_arguments)]
+    fn general_problem<const N: usize, const M: usize>(
+        e: &[f64],
+        b: &[f64],
+        a: &[f64],
+        x0: &[f64],
+        slack: &[f64],
+        rows: usize,
+        ridge: f64,
+    ) -> QpProblem<N, M> {
+        let e = SMatrix::<f64, N, N>::from_column_slice(e);
+        let a = SMatrix::<f64, M, N>::from_column_slice(a);
+        let x0 = SVector::<f64, N>::from_column_slice(x0);
+        let c = a * x0 + SVector::<f64, M>::from_column_slice(slack);
+        QpProblem {
+            w: ridge_hessian(&e, ridge),
+            b: SVector::from_column_slice(b),
+            a,
+            c,
+            rows,
+        }
+    }
+
+    /// The product's shape `[G; -G; -I] x <= [t - r; t + r; 0]` with `j` rows
+    /// of `G` (`|G x + r| <= t`, `x >= 0`), feasible at `x = 0` since
+    /// `|r| < t`. Rows after `2 j + N` are filled with NaN (must be ignored).
+    fn product_problem<const N: usize, const M: usize>(
+        e: &SMatrix<f64, N, N>,
+        ridge: f64,
+        b: &SVector<f64, N>,
+        g: &[f64],
+        t: &[f64],
+        u: &[f64],
+        j: usize,
+    ) -> QpProblem<N, M> {
+        let mut a = SMatrix::<f64, M, N>::from_element(f64::NAN);
+        let mut c = SVector::<f64, M>::from_element(f64::NAN);
+        for k in 0..j {
+            let r = t[k] * u[k];
+            for col in 0..N {
+                let gk = g[k * N + col];
+                a[(k, col)] = gk;
+                a[(j + k, col)] = -gk;
+            }
+            c[k] = t[k] - r;
+            c[j + k] = t[k] + r;
+        }
+        for i in 0..N {
+            for col in 0..N {
+                a[(2 * j + i, col)] = if i == col { -1.0 } else { 0.0 };
+            }
+            c[2 * j + i] = 0.0;
+        }
+        QpProblem {
+            w: ridge_hessian(e, ridge),
+            b: *b,
+            a,
+            c,
+            rows: 2 * j + N,
+        }
+    }
+
+    fn random_product_problem<const N: usize, const M: usize>(
+        rng: &mut SplitMix,
+        ridge: f64,
+        j: usize,
+    ) -> QpProblem<N, M> {
+        let e = SMatrix::<f64, N, N>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+        let b = SVector::<f64, N>::from_fn(|_, _| rng.uniform(-5.0, 5.0));
+        let g: Vec<f64> = (0..j * N).map(|_| rng.uniform(-2.0, 2.0)).collect();
+        let t: Vec<f64> = (0..j).map(|_| rng.uniform(0.1, 2.0)).collect();
+        let u: Vec<f64> = (0..j).map(|_| rng.uniform(-0.95, 0.95)).collect();
+        product_problem(&e, ridge, &b, &g, &t, &u, j)
+    }
+
+    fn ridge_strategy() -> impl Strategy<Value = f64> {
+        prop_oneof![Just(1e-4), 1e-3..1e-1f64]
+    }
+
+    fn slack_strategy(m: usize) -> impl Strategy<Value = Vec<f64>> {
+        prop::collection::vec(prop_oneof![Just(0.0), 0.0..1.0f64], m)
+    }
+
+    fn solve_fresh<const N: usize, const M: usize>(
+        settings: HildrethSettings,
+        p: &QpProblem<N, M>,
+    ) -> (QpReport, SVector<f64, N>, SVector<f64, M>) {
+        let mut solver = Hildreth::<N, M>::new(settings);
+        let mut x = SVector::<f64, N>::from_element(123.0);
+        let report = solver.solve(p, &mut x);
+        (report, x, *solver.multipliers())
+    }
+
+    fn product_strategy<const N: usize, const M: usize>(
+        max_j: usize,
+    ) -> impl Strategy<Value = QpProblem<N, M>> {
+        (1..=max_j).prop_flat_map(|j| {
+            (
+                prop::collection::vec(-1.0..1.0f64, N * N),
+                ridge_strategy(),
+                prop::collection::vec(-5.0..5.0f64, N),
+                prop::collection::vec(-2.0..2.0f64, j * N),
+                prop::collection::vec(0.1..2.0f64, j),
+                prop::collection::vec(-0.95..0.95f64, j),
+            )
+                .prop_map(move |(e, ridge, b, g, t, u)| {
+                    let e = SMatrix::<f64, N, N>::from_column_slice(&e);
+                    let b = SVector::<f64, N>::from_column_slice(&b);
+                    product_problem::<N, M>(&e, ridge, &b, &g, &t, &u, j)
+                })
+        })
+    }
+
+    fn general_strategy<const N: usize, const M: usize>() -> impl Strategy<Value = QpProblem<N, M>>
+    {
+        (
+            prop::collection::vec(-1.0..1.0f64, N * N),
+            prop::collection::vec(-5.0..5.0f64, N),
+            prop::collection::vec(-1.0..1.0f64, M * N),
+            prop::collection::vec(-1.0..1.0f64, N),
+            slack_strategy(M),
+            1..=M,
+            ridge_strategy(),
+        )
+            .prop_map(|(e, b, a, x0, slack, rows, ridge)| {
+                general_problem::<N, M>(&e, &b, &a, &x0, &slack, rows, ridge)
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn kkt_general_n2_m4(p in general_strategy::<2, 4>()) {
+            let (report, x, beta) = solve_fresh(tight(1_000_000), &p);
+            assert_kkt(&p, &x, &beta, &report)?;
+        }
+
+        #[test]
+        fn kkt_general_n4_m14(p in general_strategy::<4, 14>()) {
+            let (report, x, beta) = solve_fresh(tight(1_000_000), &p);
+            assert_kkt(&p, &x, &beta, &report)?;
+        }
+
+        #[test]
+        fn kkt_product_shape_n2_m8(p in product_strategy::<2, 8>(3)) {
+            let (report, x, beta) = solve_fresh(tight(1_000_000), &p);
+            assert_kkt(&p, &x, &beta, &report)?;
+        }
+
+        #[test]
+        fn kkt_product_shape_n4_m14(p in product_strategy::<4, 14>(5)) {
+            let (report, x, beta) = solve_fresh(tight(1_000_000), &p);
+            assert_kkt(&p, &x, &beta, &report)?;
+        }
+
+        /// Infeasible pairs `a'x <= -s1`, `-a'x <= -s2` among random rows.
+        #[test]
+        fn infeasible_random_pairs_are_reported(
+            a in prop::collection::vec(-1.0..1.0f64, 6 * 3),
+            pair in prop::collection::vec(-1.0..1.0f64, 3),
+            s in prop::collection::vec(0.01..2.0f64, 2),
+            e in prop::collection::vec(-1.0..1.0f64, 9),
+            b in prop::collection::vec(-5.0..5.0f64, 3),
+            ridge in ridge_strategy(),
+        ) {
+            let pair = SVector::<f64, 3>::from_column_slice(&pair);
+            prop_assume!(pair.norm() > 0.1);
+            let mut am = SMatrix::<f64, 6, 3>::from_column_slice(&a);
+            let mut c = SVector::<f64, 6>::from_element(1.0);
+            am.set_row(1, &pair.transpose());
+            am.set_row(4, &(-pair).transpose());
+            c[1] = -s[0];
+            c[4] = -s[1];
+            let p = QpProblem {
+                w: ridge_hessian(&SMatrix::<f64, 3, 3>::from_column_slice(&e), ridge),
+                b: SVector::from_column_slice(&b),
+                a: am,
+                c,
+                rows: 6,
+            };
+            let (report, x, beta) = solve_fresh(HildrethSettings::default(), &p);
+            prop_assert_eq!(report.status, QpStatus::Infeasible);
+            prop_assert!(x.iter().all(|v| v.is_finite()));
+            prop_assert!(all_zero(&beta));
+        }
+
+        /// Scaling the objective or a row must not change feasibility verdicts.
+        #[test]
+        fn scaled_feasible_problems_stay_solved(
+            p in general_strategy::<3, 6>(),
+            obj_scale in prop_oneof![Just(1e-6), Just(1e6), Just(1.0)],
+            row_scale in prop_oneof![Just(1e-4), Just(1e4), Just(1.0)],
+        ) {
+            let mut q = p;
+            q.w *= obj_scale;
+            q.b *= obj_scale;
+            for j in 0..3 {
+                q.a[(0, j)] *= row_scale;
+            }
+            q.c[0] *= row_scale;
+            let (report, x, _) = solve_fresh(tight(1_000_000), &q);
+            prop_assert_eq!(report.status, QpStatus::Solved);
+            let (reference, x_ref, _) = solve_fresh(tight(1_000_000), &p);
+            prop_assert_eq!(reference.status, QpStatus::Solved);
+            prop_assert!((x - x_ref).norm() <= 1e-5 * (1.0 + x_ref.norm()));
+        }
+    }
+
+    /// Exhaustive active-set solution: the feasible KKT point of lowest objective.
+    fn brute_force<const N: usize, const M: usize>(p: &QpProblem<N, M>) -> Option<SVector<f64, N>> {
+        let rows = p.rows;
+        let w_inv = p.w.try_inverse()?;
+        let x_u = w_inv * p.b;
+        let w_inv_d = DMatrix::from_fn(N, N, |r, c| w_inv[(r, c)]);
+        let mut best: Option<(f64, SVector<f64, N>)> = None;
+        for mask in 0u32..(1 << rows) {
+            let active: Vec<usize> = (0..rows).filter(|i| mask & (1 << i) != 0).collect();
+            let k = active.len();
+            if k > N {
+                continue;
+            }
+            let a_s = DMatrix::from_fn(k, N, |r, c| p.a[(active[r], c)]);
+            let schur = &a_s * &w_inv_d * a_s.transpose();
+            let rhs = DVector::from_fn(k, |r, _| {
+                (0..N).map(|c| p.a[(active[r], c)] * x_u[c]).sum::<f64>() - p.c[active[r]]
+            });
+            let lambda = if k == 0 {
+                DVector::zeros(0)
+            } else {
+                match schur.clone().lu().solve(&rhs) {
+                    Some(l) if (&schur * &l - &rhs).norm() <= 1e-9 * (1.0 + rhs.norm()) => l,
+                    _ => continue,
+                }
+            };
+            let mut x = x_u;
+            for (r, &i) in active.iter().enumerate() {
+                let col = SVector::<f64, N>::from_fn(|c, _| p.a[(i, c)]);
+                x -= w_inv * col * lambda[r];
+            }
+            let lambda_ok = lambda.iter().all(|&l| l >= -1e-9 * (1.0 + lambda.amax()));
+            let primal_ok = (0..rows).all(|i| {
+                let ax: f64 = (0..N).map(|c| p.a[(i, c)] * x[c]).sum();
+                ax <= p.c[i] + 1e-9 * (1.0 + p.c[i].abs())
+            });
+            if lambda_ok && primal_ok {
+                let f = objective(p, &x);
+                if best.as_ref().is_none_or(|(fb, _)| f < *fb) {
+                    best = Some((f, x));
+                }
+            }
+        }
+        best.map(|(_, x)| x)
+    }
+
+    /// Returns how many of the problems had a non-empty active set.
+    fn brute_force_batch<const N: usize>(rng: &mut SplitMix, count: usize) -> usize {
+        const M: usize = 8;
+        let mut constrained = 0;
+        let mut solver = Hildreth::<N, M>::new(tight(2_000_000));
+        for case in 0..count {
+            let e: Vec<f64> = (0..N * N).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let b: Vec<f64> = (0..N).map(|_| rng.uniform(-5.0, 5.0)).collect();
+            let a: Vec<f64> = (0..M * N).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let x0: Vec<f64> = (0..N).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let slack: Vec<f64> = (0..M)
+                .map(|_| {
+                    if rng.below(4) == 0 {
+                        0.0
+                    } else {
+                        rng.uniform(0.0, 1.0)
+                    }
+                })
+                .collect();
+            let rows = 1 + rng.below(M);
+            let ridge = [1e-3, 1e-2, 1e-1][rng.below(3)];
+            let p = general_problem::<N, M>(&e, &b, &a, &x0, &slack, rows, ridge);
+            let expected = brute_force(&p).expect("feasible by construction");
+            let mut x = SVector::<f64, N>::zeros();
+            // Alternate warm and cold solves; both must give the optimum.
+            if case % 2 == 0 {
+                solver.reset();
+            }
+            let report = solver.solve(&p, &mut x);
+            assert_eq!(report.status, QpStatus::Solved, "case {case}: {p:?}");
+            let err = (x - expected).norm();
+            assert!(
+                err <= 1e-5 * (1.0 + expected.norm()),
+                "N={N} case {case}: hildreth {x:?} vs brute force {expected:?} (err {err:e})"
+            );
+            if report.active_rows != 0 {
+                constrained += 1;
+            }
+        }
+        constrained
+    }
+
+    #[test]
+    fn matches_brute_force_active_set_enumeration() {
+        let mut rng = SplitMix(0x5EED_0F_4171_D2E7);
+        let constrained = brute_force_batch::<2>(&mut rng, 1000)
+            + brute_force_batch::<3>(&mut rng, 1000)
+            + brute_force_batch::<4>(&mut rng, 1000);
+        // The comparison must exercise constraints, not just the fast path.
+        assert!(
+            constrained > 1500,
+            "only {constrained} of 3000 cases had active rows"
+        );
+    }
+
+    fn two_d(a: [[f64; 2]; 4], c: [f64; 4], rows: usize, b: [f64; 2]) -> QpProblem<2, 4> {
+        QpProblem {
+            w: SMatrix::<f64, 2, 2>::identity(),
+            b: SVector::<f64, 2>::new(b[0], b[1]),
+            a: SMatrix::<f64, 4, 2>::from_fn(|i, j| a[i][j]),
+            c: SVector::<f64, 4>::from_column_slice(&c),
+            rows,
+        }
+    }
+
+    #[test]
+    fn contradictory_bounds_are_infeasible() {
+        // x1 <= -1 and -x1 <= -1.
+        let p = two_d(
+            [[1.0, 0.0], [-1.0, 0.0], [0.0; 2], [0.0; 2]],
+            [-1.0, -1.0, 0.0, 0.0],
+            2,
+            [0.3, 0.7],
+        );
+        let mut solver = Hildreth::<2, 4>::default();
+        let mut x = SVector::<f64, 2>::zeros();
+        let report = solver.solve(&p, &mut x);
+        assert_eq!(report.status, QpStatus::Infeasible);
+        assert!(report.sweeps < 10, "took {} sweeps", report.sweeps);
+        assert!(x.iter().all(|v| v.is_finite()));
+        assert!(all_zero(solver.multipliers()));
+        // The second coordinate is unconstrained and must still be right.
+        assert!((x[1] - 0.7).abs() < 1e-12);
+    }
+
+    #[test]
+    fn empty_triangle_is_infeasible() {
+        // x2 <= -1, and x2 >= 1 + |x1| split into two rows: no feasible point.
+        let p = two_d(
+            [[0.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [0.0; 2]],
+            [-1.0, -1.0, -1.0, 0.0],
+            3,
+            [0.0, 0.0],
+        );
+        let mut solver = Hildreth::<2, 4>::default();
+        let mut x = SVector::<f64, 2>::zeros();
+        let report = solver.solve(&p, &mut x);
+        assert_eq!(report.status, QpStatus::Infeasible);
+        assert!(x.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn narrow_but_feasible_wedge_is_solved() {
+        // x1 <= -1 and -x1 + 1e-3 x2 <= -1: feasible only for x2 <= -2000.
+        let p = two_d(
+            [[1.0, 0.0], [-1.0, 1e-3], [0.0; 2], [0.0; 2]],
+            [-1.0, -1.0, 0.0, 0.0],
+            2,
+            [0.0, 0.0],
+        );
+        let (report, x, _) = solve_fresh(tight(10_000_000), &p);
+        assert_eq!(report.status, QpStatus::Solved);
+        assert!(
+            (x[0] + 1.0).abs() < 1e-6 && (x[1] + 2000.0).abs() < 1e-3,
+            "{x:?}"
+        );
+    }
+
+    #[test]
+    fn warm_start_reduces_sweeps_on_perturbed_problems() {
+        let mut rng = SplitMix(42);
+        let (mut total_warm, mut total_cold, mut compared) = (0u64, 0u64, 0u32);
+        for _ in 0..300 {
+            let p = random_product_problem::<4, 14>(&mut rng, 1e-3, 5);
+            let mut warm = Hildreth::<4, 14>::new(tight(1_000_000));
+            let mut x = SVector::<f64, 4>::zeros();
+            let first = warm.solve(&p, &mut x);
+            assert_eq!(first.status, QpStatus::Solved);
+            let mut q = p;
+            q.b *= 1.0 + 1e-4;
+            q.c[0] += 1e-5;
+            let warm_report = warm.solve(&q, &mut x);
+            let (cold_report, x_cold, _) = solve_fresh(tight(1_000_000), &q);
+            assert_eq!(warm_report.status, QpStatus::Solved);
+            assert_eq!(cold_report.status, QpStatus::Solved);
+            assert!((x - x_cold).norm() <= 1e-6 * (1.0 + x_cold.norm()));
+            if cold_report.sweeps > 0 {
+                compared += 1;
+                total_warm += u64::from(warm_report.sweeps);
+                total_cold += u64::from(cold_report.sweeps);
+                assert!(
+                    warm_report.sweeps <= cold_report.sweeps,
+                    "warm {} > cold {}",
+                    warm_report.sweeps,
+                    cold_report.sweeps
+                );
+            }
+        }
+        assert!(compared > 100, "only {compared} constrained cases");
+        assert!(
+            2 * total_warm < total_cold,
+            "warm {total_warm} vs cold {total_cold}"
+        );
+    }
+
+    #[test]
+    fn warm_start_only_when_enabled_and_rows_match() {
+        let mut rng = SplitMix(7);
+        let p = loop {
+            let p = random_product_problem::<4, 14>(&mut rng, 1e-3, 5);
+            if solve_fresh(tight(1_000_000), &p).0.sweeps > 20 {
+                break p;
+            }
+        };
+        let (cold, _, _) = solve_fresh(tight(1_000_000), &p);
+        let mut off = Hildreth::<4, 14>::new(HildrethSettings {
+            warm_start: false,
+            ..tight(1_000_000)
+        });
+        let mut x = SVector::<f64, 4>::zeros();
+        let _ = off.solve(&p, &mut x);
+        assert_eq!(off.solve(&p, &mut x).sweeps, cold.sweeps);
+
+        let mut on = Hildreth::<4, 14>::new(tight(1_000_000));
+        let _ = on.solve(&p, &mut x);
+        assert!(on.solve(&p, &mut x).sweeps < cold.sweeps);
+        // A different row count must start cold: same sweeps as a fresh solver.
+        let mut fewer = p;
+        fewer.rows -= 1;
+        let (cold_fewer, _, _) = solve_fresh(tight(1_000_000), &fewer);
+        let _ = on.solve(&p, &mut x);
+        assert_eq!(on.solve(&fewer, &mut x).sweeps, cold_fewer.sweeps);
+        // reset() forgets the multipliers.
+        let _ = on.solve(&p, &mut x);
+        on.reset();
+        assert!(all_zero(on.multipliers()));
+        assert_eq!(on.solve(&p, &mut x).sweeps, cold.sweeps);
+    }
+
+    #[test]
+    fn zero_rows_are_skipped() {
+        // Rows 0 and 2 are all-zero (0 <= 1, 0 <= 0); row 1 is x1 <= -1.
+        let with_zero = two_d(
+            [[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.0, 1.0]],
+            [1.0, -1.0, 0.0, -0.5],
+            4,
+            [2.0, 1.0],
+        );
+        let (report, x, beta) = solve_fresh(tight(10_000), &with_zero);
+        assert_eq!(report.status, QpStatus::Solved);
+        assert!(x.iter().all(|v| v.is_finite()) && beta.iter().all(|v| v.is_finite()));
+        assert_eq!(beta[0], 0.0);
+        assert_eq!(beta[2], 0.0);
+        assert!(
+            (x - SVector::<f64, 2>::new(-1.0, -0.5)).norm() < 1e-9,
+            "{x:?}"
+        );
+        assert!(
+            (beta[1] - 3.0).abs() < 1e-9 && (beta[3] - 1.5).abs() < 1e-9,
+            "{beta:?}"
+        );
+        assert_eq!(report.active_rows, 0b1010);
+
+        // A violated zero row (0 <= -1) cannot be satisfied by any x.
+        let mut violated = with_zero;
+        violated.c[2] = -1.0;
+        let (report, x, beta) = solve_fresh(tight(10_000), &violated);
+        assert_eq!(report.status, QpStatus::Infeasible);
+        assert!(
+            (x - SVector::<f64, 2>::new(-1.0, -0.5)).norm() < 1e-9,
+            "{x:?}"
+        );
+        assert!(all_zero(&beta));
+
+        // Only zero rows, satisfied: the fast path returns W^-1 b.
+        let only_zero = two_d([[0.0; 2]; 4], [0.0, 1.0, 2.0, 3.0], 4, [2.0, 1.0]);
+        let (report, x, _) = solve_fresh(tight(10_000), &only_zero);
+        assert_eq!((report.status, report.sweeps), (QpStatus::Solved, 0));
+        assert_eq!(x, SVector::<f64, 2>::new(2.0, 1.0));
+    }
+
+    #[test]
+    fn iteration_cap_is_reported() {
+        // Two coupled active rows need several sweeps.
+        let p = two_d(
+            [[1.0, 1.0], [1.0, -0.5], [0.0; 2], [0.0; 2]],
+            [-1.0, -1.0, 0.0, 0.0],
+            2,
+            [1.0, 1.0],
+        );
+        let (full, _, _) = solve_fresh(tight(10_000), &p);
+        assert_eq!(full.status, QpStatus::Solved);
+        assert!(full.sweeps > 3);
+
+        let mut solver = Hildreth::<2, 4>::new(HildrethSettings {
+            max_sweeps: 1,
+            ..tight(1)
+        });
+        let mut x = SVector::<f64, 2>::from_element(f64::NAN);
+        let report = solver.solve(&p, &mut x);
+        assert_eq!(report.status, QpStatus::IterationCap);
+        assert_eq!(report.sweeps, 1);
+        assert!(x.iter().all(|v| v.is_finite()));
+        assert!(all_zero(solver.multipliers()));
+        // The capped answer is the first iterate: row 0 enforced, row 1 not yet.
+        assert!((x[0] + x[1] + 1.0).abs() < 1e-12, "{x:?}");
+    }
+
+    #[test]
+    fn unused_rows_are_ignored_even_if_garbage() {
+        let clean = two_d(
+            [[1.0, 1.0], [1.0, -0.5], [0.0; 2], [0.0; 2]],
+            [-1.0, -1.0, 0.0, 0.0],
+            2,
+            [1.0, 1.0],
+        );
+        let mut dirty = clean;
+        for j in 0..2 {
+            dirty.a[(2, j)] = f64::NAN;
+            dirty.a[(3, j)] = f64::INFINITY;
+        }
+        dirty.c[2] = f64::NAN;
+        dirty.c[3] = f64::NEG_INFINITY;
+        let (r_clean, x_clean, b_clean) = solve_fresh(tight(10_000), &clean);
+        let (r_dirty, x_dirty, b_dirty) = solve_fresh(tight(10_000), &dirty);
+        assert_eq!(r_clean.status, QpStatus::Solved);
+        assert_eq!(r_clean, r_dirty);
+        assert_eq!(x_clean, x_dirty);
+        assert_eq!(b_clean, b_dirty);
+        assert_eq!((b_dirty[2], b_dirty[3]), (0.0, 0.0));
+
+        // Garbage inside a used row is reported.
+        let mut used = dirty;
+        used.rows = 3;
+        let (report, x, _) = solve_fresh(tight(10_000), &used);
+        assert_eq!(report.status, QpStatus::NonFinite);
+        assert_eq!(x, SVector::<f64, 2>::zeros());
+
+        // rows > M is treated as M.
+        let mut all = clean;
+        all.rows = usize::MAX;
+        let mut exact = clean;
+        exact.rows = 4;
+        assert_eq!(
+            solve_fresh(tight(10_000), &all).1,
+            solve_fresh(tight(10_000), &exact).1
+        );
+    }
+
+    #[test]
+    fn unconstrained_fast_path() {
+        let p = two_d(
+            [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0; 2]],
+            [5.0, 5.0, 5.0, 0.0],
+            3,
+            [1.0, -2.0],
+        );
+        let (report, x, beta) = solve_fresh(HildrethSettings::default(), &p);
+        assert_eq!(
+            report,
+            QpReport {
+                status: QpStatus::Solved,
+                sweeps: 0,
+                active_rows: 0
+            }
+        );
+        assert_eq!(x, SVector::<f64, 2>::new(1.0, -2.0));
+        assert!(all_zero(&beta));
+        // No rows at all.
+        let mut none = p;
+        none.rows = 0;
+        assert_eq!(solve_fresh(HildrethSettings::default(), &none).0.sweeps, 0);
+    }
+
+    #[test]
+    fn bad_hessians_and_non_finite_data() {
+        let good = two_d(
+            [[1.0, 1.0], [1.0, -0.5], [0.0; 2], [0.0; 2]],
+            [-1.0, -1.0, 0.0, 0.0],
+            2,
+            [1.0, 1.0],
+        );
+        let cases: [(fn(&mut QpProblem<2, 4>), QpStatus); 6] = [
+            (|p| p.w[(1, 1)] = -1.0, QpStatus::NotPositiveDefinite),
+            (|p| p.w = SMatrix::zeros(), QpStatus::NotPositiveDefinite),
+            (
+                |p| p.w = SMatrix::from_element(1.0),
+                QpStatus::NotPositiveDefinite,
+            ),
+            (|p| p.w[(0, 1)] = f64::NAN, QpStatus::NonFinite),
+            (|p| p.b[0] = f64::INFINITY, QpStatus::NonFinite),
+            (|p| p.c[1] = f64::NAN, QpStatus::NonFinite),
+        ];
+        for (spoil, expected) in cases {
+            let mut solver = Hildreth::<2, 4>::default();
+            let mut x = SVector::<f64, 2>::zeros();
+            assert_eq!(solver.solve(&good, &mut x).status, QpStatus::Solved);
+            assert!(!all_zero(solver.multipliers()));
+            let mut bad = good;
+            spoil(&mut bad);
+            x.fill(9.0);
+            let report = solver.solve(&bad, &mut x);
+            assert_eq!(report.status, expected);
+            assert_eq!(x, SVector::<f64, 2>::zeros());
+            assert!(all_zero(solver.multipliers()));
+        }
+    }
+
+    #[test]
+    fn settings_validation() {
+        assert_eq!(HildrethSettings::default().validate(), Ok(()));
+        let d = HildrethSettings::default();
+        assert_eq!(
+            (d.tolerance, d.max_sweeps, d.warm_start),
+            (1e-7, 1000, true)
+        );
+        for bad in [0.0, -1e-9, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let s = HildrethSettings {
+                tolerance: bad,
+                ..d
+            };
+            assert!(matches!(
+                s.validate(),
+                Err(QpSettingsError::InvalidTolerance { .. })
+            ));
+            assert!(Hildreth::<2, 2>::try_new(s).is_err());
+        }
+        let s = HildrethSettings { max_sweeps: 0, ..d };
+        assert_eq!(s.validate(), Err(QpSettingsError::ZeroMaxSweeps));
+        for err in [
+            QpSettingsError::ZeroMaxSweeps,
+            QpSettingsError::InvalidTolerance { value: f64::NAN },
+        ] {
+            let text = err.to_string();
+            assert!(!text.is_empty() && !text.contains('\n'), "{text}");
+            let _: &dyn std::error::Error = &err;
+        }
+        assert_eq!(*Hildreth::<2, 2>::try_new(d).unwrap().settings(), d);
+    }
+
+    /// Prints typical sweep counts on the product shape with a 1e-4 ridge.
+    #[test]
+    fn sweep_statistics_product_shape() {
+        let mut rng = SplitMix(2024);
+        let mut cold = Vec::new();
+        let mut warm = Vec::new();
+        let mut statuses = [0u32; 5];
+        for _ in 0..2000 {
+            let p = random_product_problem::<4, 14>(&mut rng, 1e-4, 5);
+            let mut solver = Hildreth::<4, 14>::default();
+            let mut x = SVector::<f64, 4>::zeros();
+            let r = solver.solve(&p, &mut x);
+            statuses[r.status as usize] += 1;
+            cold.push(r.sweeps);
+            let mut q = p;
+            q.b *= 1.0 + 1e-3;
+            warm.push(solver.solve(&q, &mut x).sweeps);
+        }
+        let summary = |v: &mut Vec<u32>| {
+            v.sort_unstable();
+            let n = v.len();
+            (v[n / 2], v[n * 9 / 10], v[n * 99 / 100], v[n - 1])
+        };
+        let c = summary(&mut cold);
+        let w = summary(&mut warm);
+        println!("statuses [Solved, Cap, Infeasible, NPD, NonFinite] = {statuses:?}");
+        println!("cold sweeps median/p90/p99/max = {c:?}");
+        println!("warm (b * 1.001) sweeps median/p90/p99/max = {w:?}");
+        assert_eq!(statuses[QpStatus::Infeasible as usize], 0);
+        assert_eq!(statuses[QpStatus::NonFinite as usize], 0);
+    }
+}

@@ -1,0 +1,36 @@
+//! The offline simulator: controller and plant in one process, in lockstep.
+//! The controller runs at the control rate with zero-order hold; the plant
+//! integrates RK4 at its finer step. Also the trace and summary formats that
+//! every run (offline or over IPC) writes.
+
+mod record;
+
+pub use record::{write_trace_csv, RunRecord, Summary, SummaryBuilder, TraceRow, TRACE_HEADER};
+
+use crate::config::Scenario;
+use crate::control::Controller;
+
+/// Runs the scenario's N control steps and samples k = 0..=N.
+///
+/// At each k the controller sees the plant's measured state at t_k; for k < N
+/// the plant then integrates one period under that torque.
+pub fn run_offline(scenario: &Scenario) -> RunRecord {
+    let mut controller = Controller::new(scenario);
+    let mut plant = scenario.make_plant();
+    let mut builder = SummaryBuilder::new(scenario);
+    let mut rows = Vec::with_capacity(scenario.steps as usize + 1);
+    for k in 0..=scenario.steps {
+        let measured = plant.measure();
+        let step = controller.step(scenario.time_of_step(k), &measured);
+        let row = TraceRow::new(&step, &measured);
+        builder.add(&row, &step.diagnostics);
+        rows.push(row);
+        if k < scenario.steps {
+            plant.step(&step.tau);
+        }
+    }
+    RunRecord {
+        summary: builder.finish(),
+        rows,
+    }
+}

@@ -1,0 +1,234 @@
+//! The trace (one row per control step) and the run summary, in the stable
+//! formats scripts build on: `trace.csv` and `summary.json`.
+
+use crate::config::Scenario;
+use crate::control::ControlStep;
+use crate::law::{Fallback, LawDiagnostics, LawKind, PdTarget};
+use crate::model::JointState2;
+use crate::qp::QpStatus;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+
+/// Header of `trace.csv`; one row per control step, SI units.
+pub const TRACE_HEADER: &str =
+    "t,xd,yd,x,y,ex,ey,q1,q2,qd1,qd2,tau1,tau2,kv1,kv2,kp1,kp2,qp_iterations";
+
+/// One control step of a run, as written to `trace.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct TraceRow {
+    /// Control time t_k (s).
+    pub t: f64,
+    /// Desired tip position (m).
+    pub xd: [f64; 2],
+    /// Measured tip position (m).
+    pub x: [f64; 2],
+    /// Tip error x_d − x (m).
+    pub e: [f64; 2],
+    /// Joint angles (rad).
+    pub q: [f64; 2],
+    /// Joint rates (rad/s).
+    pub qd: [f64; 2],
+    /// Commanded torque (N·m).
+    pub tau: [f64; 2],
+    /// Gains (kv1, kv2 in 1/s; kp1, kp2 in 1/s²).
+    pub gains: [f64; 4],
+    /// QP sweeps.
+    pub qp_iterations: u32,
+}
+
+impl TraceRow {
+    /// The row for one cycle on the measured state.
+    pub fn new(step: &ControlStep, measured: &JointState2) -> Self {
+        Self {
+            t: step.t_s,
+            xd: step.desired.position.into(),
+            x: step.tip.into(),
+            e: step.error.into(),
+            q: measured.q.into(),
+            qd: measured.qd.into(),
+            tau: step.tau.into(),
+            gains: step.diagnostics.gains,
+            qp_iterations: step.diagnostics.qp_iterations,
+        }
+    }
+
+    /// Path error: Euclidean distance to the desired point (m).
+    pub fn path_error_m(&self) -> f64 {
+        self.e[0].hypot(self.e[1])
+    }
+}
+
+/// Writes the trace as CSV with [`TRACE_HEADER`]; floats in Rust's shortest
+/// round-trip form, so the file holds every bit of every value.
+pub fn write_trace_csv(w: &mut impl Write, rows: &[TraceRow]) -> std::io::Result<()> {
+    writeln!(w, "{TRACE_HEADER}")?;
+    for r in rows {
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.t,
+            r.xd[0],
+            r.xd[1],
+            r.x[0],
+            r.x[1],
+            r.e[0],
+            r.e[1],
+            r.q[0],
+            r.q[1],
+            r.qd[0],
+            r.qd[1],
+            r.tau[0],
+            r.tau[1],
+            r.gains[0],
+            r.gains[1],
+            r.gains[2],
+            r.gains[3],
+            r.qp_iterations
+        )?;
+    }
+    Ok(())
+}
+
+/// The run summary (`summary.json`). Key names are stable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Law name (`rmac`, `pointwise-optimal`, `pd-optimal`).
+    pub law: String,
+    /// Control steps N (samples k = 0..=N).
+    pub steps: u64,
+    /// Samples summarised (N + 1 for a complete run).
+    pub samples: u64,
+    /// Largest path error (mm).
+    pub max_path_error_mm: f64,
+    /// Mean path error (mm).
+    pub mean_path_error_mm: f64,
+    /// Path error at the last sample (mm).
+    pub final_path_error_mm: f64,
+    /// Largest |tau_i| per joint (N·m).
+    pub max_abs_torque_nm: [f64; 2],
+    /// Torque bound per joint (N·m).
+    pub torque_bound_nm: [f64; 2],
+    /// Fraction of samples with some joint's torque at its bound.
+    pub bound_active_fraction: f64,
+    /// Mean QP sweeps per step.
+    pub qp_iterations_mean: f64,
+    /// Largest QP sweeps in one step.
+    pub qp_iterations_max: u32,
+    /// Steps whose QP hit its sweep cap.
+    pub qp_capped: u64,
+    /// Steps whose QP was detected infeasible.
+    pub qp_infeasible: u64,
+    /// Steps that used a fallback answer.
+    pub fallbacks: u64,
+    /// Fixed velocity gains (1/s) of RMAC and pointwise optimal; null for PD-optimal.
+    pub kv: Option<[f64; 2]>,
+    /// Fixed position gains (1/s²) of RMAC and pointwise optimal; null for PD-optimal.
+    pub kp: Option<[f64; 2]>,
+    /// PD-optimal target (`horizon` or `literal`); null for the others.
+    pub pd_target: Option<PdTarget>,
+    /// PD-optimal horizon (s); null for the others.
+    pub horizon_s: Option<f64>,
+    /// Factor on every mass in the controller's model.
+    pub model_scale: f64,
+}
+
+/// Accumulates a [`Summary`] row by row, without storing the rows.
+#[derive(Debug, Clone)]
+pub struct SummaryBuilder {
+    summary: Summary,
+    error_sum_mm: f64,
+    iterations_sum: u64,
+    bound_active: u64,
+}
+
+impl SummaryBuilder {
+    /// An empty summary for this scenario.
+    pub fn new(scenario: &Scenario) -> Self {
+        let law = &scenario.config.law;
+        let fixed = law.kind != LawKind::PdOptimal;
+        let pd = (!fixed).then_some(&law.pd_optimal);
+        Self {
+            summary: Summary {
+                law: law.kind.name().to_string(),
+                steps: scenario.steps,
+                samples: 0,
+                max_path_error_mm: 0.0,
+                mean_path_error_mm: 0.0,
+                final_path_error_mm: 0.0,
+                max_abs_torque_nm: [0.0; 2],
+                torque_bound_nm: scenario.limits.max_nm().into(),
+                bound_active_fraction: 0.0,
+                qp_iterations_mean: 0.0,
+                qp_iterations_max: 0,
+                qp_capped: 0,
+                qp_infeasible: 0,
+                fallbacks: 0,
+                kv: fixed.then_some(law.kv),
+                kp: fixed.then_some(law.kp),
+                pd_target: pd.map(|p| p.target),
+                horizon_s: pd.map(|p| p.horizon_s),
+                model_scale: scenario.config.controller_model.mass_scale,
+            },
+            error_sum_mm: 0.0,
+            iterations_sum: 0,
+            bound_active: 0,
+        }
+    }
+
+    /// Adds one sample.
+    pub fn add(&mut self, row: &TraceRow, diagnostics: &LawDiagnostics) {
+        let s = &mut self.summary;
+        let err_mm = row.path_error_m() * 1e3;
+        s.samples += 1;
+        s.max_path_error_mm = s.max_path_error_mm.max(err_mm);
+        s.final_path_error_mm = err_mm;
+        self.error_sum_mm += err_mm;
+        for i in 0..2 {
+            s.max_abs_torque_nm[i] = s.max_abs_torque_nm[i].max(row.tau[i].abs());
+        }
+        if diagnostics.torque_at_bound != 0 {
+            self.bound_active += 1;
+        }
+        self.iterations_sum += u64::from(row.qp_iterations);
+        s.qp_iterations_max = s.qp_iterations_max.max(row.qp_iterations);
+        match diagnostics.qp_status {
+            Some(QpStatus::IterationCap) => s.qp_capped += 1,
+            Some(QpStatus::Infeasible) => s.qp_infeasible += 1,
+            _ => {}
+        }
+        if diagnostics.fallback != Fallback::None {
+            s.fallbacks += 1;
+        }
+    }
+
+    /// The summary so far.
+    pub fn finish(&self) -> Summary {
+        let mut s = self.summary.clone();
+        let n = s.samples.max(1) as f64;
+        s.mean_path_error_mm = self.error_sum_mm / n;
+        s.bound_active_fraction = self.bound_active as f64 / n;
+        s.qp_iterations_mean = self.iterations_sum as f64 / n;
+        s
+    }
+}
+
+/// A finished run: its summary and every row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRecord {
+    /// The summary.
+    pub summary: Summary,
+    /// One row per sample k = 0..=N.
+    pub rows: Vec<TraceRow>,
+}
+
+impl RunRecord {
+    /// Writes `dir/trace.csv` and `dir/summary.json`, creating `dir`.
+    pub fn write_to(&self, dir: &std::path::Path) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.csv"))?);
+        write_trace_csv(&mut f, &self.rows)?;
+        f.flush()?;
+        let json = serde_json::to_string_pretty(&self.summary).map_err(std::io::Error::other)?;
+        std::fs::write(dir.join("summary.json"), json + "\n")
+    }
+}
