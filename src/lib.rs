@@ -17,3 +17,7 @@ pub mod path;
 pub mod plant;
 pub mod qp;
 pub mod sim;
+pub mod daemon;
+pub mod ipc;
+pub mod logging;
+pub mod rt;

@@ -7,10 +7,13 @@ use cli::{Cli, Command};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    pointwise::logging::init();
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Sim(a) => cli::sim::run(a),
         Command::Paper(a) => cli::paper::run(a),
+        Command::Controller(a) => cli::controller::run(a),
+        Command::Launch(a) => cli::launch::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

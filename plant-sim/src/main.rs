@@ -1,1 +1,51 @@
-fn main() {}
+//! `plant-sim`: the simulated SCARA arm as a process of its own.
+
+use clap::Parser;
+use pointwise::config::{Config, Scenario};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Simulated SCARA plant: integrates the arm and speaks the driver messages over iceoryx2.
+#[derive(Debug, Parser)]
+#[command(name = "plant-sim", version, about)]
+struct Args {
+    /// Scenario TOML (default: the built-in paper scenario).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Write the plant's statistics as JSON here when it stops.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+    /// iceoryx2 node name.
+    #[arg(long)]
+    node_name: Option<String>,
+}
+
+fn main() -> ExitCode {
+    pointwise::logging::init();
+    let args = Args::parse();
+    let run = || -> Result<(), Box<dyn std::error::Error>> {
+        let config = match &args.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        let scenario = Scenario::new(config).map_err(pointwise::config::ConfigError::Invalid)?;
+        pointwise::daemon::install_signal_handlers();
+        let report = plant_sim::run(
+            &scenario,
+            &plant_sim::PlantRunOptions {
+                node_name: args.node_name.clone(),
+            },
+        )?;
+        if let Some(path) = &args.report {
+            pointwise::daemon::report::write_report(path, &report)?;
+        }
+        Ok(())
+    };
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("plant-sim: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,10 +1,12 @@
 //! The `pointwise` command line: argument types and the commands they run.
 
+pub mod controller;
+pub mod launch;
 pub mod paper;
 pub mod sim;
 
 use clap::{Args, Parser, Subcommand};
-use pointwise::config::{Config, ConfigError, Scenario};
+use pointwise::config::{ClockMode, Config, ConfigError, Scenario};
 use pointwise::law::LawKind;
 use std::path::PathBuf;
 
@@ -24,6 +26,10 @@ pub enum Command {
     Sim(SimArgs),
     /// The paper's experiment: every law, gain pair and model error.
     Paper(PaperArgs),
+    /// The controller daemon: fixed-rate loop over iceoryx2 shared memory.
+    Controller(ControllerArgs),
+    /// Start the plant and the controller as two processes and run the scenario.
+    Launch(LaunchArgs),
 }
 
 /// A scenario file plus the overrides every run command accepts.
@@ -99,6 +105,48 @@ pub struct PaperArgs {
     /// Write DIR/paper.md and DIR/paper.json.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+}
+
+fn parse_clock(s: &str) -> Result<ClockMode, String> {
+    match s {
+        "realtime" => Ok(ClockMode::Realtime),
+        "lockstep" => Ok(ClockMode::Lockstep),
+        _ => Err(format!("unknown clock {s:?}; expected realtime or lockstep")),
+    }
+}
+
+/// `pointwise controller`.
+#[derive(Debug, Args)]
+pub struct ControllerArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Clock mode (overrides ipc.clock).
+    #[arg(long, value_parser = parse_clock)]
+    pub clock: Option<ClockMode>,
+    /// Write the loop statistics as JSON here when the daemon stops.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    /// Keep running after the path's end (until a signal).
+    #[arg(long)]
+    pub hold: bool,
+    /// iceoryx2 node name.
+    #[arg(long)]
+    pub node_name: Option<String>,
+}
+
+/// `pointwise launch`.
+#[derive(Debug, Args)]
+pub struct LaunchArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Clock mode (overrides ipc.clock).
+    #[arg(long, value_parser = parse_clock)]
+    pub clock: Option<ClockMode>,
+    /// Write DIR/summary.json and DIR/trace.csv from what crossed the shared memory.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 /// A command's failure, printed as one line.

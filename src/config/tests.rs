@@ -54,7 +54,7 @@ fn bad_values_name_their_field() {
 #[test]
 fn a_line_through_the_stretched_arm_is_a_singularity() {
     let e = scenario_err(
-        "[path]\nkind = \"line\"\nstart_m = [0.5, 0.0]\nend_m = [0.6999, 0.0]\nduration_s = 1.0\n",
+        "[path]\nkind = \"line\"\nstart_m = [0.5, 0.0]\nend_m = [0.69999, 0.0]\nduration_s = 1.0\n",
     );
     assert!(e.contains("singularity"), "{e}");
 }

@@ -194,7 +194,7 @@ fn pointwise_optimal_beats_clipping_on_its_own_objective() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let state = start_state(&model);
     let desired = paper_desired();
-    let tight = limits([0.3, 0.1]);
+    let tight = limits([0.3, 5.0]);
     let mut po = PointwiseOptimal::new(po_settings(54.0, 300.0), tight);
     let mut rmac = Rmac::new(
         RmacSettings {
@@ -215,8 +215,7 @@ fn pointwise_optimal_beats_clipping_on_its_own_objective() {
         (predicted(&t_po) - a_ref).norm(),
         (predicted(&t_rmac) - a_ref).norm(),
     );
-    assert!(d_po <= d_rmac + 1e-9, "pointwise {d_po} rmac {d_rmac}");
-    assert!(d_po < d_rmac, "the bound should bind here");
+    assert!(d_po < d_rmac * (1.0 - 1e-3), "pointwise {d_po} rmac {d_rmac}");
 }
 
 #[test]

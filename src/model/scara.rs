@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 /// Physical parameters of the arm (paper Table 1 by default).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct ScaraParams {
     /// Mass of link 1, a uniform rod (kg).
     pub m1_kg: f64,

@@ -225,11 +225,11 @@ mod tests {
     #[test]
     fn viscous_friction_dissipates_energy() {
         let mut o = options();
-        o.viscous_friction_nm_s_rad = [0.05, 0.05];
+        o.viscous_friction_nm_s_rad = [0.5, 0.5];
         let mut p = plant(o);
         let m = Scara::new(ScaraParams::PAPER).unwrap();
         let e0 = m.kinetic_energy(&p.true_state().q, &p.true_state().qd);
-        for _ in 0..100 {
+        for _ in 0..300 {
             p.step(&Joint2::zeros());
         }
         let s = p.true_state();

@@ -1,0 +1,252 @@
+//! `pointwise launch`: the plant and the controller as two child processes on
+//! two cores, the scenario run to its end (or until Ctrl-C), and the run's trace
+//! and summary built from the telemetry that crossed the shared memory.
+
+use super::{summary_line, CliResult, LaunchArgs};
+use pointwise::config::{ClockMode, Scenario};
+use pointwise::daemon::wire::trace_row;
+use pointwise::daemon::{stop_requested, ControllerReport, PlantReport};
+use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
+use pointwise::ipc::{ServiceNames, TelemetrySubscriber};
+use pointwise::rt::Percentiles;
+use pointwise::sim::{RunRecord, Summary, SummaryBuilder, TraceRow};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus};
+use std::time::{Duration, Instant};
+
+/// `summary.json` of a launched run: the offline keys plus the loop statistics.
+#[derive(Debug, Serialize)]
+struct LaunchSummary<'a> {
+    #[serde(flatten)]
+    summary: &'a Summary,
+    clock: &'static str,
+    /// Telemetry records lost between controller and launcher.
+    telemetry_dropped: u64,
+    /// Full-loop round trip, plant state publish to torque receipt (ns).
+    loop_rtt_ns: Percentiles,
+    /// Controller wake-up lateness against its deadlines (ns).
+    wakeup_lateness_ns: Percentiles,
+    /// Controller compute time per cycle (ns).
+    compute_ns: Percentiles,
+    overruns: u64,
+    stale_states: u64,
+    late_commands: u64,
+    out_of_bounds_commands: u64,
+    sched_fifo: bool,
+    controller: &'a ControllerReport,
+    plant: &'a PlantReport,
+}
+
+/// Where the sibling binary `name` is: next to this executable (cargo puts the
+/// workspace's binaries in one target directory).
+fn sibling_binary(name: &str) -> Result<PathBuf, String> {
+    let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
+    let dir = me.parent().ok_or("executable has no parent directory")?;
+    let candidate = dir.join(name);
+    if candidate.is_file() {
+        return Ok(candidate);
+    }
+    // Test binaries live one level deeper (target/<profile>/deps).
+    if let Some(up) = dir.parent().map(|d| d.join(name)).filter(|p| p.is_file()) {
+        return Ok(up);
+    }
+    Err(format!(
+        "{name} not found next to {}; build the whole workspace (cargo build --release --workspace)",
+        me.display()
+    ))
+}
+
+struct Children {
+    plant: Child,
+    controller: Child,
+    signalled: bool,
+}
+
+impl Children {
+    fn forward_stop(&mut self) {
+        if self.signalled {
+            return;
+        }
+        self.signalled = true;
+        for child in [&self.controller, &self.plant] {
+            // SAFETY: kill with a child's pid and SIGINT has no memory effects.
+            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+        }
+    }
+}
+
+fn read_report<T: serde::de::DeserializeOwned + Default>(path: &Path) -> T {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default()
+}
+
+fn describe(status: Option<ExitStatus>) -> String {
+    match status {
+        Some(s) => s.to_string(),
+        None => "still running".into(),
+    }
+}
+
+/// Runs the launch.
+pub fn run(args: &LaunchArgs) -> CliResult {
+    let mut config = args.scenario.config()?;
+    if let Some(c) = args.clock {
+        config.ipc.clock = c;
+    }
+    let scenario = Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
+    let plant_bin = sibling_binary("plant-sim")?;
+    let me = std::env::current_exe()?;
+
+    let work = std::env::temp_dir().join(format!("pointwise-launch-{}", std::process::id()));
+    std::fs::create_dir_all(&work)?;
+    let config_path = work.join("scenario.toml");
+    std::fs::write(&config_path, toml::to_string(&config)?)?;
+    let plant_report = work.join("plant.json");
+    let controller_report = work.join("controller.json");
+
+    pointwise::daemon::install_signal_handlers();
+    let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
+    let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
+
+    let controller = Command::new(&me)
+        .arg("controller")
+        .arg("--config")
+        .arg(&config_path)
+        .arg("--report")
+        .arg(&controller_report)
+        .spawn()
+        .map_err(|e| format!("cannot start the controller: {e}"))?;
+    let plant = Command::new(&plant_bin)
+        .arg("--config")
+        .arg(&config_path)
+        .arg("--report")
+        .arg(&plant_report)
+        .spawn();
+    let plant = match plant {
+        Ok(p) => p,
+        Err(e) => {
+            // SAFETY: signalling our own child.
+            unsafe { libc::kill(controller.id() as libc::pid_t, libc::SIGINT) };
+            return Err(format!("cannot start {}: {e}", plant_bin.display()).into());
+        }
+    };
+    let mut children = Children {
+        plant,
+        controller,
+        signalled: false,
+    };
+
+    let mut builder = SummaryBuilder::new(&scenario);
+    let mut rows: Vec<TraceRow> = Vec::with_capacity(scenario.steps as usize + 1);
+    let mut last_seq = 0u64;
+    let mut dropped = 0u64;
+    let mut absorb = |t: &pointwise::ipc::Telemetry| {
+        if t.sequence > last_seq + 1 {
+            dropped += t.sequence - last_seq - 1;
+        }
+        last_seq = t.sequence;
+        // A zero-torque SAFE_STOP command carries no telemetry; every record is a cycle.
+        let (row, diagnostics) = trace_row(t);
+        builder.add(&row, &diagnostics);
+        rows.push(row);
+    };
+
+    let (mut plant_status, mut controller_status) = (None, None);
+    let mut failed_at: Option<Instant> = None;
+    while plant_status.is_none() || controller_status.is_none() {
+        telemetry.wait_drain(Duration::from_millis(5), &mut absorb)?;
+        if stop_requested() {
+            children.forward_stop();
+        }
+        if plant_status.is_none() {
+            plant_status = children.plant.try_wait()?;
+        }
+        if controller_status.is_none() {
+            controller_status = children.controller.try_wait()?;
+        }
+        // When one side fails, stop the other; kill it if it does not stop.
+        let failed = [plant_status, controller_status]
+            .iter()
+            .any(|s| s.is_some_and(|s| !s.success()));
+        let one_done = plant_status.is_some() != controller_status.is_some();
+        if failed || (one_done && stop_requested()) {
+            children.forward_stop();
+            let since = *failed_at.get_or_insert_with(Instant::now);
+            if since.elapsed() > Duration::from_secs(3) {
+                let _ = children.plant.kill();
+                let _ = children.controller.kill();
+            }
+        }
+        // The plant ends the scenario; the controller follows within a moment.
+        if plant_status.is_some() && controller_status.is_none() {
+            let since = *failed_at.get_or_insert_with(Instant::now);
+            if since.elapsed() > Duration::from_secs(2) {
+                children.forward_stop();
+            }
+        }
+    }
+    while telemetry.drain(&mut absorb)? > 0 {}
+    drop(absorb);
+
+    let plant: PlantReport = read_report(&plant_report);
+    let controller: ControllerReport = read_report(&controller_report);
+    let _ = std::fs::remove_dir_all(&work);
+    let ok = plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
+    if !ok {
+        return Err(format!(
+            "launch failed: plant-sim {}, controller {}",
+            describe(plant_status),
+            describe(controller_status)
+        )
+        .into());
+    }
+
+    let summary = builder.finish();
+    let launch = LaunchSummary {
+        summary: &summary,
+        clock: match config.ipc.clock {
+            ClockMode::Realtime => "realtime",
+            ClockMode::Lockstep => "lockstep",
+        },
+        telemetry_dropped: dropped,
+        loop_rtt_ns: plant.loop_rtt_ns,
+        wakeup_lateness_ns: controller.wakeup_lateness_ns,
+        compute_ns: controller.compute_ns,
+        overruns: controller.overruns,
+        stale_states: controller.stale_states,
+        late_commands: plant.late_commands,
+        out_of_bounds_commands: plant.out_of_bounds_commands,
+        sched_fifo: controller.sched_fifo && plant.sched_fifo,
+        controller: &controller,
+        plant: &plant,
+    };
+    if let Some(dir) = &args.out {
+        let record = RunRecord {
+            summary: summary.clone(),
+            rows,
+        };
+        record
+            .write_to(dir)
+            .map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+        let json = serde_json::to_string_pretty(&launch)?;
+        std::fs::write(dir.join("summary.json"), json + "\n")?;
+    }
+    println!("{}", summary_line(&summary));
+    let us = |p: &Percentiles| format!("p50 {:.1} p99 {:.1} max {:.1} us", p.p50 / 1e3, p.p99 / 1e3, p.max / 1e3);
+    println!(
+        "loop ({}): round trip {}; controller wake-up lateness {}; compute {}; overruns {}, stale states {}, late commands {}, telemetry dropped {}, SCHED_FIFO {}",
+        launch.clock,
+        us(&launch.loop_rtt_ns),
+        us(&launch.wakeup_lateness_ns),
+        us(&launch.compute_ns),
+        launch.overruns,
+        launch.stale_states,
+        launch.late_commands,
+        launch.telemetry_dropped,
+        if launch.sched_fifo { "granted" } else { "not granted" }
+    );
+    Ok(())
+}

@@ -1,0 +1,72 @@
+//! What each daemon reports when it stops (`--report FILE`, JSON), which
+//! `pointwise launch` merges into the run summary.
+
+use crate::rt::Percentiles;
+use serde::{Deserialize, Serialize};
+
+/// The controller daemon's loop statistics.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ControllerReport {
+    /// Clock mode (`realtime` or `lockstep`).
+    pub clock: String,
+    /// Control cycles run (torques published).
+    pub cycles: u64,
+    /// Cycles that ended past their deadline (realtime only).
+    pub overruns: u64,
+    /// Deadlines at which no newer state had arrived.
+    pub stale_states: u64,
+    /// States that arrived out of sequence (older than the last one used).
+    pub out_of_sequence_states: u64,
+    /// Plant restarts seen (sequence went back to 0).
+    pub plant_restarts: u64,
+    /// Wake-up lateness against the absolute deadlines (ns; realtime only).
+    pub wakeup_lateness_ns: Percentiles,
+    /// Time from taking the state to publishing the torque (ns).
+    pub compute_ns: Percentiles,
+    /// Telemetry records that could not be published.
+    pub telemetry_errors: u64,
+    /// Sequence of the last state answered.
+    pub last_state_sequence: Option<u64>,
+    /// Whether SCHED_FIFO was granted.
+    pub sched_fifo: bool,
+    /// Core the loop was pinned to.
+    pub pinned_core: Option<usize>,
+    /// Whether mlockall succeeded.
+    pub memory_locked: bool,
+    /// Why the loop stopped (`end-of-path`, `signal`).
+    pub stop_reason: String,
+}
+
+/// The plant daemon's statistics.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlantReport {
+    /// Clock mode (`realtime` or `lockstep`).
+    pub clock: String,
+    /// Control periods integrated.
+    pub periods: u64,
+    /// States published.
+    pub states_published: u64,
+    /// Periods integrated with an older command than the one answering the last state (realtime).
+    pub late_commands: u64,
+    /// Periods integrated before any command arrived (zero torque held).
+    pub periods_without_command: u64,
+    /// Commands outside the torque bound or non-finite, saturated by the drive.
+    pub out_of_bounds_commands: u64,
+    /// Round trip from publishing state k to receiving the torque answering k (ns).
+    pub loop_rtt_ns: Percentiles,
+    /// Plant deadlines missed (realtime).
+    pub missed_deadlines: u64,
+    /// Whether SCHED_FIFO was granted.
+    pub sched_fifo: bool,
+    /// Core the loop was pinned to.
+    pub pinned_core: Option<usize>,
+    /// Why the plant stopped (`end-of-path`, `signal`).
+    pub stop_reason: String,
+}
+
+/// Writes a report as pretty JSON.
+pub fn write_report<T: Serialize>(path: &std::path::Path, report: &T) -> Result<(), super::DaemonError> {
+    let json = serde_json::to_string_pretty(report).map_err(|e| super::DaemonError::Report(e.to_string()))?;
+    std::fs::write(path, json + "\n")
+        .map_err(|e| super::DaemonError::Report(format!("cannot write {}: {e}", path.display())))
+}

@@ -1,0 +1,99 @@
+//! Conversions between the core's values and the wire messages, in one place so
+//! every process encodes and decodes them the same way.
+
+use crate::control::ControlStep;
+use crate::ipc::{JointState, Telemetry};
+use crate::law::{Fallback, LawDiagnostics};
+use crate::model::{Joint2, JointState2};
+use crate::qp::QpStatus;
+use crate::sim::TraceRow;
+
+/// Wire code of a QP outcome (`Telemetry::qp_status`): 0 no QP (RMAC),
+/// 1 solved, 2 iteration cap, 3 infeasible, 4 not positive definite, 5 non-finite data.
+pub fn qp_status_code(status: Option<QpStatus>) -> u32 {
+    match status {
+        None => 0,
+        Some(QpStatus::Solved) => 1,
+        Some(QpStatus::IterationCap) => 2,
+        Some(QpStatus::Infeasible) => 3,
+        Some(QpStatus::NotPositiveDefinite) => 4,
+        Some(QpStatus::NonFinite) => 5,
+    }
+}
+
+/// Inverse of [`qp_status_code`]; unknown codes read as `NonFinite`.
+pub fn qp_status_from_code(code: u32) -> Option<QpStatus> {
+    match code {
+        0 => None,
+        1 => Some(QpStatus::Solved),
+        2 => Some(QpStatus::IterationCap),
+        3 => Some(QpStatus::Infeasible),
+        4 => Some(QpStatus::NotPositiveDefinite),
+        _ => Some(QpStatus::NonFinite),
+    }
+}
+
+/// Wire code of a fallback (`Telemetry::fallback`): the enum's discriminant.
+pub fn fallback_code(f: Fallback) -> u32 {
+    f as u32
+}
+
+/// Inverse of [`fallback_code`]; unknown codes read as `ZeroTorque`.
+pub fn fallback_from_code(code: u32) -> Fallback {
+    match code {
+        0 => Fallback::None,
+        1 => Fallback::ClippedIterate,
+        2 => Fallback::Saturated,
+        _ => Fallback::ZeroTorque,
+    }
+}
+
+/// The joint state a message carries.
+pub fn joint_state(msg: &JointState) -> JointState2 {
+    JointState2 {
+        q: Joint2::from(msg.q_rad),
+        qd: Joint2::from(msg.qd_rad_s),
+    }
+}
+
+/// Fills the per-cycle fields of a telemetry record from one control step.
+pub fn fill_telemetry(t: &mut Telemetry, step: &ControlStep, state: &JointState2) {
+    let d = &step.diagnostics;
+    t.time_s = step.t_s;
+    t.desired_tip_m = step.desired.position.into();
+    t.actual_tip_m = step.tip.into();
+    t.error_m = step.error.into();
+    t.q_rad = state.q.into();
+    t.qd_rad_s = state.qd.into();
+    t.tau_nm = step.tau.into();
+    t.gains = d.gains;
+    t.qp_iterations = d.qp_iterations;
+    t.qp_status = qp_status_code(d.qp_status);
+    t.active_bounds = d.torque_at_bound;
+    t.fallback = fallback_code(d.fallback);
+}
+
+/// The trace row and diagnostics a telemetry record describes.
+pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
+    let row = TraceRow {
+        t: t.time_s,
+        xd: t.desired_tip_m,
+        x: t.actual_tip_m,
+        e: t.error_m,
+        q: t.q_rad,
+        qd: t.qd_rad_s,
+        tau: t.tau_nm,
+        gains: t.gains,
+        qp_iterations: t.qp_iterations,
+    };
+    let diagnostics = LawDiagnostics {
+        gains: t.gains,
+        qp_iterations: t.qp_iterations,
+        qp_status: qp_status_from_code(t.qp_status),
+        qp_active_rows: 0,
+        torque_at_bound: t.active_bounds,
+        fallback: fallback_from_code(t.fallback),
+        jacobian_damping_m: 0.0,
+    };
+    (row, diagnostics)
+}

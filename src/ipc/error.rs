@@ -1,0 +1,275 @@
+//! Typed errors of the IPC layer.
+
+use std::fmt;
+use std::sync::Arc;
+
+use iceoryx2::node::{NodeCreationFailure, NodeListFailure};
+use iceoryx2::port::listener::{ListenerCreateError, ListenerWaitError};
+use iceoryx2::port::notifier::{NotifierCreateError, NotifierNotifyError};
+use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::port::subscriber::SubscriberCreateError;
+use iceoryx2::port::{LoanError, ReceiveError, SendError};
+use iceoryx2::prelude::SemanticStringError;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::service_name::ServiceNameError;
+
+use super::messages::LayoutMismatch;
+
+/// Everything that can go wrong in the IPC layer.
+///
+/// Service names are held as `Arc<str>` so that building an error on the
+/// publish/receive path only bumps a reference count and never allocates.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum IpcError {
+    /// A service name built from prefix and robot is not a valid iceoryx2 service name.
+    InvalidServiceName {
+        /// The offending name.
+        name: String,
+        /// Why iceoryx2 rejected it.
+        source: ServiceNameError,
+    },
+    /// The node name is not a valid iceoryx2 node name.
+    InvalidNodeName {
+        /// The offending name.
+        name: String,
+        /// Why iceoryx2 rejected it.
+        source: SemanticStringError,
+    },
+    /// The iceoryx2 node could not be created.
+    NodeCreate {
+        /// Requested node name.
+        node: String,
+        /// iceoryx2 failure.
+        source: NodeCreationFailure,
+    },
+    /// Listing the iceoryx2 nodes (dead-node cleanup) failed.
+    NodeList(NodeListFailure),
+    /// A publish-subscribe service could not be opened or created (e.g. a peer
+    /// created it with another message type or incompatible settings).
+    OpenPubSub {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    /// An event service could not be opened or created.
+    OpenEvent {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: EventOpenOrCreateError,
+    },
+    /// An existing service was created with settings other than this build's
+    /// (e.g. by an older build or a foreign tool).
+    SettingsMismatch {
+        /// Service name.
+        service: Arc<str>,
+        /// Settings of the existing service.
+        found: String,
+        /// Settings this build requires.
+        expected: String,
+    },
+    /// The torque-command service already has its one publisher.
+    TorqueServiceOwned {
+        /// Service name.
+        service: Arc<str>,
+    },
+    /// The joint-state service already has its one publisher.
+    StateServiceOwned {
+        /// Service name.
+        service: Arc<str>,
+    },
+    /// A publisher port could not be created.
+    CreatePublisher {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: PublisherCreateError,
+    },
+    /// A subscriber port could not be created.
+    CreateSubscriber {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: SubscriberCreateError,
+    },
+    /// A notifier port could not be created.
+    CreateNotifier {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: NotifierCreateError,
+    },
+    /// A listener port could not be created.
+    CreateListener {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: ListenerCreateError,
+    },
+    /// A requested subscriber buffer is outside `1..=max`.
+    InvalidBufferSize {
+        /// Service name.
+        service: Arc<str>,
+        /// Requested buffer size (messages).
+        requested: usize,
+        /// Largest supported buffer size (messages).
+        max: usize,
+    },
+    /// No shared-memory sample could be loaned for publishing.
+    Loan {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: LoanError,
+    },
+    /// A sample could not be delivered.
+    Send {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: SendError,
+    },
+    /// The wake-up event could not be signalled.
+    Notify {
+        /// Event service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: NotifierNotifyError,
+    },
+    /// Receiving from a subscriber failed.
+    Receive {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: ReceiveError,
+    },
+    /// Waiting on the wake-up event failed.
+    Wait {
+        /// Event service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: ListenerWaitError,
+    },
+    /// Waiting on the wake-up event was interrupted by a signal (e.g. SIGINT
+    /// when a handler is installed); check for shutdown and retry.
+    Interrupted {
+        /// Event service name.
+        service: Arc<str>,
+    },
+    /// A message with a foreign `layout_version` was received and refused.
+    Layout(LayoutMismatch),
+}
+
+impl fmt::Display for IpcError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidServiceName { name, source } => {
+                write!(f, "invalid iceoryx2 service name {name:?}: {source}")
+            }
+            Self::InvalidNodeName { name, source } => {
+                write!(f, "invalid iceoryx2 node name {name:?}: {source}")
+            }
+            Self::NodeCreate { node, source } => {
+                write!(f, "cannot create iceoryx2 node {node:?}: {source}")
+            }
+            Self::NodeList(source) => {
+                write!(
+                    f,
+                    "cannot list iceoryx2 nodes for dead-node cleanup: {source}"
+                )
+            }
+            Self::OpenPubSub { service, source } => {
+                write!(f, "cannot open or create service {service}: {source}")
+            }
+            Self::OpenEvent { service, source } => {
+                write!(f, "cannot open or create event service {service}: {source}")
+            }
+            Self::SettingsMismatch {
+                service,
+                found,
+                expected,
+            } => write!(
+                f,
+                "service {service} exists with settings {found}, this build requires {expected}"
+            ),
+            Self::TorqueServiceOwned { service } => {
+                write!(f, "another controller already owns {service}")
+            }
+            Self::StateServiceOwned { service } => {
+                write!(f, "another plant already owns {service}")
+            }
+            Self::CreatePublisher { service, source } => {
+                write!(f, "cannot create publisher on {service}: {source}")
+            }
+            Self::CreateSubscriber { service, source } => {
+                write!(f, "cannot create subscriber on {service}: {source}")
+            }
+            Self::CreateNotifier { service, source } => {
+                write!(f, "cannot create notifier on {service}: {source}")
+            }
+            Self::CreateListener { service, source } => {
+                write!(f, "cannot create listener on {service}: {source}")
+            }
+            Self::InvalidBufferSize {
+                service,
+                requested,
+                max,
+            } => write!(
+                f,
+                "subscriber buffer of {requested} messages on {service} is outside 1..={max}"
+            ),
+            Self::Loan { service, source } => {
+                write!(f, "cannot loan a sample on {service}: {source}")
+            }
+            Self::Send { service, source } => write!(f, "cannot send on {service}: {source}"),
+            Self::Notify { service, source } => {
+                write!(f, "cannot notify on {service}: {source}")
+            }
+            Self::Receive { service, source } => {
+                write!(f, "cannot receive on {service}: {source}")
+            }
+            Self::Wait { service, source } => write!(f, "cannot wait on {service}: {source}"),
+            Self::Interrupted { service } => {
+                write!(f, "wait on {service} was interrupted by a signal")
+            }
+            Self::Layout(m) => write!(f, "refused {}: {m}", m.message),
+        }
+    }
+}
+
+impl std::error::Error for IpcError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::InvalidServiceName { source, .. } => Some(source),
+            Self::InvalidNodeName { source, .. } => Some(source),
+            Self::NodeCreate { source, .. } => Some(source),
+            Self::NodeList(source) => Some(source),
+            Self::OpenPubSub { source, .. } => Some(source),
+            Self::OpenEvent { source, .. } => Some(source),
+            Self::CreatePublisher { source, .. } => Some(source),
+            Self::CreateSubscriber { source, .. } => Some(source),
+            Self::CreateNotifier { source, .. } => Some(source),
+            Self::CreateListener { source, .. } => Some(source),
+            Self::Loan { source, .. } => Some(source),
+            Self::Send { source, .. } => Some(source),
+            Self::Notify { source, .. } => Some(source),
+            Self::Receive { source, .. } => Some(source),
+            Self::Wait { source, .. } => Some(source),
+            Self::Layout(m) => Some(m),
+            Self::TorqueServiceOwned { .. }
+            | Self::SettingsMismatch { .. }
+            | Self::StateServiceOwned { .. }
+            | Self::InvalidBufferSize { .. }
+            | Self::Interrupted { .. } => None,
+        }
+    }
+}
+
+impl From<LayoutMismatch> for IpcError {
+    fn from(m: LayoutMismatch) -> Self {
+        Self::Layout(m)
+    }
+}

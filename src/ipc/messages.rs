@@ -1,0 +1,519 @@
+//! Zero-copy message layouts shared by the controller and the plant simulator.
+//!
+//! Every message is a `#[repr(C)]` plain struct without implicit padding: all
+//! 8-byte fields come first (or sit at 8-byte offsets), 4-byte fields come in
+//! pairs. Sizes and field offsets are pinned by compile-time assertions at the
+//! bottom of this file so that an accidental reordering fails the build instead
+//! of silently breaking a peer written in another language.
+//!
+//! Each struct carries an explicit, stable iceoryx2 type name that contains the
+//! layout version (`pointwise_<Type>_v<LAYOUT_VERSION>`). iceoryx2 refuses to
+//! connect ports whose type name, size or alignment differ, so a peer built
+//! with another layout normally cannot even open the service. The
+//! `layout_version` field is the second line of defence: receivers refuse
+//! messages whose version differs (see [`Message::check_layout`]).
+//!
+//! When the layout changes: bump [`LAYOUT_VERSION`], rename the `type_name`
+//! attributes to the new version and update the size/offset assertions.
+
+use core::fmt;
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the message layouts defined in this file. Written into every
+/// message's `layout_version` field and part of every iceoryx2 type name.
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// Number of joints of the SCARA arm.
+pub const JOINTS: usize = 2;
+
+/// Bit flags of [`JointState::status_flags`] (set by the plant).
+pub mod status {
+    /// The plant's command watchdog fired: no fresh torque command arrived in
+    /// time, so the plant applies its safe fallback torque (zero / braking).
+    pub const FAULT_WATCHDOG: u32 = 1 << 0;
+    /// A (simulated) joint sensor is faulty; `q_rad`/`qd_rad_s` are unreliable.
+    pub const FAULT_SENSOR: u32 = 1 << 1;
+    /// The last applied torque command exceeded the actuator limits and was
+    /// clipped by the plant.
+    pub const SATURATED_COMMAND: u32 = 1 << 2;
+    /// The plant runs in lockstep with the controller: `plant_time_ns` is
+    /// simulated time that only advances once a command answering the previous
+    /// state arrived.
+    pub const LOCKSTEP: u32 = 1 << 3;
+    /// The torque command applied during the last step was older than the
+    /// previous state (the controller did not answer the latest state).
+    pub const STALE_COMMAND: u32 = 1 << 4;
+    /// A joint reached its mechanical limit during the last step.
+    pub const JOINT_LIMIT: u32 = 1 << 5;
+    /// All bits that denote a fault (as opposed to informational bits).
+    pub const FAULT_MASK: u32 = FAULT_WATCHDOG | FAULT_SENSOR;
+}
+
+/// Bit flags of [`TorqueCommand::mode_flags`] (set by the controller).
+pub mod mode {
+    /// Normal closed-loop bounded-torque control.
+    pub const ACTIVE: u32 = 1 << 0;
+    /// The controller is bringing the arm to rest (damping-only command);
+    /// the plant should keep applying the command.
+    pub const SAFE_STOP: u32 = 1 << 1;
+    /// The controller is faulted; `tau_nm` is zero and the plant should apply
+    /// its own safe fallback.
+    pub const FAULT: u32 = 1 << 2;
+    /// At least one torque component sits on its bound.
+    pub const SATURATED: u32 = 1 << 3;
+    /// The QP did not produce a usable solution; a fallback law computed `tau_nm`.
+    pub const FALLBACK: u32 = 1 << 4;
+}
+
+/// Bit flags of [`Telemetry::fault_flags`] (set by the controller).
+pub mod fault {
+    /// The state used in this cycle was stale (older than the staleness limit).
+    pub const STALE_STATE: u32 = 1 << 0;
+    /// The previous cycle overran its period.
+    pub const OVERRUN: u32 = 1 << 1;
+    /// The QP solver failed and the fallback law was used.
+    pub const QP_FAILED: u32 = 1 << 2;
+    /// The plant reported a fault in `JointState::status_flags`.
+    pub const PLANT_FAULT: u32 = 1 << 3;
+    /// No joint state has been received yet.
+    pub const NO_STATE: u32 = 1 << 4;
+    /// The controller entered safe stop.
+    pub const SAFE_STOP: u32 = 1 << 5;
+}
+
+/// A received message carried a `layout_version` this build does not speak.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LayoutMismatch {
+    /// iceoryx2 type name of the refused message, e.g. `pointwise_JointState_v1`.
+    pub message: &'static str,
+    /// `layout_version` found in the message.
+    pub found: u32,
+    /// [`LAYOUT_VERSION`] of this build.
+    pub expected: u32,
+}
+
+impl fmt::Display for LayoutMismatch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "message layout version {}, this build speaks {}",
+            self.found, self.expected
+        )
+    }
+}
+
+impl std::error::Error for LayoutMismatch {}
+
+/// Common interface of all pointwise messages.
+pub trait Message: Copy + fmt::Debug + ZeroCopySend + 'static {
+    /// Stable cross-language type name (identical to the `#[type_name]` given
+    /// to iceoryx2).
+    const TYPE_NAME: &'static str;
+
+    /// The `layout_version` field of this message.
+    fn layout_version(&self) -> u32;
+
+    /// `Ok` when the message was written with this build's [`LAYOUT_VERSION`].
+    #[inline]
+    fn check_layout(&self) -> Result<(), LayoutMismatch> {
+        let found = self.layout_version();
+        if found == LAYOUT_VERSION {
+            Ok(())
+        } else {
+            Err(LayoutMismatch {
+                message: Self::TYPE_NAME,
+                found,
+                expected: LAYOUT_VERSION,
+            })
+        }
+    }
+}
+
+/// Joint state published by the plant once per plant step.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pointwise_JointState_v1")]
+pub struct JointState {
+    /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
+    pub layout_version: u32,
+    /// Plant status bits (unitless bit set, see [`status`]).
+    pub status_flags: u32,
+    /// Plant publication counter, +1 per published state (count).
+    pub sequence: u64,
+    /// Plant's own clock at the sampled state (ns); simulated time in lockstep.
+    pub plant_time_ns: u64,
+    /// CLOCK_MONOTONIC when the state was published (ns, see [`monotonic_ns`]).
+    pub publish_time_ns: u64,
+    /// Joint angles q1, q2 (rad).
+    pub q_rad: [f64; JOINTS],
+    /// Joint velocities q̇1, q̇2 (rad/s).
+    pub qd_rad_s: [f64; JOINTS],
+}
+
+impl JointState {
+    /// A state with this build's layout version, no status bits and
+    /// `publish_time_ns == 0`. Stamp `publish_time_ns` (normally with
+    /// [`monotonic_ns`]) right before publishing.
+    pub const fn new(
+        sequence: u64,
+        plant_time_ns: u64,
+        q_rad: [f64; JOINTS],
+        qd_rad_s: [f64; JOINTS],
+    ) -> Self {
+        Self {
+            layout_version: LAYOUT_VERSION,
+            status_flags: 0,
+            sequence,
+            plant_time_ns,
+            publish_time_ns: 0,
+            q_rad,
+            qd_rad_s,
+        }
+    }
+
+    /// `Ok` when the message speaks this build's [`LAYOUT_VERSION`].
+    #[inline]
+    pub fn check_layout(&self) -> Result<(), LayoutMismatch> {
+        Message::check_layout(self)
+    }
+}
+
+impl Default for JointState {
+    fn default() -> Self {
+        Self::new(0, 0, [0.0; JOINTS], [0.0; JOINTS])
+    }
+}
+
+impl Message for JointState {
+    const TYPE_NAME: &'static str = "pointwise_JointState_v1";
+    #[inline]
+    fn layout_version(&self) -> u32 {
+        self.layout_version
+    }
+}
+
+/// Torque command published by the controller in answer to a [`JointState`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pointwise_TorqueCommand_v1")]
+pub struct TorqueCommand {
+    /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
+    pub layout_version: u32,
+    /// Controller mode bits (unitless bit set, see [`mode`]).
+    pub mode_flags: u32,
+    /// Controller publication counter, +1 per published command (count).
+    pub sequence: u64,
+    /// `sequence` of the [`JointState`] this command answers (count).
+    pub state_sequence: u64,
+    /// `publish_time_ns` of the answered [`JointState`], echoed (ns, CLOCK_MONOTONIC).
+    pub state_publish_time_ns: u64,
+    /// CLOCK_MONOTONIC when the command was published (ns, see [`monotonic_ns`]).
+    pub publish_time_ns: u64,
+    /// Joint torques τ1, τ2 (N·m).
+    pub tau_nm: [f64; JOINTS],
+}
+
+impl TorqueCommand {
+    /// A command answering `state`: copies its `sequence` and
+    /// `publish_time_ns`; `publish_time_ns` of the command is left 0 (stamp it
+    /// right before publishing).
+    pub const fn new(
+        sequence: u64,
+        mode_flags: u32,
+        state: &JointState,
+        tau_nm: [f64; JOINTS],
+    ) -> Self {
+        Self {
+            layout_version: LAYOUT_VERSION,
+            mode_flags,
+            sequence,
+            state_sequence: state.sequence,
+            state_publish_time_ns: state.publish_time_ns,
+            publish_time_ns: 0,
+            tau_nm,
+        }
+    }
+
+    /// `Ok` when the message speaks this build's [`LAYOUT_VERSION`].
+    #[inline]
+    pub fn check_layout(&self) -> Result<(), LayoutMismatch> {
+        Message::check_layout(self)
+    }
+}
+
+impl Default for TorqueCommand {
+    fn default() -> Self {
+        Self {
+            layout_version: LAYOUT_VERSION,
+            mode_flags: 0,
+            sequence: 0,
+            state_sequence: 0,
+            state_publish_time_ns: 0,
+            publish_time_ns: 0,
+            tau_nm: [0.0; JOINTS],
+        }
+    }
+}
+
+impl Message for TorqueCommand {
+    const TYPE_NAME: &'static str = "pointwise_TorqueCommand_v1";
+    #[inline]
+    fn layout_version(&self) -> u32 {
+        self.layout_version
+    }
+}
+
+/// Controller telemetry, one message per control cycle.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pointwise_Telemetry_v1")]
+pub struct Telemetry {
+    /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
+    pub layout_version: u32,
+    /// Controller fault bits of this cycle (unitless bit set, see [`fault`]).
+    pub fault_flags: u32,
+    /// Telemetry counter, +1 per published message (count).
+    pub sequence: u64,
+    /// `sequence` of the [`JointState`] used in this cycle (count).
+    pub state_sequence: u64,
+    /// Control time t_k of this cycle (s).
+    pub time_s: f64,
+    /// Desired tip position x, y in the base frame (m).
+    pub desired_tip_m: [f64; 2],
+    /// Actual tip position x, y from forward kinematics (m).
+    pub actual_tip_m: [f64; 2],
+    /// Tip tracking error desired − actual, x, y (m).
+    pub error_m: [f64; 2],
+    /// Joint angles used in this cycle (rad).
+    pub q_rad: [f64; JOINTS],
+    /// Joint velocities used in this cycle (rad/s).
+    pub qd_rad_s: [f64; JOINTS],
+    /// Commanded joint torques (N·m).
+    pub tau_nm: [f64; JOINTS],
+    /// Pointwise gains kv1, kv2 (1/s), kp1, kp2 (1/s²).
+    pub gains: [f64; 4],
+    /// QP solver iterations in this cycle (count).
+    pub qp_iterations: u32,
+    /// QP solver status code (unitless enum code, defined by the QP module).
+    pub qp_status: u32,
+    /// Number of torque bounds active at the solution (count).
+    pub active_bounds: u32,
+    /// Fallback law in use: 0 = QP solution used, otherwise fallback id (unitless).
+    pub fallback: u32,
+    /// Compute time of this cycle, wake-up to publish (ns).
+    pub compute_ns: u64,
+    /// Actual wake-up minus scheduled wake-up (ns, negative = early).
+    pub wakeup_lateness_ns: i64,
+    /// Cycles that overran their period since start (count).
+    pub overruns: u64,
+    /// Cycles that ran on a stale joint state since start (count).
+    pub stale_states: u64,
+    /// Control cycles since start (count).
+    pub cycles: u64,
+}
+
+impl Telemetry {
+    /// An all-zero telemetry record with this build's layout version.
+    pub const fn new(sequence: u64, state_sequence: u64, time_s: f64) -> Self {
+        Self {
+            layout_version: LAYOUT_VERSION,
+            fault_flags: 0,
+            sequence,
+            state_sequence,
+            time_s,
+            desired_tip_m: [0.0; 2],
+            actual_tip_m: [0.0; 2],
+            error_m: [0.0; 2],
+            q_rad: [0.0; JOINTS],
+            qd_rad_s: [0.0; JOINTS],
+            tau_nm: [0.0; JOINTS],
+            gains: [0.0; 4],
+            qp_iterations: 0,
+            qp_status: 0,
+            active_bounds: 0,
+            fallback: 0,
+            compute_ns: 0,
+            wakeup_lateness_ns: 0,
+            overruns: 0,
+            stale_states: 0,
+            cycles: 0,
+        }
+    }
+
+    /// `Ok` when the message speaks this build's [`LAYOUT_VERSION`].
+    #[inline]
+    pub fn check_layout(&self) -> Result<(), LayoutMismatch> {
+        Message::check_layout(self)
+    }
+}
+
+impl Default for Telemetry {
+    fn default() -> Self {
+        Self::new(0, 0, 0.0)
+    }
+}
+
+impl Message for Telemetry {
+    const TYPE_NAME: &'static str = "pointwise_Telemetry_v1";
+    #[inline]
+    fn layout_version(&self) -> u32 {
+        self.layout_version
+    }
+}
+
+/// CLOCK_MONOTONIC in nanoseconds.
+///
+/// Uses `clock_gettime(CLOCK_MONOTONIC)` directly, so values are comparable
+/// across processes on the same machine (unlike `std::time::Instant`, whose
+/// epoch is unspecified). Does not allocate or log.
+#[inline]
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC is always
+    // supported on Linux, so the call cannot fail with valid arguments.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    if rc != 0 {
+        return 0;
+    }
+    (ts.tv_sec as u64)
+        .wrapping_mul(1_000_000_000)
+        .wrapping_add(ts.tv_nsec as u64)
+}
+
+// ---- layout pins ---------------------------------------------------------
+
+const _: () = assert!(core::mem::size_of::<JointState>() == 64);
+const _: () = assert!(core::mem::align_of::<JointState>() == 8);
+const _: () = {
+    use core::mem::offset_of;
+    assert!(offset_of!(JointState, layout_version) == 0);
+    assert!(offset_of!(JointState, status_flags) == 4);
+    assert!(offset_of!(JointState, sequence) == 8);
+    assert!(offset_of!(JointState, plant_time_ns) == 16);
+    assert!(offset_of!(JointState, publish_time_ns) == 24);
+    assert!(offset_of!(JointState, q_rad) == 32);
+    assert!(offset_of!(JointState, qd_rad_s) == 48);
+};
+
+const _: () = assert!(core::mem::size_of::<TorqueCommand>() == 56);
+const _: () = assert!(core::mem::align_of::<TorqueCommand>() == 8);
+const _: () = {
+    use core::mem::offset_of;
+    assert!(offset_of!(TorqueCommand, layout_version) == 0);
+    assert!(offset_of!(TorqueCommand, mode_flags) == 4);
+    assert!(offset_of!(TorqueCommand, sequence) == 8);
+    assert!(offset_of!(TorqueCommand, state_sequence) == 16);
+    assert!(offset_of!(TorqueCommand, state_publish_time_ns) == 24);
+    assert!(offset_of!(TorqueCommand, publish_time_ns) == 32);
+    assert!(offset_of!(TorqueCommand, tau_nm) == 40);
+};
+
+const _: () = assert!(core::mem::size_of::<Telemetry>() == 216);
+const _: () = assert!(core::mem::align_of::<Telemetry>() == 8);
+const _: () = {
+    use core::mem::offset_of;
+    assert!(offset_of!(Telemetry, layout_version) == 0);
+    assert!(offset_of!(Telemetry, fault_flags) == 4);
+    assert!(offset_of!(Telemetry, sequence) == 8);
+    assert!(offset_of!(Telemetry, state_sequence) == 16);
+    assert!(offset_of!(Telemetry, time_s) == 24);
+    assert!(offset_of!(Telemetry, desired_tip_m) == 32);
+    assert!(offset_of!(Telemetry, actual_tip_m) == 48);
+    assert!(offset_of!(Telemetry, error_m) == 64);
+    assert!(offset_of!(Telemetry, q_rad) == 80);
+    assert!(offset_of!(Telemetry, qd_rad_s) == 96);
+    assert!(offset_of!(Telemetry, tau_nm) == 112);
+    assert!(offset_of!(Telemetry, gains) == 128);
+    assert!(offset_of!(Telemetry, qp_iterations) == 160);
+    assert!(offset_of!(Telemetry, qp_status) == 164);
+    assert!(offset_of!(Telemetry, active_bounds) == 168);
+    assert!(offset_of!(Telemetry, fallback) == 172);
+    assert!(offset_of!(Telemetry, compute_ns) == 176);
+    assert!(offset_of!(Telemetry, wakeup_lateness_ns) == 184);
+    assert!(offset_of!(Telemetry, overruns) == 192);
+    assert!(offset_of!(Telemetry, stale_states) == 200);
+    assert!(offset_of!(Telemetry, cycles) == 208);
+};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn type_names_match_iceoryx2_type_names() {
+        // SAFETY: `type_name` is only unsafe because implementors promise
+        // uniqueness; calling it is harmless.
+        unsafe {
+            assert_eq!(
+                <JointState as ZeroCopySend>::type_name(),
+                JointState::TYPE_NAME
+            );
+            assert_eq!(
+                <TorqueCommand as ZeroCopySend>::type_name(),
+                TorqueCommand::TYPE_NAME
+            );
+            assert_eq!(
+                <Telemetry as ZeroCopySend>::type_name(),
+                Telemetry::TYPE_NAME
+            );
+        }
+        for name in [
+            JointState::TYPE_NAME,
+            TorqueCommand::TYPE_NAME,
+            Telemetry::TYPE_NAME,
+        ] {
+            assert!(name.ends_with(&format!("_v{LAYOUT_VERSION}")), "{name}");
+        }
+    }
+
+    #[test]
+    fn defaults_speak_this_layout() {
+        assert_eq!(JointState::default().check_layout(), Ok(()));
+        assert_eq!(TorqueCommand::default().check_layout(), Ok(()));
+        assert_eq!(Telemetry::default().check_layout(), Ok(()));
+    }
+
+    #[test]
+    fn layout_mismatch_is_typed_and_one_line() {
+        let s = JointState {
+            layout_version: 7,
+            ..JointState::default()
+        };
+        let err = s.check_layout().unwrap_err();
+        assert_eq!(
+            err,
+            LayoutMismatch {
+                message: "pointwise_JointState_v1",
+                found: 7,
+                expected: 1
+            }
+        );
+        assert_eq!(
+            err.to_string(),
+            "message layout version 7, this build speaks 1"
+        );
+    }
+
+    #[test]
+    fn torque_command_answers_state() {
+        let mut s = JointState::new(41, 5, [0.1, 0.2], [0.0, 0.0]);
+        s.publish_time_ns = 1234;
+        let c = TorqueCommand::new(9, mode::ACTIVE, &s, [1.0, -1.0]);
+        assert_eq!(c.state_sequence, 41);
+        assert_eq!(c.state_publish_time_ns, 1234);
+        assert_eq!(c.sequence, 9);
+        assert_eq!(c.layout_version, LAYOUT_VERSION);
+    }
+
+    #[test]
+    fn monotonic_is_monotonic_and_nonzero() {
+        let a = monotonic_ns();
+        let b = monotonic_ns();
+        assert!(a > 0);
+        assert!(b >= a);
+    }
+}

@@ -1,0 +1,21 @@
+//! Zero-copy inter-process communication between the controller and the
+//! plant simulator over iceoryx2 shared memory.
+//!
+//! * [`messages`]: the `#[repr(C)]` message layouts and [`monotonic_ns`].
+//! * [`services`]: service names and settings, the plant's and the
+//!   controller's ports, observers, dead-node cleanup.
+//! * [`IpcError`]: typed errors.
+
+pub mod error;
+pub mod messages;
+pub mod services;
+
+pub use error::IpcError;
+pub use messages::{
+    fault, mode, monotonic_ns, status, JointState, LayoutMismatch, Message, Telemetry,
+    TorqueCommand, JOINTS, LAYOUT_VERSION,
+};
+pub use services::{
+    cleanup_dead_nodes, CleanupReport, ControllerPorts, IpcNode, IpcService, Observer, PlantPorts,
+    ServiceNames, StateObserver, TelemetrySubscriber, Topic, TorqueObserver,
+};

@@ -1,0 +1,126 @@
+//! Absolute deadlines on CLOCK_MONOTONIC: the next deadline advances by the
+//! period from the previous one, never "a period from now", so the loop does
+//! not drift; an optional spin finish trades a little CPU for low jitter.
+
+/// Nanoseconds on CLOCK_MONOTONIC, comparable across processes on one machine.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until `deadline_ns` on CLOCK_MONOTONIC (absolute; retried on EINTR).
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: clock_nanosleep reads `ts`; the remainder pointer may be null with TIMER_ABSTIME.
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if rc != libc::EINTR {
+            return;
+        }
+    }
+}
+
+/// A periodic schedule of absolute deadlines `start + k * period`.
+#[derive(Debug, Clone)]
+pub struct DeadlineTimer {
+    next_ns: u64,
+    period_ns: u64,
+    spin_ns: u64,
+    missed: u64,
+}
+
+impl DeadlineTimer {
+    /// First deadline at `start_ns`, then every `period_ns`; the last `spin_ns`
+    /// before each deadline are busy-waited instead of slept.
+    pub fn new(start_ns: u64, period_ns: u64, spin_ns: u64) -> Self {
+        Self {
+            next_ns: start_ns,
+            period_ns: period_ns.max(1),
+            spin_ns: spin_ns.min(period_ns),
+            missed: 0,
+        }
+    }
+
+    /// The deadline the next [`DeadlineTimer::wait`] waits for (ns).
+    pub fn next_deadline_ns(&self) -> u64 {
+        self.next_ns
+    }
+
+    /// The period (ns).
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// Deadlines skipped because the loop was already past them.
+    pub fn missed(&self) -> u64 {
+        self.missed
+    }
+
+    /// Waits for the next deadline and returns (deadline, lateness of the
+    /// wake-up in ns). If the loop is already more than a period late, the
+    /// missed deadlines are skipped (counted) rather than run back to back.
+    pub fn wait(&mut self) -> (u64, i64) {
+        let deadline = self.next_ns;
+        if self.spin_ns > 0 {
+            let coarse = deadline.saturating_sub(self.spin_ns);
+            if monotonic_ns() < coarse {
+                sleep_until_ns(coarse);
+            }
+            while monotonic_ns() < deadline {
+                std::hint::spin_loop();
+            }
+        } else {
+            sleep_until_ns(deadline);
+        }
+        let now = monotonic_ns();
+        self.next_ns = deadline + self.period_ns;
+        if now >= self.next_ns {
+            let behind = (now - self.next_ns) / self.period_ns + 1;
+            self.missed += behind;
+            self.next_ns += behind * self.period_ns;
+        }
+        (deadline, now as i64 - deadline as i64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deadlines_advance_by_the_period_and_never_wake_early() {
+        let start = monotonic_ns() + 1_000_000;
+        let mut t = DeadlineTimer::new(start, 500_000, 50_000);
+        for k in 0..5 {
+            let (d, late) = t.wait();
+            assert_eq!(d, start + k * 500_000);
+            assert!(late >= 0);
+        }
+    }
+
+    #[test]
+    fn a_stalled_loop_skips_and_counts_missed_deadlines() {
+        let start = monotonic_ns();
+        let mut t = DeadlineTimer::new(start, 100_000, 0);
+        t.wait();
+        sleep_until_ns(start + 1_050_000);
+        t.wait();
+        assert!(t.missed() >= 9, "missed {}", t.missed());
+        assert!(t.next_deadline_ns() > monotonic_ns() - 100_000);
+    }
+}
