@@ -172,8 +172,6 @@ pub fn run(scenario: &Scenario, options: &PlantRunOptions) -> Result<PlantReport
                 timer.wait();
             }
             lp.integrate();
-        } else if clock == ClockMode::Realtime {
-            timer.wait();
         }
         if stop_requested() {
             stop_reason = "signal";
@@ -181,6 +179,12 @@ pub fn run(scenario: &Scenario, options: &PlantRunOptions) -> Result<PlantReport
         }
         lp.publish(k)?;
         let answered = match clock {
+            // The drive is enabled once a controller answers: the clock starts then.
+            ClockMode::Realtime if k == 0 => {
+                let answered = lp.wait_answer(None)?;
+                timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
+                answered
+            }
             ClockMode::Lockstep if k < scenario.steps => lp.wait_answer(None)?,
             ClockMode::Realtime if k < scenario.steps => {
                 let until = timer.next_deadline_ns().saturating_sub(spin_ns);

@@ -225,7 +225,16 @@ pub fn run(scenario: &Scenario, options: &ControllerOptions) -> Result<Controlle
                 let (deadline, late) = t.wait();
                 lp.lateness.record(late);
                 match lp.next_fresh_state(Some(deadline + lead_ns + period_ns / 2))? {
-                    Some(s) => lp.answer(&s, late)?,
+                    Some(s) => {
+                        lp.answer(&s, late)?;
+                        // Keep waking `lead` ahead of the plant's states: if this one
+                        // was already waiting when we woke, or came much later than
+                        // expected, the plant's phase moved (restart, skipped period).
+                        let expected = deadline + lead_ns;
+                        if s.publish_time_ns < deadline || s.publish_time_ns > expected + lead_ns {
+                            t.realign(s.publish_time_ns + period_ns - lead_ns);
+                        }
+                    }
                     None => lp.report.stale_states += 1,
                 }
                 if monotonic_ns() > deadline + period_ns {

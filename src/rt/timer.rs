@@ -71,6 +71,18 @@ impl DeadlineTimer {
         self.missed
     }
 
+    /// Moves the schedule so that the next deadline is `next_ns` (and every
+    /// period after it), e.g. to follow the phase of another process's clock.
+    /// A `next_ns` already in the past is moved forward by whole periods.
+    pub fn realign(&mut self, next_ns: u64) {
+        let now = monotonic_ns();
+        let mut next = next_ns;
+        if next <= now {
+            next += ((now - next) / self.period_ns + 1) * self.period_ns;
+        }
+        self.next_ns = next;
+    }
+
     /// Waits for the next deadline and returns (deadline, lateness of the
     /// wake-up in ns). If the loop is already more than a period late, the
     /// missed deadlines are skipped (counted) rather than run back to back.

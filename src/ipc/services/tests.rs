@@ -518,3 +518,38 @@ fn dead_node_cleanup_removes_crashed_plant() {
     }
     fx.assert_no_leftovers();
 }
+
+#[test]
+fn service_with_foreign_settings_is_refused() {
+    let fx = Fixture::new("settings");
+    {
+        // A foreign tool creates the torque service like this build does but
+        // allowing two publishers: iceoryx2 alone would accept it.
+        let s = torque_settings();
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(&fx.node("foreign")).expect("node name"))
+            .create::<IpcService>()
+            .expect("node");
+        let _service = node
+            .service_builder(&ServiceName::new(&fx.names.torque_cmd).expect("service name"))
+            .publish_subscribe::<TorqueCommand>()
+            .max_publishers(2)
+            .max_subscribers(s.max_subscribers)
+            .max_nodes(s.max_nodes)
+            .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
+            .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)
+            .history_size(s.history_size)
+            .enable_safe_overflow(s.enable_safe_overflow)
+            .open_or_create()
+            .expect("foreign service");
+        let err = ControllerPorts::open(&fx.names, &fx.node("controller"))
+            .err()
+            .expect("foreign settings must be refused");
+        assert!(
+            matches!(&err, IpcError::SettingsMismatch { service, .. } if **service == fx.names.torque_cmd),
+            "{err:?}"
+        );
+        assert!(!err.to_string().contains('\n'), "{err}");
+    }
+    fx.assert_no_leftovers();
+}
