@@ -10,14 +10,14 @@
 
 pub mod config;
 pub mod control;
+pub mod daemon;
 pub mod experiment;
+pub mod ipc;
 pub mod law;
+pub mod logging;
 pub mod model;
 pub mod path;
 pub mod plant;
 pub mod qp;
-pub mod sim;
-pub mod daemon;
-pub mod ipc;
-pub mod logging;
 pub mod rt;
+pub mod sim;

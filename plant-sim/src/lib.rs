@@ -65,8 +65,11 @@ impl PlantLoop {
     /// Takes in a command: records the round trip when it answers the last state.
     fn accept(&mut self, cmd: TorqueCommand, arrival_ns: u64) {
         if let Some(last) = &self.last_published {
-            if cmd.state_sequence == last.sequence && cmd.state_publish_time_ns == last.publish_time_ns {
-                self.rtt.record(arrival_ns.saturating_sub(last.publish_time_ns) as i64);
+            if cmd.state_sequence == last.sequence
+                && cmd.state_publish_time_ns == last.publish_time_ns
+            {
+                self.rtt
+                    .record(arrival_ns.saturating_sub(last.publish_time_ns) as i64);
             }
         }
         self.held = Some(cmd);
@@ -79,8 +82,21 @@ impl PlantLoop {
         }
     }
 
-    /// Waits for the command answering the last state, until `until_ns` (None: forever).
+    /// Publishes the last state again (new publish time), so that a controller
+    /// that attached after it was first sent receives it.
+    fn republish(&mut self) -> Result<(), DaemonError> {
+        if let Some(mut msg) = self.last_published {
+            msg.publish_time_ns = monotonic_ns();
+            self.ports.publish_state(&msg)?;
+            self.last_published = Some(msg);
+        }
+        Ok(())
+    }
+
+    /// Waits for the command answering the last state, until `until_ns`
+    /// (None: forever, re-sending the state every [`STOP_POLL`] meanwhile).
     fn wait_answer(&mut self, until_ns: Option<u64>) -> Result<bool, DaemonError> {
+        let mut resend_at = monotonic_ns() + STOP_POLL.as_nanos() as u64;
         loop {
             if self.answers_last() {
                 return Ok(true);
@@ -101,12 +117,20 @@ impl PlantLoop {
                     c
                 }
                 WaitMode::Event => {
-                    let left = until_ns.map_or(STOP_POLL, |u| Duration::from_nanos(u - now).min(STOP_POLL));
-                    self.ports.wait_torque(left)?
+                    let left = until_ns
+                        .map_or(STOP_POLL, |u| Duration::from_nanos(u - now).min(STOP_POLL));
+                    match self.ports.wait_torque(left) {
+                        // A signal woke the wait: the loop checks the stop flag.
+                        Err(pointwise::ipc::IpcError::Interrupted { .. }) => None,
+                        other => other?,
+                    }
                 }
             };
             if let Some(c) = got {
                 self.accept(c, monotonic_ns());
+            } else if until_ns.is_none() && monotonic_ns() >= resend_at {
+                self.republish()?;
+                resend_at = monotonic_ns() + STOP_POLL.as_nanos() as u64;
             }
         }
     }
@@ -133,8 +157,15 @@ impl PlantLoop {
 pub fn run(scenario: &Scenario, options: &PlantRunOptions) -> Result<PlantReport, DaemonError> {
     let cfg = &scenario.config;
     let names = ServiceNames::new(&cfg.ipc.prefix, &cfg.robot.name);
-    let ports = PlantPorts::open(&names, options.node_name.as_deref().unwrap_or("pointwise-plant"))?;
-    let grant = apply_realtime(cfg.realtime.plant_core, cfg.realtime.fifo_priority, cfg.realtime.lock_memory);
+    let ports = PlantPorts::open(
+        &names,
+        options.node_name.as_deref().unwrap_or("pointwise-plant"),
+    )?;
+    let grant = apply_realtime(
+        cfg.realtime.plant_core,
+        cfg.realtime.fifo_priority,
+        cfg.realtime.lock_memory,
+    );
     for w in &grant.warnings {
         tracing::warn!("{w}");
     }

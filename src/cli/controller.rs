@@ -9,7 +9,8 @@ pub fn run(args: &ControllerArgs) -> CliResult {
     if let Some(c) = args.clock {
         config.ipc.clock = c;
     }
-    let scenario = pointwise::config::Scenario::new(config).map_err(pointwise::config::ConfigError::Invalid)?;
+    let scenario = pointwise::config::Scenario::new(config)
+        .map_err(pointwise::config::ConfigError::Invalid)?;
     pointwise::daemon::install_signal_handlers();
     let report = controller::run(
         &scenario,

@@ -96,7 +96,8 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     if let Some(c) = args.clock {
         config.ipc.clock = c;
     }
-    let scenario = Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
+    let scenario =
+        Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
     let plant_bin = sibling_binary("plant-sim")?;
     let me = std::env::current_exe()?;
 
@@ -157,7 +158,10 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let (mut plant_status, mut controller_status) = (None, None);
     let mut failed_at: Option<Instant> = None;
     while plant_status.is_none() || controller_status.is_none() {
-        telemetry.wait_drain(Duration::from_millis(5), &mut absorb)?;
+        match telemetry.wait_drain(Duration::from_millis(5), &mut absorb) {
+            Ok(_) | Err(pointwise::ipc::IpcError::Interrupted { .. }) => {}
+            Err(e) => return Err(e.into()),
+        }
         if stop_requested() {
             children.forward_stop();
         }
@@ -194,7 +198,8 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let plant: PlantReport = read_report(&plant_report);
     let controller: ControllerReport = read_report(&controller_report);
     let _ = std::fs::remove_dir_all(&work);
-    let ok = plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
+    let ok =
+        plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
     if !ok {
         return Err(format!(
             "launch failed: plant-sim {}, controller {}",
@@ -235,7 +240,14 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         std::fs::write(dir.join("summary.json"), json + "\n")?;
     }
     println!("{}", summary_line(&summary));
-    let us = |p: &Percentiles| format!("p50 {:.1} p99 {:.1} max {:.1} us", p.p50 / 1e3, p.p99 / 1e3, p.max / 1e3);
+    let us = |p: &Percentiles| {
+        format!(
+            "p50 {:.1} p99 {:.1} max {:.1} us",
+            p.p50 / 1e3,
+            p.p99 / 1e3,
+            p.max / 1e3
+        )
+    };
     println!(
         "loop ({}): round trip {}; controller wake-up lateness {}; compute {}; overruns {}, stale states {}, late commands {}, telemetry dropped {}, SCHED_FIFO {}",
         launch.clock,

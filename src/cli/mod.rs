@@ -111,7 +111,9 @@ fn parse_clock(s: &str) -> Result<ClockMode, String> {
     match s {
         "realtime" => Ok(ClockMode::Realtime),
         "lockstep" => Ok(ClockMode::Lockstep),
-        _ => Err(format!("unknown clock {s:?}; expected realtime or lockstep")),
+        _ => Err(format!(
+            "unknown clock {s:?}; expected realtime or lockstep"
+        )),
     }
 }
 

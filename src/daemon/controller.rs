@@ -16,7 +16,9 @@ use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
 use crate::config::{ClockMode, Scenario, WaitMode};
 use crate::control::Controller;
-use crate::ipc::{mode, monotonic_ns, ControllerPorts, JointState, ServiceNames, Telemetry, TorqueCommand};
+use crate::ipc::{
+    mode, monotonic_ns, ControllerPorts, JointState, ServiceNames, Telemetry, TorqueCommand,
+};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
 use std::time::Duration;
 
@@ -109,14 +111,14 @@ impl Loop {
     }
 
     fn finished(&self, hold: bool) -> bool {
-        !hold
-            && self
-                .last
-                .is_some_and(|s| s.sequence >= self.scenario.steps)
+        !hold && self.last.is_some_and(|s| s.sequence >= self.scenario.steps)
     }
 
     /// Waits for the next fresh state until `until_ns` (or forever when None).
-    fn next_fresh_state(&mut self, until_ns: Option<u64>) -> Result<Option<JointState>, DaemonError> {
+    fn next_fresh_state(
+        &mut self,
+        until_ns: Option<u64>,
+    ) -> Result<Option<JointState>, DaemonError> {
         loop {
             if stop_requested() {
                 return Ok(None);
@@ -128,14 +130,21 @@ impl Loop {
             let got = match self.scenario.config.ipc.wait {
                 WaitMode::BusyPoll => self.ports.latest_state()?,
                 WaitMode::Event => {
-                    let left = until_ns.map_or(STOP_POLL, |u| Duration::from_nanos(u - now).min(STOP_POLL));
-                    self.ports.wait_state(left)?
+                    let left = until_ns
+                        .map_or(STOP_POLL, |u| Duration::from_nanos(u - now).min(STOP_POLL));
+                    match self.ports.wait_state(left) {
+                        // A signal woke the wait: the loop checks the stop flag.
+                        Err(crate::ipc::IpcError::Interrupted { .. }) => None,
+                        other => other?,
+                    }
                 }
             };
             match got {
                 Some(s) if self.is_fresh(&s) => return Ok(Some(s)),
                 Some(_) => {}
-                None if self.scenario.config.ipc.wait == WaitMode::BusyPoll => std::hint::spin_loop(),
+                None if self.scenario.config.ipc.wait == WaitMode::BusyPoll => {
+                    std::hint::spin_loop()
+                }
                 None => {}
             }
         }
@@ -153,10 +162,16 @@ impl Loop {
 }
 
 /// Runs the controller daemon until the path's end, a signal, or an error.
-pub fn run(scenario: &Scenario, options: &ControllerOptions) -> Result<ControllerReport, DaemonError> {
+pub fn run(
+    scenario: &Scenario,
+    options: &ControllerOptions,
+) -> Result<ControllerReport, DaemonError> {
     let cfg = &scenario.config;
     let names = ServiceNames::new(&cfg.ipc.prefix, &cfg.robot.name);
-    let node_name = options.node_name.as_deref().unwrap_or("pointwise-controller");
+    let node_name = options
+        .node_name
+        .as_deref()
+        .unwrap_or("pointwise-controller");
     let ports = ControllerPorts::open(&names, node_name)?;
     let grant = apply_realtime(
         cfg.realtime.controller_core,
@@ -217,7 +232,11 @@ pub fn run(scenario: &Scenario, options: &ControllerOptions) -> Result<Controlle
                     if clock == ClockMode::Realtime {
                         // Wake `lead` ahead of each expected state.
                         let first = s.publish_time_ns + period_ns - lead_ns;
-                        timer = Some(DeadlineTimer::new(first.max(monotonic_ns()), period_ns, spin_ns));
+                        timer = Some(DeadlineTimer::new(
+                            first.max(monotonic_ns()),
+                            period_ns,
+                            spin_ns,
+                        ));
                     }
                 }
             }

@@ -65,8 +65,12 @@ pub struct PlantReport {
 }
 
 /// Writes a report as pretty JSON.
-pub fn write_report<T: Serialize>(path: &std::path::Path, report: &T) -> Result<(), super::DaemonError> {
-    let json = serde_json::to_string_pretty(report).map_err(|e| super::DaemonError::Report(e.to_string()))?;
+pub fn write_report<T: Serialize>(
+    path: &std::path::Path,
+    report: &T,
+) -> Result<(), super::DaemonError> {
+    let json = serde_json::to_string_pretty(report)
+        .map_err(|e| super::DaemonError::Report(e.to_string()))?;
     std::fs::write(path, json + "\n")
         .map_err(|e| super::DaemonError::Report(format!("cannot write {}: {e}", path.display())))
 }

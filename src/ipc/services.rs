@@ -374,8 +374,10 @@ fn create_node(node_name: &str) -> Result<IpcNode, IpcError> {
         name: node_name.to_owned(),
         source,
     })?;
+    // The daemons install their own SIGINT/SIGTERM handlers (a flag the loops poll).
     NodeBuilder::new()
         .name(&name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<IpcService>()
         .map_err(|source| IpcError::NodeCreate {
             node: node_name.to_owned(),

@@ -215,7 +215,10 @@ fn pointwise_optimal_beats_clipping_on_its_own_objective() {
         (predicted(&t_po) - a_ref).norm(),
         (predicted(&t_rmac) - a_ref).norm(),
     );
-    assert!(d_po < d_rmac * (1.0 - 1e-3), "pointwise {d_po} rmac {d_rmac}");
+    assert!(
+        d_po < d_rmac * (1.0 - 1e-3),
+        "pointwise {d_po} rmac {d_rmac}"
+    );
 }
 
 #[test]

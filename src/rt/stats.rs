@@ -100,7 +100,10 @@ mod tests {
     fn nearest_rank_percentiles() {
         let v: Vec<i64> = (1..=1000).collect();
         let p = Percentiles::of(&v);
-        assert_eq!((p.p50, p.p90, p.p99, p.p999, p.max), (500.0, 900.0, 990.0, 999.0, 1000.0));
+        assert_eq!(
+            (p.p50, p.p90, p.p99, p.p999, p.max),
+            (500.0, 900.0, 990.0, 999.0, 1000.0)
+        );
         assert_eq!(p.count, 1000);
         assert_eq!(Percentiles::of(&[]).count, 0);
     }

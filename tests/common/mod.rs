@@ -1,0 +1,152 @@
+//! Helpers of the integration tests: the real binaries, a private service
+//! prefix and a scratch directory per test, child processes killed on drop.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The `pointwise` binary cargo built for these tests.
+pub fn pointwise_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_pointwise"))
+}
+
+/// The `plant-sim` binary, built beside `pointwise` by `cargo test --workspace`.
+pub fn plant_bin() -> PathBuf {
+    let p = pointwise_bin().with_file_name("plant-sim");
+    assert!(
+        p.is_file(),
+        "{} is missing: run the tests with `cargo test --workspace`",
+        p.display()
+    );
+    p
+}
+
+/// A scratch directory and a service prefix of one test, removed on drop.
+pub struct TestEnv {
+    pub dir: PathBuf,
+    pub prefix: String,
+}
+
+impl TestEnv {
+    pub fn new(name: &str) -> Self {
+        let prefix = format!("test-{name}-{}/", std::process::id());
+        let dir =
+            std::env::temp_dir().join(format!("pointwise-test-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self { dir, prefix }
+    }
+
+    /// Writes a scenario: the paper's defaults with this test's prefix, plus `extra` TOML.
+    pub fn config(&self, file: &str, clock: &str, extra: &str) -> PathBuf {
+        let path = self.dir.join(file);
+        let text = format!(
+            "[ipc]\nprefix = \"{}\"\nclock = \"{clock}\"\n{extra}\n",
+            self.prefix
+        );
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+}
+
+impl Drop for TestEnv {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// A child process killed (SIGKILL) if the test ends while it still runs.
+pub struct Daemon {
+    pub child: Option<Child>,
+    pub name: &'static str,
+}
+
+impl Daemon {
+    pub fn spawn(name: &'static str, cmd: &mut Command) -> Self {
+        let child = cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        Self {
+            child: Some(child),
+            name,
+        }
+    }
+
+    pub fn pid(&self) -> i32 {
+        self.child.as_ref().unwrap().id() as i32
+    }
+
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.pid(), sig) };
+    }
+
+    pub fn is_running(&mut self) -> bool {
+        self.child.as_mut().unwrap().try_wait().unwrap().is_none()
+    }
+
+    /// Waits for the exit (at most `timeout`), returning the output.
+    pub fn wait(mut self, timeout: Duration) -> Output {
+        let start = Instant::now();
+        while self.is_running() {
+            if start.elapsed() > timeout {
+                self.signal(libc::SIGKILL);
+                let out = self.child.take().unwrap().wait_with_output().unwrap();
+                panic!(
+                    "{} did not stop within {timeout:?}; stderr:\n{}",
+                    self.name,
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        self.child.take().unwrap().wait_with_output().unwrap()
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if let Some(c) = self.child.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Asserts a process succeeded, showing its stderr otherwise.
+pub fn assert_success(name: &str, out: &Output) {
+    assert!(
+        out.status.success(),
+        "{name} failed with {}:\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Reads a JSON file.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Waits until `path` exists (a daemon's report) or panics after `timeout`.
+pub fn wait_for_file(path: &Path, timeout: Duration) {
+    let start = Instant::now();
+    while !path.exists() {
+        assert!(
+            start.elapsed() < timeout,
+            "{} never appeared",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}

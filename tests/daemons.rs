@@ -1,0 +1,242 @@
+//! The two daemons over real iceoryx2 shared memory, as real processes.
+
+mod common;
+
+use common::*;
+use std::process::Command;
+use std::time::Duration;
+
+/// Lockstep tests need no real-time privileges; keep them off so parallel tests
+/// do not starve each other on a 2-core machine.
+const NO_FIFO: &str = "[realtime]\nfifo_priority = 0\nlock_memory = false\n";
+
+fn trace(dir: &std::path::Path) -> String {
+    std::fs::read_to_string(dir.join("trace.csv")).unwrap()
+}
+
+#[test]
+fn lockstep_launch_equals_the_offline_simulator_bit_for_bit() {
+    let env = TestEnv::new("lockstep");
+    for law in ["pd-optimal", "pointwise-optimal", "rmac"] {
+        let cfg = env.config("lockstep.toml", "lockstep", NO_FIFO);
+        let (ipc, offline) = (
+            env.path(&format!("ipc-{law}")),
+            env.path(&format!("offline-{law}")),
+        );
+        let out = Command::new(pointwise_bin())
+            .args(["launch", "--law", law, "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&ipc)
+            .output()
+            .unwrap();
+        assert_success("launch", &out);
+        let out = Command::new(pointwise_bin())
+            .args(["sim", "--law", law, "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&offline)
+            .output()
+            .unwrap();
+        assert_success("sim", &out);
+        let (a, b) = (trace(&ipc), trace(&offline));
+        assert_eq!(a.lines().count(), 1984, "header + k = 0..=1982");
+        assert!(
+            a == b,
+            "{law}: the lockstep trace differs from the offline one"
+        );
+        let s = read_json(&ipc.join("summary.json"));
+        let o = read_json(&offline.join("summary.json"));
+        for key in [
+            "max_path_error_mm",
+            "mean_path_error_mm",
+            "max_abs_torque_nm",
+            "qp_iterations_max",
+        ] {
+            assert_eq!(s[key], o[key], "{law}: {key}");
+        }
+        assert_eq!(s["telemetry_dropped"], 0);
+        assert_eq!(s["out_of_bounds_commands"], 0);
+        assert!(s["loop_rtt_ns"]["count"].as_u64().unwrap() >= 1982);
+    }
+}
+
+#[test]
+fn realtime_launch_tracks_within_twice_the_offline_error() {
+    let env = TestEnv::new("realtime");
+    let cfg = env.config("rt.toml", "realtime", "");
+    let (ipc, offline) = (env.path("ipc"), env.path("offline"));
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&ipc)
+        .output()
+        .unwrap();
+    assert_success("launch", &out);
+    let out = Command::new(pointwise_bin())
+        .args(["sim", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&offline)
+        .output()
+        .unwrap();
+    assert_success("sim", &out);
+    let s = read_json(&ipc.join("summary.json"));
+    let o = read_json(&offline.join("summary.json"));
+    let (rt_max, off_max) = (
+        s["max_path_error_mm"].as_f64().unwrap(),
+        o["max_path_error_mm"].as_f64().unwrap(),
+    );
+    let (rt_mean, off_mean) = (
+        s["mean_path_error_mm"].as_f64().unwrap(),
+        o["mean_path_error_mm"].as_f64().unwrap(),
+    );
+    assert!(
+        rt_max <= 2.0 * off_max,
+        "realtime max {rt_max} mm vs offline {off_max} mm"
+    );
+    assert!(
+        rt_mean <= 2.0 * off_mean,
+        "realtime mean {rt_mean} mm vs offline {off_mean} mm"
+    );
+    for (i, bound) in [4.0, 2.0].iter().enumerate() {
+        assert!(s["max_abs_torque_nm"][i].as_f64().unwrap() <= *bound);
+    }
+    assert!(s["samples"].as_u64().unwrap() > 1900, "{s}");
+}
+
+#[test]
+fn a_second_controller_is_refused_and_the_first_keeps_running() {
+    let env = TestEnv::new("second");
+    let cfg = env.config("c.toml", "lockstep", NO_FIFO);
+    let report = env.path("first.json");
+    let mut first = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--hold", "--config"])
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&report),
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(first.is_running());
+    let second = Command::new(pointwise_bin())
+        .args(["controller", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!second.status.success());
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(err.contains("another controller already owns"), "{err}");
+    assert_eq!(
+        err.lines().filter(|l| l.starts_with("error:")).count(),
+        1,
+        "{err}"
+    );
+    assert!(first.is_running(), "the first controller must be untouched");
+    // The first still controls: a lockstep plant runs the whole scenario against it.
+    let plant = Command::new(plant_bin())
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_success("plant-sim", &plant);
+    first.signal(libc::SIGINT);
+    let out = first.wait(Duration::from_secs(10));
+    assert_success("controller", &out);
+    let r = read_json(&report);
+    assert_eq!(r["cycles"], 1983, "{r}");
+    assert_eq!(r["stop_reason"], "signal");
+}
+
+#[test]
+fn the_controller_restarts_mid_run_and_reattaches() {
+    let env = TestEnv::new("ctlrestart");
+    let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 3.0\n");
+    let plant_report = env.path("plant.json");
+    let plant = Daemon::spawn(
+        "plant-sim",
+        Command::new(plant_bin())
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&plant_report),
+    );
+    let first_report = env.path("c1.json");
+    let first = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--config"])
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&first_report),
+    );
+    std::thread::sleep(Duration::from_millis(800));
+    first.signal(libc::SIGTERM);
+    assert_success("first controller", &first.wait(Duration::from_secs(5)));
+    let r1 = read_json(&first_report);
+    assert_eq!(r1["stop_reason"], "signal");
+    let answered_first = r1["last_state_sequence"].as_u64().unwrap();
+    assert!(answered_first > 100, "{r1}");
+
+    let second_report = env.path("c2.json");
+    let second = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--config"])
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&second_report),
+    );
+    assert_success("plant-sim", &plant.wait(Duration::from_secs(20)));
+    assert_success("second controller", &second.wait(Duration::from_secs(10)));
+    let r2 = read_json(&second_report);
+    assert_eq!(r2["stop_reason"], "end-of-path", "{r2}");
+    assert_eq!(r2["last_state_sequence"], 3000);
+    assert!(r2["cycles"].as_u64().unwrap() > 1000, "{r2}");
+    let p = read_json(&plant_report);
+    assert_eq!(p["periods"], 3000);
+    assert_eq!(p["out_of_bounds_commands"], 0);
+}
+
+#[test]
+fn the_plant_restarts_mid_run_and_the_controller_follows() {
+    let env = TestEnv::new("plantrestart");
+    let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 1.0\n");
+    let report = env.path("controller.json");
+    let controller = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--hold", "--config"])
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&report),
+    );
+    let first = Daemon::spawn(
+        "plant-sim",
+        Command::new(plant_bin()).arg("--config").arg(&cfg),
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    first.signal(libc::SIGINT);
+    assert_success("first plant", &first.wait(Duration::from_secs(5)));
+    let second_report = env.path("plant2.json");
+    let second = Command::new(plant_bin())
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--report")
+        .arg(&second_report)
+        .output()
+        .unwrap();
+    assert_success("second plant", &second);
+    let p = read_json(&second_report);
+    assert_eq!(p["periods"], 1000);
+    assert_eq!(p["stop_reason"], "end-of-path");
+    // The second plant's every state was answered (it waits for the first answer).
+    assert!(p["loop_rtt_ns"]["count"].as_u64().unwrap() > 900, "{p}");
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(5)));
+    let r = read_json(&report);
+    assert!(r["plant_restarts"].as_u64().unwrap() >= 1, "{r}");
+    assert_eq!(r["last_state_sequence"], 1000);
+}
