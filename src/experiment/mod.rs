@@ -154,13 +154,13 @@ impl PaperReport {
         let _ = writeln!(md, "## Exact model (Fig. 4) and control runs\n");
         let _ = writeln!(
             md,
-            "| run | max error (mm) | mean error (mm) | max abs torque (N·m) | at bound | QP sweeps mean / max | capped | infeasible |\n|---|---:|---:|---:|---:|---:|---:|---:|"
+            "| run | max error (mm) | mean error (mm) | max error, 2nd half (mm) | max abs torque (N·m) | at bound | QP sweeps mean / max | capped | infeasible |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|"
         );
         for r in self.runs.iter().filter(|r| r.spec.group != "model-error") {
             let s = &r.summary;
             let _ = writeln!(
                 md,
-                "| {}{} | {:.3} | {:.3} | {:.3}, {:.3} | {:.1} % | {:.1} / {} | {} | {} |",
+                "| {}{} | {:.3} | {:.3} | {:.4} | {:.3}, {:.3} | {:.1} % | {:.1} / {} | {} | {} |",
                 r.spec.label,
                 if r.spec.group == "control" {
                     " (control)"
@@ -169,6 +169,7 @@ impl PaperReport {
                 },
                 s.max_path_error_mm,
                 s.mean_path_error_mm,
+                s.max_path_error_second_half_mm,
                 s.max_abs_torque_nm[0],
                 s.max_abs_torque_nm[1],
                 s.bound_active_fraction * 100.0,

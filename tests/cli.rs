@@ -1,0 +1,164 @@
+//! The `pointwise` command line as a user meets it: files, keys, errors, exit codes.
+
+mod common;
+
+use common::*;
+use std::process::Command;
+
+const SUMMARY_KEYS: [&str; 10] = [
+    "law",
+    "steps",
+    "max_path_error_mm",
+    "mean_path_error_mm",
+    "max_abs_torque_nm",
+    "bound_active_fraction",
+    "qp_iterations_mean",
+    "qp_iterations_max",
+    "qp_capped",
+    "qp_infeasible",
+];
+
+#[test]
+fn sim_writes_the_trace_and_the_summary_with_stable_names() {
+    let env = TestEnv::new("cli-sim");
+    let out_dir = env.path("run");
+    let out = Command::new(pointwise_bin())
+        .args([
+            "sim",
+            "--law",
+            "rmac",
+            "--kv",
+            "54",
+            "--kp",
+            "300",
+            "--model-scale",
+            "0.5",
+            "--out",
+        ])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_success("sim", &out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.lines().count(), 1, "one-line summary: {stdout}");
+    assert!(stdout.starts_with("rmac: 1982 steps"), "{stdout}");
+
+    let trace = std::fs::read_to_string(out_dir.join("trace.csv")).unwrap();
+    let mut lines = trace.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,xd,yd,x,y,ex,ey,q1,q2,qd1,qd2,tau1,tau2,kv1,kv2,kp1,kp2,qp_iterations"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 1983);
+    assert_eq!(rows[0][1..3], [0.48, 0.13]);
+    assert!(rows
+        .iter()
+        .all(|r| r.len() == 18 && r[11].abs() <= 4.0 && r[12].abs() <= 2.0));
+    assert!(rows.iter().all(|r| r[13] == 54.0 && r[15] == 300.0));
+
+    let s = read_json(&out_dir.join("summary.json"));
+    for key in SUMMARY_KEYS {
+        assert!(!s[key].is_null(), "missing {key} in {s}");
+    }
+    assert_eq!(s["law"], "rmac");
+    assert_eq!(s["steps"], 1982);
+    assert_eq!(s["model_scale"], 0.5);
+    assert_eq!(s["max_abs_torque_nm"].as_array().unwrap().len(), 2);
+}
+
+fn run_with_config(env: &TestEnv, text: &str) -> std::process::Output {
+    let path = env.path("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    Command::new(pointwise_bin())
+        .args(["sim", "--config"])
+        .arg(&path)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn bad_input_gives_one_error_line_and_a_non_zero_exit() {
+    let env = TestEnv::new("cli-bad");
+    let cases = [
+        ("[arm]\nm2_kg = 0.0\n", "arm.m2_kg"),
+        ("[timing]\nplant_step_s = 0.00015\n", "timing.plant_step_s"),
+        ("[limits]\ntorque_max_nm = [4.0, -2.0]\n", "limits.torque_max_nm[1]"),
+        ("[path]\nkind = \"circle\"\ncenter_m = [0.75, 0.0]\nradius_m = 0.03\nspeed_m_s = 0.1\nlaps = 1.0\n", "outside the arm's reach"),
+        ("[timing]\nbogus = 1\n", "unknown field `bogus`"),
+        ("[timing\n", "bad.toml"),
+    ];
+    for (text, needle) in cases {
+        let out = run_with_config(&env, text);
+        assert_eq!(out.status.code(), Some(1), "{text:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let lines: Vec<&str> = err.lines().collect();
+        assert_eq!(lines.len(), 1, "{text:?} gave {err:?}");
+        assert!(
+            lines[0].starts_with("error: ") && lines[0].contains(needle),
+            "{text:?} gave {err:?}"
+        );
+        assert!(!err.contains("panicked"));
+    }
+    let missing = Command::new(pointwise_bin())
+        .args(["sim", "--config", "/nonexistent/scenario.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&missing.stderr).contains("cannot read /nonexistent/scenario.toml")
+    );
+    let bad_law = Command::new(pointwise_bin())
+        .args(["sim", "--law", "pid"])
+        .output()
+        .unwrap();
+    assert_eq!(bad_law.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad_law.stderr).contains("unknown law \"pid\""));
+}
+
+#[test]
+fn paper_writes_every_run_and_reproduces_the_settled_points() {
+    let env = TestEnv::new("cli-paper");
+    let dir = env.path("paper");
+    let out = Command::new(pointwise_bin())
+        .arg("paper")
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_success("paper", &out);
+    let md = std::fs::read_to_string(dir.join("paper.md")).unwrap();
+    assert!(md.contains("## Model error (Fig. 8)"));
+    let report = read_json(&dir.join("paper.json"));
+    let runs = report["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 58);
+    let find = |label: &str, scale: f64| {
+        runs.iter()
+            .find(|r| r["spec"]["label"] == label && r["spec"]["model_scale"] == scale)
+            .unwrap_or_else(|| panic!("no run {label} at {scale}"))["summary"]
+            .clone()
+    };
+    let mean = |label: &str, scale: f64| find(label, scale)["mean_path_error_mm"].as_f64().unwrap();
+    // The literal target switches feedback off: the arm leaves the circle.
+    assert!(
+        find("pd-optimal literal target", 1.0)["max_path_error_mm"]
+            .as_f64()
+            .unwrap()
+            > 100.0
+    );
+    // PD-optimal tracks better than every fixed paper gain, with an exact model.
+    for g in ["kv=1 kp=1", "kv=12 kp=36", "kv=54 kp=300"] {
+        assert!(mean("pd-optimal", 1.0) < mean(&format!("rmac {g}"), 1.0));
+        assert!(mean("pd-optimal", 1.0) < mean(&format!("pointwise-optimal {g}"), 1.0));
+    }
+    // Every run stays inside the torque bound.
+    for r in runs {
+        let t = &r["summary"]["max_abs_torque_nm"];
+        assert!(
+            t[0].as_f64().unwrap() <= 4.0 && t[1].as_f64().unwrap() <= 2.0,
+            "{r}"
+        );
+    }
+}
