@@ -198,6 +198,39 @@ impl Scenario {
         non_negative("plant.position_noise_rad", p.position_noise_rad)?;
         non_negative("plant.velocity_noise_rad_s", p.velocity_noise_rad_s)?;
 
+        let sf = &config.safety;
+        if sf.command_timeout_periods == 0 {
+            return Err(invalid(
+                "safety.command_timeout_periods",
+                "0 must be at least 1",
+            ));
+        }
+        if sf.state_timeout_periods == 0 {
+            return Err(invalid(
+                "safety.state_timeout_periods",
+                "0 must be at least 1",
+            ));
+        }
+        non_negative2("safety.damping_nm_s_rad", &sf.damping_nm_s_rad)?;
+        positive2(
+            "safety.joint_velocity_limit_rad_s",
+            &sf.joint_velocity_limit_rad_s,
+        )?;
+        for (i, [lo, hi]) in sf.joint_position_limits_rad.iter().enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(invalid(
+                    format!("safety.joint_position_limits_rad[{i}]"),
+                    format!("[{lo}, {hi}] must be finite with lower < upper"),
+                ));
+            }
+            if !(lo..=hi).contains(&&q0[i]) {
+                return Err(invalid(
+                    format!("safety.joint_position_limits_rad[{i}]"),
+                    format!("[{lo}, {hi}] excludes the start angle {:.4} rad", q0[i]),
+                ));
+            }
+        }
+
         let rt = &config.realtime;
         if rt.fifo_priority > 99 {
             return Err(invalid(
