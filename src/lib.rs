@@ -5,12 +5,14 @@
 //! The pure control core — [`model`], [`path`], [`qp`], [`law`], [`control`] —
 //! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
 //! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
-//! simulator and the trace/summary formats) and [`experiment`] (the paper's
-//! experiment).
+//! simulator and the trace/summary formats), [`experiment`] (the paper's
+//! experiment) and [`driver`] (the `Hardware` trait and the runner that makes
+//! any arm, simulated or real, a plant process).
 
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod driver;
 pub mod experiment;
 pub mod ipc;
 pub mod law;

@@ -37,8 +37,10 @@ pub struct ControllerReport {
     pub stop_reason: String,
 }
 
-/// The plant daemon's statistics.
+/// The plant daemon's (or a driver's) statistics. Missing keys read as their
+/// defaults, so a foreign plant may write a subset.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct PlantReport {
     /// Clock mode (`realtime` or `lockstep`).
     pub clock: String,
@@ -50,8 +52,24 @@ pub struct PlantReport {
     pub late_commands: u64,
     /// Periods integrated before any command arrived (zero torque held).
     pub periods_without_command: u64,
-    /// Commands outside the torque bound or non-finite, saturated by the drive.
+    /// Commands received outside the torque bound or non-finite, clipped
+    /// (non-finite: zeroed) before they reached the drive.
     pub out_of_bounds_commands: u64,
+    /// Commands dropped because they answer a state this plant never published
+    /// (e.g. queued for a previous plant instance).
+    pub unmatched_commands: u64,
+    /// Times the command watchdog fired (no fresh command for
+    /// `safety.command_timeout_periods` periods).
+    pub watchdog_trips: u64,
+    /// Control periods run with the safe action instead of a command.
+    pub watchdog_periods: u64,
+    /// Times the watchdog fault was left because fresh commands resumed.
+    pub watchdog_recoveries: u64,
+    /// Per trip: from the arrival of the last fresh command to the safe torque
+    /// being written (ns).
+    pub watchdog_time_to_safe_ns: Percentiles,
+    /// Whether the safe action was still in force when the plant stopped.
+    pub watchdog_tripped_at_end: bool,
     /// Round trip from publishing state k to receiving the torque answering k (ns).
     pub loop_rtt_ns: Percentiles,
     /// Plant deadlines missed (realtime).

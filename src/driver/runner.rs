@@ -1,0 +1,485 @@
+//! The driver runner: one loop that turns any [`Hardware`] into a pointwise
+//! plant process (IPC, clocks, timing, watchdog, torque bound, report).
+
+use std::fmt;
+use std::time::Duration;
+
+use super::hardware::{Hardware, HardwareError, HardwareState};
+use super::watchdog::{safe_torque, CommandWatchdog, Verdict};
+use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
+use crate::daemon::{stop_requested, PlantReport};
+use crate::ipc::{
+    monotonic_ns, status, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand, JOINTS,
+};
+use crate::law::TorqueLimits;
+use crate::model::Joint2;
+use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
+
+/// How often an unanswered state is re-sent while the plant waits without a
+/// deadline (before the first answer, and in lockstep), and how often a
+/// blocking wait re-checks for a stop request.
+pub const RESEND_INTERVAL: Duration = Duration::from_millis(50);
+
+/// How long the runner waits for the answer to the scenario's last state
+/// before it stops.
+pub const FINAL_ANSWER_WAIT: Duration = Duration::from_millis(200);
+
+/// Watchdog trips whose time to the safe state is kept for the report.
+const MAX_TRIP_SAMPLES: usize = 4096;
+
+/// Everything the runner needs beyond the hardware.
+#[derive(Debug, Clone)]
+pub struct RunnerConfig {
+    /// Service names of the robot.
+    pub names: ServiceNames,
+    /// iceoryx2 node name.
+    pub node_name: String,
+    /// Who paces the loop.
+    pub clock: ClockMode,
+    /// How waits for a command are done.
+    pub wait: WaitMode,
+    /// Control period T (s).
+    pub control_period_s: f64,
+    /// Publish states k = 0..=N and stop; `None` runs until a signal.
+    pub steps: Option<u64>,
+    /// The actuator bound every written torque is clipped to (N·m).
+    pub limits: TorqueLimits,
+    /// Watchdog timeout, safe action and recovery rule.
+    pub safety: SafetyConfig,
+    /// CPU core to pin the loop to.
+    pub core: Option<usize>,
+    /// SCHED_FIFO priority (0 = normal scheduler).
+    pub fifo_priority: u8,
+    /// mlockall before the loop.
+    pub lock_memory: bool,
+    /// Busy-wait this long before each deadline (s).
+    pub spin_finish_s: f64,
+}
+
+impl RunnerConfig {
+    /// The plant's settings of a validated scenario (node `pointwise-plant`).
+    pub fn from_scenario(scenario: &Scenario) -> Self {
+        let cfg = &scenario.config;
+        Self {
+            names: ServiceNames::new(&cfg.ipc.prefix, &cfg.robot.name),
+            node_name: "pointwise-plant".into(),
+            clock: cfg.ipc.clock,
+            wait: cfg.ipc.wait,
+            control_period_s: scenario.control_period_s,
+            steps: Some(scenario.steps),
+            limits: scenario.limits,
+            safety: cfg.safety,
+            core: cfg.realtime.plant_core,
+            fifo_priority: cfg.realtime.fifo_priority,
+            lock_memory: cfg.realtime.lock_memory,
+            spin_finish_s: cfg.realtime.spin_finish_s,
+        }
+    }
+}
+
+/// Why a driver run failed.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum DriverError {
+    /// Shared-memory transport failure.
+    Ipc(IpcError),
+    /// The hardware reported an error; the runner wrote zero torque (if it
+    /// could) and disabled it before returning.
+    Hardware(HardwareError),
+    /// Lockstep was asked of hardware that is not a simulator.
+    LockstepNeedsSimulation,
+    /// The control period is not a finite number > 0 (s).
+    InvalidPeriod(f64),
+}
+
+impl fmt::Display for DriverError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Ipc(e) => write!(f, "{e}"),
+            Self::Hardware(e) => write!(f, "{e}"),
+            Self::LockstepNeedsSimulation => write!(
+                f,
+                "ipc.clock = \"lockstep\" needs a simulated plant; real hardware runs in realtime"
+            ),
+            Self::InvalidPeriod(p) => {
+                write!(f, "control period {p} s must be a finite number > 0")
+            }
+        }
+    }
+}
+
+impl std::error::Error for DriverError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Ipc(e) => Some(e),
+            Self::Hardware(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<IpcError> for DriverError {
+    fn from(e: IpcError) -> Self {
+        Self::Ipc(e)
+    }
+}
+
+impl From<HardwareError> for DriverError {
+    fn from(e: HardwareError) -> Self {
+        Self::Hardware(e)
+    }
+}
+
+struct Runner<'h, H: Hardware> {
+    hw: &'h mut H,
+    ports: PlantPorts,
+    cfg: RunnerConfig,
+    report: PlantReport,
+    rtt: LatencySamples,
+    trip_latency: LatencySamples,
+    watchdog: CommandWatchdog,
+    /// The newest accepted command (None until the first arrives).
+    held: Option<TorqueCommand>,
+    /// The last state read from the hardware.
+    reading: HardwareState,
+    last_published: Option<JointState>,
+    /// CLOCK_MONOTONIC when the last fresh command arrived (ns).
+    last_fresh_ns: u64,
+    /// Sticky: some command had to be clipped.
+    saturated: bool,
+}
+
+impl<H: Hardware> Runner<'_, H> {
+    fn latest_sequence(&self) -> u64 {
+        self.last_published.map_or(0, |s| s.sequence)
+    }
+
+    fn read_and_publish(&mut self, k: u64) -> Result<(), DriverError> {
+        self.reading = self.hw.read_state()?;
+        let r = &self.reading;
+        let mut msg = JointState::new(k, r.time_ns, r.q_rad, r.qd_rad_s);
+        msg.status_flags = self.hw.status_flags();
+        if !r.is_finite() {
+            msg.status_flags |= status::FAULT_SENSOR;
+        }
+        if self.cfg.clock == ClockMode::Lockstep {
+            msg.status_flags |= status::LOCKSTEP;
+        }
+        if self.saturated {
+            msg.status_flags |= status::SATURATED_COMMAND;
+        }
+        if self.watchdog.is_tripped() {
+            msg.status_flags |= status::FAULT_WATCHDOG;
+        }
+        if self.held.is_some() && !self.answers_last() {
+            msg.status_flags |= status::STALE_COMMAND;
+        }
+        msg.publish_time_ns = monotonic_ns();
+        self.ports.publish_state(&msg)?;
+        self.report.states_published += 1;
+        self.last_published = Some(msg);
+        Ok(())
+    }
+
+    /// Publishes the last state again with a new publish time, so that a
+    /// controller that attached after it was first sent receives it.
+    fn republish(&mut self) -> Result<(), DriverError> {
+        if let Some(mut msg) = self.last_published {
+            msg.publish_time_ns = monotonic_ns();
+            self.ports.publish_state(&msg)?;
+            self.last_published = Some(msg);
+        }
+        Ok(())
+    }
+
+    /// The bounded, finite torque of a command; counts a clipped one.
+    fn bounded(&mut self, cmd: &TorqueCommand) -> [f64; JOINTS] {
+        let tau = Joint2::from(cmd.tau_nm);
+        if !self.cfg.limits.contains(&tau) {
+            self.report.out_of_bounds_commands += 1;
+            self.saturated = true;
+        }
+        self.cfg.limits.clamp(&tau).0.into()
+    }
+
+    /// Takes in one command. A command answering a state not yet published
+    /// (a previous plant instance's) is dropped. One that answers the latest
+    /// state is applied at once when the watchdog allows.
+    fn accept(&mut self, cmd: TorqueCommand, arrival_ns: u64) -> Result<(), DriverError> {
+        let Some(last) = self.last_published else {
+            self.report.unmatched_commands += 1;
+            return Ok(());
+        };
+        if cmd.state_sequence > last.sequence {
+            self.report.unmatched_commands += 1;
+            return Ok(());
+        }
+        if cmd.state_sequence == last.sequence && cmd.state_publish_time_ns == last.publish_time_ns
+        {
+            self.rtt
+                .record(arrival_ns.saturating_sub(last.publish_time_ns) as i64);
+        }
+        if self.watchdog.is_fresh(last.sequence, cmd.state_sequence) {
+            self.last_fresh_ns = arrival_ns;
+        }
+        let tau = self.bounded(&cmd);
+        self.held = Some(cmd);
+        if cmd.state_sequence == last.sequence {
+            match self.watchdog.check(last.sequence, Some(cmd.state_sequence)) {
+                Verdict::Command => self.hw.write_torque(tau)?,
+                Verdict::Recovered => {
+                    self.report.watchdog_recoveries += 1;
+                    self.hw.write_torque(tau)?;
+                }
+                Verdict::Tripped | Verdict::SafeAction => {}
+            }
+        }
+        Ok(())
+    }
+
+    fn answers_last(&self) -> bool {
+        match (&self.held, &self.last_published) {
+            (Some(c), Some(s)) => c.state_sequence == s.sequence,
+            _ => false,
+        }
+    }
+
+    /// Drains every queued command without blocking.
+    fn take_queued(&mut self) -> Result<(), DriverError> {
+        while let Some(c) = self.ports.latest_torque()? {
+            self.accept(c, monotonic_ns())?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the command answering the last state until `until_ns`
+    /// (`None`: without a deadline, re-sending the state every
+    /// [`RESEND_INTERVAL`]). False when it did not come (or a stop request).
+    fn wait_answer(&mut self, until_ns: Option<u64>) -> Result<bool, DriverError> {
+        let resend_ns = RESEND_INTERVAL.as_nanos() as u64;
+        let mut resend_at = monotonic_ns() + resend_ns;
+        loop {
+            if self.answers_last() {
+                return Ok(true);
+            }
+            if stop_requested() {
+                return Ok(false);
+            }
+            let now = monotonic_ns();
+            if until_ns.is_some_and(|u| now >= u) {
+                return Ok(false);
+            }
+            let got = match self.cfg.wait {
+                WaitMode::BusyPoll => {
+                    let c = self.ports.latest_torque()?;
+                    if c.is_none() {
+                        std::hint::spin_loop();
+                    }
+                    c
+                }
+                WaitMode::Event => {
+                    let left = until_ns.map_or(RESEND_INTERVAL, |u| {
+                        Duration::from_nanos(u - now).min(RESEND_INTERVAL)
+                    });
+                    match self.ports.wait_torque(left) {
+                        // A signal woke the wait: the loop checks the stop flag.
+                        Err(IpcError::Interrupted { .. }) => None,
+                        other => other?,
+                    }
+                }
+            };
+            if let Some(c) = got {
+                self.accept(c, monotonic_ns())?;
+            } else if until_ns.is_none() && monotonic_ns() >= resend_at {
+                self.republish()?;
+                resend_at = monotonic_ns() + resend_ns;
+            }
+        }
+    }
+
+    /// The period boundary: the watchdog decides between the held command
+    /// and the safe action, the torque is written, and a simulator advances.
+    fn step_period(&mut self) -> Result<(), DriverError> {
+        let latest = self.latest_sequence();
+        let verdict = self
+            .watchdog
+            .check(latest, self.held.map(|c| c.state_sequence));
+        let tau = if verdict.is_safe_action() {
+            self.report.watchdog_periods += 1;
+            let s = &self.cfg.safety;
+            safe_torque(
+                s.safe_action,
+                &s.damping_nm_s_rad,
+                &self.reading.qd_rad_s,
+                &self.cfg.limits,
+            )
+        } else {
+            if verdict == Verdict::Recovered {
+                self.report.watchdog_recoveries += 1;
+            }
+            match self.held {
+                Some(c) => self.cfg.limits.clamp(&Joint2::from(c.tau_nm)).0.into(),
+                None => [0.0; JOINTS],
+            }
+        };
+        self.hw.write_torque(tau)?;
+        if verdict == Verdict::Tripped {
+            self.report.watchdog_trips += 1;
+            let since = self.last_fresh_ns;
+            self.trip_latency
+                .record(monotonic_ns().saturating_sub(since) as i64);
+        }
+        match self.held {
+            None => self.report.periods_without_command += 1,
+            Some(_) if !self.answers_last() => self.report.late_commands += 1,
+            Some(_) => {}
+        }
+        self.hw.advance(self.cfg.control_period_s)?;
+        self.report.periods += 1;
+        Ok(())
+    }
+
+    fn run(&mut self) -> Result<&'static str, DriverError> {
+        let clock = self.cfg.clock;
+        let period_ns = (self.cfg.control_period_s * 1e9).round() as u64;
+        let spin_ns = (self.cfg.spin_finish_s * 1e9).round() as u64;
+        let mut timer = DeadlineTimer::new(monotonic_ns(), period_ns, spin_ns);
+        let last = self.cfg.steps;
+        let mut k = 0u64;
+        let reason = loop {
+            if k > 0 {
+                if clock == ClockMode::Realtime {
+                    // Take whatever arrived late in the last period, then wait for the deadline.
+                    self.take_queued()?;
+                    timer.wait();
+                }
+                self.step_period()?;
+            }
+            if stop_requested() {
+                break "signal";
+            }
+            self.read_and_publish(k)?;
+            let is_last = last.is_some_and(|n| k >= n);
+            let answered = match clock {
+                // The drive is enabled once a controller answers: the clock starts then.
+                ClockMode::Realtime if k == 0 => {
+                    let answered = self.wait_answer(None)?;
+                    timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
+                    answered
+                }
+                ClockMode::Lockstep if !is_last => self.wait_answer(None)?,
+                ClockMode::Realtime if !is_last => {
+                    let until = timer.next_deadline_ns().saturating_sub(spin_ns);
+                    self.wait_answer(Some(until))?
+                }
+                _ => {
+                    self.wait_answer(Some(monotonic_ns() + FINAL_ANSWER_WAIT.as_nanos() as u64))?
+                }
+            };
+            if !answered && stop_requested() {
+                break "signal";
+            }
+            if is_last {
+                break "end-of-path";
+            }
+            k += 1;
+        };
+        self.report.missed_deadlines = timer.missed();
+        Ok(reason)
+    }
+}
+
+/// Runs `hardware` as the plant of `config.names.robot` until the last step
+/// (`config.steps`) or a stop request (SIGINT/SIGTERM with
+/// [`install_signal_handlers`](crate::daemon::install_signal_handlers), or
+/// [`request_stop`](crate::daemon::request_stop)).
+///
+/// Setup (ports, real-time settings, `enable`) may allocate and log; the loop
+/// does neither, apart from iceoryx2's own per-sample allocation. On the way
+/// out (normal or error) the runner writes zero torque and calls `disable`.
+///
+/// Clocks:
+/// * realtime: state 0 is published and re-sent every [`RESEND_INTERVAL`]
+///   until a controller answers; the periodic clock starts then. At each
+///   deadline the watchdog picks the command or the safe action, the torque
+///   is written, a simulator advances one period, and the next state is read
+///   and published.
+/// * lockstep (simulators only): each state waits for its answer (re-sent
+///   every [`RESEND_INTERVAL`]) before the simulator advances. Simulated time
+///   stands still while waiting, so the watchdog, which counts plant periods,
+///   never fires in lockstep: no period passes without an answer.
+pub fn run<H: Hardware>(
+    hardware: &mut H,
+    config: &RunnerConfig,
+) -> Result<PlantReport, DriverError> {
+    let p = config.control_period_s;
+    if !(p.is_finite() && p > 0.0) {
+        return Err(DriverError::InvalidPeriod(p));
+    }
+    if config.clock == ClockMode::Lockstep && !hardware.is_simulated() {
+        return Err(DriverError::LockstepNeedsSimulation);
+    }
+    let ports = PlantPorts::open(&config.names, &config.node_name)?;
+    let grant = apply_realtime(config.core, config.fifo_priority, config.lock_memory);
+    for w in &grant.warnings {
+        tracing::warn!("{w}");
+    }
+    hardware.enable()?;
+    let capacity = config
+        .steps
+        .map_or(1 << 20, |n| n as usize + 2)
+        .min(1 << 20);
+    let mut runner = Runner {
+        hw: hardware,
+        ports,
+        report: PlantReport {
+            clock: match config.clock {
+                ClockMode::Realtime => "realtime".into(),
+                ClockMode::Lockstep => "lockstep".into(),
+            },
+            sched_fifo: grant.sched_fifo,
+            pinned_core: grant.pinned_core,
+            ..PlantReport::default()
+        },
+        rtt: LatencySamples::with_capacity(capacity),
+        trip_latency: LatencySamples::with_capacity(MAX_TRIP_SAMPLES),
+        watchdog: CommandWatchdog::new(
+            config.safety.command_timeout_periods,
+            config.safety.recovery,
+        ),
+        held: None,
+        reading: HardwareState::default(),
+        last_published: None,
+        last_fresh_ns: monotonic_ns(),
+        saturated: false,
+        cfg: config.clone(),
+    };
+    tracing::info!(
+        robot = %config.names.robot,
+        clock = %runner.report.clock,
+        steps = ?config.steps,
+        "plant publishing on {}",
+        config.names.joint_state
+    );
+    let result = runner.run();
+    // Leave the arm without torque whatever happened, then power down.
+    let zero = runner.hw.write_torque([0.0; JOINTS]);
+    let disabled = runner.hw.disable();
+    let reason = result?;
+    zero?;
+    disabled?;
+    let mut report = runner.report;
+    report.stop_reason = reason.into();
+    report.loop_rtt_ns = runner.rtt.percentiles();
+    report.watchdog_time_to_safe_ns = runner.trip_latency.percentiles();
+    report.watchdog_tripped_at_end = runner.watchdog.is_tripped();
+    tracing::info!(
+        periods = report.periods,
+        late = report.late_commands,
+        out_of_bounds = report.out_of_bounds_commands,
+        watchdog_trips = report.watchdog_trips,
+        reason = %report.stop_reason,
+        "plant stopped"
+    );
+    Ok(report)
+}

@@ -1,0 +1,170 @@
+//! The plant-side command watchdog: pure logic, no clock of its own.
+//!
+//! Time is counted in control periods of the plant. A command is *fresh* when
+//! it answers one of the last `timeout` states the plant published: with the
+//! latest published state `k` and the command answering state `a`, fresh means
+//! `a <= k` and `k - a < timeout`. When the command held at a period boundary
+//! is not fresh (or there is none), the watchdog trips and the runner applies
+//! the safe action instead of the command.
+
+use crate::config::{FaultRecovery, SafeAction};
+use crate::ipc::JOINTS;
+use crate::law::TorqueLimits;
+use crate::model::Joint2;
+
+/// What the watchdog decided for one check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// The command is fresh: apply it.
+    Command,
+    /// The command is fresh again after a trip: the fault is cleared, apply it.
+    Recovered,
+    /// No fresh command: the watchdog trips now; apply the safe action.
+    Tripped,
+    /// Still tripped (stale command, or latched until an explicit reset).
+    SafeAction,
+}
+
+impl Verdict {
+    /// True when the runner must apply the safe action.
+    pub fn is_safe_action(self) -> bool {
+        matches!(self, Self::Tripped | Self::SafeAction)
+    }
+}
+
+/// The command watchdog of a plant or driver.
+#[derive(Debug, Clone)]
+pub struct CommandWatchdog {
+    timeout_periods: u64,
+    recovery: FaultRecovery,
+    tripped: bool,
+}
+
+impl CommandWatchdog {
+    /// A watchdog that trips after `timeout_periods` (>= 1; 0 is read as 1)
+    /// control periods without a fresh command and leaves the fault as
+    /// `recovery` says.
+    pub fn new(timeout_periods: u32, recovery: FaultRecovery) -> Self {
+        Self {
+            timeout_periods: u64::from(timeout_periods.max(1)),
+            recovery,
+            tripped: false,
+        }
+    }
+
+    /// True while the safe action is in force.
+    pub fn is_tripped(&self) -> bool {
+        self.tripped
+    }
+
+    /// True when a command answering state `answered` is fresh while the
+    /// latest published state is `latest`.
+    pub fn is_fresh(&self, latest: u64, answered: u64) -> bool {
+        answered <= latest && latest - answered < self.timeout_periods
+    }
+
+    /// Checks the command held now (`answered`: the state sequence it answers;
+    /// `None` when no command was ever received) against the latest published
+    /// state. Idempotent for unchanged inputs apart from the transitions.
+    pub fn check(&mut self, latest: u64, answered: Option<u64>) -> Verdict {
+        let fresh = answered.is_some_and(|a| self.is_fresh(latest, a));
+        match (self.tripped, fresh) {
+            (false, true) => Verdict::Command,
+            (false, false) => {
+                self.tripped = true;
+                Verdict::Tripped
+            }
+            (true, true) if self.recovery == FaultRecovery::OnFreshInput => {
+                self.tripped = false;
+                Verdict::Recovered
+            }
+            (true, _) => Verdict::SafeAction,
+        }
+    }
+}
+
+/// The safe torque (N·m): zero, or the damping brake `-D qd` clipped to the
+/// bound. Always finite and inside `limits` (a non-finite rate gives zero).
+pub fn safe_torque(
+    action: SafeAction,
+    damping_nm_s_rad: &[f64; JOINTS],
+    qd_rad_s: &[f64; JOINTS],
+    limits: &TorqueLimits,
+) -> [f64; JOINTS] {
+    match action {
+        SafeAction::ZeroTorque => [0.0; JOINTS],
+        SafeAction::Damping => {
+            let tau = Joint2::new(
+                -damping_nm_s_rad[0] * qd_rad_s[0],
+                -damping_nm_s_rad[1] * qd_rad_s[1],
+            );
+            limits.clamp(&tau).0.into()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fresh_within_the_timeout_only() {
+        let w = CommandWatchdog::new(3, FaultRecovery::OnFreshInput);
+        assert!(w.is_fresh(10, 10));
+        assert!(w.is_fresh(10, 8));
+        assert!(!w.is_fresh(10, 7));
+        assert!(
+            !w.is_fresh(10, 11),
+            "an answer to a future state is not fresh"
+        );
+    }
+
+    #[test]
+    fn trips_once_and_recovers_on_fresh_input() {
+        let mut w = CommandWatchdog::new(3, FaultRecovery::OnFreshInput);
+        assert_eq!(w.check(0, Some(0)), Verdict::Command);
+        assert_eq!(w.check(2, Some(0)), Verdict::Command);
+        assert_eq!(w.check(3, Some(0)), Verdict::Tripped);
+        assert_eq!(w.check(4, Some(0)), Verdict::SafeAction);
+        assert!(w.is_tripped());
+        assert_eq!(w.check(4, Some(4)), Verdict::Recovered);
+        assert_eq!(w.check(4, Some(4)), Verdict::Command);
+        assert!(!w.is_tripped());
+    }
+
+    #[test]
+    fn no_command_at_all_trips() {
+        let mut w = CommandWatchdog::new(1, FaultRecovery::OnFreshInput);
+        assert_eq!(w.check(0, None), Verdict::Tripped);
+    }
+
+    #[test]
+    fn explicit_reset_latches() {
+        let mut w = CommandWatchdog::new(2, FaultRecovery::ExplicitReset);
+        assert_eq!(w.check(5, Some(3)), Verdict::Tripped);
+        assert_eq!(w.check(6, Some(6)), Verdict::SafeAction);
+        assert!(w.is_tripped());
+    }
+
+    #[test]
+    fn damping_brake_opposes_motion_within_the_bound() {
+        let limits = TorqueLimits::new([4.0, 2.0]).unwrap();
+        let d = [0.5, 0.2];
+        assert_eq!(
+            safe_torque(SafeAction::Damping, &d, &[2.0, -5.0], &limits),
+            [-1.0, 1.0]
+        );
+        assert_eq!(
+            safe_torque(SafeAction::Damping, &d, &[100.0, -100.0], &limits),
+            [-4.0, 2.0]
+        );
+        assert_eq!(
+            safe_torque(SafeAction::Damping, &d, &[f64::NAN, 1.0], &limits),
+            [0.0, 0.0]
+        );
+        assert_eq!(
+            safe_torque(SafeAction::ZeroTorque, &d, &[3.0, 3.0], &limits),
+            [0.0, 0.0]
+        );
+    }
+}
