@@ -1,6 +1,7 @@
-//! `pointwise launch`: the plant and the controller as two child processes on
-//! two cores, the scenario run to its end (or until Ctrl-C), and the run's trace
-//! and summary built from the telemetry that crossed the shared memory.
+//! `pointwise launch`: the plant (plant-sim, or any driver given with
+//! `--plant`) and the controller as two child processes on two cores, the
+//! scenario run to its end (or until Ctrl-C), and the run's trace and summary
+//! built from the telemetry that crossed the shared memory.
 
 use super::{summary_line, CliResult, LaunchArgs};
 use pointwise::config::{ClockMode, Scenario};
@@ -98,7 +99,14 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
-    let plant_bin = sibling_binary("plant-sim")?;
+    let (plant_bin, plant_args): (PathBuf, Vec<String>) = match &args.plant {
+        Some(command) => {
+            let mut words = command.split_whitespace().map(str::to_owned);
+            let program = words.next().ok_or("--plant: empty command")?;
+            (PathBuf::from(program), words.collect())
+        }
+        None => (sibling_binary("plant-sim")?, Vec::new()),
+    };
     let me = std::env::current_exe()?;
 
     let work = std::env::temp_dir().join(format!("pointwise-launch-{}", std::process::id()));
@@ -121,6 +129,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         .spawn()
         .map_err(|e| format!("cannot start the controller: {e}"))?;
     let plant = Command::new(&plant_bin)
+        .args(&plant_args)
         .arg("--config")
         .arg(&config_path)
         .arg("--report")
@@ -202,7 +211,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
     if !ok {
         return Err(format!(
-            "launch failed: plant-sim {}, controller {}",
+            "launch failed: plant {}, controller {}",
             describe(plant_status),
             describe(controller_status)
         )

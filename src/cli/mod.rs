@@ -2,6 +2,7 @@
 
 pub mod controller;
 pub mod launch;
+pub mod model;
 pub mod paper;
 pub mod sim;
 
@@ -30,6 +31,8 @@ pub enum Command {
     Controller(ControllerArgs),
     /// Start the plant and the controller as two processes and run the scenario.
     Launch(LaunchArgs),
+    /// Print the true arm's mass matrix and bias torque at given or random states (JSON).
+    Model(ModelArgs),
 }
 
 /// A scenario file plus the overrides every run command accepts.
@@ -149,6 +152,60 @@ pub struct LaunchArgs {
     /// Write DIR/summary.json and DIR/trace.csv from what crossed the shared memory.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Run this plant instead of plant-sim: a program and its arguments,
+    /// split at whitespace, to which `--config FILE --report FILE` are
+    /// appended (see docs/driver.md), e.g.
+    /// "python3 examples/mujoco-plant/plant.py".
+    #[arg(long, value_name = "COMMAND")]
+    pub plant: Option<String>,
+}
+
+fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    let parse = |p: &str| {
+        p.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{p:?} is not a finite number"))
+    };
+    match parts.as_slice() {
+        [a, b] => Ok([parse(a)?, parse(b)?]),
+        _ => Err(format!(
+            "{s:?}: expected two comma-separated numbers, e.g. 0.1,1.2"
+        )),
+    }
+}
+
+fn parse_rate(s: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite() && *v >= 0.0)
+        .ok_or_else(|| format!("{s:?} must be a finite number >= 0"))
+}
+
+/// `pointwise model`.
+#[derive(Debug, Args)]
+pub struct ModelArgs {
+    /// Scenario and overrides (only `[arm]` is used).
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Joint angles q1,q2 (rad) of one state to evaluate (with --qd).
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    pub q: Option<[f64; 2]>,
+    /// Joint rates qd1,qd2 (rad/s) of that state (with --q).
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    pub qd: Option<[f64; 2]>,
+    /// Also evaluate this many random states: angles uniform in [-pi, pi),
+    /// rates uniform in [-max-rate, max-rate).
+    #[arg(long, default_value_t = 0)]
+    pub random: u32,
+    /// Seed of the random states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Largest random joint rate (rad/s).
+    #[arg(long, default_value_t = 10.0, value_parser = parse_rate)]
+    pub max_rate_rad_s: f64,
 }
 
 /// A command's failure, printed as one line.
