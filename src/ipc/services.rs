@@ -605,10 +605,17 @@ impl Wakeup {
     }
 
     /// Blocks until notified or `timeout` passed (`Duration::MAX` = forever).
+    ///
+    /// iceoryx2 0.10 turns the timeout into a socket `timeval` truncated to
+    /// whole microseconds, and a zero `timeval` means "no timeout": a wait of
+    /// less than 1 µs would block until the next notification, forever if the
+    /// peer died. Such waits are done without blocking instead.
     #[inline]
     fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
         let r = if timeout == Duration::MAX {
             self.listener.blocking_wait(|_| {})
+        } else if timeout < Duration::from_micros(1) {
+            self.listener.try_wait(|_| {})
         } else {
             self.listener.timed_wait(|_| {}, timeout)
         };

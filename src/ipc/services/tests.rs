@@ -145,6 +145,27 @@ fn joint_state_and_torque_round_trip() {
 }
 
 #[test]
+fn a_sub_microsecond_wait_returns_at_once() {
+    // iceoryx2 0.10 would read a timeout below 1 µs as "no timeout" and block
+    // until the next notification; with no peer publishing, forever.
+    let fx = Fixture::new("sub_us_wait");
+    {
+        let mut plant = fx.plant();
+        let _ctrl = fx.controller();
+        for timeout in [
+            Duration::ZERO,
+            Duration::from_nanos(1),
+            Duration::from_nanos(999),
+        ] {
+            let start = Instant::now();
+            assert_eq!(plant.wait_torque(timeout).expect("wait"), None);
+            assert!(start.elapsed() < Duration::from_millis(500), "{timeout:?}");
+        }
+    }
+    fx.assert_no_leftovers();
+}
+
+#[test]
 fn second_controller_fails_with_torque_service_owned() {
     // Empty prefix, unique robot: checks the production name format.
     let tag = unique_tag("owned");
