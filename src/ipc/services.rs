@@ -558,6 +558,8 @@ impl<T: Topic> Outbox<T> {
 /// Listener on a wake-up event service.
 struct Wakeup {
     listener: Listener<IpcService>,
+    /// The listener's socket, for waits with a precise timeout.
+    fd: libc::c_int,
     service: Arc<str>,
 }
 
@@ -572,7 +574,14 @@ impl Wakeup {
                     service: service.clone(),
                     source,
                 })?;
-        Ok(Self { listener, service })
+        // SAFETY: reading the descriptor's number; it stays valid as long as
+        // the listener, which this struct owns.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        Ok(Self {
+            listener,
+            fd,
+            service,
+        })
     }
 
     fn open_for<T: Topic>(node: &IpcNode, names: &ServiceNames) -> Result<Option<Self>, IpcError> {
@@ -606,20 +615,47 @@ impl Wakeup {
 
     /// Blocks until notified or `timeout` passed (`Duration::MAX` = forever).
     ///
-    /// iceoryx2 0.10 turns the timeout into a socket `timeval` truncated to
-    /// whole microseconds, and a zero `timeval` means "no timeout": a wait of
-    /// less than 1 µs would block until the next notification, forever if the
-    /// peer died. Such waits are done without blocking instead.
+    /// A finite wait polls the listener's socket with `ppoll(2)`, whose
+    /// timeout runs on a high-resolution timer, then consumes the events
+    /// without blocking. iceoryx2 0.10's own `timed_wait` uses a socket
+    /// receive timeout instead, which the kernel rounds up to whole scheduler
+    /// ticks (a 0.9 ms wait lasts about 7.5 ms at HZ = 250) and which reads a
+    /// timeout below 1 µs as "no timeout" (blocking until the next
+    /// notification, forever if the peer died). No allocation, no logging.
     #[inline]
     fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
-        let r = if timeout == Duration::MAX {
-            self.listener.blocking_wait(|_| {})
-        } else if timeout < Duration::from_micros(1) {
-            self.listener.try_wait(|_| {})
-        } else {
-            self.listener.timed_wait(|_| {}, timeout)
+        if timeout == Duration::MAX {
+            return self
+                .listener
+                .blocking_wait(|_| {})
+                .map(|_| ())
+                .map_err(|e| self.error(e));
+        }
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(libc::time_t::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
         };
-        r.map(|_| ()).map_err(|e| self.error(e))
+        let mut pfd = libc::pollfd {
+            fd: self.fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if rc < 0 {
+            if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+                return Err(IpcError::Interrupted {
+                    service: self.service.clone(),
+                });
+            }
+            // Not expected; fall back to iceoryx2's own (coarser) wait.
+            return self
+                .listener
+                .timed_wait(|_| {}, timeout)
+                .map(|_| ())
+                .map_err(|e| self.error(e));
+        }
+        self.consume()
     }
 }
 

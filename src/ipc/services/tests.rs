@@ -145,13 +145,13 @@ fn joint_state_and_torque_round_trip() {
 }
 
 #[test]
-fn a_sub_microsecond_wait_returns_at_once() {
-    // iceoryx2 0.10 would read a timeout below 1 µs as "no timeout" and block
-    // until the next notification; with no peer publishing, forever.
-    let fx = Fixture::new("sub_us_wait");
+fn short_waits_keep_their_timeout() {
+    let fx = Fixture::new("short_wait");
     {
         let mut plant = fx.plant();
         let _ctrl = fx.controller();
+        // iceoryx2 0.10 would read a timeout below 1 µs as "no timeout" and
+        // block until the next notification; with no peer publishing, forever.
         for timeout in [
             Duration::ZERO,
             Duration::from_nanos(1),
@@ -161,6 +161,20 @@ fn a_sub_microsecond_wait_returns_at_once() {
             assert_eq!(plant.wait_torque(timeout).expect("wait"), None);
             assert!(start.elapsed() < Duration::from_millis(500), "{timeout:?}");
         }
+        // Its socket timeout also rounds 0.5 ms up to whole scheduler ticks
+        // (several ms); the ppoll-based wait keeps it (a loaded machine may
+        // still be late now and then).
+        let late = (0..20)
+            .filter(|_| {
+                let start = Instant::now();
+                assert_eq!(
+                    plant.wait_torque(Duration::from_micros(500)).expect("wait"),
+                    None
+                );
+                start.elapsed() > Duration::from_millis(3)
+            })
+            .count();
+        assert!(late <= 5, "{late} of 20 waits of 0.5 ms took over 3 ms");
     }
     fx.assert_no_leftovers();
 }
