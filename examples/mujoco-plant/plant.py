@@ -48,6 +48,8 @@ STALE_COMMAND = 1 << 4
 # An unanswered state is re-sent this often while the plant waits without a
 # deadline; blocking waits re-check for a stop request as often (s).
 RESEND_INTERVAL_S = 0.050
+# Slice of the poll-and-sleep wait for a command before a deadline (s).
+POLL_SLICE_S = 50e-6
 # How long the plant waits for the answer to the scenario's last state (s).
 FINAL_ANSWER_WAIT_S = 0.200
 
@@ -582,9 +584,15 @@ class Runner:
                 return False
             if self.s.wait == "busy-poll":
                 got = self.ports.drain_torque()
+            elif until_ns is None:
+                got = self.ports.wait_torque(RESEND_INTERVAL_S)
             else:
-                left = RESEND_INTERVAL_S if until_ns is None else min(RESEND_INTERVAL_S, (until_ns - now) / 1e9)
-                got = self.ports.wait_torque(left)
+                # Before a deadline: the listener's timed wait is a socket
+                # timeout, rounded up to whole scheduler ticks (several ms),
+                # so poll the subscriber and sleep in short slices instead.
+                got = self.ports.drain_torque()
+                if not got:
+                    time.sleep(min(POLL_SLICE_S, (until_ns - now) / 1e9))
             for c in got:
                 self.accept(c, monotonic_ns())
             if not got and until_ns is None and monotonic_ns() >= resend_at:

@@ -1,0 +1,281 @@
+//! The controller against a plant that is not ours: the MuJoCo arm in Python
+//! (examples/mujoco-plant/plant.py) over the iceoryx2 Python bindings, as real
+//! processes on real shared memory.
+//!
+//! Needs `python3` with the PyPI packages `iceoryx2==0.10.0` and `mujoco`
+//! (`.ci/run` installs them). Without them every test here prints
+//! `SKIPPED: ...` and passes.
+
+mod common;
+
+use common::*;
+use pointwise::ipc::{status, ServiceNames, StateObserver, TorqueObserver};
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Realtime tests share the two cores under SCHED_FIFO: one at a time.
+static REALTIME: Mutex<()> = Mutex::new(());
+
+const NO_FIFO: &str = "[realtime]\nfifo_priority = 0\nlock_memory = false\n";
+
+/// Lockstep: the MuJoCo plant's path error may differ from the Rust plant's
+/// by at most this much (mm). Measured: ~1e-15 mm (both integrate the same
+/// equations with RK4 at 0.1 ms; only rounding differs).
+const LOCKSTEP_TOLERANCE_MM: f64 = 1e-6;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn plant_script() -> PathBuf {
+    repo().join("examples/mujoco-plant/plant.py")
+}
+
+/// `None` when python3 can import iceoryx2 and mujoco, else why not.
+fn python_missing() -> Option<String> {
+    match Command::new("python3")
+        .args(["-c", "import iceoryx2, mujoco"])
+        .output()
+    {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).trim().to_owned()),
+        Err(e) => Some(format!("python3: {e}")),
+    }
+}
+
+macro_rules! require_python {
+    () => {
+        if let Some(why) = python_missing() {
+            eprintln!(
+                "SKIPPED: the MuJoCo plant needs python3 with `pip install iceoryx2==0.10.0 mujoco` ({why})"
+            );
+            return;
+        }
+    };
+}
+
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+#[test]
+fn the_mjcf_arm_equals_the_rust_model_at_random_states() {
+    require_python!();
+    let out = Command::new("python3")
+        .arg(repo().join("examples/mujoco-plant/crosscheck.py"))
+        .arg("--pointwise")
+        .arg(pointwise_bin())
+        .args(["--states", "1000", "--seed", "7", "--tolerance", "1e-9"])
+        .output()
+        .unwrap();
+    assert_success("crosscheck.py", &out);
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("cross-check: {r}");
+    assert_eq!(r["states"], 1000);
+    assert!(f(&r["max_abs_mass_matrix_diff_kg_m2"]) <= 1e-9, "{r}");
+    assert!(f(&r["max_abs_bias_diff_nm"]) <= 1e-9, "{r}");
+}
+
+/// Records every torque command on the robot's service from a thread of its
+/// own (iceoryx2 ports stay on the thread that made them), from before the
+/// processes start until [`TorqueWatcher::stop`].
+struct TorqueWatcher {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<Vec<[f64; 2]>>,
+}
+
+impl TorqueWatcher {
+    fn start(prefix: &str) -> Self {
+        let names = ServiceNames::new(prefix, "scara");
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut observer = TorqueObserver::open(&names, "test-torque-observer", 4096).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut torques = Vec::new();
+            while !flag.load(Ordering::SeqCst) {
+                observer
+                    .wait_drain(Duration::from_millis(5), |c| torques.push(c.tau_nm))
+                    .unwrap();
+            }
+            observer.drain(|c| torques.push(c.tau_nm)).unwrap();
+            torques
+        });
+        ready_rx.recv().unwrap();
+        Self { stop, thread }
+    }
+
+    fn stop(self) -> Vec<[f64; 2]> {
+        self.stop.store(true, Ordering::SeqCst);
+        self.thread.join().unwrap()
+    }
+}
+
+/// Runs `pointwise launch --plant <mujoco>` and `pointwise sim` on one config;
+/// returns (launch summary, sim summary, every torque command published).
+fn run_against_mujoco(
+    env: &TestEnv,
+    clock: &str,
+    extra: &str,
+) -> (serde_json::Value, serde_json::Value, Vec<[f64; 2]>) {
+    let cfg = env.config(&format!("{clock}.toml"), clock, extra);
+    let observer = TorqueWatcher::start(&env.prefix);
+    let (mj, rs) = (env.path("mujoco"), env.path("rust"));
+    let plant = format!("python3 {}", plant_script().display());
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--plant", &plant, "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&mj)
+        .output()
+        .unwrap();
+    assert_success("launch --plant mujoco", &out);
+    let out = Command::new(pointwise_bin())
+        .args(["sim", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&rs)
+        .output()
+        .unwrap();
+    assert_success("sim", &out);
+    let torques = observer.stop();
+    (
+        read_json(&mj.join("summary.json")),
+        read_json(&rs.join("summary.json")),
+        torques,
+    )
+}
+
+fn assert_within_bounds(torques: &[[f64; 2]], bound: [f64; 2]) {
+    for (i, tau) in torques.iter().enumerate() {
+        for j in 0..2 {
+            assert!(
+                tau[j].is_finite() && tau[j].abs() <= bound[j],
+                "command {i}: tau[{j}] = {} outside ±{}",
+                tau[j],
+                bound[j]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_lockstep() {
+    require_python!();
+    let env = TestEnv::new("mujoco-lockstep");
+    let (s, o, torques) = run_against_mujoco(&env, "lockstep", NO_FIFO);
+    let (max_mj, max_rs) = (f(&s["max_path_error_mm"]), f(&o["max_path_error_mm"]));
+    let (mean_mj, mean_rs) = (f(&s["mean_path_error_mm"]), f(&o["mean_path_error_mm"]));
+    eprintln!(
+        "lockstep path error: MuJoCo max {max_mj} mean {mean_mj} mm; Rust plant max {max_rs} mean {mean_rs} mm"
+    );
+    assert_eq!(s["steps"], 1982);
+    assert!((max_mj - max_rs).abs() <= LOCKSTEP_TOLERANCE_MM, "{s}");
+    assert!((mean_mj - mean_rs).abs() <= LOCKSTEP_TOLERANCE_MM, "{s}");
+    assert_eq!(s["telemetry_dropped"], 0);
+    let p = &s["plant"];
+    assert_eq!(p["periods"], 1982, "{p}");
+    assert_eq!(p["late_commands"], 0, "{p}");
+    assert_eq!(p["watchdog_trips"], 0, "{p}");
+    assert_eq!(p["out_of_bounds_commands"], 0, "{p}");
+    assert_eq!(torques.len(), 1983, "every state answered once");
+    assert_within_bounds(&torques, [4.0, 2.0]);
+}
+
+#[test]
+fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_realtime() {
+    require_python!();
+    let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
+    let env = TestEnv::new("mujoco-realtime");
+    // The default real-time settings: pinned, SCHED_FIFO when granted.
+    let (s, o, torques) = run_against_mujoco(&env, "realtime", "");
+    let (max_mj, max_rs) = (f(&s["max_path_error_mm"]), f(&o["max_path_error_mm"]));
+    let (mean_mj, mean_rs) = (f(&s["mean_path_error_mm"]), f(&o["mean_path_error_mm"]));
+    eprintln!(
+        "realtime path error: MuJoCo max {max_mj} mean {mean_mj} mm; Rust plant (offline) max {max_rs} mean {mean_rs} mm; plant {}",
+        s["plant"]
+    );
+    // A Python plant on a shared machine misses deadlines: the same loose
+    // bound as the Rust plant's realtime test.
+    assert!(max_mj <= 2.0 * max_rs, "{s}");
+    assert!(mean_mj <= 2.0 * mean_rs, "{s}");
+    assert!(s["samples"].as_u64().unwrap() > 1500, "{s}");
+    assert!(torques.len() > 1500, "{} commands", torques.len());
+    assert_within_bounds(&torques, [4.0, 2.0]);
+    assert_eq!(s["plant"]["out_of_bounds_commands"], 0);
+}
+
+#[test]
+fn the_mujoco_plant_brakes_when_the_controller_is_killed() {
+    require_python!();
+    let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
+    let env = TestEnv::new("mujoco-watchdog");
+    let extra = "[timing]\nduration_s = 2.0\n[safety]\nsafe_action = \"damping\"\ndamping_nm_s_rad = [2.0, 1.0]\n";
+    let cfg = env.config("w.toml", "realtime", extra);
+    let report = env.path("plant.json");
+    let mut states = StateObserver::open(
+        &ServiceNames::new(&env.prefix, "scara"),
+        "test-state-observer",
+        4096,
+    )
+    .unwrap();
+    let plant = Daemon::spawn(
+        "mujoco-plant",
+        Command::new("python3")
+            .arg(plant_script())
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&report),
+    );
+    let controller = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--hold", "--config"])
+            .arg(&cfg),
+    );
+    // Kill the controller once the plant runs under control (state 600).
+    let mut seen = Vec::new();
+    let start = Instant::now();
+    while !seen
+        .last()
+        .is_some_and(|s: &pointwise::ipc::JointState| s.sequence >= 600)
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the plant never reached state 600"
+        );
+        states
+            .wait_drain(Duration::from_millis(10), |s| seen.push(*s))
+            .unwrap();
+    }
+    controller.signal(libc::SIGKILL);
+    drop(controller);
+    assert_success("mujoco-plant", &plant.wait(Duration::from_secs(30)));
+    let r = read_json(&report);
+    eprintln!("mujoco plant after the controller's SIGKILL: {r}");
+    assert_eq!(r["stop_reason"], "end-of-path");
+    assert!(r["watchdog_trips"].as_u64().unwrap() >= 1, "{r}");
+    assert_eq!(r["watchdog_tripped_at_end"], true, "{r}");
+    assert!(r["watchdog_periods"].as_u64().unwrap() > 500, "{r}");
+    // The damping brake slows the arm down: joint speed at the end is a
+    // small fraction of the speed when the watchdog tripped.
+    states.drain(|s| seen.push(*s)).unwrap();
+    let first = seen
+        .iter()
+        .find(|s| s.status_flags & status::FAULT_WATCHDOG != 0)
+        .expect("a state with FAULT_WATCHDOG");
+    let last = seen.last().unwrap();
+    assert_ne!(last.status_flags & status::FAULT_WATCHDOG, 0);
+    let speed = |s: &pointwise::ipc::JointState| s.qd_rad_s[0].hypot(s.qd_rad_s[1]);
+    eprintln!(
+        "joint speed at the trip {} rad/s, at the end {} rad/s",
+        speed(first),
+        speed(last)
+    );
+    assert!(speed(last) < 0.2 * speed(first), "{first:?} -> {last:?}");
+}
