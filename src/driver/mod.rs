@@ -20,3 +20,6 @@ mod watchdog;
 pub use hardware::{Hardware, HardwareError, HardwareState};
 pub use runner::{run, DriverError, RunnerConfig, FINAL_ANSWER_WAIT, RESEND_INTERVAL};
 pub use watchdog::{safe_torque, CommandWatchdog, Verdict};
+
+#[cfg(test)]
+mod contract_tests;

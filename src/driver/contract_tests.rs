@@ -1,0 +1,266 @@
+//! docs/driver.md must say what the code does: every message table (offsets,
+//! types, sizes) and every service setting in the document is checked here
+//! against the Rust definitions.
+
+use core::mem::{align_of, offset_of, size_of};
+
+use crate::ipc::services::{
+    event_settings, joint_state_settings, telemetry_settings, torque_settings, PubSubSettings,
+};
+use crate::ipc::{status, JointState, Message, Telemetry, TorqueCommand, LAYOUT_VERSION};
+
+const DOC: &str = include_str!("../../docs/driver.md");
+
+/// One documented field: offset, name, type.
+#[derive(Debug, PartialEq, Eq)]
+struct Row {
+    offset: usize,
+    field: String,
+    ty: String,
+}
+
+fn cells(line: &str) -> Vec<String> {
+    line.trim()
+        .trim_matches('|')
+        .split('|')
+        .map(|c| c.trim().trim_matches('`').to_owned())
+        .collect()
+}
+
+/// The rows of the table under the heading that starts with `### {type}`,
+/// and the size and alignment the heading states.
+fn message_table(type_name: &str) -> (Vec<Row>, usize, usize) {
+    let mut lines = DOC.lines();
+    let heading = lines
+        .by_ref()
+        .find(|l| l.starts_with("### ") && l.contains(&format!("`{type_name}`")))
+        .unwrap_or_else(|| panic!("docs/driver.md has no section for {type_name}"));
+    let number_before = |word: &str| -> usize {
+        let at = heading
+            .find(word)
+            .unwrap_or_else(|| panic!("{heading}: no {word}"));
+        let digits: String = heading[..at]
+            .trim_end()
+            .chars()
+            .rev()
+            .take_while(|c| c.is_ascii_digit())
+            .collect();
+        digits.chars().rev().collect::<String>().parse().unwrap()
+    };
+    let size = number_before(" bytes");
+    let align_at = heading.find("alignment ").expect("alignment in heading");
+    let align: usize = heading[align_at + "alignment ".len()..]
+        .trim()
+        .parse()
+        .unwrap();
+    let rows = lines
+        .skip_while(|l| !l.starts_with("| offset"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| {
+            let c = cells(l);
+            Row {
+                offset: c[0].parse().unwrap_or_else(|_| panic!("bad offset in {l}")),
+                field: c[1].clone(),
+                ty: c[2].clone(),
+            }
+        })
+        .collect();
+    (rows, size, align)
+}
+
+fn type_size(ty: &str) -> usize {
+    match ty {
+        "u32" => 4,
+        "u64" | "i64" | "f64" => 8,
+        "f64[2]" => 16,
+        "f64[4]" => 32,
+        other => panic!("undocumented wire type {other}"),
+    }
+}
+
+/// Checks one documented table against the real layout.
+fn check(type_name: &str, size: usize, align: usize, fields: &[(&str, usize, usize)]) {
+    let (rows, doc_size, doc_align) = message_table(type_name);
+    assert_eq!(doc_size, size, "{type_name}: size");
+    assert_eq!(doc_align, align, "{type_name}: alignment");
+    let documented: Vec<&str> = rows.iter().map(|r| r.field.as_str()).collect();
+    let real: Vec<&str> = fields.iter().map(|f| f.0).collect();
+    assert_eq!(documented, real, "{type_name}: fields and their order");
+    let mut end = 0;
+    for (row, &(name, offset, field_size)) in rows.iter().zip(fields) {
+        assert_eq!(row.offset, offset, "{type_name}.{name}: offset");
+        assert_eq!(
+            type_size(&row.ty),
+            field_size,
+            "{type_name}.{name}: type {}",
+            row.ty
+        );
+        assert_eq!(row.offset, end, "{type_name}.{name}: padding before it");
+        end = offset + field_size;
+    }
+    assert_eq!(end, size, "{type_name}: padding at the end");
+}
+
+macro_rules! fields {
+    ($t:ty { $($f:ident),* $(,)? }) => {{
+        let v: Vec<(&str, usize, usize)> = vec![$((
+            stringify!($f),
+            offset_of!($t, $f),
+            {
+                fn size_of_field<F>(_: fn(&$t) -> &F) -> usize { size_of::<F>() }
+                size_of_field(|m: &$t| &m.$f)
+            },
+        )),*];
+        v
+    }};
+}
+
+#[test]
+fn the_joint_state_table_matches_the_struct() {
+    check(
+        JointState::TYPE_NAME,
+        size_of::<JointState>(),
+        align_of::<JointState>(),
+        &fields!(JointState {
+            layout_version,
+            status_flags,
+            sequence,
+            plant_time_ns,
+            publish_time_ns,
+            q_rad,
+            qd_rad_s
+        }),
+    );
+}
+
+#[test]
+fn the_torque_command_table_matches_the_struct() {
+    check(
+        TorqueCommand::TYPE_NAME,
+        size_of::<TorqueCommand>(),
+        align_of::<TorqueCommand>(),
+        &fields!(TorqueCommand {
+            layout_version,
+            mode_flags,
+            sequence,
+            state_sequence,
+            state_publish_time_ns,
+            publish_time_ns,
+            tau_nm
+        }),
+    );
+}
+
+#[test]
+fn the_telemetry_table_matches_the_struct() {
+    check(
+        Telemetry::TYPE_NAME,
+        size_of::<Telemetry>(),
+        align_of::<Telemetry>(),
+        &fields!(Telemetry {
+            layout_version,
+            fault_flags,
+            sequence,
+            state_sequence,
+            time_s,
+            desired_tip_m,
+            actual_tip_m,
+            error_m,
+            q_rad,
+            qd_rad_s,
+            tau_nm,
+            gains,
+            qp_iterations,
+            qp_status,
+            active_bounds,
+            fallback,
+            compute_ns,
+            wakeup_lateness_ns,
+            overruns,
+            stale_states,
+            cycles
+        }),
+    );
+}
+
+/// The value in the row `| name | ...` of the first table that has one.
+fn setting_row(name: &str) -> Vec<String> {
+    let key = format!("| `{name}` |");
+    let line = DOC
+        .lines()
+        .find(|l| l.starts_with(&key))
+        .unwrap_or_else(|| panic!("docs/driver.md has no setting {name}"));
+    cells(line)[1..].to_vec()
+}
+
+#[test]
+fn the_service_settings_tables_match_the_code() {
+    let services: [PubSubSettings; 3] = [
+        joint_state_settings(),
+        torque_settings(),
+        telemetry_settings(),
+    ];
+    let column =
+        |f: fn(&PubSubSettings) -> String| -> Vec<String> { services.iter().map(f).collect() };
+    assert_eq!(
+        setting_row("max_publishers"),
+        column(|s| s.max_publishers.to_string())
+    );
+    assert_eq!(
+        setting_row("max_subscribers"),
+        column(|s| s.max_subscribers.to_string())
+    );
+    assert_eq!(
+        setting_row("max_nodes")[..3],
+        column(|s| s.max_nodes.to_string())[..]
+    );
+    assert_eq!(
+        setting_row("subscriber_max_buffer_size"),
+        column(|s| s.subscriber_max_buffer_size.to_string())
+    );
+    assert_eq!(
+        setting_row("subscriber_max_borrowed_samples"),
+        column(|s| s.subscriber_max_borrowed_samples.to_string())
+    );
+    assert_eq!(
+        setting_row("history_size"),
+        column(|s| s.history_size.to_string())
+    );
+    assert_eq!(
+        setting_row("enable_safe_overflow"),
+        column(|s| s.enable_safe_overflow.to_string())
+    );
+    let e = event_settings();
+    assert_eq!(setting_row("max_notifiers"), [e.max_notifiers.to_string()]);
+    assert_eq!(setting_row("max_listeners"), [e.max_listeners.to_string()]);
+    assert_eq!(
+        setting_row("event_id_max_value"),
+        [e.event_id_max_value.to_string()]
+    );
+    // `max_nodes` appears in both tables; the event table's row comes second.
+    let event_nodes = DOC
+        .lines()
+        .filter(|l| l.starts_with("| `max_nodes` |"))
+        .nth(1)
+        .map(cells)
+        .expect("max_nodes in the event table");
+    assert_eq!(event_nodes[1..], [e.max_nodes.to_string()]);
+    assert!(DOC.contains("`layout_version` | u32 | – | 1 |"));
+    assert_eq!(LAYOUT_VERSION, 1);
+}
+
+#[test]
+fn the_status_flag_table_matches_the_bits() {
+    for (name, bit) in [
+        ("FAULT_WATCHDOG", status::FAULT_WATCHDOG),
+        ("FAULT_SENSOR", status::FAULT_SENSOR),
+        ("SATURATED_COMMAND", status::SATURATED_COMMAND),
+        ("LOCKSTEP", status::LOCKSTEP),
+        ("STALE_COMMAND", status::STALE_COMMAND),
+        ("JOINT_LIMIT", status::JOINT_LIMIT),
+    ] {
+        let row = format!("| {} | 0x{bit:02x} | `{name}` |", bit.trailing_zeros());
+        assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");
+    }
+}
