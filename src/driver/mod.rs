@@ -23,3 +23,6 @@ pub use watchdog::{safe_torque, CommandWatchdog, Verdict};
 
 #[cfg(test)]
 mod contract_tests;
+
+#[cfg(test)]
+mod tests;
