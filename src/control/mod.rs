@@ -1,6 +1,8 @@
 //! One control cycle, shared by the offline simulator and the controller daemon:
 //! sample the path at t_k, run the law on the measured state, check the torque.
 
+pub mod safety;
+
 use crate::config::Scenario;
 use crate::law::{AnyLaw, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{Joint2, JointState2, Scara, Task2};

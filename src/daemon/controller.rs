@@ -1,5 +1,5 @@
-//! The controller daemon: reads the newest joint state, runs the law, publishes
-//! the torque (loaned, written in place, sent) and telemetry.
+//! The controller daemon: reads the newest joint state, checks it, runs the
+//! law, publishes the torque (loaned, written in place, sent) and telemetry.
 //!
 //! * `lockstep`: answers every state as it arrives; the plant waits for it.
 //! * `realtime`: a fixed-rate loop on absolute deadlines, aligned a little
@@ -8,17 +8,33 @@
 //!   once, and counts a stale state when none came and an overrun when the
 //!   cycle ended past its deadline.
 //!
-//! Nothing is logged and nothing is allocated inside a cycle; statistics go to
-//! preallocated storage and a once-per-second summary is logged between cycles.
+//! Safety: a state that is stale, out of sequence, non-finite or outside the
+//! joint limits is never fed to the law; it is answered with the safe action
+//! (zero torque or a damping brake) and a fault in telemetry. In realtime, when
+//! no fresh state arrives for `safety.state_timeout_periods` deadlines, the
+//! safe action is commanded every period until states resume. Recovery is
+//! `on-fresh-input` (the next valid state is controlled again) or
+//! `explicit-reset` (latched until the daemon restarts). Every torque passes one
+//! function, [`Loop::publish_command`], which clips it to the bound and zeroes a
+//! non-finite one, whatever produced it.
+//!
+//! Nothing is logged and nothing is allocated by this code inside a cycle;
+//! statistics go to preallocated storage and a once-per-second summary is
+//! logged between cycles. (iceoryx2 0.10's `loan_uninit` itself makes one small
+//! heap allocation per published sample; see the README.)
 
 use super::report::ControllerReport;
 use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
-use crate::config::{ClockMode, Scenario, WaitMode};
+use crate::config::{ClockMode, FaultRecovery, SafetyConfig, Scenario, WaitMode};
+use crate::control::safety::{safe_torque, Admission, StateFault, StateGate, StateLimits};
 use crate::control::Controller;
 use crate::ipc::{
-    mode, monotonic_ns, ControllerPorts, JointState, ServiceNames, Telemetry, TorqueCommand,
+    fault, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames, Telemetry,
+    TorqueCommand,
 };
+use crate::law::TorqueLimits;
+use crate::model::Joint2;
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
 use std::time::Duration;
 
@@ -36,56 +52,59 @@ pub struct ControllerOptions {
     pub hold: bool,
 }
 
+/// Telemetry fault bits of a refused state.
+fn fault_bits(f: &StateFault) -> u32 {
+    match f {
+        StateFault::NonFinite
+        | StateFault::PositionLimit { .. }
+        | StateFault::VelocityLimit { .. } => fault::BAD_STATE,
+        StateFault::Stale { .. } => fault::STALE_STATE,
+        StateFault::OutOfSequence { .. } | StateFault::SequenceJump { .. } => {
+            fault::OUT_OF_SEQUENCE
+        }
+    }
+}
+
 struct Loop {
     ports: ControllerPorts,
     controller: Controller,
     scenario: Scenario,
+    safety: SafetyConfig,
+    torque_limits: TorqueLimits,
+    state_limits: StateLimits,
+    gate: StateGate,
     report: ControllerReport,
     lateness: LatencySamples,
     compute: LatencySamples,
     sequence: u64,
     telemetry: Telemetry,
+    /// The last state received (answered by the law or by the safe action).
     last: Option<JointState>,
+    /// Latched fault bits (explicit-reset recovery); 0 when not latched.
+    latched: u32,
+    /// Consecutive realtime deadlines without a fresh state.
+    missing: u32,
 }
 
 impl Loop {
-    /// Answers one state: law, torque, telemetry. No allocation, no logging.
-    fn answer(&mut self, state: &JointState, lateness_ns: i64) -> Result<(), DaemonError> {
-        let started = monotonic_ns();
-        if let Some(last) = &self.last {
-            if state.sequence < last.sequence {
-                // The plant restarted its scenario: forget the warm start.
-                self.report.plant_restarts += 1;
-                self.controller.reset();
-            }
-        }
-        let measured = joint_state(state);
-        let step = self
-            .controller
-            .step(self.scenario.time_of_step(state.sequence), &measured);
-        let mut flags = mode::ACTIVE;
-        if step.diagnostics.torque_at_bound != 0 {
-            flags |= mode::SATURATED;
-        }
-        if step.diagnostics.fallback != crate::law::Fallback::None {
-            flags |= mode::FALLBACK;
-        }
+    /// The one way a torque leaves the controller: clipped to the bound, finite.
+    fn publish_command(
+        &mut self,
+        answering: &JointState,
+        tau: &Joint2,
+        flags: u32,
+    ) -> Result<Joint2, DaemonError> {
+        let (tau, _, _) = self.torque_limits.clamp(tau);
         self.sequence += 1;
-        let mut cmd = TorqueCommand::new(self.sequence, flags, state, step.tau.into());
+        let mut cmd = TorqueCommand::new(self.sequence, flags, answering, tau.into());
         cmd.publish_time_ns = monotonic_ns();
         self.ports.publish_torque(&cmd)?;
-        let done = monotonic_ns();
-        let compute_ns = done.saturating_sub(started);
-        self.compute.record(compute_ns as i64);
-        self.report.cycles += 1;
-        self.report.last_state_sequence = Some(state.sequence);
-        self.last = Some(*state);
+        Ok(tau)
+    }
 
+    fn publish_telemetry(&mut self, lateness_ns: i64) {
         let t = &mut self.telemetry;
         t.sequence = self.sequence;
-        t.state_sequence = state.sequence;
-        fill_telemetry(t, &step, &measured);
-        t.compute_ns = compute_ns;
         t.wakeup_lateness_ns = lateness_ns;
         t.overruns = self.report.overruns;
         t.stale_states = self.report.stale_states;
@@ -93,32 +112,141 @@ impl Loop {
         if self.ports.publish_telemetry(t).is_err() {
             self.report.telemetry_errors += 1;
         }
+    }
+
+    /// Answers one admitted state: the law, or the safe action on a fault.
+    /// No allocation, no logging.
+    fn answer(
+        &mut self,
+        state: &JointState,
+        admission: Admission,
+        lateness_ns: i64,
+    ) -> Result<(), DaemonError> {
+        let started = monotonic_ns();
+        self.missing = 0;
+        let measured = joint_state(state);
+        let fault = match admission {
+            Admission::Fault(f) => Some(f),
+            Admission::Restart => {
+                self.report.plant_restarts += 1;
+                self.controller.reset();
+                self.state_limits.check(&measured).err()
+            }
+            Admission::Fresh | Admission::Duplicate => self.state_limits.check(&measured).err(),
+        };
+        let plant_fault = if state.status_flags & status::FAULT_MASK != 0 {
+            fault::PLANT_FAULT
+        } else {
+            0
+        };
+        if let Some(f) = &fault {
+            self.report.state_faults += 1;
+            if matches!(
+                f,
+                StateFault::OutOfSequence { .. } | StateFault::SequenceJump { .. }
+            ) {
+                self.report.out_of_sequence_states += 1;
+            }
+            if self.safety.recovery == FaultRecovery::ExplicitReset {
+                self.latched |= fault_bits(f) | fault::LATCHED;
+            }
+        }
+        self.last = Some(*state);
+        self.report.last_state_sequence = Some(state.sequence);
+        match (fault, self.latched) {
+            (None, 0) => {
+                let step = self
+                    .controller
+                    .step(self.scenario.time_of_step(state.sequence), &measured);
+                let mut flags = mode::ACTIVE;
+                if step.diagnostics.torque_at_bound != 0 {
+                    flags |= mode::SATURATED;
+                }
+                if step.diagnostics.fallback != crate::law::Fallback::None {
+                    flags |= mode::FALLBACK;
+                }
+                let tau = self.publish_command(state, &step.tau, flags)?;
+                let t = &mut self.telemetry;
+                t.state_sequence = state.sequence;
+                fill_telemetry(t, &step, &measured);
+                t.tau_nm = tau.into();
+                t.fault_flags = plant_fault;
+            }
+            (fault, latched) => {
+                let bits =
+                    fault.as_ref().map_or(0, fault_bits) | latched | fault::SAFE_STOP | plant_fault;
+                self.command_safe(state, Some(&measured.qd), bits)?;
+                // The next controlled cycle starts from a clean warm start.
+                self.controller.reset();
+            }
+        }
+        let compute_ns = monotonic_ns().saturating_sub(started);
+        self.compute.record(compute_ns as i64);
+        self.report.cycles += 1;
+        self.telemetry.compute_ns = compute_ns;
+        self.publish_telemetry(lateness_ns);
         Ok(())
     }
 
-    /// True when `state` is newer than the last one answered (or a restart).
-    fn is_fresh(&mut self, state: &JointState) -> bool {
-        match &self.last {
-            None => true,
-            Some(last) if state.sequence > last.sequence => true,
-            Some(last) if state.sequence == 0 && last.sequence > 0 => true,
-            Some(last) if state.sequence < last.sequence => {
-                self.report.out_of_sequence_states += 1;
-                false
+    /// Commands the safe action answering `state`, with telemetry fault `bits`.
+    fn command_safe(
+        &mut self,
+        state: &JointState,
+        qd: Option<&Joint2>,
+        bits: u32,
+    ) -> Result<(), DaemonError> {
+        let qd = qd.filter(|v| v.iter().all(|x| x.is_finite()));
+        let tau = safe_torque(
+            self.safety.safe_action,
+            qd,
+            &self.safety.damping_nm_s_rad,
+            &self.torque_limits,
+        );
+        let tau = self.publish_command(state, &tau, mode::SAFE_STOP | mode::FAULT)?;
+        self.report.safe_commands += 1;
+        let t = &mut self.telemetry;
+        t.state_sequence = state.sequence;
+        t.time_s = self.scenario.time_of_step(state.sequence);
+        t.q_rad = state.q_rad;
+        t.qd_rad_s = state.qd_rad_s;
+        t.tau_nm = tau.into();
+        t.gains = [0.0; 4];
+        t.qp_iterations = 0;
+        t.qp_status = 0;
+        t.active_bounds = 0;
+        t.fallback = 0;
+        t.fault_flags = bits;
+        Ok(())
+    }
+
+    /// A realtime deadline passed without a fresh state.
+    fn on_missing_state(&mut self, lateness_ns: i64) -> Result<(), DaemonError> {
+        self.report.stale_states += 1;
+        self.missing += 1;
+        if self.missing >= self.safety.state_timeout_periods {
+            if let Some(last) = self.last {
+                self.command_safe(
+                    &last,
+                    None,
+                    fault::NO_STATE | fault::SAFE_STOP | self.latched,
+                )?;
+                self.controller.reset();
+                self.publish_telemetry(lateness_ns);
             }
-            Some(_) => false,
         }
+        Ok(())
     }
 
     fn finished(&self, hold: bool) -> bool {
         !hold && self.last.is_some_and(|s| s.sequence >= self.scenario.steps)
     }
 
-    /// Waits for the next fresh state until `until_ns` (or forever when None).
-    fn next_fresh_state(
+    /// Waits for the next state that is not a re-send, until `until_ns` (or
+    /// forever when None), and judges it.
+    fn next_state(
         &mut self,
         until_ns: Option<u64>,
-    ) -> Result<Option<JointState>, DaemonError> {
+    ) -> Result<Option<(JointState, Admission)>, DaemonError> {
         loop {
             if stop_requested() {
                 return Ok(None);
@@ -140,8 +268,14 @@ impl Loop {
                 }
             };
             match got {
-                Some(s) if self.is_fresh(&s) => return Ok(Some(s)),
-                Some(_) => {}
+                Some(s) => {
+                    let admission = self
+                        .gate
+                        .admit(s.sequence, s.publish_time_ns, monotonic_ns());
+                    if admission != Admission::Duplicate {
+                        return Ok(Some((s, admission)));
+                    }
+                }
                 None if self.scenario.config.ipc.wait == WaitMode::BusyPoll => {
                     std::hint::spin_loop()
                 }
@@ -150,13 +284,16 @@ impl Loop {
         }
     }
 
-    /// Publishes a zero torque answering the last state, marked SAFE_STOP.
-    fn command_safe_stop(&mut self) {
+    /// Publishes the safe action answering the last state, on shutdown.
+    fn command_stop(&mut self) {
         if let Some(last) = self.last {
-            self.sequence += 1;
-            let mut cmd = TorqueCommand::new(self.sequence, mode::SAFE_STOP, &last, [0.0; 2]);
-            cmd.publish_time_ns = monotonic_ns();
-            let _ = self.ports.publish_torque(&cmd);
+            let tau = safe_torque(
+                self.safety.safe_action,
+                None,
+                &self.safety.damping_nm_s_rad,
+                &self.torque_limits,
+            );
+            let _ = self.publish_command(&last, &tau, mode::SAFE_STOP);
         }
     }
 }
@@ -187,6 +324,16 @@ pub fn run(
         ports,
         controller: Controller::new(scenario),
         scenario: scenario.clone(),
+        safety: cfg.safety,
+        torque_limits: scenario.limits,
+        state_limits: StateLimits::from_config(&cfg.safety),
+        // Lockstep time is not wall-clock time: only realtime checks a state's age.
+        gate: match clock {
+            ClockMode::Realtime => StateGate::from_config(&cfg.safety, scenario.control_period_s),
+            ClockMode::Lockstep => {
+                StateGate::new(u64::MAX, u64::from(cfg.safety.state_timeout_periods))
+            }
+        },
         report: ControllerReport {
             clock: match clock {
                 ClockMode::Realtime => "realtime".into(),
@@ -202,6 +349,8 @@ pub fn run(
         sequence: 0,
         telemetry: Telemetry::default(),
         last: None,
+        latched: 0,
+        missing: 0,
     };
     tracing::info!(
         robot = %cfg.robot.name,
@@ -211,9 +360,8 @@ pub fn run(
         names.torque_cmd
     );
 
-    // Both modes start by answering the first state as soon as it arrives.
     let mut log_at = monotonic_ns() + 1_000_000_000;
-    let mut logged = (0u64, 0u64, 0u64);
+    let mut logged = (0u64, 0u64, 0u64, 0u64);
     let mut timer: Option<DeadlineTimer> = None;
     let period_ns = (scenario.control_period_s * 1e9).round() as u64;
     let lead_ns = period_ns / 5;
@@ -226,9 +374,10 @@ pub fn run(
             break "end-of-path";
         }
         match (clock, timer.as_mut()) {
+            // Both modes start by answering the first state as soon as it arrives.
             (ClockMode::Lockstep, _) | (ClockMode::Realtime, None) => {
-                if let Some(s) = lp.next_fresh_state(None)? {
-                    lp.answer(&s, 0)?;
+                if let Some((s, admission)) = lp.next_state(None)? {
+                    lp.answer(&s, admission, 0)?;
                     if clock == ClockMode::Realtime {
                         // Wake `lead` ahead of each expected state.
                         let first = s.publish_time_ns + period_ns - lead_ns;
@@ -243,9 +392,9 @@ pub fn run(
             (ClockMode::Realtime, Some(t)) => {
                 let (deadline, late) = t.wait();
                 lp.lateness.record(late);
-                match lp.next_fresh_state(Some(deadline + lead_ns + period_ns / 2))? {
-                    Some(s) => {
-                        lp.answer(&s, late)?;
+                match lp.next_state(Some(deadline + lead_ns + period_ns / 2))? {
+                    Some((s, admission)) => {
+                        lp.answer(&s, admission, late)?;
                         // Keep waking `lead` ahead of the plant's states: if this one
                         // was already waiting when we woke, or came much later than
                         // expected, the plant's phase moved (restart, skipped period).
@@ -254,7 +403,7 @@ pub fn run(
                             t.realign(s.publish_time_ns + period_ns - lead_ns);
                         }
                     }
-                    None => lp.report.stale_states += 1,
+                    None => lp.on_missing_state(late)?,
                 }
                 if monotonic_ns() > deadline + period_ns {
                     lp.report.overruns += 1;
@@ -269,14 +418,15 @@ pub fn run(
                 cycles = r.cycles - logged.0,
                 overruns = r.overruns - logged.1,
                 stale = r.stale_states - logged.2,
+                safe = r.safe_commands - logged.3,
                 last_state = r.last_state_sequence.unwrap_or(0),
                 "controller: last second"
             );
-            logged = (r.cycles, r.overruns, r.stale_states);
+            logged = (r.cycles, r.overruns, r.stale_states, r.safe_commands);
         }
     };
     if stop_reason == "signal" {
-        lp.command_safe_stop();
+        lp.command_stop();
     }
     if let Some(t) = &timer {
         lp.report.overruns += t.missed();
@@ -288,6 +438,8 @@ pub fn run(
         cycles = lp.report.cycles,
         overruns = lp.report.overruns,
         stale = lp.report.stale_states,
+        state_faults = lp.report.state_faults,
+        safe_commands = lp.report.safe_commands,
         reason = stop_reason,
         "controller stopped"
     );

@@ -15,7 +15,7 @@ pub struct ControllerReport {
     pub overruns: u64,
     /// Deadlines at which no newer state had arrived.
     pub stale_states: u64,
-    /// States that arrived out of sequence (older than the last one used).
+    /// States refused for their sequence (backwards, or a jump too far ahead).
     pub out_of_sequence_states: u64,
     /// Plant restarts seen (sequence went back to 0).
     pub plant_restarts: u64,
@@ -23,6 +23,10 @@ pub struct ControllerReport {
     pub wakeup_lateness_ns: Percentiles,
     /// Time from taking the state to publishing the torque (ns).
     pub compute_ns: Percentiles,
+    /// States refused by the input checks (stale, out of sequence, non-finite, outside limits).
+    pub state_faults: u64,
+    /// Safe-action commands published (refused states and missing-state timeouts).
+    pub safe_commands: u64,
     /// Telemetry records that could not be published.
     pub telemetry_errors: u64,
     /// Sequence of the last state answered.

@@ -76,10 +76,16 @@ pub mod fault {
     pub const QP_FAILED: u32 = 1 << 2;
     /// The plant reported a fault in `JointState::status_flags`.
     pub const PLANT_FAULT: u32 = 1 << 3;
-    /// No joint state has been received yet.
+    /// No fresh joint state arrived for the state timeout.
     pub const NO_STATE: u32 = 1 << 4;
-    /// The controller entered safe stop.
+    /// The controller commanded its safe action this cycle.
     pub const SAFE_STOP: u32 = 1 << 5;
+    /// The state was non-finite or outside the joint position/velocity limits.
+    pub const BAD_STATE: u32 = 1 << 6;
+    /// The state's sequence went backwards or jumped too far ahead.
+    pub const OUT_OF_SEQUENCE: u32 = 1 << 7;
+    /// A fault is latched until restart (`recovery = "explicit-reset"`).
+    pub const LATCHED: u32 = 1 << 8;
 }
 
 /// A received message carried a `layout_version` this build does not speak.

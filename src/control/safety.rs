@@ -1,0 +1,275 @@
+//! The controller's input checks and safe action, pure and allocation-free: a
+//! joint state is fed to the law only if it is fresh, in sequence, finite and
+//! inside the joint limits; otherwise the safe action is commanded.
+
+use crate::config::{SafeAction, SafetyConfig};
+use crate::law::TorqueLimits;
+use crate::model::{Joint2, JointState2};
+
+/// Why a joint state was not fed to the law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StateFault {
+    /// A position or rate is NaN or infinite.
+    NonFinite,
+    /// Joint `joint` (0-based) is outside its angle limits (rad).
+    PositionLimit {
+        /// Joint index.
+        joint: usize,
+        /// The angle (rad).
+        q_rad: f64,
+    },
+    /// Joint `joint` (0-based) is faster than its limit (rad/s).
+    VelocityLimit {
+        /// Joint index.
+        joint: usize,
+        /// The rate (rad/s).
+        qd_rad_s: f64,
+    },
+    /// The state is older than the configured age (ns).
+    Stale {
+        /// Age at the check (ns).
+        age_ns: u64,
+    },
+    /// The sequence went backwards (not a restart at 0).
+    OutOfSequence {
+        /// Last sequence received.
+        last: u64,
+        /// This state's sequence.
+        got: u64,
+    },
+    /// The sequence jumped forward by more than the allowed gap.
+    SequenceJump {
+        /// Last sequence received.
+        last: u64,
+        /// This state's sequence.
+        got: u64,
+    },
+}
+
+/// What the sequence and age check says about an arriving state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Admission {
+    /// The next state (possibly after a small gap): feed it to the law.
+    Fresh,
+    /// The sequence restarted at 0: a new plant session; reset the law, then feed it.
+    Restart,
+    /// Already seen (a re-send): ignore it.
+    Duplicate,
+    /// Not usable: command the safe action.
+    Fault(StateFault),
+}
+
+/// Sequence and age gate. Recovery rule: after a jump or a backwards step, the
+/// state that follows the refused one by exactly one is accepted again, so two
+/// consecutive states confirm a new numbering.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateGate {
+    last_received: Option<u64>,
+    max_age_ns: u64,
+    max_gap: u64,
+}
+
+impl StateGate {
+    /// A gate refusing states older than `max_age_ns` or more than `max_gap` ahead.
+    pub fn new(max_age_ns: u64, max_gap: u64) -> Self {
+        Self {
+            last_received: None,
+            max_age_ns,
+            max_gap: max_gap.max(1),
+        }
+    }
+
+    /// The gate of a scenario's safety settings: age and gap of
+    /// `state_timeout_periods` control periods.
+    pub fn from_config(safety: &SafetyConfig, control_period_s: f64) -> Self {
+        let periods = u64::from(safety.state_timeout_periods);
+        Self::new(
+            (periods as f64 * control_period_s * 1e9).round() as u64,
+            periods,
+        )
+    }
+
+    /// Judges a state with sequence `seq` published at `publish_ns`, checked at `now_ns`.
+    pub fn admit(&mut self, seq: u64, publish_ns: u64, now_ns: u64) -> Admission {
+        let previous = self.last_received;
+        if previous == Some(seq) {
+            return Admission::Duplicate;
+        }
+        self.last_received = Some(seq);
+        let age_ns = now_ns.saturating_sub(publish_ns);
+        if age_ns > self.max_age_ns {
+            return Admission::Fault(StateFault::Stale { age_ns });
+        }
+        match previous {
+            None => Admission::Fresh,
+            Some(_) if seq == 0 => Admission::Restart,
+            Some(last) if seq < last => {
+                Admission::Fault(StateFault::OutOfSequence { last, got: seq })
+            }
+            Some(last) if seq - last > self.max_gap => {
+                Admission::Fault(StateFault::SequenceJump { last, got: seq })
+            }
+            Some(_) => Admission::Fresh,
+        }
+    }
+
+    /// Forgets the last sequence (a new session).
+    pub fn reset(&mut self) {
+        self.last_received = None;
+    }
+}
+
+/// Joint angle and rate limits a state must respect.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateLimits {
+    /// Lower and upper angle per joint (rad).
+    pub position_rad: [[f64; 2]; 2],
+    /// Largest |rate| per joint (rad/s).
+    pub velocity_rad_s: [f64; 2],
+}
+
+impl StateLimits {
+    /// The limits of a scenario's safety settings.
+    pub fn from_config(safety: &SafetyConfig) -> Self {
+        Self {
+            position_rad: safety.joint_position_limits_rad,
+            velocity_rad_s: safety.joint_velocity_limit_rad_s,
+        }
+    }
+
+    /// Checks values: finite, inside the angle limits, under the rate limits.
+    pub fn check(&self, state: &JointState2) -> Result<(), StateFault> {
+        if !state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite()) {
+            return Err(StateFault::NonFinite);
+        }
+        for joint in 0..2 {
+            let [lo, hi] = self.position_rad[joint];
+            let q_rad = state.q[joint];
+            if !(lo..=hi).contains(&q_rad) {
+                return Err(StateFault::PositionLimit { joint, q_rad });
+            }
+            let qd_rad_s = state.qd[joint];
+            if qd_rad_s.abs() > self.velocity_rad_s[joint] {
+                return Err(StateFault::VelocityLimit { joint, qd_rad_s });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The safe torque (N·m): zero, or the damping brake −D qd clipped to the bound
+/// (zero when the rate is unknown or not finite). Always finite and in bounds.
+pub fn safe_torque(
+    action: SafeAction,
+    qd: Option<&Joint2>,
+    damping_nm_s_rad: &[f64; 2],
+    limits: &TorqueLimits,
+) -> Joint2 {
+    match (action, qd) {
+        (SafeAction::Damping, Some(qd)) => {
+            let brake = Joint2::new(-damping_nm_s_rad[0] * qd[0], -damping_nm_s_rad[1] * qd[1]);
+            limits.clamp(&brake).0
+        }
+        _ => Joint2::zeros(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn gate_accepts_in_order_ignores_resends_and_refuses_old_or_backwards_states() {
+        let mut g = StateGate::new(3 * MS, 3);
+        assert_eq!(g.admit(0, 0, 10), Admission::Fresh);
+        assert_eq!(g.admit(0, 0, 20), Admission::Duplicate);
+        assert_eq!(g.admit(1, MS, MS + 10), Admission::Fresh);
+        assert_eq!(
+            g.admit(3, 3 * MS, 3 * MS + 10),
+            Admission::Fresh,
+            "a gap of 2 is fine"
+        );
+        assert_eq!(
+            g.admit(2, 4 * MS, 4 * MS + 10),
+            Admission::Fault(StateFault::OutOfSequence { last: 3, got: 2 })
+        );
+        assert_eq!(
+            g.admit(3, 5 * MS, 5 * MS + 1),
+            Admission::Fresh,
+            "recovers after +1"
+        );
+        assert!(matches!(
+            g.admit(4, 5 * MS, 9 * MS),
+            Admission::Fault(StateFault::Stale { .. })
+        ));
+        assert_eq!(g.admit(0, 10 * MS, 10 * MS), Admission::Restart);
+    }
+
+    #[test]
+    fn a_jump_is_refused_and_the_next_consecutive_state_accepted() {
+        let mut g = StateGate::new(3 * MS, 3);
+        g.admit(10, 0, 0);
+        assert_eq!(
+            g.admit(1000, 0, 0),
+            Admission::Fault(StateFault::SequenceJump {
+                last: 10,
+                got: 1000
+            })
+        );
+        assert_eq!(g.admit(1001, 0, 0), Admission::Fresh);
+    }
+
+    #[test]
+    fn limits_refuse_non_finite_and_out_of_range_states() {
+        let l = StateLimits {
+            position_rad: [[-3.0, 3.0], [-3.0, 3.0]],
+            velocity_rad_s: [10.0, 10.0],
+        };
+        let ok = JointState2 {
+            q: Joint2::new(0.1, 1.0),
+            qd: Joint2::new(1.0, -1.0),
+        };
+        assert_eq!(l.check(&ok), Ok(()));
+        let mut s = ok;
+        s.qd[1] = f64::NAN;
+        assert_eq!(l.check(&s), Err(StateFault::NonFinite));
+        s = ok;
+        s.q[0] = 3.5;
+        assert_eq!(
+            l.check(&s),
+            Err(StateFault::PositionLimit {
+                joint: 0,
+                q_rad: 3.5
+            })
+        );
+        s = ok;
+        s.qd[1] = -11.0;
+        assert_eq!(
+            l.check(&s),
+            Err(StateFault::VelocityLimit {
+                joint: 1,
+                qd_rad_s: -11.0
+            })
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn safe_torque_is_bounded_and_finite(
+            w1 in prop_oneof![-1e6..1e6f64, Just(f64::NAN), Just(f64::INFINITY)],
+            w2 in -1e6..1e6f64, d1 in 0.0..100.0f64, d2 in 0.0..100.0f64,
+            t1 in 0.0..10.0f64, t2 in 0.0..10.0f64, damping in any::<bool>(),
+        ) {
+            let limits = TorqueLimits::new([t1, t2]).unwrap();
+            let action = if damping { SafeAction::Damping } else { SafeAction::ZeroTorque };
+            let tau = safe_torque(action, Some(&Joint2::new(w1, w2)), &[d1, d2], &limits);
+            prop_assert!(limits.contains(&tau));
+            if !damping {
+                prop_assert_eq!(tau, Joint2::zeros());
+            }
+        }
+    }
+}
