@@ -16,6 +16,7 @@ fn trace(dir: &std::path::Path) -> String {
 
 #[test]
 fn lockstep_launch_equals_the_offline_simulator_bit_for_bit() {
+    let _turn = take_turn();
     let env = TestEnv::new("lockstep");
     for law in ["pd-optimal", "pointwise-optimal", "rmac"] {
         let cfg = env.config("lockstep.toml", "lockstep", NO_FIFO);
@@ -63,6 +64,7 @@ fn lockstep_launch_equals_the_offline_simulator_bit_for_bit() {
 
 #[test]
 fn realtime_launch_tracks_within_twice_the_offline_error() {
+    let _turn = take_turn();
     let env = TestEnv::new("realtime");
     let cfg = env.config("rt.toml", "realtime", "");
     let (ipc, offline) = (env.path("ipc"), env.path("offline"));
@@ -108,6 +110,7 @@ fn realtime_launch_tracks_within_twice_the_offline_error() {
 
 #[test]
 fn a_second_controller_is_refused_and_the_first_keeps_running() {
+    let _turn = take_turn();
     let env = TestEnv::new("second");
     let cfg = env.config("c.toml", "lockstep", NO_FIFO);
     let report = env.path("first.json");
@@ -152,6 +155,7 @@ fn a_second_controller_is_refused_and_the_first_keeps_running() {
 
 #[test]
 fn the_controller_restarts_mid_run_and_reattaches() {
+    let _turn = take_turn();
     let env = TestEnv::new("ctlrestart");
     let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 3.0\n");
     let plant_report = env.path("plant.json");
@@ -202,6 +206,7 @@ fn the_controller_restarts_mid_run_and_reattaches() {
 
 #[test]
 fn the_plant_restarts_mid_run_and_the_controller_follows() {
+    let _turn = take_turn();
     let env = TestEnv::new("plantrestart");
     let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 1.0\n");
     let report = env.path("controller.json");

@@ -90,6 +90,13 @@ pub const MAX_NODES: usize = 16;
 /// (telemetry): the subscriber is polled this often.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(1);
 
+/// Worst overshoot of iceoryx2 0.10's `Listener::timed_wait` seen on Linux;
+/// waits closer to their deadline than twice this poll instead (see `Wakeup::wait`).
+pub const COARSE_WAIT_MARGIN: Duration = Duration::from_millis(12);
+
+/// Sleep between polls of a listener near a deadline.
+pub const FINE_POLL: Duration = Duration::from_micros(20);
+
 /// Names of the services of one robot.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ServiceNames {
@@ -605,14 +612,40 @@ impl Wakeup {
     }
 
     /// Blocks until notified or `timeout` passed (`Duration::MAX` = forever).
+    ///
+    /// iceoryx2 0.10's `Listener::timed_wait` overshoots short timeouts by 4 to
+    /// 12 ms on Linux (measured: a 100 us timeout returned after 8-12 ms), far
+    /// too coarse for a 1 kHz loop. So only the part of a wait longer than
+    /// [`COARSE_WAIT_MARGIN`] blocks in the listener (a notification still ends
+    /// it at once); the rest, and every short wait, polls the listener with
+    /// [`FINE_POLL`] sleeps on the monotonic clock.
     #[inline]
     fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
-        let r = if timeout == Duration::MAX {
-            self.listener.blocking_wait(|_| {})
-        } else {
-            self.listener.timed_wait(|_| {}, timeout)
-        };
-        r.map(|_| ()).map_err(|e| self.error(e))
+        if timeout == Duration::MAX {
+            return self
+                .listener
+                .blocking_wait(|_| {})
+                .map(|_| ())
+                .map_err(|e| self.error(e));
+        }
+        let start = std::time::Instant::now();
+        if timeout > 2 * COARSE_WAIT_MARGIN {
+            let n = self
+                .listener
+                .timed_wait(|_| {}, timeout - 2 * COARSE_WAIT_MARGIN)
+                .map_err(|e| self.error(e))?;
+            if n > 0 {
+                return Ok(());
+            }
+        }
+        loop {
+            let n = self.listener.try_wait(|_| {}).map_err(|e| self.error(e))?;
+            let elapsed = start.elapsed();
+            if n > 0 || elapsed >= timeout {
+                return Ok(());
+            }
+            std::thread::sleep((timeout - elapsed).min(FINE_POLL));
+        }
     }
 }
 

@@ -150,3 +150,13 @@ pub fn wait_for_file(path: &Path, timeout: Duration) {
         std::thread::sleep(Duration::from_millis(10));
     }
 }
+
+/// The daemon tests of one test binary take turns: on two cores, daemons of
+/// parallel tests (SCHED_FIFO loops, lockstep runs at full speed) would disturb
+/// each other's timing.
+static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Waits for this test's turn; the turn ends when the guard drops.
+pub fn take_turn() -> std::sync::MutexGuard<'static, ()> {
+    TURN.lock().unwrap_or_else(|e| e.into_inner())
+}

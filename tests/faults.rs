@@ -1,0 +1,297 @@
+//! Fault injection with the real controller daemon over real shared memory.
+//! The test process itself plays a misbehaving plant (NaN, jumps, stale and
+//! out-of-limit states) through the library's plant ports, or freezes and kills
+//! the real plant-sim, and checks every torque command the controller sent.
+
+mod common;
+
+use common::*;
+use pointwise::ipc::{
+    mode, monotonic_ns, JointState, PlantPorts, ServiceNames, TorqueCommand, TorqueObserver,
+};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const NO_FIFO: &str = "[realtime]\nfifo_priority = 0\nlock_memory = false\n";
+/// The paper scenario's start: at rest on (480, 130) mm.
+const Q0: [f64; 2] = [-0.383_054_244_670_802_2, 1.582_046_564_113_100_5];
+
+fn names(env: &TestEnv) -> ServiceNames {
+    ServiceNames::new(&env.prefix, "scara")
+}
+
+fn assert_bounded(cmds: &[TorqueCommand]) {
+    for c in cmds {
+        assert!(
+            c.tau_nm.iter().all(|t| t.is_finite())
+                && c.tau_nm[0].abs() <= 4.0
+                && c.tau_nm[1].abs() <= 2.0,
+            "unsafe command {c:?}"
+        );
+    }
+}
+
+/// Publishes one state (again every 100 ms, as a plant does, until a
+/// controller that attached late sees it) and waits for the answer to it.
+fn exchange(
+    plant: &mut PlantPorts,
+    seq: u64,
+    q: [f64; 2],
+    qd: [f64; 2],
+    age_ns: u64,
+) -> TorqueCommand {
+    let start = Instant::now();
+    loop {
+        let mut s = JointState::new(seq, seq * 1_000_000, q, qd);
+        s.publish_time_ns = monotonic_ns() - age_ns;
+        plant.publish_state(&s).unwrap();
+        let sent = Instant::now();
+        while sent.elapsed() < Duration::from_millis(100) {
+            if let Some(c) = plant.wait_torque(Duration::from_millis(20)).unwrap() {
+                if c.state_sequence == seq {
+                    return c;
+                }
+            }
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "no answer to state {seq}"
+        );
+    }
+}
+
+fn safe(c: &TorqueCommand) -> bool {
+    c.mode_flags & mode::SAFE_STOP != 0 && c.mode_flags & mode::ACTIVE == 0
+}
+
+fn start_controller(env: &TestEnv, cfg: &std::path::Path, report: &std::path::Path) -> Daemon {
+    let d = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--hold", "--config"])
+            .arg(cfg)
+            .arg("--report")
+            .arg(report),
+    );
+    let _ = env;
+    d
+}
+
+#[test]
+fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
+    let _turn = take_turn();
+    let env = TestEnv::new("badstates");
+    let cfg = env.config(
+        "c.toml",
+        "lockstep",
+        &format!("{NO_FIFO}[safety]\nsafe_action = \"damping\"\n"),
+    );
+    let report = env.path("controller.json");
+    let controller = start_controller(&env, &cfg, &report);
+    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
+    let mut answers = Vec::new();
+    let rest = [0.0, 0.0];
+    for k in 0..10 {
+        answers.push(exchange(&mut plant, k, Q0, rest, 0));
+    }
+    assert!(
+        answers.iter().all(|c| c.mode_flags & mode::ACTIVE != 0),
+        "{answers:?}"
+    );
+    let cases: [(u64, [f64; 2], [f64; 2], bool); 10] = [
+        (10, [f64::NAN, Q0[1]], rest, true),  // non-finite angle
+        (11, Q0, rest, false),                // valid again: recovered
+        (12, Q0, [f64::INFINITY, 0.0], true), // non-finite rate
+        (13, [Q0[0], 3.2], rest, true),       // joint 2 beyond its limit
+        (14, Q0, [0.0, 25.0], true),          // joint 2 too fast
+        (15, Q0, rest, false),
+        (7, Q0, rest, true),            // sequence went backwards
+        (1000, Q0, rest, true),         // sequence jumped ahead
+        (1001, Q0, rest, false),        // consecutive again: accepted
+        (1002, Q0, [3.0, -3.0], false), // moving, valid
+    ];
+    for (seq, q, qd, must_be_safe) in cases {
+        let c = exchange(&mut plant, seq, q, qd, 0);
+        assert_eq!(
+            safe(&c),
+            must_be_safe,
+            "state {seq} {q:?} {qd:?} answered {c:?}"
+        );
+        if must_be_safe && qd[0].is_finite() && qd[1].abs() < 20.0 && q[0].is_finite() {
+            // Damping brake on a finite rate: -D qd, clipped.
+            assert_eq!(c.tau_nm, [-0.5 * qd[0], -0.2 * qd[1]], "state {seq}");
+        }
+        answers.push(c);
+    }
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    let mut seen = Vec::new();
+    observer.drain(|c| seen.push(*c)).unwrap();
+    assert!(
+        seen.len() >= answers.len(),
+        "observer saw {} of {}",
+        seen.len(),
+        answers.len()
+    );
+    assert_bounded(&seen);
+    let r = read_json(&report);
+    assert_eq!(r["state_faults"], 6, "{r}");
+    assert_eq!(r["out_of_sequence_states"], 2, "{r}");
+}
+
+#[test]
+fn explicit_reset_latches_the_safe_action_until_restart() {
+    let _turn = take_turn();
+    let env = TestEnv::new("latch");
+    let cfg = env.config(
+        "c.toml",
+        "lockstep",
+        &format!("{NO_FIFO}[safety]\nrecovery = \"explicit-reset\"\n"),
+    );
+    let report = env.path("controller.json");
+    let controller = start_controller(&env, &cfg, &report);
+    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    assert!(!safe(&exchange(&mut plant, 0, Q0, [0.0; 2], 0)));
+    assert!(safe(&exchange(
+        &mut plant,
+        1,
+        [Q0[0], f64::NAN],
+        [0.0; 2],
+        0
+    )));
+    for k in 2..20 {
+        let c = exchange(&mut plant, k, Q0, [0.0; 2], 0);
+        assert!(safe(&c) && c.tau_nm == [0.0, 0.0], "state {k}: {c:?}");
+    }
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    // A restarted controller controls again.
+    let report2 = env.path("controller2.json");
+    let controller = start_controller(&env, &cfg, &report2);
+    assert!(!safe(&exchange(&mut plant, 20, Q0, [0.0; 2], 0)));
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+}
+
+#[test]
+fn realtime_stale_states_and_a_silent_plant_bring_the_safe_action_in_time() {
+    let _turn = take_turn();
+    let env = TestEnv::new("silent");
+    let cfg = env.config("c.toml", "realtime", "");
+    let report = env.path("controller.json");
+    let controller = start_controller(&env, &cfg, &report);
+    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
+    let period = Duration::from_millis(1);
+    // A few good periods, then a state 10 ms old, then good again.
+    let mut next = Instant::now();
+    let mut k = 0;
+    let mut answers = Vec::new();
+    while k < 50 {
+        let age = if k == 30 { 10_000_000 } else { 0 };
+        answers.push((k, exchange(&mut plant, k, Q0, [0.0; 2], age)));
+        k += 1;
+        next += period;
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+    }
+    for (k, c) in &answers[1..] {
+        // A state that reached the controller late (the test thread itself can be
+        // preempted between stamping and sending) is stale by the same rule.
+        let late = c.publish_time_ns - c.state_publish_time_ns > 3_000_000;
+        assert_eq!(safe(c), *k == 30 || late, "state {k}: {c:?}");
+    }
+    // Go silent: the controller must command the safe action within the state
+    // timeout (3 periods) plus one period of alignment, measured from the last
+    // state's publish time to the first safe command's, both on the monotonic clock.
+    let silent_since = answers.last().unwrap().1.state_publish_time_ns;
+    std::thread::sleep(Duration::from_millis(50));
+    let mut seen = Vec::new();
+    observer.drain(|c| seen.push(*c)).unwrap();
+    assert_bounded(&seen);
+    let first_safe = *seen
+        .iter()
+        .find(|c| safe(c) && c.publish_time_ns > silent_since)
+        .expect("no safe action after the plant went silent");
+    let delay_ms = (first_safe.publish_time_ns - silent_since) as f64 / 1e6;
+    println!("controller safe action {delay_ms:.2} ms after the plant went silent");
+    assert!(delay_ms <= 6.0, "safe action only after {delay_ms} ms");
+    assert_eq!(first_safe.tau_nm, [0.0, 0.0]);
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    let r = read_json(&report);
+    assert!(r["safe_commands"].as_u64().unwrap() >= 2, "{r}");
+}
+
+#[test]
+fn freezing_and_killing_the_plant_never_produces_an_unsafe_command() {
+    let _turn = take_turn();
+    let env = TestEnv::new("freeze");
+    let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 2.0\n");
+    let report = env.path("controller.json");
+    let controller = start_controller(&env, &cfg, &report);
+    let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
+    let mut seen = Vec::new();
+    let plant = Daemon::spawn(
+        "plant-sim",
+        Command::new(plant_bin()).arg("--config").arg(&cfg),
+    );
+    let collect = |observer: &mut TorqueObserver, seen: &mut Vec<TorqueCommand>, for_ms: u64| {
+        let until = Instant::now() + Duration::from_millis(for_ms);
+        while Instant::now() < until {
+            observer
+                .wait_drain(Duration::from_millis(5), |c| seen.push(*c))
+                .unwrap();
+        }
+    };
+    collect(&mut observer, &mut seen, 400);
+    let before = seen.len();
+    // A shared 2-core VM can stall the plant for a few periods; the controller
+    // then rightly commands the safe action. Normal operation is control, not
+    // perfection: nearly every command is active.
+    let active = |cmds: &[TorqueCommand]| cmds.iter().filter(|c| !safe(c)).count();
+    assert!(
+        before > 300 && active(&seen) * 100 >= before * 95,
+        "{} of {before} active",
+        active(&seen)
+    );
+    plant.signal(libc::SIGSTOP);
+    collect(&mut observer, &mut seen, 200);
+    let frozen: Vec<_> = seen[before..].to_vec();
+    assert!(
+        frozen.iter().any(safe),
+        "no safe action while the plant was frozen"
+    );
+    plant.signal(libc::SIGCONT);
+    collect(&mut observer, &mut seen, 300);
+    let resumed = seen.len();
+    let tail = &seen[resumed - 100..];
+    assert!(
+        active(tail) >= 90,
+        "control did not resume: {} of 100 active",
+        active(tail)
+    );
+    // kill -9 the plant: the controller goes safe, and a new plant attaches
+    // despite the dead plant's shared-memory leftovers.
+    plant.signal(libc::SIGKILL);
+    drop(plant);
+    collect(&mut observer, &mut seen, 100);
+    assert!(
+        seen[resumed..].iter().any(safe),
+        "no safe action after the plant died"
+    );
+    let second = Command::new(plant_bin())
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_success("second plant-sim", &second);
+    collect(&mut observer, &mut seen, 50);
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    observer.drain(|c| seen.push(*c)).unwrap();
+    assert_bounded(&seen);
+    let r = read_json(&report);
+    assert!(r["plant_restarts"].as_u64().unwrap() >= 1, "{r}");
+    assert_eq!(r["last_state_sequence"], 2000, "{r}");
+}
