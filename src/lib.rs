@@ -8,6 +8,7 @@
 //! simulator and the trace/summary formats) and [`experiment`] (the paper's
 //! experiment).
 
+pub mod bench;
 pub mod config;
 pub mod control;
 pub mod daemon;

@@ -14,6 +14,8 @@ fn main() -> ExitCode {
         Command::Paper(a) => cli::paper::run(a),
         Command::Controller(a) => cli::controller::run(a),
         Command::Launch(a) => cli::launch::run(a),
+        Command::Bench(cli::BenchCommand::Latency(a)) => cli::bench::latency(a),
+        Command::BenchEcho(a) => cli::bench::echo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -193,7 +193,6 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         }
     }
     while telemetry.drain(&mut absorb)? > 0 {}
-    drop(absorb);
 
     let plant: PlantReport = read_report(&plant_report);
     let controller: ControllerReport = read_report(&controller_report);

@@ -1,5 +1,6 @@
 //! The `pointwise` command line: argument types and the commands they run.
 
+pub mod bench;
 pub mod controller;
 pub mod launch;
 pub mod paper;
@@ -30,6 +31,47 @@ pub enum Command {
     Controller(ControllerArgs),
     /// Start the plant and the controller as two processes and run the scenario.
     Launch(LaunchArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// (internal) The echo side of `bench latency`'s raw ping-pong.
+    #[command(hide = true)]
+    BenchEcho(BenchEchoArgs),
+}
+
+/// `pointwise bench ...`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Loop latency and jitter beside the raw iceoryx2 floor, in one run.
+    Latency(LatencyArgs),
+}
+
+/// `pointwise bench latency`.
+#[derive(Debug, Args)]
+pub struct LatencyArgs {
+    /// Seconds per measured phase (there are eight).
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Loop rate (Hz), e.g. 1000 or 10000.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Base scenario (default: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Write DIR/latency.json and DIR/histogram_*.csv.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// `pointwise bench-echo` (internal).
+#[derive(Debug, Args)]
+pub struct BenchEchoArgs {
+    /// Service prefix.
+    #[arg(long)]
+    pub prefix: String,
+    /// busy-poll or event.
+    #[arg(long)]
+    pub mode: String,
 }
 
 /// A scenario file plus the overrides every run command accepts.

@@ -161,6 +161,11 @@ pub enum IpcError {
     },
     /// A message with a foreign `layout_version` was received and refused.
     Layout(LayoutMismatch),
+    /// No peer answered on a service within the start-up time.
+    PeerMissing {
+        /// The service nobody answered on.
+        service: Arc<str>,
+    },
 }
 
 impl fmt::Display for IpcError {
@@ -236,6 +241,7 @@ impl fmt::Display for IpcError {
                 write!(f, "wait on {service} was interrupted by a signal")
             }
             Self::Layout(m) => write!(f, "refused {}: {m}", m.message),
+            Self::PeerMissing { service } => write!(f, "no peer answered on {service}"),
         }
     }
 }
@@ -263,7 +269,8 @@ impl std::error::Error for IpcError {
             | Self::SettingsMismatch { .. }
             | Self::StateServiceOwned { .. }
             | Self::InvalidBufferSize { .. }
-            | Self::Interrupted { .. } => None,
+            | Self::Interrupted { .. }
+            | Self::PeerMissing { .. } => None,
         }
     }
 }

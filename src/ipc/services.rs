@@ -405,22 +405,35 @@ fn open_pubsub<T: Topic>(
     node: &IpcNode,
     name: &str,
 ) -> Result<(PubSubService<T>, Arc<str>), IpcError> {
+    use iceoryx2::service::builder::publish_subscribe::{
+        PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError as E,
+    };
     let s = T::settings();
-    let service = node
-        .service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(s.max_publishers)
-        .max_subscribers(s.max_subscribers)
-        .max_nodes(s.max_nodes)
-        .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
-        .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)
-        .history_size(s.history_size)
-        .enable_safe_overflow(s.enable_safe_overflow)
-        .open_or_create()
-        .map_err(|source| IpcError::OpenPubSub {
-            service: name.into(),
-            source,
-        })?;
+    let sname = service_name(name)?;
+    let service = retry_while_in_creation(
+        || {
+            node.service_builder(&sname)
+                .publish_subscribe::<T>()
+                .max_publishers(s.max_publishers)
+                .max_subscribers(s.max_subscribers)
+                .max_nodes(s.max_nodes)
+                .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
+                .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)
+                .history_size(s.history_size)
+                .enable_safe_overflow(s.enable_safe_overflow)
+                .open_or_create()
+        },
+        |e| {
+            matches!(
+                e,
+                E::PublishSubscribeOpenError(PublishSubscribeOpenError::HangsInCreation)
+            )
+        },
+    )
+    .map_err(|source| IpcError::OpenPubSub {
+        service: name.into(),
+        source,
+    })?;
     // iceoryx2 only checks that an existing service offers *at least* what is
     // requested; insist on the exact settings (e.g. max_publishers == 1).
     let c = service.static_config();
@@ -443,27 +456,54 @@ fn open_pubsub<T: Topic>(
     Ok((service, name.into()))
 }
 
+/// How long a service that another process is creating at the same moment
+/// may stay "in creation" before opening gives up.
+pub const CREATION_WAIT: Duration = Duration::from_secs(2);
+
+/// Calls `open` again while it fails because another process is creating the
+/// same service right now (two daemons starting together), up to [`CREATION_WAIT`].
+fn retry_while_in_creation<S, E>(
+    mut open: impl FnMut() -> Result<S, E>,
+    in_creation: impl Fn(&E) -> bool,
+) -> Result<S, E> {
+    let start = std::time::Instant::now();
+    loop {
+        match open() {
+            Err(e) if in_creation(&e) && start.elapsed() < CREATION_WAIT => {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            other => return other,
+        }
+    }
+}
+
 fn open_event(
     node: &IpcNode,
     name: &str,
 ) -> Result<(EventFactory<IpcService>, Arc<str>), IpcError> {
+    use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError as E};
     let s = event_settings();
-    let service = node
-        .service_builder(&service_name(name)?)
-        .event()
-        .max_notifiers(s.max_notifiers)
-        .max_listeners(s.max_listeners)
-        .max_nodes(s.max_nodes)
-        .event_id_max_value(s.event_id_max_value)
-        .disable_deadline()
-        .disable_notifier_created_event()
-        .disable_notifier_dropped_event()
-        .disable_notifier_dead_event()
-        .open_or_create()
-        .map_err(|source| IpcError::OpenEvent {
-            service: name.into(),
-            source,
-        })?;
+    let sname = service_name(name)?;
+    let service = retry_while_in_creation(
+        || {
+            node.service_builder(&sname)
+                .event()
+                .max_notifiers(s.max_notifiers)
+                .max_listeners(s.max_listeners)
+                .max_nodes(s.max_nodes)
+                .event_id_max_value(s.event_id_max_value)
+                .disable_deadline()
+                .disable_notifier_created_event()
+                .disable_notifier_dropped_event()
+                .disable_notifier_dead_event()
+                .open_or_create()
+        },
+        |e| matches!(e, E::EventOpenError(EventOpenError::HangsInCreation)),
+    )
+    .map_err(|source| IpcError::OpenEvent {
+        service: name.into(),
+        source,
+    })?;
     let c = service.static_config();
     let found = EventSettings {
         max_notifiers: c.max_notifiers(),

@@ -108,7 +108,9 @@ pub trait ControlLaw {
     fn reset(&mut self) {}
 }
 
-/// Any of the three laws, dispatched statically.
+/// Any of the three laws, dispatched statically. Built once per run and held
+/// inline (PD-optimal carries its QP scratch space), so no variant is boxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum AnyLaw {
     /// See [`Rmac`].

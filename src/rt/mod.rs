@@ -8,6 +8,29 @@ mod timer;
 pub use stats::{LatencySamples, Percentiles};
 pub use timer::{monotonic_ns, sleep_until_ns, DeadlineTimer};
 
+/// Number of online CPU cores of the machine.
+pub fn online_cores() -> usize {
+    // SAFETY: sysconf has no memory effects.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    usize::try_from(n).unwrap_or(1).max(1)
+}
+
+/// Lets the calling thread run on every online core again and drops SCHED_FIFO
+/// (e.g. before spawning children, which inherit both).
+pub fn release_realtime() {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it;
+    // sched_setaffinity and sched_setscheduler read their arguments only.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for c in 0..online_cores() {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+        let param = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+    }
+}
+
 /// What a daemon got of the real-time settings it asked for.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RealtimeGrant {
@@ -26,16 +49,19 @@ pub struct RealtimeGrant {
 pub fn apply_realtime(core: Option<usize>, fifo_priority: u8, lock_memory: bool) -> RealtimeGrant {
     let mut grant = RealtimeGrant::default();
     if let Some(core) = core {
-        let available = core_affinity::get_core_ids().unwrap_or_default();
-        match available.iter().find(|c| c.id == core) {
-            Some(id) if core_affinity::set_for_current(*id) => grant.pinned_core = Some(core),
-            Some(_) => grant
+        // Count the machine's cores, not the calling thread's current affinity
+        // (which is what core_affinity::get_core_ids lists).
+        let online = online_cores();
+        if core >= online {
+            grant.warnings.push(format!(
+                "core {core} does not exist ({online} cores); running unpinned"
+            ));
+        } else if core_affinity::set_for_current(core_affinity::CoreId { id: core }) {
+            grant.pinned_core = Some(core);
+        } else {
+            grant
                 .warnings
-                .push(format!("could not pin to core {core}; running unpinned")),
-            None => grant.warnings.push(format!(
-                "core {core} does not exist ({} cores); running unpinned",
-                available.len()
-            )),
+                .push(format!("could not pin to core {core}; running unpinned"));
         }
     }
     if fifo_priority > 0 {

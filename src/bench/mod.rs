@@ -1,0 +1,282 @@
+//! Latency benchmark harness: how late, how often, and why, in one run.
+//!
+//! Every figure is measured side by side in the same run:
+//! * the transport floor: a raw iceoryx2 ping-pong with the real message types
+//!   (JointState out, TorqueCommand back) between this process and an echo
+//!   child, busy-poll and event-driven, each pinned to its own core;
+//! * the full loop: this process plays the plant (the real model, integrated
+//!   every period) against the real `pointwise controller` running the real law;
+//!   round trip from publishing state k to receiving the torque answering k;
+//! * wake-up lateness of an absolute-deadline loop, sleep-only against
+//!   sleep-then-spin, with and without SCHED_FIFO;
+//! * each law's compute time per cycle, in-process, on the paper scenario.
+
+use crate::config::{ClockMode, Config, Scenario, WaitMode};
+use crate::control::Controller;
+use crate::daemon::stop_requested;
+use crate::ipc::{
+    monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand,
+};
+use crate::law::LawKind;
+use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
+use serde::Serialize;
+use std::time::Duration;
+
+/// One round-trip series: its percentiles and its raw samples (ns).
+#[derive(Debug, Clone, Default)]
+pub struct Series {
+    /// Percentiles of the samples.
+    pub percentiles: Percentiles,
+    /// The samples (ns), in order.
+    pub samples: Vec<i64>,
+    /// Requests that got no answer within a period.
+    pub lost: u64,
+}
+
+impl Series {
+    fn from(samples: LatencySamples, lost: u64) -> Self {
+        Self {
+            percentiles: samples.percentiles(),
+            samples: samples.values().to_vec(),
+            lost,
+        }
+    }
+}
+
+/// Which role's busy or event waiting a ping-pong uses.
+fn wait_for_answer(
+    ports: &mut PlantPorts,
+    seq: u64,
+    mode: WaitMode,
+    until_ns: u64,
+) -> Result<Option<(u64, TorqueCommand)>, IpcError> {
+    loop {
+        let now = monotonic_ns();
+        if now >= until_ns {
+            return Ok(None);
+        }
+        let got = match mode {
+            WaitMode::BusyPoll => ports.latest_torque()?,
+            WaitMode::Event => match ports.wait_torque(Duration::from_nanos(until_ns - now)) {
+                Err(IpcError::Interrupted { .. }) => None,
+                other => other?,
+            },
+        };
+        if let Some(c) = got {
+            if c.state_sequence == seq {
+                return Ok(Some((monotonic_ns(), c)));
+            }
+        }
+    }
+}
+
+/// Pings `count` states at `period_ns` and records the round trips; with a
+/// `plant`, integrates it under each answer (the full loop).
+pub fn ping(
+    names: &ServiceNames,
+    mode: WaitMode,
+    period_ns: u64,
+    count: u64,
+    mut plant: Option<(&mut crate::plant::Plant, &Scenario)>,
+) -> Result<Series, IpcError> {
+    let mut ports = PlantPorts::open(names, "pointwise-bench-ping")?;
+    let mut samples = LatencySamples::with_capacity(count as usize);
+    let mut lost = 0;
+    // Wait until the peer answers, re-sending state 0 meanwhile.
+    let warm_deadline = monotonic_ns() + 10_000_000_000;
+    let mut answered = false;
+    while !answered && monotonic_ns() < warm_deadline && !stop_requested() {
+        let mut s = JointState::new(0, 0, [0.0; 2], [0.0; 2]);
+        if let Some((p, _)) = plant.as_mut() {
+            let m = p.measure();
+            s.q_rad = m.q.into();
+            s.qd_rad_s = m.qd.into();
+        }
+        s.publish_time_ns = monotonic_ns();
+        ports.publish_state(&s)?;
+        answered = wait_for_answer(&mut ports, 0, mode, monotonic_ns() + 50_000_000)?.is_some();
+    }
+    if !answered {
+        return Err(IpcError::PeerMissing {
+            service: names.torque_cmd.as_str().into(),
+        });
+    }
+    let spin_ns = 50_000.min(period_ns / 2);
+    let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
+    let mut held = [0.0; 2];
+    for seq in 1..=count {
+        if stop_requested() {
+            break;
+        }
+        timer.wait();
+        if let Some((p, _)) = plant.as_mut() {
+            p.step(&crate::model::Joint2::from(held));
+        }
+        let mut s = JointState::new(seq, 0, [0.0; 2], [0.0; 2]);
+        if let Some((p, sc)) = plant.as_mut() {
+            let m = p.measure();
+            s = JointState::new(
+                seq,
+                (sc.time_of_step(seq) * 1e9) as u64,
+                m.q.into(),
+                m.qd.into(),
+            );
+        }
+        s.publish_time_ns = monotonic_ns();
+        ports.publish_state(&s)?;
+        let until = timer.next_deadline_ns().saturating_sub(spin_ns);
+        match wait_for_answer(&mut ports, seq, mode, until)? {
+            Some((at, c)) => {
+                samples.record(at.saturating_sub(s.publish_time_ns) as i64);
+                held = c.tau_nm;
+            }
+            None => lost += 1,
+        }
+    }
+    Ok(Series::from(samples, lost))
+}
+
+/// The echo side of the raw ping-pong: answers every state with a torque
+/// command at once, no law, until a signal.
+pub fn echo(names: &ServiceNames, mode: WaitMode) -> Result<u64, IpcError> {
+    let mut ports = ControllerPorts::open(names, "pointwise-bench-echo")?;
+    let mut answered = 0;
+    let mut seq = 0;
+    while !stop_requested() {
+        let got = match mode {
+            WaitMode::BusyPoll => ports.latest_state()?,
+            WaitMode::Event => match ports.wait_state(Duration::from_millis(50)) {
+                Err(IpcError::Interrupted { .. }) => None,
+                other => other?,
+            },
+        };
+        if let Some(s) = got {
+            seq += 1;
+            let mut c = TorqueCommand::new(seq, 0, &s, [0.0; 2]);
+            c.publish_time_ns = monotonic_ns();
+            ports.publish_torque(&c)?;
+            answered += 1;
+        }
+    }
+    Ok(answered)
+}
+
+/// How a deadline loop waits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WakeStrategy {
+    /// clock_nanosleep to the deadline.
+    SleepOnly,
+    /// clock_nanosleep to 50 us before, then spin.
+    SleepThenSpin,
+}
+
+/// Wake-up lateness of `count` absolute deadlines at `period_ns` on this thread.
+pub fn wakeup_lateness(period_ns: u64, count: u64, strategy: WakeStrategy) -> Percentiles {
+    let spin = match strategy {
+        WakeStrategy::SleepOnly => 0,
+        WakeStrategy::SleepThenSpin => 50_000.min(period_ns / 2),
+    };
+    let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin);
+    let mut samples = LatencySamples::with_capacity(count as usize);
+    for _ in 0..count {
+        if stop_requested() {
+            break;
+        }
+        let (_, late) = timer.wait();
+        samples.record(late);
+    }
+    samples.percentiles()
+}
+
+/// Each law's compute time per cycle (ns) on `config`'s scenario, in-process:
+/// `Controller::step` timed on the states of an offline run, `repeats` runs.
+pub fn law_compute(
+    config: &Config,
+    repeats: u32,
+) -> Result<Vec<(LawKind, Percentiles)>, crate::config::ScenarioError> {
+    let mut out = Vec::new();
+    for law in [LawKind::Rmac, LawKind::PointwiseOptimal, LawKind::PdOptimal] {
+        let mut c = config.clone();
+        c.law.kind = law;
+        let scenario = Scenario::new(c)?;
+        let mut samples =
+            LatencySamples::with_capacity(((scenario.steps + 1) * u64::from(repeats)) as usize);
+        for _ in 0..repeats {
+            let mut controller = Controller::new(&scenario);
+            let mut plant = scenario.make_plant();
+            for k in 0..=scenario.steps {
+                let state = plant.measure();
+                let t0 = monotonic_ns();
+                let step = std::hint::black_box(controller.step(scenario.time_of_step(k), &state));
+                samples.record((monotonic_ns() - t0) as i64);
+                plant.step(&step.tau);
+            }
+        }
+        out.push((law, samples.percentiles()));
+    }
+    Ok(out)
+}
+
+/// Applies the bench process's real-time settings (core, SCHED_FIFO) and says
+/// what was granted.
+pub fn pin_self(core: usize, fifo_priority: u8) -> crate::rt::RealtimeGrant {
+    apply_realtime(Some(core), fifo_priority, true)
+}
+
+/// The full-loop scenario: the paper scenario at `rate_hz` for `duration_s`,
+/// real time, on `prefix`.
+pub fn loop_config(
+    base: &Config,
+    prefix: &str,
+    rate_hz: f64,
+    duration_s: f64,
+    wait: WaitMode,
+) -> Config {
+    let mut c = base.clone();
+    c.ipc.prefix = prefix.to_string();
+    c.ipc.clock = ClockMode::Realtime;
+    c.ipc.wait = wait;
+    c.timing.control_period_s = 1.0 / rate_hz;
+    c.timing.plant_step_s = c.timing.control_period_s / 10.0;
+    c.timing.duration_s = Some(duration_s);
+    c.realtime.spin_finish_s = (50e-6f64).min(0.5 / rate_hz);
+    c
+}
+
+/// Log-free histogram: counts per `width_ns` bucket up to `max_ns`, the last
+/// bucket holding everything above.
+pub fn histogram(samples: &[i64], width_ns: i64, max_ns: i64) -> Vec<(i64, u64)> {
+    let buckets = (max_ns / width_ns) as usize + 1;
+    let mut counts = vec![0u64; buckets];
+    for &s in samples {
+        let i = ((s.max(0) / width_ns) as usize).min(buckets - 1);
+        counts[i] += 1;
+    }
+    counts
+        .into_iter()
+        .enumerate()
+        .filter(|(_, n)| *n > 0)
+        .map(|(i, n)| (i as i64 * width_ns, n))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn histogram_buckets_and_overflow() {
+        let h = histogram(&[0, 999, 1000, 2500, 10_000_000], 1000, 5000);
+        assert_eq!(h, vec![(0, 2), (1000, 1), (2000, 1), (5000, 1)]);
+    }
+
+    #[test]
+    fn law_compute_measures_every_law() {
+        let mut c = Config::default();
+        c.timing.duration_s = Some(0.05);
+        let r = law_compute(&c, 1).unwrap();
+        assert_eq!(r.len(), 3);
+        assert!(r.iter().all(|(_, p)| p.count == 51 && p.p50 > 0.0));
+    }
+}

@@ -1,0 +1,445 @@
+//! `pointwise bench latency`: the loop's latency beside the transport's floor.
+
+use super::{BenchEchoArgs, CliResult, LatencyArgs};
+use pointwise::bench::{self, Series, WakeStrategy};
+use pointwise::config::{Config, Scenario, WaitMode};
+use pointwise::daemon::ControllerReport;
+use pointwise::ipc::ServiceNames;
+use pointwise::rt::Percentiles;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+/// Controller core; the bench process (the plant or the ping side) takes the other.
+const CONTROLLER_CORE: usize = 1;
+const PLANT_CORE: usize = 0;
+const FIFO_PRIORITY: u8 = 80;
+
+#[derive(Debug, Serialize)]
+struct Ratios {
+    loop_over_raw_p50: f64,
+    loop_over_raw_p99: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Target {
+    name: &'static str,
+    limit_ns: f64,
+    measured_ns: f64,
+    met: bool,
+}
+
+/// `latency.json`; the names are stable.
+#[derive(Debug, Serialize)]
+struct LatencyReport {
+    date: String,
+    duration_s: f64,
+    rate_hz: f64,
+    sched_fifo: bool,
+    wait_mode: &'static str,
+    raw_rtt_ns: Percentiles,
+    loop_rtt_ns: Percentiles,
+    raw_rtt_busy_poll_ns: Percentiles,
+    loop_rtt_busy_poll_ns: Percentiles,
+    wakeup_lateness_ns: Percentiles,
+    wakeup_lateness_variants_ns: BTreeMap<String, Percentiles>,
+    controller_wakeup_lateness_ns: Percentiles,
+    law_compute_ns: BTreeMap<String, Percentiles>,
+    overruns: u64,
+    stale_states: u64,
+    lost_answers: u64,
+    ratios: Ratios,
+    targets: Vec<Target>,
+}
+
+fn spawn_echo(me: &std::path::Path, prefix: &str, mode: WaitMode) -> Result<Child, String> {
+    Command::new(me)
+        .args(["bench-echo", "--prefix", prefix, "--mode"])
+        .arg(match mode {
+            WaitMode::BusyPoll => "busy-poll",
+            WaitMode::Event => "event",
+        })
+        .spawn()
+        .map_err(|e| format!("cannot start the echo process: {e}"))
+}
+
+fn stop(child: &mut Child) {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let start = Instant::now();
+    while child.try_wait().ok().flatten().is_none() {
+        if start.elapsed() > Duration::from_secs(5) {
+            let _ = child.kill();
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = child.wait();
+}
+
+fn raw_floor(
+    me: &std::path::Path,
+    prefix: &str,
+    mode: WaitMode,
+    period_ns: u64,
+    count: u64,
+) -> Result<Series, Box<dyn std::error::Error>> {
+    let names = ServiceNames::new(prefix, "bench");
+    // Children inherit the scheduler and affinity: spawn them before this
+    // process takes its core at SCHED_FIFO, or a busy-polling parent starves them.
+    let mut child = spawn_echo(me, prefix, mode)?;
+    bench::pin_self(PLANT_CORE, FIFO_PRIORITY);
+    let result = bench::ping(&names, mode, period_ns, count, None);
+    pointwise::rt::release_realtime();
+    stop(&mut child);
+    Ok(result?)
+}
+
+fn full_loop(
+    me: &std::path::Path,
+    base: &Config,
+    prefix: &str,
+    mode: WaitMode,
+    args: &LatencyArgs,
+    work: &std::path::Path,
+) -> Result<(Series, ControllerReport), Box<dyn std::error::Error>> {
+    let config = bench::loop_config(base, prefix, args.rate, args.duration, mode);
+    let scenario =
+        Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
+    let cfg_path = work.join("loop.toml");
+    let report_path = work.join("controller.json");
+    let _ = std::fs::remove_file(&report_path);
+    std::fs::write(&cfg_path, toml::to_string(&config)?)?;
+    let mut child = Command::new(me)
+        .args(["controller", "--config"])
+        .arg(&cfg_path)
+        .arg("--report")
+        .arg(&report_path)
+        .env("POINTWISE_LOG", "warn")
+        .spawn()
+        .map_err(|e| format!("cannot start the controller: {e}"))?;
+    let names = ServiceNames::new(prefix, &config.robot.name);
+    let mut plant = scenario.make_plant();
+    let period_ns = (scenario.control_period_s * 1e9).round() as u64;
+    bench::pin_self(PLANT_CORE, FIFO_PRIORITY);
+    let series = bench::ping(
+        &names,
+        mode,
+        period_ns,
+        scenario.steps,
+        Some((&mut plant, &scenario)),
+    );
+    pointwise::rt::release_realtime();
+    let start = Instant::now();
+    while child.try_wait()?.is_none() && start.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    stop(&mut child);
+    let report: ControllerReport = std::fs::read_to_string(&report_path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default();
+    Ok((series?, report))
+}
+
+fn us(p: &Percentiles) -> String {
+    format!(
+        "{:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8}",
+        p.p50 / 1e3,
+        p.p90 / 1e3,
+        p.p99 / 1e3,
+        p.p999 / 1e3,
+        p.max / 1e3,
+        p.count
+    )
+}
+
+fn write_histogram(path: &std::path::Path, samples: &[i64]) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(f, "bucket_ns,count")?;
+    for (b, n) in bench::histogram(samples, 1000, 2_000_000) {
+        writeln!(f, "{b},{n}")?;
+    }
+    f.flush()
+}
+
+/// Runs every measurement and prints (and with `--out` writes) the report.
+pub fn latency(args: &LatencyArgs) -> CliResult {
+    if !(args.duration.is_finite() && args.duration > 0.0) {
+        return Err(format!(
+            "--duration {} must be a positive number of seconds",
+            args.duration
+        )
+        .into());
+    }
+    if !(args.rate.is_finite() && (1.0..=20_000.0).contains(&args.rate)) {
+        return Err(format!("--rate {} must be between 1 and 20000 Hz", args.rate).into());
+    }
+    let base = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    pointwise::daemon::install_signal_handlers();
+    let me = std::env::current_exe()?;
+    let prefix = format!("bench-{}/", std::process::id());
+    let work = std::env::temp_dir().join(format!("pointwise-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&work)?;
+    let period_ns = (1e9 / args.rate).round() as u64;
+    let count = (args.duration * args.rate).round() as u64;
+    eprintln!(
+        "bench: {} s per phase at {} Hz, 8 phases (about {:.0} s)",
+        args.duration,
+        args.rate,
+        8.0 * args.duration + 2.0
+    );
+
+    // 1. Each law's compute time, in-process.
+    let law = bench::law_compute(&base, 5)?;
+
+    // 2. Wake-up lateness on the controller's core, four ways.
+    let grant = bench::pin_self(CONTROLLER_CORE, 0);
+    let mut variants = BTreeMap::new();
+    let mut fifo_granted = false;
+    for fifo in [false, true] {
+        if fifo {
+            fifo_granted = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
+        }
+        for strategy in [WakeStrategy::SleepOnly, WakeStrategy::SleepThenSpin] {
+            let p = bench::wakeup_lateness(period_ns, count, strategy);
+            let name = format!(
+                "{}{}",
+                match strategy {
+                    WakeStrategy::SleepOnly => "sleep-only",
+                    WakeStrategy::SleepThenSpin => "sleep-then-spin",
+                },
+                if fifo && fifo_granted {
+                    "+fifo"
+                } else if fifo {
+                    "+fifo-refused"
+                } else {
+                    ""
+                }
+            );
+            variants.insert(name, p);
+        }
+        pointwise::rt::release_realtime();
+    }
+    let _ = grant;
+    pointwise::rt::release_realtime();
+
+    // 3. Transport floor and 4. full loop, busy-poll then event, plant side on core 0.
+    let raw_busy = raw_floor(
+        &me,
+        &format!("{prefix}raw-busy/"),
+        WaitMode::BusyPoll,
+        period_ns,
+        count,
+    )?;
+    let raw_event = raw_floor(
+        &me,
+        &format!("{prefix}raw-event/"),
+        WaitMode::Event,
+        period_ns,
+        count,
+    )?;
+    let (loop_busy, report_busy) = full_loop(
+        &me,
+        &base,
+        &format!("{prefix}loop-busy/"),
+        WaitMode::BusyPoll,
+        args,
+        &work,
+    )?;
+    let (loop_event, report_event) = full_loop(
+        &me,
+        &base,
+        &format!("{prefix}loop-event/"),
+        WaitMode::Event,
+        args,
+        &work,
+    )?;
+    let _ = std::fs::remove_dir_all(&work);
+
+    let pd_p99 = law
+        .iter()
+        .find(|(k, _)| k.name() == "pd-optimal")
+        .map_or(0.0, |(_, p)| p.p99);
+    let wake = variants
+        .iter()
+        .find(|(k, _)| k.as_str() == "sleep-then-spin+fifo")
+        .or_else(|| {
+            variants
+                .iter()
+                .find(|(k, _)| k.starts_with("sleep-then-spin"))
+        })
+        .map(|(_, p)| *p)
+        .unwrap_or_default();
+    let (raw, lp) = (&raw_event.percentiles, &loop_event.percentiles);
+    let targets = vec![
+        Target {
+            name: "loop p50 <= raw p50 + 2 us (event)",
+            limit_ns: raw.p50 + 2000.0,
+            measured_ns: lp.p50,
+            met: lp.p50 <= raw.p50 + 2000.0,
+        },
+        Target {
+            name: "loop p99 <= 2 x raw p99 + law p99 (event)",
+            limit_ns: 2.0 * raw.p99 + pd_p99,
+            measured_ns: lp.p99,
+            met: lp.p99 <= 2.0 * raw.p99 + pd_p99,
+        },
+        Target {
+            name: "loop p50 <= raw p50 + 2 us (busy-poll)",
+            limit_ns: raw_busy.percentiles.p50 + 2000.0,
+            measured_ns: loop_busy.percentiles.p50,
+            met: loop_busy.percentiles.p50 <= raw_busy.percentiles.p50 + 2000.0,
+        },
+        Target {
+            name: "loop p99 <= 2 x raw p99 + law p99 (busy-poll)",
+            limit_ns: 2.0 * raw_busy.percentiles.p99 + pd_p99,
+            measured_ns: loop_busy.percentiles.p99,
+            met: loop_busy.percentiles.p99 <= 2.0 * raw_busy.percentiles.p99 + pd_p99,
+        },
+        Target {
+            name: "wake-up lateness p99 < 20 us (sleep-then-spin, SCHED_FIFO)",
+            limit_ns: 20_000.0,
+            measured_ns: wake.p99,
+            met: wake.p99 < 20_000.0,
+        },
+        Target {
+            name: "zero deadline misses (controller overruns, event loop)",
+            limit_ns: 0.0,
+            measured_ns: report_event.overruns as f64,
+            met: report_event.overruns == 0,
+        },
+    ];
+
+    println!(
+        "figure (us)                          p50      p90      p99    p99.9       max    count"
+    );
+    let line = |name: &str, p: &Percentiles| println!("{name:<32} {}", us(p));
+    line("raw rtt, busy-poll", &raw_busy.percentiles);
+    line("loop rtt, busy-poll", &loop_busy.percentiles);
+    line("raw rtt, event", &raw_event.percentiles);
+    line("loop rtt, event", &loop_event.percentiles);
+    for (k, p) in &variants {
+        line(&format!("wake-up lateness, {k}"), p);
+    }
+    line(
+        "controller wake-up (event loop)",
+        &report_event.wakeup_lateness_ns,
+    );
+    for (k, p) in &law {
+        line(&format!("law compute, {}", k.name()), p);
+    }
+    println!(
+        "ratio loop/raw: busy-poll p50 {:.2} p99 {:.2}; event p50 {:.2} p99 {:.2}",
+        loop_busy.percentiles.p50 / raw_busy.percentiles.p50,
+        loop_busy.percentiles.p99 / raw_busy.percentiles.p99,
+        lp.p50 / raw.p50,
+        lp.p99 / raw.p99
+    );
+    println!(
+        "controller: overruns {} (busy-poll {}), stale states {} (busy-poll {}); lost answers {}; SCHED_FIFO {}",
+        report_event.overruns,
+        report_busy.overruns,
+        report_event.stale_states,
+        report_busy.stale_states,
+        raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
+        if fifo_granted { "granted" } else { "refused" }
+    );
+    for t in &targets {
+        let (unit, scale) = if t.name.starts_with("zero") {
+            ("", 1.0)
+        } else {
+            (" us", 1e3)
+        };
+        println!(
+            "target {}: {} (measured {:.1}{unit}, limit {:.1}{unit})",
+            t.name,
+            if t.met { "met" } else { "MISSED" },
+            t.measured_ns / scale,
+            t.limit_ns / scale
+        );
+    }
+
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir)?;
+        let report = LatencyReport {
+            date: date_utc(),
+            duration_s: args.duration,
+            rate_hz: args.rate,
+            sched_fifo: fifo_granted,
+            wait_mode: "event",
+            raw_rtt_ns: raw_event.percentiles,
+            loop_rtt_ns: loop_event.percentiles,
+            raw_rtt_busy_poll_ns: raw_busy.percentiles,
+            loop_rtt_busy_poll_ns: loop_busy.percentiles,
+            wakeup_lateness_ns: wake,
+            wakeup_lateness_variants_ns: variants,
+            controller_wakeup_lateness_ns: report_event.wakeup_lateness_ns,
+            law_compute_ns: law
+                .iter()
+                .map(|(k, p)| (k.name().to_string(), *p))
+                .collect(),
+            overruns: report_event.overruns,
+            stale_states: report_event.stale_states,
+            lost_answers: raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
+            ratios: Ratios {
+                loop_over_raw_p50: lp.p50 / raw.p50,
+                loop_over_raw_p99: lp.p99 / raw.p99,
+            },
+            targets,
+        };
+        std::fs::write(
+            dir.join("latency.json"),
+            serde_json::to_string_pretty(&report)? + "\n",
+        )?;
+        write_histogram(&dir.join("histogram_raw_rtt.csv"), &raw_event.samples)?;
+        write_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?;
+        write_histogram(
+            &dir.join("histogram_raw_rtt_busy_poll.csv"),
+            &raw_busy.samples,
+        )?;
+        write_histogram(
+            &dir.join("histogram_loop_rtt_busy_poll.csv"),
+            &loop_busy.samples,
+        )?;
+        println!("wrote {}/latency.json and histogram_*.csv", dir.display());
+    }
+    Ok(())
+}
+
+fn date_utc() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// The hidden echo side of the raw ping-pong.
+pub fn echo(args: &BenchEchoArgs) -> CliResult {
+    pointwise::daemon::install_signal_handlers();
+    let grant = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY);
+    for w in &grant.warnings {
+        tracing::warn!("{w}");
+    }
+    let mode = match args.mode.as_str() {
+        "busy-poll" => WaitMode::BusyPoll,
+        "event" => WaitMode::Event,
+        other => return Err(format!("unknown mode {other:?}").into()),
+    };
+    bench::echo(&ServiceNames::new(&args.prefix, "bench"), mode)?;
+    Ok(())
+}
