@@ -76,6 +76,11 @@ impl Controller {
         }
     }
 
+    /// The law this controller runs.
+    pub fn law(&self) -> &AnyLaw {
+        &self.law
+    }
+
     /// Forgets the law's carried state (after a fault or a restart).
     pub fn reset(&mut self) {
         self.law.reset();

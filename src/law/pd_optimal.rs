@@ -25,9 +25,12 @@ use nalgebra::{Matrix2, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 /// Number of decision variables (kv1, kv2, kp1, kp2).
-const GAINS: usize = 4;
+pub const GAINS: usize = 4;
 /// Largest number of constraint rows: 4 torque, 4 sign, 4 velocity, 4 rate.
-const MAX_ROWS: usize = 16;
+pub const MAX_ROWS: usize = 16;
+
+/// The QP PD-optimal solves each cycle, in scaled gains.
+pub type PdQp = QpProblem<GAINS, MAX_ROWS>;
 
 /// The acceleration the PD-optimal objective aims for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -70,6 +73,7 @@ pub struct PdOptimal {
     limits: TorqueLimits,
     solver: Hildreth<GAINS, MAX_ROWS>,
     previous_tau: Option<Joint2>,
+    last_problem: Option<PdQp>,
 }
 
 impl PdOptimal {
@@ -80,7 +84,14 @@ impl PdOptimal {
             limits,
             solver: Hildreth::new(settings.qp),
             previous_tau: None,
+            last_problem: None,
         }
+    }
+
+    /// The QP of the last step (scaled gains ks = (h kv, h kv, h² kp, h² kp)),
+    /// e.g. to solve the same problems with another solver.
+    pub fn last_problem(&self) -> Option<&PdQp> {
+        self.last_problem.as_ref()
     }
 }
 
@@ -168,6 +179,7 @@ impl ControlLaw for PdOptimal {
         let problem = QpProblem { w, b, a, c, rows };
         let mut ks = SVector::<f64, GAINS>::zeros();
         let report = self.solver.solve(&problem, &mut ks);
+        self.last_problem = Some(problem);
         let fallback = match report.status {
             QpStatus::Solved => Fallback::None,
             QpStatus::IterationCap | QpStatus::Infeasible => Fallback::ClippedIterate,
@@ -206,5 +218,6 @@ impl ControlLaw for PdOptimal {
     fn reset(&mut self) {
         self.solver.reset();
         self.previous_tau = None;
+        self.last_problem = None;
     }
 }
