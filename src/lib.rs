@@ -9,6 +9,7 @@
 //! experiment) and [`driver`] (the `Hardware` trait and the runner that makes
 //! any arm, simulated or real, a plant process).
 
+pub mod bench;
 pub mod config;
 pub mod control;
 pub mod daemon;

@@ -15,6 +15,8 @@ fn main() -> ExitCode {
         Command::Controller(a) => cli::controller::run(a),
         Command::Launch(a) => cli::launch::run(a),
         Command::Model(a) => cli::model::run(a),
+        Command::Bench(cli::BenchCommand::Latency(a)) => cli::bench::latency(a),
+        Command::BenchEcho(a) => cli::bench::echo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

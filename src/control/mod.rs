@@ -1,6 +1,8 @@
 //! One control cycle, shared by the offline simulator and the controller daemon:
 //! sample the path at t_k, run the law on the measured state, check the torque.
 
+pub mod safety;
+
 use crate::config::Scenario;
 use crate::law::{AnyLaw, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{Joint2, JointState2, Scara, Task2};
@@ -72,6 +74,11 @@ impl Controller {
             tau,
             diagnostics,
         }
+    }
+
+    /// The law this controller runs.
+    pub fn law(&self) -> &AnyLaw {
+        &self.law
     }
 
     /// Forgets the law's carried state (after a fault or a restart).

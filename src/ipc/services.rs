@@ -90,6 +90,13 @@ pub const MAX_NODES: usize = 16;
 /// (telemetry): the subscriber is polled this often.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(1);
 
+/// Worst overshoot of iceoryx2 0.10's `Listener::timed_wait` seen on Linux;
+/// waits closer to their deadline than twice this poll instead (see `Wakeup::wait`).
+pub const COARSE_WAIT_MARGIN: Duration = Duration::from_millis(12);
+
+/// Sleep between polls of a listener near a deadline.
+pub const FINE_POLL: Duration = Duration::from_micros(20);
+
 /// Names of the services of one robot.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ServiceNames {
@@ -398,22 +405,35 @@ fn open_pubsub<T: Topic>(
     node: &IpcNode,
     name: &str,
 ) -> Result<(PubSubService<T>, Arc<str>), IpcError> {
+    use iceoryx2::service::builder::publish_subscribe::{
+        PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError as E,
+    };
     let s = T::settings();
-    let service = node
-        .service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(s.max_publishers)
-        .max_subscribers(s.max_subscribers)
-        .max_nodes(s.max_nodes)
-        .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
-        .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)
-        .history_size(s.history_size)
-        .enable_safe_overflow(s.enable_safe_overflow)
-        .open_or_create()
-        .map_err(|source| IpcError::OpenPubSub {
-            service: name.into(),
-            source,
-        })?;
+    let sname = service_name(name)?;
+    let service = retry_while_in_creation(
+        || {
+            node.service_builder(&sname)
+                .publish_subscribe::<T>()
+                .max_publishers(s.max_publishers)
+                .max_subscribers(s.max_subscribers)
+                .max_nodes(s.max_nodes)
+                .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
+                .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)
+                .history_size(s.history_size)
+                .enable_safe_overflow(s.enable_safe_overflow)
+                .open_or_create()
+        },
+        |e| {
+            matches!(
+                e,
+                E::PublishSubscribeOpenError(PublishSubscribeOpenError::HangsInCreation)
+            )
+        },
+    )
+    .map_err(|source| IpcError::OpenPubSub {
+        service: name.into(),
+        source,
+    })?;
     // iceoryx2 only checks that an existing service offers *at least* what is
     // requested; insist on the exact settings (e.g. max_publishers == 1).
     let c = service.static_config();
@@ -436,27 +456,54 @@ fn open_pubsub<T: Topic>(
     Ok((service, name.into()))
 }
 
+/// How long a service that another process is creating at the same moment
+/// may stay "in creation" before opening gives up.
+pub const CREATION_WAIT: Duration = Duration::from_secs(2);
+
+/// Calls `open` again while it fails because another process is creating the
+/// same service right now (two daemons starting together), up to [`CREATION_WAIT`].
+fn retry_while_in_creation<S, E>(
+    mut open: impl FnMut() -> Result<S, E>,
+    in_creation: impl Fn(&E) -> bool,
+) -> Result<S, E> {
+    let start = std::time::Instant::now();
+    loop {
+        match open() {
+            Err(e) if in_creation(&e) && start.elapsed() < CREATION_WAIT => {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            other => return other,
+        }
+    }
+}
+
 fn open_event(
     node: &IpcNode,
     name: &str,
 ) -> Result<(EventFactory<IpcService>, Arc<str>), IpcError> {
+    use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError as E};
     let s = event_settings();
-    let service = node
-        .service_builder(&service_name(name)?)
-        .event()
-        .max_notifiers(s.max_notifiers)
-        .max_listeners(s.max_listeners)
-        .max_nodes(s.max_nodes)
-        .event_id_max_value(s.event_id_max_value)
-        .disable_deadline()
-        .disable_notifier_created_event()
-        .disable_notifier_dropped_event()
-        .disable_notifier_dead_event()
-        .open_or_create()
-        .map_err(|source| IpcError::OpenEvent {
-            service: name.into(),
-            source,
-        })?;
+    let sname = service_name(name)?;
+    let service = retry_while_in_creation(
+        || {
+            node.service_builder(&sname)
+                .event()
+                .max_notifiers(s.max_notifiers)
+                .max_listeners(s.max_listeners)
+                .max_nodes(s.max_nodes)
+                .event_id_max_value(s.event_id_max_value)
+                .disable_deadline()
+                .disable_notifier_created_event()
+                .disable_notifier_dropped_event()
+                .disable_notifier_dead_event()
+                .open_or_create()
+        },
+        |e| matches!(e, E::EventOpenError(EventOpenError::HangsInCreation)),
+    )
+    .map_err(|source| IpcError::OpenEvent {
+        service: name.into(),
+        source,
+    })?;
     let c = service.static_config();
     let found = EventSettings {
         max_notifiers: c.max_notifiers(),
@@ -558,8 +605,6 @@ impl<T: Topic> Outbox<T> {
 /// Listener on a wake-up event service.
 struct Wakeup {
     listener: Listener<IpcService>,
-    /// The listener's socket, for waits with a precise timeout.
-    fd: libc::c_int,
     service: Arc<str>,
 }
 
@@ -574,14 +619,7 @@ impl Wakeup {
                     service: service.clone(),
                     source,
                 })?;
-        // SAFETY: reading the descriptor's number; it stays valid as long as
-        // the listener, which this struct owns.
-        let fd = unsafe { listener.file_descriptor().native_handle() };
-        Ok(Self {
-            listener,
-            fd,
-            service,
-        })
+        Ok(Self { listener, service })
     }
 
     fn open_for<T: Topic>(node: &IpcNode, names: &ServiceNames) -> Result<Option<Self>, IpcError> {
@@ -615,13 +653,12 @@ impl Wakeup {
 
     /// Blocks until notified or `timeout` passed (`Duration::MAX` = forever).
     ///
-    /// A finite wait polls the listener's socket with `ppoll(2)`, whose
-    /// timeout runs on a high-resolution timer, then consumes the events
-    /// without blocking. iceoryx2 0.10's own `timed_wait` uses a socket
-    /// receive timeout instead, which the kernel rounds up to whole scheduler
-    /// ticks (a 0.9 ms wait lasts about 7.5 ms at HZ = 250) and which reads a
-    /// timeout below 1 µs as "no timeout" (blocking until the next
-    /// notification, forever if the peer died). No allocation, no logging.
+    /// iceoryx2 0.10's `Listener::timed_wait` overshoots short timeouts by 4 to
+    /// 12 ms on Linux (measured: a 100 us timeout returned after 8-12 ms), far
+    /// too coarse for a 1 kHz loop. So only the part of a wait longer than
+    /// [`COARSE_WAIT_MARGIN`] blocks in the listener (a notification still ends
+    /// it at once); the rest, and every short wait, polls the listener with
+    /// [`FINE_POLL`] sleeps on the monotonic clock.
     #[inline]
     fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
         if timeout == Duration::MAX {
@@ -631,31 +668,26 @@ impl Wakeup {
                 .map(|_| ())
                 .map_err(|e| self.error(e));
         }
-        let ts = libc::timespec {
-            tv_sec: timeout.as_secs().min(libc::time_t::MAX as u64) as libc::time_t,
-            tv_nsec: timeout.subsec_nanos() as libc::c_long,
-        };
-        let mut pfd = libc::pollfd {
-            fd: self.fd,
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-        if rc < 0 {
-            if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
-                return Err(IpcError::Interrupted {
-                    service: self.service.clone(),
-                });
-            }
-            // Not expected; fall back to iceoryx2's own (coarser) wait.
-            return self
+        let start = std::time::Instant::now();
+        // The coarse part is at least 1 ms: iceoryx2 reads a timeout below
+        // 1 µs as "no timeout" and would block until the next notification.
+        if timeout >= 2 * COARSE_WAIT_MARGIN + Duration::from_millis(1) {
+            let n = self
                 .listener
-                .timed_wait(|_| {}, timeout)
-                .map(|_| ())
-                .map_err(|e| self.error(e));
+                .timed_wait(|_| {}, timeout - 2 * COARSE_WAIT_MARGIN)
+                .map_err(|e| self.error(e))?;
+            if n > 0 {
+                return Ok(());
+            }
         }
-        self.consume()
+        loop {
+            let n = self.listener.try_wait(|_| {}).map_err(|e| self.error(e))?;
+            let elapsed = start.elapsed();
+            if n > 0 || elapsed >= timeout {
+                return Ok(());
+            }
+            std::thread::sleep((timeout - elapsed).min(FINE_POLL));
+        }
     }
 }
 

@@ -11,7 +11,7 @@ mod rmac;
 mod task_space;
 
 pub use limits::{TorqueLimits, TorqueLimitsError};
-pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdTarget};
+pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdQp, PdTarget};
 pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
 pub use rmac::{Rmac, RmacSettings};
 pub use task_space::{SingularityDamping, TaskSpace};
@@ -108,7 +108,9 @@ pub trait ControlLaw {
     fn reset(&mut self) {}
 }
 
-/// Any of the three laws, dispatched statically.
+/// Any of the three laws, dispatched statically. Built once per run and held
+/// inline (PD-optimal carries its QP scratch space), so no variant is boxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum AnyLaw {
     /// See [`Rmac`].
