@@ -223,7 +223,7 @@ fn the_mujoco_plant_brakes_when_the_controller_is_killed() {
         4096,
     )
     .unwrap();
-    let plant = Daemon::spawn(
+    let mut plant = Daemon::spawn(
         "mujoco-plant",
         Command::new("python3")
             .arg(plant_script())
@@ -255,7 +255,15 @@ fn the_mujoco_plant_brakes_when_the_controller_is_killed() {
     }
     controller.signal(libc::SIGKILL);
     drop(controller);
-    assert_success("mujoco-plant", &plant.wait(Duration::from_secs(30)));
+    // Keep draining while the plant runs: what is still queued when its
+    // publisher goes away is lost.
+    while plant.is_running() {
+        assert!(start.elapsed() < Duration::from_secs(60), "the plant hangs");
+        states
+            .wait_drain(Duration::from_millis(10), |s| seen.push(*s))
+            .unwrap();
+    }
+    assert_success("mujoco-plant", &plant.wait(Duration::from_secs(5)));
     let r = read_json(&report);
     eprintln!("mujoco plant after the controller's SIGKILL: {r}");
     assert_eq!(r["stop_reason"], "end-of-path");
@@ -264,7 +272,6 @@ fn the_mujoco_plant_brakes_when_the_controller_is_killed() {
     assert!(r["watchdog_periods"].as_u64().unwrap() > 500, "{r}");
     // The damping brake slows the arm down: joint speed at the end is a
     // small fraction of the speed when the watchdog tripped.
-    states.drain(|s| seen.push(*s)).unwrap();
     let first = seen
         .iter()
         .find(|s| s.status_flags & status::FAULT_WATCHDOG != 0)

@@ -85,22 +85,17 @@ impl CommandWatchdog {
 
 /// The safe torque (N·m): zero, or the damping brake `-D qd` clipped to the
 /// bound. Always finite and inside `limits` (a non-finite rate gives zero).
+/// The same rule as the controller's safe action
+/// ([`crate::control::safety::safe_torque`]), on wire arrays.
 pub fn safe_torque(
     action: SafeAction,
     damping_nm_s_rad: &[f64; JOINTS],
     qd_rad_s: &[f64; JOINTS],
     limits: &TorqueLimits,
 ) -> [f64; JOINTS] {
-    match action {
-        SafeAction::ZeroTorque => [0.0; JOINTS],
-        SafeAction::Damping => {
-            let tau = Joint2::new(
-                -damping_nm_s_rad[0] * qd_rad_s[0],
-                -damping_nm_s_rad[1] * qd_rad_s[1],
-            );
-            limits.clamp(&tau).0.into()
-        }
-    }
+    let qd = Joint2::from(*qd_rad_s);
+    let qd = Some(&qd).filter(|v| v.iter().all(|x| x.is_finite()));
+    crate::control::safety::safe_torque(action, qd, damping_nm_s_rad, limits).into()
 }
 
 #[cfg(test)]
