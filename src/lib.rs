@@ -5,8 +5,8 @@
 //! The pure control core — [`model`], [`path`], [`qp`], [`law`], [`control`] —
 //! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
 //! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
-//! simulator and the trace/summary formats) and [`experiment`] (the paper's
-//! experiment).
+//! simulator and the trace/summary formats), [`experiment`] (the paper's
+//! experiment) and [`record`] (MCAP recordings of the shared-memory traffic).
 
 pub mod config;
 pub mod control;
@@ -19,5 +19,6 @@ pub mod model;
 pub mod path;
 pub mod plant;
 pub mod qp;
+pub mod record;
 pub mod rt;
 pub mod sim;

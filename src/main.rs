@@ -14,6 +14,7 @@ fn main() -> ExitCode {
         Command::Paper(a) => cli::paper::run(a),
         Command::Controller(a) => cli::controller::run(a),
         Command::Launch(a) => cli::launch::run(a),
+        Command::Record(a) => cli::record::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

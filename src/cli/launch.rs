@@ -76,6 +76,80 @@ impl Children {
     }
 }
 
+/// The recorder child of `launch --record`: its own process group, so a Ctrl-C
+/// on the terminal reaches it only through the launcher, after the daemons
+/// have stopped and everything they sent is recorded.
+struct RecorderChild {
+    child: Option<Child>,
+}
+
+impl RecorderChild {
+    /// Starts `pointwise record` and waits until it has subscribed to every topic.
+    fn start(me: &Path, config: &Path, out: &Path, work: &Path) -> Result<Self, String> {
+        use std::os::unix::process::CommandExt;
+        let ready = work.join("recorder.ready");
+        let child = Command::new(me)
+            .arg("record")
+            .arg("--config")
+            .arg(config)
+            .arg("--out")
+            .arg(out)
+            .arg("--ready-file")
+            .arg(&ready)
+            .arg("--stop-with-parent")
+            .process_group(0)
+            .spawn()
+            .map_err(|e| format!("cannot start the recorder: {e}"))?;
+        let mut me = Self { child: Some(child) };
+        let started = Instant::now();
+        while !ready.exists() {
+            let child = me.child.as_mut().expect("running");
+            if let Ok(Some(status)) = child.try_wait() {
+                me.child = None;
+                return Err(format!(
+                    "the recorder stopped before it was ready: {status}"
+                ));
+            }
+            if started.elapsed() > Duration::from_secs(10) {
+                return Err("the recorder was not ready within 10 s".into());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Ok(me)
+    }
+
+    /// SIGINT, then waits for the recorder to finish its file (kills it after 10 s).
+    fn stop(&mut self) -> Result<ExitStatus, String> {
+        let Some(mut child) = self.child.take() else {
+            return Err("the recorder is not running".into());
+        };
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+        let started = Instant::now();
+        loop {
+            if let Some(status) = child.try_wait().map_err(|e| e.to_string())? {
+                return Ok(status);
+            }
+            if started.elapsed() > Duration::from_secs(10) {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(
+                    "the recorder did not finish its file within 10 s and was killed".into(),
+                );
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+impl Drop for RecorderChild {
+    fn drop(&mut self) {
+        if self.child.is_some() {
+            let _ = self.stop();
+        }
+    }
+}
+
 fn read_report<T: serde::de::DeserializeOwned + Default>(path: &Path) -> T {
     std::fs::read_to_string(path)
         .ok()
@@ -111,6 +185,11 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     pointwise::daemon::install_signal_handlers();
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
     let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
+    // The recorder subscribes before the daemons start, so it misses nothing.
+    let mut recorder = match &args.record {
+        Some(out) => Some(RecorderChild::start(&me, &config_path, out, &work)?),
+        None => None,
+    };
 
     let controller = Command::new(&me)
         .arg("controller")
@@ -194,6 +273,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     while telemetry.drain(&mut absorb)? > 0 {}
     drop(absorb);
+    let recorded = recorder.as_mut().map(RecorderChild::stop);
 
     let plant: PlantReport = read_report(&plant_report);
     let controller: ControllerReport = read_report(&controller_report);
@@ -238,6 +318,19 @@ pub fn run(args: &LaunchArgs) -> CliResult {
             .map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
         let json = serde_json::to_string_pretty(&launch)?;
         std::fs::write(dir.join("summary.json"), json + "\n")?;
+    }
+    if let (Some(result), Some(path)) = (recorded, &args.record) {
+        match result {
+            Ok(status) if status.success() => {}
+            Ok(status) => {
+                return Err(format!(
+                    "the recorder failed ({status}); {} may be incomplete",
+                    path.display()
+                )
+                .into())
+            }
+            Err(e) => return Err(format!("{e}; {} may be incomplete", path.display()).into()),
+        }
     }
     println!("{}", summary_line(&summary));
     let us = |p: &Percentiles| {

@@ -3,6 +3,7 @@
 pub mod controller;
 pub mod launch;
 pub mod paper;
+pub mod record;
 pub mod sim;
 
 use clap::{Args, Parser, Subcommand};
@@ -30,6 +31,8 @@ pub enum Command {
     Controller(ControllerArgs),
     /// Start the plant and the controller as two processes and run the scenario.
     Launch(LaunchArgs),
+    /// Record joint states, torque commands and telemetry into an MCAP file (for Foxglove).
+    Record(RecordArgs),
 }
 
 /// A scenario file plus the overrides every run command accepts.
@@ -149,6 +152,32 @@ pub struct LaunchArgs {
     /// Write DIR/summary.json and DIR/trace.csv from what crossed the shared memory.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Also record the run into this MCAP file (`pointwise record` beside the daemons).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+}
+
+/// `pointwise record`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// The MCAP file to write (replaced if it exists).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Scenario whose robot to record (`[robot] name`, `[ipc] prefix`; default: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Close a chunk and flush the file this often (ms); a killed recorder loses at most this much.
+    #[arg(long, value_name = "MS", default_value_t = 100)]
+    pub flush_ms: u64,
+    /// Create this (empty) file once subscribed, so a launcher knows when to start the daemons.
+    #[arg(long, value_name = "FILE", hide = true)]
+    pub ready_file: Option<PathBuf>,
+    /// Stop (and finish the file) when the parent process exits.
+    #[arg(long, hide = true)]
+    pub stop_with_parent: bool,
 }
 
 /// A command's failure, printed as one line.

@@ -1,0 +1,30 @@
+//! `pointwise record`: the recorder as its own process.
+
+use super::{CliResult, RecordArgs};
+use pointwise::record::{self, RecordOptions};
+use std::time::Duration;
+
+/// Records the robot's traffic into an MCAP file until a signal or `--duration`.
+pub fn run(args: &RecordArgs) -> CliResult {
+    let config = match &args.config {
+        Some(p) => pointwise::config::Config::load(p)?,
+        None => pointwise::config::Config::default(),
+    };
+    let mut options = RecordOptions::new(args.out.clone());
+    if let Some(s) = args.duration {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(format!("--duration: {s} s must be a positive number of seconds").into());
+        }
+        options.duration = Some(Duration::from_secs_f64(s));
+    }
+    if args.flush_ms == 0 {
+        return Err("--flush-ms must be at least 1".into());
+    }
+    options.flush_interval = Duration::from_millis(args.flush_ms);
+    options.ready_file = args.ready_file.clone();
+    options.stop_with_parent = args.stop_with_parent;
+    pointwise::daemon::install_signal_handlers();
+    let stats = record::run(&config, &options)?;
+    eprintln!("record: {} to {}", stats.line(), args.out.display());
+    Ok(())
+}

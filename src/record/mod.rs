@@ -1,0 +1,376 @@
+//! The recorder: a passive process that subscribes to a robot's joint states,
+//! torque commands and telemetry and writes them to an MCAP file that
+//! Foxglove (or any MCAP reader) opens without custom code.
+//!
+//! ## What the file holds
+//! | channel                           | schema (`jsonschema`)     | one message per        |
+//! |-----------------------------------|---------------------------|------------------------|
+//! | `/pointwise/<robot>/joint_state`  | `pointwise.JointState`    | joint state received   |
+//! | `/pointwise/<robot>/torque_cmd`   | `pointwise.TorqueCommand` | torque command         |
+//! | `/pointwise/<robot>/telemetry`    | `pointwise.Telemetry`     | control cycle          |
+//! | `/pointwise/<robot>/tip/actual`   | `foxglove.PoseInFrame`    | telemetry record       |
+//! | `/pointwise/<robot>/tip/desired`  | `foxglove.PoseInFrame`    | telemetry record       |
+//!
+//! Messages are JSON (see [`json`]). `log_time` is the receive time,
+//! `publish_time` the sender's `publish_time_ns`, both CLOCK_MONOTONIC in ns
+//! (the `pointwise.run` metadata record gives `unix_minus_monotonic_ns` to
+//! convert). In Foxglove: a Plot panel on `.../telemetry.actual_tip_m.y` with
+//! `.../telemetry.actual_tip_m.x` as its x axis draws the tip path; the 3D
+//! panel draws the `tip/*` poses in frame `base`.
+//!
+//! ## It never slows the loop
+//! The recorder only subscribes (buffer [`DEFAULT_BUFFER`] messages per topic,
+//! safe overflow): publishing never waits for it. When it falls behind, the
+//! oldest queued messages are overwritten; it notices the gaps in each topic's
+//! sequence numbers, counts them as dropped, warns on stderr (at most once per
+//! second) and writes the counts into the final `pointwise.recorder` metadata
+//! record.
+//!
+//! ## Stopping and crashing
+//! On SIGINT/SIGTERM (or at `--duration`) it drains what is queued, writes the
+//! statistics, the summary section and the footer. Every flush interval
+//! (default 100 ms) it closes the current chunk and flushes the file, so after
+//! SIGKILL or a power cut the file holds the header, the schemas, the
+//! channels and every message up to the last flush: a linear reader
+//! (`mcap::MessageStream`, or `mcap recover` to rewrite it with an index)
+//! reads them and then reports the missing footer.
+
+pub mod json;
+pub mod writer;
+
+pub use writer::{McapSink, Topics};
+
+use crate::config::Config;
+use crate::daemon::stop_requested;
+use crate::ipc::{monotonic_ns, IpcError, Observer, ServiceNames, Topic};
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Subscriber buffer per topic (messages): the services' maximum, about 4 s
+/// of a 1 kHz loop.
+pub const DEFAULT_BUFFER: usize = crate::ipc::services::MAX_OBSERVER_BUFFER;
+/// Default interval between flushes (closed chunk + file flush).
+pub const DEFAULT_FLUSH_INTERVAL: Duration = Duration::from_millis(100);
+/// Sleep between two drains of the subscribers.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(1);
+/// Shortest interval between two "fell behind" warnings.
+const WARN_INTERVAL: Duration = Duration::from_secs(1);
+
+/// A recorder failure.
+#[derive(Debug)]
+pub enum RecordError {
+    /// The output file could not be created or written.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: mcap::McapError,
+    },
+    /// Subscribing or receiving failed.
+    Ipc(IpcError),
+}
+
+impl fmt::Display for RecordError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io { path, source } => write!(f, "cannot write {}: {source}", path.display()),
+            Self::Mcap { path, source } => {
+                write!(f, "cannot write MCAP {}: {source}", path.display())
+            }
+            Self::Ipc(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for RecordError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Io { source, .. } => Some(source),
+            Self::Mcap { source, .. } => Some(source),
+            Self::Ipc(e) => Some(e),
+        }
+    }
+}
+
+impl From<IpcError> for RecordError {
+    fn from(e: IpcError) -> Self {
+        Self::Ipc(e)
+    }
+}
+
+/// What the recorder saw of one topic.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct ChannelStats {
+    /// Messages received and written (count).
+    pub received: u64,
+    /// Messages lost to the recorder: sequence numbers skipped between two
+    /// received messages (count).
+    pub dropped: u64,
+    /// Messages received again with the same sequence (the plant re-sends an
+    /// unanswered state) (count).
+    pub resent: u64,
+    /// Times the sequence went backwards: the publisher restarted (count).
+    pub restarts: u64,
+    /// Messages refused for a foreign layout version (count).
+    pub refused: u64,
+    /// Sequence of the first message received.
+    pub first_sequence: Option<u64>,
+    /// Sequence of the last message received.
+    pub last_sequence: Option<u64>,
+}
+
+/// Statistics of one recording.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RecorderStats {
+    /// Joint-state topic.
+    pub joint_state: ChannelStats,
+    /// Torque-command topic.
+    pub torque_cmd: ChannelStats,
+    /// Telemetry topic.
+    pub telemetry: ChannelStats,
+    /// MCAP messages written, including the derived tip poses (count).
+    pub messages_written: u64,
+    /// Flushes (closed chunks written to the file) (count).
+    pub flushes: u64,
+    /// Wall time from the first subscription to the end (s).
+    pub duration_s: f64,
+    /// Time spent receiving, encoding and writing, i.e. not sleeping (s).
+    pub busy_s: f64,
+    /// Why the recording ended: `signal`, `duration` or `parent exited`.
+    pub stop_reason: String,
+}
+
+impl RecorderStats {
+    /// Messages received on the three topics (count).
+    pub fn received(&self) -> u64 {
+        self.joint_state.received + self.torque_cmd.received + self.telemetry.received
+    }
+
+    /// Messages dropped on the three topics (count).
+    pub fn dropped(&self) -> u64 {
+        self.joint_state.dropped + self.torque_cmd.dropped + self.telemetry.dropped
+    }
+
+    /// The statistics as MCAP metadata (string to string).
+    pub fn to_metadata(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        for (name, c) in [
+            ("joint_state", &self.joint_state),
+            ("torque_cmd", &self.torque_cmd),
+            ("telemetry", &self.telemetry),
+        ] {
+            m.insert(format!("{name}.received"), c.received.to_string());
+            m.insert(format!("{name}.dropped"), c.dropped.to_string());
+            m.insert(format!("{name}.resent"), c.resent.to_string());
+            m.insert(format!("{name}.restarts"), c.restarts.to_string());
+            m.insert(format!("{name}.refused"), c.refused.to_string());
+            let seq = |s: Option<u64>| s.map_or_else(String::new, |s| s.to_string());
+            m.insert(format!("{name}.first_sequence"), seq(c.first_sequence));
+            m.insert(format!("{name}.last_sequence"), seq(c.last_sequence));
+        }
+        m.insert("dropped".into(), self.dropped().to_string());
+        m.insert("messages_written".into(), self.messages_written.to_string());
+        m.insert("flushes".into(), self.flushes.to_string());
+        m.insert("duration_s".into(), format!("{}", self.duration_s));
+        m.insert("busy_s".into(), format!("{}", self.busy_s));
+        m.insert("stop_reason".into(), self.stop_reason.clone());
+        m
+    }
+
+    /// One line for stderr.
+    pub fn line(&self) -> String {
+        let rate = if self.duration_s > 0.0 {
+            self.received() as f64 / self.duration_s
+        } else {
+            0.0
+        };
+        format!(
+            "recorded {} messages in {:.2} s ({:.0}/s, busy {:.1} %): joint_state {}, torque_cmd {}, telemetry {}; dropped {} (joint_state {}, torque_cmd {}, telemetry {})",
+            self.received(),
+            self.duration_s,
+            rate,
+            if self.duration_s > 0.0 { 100.0 * self.busy_s / self.duration_s } else { 0.0 },
+            self.joint_state.received,
+            self.torque_cmd.received,
+            self.telemetry.received,
+            self.dropped(),
+            self.joint_state.dropped,
+            self.torque_cmd.dropped,
+            self.telemetry.dropped,
+        )
+    }
+}
+
+/// How to record.
+#[derive(Debug, Clone)]
+pub struct RecordOptions {
+    /// The MCAP file to write.
+    pub out: PathBuf,
+    /// Stop after this long (wall time); `None`: until SIGINT/SIGTERM.
+    pub duration: Option<Duration>,
+    /// Interval between flushes.
+    pub flush_interval: Duration,
+    /// Subscriber buffer per topic (messages, `1..=DEFAULT_BUFFER`).
+    pub buffer: usize,
+    /// Created (empty) once every subscriber exists, so a launcher can start
+    /// the daemons knowing that nothing they publish is missed.
+    pub ready_file: Option<PathBuf>,
+    /// Stop when the parent process exits (a launcher that died), so a
+    /// recorder is never left running alone.
+    pub stop_with_parent: bool,
+}
+
+impl RecordOptions {
+    /// Defaults for `out`: no duration limit, 100 ms flushes, full buffers.
+    pub fn new(out: PathBuf) -> Self {
+        Self {
+            out,
+            duration: None,
+            flush_interval: DEFAULT_FLUSH_INTERVAL,
+            buffer: DEFAULT_BUFFER,
+            ready_file: None,
+            stop_with_parent: false,
+        }
+    }
+}
+
+fn unix_minus_monotonic_ns() -> i128 {
+    let unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i128);
+    unix - i128::from(monotonic_ns())
+}
+
+/// Drains `obs` into the sink; returns the count.
+fn drain<T: Topic>(
+    obs: &mut Observer<T>,
+    sink: &mut McapSink,
+    write: fn(&mut McapSink, &T, u64) -> Result<(), RecordError>,
+) -> Result<usize, RecordError> {
+    let mut failed = None;
+    let n = obs.drain(|m| {
+        if failed.is_none() {
+            if let Err(e) = write(sink, m, monotonic_ns()) {
+                failed = Some(e);
+            }
+        }
+    });
+    let n = match n {
+        Ok(n) => n,
+        // A foreign layout is counted by the observer and skipped.
+        Err(IpcError::Layout(_)) => 0,
+        Err(e) => return Err(e.into()),
+    };
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(n),
+    }
+}
+
+/// Records the robot of `config` (its `[robot] name` and `[ipc] prefix`)
+/// until SIGINT/SIGTERM (install the handlers first, e.g.
+/// [`crate::daemon::install_signal_handlers`]) or `options.duration`.
+/// Returns the statistics, also written into the file.
+pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, RecordError> {
+    let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
+    let node = |topic: &str| format!("pointwise-recorder-{}-{topic}", std::process::id());
+    let mut js = Observer::open(&names, &node("js"), options.buffer)?;
+    let mut tq = Observer::open(&names, &node("tq"), options.buffer)?;
+    let mut tl = Observer::open(&names, &node("tl"), options.buffer)?;
+
+    let mut run = BTreeMap::new();
+    run.insert("robot".into(), config.robot.name.clone());
+    run.insert("ipc_prefix".into(), config.ipc.prefix.clone());
+    run.insert("clock_domain".into(), "CLOCK_MONOTONIC".into());
+    run.insert(
+        "unix_minus_monotonic_ns".into(),
+        unix_minus_monotonic_ns().to_string(),
+    );
+    run.insert("recorder_pid".into(), std::process::id().to_string());
+    run.insert(
+        "pointwise_version".into(),
+        env!("CARGO_PKG_VERSION").to_string(),
+    );
+    if let Ok(toml) = toml::to_string(config) {
+        run.insert("config_toml".into(), toml);
+    }
+    let mut sink = McapSink::create(&options.out, &config.robot.name, run)?;
+    if let Some(ready) = &options.ready_file {
+        std::fs::write(ready, b"").map_err(|source| RecordError::Io {
+            path: ready.clone(),
+            source,
+        })?;
+    }
+
+    // SAFETY: getppid has no preconditions and cannot fail.
+    let parent = unsafe { libc::getppid() };
+    let orphaned = || options.stop_with_parent && unsafe { libc::getppid() } != parent;
+    let start = Instant::now();
+    let mut last_flush = start;
+    let mut last_warn: Option<Instant> = None;
+    let mut warned_dropped = 0;
+    let mut busy = Duration::ZERO;
+    let stop_reason = loop {
+        let orphan = orphaned();
+        let stopping = stop_requested() || orphan;
+        let timed_out = options.duration.is_some_and(|d| start.elapsed() >= d);
+        let t0 = Instant::now();
+        // Drain until empty: one drain may leave what arrived meanwhile.
+        loop {
+            let n = drain(&mut js, &mut sink, McapSink::joint_state)?
+                + drain(&mut tq, &mut sink, McapSink::torque_command)?
+                + drain(&mut tl, &mut sink, McapSink::telemetry)?;
+            if n == 0 || !(stopping || timed_out) {
+                break;
+            }
+        }
+        if last_flush.elapsed() >= options.flush_interval {
+            sink.flush()?;
+            last_flush = Instant::now();
+        }
+        busy += t0.elapsed();
+        let dropped = sink.stats().dropped();
+        if dropped > warned_dropped && last_warn.is_none_or(|w| w.elapsed() >= WARN_INTERVAL) {
+            let s = sink.stats();
+            tracing::warn!(
+                "recorder fell behind: {} messages dropped so far (joint_state {}, torque_cmd {}, telemetry {})",
+                dropped,
+                s.joint_state.dropped,
+                s.torque_cmd.dropped,
+                s.telemetry.dropped
+            );
+            warned_dropped = dropped;
+            last_warn = Some(Instant::now());
+        }
+        if orphan {
+            break "parent exited";
+        }
+        if stopping {
+            break "signal";
+        }
+        if timed_out {
+            break "duration";
+        }
+        std::thread::sleep(POLL_INTERVAL);
+    };
+    let stats = sink.stats_mut();
+    stats.joint_state.refused = js.refused_messages();
+    stats.torque_cmd.refused = tq.refused_messages();
+    stats.telemetry.refused = tl.refused_messages();
+    stats.duration_s = start.elapsed().as_secs_f64();
+    stats.busy_s = busy.as_secs_f64();
+    stats.stop_reason = stop_reason.into();
+    sink.finish()
+}
+
+#[cfg(test)]
+mod tests;

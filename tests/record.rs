@@ -1,0 +1,274 @@
+//! The recorder as a user meets it: `pointwise launch --record` and
+//! `pointwise record`, read back with the mcap crate's reader.
+
+mod common;
+
+use common::*;
+use std::collections::BTreeMap;
+use std::process::Command;
+use std::time::Duration;
+
+/// Lockstep, no real-time privileges, 0.3 s of the paper's scenario (300 steps).
+const SHORT: &str =
+    "[realtime]\nfifo_priority = 0\nlock_memory = false\n[timing]\nduration_s = 0.3\n";
+
+fn trace_rows(dir: &std::path::Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(dir.join("trace.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+struct Recording {
+    bytes: Vec<u8>,
+}
+
+impl Recording {
+    fn read(path: &std::path::Path) -> Self {
+        Self {
+            bytes: std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+        }
+    }
+
+    fn summary(&self) -> mcap::Summary {
+        mcap::Summary::read(&self.bytes)
+            .expect("a readable summary")
+            .expect("the file was finished")
+    }
+
+    /// (topic, log_time, publish_time, JSON) of every message, in file order.
+    fn messages(&self) -> Vec<(String, u64, u64, serde_json::Value)> {
+        mcap::MessageStream::new(&self.bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                let v = serde_json::from_slice(&m.data).unwrap();
+                (m.channel.topic.clone(), m.log_time, m.publish_time, v)
+            })
+            .collect()
+    }
+
+    fn metadata(&self, name: &str) -> BTreeMap<String, String> {
+        let summary = self.summary();
+        let index = summary
+            .metadata_indexes
+            .iter()
+            .find(|m| m.name == name)
+            .unwrap_or_else(|| panic!("no metadata record {name}"));
+        mcap::read::metadata(&self.bytes, index).unwrap().metadata
+    }
+}
+
+#[test]
+fn launch_records_every_message_with_schemas_and_the_exact_torques() {
+    let env = TestEnv::new("record-launch");
+    let cfg = env.config("short.toml", "lockstep", SHORT);
+    let (mcap_path, run) = (env.path("run.mcap"), env.path("run"));
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--record")
+        .arg(&mcap_path)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert_success("launch --record", &out);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("record: recorded") && stderr.contains("dropped 0"),
+        "{stderr}"
+    );
+
+    let rows = trace_rows(&run);
+    assert_eq!(rows.len(), 301, "k = 0..=300");
+    let rec = Recording::read(&mcap_path);
+    let summary = rec.summary();
+
+    // Channels and schemas.
+    let mut channels: Vec<(String, String, String, String)> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let s = c.schema.as_ref().expect("every channel has a schema");
+            (
+                c.topic.clone(),
+                c.message_encoding.clone(),
+                s.name.clone(),
+                s.encoding.clone(),
+            )
+        })
+        .collect();
+    channels.sort();
+    let expect = |topic: &str, schema: &str| {
+        (
+            format!("/pointwise/scara/{topic}"),
+            "json".to_string(),
+            schema.to_string(),
+            "jsonschema".to_string(),
+        )
+    };
+    assert_eq!(
+        channels,
+        vec![
+            expect("joint_state", "pointwise.JointState"),
+            expect("telemetry", "pointwise.Telemetry"),
+            expect("tip/actual", "foxglove.PoseInFrame"),
+            expect("tip/desired", "foxglove.PoseInFrame"),
+            expect("torque_cmd", "pointwise.TorqueCommand"),
+        ]
+    );
+    for s in summary.schemas.values() {
+        let schema: serde_json::Value = serde_json::from_slice(&s.data).unwrap();
+        assert_eq!(schema["type"], "object", "{}", s.name);
+        assert!(schema["properties"].as_object().unwrap().len() >= 3);
+    }
+
+    // Counts: one state, one command and one telemetry record per step.
+    let msgs = rec.messages();
+    let count = |suffix: &str| msgs.iter().filter(|m| m.0.ends_with(suffix)).count();
+    assert_eq!(count("/torque_cmd"), rows.len());
+    assert_eq!(count("/telemetry"), rows.len());
+    assert_eq!(count("/tip/actual"), rows.len());
+    assert!(count("/joint_state") >= rows.len());
+    let stats = summary.stats.as_ref().unwrap();
+    assert_eq!(stats.message_count as usize, msgs.len());
+    let meta = rec.metadata("pointwise.recorder");
+    assert_eq!(meta["dropped"], "0", "{meta:?}");
+    assert_eq!(meta["torque_cmd.received"], rows.len().to_string());
+    assert_eq!(meta["stop_reason"], "signal");
+    let run_meta = rec.metadata("pointwise.run");
+    assert_eq!(run_meta["robot"], "scara");
+    assert_eq!(run_meta["ipc_prefix"], env.prefix);
+
+    // Every torque equals what the controller sent (the trace of the same run
+    // holds it in shortest round-trip form), and the times are right.
+    let mut k = 0;
+    for (topic, log_time, publish_time, v) in &msgs {
+        if topic.ends_with("/torque_cmd") {
+            let state = v["state_sequence"].as_u64().unwrap() as usize;
+            assert_eq!(state, k, "commands answer states 0, 1, 2, ...");
+            let row = &rows[state];
+            for j in 0..2 {
+                let tau = v["tau_nm"][j].as_f64().unwrap();
+                assert_eq!(
+                    tau.to_bits(),
+                    row[11 + j].to_bits(),
+                    "step {state} joint {j}: {tau} vs {}",
+                    row[11 + j]
+                );
+            }
+            assert_eq!(*publish_time, v["publish_time_ns"].as_u64().unwrap());
+            assert!(log_time >= publish_time, "received after it was sent");
+            k += 1;
+        }
+        if topic.ends_with("/telemetry") {
+            let seq = v["sequence"].as_u64().unwrap() as usize;
+            let row = &rows[seq - 1];
+            assert_eq!(v["time_s"].as_f64().unwrap(), row[0]);
+            assert_eq!(v["actual_tip_m"]["x"].as_f64().unwrap(), row[3]);
+            assert_eq!(v["actual_tip_m"]["y"].as_f64().unwrap(), row[4]);
+        }
+    }
+    assert_eq!(k, rows.len());
+}
+
+#[test]
+fn record_alone_finishes_its_file_on_sigterm_and_at_its_duration() {
+    let env = TestEnv::new("record-alone");
+    let cfg = env.config("c.toml", "lockstep", SHORT);
+    // --duration: no daemons, an empty but complete file.
+    let path = env.path("empty.mcap");
+    let out = Command::new(pointwise_bin())
+        .args(["record", "--duration", "0.3", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_success("record --duration", &out);
+    let rec = Recording::read(&path);
+    assert_eq!(rec.summary().channels.len(), 5);
+    assert_eq!(
+        rec.metadata("pointwise.recorder")["stop_reason"],
+        "duration"
+    );
+    assert!(rec.messages().is_empty());
+
+    // SIGTERM while a lockstep plant and controller run against it.
+    let path = env.path("term.mcap");
+    let ready = env.path("ready");
+    let recorder = Daemon::spawn(
+        "record",
+        Command::new(pointwise_bin())
+            .args(["record", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&path)
+            .arg("--ready-file")
+            .arg(&ready),
+    );
+    wait_for_file(&ready, Duration::from_secs(10));
+    let controller = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--config"])
+            .arg(&cfg),
+    );
+    let plant = Command::new(plant_bin())
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_success("plant-sim", &plant);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    std::thread::sleep(Duration::from_millis(100));
+    recorder.signal(libc::SIGTERM);
+    let out = recorder.wait(Duration::from_secs(10));
+    assert_success("record", &out);
+    let rec = Recording::read(&path);
+    let meta = rec.metadata("pointwise.recorder");
+    assert_eq!(meta["stop_reason"], "signal");
+    assert_eq!(meta["telemetry.received"], "301", "{meta:?}");
+    assert_eq!(meta["dropped"], "0", "{meta:?}");
+}
+
+#[test]
+fn record_refuses_bad_arguments_in_one_line() {
+    let env = TestEnv::new("record-bad");
+    for args in [
+        vec!["record", "--duration=-1", "--out"],
+        vec!["record", "--flush-ms", "0", "--out"],
+    ] {
+        let out = Command::new(pointwise_bin())
+            .args(&args)
+            .arg(env.path("x.mcap"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.starts_with("error: "), "{err}");
+    }
+    let cfg = env.config("c.toml", "lockstep", "");
+    let out = Command::new(pointwise_bin())
+        .args([
+            "record",
+            "--out",
+            "/nonexistent-dir/x.mcap",
+            "--duration",
+            "0.1",
+        ])
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cannot write /nonexistent-dir/x.mcap"),
+        "{err}"
+    );
+}
