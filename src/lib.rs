@@ -6,7 +6,8 @@
 //! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
 //! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
 //! simulator and the trace/summary formats), [`experiment`] (the paper's
-//! experiment) and [`record`] (MCAP recordings of the shared-memory traffic).
+//! experiment), [`record`] (MCAP recordings of the shared-memory traffic) and
+//! [`plot`] (the paper's figures from any run).
 
 pub mod config;
 pub mod control;
@@ -18,6 +19,7 @@ pub mod logging;
 pub mod model;
 pub mod path;
 pub mod plant;
+pub mod plot;
 pub mod qp;
 pub mod record;
 pub mod rt;

@@ -15,6 +15,7 @@ fn main() -> ExitCode {
         Command::Controller(a) => cli::controller::run(a),
         Command::Launch(a) => cli::launch::run(a),
         Command::Record(a) => cli::record::run(a),
+        Command::Plot(a) => cli::plot::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 pub mod controller;
 pub mod launch;
 pub mod paper;
+pub mod plot;
 pub mod record;
 pub mod sim;
 
@@ -33,6 +34,8 @@ pub enum Command {
     Launch(LaunchArgs),
     /// Record joint states, torque commands and telemetry into an MCAP file (for Foxglove).
     Record(RecordArgs),
+    /// Draw the paper's figures (PNG and SVG) for a run or paper directory.
+    Plot(PlotArgs),
 }
 
 /// A scenario file plus the overrides every run command accepts.
@@ -178,6 +181,21 @@ pub struct RecordArgs {
     /// Stop (and finish the file) when the parent process exits.
     #[arg(long, hide = true)]
     pub stop_with_parent: bool,
+}
+
+/// `pointwise plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// A run directory (trace.csv, summary.json) or a paper directory (paper.json).
+    #[arg(value_name = "RUN")]
+    pub run: PathBuf,
+    /// Where to write the figures (created).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Loop-latency data: JSON with a `loop_rtt_ns` sample array, or CSV `bucket_ns,count`
+    /// (default: latency.json or latency_histogram.csv in RUN, if present).
+    #[arg(long, value_name = "FILE")]
+    pub latency: Option<PathBuf>,
 }
 
 /// A command's failure, printed as one line.

@@ -1,0 +1,684 @@
+//! Drawing the figures on any plotters backend, and saving each as PNG + SVG.
+
+use super::data::{Histogram, RunInfo, SweepLine, Trace};
+use super::{PlotError, PlotReport};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+/// Font family every text uses (registered from the embedded DejaVu Sans).
+const FONT: &str = "sans-serif";
+const TITLE_PT: u32 = 26;
+const LABEL_PT: u32 = 20;
+const TICK_PT: u32 = 16;
+const LEGEND_PT: u32 = 17;
+
+/// Colour-blind-friendly categorical palette.
+const PALETTE: [RGBColor; 9] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(23, 190, 207),
+];
+const DESIRED: RGBColor = RGBColor(20, 20, 20);
+
+static FONT_ONCE: Once = Once::new();
+
+fn ensure_font() {
+    FONT_ONCE.call_once(|| {
+        // Only fails for a corrupt font file; the crate ships a valid one.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+        let _ = plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+/// One figure with its data.
+pub(super) enum Figure<'a> {
+    /// Fig. 4: desired vs actual tip path.
+    TipPath(&'a Trace, &'a RunInfo),
+    /// Fig. 5: gains over time.
+    Gains(&'a Trace, &'a RunInfo),
+    /// Fig. 6: x and y errors over time.
+    XyErrors(&'a Trace, &'a RunInfo),
+    /// Fig. 7: torques against their bounds.
+    Torques(&'a Trace, &'a RunInfo),
+    /// Fig. 8: path error against model scale.
+    ModelError(&'a [SweepLine]),
+    /// Loop-latency histogram.
+    Latency(&'a Histogram),
+}
+
+type DrawResult = Result<(), String>;
+
+fn e<E: std::error::Error + Send + Sync>(err: DrawingAreaErrorKind<E>) -> String {
+    err.to_string()
+}
+
+impl Figure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        root.fill(&WHITE).map_err(e)?;
+        match self {
+            Self::TipPath(t, i) => tip_path(root, t, i),
+            Self::Gains(t, i) => gains(root, t, i),
+            Self::XyErrors(t, i) => xy_errors(root, t, i),
+            Self::Torques(t, i) => torques(root, t, i),
+            Self::ModelError(l) => model_error(root, l),
+            Self::Latency(h) => latency(root, h),
+        }
+    }
+}
+
+/// Draws `fig` twice, as `out/stem.png` and `out/stem.svg`.
+pub(super) fn save(
+    out: &Path,
+    stem: &str,
+    size: (u32, u32),
+    fig: &Figure<'_>,
+    report: &mut PlotReport,
+) -> Result<(), PlotError> {
+    ensure_font();
+    let draw_err = |message: String| PlotError::Draw {
+        figure: stem.to_string(),
+        message,
+    };
+    let mut rgb = vec![255u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        fig.draw(&root).map_err(draw_err)?;
+        root.present().map_err(|x| draw_err(x.to_string()))?;
+    }
+    let png_path = out.join(format!("{stem}.png"));
+    write_png(&png_path, size, &rgb)?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        fig.draw(&root).map_err(draw_err)?;
+        root.present().map_err(|x| draw_err(x.to_string()))?;
+    }
+    let svg_path = out.join(format!("{stem}.svg"));
+    std::fs::write(&svg_path, svg).map_err(|source| PlotError::Io {
+        path: svg_path.clone(),
+        source,
+    })?;
+    report.written.push(png_path);
+    report.written.push(svg_path);
+    Ok(())
+}
+
+fn write_png(path: &Path, size: (u32, u32), rgb: &[u8]) -> Result<(), PlotError> {
+    let io = |source: std::io::Error| PlotError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let enc_err = |x: png::EncodingError| PlotError::Draw {
+        figure: path.display().to_string(),
+        message: x.to_string(),
+    };
+    let file = std::fs::File::create(path).map_err(io)?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(enc_err)?;
+    writer.write_image_data(rgb).map_err(enc_err)?;
+    writer.finish().map_err(enc_err)
+}
+
+/// (min, max) of the finite values, padded by `pad` of the span; never empty.
+fn range<'a>(values: impl IntoIterator<Item = &'a f64>, pad: f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &v in values {
+        if v.is_finite() {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let span = hi - lo;
+    let span = if span > 0.0 { span } else { lo.abs().max(1.0) };
+    (lo - pad * span, hi + pad * span)
+}
+
+/// A tick label: at most four decimals, trailing zeros dropped.
+fn tick(v: &f64) -> String {
+    let s = format!("{v:.4}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
+}
+
+fn line_style(c: RGBColor, width: u32) -> ShapeStyle {
+    c.stroke_width(width)
+}
+
+fn legend_box<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.6))
+        .label_font((FONT, LEGEND_PT))
+        .draw()
+        .map_err(e)
+}
+
+/// One time-series panel: `lines` against `t`, dashed horizontal `bounds`.
+#[allow(clippy::too_many_arguments)]
+fn time_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    y_desc: &str,
+    t: &[f64],
+    lines: &[(&str, &[f64], RGBColor)],
+    bounds: &[(f64, &str)],
+    legend: SeriesLabelPosition,
+    x_desc: bool,
+) -> DrawResult {
+    let (t0, t1) = range(t, 0.0);
+    let mut ys: Vec<f64> = lines.iter().flat_map(|l| l.1.iter().copied()).collect();
+    ys.extend(bounds.iter().map(|b| b.0));
+    let (y0, y1) = range(&ys, 0.08);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, LABEL_PT + 2))
+        .margin(12)
+        .x_label_area_size(if x_desc { 48 } else { 30 })
+        .y_label_area_size(84)
+        .build_cartesian_2d(t0..t1, y0..y1)
+        .map_err(e)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.y_desc(y_desc)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style((FONT, TICK_PT))
+        .axis_desc_style((FONT, LABEL_PT))
+        .light_line_style(BLACK.mix(0.05));
+    if x_desc {
+        mesh.x_desc("t (s)");
+    }
+    mesh.draw().map_err(e)?;
+    for (i, &(value, label)) in bounds.iter().enumerate() {
+        let style = BLACK.mix(0.55).stroke_width(2);
+        let s = chart
+            .draw_series(DashedLineSeries::new(
+                vec![(t0, value), (t1, value)],
+                10,
+                6,
+                style,
+            ))
+            .map_err(e)?;
+        if i == 0 {
+            s.label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        }
+    }
+    for &(label, ys, color) in lines {
+        let style = line_style(color, 2);
+        chart
+            .draw_series(LineSeries::new(
+                t.iter().copied().zip(ys.iter().copied()),
+                style,
+            ))
+            .map_err(e)?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+    }
+    legend_box(&mut chart, legend)
+}
+
+fn title_area<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+) -> Result<DrawingArea<DB, Shift>, String> {
+    root.titled(title, (FONT, TITLE_PT).into_font().style(FontStyle::Bold))
+        .map_err(e)
+}
+
+fn mm(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|x| x * 1e3).collect()
+}
+
+fn tip_path<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    tr: &Trace,
+    info: &RunInfo,
+) -> DrawResult {
+    let area = title_area(
+        root,
+        &format!("Fig. 4  Tip path, desired vs actual ({})", info.label),
+    )?;
+    let (dx, dy, ax, ay) = (mm(&tr.xd[0]), mm(&tr.xd[1]), mm(&tr.x[0]), mm(&tr.x[1]));
+    let (x0, x1) = range(dx.iter().chain(&ax), 0.0);
+    let (y0, y1) = range(dy.iter().chain(&ay), 0.0);
+    // Equal scales: a square range around the centre of both paths.
+    let half = 0.5 * (x1 - x0).max(y1 - y0) * 1.12;
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let mut chart = ChartBuilder::on(&area)
+        .margin(16)
+        .x_label_area_size(52)
+        .y_label_area_size(72)
+        .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (mm)")
+        .y_desc("y (mm)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style((FONT, TICK_PT))
+        .axis_desc_style((FONT, LABEL_PT))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(e)?;
+    let desired = line_style(DESIRED, 2);
+    chart
+        .draw_series(DashedLineSeries::new(
+            dx.iter()
+                .copied()
+                .zip(dy.iter().copied())
+                .collect::<Vec<_>>(),
+            8,
+            5,
+            desired,
+        ))
+        .map_err(e)?
+        .label("desired x_d(t)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], desired));
+    let actual = line_style(PALETTE[1], 2);
+    chart
+        .draw_series(LineSeries::new(
+            ax.iter().copied().zip(ay.iter().copied()),
+            actual,
+        ))
+        .map_err(e)?
+        .label("actual x(t)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], actual));
+    let start = (dx[0], dy[0]);
+    let marker = PALETTE[0].filled();
+    chart
+        .draw_series(std::iter::once(Circle::new(start, 6, marker)))
+        .map_err(e)?
+        .label(format!("start ({:.0}, {:.0}) mm", start.0, start.1))
+        .legend(move |(x, y)| Circle::new((x + 12, y), 5, marker));
+    legend_box(&mut chart, SeriesLabelPosition::UpperRight)
+}
+
+fn gains<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    tr: &Trace,
+    info: &RunInfo,
+) -> DrawResult {
+    let area = title_area(root, &format!("Fig. 5  Gains over time ({})", info.label))?;
+    let panels = area.split_evenly((2, 1));
+    time_panel(
+        &panels[0],
+        "velocity gains",
+        "kv (1/s)",
+        &tr.t,
+        &[
+            ("kv1 (x)", &tr.gains[0], PALETTE[0]),
+            ("kv2 (y)", &tr.gains[1], PALETTE[1]),
+        ],
+        &[],
+        SeriesLabelPosition::UpperRight,
+        false,
+    )?;
+    time_panel(
+        &panels[1],
+        "position gains",
+        "kp (1/s²)",
+        &tr.t,
+        &[
+            ("kp1 (x)", &tr.gains[2], PALETTE[0]),
+            ("kp2 (y)", &tr.gains[3], PALETTE[1]),
+        ],
+        &[],
+        SeriesLabelPosition::UpperRight,
+        true,
+    )
+}
+
+fn xy_errors<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    tr: &Trace,
+    info: &RunInfo,
+) -> DrawResult {
+    let area = title_area(root, &format!("Fig. 6  Tip errors ({})", info.label))?;
+    let panels = area.split_evenly((2, 1));
+    let (ex, ey) = (mm(&tr.e[0]), mm(&tr.e[1]));
+    time_panel(
+        &panels[0],
+        "x and y errors, desired − actual",
+        "error (mm)",
+        &tr.t,
+        &[("e_x", &ex, PALETTE[0]), ("e_y", &ey, PALETTE[1])],
+        &[],
+        SeriesLabelPosition::UpperRight,
+        false,
+    )?;
+    // The same errors on a log scale: the transient and the steady state.
+    const FLOOR_MM: f64 = 1e-6;
+    let abs = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| x.abs().max(FLOOR_MM)).collect() };
+    let (ax, ay) = (abs(&ex), abs(&ey));
+    let path: Vec<f64> = ex
+        .iter()
+        .zip(&ey)
+        .map(|(a, b)| a.hypot(*b).max(FLOOR_MM))
+        .collect();
+    let (_, hi) = range(&path, 0.0);
+    let (t0, t1) = range(&tr.t, 0.0);
+    let mut chart = ChartBuilder::on(&panels[1])
+        .caption("magnitudes, log scale", (FONT, LABEL_PT + 2))
+        .margin(12)
+        .x_label_area_size(48)
+        .y_label_area_size(84)
+        .build_cartesian_2d(t0..t1, (FLOOR_MM..hi * 2.0).log_scale())
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("|error| (mm)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style((FONT, TICK_PT))
+        .axis_desc_style((FONT, LABEL_PT))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(e)?;
+    for (label, ys, color) in [
+        ("|e_x|", &ax, PALETTE[0]),
+        ("|e_y|", &ay, PALETTE[1]),
+        ("path error |e|", &path, DESIRED),
+    ] {
+        let style = line_style(color, if label.starts_with("path") { 2 } else { 1 });
+        chart
+            .draw_series(LineSeries::new(
+                tr.t.iter().copied().zip(ys.iter().copied()),
+                style,
+            ))
+            .map_err(e)?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+    }
+    legend_box(&mut chart, SeriesLabelPosition::UpperRight)
+}
+
+fn torques<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    tr: &Trace,
+    info: &RunInfo,
+) -> DrawResult {
+    let area = title_area(
+        root,
+        &format!("Fig. 7  Joint torques and their bounds ({})", info.label),
+    )?;
+    let panels = area.split_evenly((2, 1));
+    for j in 0..2 {
+        let bound = info.torque_bound_nm.map(|b| b[j]);
+        let label = format!("bound ±{} N·m", bound.unwrap_or(0.0));
+        let bounds: Vec<(f64, &str)> = match bound {
+            Some(b) => vec![(b, label.as_str()), (-b, label.as_str())],
+            None => vec![],
+        };
+        time_panel(
+            &panels[j],
+            &format!("joint {}", j + 1),
+            &format!("τ{} (N·m)", j + 1),
+            &tr.t,
+            &[(&format!("τ{}", j + 1), &tr.tau[j], PALETTE[j])],
+            &bounds,
+            SeriesLabelPosition::UpperRight,
+            j == 1,
+        )?;
+    }
+    Ok(())
+}
+
+/// How a Fig. 8 line is drawn: colour by gains, dash and marker by law, so
+/// lines that coincide (RMAC and pointwise optimal below the bound) stay visible.
+#[derive(Clone, Copy)]
+struct SweepStyle {
+    color: RGBColor,
+    dashed: bool,
+    square: bool,
+    width: u32,
+}
+
+fn sweep_style(label: &str, i: usize) -> SweepStyle {
+    let color = if label.starts_with("pd-optimal") {
+        DESIRED
+    } else if label.contains("kv=1 ") {
+        PALETTE[0]
+    } else if label.contains("kv=12 ") {
+        PALETTE[1]
+    } else if label.contains("kv=54 ") {
+        PALETTE[2]
+    } else if label.contains("kv=400 ") {
+        PALETTE[4]
+    } else {
+        PALETTE[(5 + i) % PALETTE.len()]
+    };
+    let pointwise = label.starts_with("pointwise-optimal");
+    SweepStyle {
+        color,
+        dashed: pointwise,
+        square: pointwise,
+        width: if label.starts_with("pd-optimal") {
+            3
+        } else {
+            2
+        },
+    }
+}
+
+/// Decade-aligned log range around the positive values.
+fn decades(values: &[f64]) -> (f64, f64) {
+    let (lo, hi) = range(values.iter().filter(|v| **v > 0.0), 0.0);
+    let lo = 10f64.powf(lo.max(1e-9).log10().floor());
+    let hi = 10f64.powf(hi.max(lo * 10.0).log10().ceil());
+    (lo, hi)
+}
+
+fn model_error<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    lines: &[SweepLine],
+) -> DrawResult {
+    let area = title_area(
+        root,
+        "Fig. 8  Path error against model error (factor on every mass of the controller's model)",
+    )?;
+    let (w, _) = area.dim_in_pixel();
+    let (plots, legend_area) = area.split_horizontally(w.saturating_sub(330));
+    let panels = plots.split_evenly((1, 2));
+    let styles: Vec<SweepStyle> = lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| sweep_style(&l.label, i))
+        .collect();
+    let scales: Vec<f64> = lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| p.0))
+        .collect();
+    let (s0, s1) = range(&scales, 0.05);
+    for (p, what) in ["maximum path error", "mean path error"]
+        .into_iter()
+        .enumerate()
+    {
+        let value = |pt: &(f64, f64, f64)| if p == 0 { pt.1 } else { pt.2 };
+        let all: Vec<f64> = lines
+            .iter()
+            .flat_map(|l| l.points.iter().map(value))
+            .collect();
+        let (lo, hi) = decades(&all);
+        let mut chart = ChartBuilder::on(&panels[p])
+            .caption(what, (FONT, LABEL_PT + 2))
+            .margin(14)
+            .x_label_area_size(48)
+            .y_label_area_size(72)
+            .build_cartesian_2d(s0..s1, (lo..hi).log_scale())
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("model mass factor (1 = exact)")
+            .y_desc(format!("{what} (mm)"))
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .label_style((FONT, TICK_PT))
+            .axis_desc_style((FONT, LABEL_PT))
+            .light_line_style(BLACK.mix(0.05))
+            .draw()
+            .map_err(e)?;
+        for (l, st) in lines.iter().zip(&styles) {
+            let style = line_style(st.color, st.width);
+            let pts: Vec<(f64, f64)> = l
+                .points
+                .iter()
+                .map(|pt| (pt.0, value(pt).max(lo)))
+                .collect();
+            if st.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts.clone(), 9, 6, style))
+                    .map_err(e)?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts.iter().copied(), style))
+                    .map_err(e)?;
+            }
+            if st.square {
+                let hollow = st.color.stroke_width(2);
+                chart
+                    .draw_series(pts.iter().map(|&(x, y)| {
+                        EmptyElement::at((x, y)) + Rectangle::new([(-6, -6), (6, 6)], hollow)
+                    }))
+                    .map_err(e)?;
+            } else {
+                chart
+                    .draw_series(pts.iter().map(|&pt| Circle::new(pt, 4, st.color.filled())))
+                    .map_err(e)?;
+            }
+        }
+    }
+    // The legend, beside the panels.
+    let row = 30i32;
+    let top = 70i32;
+    let font = (FONT, LEGEND_PT).into_font();
+    for (i, (l, st)) in lines.iter().zip(&styles).enumerate() {
+        let y = top + row * i as i32;
+        let style = line_style(st.color, st.width);
+        if st.dashed {
+            for k in 0..3 {
+                legend_area
+                    .draw(&PathElement::new(
+                        vec![(10 + 14 * k, y), (19 + 14 * k, y)],
+                        style,
+                    ))
+                    .map_err(e)?;
+            }
+        } else {
+            legend_area
+                .draw(&PathElement::new(vec![(10, y), (48, y)], style))
+                .map_err(e)?;
+        }
+        if st.square {
+            legend_area
+                .draw(&Rectangle::new(
+                    [(23, y - 6), (35, y + 6)],
+                    st.color.stroke_width(2),
+                ))
+                .map_err(e)?;
+        } else {
+            legend_area
+                .draw(&Circle::new((29, y), 4, st.color.filled()))
+                .map_err(e)?;
+        }
+        legend_area
+            .draw(&Text::new(l.label.clone(), (58, y - 9), font.clone()))
+            .map_err(e)?;
+    }
+    let note_y = top + row * lines.len() as i32 + 20;
+    for (k, text) in [
+        "solid, dots: RMAC",
+        "dashed, squares: pointwise optimal",
+        "colour: fixed gains (kv, kp)",
+        "black: PD-optimal (no fixed gains)",
+    ]
+    .iter()
+    .enumerate()
+    {
+        legend_area
+            .draw(&Text::new(
+                text.to_string(),
+                (10, note_y + 24 * k as i32),
+                (FONT, TICK_PT).into_font().color(&BLACK.mix(0.7)),
+            ))
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+fn latency<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> DrawResult {
+    let area = title_area(
+        root,
+        &format!(
+            "Loop round trip, state publish to torque receipt ({})",
+            h.source
+        ),
+    )?;
+    let us = |ns: f64| ns * 1e-3;
+    let x0 = us(h.buckets.first().map_or(0.0, |b| b.0));
+    let x1 = us(h.buckets.last().map_or(1.0, |b| b.0) + h.width_ns);
+    let top = h.buckets.iter().map(|b| b.1).max().unwrap_or(1).max(1) as f64;
+    let total: u64 = h.buckets.iter().map(|b| b.1).sum();
+    let mut chart = ChartBuilder::on(&area)
+        .margin(16)
+        .x_label_area_size(52)
+        .y_label_area_size(84)
+        .build_cartesian_2d(x0..x1.max(x0 + 1e-3), 0.0..top * 1.1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("round trip (µs)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .y_desc("cycles (count)")
+        .label_style((FONT, TICK_PT))
+        .axis_desc_style((FONT, LABEL_PT))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(e)?;
+    let fill = PALETTE[0].mix(0.75).filled();
+    chart
+        .draw_series(
+            h.buckets.iter().map(|&(lo, c)| {
+                Rectangle::new([(us(lo), 0.0), (us(lo + h.width_ns), c as f64)], fill)
+            }),
+        )
+        .map_err(e)?
+        .label(format!(
+            "{total} cycles, bucket {:.2} µs{}",
+            us(h.width_ns),
+            if h.tail_clipped {
+                "; last bucket: all above p99.9"
+            } else {
+                ""
+            }
+        ))
+        .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], fill));
+    legend_box(&mut chart, SeriesLabelPosition::UpperRight)
+}

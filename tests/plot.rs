@@ -1,0 +1,183 @@
+//! `pointwise plot` as a user meets it: figures for a run and for the paper
+//! experiment, the latency histogram when there is data, one error line for
+//! bad input.
+
+mod common;
+
+use common::*;
+use std::path::Path;
+use std::process::{Command, Output};
+
+const PNG_MAGIC: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+fn pointwise(args: &[&str], paths: &[&Path]) -> Output {
+    let mut cmd = Command::new(pointwise_bin());
+    cmd.args(args);
+    for p in paths {
+        cmd.arg(p);
+    }
+    cmd.output().unwrap()
+}
+
+/// The PNG is a real image of the expected size, the SVG a complete document,
+/// both with more than a blank canvas in them.
+fn assert_figure(dir: &Path, stem: &str, width: u32, height: u32) {
+    let png = std::fs::read(dir.join(format!("{stem}.png")))
+        .unwrap_or_else(|e| panic!("{stem}.png: {e}"));
+    assert!(png.starts_with(PNG_MAGIC), "{stem}.png is not a PNG");
+    assert_eq!(&png[12..16], b"IHDR");
+    let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(png[20..24].try_into().unwrap());
+    assert_eq!((w, h), (width, height), "{stem}.png size");
+    assert!(png.len() > 20_000, "{stem}.png is only {} bytes", png.len());
+    let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+    assert!(
+        svg.contains("<svg") && svg.trim_end().ends_with("</svg>"),
+        "{stem}.svg"
+    );
+    assert!(svg.len() > 20_000, "{stem}.svg is only {} bytes", svg.len());
+    assert!(
+        svg.contains("<text"),
+        "{stem}.svg has no text (axes, legend)"
+    );
+}
+
+#[test]
+fn a_run_gets_figures_4_to_7_and_the_paper_figure_8() {
+    let env = TestEnv::new("plot-figures");
+    let (run, paper, figs) = (env.path("run"), env.path("paper"), env.path("figs"));
+    assert_success("sim", &pointwise(&["sim", "--out"], &[&run]));
+    let out = pointwise(&["plot"], &[&run, Path::new("--out"), &figs]);
+    assert_success("plot run", &out);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("latency histogram skipped"), "{stderr}");
+    assert_figure(&figs, "fig4_tip_path", 900, 860);
+    for stem in ["fig5_gains", "fig6_xy_errors", "fig7_torques"] {
+        assert_figure(&figs, stem, 1100, 750);
+    }
+    assert!(!figs.join("latency_histogram.png").exists());
+    let svg = std::fs::read_to_string(figs.join("fig7_torques.svg")).unwrap();
+    assert!(svg.contains("N·m"), "torque axis names its unit");
+    assert!(svg.contains("t (s)"), "time axis names its unit");
+
+    assert_success("paper", &pointwise(&["paper", "--out"], &[&paper]));
+    assert_success(
+        "plot paper",
+        &pointwise(&["plot"], &[&paper, Path::new("--out"), &figs]),
+    );
+    assert_figure(&figs, "fig8_model_error", 1500, 750);
+    let svg = std::fs::read_to_string(figs.join("fig8_model_error.svg")).unwrap();
+    for law in [
+        "rmac kv=54 kp=300",
+        "pointwise-optimal kv=54 kp=300",
+        "pd-optimal",
+    ] {
+        assert!(svg.contains(law), "Fig. 8 legend names {law}");
+    }
+}
+
+#[test]
+fn latency_data_in_either_format_gives_a_histogram() {
+    let env = TestEnv::new("plot-latency");
+    let run = env.path("run");
+    assert_success("sim", &pointwise(&["sim", "--out"], &[&run]));
+    let samples: Vec<u64> = (0..5000u64).map(|i| 20_000 + (i * 7919) % 15_000).collect();
+    std::fs::write(
+        run.join("latency.json"),
+        serde_json::json!({ "loop_rtt_ns": samples }).to_string(),
+    )
+    .unwrap();
+    let figs = env.path("figs-json");
+    assert_success(
+        "plot",
+        &pointwise(&["plot"], &[&run, Path::new("--out"), &figs]),
+    );
+    assert_figure(&figs, "latency_histogram", 1100, 750);
+
+    let csv = env.path("hist.csv");
+    let mut text = String::from("bucket_ns,count\n");
+    for b in 0..40u64 {
+        text.push_str(&format!("{},{}\n", 10_000 + 1000 * b, (b * 37) % 400));
+    }
+    std::fs::write(&csv, text).unwrap();
+    let figs = env.path("figs-csv");
+    let out = pointwise(
+        &["plot"],
+        &[
+            &run,
+            Path::new("--out"),
+            &figs,
+            Path::new("--latency"),
+            &csv,
+        ],
+    );
+    assert_success("plot --latency", &out);
+    assert_figure(&figs, "latency_histogram", 1100, 750);
+}
+
+/// Exit 1, one `error:` line naming the problem, no panic.
+fn assert_one_error_line(out: &Output, needle: &str) {
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains(needle), "expected {needle:?} in {err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn bad_input_gives_one_clear_error_line() {
+    let env = TestEnv::new("plot-bad");
+    let figs = env.path("figs");
+    let out = pointwise(
+        &["plot"],
+        &[&env.path("missing"), Path::new("--out"), &figs],
+    );
+    assert_one_error_line(&out, "no such directory");
+
+    let empty = env.path("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let out = pointwise(&["plot"], &[&empty, Path::new("--out"), &figs]);
+    assert_one_error_line(&out, "nothing to plot");
+
+    let bad = env.path("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(
+        bad.join("trace.csv"),
+        "t,xd,yd,x,y,ex,ey,q1,q2,qd1,qd2,tau1,tau2,kv1,kv2,kp1,kp2,qp_iterations\n\
+         0,0.48,0.13,0.48,0.13,0,0,0,1,0,0,0,0,0,0,0,0,0\n\
+         0.001,0.48,0.13,oops,0.13,0,0,0,1,0,0,0,0,0,0,0,0,0\n",
+    )
+    .unwrap();
+    let out = pointwise(&["plot"], &[&bad, Path::new("--out"), &figs]);
+    assert_one_error_line(&out, "trace.csv line 3: column \"x\": not a number");
+
+    std::fs::write(bad.join("trace.csv"), "t,x,y\n0,1,2\n").unwrap();
+    let out = pointwise(&["plot"], &[&bad, Path::new("--out"), &figs]);
+    assert_one_error_line(&out, "missing column \"xd\"");
+
+    std::fs::remove_file(bad.join("trace.csv")).unwrap();
+    std::fs::write(bad.join("paper.json"), "{ not json").unwrap();
+    let out = pointwise(&["plot"], &[&bad, Path::new("--out"), &figs]);
+    assert_one_error_line(&out, "paper.json");
+
+    let run = env.path("run");
+    assert_success("sim", &pointwise(&["sim", "--out"], &[&run]));
+    let csv = env.path("hist.csv");
+    std::fs::write(&csv, "ns,n\n1,2\n").unwrap();
+    let out = pointwise(
+        &["plot"],
+        &[
+            &run,
+            Path::new("--out"),
+            &figs,
+            Path::new("--latency"),
+            &csv,
+        ],
+    );
+    assert_one_error_line(&out, "expected header \"bucket_ns,count\"");
+    assert!(
+        !figs.join("fig4_tip_path.png").exists(),
+        "bad input writes no figure"
+    );
+}
