@@ -4,6 +4,7 @@ pub mod controller;
 pub mod launch;
 pub mod paper;
 pub mod plot;
+pub mod progress;
 pub mod record;
 pub mod sim;
 

@@ -1,8 +1,8 @@
 //! `pointwise paper`: the paper's experiment, written as Markdown and JSON.
 
+use super::progress::Progress;
 use super::{CliResult, PaperArgs};
 use pointwise::config::Config;
-use std::io::IsTerminal;
 
 /// Runs the experiment and writes DIR/paper.md and DIR/paper.json.
 pub fn run(args: &PaperArgs) -> CliResult {
@@ -10,15 +10,13 @@ pub fn run(args: &PaperArgs) -> CliResult {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
-    let tty = std::io::stderr().is_terminal();
-    let report = pointwise::experiment::run(&base, |done, total| {
-        if tty {
-            eprint!("\rpaper experiment: run {done}/{total}");
-            if done == total {
-                eprintln!();
-            }
-        }
-    })?;
+    let total = pointwise::experiment::plan(&base).len() as u64;
+    let progress = Progress::new("paper experiment", total);
+    let report = pointwise::experiment::run(&base, |done, _| {
+        progress.update(done as u64, "runs");
+    });
+    progress.finish();
+    let report = report?;
     let dir = &args.out;
     let write = || -> std::io::Result<()> {
         std::fs::create_dir_all(dir)?;
