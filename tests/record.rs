@@ -236,6 +236,88 @@ fn record_alone_finishes_its_file_on_sigterm_and_at_its_duration() {
 }
 
 #[test]
+fn a_stuck_recorder_never_blocks_the_loop_and_counts_what_it_dropped() {
+    let env = TestEnv::new("record-stuck");
+    let cfg = env.config("c.toml", "lockstep", SHORT);
+    let path = env.path("stuck.mcap");
+    let ready = env.path("ready");
+    let recorder = Daemon::spawn(
+        "record",
+        Command::new(pointwise_bin())
+            .args(["record", "--from-start", "--buffer", "16", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&path)
+            .arg("--ready-file")
+            .arg(&ready),
+    );
+    wait_for_file(&ready, Duration::from_secs(10));
+    let controller_report = env.path("controller.json");
+    let controller = Daemon::spawn(
+        "controller",
+        Command::new(pointwise_bin())
+            .args(["controller", "--config"])
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&controller_report),
+    );
+    // Let the recorder connect to the controller's publishers (it polls every
+    // millisecond), then freeze it for the whole run: its 16-message buffers
+    // overflow at once.
+    std::thread::sleep(Duration::from_millis(500));
+    recorder.signal(libc::SIGSTOP);
+    let plant_report = env.path("plant.json");
+    let plant = Command::new(plant_bin())
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--report")
+        .arg(&plant_report)
+        .output()
+        .unwrap();
+    let controller = controller.wait(Duration::from_secs(10));
+    recorder.signal(libc::SIGCONT);
+    assert_success("plant-sim beside a stopped recorder", &plant);
+    assert_success("controller beside a stopped recorder", &controller);
+    // The loop did not notice: every cycle, every command in time.
+    let c = read_json(&controller_report);
+    assert_eq!(c["cycles"], 301, "{c}");
+    let p = read_json(&plant_report);
+    assert_eq!(p["late_commands"], 0, "{p}");
+
+    std::thread::sleep(Duration::from_millis(100));
+    recorder.signal(libc::SIGINT);
+    let out = recorder.wait(Duration::from_secs(10));
+    assert_success("record", &out);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("recorder fell behind"), "{stderr}");
+
+    // What the buffer held is recorded; everything else is counted as dropped.
+    let rec = Recording::read(&path);
+    let meta = rec.metadata("pointwise.recorder");
+    let n = |k: &str| meta[k].parse::<u64>().unwrap();
+    for topic in ["torque_cmd", "telemetry"] {
+        let received = n(&format!("{topic}.received"));
+        assert!((1..=16).contains(&received), "{topic}: {meta:?}");
+        assert_eq!(
+            n(&format!("{topic}.last_sequence")),
+            301,
+            "{topic}: {meta:?}"
+        );
+        assert_eq!(
+            received + n(&format!("{topic}.dropped")),
+            301,
+            "{topic}: every command is recorded or counted: {meta:?}"
+        );
+    }
+    let torques = rec
+        .messages()
+        .iter()
+        .filter(|m| m.0.ends_with("/torque_cmd"))
+        .count() as u64;
+    assert_eq!(torques, n("torque_cmd.received"));
+}
+
+#[test]
 fn record_refuses_bad_arguments_in_one_line() {
     let env = TestEnv::new("record-bad");
     for args in [

@@ -97,6 +97,7 @@ impl RecorderChild {
             .arg("--ready-file")
             .arg(&ready)
             .arg("--stop-with-parent")
+            .arg("--from-start")
             .process_group(0)
             .spawn()
             .map_err(|e| format!("cannot start the recorder: {e}"))?;
@@ -272,7 +273,6 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         }
     }
     while telemetry.drain(&mut absorb)? > 0 {}
-    drop(absorb);
     let recorded = recorder.as_mut().map(RecorderChild::stop);
 
     let plant: PlantReport = read_report(&plant_report);

@@ -176,12 +176,18 @@ pub struct RecordArgs {
     /// Close a chunk and flush the file this often (ms); a killed recorder loses at most this much.
     #[arg(long, value_name = "MS", default_value_t = 100)]
     pub flush_ms: u64,
+    /// Subscriber buffer per topic (messages, 1..=4096); a smaller one drops sooner when behind.
+    #[arg(long, value_name = "N", default_value_t = pointwise::record::DEFAULT_BUFFER)]
+    pub buffer: usize,
     /// Create this (empty) file once subscribed, so a launcher knows when to start the daemons.
     #[arg(long, value_name = "FILE", hide = true)]
     pub ready_file: Option<PathBuf>,
     /// Stop (and finish the file) when the parent process exits.
     #[arg(long, hide = true)]
     pub stop_with_parent: bool,
+    /// The daemons start after the recorder: count messages lost before the first received one.
+    #[arg(long)]
+    pub from_start: bool,
 }
 
 /// `pointwise plot`.

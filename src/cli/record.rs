@@ -21,8 +21,10 @@ pub fn run(args: &RecordArgs) -> CliResult {
         return Err("--flush-ms must be at least 1".into());
     }
     options.flush_interval = Duration::from_millis(args.flush_ms);
+    options.buffer = args.buffer;
     options.ready_file = args.ready_file.clone();
     options.stop_with_parent = args.stop_with_parent;
+    options.from_start = args.from_start;
     pointwise::daemon::install_signal_handlers();
     let stats = record::run(&config, &options)?;
     eprintln!("record: {} to {}", stats.line(), args.out.display());

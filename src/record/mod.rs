@@ -24,7 +24,9 @@
 //! oldest queued messages are overwritten; it notices the gaps in each topic's
 //! sequence numbers, counts them as dropped, warns on stderr (at most once per
 //! second) and writes the counts into the final `pointwise.recorder` metadata
-//! record.
+//! record. Messages lost before the first one received are counted only when
+//! the recorder knows it started before the publishers (`--from-start`, which
+//! `launch --record` passes); a recorder attached mid-run cannot tell.
 //!
 //! ## Stopping and crashing
 //! On SIGINT/SIGTERM (or at `--duration`) it drains what is queued, writes the
@@ -124,6 +126,10 @@ pub struct ChannelStats {
     pub refused: u64,
     /// Sequence of the first message received.
     pub first_sequence: Option<u64>,
+    /// Sequence the publisher starts with, when the recorder is known to have
+    /// subscribed before it (`launch --record`): a first message above it
+    /// counts the difference as dropped.
+    pub expected_first: Option<u64>,
     /// Sequence of the last message received.
     pub last_sequence: Option<u64>,
 }
@@ -227,6 +233,9 @@ pub struct RecordOptions {
     /// Stop when the parent process exits (a launcher that died), so a
     /// recorder is never left running alone.
     pub stop_with_parent: bool,
+    /// The publishers start after the recorder (see
+    /// [`McapSink::expect_from_start`]).
+    pub from_start: bool,
 }
 
 impl RecordOptions {
@@ -239,6 +248,7 @@ impl RecordOptions {
             buffer: DEFAULT_BUFFER,
             ready_file: None,
             stop_with_parent: false,
+            from_start: false,
         }
     }
 }
@@ -304,6 +314,9 @@ pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, Re
         run.insert("config_toml".into(), toml);
     }
     let mut sink = McapSink::create(&options.out, &config.robot.name, run)?;
+    if options.from_start {
+        sink.expect_from_start();
+    }
     if let Some(ready) = &options.ready_file {
         std::fs::write(ready, b"").map_err(|source| RecordError::Io {
             path: ready.clone(),

@@ -255,6 +255,16 @@ impl McapSink {
         })
     }
 
+    /// Declares that recording started before the publishers: the first
+    /// joint state is sequence 0, the first command and telemetry record
+    /// sequence 1, so anything lost before the first received message counts
+    /// as dropped too.
+    pub fn expect_from_start(&mut self) {
+        self.stats.joint_state.expected_first = Some(0);
+        self.stats.torque_cmd.expected_first = Some(1);
+        self.stats.telemetry.expected_first = Some(1);
+    }
+
     /// Statistics so far.
     pub fn stats(&self) -> &RecorderStats {
         &self.stats
@@ -284,11 +294,18 @@ impl ChannelStats {
     /// Accounts for one received message with publisher sequence `sequence`:
     /// a jump forward counts the skipped sequences as dropped; the same
     /// sequence again is a re-send (the plant repeats an unanswered state); a
-    /// jump back is a publisher restart.
+    /// jump back is a publisher restart. Before the first message, sequences
+    /// below it count as dropped only when [`ChannelStats::expected_first`]
+    /// is set (the recorder started before the publisher).
     pub fn observe(&mut self, sequence: u64) {
         self.received += 1;
         match self.last_sequence {
-            None => self.first_sequence = Some(sequence),
+            None => {
+                self.first_sequence = Some(sequence);
+                if let Some(first) = self.expected_first {
+                    self.dropped += sequence.saturating_sub(first);
+                }
+            }
             Some(last) if sequence > last => self.dropped += sequence - last - 1,
             Some(last) if sequence == last => self.resent += 1,
             Some(_) => self.restarts += 1,
