@@ -5,8 +5,9 @@
 //! The pure control core — [`model`], [`path`], [`qp`], [`law`], [`control`] —
 //! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
 //! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
-//! simulator and the trace/summary formats) and [`experiment`] (the paper's
-//! experiment).
+//! simulator and the trace/summary formats), [`experiment`] (the paper's
+//! experiment), [`record`] (MCAP recordings of the shared-memory traffic) and
+//! [`plot`] (the paper's figures from any run).
 
 pub mod bench;
 pub mod config;
@@ -19,6 +20,8 @@ pub mod logging;
 pub mod model;
 pub mod path;
 pub mod plant;
+pub mod plot;
 pub mod qp;
+pub mod record;
 pub mod rt;
 pub mod sim;
