@@ -6,13 +6,15 @@
 //! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
 //! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
 //! simulator and the trace/summary formats), [`experiment`] (the paper's
-//! experiment), [`record`] (MCAP recordings of the shared-memory traffic) and
-//! [`plot`] (the paper's figures from any run).
+//! experiment), [`record`] (MCAP recordings of the shared-memory traffic),
+//! [`plot`] (the paper's figures from any run) and [`driver`] (the `Hardware`
+//! trait and the runner that makes any arm, simulated or real, a plant process).
 
 pub mod bench;
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod driver;
 pub mod experiment;
 pub mod ipc;
 pub mod law;

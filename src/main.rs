@@ -18,6 +18,7 @@ fn main() -> ExitCode {
         Command::BenchEcho(a) => cli::bench::echo(a),
         Command::Record(a) => cli::record::run(a),
         Command::Plot(a) => cli::plot::run(a),
+        Command::Model(a) => cli::model::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

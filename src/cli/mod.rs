@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod controller;
 pub mod launch;
+pub mod model;
 pub mod paper;
 pub mod plot;
 pub mod progress;
@@ -44,6 +45,8 @@ pub enum Command {
     /// (internal) The echo side of `bench latency`'s raw ping-pong.
     #[command(hide = true)]
     BenchEcho(BenchEchoArgs),
+    /// Print the true arm's mass matrix and bias torque at given or random states (JSON).
+    Model(ModelArgs),
 }
 
 /// `pointwise bench ...`.
@@ -201,6 +204,12 @@ pub struct LaunchArgs {
     /// Also record the run into this MCAP file (`pointwise record` beside the daemons).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Run this plant instead of plant-sim: a program and its arguments,
+    /// split at whitespace, to which `--config FILE --report FILE` are
+    /// appended (see docs/driver.md), e.g.
+    /// "python3 examples/mujoco-plant/plant.py".
+    #[arg(long, value_name = "COMMAND")]
+    pub plant: Option<String>,
 }
 
 /// `pointwise record`.
@@ -245,6 +254,54 @@ pub struct PlotArgs {
     /// (default: latency.json or latency_histogram.csv in RUN, if present).
     #[arg(long, value_name = "FILE")]
     pub latency: Option<PathBuf>,
+}
+
+fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    let parse = |p: &str| {
+        p.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{p:?} is not a finite number"))
+    };
+    match parts.as_slice() {
+        [a, b] => Ok([parse(a)?, parse(b)?]),
+        _ => Err(format!(
+            "{s:?}: expected two comma-separated numbers, e.g. 0.1,1.2"
+        )),
+    }
+}
+
+fn parse_rate(s: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite() && *v >= 0.0)
+        .ok_or_else(|| format!("{s:?} must be a finite number >= 0"))
+}
+
+/// `pointwise model`.
+#[derive(Debug, Args)]
+pub struct ModelArgs {
+    /// Scenario and overrides (only `[arm]` is used).
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Joint angles q1,q2 (rad) of one state to evaluate (with --qd).
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    pub q: Option<[f64; 2]>,
+    /// Joint rates qd1,qd2 (rad/s) of that state (with --q).
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    pub qd: Option<[f64; 2]>,
+    /// Also evaluate this many random states: angles uniform in [-pi, pi),
+    /// rates uniform in [-max-rate, max-rate).
+    #[arg(long, default_value_t = 0)]
+    pub random: u32,
+    /// Seed of the random states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Largest random joint rate (rad/s).
+    #[arg(long, default_value_t = 10.0, value_parser = parse_rate)]
+    pub max_rate_rad_s: f64,
 }
 
 /// A command's failure, printed as one line.
