@@ -68,3 +68,91 @@ fn controller_model_overrides_one_parameter() {
     assert_eq!(p.l1_m, 0.41);
     assert_eq!(s.true_model.params().l1_m, 0.4);
 }
+
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn number() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -10.0..10.0f64,
+            Just(0.0),
+            Just(-0.0),
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(1e308),
+            Just(-1e-300),
+        ]
+    }
+
+    fn toml_number(v: f64) -> String {
+        if v.is_nan() {
+            "nan".into()
+        } else if v.is_infinite() {
+            if v > 0.0 {
+                "inf".into()
+            } else {
+                "-inf".into()
+            }
+        } else {
+            format!("{v:?}")
+        }
+    }
+
+    const FIELDS: [&str; 16] = [
+        "[arm]\nm1_kg",
+        "[arm]\nl2_m",
+        "[controller_model]\nmass_scale",
+        "[limits]\ntorque_max_nm = [1.0, ",
+        "[timing]\ncontrol_period_s",
+        "[timing]\nplant_step_s",
+        "[timing]\nduration_s",
+        "[law]\nq_weights = [1.0, ",
+        "[law.pd_optimal]\nhorizon_s",
+        "[law.pd_optimal]\nridge_relative",
+        "[law.qp]\ntolerance",
+        "[law.singularity]\nthreshold_m",
+        "[plant]\nencoder_resolution_rad",
+        "[realtime]\nspin_finish_s",
+        "[safety]\ndamping_nm_s_rad = [1.0, ",
+        "[safety]\njoint_velocity_limit_rad_s = [1.0, ",
+    ];
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(500))]
+
+        /// Arbitrary text never panics the parser; an error is one line.
+        #[test]
+        fn parser_never_panics(text in "\\PC{0,200}") {
+            if let Err(e) = Config::parse(&text) {
+                prop_assert!(!e.contains('\n'));
+            }
+        }
+
+        /// Any value in any numeric field is either accepted into a scenario
+        /// whose first control step is bounded, or refused with a one-line
+        /// error naming a field; nothing panics.
+        #[test]
+        fn every_numeric_field_is_validated(field in 0usize..FIELDS.len(), v in number()) {
+            let f = FIELDS[field];
+            let text = if f.ends_with(", ") {
+                format!("{f}{}]\n", toml_number(v))
+            } else {
+                format!("{f} = {}\n", toml_number(v))
+            };
+            let Ok(config) = Config::parse(&text) else { return Ok(()) };
+            match Scenario::new(config) {
+                Ok(s) => {
+                    let mut c = crate::control::Controller::new(&s);
+                    let step = c.step(0.0, &s.initial_state);
+                    prop_assert!(s.limits.contains(&step.tau));
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    prop_assert!(!msg.contains('\n') && msg.contains(':'), "{msg}");
+                }
+            }
+        }
+    }
+}

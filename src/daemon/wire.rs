@@ -97,3 +97,38 @@ pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
     };
     (row, diagnostics)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Config, Scenario};
+    use crate::control::safety::StateLimits;
+    use crate::control::Controller;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1000))]
+
+        /// Any 64 bytes read as a JointState: the controller either refuses the
+        /// state (and commands the safe action) or runs the law on it, and the
+        /// torque is finite and in bounds either way.
+        #[test]
+        fn arbitrary_joint_state_bytes_never_give_an_unsafe_torque(bytes in proptest::collection::vec(any::<u8>(), 64)) {
+            assert_eq!(std::mem::size_of::<JointState>(), 64);
+            // SAFETY: JointState is a repr(C) plain struct of integers and floats,
+            // every bit pattern is a valid value; read_unaligned needs no alignment.
+            let msg: JointState = unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast()) };
+            let _ = msg.check_layout();
+            let scenario = Scenario::new(Config::default()).unwrap();
+            let state = joint_state(&msg);
+            let mut controller = Controller::new(&scenario);
+            let t = scenario.time_of_step(msg.sequence);
+            let step = controller.step(t, &state);
+            prop_assert!(scenario.limits.contains(&step.tau), "{:?} -> {:?}", msg, step.tau);
+            // What the daemon feeds the law passes the limits check first.
+            if StateLimits::from_config(&scenario.config.safety).check(&state).is_ok() {
+                prop_assert!(state.q.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+}
