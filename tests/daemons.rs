@@ -114,14 +114,7 @@ fn a_second_controller_is_refused_and_the_first_keeps_running() {
     let env = TestEnv::new("second");
     let cfg = env.config("c.toml", "lockstep", NO_FIFO);
     let report = env.path("first.json");
-    let mut first = Daemon::spawn(
-        "controller",
-        Command::new(pointwise_bin())
-            .args(["controller", "--hold", "--config"])
-            .arg(&cfg)
-            .arg("--report")
-            .arg(&report),
-    );
+    let mut first = spawn_controller(&cfg, &report, true);
     std::thread::sleep(Duration::from_millis(500));
     assert!(first.is_running());
     let second = Command::new(pointwise_bin())
@@ -159,23 +152,9 @@ fn the_controller_restarts_mid_run_and_reattaches() {
     let env = TestEnv::new("ctlrestart");
     let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 3.0\n");
     let plant_report = env.path("plant.json");
-    let plant = Daemon::spawn(
-        "plant-sim",
-        Command::new(plant_bin())
-            .arg("--config")
-            .arg(&cfg)
-            .arg("--report")
-            .arg(&plant_report),
-    );
+    let plant = spawn_plant(&cfg, Some(&plant_report));
     let first_report = env.path("c1.json");
-    let first = Daemon::spawn(
-        "controller",
-        Command::new(pointwise_bin())
-            .args(["controller", "--config"])
-            .arg(&cfg)
-            .arg("--report")
-            .arg(&first_report),
-    );
+    let first = spawn_controller(&cfg, &first_report, false);
     std::thread::sleep(Duration::from_millis(800));
     first.signal(libc::SIGTERM);
     assert_success("first controller", &first.wait(Duration::from_secs(5)));
@@ -185,14 +164,7 @@ fn the_controller_restarts_mid_run_and_reattaches() {
     assert!(answered_first > 100, "{r1}");
 
     let second_report = env.path("c2.json");
-    let second = Daemon::spawn(
-        "controller",
-        Command::new(pointwise_bin())
-            .args(["controller", "--config"])
-            .arg(&cfg)
-            .arg("--report")
-            .arg(&second_report),
-    );
+    let second = spawn_controller(&cfg, &second_report, false);
     assert_success("plant-sim", &plant.wait(Duration::from_secs(20)));
     assert_success("second controller", &second.wait(Duration::from_secs(10)));
     let r2 = read_json(&second_report);
@@ -210,18 +182,8 @@ fn the_plant_restarts_mid_run_and_the_controller_follows() {
     let env = TestEnv::new("plantrestart");
     let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 1.0\n");
     let report = env.path("controller.json");
-    let controller = Daemon::spawn(
-        "controller",
-        Command::new(pointwise_bin())
-            .args(["controller", "--hold", "--config"])
-            .arg(&cfg)
-            .arg("--report")
-            .arg(&report),
-    );
-    let first = Daemon::spawn(
-        "plant-sim",
-        Command::new(plant_bin()).arg("--config").arg(&cfg),
-    );
+    let controller = spawn_controller(&cfg, &report, true);
+    let first = spawn_plant(&cfg, None);
     std::thread::sleep(Duration::from_millis(500));
     first.signal(libc::SIGINT);
     assert_success("first plant", &first.wait(Duration::from_secs(5)));

@@ -65,14 +65,7 @@ fn kill_the_controller(
     )
     .unwrap();
     let report = env.path("plant.json");
-    let plant = Daemon::spawn(
-        "plant-sim",
-        Command::new(plant_bin())
-            .arg("--config")
-            .arg(&cfg)
-            .arg("--report")
-            .arg(&report),
-    );
+    let plant = spawn_plant(&cfg, Some(&report));
     let controller = |label| {
         Daemon::spawn(
             label,
@@ -106,6 +99,7 @@ fn kill_the_controller(
 
 #[test]
 fn a_killed_controller_trips_the_watchdog_within_the_timeout_and_a_new_one_clears_it() {
+    let _turn = take_turn();
     let run = kill_the_controller(
         "wd-recover",
         "command_timeout_periods = 3\nsafe_action = \"zero-torque\"",
@@ -145,6 +139,7 @@ fn a_killed_controller_trips_the_watchdog_within_the_timeout_and_a_new_one_clear
 
 #[test]
 fn the_damping_brake_stops_the_arm_after_the_controller_dies() {
+    let _turn = take_turn();
     let run = kill_the_controller(
         "wd-damping",
         "safe_action = \"damping\"\ndamping_nm_s_rad = [2.0, 1.0]",
@@ -171,6 +166,7 @@ fn the_damping_brake_stops_the_arm_after_the_controller_dies() {
 
 #[test]
 fn zero_torque_lets_the_arm_coast_and_explicit_reset_latches_the_fault() {
+    let _turn = take_turn();
     let run = kill_the_controller(
         "wd-latch",
         "safe_action = \"zero-torque\"\nrecovery = \"explicit-reset\"",
@@ -198,18 +194,12 @@ fn zero_torque_lets_the_arm_coast_and_explicit_reset_latches_the_fault() {
 
 #[test]
 fn lockstep_waits_for_a_stopped_controller_without_tripping() {
+    let _turn = take_turn();
     let env = TestEnv::new("wd-lockstep");
     let extra = format!("{NO_FIFO}[timing]\nduration_s = 4.0\n");
     let cfg = env.config("l.toml", "lockstep", &extra);
     let report = env.path("plant.json");
-    let plant = Daemon::spawn(
-        "plant-sim",
-        Command::new(plant_bin())
-            .arg("--config")
-            .arg(&cfg)
-            .arg("--report")
-            .arg(&report),
-    );
+    let plant = spawn_plant(&cfg, Some(&report));
     // The plant waits at state 0 for a controller that comes late ...
     std::thread::sleep(Duration::from_millis(300));
     let controller = Daemon::spawn(

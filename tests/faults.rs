@@ -64,19 +64,6 @@ fn safe(c: &TorqueCommand) -> bool {
     c.mode_flags & mode::SAFE_STOP != 0 && c.mode_flags & mode::ACTIVE == 0
 }
 
-fn start_controller(env: &TestEnv, cfg: &std::path::Path, report: &std::path::Path) -> Daemon {
-    let d = Daemon::spawn(
-        "controller",
-        Command::new(pointwise_bin())
-            .args(["controller", "--hold", "--config"])
-            .arg(cfg)
-            .arg("--report")
-            .arg(report),
-    );
-    let _ = env;
-    d
-}
-
 #[test]
 fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
     let _turn = take_turn();
@@ -87,7 +74,7 @@ fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
         &format!("{NO_FIFO}[safety]\nsafe_action = \"damping\"\n"),
     );
     let report = env.path("controller.json");
-    let controller = start_controller(&env, &cfg, &report);
+    let controller = spawn_controller(&cfg, &report, true);
     let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
     let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
     let mut answers = Vec::new();
@@ -150,7 +137,7 @@ fn explicit_reset_latches_the_safe_action_until_restart() {
         &format!("{NO_FIFO}[safety]\nrecovery = \"explicit-reset\"\n"),
     );
     let report = env.path("controller.json");
-    let controller = start_controller(&env, &cfg, &report);
+    let controller = spawn_controller(&cfg, &report, true);
     let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
     assert!(!safe(&exchange(&mut plant, 0, Q0, [0.0; 2], 0)));
     assert!(safe(&exchange(
@@ -168,7 +155,7 @@ fn explicit_reset_latches_the_safe_action_until_restart() {
     assert_success("controller", &controller.wait(Duration::from_secs(10)));
     // A restarted controller controls again.
     let report2 = env.path("controller2.json");
-    let controller = start_controller(&env, &cfg, &report2);
+    let controller = spawn_controller(&cfg, &report2, true);
     assert!(!safe(&exchange(&mut plant, 20, Q0, [0.0; 2], 0)));
     controller.signal(libc::SIGINT);
     assert_success("controller", &controller.wait(Duration::from_secs(10)));
@@ -180,7 +167,7 @@ fn realtime_stale_states_and_a_silent_plant_bring_the_safe_action_in_time() {
     let env = TestEnv::new("silent");
     let cfg = env.config("c.toml", "realtime", "");
     let report = env.path("controller.json");
-    let controller = start_controller(&env, &cfg, &report);
+    let controller = spawn_controller(&cfg, &report, true);
     let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
     let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
     let period = Duration::from_millis(1);
@@ -229,13 +216,10 @@ fn freezing_and_killing_the_plant_never_produces_an_unsafe_command() {
     let env = TestEnv::new("freeze");
     let cfg = env.config("c.toml", "realtime", "[timing]\nduration_s = 2.0\n");
     let report = env.path("controller.json");
-    let controller = start_controller(&env, &cfg, &report);
+    let controller = spawn_controller(&cfg, &report, true);
     let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
     let mut seen = Vec::new();
-    let plant = Daemon::spawn(
-        "plant-sim",
-        Command::new(plant_bin()).arg("--config").arg(&cfg),
-    );
+    let plant = spawn_plant(&cfg, None);
     let collect = |observer: &mut TorqueObserver, seen: &mut Vec<TorqueCommand>, for_ms: u64| {
         let until = Instant::now() + Duration::from_millis(for_ms);
         while Instant::now() < until {

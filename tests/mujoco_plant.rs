@@ -63,6 +63,7 @@ fn f(v: &serde_json::Value) -> f64 {
 
 #[test]
 fn the_mjcf_arm_equals_the_rust_model_at_random_states() {
+    let _turn = take_turn();
     require_python!();
     let out = Command::new("python3")
         .arg(repo().join("examples/mujoco-plant/crosscheck.py"))
@@ -165,6 +166,7 @@ fn assert_within_bounds(torques: &[[f64; 2]], bound: [f64; 2]) {
 
 #[test]
 fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_lockstep() {
+    let _turn = take_turn();
     require_python!();
     let env = TestEnv::new("mujoco-lockstep");
     let (s, o, torques) = run_against_mujoco(&env, "lockstep", NO_FIFO);
@@ -188,6 +190,7 @@ fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_lockstep() {
 
 #[test]
 fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_realtime() {
+    let _turn = take_turn();
     require_python!();
     let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
     let env = TestEnv::new("mujoco-realtime");
@@ -211,6 +214,7 @@ fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_realtime() {
 
 #[test]
 fn the_mujoco_plant_brakes_when_the_controller_is_killed() {
+    let _turn = take_turn();
     require_python!();
     let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
     let env = TestEnv::new("mujoco-watchdog");

@@ -63,6 +63,7 @@ impl Recording {
 
 #[test]
 fn launch_records_every_message_with_schemas_and_the_exact_torques() {
+    let _turn = take_turn();
     let env = TestEnv::new("record-launch");
     let cfg = env.config("short.toml", "lockstep", SHORT);
     let (mcap_path, run) = (env.path("run.mcap"), env.path("run"));
@@ -177,6 +178,7 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
 
 #[test]
 fn record_alone_finishes_its_file_on_sigterm_and_at_its_duration() {
+    let _turn = take_turn();
     let env = TestEnv::new("record-alone");
     let cfg = env.config("c.toml", "lockstep", SHORT);
     // --duration: no daemons, an empty but complete file.
@@ -237,6 +239,7 @@ fn record_alone_finishes_its_file_on_sigterm_and_at_its_duration() {
 
 #[test]
 fn a_stuck_recorder_never_blocks_the_loop_and_counts_what_it_dropped() {
+    let _turn = take_turn();
     let env = TestEnv::new("record-stuck");
     let cfg = env.config("c.toml", "lockstep", SHORT);
     let path = env.path("stuck.mcap");
@@ -319,6 +322,7 @@ fn a_stuck_recorder_never_blocks_the_loop_and_counts_what_it_dropped() {
 
 #[test]
 fn record_refuses_bad_arguments_in_one_line() {
+    let _turn = take_turn();
     let env = TestEnv::new("record-bad");
     for args in [
         vec!["record", "--duration=-1", "--out"],

@@ -160,3 +160,25 @@ static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
 pub fn take_turn() -> std::sync::MutexGuard<'static, ()> {
     TURN.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// Starts `pointwise controller --config CFG --report REPORT` (with `--hold`:
+/// it keeps running after the path's end, until a signal).
+pub fn spawn_controller(cfg: &Path, report: &Path, hold: bool) -> Daemon {
+    let mut cmd = Command::new(pointwise_bin());
+    cmd.arg("controller");
+    if hold {
+        cmd.arg("--hold");
+    }
+    cmd.arg("--config").arg(cfg).arg("--report").arg(report);
+    Daemon::spawn("controller", &mut cmd)
+}
+
+/// Starts `plant-sim --config CFG [--report REPORT]`.
+pub fn spawn_plant(cfg: &Path, report: Option<&Path>) -> Daemon {
+    let mut cmd = Command::new(plant_bin());
+    cmd.arg("--config").arg(cfg);
+    if let Some(r) = report {
+        cmd.arg("--report").arg(r);
+    }
+    Daemon::spawn("plant-sim", &mut cmd)
+}
