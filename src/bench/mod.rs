@@ -70,12 +70,14 @@ fn wait_for_answer(
     }
 }
 
-/// Pings `count` states at `period_ns` and records the round trips; with a
-/// `plant`, integrates it under each answer (the full loop).
+/// Pings `count` states at `period_ns` (sleep, then spin the last `spin_ns`)
+/// and records the round trips; with a `plant`, integrates it under each
+/// answer (the full loop).
 pub fn ping(
     names: &ServiceNames,
     mode: WaitMode,
     period_ns: u64,
+    spin_ns: u64,
     count: u64,
     mut plant: Option<(&mut crate::plant::Plant, &Scenario)>,
 ) -> Result<Series, IpcError> {
@@ -101,7 +103,7 @@ pub fn ping(
             service: names.torque_cmd.as_str().into(),
         });
     }
-    let spin_ns = 50_000.min(period_ns / 2);
+    let spin_ns = spin_ns.min(period_ns / 2);
     let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
     let mut held = [0.0; 2];
     for seq in 1..=count {
@@ -167,15 +169,21 @@ pub fn echo(names: &ServiceNames, mode: WaitMode) -> Result<u64, IpcError> {
 pub enum WakeStrategy {
     /// clock_nanosleep to the deadline.
     SleepOnly,
-    /// clock_nanosleep to 50 us before, then spin.
+    /// clock_nanosleep to shortly before the deadline, then spin.
     SleepThenSpin,
 }
 
-/// Wake-up lateness of `count` absolute deadlines at `period_ns` on this thread.
-pub fn wakeup_lateness(period_ns: u64, count: u64, strategy: WakeStrategy) -> Percentiles {
+/// Wake-up lateness of `count` absolute deadlines at `period_ns` on this
+/// thread; sleep-then-spin spins the last `spin_ns` (at most half a period).
+pub fn wakeup_lateness(
+    period_ns: u64,
+    spin_ns: u64,
+    count: u64,
+    strategy: WakeStrategy,
+) -> Percentiles {
     let spin = match strategy {
         WakeStrategy::SleepOnly => 0,
-        WakeStrategy::SleepThenSpin => 50_000.min(period_ns / 2),
+        WakeStrategy::SleepThenSpin => spin_ns.min(period_ns / 2),
     };
     let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin);
     let mut samples = LatencySamples::with_capacity(count as usize);
@@ -240,7 +248,7 @@ pub fn loop_config(
     c.timing.control_period_s = 1.0 / rate_hz;
     c.timing.plant_step_s = c.timing.control_period_s / 10.0;
     c.timing.duration_s = Some(duration_s);
-    c.realtime.spin_finish_s = (50e-6f64).min(0.5 / rate_hz);
+    c.realtime.spin_finish_s = base.realtime.spin_finish_s.min(0.5 / rate_hz);
     c
 }
 

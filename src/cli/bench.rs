@@ -83,6 +83,7 @@ fn raw_floor(
     prefix: &str,
     mode: WaitMode,
     period_ns: u64,
+    spin_ns: u64,
     count: u64,
 ) -> Result<Series, Box<dyn std::error::Error>> {
     let names = ServiceNames::new(prefix, "bench");
@@ -90,7 +91,7 @@ fn raw_floor(
     // process takes its core at SCHED_FIFO, or a busy-polling parent starves them.
     let mut child = spawn_echo(me, prefix, mode)?;
     bench::pin_self(PLANT_CORE, FIFO_PRIORITY);
-    let result = bench::ping(&names, mode, period_ns, count, None);
+    let result = bench::ping(&names, mode, period_ns, spin_ns, count, None);
     pointwise::rt::release_realtime();
     stop(&mut child);
     Ok(result?)
@@ -123,10 +124,12 @@ fn full_loop(
     let mut plant = scenario.make_plant();
     let period_ns = (scenario.control_period_s * 1e9).round() as u64;
     bench::pin_self(PLANT_CORE, FIFO_PRIORITY);
+    let spin_ns = (config.realtime.spin_finish_s * 1e9).round() as u64;
     let series = bench::ping(
         &names,
         mode,
         period_ns,
+        spin_ns,
         scenario.steps,
         Some((&mut plant, &scenario)),
     );
@@ -187,6 +190,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     std::fs::create_dir_all(&work)?;
     let period_ns = (1e9 / args.rate).round() as u64;
     let count = (args.duration * args.rate).round() as u64;
+    let spin_ns = ((base.realtime.spin_finish_s * 1e9).round() as u64).min(period_ns / 2);
     eprintln!(
         "bench: {} s per phase at {} Hz, 8 phases (about {:.0} s)",
         args.duration,
@@ -206,7 +210,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             fifo_granted = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
         }
         for strategy in [WakeStrategy::SleepOnly, WakeStrategy::SleepThenSpin] {
-            let p = bench::wakeup_lateness(period_ns, count, strategy);
+            let p = bench::wakeup_lateness(period_ns, spin_ns, count, strategy);
             let name = format!(
                 "{}{}",
                 match strategy {
@@ -234,6 +238,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         &format!("{prefix}raw-busy/"),
         WaitMode::BusyPoll,
         period_ns,
+        spin_ns,
         count,
     )?;
     let raw_event = raw_floor(
@@ -241,6 +246,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         &format!("{prefix}raw-event/"),
         WaitMode::Event,
         period_ns,
+        spin_ns,
         count,
     )?;
     let (loop_busy, report_busy) = full_loop(

@@ -341,7 +341,9 @@ pub struct RealtimeConfig {
     pub fifo_priority: u8,
     /// Lock all memory (mlockall) to avoid page faults.
     pub lock_memory: bool,
-    /// Spin this long before each deadline instead of sleeping (s); 0 = sleep only.
+    /// Spin this long before each deadline instead of sleeping (s); 0 = sleep
+    /// only. Default 200 us: on the 2-core VM this was measured on, a sleeping
+    /// thread wakes 50-150 us late, and the spin must cover that.
     pub spin_finish_s: f64,
 }
 
@@ -352,7 +354,7 @@ impl Default for RealtimeConfig {
             plant_core: Some(0),
             fifo_priority: 80,
             lock_memory: true,
-            spin_finish_s: 50e-6,
+            spin_finish_s: 200e-6,
         }
     }
 }
