@@ -318,6 +318,62 @@ fn a_stuck_recorder_never_blocks_the_loop_and_counts_what_it_dropped() {
 }
 
 #[test]
+fn after_sigkill_the_file_holds_everything_up_to_the_last_flush() {
+    let env = TestEnv::new("record-kill");
+    let cfg = env.config("c.toml", "lockstep", SHORT);
+    let path = env.path("killed.mcap");
+    let ready = env.path("ready");
+    let recorder = Daemon::spawn(
+        "record",
+        Command::new(pointwise_bin())
+            .args(["record", "--flush-ms", "50", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&path)
+            .arg("--ready-file")
+            .arg(&ready),
+    );
+    wait_for_file(&ready, Duration::from_secs(10));
+    let run = env.path("run");
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert_success("launch", &out);
+    // Several flush intervals after the run's last message, no chance to finish.
+    std::thread::sleep(Duration::from_millis(400));
+    recorder.signal(libc::SIGKILL);
+    let _ = recorder.wait(Duration::from_secs(10));
+
+    let rec = Recording::read(&path);
+    assert!(
+        !matches!(mcap::Summary::read(&rec.bytes), Ok(Some(_))),
+        "a killed recorder writes no summary"
+    );
+    let mut torques = 0;
+    let mut complete = true;
+    for m in mcap::MessageStream::new(&rec.bytes).unwrap() {
+        match m {
+            Ok(m) if m.channel.topic.ends_with("/torque_cmd") => torques += 1,
+            Ok(_) => {}
+            Err(_) => {
+                complete = false;
+                break;
+            }
+        }
+    }
+    assert!(!complete, "the reader reports the missing footer");
+    assert_eq!(
+        torques,
+        trace_rows(&run).len(),
+        "every flushed command is there"
+    );
+}
+
+#[test]
 fn record_refuses_bad_arguments_in_one_line() {
     let env = TestEnv::new("record-bad");
     for args in [
