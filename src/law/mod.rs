@@ -109,6 +109,9 @@ pub trait ControlLaw {
 }
 
 /// Any of the three laws, dispatched statically.
+// The variants are stored inline on purpose: boxing the large ones would put
+// a heap allocation behind every law, and there is one law per controller.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum AnyLaw {
     /// See [`Rmac`].

@@ -25,9 +25,8 @@ impl Circle {
         laps: f64,
     ) -> Option<Self> {
         let ok = |v: f64| v.is_finite() && v > 0.0;
-        if !(ok(radius_m) && ok(speed_m_s) && ok(laps) && start_angle_rad.is_finite())
-            || !center_m.iter().all(|v| v.is_finite())
-        {
+        let finite = start_angle_rad.is_finite() && center_m.iter().all(|v| v.is_finite());
+        if !(ok(radius_m) && ok(speed_m_s) && ok(laps) && finite) {
             return None;
         }
         let omega_rad_s = speed_m_s / radius_m;

@@ -916,7 +916,7 @@ mod tests {
             });
             if lambda_ok && primal_ok {
                 let f = objective(p, &x);
-                if best.as_ref().map_or(true, |(fb, _)| f < *fb) {
+                if best.as_ref().is_none_or(|(fb, _)| f < *fb) {
                     best = Some((f, x));
                 }
             }
