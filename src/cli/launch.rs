@@ -174,6 +174,10 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
     let plant_bin = sibling_binary("plant-sim")?;
+    if let Some(out) = &args.record {
+        // Fail before anything starts, in one line, when the file cannot be written.
+        std::fs::File::create(out).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    }
     let me = std::env::current_exe()?;
 
     let work = std::env::temp_dir().join(format!("pointwise-launch-{}", std::process::id()));
