@@ -9,6 +9,7 @@
 //! experiment), [`record`] (MCAP recordings of the shared-memory traffic) and
 //! [`plot`] (the paper's figures from any run).
 
+pub mod bench;
 pub mod config;
 pub mod control;
 pub mod daemon;

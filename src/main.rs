@@ -16,6 +16,8 @@ fn main() -> ExitCode {
         Command::Launch(a) => cli::launch::run(a),
         Command::Record(a) => cli::record::run(a),
         Command::Plot(a) => cli::plot::run(a),
+        Command::Bench(cli::BenchCommand::Latency(a)) => cli::bench::latency(a),
+        Command::BenchEcho(a) => cli::bench::echo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
