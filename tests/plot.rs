@@ -35,7 +35,7 @@ fn assert_figure(dir: &Path, stem: &str, width: u32, height: u32) {
         svg.contains("<svg") && svg.trim_end().ends_with("</svg>"),
         "{stem}.svg"
     );
-    assert!(svg.len() > 20_000, "{stem}.svg is only {} bytes", svg.len());
+    assert!(svg.len() > 10_000, "{stem}.svg is only {} bytes", svg.len());
     assert!(
         svg.contains("<text"),
         "{stem}.svg has no text (axes, legend)"
@@ -113,6 +113,22 @@ fn latency_data_in_either_format_gives_a_histogram() {
     );
     assert_success("plot --latency", &out);
     assert_figure(&figs, "latency_histogram", 1100, 750);
+
+    // A benchmark directory: a percentile-only latency.json beside the
+    // histogram CSV of `pointwise bench latency --out`; only the histogram.
+    let bench = env.path("bench");
+    std::fs::create_dir_all(&bench).unwrap();
+    std::fs::copy(&csv, bench.join("histogram_loop_rtt.csv")).unwrap();
+    std::fs::write(
+        bench.join("latency.json"),
+        r#"{"loop_rtt_ns": {"p50": 60000.0, "p99": 90000.0, "count": 100}}"#,
+    )
+    .unwrap();
+    let figs = env.path("figs-bench");
+    let out = pointwise(&["plot"], &[&bench, Path::new("--out"), &figs]);
+    assert_success("plot bench dir", &out);
+    assert_figure(&figs, "latency_histogram", 1100, 750);
+    assert!(!figs.join("fig4_tip_path.png").exists());
 }
 
 /// Exit 1, one `error:` line naming the problem, no panic.

@@ -241,8 +241,8 @@ pub struct PlotArgs {
     /// Where to write the figures (created).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Loop-latency data: JSON with a `loop_rtt_ns` sample array, or CSV `bucket_ns,count`
-    /// (default: latency.json or latency_histogram.csv in RUN, if present).
+    /// Loop-latency data: CSV `bucket_ns,count` (e.g. histogram_loop_rtt.csv of `bench latency`)
+    /// or JSON with a `loop_rtt_ns` sample array (default: looked for in RUN).
     #[arg(long, value_name = "FILE")]
     pub latency: Option<PathBuf>,
 }

@@ -301,6 +301,7 @@ pub fn read_latency(path: &Path) -> Result<Histogram, PlotError> {
         return Err(csv(2, "no data rows".into()));
     }
     buckets.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let tail_clipped = fold_tail(&mut buckets);
     let width_ns = buckets
         .windows(2)
         .map(|w| w[1].0 - w[0].0)
@@ -315,20 +316,49 @@ pub fn read_latency(path: &Path) -> Result<Histogram, PlotError> {
         buckets,
         width_ns,
         source: name,
-        tail_clipped: false,
+        tail_clipped,
     })
 }
 
-/// The latency file of a run or paper directory, if there is one:
-/// `latency.json`, `latency_histogram.csv`, `histogram.csv` or `latency.csv`.
+/// Folds the buckets above the one that reaches 99.9 % of the count into
+/// it, so a sparse tail (e.g. one sample at 2 ms) does not squash the body.
+/// Returns whether anything was folded.
+fn fold_tail(buckets: &mut Vec<(f64, u64)>) -> bool {
+    let total: u64 = buckets.iter().map(|b| b.1).sum();
+    let mut seen = 0u64;
+    let Some(keep) = buckets.iter().position(|b| {
+        seen += b.1;
+        seen as f64 >= 0.999 * total as f64
+    }) else {
+        return false;
+    };
+    if keep + 1 >= buckets.len() {
+        return false;
+    }
+    let rest: u64 = buckets[keep + 1..].iter().map(|b| b.1).sum();
+    buckets.truncate(keep + 1);
+    buckets[keep].1 += rest;
+    true
+}
+
+/// Latency files looked for in a run directory, in this order: the loop
+/// round-trip histogram of `pointwise bench latency --out`, other histogram
+/// CSVs, then `latency.json` (used only when it holds a sample array).
+pub const LATENCY_FILES: [&str; 5] = [
+    "histogram_loop_rtt.csv",
+    "latency_histogram.csv",
+    "histogram.csv",
+    "latency.csv",
+    "latency.json",
+];
+
+/// The latency file of a run or paper directory, if there is one (see
+/// [`LATENCY_FILES`]). A `latency.json` without samples (the benchmark's
+/// report holds percentiles) does not count.
 pub fn find_latency(dir: &Path) -> Option<std::path::PathBuf> {
-    [
-        "latency.json",
-        "latency_histogram.csv",
-        "histogram.csv",
-        "latency.csv",
-    ]
-    .iter()
-    .map(|n| dir.join(n))
-    .find(|p| p.is_file())
+    LATENCY_FILES
+        .iter()
+        .map(|n| dir.join(n))
+        .filter(|p| p.is_file())
+        .find(|p| p.extension().is_none_or(|e| e != "json") || read_latency(p).is_ok())
 }

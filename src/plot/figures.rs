@@ -632,6 +632,9 @@ fn model_error<DB: DrawingBackend>(
     Ok(())
 }
 
+/// At most this many bars: finer buckets are merged for display.
+const MAX_BARS: f64 = 200.0;
+
 fn latency<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> DrawResult {
     let area = title_area(
         root,
@@ -641,40 +644,56 @@ fn latency<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> 
         ),
     )?;
     let us = |ns: f64| ns * 1e-3;
-    let x0 = us(h.buckets.first().map_or(0.0, |b| b.0));
-    let x1 = us(h.buckets.last().map_or(1.0, |b| b.0) + h.width_ns);
-    let top = h.buckets.iter().map(|b| b.1).max().unwrap_or(1).max(1) as f64;
-    let total: u64 = h.buckets.iter().map(|b| b.1).sum();
+    let first = h.buckets.first().map_or(0.0, |b| b.0);
+    let last = h.buckets.last().map_or(0.0, |b| b.0);
+    // Merge buckets so that the bars stay visible.
+    let factor = (((last - first) / h.width_ns + 1.0) / MAX_BARS)
+        .ceil()
+        .max(1.0);
+    let width = h.width_ns * factor;
+    let mut bars: Vec<(f64, u64)> = Vec::new();
+    for &(lo, c) in &h.buckets {
+        let edge = first + ((lo - first) / width).floor() * width;
+        match bars.last_mut() {
+            Some(b) if b.0 == edge => b.1 += c,
+            _ => bars.push((edge, c)),
+        }
+    }
+    let x0 = us(first);
+    let x1 = us(last + width).max(x0 + 1e-3);
+    let top = bars.iter().map(|b| b.1).max().unwrap_or(1).max(1) as f64;
+    let total: u64 = bars.iter().map(|b| b.1).sum();
+    // Log counts: the body and the rare slow cycles both show.
+    const BASE: f64 = 0.8;
     let mut chart = ChartBuilder::on(&area)
         .margin(16)
         .x_label_area_size(52)
         .y_label_area_size(84)
-        .build_cartesian_2d(x0..x1.max(x0 + 1e-3), 0.0..top * 1.1)
+        .build_cartesian_2d(x0..x1, (BASE..top * 3.0).log_scale())
         .map_err(e)?;
     chart
         .configure_mesh()
         .x_desc("round trip (µs)")
         .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .y_desc("cycles (count)")
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .y_desc("cycles per bar (count, log scale)")
         .label_style((FONT, TICK_PT))
         .axis_desc_style((FONT, LABEL_PT))
         .light_line_style(BLACK.mix(0.05))
         .draw()
         .map_err(e)?;
-    let fill = PALETTE[0].mix(0.75).filled();
+    let fill = PALETTE[0].mix(0.8).filled();
     chart
         .draw_series(
-            h.buckets.iter().map(|&(lo, c)| {
-                Rectangle::new([(us(lo), 0.0), (us(lo + h.width_ns), c as f64)], fill)
-            }),
+            bars.iter()
+                .map(|&(lo, c)| Rectangle::new([(us(lo), BASE), (us(lo + width), c as f64)], fill)),
         )
         .map_err(e)?
         .label(format!(
-            "{total} cycles, bucket {:.2} µs{}",
-            us(h.width_ns),
+            "{total} cycles, bars of {} µs{}",
+            tick(&us(width)),
             if h.tail_clipped {
-                "; last bucket: all above p99.9"
+                "; the last bar also holds the slowest 0.1 %"
             } else {
                 ""
             }

@@ -2,7 +2,8 @@
 //!
 //! [`plot_dir`] takes a run directory (`trace.csv` + `summary.json`, as
 //! `pointwise sim --out` or `pointwise launch --out` write them) or a paper
-//! directory (`paper.json` of `pointwise paper --out`) and writes into the
+//! directory (`paper.json` of `pointwise paper --out`) or a benchmark directory
+//! (`histogram_loop_rtt.csv` of `pointwise bench latency --out`) and writes into the
 //! output directory, each as `.png` and `.svg`:
 //!
 //! | file                    | from          | shows (after Hyun et al. 1988)                  |
@@ -14,9 +15,11 @@
 //! | `fig8_model_error`      | `paper.json`  | max and mean path error against model scale, every law (Fig. 8) |
 //! | `latency_histogram`     | latency file  | loop round trip histogram, µs                   |
 //!
-//! The latency figure needs `latency.json` (a `loop_rtt_ns` array of samples)
-//! or `latency_histogram.csv` (`bucket_ns,count`) in the input directory, or
-//! a file named explicitly; without one it is skipped with a note.
+//! The latency figure needs a histogram CSV (`bucket_ns,count`:
+//! `histogram_loop_rtt.csv` as `pointwise bench latency --out` writes it, or
+//! `latency_histogram.csv`) or a `latency.json` with a `loop_rtt_ns` array of
+//! samples in the input directory, or a file named explicitly; without one it
+//! is skipped with a note.
 //!
 //! Text is drawn with DejaVu Sans embedded from the `dejavu` crate, so no
 //! system font library or font file is needed.
@@ -78,7 +81,7 @@ impl fmt::Display for PlotError {
             Self::NoInput { path } => write!(f, "{}: no such directory", path.display()),
             Self::NothingToPlot { dir } => write!(
                 f,
-                "{}: nothing to plot (expected trace.csv from `pointwise sim/launch --out` or paper.json from `pointwise paper --out`)",
+                "{}: nothing to plot (expected trace.csv from `pointwise sim/launch --out`, paper.json from `pointwise paper --out` or histogram_loop_rtt.csv from `pointwise bench latency --out`)",
                 dir.display()
             ),
             Self::Io { path, source } => write!(f, "{}: {source}", path.display()),
@@ -130,7 +133,10 @@ pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<Plot
     let trace_path = input.join("trace.csv");
     let paper_path = input.join("paper.json");
     let (has_run, has_paper) = (trace_path.is_file(), paper_path.is_file());
-    if !has_run && !has_paper {
+    let latency_path = latency
+        .map(Path::to_path_buf)
+        .or_else(|| data::find_latency(input));
+    if !has_run && !has_paper && latency_path.is_none() {
         return Err(PlotError::NothingToPlot {
             dir: input.to_path_buf(),
         });
@@ -156,9 +162,6 @@ pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<Plot
     } else {
         None
     };
-    let latency_path = latency
-        .map(Path::to_path_buf)
-        .or_else(|| data::find_latency(input));
     let hist = latency_path
         .as_deref()
         .map(data::read_latency)
@@ -195,7 +198,7 @@ pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<Plot
             figures::save(out, "latency_histogram", SIZE_PX, &fig, &mut report)?;
         }
         None => report.notes.push(format!(
-            "loop-latency histogram skipped: no latency.json or latency_histogram.csv in {} (pass --latency FILE)",
+            "loop-latency histogram skipped: no histogram_loop_rtt.csv, latency_histogram.csv or latency.json with samples in {} (pass --latency FILE)",
             input.display()
         )),
     }
