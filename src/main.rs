@@ -14,10 +14,11 @@ fn main() -> ExitCode {
         Command::Paper(a) => cli::paper::run(a),
         Command::Controller(a) => cli::controller::run(a),
         Command::Launch(a) => cli::launch::run(a),
-        Command::Record(a) => cli::record::run(a),
-        Command::Plot(a) => cli::plot::run(a),
         Command::Bench(cli::BenchCommand::Latency(a)) => cli::bench::latency(a),
         Command::BenchEcho(a) => cli::bench::echo(a),
+        Command::Record(a) => cli::record::run(a),
+        Command::Plot(a) => cli::plot::run(a),
+        Command::Model(a) => cli::model::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
