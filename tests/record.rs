@@ -322,6 +322,7 @@ fn a_stuck_recorder_never_blocks_the_loop_and_counts_what_it_dropped() {
 
 #[test]
 fn after_sigkill_the_file_holds_everything_up_to_the_last_flush() {
+    let _turn = take_turn();
     let env = TestEnv::new("record-kill");
     let cfg = env.config("c.toml", "lockstep", SHORT);
     let path = env.path("killed.mcap");
