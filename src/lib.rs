@@ -6,8 +6,9 @@
 //! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
 //! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
 //! simulator and the trace/summary formats), [`experiment`] (the paper's
-//! experiment) and [`driver`] (the `Hardware` trait and the runner that makes
-//! any arm, simulated or real, a plant process).
+//! experiment), [`record`] (MCAP recordings of the shared-memory traffic),
+//! [`plot`] (the paper's figures from any run) and [`driver`] (the `Hardware`
+//! trait and the runner that makes any arm, simulated or real, a plant process).
 
 pub mod bench;
 pub mod config;
@@ -21,6 +22,8 @@ pub mod logging;
 pub mod model;
 pub mod path;
 pub mod plant;
+pub mod plot;
 pub mod qp;
+pub mod record;
 pub mod rt;
 pub mod sim;

@@ -5,6 +5,9 @@ pub mod controller;
 pub mod launch;
 pub mod model;
 pub mod paper;
+pub mod plot;
+pub mod progress;
+pub mod record;
 pub mod sim;
 
 use clap::{Args, Parser, Subcommand};
@@ -32,14 +35,18 @@ pub enum Command {
     Controller(ControllerArgs),
     /// Start the plant and the controller as two processes and run the scenario.
     Launch(LaunchArgs),
-    /// Print the true arm's mass matrix and bias torque at given or random states (JSON).
-    Model(ModelArgs),
+    /// Record joint states, torque commands and telemetry into an MCAP file (for Foxglove).
+    Record(RecordArgs),
+    /// Draw the paper's figures (PNG and SVG) for a run or paper directory.
+    Plot(PlotArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
     /// (internal) The echo side of `bench latency`'s raw ping-pong.
     #[command(hide = true)]
     BenchEcho(BenchEchoArgs),
+    /// Print the true arm's mass matrix and bias torque at given or random states (JSON).
+    Model(ModelArgs),
 }
 
 /// `pointwise bench ...`.
@@ -194,12 +201,59 @@ pub struct LaunchArgs {
     /// Write DIR/summary.json and DIR/trace.csv from what crossed the shared memory.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Also record the run into this MCAP file (`pointwise record` beside the daemons).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
     /// Run this plant instead of plant-sim: a program and its arguments,
     /// split at whitespace, to which `--config FILE --report FILE` are
     /// appended (see docs/driver.md), e.g.
     /// "python3 examples/mujoco-plant/plant.py".
     #[arg(long, value_name = "COMMAND")]
     pub plant: Option<String>,
+}
+
+/// `pointwise record`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// The MCAP file to write (replaced if it exists).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Scenario whose robot to record (`[robot] name`, `[ipc] prefix`; default: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Close a chunk and flush the file this often (ms); a killed recorder loses at most this much.
+    #[arg(long, value_name = "MS", default_value_t = 100)]
+    pub flush_ms: u64,
+    /// Subscriber buffer per topic (messages, 1..=4096); a smaller one drops sooner when behind.
+    #[arg(long, value_name = "N", default_value_t = pointwise::record::DEFAULT_BUFFER)]
+    pub buffer: usize,
+    /// Create this (empty) file once subscribed, so a launcher knows when to start the daemons.
+    #[arg(long, value_name = "FILE", hide = true)]
+    pub ready_file: Option<PathBuf>,
+    /// Stop (and finish the file) when the parent process exits.
+    #[arg(long, hide = true)]
+    pub stop_with_parent: bool,
+    /// The daemons start after the recorder: count messages lost before the first received one.
+    #[arg(long)]
+    pub from_start: bool,
+}
+
+/// `pointwise plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// A run directory (trace.csv, summary.json) or a paper directory (paper.json).
+    #[arg(value_name = "RUN")]
+    pub run: PathBuf,
+    /// Where to write the figures (created).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Loop-latency data: CSV `bucket_ns,count` (e.g. histogram_loop_rtt.csv of `bench latency`)
+    /// or JSON with a `loop_rtt_ns` sample array (default: looked for in RUN).
+    #[arg(long, value_name = "FILE")]
+    pub latency: Option<PathBuf>,
 }
 
 fn parse_pair(s: &str) -> Result<[f64; 2], String> {

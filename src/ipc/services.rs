@@ -90,13 +90,6 @@ pub const MAX_NODES: usize = 16;
 /// (telemetry): the subscriber is polled this often.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(1);
 
-/// Worst overshoot of iceoryx2 0.10's `Listener::timed_wait` seen on Linux;
-/// waits closer to their deadline than twice this poll instead (see `Wakeup::wait`).
-pub const COARSE_WAIT_MARGIN: Duration = Duration::from_millis(12);
-
-/// Sleep between polls of a listener near a deadline.
-pub const FINE_POLL: Duration = Duration::from_micros(20);
-
 /// Names of the services of one robot.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ServiceNames {
@@ -605,6 +598,8 @@ impl<T: Topic> Outbox<T> {
 /// Listener on a wake-up event service.
 struct Wakeup {
     listener: Listener<IpcService>,
+    /// The listener's socket, for waits with a precise timeout.
+    fd: libc::c_int,
     service: Arc<str>,
 }
 
@@ -619,7 +614,14 @@ impl Wakeup {
                     service: service.clone(),
                     source,
                 })?;
-        Ok(Self { listener, service })
+        // SAFETY: reading the descriptor's number; it stays valid as long as
+        // the listener, which this struct owns.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        Ok(Self {
+            listener,
+            fd,
+            service,
+        })
     }
 
     fn open_for<T: Topic>(node: &IpcNode, names: &ServiceNames) -> Result<Option<Self>, IpcError> {
@@ -653,12 +655,13 @@ impl Wakeup {
 
     /// Blocks until notified or `timeout` passed (`Duration::MAX` = forever).
     ///
-    /// iceoryx2 0.10's `Listener::timed_wait` overshoots short timeouts by 4 to
-    /// 12 ms on Linux (measured: a 100 us timeout returned after 8-12 ms), far
-    /// too coarse for a 1 kHz loop. So only the part of a wait longer than
-    /// [`COARSE_WAIT_MARGIN`] blocks in the listener (a notification still ends
-    /// it at once); the rest, and every short wait, polls the listener with
-    /// [`FINE_POLL`] sleeps on the monotonic clock.
+    /// A finite wait polls the listener's socket with `ppoll(2)`, whose
+    /// timeout runs on a high-resolution timer, then consumes the events
+    /// without blocking. iceoryx2 0.10's own `timed_wait` uses a socket
+    /// receive timeout instead, which the kernel rounds up to whole scheduler
+    /// ticks (a 0.9 ms wait lasts about 7.5 ms at HZ = 250) and which reads a
+    /// timeout below 1 µs as "no timeout" (blocking until the next
+    /// notification, forever if the peer died). No allocation, no logging.
     #[inline]
     fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
         if timeout == Duration::MAX {
@@ -668,26 +671,31 @@ impl Wakeup {
                 .map(|_| ())
                 .map_err(|e| self.error(e));
         }
-        let start = std::time::Instant::now();
-        // The coarse part is at least 1 ms: iceoryx2 reads a timeout below
-        // 1 µs as "no timeout" and would block until the next notification.
-        if timeout >= 2 * COARSE_WAIT_MARGIN + Duration::from_millis(1) {
-            let n = self
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(libc::time_t::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        let mut pfd = libc::pollfd {
+            fd: self.fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if rc < 0 {
+            if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+                return Err(IpcError::Interrupted {
+                    service: self.service.clone(),
+                });
+            }
+            // Not expected; fall back to iceoryx2's own (coarser) wait.
+            return self
                 .listener
-                .timed_wait(|_| {}, timeout - 2 * COARSE_WAIT_MARGIN)
-                .map_err(|e| self.error(e))?;
-            if n > 0 {
-                return Ok(());
-            }
+                .timed_wait(|_| {}, timeout)
+                .map(|_| ())
+                .map_err(|e| self.error(e));
         }
-        loop {
-            let n = self.listener.try_wait(|_| {}).map_err(|e| self.error(e))?;
-            let elapsed = start.elapsed();
-            if n > 0 || elapsed >= timeout {
-                return Ok(());
-            }
-            std::thread::sleep((timeout - elapsed).min(FINE_POLL));
-        }
+        self.consume()
     }
 }
 
