@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use pointwise::ipc::{status, JointState, ServiceNames, StateObserver};
+use pointwise::model::{Joint2, Scara, ScaraParams};
 use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -14,6 +15,12 @@ const NO_FIFO: &str = "[realtime]\nfifo_priority = 0\nlock_memory = false\n";
 
 fn speed(s: &JointState) -> f64 {
     s.qd_rad_s[0].hypot(s.qd_rad_s[1])
+}
+
+/// Kinetic energy of the paper's arm in state `s` (J).
+fn energy(s: &JointState) -> f64 {
+    let arm = Scara::new(ScaraParams::PAPER).unwrap();
+    arm.kinetic_energy(&Joint2::from(s.q_rad), &Joint2::from(s.qd_rad_s))
 }
 
 struct Run {
@@ -194,14 +201,21 @@ fn zero_torque_lets_the_arm_coast_and_explicit_reset_latches_the_fault() {
         run.states.last().unwrap().status_flags & status::FAULT_WATCHDOG,
         0
     );
-    // Zero torque and no friction: the arm keeps its kinetic energy.
+    // Zero torque and no friction: the arm coasts and keeps its kinetic
+    // energy (the joint speeds themselves change with the configuration).
     let first = run
         .states
         .iter()
         .find(|s| s.status_flags & status::FAULT_WATCHDOG != 0)
         .unwrap();
     let last = run.states.last().unwrap();
-    assert!(speed(last) > 0.3 * speed(first), "{first:?} -> {last:?}");
+    eprintln!(
+        "kinetic energy {} J at the trip, {} J at the end",
+        energy(first),
+        energy(last)
+    );
+    let drift = (energy(last) - energy(first)).abs();
+    assert!(drift <= 1e-6 * energy(first), "{first:?} -> {last:?}");
 }
 
 #[test]
