@@ -412,7 +412,16 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             &dir.join("histogram_loop_rtt_busy_poll.csv"),
             &loop_busy.samples,
         )?;
-        println!("wrote {}/latency.json and histogram_*.csv", dir.display());
+        // The loop round-trip histogram as PNG and SVG (plotters).
+        let figures = pointwise::plot::plot_dir(dir, dir, Some(&dir.join("histogram_loop_rtt.csv")))?;
+        for note in &figures.notes {
+            eprintln!("{note}");
+        }
+        println!(
+            "wrote {}/latency.json, histogram_*.csv and {} figure file(s)",
+            dir.display(),
+            figures.written.len()
+        );
     }
     Ok(())
 }
