@@ -404,6 +404,13 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         )?;
         write_histogram(&dir.join("histogram_raw_rtt.csv"), &raw_event.samples)?;
         write_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?;
+        // The loop's round trips in cycle order, to see when the slow ones happen.
+        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("samples_loop_rtt.csv"))?);
+        writeln!(f, "rtt_ns")?;
+        for s in &loop_event.samples {
+            writeln!(f, "{s}")?;
+        }
+        f.flush()?;
         write_histogram(
             &dir.join("histogram_raw_rtt_busy_poll.csv"),
             &raw_busy.samples,

@@ -73,12 +73,16 @@ impl DeadlineTimer {
 
     /// Moves the schedule so that the next deadline is `next_ns` (and every
     /// period after it), e.g. to follow the phase of another process's clock.
-    /// A `next_ns` already in the past is moved forward by whole periods.
+    /// A `next_ns` less than a period in the past is kept, so the next
+    /// [`DeadlineTimer::wait`] returns at once (late) and the loop catches up
+    /// with the phase now; one further in the past moves forward by whole
+    /// periods to that last period. (Moving a just-missed deadline a whole
+    /// period ahead would keep a loop that answers late in its late phase.)
     pub fn realign(&mut self, next_ns: u64) {
         let now = monotonic_ns();
         let mut next = next_ns;
-        if next <= now {
-            next += ((now - next) / self.period_ns + 1) * self.period_ns;
+        if next + self.period_ns <= now {
+            next += (now - next) / self.period_ns * self.period_ns;
         }
         self.next_ns = next;
     }
@@ -123,6 +127,19 @@ mod tests {
             assert_eq!(d, start + k * 500_000);
             assert!(late >= 0);
         }
+    }
+
+    #[test]
+    fn realign_to_a_just_missed_deadline_wakes_at_once() {
+        let mut t = DeadlineTimer::new(monotonic_ns() + 10_000_000, 1_000_000, 0);
+        let now = monotonic_ns();
+        t.realign(now - 300_000);
+        assert_eq!(t.next_deadline_ns(), now - 300_000);
+        let (_, late) = t.wait();
+        assert!(late >= 300_000, "late {late}");
+        t.realign(monotonic_ns() - 5_500_000);
+        let behind = monotonic_ns() - t.next_deadline_ns();
+        assert!(behind < 1_000_000, "still {behind} ns behind");
     }
 
     #[test]
