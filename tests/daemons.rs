@@ -24,22 +24,8 @@ fn lockstep_launch_equals_the_offline_simulator_bit_for_bit() {
             env.path(&format!("ipc-{law}")),
             env.path(&format!("offline-{law}")),
         );
-        let out = Command::new(pointwise_bin())
-            .args(["launch", "--law", law, "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&ipc)
-            .output()
-            .unwrap();
-        assert_success("launch", &out);
-        let out = Command::new(pointwise_bin())
-            .args(["sim", "--law", law, "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&offline)
-            .output()
-            .unwrap();
-        assert_success("sim", &out);
+        run_pointwise(&["launch", "--law", law], &cfg, &ipc);
+        run_pointwise(&["sim", "--law", law], &cfg, &offline);
         let (a, b) = (trace(&ipc), trace(&offline));
         assert_eq!(a.lines().count(), 1984, "header + k = 0..=1982");
         assert!(
@@ -68,22 +54,8 @@ fn realtime_launch_tracks_within_twice_the_offline_error() {
     let env = TestEnv::new("realtime");
     let cfg = env.config("rt.toml", "realtime", "");
     let (ipc, offline) = (env.path("ipc"), env.path("offline"));
-    let out = Command::new(pointwise_bin())
-        .args(["launch", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&ipc)
-        .output()
-        .unwrap();
-    assert_success("launch", &out);
-    let out = Command::new(pointwise_bin())
-        .args(["sim", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&offline)
-        .output()
-        .unwrap();
-    assert_success("sim", &out);
+    run_pointwise(&["launch"], &cfg, &ipc);
+    run_pointwise(&["sim"], &cfg, &offline);
     let s = read_json(&ipc.join("summary.json"));
     let o = read_json(&offline.join("summary.json"));
     let (rt_max, off_max) = (

@@ -405,7 +405,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         write_histogram(&dir.join("histogram_raw_rtt.csv"), &raw_event.samples)?;
         write_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?;
         // The loop's round trips in cycle order, to see when the slow ones happen.
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("samples_loop_rtt.csv"))?);
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(dir.join("samples_loop_rtt.csv"))?);
         writeln!(f, "rtt_ns")?;
         for s in &loop_event.samples {
             writeln!(f, "{s}")?;
@@ -420,7 +421,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             &loop_busy.samples,
         )?;
         // The loop round-trip histogram as PNG and SVG (plotters).
-        let figures = pointwise::plot::plot_dir(dir, dir, Some(&dir.join("histogram_loop_rtt.csv")))?;
+        let figures =
+            pointwise::plot::plot_dir(dir, dir, Some(&dir.join("histogram_loop_rtt.csv")))?;
         for note in &figures.notes {
             eprintln!("{note}");
         }

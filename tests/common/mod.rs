@@ -182,3 +182,18 @@ pub fn spawn_plant(cfg: &Path, report: Option<&Path>) -> Daemon {
     }
     Daemon::spawn("plant-sim", &mut cmd)
 }
+
+/// Runs `pointwise ARGS... --config CFG --out OUT` to completion and asserts it
+/// succeeded.
+pub fn run_pointwise(args: &[&str], cfg: &Path, out: &Path) -> Output {
+    let output = Command::new(pointwise_bin())
+        .args(args)
+        .arg("--config")
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert_success(&format!("pointwise {}", args.join(" ")), &output);
+    output
+}
