@@ -249,7 +249,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     };
 
     let (mut plant_status, mut controller_status) = (None, None);
-    let mut failed_at: Option<Instant> = None;
+    let mut wind_down: Option<Instant> = None;
     while plant_status.is_none() || controller_status.is_none() {
         match telemetry.wait_drain(Duration::from_millis(5), &mut absorb) {
             Ok(_) | Err(pointwise::ipc::IpcError::Interrupted { .. }) => {}
@@ -264,24 +264,21 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         if controller_status.is_none() {
             controller_status = children.controller.try_wait()?;
         }
-        // When one side fails, stop the other; kill it if it does not stop.
+        // Once one side is gone (done or failed), the other gets a moment to
+        // finish on its own, then SIGINT (at once if something failed or the
+        // user asked), then SIGKILL.
         let failed = [plant_status, controller_status]
             .iter()
             .any(|s| s.is_some_and(|s| !s.success()));
-        let one_done = plant_status.is_some() != controller_status.is_some();
-        if failed || (one_done && stop_requested()) {
-            children.forward_stop();
-            let since = *failed_at.get_or_insert_with(Instant::now);
-            if since.elapsed() > Duration::from_secs(3) {
+        let one_gone = plant_status.is_some() || controller_status.is_some();
+        if one_gone {
+            let since = wind_down.get_or_insert_with(Instant::now).elapsed();
+            if failed || stop_requested() || since > Duration::from_secs(2) {
+                children.forward_stop();
+            }
+            if since > Duration::from_secs(5) {
                 let _ = children.plant.kill();
                 let _ = children.controller.kill();
-            }
-        }
-        // The plant ends the scenario; the controller follows within a moment.
-        if plant_status.is_some() && controller_status.is_none() {
-            let since = *failed_at.get_or_insert_with(Instant::now);
-            if since.elapsed() > Duration::from_secs(2) {
-                children.forward_stop();
             }
         }
     }
