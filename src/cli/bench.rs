@@ -66,8 +66,7 @@ fn spawn_echo(me: &std::path::Path, prefix: &str, mode: WaitMode) -> Result<Chil
 }
 
 fn stop(child: &mut Child) {
-    // SAFETY: signalling our own child.
-    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    super::interrupt(child);
     let start = Instant::now();
     while child.try_wait().ok().flatten().is_none() {
         if start.elapsed() > Duration::from_secs(5) {
@@ -139,10 +138,7 @@ fn full_loop(
         std::thread::sleep(Duration::from_millis(10));
     }
     stop(&mut child);
-    let report: ControllerReport = std::fs::read_to_string(&report_path)
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok())
-        .unwrap_or_default();
+    let report: ControllerReport = pointwise::daemon::report::read_report(&report_path);
     Ok((series?, report))
 }
 

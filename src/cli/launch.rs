@@ -4,7 +4,7 @@
 //! built from the telemetry that crossed the shared memory.
 
 use super::{summary_line, CliResult, LaunchArgs};
-use pointwise::config::{ClockMode, Scenario};
+use pointwise::config::Scenario;
 use pointwise::daemon::wire::trace_row;
 use pointwise::daemon::{stop_requested, ControllerReport, PlantReport};
 use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
@@ -71,8 +71,7 @@ impl Children {
         }
         self.signalled = true;
         for child in [&self.controller, &self.plant] {
-            // SAFETY: kill with a child's pid and SIGINT has no memory effects.
-            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+            super::interrupt(child);
         }
     }
 }
@@ -125,8 +124,7 @@ impl RecorderChild {
         let Some(mut child) = self.child.take() else {
             return Err("the recorder is not running".into());
         };
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+        super::interrupt(&child);
         let started = Instant::now();
         loop {
             if let Some(status) = child.try_wait().map_err(|e| e.to_string())? {
@@ -150,13 +148,6 @@ impl Drop for RecorderChild {
             let _ = self.stop();
         }
     }
-}
-
-fn read_report<T: serde::de::DeserializeOwned + Default>(path: &Path) -> T {
-    std::fs::read_to_string(path)
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok())
-        .unwrap_or_default()
 }
 
 fn describe(status: Option<ExitStatus>) -> String {
@@ -222,8 +213,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let plant = match plant {
         Ok(p) => p,
         Err(e) => {
-            // SAFETY: signalling our own child.
-            unsafe { libc::kill(controller.id() as libc::pid_t, libc::SIGINT) };
+            super::interrupt(&controller);
             return Err(format!("cannot start {}: {e}", plant_bin.display()).into());
         }
     };
@@ -285,8 +275,8 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     while telemetry.drain(&mut absorb)? > 0 {}
     let recorded = recorder.as_mut().map(RecorderChild::stop);
 
-    let plant: PlantReport = read_report(&plant_report);
-    let controller: ControllerReport = read_report(&controller_report);
+    let plant: PlantReport = pointwise::daemon::report::read_report(&plant_report);
+    let controller: ControllerReport = pointwise::daemon::report::read_report(&controller_report);
     let _ = std::fs::remove_dir_all(&work);
     let ok =
         plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
@@ -302,10 +292,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let summary = builder.finish();
     let launch = LaunchSummary {
         summary: &summary,
-        clock: match config.ipc.clock {
-            ClockMode::Realtime => "realtime",
-            ClockMode::Lockstep => "lockstep",
-        },
+        clock: config.ipc.clock.name(),
         telemetry_dropped: dropped,
         loop_rtt_ns: plant.loop_rtt_ns,
         wakeup_lateness_ns: controller.wakeup_lateness_ns,

@@ -304,6 +304,12 @@ pub struct ModelArgs {
     pub max_rate_rad_s: f64,
 }
 
+/// Sends SIGINT to a child process, as Ctrl-C would: the daemons stop cleanly on it.
+pub fn interrupt(child: &std::process::Child) {
+    // SAFETY: kill with our own child's pid and SIGINT has no memory effects.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+}
+
 /// A command's failure, printed as one line.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 

@@ -306,6 +306,16 @@ pub enum ClockMode {
     Lockstep,
 }
 
+impl ClockMode {
+    /// The name used in config files and reports (`realtime`, `lockstep`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Realtime => "realtime",
+            Self::Lockstep => "lockstep",
+        }
+    }
+}
+
 /// How a daemon waits for new data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]

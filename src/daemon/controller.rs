@@ -335,10 +335,7 @@ pub fn run(
             }
         },
         report: ControllerReport {
-            clock: match clock {
-                ClockMode::Realtime => "realtime".into(),
-                ClockMode::Lockstep => "lockstep".into(),
-            },
+            clock: clock.name().into(),
             sched_fifo: grant.sched_fifo,
             pinned_core: grant.pinned_core,
             memory_locked: grant.memory_locked,

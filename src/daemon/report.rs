@@ -86,6 +86,15 @@ pub struct PlantReport {
     pub stop_reason: String,
 }
 
+/// Reads a report a daemon wrote; a missing or unreadable one (a daemon that
+/// was killed before it could write) reads as the default, all zeros.
+pub fn read_report<T: serde::de::DeserializeOwned + Default>(path: &std::path::Path) -> T {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default()
+}
+
 /// Writes a report as pretty JSON.
 pub fn write_report<T: Serialize>(
     path: &std::path::Path,

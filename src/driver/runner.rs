@@ -433,10 +433,7 @@ pub fn run<H: Hardware>(
         hw: hardware,
         ports,
         report: PlantReport {
-            clock: match config.clock {
-                ClockMode::Realtime => "realtime".into(),
-                ClockMode::Lockstep => "lockstep".into(),
-            },
+            clock: config.clock.name().into(),
             sched_fifo: grant.sched_fifo,
             pinned_core: grant.pinned_core,
             ..PlantReport::default()

@@ -368,27 +368,10 @@ impl Message for Telemetry {
     }
 }
 
-/// CLOCK_MONOTONIC in nanoseconds.
-///
-/// Uses `clock_gettime(CLOCK_MONOTONIC)` directly, so values are comparable
-/// across processes on the same machine (unlike `std::time::Instant`, whose
-/// epoch is unspecified). Does not allocate or log.
-#[inline]
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC is always
-    // supported on Linux, so the call cannot fail with valid arguments.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    (ts.tv_sec as u64)
-        .wrapping_mul(1_000_000_000)
-        .wrapping_add(ts.tv_nsec as u64)
-}
+/// CLOCK_MONOTONIC in nanoseconds, the clock of every `*_time_ns` field
+/// (comparable across processes on one machine); one implementation for the
+/// whole crate, in [`crate::rt`].
+pub use crate::rt::monotonic_ns;
 
 // ---- layout pins ---------------------------------------------------------
 

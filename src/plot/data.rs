@@ -25,13 +25,18 @@ const COLUMNS: [&str; 13] = [
     "t", "xd", "yd", "x", "y", "ex", "ey", "tau1", "tau2", "kv1", "kv2", "kp1", "kp2",
 ];
 
+/// Reads a whole text file, naming it in the error.
+fn read_text(path: &Path) -> Result<String, PlotError> {
+    std::fs::read_to_string(path).map_err(|source| PlotError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
 /// Reads `trace.csv` (header [`crate::sim::TRACE_HEADER`]; columns are found by
 /// name, extra columns are ignored).
 pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PlotError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = read_text(path)?;
     let csv = |line: usize, message: String| PlotError::Csv {
         path: path.to_path_buf(),
         line,
@@ -100,10 +105,7 @@ pub struct RunInfo {
 }
 
 fn read_json(path: &Path) -> Result<serde_json::Value, PlotError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PlotError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = read_text(path)?;
     serde_json::from_str(&text).map_err(|e| PlotError::Json {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -262,10 +264,7 @@ pub fn read_latency(path: &Path) -> Result<Histogram, PlotError> {
             message: "\"loop_rtt_ns\" holds no numbers".into(),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(|source| PlotError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = read_text(path)?;
     let csv = |line: usize, message: String| PlotError::Csv {
         path: path.to_path_buf(),
         line,

@@ -3,6 +3,7 @@
 //! not drift; an optional spin finish trades a little CPU for low jitter.
 
 /// Nanoseconds on CLOCK_MONOTONIC, comparable across processes on one machine.
+#[inline]
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
