@@ -50,7 +50,7 @@ pub struct PlantReport {
     pub clock: String,
     /// Control periods integrated.
     pub periods: u64,
-    /// States published.
+    /// Distinct states published (re-sends of an unanswered state not counted).
     pub states_published: u64,
     /// Periods integrated with an older command than the one answering the last state (realtime).
     pub late_commands: u64,

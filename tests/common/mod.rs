@@ -12,7 +12,9 @@ pub fn pointwise_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_pointwise"))
 }
 
-/// The `plant-sim` binary, built beside `pointwise` by `cargo test --workspace`.
+/// The `plant-sim` binary, built beside `pointwise` by `cargo test --workspace`
+/// (cargo builds a package's binary for its integration tests, and
+/// `plant-sim/tests/` has some).
 pub fn plant_bin() -> PathBuf {
     let p = pointwise_bin().with_file_name("plant-sim");
     assert!(
