@@ -901,29 +901,76 @@ mod tests {
             }
         }
 
-        /// The infeasibility verdict is scale-free as well.
+        /// A scaled infeasible problem is never called solved and never
+        /// yields a non-finite point. (How often the verdict is reached at
+        /// each scale: `infeasibility_detection_is_scale_free`.)
         #[test]
-        fn scaled_infeasible_problems_stay_infeasible(
+        fn scaled_infeasible_problems_are_never_solved(
             seed in any::<u64>(),
             obj_scale in prop_oneof![Just(1e-6), Just(1.0), Just(1e6)],
             row_scale in prop_oneof![Just(1e-4), Just(1.0), Just(1e4)],
         ) {
-            let p = infeasible_pair_problem(&mut SplitMix(seed), 1e-1);
-            let (reference, _, _) = solve_fresh(HildrethSettings::default(), &p);
-            let mut q = p;
-            q.w *= obj_scale;
-            q.b *= obj_scale;
-            q.a *= row_scale;
-            q.c *= row_scale;
+            let q = scaled(infeasible_pair_problem(&mut SplitMix(seed), 1e-1), obj_scale, row_scale);
             let (report, x, _) = solve_fresh(HildrethSettings::default(), &q);
             prop_assert!(x.iter().all(|v| v.is_finite()));
             prop_assert!(
                 matches!(report.status, QpStatus::Infeasible | QpStatus::IterationCap),
                 "{:?}", report.status
             );
-            if reference.status == QpStatus::Infeasible && reference.sweeps < 900 {
-                prop_assert_eq!(report.status, QpStatus::Infeasible);
+        }
+    }
+
+    /// `p` with its objective scaled by `obj_scale` and its rows by `row_scale`:
+    /// the same minimiser and the same feasible set.
+    fn scaled<const N: usize, const M: usize>(
+        mut p: QpProblem<N, M>,
+        obj_scale: f64,
+        row_scale: f64,
+    ) -> QpProblem<N, M> {
+        p.w *= obj_scale;
+        p.b *= obj_scale;
+        p.a *= row_scale;
+        p.c *= row_scale;
+        p
+    }
+
+    /// In exact arithmetic the sweeps and the Farkas test are scale-free; in
+    /// floating point a single problem may be detected at a different sweep
+    /// (one seed needed 56 sweeps unscaled and 2092 at every other scale), so
+    /// the property is stated over a fixed sample: each scale detects as many
+    /// of 1000 infeasible problems within the default 1000 sweeps as the
+    /// unscaled problems do, to 0.5 %, and at least 99 %.
+    #[test]
+    fn infeasibility_detection_is_scale_free() {
+        const N: usize = 1000;
+        let scales = [
+            (1e-6, 1e-4),
+            (1e-6, 1e4),
+            (1e6, 1e-4),
+            (1e6, 1e4),
+            (1e-6, 1.0),
+            (1.0, 1e4),
+        ];
+        let detected = |p: &QpProblem<3, 6>| {
+            let (report, _, _) = solve_fresh(HildrethSettings::default(), p);
+            u32::from(report.status == QpStatus::Infeasible)
+        };
+        let mut rng = SplitMix(77);
+        let mut unscaled = 0;
+        let mut at_scale = [0u32; 6];
+        for _ in 0..N {
+            let p = infeasible_pair_problem(&mut rng, 1e-1);
+            unscaled += detected(&p);
+            for (count, &(o, r)) in at_scale.iter_mut().zip(&scales) {
+                *count += detected(&scaled(p, o, r));
             }
+        }
+        assert!(unscaled >= 990, "{unscaled} of {N} detected unscaled");
+        for (count, scale) in at_scale.iter().zip(&scales) {
+            assert!(
+                count.abs_diff(unscaled) <= 5,
+                "{count} of {N} detected at scale {scale:?}, {unscaled} unscaled"
+            );
         }
     }
 
