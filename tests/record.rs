@@ -171,6 +171,8 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
             assert_eq!(v["time_s"].as_f64().unwrap(), row[0]);
             assert_eq!(v["actual_tip_m"]["x"].as_f64().unwrap(), row[3]);
             assert_eq!(v["actual_tip_m"]["y"].as_f64().unwrap(), row[4]);
+            assert_eq!(*publish_time, v["publish_time_ns"].as_u64().unwrap());
+            assert!(*publish_time > 0 && log_time >= publish_time);
         }
     }
     assert_eq!(k, rows.len());

@@ -109,6 +109,7 @@ impl Loop {
         t.overruns = self.report.overruns;
         t.stale_states = self.report.stale_states;
         t.cycles = self.report.cycles;
+        t.publish_time_ns = monotonic_ns();
         if self.ports.publish_telemetry(t).is_err() {
             self.report.telemetry_errors += 1;
         }

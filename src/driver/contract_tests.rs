@@ -179,7 +179,8 @@ fn the_telemetry_table_matches_the_struct() {
             wakeup_lateness_ns,
             overruns,
             stale_states,
-            cycles
+            cycles,
+            publish_time_ns
         }),
     );
 }

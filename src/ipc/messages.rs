@@ -317,6 +317,8 @@ pub struct Telemetry {
     pub stale_states: u64,
     /// Control cycles since start (count).
     pub cycles: u64,
+    /// CLOCK_MONOTONIC when the record was published (ns, see [`monotonic_ns`]).
+    pub publish_time_ns: u64,
 }
 
 impl Telemetry {
@@ -344,6 +346,7 @@ impl Telemetry {
             overruns: 0,
             stale_states: 0,
             cycles: 0,
+            publish_time_ns: 0,
         }
     }
 
@@ -401,7 +404,7 @@ const _: () = {
     assert!(offset_of!(TorqueCommand, tau_nm) == 40);
 };
 
-const _: () = assert!(core::mem::size_of::<Telemetry>() == 216);
+const _: () = assert!(core::mem::size_of::<Telemetry>() == 224);
 const _: () = assert!(core::mem::align_of::<Telemetry>() == 8);
 const _: () = {
     use core::mem::offset_of;
@@ -426,6 +429,7 @@ const _: () = {
     assert!(offset_of!(Telemetry, overruns) == 192);
     assert!(offset_of!(Telemetry, stale_states) == 200);
     assert!(offset_of!(Telemetry, cycles) == 208);
+    assert!(offset_of!(Telemetry, publish_time_ns) == 216);
 };
 
 #[cfg(test)]

@@ -160,6 +160,8 @@ pub struct TelemetryJson {
     pub stale_states: u64,
     /// Cycles since start (count).
     pub cycles: u64,
+    /// CLOCK_MONOTONIC at publication (ns).
+    pub publish_time_ns: u64,
 }
 
 impl From<&Telemetry> for TelemetryJson {
@@ -191,6 +193,7 @@ impl From<&Telemetry> for TelemetryJson {
             overruns: m.overruns,
             stale_states: m.stale_states,
             cycles: m.cycles,
+            publish_time_ns: m.publish_time_ns,
         }
     }
 }
@@ -385,7 +388,8 @@ pub fn telemetry_schema() -> Value {
             "wakeup_lateness_ns": integer("wake-up lateness (ns, negative = early)"),
             "overruns": integer("overruns since start"),
             "stale_states": integer("stale states since start"),
-            "cycles": integer("cycles since start")
+            "cycles": integer("cycles since start"),
+            "publish_time_ns": integer("CLOCK_MONOTONIC at publication (ns)")
         }),
     )
 }

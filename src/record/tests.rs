@@ -17,6 +17,7 @@ fn feed(sink: &mut McapSink, from: u64, to: u64) {
         sink.torque_command(&c, 2001 + 10 * k).unwrap();
         let mut t = Telemetry::new(k + 1, k, k as f64 * 1e-3);
         t.actual_tip_m = [0.48, 0.13 + k as f64 * 1e-4];
+        t.publish_time_ns = 1700 + k;
         sink.telemetry(&t, 2002 + 10 * k).unwrap();
     }
 }
@@ -95,20 +96,33 @@ fn a_finished_file_has_summary_channels_schemas_and_metadata() {
     assert_eq!(rec.metadata["torque_cmd.received"], "50");
     assert_eq!(rec.metadata["dropped"], "0");
 
-    let mut torque = 0;
+    let (mut torque, mut telemetry, mut poses) = (0, 0, 0);
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         assert_eq!(m.channel.message_encoding, "json");
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-        if m.channel.topic.ends_with("torque_cmd") {
+        let topic = m.channel.topic.as_str();
+        if topic.ends_with("torque_cmd") {
             let k = v["state_sequence"].as_u64().unwrap();
             assert_eq!(m.log_time, 2001 + 10 * k);
             assert_eq!(m.publish_time, 1500 + k);
             assert_eq!(v["tau_nm"][0].as_f64().unwrap(), k as f64 * 0.001);
             torque += 1;
+        } else if topic.ends_with("telemetry") {
+            let k = v["state_sequence"].as_u64().unwrap();
+            assert_eq!(m.log_time, 2002 + 10 * k);
+            assert_eq!(m.publish_time, 1700 + k);
+            assert_eq!(v["publish_time_ns"].as_u64(), Some(1700 + k));
+            telemetry += 1;
+        } else if topic.contains("tip") {
+            // A pose is stamped with the telemetry record it came from.
+            let k = m.sequence as u64 - 1;
+            assert_eq!(m.publish_time, 1700 + k);
+            assert_eq!(v["timestamp"]["nsec"].as_u64(), Some(1700 + k));
+            poses += 1;
         }
     }
-    assert_eq!(torque, 50);
+    assert_eq!((torque, telemetry, poses), (50, 50, 100));
     let _ = std::fs::remove_dir_all(path.parent().unwrap());
 }
 

@@ -70,9 +70,9 @@ struct Channels {
 /// Writes the three topics (and the derived tip poses) to one MCAP file.
 ///
 /// * `log_time` of every message is its receive time, `publish_time` the
-///   sender's `publish_time_ns`; both CLOCK_MONOTONIC (ns). Telemetry carries
-///   no publish stamp in message layout v1, so its `publish_time` is its
-///   receive time too. The run metadata gives the offset to Unix time.
+///   sender's `publish_time_ns`; both CLOCK_MONOTONIC (ns). The tip poses
+///   derived from a telemetry record carry its times. The run metadata gives
+///   the offset to Unix time.
 /// * Chunks are closed and the file flushed on [`McapSink::flush`] (the
 ///   recorder does it every flush interval): after a crash or SIGKILL the file
 ///   holds the header and every chunk up to the last flush, readable in a
@@ -226,22 +226,22 @@ impl McapSink {
             tl,
             m.sequence,
             log_time_ns,
-            log_time_ns,
+            m.publish_time_ns,
             &TelemetryJson::from(m),
         )?;
         self.write(
             ta,
             m.sequence,
             log_time_ns,
-            log_time_ns,
-            &PoseInFrameJson::tip(log_time_ns, m.actual_tip_m),
+            m.publish_time_ns,
+            &PoseInFrameJson::tip(m.publish_time_ns, m.actual_tip_m),
         )?;
         self.write(
             td,
             m.sequence,
             log_time_ns,
-            log_time_ns,
-            &PoseInFrameJson::tip(log_time_ns, m.desired_tip_m),
+            m.publish_time_ns,
+            &PoseInFrameJson::tip(m.publish_time_ns, m.desired_tip_m),
         )
     }
 
