@@ -111,10 +111,12 @@ fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
         }
         answers.push(c);
     }
-    controller.signal(libc::SIGINT);
-    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    // Drain while the controller runs: what is still queued when its
+    // publisher goes away is lost.
     let mut seen = Vec::new();
     observer.drain(|c| seen.push(*c)).unwrap();
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
     assert!(
         seen.len() >= answers.len(),
         "observer saw {} of {}",

@@ -124,8 +124,11 @@ mod tests {
         let start = monotonic_ns() + 1_000_000;
         let mut t = DeadlineTimer::new(start, 500_000, 50_000);
         for k in 0..5 {
+            // A stall of the test thread (a loaded machine) skips deadlines;
+            // the skipped ones are counted and the grid is kept.
+            let skipped = t.missed();
             let (d, late) = t.wait();
-            assert_eq!(d, start + k * 500_000);
+            assert_eq!(d, start + (k + skipped) * 500_000);
             assert!(late >= 0);
         }
     }

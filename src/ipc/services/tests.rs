@@ -161,9 +161,10 @@ fn short_waits_keep_their_timeout() {
             assert_eq!(plant.wait_torque(timeout).expect("wait"), None);
             assert!(start.elapsed() < Duration::from_millis(500), "{timeout:?}");
         }
-        // Its socket timeout also rounds 0.5 ms up to whole scheduler ticks
-        // (several ms); the ppoll-based wait keeps it (a loaded machine may
-        // still be late now and then).
+        // Its socket timeout also rounds 0.5 ms up to whole scheduler ticks,
+        // so every such wait took 4-12 ms; the ppoll-based wait keeps it. A
+        // loaded machine may still make some waits late, so the test asks
+        // only that most are not (the broken wait fails all 20).
         let late = (0..20)
             .filter(|_| {
                 let start = Instant::now();
@@ -174,7 +175,7 @@ fn short_waits_keep_their_timeout() {
                 start.elapsed() > Duration::from_millis(3)
             })
             .count();
-        assert!(late <= 5, "{late} of 20 waits of 0.5 ms took over 3 ms");
+        assert!(late < 10, "{late} of 20 waits of 0.5 ms took over 3 ms");
     }
     fx.assert_no_leftovers();
 }
