@@ -9,7 +9,9 @@
 //!   round trip from publishing state k to receiving the torque answering k;
 //! * wake-up lateness of an absolute-deadline loop, sleep-only against
 //!   sleep-then-spin, with and without SCHED_FIFO;
-//! * each law's compute time per cycle, in-process, on the paper scenario.
+//! * each law's compute time per cycle, in-process, on the paper scenario;
+//! * what stalls a pinned SCHED_FIFO thread on this machine, and who
+//!   (scheduler, interrupts, hypervisor): [`stalls`].
 
 use crate::config::{ClockMode, Config, Scenario, WaitMode};
 use crate::control::Controller;
@@ -21,6 +23,8 @@ use crate::law::LawKind;
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
 use serde::Serialize;
 use std::time::Duration;
+
+pub mod stalls;
 
 /// One round-trip series: its percentiles and its raw samples (ns).
 #[derive(Debug, Clone, Default)]

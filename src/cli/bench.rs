@@ -1,6 +1,7 @@
 //! `pointwise bench latency`: the loop's latency beside the transport's floor.
 
 use super::{BenchEchoArgs, CliResult, LatencyArgs};
+use pointwise::bench::stalls::StallReport;
 use pointwise::bench::{self, Series, WakeStrategy};
 use pointwise::config::{Config, Scenario, WaitMode};
 use pointwise::daemon::ControllerReport;
@@ -50,6 +51,7 @@ struct LatencyReport {
     overruns: u64,
     stale_states: u64,
     lost_answers: u64,
+    platform_stalls: StallReport,
     ratios: Ratios,
     targets: Vec<Target>,
 }
@@ -188,10 +190,10 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     let count = (args.duration * args.rate).round() as u64;
     let spin_ns = ((base.realtime.spin_finish_s * 1e9).round() as u64).min(period_ns / 2);
     eprintln!(
-        "bench: {} s per phase at {} Hz, 8 phases (about {:.0} s)",
+        "bench: {} s per phase at {} Hz, 9 phases (about {:.0} s)",
         args.duration,
         args.rate,
-        8.0 * args.duration + 2.0
+        9.0 * args.duration + 2.0
     );
 
     // 1. Each law's compute time, in-process.
@@ -226,6 +228,11 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         pointwise::rt::release_realtime();
     }
     let _ = grant;
+    pointwise::rt::release_realtime();
+
+    // 2b. What stalls a pinned SCHED_FIFO thread on this machine, and who takes the time.
+    let probe_fifo = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
+    let stalls = bench::stalls::probe_stalls(CONTROLLER_CORE, probe_fifo, period_ns, count);
     pointwise::rt::release_realtime();
 
     // 3. Transport floor and 4. full loop, busy-poll then event, plant side on core 0.
@@ -351,6 +358,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
         if fifo_granted { "granted" } else { "refused" }
     );
+    print_stalls(&stalls);
     for t in &targets {
         let (unit, scale) = if t.name.starts_with("zero") {
             ("", 1.0)
@@ -388,6 +396,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             overruns: report_event.overruns,
             stale_states: report_event.stale_states,
             lost_answers: raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
+            platform_stalls: stalls,
             ratios: Ratios {
                 loop_over_raw_p50: lp.p50 / raw.p50,
                 loop_over_raw_p99: lp.p99 / raw.p99,
@@ -429,6 +438,46 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         );
     }
     Ok(())
+}
+
+/// The stall probe's lines: how much time a spinning thread lost, and to whom.
+fn print_stalls(s: &StallReport) {
+    println!(
+        "stalls of a pinned {} spinner on core {} ({:.0} % of each period, {:.2} s spun): \
+         {} over 10 us, {} over 100 us, {} over 1 ms, longest {:.1} us, {:.3} % of the time lost",
+        if s.sched_fifo {
+            "SCHED_FIFO"
+        } else {
+            "SCHED_OTHER"
+        },
+        s.core,
+        bench::stalls::SPIN_SHARE * 100.0,
+        s.spun_ns as f64 / 1e9,
+        s.gaps_over_10us,
+        s.gaps_over_100us,
+        s.gaps_over_1ms,
+        s.gap_ns.max / 1e3,
+        s.stalled_share() * 100.0
+    );
+    let timers = s.local_timer_interrupts.map_or("unknown".to_string(), |n| {
+        format!(
+            "{n} ({:.0} per s spun, {:.1} us lost per interrupt)",
+            n as f64 / (s.spun_ns as f64 / 1e9).max(1e-9),
+            s.stalled_ns as f64 / 1e3 / (n.max(1) as f64)
+        )
+    });
+    let ticks = s
+        .core_time_ms
+        .map_or("/proc/stat unreadable".to_string(), |t| {
+            format!(
+                "irq {:.0} ms, softirq {:.0} ms, steal {:.0} ms (tick-sampled)",
+                t.irq, t.softirq, t.steal
+            )
+        });
+    println!(
+        "  who: scheduler preemptions {}; core {} local timer interrupts {timers}; {ticks}",
+        s.involuntary_switches, s.core
+    );
 }
 
 fn date_utc() -> String {
