@@ -1,0 +1,97 @@
+//! `pointwise bench latency` end to end: a short run with the real echo child
+//! and the real controller, and the stable names of `latency.json`.
+
+mod common;
+
+use common::*;
+use std::process::Command;
+
+/// The percentile object every figure is: p50 <= p90 <= p99 <= p999 <= max.
+fn assert_percentiles(name: &str, v: &serde_json::Value, min_count: u64) {
+    let get = |k: &str| {
+        v[k].as_f64()
+            .unwrap_or_else(|| panic!("{name}.{k} missing in {v}"))
+    };
+    let (p50, p90, p99, p999, max) = (get("p50"), get("p90"), get("p99"), get("p999"), get("max"));
+    assert!(
+        p50 <= p90 && p90 <= p99 && p99 <= p999 && p999 <= max,
+        "{name}: {v}"
+    );
+    let count = v["count"].as_u64().unwrap();
+    assert!(count >= min_count, "{name}: {count} samples, {v}");
+}
+
+#[test]
+fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
+    let _turn = take_turn();
+    let env = TestEnv::new("bench");
+    let out = env.path("bench");
+    let output = Command::new(pointwise_bin())
+        .args(["bench", "latency", "--duration", "0.3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_success("pointwise bench latency", &output);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    for line in [
+        "raw rtt, event",
+        "loop rtt, event",
+        "stalls of a pinned",
+        "target ",
+    ] {
+        assert!(stdout.contains(line), "no '{line}' in:\n{stdout}");
+    }
+
+    let r = read_json(&out.join("latency.json"));
+    assert_eq!(r["duration_s"].as_f64(), Some(0.3));
+    assert_eq!(r["rate_hz"].as_f64(), Some(1000.0));
+    assert!(r["sched_fifo"].is_boolean());
+    assert!(r["overruns"].is_u64() && r["stale_states"].is_u64(), "{r}");
+    // 300 periods per phase; a loaded machine may lose some answers.
+    for key in ["raw_rtt_ns", "loop_rtt_ns", "wakeup_lateness_ns"] {
+        assert_percentiles(key, &r[key], 150);
+    }
+    for law in ["rmac", "pointwise-optimal", "pd-optimal"] {
+        // Five offline paper runs of 1983 steps each.
+        assert_percentiles(law, &r["law_compute_ns"][law], 5 * 1983);
+    }
+    let stalls = &r["platform_stalls"];
+    assert_eq!(stalls["core"].as_u64(), Some(1));
+    assert!(stalls["spun_ns"].as_u64().unwrap() > 0, "{stalls}");
+    assert_eq!(stalls["gap_ns"]["count"], stalls["gaps_over_10us"]);
+    let targets = r["targets"].as_array().unwrap();
+    assert_eq!(targets.len(), 6);
+    assert!(targets.iter().all(|t| t["met"].is_boolean()));
+
+    for csv in ["histogram_raw_rtt.csv", "histogram_loop_rtt.csv"] {
+        let text = std::fs::read_to_string(out.join(csv)).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("bucket_ns,count"));
+        let total: u64 = lines
+            .map(|l| l.split(',').nth(1).unwrap().parse::<u64>().unwrap())
+            .sum();
+        assert!(total >= 150, "{csv}: {total} samples");
+    }
+    let png = std::fs::read(out.join("latency_histogram.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
+}
+
+#[test]
+fn bad_bench_arguments_give_one_error_line() {
+    for (args, needle) in [
+        (vec!["--duration", "0"], "--duration"),
+        (vec!["--duration", "nan"], "--duration"),
+        (vec!["--rate", "0"], "--rate"),
+        (vec!["--rate", "50000"], "--rate"),
+    ] {
+        let out = Command::new(pointwise_bin())
+            .args(["bench", "latency"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+}
