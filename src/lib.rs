@@ -7,8 +7,9 @@
 //! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
 //! simulator and the trace/summary formats), [`experiment`] (the paper's
 //! experiment), [`record`] (MCAP recordings of the shared-memory traffic),
-//! [`plot`] (the paper's figures from any run) and [`driver`] (the `Hardware`
-//! trait and the runner that makes any arm, simulated or real, a plant process).
+//! [`plot`] (the paper's figures from any run), [`driver`] (the `Hardware`
+//! trait and the runner that makes any arm, simulated or real, a plant
+//! process) and [`rng`] (the seeded generator behind sensor noise).
 
 pub mod bench;
 pub mod config;
@@ -25,5 +26,6 @@ pub mod plant;
 pub mod plot;
 pub mod qp;
 pub mod record;
+pub mod rng;
 pub mod rt;
 pub mod sim;

@@ -3,6 +3,7 @@
 
 use super::{CliResult, ModelArgs};
 use pointwise::model::{Joint2, Scara};
+use pointwise::rng::SplitMix64;
 use serde::Serialize;
 
 /// One evaluated state.
@@ -24,24 +25,6 @@ struct Output {
     /// The arm evaluated (the config's `[arm]`, SI units).
     arm: pointwise::model::ScaraParams,
     states: Vec<Evaluation>,
-}
-
-/// SplitMix64: reproducible states without a dependency.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next_unit()
-    }
 }
 
 fn evaluate(model: &Scara, q: [f64; 2], qd: [f64; 2]) -> Evaluation {
@@ -66,7 +49,7 @@ pub fn run(args: &ModelArgs) -> CliResult {
         (None, None) => {}
         _ => return Err("--q and --qd go together".into()),
     }
-    let mut rng = SplitMix64(args.seed);
+    let mut rng = SplitMix64::new(args.seed);
     let pi = std::f64::consts::PI;
     for _ in 0..args.random {
         let q = [rng.uniform(-pi, pi), rng.uniform(-pi, pi)];

@@ -7,6 +7,7 @@
 
 use crate::law::TorqueLimits;
 use crate::model::{Joint2, JointState2, Scara};
+use crate::rng::SplitMix64;
 
 /// Plant options (all effects off when zero).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,7 +57,7 @@ impl Plant {
             state: initial,
             periods: 0,
             out_of_bounds_commands: 0,
-            rng: SplitMix64(options.noise_seed),
+            rng: SplitMix64::new(options.noise_seed),
         }
     }
 
@@ -146,30 +147,6 @@ impl Plant {
             q: s.q + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * (dt / 6.0),
             qd: s.qd + (k1.qd + k2.qd * 2.0 + k3.qd * 2.0 + k4.qd) * (dt / 6.0),
         }
-    }
-}
-
-/// SplitMix64 with Box–Muller: a tiny deterministic noise source.
-#[derive(Debug, Clone)]
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in (0, 1].
-    fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-    }
-
-    fn gaussian(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 }
 

@@ -561,30 +561,8 @@ fn all_finite(values: &[f64]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::SplitMix64;
     use proptest::prelude::*;
-
-    /// Tiny deterministic PRNG (SplitMix64) for the seeded loops.
-    struct SplitMix(u64);
-
-    impl SplitMix {
-        fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-
-        /// Uniform in [lo, hi).
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            let unit = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-            lo + (hi - lo) * unit
-        }
-
-        fn below(&mut self, n: usize) -> usize {
-            (self.next_u64() % n as u64) as usize
-        }
-    }
 
     fn tight(max_sweeps: u32) -> HildrethSettings {
         HildrethSettings {
@@ -722,7 +700,7 @@ mod tests {
     }
 
     fn random_product_problem<const N: usize, const M: usize>(
-        rng: &mut SplitMix,
+        rng: &mut SplitMix64,
         ridge: f64,
         j: usize,
     ) -> QpProblem<N, M> {
@@ -910,7 +888,7 @@ mod tests {
             obj_scale in prop_oneof![Just(1e-6), Just(1.0), Just(1e6)],
             row_scale in prop_oneof![Just(1e-4), Just(1.0), Just(1e4)],
         ) {
-            let q = scaled(infeasible_pair_problem(&mut SplitMix(seed), 1e-1), obj_scale, row_scale);
+            let q = scaled(infeasible_pair_problem(&mut SplitMix64::new(seed), 1e-1), obj_scale, row_scale);
             let (report, x, _) = solve_fresh(HildrethSettings::default(), &q);
             prop_assert!(x.iter().all(|v| v.is_finite()));
             prop_assert!(
@@ -955,7 +933,7 @@ mod tests {
             let (report, _, _) = solve_fresh(HildrethSettings::default(), p);
             u32::from(report.status == QpStatus::Infeasible)
         };
-        let mut rng = SplitMix(77);
+        let mut rng = SplitMix64::new(77);
         let mut unscaled = 0;
         let mut at_scale = [0u32; 6];
         for _ in 0..N {
@@ -1023,7 +1001,7 @@ mod tests {
     }
 
     /// Returns how many of the problems had a non-empty active set.
-    fn brute_force_batch<const N: usize>(rng: &mut SplitMix, count: usize) -> usize {
+    fn brute_force_batch<const N: usize>(rng: &mut SplitMix64, count: usize) -> usize {
         const M: usize = 8;
         let mut constrained = 0;
         let mut solver = Hildreth::<N, M>::new(tight(2_000_000));
@@ -1068,7 +1046,7 @@ mod tests {
 
     #[test]
     fn matches_brute_force_active_set_enumeration() {
-        let mut rng = SplitMix(0x5EED_0F41_71D2_E7A5);
+        let mut rng = SplitMix64::new(0x5EED_0F41_71D2_E7A5);
         let constrained = brute_force_batch::<2>(&mut rng, 1000)
             + brute_force_batch::<3>(&mut rng, 1000)
             + brute_force_batch::<4>(&mut rng, 1000);
@@ -1089,7 +1067,7 @@ mod tests {
         }
     }
 
-    fn infeasible_pair_problem(rng: &mut SplitMix, ridge: f64) -> QpProblem<3, 6> {
+    fn infeasible_pair_problem(rng: &mut SplitMix64, ridge: f64) -> QpProblem<3, 6> {
         let e = SMatrix::<f64, 3, 3>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
         let mut a = SMatrix::<f64, 6, 3>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
         let mut c = SVector::<f64, 6>::from_element(1.0);
@@ -1109,7 +1087,7 @@ mod tests {
 
     /// Product shape made infeasible: row 0 of G is positive and r_0 > t_0,
     /// so G_0 x <= t_0 - r_0 < 0 contradicts x >= 0.
-    fn infeasible_product_problem(rng: &mut SplitMix, ridge: f64) -> QpProblem<4, 14> {
+    fn infeasible_product_problem(rng: &mut SplitMix64, ridge: f64) -> QpProblem<4, 14> {
         let mut p = random_product_problem::<4, 14>(rng, ridge, 5);
         for col in 0..4 {
             let g = rng.uniform(0.1, 2.0);
@@ -1128,7 +1106,7 @@ mod tests {
     fn infeasibility_detection_rates() {
         const COUNT: usize = 150;
         for ridge in [1e-3, 1e-1] {
-            let mut rng = SplitMix(99);
+            let mut rng = SplitMix64::new(99);
             let (mut pairs_found, mut product_found) = (Vec::new(), Vec::new());
             for _ in 0..COUNT {
                 for product in [false, true] {
@@ -1250,7 +1228,7 @@ mod tests {
 
     #[test]
     fn warm_start_reduces_sweeps_on_perturbed_problems() {
-        let mut rng = SplitMix(42);
+        let mut rng = SplitMix64::new(42);
         let (mut total_warm, mut total_cold, mut compared) = (0u64, 0u64, 0u32);
         let settings = HildrethSettings {
             tolerance: 1e-9,
@@ -1291,7 +1269,7 @@ mod tests {
 
     #[test]
     fn warm_start_only_when_enabled_and_rows_match() {
-        let mut rng = SplitMix(7);
+        let mut rng = SplitMix64::new(7);
         let p = (0..100)
             .map(|_| random_product_problem::<4, 14>(&mut rng, 1e-3, 5))
             .find(|p| solve_fresh(tight(1_000_000), p).0.sweeps > 20)
@@ -1538,7 +1516,7 @@ mod tests {
             let n = v.len();
             (v[n / 2], v[n * 9 / 10], v[n * 99 / 100], v[n - 1])
         };
-        let mut rng = SplitMix(2024);
+        let mut rng = SplitMix64::new(2024);
         let (mut cold, mut warm) = (Vec::new(), Vec::new());
         let mut statuses = [0u32; 5];
         let mut worst = (0.0_f64, 0.0_f64);
