@@ -48,12 +48,15 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
     assert!(r["sched_fifo"].is_boolean());
     assert!(r["overruns"].is_u64() && r["stale_states"].is_u64(), "{r}");
     // 300 periods per phase; a loaded machine may lose some answers.
-    for key in ["raw_rtt_ns", "loop_rtt_ns", "wakeup_lateness_ns"] {
+    for key in ["raw_rtt_ns", "loop_rtt_ns", "wakeup_lateness_ns", "period_error_ns"] {
         assert_percentiles(key, &r[key], 150);
     }
     for law in ["rmac", "pointwise-optimal", "pd-optimal"] {
         // Five offline paper runs of 1983 steps each.
         assert_percentiles(law, &r["law_compute_ns"][law], 5 * 1983);
+    }
+    for variant in ["sleep-only", "sleep-then-spin"] {
+        assert_percentiles(variant, &r["period_error_variants_ns"][variant], 150);
     }
     let stalls = &r["platform_stalls"];
     assert_eq!(stalls["core"].as_u64(), Some(1));

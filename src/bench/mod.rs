@@ -177,28 +177,49 @@ pub enum WakeStrategy {
     SleepThenSpin,
 }
 
-/// Wake-up lateness of `count` absolute deadlines at `period_ns` on this
-/// thread; sleep-then-spin spins the last `spin_ns` (at most half a period).
+/// How one deadline loop woke up (ns).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct WakeFigures {
+    /// Actual wake-up minus its absolute deadline.
+    pub lateness: Percentiles,
+    /// |time between consecutive wake-ups − the period|; a skipped deadline
+    /// shows as a whole period.
+    pub period_error: Percentiles,
+}
+
+/// Wake-up lateness and period error of `count` absolute deadlines at
+/// `period_ns` on this thread; sleep-then-spin spins the last `spin_ns` (at
+/// most half a period).
 pub fn wakeup_lateness(
     period_ns: u64,
     spin_ns: u64,
     count: u64,
     strategy: WakeStrategy,
-) -> Percentiles {
+) -> WakeFigures {
     let spin = match strategy {
         WakeStrategy::SleepOnly => 0,
         WakeStrategy::SleepThenSpin => spin_ns.min(period_ns / 2),
     };
     let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin);
-    let mut samples = LatencySamples::with_capacity(count as usize);
+    let mut lateness = LatencySamples::with_capacity(count as usize);
+    let mut period_error = LatencySamples::with_capacity(count as usize);
+    let mut previous_wake: Option<i64> = None;
     for _ in 0..count {
         if stop_requested() {
             break;
         }
-        let (_, late) = timer.wait();
-        samples.record(late);
+        let (deadline, late) = timer.wait();
+        lateness.record(late);
+        let wake = deadline as i64 + late;
+        if let Some(p) = previous_wake {
+            period_error.record((wake - p - period_ns as i64).abs());
+        }
+        previous_wake = Some(wake);
     }
-    samples.percentiles()
+    WakeFigures {
+        lateness: lateness.percentiles(),
+        period_error: period_error.percentiles(),
+    }
 }
 
 /// Each law's compute time per cycle (ns) on `config`'s scenario, in-process:
@@ -281,6 +302,14 @@ mod tests {
     fn histogram_buckets_and_overflow() {
         let h = histogram(&[0, 999, 1000, 2500, 10_000_000], 1000, 5000);
         assert_eq!(h, vec![(0, 2), (1000, 1), (2000, 1), (5000, 1)]);
+    }
+
+    #[test]
+    fn wake_figures_cover_every_deadline() {
+        let w = wakeup_lateness(500_000, 100_000, 20, WakeStrategy::SleepThenSpin);
+        assert_eq!(w.lateness.count, 20);
+        assert_eq!(w.period_error.count, 19, "one interval fewer than wake-ups");
+        assert!(w.lateness.p50 >= 0.0 && w.period_error.p50 >= 0.0);
     }
 
     #[test]

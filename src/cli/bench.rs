@@ -46,6 +46,8 @@ struct LatencyReport {
     loop_rtt_busy_poll_ns: Percentiles,
     wakeup_lateness_ns: Percentiles,
     wakeup_lateness_variants_ns: BTreeMap<String, Percentiles>,
+    period_error_ns: Percentiles,
+    period_error_variants_ns: BTreeMap<String, Percentiles>,
     controller_wakeup_lateness_ns: Percentiles,
     law_compute_ns: BTreeMap<String, Percentiles>,
     overruns: u64,
@@ -202,13 +204,14 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     // 2. Wake-up lateness on the controller's core, four ways.
     let grant = bench::pin_self(CONTROLLER_CORE, 0);
     let mut variants = BTreeMap::new();
+    let mut period_errors = BTreeMap::new();
     let mut fifo_granted = false;
     for fifo in [false, true] {
         if fifo {
             fifo_granted = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
         }
         for strategy in [WakeStrategy::SleepOnly, WakeStrategy::SleepThenSpin] {
-            let p = bench::wakeup_lateness(period_ns, spin_ns, count, strategy);
+            let w = bench::wakeup_lateness(period_ns, spin_ns, count, strategy);
             let name = format!(
                 "{}{}",
                 match strategy {
@@ -223,7 +226,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
                     ""
                 }
             );
-            variants.insert(name, p);
+            period_errors.insert(name.clone(), w.period_error);
+            variants.insert(name, w.lateness);
         }
         pointwise::rt::release_realtime();
     }
@@ -274,16 +278,21 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         .iter()
         .find(|(k, _)| k.name() == "pd-optimal")
         .map_or(0.0, |(_, p)| p.p99);
-    let wake = variants
-        .iter()
-        .find(|(k, _)| k.as_str() == "sleep-then-spin+fifo")
-        .or_else(|| {
-            variants
-                .iter()
-                .find(|(k, _)| k.starts_with("sleep-then-spin"))
-        })
-        .map(|(_, p)| *p)
-        .unwrap_or_default();
+    // The headline variant: sleep-then-spin under SCHED_FIFO when granted.
+    let headline = |figures: &BTreeMap<String, Percentiles>| {
+        figures
+            .get("sleep-then-spin+fifo")
+            .or_else(|| {
+                figures
+                    .iter()
+                    .find(|(k, _)| k.starts_with("sleep-then-spin"))
+                    .map(|(_, p)| p)
+            })
+            .copied()
+            .unwrap_or_default()
+    };
+    let wake = headline(&variants);
+    let period_error = headline(&period_errors);
     let (raw, lp) = (&raw_event.percentiles, &loop_event.percentiles);
     let targets = vec![
         Target {
@@ -325,15 +334,19 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     ];
 
     println!(
-        "figure (us)                          p50      p90      p99    p99.9       max    count"
+        "{:<40} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+        "figure (us)", "p50", "p90", "p99", "p99.9", "max", "count"
     );
-    let line = |name: &str, p: &Percentiles| println!("{name:<32} {}", us(p));
+    let line = |name: &str, p: &Percentiles| println!("{name:<40} {}", us(p));
     line("raw rtt, busy-poll", &raw_busy.percentiles);
     line("loop rtt, busy-poll", &loop_busy.percentiles);
     line("raw rtt, event", &raw_event.percentiles);
     line("loop rtt, event", &loop_event.percentiles);
     for (k, p) in &variants {
         line(&format!("wake-up lateness, {k}"), p);
+    }
+    for (k, p) in &period_errors {
+        line(&format!("period error, {k}"), p);
     }
     line(
         "controller wake-up (event loop)",
@@ -388,6 +401,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             loop_rtt_busy_poll_ns: loop_busy.percentiles,
             wakeup_lateness_ns: wake,
             wakeup_lateness_variants_ns: variants,
+            period_error_ns: period_error,
+            period_error_variants_ns: period_errors,
             controller_wakeup_lateness_ns: report_event.wakeup_lateness_ns,
             law_compute_ns: law
                 .iter()
