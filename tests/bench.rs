@@ -48,7 +48,12 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
     assert!(r["sched_fifo"].is_boolean());
     assert!(r["overruns"].is_u64() && r["stale_states"].is_u64(), "{r}");
     // 300 periods per phase; a loaded machine may lose some answers.
-    for key in ["raw_rtt_ns", "loop_rtt_ns", "wakeup_lateness_ns", "period_error_ns"] {
+    for key in [
+        "raw_rtt_ns",
+        "loop_rtt_ns",
+        "wakeup_lateness_ns",
+        "period_error_ns",
+    ] {
         assert_percentiles(key, &r[key], 150);
     }
     for law in ["rmac", "pointwise-optimal", "pd-optimal"] {
