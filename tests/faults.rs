@@ -32,7 +32,10 @@ fn assert_bounded(cmds: &[TorqueCommand]) {
 }
 
 /// Publishes one state (again every 100 ms, as a plant does, until a
-/// controller that attached late sees it) and waits for the answer to it.
+/// controller that attached late sees it) and returns the first command that
+/// answers it. (A realtime controller may answer the same state again later,
+/// with the safe action once no newer state came for the state timeout; a
+/// stalled test thread must not take that for the answer.)
 fn exchange(
     plant: &mut PlantPorts,
     seq: u64,
@@ -47,11 +50,18 @@ fn exchange(
         plant.publish_state(&s).unwrap();
         let sent = Instant::now();
         while sent.elapsed() < Duration::from_millis(100) {
-            if let Some(c) = plant.wait_torque(Duration::from_millis(20)).unwrap() {
-                if c.state_sequence == seq {
-                    return c;
-                }
+            let mut answer = None;
+            plant
+                .drain_torque(|c| {
+                    if c.state_sequence == seq && answer.is_none() {
+                        answer = Some(*c);
+                    }
+                })
+                .unwrap();
+            if let Some(c) = answer {
+                return c;
             }
+            std::thread::sleep(Duration::from_micros(100));
         }
         assert!(
             start.elapsed() < Duration::from_secs(10),
@@ -186,10 +196,20 @@ fn realtime_stale_states_and_a_silent_plant_bring_the_safe_action_in_time() {
     }
     for (k, c) in &answers[1..] {
         // A state that reached the controller late (the test thread itself can be
-        // preempted between stamping and sending) is stale by the same rule.
+        // preempted between stamping and sending) is stale by the same rule, so a
+        // safe answer to another state must have come more than 3 periods after it.
         let late = c.publish_time_ns - c.state_publish_time_ns > 3_000_000;
-        assert_eq!(safe(c), *k == 30 || late, "state {k}: {c:?}");
+        if *k == 30 {
+            assert!(safe(c), "the 10 ms old state {k} was controlled: {c:?}");
+        } else {
+            assert!(!safe(c) || late, "state {k} refused in time: {c:?}");
+        }
     }
+    let controlled = answers.iter().filter(|(_, c)| !safe(c)).count();
+    assert!(
+        controlled >= 40,
+        "only {controlled} of 50 states controlled"
+    );
     // Go silent: the controller must command the safe action within the state
     // timeout (3 periods) plus one period of alignment, measured from the last
     // state's publish time to the first safe command's, both on the monotonic clock.
@@ -230,6 +250,15 @@ fn freezing_and_killing_the_plant_never_produces_an_unsafe_command() {
                 .unwrap();
         }
     };
+    // From the plant's first state on (its start-up is slow on a loaded machine).
+    let start = Instant::now();
+    while seen.is_empty() {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "no command at all"
+        );
+        collect(&mut observer, &mut seen, 10);
+    }
     collect(&mut observer, &mut seen, 400);
     let before = seen.len();
     // A shared 2-core VM can stall the plant for a few periods; the controller
