@@ -15,7 +15,7 @@
 //! safe action is commanded every period until states resume. Recovery is
 //! `on-fresh-input` (the next valid state is controlled again) or
 //! `explicit-reset` (latched until the daemon restarts). Every torque passes one
-//! function, [`Loop::publish_command`], which clips it to the bound and zeroes a
+//! function, `Loop::publish_command`, which clips it to the bound and zeroes a
 //! non-finite one, whatever produced it.
 //!
 //! Nothing is logged and nothing is allocated by this code inside a cycle;

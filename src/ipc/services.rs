@@ -86,7 +86,7 @@ pub const MAX_LOANS: usize = 2;
 /// Nodes (processes, or node instances in tests) that may open one service.
 pub const MAX_NODES: usize = 16;
 
-/// Interval used by [`Observer::wait`] on services that have no wake-up event
+/// Interval used by [`Observer::wait_drain`] on services that have no wake-up event
 /// (telemetry): the subscriber is polled this often.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(1);
 

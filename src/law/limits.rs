@@ -2,7 +2,7 @@
 
 use crate::model::Joint2;
 
-/// Elementwise actuator limits |tau_i| <= max_nm[i] (N·m).
+/// Elementwise actuator limits `|tau_i| <= max_nm[i]` (N·m).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TorqueLimits {
     max_nm: Joint2,
