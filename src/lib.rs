@@ -11,6 +11,8 @@
 //! trait and the runner that makes any arm, simulated or real, a plant
 //! process) and [`rng`] (the seeded generator behind sensor noise).
 
+#![warn(missing_docs)]
+
 pub mod bench;
 pub mod config;
 pub mod control;

@@ -10,6 +10,8 @@
 //! sequence is the offline simulator's, so `pointwise launch --clock
 //! lockstep` equals `pointwise sim` bit for bit.
 
+#![warn(missing_docs)]
+
 use pointwise::config::Scenario;
 use pointwise::daemon::PlantReport;
 use pointwise::driver::{run as run_driver, DriverError, Hardware, HardwareError, HardwareState};
