@@ -66,7 +66,12 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
     let stalls = &r["platform_stalls"];
     assert_eq!(stalls["core"].as_u64(), Some(1));
     assert!(stalls["spun_ns"].as_u64().unwrap() > 0, "{stalls}");
-    assert_eq!(stalls["gap_ns"]["count"], stalls["gaps_over_10us"]);
+    // Every stall counted; the lengths of up to 8 per period kept.
+    let (kept, counted) = (
+        stalls["gap_ns"]["count"].as_u64().unwrap(),
+        stalls["gaps_over_10us"].as_u64().unwrap(),
+    );
+    assert_eq!(kept, counted.min(8 * 300), "{stalls}");
     let targets = r["targets"].as_array().unwrap();
     assert_eq!(targets.len(), 6);
     assert!(targets.iter().all(|t| t["met"].is_boolean()));

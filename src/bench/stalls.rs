@@ -25,6 +25,9 @@ pub const GAP_THRESHOLD_NS: u64 = 10_000;
 /// Share of each period the probe spins (the rest it sleeps).
 pub const SPIN_SHARE: f64 = 0.75;
 
+/// Room for this many stall lengths per period, allocated before the probe.
+pub const GAPS_KEPT_PER_PERIOD: u64 = 8;
+
 /// Interrupt and steal time of one core over the probe (ms), from `/proc/stat`
 /// (whose resolution is one clock tick, usually 10 ms).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
@@ -54,7 +57,8 @@ pub struct StallReport {
     pub gaps_over_100us: u64,
     /// See `gaps_over_10us`.
     pub gaps_over_1ms: u64,
-    /// Lengths of the stalls (ns).
+    /// Lengths of the stalls (ns), of the first [`GAPS_KEPT_PER_PERIOD`] ×
+    /// periods of them (the counters above count them all).
     pub gap_ns: Percentiles,
     /// Involuntary context switches of the probe thread while it ran (count).
     pub involuntary_switches: u64,
@@ -82,7 +86,9 @@ impl StallReport {
 /// the report.
 pub fn probe_stalls(core: usize, sched_fifo: bool, period_ns: u64, count: u64) -> StallReport {
     let spin_ns = (period_ns as f64 * SPIN_SHARE) as u64;
-    let mut gaps = LatencySamples::with_capacity(count.min(1 << 20) as usize);
+    let mut gaps = LatencySamples::with_capacity(
+        count.saturating_mul(GAPS_KEPT_PER_PERIOD).min(1 << 22) as usize,
+    );
     let mut report = StallReport {
         core,
         sched_fifo,
@@ -246,7 +252,10 @@ mod tests {
         );
         assert!(r.stalled_ns <= r.spun_ns);
         assert!(r.gaps_over_1ms <= r.gaps_over_100us && r.gaps_over_100us <= r.gaps_over_10us);
-        assert_eq!(r.gap_ns.count, r.gaps_over_10us);
+        assert_eq!(
+            r.gap_ns.count,
+            r.gaps_over_10us.min(20 * GAPS_KEPT_PER_PERIOD)
+        );
         if r.gaps_over_10us > 0 {
             assert!(r.gap_ns.max >= GAP_THRESHOLD_NS as f64);
         }
