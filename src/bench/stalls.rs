@@ -47,6 +47,8 @@ pub struct StallReport {
     pub core: usize,
     /// Whether it ran under SCHED_FIFO.
     pub sched_fifo: bool,
+    /// Wall-clock length of the probe, sleeps included (ns).
+    pub duration_ns: u64,
     /// Time spent spinning, stalls included (ns).
     pub spun_ns: u64,
     /// Sum of the stalls (ns).
@@ -97,7 +99,8 @@ pub fn probe_stalls(core: usize, sched_fifo: bool, period_ns: u64, count: u64) -
     let switches_before = involuntary_switches();
     let core_before = read_core_ticks(core);
     let timers_before = read_local_timer_count(core);
-    let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, 0);
+    let began = monotonic_ns();
+    let mut timer = DeadlineTimer::new(began + period_ns, period_ns, 0);
     for _ in 0..count {
         if stop_requested() {
             break;
@@ -120,6 +123,7 @@ pub fn probe_stalls(core: usize, sched_fifo: bool, period_ns: u64, count: u64) -
         }
         report.spun_ns += previous.saturating_sub(start);
     }
+    report.duration_ns = monotonic_ns() - began;
     report.involuntary_switches = involuntary_switches().saturating_sub(switches_before);
     report.local_timer_interrupts = match (timers_before, read_local_timer_count(core)) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
@@ -250,7 +254,8 @@ mod tests {
             r.spun_ns > 0 && r.spun_ns < 20 * 1_000_000 + r.stalled_ns,
             "{r:?}"
         );
-        assert!(r.stalled_ns <= r.spun_ns);
+        assert!(r.stalled_ns <= r.spun_ns && r.spun_ns <= r.duration_ns);
+        assert!(r.duration_ns >= 20 * 1_000_000, "20 periods of 1 ms: {r:?}");
         assert!(r.gaps_over_1ms <= r.gaps_over_100us && r.gaps_over_100us <= r.gaps_over_10us);
         assert_eq!(
             r.gap_ns.count,

@@ -476,8 +476,8 @@ fn print_stalls(s: &StallReport) {
     );
     let timers = s.local_timer_interrupts.map_or("unknown".to_string(), |n| {
         format!(
-            "{n} ({:.0} per s spun, {:.1} us lost per interrupt)",
-            n as f64 / (s.spun_ns as f64 / 1e9).max(1e-9),
+            "{n} ({:.0} per s, {:.1} us lost per interrupt)",
+            n as f64 / (s.duration_ns as f64 / 1e9).max(1e-9),
             s.stalled_ns as f64 / 1e3 / (n.max(1) as f64)
         )
     });
