@@ -59,13 +59,7 @@ fn wait_for_answer(
         if now >= until_ns {
             return Ok(None);
         }
-        let got = match mode {
-            WaitMode::BusyPoll => ports.latest_torque()?,
-            WaitMode::Event => match ports.wait_torque(Duration::from_nanos(until_ns - now)) {
-                Err(IpcError::Interrupted { .. }) => None,
-                other => other?,
-            },
-        };
+        let got = ports.next_torque(mode, Duration::from_nanos(until_ns - now))?;
         if let Some(c) = got {
             if c.state_sequence == seq {
                 return Ok(Some((monotonic_ns(), c)));
@@ -149,13 +143,7 @@ pub fn echo(names: &ServiceNames, mode: WaitMode) -> Result<u64, IpcError> {
     let mut answered = 0;
     let mut seq = 0;
     while !stop_requested() {
-        let got = match mode {
-            WaitMode::BusyPoll => ports.latest_state()?,
-            WaitMode::Event => match ports.wait_state(Duration::from_millis(50)) {
-                Err(IpcError::Interrupted { .. }) => None,
-                other => other?,
-            },
-        };
+        let got = ports.next_state(mode, Duration::from_millis(50))?;
         if let Some(s) = got {
             seq += 1;
             let mut c = TorqueCommand::new(seq, 0, &s, [0.0; 2]);

@@ -316,16 +316,7 @@ impl ClockMode {
     }
 }
 
-/// How a daemon waits for new data.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum WaitMode {
-    /// Sleep on an iceoryx2 event until data arrives.
-    #[default]
-    Event,
-    /// Spin on the subscriber: lowest latency, one core busy.
-    BusyPoll,
-}
+pub use crate::ipc::WaitMode;
 
 /// Shared-memory transport settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

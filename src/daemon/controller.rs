@@ -256,18 +256,9 @@ impl Loop {
             if until_ns.is_some_and(|u| now >= u) {
                 return Ok(None);
             }
-            let got = match self.scenario.config.ipc.wait {
-                WaitMode::BusyPoll => self.ports.latest_state()?,
-                WaitMode::Event => {
-                    let left = until_ns
-                        .map_or(STOP_POLL, |u| Duration::from_nanos(u - now).min(STOP_POLL));
-                    match self.ports.wait_state(left) {
-                        // A signal woke the wait: the loop checks the stop flag.
-                        Err(crate::ipc::IpcError::Interrupted { .. }) => None,
-                        other => other?,
-                    }
-                }
-            };
+            let left = until_ns.map_or(STOP_POLL, |u| Duration::from_nanos(u - now).min(STOP_POLL));
+            // None after a signal too: the loop checks the stop flag.
+            let got = self.ports.next_state(self.scenario.config.ipc.wait, left)?;
             match got {
                 Some(s) => {
                     let admission = self

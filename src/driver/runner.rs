@@ -269,25 +269,11 @@ impl<H: Hardware> Runner<'_, H> {
             if until_ns.is_some_and(|u| now >= u) {
                 return Ok(false);
             }
-            let got = match self.cfg.wait {
-                WaitMode::BusyPoll => {
-                    let c = self.ports.latest_torque()?;
-                    if c.is_none() {
-                        std::hint::spin_loop();
-                    }
-                    c
-                }
-                WaitMode::Event => {
-                    let left = until_ns.map_or(RESEND_INTERVAL, |u| {
-                        Duration::from_nanos(u - now).min(RESEND_INTERVAL)
-                    });
-                    match self.ports.wait_torque(left) {
-                        // A signal woke the wait: the loop checks the stop flag.
-                        Err(IpcError::Interrupted { .. }) => None,
-                        other => other?,
-                    }
-                }
-            };
+            let left = until_ns.map_or(RESEND_INTERVAL, |u| {
+                Duration::from_nanos(u - now).min(RESEND_INTERVAL)
+            });
+            // None after a signal too: the loop checks the stop flag.
+            let got = self.ports.next_torque(self.cfg.wait, left)?;
             if let Some(c) = got {
                 self.accept(c, monotonic_ns())?;
             } else if until_ns.is_none() && monotonic_ns() >= resend_at {

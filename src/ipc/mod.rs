@@ -17,5 +17,5 @@ pub use messages::{
 };
 pub use services::{
     cleanup_dead_nodes, CleanupReport, ControllerPorts, IpcNode, IpcService, Observer, PlantPorts,
-    ServiceNames, StateObserver, TelemetrySubscriber, Topic, TorqueObserver,
+    ServiceNames, StateObserver, TelemetrySubscriber, Topic, TorqueObserver, WaitMode,
 };

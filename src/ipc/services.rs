@@ -58,6 +58,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 
 use super::error::IpcError;
 use super::messages::{JointState, Message, Telemetry, TorqueCommand};
+use serde::{Deserialize, Serialize};
 
 /// The iceoryx2 service type used for all pointwise services: shared memory,
 /// inter-process, single-threaded ports.
@@ -842,6 +843,35 @@ impl<T: Topic> Inbox<T> {
 
 // ---- plant side ----------------------------------------------------------
 
+/// How a process waits for new data on a port.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitMode {
+    /// Sleep on an iceoryx2 event until data arrives.
+    #[default]
+    Event,
+    /// Spin on the subscriber: lowest latency, one core busy.
+    BusyPoll,
+}
+
+/// A busy poll that found nothing tells the CPU it is spinning.
+#[inline]
+fn spin_if_none<T>(got: Result<Option<T>, IpcError>) -> Result<Option<T>, IpcError> {
+    if matches!(got, Ok(None)) {
+        std::hint::spin_loop();
+    }
+    got
+}
+
+/// A signal that ended an event wait is "nothing yet", not an error.
+#[inline]
+fn none_if_interrupted<T>(got: Result<Option<T>, IpcError>) -> Result<Option<T>, IpcError> {
+    match got {
+        Err(IpcError::Interrupted { .. }) => Ok(None),
+        other => other,
+    }
+}
+
 /// Ports of the plant simulator: joint-state publisher (+ notifier on the
 /// state event) and torque-command subscriber (+ listener on the torque event).
 pub struct PlantPorts {
@@ -893,6 +923,22 @@ impl PlantPorts {
     pub fn wait_torque(&mut self, timeout: Duration) -> Result<Option<TorqueCommand>, IpcError> {
         self.torque
             .wait_latest_with(Some(&self.torque_wakeup), timeout)
+    }
+
+    /// One wait for a torque command, as `mode` says: a single poll
+    /// ([`WaitMode::BusyPoll`], with a spin hint when nothing came) or an
+    /// event wait of up to `max_wait` ([`WaitMode::Event`]; a signal ends it
+    /// early with `None`, so the caller can check its stop flag).
+    #[inline]
+    pub fn next_torque(
+        &mut self,
+        mode: WaitMode,
+        max_wait: Duration,
+    ) -> Result<Option<TorqueCommand>, IpcError> {
+        match mode {
+            WaitMode::BusyPoll => spin_if_none(self.latest_torque()),
+            WaitMode::Event => none_if_interrupted(self.wait_torque(max_wait)),
+        }
     }
 
     /// Drains all received torque commands through `f`, oldest first.
@@ -970,6 +1016,22 @@ impl ControllerPorts {
     pub fn wait_state(&mut self, timeout: Duration) -> Result<Option<JointState>, IpcError> {
         self.state
             .wait_latest_with(Some(&self.state_wakeup), timeout)
+    }
+
+    /// One wait for a joint state, as `mode` says: a single poll
+    /// ([`WaitMode::BusyPoll`], with a spin hint when nothing came) or an
+    /// event wait of up to `max_wait` ([`WaitMode::Event`]; a signal ends it
+    /// early with `None`, so the caller can check its stop flag).
+    #[inline]
+    pub fn next_state(
+        &mut self,
+        mode: WaitMode,
+        max_wait: Duration,
+    ) -> Result<Option<JointState>, IpcError> {
+        match mode {
+            WaitMode::BusyPoll => spin_if_none(self.latest_state()),
+            WaitMode::Event => none_if_interrupted(self.wait_state(max_wait)),
+        }
     }
 
     /// Drains all received joint states through `f`, oldest first.
