@@ -41,7 +41,7 @@ fn sim_writes_the_trace_and_the_summary_with_stable_names() {
     assert_success("sim", &out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(stdout.lines().count(), 1, "one-line summary: {stdout}");
-    assert!(stdout.starts_with("rmac: 1982 steps"), "{stdout}");
+    assert!(stdout.starts_with("rmac: 1983 of 1983 samples"), "{stdout}");
 
     let trace = std::fs::read_to_string(out_dir.join("trace.csv")).unwrap();
     let mut lines = trace.lines();

@@ -185,3 +185,86 @@ fn the_plant_restarts_mid_run_and_the_controller_follows() {
     assert!(r["plant_restarts"].as_u64().unwrap() >= 1, "{r}");
     assert_eq!(r["last_state_sequence"], 1000);
 }
+
+/// Process ids whose command line mentions `marker`.
+fn processes_mentioning(marker: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(marker))
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
+#[test]
+fn interrupting_launch_stops_both_daemons_and_keeps_every_file_whole() {
+    let _turn = take_turn();
+    for (signal, name) in [(libc::SIGINT, "sigint"), (libc::SIGTERM, "sigterm")] {
+        let env = TestEnv::new(&format!("launch-{name}"));
+        let cfg = env.config("rt.toml", "realtime", "[timing]\nduration_s = 10.0\n");
+        let out = env.path("run");
+        // The recording's directory does not exist yet: launch makes it.
+        let mcap_path = out.join("recordings/run.mcap");
+        let launch = Daemon::spawn(
+            "launch",
+            Command::new(pointwise_bin())
+                .args(["launch", "--config"])
+                .arg(&cfg)
+                .arg("--out")
+                .arg(&out)
+                .arg("--record")
+                .arg(&mcap_path),
+        );
+        let marker = format!("pointwise-launch-{}", launch.pid());
+        std::thread::sleep(Duration::from_millis(1500));
+        // Controller and plant (and the recorder) run with the marker in their arguments.
+        let children = processes_mentioning(&marker);
+        assert!(children.len() >= 2, "{name}: children {children:?}");
+        launch.signal(signal);
+        let output = launch.wait(Duration::from_secs(30));
+        assert_success(&format!("launch after {name}"), &output);
+        assert_eq!(
+            processes_mentioning(&marker),
+            Vec::<u32>::new(),
+            "{name}: a daemon outlived launch"
+        );
+
+        let s = read_json(&out.join("summary.json"));
+        for daemon in ["controller", "plant"] {
+            assert_eq!(s[daemon]["stop_reason"], "signal", "{name}: {s}");
+        }
+        let samples = s["samples"].as_u64().unwrap();
+        assert!(
+            samples > 300 && samples < 5000,
+            "{name}: {samples} samples in 1.5 s"
+        );
+        assert!(s["max_path_error_second_half_mm"].is_null(), "{name}: {s}");
+        assert_eq!(s["out_of_bounds_commands"], 0);
+
+        // The trace holds every sample, each a whole row of finite numbers.
+        let text = trace(&out);
+        let rows: Vec<Vec<f64>> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len() as u64, samples, "{name}");
+        assert!(rows
+            .iter()
+            .all(|r| r.len() == 18 && r.iter().all(|v| v.is_finite())));
+        assert!(rows
+            .iter()
+            .all(|r| r[11].abs() <= 4.0 && r[12].abs() <= 2.0));
+
+        // The recording is finished: summary and footer written, every command in it.
+        let bytes = std::fs::read(&mcap_path).unwrap();
+        let summary = mcap::Summary::read(&bytes)
+            .unwrap()
+            .expect("an MCAP summary: the recorder finished its file");
+        let stats = summary.stats.expect("MCAP statistics");
+        assert!(stats.message_count >= 3 * samples, "{name}: {stats:?}");
+    }
+}

@@ -174,8 +174,13 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         None => (sibling_binary("plant-sim")?, Vec::new()),
     };
     if let Some(out) = &args.record {
-        // Fail before anything starts, in one line, when the file cannot be written.
-        std::fs::File::create(out).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+        // Fail before anything starts, in one line, when the file cannot be
+        // written (missing parent directories are made, as for --out).
+        let cannot = |e: std::io::Error| format!("cannot write {}: {e}", out.display());
+        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(cannot)?;
+        }
+        std::fs::File::create(out).map_err(cannot)?;
     }
     let me = std::env::current_exe()?;
 

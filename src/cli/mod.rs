@@ -316,9 +316,10 @@ pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 /// One line describing a run summary.
 pub fn summary_line(s: &pointwise::sim::Summary) -> String {
     format!(
-        "{}: {} steps, path error max {:.3} mm mean {:.3} mm, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}",
+        "{}: {} of {} samples, path error max {:.3} mm mean {:.3} mm, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}",
         s.law,
-        s.steps,
+        s.samples,
+        s.steps + 1,
         s.max_path_error_mm,
         s.mean_path_error_mm,
         s.max_abs_torque_nm[0],

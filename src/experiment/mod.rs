@@ -160,7 +160,7 @@ impl PaperReport {
             let s = &r.summary;
             let _ = writeln!(
                 md,
-                "| {}{} | {:.3} | {:.3} | {:.4} | {:.3}, {:.3} | {:.1} % | {:.1} / {} | {} | {} |",
+                "| {}{} | {:.3} | {:.3} | {} | {:.3}, {:.3} | {:.1} % | {:.1} / {} | {} | {} |",
                 r.spec.label,
                 if r.spec.group == "control" {
                     " (control)"
@@ -169,7 +169,8 @@ impl PaperReport {
                 },
                 s.max_path_error_mm,
                 s.mean_path_error_mm,
-                s.max_path_error_second_half_mm,
+                s.max_path_error_second_half_mm
+                    .map_or("–".to_string(), |e| format!("{e:.4}")),
                 s.max_abs_torque_nm[0],
                 s.max_abs_torque_nm[1],
                 s.bound_active_fraction * 100.0,

@@ -23,6 +23,24 @@ fn feed(sink: &mut McapSink, from: u64, to: u64) {
 }
 
 #[test]
+fn a_recording_path_in_missing_directories_is_created() {
+    let base = scratch("nested");
+    let path = base.parent().unwrap().join("a/b/run.mcap");
+    let mut sink = McapSink::create(&path, "scara", BTreeMap::new()).unwrap();
+    feed(&mut sink, 0, 3);
+    sink.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 3 * 5);
+    // A path under a regular file cannot be created: a clear error, no panic.
+    let under_file = path.join("x.mcap");
+    let Err(err) = McapSink::create(&under_file, "scara", BTreeMap::new()) else {
+        panic!("created a file under a file");
+    };
+    assert!(err.to_string().contains("x.mcap"), "{err}");
+    let _ = std::fs::remove_dir_all(base.parent().unwrap());
+}
+
+#[test]
 fn sequence_gaps_count_as_dropped_resends_and_restarts_do_not() {
     let mut c = ChannelStats::default();
     for s in [5, 6, 6, 9, 10, 2, 3] {

@@ -95,18 +95,22 @@ fn metadata_err(path: &Path) -> impl Fn(mcap::McapError) -> RecordError + '_ {
 }
 
 impl McapSink {
-    /// Creates `path` (truncating it), writes the header, the schemas, the
-    /// channels and a `pointwise.run` metadata record with `run` (e.g. robot,
-    /// config).
+    /// Creates `path` (truncating it, and creating its missing parent
+    /// directories), writes the header, the schemas, the channels and a
+    /// `pointwise.run` metadata record with `run` (e.g. robot, config).
     pub fn create(
         path: &Path,
         robot: &str,
         run: BTreeMap<String, String>,
     ) -> Result<Self, RecordError> {
-        let file = File::create(path).map_err(|source| RecordError::Io {
+        let io = |source| RecordError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(io)?;
+        }
+        let file = File::create(path).map_err(io)?;
         let err = metadata_err(path);
         let mut writer = mcap::WriteOptions::new()
             .compression(None)

@@ -34,3 +34,35 @@ pub fn run_offline(scenario: &Scenario) -> RunRecord {
         rows,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::law::LawDiagnostics;
+
+    #[test]
+    fn a_run_cut_before_its_second_half_has_no_second_half_figure() {
+        let scenario = Scenario::new(Config::default()).unwrap();
+        let full = run_offline(&scenario);
+        assert_eq!(full.summary.samples, scenario.steps + 1);
+        let second = full
+            .summary
+            .max_path_error_second_half_mm
+            .expect("a complete run has a second half");
+        assert!(second > 0.0 && second <= full.summary.max_path_error_mm);
+
+        let kept = full.rows.len() * 2 / 5;
+        let mut cut = SummaryBuilder::new(&scenario);
+        for row in &full.rows[..kept] {
+            cut.add(row, &LawDiagnostics::default());
+        }
+        let s = cut.finish();
+        assert_eq!(s.samples, kept as u64);
+        assert_eq!(s.max_path_error_second_half_mm, None);
+        assert_eq!(
+            s.final_path_error_mm,
+            full.rows[kept - 1].path_error_m() * 1e3
+        );
+    }
+}

@@ -105,8 +105,9 @@ pub struct Summary {
     /// Path error at the last sample (mm).
     pub final_path_error_mm: f64,
     /// Largest path error over the second half of the run, once the start-up
-    /// transient (the arm starts at rest, the path does not) is over (mm).
-    pub max_path_error_second_half_mm: f64,
+    /// transient (the arm starts at rest, the path does not) is over (mm);
+    /// null when the run stopped before its second half.
+    pub max_path_error_second_half_mm: Option<f64>,
     /// Largest |tau_i| per joint (N·m).
     pub max_abs_torque_nm: [f64; 2],
     /// Torque bound per joint (N·m).
@@ -158,7 +159,7 @@ impl SummaryBuilder {
                 max_path_error_mm: 0.0,
                 mean_path_error_mm: 0.0,
                 final_path_error_mm: 0.0,
-                max_path_error_second_half_mm: 0.0,
+                max_path_error_second_half_mm: None,
                 max_abs_torque_nm: [0.0; 2],
                 torque_bound_nm: scenario.limits.max_nm().into(),
                 bound_active_fraction: 0.0,
@@ -187,7 +188,8 @@ impl SummaryBuilder {
         s.max_path_error_mm = s.max_path_error_mm.max(err_mm);
         s.final_path_error_mm = err_mm;
         if 2 * (s.samples - 1) >= s.steps {
-            s.max_path_error_second_half_mm = s.max_path_error_second_half_mm.max(err_mm);
+            let so_far = s.max_path_error_second_half_mm.unwrap_or(0.0);
+            s.max_path_error_second_half_mm = Some(so_far.max(err_mm));
         }
         self.error_sum_mm += err_mm;
         for i in 0..2 {
