@@ -397,23 +397,31 @@ fn record_refuses_bad_arguments_in_one_line() {
         assert_eq!(err.lines().count(), 1, "{err}");
         assert!(err.starts_with("error: "), "{err}");
     }
+    // A missing directory is made; a path under a regular file cannot be.
     let cfg = env.config("c.toml", "lockstep", "");
+    let unwritable = cfg.join("x.mcap");
     let out = Command::new(pointwise_bin())
-        .args([
-            "record",
-            "--out",
-            "/nonexistent-dir/x.mcap",
-            "--duration",
-            "0.1",
-        ])
+        .args(["record", "--duration", "0.1", "--out"])
+        .arg(&unwritable)
         .arg("--config")
         .arg(&cfg)
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
-        err.contains("cannot write /nonexistent-dir/x.mcap"),
+        err.contains(&format!("cannot write {}", unwritable.display())),
         "{err}"
     );
+    let nested = env.path("new/dir/x.mcap");
+    let out = Command::new(pointwise_bin())
+        .args(["record", "--duration", "0.1", "--out"])
+        .arg(&nested)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_success("record into a new directory", &out);
+    assert!(nested.is_file());
 }
