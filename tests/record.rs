@@ -5,6 +5,7 @@ mod common;
 
 use common::*;
 use std::collections::BTreeMap;
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
@@ -59,6 +60,27 @@ impl Recording {
             .unwrap_or_else(|| panic!("no metadata record {name}"));
         mcap::read::metadata(&self.bytes, index).unwrap().metadata
     }
+}
+
+/// Starts `pointwise record FLAGS --config CFG --out PATH` and waits until it
+/// has subscribed to every topic (its ready file appears).
+fn start_recorder(env: &TestEnv, cfg: &Path, path: &Path, flags: &[&str]) -> Daemon {
+    let ready = env.path("ready");
+    let _ = std::fs::remove_file(&ready);
+    let recorder = Daemon::spawn(
+        "record",
+        Command::new(pointwise_bin())
+            .arg("record")
+            .args(flags)
+            .arg("--config")
+            .arg(cfg)
+            .arg("--out")
+            .arg(path)
+            .arg("--ready-file")
+            .arg(&ready),
+    );
+    wait_for_file(&ready, Duration::from_secs(10));
+    recorder
 }
 
 #[test]
@@ -203,18 +225,7 @@ fn record_alone_finishes_its_file_on_sigterm_and_at_its_duration() {
 
     // SIGTERM while a lockstep plant and controller run against it.
     let path = env.path("term.mcap");
-    let ready = env.path("ready");
-    let recorder = Daemon::spawn(
-        "record",
-        Command::new(pointwise_bin())
-            .args(["record", "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&path)
-            .arg("--ready-file")
-            .arg(&ready),
-    );
-    wait_for_file(&ready, Duration::from_secs(10));
+    let recorder = start_recorder(&env, &cfg, &path, &[]);
     let controller = Daemon::spawn(
         "controller",
         Command::new(pointwise_bin())
@@ -245,18 +256,7 @@ fn a_stuck_recorder_never_blocks_the_loop_and_counts_what_it_dropped() {
     let env = TestEnv::new("record-stuck");
     let cfg = env.config("c.toml", "lockstep", SHORT);
     let path = env.path("stuck.mcap");
-    let ready = env.path("ready");
-    let recorder = Daemon::spawn(
-        "record",
-        Command::new(pointwise_bin())
-            .args(["record", "--from-start", "--buffer", "16", "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&path)
-            .arg("--ready-file")
-            .arg(&ready),
-    );
-    wait_for_file(&ready, Duration::from_secs(10));
+    let recorder = start_recorder(&env, &cfg, &path, &["--from-start", "--buffer", "16"]);
     let controller_report = env.path("controller.json");
     let controller = Daemon::spawn(
         "controller",
@@ -328,18 +328,7 @@ fn after_sigkill_the_file_holds_everything_up_to_the_last_flush() {
     let env = TestEnv::new("record-kill");
     let cfg = env.config("c.toml", "lockstep", SHORT);
     let path = env.path("killed.mcap");
-    let ready = env.path("ready");
-    let recorder = Daemon::spawn(
-        "record",
-        Command::new(pointwise_bin())
-            .args(["record", "--flush-ms", "50", "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&path)
-            .arg("--ready-file")
-            .arg(&ready),
-    );
-    wait_for_file(&ready, Duration::from_secs(10));
+    let recorder = start_recorder(&env, &cfg, &path, &["--flush-ms", "50"]);
     let run = env.path("run");
     let out = Command::new(pointwise_bin())
         .args(["launch", "--config"])
