@@ -11,7 +11,6 @@ use clarabel::solver::{
 use criterion::{criterion_group, Criterion};
 use nalgebra::SVector;
 use pointwise::config::{Config, Scenario};
-use pointwise::control::Controller;
 use pointwise::law::{AnyLaw, LawKind, PdQp};
 use pointwise::qp::{Hildreth, HildrethSettings, QpStatus};
 use std::hint::black_box;
@@ -24,7 +23,7 @@ fn record_problems() -> Vec<PdQp> {
     let mut config = Config::default();
     config.law.kind = LawKind::PdOptimal;
     let scenario = Scenario::new(config).expect("paper scenario");
-    let mut controller = Controller::new(&scenario);
+    let mut controller = scenario.make_controller();
     let mut plant = scenario.make_plant();
     let mut problems = Vec::new();
     for k in 0..=scenario.steps {

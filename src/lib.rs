@@ -2,32 +2,28 @@
 //! Kim (1988), "A pointwise PD-optimal control of robotic manipulators for
 //! continuous path with bounded inputs".
 //!
-//! The pure control core — [`model`], [`path`], [`qp`], [`law`], [`control`] —
-//! does no I/O and allocates nothing per cycle. Around it: [`config`] (TOML
-//! scenarios), [`plant`] (the simulated arm), [`sim`] (the offline lockstep
-//! simulator and the trace/summary formats), [`experiment`] (the paper's
-//! experiment), [`record`] (MCAP recordings of the shared-memory traffic),
-//! [`plot`] (the paper's figures from any run), [`driver`] (the `Hardware`
-//! trait and the runner that makes any arm, simulated or real, a plant
-//! process) and [`rng`] (the seeded generator behind sensor noise).
+//! The workspace has three layers, and this crate is the top one:
+//!
+//! * `pointwise-core` (re-exported here as [`model`], [`path`], [`qp`],
+//!   [`law`], [`control`], [`plant`], [`rng`], [`settings`]): the pure control
+//!   core. No IPC, no logging, no I/O, no allocation per cycle.
+//! * `pointwise-driver` (re-exported as [`driver`], with [`config`], [`ipc`],
+//!   [`rt`], [`logging`]): what a hardware driver needs — wire messages,
+//!   services, the scenario file, real-time plumbing, the `Hardware` trait and
+//!   its runner.
+//! * this application: the controller daemon ([`daemon`]), the offline
+//!   lockstep simulator and its trace formats ([`sim`]), the paper's experiment
+//!   ([`experiment`]), MCAP recordings ([`record`]), the paper's figures
+//!   ([`plot`]) and the `pointwise` command line.
 
 #![warn(missing_docs)]
 
-pub mod bench;
-pub mod config;
-pub mod control;
+pub use pointwise_core::{control, law, model, path, plant, qp, rng, settings};
+pub use pointwise_driver as driver;
+pub use pointwise_driver::{config, ipc, logging, rt};
+
 pub mod daemon;
-pub mod driver;
 pub mod experiment;
-pub mod ipc;
-pub mod law;
-pub mod logging;
-pub mod model;
-pub mod path;
-pub mod plant;
 pub mod plot;
-pub mod qp;
 pub mod record;
-pub mod rng;
-pub mod rt;
 pub mod sim;

@@ -2,7 +2,6 @@
 //! `Controller::step` (law, QP, model, path and bound check) for every law.
 
 use pointwise::config::{Config, Scenario};
-use pointwise::control::Controller;
 use pointwise::law::LawKind;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -43,7 +42,7 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
         config.law.pd_optimal.joint_velocity_limit_rad_s = Some([5.0, 5.0]);
         config.law.pd_optimal.torque_rate_limit_nm_s = Some([1000.0, 1000.0]);
         let scenario = Scenario::new(config).unwrap();
-        let mut controller = Controller::new(&scenario);
+        let mut controller = scenario.make_controller();
         let mut plant = scenario.make_plant();
         let before = allocations();
         let mut bounded = 0;

@@ -1,7 +1,7 @@
 //! The plant daemon: the simulated arm as one [`Hardware`] implementation run
-//! by the library's driver runner ([`pointwise::driver::run`]).
+//! by the library's driver runner ([`pointwise_driver::run`]).
 //!
-//! [`SimulatedArm`] wraps the pure plant model ([`pointwise::plant::Plant`]):
+//! [`SimulatedArm`] wraps the pure plant model ([`pointwise_core::plant::Plant`]):
 //! `write_torque` holds the command (zero-order hold), `advance` integrates
 //! one control period with RK4 at the plant step, and `read_state` returns
 //! what the (optionally quantised and noisy) sensors measure. Everything
@@ -12,12 +12,12 @@
 
 #![warn(missing_docs)]
 
-use pointwise::config::Scenario;
-use pointwise::daemon::PlantReport;
-use pointwise::driver::{run as run_driver, DriverError, Hardware, HardwareError, HardwareState};
-use pointwise::ipc::JOINTS;
-use pointwise::model::Joint2;
-use pointwise::plant::Plant;
+use pointwise_core::model::Joint2;
+use pointwise_core::plant::Plant;
+use pointwise_driver::config::Scenario;
+use pointwise_driver::ipc::JOINTS;
+use pointwise_driver::PlantReport;
+use pointwise_driver::{run as run_driver, DriverError, Hardware, HardwareError, HardwareState};
 
 /// Options of one plant run beyond the scenario.
 #[derive(Debug, Clone, Default)]
@@ -81,7 +81,7 @@ impl Hardware for SimulatedArm {
 
 /// Runs the plant daemon through the scenario (k = 0..=N) or until a signal.
 pub fn run(scenario: &Scenario, options: &PlantRunOptions) -> Result<PlantReport, DriverError> {
-    let mut config = pointwise::driver::RunnerConfig::from_scenario(scenario);
+    let mut config = pointwise_driver::RunnerConfig::from_scenario(scenario);
     if let Some(name) = &options.node_name {
         config.node_name = name.clone();
     }

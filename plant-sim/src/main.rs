@@ -1,7 +1,7 @@
 //! `plant-sim`: the simulated SCARA arm as a process of its own.
 
 use clap::Parser;
-use pointwise::config::{Config, Scenario};
+use pointwise_driver::config::{Config, ConfigError, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -21,15 +21,15 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    pointwise::logging::init();
+    pointwise_driver::logging::init();
     let args = Args::parse();
     let run = || -> Result<(), Box<dyn std::error::Error>> {
         let config = match &args.config {
             Some(p) => Config::load(p)?,
             None => Config::default(),
         };
-        let scenario = Scenario::new(config).map_err(pointwise::config::ConfigError::Invalid)?;
-        pointwise::daemon::install_signal_handlers();
+        let scenario = Scenario::new(config).map_err(ConfigError::Invalid)?;
+        pointwise_driver::signals::install_signal_handlers();
         let report = plant_sim::run(
             &scenario,
             &plant_sim::PlantRunOptions {
@@ -37,7 +37,7 @@ fn main() -> ExitCode {
             },
         )?;
         if let Some(path) = &args.report {
-            pointwise::daemon::report::write_report(path, &report)?;
+            pointwise_driver::report::write_report(path, &report)?;
         }
         Ok(())
     };

@@ -6,8 +6,8 @@
 //! --workspace` build the `plant-sim` binary itself, which the root package's
 //! daemon tests start next to `pointwise`.
 
-use pointwise::driver::RESEND_INTERVAL;
-use pointwise::ipc::{status, JointState, ServiceNames, StateObserver};
+use pointwise_driver::ipc::{status, JointState, ServiceNames, StateObserver};
+use pointwise_driver::RESEND_INTERVAL;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};

@@ -314,7 +314,7 @@ pub fn run(
     let capacity = (scenario.steps as usize + 2).min(MAX_SAMPLES);
     let mut lp = Loop {
         ports,
-        controller: Controller::new(scenario),
+        controller: scenario.make_controller(),
         scenario: scenario.clone(),
         safety: cfg.safety,
         torque_limits: scenario.limits,

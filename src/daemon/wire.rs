@@ -1,77 +1,12 @@
-//! Conversions between the core's values and the wire messages, in one place so
-//! every process encodes and decodes them the same way.
+//! The trace row a telemetry record describes (the recorder's and the plots'
+//! view of a run); the wire conversions themselves live in
+//! [`pointwise_driver::wire`].
 
-use crate::control::ControlStep;
-use crate::ipc::{JointState, Telemetry};
-use crate::law::{Fallback, LawDiagnostics};
-use crate::model::{Joint2, JointState2};
-use crate::qp::QpStatus;
+pub use pointwise_driver::wire::*;
+
+use crate::ipc::Telemetry;
+use crate::law::LawDiagnostics;
 use crate::sim::TraceRow;
-
-/// Wire code of a QP outcome (`Telemetry::qp_status`): 0 no QP (RMAC),
-/// 1 solved, 2 iteration cap, 3 infeasible, 4 not positive definite, 5 non-finite data.
-pub fn qp_status_code(status: Option<QpStatus>) -> u32 {
-    match status {
-        None => 0,
-        Some(QpStatus::Solved) => 1,
-        Some(QpStatus::IterationCap) => 2,
-        Some(QpStatus::Infeasible) => 3,
-        Some(QpStatus::NotPositiveDefinite) => 4,
-        Some(QpStatus::NonFinite) => 5,
-    }
-}
-
-/// Inverse of [`qp_status_code`]; unknown codes read as `NonFinite`.
-pub fn qp_status_from_code(code: u32) -> Option<QpStatus> {
-    match code {
-        0 => None,
-        1 => Some(QpStatus::Solved),
-        2 => Some(QpStatus::IterationCap),
-        3 => Some(QpStatus::Infeasible),
-        4 => Some(QpStatus::NotPositiveDefinite),
-        _ => Some(QpStatus::NonFinite),
-    }
-}
-
-/// Wire code of a fallback (`Telemetry::fallback`): the enum's discriminant.
-pub fn fallback_code(f: Fallback) -> u32 {
-    f as u32
-}
-
-/// Inverse of [`fallback_code`]; unknown codes read as `ZeroTorque`.
-pub fn fallback_from_code(code: u32) -> Fallback {
-    match code {
-        0 => Fallback::None,
-        1 => Fallback::ClippedIterate,
-        2 => Fallback::Saturated,
-        _ => Fallback::ZeroTorque,
-    }
-}
-
-/// The joint state a message carries.
-pub fn joint_state(msg: &JointState) -> JointState2 {
-    JointState2 {
-        q: Joint2::from(msg.q_rad),
-        qd: Joint2::from(msg.qd_rad_s),
-    }
-}
-
-/// Fills the per-cycle fields of a telemetry record from one control step.
-pub fn fill_telemetry(t: &mut Telemetry, step: &ControlStep, state: &JointState2) {
-    let d = &step.diagnostics;
-    t.time_s = step.t_s;
-    t.desired_tip_m = step.desired.position.into();
-    t.actual_tip_m = step.tip.into();
-    t.error_m = step.error.into();
-    t.q_rad = state.q.into();
-    t.qd_rad_s = state.qd.into();
-    t.tau_nm = step.tau.into();
-    t.gains = d.gains;
-    t.qp_iterations = d.qp_iterations;
-    t.qp_status = qp_status_code(d.qp_status);
-    t.active_bounds = d.torque_at_bound;
-    t.fallback = fallback_code(d.fallback);
-}
 
 /// The trace row and diagnostics a telemetry record describes.
 pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
@@ -96,39 +31,4 @@ pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
         jacobian_damping_m: 0.0,
     };
     (row, diagnostics)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::{Config, Scenario};
-    use crate::control::safety::StateLimits;
-    use crate::control::Controller;
-    use proptest::prelude::*;
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(1000))]
-
-        /// Any 64 bytes read as a JointState: the controller either refuses the
-        /// state (and commands the safe action) or runs the law on it, and the
-        /// torque is finite and in bounds either way.
-        #[test]
-        fn arbitrary_joint_state_bytes_never_give_an_unsafe_torque(bytes in proptest::collection::vec(any::<u8>(), 64)) {
-            assert_eq!(std::mem::size_of::<JointState>(), 64);
-            // SAFETY: JointState is a repr(C) plain struct of integers and floats,
-            // every bit pattern is a valid value; read_unaligned needs no alignment.
-            let msg: JointState = unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast()) };
-            let _ = msg.check_layout();
-            let scenario = Scenario::new(Config::default()).unwrap();
-            let state = joint_state(&msg);
-            let mut controller = Controller::new(&scenario);
-            let t = scenario.time_of_step(msg.sequence);
-            let step = controller.step(t, &state);
-            prop_assert!(scenario.limits.contains(&step.tau), "{:?} -> {:?}", msg, step.tau);
-            // What the daemon feeds the law passes the limits check first.
-            if StateLimits::from_config(&scenario.config.safety).check(&state).is_ok() {
-                prop_assert!(state.q.iter().all(|v| v.is_finite()));
-            }
-        }
-    }
 }

@@ -8,14 +8,13 @@ mod record;
 pub use record::{write_trace_csv, RunRecord, Summary, SummaryBuilder, TraceRow, TRACE_HEADER};
 
 use crate::config::Scenario;
-use crate::control::Controller;
 
 /// Runs the scenario's N control steps and samples k = 0..=N.
 ///
 /// At each k the controller sees the plant's measured state at t_k; for k < N
 /// the plant then integrates one period under that torque.
 pub fn run_offline(scenario: &Scenario) -> RunRecord {
-    let mut controller = Controller::new(scenario);
+    let mut controller = scenario.make_controller();
     let mut plant = scenario.make_plant();
     let mut builder = SummaryBuilder::new(scenario);
     let mut rows = Vec::with_capacity(scenario.steps as usize + 1);

@@ -11,20 +11,17 @@
 //!   sleep-then-spin, with and without SCHED_FIFO;
 //! * each law's compute time per cycle, in-process, on the paper scenario;
 //! * what stalls a pinned SCHED_FIFO thread on this machine, and who
-//!   (scheduler, interrupts, hypervisor): [`stalls`].
+//!   (scheduler, interrupts, hypervisor): [`super::stalls`].
 
-use crate::config::{ClockMode, Config, Scenario, WaitMode};
-use crate::control::Controller;
-use crate::daemon::stop_requested;
-use crate::ipc::{
+use pointwise::config::{ClockMode, Config, Scenario, WaitMode};
+use pointwise::daemon::stop_requested;
+use pointwise::ipc::{
     monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand,
 };
-use crate::law::LawKind;
-use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
+use pointwise::law::LawKind;
+use pointwise::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
 use serde::Serialize;
 use std::time::Duration;
-
-pub mod stalls;
 
 /// One round-trip series: its percentiles and its raw samples (ns).
 #[derive(Debug, Clone, Default)]
@@ -77,7 +74,7 @@ pub fn ping(
     period_ns: u64,
     spin_ns: u64,
     count: u64,
-    mut plant: Option<(&mut crate::plant::Plant, &Scenario)>,
+    mut plant: Option<(&mut pointwise::plant::Plant, &Scenario)>,
 ) -> Result<Series, IpcError> {
     let mut ports = PlantPorts::open(names, "pointwise-bench-ping")?;
     let mut samples = LatencySamples::with_capacity(count as usize);
@@ -110,7 +107,7 @@ pub fn ping(
         }
         timer.wait();
         if let Some((p, _)) = plant.as_mut() {
-            p.step(&crate::model::Joint2::from(held));
+            p.step(&pointwise::model::Joint2::from(held));
         }
         let mut s = JointState::new(seq, 0, [0.0; 2], [0.0; 2]);
         if let Some((p, sc)) = plant.as_mut() {
@@ -215,7 +212,7 @@ pub fn wakeup_lateness(
 pub fn law_compute(
     config: &Config,
     repeats: u32,
-) -> Result<Vec<(LawKind, Percentiles)>, crate::config::ScenarioError> {
+) -> Result<Vec<(LawKind, Percentiles)>, pointwise::config::ScenarioError> {
     let mut out = Vec::new();
     for law in [LawKind::Rmac, LawKind::PointwiseOptimal, LawKind::PdOptimal] {
         let mut c = config.clone();
@@ -224,7 +221,7 @@ pub fn law_compute(
         let mut samples =
             LatencySamples::with_capacity(((scenario.steps + 1) * u64::from(repeats)) as usize);
         for _ in 0..repeats {
-            let mut controller = Controller::new(&scenario);
+            let mut controller = scenario.make_controller();
             let mut plant = scenario.make_plant();
             for k in 0..=scenario.steps {
                 let state = plant.measure();
@@ -241,7 +238,7 @@ pub fn law_compute(
 
 /// Applies the bench process's real-time settings (core, SCHED_FIFO) and says
 /// what was granted.
-pub fn pin_self(core: usize, fifo_priority: u8) -> crate::rt::RealtimeGrant {
+pub fn pin_self(core: usize, fifo_priority: u8) -> pointwise::rt::RealtimeGrant {
     apply_realtime(Some(core), fifo_priority, true)
 }
 

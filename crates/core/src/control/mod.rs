@@ -3,7 +3,6 @@
 
 pub mod safety;
 
-use crate::config::Scenario;
 use crate::law::{AnyLaw, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{Joint2, JointState2, Scara, Task2};
 use crate::path::{AnyPath, Path, PathSample};
@@ -36,13 +35,14 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// The controller of a scenario, with a fresh law.
-    pub fn new(scenario: &Scenario) -> Self {
+    /// A controller from its parts: the controller's `model` of the arm, the
+    /// desired `path`, a fresh `law` and the torque bound it enforces.
+    pub fn new(model: Scara, path: AnyPath, law: AnyLaw, limits: TorqueLimits) -> Self {
         Self {
-            model: scenario.controller_model,
-            path: scenario.path,
-            law: scenario.make_law(),
-            limits: scenario.limits,
+            model,
+            path,
+            law,
+            limits,
         }
     }
 

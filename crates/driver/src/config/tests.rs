@@ -7,15 +7,18 @@ fn scenario_err(text: &str) -> String {
 
 #[test]
 fn paper_toml_is_the_default_and_gives_1982_steps() {
-    let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/paper.toml"
+    ))
+    .unwrap();
     let c = Config::parse(&text).unwrap();
     assert_eq!(c, Config::default());
     let s = Scenario::new(c).unwrap();
     assert_eq!(s.steps, 1982);
     assert_eq!(s.substeps, 10);
     let tip = s.true_model.forward_kinematics(&s.initial_state.q);
-    assert!((tip - crate::model::Task2::new(0.48, 0.13)).norm() < 1e-12);
+    assert!((tip - pointwise_core::model::Task2::new(0.48, 0.13)).norm() < 1e-12);
     assert!(s.initial_state.q[1] > 0.0);
 }
 
@@ -144,7 +147,7 @@ mod fuzz {
             let Ok(config) = Config::parse(&text) else { return Ok(()) };
             match Scenario::new(config) {
                 Ok(s) => {
-                    let mut c = crate::control::Controller::new(&s);
+                    let mut c = s.make_controller();
                     let step = c.step(0.0, &s.initial_state);
                     prop_assert!(s.limits.contains(&step.tau));
                 }

@@ -1,13 +1,16 @@
 //! `pointwise bench latency`: the loop's latency beside the transport's floor.
 
+mod measure;
+mod stalls;
+
 use super::{BenchEchoArgs, CliResult, LatencyArgs};
-use pointwise::bench::stalls::StallReport;
-use pointwise::bench::{self, Series, WakeStrategy};
+use measure::{Series, WakeStrategy};
 use pointwise::config::{Config, Scenario, WaitMode};
 use pointwise::daemon::ControllerReport;
 use pointwise::ipc::ServiceNames;
 use pointwise::rt::Percentiles;
 use serde::Serialize;
+use stalls::StallReport;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::process::{Child, Command};
@@ -93,8 +96,8 @@ fn raw_floor(
     // Children inherit the scheduler and affinity: spawn them before this
     // process takes its core at SCHED_FIFO, or a busy-polling parent starves them.
     let mut child = spawn_echo(me, prefix, mode)?;
-    bench::pin_self(PLANT_CORE, FIFO_PRIORITY);
-    let result = bench::ping(&names, mode, period_ns, spin_ns, count, None);
+    measure::pin_self(PLANT_CORE, FIFO_PRIORITY);
+    let result = measure::ping(&names, mode, period_ns, spin_ns, count, None);
     pointwise::rt::release_realtime();
     stop(&mut child);
     Ok(result?)
@@ -108,7 +111,7 @@ fn full_loop(
     args: &LatencyArgs,
     work: &std::path::Path,
 ) -> Result<(Series, ControllerReport), Box<dyn std::error::Error>> {
-    let config = bench::loop_config(base, prefix, args.rate, args.duration, mode);
+    let config = measure::loop_config(base, prefix, args.rate, args.duration, mode);
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
     let cfg_path = work.join("loop.toml");
@@ -126,9 +129,9 @@ fn full_loop(
     let names = ServiceNames::new(prefix, &config.robot.name);
     let mut plant = scenario.make_plant();
     let period_ns = (scenario.control_period_s * 1e9).round() as u64;
-    bench::pin_self(PLANT_CORE, FIFO_PRIORITY);
+    measure::pin_self(PLANT_CORE, FIFO_PRIORITY);
     let spin_ns = (config.realtime.spin_finish_s * 1e9).round() as u64;
-    let series = bench::ping(
+    let series = measure::ping(
         &names,
         mode,
         period_ns,
@@ -161,7 +164,7 @@ fn us(p: &Percentiles) -> String {
 fn write_histogram(path: &std::path::Path, samples: &[i64]) -> std::io::Result<()> {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(f, "bucket_ns,count")?;
-    for (b, n) in bench::histogram(samples, 1000, 2_000_000) {
+    for (b, n) in measure::histogram(samples, 1000, 2_000_000) {
         writeln!(f, "{b},{n}")?;
     }
     f.flush()
@@ -199,19 +202,19 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     );
 
     // 1. Each law's compute time, in-process.
-    let law = bench::law_compute(&base, 5)?;
+    let law = measure::law_compute(&base, 5)?;
 
     // 2. Wake-up lateness on the controller's core, four ways.
-    let grant = bench::pin_self(CONTROLLER_CORE, 0);
+    let grant = measure::pin_self(CONTROLLER_CORE, 0);
     let mut variants = BTreeMap::new();
     let mut period_errors = BTreeMap::new();
     let mut fifo_granted = false;
     for fifo in [false, true] {
         if fifo {
-            fifo_granted = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
+            fifo_granted = measure::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
         }
         for strategy in [WakeStrategy::SleepOnly, WakeStrategy::SleepThenSpin] {
-            let w = bench::wakeup_lateness(period_ns, spin_ns, count, strategy);
+            let w = measure::wakeup_lateness(period_ns, spin_ns, count, strategy);
             let name = format!(
                 "{}{}",
                 match strategy {
@@ -235,8 +238,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     pointwise::rt::release_realtime();
 
     // 2b. What stalls a pinned SCHED_FIFO thread on this machine, and who takes the time.
-    let probe_fifo = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
-    let stalls = bench::stalls::probe_stalls(CONTROLLER_CORE, probe_fifo, period_ns, count);
+    let probe_fifo = measure::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
+    let stalls = stalls::probe_stalls(CONTROLLER_CORE, probe_fifo, period_ns, count);
     pointwise::rt::release_realtime();
 
     // 3. Transport floor and 4. full loop, busy-poll then event, plant side on core 0.
@@ -466,7 +469,7 @@ fn print_stalls(s: &StallReport) {
             "SCHED_OTHER"
         },
         s.core,
-        bench::stalls::SPIN_SHARE * 100.0,
+        stalls::SPIN_SHARE * 100.0,
         s.spun_ns as f64 / 1e9,
         s.gaps_over_10us,
         s.gaps_over_100us,
@@ -515,7 +518,7 @@ fn date_utc() -> String {
 /// The hidden echo side of the raw ping-pong.
 pub fn echo(args: &BenchEchoArgs) -> CliResult {
     pointwise::daemon::install_signal_handlers();
-    let grant = bench::pin_self(CONTROLLER_CORE, FIFO_PRIORITY);
+    let grant = measure::pin_self(CONTROLLER_CORE, FIFO_PRIORITY);
     for w in &grant.warnings {
         tracing::warn!("{w}");
     }
@@ -524,6 +527,6 @@ pub fn echo(args: &BenchEchoArgs) -> CliResult {
         "event" => WaitMode::Event,
         other => return Err(format!("unknown mode {other:?}").into()),
     };
-    bench::echo(&ServiceNames::new(&args.prefix, "bench"), mode)?;
+    measure::echo(&ServiceNames::new(&args.prefix, "bench"), mode)?;
     Ok(())
 }

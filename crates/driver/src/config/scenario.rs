@@ -1,14 +1,15 @@
 //! A validated configuration turned into the parts a run needs.
 
 use super::{Config, PathConfig};
-use crate::law::{
+use pointwise_core::control::Controller;
+use pointwise_core::law::{
     AnyLaw, LawKind, PdOptimal, PdOptimalSettings, PointwiseOptimal, PointwiseOptimalSettings,
     Rmac, RmacSettings, TorqueLimits,
 };
-use crate::model::{Elbow, JointState2, Scara, ScaraParams, Task2};
-use crate::path::{AnyPath, Circle, Path, QuinticLine};
-use crate::plant::{Plant, PlantOptions};
-use crate::qp::HildrethSettings;
+use pointwise_core::model::{Elbow, JointState2, Scara, ScaraParams, Task2};
+use pointwise_core::path::{AnyPath, Circle, Path, QuinticLine};
+use pointwise_core::plant::{Plant, PlantOptions};
+use pointwise_core::qp::HildrethSettings;
 
 /// Smallest |sin q2| allowed along the path: closer to the stretched or folded
 /// arm, the Jacobian is too ill-conditioned to track a path through (about 1.1°).
@@ -156,7 +157,7 @@ impl Scenario {
             .map_err(|e| invalid("path", format!("start point: {e}")))?;
 
         let law = &config.law;
-        if !super::super::law::check_weights(&law.q_weights) {
+        if !pointwise_core::law::check_weights(&law.q_weights) {
             return Err(invalid(
                 "law.q_weights",
                 "each weight must be a finite number > 0",
@@ -330,6 +331,16 @@ impl Scenario {
                 ))
             }
         }
+    }
+
+    /// A fresh controller: the controller's model, the path, a fresh law and the bound.
+    pub fn make_controller(&self) -> Controller {
+        Controller::new(
+            self.controller_model,
+            self.path,
+            self.make_law(),
+            self.limits,
+        )
     }
 
     /// A fresh plant at the initial state.

@@ -7,13 +7,14 @@ use std::time::Duration;
 use super::hardware::{Hardware, HardwareError, HardwareState};
 use super::watchdog::{safe_torque, CommandWatchdog, Verdict};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
-use crate::daemon::{stop_requested, PlantReport};
 use crate::ipc::{
     monotonic_ns, status, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand, JOINTS,
 };
-use crate::law::TorqueLimits;
-use crate::model::Joint2;
+use crate::report::PlantReport;
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
+use crate::signals::stop_requested;
+use pointwise_core::law::TorqueLimits;
+use pointwise_core::model::Joint2;
 
 /// How often an unanswered state is re-sent while the plant waits without a
 /// deadline (before the first answer, and in lockstep), and how often a
@@ -377,8 +378,8 @@ impl<H: Hardware> Runner<'_, H> {
 
 /// Runs `hardware` as the plant of `config.names.robot` until the last step
 /// (`config.steps`) or a stop request (SIGINT/SIGTERM with
-/// [`install_signal_handlers`](crate::daemon::install_signal_handlers), or
-/// [`request_stop`](crate::daemon::request_stop)).
+/// [`install_signal_handlers`](crate::signals::install_signal_handlers), or
+/// [`request_stop`](crate::signals::request_stop)).
 ///
 /// Setup (ports, real-time settings, `enable`) may allocate and log; the loop
 /// does neither, apart from iceoryx2's own per-sample allocation. On the way

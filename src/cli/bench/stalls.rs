@@ -15,8 +15,8 @@
 //! real-time throttling (`sched_rt_runtime_us`), which would otherwise stop a
 //! SCHED_FIFO spinner for 50 ms every second.
 
-use crate::daemon::stop_requested;
-use crate::rt::{monotonic_ns, DeadlineTimer, LatencySamples, Percentiles};
+use pointwise::daemon::stop_requested;
+use pointwise::rt::{monotonic_ns, DeadlineTimer, LatencySamples, Percentiles};
 use serde::Serialize;
 
 /// A gap between two clock reads longer than this (ns) counts as a stall.
@@ -246,9 +246,9 @@ mod tests {
     #[test]
     fn the_probe_accounts_for_its_spinning_time() {
         // Pinned, so that the core's counters are the probe's.
-        let pinned = crate::rt::apply_realtime(Some(0), 0, false).pinned_core == Some(0);
+        let pinned = pointwise::rt::apply_realtime(Some(0), 0, false).pinned_core == Some(0);
         let r = probe_stalls(0, false, 1_000_000, 20);
-        crate::rt::release_realtime();
+        pointwise::rt::release_realtime();
         // 20 windows of up to 750 µs (less when a wake-up was late).
         assert!(
             r.spun_ns > 0 && r.spun_ns < 20 * 1_000_000 + r.stalled_ns,

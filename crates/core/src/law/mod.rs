@@ -151,7 +151,7 @@ impl ControlLaw for AnyLaw {
 }
 
 /// Diagonal weight of the task-space acceleration objective (Q = diag(q)).
-pub(crate) fn check_weights(q: &[f64; 2]) -> bool {
+pub fn check_weights(q: &[f64; 2]) -> bool {
     q.iter().all(|w| w.is_finite() && *w > 0.0)
 }
 

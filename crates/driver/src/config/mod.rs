@@ -6,8 +6,8 @@ mod scenario;
 
 pub use scenario::{Scenario, ScenarioError};
 
-use crate::law::{LawKind, PdTarget, SingularityDamping};
-use crate::model::{Elbow, ScaraParams};
+use pointwise_core::law::{LawKind, PdTarget, SingularityDamping};
+use pointwise_core::model::{Elbow, ScaraParams};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -246,7 +246,7 @@ pub struct QpConfig {
 
 impl Default for QpConfig {
     fn default() -> Self {
-        let s = crate::qp::HildrethSettings::default();
+        let s = pointwise_core::qp::HildrethSettings::default();
         Self {
             tolerance: s.tolerance,
             max_sweeps: s.max_sweeps,
@@ -317,6 +317,7 @@ impl ClockMode {
 }
 
 pub use crate::ipc::WaitMode;
+pub use pointwise_core::control::safety::{FaultRecovery, SafeAction, SafetyConfig};
 
 /// Shared-memory transport settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -356,67 +357,6 @@ impl Default for RealtimeConfig {
             fifo_priority: 80,
             lock_memory: true,
             spin_finish_s: 200e-6,
-        }
-    }
-}
-
-/// What a daemon commands when it must keep the arm safe.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum SafeAction {
-    /// Zero torque: the arm coasts.
-    #[default]
-    ZeroTorque,
-    /// Damping brake tau = −D qd, clipped to the torque bound.
-    Damping,
-}
-
-/// How a watchdog fault is left.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum FaultRecovery {
-    /// Leave the fault as soon as fresh, valid input resumes.
-    #[default]
-    OnFreshInput,
-    /// Stay in the safe action until an explicit reset (a restart of the daemon).
-    ExplicitReset,
-}
-
-/// Watchdogs, input checks and safe actions (issue: faults and bad input).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SafetyConfig {
-    /// Plant watchdog: no fresh torque command for this many control periods
-    /// starts the safe action (default 3).
-    pub command_timeout_periods: u32,
-    /// Controller: a joint state older than this many control periods (by its
-    /// publish time) is stale and never fed to the law (default 3).
-    pub state_timeout_periods: u32,
-    /// Safe action of both daemons.
-    pub safe_action: SafeAction,
-    /// Damping of the damping brake per joint (N·m·s/rad).
-    pub damping_nm_s_rad: [f64; 2],
-    /// How a watchdog fault is left.
-    pub recovery: FaultRecovery,
-    /// Joint angle limits, lower and upper per joint (rad); a state outside is refused.
-    pub joint_position_limits_rad: [[f64; 2]; 2],
-    /// Joint speed limit per joint (rad/s); a state faster is refused.
-    pub joint_velocity_limit_rad_s: [f64; 2],
-}
-
-impl Default for SafetyConfig {
-    fn default() -> Self {
-        Self {
-            command_timeout_periods: 3,
-            state_timeout_periods: 3,
-            safe_action: SafeAction::ZeroTorque,
-            damping_nm_s_rad: [0.5, 0.2],
-            recovery: FaultRecovery::OnFreshInput,
-            joint_position_limits_rad: [
-                [-2.0 * std::f64::consts::PI, 2.0 * std::f64::consts::PI],
-                [-3.1, 3.1],
-            ],
-            joint_velocity_limit_rad_s: [20.0, 20.0],
         }
     }
 }

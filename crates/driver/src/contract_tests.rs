@@ -9,7 +9,7 @@ use crate::ipc::services::{
 };
 use crate::ipc::{status, JointState, Message, Telemetry, TorqueCommand, LAYOUT_VERSION};
 
-const DOC: &str = include_str!("../../docs/driver.md");
+const DOC: &str = include_str!("../../../docs/driver.md");
 
 /// One documented field: offset, name, type.
 #[derive(Debug, PartialEq, Eq)]

@@ -9,8 +9,8 @@
 
 use crate::config::{FaultRecovery, SafeAction};
 use crate::ipc::JOINTS;
-use crate::law::TorqueLimits;
-use crate::model::Joint2;
+use pointwise_core::law::TorqueLimits;
+use pointwise_core::model::Joint2;
 
 /// What the watchdog decided for one check.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -86,7 +86,7 @@ impl CommandWatchdog {
 /// The safe torque (N·m): zero, or the damping brake `-D qd` clipped to the
 /// bound. Always finite and inside `limits` (a non-finite rate gives zero).
 /// The same rule as the controller's safe action
-/// ([`crate::control::safety::safe_torque`]), on wire arrays.
+/// ([`pointwise_core::control::safety::safe_torque`]), on wire arrays.
 pub fn safe_torque(
     action: SafeAction,
     damping_nm_s_rad: &[f64; JOINTS],
@@ -95,7 +95,7 @@ pub fn safe_torque(
 ) -> [f64; JOINTS] {
     let qd = Joint2::from(*qd_rad_s);
     let qd = Some(&qd).filter(|v| v.iter().all(|x| x.is_finite()));
-    crate::control::safety::safe_torque(action, qd, damping_nm_s_rad, limits).into()
+    pointwise_core::control::safety::safe_torque(action, qd, damping_nm_s_rad, limits).into()
 }
 
 #[cfg(test)]

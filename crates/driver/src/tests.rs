@@ -8,7 +8,7 @@ use std::time::Duration;
 use super::*;
 use crate::config::{ClockMode, SafetyConfig, WaitMode};
 use crate::ipc::{mode, ControllerPorts, ServiceNames, TorqueCommand, JOINTS};
-use crate::law::TorqueLimits;
+use pointwise_core::law::TorqueLimits;
 
 /// A simulated arm that records every torque written to it.
 struct RecordingArm {

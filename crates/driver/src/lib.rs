@@ -1,0 +1,49 @@
+//! pointwise's driver crate: everything a hardware driver needs to make an arm —
+//! simulated or real — the plant process the controller talks to, and nothing
+//! for plots, recordings or the command line. The wire contract is written
+//! down in `docs/driver.md`.
+//!
+//! * [`ipc`]: the wire messages (`#[repr(C)]`, zero-copy) and the iceoryx2
+//!   services of a robot.
+//! * [`config`]: the scenario file (TOML) that the controller and every plant
+//!   of a robot read, validated into a [`config::Scenario`].
+//! * [`rt`]: absolute deadlines, pinning, SCHED_FIFO, mlockall, statistics.
+//! * [`Hardware`]: the small trait a driver implements (read the joint state,
+//!   write a torque; optional `advance`, `enable`, `disable` hooks).
+//! * [`run`]: the runner that owns the loop for any [`Hardware`]: the
+//!   iceoryx2 ports, both clocks (realtime and lockstep), the absolute-deadline
+//!   timing, the torque bound (every written torque is clipped and finite), the
+//!   plant watchdog with its safe action, and the [`PlantReport`].
+//! * [`CommandWatchdog`] and [`safe_torque`]: the watchdog's pure logic.
+//!
+//! * [`signals`], [`logging`], [`report`]: a daemon's shutdown flag, its log
+//!   set-up and its run report.
+//!
+//! `plant-sim` is one implementation (the RK4 arm of
+//! [`pointwise_core::plant`]); a driver for a real arm is another, in a crate
+//! of its own that depends on this one and on `pointwise-core`.
+
+#![warn(missing_docs)]
+
+pub mod config;
+mod hardware;
+pub mod ipc;
+pub mod logging;
+pub mod report;
+pub mod rt;
+mod runner;
+pub mod signals;
+mod watchdog;
+pub mod wire;
+
+pub use report::PlantReport;
+
+pub use hardware::{Hardware, HardwareError, HardwareState};
+pub use runner::{run, DriverError, RunnerConfig, FINAL_ANSWER_WAIT, RESEND_INTERVAL};
+pub use watchdog::{safe_torque, CommandWatchdog, Verdict};
+
+#[cfg(test)]
+mod contract_tests;
+
+#[cfg(test)]
+mod tests;

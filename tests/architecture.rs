@@ -1,0 +1,103 @@
+//! The layering the compiler cannot see on its own: the core crate stays pure
+//! and the driver crate stays free of the application's heavy dependencies.
+//! Read off `cargo tree`, so a new dependency anywhere below a crate counts.
+
+use std::process::Command;
+
+/// The crates that `cargo tree` lists below `package` (normal and build
+/// dependencies, the package itself included), one name per entry.
+fn dependencies_of(package: &str) -> Vec<String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args([
+            "tree",
+            "--offline",
+            "--edges",
+            "normal,build",
+            "--prefix",
+            "none",
+        ])
+        .args(["--format", "{p}", "--package", package])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("cargo tree runs");
+    assert!(
+        out.status.success(),
+        "cargo tree -p {package} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("utf-8");
+    let names: Vec<String> = text
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .map(str::to_string)
+        .collect();
+    assert!(
+        names.iter().any(|n| n == package),
+        "cargo tree -p {package} did not list the package itself:\n{text}"
+    );
+    names
+}
+
+fn assert_none_of(package: &str, forbidden: &[&str]) {
+    let deps = dependencies_of(package);
+    let found: Vec<&str> = forbidden
+        .iter()
+        .copied()
+        .filter(|f| deps.iter().any(|d| d == f))
+        .collect();
+    assert!(
+        found.is_empty(),
+        "{package} must not depend on {found:?} (cargo tree -p {package})"
+    );
+}
+
+#[test]
+fn the_core_depends_on_nalgebra_and_serde_only() {
+    assert_none_of(
+        "pointwise-core",
+        &[
+            "iceoryx2",
+            "tracing",
+            "tracing-subscriber",
+            "clap",
+            "plotters",
+            "mcap",
+            "toml",
+            "serde_json",
+            "libc",
+            "core_affinity",
+            "pointwise-driver",
+            "pointwise",
+        ],
+    );
+    let deps = dependencies_of("pointwise-core");
+    assert!(deps.iter().any(|d| d == "nalgebra") && deps.iter().any(|d| d == "serde"));
+}
+
+#[test]
+fn the_driver_crate_has_nothing_for_plots_recordings_or_the_cli() {
+    assert_none_of(
+        "pointwise-driver",
+        &[
+            "clap",
+            "plotters",
+            "mcap",
+            "dejavu",
+            "png",
+            "indicatif",
+            "pointwise",
+        ],
+    );
+}
+
+#[test]
+fn plant_sim_is_a_driver_built_on_the_driver_and_core_crates_alone() {
+    let deps = dependencies_of("plant-sim");
+    assert!(deps.iter().any(|d| d == "pointwise-driver"));
+    assert!(deps.iter().any(|d| d == "pointwise-core"));
+    assert!(
+        !deps.iter().any(|d| d == "pointwise"),
+        "plant-sim must not depend on the pointwise application"
+    );
+}
