@@ -4,6 +4,7 @@
 
 use crate::law::TorqueLimits;
 use crate::model::{Joint2, JointState2};
+use crate::settings::{at_least_one, non_negative_each, positive_each, SettingsError};
 use serde::{Deserialize, Serialize};
 
 /// What a daemon commands when it must keep the arm safe.
@@ -64,6 +65,31 @@ impl Default for SafetyConfig {
             ],
             joint_velocity_limit_rad_s: [20.0, 20.0],
         }
+    }
+}
+
+impl SafetyConfig {
+    /// Checks the settings on their own: timeouts of at least one period,
+    /// damping >= 0, speed limits > 0, and angle limits finite with lower <
+    /// upper. Whether the start state lies inside the limits is the scenario's
+    /// check.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        at_least_one("command_timeout_periods", self.command_timeout_periods)?;
+        at_least_one("state_timeout_periods", self.state_timeout_periods)?;
+        non_negative_each("damping_nm_s_rad", &self.damping_nm_s_rad)?;
+        positive_each(
+            "joint_velocity_limit_rad_s",
+            &self.joint_velocity_limit_rad_s,
+        )?;
+        for (i, [lo, hi]) in self.joint_position_limits_rad.iter().enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(SettingsError::new(
+                    format!("joint_position_limits_rad[{i}]"),
+                    format!("[{lo}, {hi}] must be finite with lower < upper"),
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

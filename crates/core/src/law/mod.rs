@@ -8,12 +8,14 @@ mod limits;
 mod pd_optimal;
 mod pointwise_optimal;
 mod rmac;
+mod settings;
 mod task_space;
 
 pub use limits::{TorqueLimits, TorqueLimitsError};
 pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdQp, PdTarget};
 pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
 pub use rmac::{Rmac, RmacSettings};
+pub use settings::LawSettings;
 pub use task_space::{SingularityDamping, TaskSpace};
 
 use crate::model::{Joint2, JointState2, Scara};

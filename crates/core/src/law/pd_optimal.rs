@@ -21,6 +21,7 @@ use super::{
 use crate::model::{Joint2, JointState2, Scara};
 use crate::path::PathSample;
 use crate::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
+use crate::settings::{non_negative, positive, positive_each, SettingsError};
 use nalgebra::{Matrix2, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -43,27 +44,67 @@ pub enum PdTarget {
     Literal,
 }
 
-/// Settings of the PD-optimal law.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Settings of the PD-optimal law. As the `[law.pd_optimal]` table it holds
+/// the law's own keys; the fields shared with the other laws (weights,
+/// period, damping, solver) are not read from that table but filled in by
+/// [`LawSettings::build`](super::LawSettings::build).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct PdOptimalSettings {
     /// Diagonal of the objective weight Q (dimensionless, > 0).
+    #[serde(skip)]
     pub q_weights: [f64; 2],
-    /// Which target acceleration.
+    /// Which target acceleration: `horizon` (default) or `literal`.
     pub target: PdTarget,
-    /// Horizon h of the target and of the gain scaling (s).
+    /// Horizon h of the target and of the gain scaling (s); default 5 ms.
     pub horizon_s: f64,
-    /// Ridge relative to the trace of the scaled Hessian (dimensionless).
+    /// Ridge relative to the trace of the scaled Hessian (dimensionless); default 1e-4.
     pub ridge_relative: f64,
     /// Control period, used to predict the joint velocity and the torque rate (s).
+    #[serde(skip)]
     pub control_period_s: f64,
     /// Optional joint speed limit one period ahead (rad/s per joint).
     pub joint_velocity_limit_rad_s: Option<[f64; 2]>,
     /// Optional torque rate limit (N·m/s per joint).
     pub torque_rate_limit_nm_s: Option<[f64; 2]>,
     /// Inverse-Jacobian damping near singularities.
+    #[serde(skip)]
     pub damping: SingularityDamping,
     /// Hildreth solver settings.
+    #[serde(skip)]
     pub qp: HildrethSettings,
+}
+
+impl Default for PdOptimalSettings {
+    fn default() -> Self {
+        Self {
+            q_weights: [1.0, 1.0],
+            target: PdTarget::Horizon,
+            horizon_s: 0.005,
+            ridge_relative: 1e-4,
+            control_period_s: 0.001,
+            joint_velocity_limit_rad_s: None,
+            torque_rate_limit_nm_s: None,
+            damping: SingularityDamping::default(),
+            qp: HildrethSettings::default(),
+        }
+    }
+}
+
+impl PdOptimalSettings {
+    /// Checks the law's own keys: a horizon > 0, a ridge >= 0, and optional
+    /// velocity and rate limits > 0.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        positive("horizon_s", self.horizon_s)?;
+        non_negative("ridge_relative", self.ridge_relative)?;
+        if let Some(v) = &self.joint_velocity_limit_rad_s {
+            positive_each("joint_velocity_limit_rad_s", v)?;
+        }
+        if let Some(v) = &self.torque_rate_limit_nm_s {
+            positive_each("torque_rate_limit_nm_s", v)?;
+        }
+        Ok(())
+    }
 }
 
 /// The PD-optimal law with its solver and the previous torque (for the rate rows).

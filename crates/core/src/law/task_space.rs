@@ -3,6 +3,7 @@
 
 use crate::model::{JointState2, Mat2, Scara, Task2};
 use crate::path::PathSample;
+use crate::settings::{positive, SettingsError};
 use serde::{Deserialize, Serialize};
 
 /// Damped least-squares inverse of the Jacobian near singular configurations
@@ -11,7 +12,7 @@ use serde::{Deserialize, Serialize};
 /// singular value `sigma_min` of J falls below `threshold_m`, and 0 otherwise, so
 /// the exact inverse is used away from the singularity.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SingularityDamping {
     /// Smallest singular value of J below which damping starts (m/rad).
     pub threshold_m: f64,
@@ -29,11 +30,10 @@ impl Default for SingularityDamping {
 }
 
 impl SingularityDamping {
-    /// True when both values are finite and positive.
-    pub fn is_valid(&self) -> bool {
-        [self.threshold_m, self.max_damping_m]
-            .iter()
-            .all(|v| v.is_finite() && *v > 0.0)
+    /// Checks that both values are finite and positive.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        positive("threshold_m", self.threshold_m)?;
+        positive("max_damping_m", self.max_damping_m).map(|_| ())
     }
 }
 

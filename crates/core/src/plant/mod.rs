@@ -8,14 +8,25 @@
 use crate::law::TorqueLimits;
 use crate::model::{Joint2, JointState2, Scara};
 use crate::rng::SplitMix64;
+use crate::settings::{non_negative, non_negative_each, SettingsError};
+use serde::{Deserialize, Serialize};
 
-/// Plant options (all effects off when zero).
+/// How the plant integrates, and the hardware effects it adds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantOptions {
     /// RK4 step (s).
     pub step_s: f64,
     /// RK4 steps per control period.
     pub substeps: u32,
+    /// Friction and sensor effects.
+    pub effects: PlantEffects,
+}
+
+/// Non-ideal hardware effects of the simulated arm (the `[plant]` table of a
+/// scenario); all zero, i.e. off, by default and in the paper's scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantEffects {
     /// Viscous friction per joint (N·m·s/rad).
     pub viscous_friction_nm_s_rad: [f64; 2],
     /// Coulomb friction per joint (N·m).
@@ -26,8 +37,21 @@ pub struct PlantOptions {
     pub position_noise_rad: f64,
     /// Standard deviation of velocity noise (rad/s).
     pub velocity_noise_rad_s: f64,
-    /// Noise seed.
+    /// Seed of the sensor noise.
     pub noise_seed: u64,
+}
+
+impl PlantEffects {
+    /// Checks that every friction coefficient, the encoder resolution and the
+    /// noise levels are finite and >= 0.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        non_negative_each("viscous_friction_nm_s_rad", &self.viscous_friction_nm_s_rad)?;
+        non_negative_each("coulomb_friction_nm", &self.coulomb_friction_nm)?;
+        non_negative("encoder_resolution_rad", self.encoder_resolution_rad)?;
+        non_negative("position_noise_rad", self.position_noise_rad)?;
+        non_negative("velocity_noise_rad_s", self.velocity_noise_rad_s)?;
+        Ok(())
+    }
 }
 
 /// The simulated arm and its clock.
@@ -57,7 +81,7 @@ impl Plant {
             state: initial,
             periods: 0,
             out_of_bounds_commands: 0,
-            rng: SplitMix64::new(options.noise_seed),
+            rng: SplitMix64::new(options.effects.noise_seed),
         }
     }
 
@@ -83,7 +107,7 @@ impl Plant {
 
     /// What the sensors report: the true state quantised and with noise.
     pub fn measure(&mut self) -> JointState2 {
-        let o = self.options;
+        let o = self.options.effects;
         let mut m = self.state;
         if o.encoder_resolution_rad > 0.0 {
             let r = o.encoder_resolution_rad;
@@ -120,7 +144,7 @@ impl Plant {
     }
 
     fn derivative(&self, s: &JointState2, tau: &Joint2) -> JointState2 {
-        let o = &self.options;
+        let o = &self.options.effects;
         let mut applied = *tau;
         for i in 0..2 {
             applied[i] -= o.viscous_friction_nm_s_rad[i] * s.qd[i];
@@ -159,12 +183,10 @@ mod tests {
         PlantOptions {
             step_s: 1e-4,
             substeps: 10,
-            viscous_friction_nm_s_rad: [0.0; 2],
-            coulomb_friction_nm: [0.0; 2],
-            encoder_resolution_rad: 0.0,
-            position_noise_rad: 0.0,
-            velocity_noise_rad_s: 0.0,
-            noise_seed: 7,
+            effects: PlantEffects {
+                noise_seed: 7,
+                ..PlantEffects::default()
+            },
         }
     }
 
@@ -202,7 +224,7 @@ mod tests {
     #[test]
     fn viscous_friction_dissipates_energy() {
         let mut o = options();
-        o.viscous_friction_nm_s_rad = [0.5, 0.5];
+        o.effects.viscous_friction_nm_s_rad = [0.5, 0.5];
         let mut p = plant(o);
         let m = Scara::new(ScaraParams::PAPER).unwrap();
         let e0 = m.kinetic_energy(&p.true_state().q, &p.true_state().qd);
@@ -216,12 +238,12 @@ mod tests {
     #[test]
     fn sensor_effects_are_seeded_and_bounded() {
         let mut o = options();
-        o.encoder_resolution_rad = 1e-3;
+        o.effects.encoder_resolution_rad = 1e-3;
         let mut p = plant(o);
         let q = p.measure().q;
         assert!((q[0] / 1e-3 - (q[0] / 1e-3).round()).abs() < 1e-9);
         assert!((q - p.true_state().q).amax() <= 0.5e-3 + 1e-15);
-        o.position_noise_rad = 1e-3;
+        o.effects.position_noise_rad = 1e-3;
         let (mut a, mut b) = (plant(o), plant(o));
         let (ma, mb) = (a.measure(), b.measure());
         assert_eq!(ma, mb);

@@ -3,6 +3,7 @@
 use core::fmt;
 
 use nalgebra::{Cholesky, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
 
 /// Default sweep-to-sweep multiplier change at which a solve counts as converged.
 const DEFAULT_TOLERANCE: f64 = 1e-7;
@@ -28,8 +29,10 @@ const FEASIBILITY_ROUNDING: f64 = 1e-12;
 const SINGULAR_PIVOT: f64 = f64::EPSILON;
 
 /// Settings of the Hildreth solver. All quantities are dimensionless numbers
-/// (the solver does not know physical units).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// (the solver does not know physical units). As the `[law.qp]` table of a
+/// scenario, unknown keys are refused and omitted ones take these defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct HildrethSettings {
     /// Convergence threshold. A solve is `Solved` once no multiplier changed by
     /// more than this (absolute) amount during one sweep *and* every used row
@@ -96,6 +99,17 @@ impl fmt::Display for QpSettingsError {
 }
 
 impl std::error::Error for QpSettingsError {}
+
+impl From<QpSettingsError> for crate::settings::SettingsError {
+    fn from(e: QpSettingsError) -> Self {
+        match e {
+            QpSettingsError::InvalidTolerance { value } => {
+                Self::new("tolerance", format!("{value} must be a finite number > 0"))
+            }
+            QpSettingsError::ZeroMaxSweeps => Self::new("max_sweeps", "0 must be at least 1"),
+        }
+    }
+}
 
 /// Outcome of one [`Hildreth::solve`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -6,8 +6,10 @@ mod scenario;
 
 pub use scenario::{Scenario, ScenarioError};
 
-use pointwise_core::law::{LawKind, PdTarget, SingularityDamping};
+pub use pointwise_core::law::LawSettings;
 use pointwise_core::model::{Elbow, ScaraParams};
+pub use pointwise_core::plant::PlantEffects;
+use pointwise_core::settings::{non_negative, positive, SettingsError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -26,11 +28,11 @@ pub struct Config {
     /// The desired tip path.
     pub path: PathConfig,
     /// The control law.
-    pub law: LawConfig,
+    pub law: LawSettings,
     /// Rates and integration step.
     pub timing: TimingConfig,
     /// Non-ideal plant effects (all off in the paper scenario).
-    pub plant: PlantConfig,
+    pub plant: PlantEffects,
     /// Shared-memory transport.
     pub ipc: IpcConfig,
     /// Real-time settings of the daemons.
@@ -45,6 +47,24 @@ pub struct Config {
 pub struct RobotConfig {
     /// Robot name: services live under `pointwise/<name>/` (ASCII letters, digits, `-`, `_`).
     pub name: String,
+}
+
+impl RobotConfig {
+    /// Checks the name: non-empty ASCII letters, digits, `-` or `_`.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let name = &self.name;
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(SettingsError::new(
+                "name",
+                format!("{name:?} must be non-empty ASCII letters, digits, '-' or '_'"),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for RobotConfig {
@@ -151,110 +171,6 @@ impl Default for PathConfig {
     }
 }
 
-/// The control law and its settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LawConfig {
-    /// Which law runs.
-    pub kind: LawKind,
-    /// Fixed velocity gains per axis for RMAC and pointwise optimal (1/s).
-    pub kv: [f64; 2],
-    /// Fixed position gains per axis for RMAC and pointwise optimal (1/s²).
-    pub kp: [f64; 2],
-    /// Diagonal of the objective weight Q of both QP laws.
-    pub q_weights: [f64; 2],
-    /// PD-optimal specifics.
-    pub pd_optimal: PdOptimalConfig,
-    /// Pointwise-optimal specifics.
-    pub pointwise_optimal: PointwiseOptimalConfig,
-    /// QP solver settings of both QP laws.
-    pub qp: QpConfig,
-    /// Inverse-Jacobian damping near singularities.
-    pub singularity: SingularityDamping,
-}
-
-impl Default for LawConfig {
-    fn default() -> Self {
-        Self {
-            kind: LawKind::PdOptimal,
-            kv: [12.0, 12.0],
-            kp: [36.0, 36.0],
-            q_weights: [1.0, 1.0],
-            pd_optimal: PdOptimalConfig::default(),
-            pointwise_optimal: PointwiseOptimalConfig::default(),
-            qp: QpConfig::default(),
-            singularity: SingularityDamping::default(),
-        }
-    }
-}
-
-/// PD-optimal settings (DESIGN.md section 2).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PdOptimalConfig {
-    /// Target acceleration: `horizon` (default) or `literal`.
-    pub target: PdTarget,
-    /// Horizon h (s); default 5 ms.
-    pub horizon_s: f64,
-    /// Hessian ridge relative to its trace; default 1e-4.
-    pub ridge_relative: f64,
-    /// Optional joint speed limit one period ahead (rad/s).
-    pub joint_velocity_limit_rad_s: Option<[f64; 2]>,
-    /// Optional torque rate limit (N·m/s).
-    pub torque_rate_limit_nm_s: Option<[f64; 2]>,
-}
-
-impl Default for PdOptimalConfig {
-    fn default() -> Self {
-        Self {
-            target: PdTarget::Horizon,
-            horizon_s: 0.005,
-            ridge_relative: 1e-4,
-            joint_velocity_limit_rad_s: None,
-            torque_rate_limit_nm_s: None,
-        }
-    }
-}
-
-/// Pointwise-optimal settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PointwiseOptimalConfig {
-    /// Hessian ridge relative to its trace; default 1e-9 (only guards rank loss).
-    pub ridge_relative: f64,
-}
-
-impl Default for PointwiseOptimalConfig {
-    fn default() -> Self {
-        Self {
-            ridge_relative: 1e-9,
-        }
-    }
-}
-
-/// Hildreth solver settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct QpConfig {
-    /// Stop when no multiplier moves by more than this in a sweep; default 1e-7 (the paper's).
-    pub tolerance: f64,
-    /// Sweep cap; default 1000.
-    pub max_sweeps: u32,
-    /// Start each solve from the previous cycle's multipliers; default true.
-    pub warm_start: bool,
-}
-
-impl Default for QpConfig {
-    fn default() -> Self {
-        let s = pointwise_core::qp::HildrethSettings::default();
-        Self {
-            tolerance: s.tolerance,
-            max_sweeps: s.max_sweeps,
-            warm_start: s.warm_start,
-        }
-    }
-}
-
 /// Rates and integration step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -267,6 +183,28 @@ pub struct TimingConfig {
     pub duration_s: Option<f64>,
 }
 
+impl TimingConfig {
+    /// Checks the period and the plant step, and returns the number of plant
+    /// steps per control period: the step must divide the period a whole
+    /// number of times (at most 1e6). The duration is checked against the
+    /// path by the scenario.
+    pub fn validate(&self) -> Result<u32, SettingsError> {
+        let control_period_s = positive("control_period_s", self.control_period_s)?;
+        let plant_step_s = positive("plant_step_s", self.plant_step_s)?;
+        let ratio = control_period_s / plant_step_s;
+        let substeps = ratio.round();
+        if !(substeps >= 1.0 && (ratio - substeps).abs() <= 1e-9 * ratio && substeps <= 1e6) {
+            return Err(SettingsError::new(
+                "plant_step_s",
+                format!(
+                    "{plant_step_s} s must divide timing.control_period_s = {control_period_s} s a whole number of times"
+                ),
+            ));
+        }
+        Ok(substeps as u32)
+    }
+}
+
 impl Default for TimingConfig {
     fn default() -> Self {
         Self {
@@ -275,24 +213,6 @@ impl Default for TimingConfig {
             duration_s: None,
         }
     }
-}
-
-/// Non-ideal plant effects; all zero (off) by default.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct PlantConfig {
-    /// Viscous friction per joint (N·m·s/rad).
-    pub viscous_friction_nm_s_rad: [f64; 2],
-    /// Coulomb friction per joint (N·m).
-    pub coulomb_friction_nm: [f64; 2],
-    /// Encoder resolution (rad); 0 = continuous.
-    pub encoder_resolution_rad: f64,
-    /// Standard deviation of joint position noise (rad).
-    pub position_noise_rad: f64,
-    /// Standard deviation of joint velocity noise (rad/s).
-    pub velocity_noise_rad_s: f64,
-    /// Seed of the sensor noise.
-    pub noise_seed: u64,
 }
 
 /// Who paces the loop.
@@ -331,6 +251,23 @@ pub struct IpcConfig {
     pub wait: WaitMode,
 }
 
+impl IpcConfig {
+    /// Checks the prefix: ASCII letters, digits, `-`, `_`, `/` and `.` only.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        if !self
+            .prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_/.".contains(c))
+        {
+            return Err(SettingsError::new(
+                "prefix",
+                "may hold only ASCII letters, digits, '-', '_', '/' and '.'",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Real-time settings of the daemons; each falls back with one warning if refused.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -347,6 +284,27 @@ pub struct RealtimeConfig {
     /// only. Default 200 us: on the 2-core VM this was measured on, a sleeping
     /// thread wakes 50-150 us late, and the spin must cover that.
     pub spin_finish_s: f64,
+}
+
+impl RealtimeConfig {
+    /// Checks the FIFO priority (0 or 1..=99) and that the spin before each
+    /// deadline is >= 0 and shorter than the control period (s).
+    pub fn validate(&self, control_period_s: f64) -> Result<(), SettingsError> {
+        if self.fifo_priority > 99 {
+            return Err(SettingsError::new(
+                "fifo_priority",
+                format!("{} must be 0 (off) or 1..=99", self.fifo_priority),
+            ));
+        }
+        let spin = non_negative("spin_finish_s", self.spin_finish_s)?;
+        if spin >= control_period_s {
+            return Err(SettingsError::new(
+                "spin_finish_s",
+                format!("{spin} s must be shorter than the control period {control_period_s} s"),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for RealtimeConfig {

@@ -46,12 +46,44 @@ fn bad_values_name_their_field() {
         ("[law.qp]\nmax_sweeps = 0\n", "law.qp.max_sweeps"),
         ("[realtime]\nspin_finish_s = 0.01\n", "realtime.spin_finish_s"),
         ("[robot]\nname = \"a b\"\n", "robot.name"),
+        ("[law]\nkp = [1.0, -1.0]\n", "law.kp[1]"),
+        ("[law.qp]\ntolerance = nan\n", "law.qp.tolerance"),
+        ("[law.singularity]\nmax_damping_m = 0.0\n", "law.singularity.max_damping_m"),
+        ("[law.pointwise_optimal]\nridge_relative = -1.0\n", "law.pointwise_optimal.ridge_relative"),
+        ("[law.pd_optimal]\ntorque_rate_limit_nm_s = [1.0, 0.0]\n", "law.pd_optimal.torque_rate_limit_nm_s[1]"),
+        ("[plant]\ncoulomb_friction_nm = [0.0, -0.1]\n", "plant.coulomb_friction_nm[1]"),
+        ("[safety]\ncommand_timeout_periods = 0\n", "safety.command_timeout_periods"),
+        ("[safety]\njoint_position_limits_rad = [[1.0, 0.0], [-3.0, 3.0]]\n", "safety.joint_position_limits_rad[0]"),
+        ("[realtime]\nfifo_priority = 100\n", "realtime.fifo_priority"),
+        ("[ipc]\nprefix = \"a b\"\n", "ipc.prefix"),
     ];
     for (text, field) in cases {
         let e = scenario_err(text);
         assert!(e.starts_with(&format!("{field}:")), "{text:?} gave {e:?}");
         assert!(!e.contains('\n'));
     }
+}
+
+#[test]
+fn embedded_settings_tables_refuse_unknown_keys_and_keep_their_defaults() {
+    for table in [
+        "law.qp",
+        "law.pd_optimal",
+        "law.pointwise_optimal",
+        "law.singularity",
+        "plant",
+        "safety",
+    ] {
+        let e = Config::parse(&format!("[{table}]\nno_such_key = 1\n")).unwrap_err();
+        assert!(e.contains("no_such_key"), "[{table}] gave {e:?}");
+    }
+    // Keys the law tables do not own (the shared ones, filled in when the law
+    // is built) are unknown there too.
+    assert!(Config::parse("[law.pd_optimal]\nq_weights = [1.0, 1.0]\n").is_err());
+    let c = Config::parse("[law.qp]\nmax_sweeps = 50\n").unwrap();
+    assert_eq!(c.law.qp.max_sweeps, 50);
+    assert_eq!(c.law.qp.tolerance, 1e-7, "an omitted key keeps its default");
+    assert_eq!(Config::parse("").unwrap(), Config::default());
 }
 
 #[test]

@@ -1,0 +1,112 @@
+//! The `[law]` table of a scenario: which law runs and the settings of all
+//! three, each checking itself, and the one place that turns them into a law.
+
+use super::{
+    check_weights, AnyLaw, LawKind, PdOptimal, PdOptimalSettings, PointwiseOptimal,
+    PointwiseOptimalSettings, Rmac, RmacSettings, SingularityDamping, TorqueLimits,
+};
+use crate::qp::HildrethSettings;
+use crate::settings::{non_negative_each, SettingsError};
+use serde::{Deserialize, Serialize};
+
+/// The control law and its settings. The fixed gains, the objective weights,
+/// the solver and the singularity damping are shared by the laws that use
+/// them; `pd_optimal` and `pointwise_optimal` hold what is each law's own.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LawSettings {
+    /// Which law runs.
+    pub kind: LawKind,
+    /// Fixed velocity gains per axis for RMAC and pointwise optimal (1/s, >= 0).
+    pub kv: [f64; 2],
+    /// Fixed position gains per axis for RMAC and pointwise optimal (1/s², >= 0).
+    pub kp: [f64; 2],
+    /// Diagonal of the objective weight Q of both QP laws (dimensionless, > 0).
+    pub q_weights: [f64; 2],
+    /// PD-optimal's own settings (`[law.pd_optimal]`).
+    pub pd_optimal: PdOptimalSettings,
+    /// Pointwise optimal's own settings (`[law.pointwise_optimal]`).
+    pub pointwise_optimal: PointwiseOptimalSettings,
+    /// Hildreth solver settings of both QP laws (`[law.qp]`).
+    pub qp: HildrethSettings,
+    /// Inverse-Jacobian damping near singularities (`[law.singularity]`).
+    pub singularity: SingularityDamping,
+}
+
+impl Default for LawSettings {
+    fn default() -> Self {
+        Self {
+            kind: LawKind::PdOptimal,
+            kv: [12.0, 12.0],
+            kp: [36.0, 36.0],
+            q_weights: [1.0, 1.0],
+            pd_optimal: PdOptimalSettings::default(),
+            pointwise_optimal: PointwiseOptimalSettings::default(),
+            qp: HildrethSettings::default(),
+            singularity: SingularityDamping::default(),
+        }
+    }
+}
+
+impl LawSettings {
+    /// Checks every field of every law; the error names the field within this
+    /// table (`q_weights`, `pd_optimal.horizon_s`, `qp.max_sweeps`, …).
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        if !check_weights(&self.q_weights) {
+            return Err(SettingsError::new(
+                "q_weights",
+                "each weight must be a finite number > 0",
+            ));
+        }
+        non_negative_each("kv", &self.kv)?;
+        non_negative_each("kp", &self.kp)?;
+        self.pd_optimal
+            .validate()
+            .map_err(|e| e.within("pd_optimal"))?;
+        self.pointwise_optimal
+            .validate()
+            .map_err(|e| e.within("pointwise_optimal"))?;
+        self.qp
+            .validate()
+            .map_err(|e| SettingsError::from(e).within("qp"))?;
+        self.singularity
+            .validate()
+            .map_err(|e| e.within("singularity"))
+    }
+
+    /// A fresh instance of the law `kind`, enforcing `limits`, for a loop of
+    /// period `control_period_s` (s). Call [`validate`](Self::validate) first.
+    pub fn build(&self, limits: TorqueLimits, control_period_s: f64) -> AnyLaw {
+        match self.kind {
+            LawKind::Rmac => AnyLaw::Rmac(Rmac::new(
+                RmacSettings {
+                    kv: self.kv,
+                    kp: self.kp,
+                    damping: self.singularity,
+                },
+                limits,
+            )),
+            LawKind::PointwiseOptimal => AnyLaw::PointwiseOptimal(PointwiseOptimal::new(
+                PointwiseOptimalSettings {
+                    kv: self.kv,
+                    kp: self.kp,
+                    q_weights: self.q_weights,
+                    damping: self.singularity,
+                    qp: self.qp,
+                    ..self.pointwise_optimal
+                },
+                limits,
+            )),
+            LawKind::PdOptimal => AnyLaw::PdOptimal(PdOptimal::new(
+                PdOptimalSettings {
+                    q_weights: self.q_weights,
+                    control_period_s,
+                    damping: self.singularity,
+                    qp: self.qp,
+                    ..self.pd_optimal
+                },
+                limits,
+            )),
+        }
+    }
+}
