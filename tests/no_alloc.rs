@@ -49,7 +49,7 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
         for k in 0..=scenario.steps {
             let state = plant.measure();
             let step = controller.step(scenario.time_of_step(k), &state);
-            bounded += usize::from(controller.limits().contains(&step.tau));
+            bounded += usize::from(controller.limits().contains(&step.tau.nm()));
             plant.step(&step.tau);
         }
         let used = allocations() - before;

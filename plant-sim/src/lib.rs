@@ -1,5 +1,5 @@
 //! The plant daemon: the simulated arm as one [`Hardware`] implementation run
-//! by the library's driver runner ([`pointwise_driver::run`]).
+//! by the library's driver runner ([`pointwise_driver::run_simulator`]).
 //!
 //! [`SimulatedArm`] wraps the pure plant model ([`pointwise_core::plant::Plant`]):
 //! `write_torque` holds the command (zero-order hold), `advance` integrates
@@ -12,12 +12,13 @@
 
 #![warn(missing_docs)]
 
-use pointwise_core::model::Joint2;
+use pointwise_core::law::BoundedTorque;
 use pointwise_core::plant::Plant;
 use pointwise_driver::config::Scenario;
-use pointwise_driver::ipc::JOINTS;
 use pointwise_driver::PlantReport;
-use pointwise_driver::{run as run_driver, DriverError, Hardware, HardwareError, HardwareState};
+use pointwise_driver::{
+    run_simulator, DriverError, Hardware, HardwareError, HardwareState, Simulator,
+};
 
 /// Options of one plant run beyond the scenario.
 #[derive(Debug, Clone, Default)]
@@ -30,7 +31,7 @@ pub struct PlantRunOptions {
 #[derive(Debug, Clone)]
 pub struct SimulatedArm {
     plant: Plant,
-    held_nm: Joint2,
+    held: BoundedTorque,
     control_period_s: f64,
 }
 
@@ -39,7 +40,7 @@ impl SimulatedArm {
     pub fn new(scenario: &Scenario) -> Self {
         Self {
             plant: scenario.make_plant(),
-            held_nm: Joint2::zeros(),
+            held: BoundedTorque::ZERO,
             control_period_s: scenario.control_period_s,
         }
     }
@@ -62,20 +63,18 @@ impl Hardware for SimulatedArm {
         })
     }
 
-    fn write_torque(&mut self, tau_nm: [f64; JOINTS]) -> Result<(), HardwareError> {
-        self.held_nm = Joint2::from(tau_nm);
+    fn write_torque(&mut self, tau: BoundedTorque) -> Result<(), HardwareError> {
+        self.held = tau;
         Ok(())
     }
+}
 
+impl Simulator for SimulatedArm {
     /// Integrates one control period (the plant's substeps are fixed by the
     /// scenario, so `period_s` equals the scenario's control period).
     fn advance(&mut self, _period_s: f64) -> Result<(), HardwareError> {
-        self.plant.step(&self.held_nm);
+        self.plant.step(&self.held);
         Ok(())
-    }
-
-    fn is_simulated(&self) -> bool {
-        true
     }
 }
 
@@ -86,5 +85,5 @@ pub fn run(scenario: &Scenario, options: &PlantRunOptions) -> Result<PlantReport
         config.node_name = name.clone();
     }
     let mut arm = SimulatedArm::new(scenario);
-    run_driver(&mut arm, &config)
+    run_simulator(&mut arm, scenario.config.ipc.clock, &config)
 }

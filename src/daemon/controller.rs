@@ -15,8 +15,8 @@
 //! safe action is commanded every period until states resume. Recovery is
 //! `on-fresh-input` (the next valid state is controlled again) or
 //! `explicit-reset` (latched until the daemon restarts). Every torque passes one
-//! function, `Loop::publish_command`, which clips it to the bound and zeroes a
-//! non-finite one, whatever produced it.
+//! function, `Loop::publish_command`, which takes only a
+//! [`BoundedTorque`]: the core's cycle or the safe action has bounded it.
 //!
 //! Nothing is logged and nothing is allocated by this code inside a cycle;
 //! statistics go to preallocated storage and a once-per-second summary is
@@ -33,7 +33,7 @@ use crate::ipc::{
     fault, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames, Telemetry,
     TorqueCommand,
 };
-use crate::law::TorqueLimits;
+use crate::law::{BoundedTorque, TorqueLimits};
 use crate::model::Joint2;
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
 use std::time::Duration;
@@ -87,16 +87,16 @@ struct Loop {
 }
 
 impl Loop {
-    /// The one way a torque leaves the controller: clipped to the bound, finite.
+    /// The one way a torque leaves the controller. Its type says it passed
+    /// the limit check (the core's cycle or the safe action made it).
     fn publish_command(
         &mut self,
         answering: &JointState,
-        tau: &Joint2,
+        tau: BoundedTorque,
         flags: u32,
-    ) -> Result<Joint2, DaemonError> {
-        let (tau, _, _) = self.torque_limits.clamp(tau);
+    ) -> Result<BoundedTorque, DaemonError> {
         self.sequence += 1;
-        let mut cmd = TorqueCommand::new(self.sequence, flags, answering, tau.into());
+        let mut cmd = TorqueCommand::new(self.sequence, flags, answering, tau);
         cmd.publish_time_ns = monotonic_ns();
         self.ports.publish_torque(&cmd)?;
         Ok(tau)
@@ -166,7 +166,7 @@ impl Loop {
                 if step.diagnostics.fallback != crate::law::Fallback::None {
                     flags |= mode::FALLBACK;
                 }
-                let tau = self.publish_command(state, &step.tau, flags)?;
+                let tau = self.publish_command(state, step.tau, flags)?;
                 let t = &mut self.telemetry;
                 t.state_sequence = state.sequence;
                 fill_telemetry(t, &step, &measured);
@@ -203,7 +203,7 @@ impl Loop {
             &self.safety.damping_nm_s_rad,
             &self.torque_limits,
         );
-        let tau = self.publish_command(state, &tau, mode::SAFE_STOP | mode::FAULT)?;
+        let tau = self.publish_command(state, tau, mode::SAFE_STOP | mode::FAULT)?;
         self.report.safe_commands += 1;
         let t = &mut self.telemetry;
         t.state_sequence = state.sequence;
@@ -285,7 +285,7 @@ impl Loop {
                 &self.safety.damping_nm_s_rad,
                 &self.torque_limits,
             );
-            let _ = self.publish_command(&last, &tau, mode::SAFE_STOP);
+            let _ = self.publish_command(&last, tau, mode::SAFE_STOP);
         }
     }
 }

@@ -1,5 +1,6 @@
 use super::*;
 use crate::ipc::{JointState, Telemetry, TorqueCommand};
+use crate::law::BoundedTorque;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("pointwise-record-{name}-{}", std::process::id()));
@@ -12,7 +13,8 @@ fn feed(sink: &mut McapSink, from: u64, to: u64) {
         let mut s = JointState::new(k, k * 1_000_000, [0.1, 0.2], [0.0, 0.0]);
         s.publish_time_ns = 1000 + k;
         sink.joint_state(&s, 2000 + 10 * k).unwrap();
-        let mut c = TorqueCommand::new(k + 1, 0, &s, [k as f64 * 0.001, -0.5]);
+        let mut c = TorqueCommand::new(k + 1, 0, &s, BoundedTorque::ZERO);
+        c.tau_nm = [k as f64 * 0.001, -0.5];
         c.publish_time_ns = 1500 + k;
         sink.torque_command(&c, 2001 + 10 * k).unwrap();
         let mut t = Telemetry::new(k + 1, k, k as f64 * 1e-3);

@@ -3,6 +3,7 @@
 use std::fmt;
 
 use crate::ipc::JOINTS;
+use pointwise_core::law::BoundedTorque;
 
 /// One reading of the arm's joint sensors.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -66,8 +67,8 @@ impl fmt::Display for HardwareError {
 
 impl std::error::Error for HardwareError {}
 
-/// An arm the [`run`](super::run) runner can drive: a simulator or a real
-/// driver.
+/// An arm the [`run`](super::run) runner can drive: a real arm, or (with
+/// [`Simulator`]) a simulated one.
 ///
 /// The runner owns the loop, the IPC, the clocks, the watchdog and the torque
 /// bound; an implementation only moves numbers between the runner and the
@@ -75,39 +76,29 @@ impl std::error::Error for HardwareError {}
 /// [`write_torque`](Self::write_torque). Optional hooks have defaults.
 ///
 /// # Real-time rules
-/// `read_state`, `write_torque` and `advance` run inside the periodic loop:
+/// `read_state`, `write_torque` and a simulator's `advance` run inside the periodic loop:
 /// they must not allocate, log, take locks that a non-real-time thread may
 /// hold, or block longer than a small, bounded time (a fraction of the control
 /// period). `enable` and `disable` run outside the loop and may do anything.
 ///
 /// # Simulators and real arms
-/// A simulator integrates its dynamics in [`advance`](Self::advance), which the
-/// runner calls once per control period after writing that period's torque,
-/// and says so with [`is_simulated`](Self::is_simulated); only simulators can
-/// run in lockstep. On a real arm time passes by itself: keep the default
-/// no-op `advance` and let `write_torque` send the torque to the drives at once.
+/// On a real arm time passes by itself: `write_torque` sends the torque to the
+/// drives at once, and [`run`](super::run) keeps the realtime clock. A
+/// simulator also implements [`Simulator`], whose `advance` the runner calls
+/// once per control period after writing that period's torque; only a
+/// simulator can run in lockstep, and [`run_simulator`](super::run_simulator)
+/// is the only runner that offers it, so the compiler checks the rule.
 pub trait Hardware {
     /// Reads the joint state now. Called once per control period, right
     /// before the state is published.
     fn read_state(&mut self) -> Result<HardwareState, HardwareError>;
 
-    /// Applies `tau_nm` (N·m) until the next call. The runner guarantees every
-    /// component is finite and inside the configured torque bound. Called when
-    /// a fresh command arrives and at every period boundary (also with the
-    /// watchdog's safe torque), so the same value may be written repeatedly.
-    fn write_torque(&mut self, tau_nm: [f64; JOINTS]) -> Result<(), HardwareError>;
-
-    /// Advances a simulator by one control period (s) under the last written
-    /// torque. Real hardware keeps the default, which does nothing.
-    fn advance(&mut self, _period_s: f64) -> Result<(), HardwareError> {
-        Ok(())
-    }
-
-    /// True for a simulator whose time only moves in [`advance`](Self::advance):
-    /// the precondition of lockstep. Default `false` (real hardware).
-    fn is_simulated(&self) -> bool {
-        false
-    }
+    /// Applies `tau` until the next call. Its type guarantees every component
+    /// is finite and inside the configured torque bound (the runner bounds
+    /// each received command once). Called when a fresh command arrives and at
+    /// every period boundary (also with the watchdog's safe torque), so the
+    /// same value may be written repeatedly.
+    fn write_torque(&mut self, tau: BoundedTorque) -> Result<(), HardwareError>;
 
     /// Powers the drives before the loop starts (default: nothing to do).
     fn enable(&mut self) -> Result<(), HardwareError> {
@@ -125,4 +116,41 @@ pub trait Hardware {
     fn status_flags(&self) -> u32 {
         0
     }
+}
+
+/// A simulated arm: [`Hardware`] whose time moves only when the runner
+/// advances it, which is what lockstep needs.
+///
+/// Lockstep is only offered by [`run_simulator`](super::run_simulator), so
+/// real hardware cannot be asked for it; this does not compile:
+///
+/// ```compile_fail
+/// use pointwise_driver::{run_simulator, Hardware, HardwareError, HardwareState, RunnerConfig};
+/// use pointwise_driver::config::{ClockMode, Scenario};
+/// use pointwise_core::law::BoundedTorque;
+///
+/// struct RealArm;
+/// impl Hardware for RealArm {
+///     fn read_state(&mut self) -> Result<HardwareState, HardwareError> {
+///         Ok(HardwareState::default())
+///     }
+///     fn write_torque(&mut self, _tau: BoundedTorque) -> Result<(), HardwareError> {
+///         Ok(())
+///     }
+/// }
+///
+/// let scenario = Scenario::new(Default::default()).unwrap();
+/// let config = RunnerConfig::from_scenario(&scenario);
+/// // error: `RealArm` is not a `Simulator`
+/// let _ = run_simulator(&mut RealArm, ClockMode::Lockstep, &config);
+/// ```
+///
+/// # Real-time rules
+/// `advance` runs inside the periodic loop under the same rules as
+/// [`Hardware::read_state`] and [`Hardware::write_torque`].
+pub trait Simulator: Hardware {
+    /// Advances the simulation by one control period (s) under the last
+    /// written torque. Called once per period, after that period's torque is
+    /// written and before the next state is read.
+    fn advance(&mut self, period_s: f64) -> Result<(), HardwareError>;
 }

@@ -9,13 +9,15 @@
 //!   of a robot read, validated into a [`config::Scenario`].
 //! * [`rt`]: absolute deadlines, pinning, SCHED_FIFO, mlockall, statistics.
 //! * [`Hardware`]: the small trait a driver implements (read the joint state,
-//!   write a torque; optional `advance`, `enable`, `disable` hooks).
-//! * [`run`]: the runner that owns the loop for any [`Hardware`]: the
-//!   iceoryx2 ports, both clocks (realtime and lockstep), the absolute-deadline
-//!   timing, the torque bound (every written torque is clipped and finite), the
-//!   plant watchdog with its safe action, and the [`PlantReport`].
+//!   write a bounded torque; optional `enable`, `disable` hooks), and
+//!   [`Simulator`], the hardware whose time the runner advances.
+//! * [`run`] and [`run_simulator`]: the runner that owns the loop for any
+//!   [`Hardware`] (realtime) or [`Simulator`] (realtime or lockstep): the
+//!   iceoryx2 ports, the absolute-deadline timing, the torque bound (every
+//!   received command is bounded once, into a
+//!   [`BoundedTorque`](pointwise_core::law::BoundedTorque)), the plant
+//!   watchdog with its safe action, and the [`PlantReport`].
 //! * [`CommandWatchdog`] and [`safe_torque`]: the watchdog's pure logic.
-//!
 //! * [`signals`], [`logging`], [`report`]: a daemon's shutdown flag, its log
 //!   set-up and its run report.
 //!
@@ -38,8 +40,10 @@ pub mod wire;
 
 pub use report::PlantReport;
 
-pub use hardware::{Hardware, HardwareError, HardwareState};
-pub use runner::{run, DriverError, RunnerConfig, FINAL_ANSWER_WAIT, RESEND_INTERVAL};
+pub use hardware::{Hardware, HardwareError, HardwareState, Simulator};
+pub use runner::{
+    run, run_simulator, DriverError, RunnerConfig, FINAL_ANSWER_WAIT, RESEND_INTERVAL,
+};
 pub use watchdog::{safe_torque, CommandWatchdog, Verdict};
 
 #[cfg(test)]

@@ -1,19 +1,20 @@
-//! The driver runner: one loop that turns any [`Hardware`] into a pointwise
-//! plant process (IPC, clocks, timing, watchdog, torque bound, report).
+//! The driver runner: one loop that turns any [`Hardware`] (realtime) or
+//! [`Simulator`] (realtime or lockstep) into a pointwise plant process (IPC,
+//! clocks, timing, watchdog, torque bound, report).
 
 use std::fmt;
 use std::time::Duration;
 
-use super::hardware::{Hardware, HardwareError, HardwareState};
+use super::hardware::{Hardware, HardwareError, HardwareState, Simulator};
 use super::watchdog::{safe_torque, CommandWatchdog, Verdict};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
 use crate::ipc::{
-    monotonic_ns, status, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand, JOINTS,
+    monotonic_ns, status, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand,
 };
 use crate::report::PlantReport;
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
 use crate::signals::stop_requested;
-use pointwise_core::law::TorqueLimits;
+use pointwise_core::law::{BoundedTorque, TorqueLimits};
 use pointwise_core::model::Joint2;
 
 /// How often an unanswered state is re-sent while the plant waits without a
@@ -35,8 +36,6 @@ pub struct RunnerConfig {
     pub names: ServiceNames,
     /// iceoryx2 node name.
     pub node_name: String,
-    /// Who paces the loop.
-    pub clock: ClockMode,
     /// How waits for a command are done.
     pub wait: WaitMode,
     /// Control period T (s).
@@ -64,7 +63,6 @@ impl RunnerConfig {
         Self {
             names: ServiceNames::new(&cfg.ipc.prefix, &cfg.robot.name),
             node_name: "pointwise-plant".into(),
-            clock: cfg.ipc.clock,
             wait: cfg.ipc.wait,
             control_period_s: scenario.control_period_s,
             steps: Some(scenario.steps),
@@ -87,8 +85,6 @@ pub enum DriverError {
     /// The hardware reported an error; the runner wrote zero torque (if it
     /// could) and disabled it before returning.
     Hardware(HardwareError),
-    /// Lockstep was asked of hardware that is not a simulator.
-    LockstepNeedsSimulation,
     /// The control period is not a finite number > 0 (s).
     InvalidPeriod(f64),
 }
@@ -98,10 +94,6 @@ impl fmt::Display for DriverError {
         match self {
             Self::Ipc(e) => write!(f, "{e}"),
             Self::Hardware(e) => write!(f, "{e}"),
-            Self::LockstepNeedsSimulation => write!(
-                f,
-                "ipc.clock = \"lockstep\" needs a simulated plant; real hardware runs in realtime"
-            ),
             Self::InvalidPeriod(p) => {
                 write!(f, "control period {p} s must be a finite number > 0")
             }
@@ -131,8 +123,14 @@ impl From<HardwareError> for DriverError {
     }
 }
 
+/// How a period passes on the runner's hardware: a real arm moves by itself,
+/// a simulator is advanced by one period.
+type EndPeriod<H> = fn(&mut H, f64) -> Result<(), HardwareError>;
+
 struct Runner<'h, H: Hardware> {
     hw: &'h mut H,
+    end_period: EndPeriod<H>,
+    clock: ClockMode,
     ports: PlantPorts,
     cfg: RunnerConfig,
     report: PlantReport,
@@ -141,6 +139,8 @@ struct Runner<'h, H: Hardware> {
     watchdog: CommandWatchdog,
     /// The newest accepted command (None until the first arrives).
     held: Option<TorqueCommand>,
+    /// Its torque, bounded once on arrival.
+    held_tau: BoundedTorque,
     /// The last state read from the hardware.
     reading: HardwareState,
     last_published: Option<JointState>,
@@ -163,7 +163,7 @@ impl<H: Hardware> Runner<'_, H> {
         if !r.is_finite() {
             msg.status_flags |= status::FAULT_SENSOR;
         }
-        if self.cfg.clock == ClockMode::Lockstep {
+        if self.clock == ClockMode::Lockstep {
             msg.status_flags |= status::LOCKSTEP;
         }
         if self.saturated {
@@ -193,14 +193,15 @@ impl<H: Hardware> Runner<'_, H> {
         Ok(())
     }
 
-    /// The bounded, finite torque of a command; counts a clipped one.
-    fn bounded(&mut self, cmd: &TorqueCommand) -> [f64; JOINTS] {
+    /// The plant side's one limit check: the bounded, finite torque of a
+    /// received command; counts a clipped one.
+    fn bounded(&mut self, cmd: &TorqueCommand) -> BoundedTorque {
         let tau = Joint2::from(cmd.tau_nm);
         if !self.cfg.limits.contains(&tau) {
             self.report.out_of_bounds_commands += 1;
             self.saturated = true;
         }
-        self.cfg.limits.clamp(&tau).0.into()
+        self.cfg.limits.bound(&tau).0
     }
 
     /// Takes in one command. A command answering a state not yet published
@@ -225,6 +226,7 @@ impl<H: Hardware> Runner<'_, H> {
         }
         let tau = self.bounded(&cmd);
         self.held = Some(cmd);
+        self.held_tau = tau;
         if cmd.state_sequence == last.sequence {
             match self.watchdog.check(last.sequence, Some(cmd.state_sequence)) {
                 Verdict::Command => self.hw.write_torque(tau)?,
@@ -304,10 +306,7 @@ impl<H: Hardware> Runner<'_, H> {
             if verdict == Verdict::Recovered {
                 self.report.watchdog_recoveries += 1;
             }
-            match self.held {
-                Some(c) => self.cfg.limits.clamp(&Joint2::from(c.tau_nm)).0.into(),
-                None => [0.0; JOINTS],
-            }
+            self.held_tau
         };
         self.hw.write_torque(tau)?;
         if verdict == Verdict::Tripped {
@@ -321,13 +320,13 @@ impl<H: Hardware> Runner<'_, H> {
             Some(_) if !self.answers_last() => self.report.late_commands += 1,
             Some(_) => {}
         }
-        self.hw.advance(self.cfg.control_period_s)?;
+        (self.end_period)(self.hw, self.cfg.control_period_s)?;
         self.report.periods += 1;
         Ok(())
     }
 
     fn run(&mut self) -> Result<&'static str, DriverError> {
-        let clock = self.cfg.clock;
+        let clock = self.clock;
         let period_ns = (self.cfg.control_period_s * 1e9).round() as u64;
         let spin_ns = (self.cfg.spin_finish_s * 1e9).round() as u64;
         let mut timer = DeadlineTimer::new(monotonic_ns(), period_ns, spin_ns);
@@ -376,7 +375,8 @@ impl<H: Hardware> Runner<'_, H> {
     }
 }
 
-/// Runs `hardware` as the plant of `config.names.robot` until the last step
+/// Runs the real arm `hardware` as the plant of `config.names.robot`, on the
+/// realtime clock, until the last step
 /// (`config.steps`) or a stop request (SIGINT/SIGTERM with
 /// [`install_signal_handlers`](crate::signals::install_signal_handlers), or
 /// [`request_stop`](crate::signals::request_stop)).
@@ -385,26 +385,44 @@ impl<H: Hardware> Runner<'_, H> {
 /// does neither, apart from iceoryx2's own per-sample allocation. On the way
 /// out (normal or error) the runner writes zero torque and calls `disable`.
 ///
-/// Clocks:
-/// * realtime: state 0 is published and re-sent every [`RESEND_INTERVAL`]
+/// The realtime clock: state 0 is published and re-sent every [`RESEND_INTERVAL`]
 ///   until a controller answers; the periodic clock starts then. At each
 ///   deadline the watchdog picks the command or the safe action, the torque
 ///   is written, a simulator advances one period, and the next state is read
 ///   and published.
-/// * lockstep (simulators only): each state waits for its answer (re-sent
-///   every [`RESEND_INTERVAL`]) before the simulator advances. Simulated time
-///   stands still while waiting, so the watchdog, which counts plant periods,
-///   never fires in lockstep: no period passes without an answer.
 pub fn run<H: Hardware>(
     hardware: &mut H,
+    config: &RunnerConfig,
+) -> Result<PlantReport, DriverError> {
+    run_with(hardware, |_, _| Ok(()), ClockMode::Realtime, config)
+}
+
+/// Runs the simulated arm `simulator` as the plant of `config.names.robot` on
+/// either clock, as [`run`] does a real arm; after each period's torque is
+/// written, the simulator advances one period.
+///
+/// * realtime: as [`run`].
+/// * lockstep: each state waits for its answer (re-sent every
+///   [`RESEND_INTERVAL`]) before the simulator advances. Simulated time
+///   stands still while waiting, so the watchdog, which counts plant periods,
+///   never fires in lockstep: no period passes without an answer.
+pub fn run_simulator<S: Simulator>(
+    simulator: &mut S,
+    clock: ClockMode,
+    config: &RunnerConfig,
+) -> Result<PlantReport, DriverError> {
+    run_with(simulator, S::advance, clock, config)
+}
+
+fn run_with<H: Hardware>(
+    hardware: &mut H,
+    end_period: EndPeriod<H>,
+    clock: ClockMode,
     config: &RunnerConfig,
 ) -> Result<PlantReport, DriverError> {
     let p = config.control_period_s;
     if !(p.is_finite() && p > 0.0) {
         return Err(DriverError::InvalidPeriod(p));
-    }
-    if config.clock == ClockMode::Lockstep && !hardware.is_simulated() {
-        return Err(DriverError::LockstepNeedsSimulation);
     }
     let ports = PlantPorts::open(&config.names, &config.node_name)?;
     let grant = apply_realtime(config.core, config.fifo_priority, config.lock_memory);
@@ -418,9 +436,11 @@ pub fn run<H: Hardware>(
         .min(1 << 20);
     let mut runner = Runner {
         hw: hardware,
+        end_period,
+        clock,
         ports,
         report: PlantReport {
-            clock: config.clock.name().into(),
+            clock: clock.name().into(),
             sched_fifo: grant.sched_fifo,
             pinned_core: grant.pinned_core,
             ..PlantReport::default()
@@ -432,6 +452,7 @@ pub fn run<H: Hardware>(
             config.safety.recovery,
         ),
         held: None,
+        held_tau: BoundedTorque::ZERO,
         reading: HardwareState::default(),
         last_published: None,
         last_fresh_ns: monotonic_ns(),
@@ -447,7 +468,7 @@ pub fn run<H: Hardware>(
     );
     let result = runner.run();
     // Leave the arm without torque whatever happened, then power down.
-    let zero = runner.hw.write_torque([0.0; JOINTS]);
+    let zero = runner.hw.write_torque(BoundedTorque::ZERO);
     let disabled = runner.hw.disable();
     let reason = result?;
     zero?;

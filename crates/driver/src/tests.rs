@@ -8,13 +8,12 @@ use std::time::Duration;
 use super::*;
 use crate::config::{ClockMode, SafetyConfig, WaitMode};
 use crate::ipc::{mode, ControllerPorts, ServiceNames, TorqueCommand, JOINTS};
-use pointwise_core::law::TorqueLimits;
+use pointwise_core::law::{BoundedTorque, TorqueLimits};
 
 /// A simulated arm that records every torque written to it.
 struct RecordingArm {
     written: Arc<Mutex<Vec<[f64; JOINTS]>>>,
     periods: u64,
-    simulated: bool,
 }
 
 impl Hardware for RecordingArm {
@@ -26,29 +25,26 @@ impl Hardware for RecordingArm {
         })
     }
 
-    fn write_torque(&mut self, tau_nm: [f64; JOINTS]) -> Result<(), HardwareError> {
-        self.written.lock().unwrap().push(tau_nm);
+    fn write_torque(&mut self, tau: BoundedTorque) -> Result<(), HardwareError> {
+        self.written.lock().unwrap().push(tau.to_array());
         Ok(())
     }
+}
 
+impl Simulator for RecordingArm {
     fn advance(&mut self, _period_s: f64) -> Result<(), HardwareError> {
         self.periods += 1;
         Ok(())
     }
-
-    fn is_simulated(&self) -> bool {
-        self.simulated
-    }
 }
 
-fn config(tag: &str, clock: ClockMode, steps: u64) -> RunnerConfig {
+fn config(tag: &str, steps: u64) -> RunnerConfig {
     RunnerConfig {
         names: ServiceNames::new(
             &format!("pwtest_driver_{}_{tag}/", std::process::id()),
             "arm",
         ),
         node_name: format!("pwtest_driver_{}_{tag}_plant", std::process::id()),
-        clock,
         wait: WaitMode::Event,
         control_period_s: 0.001,
         steps: Some(steps),
@@ -63,7 +59,7 @@ fn config(tag: &str, clock: ClockMode, steps: u64) -> RunnerConfig {
 
 #[test]
 fn every_written_torque_is_finite_and_bounded_whatever_arrives() {
-    let cfg = config("bound", ClockMode::Lockstep, 6);
+    let cfg = config("bound", 6);
     let written = Arc::new(Mutex::new(Vec::new()));
     let runner_cfg = cfg.clone();
     let log = written.clone();
@@ -71,9 +67,8 @@ fn every_written_torque_is_finite_and_bounded_whatever_arrives() {
         let mut arm = RecordingArm {
             written: log,
             periods: 0,
-            simulated: true,
         };
-        run(&mut arm, &runner_cfg)
+        run_simulator(&mut arm, ClockMode::Lockstep, &runner_cfg)
     });
     let mut ctrl = ControllerPorts::open(&cfg.names, &format!("{}_ctrl", cfg.node_name)).unwrap();
     let wild = [
@@ -95,7 +90,9 @@ fn every_written_torque_is_finite_and_bounded_whatever_arrives() {
             continue; // a re-sent state already answered
         }
         seq += 1;
-        let cmd = TorqueCommand::new(seq, mode::ACTIVE, &state, wild[answered]);
+        // A forged wire message: the torque field is anybody's.
+        let mut cmd = TorqueCommand::new(seq, mode::ACTIVE, &state, BoundedTorque::ZERO);
+        cmd.tau_nm = wild[answered];
         ctrl.publish_torque(&cmd).unwrap();
         answered += 1;
     }
@@ -112,17 +109,4 @@ fn every_written_torque_is_finite_and_bounded_whatever_arrives() {
     }
     assert!(written.contains(&[4.0, -2.0]), "clipped, not dropped");
     assert!(written.contains(&[0.0, 0.0]), "non-finite becomes zero");
-}
-
-#[test]
-fn real_hardware_cannot_run_in_lockstep() {
-    let cfg = config("nolockstep", ClockMode::Lockstep, 1);
-    let mut arm = RecordingArm {
-        written: Arc::default(),
-        periods: 0,
-        simulated: false,
-    };
-    let err = run(&mut arm, &cfg).unwrap_err();
-    assert!(matches!(err, DriverError::LockstepNeedsSimulation), "{err}");
-    assert!(err.to_string().contains("lockstep"));
 }

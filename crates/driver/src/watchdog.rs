@@ -9,7 +9,7 @@
 
 use crate::config::{FaultRecovery, SafeAction};
 use crate::ipc::JOINTS;
-use pointwise_core::law::TorqueLimits;
+use pointwise_core::law::{BoundedTorque, TorqueLimits};
 use pointwise_core::model::Joint2;
 
 /// What the watchdog decided for one check.
@@ -84,7 +84,7 @@ impl CommandWatchdog {
 }
 
 /// The safe torque (N·m): zero, or the damping brake `-D qd` clipped to the
-/// bound. Always finite and inside `limits` (a non-finite rate gives zero).
+/// bound, inside `limits` by its type (a non-finite rate gives zero).
 /// The same rule as the controller's safe action
 /// ([`pointwise_core::control::safety::safe_torque`]), on wire arrays.
 pub fn safe_torque(
@@ -92,10 +92,10 @@ pub fn safe_torque(
     damping_nm_s_rad: &[f64; JOINTS],
     qd_rad_s: &[f64; JOINTS],
     limits: &TorqueLimits,
-) -> [f64; JOINTS] {
+) -> BoundedTorque {
     let qd = Joint2::from(*qd_rad_s);
     let qd = Some(&qd).filter(|v| v.iter().all(|x| x.is_finite()));
-    pointwise_core::control::safety::safe_torque(action, qd, damping_nm_s_rad, limits).into()
+    pointwise_core::control::safety::safe_torque(action, qd, damping_nm_s_rad, limits)
 }
 
 #[cfg(test)]
@@ -146,20 +146,20 @@ mod tests {
         let limits = TorqueLimits::new([4.0, 2.0]).unwrap();
         let d = [0.5, 0.2];
         assert_eq!(
-            safe_torque(SafeAction::Damping, &d, &[2.0, -5.0], &limits),
+            safe_torque(SafeAction::Damping, &d, &[2.0, -5.0], &limits).to_array(),
             [-1.0, 1.0]
         );
         assert_eq!(
-            safe_torque(SafeAction::Damping, &d, &[100.0, -100.0], &limits),
+            safe_torque(SafeAction::Damping, &d, &[100.0, -100.0], &limits).to_array(),
             [-4.0, 2.0]
         );
         assert_eq!(
             safe_torque(SafeAction::Damping, &d, &[f64::NAN, 1.0], &limits),
-            [0.0, 0.0]
+            BoundedTorque::ZERO
         );
         assert_eq!(
             safe_torque(SafeAction::ZeroTorque, &d, &[3.0, 3.0], &limits),
-            [0.0, 0.0]
+            BoundedTorque::ZERO
         );
     }
 }

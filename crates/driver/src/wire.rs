@@ -97,7 +97,7 @@ mod tests {
             let mut controller = scenario.make_controller();
             let t = scenario.time_of_step(msg.sequence);
             let step = controller.step(t, &state);
-            prop_assert!(scenario.limits.contains(&step.tau), "{:?} -> {:?}", msg, step.tau);
+            prop_assert!(scenario.limits.contains(&step.tau.nm()), "{:?} -> {:?}", msg, step.tau);
             // What the daemon feeds the law passes the limits check first.
             if StateLimits::from_config(&scenario.config.safety).check(&state).is_ok() {
                 prop_assert!(state.q.iter().all(|v| v.is_finite()));

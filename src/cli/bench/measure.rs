@@ -18,7 +18,7 @@ use pointwise::daemon::stop_requested;
 use pointwise::ipc::{
     monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand,
 };
-use pointwise::law::LawKind;
+use pointwise::law::{BoundedTorque, LawKind};
 use pointwise::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
 use serde::Serialize;
 use std::time::Duration;
@@ -100,14 +100,14 @@ pub fn ping(
     }
     let spin_ns = spin_ns.min(period_ns / 2);
     let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
-    let mut held = [0.0; 2];
+    let mut held = BoundedTorque::ZERO;
     for seq in 1..=count {
         if stop_requested() {
             break;
         }
         timer.wait();
         if let Some((p, _)) = plant.as_mut() {
-            p.step(&pointwise::model::Joint2::from(held));
+            p.step(&held);
         }
         let mut s = JointState::new(seq, 0, [0.0; 2], [0.0; 2]);
         if let Some((p, sc)) = plant.as_mut() {
@@ -125,7 +125,9 @@ pub fn ping(
         match wait_for_answer(&mut ports, seq, mode, until)? {
             Some((at, c)) => {
                 samples.record(at.saturating_sub(s.publish_time_ns) as i64);
-                held = c.tau_nm;
+                if let Some((_, sc)) = plant.as_ref() {
+                    held = sc.limits.bound(&c.tau_nm.into()).0;
+                }
             }
             None => lost += 1,
         }
@@ -143,7 +145,7 @@ pub fn echo(names: &ServiceNames, mode: WaitMode) -> Result<u64, IpcError> {
         let got = ports.next_state(mode, Duration::from_millis(50))?;
         if let Some(s) = got {
             seq += 1;
-            let mut c = TorqueCommand::new(seq, 0, &s, [0.0; 2]);
+            let mut c = TorqueCommand::new(seq, 0, &s, BoundedTorque::ZERO);
             c.publish_time_ns = monotonic_ns();
             ports.publish_torque(&c)?;
             answered += 1;

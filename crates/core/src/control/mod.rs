@@ -3,8 +3,8 @@
 
 pub mod safety;
 
-use crate::law::{AnyLaw, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
-use crate::model::{Joint2, JointState2, Scara, Task2};
+use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
+use crate::model::{JointState2, Scara, Task2};
 use crate::path::{AnyPath, Path, PathSample};
 
 /// What one cycle computed.
@@ -18,8 +18,8 @@ pub struct ControlStep {
     pub tip: Task2,
     /// Tip error x_d − x (m).
     pub error: Task2,
-    /// Torque to command (N·m): finite and within the bound, always.
-    pub tau: Joint2,
+    /// Torque to command (N·m): finite and within the bound, by its type.
+    pub tau: BoundedTorque,
     /// The law's diagnostics.
     pub diagnostics: LawDiagnostics,
 }
@@ -57,8 +57,8 @@ impl Controller {
         let out = self.law.step(&self.model, state, &desired);
         let tip = self.model.forward_kinematics(&state.q);
         let mut diagnostics = out.diagnostics;
-        // Last check before the torque leaves the core, whatever the law returned.
-        let (tau, at_bound, finite) = self.limits.clamp(&out.tau);
+        // The one check before the torque leaves the core, whatever the law returned.
+        let (tau, at_bound, finite) = self.limits.bound(&out.tau);
         if !finite {
             diagnostics.fallback = Fallback::ZeroTorque;
         }

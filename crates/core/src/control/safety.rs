@@ -2,7 +2,7 @@
 //! joint state is fed to the law only if it is fresh, in sequence, finite and
 //! inside the joint limits; otherwise the safe action is commanded.
 
-use crate::law::TorqueLimits;
+use crate::law::{BoundedTorque, TorqueLimits};
 use crate::model::{Joint2, JointState2};
 use crate::settings::{at_least_one, non_negative_each, positive_each, SettingsError};
 use serde::{Deserialize, Serialize};
@@ -251,13 +251,13 @@ pub fn safe_torque(
     qd: Option<&Joint2>,
     damping_nm_s_rad: &[f64; 2],
     limits: &TorqueLimits,
-) -> Joint2 {
+) -> BoundedTorque {
     match (action, qd) {
         (SafeAction::Damping, Some(qd)) => {
             let brake = Joint2::new(-damping_nm_s_rad[0] * qd[0], -damping_nm_s_rad[1] * qd[1]);
-            limits.clamp(&brake).0
+            limits.bound(&brake).0
         }
-        _ => Joint2::zeros(),
+        _ => BoundedTorque::ZERO,
     }
 }
 
@@ -353,9 +353,9 @@ mod tests {
             let limits = TorqueLimits::new([t1, t2]).unwrap();
             let action = if damping { SafeAction::Damping } else { SafeAction::ZeroTorque };
             let tau = safe_torque(action, Some(&Joint2::new(w1, w2)), &[d1, d2], &limits);
-            prop_assert!(limits.contains(&tau));
+            prop_assert!(limits.contains(&tau.nm()));
             if !damping {
-                prop_assert_eq!(tau, Joint2::zeros());
+                prop_assert_eq!(tau, BoundedTorque::ZERO);
             }
         }
     }

@@ -8,6 +8,35 @@ pub struct TorqueLimits {
     max_nm: Joint2,
 }
 
+/// A joint torque (N·m) that is finite and inside a torque bound. Only
+/// [`TorqueLimits::bound`] makes one (and [`BoundedTorque::ZERO`], inside every
+/// bound), so a function that takes a `BoundedTorque` needs no check of its
+/// own: the controller's cycle bounds once before the torque leaves the core,
+/// the plant side bounds once what it receives from the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BoundedTorque(Joint2);
+
+impl BoundedTorque {
+    /// Zero torque on every joint, inside every bound.
+    pub const ZERO: Self = Self(Joint2::new(0.0, 0.0));
+
+    /// The torque per joint (N·m).
+    pub fn nm(&self) -> Joint2 {
+        self.0
+    }
+
+    /// The torque per joint (N·m) as an array, as the wire carries it.
+    pub fn to_array(&self) -> [f64; 2] {
+        self.0.into()
+    }
+}
+
+impl From<BoundedTorque> for [f64; 2] {
+    fn from(tau: BoundedTorque) -> Self {
+        tau.to_array()
+    }
+}
+
 /// A torque bound that is not a finite non-negative number.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TorqueLimitsError {
@@ -67,8 +96,37 @@ impl TorqueLimits {
         (out, at_bound, true)
     }
 
+    /// The limit check that makes a [`BoundedTorque`]: `tau` clipped into the
+    /// bound, or zero on every joint when any component is not finite.
+    /// Returns (bounded torque, bit mask of joints at their bound, was finite).
+    pub fn bound(&self, tau: &Joint2) -> (BoundedTorque, u32, bool) {
+        let (nm, at_bound, finite) = self.clamp(tau);
+        (BoundedTorque(nm), at_bound, finite)
+    }
+
     /// True when `tau` is finite and inside the bound.
     pub fn contains(&self, tau: &Joint2) -> bool {
         (0..2).all(|i| tau[i].is_finite() && tau[i].abs() <= self.max_nm[i])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bound_clips_flags_the_joints_at_their_bound_and_zeroes_non_finite_torques() {
+        let limits = TorqueLimits::new([4.0, 2.0]).unwrap();
+        let (tau, at_bound, finite) = limits.bound(&Joint2::new(9.0, -1.0));
+        assert_eq!(
+            (tau.nm(), at_bound, finite),
+            (Joint2::new(4.0, -1.0), 0b01, true)
+        );
+        let (tau, at_bound, finite) = limits.bound(&Joint2::new(1.0, f64::NAN));
+        assert_eq!((tau, at_bound, finite), (BoundedTorque::ZERO, 0, false));
+        assert!(limits.contains(&limits.bound(&Joint2::new(-1e300, 1e300)).0.nm()));
+        assert!(TorqueLimits::new([0.0, 0.0])
+            .unwrap()
+            .contains(&BoundedTorque::ZERO.nm()));
     }
 }

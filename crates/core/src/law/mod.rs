@@ -11,7 +11,7 @@ mod rmac;
 mod settings;
 mod task_space;
 
-pub use limits::{TorqueLimits, TorqueLimitsError};
+pub use limits::{BoundedTorque, TorqueLimits, TorqueLimitsError};
 pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdQp, PdTarget};
 pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
 pub use rmac::{Rmac, RmacSettings};

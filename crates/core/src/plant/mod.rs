@@ -1,11 +1,12 @@
 //! The simulated arm: the true model integrated with RK4 at a fine step under a
-//! zero-order-held torque, saturated at the actuator limits as a real drive
-//! does, with optional friction, encoder quantisation and seeded sensor noise.
+//! zero-order-held torque that its type keeps inside the actuator limits
+//! ([`BoundedTorque`]: whoever hands the plant a torque has bounded it), with
+//! optional friction, encoder quantisation and seeded sensor noise.
 //!
 //! Used in-process by the offline simulator and wrapped by the `plant-sim` daemon,
 //! so both integrate the same floating-point sequence.
 
-use crate::law::TorqueLimits;
+use crate::law::BoundedTorque;
 use crate::model::{Joint2, JointState2, Scara};
 use crate::rng::SplitMix64;
 use crate::settings::{non_negative, non_negative_each, SettingsError};
@@ -58,29 +59,20 @@ impl PlantEffects {
 #[derive(Debug, Clone)]
 pub struct Plant {
     model: Scara,
-    limits: TorqueLimits,
     options: PlantOptions,
     state: JointState2,
     periods: u64,
-    out_of_bounds_commands: u64,
     rng: SplitMix64,
 }
 
 impl Plant {
     /// A plant at `initial` state, time 0.
-    pub fn new(
-        model: Scara,
-        limits: TorqueLimits,
-        options: PlantOptions,
-        initial: JointState2,
-    ) -> Self {
+    pub fn new(model: Scara, options: PlantOptions, initial: JointState2) -> Self {
         Self {
             model,
-            limits,
             options,
             state: initial,
             periods: 0,
-            out_of_bounds_commands: 0,
             rng: SplitMix64::new(options.effects.noise_seed),
         }
     }
@@ -100,11 +92,6 @@ impl Plant {
         self.periods
     }
 
-    /// Commands that arrived outside the bound (or non-finite) and were saturated.
-    pub fn out_of_bounds_commands(&self) -> u64 {
-        self.out_of_bounds_commands
-    }
-
     /// What the sensors report: the true state quantised and with noise.
     pub fn measure(&mut self) -> JointState2 {
         let o = self.options.effects;
@@ -122,20 +109,10 @@ impl Plant {
         m
     }
 
-    /// The torque the drive actually applies for a command: saturated at the
-    /// bound, zero if non-finite. Returns (applied, was the command in bounds).
-    pub fn drive_torque(&self, command: &Joint2) -> (Joint2, bool) {
-        let in_bounds = self.limits.contains(command);
-        let (applied, _, _) = self.limits.clamp(command);
-        (applied, in_bounds)
-    }
-
-    /// Integrates one control period under the held `command` (N·m).
-    pub fn step(&mut self, command: &Joint2) {
-        let (tau, in_bounds) = self.drive_torque(command);
-        if !in_bounds {
-            self.out_of_bounds_commands += 1;
-        }
+    /// Integrates one control period under the held `command` (N·m), which its
+    /// type keeps inside the drives' bound.
+    pub fn step(&mut self, command: &BoundedTorque) {
+        let tau = command.nm();
         let dt = self.options.step_s;
         for _ in 0..self.options.substeps {
             self.state = self.rk4(&self.state, &tau, dt);
@@ -195,30 +172,22 @@ mod tests {
             q: Joint2::new(0.2, 1.5),
             qd: Joint2::new(1.0, -1.0),
         };
-        Plant::new(
-            Scara::new(ScaraParams::PAPER).unwrap(),
-            TorqueLimits::new([4.0, 2.0]).unwrap(),
-            o,
-            start,
-        )
+        Plant::new(Scara::new(ScaraParams::PAPER).unwrap(), o, start)
     }
 
     #[test]
-    fn drive_saturates_and_counts_out_of_bounds_commands() {
-        let mut p = plant(options());
-        assert_eq!(
-            p.drive_torque(&Joint2::new(9.0, -9.0)).0,
-            Joint2::new(4.0, -2.0)
-        );
-        assert_eq!(
-            p.drive_torque(&Joint2::new(f64::NAN, 1.0)).0,
-            Joint2::zeros()
-        );
-        p.step(&Joint2::new(1.0, 1.0));
-        p.step(&Joint2::new(5.0, 1.0));
-        p.step(&Joint2::new(f64::INFINITY, 1.0));
-        assert_eq!(p.out_of_bounds_commands(), 2);
-        assert_eq!(p.periods(), 3);
+    fn each_step_integrates_one_control_period_under_the_held_torque() {
+        let mut coasting = plant(options());
+        let mut pushed = plant(options());
+        let limits = crate::law::TorqueLimits::new([4.0, 2.0]).unwrap();
+        let (tau, _, _) = limits.bound(&Joint2::new(4.0, 0.0));
+        for _ in 0..3 {
+            coasting.step(&BoundedTorque::ZERO);
+            pushed.step(&tau);
+        }
+        assert_eq!(coasting.periods(), 3);
+        assert_ne!(coasting.true_state(), pushed.true_state());
+        assert!(pushed.true_state().qd[0] > coasting.true_state().qd[0]);
     }
 
     #[test]
@@ -229,7 +198,7 @@ mod tests {
         let m = Scara::new(ScaraParams::PAPER).unwrap();
         let e0 = m.kinetic_energy(&p.true_state().q, &p.true_state().qd);
         for _ in 0..300 {
-            p.step(&Joint2::zeros());
+            p.step(&BoundedTorque::ZERO);
         }
         let s = p.true_state();
         assert!(m.kinetic_energy(&s.q, &s.qd) < 0.9 * e0);

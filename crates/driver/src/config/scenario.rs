@@ -130,7 +130,6 @@ impl Scenario {
     pub fn make_plant(&self) -> Plant {
         Plant::new(
             self.true_model,
-            self.limits,
             PlantOptions {
                 step_s: self.control_period_s / self.substeps as f64,
                 substeps: self.substeps,

@@ -181,7 +181,7 @@ mod fuzz {
                 Ok(s) => {
                     let mut c = s.make_controller();
                     let step = c.step(0.0, &s.initial_state);
-                    prop_assert!(s.limits.contains(&step.tau));
+                    prop_assert!(s.limits.contains(&step.tau.nm()));
                 }
                 Err(e) => {
                     let msg = e.to_string();

@@ -19,6 +19,7 @@
 use core::fmt;
 
 use iceoryx2::prelude::ZeroCopySend;
+use pointwise_core::law::BoundedTorque;
 
 /// Version of the message layouts defined in this file. Written into every
 /// message's `layout_version` field and part of every iceoryx2 type name.
@@ -221,15 +222,12 @@ pub struct TorqueCommand {
 }
 
 impl TorqueCommand {
-    /// A command answering `state`: copies its `sequence` and
-    /// `publish_time_ns`; `publish_time_ns` of the command is left 0 (stamp it
-    /// right before publishing).
-    pub const fn new(
-        sequence: u64,
-        mode_flags: u32,
-        state: &JointState,
-        tau_nm: [f64; JOINTS],
-    ) -> Self {
+    /// A command answering `state` with a torque that has passed the limit
+    /// check: copies the state's `sequence` and `publish_time_ns`;
+    /// `publish_time_ns` of the command is left 0 (stamp it right before
+    /// publishing). The receiver bounds the torque again: a message on the
+    /// wire is anybody's.
+    pub fn new(sequence: u64, mode_flags: u32, state: &JointState, tau: BoundedTorque) -> Self {
         Self {
             layout_version: LAYOUT_VERSION,
             mode_flags,
@@ -237,7 +235,7 @@ impl TorqueCommand {
             state_sequence: state.sequence,
             state_publish_time_ns: state.publish_time_ns,
             publish_time_ns: 0,
-            tau_nm,
+            tau_nm: tau.to_array(),
         }
     }
 
@@ -495,7 +493,9 @@ mod tests {
     fn torque_command_answers_state() {
         let mut s = JointState::new(41, 5, [0.1, 0.2], [0.0, 0.0]);
         s.publish_time_ns = 1234;
-        let c = TorqueCommand::new(9, mode::ACTIVE, &s, [1.0, -1.0]);
+        let limits = pointwise_core::law::TorqueLimits::new([4.0, 2.0]).unwrap();
+        let (tau, _, _) = limits.bound(&pointwise_core::model::Joint2::new(1.0, -1.0));
+        let c = TorqueCommand::new(9, mode::ACTIVE, &s, tau);
         assert_eq!(c.state_sequence, 41);
         assert_eq!(c.state_publish_time_ns, 1234);
         assert_eq!(c.sequence, 9);

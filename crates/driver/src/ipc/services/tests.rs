@@ -11,6 +11,7 @@ use iceoryx2::prelude::*;
 
 use super::super::messages::{mode, monotonic_ns, status, LayoutMismatch, LAYOUT_VERSION};
 use super::*;
+use pointwise_core::law::BoundedTorque;
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
@@ -103,7 +104,8 @@ fn state(seq: u64) -> JointState {
 }
 
 fn command(seq: u64, answering: &JointState) -> TorqueCommand {
-    let mut c = TorqueCommand::new(seq, mode::ACTIVE, answering, [seq as f64, -(seq as f64)]);
+    let mut c = TorqueCommand::new(seq, mode::ACTIVE, answering, BoundedTorque::ZERO);
+    c.tau_nm = [seq as f64, -(seq as f64)];
     c.publish_time_ns = monotonic_ns();
     c
 }
