@@ -19,6 +19,7 @@ fn main() -> ExitCode {
         Command::Record(a) => cli::record::run(a),
         Command::Plot(a) => cli::plot::run(a),
         Command::Model(a) => cli::model::run(a),
+        Command::Scenario(a) => cli::scenario::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,6 +8,7 @@ pub mod paper;
 pub mod plot;
 pub mod progress;
 pub mod record;
+pub mod scenario;
 pub mod sim;
 
 use clap::{Args, Parser, Subcommand};
@@ -47,6 +48,8 @@ pub enum Command {
     BenchEcho(BenchEchoArgs),
     /// Print the true arm's mass matrix and bias torque at given or random states (JSON).
     Model(ModelArgs),
+    /// Print the scenario with every default filled in, or resolved (`--resolved`) for drivers.
+    Scenario(scenario::ScenarioShowArgs),
 }
 
 /// `pointwise bench ...`.

@@ -1,0 +1,369 @@
+//! `pointwise scenario`: the scenario as the daemons will run it, for drivers
+//! written in other languages (docs/driver.md, "The resolved scenario").
+//!
+//! Without `--resolved` it prints the configuration with every default filled
+//! in (TOML, or JSON with `--json`): the file `launch` hands its daemons. With
+//! `--resolved` it prints what the library derives from it: service names,
+//! substeps, the number of steps, the initial joint state (the inverse
+//! kinematics of the path's start) and the settings a driver needs, so that a
+//! driver reads them instead of re-implementing defaults and kinematics.
+
+use super::{parse_clock, CliResult, ScenarioArgs};
+use clap::Args;
+use pointwise::config::{ClockMode, Config, PlantConfig, RealtimeConfig, Scenario};
+use pointwise::ipc::services::{
+    event_settings, joint_state_settings, telemetry_settings, torque_settings, EventSettings,
+    PubSubSettings,
+};
+use pointwise::ipc::{Message, ServiceNames, Telemetry, TorqueCommand, JOINTS, LAYOUT_VERSION};
+use pointwise::model::{Elbow, ScaraParams};
+use pointwise::path::Path;
+use serde::Serialize;
+
+/// Name and version of the `--resolved --json` document; a change that
+/// renames or removes a key bumps the version.
+pub const SCHEMA: &str = "pointwise_scenario_v1";
+
+/// `pointwise scenario`.
+#[derive(Debug, Args)]
+pub struct ScenarioShowArgs {
+    /// Scenario and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Clock mode (overrides ipc.clock).
+    #[arg(long, value_parser = parse_clock)]
+    pub clock: Option<ClockMode>,
+    /// Service-name prefix (overrides ipc.prefix).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Print the resolved scenario (derived values) instead of the configuration.
+    #[arg(long)]
+    pub resolved: bool,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Prints the configuration or the resolved scenario on stdout.
+pub fn run(args: &ScenarioShowArgs) -> CliResult {
+    let mut config = args.scenario.config()?;
+    if let Some(c) = args.clock {
+        config.ipc.clock = c;
+    }
+    if let Some(p) = &args.prefix {
+        config.ipc.prefix = p.clone();
+    }
+    let scenario = Scenario::new(config).map_err(pointwise::config::ConfigError::Invalid)?;
+    match (args.resolved, args.json) {
+        (false, false) => print!("{}", toml::to_string(&scenario.config)?),
+        (false, true) => println!("{}", serde_json::to_string_pretty(&scenario.config)?),
+        (true, false) => print!("{}", text(&Resolved::of(&scenario))),
+        (true, true) => println!(
+            "{}",
+            serde_json::to_string_pretty(&Resolved::of(&scenario))?
+        ),
+    }
+    Ok(())
+}
+
+/// The resolved scenario (`--resolved --json`). Every key is documented in
+/// docs/driver.md; `tests/scenario.rs` checks the two against each other.
+#[derive(Debug, Serialize)]
+struct Resolved<'a> {
+    schema: &'static str,
+    robot: &'a str,
+    ipc: Ipc,
+    wire: Wire,
+    timing: Timing,
+    path: PathOut,
+    limits: Limits,
+    safety: Safety,
+    initial_state: InitialState,
+    arm: ScaraParams,
+    plant: &'a PlantConfig,
+    realtime: &'a RealtimeConfig,
+    controller: Controller,
+}
+
+#[derive(Debug, Serialize)]
+struct Ipc {
+    prefix: String,
+    clock: &'static str,
+    wait: pointwise::config::WaitMode,
+    services: Services,
+}
+
+#[derive(Debug, Serialize)]
+struct Services {
+    joint_state: String,
+    joint_state_event: String,
+    torque_cmd: String,
+    torque_cmd_event: String,
+    telemetry: String,
+}
+
+#[derive(Debug, Serialize)]
+struct Wire {
+    layout_version: u32,
+    joints: usize,
+    messages: Messages,
+    pubsub: PubSub,
+    event: EventOut,
+}
+
+#[derive(Debug, Serialize)]
+struct Messages {
+    joint_state: MessageOut,
+    torque_cmd: MessageOut,
+    telemetry: MessageOut,
+}
+
+#[derive(Debug, Serialize)]
+struct MessageOut {
+    type_name: &'static str,
+    size_bytes: usize,
+    alignment_bytes: usize,
+}
+
+impl MessageOut {
+    fn of<T: Message>() -> Self {
+        Self {
+            type_name: T::TYPE_NAME,
+            size_bytes: std::mem::size_of::<T>(),
+            alignment_bytes: std::mem::align_of::<T>(),
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct PubSub {
+    joint_state: PubSubOut,
+    torque_cmd: PubSubOut,
+    telemetry: PubSubOut,
+}
+
+#[derive(Debug, Serialize)]
+struct PubSubOut {
+    max_publishers: usize,
+    max_subscribers: usize,
+    max_nodes: usize,
+    subscriber_max_buffer_size: usize,
+    subscriber_max_borrowed_samples: usize,
+    history_size: usize,
+    enable_safe_overflow: bool,
+}
+
+impl From<PubSubSettings> for PubSubOut {
+    fn from(s: PubSubSettings) -> Self {
+        Self {
+            max_publishers: s.max_publishers,
+            max_subscribers: s.max_subscribers,
+            max_nodes: s.max_nodes,
+            subscriber_max_buffer_size: s.subscriber_max_buffer_size,
+            subscriber_max_borrowed_samples: s.subscriber_max_borrowed_samples,
+            history_size: s.history_size,
+            enable_safe_overflow: s.enable_safe_overflow,
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct EventOut {
+    max_notifiers: usize,
+    max_listeners: usize,
+    max_nodes: usize,
+    event_id_max_value: usize,
+}
+
+impl From<EventSettings> for EventOut {
+    fn from(s: EventSettings) -> Self {
+        Self {
+            max_notifiers: s.max_notifiers,
+            max_listeners: s.max_listeners,
+            max_nodes: s.max_nodes,
+            event_id_max_value: s.event_id_max_value,
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct Timing {
+    control_period_s: f64,
+    plant_step_s: f64,
+    substeps: u32,
+    steps: u64,
+    samples: u64,
+    time_of_step: &'static str,
+    last_step_time_s: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct PathOut {
+    kind: &'static str,
+    start_m: [f64; 2],
+    duration_s: f64,
+    elbow: Elbow,
+}
+
+#[derive(Debug, Serialize)]
+struct Limits {
+    torque_max_nm: [f64; 2],
+}
+
+#[derive(Debug, Serialize)]
+struct Safety {
+    command_timeout_periods: u32,
+    command_timeout_s: f64,
+    state_timeout_periods: u32,
+    state_timeout_s: f64,
+    safe_action: pointwise::config::SafeAction,
+    damping_nm_s_rad: [f64; 2],
+    recovery: pointwise::config::FaultRecovery,
+    joint_position_limits_rad: [[f64; 2]; 2],
+    joint_velocity_limit_rad_s: [f64; 2],
+}
+
+#[derive(Debug, Serialize)]
+struct InitialState {
+    q_rad: [f64; 2],
+    qd_rad_s: [f64; 2],
+}
+
+#[derive(Debug, Serialize)]
+struct Controller {
+    law: &'static str,
+    model: ScaraParams,
+}
+
+impl<'a> Resolved<'a> {
+    fn of(s: &'a Scenario) -> Self {
+        let c: &Config = &s.config;
+        let names = ServiceNames::new(&c.ipc.prefix, &c.robot.name);
+        let period = s.control_period_s;
+        let (kind, elbow) = match c.path {
+            pointwise::config::PathConfig::Circle { elbow, .. } => ("circle", elbow),
+            pointwise::config::PathConfig::Line { elbow, .. } => ("line", elbow),
+        };
+        let sf = &c.safety;
+        Self {
+            schema: SCHEMA,
+            robot: &c.robot.name,
+            ipc: Ipc {
+                prefix: c.ipc.prefix.clone(),
+                clock: c.ipc.clock.name(),
+                wait: c.ipc.wait,
+                services: Services {
+                    joint_state: names.joint_state,
+                    joint_state_event: names.joint_state_event,
+                    torque_cmd: names.torque_cmd,
+                    torque_cmd_event: names.torque_cmd_event,
+                    telemetry: names.telemetry,
+                },
+            },
+            wire: Wire {
+                layout_version: LAYOUT_VERSION,
+                joints: JOINTS,
+                messages: Messages {
+                    joint_state: MessageOut::of::<pointwise::ipc::JointState>(),
+                    torque_cmd: MessageOut::of::<TorqueCommand>(),
+                    telemetry: MessageOut::of::<Telemetry>(),
+                },
+                pubsub: PubSub {
+                    joint_state: joint_state_settings().into(),
+                    torque_cmd: torque_settings().into(),
+                    telemetry: telemetry_settings().into(),
+                },
+                event: event_settings().into(),
+            },
+            timing: Timing {
+                control_period_s: period,
+                // What the plants integrate with: T divided into whole substeps.
+                plant_step_s: period / s.substeps as f64,
+                substeps: s.substeps,
+                steps: s.steps,
+                samples: s.steps + 1,
+                time_of_step: "k * control_period_s",
+                last_step_time_s: s.time_of_step(s.steps),
+            },
+            path: PathOut {
+                kind,
+                start_m: s.path.sample(0.0).position.into(),
+                duration_s: s.path.duration_s(),
+                elbow,
+            },
+            limits: Limits {
+                torque_max_nm: s.limits.max_nm().into(),
+            },
+            safety: Safety {
+                command_timeout_periods: sf.command_timeout_periods,
+                command_timeout_s: sf.command_timeout_periods as f64 * period,
+                state_timeout_periods: sf.state_timeout_periods,
+                state_timeout_s: sf.state_timeout_periods as f64 * period,
+                safe_action: sf.safe_action,
+                damping_nm_s_rad: sf.damping_nm_s_rad,
+                recovery: sf.recovery,
+                joint_position_limits_rad: sf.joint_position_limits_rad,
+                joint_velocity_limit_rad_s: sf.joint_velocity_limit_rad_s,
+            },
+            initial_state: InitialState {
+                q_rad: s.initial_state.q.into(),
+                qd_rad_s: s.initial_state.qd.into(),
+            },
+            arm: *s.true_model.params(),
+            plant: &c.plant,
+            realtime: &c.realtime,
+            controller: Controller {
+                law: c.law.kind.name(),
+                model: *s.controller_model.params(),
+            },
+        }
+    }
+}
+
+/// The name serde gives a unit enum variant (`zero-torque`, `busy-poll`, ...).
+fn name<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default()
+}
+
+/// The short human-readable form of `--resolved`.
+fn text(r: &Resolved) -> String {
+    let t = &r.timing;
+    let q = r.initial_state.q_rad;
+    let sf = &r.safety;
+    format!(
+        "robot {} on {} and {} ({}, {} wait)\n\
+         timing: T = {} s, plant step {} s ({} substeps), N = {} steps, t_k = k T up to {} s\n\
+         path: {} from ({}, {}) m, {} s, {} elbow\n\
+         limits: |tau| <= ({}, {}) N·m\n\
+         safety: command timeout {} periods, state timeout {} periods, safe action {}, recovery {}\n\
+         initial state: q = ({}, {}) rad, at rest\n\
+         controller: {}\n",
+        r.robot,
+        r.ipc.services.joint_state,
+        r.ipc.services.torque_cmd,
+        r.ipc.clock,
+        name(&r.ipc.wait),
+        t.control_period_s,
+        t.plant_step_s,
+        t.substeps,
+        t.steps,
+        t.last_step_time_s,
+        r.path.kind,
+        r.path.start_m[0],
+        r.path.start_m[1],
+        r.path.duration_s,
+        name(&r.path.elbow),
+        r.limits.torque_max_nm[0],
+        r.limits.torque_max_nm[1],
+        sf.command_timeout_periods,
+        sf.state_timeout_periods,
+        name(&sf.safe_action),
+        name(&sf.recovery),
+        q[0],
+        q[1],
+        r.controller.law,
+    )
+}
