@@ -1,6 +1,7 @@
 //! The controller against a plant that is not ours: the MuJoCo arm in Python
-//! (examples/mujoco-plant/plant.py) over the iceoryx2 Python bindings, as real
-//! processes on real shared memory.
+//! (examples/mujoco-plant/plant.py, on the driver kit in examples/python/)
+//! over the iceoryx2 Python bindings, as real processes on real shared memory.
+//! The plant resolves its scenario with this build's `pointwise scenario`.
 //!
 //! Needs `python3` with the PyPI packages `iceoryx2==0.10.0` and `mujoco`
 //! (`.ci/run` installs them). Without them every test here prints
@@ -126,7 +127,11 @@ fn run_against_mujoco(
     let cfg = env.config(&format!("{clock}.toml"), clock, extra);
     let observer = TorqueWatcher::start(&env.prefix);
     let (mj, rs) = (env.path("mujoco"), env.path("rust"));
-    let plant = format!("python3 {}", plant_script().display());
+    let plant = format!(
+        "python3 {} --pointwise {}",
+        plant_script().display(),
+        pointwise_bin().display()
+    );
     let out = Command::new(pointwise_bin())
         .args(["launch", "--plant", &plant, "--config"])
         .arg(&cfg)
@@ -231,6 +236,8 @@ fn the_mujoco_plant_brakes_when_the_controller_is_killed() {
         "mujoco-plant",
         Command::new("python3")
             .arg(plant_script())
+            .arg("--pointwise")
+            .arg(pointwise_bin())
             .arg("--config")
             .arg(&cfg)
             .arg("--report")
