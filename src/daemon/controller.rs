@@ -1,6 +1,12 @@
 //! The controller daemon: reads the newest joint state, checks it, runs the
 //! law, publishes the torque (loaned, written in place, sent) and telemetry.
 //!
+//! Each cycle reads as read → decide → law → bound → publish: a pacer
+//! ([`LockstepPacer`] or [`RealtimePacer`]) hands over the next state, the
+//! pure [`StateSupervisor`] decides whether the law may run on it, the core's
+//! [`Controller`] runs the law and bounds the torque, and one function
+//! publishes it.
+//!
 //! * `lockstep`: answers every state as it arrives; the plant waits for it.
 //! * `realtime`: a fixed-rate loop on absolute deadlines, aligned a little
 //!   ahead of the plant's state stream: each cycle wakes (sleep, then an
@@ -26,15 +32,15 @@
 use super::report::ControllerReport;
 use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
-use crate::config::{ClockMode, FaultRecovery, SafetyConfig, Scenario, WaitMode};
-use crate::control::safety::{safe_torque, Admission, StateFault, StateGate, StateLimits};
+use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
+use crate::control::safety::{safe_torque, StateFault, StateGate};
+use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
 use crate::control::Controller;
 use crate::ipc::{
     fault, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames, Telemetry,
     TorqueCommand,
 };
-use crate::law::{BoundedTorque, TorqueLimits};
-use crate::model::Joint2;
+use crate::law::{BoundedTorque, Fallback, TorqueLimits};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
 use std::time::Duration;
 
@@ -52,15 +58,153 @@ pub struct ControllerOptions {
     pub hold: bool,
 }
 
-/// Telemetry fault bits of a refused state.
-fn fault_bits(f: &StateFault) -> u32 {
-    match f {
-        StateFault::NonFinite
-        | StateFault::PositionLimit { .. }
-        | StateFault::VelocityLimit { .. } => fault::BAD_STATE,
-        StateFault::Stale { .. } => fault::STALE_STATE,
-        StateFault::OutOfSequence { .. } | StateFault::SequenceJump { .. } => {
-            fault::OUT_OF_SEQUENCE
+/// Telemetry fault bit of a kind of refused state.
+fn class_bit(class: FaultClass) -> u32 {
+    match class {
+        FaultClass::BadState => fault::BAD_STATE,
+        FaultClass::Stale => fault::STALE_STATE,
+        FaultClass::OutOfSequence => fault::OUT_OF_SEQUENCE,
+    }
+}
+
+/// Telemetry bits of the latched faults (with `LATCHED`), 0 when none.
+fn latched_bits(latched: LatchedFaults) -> u32 {
+    if latched.is_empty() {
+        return 0;
+    }
+    [
+        FaultClass::BadState,
+        FaultClass::Stale,
+        FaultClass::OutOfSequence,
+    ]
+    .into_iter()
+    .filter(|c| latched.contains(*c))
+    .fold(fault::LATCHED, |bits, c| bits | class_bit(c))
+}
+
+/// What a pacer hands the loop for one cycle.
+enum Tick {
+    /// A state to answer, judged, with the cycle's wake-up lateness (ns).
+    State(JointState, Decision, i64),
+    /// A realtime deadline passed without a state (wake-up lateness, ns).
+    Missing(i64),
+    /// Nothing this time (a stop request or a wait that ended empty).
+    Idle,
+}
+
+/// Lockstep: every state is answered as it arrives; the plant waits for it.
+struct LockstepPacer;
+
+impl LockstepPacer {
+    fn tick(&mut self, lp: &mut Loop) -> Result<Tick, DaemonError> {
+        Ok(match lp.next_state(None)? {
+            Some((s, decision)) => Tick::State(s, decision, 0),
+            None => Tick::Idle,
+        })
+    }
+}
+
+/// Realtime: a fixed-rate loop on absolute deadlines, aligned a little ahead
+/// of the plant's state stream. Each cycle wakes (sleep, then an optional
+/// spin), waits briefly for the state of this period, and counts an overrun
+/// when the cycle ended past its deadline. The first state is answered as
+/// soon as it arrives; the deadlines start from it.
+struct RealtimePacer {
+    timer: Option<DeadlineTimer>,
+    period_ns: u64,
+    lead_ns: u64,
+    spin_ns: u64,
+    /// The deadline of the cycle in progress (ns).
+    deadline_ns: u64,
+}
+
+impl RealtimePacer {
+    fn new(control_period_s: f64, spin_finish_s: f64) -> Self {
+        let period_ns = (control_period_s * 1e9).round() as u64;
+        Self {
+            timer: None,
+            period_ns,
+            lead_ns: period_ns / 5,
+            spin_ns: (spin_finish_s * 1e9).round() as u64,
+            deadline_ns: 0,
+        }
+    }
+
+    fn tick(&mut self, lp: &mut Loop) -> Result<Tick, DaemonError> {
+        let Some(timer) = self.timer.as_mut() else {
+            return Ok(match lp.next_state(None)? {
+                Some((s, decision)) => Tick::State(s, decision, 0),
+                None => Tick::Idle,
+            });
+        };
+        let (deadline, late) = timer.wait();
+        self.deadline_ns = deadline;
+        lp.lateness.record(late);
+        Ok(
+            match lp.next_state(Some(deadline + self.lead_ns + self.period_ns / 2))? {
+                Some((s, decision)) => Tick::State(s, decision, late),
+                None => Tick::Missing(late),
+            },
+        )
+    }
+
+    /// After a cycle: start the deadlines at the first state, keep waking
+    /// `lead` ahead of the plant's states (if this one was already waiting
+    /// when we woke, or came much later than expected, the plant's phase
+    /// moved: restart, skipped period), and count an overrun.
+    fn cycle_done(&mut self, answered: Option<&JointState>, report: &mut ControllerReport) {
+        let next_wake = |s: &JointState| s.publish_time_ns + self.period_ns - self.lead_ns;
+        match (self.timer.as_mut(), answered) {
+            (None, Some(s)) => {
+                self.timer = Some(DeadlineTimer::new(
+                    next_wake(s).max(monotonic_ns()),
+                    self.period_ns,
+                    self.spin_ns,
+                ));
+                return;
+            }
+            (None, None) => return,
+            (Some(t), Some(s)) => {
+                let expected = self.deadline_ns + self.lead_ns;
+                if s.publish_time_ns < self.deadline_ns
+                    || s.publish_time_ns > expected + self.lead_ns
+                {
+                    t.realign(next_wake(s));
+                }
+            }
+            (Some(_), None) => {}
+        }
+        if monotonic_ns() > self.deadline_ns + self.period_ns {
+            report.overruns += 1;
+        }
+    }
+}
+
+/// Who paces the loop: one pacer per clock.
+enum Pacer {
+    Lockstep(LockstepPacer),
+    Realtime(RealtimePacer),
+}
+
+impl Pacer {
+    fn tick(&mut self, lp: &mut Loop) -> Result<Tick, DaemonError> {
+        match self {
+            Self::Lockstep(p) => p.tick(lp),
+            Self::Realtime(p) => p.tick(lp),
+        }
+    }
+
+    fn cycle_done(&mut self, answered: Option<&JointState>, report: &mut ControllerReport) {
+        if let Self::Realtime(p) = self {
+            p.cycle_done(answered, report);
+        }
+    }
+
+    /// Deadlines the realtime timer skipped (0 in lockstep).
+    fn missed(&self) -> u64 {
+        match self {
+            Self::Realtime(RealtimePacer { timer: Some(t), .. }) => t.missed(),
+            _ => 0,
         }
     }
 }
@@ -71,8 +215,7 @@ struct Loop {
     scenario: Scenario,
     safety: SafetyConfig,
     torque_limits: TorqueLimits,
-    state_limits: StateLimits,
-    gate: StateGate,
+    supervisor: StateSupervisor,
     report: ControllerReport,
     lateness: LatencySamples,
     compute: LatencySamples,
@@ -80,10 +223,6 @@ struct Loop {
     telemetry: Telemetry,
     /// The last state received (answered by the law or by the safe action).
     last: Option<JointState>,
-    /// Latched fault bits (explicit-reset recovery); 0 when not latched.
-    latched: u32,
-    /// Consecutive realtime deadlines without a fresh state.
-    missing: u32,
 }
 
 impl Loop {
@@ -115,47 +254,29 @@ impl Loop {
         }
     }
 
-    /// Answers one admitted state: the law, or the safe action on a fault.
-    /// No allocation, no logging.
+    /// One cycle on a judged state: read → decide (done) → law → bound →
+    /// publish. No allocation, no logging.
     fn answer(
         &mut self,
         state: &JointState,
-        admission: Admission,
+        decision: Decision,
         lateness_ns: i64,
     ) -> Result<(), DaemonError> {
         let started = monotonic_ns();
-        self.missing = 0;
         let measured = joint_state(state);
-        let fault = match admission {
-            Admission::Fault(f) => Some(f),
-            Admission::Restart => {
-                self.report.plant_restarts += 1;
-                self.controller.reset();
-                self.state_limits.check(&measured).err()
-            }
-            Admission::Fresh | Admission::Duplicate => self.state_limits.check(&measured).err(),
-        };
         let plant_fault = if state.status_flags & status::FAULT_MASK != 0 {
             fault::PLANT_FAULT
         } else {
             0
         };
-        if let Some(f) = &fault {
-            self.report.state_faults += 1;
-            if matches!(
-                f,
-                StateFault::OutOfSequence { .. } | StateFault::SequenceJump { .. }
-            ) {
-                self.report.out_of_sequence_states += 1;
-            }
-            if self.safety.recovery == FaultRecovery::ExplicitReset {
-                self.latched |= fault_bits(f) | fault::LATCHED;
-            }
-        }
         self.last = Some(*state);
         self.report.last_state_sequence = Some(state.sequence);
-        match (fault, self.latched) {
-            (None, 0) => {
+        match decision {
+            Decision::Control { restart } => {
+                if restart {
+                    self.report.plant_restarts += 1;
+                    self.controller.reset();
+                }
                 let step = self
                     .controller
                     .step(self.scenario.time_of_step(state.sequence), &measured);
@@ -163,7 +284,7 @@ impl Loop {
                 if step.diagnostics.torque_at_bound != 0 {
                     flags |= mode::SATURATED;
                 }
-                if step.diagnostics.fallback != crate::law::Fallback::None {
+                if step.diagnostics.fallback != Fallback::None {
                     flags |= mode::FALLBACK;
                 }
                 let tau = self.publish_command(state, step.tau, flags)?;
@@ -173,9 +294,17 @@ impl Loop {
                 t.tau_nm = tau.into();
                 t.fault_flags = plant_fault;
             }
-            (fault, latched) => {
-                let bits =
-                    fault.as_ref().map_or(0, fault_bits) | latched | fault::SAFE_STOP | plant_fault;
+            Decision::SafeAction { fault, restart } => {
+                if restart {
+                    self.report.plant_restarts += 1;
+                }
+                if let Some(f) = &fault {
+                    self.count_refusal(f);
+                }
+                let bits = fault.map_or(0, |f| class_bit(f.class()))
+                    | latched_bits(self.supervisor.latched())
+                    | fault::SAFE_STOP
+                    | plant_fault;
                 self.command_safe(state, Some(&measured.qd), bits)?;
                 // The next controlled cycle starts from a clean warm start.
                 self.controller.reset();
@@ -189,11 +318,18 @@ impl Loop {
         Ok(())
     }
 
+    fn count_refusal(&mut self, f: &StateFault) {
+        self.report.state_faults += 1;
+        if f.class() == FaultClass::OutOfSequence {
+            self.report.out_of_sequence_states += 1;
+        }
+    }
+
     /// Commands the safe action answering `state`, with telemetry fault `bits`.
     fn command_safe(
         &mut self,
         state: &JointState,
-        qd: Option<&Joint2>,
+        qd: Option<&crate::model::Joint2>,
         bits: u32,
     ) -> Result<(), DaemonError> {
         let qd = qd.filter(|v| v.iter().all(|x| x.is_finite()));
@@ -223,14 +359,11 @@ impl Loop {
     /// A realtime deadline passed without a fresh state.
     fn on_missing_state(&mut self, lateness_ns: i64) -> Result<(), DaemonError> {
         self.report.stale_states += 1;
-        self.missing += 1;
-        if self.missing >= self.safety.state_timeout_periods {
+        if self.supervisor.missed_period() {
             if let Some(last) = self.last {
-                self.command_safe(
-                    &last,
-                    None,
-                    fault::NO_STATE | fault::SAFE_STOP | self.latched,
-                )?;
+                let bits =
+                    fault::NO_STATE | fault::SAFE_STOP | latched_bits(self.supervisor.latched());
+                self.command_safe(&last, None, bits)?;
                 self.controller.reset();
                 self.publish_telemetry(lateness_ns);
             }
@@ -243,11 +376,11 @@ impl Loop {
     }
 
     /// Waits for the next state that is not a re-send, until `until_ns` (or
-    /// forever when None), and judges it.
+    /// forever when None), and has the supervisor judge it.
     fn next_state(
         &mut self,
         until_ns: Option<u64>,
-    ) -> Result<Option<(JointState, Admission)>, DaemonError> {
+    ) -> Result<Option<(JointState, Decision)>, DaemonError> {
         loop {
             if stop_requested() {
                 return Ok(None);
@@ -261,11 +394,14 @@ impl Loop {
             let got = self.ports.next_state(self.scenario.config.ipc.wait, left)?;
             match got {
                 Some(s) => {
-                    let admission = self
-                        .gate
-                        .admit(s.sequence, s.publish_time_ns, monotonic_ns());
-                    if admission != Admission::Duplicate {
-                        return Ok(Some((s, admission)));
+                    let decision = self.supervisor.decide(
+                        s.sequence,
+                        s.publish_time_ns,
+                        monotonic_ns(),
+                        &joint_state(&s),
+                    );
+                    if let Some(decision) = decision {
+                        return Ok(Some((s, decision)));
                     }
                 }
                 None if self.scenario.config.ipc.wait == WaitMode::BusyPoll => {
@@ -287,6 +423,20 @@ impl Loop {
             );
             let _ = self.publish_command(&last, tau, mode::SAFE_STOP);
         }
+    }
+
+    /// The once-per-second summary, logged between cycles.
+    fn log_last_second(&self, logged: &mut (u64, u64, u64, u64)) {
+        let r = &self.report;
+        tracing::info!(
+            cycles = r.cycles - logged.0,
+            overruns = r.overruns - logged.1,
+            stale = r.stale_states - logged.2,
+            safe = r.safe_commands - logged.3,
+            last_state = r.last_state_sequence.unwrap_or(0),
+            "controller: last second"
+        );
+        *logged = (r.cycles, r.overruns, r.stale_states, r.safe_commands);
     }
 }
 
@@ -312,20 +462,27 @@ pub fn run(
     }
     let clock = cfg.ipc.clock;
     let capacity = (scenario.steps as usize + 2).min(MAX_SAMPLES);
+    // Lockstep time is not wall-clock time: only realtime checks a state's age.
+    let (gate, mut pacer) = match clock {
+        ClockMode::Realtime => (
+            StateGate::from_config(&cfg.safety, scenario.control_period_s),
+            Pacer::Realtime(RealtimePacer::new(
+                scenario.control_period_s,
+                cfg.realtime.spin_finish_s,
+            )),
+        ),
+        ClockMode::Lockstep => (
+            StateGate::new(u64::MAX, u64::from(cfg.safety.state_timeout_periods)),
+            Pacer::Lockstep(LockstepPacer),
+        ),
+    };
     let mut lp = Loop {
         ports,
         controller: scenario.make_controller(),
         scenario: scenario.clone(),
         safety: cfg.safety,
         torque_limits: scenario.limits,
-        state_limits: StateLimits::from_config(&cfg.safety),
-        // Lockstep time is not wall-clock time: only realtime checks a state's age.
-        gate: match clock {
-            ClockMode::Realtime => StateGate::from_config(&cfg.safety, scenario.control_period_s),
-            ClockMode::Lockstep => {
-                StateGate::new(u64::MAX, u64::from(cfg.safety.state_timeout_periods))
-            }
-        },
+        supervisor: StateSupervisor::new(gate, &cfg.safety),
         report: ControllerReport {
             clock: clock.name().into(),
             sched_fifo: grant.sched_fifo,
@@ -338,8 +495,6 @@ pub fn run(
         sequence: 0,
         telemetry: Telemetry::default(),
         last: None,
-        latched: 0,
-        missing: 0,
     };
     tracing::info!(
         robot = %cfg.robot.name,
@@ -351,10 +506,6 @@ pub fn run(
 
     let mut log_at = monotonic_ns() + 1_000_000_000;
     let mut logged = (0u64, 0u64, 0u64, 0u64);
-    let mut timer: Option<DeadlineTimer> = None;
-    let period_ns = (scenario.control_period_s * 1e9).round() as u64;
-    let lead_ns = period_ns / 5;
-    let spin_ns = (cfg.realtime.spin_finish_s * 1e9).round() as u64;
     let stop_reason = loop {
         if stop_requested() {
             break "signal";
@@ -362,64 +513,27 @@ pub fn run(
         if lp.finished(options.hold) {
             break "end-of-path";
         }
-        match (clock, timer.as_mut()) {
-            // Both modes start by answering the first state as soon as it arrives.
-            (ClockMode::Lockstep, _) | (ClockMode::Realtime, None) => {
-                if let Some((s, admission)) = lp.next_state(None)? {
-                    lp.answer(&s, admission, 0)?;
-                    if clock == ClockMode::Realtime {
-                        // Wake `lead` ahead of each expected state.
-                        let first = s.publish_time_ns + period_ns - lead_ns;
-                        timer = Some(DeadlineTimer::new(
-                            first.max(monotonic_ns()),
-                            period_ns,
-                            spin_ns,
-                        ));
-                    }
-                }
+        match pacer.tick(&mut lp)? {
+            Tick::State(state, decision, late) => {
+                lp.answer(&state, decision, late)?;
+                pacer.cycle_done(Some(&state), &mut lp.report);
             }
-            (ClockMode::Realtime, Some(t)) => {
-                let (deadline, late) = t.wait();
-                lp.lateness.record(late);
-                match lp.next_state(Some(deadline + lead_ns + period_ns / 2))? {
-                    Some((s, admission)) => {
-                        lp.answer(&s, admission, late)?;
-                        // Keep waking `lead` ahead of the plant's states: if this one
-                        // was already waiting when we woke, or came much later than
-                        // expected, the plant's phase moved (restart, skipped period).
-                        let expected = deadline + lead_ns;
-                        if s.publish_time_ns < deadline || s.publish_time_ns > expected + lead_ns {
-                            t.realign(s.publish_time_ns + period_ns - lead_ns);
-                        }
-                    }
-                    None => lp.on_missing_state(late)?,
-                }
-                if monotonic_ns() > deadline + period_ns {
-                    lp.report.overruns += 1;
-                }
+            Tick::Missing(late) => {
+                lp.on_missing_state(late)?;
+                pacer.cycle_done(None, &mut lp.report);
             }
+            Tick::Idle => {}
         }
         let now = monotonic_ns();
         if now >= log_at {
             log_at = now + 1_000_000_000;
-            let r = &lp.report;
-            tracing::info!(
-                cycles = r.cycles - logged.0,
-                overruns = r.overruns - logged.1,
-                stale = r.stale_states - logged.2,
-                safe = r.safe_commands - logged.3,
-                last_state = r.last_state_sequence.unwrap_or(0),
-                "controller: last second"
-            );
-            logged = (r.cycles, r.overruns, r.stale_states, r.safe_commands);
+            lp.log_last_second(&mut logged);
         }
     };
     if stop_reason == "signal" {
         lp.command_stop();
     }
-    if let Some(t) = &timer {
-        lp.report.overruns += t.missed();
-    }
+    lp.report.overruns += pacer.missed();
     lp.report.stop_reason = stop_reason.into();
     lp.report.wakeup_lateness_ns = lp.lateness.percentiles();
     lp.report.compute_ns = lp.compute.percentiles();

@@ -2,6 +2,7 @@
 //! sample the path at t_k, run the law on the measured state, check the torque.
 
 pub mod safety;
+pub mod supervisor;
 
 use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{JointState2, Scara, Task2};
