@@ -2,7 +2,7 @@
 
 use core::fmt;
 
-use nalgebra::{Cholesky, SMatrix, SVector};
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
 
 /// Default sweep-to-sweep multiplier change at which a solve counts as converged.
 const DEFAULT_TOLERANCE: f64 = 1e-7;
@@ -168,6 +168,8 @@ pub struct Hildreth<const N: usize, const M: usize> {
     step_prev: SVector<f64, M>,
     /// Extrapolated limit direction of `step` (certificate candidate).
     direction: SVector<f64, M>,
+    /// `||step - step_prev||` after the last sweep (0 before the first).
+    step_change: f64,
     /// Row count of the last successful solve (`None`: no warm start available).
     warm_rows: Option<usize>,
     /// `G = L^-1 A'` (unused columns zero).
@@ -205,6 +207,7 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
             step: SVector::zeros(),
             step_prev: SVector::zeros(),
             direction: SVector::zeros(),
+            step_change: 0.0,
             warm_rows: None,
             g: SMatrix::zeros(),
             h: SMatrix::zeros(),
@@ -247,39 +250,55 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
     /// primal point (or the unconstrained minimiser) on `IterationCap` /
     /// `Infeasible`, and zero on `NonFinite` / `NotPositiveDefinite`. Performs
     /// no heap allocation; the work is bounded by `max_sweeps`.
+    ///
+    /// The phases, in order: check the data and factor `W`; the unconstrained
+    /// minimiser (returned at once if it holds every row); the dual set-up;
+    /// the starting multipliers; the Gauss-Seidel sweeps, with the
+    /// infeasibility certificate tested along the way; primal recovery.
     pub fn solve(&mut self, problem: &QpProblem<N, M>, x: &mut SVector<f64, N>) -> QpReport {
         let rows = problem.rows.min(M);
-        let tol = self.settings.tolerance;
-
         if !used_data_is_finite(problem, rows) {
             return self.fail(QpStatus::NonFinite, 0, x);
         }
-
-        // Factor W = L L' and reject numerically singular W.
-        let chol = match Cholesky::new(problem.w) {
-            Some(chol) => chol,
-            None => return self.fail(QpStatus::NotPositiveDefinite, 0, x),
-        };
-        let l = chol.l_dirty();
-        let mut max_w_diag = 0.0_f64;
-        let mut min_pivot = f64::INFINITY;
-        for j in 0..N {
-            max_w_diag = max_w_diag.max(problem.w[(j, j)]);
-            min_pivot = min_pivot.min(l[(j, j)] * l[(j, j)]);
-        }
-        let well_conditioned = min_pivot > SINGULAR_PIVOT * max_w_diag;
-        if !well_conditioned {
+        let Some(chol) = factor_hessian(&problem.w) else {
             return self.fail(QpStatus::NotPositiveDefinite, 0, x);
+        };
+        let x_u = match self.unconstrained_minimiser(problem, rows, &chol) {
+            Ok(x_u) => x_u,
+            Err(status) => return self.fail(status, 0, x),
+        };
+        if self.unconstrained_holds(rows) {
+            return self.accept_unconstrained(&x_u, rows, x);
         }
+        let dual = match self.set_up_dual(problem, rows, chol.l_dirty()) {
+            Ok(dual) => dual,
+            Err(status) => return self.fail(status, 0, x),
+        };
+        self.start_multipliers(rows);
+        let (status, sweeps) = self.run_sweeps(&dual);
+        if status == QpStatus::NonFinite {
+            return self.fail(status, sweeps, x);
+        }
+        self.recover_primal(status, sweeps, &x_u, &dual, x)
+    }
 
-        // Unconstrained minimiser x_u = W^-1 b and d = c - A x_u.
+    /// The unconstrained minimiser `x_u = W^-1 b`. Also fills the dual's
+    /// linear term `d = c - A x_u` and each used row's allowance
+    /// `tol * (1 + |c_i|) + 1e-12 * (|c_i| + sum_j |a_ij x_u,j|)` (see
+    /// `rows_hold`). Fails with `NonFinite` when `x_u` or `d` overflowed.
+    fn unconstrained_minimiser(
+        &mut self,
+        problem: &QpProblem<N, M>,
+        rows: usize,
+        chol: &Cholesky<f64, Const<N>>,
+    ) -> Result<SVector<f64, N>, QpStatus> {
+        let tol = self.settings.tolerance;
         let mut x_u = problem.b;
         chol.solve_mut(&mut x_u);
         if !all_finite(x_u.as_slice()) {
-            return self.fail(QpStatus::NonFinite, 0, x);
+            return Err(QpStatus::NonFinite);
         }
         self.d.fill(0.0);
-        let mut unconstrained_ok = true;
         for i in 0..rows {
             let mut ax = 0.0;
             let mut magnitude = problem.c[i].abs();
@@ -290,44 +309,69 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
             }
             self.d[i] = problem.c[i] - ax;
             self.allowance[i] = tol * (1.0 + problem.c[i].abs()) + FEASIBILITY_ROUNDING * magnitude;
-            unconstrained_ok &= self.d[i] >= -self.allowance[i];
         }
         if !all_finite(self.d.as_slice()) {
-            return self.fail(QpStatus::NonFinite, 0, x);
+            return Err(QpStatus::NonFinite);
         }
-        if unconstrained_ok {
-            x.copy_from(&x_u);
-            self.beta.fill(0.0);
-            self.warm_rows = Some(rows);
-            return QpReport {
-                status: QpStatus::Solved,
-                sweeps: 0,
-                active_rows: 0,
-            };
-        }
+        Ok(x_u)
+    }
 
-        // G = L^-1 A', H = W^-1 A' = L'^-1 G, P = G'G (unused rows zeroed).
+    /// True when `x_u` holds every used row to within its allowance
+    /// (slack `d_i >= -allowance_i`).
+    fn unconstrained_holds(&self, rows: usize) -> bool {
+        (0..rows).all(|i| self.d[i] >= -self.allowance[i])
+    }
+
+    /// The fast path: `x_u` is the answer, with zero sweeps and all
+    /// multipliers zero (which a later solve with as many rows may warm start
+    /// from).
+    fn accept_unconstrained(
+        &mut self,
+        x_u: &SVector<f64, N>,
+        rows: usize,
+        x: &mut SVector<f64, N>,
+    ) -> QpReport {
+        x.copy_from(x_u);
+        self.beta.fill(0.0);
+        self.warm_rows = Some(rows);
+        QpReport {
+            status: QpStatus::Solved,
+            sweeps: 0,
+            active_rows: 0,
+        }
+    }
+
+    /// Dual set-up: `G = L^-1 A'`, `H = W^-1 A' = L'^-1 G` and `P = G'G`
+    /// (columns and rows past `rows` zero), then the pivot floor, the row
+    /// norms `sqrt(P_ii)` and the scale of the certificate test. `l` is the
+    /// Cholesky factor of `W`. Fails when a triangular solve breaks down
+    /// (`NotPositiveDefinite`) or a value overflowed (`NonFinite`).
+    fn set_up_dual(
+        &mut self,
+        problem: &QpProblem<N, M>,
+        rows: usize,
+        l: &SMatrix<f64, N, N>,
+    ) -> Result<Dual, QpStatus> {
         for i in 0..M {
             for j in 0..N {
                 self.g[(j, i)] = if i < rows { problem.a[(i, j)] } else { 0.0 };
             }
         }
         if !l.solve_lower_triangular_mut(&mut self.g) {
-            return self.fail(QpStatus::NotPositiveDefinite, 0, x);
+            return Err(QpStatus::NotPositiveDefinite);
         }
         self.h.copy_from(&self.g);
         if !l.tr_solve_lower_triangular_mut(&mut self.h) {
-            return self.fail(QpStatus::NotPositiveDefinite, 0, x);
+            return Err(QpStatus::NotPositiveDefinite);
         }
         self.g.tr_mul_to(&self.g, &mut self.p);
         if !all_finite(self.g.as_slice())
             || !all_finite(self.h.as_slice())
             || !all_finite(self.p.as_slice())
         {
-            return self.fail(QpStatus::NonFinite, 0, x);
+            return Err(QpStatus::NonFinite);
         }
 
-        // Pivot floor and the scale for the certificate test.
         let mut max_pivot = 0.0_f64;
         for i in 0..rows {
             max_pivot = max_pivot.max(self.p[(i, i)]);
@@ -342,8 +386,17 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
                 max_violation_distance = max_violation_distance.max(-self.d[i] / self.row_norm[i]);
             }
         }
+        Ok(Dual {
+            rows,
+            floor,
+            max_violation_distance,
+        })
+    }
 
-        // Starting multipliers.
+    /// Starting multipliers: the stored ones (rows from `rows` on zeroed) when
+    /// a warm start applies, otherwise zero. The stored warm start is then
+    /// used up; only a `Solved` outcome records a new one.
+    fn start_multipliers(&mut self, rows: usize) {
         let warm = self.settings.warm_start && self.warm_rows == Some(rows);
         if warm {
             for i in rows..M {
@@ -353,94 +406,125 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
             self.beta.fill(0.0);
         }
         self.warm_rows = None;
+    }
 
-        // Projected Gauss-Seidel sweeps.
-        let mut status = QpStatus::IterationCap;
+    /// The Gauss-Seidel sweeps, until the multipliers settle with every row
+    /// holding (`Solved`), a certificate proves the problem infeasible
+    /// (`Infeasible`), a multiplier overflows (`NonFinite`) or `max_sweeps`
+    /// run out (`IterationCap`). Returns that outcome and the sweeps done.
+    fn run_sweeps(&mut self, dual: &Dual) -> (QpStatus, u32) {
+        let tol = self.settings.tolerance;
         let mut sweeps = 0_u32;
-        let mut step_change_prev = 0.0_f64;
         self.step.fill(0.0);
+        self.step_change = 0.0;
         while sweeps < self.settings.max_sweeps {
             sweeps += 1;
-            self.beta_prev.copy_from(&self.beta);
-            let mut max_delta = 0.0_f64;
-            let mut overflow = false;
-            // Column-major storage: column i of P is p[i * M..i * M + rows].
-            let p = self.p.as_slice();
-            let beta = &mut self.beta.as_mut_slice()[..rows];
-            for i in 0..rows {
-                let column = &p[i * M..i * M + rows];
-                let p_ii = column[i];
-                let usable = p_ii > floor;
-                if !usable {
-                    beta[i] = 0.0;
-                    continue;
-                }
-                let s = self.d[i]
-                    + dot(&column[..i], &beta[..i])
-                    + dot(&column[i + 1..], &beta[i + 1..]);
-                let candidate = -s / p_ii;
-                if !candidate.is_finite() {
-                    overflow = true;
-                    break;
-                }
-                let new = if candidate > 0.0 { candidate } else { 0.0 };
-                max_delta = max_delta.max((new - beta[i]).abs());
-                beta[i] = new;
+            let Some(max_delta) = self.sweep(dual) else {
+                return (QpStatus::NonFinite, sweeps);
+            };
+            if max_delta <= tol && self.rows_hold(dual.rows, dual.floor, false) {
+                return (QpStatus::Solved, sweeps);
             }
-            if overflow {
-                status = QpStatus::NonFinite;
-                break;
-            }
-            if max_delta <= tol && self.rows_hold(rows, floor, false) {
-                status = QpStatus::Solved;
-                break;
-            }
-            if max_violation_distance > 0.0 {
-                // Candidates: the last step, and its geometric (Aitken-style)
-                // extrapolation which removes one decaying transient mode.
-                self.step_prev.copy_from(&self.step);
-                self.step.copy_from(&self.beta);
-                self.step -= &self.beta_prev;
-                self.direction.copy_from(&self.step);
-                self.direction -= &self.step_prev;
-                let step_change = self.direction.norm();
-                let ratio = step_change / step_change_prev;
-                step_change_prev = step_change;
-                let due = sweeps % CERTIFICATE_INTERVAL == 0;
-                let mut found =
-                    due && self.farkas_bound_exceeds(&self.step, rows, max_violation_distance);
-                if due && !found && sweeps >= 3 && ratio > 0.0 && ratio < 1.0 {
-                    self.direction *= ratio / (1.0 - ratio);
-                    self.direction += &self.step;
-                    found =
-                        self.farkas_bound_exceeds(&self.direction, rows, max_violation_distance);
-                }
-                if found {
-                    status = QpStatus::Infeasible;
-                    break;
-                }
+            // With no usable row violated at x_u there is nothing to certify.
+            if dual.max_violation_distance > 0.0 && self.certificate_found(dual, sweeps) {
+                return (QpStatus::Infeasible, sweeps);
             }
         }
+        (QpStatus::IterationCap, sweeps)
+    }
 
-        if status == QpStatus::NonFinite {
-            return self.fail(status, sweeps, x);
+    /// One projected Gauss-Seidel sweep: visits the used rows in order and
+    /// sets `beta_i = max(0, -(d_i + sum_{j != i} P_ij beta_j) / P_ii)` from
+    /// the values already updated; skipped rows (pivot at or below the floor)
+    /// stay at zero. Keeps the multipliers from before in `beta_prev`.
+    /// Returns the largest change of a multiplier, or `None` when a
+    /// candidate overflowed.
+    fn sweep(&mut self, dual: &Dual) -> Option<f64> {
+        let rows = dual.rows;
+        self.beta_prev.copy_from(&self.beta);
+        let mut max_delta = 0.0_f64;
+        // Column-major storage: column i of P is p[i * M..i * M + rows].
+        let p = self.p.as_slice();
+        let beta = &mut self.beta.as_mut_slice()[..rows];
+        for i in 0..rows {
+            let column = &p[i * M..i * M + rows];
+            let p_ii = column[i];
+            let usable = p_ii > dual.floor;
+            if !usable {
+                beta[i] = 0.0;
+                continue;
+            }
+            let s =
+                self.d[i] + dot(&column[..i], &beta[..i]) + dot(&column[i + 1..], &beta[i + 1..]);
+            let candidate = -s / p_ii;
+            if !candidate.is_finite() {
+                return None;
+            }
+            let new = if candidate > 0.0 { candidate } else { 0.0 };
+            max_delta = max_delta.max((new - beta[i]).abs());
+            beta[i] = new;
         }
+        Some(max_delta)
+    }
 
-        self.primal_into(&x_u, x);
+    /// The infeasibility certificate, run after each sweep that did not
+    /// converge. It tracks the last change of the multipliers (`step`) and how
+    /// fast that change is itself changing; every `CERTIFICATE_INTERVAL`
+    /// sweeps it tests `step` as a Farkas certificate and, failing that, its
+    /// geometric (Aitken-style) extrapolation, which removes one decaying
+    /// transient mode. True when either proves the problem infeasible.
+    fn certificate_found(&mut self, dual: &Dual, sweeps: u32) -> bool {
+        self.step_prev.copy_from(&self.step);
+        self.step.copy_from(&self.beta);
+        self.step -= &self.beta_prev;
+        self.direction.copy_from(&self.step);
+        self.direction -= &self.step_prev;
+        let step_change = self.direction.norm();
+        let ratio = step_change / self.step_change;
+        self.step_change = step_change;
+        let due = sweeps % CERTIFICATE_INTERVAL == 0;
+        if !due {
+            return false;
+        }
+        if self.farkas_bound_exceeds(&self.step, dual) {
+            return true;
+        }
+        if sweeps >= 3 && ratio > 0.0 && ratio < 1.0 {
+            self.direction *= ratio / (1.0 - ratio);
+            self.direction += &self.step;
+            return self.farkas_bound_exceeds(&self.direction, dual);
+        }
+        false
+    }
+
+    /// Primal recovery after the sweeps: `x = x_u - H beta` for the last
+    /// multipliers (`x_u` instead when that is not finite and the solve did
+    /// not converge), the active rows, the check that skipped rows hold (a
+    /// violated one makes a converged solve `Infeasible`), and the warm start
+    /// for the next solve (kept only when `Solved`).
+    fn recover_primal(
+        &mut self,
+        mut status: QpStatus,
+        sweeps: u32,
+        x_u: &SVector<f64, N>,
+        dual: &Dual,
+        x: &mut SVector<f64, N>,
+    ) -> QpReport {
+        self.primal_into(x_u, x);
         if !all_finite(x.as_slice()) {
             if status == QpStatus::Solved {
                 return self.fail(QpStatus::NonFinite, sweeps, x);
             }
-            x.copy_from(&x_u);
+            x.copy_from(x_u);
         }
-        let active_rows = self.active_mask(rows);
+        let active_rows = self.active_mask(dual.rows);
 
         // Skipped rows read `0 <= c_i` (to rounding); no multiplier can fix them.
-        if status == QpStatus::Solved && !self.rows_hold(rows, floor, true) {
+        if status == QpStatus::Solved && !self.rows_hold(dual.rows, dual.floor, true) {
             status = QpStatus::Infeasible;
         }
         if status == QpStatus::Solved {
-            self.warm_rows = Some(rows);
+            self.warm_rows = Some(dual.rows);
         } else {
             self.reset();
         }
@@ -481,14 +565,15 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
             })
     }
 
-    /// Farkas test on `y = max(beta - beta_prev, 0)`: true when every feasible
-    /// point would lie more than `INFEASIBILITY_RATIO * scale` from `x_u` in
-    /// the `W`-norm.
-    fn farkas_bound_exceeds(&self, candidate: &SVector<f64, M>, rows: usize, scale: f64) -> bool {
+    /// Farkas test on the positive part `y = max(candidate, 0)` of a
+    /// certificate candidate: true when every feasible point would lie more
+    /// than `INFEASIBILITY_RATIO` times `dual.max_violation_distance` from
+    /// `x_u` in the `W`-norm.
+    fn farkas_bound_exceeds(&self, candidate: &SVector<f64, M>, dual: &Dual) -> bool {
         let mut dy = 0.0;
         let mut pad = 0.0;
         let mut gy = SVector::<f64, N>::zeros();
-        for i in 0..rows {
+        for i in 0..dual.rows {
             let y_i = candidate[i];
             if y_i > 0.0 {
                 dy += self.d[i] * y_i;
@@ -501,7 +586,7 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
             return false;
         }
         let denominator = gy.norm() + ROUNDING_PAD * pad;
-        -dy > INFEASIBILITY_RATIO * scale * denominator
+        -dy > INFEASIBILITY_RATIO * dual.max_violation_distance * denominator
     }
 
     /// Bit mask of rows with a positive multiplier (rows below 32 only).
@@ -525,6 +610,35 @@ impl<const N: usize, const M: usize> Hildreth<N, M> {
             active_rows: 0,
         }
     }
+}
+
+/// What the dual set-up hands on to the sweeps and to primal recovery.
+#[derive(Debug, Clone, Copy)]
+struct Dual {
+    /// Rows in use.
+    rows: usize,
+    /// Pivot floor: rows with `P_ii` at or below it are skipped.
+    floor: f64,
+    /// `W`-norm distance from `x_u` to the farthest single violated
+    /// hyperplane among the usable rows (the scale of the certificate test;
+    /// 0 when none is violated).
+    max_violation_distance: f64,
+}
+
+/// Factors `W = L L'`; `None` when `W` is not positive definite or is
+/// numerically singular (a pivot `L_jj^2` at or below `SINGULAR_PIVOT` times
+/// the largest diagonal entry of `W`).
+fn factor_hessian<const N: usize>(w: &SMatrix<f64, N, N>) -> Option<Cholesky<f64, Const<N>>> {
+    let chol = Cholesky::new(*w)?;
+    let l = chol.l_dirty();
+    let mut max_w_diag = 0.0_f64;
+    let mut min_pivot = f64::INFINITY;
+    for j in 0..N {
+        max_w_diag = max_w_diag.max(w[(j, j)]);
+        min_pivot = min_pivot.min(l[(j, j)] * l[(j, j)]);
+    }
+    let well_conditioned = min_pivot > SINGULAR_PIVOT * max_w_diag;
+    well_conditioned.then_some(chol)
 }
 
 /// True when every entry of `W`, `b` and the used rows of `A` and `c` is finite.
