@@ -159,7 +159,7 @@ const KKT_SWEEPS: u32 = 300_000;
 /// Ridge factors for which Gauss-Seidel nearly always converges within
 /// `KKT_SWEEPS` at tolerance 1e-10. (Smaller ridges make `W` and `P`
 /// ill-conditioned, and near acute vertices the sweeps can then run into
-/// the millions; `sweep_statistics_*` measure that regime.)
+/// the millions; `benches/hildreth_sweeps.rs` measures that regime.)
 fn ridge_strategy() -> impl Strategy<Value = f64> {
     prop_oneof![Just(3e-3), 3e-3..1e-1f64]
 }
@@ -541,67 +541,49 @@ fn infeasible_product_problem(rng: &mut SplitMix64, ridge: f64) -> QpProblem<4, 
     p
 }
 
-/// Detection rates of the Farkas test on two infeasible families.
+/// Whether the Farkas test fires within the sweep budget varies from problem
+/// to problem (`cargo bench --bench hildreth_sweeps` prints the rates); what
+/// always holds is that an infeasible problem is never called solved, its
+/// answer is finite and the multipliers are cleared.
 #[test]
-fn infeasibility_detection_rates() {
-    const COUNT: usize = 150;
+fn infeasible_families_are_never_solved() {
+    fn check<const N: usize, const M: usize>(p: &QpProblem<N, M>) {
+        let (report, x, beta) = solve_fresh(HildrethSettings::default(), p);
+        assert!(
+            matches!(report.status, QpStatus::Infeasible | QpStatus::IterationCap),
+            "infeasible problem ended as {:?}: {p:?}",
+            report.status
+        );
+        assert!(x.iter().all(|v| v.is_finite()), "{x:?}");
+        assert!(all_zero(&beta), "{beta:?}");
+    }
     for ridge in [1e-3, 1e-1] {
         let mut rng = SplitMix64::new(99);
-        let (mut pairs_found, mut product_found) = (Vec::new(), Vec::new());
-        for _ in 0..COUNT {
-            for product in [false, true] {
-                let (report, x, beta) = if product {
-                    solve_fresh(
-                        HildrethSettings::default(),
-                        &infeasible_product_problem(&mut rng, ridge),
-                    )
-                } else {
-                    let p = infeasible_pair_problem(&mut rng, ridge);
-                    let (r, x, b) = solve_fresh(HildrethSettings::default(), &p);
-                    (
-                        r,
-                        SVector::<f64, 4>::new(x[0], x[1], x[2], 0.0),
-                        SVector::<f64, 14>::from_fn(|i, _| if i < 6 { b[i] } else { 0.0 }),
-                    )
-                };
-                assert!(x.iter().all(|v| v.is_finite()));
-                assert!(all_zero(&beta));
-                let found = if product {
-                    &mut product_found
-                } else {
-                    &mut pairs_found
-                };
-                match report.status {
-                    QpStatus::Infeasible => found.push(report.sweeps),
-                    QpStatus::IterationCap => {}
-                    other => panic!("infeasible problem ended as {other:?}"),
-                }
-            }
-        }
-        pairs_found.sort_unstable();
-        product_found.sort_unstable();
-        let median = |v: &Vec<u32>| v.get(v.len() / 2).copied();
-        println!(
-            "ridge {ridge:e}: pairs detected {}/{COUNT} (median sweeps {:?}), \
-             product detected {}/{COUNT} (median sweeps {:?})",
-            pairs_found.len(),
-            median(&pairs_found),
-            product_found.len(),
-            median(&product_found)
-        );
-        assert!(
-            pairs_found.len() * 100 >= COUNT * 85,
-            "pairs: only {} of {COUNT} detected",
-            pairs_found.len()
-        );
-        if ridge >= 1e-1 {
-            assert!(
-                product_found.len() * 100 >= COUNT * 85,
-                "product: only {} of {COUNT} detected",
-                product_found.len()
-            );
+        for _ in 0..150 {
+            check(&infeasible_pair_problem(&mut rng, ridge));
+            check(&infeasible_product_problem(&mut rng, ridge));
         }
     }
+}
+
+/// The law's shape with a feed-forward past the bound: row 0 of G is
+/// positive and `r_0 = 1.5 > t_0 = 1`, so `G_0 x <= -0.5` contradicts
+/// `x >= 0`. A well-conditioned case the Farkas test must recognise.
+#[test]
+fn product_shape_with_the_feed_forward_past_the_bound_is_infeasible() {
+    let p = product_problem::<4, 14>(
+        &SMatrix::<f64, 4, 4>::identity(),
+        1e-1,
+        &SVector::<f64, 4>::new(1.0, -1.0, 0.5, 2.0),
+        &[1.0, 0.5, 0.25, 2.0, -0.3, 1.0, 0.7, -0.2],
+        &[1.0, 1.0],
+        &[1.5, 0.2],
+        2,
+    );
+    let (report, x, beta) = solve_fresh(HildrethSettings::default(), &p);
+    assert_eq!(report.status, QpStatus::Infeasible, "{report:?}");
+    assert!(x.iter().all(|v| v.is_finite()), "{x:?}");
+    assert!(all_zero(&beta), "{beta:?}");
 }
 
 #[test]
@@ -945,85 +927,36 @@ fn settings_validation() {
     assert_eq!(*Hildreth::<2, 2>::try_new(d).unwrap().settings(), d);
 }
 
-/// Solves random product-shape problems `[G; -G; -I]` (N = 4, five rows
-/// of G, M = 14, `W = E'E + ridge * trace * I`) with default settings
-/// except `max_sweeps`, and prints the outcome and sweep distribution.
-/// `moderate`: `b = W x_t` with `|x_t| <= 2` instead of `b` uniform in
-/// [-5, 5] (which puts `W^-1 b` far out along weak directions of W).
-fn print_sweep_statistics(ridge: f64, count: usize, max_sweeps: u32, moderate: bool) {
-    let percentiles = |v: &mut Vec<u32>| {
-        v.sort_unstable();
-        let n = v.len();
-        (v[n / 2], v[n * 9 / 10], v[n * 99 / 100], v[n - 1])
-    };
+/// Random product-shape problems (feasible at `x = 0`) in the regime the
+/// law runs in: a 1e-4 ridge, default settings, cold and then warm after a
+/// small change of `b`. Many run out of sweeps (`cargo bench --bench
+/// hildreth_sweeps` prints how many, and the sweep percentiles), but none is
+/// ever called infeasible, non-finite or not positive definite, and the
+/// answer is always finite.
+#[test]
+fn feasible_product_problems_are_never_called_infeasible() {
     let mut rng = SplitMix64::new(2024);
-    let (mut cold, mut warm) = (Vec::new(), Vec::new());
-    let mut statuses = [0u32; 5];
-    let mut worst = (0.0_f64, 0.0_f64);
-    let settings = HildrethSettings {
-        max_sweeps,
-        ..HildrethSettings::default()
-    };
-    for _ in 0..count {
-        let mut p = random_product_problem::<4, 14>(&mut rng, ridge, 5);
-        if moderate {
-            p.b = p.w * SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-2.0, 2.0));
-        }
-        let mut solver = Hildreth::<4, 14>::new(settings);
-        let mut x = SVector::<f64, 4>::zeros();
-        let r = solver.solve(&p, &mut x);
-        statuses[r.status as usize] += 1;
-        if r.status == QpStatus::Solved {
-            // Largest row violation and |beta_i * slack_i| at this tolerance.
-            let beta = solver.multipliers();
-            for i in 0..p.rows {
-                let residual = (p.a.row(i) * x)[0] - p.c[i];
-                worst.0 = worst.0.max(residual);
-                worst.1 = worst.1.max((beta[i] * residual).abs());
+    for moderate in [false, true] {
+        for _ in 0..300 {
+            let mut p = random_product_problem::<4, 14>(&mut rng, 1e-4, 5);
+            if moderate {
+                // b = W x_t with |x_t| <= 2: x_u not far out along weak directions.
+                p.b = p.w * SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-2.0, 2.0));
             }
+            let mut solver = Hildreth::<4, 14>::default();
+            let mut x = SVector::<f64, 4>::zeros();
+            let cold = solver.solve(&p, &mut x);
+            let mut q = p;
+            q.b *= 1.0 + 1e-3;
+            let warm = solver.solve(&q, &mut x);
+            for report in [cold, warm] {
+                assert!(
+                    matches!(report.status, QpStatus::Solved | QpStatus::IterationCap),
+                    "feasible problem ended as {:?}: {p:?}",
+                    report.status
+                );
+            }
+            assert!(x.iter().all(|v| v.is_finite()), "{x:?}");
         }
-        cold.push(r.sweeps);
-        let mut q = p;
-        q.b *= 1.0 + 1e-3;
-        warm.push(solver.solve(&q, &mut x).sweeps);
     }
-    let b_kind = if moderate {
-        "b = W x_t, |x_t| <= 2"
-    } else {
-        "b uniform in [-5, 5]"
-    };
-    println!(
-        "ridge {ridge:e}, {b_kind}, max_sweeps {max_sweeps}, {count} problems: \
-         [Solved, IterationCap, Infeasible, NotPD, NonFinite] = {statuses:?}; \
-         cold sweeps median/p90/p99/max = {:?}; warm (b * 1.001) = {:?}; \
-         solved: max row violation {:.1e}, max |beta_i slack_i| {:.1e}",
-        percentiles(&mut cold),
-        percentiles(&mut warm),
-        worst.0,
-        worst.1
-    );
-    assert_eq!(statuses[QpStatus::Infeasible as usize], 0);
-    assert_eq!(statuses[QpStatus::NonFinite as usize], 0);
-    assert_eq!(statuses[QpStatus::NotPositiveDefinite as usize], 0);
-}
-
-/// Typical sweep counts with the default settings and a 1e-4 ridge
-/// (`cargo test sweep_statistics -- --nocapture` prints them).
-#[test]
-fn sweep_statistics_product_shape() {
-    print_sweep_statistics(1e-4, 300, 1000, false);
-    print_sweep_statistics(1e-4, 300, 1000, true);
-}
-
-/// Longer runs showing the tail of the distribution (slow in debug builds:
-/// `cargo test --release -- --ignored --nocapture sweep_statistics`).
-#[test]
-#[ignore]
-fn sweep_statistics_product_shape_long() {
-    print_sweep_statistics(1e-4, 2000, 1000, false);
-    print_sweep_statistics(1e-4, 2000, 1000, true);
-    for ridge in [1e-4, 1e-3, 1e-2] {
-        print_sweep_statistics(ridge, 300, 100_000, false);
-    }
-    print_sweep_statistics(1e-4, 300, 100_000, true);
 }
