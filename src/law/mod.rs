@@ -155,6 +155,19 @@ pub(crate) fn check_weights(q: &[f64; 2]) -> bool {
     q.iter().all(|w| w.is_finite() && *w > 0.0)
 }
 
+/// The fallback a QP law takes for its solver's outcome: none when solved;
+/// the last iterate, clipped, when the solver stopped early; the law's
+/// unconstrained answer, saturated, when the QP could not be set up. (A
+/// non-finite torque after that is [`Fallback::ZeroTorque`], decided at the
+/// bound.)
+pub(crate) fn qp_fallback(status: QpStatus) -> Fallback {
+    match status {
+        QpStatus::Solved => Fallback::None,
+        QpStatus::IterationCap | QpStatus::Infeasible => Fallback::ClippedIterate,
+        QpStatus::NotPositiveDefinite | QpStatus::NonFinite => Fallback::Saturated,
+    }
+}
+
 /// Gains vector (kv1, kv2, kp1, kp2) from per-axis kv and kp.
 pub(crate) fn gains(kv: &[f64; 2], kp: &[f64; 2]) -> [f64; 4] {
     [kv[0], kv[1], kp[0], kp[1]]

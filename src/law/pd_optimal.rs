@@ -16,11 +16,12 @@
 //! within a rate limit.
 
 use super::{
-    ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping, TaskSpace, TorqueLimits,
+    qp_fallback, ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping, TaskSpace,
+    TorqueLimits,
 };
 use crate::model::{Joint2, JointState2, Scara};
 use crate::path::PathSample;
-use crate::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
+use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use nalgebra::{Matrix2, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -180,14 +181,11 @@ impl ControlLaw for PdOptimal {
         let mut ks = SVector::<f64, GAINS>::zeros();
         let report = self.solver.solve(&problem, &mut ks);
         self.last_problem = Some(problem);
-        let fallback = match report.status {
-            QpStatus::Solved => Fallback::None,
-            QpStatus::IterationCap | QpStatus::Infeasible => Fallback::ClippedIterate,
-            _ => {
-                ks = SVector::zeros();
-                Fallback::Saturated
-            }
-        };
+        let fallback = qp_fallback(report.status);
+        if fallback == Fallback::Saturated {
+            // The QP could not be set up: zero gains, the feed-forward alone.
+            ks = SVector::zeros();
+        }
         // k >= 0 holds to the solver's tolerance; make it exact.
         ks.iter_mut().for_each(|v| *v = v.max(0.0));
         let (tau, torque_at_bound, finite) = self.limits.clamp(&(g * ks + r));

@@ -4,12 +4,12 @@
 
 use super::rmac::reference_acceleration;
 use super::{
-    gains, ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping, TaskSpace,
-    TorqueLimits,
+    gains, qp_fallback, ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping,
+    TaskSpace, TorqueLimits,
 };
 use crate::model::{Joint2, JointState2, Mat2, Scara};
 use crate::path::PathSample;
-use crate::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
+use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use nalgebra::{Matrix2, SMatrix, SVector};
 
 /// Settings of the pointwise optimal law.
@@ -72,11 +72,12 @@ impl ControlLaw for PointwiseOptimal {
         };
         let mut x = Joint2::zeros();
         let report = self.solver.solve(&problem, &mut x);
-        let (candidate, fallback) = match report.status {
-            QpStatus::Solved => (x, Fallback::None),
-            QpStatus::IterationCap | QpStatus::Infeasible => (x, Fallback::ClippedIterate),
+        let fallback = qp_fallback(report.status);
+        let candidate = if fallback == Fallback::Saturated {
             // The QP could not be set up: saturate the unconstrained answer (RMAC).
-            _ => (ts.torque_for(&a), Fallback::Saturated),
+            ts.torque_for(&a)
+        } else {
+            x
         };
         let (tau, torque_at_bound, finite) = self.limits.clamp(&candidate);
         let fallback = if finite {
