@@ -13,6 +13,7 @@ use nalgebra::SVector;
 use pointwise::config::{Config, Scenario};
 use pointwise::control::Controller;
 use pointwise::law::{AnyLaw, LawKind, PdQp};
+use pointwise::path::Path;
 use pointwise::qp::{Hildreth, HildrethSettings, QpStatus};
 use std::hint::black_box;
 use std::time::Instant;
@@ -28,11 +29,20 @@ fn record_problems() -> Vec<PdQp> {
     let mut plant = scenario.make_plant();
     let mut problems = Vec::new();
     for k in 0..=scenario.steps {
+        let t = scenario.time_of_step(k);
         let state = plant.measure();
-        let step = controller.step(scenario.time_of_step(k), &state);
+        // The problem the law is about to solve: the controller's model, the
+        // measured state and the path sample at t_k, as in Controller::step.
+        let desired = scenario.path.sample(t);
         if let AnyLaw::PdOptimal(law) = controller.law() {
-            problems.extend(law.last_problem().copied());
+            let problem = law.build_problem(&scenario.controller_model, &state, &desired);
+            problems.push(problem.qp);
         }
+        let step = controller.step(t, &state);
+        assert_eq!(
+            step.desired, desired,
+            "the controller sampled another path point"
+        );
         plant.step(&step.tau);
     }
     problems

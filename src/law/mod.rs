@@ -11,7 +11,7 @@ mod rmac;
 mod task_space;
 
 pub use limits::{TorqueLimits, TorqueLimitsError};
-pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdQp, PdTarget};
+pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdProblem, PdQp, PdTarget};
 pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
 pub use rmac::{Rmac, RmacSettings};
 pub use task_space::{SingularityDamping, TaskSpace};

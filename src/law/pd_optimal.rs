@@ -67,6 +67,21 @@ pub struct PdOptimalSettings {
     pub qp: HildrethSettings,
 }
 
+/// One cycle's QP with the torque map that turns its answer into a torque.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PdProblem {
+    /// The QP in scaled gains ks = (h kv1, h kv2, h² kp1, h² kp2), rows in the
+    /// order of the paper's eq. 22, then the velocity and the rate rows.
+    pub qp: PdQp,
+    /// `G`: the torque per unit of scaled gain, `tau(ks) = G ks + r`
+    /// (N·m per unit of ks).
+    pub torque_gain: SMatrix<f64, 2, GAINS>,
+    /// `r`: the torque with zero gains, i.e. the feed-forward (N·m).
+    pub torque_offset: Joint2,
+    /// Damping of the inverse Jacobian near a singularity (m); 0 away from it.
+    pub jacobian_damping_m: f64,
+}
+
 /// The PD-optimal law with its solver and the previous torque (for the rate rows).
 #[derive(Debug, Clone)]
 pub struct PdOptimal {
@@ -74,7 +89,6 @@ pub struct PdOptimal {
     limits: TorqueLimits,
     solver: Hildreth<GAINS, MAX_ROWS>,
     previous_tau: Option<Joint2>,
-    last_problem: Option<PdQp>,
 }
 
 impl PdOptimal {
@@ -85,23 +99,23 @@ impl PdOptimal {
             limits,
             solver: Hildreth::new(settings.qp),
             previous_tau: None,
-            last_problem: None,
         }
     }
 
-    /// The QP of the last step (scaled gains ks = (h kv, h kv, h² kp, h² kp)),
-    /// e.g. to solve the same problems with another solver.
-    pub fn last_problem(&self) -> Option<&PdQp> {
-        self.last_problem.as_ref()
-    }
-}
-
-impl ControlLaw for PdOptimal {
-    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
+    /// The problem the next [`ControlLaw::step`] solves for this `state` and
+    /// `desired` motion with the controller's `model` (the rate rows also
+    /// depend on the torque of the previous step). Pure and allocation-free:
+    /// calling it changes nothing, so the same problems can be handed to
+    /// another solver.
+    pub fn build_problem(
+        &self,
+        model: &Scara,
+        state: &JointState2,
+        desired: &PathSample,
+    ) -> PdProblem {
         let s = &self.settings;
         let ts = TaskSpace::new(model, state, desired, &s.damping);
         let h = s.horizon_s;
-        let scale = [h, h, h * h, h * h];
         // E in scaled gains: E k = Es ks.
         let es = SMatrix::<f64, 2, GAINS>::new(
             ts.edot[0] / h,
@@ -177,10 +191,20 @@ impl ControlLaw for PdOptimal {
             }
         }
 
-        let problem = QpProblem { w, b, a, c, rows };
+        PdProblem {
+            qp: QpProblem { w, b, a, c, rows },
+            torque_gain: g,
+            torque_offset: r,
+            jacobian_damping_m: ts.damping_m,
+        }
+    }
+}
+
+impl ControlLaw for PdOptimal {
+    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
+        let problem = self.build_problem(model, state, desired);
         let mut ks = SVector::<f64, GAINS>::zeros();
-        let report = self.solver.solve(&problem, &mut ks);
-        self.last_problem = Some(problem);
+        let report = self.solver.solve(&problem.qp, &mut ks);
         let fallback = qp_fallback(report.status);
         if fallback == Fallback::Saturated {
             // The QP could not be set up: zero gains, the feed-forward alone.
@@ -188,13 +212,16 @@ impl ControlLaw for PdOptimal {
         }
         // k >= 0 holds to the solver's tolerance; make it exact.
         ks.iter_mut().for_each(|v| *v = v.max(0.0));
-        let (tau, torque_at_bound, finite) = self.limits.clamp(&(g * ks + r));
+        let tau = problem.torque_gain * ks + problem.torque_offset;
+        let (tau, torque_at_bound, finite) = self.limits.clamp(&tau);
         let fallback = if finite {
             fallback
         } else {
             Fallback::ZeroTorque
         };
         self.previous_tau = Some(tau);
+        let h = self.settings.horizon_s;
+        let scale = [h, h, h * h, h * h];
         let mut gains = [0.0; GAINS];
         for j in 0..GAINS {
             gains[j] = ks[j] / scale[j];
@@ -208,7 +235,7 @@ impl ControlLaw for PdOptimal {
                 qp_active_rows: report.active_rows,
                 torque_at_bound,
                 fallback,
-                jacobian_damping_m: ts.damping_m,
+                jacobian_damping_m: problem.jacobian_damping_m,
             },
         }
     }
@@ -216,6 +243,5 @@ impl ControlLaw for PdOptimal {
     fn reset(&mut self) {
         self.solver.reset();
         self.previous_tau = None;
-        self.last_problem = None;
     }
 }

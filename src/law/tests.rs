@@ -254,3 +254,35 @@ fn infeasible_bounds_fall_back_inside_the_bound() {
     assert_eq!(out.tau, Joint2::zeros());
     assert_ne!(out.diagnostics.fallback, Fallback::None, "{out:?}");
 }
+
+#[test]
+fn build_problem_is_the_problem_that_step_solves() {
+    // Velocity and rate rows included; the rate rows appear once there is a
+    // previous torque, so several cycles are compared.
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let mut s = pd_settings();
+    s.joint_velocity_limit_rad_s = Some([3.0, 3.0]);
+    s.torque_rate_limit_nm_s = Some([500.0, 500.0]);
+    let bound = limits([4.0, 2.0]);
+    let mut law = PdOptimal::new(s, bound);
+    // A solver of its own, warm-started across cycles as the law's is.
+    let mut solver =
+        crate::qp::Hildreth::<{ pd_optimal::GAINS }, { pd_optimal::MAX_ROWS }>::new(s.qp);
+    let mut state = start_state(&model);
+    let desired = paper_desired();
+    for k in 0..5 {
+        let problem = law.build_problem(&model, &state, &desired);
+        assert_eq!(law.build_problem(&model, &state, &desired), problem);
+        assert_eq!(problem.qp.rows, if k == 0 { 12 } else { 16 });
+        let mut ks = nalgebra::SVector::<f64, 4>::zeros();
+        let report = solver.solve(&problem.qp, &mut ks);
+        ks.iter_mut().for_each(|v| *v = v.max(0.0));
+        let (tau, _, _) = bound.clamp(&(problem.torque_gain * ks + problem.torque_offset));
+        let out = law.step(&model, &state, &desired);
+        assert_eq!(out.diagnostics.qp_status, Some(report.status));
+        assert_eq!(out.diagnostics.qp_iterations, report.sweeps);
+        assert_eq!(out.diagnostics.qp_active_rows, report.active_rows);
+        assert_eq!(out.tau, tau, "cycle {k}");
+        state.qd += Joint2::new(0.05, -0.03);
+    }
+}
