@@ -16,11 +16,12 @@
 //! within a rate limit.
 
 use super::{
-    ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping, TaskSpace, TorqueLimits,
+    qp_fallback, ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping, TaskSpace,
+    TorqueLimits,
 };
 use crate::model::{Joint2, JointState2, Scara};
 use crate::path::PathSample;
-use crate::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
+use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use crate::settings::{non_negative, positive, positive_each, SettingsError};
 use nalgebra::{Matrix2, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -107,6 +108,21 @@ impl PdOptimalSettings {
     }
 }
 
+/// One cycle's QP with the torque map that turns its answer into a torque.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PdProblem {
+    /// The QP in scaled gains ks = (h kv1, h kv2, h² kp1, h² kp2), rows in the
+    /// order of the paper's eq. 22, then the velocity and the rate rows.
+    pub qp: PdQp,
+    /// `G`: the torque per unit of scaled gain, `tau(ks) = G ks + r`
+    /// (N·m per unit of ks).
+    pub torque_gain: SMatrix<f64, 2, GAINS>,
+    /// `r`: the torque with zero gains, i.e. the feed-forward (N·m).
+    pub torque_offset: Joint2,
+    /// Damping of the inverse Jacobian near a singularity (m); 0 away from it.
+    pub jacobian_damping_m: f64,
+}
+
 /// The PD-optimal law with its solver and the previous torque (for the rate rows).
 #[derive(Debug, Clone)]
 pub struct PdOptimal {
@@ -114,7 +130,6 @@ pub struct PdOptimal {
     limits: TorqueLimits,
     solver: Hildreth<GAINS, MAX_ROWS>,
     previous_tau: Option<Joint2>,
-    last_problem: Option<PdQp>,
 }
 
 impl PdOptimal {
@@ -125,23 +140,23 @@ impl PdOptimal {
             limits,
             solver: Hildreth::new(settings.qp),
             previous_tau: None,
-            last_problem: None,
         }
     }
 
-    /// The QP of the last step (scaled gains ks = (h kv, h kv, h² kp, h² kp)),
-    /// e.g. to solve the same problems with another solver.
-    pub fn last_problem(&self) -> Option<&PdQp> {
-        self.last_problem.as_ref()
-    }
-}
-
-impl ControlLaw for PdOptimal {
-    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
+    /// The problem the next [`ControlLaw::step`] solves for this `state` and
+    /// `desired` motion with the controller's `model` (the rate rows also
+    /// depend on the torque of the previous step). Pure and allocation-free:
+    /// calling it changes nothing, so the same problems can be handed to
+    /// another solver.
+    pub fn build_problem(
+        &self,
+        model: &Scara,
+        state: &JointState2,
+        desired: &PathSample,
+    ) -> PdProblem {
         let s = &self.settings;
         let ts = TaskSpace::new(model, state, desired, &s.damping);
         let h = s.horizon_s;
-        let scale = [h, h, h * h, h * h];
         // E in scaled gains: E k = Es ks.
         let es = SMatrix::<f64, 2, GAINS>::new(
             ts.edot[0] / h,
@@ -217,27 +232,37 @@ impl ControlLaw for PdOptimal {
             }
         }
 
-        let problem = QpProblem { w, b, a, c, rows };
+        PdProblem {
+            qp: QpProblem { w, b, a, c, rows },
+            torque_gain: g,
+            torque_offset: r,
+            jacobian_damping_m: ts.damping_m,
+        }
+    }
+}
+
+impl ControlLaw for PdOptimal {
+    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
+        let problem = self.build_problem(model, state, desired);
         let mut ks = SVector::<f64, GAINS>::zeros();
-        let report = self.solver.solve(&problem, &mut ks);
-        self.last_problem = Some(problem);
-        let fallback = match report.status {
-            QpStatus::Solved => Fallback::None,
-            QpStatus::IterationCap | QpStatus::Infeasible => Fallback::ClippedIterate,
-            _ => {
-                ks = SVector::zeros();
-                Fallback::Saturated
-            }
-        };
+        let report = self.solver.solve(&problem.qp, &mut ks);
+        let fallback = qp_fallback(report.status);
+        if fallback == Fallback::Saturated {
+            // The QP could not be set up: zero gains, the feed-forward alone.
+            ks = SVector::zeros();
+        }
         // k >= 0 holds to the solver's tolerance; make it exact.
         ks.iter_mut().for_each(|v| *v = v.max(0.0));
-        let (tau, torque_at_bound, finite) = self.limits.clamp(&(g * ks + r));
+        let tau = problem.torque_gain * ks + problem.torque_offset;
+        let (tau, torque_at_bound, finite) = self.limits.clamp(&tau);
         let fallback = if finite {
             fallback
         } else {
             Fallback::ZeroTorque
         };
         self.previous_tau = Some(tau);
+        let h = self.settings.horizon_s;
+        let scale = [h, h, h * h, h * h];
         let mut gains = [0.0; GAINS];
         for j in 0..GAINS {
             gains[j] = ks[j] / scale[j];
@@ -251,7 +276,7 @@ impl ControlLaw for PdOptimal {
                 qp_active_rows: report.active_rows,
                 torque_at_bound,
                 fallback,
-                jacobian_damping_m: ts.damping_m,
+                jacobian_damping_m: problem.jacobian_damping_m,
             },
         }
     }
@@ -259,6 +284,5 @@ impl ControlLaw for PdOptimal {
     fn reset(&mut self) {
         self.solver.reset();
         self.previous_tau = None;
-        self.last_problem = None;
     }
 }
