@@ -8,7 +8,10 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     pointwise::logging::init();
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return cli::usage_error(&e),
+    };
     let result = match &cli.command {
         Command::Sim(a) => cli::sim::run(a),
         Command::Paper(a) => cli::paper::run(a),
@@ -24,7 +27,8 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            let line = format!("error: {e}").replace('\n', " ");
+            eprintln!("{}", cli::cap_line(&line));
             ExitCode::FAILURE
         }
     }

@@ -96,6 +96,9 @@ fn bad_bench_arguments_give_one_error_line() {
         (vec!["--duration", "nan"], "--duration"),
         (vec!["--rate", "0"], "--rate"),
         (vec!["--rate", "50000"], "--rate"),
+        (vec!["--duration", "1e300"], "--duration"),
+        (vec!["--duration", "1e12"], "--duration"),
+        (vec!["--duration", "-5"], "--duration"),
     ] {
         let out = Command::new(pointwise_bin())
             .args(["bench", "latency"])
@@ -103,7 +106,8 @@ fn bad_bench_arguments_give_one_error_line() {
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success(), "{args:?} was accepted");
+        assert_eq!(out.status.code(), Some(2), "{args:?}: a usage error");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
         assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
     }

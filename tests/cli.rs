@@ -119,6 +119,44 @@ fn bad_input_gives_one_error_line_and_a_non_zero_exit() {
 }
 
 #[test]
+fn usage_errors_are_one_line_with_exit_2_and_help_still_prints() {
+    for (args, needle) in [
+        (vec!["sim", "--bogus"], "--bogus"),
+        (vec!["sim", "--kv"], "--kv"),
+        (vec!["model", "--q", "1,2"], "--qd"),
+        (vec!["model", "--qd", "1,2"], "--q"),
+        (vec!["launch", "--clock", "sometimes"], "--clock"),
+        (vec!["no-such-command"], "no-such-command"),
+    ] {
+        let out = Command::new(pointwise_bin()).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+    // A negative gain is a value, refused by the config check naming its field.
+    let out = Command::new(pointwise_bin())
+        .args(["sim", "--kv", "-1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.starts_with("error: invalid config: law.kv[0]:"),
+        "{err}"
+    );
+    let help = Command::new(pointwise_bin())
+        .args(["sim", "--help"])
+        .output()
+        .unwrap();
+    assert_eq!(help.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&help.stdout).contains("Usage: pointwise sim"));
+}
+
+#[test]
 fn paper_writes_every_run_and_reproduces_the_settled_points() {
     let env = TestEnv::new("cli-paper");
     let dir = env.path("paper");

@@ -372,19 +372,33 @@ fn after_sigkill_the_file_holds_everything_up_to_the_last_flush() {
 fn record_refuses_bad_arguments_in_one_line() {
     let _turn = take_turn();
     let env = TestEnv::new("record-bad");
+    // Usage errors: one line, exit 2 (as the README promises), never a panic.
     for args in [
         vec!["record", "--duration=-1", "--out"],
+        vec!["record", "--duration", "1e300", "--out"],
+        vec!["record", "--duration", "1e20", "--out"],
+        vec!["record", "--duration", "nan", "--out"],
         vec!["record", "--flush-ms", "0", "--out"],
+        vec!["record", "--buffer", "5000", "--out"],
+        vec!["record", "--buffer", "0", "--out"],
     ] {
         let out = Command::new(pointwise_bin())
             .args(&args)
             .arg(env.path("x.mcap"))
             .output()
             .unwrap();
-        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(err.lines().count(), 1, "{err}");
-        assert!(err.starts_with("error: "), "{err}");
+        assert!(
+            err.starts_with("error: ") && !err.contains("panicked"),
+            "{err}"
+        );
+        assert!(
+            err.contains(args[1].trim_start_matches("--").split('=').next().unwrap()),
+            "{err}"
+        );
+        assert!(!env.path("x.mcap").exists(), "{args:?} started recording");
     }
     // A missing directory is made; a path under a regular file cannot be.
     let cfg = env.config("c.toml", "lockstep", "");

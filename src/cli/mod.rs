@@ -62,11 +62,11 @@ pub enum BenchCommand {
 /// `pointwise bench latency`.
 #[derive(Debug, Args)]
 pub struct LatencyArgs {
-    /// Seconds per measured phase (there are eight).
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds per measured phase (there are eight), at most 600.
+    #[arg(long, default_value_t = 10.0, value_parser = parse_bench_duration, allow_hyphen_values = true)]
     pub duration: f64,
-    /// Loop rate (Hz), e.g. 1000 or 10000.
-    #[arg(long, default_value_t = 1000.0)]
+    /// Loop rate (Hz), 1 to 20000, e.g. 1000 or 10000.
+    #[arg(long, default_value_t = 1000.0, value_parser = parse_bench_rate, allow_hyphen_values = true)]
     pub rate: f64,
     /// Base scenario (default: the paper's).
     #[arg(long, value_name = "FILE")]
@@ -97,13 +97,13 @@ pub struct ScenarioArgs {
     #[arg(long, value_parser = parse_law)]
     pub law: Option<LawKind>,
     /// Velocity gain on both axes, 1/s (overrides law.kv).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub kv: Option<f64>,
     /// Position gain on both axes, 1/s² (overrides law.kp).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub kp: Option<f64>,
     /// Factor on every mass of the controller's model (overrides controller_model.mass_scale).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub model_scale: Option<f64>,
 }
 
@@ -225,13 +225,15 @@ pub struct RecordArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Stop after this many seconds (default: until SIGINT/SIGTERM).
-    #[arg(long, value_name = "S")]
-    pub duration: Option<f64>,
+    #[arg(long, value_name = "S", value_parser = parse_record_duration, allow_hyphen_values = true)]
+    pub duration: Option<std::time::Duration>,
     /// Close a chunk and flush the file this often (ms); a killed recorder loses at most this much.
-    #[arg(long, value_name = "MS", default_value_t = 100)]
+    #[arg(long, value_name = "MS", default_value_t = 100,
+          value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
     pub flush_ms: u64,
     /// Subscriber buffer per topic (messages, 1..=4096); a smaller one drops sooner when behind.
-    #[arg(long, value_name = "N", default_value_t = pointwise::record::DEFAULT_BUFFER)]
+    #[arg(long, value_name = "N", default_value_t = pointwise::record::DEFAULT_BUFFER,
+          value_parser = parse_buffer)]
     pub buffer: usize,
     /// Create this (empty) file once subscribed, so a launcher knows when to start the daemons.
     #[arg(long, value_name = "FILE", hide = true)]
@@ -276,6 +278,49 @@ fn parse_pair(s: &str) -> Result<[f64; 2], String> {
     }
 }
 
+/// A number of seconds that is finite and > 0, at most `max_s`.
+fn parse_seconds(s: &str, max_s: f64) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= max_s => Ok(v),
+        Ok(v) => Err(format!(
+            "{v:?} s must be a number of seconds > 0 and <= {max_s:?}"
+        )),
+        Err(_) => Err(format!("{s:?} is not a number of seconds")),
+    }
+}
+
+/// Longest `record --duration`: about 31 years.
+pub const MAX_RECORD_DURATION_S: f64 = 1e9;
+
+fn parse_record_duration(s: &str) -> Result<std::time::Duration, String> {
+    parse_seconds(s, MAX_RECORD_DURATION_S).map(std::time::Duration::from_secs_f64)
+}
+
+/// Longest `bench latency --duration` per phase (s): its samples are kept in
+/// memory, 8 bytes each, so this bounds what a run may allocate.
+pub const MAX_BENCH_PHASE_S: f64 = 600.0;
+
+fn parse_bench_duration(s: &str) -> Result<f64, String> {
+    parse_seconds(s, MAX_BENCH_PHASE_S)
+}
+
+fn parse_bench_rate(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && (1.0..=20_000.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?} must be between 1 and 20000 Hz")),
+    }
+}
+
+fn parse_buffer(s: &str) -> Result<usize, String> {
+    let max = pointwise::ipc::services::MAX_OBSERVER_BUFFER;
+    match s.trim().parse::<usize>() {
+        Ok(v) if (1..=max).contains(&v) => Ok(v),
+        _ => Err(format!(
+            "{s:?} must be a whole number of messages in 1..={max}"
+        )),
+    }
+}
+
 fn parse_rate(s: &str) -> Result<f64, String> {
     s.parse::<f64>()
         .ok()
@@ -290,10 +335,10 @@ pub struct ModelArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Joint angles q1,q2 (rad) of one state to evaluate (with --qd).
-    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true, requires = "qd")]
     pub q: Option<[f64; 2]>,
     /// Joint rates qd1,qd2 (rad/s) of that state (with --q).
-    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true, requires = "q")]
     pub qd: Option<[f64; 2]>,
     /// Also evaluate this many random states: angles uniform in [-pi, pi),
     /// rates uniform in [-max-rate, max-rate).
@@ -311,6 +356,56 @@ pub struct ModelArgs {
 pub fn interrupt(child: &std::process::Child) {
     // SAFETY: kill with our own child's pid and SIGINT has no memory effects.
     unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+}
+
+/// Reports a command-line parse failure: `--help` and `--version` print as
+/// usual (exit 0); a usage error is one line on stderr, exit 2.
+pub fn usage_error(e: &clap::Error) -> std::process::ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion)
+        || e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    {
+        let _ = e.print();
+        return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+            std::process::ExitCode::from(2)
+        } else {
+            std::process::ExitCode::SUCCESS
+        };
+    }
+    // clap's message, without its usage block and hints, on one line.
+    let text = e.render().to_string();
+    let message = text.split("\n\nUsage:").next().unwrap_or(&text);
+    let message = message
+        .split("\n\nFor more information")
+        .next()
+        .unwrap_or(message);
+    let message = message
+        .split("\n\n  tip:")
+        .next()
+        .unwrap_or(message)
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    let message = if message.starts_with("error:") {
+        message
+    } else {
+        format!("error: {message}")
+    };
+    eprintln!("{} (see --help)", cap_line(&message));
+    std::process::ExitCode::from(2)
+}
+
+/// At most this many characters of an error line are printed.
+pub const MAX_ERROR_LINE: usize = 400;
+
+/// `line` cut to [`MAX_ERROR_LINE`] characters, marked when cut.
+pub fn cap_line(line: &str) -> String {
+    if line.chars().count() <= MAX_ERROR_LINE {
+        return line.to_string();
+    }
+    let mut cut: String = line.chars().take(MAX_ERROR_LINE).collect();
+    cut.push_str("… (cut)");
+    cut
 }
 
 /// A command's failure, printed as one line.

@@ -44,10 +44,9 @@ pub fn run(args: &ModelArgs) -> CliResult {
     let scenario = args.scenario.scenario()?;
     let model = scenario.true_model;
     let mut states = Vec::new();
-    match (args.q, args.qd) {
-        (Some(q), Some(qd)) => states.push(evaluate(&model, q, qd)),
-        (None, None) => {}
-        _ => return Err("--q and --qd go together".into()),
+    // Each requires the other: clap refuses one alone as a usage error.
+    if let (Some(q), Some(qd)) = (args.q, args.qd) {
+        states.push(evaluate(&model, q, qd));
     }
     let mut rng = SplitMix64::new(args.seed);
     let pi = std::f64::consts::PI;

@@ -2,7 +2,6 @@
 
 use super::{CliResult, RecordArgs};
 use pointwise::record::{self, RecordOptions};
-use std::time::Duration;
 
 /// Records the robot's traffic into an MCAP file until a signal or `--duration`.
 pub fn run(args: &RecordArgs) -> CliResult {
@@ -11,16 +10,8 @@ pub fn run(args: &RecordArgs) -> CliResult {
         None => pointwise::config::Config::default(),
     };
     let mut options = RecordOptions::new(args.out.clone());
-    if let Some(s) = args.duration {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(format!("--duration: {s} s must be a positive number of seconds").into());
-        }
-        options.duration = Some(Duration::from_secs_f64(s));
-    }
-    if args.flush_ms == 0 {
-        return Err("--flush-ms must be at least 1".into());
-    }
-    options.flush_interval = Duration::from_millis(args.flush_ms);
+    options.duration = args.duration;
+    options.flush_interval = std::time::Duration::from_millis(args.flush_ms);
     options.buffer = args.buffer;
     options.ready_file = args.ready_file.clone();
     options.stop_with_parent = args.stop_with_parent;

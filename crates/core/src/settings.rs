@@ -53,7 +53,7 @@ pub fn positive(field: &str, v: f64) -> Result<f64, SettingsError> {
     } else {
         Err(SettingsError::new(
             field,
-            format!("{v} must be a finite number > 0"),
+            format!("{v:?} must be a finite number > 0"),
         ))
     }
 }
@@ -65,7 +65,7 @@ pub fn non_negative(field: &str, v: f64) -> Result<f64, SettingsError> {
     } else {
         Err(SettingsError::new(
             field,
-            format!("{v} must be a finite number >= 0"),
+            format!("{v:?} must be a finite number >= 0"),
         ))
     }
 }

@@ -172,16 +172,6 @@ fn write_histogram(path: &std::path::Path, samples: &[i64]) -> std::io::Result<(
 
 /// Runs every measurement and prints (and with `--out` writes) the report.
 pub fn latency(args: &LatencyArgs) -> CliResult {
-    if !(args.duration.is_finite() && args.duration > 0.0) {
-        return Err(format!(
-            "--duration {} must be a positive number of seconds",
-            args.duration
-        )
-        .into());
-    }
-    if !(args.rate.is_finite() && (1.0..=20_000.0).contains(&args.rate)) {
-        return Err(format!("--rate {} must be between 1 and 20000 Hz", args.rate).into());
-    }
     let base = match &args.config {
         Some(p) => Config::load(p)?,
         None => Config::default(),
