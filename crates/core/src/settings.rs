@@ -95,6 +95,54 @@ pub fn at_least_one(field: &str, v: u32) -> Result<u32, SettingsError> {
     }
 }
 
+/// Serde readers for fixed-size arrays that insist on the exact length: a
+/// settings list with an element too many or too few is an error naming the
+/// expected length, never silently cut (serde's own arrays let some formats,
+/// TOML among them, drop extra elements). Use with
+/// `#[serde(deserialize_with = "...")]`.
+pub mod exact {
+    use serde::de::{Deserialize, Deserializer, Error};
+
+    fn sized<E: Error, T, const N: usize>(v: Vec<T>) -> Result<[T; N], E> {
+        let len = v.len();
+        v.try_into()
+            .map_err(|_| E::invalid_length(len, &format!("a list of exactly {N} numbers").as_str()))
+    }
+
+    /// `[T; N]` from a list of exactly N values.
+    pub fn array<'de, D, T, const N: usize>(d: D) -> Result<[T; N], D::Error>
+    where
+        D: Deserializer<'de>,
+        T: Deserialize<'de>,
+    {
+        sized(Vec::<T>::deserialize(d)?)
+    }
+
+    /// `Option<[T; N]>`: absent, or a list of exactly N values.
+    pub fn option_array<'de, D, T, const N: usize>(d: D) -> Result<Option<[T; N]>, D::Error>
+    where
+        D: Deserializer<'de>,
+        T: Deserialize<'de>,
+    {
+        Option::<Vec<T>>::deserialize(d)?.map(sized).transpose()
+    }
+
+    /// `[[T; M]; N]` from a list of exactly N lists of exactly M values.
+    pub fn array_of_arrays<'de, D, T, const N: usize, const M: usize>(
+        d: D,
+    ) -> Result<[[T; M]; N], D::Error>
+    where
+        D: Deserializer<'de>,
+        T: Deserialize<'de>,
+    {
+        let rows = Vec::<Vec<T>>::deserialize(d)?
+            .into_iter()
+            .map(sized::<D::Error, T, M>)
+            .collect::<Result<Vec<_>, _>>()?;
+        sized(rows)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -42,12 +42,15 @@ pub struct SafetyConfig {
     /// Safe action of both daemons.
     pub safe_action: SafeAction,
     /// Damping of the damping brake per joint (N·m·s/rad).
+    #[serde(deserialize_with = "crate::settings::exact::array")]
     pub damping_nm_s_rad: [f64; 2],
     /// How a watchdog fault is left.
     pub recovery: FaultRecovery,
     /// Joint angle limits, lower and upper per joint (rad); a state outside is refused.
+    #[serde(deserialize_with = "crate::settings::exact::array_of_arrays")]
     pub joint_position_limits_rad: [[f64; 2]; 2],
     /// Joint speed limit per joint (rad/s); a state faster is refused.
+    #[serde(deserialize_with = "crate::settings::exact::array")]
     pub joint_velocity_limit_rad_s: [f64; 2],
 }
 

@@ -65,8 +65,10 @@ pub struct PdOptimalSettings {
     #[serde(skip)]
     pub control_period_s: f64,
     /// Optional joint speed limit one period ahead (rad/s per joint).
+    #[serde(deserialize_with = "crate::settings::exact::option_array")]
     pub joint_velocity_limit_rad_s: Option<[f64; 2]>,
     /// Optional torque rate limit (N·m/s per joint).
+    #[serde(deserialize_with = "crate::settings::exact::option_array")]
     pub torque_rate_limit_nm_s: Option<[f64; 2]>,
     /// Inverse-Jacobian damping near singularities.
     #[serde(skip)]

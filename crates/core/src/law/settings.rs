@@ -18,10 +18,13 @@ pub struct LawSettings {
     /// Which law runs.
     pub kind: LawKind,
     /// Fixed velocity gains per axis for RMAC and pointwise optimal (1/s, >= 0).
+    #[serde(deserialize_with = "crate::settings::exact::array")]
     pub kv: [f64; 2],
     /// Fixed position gains per axis for RMAC and pointwise optimal (1/s², >= 0).
+    #[serde(deserialize_with = "crate::settings::exact::array")]
     pub kp: [f64; 2],
     /// Diagonal of the objective weight Q of both QP laws (dimensionless, > 0).
+    #[serde(deserialize_with = "crate::settings::exact::array")]
     pub q_weights: [f64; 2],
     /// PD-optimal's own settings (`[law.pd_optimal]`).
     pub pd_optimal: PdOptimalSettings,

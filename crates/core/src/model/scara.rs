@@ -25,7 +25,15 @@ impl Default for ScaraParams {
     }
 }
 
-/// A parameter that is not a positive finite number (or, for the payload, negative).
+/// Link masses an arm may have (kg): from a gram to ten tonnes.
+pub const LINK_MASS_RANGE_KG: (f64, f64) = (1e-3, 1e4);
+/// Payloads an arm may carry (kg): none up to ten tonnes.
+pub const PAYLOAD_RANGE_KG: (f64, f64) = (0.0, 1e4);
+/// Link lengths an arm may have (m): from a millimetre to ten metres.
+pub const LINK_LENGTH_RANGE_M: (f64, f64) = (1e-3, 10.0);
+
+/// A parameter outside the range an arm may have ([`LINK_MASS_RANGE_KG`],
+/// [`PAYLOAD_RANGE_KG`], [`LINK_LENGTH_RANGE_M`]), or not finite.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScaraParamsError {
     /// Which parameter.
@@ -34,14 +42,25 @@ pub struct ScaraParamsError {
     pub value: f64,
 }
 
+impl ScaraParamsError {
+    /// The allowed range of the parameter and its unit.
+    pub fn range(&self) -> ((f64, f64), &'static str) {
+        match self.name {
+            "mt_kg" => (PAYLOAD_RANGE_KG, "kg"),
+            "l1_m" | "l2_m" => (LINK_LENGTH_RANGE_M, "m"),
+            _ => (LINK_MASS_RANGE_KG, "kg"),
+        }
+    }
+}
+
 impl std::fmt::Display for ScaraParamsError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let need = if self.name == "mt_kg" {
-            "a finite number >= 0"
-        } else {
-            "a finite number > 0"
-        };
-        write!(f, "{} = {} must be {need}", self.name, self.value)
+        let ((lo, hi), unit) = self.range();
+        write!(
+            f,
+            "{} = {:?} must be a finite number from {lo:?} to {hi:?} {unit}",
+            self.name, self.value
+        )
     }
 }
 
@@ -57,24 +76,23 @@ impl ScaraParams {
         l2_m: 0.3,
     };
 
-    /// Checks every parameter (masses and lengths positive, payload non-negative).
+    /// Checks every parameter against the range an arm may have: link masses
+    /// [`LINK_MASS_RANGE_KG`], the payload [`PAYLOAD_RANGE_KG`], link lengths
+    /// [`LINK_LENGTH_RANGE_M`] (NaN and infinities fail).
     pub fn validate(&self) -> Result<(), ScaraParamsError> {
-        let positive = [
+        let params = [
             ("m1_kg", self.m1_kg),
             ("m2_kg", self.m2_kg),
+            ("mt_kg", self.mt_kg),
             ("l1_m", self.l1_m),
             ("l2_m", self.l2_m),
         ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ScaraParamsError { name, value });
+        for (name, value) in params {
+            let error = ScaraParamsError { name, value };
+            let ((lo, hi), _) = error.range();
+            if !(value.is_finite() && value >= lo && value <= hi) {
+                return Err(error);
             }
-        }
-        if !(self.mt_kg.is_finite() && self.mt_kg >= 0.0) {
-            return Err(ScaraParamsError {
-                name: "mt_kg",
-                value: self.mt_kg,
-            });
         }
         Ok(())
     }

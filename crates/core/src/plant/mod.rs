@@ -29,8 +29,10 @@ pub struct PlantOptions {
 #[serde(deny_unknown_fields, default)]
 pub struct PlantEffects {
     /// Viscous friction per joint (N·m·s/rad).
+    #[serde(deserialize_with = "crate::settings::exact::array")]
     pub viscous_friction_nm_s_rad: [f64; 2],
     /// Coulomb friction per joint (N·m).
+    #[serde(deserialize_with = "crate::settings::exact::array")]
     pub coulomb_friction_nm: [f64; 2],
     /// Encoder resolution (rad); 0 = continuous.
     pub encoder_resolution_rad: f64,

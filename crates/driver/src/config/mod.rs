@@ -41,6 +41,9 @@ pub struct Config {
     pub safety: SafetyConfig,
 }
 
+/// Longest robot name (characters): it is part of every service name.
+pub const MAX_ROBOT_NAME: usize = 64;
+
 /// Robot identity.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -50,17 +53,23 @@ pub struct RobotConfig {
 }
 
 impl RobotConfig {
-    /// Checks the name: non-empty ASCII letters, digits, `-` or `_`.
+    /// Checks the name: 1 to [`MAX_ROBOT_NAME`] ASCII letters, digits, `-` or
+    /// `_`. The error quotes at most the name's first 40 characters.
     pub fn validate(&self) -> Result<(), SettingsError> {
         let name = &self.name;
-        if name.is_empty()
-            || !name
+        let ok = (1..=MAX_ROBOT_NAME).contains(&name.len())
+            && name
                 .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !ok {
+            let shown: String = name.chars().take(40).collect();
+            let more = if name.chars().count() > 40 { "…" } else { "" };
             return Err(SettingsError::new(
                 "name",
-                format!("{name:?} must be non-empty ASCII letters, digits, '-' or '_'"),
+                format!(
+                    "{shown:?}{more} ({} characters) must be 1 to {MAX_ROBOT_NAME} ASCII letters, digits, '-' or '_'",
+                    name.chars().count()
+                ),
             ));
         }
         Ok(())
@@ -112,6 +121,7 @@ impl Default for ModelConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsConfig {
     /// Torque bound per joint (N·m, >= 0): the paper's (4, 2).
+    #[serde(deserialize_with = "pointwise_core::settings::exact::array")]
     pub torque_max_nm: [f64; 2],
 }
 
@@ -130,6 +140,7 @@ pub enum PathConfig {
     /// A circle at constant tip speed, counter-clockwise.
     Circle {
         /// Centre (m).
+        #[serde(deserialize_with = "pointwise_core::settings::exact::array")]
         center_m: [f64; 2],
         /// Radius (m).
         radius_m: f64,
@@ -147,8 +158,10 @@ pub enum PathConfig {
     /// A straight line with a quintic time law, rest to rest.
     Line {
         /// Start point (m).
+        #[serde(deserialize_with = "pointwise_core::settings::exact::array")]
         start_m: [f64; 2],
         /// End point (m).
+        #[serde(deserialize_with = "pointwise_core::settings::exact::array")]
         end_m: [f64; 2],
         /// Travel time (s).
         duration_s: f64,
@@ -197,7 +210,7 @@ impl TimingConfig {
             return Err(SettingsError::new(
                 "plant_step_s",
                 format!(
-                    "{plant_step_s} s must divide timing.control_period_s = {control_period_s} s a whole number of times"
+                    "{plant_step_s:?} s must divide timing.control_period_s = {control_period_s:?} s a whole number of times"
                 ),
             ));
         }
@@ -378,8 +391,19 @@ impl Config {
             let msg = e.message().to_string();
             match e.span() {
                 Some(span) => {
-                    let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-                    format!("line {line}: {msg}")
+                    let start = span.start.min(text.len());
+                    let line = text[..start].matches('\n').count() + 1;
+                    // Quote the line (cut short), so the error names the key.
+                    let source = text.lines().nth(line - 1).unwrap_or("").trim();
+                    let mut quoted: String = source.chars().take(60).collect();
+                    if source.chars().count() > 60 {
+                        quoted.push('…');
+                    }
+                    if quoted.is_empty() {
+                        format!("line {line}: {msg}")
+                    } else {
+                        format!("line {line} ({quoted}): {msg}")
+                    }
                 }
                 None => msg,
             }

@@ -15,6 +15,19 @@ pub const MIN_PATH_MANIPULABILITY: f64 = 0.02;
 /// An out-of-range configuration value: which field and why, on one line.
 pub type ScenarioError = SettingsError;
 
+/// Most control steps one run may have (about 2 h 47 min at 1 kHz). Every
+/// run keeps one trace row per step in memory (144 bytes each, so 1.4 GB at
+/// this bound); a longer run is refused before anything starts rather than
+/// aborting when the memory runs out. A controller that must run for longer
+/// runs with `--hold`, which keeps no trace.
+pub const MAX_STEPS: u64 = 10_000_000;
+
+/// Largest torque bound a joint may have (N·m).
+pub const MAX_TORQUE_NM: f64 = 1e5;
+
+/// Range of the controller model's mass factor (dimensionless).
+pub const MASS_SCALE_RANGE: (f64, f64) = (1e-3, 1e3);
+
 fn invalid(field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
     SettingsError::new(field, message)
 }
@@ -51,20 +64,31 @@ impl Scenario {
         let true_model = Scara::new(config.arm)
             .map_err(|e| invalid(format!("arm.{}", e.name), e.to_string()))?;
         let controller_model = controller_model(&config)?;
+        for (i, &t) in config.limits.torque_max_nm.iter().enumerate() {
+            if !(t.is_finite() && t > 0.0 && t <= MAX_TORQUE_NM) {
+                return Err(invalid(
+                    format!("limits.torque_max_nm[{i}]"),
+                    format!("{t:?} N·m must be a finite number > 0 and <= {MAX_TORQUE_NM:?} (a joint without torque cannot follow a path)"),
+                ));
+            }
+        }
         let limits = TorqueLimits::new(config.limits.torque_max_nm)
             .map_err(|e| invalid(format!("limits.torque_max_nm[{}]", e.joint), e.to_string()))?;
         let substeps = config.timing.validate().map_err(|e| e.within("timing"))?;
         let control_period_s = config.timing.control_period_s;
         let (path, elbow) = build_path(&config.path)?;
-        let duration_s = match config.timing.duration_s {
-            Some(d) => positive("timing.duration_s", d)?,
-            None => path.duration_s(),
+        // The run's length comes from timing.duration_s, or else from the path.
+        let (duration_s, duration_field) = match config.timing.duration_s {
+            Some(d) => (positive("timing.duration_s", d)?, "timing.duration_s"),
+            None => (path.duration_s(), "path"),
         };
         let steps = (duration_s / control_period_s + 1e-9).floor();
-        if !(1.0..=1e9).contains(&steps) {
+        if !(steps >= 1.0 && steps <= MAX_STEPS as f64) {
             return Err(invalid(
-                "timing.duration_s",
-                format!("{duration_s} s gives {steps} control steps; need 1 to 1e9"),
+                duration_field,
+                format!(
+                    "a run of {duration_s:?} s gives {steps:?} control steps; a run has 1 to {MAX_STEPS} (set timing.duration_s, or run the controller with --hold)"
+                ),
             ));
         }
         let steps = steps as u64;
@@ -80,7 +104,7 @@ impl Scenario {
             if !(lo..=hi).contains(&&q0[i]) {
                 return Err(invalid(
                     format!("safety.joint_position_limits_rad[{i}]"),
-                    format!("[{lo}, {hi}] excludes the start angle {:.4} rad", q0[i]),
+                    format!("[{lo:?}, {hi:?}] excludes the start angle {:.4} rad", q0[i]),
                 ));
             }
         }
@@ -144,7 +168,16 @@ impl Scenario {
 /// parameter is set on its own.
 fn controller_model(config: &Config) -> Result<Scara, ScenarioError> {
     let cm = &config.controller_model;
-    positive("controller_model.mass_scale", cm.mass_scale)?;
+    let (lo, hi) = MASS_SCALE_RANGE;
+    if !(cm.mass_scale.is_finite() && cm.mass_scale >= lo && cm.mass_scale <= hi) {
+        return Err(invalid(
+            "controller_model.mass_scale",
+            format!(
+                "{:?} must be a finite number from {lo:?} to {hi:?}",
+                cm.mass_scale
+            ),
+        ));
+    }
     let scaled = config.arm.with_masses_scaled(cm.mass_scale);
     let params = ScaraParams {
         m1_kg: cm.m1_kg.unwrap_or(scaled.m1_kg),
@@ -153,7 +186,25 @@ fn controller_model(config: &Config) -> Result<Scara, ScenarioError> {
         l1_m: cm.l1_m.unwrap_or(scaled.l1_m),
         l2_m: cm.l2_m.unwrap_or(scaled.l2_m),
     };
-    Scara::new(params).map_err(|e| invalid(format!("controller_model.{}", e.name), e.to_string()))
+    let overridden = |name: &str| match name {
+        "m1_kg" => cm.m1_kg.is_some(),
+        "m2_kg" => cm.m2_kg.is_some(),
+        "mt_kg" => cm.mt_kg.is_some(),
+        "l1_m" => cm.l1_m.is_some(),
+        "l2_m" => cm.l2_m.is_some(),
+        _ => false,
+    };
+    Scara::new(params).map_err(|e| {
+        if overridden(e.name) {
+            invalid(format!("controller_model.{}", e.name), e.to_string())
+        } else {
+            // A parameter not set here came from scaling the true arm.
+            invalid(
+                "controller_model.mass_scale",
+                format!("{:?} scales the arm's {e}", cm.mass_scale),
+            )
+        }
+    })
 }
 
 fn build_path(cfg: &PathConfig) -> Result<(AnyPath, Elbow), ScenarioError> {

@@ -87,6 +87,59 @@ fn embedded_settings_tables_refuse_unknown_keys_and_keep_their_defaults() {
 }
 
 #[test]
+fn values_no_arm_has_are_refused_and_blame_the_field_that_was_set() {
+    let cases = [
+        ("[limits]\ntorque_max_nm = [0.0, 0.0]\n", "limits.torque_max_nm[0]"),
+        ("[limits]\ntorque_max_nm = [4.0, 2.0, -7.0]\n", "torque_max_nm"),
+        ("[limits]\ntorque_max_nm = [4.0]\n", "torque_max_nm"),
+        ("[safety]\ndamping_nm_s_rad = [0.5, 0.2, nan]\n", "damping_nm_s_rad"),
+        ("[safety]\njoint_position_limits_rad = [[-3.0, 3.0], [-3.0, 3.0], [3.0, -3.0]]\n", "joint_position_limits_rad"),
+        ("[safety]\njoint_position_limits_rad = [[-3.0, 3.0, 1.0], [-3.0, 3.0]]\n", "joint_position_limits_rad"),
+        ("[law]\nkv = [1.0, 2.0, 3.0]\n", "kv"),
+        ("[law.pd_optimal]\ntorque_rate_limit_nm_s = [1.0, 2.0, 3.0]\n", "torque_rate_limit_nm_s"),
+        ("[plant]\nviscous_friction_nm_s_rad = [0.0]\n", "viscous_friction_nm_s_rad"),
+        ("[arm]\nm1_kg = 1e308\n", "arm.m1_kg"),
+        ("[arm]\nl1_m = 1e308\n", "arm.l1_m"),
+        ("[controller_model]\nmass_scale = 1e-320\n", "controller_model.mass_scale"),
+        ("[controller_model]\nmass_scale = 1e308\n", "controller_model.mass_scale"),
+        ("[controller_model]\nm2_kg = 1e9\n", "controller_model.m2_kg"),
+        ("[timing]\nduration_s = 1000000.0\n", "timing.duration_s"),
+        ("[path]\nkind = \"circle\"\ncenter_m = [0.45, 0.13]\nradius_m = 0.03\nspeed_m_s = 1e-300\nlaps = 2.0\n", "path"),
+        ("[path]\nkind = \"circle\"\ncenter_m = [0.45, 0.13]\nradius_m = 0.03\nspeed_m_s = 0.19\nlaps = 1e5\n", "path"),
+    ];
+    for (text, field) in cases {
+        let e = match Config::parse(text) {
+            Err(parse) => parse,
+            Ok(c) => Scenario::new(c).unwrap_err().to_string(),
+        };
+        assert!(e.contains(field), "{text:?} gave {e:?}, not naming {field}");
+        assert!(!e.contains('\n') && e.len() < 400, "{text:?} gave {e:?}");
+    }
+    // Arm parameters at the edge of the ranges still make a scenario.
+    let c = Config::parse("[arm]\nmt_kg = 0.0\n").unwrap();
+    assert!(Scenario::new(c).is_ok());
+}
+
+#[test]
+fn a_huge_robot_name_gives_a_short_error() {
+    let mut c = Config::default();
+    c.robot.name = "x".repeat(10_000_000);
+    let e = Scenario::new(c).unwrap_err().to_string();
+    assert!(
+        e.starts_with("robot.name:") && e.len() < 200,
+        "{} chars",
+        e.len()
+    );
+    assert!(e.contains("10000000 characters"), "{e}");
+    let mut c = Config::default();
+    c.robot.name = "a".repeat(super::MAX_ROBOT_NAME);
+    assert!(
+        Scenario::new(c).is_ok(),
+        "a name of the longest length is fine"
+    );
+}
+
+#[test]
 fn a_line_through_the_stretched_arm_is_a_singularity() {
     let e = scenario_err(
         "[path]\nkind = \"line\"\nstart_m = [0.5, 0.0]\nend_m = [0.69999, 0.0]\nduration_s = 1.0\n",
