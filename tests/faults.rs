@@ -43,9 +43,22 @@ fn exchange(
     qd: [f64; 2],
     age_ns: u64,
 ) -> TorqueCommand {
+    exchange_flagged(plant, seq, q, qd, age_ns, 0)
+}
+
+/// [`exchange`] with the driver's `status_flags` set on the state.
+fn exchange_flagged(
+    plant: &mut PlantPorts,
+    seq: u64,
+    q: [f64; 2],
+    qd: [f64; 2],
+    age_ns: u64,
+    status_flags: u32,
+) -> TorqueCommand {
     let start = Instant::now();
     loop {
         let mut s = JointState::new(seq, seq * 1_000_000, q, qd);
+        s.status_flags = status_flags;
         s.publish_time_ns = monotonic_ns() - age_ns;
         plant.publish_state(&s).unwrap();
         let sent = Instant::now();
@@ -137,6 +150,62 @@ fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
     let r = read_json(&report);
     assert_eq!(r["state_faults"], 6, "{r}");
     assert_eq!(r["out_of_sequence_states"], 2, "{r}");
+}
+
+#[test]
+fn the_damping_brake_never_uses_a_refused_reading_and_a_flagged_sensor_is_refused() {
+    let _turn = take_turn();
+    let env = TestEnv::new("brake");
+    let cfg = env.config(
+        "c.toml",
+        "lockstep",
+        &format!("{NO_FIFO}[safety]\nsafe_action = \"damping\"\n"),
+    );
+    let report = env.path("controller.json");
+    let controller = spawn_controller(&cfg, &report, true);
+    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    for k in 0..5 {
+        assert!(!safe(&exchange(&mut plant, k, Q0, [0.0; 2], 0)));
+    }
+    // Admitted while moving slowly, then one bogus reading of q̇1 = 25 rad/s.
+    let moving = [0.48, -0.5];
+    assert!(!safe(&exchange(&mut plant, 5, Q0, moving, 0)));
+    let c = exchange(&mut plant, 6, Q0, [25.0, -0.5], 0);
+    assert!(safe(&c), "the bogus reading was controlled: {c:?}");
+    assert_eq!(
+        c.tau_nm,
+        [-0.5 * moving[0], -0.2 * moving[1]],
+        "the brake uses the last admitted rates, not the refused ones"
+    );
+    // A finite reading the driver itself flags as faulty is not controlled.
+    let c = exchange_flagged(
+        &mut plant,
+        7,
+        Q0,
+        moving,
+        0,
+        pointwise::ipc::status::FAULT_SENSOR,
+    );
+    assert!(safe(&c), "a FAULT_SENSOR reading was controlled: {c:?}");
+    assert_eq!(c.tau_nm, [-0.5 * moving[0], -0.2 * moving[1]]);
+    // The driver's own watchdog flag is no reason to stop controlling: the
+    // controller's commands are what clears it.
+    let c = exchange_flagged(
+        &mut plant,
+        8,
+        Q0,
+        moving,
+        0,
+        pointwise::ipc::status::FAULT_WATCHDOG,
+    );
+    assert!(!safe(&c), "{c:?}");
+    // Refused long after the last admitted state: zero torque.
+    let c = exchange(&mut plant, 20, Q0, [f64::NAN, 0.0], 0);
+    assert!(safe(&c) && c.tau_nm == [0.0, 0.0], "{c:?}");
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    let r = read_json(&report);
+    assert_eq!(r["state_faults"], 3, "{r}");
 }
 
 #[test]

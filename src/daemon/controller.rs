@@ -223,6 +223,9 @@ struct Loop {
     telemetry: Telemetry,
     /// The last state received (answered by the law or by the safe action).
     last: Option<JointState>,
+    /// Sequence and joint rates (rad/s) of the last state the supervisor
+    /// admitted: what a damping brake may use when a state is refused.
+    last_admitted: Option<(u64, crate::model::Joint2)>,
 }
 
 impl Loop {
@@ -288,6 +291,7 @@ impl Loop {
                     flags |= mode::FALLBACK;
                 }
                 let tau = self.publish_command(state, step.tau, flags)?;
+                self.last_admitted = Some((state.sequence, measured.qd));
                 let t = &mut self.telemetry;
                 t.state_sequence = state.sequence;
                 fill_telemetry(t, &step, &measured);
@@ -298,14 +302,28 @@ impl Loop {
                 if restart {
                     self.report.plant_restarts += 1;
                 }
-                if let Some(f) = &fault {
-                    self.count_refusal(f);
-                }
+                // A damping brake never uses a refused reading: it brakes on
+                // the last admitted state's rates while that state is recent
+                // (within the state timeout), and commands zero otherwise.
+                let brake_qd = match &fault {
+                    Some(f) => {
+                        self.count_refusal(f);
+                        let recent = u64::from(self.safety.state_timeout_periods);
+                        self.last_admitted
+                            .filter(|(seq, _)| state.sequence.abs_diff(*seq) <= recent)
+                            .map(|(_, qd)| qd)
+                    }
+                    // Latched, but this state itself passed every check.
+                    None => {
+                        self.last_admitted = Some((state.sequence, measured.qd));
+                        Some(measured.qd)
+                    }
+                };
                 let bits = fault.map_or(0, |f| class_bit(f.class()))
                     | latched_bits(self.supervisor.latched())
                     | fault::SAFE_STOP
                     | plant_fault;
-                self.command_safe(state, Some(&measured.qd), bits)?;
+                self.command_safe(state, brake_qd.as_ref(), bits)?;
                 // The next controlled cycle starts from a clean warm start.
                 self.controller.reset();
             }
@@ -399,6 +417,7 @@ impl Loop {
                         s.publish_time_ns,
                         monotonic_ns(),
                         &joint_state(&s),
+                        s.status_flags & status::FAULT_SENSOR != 0,
                     );
                     if let Some(decision) = decision {
                         return Ok(Some((s, decision)));
@@ -495,6 +514,7 @@ pub fn run(
         sequence: 0,
         telemetry: Telemetry::default(),
         last: None,
+        last_admitted: None,
     };
     tracing::info!(
         robot = %cfg.robot.name,

@@ -120,6 +120,15 @@ pub enum StateFault {
         /// Age at the check (ns).
         age_ns: u64,
     },
+    /// The state's publish time lies ahead of the checking clock by more than
+    /// the configured age: a broken timestamp, never fresh (ns).
+    FromTheFuture {
+        /// How far ahead (ns).
+        ahead_ns: u64,
+    },
+    /// The driver flagged its own reading as faulty (`FAULT_SENSOR`), even if
+    /// the numbers look finite.
+    SensorFault,
     /// The sequence went backwards (not a restart at 0).
     OutOfSequence {
         /// Last sequence received.
@@ -152,31 +161,53 @@ pub enum Admission {
 /// Sequence and age gate. Recovery rule: after a jump or a backwards step, the
 /// state that follows the refused one by exactly one is accepted again, so two
 /// consecutive states confirm a new numbering.
+///
+/// A jump is judged against the time that passed: with a control period, the
+/// gap allowed between two states grows by one per period elapsed on the
+/// checking clock since the last state arrived, so a controller that stalled
+/// (and finds the plant further on) does not blame the plant for its own
+/// pause. A state stamped ahead of the checking clock by more than the
+/// allowed age is refused as [`StateFault::FromTheFuture`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateGate {
     last_received: Option<u64>,
+    last_received_ns: u64,
     max_age_ns: u64,
     max_gap: u64,
+    period_ns: Option<u64>,
 }
 
 impl StateGate {
-    /// A gate refusing states older than `max_age_ns` or more than `max_gap` ahead.
+    /// A gate refusing states older than `max_age_ns` or more than `max_gap`
+    /// ahead, with no clock of its own (the gap does not grow with time: for
+    /// lockstep, where the plant waits for every answer).
     pub fn new(max_age_ns: u64, max_gap: u64) -> Self {
         Self {
             last_received: None,
+            last_received_ns: 0,
             max_age_ns,
             max_gap: max_gap.max(1),
+            period_ns: None,
         }
     }
 
-    /// The gate of a scenario's safety settings: age and gap of
-    /// `state_timeout_periods` control periods.
+    /// The same gate, allowing one more state of gap per `period_ns` elapsed
+    /// since the last state arrived.
+    pub fn with_period(mut self, period_ns: u64) -> Self {
+        self.period_ns = Some(period_ns.max(1));
+        self
+    }
+
+    /// The realtime gate of a scenario's safety settings: age and gap of
+    /// `state_timeout_periods` control periods, the gap growing with time.
     pub fn from_config(safety: &SafetyConfig, control_period_s: f64) -> Self {
         let periods = u64::from(safety.state_timeout_periods);
+        let period_ns = (control_period_s * 1e9).round() as u64;
         Self::new(
             (periods as f64 * control_period_s * 1e9).round() as u64,
             periods,
         )
+        .with_period(period_ns)
     }
 
     /// Judges a state with sequence `seq` published at `publish_ns`, checked at `now_ns`.
@@ -185,18 +216,28 @@ impl StateGate {
         if previous == Some(seq) {
             return Admission::Duplicate;
         }
+        let elapsed_ns = now_ns.saturating_sub(self.last_received_ns);
         self.last_received = Some(seq);
+        self.last_received_ns = now_ns;
         let age_ns = now_ns.saturating_sub(publish_ns);
         if age_ns > self.max_age_ns {
             return Admission::Fault(StateFault::Stale { age_ns });
         }
+        let ahead_ns = publish_ns.saturating_sub(now_ns);
+        if ahead_ns > self.max_age_ns {
+            return Admission::Fault(StateFault::FromTheFuture { ahead_ns });
+        }
+        let allowed_gap = match (previous, self.period_ns) {
+            (Some(_), Some(p)) => self.max_gap.saturating_add(elapsed_ns / p),
+            _ => self.max_gap,
+        };
         match previous {
             None => Admission::Fresh,
             Some(_) if seq == 0 => Admission::Restart,
             Some(last) if seq < last => {
                 Admission::Fault(StateFault::OutOfSequence { last, got: seq })
             }
-            Some(last) if seq - last > self.max_gap => {
+            Some(last) if seq - last > allowed_gap => {
                 Admission::Fault(StateFault::SequenceJump { last, got: seq })
             }
             Some(_) => Admission::Fresh,
@@ -296,6 +337,42 @@ mod tests {
             Admission::Fault(StateFault::Stale { .. })
         ));
         assert_eq!(g.admit(0, 10 * MS, 10 * MS), Admission::Restart);
+    }
+
+    #[test]
+    fn a_jump_is_judged_against_the_time_that_passed() {
+        let mut g = StateGate::new(3 * MS, 3).with_period(MS);
+        assert_eq!(g.admit(10, 0, 0), Admission::Fresh);
+        // The checker stalled for 50 ms: the plant moved on by 50 states.
+        assert_eq!(g.admit(60, 50 * MS, 50 * MS + 10), Admission::Fresh);
+        // Without that much time passing, the same jump is refused.
+        assert_eq!(
+            g.admit(110, 51 * MS, 51 * MS),
+            Admission::Fault(StateFault::SequenceJump { last: 60, got: 110 })
+        );
+        // A lockstep gate has no clock: the gap stays fixed.
+        let mut l = StateGate::new(u64::MAX, 3);
+        l.admit(10, 0, 0);
+        assert!(matches!(
+            l.admit(60, 0, 50 * MS),
+            Admission::Fault(StateFault::SequenceJump { .. })
+        ));
+    }
+
+    #[test]
+    fn a_state_stamped_in_the_future_is_never_fresh() {
+        let mut g = StateGate::new(3 * MS, 3);
+        assert_eq!(
+            g.admit(0, u64::MAX, 10 * MS),
+            Admission::Fault(StateFault::FromTheFuture {
+                ahead_ns: u64::MAX - 10 * MS
+            })
+        );
+        assert_eq!(
+            g.admit(1, 10 * MS + MS, 10 * MS),
+            Admission::Fresh,
+            "within the age: clock jitter"
+        );
     }
 
     #[test]

@@ -26,7 +26,8 @@ impl StateFault {
             Self::NonFinite | Self::PositionLimit { .. } | Self::VelocityLimit { .. } => {
                 FaultClass::BadState
             }
-            Self::Stale { .. } => FaultClass::Stale,
+            Self::SensorFault => FaultClass::BadState,
+            Self::Stale { .. } | Self::FromTheFuture { .. } => FaultClass::Stale,
             Self::OutOfSequence { .. } | Self::SequenceJump { .. } => FaultClass::OutOfSequence,
         }
     }
@@ -106,20 +107,32 @@ impl StateSupervisor {
     }
 
     /// Judges the state `measured` with sequence `seq`, published at
-    /// `publish_ns` and checked at `now_ns` (ns, one clock). `None` for a
+    /// `publish_ns` and checked at `now_ns` (ns, one clock); `sensor_fault`
+    /// when the driver flagged the reading itself as faulty. `None` for a
     /// re-send of a state already judged: ignore it.
+    ///
+    /// Order: sequence and age first, then the driver's own fault flag, then
+    /// the values against the joint limits.
     pub fn decide(
         &mut self,
         seq: u64,
         publish_ns: u64,
         now_ns: u64,
         measured: &JointState2,
+        sensor_fault: bool,
     ) -> Option<Decision> {
+        let values = |limits: &StateLimits| {
+            if sensor_fault {
+                Some(StateFault::SensorFault)
+            } else {
+                limits.check(measured).err()
+            }
+        };
         let (fault, restart) = match self.gate.admit(seq, publish_ns, now_ns) {
             Admission::Duplicate => return None,
             Admission::Fault(f) => (Some(f), false),
-            Admission::Restart => (self.limits.check(measured).err(), true),
-            Admission::Fresh => (self.limits.check(measured).err(), false),
+            Admission::Restart => (values(&self.limits), true),
+            Admission::Fresh => (values(&self.limits), false),
         };
         self.missing_periods = 0;
         if let Some(f) = &fault {
@@ -173,14 +186,14 @@ mod tests {
         let mut s = supervisor(FaultRecovery::OnFreshInput);
         let ok = at_rest();
         assert_eq!(
-            s.decide(0, 0, 1, &ok),
+            s.decide(0, 0, 1, &ok, false),
             Some(Decision::Control { restart: false })
         );
-        assert_eq!(s.decide(0, 0, 2, &ok), None, "a re-send");
+        assert_eq!(s.decide(0, 0, 2, &ok, false), None, "a re-send");
         let mut bad = ok;
         bad.qd[0] = 25.0;
         assert_eq!(
-            s.decide(1, MS, MS + 1, &bad),
+            s.decide(1, MS, MS + 1, &bad, false),
             Some(Decision::SafeAction {
                 fault: Some(StateFault::VelocityLimit {
                     joint: 0,
@@ -190,13 +203,30 @@ mod tests {
             })
         );
         assert_eq!(
-            s.decide(2, 2 * MS, 2 * MS + 1, &ok),
+            s.decide(2, 2 * MS, 2 * MS + 1, &ok, false),
             Some(Decision::Control { restart: false })
         );
         assert!(s.latched().is_empty());
         assert_eq!(
-            s.decide(0, 3 * MS, 3 * MS + 1, &ok),
+            s.decide(0, 3 * MS, 3 * MS + 1, &ok, false),
             Some(Decision::Control { restart: true })
+        );
+    }
+
+    #[test]
+    fn a_reading_the_driver_flagged_is_refused_even_when_finite() {
+        let mut s = supervisor(FaultRecovery::OnFreshInput);
+        assert_eq!(
+            s.decide(0, 0, 1, &at_rest(), true),
+            Some(Decision::SafeAction {
+                fault: Some(StateFault::SensorFault),
+                restart: false
+            })
+        );
+        assert_eq!(StateFault::SensorFault.class(), FaultClass::BadState);
+        assert_eq!(
+            s.decide(1, MS, MS, &at_rest(), false),
+            Some(Decision::Control { restart: false })
         );
     }
 
@@ -205,18 +235,18 @@ mod tests {
         let mut s = supervisor(FaultRecovery::ExplicitReset);
         let ok = at_rest();
         assert_eq!(
-            s.decide(0, 0, 1, &ok),
+            s.decide(0, 0, 1, &ok, false),
             Some(Decision::Control { restart: false })
         );
         assert!(matches!(
-            s.decide(1, 0, 10 * MS, &ok),
+            s.decide(1, 0, 10 * MS, &ok, false),
             Some(Decision::SafeAction {
                 fault: Some(StateFault::Stale { .. }),
                 ..
             })
         ));
         assert_eq!(
-            s.decide(2, 10 * MS, 10 * MS, &ok),
+            s.decide(2, 10 * MS, 10 * MS, &ok, false),
             Some(Decision::SafeAction {
                 fault: None,
                 restart: false
@@ -227,7 +257,7 @@ mod tests {
         assert!(!s.latched().contains(FaultClass::BadState));
         let mut bad = ok;
         bad.q[1] = f64::NAN;
-        s.decide(3, 11 * MS, 11 * MS, &bad);
+        s.decide(3, 11 * MS, 11 * MS, &bad, false);
         assert!(s.latched().contains(FaultClass::BadState));
     }
 
@@ -238,7 +268,7 @@ mod tests {
         assert!(!s.missed_period());
         assert!(s.missed_period(), "third period without a state");
         assert!(s.missed_period(), "and every period after");
-        s.decide(0, 0, 0, &at_rest());
+        s.decide(0, 0, 0, &at_rest(), false);
         assert!(!s.missed_period());
     }
 }
