@@ -247,7 +247,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let mut wind_down: Option<Instant> = None;
     while plant_status.is_none() || controller_status.is_none() {
         match telemetry.wait_drain(Duration::from_millis(5), &mut absorb) {
-            Ok(_) | Err(pointwise::ipc::IpcError::Interrupted { .. }) => {}
+            Ok(_) | Err(pointwise::ipc::CycleError::Interrupted { .. }) => {}
             Err(e) => return Err(e.into()),
         }
         if stop_requested() {

@@ -42,3 +42,15 @@ impl From<crate::ipc::IpcError> for DaemonError {
         Self::Ipc(e)
     }
 }
+
+impl From<crate::ipc::SetupError> for DaemonError {
+    fn from(e: crate::ipc::SetupError) -> Self {
+        Self::Ipc(e.into())
+    }
+}
+
+impl From<crate::ipc::CycleError> for DaemonError {
+    fn from(e: crate::ipc::CycleError) -> Self {
+        Self::Ipc(e.into())
+    }
+}

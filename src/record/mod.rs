@@ -44,7 +44,7 @@ pub use writer::{McapSink, Topics};
 
 use crate::config::Config;
 use crate::daemon::stop_requested;
-use crate::ipc::{monotonic_ns, IpcError, Observer, ServiceNames, Topic};
+use crate::ipc::{monotonic_ns, CycleError, IpcError, Observer, ServiceNames, SetupError, Topic};
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::PathBuf;
@@ -106,6 +106,18 @@ impl std::error::Error for RecordError {
 impl From<IpcError> for RecordError {
     fn from(e: IpcError) -> Self {
         Self::Ipc(e)
+    }
+}
+
+impl From<SetupError> for RecordError {
+    fn from(e: SetupError) -> Self {
+        Self::Ipc(e.into())
+    }
+}
+
+impl From<CycleError> for RecordError {
+    fn from(e: CycleError) -> Self {
+        Self::Ipc(e.into())
     }
 }
 
@@ -277,7 +289,7 @@ fn drain<T: Topic>(
     let n = match n {
         Ok(n) => n,
         // A foreign layout is counted by the observer and skipped.
-        Err(IpcError::Layout(_)) => 0,
+        Err(CycleError::Layout(_)) => 0,
         Err(e) => return Err(e.into()),
     };
     match failed {

@@ -9,7 +9,8 @@ use super::hardware::{Hardware, HardwareError, HardwareState, Simulator};
 use super::watchdog::{safe_torque, CommandWatchdog, Verdict};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
 use crate::ipc::{
-    monotonic_ns, status, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand,
+    monotonic_ns, status, CycleError, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
+    TorqueCommand,
 };
 use crate::report::PlantReport;
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
@@ -114,6 +115,18 @@ impl std::error::Error for DriverError {
 impl From<IpcError> for DriverError {
     fn from(e: IpcError) -> Self {
         Self::Ipc(e)
+    }
+}
+
+impl From<SetupError> for DriverError {
+    fn from(e: SetupError) -> Self {
+        Self::Ipc(e.into())
+    }
+}
+
+impl From<CycleError> for DriverError {
+    fn from(e: CycleError) -> Self {
+        Self::Ipc(e.into())
     }
 }
 

@@ -16,7 +16,8 @@
 use pointwise::config::{ClockMode, Config, Scenario, WaitMode};
 use pointwise::daemon::stop_requested;
 use pointwise::ipc::{
-    monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand,
+    monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
+    TorqueCommand,
 };
 use pointwise::law::{BoundedTorque, LawKind};
 use pointwise::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
@@ -94,9 +95,10 @@ pub fn ping(
         answered = wait_for_answer(&mut ports, 0, mode, monotonic_ns() + 50_000_000)?.is_some();
     }
     if !answered {
-        return Err(IpcError::PeerMissing {
+        return Err(SetupError::PeerMissing {
             service: names.torque_cmd.as_str().into(),
-        });
+        }
+        .into());
     }
     let spin_ns = spin_ns.min(period_ns / 2);
     let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);

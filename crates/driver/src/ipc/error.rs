@@ -1,4 +1,17 @@
-//! Typed errors of the IPC layer.
+//! Typed errors of the IPC layer, one per phase.
+//!
+//! * [`SetupError`]: what setting up can return — creating a node, opening
+//!   (or creating) a service and reading its settings back, creating a port,
+//!   validating a name or a buffer, the dead-node cleanup. Returned by the
+//!   `open` functions and by [`cleanup_dead_nodes`](super::cleanup_dead_nodes);
+//!   never by a port's cycle.
+//! * [`CycleError`]: what the hot path can return — loaning, sending and
+//!   notifying on publish, receiving and waiting on receive, and the refusal of
+//!   a message with a foreign layout. Building one never allocates: service
+//!   names are held as `Arc<str>` (shared with the port), so an error only
+//!   bumps a reference count.
+//! * [`IpcError`]: either of them, for a caller that sets up and runs with one
+//!   error type (e.g. the latency bench); it converts from both.
 
 use std::fmt;
 use std::sync::Arc;
@@ -16,13 +29,15 @@ use iceoryx2::service::service_name::ServiceNameError;
 
 use super::messages::LayoutMismatch;
 
-/// Everything that can go wrong in the IPC layer.
+/// Why setting up the IPC layer failed: a node, service or port could not be
+/// made, a name or buffer size is invalid, an existing service has foreign
+/// settings or already has its one publisher, or the dead-node cleanup could
+/// not list the nodes.
 ///
-/// Service names are held as `Arc<str>` so that building an error on the
-/// publish/receive path only bumps a reference count and never allocates.
+/// Everything here happens before a loop starts; building one may allocate.
 #[derive(Debug, Clone, PartialEq, Eq)]
 #[non_exhaustive]
-pub enum IpcError {
+pub enum SetupError {
     /// A service name built from prefix and robot is not a valid iceoryx2 service name.
     InvalidServiceName {
         /// The offending name.
@@ -118,57 +133,16 @@ pub enum IpcError {
         /// Largest supported buffer size (messages).
         max: usize,
     },
-    /// No shared-memory sample could be loaned for publishing.
-    Loan {
-        /// Service name.
-        service: Arc<str>,
-        /// iceoryx2 failure.
-        source: LoanError,
-    },
-    /// A sample could not be delivered.
-    Send {
-        /// Service name.
-        service: Arc<str>,
-        /// iceoryx2 failure.
-        source: SendError,
-    },
-    /// The wake-up event could not be signalled.
-    Notify {
-        /// Event service name.
-        service: Arc<str>,
-        /// iceoryx2 failure.
-        source: NotifierNotifyError,
-    },
-    /// Receiving from a subscriber failed.
-    Receive {
-        /// Service name.
-        service: Arc<str>,
-        /// iceoryx2 failure.
-        source: ReceiveError,
-    },
-    /// Waiting on the wake-up event failed.
-    Wait {
-        /// Event service name.
-        service: Arc<str>,
-        /// iceoryx2 failure.
-        source: ListenerWaitError,
-    },
-    /// Waiting on the wake-up event was interrupted by a signal (e.g. SIGINT
-    /// when a handler is installed); check for shutdown and retry.
-    Interrupted {
-        /// Event service name.
-        service: Arc<str>,
-    },
-    /// A message with a foreign `layout_version` was received and refused.
-    Layout(LayoutMismatch),
-    /// No peer answered on a service within the start-up time.
+    /// No peer answered on a service within the start-up time. The ports
+    /// themselves never return it; a tool that waits for its peer before it
+    /// starts (e.g. the latency bench) does.
     PeerMissing {
         /// The service nobody answered on.
         service: Arc<str>,
     },
 }
 
-impl fmt::Display for IpcError {
+impl fmt::Display for SetupError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::InvalidServiceName { name, source } => {
@@ -226,6 +200,92 @@ impl fmt::Display for IpcError {
                 f,
                 "subscriber buffer of {requested} messages on {service} is outside 1..={max}"
             ),
+            Self::PeerMissing { service } => write!(f, "no peer answered on {service}"),
+        }
+    }
+}
+
+impl std::error::Error for SetupError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::InvalidServiceName { source, .. } => Some(source),
+            Self::InvalidNodeName { source, .. } => Some(source),
+            Self::NodeCreate { source, .. } => Some(source),
+            Self::NodeList(source) => Some(source),
+            Self::OpenPubSub { source, .. } => Some(source),
+            Self::OpenEvent { source, .. } => Some(source),
+            Self::CreatePublisher { source, .. } => Some(source),
+            Self::CreateSubscriber { source, .. } => Some(source),
+            Self::CreateNotifier { source, .. } => Some(source),
+            Self::CreateListener { source, .. } => Some(source),
+            Self::TorqueServiceOwned { .. }
+            | Self::SettingsMismatch { .. }
+            | Self::StateServiceOwned { .. }
+            | Self::InvalidBufferSize { .. }
+            | Self::PeerMissing { .. } => None,
+        }
+    }
+}
+
+/// Why one publish, receive or wait of a port failed.
+///
+/// This is the hot path's error: building one never allocates (the service
+/// name is an `Arc<str>` shared with the port) and nothing here logs.
+/// [`CycleError::Interrupted`] and [`CycleError::Layout`] are not transport
+/// failures: the first asks the caller to check for shutdown and wait again,
+/// the second reports messages that were refused (and counted) while the
+/// subscriber was drained.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum CycleError {
+    /// No shared-memory sample could be loaned for publishing.
+    Loan {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: LoanError,
+    },
+    /// A sample could not be delivered.
+    Send {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: SendError,
+    },
+    /// The wake-up event could not be signalled.
+    Notify {
+        /// Event service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: NotifierNotifyError,
+    },
+    /// Receiving from a subscriber failed.
+    Receive {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: ReceiveError,
+    },
+    /// Waiting on the wake-up event failed.
+    Wait {
+        /// Event service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: ListenerWaitError,
+    },
+    /// Waiting on the wake-up event was interrupted by a signal (e.g. SIGINT
+    /// when a handler is installed); check for shutdown and retry.
+    Interrupted {
+        /// Event service name.
+        service: Arc<str>,
+    },
+    /// A message with a foreign `layout_version` was received and refused.
+    Layout(LayoutMismatch),
+}
+
+impl fmt::Display for CycleError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
             Self::Loan { service, source } => {
                 write!(f, "cannot loan a sample on {service}: {source}")
             }
@@ -241,7 +301,46 @@ impl fmt::Display for IpcError {
                 write!(f, "wait on {service} was interrupted by a signal")
             }
             Self::Layout(m) => write!(f, "refused {}: {m}", m.message),
-            Self::PeerMissing { service } => write!(f, "no peer answered on {service}"),
+        }
+    }
+}
+
+impl std::error::Error for CycleError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Loan { source, .. } => Some(source),
+            Self::Send { source, .. } => Some(source),
+            Self::Notify { source, .. } => Some(source),
+            Self::Receive { source, .. } => Some(source),
+            Self::Wait { source, .. } => Some(source),
+            Self::Layout(m) => Some(m),
+            Self::Interrupted { .. } => None,
+        }
+    }
+}
+
+impl From<LayoutMismatch> for CycleError {
+    fn from(m: LayoutMismatch) -> Self {
+        Self::Layout(m)
+    }
+}
+
+/// A [`SetupError`] or a [`CycleError`], for a caller that opens ports and
+/// runs them behind one error type. It displays as the error it holds and
+/// hands out that error's source.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum IpcError {
+    /// Setting up failed.
+    Setup(SetupError),
+    /// A publish, receive or wait failed.
+    Cycle(CycleError),
+}
+
+impl fmt::Display for IpcError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Setup(e) => e.fmt(f),
+            Self::Cycle(e) => e.fmt(f),
         }
     }
 }
@@ -249,34 +348,20 @@ impl fmt::Display for IpcError {
 impl std::error::Error for IpcError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            Self::InvalidServiceName { source, .. } => Some(source),
-            Self::InvalidNodeName { source, .. } => Some(source),
-            Self::NodeCreate { source, .. } => Some(source),
-            Self::NodeList(source) => Some(source),
-            Self::OpenPubSub { source, .. } => Some(source),
-            Self::OpenEvent { source, .. } => Some(source),
-            Self::CreatePublisher { source, .. } => Some(source),
-            Self::CreateSubscriber { source, .. } => Some(source),
-            Self::CreateNotifier { source, .. } => Some(source),
-            Self::CreateListener { source, .. } => Some(source),
-            Self::Loan { source, .. } => Some(source),
-            Self::Send { source, .. } => Some(source),
-            Self::Notify { source, .. } => Some(source),
-            Self::Receive { source, .. } => Some(source),
-            Self::Wait { source, .. } => Some(source),
-            Self::Layout(m) => Some(m),
-            Self::TorqueServiceOwned { .. }
-            | Self::SettingsMismatch { .. }
-            | Self::StateServiceOwned { .. }
-            | Self::InvalidBufferSize { .. }
-            | Self::Interrupted { .. }
-            | Self::PeerMissing { .. } => None,
+            Self::Setup(e) => e.source(),
+            Self::Cycle(e) => e.source(),
         }
     }
 }
 
-impl From<LayoutMismatch> for IpcError {
-    fn from(m: LayoutMismatch) -> Self {
-        Self::Layout(m)
+impl From<SetupError> for IpcError {
+    fn from(e: SetupError) -> Self {
+        Self::Setup(e)
+    }
+}
+
+impl From<CycleError> for IpcError {
+    fn from(e: CycleError) -> Self {
+        Self::Cycle(e)
     }
 }

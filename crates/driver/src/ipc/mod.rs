@@ -4,13 +4,14 @@
 //! * [`messages`]: the `#[repr(C)]` message layouts and [`monotonic_ns`].
 //! * [`services`]: service names and settings, the plant's and the
 //!   controller's ports, observers, dead-node cleanup.
-//! * [`IpcError`]: typed errors.
+//! * [`error`]: typed errors, one per phase: [`SetupError`] (opening) and
+//!   [`CycleError`] (publish, receive, wait), and [`IpcError`] for either.
 
 pub mod error;
 pub mod messages;
 pub mod services;
 
-pub use error::IpcError;
+pub use error::{CycleError, IpcError, SetupError};
 pub use messages::{
     fault, mode, monotonic_ns, status, JointState, LayoutMismatch, Message, Telemetry,
     TorqueCommand, JOINTS, LAYOUT_VERSION,

@@ -16,7 +16,7 @@
 //! [`event_settings`]), so the result is the same whichever process creates
 //! it first. A peer with another message layout cannot open it (iceoryx2
 //! compares type name, size and alignment), and after opening the settings
-//! are read back and must match exactly ([`IpcError::SettingsMismatch`]):
+//! are read back and must match exactly ([`SetupError::SettingsMismatch`]):
 //! iceoryx2 itself only checks that an existing service offers at least what
 //! is requested.
 //!
@@ -28,7 +28,7 @@
 //! Every receive function drains the subscriber completely. A message whose
 //! `layout_version` differs from [`LAYOUT_VERSION`](super::messages::LAYOUT_VERSION)
 //! is refused: it is counted (see `refused_messages`) and, after the drain,
-//! the call returns `Err(IpcError::Layout(..))` instead of its result. (Since
+//! the call returns `Err(CycleError::Layout(..))` instead of its result. (Since
 //! each service allows only one publisher, a mix of layouts in one drain does
 //! not happen in practice.)
 //!
@@ -56,7 +56,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
-use super::error::IpcError;
+use super::error::{CycleError, SetupError};
 use super::messages::{JointState, Message, Telemetry, TorqueCommand};
 use serde::{Deserialize, Serialize};
 
@@ -295,7 +295,7 @@ const CLEANUP_ATTEMPTS: u32 = 3;
 /// counted in `skipped`/`failed`. Called by
 /// [`PlantPorts::open`] and [`ControllerPorts::open`] before they create their
 /// node; a crashed controller would otherwise keep "owning" the torque service.
-pub fn cleanup_dead_nodes() -> Result<CleanupReport, IpcError> {
+pub fn cleanup_dead_nodes() -> Result<CleanupReport, SetupError> {
     let config = Config::global_config();
     let mut dead = Vec::new();
     Node::<IpcService>::list(config, |state| {
@@ -304,7 +304,7 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(IpcError::NodeList)?;
+    .map_err(SetupError::NodeList)?;
 
     let mut report = CleanupReport {
         dead: dead.len(),
@@ -370,8 +370,8 @@ fn cleanup_at_startup() {
 
 // ---- setup helpers -------------------------------------------------------
 
-fn create_node(node_name: &str) -> Result<IpcNode, IpcError> {
-    let name = NodeName::new(node_name).map_err(|source| IpcError::InvalidNodeName {
+fn create_node(node_name: &str) -> Result<IpcNode, SetupError> {
+    let name = NodeName::new(node_name).map_err(|source| SetupError::InvalidNodeName {
         name: node_name.to_owned(),
         source,
     })?;
@@ -380,14 +380,14 @@ fn create_node(node_name: &str) -> Result<IpcNode, IpcError> {
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<IpcService>()
-        .map_err(|source| IpcError::NodeCreate {
+        .map_err(|source| SetupError::NodeCreate {
             node: node_name.to_owned(),
             source,
         })
 }
 
-fn service_name(name: &str) -> Result<ServiceName, IpcError> {
-    ServiceName::new(name).map_err(|source| IpcError::InvalidServiceName {
+fn service_name(name: &str) -> Result<ServiceName, SetupError> {
+    ServiceName::new(name).map_err(|source| SetupError::InvalidServiceName {
         name: name.to_owned(),
         source,
     })
@@ -398,7 +398,7 @@ type PubSubService<T> = PubSubFactory<IpcService, T, ()>;
 fn open_pubsub<T: Topic>(
     node: &IpcNode,
     name: &str,
-) -> Result<(PubSubService<T>, Arc<str>), IpcError> {
+) -> Result<(PubSubService<T>, Arc<str>), SetupError> {
     use iceoryx2::service::builder::publish_subscribe::{
         PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError as E,
     };
@@ -424,7 +424,7 @@ fn open_pubsub<T: Topic>(
             )
         },
     )
-    .map_err(|source| IpcError::OpenPubSub {
+    .map_err(|source| SetupError::OpenPubSub {
         service: name.into(),
         source,
     })?;
@@ -441,7 +441,7 @@ fn open_pubsub<T: Topic>(
         enable_safe_overflow: c.has_safe_overflow(),
     };
     if found != s {
-        return Err(IpcError::SettingsMismatch {
+        return Err(SetupError::SettingsMismatch {
             service: name.into(),
             found: format!("{found:?}"),
             expected: format!("{s:?}"),
@@ -474,7 +474,7 @@ fn retry_while_in_creation<S, E>(
 fn open_event(
     node: &IpcNode,
     name: &str,
-) -> Result<(EventFactory<IpcService>, Arc<str>), IpcError> {
+) -> Result<(EventFactory<IpcService>, Arc<str>), SetupError> {
     use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError as E};
     let s = event_settings();
     let sname = service_name(name)?;
@@ -494,7 +494,7 @@ fn open_event(
         },
         |e| matches!(e, E::EventOpenError(EventOpenError::HangsInCreation)),
     )
-    .map_err(|source| IpcError::OpenEvent {
+    .map_err(|source| SetupError::OpenEvent {
         service: name.into(),
         source,
     })?;
@@ -510,7 +510,7 @@ fn open_event(
         && c.notifier_dropped_event().is_none()
         && c.notifier_dead_event().is_none();
     if found != s || !extras_off {
-        return Err(IpcError::SettingsMismatch {
+        return Err(SetupError::SettingsMismatch {
             service: name.into(),
             found: format!("{c:?}"),
             expected: format!("{s:?} without deadline or notifier events"),
@@ -532,8 +532,8 @@ impl<T: Topic> Outbox<T> {
     fn open(
         node: &IpcNode,
         names: &ServiceNames,
-        owned: fn(Arc<str>) -> IpcError,
-    ) -> Result<Self, IpcError> {
+        owned: fn(Arc<str>) -> SetupError,
+    ) -> Result<Self, SetupError> {
         let (factory, service) = open_pubsub::<T>(node, T::service_name(names))?;
         let publisher = factory
             .publisher_builder()
@@ -542,7 +542,7 @@ impl<T: Topic> Outbox<T> {
             .create()
             .map_err(|source| match source {
                 PublisherCreateError::ExceedsMaxSupportedPublishers => owned(service.clone()),
-                source => IpcError::CreatePublisher {
+                source => SetupError::CreatePublisher {
                     service: service.clone(),
                     source,
                 },
@@ -551,7 +551,7 @@ impl<T: Topic> Outbox<T> {
             Some(event_name) => {
                 let (event, event_service) = open_event(node, event_name)?;
                 let notifier = event.notifier_builder().create().map_err(|source| {
-                    IpcError::CreateNotifier {
+                    SetupError::CreateNotifier {
                         service: event_service.clone(),
                         source,
                     }
@@ -571,23 +571,23 @@ impl<T: Topic> Outbox<T> {
     /// then signals the wake-up event. No logging; the only heap allocation is
     /// the one iceoryx2 0.10 makes inside `loan_uninit`.
     #[inline]
-    fn publish(&self, msg: &T) -> Result<(), IpcError> {
+    fn publish(&self, msg: &T) -> Result<(), CycleError> {
         let sample = self
             .publisher
             .loan_uninit()
-            .map_err(|source| IpcError::Loan {
+            .map_err(|source| CycleError::Loan {
                 service: self.service.clone(),
                 source,
             })?;
         sample
             .write_payload(*msg)
             .send()
-            .map_err(|source| IpcError::Send {
+            .map_err(|source| CycleError::Send {
                 service: self.service.clone(),
                 source,
             })?;
         if let Some((notifier, event_service)) = &self.notifier {
-            notifier.notify().map_err(|source| IpcError::Notify {
+            notifier.notify().map_err(|source| CycleError::Notify {
                 service: event_service.clone(),
                 source,
             })?;
@@ -605,13 +605,13 @@ struct Wakeup {
 }
 
 impl Wakeup {
-    fn open(node: &IpcNode, event_name: &str) -> Result<Self, IpcError> {
+    fn open(node: &IpcNode, event_name: &str) -> Result<Self, SetupError> {
         let (event, service) = open_event(node, event_name)?;
         let listener =
             event
                 .listener_builder()
                 .create()
-                .map_err(|source| IpcError::CreateListener {
+                .map_err(|source| SetupError::CreateListener {
                     service: service.clone(),
                     source,
                 })?;
@@ -625,19 +625,22 @@ impl Wakeup {
         })
     }
 
-    fn open_for<T: Topic>(node: &IpcNode, names: &ServiceNames) -> Result<Option<Self>, IpcError> {
+    fn open_for<T: Topic>(
+        node: &IpcNode,
+        names: &ServiceNames,
+    ) -> Result<Option<Self>, SetupError> {
         T::event_name(names)
             .map(|event_name| Self::open(node, event_name))
             .transpose()
     }
 
     #[inline]
-    fn error(&self, source: ListenerWaitError) -> IpcError {
+    fn error(&self, source: ListenerWaitError) -> CycleError {
         match source {
-            ListenerWaitError::InterruptSignal => IpcError::Interrupted {
+            ListenerWaitError::InterruptSignal => CycleError::Interrupted {
                 service: self.service.clone(),
             },
-            source => IpcError::Wait {
+            source => CycleError::Wait {
                 service: self.service.clone(),
                 source,
             },
@@ -647,7 +650,7 @@ impl Wakeup {
     /// Consumes pending notifications without blocking, so that a WaitSet
     /// attached to the listener does not fire again for drained messages.
     #[inline]
-    fn consume(&self) -> Result<(), IpcError> {
+    fn consume(&self) -> Result<(), CycleError> {
         self.listener
             .try_wait(|_| {})
             .map(|_| ())
@@ -664,7 +667,7 @@ impl Wakeup {
     /// timeout below 1 µs as "no timeout" (blocking until the next
     /// notification, forever if the peer died). No allocation, no logging.
     #[inline]
-    fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
+    fn wait(&self, timeout: Duration) -> Result<(), CycleError> {
         if timeout == Duration::MAX {
             return self
                 .listener
@@ -685,7 +688,7 @@ impl Wakeup {
         let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
         if rc < 0 {
             if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
-                return Err(IpcError::Interrupted {
+                return Err(CycleError::Interrupted {
                     service: self.service.clone(),
                 });
             }
@@ -708,11 +711,11 @@ struct Inbox<T: Topic> {
 }
 
 impl<T: Topic> Inbox<T> {
-    fn open(node: &IpcNode, names: &ServiceNames, buffer: usize) -> Result<Self, IpcError> {
+    fn open(node: &IpcNode, names: &ServiceNames, buffer: usize) -> Result<Self, SetupError> {
         let (factory, service) = open_pubsub::<T>(node, T::service_name(names))?;
         let max = T::settings().subscriber_max_buffer_size;
         if buffer == 0 || buffer > max {
-            return Err(IpcError::InvalidBufferSize {
+            return Err(SetupError::InvalidBufferSize {
                 service,
                 requested: buffer,
                 max,
@@ -724,10 +727,12 @@ impl<T: Topic> Inbox<T> {
             .buffer_size(buffer)
             .history_request(history)
             .create()
-            .map_err(|source: SubscriberCreateError| IpcError::CreateSubscriber {
-                service: service.clone(),
-                source,
-            })?;
+            .map_err(
+                |source: SubscriberCreateError| SetupError::CreateSubscriber {
+                    service: service.clone(),
+                    source,
+                },
+            )?;
         Ok(Self {
             subscriber,
             service,
@@ -739,14 +744,14 @@ impl<T: Topic> Inbox<T> {
     /// layout. Returns the number of accepted messages, or the first layout
     /// mismatch after the drain.
     #[inline]
-    fn drain(&mut self, mut f: impl FnMut(&T)) -> Result<usize, IpcError> {
+    fn drain(&mut self, mut f: impl FnMut(&T)) -> Result<usize, CycleError> {
         let mut accepted = 0;
         let mut mismatch = None;
         loop {
             let sample = self
                 .subscriber
                 .receive()
-                .map_err(|source| IpcError::Receive {
+                .map_err(|source| CycleError::Receive {
                     service: self.service.clone(),
                     source,
                 })?;
@@ -765,7 +770,7 @@ impl<T: Topic> Inbox<T> {
             }
         }
         match mismatch {
-            Some(m) => Err(IpcError::Layout(m)),
+            Some(m) => Err(CycleError::Layout(m)),
             None => Ok(accepted),
         }
     }
@@ -776,7 +781,7 @@ impl<T: Topic> Inbox<T> {
         &mut self,
         wakeup: Option<&Wakeup>,
         f: impl FnMut(&T),
-    ) -> Result<usize, IpcError> {
+    ) -> Result<usize, CycleError> {
         if let Some(w) = wakeup {
             w.consume()?;
         }
@@ -785,7 +790,7 @@ impl<T: Topic> Inbox<T> {
 
     /// Consumes pending wake-ups, drains, returns the newest message.
     #[inline]
-    fn latest_with(&mut self, wakeup: Option<&Wakeup>) -> Result<Option<T>, IpcError> {
+    fn latest_with(&mut self, wakeup: Option<&Wakeup>) -> Result<Option<T>, CycleError> {
         let mut newest = None;
         self.drain_with(wakeup, |m| newest = Some(*m))?;
         Ok(newest)
@@ -800,7 +805,7 @@ impl<T: Topic> Inbox<T> {
         wakeup: Option<&Wakeup>,
         timeout: Duration,
         mut f: impl FnMut(&T),
-    ) -> Result<usize, IpcError> {
+    ) -> Result<usize, CycleError> {
         let n = self.drain_with(wakeup, &mut f)?;
         if n > 0 {
             return Ok(n);
@@ -834,7 +839,7 @@ impl<T: Topic> Inbox<T> {
         &mut self,
         wakeup: Option<&Wakeup>,
         timeout: Duration,
-    ) -> Result<Option<T>, IpcError> {
+    ) -> Result<Option<T>, CycleError> {
         let mut newest = None;
         self.wait_drain_with(wakeup, timeout, |m| newest = Some(*m))?;
         Ok(newest)
@@ -856,7 +861,7 @@ pub enum WaitMode {
 
 /// A busy poll that found nothing tells the CPU it is spinning.
 #[inline]
-fn spin_if_none<T>(got: Result<Option<T>, IpcError>) -> Result<Option<T>, IpcError> {
+fn spin_if_none<T>(got: Result<Option<T>, CycleError>) -> Result<Option<T>, CycleError> {
     if matches!(got, Ok(None)) {
         std::hint::spin_loop();
     }
@@ -865,9 +870,9 @@ fn spin_if_none<T>(got: Result<Option<T>, IpcError>) -> Result<Option<T>, IpcErr
 
 /// A signal that ended an event wait is "nothing yet", not an error.
 #[inline]
-fn none_if_interrupted<T>(got: Result<Option<T>, IpcError>) -> Result<Option<T>, IpcError> {
+fn none_if_interrupted<T>(got: Result<Option<T>, CycleError>) -> Result<Option<T>, CycleError> {
     match got {
-        Err(IpcError::Interrupted { .. }) => Ok(None),
+        Err(CycleError::Interrupted { .. }) => Ok(None),
         other => other,
     }
 }
@@ -884,12 +889,12 @@ pub struct PlantPorts {
 
 impl PlantPorts {
     /// Cleans up dead nodes, creates node `node_name` and opens the plant's
-    /// ports. Fails with [`IpcError::StateServiceOwned`] when another plant
+    /// ports. Fails with [`SetupError::StateServiceOwned`] when another plant
     /// already publishes joint states for this robot.
-    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, IpcError> {
+    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
         cleanup_at_startup();
         let node = create_node(node_name)?;
-        let state = Outbox::open(&node, names, |service| IpcError::StateServiceOwned {
+        let state = Outbox::open(&node, names, |service| SetupError::StateServiceOwned {
             service,
         })?;
         let torque = Inbox::open(&node, names, PORT_BUFFER)?;
@@ -905,14 +910,14 @@ impl PlantPorts {
     /// Publishes `state` exactly as given (stamp `publish_time_ns` before the
     /// call) and wakes the controller.
     #[inline]
-    pub fn publish_state(&mut self, state: &JointState) -> Result<(), IpcError> {
+    pub fn publish_state(&mut self, state: &JointState) -> Result<(), CycleError> {
         self.state.publish(state)
     }
 
     /// Drains all received torque commands and returns the newest, or `None`
     /// when nothing arrived since the last call.
     #[inline]
-    pub fn latest_torque(&mut self) -> Result<Option<TorqueCommand>, IpcError> {
+    pub fn latest_torque(&mut self) -> Result<Option<TorqueCommand>, CycleError> {
         self.torque.latest_with(Some(&self.torque_wakeup))
     }
 
@@ -920,7 +925,7 @@ impl PlantPorts {
     /// then drains and returns the newest. `None` = timeout. Returns at once
     /// when a command is already queued.
     #[inline]
-    pub fn wait_torque(&mut self, timeout: Duration) -> Result<Option<TorqueCommand>, IpcError> {
+    pub fn wait_torque(&mut self, timeout: Duration) -> Result<Option<TorqueCommand>, CycleError> {
         self.torque
             .wait_latest_with(Some(&self.torque_wakeup), timeout)
     }
@@ -934,7 +939,7 @@ impl PlantPorts {
         &mut self,
         mode: WaitMode,
         max_wait: Duration,
-    ) -> Result<Option<TorqueCommand>, IpcError> {
+    ) -> Result<Option<TorqueCommand>, CycleError> {
         match mode {
             WaitMode::BusyPoll => spin_if_none(self.latest_torque()),
             WaitMode::Event => none_if_interrupted(self.wait_torque(max_wait)),
@@ -943,7 +948,7 @@ impl PlantPorts {
 
     /// Drains all received torque commands through `f`, oldest first.
     #[inline]
-    pub fn drain_torque(&mut self, f: impl FnMut(&TorqueCommand)) -> Result<usize, IpcError> {
+    pub fn drain_torque(&mut self, f: impl FnMut(&TorqueCommand)) -> Result<usize, CycleError> {
         self.torque.drain_with(Some(&self.torque_wakeup), f)
     }
 
@@ -980,14 +985,14 @@ impl ControllerPorts {
     /// Cleans up dead nodes, creates node `node_name` and opens the
     /// controller's ports. The torque publisher is created first: when another
     /// controller already owns the torque service this fails with
-    /// [`IpcError::TorqueServiceOwned`] and leaves the owner undisturbed.
-    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, IpcError> {
+    /// [`SetupError::TorqueServiceOwned`] and leaves the owner undisturbed.
+    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
         cleanup_at_startup();
         let node = create_node(node_name)?;
-        let torque = Outbox::open(&node, names, |service| IpcError::TorqueServiceOwned {
+        let torque = Outbox::open(&node, names, |service| SetupError::TorqueServiceOwned {
             service,
         })?;
-        let telemetry = Outbox::open(&node, names, |service| IpcError::CreatePublisher {
+        let telemetry = Outbox::open(&node, names, |service| SetupError::CreatePublisher {
             service,
             source: PublisherCreateError::ExceedsMaxSupportedPublishers,
         })?;
@@ -1005,7 +1010,7 @@ impl ControllerPorts {
     /// Drains all received joint states and returns the newest, or `None`
     /// when nothing arrived since the last call.
     #[inline]
-    pub fn latest_state(&mut self) -> Result<Option<JointState>, IpcError> {
+    pub fn latest_state(&mut self) -> Result<Option<JointState>, CycleError> {
         self.state.latest_with(Some(&self.state_wakeup))
     }
 
@@ -1013,7 +1018,7 @@ impl ControllerPorts {
     /// then drains and returns the newest. `None` = timeout. Returns at once
     /// when a state is already queued.
     #[inline]
-    pub fn wait_state(&mut self, timeout: Duration) -> Result<Option<JointState>, IpcError> {
+    pub fn wait_state(&mut self, timeout: Duration) -> Result<Option<JointState>, CycleError> {
         self.state
             .wait_latest_with(Some(&self.state_wakeup), timeout)
     }
@@ -1027,7 +1032,7 @@ impl ControllerPorts {
         &mut self,
         mode: WaitMode,
         max_wait: Duration,
-    ) -> Result<Option<JointState>, IpcError> {
+    ) -> Result<Option<JointState>, CycleError> {
         match mode {
             WaitMode::BusyPoll => spin_if_none(self.latest_state()),
             WaitMode::Event => none_if_interrupted(self.wait_state(max_wait)),
@@ -1036,14 +1041,14 @@ impl ControllerPorts {
 
     /// Drains all received joint states through `f`, oldest first.
     #[inline]
-    pub fn drain_states(&mut self, f: impl FnMut(&JointState)) -> Result<usize, IpcError> {
+    pub fn drain_states(&mut self, f: impl FnMut(&JointState)) -> Result<usize, CycleError> {
         self.state.drain_with(Some(&self.state_wakeup), f)
     }
 
     /// Publishes `cmd` exactly as given (stamp `publish_time_ns` before the
     /// call) and wakes the plant.
     #[inline]
-    pub fn publish_torque(&mut self, cmd: &TorqueCommand) -> Result<(), IpcError> {
+    pub fn publish_torque(&mut self, cmd: &TorqueCommand) -> Result<(), CycleError> {
         self.torque.publish(cmd)
     }
 
@@ -1051,7 +1056,7 @@ impl ControllerPorts {
     /// its oldest record (safe overflow); with no subscriber the record is
     /// simply dropped.
     #[inline]
-    pub fn publish_telemetry(&mut self, telemetry: &Telemetry) -> Result<(), IpcError> {
+    pub fn publish_telemetry(&mut self, telemetry: &Telemetry) -> Result<(), CycleError> {
         self.telemetry.publish(telemetry)
     }
 
@@ -1094,7 +1099,7 @@ impl<T: Topic> Observer<T> {
     /// Creates node `node_name` and subscribes with a buffer of `buffer`
     /// messages (`1..=MAX_OBSERVER_BUFFER`); also listens on the topic's
     /// wake-up event when it has one.
-    pub fn open(names: &ServiceNames, node_name: &str, buffer: usize) -> Result<Self, IpcError> {
+    pub fn open(names: &ServiceNames, node_name: &str, buffer: usize) -> Result<Self, SetupError> {
         let node = create_node(node_name)?;
         let inbox = Inbox::open(&node, names, buffer)?;
         let wakeup = Wakeup::open_for::<T>(&node, names)?;
@@ -1106,12 +1111,12 @@ impl<T: Topic> Observer<T> {
     }
 
     /// Calls `f` for every queued message, oldest first; returns how many.
-    pub fn drain(&mut self, f: impl FnMut(&T)) -> Result<usize, IpcError> {
+    pub fn drain(&mut self, f: impl FnMut(&T)) -> Result<usize, CycleError> {
         self.inbox.drain_with(self.wakeup.as_ref(), f)
     }
 
     /// Drains and returns the newest queued message.
-    pub fn latest(&mut self) -> Result<Option<T>, IpcError> {
+    pub fn latest(&mut self) -> Result<Option<T>, CycleError> {
         self.inbox.latest_with(self.wakeup.as_ref())
     }
 
@@ -1119,12 +1124,16 @@ impl<T: Topic> Observer<T> {
     /// drains all of them through `f`; returns how many (0 = timeout). Topics
     /// with a wake-up event block on it; telemetry is polled every
     /// [`POLL_INTERVAL`].
-    pub fn wait_drain(&mut self, timeout: Duration, f: impl FnMut(&T)) -> Result<usize, IpcError> {
+    pub fn wait_drain(
+        &mut self,
+        timeout: Duration,
+        f: impl FnMut(&T),
+    ) -> Result<usize, CycleError> {
         self.inbox.wait_drain_with(self.wakeup.as_ref(), timeout, f)
     }
 
     /// Like [`Observer::wait_drain`] but returns only the newest message.
-    pub fn wait_latest(&mut self, timeout: Duration) -> Result<Option<T>, IpcError> {
+    pub fn wait_latest(&mut self, timeout: Duration) -> Result<Option<T>, CycleError> {
         self.inbox.wait_latest_with(self.wakeup.as_ref(), timeout)
     }
 

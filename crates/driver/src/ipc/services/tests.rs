@@ -196,7 +196,7 @@ fn second_controller_fails_with_torque_service_owned() {
             .err()
             .expect("second controller must fail");
         assert!(
-            matches!(&err, IpcError::TorqueServiceOwned { service } if **service == names.torque_cmd),
+            matches!(&err, SetupError::TorqueServiceOwned { service } if **service == names.torque_cmd),
             "{err:?}"
         );
         assert_eq!(
@@ -233,7 +233,10 @@ fn second_plant_fails_with_state_service_owned() {
         let err = PlantPorts::open(&fx.names, &fx.node("plant2"))
             .err()
             .expect("second plant must fail");
-        assert!(matches!(err, IpcError::StateServiceOwned { .. }), "{err:?}");
+        assert!(
+            matches!(err, SetupError::StateServiceOwned { .. }),
+            "{err:?}"
+        );
         assert_eq!(
             err.to_string(),
             format!("another plant already owns {}", fx.names.joint_state)
@@ -438,7 +441,7 @@ fn foreign_layout_is_refused() {
             .expect_err("foreign layout must be refused");
         assert_eq!(
             err,
-            IpcError::Layout(LayoutMismatch {
+            CycleError::Layout(LayoutMismatch {
                 message: "pointwise_JointState_v1",
                 found: 7,
                 expected: LAYOUT_VERSION,
@@ -461,7 +464,7 @@ fn foreign_layout_is_refused() {
             .expect("publish foreign torque");
         assert!(matches!(
             plant.wait_torque(Duration::from_secs(5)),
-            Err(IpcError::Layout(LayoutMismatch { found: 0, .. }))
+            Err(CycleError::Layout(LayoutMismatch { found: 0, .. }))
         ));
         assert_eq!(plant.refused_messages(), 1);
     }
@@ -477,7 +480,7 @@ fn observer_buffer_is_validated() {
                 .err()
                 .expect("invalid buffer must fail");
             assert!(
-                matches!(err, IpcError::InvalidBufferSize { requested, max: MAX_OBSERVER_BUFFER, .. } if requested == bad),
+                matches!(err, SetupError::InvalidBufferSize { requested, max: MAX_OBSERVER_BUFFER, .. } if requested == bad),
                 "{err:?}"
             );
         }
@@ -495,7 +498,7 @@ fn invalid_names_are_typed_errors() {
         .err()
         .expect("too long service name");
     assert!(
-        matches!(err, IpcError::InvalidServiceName { .. }),
+        matches!(err, SetupError::InvalidServiceName { .. }),
         "{err:?}"
     );
     assert!(!err.to_string().contains('\n'));
@@ -584,7 +587,7 @@ fn service_with_foreign_settings_is_refused() {
             .err()
             .expect("foreign settings must be refused");
         assert!(
-            matches!(&err, IpcError::SettingsMismatch { service, .. } if **service == fx.names.torque_cmd),
+            matches!(&err, SetupError::SettingsMismatch { service, .. } if **service == fx.names.torque_cmd),
             "{err:?}"
         );
         assert!(!err.to_string().contains('\n'), "{err}");
