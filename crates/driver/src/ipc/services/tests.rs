@@ -9,8 +9,12 @@ use std::time::{Duration, Instant};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
-use super::super::messages::{mode, monotonic_ns, status, LayoutMismatch, LAYOUT_VERSION};
 use super::*;
+use crate::ipc::messages::{
+    mode, monotonic_ns, status, JointState, LayoutMismatch, Telemetry, TorqueCommand,
+    LAYOUT_VERSION,
+};
+use crate::ipc::{CycleError, SetupError};
 use pointwise_core::law::BoundedTorque;
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
