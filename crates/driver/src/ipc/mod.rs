@@ -2,8 +2,9 @@
 //! plant simulator over iceoryx2 shared memory.
 //!
 //! * [`messages`]: the `#[repr(C)]` message layouts and [`monotonic_ns`].
-//! * [`services`]: service names and settings, the plant's and the
-//!   controller's ports, observers, dead-node cleanup.
+//! * [`services`]: service names and settings, opening and dead-node
+//!   cleanup, the ports of the plant and of the controller (one generic
+//!   [`Endpoint`]) and observers.
 //! * [`error`]: typed errors, one per phase: [`SetupError`] (opening) and
 //!   [`CycleError`] (publish, receive, wait), and [`IpcError`] for either.
 
@@ -17,6 +18,6 @@ pub use messages::{
     TorqueCommand, JOINTS, LAYOUT_VERSION,
 };
 pub use services::{
-    cleanup_dead_nodes, CleanupReport, ControllerPorts, IpcNode, IpcService, Observer, PlantPorts,
-    ServiceNames, StateObserver, TelemetrySubscriber, Topic, TorqueObserver, WaitMode,
+    cleanup_dead_nodes, CleanupReport, ControllerPorts, Endpoint, IpcNode, IpcService, Observer,
+    PlantPorts, ServiceNames, StateObserver, TelemetrySubscriber, Topic, TorqueObserver, WaitMode,
 };

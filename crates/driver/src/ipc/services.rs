@@ -4,10 +4,11 @@
 //!   each message, and the service table.
 //! * [`setup`]: opening nodes and services (settings read back), the retry
 //!   while a peer is creating a service, and [`cleanup_dead_nodes`].
-//! * [`endpoint`]: the ports of the plant ([`PlantPorts`]), of the controller
-//!   ([`ControllerPorts`]) and of passive observers ([`Observer`]); the
-//!   foreign-layout rule, the hot-path promises and the threading rule.
-//! * `port` (private): the publisher, subscriber and listener internals they
+//! * [`endpoint`]: the ports — one generic [`Endpoint`], opened as the
+//!   plant's [`PlantPorts`] or the controller's [`ControllerPorts`], and the
+//!   passive [`Observer`]; the foreign-layout rule, the hot-path promises and
+//!   the threading rule.
+//! * `port` (private): the publisher, subscriber and listener internals both
 //!   are made of.
 //!
 //! Everything public is re-exported here.
@@ -18,7 +19,8 @@ pub mod setup;
 pub mod topics;
 
 pub use endpoint::{
-    ControllerPorts, Observer, PlantPorts, StateObserver, TelemetrySubscriber, TorqueObserver,
+    ControllerPorts, Endpoint, Observer, PlantPorts, StateObserver, TelemetrySubscriber,
+    TorqueObserver,
 };
 pub use port::{WaitMode, POLL_INTERVAL};
 pub use setup::{cleanup_dead_nodes, CleanupReport, CLEANUP_TIMEOUT, CREATION_WAIT};

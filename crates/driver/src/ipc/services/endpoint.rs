@@ -1,5 +1,18 @@
 //! The ports of the two daemons and of passive observers.
 //!
+//! * [`Endpoint<In, Out>`](Endpoint): one daemon's side of the loop. It
+//!   publishes `Out` and wakes the peer, and receives `In`, woken by the
+//!   peer. The plant and the controller are the same thing with the topics
+//!   swapped: [`PlantPorts`] publishes joint states and receives torque
+//!   commands, [`ControllerPorts`] the other way round, and the controller
+//!   also publishes [`Telemetry`] (its second output). Each alias has its own
+//!   `open` and names the generic methods after its topics
+//!   (`publish_state` is [`Endpoint::publish`] on the plant,
+//!   `next_state` is [`Endpoint::next`] on the controller, and so on).
+//! * [`Observer<T>`](Observer): a passive subscriber of one topic with its
+//!   own node (loggers, tools, tests), made of the same subscriber and
+//!   wake-up as an endpoint's input.
+//!
 //! ## Foreign layouts
 //! Every receive function drains the subscriber completely. A message whose
 //! `layout_version` differs from [`LAYOUT_VERSION`](crate::ipc::messages::LAYOUT_VERSION)
@@ -9,112 +22,136 @@
 //! not happen in practice.)
 //!
 //! ## Hot path
-//! `publish_*`, `latest_*`, `wait_*` and `drain` do not log and add no heap
-//! allocation of their own. Receiving (`latest_*`, `wait_*`, `drain`) is
-//! allocation-free. Publishing is not quite: iceoryx2 0.10 itself allocates
-//! one small shared-state object per loaned sample (`Publisher::loan_uninit`
-//! → `ChunkMutSharedState::new`, an `Rc::new`), and no public API avoids it.
-//! Service and port setup (`open`) allocates and may log.
+//! Publishing (`publish`, `publish_telemetry`), receiving (`latest`, `drain`)
+//! and waiting (`wait`, `next`, `wait_drain`, `wait_latest`), under their
+//! generic or their topic names, do not log and add no heap allocation of
+//! their own. Receiving and waiting are allocation-free. Publishing is not
+//! quite: iceoryx2 0.10 itself allocates one small shared-state object per
+//! loaned sample (`Publisher::loan_uninit` → `ChunkMutSharedState::new`, an
+//! `Rc::new`), and no public API avoids it. Service and port setup (`open`)
+//! allocates and may log.
 //!
 //! ## Threads
 //! `ipc::Service` ports are single-threaded: create the port structs on the
 //! thread that uses them.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::PublisherCreateError;
 
-use super::port::{none_if_interrupted, spin_if_none, Inbox, Outbox, WaitMode, Wakeup};
+use super::port::{Inbox, Outbox, WaitMode};
 use super::setup::{cleanup_at_startup, create_node};
 use super::topics::{IpcNode, IpcService, ServiceNames, Topic, PORT_BUFFER};
 use crate::ipc::error::{CycleError, SetupError};
 use crate::ipc::messages::{JointState, Telemetry, TorqueCommand};
 
-/// Ports of the plant simulator: joint-state publisher (+ notifier on the
-/// state event) and torque-command subscriber (+ listener on the torque event).
-pub struct PlantPorts {
-    state: Outbox<JointState>,
-    torque: Inbox<TorqueCommand>,
-    torque_wakeup: Wakeup,
+/// One daemon's ports: the publisher of `Out` (with the notifier that wakes
+/// the peer), the subscriber of `In` (with the listener on the peer's
+/// wake-up event, buffer [`PORT_BUFFER`]) and, for the controller, the
+/// telemetry publisher. Opened through [`PlantPorts::open`] or
+/// [`ControllerPorts::open`].
+pub struct Endpoint<In: Topic, Out: Topic> {
+    output: Outbox<Out>,
+    /// The controller's telemetry; `None` for the plant.
+    telemetry: Option<Outbox<Telemetry>>,
+    input: Inbox<In>,
     // Dropped last: ports first, then the node that owns them.
     node: IpcNode,
 }
 
-impl PlantPorts {
-    /// Cleans up dead nodes, creates node `node_name` and opens the plant's
-    /// ports. Fails with [`SetupError::StateServiceOwned`] when another plant
-    /// already publishes joint states for this robot.
-    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
+/// The plant's (a driver's) endpoint: publishes joint states and wakes the
+/// controller, receives torque commands.
+pub type PlantPorts = Endpoint<TorqueCommand, JointState>;
+
+/// The controller's endpoint: receives joint states, publishes torque
+/// commands (waking the plant) and telemetry.
+pub type ControllerPorts = Endpoint<JointState, TorqueCommand>;
+
+/// What tells the two endpoints apart beyond their topics.
+struct Role {
+    /// The error when the `Out` service already has its one publisher.
+    owned: fn(Arc<str>) -> SetupError,
+    /// Whether the endpoint also publishes telemetry.
+    telemetry: bool,
+}
+
+impl<In: Topic, Out: Topic> Endpoint<In, Out> {
+    /// Cleans up dead nodes, creates node `node_name` and opens the ports in
+    /// this order: the `Out` publisher (first, so that a second owner fails
+    /// before it disturbs the first), the telemetry publisher if the role has
+    /// one, the `In` subscriber and its listener.
+    fn open_as(names: &ServiceNames, node_name: &str, role: Role) -> Result<Self, SetupError> {
         cleanup_at_startup();
         let node = create_node(node_name)?;
-        let state = Outbox::open(&node, names, |service| SetupError::StateServiceOwned {
-            service,
-        })?;
-        let torque = Inbox::open(&node, names, PORT_BUFFER)?;
-        let torque_wakeup = Wakeup::open(&node, &names.torque_cmd_event)?;
+        let output = Outbox::open(&node, names, role.owned)?;
+        let telemetry = if role.telemetry {
+            Some(Outbox::open(&node, names, |service| {
+                SetupError::CreatePublisher {
+                    service,
+                    source: PublisherCreateError::ExceedsMaxSupportedPublishers,
+                }
+            })?)
+        } else {
+            None
+        };
+        let input = Inbox::open(&node, names, PORT_BUFFER)?;
         Ok(Self {
-            state,
-            torque,
-            torque_wakeup,
+            output,
+            telemetry,
+            input,
             node,
         })
     }
 
-    /// Publishes `state` exactly as given (stamp `publish_time_ns` before the
-    /// call) and wakes the controller.
+    /// Publishes `msg` exactly as given (stamp `publish_time_ns` before the
+    /// call) and wakes the peer. Never blocks (safe overflow).
     #[inline]
-    pub fn publish_state(&mut self, state: &JointState) -> Result<(), CycleError> {
-        self.state.publish(state)
+    pub fn publish(&mut self, msg: &Out) -> Result<(), CycleError> {
+        self.output.publish(msg)
     }
 
-    /// Drains all received torque commands and returns the newest, or `None`
+    /// Drains everything received and returns the newest message, or `None`
     /// when nothing arrived since the last call.
     #[inline]
-    pub fn latest_torque(&mut self) -> Result<Option<TorqueCommand>, CycleError> {
-        self.torque.latest_with(Some(&self.torque_wakeup))
+    pub fn latest(&mut self) -> Result<Option<In>, CycleError> {
+        self.input.latest()
     }
 
-    /// Waits up to `timeout` for a torque command (woken by the torque event),
-    /// then drains and returns the newest. `None` = timeout. Returns at once
-    /// when a command is already queued.
+    /// Waits up to `timeout` for a message (woken by the peer's event), then
+    /// drains and returns the newest. `None` = timeout. Returns at once when
+    /// a message is already queued.
     #[inline]
-    pub fn wait_torque(&mut self, timeout: Duration) -> Result<Option<TorqueCommand>, CycleError> {
-        self.torque
-            .wait_latest_with(Some(&self.torque_wakeup), timeout)
+    pub fn wait(&mut self, timeout: Duration) -> Result<Option<In>, CycleError> {
+        self.input.wait_latest(timeout)
     }
 
-    /// One wait for a torque command, as `mode` says: a single poll
+    /// One wait for a message, as `mode` says: a single poll
     /// ([`WaitMode::BusyPoll`], with a spin hint when nothing came) or an
     /// event wait of up to `max_wait` ([`WaitMode::Event`]; a signal ends it
     /// early with `None`, so the caller can check its stop flag).
     #[inline]
-    pub fn next_torque(
-        &mut self,
-        mode: WaitMode,
-        max_wait: Duration,
-    ) -> Result<Option<TorqueCommand>, CycleError> {
-        match mode {
-            WaitMode::BusyPoll => spin_if_none(self.latest_torque()),
-            WaitMode::Event => none_if_interrupted(self.wait_torque(max_wait)),
-        }
+    pub fn next(&mut self, mode: WaitMode, max_wait: Duration) -> Result<Option<In>, CycleError> {
+        self.input.next(mode, max_wait)
     }
 
-    /// Drains all received torque commands through `f`, oldest first.
+    /// Drains everything received through `f`, oldest first; returns how many.
     #[inline]
-    pub fn drain_torque(&mut self, f: impl FnMut(&TorqueCommand)) -> Result<usize, CycleError> {
-        self.torque.drain_with(Some(&self.torque_wakeup), f)
+    pub fn drain(&mut self, f: impl FnMut(&In)) -> Result<usize, CycleError> {
+        self.input.drain(f)
     }
 
-    /// Torque commands refused so far for a foreign layout version.
+    /// Messages received and refused so far for a foreign layout version.
     pub fn refused_messages(&self) -> u64 {
-        self.torque.refused
+        self.input.refused()
     }
 
-    /// Listener of the torque event, e.g. to attach to a `WaitSet`.
-    /// `latest_torque`/`drain_torque`/`wait_torque` consume its notifications.
-    pub fn torque_listener(&self) -> &Listener<IpcService> {
-        &self.torque_wakeup.listener
+    /// Listener of the input's wake-up event, e.g. to attach to a `WaitSet`
+    /// (`Some` for both daemons: joint states and torque commands have one).
+    /// `latest`, `wait`, `next` and `drain` consume its notifications.
+    pub fn listener(&self) -> Option<&Listener<IpcService>> {
+        self.input.listener()
     }
 
     /// The iceoryx2 node owning the ports.
@@ -123,16 +160,51 @@ impl PlantPorts {
     }
 }
 
-// ---- controller side -----------------------------------------------------
+impl PlantPorts {
+    /// Cleans up dead nodes, creates node `node_name` and opens the plant's
+    /// ports. Fails with [`SetupError::StateServiceOwned`] when another plant
+    /// already publishes joint states for this robot.
+    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
+        let role = Role {
+            owned: |service| SetupError::StateServiceOwned { service },
+            telemetry: false,
+        };
+        Self::open_as(names, node_name, role)
+    }
 
-/// Ports of the controller: torque-command publisher (+ notifier), telemetry
-/// publisher, joint-state subscriber (+ listener on the state event).
-pub struct ControllerPorts {
-    torque: Outbox<TorqueCommand>,
-    telemetry: Outbox<Telemetry>,
-    state: Inbox<JointState>,
-    state_wakeup: Wakeup,
-    node: IpcNode,
+    /// [`publish`](Endpoint::publish) a joint state; wakes the controller.
+    #[inline]
+    pub fn publish_state(&mut self, state: &JointState) -> Result<(), CycleError> {
+        self.publish(state)
+    }
+
+    /// [`latest`](Endpoint::latest) torque command.
+    #[inline]
+    pub fn latest_torque(&mut self) -> Result<Option<TorqueCommand>, CycleError> {
+        self.latest()
+    }
+
+    /// [`wait`](Endpoint::wait) for a torque command.
+    #[inline]
+    pub fn wait_torque(&mut self, timeout: Duration) -> Result<Option<TorqueCommand>, CycleError> {
+        self.wait(timeout)
+    }
+
+    /// [`next`](Endpoint::next) torque command.
+    #[inline]
+    pub fn next_torque(
+        &mut self,
+        mode: WaitMode,
+        max_wait: Duration,
+    ) -> Result<Option<TorqueCommand>, CycleError> {
+        self.next(mode, max_wait)
+    }
+
+    /// [`drain`](Endpoint::drain) the torque commands.
+    #[inline]
+    pub fn drain_torque(&mut self, f: impl FnMut(&TorqueCommand)) -> Result<usize, CycleError> {
+        self.drain(f)
+    }
 }
 
 impl ControllerPorts {
@@ -141,69 +213,17 @@ impl ControllerPorts {
     /// controller already owns the torque service this fails with
     /// [`SetupError::TorqueServiceOwned`] and leaves the owner undisturbed.
     pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
-        cleanup_at_startup();
-        let node = create_node(node_name)?;
-        let torque = Outbox::open(&node, names, |service| SetupError::TorqueServiceOwned {
-            service,
-        })?;
-        let telemetry = Outbox::open(&node, names, |service| SetupError::CreatePublisher {
-            service,
-            source: PublisherCreateError::ExceedsMaxSupportedPublishers,
-        })?;
-        let state = Inbox::open(&node, names, PORT_BUFFER)?;
-        let state_wakeup = Wakeup::open(&node, &names.joint_state_event)?;
-        Ok(Self {
-            torque,
-            telemetry,
-            state,
-            state_wakeup,
-            node,
-        })
+        let role = Role {
+            owned: |service| SetupError::TorqueServiceOwned { service },
+            telemetry: true,
+        };
+        Self::open_as(names, node_name, role)
     }
 
-    /// Drains all received joint states and returns the newest, or `None`
-    /// when nothing arrived since the last call.
-    #[inline]
-    pub fn latest_state(&mut self) -> Result<Option<JointState>, CycleError> {
-        self.state.latest_with(Some(&self.state_wakeup))
-    }
-
-    /// Waits up to `timeout` for a joint state (woken by the state event),
-    /// then drains and returns the newest. `None` = timeout. Returns at once
-    /// when a state is already queued.
-    #[inline]
-    pub fn wait_state(&mut self, timeout: Duration) -> Result<Option<JointState>, CycleError> {
-        self.state
-            .wait_latest_with(Some(&self.state_wakeup), timeout)
-    }
-
-    /// One wait for a joint state, as `mode` says: a single poll
-    /// ([`WaitMode::BusyPoll`], with a spin hint when nothing came) or an
-    /// event wait of up to `max_wait` ([`WaitMode::Event`]; a signal ends it
-    /// early with `None`, so the caller can check its stop flag).
-    #[inline]
-    pub fn next_state(
-        &mut self,
-        mode: WaitMode,
-        max_wait: Duration,
-    ) -> Result<Option<JointState>, CycleError> {
-        match mode {
-            WaitMode::BusyPoll => spin_if_none(self.latest_state()),
-            WaitMode::Event => none_if_interrupted(self.wait_state(max_wait)),
-        }
-    }
-
-    /// Drains all received joint states through `f`, oldest first.
-    #[inline]
-    pub fn drain_states(&mut self, f: impl FnMut(&JointState)) -> Result<usize, CycleError> {
-        self.state.drain_with(Some(&self.state_wakeup), f)
-    }
-
-    /// Publishes `cmd` exactly as given (stamp `publish_time_ns` before the
-    /// call) and wakes the plant.
+    /// [`publish`](Endpoint::publish) a torque command; wakes the plant.
     #[inline]
     pub fn publish_torque(&mut self, cmd: &TorqueCommand) -> Result<(), CycleError> {
-        self.torque.publish(cmd)
+        self.publish(cmd)
     }
 
     /// Publishes one telemetry record. Never blocks: a full subscriber loses
@@ -211,34 +231,47 @@ impl ControllerPorts {
     /// simply dropped.
     #[inline]
     pub fn publish_telemetry(&mut self, telemetry: &Telemetry) -> Result<(), CycleError> {
-        self.telemetry.publish(telemetry)
+        match &self.telemetry {
+            Some(outbox) => outbox.publish(telemetry),
+            // Not reached: `ControllerPorts::open` always opens it.
+            None => Ok(()),
+        }
     }
 
-    /// Joint states refused so far for a foreign layout version.
-    pub fn refused_messages(&self) -> u64 {
-        self.state.refused
+    /// [`latest`](Endpoint::latest) joint state.
+    #[inline]
+    pub fn latest_state(&mut self) -> Result<Option<JointState>, CycleError> {
+        self.latest()
     }
 
-    /// Listener of the joint-state event, e.g. to attach to a `WaitSet`.
-    /// `latest_state`/`drain_states`/`wait_state` consume its notifications.
-    pub fn state_listener(&self) -> &Listener<IpcService> {
-        &self.state_wakeup.listener
+    /// [`wait`](Endpoint::wait) for a joint state.
+    #[inline]
+    pub fn wait_state(&mut self, timeout: Duration) -> Result<Option<JointState>, CycleError> {
+        self.wait(timeout)
     }
 
-    /// The iceoryx2 node owning the ports.
-    pub fn node(&self) -> &IpcNode {
-        &self.node
+    /// [`next`](Endpoint::next) joint state.
+    #[inline]
+    pub fn next_state(
+        &mut self,
+        mode: WaitMode,
+        max_wait: Duration,
+    ) -> Result<Option<JointState>, CycleError> {
+        self.next(mode, max_wait)
+    }
+
+    /// [`drain`](Endpoint::drain) the joint states.
+    #[inline]
+    pub fn drain_states(&mut self, f: impl FnMut(&JointState)) -> Result<usize, CycleError> {
+        self.drain(f)
     }
 }
-
-// ---- observers -----------------------------------------------------------
 
 /// A passive subscriber of one topic with its own node, for loggers, tools
 /// and tests. With a buffer of `n` it sees every message as long as it drains
 /// before `n` accumulate (older ones are overwritten otherwise).
 pub struct Observer<T: Topic> {
-    inbox: Inbox<T>,
-    wakeup: Option<Wakeup>,
+    input: Inbox<T>,
     node: IpcNode,
 }
 
@@ -255,23 +288,18 @@ impl<T: Topic> Observer<T> {
     /// wake-up event when it has one.
     pub fn open(names: &ServiceNames, node_name: &str, buffer: usize) -> Result<Self, SetupError> {
         let node = create_node(node_name)?;
-        let inbox = Inbox::open(&node, names, buffer)?;
-        let wakeup = Wakeup::open_for::<T>(&node, names)?;
-        Ok(Self {
-            inbox,
-            wakeup,
-            node,
-        })
+        let input = Inbox::open(&node, names, buffer)?;
+        Ok(Self { input, node })
     }
 
     /// Calls `f` for every queued message, oldest first; returns how many.
     pub fn drain(&mut self, f: impl FnMut(&T)) -> Result<usize, CycleError> {
-        self.inbox.drain_with(self.wakeup.as_ref(), f)
+        self.input.drain(f)
     }
 
     /// Drains and returns the newest queued message.
     pub fn latest(&mut self) -> Result<Option<T>, CycleError> {
-        self.inbox.latest_with(self.wakeup.as_ref())
+        self.input.latest()
     }
 
     /// Waits up to `timeout` until at least one message is queued, then
@@ -283,22 +311,22 @@ impl<T: Topic> Observer<T> {
         timeout: Duration,
         f: impl FnMut(&T),
     ) -> Result<usize, CycleError> {
-        self.inbox.wait_drain_with(self.wakeup.as_ref(), timeout, f)
+        self.input.wait_drain(timeout, f)
     }
 
     /// Like [`Observer::wait_drain`] but returns only the newest message.
     pub fn wait_latest(&mut self, timeout: Duration) -> Result<Option<T>, CycleError> {
-        self.inbox.wait_latest_with(self.wakeup.as_ref(), timeout)
+        self.input.wait_latest(timeout)
     }
 
     /// Messages refused so far for a foreign layout version.
     pub fn refused_messages(&self) -> u64 {
-        self.inbox.refused
+        self.input.refused()
     }
 
     /// Listener of the topic's wake-up event (`None` for telemetry).
     pub fn listener(&self) -> Option<&Listener<IpcService>> {
-        self.wakeup.as_ref().map(|w| &w.listener)
+        self.input.listener()
     }
 
     /// The iceoryx2 node owning the subscriber.

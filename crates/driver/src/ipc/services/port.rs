@@ -1,10 +1,15 @@
-//! The port internals every endpoint and observer is made of: [`Outbox`]
-//! (publisher and wake-up notifier of one topic), [`Inbox`] (subscriber of
-//! one topic, with the foreign-layout refusal) and [`Wakeup`] (listener on
-//! a wake-up event, with a precise timed wait), and the wait helpers.
+//! The port internals every endpoint and observer is made of:
+//!
+//! * [`Outbox`]: the publisher of one topic and the notifier of its wake-up
+//!   event;
+//! * [`Inbox`]: the subscriber of one topic and the listener ([`Wakeup`]) on
+//!   its wake-up event, with the drain that refuses foreign layouts, the
+//!   waits (a precise timed wait on the event, or a poll every
+//!   [`POLL_INTERVAL`] for a topic without one) and the one-wait-per-mode
+//!   [`Inbox::next`].
 //!
 //! The hot-path promises of [`endpoint`](super::endpoint) are kept here:
-//! publish, receive and wait do not log, and add no heap allocation of their
+//! publish, receive and wait do not log and add no heap allocation of their
 //! own; an error only clones an `Arc<str>`.
 
 use std::sync::Arc;
@@ -21,8 +26,9 @@ use super::setup::{open_event, open_pubsub};
 use super::topics::{IpcNode, IpcService, ServiceNames, Topic, MAX_LOANS};
 use crate::ipc::error::{CycleError, SetupError};
 
-/// Interval used by [`Observer::wait_drain`](super::Observer::wait_drain) on services that have no wake-up event
-/// (telemetry): the subscriber is polled this often.
+/// Interval used by [`Observer::wait_drain`](super::Observer::wait_drain) on
+/// services that have no wake-up event (telemetry): the subscriber is polled
+/// this often.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(1);
 
 /// Publisher (+ optional wake-up notifier) of one topic.
@@ -103,15 +109,16 @@ impl<T: Topic> Outbox<T> {
 }
 
 /// Listener on a wake-up event service.
-pub(super) struct Wakeup {
-    pub(super) listener: Listener<IpcService>,
+struct Wakeup {
+    listener: Listener<IpcService>,
     /// The listener's socket, for waits with a precise timeout.
     fd: libc::c_int,
     service: Arc<str>,
 }
 
 impl Wakeup {
-    pub(super) fn open(node: &IpcNode, event_name: &str) -> Result<Self, SetupError> {
+    /// Opens the event service `event_name` and creates its listener.
+    fn open(node: &IpcNode, event_name: &str) -> Result<Self, SetupError> {
         let (event, service) = open_event(node, event_name)?;
         let listener =
             event
@@ -131,17 +138,9 @@ impl Wakeup {
         })
     }
 
-    pub(super) fn open_for<T: Topic>(
-        node: &IpcNode,
-        names: &ServiceNames,
-    ) -> Result<Option<Self>, SetupError> {
-        T::event_name(names)
-            .map(|event_name| Self::open(node, event_name))
-            .transpose()
-    }
-
+    /// The cycle error of a failed wait: a signal is [`CycleError::Interrupted`].
     #[inline]
-    pub(super) fn error(&self, source: ListenerWaitError) -> CycleError {
+    fn error(&self, source: ListenerWaitError) -> CycleError {
         match source {
             ListenerWaitError::InterruptSignal => CycleError::Interrupted {
                 service: self.service.clone(),
@@ -156,7 +155,7 @@ impl Wakeup {
     /// Consumes pending notifications without blocking, so that a WaitSet
     /// attached to the listener does not fire again for drained messages.
     #[inline]
-    pub(super) fn consume(&self) -> Result<(), CycleError> {
+    fn consume(&self) -> Result<(), CycleError> {
         self.listener
             .try_wait(|_| {})
             .map(|_| ())
@@ -173,7 +172,7 @@ impl Wakeup {
     /// timeout below 1 µs as "no timeout" (blocking until the next
     /// notification, forever if the peer died). No allocation, no logging.
     #[inline]
-    pub(super) fn wait(&self, timeout: Duration) -> Result<(), CycleError> {
+    fn wait(&self, timeout: Duration) -> Result<(), CycleError> {
         if timeout == Duration::MAX {
             return self
                 .listener
@@ -209,14 +208,20 @@ impl Wakeup {
     }
 }
 
-/// Subscriber of one topic.
+/// Subscriber of one topic, with the listener on its wake-up event when the
+/// topic has one (joint states and torque commands; telemetry has none and
+/// is polled).
 pub(super) struct Inbox<T: Topic> {
     subscriber: Subscriber<IpcService, T, ()>,
+    wakeup: Option<Wakeup>,
     service: Arc<str>,
-    pub(super) refused: u64,
+    refused: u64,
 }
 
 impl<T: Topic> Inbox<T> {
+    /// Subscribes with a buffer of `buffer` messages
+    /// (`1..=subscriber_max_buffer_size`) and a history request of up to the
+    /// service's history, then listens on the topic's wake-up event.
     pub(super) fn open(
         node: &IpcNode,
         names: &ServiceNames,
@@ -243,18 +248,32 @@ impl<T: Topic> Inbox<T> {
                     source,
                 },
             )?;
+        let wakeup = T::event_name(names)
+            .map(|event_name| Wakeup::open(node, event_name))
+            .transpose()?;
         Ok(Self {
             subscriber,
+            wakeup,
             service,
             refused: 0,
         })
     }
 
+    /// Messages refused so far for a foreign layout version.
+    pub(super) fn refused(&self) -> u64 {
+        self.refused
+    }
+
+    /// The listener of the wake-up event (`None` for a topic without one).
+    pub(super) fn listener(&self) -> Option<&Listener<IpcService>> {
+        self.wakeup.as_ref().map(|w| &w.listener)
+    }
+
     /// Receives everything queued; calls `f` for every message with the right
     /// layout. Returns the number of accepted messages, or the first layout
-    /// mismatch after the drain.
+    /// mismatch after the drain. Leaves the wake-up event alone.
     #[inline]
-    pub(super) fn drain(&mut self, mut f: impl FnMut(&T)) -> Result<usize, CycleError> {
+    fn receive_all(&mut self, mut f: impl FnMut(&T)) -> Result<usize, CycleError> {
         let mut accepted = 0;
         let mut mismatch = None;
         loop {
@@ -285,24 +304,20 @@ impl<T: Topic> Inbox<T> {
         }
     }
 
-    /// Consumes pending wake-ups, then drains through `f`.
+    /// Consumes pending wake-ups, then drains through `f`, oldest first.
     #[inline]
-    pub(super) fn drain_with(
-        &mut self,
-        wakeup: Option<&Wakeup>,
-        f: impl FnMut(&T),
-    ) -> Result<usize, CycleError> {
-        if let Some(w) = wakeup {
+    pub(super) fn drain(&mut self, f: impl FnMut(&T)) -> Result<usize, CycleError> {
+        if let Some(w) = &self.wakeup {
             w.consume()?;
         }
-        self.drain(f)
+        self.receive_all(f)
     }
 
     /// Consumes pending wake-ups, drains, returns the newest message.
     #[inline]
-    pub(super) fn latest_with(&mut self, wakeup: Option<&Wakeup>) -> Result<Option<T>, CycleError> {
+    pub(super) fn latest(&mut self) -> Result<Option<T>, CycleError> {
         let mut newest = None;
-        self.drain_with(wakeup, |m| newest = Some(*m))?;
+        self.drain(|m| newest = Some(*m))?;
         Ok(newest)
     }
 
@@ -310,13 +325,12 @@ impl<T: Topic> Inbox<T> {
     /// then drains everything through `f`. Returns the number drained
     /// (0 = timeout). Without a wake-up event the subscriber is polled every
     /// [`POLL_INTERVAL`].
-    pub(super) fn wait_drain_with(
+    pub(super) fn wait_drain(
         &mut self,
-        wakeup: Option<&Wakeup>,
         timeout: Duration,
         mut f: impl FnMut(&T),
     ) -> Result<usize, CycleError> {
-        let n = self.drain_with(wakeup, &mut f)?;
+        let n = self.drain(&mut f)?;
         if n > 0 {
             return Ok(n);
         }
@@ -332,27 +346,38 @@ impl<T: Topic> Inbox<T> {
                 }
                 None => Duration::MAX,
             };
-            match wakeup {
+            match &self.wakeup {
                 Some(w) => w.wait(remaining)?,
                 None => std::thread::sleep(remaining.min(POLL_INTERVAL)),
             }
-            let n = self.drain(&mut f)?;
+            let n = self.receive_all(&mut f)?;
             if n > 0 {
                 return Ok(n);
             }
         }
     }
 
-    /// Like [`Inbox::wait_drain_with`] but keeps only the newest message.
+    /// Like [`Inbox::wait_drain`] but keeps only the newest message.
     #[inline]
-    pub(super) fn wait_latest_with(
-        &mut self,
-        wakeup: Option<&Wakeup>,
-        timeout: Duration,
-    ) -> Result<Option<T>, CycleError> {
+    pub(super) fn wait_latest(&mut self, timeout: Duration) -> Result<Option<T>, CycleError> {
         let mut newest = None;
-        self.wait_drain_with(wakeup, timeout, |m| newest = Some(*m))?;
+        self.wait_drain(timeout, |m| newest = Some(*m))?;
         Ok(newest)
+    }
+
+    /// One wait, as `mode` says: a single poll ([`WaitMode::BusyPoll`], with
+    /// a spin hint when nothing came) or a wait of up to `max_wait`
+    /// ([`WaitMode::Event`]; a signal ends it early with `None`).
+    #[inline]
+    pub(super) fn next(
+        &mut self,
+        mode: WaitMode,
+        max_wait: Duration,
+    ) -> Result<Option<T>, CycleError> {
+        match mode {
+            WaitMode::BusyPoll => spin_if_none(self.latest()),
+            WaitMode::Event => none_if_interrupted(self.wait_latest(max_wait)),
+        }
     }
 }
 
@@ -369,7 +394,7 @@ pub enum WaitMode {
 
 /// A busy poll that found nothing tells the CPU it is spinning.
 #[inline]
-pub(super) fn spin_if_none<T>(got: Result<Option<T>, CycleError>) -> Result<Option<T>, CycleError> {
+fn spin_if_none<T>(got: Result<Option<T>, CycleError>) -> Result<Option<T>, CycleError> {
     if matches!(got, Ok(None)) {
         std::hint::spin_loop();
     }
@@ -378,9 +403,7 @@ pub(super) fn spin_if_none<T>(got: Result<Option<T>, CycleError>) -> Result<Opti
 
 /// A signal that ended an event wait is "nothing yet", not an error.
 #[inline]
-pub(super) fn none_if_interrupted<T>(
-    got: Result<Option<T>, CycleError>,
-) -> Result<Option<T>, CycleError> {
+fn none_if_interrupted<T>(got: Result<Option<T>, CycleError>) -> Result<Option<T>, CycleError> {
     match got {
         Err(CycleError::Interrupted { .. }) => Ok(None),
         other => other,
