@@ -39,8 +39,9 @@ pub(super) struct Outbox<T: Topic> {
 }
 
 impl<T: Topic> Outbox<T> {
-    /// `owned` builds the error returned when the service already has its
-    /// publisher.
+    /// Creates the publisher of `T` and, when the topic has a wake-up event,
+    /// its notifier. `owned` builds the error returned when the service
+    /// already has its one publisher.
     pub(super) fn open(
         node: &IpcNode,
         names: &ServiceNames,

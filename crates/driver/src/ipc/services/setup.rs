@@ -118,6 +118,8 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, SetupError> {
     Ok(report)
 }
 
+/// [`cleanup_dead_nodes`] before a daemon opens its ports: logs what it did,
+/// and a failure only warns (the daemon may still be able to start).
 pub(super) fn cleanup_at_startup() {
     match cleanup_dead_nodes() {
         Ok(r) if r.dead > 0 => tracing::info!(?r, "dead-node cleanup"),
@@ -126,12 +128,13 @@ pub(super) fn cleanup_at_startup() {
     }
 }
 
+/// Creates node `node_name` with iceoryx2's signal handling off: the daemons
+/// install their own SIGINT/SIGTERM handlers (a flag the loops poll).
 pub(super) fn create_node(node_name: &str) -> Result<IpcNode, SetupError> {
     let name = NodeName::new(node_name).map_err(|source| SetupError::InvalidNodeName {
         name: node_name.to_owned(),
         source,
     })?;
-    // The daemons install their own SIGINT/SIGTERM handlers (a flag the loops poll).
     NodeBuilder::new()
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -142,15 +145,20 @@ pub(super) fn create_node(node_name: &str) -> Result<IpcNode, SetupError> {
         })
 }
 
-pub(super) fn service_name(name: &str) -> Result<ServiceName, SetupError> {
+/// `name` as an iceoryx2 service name.
+fn service_name(name: &str) -> Result<ServiceName, SetupError> {
     ServiceName::new(name).map_err(|source| SetupError::InvalidServiceName {
         name: name.to_owned(),
         source,
     })
 }
 
-pub(super) type PubSubService<T> = PubSubFactory<IpcService, T, ()>;
+/// An opened publish-subscribe service of `T`, ready to make ports.
+type PubSubService<T> = PubSubFactory<IpcService, T, ()>;
 
+/// Opens (or creates) the publish-subscribe service `name` of `T` with
+/// [`Topic::settings`], reads the settings back and refuses any difference.
+/// Returns the service and its name, shared with every error of its ports.
 pub(super) fn open_pubsub<T: Topic>(
     node: &IpcNode,
     name: &str,
@@ -227,6 +235,9 @@ fn retry_while_in_creation<S, E>(
     }
 }
 
+/// Opens (or creates) the event service `name` with [`event_settings`]
+/// (no deadline, no notifier events), reads the settings back and refuses any
+/// difference. Returns the service and its name.
 pub(super) fn open_event(
     node: &IpcNode,
     name: &str,
