@@ -25,7 +25,9 @@
 //! Publishing (`publish`, `publish_telemetry`), receiving (`latest`, `drain`)
 //! and waiting (`wait`, `next`, `wait_drain`, `wait_latest`), under their
 //! generic or their topic names, do not log and add no heap allocation of
-//! their own. Receiving and waiting are allocation-free. Publishing is not
+//! their own. Receiving and waiting are allocation-free once connected (the
+//! first receive after a publisher connects lets iceoryx2 update its
+//! connections, which allocates; later ones do not). Publishing is not
 //! quite: iceoryx2 0.10 itself allocates one small shared-state object per
 //! loaned sample (`Publisher::loan_uninit` → `ChunkMutSharedState::new`, an
 //! `Rc::new`), and no public API avoids it. Service and port setup (`open`)
