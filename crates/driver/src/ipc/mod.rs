@@ -2,20 +2,22 @@
 //! plant simulator over iceoryx2 shared memory.
 //!
 //! * [`messages`]: the `#[repr(C)]` message layouts and [`monotonic_ns`].
-//! * [`services`]: service names and settings, the plant's and the
-//!   controller's ports, observers, dead-node cleanup.
-//! * [`IpcError`]: typed errors.
+//! * [`services`]: service names and settings, opening and dead-node
+//!   cleanup, the ports of the plant and of the controller (one generic
+//!   [`Endpoint`]) and observers.
+//! * [`error`]: typed errors, one per phase: [`SetupError`] (opening) and
+//!   [`CycleError`] (publish, receive, wait), and [`IpcError`] for either.
 
 pub mod error;
 pub mod messages;
 pub mod services;
 
-pub use error::IpcError;
+pub use error::{CycleError, IpcError, SetupError};
 pub use messages::{
     fault, mode, monotonic_ns, status, JointState, LayoutMismatch, Message, Telemetry,
     TorqueCommand, JOINTS, LAYOUT_VERSION,
 };
 pub use services::{
-    cleanup_dead_nodes, CleanupReport, ControllerPorts, IpcNode, IpcService, Observer, PlantPorts,
-    ServiceNames, StateObserver, TelemetrySubscriber, Topic, TorqueObserver, WaitMode,
+    cleanup_dead_nodes, CleanupReport, ControllerPorts, Endpoint, IpcNode, IpcService, Observer,
+    PlantPorts, ServiceNames, StateObserver, TelemetrySubscriber, Topic, TorqueObserver, WaitMode,
 };
