@@ -1,5 +1,6 @@
-//! The trace row a telemetry record describes (the recorder's and the plots'
-//! view of a run); the wire conversions themselves live in
+//! The trace row and law diagnostics a telemetry record describes (how
+//! `pointwise launch` sees a run); the row's conversion is
+//! [`TraceRow::from`], the wire conversions themselves live in
 //! [`pointwise_driver::wire`].
 
 pub use pointwise_driver::wire::*;
@@ -10,17 +11,6 @@ use crate::sim::TraceRow;
 
 /// The trace row and diagnostics a telemetry record describes.
 pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
-    let row = TraceRow {
-        t: t.time_s,
-        xd: t.desired_tip_m,
-        x: t.actual_tip_m,
-        e: t.error_m,
-        q: t.q_rad,
-        qd: t.qd_rad_s,
-        tau: t.tau_nm,
-        gains: t.gains,
-        qp_iterations: t.qp_iterations,
-    };
     let diagnostics = LawDiagnostics {
         gains: t.gains,
         qp_iterations: t.qp_iterations,
@@ -30,5 +20,5 @@ pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
         fallback: fallback_from_code(t.fallback),
         jacobian_damping_m: 0.0,
     };
-    (row, diagnostics)
+    (TraceRow::from(t), diagnostics)
 }

@@ -4,8 +4,12 @@
 //! every run (offline or over IPC) writes.
 
 mod record;
+mod trace;
 
-pub use record::{write_trace_csv, RunRecord, Summary, SummaryBuilder, TraceRow, TRACE_HEADER};
+pub use record::{RunRecord, Summary, SummaryBuilder};
+pub use trace::{
+    read_trace_csv, write_trace_csv, TraceCsvError, TraceCsvProblem, TraceRow, TRACE_HEADER,
+};
 
 use crate::config::Scenario;
 

@@ -1,93 +1,12 @@
-//! The trace (one row per control step) and the run summary, in the stable
-//! formats scripts build on: `trace.csv` and `summary.json`.
+//! The run summary (`summary.json`, a stable format scripts build on) and a
+//! finished run: its summary and its trace.
 
+use super::trace::{write_trace_csv, TraceRow};
 use crate::config::Scenario;
-use crate::control::ControlStep;
 use crate::law::{Fallback, LawDiagnostics, LawKind, PdTarget};
-use crate::model::JointState2;
 use crate::qp::QpStatus;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
-
-/// Header of `trace.csv`; one row per control step, SI units.
-pub const TRACE_HEADER: &str =
-    "t,xd,yd,x,y,ex,ey,q1,q2,qd1,qd2,tau1,tau2,kv1,kv2,kp1,kp2,qp_iterations";
-
-/// One control step of a run, as written to `trace.csv`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct TraceRow {
-    /// Control time t_k (s).
-    pub t: f64,
-    /// Desired tip position (m).
-    pub xd: [f64; 2],
-    /// Measured tip position (m).
-    pub x: [f64; 2],
-    /// Tip error x_d − x (m).
-    pub e: [f64; 2],
-    /// Joint angles (rad).
-    pub q: [f64; 2],
-    /// Joint rates (rad/s).
-    pub qd: [f64; 2],
-    /// Commanded torque (N·m).
-    pub tau: [f64; 2],
-    /// Gains (kv1, kv2 in 1/s; kp1, kp2 in 1/s²).
-    pub gains: [f64; 4],
-    /// QP sweeps.
-    pub qp_iterations: u32,
-}
-
-impl TraceRow {
-    /// The row for one cycle on the measured state.
-    pub fn new(step: &ControlStep, measured: &JointState2) -> Self {
-        Self {
-            t: step.t_s,
-            xd: step.desired.position.into(),
-            x: step.tip.into(),
-            e: step.error.into(),
-            q: measured.q.into(),
-            qd: measured.qd.into(),
-            tau: step.tau.into(),
-            gains: step.diagnostics.gains,
-            qp_iterations: step.diagnostics.qp_iterations,
-        }
-    }
-
-    /// Path error: Euclidean distance to the desired point (m).
-    pub fn path_error_m(&self) -> f64 {
-        self.e[0].hypot(self.e[1])
-    }
-}
-
-/// Writes the trace as CSV with [`TRACE_HEADER`]; floats in Rust's shortest
-/// round-trip form, so the file holds every bit of every value.
-pub fn write_trace_csv(w: &mut impl Write, rows: &[TraceRow]) -> std::io::Result<()> {
-    writeln!(w, "{TRACE_HEADER}")?;
-    for r in rows {
-        writeln!(
-            w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.t,
-            r.xd[0],
-            r.xd[1],
-            r.x[0],
-            r.x[1],
-            r.e[0],
-            r.e[1],
-            r.q[0],
-            r.q[1],
-            r.qd[0],
-            r.qd[1],
-            r.tau[0],
-            r.tau[1],
-            r.gains[0],
-            r.gains[1],
-            r.gains[2],
-            r.gains[3],
-            r.qp_iterations
-        )?;
-    }
-    Ok(())
-}
 
 /// The run summary (`summary.json`). Key names are stable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
