@@ -2,28 +2,24 @@
 //! `paper.json` of the paper experiment, and loop-latency data of the benchmark.
 
 use super::PlotError;
+use crate::sim::{read_trace_csv, TraceRow};
 use std::path::Path;
 
-/// The columns of `trace.csv` the figures use, SI units, one entry per row.
+/// A run's trace as the figures see it: the rows of `trace.csv`, read with
+/// the trace's own reader ([`crate::sim::read_trace_csv`]), so the plots know
+/// no column of their own.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trace {
-    /// Control time (s).
-    pub t: Vec<f64>,
-    /// Desired tip x, y (m).
-    pub xd: [Vec<f64>; 2],
-    /// Actual tip x, y (m).
-    pub x: [Vec<f64>; 2],
-    /// Tip error x, y (m).
-    pub e: [Vec<f64>; 2],
-    /// Joint torques (N·m).
-    pub tau: [Vec<f64>; 2],
-    /// Gains kv1, kv2 (1/s), kp1, kp2 (1/s²).
-    pub gains: [Vec<f64>; 4],
+    /// One row per control step.
+    pub rows: Vec<TraceRow>,
 }
 
-const COLUMNS: [&str; 13] = [
-    "t", "xd", "yd", "x", "y", "ex", "ey", "tau1", "tau2", "kv1", "kv2", "kp1", "kp2",
-];
+impl Trace {
+    /// One value of every row, in time order, e.g. `trace.column(|r| r.x[0])`.
+    pub fn column(&self, value: impl Fn(&TraceRow) -> f64) -> Vec<f64> {
+        self.rows.iter().map(value).collect()
+    }
+}
 
 /// Reads a whole text file, naming it in the error.
 fn read_text(path: &Path) -> Result<String, PlotError> {
@@ -34,7 +30,7 @@ fn read_text(path: &Path) -> Result<String, PlotError> {
 }
 
 /// Reads `trace.csv` (header [`crate::sim::TRACE_HEADER`]; columns are found by
-/// name, extra columns are ignored).
+/// name, extra columns are ignored); a trace without rows is refused.
 pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
     let text = read_text(path)?;
     let csv = |line: usize, message: String| PlotError::Csv {
@@ -42,57 +38,11 @@ pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
         line,
         message,
     };
-    let mut lines = text.lines().enumerate();
-    let header: Vec<&str> = match lines.next() {
-        Some((_, h)) => h.split(',').map(str::trim).collect(),
-        None => return Err(csv(1, "empty file, expected a header".into())),
-    };
-    let mut index = [0usize; 13];
-    for (slot, name) in index.iter_mut().zip(COLUMNS) {
-        *slot = header
-            .iter()
-            .position(|h| *h == name)
-            .ok_or_else(|| csv(1, format!("missing column {name:?}")))?;
-    }
-    let mut tr = Trace::default();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != header.len() {
-            return Err(csv(
-                i + 1,
-                format!("{} fields, the header has {}", fields.len(), header.len()),
-            ));
-        }
-        let mut v = [0.0f64; 13];
-        for (k, (slot, &col)) in v.iter_mut().zip(&index).enumerate() {
-            let s = fields[col].trim();
-            *slot = s.parse().map_err(|_| {
-                csv(
-                    i + 1,
-                    format!("column {:?}: not a number: {s:?}", COLUMNS[k]),
-                )
-            })?;
-        }
-        tr.t.push(v[0]);
-        tr.xd[0].push(v[1]);
-        tr.xd[1].push(v[2]);
-        tr.x[0].push(v[3]);
-        tr.x[1].push(v[4]);
-        tr.e[0].push(v[5]);
-        tr.e[1].push(v[6]);
-        tr.tau[0].push(v[7]);
-        tr.tau[1].push(v[8]);
-        for g in 0..4 {
-            tr.gains[g].push(v[9 + g]);
-        }
-    }
-    if tr.t.is_empty() {
+    let rows = read_trace_csv(&text).map_err(|e| csv(e.line, e.problem.to_string()))?;
+    if rows.is_empty() {
         return Err(csv(2, "no data rows".into()));
     }
-    Ok(tr)
+    Ok(Trace { rows })
 }
 
 /// What the figures take from `summary.json`.

@@ -250,10 +250,6 @@ fn title_area<DB: DrawingBackend>(
         .map_err(e)
 }
 
-fn mm(v: &[f64]) -> Vec<f64> {
-    v.iter().map(|x| x * 1e3).collect()
-}
-
 fn tip_path<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     tr: &Trace,
@@ -263,7 +259,8 @@ fn tip_path<DB: DrawingBackend>(
         root,
         &format!("Fig. 4  Tip path, desired vs actual ({})", info.label),
     )?;
-    let (dx, dy, ax, ay) = (mm(&tr.xd[0]), mm(&tr.xd[1]), mm(&tr.x[0]), mm(&tr.x[1]));
+    let (dx, dy) = (tr.column(|r| r.xd[0] * 1e3), tr.column(|r| r.xd[1] * 1e3));
+    let (ax, ay) = (tr.column(|r| r.x[0] * 1e3), tr.column(|r| r.x[1] * 1e3));
     let (x0, x1) = range(dx.iter().chain(&ax), 0.0);
     let (y0, y1) = range(dy.iter().chain(&ay), 0.0);
     // Equal scales: a square range around the centre of both paths.
@@ -326,14 +323,16 @@ fn gains<DB: DrawingBackend>(
 ) -> DrawResult {
     let area = title_area(root, &format!("Fig. 5  Gains over time ({})", info.label))?;
     let panels = area.split_evenly((2, 1));
+    let t = tr.column(|r| r.t);
+    let gain = |i: usize| tr.column(|r| r.gains[i]);
     time_panel(
         &panels[0],
         "velocity gains",
         "kv (1/s)",
-        &tr.t,
+        &t,
         &[
-            ("kv1 (x)", &tr.gains[0], PALETTE[0]),
-            ("kv2 (y)", &tr.gains[1], PALETTE[1]),
+            ("kv1 (x)", &gain(0), PALETTE[0]),
+            ("kv2 (y)", &gain(1), PALETTE[1]),
         ],
         &[],
         SeriesLabelPosition::UpperRight,
@@ -343,10 +342,10 @@ fn gains<DB: DrawingBackend>(
         &panels[1],
         "position gains",
         "kp (1/s²)",
-        &tr.t,
+        &t,
         &[
-            ("kp1 (x)", &tr.gains[2], PALETTE[0]),
-            ("kp2 (y)", &tr.gains[3], PALETTE[1]),
+            ("kp1 (x)", &gain(2), PALETTE[0]),
+            ("kp2 (y)", &gain(3), PALETTE[1]),
         ],
         &[],
         SeriesLabelPosition::UpperRight,
@@ -361,12 +360,13 @@ fn xy_errors<DB: DrawingBackend>(
 ) -> DrawResult {
     let area = title_area(root, &format!("Fig. 6  Tip errors ({})", info.label))?;
     let panels = area.split_evenly((2, 1));
-    let (ex, ey) = (mm(&tr.e[0]), mm(&tr.e[1]));
+    let t = tr.column(|r| r.t);
+    let (ex, ey) = (tr.column(|r| r.e[0] * 1e3), tr.column(|r| r.e[1] * 1e3));
     time_panel(
         &panels[0],
         "x and y errors, desired − actual",
         "error (mm)",
-        &tr.t,
+        &t,
         &[("e_x", &ex, PALETTE[0]), ("e_y", &ey, PALETTE[1])],
         &[],
         SeriesLabelPosition::UpperRight,
@@ -382,7 +382,7 @@ fn xy_errors<DB: DrawingBackend>(
         .map(|(a, b)| a.hypot(*b).max(FLOOR_MM))
         .collect();
     let (_, hi) = range(&path, 0.0);
-    let (t0, t1) = range(&tr.t, 0.0);
+    let (t0, t1) = range(&t, 0.0);
     let mut chart = ChartBuilder::on(&panels[1])
         .caption("magnitudes, log scale", (FONT, LABEL_PT + 2))
         .margin(12)
@@ -409,7 +409,7 @@ fn xy_errors<DB: DrawingBackend>(
         let style = line_style(color, if label.starts_with("path") { 2 } else { 1 });
         chart
             .draw_series(LineSeries::new(
-                tr.t.iter().copied().zip(ys.iter().copied()),
+                t.iter().copied().zip(ys.iter().copied()),
                 style,
             ))
             .map_err(e)?
@@ -429,6 +429,7 @@ fn torques<DB: DrawingBackend>(
         &format!("Fig. 7  Joint torques and their bounds ({})", info.label),
     )?;
     let panels = area.split_evenly((2, 1));
+    let t = tr.column(|r| r.t);
     for j in 0..2 {
         let bound = info.torque_bound_nm.map(|b| b[j]);
         let label = format!("bound ±{} N·m", bound.unwrap_or(0.0));
@@ -440,8 +441,8 @@ fn torques<DB: DrawingBackend>(
             &panels[j],
             &format!("joint {}", j + 1),
             &format!("τ{} (N·m)", j + 1),
-            &tr.t,
-            &[(&format!("τ{}", j + 1), &tr.tau[j], PALETTE[j])],
+            &t,
+            &[(&format!("τ{}", j + 1), &tr.column(|r| r.tau[j]), PALETTE[j])],
             &bounds,
             SeriesLabelPosition::UpperRight,
             j == 1,
