@@ -7,6 +7,13 @@
 //! in Rust's shortest round-trip form, so parsing a value back gives the exact
 //! `f64` that crossed the shared memory. Non-finite floats become `null`
 //! (JSON has no NaN).
+//!
+//! Each JSON shape is one table (`json_shape!`): a row per field with its
+//! name, type, the wire value it carries and its schema description. The
+//! struct, its `From` the wire message and its schema's `properties` are
+//! generated from that row, so a field is named once here (beside the wire
+//! field it comes from) and the schema cannot miss or misname a field. The
+//! Foxglove pose is not ours and stays written out by hand.
 
 use crate::ipc::{JointState, Telemetry, TorqueCommand};
 use serde::Serialize;
@@ -24,177 +31,116 @@ pub const POSE_SCHEMA: &str = "foxglove.PoseInFrame";
 /// Frame id of the tip poses: the arm's base frame (x, y in the joint plane).
 pub const BASE_FRAME: &str = "base";
 
-/// A planar point (m).
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct PointM {
-    /// x in the base frame (m).
-    pub x: f64,
-    /// y in the base frame (m).
-    pub y: f64,
+/// Generates, from one table, a JSON shape: the struct (each field documented
+/// with its schema description), its conversion from the source value, and
+/// the JSON Schema `properties` of its fields. One row per field:
+///
+/// `name: Type = value, kind("description")`, where `value` is an expression
+/// in the source (bound to the name given after `from`) and `kind` a function
+/// of the description giving the field's schema ([`integer`], [`number`],
+/// [`pair`], [`point`], [`gains`]).
+macro_rules! json_shape {
+    (
+        $(#[$meta:meta])*
+        $shape:ident from $source:ty as $m:ident {
+            $($field:ident: $ty:ty = $value:expr, $kind:ident($description:literal)),+ $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, Serialize)]
+        pub struct $shape {
+            $(#[doc = $description] pub $field: $ty,)+
+        }
+
+        impl From<$source> for $shape {
+            fn from($m: $source) -> Self {
+                Self { $($field: $value,)+ }
+            }
+        }
+
+        impl $shape {
+            /// JSON Schema of each field, by field name.
+            pub fn properties() -> Value {
+                let mut p = serde_json::Map::new();
+                $(p.insert(stringify!($field).into(), $kind($description));)+
+                Value::Object(p)
+            }
+        }
+    };
 }
 
-impl From<[f64; 2]> for PointM {
-    fn from(p: [f64; 2]) -> Self {
-        Self { x: p[0], y: p[1] }
+json_shape! {
+    /// A planar point (m).
+    PointM from [f64; 2] as p {
+        x: f64 = p[0], number("x (m)"),
+        y: f64 = p[1], number("y (m)"),
     }
 }
 
-/// JSON form of a [`JointState`].
-#[derive(Debug, Clone, Serialize)]
-pub struct JointStateJson {
-    /// Plant publication counter (count).
-    pub sequence: u64,
-    /// Plant clock at the sample (ns).
-    pub plant_time_ns: u64,
-    /// Plant clock at the sample (s), for plotting.
-    pub plant_time_s: f64,
-    /// CLOCK_MONOTONIC at publication (ns).
-    pub publish_time_ns: u64,
-    /// Plant status bits.
-    pub status_flags: u32,
-    /// Joint angles (rad).
-    pub q_rad: [f64; 2],
-    /// Joint rates (rad/s).
-    pub qd_rad_s: [f64; 2],
-}
-
-impl From<&JointState> for JointStateJson {
-    fn from(m: &JointState) -> Self {
-        Self {
-            sequence: m.sequence,
-            plant_time_ns: m.plant_time_ns,
-            plant_time_s: m.plant_time_ns as f64 * 1e-9,
-            publish_time_ns: m.publish_time_ns,
-            status_flags: m.status_flags,
-            q_rad: m.q_rad,
-            qd_rad_s: m.qd_rad_s,
-        }
+json_shape! {
+    /// The four pointwise gains.
+    GainsJson from [f64; 4] as g {
+        kv1: f64 = g[0], number("velocity gain x (1/s)"),
+        kv2: f64 = g[1], number("velocity gain y (1/s)"),
+        kp1: f64 = g[2], number("position gain x (1/s^2)"),
+        kp2: f64 = g[3], number("position gain y (1/s^2)"),
     }
 }
 
-/// JSON form of a [`TorqueCommand`].
-#[derive(Debug, Clone, Serialize)]
-pub struct TorqueCommandJson {
-    /// Controller publication counter (count).
-    pub sequence: u64,
-    /// Sequence of the answered joint state (count).
-    pub state_sequence: u64,
-    /// Publish time of the answered joint state (ns, CLOCK_MONOTONIC).
-    pub state_publish_time_ns: u64,
-    /// CLOCK_MONOTONIC at publication (ns).
-    pub publish_time_ns: u64,
-    /// Controller mode bits.
-    pub mode_flags: u32,
-    /// Joint torques (N·m).
-    pub tau_nm: [f64; 2],
-}
-
-impl From<&TorqueCommand> for TorqueCommandJson {
-    fn from(m: &TorqueCommand) -> Self {
-        Self {
-            sequence: m.sequence,
-            state_sequence: m.state_sequence,
-            state_publish_time_ns: m.state_publish_time_ns,
-            publish_time_ns: m.publish_time_ns,
-            mode_flags: m.mode_flags,
-            tau_nm: m.tau_nm,
-        }
+json_shape! {
+    /// JSON form of a [`JointState`].
+    JointStateJson from &JointState as m {
+        sequence: u64 = m.sequence, integer("plant publication counter"),
+        plant_time_ns: u64 = m.plant_time_ns, integer("plant clock at the sample (ns)"),
+        plant_time_s: f64 = m.plant_time_ns as f64 * 1e-9, number("plant clock at the sample (s)"),
+        publish_time_ns: u64 = m.publish_time_ns, integer("CLOCK_MONOTONIC at publication (ns)"),
+        status_flags: u32 = m.status_flags, integer("plant status bits"),
+        q_rad: [f64; 2] = m.q_rad, pair("joint angles q1, q2 (rad)"),
+        qd_rad_s: [f64; 2] = m.qd_rad_s, pair("joint rates (rad/s)"),
     }
 }
 
-/// The four pointwise gains.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct GainsJson {
-    /// Velocity gain, x axis (1/s).
-    pub kv1: f64,
-    /// Velocity gain, y axis (1/s).
-    pub kv2: f64,
-    /// Position gain, x axis (1/s²).
-    pub kp1: f64,
-    /// Position gain, y axis (1/s²).
-    pub kp2: f64,
+json_shape! {
+    /// JSON form of a [`TorqueCommand`].
+    TorqueCommandJson from &TorqueCommand as m {
+        sequence: u64 = m.sequence, integer("controller publication counter"),
+        state_sequence: u64 = m.state_sequence, integer("sequence of the answered joint state"),
+        state_publish_time_ns: u64 = m.state_publish_time_ns,
+            integer("publish time of the answered joint state (ns)"),
+        publish_time_ns: u64 = m.publish_time_ns, integer("CLOCK_MONOTONIC at publication (ns)"),
+        mode_flags: u32 = m.mode_flags, integer("controller mode bits"),
+        tau_nm: [f64; 2] = m.tau_nm, pair("joint torques tau1, tau2 (N·m)"),
+    }
 }
 
-/// JSON form of a [`Telemetry`] record.
-#[derive(Debug, Clone, Serialize)]
-pub struct TelemetryJson {
-    /// Telemetry counter (count).
-    pub sequence: u64,
-    /// Sequence of the joint state used (count).
-    pub state_sequence: u64,
-    /// Control time t_k (s).
-    pub time_s: f64,
-    /// Desired tip position (m).
-    pub desired_tip_m: PointM,
-    /// Actual tip position (m).
-    pub actual_tip_m: PointM,
-    /// Tip error desired − actual (m).
-    pub error_m: PointM,
-    /// Path error |desired − actual| (mm).
-    pub path_error_mm: f64,
-    /// Joint angles (rad).
-    pub q_rad: [f64; 2],
-    /// Joint rates (rad/s).
-    pub qd_rad_s: [f64; 2],
-    /// Commanded joint torques (N·m).
-    pub tau_nm: [f64; 2],
-    /// Pointwise gains.
-    pub gains: GainsJson,
-    /// QP sweeps this cycle (count).
-    pub qp_iterations: u32,
-    /// QP status code (see `daemon::wire::qp_status_code`).
-    pub qp_status: u32,
-    /// Torque bounds active (count).
-    pub active_bounds: u32,
-    /// Fallback code (0 = none).
-    pub fallback: u32,
-    /// Controller fault bits.
-    pub fault_flags: u32,
-    /// Compute time, wake-up to publish (ns).
-    pub compute_ns: u64,
-    /// Wake-up lateness (ns, negative = early).
-    pub wakeup_lateness_ns: i64,
-    /// Overruns since start (count).
-    pub overruns: u64,
-    /// Stale states since start (count).
-    pub stale_states: u64,
-    /// Cycles since start (count).
-    pub cycles: u64,
-    /// CLOCK_MONOTONIC at publication (ns).
-    pub publish_time_ns: u64,
-}
-
-impl From<&Telemetry> for TelemetryJson {
-    fn from(m: &Telemetry) -> Self {
-        Self {
-            sequence: m.sequence,
-            state_sequence: m.state_sequence,
-            time_s: m.time_s,
-            desired_tip_m: m.desired_tip_m.into(),
-            actual_tip_m: m.actual_tip_m.into(),
-            error_m: m.error_m.into(),
-            path_error_mm: m.error_m[0].hypot(m.error_m[1]) * 1e3,
-            q_rad: m.q_rad,
-            qd_rad_s: m.qd_rad_s,
-            tau_nm: m.tau_nm,
-            gains: GainsJson {
-                kv1: m.gains[0],
-                kv2: m.gains[1],
-                kp1: m.gains[2],
-                kp2: m.gains[3],
-            },
-            qp_iterations: m.qp_iterations,
-            qp_status: m.qp_status,
-            active_bounds: m.active_bounds,
-            fallback: m.fallback,
-            fault_flags: m.fault_flags,
-            compute_ns: m.compute_ns,
-            wakeup_lateness_ns: m.wakeup_lateness_ns,
-            overruns: m.overruns,
-            stale_states: m.stale_states,
-            cycles: m.cycles,
-            publish_time_ns: m.publish_time_ns,
-        }
+json_shape! {
+    /// JSON form of a [`Telemetry`] record.
+    TelemetryJson from &Telemetry as m {
+        sequence: u64 = m.sequence, integer("telemetry counter"),
+        state_sequence: u64 = m.state_sequence, integer("sequence of the joint state used"),
+        time_s: f64 = m.time_s, number("control time t_k (s)"),
+        desired_tip_m: PointM = m.desired_tip_m.into(), point("desired tip position (m)"),
+        actual_tip_m: PointM = m.actual_tip_m.into(), point("actual tip position (m)"),
+        error_m: PointM = m.error_m.into(), point("tip error desired - actual (m)"),
+        path_error_mm: f64 = m.error_m[0].hypot(m.error_m[1]) * 1e3,
+            number("path error |desired - actual| (mm)"),
+        q_rad: [f64; 2] = m.q_rad, pair("joint angles (rad)"),
+        qd_rad_s: [f64; 2] = m.qd_rad_s, pair("joint rates (rad/s)"),
+        tau_nm: [f64; 2] = m.tau_nm, pair("commanded joint torques (N·m)"),
+        gains: GainsJson = m.gains.into(), gains("pointwise gains"),
+        qp_iterations: u32 = m.qp_iterations, integer("QP sweeps this cycle"),
+        qp_status: u32 = m.qp_status,
+            integer("QP status: 0 none, 1 solved, 2 cap, 3 infeasible, 4 not PD, 5 non-finite"),
+        active_bounds: u32 = m.active_bounds, integer("torque bounds active"),
+        fallback: u32 = m.fallback, integer("fallback code, 0 = none"),
+        fault_flags: u32 = m.fault_flags, integer("controller fault bits"),
+        compute_ns: u64 = m.compute_ns, integer("compute time, wake-up to publish (ns)"),
+        wakeup_lateness_ns: i64 = m.wakeup_lateness_ns,
+            integer("wake-up lateness (ns, negative = early)"),
+        overruns: u64 = m.overruns, integer("overruns since start"),
+        stale_states: u64 = m.stale_states, integer("stale states since start"),
+        cycles: u64 = m.cycles, integer("cycles since start"),
+        publish_time_ns: u64 = m.publish_time_ns, integer("CLOCK_MONOTONIC at publication (ns)"),
     }
 }
 
@@ -302,12 +248,21 @@ fn pair(description: &str) -> Value {
     })
 }
 
-fn point(description: &str) -> Value {
+/// A nested object with these `properties`.
+fn nested(description: &str, properties: Value) -> Value {
     json!({
         "type": "object",
         "description": description,
-        "properties": { "x": number("x (m)"), "y": number("y (m)") }
+        "properties": properties
     })
+}
+
+fn point(description: &str) -> Value {
+    nested(description, PointM::properties())
+}
+
+fn gains(description: &str) -> Value {
+    nested(description, GainsJson::properties())
 }
 
 fn object(title: &str, description: &str, properties: Value) -> Value {
@@ -325,15 +280,7 @@ pub fn joint_state_schema() -> Value {
     object(
         JOINT_STATE_SCHEMA,
         "Joint state published by the plant once per control period",
-        json!({
-            "sequence": integer("plant publication counter"),
-            "plant_time_ns": integer("plant clock at the sample (ns)"),
-            "plant_time_s": number("plant clock at the sample (s)"),
-            "publish_time_ns": integer("CLOCK_MONOTONIC at publication (ns)"),
-            "status_flags": integer("plant status bits"),
-            "q_rad": pair("joint angles q1, q2 (rad)"),
-            "qd_rad_s": pair("joint rates (rad/s)")
-        }),
+        JointStateJson::properties(),
     )
 }
 
@@ -342,14 +289,7 @@ pub fn torque_command_schema() -> Value {
     object(
         TORQUE_COMMAND_SCHEMA,
         "Torque command published by the controller in answer to a joint state",
-        json!({
-            "sequence": integer("controller publication counter"),
-            "state_sequence": integer("sequence of the answered joint state"),
-            "state_publish_time_ns": integer("publish time of the answered joint state (ns)"),
-            "publish_time_ns": integer("CLOCK_MONOTONIC at publication (ns)"),
-            "mode_flags": integer("controller mode bits"),
-            "tau_nm": pair("joint torques tau1, tau2 (N·m)")
-        }),
+        TorqueCommandJson::properties(),
     )
 }
 
@@ -358,39 +298,7 @@ pub fn telemetry_schema() -> Value {
     object(
         TELEMETRY_SCHEMA,
         "Controller telemetry, one record per control cycle",
-        json!({
-            "sequence": integer("telemetry counter"),
-            "state_sequence": integer("sequence of the joint state used"),
-            "time_s": number("control time t_k (s)"),
-            "desired_tip_m": point("desired tip position (m)"),
-            "actual_tip_m": point("actual tip position (m)"),
-            "error_m": point("tip error desired - actual (m)"),
-            "path_error_mm": number("path error |desired - actual| (mm)"),
-            "q_rad": pair("joint angles (rad)"),
-            "qd_rad_s": pair("joint rates (rad/s)"),
-            "tau_nm": pair("commanded joint torques (N·m)"),
-            "gains": {
-                "type": "object",
-                "description": "pointwise gains",
-                "properties": {
-                    "kv1": number("velocity gain x (1/s)"),
-                    "kv2": number("velocity gain y (1/s)"),
-                    "kp1": number("position gain x (1/s^2)"),
-                    "kp2": number("position gain y (1/s^2)")
-                }
-            },
-            "qp_iterations": integer("QP sweeps this cycle"),
-            "qp_status": integer("QP status: 0 none, 1 solved, 2 cap, 3 infeasible, 4 not PD, 5 non-finite"),
-            "active_bounds": integer("torque bounds active"),
-            "fallback": integer("fallback code, 0 = none"),
-            "fault_flags": integer("controller fault bits"),
-            "compute_ns": integer("compute time, wake-up to publish (ns)"),
-            "wakeup_lateness_ns": integer("wake-up lateness (ns, negative = early)"),
-            "overruns": integer("overruns since start"),
-            "stale_states": integer("stale states since start"),
-            "cycles": integer("cycles since start"),
-            "publish_time_ns": integer("CLOCK_MONOTONIC at publication (ns)")
-        }),
+        TelemetryJson::properties(),
     )
 }
 
