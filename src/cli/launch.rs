@@ -4,7 +4,7 @@
 //! built from the telemetry that crossed the shared memory.
 
 use super::{summary_line, CliResult, LaunchArgs};
-use pointwise::config::Scenario;
+use pointwise::config::{ClockMode, Scenario};
 use pointwise::daemon::wire::trace_row;
 use pointwise::daemon::{stop_requested, ControllerReport, PlantReport};
 use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 struct LaunchSummary<'a> {
     #[serde(flatten)]
     summary: &'a Summary,
-    clock: &'static str,
+    clock: ClockMode,
     /// Telemetry records lost between controller and launcher.
     telemetry_dropped: u64,
     /// Full-loop round trip, plant state publish to torque receipt (ns).
@@ -297,7 +297,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let summary = builder.finish();
     let launch = LaunchSummary {
         summary: &summary,
-        clock: config.ipc.clock.name(),
+        clock: config.ipc.clock,
         telemetry_dropped: dropped,
         loop_rtt_ns: plant.loop_rtt_ns,
         wakeup_lateness_ns: controller.wakeup_lateness_ns,

@@ -23,7 +23,7 @@
 //! logged between cycles. (iceoryx2 0.10's `loan_uninit` itself makes one small
 //! heap allocation per published sample; see the README.)
 
-use super::report::ControllerReport;
+use super::report::{ControllerReport, StopReason};
 use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
 use crate::config::{ClockMode, FaultRecovery, SafetyConfig, Scenario, WaitMode};
@@ -327,7 +327,7 @@ pub fn run(
             }
         },
         report: ControllerReport {
-            clock: clock.name().into(),
+            clock,
             sched_fifo: grant.sched_fifo,
             pinned_core: grant.pinned_core,
             memory_locked: grant.memory_locked,
@@ -357,10 +357,10 @@ pub fn run(
     let spin_ns = (cfg.realtime.spin_finish_s * 1e9).round() as u64;
     let stop_reason = loop {
         if stop_requested() {
-            break "signal";
+            break StopReason::Signal;
         }
         if lp.finished(options.hold) {
-            break "end-of-path";
+            break StopReason::EndOfPath;
         }
         match (clock, timer.as_mut()) {
             // Both modes start by answering the first state as soon as it arrives.
@@ -414,13 +414,13 @@ pub fn run(
             logged = (r.cycles, r.overruns, r.stale_states, r.safe_commands);
         }
     };
-    if stop_reason == "signal" {
+    if stop_reason == StopReason::Signal {
         lp.command_stop();
     }
     if let Some(t) = &timer {
         lp.report.overruns += t.missed();
     }
-    lp.report.stop_reason = stop_reason.into();
+    lp.report.stop_reason = Some(stop_reason);
     lp.report.wakeup_lateness_ns = lp.lateness.percentiles();
     lp.report.compute_ns = lp.compute.percentiles();
     tracing::info!(
@@ -429,7 +429,7 @@ pub fn run(
         stale = lp.report.stale_states,
         state_faults = lp.report.state_faults,
         safe_commands = lp.report.safe_commands,
-        reason = stop_reason,
+        reason = %stop_reason,
         "controller stopped"
     );
     Ok(lp.report)

@@ -1,16 +1,19 @@
 //! The controller daemon's report (`--report FILE`, JSON), which `pointwise
 //! launch` merges into the run summary beside the plant's.
 
+use crate::config::ClockMode;
 use crate::rt::Percentiles;
 use serde::{Deserialize, Serialize};
 
-pub use pointwise_driver::report::{read_report, write_report, PlantReport, ReportWriteError};
+pub use pointwise_driver::report::{
+    read_report, write_report, PlantReport, ReportWriteError, StopReason,
+};
 
 /// The controller daemon's loop statistics.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ControllerReport {
     /// Clock mode (`realtime` or `lockstep`).
-    pub clock: String,
+    pub clock: ClockMode,
     /// Control cycles run (torques published).
     pub cycles: u64,
     /// Cycles that ended past their deadline (realtime only).
@@ -39,6 +42,6 @@ pub struct ControllerReport {
     pub pinned_core: Option<usize>,
     /// Whether mlockall succeeded.
     pub memory_locked: bool,
-    /// Why the loop stopped (`end-of-path`, `signal`).
-    pub stop_reason: String,
+    /// Why the loop stopped (`end-of-path`, `signal`); `None` until it has.
+    pub stop_reason: Option<StopReason>,
 }

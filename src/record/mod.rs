@@ -151,8 +151,33 @@ pub struct RecorderStats {
     pub duration_s: f64,
     /// Time spent receiving, encoding and writing, i.e. not sleeping (s).
     pub busy_s: f64,
-    /// Why the recording ended: `signal`, `duration` or `parent exited`.
-    pub stop_reason: String,
+    /// Why the recording ended; `None` while it runs.
+    pub stop_reason: Option<RecorderStop>,
+}
+
+/// Why a recording ended, as its metadata names it (`stop_reason`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum RecorderStop {
+    /// SIGINT or SIGTERM (`signal`).
+    #[serde(rename = "signal")]
+    Signal,
+    /// `--duration` elapsed (`duration`).
+    #[serde(rename = "duration")]
+    Duration,
+    /// The parent process exited (`--stop-with-parent`; `parent exited`).
+    #[serde(rename = "parent exited")]
+    ParentExited,
+}
+
+impl RecorderStop {
+    /// The name the metadata and the log use, as serde writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Signal => "signal",
+            Self::Duration => "duration",
+            Self::ParentExited => "parent exited",
+        }
+    }
 }
 
 impl RecorderStats {
@@ -188,7 +213,10 @@ impl RecorderStats {
         m.insert("flushes".into(), self.flushes.to_string());
         m.insert("duration_s".into(), format!("{}", self.duration_s));
         m.insert("busy_s".into(), format!("{}", self.busy_s));
-        m.insert("stop_reason".into(), self.stop_reason.clone());
+        m.insert(
+            "stop_reason".into(),
+            self.stop_reason.map_or("", RecorderStop::name).into(),
+        );
         m
     }
 
@@ -365,13 +393,13 @@ pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, Re
             last_warn = Some(Instant::now());
         }
         if orphan {
-            break "parent exited";
+            break RecorderStop::ParentExited;
         }
         if stopping {
-            break "signal";
+            break RecorderStop::Signal;
         }
         if timed_out {
-            break "duration";
+            break RecorderStop::Duration;
         }
         std::thread::sleep(POLL_INTERVAL);
     };
@@ -381,7 +409,7 @@ pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, Re
     stats.telemetry.refused = tl.refused_messages();
     stats.duration_s = start.elapsed().as_secs_f64();
     stats.busy_s = busy.as_secs_f64();
-    stats.stop_reason = stop_reason.into();
+    stats.stop_reason = Some(stop_reason);
     sink.finish()
 }
 

@@ -38,7 +38,7 @@ pub mod signals;
 mod watchdog;
 pub mod wire;
 
-pub use report::PlantReport;
+pub use report::{PlantReport, StopReason};
 
 pub use hardware::{Hardware, HardwareError, HardwareState, Simulator};
 pub use runner::{

@@ -1,17 +1,47 @@
 //! What a plant process reports when it stops (`--report FILE`, JSON), which
-//! `pointwise launch` merges into the run summary, and the JSON file helpers
-//! both daemons' reports use.
+//! `pointwise launch` merges into the run summary, why a daemon's loop
+//! stopped, and the JSON file helpers both daemons' reports use.
 
+use crate::config::ClockMode;
 use crate::rt::Percentiles;
 use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Why a daemon's loop stopped, as its report names it (`stop_reason`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StopReason {
+    /// The scenario's last step was run (`end-of-path`).
+    EndOfPath,
+    /// A stop was requested: SIGINT/SIGTERM or
+    /// [`request_stop`](crate::signals::request_stop) (`signal`).
+    Signal,
+}
+
+impl StopReason {
+    /// The name reports and logs use (`end-of-path`, `signal`), as serde writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::EndOfPath => "end-of-path",
+            Self::Signal => "signal",
+        }
+    }
+}
+
+impl fmt::Display for StopReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// The plant daemon's (or a driver's) statistics. Missing keys read as their
 /// defaults, so a foreign plant may write a subset.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PlantReport {
-    /// Clock mode (`realtime` or `lockstep`).
-    pub clock: String,
+    /// Clock mode (`realtime` or `lockstep`; a report without it reads as realtime).
+    pub clock: ClockMode,
     /// Control periods integrated.
     pub periods: u64,
     /// Distinct states published (re-sends of an unanswered state not counted).
@@ -46,13 +76,14 @@ pub struct PlantReport {
     pub sched_fifo: bool,
     /// Core the loop was pinned to.
     pub pinned_core: Option<usize>,
-    /// Why the plant stopped (`end-of-path`, `signal`).
-    pub stop_reason: String,
+    /// Why the plant stopped (`end-of-path`, `signal`); `null` or missing
+    /// when the plant did not say.
+    pub stop_reason: Option<StopReason>,
 }
 
 /// Reads a report a daemon wrote; a missing or unreadable one (a daemon that
 /// was killed before it could write) reads as the default, all zeros.
-pub fn read_report<T: serde::de::DeserializeOwned + Default>(path: &std::path::Path) -> T {
+pub fn read_report<T: serde::de::DeserializeOwned + Default>(path: &Path) -> T {
     std::fs::read_to_string(path)
         .ok()
         .and_then(|s| serde_json::from_str(&s).ok())
@@ -63,13 +94,13 @@ pub fn read_report<T: serde::de::DeserializeOwned + Default>(path: &std::path::P
 #[derive(Debug)]
 pub struct ReportWriteError {
     /// The report file.
-    pub path: std::path::PathBuf,
+    pub path: PathBuf,
     /// Why, on one line.
     pub message: String,
 }
 
-impl std::fmt::Display for ReportWriteError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+impl fmt::Display for ReportWriteError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "cannot write {}: {}", self.path.display(), self.message)
     }
 }
@@ -77,14 +108,76 @@ impl std::fmt::Display for ReportWriteError {
 impl std::error::Error for ReportWriteError {}
 
 /// Writes a report as pretty JSON.
-pub fn write_report<T: Serialize>(
-    path: &std::path::Path,
-    report: &T,
-) -> Result<(), ReportWriteError> {
+pub fn write_report<T: Serialize>(path: &Path, report: &T) -> Result<(), ReportWriteError> {
     let fail = |message: String| ReportWriteError {
         path: path.to_path_buf(),
         message,
     };
     let json = serde_json::to_string_pretty(report).map_err(|e| fail(e.to_string()))?;
     std::fs::write(path, json + "\n").map_err(|e| fail(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("pointwise-report-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    #[test]
+    fn stop_reasons_serialise_as_their_names() {
+        for r in [StopReason::EndOfPath, StopReason::Signal] {
+            let json = serde_json::to_string(&r).unwrap();
+            assert_eq!(json, format!("\"{}\"", r.name()));
+            assert_eq!(serde_json::from_str::<StopReason>(&json).unwrap(), r);
+        }
+    }
+
+    #[test]
+    fn a_report_round_trips_with_the_same_json_keys_and_strings() {
+        let path = scratch("round-trip.json");
+        let report = PlantReport {
+            clock: ClockMode::Lockstep,
+            periods: 1982,
+            stop_reason: Some(StopReason::EndOfPath),
+            ..PlantReport::default()
+        };
+        write_report(&path, &report).unwrap();
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(v["clock"], "lockstep");
+        assert_eq!(v["stop_reason"], "end-of-path");
+        assert_eq!(read_report::<PlantReport>(&path), report);
+    }
+
+    #[test]
+    fn the_python_kit_s_report_parses() {
+        // As examples/python/pointwise_driver/runner.py `Report.to_json` writes it.
+        let path = scratch("python.json");
+        std::fs::write(
+            &path,
+            r#"{"clock": "realtime", "periods": 3000, "states_published": 3000,
+                "late_commands": 2, "periods_without_command": 0, "out_of_bounds_commands": 0,
+                "unmatched_commands": 0, "watchdog_trips": 0, "watchdog_periods": 0,
+                "watchdog_recoveries": 0, "missed_deadlines": 1, "sched_fifo": false,
+                "pinned_core": null, "stop_reason": "signal", "watchdog_tripped_at_end": false,
+                "loop_rtt_ns": {"p50": 1.0, "p90": 2.0, "p99": 3.0, "p999": 4.0, "max": 5.0, "count": 3000},
+                "watchdog_time_to_safe_ns": {"p50": 0.0, "p90": 0.0, "p99": 0.0, "p999": 0.0, "max": 0.0, "count": 0}}"#,
+        )
+        .unwrap();
+        let r: PlantReport = read_report(&path);
+        assert_eq!(r.clock, ClockMode::Realtime);
+        assert_eq!(r.stop_reason, Some(StopReason::Signal));
+        assert_eq!(
+            (r.periods, r.late_commands, r.missed_deadlines),
+            (3000, 2, 1)
+        );
+        // A report that does not say why it stopped reads as "not said".
+        std::fs::write(&path, r#"{"clock": "lockstep", "stop_reason": null}"#).unwrap();
+        let r: PlantReport = read_report(&path);
+        assert_eq!((r.clock, r.stop_reason), (ClockMode::Lockstep, None));
+    }
 }

@@ -11,7 +11,7 @@ use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
 use crate::ipc::{
     monotonic_ns, status, IpcError, JointState, PlantPorts, ServiceNames, TorqueCommand,
 };
-use crate::report::PlantReport;
+use crate::report::{PlantReport, StopReason};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
 use crate::signals::stop_requested;
 use pointwise_core::law::{BoundedTorque, TorqueLimits};
@@ -325,7 +325,7 @@ impl<H: Hardware> Runner<'_, H> {
         Ok(())
     }
 
-    fn run(&mut self) -> Result<&'static str, DriverError> {
+    fn run(&mut self) -> Result<StopReason, DriverError> {
         let clock = self.clock;
         let period_ns = (self.cfg.control_period_s * 1e9).round() as u64;
         let spin_ns = (self.cfg.spin_finish_s * 1e9).round() as u64;
@@ -342,7 +342,7 @@ impl<H: Hardware> Runner<'_, H> {
                 self.step_period()?;
             }
             if stop_requested() {
-                break "signal";
+                break StopReason::Signal;
             }
             self.read_and_publish(k)?;
             let is_last = last.is_some_and(|n| k >= n);
@@ -363,10 +363,10 @@ impl<H: Hardware> Runner<'_, H> {
                 }
             };
             if !answered && stop_requested() {
-                break "signal";
+                break StopReason::Signal;
             }
             if is_last {
-                break "end-of-path";
+                break StopReason::EndOfPath;
             }
             k += 1;
         };
@@ -440,7 +440,7 @@ fn run_with<H: Hardware>(
         clock,
         ports,
         report: PlantReport {
-            clock: clock.name().into(),
+            clock,
             sched_fifo: grant.sched_fifo,
             pinned_core: grant.pinned_core,
             ..PlantReport::default()
@@ -474,7 +474,7 @@ fn run_with<H: Hardware>(
     zero?;
     disabled?;
     let mut report = runner.report;
-    report.stop_reason = reason.into();
+    report.stop_reason = Some(reason);
     report.loop_rtt_ns = runner.rtt.percentiles();
     report.watchdog_time_to_safe_ns = runner.trip_latency.percentiles();
     report.watchdog_tripped_at_end = runner.watchdog.is_tripped();
@@ -483,7 +483,7 @@ fn run_with<H: Hardware>(
         late = report.late_commands,
         out_of_bounds = report.out_of_bounds_commands,
         watchdog_trips = report.watchdog_trips,
-        reason = %report.stop_reason,
+        reason = %reason,
         "plant stopped"
     );
     Ok(report)

@@ -98,7 +98,7 @@ fn every_written_torque_is_finite_and_bounded_whatever_arrives() {
     }
     let report = plant.join().unwrap().unwrap();
     assert_eq!(report.periods, 6);
-    assert_eq!(report.stop_reason, "end-of-path");
+    assert_eq!(report.stop_reason, Some(crate::StopReason::EndOfPath));
     assert_eq!(report.out_of_bounds_commands, 5, "{report:?}");
     assert_eq!(report.watchdog_trips, 0, "lockstep never trips");
     let written = written.lock().unwrap();

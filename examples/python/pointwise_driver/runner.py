@@ -151,7 +151,12 @@ def percentiles(values: list) -> dict:
 
 @dataclass
 class Report:
-    """The plant report (keys as pointwise::daemon::PlantReport)."""
+    """The plant report (keys as pointwise::daemon::PlantReport).
+
+    `clock` is "realtime" or "lockstep" and `stop_reason` "end-of-path" or
+    "signal" (None, written as null, until the run has ended): pointwise
+    refuses a report with any other string as malformed.
+    """
 
     clock: str
     periods: int = 0
@@ -166,7 +171,7 @@ class Report:
     missed_deadlines: int = 0
     sched_fifo: bool = False
     pinned_core: int | None = None
-    stop_reason: str = ""
+    stop_reason: str | None = None
     rtt: list = field(default_factory=list)
     trip_latency: list = field(default_factory=list)
     watchdog_tripped_at_end: bool = False

@@ -236,6 +236,12 @@ impl ClockMode {
     }
 }
 
+impl std::fmt::Display for ClockMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 pub use crate::ipc::WaitMode;
 pub use pointwise_core::control::safety::{FaultRecovery, SafeAction, SafetyConfig};
 
