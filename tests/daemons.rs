@@ -268,3 +268,70 @@ fn interrupting_launch_stops_both_daemons_and_keeps_every_file_whole() {
         assert!(stats.message_count >= 3 * samples, "{name}: {stats:?}");
     }
 }
+
+#[test]
+fn a_killed_plant_leaves_no_report_and_launch_shows_its_figures_as_unknown() {
+    let _turn = take_turn();
+    let env = TestEnv::new("launch-kill");
+    let extra = format!("{NO_FIFO}[timing]\nduration_s = 10.0\n");
+    let cfg = env.config("rt.toml", "realtime", &extra);
+    let out = env.path("run");
+    let launch = Daemon::spawn(
+        "launch",
+        Command::new(pointwise_bin())
+            .args(["launch", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out),
+    );
+    let marker = format!("pointwise-launch-{}", launch.pid());
+    std::thread::sleep(Duration::from_millis(1500));
+    let plant: Vec<u32> = processes_mentioning(&marker)
+        .into_iter()
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains("plant-sim"))
+        })
+        .collect();
+    assert_eq!(plant.len(), 1, "the plant among {marker}'s children");
+    // SAFETY: kill has no memory preconditions; the pid is the plant's.
+    unsafe { libc::kill(plant[0] as i32, libc::SIGKILL) };
+    let output = launch.wait(Duration::from_secs(30));
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr),
+    );
+    assert!(!output.status.success(), "a killed plant fails the launch");
+    assert!(
+        stderr.contains("warning: the plant left no report: it was killed (signal: 9"),
+        "{stderr}"
+    );
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "{stderr}");
+    assert!(
+        errors[0].contains("launch failed: plant signal: 9"),
+        "{stderr}"
+    );
+    assert!(stdout.contains("round trip unknown"), "{stdout}");
+    assert!(stdout.contains("late commands unknown"), "{stdout}");
+
+    // What was seen is written: the plant's figures null, the controller's known.
+    let s = read_json(&out.join("summary.json"));
+    for key in [
+        "plant",
+        "loop_rtt_ns",
+        "late_commands",
+        "out_of_bounds_commands",
+    ] {
+        assert!(s[key].is_null(), "{key}: {s}");
+    }
+    assert_eq!(s["controller"]["stop_reason"], "signal", "{s}");
+    assert!(s["overruns"].is_u64() && s["stale_states"].is_u64(), "{s}");
+    assert_eq!(
+        s["sched_fifo"], false,
+        "the controller ran without SCHED_FIFO"
+    );
+    let samples = s["samples"].as_u64().unwrap();
+    assert!(samples > 300, "{samples} samples in 1.5 s");
+    assert_eq!(trace(&out).lines().count() as u64, samples + 1);
+}

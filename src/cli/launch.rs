@@ -1,10 +1,14 @@
 //! `pointwise launch`: the plant (plant-sim, or any driver given with
 //! `--plant`) and the controller as two child processes on two cores, the
 //! scenario run to its end (or until Ctrl-C), and the run's trace and summary
-//! built from the telemetry that crossed the shared memory.
+//! built from the telemetry that crossed the shared memory. The daemons'
+//! reports add the loop statistics; when a daemon fails, the trace and summary
+//! are still written (then launch fails), and a daemon that left no report
+//! has its figures shown as unknown (`null`), not 0.
 
 use super::{summary_line, CliResult, LaunchArgs};
 use pointwise::config::{ClockMode, Scenario};
+use pointwise::daemon::report::{read_report, ReportReadError};
 use pointwise::daemon::wire::trace_row;
 use pointwise::daemon::{stop_requested, ControllerReport, PlantReport};
 use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
@@ -16,7 +20,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
 
-/// `summary.json` of a launched run: the offline keys plus the loop statistics.
+/// `summary.json` of a launched run: the offline keys plus the loop
+/// statistics. A figure from a daemon that left no report is `null` (unknown),
+/// never 0; so are `controller` and `plant`, the reports themselves.
 #[derive(Debug, Serialize)]
 struct LaunchSummary<'a> {
     #[serde(flatten)]
@@ -24,19 +30,24 @@ struct LaunchSummary<'a> {
     clock: ClockMode,
     /// Telemetry records lost between controller and launcher.
     telemetry_dropped: u64,
-    /// Full-loop round trip, plant state publish to torque receipt (ns).
-    loop_rtt_ns: Percentiles,
-    /// Controller wake-up lateness against its deadlines (ns).
-    wakeup_lateness_ns: Percentiles,
-    /// Controller compute time per cycle (ns).
-    compute_ns: Percentiles,
-    overruns: u64,
-    stale_states: u64,
-    late_commands: u64,
-    out_of_bounds_commands: u64,
-    sched_fifo: bool,
-    controller: &'a ControllerReport,
-    plant: &'a PlantReport,
+    /// Full-loop round trip, plant state publish to torque receipt (ns; plant).
+    loop_rtt_ns: Option<Percentiles>,
+    /// Controller wake-up lateness against its deadlines (ns; controller).
+    wakeup_lateness_ns: Option<Percentiles>,
+    /// Controller compute time per cycle (ns; controller).
+    compute_ns: Option<Percentiles>,
+    /// Controller overruns.
+    overruns: Option<u64>,
+    /// Controller deadlines without a newer state.
+    stale_states: Option<u64>,
+    /// Plant periods integrated with a late command.
+    late_commands: Option<u64>,
+    /// Commands the plant clipped.
+    out_of_bounds_commands: Option<u64>,
+    /// Both daemons had SCHED_FIFO (false as soon as one is known not to).
+    sched_fifo: Option<bool>,
+    controller: Option<&'a ControllerReport>,
+    plant: Option<&'a PlantReport>,
 }
 
 /// Where the sibling binary `name` is: next to this executable (cargo puts the
@@ -280,35 +291,43 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     while telemetry.drain(&mut absorb)? > 0 {}
     let recorded = recorder.as_mut().map(RecorderChild::stop);
 
-    let plant: PlantReport = pointwise::daemon::report::read_report(&plant_report);
-    let controller: ControllerReport = pointwise::daemon::report::read_report(&controller_report);
+    let plant = read_report::<PlantReport>(&plant_report);
+    let controller = read_report::<ControllerReport>(&controller_report);
     let _ = std::fs::remove_dir_all(&work);
+    for (who, status, report) in [
+        ("plant", plant_status, plant.as_ref().err()),
+        ("controller", controller_status, controller.as_ref().err()),
+    ] {
+        if let Some(e) = report {
+            eprintln!("warning: {}", no_report(who, status, e));
+        }
+    }
+    let (plant, controller) = (plant.ok(), controller.ok());
     let ok =
         plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
-    if !ok {
-        return Err(format!(
-            "launch failed: plant {}, controller {}",
-            describe(plant_status),
-            describe(controller_status)
-        )
-        .into());
-    }
 
+    // What was seen is written and shown even when a daemon failed: the trace
+    // up to its end, and the figures of a daemon without a report as unknown.
     let summary = builder.finish();
     let launch = LaunchSummary {
         summary: &summary,
         clock: config.ipc.clock,
         telemetry_dropped: dropped,
-        loop_rtt_ns: plant.loop_rtt_ns,
-        wakeup_lateness_ns: controller.wakeup_lateness_ns,
-        compute_ns: controller.compute_ns,
-        overruns: controller.overruns,
-        stale_states: controller.stale_states,
-        late_commands: plant.late_commands,
-        out_of_bounds_commands: plant.out_of_bounds_commands,
-        sched_fifo: controller.sched_fifo && plant.sched_fifo,
-        controller: &controller,
-        plant: &plant,
+        loop_rtt_ns: plant.as_ref().map(|p| p.loop_rtt_ns),
+        wakeup_lateness_ns: controller.as_ref().map(|c| c.wakeup_lateness_ns),
+        compute_ns: controller.as_ref().map(|c| c.compute_ns),
+        overruns: controller.as_ref().map(|c| c.overruns),
+        stale_states: controller.as_ref().map(|c| c.stale_states),
+        late_commands: plant.as_ref().map(|p| p.late_commands),
+        out_of_bounds_commands: plant.as_ref().map(|p| p.out_of_bounds_commands),
+        sched_fifo: match (controller.as_ref(), plant.as_ref()) {
+            (Some(c), Some(p)) => Some(c.sched_fifo && p.sched_fifo),
+            (Some(r), None) if !r.sched_fifo => Some(false),
+            (None, Some(r)) if !r.sched_fifo => Some(false),
+            _ => None,
+        },
+        controller: controller.as_ref(),
+        plant: plant.as_ref(),
     };
     if let Some(dir) = &args.out {
         let record = RunRecord {
@@ -320,6 +339,16 @@ pub fn run(args: &LaunchArgs) -> CliResult {
             .map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
         let json = serde_json::to_string_pretty(&launch)?;
         std::fs::write(dir.join("summary.json"), json + "\n")?;
+    }
+    println!("{}", summary_line(&summary));
+    println!("{}", loop_line(&launch));
+    if !ok {
+        return Err(format!(
+            "launch failed: plant {}, controller {}",
+            describe(plant_status),
+            describe(controller_status)
+        )
+        .into());
     }
     if let (Some(result), Some(path)) = (recorded, &args.record) {
         match result {
@@ -334,26 +363,56 @@ pub fn run(args: &LaunchArgs) -> CliResult {
             Err(e) => return Err(format!("{e}; {} may be incomplete", path.display()).into()),
         }
     }
-    println!("{}", summary_line(&summary));
-    let us = |p: &Percentiles| {
-        format!(
+    Ok(())
+}
+
+/// Why `who`'s figures are unknown, on one line.
+fn no_report(who: &str, status: Option<ExitStatus>, e: &ReportReadError) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match e {
+        ReportReadError::Missing { .. } => {
+            let how = match status {
+                Some(s) if s.signal().is_some() => "was killed",
+                _ => "ended",
+            };
+            format!(
+                "the {who} left no report: it {how} ({}) before writing one; its figures are unknown",
+                describe(status)
+            )
+        }
+        _ => format!("the {who}'s report is unusable ({e}); its figures are unknown"),
+    }
+}
+
+/// The loop statistics line; a figure whose daemon left no report shows as `unknown`.
+fn loop_line(launch: &LaunchSummary) -> String {
+    let us = |p: Option<Percentiles>| match p {
+        Some(p) => format!(
             "p50 {:.1} p99 {:.1} max {:.1} us",
             p.p50 / 1e3,
             p.p99 / 1e3,
             p.max / 1e3
-        )
+        ),
+        None => UNKNOWN.into(),
     };
-    println!(
+    let count = |n: Option<u64>| n.map_or_else(|| UNKNOWN.into(), |n| n.to_string());
+    format!(
         "loop ({}): round trip {}; controller wake-up lateness {}; compute {}; overruns {}, stale states {}, late commands {}, telemetry dropped {}, SCHED_FIFO {}",
         launch.clock,
-        us(&launch.loop_rtt_ns),
-        us(&launch.wakeup_lateness_ns),
-        us(&launch.compute_ns),
-        launch.overruns,
-        launch.stale_states,
-        launch.late_commands,
+        us(launch.loop_rtt_ns),
+        us(launch.wakeup_lateness_ns),
+        us(launch.compute_ns),
+        count(launch.overruns),
+        count(launch.stale_states),
+        count(launch.late_commands),
         launch.telemetry_dropped,
-        if launch.sched_fifo { "granted" } else { "not granted" }
-    );
-    Ok(())
+        match launch.sched_fifo {
+            Some(true) => "granted",
+            Some(false) => "not granted",
+            None => UNKNOWN,
+        }
+    )
 }
+
+/// How a figure from a missing report is shown.
+const UNKNOWN: &str = "unknown";

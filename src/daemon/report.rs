@@ -6,7 +6,7 @@ use crate::rt::Percentiles;
 use serde::{Deserialize, Serialize};
 
 pub use pointwise_driver::report::{
-    read_report, write_report, PlantReport, ReportWriteError, StopReason,
+    read_report, write_report, PlantReport, ReportReadError, ReportWriteError, StopReason,
 };
 
 /// The controller daemon's loop statistics.

@@ -81,13 +81,88 @@ pub struct PlantReport {
     pub stop_reason: Option<StopReason>,
 }
 
-/// Reads a report a daemon wrote; a missing or unreadable one (a daemon that
-/// was killed before it could write) reads as the default, all zeros.
-pub fn read_report<T: serde::de::DeserializeOwned + Default>(path: &Path) -> T {
-    std::fs::read_to_string(path)
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok())
-        .unwrap_or_default()
+/// Why a daemon's report could not be read. A daemon writes its report when
+/// its loop has ended, so a missing one means it never got there.
+#[derive(Debug)]
+pub enum ReportReadError {
+    /// There is no report file: the daemon stopped before writing one
+    /// (killed, crashed, or failed before its loop ended).
+    Missing {
+        /// The report file.
+        path: PathBuf,
+    },
+    /// The file is there but could not be read.
+    Unreadable {
+        /// The report file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not a report of the expected shape: not JSON (e.g. cut
+    /// short), a value of the wrong type, an unknown clock or stop reason.
+    Malformed {
+        /// The report file.
+        path: PathBuf,
+        /// What the JSON parser found, on one line.
+        message: String,
+    },
+}
+
+impl ReportReadError {
+    /// The report file.
+    pub fn path(&self) -> &Path {
+        match self {
+            Self::Missing { path }
+            | Self::Unreadable { path, .. }
+            | Self::Malformed { path, .. } => path,
+        }
+    }
+}
+
+impl fmt::Display for ReportReadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Missing { path } => write!(
+                f,
+                "no report at {}: the daemon stopped before writing one",
+                path.display()
+            ),
+            Self::Unreadable { path, source } => {
+                write!(f, "cannot read the report {}: {source}", path.display())
+            }
+            Self::Malformed { path, message } => {
+                write!(f, "{} is not a valid report: {message}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for ReportReadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Unreadable { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+/// Reads a report a daemon wrote (a [`PlantReport`] or the controller's).
+/// A missing or malformed file is an error that says which, never a report
+/// of zeros.
+pub fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ReportReadError> {
+    let text = std::fs::read_to_string(path).map_err(|source| match source.kind() {
+        std::io::ErrorKind::NotFound => ReportReadError::Missing {
+            path: path.to_path_buf(),
+        },
+        _ => ReportReadError::Unreadable {
+            path: path.to_path_buf(),
+            source,
+        },
+    })?;
+    serde_json::from_str(&text).map_err(|e| ReportReadError::Malformed {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
 /// A report that could not be written.
@@ -150,7 +225,7 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         assert_eq!(v["clock"], "lockstep");
         assert_eq!(v["stop_reason"], "end-of-path");
-        assert_eq!(read_report::<PlantReport>(&path), report);
+        assert_eq!(read_report::<PlantReport>(&path).unwrap(), report);
     }
 
     #[test]
@@ -168,7 +243,7 @@ mod tests {
                 "watchdog_time_to_safe_ns": {"p50": 0.0, "p90": 0.0, "p99": 0.0, "p999": 0.0, "max": 0.0, "count": 0}}"#,
         )
         .unwrap();
-        let r: PlantReport = read_report(&path);
+        let r: PlantReport = read_report(&path).unwrap();
         assert_eq!(r.clock, ClockMode::Realtime);
         assert_eq!(r.stop_reason, Some(StopReason::Signal));
         assert_eq!(
@@ -177,7 +252,35 @@ mod tests {
         );
         // A report that does not say why it stopped reads as "not said".
         std::fs::write(&path, r#"{"clock": "lockstep", "stop_reason": null}"#).unwrap();
-        let r: PlantReport = read_report(&path);
+        let r: PlantReport = read_report(&path).unwrap();
         assert_eq!((r.clock, r.stop_reason), (ClockMode::Lockstep, None));
+    }
+
+    #[test]
+    fn a_missing_or_malformed_report_is_an_error_naming_the_file() {
+        let missing = scratch("never-written.json");
+        let _ = std::fs::remove_file(&missing);
+        let err = read_report::<PlantReport>(&missing).unwrap_err();
+        assert!(matches!(err, ReportReadError::Missing { .. }), "{err:?}");
+        assert_eq!(err.path(), missing);
+        assert!(
+            err.to_string().contains("stopped before writing one"),
+            "{err}"
+        );
+
+        let cut = scratch("cut.json");
+        std::fs::write(&cut, "{\"clock\": \"lockstep\", \"periods\": 12").unwrap();
+        let err = read_report::<PlantReport>(&cut).unwrap_err();
+        assert!(matches!(err, ReportReadError::Malformed { .. }), "{err:?}");
+        assert!(
+            err.to_string().starts_with(&cut.display().to_string()),
+            "{err}"
+        );
+        assert_eq!(err.to_string().lines().count(), 1);
+
+        let odd = scratch("odd.json");
+        std::fs::write(&odd, r#"{"stop_reason": "tired"}"#).unwrap();
+        let err = read_report::<PlantReport>(&odd).unwrap_err();
+        assert!(err.to_string().contains("tired"), "{err}");
     }
 }

@@ -145,8 +145,11 @@ fn full_loop(
         std::thread::sleep(Duration::from_millis(10));
     }
     stop(&mut child);
-    let report: ControllerReport = pointwise::daemon::report::read_report(&report_path);
-    Ok((series?, report))
+    let series = series?;
+    // Without the report the overrun target cannot be judged: say so, never 0.
+    let report: ControllerReport = pointwise::daemon::report::read_report(&report_path)
+        .map_err(|e| format!("the loop's controller left no usable report ({e})"))?;
+    Ok((series, report))
 }
 
 fn us(p: &Percentiles) -> String {
