@@ -29,7 +29,7 @@
 //! logged between cycles. (iceoryx2 0.10's `loan_uninit` itself makes one small
 //! heap allocation per published sample; see the README.)
 
-use super::report::ControllerReport;
+use super::report::{ControllerReport, StopReason};
 use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
@@ -503,7 +503,7 @@ pub fn run(
         torque_limits: scenario.limits,
         supervisor: StateSupervisor::new(gate, &cfg.safety),
         report: ControllerReport {
-            clock: clock.name().into(),
+            clock,
             sched_fifo: grant.sched_fifo,
             pinned_core: grant.pinned_core,
             memory_locked: grant.memory_locked,
@@ -528,10 +528,10 @@ pub fn run(
     let mut logged = (0u64, 0u64, 0u64, 0u64);
     let stop_reason = loop {
         if stop_requested() {
-            break "signal";
+            break StopReason::Signal;
         }
         if lp.finished(options.hold) {
-            break "end-of-path";
+            break StopReason::EndOfPath;
         }
         match pacer.tick(&mut lp)? {
             Tick::State(state, decision, late) => {
@@ -550,11 +550,11 @@ pub fn run(
             lp.log_last_second(&mut logged);
         }
     };
-    if stop_reason == "signal" {
+    if stop_reason == StopReason::Signal {
         lp.command_stop();
     }
     lp.report.overruns += pacer.missed();
-    lp.report.stop_reason = stop_reason.into();
+    lp.report.stop_reason = Some(stop_reason);
     lp.report.wakeup_lateness_ns = lp.lateness.percentiles();
     lp.report.compute_ns = lp.compute.percentiles();
     tracing::info!(
@@ -563,7 +563,7 @@ pub fn run(
         stale = lp.report.stale_states,
         state_faults = lp.report.state_faults,
         safe_commands = lp.report.safe_commands,
-        reason = stop_reason,
+        reason = %stop_reason,
         "controller stopped"
     );
     Ok(lp.report)
