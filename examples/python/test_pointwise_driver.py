@@ -98,7 +98,7 @@ class ScenarioTest(unittest.TestCase):
 
     def test_a_bad_config_is_pointwise_s_own_one_line_error(self):
         for text, needle in (
-            ('[safety]\nsafe_action = "brake"\n', "line 2: unknown variant `brake`"),
+            ('[safety]\nsafe_action = "brake"\n', 'line 2 (safe_action = "brake"): unknown variant `brake`'),
             ("[safety]\ndamping_nm_s_rad = [0.5, -1.0]\n", "safety.damping_nm_s_rad[1]"),
         ):
             with self.assertRaises(DriverError) as e:
