@@ -29,7 +29,10 @@ fn main() -> ExitCode {
         Err(e) => {
             let line = format!("error: {e}").replace('\n', " ");
             eprintln!("{}", cli::cap_line(&line));
-            ExitCode::FAILURE
+            match e.downcast_ref::<cli::ExitWith>() {
+                Some(exit) => ExitCode::from(exit.code),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }

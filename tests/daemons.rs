@@ -4,7 +4,7 @@ mod common;
 
 use common::*;
 use std::process::Command;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Lockstep tests need no real-time privileges; keep them off so parallel tests
 /// do not starve each other on a 2-core machine.
@@ -200,6 +200,147 @@ fn processes_mentioning(marker: &str) -> Vec<u32> {
 }
 
 #[test]
+fn killing_launch_stops_both_daemons_and_the_controller_leaves_the_safe_action() {
+    let _turn = take_turn();
+    let env = TestEnv::new("launch-kill9");
+    let cfg = env.config("rt.toml", "realtime", "[timing]\nduration_s = 10.0\n");
+    let launch = Daemon::spawn(
+        "launch",
+        Command::new(pointwise_bin())
+            .args(["launch", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(env.path("run")),
+    );
+    let marker = format!("pointwise-launch-{}", launch.pid());
+    std::thread::sleep(Duration::from_millis(1000));
+    let names = pointwise::ipc::ServiceNames::new(&env.prefix, "scara");
+    let mut observer = pointwise::ipc::TorqueObserver::open(&names, "test-observer", 4096).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let children = processes_mentioning(&marker);
+    assert!(children.len() >= 2, "children {children:?}");
+    let mut commands = Vec::new();
+    observer.drain(|c| commands.push(*c)).unwrap();
+    assert!(!commands.is_empty(), "the run was not under way");
+    let killed = Instant::now();
+    launch.signal(libc::SIGKILL);
+    let _ = launch.wait(Duration::from_secs(5));
+    while !processes_mentioning(&marker).is_empty() {
+        assert!(
+            killed.elapsed() < Duration::from_secs(5),
+            "daemons outlived their killed launcher: {:?}",
+            processes_mentioning(&marker)
+        );
+        observer.drain(|c| commands.push(*c)).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    println!(
+        "daemons gone {:.1} ms after kill -9 of launch",
+        killed.elapsed().as_secs_f64() * 1e3
+    );
+    observer.drain(|c| commands.push(*c)).unwrap();
+    let last = commands.last().unwrap();
+    assert!(
+        last.mode_flags & pointwise::ipc::mode::SAFE_STOP != 0,
+        "the controller's last command was not the safe action: {last:?}"
+    );
+    assert!(commands
+        .iter()
+        .all(|c| c.tau_nm.iter().all(|t| t.is_finite())
+            && c.tau_nm[0].abs() <= 4.0
+            && c.tau_nm[1].abs() <= 2.0));
+    // A launcher killed with -9 cannot remove its work directory.
+    let _ = std::fs::remove_dir_all(std::env::temp_dir().join(&marker));
+}
+
+#[test]
+fn launch_fails_clearly_and_leaves_nothing_behind_when_no_run_happens() {
+    let _turn = take_turn();
+    let env = TestEnv::new("launch-early");
+    let cfg = env.config("lk.toml", "lockstep", "");
+    let work_dirs = || -> Vec<String> {
+        std::fs::read_dir(std::env::temp_dir())
+            .unwrap()
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|n| n.starts_with("pointwise-launch-"))
+            .collect()
+    };
+    let before = work_dirs();
+    // --out under a regular file: refused before anything starts, in one line.
+    let started = Instant::now();
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(cfg.join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("cannot write"), "{err}");
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "found only after a run"
+    );
+    // A plant that cannot start: one error line, the work directory removed.
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--plant", "/nonexistent/plant", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot start /nonexistent/plant"));
+    // A plant that exits at once without publishing: no run happened, so no success.
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--plant", "true", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("without a single control step"), "{err}");
+    let left: Vec<String> = work_dirs()
+        .into_iter()
+        .filter(|d| !before.contains(d))
+        .collect();
+    assert!(left.is_empty(), "work directories left behind: {left:?}");
+}
+
+#[test]
+fn an_iceoryx2_toml_in_the_working_directory_cannot_separate_plant_and_controller() {
+    let _turn = take_turn();
+    let env = TestEnv::new("pinned-iox2");
+    let cfg = env.config("lk.toml", "lockstep", "[timing]\nduration_s = 0.05\n");
+    // iceoryx2 on its own would read this file in the plant's directory and
+    // put the plant's services in another world (another file prefix and root).
+    let elsewhere = env.path("plant-dir");
+    std::fs::create_dir_all(elsewhere.join("config")).unwrap();
+    std::fs::write(
+        elsewhere.join("config/iceoryx2.toml"),
+        "[global]\nprefix = \"pwother_\"\nroot-path = \"/tmp/pwtest-other-iceoryx2/\"\n",
+    )
+    .unwrap();
+    let plant_report = env.path("plant.json");
+    let plant = Daemon::spawn(
+        "plant-sim",
+        Command::new(plant_bin())
+            .current_dir(&elsewhere)
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--report")
+            .arg(&plant_report),
+    );
+    let controller = spawn_controller(&cfg, &env.path("controller.json"), false);
+    assert_success("controller", &controller.wait(Duration::from_secs(20)));
+    assert_success("plant", &plant.wait(Duration::from_secs(20)));
+    let r = read_json(&plant_report);
+    assert_eq!(r["stop_reason"], "end-of-path", "{r}");
+    assert_eq!(r["states_published"], 51, "{r}");
+    let _ = std::fs::remove_dir_all("/tmp/pwtest-other-iceoryx2/");
+}
+
+#[test]
 fn interrupting_launch_stops_both_daemons_and_keeps_every_file_whole() {
     let _turn = take_turn();
     for (signal, name) in [(libc::SIGINT, "sigint"), (libc::SIGTERM, "sigterm")] {
@@ -225,7 +366,13 @@ fn interrupting_launch_stops_both_daemons_and_keeps_every_file_whole() {
         assert!(children.len() >= 2, "{name}: children {children:?}");
         launch.signal(signal);
         let output = launch.wait(Duration::from_secs(30));
-        assert_success(&format!("launch after {name}"), &output);
+        // Interrupted: files written and summary printed, but a distinct status.
+        assert_eq!(output.status.code(), Some(130), "{name}: {output:?}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            stderr.contains("error: launch interrupted: the run stopped after"),
+            "{name}: {stderr}"
+        );
         assert_eq!(
             processes_mentioning(&marker),
             Vec::<u32>::new(),

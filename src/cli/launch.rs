@@ -6,7 +6,7 @@
 //! are still written (then launch fails), and a daemon that left no report
 //! has its figures shown as unknown (`null`), not 0.
 
-use super::{summary_line, CliResult, LaunchArgs};
+use super::{summary_line, CliResult, ExitWith, LaunchArgs};
 use pointwise::config::{ClockMode, Scenario};
 use pointwise::daemon::report::{read_report, ReportReadError};
 use pointwise::daemon::wire::trace_row;
@@ -169,6 +169,31 @@ fn describe(status: Option<ExitStatus>) -> String {
 }
 
 /// Runs the launch.
+/// Makes the child receive SIGTERM when this launcher dies, however it dies
+/// (`kill -9` included, via `PR_SET_PDEATHSIG`): the daemons then stop as on
+/// Ctrl-C, the controller with its safe action, so no child outlives its
+/// launcher and keeps an arm moving. A launcher that died before the child
+/// armed the signal makes the child refuse to start.
+fn dies_with_launcher(command: &mut Command) -> &mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: getpid has no preconditions.
+    let launcher = unsafe { libc::getpid() };
+    // SAFETY: the hook runs in the forked child before exec and only makes
+    // two async-signal-safe system calls; it allocates nothing (the errors
+    // are raw OS error codes).
+    unsafe {
+        command.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != launcher {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        })
+    }
+}
+
 pub fn run(args: &LaunchArgs) -> CliResult {
     let mut config = args.scenario.config()?;
     if let Some(c) = args.clock {
@@ -193,10 +218,14 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         }
         std::fs::File::create(out).map_err(cannot)?;
     }
+    if let Some(dir) = &args.out {
+        // Found before the run, not after it: the directory must be writable.
+        check_writable_dir(dir).map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+    }
     let me = std::env::current_exe()?;
 
-    let work = std::env::temp_dir().join(format!("pointwise-launch-{}", std::process::id()));
-    std::fs::create_dir_all(&work)?;
+    let work_dir = WorkDir::create()?;
+    let work = work_dir.0.clone();
     let config_path = work.join("scenario.toml");
     std::fs::write(&config_path, toml::to_string(&config)?)?;
     let plant_report = work.join("plant.json");
@@ -211,7 +240,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         None => None,
     };
 
-    let controller = Command::new(&me)
+    let controller = dies_with_launcher(&mut Command::new(&me))
         .arg("controller")
         .arg("--config")
         .arg(&config_path)
@@ -219,7 +248,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         .arg(&controller_report)
         .spawn()
         .map_err(|e| format!("cannot start the controller: {e}"))?;
-    let plant = Command::new(&plant_bin)
+    let plant = dies_with_launcher(&mut Command::new(&plant_bin))
         .args(&plant_args)
         .arg("--config")
         .arg(&config_path)
@@ -293,7 +322,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
 
     let plant = read_report::<PlantReport>(&plant_report);
     let controller = read_report::<ControllerReport>(&controller_report);
-    let _ = std::fs::remove_dir_all(&work);
+    drop(work_dir);
     for (who, status, report) in [
         ("plant", plant_status, plant.as_ref().err()),
         ("controller", controller_status, controller.as_ref().err()),
@@ -342,6 +371,20 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     println!("{}", summary_line(&summary));
     println!("{}", loop_line(&launch));
+    if stop_requested() {
+        return Err(ExitWith {
+            code: INTERRUPTED_EXIT,
+            message: format!(
+                "launch interrupted: the run stopped after {} of {} samples",
+                summary.samples,
+                scenario.steps + 1
+            ),
+        }
+        .into());
+    }
+    if ok && summary.samples == 0 {
+        return Err("launch failed: the daemons ended without a single control step".into());
+    }
     if !ok {
         return Err(format!(
             "launch failed: plant {}, controller {}",
@@ -364,6 +407,37 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         }
     }
     Ok(())
+}
+
+/// `pointwise launch`'s exit status for a run stopped by SIGINT or SIGTERM
+/// (files written, summary printed, but the run is not complete): 130, as a
+/// shell reports a command ended by Ctrl-C.
+pub const INTERRUPTED_EXIT: u8 = 130;
+
+/// The launcher's private directory (the children's scenario and reports),
+/// removed whatever way the launcher returns.
+struct WorkDir(PathBuf);
+
+impl WorkDir {
+    fn create() -> std::io::Result<Self> {
+        let dir = std::env::temp_dir().join(format!("pointwise-launch-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for WorkDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Makes `dir` (and its parents) and proves a file can be written in it.
+fn check_writable_dir(dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let probe = dir.join(format!(".pointwise-write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"")?;
+    std::fs::remove_file(&probe)
 }
 
 /// Why `who`'s figures are unknown, on one line.

@@ -408,6 +408,23 @@ pub fn cap_line(line: &str) -> String {
     cut
 }
 
+/// A failure with its own exit status (instead of 1), printed as one line.
+#[derive(Debug)]
+pub struct ExitWith {
+    /// The process exit status.
+    pub code: u8,
+    /// What to print after `error: `.
+    pub message: String,
+}
+
+impl std::fmt::Display for ExitWith {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for ExitWith {}
+
 /// A command's failure, printed as one line.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 

@@ -54,7 +54,7 @@ const CLEANUP_ATTEMPTS: u32 = 3;
 /// create their node; a crashed controller would otherwise keep "owning" the
 /// torque service.
 pub fn cleanup_dead_nodes() -> Result<CleanupReport, SetupError> {
-    let config = Config::global_config();
+    let config = pinned_config();
     let mut dead = Vec::new();
     Node::<IpcService>::list(config, |state| {
         if let NodeState::Dead(view) = state {
@@ -128,8 +128,19 @@ pub(super) fn cleanup_at_startup() {
     }
 }
 
-/// Creates node `node_name` with iceoryx2's signal handling off: the daemons
-/// install their own SIGINT/SIGTERM handlers (a flag the loops poll).
+/// The iceoryx2 configuration of every pointwise process: iceoryx2's built-in
+/// defaults, pinned. iceoryx2 would otherwise read an `iceoryx2.toml` from the
+/// working directory's `config/` (and from the user's and the system's config
+/// directories), so two daemons started in different directories could open
+/// different robots' worlds without either saying so.
+pub fn pinned_config() -> &'static Config {
+    static PINNED: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    PINNED.get_or_init(Config::default)
+}
+
+/// Creates node `node_name` with iceoryx2's signal handling off (the daemons
+/// install their own SIGINT/SIGTERM handlers, a flag the loops poll) and the
+/// [`pinned_config`].
 pub(super) fn create_node(node_name: &str) -> Result<IpcNode, SetupError> {
     let name = NodeName::new(node_name).map_err(|source| SetupError::InvalidNodeName {
         name: node_name.to_owned(),
@@ -137,6 +148,7 @@ pub(super) fn create_node(node_name: &str) -> Result<IpcNode, SetupError> {
     })?;
     NodeBuilder::new()
         .name(&name)
+        .config(pinned_config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<IpcService>()
         .map_err(|source| SetupError::NodeCreate {

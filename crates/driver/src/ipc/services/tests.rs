@@ -52,7 +52,7 @@ impl Fixture {
     /// Asserts that no service under this prefix and no node of this test exist.
     fn assert_no_leftovers(&self) {
         let mut services = Vec::new();
-        IpcService::list(Config::global_config(), |details| {
+        IpcService::list(pinned_config(), |details| {
             let name = details.static_details.name().as_str();
             if name.starts_with(&self.prefix) {
                 services.push(name.to_owned());
@@ -69,7 +69,7 @@ impl Fixture {
 /// Nodes (alive or dead) whose name starts with `prefix`: (name, is_dead).
 fn nodes_named(prefix: &str) -> Vec<(String, bool)> {
     let mut found = Vec::new();
-    Node::<IpcService>::list(Config::global_config(), |state| {
+    Node::<IpcService>::list(pinned_config(), |state| {
         let (details, dead) = match &state {
             NodeState::Alive(v) => (v.details().clone(), false),
             NodeState::Dead(v) => (v.details().clone(), true),

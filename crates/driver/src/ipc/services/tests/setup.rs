@@ -42,7 +42,7 @@ fn second_controller_fails_with_torque_service_owned() {
     let nodes = nodes_named(&tag);
     assert!(nodes.is_empty(), "leftover nodes: {nodes:?}");
     let mut services = Vec::new();
-    IpcService::list(Config::global_config(), |d| {
+    IpcService::list(pinned_config(), |d| {
         if d.static_details.name().as_str().contains(&tag) {
             services.push(d.static_details.name().as_str().to_owned());
         }
