@@ -209,6 +209,78 @@ fn the_damping_brake_never_uses_a_refused_reading_and_a_flagged_sensor_is_refuse
 }
 
 #[test]
+fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
+    let _turn = take_turn();
+    let env = TestEnv::new("foreign");
+    let cfg = env.config(
+        "c.toml",
+        "lockstep",
+        &format!("{NO_FIFO}[timing]\nduration_s = 0.01\n"),
+    );
+    // The controller meets a JointState of layout version 2, then good ones.
+    let report = env.path("controller.json");
+    let controller = spawn_controller(&cfg, &report, true);
+    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    for k in 0..3 {
+        assert!(!safe(&exchange(&mut plant, k, Q0, [0.0; 2], 0)));
+    }
+    let mut foreign = JointState::new(3, 3_000_000, Q0, [0.0; 2]);
+    foreign.layout_version = 2;
+    foreign.publish_time_ns = monotonic_ns();
+    plant.publish_state(&foreign).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let mut answered_foreign = false;
+    plant
+        .drain_torque(|c| answered_foreign |= c.state_sequence == 3)
+        .unwrap();
+    assert!(!answered_foreign, "a foreign state was answered");
+    for k in 3..6 {
+        assert!(
+            !safe(&exchange(&mut plant, k, Q0, [0.0; 2], 0)),
+            "state {k}"
+        );
+    }
+    controller.signal(libc::SIGINT);
+    assert_success("controller", &controller.wait(Duration::from_secs(10)));
+    let r = read_json(&report);
+    assert_eq!(r["refused_messages"], 1, "{r}");
+    drop(plant);
+
+    // plant-sim meets a TorqueCommand of layout version 0, then good ones.
+    let plant_report = env.path("plant.json");
+    let plant_sim = spawn_plant(&cfg, Some(&plant_report));
+    let mut ctrl = pointwise::ipc::ControllerPorts::open(&names(&env), "test-controller").unwrap();
+    let mut seq = 0;
+    let mut answered = 0u64;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while answered <= 10 && Instant::now() < deadline {
+        let Some(state) = ctrl.wait_state(Duration::from_millis(100)).unwrap() else {
+            continue;
+        };
+        if state.sequence < answered {
+            continue; // a re-send already answered
+        }
+        if state.sequence == 4 && seq < 10 {
+            seq += 1;
+            let mut bad = TorqueCommand::new(seq, mode::ACTIVE, &state, Default::default());
+            bad.layout_version = 0;
+            bad.tau_nm = [3.0, -1.0];
+            ctrl.publish_torque(&bad).unwrap();
+            seq = 10;
+        }
+        seq += 1;
+        let cmd = TorqueCommand::new(seq, mode::ACTIVE, &state, Default::default());
+        ctrl.publish_torque(&cmd).unwrap();
+        answered = state.sequence + 1;
+    }
+    assert_success("plant-sim", &plant_sim.wait(Duration::from_secs(10)));
+    let r = read_json(&plant_report);
+    assert_eq!(r["refused_messages"], 1, "{r}");
+    assert_eq!(r["stop_reason"], "end-of-path", "{r}");
+    assert_eq!(r["states_published"], 11, "{r}");
+}
+
+#[test]
 fn explicit_reset_latches_the_safe_action_until_restart() {
     let _turn = take_turn();
     let env = TestEnv::new("latch");

@@ -555,6 +555,7 @@ pub fn run(
     }
     lp.report.overruns += pacer.missed();
     lp.report.stop_reason = Some(stop_reason);
+    lp.report.refused_messages = lp.ports.refused_messages();
     lp.report.wakeup_lateness_ns = lp.lateness.percentiles();
     lp.report.compute_ns = lp.compute.percentiles();
     tracing::info!(

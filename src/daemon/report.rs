@@ -34,6 +34,9 @@ pub struct ControllerReport {
     pub safe_commands: u64,
     /// Telemetry records that could not be published.
     pub telemetry_errors: u64,
+    /// Joint states dropped for a foreign message layout version.
+    #[serde(default)]
+    pub refused_messages: u64,
     /// Sequence of the last state answered.
     pub last_state_sequence: Option<u64>,
     /// Whether SCHED_FIFO was granted.

@@ -314,12 +314,8 @@ fn drain<T: Topic>(
             }
         }
     });
-    let n = match n {
-        Ok(n) => n,
-        // A foreign layout is counted by the observer and skipped.
-        Err(CycleError::Layout(_)) => 0,
-        Err(e) => return Err(e.into()),
-    };
+    // A foreign layout is counted by the observer and skipped.
+    let n = n?;
     match failed {
         Some(e) => Err(e),
         None => Ok(n),

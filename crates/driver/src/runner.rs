@@ -488,6 +488,7 @@ fn run_with<H: Hardware>(
     disabled?;
     let mut report = runner.report;
     report.stop_reason = Some(reason);
+    report.refused_messages = runner.ports.refused_messages();
     report.loop_rtt_ns = runner.rtt.percentiles();
     report.watchdog_time_to_safe_ns = runner.trip_latency.percentiles();
     report.watchdog_tripped_at_end = runner.watchdog.is_tripped();

@@ -27,8 +27,6 @@ use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::service_name::ServiceNameError;
 
-use super::messages::LayoutMismatch;
-
 /// Why setting up the IPC layer failed: a node, service or port could not be
 /// made, a name or buffer size is invalid, an existing service has foreign
 /// settings or already has its one publisher, or the dead-node cleanup could
@@ -231,10 +229,9 @@ impl std::error::Error for SetupError {
 ///
 /// This is the hot path's error: building one never allocates (the service
 /// name is an `Arc<str>` shared with the port) and nothing here logs.
-/// [`CycleError::Interrupted`] and [`CycleError::Layout`] are not transport
-/// failures: the first asks the caller to check for shutdown and wait again,
-/// the second reports messages that were refused (and counted) while the
-/// subscriber was drained.
+/// [`CycleError::Interrupted`] is not a transport failure: it asks the caller
+/// to check for shutdown and wait again. (A message of a foreign layout is no
+/// error of the receiving cycle at all: it is dropped and counted.)
 #[derive(Debug, Clone, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum CycleError {
@@ -279,8 +276,6 @@ pub enum CycleError {
         /// Event service name.
         service: Arc<str>,
     },
-    /// A message with a foreign `layout_version` was received and refused.
-    Layout(LayoutMismatch),
 }
 
 impl fmt::Display for CycleError {
@@ -300,7 +295,6 @@ impl fmt::Display for CycleError {
             Self::Interrupted { service } => {
                 write!(f, "wait on {service} was interrupted by a signal")
             }
-            Self::Layout(m) => write!(f, "refused {}: {m}", m.message),
         }
     }
 }
@@ -313,15 +307,8 @@ impl std::error::Error for CycleError {
             Self::Notify { source, .. } => Some(source),
             Self::Receive { source, .. } => Some(source),
             Self::Wait { source, .. } => Some(source),
-            Self::Layout(m) => Some(m),
             Self::Interrupted { .. } => None,
         }
-    }
-}
-
-impl From<LayoutMismatch> for CycleError {
-    fn from(m: LayoutMismatch) -> Self {
-        Self::Layout(m)
     }
 }
 

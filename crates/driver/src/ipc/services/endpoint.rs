@@ -16,10 +16,10 @@
 //! ## Foreign layouts
 //! Every receive function drains the subscriber completely. A message whose
 //! `layout_version` differs from [`LAYOUT_VERSION`](crate::ipc::messages::LAYOUT_VERSION)
-//! is refused: it is counted (see `refused_messages`) and, after the drain,
-//! the call returns `Err(CycleError::Layout(..))` instead of its result. (Since
-//! each service allows only one publisher, a mix of layouts in one drain does
-//! not happen in practice.)
+//! is refused: dropped and counted (`refused_messages`, `last_refused`), and
+//! the call goes on as if it had not come. The receiving daemon keeps
+//! running and keeps its safe behaviour for that cycle (a controller without
+//! a state, a plant without a command: their timeouts decide).
 //!
 //! ## Hot path
 //! Publishing (`publish`, `publish_telemetry`), receiving (`latest`, `drain`)
@@ -47,6 +47,7 @@ use super::port::{Inbox, Outbox, WaitMode};
 use super::setup::{cleanup_at_startup, create_node};
 use super::topics::{IpcNode, IpcService, ServiceNames, Topic, PORT_BUFFER};
 use crate::ipc::error::{CycleError, SetupError};
+use crate::ipc::messages::LayoutMismatch;
 use crate::ipc::messages::{JointState, Telemetry, TorqueCommand};
 
 /// One daemon's ports: the publisher of `Out` (with the notifier that wakes
@@ -147,6 +148,11 @@ impl<In: Topic, Out: Topic> Endpoint<In, Out> {
     /// Messages received and refused so far for a foreign layout version.
     pub fn refused_messages(&self) -> u64 {
         self.input.refused()
+    }
+
+    /// The most recent refusal (which message, which layout version), if any.
+    pub fn last_refused(&self) -> Option<LayoutMismatch> {
+        self.input.last_refused()
     }
 
     /// Listener of the input's wake-up event, e.g. to attach to a `WaitSet`

@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::setup::{open_event, open_pubsub};
 use super::topics::{IpcNode, IpcService, ServiceNames, Topic, MAX_LOANS};
 use crate::ipc::error::{CycleError, SetupError};
+use crate::ipc::messages::LayoutMismatch;
 
 /// Interval used by [`Observer::wait_drain`](super::Observer::wait_drain) on
 /// services that have no wake-up event (telemetry): the subscriber is polled
@@ -217,6 +218,7 @@ pub(super) struct Inbox<T: Topic> {
     wakeup: Option<Wakeup>,
     service: Arc<str>,
     refused: u64,
+    last_refused: Option<LayoutMismatch>,
 }
 
 impl<T: Topic> Inbox<T> {
@@ -257,6 +259,7 @@ impl<T: Topic> Inbox<T> {
             wakeup,
             service,
             refused: 0,
+            last_refused: None,
         })
     }
 
@@ -265,18 +268,22 @@ impl<T: Topic> Inbox<T> {
         self.refused
     }
 
+    /// The most recent refusal (which message, which version), if any.
+    pub(super) fn last_refused(&self) -> Option<LayoutMismatch> {
+        self.last_refused
+    }
+
     /// The listener of the wake-up event (`None` for a topic without one).
     pub(super) fn listener(&self) -> Option<&Listener<IpcService>> {
         self.wakeup.as_ref().map(|w| &w.listener)
     }
 
     /// Receives everything queued; calls `f` for every message with the right
-    /// layout. Returns the number of accepted messages, or the first layout
-    /// mismatch after the drain. Leaves the wake-up event alone.
+    /// layout and drops (and counts) every other. Returns the number of
+    /// accepted messages. Leaves the wake-up event alone.
     #[inline]
     fn receive_all(&mut self, mut f: impl FnMut(&T)) -> Result<usize, CycleError> {
         let mut accepted = 0;
-        let mut mismatch = None;
         loop {
             let sample = self
                 .subscriber
@@ -295,14 +302,11 @@ impl<T: Topic> Inbox<T> {
                 }
                 Err(m) => {
                     self.refused += 1;
-                    mismatch.get_or_insert(m);
+                    self.last_refused = Some(m);
                 }
             }
         }
-        match mismatch {
-            Some(m) => Err(CycleError::Layout(m)),
-            None => Ok(accepted),
-        }
+        Ok(accepted)
     }
 
     /// Consumes pending wake-ups, then drains through `f`, oldest first.

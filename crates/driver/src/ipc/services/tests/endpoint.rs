@@ -5,7 +5,6 @@ use std::time::{Duration, Instant};
 
 use super::*;
 use crate::ipc::messages::{LayoutMismatch, Telemetry, LAYOUT_VERSION};
-use crate::ipc::CycleError;
 
 #[test]
 fn joint_state_and_torque_round_trip() {
@@ -173,22 +172,23 @@ fn foreign_layout_is_refused() {
         let mut bad = state(1);
         bad.layout_version = 7;
         plant.publish_state(&bad).expect("publish foreign layout");
-        let err = ctrl
-            .latest_state()
-            .expect_err("foreign layout must be refused");
+        // Refused: dropped and counted, and the receive goes on as if it had
+        // not come (no error that would end the receiving daemon).
+        assert_eq!(ctrl.latest_state().expect("no error"), None);
+        assert_eq!(ctrl.refused_messages(), 1);
+        let refusal = ctrl.last_refused().expect("the refusal is kept");
         assert_eq!(
-            err,
-            CycleError::Layout(LayoutMismatch {
+            refusal,
+            LayoutMismatch {
                 message: "pointwise_JointState_v1",
                 found: 7,
                 expected: LAYOUT_VERSION,
-            })
+            }
         );
         assert_eq!(
-            err.to_string(),
-            "refused pointwise_JointState_v1: message layout version 7, this build speaks 1"
+            refusal.to_string(),
+            "message layout version 7, this build speaks 1"
         );
-        assert_eq!(ctrl.refused_messages(), 1);
 
         // The refused message is consumed; good messages flow again.
         let good = state(2);
@@ -199,11 +199,15 @@ fn foreign_layout_is_refused() {
         bad_cmd.layout_version = 0;
         ctrl.publish_torque(&bad_cmd)
             .expect("publish foreign torque");
-        assert!(matches!(
-            plant.wait_torque(Duration::from_secs(5)),
-            Err(CycleError::Layout(LayoutMismatch { found: 0, .. }))
-        ));
+        let good_cmd = command(2, &good);
+        ctrl.publish_torque(&good_cmd).expect("publish");
+        assert_eq!(
+            plant.wait_torque(Duration::from_secs(5)).expect("no error"),
+            Some(good_cmd),
+            "the foreign command is skipped, the good one after it taken"
+        );
         assert_eq!(plant.refused_messages(), 1);
+        assert_eq!(plant.last_refused().map(|m| m.found), Some(0));
     }
     fx.assert_no_leftovers();
 }
