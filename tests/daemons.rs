@@ -341,6 +341,55 @@ fn an_iceoryx2_toml_in_the_working_directory_cannot_separate_plant_and_controlle
 }
 
 #[test]
+fn a_frozen_plant_gives_one_trace_row_per_step_with_the_safe_reanswers_counted() {
+    let _turn = take_turn();
+    let env = TestEnv::new("launch-reanswer");
+    let cfg = env.config("rt.toml", "realtime", "[timing]\nduration_s = 1.5\n");
+    let out = env.path("run");
+    let launch = Daemon::spawn(
+        "launch",
+        Command::new(pointwise_bin())
+            .args(["launch", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out),
+    );
+    let marker = format!("pointwise-launch-{}", launch.pid());
+    std::thread::sleep(Duration::from_millis(500));
+    let plant = processes_mentioning(&marker)
+        .into_iter()
+        .find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains("plant-sim"))
+                .unwrap_or(false)
+        })
+        .expect("the plant runs");
+    // Freeze the plant for 30 ms: the controller re-answers its last state
+    // with the safe action every period after the state timeout.
+    unsafe { libc::kill(plant as libc::pid_t, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(30));
+    unsafe { libc::kill(plant as libc::pid_t, libc::SIGCONT) };
+    assert_success("launch", &launch.wait(Duration::from_secs(30)));
+    let s = read_json(&out.join("summary.json"));
+    assert!(s["safe_reanswers"].as_u64().unwrap() >= 10, "{s}");
+    let text = trace(&out);
+    let times: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(times.len() as u64, s["samples"].as_u64().unwrap());
+    assert!(
+        times.windows(2).all(|w| w[1] > w[0]),
+        "a control step appears twice in the trace"
+    );
+    assert!(
+        s["samples"].as_u64().unwrap() <= s["steps"].as_u64().unwrap() + 1,
+        "{s}"
+    );
+}
+
+#[test]
 fn interrupting_launch_stops_both_daemons_and_keeps_every_file_whole() {
     let _turn = take_turn();
     for (signal, name) in [(libc::SIGINT, "sigint"), (libc::SIGTERM, "sigterm")] {

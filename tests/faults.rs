@@ -292,6 +292,8 @@ fn explicit_reset_latches_the_safe_action_until_restart() {
     let report = env.path("controller.json");
     let controller = spawn_controller(&cfg, &report, true);
     let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut telemetry =
+        pointwise::ipc::TelemetrySubscriber::open(&names(&env), "test-telemetry", 4096).unwrap();
     assert!(!safe(&exchange(&mut plant, 0, Q0, [0.0; 2], 0)));
     assert!(safe(&exchange(
         &mut plant,
@@ -300,10 +302,33 @@ fn explicit_reset_latches_the_safe_action_until_restart() {
         [0.0; 2],
         0
     )));
+    // Latched: the arm coasts away from the path (q1 grows) while every
+    // state is answered with the safe action.
+    let coasting = |k: u64| [Q0[0] + 0.01 * k as f64, Q0[1]];
     for k in 2..20 {
-        let c = exchange(&mut plant, k, Q0, [0.0; 2], 0);
+        let c = exchange(&mut plant, k, coasting(k), [0.0; 2], 0);
         assert!(safe(&c) && c.tau_nm == [0.0, 0.0], "state {k}: {c:?}");
     }
+    // Telemetry describes each measured state, not the last controlled one.
+    let model = pointwise::model::Scara::new(pointwise::model::ScaraParams::PAPER).unwrap();
+    let mut records = Vec::new();
+    telemetry.drain(|t| records.push(*t)).unwrap();
+    let last = records
+        .iter()
+        .rfind(|t| t.state_sequence == 19)
+        .expect("telemetry of state 19");
+    let tip = model.forward_kinematics(&pointwise::model::Joint2::from(coasting(19)));
+    assert!(
+        (last.actual_tip_m[0] - tip[0]).abs() < 1e-12
+            && (last.actual_tip_m[1] - tip[1]).abs() < 1e-12,
+        "telemetry tip {:?}, measured {tip:?}",
+        last.actual_tip_m
+    );
+    let error_m = (last.error_m[0].powi(2) + last.error_m[1].powi(2)).sqrt();
+    assert!(
+        error_m > 0.05,
+        "the tip is {error_m} m off the path, telemetry must say so"
+    );
     controller.signal(libc::SIGINT);
     assert_success("controller", &controller.wait(Duration::from_secs(10)));
     // A restarted controller controls again.

@@ -30,6 +30,9 @@ struct LaunchSummary<'a> {
     clock: ClockMode,
     /// Telemetry records lost between controller and launcher.
     telemetry_dropped: u64,
+    /// Safe-action answers to a state already answered (no newer state came
+    /// in time): counted here, not traced as rows of their own.
+    safe_reanswers: u64,
     /// Full-loop round trip, plant state publish to torque receipt (ns; plant).
     loop_rtt_ns: Option<Percentiles>,
     /// Controller wake-up lateness against its deadlines (ns; controller).
@@ -272,12 +275,21 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let mut rows: Vec<TraceRow> = Vec::with_capacity(scenario.steps as usize + 1);
     let mut last_seq = 0u64;
     let mut dropped = 0u64;
+    let mut reanswers = 0u64;
+    let mut last_state: Option<u64> = None;
     let mut absorb = |t: &pointwise::ipc::Telemetry| {
         if t.sequence > last_seq + 1 {
             dropped += t.sequence - last_seq - 1;
         }
         last_seq = t.sequence;
-        // A zero-torque SAFE_STOP command carries no telemetry; every record is a cycle.
+        // One row per control step: the first answer to a state. The safe
+        // action that answers the same state again (no newer state came) is
+        // counted, not traced a second time.
+        if last_state == Some(t.state_sequence) {
+            reanswers += 1;
+            return;
+        }
+        last_state = Some(t.state_sequence);
         let (row, diagnostics) = trace_row(t);
         builder.add(&row, &diagnostics);
         rows.push(row);
@@ -342,6 +354,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         summary: &summary,
         clock: config.ipc.clock,
         telemetry_dropped: dropped,
+        safe_reanswers: reanswers,
         loop_rtt_ns: plant.as_ref().map(|p| p.loop_rtt_ns),
         wakeup_lateness_ns: controller.as_ref().map(|c| c.wakeup_lateness_ns),
         compute_ns: controller.as_ref().map(|c| c.compute_ns),

@@ -359,9 +359,16 @@ impl Loop {
         );
         let tau = self.publish_command(state, tau, mode::SAFE_STOP | mode::FAULT)?;
         self.report.safe_commands += 1;
+        // Telemetry describes the measured state of this cycle too: where the
+        // tip is and where it should be, not the last controlled cycle's.
+        let t_s = self.scenario.time_of_step(state.sequence);
+        let (desired, tip, error) = self.controller.observe(t_s, &joint_state(state));
         let t = &mut self.telemetry;
         t.state_sequence = state.sequence;
-        t.time_s = self.scenario.time_of_step(state.sequence);
+        t.time_s = t_s;
+        t.desired_tip_m = desired.position.into();
+        t.actual_tip_m = tip.into();
+        t.error_m = error.into();
         t.q_rad = state.q_rad;
         t.qd_rad_s = state.qd_rad_s;
         t.tau_nm = tau.into();

@@ -43,6 +43,11 @@ pub struct Summary {
     pub qp_infeasible: u64,
     /// Steps that used a fallback answer.
     pub fallbacks: u64,
+    /// Samples whose tip position is unknown (a non-finite measured angle,
+    /// answered with the safe action): not in the path error figures, whose
+    /// mean is over the other samples. Omitted when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub samples_without_position: u64,
     /// Fixed velocity gains (1/s) of RMAC and pointwise optimal; null for PD-optimal.
     pub kv: Option<[f64; 2]>,
     /// Fixed position gains (1/s²) of RMAC and pointwise optimal; null for PD-optimal.
@@ -87,6 +92,7 @@ impl SummaryBuilder {
                 qp_capped: 0,
                 qp_infeasible: 0,
                 fallbacks: 0,
+                samples_without_position: 0,
                 kv: fixed.then_some(law.kv),
                 kp: fixed.then_some(law.kp),
                 pd_target: pd.map(|p| p.target),
@@ -104,13 +110,17 @@ impl SummaryBuilder {
         let s = &mut self.summary;
         let err_mm = row.path_error_m() * 1e3;
         s.samples += 1;
-        s.max_path_error_mm = s.max_path_error_mm.max(err_mm);
-        s.final_path_error_mm = err_mm;
-        if 2 * (s.samples - 1) >= s.steps {
-            let so_far = s.max_path_error_second_half_mm.unwrap_or(0.0);
-            s.max_path_error_second_half_mm = Some(so_far.max(err_mm));
+        if err_mm.is_finite() {
+            s.max_path_error_mm = s.max_path_error_mm.max(err_mm);
+            s.final_path_error_mm = err_mm;
+            if 2 * (s.samples - 1) >= s.steps {
+                let so_far = s.max_path_error_second_half_mm.unwrap_or(0.0);
+                s.max_path_error_second_half_mm = Some(so_far.max(err_mm));
+            }
+            self.error_sum_mm += err_mm;
+        } else {
+            s.samples_without_position += 1;
         }
-        self.error_sum_mm += err_mm;
         for i in 0..2 {
             s.max_abs_torque_nm[i] = s.max_abs_torque_nm[i].max(row.tau[i].abs());
         }
@@ -133,11 +143,16 @@ impl SummaryBuilder {
     pub fn finish(&self) -> Summary {
         let mut s = self.summary.clone();
         let n = s.samples.max(1) as f64;
-        s.mean_path_error_mm = self.error_sum_mm / n;
+        let measured = (s.samples - s.samples_without_position).max(1) as f64;
+        s.mean_path_error_mm = self.error_sum_mm / measured;
         s.bound_active_fraction = self.bound_active as f64 / n;
         s.qp_iterations_mean = self.iterations_sum as f64 / n;
         s
     }
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// A finished run: its summary and every row.

@@ -52,11 +52,21 @@ impl Controller {
         &self.limits
     }
 
+    /// Where the path wants the tip at time `t_s` and where the measured
+    /// `state` puts it, by the controller's model: (desired motion, tip (m),
+    /// error x_d − x (m)). Also for the cycles the law does not run (the safe
+    /// action), so that telemetry describes every measured state; a
+    /// non-finite angle gives a non-finite tip and error.
+    pub fn observe(&self, t_s: f64, state: &JointState2) -> (PathSample, Task2, Task2) {
+        let desired = self.path.sample(t_s);
+        let tip = self.model.forward_kinematics(&state.q);
+        (desired, tip, desired.position - tip)
+    }
+
     /// Runs one cycle at time `t_s` on the measured `state`.
     pub fn step(&mut self, t_s: f64, state: &JointState2) -> ControlStep {
-        let desired = self.path.sample(t_s);
+        let (desired, tip, error) = self.observe(t_s, state);
         let out = self.law.step(&self.model, state, &desired);
-        let tip = self.model.forward_kinematics(&state.q);
         let mut diagnostics = out.diagnostics;
         // The one check before the torque leaves the core, whatever the law returned.
         let (tau, at_bound, finite) = self.limits.bound(&out.tau);
@@ -71,7 +81,7 @@ impl Controller {
             t_s,
             desired,
             tip,
-            error: desired.position - tip,
+            error,
             tau,
             diagnostics,
         }
