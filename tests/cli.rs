@@ -127,6 +127,7 @@ fn usage_errors_are_one_line_with_exit_2_and_help_still_prints() {
         (vec!["model", "--qd", "1,2"], "--q"),
         (vec!["launch", "--clock", "sometimes"], "--clock"),
         (vec!["no-such-command"], "no-such-command"),
+        (vec!["controller", "--node-name", ""], "--node-name"),
     ] {
         let out = Command::new(pointwise_bin()).args(&args).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);

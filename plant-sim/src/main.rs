@@ -16,13 +16,31 @@ struct Args {
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
     /// iceoryx2 node name.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_node_name)]
     node_name: Option<String>,
+}
+
+fn parse_node_name(s: &str) -> Result<String, String> {
+    pointwise_driver::ipc::services::check_node_name(s).map(|()| s.to_string())
 }
 
 fn main() -> ExitCode {
     pointwise_driver::logging::init();
-    let args = Args::parse();
+    let args = match Args::try_parse() {
+        Ok(args) => args,
+        Err(e) if !e.use_stderr() => {
+            // --help, --version
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            // A usage error: clap's first line only, exit 2.
+            let text = e.to_string();
+            let first = text.lines().next().unwrap_or("bad command line");
+            eprintln!("plant-sim: {first}");
+            return ExitCode::from(2);
+        }
+    };
     let run = || -> Result<(), Box<dyn std::error::Error>> {
         let config = match &args.config {
             Some(p) => Config::load(p)?,

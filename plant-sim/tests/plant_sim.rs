@@ -203,6 +203,22 @@ fn bad_input_gives_one_error_line_and_a_non_zero_exit() {
             config.display()
         );
     }
-    let out = run_plant_sim(&["--no-such-flag"]);
-    assert_eq!(out.status.code(), Some(2), "clap's usage error");
+    for args in [
+        vec!["--no-such-flag"],
+        vec!["--node-name", ""],
+        vec!["--config"],
+    ] {
+        let out = run_plant_sim(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: clap's usage error: {stderr}"
+        );
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+        assert!(
+            stderr.starts_with("plant-sim: error:"),
+            "{args:?}: {stderr}"
+        );
+    }
 }

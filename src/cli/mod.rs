@@ -188,8 +188,12 @@ pub struct ControllerArgs {
     #[arg(long)]
     pub hold: bool,
     /// iceoryx2 node name.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_node_name)]
     pub node_name: Option<String>,
+}
+
+fn parse_node_name(s: &str) -> Result<String, String> {
+    pointwise::ipc::services::check_node_name(s).map(|()| s.to_string())
 }
 
 /// `pointwise launch`.

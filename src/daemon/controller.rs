@@ -226,6 +226,8 @@ struct Loop {
     /// Sequence and joint rates (rad/s) of the last state the supervisor
     /// admitted: what a damping brake may use when a state is refused.
     last_admitted: Option<(u64, crate::model::Joint2)>,
+    /// Overruns already flagged in telemetry (`fault::OVERRUN`).
+    overruns_flagged: u64,
 }
 
 impl Loop {
@@ -251,6 +253,11 @@ impl Loop {
         t.overruns = self.report.overruns;
         t.stale_states = self.report.stale_states;
         t.cycles = self.report.cycles;
+        // OVERRUN: a cycle since the last record ran past its deadline.
+        if self.report.overruns > self.overruns_flagged {
+            t.fault_flags |= fault::OVERRUN;
+            self.overruns_flagged = self.report.overruns;
+        }
         t.publish_time_ns = monotonic_ns();
         if self.ports.publish_telemetry(t).is_err() {
             self.report.telemetry_errors += 1;
@@ -297,6 +304,9 @@ impl Loop {
                 fill_telemetry(t, &step, &measured);
                 t.tau_nm = tau.into();
                 t.fault_flags = plant_fault;
+                if step.diagnostics.fallback != Fallback::None {
+                    t.fault_flags |= fault::QP_FAILED;
+                }
             }
             Decision::SafeAction { fault, restart } => {
                 if restart {
@@ -522,6 +532,7 @@ pub fn run(
         telemetry: Telemetry::default(),
         last: None,
         last_admitted: None,
+        overruns_flagged: 0,
     };
     tracing::info!(
         robot = %cfg.robot.name,

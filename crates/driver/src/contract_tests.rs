@@ -265,3 +265,74 @@ fn the_status_flag_table_matches_the_bits() {
         assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");
     }
 }
+
+#[test]
+fn the_telemetry_fault_flag_table_matches_the_bits() {
+    use crate::ipc::fault;
+    for (name, bit) in [
+        ("STALE_STATE", fault::STALE_STATE),
+        ("OVERRUN", fault::OVERRUN),
+        ("QP_FAILED", fault::QP_FAILED),
+        ("PLANT_FAULT", fault::PLANT_FAULT),
+        ("NO_STATE", fault::NO_STATE),
+        ("SAFE_STOP", fault::SAFE_STOP),
+        ("BAD_STATE", fault::BAD_STATE),
+        ("OUT_OF_SEQUENCE", fault::OUT_OF_SEQUENCE),
+        ("LATCHED", fault::LATCHED),
+    ] {
+        let width = if bit > 0xff { 3 } else { 2 };
+        let row = format!("| {} | 0x{bit:0width$x} | `{name}` |", bit.trailing_zeros());
+        assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");
+    }
+}
+
+#[test]
+fn the_mode_flag_table_matches_the_bits() {
+    use crate::ipc::mode;
+    for (name, bit) in [
+        ("ACTIVE", mode::ACTIVE),
+        ("SAFE_STOP", mode::SAFE_STOP),
+        ("FAULT", mode::FAULT),
+        ("SATURATED", mode::SATURATED),
+        ("FALLBACK", mode::FALLBACK),
+    ] {
+        let row = format!("| {} | 0x{bit:02x} | `{name}` |", bit.trailing_zeros());
+        assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");
+    }
+}
+
+/// The keys of the table under `### {heading}` (first column, in backticks).
+fn table_keys(heading: &str) -> Vec<String> {
+    let start = DOC
+        .find(&format!("### {heading}"))
+        .unwrap_or_else(|| panic!("docs/driver.md has no section {heading:?}"));
+    DOC[start..]
+        .lines()
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .skip(2)
+        .map(|l| cells(l)[0].trim_matches('`').to_string())
+        .collect()
+}
+
+#[test]
+fn the_plant_report_table_lists_exactly_the_report_keys() {
+    let report = serde_json::to_value(crate::PlantReport::default()).expect("json");
+    let mut keys: Vec<String> = report
+        .as_object()
+        .expect("an object")
+        .keys()
+        .cloned()
+        .collect();
+    let mut documented = table_keys("The plant's report");
+    keys.sort();
+    documented.sort();
+    assert_eq!(documented, keys, "docs/driver.md's plant report table");
+    let percentiles = serde_json::to_value(crate::rt::Percentiles::default()).expect("json");
+    for key in percentiles.as_object().expect("an object").keys() {
+        assert!(
+            DOC.contains(&format!("`{key}`")),
+            "the percentiles key {key} is not documented"
+        );
+    }
+}

@@ -58,8 +58,10 @@ pub mod mode {
     /// The controller is bringing the arm to rest (damping-only command);
     /// the plant should keep applying the command.
     pub const SAFE_STOP: u32 = 1 << 1;
-    /// The controller is faulted; `tau_nm` is zero and the plant should apply
-    /// its own safe fallback.
+    /// The controller refused the state this command answers (or has had no
+    /// fresh state for the state timeout); `tau_nm` is its safe action (zero
+    /// torque or the damping brake, inside the bound): apply it. Always with
+    /// [`SAFE_STOP`].
     pub const FAULT: u32 = 1 << 2;
     /// At least one torque component sits on its bound.
     pub const SATURATED: u32 = 1 << 3;
@@ -69,11 +71,14 @@ pub mod mode {
 
 /// Bit flags of [`Telemetry::fault_flags`] (set by the controller).
 pub mod fault {
-    /// The state used in this cycle was stale (older than the staleness limit).
+    /// The state answered was stale (older than the state timeout) or stamped
+    /// further in the future than that.
     pub const STALE_STATE: u32 = 1 << 0;
-    /// The previous cycle overran its period.
+    /// A cycle since the previous telemetry record ended past its deadline
+    /// (realtime).
     pub const OVERRUN: u32 = 1 << 1;
-    /// The QP solver failed and the fallback law was used.
+    /// The law's QP gave no usable solution and a fallback computed the
+    /// torque (as `TorqueCommand` mode `FALLBACK`).
     pub const QP_FAILED: u32 = 1 << 2;
     /// The plant reported a fault in `JointState::status_flags`.
     pub const PLANT_FAULT: u32 = 1 << 3;
@@ -81,7 +86,8 @@ pub mod fault {
     pub const NO_STATE: u32 = 1 << 4;
     /// The controller commanded its safe action this cycle.
     pub const SAFE_STOP: u32 = 1 << 5;
-    /// The state was non-finite or outside the joint position/velocity limits.
+    /// The state was non-finite, outside the joint position/velocity limits,
+    /// or flagged `FAULT_SENSOR` by the driver.
     pub const BAD_STATE: u32 = 1 << 6;
     /// The state's sequence went backwards or jumped too far ahead.
     pub const OUT_OF_SEQUENCE: u32 = 1 << 7;
@@ -301,7 +307,7 @@ pub struct Telemetry {
     pub qp_iterations: u32,
     /// QP solver status code (unitless enum code, defined by the QP module).
     pub qp_status: u32,
-    /// Number of torque bounds active at the solution (count).
+    /// Bit mask of the joints whose torque sits on its bound (bit i: joint i).
     pub active_bounds: u32,
     /// Fallback law in use: 0 = QP solution used, otherwise fallback id (unitless).
     pub fallback: u32,

@@ -24,6 +24,7 @@ pub use endpoint::{
 };
 pub use port::{WaitMode, POLL_INTERVAL};
 pub use setup::{cleanup_dead_nodes, pinned_config, CleanupReport, CLEANUP_TIMEOUT, CREATION_WAIT};
+pub use topics::{check_node_name, MAX_NODE_NAME};
 pub use topics::{
     event_settings, joint_state_settings, telemetry_settings, torque_settings, EventSettings,
     IpcNode, IpcService, PubSubSettings, ServiceNames, Topic, MAX_BORROWED, MAX_LOANS, MAX_NODES,

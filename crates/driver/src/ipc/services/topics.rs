@@ -224,3 +224,24 @@ impl Topic for Telemetry {
         telemetry_settings()
     }
 }
+
+/// Longest iceoryx2 node name a pointwise process takes (characters).
+pub const MAX_NODE_NAME: usize = 64;
+
+/// Checks a node name given on a command line: 1 to [`MAX_NODE_NAME`] ASCII
+/// letters, digits, `-`, `_` or `.` (an empty name was accepted before and
+/// made every node of a robot indistinguishable).
+pub fn check_node_name(name: &str) -> Result<(), String> {
+    let ok = (1..=MAX_NODE_NAME).contains(&name.len())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
+    if ok {
+        Ok(())
+    } else {
+        let shown: String = name.chars().take(40).collect();
+        Err(format!(
+            "{shown:?} must be 1 to {MAX_NODE_NAME} ASCII letters, digits, '-', '_' or '.'"
+        ))
+    }
+}
