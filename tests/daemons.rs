@@ -258,23 +258,27 @@ fn launch_fails_clearly_and_leaves_nothing_behind_when_no_run_happens() {
     let _turn = take_turn();
     let env = TestEnv::new("launch-early");
     let cfg = env.config("lk.toml", "lockstep", "");
-    let work_dirs = || -> Vec<String> {
-        std::fs::read_dir(std::env::temp_dir())
-            .unwrap()
-            .filter_map(|e| e.ok()?.file_name().into_string().ok())
-            .filter(|n| n.starts_with("pointwise-launch-"))
-            .collect()
+    // Runs launch with `args` and returns its output, checking that its own
+    // work directory (named after its pid) is gone afterwards.
+    let launch = |args: &[&str]| {
+        let child = Command::new(pointwise_bin())
+            .arg("launch")
+            .args(args)
+            .arg("--config")
+            .arg(&cfg)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let work = std::env::temp_dir().join(format!("pointwise-launch-{}", child.id()));
+        let out = child.wait_with_output().unwrap();
+        assert!(!work.exists(), "{args:?} left {} behind", work.display());
+        out
     };
-    let before = work_dirs();
     // --out under a regular file: refused before anything starts, in one line.
     let started = Instant::now();
-    let out = Command::new(pointwise_bin())
-        .args(["launch", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(cfg.join("run"))
-        .output()
-        .unwrap();
+    let unwritable = cfg.join("run");
+    let out = launch(&["--out", unwritable.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -284,27 +288,14 @@ fn launch_fails_clearly_and_leaves_nothing_behind_when_no_run_happens() {
         "found only after a run"
     );
     // A plant that cannot start: one error line, the work directory removed.
-    let out = Command::new(pointwise_bin())
-        .args(["launch", "--plant", "/nonexistent/plant", "--config"])
-        .arg(&cfg)
-        .output()
-        .unwrap();
+    let out = launch(&["--plant", "/nonexistent/plant"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot start /nonexistent/plant"));
     // A plant that exits at once without publishing: no run happened, so no success.
-    let out = Command::new(pointwise_bin())
-        .args(["launch", "--plant", "true", "--config"])
-        .arg(&cfg)
-        .output()
-        .unwrap();
+    let out = launch(&["--plant", "true"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("without a single control step"), "{err}");
-    let left: Vec<String> = work_dirs()
-        .into_iter()
-        .filter(|d| !before.contains(d))
-        .collect();
-    assert!(left.is_empty(), "work directories left behind: {left:?}");
 }
 
 #[test]

@@ -338,20 +338,22 @@ impl<H: Hardware> Runner<'_, H> {
         Ok(())
     }
 
+    /// The loop: each period the pacer lets the period end, the watchdog
+    /// decides and the torque is written (`step_period`), the arm is read
+    /// and its state published, and the answer is awaited as the pacer says.
     fn run(&mut self) -> Result<StopReason, DriverError> {
-        let clock = self.clock;
         let period_ns = (self.cfg.control_period_s * 1e9).round() as u64;
         let spin_ns = (self.cfg.spin_finish_s * 1e9).round() as u64;
-        let mut timer = DeadlineTimer::new(monotonic_ns(), period_ns, spin_ns);
+        let mut pacer = PlantPacer::new(self.clock, period_ns, spin_ns);
         let last = self.cfg.steps;
         let mut k = 0u64;
         let reason = loop {
             if k > 0 {
-                if clock == ClockMode::Realtime {
-                    // Take whatever arrived late in the last period, then wait for the deadline.
+                if pacer.is_realtime() {
+                    // Take whatever arrived late in the last period.
                     self.take_queued()?;
-                    timer.wait();
                 }
+                pacer.wait_for_period_end();
                 self.step_period()?;
             }
             if stop_requested() {
@@ -359,22 +361,8 @@ impl<H: Hardware> Runner<'_, H> {
             }
             self.read_and_publish(k)?;
             let is_last = last.is_some_and(|n| k >= n);
-            let answered = match clock {
-                // The drive is enabled once a controller answers: the clock starts then.
-                ClockMode::Realtime if k == 0 => {
-                    let answered = self.wait_answer(None)?;
-                    timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
-                    answered
-                }
-                ClockMode::Lockstep if !is_last => self.wait_answer(None)?,
-                ClockMode::Realtime if !is_last => {
-                    let until = timer.next_deadline_ns().saturating_sub(spin_ns);
-                    self.wait_answer(Some(until))?
-                }
-                _ => {
-                    self.wait_answer(Some(monotonic_ns() + FINAL_ANSWER_WAIT.as_nanos() as u64))?
-                }
-            };
+            let answered = self.wait_answer(pacer.answer_deadline(k, is_last))?;
+            pacer.answer_taken(k);
             if !answered && stop_requested() {
                 break StopReason::Signal;
             }
@@ -383,8 +371,85 @@ impl<H: Hardware> Runner<'_, H> {
             }
             k += 1;
         };
-        self.report.missed_deadlines = timer.missed();
+        self.report.missed_deadlines = pacer.missed();
         Ok(reason)
+    }
+}
+
+/// How a plant's periods are paced, one policy per clock (as the controller
+/// has its lockstep and realtime pacers).
+enum PlantPacer {
+    /// Every state waits for its answer; no clock.
+    Lockstep,
+    /// Absolute deadlines every period, started once state 0 is answered.
+    Realtime {
+        timer: DeadlineTimer,
+        period_ns: u64,
+        spin_ns: u64,
+    },
+}
+
+impl PlantPacer {
+    fn new(clock: ClockMode, period_ns: u64, spin_ns: u64) -> Self {
+        match clock {
+            ClockMode::Lockstep => Self::Lockstep,
+            ClockMode::Realtime => Self::Realtime {
+                timer: DeadlineTimer::new(monotonic_ns(), period_ns, spin_ns),
+                period_ns,
+                spin_ns,
+            },
+        }
+    }
+
+    fn is_realtime(&self) -> bool {
+        matches!(self, Self::Realtime { .. })
+    }
+
+    /// Realtime: sleeps (then spins) until the period's deadline.
+    fn wait_for_period_end(&mut self) {
+        if let Self::Realtime { timer, .. } = self {
+            timer.wait();
+        }
+    }
+
+    /// Until when the answer to state `k` is awaited (CLOCK_MONOTONIC ns);
+    /// `None`: without a deadline, re-sending the state. The last state's
+    /// answer gets [`FINAL_ANSWER_WAIT`]; state 0 in realtime waits for a
+    /// controller to attach; every other realtime state waits until the
+    /// spin before the next deadline.
+    fn answer_deadline(&self, k: u64, is_last: bool) -> Option<u64> {
+        match self {
+            Self::Realtime { .. } if k == 0 => None,
+            _ if is_last => Some(monotonic_ns() + FINAL_ANSWER_WAIT.as_nanos() as u64),
+            Self::Lockstep => None,
+            Self::Realtime { timer, spin_ns, .. } => {
+                Some(timer.next_deadline_ns().saturating_sub(*spin_ns))
+            }
+        }
+    }
+
+    /// After waiting for the answer to state `k`: the realtime clock starts
+    /// with the answer to state 0 (the drive is enabled once a controller
+    /// answers).
+    fn answer_taken(&mut self, k: u64) {
+        if let Self::Realtime {
+            timer,
+            period_ns,
+            spin_ns,
+        } = self
+        {
+            if k == 0 {
+                *timer = DeadlineTimer::new(monotonic_ns() + *period_ns, *period_ns, *spin_ns);
+            }
+        }
+    }
+
+    /// Deadlines the realtime clock skipped (0 in lockstep).
+    fn missed(&self) -> u64 {
+        match self {
+            Self::Realtime { timer, .. } => timer.missed(),
+            Self::Lockstep => 0,
+        }
     }
 }
 
