@@ -24,6 +24,7 @@ pub use pointwise_driver::{config, ipc, logging, rt};
 
 pub mod daemon;
 pub mod experiment;
+pub mod output;
 pub mod plot;
 pub mod record;
 pub mod sim;

@@ -363,11 +363,11 @@ pub fn run(args: &LaunchArgs) -> CliResult {
             summary: summary.clone(),
             rows,
         };
-        record
-            .write_to(dir)
-            .map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
-        let json = serde_json::to_string_pretty(&launch)?;
-        std::fs::write(dir.join("summary.json"), json + "\n")?;
+        // Each file whole or not at all; the error names the file and says
+        // when the disk is full.
+        record.write_to(dir)?;
+        let json = serde_json::to_string_pretty(&launch)? + "\n";
+        pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
     }
     println!("{}", summary_line(&summary));
     println!("{}", loop_line(&launch));

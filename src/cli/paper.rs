@@ -3,6 +3,8 @@
 use super::progress::Progress;
 use super::{CliResult, PaperArgs};
 use pointwise::config::Config;
+use pointwise::output;
+use std::io::Write;
 
 /// Runs the experiment and writes DIR/paper.md and DIR/paper.json.
 pub fn run(args: &PaperArgs) -> CliResult {
@@ -18,13 +20,15 @@ pub fn run(args: &PaperArgs) -> CliResult {
     progress.finish();
     let report = report?;
     let dir = &args.out;
-    let write = || -> std::io::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        std::fs::write(dir.join("paper.md"), report.to_markdown())?;
-        let json = serde_json::to_string_pretty(&report).map_err(std::io::Error::other)?;
-        std::fs::write(dir.join("paper.json"), json + "\n")
-    };
-    write().map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+    // Both files are written in full before either is put in place; the
+    // error names the file and says when the disk is full.
+    output::create_dir(dir)?;
+    let md = output::stage(&dir.join("paper.md"), |f| {
+        f.write_all(report.to_markdown().as_bytes())
+    })?;
+    let json = serde_json::to_string_pretty(&report)? + "\n";
+    let json = output::stage(&dir.join("paper.json"), |f| f.write_all(json.as_bytes()))?;
+    output::commit_all([md, json])?;
     println!(
         "paper experiment: {} runs written to {}/paper.md and paper.json",
         report.runs.len(),

@@ -7,9 +7,8 @@ pub fn run(args: &SimArgs) -> CliResult {
     let scenario = args.scenario.scenario()?;
     let record = pointwise::sim::run_offline(&scenario);
     if let Some(dir) = &args.out {
-        record
-            .write_to(dir)
-            .map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+        // The error names the file and says when the disk is full.
+        record.write_to(dir)?;
     }
     println!("{}", summary_line(&record.summary));
     Ok(())

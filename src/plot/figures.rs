@@ -2,8 +2,10 @@
 
 use super::data::{Histogram, RunInfo, SweepLine, Trace};
 use super::{PlotError, PlotReport};
+use crate::output;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use std::io::Write;
 use std::path::Path;
 use std::sync::Once;
 
@@ -93,40 +95,35 @@ pub(super) fn save(
         fig.draw(&root).map_err(draw_err)?;
         root.present().map_err(|x| draw_err(x.to_string()))?;
     }
-    let png_path = out.join(format!("{stem}.png"));
-    write_png(&png_path, size, &rgb)?;
+    let png = encode_png(size, &rgb).map_err(draw_err)?;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         fig.draw(&root).map_err(draw_err)?;
         root.present().map_err(|x| draw_err(x.to_string()))?;
     }
+    // Both in full under temporary names, then both put in place: a full disk
+    // leaves no partial PNG or SVG.
+    let png_path = out.join(format!("{stem}.png"));
     let svg_path = out.join(format!("{stem}.svg"));
-    std::fs::write(&svg_path, svg).map_err(|source| PlotError::Io {
-        path: svg_path.clone(),
-        source,
-    })?;
+    let staged_png = output::stage(&png_path, |f| f.write_all(&png))?;
+    let staged_svg = output::stage(&svg_path, |f| f.write_all(svg.as_bytes()))?;
+    output::commit_all([staged_png, staged_svg])?;
     report.written.push(png_path);
     report.written.push(svg_path);
     Ok(())
 }
 
-fn write_png(path: &Path, size: (u32, u32), rgb: &[u8]) -> Result<(), PlotError> {
-    let io = |source: std::io::Error| PlotError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let enc_err = |x: png::EncodingError| PlotError::Draw {
-        figure: path.display().to_string(),
-        message: x.to_string(),
-    };
-    let file = std::fs::File::create(path).map_err(io)?;
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), size.0, size.1);
+/// The PNG file of an RGB image, in memory.
+fn encode_png(size: (u32, u32), rgb: &[u8]) -> Result<Vec<u8>, String> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, size.0, size.1);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder.write_header().map_err(enc_err)?;
-    writer.write_image_data(rgb).map_err(enc_err)?;
-    writer.finish().map_err(enc_err)
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+    writer.finish().map_err(|e| e.to_string())?;
+    Ok(bytes)
 }
 
 /// (min, max) of the finite values, padded by `pad` of the span; never empty.

@@ -66,6 +66,9 @@ pub enum PlotError {
         /// What is wrong.
         message: String,
     },
+    /// An output file could not be written (nothing partial is left under
+    /// its name; a full disk says so).
+    Write(crate::output::WriteError),
     /// Drawing or encoding a figure failed.
     Draw {
         /// The figure's file stem.
@@ -91,6 +94,7 @@ impl fmt::Display for PlotError {
                 message,
             } => write!(f, "{} line {line}: {message}", path.display()),
             Self::Json { path, message } => write!(f, "{}: {message}", path.display()),
+            Self::Write(e) => write!(f, "{e}"),
             Self::Draw { figure, message } => write!(f, "cannot draw {figure}: {message}"),
         }
     }
@@ -100,8 +104,15 @@ impl std::error::Error for PlotError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Io { source, .. } => Some(source),
+            Self::Write(e) => Some(e),
             _ => None,
         }
+    }
+}
+
+impl From<crate::output::WriteError> for PlotError {
+    fn from(e: crate::output::WriteError) -> Self {
+        Self::Write(e)
     }
 }
 
@@ -167,10 +178,7 @@ pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<Plot
         .map(data::read_latency)
         .transpose()?;
 
-    std::fs::create_dir_all(out).map_err(|source| PlotError::Io {
-        path: out.to_path_buf(),
-        source,
-    })?;
+    crate::output::create_dir(out)?;
     let mut report = PlotReport::default();
     if let Some((trace, info)) = &run {
         if info.torque_bound_nm.is_none() {

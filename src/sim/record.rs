@@ -4,6 +4,7 @@
 use super::trace::{write_trace_csv, TraceRow};
 use crate::config::Scenario;
 use crate::law::{Fallback, LawDiagnostics, LawKind, PdTarget};
+use crate::output::{self, WriteError};
 use crate::qp::QpStatus;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -150,13 +151,16 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
-    /// Writes `dir/trace.csv` and `dir/summary.json`, creating `dir`.
-    pub fn write_to(&self, dir: &std::path::Path) -> std::io::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.csv"))?);
-        write_trace_csv(&mut f, &self.rows)?;
-        f.flush()?;
-        let json = serde_json::to_string_pretty(&self.summary).map_err(std::io::Error::other)?;
-        std::fs::write(dir.join("summary.json"), json + "\n")
+    /// Writes `dir/trace.csv` and `dir/summary.json`, creating `dir`. Both
+    /// are written in full before either is put in place, so a full disk
+    /// leaves neither half-written (see [`crate::output`]).
+    pub fn write_to(&self, dir: &std::path::Path) -> Result<(), WriteError> {
+        output::create_dir(dir)?;
+        let trace = output::stage(&dir.join("trace.csv"), |f| write_trace_csv(f, &self.rows))?;
+        let json = serde_json::to_string_pretty(&self.summary).map_err(std::io::Error::other);
+        let summary = output::stage(&dir.join("summary.json"), |f| {
+            f.write_all((json? + "\n").as_bytes())
+        })?;
+        output::commit_all([trace, summary])
     }
 }
