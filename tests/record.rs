@@ -345,26 +345,149 @@ fn after_sigkill_the_file_holds_everything_up_to_the_last_flush() {
 
     let rec = Recording::read(&path);
     assert!(
-        !matches!(mcap::Summary::read(&rec.bytes), Ok(Some(_))),
-        "a killed recorder writes no summary"
+        matches!(mcap::Summary::read(&rec.bytes), Ok(None)),
+        "a killed recorder's file ends with a footer but has no summary"
     );
     let mut torques = 0;
-    let mut complete = true;
     for m in mcap::MessageStream::new(&rec.bytes).unwrap() {
         match m {
             Ok(m) if m.channel.topic.ends_with("/torque_cmd") => torques += 1,
             Ok(_) => {}
-            Err(_) => {
-                complete = false;
-                break;
-            }
+            Err(e) => panic!("the file up to the last flush is complete MCAP: {e}"),
         }
     }
-    assert!(!complete, "the reader reports the missing footer");
     assert_eq!(
         torques,
         trace_rows(&run).len(),
         "every flushed command is there"
+    );
+}
+
+/// Reads a killed recorder's file with the Python `mcap` package (PyPI), a
+/// reader this project did not write, both ways: its non-indexed stream reader
+/// and `make_reader(f).iter_messages()` (indexed; it falls back to a linear
+/// scan when the file has no summary). Either raising fails the script.
+const PYTHON_READER: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
+
+topics, stream, torques, last_log_time = {}, 0, [], 0
+with open(sys.argv[1], "rb") as f:
+    for r in StreamReader(f).records:
+        if isinstance(r, Channel):
+            topics[r.id] = r.topic
+        elif isinstance(r, Message):
+            stream += 1
+            last_log_time = max(last_log_time, r.log_time)
+            if topics[r.channel_id].endswith("/torque_cmd"):
+                torques.append(json.loads(r.data)["sequence"])
+with open(sys.argv[1], "rb") as f:
+    indexed = sum(1 for _ in make_reader(f).iter_messages())
+print(json.dumps({"stream": stream, "indexed": indexed, "torques": torques,
+                  "last_log_time": last_log_time}))
+"#;
+
+/// CLOCK_MONOTONIC now (ns), the clock of the recording's log times.
+fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we pass.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+#[test]
+fn a_standard_python_reader_reads_a_recording_killed_mid_run_up_to_its_last_flush() {
+    let python = Command::new("python3").args(["-c", "import mcap"]).output();
+    if !python.is_ok_and(|o| o.status.success()) {
+        eprintln!(
+            "skipped: python3 cannot `import mcap` (install it with `python3 -m pip install mcap`)"
+        );
+        return;
+    }
+    let _turn = take_turn();
+    let env = TestEnv::new("record-kill-python");
+    let cfg = env.config(
+        "c.toml",
+        "realtime",
+        "[realtime]\nfifo_priority = 0\nlock_memory = false\n[timing]\nduration_s = 2.0\n",
+    );
+    let path = env.path("killed.mcap");
+    let flush_ms = 100;
+    let recorder = start_recorder(&env, &cfg, &path, &["--flush-ms", &flush_ms.to_string()]);
+    let launch = Daemon::spawn(
+        "launch",
+        Command::new(pointwise_bin())
+            .args(["launch", "--config"])
+            .arg(&cfg),
+    );
+    // About half-way through the 2 s run (1983 steps at 1 kHz).
+    std::thread::sleep(Duration::from_millis(1200));
+    let killed_at = monotonic_ns();
+    recorder.signal(libc::SIGKILL);
+    let _ = recorder.wait(Duration::from_secs(10));
+    assert_success("launch", &launch.wait(Duration::from_secs(20)));
+
+    // The Rust reading: every message, no error.
+    let rec = Recording::read(&path);
+    let msgs = rec.messages();
+    let rust_torques: Vec<u64> = msgs
+        .iter()
+        .filter(|m| m.0.ends_with("/torque_cmd"))
+        .map(|m| m.3["sequence"].as_u64().unwrap())
+        .collect();
+
+    let out = Command::new("python3")
+        .args(["-c", PYTHON_READER])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_success("the Python mcap reader", &out);
+    let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (stream, indexed) = (
+        py["stream"].as_u64().unwrap(),
+        py["indexed"].as_u64().unwrap(),
+    );
+    let py_torques: Vec<u64> = py["torques"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    eprintln!(
+        "killed recorder: Python read {stream} messages (stream) and {indexed} (make_reader), {} torque commands; Rust read {} messages, {} torque commands",
+        py_torques.len(),
+        msgs.len(),
+        rust_torques.len()
+    );
+    assert_eq!(stream as usize, msgs.len(), "Python and Rust read the same");
+    assert_eq!(indexed, stream, "the indexed reader reads them too");
+    assert_eq!(py_torques, rust_torques);
+
+    // Plausible: the controller's commands 1, 2, 3, ... without a gap, the
+    // run was killed in its middle, and the last flush was at most one flush
+    // interval (plus a poll and scheduling slack) before the kill.
+    assert!(
+        py_torques
+            .iter()
+            .enumerate()
+            .all(|(k, &s)| s == k as u64 + 1),
+        "commands 1, 2, 3, ... without a gap: {py_torques:?}"
+    );
+    assert!(
+        (500..1900).contains(&py_torques.len()),
+        "killed mid-run: {} commands",
+        py_torques.len()
+    );
+    let last = py["last_log_time"].as_u64().unwrap();
+    let behind_ms = killed_at.saturating_sub(last) as f64 * 1e-6;
+    assert!(
+        behind_ms < f64::from(flush_ms) + 60.0,
+        "the file ends {behind_ms:.1} ms before the kill: more than one flush interval is missing"
     );
 }
 

@@ -30,13 +30,22 @@
 //!
 //! ## Stopping and crashing
 //! On SIGINT/SIGTERM (or at `--duration`) it drains what is queued, writes the
-//! statistics, the summary section and the footer. Every flush interval
-//! (default 100 ms) it closes the current chunk and flushes the file, so after
-//! SIGKILL or a power cut the file holds the header, the schemas, the
-//! channels and every message up to the last flush: a linear reader
-//! (`mcap::MessageStream`, or `mcap recover` to rewrite it with an index)
-//! reads them and then reports the missing footer.
+//! statistics, the summary section and the footer. The file changes only at
+//! flushes: every flush interval (default 100 ms) it closes the current chunk
+//! and writes the complete chunks since the last flush followed by a
+//! provisional footer ([`file`]). So after SIGKILL or a crash the file is a
+//! complete MCAP file, only without a summary section, holding the header, the
+//! schemas, the channels and every message up to the last flush: standard
+//! readers (the mcap crate's `MessageStream`, Python's `mcap` reader, indexed
+//! or not) read it to the end without an error; `mcap recover` adds an index.
+//!
+//! ## A full disk
+//! A flush that does not fit is undone: the file is cut back to the last
+//! flush that fit, still complete, and the recorder stops with one line
+//! saying the disk is full and how much the file holds
+//! ([`RecordError::DiskFull`]).
 
+pub mod file;
 pub mod json;
 pub mod writer;
 
@@ -77,8 +86,26 @@ pub enum RecordError {
         /// The cause.
         source: mcap::McapError,
     },
+    /// The disk filled up. The file keeps what it held after the last flush
+    /// that fit, as a complete MCAP file without a summary section.
+    DiskFull {
+        /// The file.
+        path: PathBuf,
+        /// What the file still holds; `None` when not even its header fit
+        /// (the file was removed).
+        flushed: Option<Flushed>,
+    },
     /// Subscribing or receiving failed.
     Ipc(IpcError),
+}
+
+/// What a recording's file holds after a flush.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Flushed {
+    /// MCAP messages in the file, including the derived tip poses (count).
+    pub messages: u64,
+    /// Log time from the first to the last of them (s).
+    pub span_s: f64,
 }
 
 impl fmt::Display for RecordError {
@@ -88,6 +115,20 @@ impl fmt::Display for RecordError {
             Self::Mcap { path, source } => {
                 write!(f, "cannot write MCAP {}: {source}", path.display())
             }
+            Self::DiskFull {
+                path,
+                flushed: None,
+            } => write!(f, "disk full: {} not written", path.display()),
+            Self::DiskFull {
+                path,
+                flushed: Some(held),
+            } => write!(
+                f,
+                "disk full: {} is incomplete: it holds the first {} messages ({:.3} s of recording, up to the last flush that fit) and nothing after",
+                path.display(),
+                held.messages,
+                held.span_s
+            ),
             Self::Ipc(e) => write!(f, "{e}"),
         }
     }
@@ -98,6 +139,7 @@ impl std::error::Error for RecordError {
         match self {
             Self::Io { source, .. } => Some(source),
             Self::Mcap { source, .. } => Some(source),
+            Self::DiskFull { .. } => None,
             Self::Ipc(e) => Some(e),
         }
     }

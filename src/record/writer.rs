@@ -1,18 +1,18 @@
 //! The MCAP side of the recorder, without any IPC: messages go in with their
 //! receive time, JSON comes out on one channel per topic.
 
+use super::file::FlushFile;
 use super::json::{
     joint_state_schema, pose_schema, telemetry_schema, torque_command_schema, JointStateJson,
     PoseInFrameJson, TelemetryJson, TorqueCommandJson, JOINT_STATE_SCHEMA, POSE_SCHEMA,
     TELEMETRY_SCHEMA, TORQUE_COMMAND_SCHEMA,
 };
-use super::{ChannelStats, RecordError, RecorderStats};
+use super::{ChannelStats, Flushed, RecordError, RecorderStats};
 use crate::ipc::{JointState, Telemetry, TorqueCommand};
 use mcap::records::{MessageHeader, Metadata};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 /// MCAP profile written to the header (none of the well-known ROS profiles
@@ -23,8 +23,11 @@ pub const MESSAGE_ENCODING: &str = "json";
 /// Schema encoding of every schema.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
 /// Target chunk size (bytes, uncompressed) before a chunk is closed even
-/// without a flush.
+/// without a flush (in memory: it reaches the file at the next flush).
 pub const CHUNK_SIZE_BYTES: u64 = 256 * 1024;
+/// Bytes waiting in memory at which the sink flushes without waiting for the
+/// flush interval, so a long interval cannot hold an unbounded amount.
+pub const MAX_UNFLUSHED_BYTES: usize = 4 * 1024 * 1024;
 /// Name of the metadata record written first (run description).
 pub const RUN_METADATA: &str = "pointwise.run";
 /// Name of the metadata record written last (recorder statistics).
@@ -73,25 +76,51 @@ struct Channels {
 ///   sender's `publish_time_ns`; both CLOCK_MONOTONIC (ns). The tip poses
 ///   derived from a telemetry record carry its times. The run metadata gives
 ///   the offset to Unix time.
-/// * Chunks are closed and the file flushed on [`McapSink::flush`] (the
-///   recorder does it every flush interval): after a crash or SIGKILL the file
-///   holds the header and every chunk up to the last flush, readable in a
-///   linear scan; only the summary and footer are missing.
+/// * The file changes only on [`McapSink::flush`] (the recorder calls it every
+///   flush interval; the sink also flushes itself when
+///   [`MAX_UNFLUSHED_BYTES`] wait): it closes the chunk, writes the complete
+///   chunks since the last flush and a provisional footer, so after a crash or
+///   SIGKILL the file is a complete MCAP file without a summary section that
+///   holds every message up to the last flush (see [`super::file`]). No chunk
+///   with an unfinished length is ever on disk.
+/// * On a full disk the file keeps everything up to the last flush that fit,
+///   still complete and readable, and [`RecordError::DiskFull`] says how much
+///   that is.
 /// * [`McapSink::finish`] writes the recorder statistics as metadata, then the
 ///   summary section (statistics, indexes) and the footer.
 pub struct McapSink {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: mcap::Writer<FlushFile>,
     channels: Channels,
     path: PathBuf,
     buf: Vec<u8>,
     stats: RecorderStats,
+    /// Message bytes written since the last flush (an upper bound of what
+    /// waits in memory, records' framing aside).
+    unflushed_bytes: usize,
+    /// Log times of the first and the last message written (ns).
+    log_times_ns: Option<(u64, u64)>,
+    /// What the file held after the last successful flush.
+    flushed: Flushed,
+}
+
+/// The error of a failed MCAP write to `path`: a full disk is
+/// [`RecordError::DiskFull`] with what the file still holds (`flushed`;
+/// `None` when it holds nothing and was removed).
+fn mcap_err(path: &Path, flushed: Option<Flushed>, source: mcap::McapError) -> RecordError {
+    match &source {
+        mcap::McapError::Io(e) if crate::output::is_disk_full(e) => RecordError::DiskFull {
+            path: path.to_path_buf(),
+            flushed,
+        },
+        _ => RecordError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        },
+    }
 }
 
 fn metadata_err(path: &Path) -> impl Fn(mcap::McapError) -> RecordError + '_ {
-    move |source| RecordError::Mcap {
-        path: path.to_path_buf(),
-        source,
-    }
+    move |source| mcap_err(path, None, source)
 }
 
 impl McapSink {
@@ -111,12 +140,20 @@ impl McapSink {
             std::fs::create_dir_all(parent).map_err(io)?;
         }
         let file = File::create(path).map_err(io)?;
-        let err = metadata_err(path);
+        let err = |source| {
+            // Nothing readable reached the file: remove it rather than leave
+            // an empty or partial header.
+            let _ = std::fs::remove_file(path);
+            metadata_err(path)(source)
+        };
+        // Seeking disabled: the writer builds each chunk in memory and hands
+        // it to the file whole (see `super::file`).
         let mut writer = mcap::WriteOptions::new()
             .compression(None)
             .profile(PROFILE)
             .chunk_size(Some(CHUNK_SIZE_BYTES))
-            .create(BufWriter::with_capacity(256 * 1024, file))
+            .disable_seeking(true)
+            .create(FlushFile::new(file, MAX_UNFLUSHED_BYTES + 64 * 1024))
             .map_err(&err)?;
         let topics = Topics::new(robot);
         let no_meta = BTreeMap::new();
@@ -158,6 +195,9 @@ impl McapSink {
             path: path.to_path_buf(),
             buf: Vec::with_capacity(1024),
             stats: RecorderStats::default(),
+            unflushed_bytes: 0,
+            log_times_ns: None,
+            flushed: Flushed::default(),
         })
     }
 
@@ -179,11 +219,16 @@ impl McapSink {
         };
         self.writer
             .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| RecordError::Mcap {
-                path: self.path.clone(),
-                source,
-            })?;
+            .map_err(|source| mcap_err(&self.path, Some(self.flushed), source))?;
         self.stats.messages_written += 1;
+        self.log_times_ns = Some(match self.log_times_ns {
+            None => (log_time_ns, log_time_ns),
+            Some((first, last)) => (first, last.max(log_time_ns)),
+        });
+        self.unflushed_bytes += self.buf.len();
+        if self.unflushed_bytes >= MAX_UNFLUSHED_BYTES {
+            self.flush()?;
+        }
         Ok(())
     }
 
@@ -249,14 +294,27 @@ impl McapSink {
         )
     }
 
-    /// Closes the current chunk and flushes the file to the OS: everything
-    /// written so far survives a crash of this process.
+    /// Closes the current chunk and writes everything since the last flush
+    /// to the file, which is then a complete MCAP file (without a summary):
+    /// everything written so far survives a crash of this process.
     pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.writer
+            .flush()
+            .map_err(|source| mcap_err(&self.path, Some(self.flushed), source))?;
         self.stats.flushes += 1;
-        self.writer.flush().map_err(|source| RecordError::Mcap {
-            path: self.path.clone(),
-            source,
-        })
+        self.unflushed_bytes = 0;
+        self.flushed = Flushed {
+            messages: self.stats.messages_written,
+            span_s: self
+                .log_times_ns
+                .map_or(0.0, |(first, last)| (last - first) as f64 * 1e-9),
+        };
+        Ok(())
+    }
+
+    /// What the file holds for certain: the state after the last flush.
+    pub fn flushed(&self) -> Flushed {
+        self.flushed
     }
 
     /// Declares that recording started before the publishers: the first
@@ -283,13 +341,19 @@ impl McapSink {
     /// Writes the `pointwise.recorder` metadata (the statistics), the summary
     /// section and the footer, and closes the file.
     pub fn finish(mut self) -> Result<RecorderStats, RecordError> {
-        let err = metadata_err(&self.path);
         let metadata = Metadata {
             name: RECORDER_METADATA.into(),
             metadata: self.stats.to_metadata(),
         };
-        self.writer.write_metadata(&metadata).map_err(&err)?;
-        self.writer.finish().map_err(&err)?;
+        let flushed = Some(self.flushed);
+        let err = |source| mcap_err(&self.path, flushed, source);
+        self.writer.write_metadata(&metadata).map_err(err)?;
+        self.writer.finish().map_err(err)?;
+        // The summary and footer are on disk; cut the provisional end after them.
+        self.writer
+            .into_inner()
+            .close()
+            .map_err(|e| err(mcap::McapError::Io(e)))?;
         Ok(self.stats.clone())
     }
 }
