@@ -152,23 +152,20 @@ fn after_a_kill_everything_up_to_the_last_flush_is_readable() {
     let mut sink = McapSink::create(&path, "scara", BTreeMap::new()).unwrap();
     feed(&mut sink, 0, 40);
     sink.flush().unwrap();
-    feed(&mut sink, 40, 45); // written after the last flush: may be lost
-                             // What a SIGKILL leaves: the file as it is now, no summary, no footer.
+    // Written after the last flush: held in memory, never on disk.
+    feed(&mut sink, 40, 45);
+    // What a SIGKILL leaves: the file as it is now.
     let bytes = std::fs::read(&path).unwrap();
     std::mem::forget(sink); // never finished
-    assert!(mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none());
+    assert!(
+        matches!(mcap::Summary::read(&bytes), Ok(None)),
+        "a footer without a summary section"
+    );
     let mut ok = 0;
-    let mut ended_with_error = false;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
-        match m {
-            Ok(_) => ok += 1,
-            Err(_) => {
-                ended_with_error = true;
-                break;
-            }
-        }
+        m.unwrap_or_else(|e| panic!("complete MCAP up to the flush: {e}"));
+        ok += 1;
     }
-    assert_eq!(ok, 40 * 5, "every message up to the flush");
-    assert!(ended_with_error, "the reader notices the missing footer");
+    assert_eq!(ok, 40 * 5, "every message up to the flush, nothing after");
     let _ = std::fs::remove_dir_all(path.parent().unwrap());
 }
