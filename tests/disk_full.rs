@@ -208,7 +208,9 @@ fn plot_on_a_full_disk_names_the_figure_and_leaves_only_complete_files() {
 fn record_on_a_full_disk_says_so_and_keeps_a_readable_file_of_what_it_says() {
     let _turn = take_turn();
     let env = TestEnv::new("disk-record");
-    let cfg = env.config("c.toml", "lockstep", SHORT);
+    // Realtime, so that the run's messages spread over many 20 ms flushes
+    // (a lockstep run can end inside one flush that then does not fit).
+    let cfg = env.config("c.toml", "realtime", SHORT);
     // Room for the header and some flushes of a 300-step run (about 500 kB),
     // not for all.
     let Some(disk) = FullDisk::mount(env.path("mnt"), 256) else {
