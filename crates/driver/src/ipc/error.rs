@@ -52,6 +52,27 @@ pub enum SetupError {
         /// Why iceoryx2 rejected it.
         source: SemanticStringError,
     },
+    /// iceoryx2's root directory belongs to another user. iceoryx2 makes
+    /// its files readable by their owner only, so processes of different
+    /// users cannot share a robot's services: the one that came first owns
+    /// them. Run every process of a robot as one user, or give each user (or
+    /// robot) its own directory with [`ROOT_ENV`](crate::ipc::services::setup::ROOT_ENV).
+    ForeignRoot {
+        /// The directory.
+        path: String,
+        /// Its owner's uid.
+        owner: u32,
+        /// Its permission bits.
+        mode: u32,
+        /// This process's effective uid.
+        uid: u32,
+    },
+    /// [`ROOT_ENV`](crate::ipc::services::setup::ROOT_ENV) is set to something
+    /// that is not an absolute directory path iceoryx2 accepts.
+    InvalidRoot {
+        /// The value (capped).
+        value: String,
+    },
     /// The iceoryx2 node could not be created.
     NodeCreate {
         /// Requested node name.
@@ -151,6 +172,24 @@ impl fmt::Display for SetupError {
             Self::InvalidNodeName { name, source } => {
                 write!(f, "invalid iceoryx2 node name {name:?}: {source}")
             }
+            Self::ForeignRoot {
+                path,
+                owner,
+                mode,
+                uid,
+            } => write!(
+                f,
+                "iceoryx2's directory {path} belongs to uid {owner} (mode {mode:04o}), not to this \
+                 user (uid {uid}): another user started a robot first and its services are not \
+                 shared across users; run every process of a robot as one user, or give each \
+                 user its own directory with {}=/path (the same for every process of the robot)",
+                crate::ipc::services::setup::ROOT_ENV
+            ),
+            Self::InvalidRoot { value } => write!(
+                f,
+                "{}={value:?} is not an absolute directory path iceoryx2 accepts",
+                crate::ipc::services::setup::ROOT_ENV
+            ),
             Self::NodeCreate { node, source } => {
                 write!(f, "cannot create iceoryx2 node {node:?}: {source}")
             }
@@ -219,6 +258,8 @@ impl std::error::Error for SetupError {
             Self::CreateNotifier { source, .. } => Some(source),
             Self::CreateListener { source, .. } => Some(source),
             Self::TorqueServiceOwned { .. }
+            | Self::ForeignRoot { .. }
+            | Self::InvalidRoot { .. }
             | Self::SettingsMismatch { .. }
             | Self::StateServiceOwned { .. }
             | Self::InvalidBufferSize { .. }

@@ -16,6 +16,7 @@
 pub mod endpoint;
 mod port;
 pub mod setup;
+mod stale;
 pub mod topics;
 
 pub use endpoint::{

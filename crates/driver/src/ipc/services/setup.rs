@@ -18,6 +18,9 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
+use super::stale::{
+    remove_locked_node_files, remove_orphan_node_dirs, remove_stale_static_config, StaleConfig,
+};
 use super::topics::{event_settings, EventSettings, IpcNode, IpcService, PubSubSettings, Topic};
 use crate::ipc::error::SetupError;
 
@@ -75,6 +78,15 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, SetupError> {
             .as_ref()
             .map(|d| d.name().as_str().to_owned())
             .unwrap_or_default();
+        // A node killed while iceoryx2 wrote one of its tags leaves that file
+        // locked; iceoryx2 does not list it, so its cleanup (ours, or the one
+        // iceoryx2 runs when a node is created) cannot remove the node's
+        // directory and fails with `InternalError`, for ever. The node is
+        // dead: remove those first.
+        let locked = remove_locked_node_files(config, &id);
+        if locked > 0 {
+            tracing::info!(node = %name, id = ?id, files = locked, "removed half-created files of dead iceoryx2 node");
+        }
         let mut view = view;
         let mut attempts = 0;
         loop {
@@ -121,27 +133,102 @@ pub fn cleanup_dead_nodes() -> Result<CleanupReport, SetupError> {
 /// [`cleanup_dead_nodes`] before a daemon opens its ports: logs what it did,
 /// and a failure only warns (the daemon may still be able to start).
 pub(super) fn cleanup_at_startup() {
+    if check_root().is_err() {
+        return; // create_node will say why
+    }
     match cleanup_dead_nodes() {
         Ok(r) if r.dead > 0 => tracing::info!(?r, "dead-node cleanup"),
         Ok(_) => {}
         Err(e) => tracing::warn!(error = %e, "dead-node cleanup failed, continuing"),
     }
+    let config = pinned_config();
+    let orphans = remove_orphan_node_dirs(config, config.global.creation_timeout);
+    if orphans > 0 {
+        tracing::info!(
+            directories = orphans,
+            "removed node directories of processes killed while creating their node"
+        );
+    }
+}
+
+/// Environment variable that moves iceoryx2's root directory (default
+/// `/tmp/iceoryx2/`) for this process: set it to the same absolute path for
+/// every process of a robot (plant, controller, recorder) to give a user or a
+/// robot a world of its own, e.g. `POINTWISE_IOX2_ROOT=/tmp/iceoryx2-$USER/`.
+/// Processes with different roots never see each other's services.
+pub const ROOT_ENV: &str = "POINTWISE_IOX2_ROOT";
+
+/// The root directory [`ROOT_ENV`] asks for: `None` when it is unset or
+/// empty, `Err` when it is not an absolute path iceoryx2 accepts.
+fn root_setting() -> Result<Option<Path>, SetupError> {
+    let Some(value) = std::env::var_os(ROOT_ENV).filter(|v| !v.is_empty()) else {
+        return Ok(None);
+    };
+    let invalid = || SetupError::InvalidRoot {
+        value: value.to_string_lossy().chars().take(200).collect(),
+    };
+    let bytes = value.as_encoded_bytes();
+    if bytes.first() != Some(&b'/') {
+        return Err(invalid());
+    }
+    let mut with_slash = bytes.to_vec();
+    if with_slash.last() != Some(&b'/') {
+        with_slash.push(b'/');
+    }
+    Path::new(&with_slash).map(Some).map_err(|_| invalid())
 }
 
 /// The iceoryx2 configuration of every pointwise process: iceoryx2's built-in
-/// defaults, pinned. iceoryx2 would otherwise read an `iceoryx2.toml` from the
-/// working directory's `config/` (and from the user's and the system's config
+/// defaults, pinned, with the root directory of [`ROOT_ENV`] if it is set
+/// (an invalid value is refused by [`create_node`] before anything opens).
+/// iceoryx2 would otherwise read an `iceoryx2.toml` from the working
+/// directory's `config/` (and from the user's and the system's config
 /// directories), so two daemons started in different directories could open
 /// different robots' worlds without either saying so.
 pub fn pinned_config() -> &'static Config {
     static PINNED: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
-    PINNED.get_or_init(Config::default)
+    PINNED.get_or_init(|| {
+        let mut config = Config::default();
+        if let Ok(Some(root)) = root_setting() {
+            config.global.set_root_path(&root);
+        }
+        config
+    })
+}
+
+/// Refuses to start in an iceoryx2 root directory of another user
+/// ([`SetupError::ForeignRoot`]): iceoryx2 creates it on first use, mode
+/// 0750, and its files readable by their owner only, so whoever came first
+/// would silently own every robot's services. A root that does not exist yet
+/// is fine (this process will create it).
+fn check_root() -> Result<(), SetupError> {
+    use std::os::unix::fs::MetadataExt;
+    root_setting()?;
+    let path = pinned_config().global.root_path().to_string();
+    let Ok(meta) = std::fs::metadata(&path) else {
+        return Ok(());
+    };
+    // SAFETY: geteuid has no preconditions.
+    let uid = unsafe { libc::geteuid() };
+    if meta.uid() == uid {
+        return Ok(());
+    }
+    Err(SetupError::ForeignRoot {
+        path,
+        owner: meta.uid(),
+        mode: meta.mode() & 0o7777,
+        uid,
+    })
 }
 
 /// Creates node `node_name` with iceoryx2's signal handling off (the daemons
 /// install their own SIGINT/SIGTERM handlers, a flag the loops poll) and the
 /// [`pinned_config`].
+///
+/// Fails with [`SetupError::ForeignRoot`] when iceoryx2's root directory
+/// belongs to another user.
 pub(super) fn create_node(node_name: &str) -> Result<IpcNode, SetupError> {
+    check_root()?;
     let name = NodeName::new(node_name).map_err(|source| SetupError::InvalidNodeName {
         name: node_name.to_owned(),
         source,
@@ -181,6 +268,8 @@ pub(super) fn open_pubsub<T: Topic>(
     let s = T::settings();
     let sname = service_name(name)?;
     let service = retry_while_in_creation(
+        &sname,
+        MessagingPattern::PublishSubscribe,
         || {
             node.service_builder(&sname)
                 .publish_subscribe::<T>()
@@ -193,10 +282,16 @@ pub(super) fn open_pubsub<T: Topic>(
                 .enable_safe_overflow(s.enable_safe_overflow)
                 .open_or_create()
         },
+        // open_or_create reports a creation that hung past iceoryx2's
+        // timeout as the first error it met, DoesNotExist, when its own
+        // create attempt lost the race to that creator.
         |e| {
             matches!(
                 e,
-                E::PublishSubscribeOpenError(PublishSubscribeOpenError::HangsInCreation)
+                E::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::HangsInCreation
+                        | PublishSubscribeOpenError::DoesNotExist
+                )
             )
         },
     )
@@ -230,17 +325,34 @@ pub(super) fn open_pubsub<T: Topic>(
 /// may stay "in creation" before opening gives up.
 pub const CREATION_WAIT: Duration = Duration::from_secs(2);
 
-/// Calls `open` again while it fails because another process is creating the
-/// same service right now (two daemons starting together), up to [`CREATION_WAIT`].
+/// Calls `open` again while it fails because the service is "in creation",
+/// up to [`CREATION_WAIT`]: another process is creating the same service
+/// right now (two daemons starting together), or one was killed while
+/// creating it. In the latter case the locked static config it left would
+/// block every open for ever; once it is older than iceoryx2's own creation
+/// timeout and no living node holds a tag of the service it is removed
+/// ([`remove_stale_static_config`]) and the wait starts again.
 fn retry_while_in_creation<S, E>(
+    name: &ServiceName,
+    pattern: MessagingPattern,
     mut open: impl FnMut() -> Result<S, E>,
     in_creation: impl Fn(&E) -> bool,
 ) -> Result<S, E> {
-    let start = std::time::Instant::now();
+    let config = pinned_config();
+    let mut start = std::time::Instant::now();
     loop {
         match open() {
-            Err(e) if in_creation(&e) && start.elapsed() < CREATION_WAIT => {
-                std::thread::sleep(Duration::from_millis(5));
+            Err(e) if in_creation(&e) => {
+                let min_age = config.global.creation_timeout;
+                if remove_stale_static_config(config, name, pattern, min_age)
+                    == StaleConfig::Removed
+                {
+                    start = std::time::Instant::now();
+                } else if start.elapsed() < CREATION_WAIT {
+                    std::thread::sleep(Duration::from_millis(5));
+                } else {
+                    return Err(e);
+                }
             }
             other => return other,
         }
@@ -258,6 +370,8 @@ pub(super) fn open_event(
     let s = event_settings();
     let sname = service_name(name)?;
     let service = retry_while_in_creation(
+        &sname,
+        MessagingPattern::Event,
         || {
             node.service_builder(&sname)
                 .event()
@@ -271,7 +385,12 @@ pub(super) fn open_event(
                 .disable_notifier_dead_event()
                 .open_or_create()
         },
-        |e| matches!(e, E::EventOpenError(EventOpenError::HangsInCreation)),
+        |e| {
+            matches!(
+                e,
+                E::EventOpenError(EventOpenError::HangsInCreation | EventOpenError::DoesNotExist)
+            )
+        },
     )
     .map_err(|source| SetupError::OpenEvent {
         service: name.into(),
