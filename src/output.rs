@@ -147,6 +147,20 @@ pub fn create_dir(dir: &Path) -> Result<(), WriteError> {
     })
 }
 
+/// Makes `dir` (and its parents) and proves a file can be written in it, so
+/// a command that runs for a while finds an unwritable output directory
+/// before it starts, not after.
+pub fn check_writable_dir(dir: &Path) -> Result<(), WriteError> {
+    let err = |source| WriteError {
+        path: dir.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(dir).map_err(err)?;
+    let probe = dir.join(format!(".pointwise-write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(err)?;
+    std::fs::remove_file(&probe).map_err(err)
+}
+
 /// Puts every staged file in place, in order (all were written in full).
 pub fn commit_all(files: impl IntoIterator<Item = Staged>) -> Result<(), WriteError> {
     files.into_iter().try_for_each(Staged::commit)

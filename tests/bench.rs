@@ -112,3 +112,23 @@ fn bad_bench_arguments_give_one_error_line() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn an_unwritable_out_directory_is_refused_before_anything_is_measured() {
+    let env = TestEnv::new("bench-out");
+    // A directory cannot be made below a regular file.
+    let file = env.path("not-a-directory");
+    std::fs::write(&file, b"").unwrap();
+    let out = Command::new(pointwise_bin())
+        .args(["bench", "latency", "--duration", "30", "--out"])
+        .arg(file.join("bench"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("cannot write"), "{stderr}");
+    // Refused before the first phase began: no progress line, no figures.
+    assert!(!stderr.contains("phases"), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).is_empty());
+}

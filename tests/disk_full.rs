@@ -127,6 +127,30 @@ fn launch_on_a_full_disk_says_so_and_leaves_no_partial_trace() {
 }
 
 #[test]
+fn bench_on_a_full_disk_says_so_and_leaves_none_of_its_files() {
+    let _turn = take_turn();
+    let env = TestEnv::new("disk-bench");
+    // Four pages: room for the write probe and the first files, not for all.
+    let Some(disk) = FullDisk::mount(env.path("mnt"), 16) else {
+        return;
+    };
+    let dir = disk.path("bench");
+    let out = Command::new(pointwise_bin())
+        .args(["bench", "latency", "--duration", "0.2", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let line = one_error_line("bench latency", &out);
+    assert!(
+        line.starts_with(&format!("disk full: {}/", dir.display()))
+            && line.ends_with(" not written"),
+        "{line}"
+    );
+    // All or nothing: not even the small latency.json was put in place.
+    assert_eq!(entries(&dir), Vec::<String>::new(), "nothing partial left");
+}
+
+#[test]
 fn paper_on_a_full_disk_says_so_and_leaves_neither_file() {
     let env = TestEnv::new("disk-paper");
     // paper.md (2.5 kB) fits, paper.json (64 kB) does not.

@@ -223,7 +223,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     if let Some(dir) = &args.out {
         // Found before the run, not after it: the directory must be writable.
-        check_writable_dir(dir).map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+        pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
     }
     let me = std::env::current_exe()?;
 
@@ -443,14 +443,6 @@ impl Drop for WorkDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
-}
-
-/// Makes `dir` (and its parents) and proves a file can be written in it.
-fn check_writable_dir(dir: &Path) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    let probe = dir.join(format!(".pointwise-write-test-{}", std::process::id()));
-    std::fs::write(&probe, b"")?;
-    std::fs::remove_file(&probe)
 }
 
 /// Why `who`'s figures are unknown, on one line.

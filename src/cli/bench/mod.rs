@@ -8,6 +8,7 @@ use measure::{Series, WakeStrategy};
 use pointwise::config::{Config, Scenario, WaitMode};
 use pointwise::daemon::ControllerReport;
 use pointwise::ipc::ServiceNames;
+use pointwise::output::{self, Staged, WriteError};
 use pointwise::rt::Percentiles;
 use serde::Serialize;
 use stalls::StallReport;
@@ -164,13 +165,15 @@ fn us(p: &Percentiles) -> String {
     )
 }
 
-fn write_histogram(path: &std::path::Path, samples: &[i64]) -> std::io::Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(f, "bucket_ns,count")?;
-    for (b, n) in measure::histogram(samples, 1000, 2_000_000) {
-        writeln!(f, "{b},{n}")?;
-    }
-    f.flush()
+/// Stages `path` as a histogram CSV (`bucket_ns,count`) of `samples`.
+fn stage_histogram(path: &std::path::Path, samples: &[i64]) -> Result<Staged, WriteError> {
+    output::stage(path, |f| {
+        writeln!(f, "bucket_ns,count")?;
+        for (b, n) in measure::histogram(samples, 1000, 2_000_000) {
+            writeln!(f, "{b},{n}")?;
+        }
+        Ok(())
+    })
 }
 
 /// Runs every measurement and prints (and with `--out` writes) the report.
@@ -179,6 +182,10 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
+    // An unwritable --out is found before the minutes of measuring, not after.
+    if let Some(dir) = &args.out {
+        output::check_writable_dir(dir)?;
+    }
     pointwise::daemon::install_signal_handlers();
     let me = std::env::current_exe()?;
     let prefix = format!("bench-{}/", std::process::id());
@@ -384,7 +391,6 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     }
 
     if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir)?;
         let report = LatencyReport {
             date: date_utc(),
             duration_s: args.duration,
@@ -414,28 +420,30 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             },
             targets,
         };
-        std::fs::write(
-            dir.join("latency.json"),
-            serde_json::to_string_pretty(&report)? + "\n",
-        )?;
-        write_histogram(&dir.join("histogram_raw_rtt.csv"), &raw_event.samples)?;
-        write_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?;
-        // The loop's round trips in cycle order, to see when the slow ones happen.
-        let mut f =
-            std::io::BufWriter::new(std::fs::File::create(dir.join("samples_loop_rtt.csv"))?);
-        writeln!(f, "rtt_ns")?;
-        for s in &loop_event.samples {
-            writeln!(f, "{s}")?;
-        }
-        f.flush()?;
-        write_histogram(
-            &dir.join("histogram_raw_rtt_busy_poll.csv"),
-            &raw_busy.samples,
-        )?;
-        write_histogram(
-            &dir.join("histogram_loop_rtt_busy_poll.csv"),
-            &loop_busy.samples,
-        )?;
+        // Every file is written in full before any is put in place: a full
+        // disk leaves none of them half-new (see `pointwise::output`).
+        let json = serde_json::to_string_pretty(&report)? + "\n";
+        output::commit_all([
+            output::stage(&dir.join("latency.json"), |f| f.write_all(json.as_bytes()))?,
+            stage_histogram(&dir.join("histogram_raw_rtt.csv"), &raw_event.samples)?,
+            stage_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?,
+            // The loop's round trips in cycle order, to see when the slow ones happen.
+            output::stage(&dir.join("samples_loop_rtt.csv"), |f| {
+                writeln!(f, "rtt_ns")?;
+                loop_event
+                    .samples
+                    .iter()
+                    .try_for_each(|s| writeln!(f, "{s}"))
+            })?,
+            stage_histogram(
+                &dir.join("histogram_raw_rtt_busy_poll.csv"),
+                &raw_busy.samples,
+            )?,
+            stage_histogram(
+                &dir.join("histogram_loop_rtt_busy_poll.csv"),
+                &loop_busy.samples,
+            )?,
+        ])?;
         // The loop round-trip histogram as PNG and SVG (plotters).
         let figures =
             pointwise::plot::plot_dir(dir, dir, Some(&dir.join("histogram_loop_rtt.csv")))?;
