@@ -114,18 +114,28 @@ fn a_daemon_killed_during_start_up_never_blocks_the_next_start() {
          every next launch ran, the slowest in {slowest:?}"
     );
     // Every node that died was cleaned up by a later start (a half-created
-    // node directory once it is older than iceoryx2's creation timeout, 1 s);
-    // the launches exited cleanly, so no node of a living process is left.
-    std::thread::sleep(Duration::from_millis(1100));
-    let mut launch = Command::new(pointwise_bin());
-    launch
-        .args(["launch", "--config"])
-        .arg(&cfg)
-        .env(ROOT_ENV, &root);
-    assert_success(
-        "last launch",
-        &Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20)),
-    );
+    // node directory once it is older than iceoryx2's creation timeout, 1 s,
+    // or 10 s when its half-written details do not name their process); the
+    // launches exited cleanly, so no node of a living process is left.
+    let last_launch = |wait: Duration| {
+        std::thread::sleep(wait);
+        let mut launch = Command::new(pointwise_bin());
+        launch
+            .args(["launch", "--config"])
+            .arg(&cfg)
+            .env(ROOT_ENV, &root);
+        assert_success(
+            "last launch",
+            &Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20)),
+        );
+    };
+    last_launch(Duration::from_millis(1100));
+    if node_dirs(&root).iter().any(|d| {
+        locked_files(&root.join("nodes").join(d), ".details") == 1
+            && std::fs::read_dir(root.join("nodes").join(d)).map_or(0, |e| e.count()) == 1
+    }) {
+        last_launch(Duration::from_secs(10));
+    }
     // No node directory keeps a file. Left alone (see the README's fault
     // table): an empty directory of a node killed while iceoryx2 created its
     // monitor token, which iceoryx2 reports as already cleaned up.
@@ -156,6 +166,82 @@ fn a_daemon_killed_during_start_up_never_blocks_the_next_start() {
              the recovery path was not exercised"
         );
     }
+}
+
+/// The shared-memory dynamic configs (`/dev/shm/*.dynamic`) process `pid`
+/// has mapped: its services'.
+fn mapped_dynamic_configs(pid: i32) -> Vec<std::path::PathBuf> {
+    let maps = std::fs::read_to_string(format!("/proc/{pid}/maps")).unwrap_or_default();
+    let mut v: Vec<std::path::PathBuf> = maps
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(5))
+        .filter(|f| f.starts_with("/dev/shm/") && f.ends_with(".dynamic"))
+        .map(Into::into)
+        .collect();
+    v.sort();
+    v.dedup();
+    v
+}
+
+/// The state a process killed between making a service's shared memory and
+/// sizing it leaves (reproduced exactly: a real controller's services with
+/// their dynamic configs emptied after a kill -9). iceoryx2 0.10 waits for
+/// ever for such a segment to get a size, so before the fix every later
+/// start hung in its dead-node cleanup with nothing on stderr (the rare hang
+/// of `a_daemon_killed_during_start_up_never_blocks_the_next_start`).
+#[test]
+fn a_service_killed_before_its_shared_memory_was_sized_never_hangs_the_next_start() {
+    let _turn = take_turn();
+    let env = TestEnv::new("startup-empty-shm");
+    let root = env.path("iox");
+    let cfg = env.config("c.toml", "lockstep", "");
+    let mut cmd = Command::new(pointwise_bin());
+    cmd.arg("controller")
+        .arg("--config")
+        .arg(&cfg)
+        .env(ROOT_ENV, &root);
+    let controller = Daemon::spawn("controller", &mut cmd);
+    // Up when every service it made (one static config each) is mapped.
+    let start = Instant::now();
+    let segments = loop {
+        let mapped = mapped_dynamic_configs(controller.pid());
+        let services = std::fs::read_dir(root.join("services"))
+            .map(|d| d.count())
+            .unwrap_or(0);
+        if mapped.len() >= 3 && mapped.len() == services {
+            break mapped;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the controller never opened its services ({} mapped, {services} static configs)",
+            mapped.len()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    controller.signal(libc::SIGKILL);
+    let _ = controller.wait(Duration::from_secs(5));
+    for s in &segments {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(s)
+            .and_then(|f| f.set_len(0))
+            .unwrap_or_else(|e| panic!("cannot empty {}: {e}", s.display()));
+    }
+
+    let mut launch = Command::new(pointwise_bin());
+    launch
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .env(ROOT_ENV, &root);
+    let run = Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20));
+    assert_success("launch after the emptied services", &run);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("removed the empty dynamic config"),
+        "the empty segments were not reported:\n{stderr}"
+    );
+    let left: Vec<_> = segments.iter().filter(|s| s.exists()).collect();
+    assert!(left.is_empty(), "empty segments left: {left:?}");
 }
 
 /// A uid that is not ours, for `setpriv`.
@@ -271,7 +357,10 @@ fn another_users_iceoryx2_directory_is_named_at_start_up() {
     let run = Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20));
     assert_success("launch in our own iceoryx2 directory", &run);
     if let Some(p) = other_plant {
-        assert!(p.child.is_some());
-        drop(p); // SIGKILL; its files go with the test directory
+        // Stopped, not killed: it removes its shared memory (in /dev/shm,
+        // not in the test directory) as it exits.
+        p.signal(libc::SIGTERM);
+        let out = p.wait(Duration::from_secs(10));
+        assert!(out.status.success(), "other user's plant: {out:?}");
     }
 }

@@ -95,15 +95,19 @@ impl Daemon {
         self.child.as_mut().unwrap().try_wait().unwrap().is_none()
     }
 
-    /// Waits for the exit (at most `timeout`), returning the output.
+    /// Waits for the exit (at most `timeout`), returning the output. On a
+    /// timeout the panic shows, besides stderr, where the process and its
+    /// descendants were stuck (their kernel state and, with gdb installed,
+    /// every thread's stack).
     pub fn wait(mut self, timeout: Duration) -> Output {
         let start = Instant::now();
         while self.is_running() {
             if start.elapsed() > timeout {
+                let stuck = describe_process_tree(self.pid());
                 self.signal(libc::SIGKILL);
                 let out = self.child.take().unwrap().wait_with_output().unwrap();
                 panic!(
-                    "{} did not stop within {timeout:?}; stderr:\n{}",
+                    "{} did not stop within {timeout:?}; stderr:\n{}\nwhere it was stuck:\n{stuck}",
                     self.name,
                     String::from_utf8_lossy(&out.stderr)
                 );
@@ -112,6 +116,57 @@ impl Daemon {
         }
         self.child.take().unwrap().wait_with_output().unwrap()
     }
+}
+
+/// Pids of the living children of `pid` (from `/proc/*/stat`).
+fn children_of(pid: i32) -> Vec<i32> {
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    dir.flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
+        .filter(|p| {
+            std::fs::read_to_string(format!("/proc/{p}/stat"))
+                .ok()
+                // The field after the parenthesised name: state, then ppid.
+                .and_then(|s| s.rsplit_once(')').map(|(_, rest)| rest.to_string()))
+                .and_then(|rest| rest.split_whitespace().nth(1)?.parse::<i32>().ok())
+                == Some(pid)
+        })
+        .collect()
+}
+
+/// The command line, kernel wait channel and thread stacks of `pid` and its
+/// descendants, for a test that found a process hanging.
+pub fn describe_process_tree(pid: i32) -> String {
+    let mut out = String::new();
+    let mut todo = vec![pid];
+    while let Some(p) = todo.pop() {
+        let read = |f: &str| std::fs::read_to_string(format!("/proc/{p}/{f}")).unwrap_or_default();
+        out += &format!(
+            "--- pid {p}: {} (wchan {})\n",
+            read("cmdline").replace('\0', " ").trim(),
+            read("wchan")
+        );
+        match Command::new("gdb")
+            .args(["-p", &p.to_string(), "-batch", "-ex", "thread apply all bt"])
+            .stdin(Stdio::null())
+            .output()
+        {
+            Ok(o) => {
+                let text = String::from_utf8_lossy(&o.stdout);
+                out += &text
+                    .lines()
+                    .filter(|l| l.starts_with('#') || l.starts_with("Thread"))
+                    .collect::<Vec<_>>()
+                    .join("\n");
+                out += "\n";
+            }
+            Err(e) => out += &format!("(no stacks: gdb: {e})\n"),
+        }
+        todo.extend(children_of(p));
+    }
+    out
 }
 
 impl Drop for Daemon {

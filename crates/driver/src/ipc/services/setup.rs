@@ -19,7 +19,8 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use super::stale::{
-    remove_locked_node_files, remove_orphan_node_dirs, remove_stale_static_config, StaleConfig,
+    remove_empty_dynamic_configs, remove_locked_node_files, remove_orphan_node_dirs,
+    remove_stale_static_config, StaleConfig,
 };
 use super::topics::{event_settings, EventSettings, IpcNode, IpcService, PubSubSettings, Topic};
 use crate::ipc::error::SetupError;
@@ -229,6 +230,9 @@ fn check_root() -> Result<(), SetupError> {
 /// belongs to another user.
 pub(super) fn create_node(node_name: &str) -> Result<IpcNode, SetupError> {
     check_root()?;
+    // Before iceoryx2's own dead-node cleanup inside `create`, which would
+    // wait for ever on such a segment.
+    remove_empty_dynamic_configs(pinned_config());
     let name = NodeName::new(node_name).map_err(|source| SetupError::InvalidNodeName {
         name: node_name.to_owned(),
         source,

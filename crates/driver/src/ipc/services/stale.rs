@@ -15,9 +15,9 @@
 //! * a locked tag in a dead node's directory survives that node's cleanup,
 //!   whose last step (removing the directory) then fails with `InternalError`
 //!   for ever ([`remove_locked_node_files`]);
-//! * a node killed while its details were written has no monitor token yet,
-//!   so iceoryx2 never lists it and its directory stays
-//!   ([`remove_orphan_node_dirs`]).
+//! * a node killed while its details were written, or just after (before
+//!   its monitor token was created), has no monitor token, so iceoryx2 never
+//!   lists it and its directory stays ([`remove_orphan_node_dirs`]).
 //!
 //! Both functions remove only files named by iceoryx2's own naming scheme
 //! (through `iceoryx2-cal`'s storage configuration, built the way iceoryx2
@@ -32,7 +32,11 @@ use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::node::{NodeDetails, NodeView};
 use iceoryx2::prelude::*;
 use iceoryx2::service::service_hash::ServiceHash;
-use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
+use iceoryx2::service::static_config::StaticConfig;
+use iceoryx2_cal::monitoring::{MonitoringBuilder, MonitoringMonitor, State};
+use iceoryx2_cal::named_concept::{
+    NamedConceptBuilder, NamedConceptConfiguration, NamedConceptMgmt,
+};
 use iceoryx2_cal::serialize::Serialize;
 
 use super::topics::IpcService;
@@ -45,6 +49,9 @@ type StorageConfig = <StaticStorage as NamedConceptMgmt>::Configuration;
 /// The mode of a static storage that is still being created
 /// (`INIT_PERMISSIONS` in iceoryx2-cal's `static_storage/file.rs`).
 const LOCKED_MODE: u32 = 0o600;
+/// The mode of a static storage iceoryx2 finished writing
+/// (`FINAL_PERMISSIONS` in the same file).
+const FINISHED_MODE: u32 = 0o400;
 
 /// What [`remove_stale_static_config`] found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -99,15 +106,29 @@ fn node_storages(config: &Config, id: &UniqueNodeId) -> Option<[StorageConfig; 3
     ])
 }
 
-/// `(inode, mtime)` of `path` if it is a regular file of this user still in
-/// the locked mode.
-fn locked_file(path: &std::path::Path) -> Option<(u64, SystemTime)> {
+/// `(inode, mtime, mode, length)` of `path` if it is a regular file of this
+/// user.
+fn own_file(path: &std::path::Path) -> Option<(u64, SystemTime, u32, u64)> {
     let m = std::fs::symlink_metadata(path).ok()?;
     // SAFETY: geteuid has no preconditions.
     let me = unsafe { libc::geteuid() };
-    (m.file_type().is_file() && m.mode() & 0o7777 == LOCKED_MODE && m.uid() == me)
-        .then(|| Some((m.ino(), m.modified().ok()?)))
+    (m.file_type().is_file() && m.uid() == me)
+        .then(|| Some((m.ino(), m.modified().ok()?, m.mode() & 0o7777, m.len())))
         .flatten()
+}
+
+/// `(inode, mtime)` of `path` if it is a regular file of this user whose
+/// mode is one of `modes`.
+fn own_file_in_mode(path: &std::path::Path, modes: &[u32]) -> Option<(u64, SystemTime)> {
+    own_file(path)
+        .filter(|(_, _, mode, _)| modes.contains(mode))
+        .map(|(ino, written, ..)| (ino, written))
+}
+
+/// `(inode, mtime)` of `path` if it is a regular file of this user still in
+/// the locked mode.
+fn locked_file(path: &std::path::Path) -> Option<(u64, SystemTime)> {
+    own_file_in_mode(path, &[LOCKED_MODE])
 }
 
 /// Whether node `id` may be creating or using service `tag` (it holds its
@@ -117,6 +138,123 @@ fn holds_tag(config: &Config, id: &UniqueNodeId, tag: &FileName) -> bool {
         return true;
     };
     !matches!(StaticStorage::does_exist_cfg(tag, &service_tags), Ok(false))
+}
+
+/// Whether a living node (or one whose state cannot be told) holds the
+/// service tag `tag` (a service hash), or the nodes cannot be listed.
+fn service_may_be_in_use(config: &Config, tag: &FileName) -> bool {
+    let mut in_use = false;
+    let listed = Node::<IpcService>::list(config, |state| {
+        in_use = match &state {
+            NodeState::Alive(view) => holds_tag(config, view.id(), tag),
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => holds_tag(config, id, tag),
+            NodeState::Dead(_) => false,
+        };
+        if in_use {
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    });
+    listed.is_err() || in_use
+}
+
+/// Where POSIX shared memory lives on Linux.
+const SHARED_MEMORY_DIR: &str = "/dev/shm";
+
+/// Removes the dynamic configs (shared memory) of services that a process
+/// killed while creating them left empty: iceoryx2 makes the segment, then
+/// sizes it, and a kill between the two leaves a zero-length segment that
+/// iceoryx2 0.10 waits on for ever (opening it retries while the mapping
+/// size is zero, with no timeout). Every later start then hangs in its
+/// dead-node cleanup, before it prints anything.
+///
+/// A segment is taken only if it is this user's, still empty, named after a
+/// service whose static config (finished, this user's) gives its unique id,
+/// and no living node holds a tag of that service. No age is asked for: a
+/// creator writes its service tag before the static config and the segment,
+/// so a living creator is always seen, and the next start after a kill must
+/// not wait (iceoryx2 itself would wait for ever). iceoryx2 then finds the
+/// service without a dynamic config and removes it as corrupted. Returns how
+/// many segments were removed.
+pub(super) fn remove_empty_dynamic_configs(config: &Config) -> usize {
+    let Some(storage) = static_config_storage(config) else {
+        return 0;
+    };
+    let Ok(services) = std::fs::read_dir(storage.get_path_hint().to_string()) else {
+        return 0;
+    };
+    let Ok(segments) = std::fs::read_dir(SHARED_MEMORY_DIR) else {
+        return 0;
+    };
+    let prefix = config.global.prefix.to_string();
+    let suffix = config
+        .global
+        .service
+        .dynamic_config_storage_suffix
+        .to_string();
+    // The dynamic configs of every user's services, by the unique id their
+    // name ends with (`PREFIX<type hash>_<id>SUFFIX`).
+    let mut empty: Vec<(u128, std::path::PathBuf)> = segments
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let id = name
+                .strip_prefix(&prefix)?
+                .strip_suffix(&suffix)?
+                .rsplit_once('_')?
+                .1
+                .parse::<u128>()
+                .ok()?;
+            Some((id, e.path()))
+        })
+        .filter(|(_, path)| own_file(path).is_some_and(|(.., len)| len == 0))
+        .collect();
+    if empty.is_empty() {
+        return 0;
+    }
+    let mut removed = 0;
+    for entry in services.flatten() {
+        let Ok(file) = FileName::new(entry.file_name().as_encoded_bytes()) else {
+            continue;
+        };
+        let Some(hash) = storage.extract_name_from_file(&file) else {
+            continue;
+        };
+        if own_file_in_mode(&entry.path(), &[FINISHED_MODE]).is_none() {
+            continue;
+        }
+        let Some(service) = std::fs::read(entry.path()).ok().and_then(|bytes| {
+            <<IpcService as Service>::ConfigSerializer as Serialize>::deserialize::<StaticConfig>(
+                &bytes,
+            )
+            .ok()
+        }) else {
+            continue;
+        };
+        let id = service.unique_service_id().value();
+        let Some(at) = empty.iter().position(|(e, _)| *e == id) else {
+            continue;
+        };
+        let (_, segment) = empty.swap_remove(at);
+        if service_may_be_in_use(config, &hash) {
+            continue;
+        }
+        // Still empty after the check: nobody sized it meanwhile.
+        if !own_file(&segment).is_some_and(|(.., len)| len == 0) {
+            continue;
+        }
+        match std::fs::remove_file(&segment) {
+            Ok(()) => {
+                removed += 1;
+                tracing::warn!(service = %service.name(), file = %segment.display(), "removed the empty dynamic config a process killed while creating the service left behind");
+            }
+            Err(e) => {
+                tracing::warn!(service = %service.name(), file = %segment.display(), error = %e, "cannot remove an empty dynamic config a killed process left behind");
+            }
+        }
+    }
+    removed
 }
 
 /// Removes the static config of service `name` (messaging `pattern`) if it
@@ -150,20 +288,7 @@ pub(super) fn remove_stale_static_config(
     if !old_enough {
         return StaleConfig::MaybeLive;
     }
-    let mut owner_may_live = false;
-    let listed = Node::<IpcService>::list(config, |state| {
-        owner_may_live = match &state {
-            NodeState::Alive(view) => holds_tag(config, view.id(), &file),
-            NodeState::Inaccessible(id) | NodeState::Undefined(id) => holds_tag(config, id, &file),
-            NodeState::Dead(_) => false,
-        };
-        if owner_may_live {
-            CallbackProgression::Stop
-        } else {
-            CallbackProgression::Continue
-        }
-    });
-    if listed.is_err() || owner_may_live {
+    if service_may_be_in_use(config, &file) {
         return StaleConfig::MaybeLive;
     }
     // The same file, still locked: nobody finished or replaced it meanwhile.
@@ -231,14 +356,16 @@ fn process_may_live(pid: i32) -> bool {
         || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
 }
 
-/// Removes the directories of nodes whose process was killed while iceoryx2
-/// wrote their details, before their monitor token existed: iceoryx2 lists
+/// Removes the directories of nodes whose process was killed before their
+/// monitor token was made: while iceoryx2 wrote their details, after it
+/// finished them (`0400`), or while it created the token (a token whose
+/// monitor reports no process is removed with the directory). iceoryx2 lists
 /// nodes by their tokens, so nothing else ever sees these. A directory is
-/// taken only if it holds nothing but this user's locked details file, no
-/// token of that node exists, the file is older than `min_age`, and the
-/// process it names no longer exists (or, when the half-written file cannot
-/// be read, it is older than [`UNREADABLE_ORPHAN_AGE`]). Returns how many
-/// were removed.
+/// taken only if it holds nothing but this user's details file (locked or
+/// finished), no token of that node exists, the file is older than
+/// `min_age`, and the process it names no longer exists (or, when a
+/// half-written file cannot be read, it is older than
+/// [`UNREADABLE_ORPHAN_AGE`]). Returns how many were removed.
 pub(super) fn remove_orphan_node_dirs(config: &Config, min_age: Duration) -> usize {
     type Monitoring = <IpcService as Service>::Monitoring;
     type MonitoringConfig = <Monitoring as NamedConceptMgmt>::Configuration;
@@ -261,9 +388,23 @@ pub(super) fn remove_orphan_node_dirs(config: &Config, min_age: Duration) -> usi
         if !kind.is_dir() || entry.file_name().to_string_lossy().parse::<u128>().is_err() {
             continue;
         }
-        if !matches!(Monitoring::does_exist_cfg(&id, &monitors), Ok(false)) {
-            continue;
-        }
+        // No token, or one a kill left half-made (its monitor does not say
+        // alive); a live token's node is iceoryx2's to clean.
+        let token = match Monitoring::does_exist_cfg(&id, &monitors) {
+            Ok(false) => false,
+            Ok(true) => {
+                let state = <Monitoring as iceoryx2_cal::monitoring::Monitoring>::Builder::new(&id)
+                    .config(&monitors)
+                    .monitor()
+                    .ok()
+                    .and_then(|m| m.state().ok());
+                if !matches!(state, Some(State::DoesNotExist)) {
+                    continue;
+                }
+                true
+            }
+            Err(_) => continue,
+        };
         let mut dir = nodes;
         if dir.add_path_entry(&id.into()).is_err() {
             continue;
@@ -283,7 +424,9 @@ pub(super) fn remove_orphan_node_dirs(config: &Config, min_age: Duration) -> usi
                     .eq([std::path::PathBuf::from(&file)])
             })
             .unwrap_or(false);
-        let Some((_, written)) = locked_file(std::path::Path::new(&file)).filter(|_| only_details)
+        let Some((_, written)) =
+            own_file_in_mode(std::path::Path::new(&file), &[LOCKED_MODE, FINISHED_MODE])
+                .filter(|_| only_details)
         else {
             continue;
         };
@@ -301,11 +444,16 @@ pub(super) fn remove_orphan_node_dirs(config: &Config, min_age: Duration) -> usi
         if !stale {
             continue;
         }
-        // SAFETY: no token, and the process that wrote the details is gone.
+        // SAFETY: no usable token, and the process that wrote the details
+        // is gone.
         let gone = matches!(
             unsafe { StaticStorage::remove_cfg(&name, &details) },
             Ok(true)
         ) && StaticStorage::remove_path_hint(&dir).is_ok();
+        if gone && token {
+            // SAFETY: as above; the token never became a live one.
+            let _ = unsafe { Monitoring::remove_cfg(&id, &monitors) };
+        }
         if gone {
             removed += 1;
         }
