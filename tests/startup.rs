@@ -48,11 +48,6 @@ fn node_dirs(root: &Path) -> Vec<String> {
 }
 
 #[test]
-#[ignore = "rare hang left: in 1 of 7 runs (the full suite, 2026-12-15) one launch after a \
-            kill at start-up did not finish within 20 s, with nothing on stderr; the other \
-            runs passed every kill (0 of 40 blocked, against 10 of 20 before the fix). Run it \
-            with `cargo test --release --test startup -- --ignored` while chasing that hang \
-            (issue 10, item 2)."]
 fn a_daemon_killed_during_start_up_never_blocks_the_next_start() {
     let _turn = take_turn();
     let env = TestEnv::new("startup-kill");
