@@ -3,8 +3,10 @@
 //!
 //! Everything here is pure, allocation-free and in SI units (kg, m, rad, s, N·m).
 
+pub mod chain;
 mod scara;
 
+pub use chain::{scara_chain, ChainError, ChainJoint, JointKind, LinkInertia, SerialChain};
 pub use scara::{Elbow, InverseKinematicsError, Scara, ScaraParams, ScaraParamsError};
 
 use nalgebra::{Matrix2, Vector2};

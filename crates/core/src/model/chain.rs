@@ -1,0 +1,532 @@
+//! Rigid-body dynamics of any serial chain of revolute and prismatic joints
+//! with gravity: forward kinematics, the tip Jacobian and J̇q̇, the mass
+//! matrix, the bias torque and forward dynamics, for a joint count `N` fixed
+//! at compile time (everything lives on the stack: nothing allocates).
+//!
+//! Conventions (after Featherstone, *Rigid Body Dynamics Algorithms*, 2008):
+//! link `i` is moved by joint `i`; its frame is the joint's frame after the
+//! motion; spatial vectors are `(angular, linear)` pairs expressed in a link's
+//! own frame; joints are ordered from the base to the tip. The inverse
+//! dynamics is the recursive Newton–Euler algorithm with gravity entered as
+//! an acceleration of the base; the mass matrix is built from it column by
+//! column (N unit accelerations, no velocity, no gravity), which is O(N²) and
+//! small enough for N ≤ 7 at 1 kHz.
+//!
+//! The SCARA's closed form ([`Scara`](super::Scara)) stays the reference this
+//! module is tested against (`chain/tests.rs`): the same arm built as a
+//! chain reproduces it to 1e-12.
+
+use nalgebra::{
+    Cholesky, Isometry3, Matrix3, Point3, SMatrix, SVector, Translation3, Unit, UnitQuaternion,
+    Vector3,
+};
+
+/// How a joint moves its link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about the axis (q in rad, torque in N·m).
+    Revolute,
+    /// Translation along the axis (q in m, force in N).
+    Prismatic,
+}
+
+/// One joint: where it sits on its parent link and how it moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChainJoint {
+    /// Revolute or prismatic.
+    pub kind: JointKind,
+    /// Pose of the joint frame in the parent link's frame at q = 0 (m; the
+    /// URDF joint's `origin`).
+    pub origin: Isometry3<f64>,
+    /// Axis of motion in the joint frame (unit).
+    pub axis: Unit<Vector3<f64>>,
+}
+
+/// Mass properties of one link in its own frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkInertia {
+    /// Mass (kg).
+    pub mass_kg: f64,
+    /// Centre of mass in the link frame (m).
+    pub com_m: Vector3<f64>,
+    /// Rotational inertia about the centre of mass, in link-frame axes (kg·m²).
+    pub inertia_kg_m2: Matrix3<f64>,
+}
+
+impl LinkInertia {
+    /// No mass at all (a massless link).
+    pub const ZERO: Self = Self {
+        mass_kg: 0.0,
+        com_m: Vector3::new(0.0, 0.0, 0.0),
+        inertia_kg_m2: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// A point mass `mass_kg` at `at_m` (link frame).
+    pub fn point(mass_kg: f64, at_m: Vector3<f64>) -> Self {
+        Self {
+            mass_kg,
+            com_m: at_m,
+            inertia_kg_m2: Matrix3::zeros(),
+        }
+    }
+
+    /// Rotational inertia about the point `at_m` (link frame), by the
+    /// parallel-axis theorem (kg·m²).
+    pub fn inertia_about(&self, at_m: &Vector3<f64>) -> Matrix3<f64> {
+        let d = self.com_m - at_m;
+        self.inertia_kg_m2
+            + (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * self.mass_kg
+    }
+
+    /// This link with `other` rigidly attached, `other`'s frame at `pose` in
+    /// this link's frame: how a fixed joint is folded into its parent.
+    pub fn merged(&self, other: &LinkInertia, pose: &Isometry3<f64>) -> Self {
+        let rotation = pose.rotation.to_rotation_matrix();
+        let moved = LinkInertia {
+            mass_kg: other.mass_kg,
+            com_m: (pose * Point3::from(other.com_m)).coords,
+            inertia_kg_m2: rotation.matrix() * other.inertia_kg_m2 * rotation.matrix().transpose(),
+        };
+        let mass_kg = self.mass_kg + moved.mass_kg;
+        if mass_kg <= 0.0 {
+            return Self::ZERO;
+        }
+        let com_m = (self.com_m * self.mass_kg + moved.com_m * moved.mass_kg) / mass_kg;
+        Self {
+            mass_kg,
+            com_m,
+            inertia_kg_m2: self.inertia_about(&com_m) + moved.inertia_about(&com_m),
+        }
+    }
+
+    /// The spatial momentum `(angular about the frame origin, linear)` of the
+    /// link moving with spatial velocity `(w, v)` (rad/s, m/s of the origin).
+    fn momentum(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let linear = (v + w.cross(&self.com_m)) * self.mass_kg;
+        let angular = self.inertia_kg_m2 * w + self.com_m.cross(&linear);
+        (angular, linear)
+    }
+}
+
+/// Why a chain cannot be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChainError {
+    /// A number of link `link` (0 = the first moving link) is not finite.
+    NotFinite {
+        /// Which link (or its joint).
+        link: usize,
+    },
+    /// Link `link` has a negative mass or an inertia that is not symmetric
+    /// positive semi-definite with moments obeying the triangle inequality.
+    ImpossibleInertia {
+        /// Which link.
+        link: usize,
+    },
+}
+
+impl std::fmt::Display for ChainError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotFinite { link } => write!(f, "link {link}: a value is not finite"),
+            Self::ImpossibleInertia { link } => write!(
+                f,
+                "link {link}: no body has this mass and inertia (negative mass, or an inertia \
+                 that is not symmetric positive semi-definite with principal moments obeying \
+                 the triangle inequality)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ChainError {}
+
+/// Whether `inertia` about the centre of mass is one a body can have.
+fn inertia_is_physical(inertia: &Matrix3<f64>) -> bool {
+    let scale = inertia.abs().max().max(f64::MIN_POSITIVE);
+    let tolerance = 1e-9 * scale;
+    if (inertia - inertia.transpose()).abs().max() > tolerance {
+        return false;
+    }
+    let moments = inertia.symmetric_eigenvalues();
+    let (a, b, c) = (moments[0], moments[1], moments[2]);
+    moments.iter().all(|m| *m >= -tolerance)
+        && a + b >= c - tolerance
+        && b + c >= a - tolerance
+        && a + c >= b - tolerance
+}
+
+/// Joint-space vector of an `N`-joint chain (rad or m, their rates, N·m or N).
+pub type JointVector<const N: usize> = SVector<f64, N>;
+/// Joint-space matrix of an `N`-joint chain (the mass matrix: kg·m², kg).
+pub type JointMatrix<const N: usize> = SMatrix<f64, N, N>;
+/// A 3-by-N Jacobian (linear: m/rad or 1; angular: 1 or 0).
+pub type Jacobian3<const N: usize> = SMatrix<f64, 3, N>;
+
+/// A serial arm of `N` moving joints, a tip frame on its last link and the
+/// gravity it moves in. Pure and allocation-free.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SerialChain<const N: usize> {
+    joints: [ChainJoint; N],
+    links: [LinkInertia; N],
+    tip: Isometry3<f64>,
+    gravity_m_s2: Vector3<f64>,
+}
+
+/// The pose of every link in its parent's frame at one configuration.
+struct LinkPoses<const N: usize> {
+    /// Rotation of link i's frame in its parent's frame.
+    rotation: [Matrix3<f64>; N],
+    /// Origin of link i's frame in its parent's frame (m).
+    position: [Vector3<f64>; N],
+}
+
+/// Spatial velocity and acceleration of every link, in its own frame.
+struct LinkMotion<const N: usize> {
+    velocity: [(Vector3<f64>, Vector3<f64>); N],
+    acceleration: [(Vector3<f64>, Vector3<f64>); N],
+}
+
+impl<const N: usize> SerialChain<N> {
+    /// A chain of `joints` moving `links`, with the tip frame at `tip` in the
+    /// last link's frame and gravity `gravity_m_s2` in the base frame (e.g.
+    /// `(0, 0, -9.81)`; zero for an arm whose axes are vertical).
+    pub fn new(
+        joints: [ChainJoint; N],
+        links: [LinkInertia; N],
+        tip: Isometry3<f64>,
+        gravity_m_s2: Vector3<f64>,
+    ) -> Result<Self, ChainError> {
+        for (i, (joint, link)) in joints.iter().zip(&links).enumerate() {
+            let finite = joint
+                .origin
+                .translation
+                .vector
+                .iter()
+                .all(|x| x.is_finite())
+                && joint.origin.rotation.coords.iter().all(|x| x.is_finite())
+                && joint.axis.iter().all(|x| x.is_finite())
+                && link.mass_kg.is_finite()
+                && link.com_m.iter().all(|x| x.is_finite())
+                && link.inertia_kg_m2.iter().all(|x| x.is_finite());
+            if !finite {
+                return Err(ChainError::NotFinite { link: i });
+            }
+            if link.mass_kg < 0.0 || !inertia_is_physical(&link.inertia_kg_m2) {
+                return Err(ChainError::ImpossibleInertia { link: i });
+            }
+        }
+        let tip_finite = tip.translation.vector.iter().all(|x| x.is_finite())
+            && tip.rotation.coords.iter().all(|x| x.is_finite());
+        if !tip_finite || !gravity_m_s2.iter().all(|x| x.is_finite()) {
+            return Err(ChainError::NotFinite { link: N });
+        }
+        Ok(Self {
+            joints,
+            links,
+            tip,
+            gravity_m_s2,
+        })
+    }
+
+    /// The joints, base to tip.
+    pub fn joints(&self) -> &[ChainJoint; N] {
+        &self.joints
+    }
+
+    /// The links' mass properties, base to tip.
+    pub fn links(&self) -> &[LinkInertia; N] {
+        &self.links
+    }
+
+    /// Gravity in the base frame (m/s²).
+    pub fn gravity_m_s2(&self) -> Vector3<f64> {
+        self.gravity_m_s2
+    }
+
+    /// This chain with every link's mass and inertia multiplied by `factor`
+    /// (a model error; the kinematics stays).
+    pub fn with_masses_scaled(&self, factor: f64) -> Self {
+        let mut scaled = *self;
+        for link in &mut scaled.links {
+            link.mass_kg *= factor;
+            link.inertia_kg_m2 *= factor;
+        }
+        scaled
+    }
+
+    /// Pose of link `i` in its parent's frame at joint position `qi`.
+    fn joint_pose(&self, i: usize, qi: f64) -> Isometry3<f64> {
+        let joint = &self.joints[i];
+        let motion = match joint.kind {
+            JointKind::Revolute => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&joint.axis, qi),
+            ),
+            JointKind::Prismatic => Isometry3::from_parts(
+                Translation3::from(joint.axis.into_inner() * qi),
+                UnitQuaternion::identity(),
+            ),
+        };
+        joint.origin * motion
+    }
+
+    /// Pose of each link in its parent at joint positions `q`.
+    fn link_poses(&self, q: &JointVector<N>) -> LinkPoses<N> {
+        let mut rotation = [Matrix3::identity(); N];
+        let mut position = [Vector3::zeros(); N];
+        for i in 0..N {
+            let pose = self.joint_pose(i, q[i]);
+            rotation[i] = *pose.rotation.to_rotation_matrix().matrix();
+            position[i] = pose.translation.vector;
+        }
+        LinkPoses { rotation, position }
+    }
+
+    /// The joint's motion subspace `(angular, linear)` in its link's frame.
+    fn subspace(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let axis = self.joints[i].axis.into_inner();
+        match self.joints[i].kind {
+            JointKind::Revolute => (axis, Vector3::zeros()),
+            JointKind::Prismatic => (Vector3::zeros(), axis),
+        }
+    }
+
+    /// Velocities and accelerations of every link (the forward pass of the
+    /// Newton–Euler algorithm), with the base accelerating at
+    /// `base_acceleration` (linear, base frame; `-gravity` enters gravity).
+    fn link_motion(
+        &self,
+        poses: &LinkPoses<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base_acceleration: Vector3<f64>,
+    ) -> LinkMotion<N> {
+        let zero = (Vector3::zeros(), Vector3::zeros());
+        let mut velocity = [zero; N];
+        let mut acceleration = [zero; N];
+        let (mut w, mut v) = (Vector3::zeros(), Vector3::zeros());
+        let (mut dw, mut dv) = (Vector3::zeros(), base_acceleration);
+        for i in 0..N {
+            let (r, p) = (&poses.rotation[i], &poses.position[i]);
+            let rt = r.transpose();
+            // The parent's motion seen from this link's frame.
+            let (w_in, v_in) = (rt * w, rt * (v + w.cross(p)));
+            let (dw_in, dv_in) = (rt * dw, rt * (dv + dw.cross(p)));
+            let (s_w, s_v) = self.subspace(i);
+            let (jw, jv) = (s_w * qd[i], s_v * qd[i]);
+            w = w_in + jw;
+            v = v_in + jv;
+            // a = X a_parent + S qdd + v × (S qd).
+            dw = dw_in + s_w * qdd[i] + w.cross(&jw);
+            dv = dv_in + s_v * qdd[i] + w.cross(&jv) + v.cross(&jw);
+            velocity[i] = (w, v);
+            acceleration[i] = (dw, dv);
+        }
+        LinkMotion {
+            velocity,
+            acceleration,
+        }
+    }
+
+    /// The joint torques (forces for prismatic joints) that give `qdd` at
+    /// `(q, qd)` with the base accelerating at `base_acceleration`.
+    fn newton_euler(
+        &self,
+        poses: &LinkPoses<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+        base_acceleration: Vector3<f64>,
+    ) -> JointVector<N> {
+        let motion = self.link_motion(poses, qd, qdd, base_acceleration);
+        let mut tau = JointVector::<N>::zeros();
+        // The force the child exerts through its joint, in the child's frame.
+        let (mut n_child, mut f_child) = (Vector3::zeros(), Vector3::zeros());
+        for i in (0..N).rev() {
+            let (w, v) = &motion.velocity[i];
+            let (dw, dv) = &motion.acceleration[i];
+            let link = &self.links[i];
+            let (ia_n, ia_f) = link.momentum(dw, dv);
+            let (h_n, h_f) = link.momentum(w, v);
+            // f = I a + v ×* (I v), plus what the child needs.
+            let mut n = ia_n + w.cross(&h_n) + v.cross(&h_f) + n_child;
+            let mut f = ia_f + w.cross(&h_f) + f_child;
+            let (s_w, s_v) = self.subspace(i);
+            tau[i] = s_w.dot(&n) + s_v.dot(&f);
+            // Into the parent's frame.
+            let (r, p) = (&poses.rotation[i], &poses.position[i]);
+            f = r * f;
+            n = r * n + p.cross(&f);
+            (n_child, f_child) = (n, f);
+        }
+        tau
+    }
+
+    /// Inverse dynamics with gravity: the torque that gives `qdd` (N·m, N).
+    pub fn inverse_dynamics(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        qdd: &JointVector<N>,
+    ) -> JointVector<N> {
+        self.newton_euler(&self.link_poses(q), qd, qdd, -self.gravity_m_s2)
+    }
+
+    /// Bias torque h(q, q̇): Coriolis, centripetal and gravity (N·m, N).
+    pub fn bias(&self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
+        self.inverse_dynamics(q, qd, &JointVector::<N>::zeros())
+    }
+
+    /// Gravity torque g(q) alone (N·m, N).
+    pub fn gravity_torque(&self, q: &JointVector<N>) -> JointVector<N> {
+        let zero = JointVector::<N>::zeros();
+        self.inverse_dynamics(q, &zero, &zero)
+    }
+
+    /// Mass matrix M(q) (kg·m², kg·m, kg), symmetric.
+    pub fn mass_matrix(&self, q: &JointVector<N>) -> JointMatrix<N> {
+        let poses = self.link_poses(q);
+        let zero = JointVector::<N>::zeros();
+        let mut m = JointMatrix::<N>::zeros();
+        for j in 0..N {
+            let mut unit = zero;
+            unit[j] = 1.0;
+            m.set_column(
+                j,
+                &self.newton_euler(&poses, &zero, &unit, Vector3::zeros()),
+            );
+        }
+        // Exactly symmetric (the two triangles differ by rounding only).
+        (m + m.transpose()) * 0.5
+    }
+
+    /// Forward dynamics: q̈ under `tau`, or `None` when the mass matrix is
+    /// not positive definite (a joint that moves no mass).
+    pub fn forward_dynamics(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        tau: &JointVector<N>,
+    ) -> Option<JointVector<N>> {
+        let rhs = tau - self.bias(q, qd);
+        Cholesky::new(self.mass_matrix(q)).map(|c| c.solve(&rhs))
+    }
+
+    /// Pose of every link frame in the base frame at `q`.
+    pub fn link_frames(&self, q: &JointVector<N>) -> [Isometry3<f64>; N] {
+        let mut frames = [Isometry3::identity(); N];
+        let mut parent = Isometry3::identity();
+        for (i, frame) in frames.iter_mut().enumerate() {
+            parent *= self.joint_pose(i, q[i]);
+            *frame = parent;
+        }
+        frames
+    }
+
+    /// Pose of the tip frame in the base frame at `q`.
+    pub fn tip_pose(&self, q: &JointVector<N>) -> Isometry3<f64> {
+        match self.link_frames(q).last() {
+            Some(last) => last * self.tip,
+            None => self.tip,
+        }
+    }
+
+    /// Tip position in the base frame (m).
+    pub fn tip_position(&self, q: &JointVector<N>) -> Vector3<f64> {
+        self.tip_pose(q).translation.vector
+    }
+
+    /// The tip's geometric Jacobian in the base frame: `(linear, angular)`,
+    /// so that the tip's velocity is `linear q̇` (m/s) and its angular
+    /// velocity `angular q̇` (rad/s).
+    pub fn tip_jacobian(&self, q: &JointVector<N>) -> (Jacobian3<N>, Jacobian3<N>) {
+        let frames = self.link_frames(q);
+        let tip = self.tip_pose(q).translation.vector;
+        let mut linear = Jacobian3::<N>::zeros();
+        let mut angular = Jacobian3::<N>::zeros();
+        for (i, frame) in frames.iter().enumerate() {
+            let axis = frame.rotation * self.joints[i].axis.into_inner();
+            match self.joints[i].kind {
+                JointKind::Revolute => {
+                    linear.set_column(i, &axis.cross(&(tip - frame.translation.vector)));
+                    angular.set_column(i, &axis);
+                }
+                JointKind::Prismatic => linear.set_column(i, &axis),
+            }
+        }
+        (linear, angular)
+    }
+
+    /// The velocity-product part of the tip's acceleration, `J̇ q̇`, in the
+    /// base frame: `(linear m/s², angular rad/s²)`.
+    pub fn tip_jdot_qdot(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        if N == 0 {
+            return (Vector3::zeros(), Vector3::zeros());
+        }
+        let poses = self.link_poses(q);
+        let zero = JointVector::<N>::zeros();
+        let motion = self.link_motion(&poses, qd, &zero, Vector3::zeros());
+        let (w, v) = motion.velocity[N - 1];
+        let (dw, dv) = motion.acceleration[N - 1];
+        // From the spatial acceleration of the frame to the classical
+        // acceleration of the tip point, in the last link's frame.
+        let r = self.tip.translation.vector;
+        let tip_velocity = v + w.cross(&r);
+        let linear = dv + dw.cross(&r) + w.cross(&tip_velocity);
+        let to_base = self.link_frames(q)[N - 1].rotation;
+        (to_base * linear, to_base * dw)
+    }
+
+    /// Kinetic energy ½ q̇ᵀ M q̇ (J), from the links' own velocities.
+    pub fn kinetic_energy(&self, q: &JointVector<N>, qd: &JointVector<N>) -> f64 {
+        let poses = self.link_poses(q);
+        let motion = self.link_motion(&poses, qd, &JointVector::<N>::zeros(), Vector3::zeros());
+        motion
+            .velocity
+            .iter()
+            .zip(&self.links)
+            .map(|((w, v), link)| {
+                let (angular, linear) = link.momentum(w, v);
+                0.5 * (w.dot(&angular) + v.dot(&linear))
+            })
+            .sum()
+    }
+}
+
+/// The paper's SCARA ([`ScaraParams`](super::ScaraParams)) as a chain: two
+/// revolute joints about vertical axes (no gravity load), uniform rods
+/// (inertia m l²/12 about their centre) and the payload folded into link 2
+/// as a point mass at the tip.
+pub fn scara_chain(params: &super::ScaraParams) -> Result<SerialChain<2>, ChainError> {
+    let rod = |mass_kg: f64, length_m: f64| {
+        let across = mass_kg * length_m * length_m / 12.0;
+        LinkInertia {
+            mass_kg,
+            com_m: Vector3::new(length_m / 2.0, 0.0, 0.0),
+            inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(0.0, across, across)),
+        }
+    };
+    let tip = Isometry3::translation(params.l2_m, 0.0, 0.0);
+    let link2 = rod(params.m2_kg, params.l2_m)
+        .merged(&LinkInertia::point(params.mt_kg, Vector3::zeros()), &tip);
+    let vertical = |origin| ChainJoint {
+        kind: JointKind::Revolute,
+        origin,
+        axis: Vector3::z_axis(),
+    };
+    SerialChain::new(
+        [
+            vertical(Isometry3::identity()),
+            vertical(Isometry3::translation(params.l1_m, 0.0, 0.0)),
+        ],
+        [rod(params.m1_kg, params.l1_m), link2],
+        tip,
+        Vector3::zeros(),
+    )
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,335 @@
+//! The chain algorithms against the SCARA's closed form, a pendulum's
+//! textbook torque, and — on random 7-joint arms with prismatic joints,
+//! offsets and tilted axes — against identities that do not share their
+//! code path: the links' kinetic energy, finite differences of the tip
+//! position and of J q̇, the Lagrangian form of the bias torque, and forward
+//! dynamics inverting inverse dynamics.
+
+use super::*;
+use crate::model::{JointState2, Scara, ScaraParams};
+use crate::rng::SplitMix64;
+use nalgebra::{Matrix2, Vector2};
+
+/// |a - b| <= tol * max(1, |b|) elementwise, with a message naming `what`.
+fn assert_close<const R: usize, const C: usize>(
+    what: &str,
+    a: &SMatrix<f64, R, C>,
+    b: &SMatrix<f64, R, C>,
+    tol: f64,
+) {
+    for (x, y) in a.iter().zip(b.iter()) {
+        assert!(
+            (x - y).abs() <= tol * y.abs().max(1.0),
+            "{what}: {a} differs from {b} beyond {tol}"
+        );
+    }
+}
+
+fn random_state<const N: usize>(
+    rng: &mut SplitMix64,
+    speed: f64,
+) -> (JointVector<N>, JointVector<N>) {
+    let q = JointVector::<N>::from_fn(|_, _| rng.uniform(-3.1, 3.1));
+    let qd = JointVector::<N>::from_fn(|_, _| rng.uniform(-speed, speed));
+    (q, qd)
+}
+
+#[test]
+fn the_scara_built_as_a_chain_reproduces_the_closed_form_to_1e_12() {
+    let mut rng = SplitMix64::new(11);
+    for params in [
+        ScaraParams::PAPER,
+        ScaraParams {
+            m1_kg: 3.0,
+            m2_kg: 0.7,
+            mt_kg: 0.0,
+            l1_m: 0.9,
+            l2_m: 0.35,
+        },
+    ] {
+        let scara = Scara::new(params).unwrap();
+        let chain = scara_chain(&params).unwrap();
+        for _ in 0..1000 {
+            let (q, qd) = random_state::<2>(&mut rng, 10.0);
+            let state = JointState2 {
+                q: Vector2::new(q[0], q[1]),
+                qd: Vector2::new(qd[0], qd[1]),
+            };
+            let m: Matrix2<f64> = chain.mass_matrix(&q);
+            assert_close("mass matrix", &m, &scara.mass_matrix(&state.q), 1e-12);
+            assert_close(
+                "bias",
+                &chain.bias(&q, &qd),
+                &scara.bias(&state.q, &state.qd),
+                1e-12,
+            );
+            let tip = chain.tip_position(&q);
+            assert_close(
+                "tip",
+                &Vector2::new(tip.x, tip.y),
+                &scara.forward_kinematics(&state.q),
+                1e-12,
+            );
+            assert!(tip.z.abs() <= 1e-15, "the SCARA's tip stays in its plane");
+            let (linear, _) = chain.tip_jacobian(&q);
+            assert_close(
+                "jacobian",
+                &linear.fixed_rows::<2>(0).into_owned(),
+                &scara.jacobian(&state.q),
+                1e-12,
+            );
+            let (jdqd, _) = chain.tip_jdot_qdot(&q, &qd);
+            assert_close(
+                "jdot qdot",
+                &Vector2::new(jdqd.x, jdqd.y),
+                &scara.jdot_qdot(&state.q, &state.qd),
+                1e-12,
+            );
+            let tau = JointVector::<2>::new(rng.uniform(-4.0, 4.0), rng.uniform(-2.0, 2.0));
+            let qdd = chain.forward_dynamics(&q, &qd, &tau).unwrap();
+            assert_close(
+                "forward dynamics",
+                &qdd,
+                &scara.forward_dynamics(&state.q, &state.qd, &Vector2::new(tau[0], tau[1])),
+                1e-12,
+            );
+        }
+    }
+}
+
+#[test]
+fn a_pendulum_under_gravity_needs_its_textbook_torque() {
+    let (m, l, g) = (2.0, 0.8, 9.81);
+    let rod = LinkInertia {
+        mass_kg: m,
+        com_m: Vector3::new(l / 2.0, 0.0, 0.0),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(
+            0.0,
+            m * l * l / 12.0,
+            m * l * l / 12.0,
+        )),
+    };
+    let joint = ChainJoint {
+        kind: JointKind::Revolute,
+        origin: Isometry3::identity(),
+        axis: Vector3::y_axis(),
+    };
+    let tip = Isometry3::translation(l, 0.0, 0.0);
+    let chain = SerialChain::new([joint], [rod], tip, Vector3::new(0.0, 0.0, -g)).unwrap();
+    for q in [-1.2, 0.0, 0.4, 2.5] {
+        let q = JointVector::<1>::new(q);
+        // Rotating about +y by q lowers the rod: V = -m g (l/2) sin q.
+        let expected = -m * g * (l / 2.0) * q[0].cos();
+        assert!((chain.gravity_torque(&q)[0] - expected).abs() < 1e-12);
+        assert!((chain.mass_matrix(&q)[(0, 0)] - m * l * l / 3.0).abs() < 1e-12);
+        // Held still by exactly that torque, it does not accelerate.
+        let qdd = chain
+            .forward_dynamics(
+                &q,
+                &JointVector::<1>::zeros(),
+                &JointVector::<1>::new(expected),
+            )
+            .unwrap();
+        assert!(qdd[0].abs() < 1e-12);
+    }
+}
+
+/// A physical inertia: principal moments obeying the triangle inequality,
+/// turned by a random rotation.
+fn random_inertia(rng: &mut SplitMix64) -> Matrix3<f64> {
+    let a = rng.uniform(0.005, 0.2);
+    let b = rng.uniform(0.005, 0.2);
+    let c = rng.uniform((a - b).abs(), a + b);
+    let r = random_rotation(rng).to_rotation_matrix();
+    r.matrix() * Matrix3::from_diagonal(&Vector3::new(a, b, c)) * r.matrix().transpose()
+}
+
+fn random_rotation(rng: &mut SplitMix64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(
+        rng.uniform(-3.1, 3.1),
+        rng.uniform(-1.5, 1.5),
+        rng.uniform(-3.1, 3.1),
+    )
+}
+
+fn random_vector(rng: &mut SplitMix64, size: f64) -> Vector3<f64> {
+    Vector3::new(
+        rng.uniform(-size, size),
+        rng.uniform(-size, size),
+        rng.uniform(-size, size),
+    )
+}
+
+/// A 7-joint arm with random offsets, tilted axes, two prismatic joints and
+/// random links, under gravity along a random direction.
+fn random_arm(rng: &mut SplitMix64) -> SerialChain<7> {
+    let joints = std::array::from_fn(|i| ChainJoint {
+        kind: if i == 2 || i == 5 {
+            JointKind::Prismatic
+        } else {
+            JointKind::Revolute
+        },
+        origin: Isometry3::from_parts(
+            Translation3::from(random_vector(rng, 0.3)),
+            random_rotation(rng),
+        ),
+        axis: Unit::new_normalize(random_vector(rng, 1.0) + Vector3::new(0.0, 0.0, 0.1)),
+    });
+    let links = std::array::from_fn(|_| LinkInertia {
+        mass_kg: rng.uniform(0.2, 4.0),
+        com_m: random_vector(rng, 0.15),
+        inertia_kg_m2: random_inertia(rng),
+    });
+    let tip = Isometry3::from_parts(
+        Translation3::from(random_vector(rng, 0.1)),
+        random_rotation(rng),
+    );
+    SerialChain::new(joints, links, tip, random_vector(rng, 9.81)).unwrap()
+}
+
+/// Potential energy −Σ m gᵀ c of the links' centres of mass (J).
+fn potential_energy<const N: usize>(chain: &SerialChain<N>, q: &JointVector<N>) -> f64 {
+    chain
+        .link_frames(q)
+        .iter()
+        .zip(chain.links())
+        .map(|(frame, link)| {
+            let com = frame * Point3::from(link.com_m);
+            -link.mass_kg * chain.gravity_m_s2().dot(&com.coords)
+        })
+        .sum()
+}
+
+#[test]
+fn random_seven_joint_arms_satisfy_identities_that_share_no_code_path() {
+    let mut rng = SplitMix64::new(5);
+    let h = 1e-6;
+    for _ in 0..200 {
+        let arm = random_arm(&mut rng);
+        let (q, qd) = random_state::<7>(&mut rng, 2.0);
+        let m = arm.mass_matrix(&q);
+        assert!(m.cholesky().is_some(), "M positive definite");
+        // ½ q̇ᵀ M q̇ against the links' own momenta.
+        let energy = arm.kinetic_energy(&q, &qd);
+        assert!((0.5 * qd.dot(&(m * qd)) - energy).abs() <= 1e-10 * energy.max(1.0));
+
+        let unit = |j: usize| {
+            let mut e = JointVector::<7>::zeros();
+            e[j] = 1.0;
+            e
+        };
+        // The Jacobian against central differences of the tip position.
+        let (linear, angular) = arm.tip_jacobian(&q);
+        for j in 0..7 {
+            let diff = (arm.tip_position(&(q + unit(j) * h))
+                - arm.tip_position(&(q - unit(j) * h)))
+                / (2.0 * h);
+            assert_close(
+                "jacobian column",
+                &diff,
+                &linear.column(j).into_owned(),
+                1e-6,
+            );
+        }
+        // J̇ q̇ against the derivative of J q̇ along q + t q̇.
+        let (jdqd, jdqd_angular) = arm.tip_jdot_qdot(&q, &qd);
+        let (lp, ap) = arm.tip_jacobian(&(q + qd * h));
+        let (lm, am) = arm.tip_jacobian(&(q - qd * h));
+        assert_close("jdot qdot", &((lp - lm) * qd / (2.0 * h)), &jdqd, 1e-5);
+        assert_close(
+            "jdot qdot, angular",
+            &((ap - am) * qd / (2.0 * h)),
+            &jdqd_angular,
+            1e-5,
+        );
+        let _ = angular;
+
+        // Lagrange: h = Ṁ q̇ − ½ ∂(q̇ᵀ M q̇)/∂q + ∂V/∂q.
+        let mdot = (arm.mass_matrix(&(q + qd * h)) - arm.mass_matrix(&(q - qd * h))) / (2.0 * h);
+        let mut lagrange = mdot * qd;
+        for j in 0..7 {
+            let (up, down) = (q + unit(j) * h, q - unit(j) * h);
+            let dke = (arm.mass_matrix(&up) - arm.mass_matrix(&down)) / (2.0 * h);
+            let dv = (potential_energy(&arm, &up) - potential_energy(&arm, &down)) / (2.0 * h);
+            lagrange[j] += -0.5 * qd.dot(&(dke * qd)) + dv;
+        }
+        assert_close("bias by Lagrange", &lagrange, &arm.bias(&q, &qd), 1e-5);
+
+        // Forward dynamics inverts inverse dynamics.
+        let tau = JointVector::<7>::from_fn(|_, _| rng.uniform(-20.0, 20.0));
+        let qdd = arm.forward_dynamics(&q, &qd, &tau).unwrap();
+        assert_close(
+            "inverse of forward",
+            &arm.inverse_dynamics(&q, &qd, &qdd),
+            &tau,
+            1e-9,
+        );
+    }
+}
+
+#[test]
+fn folding_a_fixed_link_in_adds_mass_and_moves_the_centre() {
+    let a = LinkInertia::point(1.0, Vector3::zeros());
+    let b = LinkInertia::point(3.0, Vector3::zeros());
+    let merged = a.merged(&b, &Isometry3::translation(0.4, 0.0, 0.0));
+    assert_eq!(merged.mass_kg, 4.0);
+    assert!((merged.com_m - Vector3::new(0.3, 0.0, 0.0)).norm() < 1e-15);
+    // Two points 0.4 m apart: m1 m2 / (m1 + m2) d² about the perpendicular axes.
+    let reduced = 1.0 * 3.0 / 4.0 * 0.16;
+    let expected = Matrix3::from_diagonal(&Vector3::new(0.0, reduced, reduced));
+    assert_close("merged inertia", &merged.inertia_kg_m2, &expected, 1e-15);
+    // A turned child: its inertia turns with it.
+    let rod = LinkInertia {
+        mass_kg: 2.0,
+        com_m: Vector3::zeros(),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(0.0, 0.5, 0.5)),
+    };
+    let turned = LinkInertia::ZERO.merged(
+        &rod,
+        &Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
+        ),
+    );
+    let expected = Matrix3::from_diagonal(&Vector3::new(0.5, 0.0, 0.5));
+    assert_close("turned inertia", &turned.inertia_kg_m2, &expected, 1e-15);
+}
+
+#[test]
+fn impossible_links_are_refused_with_the_link_named() {
+    let joint = ChainJoint {
+        kind: JointKind::Revolute,
+        origin: Isometry3::identity(),
+        axis: Vector3::z_axis(),
+    };
+    let ok = LinkInertia::point(1.0, Vector3::new(0.1, 0.0, 0.0));
+    let build = |second: LinkInertia| {
+        SerialChain::new(
+            [joint, joint],
+            [ok, second],
+            Isometry3::identity(),
+            Vector3::zeros(),
+        )
+    };
+    assert!(build(ok).is_ok());
+    let negative = LinkInertia::point(-1.0, Vector3::zeros());
+    assert_eq!(
+        build(negative),
+        Err(ChainError::ImpossibleInertia { link: 1 })
+    );
+    let triangle = LinkInertia {
+        mass_kg: 1.0,
+        com_m: Vector3::zeros(),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, 0.5)),
+    };
+    assert_eq!(
+        build(triangle),
+        Err(ChainError::ImpossibleInertia { link: 1 })
+    );
+    let mut skew = triangle;
+    skew.inertia_kg_m2 = Matrix3::from_diagonal(&Vector3::new(0.1, 0.1, 0.1));
+    skew.inertia_kg_m2[(0, 1)] = 0.05;
+    assert_eq!(build(skew), Err(ChainError::ImpossibleInertia { link: 1 }));
+    let nan = LinkInertia::point(f64::NAN, Vector3::zeros());
+    assert_eq!(build(nan), Err(ChainError::NotFinite { link: 1 }));
+}
