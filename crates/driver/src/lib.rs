@@ -20,6 +20,8 @@
 //! * [`CommandWatchdog`] and [`safe_torque`]: the watchdog's pure logic.
 //! * [`signals`], [`logging`], [`report`]: a daemon's shutdown flag, its log
 //!   set-up and its run report.
+//! * [`urdf`]: serial arms from URDF files, as the core's
+//!   [`SerialChain`](pointwise_core::model::SerialChain).
 //!
 //! `plant-sim` is one implementation (the RK4 arm of
 //! [`pointwise_core::plant`]); a driver for a real arm is another, in a crate
@@ -35,6 +37,7 @@ pub mod report;
 pub mod rt;
 mod runner;
 pub mod signals;
+pub mod urdf;
 mod watchdog;
 pub mod wire;
 

@@ -241,7 +241,7 @@ pub(super) fn remove_empty_dynamic_configs(config: &Config) -> usize {
             continue;
         }
         // Still empty after the check: nobody sized it meanwhile.
-        if !own_file(&segment).is_some_and(|(.., len)| len == 0) {
+        if own_file(&segment).is_none_or(|(.., len)| len != 0) {
             continue;
         }
         match std::fs::remove_file(&segment) {
