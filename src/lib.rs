@@ -20,7 +20,7 @@
 
 pub use pointwise_core::{control, law, model, path, plant, qp, rng, settings};
 pub use pointwise_driver as driver;
-pub use pointwise_driver::{config, ipc, logging, rt};
+pub use pointwise_driver::{config, ipc, logging, rt, urdf};
 
 pub mod daemon;
 pub mod experiment;

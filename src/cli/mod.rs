@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod controller;
+pub mod dynamics;
 pub mod launch;
 pub mod model;
 pub mod paper;
@@ -50,6 +51,8 @@ pub enum Command {
     Model(ModelArgs),
     /// Print the scenario with every default filled in, or resolved (`--resolved`) for drivers.
     Scenario(scenario::ScenarioShowArgs),
+    /// Print any URDF arm's dynamics and kinematics at random states (JSON).
+    Dynamics(DynamicsArgs),
 }
 
 /// `pointwise bench ...`.
@@ -354,6 +357,42 @@ pub struct ModelArgs {
     /// Largest random joint rate (rad/s).
     #[arg(long, default_value_t = 10.0, value_parser = parse_rate)]
     pub max_rate_rad_s: f64,
+}
+
+/// `pointwise dynamics`.
+#[derive(Debug, Args)]
+pub struct DynamicsArgs {
+    /// The robot's URDF file.
+    #[arg(long)]
+    pub urdf: std::path::PathBuf,
+    /// The tip link (needed when the tree has more than one end link).
+    #[arg(long)]
+    pub tip: Option<String>,
+    /// Gravity in the base frame, x,y,z (m/s²).
+    #[arg(long, value_parser = parse_vector3, allow_hyphen_values = true, default_value = "0,0,-9.81")]
+    pub gravity: [f64; 3],
+    /// How many random states (positions within the joint limits).
+    #[arg(long, default_value_t = 10, allow_hyphen_values = true, value_parser = clap::value_parser!(u32).range(0..=1_000_000))]
+    pub random: u32,
+    /// Seed of the random states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Largest random joint rate (rad/s or m/s; the URDF's speed limit if lower).
+    #[arg(long, default_value_t = 2.0, allow_hyphen_values = true, value_parser = parse_rate)]
+    pub max_rate: f64,
+}
+
+/// Parses `x,y,z` of finite numbers.
+fn parse_vector3(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    let values: Option<Vec<f64>> = parts
+        .iter()
+        .map(|p| p.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+        .collect();
+    match values.as_deref() {
+        Some([x, y, z]) => Ok([*x, *y, *z]),
+        _ => Err(format!("{s:?} is not three finite numbers x,y,z")),
+    }
 }
 
 /// Sends SIGINT to a child process, as Ctrl-C would: the daemons stop cleanly on it.

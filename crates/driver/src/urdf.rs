@@ -82,7 +82,7 @@ pub enum UrdfError {
 impl std::fmt::Display for UrdfError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Parse { path, message } => write!(f, "{path}: not a URDF robot: {message}"),
+            Self::Parse { path, message } => write!(f, "cannot read the URDF {path}: {message}"),
             Self::NoSingleRoot { roots } => write!(
                 f,
                 "a URDF arm needs exactly one root link (the child of no joint); found {}",

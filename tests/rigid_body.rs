@@ -1,0 +1,126 @@
+//! pointwise's rigid-body algorithms against Pinocchio and MuJoCo on the
+//! Franka Panda and the UR5 (and the SCARA against Pinocchio: MuJoCo refuses
+//! its ideal rods, whose moment about their own axis is zero), on 1000
+//! random states each: `examples/crosscheck/rigid_body.py` fails above a
+//! relative difference of 1e-9.
+//!
+//! Needs `python3` with the PyPI packages `pin` and `mujoco`. Without them
+//! the test says so and passes, unless `POINTWISE_REQUIRE_CROSSCHECKS=1`
+//! (set by `.ci/run`, which installs them) makes a missing engine a failure.
+
+mod common;
+
+use common::*;
+use std::process::Command;
+
+/// `None` when python3 can import both engines, else why not.
+fn engines_missing() -> Option<String> {
+    match Command::new("python3")
+        .args(["-c", "import pinocchio, mujoco"])
+        .output()
+    {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).trim().to_string()),
+        Err(e) => Some(format!("python3: {e}")),
+    }
+}
+
+fn crosscheck(urdf: &str, tip: &str, engines: &str) {
+    if let Some(why) = engines_missing() {
+        let required = std::env::var("POINTWISE_REQUIRE_CROSSCHECKS").is_ok_and(|v| v == "1");
+        assert!(!required, "POINTWISE_REQUIRE_CROSSCHECKS=1 but: {why}");
+        eprintln!("SKIPPED: needs python3 with `pip install pin mujoco` ({why})");
+        return;
+    }
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = Command::new("python3")
+        .arg(format!("{root}/examples/crosscheck/rigid_body.py"))
+        .arg("--pointwise")
+        .arg(pointwise_bin())
+        .args(["--urdf", &format!("{root}/{urdf}"), "--tip", tip])
+        .args(["--states", "1000", "--engines", engines])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{stdout}");
+    assert!(
+        out.status.success(),
+        "{urdf}: differences beyond 1e-9:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Every quantity was compared, by every engine asked for.
+    for engine in engines.split(',') {
+        let lines = stdout
+            .lines()
+            .filter(|l| l.trim_start().starts_with(engine));
+        assert!(
+            lines.count() >= 6,
+            "{engine} compared too little:\n{stdout}"
+        );
+    }
+}
+
+#[test]
+fn the_panda_matches_pinocchio_and_mujoco() {
+    crosscheck(
+        "config/robots/panda/panda.urdf",
+        "panda_hand_tcp",
+        "pinocchio,mujoco",
+    );
+}
+
+#[test]
+fn the_ur5_matches_pinocchio_and_mujoco() {
+    crosscheck(
+        "config/robots/ur5/ur5_robot.urdf",
+        "tool0",
+        "pinocchio,mujoco",
+    );
+}
+
+#[test]
+fn the_scara_urdf_matches_pinocchio() {
+    crosscheck("config/scara.urdf", "tip", "pinocchio");
+}
+
+#[test]
+fn bad_input_to_the_dynamics_command_gives_one_error_line() {
+    let env = TestEnv::new("dynamics-bad");
+    let fork = env.path("fork.urdf");
+    std::fs::write(
+        &fork,
+        "<robot name=\"r\"><link name=\"a\"/><link name=\"b\"/><link name=\"c\"/>\
+         <joint name=\"j1\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/>\
+         <limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>\
+         <joint name=\"j2\" type=\"floating\"><parent link=\"a\"/><child link=\"c\"/></joint></robot>",
+    )
+    .unwrap();
+    let panda = format!(
+        "{}/config/robots/panda/panda.urdf",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let fork = fork.to_string_lossy().into_owned();
+    for (args, code, needle) in [
+        (vec!["--urdf", "/nonexistent.urdf"], 1, "/nonexistent.urdf"),
+        (vec!["--urdf", &fork], 1, "name the tip link"),
+        (vec!["--urdf", &fork, "--tip", "c"], 1, "floating"),
+        (vec!["--urdf", &panda, "--tip", "nowhere"], 1, "\"nowhere\""),
+        (vec!["--urdf", &panda, "--gravity", "0,0"], 2, "--gravity"),
+        (
+            vec!["--urdf", &panda, "--gravity", "0,0,nan"],
+            2,
+            "--gravity",
+        ),
+        (vec!["--urdf", &panda, "--random", "-1"], 2, "--random"),
+    ] {
+        let out = Command::new(pointwise_bin())
+            .arg("dynamics")
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(code), "{args:?}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+}
