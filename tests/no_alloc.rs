@@ -1,8 +1,11 @@
 //! The control cycle allocates nothing: a counting global allocator watches
-//! `Controller::step` (law, QP, model, path and bound check) for every law.
+//! `Controller::step` (law, QP, model, path and bound check) for every law,
+//! and every serial-chain algorithm of the core for N = 2 and N = 7.
 
+use nalgebra::{Isometry3, Matrix3, SVector, Translation3, UnitQuaternion, Vector3};
 use pointwise::config::{Config, Scenario};
 use pointwise::law::LawKind;
+use pointwise::model::{scara_chain, ChainJoint, JointKind, LinkInertia, ScaraParams, SerialChain};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -62,4 +65,60 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
         );
         assert_eq!(bounded as u64, scenario.steps + 1);
     }
+}
+
+/// Every algorithm at a few states; returns a checksum so nothing is
+/// optimised away.
+fn exercise<const N: usize>(chain: &SerialChain<N>) -> f64 {
+    let mut sum = 0.0;
+    for k in 0..50 {
+        let t = k as f64 * 0.1;
+        let q = SVector::<f64, N>::from_fn(|i, _| (t + i as f64).sin());
+        let qd = SVector::<f64, N>::from_fn(|i, _| (t * 2.0 + i as f64).cos());
+        let tau = chain.inverse_dynamics(&q, &qd, &qd);
+        sum += tau.sum() + chain.bias(&q, &qd).sum() + chain.gravity_torque(&q).sum();
+        sum += chain.mass_matrix(&q).sum();
+        sum += chain
+            .forward_dynamics(&q, &qd, &tau)
+            .map_or(0.0, |a| a.sum());
+        let (linear, angular) = chain.tip_jacobian(&q);
+        let (jl, ja) = chain.tip_jdot_qdot(&q, &qd);
+        sum += linear.sum() + angular.sum() + jl.sum() + ja.sum();
+        sum += chain.tip_position(&q).sum() + chain.kinetic_energy(&q, &qd);
+    }
+    sum
+}
+
+#[test]
+fn the_chain_algorithms_allocate_nothing_for_two_and_seven_joints() {
+    let scara = scara_chain(&ScaraParams::PAPER).unwrap();
+    let joint = |i: usize| ChainJoint {
+        kind: if i == 3 {
+            JointKind::Prismatic
+        } else {
+            JointKind::Revolute
+        },
+        origin: Isometry3::from_parts(
+            Translation3::new(0.0, 0.05, 0.3),
+            UnitQuaternion::from_euler_angles(if i % 2 == 0 { 1.57 } else { -1.57 }, 0.0, 0.0),
+        ),
+        axis: Vector3::z_axis(),
+    };
+    let link = LinkInertia {
+        mass_kg: 2.0,
+        com_m: Vector3::new(0.0, 0.02, 0.1),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(0.02, 0.02, 0.01)),
+    };
+    let arm = SerialChain::new(
+        std::array::from_fn(joint),
+        [link; 7],
+        Isometry3::translation(0.0, 0.0, 0.1),
+        Vector3::new(0.0, 0.0, -9.81),
+    )
+    .unwrap();
+    let before = allocations();
+    let checksum = exercise(&scara) + exercise(&arm);
+    let used = allocations() - before;
+    assert!(checksum.is_finite());
+    assert_eq!(used, 0, "{used} allocations");
 }

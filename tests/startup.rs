@@ -34,6 +34,17 @@ fn locked_files(dir: &Path, suffix: &str) -> usize {
         .unwrap_or(0)
 }
 
+/// Runs `pointwise launch --config cfg` with iceoryx2 root `root` to its end
+/// (at most 20 s: a hang fails the test with the stuck stacks).
+fn launch_in(cfg: &Path, root: &Path) -> std::process::Output {
+    let mut launch = Command::new(pointwise_bin());
+    launch
+        .args(["launch", "--config"])
+        .arg(cfg)
+        .env(ROOT_ENV, root);
+    Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20))
+}
+
 /// Node directories under `root/nodes/`.
 fn node_dirs(root: &Path) -> Vec<String> {
     std::fs::read_dir(root.join("nodes"))
@@ -86,12 +97,7 @@ fn a_daemon_killed_during_start_up_never_blocks_the_next_start() {
         }
 
         let start = Instant::now();
-        let mut launch = Command::new(pointwise_bin());
-        launch
-            .args(["launch", "--config"])
-            .arg(&cfg)
-            .env(ROOT_ENV, &root);
-        let run = Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20));
+        let run = launch_in(&cfg, &root);
         let took = start.elapsed();
         slowest = slowest.max(took);
         let stderr = String::from_utf8_lossy(&run.stderr);
@@ -114,15 +120,7 @@ fn a_daemon_killed_during_start_up_never_blocks_the_next_start() {
     // launches exited cleanly, so no node of a living process is left.
     let last_launch = |wait: Duration| {
         std::thread::sleep(wait);
-        let mut launch = Command::new(pointwise_bin());
-        launch
-            .args(["launch", "--config"])
-            .arg(&cfg)
-            .env(ROOT_ENV, &root);
-        assert_success(
-            "last launch",
-            &Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20)),
-        );
+        assert_success("last launch", &launch_in(&cfg, &root));
     };
     last_launch(Duration::from_millis(1100));
     if node_dirs(&root).iter().any(|d| {
@@ -223,12 +221,7 @@ fn a_service_killed_before_its_shared_memory_was_sized_never_hangs_the_next_star
             .unwrap_or_else(|e| panic!("cannot empty {}: {e}", s.display()));
     }
 
-    let mut launch = Command::new(pointwise_bin());
-    launch
-        .args(["launch", "--config"])
-        .arg(&cfg)
-        .env(ROOT_ENV, &root);
-    let run = Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20));
+    let run = launch_in(&cfg, &root);
     assert_success("launch after the emptied services", &run);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(
@@ -344,12 +337,7 @@ fn another_users_iceoryx2_directory_is_named_at_start_up() {
 
     // Separated, each user runs its own robot.
     let ours = env.path("iox-ours");
-    let mut launch = Command::new(pointwise_bin());
-    launch
-        .args(["launch", "--config"])
-        .arg(&cfg)
-        .env(ROOT_ENV, &ours);
-    let run = Daemon::spawn("launch", &mut launch).wait(Duration::from_secs(20));
+    let run = launch_in(&cfg, &ours);
     assert_success("launch in our own iceoryx2 directory", &run);
     if let Some(p) = other_plant {
         // Stopped, not killed: it removes its shared memory (in /dev/shm,
