@@ -27,9 +27,12 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let line = format!("error: {e}").replace('\n', " ");
-            eprintln!("{}", cli::cap_line(&line));
-            match e.downcast_ref::<cli::ExitWith>() {
+            let exit = e.downcast_ref::<cli::ExitWith>();
+            if !exit.is_some_and(|x| x.message.is_empty()) {
+                let line = format!("error: {e}").replace('\n', " ");
+                eprintln!("{}", cli::cap_line(&line));
+            }
+            match exit {
                 Some(exit) => ExitCode::from(exit.code),
                 None => ExitCode::FAILURE,
             }

@@ -522,3 +522,80 @@ fn a_killed_plant_leaves_no_report_and_launch_shows_its_figures_as_unknown() {
     assert!(samples > 300, "{samples} samples in 1.5 s");
     assert_eq!(trace(&out).lines().count() as u64, samples + 1);
 }
+
+#[test]
+fn a_start_off_the_path_is_the_same_in_plant_sim_and_sim() {
+    let _turn = take_turn();
+    let env = TestEnv::new("start-state");
+    let start = "[start]\ntip_offset_m = [0.004, -0.002]\nmotion = \"with-path\"\n";
+    let cfg = env.config("start.toml", "lockstep", &format!("{NO_FIFO}\n{start}"));
+    let (ipc, offline) = (env.path("ipc"), env.path("offline"));
+    run_pointwise(&["launch"], &cfg, &ipc);
+    run_pointwise(&["sim"], &cfg, &offline);
+    let (a, b) = (trace(&ipc), trace(&offline));
+    assert!(a == b, "the lockstep trace differs from the offline one");
+    // Row 0: the tip 4.47 mm off the start point, moving at the path's
+    // start velocity, so the first velocity error is zero.
+    let row0: Vec<f64> = a
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(
+        ((row0[5] - -0.004).abs() < 1e-12) && ((row0[6] - 0.002).abs() < 1e-12),
+        "{row0:?}"
+    );
+    assert!(
+        row0[9] != 0.0 && row0[10] != 0.0,
+        "moving at the start: {row0:?}"
+    );
+}
+
+#[test]
+fn a_run_that_loses_the_path_says_so_and_exits_3_in_sim_and_launch() {
+    let _turn = take_turn();
+    let env = TestEnv::new("tracking-lost");
+    // PD-optimal with the paper's 5 ms horizon loses the 250 mm/s circle.
+    let fast = "[path]\nkind = \"circle\"\ncenter_m = [0.45, 0.13]\nradius_m = 0.03\nspeed_m_s = 0.25\nlaps = 1.0\n";
+    let cfg = env.config("fast.toml", "lockstep", &format!("{NO_FIFO}\n{fast}"));
+    let mut steps = Vec::new();
+    for command in ["sim", "launch"] {
+        let out_dir = env.path(command);
+        let out = std::process::Command::new(pointwise_bin())
+            .args([command, "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{command}: {err}");
+        let warnings: Vec<&str> = err
+            .lines()
+            .filter(|l| l.starts_with("warning: tracking lost at step "))
+            .collect();
+        assert_eq!(warnings.len(), 1, "{command}: {err}");
+        assert!(!err.contains("error:"), "{command}: {err}");
+        let s = read_json(&out_dir.join("summary.json"));
+        assert_eq!(s["tracking_lost"], true, "{command}");
+        steps.push(s["tracking_lost_step"].as_u64().unwrap());
+    }
+    assert_eq!(
+        steps[0], steps[1],
+        "sim and launch lose the path at the same step"
+    );
+    // The same circle with RMAC at (54, 300) keeps it: exit 0, flag false.
+    let kept = env.path("kept");
+    run_pointwise(
+        &["sim", "--law", "rmac", "--kv", "54", "--kp", "300"],
+        &cfg,
+        &kept,
+    );
+    let s = read_json(&kept.join("summary.json"));
+    assert_eq!(
+        (s["tracking_lost"].clone(), s["tracking_lost_step"].clone()),
+        (false.into(), serde_json::Value::Null)
+    );
+}

@@ -6,7 +6,7 @@
 //! are still written (then launch fails), and a daemon that left no report
 //! has its figures shown as unknown (`null`), not 0.
 
-use super::{summary_line, CliResult, ExitWith, LaunchArgs};
+use super::{check_tracking, summary_line, CliResult, ExitWith, LaunchArgs};
 use pointwise::config::{ClockMode, Scenario};
 use pointwise::daemon::report::{read_report, ReportReadError};
 use pointwise::daemon::wire::trace_row;
@@ -419,7 +419,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
             Err(e) => return Err(format!("{e}; {} may be incomplete", path.display()).into()),
         }
     }
-    Ok(())
+    check_tracking(&summary, &scenario)
 }
 
 /// `pointwise launch`'s exit status for a run stopped by SIGINT or SIGTERM

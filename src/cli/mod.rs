@@ -412,7 +412,8 @@ pub fn cap_line(line: &str) -> String {
     cut
 }
 
-/// A failure with its own exit status (instead of 1), printed as one line.
+/// A failure with its own exit status (instead of 1), printed as one line
+/// (none when the message is empty: the command has said what happened).
 #[derive(Debug)]
 pub struct ExitWith {
     /// The process exit status.
@@ -428,6 +429,29 @@ impl std::fmt::Display for ExitWith {
 }
 
 impl std::error::Error for ExitWith {}
+
+/// Exit status of `sim` and `launch` for a run that lost its path (files
+/// written, summary printed, a `warning: tracking lost ...` line on stderr).
+pub const TRACKING_LOST_EXIT: u8 = 3;
+
+/// The exit of a run that lost its path: the warning line, then exit
+/// [`TRACKING_LOST_EXIT`] with no further line; `Ok` when it kept it.
+pub fn check_tracking(
+    s: &pointwise::sim::Summary,
+    scenario: &pointwise::config::Scenario,
+) -> CliResult {
+    match s.tracking_lost_warning(&scenario.config.tracking) {
+        Some(line) => {
+            eprintln!("warning: {line}");
+            Err(ExitWith {
+                code: TRACKING_LOST_EXIT,
+                message: String::new(),
+            }
+            .into())
+        }
+        None => Ok(()),
+    }
+}
 
 /// A command's failure, printed as one line.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;

@@ -1,6 +1,6 @@
 //! `pointwise sim`: one offline run.
 
-use super::{summary_line, CliResult, SimArgs};
+use super::{check_tracking, summary_line, CliResult, SimArgs};
 
 /// Runs the scenario in-process and reports it.
 pub fn run(args: &SimArgs) -> CliResult {
@@ -11,5 +11,5 @@ pub fn run(args: &SimArgs) -> CliResult {
         record.write_to(dir)?;
     }
     println!("{}", summary_line(&record.summary));
-    Ok(())
+    check_tracking(&record.summary, &scenario)
 }

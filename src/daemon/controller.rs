@@ -307,6 +307,9 @@ impl Loop {
                 if step.diagnostics.fallback != Fallback::None {
                     t.fault_flags |= fault::QP_FAILED;
                 }
+                if step.tracking_lost {
+                    t.fault_flags |= fault::TRACKING_LOST;
+                }
             }
             Decision::SafeAction { fault, restart } => {
                 if restart {

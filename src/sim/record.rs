@@ -6,6 +6,7 @@ use crate::config::Scenario;
 use crate::law::{Fallback, LawDiagnostics, LawKind, PdTarget};
 use crate::output::{self, WriteError};
 use crate::qp::QpStatus;
+use pointwise_core::control::tracking::{TrackingMonitor, TrackingSettings};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 
@@ -59,12 +60,20 @@ pub struct Summary {
     pub horizon_s: Option<f64>,
     /// Factor on every mass in the controller's model.
     pub model_scale: f64,
+    /// True when the run lost its path: the path error stayed above
+    /// `tracking.lost_error_m` for `tracking.lost_after_s` (see
+    /// `pointwise_core::control::tracking`).
+    pub tracking_lost: bool,
+    /// The control step at which the path was lost; null when it was not.
+    pub tracking_lost_step: Option<u64>,
 }
 
 /// Accumulates a [`Summary`] row by row, without storing the rows.
 #[derive(Debug, Clone)]
 pub struct SummaryBuilder {
     summary: Summary,
+    tracking: TrackingMonitor,
+    control_period_s: f64,
     error_sum_mm: f64,
     iterations_sum: u64,
     bound_active: u64,
@@ -99,7 +108,11 @@ impl SummaryBuilder {
                 pd_target: pd.map(|p| p.target),
                 horizon_s: pd.map(|p| p.horizon_s),
                 model_scale: scenario.config.controller_model.mass_scale,
+                tracking_lost: false,
+                tracking_lost_step: None,
             },
+            tracking: TrackingMonitor::new(scenario.config.tracking),
+            control_period_s: scenario.control_period_s,
             error_sum_mm: 0.0,
             iterations_sum: 0,
             bound_active: 0,
@@ -138,6 +151,10 @@ impl SummaryBuilder {
         if diagnostics.fallback != Fallback::None {
             s.fallbacks += 1;
         }
+        if !s.tracking_lost && self.tracking.observe(row.t, row.path_error_m()) {
+            s.tracking_lost = true;
+            s.tracking_lost_step = Some((row.t / self.control_period_s).round() as u64);
+        }
     }
 
     /// The summary so far.
@@ -149,6 +166,19 @@ impl SummaryBuilder {
         s.bound_active_fraction = self.bound_active as f64 / n;
         s.qp_iterations_mean = self.iterations_sum as f64 / n;
         s
+    }
+}
+
+impl Summary {
+    /// The warning line of a run that lost its path (without `warning: `),
+    /// or `None` when it kept it.
+    pub fn tracking_lost_warning(&self, tracking: &TrackingSettings) -> Option<String> {
+        let step = self.tracking_lost_step?;
+        Some(format!(
+            "tracking lost at step {step}: the path error stayed above {} mm for {} s (tracking.lost_error_m, tracking.lost_after_s)",
+            tracking.lost_error_m * 1e3,
+            tracking.lost_after_s
+        ))
     }
 }
 

@@ -3,10 +3,12 @@
 
 pub mod safety;
 pub mod supervisor;
+pub mod tracking;
 
 use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{JointState2, Scara, Task2};
 use crate::path::{AnyPath, Path, PathSample};
+use tracking::{TrackingMonitor, TrackingSettings};
 
 /// What one cycle computed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -23,6 +25,8 @@ pub struct ControlStep {
     pub tau: BoundedTorque,
     /// The law's diagnostics.
     pub diagnostics: LawDiagnostics,
+    /// True from the cycle at which the path was lost on (see [`tracking`]).
+    pub tracking_lost: bool,
 }
 
 /// The controller's pure core: model, path, law and bound. No IPC, no logging,
@@ -33,17 +37,26 @@ pub struct Controller {
     path: AnyPath,
     law: AnyLaw,
     limits: TorqueLimits,
+    tracking: TrackingMonitor,
 }
 
 impl Controller {
     /// A controller from its parts: the controller's `model` of the arm, the
-    /// desired `path`, a fresh `law` and the torque bound it enforces.
-    pub fn new(model: Scara, path: AnyPath, law: AnyLaw, limits: TorqueLimits) -> Self {
+    /// desired `path`, a fresh `law`, the torque bound it enforces and when it
+    /// counts the path as lost.
+    pub fn new(
+        model: Scara,
+        path: AnyPath,
+        law: AnyLaw,
+        limits: TorqueLimits,
+        tracking: TrackingSettings,
+    ) -> Self {
         Self {
             model,
             path,
             law,
             limits,
+            tracking: TrackingMonitor::new(tracking),
         }
     }
 
@@ -77,6 +90,7 @@ impl Controller {
         if !diagnostics.gains.iter().all(|g| g.is_finite()) {
             diagnostics.gains = [0.0; 4];
         }
+        let tracking_lost = self.tracking.observe(t_s, error[0].hypot(error[1]));
         ControlStep {
             t_s,
             desired,
@@ -84,12 +98,19 @@ impl Controller {
             error,
             tau,
             diagnostics,
+            tracking_lost,
         }
     }
 
     /// The law this controller runs.
     pub fn law(&self) -> &AnyLaw {
         &self.law
+    }
+
+    /// The time (s) of the cycle at which the path was lost, if it was. A
+    /// [`reset`](Self::reset) keeps it: it describes the controller's run.
+    pub fn tracking_lost_at_s(&self) -> Option<f64> {
+        self.tracking.lost_at_s()
     }
 
     /// Forgets the law's carried state (after a fault or a restart).

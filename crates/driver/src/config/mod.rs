@@ -27,6 +27,10 @@ pub struct Config {
     pub limits: LimitsConfig,
     /// The desired tip path.
     pub path: PathConfig,
+    /// Where and how the arm starts, relative to the path's start.
+    pub start: StartConfig,
+    /// When a run counts as having lost the path.
+    pub tracking: TrackingSettings,
     /// The control law.
     pub law: LawSettings,
     /// Rates and integration step.
@@ -184,6 +188,33 @@ impl Default for PathConfig {
     }
 }
 
+/// How the arm moves at t = 0.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum StartMotion {
+    /// Joint rates zero (the paper's start: the path's start velocity is an
+    /// initial velocity error).
+    #[default]
+    AtRest,
+    /// Joint rates that give the tip the path's start velocity, J(q0)^-1 xdot_d(0).
+    WithPath,
+}
+
+/// The initial state of the arm (the `[start]` table), used by `sim`,
+/// `launch`, `plant-sim` and every simulator that reads the resolved
+/// scenario's `initial_state`. The default is the paper's start: at rest on
+/// the path's start point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartConfig {
+    /// Offset of the tip from the path's start point, x and y in the base
+    /// frame (m); default (0, 0).
+    #[serde(deserialize_with = "pointwise_core::settings::exact::array")]
+    pub tip_offset_m: [f64; 2],
+    /// At rest (default) or moving with the path.
+    pub motion: StartMotion,
+}
+
 /// Rates and integration step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -257,6 +288,7 @@ impl std::fmt::Display for ClockMode {
 
 pub use crate::ipc::WaitMode;
 pub use pointwise_core::control::safety::{FaultRecovery, SafeAction, SafetyConfig};
+pub use pointwise_core::control::tracking::TrackingSettings;
 
 /// Shared-memory transport settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

@@ -1,9 +1,9 @@
 //! A validated configuration turned into the parts a run needs.
 
-use super::{Config, PathConfig};
+use super::{Config, PathConfig, StartMotion};
 use pointwise_core::control::Controller;
 use pointwise_core::law::{AnyLaw, TorqueLimits};
-use pointwise_core::model::{Elbow, JointState2, Scara, ScaraParams, Task2};
+use pointwise_core::model::{Elbow, Joint2, JointState2, Scara, ScaraParams, Task2};
 use pointwise_core::path::{AnyPath, Circle, Path, QuinticLine};
 use pointwise_core::plant::{Plant, PlantOptions};
 use pointwise_core::settings::{positive, SettingsError};
@@ -51,7 +51,8 @@ pub struct Scenario {
     pub substeps: u32,
     /// Number of control steps N (the run samples k = 0..=N).
     pub steps: u64,
-    /// Initial joint state: at rest on the path's start point.
+    /// Initial joint state, from the `[start]` table: by default at rest on
+    /// the path's start point.
     pub initial_state: JointState2,
 }
 
@@ -93,10 +94,12 @@ impl Scenario {
         }
         let steps = steps as u64;
         check_reach(&true_model, &path, elbow, duration_s)?;
-        let start = path.sample(0.0).position;
-        let q0 = true_model
-            .inverse_kinematics(&start, elbow)
-            .map_err(|e| invalid("path", format!("start point: {e}")))?;
+        let initial_state = initial_state(&config, &true_model, &path, elbow)?;
+        let q0 = initial_state.q;
+        config
+            .tracking
+            .validate()
+            .map_err(|e| e.within("tracking"))?;
         config.law.validate().map_err(|e| e.within("law"))?;
         config.plant.validate().map_err(|e| e.within("plant"))?;
         config.safety.validate().map_err(|e| e.within("safety"))?;
@@ -105,6 +108,15 @@ impl Scenario {
                 return Err(invalid(
                     format!("safety.joint_position_limits_rad[{i}]"),
                     format!("[{lo:?}, {hi:?}] excludes the start angle {:.4} rad", q0[i]),
+                ));
+            }
+        }
+        for (i, vmax) in config.safety.joint_velocity_limit_rad_s.iter().enumerate() {
+            let qd0 = initial_state.qd[i];
+            if qd0.abs() > *vmax {
+                return Err(invalid(
+                    "start.motion",
+                    format!("the start rate of joint {} is {qd0:.4} rad/s, beyond safety.joint_velocity_limit_rad_s[{i}] = {vmax:?}", i + 1),
                 ));
             }
         }
@@ -122,10 +134,7 @@ impl Scenario {
             control_period_s,
             substeps,
             steps,
-            initial_state: JointState2 {
-                q: q0,
-                qd: Default::default(),
-            },
+            initial_state,
             config,
         })
     }
@@ -147,6 +156,7 @@ impl Scenario {
             self.path,
             self.make_law(),
             self.limits,
+            self.config.tracking,
         )
     }
 
@@ -162,6 +172,60 @@ impl Scenario {
             self.initial_state,
         )
     }
+}
+
+/// The arm's state at t = 0 (the `[start]` table): the tip at the path's
+/// start point plus `tip_offset_m`, on the path's elbow branch, at rest or
+/// with the joint rates that give the tip the path's start velocity.
+fn initial_state(
+    config: &Config,
+    model: &Scara,
+    path: &AnyPath,
+    elbow: Elbow,
+) -> Result<JointState2, ScenarioError> {
+    let start = &config.start;
+    for (i, v) in start.tip_offset_m.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(invalid(
+                format!("start.tip_offset_m[{i}]"),
+                format!("{v:?} m must be a finite number"),
+            ));
+        }
+    }
+    let path_start = path.sample(0.0);
+    let offset = Task2::from(start.tip_offset_m);
+    let tip = path_start.position + offset;
+    let field = if offset == Task2::zeros() {
+        "path"
+    } else {
+        "start.tip_offset_m"
+    };
+    let q = model.inverse_kinematics(&tip, elbow).map_err(|e| {
+        invalid(
+            field,
+            format!("start point ({:.4}, {:.4}) m: {e}", tip[0], tip[1]),
+        )
+    })?;
+    if model.manipulability(&q) < MIN_PATH_MANIPULABILITY {
+        return Err(invalid(
+            field,
+            format!(
+                "start point ({:.4}, {:.4}) m is at a singularity (|sin q2| = {:.4} < {MIN_PATH_MANIPULABILITY})",
+                tip[0],
+                tip[1],
+                model.manipulability(&q)
+            ),
+        ));
+    }
+    let qd = match start.motion {
+        StartMotion::AtRest => Joint2::zeros(),
+        StartMotion::WithPath => model
+            .jacobian(&q)
+            .try_inverse()
+            .map(|inv| inv * path_start.velocity)
+            .ok_or_else(|| invalid("start.motion", "the Jacobian at the start is singular"))?,
+    };
+    Ok(JointState2 { q, qd })
 }
 
 /// The controller's model: the true arm with every mass scaled, unless a

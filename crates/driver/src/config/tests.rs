@@ -244,3 +244,50 @@ mod fuzz {
         }
     }
 }
+
+#[test]
+fn the_start_table_moves_the_tip_off_the_path_and_sets_it_moving() {
+    use pointwise_core::path::Path as _;
+    let default = Scenario::new(Config::default()).unwrap();
+    let c = Config::parse("[start]\ntip_offset_m = [0.0, 0.0]\nmotion = \"at-rest\"\n").unwrap();
+    assert_eq!(
+        Scenario::new(c).unwrap().initial_state,
+        default.initial_state,
+        "the written-out default is the default, bit for bit"
+    );
+    let c =
+        Config::parse("[start]\ntip_offset_m = [-0.01, 0.02]\nmotion = \"with-path\"\n").unwrap();
+    let s = Scenario::new(c).unwrap();
+    let start = s.path.sample(0.0);
+    let tip = s.true_model.forward_kinematics(&s.initial_state.q);
+    let offset = tip - start.position;
+    assert!((offset - pointwise_core::model::Task2::new(-0.01, 0.02)).norm() < 1e-12);
+    let tip_velocity = s.true_model.jacobian(&s.initial_state.q) * s.initial_state.qd;
+    assert!(
+        (tip_velocity - start.velocity).norm() < 1e-12,
+        "{tip_velocity}"
+    );
+    assert!(s.initial_state.q[1] > 0.0, "on the path's elbow branch");
+    // The plant starts there.
+    assert_eq!(s.make_plant().true_state(), s.initial_state);
+}
+
+#[test]
+fn bad_start_and_tracking_values_name_their_field() {
+    for (text, field) in [
+        ("[start]\ntip_offset_m = [0.5, 0.0]\n", "start.tip_offset_m"),
+        (
+            "[start]\ntip_offset_m = [nan, 0.0]\n",
+            "start.tip_offset_m[0]",
+        ),
+        ("[start]\nmotion = \"sideways\"\n", "motion"),
+        ("[tracking]\nlost_error_m = 0.0\n", "tracking.lost_error_m"),
+        ("[tracking]\nlost_after_s = -1.0\n", "tracking.lost_after_s"),
+    ] {
+        let e = match Config::parse(text) {
+            Ok(c) => Scenario::new(c).unwrap_err().to_string(),
+            Err(e) => e,
+        };
+        assert!(e.contains(field), "{text:?} gave {e}");
+    }
+}

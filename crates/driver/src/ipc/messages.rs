@@ -93,6 +93,10 @@ pub mod fault {
     pub const OUT_OF_SEQUENCE: u32 = 1 << 7;
     /// A fault is latched until restart (`recovery = "explicit-reset"`).
     pub const LATCHED: u32 = 1 << 8;
+    /// The run has lost its path: the path error stayed above
+    /// `tracking.lost_error_m` for `tracking.lost_after_s`; set from that
+    /// cycle on (the controller keeps commanding the law's torque).
+    pub const TRACKING_LOST: u32 = 1 << 9;
 }
 
 /// A received message carried a `layout_version` this build does not speak.
