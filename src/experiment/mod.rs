@@ -65,6 +65,7 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         label: match target {
             PdTarget::Horizon => "pd-optimal".to_string(),
             PdTarget::Literal => "pd-optimal literal target".to_string(),
+            PdTarget::FeasibleHorizon => "pd-optimal feasible-horizon target".to_string(),
         },
         group,
         law: LawKind::PdOptimal,

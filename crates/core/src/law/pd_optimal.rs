@@ -43,6 +43,13 @@ pub enum PdTarget {
     Horizon,
     /// The paper read literally, `xdd_d`: the optimum is k = 0 (no feedback).
     Literal,
+    /// The horizon target with the horizon chosen per cycle: the shortest h
+    /// from `horizon_s` up to `max_horizon_s` whose target acceleration the
+    /// controller's model can produce within the torque bound (on a geometric
+    /// grid, 5 % per step); `max_horizon_s` when none can. With a small error
+    /// it is the `horizon` target; when the bound binds, the target slows
+    /// down to what the bound allows instead of winding up.
+    FeasibleHorizon,
 }
 
 /// Settings of the PD-optimal law. As the `[law.pd_optimal]` table it holds
@@ -58,7 +65,19 @@ pub struct PdOptimalSettings {
     /// Which target acceleration: `horizon` (default) or `literal`.
     pub target: PdTarget,
     /// Horizon h of the target and of the gain scaling (s); default 5 ms.
+    /// The shortest horizon of the `feasible-horizon` target.
     pub horizon_s: f64,
+    /// Longest horizon of the `feasible-horizon` target (s, >= `horizon_s`);
+    /// default 0.2 s. Not used by the other targets.
+    pub max_horizon_s: f64,
+    /// `feasible-horizon`: how far beyond the bound the target torque may
+    /// reach (dimensionless factor on the bound, >= 1; default 1.25), the
+    /// QP's bound rows cutting the rest.
+    pub target_overdrive: f64,
+    /// `feasible-horizon`: time constant at which the horizon may shorten
+    /// again (s, > 0; default 0.05 s): each period it may drop by at most
+    /// the factor `1 − T / horizon_release_s`, while it may grow at once.
+    pub horizon_release_s: f64,
     /// Ridge relative to the trace of the scaled Hessian (dimensionless); default 1e-4.
     pub ridge_relative: f64,
     /// Control period, used to predict the joint velocity and the torque rate (s).
@@ -84,6 +103,9 @@ impl Default for PdOptimalSettings {
             q_weights: [1.0, 1.0],
             target: PdTarget::Horizon,
             horizon_s: 0.005,
+            max_horizon_s: 0.2,
+            target_overdrive: 1.25,
+            horizon_release_s: 0.05,
             ridge_relative: 1e-4,
             control_period_s: 0.001,
             joint_velocity_limit_rad_s: None,
@@ -99,6 +121,23 @@ impl PdOptimalSettings {
     /// velocity and rate limits > 0.
     pub fn validate(&self) -> Result<(), SettingsError> {
         positive("horizon_s", self.horizon_s)?;
+        positive("max_horizon_s", self.max_horizon_s)?;
+        positive("horizon_release_s", self.horizon_release_s)?;
+        if !(self.target_overdrive.is_finite() && self.target_overdrive >= 1.0) {
+            return Err(SettingsError::new(
+                "target_overdrive",
+                format!("{:?} must be a finite number >= 1", self.target_overdrive),
+            ));
+        }
+        if self.max_horizon_s < self.horizon_s {
+            return Err(SettingsError::new(
+                "max_horizon_s",
+                format!(
+                    "{:?} s must be >= horizon_s = {:?} s",
+                    self.max_horizon_s, self.horizon_s
+                ),
+            ));
+        }
         non_negative("ridge_relative", self.ridge_relative)?;
         if let Some(v) = &self.joint_velocity_limit_rad_s {
             positive_each("joint_velocity_limit_rad_s", v)?;
@@ -123,7 +162,12 @@ pub struct PdProblem {
     pub torque_offset: Joint2,
     /// Damping of the inverse Jacobian near a singularity (m); 0 away from it.
     pub jacobian_damping_m: f64,
+    /// The horizon h of this cycle's target and gain scaling (s).
+    pub horizon_s: f64,
 }
+
+/// Factor between neighbouring horizons the `feasible-horizon` target tries.
+const HORIZON_GROWTH: f64 = 1.0 / 0.95;
 
 /// The PD-optimal law with its solver and the previous torque (for the rate rows).
 #[derive(Debug, Clone)]
@@ -132,6 +176,8 @@ pub struct PdOptimal {
     limits: TorqueLimits,
     solver: Hildreth<GAINS, MAX_ROWS>,
     previous_tau: Option<Joint2>,
+    /// The horizon of the previous cycle (s), for `feasible-horizon`.
+    previous_horizon_s: Option<f64>,
 }
 
 impl PdOptimal {
@@ -142,6 +188,7 @@ impl PdOptimal {
             limits,
             solver: Hildreth::new(settings.qp),
             previous_tau: None,
+            previous_horizon_s: None,
         }
     }
 
@@ -158,7 +205,11 @@ impl PdOptimal {
     ) -> PdProblem {
         let s = &self.settings;
         let ts = TaskSpace::new(model, state, desired, &s.damping);
-        let h = s.horizon_s;
+        let r = ts.torque_for(&desired.acceleration);
+        let h = match s.target {
+            PdTarget::FeasibleHorizon => self.feasible_horizon(&ts, &r),
+            PdTarget::Horizon | PdTarget::Literal => s.horizon_s,
+        };
         // E in scaled gains: E k = Es ks.
         let es = SMatrix::<f64, 2, GAINS>::new(
             ts.edot[0] / h,
@@ -171,7 +222,7 @@ impl PdOptimal {
             ts.e[1] / (h * h),
         );
         let target = match s.target {
-            PdTarget::Horizon => ts.edot * (2.0 / h) + ts.e / (h * h),
+            PdTarget::Horizon | PdTarget::FeasibleHorizon => ts.edot * (2.0 / h) + ts.e / (h * h),
             PdTarget::Literal => Joint2::zeros(),
         };
         let q = Matrix2::from_diagonal(&Joint2::from(s.q_weights));
@@ -182,7 +233,6 @@ impl PdOptimal {
         // tau(ks) = G ks + r.
         let m_jinv = ts.mass * ts.jacobian_inverse;
         let g = m_jinv * es;
-        let r = ts.torque_for(&desired.acceleration);
         let tmax = self.limits.max_nm();
 
         let mut a = SMatrix::<f64, MAX_ROWS, GAINS>::zeros();
@@ -239,7 +289,40 @@ impl PdOptimal {
             torque_gain: g,
             torque_offset: r,
             jacobian_damping_m: ts.damping_m,
+            horizon_s: h,
         }
+    }
+
+    /// The `feasible-horizon` target's horizon: the shortest h on the grid
+    /// `horizon_s · 1.0526^i` (up to `max_horizon_s`) whose target torque
+    /// `r + M^ J# ((2/h) edot + (1/h²) e)` is within `target_overdrive` times
+    /// the bound (the longest when none is, also when the feed-forward `r`
+    /// alone is not), but never shorter than the previous cycle's horizon
+    /// times `1 − T / horizon_release_s`: a horizon that had to grow
+    /// because the bound binds is released slowly, so that an approach
+    /// planned over a long horizon is not stiffened halfway into an
+    /// overshoot (which is how the 5 ms horizon loses a faster circle).
+    fn feasible_horizon(&self, ts: &TaskSpace, r: &Joint2) -> f64 {
+        let s = &self.settings;
+        let m_jinv = ts.mass * ts.jacobian_inverse;
+        let per_rate = m_jinv * (ts.edot * 2.0);
+        let per_rate2 = m_jinv * ts.e;
+        let tmax = self.limits.max_nm();
+        let f = s.target_overdrive;
+        let decay = (s.control_period_s / s.horizon_release_s).min(1.0);
+        let fits = |h: f64| {
+            let sigma = 1.0 / h;
+            let tau = r + per_rate * sigma + per_rate2 * (sigma * sigma);
+            (0..2).all(|i| tau[i].abs() <= f * tmax[i])
+        };
+        let mut h = s.horizon_s;
+        while h < s.max_horizon_s && !fits(h) {
+            h *= HORIZON_GROWTH;
+        }
+        let counted_down = self
+            .previous_horizon_s
+            .map_or(s.horizon_s, |p| p * (1.0 - decay));
+        h.max(counted_down).clamp(s.horizon_s, s.max_horizon_s)
     }
 }
 
@@ -263,7 +346,8 @@ impl ControlLaw for PdOptimal {
             Fallback::ZeroTorque
         };
         self.previous_tau = Some(tau);
-        let h = self.settings.horizon_s;
+        self.previous_horizon_s = Some(problem.horizon_s);
+        let h = problem.horizon_s;
         let scale = [h, h, h * h, h * h];
         let mut gains = [0.0; GAINS];
         for j in 0..GAINS {
@@ -286,5 +370,6 @@ impl ControlLaw for PdOptimal {
     fn reset(&mut self) {
         self.solver.reset();
         self.previous_tau = None;
+        self.previous_horizon_s = None;
     }
 }

@@ -13,6 +13,9 @@ fn pd_settings() -> PdOptimalSettings {
         q_weights: [1.0, 1.0],
         target: PdTarget::Horizon,
         horizon_s: 0.005,
+        max_horizon_s: 0.2,
+        target_overdrive: 1.25,
+        horizon_release_s: 0.05,
         ridge_relative: 1e-4,
         control_period_s: 0.001,
         joint_velocity_limit_rad_s: None,
@@ -33,9 +36,11 @@ fn po_settings(kv: f64, kp: f64) -> PointwiseOptimalSettings {
     }
 }
 
-fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 5] {
+fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 6] {
     let mut literal = pd_settings();
     literal.target = PdTarget::Literal;
+    let mut feasible = pd_settings();
+    feasible.target = PdTarget::FeasibleHorizon;
     let mut constrained = pd_settings();
     constrained.joint_velocity_limit_rad_s = Some([3.0, 3.0]);
     constrained.torque_rate_limit_nm_s = Some([500.0, 500.0]);
@@ -52,6 +57,7 @@ fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 5] {
         AnyLaw::PdOptimal(PdOptimal::new(pd_settings(), limits(t))),
         AnyLaw::PdOptimal(PdOptimal::new(constrained, limits(t))),
         AnyLaw::PdOptimal(PdOptimal::new(literal, limits(t))),
+        AnyLaw::PdOptimal(PdOptimal::new(feasible, limits(t))),
     ]
 }
 
@@ -285,4 +291,81 @@ fn build_problem_is_the_problem_that_step_solves() {
         assert_eq!(out.tau, tau, "cycle {k}");
         state.qd += Joint2::new(0.05, -0.03);
     }
+}
+
+#[test]
+fn feasible_horizon_lengthens_the_horizon_only_while_the_bound_binds() {
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let mut s = pd_settings();
+    s.target = PdTarget::FeasibleHorizon;
+    let law = PdOptimal::new(s, limits([4.0, 2.0]));
+    // On the path with a tiny error, the 5 ms target fits: the horizon mode's problem.
+    let desired = paper_desired();
+    let q = model
+        .inverse_kinematics(
+            &Task2::new(0.48, 0.13 - 1e-6),
+            crate::model::Elbow::Positive,
+        )
+        .unwrap();
+    let qd = model.jacobian(&q).try_inverse().unwrap() * desired.velocity;
+    let near = JointState2 { q, qd };
+    let p = law.build_problem(&model, &near, &desired);
+    let horizon =
+        PdOptimal::new(pd_settings(), limits([4.0, 2.0])).build_problem(&model, &near, &desired);
+    assert_eq!(p.horizon_s, 0.005);
+    assert_eq!(p, horizon);
+    // At rest on the start point (a 190 mm/s velocity error) it does not: the
+    // horizon grows until the target torque is within 1.25 times the bound.
+    let rest = JointState2 {
+        q,
+        qd: Joint2::zeros(),
+    };
+    let p = law.build_problem(&model, &rest, &desired);
+    assert!(p.horizon_s > 0.02 && p.horizon_s < 0.2, "{}", p.horizon_s);
+    let ts = TaskSpace::new(&model, &rest, &desired, &SingularityDamping::default());
+    let target_torque =
+        |h: f64| ts.torque_for(&(desired.acceleration + ts.edot * (2.0 / h) + ts.e / (h * h)));
+    let fits = |tau: Joint2| tau[0].abs() <= 5.0 && tau[1].abs() <= 2.5;
+    assert!(fits(target_torque(p.horizon_s)));
+    assert!(!fits(target_torque(p.horizon_s * 0.95)));
+}
+
+#[test]
+fn feasible_horizon_is_released_at_most_at_its_rate() {
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let mut s = pd_settings();
+    s.target = PdTarget::FeasibleHorizon;
+    let mut law = PdOptimal::new(s, limits([4.0, 2.0]));
+    let desired = paper_desired();
+    let q = model
+        .inverse_kinematics(&desired.position, crate::model::Elbow::Positive)
+        .unwrap();
+    let long = law
+        .build_problem(
+            &model,
+            &JointState2 {
+                q,
+                qd: Joint2::zeros(),
+            },
+            &desired,
+        )
+        .horizon_s;
+    law.step(
+        &model,
+        &JointState2 {
+            q,
+            qd: Joint2::zeros(),
+        },
+        &desired,
+    );
+    // Then on the path exactly: the 5 ms target fits, but the horizon only
+    // shortens by 2 % per period (T / horizon_release_s = 1 ms / 50 ms).
+    let on = JointState2 {
+        q,
+        qd: model.jacobian(&q).try_inverse().unwrap() * desired.velocity,
+    };
+    let next = law.build_problem(&model, &on, &desired).horizon_s;
+    assert!((next - long * 0.98).abs() < 1e-12, "{long} -> {next}");
+    law.reset();
+    assert_eq!(law.build_problem(&model, &on, &desired).horizon_s, 0.005);
 }
