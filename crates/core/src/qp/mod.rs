@@ -1,4 +1,6 @@
-//! Small dense convex quadratic programs solved by Hildreth's method.
+//! Small dense convex quadratic programs: general linear rows solved by
+//! Hildreth's method (below), and box constraints solved by a projected
+//! Newton method ([`ProjectedNewton`], documented in its module).
 //!
 //! # Problem
 //!
@@ -98,6 +100,9 @@
 //! allocation. Its running time is bounded by `O(N^2 M + N M^2)` set-up plus
 //! at most `max_sweeps` sweeps of `O(rows^2)` work each.
 
+mod box_qp;
 mod hildreth;
+
+pub use box_qp::{BoxQp, BoxQpReport, BoxQpSettings, BoxQpStatus, ProjectedNewton};
 
 pub use hildreth::{Hildreth, HildrethSettings, QpProblem, QpReport, QpSettingsError, QpStatus};
