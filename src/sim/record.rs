@@ -50,9 +50,9 @@ pub struct Summary {
     /// mean is over the other samples. Omitted when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub samples_without_position: u64,
-    /// Fixed velocity gains (1/s) of RMAC and pointwise optimal; null for PD-optimal.
+    /// Fixed velocity gains (1/s) of RMAC and pointwise optimal; null for the others.
     pub kv: Option<[f64; 2]>,
-    /// Fixed position gains (1/s²) of RMAC and pointwise optimal; null for PD-optimal.
+    /// Fixed position gains (1/s²) of RMAC and pointwise optimal; null for the others.
     pub kp: Option<[f64; 2]>,
     /// PD-optimal target (`horizon` or `literal`); null for the others.
     pub pd_target: Option<PdTarget>,
@@ -83,8 +83,8 @@ impl SummaryBuilder {
     /// An empty summary for this scenario.
     pub fn new(scenario: &Scenario) -> Self {
         let law = &scenario.config.law;
-        let fixed = law.kind != LawKind::PdOptimal;
-        let pd = (!fixed).then_some(&law.pd_optimal);
+        let fixed = matches!(law.kind, LawKind::Rmac | LawKind::PointwiseOptimal);
+        let pd = (law.kind == LawKind::PdOptimal).then_some(&law.pd_optimal);
         Self {
             summary: Summary {
                 law: law.kind.name().to_string(),

@@ -43,6 +43,7 @@ pub fn fallback_from_code(code: u32) -> Fallback {
         0 => Fallback::None,
         1 => Fallback::ClippedIterate,
         2 => Fallback::Saturated,
+        4 => Fallback::ShiftedPlan,
         _ => Fallback::ZeroTorque,
     }
 }

@@ -7,7 +7,7 @@ pub mod tracking;
 
 use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{JointState2, Scara, Task2};
-use crate::path::{AnyPath, Path, PathSample};
+use crate::path::{AnyPath, Path, PathPreview, PathSample};
 use tracking::{TrackingMonitor, TrackingSettings};
 
 /// What one cycle computed.
@@ -79,7 +79,13 @@ impl Controller {
     /// Runs one cycle at time `t_s` on the measured `state`.
     pub fn step(&mut self, t_s: f64, state: &JointState2) -> ControlStep {
         let (desired, tip, error) = self.observe(t_s, state);
-        let out = self.law.step(&self.model, state, &desired);
+        let preview = PathPreview::Along {
+            path: &self.path,
+            t_s,
+        };
+        let out = self
+            .law
+            .step_with_preview(&self.model, state, &desired, &preview);
         let mut diagnostics = out.diagnostics;
         // The one check before the torque leaves the core, whatever the law returned.
         let (tau, at_bound, finite) = self.limits.bound(&out.tau);

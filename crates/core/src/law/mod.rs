@@ -1,10 +1,12 @@
-//! The three bounded-torque control laws behind one trait.
+//! The bounded-torque control laws behind one trait: the paper's three and
+//! a model-predictive law.
 //!
 //! Every law maps (desired tip motion, measured joint state) to a torque with
 //! `|tau_i| <= tau_max_i`, plus diagnostics. Laws are pure and deterministic and
 //! allocate nothing in [`ControlLaw::step`]; the QP scratch space lives in the law.
 
 mod limits;
+mod mpc;
 mod pd_optimal;
 mod pointwise_optimal;
 mod rmac;
@@ -12,6 +14,7 @@ mod settings;
 mod task_space;
 
 pub use limits::{BoundedTorque, TorqueLimits, TorqueLimitsError};
+pub use mpc::{Mpc, MpcProblem, MpcQp, MpcSettings, INTERVALS, INTERVAL_PERIODS, VARIABLES};
 pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdProblem, PdQp, PdTarget};
 pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
 pub use rmac::{Rmac, RmacSettings};
@@ -19,7 +22,7 @@ pub use settings::LawSettings;
 pub use task_space::{SingularityDamping, TaskSpace};
 
 use crate::model::{Joint2, JointState2, Scara};
-use crate::path::PathSample;
+use crate::path::{PathPreview, PathSample};
 use crate::qp::QpStatus;
 use serde::{Deserialize, Serialize};
 
@@ -34,6 +37,8 @@ pub enum LawKind {
     /// The paper's pointwise PD-optimal control: a QP in the four gains.
     #[default]
     PdOptimal,
+    /// Model-predictive control: a 100 ms torque plan, one box QP per cycle.
+    Mpc,
 }
 
 impl LawKind {
@@ -43,14 +48,20 @@ impl LawKind {
             Self::Rmac => "rmac",
             Self::PointwiseOptimal => "pointwise-optimal",
             Self::PdOptimal => "pd-optimal",
+            Self::Mpc => "mpc",
         }
     }
 
     /// Parses a command-line name.
     pub fn from_name(name: &str) -> Option<Self> {
-        [Self::Rmac, Self::PointwiseOptimal, Self::PdOptimal]
-            .into_iter()
-            .find(|k| k.name() == name)
+        [
+            Self::Rmac,
+            Self::PointwiseOptimal,
+            Self::PdOptimal,
+            Self::Mpc,
+        ]
+        .into_iter()
+        .find(|k| k.name() == name)
     }
 }
 
@@ -62,7 +73,8 @@ pub enum Fallback {
     #[default]
     None = 0,
     /// The QP stopped early (iteration cap or infeasible); its last iterate,
-    /// projected onto k >= 0, was used and the torque clipped to the bound.
+    /// made feasible (PD-optimal: projected onto k >= 0; MPC: its iterates
+    /// are inside the box), was used and the torque clipped to the bound.
     ClippedIterate = 1,
     /// The QP could not be set up (non-finite or degenerate data); the law's
     /// unconstrained answer (RMAC's torque; for PD-optimal the feed-forward with
@@ -70,6 +82,9 @@ pub enum Fallback {
     Saturated = 2,
     /// The law's output was not finite; zero torque was commanded.
     ZeroTorque = 3,
+    /// The model-predictive QP could not be set up or factored: the previous
+    /// plan, shifted by one period and clipped, was used.
+    ShiftedPlan = 4,
 }
 
 /// Diagnostics of one law step.
@@ -106,6 +121,20 @@ pub trait ControlLaw {
     /// with the controller's `model`.
     fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput;
 
+    /// The same step with a `preview` of the path ahead, for a law that
+    /// plans; `desired` is the preview at t_k. The default ignores the
+    /// preview (the three paper laws need only the present).
+    fn step_with_preview(
+        &mut self,
+        model: &Scara,
+        state: &JointState2,
+        desired: &PathSample,
+        preview: &PathPreview<'_>,
+    ) -> LawOutput {
+        let _ = preview;
+        self.step(model, state, desired)
+    }
+
     /// Forgets state carried between cycles (QP warm start, previous torque).
     fn reset(&mut self) {}
 }
@@ -121,6 +150,8 @@ pub enum AnyLaw {
     PointwiseOptimal(PointwiseOptimal),
     /// See [`PdOptimal`].
     PdOptimal(PdOptimal),
+    /// See [`Mpc`].
+    Mpc(Mpc),
 }
 
 impl AnyLaw {
@@ -130,6 +161,7 @@ impl AnyLaw {
             Self::Rmac(_) => LawKind::Rmac,
             Self::PointwiseOptimal(_) => LawKind::PointwiseOptimal,
             Self::PdOptimal(_) => LawKind::PdOptimal,
+            Self::Mpc(_) => LawKind::Mpc,
         }
     }
 }
@@ -140,6 +172,22 @@ impl ControlLaw for AnyLaw {
             Self::Rmac(l) => l.step(model, state, desired),
             Self::PointwiseOptimal(l) => l.step(model, state, desired),
             Self::PdOptimal(l) => l.step(model, state, desired),
+            Self::Mpc(l) => l.step(model, state, desired),
+        }
+    }
+
+    fn step_with_preview(
+        &mut self,
+        model: &Scara,
+        state: &JointState2,
+        desired: &PathSample,
+        preview: &PathPreview<'_>,
+    ) -> LawOutput {
+        match self {
+            Self::Rmac(l) => l.step_with_preview(model, state, desired, preview),
+            Self::PointwiseOptimal(l) => l.step_with_preview(model, state, desired, preview),
+            Self::PdOptimal(l) => l.step_with_preview(model, state, desired, preview),
+            Self::Mpc(l) => l.step_with_preview(model, state, desired, preview),
         }
     }
 
@@ -148,6 +196,7 @@ impl ControlLaw for AnyLaw {
             Self::Rmac(l) => l.reset(),
             Self::PointwiseOptimal(l) => l.reset(),
             Self::PdOptimal(l) => l.reset(),
+            Self::Mpc(l) => l.reset(),
         }
     }
 }

@@ -2,8 +2,9 @@
 //! three, each checking itself, and the one place that turns them into a law.
 
 use super::{
-    check_weights, AnyLaw, LawKind, PdOptimal, PdOptimalSettings, PointwiseOptimal,
-    PointwiseOptimalSettings, Rmac, RmacSettings, SingularityDamping, TorqueLimits,
+    check_weights, AnyLaw, LawKind, Mpc, MpcSettings, PdOptimal, PdOptimalSettings,
+    PointwiseOptimal, PointwiseOptimalSettings, Rmac, RmacSettings, SingularityDamping,
+    TorqueLimits,
 };
 use crate::qp::HildrethSettings;
 use crate::settings::{non_negative_each, SettingsError};
@@ -30,6 +31,8 @@ pub struct LawSettings {
     pub pd_optimal: PdOptimalSettings,
     /// Pointwise optimal's own settings (`[law.pointwise_optimal]`).
     pub pointwise_optimal: PointwiseOptimalSettings,
+    /// The model-predictive law's settings (`[law.mpc]`).
+    pub mpc: MpcSettings,
     /// Hildreth solver settings of both QP laws (`[law.qp]`).
     pub qp: HildrethSettings,
     /// Inverse-Jacobian damping near singularities (`[law.singularity]`).
@@ -45,6 +48,7 @@ impl Default for LawSettings {
             q_weights: [1.0, 1.0],
             pd_optimal: PdOptimalSettings::default(),
             pointwise_optimal: PointwiseOptimalSettings::default(),
+            mpc: MpcSettings::default(),
             qp: HildrethSettings::default(),
             singularity: SingularityDamping::default(),
         }
@@ -69,6 +73,7 @@ impl LawSettings {
         self.pointwise_optimal
             .validate()
             .map_err(|e| e.within("pointwise_optimal"))?;
+        self.mpc.validate().map_err(|e| e.within("mpc"))?;
         self.qp
             .validate()
             .map_err(|e| SettingsError::from(e).within("qp"))?;
@@ -107,6 +112,14 @@ impl LawSettings {
                     damping: self.singularity,
                     qp: self.qp,
                     ..self.pd_optimal
+                },
+                limits,
+            )),
+            LawKind::Mpc => AnyLaw::Mpc(Mpc::new(
+                MpcSettings {
+                    control_period_s,
+                    damping: self.singularity,
+                    ..self.mpc
                 },
                 limits,
             )),

@@ -53,6 +53,39 @@ impl Path for AnyPath {
     }
 }
 
+/// The path ahead of the control time t_k, for a law that plans: either the
+/// path itself from t_k on, or (when a law is stepped without a path, as by
+/// [`ControlLaw::step`](crate::law::ControlLaw::step)) the sample at t_k
+/// extrapolated with its acceleration held.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PathPreview<'a> {
+    /// The path, sampled at `t_s + ahead`.
+    Along {
+        /// The path.
+        path: &'a AnyPath,
+        /// The control time t_k (s).
+        t_s: f64,
+    },
+    /// The sample at t_k, moved on at constant acceleration.
+    Extrapolated(PathSample),
+}
+
+impl PathPreview<'_> {
+    /// The desired motion `ahead_s` seconds after t_k.
+    pub fn ahead(&self, ahead_s: f64) -> PathSample {
+        match self {
+            Self::Along { path, t_s } => path.sample(t_s + ahead_s),
+            Self::Extrapolated(s) => PathSample {
+                position: s.position
+                    + s.velocity * ahead_s
+                    + s.acceleration * (0.5 * ahead_s * ahead_s),
+                velocity: s.velocity + s.acceleration * ahead_s,
+                acceleration: s.acceleration,
+            },
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
