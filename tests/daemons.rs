@@ -18,7 +18,7 @@ fn trace(dir: &std::path::Path) -> String {
 fn lockstep_launch_equals_the_offline_simulator_bit_for_bit() {
     let _turn = take_turn();
     let env = TestEnv::new("lockstep");
-    for law in ["pd-optimal", "pointwise-optimal", "rmac"] {
+    for law in ["pd-optimal", "pointwise-optimal", "rmac", "mpc"] {
         let cfg = env.config("lockstep.toml", "lockstep", NO_FIFO);
         let (ipc, offline) = (
             env.path(&format!("ipc-{law}")),

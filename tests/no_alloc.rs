@@ -2,7 +2,7 @@
 //! `Controller::step` (law, QP, model, path and bound check) for every law.
 
 use pointwise::config::{Config, Scenario};
-use pointwise::law::LawKind;
+use pointwise::law::{LawKind, PdTarget};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -36,9 +36,16 @@ fn allocations() -> u64 {
 
 #[test]
 fn a_control_cycle_allocates_nothing_for_any_law() {
-    for law in [LawKind::Rmac, LawKind::PointwiseOptimal, LawKind::PdOptimal] {
+    for (law, target) in [
+        (LawKind::Rmac, PdTarget::Horizon),
+        (LawKind::PointwiseOptimal, PdTarget::Horizon),
+        (LawKind::PdOptimal, PdTarget::Horizon),
+        (LawKind::PdOptimal, PdTarget::FeasibleHorizon),
+        (LawKind::Mpc, PdTarget::Horizon),
+    ] {
         let mut config = Config::default();
         config.law.kind = law;
+        config.law.pd_optimal.target = target;
         config.law.pd_optimal.joint_velocity_limit_rad_s = Some([5.0, 5.0]);
         config.law.pd_optimal.torque_rate_limit_nm_s = Some([1000.0, 1000.0]);
         let scenario = Scenario::new(config).unwrap();

@@ -517,7 +517,10 @@ pub fn run(
     };
     let mut lp = Loop {
         ports,
-        controller: scenario.make_controller(),
+        // A held controller has no last step: its plans run past the path's end.
+        controller: scenario
+            .make_controller()
+            .with_run_end_s((!options.hold).then(|| scenario.time_of_step(scenario.steps))),
         scenario: scenario.clone(),
         safety: cfg.safety,
         torque_limits: scenario.limits,

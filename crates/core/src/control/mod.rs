@@ -38,6 +38,7 @@ pub struct Controller {
     law: AnyLaw,
     limits: TorqueLimits,
     tracking: TrackingMonitor,
+    run_end_s: Option<f64>,
 }
 
 impl Controller {
@@ -57,7 +58,15 @@ impl Controller {
             law,
             limits,
             tracking: TrackingMonitor::new(tracking),
+            run_end_s: None,
         }
+    }
+
+    /// The same controller for a run that ends at `run_end_s` (s), or has no
+    /// end (`None`, the default): a planning law counts nothing after it.
+    pub fn with_run_end_s(mut self, run_end_s: Option<f64>) -> Self {
+        self.run_end_s = run_end_s;
+        self
     }
 
     /// The torque bound this controller enforces.
@@ -82,6 +91,7 @@ impl Controller {
         let preview = PathPreview::Along {
             path: &self.path,
             t_s,
+            until_s: self.run_end_s.unwrap_or(f64::INFINITY),
         };
         let out = self
             .law

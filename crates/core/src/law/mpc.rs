@@ -22,7 +22,9 @@
 //!    periods); at each interval's start the dynamics are linearised (finite
 //!    differences in q and q̇, the exact M⁻¹ in τ) and discretised to
 //!    second order in the interval's length.
-//! 3. **Cost.** At the end of every interval: the squared tip position error
+//! 3. **Cost.** At the end of every interval inside the run (the first one
+//!    always; nodes after the run's last step are not counted, so a run that
+//!    ends with its path does not brake for the path's hold): the squared tip position error
 //!    plus `velocity_weight_s²` times the squared tip velocity error against
 //!    the path at that time (from the [`PathPreview`]), weighted by the
 //!    interval's length; plus `rate_weight_m2_s2` times the integral of the
@@ -223,7 +225,12 @@ impl Mpc {
                 }
                 x = integrate(model, &x, &nominal[j], INTERVAL_PERIODS[j], period);
 
-                let target = preview.ahead(f64::from(STARTS[j + 1]) * period);
+                let ahead = f64::from(STARTS[j + 1]) * period;
+                // Nothing after the run's end counts (the first node always).
+                if j > 0 && !preview.within_run(ahead) {
+                    continue;
+                }
+                let target = preview.ahead(ahead);
                 let q = Joint2::new(x[0], x[1]);
                 let qd = Joint2::new(x[2], x[3]);
                 let jac = model.jacobian(&q);

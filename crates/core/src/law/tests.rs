@@ -36,7 +36,7 @@ fn po_settings(kv: f64, kp: f64) -> PointwiseOptimalSettings {
     }
 }
 
-fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 6] {
+fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 7] {
     let mut literal = pd_settings();
     literal.target = PdTarget::Literal;
     let mut feasible = pd_settings();
@@ -58,6 +58,7 @@ fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 6] {
         AnyLaw::PdOptimal(PdOptimal::new(constrained, limits(t))),
         AnyLaw::PdOptimal(PdOptimal::new(literal, limits(t))),
         AnyLaw::PdOptimal(PdOptimal::new(feasible, limits(t))),
+        AnyLaw::Mpc(Mpc::new(MpcSettings::default(), limits(t))),
     ]
 }
 
@@ -368,4 +369,161 @@ fn feasible_horizon_is_released_at_most_at_its_rate() {
     assert!((next - long * 0.98).abs() < 1e-12, "{long} -> {next}");
     law.reset();
     assert_eq!(law.build_problem(&model, &on, &desired).horizon_s, 0.005);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// The model-predictive law with a preview of a real path, warm-started
+    /// over several cycles from random states: every torque finite and in
+    /// its bound, and a plan that is carried only while it is finite.
+    #[test]
+    fn mpc_along_a_path_is_bounded_and_finite(
+        q1 in -7.0..7.0f64, q2 in elbow_angle(),
+        w1 in -50.0..50.0f64, w2 in -50.0..50.0f64,
+        t0 in -0.5..3.0f64,
+        scale in 0.1..3.0f64,
+        t1 in 0.0..10.0f64, t2 in 0.0..10.0f64,
+        steps in 1usize..5,
+    ) {
+        use crate::path::{AnyPath, Circle, Path, PathPreview};
+        let model = Scara::new(ScaraParams::PAPER.with_masses_scaled(scale)).unwrap();
+        let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.25, 0.0, 2.0).unwrap());
+        let mut law = Mpc::new(MpcSettings::default(), limits([t1, t2]));
+        let mut state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
+        for k in 0..steps {
+            let t = t0 + k as f64 * 1e-3;
+            let preview = PathPreview::Along { path: &path, t_s: t, until_s: 1.5 };
+            let out = law.step_with_preview(&model, &state, &path.sample(t), &preview);
+            prop_assert!(out.tau.iter().all(|v| v.is_finite()), "{:?}", out);
+            prop_assert!(out.tau[0].abs() <= t1 && out.tau[1].abs() <= t2, "{:?}", out);
+            state.qd += Joint2::new(0.01, -0.02);
+        }
+    }
+}
+
+#[test]
+fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
+    use crate::path::{AnyPath, Circle, Path, PathPreview};
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let path =
+        AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
+    let desired = path.sample(0.0);
+    let q = model
+        .inverse_kinematics(&desired.position, crate::model::Elbow::Positive)
+        .unwrap();
+    // On the path and moving with it, against the same arm: the tip stays
+    // on the path, and after the cold start's first plans settle the torque
+    // is the path's inverse dynamics.
+    let on = JointState2 {
+        q,
+        qd: model.jacobian(&q).try_inverse().unwrap() * desired.velocity,
+    };
+    let mut law = Mpc::new(MpcSettings::default(), limits([4.0, 2.0]));
+    let options = crate::plant::PlantOptions {
+        step_s: 1e-4,
+        substeps: 10,
+        effects: Default::default(),
+    };
+    let mut plant = crate::plant::Plant::new(model, options, on);
+    let mut last = (Joint2::zeros(), Joint2::zeros());
+    for k in 0..60 {
+        let t = k as f64 * 1e-3;
+        let state = plant.true_state();
+        let d = path.sample(t);
+        let preview = PathPreview::Along {
+            path: &path,
+            t_s: t,
+            until_s: f64::INFINITY,
+        };
+        let out = law.step_with_preview(&model, &state, &d, &preview);
+        assert_eq!(
+            out.diagnostics.qp_status,
+            Some(crate::qp::QpStatus::Solved),
+            "k = {k}"
+        );
+        let error = (d.position - model.forward_kinematics(&state.q)).norm();
+        assert!(error < 2e-6, "k = {k}: {error} m off the path");
+        let ts = TaskSpace::new(&model, &state, &d, &SingularityDamping::default());
+        last = (out.tau, ts.torque_for(&d.acceleration));
+        plant.step(&limits([4.0, 2.0]).bound(&out.tau).0);
+    }
+    assert!((last.0 - last.1).amax() < 5e-3, "{} vs {}", last.0, last.1);
+    let preview = PathPreview::Along {
+        path: &path,
+        t_s: 0.0,
+        until_s: f64::INFINITY,
+    };
+    // At rest on the start point: the first torque pushes the tip along the
+    // path's velocity, joint 1 at its bound.
+    let mut cold = Mpc::new(MpcSettings::default(), limits([4.0, 2.0]));
+    let rest = JointState2 {
+        q,
+        qd: Joint2::zeros(),
+    };
+    let first = cold.step_with_preview(&model, &rest, &desired, &preview);
+    assert_eq!(first.diagnostics.torque_at_bound & 1, 1, "{first:?}");
+    let push = model.jacobian(&q) * model.forward_dynamics(&q, &Joint2::zeros(), &first.tau);
+    assert!(push.dot(&desired.velocity) > 0.0);
+    // The next problem starts from the shifted plan: its warm start is the
+    // answer of the previous cycle, so the solver needs few iterations.
+    let problem = cold.build_problem(&model, &rest, &desired, &preview);
+    assert!((problem.start[0] * 4.0 - first.tau[0]).abs() < 1e-12);
+    // A reset forgets the plan.
+    cold.reset();
+    let again = cold.step_with_preview(&model, &rest, &desired, &preview);
+    assert_eq!(again, first);
+}
+
+#[test]
+fn mpc_falls_back_to_its_shifted_plan_when_the_qp_cannot_be_set_up() {
+    use crate::path::{AnyPath, Circle, Path, PathPreview};
+    let model = Scara::new(ScaraParams::PAPER).unwrap();
+    let path =
+        AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
+    let desired = path.sample(0.0);
+    let q = model
+        .inverse_kinematics(&desired.position, crate::model::Elbow::Positive)
+        .unwrap();
+    let mut law = Mpc::new(MpcSettings::default(), limits([4.0, 2.0]));
+    let preview = PathPreview::Along {
+        path: &path,
+        t_s: 0.0,
+        until_s: f64::INFINITY,
+    };
+    let good = law.step_with_preview(
+        &model,
+        &JointState2 {
+            q,
+            qd: Joint2::zeros(),
+        },
+        &desired,
+        &preview,
+    );
+    let shifted = law
+        .build_problem(
+            &model,
+            &JointState2 {
+                q,
+                qd: Joint2::zeros(),
+            },
+            &desired,
+            &preview,
+        )
+        .start;
+    let bad = JointState2 {
+        q: Joint2::new(f64::NAN, q[1]),
+        qd: Joint2::zeros(),
+    };
+    let out = law.step_with_preview(&model, &bad, &desired, &preview);
+    assert_eq!(out.diagnostics.fallback, Fallback::ShiftedPlan);
+    assert_eq!(
+        out.diagnostics.qp_status,
+        Some(crate::qp::QpStatus::NonFinite)
+    );
+    assert!(
+        (out.tau[0] - shifted[0] * 4.0).abs() < 1e-12
+            && (out.tau[1] - shifted[1] * 2.0).abs() < 1e-12
+    );
+    assert!(good.tau.iter().all(|v| v.is_finite()));
 }

@@ -149,7 +149,8 @@ impl Scenario {
         self.config.law.build(self.limits, self.control_period_s)
     }
 
-    /// A fresh controller: the controller's model, the path, a fresh law and the bound.
+    /// A fresh controller: the controller's model, the path, a fresh law, the
+    /// bound, the tracking verdict and the run's end (t_N).
     pub fn make_controller(&self) -> Controller {
         Controller::new(
             self.controller_model,
@@ -158,6 +159,7 @@ impl Scenario {
             self.limits,
             self.config.tracking,
         )
+        .with_run_end_s(Some(self.time_of_step(self.steps)))
     }
 
     /// A fresh plant at the initial state.
