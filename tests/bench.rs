@@ -56,7 +56,7 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
     ] {
         assert_percentiles(key, &r[key], 150);
     }
-    for law in ["rmac", "pointwise-optimal", "pd-optimal"] {
+    for law in ["rmac", "pointwise-optimal", "pd-optimal", "mpc"] {
         // Five offline paper runs of 1983 steps each.
         assert_percentiles(law, &r["law_compute_ns"][law], 5 * 1983);
     }

@@ -172,7 +172,7 @@ fn paper_writes_every_run_and_reproduces_the_settled_points() {
     assert!(md.contains("## Model error (Fig. 8)"));
     let report = read_json(&dir.join("paper.json"));
     let runs = report["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 58);
+    assert_eq!(runs.len(), 72);
     let find = |label: &str, scale: f64| {
         runs.iter()
             .find(|r| r["spec"]["label"] == label && r["spec"]["model_scale"] == scale)
@@ -192,6 +192,19 @@ fn paper_writes_every_run_and_reproduces_the_settled_points() {
         assert!(mean("pd-optimal", 1.0) < mean(&format!("rmac {g}"), 1.0));
         assert!(mean("pd-optimal", 1.0) < mean(&format!("pointwise-optimal {g}"), 1.0));
     }
+    // Beyond the paper: the feasible-horizon target and the model-predictive
+    // law both track the circle with less mean error than the paper's law,
+    // without a larger maximum error, at every model scale of the sweep.
+    for scale in [0.3, 0.5, 0.7, 1.0, 1.2, 1.5] {
+        assert!(
+            mean("pd-optimal feasible-horizon target", scale) < mean("pd-optimal", scale),
+            "{scale}"
+        );
+        assert!(mean("mpc", scale) < mean("pd-optimal", scale), "{scale}");
+    }
+    let max = |label: &str| find(label, 1.0)["max_path_error_mm"].as_f64().unwrap();
+    assert!(max("mpc") <= max("pd-optimal"));
+    assert!(mean("mpc", 1.0) < mean("pd-optimal feasible-horizon target", 1.0));
     // Every run stays inside the torque bound.
     for r in runs {
         let t = &r["summary"]["max_abs_torque_nm"];

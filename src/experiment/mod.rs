@@ -1,6 +1,7 @@
 //! The paper's experiment (Hyun et al. 1988, section 5) as one function: the
 //! three laws on the circle at the paper's gains, the PD-optimal control runs,
-//! and the model-error sweep of Fig. 8.
+//! and the model-error sweep of Fig. 8; beside them, marked as beyond the
+//! paper, PD-optimal's feasible-horizon target and the model-predictive law.
 
 use crate::config::{Config, Scenario, ScenarioError};
 use crate::law::{LawKind, PdTarget};
@@ -73,6 +74,14 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         target: Some(target),
         model_scale: scale,
     };
+    let mpc = |scale: f64, group| RunSpec {
+        label: "mpc".to_string(),
+        group,
+        law: LawKind::Mpc,
+        gains: None,
+        target: None,
+        model_scale: scale,
+    };
     let control_gains = (2.0 / h, 1.0 / (h * h));
     for law in [LawKind::Rmac, LawKind::PointwiseOptimal] {
         for g in PAPER_GAINS {
@@ -80,6 +89,8 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         }
     }
     specs.push(pd(PdTarget::Horizon, 1.0, "exact-model"));
+    specs.push(pd(PdTarget::FeasibleHorizon, 1.0, "beyond-the-paper"));
+    specs.push(mpc(1.0, "beyond-the-paper"));
     specs.push(fixed(
         LawKind::PointwiseOptimal,
         control_gains,
@@ -101,6 +112,8 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
             "model-error",
         ));
         specs.push(pd(PdTarget::Horizon, scale, "model-error"));
+        specs.push(pd(PdTarget::FeasibleHorizon, scale, "model-error"));
+        specs.push(mpc(scale, "model-error"));
     }
     specs
 }
@@ -163,10 +176,10 @@ impl PaperReport {
                 md,
                 "| {}{} | {:.3} | {:.3} | {} | {:.3}, {:.3} | {:.1} % | {:.1} / {} | {} | {} |",
                 r.spec.label,
-                if r.spec.group == "control" {
-                    " (control)"
-                } else {
-                    ""
+                match r.spec.group {
+                    "control" => " (control)",
+                    "beyond-the-paper" => " (beyond the paper)",
+                    _ => "",
                 },
                 s.max_path_error_mm,
                 s.mean_path_error_mm,

@@ -218,7 +218,12 @@ pub fn law_compute(
     repeats: u32,
 ) -> Result<Vec<(LawKind, Percentiles)>, pointwise::config::ScenarioError> {
     let mut out = Vec::new();
-    for law in [LawKind::Rmac, LawKind::PointwiseOptimal, LawKind::PdOptimal] {
+    for law in [
+        LawKind::Rmac,
+        LawKind::PointwiseOptimal,
+        LawKind::PdOptimal,
+        LawKind::Mpc,
+    ] {
         let mut c = config.clone();
         c.law.kind = law;
         let scenario = Scenario::new(c)?;
@@ -306,7 +311,7 @@ mod tests {
         let mut c = Config::default();
         c.timing.duration_s = Some(0.05);
         let r = law_compute(&c, 1).unwrap();
-        assert_eq!(r.len(), 3);
+        assert_eq!(r.len(), 4);
         assert!(r.iter().all(|(_, p)| p.count == 51 && p.p50 > 0.0));
     }
 }
