@@ -108,8 +108,9 @@ pub struct ScenarioArgs {
 }
 
 fn parse_law(s: &str) -> Result<LawKind, String> {
-    LawKind::from_name(s)
-        .ok_or_else(|| format!("unknown law {s:?}; expected rmac, pointwise-optimal or pd-optimal"))
+    LawKind::from_name(s).ok_or_else(|| {
+        format!("unknown law {s:?}; expected rmac, pointwise-optimal, pd-optimal or mpc")
+    })
 }
 
 impl ScenarioArgs {
