@@ -20,9 +20,11 @@
 //!    pushes them out of the box (`z_i <= lower_i + eps` and `q_i > 0`, or
 //!    `z_i >= upper_i - eps` and `q_i < 0`), with `eps` the size of the
 //!    projected gradient (capped at 1e-3 of the box).
-//! 2. The Newton step on the other (free) variables: `H_FF d_F = -q_F`,
-//!    `d = 0` on the binding set (one Cholesky factorisation of the reduced
-//!    Hessian, kept at full size with unit rows for the binding variables).
+//! 2. The Newton step on the other (free) variables, `H_FF d_F = -q_F`, and
+//!    a diagonally scaled gradient step `d_i = -q_i / H_ii` on the binding set,
+//!    which the projection below puts onto the bound (one Cholesky
+//!    factorisation of the reduced Hessian, kept at full size with unit rows
+//!    for the binding variables; the coupling between the sets is dropped).
 //! 3. A projected Armijo search: the first `alpha = 1, 1/2, 1/4, …` with
 //!    `f(P(z + alpha d)) <= f(z) + 1e-4 q' (P(z + alpha d) - z)`, `P` the
 //!    projection onto the box. When no step of the 40 tried decreases `f`,
@@ -211,8 +213,14 @@ impl ProjectedNewton {
                         reduced[(i, j)] = 0.0;
                         reduced[(j, i)] = 0.0;
                     }
+                    // A diagonally scaled gradient step, which the
+                    // projection puts onto the bound.
                     reduced[(i, i)] = 1.0;
-                    rhs[i] = 0.0;
+                    rhs[i] = if p.h[(i, i)] > 0.0 {
+                        -q[i] / p.h[(i, i)]
+                    } else {
+                        -q[i]
+                    };
                 }
             }
             let Some(chol) = reduced.cholesky() else {
