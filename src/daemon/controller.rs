@@ -464,8 +464,18 @@ impl Loop {
         }
     }
 
-    /// The once-per-second summary, logged between cycles.
-    fn log_last_second(&self, logged: &mut (u64, u64, u64, u64)) {
+    /// The once-per-second summary, logged between cycles; the first one
+    /// after the path was lost also warns once (`warned`).
+    fn log_last_second(&self, logged: &mut (u64, u64, u64, u64), warned: &mut bool) {
+        if let (false, Some(t)) = (*warned, self.controller.tracking_lost_at_s()) {
+            let tracking = &self.scenario.config.tracking;
+            tracing::warn!(
+                "controller: tracking lost at t = {t:.3} s: the path error stayed above {} mm for {} s",
+                tracking.lost_error_m * 1e3,
+                tracking.lost_after_s
+            );
+            *warned = true;
+        }
         let r = &self.report;
         tracing::info!(
             cycles = r.cycles - logged.0,
@@ -550,6 +560,7 @@ pub fn run(
 
     let mut log_at = monotonic_ns() + 1_000_000_000;
     let mut logged = (0u64, 0u64, 0u64, 0u64);
+    let mut tracking_warned = false;
     let stop_reason = loop {
         if stop_requested() {
             break StopReason::Signal;
@@ -571,7 +582,7 @@ pub fn run(
         let now = monotonic_ns();
         if now >= log_at {
             log_at = now + 1_000_000_000;
-            lp.log_last_second(&mut logged);
+            lp.log_last_second(&mut logged, &mut tracking_warned);
         }
     };
     if stop_reason == StopReason::Signal {
