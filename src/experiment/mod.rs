@@ -1,6 +1,7 @@
 //! The paper's experiment (Hyun et al. 1988, section 5) as one function: the
 //! three laws on the circle at the paper's gains, the PD-optimal control runs,
-//! and the model-error sweep of Fig. 8.
+//! and the model-error sweep of Fig. 8; beside them, marked as beyond the
+//! paper, PD-optimal's feasible-horizon target and the model-predictive law.
 
 use crate::config::{Config, Scenario, ScenarioError};
 use crate::law::{LawKind, PdTarget};
@@ -65,11 +66,20 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         label: match target {
             PdTarget::Horizon => "pd-optimal".to_string(),
             PdTarget::Literal => "pd-optimal literal target".to_string(),
+            PdTarget::FeasibleHorizon => "pd-optimal feasible-horizon target".to_string(),
         },
         group,
         law: LawKind::PdOptimal,
         gains: None,
         target: Some(target),
+        model_scale: scale,
+    };
+    let mpc = |scale: f64, group| RunSpec {
+        label: "mpc".to_string(),
+        group,
+        law: LawKind::Mpc,
+        gains: None,
+        target: None,
         model_scale: scale,
     };
     let control_gains = (2.0 / h, 1.0 / (h * h));
@@ -79,6 +89,8 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         }
     }
     specs.push(pd(PdTarget::Horizon, 1.0, "exact-model"));
+    specs.push(pd(PdTarget::FeasibleHorizon, 1.0, "beyond-the-paper"));
+    specs.push(mpc(1.0, "beyond-the-paper"));
     specs.push(fixed(
         LawKind::PointwiseOptimal,
         control_gains,
@@ -100,6 +112,8 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
             "model-error",
         ));
         specs.push(pd(PdTarget::Horizon, scale, "model-error"));
+        specs.push(pd(PdTarget::FeasibleHorizon, scale, "model-error"));
+        specs.push(mpc(scale, "model-error"));
     }
     specs
 }
@@ -162,10 +176,10 @@ impl PaperReport {
                 md,
                 "| {}{} | {:.3} | {:.3} | {} | {:.3}, {:.3} | {:.1} % | {:.1} / {} | {} | {} |",
                 r.spec.label,
-                if r.spec.group == "control" {
-                    " (control)"
-                } else {
-                    ""
+                match r.spec.group {
+                    "control" => " (control)",
+                    "beyond-the-paper" => " (beyond the paper)",
+                    _ => "",
                 },
                 s.max_path_error_mm,
                 s.mean_path_error_mm,

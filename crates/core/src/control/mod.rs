@@ -3,10 +3,12 @@
 
 pub mod safety;
 pub mod supervisor;
+pub mod tracking;
 
 use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{JointState2, Scara, Task2};
-use crate::path::{AnyPath, Path, PathSample};
+use crate::path::{AnyPath, Path, PathPreview, PathSample};
+use tracking::{TrackingMonitor, TrackingSettings};
 
 /// What one cycle computed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -23,6 +25,8 @@ pub struct ControlStep {
     pub tau: BoundedTorque,
     /// The law's diagnostics.
     pub diagnostics: LawDiagnostics,
+    /// True from the cycle at which the path was lost on (see [`tracking`]).
+    pub tracking_lost: bool,
 }
 
 /// The controller's pure core: model, path, law and bound. No IPC, no logging,
@@ -33,18 +37,36 @@ pub struct Controller {
     path: AnyPath,
     law: AnyLaw,
     limits: TorqueLimits,
+    tracking: TrackingMonitor,
+    run_end_s: Option<f64>,
 }
 
 impl Controller {
     /// A controller from its parts: the controller's `model` of the arm, the
-    /// desired `path`, a fresh `law` and the torque bound it enforces.
-    pub fn new(model: Scara, path: AnyPath, law: AnyLaw, limits: TorqueLimits) -> Self {
+    /// desired `path`, a fresh `law`, the torque bound it enforces and when it
+    /// counts the path as lost.
+    pub fn new(
+        model: Scara,
+        path: AnyPath,
+        law: AnyLaw,
+        limits: TorqueLimits,
+        tracking: TrackingSettings,
+    ) -> Self {
         Self {
             model,
             path,
             law,
             limits,
+            tracking: TrackingMonitor::new(tracking),
+            run_end_s: None,
         }
+    }
+
+    /// The same controller for a run that ends at `run_end_s` (s), or has no
+    /// end (`None`, the default): a planning law counts nothing after it.
+    pub fn with_run_end_s(mut self, run_end_s: Option<f64>) -> Self {
+        self.run_end_s = run_end_s;
+        self
     }
 
     /// The torque bound this controller enforces.
@@ -66,7 +88,14 @@ impl Controller {
     /// Runs one cycle at time `t_s` on the measured `state`.
     pub fn step(&mut self, t_s: f64, state: &JointState2) -> ControlStep {
         let (desired, tip, error) = self.observe(t_s, state);
-        let out = self.law.step(&self.model, state, &desired);
+        let preview = PathPreview::Along {
+            path: &self.path,
+            t_s,
+            until_s: self.run_end_s.unwrap_or(f64::INFINITY),
+        };
+        let out = self
+            .law
+            .step_with_preview(&self.model, state, &desired, &preview);
         let mut diagnostics = out.diagnostics;
         // The one check before the torque leaves the core, whatever the law returned.
         let (tau, at_bound, finite) = self.limits.bound(&out.tau);
@@ -77,6 +106,7 @@ impl Controller {
         if !diagnostics.gains.iter().all(|g| g.is_finite()) {
             diagnostics.gains = [0.0; 4];
         }
+        let tracking_lost = self.tracking.observe(t_s, error[0].hypot(error[1]));
         ControlStep {
             t_s,
             desired,
@@ -84,12 +114,19 @@ impl Controller {
             error,
             tau,
             diagnostics,
+            tracking_lost,
         }
     }
 
     /// The law this controller runs.
     pub fn law(&self) -> &AnyLaw {
         &self.law
+    }
+
+    /// The time (s) of the cycle at which the path was lost, if it was. A
+    /// [`reset`](Self::reset) keeps it: it describes the controller's run.
+    pub fn tracking_lost_at_s(&self) -> Option<f64> {
+        self.tracking.lost_at_s()
     }
 
     /// Forgets the law's carried state (after a fault or a restart).
