@@ -23,6 +23,7 @@ fn main() -> ExitCode {
         Command::Plot(a) => cli::plot::run(a),
         Command::Model(a) => cli::model::run(a),
         Command::Scenario(a) => cli::scenario::run(a),
+        Command::Check(a) => cli::check::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -201,3 +201,49 @@ fn paper_writes_every_run_and_reproduces_the_settled_points() {
         );
     }
 }
+
+#[test]
+fn check_prints_a_scenario_that_reads_back_the_same_and_refuses_bad_files_in_one_line() {
+    let env = TestEnv::new("cli-check");
+    let file = env.config(
+        "partial.toml",
+        "lockstep",
+        "[law]\nkind = \"rmac\"\nkv = [54.0, 54.0]\n",
+    );
+    let first = Command::new(pointwise_bin())
+        .args(["check", "--config"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_success("check", &first);
+    let text = String::from_utf8(first.stdout.clone()).unwrap();
+    assert!(text.starts_with("# valid: robot \"scara\", 1982 control steps"), "{text}");
+    assert!(text.contains("kind = \"rmac\"") && text.contains("kv = [54.0, 54.0]"), "{text}");
+    // Every default is filled in: the resolved file says what the daemons run.
+    assert!(text.contains("[safety]") && text.contains("control_period_s = 0.001"), "{text}");
+    let resolved = env.path("resolved.toml");
+    std::fs::write(&resolved, &text).unwrap();
+    let second = Command::new(pointwise_bin())
+        .args(["check", "--config"])
+        .arg(&resolved)
+        .output()
+        .unwrap();
+    assert_success("check of the resolved file", &second);
+    assert_eq!(String::from_utf8(second.stdout).unwrap(), text);
+
+    let bad = env.config("bad.toml", "lockstep", "[law]\nkv = [nan, 1.0]\n");
+    let out = Command::new(pointwise_bin())
+        .args(["check", "--config"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("error: invalid config: law.kv[0]"), "{err}");
+    assert!(out.stdout.is_empty());
+
+    let out = Command::new(pointwise_bin()).arg("check").output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
+}

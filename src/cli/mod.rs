@@ -1,6 +1,7 @@
 //! The `pointwise` command line: argument types and the commands they run.
 
 pub mod bench;
+pub mod check;
 pub mod controller;
 pub mod launch;
 pub mod model;
@@ -50,6 +51,8 @@ pub enum Command {
     Model(ModelArgs),
     /// Print the scenario with every default filled in, or resolved (`--resolved`) for drivers.
     Scenario(scenario::ScenarioShowArgs),
+    /// Validate a scenario without running it; print it resolved (TOML that --config reads back).
+    Check(check::CheckArgs),
 }
 
 /// `pointwise bench ...`.

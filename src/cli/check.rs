@@ -1,0 +1,47 @@
+//! `pointwise check --config FILE`: validates a scenario without running
+//! anything and prints it resolved (every default filled in) as TOML that
+//! `--config` reads back, headed by comment lines with what the daemons
+//! derive from it.
+
+use super::CliResult;
+use clap::Args;
+use pointwise::config::{Config, ConfigError, Scenario};
+use pointwise::ipc::ServiceNames;
+use std::path::PathBuf;
+
+/// `pointwise check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The scenario TOML to check.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+}
+
+/// Checks the file; on success prints the resolved scenario on stdout.
+pub fn run(args: &CheckArgs) -> CliResult {
+    let config = Config::load(&args.config)?;
+    let scenario = Scenario::new(config).map_err(ConfigError::Invalid)?;
+    print!("{}", resolved_toml(&scenario)?);
+    Ok(())
+}
+
+/// The scenario as TOML that `--config` reads back, under comment lines
+/// naming what the daemons derive (steps, period, services).
+pub fn resolved_toml(scenario: &Scenario) -> Result<String, toml::ser::Error> {
+    let cfg = &scenario.config;
+    let names = ServiceNames::new(&cfg.ipc.prefix, &cfg.robot.name);
+    let body = toml::to_string(cfg)?;
+    Ok(format!(
+        "# valid: robot {:?}, {} control steps of {} s ({} plant substeps), law {}, clock {}\n\
+         # services: {}, {}, {}\n{body}",
+        cfg.robot.name,
+        scenario.steps,
+        scenario.control_period_s,
+        scenario.substeps,
+        cfg.law.kind.name(),
+        cfg.ipc.clock,
+        names.joint_state,
+        names.torque_cmd,
+        names.telemetry,
+    ))
+}
