@@ -24,6 +24,12 @@ fn main() -> ExitCode {
         Command::Model(a) => cli::model::run(a),
         Command::Scenario(a) => cli::scenario::run(a),
         Command::Check(a) => cli::check::run(a),
+        Command::Status(a) => cli::operate::status(a),
+        Command::Activate(a) => cli::operate::lifecycle(a, pointwise::ipc::request::ACTIVATE),
+        Command::Deactivate(a) => cli::operate::lifecycle(a, pointwise::ipc::request::DEACTIVATE),
+        Command::Stop(a) => cli::operate::lifecycle(a, pointwise::ipc::request::STOP),
+        Command::Param(a) => cli::operate::param(a),
+        Command::Switch(a) => cli::operate::switch(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -17,6 +17,7 @@ pub fn run(args: &ControllerArgs) -> CliResult {
         &ControllerOptions {
             node_name: args.node_name.clone(),
             hold: args.hold,
+            inactive: args.inactive,
         },
     )?;
     if let Some(path) = &args.report {

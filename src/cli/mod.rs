@@ -5,6 +5,7 @@ pub mod check;
 pub mod controller;
 pub mod launch;
 pub mod model;
+pub mod operate;
 pub mod paper;
 pub mod plot;
 pub mod progress;
@@ -53,6 +54,19 @@ pub enum Command {
     Scenario(scenario::ScenarioShowArgs),
     /// Validate a scenario without running it; print it resolved (TOML that --config reads back).
     Check(check::CheckArgs),
+    /// Every robot on this machine: processes, lifecycle, clock, law, rate, faults, watchdog.
+    Status(operate::StatusArgs),
+    /// Hand a robot to its law (also leaves a stop).
+    Activate(operate::RobotArgs),
+    /// Hold a robot with the safe action until `activate`.
+    Deactivate(operate::RobotArgs),
+    /// The safe action now, latched until `activate`.
+    Stop(operate::RobotArgs),
+    /// Live parameters of a running controller.
+    #[command(subcommand)]
+    Param(operate::ParamCommand),
+    /// Switch a running controller's law between two cycles.
+    Switch(operate::SwitchArgs),
 }
 
 /// `pointwise bench ...`.
@@ -108,6 +122,11 @@ pub struct ScenarioArgs {
     /// Factor on every mass of the controller's model (overrides controller_model.mass_scale).
     #[arg(long, allow_hyphen_values = true)]
     pub model_scale: Option<f64>,
+}
+
+/// A law's name on the command line.
+pub fn parse_law_kind(s: &str) -> Result<LawKind, String> {
+    parse_law(s)
 }
 
 fn parse_law(s: &str) -> Result<LawKind, String> {
@@ -190,6 +209,9 @@ pub struct ControllerArgs {
     /// Keep running after the path's end (until a signal).
     #[arg(long)]
     pub hold: bool,
+    /// Start inactive: hold the arm with the safe action until `pointwise activate ROBOT`.
+    #[arg(long)]
+    pub inactive: bool,
     /// iceoryx2 node name.
     #[arg(long, value_parser = parse_node_name)]
     pub node_name: Option<String>,
@@ -286,7 +308,7 @@ fn parse_pair(s: &str) -> Result<[f64; 2], String> {
 }
 
 /// A number of seconds that is finite and > 0, at most `max_s`.
-fn parse_seconds(s: &str, max_s: f64) -> Result<f64, String> {
+pub fn parse_seconds(s: &str, max_s: f64) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 && v <= max_s => Ok(v),
         Ok(v) => Err(format!(

@@ -29,12 +29,16 @@
 //! logged between cycles. (iceoryx2 0.10's `loan_uninit` itself makes one small
 //! heap allocation per published sample; see the README.)
 
+use super::control::{
+    mailbox, ControlMailbox, ControlThread, CycleFigures, LoopAck, LoopCommand, LoopStatus,
+};
 use super::report::{ControllerReport, StopReason};
 use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
 use crate::control::safety::{safe_torque, StateFault, StateGate};
 use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
+use crate::control::lifecycle::{Lifecycle, Transition};
 use crate::control::Controller;
 use crate::ipc::{
     fault, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames, Telemetry,
@@ -42,10 +46,14 @@ use crate::ipc::{
 };
 use crate::law::{BoundedTorque, Fallback, TorqueLimits};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
+use std::sync::Arc;
 use std::time::Duration;
 
-/// How long a blocking wait sleeps before re-checking for a stop request.
-const STOP_POLL: Duration = Duration::from_millis(50);
+/// How long a blocking wait sleeps before re-checking for a stop request
+/// and for a command of the control service.
+const STOP_POLL: Duration = Duration::from_millis(5);
+/// One second (ns): the period of the summary and of "waiting for plant".
+const SECOND_NS: u64 = 1_000_000_000;
 /// Most latency samples kept per statistic (about 17 minutes at 1 kHz).
 const MAX_SAMPLES: usize = 1 << 20;
 
@@ -56,6 +64,9 @@ pub struct ControllerOptions {
     pub node_name: Option<String>,
     /// Keep running after the path's last state instead of stopping.
     pub hold: bool,
+    /// Start inactive: the safe action answers every state until the
+    /// control service's `activate`.
+    pub inactive: bool,
 }
 
 /// Telemetry fault bit of a kind of refused state.
@@ -228,6 +239,18 @@ struct Loop {
     last_admitted: Option<(u64, crate::model::Joint2)>,
     /// Overruns already flagged in telemetry (`fault::OVERRUN`).
     overruns_flagged: u64,
+    /// Whether the law may command the arm (the control service changes it).
+    lifecycle: Lifecycle,
+    /// The loop's end of the control thread's mailbox.
+    mailbox: ControlMailbox,
+    /// Figures for the control thread's status answers.
+    status: Arc<LoopStatus>,
+    /// A change came through the control service since the last telemetry.
+    reconfigured: bool,
+    /// Time (ns) and cycle count at the last rate measurement.
+    rate_mark: (u64, u64),
+    /// Name of the joint-state service listened on (for the log).
+    state_service: String,
 }
 
 impl Loop {
@@ -246,8 +269,58 @@ impl Loop {
         Ok(tau)
     }
 
+    /// Mode and telemetry bits saying why the safe action holds the arm
+    /// (inactive or stopped); 0 while active.
+    fn hold_bits(&self) -> (u32, u32) {
+        match self.lifecycle {
+            Lifecycle::Active => (0, 0),
+            Lifecycle::Inactive => (mode::INACTIVE, fault::INACTIVE),
+            Lifecycle::Stopped => (mode::OPERATOR_STOP, fault::OPERATOR_STOP),
+        }
+    }
+
+    /// Between two cycles: applies what the control thread asked, without
+    /// blocking and without allocation (a law is rebuilt inline).
+    fn poll_control(&mut self) {
+        while let Some(command) = self.mailbox.next() {
+            let outcome = match command {
+                LoopCommand::Transition(t) => self.lifecycle.after(t).inspect(|&after| {
+                    if t == Transition::Activate {
+                        // The explicit reset: a latched fault opens, the law
+                        // starts from a clean warm start.
+                        self.supervisor.clear_latch();
+                        self.controller.reset();
+                    }
+                    self.lifecycle = after;
+                    self.status.set_lifecycle(after);
+                }),
+                LoopCommand::Apply { law, safety } => {
+                    self.controller
+                        .set_law(law.build(self.torque_limits, self.scenario.control_period_s));
+                    self.safety = safety;
+                    self.supervisor.set_limits(&safety);
+                    self.scenario.config.law = law;
+                    self.scenario.config.safety = safety;
+                    Ok(self.lifecycle)
+                }
+            };
+            if outcome.is_ok() {
+                self.reconfigured = true;
+            }
+            self.mailbox.ack(LoopAck {
+                outcome,
+                effective_after_state: self.last.map_or(u64::MAX, |s| s.sequence),
+            });
+        }
+    }
+
     fn publish_telemetry(&mut self, lateness_ns: i64) {
+        let hold = self.hold_bits().1;
         let t = &mut self.telemetry;
+        t.fault_flags |= hold;
+        if std::mem::take(&mut self.reconfigured) {
+            t.fault_flags |= fault::RECONFIGURED;
+        }
         t.sequence = self.sequence;
         t.wakeup_lateness_ns = lateness_ns;
         t.overruns = self.report.overruns;
@@ -262,6 +335,18 @@ impl Loop {
         if self.ports.publish_telemetry(t).is_err() {
             self.report.telemetry_errors += 1;
         }
+        let r = &self.report;
+        self.status.record(&CycleFigures {
+            lifecycle: None,
+            fault_flags: self.telemetry.fault_flags,
+            plant_status_flags: self.last.map_or(0, |s| s.status_flags),
+            cycles: r.cycles,
+            overruns: r.overruns,
+            stale_states: r.stale_states,
+            state_faults: r.state_faults,
+            safe_commands: r.safe_commands,
+            last_state: self.last.map(|s| (s.sequence, s.publish_time_ns)),
+        });
     }
 
     /// One cycle on a judged state: read → decide (done) → law → bound →
@@ -282,6 +367,22 @@ impl Loop {
         self.last = Some(*state);
         self.report.last_state_sequence = Some(state.sequence);
         match decision {
+            Decision::Control { restart } if !self.lifecycle.is_active() => {
+                // Inactive or stopped: the state is good, the safe action
+                // answers it (a damping brake on its own rates).
+                if restart {
+                    self.report.plant_restarts += 1;
+                }
+                self.last_admitted = Some((state.sequence, measured.qd));
+                let (hold_mode, hold_fault) = self.hold_bits();
+                self.command_safe(
+                    state,
+                    Some(&measured.qd),
+                    mode::SAFE_STOP | hold_mode,
+                    fault::SAFE_STOP | hold_fault | plant_fault,
+                )?;
+                self.controller.reset();
+            }
             Decision::Control { restart } => {
                 if restart {
                     self.report.plant_restarts += 1;
@@ -333,7 +434,12 @@ impl Loop {
                     | latched_bits(self.supervisor.latched())
                     | fault::SAFE_STOP
                     | plant_fault;
-                self.command_safe(state, brake_qd.as_ref(), bits)?;
+                self.command_safe(
+                    state,
+                    brake_qd.as_ref(),
+                    mode::SAFE_STOP | mode::FAULT | self.hold_bits().0,
+                    bits,
+                )?;
                 // The next controlled cycle starts from a clean warm start.
                 self.controller.reset();
             }
@@ -353,11 +459,13 @@ impl Loop {
         }
     }
 
-    /// Commands the safe action answering `state`, with telemetry fault `bits`.
+    /// Commands the safe action answering `state`, with `mode_flags` on
+    /// the command and telemetry fault `bits`.
     fn command_safe(
         &mut self,
         state: &JointState,
         qd: Option<&crate::model::Joint2>,
+        mode_flags: u32,
         bits: u32,
     ) -> Result<(), DaemonError> {
         let qd = qd.filter(|v| v.iter().all(|x| x.is_finite()));
@@ -367,7 +475,7 @@ impl Loop {
             &self.safety.damping_nm_s_rad,
             &self.torque_limits,
         );
-        let tau = self.publish_command(state, tau, mode::SAFE_STOP | mode::FAULT)?;
+        let tau = self.publish_command(state, tau, mode_flags)?;
         self.report.safe_commands += 1;
         // Telemetry describes the measured state of this cycle too: where the
         // tip is and where it should be, not the last controlled cycle's.
@@ -398,7 +506,8 @@ impl Loop {
             if let Some(last) = self.last {
                 let bits =
                     fault::NO_STATE | fault::SAFE_STOP | latched_bits(self.supervisor.latched());
-                self.command_safe(&last, None, bits)?;
+                let flags = mode::SAFE_STOP | mode::FAULT | self.hold_bits().0;
+                self.command_safe(&last, None, flags, bits)?;
                 self.controller.reset();
                 self.publish_telemetry(lateness_ns);
             }
@@ -416,11 +525,27 @@ impl Loop {
         &mut self,
         until_ns: Option<u64>,
     ) -> Result<Option<(JointState, Decision)>, DaemonError> {
+        let mut waiting_log_at = monotonic_ns() + SECOND_NS;
+        let mut waited_s = 0u64;
         loop {
             if stop_requested() {
                 return Ok(None);
             }
+            self.poll_control();
             let now = monotonic_ns();
+            if now >= waiting_log_at {
+                // Only an unbounded wait gets here: lockstep, or before the
+                // first state.
+                waited_s += 1;
+                waiting_log_at += SECOND_NS;
+                self.status.set_rate(0.0);
+                self.rate_mark = (now, self.report.cycles);
+                tracing::info!(
+                    waited_s,
+                    "waiting for plant: no joint state on {} for {waited_s} s",
+                    self.state_service
+                );
+            }
             if until_ns.is_some_and(|u| now >= u) {
                 return Ok(None);
             }
@@ -461,8 +586,25 @@ impl Loop {
         }
     }
 
-    /// The once-per-second summary, logged between cycles.
-    fn log_last_second(&self, logged: &mut (u64, u64, u64, u64)) {
+    /// The once-per-second summary, logged between cycles, and the rate
+    /// achieved over it for the status.
+    fn log_last_second(&mut self, logged: &mut (u64, u64, u64, u64), last_seen: &mut Option<u64>) {
+        let now = monotonic_ns();
+        let (at, cycles) = self.rate_mark;
+        let elapsed_s = now.saturating_sub(at) as f64 * 1e-9;
+        if elapsed_s > 0.0 {
+            self.status
+                .set_rate((self.report.cycles - cycles) as f64 / elapsed_s);
+        }
+        self.rate_mark = (now, self.report.cycles);
+        let newest = self.last.map(|s| s.sequence);
+        if newest == *last_seen {
+            tracing::info!(
+                "waiting for plant: no new joint state on {} in the last second",
+                self.state_service
+            );
+        }
+        *last_seen = newest;
         let r = &self.report;
         tracing::info!(
             cycles = r.cycles - logged.0,
@@ -488,6 +630,14 @@ pub fn run(
         .as_deref()
         .unwrap_or("pointwise-controller");
     let ports = ControllerPorts::open(&names, node_name)?;
+    let start = if options.inactive {
+        Lifecycle::Inactive
+    } else {
+        Lifecycle::Active
+    };
+    let status = Arc::new(LoopStatus::new(start));
+    let (link, loop_side) = mailbox();
+    let control = ControlThread::start(&names, node_name, cfg.clone(), status.clone(), link)?;
     let grant = apply_realtime(
         cfg.realtime.controller_core,
         cfg.realtime.fifo_priority,
@@ -533,17 +683,25 @@ pub fn run(
         last: None,
         last_admitted: None,
         overruns_flagged: 0,
+        lifecycle: start,
+        mailbox: loop_side,
+        status: status.clone(),
+        reconfigured: false,
+        rate_mark: (monotonic_ns(), 0),
+        state_service: names.joint_state.clone(),
     };
     tracing::info!(
         robot = %cfg.robot.name,
         law = scenario.config.law.kind.name(),
         clock = %lp.report.clock,
+        lifecycle = start.name(),
         "controller attached to {}",
         names.torque_cmd
     );
 
-    let mut log_at = monotonic_ns() + 1_000_000_000;
+    let mut log_at = monotonic_ns() + SECOND_NS;
     let mut logged = (0u64, 0u64, 0u64, 0u64);
+    let mut last_seen = None;
     let stop_reason = loop {
         if stop_requested() {
             break StopReason::Signal;
@@ -562,15 +720,17 @@ pub fn run(
             }
             Tick::Idle => {}
         }
+        lp.poll_control();
         let now = monotonic_ns();
         if now >= log_at {
-            log_at = now + 1_000_000_000;
-            lp.log_last_second(&mut logged);
+            log_at = now + SECOND_NS;
+            lp.log_last_second(&mut logged, &mut last_seen);
         }
     };
     if stop_reason == StopReason::Signal {
         lp.command_stop();
     }
+    drop(control);
     lp.report.overruns += pacer.missed();
     lp.report.stop_reason = Some(stop_reason);
     lp.report.refused_messages = lp.ports.refused_messages();

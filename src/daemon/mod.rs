@@ -2,7 +2,9 @@
 //! over iceoryx2, shutdown on SIGINT/SIGTERM, per-run reports, and the
 //! conversion between the core's values and the wire messages.
 
+pub mod control;
 pub mod controller;
+pub mod parameters;
 pub mod report;
 pub mod wire;
 

@@ -1,6 +1,7 @@
 //! One control cycle, shared by the offline simulator and the controller daemon:
 //! sample the path at t_k, run the law on the measured state, check the torque.
 
+pub mod lifecycle;
 pub mod safety;
 pub mod supervisor;
 
@@ -90,6 +91,13 @@ impl Controller {
     /// The law this controller runs.
     pub fn law(&self) -> &AnyLaw {
         &self.law
+    }
+
+    /// Replaces the law between two cycles (a fresh law of any kind, e.g.
+    /// one built from changed settings): the next [`step`](Self::step) runs
+    /// it. The model, the path and the bound stay. No allocation.
+    pub fn set_law(&mut self, law: AnyLaw) {
+        self.law = law;
     }
 
     /// Forgets the law's carried state (after a fault or a restart).

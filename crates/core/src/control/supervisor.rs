@@ -157,6 +157,18 @@ impl StateSupervisor {
     pub fn latched(&self) -> LatchedFaults {
         self.latched
     }
+
+    /// Opens the latch: the explicit reset of `explicit-reset` recovery (an
+    /// operator's `activate`). The next valid state is controlled again.
+    pub fn clear_latch(&mut self) {
+        self.latched = LatchedFaults::default();
+    }
+
+    /// Judges the values of later states with the joint limits of `safety`
+    /// (changed while running); sequence, age and recovery rule stay.
+    pub fn set_limits(&mut self, safety: &SafetyConfig) {
+        self.limits = StateLimits::from_config(safety);
+    }
 }
 
 #[cfg(test)]
@@ -259,6 +271,34 @@ mod tests {
         bad.q[1] = f64::NAN;
         s.decide(3, 11 * MS, 11 * MS, &bad, false);
         assert!(s.latched().contains(FaultClass::BadState));
+    }
+
+    #[test]
+    fn clear_latch_is_the_explicit_reset_and_new_limits_judge_later_states() {
+        let mut s = supervisor(FaultRecovery::ExplicitReset);
+        let ok = at_rest();
+        s.decide(0, 0, 1, &ok, false);
+        let mut fast = ok;
+        fast.qd[0] = 25.0;
+        assert!(matches!(
+            s.decide(1, MS, MS, &fast, false),
+            Some(Decision::SafeAction { fault: Some(_), .. })
+        ));
+        assert!(!s.latched().is_empty());
+        s.clear_latch();
+        assert!(s.latched().is_empty());
+        assert_eq!(
+            s.decide(2, 2 * MS, 2 * MS, &ok, false),
+            Some(Decision::Control { restart: false })
+        );
+        s.set_limits(&SafetyConfig {
+            joint_velocity_limit_rad_s: [30.0, 30.0],
+            ..SafetyConfig::default()
+        });
+        assert_eq!(
+            s.decide(3, 3 * MS, 3 * MS, &fast, false),
+            Some(Decision::Control { restart: false })
+        );
     }
 
     #[test]

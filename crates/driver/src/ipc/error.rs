@@ -25,6 +25,10 @@ use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::SemanticStringError;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::builder::request_response::RequestResponseOpenOrCreateError;
+use iceoryx2::service::port_factory::client::ClientCreateError;
+use iceoryx2::service::port_factory::server::ServerCreateError;
+use iceoryx2::service::ServiceListError;
 use iceoryx2::service::service_name::ServiceNameError;
 
 /// Why setting up the IPC layer failed: a node, service or port could not be
@@ -115,6 +119,35 @@ pub enum SetupError {
         /// Service name.
         service: Arc<str>,
     },
+    /// A request-response service (the control service) could not be opened
+    /// or created.
+    OpenRequestResponse {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: RequestResponseOpenOrCreateError,
+    },
+    /// The control service already has its one server (another controller).
+    ControlServiceOwned {
+        /// Service name.
+        service: Arc<str>,
+    },
+    /// A server port could not be created.
+    CreateServer {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: ServerCreateError,
+    },
+    /// A client port could not be created.
+    CreateClient {
+        /// Service name.
+        service: Arc<str>,
+        /// iceoryx2 failure.
+        source: ClientCreateError,
+    },
+    /// Listing the iceoryx2 services (robot discovery) failed.
+    ServiceList(ServiceListError),
     /// A publisher port could not be created.
     CreatePublisher {
         /// Service name.
@@ -217,6 +250,19 @@ impl fmt::Display for SetupError {
             Self::StateServiceOwned { service } => {
                 write!(f, "another plant already owns {service}")
             }
+            Self::OpenRequestResponse { service, source } => {
+                write!(f, "cannot open request-response service {service}: {source}")
+            }
+            Self::ControlServiceOwned { service } => {
+                write!(f, "another controller already serves {service}")
+            }
+            Self::CreateServer { service, source } => {
+                write!(f, "cannot create server on {service}: {source}")
+            }
+            Self::CreateClient { service, source } => {
+                write!(f, "cannot create client on {service}: {source}")
+            }
+            Self::ServiceList(source) => write!(f, "cannot list iceoryx2 services: {source}"),
             Self::CreatePublisher { service, source } => {
                 write!(f, "cannot create publisher on {service}: {source}")
             }
@@ -255,7 +301,12 @@ impl std::error::Error for SetupError {
             Self::CreateSubscriber { source, .. } => Some(source),
             Self::CreateNotifier { source, .. } => Some(source),
             Self::CreateListener { source, .. } => Some(source),
+            Self::OpenRequestResponse { source, .. } => Some(source),
+            Self::CreateServer { source, .. } => Some(source),
+            Self::CreateClient { source, .. } => Some(source),
+            Self::ServiceList(source) => Some(source),
             Self::TorqueServiceOwned { .. }
+            | Self::ControlServiceOwned { .. }
             | Self::ForeignRoot { .. }
             | Self::InvalidRoot { .. }
             | Self::SettingsMismatch { .. }

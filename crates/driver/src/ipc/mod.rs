@@ -14,8 +14,9 @@ pub mod services;
 
 pub use error::{CycleError, IpcError, SetupError};
 pub use messages::{
-    fault, mode, monotonic_ns, status, JointState, LayoutMismatch, Message, Telemetry,
-    TorqueCommand, JOINTS, LAYOUT_VERSION,
+    fault, lifecycle, mode, monotonic_ns, outcome, request, status, ControlRequest,
+    ControlResponse, JointState, LayoutMismatch, Message, Telemetry, TorqueCommand, JOINTS,
+    LAYOUT_VERSION,
 };
 pub use services::{
     cleanup_dead_nodes, CleanupReport, ControllerPorts, Endpoint, IpcNode, IpcService, Observer,

@@ -13,12 +13,17 @@
 //!
 //! Everything public is re-exported here.
 
+pub mod control;
 pub mod endpoint;
 mod port;
 pub mod setup;
 mod stale;
 pub mod topics;
 
+pub use control::{
+    control_settings, list_robots, AttachedNode, ControlClient, ControlError, ControlServer,
+    ControlSettings, ReceivedRequest, RobotOnMachine,
+};
 pub use endpoint::{
     ControllerPorts, Endpoint, Observer, PlantPorts, StateObserver, TelemetrySubscriber,
     TorqueObserver,

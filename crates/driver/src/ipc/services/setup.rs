@@ -332,7 +332,7 @@ pub const CREATION_WAIT: Duration = Duration::from_secs(2);
 /// block every open for ever; once it is older than iceoryx2's own creation
 /// timeout and no living node holds a tag of the service it is removed
 /// ([`remove_stale_static_config`]) and the wait starts again.
-fn retry_while_in_creation<S, E>(
+pub(super) fn retry_while_in_creation<S, E>(
     name: &ServiceName,
     pattern: MessagingPattern,
     mut open: impl FnMut() -> Result<S, E>,

@@ -68,6 +68,9 @@ pub struct ServiceNames {
     pub joint_state_event: String,
     /// `{prefix}pointwise/{robot}/torque_cmd/event`: notified after each command.
     pub torque_cmd_event: String,
+    /// `{prefix}pointwise/{robot}/control`: the controller's request-response
+    /// control service (status, lifecycle, parameters).
+    pub control: String,
 }
 
 impl ServiceNames {
@@ -82,6 +85,7 @@ impl ServiceNames {
             joint_state_event: format!("{joint_state}/event"),
             torque_cmd_event: format!("{torque_cmd}/event"),
             telemetry: format!("{base}/telemetry"),
+            control: format!("{base}/control"),
             joint_state,
             torque_cmd,
         }

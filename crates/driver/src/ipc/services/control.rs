@@ -1,0 +1,486 @@
+//! The control service of a robot: iceoryx2 request-response between
+//! operator tools (clients: `pointwise status`, `activate`, `param`, …) and
+//! the robot's controller (the one server), and the discovery of every robot
+//! on the machine.
+//!
+//! | service | kind | request / response | server | clients |
+//! |---|---|---|---|---|
+//! | `{prefix}pointwise/{robot}/control` | request-response | [`ControlRequest`] / [`ControlResponse`] | the controller (one) | tools |
+//!
+//! The service is opened with [`control_settings`] and the settings are read
+//! back, as for every other service. A server never blocks on a client:
+//! responses use safe overflow (a client that does not read loses its oldest
+//! response), and so do requests. Clients only *open* the service: a tool
+//! never creates a control service for a robot that has no controller.
+//!
+//! Like every port here, servers and clients are single-threaded: create
+//! them on the thread that uses them. Everything here may allocate; the
+//! controller polls its server on a thread of its own, outside its cycle.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::node::NodeView;
+use iceoryx2::port::client::Client;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::request_response::{
+    RequestResponseOpenError, RequestResponseOpenOrCreateError as E,
+};
+use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
+use iceoryx2::service::port_factory::server::ServerCreateError;
+
+use super::setup::{create_node, pinned_config, retry_while_in_creation};
+use super::topics::{IpcNode, IpcService, ServiceNames, MAX_NODES};
+use crate::ipc::error::SetupError;
+use crate::ipc::messages::{monotonic_ns, ControlRequest, ControlResponse, LayoutMismatch, Message};
+
+/// Settings of the request-response control service (see [`control_settings`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControlSettings {
+    /// Servers allowed at once: the robot's one controller.
+    pub max_servers: usize,
+    /// Clients (tools) allowed at once.
+    pub max_clients: usize,
+    /// Nodes allowed to open the service at once.
+    pub max_nodes: usize,
+    /// Requests one client may have in flight.
+    pub max_active_requests_per_client: usize,
+    /// Requests one client may loan at once.
+    pub max_loaned_requests: usize,
+    /// Responses buffered per request.
+    pub max_response_buffer_size: usize,
+    /// Responses a client may hold at once per request.
+    pub max_borrowed_responses_per_pending_response: usize,
+    /// A full request buffer drops its oldest request.
+    pub enable_safe_overflow_for_requests: bool,
+    /// A full response buffer drops its oldest response: the server never
+    /// waits for a client.
+    pub enable_safe_overflow_for_responses: bool,
+    /// Requests without a response are not allowed.
+    pub enable_fire_and_forget_requests: bool,
+}
+
+/// The control service's settings: one server, up to 8 clients, one
+/// request in flight per client (two may be loaned), two responses buffered,
+/// safe overflow both ways, no fire-and-forget.
+pub const fn control_settings() -> ControlSettings {
+    ControlSettings {
+        max_servers: 1,
+        max_clients: 8,
+        max_nodes: MAX_NODES,
+        max_active_requests_per_client: 2,
+        max_loaned_requests: 2,
+        max_response_buffer_size: 2,
+        max_borrowed_responses_per_pending_response: 2,
+        enable_safe_overflow_for_requests: true,
+        enable_safe_overflow_for_responses: true,
+        enable_fire_and_forget_requests: false,
+    }
+}
+
+type ControlFactory = RequestResponseFactory<IpcService, ControlRequest, (), ControlResponse, ()>;
+
+/// Opens the control service `name` (creates it when `create`), reads the
+/// settings back and refuses any difference.
+fn open_control(node: &IpcNode, name: &str, create: bool) -> Result<ControlFactory, SetupError> {
+    let s = control_settings();
+    let sname = ServiceName::new(name).map_err(|source| SetupError::InvalidServiceName {
+        name: name.to_owned(),
+        source,
+    })?;
+    let service = retry_while_in_creation(
+        &sname,
+        MessagingPattern::RequestResponse,
+        || {
+            let b = node
+                .service_builder(&sname)
+                .request_response::<ControlRequest, ControlResponse>()
+                .max_servers(s.max_servers)
+                .max_clients(s.max_clients)
+                .max_nodes(s.max_nodes)
+                .max_active_requests_per_client(s.max_active_requests_per_client)
+                .max_loaned_requests(s.max_loaned_requests)
+                .max_response_buffer_size(s.max_response_buffer_size)
+                .max_borrowed_responses_per_pending_response(
+                    s.max_borrowed_responses_per_pending_response,
+                )
+                .enable_safe_overflow_for_requests(s.enable_safe_overflow_for_requests)
+                .enable_safe_overflow_for_responses(s.enable_safe_overflow_for_responses)
+                .enable_fire_and_forget_requests(s.enable_fire_and_forget_requests);
+            if create {
+                b.open_or_create()
+            } else {
+                b.open().map_err(E::RequestResponseOpenError)
+            }
+        },
+        |e| {
+            create
+                && matches!(
+                    e,
+                    E::RequestResponseOpenError(
+                        RequestResponseOpenError::HangsInCreation
+                            | RequestResponseOpenError::DoesNotExist
+                    )
+                )
+        },
+    )
+    .map_err(|source| SetupError::OpenRequestResponse {
+        service: name.into(),
+        source,
+    })?;
+    let c = service.static_config();
+    let found = ControlSettings {
+        max_servers: c.max_servers(),
+        max_clients: c.max_clients(),
+        max_nodes: c.max_nodes(),
+        max_active_requests_per_client: c.max_active_requests_per_client(),
+        max_loaned_requests: c.max_loaned_requests(),
+        max_response_buffer_size: c.max_response_buffer_size(),
+        max_borrowed_responses_per_pending_response: c
+            .max_borrowed_responses_per_pending_response(),
+        enable_safe_overflow_for_requests: c.has_safe_overflow_for_requests(),
+        enable_safe_overflow_for_responses: c.has_safe_overflow_for_responses(),
+        enable_fire_and_forget_requests: c.does_support_fire_and_forget_requests(),
+    };
+    if found != s {
+        return Err(SetupError::SettingsMismatch {
+            service: name.into(),
+            found: format!("{found:?}"),
+            expected: format!("{s:?}"),
+        });
+    }
+    Ok(service)
+}
+
+/// The controller's side: the one server of a robot's control service, with
+/// a node of its own (so it can live on its own thread).
+pub struct ControlServer {
+    server: Server<IpcService, ControlRequest, (), ControlResponse, ()>,
+    refused: u64,
+    // Dropped last: the port first, then the node that owns it.
+    _node: IpcNode,
+}
+
+/// A received request, answered with [`ControlServer::respond`].
+pub struct ReceivedRequest {
+    /// The request (copied out of shared memory).
+    pub request: ControlRequest,
+    active: ActiveRequest<IpcService, ControlRequest, (), ControlResponse, ()>,
+}
+
+impl ControlServer {
+    /// Creates node `node_name`, opens (or creates) the control service of
+    /// `names` and its server. Fails with [`SetupError::ControlServiceOwned`]
+    /// when another controller serves this robot.
+    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
+        let node = create_node(node_name)?;
+        let factory = open_control(&node, &names.control, true)?;
+        let server = factory
+            .server_builder()
+            .create()
+            .map_err(|source| match source {
+                ServerCreateError::ExceedsMaxSupportedServers => SetupError::ControlServiceOwned {
+                    service: names.control.as_str().into(),
+                },
+                source => SetupError::CreateServer {
+                    service: names.control.as_str().into(),
+                    source,
+                },
+            })?;
+        Ok(Self {
+            server,
+            refused: 0,
+            _node: node,
+        })
+    }
+
+    /// The next request, without blocking; `None` when none is waiting. A
+    /// request of a foreign layout version is answered by dropping it (the
+    /// client times out) and counted.
+    pub fn receive(&mut self) -> Result<Option<ReceivedRequest>, String> {
+        loop {
+            let Some(active) = self.server.receive().map_err(|e| e.to_string())? else {
+                return Ok(None);
+            };
+            let request = *active.payload();
+            if request.check_layout().is_err() {
+                self.refused += 1;
+                continue;
+            }
+            return Ok(Some(ReceivedRequest { request, active }));
+        }
+    }
+
+    /// Sends `response` (stamped now) to the client of `received`.
+    pub fn respond(
+        &self,
+        received: ReceivedRequest,
+        response: &ControlResponse,
+    ) -> Result<(), String> {
+        let mut r = *response;
+        r.request_sequence = received.request.sequence;
+        r.publish_time_ns = monotonic_ns();
+        received.active.send_copy(r).map_err(|e| e.to_string())
+    }
+
+    /// Requests dropped for a foreign layout version.
+    pub fn refused_requests(&self) -> u64 {
+        self.refused
+    }
+}
+
+/// Why a request to a robot's controller got no answer.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControlError {
+    /// No controller serves this robot (the service does not exist).
+    NoController {
+        /// The service looked for.
+        service: String,
+    },
+    /// Opening the service or the client failed.
+    Setup(SetupError),
+    /// Sending the request or receiving the response failed.
+    Transport {
+        /// The service.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// No response within the timeout.
+    Timeout {
+        /// The service.
+        service: String,
+        /// How long the client waited.
+        waited: Duration,
+    },
+    /// The response speaks another layout version.
+    Layout(LayoutMismatch),
+}
+
+impl std::fmt::Display for ControlError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NoController { service } => {
+                write!(f, "no controller serves this robot (no service {service})")
+            }
+            Self::Setup(e) => write!(f, "{e}"),
+            Self::Transport { service, reason } => write!(f, "{service}: {reason}"),
+            Self::Timeout { service, waited } => write!(
+                f,
+                "the controller did not answer on {service} within {:.1} s",
+                waited.as_secs_f64()
+            ),
+            Self::Layout(m) => write!(f, "controller's response: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for ControlError {}
+
+impl From<SetupError> for ControlError {
+    fn from(e: SetupError) -> Self {
+        Self::Setup(e)
+    }
+}
+
+/// An operator tool's side: a client of one robot's control service.
+pub struct ControlClient {
+    client: Client<IpcService, ControlRequest, (), ControlResponse, ()>,
+    service: String,
+    sequence: u64,
+    // Dropped last.
+    _node: IpcNode,
+}
+
+impl ControlClient {
+    /// Opens the existing control service of `names` with node `node_name`;
+    /// [`ControlError::NoController`] when it does not exist.
+    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, ControlError> {
+        let node = create_node(node_name)?;
+        let factory = match open_control(&node, &names.control, false) {
+            Ok(f) => f,
+            Err(SetupError::OpenRequestResponse {
+                source: E::RequestResponseOpenError(RequestResponseOpenError::DoesNotExist),
+                ..
+            }) => {
+                return Err(ControlError::NoController {
+                    service: names.control.clone(),
+                })
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let client = factory.client_builder().create().map_err(|source| {
+            ControlError::Setup(SetupError::CreateClient {
+                service: names.control.as_str().into(),
+                source,
+            })
+        })?;
+        Ok(Self {
+            client,
+            service: names.control.clone(),
+            sequence: 0,
+            _node: node,
+        })
+    }
+
+    /// Sends `request` (numbered and stamped here) and waits up to `timeout`
+    /// for its response, polling every 50 µs.
+    pub fn call(
+        &mut self,
+        mut request: ControlRequest,
+        timeout: Duration,
+    ) -> Result<ControlResponse, ControlError> {
+        let transport = |reason: String| ControlError::Transport {
+            service: self.service.clone(),
+            reason,
+        };
+        self.sequence += 1;
+        request.sequence = self.sequence;
+        request.send_time_ns = monotonic_ns();
+        let started = Instant::now();
+        let pending = self
+            .client
+            .send_copy(request)
+            .map_err(|e| transport(e.to_string()))?;
+        loop {
+            if let Some(response) = pending.receive().map_err(|e| transport(e.to_string()))? {
+                let r = *response.payload();
+                r.check_layout().map_err(ControlError::Layout)?;
+                if r.request_sequence == request.sequence {
+                    return Ok(r);
+                }
+            }
+            if started.elapsed() >= timeout {
+                return Err(ControlError::Timeout {
+                    service: self.service.clone(),
+                    waited: timeout,
+                });
+            }
+            std::thread::sleep(Duration::from_micros(50));
+        }
+    }
+}
+
+/// One process attached to a robot's services.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AttachedNode {
+    /// iceoryx2 node name, e.g. `pointwise-plant`.
+    pub name: String,
+    /// Process id.
+    pub pid: i32,
+}
+
+/// A robot found on this machine by [`list_robots`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RobotOnMachine {
+    /// The service-name prefix (`ipc.prefix`), possibly empty.
+    pub prefix: String,
+    /// The robot's name.
+    pub robot: String,
+    /// Whether a control service exists (a controller serves it, or did).
+    pub has_control: bool,
+    /// Living nodes attached to its joint-state service (plant, controller,
+    /// observers), sorted by name.
+    pub state_nodes: Vec<AttachedNode>,
+    /// Living nodes attached to its control service.
+    pub control_nodes: Vec<AttachedNode>,
+}
+
+/// `(prefix, robot, service)` of a pointwise service name
+/// `{prefix}pointwise/{robot}/{service}`, where `service` has no `/`.
+fn split_service_name(name: &str) -> Option<(&str, &str, &str)> {
+    let (head, service) = name.rsplit_once('/')?;
+    let (head, robot) = head.rsplit_once('/')?;
+    let prefix = head.strip_suffix("pointwise")?;
+    if !(prefix.is_empty() || prefix.ends_with('/') || prefix.ends_with('_')) || robot.is_empty()
+    {
+        return None;
+    }
+    Some((prefix, robot, service))
+}
+
+/// Every robot on this machine (under the [`pinned_config`] root) with a
+/// joint-state or control service, found through iceoryx2's service
+/// discovery, sorted by prefix and robot; with the living processes attached.
+pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
+    let mut robots: Vec<RobotOnMachine> = Vec::new();
+    iceoryx2::service::ipc::Service::list(pinned_config(), |details| {
+        let name = details.static_details.name().as_str().to_owned();
+        let Some((prefix, robot, service)) = split_service_name(&name) else {
+            return CallbackProgression::Continue;
+        };
+        use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Pattern;
+        let pattern = details.static_details.messaging_pattern();
+        let is_state = service == "joint_state" && matches!(pattern, Pattern::PublishSubscribe(_));
+        let is_control = service == "control" && matches!(pattern, Pattern::RequestResponse(_));
+        if !(is_state || is_control) {
+            return CallbackProgression::Continue;
+        }
+        let nodes: Vec<AttachedNode> = details
+            .dynamic_details
+            .iter()
+            .flat_map(|d| d.nodes.iter())
+            .filter_map(|state| match state {
+                NodeState::Alive(view) => Some(AttachedNode {
+                    name: view
+                        .details()
+                        .as_ref()
+                        .map(|d| d.name().as_str().to_owned())
+                        .unwrap_or_default(),
+                    pid: view.id().pid::<IpcService>().map(|p| p.value()).unwrap_or(0),
+                }),
+                _ => None,
+            })
+            .collect();
+        let at = match robots
+            .iter()
+            .position(|r| r.prefix == prefix && r.robot == robot)
+        {
+            Some(i) => i,
+            None => {
+                robots.push(RobotOnMachine {
+                    prefix: prefix.to_owned(),
+                    robot: robot.to_owned(),
+                    has_control: false,
+                    state_nodes: Vec::new(),
+                    control_nodes: Vec::new(),
+                });
+                robots.len() - 1
+            }
+        };
+        let r = &mut robots[at];
+        if is_control {
+            r.has_control = true;
+            r.control_nodes = nodes;
+            r.control_nodes.sort_by(|a, b| a.name.cmp(&b.name));
+        } else {
+            r.state_nodes = nodes;
+            r.state_nodes.sort_by(|a, b| a.name.cmp(&b.name));
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(SetupError::ServiceList)?;
+    robots.sort_by(|a, b| (&a.prefix, &a.robot).cmp(&(&b.prefix, &b.robot)));
+    Ok(robots)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn service_names_split_into_prefix_robot_and_service() {
+        assert_eq!(
+            split_service_name("pointwise/scara/control"),
+            Some(("", "scara", "control"))
+        );
+        assert_eq!(
+            split_service_name("test-a-1/pointwise/arm2/joint_state"),
+            Some(("test-a-1/", "arm2", "joint_state"))
+        );
+        assert_eq!(split_service_name("pointwise/scara/joint_state/event"), None);
+        assert_eq!(split_service_name("xpointwise/scara/control"), None);
+        assert_eq!(split_service_name("other/thing"), None);
+    }
+}

@@ -1,0 +1,415 @@
+//! The operator's commands: `status`, `activate`, `deactivate`, `stop`,
+//! `param get|set|dump` and `switch`, each a request on a robot's control
+//! service (iceoryx2 request-response), answered by its controller.
+
+use super::{CliResult, ExitWith};
+use clap::{Args, Subcommand};
+use pointwise::ipc::messages::read_text;
+use pointwise::ipc::services::{list_robots, ControlClient, ControlError, RobotOnMachine};
+use pointwise::ipc::{
+    fault, lifecycle, outcome, request, status, ControlRequest, ControlResponse, ServiceNames,
+};
+use pointwise::law::LawKind;
+use serde::Serialize;
+use std::time::Duration;
+
+/// Node name of the operator's tools.
+const CLI_NODE: &str = "pointwise-cli";
+
+/// Which robot a request goes to.
+#[derive(Debug, Args, Clone)]
+pub struct RobotArgs {
+    /// The robot (`[robot] name` of its scenario).
+    #[arg(value_name = "ROBOT")]
+    pub robot: String,
+    /// Service-name prefix of the robot (`[ipc] prefix`; default none).
+    #[arg(long, default_value = "")]
+    pub prefix: String,
+    /// Seconds to wait for the controller's answer (0 < S <= 60).
+    #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = parse_timeout)]
+    pub timeout: f64,
+    /// Print the whole answer as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_timeout(s: &str) -> Result<f64, String> {
+    super::parse_seconds(s, 60.0)
+}
+
+/// `pointwise param ...`.
+#[derive(Debug, Subcommand)]
+pub enum ParamCommand {
+    /// Print a parameter's value (TOML), e.g. `param get scara law.kv`.
+    Get {
+        /// Robot and options.
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// Key, e.g. `law.kv` or `law.pd_optimal.horizon_s`.
+        key: String,
+    },
+    /// Change a parameter between two cycles, checked like a config value,
+    /// e.g. `param set scara law.kv '[50, 50]'`.
+    Set {
+        /// Robot and options.
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// Key: `law.*` or one of the live `safety.*` keys.
+        key: String,
+        /// TOML value, e.g. `[50.0, 50.0]`, `0.01` or `rmac`.
+        #[arg(allow_hyphen_values = true)]
+        value: String,
+    },
+    /// Print the live configuration as TOML that `--config` reads back.
+    Dump {
+        /// Robot and options.
+        #[command(flatten)]
+        robot: RobotArgs,
+    },
+}
+
+/// `pointwise switch`.
+#[derive(Debug, Args)]
+pub struct SwitchArgs {
+    /// Robot and options.
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// The law to switch to between two cycles.
+    #[arg(long, value_parser = super::parse_law_kind)]
+    pub law: LawKind,
+}
+
+/// `pointwise status`.
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// Print again every second until interrupted.
+    #[arg(long)]
+    pub watch: bool,
+    /// Print JSON (one document per print).
+    #[arg(long)]
+    pub json: bool,
+    /// Seconds to wait for each controller's answer (0 < S <= 60).
+    #[arg(long, value_name = "S", default_value_t = 1.0, value_parser = parse_timeout)]
+    pub timeout: f64,
+}
+
+/// A controller's answer, as printed with `--json`.
+#[derive(Debug, Serialize)]
+pub struct AnswerOut {
+    /// `done` or `refused`.
+    pub outcome: &'static str,
+    /// The answer's text.
+    pub text: String,
+    /// `active`, `inactive` or `stopped`.
+    pub lifecycle: &'static str,
+    /// The law running.
+    pub law: String,
+    /// `realtime` or `lockstep`.
+    pub clock: &'static str,
+    /// Sequence of the last state answered before a change took effect.
+    pub effective_after_state: Option<u64>,
+    /// Controller's process id.
+    pub controller_pid: u32,
+    /// Cycles so far.
+    pub cycles: u64,
+    /// Overruns so far.
+    pub overruns: u64,
+    /// Periods without a fresh state so far.
+    pub stale_states: u64,
+    /// Refused states so far.
+    pub state_faults: u64,
+    /// Safe commands so far.
+    pub safe_commands: u64,
+    /// Changes through the control service so far.
+    pub changes: u64,
+    /// Cycles per second over the last second (Hz).
+    pub rate_hz: f64,
+    /// Sequence of the last state.
+    pub last_state_sequence: Option<u64>,
+    /// Age of the last state at answering (ms).
+    pub last_state_age_ms: Option<f64>,
+    /// Names of the telemetry fault bits of the last cycle.
+    pub faults: Vec<&'static str>,
+    /// The plant's watchdog as its last state says: `ok`, `tripped`, or
+    /// `unknown` before the first state.
+    pub watchdog: &'static str,
+    /// Request round trip measured by this client (ms).
+    pub round_trip_ms: f64,
+    /// CLOCK_MONOTONIC when the request was sent (ns).
+    pub sent_ns: u64,
+    /// CLOCK_MONOTONIC when the controller sent the answer (ns).
+    pub answered_ns: u64,
+}
+
+const FAULT_NAMES: [(u32, &str); 12] = [
+    (fault::STALE_STATE, "STALE_STATE"),
+    (fault::OVERRUN, "OVERRUN"),
+    (fault::QP_FAILED, "QP_FAILED"),
+    (fault::PLANT_FAULT, "PLANT_FAULT"),
+    (fault::NO_STATE, "NO_STATE"),
+    (fault::SAFE_STOP, "SAFE_STOP"),
+    (fault::BAD_STATE, "BAD_STATE"),
+    (fault::OUT_OF_SEQUENCE, "OUT_OF_SEQUENCE"),
+    (fault::LATCHED, "LATCHED"),
+    (fault::INACTIVE, "INACTIVE"),
+    (fault::OPERATOR_STOP, "OPERATOR_STOP"),
+    (fault::RECONFIGURED, "RECONFIGURED"),
+];
+
+impl AnswerOut {
+    fn of(r: &ControlResponse, sent_ns: u64, received_ns: u64) -> Self {
+        let known = |v: u64| (v != u64::MAX).then_some(v);
+        Self {
+            outcome: if r.outcome == outcome::DONE {
+                "done"
+            } else {
+                "refused"
+            },
+            text: read_text(&r.text).unwrap_or("").to_owned(),
+            lifecycle: match r.lifecycle {
+                lifecycle::ACTIVE => "active",
+                lifecycle::INACTIVE => "inactive",
+                _ => "stopped",
+            },
+            law: read_text(&r.law).unwrap_or("?").to_owned(),
+            clock: if r.clock == 1 { "lockstep" } else { "realtime" },
+            effective_after_state: known(r.effective_after_state),
+            controller_pid: r.controller_pid,
+            cycles: r.cycles,
+            overruns: r.overruns,
+            stale_states: r.stale_states,
+            state_faults: r.state_faults,
+            safe_commands: r.safe_commands,
+            changes: r.changes,
+            rate_hz: r.rate_hz,
+            last_state_sequence: known(r.last_state_sequence),
+            last_state_age_ms: known(r.last_state_age_ns).map(|ns| ns as f64 * 1e-6),
+            faults: FAULT_NAMES
+                .iter()
+                .filter(|(bit, _)| r.fault_flags & bit != 0)
+                .map(|(_, name)| *name)
+                .collect(),
+            watchdog: match known(r.last_state_sequence) {
+                None => "unknown",
+                Some(_) if r.plant_status_flags & status::FAULT_WATCHDOG != 0 => "tripped",
+                Some(_) => "ok",
+            },
+            round_trip_ms: received_ns.saturating_sub(sent_ns) as f64 * 1e-6,
+            sent_ns,
+            answered_ns: r.publish_time_ns,
+        }
+    }
+}
+
+/// Sends one request to `robot` and returns its answer (refused or done).
+fn call(robot: &RobotArgs, kind: u32, key: &str, value: &str) -> Result<AnswerOut, ControlError> {
+    let names = ServiceNames::new(&robot.prefix, &robot.robot);
+    let mut client = ControlClient::open(&names, CLI_NODE)?;
+    let sent = pointwise::ipc::monotonic_ns();
+    let r = client.call(
+        ControlRequest::new(kind, 0, &robot.robot, key, value),
+        Duration::from_secs_f64(robot.timeout),
+    )?;
+    Ok(AnswerOut::of(&r, sent, pointwise::ipc::monotonic_ns()))
+}
+
+/// Prints an answer (`--json`, or `plain` of it); a refusal is an error
+/// line and exit 1.
+fn report(robot: &RobotArgs, a: AnswerOut, plain: impl Fn(&AnswerOut) -> String) -> CliResult {
+    if robot.json {
+        println!("{}", serde_json::to_string(&a)?);
+    } else if a.outcome == "done" {
+        let text = plain(&a);
+        if text.ends_with('\n') {
+            print!("{text}");
+        } else {
+            println!("{text}");
+        }
+    }
+    if a.outcome == "refused" {
+        return Err(Box::new(ExitWith {
+            code: 1,
+            message: format!("{} refused: {}", robot.robot, a.text),
+        }));
+    }
+    Ok(())
+}
+
+fn changed(robot: &RobotArgs) -> impl Fn(&AnswerOut) -> String + '_ {
+    move |a| match a.effective_after_state {
+        Some(s) => format!("{}: {} (from the state after {s})", robot.robot, a.text),
+        None => format!("{}: {} (before the first state)", robot.robot, a.text),
+    }
+}
+
+/// `pointwise activate|deactivate|stop ROBOT`.
+pub fn lifecycle(robot: &RobotArgs, kind: u32) -> CliResult {
+    let a = call(robot, kind, "", "")?;
+    report(robot, a, changed(robot))
+}
+
+/// `pointwise param ...`.
+pub fn param(command: &ParamCommand) -> CliResult {
+    match command {
+        ParamCommand::Get { robot, key } => {
+            let a = call(robot, request::PARAM_GET, key, "")?;
+            report(robot, a, |a| a.text.clone())
+        }
+        ParamCommand::Set { robot, key, value } => {
+            let a = call(robot, request::PARAM_SET, key, value)?;
+            report(robot, a, changed(robot))
+        }
+        ParamCommand::Dump { robot } => {
+            let a = call(robot, request::PARAM_DUMP, "", "")?;
+            report(robot, a, |a| a.text.clone())
+        }
+    }
+}
+
+/// `pointwise switch ROBOT --law KIND`.
+pub fn switch(args: &SwitchArgs) -> CliResult {
+    let a = call(&args.robot, request::SWITCH, "", args.law.name())?;
+    report(&args.robot, a, changed(&args.robot))
+}
+
+/// One robot in `pointwise status`.
+#[derive(Debug, Serialize)]
+struct RobotStatus {
+    prefix: String,
+    robot: String,
+    /// Processes attached to the joint-state service other than the
+    /// controller: the plant (or driver) and observers.
+    plant_processes: Vec<String>,
+    /// The controller's answer, if one answered.
+    controller: Option<AnswerOut>,
+    /// Why no controller answered.
+    controller_missing: Option<String>,
+}
+
+fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
+    let args = RobotArgs {
+        robot: found.robot.clone(),
+        prefix: found.prefix.clone(),
+        timeout,
+        json: false,
+    };
+    let (controller, missing) = if found.has_control {
+        match call(&args, request::STATUS, "", "") {
+            Ok(a) => (Some(a), None),
+            Err(e) => (None, Some(e.to_string())),
+        }
+    } else {
+        (None, Some("no controller".to_owned()))
+    };
+    let controller_pid = controller.as_ref().map(|c| c.controller_pid as i32);
+    let plant_processes = found
+        .state_nodes
+        .iter()
+        .filter(|n| Some(n.pid) != controller_pid)
+        .map(|n| format!("{}:{}", n.name, n.pid))
+        .collect();
+    RobotStatus {
+        prefix: found.prefix.clone(),
+        robot: found.robot.clone(),
+        plant_processes,
+        controller,
+        controller_missing: missing,
+    }
+}
+
+fn status_table(robots: &[RobotStatus]) -> String {
+    let mut rows = vec![[
+        "ROBOT", "PREFIX", "PLANT", "CONTROLLER", "STATE", "CLOCK", "LAW", "RATE_HZ", "AGE_MS",
+        "CYCLES", "OVERRUNS", "STALE", "REFUSED", "WATCHDOG", "FAULTS",
+    ]
+    .map(String::from)];
+    for r in robots {
+        let plant = if r.plant_processes.is_empty() {
+            "-".to_owned()
+        } else {
+            r.plant_processes.join(",")
+        };
+        let prefix = if r.prefix.is_empty() { "-" } else { &r.prefix };
+        match &r.controller {
+            Some(c) => rows.push([
+                r.robot.clone(),
+                prefix.to_owned(),
+                plant,
+                format!("pid:{}", c.controller_pid),
+                c.lifecycle.to_owned(),
+                c.clock.to_owned(),
+                c.law.clone(),
+                format!("{:.1}", c.rate_hz),
+                c.last_state_age_ms
+                    .map_or("-".into(), |ms| format!("{ms:.1}")),
+                c.cycles.to_string(),
+                c.overruns.to_string(),
+                c.stale_states.to_string(),
+                c.state_faults.to_string(),
+                c.watchdog.to_owned(),
+                if c.faults.is_empty() {
+                    "-".into()
+                } else {
+                    c.faults.join("|")
+                },
+            ]),
+            None => {
+                let mut row: [String; 15] = Default::default();
+                row[0] = r.robot.clone();
+                row[1] = prefix.to_owned();
+                row[2] = plant;
+                row[3] = r.controller_missing.clone().unwrap_or_default();
+                for cell in row.iter_mut().skip(4) {
+                    *cell = "-".into();
+                }
+                rows.push(row);
+            }
+        }
+    }
+    let widths: Vec<usize> = (0..15)
+        .map(|i| rows.iter().map(|r| r[i].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for row in &rows {
+        let line: Vec<String> = row
+            .iter()
+            .zip(&widths)
+            .map(|(c, w)| format!("{c:<w$}"))
+            .collect();
+        out.push_str(line.join("  ").trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+/// `pointwise status [--watch]`: every robot on this machine.
+pub fn status(args: &StatusArgs) -> CliResult {
+    if args.watch {
+        pointwise::daemon::install_signal_handlers();
+    }
+    loop {
+        let robots: Vec<RobotStatus> = list_robots()?
+            .iter()
+            .map(|r| robot_status(r, args.timeout))
+            .collect();
+        if args.json {
+            println!("{}", serde_json::to_string(&robots)?);
+        } else if robots.is_empty() {
+            println!("no robot is running on this machine");
+        } else {
+            print!("{}", status_table(&robots));
+        }
+        if !args.watch {
+            return Ok(());
+        }
+        for _ in 0..20 {
+            if pointwise::daemon::stop_requested() {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        if !args.json {
+            println!();
+        }
+    }
+}

@@ -1,0 +1,465 @@
+//! The controller's control service: a thread of its own that serves the
+//! robot's request-response service (status, lifecycle, parameters, law
+//! switch) and talks to the control loop through a bounded mailbox.
+//!
+//! The split keeps the cycle clean. Everything that allocates or takes
+//! unknown time — receiving requests, parsing TOML values, validating the
+//! changed scenario with [`Scenario::new`](crate::config::Scenario::new),
+//! formatting answers, logging — happens on the control thread. The loop,
+//! between two cycles, only takes a [`LoopCommand`] out of the mailbox
+//! without blocking (`try_recv` on a preallocated bounded channel), applies
+//! it (a lifecycle transition, or copies of checked law and safety
+//! settings and a law built inline, without heap allocation) and answers
+//! with a [`LoopAck`] (`try_send`). It publishes its figures once per cycle
+//! into [`LoopStatus`], a set of atomics the control thread reads.
+
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use super::parameters;
+use crate::config::{ClockMode, Config, SafetyConfig};
+use crate::control::lifecycle::{Lifecycle, Transition, TransitionRefused};
+use crate::ipc::messages::{read_text, write_text};
+use crate::ipc::services::{ControlServer, ReceivedRequest};
+use crate::ipc::{lifecycle, monotonic_ns, outcome, request, ControlResponse, ServiceNames};
+use crate::law::{LawKind, LawSettings};
+
+/// What the control thread asks of the loop; applied between two cycles.
+#[derive(Debug, Clone, Copy)]
+pub enum LoopCommand {
+    /// A lifecycle transition.
+    Transition(Transition),
+    /// Run with these law and safety settings from the next cycle on (both
+    /// already checked; the law is rebuilt from them).
+    Apply {
+        /// The law settings (any kind: a switch changes `kind`).
+        law: LawSettings,
+        /// The safety settings; only the live keys can differ.
+        safety: SafetyConfig,
+    },
+}
+
+/// The loop's answer to a [`LoopCommand`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopAck {
+    /// The lifecycle after the command, or why a transition was refused.
+    pub outcome: Result<Lifecycle, TransitionRefused>,
+    /// `sequence` of the last state answered before the command took
+    /// effect (`u64::MAX` before the first state): every command answering
+    /// a later state follows it.
+    pub effective_after_state: u64,
+}
+
+/// The loop's end of the mailbox.
+pub struct ControlMailbox {
+    commands: Receiver<LoopCommand>,
+    acks: SyncSender<LoopAck>,
+}
+
+impl ControlMailbox {
+    /// The next command, without blocking and without allocation.
+    #[inline]
+    pub fn next(&self) -> Option<LoopCommand> {
+        self.commands.try_recv().ok()
+    }
+
+    /// Answers the command taken last, without blocking and without
+    /// allocation (the control thread waits for it; the slot is free).
+    #[inline]
+    pub fn ack(&self, ack: LoopAck) {
+        let _ = self.acks.try_send(ack);
+    }
+}
+
+/// The control thread's end of the mailbox.
+pub struct LoopLink {
+    commands: SyncSender<LoopCommand>,
+    acks: Receiver<LoopAck>,
+}
+
+/// The loop has ended; nothing can be applied any more.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoopGone;
+
+impl LoopLink {
+    /// Sends `command` and waits for the loop's answer (it comes between two
+    /// cycles, or within a few ms while the loop waits for a state); `Err`
+    /// once the loop has ended or `stop` is set.
+    pub fn send(&self, command: LoopCommand, stop: &AtomicBool) -> Result<LoopAck, LoopGone> {
+        self.commands.send(command).map_err(|_| LoopGone)?;
+        loop {
+            match self.acks.recv_timeout(Duration::from_millis(100)) {
+                Ok(ack) => return Ok(ack),
+                Err(RecvTimeoutError::Timeout) if !stop.load(Ordering::Relaxed) => {}
+                Err(_) => return Err(LoopGone),
+            }
+        }
+    }
+}
+
+/// A mailbox of one slot each way (preallocated; neither end allocates).
+pub fn mailbox() -> (LoopLink, ControlMailbox) {
+    let (commands_tx, commands_rx) = sync_channel(1);
+    let (acks_tx, acks_rx) = sync_channel(1);
+    (
+        LoopLink {
+            commands: commands_tx,
+            acks: acks_rx,
+        },
+        ControlMailbox {
+            commands: commands_rx,
+            acks: acks_tx,
+        },
+    )
+}
+
+/// The loop's figures, written by the loop once per cycle (relaxed atomic
+/// stores, no allocation), read by the control thread for status answers.
+#[derive(Debug)]
+pub struct LoopStatus {
+    lifecycle: AtomicU32,
+    fault_flags: AtomicU32,
+    plant_status_flags: AtomicU32,
+    cycles: AtomicU64,
+    overruns: AtomicU64,
+    stale_states: AtomicU64,
+    state_faults: AtomicU64,
+    safe_commands: AtomicU64,
+    last_state_sequence: AtomicU64,
+    last_state_publish_ns: AtomicU64,
+    rate_hz_bits: AtomicU64,
+}
+
+/// The figures of one cycle, as the loop hands them to [`LoopStatus::record`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CycleFigures {
+    /// Lifecycle now.
+    pub lifecycle: Option<Lifecycle>,
+    /// Telemetry fault bits of this cycle.
+    pub fault_flags: u32,
+    /// `status_flags` of the last state.
+    pub plant_status_flags: u32,
+    /// Cycles so far.
+    pub cycles: u64,
+    /// Overruns so far.
+    pub overruns: u64,
+    /// Periods without a fresh state so far.
+    pub stale_states: u64,
+    /// Refused states so far.
+    pub state_faults: u64,
+    /// Safe commands so far.
+    pub safe_commands: u64,
+    /// (sequence, publish time in ns) of the last state, if any.
+    pub last_state: Option<(u64, u64)>,
+}
+
+fn lifecycle_code(l: Lifecycle) -> u32 {
+    match l {
+        Lifecycle::Active => lifecycle::ACTIVE,
+        Lifecycle::Inactive => lifecycle::INACTIVE,
+        Lifecycle::Stopped => lifecycle::STOPPED,
+    }
+}
+
+impl LoopStatus {
+    /// Status before the first cycle.
+    pub fn new(start: Lifecycle) -> Self {
+        Self {
+            lifecycle: AtomicU32::new(lifecycle_code(start)),
+            fault_flags: AtomicU32::new(0),
+            plant_status_flags: AtomicU32::new(0),
+            cycles: AtomicU64::new(0),
+            overruns: AtomicU64::new(0),
+            stale_states: AtomicU64::new(0),
+            state_faults: AtomicU64::new(0),
+            safe_commands: AtomicU64::new(0),
+            last_state_sequence: AtomicU64::new(u64::MAX),
+            last_state_publish_ns: AtomicU64::new(0),
+            rate_hz_bits: AtomicU64::new(0f64.to_bits()),
+        }
+    }
+
+    /// Stores one cycle's figures (loop side, no allocation).
+    #[inline]
+    pub fn record(&self, f: &CycleFigures) {
+        let r = Ordering::Relaxed;
+        if let Some(l) = f.lifecycle {
+            self.lifecycle.store(lifecycle_code(l), r);
+        }
+        self.fault_flags.store(f.fault_flags, r);
+        self.plant_status_flags.store(f.plant_status_flags, r);
+        self.cycles.store(f.cycles, r);
+        self.overruns.store(f.overruns, r);
+        self.stale_states.store(f.stale_states, r);
+        self.state_faults.store(f.state_faults, r);
+        self.safe_commands.store(f.safe_commands, r);
+        if let Some((seq, at)) = f.last_state {
+            self.last_state_sequence.store(seq, r);
+            self.last_state_publish_ns.store(at, r);
+        }
+    }
+
+    /// Stores the lifecycle alone (after a transition).
+    #[inline]
+    pub fn set_lifecycle(&self, l: Lifecycle) {
+        self.lifecycle.store(lifecycle_code(l), Ordering::Relaxed);
+    }
+
+    /// Stores the cycle rate measured over the last second (Hz).
+    #[inline]
+    pub fn set_rate(&self, hz: f64) {
+        self.rate_hz_bits.store(hz.to_bits(), Ordering::Relaxed);
+    }
+
+    /// Fills the status fields of `r` (time of answering: now).
+    fn fill(&self, r: &mut ControlResponse) {
+        let o = Ordering::Relaxed;
+        r.lifecycle = self.lifecycle.load(o);
+        r.fault_flags = self.fault_flags.load(o);
+        r.plant_status_flags = self.plant_status_flags.load(o);
+        r.cycles = self.cycles.load(o);
+        r.overruns = self.overruns.load(o);
+        r.stale_states = self.stale_states.load(o);
+        r.state_faults = self.state_faults.load(o);
+        r.safe_commands = self.safe_commands.load(o);
+        r.last_state_sequence = self.last_state_sequence.load(o);
+        r.last_state_age_ns = if r.last_state_sequence == u64::MAX {
+            u64::MAX
+        } else {
+            monotonic_ns().saturating_sub(self.last_state_publish_ns.load(o))
+        };
+        r.rate_hz = f64::from_bits(self.rate_hz_bits.load(o));
+    }
+}
+
+/// How often the control thread looks for a request.
+pub const SERVE_POLL: Duration = Duration::from_micros(200);
+
+/// The running control thread; stopped and joined on drop.
+pub struct ControlThread {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+/// What the control thread serves.
+struct Served {
+    robot: String,
+    live: Config,
+    clock: ClockMode,
+    status: Arc<LoopStatus>,
+    link: LoopLink,
+    stop: Arc<AtomicBool>,
+    changes: u64,
+}
+
+impl ControlThread {
+    /// Starts the thread: it creates its own node `node_name` and the
+    /// server of `names.control` (failing here, e.g. with
+    /// `ControlServiceOwned`, before the loop starts), then serves requests
+    /// until dropped. `live` is the configuration the controller starts with.
+    pub fn start(
+        names: &ServiceNames,
+        node_name: &str,
+        live: Config,
+        status: Arc<LoopStatus>,
+        link: LoopLink,
+    ) -> Result<Self, crate::ipc::SetupError> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = sync_channel(1);
+        let service: Arc<str> = names.control.as_str().into();
+        let names = names.clone();
+        let node_name = node_name.to_owned();
+        let served = Served {
+            robot: names.robot.clone(),
+            clock: live.ipc.clock,
+            live,
+            status,
+            link,
+            stop: stop.clone(),
+            changes: 0,
+        };
+        let handle = std::thread::Builder::new()
+            .name("control".into())
+            .spawn(move || {
+                let mut server = match ControlServer::open(&names, &node_name) {
+                    Ok(s) => {
+                        let _ = ready_tx.send(Ok(()));
+                        s
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                        return;
+                    }
+                };
+                tracing::info!("control service {} ready", names.control);
+                serve(&mut server, served);
+            })
+            .expect("spawn the control thread");
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Self {
+                stop,
+                handle: Some(handle),
+            }),
+            Ok(Err(e)) => {
+                let _ = handle.join();
+                Err(e)
+            }
+            Err(_) => {
+                let _ = handle.join();
+                // The thread ended without a word (it panicked).
+                Err(crate::ipc::SetupError::PeerMissing { service })
+            }
+        }
+    }
+}
+
+impl Drop for ControlThread {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn serve(server: &mut ControlServer, mut s: Served) {
+    let mut warned = false;
+    while !s.stop.load(Ordering::Relaxed) {
+        match server.receive() {
+            Ok(Some(received)) => {
+                let response = s.answer(&received);
+                if let Err(e) = server.respond(received, &response) {
+                    tracing::warn!(error = %e, "control service: cannot send a response");
+                }
+            }
+            Ok(None) => std::thread::sleep(SERVE_POLL),
+            Err(e) => {
+                if !warned {
+                    tracing::warn!(error = %e, "control service: cannot receive");
+                    warned = true;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
+}
+
+impl Served {
+    fn response(&self) -> ControlResponse {
+        let mut r = ControlResponse {
+            clock: match self.clock {
+                ClockMode::Realtime => 0,
+                ClockMode::Lockstep => 1,
+            },
+            controller_pid: std::process::id(),
+            changes: self.changes,
+            ..ControlResponse::default()
+        };
+        self.status.fill(&mut r);
+        write_text(&mut r.law, self.live.law.kind.name());
+        r
+    }
+
+    fn done(&self, text: &str) -> ControlResponse {
+        let mut r = self.response();
+        r.text_len = write_text(&mut r.text, text) as u32;
+        r
+    }
+
+    fn refused(&self, reason: &str) -> ControlResponse {
+        let mut r = self.done(reason);
+        r.outcome = outcome::REFUSED;
+        r
+    }
+
+    fn answer(&mut self, received: &ReceivedRequest) -> ControlResponse {
+        let q = &received.request;
+        let (Some(robot), Some(key), Some(value)) =
+            (read_text(&q.robot), read_text(&q.key), read_text(&q.value))
+        else {
+            return self.refused("robot, key and value must be UTF-8");
+        };
+        if robot != self.robot {
+            let reason = format!(
+                "this controller serves robot {:?}, not {robot:?}",
+                self.robot
+            );
+            tracing::warn!(%reason, "control request refused");
+            return self.refused(&reason);
+        }
+        let result = match q.kind {
+            request::STATUS => Ok(self.done("")),
+            request::ACTIVATE => self.transition(Transition::Activate),
+            request::DEACTIVATE => self.transition(Transition::Deactivate),
+            request::STOP => self.transition(Transition::Stop),
+            request::PARAM_GET => parameters::get(&self.live, key)
+                .map(|v| self.done(&v))
+                .map_err(|e| e.to_string()),
+            request::PARAM_DUMP => toml::to_string(&self.live)
+                .map(|t| self.done(&t))
+                .map_err(|e| e.to_string()),
+            request::PARAM_SET => self.set(key, value),
+            request::SWITCH => match LawKind::from_name(value) {
+                Some(kind) => self.set("law.kind", kind.name()),
+                None => Err(format!("unknown law {value:?}")),
+            },
+            other => Err(format!("unknown request kind {other}")),
+        };
+        result.unwrap_or_else(|reason| {
+            tracing::warn!(kind = q.kind, key, value, %reason, "control request refused");
+            self.refused(&reason)
+        })
+    }
+
+    fn transition(&mut self, t: Transition) -> Result<ControlResponse, String> {
+        let ack = self
+            .link
+            .send(LoopCommand::Transition(t), &self.stop)
+            .map_err(|_| "the controller is stopping".to_string())?;
+        let after = ack.outcome.map_err(|e| e.to_string())?;
+        self.changes += 1;
+        self.status.set_lifecycle(after);
+        tracing::info!(
+            lifecycle = after.name(),
+            effective_after_state = ack.effective_after_state,
+            "controller {}",
+            after.name()
+        );
+        let mut r = self.done(after.name());
+        r.lifecycle = lifecycle_code(after);
+        r.effective_after_state = ack.effective_after_state;
+        Ok(r)
+    }
+
+    fn set(&mut self, key: &str, value: &str) -> Result<ControlResponse, String> {
+        let candidate = parameters::set(&self.live, key, value).map_err(|e| e.to_string())?;
+        let old = parameters::get(&self.live, key).unwrap_or_else(|_| "(unset)".into());
+        let new = parameters::get(&candidate, key).unwrap_or_default();
+        let ack = self
+            .link
+            .send(
+                LoopCommand::Apply {
+                    law: candidate.law,
+                    safety: candidate.safety,
+                },
+                &self.stop,
+            )
+            .map_err(|_| "the controller is stopping".to_string())?;
+        self.live = candidate;
+        self.changes += 1;
+        tracing::info!(
+            key,
+            old = %old,
+            new = %new,
+            law = self.live.law.kind.name(),
+            effective_after_state = ack.effective_after_state,
+            "parameter changed"
+        );
+        let mut r = self.done(&format!("{key} = {new}"));
+        r.effective_after_state = ack.effective_after_state;
+        Ok(r)
+    }
+}

@@ -1,0 +1,209 @@
+//! Live parameters: a scenario key (`law.kv`, `law.pd_optimal.horizon_s`,
+//! `safety.damping_nm_s_rad`, …) read or changed on a running controller,
+//! the new value checked exactly as the same value in a `--config` file
+//! would be (parsed as TOML into the scenario, then [`Scenario::new`]).
+//!
+//! Everything here allocates; it runs on the control thread, never in the
+//! cycle. The loop only receives the checked law and safety settings.
+
+use crate::config::{Config, Scenario};
+
+/// The `[safety]` keys that may change while the controller runs; the
+/// others (timeouts, recovery) shape the supervisor and the plant's
+/// watchdog at start and are refused.
+pub const LIVE_SAFETY_KEYS: [&str; 4] = [
+    "safety.safe_action",
+    "safety.damping_nm_s_rad",
+    "safety.joint_position_limits_rad",
+    "safety.joint_velocity_limit_rad_s",
+];
+
+/// Why a parameter request is refused (one line each).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ParameterError {
+    /// The key names no value of the scenario.
+    UnknownKey(String),
+    /// The key exists but is fixed for the run.
+    NotLive(String),
+    /// The value is not TOML, or not of the key's type.
+    BadValue {
+        /// The key.
+        key: String,
+        /// Why.
+        reason: String,
+    },
+    /// The value is out of range, as the config check says.
+    Invalid(String),
+}
+
+impl std::fmt::Display for ParameterError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::UnknownKey(k) => write!(f, "unknown key {k:?}"),
+            Self::NotLive(k) => write!(
+                f,
+                "{k} is fixed while the controller runs (live: law.*, {})",
+                LIVE_SAFETY_KEYS.join(", ")
+            ),
+            Self::BadValue { key, reason } => write!(f, "{key}: {reason}"),
+            Self::Invalid(m) => write!(f, "invalid value: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for ParameterError {}
+
+/// True when `key` may change while the controller runs.
+pub fn is_live(key: &str) -> bool {
+    key.starts_with("law.") || LIVE_SAFETY_KEYS.contains(&key)
+}
+
+fn as_table(config: &Config) -> toml::Table {
+    toml::Table::try_from(config).expect("a scenario serialises to a TOML table")
+}
+
+/// The value of `key` in `config` as TOML text (`[12.0, 12.0]`, `"rmac"`,
+/// or a whole table for a table's key).
+pub fn get(config: &Config, key: &str) -> Result<String, ParameterError> {
+    let table = as_table(config);
+    let mut at = &toml::Value::Table(table);
+    for part in key.split('.') {
+        at = at
+            .get(part)
+            .ok_or_else(|| ParameterError::UnknownKey(key.to_owned()))?;
+    }
+    Ok(match at {
+        toml::Value::Table(t) => toml::to_string(t).unwrap_or_default(),
+        v => v.to_string(),
+    })
+}
+
+/// The TOML value of `text`: any TOML value, or a bare word such as `rmac`
+/// taken as a string.
+fn parse_value(key: &str, text: &str) -> Result<toml::Value, ParameterError> {
+    let bad = |reason: String| ParameterError::BadValue {
+        key: key.to_owned(),
+        reason,
+    };
+    if text.contains('\n') {
+        return Err(bad("a value is one line".into()));
+    }
+    match toml::from_str::<toml::Table>(&format!("v = {text}")) {
+        Ok(mut t) => Ok(t.remove("v").expect("parsed key")),
+        Err(_)
+            if !text.is_empty()
+                && text
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') =>
+        {
+            Ok(toml::Value::String(text.to_owned()))
+        }
+        Err(_) => Err(bad(format!("{text:?} is not a TOML value"))),
+    }
+}
+
+/// `config` with `key` set to the TOML value `text`, checked like a config
+/// file: the key must exist (or be an optional key of an existing table),
+/// be live, and the resulting scenario must validate.
+pub fn set(config: &Config, key: &str, text: &str) -> Result<Config, ParameterError> {
+    let mut root = toml::Value::Table(as_table(config));
+    let parts: Vec<&str> = key.split('.').collect();
+    let unknown = || ParameterError::UnknownKey(key.to_owned());
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(unknown());
+    }
+    let (leaf, tables) = parts.split_last().ok_or_else(unknown)?;
+    let mut at = &mut root;
+    for part in tables {
+        at = at.get_mut(*part).filter(|v| v.is_table()).ok_or_else(unknown)?;
+    }
+    let table = at.as_table_mut().ok_or_else(unknown)?;
+    if table.get(*leaf).is_some_and(|v| v.is_table()) {
+        return Err(ParameterError::BadValue {
+            key: key.to_owned(),
+            reason: "is a table: set one of its keys".into(),
+        });
+    }
+    let existed = table.contains_key(*leaf);
+    let value = parse_value(key, text)?;
+    table.insert((*leaf).to_owned(), value);
+    let candidate: Config = root.try_into().map_err(|e: toml::de::Error| {
+        let m = e.message().replace('\n', " ");
+        if existed {
+            ParameterError::BadValue {
+                key: key.to_owned(),
+                reason: m,
+            }
+        } else {
+            unknown()
+        }
+    })?;
+    if !is_live(key) {
+        return Err(ParameterError::NotLive(key.to_owned()));
+    }
+    Scenario::new(candidate.clone()).map_err(|e| ParameterError::Invalid(e.to_string()))?;
+    Ok(candidate)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::LawKind;
+
+    #[test]
+    fn a_live_key_is_set_and_read_back_as_toml() {
+        let c = Config::default();
+        let n = set(&c, "law.kv", "[50, 60.5]").unwrap();
+        assert_eq!(n.law.kv, [50.0, 60.5]);
+        assert_eq!(get(&n, "law.kv").unwrap(), "[50.0, 60.5]");
+        let n = set(&n, "law.kind", "rmac").unwrap();
+        assert_eq!(n.law.kind, LawKind::Rmac);
+        let n = set(&n, "law.pd_optimal.horizon_s", "0.01").unwrap();
+        assert_eq!(n.law.pd_optimal.horizon_s, 0.01);
+        let n = set(&n, "safety.damping_nm_s_rad", "[1.0, 0.5]").unwrap();
+        assert_eq!(n.safety.damping_nm_s_rad, [1.0, 0.5]);
+        // An optional key that the default leaves out.
+        let n = set(&n, "law.pd_optimal.torque_rate_limit_nm_s", "[900.0, 900.0]").unwrap();
+        assert_eq!(n.law.pd_optimal.torque_rate_limit_nm_s, Some([900.0, 900.0]));
+        assert!(get(&n, "law.qp").unwrap().contains("max_sweeps = 1000"));
+    }
+
+    #[test]
+    fn refusals_name_the_key_and_the_reason_like_the_config_check() {
+        let c = Config::default();
+        let e = set(&c, "law.kv", "[nan, 1.0]").unwrap_err();
+        assert_eq!(e.to_string(), "invalid value: law.kv[0]: NaN must be a finite number >= 0");
+        let e = set(&c, "law.kv", "[-1.0, 1.0]").unwrap_err();
+        assert!(e.to_string().starts_with("invalid value: law.kv[0]"), "{e}");
+        assert_eq!(
+            set(&c, "law.kvv", "1").unwrap_err(),
+            ParameterError::UnknownKey("law.kvv".into())
+        );
+        assert_eq!(
+            set(&c, "nothing.here", "1").unwrap_err(),
+            ParameterError::UnknownKey("nothing.here".into())
+        );
+        assert!(matches!(set(&c, "law.kv", "[1.0]").unwrap_err(), ParameterError::BadValue { .. }));
+        assert!(matches!(set(&c, "law.kv", "\"x\"").unwrap_err(), ParameterError::BadValue { .. }));
+        assert!(matches!(set(&c, "law.kind", "bogus").unwrap_err(), ParameterError::BadValue { .. }));
+        assert!(matches!(set(&c, "law.qp", "1").unwrap_err(), ParameterError::BadValue { .. }));
+        assert_eq!(
+            set(&c, "timing.control_period_s", "0.002").unwrap_err(),
+            ParameterError::NotLive("timing.control_period_s".into())
+        );
+        assert_eq!(
+            set(&c, "safety.state_timeout_periods", "5").unwrap_err(),
+            ParameterError::NotLive("safety.state_timeout_periods".into())
+        );
+        assert!(matches!(set(&c, "law.kv", "[1,\n2]").unwrap_err(), ParameterError::BadValue { .. }));
+        assert_eq!(get(&c, "law.nope").unwrap_err(), ParameterError::UnknownKey("law.nope".into()));
+    }
+
+    #[test]
+    fn a_limit_that_excludes_the_start_is_refused() {
+        let c = Config::default();
+        let e = set(&c, "safety.joint_position_limits_rad", "[[-0.1, 0.1], [-3.0, 3.0]]")
+            .unwrap_err();
+        assert!(e.to_string().contains("safety.joint_position_limits_rad"), "{e}");
+    }
+}
