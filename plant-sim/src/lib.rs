@@ -25,6 +25,9 @@ use pointwise_driver::{
 pub struct PlantRunOptions {
     /// Node name (defaults to `pointwise-plant`).
     pub node_name: Option<String>,
+    /// Stay up at the end of the path: keep publishing states (the arm
+    /// integrated under the commands it gets) until a signal.
+    pub hold: bool,
 }
 
 /// The simulated SCARA arm as hardware: RK4 integration under a held torque.
@@ -83,6 +86,9 @@ pub fn run(scenario: &Scenario, options: &PlantRunOptions) -> Result<PlantReport
     let mut config = pointwise_driver::RunnerConfig::from_scenario(scenario);
     if let Some(name) = &options.node_name {
         config.node_name = name.clone();
+    }
+    if options.hold {
+        config.steps = None;
     }
     let mut arm = SimulatedArm::new(scenario);
     run_simulator(&mut arm, scenario.config.ipc.clock, &config)

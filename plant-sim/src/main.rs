@@ -18,6 +18,10 @@ struct Args {
     /// iceoryx2 node name.
     #[arg(long, value_parser = parse_node_name)]
     node_name: Option<String>,
+    /// Stay up at the end of the path (until SIGINT/SIGTERM), e.g. beside a
+    /// `pointwise controller --hold` that an operator drives.
+    #[arg(long)]
+    hold: bool,
 }
 
 fn parse_node_name(s: &str) -> Result<String, String> {
@@ -52,6 +56,7 @@ fn main() -> ExitCode {
             &scenario,
             &plant_sim::PlantRunOptions {
                 node_name: args.node_name.clone(),
+                hold: args.hold,
             },
         )?;
         if let Some(path) = &args.report {

@@ -283,6 +283,7 @@ impl Loop {
     /// blocking and without allocation (a law is rebuilt inline).
     fn poll_control(&mut self) {
         while let Some(command) = self.mailbox.next() {
+            let started = monotonic_ns();
             let outcome = match command {
                 LoopCommand::Transition(t) => self.lifecycle.after(t).inspect(|&after| {
                     if t == Transition::Activate {
@@ -311,6 +312,13 @@ impl Loop {
                 outcome,
                 effective_after_state: self.last.map_or(u64::MAX, |s| s.sequence),
             });
+            if outcome.is_ok() {
+                let r = &mut self.report;
+                r.control_changes += 1;
+                r.control_apply_max_ns = r
+                    .control_apply_max_ns
+                    .max(monotonic_ns().saturating_sub(started));
+            }
         }
     }
 
@@ -598,7 +606,11 @@ impl Loop {
         }
         self.rate_mark = (now, self.report.cycles);
         let newest = self.last.map(|s| s.sequence);
-        if newest == *last_seen {
+        // Realtime after the first state: no new state in a whole second
+        // (an unbounded wait, in lockstep or before the first state, says
+        // so itself in `next_state`).
+        let realtime = self.scenario.config.ipc.clock == ClockMode::Realtime;
+        if realtime && newest.is_some() && newest == *last_seen {
             tracing::info!(
                 "waiting for plant: no new joint state on {} in the last second",
                 self.state_service

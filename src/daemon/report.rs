@@ -45,6 +45,14 @@ pub struct ControllerReport {
     pub pinned_core: Option<usize>,
     /// Whether mlockall succeeded.
     pub memory_locked: bool,
+    /// Changes the control service applied between cycles (lifecycle
+    /// transitions, parameters, law switches).
+    #[serde(default)]
+    pub control_changes: u64,
+    /// Longest time the loop spent applying one change between two cycles
+    /// (ns): taking it from the mailbox, rebuilding the law, answering.
+    #[serde(default)]
+    pub control_apply_max_ns: u64,
     /// Why the loop stopped (`end-of-path`, `signal`); `None` until it has.
     pub stop_reason: Option<StopReason>,
 }
