@@ -63,3 +63,74 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
         assert_eq!(bounded as u64, scenario.steps + 1);
     }
 }
+
+#[test]
+fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
+    use pointwise::control::lifecycle::{Lifecycle, Transition};
+    use pointwise::daemon::control::{mailbox, LoopAck, LoopCommand};
+    let scenario = Scenario::new(Config::default()).unwrap();
+    let mut controller = scenario.make_controller();
+    let mut plant = scenario.make_plant();
+    let (link, loop_side) = mailbox();
+    // The control thread's side: send a switch, then a transition.
+    let sender = std::thread::spawn(move || {
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let mut settings = pointwise::law::LawSettings {
+            kind: LawKind::Rmac,
+            kv: [54.0, 54.0],
+            kp: [300.0, 300.0],
+            ..Default::default()
+        };
+        let first = link.send(
+            LoopCommand::Apply {
+                law: settings,
+                safety: Default::default(),
+            },
+            &stop,
+        );
+        settings.kind = LawKind::PdOptimal;
+        let second = link.send(
+            LoopCommand::Apply {
+                law: settings,
+                safety: Default::default(),
+            },
+            &stop,
+        );
+        let third = link.send(LoopCommand::Transition(Transition::Stop), &stop);
+        (first, second, third)
+    });
+    let before = allocations();
+    let mut applied = 0;
+    let mut lifecycle = Lifecycle::Active;
+    for k in 0..=scenario.steps {
+        // Between two cycles, as the controller's loop does.
+        if let Some(command) = loop_side.next() {
+            let outcome = match command {
+                LoopCommand::Apply { law, .. } => {
+                    controller.set_law(law.build(scenario.limits, scenario.control_period_s));
+                    Ok(lifecycle)
+                }
+                LoopCommand::Transition(t) => lifecycle.after(t).inspect(|l| lifecycle = *l),
+            };
+            loop_side.ack(LoopAck {
+                outcome,
+                effective_after_state: k,
+            });
+            applied += 1;
+        }
+        let state = plant.measure();
+        let step = controller.step(scenario.time_of_step(k), &state);
+        plant.step(&step.tau);
+        if applied < 3 {
+            // Give the sender time to queue the next command.
+            std::thread::yield_now();
+        }
+    }
+    let used = allocations() - before;
+    let (first, second, third) = sender.join().unwrap();
+    assert_eq!(applied, 3, "the three commands arrived during the run");
+    assert!(first.is_ok() && second.is_ok());
+    assert_eq!(third.unwrap().outcome, Ok(Lifecycle::Stopped));
+    assert_eq!(controller.law().kind(), LawKind::PdOptimal);
+    assert_eq!(used, 0, "{used} allocations in the loop thread");
+}

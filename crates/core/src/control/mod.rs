@@ -4,6 +4,8 @@
 pub mod lifecycle;
 pub mod safety;
 pub mod supervisor;
+#[cfg(test)]
+mod tests;
 
 use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{JointState2, Scara, Task2};
