@@ -7,7 +7,10 @@ use core::mem::{align_of, offset_of, size_of};
 use crate::ipc::services::{
     event_settings, joint_state_settings, telemetry_settings, torque_settings, PubSubSettings,
 };
-use crate::ipc::{status, JointState, Message, Telemetry, TorqueCommand, LAYOUT_VERSION};
+use crate::ipc::{
+    status, ControlRequest, ControlResponse, JointState, Message, Telemetry, TorqueCommand,
+    LAYOUT_VERSION,
+};
 
 const DOC: &str = include_str!("../../../docs/driver.md");
 
@@ -75,6 +78,10 @@ fn type_size(ty: &str) -> usize {
         "u64" | "i64" | "f64" => 8,
         "f64[2]" => 16,
         "f64[4]" => 32,
+        "u8[32]" => 32,
+        "u8[64]" => 64,
+        "u8[128]" => 128,
+        "u8[4096]" => 4096,
         other => panic!("undocumented wire type {other}"),
     }
 }
@@ -252,6 +259,124 @@ fn the_service_settings_tables_match_the_code() {
 }
 
 #[test]
+fn the_control_message_tables_match_the_structs() {
+    check(
+        ControlRequest::TYPE_NAME,
+        size_of::<ControlRequest>(),
+        align_of::<ControlRequest>(),
+        &fields!(ControlRequest {
+            layout_version,
+            kind,
+            sequence,
+            send_time_ns,
+            robot,
+            key,
+            value
+        }),
+    );
+    check(
+        ControlResponse::TYPE_NAME,
+        size_of::<ControlResponse>(),
+        align_of::<ControlResponse>(),
+        &fields!(ControlResponse {
+            layout_version,
+            outcome,
+            request_sequence,
+            lifecycle,
+            clock,
+            fault_flags,
+            plant_status_flags,
+            controller_pid,
+            text_len,
+            cycles,
+            overruns,
+            stale_states,
+            state_faults,
+            safe_commands,
+            changes,
+            effective_after_state,
+            last_state_sequence,
+            last_state_age_ns,
+            rate_hz,
+            publish_time_ns,
+            law,
+            text
+        }),
+    );
+}
+
+#[test]
+fn the_control_service_settings_and_request_kinds_match_the_code() {
+    let c = crate::ipc::services::control_settings();
+    let section: Vec<&str> = DOC
+        .lines()
+        .skip_while(|l| !l.starts_with("| control setting |"))
+        .take_while(|l| l.starts_with('|'))
+        .collect();
+    let row = |name: &str| -> String {
+        let line = section
+            .iter()
+            .find(|l| l.starts_with(&format!("| `{name}` |")))
+            .unwrap_or_else(|| panic!("docs/driver.md: no control setting {name}"));
+        cells(line)[1].clone()
+    };
+    assert_eq!(section.len(), 12, "header, rule and ten settings");
+    assert_eq!(row("max_servers"), c.max_servers.to_string());
+    assert_eq!(row("max_clients"), c.max_clients.to_string());
+    assert_eq!(row("max_nodes"), c.max_nodes.to_string());
+    assert_eq!(
+        row("max_active_requests_per_client"),
+        c.max_active_requests_per_client.to_string()
+    );
+    assert_eq!(row("max_loaned_requests"), c.max_loaned_requests.to_string());
+    assert_eq!(
+        row("max_response_buffer_size"),
+        c.max_response_buffer_size.to_string()
+    );
+    assert_eq!(
+        row("max_borrowed_responses_per_pending_response"),
+        c.max_borrowed_responses_per_pending_response.to_string()
+    );
+    assert_eq!(
+        row("enable_safe_overflow_for_requests"),
+        c.enable_safe_overflow_for_requests.to_string()
+    );
+    assert_eq!(
+        row("enable_safe_overflow_for_responses"),
+        c.enable_safe_overflow_for_responses.to_string()
+    );
+    assert_eq!(
+        row("enable_fire_and_forget_requests"),
+        c.enable_fire_and_forget_requests.to_string()
+    );
+    use crate::ipc::{lifecycle, outcome, request};
+    for (name, code) in [
+        ("STATUS", request::STATUS),
+        ("ACTIVATE", request::ACTIVATE),
+        ("DEACTIVATE", request::DEACTIVATE),
+        ("STOP", request::STOP),
+        ("PARAM_GET", request::PARAM_GET),
+        ("PARAM_SET", request::PARAM_SET),
+        ("PARAM_DUMP", request::PARAM_DUMP),
+        ("SWITCH", request::SWITCH),
+    ] {
+        let row = format!("| {code} | `{name}` |");
+        assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");
+    }
+    assert!(DOC.contains(&format!(
+        "{} done, {} refused",
+        outcome::DONE,
+        outcome::REFUSED
+    )));
+    assert!(DOC.contains(&format!(
+        "{} active, {} inactive, {} stopped",
+        lifecycle::ACTIVE,
+        lifecycle::INACTIVE,
+        lifecycle::STOPPED
+    )));
+}
+
+#[test]
 fn the_status_flag_table_matches_the_bits() {
     for (name, bit) in [
         ("FAULT_WATCHDOG", status::FAULT_WATCHDOG),
@@ -279,6 +404,9 @@ fn the_telemetry_fault_flag_table_matches_the_bits() {
         ("BAD_STATE", fault::BAD_STATE),
         ("OUT_OF_SEQUENCE", fault::OUT_OF_SEQUENCE),
         ("LATCHED", fault::LATCHED),
+        ("INACTIVE", fault::INACTIVE),
+        ("OPERATOR_STOP", fault::OPERATOR_STOP),
+        ("RECONFIGURED", fault::RECONFIGURED),
     ] {
         let width = if bit > 0xff { 3 } else { 2 };
         let row = format!("| {} | 0x{bit:0width$x} | `{name}` |", bit.trailing_zeros());
@@ -295,6 +423,8 @@ fn the_mode_flag_table_matches_the_bits() {
         ("FAULT", mode::FAULT),
         ("SATURATED", mode::SATURATED),
         ("FALLBACK", mode::FALLBACK),
+        ("INACTIVE", mode::INACTIVE),
+        ("OPERATOR_STOP", mode::OPERATOR_STOP),
     ] {
         let row = format!("| {} | 0x{bit:02x} | `{name}` |", bit.trailing_zeros());
         assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");

@@ -31,6 +31,8 @@ MODE_SAFE_STOP = 1 << 1
 MODE_FAULT = 1 << 2
 MODE_SATURATED = 1 << 3
 MODE_FALLBACK = 1 << 4
+MODE_INACTIVE = 1 << 5
+MODE_OPERATOR_STOP = 1 << 6
 
 
 class JointState(ctypes.Structure):
