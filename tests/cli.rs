@@ -217,10 +217,19 @@ fn check_prints_a_scenario_that_reads_back_the_same_and_refuses_bad_files_in_one
         .unwrap();
     assert_success("check", &first);
     let text = String::from_utf8(first.stdout.clone()).unwrap();
-    assert!(text.starts_with("# valid: robot \"scara\", 1982 control steps"), "{text}");
-    assert!(text.contains("kind = \"rmac\"") && text.contains("kv = [54.0, 54.0]"), "{text}");
+    assert!(
+        text.starts_with("# valid: robot \"scara\", 1982 control steps"),
+        "{text}"
+    );
+    assert!(
+        text.contains("kind = \"rmac\"") && text.contains("kv = [54.0, 54.0]"),
+        "{text}"
+    );
     // Every default is filled in: the resolved file says what the daemons run.
-    assert!(text.contains("[safety]") && text.contains("control_period_s = 0.001"), "{text}");
+    assert!(
+        text.contains("[safety]") && text.contains("control_period_s = 0.001"),
+        "{text}"
+    );
     let resolved = env.path("resolved.toml");
     std::fs::write(&resolved, &text).unwrap();
     let second = Command::new(pointwise_bin())

@@ -172,7 +172,10 @@ fn first_after(cmds: &[TorqueCommand], answer: &Value) -> (TorqueCommand, f64) {
         .find(|c| c.state_sequence > e && c.mode_flags & mode::FAULT == 0)
         .unwrap_or_else(|| panic!("no command after state {e}"));
     let sent = answer["sent_ns"].as_u64().unwrap();
-    (first, first.publish_time_ns.saturating_sub(sent) as f64 * 1e-6)
+    (
+        first,
+        first.publish_time_ns.saturating_sub(sent) as f64 * 1e-6,
+    )
 }
 
 #[test]
@@ -188,7 +191,8 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
     );
     let names = ServiceNames::new(&env.prefix, "scara");
     let mut cmd = Command::new(pointwise_bin());
-    cmd.args(["controller", "--hold", "--inactive", "--config"]).arg(&cfg);
+    cmd.args(["controller", "--hold", "--inactive", "--config"])
+        .arg(&cfg);
     let controller = Daemon::spawn("controller", &mut cmd);
     let commands = collect_commands(&names);
     let states = collect_states(&names);
@@ -212,7 +216,11 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
     }
     std::thread::sleep(Duration::from_millis(300));
     // A stop is left only by activate.
-    let r = refused(&env, &["deactivate", "scara"], "only activate leaves the stop");
+    let r = refused(
+        &env,
+        &["deactivate", "scara"],
+        "only activate leaves the stop",
+    );
     assert_eq!(r["lifecycle"], "stopped");
     std::thread::sleep(Duration::from_millis(300));
     let a = done(&env, &["activate", "scara"]);
@@ -253,8 +261,7 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
     let lifecycle_at = |state: u64| {
         changes
             .iter()
-            .filter(|(a, _)| a["effective_after_state"].as_u64().unwrap() < state)
-            .last()
+            .rfind(|(a, _)| a["effective_after_state"].as_u64().unwrap() < state)
             .map_or("inactive", |(_, l)| *l)
     };
     let mut per_phase = [0usize; 3];
@@ -275,7 +282,10 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
             }
         }
     }
-    assert!(per_phase.iter().all(|n| *n > 100), "commands per phase {per_phase:?}");
+    assert!(
+        per_phase.iter().all(|n| *n > 100),
+        "commands per phase {per_phase:?}"
+    );
     // Inactive and stopped, each state is answered with the damping brake
     // on its own rates: tau = -D qd (D = 0.5, 0.2 N·m·s/rad), clipped.
     let mut braked = 0;
@@ -342,7 +352,11 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
     // Refusals: unknown key, NaN, out of range, a key fixed for the run, a
     // wrong robot (at the server: the request names another robot), no
     // such robot (no service).
-    refused(&env, &["param", "set", "scara", "law.gain", "1"], "unknown key \"law.gain\"");
+    refused(
+        &env,
+        &["param", "set", "scara", "law.gain", "1"],
+        "unknown key \"law.gain\"",
+    );
     refused(
         &env,
         &["param", "set", "scara", "law.kv", "[nan, 1.0]"],
@@ -376,7 +390,10 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no controller serves this robot"));
     let after_refusals = done(&env, &["param", "dump", "scara"]);
-    assert_eq!(before["text"], after_refusals["text"], "a refusal changed the run");
+    assert_eq!(
+        before["text"], after_refusals["text"],
+        "a refusal changed the run"
+    );
     assert_eq!(before["changes"], after_refusals["changes"]);
 
     std::thread::sleep(Duration::from_millis(200));
@@ -387,7 +404,10 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
     let switch = done(&env, &["switch", "scara", "--law", "pd-optimal"]);
     assert_eq!(switch["law"], "pd-optimal");
     std::thread::sleep(Duration::from_millis(300));
-    let horizon = done(&env, &["param", "set", "scara", "law.pd_optimal.horizon_s", "0.01"]);
+    let horizon = done(
+        &env,
+        &["param", "set", "scara", "law.pd_optimal.horizon_s", "0.01"],
+    );
     let got = done(&env, &["param", "get", "scara", "law.pd_optimal.horizon_s"]);
     assert_eq!(got["text"], "0.01");
     let dump = done(&env, &["param", "dump", "scara"]);
@@ -416,7 +436,12 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
     let e = |a: &Value| a["effective_after_state"].as_u64().unwrap();
     let long_gaps: Vec<(u64, f64)> = cmds
         .windows(2)
-        .map(|w| (w[1].state_sequence, (w[1].publish_time_ns - w[0].publish_time_ns) as f64 * 1e-6))
+        .map(|w| {
+            (
+                w[1].state_sequence,
+                (w[1].publish_time_ns - w[0].publish_time_ns) as f64 * 1e-6,
+            )
+        })
         .filter(|(_, g)| *g > 2.5)
         .collect();
     println!(
@@ -427,7 +452,10 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
     assert_eq!(ctl_report["control_changes"], 4, "{ctl_report}");
     let log = String::from_utf8_lossy(&ctl_out.stderr);
     assert_eq!(log.matches("parameter changed").count(), 4, "{log}");
-    assert!(log.contains("key=\"law.kind\" old=\"rmac\" new=\"pd-optimal\""), "{log}");
+    assert!(
+        log.contains("key=\"law.kind\" old=\"rmac\" new=\"pd-optimal\""),
+        "{log}"
+    );
 
     // Telemetry: the gains change exactly at the boundary the answer names.
     let (e_kv, e_kp, e_switch) = (e(&kv), e(&kp), e(&switch));
@@ -472,7 +500,10 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
         }
         let first = tele.iter().find(|t| t.state_sequence == x + 1).unwrap();
         assert_eq!(first.fault_flags & fault::OVERRUN, 0, "{first:?}");
-        for st in states.iter().filter(|st| st.sequence > x && st.sequence <= x + 4) {
+        for st in states
+            .iter()
+            .filter(|st| st.sequence > x && st.sequence <= x + 4)
+        {
             assert_eq!(st.status_flags & status::FAULT_WATCHDOG, 0, "{st:?}");
         }
     }
@@ -552,7 +583,11 @@ fn status_lists_two_robots_under_two_prefixes_with_their_figures() {
             "{r}"
         );
         let s = &r["controller"];
-        assert_eq!(s["controller_pid"].as_i64().unwrap(), i64::from(c.pid()), "{r}");
+        assert_eq!(
+            s["controller_pid"].as_i64().unwrap(),
+            i64::from(c.pid()),
+            "{r}"
+        );
         assert_eq!(s["law"], law);
         assert_eq!(s["lifecycle"], "active");
         assert_eq!(s["clock"], "realtime");
@@ -568,7 +603,10 @@ fn status_lists_two_robots_under_two_prefixes_with_their_figures() {
             s["round_trip_ms"].as_f64().unwrap()
         );
     }
-    let text = Command::new(pointwise_bin()).arg("status").output().unwrap();
+    let text = Command::new(pointwise_bin())
+        .arg("status")
+        .output()
+        .unwrap();
     assert_success("status", &text);
     let table = String::from_utf8_lossy(&text.stdout);
     assert!(table.starts_with("ROBOT"), "{table}");
@@ -577,7 +615,10 @@ fn status_lists_two_robots_under_two_prefixes_with_their_figures() {
             .lines()
             .find(|l| l.contains(env.prefix.as_str()))
             .unwrap_or_else(|| panic!("{table}"));
-        assert!(line.contains("active") && line.contains("realtime"), "{line}");
+        assert!(
+            line.contains("active") && line.contains("realtime"),
+            "{line}"
+        );
     }
     drop(daemons);
     // Once both are gone neither robot is listed any more.
@@ -592,8 +633,7 @@ fn status_lists_two_robots_under_two_prefixes_with_their_figures() {
                 .as_array()
                 .unwrap()
                 .iter()
-                .any(|r| r["prefix"] == env.prefix.as_str()
-                    && r["controller"].is_object()),
+                .any(|r| r["prefix"] == env.prefix.as_str() && r["controller"].is_object()),
             "{after}"
         );
     }
@@ -608,7 +648,16 @@ fn a_controller_without_a_plant_says_it_is_waiting_once_a_second() {
     c.signal(libc::SIGINT);
     let out = c.wait(Duration::from_secs(10));
     let log = String::from_utf8_lossy(&out.stderr);
-    let waiting: Vec<&str> = log.lines().filter(|l| l.contains("waiting for plant")).collect();
+    let waiting: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("waiting for plant"))
+        .collect();
     assert_eq!(waiting.len(), 2, "{log}");
-    assert!(waiting[0].contains(&format!("no joint state on {}pointwise/scara/joint_state for 1 s", env.prefix)), "{log}");
+    assert!(
+        waiting[0].contains(&format!(
+            "no joint state on {}pointwise/scara/joint_state for 1 s",
+            env.prefix
+        )),
+        "{log}"
+    );
 }

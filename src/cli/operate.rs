@@ -319,8 +319,21 @@ fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
 
 fn status_table(robots: &[RobotStatus]) -> String {
     let mut rows = vec![[
-        "ROBOT", "PREFIX", "PLANT", "CONTROLLER", "STATE", "CLOCK", "LAW", "RATE_HZ", "AGE_MS",
-        "CYCLES", "OVERRUNS", "STALE", "REFUSED", "WATCHDOG", "FAULTS",
+        "ROBOT",
+        "PREFIX",
+        "PLANT",
+        "CONTROLLER",
+        "STATE",
+        "CLOCK",
+        "LAW",
+        "RATE_HZ",
+        "AGE_MS",
+        "CYCLES",
+        "OVERRUNS",
+        "STALE",
+        "REFUSED",
+        "WATCHDOG",
+        "FAULTS",
     ]
     .map(String::from)];
     for r in robots {

@@ -28,7 +28,10 @@ use crate::ipc::{lifecycle, monotonic_ns, outcome, request, ControlResponse, Ser
 use crate::law::{LawKind, LawSettings};
 
 /// What the control thread asks of the loop; applied between two cycles.
+/// Held inline (not boxed) on purpose: a box would be freed on the loop's
+/// thread.
 #[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
 pub enum LoopCommand {
     /// A lifecycle transition.
     Transition(Transition),

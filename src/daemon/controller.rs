@@ -36,9 +36,9 @@ use super::report::{ControllerReport, StopReason};
 use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
+use crate::control::lifecycle::{Lifecycle, Transition};
 use crate::control::safety::{safe_torque, StateFault, StateGate};
 use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
-use crate::control::lifecycle::{Lifecycle, Transition};
 use crate::control::Controller;
 use crate::ipc::{
     fault, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames, Telemetry,

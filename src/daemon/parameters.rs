@@ -115,7 +115,10 @@ pub fn set(config: &Config, key: &str, text: &str) -> Result<Config, ParameterEr
     let (leaf, tables) = parts.split_last().ok_or_else(unknown)?;
     let mut at = &mut root;
     for part in tables {
-        at = at.get_mut(*part).filter(|v| v.is_table()).ok_or_else(unknown)?;
+        at = at
+            .get_mut(*part)
+            .filter(|v| v.is_table())
+            .ok_or_else(unknown)?;
     }
     let table = at.as_table_mut().ok_or_else(unknown)?;
     if table.get(*leaf).is_some_and(|v| v.is_table()) {
@@ -163,8 +166,16 @@ mod tests {
         let n = set(&n, "safety.damping_nm_s_rad", "[1.0, 0.5]").unwrap();
         assert_eq!(n.safety.damping_nm_s_rad, [1.0, 0.5]);
         // An optional key that the default leaves out.
-        let n = set(&n, "law.pd_optimal.torque_rate_limit_nm_s", "[900.0, 900.0]").unwrap();
-        assert_eq!(n.law.pd_optimal.torque_rate_limit_nm_s, Some([900.0, 900.0]));
+        let n = set(
+            &n,
+            "law.pd_optimal.torque_rate_limit_nm_s",
+            "[900.0, 900.0]",
+        )
+        .unwrap();
+        assert_eq!(
+            n.law.pd_optimal.torque_rate_limit_nm_s,
+            Some([900.0, 900.0])
+        );
         assert!(get(&n, "law.qp").unwrap().contains("max_sweeps = 1000"));
     }
 
@@ -172,7 +183,10 @@ mod tests {
     fn refusals_name_the_key_and_the_reason_like_the_config_check() {
         let c = Config::default();
         let e = set(&c, "law.kv", "[nan, 1.0]").unwrap_err();
-        assert_eq!(e.to_string(), "invalid value: law.kv[0]: NaN must be a finite number >= 0");
+        assert_eq!(
+            e.to_string(),
+            "invalid value: law.kv[0]: NaN must be a finite number >= 0"
+        );
         let e = set(&c, "law.kv", "[-1.0, 1.0]").unwrap_err();
         assert!(e.to_string().starts_with("invalid value: law.kv[0]"), "{e}");
         assert_eq!(
@@ -183,10 +197,22 @@ mod tests {
             set(&c, "nothing.here", "1").unwrap_err(),
             ParameterError::UnknownKey("nothing.here".into())
         );
-        assert!(matches!(set(&c, "law.kv", "[1.0]").unwrap_err(), ParameterError::BadValue { .. }));
-        assert!(matches!(set(&c, "law.kv", "\"x\"").unwrap_err(), ParameterError::BadValue { .. }));
-        assert!(matches!(set(&c, "law.kind", "bogus").unwrap_err(), ParameterError::BadValue { .. }));
-        assert!(matches!(set(&c, "law.qp", "1").unwrap_err(), ParameterError::BadValue { .. }));
+        assert!(matches!(
+            set(&c, "law.kv", "[1.0]").unwrap_err(),
+            ParameterError::BadValue { .. }
+        ));
+        assert!(matches!(
+            set(&c, "law.kv", "\"x\"").unwrap_err(),
+            ParameterError::BadValue { .. }
+        ));
+        assert!(matches!(
+            set(&c, "law.kind", "bogus").unwrap_err(),
+            ParameterError::BadValue { .. }
+        ));
+        assert!(matches!(
+            set(&c, "law.qp", "1").unwrap_err(),
+            ParameterError::BadValue { .. }
+        ));
         assert_eq!(
             set(&c, "timing.control_period_s", "0.002").unwrap_err(),
             ParameterError::NotLive("timing.control_period_s".into())
@@ -195,15 +221,28 @@ mod tests {
             set(&c, "safety.state_timeout_periods", "5").unwrap_err(),
             ParameterError::NotLive("safety.state_timeout_periods".into())
         );
-        assert!(matches!(set(&c, "law.kv", "[1,\n2]").unwrap_err(), ParameterError::BadValue { .. }));
-        assert_eq!(get(&c, "law.nope").unwrap_err(), ParameterError::UnknownKey("law.nope".into()));
+        assert!(matches!(
+            set(&c, "law.kv", "[1,\n2]").unwrap_err(),
+            ParameterError::BadValue { .. }
+        ));
+        assert_eq!(
+            get(&c, "law.nope").unwrap_err(),
+            ParameterError::UnknownKey("law.nope".into())
+        );
     }
 
     #[test]
     fn a_limit_that_excludes_the_start_is_refused() {
         let c = Config::default();
-        let e = set(&c, "safety.joint_position_limits_rad", "[[-0.1, 0.1], [-3.0, 3.0]]")
-            .unwrap_err();
-        assert!(e.to_string().contains("safety.joint_position_limits_rad"), "{e}");
+        let e = set(
+            &c,
+            "safety.joint_position_limits_rad",
+            "[[-0.1, 0.1], [-3.0, 3.0]]",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("safety.joint_position_limits_rad"),
+            "{e}"
+        );
     }
 }

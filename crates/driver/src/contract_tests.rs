@@ -328,7 +328,10 @@ fn the_control_service_settings_and_request_kinds_match_the_code() {
         row("max_active_requests_per_client"),
         c.max_active_requests_per_client.to_string()
     );
-    assert_eq!(row("max_loaned_requests"), c.max_loaned_requests.to_string());
+    assert_eq!(
+        row("max_loaned_requests"),
+        c.max_loaned_requests.to_string()
+    );
     assert_eq!(
         row("max_response_buffer_size"),
         c.max_response_buffer_size.to_string()

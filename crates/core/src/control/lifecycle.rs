@@ -93,7 +93,10 @@ mod tests {
         let inactive = Lifecycle::Active.after(Transition::Deactivate).unwrap();
         assert_eq!(inactive, Lifecycle::Inactive);
         assert!(!inactive.is_active() && !Lifecycle::Stopped.is_active());
-        assert_eq!(inactive.after(Transition::Deactivate), Ok(Lifecycle::Inactive));
+        assert_eq!(
+            inactive.after(Transition::Deactivate),
+            Ok(Lifecycle::Inactive)
+        );
         assert!(inactive.after(Transition::Activate).unwrap().is_active());
         assert_eq!(inactive.after(Transition::Stop), Ok(Lifecycle::Stopped));
     }

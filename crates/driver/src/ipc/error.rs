@@ -28,8 +28,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 use iceoryx2::service::builder::request_response::RequestResponseOpenOrCreateError;
 use iceoryx2::service::port_factory::client::ClientCreateError;
 use iceoryx2::service::port_factory::server::ServerCreateError;
-use iceoryx2::service::ServiceListError;
 use iceoryx2::service::service_name::ServiceNameError;
+use iceoryx2::service::ServiceListError;
 
 /// Why setting up the IPC layer failed: a node, service or port could not be
 /// made, a name or buffer size is invalid, an existing service has foreign
@@ -251,7 +251,10 @@ impl fmt::Display for SetupError {
                 write!(f, "another plant already owns {service}")
             }
             Self::OpenRequestResponse { service, source } => {
-                write!(f, "cannot open request-response service {service}: {source}")
+                write!(
+                    f,
+                    "cannot open request-response service {service}: {source}"
+                )
             }
             Self::ControlServiceOwned { service } => {
                 write!(f, "another controller already serves {service}")

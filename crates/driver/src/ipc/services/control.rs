@@ -33,7 +33,9 @@ use iceoryx2::service::port_factory::server::ServerCreateError;
 use super::setup::{create_node, pinned_config, retry_while_in_creation};
 use super::topics::{IpcNode, IpcService, ServiceNames, MAX_NODES};
 use crate::ipc::error::SetupError;
-use crate::ipc::messages::{monotonic_ns, ControlRequest, ControlResponse, LayoutMismatch, Message};
+use crate::ipc::messages::{
+    monotonic_ns, ControlRequest, ControlResponse, LayoutMismatch, Message,
+};
 
 /// Settings of the request-response control service (see [`control_settings`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -393,8 +395,7 @@ fn split_service_name(name: &str) -> Option<(&str, &str, &str)> {
     let (head, service) = name.rsplit_once('/')?;
     let (head, robot) = head.rsplit_once('/')?;
     let prefix = head.strip_suffix("pointwise")?;
-    if !(prefix.is_empty() || prefix.ends_with('/') || prefix.ends_with('_')) || robot.is_empty()
-    {
+    if !(prefix.is_empty() || prefix.ends_with('/') || prefix.ends_with('_')) || robot.is_empty() {
         return None;
     }
     Some((prefix, robot, service))
@@ -428,7 +429,11 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
                         .as_ref()
                         .map(|d| d.name().as_str().to_owned())
                         .unwrap_or_default(),
-                    pid: view.id().pid::<IpcService>().map(|p| p.value()).unwrap_or(0),
+                    pid: view
+                        .id()
+                        .pid::<IpcService>()
+                        .map(|p| p.value())
+                        .unwrap_or(0),
                 }),
                 _ => None,
             })
@@ -479,7 +484,10 @@ mod tests {
             split_service_name("test-a-1/pointwise/arm2/joint_state"),
             Some(("test-a-1/", "arm2", "joint_state"))
         );
-        assert_eq!(split_service_name("pointwise/scara/joint_state/event"), None);
+        assert_eq!(
+            split_service_name("pointwise/scara/joint_state/event"),
+            None
+        );
         assert_eq!(split_service_name("xpointwise/scara/control"), None);
         assert_eq!(split_service_name("other/thing"), None);
     }
