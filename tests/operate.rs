@@ -583,11 +583,7 @@ fn status_lists_two_robots_under_two_prefixes_with_their_figures() {
             "{r}"
         );
         let s = &r["controller"];
-        assert_eq!(
-            s["controller_pid"].as_i64().unwrap(),
-            i64::from(c.pid()),
-            "{r}"
-        );
+        assert_eq!(s["server_pid"].as_i64().unwrap(), i64::from(c.pid()), "{r}");
         assert_eq!(s["law"], law);
         assert_eq!(s["lifecycle"], "active");
         assert_eq!(s["clock"], "realtime");
@@ -659,5 +655,79 @@ fn a_controller_without_a_plant_says_it_is_waiting_once_a_second() {
             env.prefix
         )),
         "{log}"
+    );
+}
+
+#[test]
+fn the_plant_serves_its_own_status_and_lifecycle_checked_on_every_state() {
+    let _turn = take_turn();
+    let env = TestEnv::new("op-plant");
+    let cfg = env.config(
+        "rt.toml",
+        "realtime",
+        "[timing]\nduration_s = 30.0\n[safety]\nsafe_action = \"damping\"\n",
+    );
+    let names = ServiceNames::new(&env.prefix, "scara");
+    let controller = spawn_controller(&cfg, &env.path("c.json"), true);
+    let states = collect_states(&names);
+    let mut plant_cmd = Command::new(plant_bin());
+    plant_cmd.arg("--hold").arg("--config").arg(&cfg);
+    let plant = Daemon::spawn("plant-sim", &mut plant_cmd);
+    wait_for_cycles(&env, 200);
+    let mut changes: Vec<(Value, bool)> = Vec::new();
+    for (verb, held) in [("deactivate", true), ("activate", false), ("stop", true)] {
+        std::thread::sleep(Duration::from_millis(300));
+        let a = done(&env, &[verb, "scara", "--plant"]);
+        changes.push((a, held));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    refused(
+        &env,
+        &["deactivate", "scara", "--plant"],
+        "only activate leaves the stop",
+    );
+    refused(
+        &env,
+        &["param", "get", "scara", "law.kv", "--plant"],
+        "a plant has no live parameters",
+    );
+    let out = Command::new(pointwise_bin())
+        .args(["status", "--json"])
+        .output()
+        .unwrap();
+    let all: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mine = all
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["prefix"] == env.prefix.as_str())
+        .unwrap();
+    let p = &mine["plant"];
+    assert_eq!(p["lifecycle"], "stopped", "{mine}");
+    assert_eq!(p["pid"].as_i64().unwrap(), i64::from(plant.pid()));
+    assert_eq!(p["clock"], "realtime");
+    assert!(p["safe_periods"].as_u64().unwrap() >= 400, "{p}");
+    std::thread::sleep(Duration::from_millis(200));
+    let a = done(&env, &["activate", "scara", "--plant"]);
+    changes.push((a, false));
+    std::thread::sleep(Duration::from_millis(300));
+    let states = states.finish();
+    drop(plant);
+    drop(controller);
+    let held_at = |seq: u64| {
+        changes
+            .iter()
+            .rfind(|(a, _)| a["effective_after_state"].as_u64().unwrap() < seq)
+            .is_some_and(|(_, held)| *held)
+    };
+    let mut counts = [0usize; 2];
+    for st in &states {
+        let held = st.status_flags & status::HELD != 0;
+        assert_eq!(held, held_at(st.sequence), "{st:?}");
+        counts[usize::from(held)] += 1;
+    }
+    assert!(
+        counts.iter().all(|n| *n > 200),
+        "states free / held {counts:?}"
     );
 }

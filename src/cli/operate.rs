@@ -31,6 +31,10 @@ pub struct RobotArgs {
     /// Print the whole answer as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Ask the robot's plant (its driver's control service) instead of its
+    /// controller (activate, deactivate, stop).
+    #[arg(long)]
+    pub plant: bool,
 }
 
 fn parse_timeout(s: &str) -> Result<f64, String> {
@@ -109,7 +113,7 @@ pub struct AnswerOut {
     /// Sequence of the last state answered before a change took effect.
     pub effective_after_state: Option<u64>,
     /// Controller's process id.
-    pub controller_pid: u32,
+    pub server_pid: u32,
     /// Cycles so far.
     pub cycles: u64,
     /// Overruns so far.
@@ -174,7 +178,7 @@ impl AnswerOut {
             law: read_text(&r.law).unwrap_or("?").to_owned(),
             clock: if r.clock == 1 { "lockstep" } else { "realtime" },
             effective_after_state: known(r.effective_after_state),
-            controller_pid: r.controller_pid,
+            server_pid: r.server_pid,
             cycles: r.cycles,
             overruns: r.overruns,
             stale_states: r.stale_states,
@@ -203,14 +207,38 @@ impl AnswerOut {
 
 /// Sends one request to `robot` and returns its answer (refused or done).
 fn call(robot: &RobotArgs, kind: u32, key: &str, value: &str) -> Result<AnswerOut, ControlError> {
-    let names = ServiceNames::new(&robot.prefix, &robot.robot);
-    let mut client = ControlClient::open(&names, CLI_NODE)?;
+    call_raw(robot, kind, key, value).map(|(a, _)| a)
+}
+
+/// [`call`], also returning the answer's raw `plant_status_flags`.
+fn call_raw(
+    robot: &RobotArgs,
+    kind: u32,
+    key: &str,
+    value: &str,
+) -> Result<(AnswerOut, u32), ControlError> {
+    let mut names = ServiceNames::new(&robot.prefix, &robot.robot);
+    if robot.plant {
+        names.control = names.plant_control.clone();
+    }
+    let mut client = match ControlClient::open(&names, CLI_NODE) {
+        Err(ControlError::NoController { service }) if robot.plant => {
+            return Err(ControlError::Transport {
+                service,
+                reason: "no plant with a control service runs for this robot".into(),
+            })
+        }
+        other => other?,
+    };
     let sent = pointwise::ipc::monotonic_ns();
     let r = client.call(
         ControlRequest::new(kind, 0, &robot.robot, key, value),
         Duration::from_secs_f64(robot.timeout),
     )?;
-    Ok(AnswerOut::of(&r, sent, pointwise::ipc::monotonic_ns()))
+    Ok((
+        AnswerOut::of(&r, sent, pointwise::ipc::monotonic_ns()),
+        r.plant_status_flags,
+    ))
 }
 
 /// Prints an answer (`--json`, or `plain` of it); a refusal is an error
@@ -284,6 +312,51 @@ struct RobotStatus {
     controller: Option<AnswerOut>,
     /// Why no controller answered.
     controller_missing: Option<String>,
+    /// The plant's own answer (a plant run by the driver runner), if one answered.
+    plant: Option<PlantOut>,
+}
+
+/// A plant's answer, its fields named as docs/driver.md's plant control
+/// table maps them.
+#[derive(Debug, Serialize)]
+struct PlantOut {
+    lifecycle: &'static str,
+    clock: &'static str,
+    pid: u32,
+    periods: u64,
+    missed_deadlines: u64,
+    late_commands: u64,
+    watchdog_trips: u64,
+    safe_periods: u64,
+    rate_hz: f64,
+    last_state_sequence: Option<u64>,
+    last_fresh_command_age_ms: Option<f64>,
+    watchdog: &'static str,
+    round_trip_ms: f64,
+}
+
+impl PlantOut {
+    fn of(a: &AnswerOut, status_flags: u32) -> Self {
+        Self {
+            lifecycle: a.lifecycle,
+            clock: a.clock,
+            pid: a.server_pid,
+            periods: a.cycles,
+            missed_deadlines: a.overruns,
+            late_commands: a.stale_states,
+            watchdog_trips: a.state_faults,
+            safe_periods: a.safe_commands,
+            rate_hz: a.rate_hz,
+            last_state_sequence: a.last_state_sequence,
+            last_fresh_command_age_ms: a.last_state_age_ms,
+            watchdog: if status_flags & status::FAULT_WATCHDOG != 0 {
+                "tripped"
+            } else {
+                "ok"
+            },
+            round_trip_ms: a.round_trip_ms,
+        }
+    }
 }
 
 fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
@@ -292,6 +365,7 @@ fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
         prefix: found.prefix.clone(),
         timeout,
         json: false,
+        plant: false,
     };
     let (controller, missing) = if found.has_control {
         match call(&args, request::STATUS, "", "") {
@@ -301,11 +375,22 @@ fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
     } else {
         (None, Some("no controller".to_owned()))
     };
-    let controller_pid = controller.as_ref().map(|c| c.controller_pid as i32);
+    let plant = if found.has_plant_control {
+        let plant_args = RobotArgs {
+            plant: true,
+            ..args.clone()
+        };
+        call_raw(&plant_args, request::STATUS, "", "")
+            .ok()
+            .map(|(a, flags)| PlantOut::of(&a, flags))
+    } else {
+        None
+    };
+    let server_pid = controller.as_ref().map(|c| c.server_pid as i32);
     let plant_processes = found
         .state_nodes
         .iter()
-        .filter(|n| Some(n.pid) != controller_pid)
+        .filter(|n| Some(n.pid) != server_pid)
         .map(|n| format!("{}:{}", n.name, n.pid))
         .collect();
     RobotStatus {
@@ -314,6 +399,7 @@ fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
         plant_processes,
         controller,
         controller_missing: missing,
+        plant,
     }
 }
 
@@ -322,6 +408,7 @@ fn status_table(robots: &[RobotStatus]) -> String {
         "ROBOT",
         "PREFIX",
         "PLANT",
+        "PLANT_STATE",
         "CONTROLLER",
         "STATE",
         "CLOCK",
@@ -343,12 +430,16 @@ fn status_table(robots: &[RobotStatus]) -> String {
             r.plant_processes.join(",")
         };
         let prefix = if r.prefix.is_empty() { "-" } else { &r.prefix };
+        let plant_state = r.plant.as_ref().map_or("-".to_owned(), |p| {
+            format!("{}/trips:{}", p.lifecycle, p.watchdog_trips)
+        });
         match &r.controller {
             Some(c) => rows.push([
                 r.robot.clone(),
                 prefix.to_owned(),
                 plant,
-                format!("pid:{}", c.controller_pid),
+                plant_state,
+                format!("pid:{}", c.server_pid),
                 c.lifecycle.to_owned(),
                 c.clock.to_owned(),
                 c.law.clone(),
@@ -367,19 +458,20 @@ fn status_table(robots: &[RobotStatus]) -> String {
                 },
             ]),
             None => {
-                let mut row: [String; 15] = Default::default();
+                let mut row: [String; 16] = Default::default();
                 row[0] = r.robot.clone();
                 row[1] = prefix.to_owned();
                 row[2] = plant;
-                row[3] = r.controller_missing.clone().unwrap_or_default();
-                for cell in row.iter_mut().skip(4) {
+                row[3] = plant_state;
+                row[4] = r.controller_missing.clone().unwrap_or_default();
+                for cell in row.iter_mut().skip(5) {
                     *cell = "-".into();
                 }
                 rows.push(row);
             }
         }
     }
-    let widths: Vec<usize> = (0..15)
+    let widths: Vec<usize> = (0..16)
         .map(|i| rows.iter().map(|r| r[i].chars().count()).max().unwrap_or(0))
         .collect();
     let mut out = String::new();

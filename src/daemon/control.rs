@@ -357,7 +357,7 @@ impl Served {
                 ClockMode::Realtime => 0,
                 ClockMode::Lockstep => 1,
             },
-            controller_pid: std::process::id(),
+            server_pid: std::process::id(),
             changes: self.changes,
             ..ControlResponse::default()
         };

@@ -286,7 +286,7 @@ fn the_control_message_tables_match_the_structs() {
             clock,
             fault_flags,
             plant_status_flags,
-            controller_pid,
+            server_pid,
             text_len,
             cycles,
             overruns,
@@ -388,6 +388,7 @@ fn the_status_flag_table_matches_the_bits() {
         ("LOCKSTEP", status::LOCKSTEP),
         ("STALE_COMMAND", status::STALE_COMMAND),
         ("JOINT_LIMIT", status::JOINT_LIMIT),
+        ("HELD", status::HELD),
     ] {
         let row = format!("| {} | 0x{bit:02x} | `{name}` |", bit.trailing_zeros());
         assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");

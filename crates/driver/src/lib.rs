@@ -31,6 +31,7 @@ pub mod config;
 mod hardware;
 pub mod ipc;
 pub mod logging;
+mod plant_control;
 pub mod report;
 pub mod rt;
 mod runner;
@@ -38,6 +39,7 @@ pub mod signals;
 mod watchdog;
 pub mod wire;
 
+pub use plant_control::PlantAck;
 pub use report::{PlantReport, StopReason};
 
 pub use hardware::{Hardware, HardwareError, HardwareState, Simulator};

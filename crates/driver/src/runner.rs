@@ -12,11 +12,14 @@ use crate::ipc::{
     monotonic_ns, status, CycleError, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
     TorqueCommand,
 };
+use crate::plant_control::{lifecycle_code, PlantAck, PlantControl, PlantControlLoopSide};
 use crate::report::{PlantReport, StopReason};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
 use crate::signals::stop_requested;
+use pointwise_core::control::lifecycle::Lifecycle;
 use pointwise_core::law::{BoundedTorque, TorqueLimits};
 use pointwise_core::model::Joint2;
+use std::sync::atomic::Ordering;
 
 /// How often an unanswered state is re-sent while the plant waits without a
 /// deadline (before the first answer, and in lockstep), and how often a
@@ -161,9 +164,58 @@ struct Runner<'h, H: Hardware> {
     last_fresh_ns: u64,
     /// Sticky: some command had to be clipped.
     saturated: bool,
+    /// Whether commands are applied (the plant control service changes it).
+    lifecycle: Lifecycle,
+    /// The loop's end of the plant control thread: mailbox and figures.
+    control: PlantControlLoopSide,
+    /// Periods with the safe action written (watchdog or lifecycle).
+    safe_periods: u64,
+    /// Time (ns) and periods at the last rate measurement.
+    rate_mark: (u64, u64),
 }
 
 impl<H: Hardware> Runner<'_, H> {
+    /// Between periods: applies a lifecycle transition asked through the
+    /// plant control service, without blocking or allocation.
+    fn poll_control(&mut self) {
+        while let Some(t) = self.control.mailbox.next() {
+            let outcome = self.lifecycle.after(t);
+            if let Ok(after) = outcome {
+                self.lifecycle = after;
+                self.control
+                    .status
+                    .lifecycle
+                    .store(lifecycle_code(after), Ordering::Relaxed);
+            }
+            self.control.mailbox.ack(PlantAck {
+                outcome,
+                effective_after_state: self.last_published.map_or(u64::MAX, |s| s.sequence),
+            });
+        }
+    }
+
+    /// Stores this period's figures for the plant control service.
+    fn record_status(&mut self) {
+        let o = Ordering::Relaxed;
+        let st = &self.control.status;
+        st.periods.store(self.report.periods, o);
+        st.late_commands.store(self.report.late_commands, o);
+        st.watchdog_trips.store(self.report.watchdog_trips, o);
+        st.safe_periods.store(self.safe_periods, o);
+        st.last_command_ns.store(self.last_fresh_ns, o);
+        if let Some(s) = &self.last_published {
+            st.status_flags.store(s.status_flags, o);
+            st.last_state_sequence.store(s.sequence, o);
+        }
+        let now = monotonic_ns();
+        let (at, periods) = self.rate_mark;
+        if now >= at + 1_000_000_000 {
+            let hz = (self.report.periods - periods) as f64 / ((now - at) as f64 * 1e-9);
+            st.rate_hz_bits.store(hz.to_bits(), o);
+            self.rate_mark = (now, self.report.periods);
+        }
+    }
+
     fn latest_sequence(&self) -> u64 {
         self.last_published.map_or(0, |s| s.sequence)
     }
@@ -184,6 +236,9 @@ impl<H: Hardware> Runner<'_, H> {
         }
         if self.watchdog.is_tripped() {
             msg.status_flags |= status::FAULT_WATCHDOG;
+        }
+        if !self.lifecycle.is_active() {
+            msg.status_flags |= status::HELD;
         }
         if self.held.is_some() && !self.answers_last() {
             msg.status_flags |= status::STALE_COMMAND;
@@ -240,7 +295,7 @@ impl<H: Hardware> Runner<'_, H> {
         let tau = self.bounded(&cmd);
         self.held = Some(cmd);
         self.held_tau = tau;
-        if cmd.state_sequence == last.sequence {
+        if cmd.state_sequence == last.sequence && self.lifecycle.is_active() {
             match self.watchdog.check(last.sequence, Some(cmd.state_sequence)) {
                 Verdict::Command => self.hw.write_torque(tau)?,
                 Verdict::Recovered => {
@@ -281,6 +336,7 @@ impl<H: Hardware> Runner<'_, H> {
             if stop_requested() {
                 return Ok(false);
             }
+            self.poll_control();
             let now = monotonic_ns();
             if until_ns.is_some_and(|u| now >= u) {
                 return Ok(false);
@@ -306,8 +362,13 @@ impl<H: Hardware> Runner<'_, H> {
         let verdict = self
             .watchdog
             .check(latest, self.held.map(|c| c.state_sequence));
-        let tau = if verdict.is_safe_action() {
+        if verdict.is_safe_action() {
             self.report.watchdog_periods += 1;
+        }
+        // Inactive or stopped through the control service: the safe action
+        // whatever the controller commands.
+        let tau = if verdict.is_safe_action() || !self.lifecycle.is_active() {
+            self.safe_periods += 1;
             let s = &self.cfg.safety;
             safe_torque(
                 s.safe_action,
@@ -335,6 +396,7 @@ impl<H: Hardware> Runner<'_, H> {
         }
         (self.end_period)(self.hw, self.cfg.control_period_s)?;
         self.report.periods += 1;
+        self.record_status();
         Ok(())
     }
 
@@ -348,6 +410,11 @@ impl<H: Hardware> Runner<'_, H> {
         let last = self.cfg.steps;
         let mut k = 0u64;
         let reason = loop {
+            self.poll_control();
+            self.control
+                .status
+                .missed_deadlines
+                .store(pacer.missed(), Ordering::Relaxed);
             if k > 0 {
                 if pacer.is_realtime() {
                     // Take whatever arrived late in the last period.
@@ -503,6 +570,9 @@ fn run_with<H: Hardware>(
         return Err(DriverError::InvalidPeriod(p));
     }
     let ports = PlantPorts::open(&config.names, &config.node_name)?;
+    // Its thread starts before the loop's real-time settings (normal
+    // scheduling, any core).
+    let (plant_control, control) = PlantControl::start(&config.names, &config.node_name, clock)?;
     let grant = apply_realtime(config.core, config.fifo_priority, config.lock_memory);
     for w in &grant.warnings {
         tracing::warn!("{w}");
@@ -535,6 +605,10 @@ fn run_with<H: Hardware>(
         last_published: None,
         last_fresh_ns: monotonic_ns(),
         saturated: false,
+        lifecycle: Lifecycle::Active,
+        control,
+        safe_periods: 0,
+        rate_mark: (monotonic_ns(), 0),
         cfg: config.clone(),
     };
     tracing::info!(
@@ -548,6 +622,7 @@ fn run_with<H: Hardware>(
     // Leave the arm without torque whatever happened, then power down.
     let zero = runner.hw.write_torque(BoundedTorque::ZERO);
     let disabled = runner.hw.disable();
+    drop(plant_control);
     let reason = result?;
     zero?;
     disabled?;

@@ -24,6 +24,7 @@ SATURATED_COMMAND = 1 << 2
 LOCKSTEP = 1 << 3
 STALE_COMMAND = 1 << 4
 JOINT_LIMIT = 1 << 5
+HELD = 1 << 6
 
 # TorqueCommand.mode_flags bits (docs/driver.md, "Mode flags").
 MODE_ACTIVE = 1 << 0

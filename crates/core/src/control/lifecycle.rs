@@ -64,7 +64,7 @@ impl std::fmt::Display for TransitionRefused {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::StoppedLatched => {
-                f.write_str("the controller is stopped; only activate leaves the stop")
+                f.write_str("stopped by an operator; only activate leaves the stop")
             }
         }
     }

@@ -47,6 +47,10 @@ pub mod status {
     pub const STALE_COMMAND: u32 = 1 << 4;
     /// A joint reached its mechanical limit during the last step.
     pub const JOINT_LIMIT: u32 = 1 << 5;
+    /// The driver holds the arm with its safe action whatever it is
+    /// commanded: inactive, or stopped by an operator through its control
+    /// service (latched until activated).
+    pub const HELD: u32 = 1 << 6;
     /// All bits that denote a fault (as opposed to informational bits).
     pub const FAULT_MASK: u32 = FAULT_WATCHDOG | FAULT_SENSOR;
 }
@@ -528,7 +532,7 @@ pub struct ControlResponse {
     /// the plant's watchdog as the plant reports it.
     pub plant_status_flags: u32,
     /// Process id of the controller (count).
-    pub controller_pid: u32,
+    pub server_pid: u32,
     /// Bytes of `text` in use, before its NUL padding (count).
     pub text_len: u32,
     /// Control cycles so far (count).
@@ -574,7 +578,7 @@ impl Default for ControlResponse {
             clock: 0,
             fault_flags: 0,
             plant_status_flags: 0,
-            controller_pid: 0,
+            server_pid: 0,
             text_len: 0,
             cycles: 0,
             overruns: 0,
@@ -686,7 +690,7 @@ const _: () = {
     assert!(offset_of!(ControlResponse, clock) == 20);
     assert!(offset_of!(ControlResponse, fault_flags) == 24);
     assert!(offset_of!(ControlResponse, plant_status_flags) == 28);
-    assert!(offset_of!(ControlResponse, controller_pid) == 32);
+    assert!(offset_of!(ControlResponse, server_pid) == 32);
     assert!(offset_of!(ControlResponse, text_len) == 36);
     assert!(offset_of!(ControlResponse, cycles) == 40);
     assert!(offset_of!(ControlResponse, overruns) == 48);

@@ -382,6 +382,9 @@ pub struct RobotOnMachine {
     pub robot: String,
     /// Whether a control service exists (a controller serves it, or did).
     pub has_control: bool,
+    /// Whether a plant control service exists (a plant served by the
+    /// driver runner serves it, or did).
+    pub has_plant_control: bool,
     /// Living nodes attached to its joint-state service (plant, controller,
     /// observers), sorted by name.
     pub state_nodes: Vec<AttachedNode>,
@@ -402,7 +405,7 @@ fn split_service_name(name: &str) -> Option<(&str, &str, &str)> {
 }
 
 /// Every robot on this machine (under the [`pinned_config`] root) with a
-/// joint-state or control service, found through iceoryx2's service
+/// joint-state, control or plant control service, found through iceoryx2's service
 /// discovery, sorted by prefix and robot; with the living processes attached.
 pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
     let mut robots: Vec<RobotOnMachine> = Vec::new();
@@ -415,7 +418,9 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
         let pattern = details.static_details.messaging_pattern();
         let is_state = service == "joint_state" && matches!(pattern, Pattern::PublishSubscribe(_));
         let is_control = service == "control" && matches!(pattern, Pattern::RequestResponse(_));
-        if !(is_state || is_control) {
+        let is_plant_control =
+            service == "plant_control" && matches!(pattern, Pattern::RequestResponse(_));
+        if !(is_state || is_control || is_plant_control) {
             return CallbackProgression::Continue;
         }
         let nodes: Vec<AttachedNode> = details
@@ -448,6 +453,7 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
                     prefix: prefix.to_owned(),
                     robot: robot.to_owned(),
                     has_control: false,
+                    has_plant_control: false,
                     state_nodes: Vec::new(),
                     control_nodes: Vec::new(),
                 });
@@ -455,7 +461,9 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
             }
         };
         let r = &mut robots[at];
-        if is_control {
+        if is_plant_control {
+            r.has_plant_control = true;
+        } else if is_control {
             r.has_control = true;
             r.control_nodes = nodes;
             r.control_nodes.sort_by(|a, b| a.name.cmp(&b.name));

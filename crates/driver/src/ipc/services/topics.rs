@@ -71,6 +71,9 @@ pub struct ServiceNames {
     /// `{prefix}pointwise/{robot}/control`: the controller's request-response
     /// control service (status, lifecycle, parameters).
     pub control: String,
+    /// `{prefix}pointwise/{robot}/plant_control`: the plant's (driver's)
+    /// request-response control service (status, lifecycle).
+    pub plant_control: String,
 }
 
 impl ServiceNames {
@@ -86,6 +89,7 @@ impl ServiceNames {
             torque_cmd_event: format!("{torque_cmd}/event"),
             telemetry: format!("{base}/telemetry"),
             control: format!("{base}/control"),
+            plant_control: format!("{base}/plant_control"),
             joint_state,
             torque_cmd,
         }
