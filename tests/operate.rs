@@ -185,9 +185,10 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
     let cfg = env.config(
         "rt.toml",
         "realtime",
-        // A stopped arm coasting at zero torque would leave its joint
-        // limits within a second; the damping brake holds it.
-        "[timing]\nduration_s = 30.0\n[safety]\nsafe_action = \"damping\"\n",
+        // A stopped arm coasting at zero torque (or under the default weak
+        // brake) can drift to its joint limits within a second; a firm
+        // damping brake holds it (time constants about 0.1 to 0.25 s).
+        "[timing]\nduration_s = 30.0\n[safety]\nsafe_action = \"damping\"\ndamping_nm_s_rad = [2.0, 1.0]\n",
     );
     let names = ServiceNames::new(&env.prefix, "scara");
     let mut cmd = Command::new(pointwise_bin());
@@ -286,17 +287,18 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
         per_phase.iter().all(|n| *n > 100),
         "commands per phase {per_phase:?}"
     );
-    // Inactive and stopped, each state is answered with the damping brake
-    // on its own rates: tau = -D qd (D = 0.5, 0.2 N·m·s/rad), clipped.
+    // Inactive and stopped, each (admitted) state is answered with the
+    // damping brake on its own rates: tau = -D qd (D = 2, 1 N·m·s/rad),
+    // clipped.
     let mut braked = 0;
-    for c in cmds
-        .iter()
-        .filter(|c| c.mode_flags & (mode::INACTIVE | mode::OPERATOR_STOP) != 0)
-    {
+    for c in cmds.iter().filter(|c| {
+        c.mode_flags & (mode::INACTIVE | mode::OPERATOR_STOP) != 0
+            && c.mode_flags & mode::FAULT == 0
+    }) {
         if let Some(st) = states.iter().find(|st| st.sequence == c.state_sequence) {
             let expected = [
-                (-0.5 * st.qd_rad_s[0]).clamp(-4.0, 4.0),
-                (-0.2 * st.qd_rad_s[1]).clamp(-2.0, 2.0),
+                (-2.0 * st.qd_rad_s[0]).clamp(-4.0, 4.0),
+                (-1.0 * st.qd_rad_s[1]).clamp(-2.0, 2.0),
             ];
             assert_eq!(c.tau_nm, expected, "{c:?} answering {st:?}");
             braked += 1;
