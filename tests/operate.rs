@@ -147,7 +147,7 @@ fn wait_for_cycles(env: &TestEnv, cycles: u64) {
             .output()
             .unwrap();
         let json: Value = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
-        if json["cycles"].as_u64().unwrap_or(0) >= cycles {
+        if json["cycles"].as_u64().is_some_and(|c| c >= cycles) {
             return;
         }
         assert!(
@@ -732,4 +732,37 @@ fn the_plant_serves_its_own_status_and_lifecycle_checked_on_every_state() {
         counts.iter().all(|n| *n > 200),
         "states free / held {counts:?}"
     );
+}
+
+#[test]
+fn status_watch_prints_once_a_second_until_interrupted() {
+    let env = TestEnv::new("op-watch");
+    let cfg = env.config("lk.toml", "lockstep", "");
+    let controller = spawn_controller(&cfg, &env.path("c.json"), true);
+    wait_for_cycles(&env, 0);
+    let mut cmd = Command::new(pointwise_bin());
+    cmd.args(["status", "--watch", "--json"]);
+    let watch = Daemon::spawn("status --watch", &mut cmd);
+    std::thread::sleep(Duration::from_millis(2500));
+    watch.signal(libc::SIGINT);
+    let out = watch.wait(Duration::from_secs(5));
+    assert_success("status --watch", &out);
+    let prints: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!((2..=4).contains(&prints.len()), "{} prints", prints.len());
+    for p in &prints {
+        let mine = p
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["prefix"] == env.prefix.as_str())
+            .unwrap_or_else(|| panic!("{p}"));
+        // A controller without a plant: known, active, no state yet.
+        assert_eq!(mine["controller"]["lifecycle"], "active");
+        assert_eq!(mine["controller"]["watchdog"], "unknown");
+        assert_eq!(mine["controller"]["last_state_sequence"], Value::Null);
+    }
+    drop(controller);
 }

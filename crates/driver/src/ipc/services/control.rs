@@ -390,6 +390,8 @@ pub struct RobotOnMachine {
     pub state_nodes: Vec<AttachedNode>,
     /// Living nodes attached to its control service.
     pub control_nodes: Vec<AttachedNode>,
+    /// Living nodes attached to its plant control service.
+    pub plant_control_nodes: Vec<AttachedNode>,
 }
 
 /// `(prefix, robot, service)` of a pointwise service name
@@ -407,6 +409,7 @@ fn split_service_name(name: &str) -> Option<(&str, &str, &str)> {
 /// Every robot on this machine (under the [`pinned_config`] root) with a
 /// joint-state, control or plant control service, found through iceoryx2's service
 /// discovery, sorted by prefix and robot; with the living processes attached.
+/// A robot whose services only dead processes hold is left out.
 pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
     let mut robots: Vec<RobotOnMachine> = Vec::new();
     iceoryx2::service::ipc::Service::list(pinned_config(), |details| {
@@ -456,6 +459,7 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
                     has_plant_control: false,
                     state_nodes: Vec::new(),
                     control_nodes: Vec::new(),
+                    plant_control_nodes: Vec::new(),
                 });
                 robots.len() - 1
             }
@@ -463,6 +467,7 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
         let r = &mut robots[at];
         if is_plant_control {
             r.has_plant_control = true;
+            r.plant_control_nodes = nodes;
         } else if is_control {
             r.has_control = true;
             r.control_nodes = nodes;
@@ -474,6 +479,13 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
         CallbackProgression::Continue
     })
     .map_err(SetupError::ServiceList)?;
+    // Services only dead processes hold are leftovers (removed by the next
+    // daemon's dead-node cleanup), not robots.
+    robots.retain(|r| {
+        !(r.state_nodes.is_empty()
+            && r.control_nodes.is_empty()
+            && r.plant_control_nodes.is_empty())
+    });
     robots.sort_by(|a, b| (&a.prefix, &a.robot).cmp(&(&b.prefix, &b.robot)));
     Ok(robots)
 }
