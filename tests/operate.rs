@@ -298,7 +298,7 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
         if let Some(st) = states.iter().find(|st| st.sequence == c.state_sequence) {
             let expected = [
                 (-2.0 * st.qd_rad_s[0]).clamp(-4.0, 4.0),
-                (-1.0 * st.qd_rad_s[1]).clamp(-2.0, 2.0),
+                (-st.qd_rad_s[1]).clamp(-2.0, 2.0),
             ];
             assert_eq!(c.tau_nm, expected, "{c:?} answering {st:?}");
             braked += 1;
