@@ -452,6 +452,51 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
     );
     assert_eq!(plant_report["out_of_bounds_commands"], 0);
     assert_eq!(ctl_report["control_changes"], 4, "{ctl_report}");
+    // The report records every change: request, key, old and new value,
+    // and the boundary the answer named.
+    let log = ctl_report["control_log"].as_array().unwrap();
+    let recorded: Vec<(String, String, String, u64)> = log
+        .iter()
+        .map(|c| {
+            (
+                c["key"].as_str().unwrap().to_owned(),
+                c["old"].as_str().unwrap().to_owned(),
+                c["new"].as_str().unwrap().to_owned(),
+                c["effective_after_state"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    let at = |a: &Value| a["effective_after_state"].as_u64().unwrap();
+    assert_eq!(
+        recorded,
+        vec![
+            (
+                "law.kv".into(),
+                "[12.0, 12.0]".into(),
+                "[54.0, 54.0]".into(),
+                at(&kv)
+            ),
+            (
+                "law.kp".into(),
+                "[36.0, 36.0]".into(),
+                "[300.0, 300.0]".into(),
+                at(&kp)
+            ),
+            (
+                "law.kind".into(),
+                "\"rmac\"".into(),
+                "\"pd-optimal\"".into(),
+                at(&switch)
+            ),
+            (
+                "law.pd_optimal.horizon_s".into(),
+                "0.005".into(),
+                "0.01".into(),
+                at(&horizon)
+            ),
+        ]
+    );
+    assert_eq!(log[2]["request"], "switch");
     let log = String::from_utf8_lossy(&ctl_out.stderr);
     assert_eq!(log.matches("parameter changed").count(), 4, "{log}");
     assert!(

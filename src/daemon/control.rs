@@ -27,6 +27,24 @@ use crate::ipc::services::{ControlServer, ReceivedRequest};
 use crate::ipc::{lifecycle, monotonic_ns, outcome, request, ControlResponse, ServiceNames};
 use crate::law::{LawKind, LawSettings};
 
+/// One change made through the control service, as the controller's
+/// report lists it (`control_log`).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ControlChange {
+    /// `activate`, `deactivate`, `stop`, `param set` or `switch`.
+    pub request: String,
+    /// The parameter's key (`param set`, `switch`: `law.kind`).
+    pub key: Option<String>,
+    /// The value before (TOML; the lifecycle before for a transition).
+    pub old: String,
+    /// The value after (TOML; the lifecycle after for a transition).
+    pub new: String,
+    /// Sequence of the last state answered before the change took effect.
+    pub effective_after_state: Option<u64>,
+    /// CLOCK_MONOTONIC when the loop had taken it (ns).
+    pub applied_ns: u64,
+}
+
 /// What the control thread asks of the loop; applied between two cycles.
 /// Held inline (not boxed) on purpose: a box would be freed on the loop's
 /// thread.
@@ -217,6 +235,15 @@ impl LoopStatus {
         self.rate_hz_bits.store(hz.to_bits(), Ordering::Relaxed);
     }
 
+    /// The lifecycle's name as stored.
+    fn lifecycle_name(&self) -> &'static str {
+        match self.lifecycle.load(Ordering::Relaxed) {
+            lifecycle::ACTIVE => "active",
+            lifecycle::INACTIVE => "inactive",
+            _ => "stopped",
+        }
+    }
+
     /// Fills the status fields of `r` (time of answering: now).
     fn fill(&self, r: &mut ControlResponse) {
         let o = Ordering::Relaxed;
@@ -238,13 +265,18 @@ impl LoopStatus {
     }
 }
 
+/// `None` for the "no state yet" marker `u64::MAX`.
+fn known(v: u64) -> Option<u64> {
+    (v != u64::MAX).then_some(v)
+}
+
 /// How often the control thread looks for a request.
 pub const SERVE_POLL: Duration = Duration::from_micros(200);
 
 /// The running control thread; stopped and joined on drop.
 pub struct ControlThread {
     stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<()>>,
+    handle: Option<JoinHandle<Vec<ControlChange>>>,
 }
 
 /// What the control thread serves.
@@ -256,6 +288,7 @@ struct Served {
     link: LoopLink,
     stop: Arc<AtomicBool>,
     changes: u64,
+    log: Vec<ControlChange>,
 }
 
 impl ControlThread {
@@ -283,6 +316,7 @@ impl ControlThread {
             link,
             stop: stop.clone(),
             changes: 0,
+            log: Vec::new(),
         };
         let handle = std::thread::Builder::new()
             .name("control".into())
@@ -294,11 +328,11 @@ impl ControlThread {
                     }
                     Err(e) => {
                         let _ = ready_tx.send(Err(e));
-                        return;
+                        return Vec::new();
                     }
                 };
                 tracing::info!("control service {} ready", names.control);
-                serve(&mut server, served);
+                serve(&mut server, served)
             })
             .expect("spawn the control thread");
         match ready_rx.recv() {
@@ -319,6 +353,17 @@ impl ControlThread {
     }
 }
 
+impl ControlThread {
+    /// Stops the thread and returns every change it made, in order.
+    pub fn finish(mut self) -> Vec<ControlChange> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle
+            .take()
+            .map(|h| h.join().unwrap_or_default())
+            .unwrap_or_default()
+    }
+}
+
 impl Drop for ControlThread {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
@@ -328,7 +373,7 @@ impl Drop for ControlThread {
     }
 }
 
-fn serve(server: &mut ControlServer, mut s: Served) {
+fn serve(server: &mut ControlServer, mut s: Served) -> Vec<ControlChange> {
     let mut warned = false;
     while !s.stop.load(Ordering::Relaxed) {
         match server.receive() {
@@ -348,6 +393,7 @@ fn serve(server: &mut ControlServer, mut s: Served) {
             }
         }
     }
+    s.log
 }
 
 impl Served {
@@ -422,8 +468,22 @@ impl Served {
             .link
             .send(LoopCommand::Transition(t), &self.stop)
             .map_err(|_| "the controller is stopping".to_string())?;
+        let before = self.status.lifecycle_name();
         let after = ack.outcome.map_err(|e| e.to_string())?;
         self.changes += 1;
+        self.log.push(ControlChange {
+            request: match t {
+                Transition::Activate => "activate",
+                Transition::Deactivate => "deactivate",
+                Transition::Stop => "stop",
+            }
+            .into(),
+            key: None,
+            old: before.into(),
+            new: after.name().into(),
+            effective_after_state: known(ack.effective_after_state),
+            applied_ns: monotonic_ns(),
+        });
         self.status.set_lifecycle(after);
         tracing::info!(
             lifecycle = after.name(),
@@ -453,6 +513,19 @@ impl Served {
             .map_err(|_| "the controller is stopping".to_string())?;
         self.live = candidate;
         self.changes += 1;
+        self.log.push(ControlChange {
+            request: if key == "law.kind" {
+                "switch"
+            } else {
+                "param set"
+            }
+            .into(),
+            key: Some(key.to_owned()),
+            old: old.clone(),
+            new: new.clone(),
+            effective_after_state: known(ack.effective_after_state),
+            applied_ns: monotonic_ns(),
+        });
         tracing::info!(
             key,
             old = %old,

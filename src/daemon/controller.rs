@@ -742,7 +742,7 @@ pub fn run(
     if stop_reason == StopReason::Signal {
         lp.command_stop();
     }
-    drop(control);
+    lp.report.control_log = control.finish();
     lp.report.overruns += pacer.missed();
     lp.report.stop_reason = Some(stop_reason);
     lp.report.refused_messages = lp.ports.refused_messages();

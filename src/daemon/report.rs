@@ -53,6 +53,10 @@ pub struct ControllerReport {
     /// (ns): taking it from the mailbox, rebuilding the law, answering.
     #[serde(default)]
     pub control_apply_max_ns: u64,
+    /// Every change made through the control service, in order, with the
+    /// old and new value and the state after which it took effect.
+    #[serde(default)]
+    pub control_log: Vec<super::control::ControlChange>,
     /// Why the loop stopped (`end-of-path`, `signal`); `None` until it has.
     pub stop_reason: Option<StopReason>,
 }
