@@ -68,41 +68,41 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
 fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
     use pointwise::control::lifecycle::{Lifecycle, Transition};
     use pointwise::daemon::control::{mailbox, LoopAck, LoopCommand};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
     let scenario = Scenario::new(Config::default()).unwrap();
     let mut controller = scenario.make_controller();
     let mut plant = scenario.make_plant();
     let (link, loop_side) = mailbox();
-    // The control thread's side: send a switch, then a transition.
+    let stop = Arc::new(AtomicBool::new(false));
+    // The control thread's side: a gain change with a switch, another
+    // switch, then a stop.
+    let sender_stop = stop.clone();
     let sender = std::thread::spawn(move || {
-        let stop = std::sync::atomic::AtomicBool::new(false);
         let mut settings = pointwise::law::LawSettings {
             kind: LawKind::Rmac,
             kv: [54.0, 54.0],
             kp: [300.0, 300.0],
             ..Default::default()
         };
-        let first = link.send(
-            LoopCommand::Apply {
-                law: settings,
-                safety: Default::default(),
-            },
-            &stop,
-        );
+        let apply = |law| LoopCommand::Apply {
+            law,
+            safety: Default::default(),
+        };
+        let first = link.send(apply(settings), &sender_stop);
         settings.kind = LawKind::PdOptimal;
-        let second = link.send(
-            LoopCommand::Apply {
-                law: settings,
-                safety: Default::default(),
-            },
-            &stop,
-        );
-        let third = link.send(LoopCommand::Transition(Transition::Stop), &stop);
+        let second = link.send(apply(settings), &sender_stop);
+        let third = link.send(LoopCommand::Transition(Transition::Stop), &sender_stop);
         (first, second, third)
     });
     let before = allocations();
     let mut applied = 0;
     let mut lifecycle = Lifecycle::Active;
-    for k in 0..=scenario.steps {
+    let started = std::time::Instant::now();
+    let mut k = 0u64;
+    // Every step of the path, and on (the circle goes on) until the three
+    // commands came, for at most 20 s of a loaded machine.
+    while (k <= scenario.steps || applied < 3) && started.elapsed().as_secs() < 20 {
         // Between two cycles, as the controller's loop does.
         if let Some(command) = loop_side.next() {
             let outcome = match command {
@@ -125,8 +125,12 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
             // Give the sender time to queue the next command.
             std::thread::yield_now();
         }
+        k += 1;
     }
     let used = allocations() - before;
+    // A sender still waiting (the loop gave up) ends instead of hanging.
+    stop.store(true, Ordering::Relaxed);
+    drop(loop_side);
     let (first, second, third) = sender.join().unwrap();
     assert_eq!(applied, 3, "the three commands arrived during the run");
     assert!(first.is_ok() && second.is_ok());
