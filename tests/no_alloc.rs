@@ -129,3 +129,78 @@ fn the_chain_algorithms_allocate_nothing_for_two_and_seven_joints() {
     assert!(checksum.is_finite());
     assert_eq!(used, 0, "{used} allocations");
 }
+
+#[test]
+fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
+    use pointwise::control::lifecycle::{Lifecycle, Transition};
+    use pointwise::daemon::control::{mailbox, LoopAck, LoopCommand};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let scenario = Scenario::new(Config::default()).unwrap();
+    let mut controller = scenario.make_controller();
+    let mut plant = scenario.make_plant();
+    let (link, loop_side) = mailbox();
+    let stop = Arc::new(AtomicBool::new(false));
+    // The control thread's side: a gain change with a switch, another
+    // switch, then a stop.
+    let sender_stop = stop.clone();
+    let sender = std::thread::spawn(move || {
+        let mut settings = pointwise::law::LawSettings {
+            kind: LawKind::Rmac,
+            kv: [54.0, 54.0],
+            kp: [300.0, 300.0],
+            ..Default::default()
+        };
+        let apply = |law| LoopCommand::Apply {
+            law,
+            safety: Default::default(),
+        };
+        let first = link.send(apply(settings), &sender_stop);
+        settings.kind = LawKind::PdOptimal;
+        let second = link.send(apply(settings), &sender_stop);
+        let third = link.send(LoopCommand::Transition(Transition::Stop), &sender_stop);
+        (first, second, third)
+    });
+    let before = allocations();
+    let mut applied = 0;
+    let mut lifecycle = Lifecycle::Active;
+    let started = std::time::Instant::now();
+    let mut k = 0u64;
+    // Every step of the path, and on (the circle goes on) until the three
+    // commands came, for at most 20 s of a loaded machine.
+    while (k <= scenario.steps || applied < 3) && started.elapsed().as_secs() < 20 {
+        // Between two cycles, as the controller's loop does.
+        if let Some(command) = loop_side.next() {
+            let outcome = match command {
+                LoopCommand::Apply { law, .. } => {
+                    controller.set_law(law.build(scenario.limits, scenario.control_period_s));
+                    Ok(lifecycle)
+                }
+                LoopCommand::Transition(t) => lifecycle.after(t).inspect(|l| lifecycle = *l),
+            };
+            loop_side.ack(LoopAck {
+                outcome,
+                effective_after_state: k,
+            });
+            applied += 1;
+        }
+        let state = plant.measure();
+        let step = controller.step(scenario.time_of_step(k), &state);
+        plant.step(&step.tau);
+        if applied < 3 {
+            // Give the sender time to queue the next command.
+            std::thread::yield_now();
+        }
+        k += 1;
+    }
+    let used = allocations() - before;
+    // A sender still waiting (the loop gave up) ends instead of hanging.
+    stop.store(true, Ordering::Relaxed);
+    drop(loop_side);
+    let (first, second, third) = sender.join().unwrap();
+    assert_eq!(applied, 3, "the three commands arrived during the run");
+    assert!(first.is_ok() && second.is_ok());
+    assert_eq!(third.unwrap().outcome, Ok(Lifecycle::Stopped));
+    assert_eq!(controller.law().kind(), LawKind::PdOptimal);
+    assert_eq!(used, 0, "{used} allocations in the loop thread");
+}

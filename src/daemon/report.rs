@@ -45,6 +45,18 @@ pub struct ControllerReport {
     pub pinned_core: Option<usize>,
     /// Whether mlockall succeeded.
     pub memory_locked: bool,
+    /// Changes the control service applied between cycles (lifecycle
+    /// transitions, parameters, law switches).
+    #[serde(default)]
+    pub control_changes: u64,
+    /// Longest time the loop spent applying one change between two cycles
+    /// (ns): taking it from the mailbox, rebuilding the law, answering.
+    #[serde(default)]
+    pub control_apply_max_ns: u64,
+    /// Every change made through the control service, in order, with the
+    /// old and new value and the state after which it took effect.
+    #[serde(default)]
+    pub control_log: Vec<super::control::ControlChange>,
     /// Why the loop stopped (`end-of-path`, `signal`); `None` until it has.
     pub stop_reason: Option<StopReason>,
 }

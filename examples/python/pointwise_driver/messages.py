@@ -24,6 +24,7 @@ SATURATED_COMMAND = 1 << 2
 LOCKSTEP = 1 << 3
 STALE_COMMAND = 1 << 4
 JOINT_LIMIT = 1 << 5
+HELD = 1 << 6
 
 # TorqueCommand.mode_flags bits (docs/driver.md, "Mode flags").
 MODE_ACTIVE = 1 << 0
@@ -31,6 +32,8 @@ MODE_SAFE_STOP = 1 << 1
 MODE_FAULT = 1 << 2
 MODE_SATURATED = 1 << 3
 MODE_FALLBACK = 1 << 4
+MODE_INACTIVE = 1 << 5
+MODE_OPERATOR_STOP = 1 << 6
 
 
 class JointState(ctypes.Structure):

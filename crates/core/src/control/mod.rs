@@ -1,8 +1,11 @@
 //! One control cycle, shared by the offline simulator and the controller daemon:
 //! sample the path at t_k, run the law on the measured state, check the torque.
 
+pub mod lifecycle;
 pub mod safety;
 pub mod supervisor;
+#[cfg(test)]
+mod tests;
 pub mod tracking;
 
 use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
@@ -127,6 +130,13 @@ impl Controller {
     /// [`reset`](Self::reset) keeps it: it describes the controller's run.
     pub fn tracking_lost_at_s(&self) -> Option<f64> {
         self.tracking.lost_at_s()
+    }
+
+    /// Replaces the law between two cycles (a fresh law of any kind, e.g.
+    /// one built from changed settings): the next [`step`](Self::step) runs
+    /// it. The model, the path and the bound stay. No allocation.
+    pub fn set_law(&mut self, law: AnyLaw) {
+        self.law = law;
     }
 
     /// Forgets the law's carried state (after a fault or a restart).

@@ -68,6 +68,12 @@ pub struct ServiceNames {
     pub joint_state_event: String,
     /// `{prefix}pointwise/{robot}/torque_cmd/event`: notified after each command.
     pub torque_cmd_event: String,
+    /// `{prefix}pointwise/{robot}/control`: the controller's request-response
+    /// control service (status, lifecycle, parameters).
+    pub control: String,
+    /// `{prefix}pointwise/{robot}/plant_control`: the plant's (driver's)
+    /// request-response control service (status, lifecycle).
+    pub plant_control: String,
 }
 
 impl ServiceNames {
@@ -82,6 +88,8 @@ impl ServiceNames {
             joint_state_event: format!("{joint_state}/event"),
             torque_cmd_event: format!("{torque_cmd}/event"),
             telemetry: format!("{base}/telemetry"),
+            control: format!("{base}/control"),
+            plant_control: format!("{base}/plant_control"),
             joint_state,
             torque_cmd,
         }
