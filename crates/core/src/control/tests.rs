@@ -11,6 +11,7 @@ fn law_kind() -> impl Strategy<Value = LawKind> {
         Just(LawKind::Rmac),
         Just(LawKind::PointwiseOptimal),
         Just(LawKind::PdOptimal),
+        Just(LawKind::Mpc),
     ]
 }
 
@@ -33,7 +34,13 @@ proptest! {
         let limits = TorqueLimits::new([t1, t2]).unwrap();
         let model = Scara::new(ScaraParams::PAPER).unwrap();
         let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
-        let mut controller = Controller::new(model, path, LawSettings::default().build(limits, 0.001), limits);
+        let mut controller = Controller::new(
+            model,
+            path,
+            LawSettings::default().build(limits, 0.001),
+            limits,
+            tracking::TrackingSettings::default(),
+        );
         let mut state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
         let mut k = 0u64;
         for (kind, kv, kp, horizon_s, cycles) in changes {
