@@ -20,17 +20,6 @@ fn names(env: &TestEnv) -> ServiceNames {
     ServiceNames::new(&env.prefix, "scara")
 }
 
-fn assert_bounded(cmds: &[TorqueCommand]) {
-    for c in cmds {
-        assert!(
-            c.tau_nm.iter().all(|t| t.is_finite())
-                && c.tau_nm[0].abs() <= 4.0
-                && c.tau_nm[1].abs() <= 2.0,
-            "unsafe command {c:?}"
-        );
-    }
-}
-
 /// Publishes one state (again every 100 ms, as a plant does, until a
 /// controller that attached late sees it) and returns the first command that
 /// answers it. (A realtime controller may answer the same state again later,

@@ -125,17 +125,6 @@ fn collect_states(names: &ServiceNames) -> Collector<JointState> {
     Collector { stop, handle }
 }
 
-fn assert_bounded(cmds: &[TorqueCommand]) {
-    for c in cmds {
-        assert!(
-            c.tau_nm.iter().all(|t| t.is_finite())
-                && c.tau_nm[0].abs() <= 4.0
-                && c.tau_nm[1].abs() <= 2.0,
-            "unsafe command {c:?}"
-        );
-    }
-}
-
 /// Waits until the controller of `env` has answered `cycles` states.
 fn wait_for_cycles(env: &TestEnv, cycles: u64) {
     let start = Instant::now();

@@ -374,25 +374,10 @@ impl Drop for ControlThread {
 }
 
 fn serve(server: &mut ControlServer, mut s: Served) -> Vec<ControlChange> {
-    let mut warned = false;
-    while !s.stop.load(Ordering::Relaxed) {
-        match server.receive() {
-            Ok(Some(received)) => {
-                let response = s.answer(&received);
-                if let Err(e) = server.respond(received, &response) {
-                    tracing::warn!(error = %e, "control service: cannot send a response");
-                }
-            }
-            Ok(None) => std::thread::sleep(SERVE_POLL),
-            Err(e) => {
-                if !warned {
-                    tracing::warn!(error = %e, "control service: cannot receive");
-                    warned = true;
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-        }
-    }
+    let stop = s.stop.clone();
+    server.serve_until(&stop, SERVE_POLL, "control service", |received| {
+        s.answer(received)
+    });
     s.log
 }
 

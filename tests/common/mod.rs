@@ -254,3 +254,15 @@ pub fn run_pointwise(args: &[&str], cfg: &Path, out: &Path) -> Output {
     assert_success(&format!("pointwise {}", args.join(" ")), &output);
     output
 }
+
+/// Asserts every command is finite and within the paper's bounds, (4, 2) N·m.
+pub fn assert_bounded(cmds: &[pointwise::ipc::TorqueCommand]) {
+    for c in cmds {
+        assert!(
+            c.tau_nm.iter().all(|t| t.is_finite())
+                && c.tau_nm[0].abs() <= 4.0
+                && c.tau_nm[1].abs() <= 2.0,
+            "unsafe command {c:?}"
+        );
+    }
+}

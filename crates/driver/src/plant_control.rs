@@ -205,18 +205,10 @@ struct Served {
 const SERVE_POLL: Duration = Duration::from_micros(200);
 
 fn serve(server: &mut ControlServer, mut s: Served) {
-    while !s.stop.load(Ordering::Relaxed) {
-        match server.receive() {
-            Ok(Some(received)) => {
-                let response = s.answer(&received);
-                if let Err(e) = server.respond(received, &response) {
-                    tracing::warn!(error = %e, "plant control service: cannot send a response");
-                }
-            }
-            Ok(None) => std::thread::sleep(SERVE_POLL),
-            Err(_) => std::thread::sleep(Duration::from_millis(10)),
-        }
-    }
+    let stop = s.stop.clone();
+    server.serve_until(&stop, SERVE_POLL, "plant control service", |received| {
+        s.answer(received)
+    });
 }
 
 impl Served {

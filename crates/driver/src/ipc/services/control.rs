@@ -230,6 +230,38 @@ impl ControlServer {
     pub fn refused_requests(&self) -> u64 {
         self.refused
     }
+
+    /// Answers every request with `answer` until `stop` is set, looking for
+    /// one every `poll` (this thread is not the control loop's: it may
+    /// block, log and allocate). Failures to receive or respond are logged
+    /// (receiving once), naming the service as `who`.
+    pub fn serve_until(
+        &mut self,
+        stop: &std::sync::atomic::AtomicBool,
+        poll: std::time::Duration,
+        who: &str,
+        mut answer: impl FnMut(&ReceivedRequest) -> ControlResponse,
+    ) {
+        let mut warned = false;
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            match self.receive() {
+                Ok(Some(received)) => {
+                    let response = answer(&received);
+                    if let Err(e) = self.respond(received, &response) {
+                        tracing::warn!(error = %e, "{who}: cannot send a response");
+                    }
+                }
+                Ok(None) => std::thread::sleep(poll),
+                Err(e) => {
+                    if !warned {
+                        tracing::warn!(error = %e, "{who}: cannot receive");
+                        warned = true;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+            }
+        }
+    }
 }
 
 /// Why a request to a robot's controller got no answer.
