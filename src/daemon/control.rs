@@ -276,7 +276,7 @@ pub const SERVE_POLL: Duration = Duration::from_micros(200);
 /// The running control thread; stopped and joined on drop.
 pub struct ControlThread {
     stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<Vec<ControlChange>>>,
+    handle: Option<JoinHandle<Option<Vec<ControlChange>>>>,
 }
 
 /// What the control thread serves.
@@ -304,10 +304,6 @@ impl ControlThread {
         link: LoopLink,
     ) -> Result<Self, crate::ipc::SetupError> {
         let stop = Arc::new(AtomicBool::new(false));
-        let (ready_tx, ready_rx) = sync_channel(1);
-        let service: Arc<str> = names.control.as_str().into();
-        let names = names.clone();
-        let node_name = node_name.to_owned();
         let served = Served {
             robot: names.robot.clone(),
             clock: live.ipc.clock,
@@ -318,38 +314,15 @@ impl ControlThread {
             changes: 0,
             log: Vec::new(),
         };
-        let handle = std::thread::Builder::new()
-            .name("control".into())
-            .spawn(move || {
-                let mut server = match ControlServer::open(&names, &node_name) {
-                    Ok(s) => {
-                        let _ = ready_tx.send(Ok(()));
-                        s
-                    }
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e));
-                        return Vec::new();
-                    }
-                };
-                tracing::info!("control service {} ready", names.control);
-                serve(&mut server, served)
-            })
-            .expect("spawn the control thread");
-        match ready_rx.recv() {
-            Ok(Ok(())) => Ok(Self {
-                stop,
-                handle: Some(handle),
-            }),
-            Ok(Err(e)) => {
-                let _ = handle.join();
-                Err(e)
-            }
-            Err(_) => {
-                let _ = handle.join();
-                // The thread ended without a word (it panicked).
-                Err(crate::ipc::SetupError::PeerMissing { service })
-            }
-        }
+        let ready = names.control.clone();
+        let handle = ControlServer::spawn_serving(names, node_name, "control", move |server| {
+            tracing::info!("control service {ready} ready");
+            serve(server, served)
+        })?;
+        Ok(Self {
+            stop,
+            handle: Some(handle),
+        })
     }
 }
 
@@ -359,7 +332,7 @@ impl ControlThread {
         self.stop.store(true, Ordering::Relaxed);
         self.handle
             .take()
-            .map(|h| h.join().unwrap_or_default())
+            .and_then(|h| h.join().ok().flatten())
             .unwrap_or_default()
     }
 }

@@ -102,7 +102,7 @@ impl PlantStatus {
 /// The running plant control thread; stopped and joined on drop.
 pub(crate) struct PlantControl {
     stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<()>>,
+    handle: Option<JoinHandle<Option<()>>>,
 }
 
 /// What [`PlantControl::start`] hands the loop.
@@ -124,9 +124,6 @@ impl PlantControl {
         let (a_tx, a_rx) = sync_channel(1);
         let status = Arc::new(PlantStatus::new());
         let stop = Arc::new(AtomicBool::new(false));
-        let (ready_tx, ready_rx) = sync_channel(1);
-        let service: Arc<str> = names.plant_control.as_str().into();
-        let (names, node_name) = (names.clone(), node_name.to_owned());
         let served = Served {
             robot: names.robot.clone(),
             clock,
@@ -136,49 +133,29 @@ impl PlantControl {
             stop: stop.clone(),
             changes: 0,
         };
-        let handle = std::thread::Builder::new()
-            .name("plant-control".into())
-            .spawn(move || {
-                let control_names = ServiceNames {
-                    control: names.plant_control.clone(),
-                    ..names.clone()
-                };
-                let mut server = match ControlServer::open(&control_names, &node_name) {
-                    Ok(s) => {
-                        let _ = ready_tx.send(Ok(()));
-                        s
-                    }
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e));
-                        return;
-                    }
-                };
-                serve(&mut server, served);
-            })
-            .expect("spawn the plant control thread");
-        match ready_rx.recv() {
-            Ok(Ok(())) => Ok((
-                Self {
-                    stop,
-                    handle: Some(handle),
+        let control_names = ServiceNames {
+            control: names.plant_control.clone(),
+            ..names.clone()
+        };
+        let handle = ControlServer::spawn_serving(
+            &control_names,
+            node_name,
+            "plant-control",
+            move |server| serve(server, served),
+        )?;
+        Ok((
+            Self {
+                stop,
+                handle: Some(handle),
+            },
+            PlantControlLoopSide {
+                mailbox: PlantMailbox {
+                    transitions: t_rx,
+                    acks: a_tx,
                 },
-                PlantControlLoopSide {
-                    mailbox: PlantMailbox {
-                        transitions: t_rx,
-                        acks: a_tx,
-                    },
-                    status,
-                },
-            )),
-            Ok(Err(e)) => {
-                let _ = handle.join();
-                Err(e)
-            }
-            Err(_) => {
-                let _ = handle.join();
-                Err(crate::ipc::SetupError::PeerMissing { service })
-            }
-        }
+                status,
+            },
+        ))
     }
 }
 

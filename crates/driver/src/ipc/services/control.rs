@@ -231,6 +231,46 @@ impl ControlServer {
         self.refused
     }
 
+    /// Opens the server of `names.control` on a thread of its own named
+    /// `thread`, then runs `serve` on it; returns once the server is open
+    /// (or could not be: its error, and the thread is joined). `serve`'s
+    /// result is the thread's.
+    pub fn spawn_serving<T: Send + 'static>(
+        names: &ServiceNames,
+        node_name: &str,
+        thread: &str,
+        serve: impl FnOnce(&mut ControlServer) -> T + Send + 'static,
+    ) -> Result<std::thread::JoinHandle<Option<T>>, SetupError> {
+        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
+        let service: std::sync::Arc<str> = names.control.as_str().into();
+        let (names, node_name) = (names.clone(), node_name.to_owned());
+        let handle = std::thread::Builder::new()
+            .name(thread.into())
+            .spawn(move || match ControlServer::open(&names, &node_name) {
+                Ok(mut server) => {
+                    let _ = ready_tx.send(Ok(()));
+                    Some(serve(&mut server))
+                }
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e));
+                    None
+                }
+            })
+            .expect("spawn a control-service thread");
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(handle),
+            Ok(Err(e)) => {
+                let _ = handle.join();
+                Err(e)
+            }
+            Err(_) => {
+                let _ = handle.join();
+                // The thread ended without a word (it panicked).
+                Err(SetupError::PeerMissing { service })
+            }
+        }
+    }
+
     /// Answers every request with `answer` until `stop` is set, looking for
     /// one every `poll` (this thread is not the control loop's: it may
     /// block, log and allocate). Failures to receive or respond are logged
