@@ -424,7 +424,12 @@ impl<const N: usize> SerialChain<N> {
 
     /// Pose of the tip frame in the base frame at `q`.
     pub fn tip_pose(&self, q: &JointVector<N>) -> Isometry3<f64> {
-        match self.link_frames(q).last() {
+        self.tip_in_base(&self.link_frames(q))
+    }
+
+    /// The tip frame in the base frame, from the link `frames`.
+    fn tip_in_base(&self, frames: &[Isometry3<f64>; N]) -> Isometry3<f64> {
+        match frames.last() {
             Some(last) => last * self.tip,
             None => self.tip,
         }
@@ -440,7 +445,7 @@ impl<const N: usize> SerialChain<N> {
     /// velocity `angular q̇` (rad/s).
     pub fn tip_jacobian(&self, q: &JointVector<N>) -> (Jacobian3<N>, Jacobian3<N>) {
         let frames = self.link_frames(q);
-        let tip = self.tip_pose(q).translation.vector;
+        let tip = self.tip_in_base(&frames).translation.vector;
         let mut linear = Jacobian3::<N>::zeros();
         let mut angular = Jacobian3::<N>::zeros();
         for (i, frame) in frames.iter().enumerate() {
