@@ -523,8 +523,14 @@ pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 
 /// One line describing a run summary.
 pub fn summary_line(s: &pointwise::sim::Summary) -> String {
+    let identified = match s.identified_masses_kg {
+        Some([m1, m2, mt]) => {
+            format!(", identified masses ({m1:.4}, {m2:.4}, {mt:.4}) kg")
+        }
+        None => String::new(),
+    };
     format!(
-        "{}: {} of {} samples, path error max {:.3} mm mean {:.3} mm, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}",
+        "{}: {} of {} samples, path error max {:.3} mm mean {:.3} mm, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}{}",
         s.law,
         s.samples,
         s.steps + 1,
@@ -538,6 +544,7 @@ pub fn summary_line(s: &pointwise::sim::Summary) -> String {
         s.qp_iterations_mean,
         s.qp_iterations_max,
         s.qp_capped,
-        s.qp_infeasible
+        s.qp_infeasible,
+        identified
     )
 }

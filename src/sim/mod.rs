@@ -32,6 +32,7 @@ pub fn run_offline(scenario: &Scenario) -> RunRecord {
             plant.step(&step.tau);
         }
     }
+    builder.set_identified_masses_kg(controller.identification().map(|id| id.masses_kg()));
     RunRecord {
         summary: builder.finish(),
         rows,

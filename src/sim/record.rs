@@ -66,6 +66,11 @@ pub struct Summary {
     pub tracking_lost: bool,
     /// The control step at which the path was lost; null when it was not.
     pub tracking_lost_step: Option<u64>,
+    /// The controller model's masses (m1, m2, mt) (kg) as identified online
+    /// at the run's end (`[identification] method = "rls"`); omitted when
+    /// identification is off or the run's figures came over IPC.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identified_masses_kg: Option<[f64; 3]>,
 }
 
 /// Accumulates a [`Summary`] row by row, without storing the rows.
@@ -110,6 +115,7 @@ impl SummaryBuilder {
                 model_scale: scenario.config.controller_model.mass_scale,
                 tracking_lost: false,
                 tracking_lost_step: None,
+                identified_masses_kg: None,
             },
             tracking: TrackingMonitor::new(scenario.config.tracking),
             control_period_s: scenario.control_period_s,
@@ -155,6 +161,11 @@ impl SummaryBuilder {
             s.tracking_lost = true;
             s.tracking_lost_step = Some((row.t / self.control_period_s).round() as u64);
         }
+    }
+
+    /// Records the masses (kg) the controller identified online.
+    pub fn set_identified_masses_kg(&mut self, masses_kg: Option<[f64; 3]>) {
+        self.summary.identified_masses_kg = masses_kg;
     }
 
     /// The summary so far.

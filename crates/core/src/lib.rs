@@ -7,6 +7,7 @@
 //! * [`qp`]: Hildreth's dual QP method, allocation-free.
 //! * [`law`]: RMAC, pointwise optimal and pointwise PD-optimal, and the torque bound.
 //! * [`control`]: one control cycle, the state gate and the safe action.
+//! * [`identification`]: online estimation of the arm's masses for the controller's model.
 //! * [`plant`]: the simulated arm (RK4, drive saturation, friction, sensors).
 //! * [`settings`]: the validation every settings type of the core shares.
 //! * [`rng`]: the seeded generator behind sensor noise.
@@ -18,6 +19,7 @@
 #![warn(missing_docs)]
 
 pub mod control;
+pub mod identification;
 pub mod law;
 pub mod model;
 pub mod path;

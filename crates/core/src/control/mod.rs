@@ -8,6 +8,7 @@ pub mod supervisor;
 mod tests;
 pub mod tracking;
 
+use crate::identification::RlsInertia;
 use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, TorqueLimits};
 use crate::model::{JointState2, Scara, Task2};
 use crate::path::{AnyPath, Path, PathPreview, PathSample};
@@ -42,6 +43,8 @@ pub struct Controller {
     limits: TorqueLimits,
     tracking: TrackingMonitor,
     run_end_s: Option<f64>,
+    /// Online estimate of the model's masses; `None`: the model as configured.
+    identification: Option<RlsInertia>,
 }
 
 impl Controller {
@@ -62,7 +65,21 @@ impl Controller {
             limits,
             tracking: TrackingMonitor::new(tracking),
             run_end_s: None,
+            identification: None,
         }
+    }
+
+    /// The same controller with an online estimate of its model's masses
+    /// (`None`, the default: the model as configured). The law then runs on
+    /// the estimator's model, which is always valid.
+    pub fn with_identification(mut self, identification: Option<RlsInertia>) -> Self {
+        self.identification = identification;
+        self
+    }
+
+    /// The online estimate of the model's masses, if the controller identifies them.
+    pub fn identification(&self) -> Option<&RlsInertia> {
+        self.identification.as_ref()
     }
 
     /// The same controller for a run that ends at `run_end_s` (s), or has no
@@ -96,9 +113,14 @@ impl Controller {
             t_s,
             until_s: self.run_end_s.unwrap_or(f64::INFINITY),
         };
-        let out = self
-            .law
-            .step_with_preview(&self.model, state, &desired, &preview);
+        if let Some(id) = &mut self.identification {
+            id.observe(t_s, state);
+        }
+        let model = self
+            .identification
+            .as_ref()
+            .map_or(&self.model, |id| id.model());
+        let out = self.law.step_with_preview(model, state, &desired, &preview);
         let mut diagnostics = out.diagnostics;
         // The one check before the torque leaves the core, whatever the law returned.
         let (tau, at_bound, finite) = self.limits.bound(&out.tau);
@@ -106,6 +128,9 @@ impl Controller {
             diagnostics.fallback = Fallback::ZeroTorque;
         }
         diagnostics.torque_at_bound = at_bound;
+        if let Some(id) = &mut self.identification {
+            id.commanded(t_s, state, &tau.nm());
+        }
         if !diagnostics.gains.iter().all(|g| g.is_finite()) {
             diagnostics.gains = [0.0; 4];
         }
@@ -139,8 +164,13 @@ impl Controller {
         self.law = law;
     }
 
-    /// Forgets the law's carried state (after a fault or a restart).
+    /// Forgets the law's carried state (after a fault or a restart); the
+    /// identified masses stay, but their next equation starts at the next
+    /// state (the torque applied in between is not the law's).
     pub fn reset(&mut self) {
         self.law.reset();
+        if let Some(id) = &mut self.identification {
+            id.break_chain();
+        }
     }
 }

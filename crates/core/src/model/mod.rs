@@ -7,7 +7,10 @@ pub mod chain;
 mod scara;
 
 pub use chain::{scara_chain, ChainError, ChainJoint, JointKind, LinkInertia, SerialChain};
-pub use scara::{Elbow, InverseKinematicsError, Scara, ScaraParams, ScaraParamsError};
+pub use scara::{
+    Elbow, InverseKinematicsError, Scara, ScaraParams, ScaraParamsError, LINK_LENGTH_RANGE_M,
+    LINK_MASS_RANGE_KG, PAYLOAD_RANGE_KG,
+};
 
 use nalgebra::{Matrix2, Vector2};
 

@@ -6,6 +6,7 @@ mod scenario;
 
 pub use scenario::{Scenario, ScenarioError};
 
+pub use pointwise_core::identification::{IdentificationMethod, IdentificationSettings};
 pub use pointwise_core::law::LawSettings;
 use pointwise_core::model::{Elbow, ScaraParams};
 pub use pointwise_core::plant::PlantEffects;
@@ -33,6 +34,8 @@ pub struct Config {
     pub tracking: TrackingSettings,
     /// The control law.
     pub law: LawSettings,
+    /// Online identification of the controller model's masses (off by default).
+    pub identification: IdentificationSettings,
     /// Rates and integration step.
     pub timing: TimingConfig,
     /// Non-ideal plant effects (all off in the paper scenario).

@@ -101,6 +101,10 @@ impl Scenario {
             .validate()
             .map_err(|e| e.within("tracking"))?;
         config.law.validate().map_err(|e| e.within("law"))?;
+        config
+            .identification
+            .validate()
+            .map_err(|e| e.within("identification"))?;
         config.plant.validate().map_err(|e| e.within("plant"))?;
         config.safety.validate().map_err(|e| e.within("safety"))?;
         for (i, [lo, hi]) in config.safety.joint_position_limits_rad.iter().enumerate() {
@@ -150,7 +154,8 @@ impl Scenario {
     }
 
     /// A fresh controller: the controller's model, the path, a fresh law, the
-    /// bound, the tracking verdict and the run's end (t_N).
+    /// bound, the tracking verdict, the run's end (t_N) and, when
+    /// `[identification]` asks for it, a fresh estimate of the model's masses.
     pub fn make_controller(&self) -> Controller {
         Controller::new(
             self.controller_model,
@@ -160,6 +165,11 @@ impl Scenario {
             self.config.tracking,
         )
         .with_run_end_s(Some(self.time_of_step(self.steps)))
+        .with_identification(self.config.identification.build(
+            &self.controller_model,
+            &self.limits,
+            self.control_period_s,
+        ))
     }
 
     /// A fresh plant at the initial state.
