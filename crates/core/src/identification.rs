@@ -23,15 +23,20 @@
 //!
 //! # The estimator
 //!
-//! Recursive least squares in the masses, each joint's equation scaled by its
-//! torque bound, with exponential forgetting (time constant
-//! `forgetting_time_constant_s`) and a covariance whose trace never exceeds
-//! the prior's. After every update the masses are projected onto the values
-//! an arm may have ([`ScaraParams::validate`]: link masses from 1 g,
-//! payload from 0), so [`RlsInertia::model`] is always a valid model with a
-//! positive-definite mass matrix. Non-finite inputs are skipped; a non-finite
-//! or non-positive covariance restarts from the prior. Everything is
-//! fixed-size: no allocation per cycle.
+//! Recursive least squares in the masses, in information form, each joint's
+//! equation scaled by its torque bound and `residual_std_relative`. Old
+//! equations fade with the time constant `forgetting_time_constant_s`, and
+//! they fade towards the prior (the configured masses with a standard
+//! deviation of `prior_std_relative` times their sum): the information is
+//! `R = R0 + Σ_j λ^j φ_jᵀ φ_j`, so the covariance R⁻¹ never exceeds the
+//! prior's, and a direction the motion does not excite (a circle that barely
+//! moves the elbow) stays near the prior instead of drifting with the
+//! sensor noise. The estimate, `R⁻¹ (R0 m0 + Σ_j λ^j φ_jᵀ y_j)` by Cholesky,
+//! is projected onto the masses an arm may have ([`ScaraParams::validate`]:
+//! link masses from 1 g, payload from 0), so [`RlsInertia::model`] is always
+//! a valid model with a positive-definite mass matrix. Non-finite inputs are
+//! skipped; information that is not positive definite restarts from the
+//! prior. Everything is fixed-size: no allocation per cycle.
 
 use crate::law::TorqueLimits;
 use crate::model::{Joint2, JointState2, Scara, ScaraParams};
@@ -140,7 +145,7 @@ struct Held {
 }
 
 /// Online estimate of the masses (m1, m2, mt) of the controller's model by
-/// recursive least squares (see the [module](self) documentation).
+/// regularised recursive least squares (see the [module](self) documentation).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RlsInertia {
     settings: IdentificationSettings,
@@ -151,18 +156,20 @@ pub struct RlsInertia {
     a: Matrix3<f64>,
     /// Torque bound per joint (N·m), each joint's equation scale.
     tau_scale: Joint2,
-    /// Prior covariance (kg²), the trace bound of `p`.
-    p0: Matrix3<f64>,
-    /// Estimated masses (m1, m2, mt) (kg), always inside the valid ranges.
-    masses: Vector3<f64>,
-    /// Covariance of the estimate (kg²).
-    p: Matrix3<f64>,
+    /// Prior masses (kg) and prior information (1/kg²).
+    prior_masses: Vector3<f64>,
+    prior_information: Matrix3<f64>,
+    /// Information matrix R (1/kg²) and information vector R m (1/kg) of the estimate.
+    information: Matrix3<f64>,
+    information_vector: Vector3<f64>,
+    /// Least-squares masses (m1, m2, mt) (kg) before the projection.
+    estimate: Vector3<f64>,
     /// Filtered regressor rows (one per joint, in masses) and filtered torque impulses.
     filtered_rows: [RowVector3<f64>; 2],
     filtered_impulse: Joint2,
     /// The last sample and the torque commanded on it.
     held: Option<Held>,
-    /// The model with the current estimate.
+    /// The model with the projected estimate.
     model: Scara,
     /// Equations used so far.
     updates: u64,
@@ -191,7 +198,8 @@ impl RlsInertia {
         );
         let total = p.m1_kg + p.m2_kg + p.mt_kg;
         let std = settings.prior_std_relative * total;
-        let p0 = Matrix3::identity() * (std * std);
+        let prior_information = Matrix3::identity() / (std * std);
+        let prior_masses = Vector3::new(p.m1_kg, p.m2_kg, p.mt_kg);
         let tmax = limits.max_nm();
         // A joint without torque (bound 0) gives no equation: scale 0 skips it.
         let tau_scale = Joint2::new(tmax[0].max(0.0), tmax[1].max(0.0));
@@ -201,9 +209,11 @@ impl RlsInertia {
             prior: *model,
             a,
             tau_scale,
-            p0,
-            masses: Vector3::new(p.m1_kg, p.m2_kg, p.mt_kg),
-            p: p0,
+            prior_masses,
+            prior_information,
+            information: prior_information,
+            information_vector: prior_information * prior_masses,
+            estimate: prior_masses,
             filtered_rows: [RowVector3::zeros(); 2],
             filtered_impulse: Joint2::zeros(),
             held: None,
@@ -217,18 +227,21 @@ impl RlsInertia {
         &self.model
     }
 
-    /// The estimated masses (m1, m2, mt) (kg).
+    /// The masses (m1, m2, mt) (kg) of [`model`](Self::model): the estimate
+    /// projected onto the masses an arm may have.
     pub fn masses_kg(&self) -> [f64; 3] {
-        self.masses.into()
+        let p = self.model.params();
+        [p.m1_kg, p.m2_kg, p.mt_kg]
     }
 
-    /// Standard deviations of the estimated masses by the covariance (kg).
+    /// Standard deviations of the estimated masses by the information (kg);
+    /// never above the prior's.
     pub fn masses_std_kg(&self) -> [f64; 3] {
-        [
-            self.p[(0, 0)].max(0.0).sqrt(),
-            self.p[(1, 1)].max(0.0).sqrt(),
-            self.p[(2, 2)].max(0.0).sqrt(),
-        ]
+        let cov = self
+            .information
+            .cholesky()
+            .map_or(Matrix3::zeros(), |c| c.inverse());
+        [0, 1, 2].map(|i| cov[(i, i)].max(0.0).sqrt())
     }
 
     /// How many joint equations have updated the estimate.
@@ -238,7 +251,7 @@ impl RlsInertia {
 
     /// Forgets the last sample (the torque applied after it is not known:
     /// a safe action, a restart): the next equation starts at the next
-    /// sample. The estimate and its covariance stay.
+    /// sample. The estimate stays.
     pub fn break_chain(&mut self) {
         self.held = None;
         self.filtered_rows = [RowVector3::zeros(); 2];
@@ -270,21 +283,25 @@ impl RlsInertia {
             self.filtered_rows[i] = self.filtered_rows[i] * alpha + row;
             self.filtered_impulse[i] = self.filtered_impulse[i] * alpha + held.tau[i] * dt;
         }
+        // Forgetting towards the prior: old equations fade, the prior stays.
+        let keep = (-dt / self.settings.forgetting_time_constant_s).exp();
+        self.information = self.information * keep + self.prior_information * (1.0 - keep);
+        self.information_vector = self.information_vector * keep
+            + self.prior_information * self.prior_masses * (1.0 - keep);
         // The filter's gain at constant input: each equation in units of bound·T_f.
         let gain = dt / (1.0 - alpha);
-        let forget = (-dt / self.settings.forgetting_time_constant_s).exp();
-        self.p /= forget;
         for i in 0..2 {
             let scale = self.tau_scale[i] * gain * self.settings.residual_std_relative;
-            if !(scale.is_finite() && scale > 0.0) {
-                continue;
-            }
             let phi = self.filtered_rows[i] / scale;
             let y = self.filtered_impulse[i] / scale;
-            self.update(&phi, y);
+            if scale.is_finite() && scale > 0.0 && phi.iter().all(|v| v.is_finite()) && y.is_finite()
+            {
+                self.information += phi.transpose() * phi;
+                self.information_vector += phi.transpose() * y;
+                self.updates += 1;
+            }
         }
-        self.bound_covariance();
-        self.project();
+        self.solve();
     }
 
     /// The torque (N·m) commanded on the sample last observed at `t_s` (s),
@@ -304,12 +321,7 @@ impl RlsInertia {
     }
 
     /// The two momentum equations from `a` to `b` over `dt` (s), as rows in the masses.
-    fn rows_in_masses(
-        &self,
-        a: &JointState2,
-        b: &JointState2,
-        dt: f64,
-    ) -> [RowVector3<f64>; 2] {
+    fn rows_in_masses(&self, a: &JointState2, b: &JointState2, dt: f64) -> [RowVector3<f64>; 2] {
         let momentum_rows = |s: &JointState2| {
             let c2 = s.q[1].cos();
             let (w1, w2) = (s.qd[0], s.qd[1]);
@@ -327,52 +339,29 @@ impl RlsInertia {
         [row1 * self.a, row2 * self.a]
     }
 
-    /// One scalar RLS update with the equation `phi · m = y`.
-    fn update(&mut self, phi: &RowVector3<f64>, y: f64) {
-        let p_phi = self.p * phi.transpose();
-        let denom = 1.0 + (phi * p_phi)[0];
-        let residual = y - (phi * self.masses)[0];
-        if !(denom.is_finite() && denom > 0.0 && residual.is_finite()) {
-            return;
-        }
-        let gain = p_phi / denom;
-        self.masses += gain * residual;
-        self.p -= gain * p_phi.transpose();
-        self.p = (self.p + self.p.transpose()) * 0.5;
-        self.updates += 1;
-    }
-
-    /// Keeps the covariance finite, positive and no wider than the prior.
-    fn bound_covariance(&mut self) {
-        let trace = self.p.trace();
-        let healthy = self.p.iter().all(|v| v.is_finite())
-            && (0..3).all(|i| self.p[(i, i)] > 0.0)
-            && trace > 0.0;
-        if !healthy {
-            self.p = self.p0;
-            return;
-        }
-        let max = self.p0.trace();
-        if trace > max {
-            self.p *= max / trace;
-        }
-    }
-
-    /// Projects the masses onto the ranges an arm may have and rebuilds the model.
-    fn project(&mut self) {
-        if !self.masses.iter().all(|v| v.is_finite()) {
-            let p = self.prior.params();
-            self.masses = Vector3::new(p.m1_kg, p.m2_kg, p.mt_kg);
-        }
+    /// The least-squares masses from the information, projected onto the
+    /// masses an arm may have, and the model built from them. Information
+    /// that is not finite or not positive definite restarts from the prior.
+    fn solve(&mut self) {
+        let solved = self
+            .information
+            .cholesky()
+            .map(|c| c.solve(&self.information_vector))
+            .filter(|m| m.iter().all(|v| v.is_finite()));
+        self.estimate = match solved {
+            Some(m) => m,
+            None => {
+                self.information = self.prior_information;
+                self.information_vector = self.prior_information * self.prior_masses;
+                self.prior_masses
+            }
+        };
         let (lo, hi) = LINK_MASS_RANGE_KG;
         let (plo, phi) = PAYLOAD_RANGE_KG;
-        self.masses[0] = self.masses[0].clamp(lo, hi);
-        self.masses[1] = self.masses[1].clamp(lo, hi);
-        self.masses[2] = self.masses[2].clamp(plo, phi);
         let params = ScaraParams {
-            m1_kg: self.masses[0],
-            m2_kg: self.masses[1],
-            mt_kg: self.masses[2],
+            m1_kg: self.estimate[0].clamp(lo, hi),
+            m2_kg: self.estimate[1].clamp(lo, hi),
+            mt_kg: self.estimate[2].clamp(plo, phi),
             ..*self.prior.params()
         };
         // Inside the ranges by construction; the prior if it ever were not.
