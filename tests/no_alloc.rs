@@ -1,9 +1,10 @@
 //! The control cycle allocates nothing: a counting global allocator watches
-//! `Controller::step` (law, QP, model, path and bound check) for every law,
+//! `Controller::step` (law, QP, model, path, bound check and the online
+//! identification of the model's masses) for every law,
 //! and every serial-chain algorithm of the core for N = 2 and N = 7.
 
 use nalgebra::{Isometry3, Matrix3, SVector, Translation3, UnitQuaternion, Vector3};
-use pointwise::config::{Config, Scenario};
+use pointwise::config::{Config, IdentificationMethod, Scenario};
 use pointwise::law::{LawKind, PdTarget};
 use pointwise::model::{scara_chain, ChainJoint, JointKind, LinkInertia, ScaraParams, SerialChain};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -39,15 +40,20 @@ fn allocations() -> u64 {
 
 #[test]
 fn a_control_cycle_allocates_nothing_for_any_law() {
-    for (law, target) in [
-        (LawKind::Rmac, PdTarget::Horizon),
-        (LawKind::PointwiseOptimal, PdTarget::Horizon),
-        (LawKind::PdOptimal, PdTarget::Horizon),
-        (LawKind::PdOptimal, PdTarget::FeasibleHorizon),
-        (LawKind::Mpc, PdTarget::Horizon),
+    for (law, target, identification) in [
+        (LawKind::Rmac, PdTarget::Horizon, IdentificationMethod::Off),
+        (LawKind::PointwiseOptimal, PdTarget::Horizon, IdentificationMethod::Off),
+        (LawKind::PdOptimal, PdTarget::Horizon, IdentificationMethod::Off),
+        (LawKind::PdOptimal, PdTarget::FeasibleHorizon, IdentificationMethod::Off),
+        (LawKind::Mpc, PdTarget::Horizon, IdentificationMethod::Off),
+        (LawKind::Mpc, PdTarget::Horizon, IdentificationMethod::Rls),
+        (LawKind::PdOptimal, PdTarget::Horizon, IdentificationMethod::Rls),
     ] {
         let mut config = Config::default();
         config.law.kind = law;
+        config.identification.method = identification;
+        // A wrong model, so that the estimate moves.
+        config.controller_model.mass_scale = 0.5;
         config.law.pd_optimal.target = target;
         config.law.pd_optimal.joint_velocity_limit_rad_s = Some([5.0, 5.0]);
         config.law.pd_optimal.torque_rate_limit_nm_s = Some([1000.0, 1000.0]);
@@ -66,8 +72,9 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
         assert_eq!(
             used,
             0,
-            "{}: {used} allocations in {} cycles",
+            "{} (identification {}): {used} allocations in {} cycles",
             law.name(),
+            identification.name(),
             scenario.steps + 1
         );
         assert_eq!(bounded as u64, scenario.steps + 1);

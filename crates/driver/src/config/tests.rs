@@ -59,6 +59,10 @@ fn bad_values_name_their_field() {
         ("[safety]\njoint_position_limits_rad = [[1.0, 0.0], [-3.0, 3.0]]\n", "safety.joint_position_limits_rad[0]"),
         ("[realtime]\nfifo_priority = 100\n", "realtime.fifo_priority"),
         ("[ipc]\nprefix = \"a b\"\n", "ipc.prefix"),
+        ("[identification]\nfilter_time_constant_s = 0.0\n", "identification.filter_time_constant_s"),
+        ("[identification]\nmethod = \"rls\"\nforgetting_time_constant_s = -1.0\n", "identification.forgetting_time_constant_s"),
+        ("[identification]\nprior_std_relative = nan\n", "identification.prior_std_relative"),
+        ("[identification]\nresidual_std_relative = inf\n", "identification.residual_std_relative"),
     ];
     for (text, field) in cases {
         let e = scenario_err(text);
@@ -76,6 +80,7 @@ fn embedded_settings_tables_refuse_unknown_keys_and_keep_their_defaults() {
         "law.singularity",
         "plant",
         "safety",
+        "identification",
     ] {
         let e = Config::parse(&format!("[{table}]\nno_such_key = 1\n")).unwrap_err();
         assert!(e.contains("no_such_key"), "[{table}] gave {e:?}");
@@ -87,6 +92,10 @@ fn embedded_settings_tables_refuse_unknown_keys_and_keep_their_defaults() {
     assert_eq!(c.law.qp.max_sweeps, 50);
     assert_eq!(c.law.qp.tolerance, 1e-7, "an omitted key keeps its default");
     assert_eq!(Config::parse("").unwrap(), Config::default());
+    let c = Config::parse("[identification]\nmethod = \"rls\"\n").unwrap();
+    assert_eq!(c.identification.method, IdentificationMethod::Rls);
+    assert_eq!(c.identification.filter_time_constant_s, 0.02);
+    assert!(Config::parse("[identification]\nmethod = \"kalman\"\n").is_err());
 }
 
 #[test]
@@ -191,7 +200,7 @@ mod fuzz {
         }
     }
 
-    const FIELDS: [&str; 16] = [
+    const FIELDS: [&str; 18] = [
         "[arm]\nm1_kg",
         "[arm]\nl2_m",
         "[controller_model]\nmass_scale",
@@ -208,6 +217,8 @@ mod fuzz {
         "[realtime]\nspin_finish_s",
         "[safety]\ndamping_nm_s_rad = [1.0, ",
         "[safety]\njoint_velocity_limit_rad_s = [1.0, ",
+        "[identification]\nmethod = \"rls\"\nfilter_time_constant_s",
+        "[identification]\nmethod = \"rls\"\nprior_std_relative",
     ];
 
     proptest! {
