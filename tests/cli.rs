@@ -172,7 +172,7 @@ fn paper_writes_every_run_and_reproduces_the_settled_points() {
     assert!(md.contains("## Model error (Fig. 8)"));
     let report = read_json(&dir.join("paper.json"));
     let runs = report["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 72);
+    assert_eq!(runs.len(), 79);
     let find = |label: &str, scale: f64| {
         runs.iter()
             .find(|r| r["spec"]["label"] == label && r["spec"]["model_scale"] == scale)
@@ -205,6 +205,16 @@ fn paper_writes_every_run_and_reproduces_the_settled_points() {
     let max = |label: &str| find(label, 1.0)["max_path_error_mm"].as_f64().unwrap();
     assert!(max("mpc") <= max("pd-optimal"));
     assert!(mean("mpc", 1.0) < mean("pd-optimal feasible-horizon target", 1.0));
+    // With the masses identified online, the model-predictive law tracks at
+    // every model scale within 1 % of its exact-model mean error.
+    let exact = mean("mpc", 1.0);
+    for scale in [0.3, 0.5, 0.7, 1.0, 1.2, 1.5] {
+        let identified = mean("mpc, rls identification", scale);
+        assert!(
+            identified <= 1.01 * exact,
+            "x{scale}: {identified} mm against {exact} mm"
+        );
+    }
     // Every run stays inside the torque bound.
     for r in runs {
         let t = &r["summary"]["max_abs_torque_nm"];

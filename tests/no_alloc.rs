@@ -42,12 +42,28 @@ fn allocations() -> u64 {
 fn a_control_cycle_allocates_nothing_for_any_law() {
     for (law, target, identification) in [
         (LawKind::Rmac, PdTarget::Horizon, IdentificationMethod::Off),
-        (LawKind::PointwiseOptimal, PdTarget::Horizon, IdentificationMethod::Off),
-        (LawKind::PdOptimal, PdTarget::Horizon, IdentificationMethod::Off),
-        (LawKind::PdOptimal, PdTarget::FeasibleHorizon, IdentificationMethod::Off),
+        (
+            LawKind::PointwiseOptimal,
+            PdTarget::Horizon,
+            IdentificationMethod::Off,
+        ),
+        (
+            LawKind::PdOptimal,
+            PdTarget::Horizon,
+            IdentificationMethod::Off,
+        ),
+        (
+            LawKind::PdOptimal,
+            PdTarget::FeasibleHorizon,
+            IdentificationMethod::Off,
+        ),
         (LawKind::Mpc, PdTarget::Horizon, IdentificationMethod::Off),
         (LawKind::Mpc, PdTarget::Horizon, IdentificationMethod::Rls),
-        (LawKind::PdOptimal, PdTarget::Horizon, IdentificationMethod::Rls),
+        (
+            LawKind::PdOptimal,
+            PdTarget::Horizon,
+            IdentificationMethod::Rls,
+        ),
     ] {
         let mut config = Config::default();
         config.law.kind = law;

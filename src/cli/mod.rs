@@ -15,7 +15,7 @@ pub mod scenario;
 pub mod sim;
 
 use clap::{Args, Parser, Subcommand};
-use pointwise::config::{ClockMode, Config, ConfigError, Scenario};
+use pointwise::config::{ClockMode, Config, ConfigError, IdentificationMethod, Scenario};
 use pointwise::law::LawKind;
 use std::path::PathBuf;
 
@@ -125,6 +125,16 @@ pub struct ScenarioArgs {
     /// Factor on every mass of the controller's model (overrides controller_model.mass_scale).
     #[arg(long, allow_hyphen_values = true)]
     pub model_scale: Option<f64>,
+    /// Online identification of the model's masses, off or rls (overrides identification.method).
+    #[arg(long, value_parser = parse_identification)]
+    pub identification: Option<IdentificationMethod>,
+}
+
+fn parse_identification(s: &str) -> Result<IdentificationMethod, String> {
+    [IdentificationMethod::Off, IdentificationMethod::Rls]
+        .into_iter()
+        .find(|m| m.name() == s)
+        .ok_or_else(|| format!("unknown identification {s:?}; expected off or rls"))
 }
 
 /// A law's name on the command line.
@@ -156,6 +166,9 @@ impl ScenarioArgs {
         }
         if let Some(s) = self.model_scale {
             c.controller_model.mass_scale = s;
+        }
+        if let Some(m) = self.identification {
+            c.identification.method = m;
         }
         Ok(c)
     }

@@ -3,7 +3,7 @@
 //! and the model-error sweep of Fig. 8; beside them, marked as beyond the
 //! paper, PD-optimal's feasible-horizon target and the model-predictive law.
 
-use crate::config::{Config, Scenario, ScenarioError};
+use crate::config::{Config, IdentificationMethod, Scenario, ScenarioError};
 use crate::law::{LawKind, PdTarget};
 use crate::sim::{run_offline, Summary};
 use serde::Serialize;
@@ -28,6 +28,14 @@ pub struct RunSpec {
     pub target: Option<PdTarget>,
     /// Factor on every mass of the controller's model.
     pub model_scale: f64,
+    /// Online identification of the model's masses; omitted from
+    /// `paper.json` when off (every paper run).
+    #[serde(skip_serializing_if = "is_off")]
+    pub identification: IdentificationMethod,
+}
+
+fn is_off(method: &IdentificationMethod) -> bool {
+    *method == IdentificationMethod::Off
 }
 
 /// One run and its result.
@@ -61,6 +69,7 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         gains: Some(g),
         target: None,
         model_scale: scale,
+        identification: IdentificationMethod::Off,
     };
     let pd = |target: PdTarget, scale: f64, group| RunSpec {
         label: match target {
@@ -73,6 +82,7 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         gains: None,
         target: Some(target),
         model_scale: scale,
+        identification: IdentificationMethod::Off,
     };
     let mpc = |scale: f64, group| RunSpec {
         label: "mpc".to_string(),
@@ -81,6 +91,12 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         gains: None,
         target: None,
         model_scale: scale,
+        identification: IdentificationMethod::Off,
+    };
+    let mpc_identified = |scale: f64, group| RunSpec {
+        label: "mpc, rls identification".to_string(),
+        identification: IdentificationMethod::Rls,
+        ..mpc(scale, group)
     };
     let control_gains = (2.0 / h, 1.0 / (h * h));
     for law in [LawKind::Rmac, LawKind::PointwiseOptimal] {
@@ -91,6 +107,7 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
     specs.push(pd(PdTarget::Horizon, 1.0, "exact-model"));
     specs.push(pd(PdTarget::FeasibleHorizon, 1.0, "beyond-the-paper"));
     specs.push(mpc(1.0, "beyond-the-paper"));
+    specs.push(mpc_identified(1.0, "beyond-the-paper"));
     specs.push(fixed(
         LawKind::PointwiseOptimal,
         control_gains,
@@ -114,6 +131,7 @@ pub fn plan(base: &Config) -> Vec<RunSpec> {
         specs.push(pd(PdTarget::Horizon, scale, "model-error"));
         specs.push(pd(PdTarget::FeasibleHorizon, scale, "model-error"));
         specs.push(mpc(scale, "model-error"));
+        specs.push(mpc_identified(scale, "model-error"));
     }
     specs
 }
@@ -130,6 +148,7 @@ pub fn scenario_for(base: &Config, spec: &RunSpec) -> Result<Scenario, ScenarioE
         c.law.pd_optimal.target = t;
     }
     c.controller_model.mass_scale = spec.model_scale;
+    c.identification.method = spec.identification;
     Scenario::new(c)
 }
 

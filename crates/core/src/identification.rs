@@ -263,8 +263,8 @@ impl RlsInertia {
     /// updates the estimate. Call before the law runs on `state`, then
     /// [`commanded`](Self::commanded) with the torque it chose.
     pub fn observe(&mut self, t_s: f64, state: &JointState2) {
-        let finite = t_s.is_finite()
-            && state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite());
+        let finite =
+            t_s.is_finite() && state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite());
         if !finite {
             self.break_chain();
             return;
@@ -294,7 +294,10 @@ impl RlsInertia {
             let scale = self.tau_scale[i] * gain * self.settings.residual_std_relative;
             let phi = self.filtered_rows[i] / scale;
             let y = self.filtered_impulse[i] / scale;
-            if scale.is_finite() && scale > 0.0 && phi.iter().all(|v| v.is_finite()) && y.is_finite()
+            if scale.is_finite()
+                && scale > 0.0
+                && phi.iter().all(|v| v.is_finite())
+                && y.is_finite()
             {
                 self.information += phi.transpose() * phi;
                 self.information_vector += phi.transpose() * y;

@@ -167,7 +167,8 @@ fn a_broken_chain_makes_no_equation_across_the_break() {
 /// and tracks as with the exact model.
 #[test]
 fn mpc_with_identification_finds_the_masses_in_closed_loop() {
-    let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
+    let path =
+        AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
     let truth = Scara::new(ScaraParams::PAPER).unwrap();
     let q0 = truth
         .inverse_kinematics(&Task2::new(0.48, 0.13), crate::model::Elbow::Positive)
@@ -272,7 +273,11 @@ fn any_value() -> impl Strategy<Value = f64> {
 
 fn assert_valid(id: &RlsInertia, q2: f64) -> Result<(), TestCaseError> {
     let [m1, m2, mt] = id.masses_kg();
-    prop_assert!(id.model().params().validate().is_ok(), "{:?}", id.masses_kg());
+    prop_assert!(
+        id.model().params().validate().is_ok(),
+        "{:?}",
+        id.masses_kg()
+    );
     prop_assert!(m1 >= LINK_MASS_RANGE_KG.0 && m2 >= LINK_MASS_RANGE_KG.0 && mt >= 0.0);
     for q in [0.0, q2, std::f64::consts::PI] {
         let m = id.model().mass_matrix(&Joint2::new(0.0, q));
