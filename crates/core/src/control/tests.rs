@@ -59,4 +59,46 @@ proptest! {
             }
         }
     }
+
+    /// With the model's masses identified online, on whatever states, model
+    /// error and bound (the estimate moving all the while), every torque is
+    /// finite and within its bound, and the model stays a valid arm.
+    #[test]
+    fn identification_keeps_every_torque_bounded(
+        kind in law_kind(),
+        scale in 0.05..20.0f64,
+        states in prop::collection::vec(
+            (-3.5..3.5f64, -3.2..3.2f64, -20.0..20.0f64, -20.0..20.0f64),
+            1..40,
+        ),
+        t1 in 0.1..10.0f64, t2 in 0.1..10.0f64,
+    ) {
+        use crate::identification::{IdentificationMethod, IdentificationSettings};
+        let limits = TorqueLimits::new([t1, t2]).unwrap();
+        let model = Scara::new(ScaraParams::PAPER.with_masses_scaled(scale)).unwrap();
+        let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
+        let identification = IdentificationSettings {
+            method: IdentificationMethod::Rls,
+            ..IdentificationSettings::default()
+        }
+        .build(&model, &limits, 0.001);
+        let settings = LawSettings { kind, ..LawSettings::default() };
+        let mut controller = Controller::new(
+            model,
+            path,
+            settings.build(limits, 0.001),
+            limits,
+            tracking::TrackingSettings::default(),
+        )
+        .with_identification(identification);
+        for (k, (q1, q2, w1, w2)) in states.into_iter().enumerate() {
+            let state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
+            let step = controller.step(k as f64 * 0.001, &state);
+            let tau = step.tau.nm();
+            prop_assert!(tau.iter().all(|v| v.is_finite()), "{:?}", step);
+            prop_assert!(tau[0].abs() <= t1 && tau[1].abs() <= t2, "{:?}", step);
+            let id = controller.identification().unwrap();
+            prop_assert!(id.model().params().validate().is_ok());
+        }
+    }
 }
