@@ -18,14 +18,29 @@ fn trace(dir: &std::path::Path) -> String {
 fn lockstep_launch_equals_the_offline_simulator_bit_for_bit() {
     let _turn = take_turn();
     let env = TestEnv::new("lockstep");
-    for law in ["pd-optimal", "pointwise-optimal", "rmac", "mpc"] {
+    // The last case identifies the masses of a model off by x1.5 online:
+    // the same estimate in the controller daemon as in the simulator.
+    let identified: &[&str] = &["--identification", "rls", "--model-scale", "1.5"];
+    for (law, extra) in [
+        ("pd-optimal", &[][..]),
+        ("pointwise-optimal", &[]),
+        ("rmac", &[]),
+        ("mpc", &[]),
+        ("mpc", identified),
+    ] {
         let cfg = env.config("lockstep.toml", "lockstep", NO_FIFO);
+        let name = format!("{law}{}", extra.len());
         let (ipc, offline) = (
-            env.path(&format!("ipc-{law}")),
-            env.path(&format!("offline-{law}")),
+            env.path(&format!("ipc-{name}")),
+            env.path(&format!("offline-{name}")),
         );
-        run_pointwise(&["launch", "--law", law], &cfg, &ipc);
-        run_pointwise(&["sim", "--law", law], &cfg, &offline);
+        let with = |command: &'static str| {
+            let mut args = vec![command, "--law", law];
+            args.extend_from_slice(extra);
+            args
+        };
+        run_pointwise(&with("launch"), &cfg, &ipc);
+        run_pointwise(&with("sim"), &cfg, &offline);
         let (a, b) = (trace(&ipc), trace(&offline));
         assert_eq!(a.lines().count(), 1984, "header + k = 0..=1982");
         assert!(
