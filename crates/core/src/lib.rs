@@ -7,6 +7,7 @@
 //! * [`qp`]: Hildreth's dual QP method, allocation-free.
 //! * [`law`]: RMAC, pointwise optimal and pointwise PD-optimal, and the torque bound.
 //! * [`control`]: one control cycle, the state gate and the safe action.
+//! * [`offline`]: the offline optimal-control bound of a run (box DDP).
 //! * [`plant`]: the simulated arm (RK4, drive saturation, friction, sensors).
 //! * [`settings`]: the validation every settings type of the core shares.
 //! * [`rng`]: the seeded generator behind sensor noise.
@@ -20,6 +21,7 @@
 pub mod control;
 pub mod law;
 pub mod model;
+pub mod offline;
 pub mod path;
 pub mod plant;
 pub mod qp;
