@@ -11,7 +11,7 @@
 //!   [`rt`], [`logging`]): what a hardware driver needs — wire messages,
 //!   services, the scenario file, real-time plumbing, the `Hardware` trait and
 //!   its runner.
-//! * this application: the controller daemon ([`daemon`]), the offline
+//! * this application: the offline optimal-control bound ([`bound`]), the controller daemon ([`daemon`]), the offline
 //!   lockstep simulator and its trace formats ([`sim`]), the paper's experiment
 //!   ([`experiment`]), MCAP recordings ([`record`]), the paper's figures
 //!   ([`plot`]) and the `pointwise` command line.
@@ -22,6 +22,7 @@ pub use pointwise_core::{control, law, model, path, plant, qp, rng, settings};
 pub use pointwise_driver as driver;
 pub use pointwise_driver::{config, ipc, logging, rt, urdf};
 
+pub mod bound;
 pub mod daemon;
 pub mod experiment;
 pub mod output;

@@ -1,6 +1,7 @@
 //! The `pointwise` command line: argument types and the commands they run.
 
 pub mod bench;
+pub mod bound;
 pub mod check;
 pub mod controller;
 pub mod dynamics;
@@ -35,6 +36,8 @@ pub enum Command {
     Sim(SimArgs),
     /// The paper's experiment: every law, gain pair and model error.
     Paper(PaperArgs),
+    /// The offline bound: the torques that minimise the run's mean or max path error.
+    Bound(BoundArgs),
     /// The controller daemon: fixed-rate loop over iceoryx2 shared memory.
     Controller(ControllerArgs),
     /// Start the plant and the controller as two processes and run the scenario.
@@ -175,6 +178,45 @@ pub struct SimArgs {
     /// Write DIR/trace.csv and DIR/summary.json.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+}
+
+/// `pointwise bound`.
+#[derive(Debug, Args)]
+pub struct BoundArgs {
+    /// Scenario TOML (default: the built-in paper scenario).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// What to minimise: mean or max (path error).
+    #[arg(long, default_value = "mean", value_parser = parse_objective)]
+    pub objective: pointwise_core::offline::Objective,
+    /// Start torques: mpc (an mpc run's), law (the scenario's law's run) or zero.
+    #[arg(long, default_value = "mpc", value_parser = parse_bound_start)]
+    pub start: pointwise::bound::BoundStart,
+    /// Optimiser iterations per continuation stage, at least 1.
+    #[arg(long, default_value_t = 60)]
+    pub max_iterations: u32,
+    /// Write DIR/trace.csv, DIR/summary.json and DIR/bound.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+fn parse_objective(s: &str) -> Result<pointwise_core::offline::Objective, String> {
+    use pointwise_core::offline::Objective;
+    match s {
+        "mean" => Ok(Objective::MeanPathError),
+        "max" => Ok(Objective::MaxPathError),
+        _ => Err(format!("unknown objective {s:?}; expected mean or max")),
+    }
+}
+
+fn parse_bound_start(s: &str) -> Result<pointwise::bound::BoundStart, String> {
+    use pointwise::bound::BoundStart;
+    match s {
+        "mpc" => Ok(BoundStart::Mpc),
+        "law" => Ok(BoundStart::ScenarioLaw),
+        "zero" => Ok(BoundStart::Zero),
+        _ => Err(format!("unknown start {s:?}; expected mpc, law or zero")),
+    }
 }
 
 /// `pointwise paper`.

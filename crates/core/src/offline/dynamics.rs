@@ -149,6 +149,7 @@ pub fn to_vector(s: &JointState2) -> Vector4<f64> {
 }
 
 /// The state of a 4-vector (q1, q2, qd1, qd2).
+#[cfg(test)]
 pub fn from_vector(v: &Vector4<f64>) -> JointState2 {
     JointState2 {
         q: Joint2::new(v[0], v[1]),

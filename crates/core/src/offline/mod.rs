@@ -375,7 +375,7 @@ impl OfflineProblem {
                 .map(|&smoothing_mm| SampleCost::SmoothedError { smoothing_mm })
                 .collect(),
             // The scale is set from the errors at each stage's start.
-            Objective::MaxPathError => [4, 16, 64, 256]
+            Objective::MaxPathError => [4, 16, 64, 256, 1024, 4096]
                 .iter()
                 .map(|&power| SampleCost::PowerError {
                     power,

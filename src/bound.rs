@@ -1,0 +1,207 @@
+//! The offline bound of a scenario (`pointwise bound`): the torques that
+//! minimise its mean or max path error over the whole run, found by
+//! [`pointwise_core::offline`] from the torques of a law's run, then replayed
+//! through the simulated plant so that the trace and the summary are made
+//! exactly as every other run's.
+
+use crate::config::Scenario;
+use crate::control::ControlStep;
+use crate::law::{BoundedTorque, LawDiagnostics, LawKind};
+use crate::model::Joint2;
+use crate::path::Path;
+use crate::sim::{run_offline, RunRecord, SummaryBuilder, TraceRow};
+use pointwise_core::offline::{
+    IterationReport, Objective, OfflineError, OfflineProblem, OfflineSettings, OfflineSolution,
+};
+use pointwise_core::plant::PlantOptions;
+
+/// Where the optimiser starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoundStart {
+    /// The torques of a `law.kind = "mpc"` run of the scenario (the default:
+    /// the closest law to the optimum, so the fewest iterations).
+    Mpc,
+    /// The torques of a run of the scenario's own law.
+    ScenarioLaw,
+    /// Zero torque at every step.
+    Zero,
+}
+
+impl BoundStart {
+    /// The name on the command line (`mpc`, `law`, `zero`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Mpc => "mpc",
+            Self::ScenarioLaw => "law",
+            Self::Zero => "zero",
+        }
+    }
+}
+
+/// A solved bound: the optimiser's answer, its replay, and the run it
+/// started from.
+#[derive(Debug, Clone)]
+pub struct BoundRun {
+    /// The replay of the optimal torques through the simulated plant; its
+    /// summary's `law` is `bound-mean` or `bound-max`.
+    pub record: RunRecord,
+    /// The optimiser's answer.
+    pub solution: OfflineSolution,
+    /// The run whose torques the optimiser started from (its summary).
+    pub start: RunRecord,
+}
+
+/// The offline problem of `scenario`: the true arm, its plant options and
+/// initial state, the torque bound and the desired tip position at every
+/// control step t_0 … t_N.
+pub fn problem(scenario: &Scenario) -> Result<OfflineProblem, OfflineError> {
+    let desired = (0..=scenario.steps)
+        .map(|k| scenario.path.sample(scenario.time_of_step(k)).position)
+        .collect();
+    OfflineProblem::new(
+        scenario.true_model,
+        PlantOptions {
+            step_s: scenario.control_period_s / scenario.substeps as f64,
+            substeps: scenario.substeps,
+            effects: scenario.config.plant,
+        },
+        scenario.limits,
+        scenario.initial_state,
+        desired,
+    )
+}
+
+/// The start run and its torques (one per control step).
+pub fn start_run(
+    scenario: &Scenario,
+    start: BoundStart,
+) -> Result<(RunRecord, Vec<Joint2>), crate::config::ConfigError> {
+    let record = match start {
+        BoundStart::Mpc => {
+            let mut config = scenario.config.clone();
+            config.law.kind = LawKind::Mpc;
+            run_offline(&Scenario::new(config)?)
+        }
+        BoundStart::ScenarioLaw => run_offline(scenario),
+        BoundStart::Zero => replay(
+            scenario,
+            &vec![BoundedTorque::ZERO; scenario.steps as usize],
+            "zero",
+        ),
+    };
+    let torques = record.rows[..scenario.steps as usize]
+        .iter()
+        .map(|r| Joint2::from(r.tau))
+        .collect();
+    Ok((record, torques))
+}
+
+/// Replays `torques` (one per control step) through the scenario's plant,
+/// sampling k = 0..=N as [`run_offline`] does; the summary's `law` is `name`
+/// and its gain and target fields are null.
+pub fn replay(scenario: &Scenario, torques: &[BoundedTorque], name: &str) -> RunRecord {
+    let mut plant = scenario.make_plant();
+    let mut builder = SummaryBuilder::new(scenario);
+    let mut rows = Vec::with_capacity(scenario.steps as usize + 1);
+    for k in 0..=scenario.steps as usize {
+        let measured = plant.measure();
+        let t_s = scenario.time_of_step(k as u64);
+        let desired = scenario.path.sample(t_s);
+        let tip = scenario.controller_model.forward_kinematics(&measured.q);
+        // The last sample has no period after it: it holds zero torque.
+        let tau = torques.get(k).copied().unwrap_or(BoundedTorque::ZERO);
+        let (tau, at_bound, _) = scenario.limits.bound(&tau.nm());
+        let step = ControlStep {
+            t_s,
+            desired,
+            tip,
+            error: desired.position - tip,
+            tau,
+            diagnostics: LawDiagnostics {
+                torque_at_bound: at_bound,
+                ..LawDiagnostics::default()
+            },
+            tracking_lost: false,
+        };
+        let row = TraceRow::new(&step, &measured);
+        builder.add(&row, &step.diagnostics);
+        rows.push(row);
+        if k < scenario.steps as usize {
+            plant.step(&tau);
+        }
+    }
+    let mut summary = builder.finish();
+    summary.law = name.to_string();
+    summary.kv = None;
+    summary.kp = None;
+    summary.pd_target = None;
+    summary.horizon_s = None;
+    RunRecord { summary, rows }
+}
+
+/// Why a bound could not be computed.
+#[derive(Debug)]
+pub enum BoundError {
+    /// The start run's scenario did not validate.
+    Config(crate::config::ConfigError),
+    /// The optimiser refused the problem.
+    Offline(OfflineError),
+}
+
+impl std::fmt::Display for BoundError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "{e}"),
+            Self::Offline(e) => write!(f, "offline bound: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for BoundError {}
+
+/// Computes the bound of `scenario` for `objective` from `start`, calling
+/// `on_iteration(stage, report)` after every optimiser iteration.
+pub fn run_bound(
+    scenario: &Scenario,
+    objective: Objective,
+    start: BoundStart,
+    settings: &OfflineSettings,
+    on_iteration: impl FnMut(usize, &IterationReport),
+) -> Result<BoundRun, BoundError> {
+    let problem = problem(scenario).map_err(BoundError::Offline)?;
+    let (start, torques) = start_run(scenario, start).map_err(BoundError::Config)?;
+    let solution = problem
+        .solve(objective, settings, &torques, on_iteration)
+        .map_err(BoundError::Offline)?;
+    let name = format!("bound-{}", objective.name());
+    let record = replay(scenario, &solution.torques, &name);
+    Ok(BoundRun {
+        record,
+        solution,
+        start,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    #[test]
+    fn replaying_a_runs_torques_reproduces_the_run() {
+        let scenario = Scenario::new(Config::default()).unwrap();
+        let (start, torques) = start_run(&scenario, BoundStart::ScenarioLaw).unwrap();
+        let bounded: Vec<BoundedTorque> =
+            torques.iter().map(|t| scenario.limits.bound(t).0).collect();
+        let replayed = replay(&scenario, &bounded, "replay");
+        for (a, b) in start.rows.iter().zip(&replayed.rows) {
+            assert_eq!(a.x, b.x);
+            assert_eq!(a.e, b.e);
+        }
+        assert_eq!(
+            start.summary.mean_path_error_mm,
+            replayed.summary.mean_path_error_mm
+        );
+        assert_eq!(replayed.summary.law, "replay");
+    }
+}
