@@ -6,7 +6,8 @@ use pointwise::config::Config;
 use pointwise::output;
 use std::io::Write;
 
-/// Runs the experiment and writes DIR/paper.md and DIR/paper.json.
+/// Runs the experiment and the scenario's two offline bounds (reference
+/// rows) and writes DIR/paper.md and DIR/paper.json.
 pub fn run(args: &PaperArgs) -> CliResult {
     let base = match &args.config {
         Some(p) => Config::load(p)?,
@@ -18,7 +19,13 @@ pub fn run(args: &PaperArgs) -> CliResult {
         progress.update(done as u64, "runs");
     });
     progress.finish();
-    let report = report?;
+    let mut report = report?;
+    let began = std::time::Instant::now();
+    report.bounds = pointwise::experiment::bounds(&base)?;
+    eprintln!(
+        "offline bounds (min of the max, min of the mean): {:.1} s",
+        began.elapsed().as_secs_f64()
+    );
     let dir = &args.out;
     // Both files are written in full before either is put in place; the
     // error names the file and says when the disk is full.

@@ -1,11 +1,14 @@
 //! The paper's experiment (Hyun et al. 1988, section 5) as one function: the
 //! three laws on the circle at the paper's gains, the PD-optimal control runs,
 //! and the model-error sweep of Fig. 8; beside them, marked as beyond the
-//! paper, PD-optimal's feasible-horizon target and the model-predictive law.
+//! paper, PD-optimal's feasible-horizon target and the model-predictive law;
+//! and the offline bounds of the scenario as reference rows ([`bounds`]).
 
+use crate::bound::{run_bound, BoundError, BoundStart};
 use crate::config::{Config, Scenario, ScenarioError};
 use crate::law::{LawKind, PdTarget};
 use crate::sim::{run_offline, Summary};
+use pointwise_core::offline::{Objective, OfflineSettings};
 use serde::Serialize;
 
 /// The paper's three fixed gain pairs (Kv, Kp), on both axes.
@@ -48,6 +51,52 @@ pub struct PaperReport {
     pub control_period_s: f64,
     /// Every run.
     pub runs: Vec<RunResult>,
+    /// The offline bounds of the exact-model scenario (reference rows; empty
+    /// until [`bounds`] fills them).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub bounds: Vec<BoundResult>,
+}
+
+/// One offline bound of the scenario, as `pointwise bound` computes it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BoundResult {
+    /// Row label, e.g. `lower bound: min of the mean`.
+    pub label: String,
+    /// The objective minimised (`mean` or `max`).
+    pub objective: &'static str,
+    /// The replay's summary, as `pointwise bound` writes it.
+    pub summary: Summary,
+    /// Optimiser iterations over every continuation stage.
+    pub iterations: u32,
+}
+
+/// The offline bounds (min of the max, min of the mean path error) of the
+/// exact-model scenario `base`, each from an mpc run's torques, with the
+/// default optimiser settings (as `pointwise bound`).
+pub fn bounds(base: &Config) -> Result<Vec<BoundResult>, BoundError> {
+    let mut exact = base.clone();
+    exact.controller_model.mass_scale = 1.0;
+    let scenario = Scenario::new(exact).map_err(|e| BoundError::Config(e.into()))?;
+    let mut out = Vec::new();
+    for (objective, label) in [
+        (Objective::MaxPathError, "lower bound: min of the max"),
+        (Objective::MeanPathError, "lower bound: min of the mean"),
+    ] {
+        let b = run_bound(
+            &scenario,
+            objective,
+            BoundStart::Mpc,
+            &OfflineSettings::default(),
+            |_, _| {},
+        )?;
+        out.push(BoundResult {
+            label: label.to_string(),
+            objective: objective.name(),
+            summary: b.record.summary,
+            iterations: b.solution.stages.iter().map(|s| s.iterations).sum(),
+        });
+    }
+    Ok(out)
 }
 
 /// The list of runs, in report order.
@@ -151,6 +200,7 @@ pub fn run(
         horizon_s: base.law.pd_optimal.horizon_s,
         control_period_s: base.timing.control_period_s,
         runs,
+        bounds: Vec::new(),
     })
 }
 
@@ -170,6 +220,22 @@ impl PaperReport {
             md,
             "| run | max error (mm) | mean error (mm) | max error, 2nd half (mm) | max abs torque (N·m) | at bound | QP sweeps mean / max | capped | infeasible |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|"
         );
+        for b in &self.bounds {
+            let s = &b.summary;
+            let _ = writeln!(
+                md,
+                "| {} (offline, `pointwise bound --objective {}`) | {:.4} | {:.4} | {} | {:.3}, {:.3} | {:.1} % | – | – | – |",
+                b.label,
+                b.objective,
+                s.max_path_error_mm,
+                s.mean_path_error_mm,
+                s.max_path_error_second_half_mm
+                    .map_or("–".to_string(), |e| format!("{e:.4}")),
+                s.max_abs_torque_nm[0],
+                s.max_abs_torque_nm[1],
+                s.bound_active_fraction * 100.0,
+            );
+        }
         for r in self.runs.iter().filter(|r| r.spec.group != "model-error") {
             let s = &r.summary;
             let _ = writeln!(

@@ -1,0 +1,106 @@
+//! `pointwise bound` as a user meets it: the paper scenario's offline bound
+//! for both objectives, written like a `sim` run, never worse than the mpc
+//! run it starts from, a box KKT point, inside the torque bound, drawn by
+//! `pointwise plot`; one error line and a non-zero exit for bad input.
+
+mod common;
+
+use common::*;
+use pointwise::sim::read_trace_csv;
+use std::process::Command;
+
+fn bound(args: &[&str]) -> std::process::Output {
+    Command::new(pointwise_bin())
+        .arg("bound")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Runs the bound of the paper scenario for `objective` into `dir` and checks
+/// what every bound must satisfy; returns (summary.json, bound.json).
+fn solve(
+    env: &TestEnv,
+    objective: &str,
+    dir: &str,
+) -> (serde_json::Value, serde_json::Value) {
+    let cfg = env.config("paper.toml", "lockstep", "");
+    let out = env.path(dir);
+    let output = Command::new(pointwise_bin())
+        .args(["bound", "--objective", objective, "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_success(&format!("bound --objective {objective}"), &output);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("iterations in"), "{stdout}");
+    assert!(stdout.contains(&format!("bound-{objective}: 1983 of 1983 samples")), "{stdout}");
+    let summary = read_json(&out.join("summary.json"));
+    let report = read_json(&out.join("bound.json"));
+    assert_eq!(summary["law"], format!("bound-{objective}"));
+    assert_eq!(report["objective"], objective);
+    // A box KKT point of the last stage's cost.
+    let pg = report["projected_gradient_max"].as_f64().unwrap();
+    let g0 = report["start_gradient_max"].as_f64().unwrap();
+    assert!(pg <= 1e-4 * g0, "projected gradient {pg} against {g0} at the start");
+    // The replayed torques are inside the bound, and the trace is a run's.
+    let rows = read_trace_csv(std::fs::File::open(out.join("trace.csv")).unwrap()).unwrap();
+    assert_eq!(rows.len(), 1983);
+    for r in &rows {
+        assert!(r.tau[0].abs() <= 4.0 && r.tau[1].abs() <= 2.0, "{:?}", r.tau);
+    }
+    (summary, report)
+}
+
+#[test]
+fn the_paper_scenarios_bounds_improve_on_their_mpc_start() {
+    let env = TestEnv::new("bound-paper");
+    let (mean, report) = solve(&env, "mean", "mean");
+    let start_mean = report["start_mean_path_error_mm"].as_f64().unwrap();
+    let got_mean = mean["mean_path_error_mm"].as_f64().unwrap();
+    assert!(got_mean <= start_mean, "{got_mean} > mpc's {start_mean}");
+    // The IPOPT figure is 0.2152 mm: a local optimum is at or above
+    // the global one, and ours is within 0.5 % of it.
+    assert!(got_mean <= 0.2152 * 1.005, "{got_mean}");
+
+    let (max, report) = solve(&env, "max", "max");
+    let start_max = report["start_max_path_error_mm"].as_f64().unwrap();
+    let got_max = max["max_path_error_mm"].as_f64().unwrap();
+    assert!(got_max <= start_max, "{got_max} > mpc's {start_max}");
+    assert!(got_max <= 5.4321 * 1.001, "{got_max}");
+    // The mean bound's max and the max bound's mean are no better than the
+    // other bound's: each bound is the best of its own objective.
+    assert!(mean["max_path_error_mm"].as_f64().unwrap() >= got_max);
+    assert!(max["mean_path_error_mm"].as_f64().unwrap() >= got_mean);
+
+    let figs = env.path("figs");
+    let out = Command::new(pointwise_bin())
+        .arg("plot")
+        .arg(env.path("mean"))
+        .arg("--out")
+        .arg(&figs)
+        .output()
+        .unwrap();
+    assert_success("plot bound", &out);
+    assert!(figs.join("fig6_xy_errors.png").is_file());
+}
+
+#[test]
+fn bad_arguments_are_one_line_errors() {
+    let env = TestEnv::new("bound-bad");
+    let out_dir = env.path("out");
+    let out_dir = out_dir.to_str().unwrap();
+    let out = bound(&["--objective", "median", "--out", out_dir]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("expected mean or max"), "{err}");
+
+    let out = bound(&["--max-iterations", "0", "--out", out_dir]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("max_iterations_per_stage"), "{err}");
+    assert!(!env.path("out").join("summary.json").exists());
+}
