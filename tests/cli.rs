@@ -173,6 +173,20 @@ fn paper_writes_every_run_and_reproduces_the_settled_points() {
     let report = read_json(&dir.join("paper.json"));
     let runs = report["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 72);
+    // The offline bounds are reference rows that no law beats on the exact model.
+    let bounds = report["bounds"].as_array().unwrap();
+    assert_eq!(bounds.len(), 2);
+    let bound = |objective: &str, key: &str| {
+        bounds.iter().find(|b| b["objective"] == objective).unwrap()["summary"][key]
+            .as_f64()
+            .unwrap()
+    };
+    for r in runs.iter().filter(|r| r["spec"]["model_scale"] == 1.0) {
+        let s = &r["summary"];
+        assert!(s["mean_path_error_mm"].as_f64().unwrap() >= bound("mean", "mean_path_error_mm"));
+        assert!(s["max_path_error_mm"].as_f64().unwrap() >= bound("max", "max_path_error_mm"));
+    }
+    assert!(md.contains("lower bound: min of the mean (offline, `pointwise bound --objective mean`)"));
     let find = |label: &str, scale: f64| {
         runs.iter()
             .find(|r| r["spec"]["label"] == label && r["spec"]["model_scale"] == scale)
