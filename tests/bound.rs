@@ -19,11 +19,7 @@ fn bound(args: &[&str]) -> std::process::Output {
 
 /// Runs the bound of the paper scenario for `objective` into `dir` and checks
 /// what every bound must satisfy; returns (summary.json, bound.json).
-fn solve(
-    env: &TestEnv,
-    objective: &str,
-    dir: &str,
-) -> (serde_json::Value, serde_json::Value) {
+fn solve(env: &TestEnv, objective: &str, dir: &str) -> (serde_json::Value, serde_json::Value) {
     let cfg = env.config("paper.toml", "lockstep", "");
     let out = env.path(dir);
     let output = Command::new(pointwise_bin())
@@ -36,7 +32,10 @@ fn solve(
     assert_success(&format!("bound --objective {objective}"), &output);
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(stdout.contains("iterations in"), "{stdout}");
-    assert!(stdout.contains(&format!("bound-{objective}: 1983 of 1983 samples")), "{stdout}");
+    assert!(
+        stdout.contains(&format!("bound-{objective}: 1983 of 1983 samples")),
+        "{stdout}"
+    );
     let summary = read_json(&out.join("summary.json"));
     let report = read_json(&out.join("bound.json"));
     assert_eq!(summary["law"], format!("bound-{objective}"));
@@ -45,12 +44,19 @@ fn solve(
     let pg = report["projected_gradient_max"].as_f64().unwrap();
     let g0 = report["start_gradient_max"].as_f64().unwrap();
     // (1e-3: the last stage stops on its relative cost decrease, 1e-7.)
-    assert!(pg <= 1e-3 * g0, "projected gradient {pg} against {g0} at the start");
+    assert!(
+        pg <= 1e-3 * g0,
+        "projected gradient {pg} against {g0} at the start"
+    );
     // The replayed torques are inside the bound, and the trace is a run's.
     let rows = read_trace_csv(&std::fs::read_to_string(out.join("trace.csv")).unwrap()).unwrap();
     assert_eq!(rows.len(), 1983);
     for r in &rows {
-        assert!(r.tau[0].abs() <= 4.0 && r.tau[1].abs() <= 2.0, "{:?}", r.tau);
+        assert!(
+            r.tau[0].abs() <= 4.0 && r.tau[1].abs() <= 2.0,
+            "{:?}",
+            r.tau
+        );
     }
     (summary, report)
 }

@@ -186,7 +186,9 @@ fn paper_writes_every_run_and_reproduces_the_settled_points() {
         assert!(s["mean_path_error_mm"].as_f64().unwrap() >= bound("mean", "mean_path_error_mm"));
         assert!(s["max_path_error_mm"].as_f64().unwrap() >= bound("max", "max_path_error_mm"));
     }
-    assert!(md.contains("lower bound: min of the mean (offline, `pointwise bound --objective mean`)"));
+    assert!(
+        md.contains("lower bound: min of the mean (offline, `pointwise bound --objective mean`)")
+    );
     let find = |label: &str, scale: f64| {
         runs.iter()
             .find(|r| r["spec"]["label"] == label && r["spec"]["model_scale"] == scale)

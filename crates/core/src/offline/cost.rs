@@ -50,8 +50,8 @@ impl SampleCost {
                     0.0
                 };
                 let grad = e_mm * (2.0 * d1 / s2);
-                let hess =
-                    Mat2::identity() * (2.0 * d1 / s2) + e_mm * e_mm.transpose() * (4.0 * d2 / (s2 * s2));
+                let hess = Mat2::identity() * (2.0 * d1 / s2)
+                    + e_mm * e_mm.transpose() * (4.0 * d2 / (s2 * s2));
                 (value, grad, hess)
             }
         }

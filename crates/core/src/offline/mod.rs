@@ -228,7 +228,10 @@ impl OfflineProblem {
         if desired.len() < 2 {
             return Err(OfflineError::EmptyRun);
         }
-        if let Some(step) = desired.iter().position(|x| !x.iter().all(|v| v.is_finite())) {
+        if let Some(step) = desired
+            .iter()
+            .position(|x| !x.iter().all(|v| v.is_finite()))
+        {
             return Err(OfflineError::NonFiniteDesired { step });
         }
         if !finite_state(&initial) {
@@ -310,7 +313,8 @@ impl OfflineProblem {
         for k in (0..n).rev() {
             let (a, b) = map.linearise(&states[k], &torques[k]);
             gradient[k] = b.transpose() * adjoint;
-            adjoint = ddp::sample_derivatives(self, cost, k, &states[k]).0 + a.transpose() * adjoint;
+            adjoint =
+                ddp::sample_derivatives(self, cost, k, &states[k]).0 + a.transpose() * adjoint;
         }
         (self.mean_cost(cost, &states), gradient)
     }
@@ -392,13 +396,10 @@ impl OfflineProblem {
             }
             let states = self.rollout(&torques);
             let start_figure_mm = cost.figure_mm(self.mean_cost(&cost, &states));
-            let (status, iterations) = ddp::minimise(
-                self,
-                &cost,
-                ddp_settings,
-                &mut torques,
-                &mut |report| on_iteration(index, report),
-            );
+            let (status, iterations) =
+                ddp::minimise(self, &cost, ddp_settings, &mut torques, &mut |report| {
+                    on_iteration(index, report)
+                });
             let states = self.rollout(&torques);
             stages.push(StageReport {
                 cost,

@@ -109,10 +109,14 @@ fn the_linearisation_matches_central_differences_of_the_plant() {
         let mut tm = tau;
         tp[j] += h;
         tm[j] -= h;
-        let fd = (dynamics::to_vector(&map.step(&s, &tp)) - dynamics::to_vector(&map.step(&s, &tm)))
+        let fd = (dynamics::to_vector(&map.step(&s, &tp))
+            - dynamics::to_vector(&map.step(&s, &tm)))
             / (2.0 * h);
         let err = (fd - b.column(j)).amax();
-        assert!(err < 1e-9 * (1.0 + b.column(j).amax()), "torque column {j}: {err}");
+        assert!(
+            err < 1e-9 * (1.0 + b.column(j).amax()),
+            "torque column {j}: {err}"
+        );
     }
 }
 
@@ -188,7 +192,10 @@ fn the_mean_optimum_improves_its_start_and_is_a_box_kkt_point() {
 fn the_max_optimum_lowers_the_largest_error() {
     let problem = circle_problem(150, PlantEffects::default());
     let start = pd_start(&problem);
-    let before = problem.path_errors_mm(&start).into_iter().fold(0.0, f64::max);
+    let before = problem
+        .path_errors_mm(&start)
+        .into_iter()
+        .fold(0.0, f64::max);
     let solution = problem
         .solve(
             Objective::MaxPathError,
@@ -300,4 +307,3 @@ proptest! {
         }
     }
 }
-
