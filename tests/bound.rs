@@ -42,11 +42,11 @@ fn solve(env: &TestEnv, objective: &str, dir: &str) -> (serde_json::Value, serde
     assert_eq!(report["objective"], objective);
     // A box KKT point of the last stage's cost.
     let pg = report["projected_gradient_max"].as_f64().unwrap();
-    let g0 = report["start_gradient_max"].as_f64().unwrap();
+    let g0 = report["gradient_max"].as_f64().unwrap();
     // (1e-3: the last stage stops on its relative cost decrease, 1e-7.)
     assert!(
         pg <= 1e-3 * g0,
-        "projected gradient {pg} against {g0} at the start"
+        "projected gradient {pg} against the gradient {g0}"
     );
     // The replayed torques are inside the bound, and the trace is a run's.
     let rows = read_trace_csv(&std::fs::read_to_string(out.join("trace.csv")).unwrap()).unwrap();

@@ -59,9 +59,9 @@ pub fn run(args: &BoundArgs) -> CliResult {
         );
     }
     println!(
-        "projected gradient max {:.2e} (start's gradient max {:.2e}); {} iterations in {:.1} s",
+        "projected gradient max {:.2e} (gradient max {:.2e}, the bounds' multipliers included); {} iterations in {:.1} s",
         bound.solution.projected_gradient_max,
-        bound.solution.start_gradient_max,
+        bound.solution.gradient_max,
         iterations(&bound),
         seconds
     );
@@ -118,7 +118,7 @@ fn write(args: &BoundArgs, bound: &BoundRun, seconds: f64) -> CliResult {
         "stages": stages,
         "iterations": iterations(bound),
         "projected_gradient_max": bound.solution.projected_gradient_max,
-        "start_gradient_max": bound.solution.start_gradient_max,
+        "gradient_max": bound.solution.gradient_max,
         "seconds": seconds,
     });
     // The run's files first (all or nothing), then the report beside them.

@@ -20,7 +20,8 @@ type Matrix2x4 = SMatrix<f64, 2, 4>;
 /// How one cost's iterations ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StageStatus {
-    /// The cost fell by less than the relative tolerance in an iteration.
+    /// The cost fell by less than the relative tolerance in an iteration
+    /// (and, in the last stage, the projected gradient passed its test).
     Converged,
     /// The iteration cap was reached.
     IterationCap,
@@ -47,6 +48,9 @@ pub struct IterationReport {
 pub(crate) struct DdpSettings {
     pub max_iterations: u32,
     pub relative_tolerance: f64,
+    /// Converged also needs the projected gradient at most this fraction
+    /// of the largest gradient component (infinite: not checked).
+    pub kkt_tolerance: f64,
 }
 
 /// Minimises the mean of `cost` over the samples, starting at (and
@@ -73,9 +77,23 @@ pub(crate) fn minimise(
     const MIN_REGULARISATION: f64 = 1e-9;
     let lo = -problem.limits.max_nm();
     let hi = problem.limits.max_nm();
+    let mut small_decrease = false;
+    let mut gradient = vec![Joint2::zeros(); n];
     for iteration in 1..=settings.max_iterations {
         for k in 0..n {
             (a[k], b[k]) = map.linearise(&states[k], &torques[k]);
+        }
+        if small_decrease {
+            if settings.kkt_tolerance.is_infinite() {
+                return (StageStatus::Converged, iteration - 1);
+            }
+            adjoint_gradient(problem, cost, &states, (&a, &b), &mut gradient);
+            let largest = gradient.iter().map(|g| g.amax()).fold(0.0, f64::max);
+            if problem.projected_gradient_max(torques, &gradient)
+                <= settings.kkt_tolerance * largest
+            {
+                return (StageStatus::Converged, iteration - 1);
+            }
         }
         loop {
             let expected = backward_pass(
@@ -125,9 +143,7 @@ pub(crate) fn minimise(
                         step,
                         regularisation,
                     });
-                    if decrease <= settings.relative_tolerance * value.abs() {
-                        return (StageStatus::Converged, iteration);
-                    }
+                    small_decrease = decrease <= settings.relative_tolerance * value.abs();
                     break;
                 }
                 None => {
@@ -146,6 +162,23 @@ pub(crate) fn minimise(
         }
     }
     (StageStatus::IterationCap, settings.max_iterations)
+}
+
+/// The exact gradient of the mean cost with respect to every torque, by the
+/// adjoint recursion over the linearisations (a, b) along `states`.
+pub(crate) fn adjoint_gradient(
+    problem: &OfflineProblem,
+    cost: &SampleCost,
+    states: &[JointState2],
+    (a, b): (&[StateJacobian], &[TorqueJacobian]),
+    gradient: &mut [Joint2],
+) {
+    let n = gradient.len();
+    let mut adjoint = sample_derivatives(problem, cost, n, &states[n]).0;
+    for k in (0..n).rev() {
+        gradient[k] = b[k].transpose() * adjoint;
+        adjoint = sample_derivatives(problem, cost, k, &states[k]).0 + a[k].transpose() * adjoint;
+    }
 }
 
 /// The gradient and Gauss–Newton Hessian of one sample's cost with respect

@@ -72,8 +72,13 @@ pub struct OfflineSettings {
     /// Iterations per continuation stage, >= 1.
     pub max_iterations_per_stage: u32,
     /// A stage ends when an iteration lowers its cost by less than this
-    /// fraction of it; finite and > 0.
+    /// fraction of it (the last stage: and the KKT test below holds);
+    /// finite and > 0.
     pub relative_tolerance: f64,
+    /// The last stage ends only when, besides, the largest projected
+    /// gradient is at most this fraction of the largest gradient component
+    /// (the bounds' multipliers included); finite and > 0.
+    pub kkt_tolerance: f64,
 }
 
 impl Default for OfflineSettings {
@@ -81,6 +86,7 @@ impl Default for OfflineSettings {
         Self {
             max_iterations_per_stage: 60,
             relative_tolerance: 1e-7,
+            kkt_tolerance: 1e-4,
         }
     }
 }
@@ -95,6 +101,7 @@ impl OfflineSettings {
             ));
         }
         positive("relative_tolerance", self.relative_tolerance)?;
+        positive("kkt_tolerance", self.kkt_tolerance)?;
         Ok(())
     }
 }
@@ -187,9 +194,10 @@ pub struct OfflineSolution {
     /// Largest |projected gradient| of the last stage's mean cost at the
     /// optimum (per N·m): 0 at a box KKT point.
     pub projected_gradient_max: f64,
-    /// Largest |gradient| of the same cost at the start torques (per N·m),
-    /// the scale to read `projected_gradient_max` against.
-    pub start_gradient_max: f64,
+    /// Largest |gradient| of the same cost at the optimum, the components
+    /// that press a torque against its bound included (per N·m): the scale
+    /// of the bound's multipliers, to read `projected_gradient_max` against.
+    pub gradient_max: f64,
 }
 
 impl OfflineSolution {
@@ -307,15 +315,11 @@ impl OfflineProblem {
     pub fn gradient(&self, cost: &SampleCost, torques: &[Joint2]) -> (f64, Vec<Joint2>) {
         let map = self.period_map();
         let states = self.rollout(torques);
-        let n = torques.len();
-        let mut adjoint = ddp::sample_derivatives(self, cost, n, &states[n]).0;
-        let mut gradient = vec![Joint2::zeros(); n];
-        for k in (0..n).rev() {
-            let (a, b) = map.linearise(&states[k], &torques[k]);
-            gradient[k] = b.transpose() * adjoint;
-            adjoint =
-                ddp::sample_derivatives(self, cost, k, &states[k]).0 + a.transpose() * adjoint;
-        }
+        let (a, b): (Vec<_>, Vec<_>) = (0..torques.len())
+            .map(|k| map.linearise(&states[k], &torques[k]))
+            .unzip();
+        let mut gradient = vec![Joint2::zeros(); torques.len()];
+        ddp::adjoint_gradient(self, cost, &states, (&a, &b), &mut gradient);
         (self.mean_cost(cost, &states), gradient)
     }
 
@@ -368,10 +372,6 @@ impl OfflineProblem {
         if let Some(step) = states.iter().position(|s| !finite_state(s)) {
             return Err(OfflineError::Diverged { step });
         }
-        let ddp_settings = ddp::DdpSettings {
-            max_iterations: settings.max_iterations_per_stage,
-            relative_tolerance: settings.relative_tolerance,
-        };
         let mut stages = Vec::new();
         let schedule: Vec<SampleCost> = match objective {
             Objective::MeanPathError => [0.05, 0.005, 0.0005]
@@ -388,7 +388,17 @@ impl OfflineProblem {
                 .collect(),
         };
         let mut final_cost = schedule[0];
+        let last = schedule.len() - 1;
         for (index, mut cost) in schedule.into_iter().enumerate() {
+            let ddp_settings = ddp::DdpSettings {
+                max_iterations: settings.max_iterations_per_stage,
+                relative_tolerance: settings.relative_tolerance,
+                kkt_tolerance: if index == last {
+                    settings.kkt_tolerance
+                } else {
+                    f64::INFINITY
+                },
+            };
             if let SampleCost::PowerError { power, .. } = cost {
                 let errors = self.path_errors_mm(&torques);
                 let scale_mm = errors.iter().copied().fold(0.0, f64::max).max(1e-6);
@@ -411,14 +421,9 @@ impl OfflineProblem {
             final_cost = cost;
         }
         let (_, gradient) = self.gradient(&final_cost, &torques);
-        let start_cost_gradient = {
-            let clipped: Vec<Joint2> = start.iter().map(|t| self.limits.clamp(t).0).collect();
-            let (_, g) = self.gradient(&final_cost, &clipped);
-            g.iter().map(|v| v.amax()).fold(0.0, f64::max)
-        };
         Ok(OfflineSolution {
             projected_gradient_max: self.projected_gradient_max(&torques, &gradient),
-            start_gradient_max: start_cost_gradient,
+            gradient_max: gradient.iter().map(|g| g.amax()).fold(0.0, f64::max),
             path_errors_mm: self.path_errors_mm(&torques),
             torques: torques.iter().map(|t| self.limits.bound(t).0).collect(),
             stages,

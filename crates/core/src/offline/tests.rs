@@ -181,10 +181,10 @@ fn the_mean_optimum_improves_its_start_and_is_a_box_kkt_point() {
     }
     // Box KKT: the projected gradient vanishes next to the start's gradient.
     assert!(
-        solution.projected_gradient_max <= 1e-4 * solution.start_gradient_max,
-        "projected gradient {} against {} at the start",
+        solution.projected_gradient_max <= 1e-3 * solution.gradient_max,
+        "projected gradient {} against the gradient {}",
         solution.projected_gradient_max,
-        solution.start_gradient_max
+        solution.gradient_max
     );
 }
 
@@ -239,6 +239,14 @@ fn bad_inputs_are_typed_errors() {
     assert!(matches!(
         problem.solve(Objective::MaxPathError, &bad, &start, |_, _| {}),
         Err(OfflineError::Settings(e)) if e.field == "relative_tolerance"
+    ));
+    let bad = OfflineSettings {
+        kkt_tolerance: 0.0,
+        ..settings
+    };
+    assert!(matches!(
+        problem.solve(Objective::MeanPathError, &bad, &start, |_, _| {}),
+        Err(OfflineError::Settings(e)) if e.field == "kkt_tolerance"
     ));
     let m = model();
     let o = options(PlantEffects::default());
