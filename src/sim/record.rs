@@ -13,7 +13,8 @@ use std::io::Write;
 /// The run summary (`summary.json`). Key names are stable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    /// Law name (`rmac`, `pointwise-optimal`, `pd-optimal`).
+    /// Law name (`rmac`, `pointwise-optimal`, `pd-optimal`, `mpc`), or
+    /// `bound-mean` / `bound-max` for the replay of `pointwise bound`.
     pub law: String,
     /// Control steps N (samples k = 0..=N).
     pub steps: u64,
