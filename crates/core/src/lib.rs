@@ -8,6 +8,7 @@
 //! * [`law`]: RMAC, pointwise optimal and pointwise PD-optimal, and the torque bound.
 //! * [`control`]: one control cycle, the state gate and the safe action.
 //! * [`identification`]: online estimation of the arm's masses for the controller's model.
+//! * [`offline`]: the offline optimal-control bound of a run (box DDP).
 //! * [`plant`]: the simulated arm (RK4, drive saturation, friction, sensors).
 //! * [`settings`]: the validation every settings type of the core shares.
 //! * [`rng`]: the seeded generator behind sensor noise.
@@ -22,6 +23,7 @@ pub mod control;
 pub mod identification;
 pub mod law;
 pub mod model;
+pub mod offline;
 pub mod path;
 pub mod plant;
 pub mod qp;
