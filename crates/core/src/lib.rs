@@ -6,6 +6,8 @@
 //! * [`path`]: desired tip paths sampled at any time.
 //! * [`qp`]: Hildreth's dual QP method, allocation-free.
 //! * [`law`]: RMAC, pointwise optimal and pointwise PD-optimal, and the torque bound.
+//! * [`arm`]: the same three laws for any serial arm of N joints and a
+//!   joint-space, tip-position or tip-pose task, with their own torque bound.
 //! * [`control`]: one control cycle, the state gate and the safe action.
 //! * [`plant`]: the simulated arm (RK4, drive saturation, friction, sensors).
 //! * [`settings`]: the validation every settings type of the core shares.
@@ -17,6 +19,7 @@
 
 #![warn(missing_docs)]
 
+pub mod arm;
 pub mod control;
 pub mod law;
 pub mod model;

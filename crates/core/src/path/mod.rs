@@ -1,10 +1,17 @@
-//! Desired tip paths with analytic position, velocity and acceleration.
+//! Desired tip paths with analytic position, velocity and acceleration: the
+//! planar paths of the SCARA experiment ([`Circle`], [`QuinticLine`]), 3-D
+//! tip paths for any serial arm ([`Circle3`] in any plane, [`Line3`]), and
+//! joint-space trajectories ([`JointQuintic`], [`JointTrajectory`]).
 
 mod circle;
+mod joint;
 mod line;
+mod space;
 
 pub use circle::Circle;
+pub use joint::{JointPath, JointPathError, JointQuintic, JointSample, JointTrajectory};
 pub use line::QuinticLine;
+pub use space::{Circle3, Line3, PointSample, PoseSample, SpacePath, SpacePathError};
 
 use crate::model::Task2;
 
