@@ -118,7 +118,10 @@ mod tests {
         assert_eq!(tau.to_array(), [87.0, -1.0, -12.0]);
         assert_eq!((at_bound, finite), (0b101, true));
         let (tau, at_bound, finite) = limits.bound(&JointVector::<3>::new(1.0, f64::NAN, 0.0));
-        assert_eq!((tau, at_bound, finite), (BoundedArmTorque::zero(), 0, false));
+        assert_eq!(
+            (tau, at_bound, finite),
+            (BoundedArmTorque::zero(), 0, false)
+        );
         assert!(limits.contains(&limits.bound(&JointVector::<3>::repeat(-1e300)).0.nm()));
         assert_eq!(
             ArmTorqueLimits::<2>::new([1.0, -0.5]),

@@ -22,8 +22,8 @@
 //!
 //! where, for a redundant arm (N > M) only, `P = I − J# J` projects the
 //! null-space term `q̈₀` of a [`NullSpacePosture`] (joint damping toward a
-//! posture) into the motions the task does not see; for N = M there is no
-//! null space and no such term. `P` is the kinematic projector, not the
+//! posture; `q̈₀ = 0` without one) into the motions the task does not see;
+//! for N = M there is no null space and no such term. `P` is the kinematic projector, not the
 //! dynamically consistent one: exact in the task while J# is the exact
 //! inverse, it leaks slightly into the task where J# is damped.
 //!
@@ -33,7 +33,8 @@
 //! * [`ArmPointwiseOptimal`]: the torque in the box closest to producing
 //!   the same `a`: `min ||a − (J M^⁻¹ (τ − h^) + J̇q̇)||²_Q`, for a redundant
 //!   arm plus `w₀ ||P (M^⁻¹ (τ − h^) − q̈₀)||²`, which makes the QP strictly
-//!   convex and, when the bound does not bind, gives exactly RMAC's torque.
+//!   convex and, when the bound does not bind, gives exactly RMAC's torque
+//!   (its small ridge is centred on that torque, so it biases nothing).
 //! * [`ArmPdOptimal`]: the paper's law with 2M gains (kv and kp per task
 //!   axis) as the decision variable, 2N + 2M rows (`|G k + r| <= τ_max`,
 //!   `k >= 0`) in the order of the paper's eq. 22, solved by Hildreth.
@@ -201,9 +202,9 @@ pub(crate) struct ArmLinearisation<const N: usize, const M: usize> {
     /// Damping λ used; 0 away from a singularity.
     pub damping: f64,
     /// The projected null-space acceleration P q̈₀ (zero unless N > M and a
-    /// posture is given).
+    /// posture is given: without one the free motions get q̈₀ = 0).
     pub null_acceleration: JointVector<N>,
-    /// The projector P = I − J# J when N > M and a posture is given.
+    /// The projector P = I − J# J when N > M (a redundant arm).
     pub projector: Option<JointMatrix<N>>,
 }
 
@@ -217,9 +218,8 @@ impl<const N: usize, const M: usize> ArmLinearisation<N, M> {
         posture: Option<&NullSpacePosture<N>>,
     ) -> Self {
         let (jacobian_inverse, lambda) = damped_right_inverse(&task.jacobian, damping);
-        let projector = posture
-            .filter(|_| N > M)
-            .map(|_| JointMatrix::<N>::identity() - jacobian_inverse * task.jacobian);
+        let projector =
+            (N > M).then(|| JointMatrix::<N>::identity() - jacobian_inverse * task.jacobian);
         let null_acceleration = match (posture, &projector) {
             (Some(p), Some(projector)) => projector * p.acceleration(state),
             _ => JointVector::<N>::zeros(),

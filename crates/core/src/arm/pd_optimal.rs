@@ -124,7 +124,9 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
             es[(i, M + i)] = task.e[i] / (h * h);
         }
         let target = match s.target {
-            PdTarget::Horizon | PdTarget::FeasibleHorizon => task.edot * (2.0 / h) + task.e / (h * h),
+            PdTarget::Horizon | PdTarget::FeasibleHorizon => {
+                task.edot * (2.0 / h) + task.e / (h * h)
+            }
             PdTarget::Literal => SVector::<f64, M>::zeros(),
         };
         let q = SMatrix::<f64, M, M>::from_diagonal(&SVector::from(s.q_weights));

@@ -24,7 +24,9 @@ pub struct ArmPointwiseOptimalSettings<const M: usize> {
     pub q_weights: [f64; M],
     /// Ridge relative to the Hessian's trace (dimensionless, >= 0; default
     /// 1e-9, as the SCARA law): keeps the QP strictly convex where J loses
-    /// rank.
+    /// rank. Centred on zero torque when N equals the task dimension (the
+    /// SCARA law's QP exactly), on RMAC's torque τ(a) for a redundant arm,
+    /// so that there it never pulls against gravity.
     pub ridge_relative: f64,
     /// Weight w₀ of the null-space objective of a redundant arm, relative to
     /// the task objective ((m/s²)² per (rad/s²)², > 0; default 1e-2). Not
@@ -116,14 +118,25 @@ impl<const N: usize, const M: usize, const R: usize> ArmLaw<N, M> for ArmPointwi
         let q = SMatrix::<f64, M, M>::from_diagonal(&SVector::from(s.q_weights));
         let mut w = d.transpose() * q * d;
         let mut b = d.transpose() * q * y;
-        if let (Some(projector), Some(posture)) = (lin.projector, &self.posture) {
-            // w₀ ||P (M^⁻¹ (τ − h^) − q̈₀)||²: B τ − z with B = P M^⁻¹.
+        if let Some(projector) = lin.projector {
+            // w₀ ||P (M^⁻¹ (τ − h^) − q̈₀)||² = w₀ ||B τ − z||², B = P M^⁻¹,
+            // z = P M^⁻¹ h^ + P q̈₀.
             let big_b = projector * m_inv;
-            let z = projector * (m_inv * lin.bias + posture.acceleration(state));
+            let z = projector * (m_inv * lin.bias) + lin.null_acceleration;
             w += big_b.transpose() * big_b * s.null_space_weight;
             b += big_b.transpose() * z * s.null_space_weight;
         }
-        w += JointMatrix::<N>::identity() * (s.ridge_relative * w.trace() + 1e-12);
+        // For a redundant arm the ridge pulls toward RMAC's torque τ(a),
+        // the unconstrained optimum, so that it biases nothing while the
+        // bound does not bind (toward zero torque it would pull against
+        // gravity in the null space). For N = M it pulls toward zero, as the
+        // SCARA law's does: the same QP, where it only guards a singular J.
+        let unconstrained = lin.torque_for(&a);
+        let ridge = s.ridge_relative * w.trace() + 1e-12;
+        w += JointMatrix::<N>::identity() * ridge;
+        if N > M {
+            b += unconstrained * ridge;
+        }
         let tmax = self.limits.max_nm();
         let mut rows_a = SMatrix::<f64, R, N>::zeros();
         let mut rows_c = SVector::<f64, R>::zeros();
@@ -145,7 +158,7 @@ impl<const N: usize, const M: usize, const R: usize> ArmLaw<N, M> for ArmPointwi
         let fallback = crate::law::qp_fallback(report.status);
         let candidate = if fallback == Fallback::Saturated {
             // The QP could not be set up: saturate the unconstrained answer (RMAC).
-            lin.torque_for(&a)
+            unconstrained
         } else {
             x
         };

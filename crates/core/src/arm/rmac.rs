@@ -76,6 +76,13 @@ impl<const N: usize, const M: usize> ArmRmac<N, M> {
     }
 }
 
+impl<const N: usize, const M: usize> ArmRmac<N, M> {
+    /// The torque bound.
+    pub fn limits(&self) -> &ArmTorqueLimits<N> {
+        &self.limits
+    }
+}
+
 impl<const N: usize, const M: usize> ArmLaw<N, M> for ArmRmac<N, M> {
     fn step(
         &mut self,

@@ -1,0 +1,553 @@
+//! The arm laws: the bridge to the SCARA laws (the same torques on
+//! `scara_chain`), the bound under random states, gains and model errors,
+//! gravity compensation, the null-space term, and settings validation.
+
+use super::*;
+use crate::law::{
+    ControlLaw, PdOptimal, PdOptimalSettings, PointwiseOptimal, PointwiseOptimalSettings, Rmac,
+    RmacSettings, TorqueLimits,
+};
+use crate::model::chain::{ChainJoint, JointKind, LinkInertia};
+use crate::model::{scara_chain, JointState2, Scara, ScaraParams, Task2};
+use crate::path::{JointSample, PathSample, PointSample, PoseSample};
+use crate::qp::QpStatus;
+use crate::rng::SplitMix64;
+use nalgebra::{Isometry3, Matrix3, SMatrix, Unit, UnitQuaternion, Vector3};
+use proptest::prelude::*;
+
+#[test]
+fn the_smallest_eigenvalue_matches_nalgebras_eigen_decomposition() {
+    let mut rng = SplitMix64::new(11);
+    for _ in 0..500 {
+        let a = SMatrix::<f64, 6, 4>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+        let b = SMatrix::<f64, 3, 3>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+        let (s6, s3) = (a * a.transpose(), b * b.transpose());
+        let want6 = s6.symmetric_eigenvalues().min();
+        let want3 = s3.symmetric_eigenvalues().min();
+        assert!((smallest_eigenvalue(&s6) - want6).abs() < 1e-13, "{s6}");
+        assert!((smallest_eigenvalue(&s3) - want3).abs() < 1e-13, "{s3}");
+    }
+    assert_eq!(smallest_eigenvalue(&SMatrix::<f64, 2, 2>::zeros()), 0.0);
+}
+
+/// The SCARA laws and their arm twins on `scara_chain`, fed the same states.
+struct Bridge {
+    scara: Scara,
+    chain: SerialChain<2>,
+    rmac: (Rmac, ArmRmac<2, 2>),
+    pointwise: (PointwiseOptimal, ArmPointwiseOptimal<2, 2, 4>),
+    pd: (PdOptimal, ArmPdOptimal<2, 2, 4, 8>),
+}
+
+impl Bridge {
+    fn new(kv: f64, kp: f64, tau_max: [f64; 2]) -> Self {
+        let params = ScaraParams::default();
+        let limits = TorqueLimits::new(tau_max).unwrap();
+        let arm_limits = ArmTorqueLimits::new(tau_max).unwrap();
+        let rmac = RmacSettings {
+            kv: [kv; 2],
+            kp: [kp; 2],
+            damping: SingularityDamping::default(),
+        };
+        let pointwise = PointwiseOptimalSettings {
+            kv: [kv; 2],
+            kp: [kp; 2],
+            ..PointwiseOptimalSettings::default()
+        };
+        Self {
+            scara: Scara::new(params).unwrap(),
+            chain: scara_chain(&params).unwrap(),
+            rmac: (
+                Rmac::new(rmac, limits),
+                ArmRmac::new(ArmRmacSettings::uniform(kv, kp), arm_limits, None),
+            ),
+            pointwise: (
+                PointwiseOptimal::new(pointwise, limits),
+                ArmPointwiseOptimal::new(
+                    ArmPointwiseOptimalSettings::uniform(kv, kp),
+                    arm_limits,
+                    None,
+                ),
+            ),
+            pd: (
+                PdOptimal::new(PdOptimalSettings::default(), limits),
+                ArmPdOptimal::new(ArmPdOptimalSettings::default(), arm_limits, None),
+            ),
+        }
+    }
+
+    /// The largest torque difference (N·m) of the three pairs at one state,
+    /// the PD-optimal gains' largest relative difference, and how many of
+    /// the three QP-or-not steps were compared (a QP that stopped early, as
+    /// infeasible or at its sweep cap, returns its last iterate, which
+    /// depends on the sweep at which it stopped: only the bound is checked
+    /// there).
+    fn compare(&mut self, state: &JointState2, desired: &PathSample) -> (f64, f64, usize) {
+        let arm_state = ArmState {
+            q: state.q,
+            qd: state.qd,
+        };
+        let task = PlanarTipTask.linearise(&self.chain, &arm_state, desired);
+        let mut worst = 0.0_f64;
+        let mut compared = 0;
+        let limits = ArmTorqueLimits::new(self.rmac.1.limits().max_nm().into()).unwrap();
+        // Torque difference relative to 1 + |τ|∞ (N·m).
+        let mut check = |scara: crate::law::LawOutput, arm: ArmLawOutput<2, 2>| {
+            assert!(limits.contains(&arm.torque.nm()));
+            let solved = matches!(scara.diagnostics.qp_status, None | Some(QpStatus::Solved));
+            if !solved {
+                return;
+            }
+            compared += 1;
+            worst = worst.max((scara.tau - arm.torque.nm()).amax() / (1.0 + scara.tau.amax()));
+            assert_eq!(arm.diagnostics.qp_status, scara.diagnostics.qp_status);
+            assert_eq!(
+                scara.diagnostics.torque_at_bound, arm.diagnostics.torque_at_bound,
+                "at {state:?}"
+            );
+            assert!(
+                (scara.diagnostics.jacobian_damping_m - arm.diagnostics.jacobian_damping).abs()
+                    < 1e-9
+            );
+            assert_eq!(scara.diagnostics.fallback, arm.diagnostics.fallback);
+        };
+        let c = &self.chain;
+        check(
+            self.rmac.0.step(&self.scara, state, desired),
+            self.rmac.1.step(c, &arm_state, &task),
+        );
+        check(
+            self.pointwise.0.step(&self.scara, state, desired),
+            self.pointwise.1.step(c, &arm_state, &task),
+        );
+        let scara_pd = self.pd.0.step(&self.scara, state, desired);
+        let arm_pd = self.pd.1.step(c, &arm_state, &task);
+        let arm_gains = [arm_pd.kv[0], arm_pd.kv[1], arm_pd.kp[0], arm_pd.kp[1]];
+        let gain_scale = 1.0
+            + scara_pd
+                .diagnostics
+                .gains
+                .iter()
+                .fold(0.0_f64, |a, g| a.max(g.abs()));
+        let gains = if scara_pd.diagnostics.qp_status == Some(QpStatus::Solved) {
+            (0..4)
+                .map(|i| (scara_pd.diagnostics.gains[i] - arm_gains[i]).abs() / gain_scale)
+                .fold(0.0, f64::max)
+        } else {
+            0.0
+        };
+        check(scara_pd, arm_pd);
+        (worst, gains, compared)
+    }
+}
+
+/// A state of the SCARA on the elbow branch (a few near the stretched arm,
+/// where the Jacobian is damped) and a desired motion near its tip.
+fn random_scara_case(rng: &mut SplitMix64, scara: &Scara, i: usize) -> (JointState2, PathSample) {
+    let q2 = if i % 10 == 0 {
+        rng.uniform(-0.02, 0.02)
+    } else {
+        rng.uniform(0.05, 3.0)
+    };
+    let q = Joint2::new(rng.uniform(-3.0, 3.0), q2);
+    let qd = Joint2::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0));
+    let tip = scara.forward_kinematics(&q);
+    let offset = 0.05 * rng.unit();
+    let desired = PathSample {
+        position: tip + Task2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)) * offset,
+        velocity: Task2::new(rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5)),
+        acceleration: Task2::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0)),
+    };
+    (JointState2 { q, qd }, desired)
+}
+
+use crate::model::Joint2;
+
+/// The bridge the daemons will cross: on the SCARA as a chain, the generic
+/// laws give the SCARA laws' torques to 1e-9 (1 + |τ|∞) N·m, at the paper's
+/// bound and gains (1, 1), (12, 36), (54, 300), and at a bound so loose that
+/// it never binds, wherever the QP ends solved (the fast path included).
+/// Within 0.02 rad of the stretched arm (one state in ten), where the
+/// Jacobian is damped and the QPs are ill-conditioned, rounding is
+/// amplified: there the test allows 1e-8.
+#[test]
+fn the_arm_laws_on_the_scara_chain_reproduce_the_scara_laws() {
+    let mut rng = SplitMix64::new(0x5CA7A);
+    let (mut regular, mut singular, mut worst_gains) = (0.0_f64, 0.0_f64, 0.0_f64);
+    let (mut compared, mut steps) = (0, 0);
+    for (kv, kp) in [(1.0, 1.0), (12.0, 36.0), (54.0, 300.0)] {
+        for tau_max in [[4.0, 2.0], [1e6, 1e6]] {
+            let mut bridge = Bridge::new(kv, kp, tau_max);
+            for i in 0..2000 {
+                let (state, desired) = random_scara_case(&mut rng, &bridge.scara, i);
+                let (torque, gains, n) = bridge.compare(&state, &desired);
+                let near_singular = state.q[1].abs() < 0.02;
+                let allowed = if near_singular { 1e-8 } else { 1e-9 };
+                assert!(
+                    torque < allowed,
+                    "kv {kv} kp {kp} bound {tau_max:?}: torque differs by {torque:e} \
+                     (relative to 1 + |τ|) at {state:?} {desired:?}"
+                );
+                if near_singular {
+                    singular = singular.max(torque);
+                } else {
+                    regular = regular.max(torque);
+                }
+                worst_gains = worst_gains.max(gains);
+                compared += n;
+                steps += 3;
+            }
+        }
+    }
+    assert!(
+        worst_gains < 1e-6,
+        "PD-optimal gains differ by {worst_gains:e}"
+    );
+    assert!(
+        compared * 10 > steps * 9,
+        "only {compared} of {steps} steps ended solved"
+    );
+    eprintln!(
+        "bridge: {compared} of {steps} steps compared; largest torque difference / (1 + |τ|): \
+         {regular:e} (regular), {singular:e} (near the stretched arm); gains {worst_gains:e}"
+    );
+}
+
+/// A random serial chain of `N` joints in gravity: random joint placements
+/// and axes (one prismatic joint in three), masses 0.5 to 3 kg, centres of
+/// mass within 0.1 m of the joint and principal moments 0.01 to 0.02 kg·m².
+fn random_chain<const N: usize>(rng: &mut SplitMix64) -> SerialChain<N> {
+    let vector = |rng: &mut SplitMix64, r: f64| {
+        Vector3::new(rng.uniform(-r, r), rng.uniform(-r, r), rng.uniform(-r, r))
+    };
+    let joints = std::array::from_fn(|i| {
+        let axis = Unit::new_normalize(vector(rng, 1.0) + Vector3::new(0.0, 0.0, 0.1));
+        ChainJoint {
+            kind: if i % 3 == 2 {
+                JointKind::Prismatic
+            } else {
+                JointKind::Revolute
+            },
+            origin: Isometry3::from_parts(
+                vector(rng, 0.2).into(),
+                UnitQuaternion::from_scaled_axis(vector(rng, 1.5)),
+            ),
+            axis,
+        }
+    });
+    let links = std::array::from_fn(|_| LinkInertia {
+        mass_kg: rng.uniform(0.5, 3.0),
+        com_m: vector(rng, 0.1),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(
+            rng.uniform(0.01, 0.02),
+            rng.uniform(0.01, 0.02),
+            rng.uniform(0.01, 0.02),
+        )),
+    });
+    let tip = Isometry3::translation(0.0, 0.0, 0.1);
+    SerialChain::new(joints, links, tip, Vector3::new(0.0, 0.0, -9.81)).unwrap()
+}
+
+fn random_state<const N: usize>(rng: &mut SplitMix64) -> ArmState<N> {
+    ArmState {
+        q: JointVector::<N>::from_fn(|_, _| rng.uniform(-3.0, 3.0)),
+        qd: JointVector::<N>::from_fn(|_, _| rng.uniform(-4.0, 4.0)),
+    }
+}
+
+fn random_point(rng: &mut SplitMix64, near: Vector3<f64>) -> PointSample {
+    let mut v = |r: f64| Vector3::new(rng.uniform(-r, r), rng.uniform(-r, r), rng.uniform(-r, r));
+    PointSample {
+        position: near + v(0.2),
+        velocity: v(1.0),
+        acceleration: v(5.0),
+    }
+}
+
+fn random_pose(rng: &mut SplitMix64, near: &Isometry3<f64>) -> PoseSample {
+    let point = random_point(rng, near.translation.vector);
+    let mut v = |r: f64| Vector3::new(rng.uniform(-r, r), rng.uniform(-r, r), rng.uniform(-r, r));
+    PoseSample {
+        point,
+        orientation: UnitQuaternion::from_scaled_axis(v(1.0)) * near.rotation,
+        angular_velocity: v(2.0),
+        angular_acceleration: v(10.0),
+    }
+}
+
+/// Steps `law` along a short closed loop: the law uses `model`, the arm
+/// `truth` (semi-implicit Euler at 1 ms, so that the states stay those the
+/// dynamics reach); every torque must be finite and within `limits`.
+fn closed_loop_is_bounded<const N: usize, const M: usize, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M>,
+    task: &T,
+    truth: &SerialChain<N>,
+    model: &SerialChain<N>,
+    limits: &ArmTorqueLimits<N>,
+    start: ArmState<N>,
+    desired: &T::Desired,
+) -> Result<(), TestCaseError> {
+    let mut state = start;
+    for _ in 0..20 {
+        let out = control_step(law, model, task, &state, desired);
+        let tau = out.torque.nm();
+        prop_assert!(limits.contains(&tau), "torque {tau} outside {limits:?}");
+        prop_assert!(out.kv.iter().chain(out.kp.iter()).all(|k| k.is_finite()));
+        let Some(qdd) = truth.forward_dynamics(&state.q, &state.qd, &tau) else {
+            break;
+        };
+        state.qd += qdd * 1e-3;
+        state.q += state.qd * 1e-3;
+        if !state
+            .q
+            .iter()
+            .chain(state.qd.iter())
+            .all(|v| v.is_finite() && v.abs() < 1e3)
+        {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// The three laws for one task of a 7-joint arm, with or without posture.
+macro_rules! check_all_laws {
+    ($m:literal, $g:literal, $r:literal, $task:expr, $desired:expr,
+     $truth:expr, $model:expr, $limits:expr, $start:expr, $gains:expr, $posture:expr) => {{
+        let (kv, kp) = $gains;
+        let mut rmac = ArmRmac::<7, $m>::new(ArmRmacSettings::uniform(kv, kp), $limits, $posture);
+        closed_loop_is_bounded(
+            &mut rmac, &$task, $truth, $model, &$limits, $start, $desired,
+        )?;
+        let mut po = ArmPointwiseOptimal::<7, $m, 14>::new(
+            ArmPointwiseOptimalSettings::uniform(kv, kp),
+            $limits,
+            $posture,
+        );
+        closed_loop_is_bounded(&mut po, &$task, $truth, $model, &$limits, $start, $desired)?;
+        let mut pd =
+            ArmPdOptimal::<7, $m, $g, $r>::new(ArmPdOptimalSettings::default(), $limits, $posture);
+        closed_loop_is_bounded(&mut pd, &$task, $truth, $model, &$limits, $start, $desired)?;
+    }};
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Random 7-joint arms, states, gains, bounds and model errors (the
+    /// controller's masses scaled 0.3 to 1.5): every law on every task,
+    /// with and without the posture term, commands only bounded, finite
+    /// torques.
+    #[test]
+    fn every_arm_law_keeps_every_torque_in_its_bound(
+        seed in any::<u64>(),
+        kv in 0.0..200.0f64,
+        kp in 0.0..5000.0f64,
+        mass_error in 0.3..1.5f64,
+        stiffness in 0.0..100.0f64,
+    ) {
+        let mut rng = SplitMix64::new(seed);
+        let truth = random_chain::<7>(&mut rng);
+        let model = truth.with_masses_scaled(mass_error);
+        let limits = ArmTorqueLimits::new(std::array::from_fn(|_| rng.uniform(0.0, 50.0))).unwrap();
+        let start = random_state::<7>(&mut rng);
+        let posture = NullSpacePosture {
+            posture: random_state::<7>(&mut rng).q,
+            stiffness_1_s2: stiffness,
+            damping_1_s: 2.0 * stiffness.sqrt(),
+        };
+        let joint_goal = JointSample {
+            position: random_state::<7>(&mut rng).q,
+            velocity: random_state::<7>(&mut rng).qd,
+            acceleration: random_state::<7>(&mut rng).qd * 5.0,
+        };
+        let pose = truth.tip_pose(&start.q);
+        let point = random_point(&mut rng, pose.translation.vector);
+        let pose_goal = random_pose(&mut rng, &pose);
+        for with_posture in [None, Some(posture)] {
+            check_all_laws!(7, 14, 28, JointSpaceTask, &joint_goal, &truth, &model, limits,
+                start, (kv, kp), with_posture);
+            check_all_laws!(3, 6, 20, TipPositionTask, &point, &truth, &model, limits,
+                start, (kv, kp), with_posture);
+            check_all_laws!(6, 12, 26, TipPoseTask, &pose_goal, &truth, &model, limits,
+                start, (kv, kp), with_posture);
+        }
+    }
+
+    /// A state with a NaN or an infinity gets zero torque, reported as such.
+    #[test]
+    fn a_non_finite_state_gets_zero_torque(seed in any::<u64>(), joint in 0..7usize, inf in any::<bool>()) {
+        let mut rng = SplitMix64::new(seed);
+        let chain = random_chain::<7>(&mut rng);
+        let limits = ArmTorqueLimits::new([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]).unwrap();
+        let mut state = random_state::<7>(&mut rng);
+        state.q[joint] = if inf { f64::INFINITY } else { f64::NAN };
+        let point = random_point(&mut rng, Vector3::new(0.4, 0.0, 0.4));
+        let outputs = [
+            control_step(&mut ArmRmac::<7, 3>::new(ArmRmacSettings::uniform(10.0, 100.0), limits, None),
+                &chain, &TipPositionTask, &state, &point),
+            control_step(&mut ArmPointwiseOptimal::<7, 3, 14>::new(
+                ArmPointwiseOptimalSettings::uniform(10.0, 100.0), limits, None),
+                &chain, &TipPositionTask, &state, &point),
+            control_step(&mut ArmPdOptimal::<7, 3, 6, 20>::new(
+                ArmPdOptimalSettings::default(), limits, None),
+                &chain, &TipPositionTask, &state, &point),
+        ];
+        for out in outputs {
+            prop_assert_eq!(out.torque, BoundedArmTorque::zero());
+            prop_assert_eq!(out.diagnostics.fallback, Fallback::ZeroTorque);
+        }
+    }
+}
+
+/// At rest on the desired point with no error, every law commands the
+/// model's gravity torque: gravity is compensated through the bias.
+#[test]
+fn at_rest_on_the_path_every_law_holds_the_arm_against_gravity() {
+    let mut rng = SplitMix64::new(3);
+    for _ in 0..50 {
+        let chain = random_chain::<7>(&mut rng);
+        let q = random_state::<7>(&mut rng).q;
+        let state = ArmState {
+            q,
+            qd: JointVector::<7>::zeros(),
+        };
+        let gravity = chain.gravity_torque(&q);
+        let limits = ArmTorqueLimits::new([1e6; 7]).unwrap();
+        let here = PointSample {
+            position: chain.tip_position(&q),
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+        };
+        let torques = [
+            control_step(
+                &mut ArmRmac::<7, 3>::new(ArmRmacSettings::uniform(10.0, 100.0), limits, None),
+                &chain,
+                &TipPositionTask,
+                &state,
+                &here,
+            ),
+            control_step(
+                &mut ArmPointwiseOptimal::<7, 3, 14>::new(
+                    ArmPointwiseOptimalSettings::uniform(10.0, 100.0),
+                    limits,
+                    None,
+                ),
+                &chain,
+                &TipPositionTask,
+                &state,
+                &here,
+            ),
+            control_step(
+                &mut ArmPdOptimal::<7, 3, 6, 20>::new(
+                    ArmPdOptimalSettings::default(),
+                    limits,
+                    None,
+                ),
+                &chain,
+                &TipPositionTask,
+                &state,
+                &here,
+            ),
+        ];
+        for (law, out) in torques.iter().enumerate() {
+            let diff = (out.torque.nm() - gravity).amax();
+            assert!(
+                diff < 1e-6 * (1.0 + gravity.amax()),
+                "law {law}: {} vs gravity {gravity} ({diff:e})",
+                out.torque.nm()
+            );
+        }
+        assert!(gravity.amax() > 0.1, "gravity loads the arm");
+    }
+}
+
+/// On a redundant arm the posture term moves the joints but not the task:
+/// RMAC's torque gives the same task acceleration with and without it
+/// (exact inverse, no bound), and pointwise optimal then equals RMAC.
+#[test]
+fn the_null_space_term_moves_the_joints_but_not_the_task() {
+    let mut rng = SplitMix64::new(17);
+    let limits = ArmTorqueLimits::new([1e9; 7]).unwrap();
+    let mut checked = 0;
+    for _ in 0..200 {
+        let chain = random_chain::<7>(&mut rng);
+        let state = random_state::<7>(&mut rng);
+        let tip = chain.tip_position(&state.q);
+        let desired = random_point(&mut rng, tip);
+        let task = TipPositionTask.linearise(&chain, &state, &desired);
+        let posture = NullSpacePosture {
+            posture: random_state::<7>(&mut rng).q,
+            stiffness_1_s2: 25.0,
+            damping_1_s: 10.0,
+        };
+        let settings = ArmRmacSettings::uniform(12.0, 36.0);
+        let plain = ArmRmac::<7, 3>::new(settings, limits, None).step(&chain, &state, &task);
+        let with =
+            ArmRmac::<7, 3>::new(settings, limits, Some(posture)).step(&chain, &state, &task);
+        if with.diagnostics.jacobian_damping > 0.0 {
+            continue;
+        }
+        checked += 1;
+        let task_acceleration = |tau: &JointVector<7>| {
+            let qdd = chain.forward_dynamics(&state.q, &state.qd, tau).unwrap();
+            task.jacobian * qdd + task.jdot_qdot
+        };
+        let (a_plain, a_with) = (
+            task_acceleration(&plain.torque.nm()),
+            task_acceleration(&with.torque.nm()),
+        );
+        let reference = task.desired_acceleration + task.edot * 12.0 + task.e * 36.0;
+        assert!((a_plain - reference).amax() < 1e-7 * (1.0 + reference.amax()));
+        assert!((a_with - reference).amax() < 1e-7 * (1.0 + reference.amax()));
+        let moved = (with.torque.nm() - plain.torque.nm()).amax();
+        assert!(moved > 1e-6, "the posture term changed nothing");
+        // Unbounded, pointwise optimal's optimum is RMAC's torque.
+        let mut po = ArmPointwiseOptimal::<7, 3, 14>::new(
+            ArmPointwiseOptimalSettings::uniform(12.0, 36.0),
+            limits,
+            Some(posture),
+        );
+        let po_tau = po.step(&chain, &state, &task).torque.nm();
+        let diff = (po_tau - with.torque.nm()).amax();
+        assert!(
+            diff < 1e-6 * (1.0 + with.torque.nm().amax()),
+            "pointwise optimal {po_tau} vs RMAC {} ({diff:e}, relative {:e})",
+            with.torque.nm(),
+            diff / with.torque.nm().amax()
+        );
+    }
+    assert!(
+        checked > 150,
+        "only {checked} states away from singularities"
+    );
+}
+
+#[test]
+fn bad_arm_settings_are_refused_naming_the_field() {
+    let mut rmac = ArmRmacSettings::<3>::uniform(1.0, 1.0);
+    rmac.kv[1] = -1.0;
+    assert_eq!(rmac.validate().unwrap_err().field, "kv[1]");
+    let mut po = ArmPointwiseOptimalSettings::<3>::uniform(1.0, 1.0);
+    po.q_weights[2] = 0.0;
+    assert_eq!(po.validate().unwrap_err().field, "q_weights[2]");
+    po.q_weights[2] = 1.0;
+    po.null_space_weight = f64::NAN;
+    assert_eq!(po.validate().unwrap_err().field, "null_space_weight");
+    po.null_space_weight = 1.0;
+    po.qp.max_sweeps = 0;
+    assert_eq!(po.validate().unwrap_err().field, "qp.max_sweeps");
+    let mut pd = ArmPdOptimalSettings::<6>::default();
+    assert!(pd.validate().is_ok());
+    pd.target = crate::law::PdTarget::FeasibleHorizon;
+    assert_eq!(pd.validate().unwrap_err().field, "target");
+    pd.target = crate::law::PdTarget::Literal;
+    pd.horizon_s = 0.0;
+    assert_eq!(pd.validate().unwrap_err().field, "horizon_s");
+    let posture = NullSpacePosture::<7> {
+        posture: JointVector::<7>::from_element(f64::NAN),
+        stiffness_1_s2: 1.0,
+        damping_1_s: 1.0,
+    };
+    assert_eq!(posture.validate().unwrap_err().field, "posture");
+}

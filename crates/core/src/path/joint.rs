@@ -63,7 +63,10 @@ pub enum JointPathError {
 impl std::fmt::Display for JointPathError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::NotFinite => write!(f, "a joint waypoint, velocity or acceleration is not finite"),
+            Self::NotFinite => write!(
+                f,
+                "a joint waypoint, velocity or acceleration is not finite"
+            ),
             Self::BadDuration {
                 segment,
                 duration_s,
@@ -126,8 +129,8 @@ impl<const N: usize> JointQuintic<N> {
         let (v0, v1) = (start.velocity, end.velocity);
         let (a0, a1) = (start.acceleration, end.acceleration);
         let c3 = (h * 20.0 - (v1 * 8.0 + v0 * 12.0) * t - (a0 * 3.0 - a1) * t2) / (2.0 * t3);
-        let c4 = (h * -30.0 + (v1 * 14.0 + v0 * 16.0) * t + (a0 * 3.0 - a1 * 2.0) * t2)
-            / (2.0 * t3 * t);
+        let c4 =
+            (h * -30.0 + (v1 * 14.0 + v0 * 16.0) * t + (a0 * 3.0 - a1 * 2.0) * t2) / (2.0 * t3 * t);
         let c5 = (h * 12.0 - (v1 + v0) * (6.0 * t) + (a1 - a0) * t2) / (2.0 * t3 * t2);
         Ok(Self {
             coefficients: [start.position, v0, a0 * 0.5, c3, c4, c5],
@@ -278,7 +281,9 @@ impl<const N: usize, const S: usize> JointPath<N> for JointTrajectory<N, S> {
         if t_s > self.duration_s {
             return self.segments[last].sample(f64::INFINITY);
         }
-        let i = (0..last).find(|&i| t_s < self.starts_s[i + 1]).unwrap_or(last);
+        let i = (0..last)
+            .find(|&i| t_s < self.starts_s[i + 1])
+            .unwrap_or(last);
         self.segments[i].sample(t_s - self.starts_s[i])
     }
 
@@ -301,7 +306,10 @@ mod tests {
             let dp = (after.position - before.position) / (2.0 * h);
             let dv = (after.velocity - before.velocity) / (2.0 * h);
             assert!((dp - s.velocity).norm() < 1e-6, "velocity at t = {t}");
-            assert!((dv - s.acceleration).norm() < 1e-4, "acceleration at t = {t}");
+            assert!(
+                (dv - s.acceleration).norm() < 1e-4,
+                "acceleration at t = {t}"
+            );
         }
     }
 

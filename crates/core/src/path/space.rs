@@ -236,7 +236,10 @@ mod tests {
             let dp = (after.position - before.position) / (2.0 * h);
             let dv = (after.velocity - before.velocity) / (2.0 * h);
             assert!((dp - s.velocity).norm() < 1e-6, "velocity at t = {t}");
-            assert!((dv - s.acceleration).norm() < 1e-5, "acceleration at t = {t}");
+            assert!(
+                (dv - s.acceleration).norm() < 1e-5,
+                "acceleration at t = {t}"
+            );
         }
     }
 
@@ -259,7 +262,10 @@ mod tests {
             assert!((b.position.xy() - a.position).norm() < 1e-15);
             assert!((b.velocity.xy() - a.velocity).norm() < 1e-15);
             assert!((b.acceleration.xy() - a.acceleration).norm() < 1e-14);
-            assert_eq!((b.position.z, b.velocity.z, b.acceleration.z), (0.2, 0.0, 0.0));
+            assert_eq!(
+                (b.position.z, b.velocity.z, b.acceleration.z),
+                (0.2, 0.0, 0.0)
+            );
         }
     }
 
@@ -284,7 +290,12 @@ mod tests {
 
     #[test]
     fn a_3d_line_is_rest_to_rest_and_consistent() {
-        let l = Line3::new(Vector3::new(0.3, 0.1, 0.5), Vector3::new(0.5, -0.2, 0.3), 1.5).unwrap();
+        let l = Line3::new(
+            Vector3::new(0.3, 0.1, 0.5),
+            Vector3::new(0.5, -0.2, 0.3),
+            1.5,
+        )
+        .unwrap();
         for t in [0.0, 1.5, 4.0] {
             let s = l.sample(t);
             assert!(s.velocity.norm() < 1e-15 && s.acceleration.norm() < 1e-15);
@@ -314,7 +325,9 @@ mod tests {
         );
         assert_eq!(
             Line3::new(o, o, -1.0),
-            Err(SpacePathError::NotPositive { field: "duration_s" })
+            Err(SpacePathError::NotPositive {
+                field: "duration_s"
+            })
         );
     }
 }

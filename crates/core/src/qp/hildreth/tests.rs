@@ -874,3 +874,77 @@ fn feasible_product_problems_are_never_called_infeasible() {
         }
     }
 }
+
+// The sizes of the N-joint PD-optimal QP (`arm::ArmPdOptimal`): 2m gains and
+// 2N + 2m rows, the product shape `[G; -G; -I]` with N rows of G.
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// The Panda's tip position: 6 gains, 7 joints, 20 rows.
+    #[test]
+    fn kkt_arm_shape_position_task_n6_m20(p in product_strategy::<6, 20>(7)) {
+        let (report, x, beta) = solve_fresh(tight(KKT_SWEEPS), &p);
+        assert_kkt(&p, &x, &beta, &report)?;
+    }
+
+    /// The Panda's tip pose: 12 gains, 7 joints, 26 rows.
+    #[test]
+    fn kkt_arm_shape_pose_task_n12_m26(p in product_strategy::<12, 26>(7)) {
+        let (report, x, beta) = solve_fresh(tight(KKT_SWEEPS), &p);
+        assert_kkt(&p, &x, &beta, &report)?;
+    }
+
+    /// A 7-joint joint-space task: 14 gains, 28 rows.
+    #[test]
+    fn kkt_arm_shape_joint_task_n14_m28(p in product_strategy::<14, 28>(7)) {
+        let (report, x, beta) = solve_fresh(tight(KKT_SWEEPS), &p);
+        assert_kkt(&p, &x, &beta, &report)?;
+    }
+}
+
+/// Hildreth against the exhaustive active-set solution on the product shape
+/// of the arm law at sizes small enough to enumerate: `N` gains and `j`
+/// joints (`2 j + N` rows). Returns how many had active rows.
+fn brute_force_product_batch<const N: usize, const M: usize>(
+    rng: &mut SplitMix64,
+    joints: usize,
+    count: usize,
+) -> usize {
+    let mut constrained = 0;
+    let mut solver = Hildreth::<N, M>::new(tight(2_000_000));
+    for case in 0..count {
+        let ridge = [3e-3, 1e-2, 1e-1][rng.below(3)];
+        let p = random_product_problem::<N, M>(rng, ridge, joints);
+        assert_eq!(p.rows, M);
+        let expected = brute_force(&p).expect("feasible at x = 0 by construction");
+        let mut x = SVector::<f64, N>::zeros();
+        if case % 2 == 0 {
+            solver.reset();
+        }
+        let report = solver.solve(&p, &mut x);
+        assert_eq!(report.status, QpStatus::Solved, "case {case}: {p:?}");
+        let err = (x - expected).norm();
+        assert!(
+            err <= 1e-5 * (1.0 + expected.norm()),
+            "{N} gains case {case}: hildreth {x:?} vs brute force {expected:?} (err {err:e})"
+        );
+        if report.active_rows != 0 {
+            constrained += 1;
+        }
+    }
+    constrained
+}
+
+#[test]
+fn arm_shaped_problems_match_brute_force_active_set_enumeration() {
+    let mut rng = SplitMix64::new(0xA7_0F_5EED);
+    // 2 joints × planar task (4 gains, 8 rows); 3 joints × 3-D position
+    // (6 gains, 12 rows); 4 joints × 3-D position (6 gains, 14 rows).
+    let constrained = brute_force_product_batch::<4, 8>(&mut rng, 2, 400)
+        + brute_force_product_batch::<6, 12>(&mut rng, 3, 200)
+        + brute_force_product_batch::<6, 14>(&mut rng, 4, 100);
+    assert!(
+        constrained > 300,
+        "only {constrained} of 700 cases had active rows"
+    );
+}
