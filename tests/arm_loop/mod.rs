@@ -1,0 +1,172 @@
+//! The offline closed loop of the N-joint laws (`pointwise_core::arm`) on a
+//! URDF arm, shared by `tests/panda_circle.rs` (what each law achieves) and
+//! `benches/n_joint_laws.rs` (what one step costs): the controller at 1 kHz
+//! with zero-order hold, the arm integrated by RK4 at 0.1 ms on the chain's
+//! forward dynamics, every torque checked against the bound.
+
+#![allow(dead_code)]
+
+use nalgebra::Vector3;
+use pointwise_core::arm::{ArmLaw, ArmState, ArmTask, ArmTorqueLimits};
+use pointwise_core::model::chain::{JointVector, SerialChain};
+use pointwise_core::path::{Circle3, SpacePath};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Controller period (s).
+pub const CONTROL_PERIOD_S: f64 = 1e-3;
+/// RK4 steps per control period (0.1 ms each).
+pub const PLANT_STEPS: usize = 10;
+/// The Panda's published joint torque limits (N·m).
+pub const PANDA_LIMITS_NM: [f64; 7] = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
+/// A common Panda start posture (rad): elbow bent, hand pointing down.
+pub const PANDA_READY_RAD: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+/// The Franka Panda from `config/robots/panda/panda.urdf`, tip
+/// `panda_hand_tcp`, in gravity 9.81 m/s² along −z.
+pub fn panda() -> SerialChain<7> {
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/robots/panda/panda.urdf");
+    pointwise_driver::urdf::load_arm(&urdf, Some("panda_hand_tcp"))
+        .expect("the Panda URDF loads")
+        .chain::<7>(Vector3::new(0.0, 0.0, -9.81))
+        .expect("the Panda is a 7-joint chain")
+}
+
+/// The paper's circle placed in the Panda's workspace: radius 10 cm at
+/// 0.5 m/s (one lap in 1.26 s), `laps` laps, in the plane tilted 30° from
+/// the vertical y-z plane in front of the arm, starting at the tip of the
+/// ready posture.
+pub fn panda_circle(chain: &SerialChain<7>, laps: f64) -> Circle3 {
+    let start = chain.tip_position(&JointVector::<7>::from(PANDA_READY_RAD));
+    let tilt = 30f64.to_radians();
+    let normal = Vector3::new(tilt.cos(), 0.0, tilt.sin());
+    let start_direction = Vector3::new(0.0, 1.0, 0.0);
+    Circle3::new(
+        start - start_direction * 0.1,
+        0.1,
+        0.5,
+        laps,
+        normal,
+        start_direction,
+    )
+    .expect("a valid circle")
+}
+
+/// What one closed-loop run gave.
+#[derive(Debug, Clone, Default)]
+pub struct LoopFigures {
+    /// Largest task error over the run (the task's `error` measure).
+    pub max_error: f64,
+    /// Mean task error over the run.
+    pub mean_error: f64,
+    /// Largest task error after `settle_s`.
+    pub settled_max_error: f64,
+    /// Largest |τ_i| / τ_max,i over the run (<= 1 when the bound held).
+    pub max_torque_ratio: f64,
+    /// Control steps run (every one's torque was checked).
+    pub steps: usize,
+    /// Wall-clock time of each law step (linearise + law), when timed.
+    pub step_times: Vec<Duration>,
+}
+
+/// One RK4 step of `dt_s` of any chain under constant `tau`.
+pub fn rk4_n<const N: usize>(
+    chain: &SerialChain<N>,
+    state: &ArmState<N>,
+    tau: &JointVector<N>,
+    dt_s: f64,
+) -> ArmState<N> {
+    let f = |s: &ArmState<N>| {
+        let qdd = chain
+            .forward_dynamics(&s.q, &s.qd, tau)
+            .expect("the arm's mass matrix is positive definite");
+        (s.qd, qdd)
+    };
+    let shifted = |s: &ArmState<N>, k: &(JointVector<N>, JointVector<N>), h: f64| ArmState {
+        q: s.q + k.0 * h,
+        qd: s.qd + k.1 * h,
+    };
+    let k1 = f(state);
+    let k2 = f(&shifted(state, &k1, dt_s / 2.0));
+    let k3 = f(&shifted(state, &k2, dt_s / 2.0));
+    let k4 = f(&shifted(state, &k3, dt_s));
+    ArmState {
+        q: state.q + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * (dt_s / 6.0),
+        qd: state.qd + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * (dt_s / 6.0),
+    }
+}
+
+/// Runs `law` on `task` for `duration_s` from `start`: the law sees the
+/// controller's `model`, the arm moves as `truth`; `desired(t)` is the
+/// desired motion and `error(state, t)` the task error to measure. Panics
+/// if any torque leaves `limits`. Times each step when `timed`.
+#[allow(clippy::too_many_arguments)]
+pub fn run<const N: usize, const M: usize, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M>,
+    task: &T,
+    truth: &SerialChain<N>,
+    model: &SerialChain<N>,
+    limits: &ArmTorqueLimits<N>,
+    start: ArmState<N>,
+    duration_s: f64,
+    settle_s: f64,
+    desired: impl Fn(f64) -> T::Desired,
+    error: impl Fn(&ArmState<N>, f64) -> f64,
+    timed: bool,
+) -> LoopFigures {
+    let steps = (duration_s / CONTROL_PERIOD_S).round() as usize;
+    let mut figures = LoopFigures {
+        step_times: Vec::with_capacity(if timed { steps + 1 } else { 0 }),
+        ..LoopFigures::default()
+    };
+    let mut state = start;
+    let mut error_sum = 0.0;
+    for k in 0..=steps {
+        let t = k as f64 * CONTROL_PERIOD_S;
+        let e = error(&state, t);
+        figures.max_error = figures.max_error.max(e);
+        if t >= settle_s {
+            figures.settled_max_error = figures.settled_max_error.max(e);
+        }
+        error_sum += e;
+        let goal = desired(t);
+        let began = Instant::now();
+        let linearised = task.linearise(model, &state, &goal);
+        let out = law.step(model, &state, &linearised);
+        if timed {
+            figures.step_times.push(began.elapsed());
+        }
+        let tau = out.torque.nm();
+        assert!(
+            limits.contains(&tau),
+            "step {k}: torque {tau} outside {:?}",
+            limits.max_nm()
+        );
+        for i in 0..N {
+            let ratio = tau[i].abs() / limits.max_nm()[i];
+            figures.max_torque_ratio = figures.max_torque_ratio.max(ratio);
+        }
+        figures.steps += 1;
+        for _ in 0..PLANT_STEPS {
+            state = rk4_n(truth, &state, &tau, CONTROL_PERIOD_S / PLANT_STEPS as f64);
+        }
+    }
+    figures.mean_error = error_sum / figures.steps as f64;
+    figures
+}
+
+/// The tip's distance from a 3-D path's point at `t` (m).
+pub fn tip_error<'a, const N: usize, P: SpacePath>(
+    chain: &'a SerialChain<N>,
+    path: &'a P,
+) -> impl Fn(&ArmState<N>, f64) -> f64 + 'a {
+    move |s: &ArmState<N>, t: f64| (chain.tip_position(&s.q) - path.sample(t).position).norm()
+}
+
+/// p50, p99 and max of `times` (µs).
+pub fn percentiles_us(times: &[Duration]) -> (f64, f64, f64) {
+    let mut us: Vec<f64> = times.iter().map(|d| d.as_secs_f64() * 1e6).collect();
+    us.sort_by(f64::total_cmp);
+    let at = |p: f64| us[((us.len() - 1) as f64 * p).round() as usize];
+    (at(0.5), at(0.99), us[us.len() - 1])
+}
