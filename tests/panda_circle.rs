@@ -45,7 +45,7 @@ fn position_run(
     law: &mut impl ArmLaw<7, 3>,
     truth: &SerialChain<7>,
     model: &SerialChain<7>,
-) -> LoopFigures {
+) -> LoopFigures<7> {
     let circle = panda_circle(truth, LAPS);
     let limits = ArmTorqueLimits::new(PANDA_LIMITS_NM).unwrap();
     run(
@@ -59,12 +59,11 @@ fn position_run(
         circle.duration_s() / LAPS,
         |t| circle.sample(t),
         tip_error(truth, &circle),
-        false,
     )
 }
 
 /// Runs one law on the pose task (orientation of the ready posture held).
-fn pose_run(law: &mut impl ArmLaw<7, 6>, truth: &SerialChain<7>) -> LoopFigures {
+fn pose_run(law: &mut impl ArmLaw<7, 6>, truth: &SerialChain<7>) -> LoopFigures<7> {
     let circle = panda_circle(truth, LAPS);
     let limits = ArmTorqueLimits::new(PANDA_LIMITS_NM).unwrap();
     let orientation = truth.tip_pose(&at_ready().q).rotation;
@@ -84,11 +83,10 @@ fn pose_run(law: &mut impl ArmLaw<7, 6>, truth: &SerialChain<7>) -> LoopFigures 
         circle.duration_s() / LAPS,
         |t| PoseSample::fixed_orientation(circle.sample(t), orientation),
         |s, t| position_error(s, t).max(orientation_error(s)),
-        false,
     )
 }
 
-fn report(name: &str, f: &LoopFigures) {
+fn report(name: &str, f: &LoopFigures<7>) {
     eprintln!(
         "{name:<40} max {:7.3}  mean {:7.4}  second lap max {:7.4}  (mm or mrad)  peak |τ|/τmax {:.3}  steps {}",
         f.max_error * 1e3,

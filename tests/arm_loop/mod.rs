@@ -1,6 +1,7 @@
 //! The offline closed loop of the N-joint laws (`pointwise_core::arm`) on a
 //! URDF arm, shared by `tests/panda_circle.rs` (what each law achieves) and
-//! `benches/n_joint_laws.rs` (what one step costs): the controller at 1 kHz
+//! `benches/n_joint_laws.rs` (what one step costs, replayed on the states a
+//! run visited): the controller at 1 kHz
 //! with zero-order hold, the arm integrated by RK4 at 0.1 ms on the chain's
 //! forward dynamics, every torque checked against the bound.
 
@@ -53,8 +54,8 @@ pub fn panda_circle(chain: &SerialChain<7>, laps: f64) -> Circle3 {
 }
 
 /// What one closed-loop run gave.
-#[derive(Debug, Clone, Default)]
-pub struct LoopFigures {
+#[derive(Debug, Clone)]
+pub struct LoopFigures<const N: usize> {
     /// Largest task error over the run (the task's `error` measure).
     pub max_error: f64,
     /// Mean task error over the run.
@@ -65,8 +66,8 @@ pub struct LoopFigures {
     pub max_torque_ratio: f64,
     /// Control steps run (every one's torque was checked).
     pub steps: usize,
-    /// Wall-clock time of each law step (linearise + law), when timed.
-    pub step_times: Vec<Duration>,
+    /// The measured state at each control step k (t = k · 1 ms).
+    pub visited: Vec<ArmState<N>>,
 }
 
 /// One RK4 step of `dt_s` of any chain under constant `tau`.
@@ -99,7 +100,7 @@ pub fn rk4_n<const N: usize>(
 /// Runs `law` on `task` for `duration_s` from `start`: the law sees the
 /// controller's `model`, the arm moves as `truth`; `desired(t)` is the
 /// desired motion and `error(state, t)` the task error to measure. Panics
-/// if any torque leaves `limits`. Times each step when `timed`.
+/// if any torque leaves `limits`.
 #[allow(clippy::too_many_arguments)]
 pub fn run<const N: usize, const M: usize, T: ArmTask<N, M>>(
     law: &mut impl ArmLaw<N, M>,
@@ -112,12 +113,15 @@ pub fn run<const N: usize, const M: usize, T: ArmTask<N, M>>(
     settle_s: f64,
     desired: impl Fn(f64) -> T::Desired,
     error: impl Fn(&ArmState<N>, f64) -> f64,
-    timed: bool,
-) -> LoopFigures {
+) -> LoopFigures<N> {
     let steps = (duration_s / CONTROL_PERIOD_S).round() as usize;
     let mut figures = LoopFigures {
-        step_times: Vec::with_capacity(if timed { steps + 1 } else { 0 }),
-        ..LoopFigures::default()
+        max_error: 0.0,
+        mean_error: 0.0,
+        settled_max_error: 0.0,
+        max_torque_ratio: 0.0,
+        steps: 0,
+        visited: Vec::with_capacity(steps + 1),
     };
     let mut state = start;
     let mut error_sum = 0.0;
@@ -129,13 +133,9 @@ pub fn run<const N: usize, const M: usize, T: ArmTask<N, M>>(
             figures.settled_max_error = figures.settled_max_error.max(e);
         }
         error_sum += e;
-        let goal = desired(t);
-        let began = Instant::now();
-        let linearised = task.linearise(model, &state, &goal);
+        figures.visited.push(state);
+        let linearised = task.linearise(model, &state, &desired(t));
         let out = law.step(model, &state, &linearised);
-        if timed {
-            figures.step_times.push(began.elapsed());
-        }
         let tau = out.torque.nm();
         assert!(
             limits.contains(&tau),
@@ -161,6 +161,32 @@ pub fn tip_error<'a, const N: usize, P: SpacePath>(
     path: &'a P,
 ) -> impl Fn(&ArmState<N>, f64) -> f64 + 'a {
     move |s: &ArmState<N>, t: f64| (chain.tip_position(&s.q) - path.sample(t).position).norm()
+}
+
+/// Times `law` stepping through the `visited` states `passes` times (reset
+/// before each pass, so each pass warm-starts as the run did): the
+/// wall-clock time of each control step, linearisation included.
+pub fn replay_times<const N: usize, const M: usize, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M>,
+    task: &T,
+    model: &SerialChain<N>,
+    visited: &[ArmState<N>],
+    desired: impl Fn(f64) -> T::Desired,
+    passes: usize,
+) -> Vec<Duration> {
+    let mut times = Vec::with_capacity(visited.len() * passes);
+    for _ in 0..passes {
+        law.reset();
+        for (k, state) in visited.iter().enumerate() {
+            let goal = desired(k as f64 * CONTROL_PERIOD_S);
+            let began = Instant::now();
+            let linearised = task.linearise(model, state, &goal);
+            let out = law.step(model, state, &linearised);
+            times.push(began.elapsed());
+            std::hint::black_box(out);
+        }
+    }
+    times
 }
 
 /// p50, p99 and max of `times` (µs).

@@ -1,0 +1,290 @@
+//! What one control step of each N-joint law costs, at N = 2 (the paper's
+//! SCARA as a chain, tracking the paper's circle) and N = 7 (the Franka
+//! Panda from its URDF tracking a 10 cm circle at 0.5 m/s in 3-D, with the
+//! tip-position task, the tip-pose task and a joint-space trajectory), next
+//! to the two-joint SCARA laws (closed-form model) measured in the same run
+//! as the baseline. Each law first runs the closed loop once (RK4 plant at
+//! 0.1 ms, controller at 1 kHz); then its step (task linearisation plus
+//! law, as the controller would run it) is timed on every state that run
+//! visited, `PASSES` times over (default 5; `POINTWISE_BENCH_PASSES`).
+//! Prints p50, p99 and max in µs per law.
+//!
+//! `cargo bench --bench n_joint_laws`
+
+#[path = "../tests/arm_loop/mod.rs"]
+mod arm_loop;
+
+use arm_loop::*;
+use pointwise_core::arm::{
+    ArmLaw, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal, ArmPointwiseOptimalSettings,
+    ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits, JointSpaceTask, NullSpacePosture,
+    PlanarTipTask, TipPoseTask, TipPositionTask,
+};
+use pointwise_core::law::{
+    ControlLaw, PdOptimal, PdOptimalSettings, PointwiseOptimal, PointwiseOptimalSettings, Rmac,
+    RmacSettings, SingularityDamping, TorqueLimits,
+};
+use pointwise_core::model::chain::{JointVector, SerialChain};
+use pointwise_core::model::{scara_chain, Elbow, JointState2, Scara, ScaraParams, Task2};
+use pointwise_core::path::{Circle, JointPath, JointTrajectory, Path, PoseSample, SpacePath};
+use std::time::{Duration, Instant};
+
+fn print_row(n: usize, task: &str, law: &str, times: &[Duration], baseline_p50: Option<f64>) {
+    let (p50, p99, max) = percentiles_us(times);
+    let ratio = baseline_p50.map_or(String::new(), |b| format!("{:.2}", p50 / b));
+    println!(
+        "| {n} | {task} | {law} | {p50:.2} | {p99:.2} | {max:.1} | {ratio} | {} |",
+        times.len()
+    );
+}
+
+/// Runs `law` once in closed loop, then times it on the visited states.
+#[allow(clippy::too_many_arguments)]
+fn closed_loop_then_time<const N: usize, const M: usize, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M>,
+    task: &T,
+    chain: &SerialChain<N>,
+    limits: &ArmTorqueLimits<N>,
+    start: ArmState<N>,
+    duration_s: f64,
+    desired: impl Fn(f64) -> T::Desired + Copy,
+    error: impl Fn(&ArmState<N>, f64) -> f64,
+    passes: usize,
+) -> (Vec<Duration>, Vec<ArmState<N>>) {
+    let figures = run(
+        law, task, chain, chain, limits, start, duration_s, 0.0, desired, error,
+    );
+    let times = replay_times(law, task, chain, &figures.visited, desired, passes);
+    (times, figures.visited)
+}
+
+fn main() {
+    let passes: usize = std::env::var("POINTWISE_BENCH_PASSES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5);
+    println!("| N | task | law | p50 µs | p99 µs | max µs | p50 / SCARA law | steps timed |");
+    println!("|---|---|---|---:|---:|---:|---:|---:|");
+
+    // N = 2: the paper's scenario, with the SCARA laws as the baseline.
+    let params = ScaraParams::default();
+    let scara = Scara::new(params).unwrap();
+    let chain2 = scara_chain(&params).unwrap();
+    let circle = Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap();
+    let q0 = scara
+        .inverse_kinematics(&circle.sample(0.0).position, Elbow::Positive)
+        .unwrap();
+    let start2 = ArmState {
+        q: q0,
+        qd: JointVector::<2>::zeros(),
+    };
+    let limits2 = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
+    let scara_limits = TorqueLimits::new([4.0, 2.0]).unwrap();
+    let planar_error = |s: &ArmState<2>, t: f64| {
+        (chain2.tip_position(&s.q).xy() - circle.sample(t).position).norm()
+    };
+    let desired2 = |t: f64| circle.sample(t);
+    let (kv, kp) = (54.0, 300.0);
+    let time_scara = |law: &mut dyn ControlLaw, visited: &[ArmState<2>]| {
+        let mut times = Vec::with_capacity(visited.len() * passes);
+        for _ in 0..passes {
+            law.reset();
+            for (k, s) in visited.iter().enumerate() {
+                let state = JointState2 { q: s.q, qd: s.qd };
+                let goal = circle.sample(k as f64 * CONTROL_PERIOD_S);
+                let began = Instant::now();
+                let out = law.step(&scara, &state, &goal);
+                times.push(began.elapsed());
+                std::hint::black_box(out);
+            }
+        }
+        times
+    };
+    let duration2 = circle.duration_s();
+
+    let (times, visited) = closed_loop_then_time(
+        &mut ArmRmac::new(ArmRmacSettings::uniform(kv, kp), limits2, None),
+        &PlanarTipTask,
+        &chain2,
+        &limits2,
+        start2,
+        duration2,
+        desired2,
+        planar_error,
+        passes,
+    );
+    let base = time_scara(
+        &mut Rmac::new(
+            RmacSettings {
+                kv: [kv; 2],
+                kp: [kp; 2],
+                damping: SingularityDamping::default(),
+            },
+            scara_limits,
+        ),
+        &visited,
+    );
+    print_row(2, "SCARA closed form", "rmac", &base, None);
+    print_row(
+        2,
+        "planar tip",
+        "rmac",
+        &times,
+        Some(percentiles_us(&base).0),
+    );
+
+    let (times, visited) = closed_loop_then_time(
+        &mut ArmPointwiseOptimal::<2, 2, 4>::new(
+            ArmPointwiseOptimalSettings::uniform(kv, kp),
+            limits2,
+            None,
+        ),
+        &PlanarTipTask,
+        &chain2,
+        &limits2,
+        start2,
+        duration2,
+        desired2,
+        planar_error,
+        passes,
+    );
+    let base = time_scara(
+        &mut PointwiseOptimal::new(
+            PointwiseOptimalSettings {
+                kv: [kv; 2],
+                kp: [kp; 2],
+                ..PointwiseOptimalSettings::default()
+            },
+            scara_limits,
+        ),
+        &visited,
+    );
+    print_row(2, "SCARA closed form", "pointwise-optimal", &base, None);
+    print_row(
+        2,
+        "planar tip",
+        "pointwise-optimal",
+        &times,
+        Some(percentiles_us(&base).0),
+    );
+
+    let (times, visited) = closed_loop_then_time(
+        &mut ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), limits2, None),
+        &PlanarTipTask,
+        &chain2,
+        &limits2,
+        start2,
+        duration2,
+        desired2,
+        planar_error,
+        passes,
+    );
+    let base = time_scara(
+        &mut PdOptimal::new(PdOptimalSettings::default(), scara_limits),
+        &visited,
+    );
+    print_row(2, "SCARA closed form", "pd-optimal", &base, None);
+    print_row(
+        2,
+        "planar tip",
+        "pd-optimal",
+        &times,
+        Some(percentiles_us(&base).0),
+    );
+
+    // N = 7: the Panda.
+    let panda = panda();
+    let limits7 = ArmTorqueLimits::new(PANDA_LIMITS_NM).unwrap();
+    let ready = JointVector::<7>::from(PANDA_READY_RAD);
+    let start7 = ArmState {
+        q: ready,
+        qd: JointVector::<7>::zeros(),
+    };
+    let posture = Some(NullSpacePosture {
+        posture: ready,
+        stiffness_1_s2: 25.0,
+        damping_1_s: 10.0,
+    });
+    let circle3 = panda_circle(&panda, 2.0);
+    let duration7 = circle3.duration_s();
+    let (kv, kp) = (40.0, 400.0);
+    let position = |t: f64| circle3.sample(t);
+    let position_error = tip_error(&panda, &circle3);
+    macro_rules! time7 {
+        ($task:expr, $name:literal, $desired:expr, $error:expr, $po:ty, $pd:ty) => {{
+            let (times, _) = closed_loop_then_time(
+                &mut ArmRmac::new(ArmRmacSettings::uniform(kv, kp), limits7, posture),
+                &$task,
+                &panda,
+                &limits7,
+                start7,
+                duration7,
+                $desired,
+                &$error,
+                passes,
+            );
+            print_row(7, $name, "rmac", &times, None);
+            let (times, _) = closed_loop_then_time(
+                &mut <$po>::new(
+                    ArmPointwiseOptimalSettings::uniform(kv, kp),
+                    limits7,
+                    posture,
+                ),
+                &$task,
+                &panda,
+                &limits7,
+                start7,
+                duration7,
+                $desired,
+                &$error,
+                passes,
+            );
+            print_row(7, $name, "pointwise-optimal", &times, None);
+            let (times, _) = closed_loop_then_time(
+                &mut <$pd>::new(ArmPdOptimalSettings::default(), limits7, posture),
+                &$task,
+                &panda,
+                &limits7,
+                start7,
+                duration7,
+                $desired,
+                &$error,
+                passes,
+            );
+            print_row(7, $name, "pd-optimal", &times, None);
+        }};
+    }
+    time7!(
+        TipPositionTask,
+        "tip position (3)",
+        position,
+        position_error,
+        ArmPointwiseOptimal<7, 3, 14>,
+        ArmPdOptimal<7, 3, 6, 20>
+    );
+    let orientation = panda.tip_pose(&ready).rotation;
+    let pose = |t: f64| PoseSample::fixed_orientation(circle3.sample(t), orientation);
+    time7!(
+        TipPoseTask,
+        "tip pose (6)",
+        pose,
+        position_error,
+        ArmPointwiseOptimal<7, 6, 14>,
+        ArmPdOptimal<7, 6, 12, 26>
+    );
+    let mut bent = ready;
+    bent[0] += 0.8;
+    bent[3] += 0.6;
+    bent[5] -= 0.5;
+    let trajectory = JointTrajectory::<7, 4>::through(&[ready, bent, ready], &[1.2, 1.3]).unwrap();
+    let joints = |t: f64| trajectory.sample(t);
+    let joint_error = |s: &ArmState<7>, t: f64| (trajectory.sample(t).position - s.q).norm();
+    time7!(
+        JointSpaceTask,
+        "joint trajectory (7)",
+        joints,
+        joint_error,
+        ArmPointwiseOptimal<7, 7, 14>,
+        ArmPdOptimal<7, 7, 14, 28>
+    );
+}
