@@ -29,11 +29,23 @@ use pointwise_core::model::{scara_chain, Elbow, JointState2, Scara, ScaraParams,
 use pointwise_core::path::{Circle, JointPath, JointTrajectory, Path, PoseSample, SpacePath};
 use std::time::{Duration, Instant};
 
-fn print_row(n: usize, task: &str, law: &str, times: &[Duration], baseline_p50: Option<f64>) {
+fn print_row(
+    n: usize,
+    task: &str,
+    law: &str,
+    (times, sweeps): &(Vec<Duration>, Vec<u32>),
+    baseline_p50: Option<f64>,
+) {
     let (p50, p99, max) = percentiles_us(times);
     let ratio = baseline_p50.map_or(String::new(), |b| format!("{:.2}", p50 / b));
+    let mut sorted = sweeps.clone();
+    sorted.sort_unstable();
+    let at = |p: f64| sorted[((sorted.len() - 1) as f64 * p).round() as usize];
     println!(
-        "| {n} | {task} | {law} | {p50:.2} | {p99:.2} | {max:.1} | {ratio} | {} |",
+        "| {n} | {task} | {law} | {p50:.2} | {p99:.2} | {max:.1} | {ratio} | {} / {} / {} | {} |",
+        at(0.5),
+        at(0.99),
+        sorted[sorted.len() - 1],
         times.len()
     );
 }
@@ -50,7 +62,7 @@ fn closed_loop_then_time<const N: usize, const M: usize, T: ArmTask<N, M>>(
     desired: impl Fn(f64) -> T::Desired + Copy,
     error: impl Fn(&ArmState<N>, f64) -> f64,
     passes: usize,
-) -> (Vec<Duration>, Vec<ArmState<N>>) {
+) -> ((Vec<Duration>, Vec<u32>), Vec<ArmState<N>>) {
     let figures = run(
         law, task, chain, chain, limits, start, duration_s, 0.0, desired, error,
     );
@@ -63,8 +75,10 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(5);
-    println!("| N | task | law | p50 µs | p99 µs | max µs | p50 / SCARA law | steps timed |");
-    println!("|---|---|---|---:|---:|---:|---:|---:|");
+    println!(
+        "| N | task | law | p50 µs | p99 µs | max µs | p50 / SCARA law | QP sweeps p50 / p99 / max | steps timed |"
+    );
+    println!("|---|---|---|---:|---:|---:|---:|---:|---:|");
 
     // N = 2: the paper's scenario, with the SCARA laws as the baseline.
     let params = ScaraParams::default();
@@ -87,6 +101,7 @@ fn main() {
     let (kv, kp) = (54.0, 300.0);
     let time_scara = |law: &mut dyn ControlLaw, visited: &[ArmState<2>]| {
         let mut times = Vec::with_capacity(visited.len() * passes);
+        let mut sweeps = Vec::with_capacity(visited.len() * passes);
         for _ in 0..passes {
             law.reset();
             for (k, s) in visited.iter().enumerate() {
@@ -95,10 +110,11 @@ fn main() {
                 let began = Instant::now();
                 let out = law.step(&scara, &state, &goal);
                 times.push(began.elapsed());
+                sweeps.push(out.diagnostics.qp_iterations);
                 std::hint::black_box(out);
             }
         }
-        times
+        (times, sweeps)
     };
     let duration2 = circle.duration_s();
 
@@ -130,7 +146,7 @@ fn main() {
         "planar tip",
         "rmac",
         &times,
-        Some(percentiles_us(&base).0),
+        Some(percentiles_us(&base.0).0),
     );
 
     let (times, visited) = closed_loop_then_time(
@@ -165,7 +181,7 @@ fn main() {
         "planar tip",
         "pointwise-optimal",
         &times,
-        Some(percentiles_us(&base).0),
+        Some(percentiles_us(&base.0).0),
     );
 
     let (times, visited) = closed_loop_then_time(
@@ -189,7 +205,7 @@ fn main() {
         "planar tip",
         "pd-optimal",
         &times,
-        Some(percentiles_us(&base).0),
+        Some(percentiles_us(&base.0).0),
     );
 
     // N = 7: the Panda.

@@ -1,6 +1,7 @@
 //! The control cycle allocates nothing: a counting global allocator watches
 //! `Controller::step` (law, QP, model, path and bound check) for every law,
-//! and every serial-chain algorithm of the core for N = 2 and N = 7.
+//! every serial-chain algorithm of the core for N = 2 and N = 7, and every
+//! N-joint arm law (`pointwise_core::arm`) at N = 2 and N = 7.
 
 use nalgebra::{Isometry3, Matrix3, SVector, Translation3, UnitQuaternion, Vector3};
 use pointwise::config::{Config, Scenario};
@@ -203,4 +204,87 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
     assert_eq!(third.unwrap().outcome, Ok(Lifecycle::Stopped));
     assert_eq!(controller.law().kind(), LawKind::PdOptimal);
     assert_eq!(used, 0, "{used} allocations in the loop thread");
+}
+
+/// Steps one arm law along a circle `steps` times and returns a checksum.
+fn step_arm_law<const N: usize, const M: usize, T: pointwise_core::arm::ArmTask<N, M>>(
+    law: &mut impl pointwise_core::arm::ArmLaw<N, M>,
+    task: &T,
+    chain: &SerialChain<N>,
+    desired: impl Fn(f64) -> T::Desired,
+) -> f64 {
+    let mut sum = 0.0;
+    for k in 0..200 {
+        let t = k as f64 * 1e-3;
+        let state = pointwise_core::arm::ArmState {
+            q: SVector::<f64, N>::from_fn(|i, _| 0.3 + 0.2 * (t + i as f64).sin()),
+            qd: SVector::<f64, N>::from_fn(|i, _| 0.5 * (2.0 * t + i as f64).cos()),
+        };
+        let out = pointwise_core::arm::control_step(law, chain, task, &state, &desired(t));
+        sum += out.torque.nm().sum() + out.kv.sum() + out.kp.sum();
+    }
+    sum
+}
+
+#[test]
+fn the_arm_laws_allocate_nothing_for_two_and_seven_joints() {
+    use pointwise_core::arm::*;
+    use pointwise_core::path::{Circle, Circle3, Path, PoseSample, SpacePath};
+    let scara = scara_chain(&ScaraParams::PAPER).unwrap();
+    let urdf =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/robots/panda/panda.urdf");
+    let panda = pointwise_driver::urdf::load_arm(&urdf, Some("panda_hand_tcp"))
+        .unwrap()
+        .chain::<7>(Vector3::new(0.0, 0.0, -9.81))
+        .unwrap();
+    let planar = Circle::new(nalgebra::Vector2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap();
+    let circle = Circle3::new(
+        Vector3::new(0.3, 0.0, 0.5),
+        0.1,
+        0.5,
+        1.0,
+        Vector3::x(),
+        Vector3::y(),
+    )
+    .unwrap();
+    let l2 = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
+    let l7 = ArmTorqueLimits::new([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]).unwrap();
+    let posture = Some(NullSpacePosture {
+        posture: SVector::<f64, 7>::from_element(0.3),
+        stiffness_1_s2: 25.0,
+        damping_1_s: 10.0,
+    });
+    let mut rmac2 = ArmRmac::new(ArmRmacSettings::uniform(12.0, 36.0), l2, None);
+    let mut po2 = ArmPointwiseOptimal::<2, 2, 4>::new(
+        ArmPointwiseOptimalSettings::uniform(12.0, 36.0),
+        l2,
+        None,
+    );
+    let mut pd2 = ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), l2, None);
+    let mut rmac7 = ArmRmac::new(ArmRmacSettings::uniform(40.0, 400.0), l7, posture);
+    let mut po7 = ArmPointwiseOptimal::<7, 3, 14>::new(
+        ArmPointwiseOptimalSettings::uniform(40.0, 400.0),
+        l7,
+        posture,
+    );
+    let mut pd7 = ArmPdOptimal::<7, 3, 6, 20>::new(ArmPdOptimalSettings::default(), l7, posture);
+    let mut pose7 = ArmPdOptimal::<7, 6, 12, 26>::new(ArmPdOptimalSettings::default(), l7, posture);
+    let orientation = panda
+        .tip_pose(&SVector::<f64, 7>::from_element(0.3))
+        .rotation;
+    let before = allocations();
+    let planar_goal = |t: f64| planar.sample(t);
+    let point_goal = |t: f64| circle.sample(t);
+    let checksum = step_arm_law(&mut rmac2, &PlanarTipTask, &scara, planar_goal)
+        + step_arm_law(&mut po2, &PlanarTipTask, &scara, planar_goal)
+        + step_arm_law(&mut pd2, &PlanarTipTask, &scara, planar_goal)
+        + step_arm_law(&mut rmac7, &TipPositionTask, &panda, point_goal)
+        + step_arm_law(&mut po7, &TipPositionTask, &panda, point_goal)
+        + step_arm_law(&mut pd7, &TipPositionTask, &panda, point_goal)
+        + step_arm_law(&mut pose7, &TipPoseTask, &panda, |t| {
+            PoseSample::fixed_orientation(circle.sample(t), orientation)
+        });
+    let used = allocations() - before;
+    assert!(checksum.is_finite());
+    assert_eq!(used, 0, "{used} allocations");
 }

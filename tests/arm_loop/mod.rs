@@ -165,7 +165,8 @@ pub fn tip_error<'a, const N: usize, P: SpacePath>(
 
 /// Times `law` stepping through the `visited` states `passes` times (reset
 /// before each pass, so each pass warm-starts as the run did): the
-/// wall-clock time of each control step, linearisation included.
+/// wall-clock time of each control step, linearisation included, and the
+/// QP sweeps of each.
 pub fn replay_times<const N: usize, const M: usize, T: ArmTask<N, M>>(
     law: &mut impl ArmLaw<N, M>,
     task: &T,
@@ -173,8 +174,9 @@ pub fn replay_times<const N: usize, const M: usize, T: ArmTask<N, M>>(
     visited: &[ArmState<N>],
     desired: impl Fn(f64) -> T::Desired,
     passes: usize,
-) -> Vec<Duration> {
+) -> (Vec<Duration>, Vec<u32>) {
     let mut times = Vec::with_capacity(visited.len() * passes);
+    let mut sweeps = Vec::with_capacity(visited.len() * passes);
     for _ in 0..passes {
         law.reset();
         for (k, state) in visited.iter().enumerate() {
@@ -183,10 +185,11 @@ pub fn replay_times<const N: usize, const M: usize, T: ArmTask<N, M>>(
             let linearised = task.linearise(model, state, &goal);
             let out = law.step(model, state, &linearised);
             times.push(began.elapsed());
+            sweeps.push(out.diagnostics.qp_iterations);
             std::hint::black_box(out);
         }
     }
-    times
+    (times, sweeps)
 }
 
 /// p50, p99 and max of `times` (µs).
