@@ -8,9 +8,9 @@
 //! motion; spatial vectors are `(angular, linear)` pairs expressed in a link's
 //! own frame; joints are ordered from the base to the tip. The inverse
 //! dynamics is the recursive Newton–Euler algorithm with gravity entered as
-//! an acceleration of the base; the mass matrix is built from it column by
-//! column (N unit accelerations, no velocity, no gravity), which is O(N²) and
-//! small enough for N ≤ 7 at 1 kHz.
+//! an acceleration of the base; the mass matrix comes from the
+//! composite-rigid-body algorithm (tested against N columns of the inverse
+//! dynamics with unit accelerations, `chain/tests.rs`).
 //!
 //! The SCARA's closed form ([`Scara`](super::Scara)) stays the reference this
 //! module is tested against (`chain/tests.rs`): the same arm built as a
@@ -104,6 +104,63 @@ impl LinkInertia {
     fn momentum(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
         let linear = (v + w.cross(&self.com_m)) * self.mass_kg;
         let angular = self.inertia_kg_m2 * w + self.com_m.cross(&linear);
+        (angular, linear)
+    }
+}
+
+/// A rigid body's inertia about a frame's origin, in that frame: mass m
+/// (kg), first moment h = m c (kg·m) and rotational inertia about the
+/// origin (kg·m²). Unlike [`LinkInertia`] it adds and moves without
+/// dividing by the mass, as the composite-rigid-body algorithm needs.
+#[derive(Debug, Clone, Copy)]
+struct SpatialInertia {
+    mass_kg: f64,
+    first_moment: Vector3<f64>,
+    about_origin: Matrix3<f64>,
+}
+
+impl SpatialInertia {
+    const ZERO: Self = Self {
+        mass_kg: 0.0,
+        first_moment: Vector3::new(0.0, 0.0, 0.0),
+        about_origin: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    fn of(link: &LinkInertia) -> Self {
+        Self {
+            mass_kg: link.mass_kg,
+            first_moment: link.com_m * link.mass_kg,
+            about_origin: link.inertia_about(&Vector3::zeros()),
+        }
+    }
+
+    /// The same body seen from a frame in which this frame has rotation `r`
+    /// and origin `p`.
+    fn moved(&self, r: &Matrix3<f64>, p: &Vector3<f64>) -> Self {
+        let h = r * self.first_moment;
+        let m = self.mass_kg;
+        // I' = R I Rᵀ + (2 h·p + m |p|²) 1 − (h pᵀ + p hᵀ + m p pᵀ).
+        let cross_terms = h * p.transpose() + p * h.transpose() + p * p.transpose() * m;
+        Self {
+            mass_kg: m,
+            first_moment: h + p * m,
+            about_origin: r * self.about_origin * r.transpose()
+                + Matrix3::identity() * (2.0 * h.dot(p) + m * p.norm_squared())
+                - cross_terms,
+        }
+    }
+
+    fn add(&mut self, other: &Self) {
+        self.mass_kg += other.mass_kg;
+        self.first_moment += other.first_moment;
+        self.about_origin += other.about_origin;
+    }
+
+    /// Spatial momentum `(angular about the origin, linear)` at spatial
+    /// velocity `(w, v)`.
+    fn momentum(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let linear = v * self.mass_kg + w.cross(&self.first_moment);
+        let angular = self.about_origin * w + self.first_moment.cross(v);
         (angular, linear)
     }
 }
@@ -382,21 +439,36 @@ impl<const N: usize> SerialChain<N> {
         self.inverse_dynamics(q, &zero, &zero)
     }
 
-    /// Mass matrix M(q) (kg·m², kg·m, kg), symmetric.
+    /// Mass matrix M(q) (kg·m², kg·m, kg), exactly symmetric, by the
+    /// composite-rigid-body algorithm: the inertia of each link with
+    /// everything beyond it, `I_j`, gives column j as the force `I_j S_j`
+    /// carried back to the base, read by each joint on the way.
     pub fn mass_matrix(&self, q: &JointVector<N>) -> JointMatrix<N> {
         let poses = self.link_poses(q);
-        let zero = JointVector::<N>::zeros();
+        let mut composite = [SpatialInertia::ZERO; N];
+        for i in (0..N).rev() {
+            composite[i] = SpatialInertia::of(&self.links[i]);
+            if i + 1 < N {
+                let beyond = composite[i + 1].moved(&poses.rotation[i + 1], &poses.position[i + 1]);
+                composite[i].add(&beyond);
+            }
+        }
         let mut m = JointMatrix::<N>::zeros();
         for j in 0..N {
-            let mut unit = zero;
-            unit[j] = 1.0;
-            m.set_column(
-                j,
-                &self.newton_euler(&poses, &zero, &unit, Vector3::zeros()),
-            );
+            let (s_w, s_v) = self.subspace(j);
+            let (mut n, mut f) = composite[j].momentum(&s_w, &s_v);
+            m[(j, j)] = s_w.dot(&n) + s_v.dot(&f);
+            for i in (0..j).rev() {
+                // From link i + 1's frame into link i's.
+                let (r, p) = (&poses.rotation[i + 1], &poses.position[i + 1]);
+                f = r * f;
+                n = r * n + p.cross(&f);
+                let (s_w, s_v) = self.subspace(i);
+                m[(i, j)] = s_w.dot(&n) + s_v.dot(&f);
+                m[(j, i)] = m[(i, j)];
+            }
         }
-        // Exactly symmetric (the two triangles differ by rounding only).
-        (m + m.transpose()) * 0.5
+        m
     }
 
     /// Forward dynamics: q̈ under `tau`, or `None` when the mass matrix is

@@ -333,3 +333,33 @@ fn impossible_links_are_refused_with_the_link_named() {
     let nan = LinkInertia::point(f64::NAN, Vector3::zeros());
     assert_eq!(build(nan), Err(ChainError::NotFinite { link: 1 }));
 }
+
+/// The composite-rigid-body mass matrix equals the one built from N columns
+/// of the inverse dynamics (unit accelerations, no velocity, no gravity),
+/// the method it replaced, on random 7-joint arms.
+#[test]
+fn the_composite_rigid_body_mass_matrix_equals_inverse_dynamics_columns() {
+    let mut rng = SplitMix64::new(0xC4BA);
+    for _ in 0..200 {
+        let arm = random_arm(&mut rng).with_gravity_removed_for_test();
+        let (q, _) = random_state::<7>(&mut rng, 0.0);
+        let zero = JointVector::<7>::zeros();
+        let columns = JointMatrix::<7>::from_fn(|i, j| {
+            let mut unit = zero;
+            unit[j] = 1.0;
+            arm.inverse_dynamics(&q, &zero, &unit)[i]
+        });
+        let m = arm.mass_matrix(&q);
+        assert_close("mass matrix", &m, &columns, 1e-12);
+        assert_eq!(m, m.transpose());
+    }
+}
+
+impl SerialChain<7> {
+    /// This chain without gravity (so that inverse dynamics at rest is M q̈).
+    fn with_gravity_removed_for_test(&self) -> Self {
+        let mut c = *self;
+        c.gravity_m_s2 = Vector3::zeros();
+        c
+    }
+}
