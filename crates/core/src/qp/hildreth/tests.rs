@@ -937,7 +937,7 @@ fn brute_force_product_batch<const N: usize, const M: usize>(
 
 #[test]
 fn arm_shaped_problems_match_brute_force_active_set_enumeration() {
-    let mut rng = SplitMix64::new(0xA7_0F_5EED);
+    let mut rng = SplitMix64::new(0xA70F_5EED);
     // 2 joints × planar task (4 gains, 8 rows); 3 joints × 3-D position
     // (6 gains, 12 rows); 4 joints × 3-D position (6 gains, 14 rows).
     let constrained = brute_force_product_batch::<4, 8>(&mut rng, 2, 400)
