@@ -97,6 +97,8 @@ impl std::error::Error for JointPathError {}
 pub struct JointQuintic<const N: usize> {
     /// Coefficients c0..c5 of `q(t) = Σ c_k t^k` per joint.
     coefficients: [JointVector<N>; 6],
+    /// The end position exactly (the polynomial reaches it to rounding).
+    end: JointVector<N>,
     duration_s: f64,
 }
 
@@ -134,6 +136,7 @@ impl<const N: usize> JointQuintic<N> {
         let c5 = (h * 12.0 - (v1 + v0) * (6.0 * t) + (a1 - a0) * t2) / (2.0 * t3 * t2);
         Ok(Self {
             coefficients: [start.position, v0, a0 * 0.5, c3, c4, c5],
+            end: end.position,
             duration_s,
         })
     }
@@ -171,7 +174,7 @@ impl<const N: usize> JointPath<N> for JointQuintic<N> {
         if t_s < 0.0 {
             JointSample::at_rest(self.coefficients[0])
         } else if t_s > self.duration_s {
-            JointSample::at_rest(self.evaluate(self.duration_s).position)
+            JointSample::at_rest(self.end)
         } else {
             self.evaluate(t_s)
         }
