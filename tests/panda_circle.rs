@@ -69,8 +69,8 @@ fn pose_run(law: &mut impl ArmLaw<7, 6>, truth: &SerialChain<7>) -> LoopFigures<
     let orientation = truth.tip_pose(&at_ready().q).rotation;
     let orientation_error =
         |s: &ArmState<7>| (orientation * truth.tip_pose(&s.q).rotation.inverse()).angle();
-    // Millimetres of position error plus milliradians of orientation error,
-    // both in metres/radians here: the larger of the two.
+    // The task error: the larger of the position error (m) and the
+    // orientation error (rad), reported as mm or mrad.
     let position_error = tip_error(truth, &circle);
     run(
         law,
