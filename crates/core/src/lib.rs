@@ -6,6 +6,8 @@
 //! * [`path`]: desired tip paths sampled at any time.
 //! * [`qp`]: Hildreth's dual QP method, allocation-free.
 //! * [`law`]: RMAC, pointwise optimal and pointwise PD-optimal, and the torque bound.
+//! * [`arm`]: the same three laws for any serial arm of N joints and a
+//!   joint-space, tip-position or tip-pose task, with their own torque bound.
 //! * [`control`]: one control cycle, the state gate and the safe action.
 //! * [`identification`]: online estimation of the arm's masses for the controller's model.
 //! * [`offline`]: the offline optimal-control bound of a run (box DDP).
@@ -19,6 +21,7 @@
 
 #![warn(missing_docs)]
 
+pub mod arm;
 pub mod control;
 pub mod identification;
 pub mod law;
