@@ -1,0 +1,168 @@
+//! `replay`: re-publishes a recording to Foxglove over the SDK's WebSocket
+//! server, each channel with its own schema, each message at its log time
+//! (the original Unix-epoch stamps), paced by the log times scaled by a rate.
+
+use crate::sink::start_live;
+use foxglove::{Context, FoxgloveError, PartialMetadata, RawChannel, Schema};
+use mcap::MessageStream;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How to replay.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    /// The recording.
+    pub file: PathBuf,
+    /// Playback speed: 1 = as recorded, 2 = twice as fast (finite, > 0).
+    pub rate: f64,
+    /// Where to serve it.
+    pub live: SocketAddr,
+    /// Start at once instead of waiting for the first client.
+    pub no_wait: bool,
+}
+
+/// What a replay published.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ReplayStats {
+    /// Messages published (count).
+    pub messages: u64,
+    /// Log time from the first to the last message (s).
+    pub span_s: f64,
+    /// Wall time the replay took (s).
+    pub wall_s: f64,
+}
+
+/// A replay failure.
+#[derive(Debug)]
+pub enum ReplayError {
+    /// The file could not be read.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not a readable MCAP recording.
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: mcap::McapError,
+    },
+    /// A channel could not be re-created.
+    Channel {
+        /// Its topic.
+        topic: String,
+        /// The cause.
+        source: FoxgloveError,
+    },
+    /// The live server did not start.
+    Live(crate::RecordError),
+    /// `--rate` is not a finite number above 0.
+    Rate(f64),
+}
+
+impl fmt::Display for ReplayError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io { path, source } => write!(f, "cannot read {}: {source}", path.display()),
+            Self::Mcap { path, source } => {
+                write!(f, "{} is not a readable MCAP file: {source}", path.display())
+            }
+            Self::Channel { topic, source } => {
+                write!(f, "cannot re-create channel {topic}: {source}")
+            }
+            Self::Live(e) => write!(f, "{e}"),
+            Self::Rate(r) => write!(f, "--rate must be a finite number above 0, not {r}"),
+        }
+    }
+}
+
+impl std::error::Error for ReplayError {}
+
+/// Replays `options.file` until its end or SIGINT/SIGTERM.
+pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
+    if !(options.rate.is_finite() && options.rate > 0.0) {
+        return Err(ReplayError::Rate(options.rate));
+    }
+    let bytes = std::fs::read(&options.file).map_err(|source| ReplayError::Io {
+        path: options.file.clone(),
+        source,
+    })?;
+    let mcap_err = |source| ReplayError::Mcap {
+        path: options.file.clone(),
+        source,
+    };
+    let ctx = Context::new();
+    let server = start_live(&ctx, options.live).map_err(ReplayError::Live)?;
+    eprintln!(
+        "replay: serving {} on ws://{}:{} (Foxglove: Open connection, Foxglove WebSocket)",
+        options.file.display(),
+        options.live.ip(),
+        server.port()
+    );
+    if !options.no_wait {
+        eprintln!("replay: waiting for a client");
+        while server.client_count() == 0 {
+            if pointwise_driver::signals::stop_requested() {
+                return Ok(ReplayStats::default());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    let mut channels: BTreeMap<u16, Arc<RawChannel>> = BTreeMap::new();
+    let mut stats = ReplayStats::default();
+    let started = Instant::now();
+    let mut first_log_ns: Option<u64> = None;
+    for message in MessageStream::new(&bytes).map_err(mcap_err)? {
+        if pointwise_driver::signals::stop_requested() {
+            break;
+        }
+        let message = message.map_err(mcap_err)?;
+        let channel = match channels.get(&message.channel.id) {
+            Some(c) => c.clone(),
+            None => {
+                let c = &message.channel;
+                let mut builder = ctx
+                    .channel_builder(&c.topic)
+                    .message_encoding(&c.message_encoding)
+                    .metadata(c.metadata.clone());
+                if let Some(s) = &c.schema {
+                    builder = builder.schema(Schema::new(
+                        &s.name,
+                        &s.encoding,
+                        s.data.clone().into_owned(),
+                    ));
+                }
+                let raw = builder.build_raw().map_err(|source| ReplayError::Channel {
+                    topic: c.topic.clone(),
+                    source,
+                })?;
+                channels.insert(c.id, raw.clone());
+                raw
+            }
+        };
+        let first = *first_log_ns.get_or_insert(message.log_time);
+        let due = Duration::from_secs_f64(
+            message.log_time.saturating_sub(first) as f64 * 1e-9 / options.rate,
+        );
+        if let Some(wait) = due.checked_sub(started.elapsed()) {
+            std::thread::sleep(wait);
+        }
+        channel.log_with_meta(
+            &message.data,
+            PartialMetadata {
+                log_time: Some(message.log_time),
+            },
+        );
+        stats.messages += 1;
+        stats.span_s = message.log_time.saturating_sub(first) as f64 * 1e-9;
+    }
+    stats.wall_s = started.elapsed().as_secs_f64();
+    server.stop().wait_blocking();
+    Ok(stats)
+}
