@@ -13,8 +13,9 @@
 //!   its runner.
 //! * this application: the controller daemon ([`daemon`]), the offline
 //!   lockstep simulator and its trace formats ([`sim`]), the paper's experiment
-//!   ([`experiment`]), MCAP recordings ([`record`]), the paper's figures
-//!   ([`plot`]) and the `pointwise` command line.
+//!   ([`experiment`]), the paper's figures
+//!   ([`plot`]), reading recordings back ([`recording`]) and the `pointwise`
+//!   command line.
 
 #![warn(missing_docs)]
 
@@ -26,5 +27,5 @@ pub mod daemon;
 pub mod experiment;
 pub mod output;
 pub mod plot;
-pub mod record;
+pub mod recording;
 pub mod sim;

@@ -53,9 +53,12 @@ struct LaunchSummary<'a> {
     plant: Option<&'a PlantReport>,
 }
 
+/// The recorder's binary (crate `pointwise-recorder`), beside this one.
+pub const RECORDER_BINARY: &str = "pointwise-recorder";
+
 /// Where the sibling binary `name` is: next to this executable (cargo puts the
 /// workspace's binaries in one target directory).
-fn sibling_binary(name: &str) -> Result<PathBuf, String> {
+pub fn sibling_binary(name: &str) -> Result<PathBuf, String> {
     let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
     let dir = me.parent().ok_or("executable has no parent directory")?;
     let candidate = dir.join(name);
@@ -98,16 +101,26 @@ struct RecorderChild {
 }
 
 impl RecorderChild {
-    /// Starts `pointwise record` and waits until it has subscribed to every topic.
-    fn start(me: &Path, config: &Path, out: &Path, work: &Path) -> Result<Self, String> {
+    /// Starts `pointwise-recorder record` (to the file `out`, live on
+    /// `live`, or both) and waits until it has subscribed to every topic.
+    fn start(
+        recorder: &Path,
+        config: &Path,
+        out: Option<&Path>,
+        live: Option<std::net::SocketAddr>,
+        work: &Path,
+    ) -> Result<Self, String> {
         use std::os::unix::process::CommandExt;
         let ready = work.join("recorder.ready");
-        let child = Command::new(me)
-            .arg("record")
-            .arg("--config")
-            .arg(config)
-            .arg("--out")
-            .arg(out)
+        let mut command = Command::new(recorder);
+        command.arg("record").arg("--config").arg(config);
+        if let Some(out) = out {
+            command.arg("--out").arg(out);
+        }
+        if let Some(addr) = live {
+            command.arg(format!("--live={addr}"));
+        }
+        let child = command
             .arg("--ready-file")
             .arg(&ready)
             .arg("--stop-with-parent")
@@ -238,9 +251,16 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
     let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
     // The recorder subscribes before the daemons start, so it misses nothing.
-    let mut recorder = match &args.record {
-        Some(out) => Some(RecorderChild::start(&me, &config_path, out, &work)?),
-        None => None,
+    let mut recorder = if args.record.is_some() || args.foxglove.is_some() {
+        Some(RecorderChild::start(
+            &sibling_binary(RECORDER_BINARY)?,
+            &config_path,
+            args.record.as_deref(),
+            args.foxglove,
+            &work,
+        )?)
+    } else {
+        None
     };
 
     let controller = dies_with_launcher(&mut Command::new(&me))
@@ -406,17 +426,15 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         )
         .into());
     }
-    if let (Some(result), Some(path)) = (recorded, &args.record) {
+    if let Some(result) = recorded {
+        let what = match &args.record {
+            Some(path) => format!("{} may be incomplete", path.display()),
+            None => "the live view stopped early".into(),
+        };
         match result {
             Ok(status) if status.success() => {}
-            Ok(status) => {
-                return Err(format!(
-                    "the recorder failed ({status}); {} may be incomplete",
-                    path.display()
-                )
-                .into())
-            }
-            Err(e) => return Err(format!("{e}; {} may be incomplete", path.display()).into()),
+            Ok(status) => return Err(format!("the recorder failed ({status}); {what}").into()),
+            Err(e) => return Err(format!("{e}; {what}").into()),
         }
     }
     check_tracking(&summary, &scenario)

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod check;
 pub mod controller;
 pub mod dynamics;
+pub mod info;
 pub mod launch;
 pub mod model;
 pub mod operate;
@@ -39,8 +40,14 @@ pub enum Command {
     Controller(ControllerArgs),
     /// Start the plant and the controller as two processes and run the scenario.
     Launch(LaunchArgs),
-    /// Record joint states, torque commands and telemetry into an MCAP file (for Foxglove).
-    Record(RecordArgs),
+    /// Record joint states, torque commands and telemetry into an MCAP file and/or serve them
+    /// live to Foxglove (runs pointwise-recorder; `record --help` for its options).
+    Record(RecorderArgs),
+    /// Re-publish an MCAP recording to Foxglove over WebSocket (runs pointwise-recorder;
+    /// `replay --help` for its options).
+    Replay(RecorderArgs),
+    /// Summarise an MCAP recording: channels, counts, duration, drops, the run's config.
+    Info(info::InfoArgs),
     /// Draw the paper's figures (PNG and SVG) for a run or paper directory.
     Plot(PlotArgs),
     /// Benchmarks.
@@ -240,6 +247,9 @@ pub struct LaunchArgs {
     /// Also record the run into this MCAP file (`pointwise record` beside the daemons).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Serve the run live to Foxglove (WebSocket) on ADDR (default 127.0.0.1:8765).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<std::net::SocketAddr>,
     /// Run this plant instead of plant-sim: a program and its arguments,
     /// split at whitespace, to which `--config FILE --report FILE` are
     /// appended (see docs/driver.md), e.g.
@@ -248,35 +258,14 @@ pub struct LaunchArgs {
     pub plant: Option<String>,
 }
 
-/// `pointwise record`.
+/// `pointwise record` and `pointwise replay`: the arguments go to the
+/// `pointwise-recorder` binary beside this one, unparsed.
 #[derive(Debug, Args)]
-pub struct RecordArgs {
-    /// The MCAP file to write (replaced if it exists).
-    #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
-    /// Scenario whose robot to record (`[robot] name`, `[ipc] prefix`; default: the paper's).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
-    #[arg(long, value_name = "S", value_parser = parse_record_duration, allow_hyphen_values = true)]
-    pub duration: Option<std::time::Duration>,
-    /// Close a chunk and flush the file this often (ms); a killed recorder loses at most this much.
-    #[arg(long, value_name = "MS", default_value_t = 100,
-          value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
-    pub flush_ms: u64,
-    /// Subscriber buffer per topic (messages, 1..=4096); a smaller one drops sooner when behind.
-    #[arg(long, value_name = "N", default_value_t = pointwise::record::DEFAULT_BUFFER,
-          value_parser = parse_buffer)]
-    pub buffer: usize,
-    /// Create this (empty) file once subscribed, so a launcher knows when to start the daemons.
-    #[arg(long, value_name = "FILE", hide = true)]
-    pub ready_file: Option<PathBuf>,
-    /// Stop (and finish the file) when the parent process exits.
-    #[arg(long, hide = true)]
-    pub stop_with_parent: bool,
-    /// The daemons start after the recorder: count messages lost before the first received one.
-    #[arg(long)]
-    pub from_start: bool,
+#[command(disable_help_flag = true)]
+pub struct RecorderArgs {
+    /// Arguments of `pointwise-recorder record` / `replay` (see their --help).
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+    pub args: Vec<std::ffi::OsString>,
 }
 
 /// `pointwise plot`.
@@ -322,13 +311,6 @@ pub fn parse_seconds(s: &str, max_s: f64) -> Result<f64, String> {
     }
 }
 
-/// Longest `record --duration`: about 31 years.
-pub const MAX_RECORD_DURATION_S: f64 = 1e9;
-
-fn parse_record_duration(s: &str) -> Result<std::time::Duration, String> {
-    parse_seconds(s, MAX_RECORD_DURATION_S).map(std::time::Duration::from_secs_f64)
-}
-
 /// Longest `bench latency --duration` per phase (s): its samples are kept in
 /// memory, 8 bytes each, so this bounds what a run may allocate.
 pub const MAX_BENCH_PHASE_S: f64 = 600.0;
@@ -341,16 +323,6 @@ fn parse_bench_rate(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && (1.0..=20_000.0).contains(&v) => Ok(v),
         _ => Err(format!("{s:?} must be between 1 and 20000 Hz")),
-    }
-}
-
-fn parse_buffer(s: &str) -> Result<usize, String> {
-    let max = pointwise::ipc::services::MAX_OBSERVER_BUFFER;
-    match s.trim().parse::<usize>() {
-        Ok(v) if (1..=max).contains(&v) => Ok(v),
-        _ => Err(format!(
-            "{s:?} must be a whole number of messages in 1..={max}"
-        )),
     }
 }
 

@@ -1,23 +1,17 @@
-//! `pointwise record`: the recorder as its own process.
+//! `pointwise record` and `pointwise replay`: run the `pointwise-recorder`
+//! binary beside this one (crate `pointwise-recorder`, which holds the
+//! Foxglove SDK and its tokio runtime, so this binary, which is also the
+//! controller daemon, holds neither).
 
-use super::{CliResult, RecordArgs};
-use pointwise::record::{self, RecordOptions};
+use super::launch::{sibling_binary, RECORDER_BINARY};
+use super::{CliResult, RecorderArgs};
+use std::os::unix::process::CommandExt;
+use std::process::Command;
 
-/// Records the robot's traffic into an MCAP file until a signal or `--duration`.
-pub fn run(args: &RecordArgs) -> CliResult {
-    let config = match &args.config {
-        Some(p) => pointwise::config::Config::load(p)?,
-        None => pointwise::config::Config::default(),
-    };
-    let mut options = RecordOptions::new(args.out.clone());
-    options.duration = args.duration;
-    options.flush_interval = std::time::Duration::from_millis(args.flush_ms);
-    options.buffer = args.buffer;
-    options.ready_file = args.ready_file.clone();
-    options.stop_with_parent = args.stop_with_parent;
-    options.from_start = args.from_start;
-    pointwise::daemon::install_signal_handlers();
-    let stats = record::run(&config, &options)?;
-    eprintln!("record: {} to {}", stats.line(), args.out.display());
-    Ok(())
+/// Replaces this process by `pointwise-recorder SUBCOMMAND ARGS...`: signals,
+/// the parent process and the exit status are the recorder's own.
+pub fn run(subcommand: &str, args: &RecorderArgs) -> CliResult {
+    let recorder = sibling_binary(RECORDER_BINARY)?;
+    let error = Command::new(&recorder).arg(subcommand).args(&args.args).exec();
+    Err(format!("cannot run {}: {error}", recorder.display()).into())
 }

@@ -7,7 +7,7 @@
 //!   [`fill_telemetry`] is the one conversion from it to the wire.
 //! * [`Telemetry`] (the wire, `#[repr(C)]`, layout pinned and versioned) is
 //!   what crosses the shared memory; the recorder's JSON form of it is a table
-//!   of its own in [`crate::record::json`].
+//!   of its own (`pointwise_recorder::messages`, derived schemas).
 //! * [`TraceRow`] is a sample of a run. [`TraceRow::from`] a telemetry record
 //!   is the one conversion into it, and the offline simulator goes through the
 //!   same conversion ([`TraceRow::new`] fills a telemetry record first), so a
