@@ -101,3 +101,22 @@ fn plant_sim_is_a_driver_built_on_the_driver_and_core_crates_alone() {
         "plant-sim must not depend on the pointwise application"
     );
 }
+
+#[test]
+fn the_controller_and_plant_binaries_have_no_foxglove_sdk_and_no_tokio() {
+    // `pointwise controller` is the `pointwise` binary: the Foxglove SDK and
+    // the tokio runtime of its WebSocket server live in pointwise-recorder,
+    // a binary of its own.
+    for package in ["pointwise", "plant-sim", "pointwise-driver"] {
+        assert_none_of(
+            package,
+            &["foxglove", "tokio", "tokio-tungstenite", "pointwise-recorder"],
+        );
+    }
+    let recorder = dependencies_of("pointwise-recorder");
+    assert!(recorder.iter().any(|d| d == "foxglove"));
+    assert!(
+        !recorder.iter().any(|d| d == "pointwise"),
+        "the recorder builds on the driver and core crates, not on the application"
+    );
+}

@@ -39,13 +39,18 @@ impl Recording {
             .expect("the file was finished")
     }
 
-    /// (topic, log_time, publish_time, JSON) of every message, in file order.
+    /// (topic, log_time, publish_time, JSON) of every message, in file order
+    /// (`null` for the protobuf-encoded `foxglove.*` channels).
     fn messages(&self) -> Vec<(String, u64, u64, serde_json::Value)> {
         mcap::MessageStream::new(&self.bytes)
             .unwrap()
             .map(|m| {
                 let m = m.unwrap();
-                let v = serde_json::from_slice(&m.data).unwrap();
+                let v = if m.channel.message_encoding == "json" {
+                    serde_json::from_slice(&m.data).unwrap()
+                } else {
+                    serde_json::Value::Null
+                };
                 (m.channel.topic.clone(), m.log_time, m.publish_time, v)
             })
             .collect()
@@ -126,27 +131,42 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
         .collect();
     channels.sort();
     let expect = |topic: &str, schema: &str| {
+        let (message, schema_encoding) = if schema.starts_with("pointwise.") {
+            ("json", "jsonschema")
+        } else {
+            ("protobuf", "protobuf")
+        };
         (
             format!("/pointwise/scara/{topic}"),
-            "json".to_string(),
+            message.to_string(),
             schema.to_string(),
-            "jsonschema".to_string(),
+            schema_encoding.to_string(),
         )
     };
+    // The log channel carries lines only when a bit set changes.
+    channels.retain(|c| !c.0.ends_with("/log"));
     assert_eq!(
         channels,
         vec![
             expect("joint_state", "pointwise.JointState"),
+            expect("scene", "foxglove.SceneUpdate"),
             expect("telemetry", "pointwise.Telemetry"),
             expect("tip/actual", "foxglove.PoseInFrame"),
             expect("tip/desired", "foxglove.PoseInFrame"),
             expect("torque_cmd", "pointwise.TorqueCommand"),
+            expect("transforms", "foxglove.FrameTransforms"),
         ]
     );
-    for s in summary.schemas.values() {
+    for s in summary.schemas.values().filter(|s| s.encoding == "jsonschema") {
         let schema: serde_json::Value = serde_json::from_slice(&s.data).unwrap();
         assert_eq!(schema["type"], "object", "{}", s.name);
-        assert!(schema["properties"].as_object().unwrap().len() >= 3);
+        let properties = schema["properties"].as_object().unwrap();
+        assert_eq!(
+            schema["required"].as_array().unwrap().len(),
+            properties.len(),
+            "{}: every field required",
+            s.name
+        );
     }
 
     // Counts: one state, one command and one telemetry record per step.
@@ -167,7 +187,11 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
     assert_eq!(run_meta["ipc_prefix"], env.prefix);
 
     // Every torque equals what the controller sent (the trace of the same run
-    // holds it in shortest round-trip form), and the times are right.
+    // holds it in shortest round-trip form), and the times are right: log
+    // and publish time are Unix-epoch ns, in lockstep the run's start plus
+    // simulated time.
+    let first_log_time = msgs.iter().map(|m| m.1).min().unwrap();
+    assert!(first_log_time > 1_577_836_800_000_000_000, "Unix epoch");
     let mut k = 0;
     for (topic, log_time, publish_time, v) in &msgs {
         if topic.ends_with("/torque_cmd") {
@@ -183,8 +207,8 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
                     row[11 + j]
                 );
             }
-            assert_eq!(*publish_time, v["publish_time_ns"].as_u64().unwrap());
-            assert!(log_time >= publish_time, "received after it was sent");
+            assert_eq!(publish_time, log_time);
+            assert!(v["publish_time_ns"].as_u64().unwrap() > 0, "monotonic stamp kept");
             k += 1;
         }
         if topic.ends_with("/telemetry") {
@@ -193,8 +217,9 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
             assert_eq!(v["time_s"].as_f64().unwrap(), row[0]);
             assert_eq!(v["actual_tip_m"]["x"].as_f64().unwrap(), row[3]);
             assert_eq!(v["actual_tip_m"]["y"].as_f64().unwrap(), row[4]);
-            assert_eq!(*publish_time, v["publish_time_ns"].as_u64().unwrap());
-            assert!(*publish_time > 0 && log_time >= publish_time);
+            assert_eq!(publish_time, log_time);
+            let since_start = (log_time - first_log_time) as f64 * 1e-9;
+            assert!((since_start - row[0]).abs() < 1e-6, "{since_start} vs t = {}", row[0]);
         }
     }
     assert_eq!(k, rows.len());
@@ -389,15 +414,12 @@ print(json.dumps({"stream": stream, "indexed": indexed, "torques": torques,
                   "last_log_time": last_log_time}))
 "#;
 
-/// CLOCK_MONOTONIC now (ns), the clock of the recording's log times.
-fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we pass.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+/// Unix time now (ns), the clock of the recording's log times.
+fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
 }
 
 #[test]
@@ -427,7 +449,7 @@ fn a_standard_python_reader_reads_a_recording_killed_mid_run_up_to_its_last_flus
     );
     // About half-way through the 2 s run (1983 steps at 1 kHz).
     std::thread::sleep(Duration::from_millis(1200));
-    let killed_at = monotonic_ns();
+    let killed_at = unix_ns();
     recorder.signal(libc::SIGKILL);
     let _ = recorder.wait(Duration::from_secs(10));
     assert_success("launch", &launch.wait(Duration::from_secs(20)));

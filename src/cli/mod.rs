@@ -271,7 +271,7 @@ pub struct RecorderArgs {
 /// `pointwise plot`.
 #[derive(Debug, Args)]
 pub struct PlotArgs {
-    /// A run directory (trace.csv, summary.json) or a paper directory (paper.json).
+    /// A run directory (trace.csv, summary.json), a paper directory (paper.json) or a recording (FILE.mcap).
     #[arg(value_name = "RUN")]
     pub run: PathBuf,
     /// Where to write the figures (created).

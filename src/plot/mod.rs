@@ -26,6 +26,7 @@
 
 pub mod data;
 mod figures;
+mod from_recording;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -132,10 +133,14 @@ pub const WIDE_PX: (u32, u32) = (1500, 750);
 /// Size of the square tip-path figure (pixels).
 pub const SQUARE_PX: (u32, u32) = (900, 860);
 
-/// Plots everything `input` (a run or paper directory) holds into `out`
+/// Plots everything `input` (a run or paper directory, or a recording
+/// `FILE.mcap`: Fig. 4–7 from its telemetry) holds into `out`
 /// (created). `latency` names a latency file explicitly; otherwise one is
 /// looked for in `input` (see [`data::find_latency`]).
 pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<PlotReport, PlotError> {
+    if input.is_file() && input.extension().is_some_and(|e| e == "mcap") {
+        return from_recording::plot(input, out);
+    }
     if !input.is_dir() {
         return Err(PlotError::NoInput {
             path: input.to_path_buf(),

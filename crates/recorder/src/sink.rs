@@ -118,7 +118,12 @@ impl Channels {
 }
 
 struct FileSink {
-    handle: McapWriterHandle<FlushFile>,
+    /// `None` once closed.
+    handle: Option<McapWriterHandle<FlushFile>>,
+    /// A flush failed: the file is cut back to the last flush that fit and
+    /// must not be touched again, not even by the SDK's close on drop
+    /// (which would only warn that it cannot write).
+    failed: bool,
     path: PathBuf,
     /// Bytes the file layer holds in memory until the next flush.
     pending: Arc<AtomicUsize>,
@@ -204,6 +209,22 @@ fn write_err(path: &Path, flushed: Option<Flushed>, source: FoxgloveError) -> Re
     }
 }
 
+impl Drop for FileSink {
+    fn drop(&mut self) {
+        if self.failed {
+            // The process is about to report the failure and exit; the
+            // handle's close could only fail again.
+            std::mem::forget(self.handle.take());
+        }
+    }
+}
+
+impl FileSink {
+    fn handle(&self) -> &McapWriterHandle<FlushFile> {
+        self.handle.as_ref().expect("open until finish")
+    }
+}
+
 impl Recording {
     /// Opens the outputs: creates the file (header, schemas, channels and a
     /// `pointwise.run` metadata record with `run`, flushed) and starts the
@@ -277,7 +298,8 @@ impl Recording {
         handle.write_metadata(RUN_METADATA, run).map_err(&err)?;
         handle.flush().map_err(&err)?;
         Ok(FileSink {
-            handle,
+            handle: Some(handle),
+            failed: false,
             path: path.to_path_buf(),
             pending,
             flushed: Flushed::default(),
@@ -449,9 +471,10 @@ impl Recording {
             .log_times_ns
             .map_or(0.0, |(first, last)| (last - first) as f64 * 1e-9);
         if let Some(f) = &mut self.file {
-            f.handle
-                .flush()
-                .map_err(|source| write_err(&f.path, Some(f.flushed), source))?;
+            if let Err(source) = f.handle().flush() {
+                f.failed = true;
+                return Err(write_err(&f.path, Some(f.flushed), source));
+            }
             f.flushed = Flushed { messages, span_s };
         }
         self.stats.flushes += 1;
@@ -491,14 +514,18 @@ impl Recording {
         if let Some(live) = self.live.take() {
             live.stop().wait_blocking();
         }
-        if let Some(f) = self.file.take() {
+        if let Some(mut f) = self.file.take() {
             let flushed = Some(f.flushed);
-            let err = |source| write_err(&f.path, flushed, source);
-            f.handle
-                .write_metadata(RECORDER_METADATA, self.stats.to_metadata())
-                .map_err(err)?;
             let path = f.path.clone();
-            let file = f.handle.close().map_err(|e| write_err(&path, flushed, e))?;
+            if let Err(e) = f
+                .handle()
+                .write_metadata(RECORDER_METADATA, self.stats.to_metadata())
+            {
+                f.failed = true;
+                return Err(write_err(&path, flushed, e));
+            }
+            let handle = f.handle.take().expect("open until finish");
+            let file = handle.close().map_err(|e| write_err(&path, flushed, e))?;
             // The summary and footer are on disk; cut the provisional end after them.
             file.close()
                 .map_err(|e| write_err(&path, flushed, FoxgloveError::IoError(e)))?;

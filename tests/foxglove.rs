@@ -1,0 +1,269 @@
+//! Foxglove, as a Foxglove user meets it: a live WebSocket client speaking
+//! Foxglove's v1 WebSocket protocol (`foxglove.sdk.v1`, the current name of
+//! `foxglove.websocket.v1`) to `pointwise launch --foxglove` during a real run,
+//! and every message of a recording validated by independent Python tools
+//! (the PyPI `mcap` reader, `jsonschema`, `protobuf`).
+//!
+//! The Python check needs `python3` with `mcap`, `jsonschema` and `protobuf`.
+//! Without them the test says so and passes, unless
+//! `POINTWISE_REQUIRE_CROSSCHECKS=1` (set by `.ci/run`, which installs them)
+//! makes a missing package a failure.
+
+mod common;
+
+use common::*;
+use std::collections::BTreeMap;
+use std::net::TcpStream;
+use std::process::Command;
+use std::time::{Duration, Instant};
+use tungstenite::client::IntoClientRequest;
+use tungstenite::stream::MaybeTlsStream;
+use tungstenite::{Message, WebSocket};
+
+/// Seconds of control in the live run: long enough for a client to connect
+/// and subscribe on a loaded machine.
+const LIVE_RUN: &str =
+    "[realtime]\nfifo_priority = 0\nlock_memory = false\n[timing]\nduration_s = 3.0\n";
+
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+/// Connects with the Foxglove subprotocol, retrying until the server is up
+/// (while `server` runs).
+fn connect(
+    port: u16,
+    within: Duration,
+    server: &mut Daemon,
+) -> Result<WebSocket<MaybeTlsStream<TcpStream>>, String> {
+    let started = Instant::now();
+    loop {
+        let mut request = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+        // The Foxglove SDK 0.30 server negotiates the v1 protocol under its
+        // current name, `foxglove.sdk.v1` (the messages of the former
+        // `foxglove.websocket.v1`: serverInfo, advertise with inline
+        // schemas, subscribe, binary message data); it refuses a client
+        // that offers only the old name. A client offering both gets v1.
+        request.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            "foxglove.websocket.v1, foxglove.sdk.v1".parse().unwrap(),
+        );
+        match tungstenite::connect(request) {
+            Ok((socket, response)) => {
+                assert_eq!(
+                    response.headers()["Sec-WebSocket-Protocol"],
+                    "foxglove.sdk.v1"
+                );
+                if let MaybeTlsStream::Plain(s) = socket.get_ref() {
+                    s.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+                }
+                return Ok(socket);
+            }
+            Err(_) if started.elapsed() < within && server.is_running() => {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) => return Err(format!("no Foxglove server on port {port}: {e}")),
+        }
+    }
+}
+
+#[test]
+fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_run() {
+    let _turn = take_turn();
+    let env = TestEnv::new("foxglove-live");
+    let cfg = env.config("live.toml", "realtime", LIVE_RUN);
+    let port = free_port();
+    let mut launch = Daemon::spawn(
+        "launch --foxglove",
+        Command::new(pointwise_bin())
+            .args(["launch", "--config"])
+            .arg(&cfg)
+            .arg(format!("--foxglove=127.0.0.1:{port}")),
+    );
+    let mut socket = match connect(port, Duration::from_secs(20), &mut launch) {
+        Ok(s) => s,
+        Err(e) => {
+            let out = launch.wait(Duration::from_secs(30));
+            panic!("{e}; launch: {}", String::from_utf8_lossy(&out.stderr));
+        }
+    };
+
+    let wanted = ["joint_state", "transforms", "telemetry"];
+    // subscription id -> (topic suffix, schema name)
+    let mut subscriptions: BTreeMap<u32, (&str, String)> = BTreeMap::new();
+    let mut received: BTreeMap<&str, Vec<Vec<u8>>> = BTreeMap::new();
+    let mut server_info = None;
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(30) {
+        let enough = wanted
+            .iter()
+            .all(|w| received.get(w).is_some_and(|v| v.len() >= 100));
+        if enough {
+            break;
+        }
+        let message = match socket.read() {
+            Ok(m) => m,
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                continue
+            }
+            Err(e) => panic!("the connection failed: {e}"),
+        };
+        match message {
+            Message::Text(text) => {
+                let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+                match v["op"].as_str() {
+                    Some("serverInfo") => server_info = Some(v),
+                    Some("advertise") => {
+                        let mut subscribe = Vec::new();
+                        for c in v["channels"].as_array().unwrap() {
+                            let topic = c["topic"].as_str().unwrap();
+                            for w in wanted {
+                                if topic == format!("/pointwise/scara/{w}") {
+                                    let id = subscriptions.len() as u32 + 1;
+                                    subscriptions
+                                        .insert(id, (w, c["schemaName"].as_str().unwrap().into()));
+                                    subscribe.push(serde_json::json!({
+                                        "id": id, "channelId": c["id"]
+                                    }));
+                                }
+                            }
+                        }
+                        if !subscribe.is_empty() {
+                            let request = serde_json::json!({
+                                "op": "subscribe", "subscriptions": subscribe
+                            });
+                            socket.send(Message::text(request.to_string())).unwrap();
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            Message::Binary(data) => {
+                // Message Data: opcode 1, subscription id (u32), log time (u64), payload.
+                assert!(data.len() > 13, "a message data frame");
+                if data[0] != 1 {
+                    continue;
+                }
+                let id = u32::from_le_bytes(data[1..5].try_into().unwrap());
+                let time = u64::from_le_bytes(data[5..13].try_into().unwrap());
+                assert!(time > 1_577_836_800_000_000_000, "Unix-epoch log time {time}");
+                let (topic, _) = &subscriptions[&id];
+                received.entry(topic).or_default().push(data[13..].to_vec());
+            }
+            _ => {}
+        }
+    }
+    let _ = socket.close(None);
+    let out = launch.wait(Duration::from_secs(30));
+    assert_success("launch --foxglove", &out);
+
+    let info = server_info.expect("a serverInfo message");
+    assert_eq!(info["name"], "pointwise");
+    let schemas: BTreeMap<&str, &str> = subscriptions
+        .values()
+        .map(|(t, s)| (*t, s.as_str()))
+        .collect();
+    assert_eq!(schemas["joint_state"], "pointwise.JointState");
+    assert_eq!(schemas["transforms"], "foxglove.FrameTransforms");
+    assert_eq!(schemas["telemetry"], "pointwise.Telemetry");
+    for w in wanted {
+        let n = received.get(w).map_or(0, Vec::len);
+        assert!(n >= 100, "{w}: {n} messages");
+    }
+    for payload in &received["telemetry"] {
+        let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
+        for j in 0..2 {
+            let tau = v["tau_nm"][j].as_f64().unwrap();
+            assert!(tau.abs() <= [4.0, 2.0][j], "torque {tau} out of bounds");
+        }
+        assert!(v["faults"]["qp_failed"].is_boolean());
+    }
+    for payload in &received["joint_state"] {
+        let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
+        assert!(v["q_rad"][1].as_f64().unwrap().is_finite());
+    }
+    // The transforms are protobuf; their frame names are plain bytes in them.
+    let t = &received["transforms"][0];
+    for frame in ["base", "link1", "link2", "tip"] {
+        assert!(
+            t.windows(frame.len()).any(|w| w == frame.as_bytes()),
+            "frame {frame} in the transforms"
+        );
+    }
+}
+
+/// `None` when python3 has the three packages, else why not.
+fn python_packages_missing() -> Option<String> {
+    match Command::new("python3")
+        .args(["-c", "import mcap, jsonschema, google.protobuf"])
+        .output()
+    {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).trim().to_string()),
+        Err(e) => Some(format!("python3: {e}")),
+    }
+}
+
+#[test]
+fn every_message_of_a_recording_validates_against_its_schema_in_python() {
+    if let Some(why) = python_packages_missing() {
+        let required = std::env::var("POINTWISE_REQUIRE_CROSSCHECKS").is_ok_and(|v| v == "1");
+        assert!(!required, "POINTWISE_REQUIRE_CROSSCHECKS=1 but: {why}");
+        eprintln!("SKIPPED: needs python3 with `pip install mcap jsonschema protobuf` ({why})");
+        return;
+    }
+    let _turn = take_turn();
+    let env = TestEnv::new("foxglove-validate");
+    let cfg = env.config(
+        "short.toml",
+        "lockstep",
+        "[realtime]\nfifo_priority = 0\nlock_memory = false\n[timing]\nduration_s = 0.5\n",
+    );
+    let path = env.path("run.mcap");
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--record")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_success("launch --record", &out);
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/python/validate_recording.py");
+    let out = Command::new("python3").arg(script).arg(&path).output().unwrap();
+    assert_success("validate_recording.py", &out);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let by_schema = &v["by_schema"];
+    // 0.5 s at 1 kHz: 501 telemetry records, each with transforms and two poses.
+    assert_eq!(by_schema["pointwise.Telemetry"], 501, "{v}");
+    assert_eq!(by_schema["foxglove.FrameTransforms"], 501, "{v}");
+    assert_eq!(by_schema["foxglove.PoseInFrame"], 1002, "{v}");
+    assert!(by_schema["foxglove.SceneUpdate"].as_u64() >= Some(1), "{v}");
+    assert!(by_schema["pointwise.JointState"].as_u64() >= Some(501), "{v}");
+    assert_eq!(v["messages"], v["validated"]);
+
+    // An independent validator must also say no: a message with a field
+    // missing fails the schema of its channel.
+    let corrupt = env.path("bad.json");
+    std::fs::write(&corrupt, br#"{"sequence": 1}"#).unwrap();
+    let check = format!(
+        "import json, sys, jsonschema\nfrom mcap.reader import make_reader\n\
+         r = make_reader(open({:?}, 'rb'))\n\
+         s = next(s for s in r.get_summary().schemas.values() if s.name == 'pointwise.Telemetry')\n\
+         jsonschema.validate(json.load(open({:?})), json.loads(s.data))\n",
+        path.display().to_string(),
+        corrupt.display().to_string()
+    );
+    let out = Command::new("python3").args(["-c", &check]).output().unwrap();
+    assert!(!out.status.success(), "an incomplete telemetry message validated");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("is a required property"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
