@@ -241,7 +241,9 @@ fn record_alone_finishes_its_file_on_sigterm_and_at_its_duration() {
         .unwrap();
     assert_success("record --duration", &out);
     let rec = Recording::read(&path);
-    assert_eq!(rec.summary().channels.len(), 5);
+    // The SDK's writer puts a channel and its schema into the file with the
+    // channel's first message: a file without messages lists none.
+    assert!(rec.summary().channels.is_empty());
     assert_eq!(
         rec.metadata("pointwise.recorder")["stop_reason"],
         "duration"
