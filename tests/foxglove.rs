@@ -68,37 +68,49 @@ fn connect(
     }
 }
 
-#[test]
-fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_run() {
-    let _turn = take_turn();
-    let env = TestEnv::new("foxglove-live");
-    let cfg = env.config("live.toml", "realtime", LIVE_RUN);
-    let port = free_port();
-    let mut launch = Daemon::spawn(
-        "launch --foxglove",
-        Command::new(pointwise_bin())
-            .args(["launch", "--config"])
-            .arg(&cfg)
-            .arg(format!("--foxglove=127.0.0.1:{port}")),
-    );
-    let mut socket = match connect(port, Duration::from_secs(20), &mut launch) {
-        Ok(s) => s,
-        Err(e) => {
-            let out = launch.wait(Duration::from_secs(30));
-            panic!("{e}; launch: {}", String::from_utf8_lossy(&out.stderr));
-        }
-    };
+/// What a client received from a Foxglove server.
+struct Received {
+    /// The `serverInfo` message.
+    server_info: Option<serde_json::Value>,
+    /// Schema name of each subscribed topic suffix.
+    schemas: BTreeMap<String, String>,
+    /// Payloads received per topic suffix.
+    received: BTreeMap<String, Vec<Vec<u8>>>,
+    /// Topic suffix of each subscription id.
+    subscriptions: BTreeMap<u32, String>,
+}
 
-    let wanted = ["joint_state", "transforms", "telemetry"];
-    // subscription id -> (topic suffix, schema name)
-    let mut subscriptions: BTreeMap<u32, (&str, String)> = BTreeMap::new();
-    let mut received: BTreeMap<&str, Vec<Vec<u8>>> = BTreeMap::new();
-    let mut server_info = None;
+/// Subscribes to `/pointwise/scara/{w}` for each `w` of `wanted` as the
+/// server advertises them and reads until each has `min_each` messages (or
+/// 30 s pass, or the server closes).
+fn receive(
+    socket: &mut WebSocket<MaybeTlsStream<TcpStream>>,
+    wanted: &[&str],
+    min_each: usize,
+) -> Received {
+    let mut out = Received {
+        server_info: None,
+        schemas: BTreeMap::new(),
+        received: BTreeMap::new(),
+        subscriptions: BTreeMap::new(),
+    };
+    receive_more(socket, wanted, min_each, &mut out);
+    out
+}
+
+/// [`receive`] on a connection that has already received `out`.
+fn receive_more(
+    socket: &mut WebSocket<MaybeTlsStream<TcpStream>>,
+    wanted: &[&str],
+    min_each: usize,
+    out: &mut Received,
+) {
+    let subscriptions = &mut out.subscriptions;
     let started = Instant::now();
     while started.elapsed() < Duration::from_secs(30) {
         let enough = wanted
             .iter()
-            .all(|w| received.get(w).is_some_and(|v| v.len() >= 100));
+            .all(|w| out.received.get(*w).is_some_and(|v| v.len() >= min_each));
         if enough {
             break;
         }
@@ -112,13 +124,13 @@ fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_ru
             {
                 continue
             }
-            Err(e) => panic!("the connection failed: {e}"),
+            Err(_) => break,
         };
         match message {
             Message::Text(text) => {
                 let v: serde_json::Value = serde_json::from_str(&text).unwrap();
                 match v["op"].as_str() {
-                    Some("serverInfo") => server_info = Some(v),
+                    Some("serverInfo") => out.server_info = Some(v),
                     Some("advertise") => {
                         let mut subscribe = Vec::new();
                         for c in v["channels"].as_array().unwrap() {
@@ -126,8 +138,11 @@ fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_ru
                             for w in wanted {
                                 if topic == format!("/pointwise/scara/{w}") {
                                     let id = subscriptions.len() as u32 + 1;
-                                    subscriptions
-                                        .insert(id, (w, c["schemaName"].as_str().unwrap().into()));
+                                    subscriptions.insert(id, w.to_string());
+                                    out.schemas.insert(
+                                        w.to_string(),
+                                        c["schemaName"].as_str().unwrap().into(),
+                                    );
                                     subscribe.push(serde_json::json!({
                                         "id": id, "channelId": c["id"]
                                     }));
@@ -153,30 +168,54 @@ fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_ru
                 let id = u32::from_le_bytes(data[1..5].try_into().unwrap());
                 let time = u64::from_le_bytes(data[5..13].try_into().unwrap());
                 assert!(time > 1_577_836_800_000_000_000, "Unix-epoch log time {time}");
-                let (topic, _) = &subscriptions[&id];
-                received.entry(topic).or_default().push(data[13..].to_vec());
+                let topic = subscriptions[&id].clone();
+                out.received.entry(topic).or_default().push(data[13..].to_vec());
             }
             _ => {}
         }
     }
+}
+
+#[test]
+fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_run() {
+    let _turn = take_turn();
+    let env = TestEnv::new("foxglove-live");
+    let cfg = env.config("live.toml", "realtime", LIVE_RUN);
+    let port = free_port();
+    let mut launch = Daemon::spawn(
+        "launch --foxglove",
+        Command::new(pointwise_bin())
+            .args(["launch", "--config"])
+            .arg(&cfg)
+            .arg(format!("--foxglove=127.0.0.1:{port}")),
+    );
+    let mut socket = match connect(port, Duration::from_secs(20), &mut launch) {
+        Ok(s) => s,
+        Err(e) => {
+            let out = launch.wait(Duration::from_secs(30));
+            panic!("{e}; launch: {}", String::from_utf8_lossy(&out.stderr));
+        }
+    };
+
+    let wanted = ["joint_state", "transforms", "telemetry"];
+    let live = receive(&mut socket, &wanted, 100);
+    let (server_info, subscriptions, received) = (live.server_info, live.schemas, live.received);
     let _ = socket.close(None);
     let out = launch.wait(Duration::from_secs(30));
     assert_success("launch --foxglove", &out);
 
     let info = server_info.expect("a serverInfo message");
     assert_eq!(info["name"], "pointwise");
-    let schemas: BTreeMap<&str, &str> = subscriptions
-        .values()
-        .map(|(t, s)| (*t, s.as_str()))
-        .collect();
+    let schemas = subscriptions;
     assert_eq!(schemas["joint_state"], "pointwise.JointState");
+    let received = |w: &str| received.get(w).cloned().unwrap_or_default();
     assert_eq!(schemas["transforms"], "foxglove.FrameTransforms");
     assert_eq!(schemas["telemetry"], "pointwise.Telemetry");
     for w in wanted {
-        let n = received.get(w).map_or(0, Vec::len);
+        let n = received(w).len();
         assert!(n >= 100, "{w}: {n} messages");
     }
-    for payload in &received["telemetry"] {
+    for payload in &received("telemetry") {
         let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
         for j in 0..2 {
             let tau = v["tau_nm"][j].as_f64().unwrap();
@@ -184,12 +223,12 @@ fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_ru
         }
         assert!(v["faults"]["qp_failed"].is_boolean());
     }
-    for payload in &received["joint_state"] {
+    for payload in &received("joint_state") {
         let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
         assert!(v["q_rad"][1].as_f64().unwrap().is_finite());
     }
     // The transforms are protobuf; their frame names are plain bytes in them.
-    let t = &received["transforms"][0];
+    let t = &received("transforms")[0];
     for frame in ["base", "link1", "link2", "tip"] {
         assert!(
             t.windows(frame.len()).any(|w| w == frame.as_bytes()),
@@ -266,4 +305,95 @@ fn every_message_of_a_recording_validates_against_its_schema_in_python() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+#[test]
+fn a_recording_is_read_back_by_info_plot_and_replay() {
+    let _turn = take_turn();
+    let env = TestEnv::new("foxglove-readback");
+    let cfg = env.config(
+        "short.toml",
+        "lockstep",
+        "[realtime]\nfifo_priority = 0\nlock_memory = false\n[timing]\nduration_s = 0.5\n",
+    );
+    let path = env.path("run.mcap");
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--record")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_success("launch --record", &out);
+
+    // info: channels with counts, the lockstep run's 0.5 s of log time, no
+    // drops, the run's configuration.
+    let out = Command::new(pointwise_bin())
+        .arg("info")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_success("info", &out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("complete:  yes"), "{text}");
+    assert!(text.contains("(0.500 s of log time)"), "{text}");
+    let count = |topic: &str| -> u64 {
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("/pointwise/scara/{topic} ")))
+            .unwrap_or_else(|| panic!("no {topic} in {text}"));
+        line.split_whitespace().nth(1).unwrap().parse().unwrap()
+    };
+    assert_eq!(count("telemetry"), 501);
+    assert_eq!(count("transforms"), 501);
+    assert_eq!(count("torque_cmd"), 501);
+    assert!(text.contains("recorder:  dropped 0 "), "{text}");
+    assert!(text.contains("clock lockstep"), "{text}");
+    assert!(text.contains(&format!("prefix = \"{}\"", env.prefix)), "{text}");
+
+    // plot: Fig. 4-7 from the recording's telemetry.
+    let figs = env.path("figs");
+    let out = Command::new(pointwise_bin())
+        .arg("plot")
+        .arg(&path)
+        .arg("--out")
+        .arg(&figs)
+        .output()
+        .unwrap();
+    assert_success("plot FILE.mcap", &out);
+    for stem in ["fig4_tip_path", "fig5_gains", "fig6_xy_errors", "fig7_torques"] {
+        for ext in ["png", "svg"] {
+            let f = figs.join(format!("{stem}.{ext}"));
+            assert!(f.metadata().is_ok_and(|m| m.len() > 1000), "{}", f.display());
+        }
+    }
+
+    // replay: the same channels and messages, live.
+    let port = free_port();
+    let mut replay = Daemon::spawn(
+        "replay",
+        Command::new(pointwise_bin())
+            .arg("replay")
+            .arg(&path)
+            .arg(format!("--live=127.0.0.1:{port}")),
+    );
+    let mut socket = match connect(port, Duration::from_secs(20), &mut replay) {
+        Ok(s) => s,
+        Err(e) => {
+            let out = replay.wait(Duration::from_secs(30));
+            panic!("{e}; replay: {}", String::from_utf8_lossy(&out.stderr));
+        }
+    };
+    let mut live = receive(&mut socket, &["telemetry", "scene"], 1);
+    // The replay goes on to the file's end; read what else comes.
+    receive_more(&mut socket, &["telemetry"], 400, &mut live);
+    let _ = socket.close(None);
+    let out = replay.wait(Duration::from_secs(30));
+    assert_success("replay", &out);
+    assert_eq!(live.schemas["telemetry"], "pointwise.Telemetry");
+    assert_eq!(live.schemas["scene"], "foxglove.SceneUpdate");
+    let telemetry = live.received["telemetry"].len();
+    assert!((400..=501).contains(&telemetry), "{telemetry} telemetry records replayed");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("replay: "), "{stderr}");
 }

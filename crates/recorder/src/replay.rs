@@ -12,6 +12,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+/// Pause between the first client's arrival and the first message, for it
+/// to subscribe to the advertised channels.
+pub const SUBSCRIBE_GRACE: Duration = Duration::from_millis(300);
+
 /// How to replay.
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
@@ -97,11 +101,38 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
         path: options.file.clone(),
         source,
     };
+    // Every channel first, so a client sees (and can subscribe to) all of
+    // them before the first message goes out.
     let ctx = Context::new();
+    let mut channels: BTreeMap<u16, Arc<RawChannel>> = BTreeMap::new();
+    for message in MessageStream::new(&bytes).map_err(mcap_err)? {
+        let message = message.map_err(mcap_err)?;
+        let c = &message.channel;
+        if channels.contains_key(&c.id) {
+            continue;
+        }
+        let mut builder = ctx
+            .channel_builder(&c.topic)
+            .message_encoding(&c.message_encoding)
+            .metadata(c.metadata.clone());
+        if let Some(s) = &c.schema {
+            builder = builder.schema(Schema::new(
+                &s.name,
+                &s.encoding,
+                s.data.clone().into_owned(),
+            ));
+        }
+        let raw = builder.build_raw().map_err(|source| ReplayError::Channel {
+            topic: c.topic.clone(),
+            source,
+        })?;
+        channels.insert(c.id, raw);
+    }
     let server = start_live(&ctx, options.live).map_err(ReplayError::Live)?;
     eprintln!(
-        "replay: serving {} on ws://{}:{} (Foxglove: Open connection, Foxglove WebSocket)",
+        "replay: serving {} ({} channels) on ws://{}:{} (Foxglove: Open connection, Foxglove WebSocket)",
         options.file.display(),
+        channels.len(),
         options.live.ip(),
         server.port()
     );
@@ -113,8 +144,9 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
             }
             std::thread::sleep(Duration::from_millis(20));
         }
+        // Time for the client to subscribe to what it was advertised.
+        std::thread::sleep(SUBSCRIBE_GRACE);
     }
-    let mut channels: BTreeMap<u16, Arc<RawChannel>> = BTreeMap::new();
     let mut stats = ReplayStats::default();
     let started = Instant::now();
     let mut first_log_ns: Option<u64> = None;
@@ -123,28 +155,8 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
             break;
         }
         let message = message.map_err(mcap_err)?;
-        let channel = match channels.get(&message.channel.id) {
-            Some(c) => c.clone(),
-            None => {
-                let c = &message.channel;
-                let mut builder = ctx
-                    .channel_builder(&c.topic)
-                    .message_encoding(&c.message_encoding)
-                    .metadata(c.metadata.clone());
-                if let Some(s) = &c.schema {
-                    builder = builder.schema(Schema::new(
-                        &s.name,
-                        &s.encoding,
-                        s.data.clone().into_owned(),
-                    ));
-                }
-                let raw = builder.build_raw().map_err(|source| ReplayError::Channel {
-                    topic: c.topic.clone(),
-                    source,
-                })?;
-                channels.insert(c.id, raw.clone());
-                raw
-            }
+        let Some(channel) = channels.get(&message.channel.id) else {
+            continue;
         };
         let first = *first_log_ns.get_or_insert(message.log_time);
         let due = Duration::from_secs_f64(
