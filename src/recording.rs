@@ -50,7 +50,11 @@ impl fmt::Display for RecordingError {
         match self {
             Self::Io { path, source } => write!(f, "cannot read {}: {source}", path.display()),
             Self::Mcap { path, source } => {
-                write!(f, "{} is not a readable MCAP file: {source}", path.display())
+                write!(
+                    f,
+                    "{} is not a readable MCAP file: {source}",
+                    path.display()
+                )
             }
             Self::BadTelemetry { path, message } => {
                 write!(f, "{}: bad telemetry message: {message}", path.display())
@@ -143,7 +147,8 @@ pub fn info(path: &Path) -> Result<RecordingInfo, RecordingError> {
                 schemas.insert(header.id, (header.name, header.encoding));
             }
             Record::Channel(c) => {
-                let (schema, schema_encoding) = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                let (schema, schema_encoding) =
+                    schemas.get(&c.schema_id).cloned().unwrap_or_default();
                 info.channels.entry(c.id).or_insert(ChannelInfo {
                     topic: c.topic,
                     schema,

@@ -110,7 +110,12 @@ fn the_controller_and_plant_binaries_have_no_foxglove_sdk_and_no_tokio() {
     for package in ["pointwise", "plant-sim", "pointwise-driver"] {
         assert_none_of(
             package,
-            &["foxglove", "tokio", "tokio-tungstenite", "pointwise-recorder"],
+            &[
+                "foxglove",
+                "tokio",
+                "tokio-tungstenite",
+                "pointwise-recorder",
+            ],
         );
     }
     let recorder = dependencies_of("pointwise-recorder");

@@ -39,7 +39,9 @@ fn connect(
 ) -> Result<WebSocket<MaybeTlsStream<TcpStream>>, String> {
     let started = Instant::now();
     loop {
-        let mut request = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+        let mut request = format!("ws://127.0.0.1:{port}")
+            .into_client_request()
+            .unwrap();
         // The Foxglove SDK 0.30 server negotiates the v1 protocol under its
         // current name, `foxglove.sdk.v1` (the messages of the former
         // `foxglove.websocket.v1`: serverInfo, advertise with inline
@@ -56,7 +58,8 @@ fn connect(
                     "foxglove.sdk.v1"
                 );
                 if let MaybeTlsStream::Plain(s) = socket.get_ref() {
-                    s.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+                    s.set_read_timeout(Some(Duration::from_millis(200)))
+                        .unwrap();
                 }
                 return Ok(socket);
             }
@@ -167,9 +170,15 @@ fn receive_more(
                 }
                 let id = u32::from_le_bytes(data[1..5].try_into().unwrap());
                 let time = u64::from_le_bytes(data[5..13].try_into().unwrap());
-                assert!(time > 1_577_836_800_000_000_000, "Unix-epoch log time {time}");
+                assert!(
+                    time > 1_577_836_800_000_000_000,
+                    "Unix-epoch log time {time}"
+                );
                 let topic = subscriptions[&id].clone();
-                out.received.entry(topic).or_default().push(data[13..].to_vec());
+                out.received
+                    .entry(topic)
+                    .or_default()
+                    .push(data[13..].to_vec());
             }
             _ => {}
         }
@@ -273,8 +282,15 @@ fn every_message_of_a_recording_validates_against_its_schema_in_python() {
         .output()
         .unwrap();
     assert_success("launch --record", &out);
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/python/validate_recording.py");
-    let out = Command::new("python3").arg(script).arg(&path).output().unwrap();
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/python/validate_recording.py"
+    );
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(&path)
+        .output()
+        .unwrap();
     assert_success("validate_recording.py", &out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let by_schema = &v["by_schema"];
@@ -283,7 +299,10 @@ fn every_message_of_a_recording_validates_against_its_schema_in_python() {
     assert_eq!(by_schema["foxglove.FrameTransforms"], 501, "{v}");
     assert_eq!(by_schema["foxglove.PoseInFrame"], 1002, "{v}");
     assert!(by_schema["foxglove.SceneUpdate"].as_u64() >= Some(1), "{v}");
-    assert!(by_schema["pointwise.JointState"].as_u64() >= Some(501), "{v}");
+    assert!(
+        by_schema["pointwise.JointState"].as_u64() >= Some(501),
+        "{v}"
+    );
     assert_eq!(v["messages"], v["validated"]);
 
     // An independent validator must also say no: a message with a field
@@ -298,8 +317,14 @@ fn every_message_of_a_recording_validates_against_its_schema_in_python() {
         path.display().to_string(),
         corrupt.display().to_string()
     );
-    let out = Command::new("python3").args(["-c", &check]).output().unwrap();
-    assert!(!out.status.success(), "an incomplete telemetry message validated");
+    let out = Command::new("python3")
+        .args(["-c", &check])
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success(),
+        "an incomplete telemetry message validated"
+    );
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("is a required property"),
         "{}",
@@ -340,7 +365,10 @@ fn a_recording_is_read_back_by_info_plot_and_replay() {
     let count = |topic: &str| -> u64 {
         let line = text
             .lines()
-            .find(|l| l.trim_start().starts_with(&format!("/pointwise/scara/{topic} ")))
+            .find(|l| {
+                l.trim_start()
+                    .starts_with(&format!("/pointwise/scara/{topic} "))
+            })
             .unwrap_or_else(|| panic!("no {topic} in {text}"));
         line.split_whitespace().nth(1).unwrap().parse().unwrap()
     };
@@ -349,7 +377,10 @@ fn a_recording_is_read_back_by_info_plot_and_replay() {
     assert_eq!(count("torque_cmd"), 501);
     assert!(text.contains("recorder:  dropped 0 "), "{text}");
     assert!(text.contains("clock lockstep"), "{text}");
-    assert!(text.contains(&format!("prefix = \"{}\"", env.prefix)), "{text}");
+    assert!(
+        text.contains(&format!("prefix = \"{}\"", env.prefix)),
+        "{text}"
+    );
 
     // plot: Fig. 4-7 from the recording's telemetry.
     let figs = env.path("figs");
@@ -361,10 +392,19 @@ fn a_recording_is_read_back_by_info_plot_and_replay() {
         .output()
         .unwrap();
     assert_success("plot FILE.mcap", &out);
-    for stem in ["fig4_tip_path", "fig5_gains", "fig6_xy_errors", "fig7_torques"] {
+    for stem in [
+        "fig4_tip_path",
+        "fig5_gains",
+        "fig6_xy_errors",
+        "fig7_torques",
+    ] {
         for ext in ["png", "svg"] {
             let f = figs.join(format!("{stem}.{ext}"));
-            assert!(f.metadata().is_ok_and(|m| m.len() > 1000), "{}", f.display());
+            assert!(
+                f.metadata().is_ok_and(|m| m.len() > 1000),
+                "{}",
+                f.display()
+            );
         }
     }
 
@@ -393,7 +433,10 @@ fn a_recording_is_read_back_by_info_plot_and_replay() {
     assert_eq!(live.schemas["telemetry"], "pointwise.Telemetry");
     assert_eq!(live.schemas["scene"], "foxglove.SceneUpdate");
     let telemetry = live.received["telemetry"].len();
-    assert!((400..=501).contains(&telemetry), "{telemetry} telemetry records replayed");
+    assert!(
+        (400..=501).contains(&telemetry),
+        "{telemetry} telemetry records replayed"
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("replay: "), "{stderr}");
 }

@@ -157,7 +157,11 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
             expect("transforms", "foxglove.FrameTransforms"),
         ]
     );
-    for s in summary.schemas.values().filter(|s| s.encoding == "jsonschema") {
+    for s in summary
+        .schemas
+        .values()
+        .filter(|s| s.encoding == "jsonschema")
+    {
         let schema: serde_json::Value = serde_json::from_slice(&s.data).unwrap();
         assert_eq!(schema["type"], "object", "{}", s.name);
         let properties = schema["properties"].as_object().unwrap();
@@ -208,7 +212,10 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
                 );
             }
             assert_eq!(publish_time, log_time);
-            assert!(v["publish_time_ns"].as_u64().unwrap() > 0, "monotonic stamp kept");
+            assert!(
+                v["publish_time_ns"].as_u64().unwrap() > 0,
+                "monotonic stamp kept"
+            );
             k += 1;
         }
         if topic.ends_with("/telemetry") {
@@ -219,7 +226,11 @@ fn launch_records_every_message_with_schemas_and_the_exact_torques() {
             assert_eq!(v["actual_tip_m"]["y"].as_f64().unwrap(), row[4]);
             assert_eq!(publish_time, log_time);
             let since_start = (log_time - first_log_time) as f64 * 1e-9;
-            assert!((since_start - row[0]).abs() < 1e-6, "{since_start} vs t = {}", row[0]);
+            assert!(
+                (since_start - row[0]).abs() < 1e-6,
+                "{since_start} vs t = {}",
+                row[0]
+            );
         }
     }
     assert_eq!(k, rows.len());

@@ -40,7 +40,12 @@ pub fn run(args: &InfoArgs) -> CliResult {
     }
     println!("messages:  {}", info.messages());
     println!("channels:");
-    let width = info.channels.values().map(|c| c.topic.len()).max().unwrap_or(0);
+    let width = info
+        .channels
+        .values()
+        .map(|c| c.topic.len())
+        .max()
+        .unwrap_or(0);
     for c in info.channels.values() {
         println!(
             "  {:width$}  {:>8}  {} ({} / {})",

@@ -12,6 +12,9 @@ use std::process::Command;
 /// the parent process and the exit status are the recorder's own.
 pub fn run(subcommand: &str, args: &RecorderArgs) -> CliResult {
     let recorder = sibling_binary(RECORDER_BINARY)?;
-    let error = Command::new(&recorder).arg(subcommand).args(&args.args).exec();
+    let error = Command::new(&recorder)
+        .arg(subcommand)
+        .args(&args.args)
+        .exec();
     Err(format!("cannot run {}: {error}", recorder.display()).into())
 }

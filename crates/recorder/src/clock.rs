@@ -62,8 +62,8 @@ impl TimeBase {
         match self {
             Self::Realtime {
                 unix_minus_monotonic_ns,
-            } => (i128::from(monotonic_ns) + *unix_minus_monotonic_ns).clamp(0, i128::from(u64::MAX))
-                as u64,
+            } => (i128::from(monotonic_ns) + *unix_minus_monotonic_ns)
+                .clamp(0, i128::from(u64::MAX)) as u64,
             Self::Lockstep { start_unix_ns } => {
                 let start = *start_unix_ns.get_or_insert(arrived_unix_ns.saturating_sub(sim_ns));
                 start.saturating_add(sim_ns)

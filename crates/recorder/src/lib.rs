@@ -368,7 +368,6 @@ impl RecordOptions {
     }
 }
 
-
 impl ChannelStats {
     /// Accounts for one received message with publisher sequence `sequence`:
     /// a jump forward counts the skipped sequences as dropped; the same

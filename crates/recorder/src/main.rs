@@ -56,7 +56,9 @@ fn parse_buffer(s: &str) -> Result<usize, String> {
 fn parse_rate(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 && v <= 1e6 => Ok(v),
-        _ => Err(format!("{s:?} must be a playback rate above 0 (1 = as recorded)")),
+        _ => Err(format!(
+            "{s:?} must be a playback rate above 0 (1 = as recorded)"
+        )),
     }
 }
 

@@ -395,7 +395,9 @@ mod tests {
         let Some(fields) = value.as_object() else {
             return;
         };
-        let props = schema["properties"].as_object().unwrap_or_else(|| panic!("{at}"));
+        let props = schema["properties"]
+            .as_object()
+            .unwrap_or_else(|| panic!("{at}"));
         let required: Vec<&str> = schema["required"]
             .as_array()
             .unwrap_or_else(|| panic!("{at} has no required list"))
@@ -406,7 +408,10 @@ mod tests {
         assert_eq!(props.len(), fields.len(), "{at}");
         for (name, v) in fields {
             assert!(props.contains_key(name), "{at}.{name} not in the schema");
-            assert!(required.contains(&name.as_str()), "{at}.{name} not required");
+            assert!(
+                required.contains(&name.as_str()),
+                "{at}.{name} not required"
+            );
             every_field_required(&props[name], v, &format!("{at}.{name}"));
         }
     }

@@ -75,7 +75,11 @@ impl fmt::Display for ReplayError {
         match self {
             Self::Io { path, source } => write!(f, "cannot read {}: {source}", path.display()),
             Self::Mcap { path, source } => {
-                write!(f, "{} is not a readable MCAP file: {source}", path.display())
+                write!(
+                    f,
+                    "{} is not a readable MCAP file: {source}",
+                    path.display()
+                )
             }
             Self::Channel { topic, source } => {
                 write!(f, "cannot re-create channel {topic}: {source}")

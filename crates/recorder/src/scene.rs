@@ -7,7 +7,7 @@
 //! layer places that file's links on these transforms.
 
 use foxglove::messages::{
-    log, line_primitive, Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Log,
+    line_primitive, log, Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Log,
     Point3, Pose, PoseInFrame, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
     Vector3,
 };
@@ -119,7 +119,11 @@ fn link_entity(id: &str, frame: &str, length_m: f64, rgb: Color, time_ns: u64) -
                 position: Some(vector(0.0, 0.0, 0.0)),
                 orientation: Some(about_z(0.0)),
             }),
-            size: Some(vector(1.5 * LINK_WIDTH_M, 1.5 * LINK_WIDTH_M, 1.5 * LINK_WIDTH_M)),
+            size: Some(vector(
+                1.5 * LINK_WIDTH_M,
+                1.5 * LINK_WIDTH_M,
+                1.5 * LINK_WIDTH_M,
+            )),
             color: Some(color(0.2, 0.2, 0.2)),
         }],
         ..SceneEntity::default()
@@ -164,8 +168,20 @@ pub fn scene(arm: &ScaraParams, path: &AnyPath, time_ns: u64) -> SceneUpdate {
     SceneUpdate {
         deletions: Vec::new(),
         entities: vec![
-            link_entity("link1", LINK1_FRAME, arm.l1_m, color(0.2, 0.4, 0.9), time_ns),
-            link_entity("link2", LINK2_FRAME, arm.l2_m, color(0.9, 0.5, 0.1), time_ns),
+            link_entity(
+                "link1",
+                LINK1_FRAME,
+                arm.l1_m,
+                color(0.2, 0.4, 0.9),
+                time_ns,
+            ),
+            link_entity(
+                "link2",
+                LINK2_FRAME,
+                arm.l2_m,
+                color(0.9, 0.5, 0.1),
+                time_ns,
+            ),
             desired_path,
         ],
     }
@@ -220,11 +236,15 @@ mod tests {
         for q in [[0.0, 0.0], [0.3, 1.2], [-2.0, 2.9], [3.0, -0.5]] {
             let t = frame_transforms(&arm, q, 5);
             let tip = tip_of(&t);
-            let expected = model.forward_kinematics(&pointwise_core::model::Joint2::new(q[0], q[1]));
+            let expected =
+                model.forward_kinematics(&pointwise_core::model::Joint2::new(q[0], q[1]));
             assert!((tip[0] - expected[0]).abs() < 1e-12, "{q:?}");
             assert!((tip[1] - expected[1]).abs() < 1e-12, "{q:?}");
             assert_eq!(
-                t.transforms.iter().map(|f| f.child_frame_id.as_str()).collect::<Vec<_>>(),
+                t.transforms
+                    .iter()
+                    .map(|f| f.child_frame_id.as_str())
+                    .collect::<Vec<_>>(),
                 [LINK1_FRAME, LINK2_FRAME, TIP_FRAME]
             );
         }
@@ -236,6 +256,37 @@ mod tests {
         for f in &t.transforms {
             let r = f.rotation.as_ref().unwrap();
             assert_eq!((r.z, r.w), (0.0, 1.0));
+        }
+    }
+
+    fn any_float() -> impl proptest::strategy::Strategy<Value = f64> {
+        use proptest::prelude::*;
+        prop_oneof![
+            -1e6..1e6f64,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            any::<f64>(),
+        ]
+    }
+
+    proptest::proptest! {
+        /// Whatever a (bad) state holds, the frames and poses a viewer gets
+        /// are finite, with unit quaternions.
+        #[test]
+        fn transforms_and_poses_are_finite_for_any_state(
+            q1 in any_float(), q2 in any_float(), x in any_float(), y in any_float()
+        ) {
+            let t = frame_transforms(&ScaraParams::PAPER, [q1, q2], 1);
+            for f in &t.transforms {
+                let r = f.rotation.as_ref().unwrap();
+                let d = f.translation.as_ref().unwrap();
+                proptest::prop_assert!([r.x, r.y, r.z, r.w, d.x, d.y, d.z].iter().all(|v| v.is_finite()));
+                let norm = (r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w).sqrt();
+                proptest::prop_assert!((norm - 1.0).abs() < 1e-12);
+            }
+            let p = tip_pose([x, y], 1).pose.unwrap().position.unwrap();
+            proptest::prop_assert!(p.x.is_finite() && p.y.is_finite());
         }
     }
 

@@ -359,8 +359,16 @@ impl Recording {
         log_time_ns: u64,
     ) -> Result<(), RecordError> {
         let before = before.unwrap_or_default();
-        let raised: Vec<_> = now.iter().filter(|n| !before.contains(n)).copied().collect();
-        let cleared: Vec<_> = before.iter().filter(|n| !now.contains(n)).copied().collect();
+        let raised: Vec<_> = now
+            .iter()
+            .filter(|n| !before.contains(n))
+            .copied()
+            .collect();
+        let cleared: Vec<_> = before
+            .iter()
+            .filter(|n| !now.contains(n))
+            .copied()
+            .collect();
         if raised.is_empty() && cleared.is_empty() {
             return Ok(());
         }
@@ -434,9 +442,11 @@ impl Recording {
     /// scene when it is due, and a log line when the fault bits change.
     pub fn telemetry(&mut self, m: &Telemetry, arrived_unix_ns: u64) -> Result<(), RecordError> {
         self.stats.telemetry.observe(m.sequence);
-        let t = self
-            .time
-            .log_time_ns(m.publish_time_ns, sim_ns_of_seconds(m.time_s), arrived_unix_ns);
+        let t = self.time.log_time_ns(
+            m.publish_time_ns,
+            sim_ns_of_seconds(m.time_s),
+            arrived_unix_ns,
+        );
         self.log(|c| &c.telemetry, &TelemetryMessage::from(m), t)?;
         let transforms = scene::frame_transforms(&self.view.arm, m.q_rad, t);
         self.log(|c| &c.transforms, &transforms, t)?;
@@ -483,7 +493,9 @@ impl Recording {
 
     /// What the file holds for certain: the state after the last flush.
     pub fn flushed(&self) -> Flushed {
-        self.file.as_ref().map_or_else(Flushed::default, |f| f.flushed)
+        self.file
+            .as_ref()
+            .map_or_else(Flushed::default, |f| f.flushed)
     }
 
     /// Declares that recording started before the publishers: the first
@@ -536,7 +548,10 @@ impl Recording {
 }
 
 /// Starts the SDK's WebSocket server for `ctx` on `addr`.
-pub fn start_live(ctx: &Arc<Context>, addr: SocketAddr) -> Result<WebSocketServerHandle, RecordError> {
+pub fn start_live(
+    ctx: &Arc<Context>,
+    addr: SocketAddr,
+) -> Result<WebSocketServerHandle, RecordError> {
     ctx.websocket_server()
         .name("pointwise")
         .bind(addr.ip().to_string(), addr.port())

@@ -9,10 +9,8 @@ use std::path::{Path, PathBuf};
 const OFFSET_NS: i128 = 1_765_000_000_000_000_000;
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "pointwise-recorder-{name}-{}",
-        std::process::id()
-    ));
+    let dir =
+        std::env::temp_dir().join(format!("pointwise-recorder-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join("run.mcap")
 }
@@ -120,9 +118,8 @@ fn a_finished_file_has_summary_channels_schemas_metadata_and_unix_times() {
     topics.sort();
     let t = Topics::new("scara");
     let json = |topic: String, name: &str| (topic, name.into(), "jsonschema".into(), "json".into());
-    let proto = |topic: String, name: &str| {
-        (topic, name.into(), "protobuf".into(), "protobuf".into())
-    };
+    let proto =
+        |topic: String, name: &str| (topic, name.into(), "protobuf".into(), "protobuf".into());
     let mut expected = vec![
         json(t.joint_state, "pointwise.JointState"),
         json(t.telemetry, "pointwise.Telemetry"),
@@ -239,7 +236,11 @@ fn fault_changes_become_log_lines() {
     assert_eq!(logs.len(), 2, "raised once, cleared once");
     // The protobuf strings are readable in the bytes.
     let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
-    assert!(text(&logs[0]).contains("set qp_failed"), "{}", text(&logs[0]));
+    assert!(
+        text(&logs[0]).contains("set qp_failed"),
+        "{}",
+        text(&logs[0])
+    );
     assert!(text(&logs[1]).contains("cleared qp_failed"));
     let _ = std::fs::remove_dir_all(path.parent().unwrap());
 }
@@ -264,7 +265,11 @@ fn after_a_kill_everything_up_to_the_last_flush_is_readable() {
         m.unwrap_or_else(|e| panic!("complete MCAP up to the flush: {e}"));
         ok += 1;
     }
-    assert_eq!(ok, 40 * PER_CYCLE + 1, "every message up to the flush, nothing after");
+    assert_eq!(
+        ok,
+        40 * PER_CYCLE + 1,
+        "every message up to the flush, nothing after"
+    );
     let _ = std::fs::remove_dir_all(path.parent().unwrap());
 }
 
@@ -274,7 +279,8 @@ fn a_live_only_recording_writes_no_file_and_serves_on_a_port() {
         file: None,
         live: Some("127.0.0.1:0".parse().unwrap()),
     };
-    let mut rec = Recording::create("scara", &outputs, view(), realtime(), BTreeMap::new()).unwrap();
+    let mut rec =
+        Recording::create("scara", &outputs, view(), realtime(), BTreeMap::new()).unwrap();
     assert!(rec.live_port().is_some_and(|p| p != 0));
     feed(&mut rec, 0, 2);
     assert_eq!(rec.stats().messages_written, 2 * PER_CYCLE + 1);
