@@ -206,10 +206,10 @@ pub fn telemetry_trace(path: &Path) -> Result<Vec<TraceRow>, RecordingError> {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, header.name);
             }
-            Record::Channel(c) => {
-                if schemas.get(&c.schema_id).map(String::as_str) == Some("pointwise.Telemetry") {
-                    telemetry_channels.push(c.id);
-                }
+            Record::Channel(c)
+                if schemas.get(&c.schema_id).map(String::as_str) == Some("pointwise.Telemetry") =>
+            {
+                telemetry_channels.push(c.id);
             }
             Record::Message { header, data } if telemetry_channels.contains(&header.channel_id) => {
                 let v: serde_json::Value =

@@ -51,6 +51,8 @@
 //! saying the disk is full and how much the file holds
 //! ([`RecordError::DiskFull`]).
 
+#![warn(missing_docs)]
+
 pub mod clock;
 pub mod file;
 pub mod messages;

@@ -418,8 +418,10 @@ mod tests {
 
     #[test]
     fn derived_schemas_require_every_field_and_nothing_else() {
-        let mut t = Telemetry::default();
-        t.fault_flags = fault::OVERRUN | fault::TRACKING_LOST;
+        let t = Telemetry {
+            fault_flags: fault::OVERRUN | fault::TRACKING_LOST,
+            ..Telemetry::default()
+        };
         let cases = [
             (
                 schema::<JointStateMessage>(),
