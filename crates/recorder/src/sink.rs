@@ -47,6 +47,9 @@ pub const RECORDER_METADATA: &str = "pointwise.recorder";
 /// Interval between two scene messages (Unix ns of log time): a live viewer
 /// that connects later gets the links and the path within this long.
 pub const SCENE_INTERVAL_NS: u64 = 1_000_000_000;
+/// Joint-state times kept to stamp the commands that answer them (count):
+/// two subscriber buffers' worth.
+pub const STATE_TIMES_KEPT: usize = 2 * crate::DEFAULT_BUFFER;
 /// The live server's default address.
 pub const DEFAULT_LIVE_ADDR: &str = "127.0.0.1:8765";
 
@@ -181,9 +184,10 @@ pub struct Recording {
     time: TimeBase,
     view: ArmView,
     stats: RecorderStats,
-    /// Sequence and simulated time of the last joint state (for the
-    /// lockstep time of the commands that answer it).
-    last_state: Option<(u64, u64)>,
+    /// Simulated time of the recent joint states by sequence (for the
+    /// lockstep time of the commands that answer them), at most
+    /// [`STATE_TIMES_KEPT`].
+    state_times: BTreeMap<u64, u64>,
     last_flags: LastFlags,
     last_scene_ns: Option<u64>,
     /// Log times of the first and the last message written (ns).
@@ -255,7 +259,7 @@ impl Recording {
             time,
             view,
             stats: RecorderStats::default(),
-            last_state: None,
+            state_times: BTreeMap::new(),
             last_flags: LastFlags::default(),
             last_scene_ns: None,
             log_times_ns: None,
@@ -390,7 +394,10 @@ impl Recording {
     /// Records a joint state received at `arrived_unix_ns`.
     pub fn joint_state(&mut self, m: &JointState, arrived_unix_ns: u64) -> Result<(), RecordError> {
         self.stats.joint_state.observe(m.sequence);
-        self.last_state = Some((m.sequence, m.plant_time_ns));
+        self.state_times.insert(m.sequence, m.plant_time_ns);
+        while self.state_times.len() > STATE_TIMES_KEPT {
+            self.state_times.pop_first();
+        }
         let t = self
             .time
             .log_time_ns(m.publish_time_ns, m.plant_time_ns, arrived_unix_ns);
@@ -410,17 +417,20 @@ impl Recording {
     }
 
     /// Records a torque command received at `arrived_unix_ns`; in lockstep
-    /// it is filed under the simulated time of the state it answers.
+    /// it is filed under the simulated time of the state it answers (or of
+    /// the newest state, when that one is no longer known).
     pub fn torque_command(
         &mut self,
         m: &TorqueCommand,
         arrived_unix_ns: u64,
     ) -> Result<(), RecordError> {
         self.stats.torque_cmd.observe(m.sequence);
-        let sim_ns = match self.last_state {
-            Some((_, plant_ns)) => plant_ns,
-            None => 0,
-        };
+        let sim_ns = self
+            .state_times
+            .get(&m.state_sequence)
+            .or_else(|| self.state_times.values().next_back())
+            .copied()
+            .unwrap_or(0);
         let t = self
             .time
             .log_time_ns(m.publish_time_ns, sim_ns, arrived_unix_ns);

@@ -287,3 +287,39 @@ fn a_live_only_recording_writes_no_file_and_serves_on_a_port() {
     rec.finish().unwrap();
     let _ = JointStateMessage::from(&JointState::default());
 }
+
+#[test]
+fn lockstep_commands_take_the_time_of_the_state_they_answer_even_drained_late() {
+    let path = scratch("lockstep-commands");
+    let mut rec = create(
+        &path,
+        TimeBase::Lockstep {
+            start_unix_ns: None,
+        },
+    )
+    .unwrap();
+    let arrived = 1_765_000_000_000_000_000;
+    // The recorder drains three states before the three commands that
+    // answer them.
+    let states: Vec<JointState> = (0..3)
+        .map(|k| JointState::new(k, k * 1_000_000, [0.1, 0.2], [0.0, 0.0]))
+        .collect();
+    for s in &states {
+        rec.joint_state(s, arrived).unwrap();
+    }
+    for (k, s) in states.iter().enumerate() {
+        let c = TorqueCommand::new(k as u64 + 1, 0, s, BoundedTorque::ZERO);
+        rec.torque_command(&c, arrived + 5).unwrap();
+    }
+    rec.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut times = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic.ends_with("torque_cmd") {
+            times.push(m.log_time - arrived);
+        }
+    }
+    assert_eq!(times, [0, 1_000_000, 2_000_000]);
+    let _ = std::fs::remove_dir_all(path.parent().unwrap());
+}
