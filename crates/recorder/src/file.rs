@@ -29,6 +29,8 @@
 use std::fs::File;
 use std::io::{self, Seek, SeekFrom, Write};
 use std::os::unix::fs::FileExt;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 
 /// `DataEnd` (opcode, length 4, CRC 0), `Footer` (opcode, length 20, no
 /// summary, no summary offsets, CRC 0) and the closing magic: 50 bytes.
@@ -60,6 +62,9 @@ pub struct FlushFile {
     committed: u64,
     /// The OS error of a failed write: every later write fails with it.
     failed: Option<i32>,
+    /// `pending.len()`, readable by whoever drives the writer that owns
+    /// this file (the Foxglove SDK's MCAP writer keeps it behind a lock).
+    pending_gauge: Arc<AtomicUsize>,
 }
 
 impl FlushFile {
@@ -71,7 +76,19 @@ impl FlushFile {
             pending: Vec::with_capacity(capacity),
             committed: 0,
             failed: None,
+            pending_gauge: Arc::new(AtomicUsize::new(0)),
         }
+    }
+
+    /// A gauge of [`FlushFile::pending`] that stays readable after the file
+    /// was handed to a writer.
+    pub fn pending_gauge(&self) -> Arc<AtomicUsize> {
+        Arc::clone(&self.pending_gauge)
+    }
+
+    fn update_gauge(&self) {
+        self.pending_gauge
+            .store(self.pending.len(), Ordering::Relaxed);
     }
 
     /// Bytes of MCAP data on disk, complete up to the last flush.
@@ -120,6 +137,7 @@ impl Write for FlushFile {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
         self.check()?;
         self.pending.extend_from_slice(buf);
+        self.update_gauge();
         Ok(buf.len())
     }
 
@@ -134,6 +152,7 @@ impl Write for FlushFile {
             Ok(()) => {
                 self.committed += data as u64;
                 self.pending.clear();
+                self.update_gauge();
                 Ok(())
             }
             Err(e) => {

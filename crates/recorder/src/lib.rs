@@ -1,22 +1,28 @@
-//! The recorder: a passive process that subscribes to a robot's joint states,
-//! torque commands and telemetry and writes them to an MCAP file that
-//! Foxglove (or any MCAP reader) opens without custom code.
+//! The pointwise recorder: a passive process that subscribes to a robot's
+//! joint states, torque commands and telemetry and hands them to the
+//! Foxglove SDK, which writes them to an MCAP file, serves them live over
+//! Foxglove's WebSocket protocol, or both. It also replays recordings
+//! ([`replay`]). Its own binary, `pointwise-recorder`, keeps the SDK (and
+//! tokio, which its server needs) out of the controller and plant binaries;
+//! `pointwise record`, `pointwise replay` and `pointwise launch --record /
+//! --foxglove` run it.
 //!
-//! ## What the file holds
-//! | channel                           | schema (`jsonschema`)     | one message per        |
-//! |-----------------------------------|---------------------------|------------------------|
-//! | `/pointwise/<robot>/joint_state`  | `pointwise.JointState`    | joint state received   |
-//! | `/pointwise/<robot>/torque_cmd`   | `pointwise.TorqueCommand` | torque command         |
-//! | `/pointwise/<robot>/telemetry`    | `pointwise.Telemetry`     | control cycle          |
-//! | `/pointwise/<robot>/tip/actual`   | `foxglove.PoseInFrame`    | telemetry record       |
-//! | `/pointwise/<robot>/tip/desired`  | `foxglove.PoseInFrame`    | telemetry record       |
+//! ## What a recording holds
+//! | channel                          | schema                    | one message per      |
+//! |----------------------------------|---------------------------|----------------------|
+//! | `/pointwise/<robot>/joint_state` | `pointwise.JointState`    | joint state          |
+//! | `/pointwise/<robot>/torque_cmd`  | `pointwise.TorqueCommand` | torque command       |
+//! | `/pointwise/<robot>/telemetry`   | `pointwise.Telemetry`     | control cycle        |
+//! | `/pointwise/<robot>/transforms`  | `foxglove.FrameTransforms`| control cycle        |
+//! | `/pointwise/<robot>/tip/actual`  | `foxglove.PoseInFrame`    | control cycle        |
+//! | `/pointwise/<robot>/tip/desired` | `foxglove.PoseInFrame`    | control cycle        |
+//! | `/pointwise/<robot>/scene`       | `foxglove.SceneUpdate`    | first cycle, then 1/s|
+//! | `/pointwise/<robot>/log`         | `foxglove.Log`            | change of a bit set  |
 //!
-//! Messages are JSON (see [`json`]). `log_time` is the receive time,
-//! `publish_time` the sender's `publish_time_ns`, both CLOCK_MONOTONIC in ns
-//! (the `pointwise.run` metadata record gives `unix_minus_monotonic_ns` to
-//! convert). In Foxglove: a Plot panel on `.../telemetry.actual_tip_m.y` with
-//! `.../telemetry.actual_tip_m.x` as its x axis draws the tip path; the 3D
-//! panel draws the `tip/*` poses in frame `base`.
+//! The `pointwise.*` channels are JSON with JSON Schemas derived from the
+//! types ([`messages`]); the `foxglove.*` ones are the SDK's protobuf
+//! messages with their descriptors ([`scene`]). Log and publish times are
+//! Unix-epoch ns ([`clock`]).
 //!
 //! ## It never slows the loop
 //! The recorder only subscribes (buffer [`DEFAULT_BUFFER`] messages per topic,
@@ -45,23 +51,34 @@
 //! saying the disk is full and how much the file holds
 //! ([`RecordError::DiskFull`]).
 
+#![warn(missing_docs)]
+
+pub mod clock;
 pub mod file;
-pub mod json;
-pub mod writer;
+pub mod messages;
+pub mod replay;
+pub mod scene;
+pub mod sink;
 
-pub use writer::{McapSink, Topics};
+pub use sink::{ArmView, Outputs, Recording, Topics};
 
-use crate::config::Config;
-use crate::daemon::stop_requested;
-use crate::ipc::{monotonic_ns, CycleError, IpcError, Observer, ServiceNames, SetupError, Topic};
+use pointwise_driver::config::{Config, Scenario};
+use pointwise_driver::ipc::{CycleError, IpcError, Observer, ServiceNames, SetupError, Topic};
+use pointwise_driver::signals::stop_requested;
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+/// Whether `e` says the filesystem is full (ENOSPC) or the quota used up
+/// (EDQUOT).
+pub fn is_disk_full(e: &std::io::Error) -> bool {
+    matches!(e.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT))
+}
+
 /// Subscriber buffer per topic (messages): the services' maximum, about 4 s
 /// of a 1 kHz loop.
-pub const DEFAULT_BUFFER: usize = crate::ipc::services::MAX_OBSERVER_BUFFER;
+pub const DEFAULT_BUFFER: usize = pointwise_driver::ipc::services::MAX_OBSERVER_BUFFER;
 /// Default interval between flushes (closed chunk + file flush).
 pub const DEFAULT_FLUSH_INTERVAL: Duration = Duration::from_millis(100);
 /// Sleep between two drains of the subscribers.
@@ -79,13 +96,22 @@ pub enum RecordError {
         /// The cause.
         source: std::io::Error,
     },
-    /// The MCAP writer failed.
-    Mcap {
+    /// The Foxglove SDK's MCAP writer failed.
+    Write {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: mcap::McapError,
+        source: foxglove::FoxgloveError,
     },
+    /// The live server could not start (e.g. the address is in use).
+    Live {
+        /// The address asked for.
+        addr: std::net::SocketAddr,
+        /// The cause.
+        source: foxglove::FoxgloveError,
+    },
+    /// The scenario does not describe an arm and a path to draw.
+    Scenario(String),
     /// The disk filled up. The file keeps what it held after the last flush
     /// that fit, as a complete MCAP file without a summary section.
     DiskFull {
@@ -112,9 +138,13 @@ impl fmt::Display for RecordError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Io { path, source } => write!(f, "cannot write {}: {source}", path.display()),
-            Self::Mcap { path, source } => {
+            Self::Write { path, source } => {
                 write!(f, "cannot write MCAP {}: {source}", path.display())
             }
+            Self::Live { addr, source } => {
+                write!(f, "cannot serve Foxglove live on {addr}: {source}")
+            }
+            Self::Scenario(e) => write!(f, "{e}"),
             Self::DiskFull {
                 path,
                 flushed: None,
@@ -138,7 +168,8 @@ impl std::error::Error for RecordError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Io { source, .. } => Some(source),
-            Self::Mcap { source, .. } => Some(source),
+            Self::Write { source, .. } | Self::Live { source, .. } => Some(source),
+            Self::Scenario(_) => None,
             Self::DiskFull { .. } => None,
             Self::Ipc(e) => Some(e),
         }
@@ -301,8 +332,8 @@ impl RecorderStats {
 /// How to record.
 #[derive(Debug, Clone)]
 pub struct RecordOptions {
-    /// The MCAP file to write.
-    pub out: PathBuf,
+    /// The MCAP file to write; `None`: live only.
+    pub out: Option<PathBuf>,
     /// Stop after this long (wall time); `None`: until SIGINT/SIGTERM.
     pub duration: Option<Duration>,
     /// Interval between flushes.
@@ -316,13 +347,16 @@ pub struct RecordOptions {
     /// recorder is never left running alone.
     pub stop_with_parent: bool,
     /// The publishers start after the recorder (see
-    /// [`McapSink::expect_from_start`]).
+    /// [`Recording::expect_from_start`]).
     pub from_start: bool,
+    /// Also serve the channels live to Foxglove on this address.
+    pub live: Option<std::net::SocketAddr>,
 }
 
 impl RecordOptions {
-    /// Defaults for `out`: no duration limit, 100 ms flushes, full buffers.
-    pub fn new(out: PathBuf) -> Self {
+    /// Defaults for `out`: no duration limit, 100 ms flushes, full buffers,
+    /// no live server.
+    pub fn new(out: Option<PathBuf>) -> Self {
         Self {
             out,
             duration: None,
@@ -331,27 +365,45 @@ impl RecordOptions {
             ready_file: None,
             stop_with_parent: false,
             from_start: false,
+            live: None,
         }
     }
 }
 
-fn unix_minus_monotonic_ns() -> i128 {
-    let unix = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i128);
-    unix - i128::from(monotonic_ns())
+impl ChannelStats {
+    /// Accounts for one received message with publisher sequence `sequence`:
+    /// a jump forward counts the skipped sequences as dropped; the same
+    /// sequence again is a re-send (the plant repeats an unanswered state); a
+    /// jump back is a publisher restart. Before the first message, sequences
+    /// below it count as dropped only when [`ChannelStats::expected_first`]
+    /// is set (the recorder started before the publisher).
+    pub fn observe(&mut self, sequence: u64) {
+        self.received += 1;
+        match self.last_sequence {
+            None => {
+                self.first_sequence = Some(sequence);
+                if let Some(first) = self.expected_first {
+                    self.dropped += sequence.saturating_sub(first);
+                }
+            }
+            Some(last) if sequence > last => self.dropped += sequence - last - 1,
+            Some(last) if sequence == last => self.resent += 1,
+            Some(_) => self.restarts += 1,
+        }
+        self.last_sequence = Some(sequence);
+    }
 }
 
-/// Drains `obs` into the sink; returns the count.
+/// Drains `obs` into the recording; returns the count.
 fn drain<T: Topic>(
     obs: &mut Observer<T>,
-    sink: &mut McapSink,
-    write: fn(&mut McapSink, &T, u64) -> Result<(), RecordError>,
+    rec: &mut Recording,
+    write: fn(&mut Recording, &T, u64) -> Result<(), RecordError>,
 ) -> Result<usize, RecordError> {
     let mut failed = None;
     let n = obs.drain(|m| {
         if failed.is_none() {
-            if let Err(e) = write(sink, m, monotonic_ns()) {
+            if let Err(e) = write(rec, m, clock::unix_now_ns()) {
                 failed = Some(e);
             }
         }
@@ -366,22 +418,32 @@ fn drain<T: Topic>(
 
 /// Records the robot of `config` (its `[robot] name` and `[ipc] prefix`)
 /// until SIGINT/SIGTERM (install the handlers first, e.g.
-/// [`crate::daemon::install_signal_handlers`]) or `options.duration`.
-/// Returns the statistics, also written into the file.
+/// [`pointwise_driver::signals::install_signal_handlers`]) or
+/// `options.duration`. Returns the statistics, also written into the file.
 pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, RecordError> {
+    let scenario =
+        Scenario::new(config.clone()).map_err(|e| RecordError::Scenario(e.to_string()))?;
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
     let node = |topic: &str| format!("pointwise-recorder-{}-{topic}", std::process::id());
     let mut js = Observer::open(&names, &node("js"), options.buffer)?;
     let mut tq = Observer::open(&names, &node("tq"), options.buffer)?;
     let mut tl = Observer::open(&names, &node("tl"), options.buffer)?;
 
+    let time = clock::TimeBase::new(config.ipc.clock);
     let mut run = BTreeMap::new();
     run.insert("robot".into(), config.robot.name.clone());
     run.insert("ipc_prefix".into(), config.ipc.prefix.clone());
+    run.insert("clock".into(), config.ipc.clock.name().into());
     run.insert("clock_domain".into(), "CLOCK_MONOTONIC".into());
     run.insert(
         "unix_minus_monotonic_ns".into(),
-        unix_minus_monotonic_ns().to_string(),
+        match time {
+            clock::TimeBase::Realtime {
+                unix_minus_monotonic_ns,
+            } => unix_minus_monotonic_ns,
+            clock::TimeBase::Lockstep { .. } => clock::unix_minus_monotonic_ns(),
+        }
+        .to_string(),
     );
     run.insert("recorder_pid".into(), std::process::id().to_string());
     run.insert(
@@ -391,9 +453,23 @@ pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, Re
     if let Ok(toml) = toml::to_string(config) {
         run.insert("config_toml".into(), toml);
     }
-    let mut sink = McapSink::create(&options.out, &config.robot.name, run)?;
+    let outputs = Outputs {
+        file: options.out.clone(),
+        live: options.live,
+    };
+    let view = ArmView {
+        arm: *scenario.true_model.params(),
+        path: scenario.path,
+    };
+    let mut rec = Recording::create(&config.robot.name, &outputs, view, time, run)?;
+    if let Some(port) = rec.live_port() {
+        eprintln!(
+            "record: serving Foxglove live on ws://{}:{port} (Foxglove: Open connection, Foxglove WebSocket)",
+            options.live.map_or("127.0.0.1".into(), |a| a.ip().to_string())
+        );
+    }
     if options.from_start {
-        sink.expect_from_start();
+        rec.expect_from_start();
     }
     if let Some(ready) = &options.ready_file {
         std::fs::write(ready, b"").map_err(|source| RecordError::Io {
@@ -417,21 +493,21 @@ pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, Re
         let t0 = Instant::now();
         // Drain until empty: one drain may leave what arrived meanwhile.
         loop {
-            let n = drain(&mut js, &mut sink, McapSink::joint_state)?
-                + drain(&mut tq, &mut sink, McapSink::torque_command)?
-                + drain(&mut tl, &mut sink, McapSink::telemetry)?;
+            let n = drain(&mut js, &mut rec, Recording::joint_state)?
+                + drain(&mut tq, &mut rec, Recording::torque_command)?
+                + drain(&mut tl, &mut rec, Recording::telemetry)?;
             if n == 0 || !(stopping || timed_out) {
                 break;
             }
         }
         if last_flush.elapsed() >= options.flush_interval {
-            sink.flush()?;
+            rec.flush()?;
             last_flush = Instant::now();
         }
         busy += t0.elapsed();
-        let dropped = sink.stats().dropped();
+        let dropped = rec.stats().dropped();
         if dropped > warned_dropped && last_warn.is_none_or(|w| w.elapsed() >= WARN_INTERVAL) {
-            let s = sink.stats();
+            let s = rec.stats();
             tracing::warn!(
                 "recorder fell behind: {} messages dropped so far (joint_state {}, torque_cmd {}, telemetry {})",
                 dropped,
@@ -453,14 +529,14 @@ pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, Re
         }
         std::thread::sleep(POLL_INTERVAL);
     };
-    let stats = sink.stats_mut();
+    let stats = rec.stats_mut();
     stats.joint_state.refused = js.refused_messages();
     stats.torque_cmd.refused = tq.refused_messages();
     stats.telemetry.refused = tl.refused_messages();
     stats.duration_s = start.elapsed().as_secs_f64();
     stats.busy_s = busy.as_secs_f64();
     stats.stop_reason = Some(stop_reason);
-    sink.finish()
+    rec.finish()
 }
 
 #[cfg(test)]
