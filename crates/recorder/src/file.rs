@@ -9,8 +9,8 @@
 //! 18446744073709551615`). [`FlushFile`] is driven the other way: the writer
 //! runs with seeking disabled, so it builds each chunk in memory and hands it
 //! over whole, and `FlushFile` keeps everything it is given in memory until
-//! the writer flushes. A flush then writes, in one positioned write at the end
-//! of the data already on disk:
+//! the writer flushes. A flush then puts at the end of the data already on
+//! disk:
 //!
 //! * the records since the last flush (closed chunks, their message indexes,
 //!   metadata), and
@@ -21,6 +21,20 @@
 //! (readers fall back to a linear scan), and the next flush writes over the
 //! provisional end. [`FlushFile::close`] cuts the last provisional end off
 //! after the writer's real summary and footer.
+//!
+//! ## A kill in the middle of a flush
+//! Linux may stop a large write to a regular file between two pages when the
+//! process is killed, so one write over the old provisional end could leave it
+//! half overwritten. A flush therefore writes in two steps: first everything
+//! from the end of the old provisional end's page on (the old end is not
+//! touched, and the new bytes end in a provisional end of their own), then the
+//! head, from the old end to that page's end, in one write within one page,
+//! which a kill cannot split. A kill between or before the steps leaves the
+//! file as the last flush made it, to its old provisional end; after the
+//! second step it is the new one. The rare old end that straddles a page
+//! boundary (50 of 4096 positions), and a flush whose bytes reach fewer than
+//! 50 past that page, are written in one write that may span two pages: the
+//! window a kill could split is one page copy, microseconds long.
 //!
 //! A failed write (a full disk) puts the previous provisional end back and cuts
 //! the file after it: the file then still holds, complete and readable,
@@ -48,6 +62,30 @@ const fn provisional_end() -> [u8; 50] {
         i += 1;
     }
     end
+}
+
+/// The page size a write is split at when its process is killed.
+const PAGE_BYTES: u64 = 4096;
+
+/// How many bytes of a flush of `len` bytes at `committed` go in its second,
+/// single-page step: from the old provisional end to the end of its page (two
+/// pages when the old end straddles a boundary); all of them when the file is
+/// still empty (there is no old end to keep), when they fit, or when the
+/// first step would not hold a whole provisional end.
+fn head_len(committed: u64, len: usize) -> usize {
+    if committed == 0 {
+        return len;
+    }
+    let mut room = PAGE_BYTES - committed % PAGE_BYTES;
+    if room < PROVISIONAL_END.len() as u64 {
+        room += PAGE_BYTES;
+    }
+    let head = len.min(usize::try_from(room).unwrap_or(len));
+    if len - head < PROVISIONAL_END.len() {
+        // The first step would not end in a provisional end of its own.
+        return len;
+    }
+    head
 }
 
 /// A file written only at flushes, each time as a complete MCAP file (see
@@ -119,6 +157,17 @@ impl FlushFile {
         self.file.sync_data()
     }
 
+    /// The first step of a flush: the bytes of `pending` from `head` on, at
+    /// their place after the old provisional end's page.
+    fn write_tail(&self, head: usize) -> io::Result<()> {
+        match self.pending.get(head..) {
+            Some(tail) if !tail.is_empty() => {
+                self.file.write_all_at(tail, self.committed + head as u64)
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// After a failed write: the previous provisional end again, and nothing
     /// after it (rewriting bytes that were on disk needs no new space).
     fn restore(&mut self) {
@@ -141,12 +190,17 @@ impl Write for FlushFile {
         Ok(buf.len())
     }
 
-    /// Writes what waits and a provisional end in one positioned write.
+    /// Writes what waits and a provisional end, in the two steps the module
+    /// documentation gives.
     fn flush(&mut self) -> io::Result<()> {
         self.check()?;
         let data = self.pending.len();
         self.pending.extend_from_slice(&PROVISIONAL_END);
-        let written = self.file.write_all_at(&self.pending, self.committed);
+        let head = head_len(self.committed, self.pending.len());
+        let written = self.write_tail(head).and_then(|()| {
+            self.file
+                .write_all_at(&self.pending[..head], self.committed)
+        });
         self.pending.truncate(data);
         match written {
             Ok(()) => {
@@ -184,6 +238,63 @@ impl Seek for FlushFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn flushed(file: &mut FlushFile, bytes: &[u8]) {
+        file.write_all(bytes).unwrap();
+        file.flush().unwrap();
+    }
+
+    /// The file's bytes as they would be after a kill between the two steps
+    /// of a flush: the old data and its provisional end are unchanged, and the
+    /// file still ends in a provisional end (for readers that seek to it).
+    #[test]
+    fn a_kill_between_the_two_steps_of_a_flush_leaves_the_last_flush_intact() {
+        for first in [10usize, 4000, 4046, 4050, 4090, 4096, 5000, 8190] {
+            for second in [1usize, 30, 100, 5000, 20_000] {
+                let path = std::env::temp_dir().join(format!(
+                    "pointwise-flushfile-{}-{first}-{second}",
+                    std::process::id()
+                ));
+                let mut file = FlushFile::new(File::create(&path).unwrap(), 1024);
+                let old: Vec<u8> = (0..first).map(|i| (i % 251) as u8).collect();
+                flushed(&mut file, &old);
+                let mut before = old.clone();
+                before.extend_from_slice(&PROVISIONAL_END);
+                assert_eq!(std::fs::read(&path).unwrap(), before);
+
+                let new: Vec<u8> = (0..second).map(|i| (i % 241) as u8 + 7).collect();
+                file.write_all(&new).unwrap();
+                let data = file.pending.len();
+                file.pending.extend_from_slice(&PROVISIONAL_END);
+                let head = head_len(file.committed, file.pending.len());
+                file.write_tail(head).unwrap();
+                let on_disk = std::fs::read(&path).unwrap();
+                assert_eq!(&on_disk[..before.len()], &before[..], "{first}+{second}");
+                // Split flushes: the first step ends in a provisional end, and
+                // the second covers the old end within one page unless that
+                // end straddles a page boundary.
+                let start = file.committed;
+                let split = head < file.pending.len();
+                let end = start + head as u64 - 1;
+                let straddles = start / PAGE_BYTES != (start + 49) / PAGE_BYTES;
+                if split {
+                    assert!(on_disk.ends_with(&PROVISIONAL_END), "{first}+{second}");
+                    assert!(head >= PROVISIONAL_END.len());
+                    assert!(straddles || start / PAGE_BYTES == end / PAGE_BYTES);
+                }
+                // Every flush that spans more than two pages is split.
+                assert!(split || end / PAGE_BYTES - start / PAGE_BYTES <= 1 || start == 0);
+
+                file.pending.truncate(data);
+                file.flush().unwrap();
+                let mut after = old.clone();
+                after.extend_from_slice(&new);
+                after.extend_from_slice(&PROVISIONAL_END);
+                assert_eq!(std::fs::read(&path).unwrap(), after, "{first}+{second}");
+                std::fs::remove_file(&path).unwrap();
+            }
+        }
+    }
 
     #[test]
     fn the_provisional_end_is_a_data_end_a_footer_and_the_magic() {
