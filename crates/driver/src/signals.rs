@@ -1,26 +1,26 @@
 //! Shutdown on SIGINT and SIGTERM: the handlers only raise a flag, and every
 //! loop (the driver runner, the controller daemon) polls it between cycles.
+//!
+//! The handlers are registered with `signal-hook` (its `flag` module stores to
+//! an atomic and nothing else, which is async-signal-safe), instead of raw
+//! `sigaction` calls.
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, LazyLock};
 
-static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+/// The flag both signals raise; shared with signal-hook's handlers.
+static STOP_REQUESTED: LazyLock<Arc<AtomicBool>> =
+    LazyLock::new(|| Arc::new(AtomicBool::new(false)));
 
-extern "C" fn on_termination_signal(_: libc::c_int) {
-    STOP_REQUESTED.store(true, Ordering::SeqCst);
-}
-
-/// Installs SIGINT and SIGTERM handlers that only raise a flag (async-signal-safe);
-/// the loops poll [`stop_requested`] and shut down cleanly.
+/// Installs SIGINT and SIGTERM handlers that only raise a flag; the loops poll
+/// [`stop_requested`] and shut down cleanly. Calling it again adds nothing
+/// observable (the same flag is raised twice).
 pub fn install_signal_handlers() {
-    for signal in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe;
-        // the sigaction struct is fully initialised before use.
-        unsafe {
-            let mut action: libc::sigaction = std::mem::zeroed();
-            action.sa_sigaction = on_termination_signal as *const () as usize;
-            libc::sigemptyset(&mut action.sa_mask);
-            action.sa_flags = 0;
-            libc::sigaction(signal, &action, std::ptr::null_mut());
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // Registration only fails for signals that may not be handled
+        // (SIGKILL, SIGSTOP, ...), never for these two.
+        if let Err(e) = signal_hook::flag::register(signal, Arc::clone(&STOP_REQUESTED)) {
+            tracing::warn!("cannot handle signal {signal}: {e}");
         }
     }
 }
