@@ -45,7 +45,7 @@ use crate::ipc::{
     TorqueCommand,
 };
 use crate::law::{BoundedTorque, Fallback, TorqueLimits};
-use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
+use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -54,8 +54,6 @@ use std::time::Duration;
 const STOP_POLL: Duration = Duration::from_millis(5);
 /// One second (ns): the period of the summary and of "waiting for plant".
 const SECOND_NS: u64 = 1_000_000_000;
-/// Most latency samples kept per statistic (about 17 minutes at 1 kHz).
-const MAX_SAMPLES: usize = 1 << 20;
 
 /// Options of one controller run beyond the scenario.
 #[derive(Debug, Clone, Default)]
@@ -228,8 +226,8 @@ struct Loop {
     torque_limits: TorqueLimits,
     supervisor: StateSupervisor,
     report: ControllerReport,
-    lateness: LatencySamples,
-    compute: LatencySamples,
+    lateness: LatencyHistogram,
+    compute: LatencyHistogram,
     sequence: u64,
     telemetry: Telemetry,
     /// The last state received (answered by the law or by the safe action).
@@ -677,7 +675,6 @@ pub fn run(
         tracing::warn!("{w}");
     }
     let clock = cfg.ipc.clock;
-    let capacity = (scenario.steps as usize + 2).min(MAX_SAMPLES);
     // Lockstep time is not wall-clock time: only realtime checks a state's age.
     let (gate, mut pacer) = match clock {
         ClockMode::Realtime => (
@@ -709,8 +706,8 @@ pub fn run(
             memory_locked: grant.memory_locked,
             ..ControllerReport::default()
         },
-        lateness: LatencySamples::with_capacity(capacity),
-        compute: LatencySamples::with_capacity(capacity),
+        lateness: LatencyHistogram::new(),
+        compute: LatencyHistogram::new(),
         sequence: 0,
         telemetry: Telemetry::default(),
         last: None,

@@ -14,7 +14,7 @@ use crate::ipc::{
 };
 use crate::plant_control::{lifecycle_code, PlantAck, PlantControl, PlantControlLoopSide};
 use crate::report::{PlantReport, StopReason};
-use crate::rt::{apply_realtime, DeadlineTimer, LatencySamples};
+use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
 use crate::signals::stop_requested;
 use pointwise_core::control::lifecycle::Lifecycle;
 use pointwise_core::law::{BoundedTorque, TorqueLimits};
@@ -29,9 +29,6 @@ pub const RESEND_INTERVAL: Duration = Duration::from_millis(50);
 /// How long the runner waits for the answer to the scenario's last state
 /// before it stops.
 pub const FINAL_ANSWER_WAIT: Duration = Duration::from_millis(200);
-
-/// Watchdog trips whose time to the safe state is kept for the report.
-const MAX_TRIP_SAMPLES: usize = 4096;
 
 /// Everything the runner needs beyond the hardware.
 #[derive(Debug, Clone)]
@@ -150,8 +147,8 @@ struct Runner<'h, H: Hardware> {
     ports: PlantPorts,
     cfg: RunnerConfig,
     report: PlantReport,
-    rtt: LatencySamples,
-    trip_latency: LatencySamples,
+    rtt: LatencyHistogram,
+    trip_latency: LatencyHistogram,
     watchdog: CommandWatchdog,
     /// The newest accepted command (None until the first arrives).
     held: Option<TorqueCommand>,
@@ -578,10 +575,6 @@ fn run_with<H: Hardware>(
         tracing::warn!("{w}");
     }
     hardware.enable()?;
-    let capacity = config
-        .steps
-        .map_or(1 << 20, |n| n as usize + 2)
-        .min(1 << 20);
     let mut runner = Runner {
         hw: hardware,
         end_period,
@@ -593,8 +586,8 @@ fn run_with<H: Hardware>(
             pinned_core: grant.pinned_core,
             ..PlantReport::default()
         },
-        rtt: LatencySamples::with_capacity(capacity),
-        trip_latency: LatencySamples::with_capacity(MAX_TRIP_SAMPLES),
+        rtt: LatencyHistogram::new(),
+        trip_latency: LatencyHistogram::new(),
         watchdog: CommandWatchdog::new(
             config.safety.command_timeout_periods,
             config.safety.recovery,

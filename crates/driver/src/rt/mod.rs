@@ -5,7 +5,9 @@
 mod stats;
 mod timer;
 
-pub use stats::{LatencySamples, Percentiles};
+pub use stats::{
+    LatencyHistogram, LatencySamples, Percentiles, HIGHEST_TRACKABLE_NS, SIGNIFICANT_DIGITS,
+};
 pub use timer::{monotonic_ns, sleep_until_ns, DeadlineTimer};
 
 /// Number of online CPU cores of the machine.
