@@ -271,32 +271,9 @@ pub fn loop_config(
     c
 }
 
-/// Log-free histogram: counts per `width_ns` bucket up to `max_ns`, the last
-/// bucket holding everything above.
-pub fn histogram(samples: &[i64], width_ns: i64, max_ns: i64) -> Vec<(i64, u64)> {
-    let buckets = (max_ns / width_ns) as usize + 1;
-    let mut counts = vec![0u64; buckets];
-    for &s in samples {
-        let i = ((s.max(0) / width_ns) as usize).min(buckets - 1);
-        counts[i] += 1;
-    }
-    counts
-        .into_iter()
-        .enumerate()
-        .filter(|(_, n)| *n > 0)
-        .map(|(i, n)| (i as i64 * width_ns, n))
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn histogram_buckets_and_overflow() {
-        let h = histogram(&[0, 999, 1000, 2500, 10_000_000], 1000, 5000);
-        assert_eq!(h, vec![(0, 2), (1000, 1), (2000, 1), (5000, 1)]);
-    }
 
     #[test]
     fn wake_figures_cover_every_deadline() {

@@ -9,7 +9,7 @@ use pointwise::config::{Config, Scenario, WaitMode};
 use pointwise::daemon::ControllerReport;
 use pointwise::ipc::ServiceNames;
 use pointwise::output::{self, Staged, WriteError};
-use pointwise::rt::Percentiles;
+use pointwise::rt::{LatencyHistogram, Percentiles};
 use serde::Serialize;
 use stalls::StallReport;
 use std::collections::BTreeMap;
@@ -165,14 +165,49 @@ fn us(p: &Percentiles) -> String {
     )
 }
 
-/// Stages `path` as a histogram CSV (`bucket_ns,count`) of `samples`.
+/// Width of the buckets of the histogram CSVs (ns).
+const BUCKET_NS: u64 = 1000;
+
+/// One row of a histogram CSV.
+#[derive(Serialize)]
+struct BucketRow {
+    /// Lower edge of the bucket (ns).
+    bucket_ns: u64,
+    /// Samples in the bucket.
+    count: u64,
+}
+
+/// One row of `samples_loop_rtt.csv`.
+#[derive(Serialize)]
+struct RttRow {
+    /// Round trip (ns).
+    rtt_ns: i64,
+}
+
+/// Writes `rows` as CSV with a header from their field names.
+fn write_csv<T: Serialize>(
+    f: &mut impl std::io::Write,
+    rows: impl IntoIterator<Item = T>,
+) -> std::io::Result<()> {
+    let mut w = csv::Writer::from_writer(f);
+    for row in rows {
+        w.serialize(row)?;
+    }
+    w.flush()
+}
+
+/// Stages `path` as a histogram CSV (`bucket_ns,count`, 1 µs buckets, only
+/// those that hold samples, up to the maximum) of `samples`, bucketed by an
+/// HDR histogram.
 fn stage_histogram(path: &std::path::Path, samples: &[i64]) -> Result<Staged, WriteError> {
+    let buckets = LatencyHistogram::of(samples).buckets(BUCKET_NS);
     output::stage(path, |f| {
-        writeln!(f, "bucket_ns,count")?;
-        for (b, n) in measure::histogram(samples, 1000, 2_000_000) {
-            writeln!(f, "{b},{n}")?;
-        }
-        Ok(())
+        write_csv(
+            f,
+            buckets
+                .into_iter()
+                .map(|(bucket_ns, count)| BucketRow { bucket_ns, count }),
+        )
     })
 }
 
@@ -429,11 +464,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             stage_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?,
             // The loop's round trips in cycle order, to see when the slow ones happen.
             output::stage(&dir.join("samples_loop_rtt.csv"), |f| {
-                writeln!(f, "rtt_ns")?;
-                loop_event
-                    .samples
-                    .iter()
-                    .try_for_each(|s| writeln!(f, "{s}"))
+                write_csv(f, loop_event.samples.iter().map(|&rtt_ns| RttRow { rtt_ns }))
             })?,
             stage_histogram(
                 &dir.join("histogram_raw_rtt_busy_poll.csv"),
@@ -523,11 +554,7 @@ pub fn echo(args: &BenchEchoArgs) -> CliResult {
     for w in &grant.warnings {
         tracing::warn!("{w}");
     }
-    let mode = match args.mode.as_str() {
-        "busy-poll" => WaitMode::BusyPoll,
-        "event" => WaitMode::Event,
-        other => return Err(format!("unknown mode {other:?}").into()),
-    };
+    let mode = WaitMode::from(args.mode);
     measure::echo(&ServiceNames::new(&args.prefix, "bench"), mode)?;
     Ok(())
 }
