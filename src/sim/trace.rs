@@ -99,11 +99,13 @@ macro_rules! trace_columns {
         /// The column names, in file order.
         const COLUMNS: &[&str] = &[$first $(, $name)*];
 
-        /// Writes one row, floats in Rust's shortest round-trip form.
-        fn write_row(w: &mut impl Write, r: &TraceRow) -> std::io::Result<()> {
-            write!(w, "{}", r.$first_field $([$first_index])?)?;
-            $(write!(w, ",{}", r.$field $([$index])?)?;)*
-            writeln!(w)
+        /// Writes one row, floats in Rust's shortest round-trip form (their
+        /// `Display`, as `trace.csv` always held them; csv's own float
+        /// formatting (ryu) would write `1.0` for `1`).
+        fn write_row<W: Write>(w: &mut csv::Writer<W>, r: &TraceRow) -> csv::Result<()> {
+            w.write_field(r.$first_field $([$first_index])?.to_string())?;
+            $(w.write_field(r.$field $([$index])?.to_string())?;)*
+            w.write_record(None::<&[u8]>)
         }
 
         /// Parses one row from its cells in [`COLUMNS`] order.
@@ -142,14 +144,23 @@ fn cell<T: std::str::FromStr>(
     })
 }
 
-/// Writes the trace as CSV with [`TRACE_HEADER`]; floats in Rust's shortest
-/// round-trip form, so the file holds every bit of every value.
+/// Writes the trace as CSV with [`TRACE_HEADER`] through a `csv::Writer`;
+/// floats in Rust's shortest round-trip form, so the file holds every bit of
+/// every value.
 pub fn write_trace_csv(w: &mut impl Write, rows: &[TraceRow]) -> std::io::Result<()> {
-    writeln!(w, "{TRACE_HEADER}")?;
+    let mut csv = csv_writer(w);
+    csv.write_record(COLUMNS)?;
     for r in rows {
-        write_row(w, r)?;
+        write_row(&mut csv, r)?;
     }
-    Ok(())
+    csv.flush()
+}
+
+/// The writer of `trace.csv`: `\n` line ends, as the file always had.
+fn csv_writer<W: Write>(w: W) -> csv::Writer<W> {
+    csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(w)
 }
 
 /// What is wrong with a line of `trace.csv` text.
@@ -157,6 +168,8 @@ pub fn write_trace_csv(w: &mut impl Write, rows: &[TraceRow]) -> std::io::Result
 pub enum TraceCsvProblem {
     /// The text has no header line.
     Empty,
+    /// The CSV reader refused the text (its message).
+    Malformed(String),
     /// The header lacks one of [`TRACE_HEADER`]'s columns.
     MissingColumn(&'static str),
     /// A row has another number of fields than the header.
@@ -179,6 +192,7 @@ impl fmt::Display for TraceCsvProblem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Empty => write!(f, "empty file, expected a header"),
+            Self::Malformed(message) => write!(f, "not CSV: {message}"),
             Self::MissingColumn(name) => write!(f, "missing column {name:?}"),
             Self::FieldCount { found, header } => {
                 write!(f, "{found} fields, the header has {header}")
@@ -207,14 +221,24 @@ impl fmt::Display for TraceCsvError {
 
 impl std::error::Error for TraceCsvError {}
 
-/// Reads `trace.csv` text: the columns of [`TRACE_HEADER`] are found by name
-/// in the header (extra columns are ignored), blank lines are skipped. Gives
+/// Reads `trace.csv` text with a `csv::Reader` (quoted fields and CRLF line
+/// ends are read too): the columns of [`TRACE_HEADER`] are found by name in
+/// the header (extra columns are ignored), blank lines are skipped. Gives
 /// back exactly the rows [`write_trace_csv`] wrote.
 pub fn read_trace_csv(text: &str) -> Result<Vec<TraceRow>, TraceCsvError> {
     let at = |line: usize| move |problem| TraceCsvError { line, problem };
-    let mut lines = text.lines().enumerate();
-    let header: Vec<&str> = match lines.next() {
-        Some((_, h)) => h.split(',').map(str::trim).collect(),
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let mut records = reader.records();
+    let malformed = |e: csv::Error| {
+        let line = e.position().map_or(1, |p| p.line() as usize);
+        at(line)(TraceCsvProblem::Malformed(e.to_string()))
+    };
+    let header = match records.next() {
+        Some(h) => h.map_err(malformed)?,
         None => return Err(at(1)(TraceCsvProblem::Empty)),
     };
     let index = COLUMNS
@@ -222,24 +246,25 @@ pub fn read_trace_csv(text: &str) -> Result<Vec<TraceRow>, TraceCsvError> {
         .map(|&name| {
             header
                 .iter()
-                .position(|h| *h == name)
+                .position(|h| h == name)
                 .ok_or(TraceCsvProblem::MissingColumn(name))
         })
         .collect::<Result<Vec<usize>, _>>()
-        .map_err(at(1))?;
+        .map_err(at(header.position().map_or(1, |p| p.line() as usize)))?;
     let mut rows = Vec::new();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
+    for record in records {
+        let record = record.map_err(malformed)?;
+        if record.len() == 1 && record[0].is_empty() {
+            continue; // a line of blanks
         }
-        let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != header.len() {
-            return Err(at(i + 1)(TraceCsvProblem::FieldCount {
-                found: fields.len(),
+        let line = record.position().map_or(0, |p| p.line() as usize);
+        if record.len() != header.len() {
+            return Err(at(line)(TraceCsvProblem::FieldCount {
+                found: record.len(),
                 header: header.len(),
             }));
         }
-        rows.push(parse_row(index.iter().map(|&c| fields[c])).map_err(at(i + 1))?);
+        rows.push(parse_row(index.iter().map(|&c| &record[c])).map_err(at(line))?);
     }
     Ok(rows)
 }
@@ -285,9 +310,9 @@ mod tests {
         for (a, b) in rows.iter().zip(&back) {
             // Bits, so that -0.0 and every last digit count.
             let bits = |r: &TraceRow| {
-                let mut w = Vec::new();
+                let mut w = csv_writer(Vec::new());
                 write_row(&mut w, r).unwrap();
-                w
+                w.into_inner().unwrap()
             };
             assert_eq!(bits(a), bits(b));
             assert_eq!(a, b);
@@ -307,10 +332,10 @@ mod tests {
             gains: [13.0, 14.0, 15.0, 16.0],
             qp_iterations: 17,
         };
-        let mut text = Vec::new();
+        let mut text = csv_writer(Vec::new());
         write_row(&mut text, &row).unwrap();
         assert_eq!(
-            String::from_utf8(text).unwrap(),
+            String::from_utf8(text.into_inner().unwrap()).unwrap(),
             "0.5,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17\n"
         );
     }
@@ -321,14 +346,26 @@ mod tests {
         names.reverse();
         names.insert(3, "note");
         let row = distinct_row(1);
-        let mut cells = Vec::new();
+        let mut cells = csv_writer(Vec::new());
         write_row(&mut cells, &row).unwrap();
-        let cells = String::from_utf8(cells).unwrap();
+        let cells = String::from_utf8(cells.into_inner().unwrap()).unwrap();
         let mut values: Vec<&str> = cells.trim_end().split(',').collect();
         values.reverse();
         values.insert(3, "whatever");
         let text = format!("{}\n\n{}\n", names.join(","), values.join(","));
         assert_eq!(read_trace_csv(&text).unwrap(), vec![row]);
+    }
+
+    #[test]
+    fn quoted_fields_and_crlf_line_ends_are_read() {
+        let row = distinct_row(2);
+        let mut text = Vec::new();
+        write_trace_csv(&mut text, &[row]).unwrap();
+        let text = String::from_utf8(text).unwrap();
+        let (header, values) = text.trim_end().split_once('\n').unwrap();
+        let quoted: Vec<String> = values.split(',').map(|v| format!("\"{v}\"")).collect();
+        let crlf = format!("{header}\r\n{}\r\n", quoted.join(","));
+        assert_eq!(read_trace_csv(&crlf).unwrap(), vec![row]);
     }
 
     #[test]
