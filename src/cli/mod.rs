@@ -70,6 +70,26 @@ pub enum Command {
     Param(operate::ParamCommand),
     /// Switch a running controller's law between two cycles.
     Switch(operate::SwitchArgs),
+    /// Print a shell completion script, e.g. `pointwise completions bash > /etc/bash_completion.d/pointwise`.
+    Completions(CompletionsArgs),
+}
+
+/// `pointwise completions`.
+#[derive(Debug, Args)]
+pub struct CompletionsArgs {
+    /// The shell to complete for.
+    #[arg(value_enum)]
+    pub shell: clap_complete::Shell,
+}
+
+/// Writes the completion script of `shell` for the whole command line to stdout.
+pub fn completions(args: &CompletionsArgs) -> CliResult {
+    use clap::CommandFactory;
+    let mut command = Cli::command();
+    let mut out = std::io::stdout().lock();
+    clap_complete::generate(args.shell, &mut command, "pointwise", &mut out);
+    std::io::Write::flush(&mut out)?;
+    Ok(())
 }
 
 /// `pointwise bench ...`.
@@ -102,9 +122,9 @@ pub struct BenchEchoArgs {
     /// Service prefix.
     #[arg(long)]
     pub prefix: String,
-    /// busy-poll or event.
-    #[arg(long)]
-    pub mode: String,
+    /// How to wait for a state.
+    #[arg(long, value_enum)]
+    pub mode: WaitArg,
 }
 
 /// A scenario file plus the overrides every run command accepts.
@@ -114,7 +134,7 @@ pub struct ScenarioArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Control law (overrides law.kind).
-    #[arg(long, value_parser = parse_law)]
+    #[arg(long, value_parser = law_parser())]
     pub law: Option<LawKind>,
     /// Velocity gain on both axes, 1/s (overrides law.kv).
     #[arg(long, allow_hyphen_values = true)]
@@ -127,15 +147,77 @@ pub struct ScenarioArgs {
     pub model_scale: Option<f64>,
 }
 
-/// A law's name on the command line.
-pub fn parse_law_kind(s: &str) -> Result<LawKind, String> {
-    parse_law(s)
+/// A control law as the command line names it; clap lists these values in
+/// `--help`, in its errors and in shell completions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LawArg {
+    /// Resolved motion acceleration control, torques clipped to their bounds.
+    Rmac,
+    /// Spong's pointwise optimal control: a box QP in the torques.
+    PointwiseOptimal,
+    /// The paper's pointwise PD-optimal control: a QP in the four gains.
+    PdOptimal,
+    /// Model-predictive control: a 100 ms torque plan, one box QP per cycle.
+    Mpc,
 }
 
-fn parse_law(s: &str) -> Result<LawKind, String> {
-    LawKind::from_name(s).ok_or_else(|| {
-        format!("unknown law {s:?}; expected rmac, pointwise-optimal, pd-optimal or mpc")
-    })
+impl From<LawArg> for LawKind {
+    fn from(law: LawArg) -> Self {
+        match law {
+            LawArg::Rmac => Self::Rmac,
+            LawArg::PointwiseOptimal => Self::PointwiseOptimal,
+            LawArg::PdOptimal => Self::PdOptimal,
+            LawArg::Mpc => Self::Mpc,
+        }
+    }
+}
+
+/// The parser of `--law`: the values of [`LawArg`], giving a [`LawKind`].
+pub fn law_parser() -> impl clap::builder::TypedValueParser<Value = LawKind> {
+    use clap::builder::TypedValueParser;
+    clap::builder::EnumValueParser::<LawArg>::new().map(LawKind::from)
+}
+
+/// A clock mode as the command line names it (see [`ClockMode`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ClockArg {
+    /// Each process keeps its own rate on the wall clock.
+    Realtime,
+    /// The plant waits for the answer to each state: deterministic, as fast as the CPU allows.
+    Lockstep,
+}
+
+impl From<ClockArg> for ClockMode {
+    fn from(clock: ClockArg) -> Self {
+        match clock {
+            ClockArg::Realtime => Self::Realtime,
+            ClockArg::Lockstep => Self::Lockstep,
+        }
+    }
+}
+
+/// The parser of `--clock`: the values of [`ClockArg`], giving a [`ClockMode`].
+pub fn clock_parser() -> impl clap::builder::TypedValueParser<Value = ClockMode> {
+    use clap::builder::TypedValueParser;
+    clap::builder::EnumValueParser::<ClockArg>::new().map(ClockMode::from)
+}
+
+/// How the bench's echo side waits (see [`pointwise::config::WaitMode`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WaitArg {
+    /// Spin on the subscriber.
+    BusyPoll,
+    /// Sleep on an iceoryx2 event.
+    Event,
+}
+
+impl From<WaitArg> for pointwise::config::WaitMode {
+    fn from(mode: WaitArg) -> Self {
+        match mode {
+            WaitArg::BusyPoll => Self::BusyPoll,
+            WaitArg::Event => Self::Event,
+        }
+    }
 }
 
 impl ScenarioArgs {
@@ -188,15 +270,6 @@ pub struct PaperArgs {
     pub out: PathBuf,
 }
 
-fn parse_clock(s: &str) -> Result<ClockMode, String> {
-    match s {
-        "realtime" => Ok(ClockMode::Realtime),
-        "lockstep" => Ok(ClockMode::Lockstep),
-        _ => Err(format!(
-            "unknown clock {s:?}; expected realtime or lockstep"
-        )),
-    }
-}
 
 /// `pointwise controller`.
 #[derive(Debug, Args)]
@@ -205,7 +278,7 @@ pub struct ControllerArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Clock mode (overrides ipc.clock).
-    #[arg(long, value_parser = parse_clock)]
+    #[arg(long, value_parser = clock_parser())]
     pub clock: Option<ClockMode>,
     /// Write the loop statistics as JSON here when the daemon stops.
     #[arg(long, value_name = "FILE")]
@@ -232,7 +305,7 @@ pub struct LaunchArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Clock mode (overrides ipc.clock).
-    #[arg(long, value_parser = parse_clock)]
+    #[arg(long, value_parser = clock_parser())]
     pub clock: Option<ClockMode>,
     /// Write DIR/summary.json and DIR/trace.csv from what crossed the shared memory.
     #[arg(long, value_name = "DIR")]
@@ -540,4 +613,34 @@ pub fn summary_line(s: &pointwise::sim::Summary) -> String {
         s.qp_capped,
         s.qp_infeasible
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn every_law_and_clock_is_offered_under_its_own_name() {
+        let laws: Vec<&str> = LawArg::value_variants()
+            .iter()
+            .map(|a| {
+                let name = a.to_possible_value().unwrap().get_name().to_string();
+                assert_eq!(name, LawKind::from(*a).name(), "{a:?}");
+                LawKind::from(*a).name()
+            })
+            .collect();
+        assert_eq!(laws, ["rmac", "pointwise-optimal", "pd-optimal", "mpc"]);
+        for a in ClockArg::value_variants() {
+            let name = a.to_possible_value().unwrap().get_name().to_string();
+            assert_eq!(name, ClockMode::from(*a).name(), "{a:?}");
+        }
+        assert_eq!(ClockArg::value_variants().len(), 2);
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
 }

@@ -79,7 +79,7 @@ pub struct SwitchArgs {
     #[command(flatten)]
     pub robot: RobotArgs,
     /// The law to switch to between two cycles.
-    #[arg(long, value_parser = super::parse_law_kind)]
+    #[arg(long, value_parser = super::law_parser())]
     pub law: LawKind,
 }
 

@@ -8,7 +8,7 @@
 //! kinematics of the path's start) and the settings a driver needs, so that a
 //! driver reads them instead of re-implementing defaults and kinematics.
 
-use super::{parse_clock, CliResult, ScenarioArgs};
+use super::{clock_parser, CliResult, ScenarioArgs};
 use clap::Args;
 use pointwise::config::{ClockMode, Config, PlantEffects, RealtimeConfig, Scenario};
 use pointwise::ipc::services::{
@@ -31,7 +31,7 @@ pub struct ScenarioShowArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Clock mode (overrides ipc.clock).
-    #[arg(long, value_parser = parse_clock)]
+    #[arg(long, value_parser = clock_parser())]
     pub clock: Option<ClockMode>,
     /// Service-name prefix (overrides ipc.prefix).
     #[arg(long)]
