@@ -26,6 +26,7 @@
 
 pub mod data;
 mod figures;
+mod svg_text;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
