@@ -2,7 +2,9 @@
 //! `paper.json` of the paper experiment, and loop-latency data of the benchmark.
 
 use super::PlotError;
+use crate::rt::{LatencyHistogram, Percentiles};
 use crate::sim::{read_trace_csv, TraceRow};
+use serde::Deserialize;
 use std::path::Path;
 
 /// A run's trace as the figures see it: the rows of `trace.csv`, read with
@@ -152,105 +154,167 @@ pub struct Histogram {
     pub width_ns: f64,
     /// Where the data came from (file name), for the title.
     pub source: String,
-    /// The last bucket also holds every sample above the 99.9th percentile.
-    pub tail_clipped: bool,
+    /// The last bucket also holds the slow tail, when it was folded into it.
+    pub overflow: Option<Overflow>,
+    /// Percentiles to mark (from the samples, or from the benchmark's
+    /// `latency.json`), when known.
+    pub percentiles: Option<Percentiles>,
 }
 
-/// Buckets of a histogram built from raw samples.
-const SAMPLE_BUCKETS: usize = 60;
+/// The slow tail folded into a histogram's last bucket, so that a few very
+/// slow cycles do not squash the body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Overflow {
+    /// Lower edge of the last bucket (ns): it holds every sample from here up.
+    pub from_ns: f64,
+    /// Samples in the last bucket, its own and the folded ones.
+    pub count: u64,
+    /// Largest sample (or the lower edge of the last bucket of a CSV) (ns).
+    pub max_ns: f64,
+}
 
-fn from_samples(samples: &[f64], source: String) -> Option<Histogram> {
-    let finite: Vec<f64> = samples.iter().copied().filter(|s| s.is_finite()).collect();
-    if finite.is_empty() {
+/// Buckets of a histogram built from raw samples, up to its 99.9th percentile.
+const SAMPLE_BUCKETS: u64 = 60;
+
+/// The histogram of raw samples (ns), bucketed by an HDR histogram: 60
+/// buckets up to the 99.9th percentile, the slower 0.1 % folded into the last.
+fn from_samples(samples: &[i64], source: String) -> Option<Histogram> {
+    if samples.is_empty() {
         return None;
     }
-    // Clip the long tail at the 99.9th percentile so the body stays visible;
-    // the last bucket collects everything above.
-    let mut sorted = finite.clone();
-    sorted.sort_by(f64::total_cmp);
-    let lo = sorted[0];
-    let hi = sorted[((sorted.len() - 1) as f64 * 0.999) as usize].max(lo + 1.0);
-    let width = (hi - lo) / SAMPLE_BUCKETS as f64;
-    let mut counts = vec![0u64; SAMPLE_BUCKETS];
-    for s in finite {
-        let b = (((s - lo) / width) as usize).min(SAMPLE_BUCKETS - 1);
-        counts[b] += 1;
-    }
+    let hdr = LatencyHistogram::of(samples);
+    let p = hdr.percentiles();
+    let lo = samples.iter().copied().min().unwrap_or(0).max(0) as u64;
+    let width = nice_width((p.p999 as u64).saturating_sub(lo) / SAMPLE_BUCKETS);
+    let mut buckets: Vec<(f64, u64)> = hdr
+        .buckets(width)
+        .into_iter()
+        .map(|(edge, n)| (edge as f64, n))
+        .collect();
+    let folded = fold_tail(&mut buckets, p.max);
     Some(Histogram {
-        buckets: counts
-            .into_iter()
-            .enumerate()
-            .map(|(i, c)| (lo + i as f64 * width, c))
-            .collect(),
-        width_ns: width,
+        buckets,
+        width_ns: width as f64,
         source,
-        tail_clipped: true,
+        overflow: folded,
+        percentiles: Some(p),
     })
 }
 
-/// Reads loop latency from `path`: either JSON with a `loop_rtt_ns` array of
-/// samples (ns) (also accepted: `loop_rtt_ns.samples`), or CSV with the header
-/// `bucket_ns,count` (lower bucket edge in ns, equal widths).
+/// The smallest of 1, 2 or 5 times a power of ten (ns) that is at least
+/// `raw_ns` (and at least 1 ns): bucket widths a reader can add up.
+fn nice_width(raw_ns: u64) -> u64 {
+    let mut decade = 1u64;
+    loop {
+        for m in [1, 2, 5] {
+            if m * decade >= raw_ns {
+                return m * decade;
+            }
+        }
+        decade = decade.saturating_mul(10);
+    }
+}
+
+/// One row of a `bucket_ns,count` histogram CSV.
+#[derive(Debug, Deserialize)]
+struct BucketRow {
+    bucket_ns: f64,
+    count: u64,
+}
+
+/// One row of the benchmark's `samples_loop_rtt.csv`.
+#[derive(Debug, Deserialize)]
+struct SampleRow {
+    rtt_ns: i64,
+}
+
+/// The rows of a CSV file with a header, read with `csv` + serde; an error
+/// names the line and what is wrong.
+fn read_csv_rows<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+) -> Result<Vec<T>, PlotError> {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let mut rows = Vec::new();
+    for row in reader.deserialize() {
+        rows.push(row.map_err(|e: csv::Error| PlotError::Csv {
+            path: path.to_path_buf(),
+            line: e.position().map_or(1, |p| p.line() as usize),
+            message: match e.kind() {
+                csv::ErrorKind::Deserialize { err, .. } => err.to_string(),
+                _ => e.to_string(),
+            },
+        })?);
+    }
+    if rows.is_empty() {
+        return Err(PlotError::Csv {
+            path: path.to_path_buf(),
+            line: 2,
+            message: "no data rows".into(),
+        });
+    }
+    Ok(rows)
+}
+
+/// The headers the latency CSVs may have.
+const BUCKET_HEADER: &str = "bucket_ns,count";
+const SAMPLE_HEADER: &str = "rtt_ns";
+
+/// Reads loop latency from `path`:
+/// * CSV with the header `bucket_ns,count` (lower bucket edge in ns, equal
+///   widths; `histogram_loop_rtt.csv` of `pointwise bench latency --out`);
+/// * CSV with the header `rtt_ns`, one sample (ns) per line
+///   (`samples_loop_rtt.csv` of the benchmark);
+/// * JSON with a `loop_rtt_ns` array of samples (ns) (also accepted:
+///   `loop_rtt_ns.samples`);
+/// * the benchmark's `latency.json`, whose `loop_rtt_ns` holds percentiles:
+///   the histogram is then drawn from the `samples_loop_rtt.csv` (or else the
+///   `histogram_loop_rtt.csv`) beside it, with the report's percentiles marked.
 pub fn read_latency(path: &Path) -> Result<Histogram, PlotError> {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     if path.extension().is_some_and(|e| e == "json") {
-        let v = read_json(path)?;
-        let arr = v["loop_rtt_ns"]
-            .as_array()
-            .or_else(|| v["loop_rtt_ns"]["samples"].as_array());
-        let samples: Vec<f64> = arr
-            .ok_or_else(|| PlotError::Json {
-                path: path.to_path_buf(),
-                message: "no \"loop_rtt_ns\" array of samples".into(),
-            })?
-            .iter()
-            .filter_map(serde_json::Value::as_f64)
-            .collect();
-        return from_samples(&samples, name).ok_or_else(|| PlotError::Json {
-            path: path.to_path_buf(),
-            message: "\"loop_rtt_ns\" holds no numbers".into(),
-        });
+        return read_latency_json(path, name);
     }
     let text = read_text(path)?;
-    let csv = |line: usize, message: String| PlotError::Csv {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
-    let mut lines = text.lines().enumerate();
-    let header = lines.next().map(|(_, h)| h.trim()).unwrap_or("");
-    if header.replace(' ', "") != "bucket_ns,count" {
-        return Err(csv(
-            1,
-            format!("expected header \"bucket_ns,count\", found {header:?}"),
-        ));
+    let header: String = text
+        .lines()
+        .next()
+        .unwrap_or("")
+        .trim_start_matches('\u{feff}')
+        .chars()
+        .filter(|c| !c.is_whitespace())
+        .collect();
+    if header == SAMPLE_HEADER {
+        let samples: Vec<i64> = read_csv_rows::<SampleRow>(path, &text)?
+            .into_iter()
+            .map(|r| r.rtt_ns)
+            .collect();
+        return from_samples(&samples, name).ok_or_else(|| PlotError::Csv {
+            path: path.to_path_buf(),
+            line: 2,
+            message: "no data rows".into(),
+        });
     }
-    let mut buckets = Vec::new();
-    for (i, line) in lines {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let (b, c) = line
-            .split_once(',')
-            .ok_or_else(|| csv(i + 1, format!("expected two fields: {line:?}")))?;
-        let b: f64 = b
-            .trim()
-            .parse()
-            .map_err(|_| csv(i + 1, format!("bucket_ns: not a number: {:?}", b.trim())))?;
-        let c: u64 = c
-            .trim()
-            .parse()
-            .map_err(|_| csv(i + 1, format!("count: not a whole number: {:?}", c.trim())))?;
-        buckets.push((b, c));
+    if header != BUCKET_HEADER {
+        return Err(PlotError::Csv {
+            path: path.to_path_buf(),
+            line: 1,
+            message: format!(
+                "expected header \"{BUCKET_HEADER}\" (a histogram) or \"{SAMPLE_HEADER}\" (samples), found {:?}",
+                text.lines().next().unwrap_or("")
+            ),
+        });
     }
-    if buckets.is_empty() {
-        return Err(csv(2, "no data rows".into()));
-    }
+    let mut buckets: Vec<(f64, u64)> = read_csv_rows::<BucketRow>(path, &text)?
+        .into_iter()
+        .map(|r| (r.bucket_ns, r.count))
+        .collect();
     buckets.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let tail_clipped = fold_tail(&mut buckets);
     let width_ns = buckets
         .windows(2)
         .map(|w| w[1].0 - w[0].0)
@@ -261,49 +325,101 @@ pub fn read_latency(path: &Path) -> Result<Histogram, PlotError> {
     } else {
         1000.0
     };
+    let max_ns = buckets.last().map_or(0.0, |b| b.0);
+    let overflow = fold_tail(&mut buckets, max_ns);
     Ok(Histogram {
         buckets,
         width_ns,
         source: name,
-        tail_clipped,
+        overflow,
+        percentiles: None,
     })
 }
 
+/// A JSON latency file: a sample array, or the benchmark's report with the
+/// samples or histogram beside it.
+fn read_latency_json(path: &Path, name: String) -> Result<Histogram, PlotError> {
+    let bad = |message: String| PlotError::Json {
+        path: path.to_path_buf(),
+        message,
+    };
+    let v = read_json(path)?;
+    let field = &v["loop_rtt_ns"];
+    if let Some(arr) = field.as_array().or_else(|| field["samples"].as_array()) {
+        let samples: Vec<i64> = arr
+            .iter()
+            .filter_map(serde_json::Value::as_f64)
+            .filter(|s| s.is_finite())
+            .map(|s| s.round() as i64)
+            .collect();
+        return from_samples(&samples, name)
+            .ok_or_else(|| bad("\"loop_rtt_ns\" holds no numbers".into()));
+    }
+    let percentiles: Percentiles = serde_json::from_value(field.clone()).map_err(|e| {
+        bad(format!(
+            "\"loop_rtt_ns\" is neither an array of samples nor the benchmark's percentiles ({e})"
+        ))
+    })?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let beside = BESIDE_REPORT
+        .iter()
+        .map(|n| dir.join(n))
+        .find(|p| p.is_file())
+        .ok_or_else(|| {
+            bad(format!(
+                "holds the loop's percentiles only; its {} or {} must be beside it",
+                BESIDE_REPORT[0], BESIDE_REPORT[1]
+            ))
+        })?;
+    let mut h = read_latency(&beside)?;
+    h.source = format!("{name} + {}", h.source);
+    h.percentiles = Some(percentiles);
+    Ok(h)
+}
+
+/// The files of `pointwise bench latency --out` that hold what its
+/// `latency.json` summarises, in the order they are used.
+const BESIDE_REPORT: [&str; 2] = ["samples_loop_rtt.csv", "histogram_loop_rtt.csv"];
+
 /// Folds the buckets above the one that reaches 99.9 % of the count into
 /// it, so a sparse tail (e.g. one sample at 2 ms) does not squash the body.
-/// Returns whether anything was folded.
-fn fold_tail(buckets: &mut Vec<(f64, u64)>) -> bool {
+/// Returns what was folded, `max_ns` being the largest sample.
+fn fold_tail(buckets: &mut Vec<(f64, u64)>, max_ns: f64) -> Option<Overflow> {
     let total: u64 = buckets.iter().map(|b| b.1).sum();
     let mut seen = 0u64;
-    let Some(keep) = buckets.iter().position(|b| {
+    let keep = buckets.iter().position(|b| {
         seen += b.1;
         seen as f64 >= 0.999 * total as f64
-    }) else {
-        return false;
-    };
+    })?;
     if keep + 1 >= buckets.len() {
-        return false;
+        return None;
     }
     let rest: u64 = buckets[keep + 1..].iter().map(|b| b.1).sum();
     buckets.truncate(keep + 1);
     buckets[keep].1 += rest;
-    true
+    Some(Overflow {
+        from_ns: buckets[keep].0,
+        count: buckets[keep].1,
+        max_ns,
+    })
 }
 
-/// Latency files looked for in a run directory, in this order: the loop
-/// round-trip histogram of `pointwise bench latency --out`, other histogram
-/// CSVs, then `latency.json` (used only when it holds a sample array).
-pub const LATENCY_FILES: [&str; 5] = [
+/// Latency files looked for in a run directory, in this order: the
+/// benchmark's report (`pointwise bench latency --out`: its samples with its
+/// percentiles), its loop round-trip histogram or samples alone, other
+/// histogram CSVs.
+pub const LATENCY_FILES: [&str; 6] = [
+    "latency.json",
     "histogram_loop_rtt.csv",
+    "samples_loop_rtt.csv",
     "latency_histogram.csv",
     "histogram.csv",
     "latency.csv",
-    "latency.json",
 ];
 
 /// The latency file of a run or paper directory, if there is one (see
-/// [`LATENCY_FILES`]). A `latency.json` without samples (the benchmark's
-/// report holds percentiles) does not count.
+/// [`LATENCY_FILES`]). A `latency.json` that cannot be drawn (neither
+/// samples nor the benchmark's files beside it) does not count.
 pub fn find_latency(dir: &Path) -> Option<std::path::PathBuf> {
     LATENCY_FILES
         .iter()

@@ -5,6 +5,7 @@ use super::{PlotError, PlotReport};
 use crate::output;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters_backend::DrawingErrorKind;
 use std::io::{self, Write};
 use std::path::Path;
@@ -405,7 +406,7 @@ fn xy_errors<DB: DrawingBackend>(
         .margin(12)
         .x_label_area_size(48)
         .y_label_area_size(84)
-        .build_cartesian_2d(t0..t1, (FLOOR_MM..hi * 2.0).log_scale())
+        .build_cartesian_2d(t0..t1, labelled_decades(FLOOR_MM, hi * 2.0).log_scale())
         .map_err(e)?;
     chart
         .configure_mesh()
@@ -468,19 +469,51 @@ fn torques<DB: DrawingBackend>(
     Ok(())
 }
 
-/// How a Fig. 8 line is drawn: colour by gains, dash and marker by law, so
-/// lines that coincide (RMAC and pointwise optimal below the bound) stay visible.
+/// How a Fig. 8 line is drawn. Lines that coincide (RMAC and pointwise
+/// optimal wherever the bound does not bind; PD-optimal and the fixed-gain
+/// control run) must both stay visible: the laws without a QP in the torques
+/// (RMAC, PD-optimal) are wide pale bands with large discs, drawn first; the
+/// pointwise-optimal lines are thin, dashed and full colour with small
+/// hollow squares, drawn on top, so a coinciding pair shows as a dashed line
+/// inside a band.
 #[derive(Clone, Copy)]
 struct SweepStyle {
     color: RGBColor,
-    dashed: bool,
-    square: bool,
-    width: u32,
+    /// Thin dashed line with squares on top (pointwise optimal), or a wide
+    /// pale band with discs underneath.
+    on_top: bool,
+}
+
+/// Opacity of the wide bands and their discs.
+const BAND_ALPHA: f64 = 0.4;
+/// Width of a band (pixels).
+const BAND_WIDTH: u32 = 7;
+/// Radius of a band's discs (pixels).
+const DISC_RADIUS: u32 = 7;
+/// Half the side of a pointwise-optimal square (pixels).
+const SQUARE_HALF: i32 = 4;
+
+impl SweepStyle {
+    fn line(&self) -> ShapeStyle {
+        if self.on_top {
+            line_style(self.color, 2)
+        } else {
+            self.color.mix(BAND_ALPHA).stroke_width(BAND_WIDTH)
+        }
+    }
+
+    fn disc(&self) -> ShapeStyle {
+        self.color.mix(BAND_ALPHA).filled()
+    }
 }
 
 fn sweep_style(label: &str, i: usize) -> SweepStyle {
-    let color = if label.starts_with("pd-optimal") {
+    let color = if label.starts_with("pd-optimal") && label.contains("feasible") {
+        PALETTE[8]
+    } else if label.starts_with("pd-optimal") {
         DESIRED
+    } else if label.starts_with("mpc") {
+        PALETTE[5]
     } else if label.contains("kv=1 ") {
         PALETTE[0]
     } else if label.contains("kv=12 ") {
@@ -492,17 +525,17 @@ fn sweep_style(label: &str, i: usize) -> SweepStyle {
     } else {
         PALETTE[(5 + i) % PALETTE.len()]
     };
-    let pointwise = label.starts_with("pointwise-optimal");
     SweepStyle {
         color,
-        dashed: pointwise,
-        square: pointwise,
-        width: if label.starts_with("pd-optimal") {
-            3
-        } else {
-            2
-        },
+        on_top: label.starts_with("pointwise-optimal"),
     }
+}
+
+/// `lo..hi` widened by a hair, so that plotters' log axis, which labels the
+/// powers of ten inside its range and computes them with rounding error,
+/// labels a decade that starts or ends exactly at `lo` or `hi`.
+fn labelled_decades(lo: f64, hi: f64) -> std::ops::Range<f64> {
+    lo * (1.0 - 1e-9)..hi * (1.0 + 1e-9)
 }
 
 /// Decade-aligned log range around the positive values.
@@ -549,7 +582,7 @@ fn model_error<DB: DrawingBackend>(
             .margin(14)
             .x_label_area_size(48)
             .y_label_area_size(72)
-            .build_cartesian_2d(s0..s1, (lo..hi).log_scale())
+            .build_cartesian_2d(s0..s1, labelled_decades(lo, hi).log_scale())
             .map_err(e)?;
         chart
             .configure_mesh()
@@ -562,33 +595,39 @@ fn model_error<DB: DrawingBackend>(
             .light_line_style(BLACK.mix(0.05))
             .draw()
             .map_err(e)?;
-        for (l, st) in lines.iter().zip(&styles) {
-            let style = line_style(st.color, st.width);
-            let pts: Vec<(f64, f64)> = l
-                .points
-                .iter()
-                .map(|pt| (pt.0, value(pt).max(lo)))
-                .collect();
-            if st.dashed {
-                chart
-                    .draw_series(DashedLineSeries::new(pts.clone(), 9, 6, style))
-                    .map_err(e)?;
-            } else {
-                chart
-                    .draw_series(LineSeries::new(pts.iter().copied(), style))
-                    .map_err(e)?;
-            }
-            if st.square {
-                let hollow = st.color.stroke_width(2);
-                chart
-                    .draw_series(pts.iter().map(|&(x, y)| {
-                        EmptyElement::at((x, y)) + Rectangle::new([(-6, -6), (6, 6)], hollow)
-                    }))
-                    .map_err(e)?;
-            } else {
-                chart
-                    .draw_series(pts.iter().map(|&pt| Circle::new(pt, 4, st.color.filled())))
-                    .map_err(e)?;
+        // Bands first, the thin dashed lines over them.
+        for on_top in [false, true] {
+            for (l, st) in lines.iter().zip(&styles).filter(|(_, st)| st.on_top == on_top) {
+                let pts: Vec<(f64, f64)> = l
+                    .points
+                    .iter()
+                    .map(|pt| (pt.0, value(pt).max(lo)))
+                    .collect();
+                if st.on_top {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts.clone(), 9, 6, st.line()))
+                        .map_err(e)?;
+                    let hollow = st.color.stroke_width(2);
+                    chart
+                        .draw_series(pts.iter().map(|&(x, y)| {
+                            EmptyElement::at((x, y))
+                                + Rectangle::new(
+                                    [(-SQUARE_HALF, -SQUARE_HALF), (SQUARE_HALF, SQUARE_HALF)],
+                                    hollow,
+                                )
+                        }))
+                        .map_err(e)?;
+                } else {
+                    chart
+                        .draw_series(LineSeries::new(pts.iter().copied(), st.line()))
+                        .map_err(e)?;
+                    chart
+                        .draw_series(
+                            pts.iter()
+                                .map(|&pt| Circle::new(pt, DISC_RADIUS, st.disc())),
+                        )
+                        .map_err(e)?;
+                }
             }
         }
     }
@@ -598,31 +637,27 @@ fn model_error<DB: DrawingBackend>(
     let font = (FONT, LEGEND_PT).into_font();
     for (i, (l, st)) in lines.iter().zip(&styles).enumerate() {
         let y = top + row * i as i32;
-        let style = line_style(st.color, st.width);
-        if st.dashed {
+        if st.on_top {
             for k in 0..3 {
                 legend_area
                     .draw(&PathElement::new(
                         vec![(10 + 14 * k, y), (19 + 14 * k, y)],
-                        style,
+                        st.line(),
                     ))
                     .map_err(e)?;
             }
-        } else {
-            legend_area
-                .draw(&PathElement::new(vec![(10, y), (48, y)], style))
-                .map_err(e)?;
-        }
-        if st.square {
             legend_area
                 .draw(&Rectangle::new(
-                    [(23, y - 6), (35, y + 6)],
+                    [(29 - SQUARE_HALF, y - SQUARE_HALF), (29 + SQUARE_HALF, y + SQUARE_HALF)],
                     st.color.stroke_width(2),
                 ))
                 .map_err(e)?;
         } else {
             legend_area
-                .draw(&Circle::new((29, y), 4, st.color.filled()))
+                .draw(&PathElement::new(vec![(10, y), (48, y)], st.line()))
+                .map_err(e)?;
+            legend_area
+                .draw(&Circle::new((29, y), DISC_RADIUS, st.disc()))
                 .map_err(e)?;
         }
         legend_area
@@ -631,10 +666,11 @@ fn model_error<DB: DrawingBackend>(
     }
     let note_y = top + row * lines.len() as i32 + 20;
     for (k, text) in [
-        "solid, dots: RMAC",
+        "pale band, discs: RMAC",
         "dashed, squares: pointwise optimal",
         "colour: fixed gains (kv, kp)",
-        "black: PD-optimal (no fixed gains)",
+        "grey band: PD-optimal (no fixed gains)",
+        "a dashed line inside a band: equal",
     ]
     .iter()
     .enumerate()
@@ -677,17 +713,27 @@ fn latency<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> 
             _ => bars.push((edge, c)),
         }
     }
+    // The folded tail is the last bar, drawn apart and labelled.
+    let overflow_bar = h.overflow.and_then(|_| bars.pop());
     let x0 = us(first);
     let x1 = us(last + width).max(x0 + 1e-3);
-    let top = bars.iter().map(|b| b.1).max().unwrap_or(1).max(1) as f64;
-    let total: u64 = bars.iter().map(|b| b.1).sum();
-    // Log counts: the body and the rare slow cycles both show.
+    let top = bars
+        .iter()
+        .chain(&overflow_bar)
+        .map(|b| b.1)
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
+    let total: u64 = bars.iter().chain(&overflow_bar).map(|b| b.1).sum();
+    // Log counts: the body and the rare slow cycles both show; room above
+    // the bars for the labels.
     const BASE: f64 = 0.8;
+    let y_top = top * 12.0;
     let mut chart = ChartBuilder::on(&area)
         .margin(16)
         .x_label_area_size(52)
         .y_label_area_size(84)
-        .build_cartesian_2d(x0..x1, (BASE..top * 3.0).log_scale())
+        .build_cartesian_2d(x0..x1, labelled_decades(BASE, y_top).log_scale())
         .map_err(e)?;
     chart
         .configure_mesh()
@@ -707,15 +753,64 @@ fn latency<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> 
                 .map(|&(lo, c)| Rectangle::new([(us(lo), BASE), (us(lo + width), c as f64)], fill)),
         )
         .map_err(e)?
-        .label(format!(
-            "{total} cycles, bars of {} µs{}",
-            tick(&us(width)),
-            if h.tail_clipped {
-                "; the last bar also holds the slowest 0.1 %"
-            } else {
-                ""
-            }
-        ))
+        .label(format!("{total} cycles, bars of {} µs", tick(&us(width))))
         .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], fill));
+    if let (Some((lo, c)), Some(o)) = (overflow_bar, h.overflow) {
+        let tail = PALETTE[3].filled();
+        let label = format!(
+            "last bar: {c} cycles ≥ {} µs (slowest {:.0} µs)",
+            tick(&us(lo)),
+            us(o.max_ns.max(lo))
+        );
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(us(lo), BASE), (us(lo + width), c as f64)],
+                tail,
+            )))
+            .map_err(e)?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], tail));
+        // On the bar itself: where it starts.
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("≥ {} µs", tick(&us(lo))),
+                (us(lo + width), c as f64 * 1.6),
+                (FONT, TICK_PT)
+                    .into_font()
+                    .color(&BLACK)
+                    .pos(Pos::new(HPos::Right, VPos::Bottom)),
+            )))
+            .map_err(e)?;
+    }
+    if let Some(p) = h.percentiles {
+        for (k, (name, value)) in [("p50", p.p50), ("p99", p.p99), ("p99.9", p.p999)]
+            .into_iter()
+            .enumerate()
+        {
+            let color = PALETTE[[2, 4, 1][k]];
+            let style = color.stroke_width(2);
+            let x = us(value);
+            let text = format!("{name} {} µs", tick(&x.round()));
+            if x > x1 {
+                // Beyond the last bar: in the legend only.
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                    .map_err(e)?
+                    .label(format!("{text} (beyond the axis)"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+                continue;
+            }
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(x, BASE), (x, y_top)],
+                    8,
+                    5,
+                    style,
+                ))
+                .map_err(e)?
+                .label(text)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        }
+    }
     legend_box(&mut chart, SeriesLabelPosition::UpperRight)
 }

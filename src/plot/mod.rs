@@ -207,7 +207,7 @@ pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<Plot
             figures::save(out, "latency_histogram", SIZE_PX, &fig, &mut report)?;
         }
         None => report.notes.push(format!(
-            "loop-latency histogram skipped: no histogram_loop_rtt.csv, latency_histogram.csv or latency.json with samples in {} (pass --latency FILE)",
+            "loop-latency histogram skipped: no latency.json, histogram_loop_rtt.csv, samples_loop_rtt.csv or latency_histogram.csv in {} (pass --latency FILE)",
             input.display()
         )),
     }

@@ -475,9 +475,9 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
                 &loop_busy.samples,
             )?,
         ])?;
-        // The loop round-trip histogram as PNG and SVG (plotters).
-        let figures =
-            pointwise::plot::plot_dir(dir, dir, Some(&dir.join("histogram_loop_rtt.csv")))?;
+        // The loop round-trip histogram as PNG and SVG (plotters), from the
+        // samples, with the report's percentiles marked.
+        let figures = pointwise::plot::plot_dir(dir, dir, Some(&dir.join("latency.json")))?;
         for note in &figures.notes {
             eprintln!("{note}");
         }
