@@ -85,8 +85,62 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
             .sum();
         assert!(total >= 150, "{csv}: {total} samples");
     }
+    // The loop histogram holds every sample up to the slowest, no overflow
+    // bucket: its buckets add up to the report's count, and the last one is
+    // the maximum's (within the HDR histogram's 0.1 %).
+    let text = std::fs::read_to_string(out.join("histogram_loop_rtt.csv")).unwrap();
+    let buckets: Vec<(u64, u64)> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let (b, n) = l.split_once(',').unwrap();
+            (b.parse().unwrap(), n.parse().unwrap())
+        })
+        .collect();
+    let loop_rtt = &r["loop_rtt_ns"];
+    assert_eq!(
+        buckets.iter().map(|b| b.1).sum::<u64>(),
+        loop_rtt["count"].as_u64().unwrap()
+    );
+    let max = loop_rtt["max"].as_f64().unwrap();
+    let last = buckets.last().unwrap().0 as f64;
+    assert!(
+        last <= max && max < (last + 1000.0) * 1.001,
+        "last bucket {last} ns, max {max} ns"
+    );
+    let samples = std::fs::read_to_string(out.join("samples_loop_rtt.csv")).unwrap();
+    assert_eq!(samples.lines().next(), Some("rtt_ns"));
+    assert_eq!(
+        samples.lines().count() as u64 - 1,
+        loop_rtt["count"].as_u64().unwrap()
+    );
+
     let png = std::fs::read(out.join("latency_histogram.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
+    let svg = std::fs::read_to_string(out.join("latency_histogram.svg")).unwrap();
+    assert!(svg.contains("<title>p99 "), "the bench's figure marks p99");
+
+    // `plot --latency` takes the bench's own report and its samples file.
+    for (input, marks_percentiles) in [("latency.json", true), ("samples_loop_rtt.csv", true)] {
+        let figs = env.path(&format!("figs-{input}"));
+        let plotted = Command::new(pointwise_bin())
+            .arg("plot")
+            .arg(&out)
+            .arg("--out")
+            .arg(&figs)
+            .arg("--latency")
+            .arg(out.join(input))
+            .output()
+            .unwrap();
+        assert_success(&format!("plot --latency {input}"), &plotted);
+        let svg = std::fs::read_to_string(figs.join("latency_histogram.svg")).unwrap();
+        assert!(
+            svg.contains(&format!("({input}")),
+            "titled by its source: {input}"
+        );
+        assert_eq!(svg.contains("<title>p50 "), marks_percentiles, "{input}");
+        assert!(figs.join("latency_histogram.png").is_file());
+    }
 }
 
 #[test]

@@ -115,7 +115,12 @@ fn bad_input_gives_one_error_line_and_a_non_zero_exit() {
         .output()
         .unwrap();
     assert_eq!(bad_law.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&bad_law.stderr).contains("unknown law \"pid\""));
+    let err = String::from_utf8_lossy(&bad_law.stderr);
+    assert!(
+        err.contains("invalid value 'pid' for '--law <LAW>'")
+            && err.contains("[possible values: rmac, pointwise-optimal, pd-optimal, mpc]"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -268,4 +273,123 @@ fn check_prints_a_scenario_that_reads_back_the_same_and_refuses_bad_files_in_one
     let out = Command::new(pointwise_bin()).arg("check").output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
+}
+
+#[test]
+fn help_lists_the_values_of_every_closed_option() {
+    let help = Command::new(pointwise_bin())
+        .args(["launch", "--help"])
+        .output()
+        .unwrap();
+    assert_success("launch --help", &help);
+    let text = String::from_utf8_lossy(&help.stdout);
+    for value in [
+        "rmac:",
+        "pointwise-optimal:",
+        "pd-optimal:",
+        "mpc:",
+        "realtime:",
+        "lockstep:",
+    ] {
+        assert!(
+            text.contains(value),
+            "launch --help does not list {value}\n{text}"
+        );
+    }
+}
+
+#[test]
+fn completions_are_printed_for_each_shell_and_know_the_laws() {
+    for (shell, marker) in [
+        ("bash", "_pointwise()"),
+        ("zsh", "#compdef pointwise"),
+        ("fish", "complete -c pointwise"),
+    ] {
+        let out = Command::new(pointwise_bin())
+            .args(["completions", shell])
+            .output()
+            .unwrap();
+        assert_success(&format!("completions {shell}"), &out);
+        let script = String::from_utf8_lossy(&out.stdout);
+        assert!(script.contains(marker), "{shell}: no {marker:?}");
+        for word in ["launch", "pd-optimal", "pointwise-optimal", "lockstep"] {
+            assert!(script.contains(word), "{shell} completion lacks {word}");
+        }
+    }
+    // A bash that sources the script completes `pointwise sim --law p`.
+    let bash = Command::new(pointwise_bin())
+        .args(["completions", "bash"])
+        .output()
+        .unwrap();
+    let env = TestEnv::new("completions");
+    let script = env.path("pointwise.bash");
+    std::fs::write(&script, &bash.stdout).unwrap();
+    let probe = format!(
+        "source {}; COMP_WORDS=(pointwise sim --law p); COMP_CWORD=3; COMP_LINE='pointwise sim --law p'; \
+         COMP_POINT=${{#COMP_LINE}}; _pointwise pointwise p --law; printf '%s\\n' \"${{COMPREPLY[@]}}\"",
+        script.display()
+    );
+    if let Ok(out) = Command::new("bash").args(["-c", &probe]).output() {
+        let words = String::from_utf8_lossy(&out.stdout);
+        let mut got: Vec<&str> = words.split_whitespace().collect();
+        got.sort_unstable();
+        assert_eq!(got, ["pd-optimal", "pointwise-optimal"], "{out:?}");
+    }
+    let bad = Command::new(pointwise_bin())
+        .args(["completions", "tcsh"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}
+
+/// Stderr of a short lockstep launch with `vars` set (and neither log
+/// variable inherited from the test's environment).
+fn launch_log(name: &str, vars: &[(&str, &str)]) -> String {
+    let env = TestEnv::new(name);
+    let cfg = env.config("log.toml", "lockstep", "[timing]\nduration_s = 0.05\n");
+    let mut cmd = Command::new(pointwise_bin());
+    cmd.args(["launch", "--config"])
+        .arg(&cfg)
+        .env_remove("RUST_LOG")
+        .env_remove("POINTWISE_LOG");
+    for (k, v) in vars {
+        cmd.env(k, v);
+    }
+    let out = cmd.output().unwrap();
+    assert_success(&format!("launch with {vars:?}"), &out);
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn rust_log_filters_the_daemons_logs_and_pointwise_log_is_its_alias() {
+    const CONTROLLER: &str = "controller attached to";
+    const PLANT: &str = "plant publishing on";
+    let default = launch_log("log-default", &[]);
+    assert!(
+        default.contains(CONTROLLER) && default.contains(PLANT),
+        "{default}"
+    );
+    let quiet = launch_log("log-rust-warn", &[("RUST_LOG", "warn")]);
+    assert!(
+        !quiet.contains(CONTROLLER) && !quiet.contains(PLANT),
+        "{quiet}"
+    );
+    let alias = launch_log("log-alias-warn", &[("POINTWISE_LOG", "warn")]);
+    assert!(
+        !alias.contains(CONTROLLER) && !alias.contains(PLANT),
+        "{alias}"
+    );
+    // RUST_LOG wins over the alias; a directive per crate works.
+    let per_crate = launch_log(
+        "log-per-crate",
+        &[
+            ("RUST_LOG", "warn,pointwise::daemon=info"),
+            ("POINTWISE_LOG", "error"),
+        ],
+    );
+    assert!(per_crate.contains(CONTROLLER), "{per_crate}");
+    assert!(
+        !per_crate.contains(PLANT),
+        "pointwise_driver stays at warn: {per_crate}"
+    );
 }

@@ -36,9 +36,15 @@ fn assert_figure(dir: &Path, stem: &str, width: u32, height: u32) {
         "{stem}.svg"
     );
     assert!(svg.len() > 10_000, "{stem}.svg is only {} bytes", svg.len());
+    // Text is drawn as outlines of the embedded font, each with its string
+    // as a title: no <text> that a viewer would draw in a font of its own.
     assert!(
-        svg.contains("<text"),
-        "{stem}.svg has no text (axes, legend)"
+        !svg.contains("<text"),
+        "{stem}.svg leaves text to the viewer's font"
+    );
+    assert!(
+        svg.matches("<title>").count() > 5 && svg.contains("\" d=\"M"),
+        "{stem}.svg has no text outlines (axes, legend)"
     );
 }
 
@@ -114,21 +120,80 @@ fn latency_data_in_either_format_gives_a_histogram() {
     assert_success("plot --latency", &out);
     assert_figure(&figs, "latency_histogram", 1100, 750);
 
-    // A benchmark directory: a percentile-only latency.json beside the
-    // histogram CSV of `pointwise bench latency --out`; only the histogram.
+    // A benchmark directory: the percentile report latency.json beside the
+    // histogram CSV of `pointwise bench latency --out`: the histogram with
+    // the report's percentiles marked.
     let bench = env.path("bench");
     std::fs::create_dir_all(&bench).unwrap();
     std::fs::copy(&csv, bench.join("histogram_loop_rtt.csv")).unwrap();
     std::fs::write(
         bench.join("latency.json"),
-        r#"{"loop_rtt_ns": {"p50": 60000.0, "p99": 90000.0, "count": 100}}"#,
+        r#"{"loop_rtt_ns": {"p50": 30000.0, "p90": 40000.0, "p99": 48000.0,
+            "p999": 49000.0, "max": 49500.0, "count": 7000}}"#,
     )
     .unwrap();
     let figs = env.path("figs-bench");
     let out = pointwise(&["plot"], &[&bench, Path::new("--out"), &figs]);
     assert_success("plot bench dir", &out);
     assert_figure(&figs, "latency_histogram", 1100, 750);
+    let svg = std::fs::read_to_string(figs.join("latency_histogram.svg")).unwrap();
+    for mark in ["p50 30 µs", "p99 48 µs", "p99.9 49 µs"] {
+        assert!(svg.contains(&format!("<title>{mark}</title>")), "{mark}");
+    }
     assert!(!figs.join("fig4_tip_path.png").exists());
+
+    // Without its samples or histogram beside it, the report alone is refused.
+    std::fs::remove_file(bench.join("histogram_loop_rtt.csv")).unwrap();
+    let out = pointwise(
+        &["plot"],
+        &[
+            &run,
+            Path::new("--out"),
+            &figs,
+            Path::new("--latency"),
+            &bench.join("latency.json"),
+        ],
+    );
+    assert_one_error_line(&out, "must be beside it");
+}
+
+#[test]
+fn the_samples_csv_gives_a_histogram_whose_overflow_bar_is_labelled() {
+    let env = TestEnv::new("plot-overflow");
+    let dir = env.path("bench");
+    std::fs::create_dir_all(&dir).unwrap();
+    // 20 000 round trips near 100 µs and 40 slow ones, 2 to 30 ms: the slow
+    // 0.2 % are folded into the last bar, which says so.
+    let mut text = String::from("rtt_ns\n");
+    for i in 0..20_040u64 {
+        let ns = if i % 501 == 500 {
+            2_000_000 + (i * 7919) % 28_000_000
+        } else {
+            90_000 + (i * 104_729) % 20_000
+        };
+        text.push_str(&format!("{ns}\n"));
+    }
+    std::fs::write(dir.join("samples_loop_rtt.csv"), text).unwrap();
+    let figs = env.path("figs");
+    let out = pointwise(&["plot"], &[&dir, Path::new("--out"), &figs]);
+    assert_success("plot samples", &out);
+    assert_figure(&figs, "latency_histogram", 1100, 750);
+    let svg = std::fs::read_to_string(figs.join("latency_histogram.svg")).unwrap();
+    let legend = svg
+        .split("<title>")
+        .find(|t| t.starts_with("last bar: "))
+        .unwrap_or_else(|| panic!("no overflow legend in the figure"));
+    assert!(legend.contains("cycles ≥ "), "{legend}");
+    assert!(svg.contains("<title>≥ "), "the bar itself is labelled");
+    assert!(
+        svg.contains("<title>p50 "),
+        "percentiles of the samples are marked"
+    );
+
+    // A samples file with a bad value names its line.
+    std::fs::write(dir.join("samples_loop_rtt.csv"), "rtt_ns\n100\nslow\n").unwrap();
+    let out = pointwise(&["plot"], &[&dir, Path::new("--out"), &figs]);
+    assert_one_error_line(&out, "samples_loop_rtt.csv line 3");
 }
 
 /// Exit 1, one `error:` line naming the problem, no panic.
@@ -191,7 +256,10 @@ fn bad_input_gives_one_clear_error_line() {
             &csv,
         ],
     );
-    assert_one_error_line(&out, "expected header \"bucket_ns,count\"");
+    assert_one_error_line(
+        &out,
+        "expected header \"bucket_ns,count\" (a histogram) or \"rtt_ns\" (samples)",
+    );
     assert!(
         !figs.join("fig4_tip_path.png").exists(),
         "bad input writes no figure"

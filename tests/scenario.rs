@@ -254,7 +254,12 @@ fn a_bad_scenario_gives_one_error_line_and_a_non_zero_exit() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("ipc.prefix"));
     let out = scenario(&["--resolved", "--json", "--clock", "sometimes"]);
     assert_eq!(out.status.code(), Some(2), "bad usage");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown clock \"sometimes\""));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("invalid value 'sometimes' for '--clock <CLOCK>'")
+            && err.contains("[possible values: realtime, lockstep]"),
+        "{err}"
+    );
 }
 
 /// Expands the one `{a,b,...}` group a documented key may hold (applied

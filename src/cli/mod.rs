@@ -270,7 +270,6 @@ pub struct PaperArgs {
     pub out: PathBuf,
 }
 
-
 /// `pointwise controller`.
 #[derive(Debug, Args)]
 pub struct ControllerArgs {

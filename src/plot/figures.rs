@@ -123,8 +123,8 @@ pub(super) fn save(
         fig.draw(&root).map_err(draw_err)?;
         root.present().map_err(|x| draw_err(x.to_string()))?;
     }
-    let svg = super::svg_text::OutlinedText::<SVGBackend>::finish(&svg, &outlines)
-        .map_err(draw_err)?;
+    let svg =
+        super::svg_text::OutlinedText::<SVGBackend>::finish(&svg, &outlines).map_err(draw_err)?;
     // Both in full under temporary names, then both put in place: a full disk
     // leaves no partial PNG or SVG.
     let staged_svg = output::stage(&svg_path, |f| f.write_all(svg.as_bytes()))?;
@@ -597,7 +597,11 @@ fn model_error<DB: DrawingBackend>(
             .map_err(e)?;
         // Bands first, the thin dashed lines over them.
         for on_top in [false, true] {
-            for (l, st) in lines.iter().zip(&styles).filter(|(_, st)| st.on_top == on_top) {
+            for (l, st) in lines
+                .iter()
+                .zip(&styles)
+                .filter(|(_, st)| st.on_top == on_top)
+            {
                 let pts: Vec<(f64, f64)> = l
                     .points
                     .iter()
@@ -648,7 +652,10 @@ fn model_error<DB: DrawingBackend>(
             }
             legend_area
                 .draw(&Rectangle::new(
-                    [(29 - SQUARE_HALF, y - SQUARE_HALF), (29 + SQUARE_HALF, y + SQUARE_HALF)],
+                    [
+                        (29 - SQUARE_HALF, y - SQUARE_HALF),
+                        (29 + SQUARE_HALF, y + SQUARE_HALF),
+                    ],
                     st.color.stroke_width(2),
                 ))
                 .map_err(e)?;

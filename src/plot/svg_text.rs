@@ -157,8 +157,7 @@ impl<B: DrawingBackend> OutlinedText<B> {
                         }
                         OutlineCurve::Cubic(_, c1, c2, b) => {
                             let ((ax, ay), (bx, by), (x, y)) = (at(*c1), at(*c2), at(*b));
-                            let _ =
-                                write!(d, "C{ax:.2} {ay:.2} {bx:.2} {by:.2} {x:.2} {y:.2}");
+                            let _ = write!(d, "C{ax:.2} {ay:.2} {bx:.2} {by:.2} {x:.2} {y:.2}");
                         }
                     }
                     last_end = Some(end);

@@ -23,12 +23,10 @@ pub fn filter_directives() -> String {
 pub fn init() {
     use tracing_subscriber::EnvFilter;
     let directives = filter_directives();
-    let filter = EnvFilter::builder()
-        .parse(&directives)
-        .unwrap_or_else(|e| {
-            eprintln!("ignoring the log filter {directives:?} ({e}); logging at info");
-            EnvFilter::new("info")
-        });
+    let filter = EnvFilter::builder().parse(&directives).unwrap_or_else(|e| {
+        eprintln!("ignoring the log filter {directives:?} ({e}); logging at info");
+        EnvFilter::new("info")
+    });
     // iceoryx2 logs on its own; keep it to errors (it warns that no iceoryx2
     // config file exists, which is the normal case here).
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);

@@ -464,7 +464,10 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             stage_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?,
             // The loop's round trips in cycle order, to see when the slow ones happen.
             output::stage(&dir.join("samples_loop_rtt.csv"), |f| {
-                write_csv(f, loop_event.samples.iter().map(|&rtt_ns| RttRow { rtt_ns }))
+                write_csv(
+                    f,
+                    loop_event.samples.iter().map(|&rtt_ns| RttRow { rtt_ns }),
+                )
             })?,
             stage_histogram(
                 &dir.join("histogram_raw_rtt_busy_poll.csv"),

@@ -222,7 +222,12 @@ mod tests {
         // 1 µs .. 10 ms in 1 µs steps: nearest rank of q is q * 10 ms.
         let v: Vec<i64> = (1..=10_000).map(|i| i * 1000).collect();
         let p = Percentiles::of(&v);
-        for (got, exact) in [(p.p50, 5.0e6), (p.p90, 9.0e6), (p.p99, 9.9e6), (p.p999, 9.99e6)] {
+        for (got, exact) in [
+            (p.p50, 5.0e6),
+            (p.p90, 9.0e6),
+            (p.p99, 9.9e6),
+            (p.p999, 9.99e6),
+        ] {
             assert!(
                 got >= exact && got <= exact * 1.001,
                 "{got} is not within 0.1 % above {exact}"
