@@ -427,3 +427,32 @@ pub fn find_latency(dir: &Path) -> Option<std::path::PathBuf> {
         .filter(|p| p.is_file())
         .find(|p| p.extension().is_none_or(|e| e != "json") || read_latency(p).is_ok())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bucket_widths_are_one_two_or_five_times_a_power_of_ten() {
+        let got: Vec<u64> = [0, 1, 3, 7, 19_343, 50_000, 50_001]
+            .into_iter()
+            .map(nice_width)
+            .collect();
+        assert_eq!(got, [1, 1, 5, 10, 20_000, 50_000, 100_000]);
+    }
+
+    #[test]
+    fn a_sparse_tail_is_folded_into_the_last_bucket_and_described() {
+        let mut buckets: Vec<(f64, u64)> = (0..10).map(|i| (f64::from(i) * 1e3, 1000)).collect();
+        buckets.push((2e6, 3));
+        buckets.push((9e6, 2));
+        let o = fold_tail(&mut buckets, 9.4e6).expect("a tail to fold");
+        assert_eq!(buckets.len(), 10);
+        assert_eq!(o.from_ns, 9e3);
+        assert_eq!(o.count, 1005);
+        assert_eq!(o.max_ns, 9.4e6);
+        assert_eq!(buckets.iter().map(|b| b.1).sum::<u64>(), 10_005);
+        let mut dense: Vec<(f64, u64)> = (0..10).map(|i| (f64::from(i), 5)).collect();
+        assert_eq!(fold_tail(&mut dense, 9.0), None, "nothing sparse to fold");
+    }
+}

@@ -821,3 +821,28 @@ fn latency<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> 
     }
     legend_box(&mut chart, SeriesLabelPosition::UpperRight)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use plotters::coord::combinators::LogCoord;
+    use plotters::coord::ranged1d::Ranged;
+
+    /// The powers of ten plotters labels on a log axis over `range`.
+    fn labelled_powers(range: std::ops::Range<f64>) -> Vec<f64> {
+        let axis: LogCoord<f64> = range.log_scale().into();
+        axis.key_points(12)
+            .into_iter()
+            .filter(|v: &f64| (v.log10() - v.log10().round()).abs() < 1e-9)
+            .collect()
+    }
+
+    #[test]
+    fn every_decade_of_a_log_axis_is_labelled_at_both_ends() {
+        let powers = labelled_powers(labelled_decades(0.1, 100.0));
+        assert_eq!(powers.len(), 4, "{powers:?}");
+        assert!((powers[0] - 0.1).abs() < 1e-12, "{powers:?}");
+        let bare = labelled_powers(0.1..100.0);
+        assert!(bare.len() < 4, "plotters alone drops a decade: {bare:?}");
+    }
+}
