@@ -89,18 +89,22 @@ impl LatencyHistogram {
     }
 
     /// The percentiles (the highest value equivalent to the nearest-rank
-    /// sample) and the exact maximum; all zero when empty.
+    /// sample, capped at the maximum) and the exact maximum; all zero when
+    /// empty.
     pub fn percentiles(&self) -> Percentiles {
         if self.is_empty() {
             return Percentiles::default();
         }
-        let at = |q: f64| self.histogram.value_at_quantile(q) as f64;
+        // The highest value equivalent to a sample can lie above the exact
+        // maximum: cap there, so p50 <= ... <= p999 <= max always holds.
+        let max = self.max_ns as f64;
+        let at = |q: f64| (self.histogram.value_at_quantile(q) as f64).min(max);
         Percentiles {
             p50: at(0.50),
             p90: at(0.90),
             p99: at(0.99),
             p999: at(0.999),
-            max: self.max_ns as f64,
+            max,
             count: self.len(),
         }
     }
@@ -234,6 +238,9 @@ mod tests {
             );
         }
         assert_eq!(p.max, 1.0e7, "the maximum is exact");
+        // A maximum inside an HDR cell: no percentile above it.
+        let p = Percentiles::of(&[527_247]);
+        assert_eq!((p.p50, p.p999, p.max), (527_247.0, 527_247.0, 527_247.0));
     }
 
     #[test]
