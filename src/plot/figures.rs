@@ -6,8 +6,7 @@ use crate::output;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use plotters_backend::DrawingErrorKind;
-use std::io::{self, Write};
+use std::io::Write;
 use std::path::Path;
 use std::sync::Once;
 
@@ -95,21 +94,16 @@ pub(super) fn save(
     let svg_path = out.join(format!("{stem}.svg"));
     // plotters' own encoder writes the PNG (it picks PNG by the extension,
     // which the temporary name keeps).
-    let mut drawing_failed = None;
-    let staged_png = output::stage_path(&png_path, |tmp| {
-        let root = BitMapBackend::new(tmp, size).into_drawing_area();
-        if let Err(message) = fig.draw(&root) {
-            drawing_failed = Some(message.clone());
-            return Err(io::Error::other(message));
-        }
-        root.present().map_err(bitmap_io_error)
-    })
-    .map_err(|e| match drawing_failed.take() {
-        // A drawing failure, not a file one: say which figure.
-        Some(message) => draw_err(message),
-        None => PlotError::Write(e),
-    });
-    let staged_png = staged_png?;
+    // The RGB image, PNG-encoded with the `png` crate: plotters' own encoder
+    // (image 0.24 at its default settings) wrote files 3 to 5 times larger.
+    let mut rgb = vec![255u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        fig.draw(&root).map_err(draw_err)?;
+        root.present().map_err(|x| draw_err(x.to_string()))?;
+    }
+    let png = encode_png(size, &rgb).map_err(draw_err)?;
+    let staged_png = output::stage(&png_path, |f| f.write_all(&png))?;
     // Text as glyph outlines, so the SVG carries the PNG's font (svg_text).
     let mut svg = String::new();
     let outlines = super::svg_text::Outlines::default();
@@ -134,17 +128,16 @@ pub(super) fn save(
     Ok(())
 }
 
-/// The I/O error inside a bitmap backend's failure to save (so that a full
-/// disk is told as one), or the failure as an error of its own.
-fn bitmap_io_error(e: DrawingAreaErrorKind<plotters_bitmap::BitMapBackendError>) -> io::Error {
-    use plotters_bitmap::BitMapBackendError as B;
-    match e {
-        DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(B::IOError(io)))
-        | DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(B::ImageError(
-            image::ImageError::IoError(io),
-        ))) => io,
-        other => io::Error::other(other.to_string()),
-    }
+/// The PNG file of an RGB image, in memory.
+fn encode_png(size: (u32, u32), rgb: &[u8]) -> Result<Vec<u8>, String> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+    writer.finish().map_err(|e| e.to_string())?;
+    Ok(bytes)
 }
 
 /// (min, max) of the finite values, padded by `pad` of the span; never empty.

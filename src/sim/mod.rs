@@ -8,7 +8,8 @@ mod trace;
 
 pub use record::{RunRecord, Summary, SummaryBuilder};
 pub use trace::{
-    read_trace_csv, write_trace_csv, TraceCsvError, TraceCsvProblem, TraceRow, TRACE_HEADER,
+    io_error as csv_io_error, read_trace_csv, write_trace_csv, TraceCsvError, TraceCsvProblem,
+    TraceRow, TRACE_HEADER,
 };
 
 use crate::config::Scenario;

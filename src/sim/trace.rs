@@ -149,11 +149,19 @@ fn cell<T: std::str::FromStr>(
 /// every value.
 pub fn write_trace_csv(w: &mut impl Write, rows: &[TraceRow]) -> std::io::Result<()> {
     let mut csv = csv_writer(w);
-    csv.write_record(COLUMNS)?;
+    csv.write_record(COLUMNS).map_err(io_error)?;
     for r in rows {
-        write_row(&mut csv, r)?;
+        write_row(&mut csv, r).map_err(io_error)?;
     }
     csv.flush()
+}
+
+/// The I/O error inside a csv error (so that a full disk is told as one).
+pub fn io_error(e: csv::Error) -> std::io::Error {
+    match e.into_kind() {
+        csv::ErrorKind::Io(io) => io,
+        other => std::io::Error::other(format!("{other:?}")),
+    }
 }
 
 /// The writer of `trace.csv`: `\n` line ends, as the file always had.

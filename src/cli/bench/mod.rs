@@ -191,7 +191,7 @@ fn write_csv<T: Serialize>(
 ) -> std::io::Result<()> {
     let mut w = csv::Writer::from_writer(f);
     for row in rows {
-        w.serialize(row)?;
+        w.serialize(row).map_err(pointwise::sim::csv_io_error)?;
     }
     w.flush()
 }
