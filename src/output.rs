@@ -126,35 +126,6 @@ pub fn stage(
     Ok(staged)
 }
 
-/// [`stage`] for writers that take a path instead of a stream (e.g.
-/// plotters' bitmap encoder): `write` writes the file at the temporary path it
-/// is given, which keeps `path`'s extension (encoders choose the format by
-/// it). The file is then flushed to the disk; on any failure it is removed
-/// and the error names `path`.
-pub fn stage_path(
-    path: &Path,
-    write: impl FnOnce(&Path) -> io::Result<()>,
-) -> Result<Staged, WriteError> {
-    let err = |source| WriteError {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut tmp = temporary_name(path).into_os_string();
-    if let Some(ext) = path.extension() {
-        tmp.push(".");
-        tmp.push(ext);
-    }
-    let staged = Staged {
-        tmp: PathBuf::from(tmp),
-        path: path.to_path_buf(),
-    };
-    write(&staged.tmp).map_err(err)?;
-    File::open(&staged.tmp)
-        .and_then(|f| f.sync_all())
-        .map_err(err)?;
-    Ok(staged)
-}
-
 /// Writes `path` whole or not at all (see the module documentation).
 pub fn write_file(
     path: &Path,
