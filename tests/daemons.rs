@@ -415,10 +415,17 @@ fn interrupting_launch_stops_both_daemons_and_keeps_every_file_whole() {
                 .arg(&mcap_path),
         );
         let marker = format!("pointwise-launch-{}", launch.pid());
-        std::thread::sleep(Duration::from_millis(1500));
-        // Controller and plant (and the recorder) run with the marker in their arguments.
-        let children = processes_mentioning(&marker);
-        assert!(children.len() >= 2, "{name}: children {children:?}");
+        // Controller and plant (and the recorder) run with the marker in their
+        // arguments; they start once the recorder has subscribed, which takes
+        // longer on a loaded machine.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut children = processes_mentioning(&marker);
+        while children.len() < 3 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(50));
+            children = processes_mentioning(&marker);
+        }
+        assert!(children.len() >= 3, "{name}: children {children:?}");
+        std::thread::sleep(Duration::from_millis(1000));
         launch.signal(signal);
         let output = launch.wait(Duration::from_secs(30));
         // Interrupted: files written and summary printed, but a distinct status.
@@ -441,7 +448,7 @@ fn interrupting_launch_stops_both_daemons_and_keeps_every_file_whole() {
         let samples = s["samples"].as_u64().unwrap();
         assert!(
             samples > 300 && samples < 5000,
-            "{name}: {samples} samples in 1.5 s"
+            "{name}: {samples} samples in about 1 s"
         );
         assert!(s["max_path_error_second_half_mm"].is_null(), "{name}: {s}");
         assert_eq!(s["out_of_bounds_commands"], 0);
