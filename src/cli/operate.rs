@@ -145,21 +145,6 @@ pub struct AnswerOut {
     pub answered_ns: u64,
 }
 
-const FAULT_NAMES: [(u32, &str); 12] = [
-    (fault::STALE_STATE, "STALE_STATE"),
-    (fault::OVERRUN, "OVERRUN"),
-    (fault::QP_FAILED, "QP_FAILED"),
-    (fault::PLANT_FAULT, "PLANT_FAULT"),
-    (fault::NO_STATE, "NO_STATE"),
-    (fault::SAFE_STOP, "SAFE_STOP"),
-    (fault::BAD_STATE, "BAD_STATE"),
-    (fault::OUT_OF_SEQUENCE, "OUT_OF_SEQUENCE"),
-    (fault::LATCHED, "LATCHED"),
-    (fault::INACTIVE, "INACTIVE"),
-    (fault::OPERATOR_STOP, "OPERATOR_STOP"),
-    (fault::RECONFIGURED, "RECONFIGURED"),
-];
-
 impl AnswerOut {
     fn of(r: &ControlResponse, sent_ns: u64, received_ns: u64) -> Self {
         let known = |v: u64| (v != u64::MAX).then_some(v);
@@ -188,7 +173,7 @@ impl AnswerOut {
             rate_hz: r.rate_hz,
             last_state_sequence: known(r.last_state_sequence),
             last_state_age_ms: known(r.last_state_age_ns).map(|ns| ns as f64 * 1e-6),
-            faults: FAULT_NAMES
+            faults: fault::NAMES
                 .iter()
                 .filter(|(bit, _)| r.fault_flags & bit != 0)
                 .map(|(_, name)| *name)

@@ -472,6 +472,21 @@ mod tests {
         assert!(PlantStatus::from(status::LOCKSTEP).lockstep);
     }
 
+    /// The decoded table and the driver's one list of fault names cannot
+    /// drift apart: every named bit decodes to exactly its own field.
+    #[test]
+    fn every_fault_bit_the_driver_names_is_decoded_under_that_name() {
+        for (bit, name) in fault::NAMES {
+            let lower = name.to_ascii_lowercase();
+            assert_eq!(ControllerFaults::from(bit).set_names(), [lower.as_str()]);
+        }
+        let all = fault::NAMES.iter().fold(0, |acc, (bit, _)| acc | bit);
+        assert_eq!(
+            ControllerFaults::from(all).set_names().len(),
+            fault::NAMES.len()
+        );
+    }
+
     #[test]
     fn floats_round_trip_exactly_and_non_finite_ones_are_null() {
         let c = TorqueCommand {

@@ -115,6 +115,23 @@ pub mod fault {
     /// `tracking.lost_error_m` for `tracking.lost_after_s`; set from that
     /// cycle on (the controller keeps commanding the law's torque).
     pub const TRACKING_LOST: u32 = 1 << 12;
+
+    /// Every fault bit with its name, in bit order (for status lines and logs).
+    pub const NAMES: [(u32, &str); 13] = [
+        (STALE_STATE, "STALE_STATE"),
+        (OVERRUN, "OVERRUN"),
+        (QP_FAILED, "QP_FAILED"),
+        (PLANT_FAULT, "PLANT_FAULT"),
+        (NO_STATE, "NO_STATE"),
+        (SAFE_STOP, "SAFE_STOP"),
+        (BAD_STATE, "BAD_STATE"),
+        (OUT_OF_SEQUENCE, "OUT_OF_SEQUENCE"),
+        (LATCHED, "LATCHED"),
+        (INACTIVE, "INACTIVE"),
+        (OPERATOR_STOP, "OPERATOR_STOP"),
+        (RECONFIGURED, "RECONFIGURED"),
+        (TRACKING_LOST, "TRACKING_LOST"),
+    ];
 }
 
 /// Codes of [`ControlRequest::kind`].
