@@ -7,7 +7,12 @@
 //! 0.1 ms, controller at 1 kHz); then its step (task linearisation plus
 //! law, as the controller would run it) is timed on every state that run
 //! visited, `PASSES` times over (default 5; `POINTWISE_BENCH_PASSES`).
-//! Prints p50, p99 and max in µs per law.
+//! Prints p50, p99 and max in µs per law. The PD-optimal law is timed
+//! twice on each state, interleaved: with its structured QP solver (the
+//! law's default) and with the dense Hildreth solver it used before
+//! ([`ArmPdOptimal::dense_reference`], row "dense QP"), whose p50 and p99
+//! are the baseline of the ratio column on those rows (at N = 2 the
+//! baseline is the SCARA law).
 //!
 //! `cargo bench --bench n_joint_laws`
 
@@ -34,10 +39,12 @@ fn print_row(
     task: &str,
     law: &str,
     (times, sweeps): &(Vec<Duration>, Vec<u32>),
-    baseline_p50: Option<f64>,
+    baseline: Option<(f64, f64)>,
 ) {
     let (p50, p99, max) = percentiles_us(times);
-    let ratio = baseline_p50.map_or(String::new(), |b| format!("{:.2}", p50 / b));
+    let ratio = baseline.map_or(String::new(), |(b50, b99)| {
+        format!("{:.2} / {:.2}", p50 / b50, p99 / b99)
+    });
     let mut sorted = sweeps.clone();
     sorted.sort_unstable();
     let at = |p: f64| sorted[((sorted.len() - 1) as f64 * p).round() as usize];
@@ -70,13 +77,56 @@ fn closed_loop_then_time<const N: usize, const M: usize, T: ArmTask<N, M>>(
     (times, figures.visited)
 }
 
+/// p50 and p99 of `times` (µs).
+fn p50_p99(times: &[Duration]) -> (f64, f64) {
+    let (p50, p99, _) = percentiles_us(times);
+    (p50, p99)
+}
+
+/// Times `fast` and `slow` on every visited state, interleaved state by
+/// state (so that both see the same machine load), `passes` times over.
+#[allow(clippy::type_complexity)]
+fn replay_pair<const N: usize, const M: usize, T: ArmTask<N, M>>(
+    fast: &mut impl ArmLaw<N, M>,
+    slow: &mut impl ArmLaw<N, M>,
+    task: &T,
+    model: &SerialChain<N>,
+    visited: &[ArmState<N>],
+    desired: impl Fn(f64) -> T::Desired,
+    passes: usize,
+) -> ((Vec<Duration>, Vec<u32>), (Vec<Duration>, Vec<u32>)) {
+    let mut out = (
+        (Vec::with_capacity(visited.len() * passes), Vec::new()),
+        (Vec::with_capacity(visited.len() * passes), Vec::new()),
+    );
+    for _ in 0..passes {
+        fast.reset();
+        slow.reset();
+        for (k, state) in visited.iter().enumerate() {
+            let goal = desired(k as f64 * CONTROL_PERIOD_S);
+            for (law, (times, sweeps)) in [
+                (&mut *fast as &mut dyn ArmLaw<N, M>, &mut out.0),
+                (&mut *slow as &mut dyn ArmLaw<N, M>, &mut out.1),
+            ] {
+                let began = Instant::now();
+                let linearised = task.linearise(model, state, &goal);
+                let step = law.step(model, state, &linearised);
+                times.push(began.elapsed());
+                sweeps.push(step.diagnostics.qp_iterations);
+                std::hint::black_box(step);
+            }
+        }
+    }
+    out
+}
+
 fn main() {
     let passes: usize = std::env::var("POINTWISE_BENCH_PASSES")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(5);
     println!(
-        "| N | task | law | p50 µs | p99 µs | max µs | p50 / SCARA law | QP sweeps p50 / p99 / max | steps timed |"
+        "| N | task | law | p50 µs | p99 µs | max µs | p50 / p99 vs baseline | QP sweeps p50 / p99 / max | steps timed |"
     );
     println!("|---|---|---|---:|---:|---:|---:|---:|---:|");
 
@@ -141,13 +191,7 @@ fn main() {
         &visited,
     );
     print_row(2, "SCARA closed form", "rmac", &base, None);
-    print_row(
-        2,
-        "planar tip",
-        "rmac",
-        &times,
-        Some(percentiles_us(&base.0).0),
-    );
+    print_row(2, "planar tip", "rmac", &times, Some(p50_p99(&base.0)));
 
     let (times, visited) = closed_loop_then_time(
         &mut ArmPointwiseOptimal::<2, 2, 4>::new(
@@ -181,7 +225,7 @@ fn main() {
         "planar tip",
         "pointwise-optimal",
         &times,
-        Some(percentiles_us(&base.0).0),
+        Some(p50_p99(&base.0)),
     );
 
     let (times, visited) = closed_loop_then_time(
@@ -205,7 +249,34 @@ fn main() {
         "planar tip",
         "pd-optimal",
         &times,
-        Some(percentiles_us(&base.0).0),
+        Some(p50_p99(&base.0)),
+    );
+    let (fast, dense) = replay_pair(
+        &mut ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), limits2, None),
+        &mut ArmPdOptimal::<2, 2, 4, 8>::dense_reference(
+            ArmPdOptimalSettings::default(),
+            limits2,
+            None,
+        ),
+        &PlanarTipTask,
+        &chain2,
+        &visited,
+        desired2,
+        passes,
+    );
+    print_row(
+        2,
+        "planar tip",
+        "pd-optimal, dense QP (before)",
+        &dense,
+        None,
+    );
+    print_row(
+        2,
+        "planar tip",
+        "pd-optimal (interleaved)",
+        &fast,
+        Some(p50_p99(&dense.0)),
     );
 
     // N = 7: the Panda.
@@ -256,18 +327,22 @@ fn main() {
                 passes,
             );
             print_row(7, $name, "pointwise-optimal", &times, None);
-            let (times, _) = closed_loop_then_time(
-                &mut <$pd>::new(ArmPdOptimalSettings::default(), limits7, posture),
+            let mut law = <$pd>::new(ArmPdOptimalSettings::default(), limits7, posture);
+            let figures = run(
+                &mut law, &$task, &panda, &panda, &limits7, start7, duration7, 0.0, $desired,
+                &$error,
+            );
+            let (fast, dense) = replay_pair(
+                &mut law,
+                &mut <$pd>::dense_reference(ArmPdOptimalSettings::default(), limits7, posture),
                 &$task,
                 &panda,
-                &limits7,
-                start7,
-                duration7,
+                &figures.visited,
                 $desired,
-                &$error,
                 passes,
             );
-            print_row(7, $name, "pd-optimal", &times, None);
+            print_row(7, $name, "pd-optimal, dense QP (before)", &dense, None);
+            print_row(7, $name, "pd-optimal", &fast, Some(p50_p99(&dense.0)));
         }};
     }
     time7!(

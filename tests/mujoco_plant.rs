@@ -81,6 +81,34 @@ fn the_mjcf_arm_equals_the_rust_model_at_random_states() {
     assert!(f(&r["max_abs_bias_diff_nm"]) <= 1e-9, "{r}");
 }
 
+/// The Panda as the MuJoCo plant loads it from its URDF (plant.py's
+/// `load_arm_model`: damping off, motors limited to the URDF effort,
+/// gravity on) has our chain's mass matrix and bias with gravity at 1000
+/// random states, to 1e-9 relative, and one motor per chain joint.
+#[test]
+fn the_plants_urdf_panda_equals_our_chain_at_random_states() {
+    let _turn = take_turn();
+    require_python!();
+    let out = Command::new("python3")
+        .arg(repo().join("examples/mujoco-plant/crosscheck.py"))
+        .arg("--pointwise")
+        .arg(pointwise_bin())
+        .arg("--model")
+        .arg(repo().join("config/robots/panda/panda.urdf"))
+        .args(["--tip", "panda_hand_tcp"])
+        .args(["--states", "1000", "--seed", "7", "--tolerance", "1e-9"])
+        .output()
+        .unwrap();
+    assert_success("crosscheck.py --model panda.urdf", &out);
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("cross-check: {r}");
+    assert_eq!(r["states"], 1000);
+    assert_eq!(r["joints"], 7);
+    assert_eq!(r["motors_match_urdf"], true);
+    assert!(f(&r["max_rel_mass_matrix_diff"]) <= 1e-9, "{r}");
+    assert!(f(&r["max_rel_bias_diff"]) <= 1e-9, "{r}");
+}
+
 /// Records every torque command on the robot's service from a thread of its
 /// own (iceoryx2 ports stay on the thread that made them), from before the
 /// processes start until [`TorqueWatcher::stop`].

@@ -1,14 +1,28 @@
 #!/usr/bin/env python3
-"""Cross-check of the MJCF arm against pointwise's closed-form model.
+"""Cross-check of the MuJoCo plant's arm against pointwise's model.
 
     python3 examples/mujoco-plant/crosscheck.py --pointwise target/release/pointwise \\
         [--config config/paper.toml] [--states 500] [--seed 1] [--tolerance 1e-9]
+    python3 examples/mujoco-plant/crosscheck.py --pointwise target/release/pointwise \\
+        --model config/robots/panda/panda.urdf --tip panda_hand_tcp [--states 1000]
 
-Asks `pointwise model --random N` for the Rust model's mass matrix M(q) and
-bias torque c(q, qd) at N random states, evaluates MuJoCo's dense mass matrix
-(mj_fullM) and bias forces (qfrc_bias) at the same states, and prints the
-largest absolute differences as one JSON line. Exit status 1 when either
-exceeds the tolerance (N·m, kg·m²), 2 on a usage or setup error.
+The SCARA MJCF (the default model): asks `pointwise model --random N` for
+the closed-form model's mass matrix M(q) and bias torque c(q, qd) at N
+random states, evaluates MuJoCo's dense mass matrix (mj_fullM) and bias
+forces (qfrc_bias) at the same states, and prints the largest absolute
+differences as one JSON line.
+
+A URDF arm: loads it exactly as the plant does (plant.py's
+`load_arm_model`: URDF import, joint damping off, motors limited to the
+URDF effort, gravity on), asks `pointwise dynamics --urdf --tip --random N`
+(examples/crosscheck/rigid_body.py's reader) for our chain's mass matrix
+and bias with gravity, compares them with MuJoCo's, checks the plant's
+joints are the chain's in order with one motor each (gear 1, control range
+± the URDF effort), and prints the largest relative differences
+max|a − b| / max|b| over the states as one JSON line.
+
+Exit status 1 when a difference exceeds the tolerance, 2 on a usage or
+setup error.
 """
 
 from __future__ import annotations
@@ -24,17 +38,77 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_MODEL = HERE.parent.parent / "config" / "scara.xml"
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "crosscheck"))
+
+
+def check_urdf_plant(args) -> int:
+    """The plant's URDF arm against `pointwise dynamics` (see the module doc)."""
+    import xml.etree.ElementTree as ET
+
+    from plant import load_arm_model
+    from pointwise_driver import DriverError
+    from rigid_body import pointwise_states, relative
+
+    try:
+        model = load_arm_model(args.model, args.tip)
+        ours = pointwise_states(args.pointwise, str(args.model), args.tip, args.states, args.seed)
+    except (DriverError, subprocess.CalledProcessError) as e:
+        print(f"crosscheck: error: {e}", file=sys.stderr)
+        return 2
+    joints = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)]
+    effort = {
+        j.get("name"): float(j.find("limit").get("effort"))
+        for j in ET.parse(args.model).getroot().iter("joint")
+        if j.find("limit") is not None
+    }
+    motors_ok = joints == ours["joints"] and model.nu == model.nv == len(joints)
+    for a in range(model.nu):
+        joint = joints[model.actuator_trnid[a][0]] if motors_ok else None
+        motors_ok &= (
+            joint == joints[a]
+            and model.actuator_gear[a][0] == 1.0
+            and list(model.actuator_ctrlrange[a]) == [-effort[joint], effort[joint]]
+            and model.dof_damping[a] == 0.0
+        )
+    data = mujoco.MjData(model)
+    full = np.zeros((model.nv, model.nv))
+    worst_m = worst_c = 0.0
+    for st in ours["states"]:
+        data.qpos[:] = st["q"]
+        data.qvel[:] = st["qd"]
+        data.ctrl[:] = 0.0
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, full)
+        worst_m = max(worst_m, relative(st["mass_matrix"], full))
+        worst_c = max(worst_c, relative(st["bias"], data.qfrc_bias))
+    result = {
+        "states": len(ours["states"]),
+        "robot": ours["robot"],
+        "joints": len(joints),
+        "gravity_m_s2": list(model.opt.gravity),
+        "motors_match_urdf": bool(motors_ok),
+        "max_rel_mass_matrix_diff": worst_m,
+        "max_rel_bias_diff": worst_c,
+        "tolerance": args.tolerance,
+    }
+    print(json.dumps(result))
+    ok = motors_ok and worst_m <= args.tolerance and worst_c <= args.tolerance
+    return 0 if ok else 1
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description="MuJoCo vs pointwise model cross-check")
     ap.add_argument("--pointwise", required=True, help="the pointwise binary")
     ap.add_argument("--config", help="scenario TOML whose [arm] to use (default: the paper's)")
-    ap.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="MJCF model")
+    ap.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="MJCF model or URDF arm")
+    ap.add_argument("--tip", help="a URDF arm's last link")
     ap.add_argument("--states", type=int, default=500)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--tolerance", type=float, default=1e-9)
     args = ap.parse_args()
+    if args.model.suffix.lower() == ".urdf":
+        return check_urdf_plant(args)
 
     cmd = [args.pointwise, "model", "--random", str(args.states), "--seed", str(args.seed)]
     if args.config:

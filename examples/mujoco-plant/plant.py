@@ -1,15 +1,23 @@
 #!/usr/bin/env python3
-"""A foreign plant for pointwise: the SCARA arm simulated by MuJoCo, speaking
+"""A foreign plant for pointwise: a serial arm simulated by MuJoCo, speaking
 the driver contract (docs/driver.md) through the kit in examples/python/
 (pointwise_driver) over the iceoryx2 Python bindings.
 
     python3 examples/mujoco-plant/plant.py --config config/paper.toml \\
-        [--pointwise target/release/pointwise] [--prefix P] [--clock lockstep]
+        [--pointwise target/release/pointwise] [--prefix P] [--clock lockstep] \\
+        [--model config/scara.xml | --model ARM.urdf --tip TIP_LINK]
 
-It builds the arm from the MJCF model config/scara.xml, checked against the
-scenario's true arm, starts it at the scenario's initial state, and steps
-MuJoCo's RK4 `timing.substeps` times per control period. The scenario comes
-resolved from the `pointwise` binary; the kit runs the loop.
+It builds the arm from a model file ([`load_arm_model`]): the MJCF model
+config/scara.xml (the default; checked against the scenario's true SCARA
+arm), or any serial arm's URDF (for example config/robots/panda/panda.urdf)
+through MuJoCo's URDF import, with the URDF's inertials as written, the
+joints on the chain from the base to `--tip` (the others, a gripper's
+fingers, held fixed), joint damping and friction off, one torque actuator
+per joint limited to the URDF's effort, gravity on and contacts off. The
+joint count comes from the model. It starts the arm at the scenario's
+initial state and steps MuJoCo's RK4 `timing.substeps` times per control
+period. The scenario comes resolved from the `pointwise` binary; the kit
+runs the loop.
 
 Requires: pip install iceoryx2==0.10.0 mujoco
 """
@@ -22,6 +30,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "python"))
 
+import xml.etree.ElementTree as ET  # noqa: E402
+
 import mujoco  # noqa: E402
 
 from pointwise_driver import Arm, ArmState, DriverError, Scenario, run_driver  # noqa: E402
@@ -29,26 +39,134 @@ from pointwise_driver import Arm, ArmState, DriverError, Scenario, run_driver  #
 DEFAULT_MODEL = HERE.parent.parent / "config" / "scara.xml"
 
 
+#: URDF joint types MuJoCo turns into a degree of freedom of the chain.
+MOVABLE = ("revolute", "continuous", "prismatic")
+
+
+def chain_joints(robot: ET.Element, tip: str) -> list:
+    """The movable joints from the base to link `tip`, base first."""
+    by_child = {j.find("child").get("link"): j for j in robot.iter("joint")}
+    if tip not in {link.get("name") for link in robot.iter("link")}:
+        raise DriverError(f"the URDF has no link {tip!r}")
+    names, link = [], tip
+    while link in by_child:
+        joint = by_child[link]
+        if joint.get("type") in MOVABLE:
+            names.append(joint.get("name"))
+        link = joint.find("parent").get("link")
+    return names[::-1]
+
+
+def load_urdf_arm(path: Path, tip: str) -> mujoco.MjModel:
+    """The serial arm of a URDF as a MuJoCo plant.
+
+    The inertials exactly as written (no static fusing, no inertia
+    balancing), visuals dropped; movable joints off the chain to `tip` made
+    fixed; joint damping, friction and armature zero; a motor per chain
+    joint (gear 1, so the control is the joint torque in N·m or force in
+    N) whose control is limited to the URDF's `effort`; gravity
+    (0, 0, −9.81) m/s²; contacts off (the arm alone, no collisions).
+    """
+    try:
+        robot = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as e:
+        raise DriverError(f"{path}: {e}") from e
+    chain = chain_joints(robot, tip)
+    if not chain:
+        raise DriverError(f"{path}: no movable joint between the base and {tip!r}")
+    effort = {}
+    for joint in robot.iter("joint"):
+        name = joint.get("name")
+        if joint.get("type") in MOVABLE and name not in chain:
+            joint.set("type", "fixed")
+        for dynamics in joint.findall("dynamics"):
+            joint.remove(dynamics)
+        limit = joint.find("limit")
+        if name in chain:
+            value = float(limit.get("effort", "nan")) if limit is not None else float("nan")
+            if not value > 0:
+                raise DriverError(f"{path}: joint {name} needs a positive <limit effort>")
+            effort[name] = value
+    compiler = ET.Element("mujoco")
+    ET.SubElement(
+        compiler,
+        "compiler",
+        {"fusestatic": "false", "discardvisual": "true", "balanceinertia": "false"},
+    )
+    robot.insert(0, compiler)
+    try:
+        spec = mujoco.MjSpec.from_string(ET.tostring(robot, encoding="unicode"))
+    except ValueError as e:
+        raise DriverError(f"{path}: {e}") from e
+    for name in chain:
+        motor = spec.add_actuator()
+        motor.name = f"{name}_torque"
+        motor.target = name
+        motor.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        motor.set_to_motor()
+        motor.gear[0] = 1.0
+        motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        motor.ctrlrange = [-effort[name], effort[name]]
+    try:
+        model = spec.compile()
+    except ValueError as e:
+        raise DriverError(f"{path}: {e}") from e
+    model.dof_damping[:] = 0.0
+    model.dof_frictionloss[:] = 0.0
+    model.dof_armature[:] = 0.0
+    model.opt.gravity[:] = (0.0, 0.0, -9.81)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    return model
+
+
+def load_arm_model(path: Path, tip: str | None = None) -> mujoco.MjModel:
+    """An MJCF model (`.xml`) as it is, or a URDF arm (`.urdf`, needs `tip`)
+    through [`load_urdf_arm`]; either with one motor per degree of freedom."""
+    if path.suffix.lower() == ".urdf":
+        if not tip:
+            raise DriverError(f"{path}: a URDF arm needs --tip LINK (the chain's last link)")
+        model = load_urdf_arm(path, tip)
+    else:
+        try:
+            model = mujoco.MjModel.from_xml_path(str(path))
+        except ValueError as e:
+            raise DriverError(f"{path}: {e}") from e
+    if model.nv == 0 or model.nu != model.nv or model.nq != model.nv:
+        raise DriverError(
+            f"{path}: expected one motor per joint of a serial arm, "
+            f"got {model.nv} joints and {model.nu} motors"
+        )
+    return model
+
+
+def is_scara_mjcf(model: mujoco.MjModel) -> bool:
+    """True for the paper's SCARA MJCF (config/scara.xml: bodies link1, link2, tip)."""
+    names = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)}
+    return model.nv == 2 and {"link1", "link2", "tip"} <= names
+
+
 class MujocoArm(Arm):
-    """The arm: MJCF model checked against the scenario, RK4 at the plant step."""
+    """The arm: a model from [`load_arm_model`], RK4 at the plant step."""
 
     simulated = True
 
-    def __init__(self, model_path: Path, s: Scenario):
+    def __init__(self, model_path: Path, s: Scenario, tip: str | None = None):
         effects = {k: v for k, v in s.plant.items() if k != "noise_seed"}
         for key, value in effects.items():
             if any(v != 0 for v in (value if isinstance(value, list) else [value])):
                 raise DriverError(f"plant.{key}: the MuJoCo plant models no friction or sensor effects")
-        try:
-            self.model = mujoco.MjModel.from_xml_path(str(model_path))
-        except ValueError as e:
-            raise DriverError(f"{model_path}: {e}") from e
+        self.model = load_arm_model(model_path, tip)
         m = self.model
-        if m.nv != 2 or m.nu != 2:
-            raise DriverError(f"{model_path}: expected 2 joints and 2 motors")
+        #: Joints of the arm (the message structs' joint count).
+        self.joint_count = m.nv
         m.opt.timestep = s.plant_step_s
         m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-        self._check_against(s.arm, model_path)
+        if is_scara_mjcf(m) and {"l1_m", "l2_m"} <= set(s.arm):
+            self._check_against(s.arm, model_path)
+        if len(s.q0_rad) != m.nv or len(s.qd0_rad_s) != m.nv:
+            raise DriverError(
+                f"{model_path}: the model has {m.nv} joints, the scenario starts {len(s.q0_rad)}"
+            )
         self.data = mujoco.MjData(m)
         self.data.qpos[:] = s.q0_rad
         self.data.qvel[:] = s.qd0_rad_s
@@ -60,10 +178,7 @@ class MujocoArm(Arm):
     def _check_against(self, arm: dict, model_path: Path) -> None:
         m = self.model
         body = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i): i for i in range(m.nbody)}
-        try:
-            b1, b2, bt = body["link1"], body["link2"], body["tip"]
-        except KeyError as e:
-            raise DriverError(f"{model_path}: missing body {e}") from e
+        b1, b2, bt = body["link1"], body["link2"], body["tip"]
         l1, l2 = arm["l1_m"], arm["l2_m"]
         expected = {
             "link1 mass (kg)": (m.body_mass[b1], arm["m1_kg"]),
@@ -84,25 +199,33 @@ class MujocoArm(Arm):
     def read_state(self) -> ArmState:
         d = self.data
         t_ns = round(self.periods * self.period_s * 1e9)
-        return ArmState((float(d.qpos[0]), float(d.qpos[1])), (float(d.qvel[0]), float(d.qvel[1])), t_ns)
+        return ArmState(tuple(float(v) for v in d.qpos), tuple(float(v) for v in d.qvel), t_ns)
 
     def write_torque(self, tau_nm) -> None:
-        self.data.ctrl[0] = tau_nm[0]
-        self.data.ctrl[1] = tau_nm[1]
+        self.data.ctrl[:] = tau_nm[: self.joint_count]
 
     def advance(self, period_s: float) -> None:
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         self.periods += 1
 
 
+def add_model_arguments(ap) -> None:
+    """--model and --tip."""
+    ap.add_argument(
+        "--model",
+        type=Path,
+        default=DEFAULT_MODEL,
+        help="MJCF model (.xml, default config/scara.xml) or URDF arm (.urdf, with --tip)",
+    )
+    ap.add_argument("--tip", help="a URDF arm's last link (e.g. panda_hand_tcp)")
+
+
 def main(argv: list | None = None) -> int:
     return run_driver(
-        lambda s, args: MujocoArm(args.model, s),
+        lambda s, args: MujocoArm(args.model, s, args.tip),
         program="mujoco-plant",
-        description="The SCARA arm in MuJoCo as a pointwise plant (docs/driver.md).",
-        extra_arguments=lambda ap: ap.add_argument(
-            "--model", type=Path, default=DEFAULT_MODEL, help="MJCF model (default config/scara.xml)"
-        ),
+        description="A serial arm in MuJoCo as a pointwise plant (docs/driver.md).",
+        extra_arguments=add_model_arguments,
         argv=argv,
     )
 

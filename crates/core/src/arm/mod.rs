@@ -44,6 +44,7 @@
 //! model or gains (`tests.rs` checks it with proptest). Nothing allocates in
 //! a step; the QP scratch space lives in the law.
 
+mod gain_qp;
 mod limits;
 mod pd_optimal;
 mod pointwise_optimal;

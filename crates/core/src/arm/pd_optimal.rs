@@ -12,7 +12,15 @@
 //! the SCARA law ([`PdOptimal`](crate::law::PdOptimal)), whose
 //! `feasible-horizon` target and velocity and torque-rate rows are not
 //! generalised here.
+//!
+//! The QP is solved by Hildreth's method specialised to its structure
+//! (`gain_qp`: a block-diagonal `W`, ± pairs of torque rows, unit gain
+//! rows), which takes the same iterates as the dense
+//! [`Hildreth`] at a fraction of the cost; the dense path is kept
+//! ([`ArmPdOptimal::dense_reference`]) as the reference the structured one
+//! is tested and benchmarked against.
 
+use super::gain_qp::{GainProblem, GainQp};
 use super::{
     after_bound, check_each, ArmDiagnostics, ArmLaw, ArmLawOutput, ArmLinearisation, ArmState,
     ArmTorqueLimits, NullSpacePosture, TaskLinearisation,
@@ -83,7 +91,10 @@ pub struct ArmPdOptimal<const N: usize, const M: usize, const G: usize, const R:
     settings: ArmPdOptimalSettings<M>,
     limits: ArmTorqueLimits<N>,
     posture: Option<NullSpacePosture<N>>,
-    solver: Hildreth<G, R>,
+    /// The structured solver (the law's default).
+    structured: GainQp<N, M, G, R>,
+    /// The dense solver, used instead when built by `dense_reference`.
+    dense: Option<Hildreth<G, R>>,
 }
 
 impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptimal<N, M, G, R> {
@@ -105,17 +116,87 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
             settings,
             limits,
             posture,
-            solver: Hildreth::new(settings.qp),
+            structured: GainQp::new(settings.qp),
+            dense: None,
         }
     }
 
-    /// The QP of one step and its torque map `τ(ks) = G ks + r`, from the
-    /// linearisation `lin`.
-    fn problem(
+    /// The same law solving its QP with the generic dense [`Hildreth`]
+    /// (the QP of the paper's eq. 22 written out as a dense problem): the
+    /// reference the default structured solver is tested and benchmarked
+    /// against. Slower; the gains agree to the solver's tolerance.
+    pub fn dense_reference(
+        settings: ArmPdOptimalSettings<M>,
+        limits: ArmTorqueLimits<N>,
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self {
+        Self {
+            dense: Some(Hildreth::new(settings.qp)),
+            ..Self::new(settings, limits, posture)
+        }
+    }
+
+    /// The QP of one step in its structured form (the torque map inside),
+    /// and the feed-forward torque `r`.
+    fn structured_problem(
         &self,
         lin: &ArmLinearisation<N, M>,
-    ) -> (QpProblem<G, R>, SMatrix<f64, N, G>, SVector<f64, N>) {
+    ) -> (GainProblem<N, M, G>, SVector<f64, N>) {
         let s = &self.settings;
+        let task = &lin.task;
+        let h = s.horizon_s;
+        let target = match s.target {
+            PdTarget::Horizon | PdTarget::FeasibleHorizon => {
+                task.edot * (2.0 / h) + task.e / (h * h)
+            }
+            PdTarget::Literal => SVector::<f64, M>::zeros(),
+        };
+        let mut problem = GainProblem::<N, M, G> {
+            w_vv: SVector::zeros(),
+            w_vp: SVector::zeros(),
+            w_pp: SVector::zeros(),
+            b: SVector::zeros(),
+            torque_map: SMatrix::zeros(),
+            upper: SVector::zeros(),
+            lower: SVector::zeros(),
+        };
+        let mut trace = 0.0;
+        for i in 0..M {
+            let (ev, ep, q) = (task.edot[i] / h, task.e[i] / (h * h), s.q_weights[i]);
+            problem.w_vv[i] = ev * q * ev;
+            problem.w_vp[i] = ev * q * ep;
+            problem.w_pp[i] = ep * q * ep;
+            trace += problem.w_vv[i] + problem.w_pp[i];
+            problem.b[i] = ev * q * target[i];
+            problem.b[M + i] = ep * q * target[i];
+        }
+        let ridge = s.ridge_relative * trace + 1e-12;
+        problem.w_vv.add_scalar_mut(ridge);
+        problem.w_pp.add_scalar_mut(ridge);
+        let mass_inverse = lin.mass * lin.jacobian_inverse;
+        for i in 0..M {
+            let (ev, ep) = (task.edot[i] / h, task.e[i] / (h * h));
+            for k in 0..N {
+                problem.torque_map[(k, i)] = mass_inverse[(k, i)] * ev;
+                problem.torque_map[(k, M + i)] = mass_inverse[(k, i)] * ep;
+            }
+        }
+        let r = lin.torque_for(&task.desired_acceleration);
+        let tmax = self.limits.max_nm();
+        for k in 0..N {
+            problem.upper[k] = tmax[k] - r[k];
+            problem.lower[k] = tmax[k] + r[k];
+        }
+        (problem, r)
+    }
+
+    /// The dense QP of one step and its torque map `τ(ks) = G ks + r`,
+    /// from the linearisation `lin` (the reference path).
+    fn dense_problem(
+        s: &ArmPdOptimalSettings<M>,
+        limits: &ArmTorqueLimits<N>,
+        lin: &ArmLinearisation<N, M>,
+    ) -> (QpProblem<G, R>, SMatrix<f64, N, G>, SVector<f64, N>) {
         let task = &lin.task;
         let h = s.horizon_s;
         let mut es = SMatrix::<f64, M, G>::zeros();
@@ -135,7 +216,7 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
         let b = es.transpose() * q * target;
         let r = lin.torque_for(&task.desired_acceleration);
         let g = lin.mass * (lin.jacobian_inverse * es);
-        let tmax = self.limits.max_nm();
+        let tmax = limits.max_nm();
         let mut a = SMatrix::<f64, R, G>::zeros();
         let mut c = SVector::<f64, R>::zeros();
         for i in 0..N {
@@ -171,9 +252,18 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmLaw<N, M
     ) -> ArmLawOutput<N, M> {
         let s = &self.settings;
         let lin = ArmLinearisation::new(chain, state, task, &s.damping, self.posture.as_ref());
-        let (problem, g, r) = self.problem(&lin);
         let mut ks = SVector::<f64, G>::zeros();
-        let report = self.solver.solve(&problem, &mut ks);
+        let (report, g, r) = match self.dense.as_mut() {
+            None => {
+                let (problem, r) = self.structured_problem(&lin);
+                let report = self.structured.solve(&problem, &mut ks);
+                (report, problem.torque_map, r)
+            }
+            Some(dense) => {
+                let (problem, g, r) = Self::dense_problem(&self.settings, &self.limits, &lin);
+                (dense.solve(&problem, &mut ks), g, r)
+            }
+        };
         let fallback = crate::law::qp_fallback(report.status);
         if fallback == Fallback::Saturated {
             // The QP could not be set up: zero gains, the feed-forward alone.
@@ -199,6 +289,9 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmLaw<N, M
     }
 
     fn reset(&mut self) {
-        self.solver.reset();
+        self.structured.reset();
+        if let Some(dense) = self.dense.as_mut() {
+            dense.reset();
+        }
     }
 }

@@ -101,8 +101,13 @@ impl Bridge {
             compared += 1;
             worst = worst.max((scara.tau - arm.torque.nm()).amax() / (1.0 + scara.tau.amax()));
             assert_eq!(arm.diagnostics.qp_status, scara.diagnostics.qp_status);
-            assert_eq!(
-                scara.diagnostics.torque_at_bound, arm.diagnostics.torque_at_bound,
+            assert!(
+                at_bound_agrees(
+                    scara.diagnostics.torque_at_bound,
+                    arm.diagnostics.torque_at_bound,
+                    &arm.torque.nm(),
+                    &limits
+                ),
                 "at {state:?}"
             );
             assert!(
@@ -139,6 +144,23 @@ impl Bridge {
         check(scara_pd, arm_pd);
         (worst, gains, compared)
     }
+}
+
+/// True when two at-bound masks agree on every joint whose torque `tau` is
+/// not within the QP's tolerance band (1e-7 relative) of its bound: a
+/// torque the QP puts on the bound lands there only to its tolerance, on
+/// either side of the mask's 1e-9 threshold, by rounding.
+fn at_bound_agrees<const N: usize>(
+    a: u32,
+    b: u32,
+    tau: &JointVector<N>,
+    limits: &ArmTorqueLimits<N>,
+) -> bool {
+    let max = limits.max_nm();
+    (0..N).all(|i| {
+        let on_the_edge = (tau[i].abs() - max[i]).abs() <= 1e-7 * (1.0 + max[i]);
+        on_the_edge || (a >> i) & 1 == (b >> i) & 1
+    })
 }
 
 /// A state of the SCARA on the elbow branch (a few near the stretched arm,
@@ -550,4 +572,128 @@ fn bad_arm_settings_are_refused_naming_the_field() {
         damping_1_s: 1.0,
     };
     assert_eq!(posture.validate().unwrap_err().field, "posture");
+}
+
+/// Steps the structured PD-optimal law and its dense reference along the
+/// same closed loop (driven by the structured law's torques, warm starts
+/// carried in both) from 40 random arms and states: the QP statuses agree
+/// on all but a few borderline steps and, where both solved, the torques
+/// agree to 1e-6 of the bound.
+fn structured_matches_dense<const M: usize, const G: usize, const R: usize, T: ArmTask<7, M>>(
+    seed: u64,
+    task: &T,
+    desired: impl Fn(&mut SplitMix64, &SerialChain<7>, &ArmState<7>) -> T::Desired,
+    posture: bool,
+) {
+    let mut rng = SplitMix64::new(seed);
+    let (mut steps, mut constrained, mut differing, mut solved) = (0, 0, 0, 0);
+    for _ in 0..40 {
+        let chain = random_chain::<7>(&mut rng);
+        let limits =
+            ArmTorqueLimits::new(std::array::from_fn(|_| rng.uniform(20.0, 200.0))).unwrap();
+        let mut state = random_state::<7>(&mut rng);
+        state.qd *= 0.3;
+        let posture = posture.then(|| NullSpacePosture {
+            posture: random_state::<7>(&mut rng).q,
+            stiffness_1_s2: 25.0,
+            damping_1_s: 10.0,
+        });
+        let goal = desired(&mut rng, &chain, &state);
+        let settings = ArmPdOptimalSettings::<M>::default();
+        let mut fast = ArmPdOptimal::<7, M, G, R>::new(settings, limits, posture);
+        let mut slow = ArmPdOptimal::<7, M, G, R>::dense_reference(settings, limits, posture);
+        for _ in 0..25 {
+            let got = control_step(&mut fast, &chain, task, &state, &goal);
+            let want = control_step(&mut slow, &chain, task, &state, &goal);
+            steps += 1;
+            if got.diagnostics.qp_iterations > 0 {
+                constrained += 1;
+            }
+            if got.diagnostics.qp_status != want.diagnostics.qp_status {
+                differing += 1;
+                // Out of step: restart both from the same (cold) state.
+                fast.reset();
+                slow.reset();
+            } else if got.diagnostics.qp_status == Some(QpStatus::Solved) {
+                // (An infeasible or capped solve returns the iterate it
+                // stopped at, which depends on that sweep: not compared.)
+                solved += 1;
+                let diff = (got.torque.nm() - want.torque.nm()).amax();
+                let bound = limits.max_nm().amax();
+                assert!(
+                    diff <= 1e-6 * bound,
+                    "M={M}: torques differ by {diff:e} N·m"
+                );
+                assert!(at_bound_agrees(
+                    got.diagnostics.torque_at_bound,
+                    want.diagnostics.torque_at_bound,
+                    &want.torque.nm(),
+                    &limits
+                ));
+            }
+            let Some(qdd) = chain.forward_dynamics(&state.q, &state.qd, &got.torque.nm()) else {
+                break;
+            };
+            state.qd += qdd * 1e-3;
+            state.q += state.qd * 1e-3;
+        }
+    }
+    assert!(
+        differing * 50 <= steps,
+        "M={M}: {differing} of {steps} statuses differ"
+    );
+    assert!(
+        constrained * 10 >= steps,
+        "M={M}: only {constrained} of {steps} steps swept"
+    );
+    assert!(
+        solved * 5 >= steps,
+        "M={M}: only {solved} of {steps} steps solved"
+    );
+    eprintln!("M={M}: {solved} solved, {constrained} swept, {differing} differing of {steps}");
+}
+
+#[test]
+fn the_structured_pd_optimal_qp_gives_the_dense_solvers_torques() {
+    for posture in [false, true] {
+        structured_matches_dense::<3, 6, 20, _>(
+            21,
+            &TipPositionTask,
+            |rng, chain, s| random_point(rng, chain.tip_position(&s.q)),
+            posture,
+        );
+        // A pose close to the tip's (a random one is mostly out of reach of
+        // a random chain's torques: the solves end at their sweep cap).
+        structured_matches_dense::<6, 12, 26, _>(
+            22,
+            &TipPoseTask,
+            |rng, chain, s| {
+                let here = chain.tip_pose(&s.q);
+                let mut v = |r: f64| {
+                    Vector3::new(rng.uniform(-r, r), rng.uniform(-r, r), rng.uniform(-r, r))
+                };
+                PoseSample {
+                    point: PointSample {
+                        position: here.translation.vector + v(0.02),
+                        velocity: v(0.1),
+                        acceleration: v(0.5),
+                    },
+                    orientation: UnitQuaternion::from_scaled_axis(v(0.05)) * here.rotation,
+                    angular_velocity: v(0.2),
+                    angular_acceleration: v(1.0),
+                }
+            },
+            posture,
+        );
+    }
+    structured_matches_dense::<7, 14, 28, _>(
+        23,
+        &JointSpaceTask,
+        |rng, _, s| JointSample {
+            position: s.q + random_state::<7>(rng).q * 0.02,
+            velocity: random_state::<7>(rng).qd * 0.05,
+            acceleration: random_state::<7>(rng).qd * 0.2,
+        },
+        false,
+    );
 }
