@@ -60,6 +60,23 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
         // Five offline paper runs of 1983 steps each.
         assert_percentiles(law, &r["law_compute_ns"][law], 5 * 1983);
     }
+    // The N-joint laws: each at N = 2 (SCARA chain) and N = 7 (Panda), five
+    // closed-loop runs of 1982 or 1257 cycles.
+    let arm = r["arm_law_compute"].as_array().unwrap();
+    for joints in [2, 7] {
+        for law in ["rmac", "pointwise-optimal", "pd-optimal"] {
+            let f = arm
+                .iter()
+                .find(|f| f["joints"] == joints && f["law"] == law)
+                .unwrap_or_else(|| panic!("no N = {joints} {law} in {arm:?}"));
+            let cycles = if joints == 2 { 1982 } else { 1257 };
+            assert_percentiles(law, &f["compute_ns"], 5 * cycles);
+        }
+    }
+    assert!(
+        stdout.contains("arm law, N=7 tip-position pd-optimal"),
+        "{stdout}"
+    );
     for variant in ["sleep-only", "sleep-then-spin"] {
         assert_percentiles(variant, &r["period_error_variants_ns"][variant], 150);
     }

@@ -1,5 +1,6 @@
 //! `pointwise bench latency`: the loop's latency beside the transport's floor.
 
+mod arm_laws;
 mod measure;
 mod stalls;
 
@@ -54,6 +55,8 @@ struct LatencyReport {
     period_error_variants_ns: BTreeMap<String, Percentiles>,
     controller_wakeup_lateness_ns: Percentiles,
     law_compute_ns: BTreeMap<String, Percentiles>,
+    /// The N-joint laws' per-cycle compute at N = 2 and N = 7 (in-process).
+    arm_law_compute: Vec<arm_laws::ArmLawCompute>,
     overruns: u64,
     stale_states: u64,
     lost_answers: u64,
@@ -238,6 +241,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
 
     // 1. Each law's compute time, in-process.
     let law = measure::law_compute(&base, 5)?;
+    // 1b. The N-joint laws at N = 2 (SCARA chain) and N = 7 (Panda).
+    let arm_law = arm_laws::arm_law_compute(5)?;
 
     // 2. Wake-up lateness on the controller's core, four ways.
     let grant = measure::pin_self(CONTROLLER_CORE, 0);
@@ -393,6 +398,12 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     for (k, p) in &law {
         line(&format!("law compute, {}", k.name()), p);
     }
+    for f in &arm_law {
+        line(
+            &format!("arm law, N={} {} {}", f.joints, f.task, f.law),
+            &f.compute_ns,
+        );
+    }
     println!(
         "ratio loop/raw: busy-poll p50 {:.2} p99 {:.2}; event p50 {:.2} p99 {:.2}",
         loop_busy.percentiles.p50 / raw_busy.percentiles.p50,
@@ -445,6 +456,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
                 .iter()
                 .map(|(k, p)| (k.name().to_string(), *p))
                 .collect(),
+            arm_law_compute: arm_law,
             overruns: report_event.overruns,
             stale_states: report_event.stale_states,
             lost_answers: raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,

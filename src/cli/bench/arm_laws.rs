@@ -1,0 +1,286 @@
+//! Per-cycle compute of the N-joint laws (`pointwise_core::arm`), in-process:
+//! at N = 2 on the paper's SCARA as a chain (the planar tip on the paper's
+//! circle) and at N = 7 on the Franka Panda of
+//! `config/robots/panda/panda.urdf` (built into the binary; the tip
+//! position on a 10 cm circle at 0.5 m/s in front of the ready posture, with
+//! the null-space posture term). Each law runs the closed loop against its
+//! own model (RK4 at a tenth of the 1 ms period) and each cycle's
+//! `control_step` (task linearisation plus law) is timed.
+
+use pointwise::ipc::monotonic_ns;
+use pointwise::rt::{LatencySamples, Percentiles};
+use pointwise_core::arm::{
+    control_step, ArmLaw, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal,
+    ArmPointwiseOptimalSettings, ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits,
+    NullSpacePosture, PlanarTipTask, TipPositionTask,
+};
+use pointwise_core::model::chain::{JointVector, SerialChain};
+use pointwise_core::model::{scara_chain, Elbow, Scara, ScaraParams, Task2};
+use pointwise_core::path::{Circle, Circle3, Path, SpacePath};
+use serde::Serialize;
+
+/// The Panda's URDF, as vendored.
+const PANDA_URDF: &str = include_str!("../../../config/robots/panda/panda.urdf");
+/// The Panda's published torque limits (N·m).
+const PANDA_LIMITS_NM: [f64; 7] = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
+/// The Panda's ready posture (rad).
+const PANDA_READY_RAD: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+/// Control period (s) and plant sub-steps per period.
+const PERIOD_S: f64 = 1e-3;
+const SUBSTEPS: usize = 10;
+
+/// One law's compute figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArmLawCompute {
+    /// Joints.
+    pub joints: usize,
+    /// The arm (`scara-chain` or `panda`).
+    pub arm: &'static str,
+    /// The task (`planar-tip` or `tip-position`).
+    pub task: &'static str,
+    /// The law (`rmac`, `pointwise-optimal`, `pd-optimal`).
+    pub law: &'static str,
+    /// Per-cycle compute (ns).
+    pub compute_ns: Percentiles,
+}
+
+/// One RK4 step of `dt_s` under constant `tau`; `None` when the mass
+/// matrix cannot be factored.
+fn rk4<const N: usize>(
+    chain: &SerialChain<N>,
+    s: &ArmState<N>,
+    tau: &JointVector<N>,
+    dt_s: f64,
+) -> Option<ArmState<N>> {
+    let f = |s: &ArmState<N>| Some((s.qd, chain.forward_dynamics(&s.q, &s.qd, tau)?));
+    let shift = |k: &(JointVector<N>, JointVector<N>), h: f64| ArmState {
+        q: s.q + k.0 * h,
+        qd: s.qd + k.1 * h,
+    };
+    let k1 = f(s)?;
+    let k2 = f(&shift(&k1, dt_s / 2.0))?;
+    let k3 = f(&shift(&k2, dt_s / 2.0))?;
+    let k4 = f(&shift(&k3, dt_s))?;
+    Some(ArmState {
+        q: s.q + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * (dt_s / 6.0),
+        qd: s.qd + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * (dt_s / 6.0),
+    })
+}
+
+/// Runs `law` `repeats` times over `steps` cycles in closed loop and times
+/// every cycle's `control_step`.
+#[allow(clippy::too_many_arguments)]
+fn time_law<const N: usize, const M: usize, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M>,
+    chain: &SerialChain<N>,
+    task: &T,
+    start: ArmState<N>,
+    steps: usize,
+    desired: impl Fn(f64) -> T::Desired,
+    repeats: u32,
+) -> Result<Percentiles, String> {
+    let mut samples = LatencySamples::with_capacity(steps * repeats as usize);
+    for _ in 0..repeats {
+        law.reset();
+        let mut state = start;
+        for k in 0..steps {
+            let goal = desired(k as f64 * PERIOD_S);
+            let t0 = monotonic_ns();
+            let out = std::hint::black_box(control_step(law, chain, task, &state, &goal));
+            samples.record((monotonic_ns() - t0) as i64);
+            let tau = out.torque.nm();
+            for _ in 0..SUBSTEPS {
+                state = rk4(chain, &state, &tau, PERIOD_S / SUBSTEPS as f64)
+                    .ok_or_else(|| "the arm's mass matrix became singular".to_string())?;
+            }
+        }
+    }
+    Ok(samples.percentiles())
+}
+
+/// The three laws' figures at N = 2 and N = 7, `repeats` runs each.
+pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
+    let mut out = Vec::new();
+    let mut push = |joints, arm, task, law, compute_ns| {
+        out.push(ArmLawCompute {
+            joints,
+            arm,
+            task,
+            law,
+            compute_ns,
+        })
+    };
+
+    // N = 2: the paper's arm and circle, the paper's gains and bounds.
+    let params = ScaraParams::default();
+    let scara = Scara::new(params).map_err(|e| e.to_string())?;
+    let chain2 = scara_chain(&params).map_err(|e| e.to_string())?;
+    let circle = Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0)
+        .ok_or("the paper's circle is invalid")?;
+    let q0 = scara
+        .inverse_kinematics(&circle.sample(0.0).position, Elbow::Positive)
+        .map_err(|e| format!("the paper's circle starts out of reach: {e:?}"))?;
+    let start2 = ArmState {
+        q: q0,
+        qd: JointVector::<2>::zeros(),
+    };
+    let limits2 = ArmTorqueLimits::new([4.0, 2.0]).map_err(|e| e.to_string())?;
+    let steps2 = (circle.duration_s() / PERIOD_S).round() as usize;
+    let desired2 = |t: f64| circle.sample(t);
+    let (kv, kp) = (54.0, 300.0);
+    let task2 = PlanarTipTask;
+    push(
+        2,
+        "scara-chain",
+        "planar-tip",
+        "rmac",
+        time_law(
+            &mut ArmRmac::new(ArmRmacSettings::uniform(kv, kp), limits2, None),
+            &chain2,
+            &task2,
+            start2,
+            steps2,
+            desired2,
+            repeats,
+        )?,
+    );
+    push(
+        2,
+        "scara-chain",
+        "planar-tip",
+        "pointwise-optimal",
+        time_law(
+            &mut ArmPointwiseOptimal::<2, 2, 4>::new(
+                ArmPointwiseOptimalSettings::uniform(kv, kp),
+                limits2,
+                None,
+            ),
+            &chain2,
+            &task2,
+            start2,
+            steps2,
+            desired2,
+            repeats,
+        )?,
+    );
+    push(
+        2,
+        "scara-chain",
+        "planar-tip",
+        "pd-optimal",
+        time_law(
+            &mut ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), limits2, None),
+            &chain2,
+            &task2,
+            start2,
+            steps2,
+            desired2,
+            repeats,
+        )?,
+    );
+
+    // N = 7: the Panda on a 3-D circle under its published limits.
+    let panda = pointwise_driver::urdf::parse_arm(PANDA_URDF, Some("panda_hand_tcp"))
+        .map_err(|e| e.to_string())?
+        .chain::<7>(nalgebra::Vector3::new(0.0, 0.0, -9.81))
+        .map_err(|e| e.to_string())?;
+    let ready = JointVector::<7>::from(PANDA_READY_RAD);
+    let start7 = ArmState {
+        q: ready,
+        qd: JointVector::<7>::zeros(),
+    };
+    let tilt = 30f64.to_radians();
+    let along = nalgebra::Vector3::new(0.0, 1.0, 0.0);
+    let circle3 = Circle3::new(
+        panda.tip_position(&ready) - along * 0.1,
+        0.1,
+        0.5,
+        1.0,
+        nalgebra::Vector3::new(tilt.cos(), 0.0, tilt.sin()),
+        along,
+    )
+    .map_err(|e| e.to_string())?;
+    let steps7 = (circle3.duration_s() / PERIOD_S).round() as usize;
+    let limits7 = ArmTorqueLimits::new(PANDA_LIMITS_NM).map_err(|e| e.to_string())?;
+    let posture = Some(NullSpacePosture {
+        posture: ready,
+        stiffness_1_s2: 25.0,
+        damping_1_s: 10.0,
+    });
+    let desired7 = |t: f64| circle3.sample(t);
+    let (kv, kp) = (40.0, 400.0);
+    let task7 = TipPositionTask;
+    push(
+        7,
+        "panda",
+        "tip-position",
+        "rmac",
+        time_law(
+            &mut ArmRmac::new(ArmRmacSettings::uniform(kv, kp), limits7, posture),
+            &panda,
+            &task7,
+            start7,
+            steps7,
+            desired7,
+            repeats,
+        )?,
+    );
+    push(
+        7,
+        "panda",
+        "tip-position",
+        "pointwise-optimal",
+        time_law(
+            &mut ArmPointwiseOptimal::<7, 3, 14>::new(
+                ArmPointwiseOptimalSettings::uniform(kv, kp),
+                limits7,
+                posture,
+            ),
+            &panda,
+            &task7,
+            start7,
+            steps7,
+            desired7,
+            repeats,
+        )?,
+    );
+    push(
+        7,
+        "panda",
+        "tip-position",
+        "pd-optimal",
+        time_law(
+            &mut ArmPdOptimal::<7, 3, 6, 20>::new(
+                ArmPdOptimalSettings::default(),
+                limits7,
+                posture,
+            ),
+            &panda,
+            &task7,
+            start7,
+            steps7,
+            desired7,
+            repeats,
+        )?,
+    );
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_arm_law_is_timed_at_two_and_seven_joints() {
+        let figures = arm_law_compute(1).unwrap();
+        assert_eq!(figures.len(), 6);
+        for f in &figures {
+            // One closed loop: two laps of the paper's circle (1.98 s) or
+            // one lap of the Panda's (1.26 s), at 1 kHz.
+            let steps = if f.joints == 2 { 1982 } else { 1257 };
+            assert_eq!(f.compute_ns.count, steps, "{f:?}");
+            assert!(f.compute_ns.p50 > 0.0 && f.compute_ns.p99 >= f.compute_ns.p50);
+        }
+        assert_eq!(figures.iter().filter(|f| f.joints == 7).count(), 3);
+    }
+}
