@@ -74,7 +74,7 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
         }
     }
     assert!(
-        stdout.contains("arm law, N=7 tip-position pd-optimal"),
+        stdout.contains("arm N=7 tip-position pd-optimal"),
         "{stdout}"
     );
     for variant in ["sleep-only", "sleep-then-spin"] {

@@ -84,7 +84,8 @@ fn the_mjcf_arm_equals_the_rust_model_at_random_states() {
 /// The Panda as the MuJoCo plant loads it from its URDF (plant.py's
 /// `load_arm_model`: damping off, motors limited to the URDF effort,
 /// gravity on) has our chain's mass matrix and bias with gravity at 1000
-/// random states, to 1e-9 relative, and one motor per chain joint.
+/// random states, to 1e-9 relative, one motor per chain joint, and our
+/// gravity torque as its control holds it at rest.
 #[test]
 fn the_plants_urdf_panda_equals_our_chain_at_random_states() {
     let _turn = take_turn();
@@ -107,6 +108,12 @@ fn the_plants_urdf_panda_equals_our_chain_at_random_states() {
     assert_eq!(r["motors_match_urdf"], true);
     assert!(f(&r["max_rel_mass_matrix_diff"]) <= 1e-9, "{r}");
     assert!(f(&r["max_rel_bias_diff"]) <= 1e-9, "{r}");
+    // Its motors apply our gravity torque as joint torques: the arm stays at rest.
+    assert!(r["held_states"].as_u64().unwrap() > 0, "{r}");
+    assert!(
+        f(&r["max_speed_held_by_gravity_torque_rad_s"]) <= 1e-6,
+        "{r}"
+    );
 }
 
 /// Records every torque command on the robot's service from a thread of its

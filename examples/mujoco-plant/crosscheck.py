@@ -18,8 +18,10 @@ URDF effort, gravity on), asks `pointwise dynamics --urdf --tip --random N`
 (examples/crosscheck/rigid_body.py's reader) for our chain's mass matrix
 and bias with gravity, compares them with MuJoCo's, checks the plant's
 joints are the chain's in order with one motor each (gear 1, control range
-± the URDF effort), and prints the largest relative differences
-max|a − b| / max|b| over the states as one JSON line.
+± the URDF effort), checks that our chain's gravity torque as the motors'
+control holds the arm at rest (joint speeds at most 1e-6 rad/s after
+0.1 s), and prints the largest relative differences max|a − b| / max|b|
+over the states as one JSON line.
 
 Exit status 1 when a difference exceeds the tolerance, 2 on a usage or
 setup error.
@@ -82,6 +84,22 @@ def check_urdf_plant(args) -> int:
         mujoco.mj_fullM(model, data, full)
         worst_m = max(worst_m, relative(st["mass_matrix"], full))
         worst_c = max(worst_c, relative(st["bias"], data.qfrc_bias))
+    # The motors drive the joints as torques: our chain's gravity torque, as
+    # the control, holds the arm at rest (0.1 s of RK4 at 0.1 ms), at the
+    # first 20 states whose gravity torque fits inside the effort limits.
+    model.opt.timestep = 1e-4
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    held = [
+        st for st in ours["states"]
+        if all(abs(g) < e for g, e in zip(st["gravity_torque"], model.actuator_ctrlrange[:, 1]))
+    ][:20]
+    worst_speed = 0.0
+    for st in held:
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = st["q"]
+        data.ctrl[:] = st["gravity_torque"]
+        mujoco.mj_step(model, data, nstep=1000)
+        worst_speed = max(worst_speed, float(np.max(np.abs(data.qvel))))
     result = {
         "states": len(ours["states"]),
         "robot": ours["robot"],
@@ -90,10 +108,18 @@ def check_urdf_plant(args) -> int:
         "motors_match_urdf": bool(motors_ok),
         "max_rel_mass_matrix_diff": worst_m,
         "max_rel_bias_diff": worst_c,
+        "held_states": len(held),
+        "max_speed_held_by_gravity_torque_rad_s": worst_speed,
         "tolerance": args.tolerance,
     }
     print(json.dumps(result))
-    ok = motors_ok and worst_m <= args.tolerance and worst_c <= args.tolerance
+    ok = (
+        motors_ok
+        and worst_m <= args.tolerance
+        and worst_c <= args.tolerance
+        and len(held) > 0
+        and worst_speed <= 1e-6
+    )
     return 0 if ok else 1
 
 

@@ -400,7 +400,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     }
     for f in &arm_law {
         line(
-            &format!("arm law, N={} {} {}", f.joints, f.task, f.law),
+            &format!("arm N={} {} {}", f.joints, f.task, f.law),
             &f.compute_ns,
         );
     }
