@@ -37,7 +37,10 @@
 //!   (its small ridge is centred on that torque, so it biases nothing).
 //! * [`ArmPdOptimal`]: the paper's law with 2M gains (kv and kp per task
 //!   axis) as the decision variable, 2N + 2M rows (`|G k + r| <= τ_max`,
-//!   `k >= 0`) in the order of the paper's eq. 22, solved by Hildreth.
+//!   `k >= 0`) in the order of the paper's eq. 22, solved by Hildreth's
+//!   method specialised to the QP's structure (`gain_qp`; the dense
+//!   [`Hildreth`](crate::qp::Hildreth) path stays as
+//!   [`ArmPdOptimal::dense_reference`]).
 //!
 //! Every torque leaves through [`ArmTorqueLimits::bound`] as a
 //! [`BoundedArmTorque`]: finite and within the bound whatever the state,
