@@ -71,7 +71,10 @@ def load_urdf_arm(path: Path, tip: str) -> mujoco.MjModel:
         robot = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as e:
         raise DriverError(f"{path}: {e}") from e
-    chain = chain_joints(robot, tip)
+    try:
+        chain = chain_joints(robot, tip)
+    except DriverError as e:
+        raise DriverError(f"{path}: {e}") from e
     if not chain:
         raise DriverError(f"{path}: no movable joint between the base and {tip!r}")
     effort = {}
