@@ -1,6 +1,7 @@
 //! One control cycle, shared by the offline simulator and the controller daemon:
 //! sample the path at t_k, run the law on the measured state, check the torque.
 
+pub mod arm;
 pub mod lifecycle;
 pub mod safety;
 pub mod supervisor;
@@ -13,6 +14,11 @@ use crate::law::{AnyLaw, BoundedTorque, ControlLaw, Fallback, LawDiagnostics, To
 use crate::model::{JointState2, Scara, Task2};
 use crate::path::{AnyPath, Path, PathPreview, PathSample};
 use tracking::{TrackingMonitor, TrackingSettings};
+
+pub use arm::{
+    ArmControlStep, ArmController, ArmLawChoice, ArmLawKind, ArmPath, ArmTaskKind, Joints,
+    SupportedJoints, MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
+};
 
 /// What one cycle computed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

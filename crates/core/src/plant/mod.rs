@@ -6,6 +6,10 @@
 //! Used in-process by the offline simulator and wrapped by the `plant-sim` daemon,
 //! so both integrate the same floating-point sequence.
 
+mod arm;
+
+pub use arm::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
+
 use crate::law::BoundedTorque;
 use crate::model::{Joint2, JointState2, Scara};
 use crate::rng::SplitMix64;

@@ -1,0 +1,744 @@
+//! One control cycle of an `N`-joint arm: the N-joint twin of
+//! [`Controller`](super::Controller). Sample the path at t_k, linearise the
+//! task at the measured state with the controller's model, run the law
+//! (RMAC, pointwise optimal or PD-optimal, [`crate::arm`]), bound the torque
+//! and watch the tracking.
+//!
+//! The laws are const-generic in the task dimension and in the sizes of
+//! their QPs (`2 M` gains, `2 N + 2 M` rows), which stable Rust cannot
+//! compute from `N`; [`SupportedJoints`] names those sizes for each joint
+//! count in [`SUPPORTED_JOINT_COUNTS`], so an [`ArmController<N>`] exists
+//! for exactly those `N`.
+
+use super::tracking::{TrackingMonitor, TrackingSettings};
+use crate::arm::{
+    ArmLaw, ArmLawOutput, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal,
+    ArmPointwiseOptimalSettings, ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits,
+    BoundedArmTorque, JointSpaceTask, NullSpacePosture, PlanarTipTask, TaskLinearisation,
+    TipPoseTask, TipPositionTask,
+};
+use crate::law::{Fallback, PdTarget, SingularityDamping};
+use crate::model::chain::{JointVector, SerialChain};
+use crate::path::{
+    Circle3, JointPath, JointSample, JointTrajectory, Line3, PathSample, PointSample, PoseSample,
+    SpacePath,
+};
+use crate::qp::{HildrethSettings, QpStatus};
+use crate::settings::SettingsError;
+use nalgebra::{UnitQuaternion, Vector2};
+use serde::{Deserialize, Serialize};
+
+/// Most task coordinates a step reports (the wire's `MAX_TASK_DIMENSION`).
+pub const MAX_TASK_DIMENSION: usize = 8;
+
+/// Most segments of a multi-segment joint trajectory.
+pub const MAX_JOINT_SEGMENTS: usize = 8;
+
+/// The joint counts an [`ArmController`] is built for (see [`SupportedJoints`]).
+pub const SUPPORTED_JOINT_COUNTS: [usize; 4] = [2, 3, 6, 7];
+
+/// What the arm tracks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArmTaskKind {
+    /// The joints follow a joint trajectory (task dimension N).
+    Joint,
+    /// The tip's x and y follow a path (task dimension 2; the path's z and
+    /// the tip's z are reported but not tracked).
+    PlanarTip,
+    /// The tip position follows a 3-D path (task dimension 3).
+    TipPosition,
+    /// The tip frame follows a 3-D path holding `orientation` (base frame;
+    /// task dimension 6).
+    Pose {
+        /// The tip frame's orientation to hold.
+        orientation: UnitQuaternion<f64>,
+    },
+}
+
+impl ArmTaskKind {
+    /// The task dimension m for an arm of `joints` joints.
+    pub fn dimension(&self, joints: usize) -> usize {
+        match self {
+            Self::Joint => joints,
+            Self::PlanarTip => 2,
+            Self::TipPosition => 3,
+            Self::Pose { .. } => 6,
+        }
+    }
+
+    /// The name used in config files (`joint`, `planar-tip`, `tip-position`, `pose`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Joint => "joint",
+            Self::PlanarTip => "planar-tip",
+            Self::TipPosition => "tip-position",
+            Self::Pose { .. } => "pose",
+        }
+    }
+}
+
+/// The desired motion: a joint trajectory (for the joint task) or a tip
+/// path in 3-D (for the tip tasks).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArmPath<const N: usize> {
+    /// A joint quintic (one segment) or multi-segment joint trajectory.
+    Joint(JointTrajectory<N, MAX_JOINT_SEGMENTS>),
+    /// A straight tip line, rest to rest.
+    Line(Line3),
+    /// A tip circle in any plane.
+    Circle(Circle3),
+}
+
+impl<const N: usize> ArmPath<N> {
+    /// How long the path runs (s).
+    pub fn duration_s(&self) -> f64 {
+        match self {
+            Self::Joint(p) => p.duration_s(),
+            Self::Line(p) => p.duration_s(),
+            Self::Circle(p) => p.duration_s(),
+        }
+    }
+
+    /// The tip path's sample at `t_s`; `None` for a joint trajectory.
+    pub fn point(&self, t_s: f64) -> Option<PointSample> {
+        match self {
+            Self::Joint(_) => None,
+            Self::Line(p) => Some(p.sample(t_s)),
+            Self::Circle(p) => Some(p.sample(t_s)),
+        }
+    }
+}
+
+/// A tip path of the tip tasks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TipPath {
+    Line(Line3),
+    Circle(Circle3),
+}
+
+impl TipPath {
+    fn sample(&self, t_s: f64) -> PointSample {
+        match self {
+            Self::Line(p) => p.sample(t_s),
+            Self::Circle(p) => p.sample(t_s),
+        }
+    }
+}
+
+/// Which of the three laws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ArmLawKind {
+    /// Resolved motion acceleration control, clipped.
+    Rmac,
+    /// Spong's pointwise optimal control.
+    PointwiseOptimal,
+    /// The paper's pointwise PD-optimal control (the default).
+    #[default]
+    PdOptimal,
+}
+
+impl ArmLawKind {
+    /// Every kind, in the paper's order.
+    pub const ALL: [Self; 3] = [Self::Rmac, Self::PointwiseOptimal, Self::PdOptimal];
+
+    /// The name used in config files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rmac => "rmac",
+            Self::PointwiseOptimal => "pointwise-optimal",
+            Self::PdOptimal => "pd-optimal",
+        }
+    }
+}
+
+/// The law and its settings for any task dimension: per-axis values are
+/// given for up to [`MAX_TASK_DIMENSION`] axes, of which the task's first m
+/// are used. Checked when the controller is built, by the law's own
+/// settings check.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmLawChoice {
+    /// Which law.
+    pub kind: ArmLawKind,
+    /// Velocity gains of RMAC's and pointwise optimal's reference (1/s).
+    pub kv_per_s: [f64; MAX_TASK_DIMENSION],
+    /// Position gains of RMAC's and pointwise optimal's reference (1/s²).
+    pub kp_per_s2: [f64; MAX_TASK_DIMENSION],
+    /// Objective weights of the two QP laws (dimensionless, > 0).
+    pub q_weights: [f64; MAX_TASK_DIMENSION],
+    /// Inverse-Jacobian damping near singularities.
+    pub damping: SingularityDamping,
+    /// PD-optimal's target (`horizon` or `literal`).
+    pub pd_target: PdTarget,
+    /// PD-optimal's horizon (s).
+    pub pd_horizon_s: f64,
+    /// PD-optimal's ridge relative to the Hessian's trace.
+    pub pd_ridge_relative: f64,
+    /// Pointwise optimal's ridge relative to the Hessian's trace.
+    pub pointwise_ridge_relative: f64,
+    /// Pointwise optimal's null-space weight w₀ (redundant arms).
+    pub null_space_weight: f64,
+    /// Hildreth solver settings of the QP laws.
+    pub qp: HildrethSettings,
+}
+
+impl Default for ArmLawChoice {
+    /// PD-optimal with its defaults; reference gains kv = 40 /s, kp = 400 /s²
+    /// (critically damped at 20 rad/s) for the fixed-gain laws.
+    fn default() -> Self {
+        let pd = ArmPdOptimalSettings::<1>::default();
+        let po = ArmPointwiseOptimalSettings::<1>::uniform(40.0, 400.0);
+        Self {
+            kind: ArmLawKind::PdOptimal,
+            kv_per_s: [40.0; MAX_TASK_DIMENSION],
+            kp_per_s2: [400.0; MAX_TASK_DIMENSION],
+            q_weights: [1.0; MAX_TASK_DIMENSION],
+            damping: SingularityDamping::default(),
+            pd_target: pd.target,
+            pd_horizon_s: pd.horizon_s,
+            pd_ridge_relative: pd.ridge_relative,
+            pointwise_ridge_relative: po.ridge_relative,
+            null_space_weight: po.null_space_weight,
+            qp: HildrethSettings::default(),
+        }
+    }
+}
+
+fn first<const M: usize>(values: &[f64; MAX_TASK_DIMENSION]) -> [f64; M] {
+    std::array::from_fn(|i| values[i])
+}
+
+impl ArmLawChoice {
+    fn rmac<const M: usize>(&self) -> Result<ArmRmacSettings<M>, SettingsError> {
+        let s = ArmRmacSettings {
+            kv: first(&self.kv_per_s),
+            kp: first(&self.kp_per_s2),
+            damping: self.damping,
+        };
+        s.validate().map(|_| s)
+    }
+
+    fn pointwise_optimal<const M: usize>(
+        &self,
+    ) -> Result<ArmPointwiseOptimalSettings<M>, SettingsError> {
+        let s = ArmPointwiseOptimalSettings {
+            kv: first(&self.kv_per_s),
+            kp: first(&self.kp_per_s2),
+            q_weights: first(&self.q_weights),
+            ridge_relative: self.pointwise_ridge_relative,
+            null_space_weight: self.null_space_weight,
+            damping: self.damping,
+            qp: self.qp,
+        };
+        s.validate().map(|_| s)
+    }
+
+    fn pd_optimal<const M: usize>(&self) -> Result<ArmPdOptimalSettings<M>, SettingsError> {
+        let s = ArmPdOptimalSettings {
+            q_weights: first(&self.q_weights),
+            target: self.pd_target,
+            horizon_s: self.pd_horizon_s,
+            ridge_relative: self.pd_ridge_relative,
+            damping: self.damping,
+            qp: self.qp,
+        };
+        s.validate().map(|_| s)
+    }
+}
+
+/// The joint counts an [`ArmController`] exists for: `Joints<N>` implements
+/// this for each `N` in [`SUPPORTED_JOINT_COUNTS`], naming the law types
+/// whose QP sizes depend on `N` (pointwise optimal: `2 N` rows; PD-optimal:
+/// `2 m` gains and `2 N + 2 m` rows for each task dimension m).
+pub trait SupportedJoints<const N: usize> {
+    /// Pointwise optimal for a task of dimension `M`.
+    type PointwiseOptimal<const M: usize>: ArmLaw<N, M> + Clone + std::fmt::Debug;
+    /// PD-optimal for the joint task (m = N).
+    type PdOptimalJoint: ArmLaw<N, N> + Clone + std::fmt::Debug;
+    /// PD-optimal for the planar tip task (m = 2).
+    type PdOptimalPlanar: ArmLaw<N, 2> + Clone + std::fmt::Debug;
+    /// PD-optimal for the tip-position task (m = 3).
+    type PdOptimalPosition: ArmLaw<N, 3> + Clone + std::fmt::Debug;
+    /// PD-optimal for the pose task (m = 6).
+    type PdOptimalPose: ArmLaw<N, 6> + Clone + std::fmt::Debug;
+
+    /// A pointwise optimal law.
+    fn pointwise_optimal<const M: usize>(
+        settings: ArmPointwiseOptimalSettings<M>,
+        limits: ArmTorqueLimits<N>,
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self::PointwiseOptimal<M>;
+    /// A PD-optimal law for the joint task.
+    fn pd_optimal_joint(
+        settings: ArmPdOptimalSettings<N>,
+        limits: ArmTorqueLimits<N>,
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self::PdOptimalJoint;
+    /// A PD-optimal law for the planar tip task.
+    fn pd_optimal_planar(
+        settings: ArmPdOptimalSettings<2>,
+        limits: ArmTorqueLimits<N>,
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self::PdOptimalPlanar;
+    /// A PD-optimal law for the tip-position task.
+    fn pd_optimal_position(
+        settings: ArmPdOptimalSettings<3>,
+        limits: ArmTorqueLimits<N>,
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self::PdOptimalPosition;
+    /// A PD-optimal law for the pose task.
+    fn pd_optimal_pose(
+        settings: ArmPdOptimalSettings<6>,
+        limits: ArmTorqueLimits<N>,
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self::PdOptimalPose;
+}
+
+/// The marker type [`SupportedJoints`] is implemented on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Joints<const N: usize>;
+
+macro_rules! supported_joints {
+    ($($n:literal: $po:literal, $jg:literal, $jr:literal, $planar:literal, $position:literal, $pose:literal;)*) => {$(
+        impl SupportedJoints<$n> for Joints<$n> {
+            type PointwiseOptimal<const M: usize> = ArmPointwiseOptimal<$n, M, $po>;
+            type PdOptimalJoint = ArmPdOptimal<$n, $n, $jg, $jr>;
+            type PdOptimalPlanar = ArmPdOptimal<$n, 2, 4, $planar>;
+            type PdOptimalPosition = ArmPdOptimal<$n, 3, 6, $position>;
+            type PdOptimalPose = ArmPdOptimal<$n, 6, 12, $pose>;
+
+            fn pointwise_optimal<const M: usize>(
+                settings: ArmPointwiseOptimalSettings<M>,
+                limits: ArmTorqueLimits<$n>,
+                posture: Option<NullSpacePosture<$n>>,
+            ) -> Self::PointwiseOptimal<M> {
+                ArmPointwiseOptimal::new(settings, limits, posture)
+            }
+            fn pd_optimal_joint(
+                settings: ArmPdOptimalSettings<$n>,
+                limits: ArmTorqueLimits<$n>,
+                posture: Option<NullSpacePosture<$n>>,
+            ) -> Self::PdOptimalJoint {
+                ArmPdOptimal::new(settings, limits, posture)
+            }
+            fn pd_optimal_planar(
+                settings: ArmPdOptimalSettings<2>,
+                limits: ArmTorqueLimits<$n>,
+                posture: Option<NullSpacePosture<$n>>,
+            ) -> Self::PdOptimalPlanar {
+                ArmPdOptimal::new(settings, limits, posture)
+            }
+            fn pd_optimal_position(
+                settings: ArmPdOptimalSettings<3>,
+                limits: ArmTorqueLimits<$n>,
+                posture: Option<NullSpacePosture<$n>>,
+            ) -> Self::PdOptimalPosition {
+                ArmPdOptimal::new(settings, limits, posture)
+            }
+            fn pd_optimal_pose(
+                settings: ArmPdOptimalSettings<6>,
+                limits: ArmTorqueLimits<$n>,
+                posture: Option<NullSpacePosture<$n>>,
+            ) -> Self::PdOptimalPose {
+                ArmPdOptimal::new(settings, limits, posture)
+            }
+        }
+    )*};
+}
+
+// N: pointwise rows 2N; joint-task gains 2N, rows 4N; PD-optimal rows
+// 2N + 4 (planar), 2N + 6 (position), 2N + 12 (pose).
+supported_joints! {
+    2: 4, 4, 8, 8, 10, 16;
+    3: 6, 6, 12, 10, 12, 18;
+    6: 12, 12, 24, 16, 18, 24;
+    7: 14, 14, 28, 18, 20, 26;
+}
+
+/// One of the three laws for a task of dimension `M`.
+#[derive(Debug, Clone)]
+enum LawOf<const N: usize, const M: usize, Po, Pd> {
+    Rmac(ArmRmac<N, M>),
+    PointwiseOptimal(Po),
+    PdOptimal(Pd),
+}
+
+impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>> ArmLaw<N, M>
+    for LawOf<N, M, Po, Pd>
+{
+    fn step(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+    ) -> ArmLawOutput<N, M> {
+        match self {
+            Self::Rmac(l) => l.step(chain, state, task),
+            Self::PointwiseOptimal(l) => l.step(chain, state, task),
+            Self::PdOptimal(l) => l.step(chain, state, task),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Self::Rmac(l) => l.reset(),
+            Self::PointwiseOptimal(l) => l.reset(),
+            Self::PdOptimal(l) => l.reset(),
+        }
+    }
+}
+
+type PoOf<const N: usize, const M: usize> = <Joints<N> as SupportedJoints<N>>::PointwiseOptimal<M>;
+
+/// The task, its path and its law.
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
+enum TaskLaw<const N: usize>
+where
+    Joints<N>: SupportedJoints<N>,
+{
+    Joint {
+        path: JointTrajectory<N, MAX_JOINT_SEGMENTS>,
+        law: LawOf<N, N, PoOf<N, N>, <Joints<N> as SupportedJoints<N>>::PdOptimalJoint>,
+    },
+    Planar {
+        path: TipPath,
+        law: LawOf<N, 2, PoOf<N, 2>, <Joints<N> as SupportedJoints<N>>::PdOptimalPlanar>,
+    },
+    Position {
+        path: TipPath,
+        law: LawOf<N, 3, PoOf<N, 3>, <Joints<N> as SupportedJoints<N>>::PdOptimalPosition>,
+    },
+    Pose {
+        path: TipPath,
+        orientation: UnitQuaternion<f64>,
+        law: LawOf<N, 6, PoOf<N, 6>, <Joints<N> as SupportedJoints<N>>::PdOptimalPose>,
+    },
+}
+
+/// What one cycle computed: exactly what the arm's telemetry carries from
+/// the law. Task coordinates beyond `task_dimension` are 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmControlStep<const N: usize> {
+    /// Control time t_k (s).
+    pub t_s: f64,
+    /// Desired tip position, base frame (m); for the joint task the tip of
+    /// the desired joints by the controller's model.
+    pub desired_tip_m: [f64; 3],
+    /// Measured tip position by the controller's model (m).
+    pub actual_tip_m: [f64; 3],
+    /// Tip position error desired − actual (m).
+    pub error_m: [f64; 3],
+    /// Task dimension m.
+    pub task_dimension: u32,
+    /// The law's task error x_d − x in its task coordinates (m, rad).
+    pub task_error: [f64; MAX_TASK_DIMENSION],
+    /// Torque to command (N·m, N): finite and within the bound, by its type.
+    pub tau: BoundedArmTorque<N>,
+    /// Velocity gains per task coordinate (1/s).
+    pub kv_per_s: [f64; MAX_TASK_DIMENSION],
+    /// Position gains per task coordinate (1/s²).
+    pub kp_per_s2: [f64; MAX_TASK_DIMENSION],
+    /// QP sweeps; 0 for RMAC.
+    pub qp_iterations: u32,
+    /// QP outcome; `None` for RMAC.
+    pub qp_status: Option<QpStatus>,
+    /// Bit i set when joint i's torque is at its bound.
+    pub active_bounds: u32,
+    /// Fallback used, if any.
+    pub fallback: Fallback,
+    /// True from the cycle at which the path was lost on (see
+    /// [`tracking`](super::tracking)).
+    pub tracking_lost: bool,
+}
+
+/// The tip error the tracking monitor watches (m): the distance in x-y for
+/// the planar task, in 3-D for the others.
+fn tracked_error(planar: bool, e: &[f64; 3]) -> f64 {
+    if planar {
+        e[0].hypot(e[1])
+    } else {
+        (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
+    }
+}
+
+/// The controller's pure core for an `N`-joint arm: the controller's model,
+/// path, task, law, bound and tracking monitor. No IPC, no logging, no
+/// allocation in [`ArmController::step`].
+#[derive(Debug, Clone)]
+pub struct ArmController<const N: usize>
+where
+    Joints<N>: SupportedJoints<N>,
+{
+    model: SerialChain<N>,
+    task: TaskLaw<N>,
+    limits: ArmTorqueLimits<N>,
+    tracking: TrackingMonitor,
+}
+
+impl<const N: usize> ArmController<N>
+where
+    Joints<N>: SupportedJoints<N>,
+{
+    /// A controller from its parts: the controller's `model` of the arm,
+    /// the desired `path`, the `task` and `law` (checked here), the
+    /// null-space `posture` term of a redundant arm (ignored when N equals
+    /// the task dimension), the torque bound and when it counts the path as
+    /// lost. Refuses a task of higher dimension than N or above
+    /// [`MAX_TASK_DIMENSION`], a joint path for a tip task and a tip path
+    /// for the joint task, naming the field (`task.kind`, `path.kind`,
+    /// `law.<field>`).
+    pub fn new(
+        model: SerialChain<N>,
+        path: ArmPath<N>,
+        task: ArmTaskKind,
+        law: &ArmLawChoice,
+        posture: Option<NullSpacePosture<N>>,
+        limits: ArmTorqueLimits<N>,
+        tracking: TrackingSettings,
+    ) -> Result<Self, SettingsError> {
+        let m = task.dimension(N);
+        if m > N || m > MAX_TASK_DIMENSION {
+            return Err(SettingsError::new(
+                "task.kind",
+                format!(
+                    "{} has {m} task coordinates; an arm of {N} joints can track at most {}",
+                    task.name(),
+                    N.min(MAX_TASK_DIMENSION)
+                ),
+            ));
+        }
+        if let Some(p) = &posture {
+            p.validate().map_err(|e| e.within("posture"))?;
+        }
+        tracking.validate().map_err(|e| e.within("tracking"))?;
+        let within = |e: SettingsError| e.within("law");
+        let tip_path = match path {
+            ArmPath::Joint(_) => None,
+            ArmPath::Line(p) => Some(TipPath::Line(p)),
+            ArmPath::Circle(p) => Some(TipPath::Circle(p)),
+        };
+        let wrong_path = |wanted: &str| {
+            SettingsError::new(
+                "path.kind",
+                format!("the {} task needs {wanted}", task.name()),
+            )
+        };
+        macro_rules! law_of {
+            ($m:tt, $pd:ident) => {
+                match law.kind {
+                    ArmLawKind::Rmac => {
+                        LawOf::Rmac(ArmRmac::new(law.rmac::<$m>().map_err(within)?, limits, posture))
+                    }
+                    ArmLawKind::PointwiseOptimal => LawOf::PointwiseOptimal(
+                        <Joints<N> as SupportedJoints<N>>::pointwise_optimal(
+                            law.pointwise_optimal::<$m>().map_err(within)?,
+                            limits,
+                            posture,
+                        ),
+                    ),
+                    ArmLawKind::PdOptimal => LawOf::PdOptimal(<Joints<N> as SupportedJoints<N>>::$pd(
+                        law.pd_optimal::<$m>().map_err(within)?,
+                        limits,
+                        posture,
+                    )),
+                }
+            };
+        }
+        let task = match task {
+            ArmTaskKind::Joint => {
+                let ArmPath::Joint(path) = path else {
+                    return Err(wrong_path("a joint path (joint-quintic or joint-trajectory)"));
+                };
+                TaskLaw::Joint {
+                    path,
+                    law: law_of!(N, pd_optimal_joint),
+                }
+            }
+            ArmTaskKind::PlanarTip => TaskLaw::Planar {
+                path: tip_path.ok_or_else(|| wrong_path("a tip path (circle or line)"))?,
+                law: law_of!(2, pd_optimal_planar),
+            },
+            ArmTaskKind::TipPosition => TaskLaw::Position {
+                path: tip_path.ok_or_else(|| wrong_path("a tip path (circle or line)"))?,
+                law: law_of!(3, pd_optimal_position),
+            },
+            ArmTaskKind::Pose { orientation } => {
+                if !orientation.coords.iter().all(|v| v.is_finite()) {
+                    return Err(SettingsError::new(
+                        "task.orientation",
+                        "must be a finite rotation",
+                    ));
+                }
+                TaskLaw::Pose {
+                    path: tip_path.ok_or_else(|| wrong_path("a tip path (circle or line)"))?,
+                    orientation,
+                    law: law_of!(6, pd_optimal_pose),
+                }
+            }
+        };
+        Ok(Self {
+            model,
+            task,
+            limits,
+            tracking: TrackingMonitor::new(tracking),
+        })
+    }
+
+    /// The torque bound this controller enforces.
+    pub fn limits(&self) -> &ArmTorqueLimits<N> {
+        &self.limits
+    }
+
+    /// The controller's model of the arm.
+    pub fn model(&self) -> &SerialChain<N> {
+        &self.model
+    }
+
+    /// The task dimension m.
+    pub fn task_dimension(&self) -> usize {
+        match &self.task {
+            TaskLaw::Joint { .. } => N,
+            TaskLaw::Planar { .. } => 2,
+            TaskLaw::Position { .. } => 3,
+            TaskLaw::Pose { .. } => 6,
+        }
+    }
+
+    /// Where the path wants the tip at `t_s` and where the measured `state`
+    /// puts it, by the controller's model: (desired, actual, error) tip
+    /// positions (m). Also for the cycles the law does not run; a
+    /// non-finite state gives a non-finite tip and error.
+    pub fn observe(&self, t_s: f64, state: &ArmState<N>) -> ([f64; 3], [f64; 3], [f64; 3]) {
+        let desired = match &self.task {
+            TaskLaw::Joint { path, .. } => self.model.tip_position(&path.sample(t_s).position),
+            TaskLaw::Planar { path, .. }
+            | TaskLaw::Position { path, .. }
+            | TaskLaw::Pose { path, .. } => path.sample(t_s).position,
+        };
+        let actual = self.model.tip_position(&state.q);
+        (desired.into(), actual.into(), (desired - actual).into())
+    }
+
+    /// Runs one cycle at time `t_s` on the measured `state`.
+    pub fn step(&mut self, t_s: f64, state: &ArmState<N>) -> ArmControlStep<N> {
+        let (desired_tip_m, actual_tip_m, error_m) = self.observe(t_s, state);
+        let model = &self.model;
+        let (task_error, kv, kp, diagnostics, torque) = match &mut self.task {
+            TaskLaw::Joint { path, law } => {
+                let desired: JointSample<N> = path.sample(t_s);
+                unpack(law, model, state, &JointSpaceTask, &desired)
+            }
+            TaskLaw::Planar { path, law } => {
+                let p = path.sample(t_s);
+                let desired = PathSample {
+                    position: Vector2::new(p.position.x, p.position.y),
+                    velocity: Vector2::new(p.velocity.x, p.velocity.y),
+                    acceleration: Vector2::new(p.acceleration.x, p.acceleration.y),
+                };
+                unpack(law, model, state, &PlanarTipTask, &desired)
+            }
+            TaskLaw::Position { path, law } => {
+                let desired = path.sample(t_s);
+                unpack(law, model, state, &TipPositionTask, &desired)
+            }
+            TaskLaw::Pose {
+                path,
+                orientation,
+                law,
+            } => {
+                let desired = PoseSample::fixed_orientation(path.sample(t_s), *orientation);
+                unpack(law, model, state, &TipPoseTask, &desired)
+            }
+        };
+        // The one check before the torque leaves the core, whatever the law returned.
+        let (tau, active_bounds, finite) = self.limits.bound(&torque);
+        let fallback = if finite {
+            diagnostics.fallback
+        } else {
+            Fallback::ZeroTorque
+        };
+        let gains_finite = kv.iter().chain(kp.iter()).all(|g| g.is_finite());
+        let (kv_per_s, kp_per_s2) = if gains_finite {
+            (kv, kp)
+        } else {
+            ([0.0; MAX_TASK_DIMENSION], [0.0; MAX_TASK_DIMENSION])
+        };
+        let m = self.task_dimension();
+        let planar = matches!(self.task, TaskLaw::Planar { .. });
+        let tracking_lost = self.tracking.observe(t_s, tracked_error(planar, &error_m));
+        ArmControlStep {
+            t_s,
+            desired_tip_m,
+            actual_tip_m,
+            error_m,
+            task_dimension: m as u32,
+            task_error,
+            tau,
+            kv_per_s,
+            kp_per_s2,
+            qp_iterations: diagnostics.qp_iterations,
+            qp_status: diagnostics.qp_status,
+            active_bounds,
+            fallback,
+            tracking_lost,
+        }
+    }
+
+    /// The time (s) of the cycle at which the path was lost, if it was.
+    pub fn tracking_lost_at_s(&self) -> Option<f64> {
+        self.tracking.lost_at_s()
+    }
+
+    /// Forgets the law's carried state (the QP's warm start), e.g. after a
+    /// fault or a restart.
+    pub fn reset(&mut self) {
+        match &mut self.task {
+            TaskLaw::Joint { law, .. } => law.reset(),
+            TaskLaw::Planar { law, .. } => law.reset(),
+            TaskLaw::Position { law, .. } => law.reset(),
+            TaskLaw::Pose { law, .. } => law.reset(),
+        }
+    }
+}
+
+/// What a law step gives, in the fixed-size form of [`ArmControlStep`]:
+/// (task error, kv, kp, diagnostics, torque before the controller's bound).
+type Unpacked<const N: usize> = (
+    [f64; MAX_TASK_DIMENSION],
+    [f64; MAX_TASK_DIMENSION],
+    [f64; MAX_TASK_DIMENSION],
+    crate::arm::ArmDiagnostics,
+    JointVector<N>,
+);
+
+fn unpack<const N: usize, const M: usize, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M>,
+    model: &SerialChain<N>,
+    state: &ArmState<N>,
+    task: &T,
+    desired: &T::Desired,
+) -> Unpacked<N> {
+    let linearised = task.linearise(model, state, desired);
+    let out = law.step(model, state, &linearised);
+    let mut e = [0.0; MAX_TASK_DIMENSION];
+    let mut kv = [0.0; MAX_TASK_DIMENSION];
+    let mut kp = [0.0; MAX_TASK_DIMENSION];
+    for i in 0..M.min(MAX_TASK_DIMENSION) {
+        e[i] = linearised.e[i];
+        kv[i] = out.kv[i];
+        kp[i] = out.kp[i];
+    }
+    (e, kv, kp, out.diagnostics, out.torque.nm())
+}
+
+/// The start posture's tip orientation, for a pose task that holds it.
+pub fn tip_orientation<const N: usize>(
+    model: &SerialChain<N>,
+    q: &JointVector<N>,
+) -> UnitQuaternion<f64> {
+    model.tip_pose(q).rotation
+}
+
+#[cfg(test)]
+mod tests;

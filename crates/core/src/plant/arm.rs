@@ -1,0 +1,329 @@
+//! The simulated arm of any serial chain of `N` joints: the N-joint twin of
+//! [`Plant`](super::Plant). The true chain (gravity included) integrated by
+//! RK4 at a fine step under a zero-order-held torque that its type keeps
+//! inside the actuator limits ([`BoundedArmTorque`]), with viscous and
+//! Coulomb friction, encoder quantisation and seeded sensor noise per joint.
+//!
+//! On the SCARA chain ([`scara_chain`](crate::model::scara_chain)) with the
+//! same effects it integrates the same sequence of steps as `Plant` and
+//! reproduces it to about 1e-12 (the chain's recursive dynamics round
+//! differently from the closed form; `tests` below checks it). Joint
+//! position limits are not enforced, as `Plant` does not enforce them.
+
+use crate::arm::{ArmState, BoundedArmTorque};
+use crate::model::chain::{JointVector, SerialChain};
+use crate::rng::SplitMix64;
+use crate::settings::{non_negative_each, positive, SettingsError};
+
+/// Non-ideal hardware effects of the simulated arm, per joint; all zero
+/// (off) by default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmPlantEffects<const N: usize> {
+    /// Viscous friction per joint (N·m·s/rad, N·s/m).
+    pub viscous_friction_nm_s_rad: [f64; N],
+    /// Coulomb friction per joint (N·m, N).
+    pub coulomb_friction_nm: [f64; N],
+    /// Encoder resolution per joint (rad, m); 0 = continuous.
+    pub encoder_resolution_rad: [f64; N],
+    /// Standard deviation of the position noise per joint (rad, m).
+    pub position_noise_rad: [f64; N],
+    /// Standard deviation of the velocity noise per joint (rad/s, m/s).
+    pub velocity_noise_rad_s: [f64; N],
+    /// Seed of the sensor noise.
+    pub noise_seed: u64,
+}
+
+impl<const N: usize> Default for ArmPlantEffects<N> {
+    fn default() -> Self {
+        Self {
+            viscous_friction_nm_s_rad: [0.0; N],
+            coulomb_friction_nm: [0.0; N],
+            encoder_resolution_rad: [0.0; N],
+            position_noise_rad: [0.0; N],
+            velocity_noise_rad_s: [0.0; N],
+            noise_seed: 0,
+        }
+    }
+}
+
+impl<const N: usize> ArmPlantEffects<N> {
+    /// Checks that every coefficient, resolution and noise level is finite
+    /// and >= 0.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        non_negative_each("viscous_friction_nm_s_rad", &self.viscous_friction_nm_s_rad)?;
+        non_negative_each("coulomb_friction_nm", &self.coulomb_friction_nm)?;
+        non_negative_each("encoder_resolution_rad", &self.encoder_resolution_rad)?;
+        non_negative_each("position_noise_rad", &self.position_noise_rad)?;
+        non_negative_each("velocity_noise_rad_s", &self.velocity_noise_rad_s)
+    }
+}
+
+impl From<super::PlantEffects> for ArmPlantEffects<2> {
+    /// The SCARA plant's effects: the same on both joints.
+    fn from(e: super::PlantEffects) -> Self {
+        Self {
+            viscous_friction_nm_s_rad: e.viscous_friction_nm_s_rad,
+            coulomb_friction_nm: e.coulomb_friction_nm,
+            encoder_resolution_rad: [e.encoder_resolution_rad; 2],
+            position_noise_rad: [e.position_noise_rad; 2],
+            velocity_noise_rad_s: [e.velocity_noise_rad_s; 2],
+            noise_seed: e.noise_seed,
+        }
+    }
+}
+
+/// How the N-joint plant integrates, and the hardware effects it adds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmPlantOptions<const N: usize> {
+    /// RK4 step (s).
+    pub step_s: f64,
+    /// RK4 steps per control period.
+    pub substeps: u32,
+    /// Friction and sensor effects.
+    pub effects: ArmPlantEffects<N>,
+}
+
+impl<const N: usize> ArmPlantOptions<N> {
+    /// Checks the step is > 0, at least one substep and the effects.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        positive("step_s", self.step_s)?;
+        if self.substeps == 0 {
+            return Err(SettingsError::new("substeps", "must be at least 1"));
+        }
+        self.effects.validate()
+    }
+}
+
+/// The simulated N-joint arm and its clock. Pure, deterministic and
+/// allocation-free.
+#[derive(Debug, Clone)]
+pub struct ArmPlant<const N: usize> {
+    chain: SerialChain<N>,
+    options: ArmPlantOptions<N>,
+    state: ArmState<N>,
+    periods: u64,
+    rng: SplitMix64,
+}
+
+impl<const N: usize> ArmPlant<N> {
+    /// A plant of the true `chain` at `initial` state, time 0.
+    pub fn new(chain: SerialChain<N>, options: ArmPlantOptions<N>, initial: ArmState<N>) -> Self {
+        Self {
+            chain,
+            options,
+            state: initial,
+            periods: 0,
+            rng: SplitMix64::new(options.effects.noise_seed),
+        }
+    }
+
+    /// The true chain the plant integrates.
+    pub fn chain(&self) -> &SerialChain<N> {
+        &self.chain
+    }
+
+    /// The true state (no sensor effects).
+    pub fn true_state(&self) -> ArmState<N> {
+        self.state
+    }
+
+    /// Resets the true state (e.g. a hardware stand-in re-homed).
+    pub fn set_state(&mut self, state: ArmState<N>) {
+        self.state = state;
+    }
+
+    /// Control periods integrated so far.
+    pub fn periods(&self) -> u64 {
+        self.periods
+    }
+
+    /// What the sensors report: the true state quantised per joint and with
+    /// noise. The noise draws one Gaussian per joint for the positions when
+    /// any joint has position noise, then one per joint for the rates when
+    /// any has rate noise (as [`Plant`](super::Plant) does).
+    pub fn measure(&mut self) -> ArmState<N> {
+        let e = self.options.effects;
+        let mut m = self.state;
+        for i in 0..N {
+            let r = e.encoder_resolution_rad[i];
+            if r > 0.0 {
+                m.q[i] = (m.q[i] / r).round() * r;
+            }
+        }
+        if e.position_noise_rad.iter().any(|&s| s > 0.0) {
+            for i in 0..N {
+                m.q[i] += self.rng.gaussian() * e.position_noise_rad[i];
+            }
+        }
+        if e.velocity_noise_rad_s.iter().any(|&s| s > 0.0) {
+            for i in 0..N {
+                m.qd[i] += self.rng.gaussian() * e.velocity_noise_rad_s[i];
+            }
+        }
+        m
+    }
+
+    /// Integrates one control period under the held `command` (N·m, N),
+    /// which its type keeps inside the drives' bound.
+    pub fn step(&mut self, command: &BoundedArmTorque<N>) {
+        let tau = command.nm();
+        let dt = self.options.step_s;
+        for _ in 0..self.options.substeps {
+            self.state = self.rk4(&self.state, &tau, dt);
+        }
+        self.periods += 1;
+    }
+
+    /// The state's rate under `tau` with friction. A state whose mass matrix
+    /// is not positive definite (only a non-finite one) gets non-finite
+    /// accelerations, which the controller's bound turns into zero torque.
+    fn derivative(&self, s: &ArmState<N>, tau: &JointVector<N>) -> ArmState<N> {
+        let e = &self.options.effects;
+        let mut applied = *tau;
+        for i in 0..N {
+            applied[i] -= e.viscous_friction_nm_s_rad[i] * s.qd[i];
+            if e.coulomb_friction_nm[i] > 0.0 && s.qd[i] != 0.0 {
+                applied[i] -= e.coulomb_friction_nm[i] * s.qd[i].signum();
+            }
+        }
+        let qdd = self
+            .chain
+            .forward_dynamics(&s.q, &s.qd, &applied)
+            .unwrap_or_else(|| JointVector::<N>::repeat(f64::NAN));
+        ArmState { q: s.qd, qd: qdd }
+    }
+
+    fn rk4(&self, s: &ArmState<N>, tau: &JointVector<N>, dt: f64) -> ArmState<N> {
+        let add = |a: &ArmState<N>, k: &ArmState<N>, h: f64| ArmState {
+            q: a.q + k.q * h,
+            qd: a.qd + k.qd * h,
+        };
+        let k1 = self.derivative(s, tau);
+        let k2 = self.derivative(&add(s, &k1, dt / 2.0), tau);
+        let k3 = self.derivative(&add(s, &k2, dt / 2.0), tau);
+        let k4 = self.derivative(&add(s, &k3, dt), tau);
+        ArmState {
+            q: s.q + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * (dt / 6.0),
+            qd: s.qd + (k1.qd + k2.qd * 2.0 + k3.qd * 2.0 + k4.qd) * (dt / 6.0),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::ArmTorqueLimits;
+    use crate::law::TorqueLimits;
+    use crate::model::{scara_chain, Joint2, JointState2, Scara, ScaraParams};
+    use crate::plant::{Plant, PlantEffects, PlantOptions};
+
+    fn scara_pair(effects: PlantEffects) -> (Plant, ArmPlant<2>) {
+        let start = JointState2 {
+            q: Joint2::new(0.2, 1.5),
+            qd: Joint2::new(1.0, -1.0),
+        };
+        let options = PlantOptions {
+            step_s: 1e-4,
+            substeps: 10,
+            effects,
+        };
+        let plant = Plant::new(Scara::new(ScaraParams::PAPER).unwrap(), options, start);
+        let arm = ArmPlant::new(
+            scara_chain(&ScaraParams::PAPER).unwrap(),
+            ArmPlantOptions {
+                step_s: 1e-4,
+                substeps: 10,
+                effects: effects.into(),
+            },
+            ArmState {
+                q: start.q,
+                qd: start.qd,
+            },
+        );
+        (plant, arm)
+    }
+
+    #[test]
+    fn on_the_scara_chain_it_reproduces_the_scara_plant() {
+        let effects = PlantEffects {
+            viscous_friction_nm_s_rad: [0.05, 0.02],
+            coulomb_friction_nm: [0.01, 0.005],
+            encoder_resolution_rad: 1e-5,
+            position_noise_rad: 1e-4,
+            velocity_noise_rad_s: 1e-3,
+            noise_seed: 11,
+        };
+        let (mut plant, mut arm) = scara_pair(effects);
+        let limits = TorqueLimits::new([4.0, 2.0]).unwrap();
+        let arm_limits = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
+        let mut worst: f64 = 0.0;
+        for k in 0..2000 {
+            let (a, b) = (plant.measure(), arm.measure());
+            worst = worst.max((a.q - b.q).amax()).max((a.qd - b.qd).amax());
+            // A torque that changes and saturates now and then.
+            let t = k as f64 * 1e-3;
+            let wish = Joint2::new(5.0 * (3.0 * t).sin(), -2.5 * (5.0 * t).cos());
+            plant.step(&limits.bound(&wish).0);
+            arm.step(&arm_limits.bound(&wish).0);
+        }
+        let (a, b) = (plant.true_state(), arm.true_state());
+        worst = worst.max((a.q - b.q).amax()).max((a.qd - b.qd).amax());
+        assert_eq!((plant.periods(), arm.periods()), (2000, 2000));
+        assert!(worst < 1e-12, "largest difference {worst:e}");
+    }
+
+    #[test]
+    fn gravity_pulls_an_unpowered_arm_down_and_friction_dissipates() {
+        // A pendulum: the SCARA chain with gravity in its plane.
+        let base = scara_chain(&ScaraParams::PAPER).unwrap();
+        let chain = SerialChain::new(
+            *base.joints(),
+            *base.links(),
+            nalgebra::Isometry3::translation(ScaraParams::PAPER.l2_m, 0.0, 0.0),
+            nalgebra::Vector3::new(0.0, -9.81, 0.0),
+        )
+        .unwrap();
+        let options = ArmPlantOptions {
+            step_s: 1e-4,
+            substeps: 10,
+            effects: ArmPlantEffects::default(),
+        };
+        let rest = ArmState {
+            q: JointVector::<2>::zeros(),
+            qd: JointVector::<2>::zeros(),
+        };
+        let mut free = ArmPlant::new(chain, options, rest);
+        free.step(&BoundedArmTorque::zero());
+        assert!(free.true_state().qd[0] < 0.0, "falls toward −y");
+        let mut damped_options = options;
+        damped_options.effects.viscous_friction_nm_s_rad = [0.5, 0.5];
+        let mut damped = ArmPlant::new(chain, damped_options, rest);
+        for _ in 0..2000 {
+            damped.step(&BoundedArmTorque::zero());
+        }
+        // Settles hanging down (q1 ≈ −π/2), every rate near zero.
+        let s = damped.true_state();
+        assert!((s.q[0] + std::f64::consts::FRAC_PI_2).abs() < 0.3, "{s:?}");
+    }
+
+    #[test]
+    fn a_non_finite_state_stays_non_finite_without_a_panic() {
+        let (_, mut arm) = scara_pair(PlantEffects::default());
+        arm.set_state(ArmState {
+            q: JointVector::<2>::new(f64::NAN, 0.0),
+            qd: JointVector::<2>::zeros(),
+        });
+        arm.step(&BoundedArmTorque::zero());
+        assert!(arm.true_state().q[0].is_nan());
+        assert!(ArmPlantOptions::<2> {
+            step_s: 0.0,
+            substeps: 1,
+            effects: ArmPlantEffects::default()
+        }
+        .validate()
+        .is_err());
+        let mut bad = ArmPlantEffects::<3>::default();
+        bad.position_noise_rad[2] = -1.0;
+        assert_eq!(bad.validate().unwrap_err().field, "position_noise_rad[2]");
+    }
+}
