@@ -311,3 +311,144 @@ fn the_arm_laws_allocate_nothing_for_two_and_seven_joints() {
     assert!(checksum.is_finite());
     assert_eq!(used, 0, "{used} allocations");
 }
+
+/// Runs an N-joint controller against an N-joint plant for `steps` cycles
+/// (measure, step, integrate); returns a checksum.
+fn arm_loop<const N: usize>(
+    controller: &mut pointwise_core::control::ArmController<N>,
+    plant: &mut pointwise_core::plant::ArmPlant<N>,
+    steps: usize,
+) -> f64
+where
+    pointwise_core::control::Joints<N>: pointwise_core::control::SupportedJoints<N>,
+{
+    let mut sum = 0.0;
+    for k in 0..steps {
+        let measured = plant.measure();
+        let step = controller.step(k as f64 * 1e-3, &measured);
+        sum += step.tau.nm().sum() + step.kv_per_s.iter().sum::<f64>() + step.task_error[0];
+        plant.step(&step.tau);
+    }
+    sum
+}
+
+#[test]
+fn the_arm_controller_and_plant_allocate_nothing_for_two_and_seven_joints() {
+    use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
+    use pointwise_core::control::arm::tip_orientation;
+    use pointwise_core::control::tracking::TrackingSettings;
+    use pointwise_core::control::{ArmController, ArmLawChoice, ArmLawKind, ArmPath, ArmTaskKind};
+    use pointwise_core::path::{Circle3, JointTrajectory};
+    use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
+    let urdf =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/robots/panda/panda.urdf");
+    let panda = pointwise_driver::urdf::load_arm(&urdf, Some("panda_hand_tcp"))
+        .unwrap()
+        .chain::<7>(Vector3::new(0.0, 0.0, -9.81))
+        .unwrap();
+    let scara = scara_chain(&ScaraParams::PAPER).unwrap();
+    let ready = SVector::<f64, 7>::from([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]);
+    let tip = panda.tip_position(&ready);
+    let circle = Circle3::new(tip - Vector3::y() * 0.1, 0.1, 0.5, 1.0, Vector3::x(), Vector3::y())
+        .unwrap();
+    let planar = Circle3::new(
+        Vector3::new(0.45, 0.13, 0.0),
+        0.03,
+        0.1902,
+        2.0,
+        Vector3::z(),
+        Vector3::x(),
+    )
+    .unwrap();
+    let effects = |seed| ArmPlantEffects {
+        viscous_friction_nm_s_rad: [0.01; 7],
+        coulomb_friction_nm: [0.01; 7],
+        encoder_resolution_rad: [1e-6; 7],
+        position_noise_rad: [1e-6; 7],
+        velocity_noise_rad_s: [1e-5; 7],
+        noise_seed: seed,
+    };
+    let options7 = ArmPlantOptions {
+        step_s: 1e-4,
+        substeps: 10,
+        effects: effects(3),
+    };
+    let e = effects(4);
+    let options2 = ArmPlantOptions {
+        step_s: 1e-4,
+        substeps: 10,
+        effects: ArmPlantEffects::<2> {
+            viscous_friction_nm_s_rad: [0.01; 2],
+            coulomb_friction_nm: [0.01; 2],
+            encoder_resolution_rad: [1e-6; 2],
+            position_noise_rad: [1e-6; 2],
+            velocity_noise_rad_s: [1e-5; 2],
+            noise_seed: e.noise_seed,
+        },
+    };
+    let l7 = ArmTorqueLimits::new([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]).unwrap();
+    let l2 = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
+    let posture = Some(NullSpacePosture {
+        posture: ready,
+        stiffness_1_s2: 25.0,
+        damping_1_s: 10.0,
+    });
+    let joint_path = JointTrajectory::through(&[ready, ready * 0.9, ready], &[0.5, 0.5]).unwrap();
+    let scara_start = ArmState {
+        q: SVector::<f64, 2>::new(-0.3, 1.2),
+        qd: SVector::<f64, 2>::zeros(),
+    };
+    let mut checksum = 0.0;
+    let mut used = 0;
+    for kind in ArmLawKind::ALL {
+        let law = ArmLawChoice {
+            kind,
+            ..ArmLawChoice::default()
+        };
+        for (task, path) in [
+            (ArmTaskKind::TipPosition, ArmPath::Circle(circle)),
+            (
+                ArmTaskKind::Pose {
+                    orientation: tip_orientation(&panda, &ready),
+                },
+                ArmPath::Circle(circle),
+            ),
+            (ArmTaskKind::Joint, ArmPath::Joint(joint_path)),
+        ] {
+            let mut c = ArmController::new(
+                panda.with_masses_scaled(0.8),
+                path,
+                task,
+                &law,
+                posture,
+                l7,
+                TrackingSettings::default(),
+            )
+            .unwrap();
+            let start = ArmState {
+                q: ready,
+                qd: SVector::<f64, 7>::zeros(),
+            };
+            let mut plant = ArmPlant::new(panda, options7, start);
+            let before = allocations();
+            checksum += arm_loop(&mut c, &mut plant, 100);
+            used += allocations() - before;
+        }
+        let mut c = ArmController::new(
+            scara,
+            ArmPath::Circle(planar),
+            ArmTaskKind::PlanarTip,
+            &law,
+            None,
+            l2,
+            TrackingSettings::default(),
+        )
+        .unwrap();
+        let mut plant = ArmPlant::new(scara, options2, scara_start);
+        let before = allocations();
+        checksum += arm_loop(&mut c, &mut plant, 100);
+        used += allocations() - before;
+    }
+    assert!(checksum.is_finite());
+    assert_eq!(used, 0, "{used} allocations");
+}

@@ -2,8 +2,9 @@
 //! URDF arm, shared by `tests/panda_circle.rs` (what each law achieves) and
 //! `benches/n_joint_laws.rs` (what one step costs, replayed on the states a
 //! run visited): the controller at 1 kHz
-//! with zero-order hold, the arm integrated by RK4 at 0.1 ms on the chain's
-//! forward dynamics, every torque checked against the bound.
+//! with zero-order hold, the arm integrated by the core's
+//! [`ArmPlant`] (RK4 at 0.1 ms on the chain's forward dynamics), every
+//! torque checked against the bound.
 
 #![allow(dead_code)]
 
@@ -11,6 +12,7 @@ use nalgebra::Vector3;
 use pointwise_core::arm::{ArmLaw, ArmState, ArmTask, ArmTorqueLimits};
 use pointwise_core::model::chain::{JointVector, SerialChain};
 use pointwise_core::path::{Circle3, SpacePath};
+use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -70,33 +72,6 @@ pub struct LoopFigures<const N: usize> {
     pub visited: Vec<ArmState<N>>,
 }
 
-/// One RK4 step of `dt_s` of any chain under constant `tau`.
-pub fn rk4_n<const N: usize>(
-    chain: &SerialChain<N>,
-    state: &ArmState<N>,
-    tau: &JointVector<N>,
-    dt_s: f64,
-) -> ArmState<N> {
-    let f = |s: &ArmState<N>| {
-        let qdd = chain
-            .forward_dynamics(&s.q, &s.qd, tau)
-            .expect("the arm's mass matrix is positive definite");
-        (s.qd, qdd)
-    };
-    let shifted = |s: &ArmState<N>, k: &(JointVector<N>, JointVector<N>), h: f64| ArmState {
-        q: s.q + k.0 * h,
-        qd: s.qd + k.1 * h,
-    };
-    let k1 = f(state);
-    let k2 = f(&shifted(state, &k1, dt_s / 2.0));
-    let k3 = f(&shifted(state, &k2, dt_s / 2.0));
-    let k4 = f(&shifted(state, &k3, dt_s));
-    ArmState {
-        q: state.q + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * (dt_s / 6.0),
-        qd: state.qd + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * (dt_s / 6.0),
-    }
-}
-
 /// Runs `law` on `task` for `duration_s` from `start`: the law sees the
 /// controller's `model`, the arm moves as `truth`; `desired(t)` is the
 /// desired motion and `error(state, t)` the task error to measure. Panics
@@ -123,10 +98,19 @@ pub fn run<const N: usize, const M: usize, T: ArmTask<N, M>>(
         steps: 0,
         visited: Vec::with_capacity(steps + 1),
     };
-    let mut state = start;
+    let mut plant = ArmPlant::new(
+        *truth,
+        ArmPlantOptions {
+            step_s: CONTROL_PERIOD_S / PLANT_STEPS as f64,
+            substeps: PLANT_STEPS as u32,
+            effects: ArmPlantEffects::default(),
+        },
+        start,
+    );
     let mut error_sum = 0.0;
     for k in 0..=steps {
         let t = k as f64 * CONTROL_PERIOD_S;
+        let state = plant.measure();
         let e = error(&state, t);
         figures.max_error = figures.max_error.max(e);
         if t >= settle_s {
@@ -147,9 +131,7 @@ pub fn run<const N: usize, const M: usize, T: ArmTask<N, M>>(
             figures.max_torque_ratio = figures.max_torque_ratio.max(ratio);
         }
         figures.steps += 1;
-        for _ in 0..PLANT_STEPS {
-            state = rk4_n(truth, &state, &tau, CONTROL_PERIOD_S / PLANT_STEPS as f64);
-        }
+        plant.step(&out.torque);
     }
     figures.mean_error = error_sum / figures.steps as f64;
     figures
