@@ -2,8 +2,10 @@
 //! keys rejected) and validated once, before anything starts, into a
 //! [`Scenario`] of ready-to-run parts. Every error is one line naming the field.
 
+pub mod arm;
 mod scenario;
 
+pub use arm::{dispatch, ArmConfig, ArmScenario, WithJointCount};
 pub use scenario::{Scenario, ScenarioError};
 
 pub use pointwise_core::identification::{IdentificationMethod, IdentificationSettings};
@@ -420,6 +422,12 @@ impl Config {
             path: path.to_path_buf(),
             source,
         })?;
+        if arm::is_arm_text(&text) {
+            return Err(ConfigError::Parse {
+                path: path.to_path_buf(),
+                message: "an arm scenario ([robot] urdf = ...): this command runs the SCARA scenario format only; `pointwise sim` and `pointwise compare` run arm scenarios".into(),
+            });
+        }
         Self::parse(&text).map_err(|message| ConfigError::Parse {
             path: path.to_path_buf(),
             message,
@@ -428,6 +436,14 @@ impl Config {
 
     /// Parses TOML text; the error is the parser's message flattened to one line.
     pub fn parse(text: &str) -> Result<Self, String> {
+        parse_toml(text)
+    }
+}
+
+/// Parses TOML text into `T`; the error is the parser's message flattened to
+/// one line, naming the line and quoting it.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    {
         toml::from_str(text).map_err(|e| {
             let msg = e.message().to_string();
             match e.span() {

@@ -1,0 +1,876 @@
+//! Arm scenarios: a TOML file for any serial arm described by a URDF (the
+//! SCARA scenario format stays as it is). A file is an arm scenario when its
+//! `[robot]` table has a `urdf` key. Unknown keys are errors; every value is
+//! checked by [`ArmScenario::new`], and an error names its field.
+//!
+//! The joint count N is known only once the URDF is read, while the core's
+//! [`ArmPlant<N>`] and [`ArmController<N>`] are const-generic: [`dispatch`]
+//! calls a [`WithJointCount`] visitor with the scenario's N, for each N in
+//! [`SUPPORTED_JOINT_COUNTS`], so that callers (sim, compare, later the
+//! daemons) are written once, generic over N.
+
+use super::{ConfigError, TimingConfig, TrackingSettings};
+use crate::urdf::{load_arm, Arm, STANDARD_GRAVITY_M_S2};
+use nalgebra::{UnitQuaternion, Vector3};
+use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
+use pointwise_core::control::arm::{tip_orientation, MAX_JOINT_SEGMENTS};
+use pointwise_core::control::{
+    ArmController, ArmLawChoice, ArmLawKind, ArmPath, ArmTaskKind, Joints, SupportedJoints,
+    MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
+};
+use pointwise_core::law::{PdTarget, SingularityDamping};
+use pointwise_core::model::chain::{JointVector, SerialChain};
+use pointwise_core::path::{Circle3, JointTrajectory, Line3};
+use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
+use pointwise_core::qp::HildrethSettings;
+use pointwise_core::settings::{positive, SettingsError};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+use super::scenario::{MASS_SCALE_RANGE, MAX_STEPS, MAX_TORQUE_NM};
+
+/// One value for every joint or axis, or one per joint or axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PerAxis {
+    /// The same value everywhere.
+    Same(f64),
+    /// One value each.
+    Each(Vec<f64>),
+}
+
+impl PerAxis {
+    /// The `count` values, or an error naming `field` when a list has
+    /// another length.
+    pub fn resolve(&self, field: &str, count: usize) -> Result<Vec<f64>, SettingsError> {
+        match self {
+            Self::Same(v) => Ok(vec![*v; count]),
+            Self::Each(values) if values.len() == count => Ok(values.clone()),
+            Self::Each(values) => Err(SettingsError::new(
+                field,
+                format!("has {} values; expected {count} (or one number for all)", values.len()),
+            )),
+        }
+    }
+}
+
+/// A whole arm scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// The robot: name, URDF, tip frame, gravity.
+    pub robot: ArmRobotConfig,
+    /// Torque bound (default: the URDF's effort limits).
+    #[serde(default)]
+    pub limits: ArmLimitsConfig,
+    /// What is tracked.
+    pub task: ArmTaskConfig,
+    /// The desired motion.
+    pub path: ArmPathConfig,
+    /// The control law.
+    #[serde(default)]
+    pub law: ArmLawConfig,
+    /// Null-space posture term of a redundant arm (none when absent).
+    #[serde(default)]
+    pub posture: Option<ArmPostureConfig>,
+    /// The arm's state at t = 0.
+    pub start: ArmStartConfig,
+    /// Rates and integration step.
+    #[serde(default)]
+    pub timing: TimingConfig,
+    /// Non-ideal plant effects per joint (all off by default).
+    #[serde(default)]
+    pub plant: ArmPlantConfig,
+    /// The controller's model error.
+    #[serde(default)]
+    pub controller_model: ArmModelConfig,
+    /// When a run counts as having lost its path.
+    #[serde(default)]
+    pub tracking: TrackingSettings,
+}
+
+/// The `[robot]` table of an arm scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmRobotConfig {
+    /// Robot name (services live under `pointwise/<name>/`).
+    pub name: String,
+    /// The URDF file, relative to the scenario file's directory.
+    pub urdf: PathBuf,
+    /// The tip link (default: the URDF's only leaf).
+    #[serde(default)]
+    pub tip: Option<String>,
+    /// Gravity in the base frame (m/s²); default (0, 0, −9.81).
+    #[serde(default = "standard_gravity")]
+    pub gravity_m_s2: [f64; 3],
+}
+
+fn standard_gravity() -> [f64; 3] {
+    STANDARD_GRAVITY_M_S2
+}
+
+/// The `[limits]` table of an arm scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmLimitsConfig {
+    /// Torque bound per joint (N·m, N); default: each joint's URDF effort.
+    pub torque_max_nm: Option<PerAxis>,
+}
+
+/// Which task the law tracks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ArmTaskName {
+    /// The joints follow a joint path (dimension N).
+    Joint,
+    /// The tip's x-y follows a path (dimension 2).
+    PlanarTip,
+    /// The tip position follows a 3-D path (dimension 3).
+    TipPosition,
+    /// The tip pose: a 3-D path and a held orientation (dimension 6).
+    Pose,
+}
+
+/// The `[task]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmTaskConfig {
+    /// `joint`, `planar-tip`, `tip-position` or `pose`.
+    pub kind: ArmTaskName,
+    /// Pose task: the orientation to hold, as a rotation vector in the base
+    /// frame (rad); default: the tip's orientation at the start posture.
+    #[serde(default)]
+    pub orientation_rotation_vector_rad: Option<[f64; 3]>,
+}
+
+/// The `[path]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "kebab-case")]
+pub enum ArmPathConfig {
+    /// A tip circle in any plane, at constant speed, counter-clockwise
+    /// about `normal`.
+    Circle {
+        /// Centre (m); default: where the circle starts at the tip of the
+        /// start posture.
+        #[serde(default)]
+        center_m: Option<[f64; 3]>,
+        /// Radius (m).
+        radius_m: f64,
+        /// Tip speed (m/s).
+        speed_m_s: f64,
+        /// Laps.
+        laps: f64,
+        /// Normal of the circle's plane.
+        normal: [f64; 3],
+        /// Direction from the centre to the start point (projected into the plane).
+        start_direction: [f64; 3],
+    },
+    /// A straight tip line with a minimum-jerk time law, rest to rest.
+    Line {
+        /// Start (m); default: the tip of the start posture.
+        #[serde(default)]
+        start_m: Option<[f64; 3]>,
+        /// End (m).
+        end_m: [f64; 3],
+        /// Travel time (s).
+        duration_s: f64,
+    },
+    /// A joint quintic, rest to rest from the start posture.
+    JointQuintic {
+        /// End posture (rad, m).
+        end_rad: Vec<f64>,
+        /// Travel time (s).
+        duration_s: f64,
+    },
+    /// A multi-segment joint trajectory from the start posture through the
+    /// waypoints (quintic segments, at rest at both ends).
+    JointTrajectory {
+        /// Waypoints after the start (rad, m), at most 8.
+        waypoints_rad: Vec<Vec<f64>>,
+        /// Duration of each segment (s).
+        durations_s: Vec<f64>,
+    },
+}
+
+/// The `[law]` table of an arm scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmLawConfig {
+    /// `rmac`, `pointwise-optimal` or `pd-optimal` (default).
+    pub kind: ArmLawKind,
+    /// Reference velocity gains of RMAC and pointwise optimal (1/s).
+    pub kv_per_s: PerAxis,
+    /// Reference position gains of RMAC and pointwise optimal (1/s²).
+    pub kp_per_s2: PerAxis,
+    /// Objective weights of the QP laws (> 0).
+    pub q_weights: PerAxis,
+    /// PD-optimal's target: `horizon` or `literal`.
+    pub target: PdTarget,
+    /// PD-optimal's horizon (s).
+    pub horizon_s: f64,
+    /// PD-optimal's ridge relative to the Hessian's trace.
+    pub pd_ridge_relative: f64,
+    /// Pointwise optimal's ridge relative to the Hessian's trace.
+    pub pointwise_ridge_relative: f64,
+    /// Pointwise optimal's null-space weight (redundant arms).
+    pub null_space_weight: f64,
+    /// Inverse-Jacobian damping near singularities.
+    pub damping: SingularityDamping,
+    /// Hildreth solver settings.
+    pub qp: HildrethSettings,
+}
+
+impl Default for ArmLawConfig {
+    fn default() -> Self {
+        let d = ArmLawChoice::default();
+        Self {
+            kind: d.kind,
+            kv_per_s: PerAxis::Same(d.kv_per_s[0]),
+            kp_per_s2: PerAxis::Same(d.kp_per_s2[0]),
+            q_weights: PerAxis::Same(d.q_weights[0]),
+            target: d.pd_target,
+            horizon_s: d.pd_horizon_s,
+            pd_ridge_relative: d.pd_ridge_relative,
+            pointwise_ridge_relative: d.pointwise_ridge_relative,
+            null_space_weight: d.null_space_weight,
+            damping: d.damping,
+            qp: d.qp,
+        }
+    }
+}
+
+impl ArmLawConfig {
+    /// The law for a task of dimension `m` (values beyond m are not used).
+    fn choice(&self, m: usize) -> Result<ArmLawChoice, SettingsError> {
+        let axes = |field: &str, v: &PerAxis| -> Result<[f64; MAX_TASK_DIMENSION], SettingsError> {
+            let values = v.resolve(field, m)?;
+            let mut out = [0.0; MAX_TASK_DIMENSION];
+            out[..m].copy_from_slice(&values);
+            Ok(out)
+        };
+        Ok(ArmLawChoice {
+            kind: self.kind,
+            kv_per_s: axes("kv_per_s", &self.kv_per_s)?,
+            kp_per_s2: axes("kp_per_s2", &self.kp_per_s2)?,
+            q_weights: axes("q_weights", &self.q_weights)?,
+            damping: self.damping,
+            pd_target: self.target,
+            pd_horizon_s: self.horizon_s,
+            pd_ridge_relative: self.pd_ridge_relative,
+            pointwise_ridge_relative: self.pointwise_ridge_relative,
+            null_space_weight: self.null_space_weight,
+            qp: self.qp,
+        })
+    }
+}
+
+/// The `[posture]` table: joint damping toward a posture in the null space
+/// of a redundant arm (N > task dimension; ignored otherwise).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmPostureConfig {
+    /// The posture (rad, m); default: the start posture.
+    #[serde(default)]
+    pub posture_rad: Option<Vec<f64>>,
+    /// Stiffness toward it (1/s²).
+    pub stiffness_1_s2: f64,
+    /// Joint damping (1/s).
+    pub damping_1_s: f64,
+}
+
+/// The `[start]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmStartConfig {
+    /// Joint positions at t = 0 (rad, m).
+    pub q_rad: Vec<f64>,
+    /// Joint rates at t = 0 (rad/s, m/s); default 0.
+    #[serde(default = "zero")]
+    pub qd_rad_s: PerAxis,
+}
+
+fn zero() -> PerAxis {
+    PerAxis::Same(0.0)
+}
+
+/// The `[plant]` table of an arm scenario: effects per joint (or one value
+/// for all), all off by default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmPlantConfig {
+    /// Viscous friction (N·m·s/rad).
+    pub viscous_friction_nm_s_rad: PerAxis,
+    /// Coulomb friction (N·m).
+    pub coulomb_friction_nm: PerAxis,
+    /// Encoder resolution (rad); 0 = continuous.
+    pub encoder_resolution_rad: PerAxis,
+    /// Position noise standard deviation (rad).
+    pub position_noise_rad: PerAxis,
+    /// Velocity noise standard deviation (rad/s).
+    pub velocity_noise_rad_s: PerAxis,
+    /// Seed of the sensor noise.
+    pub noise_seed: u64,
+}
+
+impl Default for ArmPlantConfig {
+    fn default() -> Self {
+        Self {
+            viscous_friction_nm_s_rad: zero(),
+            coulomb_friction_nm: zero(),
+            encoder_resolution_rad: zero(),
+            position_noise_rad: zero(),
+            velocity_noise_rad_s: zero(),
+            noise_seed: 0,
+        }
+    }
+}
+
+/// The `[controller_model]` table of an arm scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmModelConfig {
+    /// Factor on every link mass and inertia of the URDF arm in the
+    /// controller's model (dimensionless; 1 = exact).
+    pub mass_scale: f64,
+}
+
+impl Default for ArmModelConfig {
+    fn default() -> Self {
+        Self { mass_scale: 1.0 }
+    }
+}
+
+/// True when the TOML `text` is an arm scenario (its `[robot]` table has a
+/// `urdf` key).
+pub fn is_arm_text(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .and_then(|t| t.get("robot")?.as_table()?.get("urdf").cloned())
+        .is_some()
+}
+
+/// True when the file at `path` reads as an arm scenario.
+pub fn is_arm_file(path: &Path) -> bool {
+    std::fs::read_to_string(path).is_ok_and(|text| is_arm_text(&text))
+}
+
+impl ArmConfig {
+    /// Reads and parses an arm scenario file (unknown keys are errors).
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text).map_err(|message| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message,
+        })
+    }
+
+    /// Parses TOML text; the error is one line naming the line and key.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        super::parse_toml(text)
+    }
+}
+
+fn invalid(field: impl Into<String>, message: impl Into<String>) -> SettingsError {
+    SettingsError::new(field, message)
+}
+
+fn finite_each(field: &str, values: &[f64]) -> Result<(), SettingsError> {
+    for (i, v) in values.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(invalid(format!("{field}[{i}]"), format!("{v:?} must be a finite number")));
+        }
+    }
+    Ok(())
+}
+
+fn vector(field: &str, v: &[f64; 3]) -> Result<Vector3<f64>, SettingsError> {
+    finite_each(field, v)?;
+    Ok(Vector3::from(*v))
+}
+
+/// A validated arm scenario: the URDF arm and every value checked, ready to
+/// build the plant and controller for its joint count.
+#[derive(Debug, Clone)]
+pub struct ArmScenario {
+    /// The configuration it was built from.
+    pub config: ArmConfig,
+    /// The URDF file read (resolved against the scenario's directory).
+    pub urdf_path: PathBuf,
+    /// The arm the URDF describes.
+    pub arm: Arm,
+    /// Torque bound per joint (N·m, N).
+    pub torque_max_nm: Vec<f64>,
+    /// Joint positions at t = 0 (rad, m).
+    pub start_q: Vec<f64>,
+    /// Joint rates at t = 0 (rad/s, m/s).
+    pub start_qd: Vec<f64>,
+    /// The law for the task's dimension.
+    pub law: ArmLawChoice,
+    /// Control period T (s).
+    pub control_period_s: f64,
+    /// Plant RK4 steps per control period.
+    pub substeps: u32,
+    /// Number of control steps N (the run samples k = 0..=N).
+    pub steps: u64,
+    joint_count: usize,
+    effects: [Vec<f64>; 5],
+}
+
+impl ArmScenario {
+    /// Reads, parses and validates the arm scenario at `path`; the URDF is
+    /// found relative to the file's directory.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let config = ArmConfig::load(path)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Ok(Self::new(config, dir)?)
+    }
+
+    /// Validates `config` (its URDF relative to `base_dir`) and resolves it.
+    pub fn new(config: ArmConfig, base_dir: &Path) -> Result<Self, SettingsError> {
+        super::RobotConfig {
+            name: config.robot.name.clone(),
+        }
+        .validate()
+        .map_err(|e| e.within("robot"))?;
+        let urdf_path = base_dir.join(&config.robot.urdf);
+        let arm = load_arm(&urdf_path, config.robot.tip.as_deref())
+            .map_err(|e| invalid("robot.urdf", e.to_string()))?;
+        let n = arm.joints.len();
+        if !SUPPORTED_JOINT_COUNTS.contains(&n) {
+            return Err(invalid(
+                "robot.urdf",
+                format!(
+                    "{} has {n} moving joints up to its tip; arm scenarios run {SUPPORTED_JOINT_COUNTS:?} joints",
+                    urdf_path.display()
+                ),
+            ));
+        }
+        vector("robot.gravity_m_s2", &config.robot.gravity_m_s2)?;
+        let torque_max_nm = match &config.limits.torque_max_nm {
+            Some(v) => v.resolve("limits.torque_max_nm", n)?,
+            None => arm
+                .joints
+                .iter()
+                .enumerate()
+                .map(|(i, j)| {
+                    j.limits.effort.filter(|e| *e > 0.0).ok_or_else(|| {
+                        invalid(
+                            "limits.torque_max_nm",
+                            format!("the URDF gives joint {} ({}) no effort limit; give the bound here", i + 1, j.name),
+                        )
+                    })
+                })
+                .collect::<Result<_, _>>()?,
+        };
+        for (i, &t) in torque_max_nm.iter().enumerate() {
+            if !(t.is_finite() && t > 0.0 && t <= MAX_TORQUE_NM) {
+                return Err(invalid(
+                    format!("limits.torque_max_nm[{i}]"),
+                    format!("{t:?} N·m must be a finite number > 0 and <= {MAX_TORQUE_NM:?}"),
+                ));
+            }
+        }
+        let start = &config.start;
+        if start.q_rad.len() != n {
+            return Err(invalid(
+                "start.q_rad",
+                format!("has {} values; the arm has {n} joints", start.q_rad.len()),
+            ));
+        }
+        finite_each("start.q_rad", &start.q_rad)?;
+        for (i, (q, j)) in start.q_rad.iter().zip(&arm.joints).enumerate() {
+            if let Some((lo, hi)) = j.limits.position {
+                if !(lo..=hi).contains(q) {
+                    return Err(invalid(
+                        format!("start.q_rad[{i}]"),
+                        format!("{q:?} is outside joint {} ({})'s URDF limits [{lo}, {hi}]", i + 1, j.name),
+                    ));
+                }
+            }
+        }
+        let start_qd = start.qd_rad_s.resolve("start.qd_rad_s", n)?;
+        finite_each("start.qd_rad_s", &start_qd)?;
+        let m = match config.task.kind {
+            ArmTaskName::Joint => n,
+            ArmTaskName::PlanarTip => 2,
+            ArmTaskName::TipPosition => 3,
+            ArmTaskName::Pose => 6,
+        };
+        let law = config.law.choice(m).map_err(|e| e.within("law"))?;
+        let substeps = config.timing.validate().map_err(|e| e.within("timing"))?;
+        let scale = config.controller_model.mass_scale;
+        if !(scale.is_finite() && scale >= MASS_SCALE_RANGE.0 && scale <= MASS_SCALE_RANGE.1) {
+            return Err(invalid(
+                "controller_model.mass_scale",
+                format!(
+                    "{scale:?} must be a finite number in [{:?}, {:?}]",
+                    MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1
+                ),
+            ));
+        }
+        let p = &config.plant;
+        let effects = [
+            p.viscous_friction_nm_s_rad
+                .resolve("plant.viscous_friction_nm_s_rad", n)?,
+            p.coulomb_friction_nm.resolve("plant.coulomb_friction_nm", n)?,
+            p.encoder_resolution_rad.resolve("plant.encoder_resolution_rad", n)?,
+            p.position_noise_rad.resolve("plant.position_noise_rad", n)?,
+            p.velocity_noise_rad_s.resolve("plant.velocity_noise_rad_s", n)?,
+        ];
+        config
+            .tracking
+            .validate()
+            .map_err(|e| e.within("tracking"))?;
+        let control_period_s = config.timing.control_period_s;
+        let start_q = start.q_rad.clone();
+        let mut scenario = Self {
+            config,
+            urdf_path,
+            arm,
+            torque_max_nm,
+            start_q,
+            start_qd,
+            law,
+            control_period_s,
+            substeps,
+            steps: 0,
+            joint_count: n,
+            effects,
+        };
+        // Everything that needs the chain (the path's placement, the
+        // controller's checks, the plant's effects) by building them once.
+        let duration_s = dispatch(&scenario, Check)??;
+        let (duration_s, field) = match scenario.config.timing.duration_s {
+            Some(d) => (positive("timing.duration_s", d)?, "timing.duration_s"),
+            None => (duration_s, "path"),
+        };
+        let steps = (duration_s / control_period_s + 1e-9).floor();
+        if !(steps >= 1.0 && steps <= MAX_STEPS as f64) {
+            return Err(invalid(
+                field,
+                format!("a run of {duration_s:?} s gives {steps:?} control steps; a run has 1 to {MAX_STEPS}"),
+            ));
+        }
+        scenario.steps = steps as u64;
+        Ok(scenario)
+    }
+
+    /// The arm's joint count N.
+    pub fn joint_count(&self) -> usize {
+        self.joint_count
+    }
+
+    /// The task dimension m.
+    pub fn task_dimension(&self) -> usize {
+        match self.config.task.kind {
+            ArmTaskName::Joint => self.joint_count,
+            ArmTaskName::PlanarTip => 2,
+            ArmTaskName::TipPosition => 3,
+            ArmTaskName::Pose => 6,
+        }
+    }
+
+    /// Control time t_k = k T (s).
+    pub fn time_of_step(&self, k: u64) -> f64 {
+        k as f64 * self.control_period_s
+    }
+
+    fn check_joints<const N: usize>(&self) -> Result<(), SettingsError> {
+        if N == self.joint_count {
+            Ok(())
+        } else {
+            Err(invalid(
+                "robot.urdf",
+                format!("the arm has {} joints, not {N}", self.joint_count),
+            ))
+        }
+    }
+
+    /// The true arm as a chain of `N` joints.
+    pub fn true_chain<const N: usize>(&self) -> Result<SerialChain<N>, SettingsError> {
+        self.check_joints::<N>()?;
+        self.arm
+            .chain::<N>(Vector3::from(self.config.robot.gravity_m_s2))
+            .map_err(|e| invalid("robot.urdf", e.to_string()))
+    }
+
+    /// The controller's model: the true arm with its masses scaled by
+    /// `controller_model.mass_scale`.
+    pub fn controller_chain<const N: usize>(&self) -> Result<SerialChain<N>, SettingsError> {
+        Ok(self
+            .true_chain::<N>()?
+            .with_masses_scaled(self.config.controller_model.mass_scale))
+    }
+
+    /// The torque bound of `N` joints.
+    pub fn limits<const N: usize>(&self) -> Result<ArmTorqueLimits<N>, SettingsError> {
+        self.check_joints::<N>()?;
+        ArmTorqueLimits::new(std::array::from_fn(|i| self.torque_max_nm[i]))
+            .map_err(|e| invalid(format!("limits.torque_max_nm[{}]", e.joint), e.to_string()))
+    }
+
+    /// The state at t = 0.
+    pub fn initial_state<const N: usize>(&self) -> Result<ArmState<N>, SettingsError> {
+        self.check_joints::<N>()?;
+        Ok(ArmState {
+            q: JointVector::<N>::from_fn(|i, _| self.start_q[i]),
+            qd: JointVector::<N>::from_fn(|i, _| self.start_qd[i]),
+        })
+    }
+
+    /// The desired motion, placed against the start posture of the true arm.
+    pub fn path<const N: usize>(&self) -> Result<ArmPath<N>, SettingsError> {
+        let chain = self.true_chain::<N>()?;
+        let start = self.initial_state::<N>()?;
+        let tip = chain.tip_position(&start.q);
+        let bad = |e: pointwise_core::path::SpacePathError| invalid("path", e.to_string());
+        let joint_path = |waypoints: &[Vec<f64>], durations: &[f64], field: &str| {
+            let mut points = vec![start.q];
+            for (k, w) in waypoints.iter().enumerate() {
+                if w.len() != N {
+                    return Err(invalid(
+                        format!("path.{field}[{k}]"),
+                        format!("has {} values; the arm has {N} joints", w.len()),
+                    ));
+                }
+                finite_each(&format!("path.{field}[{k}]"), w)?;
+                points.push(JointVector::<N>::from_fn(|i, _| w[i]));
+            }
+            JointTrajectory::<N, MAX_JOINT_SEGMENTS>::through(&points, durations)
+                .map(ArmPath::Joint)
+                .map_err(|e| invalid("path", e.to_string()))
+        };
+        match &self.config.path {
+            ArmPathConfig::Circle {
+                center_m,
+                radius_m,
+                speed_m_s,
+                laps,
+                normal,
+                start_direction,
+            } => {
+                let n = vector("path.normal", normal)?;
+                let d = vector("path.start_direction", start_direction)?;
+                positive("path.radius_m", *radius_m)?;
+                positive("path.speed_m_s", *speed_m_s)?;
+                positive("path.laps", *laps)?;
+                let center = match center_m {
+                    Some(c) => vector("path.center_m", c)?,
+                    None => {
+                        let unit_n = n.try_normalize(1e-12).ok_or_else(|| {
+                            invalid("path.normal", "must not be the zero vector")
+                        })?;
+                        let u = (d - unit_n * unit_n.dot(&d)).try_normalize(1e-12).ok_or_else(
+                            || invalid("path.start_direction", "must not be parallel to path.normal"),
+                        )?;
+                        tip - u * *radius_m
+                    }
+                };
+                Circle3::new(center, *radius_m, *speed_m_s, *laps, n, d)
+                    .map(ArmPath::Circle)
+                    .map_err(bad)
+            }
+            ArmPathConfig::Line {
+                start_m,
+                end_m,
+                duration_s,
+            } => {
+                let from = match start_m {
+                    Some(s) => vector("path.start_m", s)?,
+                    None => tip,
+                };
+                let to = vector("path.end_m", end_m)?;
+                positive("path.duration_s", *duration_s)?;
+                Line3::new(from, to, *duration_s)
+                    .map(ArmPath::Line)
+                    .map_err(bad)
+            }
+            ArmPathConfig::JointQuintic {
+                end_rad,
+                duration_s,
+            } => {
+                positive("path.duration_s", *duration_s)?;
+                joint_path(std::slice::from_ref(end_rad), &[*duration_s], "end_rad")
+            }
+            ArmPathConfig::JointTrajectory {
+                waypoints_rad,
+                durations_s,
+            } => {
+                if waypoints_rad.len() != durations_s.len()
+                    || waypoints_rad.is_empty()
+                    || waypoints_rad.len() > MAX_JOINT_SEGMENTS
+                {
+                    return Err(invalid(
+                        "path.waypoints_rad",
+                        format!(
+                            "{} waypoints and {} durations: give 1 to {MAX_JOINT_SEGMENTS} waypoints, one duration each",
+                            waypoints_rad.len(),
+                            durations_s.len()
+                        ),
+                    ));
+                }
+                for (k, d) in durations_s.iter().enumerate() {
+                    positive(&format!("path.durations_s[{k}]"), *d)?;
+                }
+                joint_path(waypoints_rad, durations_s, "waypoints_rad")
+            }
+        }
+    }
+
+    /// The task, with the pose task's orientation resolved.
+    pub fn task<const N: usize>(&self) -> Result<ArmTaskKind, SettingsError> {
+        Ok(match self.config.task.kind {
+            ArmTaskName::Joint => ArmTaskKind::Joint,
+            ArmTaskName::PlanarTip => ArmTaskKind::PlanarTip,
+            ArmTaskName::TipPosition => ArmTaskKind::TipPosition,
+            ArmTaskName::Pose => ArmTaskKind::Pose {
+                orientation: match self.config.task.orientation_rotation_vector_rad {
+                    Some(v) => UnitQuaternion::from_scaled_axis(vector(
+                        "task.orientation_rotation_vector_rad",
+                        &v,
+                    )?),
+                    None => {
+                        tip_orientation(&self.true_chain::<N>()?, &self.initial_state::<N>()?.q)
+                    }
+                },
+            },
+        })
+    }
+
+    /// The null-space posture term, if the scenario has one.
+    pub fn posture<const N: usize>(&self) -> Result<Option<NullSpacePosture<N>>, SettingsError> {
+        let Some(p) = &self.config.posture else {
+            return Ok(None);
+        };
+        let posture = match &p.posture_rad {
+            Some(v) if v.len() != N => {
+                return Err(invalid(
+                    "posture.posture_rad",
+                    format!("has {} values; the arm has {N} joints", v.len()),
+                ))
+            }
+            Some(v) => JointVector::<N>::from_fn(|i, _| v[i]),
+            None => self.initial_state::<N>()?.q,
+        };
+        let posture = NullSpacePosture {
+            posture,
+            stiffness_1_s2: p.stiffness_1_s2,
+            damping_1_s: p.damping_1_s,
+        };
+        posture.validate().map_err(|e| e.within("posture"))?;
+        Ok(Some(posture))
+    }
+
+    /// A fresh controller for `N` joints.
+    pub fn make_controller<const N: usize>(&self) -> Result<ArmController<N>, SettingsError>
+    where
+        Joints<N>: SupportedJoints<N>,
+    {
+        ArmController::new(
+            self.controller_chain::<N>()?,
+            self.path::<N>()?,
+            self.task::<N>()?,
+            &self.law,
+            self.posture::<N>()?,
+            self.limits::<N>()?,
+            self.config.tracking,
+        )
+    }
+
+    /// A fresh plant for `N` joints at the initial state.
+    pub fn make_plant<const N: usize>(&self) -> Result<ArmPlant<N>, SettingsError> {
+        let each = |k: usize| -> [f64; N] { std::array::from_fn(|i| self.effects[k][i]) };
+        let options = ArmPlantOptions {
+            step_s: self.control_period_s / self.substeps as f64,
+            substeps: self.substeps,
+            effects: ArmPlantEffects {
+                viscous_friction_nm_s_rad: each(0),
+                coulomb_friction_nm: each(1),
+                encoder_resolution_rad: each(2),
+                position_noise_rad: each(3),
+                velocity_noise_rad_s: each(4),
+                noise_seed: self.config.plant.noise_seed,
+            },
+        };
+        self.check_joints::<N>()?;
+        options.validate().map_err(|e| e.within("plant"))?;
+        Ok(ArmPlant::new(
+            self.true_chain::<N>()?,
+            options,
+            self.initial_state::<N>()?,
+        ))
+    }
+
+    /// The same scenario with another law kind and model mass scale (for a
+    /// comparison), checked again.
+    pub fn with_law_and_mass_scale(
+        &self,
+        kind: ArmLawKind,
+        mass_scale: f64,
+    ) -> Result<Self, SettingsError> {
+        let mut config = self.config.clone();
+        config.law.kind = kind;
+        config.controller_model.mass_scale = mass_scale;
+        let mut copy = self.clone();
+        copy.config = config;
+        copy.law.kind = kind;
+        let scale = mass_scale;
+        if !(scale.is_finite() && scale >= MASS_SCALE_RANGE.0 && scale <= MASS_SCALE_RANGE.1) {
+            return Err(invalid(
+                "controller_model.mass_scale",
+                format!("{scale:?} is outside [{:?}, {:?}]", MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1),
+            ));
+        }
+        dispatch(&copy, Check)??;
+        Ok(copy)
+    }
+}
+
+/// Code generic over the joint count, run by [`dispatch`] with the
+/// scenario's N.
+pub trait WithJointCount {
+    /// What the visitor returns.
+    type Output;
+    /// Runs with `N` = the scenario's joint count.
+    fn run<const N: usize>(self, scenario: &ArmScenario) -> Self::Output
+    where
+        Joints<N>: SupportedJoints<N>;
+}
+
+/// Calls `visitor` with the scenario's joint count as the const N (each of
+/// [`SUPPORTED_JOINT_COUNTS`]); an error only for a count outside them,
+/// which [`ArmScenario::new`] has already refused.
+pub fn dispatch<V: WithJointCount>(
+    scenario: &ArmScenario,
+    visitor: V,
+) -> Result<V::Output, SettingsError> {
+    match scenario.joint_count {
+        2 => Ok(visitor.run::<2>(scenario)),
+        3 => Ok(visitor.run::<3>(scenario)),
+        6 => Ok(visitor.run::<6>(scenario)),
+        7 => Ok(visitor.run::<7>(scenario)),
+        n => Err(invalid(
+            "robot.urdf",
+            format!("arm scenarios run {SUPPORTED_JOINT_COUNTS:?} joints, not {n}"),
+        )),
+    }
+}
+
+/// Builds the controller and the plant once (every check that needs the
+/// chain) and returns the path's duration (s).
+struct Check;
+
+impl WithJointCount for Check {
+    type Output = Result<f64, SettingsError>;
+    fn run<const N: usize>(self, scenario: &ArmScenario) -> Self::Output
+    where
+        Joints<N>: SupportedJoints<N>,
+    {
+        scenario.make_plant::<N>()?;
+        scenario.make_controller::<N>()?;
+        Ok(scenario.path::<N>()?.duration_s())
+    }
+}
