@@ -269,6 +269,56 @@ impl ScenarioArgs {
     pub fn scenario(&self) -> Result<Scenario, ConfigError> {
         Ok(Scenario::new(self.config()?)?)
     }
+
+    /// The validated arm scenario with the overrides applied, when the file
+    /// is an arm scenario (`[robot] urdf = ...`); `None` for the SCARA format.
+    /// `--law mpc` and `--identification rls` are SCARA-only and refused.
+    pub fn arm_scenario(&self) -> Option<Result<pointwise::config::ArmScenario, ConfigError>> {
+        let path = self.config.as_ref()?;
+        if !pointwise::config::arm::is_arm_file(path) {
+            return None;
+        }
+        Some(self.arm_config(path))
+    }
+
+    fn arm_config(&self, path: &std::path::Path) -> Result<pointwise::config::ArmScenario, ConfigError> {
+        use pointwise::config::arm::PerAxis;
+        use pointwise_core::control::ArmLawKind;
+        let refuse = |field: &str, message: &str| {
+            ConfigError::Invalid(pointwise::settings::SettingsError::new(field, message))
+        };
+        let mut c = pointwise::config::ArmConfig::load(path)?;
+        if let Some(l) = self.law {
+            c.law.kind = match l {
+                LawKind::Rmac => ArmLawKind::Rmac,
+                LawKind::PointwiseOptimal => ArmLawKind::PointwiseOptimal,
+                LawKind::PdOptimal => ArmLawKind::PdOptimal,
+                LawKind::Mpc => {
+                    return Err(refuse(
+                        "law.kind",
+                        "mpc runs the SCARA scenario only; an arm runs rmac, pointwise-optimal or pd-optimal",
+                    ))
+                }
+            };
+        }
+        if let Some(v) = self.kv {
+            c.law.kv_per_s = PerAxis::Same(v);
+        }
+        if let Some(v) = self.kp {
+            c.law.kp_per_s2 = PerAxis::Same(v);
+        }
+        if let Some(s) = self.model_scale {
+            c.controller_model.mass_scale = s;
+        }
+        if self.identification.is_some_and(|m| m != IdentificationMethod::Off) {
+            return Err(refuse(
+                "identification.method",
+                "online identification runs the SCARA scenario only",
+            ));
+        }
+        let dir = path.parent().unwrap_or(std::path::Path::new("."));
+        Ok(pointwise::config::ArmScenario::new(c, dir)?)
+    }
 }
 
 /// `pointwise sim`.

@@ -1,9 +1,12 @@
-//! `pointwise sim`: one offline run.
+//! `pointwise sim`: one offline run (a SCARA scenario or an arm scenario).
 
 use super::{check_tracking, summary_line, CliResult, SimArgs};
 
 /// Runs the scenario in-process and reports it.
 pub fn run(args: &SimArgs) -> CliResult {
+    if let Some(arm) = args.scenario.arm_scenario() {
+        return run_arm(&arm?, args);
+    }
     let scenario = args.scenario.scenario()?;
     let record = pointwise::sim::run_offline(&scenario);
     if let Some(dir) = &args.out {
@@ -12,4 +15,56 @@ pub fn run(args: &SimArgs) -> CliResult {
     }
     println!("{}", summary_line(&record.summary));
     check_tracking(&record.summary, &scenario)
+}
+
+/// The arm scenario's offline run: DIR/trace.csv (the arm trace) and
+/// DIR/summary.json.
+fn run_arm(scenario: &pointwise::config::ArmScenario, args: &SimArgs) -> CliResult {
+    let record = pointwise::sim::run_arm_offline(scenario)
+        .map_err(pointwise::config::ConfigError::Invalid)?;
+    if let Some(dir) = &args.out {
+        record.write_to(dir)?;
+    }
+    println!("{}", arm_summary_line(&record.summary));
+    let s = &record.summary;
+    if s.torques_outside_bound > 0 {
+        return Err(format!(
+            "{} of {} torques outside the bound",
+            s.torques_outside_bound, s.torques_checked
+        )
+        .into());
+    }
+    if let Some(t) = s.tracking_lost_at_s {
+        eprintln!(
+            "warning: tracking lost at t = {t:.3} s (error above {} mm for {} s)",
+            scenario.config.tracking.lost_error_m * 1e3,
+            scenario.config.tracking.lost_after_s
+        );
+        return Err(super::ExitWith {
+            code: super::TRACKING_LOST_EXIT,
+            message: String::new(),
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// One line describing an arm run.
+pub fn arm_summary_line(s: &pointwise::sim::ArmSummary) -> String {
+    format!(
+        "{} ({} joints, {}), {} x{}: tip error max {:.3} mm, mean {:.3} mm, second half max {:.3} mm; \
+         peak |tau|/tau_max {:.3}, saturated {:.1}% of steps, {} torques checked, {} outside the bound",
+        s.robot,
+        s.joints,
+        s.task,
+        s.law,
+        s.mass_scale,
+        s.max_tip_error_mm,
+        s.mean_tip_error_mm,
+        s.max_tip_error_second_half_mm,
+        s.max_torque_ratio,
+        s.saturated_fraction * 100.0,
+        s.torques_checked,
+        s.torques_outside_bound
+    )
 }

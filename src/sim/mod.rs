@@ -3,6 +3,7 @@
 //! integrates RK4 at its finer step. Also the trace and summary formats that
 //! every run (offline or over IPC) writes.
 
+pub mod arm;
 mod record;
 mod trace;
 
@@ -11,6 +12,8 @@ pub use trace::{
     io_error as csv_io_error, read_trace_csv, write_trace_csv, TraceCsvError, TraceCsvProblem,
     TraceRow, TRACE_HEADER,
 };
+
+pub use arm::{run_arm_offline, ArmRunRecord, ArmSummary, ArmTraceRow};
 
 use crate::config::Scenario;
 
