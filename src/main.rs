@@ -15,6 +15,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Sim(a) => cli::sim::run(a),
         Command::Paper(a) => cli::paper::run(a),
+        Command::Compare(a) => cli::compare::run(a),
         Command::Bound(a) => cli::bound::run(a),
         Command::Controller(a) => cli::controller::run(a),
         Command::Launch(a) => cli::launch::run(a),

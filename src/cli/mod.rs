@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bound;
 pub mod check;
+pub mod compare;
 pub mod controller;
 pub mod dynamics;
 pub mod info;
@@ -37,6 +38,8 @@ pub enum Command {
     Sim(SimArgs),
     /// The paper's experiment: every law, gain pair and model error.
     Paper(PaperArgs),
+    /// An arm scenario's comparison: the three laws and a model-error sweep.
+    Compare(CompareArgs),
     /// The offline bound: the torques that minimise the run's mean or max path error.
     Bound(BoundArgs),
     /// The controller daemon: fixed-rate loop over iceoryx2 shared memory.
@@ -378,6 +381,18 @@ pub struct PaperArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Write DIR/paper.md and DIR/paper.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// `pointwise compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Arm scenario TOML (`[robot] urdf = ...`), e.g. config/panda.toml.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Write DIR/compare.md, compare.csv, compare.json and the figures
+    /// tip_errors and model_error (PNG and SVG).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
 }

@@ -4,6 +4,8 @@
 //! paper, PD-optimal's feasible-horizon target and the model-predictive law;
 //! and the offline bounds of the scenario as reference rows ([`bounds`]).
 
+pub mod arm;
+
 use crate::bound::{run_bound, BoundError, BoundStart};
 use crate::config::{Config, IdentificationMethod, Scenario, ScenarioError};
 use crate::law::{LawKind, PdTarget};

@@ -55,6 +55,8 @@ pub(super) enum Figure<'a> {
     ModelError(&'a [SweepLine]),
     /// Loop-latency histogram.
     Latency(&'a Histogram),
+    /// Tip error (mm) over time, one line per run: (title, t (s), lines).
+    TipErrors(&'a str, &'a [f64], &'a [(String, Vec<f64>)]),
 }
 
 type DrawResult = Result<(), String>;
@@ -73,6 +75,7 @@ impl Figure<'_> {
             Self::Torques(t, i) => torques(root, t, i),
             Self::ModelError(l) => model_error(root, l),
             Self::Latency(h) => latency(root, h),
+            Self::TipErrors(title, t, lines) => tip_errors(root, title, t, lines),
         }
     }
 }
@@ -425,6 +428,81 @@ fn xy_errors<DB: DrawingBackend>(
             ))
             .map_err(e)?
             .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+    }
+    legend_box(&mut chart, SeriesLabelPosition::UpperRight)
+}
+
+/// Tip errors of several runs over time (mm): linear, and on a log scale
+/// (the transient and the steady state), in the style of Fig. 6.
+fn tip_errors<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    t: &[f64],
+    lines: &[(String, Vec<f64>)],
+) -> DrawResult {
+    let area = title_area(root, title)?;
+    let panels = area.split_evenly((2, 1));
+    let colored: Vec<(&str, &[f64], RGBColor)> = lines
+        .iter()
+        .enumerate()
+        .map(|(i, (label, ys))| {
+            let color = if label.starts_with("pd-optimal") {
+                DESIRED
+            } else {
+                PALETTE[i % PALETTE.len()]
+            };
+            (label.as_str(), ys.as_slice(), color)
+        })
+        .collect();
+    time_panel(
+        &panels[0],
+        "tip error |x_d − x|",
+        "error (mm)",
+        t,
+        &colored,
+        &[],
+        SeriesLabelPosition::UpperRight,
+        false,
+    )?;
+    const FLOOR_MM: f64 = 1e-6;
+    let logs: Vec<Vec<f64>> = lines
+        .iter()
+        .map(|(_, ys)| ys.iter().map(|v| v.abs().max(FLOOR_MM)).collect())
+        .collect();
+    let (_, hi) = range(logs.iter().flatten(), 0.0);
+    let (t0, t1) = range(t, 0.0);
+    let mut chart = ChartBuilder::on(&panels[1])
+        .caption("log scale", (FONT, LABEL_PT + 2))
+        .margin(12)
+        .x_label_area_size(48)
+        .y_label_area_size(84)
+        .build_cartesian_2d(t0..t1, labelled_decades(FLOOR_MM, hi * 2.0).log_scale())
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("error (mm)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style((FONT, TICK_PT))
+        .axis_desc_style((FONT, LABEL_PT))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(e)?;
+    // Earlier runs wider, so that a run hidden under a later one that
+    // coincides with it (RMAC and pointwise optimal where no bound binds)
+    // shows as a band around it.
+    let count = colored.len() as u32;
+    for (i, ((label, _, color), ys)) in colored.iter().zip(&logs).enumerate() {
+        let style = line_style(*color, 2 + 3 * (count - 1 - i as u32));
+        chart
+            .draw_series(LineSeries::new(
+                t.iter().copied().zip(ys.iter().copied()),
+                style,
+            ))
+            .map_err(e)?
+            .label(*label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
     }
     legend_box(&mut chart, SeriesLabelPosition::UpperRight)

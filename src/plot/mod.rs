@@ -134,6 +134,26 @@ pub const WIDE_PX: (u32, u32) = (1500, 750);
 /// Size of the square tip-path figure (pixels).
 pub const SQUARE_PX: (u32, u32) = (900, 860);
 
+/// The figures of an arm comparison (`pointwise compare`) into `out`
+/// (created), each as PNG and SVG: `tip_errors` (the tip error of each run
+/// in `lines` over time `t_s`, under `title`) and `model_error` (the sweep,
+/// drawn as Fig. 8).
+pub fn plot_arm_comparison(
+    out: &Path,
+    title: &str,
+    t_s: &[f64],
+    lines: &[(String, Vec<f64>)],
+    sweep: &[data::SweepLine],
+) -> Result<PlotReport, PlotError> {
+    crate::output::create_dir(out)?;
+    let mut report = PlotReport::default();
+    let fig = figures::Figure::TipErrors(title, t_s, lines);
+    figures::save(out, "tip_errors", SIZE_PX, &fig, &mut report)?;
+    let fig = figures::Figure::ModelError(sweep);
+    figures::save(out, "model_error", WIDE_PX, &fig, &mut report)?;
+    Ok(report)
+}
+
 /// Plots everything `input` (a run or paper directory, or a recording
 /// `FILE.mcap`: Fig. 4–7 from its telemetry) holds into `out`
 /// (created). `latency` names a latency file explicitly; otherwise one is
