@@ -19,6 +19,20 @@ pub struct CheckArgs {
 
 /// Checks the file; on success prints the resolved scenario on stdout.
 pub fn run(args: &CheckArgs) -> CliResult {
+    if pointwise::config::arm::is_arm_file(&args.config) {
+        let arm = pointwise::config::ArmScenario::load(&args.config)?;
+        println!(
+            "arm scenario {}: {} joints from {}, task {:?}, law {}, {} control steps of {} s",
+            arm.config.robot.name,
+            arm.joint_count(),
+            arm.urdf_path.display(),
+            arm.config.task.kind,
+            arm.config.law.kind.name(),
+            arm.steps,
+            arm.control_period_s
+        );
+        return Ok(());
+    }
     let config = Config::load(&args.config)?;
     let scenario = Scenario::new(config).map_err(ConfigError::Invalid)?;
     print!("{}", resolved_toml(&scenario)?);

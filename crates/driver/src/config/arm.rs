@@ -23,7 +23,9 @@ use pointwise_core::model::chain::{JointVector, SerialChain};
 use pointwise_core::path::{Circle3, JointTrajectory, Line3};
 use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 use pointwise_core::qp::HildrethSettings;
-use pointwise_core::settings::{positive, SettingsError};
+use pointwise_core::settings::{
+    non_negative, non_negative_each, positive, positive_each, SettingsError,
+};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -248,6 +250,27 @@ impl ArmLawConfig {
             out[..m].copy_from_slice(&values);
             Ok(out)
         };
+        // Every value is checked, whichever law runs (a comparison runs them all).
+        let kv = axes("kv_per_s", &self.kv_per_s)?;
+        let kp = axes("kp_per_s2", &self.kp_per_s2)?;
+        let q = axes("q_weights", &self.q_weights)?;
+        non_negative_each("kv_per_s", &kv[..m])?;
+        non_negative_each("kp_per_s2", &kp[..m])?;
+        positive_each("q_weights", &q[..m])?;
+        positive("horizon_s", self.horizon_s)?;
+        non_negative("pd_ridge_relative", self.pd_ridge_relative)?;
+        non_negative("pointwise_ridge_relative", self.pointwise_ridge_relative)?;
+        positive("null_space_weight", self.null_space_weight)?;
+        if self.target == PdTarget::FeasibleHorizon {
+            return Err(SettingsError::new(
+                "target",
+                "feasible-horizon is only implemented by the two-joint SCARA law; use horizon or literal",
+            ));
+        }
+        self.damping.validate().map_err(|e| e.within("damping"))?;
+        self.qp
+            .validate()
+            .map_err(|e| SettingsError::from(e).within("qp"))?;
         Ok(ArmLawChoice {
             kind: self.kind,
             kv_per_s: axes("kv_per_s", &self.kv_per_s)?,
