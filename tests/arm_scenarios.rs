@@ -27,7 +27,11 @@ fn read_trace(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
     let rows = lines
-        .map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap()).collect::<Vec<_>>())
+        .map(|l| {
+            l.split(',')
+                .map(|c| c.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
         .collect::<Vec<_>>();
     for r in &rows {
         assert_eq!(r.len(), header.len());
@@ -101,7 +105,10 @@ fn the_panda_tracks_its_circle_within_its_torque_limits_and_reruns_bit_for_bit()
     assert_eq!(header.len(), 1 + 9 + 3 + 21 + 6 + 4);
     assert_eq!(&header[..4], ["time_s", "xd_m", "yd_m", "zd_m"]);
     assert_eq!(rows.len(), 2514);
-    assert_eq!(assert_torques_within(&header, &rows, &PANDA_LIMITS_NM), 2514 * 7);
+    assert_eq!(
+        assert_torques_within(&header, &rows, &PANDA_LIMITS_NM),
+        2514 * 7
+    );
     let s = read_json(&a.join("summary.json"));
     assert_eq!(s["joints"], 7);
     assert_eq!(s["law"], "pd-optimal");
@@ -246,10 +253,17 @@ fn compare_runs_the_three_laws_and_the_sweep_within_the_limits() {
     let csv = std::fs::read_to_string(out.join("compare.csv")).unwrap();
     assert_eq!(csv.lines().count(), 16);
     let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
-    assert_eq!(md.lines().filter(|l| l.starts_with("| pd-optimal |")).count(), 5);
+    assert_eq!(
+        md.lines()
+            .filter(|l| l.starts_with("| pd-optimal |"))
+            .count(),
+        5
+    );
     for f in ["tip_errors", "model_error"] {
         for ext in ["png", "svg"] {
-            let len = std::fs::metadata(out.join(format!("{f}.{ext}"))).unwrap().len();
+            let len = std::fs::metadata(out.join(format!("{f}.{ext}")))
+                .unwrap()
+                .len();
             assert!(len > 1000, "{f}.{ext}: {len} bytes");
         }
     }
@@ -275,7 +289,11 @@ fn bad_arm_scenarios_are_refused_with_one_line_naming_the_field() {
             ("mass_scale = 1.0", "mass_scale = 1.0\nmass = 2.0"),
             "unknown field `mass`",
         ),
-        ("radius.toml", ("radius_m = 0.1", "radius_m = 0.0"), "path.radius_m"),
+        (
+            "radius.toml",
+            ("radius_m = 0.1", "radius_m = 0.0"),
+            "path.radius_m",
+        ),
         (
             "limits.toml",
             ("12.0, 12.0, 12.0]", "12.0, 12.0]"),
@@ -283,10 +301,17 @@ fn bad_arm_scenarios_are_refused_with_one_line_naming_the_field() {
         ),
         (
             "start.toml",
-            ("q_rad = [0.0, -0.785, 0.0, -2.356", "q_rad = [0.0, -0.785, 0.0, 2.356"),
+            (
+                "q_rad = [0.0, -0.785, 0.0, -2.356",
+                "q_rad = [0.0, -0.785, 0.0, 2.356",
+            ),
             "start.q_rad[3]",
         ),
-        ("gain.toml", ("kv_per_s = 40.0", "kv_per_s = -1.0"), "law.kv_per_s[0]"),
+        (
+            "gain.toml",
+            ("kv_per_s = 40.0", "kv_per_s = -1.0"),
+            "law.kv_per_s[0]",
+        ),
         (
             "scale.toml",
             ("mass_scale = 1.0", "mass_scale = 0.0"),
@@ -304,16 +329,28 @@ fn bad_arm_scenarios_are_refused_with_one_line_naming_the_field() {
         ),
     ] {
         let config = panda_variant(&env, name, &[replace]);
-        refused(&["sim", "--config", config.to_str().unwrap(), "--out", out], needle);
+        refused(
+            &["sim", "--config", config.to_str().unwrap(), "--out", out],
+            needle,
+        );
     }
     let panda = repo("config/panda.toml");
     let panda = panda.to_str().unwrap();
     refused(&["sim", "--config", panda, "--law", "mpc"], "law.kind");
     // The SCARA-only commands name the arm scenario instead of an unknown key.
-    refused(&["paper", "--config", panda, "--out", out], "an arm scenario");
+    refused(
+        &["paper", "--config", panda, "--out", out],
+        "an arm scenario",
+    );
     // compare needs an arm scenario.
     refused(
-        &["compare", "--config", repo("config/paper.toml").to_str().unwrap(), "--out", out],
+        &[
+            "compare",
+            "--config",
+            repo("config/paper.toml").to_str().unwrap(),
+            "--out",
+            out,
+        ],
         "not an arm scenario",
     );
     // check validates an arm scenario.

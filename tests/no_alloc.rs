@@ -349,8 +349,15 @@ fn the_arm_controller_and_plant_allocate_nothing_for_two_and_seven_joints() {
     let scara = scara_chain(&ScaraParams::PAPER).unwrap();
     let ready = SVector::<f64, 7>::from([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]);
     let tip = panda.tip_position(&ready);
-    let circle = Circle3::new(tip - Vector3::y() * 0.1, 0.1, 0.5, 1.0, Vector3::x(), Vector3::y())
-        .unwrap();
+    let circle = Circle3::new(
+        tip - Vector3::y() * 0.1,
+        0.1,
+        0.5,
+        1.0,
+        Vector3::x(),
+        Vector3::y(),
+    )
+    .unwrap();
     let planar = Circle3::new(
         Vector3::new(0.45, 0.13, 0.0),
         0.03,

@@ -284,7 +284,10 @@ impl ScenarioArgs {
         Some(self.arm_config(path))
     }
 
-    fn arm_config(&self, path: &std::path::Path) -> Result<pointwise::config::ArmScenario, ConfigError> {
+    fn arm_config(
+        &self,
+        path: &std::path::Path,
+    ) -> Result<pointwise::config::ArmScenario, ConfigError> {
         use pointwise::config::arm::PerAxis;
         use pointwise_core::control::ArmLawKind;
         let refuse = |field: &str, message: &str| {
@@ -313,7 +316,10 @@ impl ScenarioArgs {
         if let Some(s) = self.model_scale {
             c.controller_model.mass_scale = s;
         }
-        if self.identification.is_some_and(|m| m != IdentificationMethod::Off) {
+        if self
+            .identification
+            .is_some_and(|m| m != IdentificationMethod::Off)
+        {
             return Err(refuse(
                 "identification.method",
                 "online identification runs the SCARA scenario only",

@@ -125,7 +125,8 @@ impl ArmComparison {
                 r.fallbacks,
                 r.torques_checked,
                 r.torques_outside_bound,
-                r.tracking_lost_at_s.map_or(String::new(), |t| t.to_string())
+                r.tracking_lost_at_s
+                    .map_or(String::new(), |t| t.to_string())
             );
         }
         s

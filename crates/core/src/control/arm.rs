@@ -527,9 +527,11 @@ where
         macro_rules! law_of {
             ($m:tt, $pd:ident) => {
                 match law.kind {
-                    ArmLawKind::Rmac => {
-                        LawOf::Rmac(ArmRmac::new(law.rmac::<$m>().map_err(within)?, limits, posture))
-                    }
+                    ArmLawKind::Rmac => LawOf::Rmac(ArmRmac::new(
+                        law.rmac::<$m>().map_err(within)?,
+                        limits,
+                        posture,
+                    )),
                     ArmLawKind::PointwiseOptimal => LawOf::PointwiseOptimal(
                         <Joints<N> as SupportedJoints<N>>::pointwise_optimal(
                             law.pointwise_optimal::<$m>().map_err(within)?,
@@ -537,18 +539,22 @@ where
                             posture,
                         ),
                     ),
-                    ArmLawKind::PdOptimal => LawOf::PdOptimal(<Joints<N> as SupportedJoints<N>>::$pd(
-                        law.pd_optimal::<$m>().map_err(within)?,
-                        limits,
-                        posture,
-                    )),
+                    ArmLawKind::PdOptimal => {
+                        LawOf::PdOptimal(<Joints<N> as SupportedJoints<N>>::$pd(
+                            law.pd_optimal::<$m>().map_err(within)?,
+                            limits,
+                            posture,
+                        ))
+                    }
                 }
             };
         }
         let task = match task {
             ArmTaskKind::Joint => {
                 let ArmPath::Joint(path) = path else {
-                    return Err(wrong_path("a joint path (joint-quintic or joint-trajectory)"));
+                    return Err(wrong_path(
+                        "a joint path (joint-quintic or joint-trajectory)",
+                    ));
                 };
                 TaskLaw::Joint {
                     path,

@@ -194,15 +194,7 @@ fn on_the_scara_chain_the_planar_task_tracks_the_papers_circle() {
     let params = ScaraParams::PAPER;
     let chain = scara_chain(&params).unwrap();
     let center = Vector3::new(0.45, 0.13, 0.0);
-    let path = Circle3::new(
-        center,
-        0.03,
-        0.1902,
-        1.0,
-        Vector3::z(),
-        Vector3::x(),
-    )
-    .unwrap();
+    let path = Circle3::new(center, 0.03, 0.1902, 1.0, Vector3::z(), Vector3::x()).unwrap();
     let scara = crate::model::Scara::new(params).unwrap();
     let start_q = scara
         .inverse_kinematics(
