@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bound;
 pub mod check;
+pub mod compare;
 pub mod controller;
 pub mod dynamics;
 pub mod info;
@@ -37,6 +38,8 @@ pub enum Command {
     Sim(SimArgs),
     /// The paper's experiment: every law, gain pair and model error.
     Paper(PaperArgs),
+    /// An arm scenario's comparison: the three laws and a model-error sweep.
+    Compare(CompareArgs),
     /// The offline bound: the torques that minimise the run's mean or max path error.
     Bound(BoundArgs),
     /// The controller daemon: fixed-rate loop over iceoryx2 shared memory.
@@ -269,6 +272,62 @@ impl ScenarioArgs {
     pub fn scenario(&self) -> Result<Scenario, ConfigError> {
         Ok(Scenario::new(self.config()?)?)
     }
+
+    /// The validated arm scenario with the overrides applied, when the file
+    /// is an arm scenario (`[robot] urdf = ...`); `None` for the SCARA format.
+    /// `--law mpc` and `--identification rls` are SCARA-only and refused.
+    pub fn arm_scenario(&self) -> Option<Result<pointwise::config::ArmScenario, ConfigError>> {
+        let path = self.config.as_ref()?;
+        if !pointwise::config::arm::is_arm_file(path) {
+            return None;
+        }
+        Some(self.arm_config(path))
+    }
+
+    fn arm_config(
+        &self,
+        path: &std::path::Path,
+    ) -> Result<pointwise::config::ArmScenario, ConfigError> {
+        use pointwise::config::arm::PerAxis;
+        use pointwise_core::control::ArmLawKind;
+        let refuse = |field: &str, message: &str| {
+            ConfigError::Invalid(pointwise::settings::SettingsError::new(field, message))
+        };
+        let mut c = pointwise::config::ArmConfig::load(path)?;
+        if let Some(l) = self.law {
+            c.law.kind = match l {
+                LawKind::Rmac => ArmLawKind::Rmac,
+                LawKind::PointwiseOptimal => ArmLawKind::PointwiseOptimal,
+                LawKind::PdOptimal => ArmLawKind::PdOptimal,
+                LawKind::Mpc => {
+                    return Err(refuse(
+                        "law.kind",
+                        "mpc runs the SCARA scenario only; an arm runs rmac, pointwise-optimal or pd-optimal",
+                    ))
+                }
+            };
+        }
+        if let Some(v) = self.kv {
+            c.law.kv_per_s = PerAxis::Same(v);
+        }
+        if let Some(v) = self.kp {
+            c.law.kp_per_s2 = PerAxis::Same(v);
+        }
+        if let Some(s) = self.model_scale {
+            c.controller_model.mass_scale = s;
+        }
+        if self
+            .identification
+            .is_some_and(|m| m != IdentificationMethod::Off)
+        {
+            return Err(refuse(
+                "identification.method",
+                "online identification runs the SCARA scenario only",
+            ));
+        }
+        let dir = path.parent().unwrap_or(std::path::Path::new("."));
+        Ok(pointwise::config::ArmScenario::new(c, dir)?)
+    }
 }
 
 /// `pointwise sim`.
@@ -328,6 +387,18 @@ pub struct PaperArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Write DIR/paper.md and DIR/paper.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// `pointwise compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Arm scenario TOML (`[robot] urdf = ...`), e.g. config/panda.toml.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Write DIR/compare.md, compare.csv, compare.json and the figures
+    /// tip_errors and model_error (PNG and SVG).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
 }
