@@ -2,16 +2,16 @@
 
 use std::fmt;
 
-use crate::ipc::JOINTS;
-use pointwise_core::law::BoundedTorque;
+use pointwise_core::arm::BoundedArmTorque;
 
-/// One reading of the arm's joint sensors.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct HardwareState {
-    /// Joint angles q1, q2 (rad), in the model's convention (DESIGN.md section 1).
-    pub q_rad: [f64; JOINTS],
-    /// Joint rates q̇1, q̇2 (rad/s).
-    pub qd_rad_s: [f64; JOINTS],
+/// One reading of the joint sensors of an arm of `N` joints.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HardwareState<const N: usize> {
+    /// Joint positions q1..qN (rad; m for a prismatic joint), in the model's
+    /// convention (DESIGN.md section 1).
+    pub q_rad: [f64; N],
+    /// Joint rates q̇1..q̇N (rad/s; m/s).
+    pub qd_rad_s: [f64; N],
     /// The hardware's own timestamp of the reading (ns). A simulator reports its
     /// simulated time; real hardware its sensor clock (any epoch, monotonic).
     /// It is published as `JointState::plant_time_ns` and only informs: the
@@ -19,7 +19,18 @@ pub struct HardwareState {
     pub time_ns: u64,
 }
 
-impl HardwareState {
+impl<const N: usize> Default for HardwareState<N> {
+    /// At rest at 0, time 0.
+    fn default() -> Self {
+        Self {
+            q_rad: [0.0; N],
+            qd_rad_s: [0.0; N],
+            time_ns: 0,
+        }
+    }
+}
+
+impl<const N: usize> HardwareState<N> {
     /// True when every angle and rate is finite.
     pub fn is_finite(&self) -> bool {
         self.q_rad
@@ -67,8 +78,10 @@ impl fmt::Display for HardwareError {
 
 impl std::error::Error for HardwareError {}
 
-/// An arm the [`run`](super::run) runner can drive: a real arm, or (with
-/// [`Simulator`]) a simulated one.
+/// An arm of `N` joints (1..=[`MAX_JOINTS`](crate::ipc::MAX_JOINTS)) the
+/// [`run`](super::run) runner can drive: a real arm, or (with
+/// [`Simulator`]) a simulated one. The driver author picks `N` as the arm's
+/// number of actuated joints; the SCARA of the paper is `Hardware<2>`.
 ///
 /// The runner owns the loop, the IPC, the clocks, the watchdog and the torque
 /// bound; an implementation only moves numbers between the runner and the
@@ -88,17 +101,17 @@ impl std::error::Error for HardwareError {}
 /// once per control period after writing that period's torque; only a
 /// simulator can run in lockstep, and [`run_simulator`](super::run_simulator)
 /// is the only runner that offers it, so the compiler checks the rule.
-pub trait Hardware {
+pub trait Hardware<const N: usize> {
     /// Reads the joint state now. Called once per control period, right
     /// before the state is published.
-    fn read_state(&mut self) -> Result<HardwareState, HardwareError>;
+    fn read_state(&mut self) -> Result<HardwareState<N>, HardwareError>;
 
     /// Applies `tau` until the next call. Its type guarantees every component
     /// is finite and inside the configured torque bound (the runner bounds
     /// each received command once). Called when a fresh command arrives and at
     /// every period boundary (also with the watchdog's safe torque), so the
     /// same value may be written repeatedly.
-    fn write_torque(&mut self, tau: BoundedTorque) -> Result<(), HardwareError>;
+    fn write_torque(&mut self, tau: BoundedArmTorque<N>) -> Result<(), HardwareError>;
 
     /// Powers the drives before the loop starts (default: nothing to do).
     fn enable(&mut self) -> Result<(), HardwareError> {
@@ -127,14 +140,14 @@ pub trait Hardware {
 /// ```compile_fail
 /// use pointwise_driver::{run_simulator, Hardware, HardwareError, HardwareState, RunnerConfig};
 /// use pointwise_driver::config::{ClockMode, Scenario};
-/// use pointwise_core::law::BoundedTorque;
+/// use pointwise_core::arm::BoundedArmTorque;
 ///
 /// struct RealArm;
-/// impl Hardware for RealArm {
-///     fn read_state(&mut self) -> Result<HardwareState, HardwareError> {
+/// impl Hardware<2> for RealArm {
+///     fn read_state(&mut self) -> Result<HardwareState<2>, HardwareError> {
 ///         Ok(HardwareState::default())
 ///     }
-///     fn write_torque(&mut self, _tau: BoundedTorque) -> Result<(), HardwareError> {
+///     fn write_torque(&mut self, _tau: BoundedArmTorque<2>) -> Result<(), HardwareError> {
 ///         Ok(())
 ///     }
 /// }
@@ -148,7 +161,7 @@ pub trait Hardware {
 /// # Real-time rules
 /// `advance` runs inside the periodic loop under the same rules as
 /// [`Hardware::read_state`] and [`Hardware::write_torque`].
-pub trait Simulator: Hardware {
+pub trait Simulator<const N: usize>: Hardware<N> {
     /// Advances the simulation by one control period (s) under the last
     /// written torque. Called once per period, after that period's torque is
     /// written and before the next state is read.

@@ -10,15 +10,14 @@ use super::watchdog::{safe_torque, CommandWatchdog, Verdict};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
 use crate::ipc::{
     monotonic_ns, status, CycleError, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
-    TorqueCommand,
+    TorqueCommand, MAX_JOINTS,
 };
 use crate::plant_control::{lifecycle_code, PlantAck, PlantControl, PlantControlLoopSide};
 use crate::report::{PlantReport, StopReason};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
 use crate::signals::stop_requested;
+use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use pointwise_core::control::lifecycle::Lifecycle;
-use pointwise_core::law::{BoundedTorque, TorqueLimits};
-use pointwise_core::model::Joint2;
 use std::sync::atomic::Ordering;
 
 /// How often an unanswered state is re-sent while the plant waits without a
@@ -30,9 +29,9 @@ pub const RESEND_INTERVAL: Duration = Duration::from_millis(50);
 /// before it stops.
 pub const FINAL_ANSWER_WAIT: Duration = Duration::from_millis(200);
 
-/// Everything the runner needs beyond the hardware.
+/// Everything the runner of an `N`-joint arm needs beyond the hardware.
 #[derive(Debug, Clone)]
-pub struct RunnerConfig {
+pub struct RunnerConfig<const N: usize> {
     /// Service names of the robot.
     pub names: ServiceNames,
     /// iceoryx2 node name.
@@ -44,9 +43,12 @@ pub struct RunnerConfig {
     /// Publish states k = 0..=N and stop; `None` runs until a signal.
     pub steps: Option<u64>,
     /// The actuator bound every written torque is clipped to (N·m).
-    pub limits: TorqueLimits,
-    /// Watchdog timeout, safe action and recovery rule.
+    pub limits: ArmTorqueLimits<N>,
+    /// Watchdog timeout, safe action and recovery rule (its per-joint
+    /// damping is the SCARA's; the runner brakes with `damping_nm_s_rad`).
     pub safety: SafetyConfig,
+    /// Damping of the damping brake per joint (N·m·s/rad).
+    pub damping_nm_s_rad: [f64; N],
     /// CPU core to pin the loop to.
     pub core: Option<usize>,
     /// SCHED_FIFO priority (0 = normal scheduler).
@@ -57,8 +59,8 @@ pub struct RunnerConfig {
     pub spin_finish_s: f64,
 }
 
-impl RunnerConfig {
-    /// The plant's settings of a validated scenario (node `pointwise-plant`).
+impl RunnerConfig<2> {
+    /// The plant's settings of a validated SCARA scenario (node `pointwise-plant`).
     pub fn from_scenario(scenario: &Scenario) -> Self {
         let cfg = &scenario.config;
         Self {
@@ -67,8 +69,10 @@ impl RunnerConfig {
             wait: cfg.ipc.wait,
             control_period_s: scenario.control_period_s,
             steps: Some(scenario.steps),
-            limits: scenario.limits,
+            limits: ArmTorqueLimits::new(scenario.limits.max_nm().into())
+                .expect("a validated scenario's torque limits are finite and >= 0"),
             safety: cfg.safety,
+            damping_nm_s_rad: cfg.safety.damping_nm_s_rad,
             core: cfg.realtime.plant_core,
             fifo_priority: cfg.realtime.fifo_priority,
             lock_memory: cfg.realtime.lock_memory,
@@ -88,6 +92,8 @@ pub enum DriverError {
     Hardware(HardwareError),
     /// The control period is not a finite number > 0 (s).
     InvalidPeriod(f64),
+    /// The arm's joint count is 0 or above [`MAX_JOINTS`] (count).
+    JointCount(usize),
 }
 
 impl fmt::Display for DriverError {
@@ -97,6 +103,9 @@ impl fmt::Display for DriverError {
             Self::Hardware(e) => write!(f, "{e}"),
             Self::InvalidPeriod(p) => {
                 write!(f, "control period {p} s must be a finite number > 0")
+            }
+            Self::JointCount(n) => {
+                write!(f, "an arm of {n} joints: the wire carries 1 to {MAX_JOINTS}")
             }
         }
     }
@@ -140,12 +149,12 @@ impl From<HardwareError> for DriverError {
 /// a simulator is advanced by one period.
 type EndPeriod<H> = fn(&mut H, f64) -> Result<(), HardwareError>;
 
-struct Runner<'h, H: Hardware> {
+struct Runner<'h, const N: usize, H: Hardware<N>> {
     hw: &'h mut H,
     end_period: EndPeriod<H>,
     clock: ClockMode,
     ports: PlantPorts,
-    cfg: RunnerConfig,
+    cfg: RunnerConfig<N>,
     report: PlantReport,
     rtt: LatencyHistogram,
     trip_latency: LatencyHistogram,
@@ -153,9 +162,9 @@ struct Runner<'h, H: Hardware> {
     /// The newest accepted command (None until the first arrives).
     held: Option<TorqueCommand>,
     /// Its torque, bounded once on arrival.
-    held_tau: BoundedTorque,
+    held_tau: BoundedArmTorque<N>,
     /// The last state read from the hardware.
-    reading: HardwareState,
+    reading: HardwareState<N>,
     last_published: Option<JointState>,
     /// CLOCK_MONOTONIC when the last fresh command arrived (ns).
     last_fresh_ns: u64,
@@ -171,7 +180,7 @@ struct Runner<'h, H: Hardware> {
     rate_mark: (u64, u64),
 }
 
-impl<H: Hardware> Runner<'_, H> {
+impl<const N: usize, H: Hardware<N>> Runner<'_, N, H> {
     /// Between periods: applies a lifecycle transition asked through the
     /// plant control service, without blocking or allocation.
     fn poll_control(&mut self) {
@@ -260,8 +269,9 @@ impl<H: Hardware> Runner<'_, H> {
 
     /// The plant side's one limit check: the bounded, finite torque of a
     /// received command; counts a clipped one.
-    fn bounded(&mut self, cmd: &TorqueCommand) -> BoundedTorque {
-        let tau = Joint2::from(cmd.tau_nm);
+    fn bounded(&mut self, cmd: &TorqueCommand) -> BoundedArmTorque<N> {
+        // The port refused any command for another joint count.
+        let tau = cmd.torques::<N>().into();
         if !self.cfg.limits.contains(&tau) {
             self.report.out_of_bounds_commands += 1;
             self.saturated = true;
@@ -366,10 +376,9 @@ impl<H: Hardware> Runner<'_, H> {
         // whatever the controller commands.
         let tau = if verdict.is_safe_action() || !self.lifecycle.is_active() {
             self.safe_periods += 1;
-            let s = &self.cfg.safety;
             safe_torque(
-                s.safe_action,
-                &s.damping_nm_s_rad,
+                self.cfg.safety.safe_action,
+                &self.cfg.damping_nm_s_rad,
                 &self.reading.qd_rad_s,
                 &self.cfg.limits,
             )
@@ -532,9 +541,9 @@ impl PlantPacer {
 ///   deadline the watchdog picks the command or the safe action, the torque
 ///   is written, a simulator advances one period, and the next state is read
 ///   and published.
-pub fn run<H: Hardware>(
+pub fn run<const N: usize, H: Hardware<N>>(
     hardware: &mut H,
-    config: &RunnerConfig,
+    config: &RunnerConfig<N>,
 ) -> Result<PlantReport, DriverError> {
     run_with(hardware, |_, _| Ok(()), ClockMode::Realtime, config)
 }
@@ -548,25 +557,28 @@ pub fn run<H: Hardware>(
 ///   [`RESEND_INTERVAL`]) before the simulator advances. Simulated time
 ///   stands still while waiting, so the watchdog, which counts plant periods,
 ///   never fires in lockstep: no period passes without an answer.
-pub fn run_simulator<S: Simulator>(
+pub fn run_simulator<const N: usize, S: Simulator<N>>(
     simulator: &mut S,
     clock: ClockMode,
-    config: &RunnerConfig,
+    config: &RunnerConfig<N>,
 ) -> Result<PlantReport, DriverError> {
     run_with(simulator, S::advance, clock, config)
 }
 
-fn run_with<H: Hardware>(
+fn run_with<const N: usize, H: Hardware<N>>(
     hardware: &mut H,
     end_period: EndPeriod<H>,
     clock: ClockMode,
-    config: &RunnerConfig,
+    config: &RunnerConfig<N>,
 ) -> Result<PlantReport, DriverError> {
     let p = config.control_period_s;
     if !(p.is_finite() && p > 0.0) {
         return Err(DriverError::InvalidPeriod(p));
     }
-    let ports = PlantPorts::open(&config.names, &config.node_name)?;
+    if !(1..=MAX_JOINTS).contains(&N) {
+        return Err(DriverError::JointCount(N));
+    }
+    let ports = PlantPorts::open(&config.names, &config.node_name, N)?;
     // Its thread starts before the loop's real-time settings (normal
     // scheduling, any core).
     let (plant_control, control) = PlantControl::start(&config.names, &config.node_name, clock)?;
@@ -593,7 +605,7 @@ fn run_with<H: Hardware>(
             config.safety.recovery,
         ),
         held: None,
-        held_tau: BoundedTorque::ZERO,
+        held_tau: BoundedArmTorque::zero(),
         reading: HardwareState::default(),
         last_published: None,
         last_fresh_ns: monotonic_ns(),
@@ -613,7 +625,7 @@ fn run_with<H: Hardware>(
     );
     let result = runner.run();
     // Leave the arm without torque whatever happened, then power down.
-    let zero = runner.hw.write_torque(BoundedTorque::ZERO);
+    let zero = runner.hw.write_torque(BoundedArmTorque::zero());
     let disabled = runner.hw.disable();
     drop(plant_control);
     let reason = result?;

@@ -8,9 +8,7 @@
 //! the safe action instead of the command.
 
 use crate::config::{FaultRecovery, SafeAction};
-use crate::ipc::JOINTS;
-use pointwise_core::law::{BoundedTorque, TorqueLimits};
-use pointwise_core::model::Joint2;
+use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 
 /// What the watchdog decided for one check.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,19 +81,22 @@ impl CommandWatchdog {
     }
 }
 
-/// The safe torque (N·m): zero, or the damping brake `-D qd` clipped to the
-/// bound, inside `limits` by its type (a non-finite rate gives zero).
-/// The same rule as the controller's safe action
-/// ([`pointwise_core::control::safety::safe_torque`]), on wire arrays.
-pub fn safe_torque(
+/// The safe torque of an `N`-joint arm (N·m): zero, or the damping brake
+/// `-D qd` clipped to the bound, inside `limits` by its type (a non-finite
+/// rate gives zero). The same rule as the controller's safe action
+/// ([`pointwise_core::control::safety::safe_arm_torque`]), on wire arrays.
+pub fn safe_torque<const N: usize>(
     action: SafeAction,
-    damping_nm_s_rad: &[f64; JOINTS],
-    qd_rad_s: &[f64; JOINTS],
-    limits: &TorqueLimits,
-) -> BoundedTorque {
-    let qd = Joint2::from(*qd_rad_s);
-    let qd = Some(&qd).filter(|v| v.iter().all(|x| x.is_finite()));
-    pointwise_core::control::safety::safe_torque(action, qd, damping_nm_s_rad, limits)
+    damping_nm_s_rad: &[f64; N],
+    qd_rad_s: &[f64; N],
+    limits: &ArmTorqueLimits<N>,
+) -> BoundedArmTorque<N> {
+    pointwise_core::control::safety::safe_arm_torque(
+        action,
+        Some(qd_rad_s),
+        damping_nm_s_rad,
+        limits,
+    )
 }
 
 #[cfg(test)]
@@ -143,7 +144,7 @@ mod tests {
 
     #[test]
     fn damping_brake_opposes_motion_within_the_bound() {
-        let limits = TorqueLimits::new([4.0, 2.0]).unwrap();
+        let limits = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
         let d = [0.5, 0.2];
         assert_eq!(
             safe_torque(SafeAction::Damping, &d, &[2.0, -5.0], &limits).to_array(),
@@ -155,11 +156,11 @@ mod tests {
         );
         assert_eq!(
             safe_torque(SafeAction::Damping, &d, &[f64::NAN, 1.0], &limits),
-            BoundedTorque::ZERO
+            BoundedArmTorque::zero()
         );
         assert_eq!(
             safe_torque(SafeAction::ZeroTorque, &d, &[3.0, 3.0], &limits),
-            BoundedTorque::ZERO
+            BoundedArmTorque::zero()
         );
     }
 }

@@ -1,7 +1,8 @@
 //! Conversions between the core's values and the wire messages, in one place so
 //! every process encodes and decodes them the same way.
 
-use crate::ipc::{JointState, Telemetry};
+use crate::ipc::messages::padded;
+use crate::ipc::{JointState, Telemetry, JOINTS, SCARA_TASK_DIMENSION};
 use pointwise_core::control::ControlStep;
 use pointwise_core::law::Fallback;
 use pointwise_core::model::{Joint2, JointState2};
@@ -48,25 +49,31 @@ pub fn fallback_from_code(code: u32) -> Fallback {
     }
 }
 
-/// The joint state a message carries.
+/// The SCARA joint state a message carries: its first two joints (the
+/// receiving port has refused any other joint count).
 pub fn joint_state(msg: &JointState) -> JointState2 {
     JointState2 {
-        q: Joint2::from(msg.q_rad),
-        qd: Joint2::from(msg.qd_rad_s),
+        q: Joint2::from(msg.positions::<JOINTS>()),
+        qd: Joint2::from(msg.velocities::<JOINTS>()),
     }
 }
 
-/// Fills the per-cycle fields of a telemetry record from one control step.
+/// Fills the per-cycle fields of a SCARA telemetry record (2 joints, task
+/// dimension 2, tip z = 0) from one control step.
 pub fn fill_telemetry(t: &mut Telemetry, step: &ControlStep, state: &JointState2) {
     let d = &step.diagnostics;
     t.time_s = step.t_s;
-    t.desired_tip_m = step.desired.position.into();
-    t.actual_tip_m = step.tip.into();
-    t.error_m = step.error.into();
-    t.q_rad = state.q.into();
-    t.qd_rad_s = state.qd.into();
-    t.tau_nm = step.tau.into();
-    t.gains = d.gains;
+    t.joint_count = JOINTS as u32;
+    t.task_dimension = SCARA_TASK_DIMENSION as u32;
+    t.set_planar_tip(
+        step.desired.position.into(),
+        step.tip.into(),
+        step.error.into(),
+    );
+    t.q_rad = padded::<JOINTS>(state.q.into());
+    t.qd_rad_s = padded::<JOINTS>(state.qd.into());
+    t.tau_nm = padded(step.tau.to_array());
+    t.set_scara_gains(d.gains);
     t.qp_iterations = d.qp_iterations;
     t.qp_status = qp_status_code(d.qp_status);
     t.active_bounds = d.torque_at_bound;
@@ -83,16 +90,16 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(1000))]
 
-        /// Any 64 bytes read as a JointState: the controller either refuses the
+        /// Any 168 bytes read as a JointState: the controller either refuses the
         /// state (and commands the safe action) or runs the law on it, and the
         /// torque is finite and in bounds either way.
         #[test]
-        fn arbitrary_joint_state_bytes_never_give_an_unsafe_torque(bytes in proptest::collection::vec(any::<u8>(), 64)) {
-            assert_eq!(std::mem::size_of::<JointState>(), 64);
+        fn arbitrary_joint_state_bytes_never_give_an_unsafe_torque(bytes in proptest::collection::vec(any::<u8>(), 168)) {
+            assert_eq!(std::mem::size_of::<JointState>(), 168);
             // SAFETY: JointState is a repr(C) plain struct of integers and floats,
             // every bit pattern is a valid value; read_unaligned needs no alignment.
             let msg: JointState = unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast()) };
-            let _ = msg.check_layout();
+            let _ = crate::ipc::Message::check(&msg, Some(2));
             let scenario = Scenario::new(Config::default()).unwrap();
             let state = joint_state(&msg);
             let mut controller = scenario.make_controller();

@@ -2,7 +2,9 @@
 //! joint state is fed to the law only if it is fresh, in sequence, finite and
 //! inside the joint limits; otherwise the safe action is commanded.
 
+use crate::arm::{ArmTorqueLimits, BoundedArmTorque};
 use crate::law::{BoundedTorque, TorqueLimits};
+use crate::model::chain::JointVector;
 use crate::model::{Joint2, JointState2};
 use crate::settings::{at_least_one, non_negative_each, positive_each, SettingsError};
 use serde::{Deserialize, Serialize};
@@ -250,13 +252,36 @@ impl StateGate {
     }
 }
 
-/// Joint angle and rate limits a state must respect.
+/// Joint angle and rate limits a state of an `N`-joint arm must respect
+/// (the SCARA's, `N = 2`, come from [`SafetyConfig`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StateLimits {
+pub struct StateLimits<const N: usize = 2> {
     /// Lower and upper angle per joint (rad).
-    pub position_rad: [[f64; 2]; 2],
+    pub position_rad: [[f64; 2]; N],
     /// Largest |rate| per joint (rad/s).
-    pub velocity_rad_s: [f64; 2],
+    pub velocity_rad_s: [f64; N],
+}
+
+impl<const N: usize> StateLimits<N> {
+    /// Checks joint values of an `N`-joint arm: finite, inside the angle
+    /// limits, under the rate limits (joint by joint, angle first).
+    pub fn check_joints(&self, q_rad: &[f64; N], qd_rad_s: &[f64; N]) -> Result<(), StateFault> {
+        if !q_rad.iter().chain(qd_rad_s.iter()).all(|v| v.is_finite()) {
+            return Err(StateFault::NonFinite);
+        }
+        for joint in 0..N {
+            let [lo, hi] = self.position_rad[joint];
+            let q_rad = q_rad[joint];
+            if !(lo..=hi).contains(&q_rad) {
+                return Err(StateFault::PositionLimit { joint, q_rad });
+            }
+            let qd_rad_s = qd_rad_s[joint];
+            if qd_rad_s.abs() > self.velocity_rad_s[joint] {
+                return Err(StateFault::VelocityLimit { joint, qd_rad_s });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl StateLimits {
@@ -270,21 +295,7 @@ impl StateLimits {
 
     /// Checks values: finite, inside the angle limits, under the rate limits.
     pub fn check(&self, state: &JointState2) -> Result<(), StateFault> {
-        if !state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite()) {
-            return Err(StateFault::NonFinite);
-        }
-        for joint in 0..2 {
-            let [lo, hi] = self.position_rad[joint];
-            let q_rad = state.q[joint];
-            if !(lo..=hi).contains(&q_rad) {
-                return Err(StateFault::PositionLimit { joint, q_rad });
-            }
-            let qd_rad_s = state.qd[joint];
-            if qd_rad_s.abs() > self.velocity_rad_s[joint] {
-                return Err(StateFault::VelocityLimit { joint, qd_rad_s });
-            }
-        }
-        Ok(())
+        self.check_joints(&state.q.into(), &state.qd.into())
     }
 }
 
@@ -302,6 +313,25 @@ pub fn safe_torque(
             limits.bound(&brake).0
         }
         _ => BoundedTorque::ZERO,
+    }
+}
+
+/// The safe torque of an `N`-joint arm (N·m): zero, or the damping brake
+/// −D q̇ clipped to the bound (zero when the rate is unknown or not finite).
+/// Always finite and in bounds; for `N = 2` the same numbers as
+/// [`safe_torque`].
+pub fn safe_arm_torque<const N: usize>(
+    action: SafeAction,
+    qd_rad_s: Option<&[f64; N]>,
+    damping_nm_s_rad: &[f64; N],
+    limits: &ArmTorqueLimits<N>,
+) -> BoundedArmTorque<N> {
+    match (action, qd_rad_s) {
+        (SafeAction::Damping, Some(qd)) if qd.iter().all(|v| v.is_finite()) => {
+            let brake = JointVector::<N>::from_fn(|i, _| -damping_nm_s_rad[i] * qd[i]);
+            limits.bound(&brake).0
+        }
+        _ => BoundedArmTorque::zero(),
     }
 }
 
@@ -436,6 +466,30 @@ mod tests {
             prop_assert!(limits.contains(&tau.nm()));
             if !damping {
                 prop_assert_eq!(tau, BoundedTorque::ZERO);
+            }
+            // The N-joint brake gives the same numbers for the SCARA.
+            let arm_limits = ArmTorqueLimits::new([t1, t2]).unwrap();
+            let arm = safe_arm_torque(action, Some(&[w1, w2]), &[d1, d2], &arm_limits);
+            prop_assert_eq!(arm.to_array(), tau.to_array());
+        }
+
+        #[test]
+        fn safe_arm_torque_of_seven_joints_is_bounded_and_finite(
+            qd in proptest::array::uniform7(prop_oneof![-1e6..1e6f64, Just(f64::NAN), Just(f64::NEG_INFINITY)]),
+            d in proptest::array::uniform7(0.0..100.0f64),
+            t in proptest::array::uniform7(0.0..90.0f64),
+            damping in any::<bool>(),
+        ) {
+            let limits = ArmTorqueLimits::new(t).unwrap();
+            let action = if damping { SafeAction::Damping } else { SafeAction::ZeroTorque };
+            let tau = safe_arm_torque(action, Some(&qd), &d, &limits);
+            prop_assert!(limits.contains(&tau.nm()));
+            if !damping || qd.iter().any(|v| !v.is_finite()) {
+                prop_assert_eq!(tau, BoundedArmTorque::zero());
+            }
+            let limits2 = StateLimits::<7> { position_rad: [[-1.0, 1.0]; 7], velocity_rad_s: [1.0; 7] };
+            if limits2.check_joints(&[0.0; 7], &qd).is_ok() {
+                prop_assert!(qd.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
             }
         }
     }

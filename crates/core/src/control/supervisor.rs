@@ -80,11 +80,12 @@ pub enum Decision {
     },
 }
 
-/// The supervisor of one controller run.
+/// The supervisor of one controller run of an `N`-joint arm (the SCARA's
+/// by default).
 #[derive(Debug, Clone)]
-pub struct StateSupervisor {
+pub struct StateSupervisor<const N: usize = 2> {
     gate: StateGate,
-    limits: StateLimits,
+    limits: StateLimits<N>,
     recovery: FaultRecovery,
     latched: LatchedFaults,
     missing_periods: u32,
@@ -96,14 +97,12 @@ impl StateSupervisor {
     /// `safety` settings' joint limits and recovery rule; the safe action is
     /// due after `safety.state_timeout_periods` periods without a state.
     pub fn new(gate: StateGate, safety: &SafetyConfig) -> Self {
-        Self {
+        Self::with_limits(
             gate,
-            limits: StateLimits::from_config(safety),
-            recovery: safety.recovery,
-            latched: LatchedFaults::default(),
-            missing_periods: 0,
-            missing_limit: safety.state_timeout_periods.max(1),
-        }
+            StateLimits::from_config(safety),
+            safety.recovery,
+            safety.state_timeout_periods,
+        )
     }
 
     /// Judges the state `measured` with sequence `seq`, published at
@@ -121,11 +120,54 @@ impl StateSupervisor {
         measured: &JointState2,
         sensor_fault: bool,
     ) -> Option<Decision> {
-        let values = |limits: &StateLimits| {
+        let (q, qd) = (measured.q.into(), measured.qd.into());
+        self.decide_joints(seq, publish_ns, now_ns, &q, &qd, sensor_fault)
+    }
+
+    /// Judges the values of later states with the joint limits of `safety`
+    /// (changed while running); sequence, age and recovery rule stay.
+    pub fn set_limits(&mut self, safety: &SafetyConfig) {
+        self.limits = StateLimits::from_config(safety);
+    }
+}
+
+impl<const N: usize> StateSupervisor<N> {
+    /// A supervisor of an `N`-joint arm judging sequence and age with
+    /// `gate`, values with `limits`, leaving faults as `recovery` says; the
+    /// safe action is due after `state_timeout_periods` periods without a
+    /// state.
+    pub fn with_limits(
+        gate: StateGate,
+        limits: StateLimits<N>,
+        recovery: FaultRecovery,
+        state_timeout_periods: u32,
+    ) -> Self {
+        Self {
+            gate,
+            limits,
+            recovery,
+            latched: LatchedFaults::default(),
+            missing_periods: 0,
+            missing_limit: state_timeout_periods.max(1),
+        }
+    }
+
+    /// [`decide`](StateSupervisor::decide) on the joint positions `q_rad`
+    /// and rates `qd_rad_s` of an `N`-joint arm.
+    pub fn decide_joints(
+        &mut self,
+        seq: u64,
+        publish_ns: u64,
+        now_ns: u64,
+        q_rad: &[f64; N],
+        qd_rad_s: &[f64; N],
+        sensor_fault: bool,
+    ) -> Option<Decision> {
+        let values = |limits: &StateLimits<N>| {
             if sensor_fault {
                 Some(StateFault::SensorFault)
             } else {
-                limits.check(measured).err()
+                limits.check_joints(q_rad, qd_rad_s).err()
             }
         };
         let (fault, restart) = match self.gate.admit(seq, publish_ns, now_ns) {
@@ -164,11 +206,6 @@ impl StateSupervisor {
         self.latched = LatchedFaults::default();
     }
 
-    /// Judges the values of later states with the joint limits of `safety`
-    /// (changed while running); sequence, age and recovery rule stay.
-    pub fn set_limits(&mut self, safety: &SafetyConfig) {
-        self.limits = StateLimits::from_config(safety);
-    }
 }
 
 #[cfg(test)]

@@ -19,14 +19,25 @@
 use core::fmt;
 
 use iceoryx2::prelude::ZeroCopySend;
+use pointwise_core::arm::BoundedArmTorque;
 use pointwise_core::law::BoundedTorque;
 
 /// Version of the message layouts defined in this file. Written into every
 /// message's `layout_version` field and part of every iceoryx2 type name.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
-/// Number of joints of the SCARA arm.
+/// Most joints a message carries: arrays of joint values have this many
+/// entries, of which the first `joint_count` are used.
+pub const MAX_JOINTS: usize = 8;
+
+/// Most task coordinates a telemetry record carries (a 6-D pose fits).
+pub const MAX_TASK_DIMENSION: usize = 8;
+
+/// Number of joints of the paper's SCARA arm.
 pub const JOINTS: usize = 2;
+
+/// Task coordinates of the SCARA's planar tip task (x, y).
+pub const SCARA_TASK_DIMENSION: usize = 2;
 
 /// Bit flags of [`JointState::status_flags`] (set by the plant).
 pub mod status {
@@ -203,7 +214,7 @@ pub fn read_text<const N: usize>(field: &[u8; N]) -> Option<&str> {
 /// A received message carried a `layout_version` this build does not speak.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LayoutMismatch {
-    /// iceoryx2 type name of the refused message, e.g. `pointwise_JointState_v1`.
+    /// iceoryx2 type name of the refused message, e.g. `pointwise_JointState_v2`.
     pub message: &'static str,
     /// `layout_version` found in the message.
     pub found: u32,
@@ -222,6 +233,111 @@ impl fmt::Display for LayoutMismatch {
 }
 
 impl std::error::Error for LayoutMismatch {}
+
+/// A received message of this build's layout whose arm does not fit: its
+/// `joint_count` (or `task_dimension`) is not the configured arm's or is
+/// above the maximum, or an entry past the count is not 0.0.
+///
+/// Unused entries must be exactly ±0.0 on the wire: a sender that wrote more
+/// joints than it announced is broken, and its message is refused rather
+/// than half read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShapeMismatch {
+    /// `joint_count` differs from the arm the receiver was configured for
+    /// (`expected`), or exceeds [`MAX_JOINTS`] (a receiver without an arm,
+    /// `expected == None`, refuses only that).
+    JointCount {
+        /// iceoryx2 type name of the refused message.
+        message: &'static str,
+        /// `joint_count` found in the message (count).
+        found: u32,
+        /// The receiver's joint count, `None` for a receiver taking any.
+        expected: Option<u32>,
+    },
+    /// `task_dimension` of a telemetry record exceeds [`MAX_TASK_DIMENSION`].
+    TaskDimension {
+        /// `task_dimension` found (count).
+        found: u32,
+    },
+    /// The entry `index` (0-based) of the array `field`, at or past the
+    /// count, is not 0.0.
+    UnusedEntry {
+        /// iceoryx2 type name of the refused message.
+        message: &'static str,
+        /// The array field, e.g. `tau_nm`.
+        field: &'static str,
+        /// Index of the offending entry.
+        index: usize,
+    },
+}
+
+impl fmt::Display for ShapeMismatch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::JointCount {
+                found,
+                expected: Some(expected),
+                ..
+            } => write!(f, "message for {found} joints, this arm has {expected}"),
+            Self::JointCount {
+                found,
+                expected: None,
+                ..
+            } => write!(f, "message for {found} joints, at most {MAX_JOINTS}"),
+            Self::TaskDimension { found } => write!(
+                f,
+                "telemetry of task dimension {found}, at most {MAX_TASK_DIMENSION}"
+            ),
+            Self::UnusedEntry { field, index, .. } => {
+                write!(f, "unused entry {field}[{index}] is not 0.0")
+            }
+        }
+    }
+}
+
+impl std::error::Error for ShapeMismatch {}
+
+/// Why a receiver dropped a message: the layout version, or the arm's shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refusal {
+    /// Another [`LAYOUT_VERSION`].
+    Layout(LayoutMismatch),
+    /// Another joint count, or non-zero unused entries.
+    Shape(ShapeMismatch),
+}
+
+impl Refusal {
+    /// The layout mismatch, when that is why.
+    pub fn layout(&self) -> Option<LayoutMismatch> {
+        match self {
+            Self::Layout(m) => Some(*m),
+            Self::Shape(_) => None,
+        }
+    }
+}
+
+impl fmt::Display for Refusal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Layout(m) => m.fmt(f),
+            Self::Shape(m) => m.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for Refusal {}
+
+impl From<LayoutMismatch> for Refusal {
+    fn from(m: LayoutMismatch) -> Self {
+        Self::Layout(m)
+    }
+}
+
+impl From<ShapeMismatch> for Refusal {
+    fn from(m: ShapeMismatch) -> Self {
+        Self::Shape(m)
+    }
+}
 
 /// Common interface of all pointwise messages.
 pub trait Message: Copy + fmt::Debug + ZeroCopySend + 'static {
@@ -246,12 +362,96 @@ pub trait Message: Copy + fmt::Debug + ZeroCopySend + 'static {
             })
         }
     }
+
+    /// `Ok` when the message fits an arm of `joints` joints (`None`: any
+    /// count up to [`MAX_JOINTS`]) with every unused entry 0.0. Messages
+    /// without joints (the control service's) always fit.
+    #[inline]
+    fn check_shape(&self, joints: Option<u32>) -> Result<(), ShapeMismatch> {
+        let _ = joints;
+        Ok(())
+    }
+
+    /// [`check_layout`](Self::check_layout), then
+    /// [`check_shape`](Self::check_shape): what every receiver checks.
+    #[inline]
+    fn check(&self, joints: Option<u32>) -> Result<(), Refusal> {
+        self.check_layout()?;
+        self.check_shape(joints)?;
+        Ok(())
+    }
+}
+
+/// `values` in a wire array of [`MAX_JOINTS`] entries, the rest 0.0.
+/// `N > MAX_JOINTS` does not compile.
+#[inline]
+pub const fn padded<const N: usize>(values: [f64; N]) -> [f64; MAX_JOINTS] {
+    const { assert!(N <= MAX_JOINTS, "more joints than MAX_JOINTS") };
+    let mut out = [0.0; MAX_JOINTS];
+    let mut i = 0;
+    while i < N {
+        out[i] = values[i];
+        i += 1;
+    }
+    out
+}
+
+/// The first `N` entries of a wire array. `N > MAX_JOINTS` does not compile.
+#[inline]
+pub const fn leading<const N: usize>(values: &[f64; MAX_JOINTS]) -> [f64; N] {
+    const { assert!(N <= MAX_JOINTS, "more joints than MAX_JOINTS") };
+    let mut out = [0.0; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = values[i];
+        i += 1;
+    }
+    out
+}
+
+/// Checks the joint count against `joints` and that `fields` are 0.0 past it.
+fn check_joint_arrays(
+    message: &'static str,
+    found: u32,
+    joints: Option<u32>,
+    fields: &[(&'static str, &[f64; MAX_JOINTS])],
+) -> Result<(), ShapeMismatch> {
+    let fits = match joints {
+        Some(expected) => found == expected,
+        None => true,
+    };
+    if !fits || found as usize > MAX_JOINTS {
+        return Err(ShapeMismatch::JointCount {
+            message,
+            found,
+            expected: joints,
+        });
+    }
+    check_unused(message, found as usize, fields)
+}
+
+/// Every entry of `fields` from `count` on is 0.0.
+fn check_unused(
+    message: &'static str,
+    count: usize,
+    fields: &[(&'static str, &[f64; MAX_JOINTS])],
+) -> Result<(), ShapeMismatch> {
+    for (field, values) in fields {
+        if let Some(index) = (count..MAX_JOINTS).find(|&i| values[i] != 0.0) {
+            return Err(ShapeMismatch::UnusedEntry {
+                message,
+                field,
+                index,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Joint state published by the plant once per plant step.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pointwise_JointState_v1")]
+#[type_name("pointwise_JointState_v2")]
 pub struct JointState {
     /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
     pub layout_version: u32,
@@ -263,21 +463,25 @@ pub struct JointState {
     pub plant_time_ns: u64,
     /// CLOCK_MONOTONIC when the state was published (ns, see [`monotonic_ns`]).
     pub publish_time_ns: u64,
-    /// Joint angles q1, q2 (rad).
-    pub q_rad: [f64; JOINTS],
-    /// Joint velocities q̇1, q̇2 (rad/s).
-    pub qd_rad_s: [f64; JOINTS],
+    /// Joints of the arm, 1..=[`MAX_JOINTS`] (count).
+    pub joint_count: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
+    /// Joint positions q1..qN (rad, m for a prismatic joint); 0.0 past `joint_count`.
+    pub q_rad: [f64; MAX_JOINTS],
+    /// Joint velocities q̇1..q̇N (rad/s, m/s); 0.0 past `joint_count`.
+    pub qd_rad_s: [f64; MAX_JOINTS],
 }
 
 impl JointState {
-    /// A state with this build's layout version, no status bits and
-    /// `publish_time_ns == 0`. Stamp `publish_time_ns` (normally with
-    /// [`monotonic_ns`]) right before publishing.
-    pub const fn new(
+    /// A state of an `N`-joint arm with this build's layout version, no
+    /// status bits and `publish_time_ns == 0`. Stamp `publish_time_ns`
+    /// (normally with [`monotonic_ns`]) right before publishing.
+    pub const fn new<const N: usize>(
         sequence: u64,
         plant_time_ns: u64,
-        q_rad: [f64; JOINTS],
-        qd_rad_s: [f64; JOINTS],
+        q_rad: [f64; N],
+        qd_rad_s: [f64; N],
     ) -> Self {
         Self {
             layout_version: LAYOUT_VERSION,
@@ -285,9 +489,23 @@ impl JointState {
             sequence,
             plant_time_ns,
             publish_time_ns: 0,
-            q_rad,
-            qd_rad_s,
+            joint_count: N as u32,
+            reserved: 0,
+            q_rad: padded(q_rad),
+            qd_rad_s: padded(qd_rad_s),
         }
+    }
+
+    /// The first `N` joint positions (rad); check the shape first.
+    #[inline]
+    pub const fn positions<const N: usize>(&self) -> [f64; N] {
+        leading(&self.q_rad)
+    }
+
+    /// The first `N` joint velocities (rad/s); check the shape first.
+    #[inline]
+    pub const fn velocities<const N: usize>(&self) -> [f64; N] {
+        leading(&self.qd_rad_s)
     }
 
     /// `Ok` when the message speaks this build's [`LAYOUT_VERSION`].
@@ -298,23 +516,33 @@ impl JointState {
 }
 
 impl Default for JointState {
+    /// A SCARA (2-joint) state at rest at 0.
     fn default() -> Self {
         Self::new(0, 0, [0.0; JOINTS], [0.0; JOINTS])
     }
 }
 
 impl Message for JointState {
-    const TYPE_NAME: &'static str = "pointwise_JointState_v1";
+    const TYPE_NAME: &'static str = "pointwise_JointState_v2";
     #[inline]
     fn layout_version(&self) -> u32 {
         self.layout_version
+    }
+    #[inline]
+    fn check_shape(&self, joints: Option<u32>) -> Result<(), ShapeMismatch> {
+        check_joint_arrays(
+            Self::TYPE_NAME,
+            self.joint_count,
+            joints,
+            &[("q_rad", &self.q_rad), ("qd_rad_s", &self.qd_rad_s)],
+        )
     }
 }
 
 /// Torque command published by the controller in answer to a [`JointState`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pointwise_TorqueCommand_v1")]
+#[type_name("pointwise_TorqueCommand_v2")]
 pub struct TorqueCommand {
     /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
     pub layout_version: u32,
@@ -328,17 +556,26 @@ pub struct TorqueCommand {
     pub state_publish_time_ns: u64,
     /// CLOCK_MONOTONIC when the command was published (ns, see [`monotonic_ns`]).
     pub publish_time_ns: u64,
-    /// Joint torques τ1, τ2 (N·m).
-    pub tau_nm: [f64; JOINTS],
+    /// Joints of the arm, 1..=[`MAX_JOINTS`] (count).
+    pub joint_count: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
+    /// Joint torques τ1..τN (N·m, N for a prismatic joint); 0.0 past `joint_count`.
+    pub tau_nm: [f64; MAX_JOINTS],
 }
 
 impl TorqueCommand {
-    /// A command answering `state` with a torque that has passed the limit
-    /// check: copies the state's `sequence` and `publish_time_ns`;
-    /// `publish_time_ns` of the command is left 0 (stamp it right before
-    /// publishing). The receiver bounds the torque again: a message on the
-    /// wire is anybody's.
-    pub fn new(sequence: u64, mode_flags: u32, state: &JointState, tau: BoundedTorque) -> Self {
+    /// A command answering `state` with a torque of an `N`-joint arm that
+    /// has passed the limit check: copies the state's `sequence` and
+    /// `publish_time_ns`; `publish_time_ns` of the command is left 0 (stamp
+    /// it right before publishing). The receiver bounds the torque again: a
+    /// message on the wire is anybody's.
+    pub fn new<const N: usize>(
+        sequence: u64,
+        mode_flags: u32,
+        state: &JointState,
+        tau: BoundedArmTorque<N>,
+    ) -> Self {
         Self {
             layout_version: LAYOUT_VERSION,
             mode_flags,
@@ -346,8 +583,23 @@ impl TorqueCommand {
             state_sequence: state.sequence,
             state_publish_time_ns: state.publish_time_ns,
             publish_time_ns: 0,
-            tau_nm: tau.to_array(),
+            joint_count: N as u32,
+            reserved: 0,
+            tau_nm: padded(tau.to_array()),
         }
+    }
+
+    /// [`new`](Self::new) for the SCARA's 2-joint [`BoundedTorque`].
+    pub fn scara(sequence: u64, mode_flags: u32, state: &JointState, tau: BoundedTorque) -> Self {
+        let mut c = Self::new(sequence, mode_flags, state, BoundedArmTorque::<JOINTS>::zero());
+        c.tau_nm = padded(tau.to_array());
+        c
+    }
+
+    /// The first `N` joint torques (N·m); check the shape first.
+    #[inline]
+    pub const fn torques<const N: usize>(&self) -> [f64; N] {
+        leading(&self.tau_nm)
     }
 
     /// `Ok` when the message speaks this build's [`LAYOUT_VERSION`].
@@ -358,6 +610,7 @@ impl TorqueCommand {
 }
 
 impl Default for TorqueCommand {
+    /// A SCARA (2-joint) zero-torque command answering nothing.
     fn default() -> Self {
         Self {
             layout_version: LAYOUT_VERSION,
@@ -366,23 +619,34 @@ impl Default for TorqueCommand {
             state_sequence: 0,
             state_publish_time_ns: 0,
             publish_time_ns: 0,
-            tau_nm: [0.0; JOINTS],
+            joint_count: JOINTS as u32,
+            reserved: 0,
+            tau_nm: [0.0; MAX_JOINTS],
         }
     }
 }
 
 impl Message for TorqueCommand {
-    const TYPE_NAME: &'static str = "pointwise_TorqueCommand_v1";
+    const TYPE_NAME: &'static str = "pointwise_TorqueCommand_v2";
     #[inline]
     fn layout_version(&self) -> u32 {
         self.layout_version
+    }
+    #[inline]
+    fn check_shape(&self, joints: Option<u32>) -> Result<(), ShapeMismatch> {
+        check_joint_arrays(
+            Self::TYPE_NAME,
+            self.joint_count,
+            joints,
+            &[("tau_nm", &self.tau_nm)],
+        )
     }
 }
 
 /// Controller telemetry, one message per control cycle.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pointwise_Telemetry_v1")]
+#[type_name("pointwise_Telemetry_v2")]
 pub struct Telemetry {
     /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
     pub layout_version: u32,
@@ -394,20 +658,34 @@ pub struct Telemetry {
     pub state_sequence: u64,
     /// Control time t_k of this cycle (s).
     pub time_s: f64,
-    /// Desired tip position x, y in the base frame (m).
-    pub desired_tip_m: [f64; 2],
-    /// Actual tip position x, y from forward kinematics (m).
-    pub actual_tip_m: [f64; 2],
-    /// Tip tracking error desired − actual, x, y (m).
-    pub error_m: [f64; 2],
-    /// Joint angles used in this cycle (rad).
-    pub q_rad: [f64; JOINTS],
-    /// Joint velocities used in this cycle (rad/s).
-    pub qd_rad_s: [f64; JOINTS],
-    /// Commanded joint torques (N·m).
-    pub tau_nm: [f64; JOINTS],
-    /// Pointwise gains kv1, kv2 (1/s), kp1, kp2 (1/s²).
-    pub gains: [f64; 4],
+    /// Joints of the arm, 1..=[`MAX_JOINTS`] (count).
+    pub joint_count: u32,
+    /// Coordinates of the law's task, 1..=[`MAX_TASK_DIMENSION`] (count):
+    /// 2 for the SCARA's planar tip, 3 for a tip position, 6 for a pose, N
+    /// for a joint-space task.
+    pub task_dimension: u32,
+    /// Desired tip position x, y, z in the base frame (m); the planar SCARA has z = 0.
+    pub desired_tip_m: [f64; 3],
+    /// Actual tip position x, y, z from forward kinematics (m).
+    pub actual_tip_m: [f64; 3],
+    /// Tip position error desired − actual, x, y, z (m).
+    pub error_m: [f64; 3],
+    /// The law's task error x_d − x in its own task coordinates (SCARA: x,
+    /// y in m; pose: 3 position in m, 3 rotation vector in rad; joint task:
+    /// the joint errors); 0.0 past `task_dimension`.
+    pub task_error: [f64; MAX_TASK_DIMENSION],
+    /// Joint positions used in this cycle (rad); 0.0 past `joint_count`.
+    pub q_rad: [f64; MAX_JOINTS],
+    /// Joint velocities used in this cycle (rad/s); 0.0 past `joint_count`.
+    pub qd_rad_s: [f64; MAX_JOINTS],
+    /// Commanded joint torques (N·m); 0.0 past `joint_count`.
+    pub tau_nm: [f64; MAX_JOINTS],
+    /// The law's velocity gains per task coordinate (1/s; SCARA: kv1, kv2);
+    /// 0.0 past `task_dimension`.
+    pub kv_per_s: [f64; MAX_TASK_DIMENSION],
+    /// The law's position gains per task coordinate (1/s²; SCARA: kp1,
+    /// kp2); 0.0 past `task_dimension`.
+    pub kp_per_s2: [f64; MAX_TASK_DIMENSION],
     /// QP solver iterations in this cycle (count).
     pub qp_iterations: u32,
     /// QP solver status code (unitless enum code, defined by the QP module).
@@ -431,7 +709,9 @@ pub struct Telemetry {
 }
 
 impl Telemetry {
-    /// An all-zero telemetry record with this build's layout version.
+    /// An all-zero telemetry record of the SCARA (2 joints, task dimension
+    /// 2) with this build's layout version; set `joint_count` and
+    /// `task_dimension` for another arm.
     pub const fn new(sequence: u64, state_sequence: u64, time_s: f64) -> Self {
         Self {
             layout_version: LAYOUT_VERSION,
@@ -439,13 +719,17 @@ impl Telemetry {
             sequence,
             state_sequence,
             time_s,
-            desired_tip_m: [0.0; 2],
-            actual_tip_m: [0.0; 2],
-            error_m: [0.0; 2],
-            q_rad: [0.0; JOINTS],
-            qd_rad_s: [0.0; JOINTS],
-            tau_nm: [0.0; JOINTS],
-            gains: [0.0; 4],
+            joint_count: JOINTS as u32,
+            task_dimension: SCARA_TASK_DIMENSION as u32,
+            desired_tip_m: [0.0; 3],
+            actual_tip_m: [0.0; 3],
+            error_m: [0.0; 3],
+            task_error: [0.0; MAX_TASK_DIMENSION],
+            q_rad: [0.0; MAX_JOINTS],
+            qd_rad_s: [0.0; MAX_JOINTS],
+            tau_nm: [0.0; MAX_JOINTS],
+            kv_per_s: [0.0; MAX_TASK_DIMENSION],
+            kp_per_s2: [0.0; MAX_TASK_DIMENSION],
             qp_iterations: 0,
             qp_status: 0,
             active_bounds: 0,
@@ -457,6 +741,36 @@ impl Telemetry {
             cycles: 0,
             publish_time_ns: 0,
         }
+    }
+
+    /// The SCARA's gains kv1, kv2 (1/s), kp1, kp2 (1/s²), in the order of
+    /// the core's `LawDiagnostics::gains`.
+    #[inline]
+    pub const fn scara_gains(&self) -> [f64; 4] {
+        [
+            self.kv_per_s[0],
+            self.kv_per_s[1],
+            self.kp_per_s2[0],
+            self.kp_per_s2[1],
+        ]
+    }
+
+    /// Sets the SCARA's gains from kv1, kv2 (1/s), kp1, kp2 (1/s²); the
+    /// other entries become 0.0.
+    #[inline]
+    pub const fn set_scara_gains(&mut self, gains: [f64; 4]) {
+        self.kv_per_s = padded([gains[0], gains[1]]);
+        self.kp_per_s2 = padded([gains[2], gains[3]]);
+    }
+
+    /// Sets the planar SCARA's tip positions x, y (m) with z = 0 and its
+    /// task error (the planar tip error x, y).
+    #[inline]
+    pub const fn set_planar_tip(&mut self, desired_m: [f64; 2], actual_m: [f64; 2], error_m: [f64; 2]) {
+        self.desired_tip_m = [desired_m[0], desired_m[1], 0.0];
+        self.actual_tip_m = [actual_m[0], actual_m[1], 0.0];
+        self.error_m = [error_m[0], error_m[1], 0.0];
+        self.task_error = padded(error_m);
     }
 
     /// `Ok` when the message speaks this build's [`LAYOUT_VERSION`].
@@ -473,10 +787,36 @@ impl Default for Telemetry {
 }
 
 impl Message for Telemetry {
-    const TYPE_NAME: &'static str = "pointwise_Telemetry_v1";
+    const TYPE_NAME: &'static str = "pointwise_Telemetry_v2";
     #[inline]
     fn layout_version(&self) -> u32 {
         self.layout_version
+    }
+    #[inline]
+    fn check_shape(&self, joints: Option<u32>) -> Result<(), ShapeMismatch> {
+        check_joint_arrays(
+            Self::TYPE_NAME,
+            self.joint_count,
+            joints,
+            &[
+                ("q_rad", &self.q_rad),
+                ("qd_rad_s", &self.qd_rad_s),
+                ("tau_nm", &self.tau_nm),
+            ],
+        )?;
+        let m = self.task_dimension;
+        if m as usize > MAX_TASK_DIMENSION {
+            return Err(ShapeMismatch::TaskDimension { found: m });
+        }
+        check_unused(
+            Self::TYPE_NAME,
+            m as usize,
+            &[
+                ("task_error", &self.task_error),
+                ("kv_per_s", &self.kv_per_s),
+                ("kp_per_s2", &self.kp_per_s2),
+            ],
+        )
     }
 }
 
@@ -484,7 +824,7 @@ impl Message for Telemetry {
 /// controller), answered by one [`ControlResponse`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pointwise_ControlRequest_v1")]
+#[type_name("pointwise_ControlRequest_v2")]
 pub struct ControlRequest {
     /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
     pub layout_version: u32,
@@ -524,7 +864,7 @@ impl ControlRequest {
 }
 
 impl Message for ControlRequest {
-    const TYPE_NAME: &'static str = "pointwise_ControlRequest_v1";
+    const TYPE_NAME: &'static str = "pointwise_ControlRequest_v2";
     #[inline]
     fn layout_version(&self) -> u32 {
         self.layout_version
@@ -535,7 +875,7 @@ impl Message for ControlRequest {
 /// request changed, and the controller's status at the moment of answering.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pointwise_ControlResponse_v1")]
+#[type_name("pointwise_ControlResponse_v2")]
 pub struct ControlResponse {
     /// Layout version of this message (unitless, must equal [`LAYOUT_VERSION`]).
     pub layout_version: u32,
@@ -619,7 +959,7 @@ impl Default for ControlResponse {
 }
 
 impl Message for ControlResponse {
-    const TYPE_NAME: &'static str = "pointwise_ControlResponse_v1";
+    const TYPE_NAME: &'static str = "pointwise_ControlResponse_v2";
     #[inline]
     fn layout_version(&self) -> u32 {
         self.layout_version
@@ -633,7 +973,7 @@ pub use crate::rt::monotonic_ns;
 
 // ---- layout pins ---------------------------------------------------------
 
-const _: () = assert!(core::mem::size_of::<JointState>() == 64);
+const _: () = assert!(core::mem::size_of::<JointState>() == 168);
 const _: () = assert!(core::mem::align_of::<JointState>() == 8);
 const _: () = {
     use core::mem::offset_of;
@@ -642,11 +982,13 @@ const _: () = {
     assert!(offset_of!(JointState, sequence) == 8);
     assert!(offset_of!(JointState, plant_time_ns) == 16);
     assert!(offset_of!(JointState, publish_time_ns) == 24);
-    assert!(offset_of!(JointState, q_rad) == 32);
-    assert!(offset_of!(JointState, qd_rad_s) == 48);
+    assert!(offset_of!(JointState, joint_count) == 32);
+    assert!(offset_of!(JointState, reserved) == 36);
+    assert!(offset_of!(JointState, q_rad) == 40);
+    assert!(offset_of!(JointState, qd_rad_s) == 104);
 };
 
-const _: () = assert!(core::mem::size_of::<TorqueCommand>() == 56);
+const _: () = assert!(core::mem::size_of::<TorqueCommand>() == 112);
 const _: () = assert!(core::mem::align_of::<TorqueCommand>() == 8);
 const _: () = {
     use core::mem::offset_of;
@@ -656,10 +998,12 @@ const _: () = {
     assert!(offset_of!(TorqueCommand, state_sequence) == 16);
     assert!(offset_of!(TorqueCommand, state_publish_time_ns) == 24);
     assert!(offset_of!(TorqueCommand, publish_time_ns) == 32);
-    assert!(offset_of!(TorqueCommand, tau_nm) == 40);
+    assert!(offset_of!(TorqueCommand, joint_count) == 40);
+    assert!(offset_of!(TorqueCommand, reserved) == 44);
+    assert!(offset_of!(TorqueCommand, tau_nm) == 48);
 };
 
-const _: () = assert!(core::mem::size_of::<Telemetry>() == 224);
+const _: () = assert!(core::mem::size_of::<Telemetry>() == 560);
 const _: () = assert!(core::mem::align_of::<Telemetry>() == 8);
 const _: () = {
     use core::mem::offset_of;
@@ -668,23 +1012,27 @@ const _: () = {
     assert!(offset_of!(Telemetry, sequence) == 8);
     assert!(offset_of!(Telemetry, state_sequence) == 16);
     assert!(offset_of!(Telemetry, time_s) == 24);
-    assert!(offset_of!(Telemetry, desired_tip_m) == 32);
-    assert!(offset_of!(Telemetry, actual_tip_m) == 48);
-    assert!(offset_of!(Telemetry, error_m) == 64);
-    assert!(offset_of!(Telemetry, q_rad) == 80);
-    assert!(offset_of!(Telemetry, qd_rad_s) == 96);
-    assert!(offset_of!(Telemetry, tau_nm) == 112);
-    assert!(offset_of!(Telemetry, gains) == 128);
-    assert!(offset_of!(Telemetry, qp_iterations) == 160);
-    assert!(offset_of!(Telemetry, qp_status) == 164);
-    assert!(offset_of!(Telemetry, active_bounds) == 168);
-    assert!(offset_of!(Telemetry, fallback) == 172);
-    assert!(offset_of!(Telemetry, compute_ns) == 176);
-    assert!(offset_of!(Telemetry, wakeup_lateness_ns) == 184);
-    assert!(offset_of!(Telemetry, overruns) == 192);
-    assert!(offset_of!(Telemetry, stale_states) == 200);
-    assert!(offset_of!(Telemetry, cycles) == 208);
-    assert!(offset_of!(Telemetry, publish_time_ns) == 216);
+    assert!(offset_of!(Telemetry, joint_count) == 32);
+    assert!(offset_of!(Telemetry, task_dimension) == 36);
+    assert!(offset_of!(Telemetry, desired_tip_m) == 40);
+    assert!(offset_of!(Telemetry, actual_tip_m) == 64);
+    assert!(offset_of!(Telemetry, error_m) == 88);
+    assert!(offset_of!(Telemetry, task_error) == 112);
+    assert!(offset_of!(Telemetry, q_rad) == 176);
+    assert!(offset_of!(Telemetry, qd_rad_s) == 240);
+    assert!(offset_of!(Telemetry, tau_nm) == 304);
+    assert!(offset_of!(Telemetry, kv_per_s) == 368);
+    assert!(offset_of!(Telemetry, kp_per_s2) == 432);
+    assert!(offset_of!(Telemetry, qp_iterations) == 496);
+    assert!(offset_of!(Telemetry, qp_status) == 500);
+    assert!(offset_of!(Telemetry, active_bounds) == 504);
+    assert!(offset_of!(Telemetry, fallback) == 508);
+    assert!(offset_of!(Telemetry, compute_ns) == 512);
+    assert!(offset_of!(Telemetry, wakeup_lateness_ns) == 520);
+    assert!(offset_of!(Telemetry, overruns) == 528);
+    assert!(offset_of!(Telemetry, stale_states) == 536);
+    assert!(offset_of!(Telemetry, cycles) == 544);
+    assert!(offset_of!(Telemetry, publish_time_ns) == 552);
 };
 
 const _: () = assert!(core::mem::size_of::<ControlRequest>() == 280);
@@ -802,15 +1150,100 @@ mod tests {
         assert_eq!(
             err,
             LayoutMismatch {
-                message: "pointwise_JointState_v1",
+                message: "pointwise_JointState_v2",
                 found: 7,
-                expected: 1
+                expected: 2
             }
         );
         assert_eq!(
             err.to_string(),
-            "message layout version 7, this build speaks 1"
+            "message layout version 7, this build speaks 2"
         );
+    }
+
+    #[test]
+    fn constructors_fill_n_joints_and_zero_the_rest() {
+        let s = JointState::new(1, 2, [0.1, 0.2, 0.3], [1.0, 2.0, 3.0]);
+        assert_eq!(s.joint_count, 3);
+        assert_eq!(s.positions::<3>(), [0.1, 0.2, 0.3]);
+        assert_eq!(s.q_rad[3..], [0.0; 5]);
+        assert_eq!(s.qd_rad_s[3..], [0.0; 5]);
+        let limits = pointwise_core::arm::ArmTorqueLimits::new([87.0; 7]).unwrap();
+        let tau = limits.bound(&[100.0, -1.0, 2.0, 3.0, 4.0, 5.0, -90.0].into()).0;
+        let c = TorqueCommand::new(4, mode::ACTIVE, &s, tau);
+        assert_eq!(c.joint_count, 7);
+        assert_eq!(c.torques::<7>(), [87.0, -1.0, 2.0, 3.0, 4.0, 5.0, -87.0]);
+        assert_eq!(c.tau_nm[7], 0.0);
+        assert_eq!(s.check(Some(3)), Ok(()));
+        assert_eq!(c.check(Some(7)), Ok(()));
+        assert_eq!(c.check(None), Ok(()));
+        let t = Telemetry::default();
+        assert_eq!((t.joint_count, t.task_dimension), (2, 2));
+        assert_eq!(t.check(Some(2)), Ok(()));
+    }
+
+    #[test]
+    fn another_joint_count_or_a_used_unused_entry_is_refused() {
+        let s = JointState::new(1, 2, [0.1, 0.2], [0.0, 0.0]);
+        assert_eq!(
+            s.check(Some(7)),
+            Err(Refusal::Shape(ShapeMismatch::JointCount {
+                message: "pointwise_JointState_v2",
+                found: 2,
+                expected: Some(7)
+            }))
+        );
+        assert_eq!(
+            s.check(Some(7)).unwrap_err().to_string(),
+            "message for 2 joints, this arm has 7"
+        );
+        let mut wide = s;
+        wide.joint_count = 9;
+        assert!(matches!(
+            wide.check(None),
+            Err(Refusal::Shape(ShapeMismatch::JointCount { found: 9, expected: None, .. }))
+        ));
+        let mut c = TorqueCommand::default();
+        c.tau_nm[2] = f64::NAN;
+        assert_eq!(
+            c.check(Some(2)),
+            Err(Refusal::Shape(ShapeMismatch::UnusedEntry {
+                message: "pointwise_TorqueCommand_v2",
+                field: "tau_nm",
+                index: 2
+            }))
+        );
+        c.tau_nm[2] = -0.0;
+        assert_eq!(c.check(Some(2)), Ok(()), "-0.0 is 0.0");
+        let mut t = Telemetry::default();
+        t.kp_per_s2[5] = 1.0;
+        assert!(matches!(
+            t.check(None),
+            Err(Refusal::Shape(ShapeMismatch::UnusedEntry { field: "kp_per_s2", index: 5, .. }))
+        ));
+        t.kp_per_s2[5] = 0.0;
+        t.task_dimension = 9;
+        assert!(matches!(
+            t.check(None),
+            Err(Refusal::Shape(ShapeMismatch::TaskDimension { found: 9 }))
+        ));
+        // The layout is checked first.
+        let mut old = wide;
+        old.layout_version = 1;
+        assert!(matches!(old.check(Some(2)), Err(Refusal::Layout(_))));
+    }
+
+    #[test]
+    fn scara_helpers_round_trip() {
+        let mut t = Telemetry::default();
+        t.set_scara_gains([1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(t.scara_gains(), [1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(t.kv_per_s[..2], [1.0, 2.0]);
+        assert_eq!(t.kp_per_s2[..2], [3.0, 4.0]);
+        t.set_planar_tip([0.5, 0.1], [0.4, 0.2], [0.1, -0.1]);
+        assert_eq!(t.desired_tip_m, [0.5, 0.1, 0.0]);
+        assert_eq!(t.task_error[..3], [0.1, -0.1, 0.0]);
+        assert_eq!(t.check(Some(2)), Ok(()));
     }
 
     #[test]
@@ -819,7 +1252,8 @@ mod tests {
         s.publish_time_ns = 1234;
         let limits = pointwise_core::law::TorqueLimits::new([4.0, 2.0]).unwrap();
         let (tau, _, _) = limits.bound(&pointwise_core::model::Joint2::new(1.0, -1.0));
-        let c = TorqueCommand::new(9, mode::ACTIVE, &s, tau);
+        let c = TorqueCommand::scara(9, mode::ACTIVE, &s, tau);
+        assert_eq!(c.torques::<2>(), [1.0, -1.0]);
         assert_eq!(c.state_sequence, 41);
         assert_eq!(c.state_publish_time_ns, 1234);
         assert_eq!(c.sequence, 9);

@@ -15,8 +15,8 @@ pub mod services;
 pub use error::{CycleError, IpcError, SetupError};
 pub use messages::{
     fault, lifecycle, mode, monotonic_ns, outcome, request, status, ControlRequest,
-    ControlResponse, JointState, LayoutMismatch, Message, Telemetry, TorqueCommand, JOINTS,
-    LAYOUT_VERSION,
+    ControlResponse, JointState, LayoutMismatch, Message, Refusal, ShapeMismatch, Telemetry,
+    TorqueCommand, JOINTS, LAYOUT_VERSION, MAX_JOINTS, MAX_TASK_DIMENSION, SCARA_TASK_DIMENSION,
 };
 pub use services::{
     cleanup_dead_nodes, CleanupReport, ControllerPorts, Endpoint, IpcNode, IpcService, Observer,

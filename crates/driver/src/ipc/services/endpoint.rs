@@ -13,10 +13,13 @@
 //!   own node (loggers, tools, tests), made of the same subscriber and
 //!   wake-up as an endpoint's input.
 //!
-//! ## Foreign layouts
+//! ## Foreign layouts and other arms
 //! Every receive function drains the subscriber completely. A message whose
-//! `layout_version` differs from [`LAYOUT_VERSION`](crate::ipc::messages::LAYOUT_VERSION)
-//! is refused: dropped and counted (`refused_messages`, `last_refused`), and
+//! `layout_version` differs from [`LAYOUT_VERSION`](crate::ipc::messages::LAYOUT_VERSION),
+//! or whose `joint_count` is not the endpoint's arm's, or which carries a
+//! non-zero entry past its joint count
+//! ([`Message::check`](crate::ipc::Message::check)), is refused: dropped and
+//! counted (`refused_messages`, `last_refused`), and
 //! the call goes on as if it had not come. The receiving daemon keeps
 //! running and keeps its safe behaviour for that cycle (a controller without
 //! a state, a plant without a command: their timeouts decide).
@@ -47,7 +50,7 @@ use super::port::{Inbox, Outbox, WaitMode};
 use super::setup::{cleanup_at_startup, create_node};
 use super::topics::{IpcNode, IpcService, ServiceNames, Topic, PORT_BUFFER};
 use crate::ipc::error::{CycleError, SetupError};
-use crate::ipc::messages::LayoutMismatch;
+use crate::ipc::messages::Refusal;
 use crate::ipc::messages::{JointState, Telemetry, TorqueCommand};
 
 /// One daemon's ports: the publisher of `Out` (with the notifier that wakes
@@ -85,7 +88,12 @@ impl<In: Topic, Out: Topic> Endpoint<In, Out> {
     /// this order: the `Out` publisher (first, so that a second owner fails
     /// before it disturbs the first), the telemetry publisher if the role has
     /// one, the `In` subscriber and its listener.
-    fn open_as(names: &ServiceNames, node_name: &str, role: Role) -> Result<Self, SetupError> {
+    fn open_as(
+        names: &ServiceNames,
+        node_name: &str,
+        joints: usize,
+        role: Role,
+    ) -> Result<Self, SetupError> {
         cleanup_at_startup();
         let node = create_node(node_name)?;
         let output = Outbox::open(&node, names, role.owned)?;
@@ -99,7 +107,7 @@ impl<In: Topic, Out: Topic> Endpoint<In, Out> {
         } else {
             None
         };
-        let input = Inbox::open(&node, names, PORT_BUFFER)?;
+        let input = Inbox::open(&node, names, PORT_BUFFER, Some(joints as u32))?;
         Ok(Self {
             output,
             telemetry,
@@ -145,13 +153,14 @@ impl<In: Topic, Out: Topic> Endpoint<In, Out> {
         self.input.drain(f)
     }
 
-    /// Messages received and refused so far for a foreign layout version.
+    /// Messages received and refused so far for a foreign layout version or
+    /// another arm's joint count.
     pub fn refused_messages(&self) -> u64 {
         self.input.refused()
     }
 
-    /// The most recent refusal (which message, which layout version), if any.
-    pub fn last_refused(&self) -> Option<LayoutMismatch> {
+    /// The most recent refusal (which message, why), if any.
+    pub fn last_refused(&self) -> Option<Refusal> {
         self.input.last_refused()
     }
 
@@ -169,15 +178,16 @@ impl<In: Topic, Out: Topic> Endpoint<In, Out> {
 }
 
 impl PlantPorts {
-    /// Cleans up dead nodes, creates node `node_name` and opens the plant's
-    /// ports. Fails with [`SetupError::StateServiceOwned`] when another plant
-    /// already publishes joint states for this robot.
-    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
+    /// Cleans up dead nodes, creates node `node_name` and opens the ports of
+    /// the plant of an arm of `joints` joints (torque commands for another
+    /// count are refused). Fails with [`SetupError::StateServiceOwned`] when
+    /// another plant already publishes joint states for this robot.
+    pub fn open(names: &ServiceNames, node_name: &str, joints: usize) -> Result<Self, SetupError> {
         let role = Role {
             owned: |service| SetupError::StateServiceOwned { service },
             telemetry: false,
         };
-        Self::open_as(names, node_name, role)
+        Self::open_as(names, node_name, joints, role)
     }
 
     /// [`publish`](Endpoint::publish) a joint state; wakes the controller.
@@ -216,16 +226,17 @@ impl PlantPorts {
 }
 
 impl ControllerPorts {
-    /// Cleans up dead nodes, creates node `node_name` and opens the
-    /// controller's ports. The torque publisher is created first: when another
-    /// controller already owns the torque service this fails with
+    /// Cleans up dead nodes, creates node `node_name` and opens the ports of
+    /// the controller of an arm of `joints` joints (joint states for another
+    /// count are refused). The torque publisher is created first: when
+    /// another controller already owns the torque service this fails with
     /// [`SetupError::TorqueServiceOwned`] and leaves the owner undisturbed.
-    pub fn open(names: &ServiceNames, node_name: &str) -> Result<Self, SetupError> {
+    pub fn open(names: &ServiceNames, node_name: &str, joints: usize) -> Result<Self, SetupError> {
         let role = Role {
             owned: |service| SetupError::TorqueServiceOwned { service },
             telemetry: true,
         };
-        Self::open_as(names, node_name, role)
+        Self::open_as(names, node_name, joints, role)
     }
 
     /// [`publish`](Endpoint::publish) a torque command; wakes the plant.
@@ -293,10 +304,11 @@ pub type StateObserver = Observer<JointState>;
 impl<T: Topic> Observer<T> {
     /// Creates node `node_name` and subscribes with a buffer of `buffer`
     /// messages (`1..=MAX_OBSERVER_BUFFER`); also listens on the topic's
-    /// wake-up event when it has one.
+    /// wake-up event when it has one. Takes messages of any joint count up
+    /// to `MAX_JOINTS` (still refusing non-zero unused entries).
     pub fn open(names: &ServiceNames, node_name: &str, buffer: usize) -> Result<Self, SetupError> {
         let node = create_node(node_name)?;
-        let input = Inbox::open(&node, names, buffer)?;
+        let input = Inbox::open(&node, names, buffer, None)?;
         Ok(Self { input, node })
     }
 
@@ -327,9 +339,14 @@ impl<T: Topic> Observer<T> {
         self.input.wait_latest(timeout)
     }
 
-    /// Messages refused so far for a foreign layout version.
+    /// Messages refused so far for a foreign layout version or a bad shape.
     pub fn refused_messages(&self) -> u64 {
         self.input.refused()
+    }
+
+    /// The most recent refusal (which message, why), if any.
+    pub fn last_refused(&self) -> Option<Refusal> {
+        self.input.last_refused()
     }
 
     /// Listener of the topic's wake-up event (`None` for telemetry).

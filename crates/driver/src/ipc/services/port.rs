@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::setup::{open_event, open_pubsub};
 use super::topics::{IpcNode, IpcService, ServiceNames, Topic, MAX_LOANS};
 use crate::ipc::error::{CycleError, SetupError};
-use crate::ipc::messages::LayoutMismatch;
+use crate::ipc::messages::Refusal;
 
 /// Interval used by [`Observer::wait_drain`](super::Observer::wait_drain) on
 /// services that have no wake-up event (telemetry): the subscriber is polled
@@ -218,7 +218,9 @@ pub(super) struct Inbox<T: Topic> {
     wakeup: Option<Wakeup>,
     service: Arc<str>,
     refused: u64,
-    last_refused: Option<LayoutMismatch>,
+    last_refused: Option<Refusal>,
+    /// The receiver's arm (joint count); `None` takes any count up to `MAX_JOINTS`.
+    joints: Option<u32>,
 }
 
 impl<T: Topic> Inbox<T> {
@@ -229,6 +231,7 @@ impl<T: Topic> Inbox<T> {
         node: &IpcNode,
         names: &ServiceNames,
         buffer: usize,
+        joints: Option<u32>,
     ) -> Result<Self, SetupError> {
         let (factory, service) = open_pubsub::<T>(node, T::service_name(names))?;
         let max = T::settings().subscriber_max_buffer_size;
@@ -260,16 +263,18 @@ impl<T: Topic> Inbox<T> {
             service,
             refused: 0,
             last_refused: None,
+            joints,
         })
     }
 
-    /// Messages refused so far for a foreign layout version.
+    /// Messages refused so far for a foreign layout version or another
+    /// arm's shape.
     pub(super) fn refused(&self) -> u64 {
         self.refused
     }
 
-    /// The most recent refusal (which message, which version), if any.
-    pub(super) fn last_refused(&self) -> Option<LayoutMismatch> {
+    /// The most recent refusal (which message, why), if any.
+    pub(super) fn last_refused(&self) -> Option<Refusal> {
         self.last_refused
     }
 
@@ -295,7 +300,7 @@ impl<T: Topic> Inbox<T> {
             let Some(sample) = sample else { break };
             let msg: T = *sample.payload();
             drop(sample);
-            match msg.check_layout() {
+            match msg.check(self.joints) {
                 Ok(()) => {
                     accepted += 1;
                     f(&msg);
