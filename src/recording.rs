@@ -6,7 +6,7 @@
 //! a finished file and on the file of a killed recorder (no summary section)
 //! alike.
 
-use crate::ipc::Telemetry;
+use crate::ipc::{messages::padded, Telemetry};
 use crate::sim::TraceRow;
 use mcap::read::ChunkFlattener;
 use mcap::records::Record;
@@ -217,24 +217,24 @@ pub fn telemetry_trace(path: &Path) -> Result<Vec<TraceRow>, RecordingError> {
                         path: path.to_path_buf(),
                         message: e.to_string(),
                     })?;
-                let gains = field(&v, "gains");
                 let mut t = Telemetry::new(
                     v["sequence"].as_u64().unwrap_or(0),
                     v["state_sequence"].as_u64().unwrap_or(0),
                     real(field(&v, "time_s")),
                 );
-                t.desired_tip_m = point(field(&v, "desired_tip_m"));
-                t.actual_tip_m = point(field(&v, "actual_tip_m"));
-                t.error_m = point(field(&v, "error_m"));
-                t.q_rad = pair(field(&v, "q_rad"));
-                t.qd_rad_s = pair(field(&v, "qd_rad_s"));
-                t.tau_nm = pair(field(&v, "tau_nm"));
-                t.gains = [
-                    real(&gains["kv1"]),
-                    real(&gains["kv2"]),
-                    real(&gains["kp1"]),
-                    real(&gains["kp2"]),
-                ];
+                // The SCARA's recording: two joints, a planar tip, two task
+                // coordinates.
+                t.set_planar_tip(
+                    point(field(&v, "desired_tip_m")),
+                    point(field(&v, "actual_tip_m")),
+                    point(field(&v, "error_m")),
+                );
+                t.q_rad = padded(pair(field(&v, "q_rad")));
+                t.qd_rad_s = padded(pair(field(&v, "qd_rad_s")));
+                t.tau_nm = padded(pair(field(&v, "tau_nm")));
+                let [kv1, kv2] = pair(field(&v, "kv_per_s"));
+                let [kp1, kp2] = pair(field(&v, "kp_per_s2"));
+                t.set_scara_gains([kv1, kv2, kp1, kp2]);
                 t.qp_iterations = v["qp_iterations"].as_u64().unwrap_or(0) as u32;
                 t.qp_status = v["qp_status"].as_u64().unwrap_or(0) as u32;
                 t.active_bounds = v["active_bounds"].as_u64().unwrap_or(0) as u32;

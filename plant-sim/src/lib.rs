@@ -12,6 +12,7 @@
 
 #![warn(missing_docs)]
 
+use pointwise_core::arm::BoundedArmTorque;
 use pointwise_core::law::BoundedTorque;
 use pointwise_core::plant::Plant;
 use pointwise_driver::config::Scenario;
@@ -54,8 +55,9 @@ impl SimulatedArm {
     }
 }
 
-impl Hardware for SimulatedArm {
-    fn read_state(&mut self) -> Result<HardwareState, HardwareError> {
+/// The SCARA: two joints.
+impl Hardware<2> for SimulatedArm {
+    fn read_state(&mut self) -> Result<HardwareState<2>, HardwareError> {
         let m = self.plant.measure();
         // Simulated time, computed as the controller computes t_k = k T.
         let t_s = self.plant.periods() as f64 * self.control_period_s;
@@ -66,13 +68,13 @@ impl Hardware for SimulatedArm {
         })
     }
 
-    fn write_torque(&mut self, tau: BoundedTorque) -> Result<(), HardwareError> {
-        self.held = tau;
+    fn write_torque(&mut self, tau: BoundedArmTorque<2>) -> Result<(), HardwareError> {
+        self.held = BoundedTorque::from(tau);
         Ok(())
     }
 }
 
-impl Simulator for SimulatedArm {
+impl Simulator<2> for SimulatedArm {
     /// Integrates one control period (the plant's substeps are fixed by the
     /// scenario, so `period_s` equals the scenario's control period).
     fn advance(&mut self, _period_s: f64) -> Result<(), HardwareError> {

@@ -22,7 +22,11 @@
 //! `on-fresh-input` (the next valid state is controlled again) or
 //! `explicit-reset` (latched until the daemon restarts). Every torque passes one
 //! function, `Loop::publish_command`, which takes only a
-//! [`BoundedTorque`]: the core's cycle or the safe action has bounded it.
+//! [`BoundedArmTorque`]: the core's cycle or the safe action has bounded it.
+//!
+//! The loop's state checks, safe action and wire conversions are written
+//! for [`ARM_JOINTS`] joints (the SCARA's two); the law is the SCARA's
+//! [`Controller`]. The ports refuse states of another joint count.
 //!
 //! Nothing is logged and nothing is allocated by this code inside a cycle;
 //! statistics go to preallocated storage and a once-per-second summary is
@@ -37,14 +41,15 @@ use super::wire::{fill_telemetry, joint_state};
 use super::{stop_requested, DaemonError};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
 use crate::control::lifecycle::{Lifecycle, Transition};
-use crate::control::safety::{safe_torque, StateFault, StateGate};
+use crate::control::safety::{safe_arm_torque, StateFault, StateGate, StateLimits};
 use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
 use crate::control::Controller;
 use crate::ipc::{
-    fault, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames, Telemetry,
-    TorqueCommand,
+    fault, messages::padded, mode, monotonic_ns, status, ControllerPorts, JointState,
+    ServiceNames, Telemetry, TorqueCommand, JOINTS,
 };
-use crate::law::{BoundedTorque, Fallback, TorqueLimits};
+use crate::law::{Fallback, TorqueLimits};
+use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
 use std::sync::Arc;
 use std::time::Duration;
@@ -54,6 +59,10 @@ use std::time::Duration;
 const STOP_POLL: Duration = Duration::from_millis(5);
 /// One second (ns): the period of the summary and of "waiting for plant".
 const SECOND_NS: u64 = 1_000_000_000;
+
+/// Joints of the arm the controller daemon runs (the SCARA's): its state
+/// checks, safe action and wire arrays are written for this many.
+pub const ARM_JOINTS: usize = JOINTS;
 
 /// Options of one controller run beyond the scenario.
 #[derive(Debug, Clone, Default)]
@@ -224,7 +233,9 @@ struct Loop {
     scenario: Scenario,
     safety: SafetyConfig,
     torque_limits: TorqueLimits,
-    supervisor: StateSupervisor,
+    /// The same bound per joint, for the safe action and every command.
+    arm_limits: ArmTorqueLimits<ARM_JOINTS>,
+    supervisor: StateSupervisor<ARM_JOINTS>,
     report: ControllerReport,
     lateness: LatencyHistogram,
     compute: LatencyHistogram,
@@ -234,7 +245,7 @@ struct Loop {
     last: Option<JointState>,
     /// Sequence and joint rates (rad/s) of the last state the supervisor
     /// admitted: what a damping brake may use when a state is refused.
-    last_admitted: Option<(u64, crate::model::Joint2)>,
+    last_admitted: Option<(u64, [f64; ARM_JOINTS])>,
     /// Overruns already flagged in telemetry (`fault::OVERRUN`).
     overruns_flagged: u64,
     /// Whether the law may command the arm (the control service changes it).
@@ -257,9 +268,9 @@ impl Loop {
     fn publish_command(
         &mut self,
         answering: &JointState,
-        tau: BoundedTorque,
+        tau: BoundedArmTorque<ARM_JOINTS>,
         flags: u32,
-    ) -> Result<BoundedTorque, DaemonError> {
+    ) -> Result<BoundedArmTorque<ARM_JOINTS>, DaemonError> {
         self.sequence += 1;
         let mut cmd = TorqueCommand::new(self.sequence, flags, answering, tau);
         cmd.publish_time_ns = monotonic_ns();
@@ -297,7 +308,7 @@ impl Loop {
                     self.controller
                         .set_law(law.build(self.torque_limits, self.scenario.control_period_s));
                     self.safety = safety;
-                    self.supervisor.set_limits(&safety);
+                    self.supervisor.set_joint_limits(state_limits(&safety));
                     self.scenario.config.law = law;
                     self.scenario.config.safety = safety;
                     Ok(self.lifecycle)
@@ -365,6 +376,7 @@ impl Loop {
     ) -> Result<(), DaemonError> {
         let started = monotonic_ns();
         let measured = joint_state(state);
+        let qd_rad_s = state.velocities::<ARM_JOINTS>();
         let plant_fault = if state.status_flags & status::FAULT_MASK != 0 {
             fault::PLANT_FAULT
         } else {
@@ -379,11 +391,11 @@ impl Loop {
                 if restart {
                     self.report.plant_restarts += 1;
                 }
-                self.last_admitted = Some((state.sequence, measured.qd));
+                self.last_admitted = Some((state.sequence, qd_rad_s));
                 let (hold_mode, hold_fault) = self.hold_bits();
                 self.command_safe(
                     state,
-                    Some(&measured.qd),
+                    Some(&qd_rad_s),
                     mode::SAFE_STOP | hold_mode,
                     fault::SAFE_STOP | hold_fault | plant_fault,
                 )?;
@@ -404,12 +416,15 @@ impl Loop {
                 if step.diagnostics.fallback != Fallback::None {
                     flags |= mode::FALLBACK;
                 }
-                let tau = self.publish_command(state, step.tau, flags)?;
-                self.last_admitted = Some((state.sequence, measured.qd));
+                // Bounding an already bounded torque again by the same
+                // bound changes no bit: it only changes its type.
+                let tau = self.arm_limits.bound(&step.tau.nm()).0;
+                let tau = self.publish_command(state, tau, flags)?;
+                self.last_admitted = Some((state.sequence, qd_rad_s));
                 let t = &mut self.telemetry;
                 t.state_sequence = state.sequence;
                 fill_telemetry(t, &step, &measured);
-                t.tau_nm = tau.into();
+                t.tau_nm = padded(tau.to_array());
                 t.fault_flags = plant_fault;
                 if step.diagnostics.fallback != Fallback::None {
                     t.fault_flags |= fault::QP_FAILED;
@@ -435,8 +450,8 @@ impl Loop {
                     }
                     // Latched, but this state itself passed every check.
                     None => {
-                        self.last_admitted = Some((state.sequence, measured.qd));
-                        Some(measured.qd)
+                        self.last_admitted = Some((state.sequence, qd_rad_s));
+                        Some(qd_rad_s)
                     }
                 };
                 let bits = fault.map_or(0, |f| class_bit(f.class()))
@@ -473,16 +488,15 @@ impl Loop {
     fn command_safe(
         &mut self,
         state: &JointState,
-        qd: Option<&crate::model::Joint2>,
+        qd: Option<&[f64; ARM_JOINTS]>,
         mode_flags: u32,
         bits: u32,
     ) -> Result<(), DaemonError> {
-        let qd = qd.filter(|v| v.iter().all(|x| x.is_finite()));
-        let tau = safe_torque(
+        let tau = safe_arm_torque(
             self.safety.safe_action,
             qd,
             &self.safety.damping_nm_s_rad,
-            &self.torque_limits,
+            &self.arm_limits,
         );
         let tau = self.publish_command(state, tau, mode_flags)?;
         self.report.safe_commands += 1;
@@ -493,13 +507,11 @@ impl Loop {
         let t = &mut self.telemetry;
         t.state_sequence = state.sequence;
         t.time_s = t_s;
-        t.desired_tip_m = desired.position.into();
-        t.actual_tip_m = tip.into();
-        t.error_m = error.into();
+        t.set_planar_tip(desired.position.into(), tip.into(), error.into());
         t.q_rad = state.q_rad;
         t.qd_rad_s = state.qd_rad_s;
-        t.tau_nm = tau.into();
-        t.gains = [0.0; 4];
+        t.tau_nm = padded(tau.to_array());
+        t.set_scara_gains([0.0; 4]);
         t.qp_iterations = 0;
         t.qp_status = 0;
         t.active_bounds = 0;
@@ -563,11 +575,12 @@ impl Loop {
             let got = self.ports.next_state(self.scenario.config.ipc.wait, left)?;
             match got {
                 Some(s) => {
-                    let decision = self.supervisor.decide(
+                    let decision = self.supervisor.decide_joints(
                         s.sequence,
                         s.publish_time_ns,
                         monotonic_ns(),
-                        &joint_state(&s),
+                        &s.positions::<ARM_JOINTS>(),
+                        &s.velocities::<ARM_JOINTS>(),
                         s.status_flags & status::FAULT_SENSOR != 0,
                     );
                     if let Some(decision) = decision {
@@ -585,11 +598,11 @@ impl Loop {
     /// Publishes the safe action answering the last state, on shutdown.
     fn command_stop(&mut self) {
         if let Some(last) = self.last {
-            let tau = safe_torque(
+            let tau = safe_arm_torque(
                 self.safety.safe_action,
                 None,
                 &self.safety.damping_nm_s_rad,
-                &self.torque_limits,
+                &self.arm_limits,
             );
             let _ = self.publish_command(&last, tau, mode::SAFE_STOP);
         }
@@ -646,6 +659,15 @@ impl Loop {
     }
 }
 
+/// The joint limits a state of the arm must respect, from the scenario's
+/// safety settings.
+fn state_limits(safety: &SafetyConfig) -> StateLimits<ARM_JOINTS> {
+    StateLimits {
+        position_rad: safety.joint_position_limits_rad,
+        velocity_rad_s: safety.joint_velocity_limit_rad_s,
+    }
+}
+
 /// Runs the controller daemon until the path's end, a signal, or an error.
 pub fn run(
     scenario: &Scenario,
@@ -657,7 +679,7 @@ pub fn run(
         .node_name
         .as_deref()
         .unwrap_or("pointwise-controller");
-    let ports = ControllerPorts::open(&names, node_name)?;
+    let ports = ControllerPorts::open(&names, node_name, ARM_JOINTS)?;
     let start = if options.inactive {
         Lifecycle::Inactive
     } else {
@@ -698,7 +720,14 @@ pub fn run(
         scenario: scenario.clone(),
         safety: cfg.safety,
         torque_limits: scenario.limits,
-        supervisor: StateSupervisor::new(gate, &cfg.safety),
+        arm_limits: ArmTorqueLimits::new(scenario.limits.max_nm().into())
+            .expect("a validated scenario's torque limits are finite and >= 0"),
+        supervisor: StateSupervisor::with_limits(
+            gate,
+            state_limits(&cfg.safety),
+            cfg.safety.recovery,
+            cfg.safety.state_timeout_periods,
+        ),
         report: ControllerReport {
             clock,
             sched_fifo: grant.sched_fifo,

@@ -12,7 +12,7 @@ use crate::sim::TraceRow;
 /// The trace row and diagnostics a telemetry record describes.
 pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
     let diagnostics = LawDiagnostics {
-        gains: t.gains,
+        gains: t.scara_gains(),
         qp_iterations: t.qp_iterations,
         qp_status: qp_status_from_code(t.qp_status),
         qp_active_rows: 0,

@@ -74,13 +74,13 @@ impl From<&Telemetry> for TraceRow {
     fn from(t: &Telemetry) -> Self {
         Self {
             t: t.time_s,
-            xd: t.desired_tip_m,
-            x: t.actual_tip_m,
-            e: t.error_m,
-            q: t.q_rad,
-            qd: t.qd_rad_s,
-            tau: t.tau_nm,
-            gains: t.gains,
+            xd: [t.desired_tip_m[0], t.desired_tip_m[1]],
+            x: [t.actual_tip_m[0], t.actual_tip_m[1]],
+            e: [t.error_m[0], t.error_m[1]],
+            q: t.positions::<2>(),
+            qd: t.velocities::<2>(),
+            tau: t.torques::<2>(),
+            gains: t.scara_gains(),
             qp_iterations: t.qp_iterations,
         }
     }

@@ -16,7 +16,9 @@
 
 use foxglove::bytes::BufMut;
 use foxglove::{Encode, Schema};
-use pointwise_driver::ipc::{fault, mode, status, JointState, Telemetry, TorqueCommand};
+use pointwise_driver::ipc::{
+    fault, mode, status, JointState, Telemetry, TorqueCommand, MAX_JOINTS, MAX_TASK_DIMENSION,
+};
 use schemars::{json_schema, JsonSchema, SchemaGenerator};
 use serde::Serialize;
 use std::borrow::Cow;
@@ -46,8 +48,10 @@ impl JsonSchema for Real {
     }
 }
 
-fn reals<const N: usize>(v: [f64; N]) -> [Real; N] {
-    v.map(Real)
+/// The first `count` entries (at most all) of a wire array, as JSON reals:
+/// only the arm's joints (or the task's coordinates) are recorded.
+fn reals<const N: usize>(v: &[f64; N], count: u32) -> Vec<Real> {
+    v[..(count as usize).min(N)].iter().copied().map(Real).collect()
 }
 
 /// Generates a table of named booleans decoded from a bit set: the struct,
@@ -150,7 +154,7 @@ flag_table! {
     }
 }
 
-/// A planar point (m).
+/// A point in the base frame (m); the planar SCARA's has z = 0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PointM {
@@ -158,33 +162,22 @@ pub struct PointM {
     pub x: Real,
     /// y (m).
     pub y: Real,
+    /// z (m).
+    pub z: Real,
 }
 
-impl From<[f64; 2]> for PointM {
-    fn from(p: [f64; 2]) -> Self {
+impl From<[f64; 3]> for PointM {
+    fn from(p: [f64; 3]) -> Self {
         Self {
             x: Real(p[0]),
             y: Real(p[1]),
+            z: Real(p[2]),
         }
     }
 }
 
-/// The four pointwise gains.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Gains {
-    /// Velocity gain x (1/s).
-    pub kv1: Real,
-    /// Velocity gain y (1/s).
-    pub kv2: Real,
-    /// Position gain x (1/s²).
-    pub kp1: Real,
-    /// Position gain y (1/s²).
-    pub kp2: Real,
-}
-
 /// A joint state as recorded (`pointwise.JointState`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 #[schemars(title = "pointwise.JointState")]
 pub struct JointStateMessage {
@@ -200,10 +193,14 @@ pub struct JointStateMessage {
     pub status_flags: u32,
     /// Plant status bits, decoded.
     pub status: PlantStatus,
-    /// Joint angles q1, q2 (rad).
-    pub q_rad: [Real; 2],
-    /// Joint rates (rad/s).
-    pub qd_rad_s: [Real; 2],
+    /// Joints of the arm (count).
+    pub joint_count: u32,
+    /// Joint angles q1..qN (rad), `joint_count` of them.
+    #[schemars(length(max = MAX_JOINTS))]
+    pub q_rad: Vec<Real>,
+    /// Joint rates (rad/s), `joint_count` of them.
+    #[schemars(length(max = MAX_JOINTS))]
+    pub qd_rad_s: Vec<Real>,
 }
 
 impl From<&JointState> for JointStateMessage {
@@ -215,14 +212,15 @@ impl From<&JointState> for JointStateMessage {
             publish_time_ns: m.publish_time_ns,
             status_flags: m.status_flags,
             status: m.status_flags.into(),
-            q_rad: reals(m.q_rad),
-            qd_rad_s: reals(m.qd_rad_s),
+            joint_count: m.joint_count,
+            q_rad: reals(&m.q_rad, m.joint_count),
+            qd_rad_s: reals(&m.qd_rad_s, m.joint_count),
         }
     }
 }
 
 /// A torque command as recorded (`pointwise.TorqueCommand`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 #[schemars(title = "pointwise.TorqueCommand")]
 pub struct TorqueCommandMessage {
@@ -238,8 +236,11 @@ pub struct TorqueCommandMessage {
     pub mode_flags: u32,
     /// Controller mode bits, decoded.
     pub mode: ControllerMode,
-    /// Joint torques tau1, tau2 (N·m).
-    pub tau_nm: [Real; 2],
+    /// Joints of the arm (count).
+    pub joint_count: u32,
+    /// Joint torques tau1..tauN (N·m), `joint_count` of them.
+    #[schemars(length(max = MAX_JOINTS))]
+    pub tau_nm: Vec<Real>,
 }
 
 impl From<&TorqueCommand> for TorqueCommandMessage {
@@ -251,13 +252,14 @@ impl From<&TorqueCommand> for TorqueCommandMessage {
             publish_time_ns: m.publish_time_ns,
             mode_flags: m.mode_flags,
             mode: m.mode_flags.into(),
-            tau_nm: reals(m.tau_nm),
+            joint_count: m.joint_count,
+            tau_nm: reals(&m.tau_nm, m.joint_count),
         }
     }
 }
 
 /// A telemetry record as recorded (`pointwise.Telemetry`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 #[schemars(title = "pointwise.Telemetry")]
 pub struct TelemetryMessage {
@@ -267,6 +269,10 @@ pub struct TelemetryMessage {
     pub state_sequence: u64,
     /// Control time t_k (s).
     pub time_s: Real,
+    /// Joints of the arm (count).
+    pub joint_count: u32,
+    /// Coordinates of the law's task (count).
+    pub task_dimension: u32,
     /// Desired tip position (m).
     pub desired_tip_m: PointM,
     /// Actual tip position (m).
@@ -275,14 +281,24 @@ pub struct TelemetryMessage {
     pub error_m: PointM,
     /// Path error |desired − actual| (mm).
     pub path_error_mm: Real,
-    /// Joint angles (rad).
-    pub q_rad: [Real; 2],
-    /// Joint rates (rad/s).
-    pub qd_rad_s: [Real; 2],
-    /// Commanded joint torques (N·m).
-    pub tau_nm: [Real; 2],
-    /// Pointwise gains.
-    pub gains: Gains,
+    /// The law's task error in its task coordinates, `task_dimension` of them.
+    #[schemars(length(max = MAX_TASK_DIMENSION))]
+    pub task_error: Vec<Real>,
+    /// Joint angles (rad), `joint_count` of them.
+    #[schemars(length(max = MAX_JOINTS))]
+    pub q_rad: Vec<Real>,
+    /// Joint rates (rad/s), `joint_count` of them.
+    #[schemars(length(max = MAX_JOINTS))]
+    pub qd_rad_s: Vec<Real>,
+    /// Commanded joint torques (N·m), `joint_count` of them.
+    #[schemars(length(max = MAX_JOINTS))]
+    pub tau_nm: Vec<Real>,
+    /// Velocity gains per task coordinate (1/s; SCARA: kv1, kv2).
+    #[schemars(length(max = MAX_TASK_DIMENSION))]
+    pub kv_per_s: Vec<Real>,
+    /// Position gains per task coordinate (1/s²; SCARA: kp1, kp2).
+    #[schemars(length(max = MAX_TASK_DIMENSION))]
+    pub kp_per_s2: Vec<Real>,
     /// QP sweeps this cycle.
     pub qp_iterations: u32,
     /// QP status: 0 none, 1 solved, 2 cap, 3 infeasible, 4 not PD, 5 non-finite.
@@ -315,19 +331,18 @@ impl From<&Telemetry> for TelemetryMessage {
             sequence: m.sequence,
             state_sequence: m.state_sequence,
             time_s: Real(m.time_s),
+            joint_count: m.joint_count,
+            task_dimension: m.task_dimension,
             desired_tip_m: m.desired_tip_m.into(),
             actual_tip_m: m.actual_tip_m.into(),
             error_m: m.error_m.into(),
-            path_error_mm: Real(m.error_m[0].hypot(m.error_m[1]) * 1e3),
-            q_rad: reals(m.q_rad),
-            qd_rad_s: reals(m.qd_rad_s),
-            tau_nm: reals(m.tau_nm),
-            gains: Gains {
-                kv1: Real(m.gains[0]),
-                kv2: Real(m.gains[1]),
-                kp1: Real(m.gains[2]),
-                kp2: Real(m.gains[3]),
-            },
+            path_error_mm: Real(m.error_m[0].hypot(m.error_m[1]).hypot(m.error_m[2]) * 1e3),
+            task_error: reals(&m.task_error, m.task_dimension),
+            q_rad: reals(&m.q_rad, m.joint_count),
+            qd_rad_s: reals(&m.qd_rad_s, m.joint_count),
+            tau_nm: reals(&m.tau_nm, m.joint_count),
+            kv_per_s: reals(&m.kv_per_s, m.task_dimension),
+            kp_per_s2: reals(&m.kp_per_s2, m.task_dimension),
             qp_iterations: m.qp_iterations,
             qp_status: m.qp_status,
             active_bounds: m.active_bounds,
@@ -490,7 +505,7 @@ mod tests {
     #[test]
     fn floats_round_trip_exactly_and_non_finite_ones_are_null() {
         let c = TorqueCommand {
-            tau_nm: [0.1 + 0.2, -3.999_999_999_999_999_6],
+            tau_nm: pointwise_driver::ipc::messages::padded([0.1 + 0.2, -3.999_999_999_999_999_6]),
             ..TorqueCommand::default()
         };
         let text = serde_json::to_string(&TorqueCommandMessage::from(&c)).unwrap();
@@ -501,11 +516,32 @@ mod tests {
                 c.tau_nm[j].to_bits()
             );
         }
-        let s = JointState {
-            q_rad: [f64::NAN, f64::INFINITY],
-            ..JointState::default()
-        };
+        let s = JointState::new(0, 0, [f64::NAN, f64::INFINITY], [0.0; 2]);
         let v = serde_json::to_value(JointStateMessage::from(&s)).unwrap();
         assert!(v["q_rad"][0].is_null() && v["q_rad"][1].is_null());
+    }
+
+    #[test]
+    fn only_the_arms_joints_and_the_tasks_coordinates_are_recorded() {
+        let s = JointState::new(3, 0, [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7], [0.0; 7]);
+        let v = serde_json::to_value(JointStateMessage::from(&s)).unwrap();
+        assert_eq!(v["joint_count"], 7);
+        assert_eq!(v["q_rad"].as_array().unwrap().len(), 7);
+        assert_eq!(v["q_rad"][6], 0.7);
+        let mut t = Telemetry::default();
+        t.set_scara_gains([1.0, 2.0, 3.0, 4.0]);
+        t.set_planar_tip([0.5, 0.0], [0.5, 0.003], [0.0, -0.003]);
+        let v = serde_json::to_value(TelemetryMessage::from(&t)).unwrap();
+        assert_eq!(v["kv_per_s"], serde_json::json!([1.0, 2.0]));
+        assert_eq!(v["kp_per_s2"], serde_json::json!([3.0, 4.0]));
+        assert_eq!(v["task_error"], serde_json::json!([0.0, -0.003]));
+        assert_eq!(v["tau_nm"].as_array().unwrap().len(), 2);
+        assert_eq!(v["actual_tip_m"]["z"], 0.0);
+        assert!((v["path_error_mm"].as_f64().unwrap() - 3.0).abs() < 1e-12);
+        // A receiver's bound on the count: never past the wire array.
+        let mut wide = t;
+        wide.joint_count = 1000;
+        let v = serde_json::to_value(TelemetryMessage::from(&wide)).unwrap();
+        assert_eq!(v["q_rad"].as_array().unwrap().len(), MAX_JOINTS);
     }
 }

@@ -17,7 +17,7 @@ use pointwise::config::{ClockMode, Config, Scenario, WaitMode};
 use pointwise::daemon::stop_requested;
 use pointwise::ipc::{
     monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
-    TorqueCommand,
+    TorqueCommand, JOINTS,
 };
 use pointwise::law::{BoundedTorque, LawKind};
 use pointwise::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
@@ -77,7 +77,7 @@ pub fn ping(
     count: u64,
     mut plant: Option<(&mut pointwise::plant::Plant, &Scenario)>,
 ) -> Result<Series, IpcError> {
-    let mut ports = PlantPorts::open(names, "pointwise-bench-ping")?;
+    let mut ports = PlantPorts::open(names, "pointwise-bench-ping", JOINTS)?;
     let mut samples = LatencySamples::with_capacity(count as usize);
     let mut lost = 0;
     // Wait until the peer answers, re-sending state 0 meanwhile.
@@ -87,8 +87,7 @@ pub fn ping(
         let mut s = JointState::new(0, 0, [0.0; 2], [0.0; 2]);
         if let Some((p, _)) = plant.as_mut() {
             let m = p.measure();
-            s.q_rad = m.q.into();
-            s.qd_rad_s = m.qd.into();
+            s = JointState::new(0, 0, m.q.into(), m.qd.into());
         }
         s.publish_time_ns = monotonic_ns();
         ports.publish_state(&s)?;
@@ -128,7 +127,7 @@ pub fn ping(
             Some((at, c)) => {
                 samples.record(at.saturating_sub(s.publish_time_ns) as i64);
                 if let Some((_, sc)) = plant.as_ref() {
-                    held = sc.limits.bound(&c.tau_nm.into()).0;
+                    held = sc.limits.bound(&c.torques::<JOINTS>().into()).0;
                 }
             }
             None => lost += 1,
@@ -140,14 +139,14 @@ pub fn ping(
 /// The echo side of the raw ping-pong: answers every state with a torque
 /// command at once, no law, until a signal.
 pub fn echo(names: &ServiceNames, mode: WaitMode) -> Result<u64, IpcError> {
-    let mut ports = ControllerPorts::open(names, "pointwise-bench-echo")?;
+    let mut ports = ControllerPorts::open(names, "pointwise-bench-echo", JOINTS)?;
     let mut answered = 0;
     let mut seq = 0;
     while !stop_requested() {
         let got = ports.next_state(mode, Duration::from_millis(50))?;
         if let Some(s) = got {
             seq += 1;
-            let mut c = TorqueCommand::new(seq, 0, &s, BoundedTorque::ZERO);
+            let mut c = TorqueCommand::scara(seq, 0, &s, BoundedTorque::ZERO);
             c.publish_time_ns = monotonic_ns();
             ports.publish_torque(&c)?;
             answered += 1;

@@ -152,6 +152,12 @@ impl<const N: usize> StateSupervisor<N> {
         }
     }
 
+    /// Judges the values of later states with `limits` (changed while
+    /// running); sequence, age, latch and recovery rule stay.
+    pub fn set_joint_limits(&mut self, limits: StateLimits<N>) {
+        self.limits = limits;
+    }
+
     /// [`decide`](StateSupervisor::decide) on the joint positions `q_rad`
     /// and rates `qd_rad_s` of an `N`-joint arm.
     pub fn decide_joints(

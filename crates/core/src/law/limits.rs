@@ -31,6 +31,13 @@ impl BoundedTorque {
     }
 }
 
+impl From<crate::arm::BoundedArmTorque<2>> for BoundedTorque {
+    /// The same two torques: finite and inside the bound that made them.
+    fn from(tau: crate::arm::BoundedArmTorque<2>) -> Self {
+        Self(tau.nm())
+    }
+}
+
 impl From<BoundedTorque> for [f64; 2] {
     fn from(tau: BoundedTorque) -> Self {
         tau.to_array()

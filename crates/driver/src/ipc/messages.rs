@@ -743,6 +743,24 @@ impl Telemetry {
         }
     }
 
+    /// The first `N` joint positions (rad).
+    #[inline]
+    pub const fn positions<const N: usize>(&self) -> [f64; N] {
+        leading(&self.q_rad)
+    }
+
+    /// The first `N` joint velocities (rad/s).
+    #[inline]
+    pub const fn velocities<const N: usize>(&self) -> [f64; N] {
+        leading(&self.qd_rad_s)
+    }
+
+    /// The first `N` commanded joint torques (N·m).
+    #[inline]
+    pub const fn torques<const N: usize>(&self) -> [f64; N] {
+        leading(&self.tau_nm)
+    }
+
     /// The SCARA's gains kv1, kv2 (1/s), kp1, kp2 (1/s²), in the order of
     /// the core's `LawDiagnostics::gains`.
     #[inline]
