@@ -20,7 +20,10 @@ fn speed(s: &JointState) -> f64 {
 /// Kinetic energy of the paper's arm in state `s` (J).
 fn energy(s: &JointState) -> f64 {
     let arm = Scara::new(ScaraParams::PAPER).unwrap();
-    arm.kinetic_energy(&Joint2::from(s.q_rad), &Joint2::from(s.qd_rad_s))
+    arm.kinetic_energy(
+        &Joint2::from(s.positions::<2>()),
+        &Joint2::from(s.velocities::<2>()),
+    )
 }
 
 struct Run {

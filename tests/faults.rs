@@ -87,7 +87,7 @@ fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
     );
     let report = env.path("controller.json");
     let controller = spawn_controller(&cfg, &report, true);
-    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut plant = PlantPorts::open(&names(&env), "test-plant", 2).unwrap();
     let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
     let mut answers = Vec::new();
     let rest = [0.0, 0.0];
@@ -119,7 +119,7 @@ fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
         );
         if must_be_safe && qd[0].is_finite() && qd[1].abs() < 20.0 && q[0].is_finite() {
             // Damping brake on a finite rate: -D qd, clipped.
-            assert_eq!(c.tau_nm, [-0.5 * qd[0], -0.2 * qd[1]], "state {seq}");
+            assert_eq!(c.torques::<2>(), [-0.5 * qd[0], -0.2 * qd[1]], "state {seq}");
         }
         answers.push(c);
     }
@@ -152,7 +152,7 @@ fn the_damping_brake_never_uses_a_refused_reading_and_a_flagged_sensor_is_refuse
     );
     let report = env.path("controller.json");
     let controller = spawn_controller(&cfg, &report, true);
-    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut plant = PlantPorts::open(&names(&env), "test-plant", 2).unwrap();
     for k in 0..5 {
         assert!(!safe(&exchange(&mut plant, k, Q0, [0.0; 2], 0)));
     }
@@ -162,7 +162,7 @@ fn the_damping_brake_never_uses_a_refused_reading_and_a_flagged_sensor_is_refuse
     let c = exchange(&mut plant, 6, Q0, [25.0, -0.5], 0);
     assert!(safe(&c), "the bogus reading was controlled: {c:?}");
     assert_eq!(
-        c.tau_nm,
+        c.torques::<2>(),
         [-0.5 * moving[0], -0.2 * moving[1]],
         "the brake uses the last admitted rates, not the refused ones"
     );
@@ -176,7 +176,7 @@ fn the_damping_brake_never_uses_a_refused_reading_and_a_flagged_sensor_is_refuse
         pointwise::ipc::status::FAULT_SENSOR,
     );
     assert!(safe(&c), "a FAULT_SENSOR reading was controlled: {c:?}");
-    assert_eq!(c.tau_nm, [-0.5 * moving[0], -0.2 * moving[1]]);
+    assert_eq!(c.torques::<2>(), [-0.5 * moving[0], -0.2 * moving[1]]);
     // The driver's own watchdog flag is no reason to stop controlling: the
     // controller's commands are what clears it.
     let c = exchange_flagged(
@@ -190,7 +190,7 @@ fn the_damping_brake_never_uses_a_refused_reading_and_a_flagged_sensor_is_refuse
     assert!(!safe(&c), "{c:?}");
     // Refused long after the last admitted state: zero torque.
     let c = exchange(&mut plant, 20, Q0, [f64::NAN, 0.0], 0);
-    assert!(safe(&c) && c.tau_nm == [0.0, 0.0], "{c:?}");
+    assert!(safe(&c) && c.torques::<2>() == [0.0, 0.0], "{c:?}");
     controller.signal(libc::SIGINT);
     assert_success("controller", &controller.wait(Duration::from_secs(10)));
     let r = read_json(&report);
@@ -209,7 +209,7 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
     // The controller meets a JointState of layout version 2, then good ones.
     let report = env.path("controller.json");
     let controller = spawn_controller(&cfg, &report, true);
-    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut plant = PlantPorts::open(&names(&env), "test-plant", 2).unwrap();
     for k in 0..3 {
         assert!(!safe(&exchange(&mut plant, k, Q0, [0.0; 2], 0)));
     }
@@ -238,7 +238,7 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
     // plant-sim meets a TorqueCommand of layout version 0, then good ones.
     let plant_report = env.path("plant.json");
     let plant_sim = spawn_plant(&cfg, Some(&plant_report));
-    let mut ctrl = pointwise::ipc::ControllerPorts::open(&names(&env), "test-controller").unwrap();
+    let mut ctrl = pointwise::ipc::ControllerPorts::open(&names(&env), "test-controller", 2).unwrap();
     let mut seq = 0;
     let mut answered = 0u64;
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -251,14 +251,14 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
         }
         if state.sequence == 4 && seq < 10 {
             seq += 1;
-            let mut bad = TorqueCommand::new(seq, mode::ACTIVE, &state, Default::default());
+            let mut bad = TorqueCommand::scara(seq, mode::ACTIVE, &state, Default::default());
             bad.layout_version = 0;
-            bad.tau_nm = [3.0, -1.0];
+            bad.tau_nm = pointwise::ipc::messages::padded([3.0, -1.0]);
             ctrl.publish_torque(&bad).unwrap();
             seq = 10;
         }
         seq += 1;
-        let cmd = TorqueCommand::new(seq, mode::ACTIVE, &state, Default::default());
+        let cmd = TorqueCommand::scara(seq, mode::ACTIVE, &state, Default::default());
         ctrl.publish_torque(&cmd).unwrap();
         answered = state.sequence + 1;
     }
@@ -280,7 +280,7 @@ fn explicit_reset_latches_the_safe_action_until_restart() {
     );
     let report = env.path("controller.json");
     let controller = spawn_controller(&cfg, &report, true);
-    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut plant = PlantPorts::open(&names(&env), "test-plant", 2).unwrap();
     let mut telemetry =
         pointwise::ipc::TelemetrySubscriber::open(&names(&env), "test-telemetry", 4096).unwrap();
     assert!(!safe(&exchange(&mut plant, 0, Q0, [0.0; 2], 0)));
@@ -296,7 +296,7 @@ fn explicit_reset_latches_the_safe_action_until_restart() {
     let coasting = |k: u64| [Q0[0] + 0.01 * k as f64, Q0[1]];
     for k in 2..20 {
         let c = exchange(&mut plant, k, coasting(k), [0.0; 2], 0);
-        assert!(safe(&c) && c.tau_nm == [0.0, 0.0], "state {k}: {c:?}");
+        assert!(safe(&c) && c.torques::<2>() == [0.0, 0.0], "state {k}: {c:?}");
     }
     // Telemetry describes each measured state, not the last controlled one.
     let model = pointwise::model::Scara::new(pointwise::model::ScaraParams::PAPER).unwrap();
@@ -335,7 +335,7 @@ fn realtime_stale_states_and_a_silent_plant_bring_the_safe_action_in_time() {
     let cfg = env.config("c.toml", "realtime", "");
     let report = env.path("controller.json");
     let controller = spawn_controller(&cfg, &report, true);
-    let mut plant = PlantPorts::open(&names(&env), "test-plant").unwrap();
+    let mut plant = PlantPorts::open(&names(&env), "test-plant", 2).unwrap();
     let mut observer = TorqueObserver::open(&names(&env), "test-observer", 4096).unwrap();
     let period = Duration::from_millis(1);
     // A few good periods, then a state 10 ms old, then good again.
@@ -380,7 +380,7 @@ fn realtime_stale_states_and_a_silent_plant_bring_the_safe_action_in_time() {
     let delay_ms = (first_safe.publish_time_ns - silent_since) as f64 / 1e6;
     println!("controller safe action {delay_ms:.2} ms after the plant went silent");
     assert!(delay_ms <= 6.0, "safe action only after {delay_ms} ms");
-    assert_eq!(first_safe.tau_nm, [0.0, 0.0]);
+    assert_eq!(first_safe.torques::<2>(), [0.0, 0.0]);
     controller.signal(libc::SIGINT);
     assert_success("controller", &controller.wait(Duration::from_secs(10)));
     let r = read_json(&report);

@@ -101,10 +101,10 @@ impl TorqueWatcher {
             let mut torques = Vec::new();
             while !flag.load(Ordering::SeqCst) {
                 observer
-                    .wait_drain(Duration::from_millis(5), |c| torques.push(c.tau_nm))
+                    .wait_drain(Duration::from_millis(5), |c| torques.push(c.torques::<2>()))
                     .unwrap();
             }
-            observer.drain(|c| torques.push(c.tau_nm)).unwrap();
+            observer.drain(|c| torques.push(c.torques::<2>())).unwrap();
             torques
         });
         ready_rx.recv().unwrap();

@@ -289,7 +289,7 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
                 (-2.0 * st.qd_rad_s[0]).clamp(-4.0, 4.0),
                 (-st.qd_rad_s[1]).clamp(-2.0, 2.0),
             ];
-            assert_eq!(c.tau_nm, expected, "{c:?} answering {st:?}");
+            assert_eq!(c.torques::<2>(), expected, "{c:?} answering {st:?}");
             braked += 1;
         }
     }
@@ -509,7 +509,7 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
             None
         };
         if let Some(g) = expected {
-            assert_eq!(t.gains, g, "state {s}");
+            assert_eq!(t.scara_gains(), g, "state {s}");
         }
     }
     let reconfigured: Vec<u64> = tele

@@ -64,9 +64,9 @@ fn the_paper_scenario_resolves_to_its_known_values() {
     let w = &r["wire"];
     assert_eq!(w["layout_version"], 1);
     let m = &w["messages"];
-    assert_eq!(m["joint_state"]["type_name"], "pointwise_JointState_v1");
+    assert_eq!(m["joint_state"]["type_name"], "pointwise_JointState_v2");
     assert_eq!(m["joint_state"]["size_bytes"], 64);
-    assert_eq!(m["torque_cmd"]["type_name"], "pointwise_TorqueCommand_v1");
+    assert_eq!(m["torque_cmd"]["type_name"], "pointwise_TorqueCommand_v2");
     assert_eq!(m["torque_cmd"]["size_bytes"], 56);
     assert_eq!(m["telemetry"]["size_bytes"], 224);
     assert_eq!(w["pubsub"]["joint_state"]["history_size"], 1);

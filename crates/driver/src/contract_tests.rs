@@ -9,7 +9,7 @@ use crate::ipc::services::{
 };
 use crate::ipc::{
     status, ControlRequest, ControlResponse, JointState, Message, Telemetry, TorqueCommand,
-    LAYOUT_VERSION,
+    LAYOUT_VERSION, MAX_JOINTS, MAX_TASK_DIMENSION,
 };
 
 const DOC: &str = include_str!("../../../docs/driver.md");
@@ -76,8 +76,8 @@ fn type_size(ty: &str) -> usize {
     match ty {
         "u32" => 4,
         "u64" | "i64" | "f64" => 8,
-        "f64[2]" => 16,
-        "f64[4]" => 32,
+        "f64[3]" => 24,
+        "f64[8]" => 64,
         "u8[32]" => 32,
         "u8[64]" => 64,
         "u8[128]" => 128,
@@ -135,6 +135,8 @@ fn the_joint_state_table_matches_the_struct() {
             sequence,
             plant_time_ns,
             publish_time_ns,
+            joint_count,
+            reserved,
             q_rad,
             qd_rad_s
         }),
@@ -154,6 +156,8 @@ fn the_torque_command_table_matches_the_struct() {
             state_sequence,
             state_publish_time_ns,
             publish_time_ns,
+            joint_count,
+            reserved,
             tau_nm
         }),
     );
@@ -171,13 +175,17 @@ fn the_telemetry_table_matches_the_struct() {
             sequence,
             state_sequence,
             time_s,
+            joint_count,
+            task_dimension,
             desired_tip_m,
             actual_tip_m,
             error_m,
+            task_error,
             q_rad,
             qd_rad_s,
             tau_nm,
-            gains,
+            kv_per_s,
+            kp_per_s2,
             qp_iterations,
             qp_status,
             active_bounds,
@@ -254,8 +262,10 @@ fn the_service_settings_tables_match_the_code() {
         .map(cells)
         .expect("max_nodes in the event table");
     assert_eq!(event_nodes[1..], [e.max_nodes.to_string()]);
-    assert!(DOC.contains("`layout_version` | u32 | – | 1 |"));
-    assert_eq!(LAYOUT_VERSION, 1);
+    assert!(DOC.contains("`layout_version` | u32 | – | 2 |"));
+    assert_eq!(LAYOUT_VERSION, 2);
+    assert!(DOC.contains(&format!("`MAX_JOINTS` = {MAX_JOINTS}")));
+    assert!(DOC.contains(&format!("`MAX_TASK_DIMENSION` = {MAX_TASK_DIMENSION}")));
 }
 
 #[test]
@@ -469,4 +479,18 @@ fn the_plant_report_table_lists_exactly_the_report_keys() {
             "the percentiles key {key} is not documented"
         );
     }
+}
+
+/// The refusal the document describes is the one the code makes: a
+/// message for another joint count, or with a non-zero unused entry.
+#[test]
+fn the_documented_joint_count_refusal_is_the_codes() {
+    let s = JointState::new(0, 0, [0.0; 7], [0.0; 7]);
+    assert!(s.check(Some(7)).is_ok());
+    let err = s.check(Some(2)).unwrap_err().to_string();
+    assert!(DOC.contains(&format!("`{err}`")), "docs/driver.md lacks {err:?}");
+    let mut c = TorqueCommand::default();
+    c.tau_nm[2] = 1.0;
+    let err = c.check(Some(2)).unwrap_err().to_string();
+    assert!(DOC.contains(&format!("`{err}`")), "docs/driver.md lacks {err:?}");
 }

@@ -46,12 +46,12 @@ fn feed(rec: &mut Recording, from: u64, to: u64) {
         let mut s = JointState::new(k, k * 1_000_000, [0.1, 0.2], [0.0, 0.0]);
         s.publish_time_ns = 1000 + k;
         rec.joint_state(&s, 2000 + 10 * k).unwrap();
-        let mut c = TorqueCommand::new(k + 1, 0, &s, BoundedTorque::ZERO);
-        c.tau_nm = [k as f64 * 0.001, -0.5];
+        let mut c = TorqueCommand::scara(k + 1, 0, &s, BoundedTorque::ZERO);
+        c.tau_nm = pointwise_driver::ipc::messages::padded([k as f64 * 0.001, -0.5]);
         c.publish_time_ns = 1500 + k;
         rec.torque_command(&c, 2001 + 10 * k).unwrap();
         let mut t = Telemetry::new(k + 1, k, k as f64 * 1e-3);
-        t.actual_tip_m = [0.48, 0.13 + k as f64 * 1e-4];
+        t.actual_tip_m = [0.48, 0.13 + k as f64 * 1e-4, 0.0];
         t.publish_time_ns = 1700 + k;
         rec.telemetry(&t, 2002 + 10 * k).unwrap();
     }
@@ -308,7 +308,7 @@ fn lockstep_commands_take_the_time_of_the_state_they_answer_even_drained_late() 
         rec.joint_state(s, arrived).unwrap();
     }
     for (k, s) in states.iter().enumerate() {
-        let c = TorqueCommand::new(k as u64 + 1, 0, s, BoundedTorque::ZERO);
+        let c = TorqueCommand::scara(k as u64 + 1, 0, s, BoundedTorque::ZERO);
         rec.torque_command(&c, arrived + 5).unwrap();
     }
     rec.finish().unwrap();

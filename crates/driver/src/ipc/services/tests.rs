@@ -42,11 +42,11 @@ impl Fixture {
     }
 
     fn plant(&self) -> PlantPorts {
-        PlantPorts::open(&self.names, &self.node("plant")).expect("open plant ports")
+        PlantPorts::open(&self.names, &self.node("plant"), 2).expect("open plant ports")
     }
 
     fn controller(&self) -> ControllerPorts {
-        ControllerPorts::open(&self.names, &self.node("controller")).expect("open controller ports")
+        ControllerPorts::open(&self.names, &self.node("controller"), 2).expect("open controller ports")
     }
 
     /// Asserts that no service under this prefix and no node of this test exist.
@@ -99,8 +99,8 @@ fn state(seq: u64) -> JointState {
 }
 
 fn command(seq: u64, answering: &JointState) -> TorqueCommand {
-    let mut c = TorqueCommand::new(seq, mode::ACTIVE, answering, BoundedTorque::ZERO);
-    c.tau_nm = [seq as f64, -(seq as f64)];
+    let mut c = TorqueCommand::scara(seq, mode::ACTIVE, answering, BoundedTorque::ZERO);
+    c.tau_nm = crate::ipc::messages::padded([seq as f64, -(seq as f64)]);
     c.publish_time_ns = monotonic_ns();
     c
 }

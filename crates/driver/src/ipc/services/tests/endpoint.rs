@@ -4,7 +4,8 @@
 use std::time::{Duration, Instant};
 
 use super::*;
-use crate::ipc::messages::{LayoutMismatch, Telemetry, LAYOUT_VERSION};
+use crate::ipc::messages::{LayoutMismatch, Refusal, ShapeMismatch, Telemetry, LAYOUT_VERSION};
+use crate::ipc::monotonic_ns;
 
 #[test]
 fn joint_state_and_torque_round_trip() {
@@ -86,7 +87,7 @@ fn wait_state_times_out_then_wakes_on_publish() {
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
         let plant_thread = std::thread::spawn(move || {
-            let mut plant = PlantPorts::open(&names, &node).expect("plant");
+            let mut plant = PlantPorts::open(&names, &node, 2).expect("plant");
             ready_tx.send(()).expect("signal ready");
             std::thread::sleep(Duration::from_millis(100));
             plant.publish_state(&state(42)).expect("publish");
@@ -179,16 +180,42 @@ fn foreign_layout_is_refused() {
         let refusal = ctrl.last_refused().expect("the refusal is kept");
         assert_eq!(
             refusal,
-            LayoutMismatch {
-                message: "pointwise_JointState_v1",
+            Refusal::Layout(LayoutMismatch {
+                message: "pointwise_JointState_v2",
                 found: 7,
                 expected: LAYOUT_VERSION,
-            }
+            })
         );
         assert_eq!(
             refusal.to_string(),
-            "message layout version 7, this build speaks 1"
+            "message layout version 7, this build speaks 2"
         );
+
+        // Another arm's state (3 joints for a 2-joint controller) and a
+        // state with a non-zero entry past its count: refused and counted
+        // the same way.
+        let mut three = JointState::new(3, 0, [0.1, 0.2, 0.3], [0.0; 3]);
+        three.publish_time_ns = monotonic_ns();
+        plant.publish_state(&three).expect("publish 3 joints");
+        assert_eq!(ctrl.latest_state().expect("no error"), None);
+        assert_eq!(ctrl.refused_messages(), 2);
+        assert_eq!(
+            ctrl.last_refused(),
+            Some(Refusal::Shape(ShapeMismatch::JointCount {
+                message: "pointwise_JointState_v2",
+                found: 3,
+                expected: Some(2),
+            }))
+        );
+        let mut stray = state(3);
+        stray.qd_rad_s[5] = 1.0;
+        plant.publish_state(&stray).expect("publish stray entry");
+        assert_eq!(ctrl.latest_state().expect("no error"), None);
+        assert_eq!(ctrl.refused_messages(), 3);
+        assert!(matches!(
+            ctrl.last_refused(),
+            Some(Refusal::Shape(ShapeMismatch::UnusedEntry { field: "qd_rad_s", index: 5, .. }))
+        ));
 
         // The refused message is consumed; good messages flow again.
         let good = state(2);
@@ -207,7 +234,10 @@ fn foreign_layout_is_refused() {
             "the foreign command is skipped, the good one after it taken"
         );
         assert_eq!(plant.refused_messages(), 1);
-        assert_eq!(plant.last_refused().map(|m| m.found), Some(0));
+        assert_eq!(
+            plant.last_refused().and_then(|r| r.layout()).map(|m| m.found),
+            Some(0)
+        );
     }
     fx.assert_no_leftovers();
 }

@@ -15,13 +15,12 @@ fn second_controller_fails_with_torque_service_owned() {
     let tag = unique_tag("owned");
     let names = ServiceNames::new("", &tag);
     {
-        let mut plant = PlantPorts::open(&names, &format!("{tag}_plant")).expect("plant");
+        let mut plant = PlantPorts::open(&names, &format!("{tag}_plant"), 2).expect("plant");
         let mut first =
-            ControllerPorts::open(&names, &format!("{tag}_ctrl1")).expect("first controller");
+            ControllerPorts::open(&names, &format!("{tag}_ctrl1"), 2).expect("first controller");
 
-        let err = ControllerPorts::open(&names, &format!("{tag}_ctrl2"))
-            .err()
-            .expect("second controller must fail");
+        let err = ControllerPorts::open(&names, &format!("{tag}_ctrl2"), 2)
+            .err().expect("second controller must fail");
         assert!(
             matches!(&err, SetupError::TorqueServiceOwned { service } if **service == names.torque_cmd),
             "{err:?}"
@@ -57,9 +56,8 @@ fn second_plant_fails_with_state_service_owned() {
     let fx = Fixture::new("plant_owned");
     {
         let mut first = fx.plant();
-        let err = PlantPorts::open(&fx.names, &fx.node("plant2"))
-            .err()
-            .expect("second plant must fail");
+        let err = PlantPorts::open(&fx.names, &fx.node("plant2"), 2)
+            .err().expect("second plant must fail");
         assert!(
             matches!(err, SetupError::StateServiceOwned { .. }),
             "{err:?}"
@@ -98,9 +96,8 @@ fn service_with_foreign_settings_is_refused() {
             .enable_safe_overflow(s.enable_safe_overflow)
             .open_or_create()
             .expect("foreign service");
-        let err = ControllerPorts::open(&fx.names, &fx.node("controller"))
-            .err()
-            .expect("foreign settings must be refused");
+        let err = ControllerPorts::open(&fx.names, &fx.node("controller"), 2)
+            .err().expect("foreign settings must be refused");
         assert!(
             matches!(&err, SetupError::SettingsMismatch { service, .. } if **service == fx.names.torque_cmd),
             "{err:?}"
@@ -133,9 +130,8 @@ fn observer_buffer_is_validated() {
 fn invalid_names_are_typed_errors() {
     let long = "x".repeat(300);
     let fx = Fixture::new("names");
-    let err = PlantPorts::open(&ServiceNames::new(&fx.prefix, &long), &fx.node("plant"))
-        .err()
-        .expect("too long service name");
+    let err = PlantPorts::open(&ServiceNames::new(&fx.prefix, &long), &fx.node("plant"), 2)
+        .err().expect("too long service name");
     assert!(
         matches!(err, SetupError::InvalidServiceName { .. }),
         "{err:?}"
@@ -160,7 +156,7 @@ fn dead_node_helper() {
         return;
     };
     let names = ServiceNames::new(&format!("{tag}/"), "arm");
-    let mut plant = PlantPorts::open(&names, &format!("{tag}_plant")).expect("plant");
+    let mut plant = PlantPorts::open(&names, &format!("{tag}_plant"), 2).expect("plant");
     plant.publish_state(&state(1)).expect("publish");
     // Die without running destructors: the node and its services go stale.
     std::process::exit(0);
