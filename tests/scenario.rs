@@ -62,13 +62,15 @@ fn the_paper_scenario_resolves_to_its_known_values() {
     assert_eq!(sv["telemetry"], "pointwise/scara/telemetry");
 
     let w = &r["wire"];
-    assert_eq!(w["layout_version"], 1);
+    assert_eq!(w["layout_version"], 2);
+    assert_eq!(w["joints"], 2);
+    assert_eq!(w["max_joints"], 8);
     let m = &w["messages"];
     assert_eq!(m["joint_state"]["type_name"], "pointwise_JointState_v2");
-    assert_eq!(m["joint_state"]["size_bytes"], 64);
+    assert_eq!(m["joint_state"]["size_bytes"], 168);
     assert_eq!(m["torque_cmd"]["type_name"], "pointwise_TorqueCommand_v2");
-    assert_eq!(m["torque_cmd"]["size_bytes"], 56);
-    assert_eq!(m["telemetry"]["size_bytes"], 224);
+    assert_eq!(m["torque_cmd"]["size_bytes"], 112);
+    assert_eq!(m["telemetry"]["size_bytes"], 560);
     assert_eq!(w["pubsub"]["joint_state"]["history_size"], 1);
     assert_eq!(w["pubsub"]["torque_cmd"]["history_size"], 0);
     assert_eq!(w["event"]["max_listeners"], 8);

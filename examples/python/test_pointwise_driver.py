@@ -109,7 +109,7 @@ class ScenarioTest(unittest.TestCase):
     def test_another_wire_or_schema_is_refused(self):
         doc = load_scenario(None, None).raw
         other = copy.deepcopy(doc)
-        other["wire"]["messages"]["torque_cmd"]["type_name"] = "pointwise_TorqueCommand_v2"
+        other["wire"]["messages"]["torque_cmd"]["type_name"] = "pointwise_TorqueCommand_v3"
         with self.assertRaisesRegex(DriverError, "torque_cmd"):
             Scenario.from_json(other)
         other = copy.deepcopy(doc)
@@ -145,8 +145,9 @@ class RecordingArm(Arm):
 class AnsweringPorts:
     """In-memory ports: every published state is answered at once with `tau(k)`."""
 
-    def __init__(self, tau):
+    def __init__(self, tau, joint_count=lambda k: 2):
         self.tau = tau
+        self.joint_count = joint_count
         self.published = []
         self.queue = []
 
@@ -156,6 +157,7 @@ class AnsweringPorts:
         cmd.layout_version = messages.LAYOUT_VERSION
         cmd.state_sequence = msg.sequence
         cmd.state_publish_time_ns = msg.publish_time_ns
+        cmd.joint_count = self.joint_count(msg.sequence)
         cmd.tau_nm[0], cmd.tau_nm[1] = self.tau(msg.sequence)
         self.queue.append(cmd)
 
@@ -187,6 +189,34 @@ class RunnerTest(unittest.TestCase):
         self.assertIn((4.0, -1.0), arm.written)
         self.assertIn((0.0, 0.0), arm.written)
         self.assertTrue(all(abs(a) <= 4.0 and abs(b) <= 2.0 for a, b in arm.written))
+
+    def test_a_command_for_another_joint_count_or_with_stray_entries_is_refused(self):
+        s = scenario_from("", clock="lockstep")
+        self.assertEqual(s.joints, 2)
+        arm = RecordingArm(s)
+        ports = AnsweringPorts(lambda k: (0.0, 0.0))
+        report = Report(clock=s.clock)
+        runner = Runner(arm, ports, s, report, StopFlag())
+        runner.publish(0)
+        self.assertEqual((runner.last.joint_count, runner.last.q_rad[2]), (2, 0.0))
+        ports.drain_torque()
+        for count, stray in ((7, 0.0), (2, math.nan), (2, 1.0)):
+            cmd = TorqueCommand()
+            cmd.layout_version = messages.LAYOUT_VERSION
+            cmd.joint_count = count
+            cmd.tau_nm[0], cmd.tau_nm[1], cmd.tau_nm[5] = 1.0, 1.0, stray
+            self.assertIsNotNone(messages.command_refusal(cmd, 2))
+            runner.accept(cmd, 0)
+        self.assertEqual(report.refused_messages, 3)
+        self.assertEqual(arm.written, [], "a refused command is never applied")
+        self.assertIsNone(runner.held)
+        self.assertEqual(
+            messages.command_refusal(cmd, 2), "unused entry tau_nm[5] is not 0.0"
+        )
+        cmd.tau_nm[5] = 0.0
+        self.assertIsNone(messages.command_refusal(cmd, 2))
+        cmd.joint_count = 7
+        self.assertEqual(messages.command_refusal(cmd, 2), "message for 7 joints, this arm has 2")
 
     def test_lockstep_refuses_an_arm_that_is_not_simulated(self):
         s = scenario_from("", clock="lockstep")

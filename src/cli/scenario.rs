@@ -15,7 +15,9 @@ use pointwise::ipc::services::{
     event_settings, joint_state_settings, telemetry_settings, torque_settings, EventSettings,
     PubSubSettings,
 };
-use pointwise::ipc::{Message, ServiceNames, Telemetry, TorqueCommand, JOINTS, LAYOUT_VERSION};
+use pointwise::ipc::{
+    Message, ServiceNames, Telemetry, TorqueCommand, JOINTS, LAYOUT_VERSION, MAX_JOINTS,
+};
 use pointwise::model::{Elbow, ScaraParams};
 use pointwise::path::Path;
 use serde::Serialize;
@@ -105,7 +107,10 @@ struct Services {
 #[derive(Debug, Serialize)]
 struct Wire {
     layout_version: u32,
+    /// The arm's joints: every message's `joint_count`.
     joints: usize,
+    /// Entries of every joint array on the wire.
+    max_joints: usize,
     messages: Messages,
     pubsub: PubSub,
     event: EventOut,
@@ -263,6 +268,7 @@ impl<'a> Resolved<'a> {
             wire: Wire {
                 layout_version: LAYOUT_VERSION,
                 joints: JOINTS,
+                max_joints: MAX_JOINTS,
                 messages: Messages {
                     joint_state: MessageOut::of::<pointwise::ipc::JointState>(),
                     torque_cmd: MessageOut::of::<TorqueCommand>(),

@@ -78,11 +78,12 @@ def run_driver(
         return 1
     finally:
         try:
-            arm.write_torque((0.0, 0.0))
+            arm.write_torque((0.0,) * s.joints)
             arm.disable()
         except Exception as e:
             print(f"{program}: error while stopping: {type(e).__name__}: {e}", file=sys.stderr)
     report.watchdog_tripped_at_end = runner.watchdog.tripped
+    report.refused_messages += ports.refused
     if args.report is not None:
         args.report.write_text(json.dumps(report.to_json(), indent=2) + "\n")
     print(

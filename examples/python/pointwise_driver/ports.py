@@ -133,6 +133,7 @@ class DriverPorts:
             cmd = TorqueCommand.from_buffer_copy(sample.payload().contents)
             sample.delete()
             if cmd.layout_version == LAYOUT_VERSION:
+                # The joint count is the runner's check (it knows the arm).
                 out.append(cmd)
             else:
                 self.refused += 1

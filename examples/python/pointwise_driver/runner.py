@@ -21,13 +21,13 @@ from .errors import DriverError
 from .messages import (
     FAULT_SENSOR,
     FAULT_WATCHDOG,
-    JOINTS,
     LAYOUT_VERSION,
     LOCKSTEP,
     SATURATED_COMMAND,
     STALE_COMMAND,
     JointState,
     TorqueCommand,
+    command_refusal,
 )
 from .scenario import Scenario
 
@@ -45,9 +45,9 @@ MIN_SPIN_S = 200e-6
 class ArmState(NamedTuple):
     """One reading of the arm."""
 
-    #: Joint angles q1, q2 (rad).
+    #: Joint positions q1..qN (rad), N = the scenario's `joints`.
     q_rad: tuple
-    #: Joint rates q̇1, q̇2 (rad/s).
+    #: Joint rates q̇1..q̇N (rad/s).
     qd_rad_s: tuple
     #: The device's own timestamp of the reading (ns); simulated time k·T in a simulator.
     time_ns: int
@@ -98,9 +98,10 @@ def monotonic_ns() -> int:
 
 def bound(tau, torque_max_nm) -> tuple:
     """Each component clipped to ±torque_max_nm; zero torque if any is non-finite."""
-    if not all(math.isfinite(t) for t in tau):
-        return (0.0,) * JOINTS
-    return tuple(min(max(tau[i], -torque_max_nm[i]), torque_max_nm[i]) for i in range(JOINTS))
+    n = len(torque_max_nm)
+    if not all(math.isfinite(tau[i]) for i in range(n)):
+        return (0.0,) * n
+    return tuple(min(max(tau[i], -torque_max_nm[i]), torque_max_nm[i]) for i in range(n))
 
 
 class Watchdog:
@@ -165,6 +166,8 @@ class Report:
     periods_without_command: int = 0
     out_of_bounds_commands: int = 0
     unmatched_commands: int = 0
+    #: Commands dropped for another layout version or joint count (or stray entries).
+    refused_messages: int = 0
     watchdog_trips: int = 0
     watchdog_periods: int = 0
     watchdog_recoveries: int = 0
@@ -209,7 +212,9 @@ class Runner:
         self.watchdog = Watchdog(s.command_timeout_periods, s.recovery)
         self.held: TorqueCommand | None = None
         self.last: JointState | None = None
-        self.qd = (0.0,) * JOINTS
+        #: N, the arm's joints: every state says so, commands for another N are refused.
+        self.n = s.joints
+        self.qd = (0.0,) * self.n
         self.saturated = False
         self.last_fresh_ns = monotonic_ns()
 
@@ -221,9 +226,9 @@ class Runner:
     def safe_torque(self) -> tuple:
         """The watchdog's safe action: zero, or the damping brake −D q̇ clipped."""
         if self.s.safe_action == "zero-torque":
-            return (0.0,) * JOINTS
+            return (0.0,) * self.n
         d = self.s.damping_nm_s_rad
-        return self.bound([-d[i] * self.qd[i] for i in range(JOINTS)])
+        return self.bound([-d[i] * self.qd[i] for i in range(self.n)])
 
     # -- messages ---------------------------------------------------------------
     def publish(self, k: int) -> None:
@@ -234,7 +239,8 @@ class Runner:
         msg.layout_version = LAYOUT_VERSION
         msg.sequence = k
         msg.plant_time_ns = t_ns
-        for i in range(JOINTS):
+        msg.joint_count = self.n
+        for i in range(self.n):
             msg.q_rad[i] = q[i]
             msg.qd_rad_s[i] = qd[i]
         flags = self.arm.status_flags()
@@ -267,6 +273,9 @@ class Runner:
     def accept(self, cmd: TorqueCommand, arrival_ns: int) -> None:
         """Takes in one command; applies it at once when it answers the last state."""
         last = self.last
+        if command_refusal(cmd, self.n) is not None:
+            self.report.refused_messages += 1
+            return
         if last is None or cmd.state_sequence > last.sequence:
             self.report.unmatched_commands += 1
             return
@@ -274,7 +283,7 @@ class Runner:
             self.report.rtt.append(arrival_ns - last.publish_time_ns)
         if self.watchdog.fresh(last.sequence, cmd.state_sequence):
             self.last_fresh_ns = arrival_ns
-        tau = tuple(cmd.tau_nm[i] for i in range(JOINTS))
+        tau = tuple(cmd.tau_nm[i] for i in range(self.n))
         if self.bound(tau) != tau:
             self.report.out_of_bounds_commands += 1
             self.saturated = True
@@ -331,7 +340,7 @@ class Runner:
         else:
             if verdict == Watchdog.RECOVERED:
                 self.report.watchdog_recoveries += 1
-            tau = (0.0,) * JOINTS if self.held is None else self.bound(tuple(self.held.tau_nm))
+            tau = (0.0,) * self.n if self.held is None else self.bound(tuple(self.held.tau_nm))
         self.arm.write_torque(tau)
         if verdict == Watchdog.TRIPPED:
             self.report.watchdog_trips += 1

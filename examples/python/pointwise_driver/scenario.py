@@ -62,6 +62,8 @@ class Scenario:
     control_period_s: float
     plant_step_s: float
     substeps: int
+    #: Joints of the arm (the scenario's model's); every message carries this joint_count.
+    joints: int
     #: N: states k = 0..N are published, N periods integrated.
     steps: int
     torque_max_nm: tuple
@@ -102,6 +104,7 @@ class Scenario:
                 control_period_s=float(timing["control_period_s"]),
                 plant_step_s=float(timing["plant_step_s"]),
                 substeps=int(timing["substeps"]),
+                joints=int(doc["wire"]["joints"]),
                 steps=int(timing["steps"]),
                 torque_max_nm=tuple(float(v) for v in doc["limits"]["torque_max_nm"]),
                 command_timeout_periods=int(safety["command_timeout_periods"]),
