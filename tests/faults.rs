@@ -206,7 +206,8 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
         "lockstep",
         &format!("{NO_FIFO}[timing]\nduration_s = 0.01\n"),
     );
-    // The controller meets a JointState of layout version 2, then good ones.
+    // The controller meets a JointState of layout version 1, one of another
+    // arm (3 joints), then good ones.
     let report = env.path("controller.json");
     let controller = spawn_controller(&cfg, &report, true);
     let mut plant = PlantPorts::open(&names(&env), "test-plant", 2).unwrap();
@@ -214,9 +215,12 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
         assert!(!safe(&exchange(&mut plant, k, Q0, [0.0; 2], 0)));
     }
     let mut foreign = JointState::new(3, 3_000_000, Q0, [0.0; 2]);
-    foreign.layout_version = 2;
+    foreign.layout_version = 1;
     foreign.publish_time_ns = monotonic_ns();
     plant.publish_state(&foreign).unwrap();
+    let mut other_arm = JointState::new(3, 3_000_000, [Q0[0], Q0[1], 0.0], [0.0; 3]);
+    other_arm.publish_time_ns = monotonic_ns();
+    plant.publish_state(&other_arm).unwrap();
     std::thread::sleep(Duration::from_millis(50));
     let mut answered_foreign = false;
     plant
@@ -232,7 +236,7 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
     controller.signal(libc::SIGINT);
     assert_success("controller", &controller.wait(Duration::from_secs(10)));
     let r = read_json(&report);
-    assert_eq!(r["refused_messages"], 1, "{r}");
+    assert_eq!(r["refused_messages"], 2, "{r}");
     drop(plant);
 
     // plant-sim meets a TorqueCommand of layout version 0, then good ones.
@@ -255,6 +259,13 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
             bad.layout_version = 0;
             bad.tau_nm = pointwise::ipc::messages::padded([3.0, -1.0]);
             ctrl.publish_torque(&bad).unwrap();
+            // A command for a 7-joint arm: refused as well, never applied.
+            let mut wide = bad;
+            wide.layout_version = pointwise::ipc::LAYOUT_VERSION;
+            wide.joint_count = 7;
+            wide.tau_nm = [100.0; 8];
+            wide.tau_nm[7] = 0.0;
+            ctrl.publish_torque(&wide).unwrap();
             seq = 10;
         }
         seq += 1;
@@ -264,7 +275,8 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
     }
     assert_success("plant-sim", &plant_sim.wait(Duration::from_secs(10)));
     let r = read_json(&plant_report);
-    assert_eq!(r["refused_messages"], 1, "{r}");
+    assert_eq!(r["refused_messages"], 2, "{r}");
+    assert_eq!(r["out_of_bounds_commands"], 0, "the wide command was never bounded: {r}");
     assert_eq!(r["stop_reason"], "end-of-path", "{r}");
     assert_eq!(r["states_published"], 11, "{r}");
 }
