@@ -119,7 +119,11 @@ fn bad_states_are_answered_with_the_safe_action_and_control_resumes() {
         );
         if must_be_safe && qd[0].is_finite() && qd[1].abs() < 20.0 && q[0].is_finite() {
             // Damping brake on a finite rate: -D qd, clipped.
-            assert_eq!(c.torques::<2>(), [-0.5 * qd[0], -0.2 * qd[1]], "state {seq}");
+            assert_eq!(
+                c.torques::<2>(),
+                [-0.5 * qd[0], -0.2 * qd[1]],
+                "state {seq}"
+            );
         }
         answers.push(c);
     }
@@ -242,7 +246,8 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
     // plant-sim meets a TorqueCommand of layout version 0, then good ones.
     let plant_report = env.path("plant.json");
     let plant_sim = spawn_plant(&cfg, Some(&plant_report));
-    let mut ctrl = pointwise::ipc::ControllerPorts::open(&names(&env), "test-controller", 2).unwrap();
+    let mut ctrl =
+        pointwise::ipc::ControllerPorts::open(&names(&env), "test-controller", 2).unwrap();
     let mut seq = 0;
     let mut answered = 0u64;
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -276,7 +281,10 @@ fn a_foreign_layout_is_dropped_and_counted_and_both_daemons_keep_running() {
     assert_success("plant-sim", &plant_sim.wait(Duration::from_secs(10)));
     let r = read_json(&plant_report);
     assert_eq!(r["refused_messages"], 2, "{r}");
-    assert_eq!(r["out_of_bounds_commands"], 0, "the wide command was never bounded: {r}");
+    assert_eq!(
+        r["out_of_bounds_commands"], 0,
+        "the wide command was never bounded: {r}"
+    );
     assert_eq!(r["stop_reason"], "end-of-path", "{r}");
     assert_eq!(r["states_published"], 11, "{r}");
 }
@@ -308,7 +316,10 @@ fn explicit_reset_latches_the_safe_action_until_restart() {
     let coasting = |k: u64| [Q0[0] + 0.01 * k as f64, Q0[1]];
     for k in 2..20 {
         let c = exchange(&mut plant, k, coasting(k), [0.0; 2], 0);
-        assert!(safe(&c) && c.torques::<2>() == [0.0, 0.0], "state {k}: {c:?}");
+        assert!(
+            safe(&c) && c.torques::<2>() == [0.0, 0.0],
+            "state {k}: {c:?}"
+        );
     }
     // Telemetry describes each measured state, not the last controlled one.
     let model = pointwise::model::Scara::new(pointwise::model::ScaraParams::PAPER).unwrap();

@@ -151,7 +151,11 @@ fn a_lone_plant_publishes_its_state_at_rest_and_stops_on_sigint() {
         assert_eq!(s.sequence, 0, "the clock started without a controller");
         assert_eq!(s.plant_time_ns, 0);
         assert_eq!(s.status_flags & status::FAULT_MASK, 0);
-        assert_eq!(s.positions::<2>(), Q0, "the arm is not at the scenario's start");
+        assert_eq!(
+            s.positions::<2>(),
+            Q0,
+            "the arm is not at the scenario's start"
+        );
         assert_eq!(s.velocities::<2>(), [0.0, 0.0]);
     }
     for pair in states.windows(2) {

@@ -45,12 +45,12 @@ use crate::control::safety::{safe_arm_torque, StateFault, StateGate, StateLimits
 use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
 use crate::control::Controller;
 use crate::ipc::{
-    fault, messages::padded, mode, monotonic_ns, status, ControllerPorts, JointState,
-    ServiceNames, Telemetry, TorqueCommand, JOINTS,
+    fault, messages::padded, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames,
+    Telemetry, TorqueCommand, JOINTS,
 };
 use crate::law::{Fallback, TorqueLimits};
-use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
+use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use std::sync::Arc;
 use std::time::Duration;
 

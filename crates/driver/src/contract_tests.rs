@@ -488,9 +488,15 @@ fn the_documented_joint_count_refusal_is_the_codes() {
     let s = JointState::new(0, 0, [0.0; 2], [0.0; 2]);
     assert!(s.check(Some(2)).is_ok());
     let err = s.check(Some(7)).unwrap_err().to_string();
-    assert!(DOC.contains(&format!("`{err}`")), "docs/driver.md lacks {err:?}");
+    assert!(
+        DOC.contains(&format!("`{err}`")),
+        "docs/driver.md lacks {err:?}"
+    );
     let mut c = TorqueCommand::default();
     c.tau_nm[2] = 1.0;
     let err = c.check(Some(2)).unwrap_err().to_string();
-    assert!(DOC.contains(&format!("`{err}`")), "docs/driver.md lacks {err:?}");
+    assert!(
+        DOC.contains(&format!("`{err}`")),
+        "docs/driver.md lacks {err:?}"
+    );
 }

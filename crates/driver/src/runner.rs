@@ -105,7 +105,10 @@ impl fmt::Display for DriverError {
                 write!(f, "control period {p} s must be a finite number > 0")
             }
             Self::JointCount(n) => {
-                write!(f, "an arm of {n} joints: the wire carries 1 to {MAX_JOINTS}")
+                write!(
+                    f,
+                    "an arm of {n} joints: the wire carries 1 to {MAX_JOINTS}"
+                )
             }
         }
     }

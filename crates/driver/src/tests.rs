@@ -151,14 +151,23 @@ fn a_seven_joint_runner_refuses_commands_for_another_joint_count() {
     let commands = [(big, 7), (big, 2), (stray, 7), (big, 7)];
     let mut masked = big;
     masked[7] = 0.0;
-    let commands = commands.map(|(t, n)| if n == 7 && t[7] != 5.0 { (masked, n) } else { (t, n) });
+    let commands = commands.map(|(t, n)| {
+        if n == 7 && t[7] != 5.0 {
+            (masked, n)
+        } else {
+            (t, n)
+        }
+    });
     let (report, written) = drive::<7>("count7", limits, &commands);
     assert_eq!(report.refused_messages, 2, "{report:?}");
     assert_eq!(report.periods, 3);
     for tau in &written {
         assert!(inside(tau, &limits), "{tau:?}");
     }
-    assert!(written.contains(&limits), "a 7-joint command is clipped joint by joint");
+    assert!(
+        written.contains(&limits),
+        "a 7-joint command is clipped joint by joint"
+    );
 }
 
 proptest! {

@@ -51,7 +51,11 @@ impl JsonSchema for Real {
 /// The first `count` entries (at most all) of a wire array, as JSON reals:
 /// only the arm's joints (or the task's coordinates) are recorded.
 fn reals<const N: usize>(v: &[f64; N], count: u32) -> Vec<Real> {
-    v[..(count as usize).min(N)].iter().copied().map(Real).collect()
+    v[..(count as usize).min(N)]
+        .iter()
+        .copied()
+        .map(Real)
+        .collect()
 }
 
 /// Generates a table of named booleans decoded from a bit set: the struct,

@@ -462,8 +462,16 @@ impl Recording {
         let transforms = scene::frame_transforms(&self.view.arm, m.positions::<2>(), t);
         self.log(|c| &c.transforms, &transforms, t)?;
         let planar = |p: [f64; 3]| [p[0], p[1]];
-        self.log(|c| &c.tip_actual, &scene::tip_pose(planar(m.actual_tip_m), t), t)?;
-        self.log(|c| &c.tip_desired, &scene::tip_pose(planar(m.desired_tip_m), t), t)?;
+        self.log(
+            |c| &c.tip_actual,
+            &scene::tip_pose(planar(m.actual_tip_m), t),
+            t,
+        )?;
+        self.log(
+            |c| &c.tip_desired,
+            &scene::tip_pose(planar(m.desired_tip_m), t),
+            t,
+        )?;
         if self
             .last_scene_ns
             .is_none_or(|last| t.saturating_sub(last) >= SCENE_INTERVAL_NS)

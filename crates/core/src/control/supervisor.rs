@@ -211,7 +211,6 @@ impl<const N: usize> StateSupervisor<N> {
     pub fn clear_latch(&mut self) {
         self.latched = LatchedFaults::default();
     }
-
 }
 
 #[cfg(test)]

@@ -591,7 +591,12 @@ impl TorqueCommand {
 
     /// [`new`](Self::new) for the SCARA's 2-joint [`BoundedTorque`].
     pub fn scara(sequence: u64, mode_flags: u32, state: &JointState, tau: BoundedTorque) -> Self {
-        let mut c = Self::new(sequence, mode_flags, state, BoundedArmTorque::<JOINTS>::zero());
+        let mut c = Self::new(
+            sequence,
+            mode_flags,
+            state,
+            BoundedArmTorque::<JOINTS>::zero(),
+        );
         c.tau_nm = padded(tau.to_array());
         c
     }
@@ -784,7 +789,12 @@ impl Telemetry {
     /// Sets the planar SCARA's tip positions x, y (m) with z = 0 and its
     /// task error (the planar tip error x, y).
     #[inline]
-    pub const fn set_planar_tip(&mut self, desired_m: [f64; 2], actual_m: [f64; 2], error_m: [f64; 2]) {
+    pub const fn set_planar_tip(
+        &mut self,
+        desired_m: [f64; 2],
+        actual_m: [f64; 2],
+        error_m: [f64; 2],
+    ) {
         self.desired_tip_m = [desired_m[0], desired_m[1], 0.0];
         self.actual_tip_m = [actual_m[0], actual_m[1], 0.0];
         self.error_m = [error_m[0], error_m[1], 0.0];
@@ -1187,7 +1197,9 @@ mod tests {
         assert_eq!(s.q_rad[3..], [0.0; 5]);
         assert_eq!(s.qd_rad_s[3..], [0.0; 5]);
         let limits = pointwise_core::arm::ArmTorqueLimits::new([87.0; 7]).unwrap();
-        let tau = limits.bound(&[100.0, -1.0, 2.0, 3.0, 4.0, 5.0, -90.0].into()).0;
+        let tau = limits
+            .bound(&[100.0, -1.0, 2.0, 3.0, 4.0, 5.0, -90.0].into())
+            .0;
         let c = TorqueCommand::new(4, mode::ACTIVE, &s, tau);
         assert_eq!(c.joint_count, 7);
         assert_eq!(c.torques::<7>(), [87.0, -1.0, 2.0, 3.0, 4.0, 5.0, -87.0]);
@@ -1219,7 +1231,11 @@ mod tests {
         wide.joint_count = 9;
         assert!(matches!(
             wide.check(None),
-            Err(Refusal::Shape(ShapeMismatch::JointCount { found: 9, expected: None, .. }))
+            Err(Refusal::Shape(ShapeMismatch::JointCount {
+                found: 9,
+                expected: None,
+                ..
+            }))
         ));
         let mut c = TorqueCommand::default();
         c.tau_nm[2] = f64::NAN;
@@ -1237,7 +1253,11 @@ mod tests {
         t.kp_per_s2[5] = 1.0;
         assert!(matches!(
             t.check(None),
-            Err(Refusal::Shape(ShapeMismatch::UnusedEntry { field: "kp_per_s2", index: 5, .. }))
+            Err(Refusal::Shape(ShapeMismatch::UnusedEntry {
+                field: "kp_per_s2",
+                index: 5,
+                ..
+            }))
         ));
         t.kp_per_s2[5] = 0.0;
         t.task_dimension = 9;

@@ -46,7 +46,8 @@ impl Fixture {
     }
 
     fn controller(&self) -> ControllerPorts {
-        ControllerPorts::open(&self.names, &self.node("controller"), 2).expect("open controller ports")
+        ControllerPorts::open(&self.names, &self.node("controller"), 2)
+            .expect("open controller ports")
     }
 
     /// Asserts that no service under this prefix and no node of this test exist.

@@ -214,7 +214,11 @@ fn foreign_layout_is_refused() {
         assert_eq!(ctrl.refused_messages(), 3);
         assert!(matches!(
             ctrl.last_refused(),
-            Some(Refusal::Shape(ShapeMismatch::UnusedEntry { field: "qd_rad_s", index: 5, .. }))
+            Some(Refusal::Shape(ShapeMismatch::UnusedEntry {
+                field: "qd_rad_s",
+                index: 5,
+                ..
+            }))
         ));
 
         // The refused message is consumed; good messages flow again.
@@ -235,7 +239,10 @@ fn foreign_layout_is_refused() {
         );
         assert_eq!(plant.refused_messages(), 1);
         assert_eq!(
-            plant.last_refused().and_then(|r| r.layout()).map(|m| m.found),
+            plant
+                .last_refused()
+                .and_then(|r| r.layout())
+                .map(|m| m.found),
             Some(0)
         );
     }

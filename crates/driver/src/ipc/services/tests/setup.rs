@@ -20,7 +20,8 @@ fn second_controller_fails_with_torque_service_owned() {
             ControllerPorts::open(&names, &format!("{tag}_ctrl1"), 2).expect("first controller");
 
         let err = ControllerPorts::open(&names, &format!("{tag}_ctrl2"), 2)
-            .err().expect("second controller must fail");
+            .err()
+            .expect("second controller must fail");
         assert!(
             matches!(&err, SetupError::TorqueServiceOwned { service } if **service == names.torque_cmd),
             "{err:?}"
@@ -57,7 +58,8 @@ fn second_plant_fails_with_state_service_owned() {
     {
         let mut first = fx.plant();
         let err = PlantPorts::open(&fx.names, &fx.node("plant2"), 2)
-            .err().expect("second plant must fail");
+            .err()
+            .expect("second plant must fail");
         assert!(
             matches!(err, SetupError::StateServiceOwned { .. }),
             "{err:?}"
@@ -97,7 +99,8 @@ fn service_with_foreign_settings_is_refused() {
             .open_or_create()
             .expect("foreign service");
         let err = ControllerPorts::open(&fx.names, &fx.node("controller"), 2)
-            .err().expect("foreign settings must be refused");
+            .err()
+            .expect("foreign settings must be refused");
         assert!(
             matches!(&err, SetupError::SettingsMismatch { service, .. } if **service == fx.names.torque_cmd),
             "{err:?}"
@@ -131,7 +134,8 @@ fn invalid_names_are_typed_errors() {
     let long = "x".repeat(300);
     let fx = Fixture::new("names");
     let err = PlantPorts::open(&ServiceNames::new(&fx.prefix, &long), &fx.node("plant"), 2)
-        .err().expect("too long service name");
+        .err()
+        .expect("too long service name");
     assert!(
         matches!(err, SetupError::InvalidServiceName { .. }),
         "{err:?}"
