@@ -125,3 +125,31 @@ fn the_controller_and_plant_binaries_have_no_foxglove_sdk_and_no_tokio() {
         "the recorder builds on the driver and core crates, not on the application"
     );
 }
+
+#[test]
+fn zenoh_lives_in_the_bridge_alone() {
+    // `pointwise record --zenoh` and `status --zenoh` run the
+    // pointwise-bridge binary; neither the daemons nor their libraries link
+    // Zenoh or the tokio runtime under it.
+    for package in [
+        "pointwise",
+        "plant-sim",
+        "pointwise-driver",
+        "pointwise-core",
+        "pointwise-recorder",
+    ] {
+        assert_none_of(
+            package,
+            &["zenoh", "zenoh-transport", "zenoh-link", "pointwise-bridge"],
+        );
+    }
+    for package in ["pointwise", "plant-sim", "pointwise-driver", "pointwise-core"] {
+        assert_none_of(package, &["tokio"]);
+    }
+    let bridge = dependencies_of("pointwise-bridge");
+    assert!(bridge.iter().any(|d| d == "zenoh"));
+    assert!(
+        !bridge.iter().any(|d| d == "pointwise"),
+        "the bridge builds on the driver, recorder and core crates, not on the application"
+    );
+}

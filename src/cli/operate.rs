@@ -95,6 +95,10 @@ pub struct StatusArgs {
     /// Seconds to wait for each controller's answer (0 < S <= 60).
     #[arg(long, value_name = "S", default_value_t = 1.0, value_parser = parse_timeout)]
     pub timeout: f64,
+    /// Every robot on every host that a bridge reports, over Zenoh from ENDPOINT
+    /// (tcp/ADDR:PORT; runs pointwise-bridge status).
+    #[arg(long, value_name = "ENDPOINT", conflicts_with = "watch")]
+    pub zenoh: Option<String>,
 }
 
 /// A controller's answer, as printed with `--json`.
@@ -474,6 +478,15 @@ fn status_table(robots: &[RobotStatus]) -> String {
 
 /// `pointwise status [--watch]`: every robot on this machine.
 pub fn status(args: &StatusArgs) -> CliResult {
+    if let Some(endpoint) = &args.zenoh {
+        let mut bridge: Vec<std::ffi::OsString> =
+            vec!["status".into(), "--connect".into(), endpoint.into()];
+        bridge.extend(["--window".into(), format!("{}", 1.0 + args.timeout).into()]);
+        if args.json {
+            bridge.push("--json".into());
+        }
+        return super::record::exec_bridge(bridge);
+    }
     if args.watch {
         pointwise::daemon::install_signal_handlers();
     }

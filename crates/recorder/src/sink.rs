@@ -391,6 +391,18 @@ impl Recording {
         self.log_line(severity, name, text, log_time_ns)
     }
 
+    /// Marks a gap in what reached the recorder (a remote recorder's link
+    /// went silent or lost messages): one warning line on the log channel,
+    /// named `source`, at `log_time_ns` (Unix ns).
+    pub fn mark_gap(
+        &mut self,
+        source: &str,
+        text: String,
+        log_time_ns: u64,
+    ) -> Result<(), RecordError> {
+        self.log_line(Severity::Warning, source, text, log_time_ns)
+    }
+
     /// Records a joint state received at `arrived_unix_ns`.
     pub fn joint_state(&mut self, m: &JointState, arrived_unix_ns: u64) -> Result<(), RecordError> {
         self.stats.joint_state.observe(m.sequence);
