@@ -119,9 +119,9 @@ fn json_list(items: &[String]) -> String {
 
 /// The session's configuration: the file's (or Zenoh's defaults), then
 /// peer mode, the endpoints given (replacing the file's when given), and
-/// multicast scouting off when any endpoint is known. A peer that loses a
-/// `connect` endpoint keeps retrying it (every 0.2 s at first, at most
-/// every 1 s) and `open` does not wait for it.
+/// multicast scouting off when any endpoint is known. A peer keeps retrying
+/// a `connect` endpoint it cannot reach or loses (every 0.2 s at first, at
+/// most every 1 s) and `open` does not wait for it.
 pub fn zenoh_config(options: &LinkOptions) -> Result<Config, LinkError> {
     for e in options.listen.iter().chain(&options.connect) {
         check_endpoint(e)?;
@@ -150,8 +150,12 @@ pub fn zenoh_config(options: &LinkOptions) -> Result<Config, LinkError> {
     {
         set(&mut config, "scouting/multicast/enabled", "false")?;
     }
-    set(&mut config, "connect/timeout_ms", "0")?;
+    // Connect in the background and keep retrying (peers do with Zenoh's
+    // default connect timeout, "forever", and no exit on failure); do not
+    // hold `open` until the first connection: every tool waits for the
+    // samples it needs anyway.
     set(&mut config, "connect/exit_on_failure", "false")?;
+    set(&mut config, "open/return_conditions/connect_scouted", "false")?;
     set(
         &mut config,
         "connect/retry",
