@@ -143,7 +143,12 @@ fn zenoh_lives_in_the_bridge_alone() {
             &["zenoh", "zenoh-transport", "zenoh-link", "pointwise-bridge"],
         );
     }
-    for package in ["pointwise", "plant-sim", "pointwise-driver", "pointwise-core"] {
+    for package in [
+        "pointwise",
+        "plant-sim",
+        "pointwise-driver",
+        "pointwise-core",
+    ] {
         assert_none_of(package, &["tokio"]);
     }
     let bridge = dependencies_of("pointwise-bridge");

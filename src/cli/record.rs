@@ -44,7 +44,8 @@ pub fn exec_bridge(args: Vec<OsString>) -> CliResult {
 pub fn run(subcommand: &str, args: &RecorderArgs) -> CliResult {
     if subcommand == "record" {
         if let Some((endpoint, rest)) = split_zenoh(&args.args) {
-            let mut bridge_args: Vec<OsString> = vec!["record".into(), "--connect".into(), endpoint];
+            let mut bridge_args: Vec<OsString> =
+                vec!["record".into(), "--connect".into(), endpoint];
             bridge_args.extend(rest);
             return exec_bridge(bridge_args);
         }

@@ -91,7 +91,9 @@ impl BridgeChild {
             if let Ok(Some(status)) = me.child.try_wait() {
                 return Err(BenchError(format!(
                     "the bridge exited ({status}): {}",
-                    std::fs::read_to_string(&me.stderr).unwrap_or_default().trim()
+                    std::fs::read_to_string(&me.stderr)
+                        .unwrap_or_default()
+                        .trim()
                 )));
             }
             if start.elapsed() > Duration::from_secs(20) {
@@ -185,9 +187,11 @@ fn latency_and_throughput(args: &BenchArgs, dir: &Path) -> Result<(), BenchError
     let mut next = Instant::now();
     for _ in 0..args.latency_messages {
         sequence += 1;
-        let mut t = Telemetry::default();
-        t.sequence = sequence;
-        t.publish_time_ns = monotonic_ns();
+        let t = Telemetry {
+            sequence,
+            publish_time_ns: monotonic_ns(),
+            ..Telemetry::default()
+        };
         ports.publish_telemetry(&t).map_err(err)?;
         let deadline = Instant::now() + Duration::from_millis(200);
         let mut got = false;
@@ -239,9 +243,11 @@ fn latency_and_throughput(args: &BenchArgs, dir: &Path) -> Result<(), BenchError
     while sequence < last {
         for _ in 0..BURST.min(last - sequence) {
             sequence += 1;
-            let mut t = Telemetry::default();
-            t.sequence = sequence;
-            t.publish_time_ns = monotonic_ns();
+            let t = Telemetry {
+                sequence,
+                publish_time_ns: monotonic_ns(),
+                ..Telemetry::default()
+            };
             ports.publish_telemetry(&t).map_err(err)?;
         }
         while drain(&mut inbound, Duration::ZERO) {}
@@ -288,7 +294,11 @@ fn launch(pointwise: &Path, cfg: &Path, out: &Path) -> Result<(f64, f64, u64), B
     let text = std::fs::read_to_string(out.join("summary.json")).map_err(err)?;
     let s: serde_json::Value = serde_json::from_str(&text).map_err(err)?;
     let rtt = &s["loop_rtt_ns"];
-    match (rtt["p50"].as_f64(), rtt["p99"].as_f64(), s["overruns"].as_u64()) {
+    match (
+        rtt["p50"].as_f64(),
+        rtt["p99"].as_f64(),
+        s["overruns"].as_u64(),
+    ) {
         (Some(p50), Some(p99), Some(o)) => Ok((p50, p99, o)),
         _ => Err(err("summary.json has no loop_rtt_ns p50/p99 or overruns")),
     }
@@ -322,8 +332,11 @@ fn loop_round_trip(args: &BenchArgs, dir: &Path) -> Result<(), BenchError> {
         for (side, with_bridge) in [(0, false), (1, true)] {
             let prefix = format!("bench-loop-{pid}-{run}-{side}/");
             let cfg = dir.join(format!("loop-{run}-{side}.toml"));
-            std::fs::write(&cfg, format!("[ipc]\nprefix = \"{prefix}\"\nclock = \"realtime\"\n"))
-                .map_err(err)?;
+            std::fs::write(
+                &cfg,
+                format!("[ipc]\nprefix = \"{prefix}\"\nclock = \"realtime\"\n"),
+            )
+            .map_err(err)?;
             let out = dir.join(format!("loop-{run}-{side}"));
             let result = if with_bridge {
                 let port = free_port()?;
@@ -366,7 +379,11 @@ fn loop_round_trip(args: &BenchArgs, dir: &Path) -> Result<(), BenchError> {
             }?;
             println!(
                 "  run {run} {}: loop_rtt p50 {:.1} us, p99 {:.1} us, overruns {}",
-                if with_bridge { "with bridge   " } else { "without bridge" },
+                if with_bridge {
+                    "with bridge   "
+                } else {
+                    "without bridge"
+                },
                 result.0 * 1e-3,
                 result.1 * 1e-3,
                 result.2

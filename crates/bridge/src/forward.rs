@@ -231,7 +231,11 @@ impl<T: Forwarded> Lane<T> {
     }
 
     /// Drains the observer into the queue; never blocks.
-    fn pump(&mut self, tx: &SyncSender<Outgoing>, counts: &mut RobotCounts) -> Result<(), CycleError> {
+    fn pump(
+        &mut self,
+        tx: &SyncSender<Outgoing>,
+        counts: &mut RobotCounts,
+    ) -> Result<(), CycleError> {
         let now = Instant::now();
         let (gate, key) = (&mut self.gate, &self.key);
         self.observer.drain(|m| {
@@ -279,7 +283,12 @@ struct Forwarding {
 }
 
 impl Forwarding {
-    fn open(host: &str, robot: RobotRef, index: usize, rate_hz: Option<f64>) -> Result<Self, BridgeError> {
+    fn open(
+        host: &str,
+        robot: RobotRef,
+        index: usize,
+        rate_hz: Option<f64>,
+    ) -> Result<Self, BridgeError> {
         frame::check_key_chunk("robot", &robot.robot).map_err(BridgeError::Name)?;
         let names = ServiceNames::new(&robot.prefix, &robot.robot);
         let node = |topic: &str| format!("pointwise-bridge-{}-{index}-{topic}", std::process::id());
@@ -409,14 +418,18 @@ fn control(
             (Some(robot), Some(prefix)) => {
                 let request = frame::decode::<ControlRequest>(
                     query.attachment().map(|a| a.to_bytes()).as_deref(),
-                    &query.payload().map(|p| p.to_bytes().to_vec()).unwrap_or_default(),
+                    &query
+                        .payload()
+                        .map(|p| p.to_bytes().to_vec())
+                        .unwrap_or_default(),
                 )
                 .map_err(|r| r.to_string());
                 request.and_then(|request| {
                     if !clients.contains_key(&robot) {
                         let names = ServiceNames::new(&prefix, &robot);
                         let node = format!("pointwise-bridge-{}-control", std::process::id());
-                        let client = ControlClient::open(&names, &node).map_err(|e| e.to_string())?;
+                        let client =
+                            ControlClient::open(&names, &node).map_err(|e| e.to_string())?;
                         clients.insert(robot.clone(), client);
                     }
                     let client = clients.get_mut(&robot).expect("inserted above");
@@ -528,8 +541,7 @@ pub fn run(session: Session, options: &ForwardOptions) -> Result<ForwardStats, B
     let start = Instant::now();
     let mut next_scan = start;
     let result = loop {
-        let stopping =
-            stop_requested() || options.duration.is_some_and(|d| start.elapsed() >= d);
+        let stopping = stop_requested() || options.duration.is_some_and(|d| start.elapsed() >= d);
         if let Selection::Discover { prefix } = &options.selection {
             if Instant::now() >= next_scan {
                 next_scan = Instant::now() + STATUS_INTERVAL;

@@ -268,10 +268,12 @@ mod tests {
 
     #[test]
     fn a_message_round_trips_through_its_bytes() {
-        let mut t = Telemetry::default();
-        t.sequence = 42;
+        let mut t = Telemetry {
+            sequence: 42,
+            fault_flags: 3,
+            ..Telemetry::default()
+        };
         t.tau_nm[0] = -1.25;
-        t.fault_flags = 3;
         let back: Telemetry = decode(Some(Telemetry::TYPE_NAME.as_bytes()), bytes_of(&t)).unwrap();
         assert_eq!(back, t);
         assert_eq!(bytes_of(&t).len(), std::mem::size_of::<Telemetry>());

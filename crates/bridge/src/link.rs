@@ -143,7 +143,11 @@ pub fn zenoh_config(options: &LinkOptions) -> Result<Config, LinkError> {
         set(&mut config, "listen/endpoints", &json_list(&options.listen))?;
     }
     if options.zenoh_config.is_none() || !options.connect.is_empty() {
-        set(&mut config, "connect/endpoints", &json_list(&options.connect))?;
+        set(
+            &mut config,
+            "connect/endpoints",
+            &json_list(&options.connect),
+        )?;
     }
     if !endpoints(&config, "listen/endpoints").is_empty()
         || !endpoints(&config, "connect/endpoints").is_empty()
@@ -155,7 +159,11 @@ pub fn zenoh_config(options: &LinkOptions) -> Result<Config, LinkError> {
     // hold `open` until the first connection: every tool waits for the
     // samples it needs anyway.
     set(&mut config, "connect/exit_on_failure", "false")?;
-    set(&mut config, "open/return_conditions/connect_scouted", "false")?;
+    set(
+        &mut config,
+        "open/return_conditions/connect_scouted",
+        "false",
+    )?;
     set(
         &mut config,
         "connect/retry",
@@ -229,10 +237,19 @@ mod tests {
         for good in ["tcp/127.0.0.1:7447", "tls/[::1]:7447", "tcp/robot-3.lan:1"] {
             assert!(check_endpoint(good).is_ok(), "{good}");
         }
-        for bad in ["127.0.0.1:7447", "udp/1.2.3.4:5", "tcp/1.2.3.4", "tcp/:80", "tcp/h:99999"] {
+        for bad in [
+            "127.0.0.1:7447",
+            "udp/1.2.3.4:5",
+            "tcp/1.2.3.4",
+            "tcp/:80",
+            "tcp/h:99999",
+        ] {
             assert!(check_endpoint(bad).is_err(), "{bad}");
         }
-        assert!(matches!(zenoh_config(&opts(&[], &[])), Err(LinkError::NoEndpoint)));
+        assert!(matches!(
+            zenoh_config(&opts(&[], &[])),
+            Err(LinkError::NoEndpoint)
+        ));
     }
 
     #[test]

@@ -15,7 +15,11 @@ use std::time::Duration;
 /// Forwards this host's robots (joint states, torque commands, telemetry)
 /// from iceoryx2 to Zenoh under pointwise/<host>/<robot>/<topic>.
 #[derive(Debug, Parser)]
-#[command(name = "pointwise-bridge", version, args_conflicts_with_subcommands = true)]
+#[command(
+    name = "pointwise-bridge",
+    version,
+    args_conflicts_with_subcommands = true
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -67,14 +71,18 @@ fn parse_seconds(s: &str) -> Result<Duration, String> {
 fn parse_rate(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 && v <= 1e6 => Ok(v),
-        _ => Err(format!("{s:?} must be a rate in Hz above 0 and at most 1e6")),
+        _ => Err(format!(
+            "{s:?} must be a rate in Hz above 0 and at most 1e6"
+        )),
     }
 }
 
 fn parse_queue(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {
         Ok(v) if (1..=1 << 20).contains(&v) => Ok(v),
-        _ => Err(format!("{s:?} must be a whole number of messages in 1..=1048576")),
+        _ => Err(format!(
+            "{s:?} must be a whole number of messages in 1..=1048576"
+        )),
     }
 }
 
@@ -218,7 +226,10 @@ fn record_cmd(args: &RecordArgs) -> CliResult {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
-    let robot = args.robot.clone().unwrap_or_else(|| config.robot.name.clone());
+    let robot = args
+        .robot
+        .clone()
+        .unwrap_or_else(|| config.robot.name.clone());
     frame::check_key_chunk("robot", &robot)?;
     let options = remote::RemoteRecordOptions {
         host: args.host.clone(),

@@ -174,7 +174,9 @@ impl RemoteRobot {
                 self.last_telemetry = Some(at);
                 self.last_sequence = Some(t.sequence);
                 self.faults = fault_names(t.fault_flags);
-                if let (Some((s0, t0)), Some((s1, t1))) = (self.first_telemetry, self.last_telemetry) {
+                if let (Some((s0, t0)), Some((s1, t1))) =
+                    (self.first_telemetry, self.last_telemetry)
+                {
                     if s1 > s0 && t1 > t0 {
                         self.rate_hz = Some((s1 - s0) as f64 / ((t1 - t0) as f64 * 1e-9));
                     }
@@ -225,8 +227,16 @@ pub fn status(session: &Session, window: Duration) -> Result<Vec<RemoteRobot>, L
 /// The table `pointwise status --zenoh` prints.
 pub fn status_table(robots: &[RemoteRobot]) -> String {
     let mut rows = vec![[
-        "HOST", "ROBOT", "PREFIX", "RATE_HZ", "LAST_SEQ", "FAULTS", "FORWARDED", "DROPPED",
-        "REFUSED", "CONTROL",
+        "HOST",
+        "ROBOT",
+        "PREFIX",
+        "RATE_HZ",
+        "LAST_SEQ",
+        "FAULTS",
+        "FORWARDED",
+        "DROPPED",
+        "REFUSED",
+        "CONTROL",
     ]
     .map(String::from)];
     let opt = |v: Option<String>| v.unwrap_or_else(|| "-".into());
@@ -234,7 +244,10 @@ pub fn status_table(robots: &[RemoteRobot]) -> String {
         rows.push([
             r.host.clone(),
             r.robot.clone(),
-            opt(r.prefix.clone().map(|p| if p.is_empty() { "\"\"".into() } else { p })),
+            opt(r
+                .prefix
+                .clone()
+                .map(|p| if p.is_empty() { "\"\"".into() } else { p })),
             opt(r.rate_hz.map(|h| format!("{h:.1}"))),
             opt(r.last_sequence.map(|s| s.to_string())),
             if r.faults.is_empty() {
@@ -245,7 +258,10 @@ pub fn status_table(robots: &[RemoteRobot]) -> String {
             opt(r.bridge.as_ref().map(|b| b.forwarded.total().to_string())),
             opt(r.bridge.as_ref().map(|b| b.dropped.total().to_string())),
             r.refused.to_string(),
-            opt(r.bridge.as_ref().map(|b| if b.control { "yes" } else { "no" }.into())),
+            opt(r
+                .bridge
+                .as_ref()
+                .map(|b| if b.control { "yes" } else { "no" }.into())),
         ]);
     }
     let widths: Vec<usize> = (0..rows[0].len())
@@ -411,14 +427,23 @@ pub fn record(
     run.insert("zenoh_endpoints".into(), options.endpoints.join(" "));
     run.insert("ipc_prefix".into(), status.prefix.clone());
     run.insert("clock".into(), config.ipc.clock.name().into());
-    run.insert("clock_domain".into(), "CLOCK_MONOTONIC of the bridge's host".into());
+    run.insert(
+        "clock_domain".into(),
+        "CLOCK_MONOTONIC of the bridge's host".into(),
+    );
     run.insert(
         "unix_minus_monotonic_ns".into(),
         status.unix_minus_monotonic_ns.to_string(),
     );
-    run.insert("bridge_layout_version".into(), status.layout_version.to_string());
+    run.insert(
+        "bridge_layout_version".into(),
+        status.layout_version.to_string(),
+    );
     run.insert("recorder_pid".into(), std::process::id().to_string());
-    run.insert("pointwise_version".into(), env!("CARGO_PKG_VERSION").to_string());
+    run.insert(
+        "pointwise_version".into(),
+        env!("CARGO_PKG_VERSION").to_string(),
+    );
     if let Ok(toml) = toml::to_string(config) {
         run.insert("config_toml".into(), toml);
     }
@@ -483,7 +508,9 @@ pub fn record(
     let mut last_flush = start;
     loop {
         let stopping = stop() || options.duration.is_some_and(|d| start.elapsed() >= d);
-        if let Some((_, _, value)) = inbound.recv(Duration::from_millis(if stopping { 0 } else { 5 })) {
+        if let Some((_, _, value)) =
+            inbound.recv(Duration::from_millis(if stopping { 0 } else { 5 }))
+        {
             write(&mut rec, value, &mut stats, &mut last_data)?;
         } else if stopping {
             break;

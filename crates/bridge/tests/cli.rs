@@ -27,12 +27,26 @@ fn allow_control_is_refused_without_access_control_or_tls() {
     let port = free_port();
     let started = Instant::now();
     let out = Command::new(bridge_bin())
-        .args(["--robot", "scara", "--prefix", &env.prefix, "--host", &env.host])
-        .args(["--listen", &format!("tcp/127.0.0.1:{port}"), "--allow-control"])
+        .args([
+            "--robot",
+            "scara",
+            "--prefix",
+            &env.prefix,
+            "--host",
+            &env.host,
+        ])
+        .args([
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--allow-control",
+        ])
         .output()
         .unwrap();
     let line = one_line_error(&out);
-    assert!(line.contains("--allow-control needs Zenoh access control"), "{line}");
+    assert!(
+        line.contains("--allow-control needs Zenoh access control"),
+        "{line}"
+    );
     assert!(started.elapsed() < Duration::from_secs(5));
 
     // With access control enabled in the Zenoh configuration it starts.
@@ -46,9 +60,17 @@ fn allow_control_is_refused_without_access_control_or_tls() {
         &env,
         "acl",
         &[
-            "--robot", "scara", "--prefix", &env.prefix, "--host", &env.host,
-            "--listen", &format!("tcp/127.0.0.1:{}", free_port()),
-            "--zenoh-config", zcfg.to_str().unwrap(), "--allow-control",
+            "--robot",
+            "scara",
+            "--prefix",
+            &env.prefix,
+            "--host",
+            &env.host,
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--zenoh-config",
+            zcfg.to_str().unwrap(),
+            "--allow-control",
         ],
     );
     bridge.signal(libc::SIGTERM);
@@ -93,19 +115,32 @@ fn a_message_of_another_layout_version_is_refused_and_counted() {
     let publisher = session.declare_publisher(key.clone()).wait().unwrap();
     let start = Instant::now();
     while !publisher.matching_status().wait().unwrap().matching() {
-        assert!(start.elapsed() < Duration::from_secs(3), "the status tool never subscribed");
+        assert!(
+            start.elapsed() < Duration::from_secs(3),
+            "the status tool never subscribed"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
-    let mut good = Telemetry::default();
-    good.fault_flags = fault::OVERRUN | fault::TRACKING_LOST;
+    let mut good = Telemetry {
+        fault_flags: fault::OVERRUN | fault::TRACKING_LOST,
+        ..Telemetry::default()
+    };
     let mut newer = good;
     newer.layout_version = LAYOUT_VERSION + 1;
     let name = Telemetry::TYPE_NAME;
     for seq in 1..=3u64 {
         good.sequence = seq;
         newer.sequence = seq;
-        publisher.put(bytes_of(&good)).attachment(name).wait().unwrap();
-        publisher.put(bytes_of(&newer)).attachment(name).wait().unwrap();
+        publisher
+            .put(bytes_of(&good))
+            .attachment(name)
+            .wait()
+            .unwrap();
+        publisher
+            .put(bytes_of(&newer))
+            .attachment(name)
+            .wait()
+            .unwrap();
         // Another build's type name, and a payload of another size.
         publisher
             .put(bytes_of(&good))
@@ -135,7 +170,10 @@ fn a_message_of_another_layout_version_is_refused_and_counted() {
     assert_eq!(r["faults"], serde_json::json!(["OVERRUN", "TRACKING_LOST"]));
     // One log line per key and reason, not per sample.
     let stderr = String::from_utf8_lossy(&out.stderr);
-    let refusals: Vec<&str> = stderr.lines().filter(|l| l.contains("refused a sample")).collect();
+    let refusals: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("refused a sample"))
+        .collect();
     assert_eq!(refusals.len(), 3, "{stderr}");
     assert!(
         refusals
@@ -143,5 +181,10 @@ fn a_message_of_another_layout_version_is_refused_and_counted() {
             .any(|l| l.contains(&format!("layout version {}", LAYOUT_VERSION + 1))),
         "{stderr}"
     );
-    assert!(refusals.iter().any(|l| l.contains("pointwise_Telemetry_v999")), "{stderr}");
+    assert!(
+        refusals
+            .iter()
+            .any(|l| l.contains("pointwise_Telemetry_v999")),
+        "{stderr}"
+    );
 }

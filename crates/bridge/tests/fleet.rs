@@ -44,7 +44,14 @@ fn a_remote_recorder_holds_every_telemetry_message_of_a_lockstep_run_in_order() 
     let bridge = start_bridge(
         &env,
         "bridge",
-        &["--config", cfg.to_str().unwrap(), "--host", &env.host, "--listen", &endpoint],
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--host",
+            &env.host,
+            "--listen",
+            &endpoint,
+        ],
     );
 
     // The remote recorder, through `pointwise record --zenoh`.
@@ -52,7 +59,9 @@ fn a_remote_recorder_holds_every_telemetry_message_of_a_lockstep_run_in_order() 
     let mut recorder = Daemon::spawn(
         "pointwise record --zenoh",
         Command::new(sibling("pointwise"))
-            .args(["record", "--zenoh", &endpoint, "--host", &env.host, "--config"])
+            .args([
+                "record", "--zenoh", &endpoint, "--host", &env.host, "--config",
+            ])
             .arg(&cfg)
             .arg("--out")
             .arg(&remote_mcap)
@@ -85,7 +94,11 @@ fn a_remote_recorder_holds_every_telemetry_message_of_a_lockstep_run_in_order() 
 
     let local = telemetry_of(&json_messages(&local_mcap));
     let remote = telemetry_of(&json_messages(&remote_mcap));
-    assert!(local.len() >= 1982, "local recording: {} records", local.len());
+    assert!(
+        local.len() >= 1982,
+        "local recording: {} records",
+        local.len()
+    );
     let sequences: Vec<u64> = remote
         .iter()
         .map(|v| v["sequence"].as_u64().unwrap())
@@ -98,7 +111,10 @@ fn a_remote_recorder_holds_every_telemetry_message_of_a_lockstep_run_in_order() 
     let out = bridge.wait(Duration::from_secs(10));
     assert_success("pointwise-bridge", &out);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("dropped 0 the network could not take"), "{stderr}");
+    assert!(
+        stderr.contains("dropped 0 the network could not take"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -124,7 +140,14 @@ fn killing_the_bridge_mid_run_leaves_the_path_error_and_overruns_unchanged() {
     let bridge = start_bridge(
         &env,
         "bridge",
-        &["--config", bridged.to_str().unwrap(), "--host", &env.host, "--listen", &endpoint],
+        &[
+            "--config",
+            bridged.to_str().unwrap(),
+            "--host",
+            &env.host,
+            "--listen",
+            &endpoint,
+        ],
     );
     let session = session_to(port);
     let mut inbound = Inbound::open(&session, &frame::key(&env.host, "*", "*")).unwrap();
@@ -133,7 +156,10 @@ fn killing_the_bridge_mid_run_leaves_the_path_error_and_overruns_unchanged() {
         inbound.recv(Duration::from_millis(100)),
         Some((_, _, Received::Status(_)))
     ) {
-        assert!(start.elapsed() < Duration::from_secs(10), "no bridge status");
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "no bridge status"
+        );
     }
     let mut launch = Daemon::spawn(
         "launch with a bridge",
@@ -145,13 +171,19 @@ fn killing_the_bridge_mid_run_leaves_the_path_error_and_overruns_unchanged() {
     );
     let mut seen = 0;
     while seen < 100 {
-        assert!(start.elapsed() < Duration::from_secs(30), "no telemetry over Zenoh");
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no telemetry over Zenoh"
+        );
         if let Some((_, _, Received::Telemetry(t))) = inbound.recv(Duration::from_millis(100)) {
             seen = t.sequence;
         }
     }
     bridge.signal(libc::SIGKILL);
-    assert!(launch.is_running(), "the run ended before the bridge was killed");
+    assert!(
+        launch.is_running(),
+        "the run ended before the bridge was killed"
+    );
     let _ = bridge.wait(Duration::from_secs(5));
     let out = launch.wait(Duration::from_secs(60));
     assert_success("launch with a killed bridge", &out);
@@ -168,7 +200,11 @@ fn killing_the_bridge_mid_run_leaves_the_path_error_and_overruns_unchanged() {
         "telemetry_dropped",
         "out_of_bounds_commands",
     ] {
-        assert_eq!(a[key], b[key], "{key}: without {} / with a killed bridge {}", a[key], b[key]);
+        assert_eq!(
+            a[key], b[key],
+            "{key}: without {} / with a killed bridge {}",
+            a[key], b[key]
+        );
     }
     assert_eq!(b["out_of_bounds_commands"], 0);
 }
@@ -182,17 +218,40 @@ fn status_lists_every_robot_of_every_host() {
     let (h1, h2) = (format!("{}-a", env.host), format!("{}-b", env.host));
     let (e1, e2) = (format!("tcp/127.0.0.1:{p1}"), format!("tcp/127.0.0.1:{p2}"));
     // Two hosts: the second bridge connects to the first (peer mode).
-    let b1 = start_bridge(&env, "b1", &["--config", one.to_str().unwrap(), "--host", &h1, "--listen", &e1]);
+    let b1 = start_bridge(
+        &env,
+        "b1",
+        &[
+            "--config",
+            one.to_str().unwrap(),
+            "--host",
+            &h1,
+            "--listen",
+            &e1,
+        ],
+    );
     let b2 = start_bridge(
         &env,
         "b2",
-        &["--config", two.to_str().unwrap(), "--host", &h2, "--listen", &e2, "--connect", &e1],
+        &[
+            "--config",
+            two.to_str().unwrap(),
+            "--host",
+            &h2,
+            "--listen",
+            &e2,
+            "--connect",
+            &e1,
+        ],
     );
     // A plant holding still on each robot gives joint states but no telemetry.
     let plant = |cfg: &std::path::Path| {
         Daemon::spawn(
             "plant-sim",
-            Command::new(sibling("plant-sim")).arg("--config").arg(cfg).arg("--hold"),
+            Command::new(sibling("plant-sim"))
+                .arg("--config")
+                .arg(cfg)
+                .arg("--hold"),
         )
     };
     let (_plant1, _plant2) = (plant(&one), plant(&two));
@@ -208,12 +267,237 @@ fn status_lists_every_robot_of_every_host() {
         .iter()
         .map(|r| (r["host"].as_str().unwrap(), r["robot"].as_str().unwrap()))
         .collect();
-    assert_eq!(hosts, [(h1.as_str(), "scara"), (h2.as_str(), "scara")], "{robots:?}");
+    assert_eq!(
+        hosts,
+        [(h1.as_str(), "scara"), (h2.as_str(), "scara")],
+        "{robots:?}"
+    );
     for r in robots {
         assert!(r["last_state_sequence"].as_u64().is_some(), "{r}");
-        assert!(r["bridge"]["forwarded"]["joint_state"].as_u64().unwrap() > 0, "{r}");
+        assert!(
+            r["bridge"]["forwarded"]["joint_state"].as_u64().unwrap() > 0,
+            "{r}"
+        );
         assert_eq!(r["refused"], 0);
     }
     assert_eq!(robots[0]["prefix"], format!("{}one/", env.prefix));
     drop((b1, b2));
+}
+
+/// Sends `request` to the bridge's control queryable until a reply comes
+/// (the queryable's declaration reaches this peer shortly after connecting).
+fn remote_call(
+    session: &zenoh::Session,
+    key: &str,
+    request: pointwise_driver::ipc::ControlRequest,
+) -> Result<pointwise_driver::ipc::ControlResponse, String> {
+    use pointwise_driver::ipc::{ControlRequest, ControlResponse, Message};
+    use zenoh::Wait;
+    let start = Instant::now();
+    loop {
+        let replies = session
+            .get(key)
+            .payload(frame::bytes_of(&request))
+            .attachment(<ControlRequest as Message>::TYPE_NAME)
+            .timeout(Duration::from_secs(3))
+            .wait()
+            .unwrap();
+        if let Ok(reply) = replies.recv() {
+            return match reply.result() {
+                Ok(sample) => {
+                    let name = sample.attachment().map(|a| a.to_bytes());
+                    Ok(frame::decode::<ControlResponse>(
+                        name.as_deref(),
+                        &sample.payload().to_bytes(),
+                    )
+                    .unwrap())
+                }
+                Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+            };
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "no reply from {key}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn allow_control_behind_access_control_reaches_the_controller() {
+    use pointwise_driver::ipc::{lifecycle, outcome, request, ControlRequest};
+    let env = TestEnv::new("remote-control");
+    let cfg = env.config("run.toml", "", "realtime");
+    let acl = env.path("acl.json5");
+    std::fs::write(
+        &acl,
+        r#"{ access_control: { enabled: true, default_permission: "allow", rules: [], subjects: [], policies: [] } }"#,
+    )
+    .unwrap();
+    let _plant = Daemon::spawn(
+        "plant-sim",
+        Command::new(sibling("plant-sim"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--hold"),
+    );
+    let controller = Daemon::spawn(
+        "controller",
+        Command::new(sibling("pointwise"))
+            .args(["controller", "--hold", "--inactive", "--config"])
+            .arg(&cfg)
+            .arg("--report")
+            .arg(env.path("controller.json")),
+    );
+    let port = free_port();
+    let bridge = start_bridge(
+        &env,
+        "bridge",
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--host",
+            &env.host,
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--zenoh-config",
+            acl.to_str().unwrap(),
+            "--allow-control",
+        ],
+    );
+    let session = session_to(port);
+    let key = frame::key(&env.host, "scara", "control");
+    // The controller's control service may not exist for a moment yet.
+    let start = Instant::now();
+    let status = loop {
+        match remote_call(
+            &session,
+            &key,
+            ControlRequest::new(request::STATUS, 0, "scara", "", ""),
+        ) {
+            Ok(r) => break r,
+            Err(e) => {
+                assert!(start.elapsed() < Duration::from_secs(15), "{e}");
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+    };
+    assert_eq!(status.outcome, outcome::DONE);
+    assert_eq!(status.lifecycle, lifecycle::INACTIVE);
+    let activated = remote_call(
+        &session,
+        &key,
+        ControlRequest::new(request::ACTIVATE, 0, "scara", "", ""),
+    )
+    .unwrap();
+    assert_eq!(activated.outcome, outcome::DONE);
+    assert_eq!(activated.lifecycle, lifecycle::ACTIVE);
+    // A robot the bridge does not forward gets an error reply, not silence.
+    let other = frame::key(&env.host, "other", "control");
+    let refused = remote_call(
+        &session,
+        &other,
+        ControlRequest::new(request::STATUS, 0, "other", "", ""),
+    );
+    assert!(refused.unwrap_err().contains("no robot forwarded"));
+
+    bridge.signal(libc::SIGTERM);
+    let out = bridge.wait(Duration::from_secs(10));
+    assert_success("bridge", &out);
+    controller.signal(libc::SIGTERM);
+    let _ = controller.wait(Duration::from_secs(10));
+}
+
+#[test]
+fn a_remote_recorder_marks_the_gap_of_a_restarted_bridge_and_records_on() {
+    let env = TestEnv::new("remote-gap");
+    let cfg = env.config("run.toml", "", "realtime");
+    let _plant = Daemon::spawn(
+        "plant-sim",
+        Command::new(sibling("plant-sim"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--hold"),
+    );
+    let controller = Daemon::spawn(
+        "controller",
+        Command::new(sibling("pointwise"))
+            .args(["controller", "--hold", "--config"])
+            .arg(&cfg)
+            .arg("--report")
+            .arg(env.path("controller.json")),
+    );
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let bridge_args = [
+        "--config",
+        cfg.to_str().unwrap(),
+        "--host",
+        &env.host,
+        "--listen",
+        &endpoint,
+    ];
+    let first = start_bridge(&env, "first", &bridge_args);
+    let (mcap_path, ready) = (env.path("remote.mcap"), env.path("recorder.ready"));
+    let mut recorder = Daemon::spawn(
+        "pointwise record --zenoh",
+        Command::new(sibling("pointwise"))
+            .args([
+                "record", "--zenoh", &endpoint, "--host", &env.host, "--gap-ms", "300", "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&mcap_path)
+            .arg("--ready-file")
+            .arg(&ready),
+    );
+    wait_for_file(&ready, Duration::from_secs(20), &mut recorder);
+    std::thread::sleep(Duration::from_millis(700));
+    first.signal(libc::SIGKILL);
+    let _ = first.wait(Duration::from_secs(5));
+    std::thread::sleep(Duration::from_millis(800));
+    let second = start_bridge(&env, "second", &bridge_args);
+    std::thread::sleep(Duration::from_millis(2500));
+    recorder.signal(libc::SIGTERM);
+    let out = recorder.wait(Duration::from_secs(20));
+    assert_success("pointwise record --zenoh", &out);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!stderr.contains("link gaps marked 0"), "{stderr}");
+
+    let messages = json_messages(&mcap_path);
+    let sequences: Vec<u64> = telemetry_of(&messages)
+        .iter()
+        .map(|v| v["sequence"].as_u64().unwrap())
+        .collect();
+    let jump = sequences
+        .windows(2)
+        .position(|w| w[1] > w[0] + 100)
+        .unwrap_or_else(|| {
+            panic!(
+                "no gap of more than 100 records in {} records",
+                sequences.len()
+            )
+        });
+    assert!(jump >= 300, "recorded before the kill: {jump}");
+    assert!(
+        sequences.len() - jump > 1000,
+        "recorded after the restart: {}",
+        sequences.len() - jump
+    );
+    assert!(sequences.windows(2).all(|w| w[1] > w[0]), "in order");
+    let bytes = std::fs::read(&mcap_path).unwrap();
+    let gaps: Vec<String> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("/log"))
+        .map(|m| String::from_utf8_lossy(&m.data).into_owned())
+        .filter(|text| text.contains("link gap"))
+        .collect();
+    assert!(
+        gaps.iter().any(|g| g.contains("telemetry sequences")),
+        "no sequence gap on the log channel: {gaps:?}"
+    );
+    drop(second);
+    controller.signal(libc::SIGTERM);
+    let _ = controller.wait(Duration::from_secs(10));
 }
