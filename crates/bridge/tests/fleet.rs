@@ -238,6 +238,8 @@ fn status_lists_every_robot_of_every_host() {
             two.to_str().unwrap(),
             "--host",
             &h2,
+            "--rate",
+            "50",
             "--listen",
             &e2,
             "--connect",
@@ -281,6 +283,12 @@ fn status_lists_every_robot_of_every_host() {
         assert_eq!(r["refused"], 0);
     }
     assert_eq!(robots[0]["prefix"], format!("{}one/", env.prefix));
+    // The second bridge forwards at most 50 joint states a second.
+    let b = &robots[1]["bridge"];
+    assert_eq!(b["rate_hz"], 50.0);
+    let forwarded = b["forwarded"]["joint_state"].as_u64().unwrap();
+    let limit = 50.0 * b["uptime_s"].as_f64().unwrap() + 2.0;
+    assert!(forwarded as f64 <= limit, "{forwarded} forwarded in {b}");
     drop((b1, b2));
 }
 
@@ -363,8 +371,11 @@ fn allow_control_behind_access_control_reaches_the_controller() {
             "--zenoh-config",
             acl.to_str().unwrap(),
             "--allow-control",
+            "--rate",
+            "50",
         ],
     );
+    let bridge_started = Instant::now();
     let session = session_to(port);
     let key = frame::key(&env.host, "scara", "control");
     // The controller's control service may not exist for a moment yet.
@@ -401,9 +412,31 @@ fn allow_control_behind_access_control_reaches_the_controller() {
     );
     assert!(refused.unwrap_err().contains("no robot forwarded"));
 
+    // The controller's 1 kHz telemetry went out at most 50 times a second.
+    std::thread::sleep(Duration::from_millis(500));
+    let seconds = bridge_started.elapsed().as_secs_f64();
     bridge.signal(libc::SIGTERM);
     let out = bridge.wait(Duration::from_secs(10));
     assert_success("bridge", &out);
+    let line = String::from_utf8_lossy(&out.stderr).to_string();
+    let number_after = |label: &str| -> u64 {
+        let at = line
+            .find(label)
+            .unwrap_or_else(|| panic!("{label:?} in {line}"))
+            + label.len();
+        line[at..]
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (telemetry, decimated) = (number_after("telemetry "), number_after("decimated "));
+    assert!(
+        telemetry as f64 <= 50.0 * seconds + 2.0,
+        "{telemetry} in {seconds} s: {line}"
+    );
+    assert!(decimated > 10 * telemetry, "{line}");
     controller.signal(libc::SIGTERM);
     let _ = controller.wait(Duration::from_secs(10));
 }
