@@ -486,6 +486,14 @@ pub fn run(session: Session, options: &ForwardOptions) -> Result<ForwardStats, B
         if robots.iter().any(|f| f.robot == r) {
             return Ok(());
         }
+        if let Some(f) = robots.iter().find(|f| f.robot.robot == r.robot) {
+            return Err(BridgeError::Name(format!(
+                "robot {} is already forwarded from prefix {:?}; the keys carry no prefix, so one bridge forwards one robot of a name",
+                r.robot, f.robot.prefix
+            )));
+        }
+        let index = robots.len();
+        let forwarding = Forwarding::open(&options.host, r.clone(), index, options.rate_hz)?;
         if let Ok(mut m) = prefixes.lock() {
             m.insert(r.robot.clone(), r.prefix.clone());
         }
@@ -495,8 +503,7 @@ pub fn run(session: Session, options: &ForwardOptions) -> Result<ForwardStats, B
             r.prefix,
             frame::key(&options.host, &r.robot, "*")
         );
-        let index = robots.len();
-        robots.push(Forwarding::open(&options.host, r, index, options.rate_hz)?);
+        robots.push(forwarding);
         Ok(())
     };
     if let Selection::Pinned(list) = &options.selection {
@@ -540,6 +547,9 @@ pub fn run(session: Session, options: &ForwardOptions) -> Result<ForwardStats, B
 
     let start = Instant::now();
     let mut next_scan = start;
+    // Robots discovery found but could not forward (a name that is no key
+    // chunk, a port that did not open): warned about once each.
+    let mut passed_over: Vec<RobotRef> = Vec::new();
     let result = loop {
         let stopping = stop_requested() || options.duration.is_some_and(|d| start.elapsed() >= d);
         if let Selection::Discover { prefix } = &options.selection {
@@ -548,8 +558,12 @@ pub fn run(session: Session, options: &ForwardOptions) -> Result<ForwardStats, B
                 match discover(prefix) {
                     Ok(found) => {
                         for r in found {
-                            if let Err(e) = add(&mut robots, r) {
-                                tracing::warn!("bridge: {e}");
+                            if passed_over.contains(&r) {
+                                continue;
+                            }
+                            if let Err(e) = add(&mut robots, r.clone()) {
+                                tracing::warn!("bridge: not forwarding robot {}: {e}", r.robot);
+                                passed_over.push(r);
                             }
                         }
                     }
