@@ -20,7 +20,7 @@ use crate::frame;
 use crate::link::{self, LinkOptions};
 use crate::remote::{Inbound, Received};
 use hdrhistogram::Histogram;
-use pointwise_driver::ipc::{monotonic_ns, ControllerPorts, ServiceNames, Telemetry};
+use pointwise_driver::ipc::{monotonic_ns, ControllerPorts, ServiceNames, Telemetry, JOINTS};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -175,7 +175,8 @@ fn latency_and_throughput(args: &BenchArgs, dir: &Path) -> Result<(), BenchError
     )?;
     let names = ServiceNames::new(&prefix, robot);
     let mut ports =
-        ControllerPorts::open(&names, &format!("pointwise-bench-bridge-{pid}")).map_err(err)?;
+        ControllerPorts::open(&names, &format!("pointwise-bench-bridge-{pid}"), JOINTS)
+            .map_err(err)?;
     let session = session_to(port)?;
     let mut inbound = Inbound::open(&session, &frame::key(host, robot, "*")).map_err(err)?;
     wait_for_route(&mut inbound)?;
