@@ -15,7 +15,11 @@
 use pointwise_core::arm::BoundedArmTorque;
 use pointwise_core::law::BoundedTorque;
 use pointwise_core::plant::Plant;
-use pointwise_driver::config::Scenario;
+use pointwise_core::control::{Joints, SupportedJoints};
+use pointwise_core::plant::ArmPlant;
+use pointwise_core::settings::SettingsError;
+use pointwise_driver::config::{dispatch, ArmScenario, Scenario, WithJointCount};
+use pointwise_driver::RunnerConfig;
 use pointwise_driver::PlantReport;
 use pointwise_driver::{
     run_simulator, DriverError, Hardware, HardwareError, HardwareState, Simulator,
@@ -81,6 +85,104 @@ impl Simulator<2> for SimulatedArm {
         self.plant.step(&self.held);
         Ok(())
     }
+}
+
+/// A simulated URDF arm of `N` joints as hardware: the core's
+/// [`ArmPlant`] (RK4 on the chain's forward dynamics, gravity, per-joint
+/// friction and sensor effects) under a held torque.
+#[derive(Debug, Clone)]
+pub struct SimulatedUrdfArm<const N: usize> {
+    plant: ArmPlant<N>,
+    held: BoundedArmTorque<N>,
+    control_period_s: f64,
+}
+
+impl<const N: usize> SimulatedUrdfArm<N> {
+    /// The arm scenario's true arm at its initial state, holding zero torque.
+    pub fn new(scenario: &ArmScenario) -> Result<Self, SettingsError> {
+        Ok(Self {
+            plant: scenario.make_plant::<N>()?,
+            held: BoundedArmTorque::zero(),
+            control_period_s: scenario.control_period_s,
+        })
+    }
+}
+
+impl<const N: usize> Hardware<N> for SimulatedUrdfArm<N> {
+    fn read_state(&mut self) -> Result<HardwareState<N>, HardwareError> {
+        let m = self.plant.measure();
+        // Simulated time, computed as the controller computes t_k = k T.
+        let t_s = self.plant.periods() as f64 * self.control_period_s;
+        Ok(HardwareState {
+            q_rad: m.q.into(),
+            qd_rad_s: m.qd.into(),
+            time_ns: (t_s * 1e9).round() as u64,
+        })
+    }
+
+    fn write_torque(&mut self, tau: BoundedArmTorque<N>) -> Result<(), HardwareError> {
+        self.held = tau;
+        Ok(())
+    }
+}
+
+impl<const N: usize> Simulator<N> for SimulatedUrdfArm<N> {
+    /// Integrates one control period (the scenario fixes the substeps).
+    fn advance(&mut self, _period_s: f64) -> Result<(), HardwareError> {
+        self.plant.step(&self.held);
+        Ok(())
+    }
+}
+
+/// Why an arm plant run failed.
+#[derive(Debug)]
+pub enum ArmPlantError {
+    /// The scenario could not build the plant (names the field).
+    Settings(SettingsError),
+    /// The driver runner failed.
+    Driver(DriverError),
+}
+
+impl std::fmt::Display for ArmPlantError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Settings(e) => write!(f, "{e}"),
+            Self::Driver(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for ArmPlantError {}
+
+struct ArmRun<'a>(&'a PlantRunOptions);
+
+impl WithJointCount for ArmRun<'_> {
+    type Output = Result<PlantReport, ArmPlantError>;
+    fn run<const N: usize>(self, scenario: &ArmScenario) -> Self::Output
+    where
+        Joints<N>: SupportedJoints<N>,
+    {
+        let mut config = RunnerConfig::<N>::from_arm_scenario(scenario).ok_or_else(|| {
+            ArmPlantError::Settings(SettingsError::new("robot.urdf", "joint count mismatch"))
+        })?;
+        if let Some(name) = &self.0.node_name {
+            config.node_name = name.clone();
+        }
+        if self.0.hold {
+            config.steps = None;
+        }
+        let mut arm = SimulatedUrdfArm::<N>::new(scenario).map_err(ArmPlantError::Settings)?;
+        run_simulator(&mut arm, scenario.config.ipc.clock, &config).map_err(ArmPlantError::Driver)
+    }
+}
+
+/// Runs the plant daemon for an arm scenario (any URDF arm, its joint
+/// count dispatched) through the scenario or until a signal.
+pub fn run_arm(
+    scenario: &ArmScenario,
+    options: &PlantRunOptions,
+) -> Result<PlantReport, ArmPlantError> {
+    dispatch(scenario, ArmRun(options)).map_err(ArmPlantError::Settings)?
 }
 
 /// Runs the plant daemon through the scenario (k = 0..=N) or until a signal.

@@ -1,7 +1,9 @@
-//! `plant-sim`: the simulated SCARA arm as a process of its own.
+//! `plant-sim`: the simulated arm (the SCARA, or any URDF arm of an arm
+//! scenario) as a process of its own.
 
 use clap::Parser;
-use pointwise_driver::config::{Config, ConfigError, Scenario};
+use pointwise_driver::config::arm::is_arm_file;
+use pointwise_driver::config::{ArmScenario, Config, ConfigError, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -46,6 +48,19 @@ fn main() -> ExitCode {
         }
     };
     let run = || -> Result<(), Box<dyn std::error::Error>> {
+        if let Some(path) = args.config.as_deref().filter(|p| is_arm_file(p)) {
+            let scenario = ArmScenario::load(path)?;
+            pointwise_driver::signals::install_signal_handlers();
+            let options = plant_sim::PlantRunOptions {
+                node_name: args.node_name.clone(),
+                hold: args.hold,
+            };
+            let report = plant_sim::run_arm(&scenario, &options)?;
+            if let Some(path) = &args.report {
+                pointwise_driver::report::write_report(path, &report)?;
+            }
+            return Ok(());
+        }
         let config = match &args.config {
             Some(p) => Config::load(p)?,
             None => Config::default(),

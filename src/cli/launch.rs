@@ -15,6 +15,7 @@ use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
 use pointwise::ipc::{ServiceNames, TelemetrySubscriber};
 use pointwise::rt::Percentiles;
 use pointwise::sim::{RunRecord, Summary, SummaryBuilder, TraceRow};
+use pointwise::sim::arm::{write_arm_trace_csv, ArmTraceRow};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
@@ -211,6 +212,9 @@ fn dies_with_launcher(command: &mut Command) -> &mut Command {
 }
 
 pub fn run(args: &LaunchArgs) -> CliResult {
+    if let Some(arm) = args.scenario.arm_scenario() {
+        return run_arm(args, arm?);
+    }
     let mut config = args.scenario.config()?;
     if let Some(c) = args.clock {
         config.ipc.clock = c;
@@ -513,3 +517,226 @@ fn loop_line(launch: &LaunchSummary) -> String {
 
 /// How a figure from a missing report is shown.
 const UNKNOWN: &str = "unknown";
+
+/// The summary of an arm launch (`summary.json` beside the arm trace).
+#[derive(Debug, Serialize)]
+struct ArmLaunchSummary {
+    robot: String,
+    joints: usize,
+    clock: ClockMode,
+    /// Traced control steps (one per state answered).
+    samples: u64,
+    /// Largest and mean tip error over the trace (mm).
+    max_tip_error_mm: f64,
+    mean_tip_error_mm: f64,
+    /// Traced torques outside the scenario's bound or not finite.
+    torques_outside_bound: u64,
+    telemetry_dropped: u64,
+    safe_reanswers: u64,
+    loop_rtt_ns: Option<Percentiles>,
+    compute_ns: Option<Percentiles>,
+    overruns: Option<u64>,
+    stale_states: Option<u64>,
+    /// Commands the plant received outside the bound (it checks every one).
+    out_of_bounds_commands: Option<u64>,
+    states_published: Option<u64>,
+}
+
+/// The arm trace row a telemetry record describes (field for field).
+fn arm_row(t: &pointwise::ipc::Telemetry) -> ArmTraceRow {
+    ArmTraceRow {
+        time_s: t.time_s,
+        desired_tip_m: t.desired_tip_m,
+        actual_tip_m: t.actual_tip_m,
+        error_m: t.error_m,
+        joint_count: t.joint_count,
+        task_dimension: t.task_dimension,
+        task_error: t.task_error,
+        q_rad: t.q_rad,
+        qd_rad_s: t.qd_rad_s,
+        tau_nm: t.tau_nm,
+        kv_per_s: t.kv_per_s,
+        kp_per_s2: t.kp_per_s2,
+        qp_iterations: t.qp_iterations,
+        qp_status: t.qp_status,
+        active_bounds: t.active_bounds,
+        fallback: t.fallback,
+    }
+}
+
+/// `pointwise launch` on an arm scenario: the controller and plant-sim on
+/// the arm, the arm trace from telemetry, the summary. The recorder is not
+/// started for arms (its decoded schema is the SCARA's).
+fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliResult {
+    if args.record.is_some() || args.foxglove.is_some() {
+        return Err("--record and --foxglove are not available for arm scenarios yet".into());
+    }
+    if let Some(c) = args.clock {
+        arm.config.ipc.clock = c;
+    }
+    if let Some(dir) = &args.out {
+        pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
+    }
+    let plant_bin = match &args.plant {
+        Some(_) => return Err("--plant is not available for arm scenarios yet".into()),
+        None => sibling_binary("plant-sim")?,
+    };
+    let me = std::env::current_exe()?;
+    let work_dir = WorkDir::create()?;
+    let work = work_dir.0.clone();
+    // The children read the scenario from the work directory: its URDF by
+    // the absolute path it was found at.
+    let mut config = arm.config.clone();
+    config.robot.urdf = std::fs::canonicalize(&arm.urdf_path)?;
+    let config_path = work.join("scenario.toml");
+    std::fs::write(&config_path, toml::to_string(&config)?)?;
+    let plant_report = work.join("plant.json");
+    let controller_report = work.join("controller.json");
+
+    pointwise::daemon::install_signal_handlers();
+    let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
+    let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
+    let controller = dies_with_launcher(&mut Command::new(&me))
+        .arg("controller")
+        .arg("--config")
+        .arg(&config_path)
+        .arg("--report")
+        .arg(&controller_report)
+        .spawn()
+        .map_err(|e| format!("cannot start the controller: {e}"))?;
+    let plant = match dies_with_launcher(&mut Command::new(&plant_bin))
+        .arg("--config")
+        .arg(&config_path)
+        .arg("--report")
+        .arg(&plant_report)
+        .spawn()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            super::interrupt(&controller);
+            return Err(format!("cannot start {}: {e}", plant_bin.display()).into());
+        }
+    };
+    let mut children = Children {
+        plant,
+        controller,
+        signalled: false,
+    };
+    let bound = arm.torque_max_nm.clone();
+    let mut rows: Vec<ArmTraceRow> = Vec::with_capacity(arm.steps as usize + 1);
+    let (mut last_seq, mut dropped, mut reanswers, mut outside) = (0u64, 0u64, 0u64, 0u64);
+    let mut last_state: Option<u64> = None;
+    let mut absorb = |t: &pointwise::ipc::Telemetry| {
+        if t.sequence > last_seq + 1 {
+            dropped += t.sequence - last_seq - 1;
+        }
+        last_seq = t.sequence;
+        for (tau, max) in t.tau_nm.iter().zip(&bound) {
+            if !(tau.is_finite() && tau.abs() <= *max) {
+                outside += 1;
+            }
+        }
+        if last_state == Some(t.state_sequence) {
+            reanswers += 1;
+            return;
+        }
+        last_state = Some(t.state_sequence);
+        rows.push(arm_row(t));
+    };
+    let (mut plant_status, mut controller_status) = (None, None);
+    let mut wind_down: Option<Instant> = None;
+    while plant_status.is_none() || controller_status.is_none() {
+        match telemetry.wait_drain(Duration::from_millis(5), &mut absorb) {
+            Ok(_) | Err(pointwise::ipc::CycleError::Interrupted { .. }) => {}
+            Err(e) => return Err(e.into()),
+        }
+        if stop_requested() {
+            children.forward_stop();
+        }
+        if plant_status.is_none() {
+            plant_status = children.plant.try_wait()?;
+        }
+        if controller_status.is_none() {
+            controller_status = children.controller.try_wait()?;
+        }
+        let failed = [plant_status, controller_status]
+            .iter()
+            .any(|s| s.is_some_and(|s| !s.success()));
+        if plant_status.is_some() || controller_status.is_some() {
+            let since = wind_down.get_or_insert_with(Instant::now).elapsed();
+            if failed || stop_requested() || since > Duration::from_secs(2) {
+                children.forward_stop();
+            }
+            if since > Duration::from_secs(5) {
+                let _ = children.plant.kill();
+                let _ = children.controller.kill();
+            }
+        }
+    }
+    while telemetry.drain(&mut absorb)? > 0 {}
+    let plant = read_report::<PlantReport>(&plant_report).ok();
+    let controller = read_report::<ControllerReport>(&controller_report).ok();
+    drop(work_dir);
+    let errors: Vec<f64> = rows.iter().map(ArmTraceRow::tip_error_m).collect();
+    let summary = ArmLaunchSummary {
+        robot: config.robot.name.clone(),
+        joints: arm.joint_count(),
+        clock: config.ipc.clock,
+        samples: rows.len() as u64,
+        max_tip_error_mm: errors.iter().copied().fold(0.0, f64::max) * 1e3,
+        mean_tip_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64 * 1e3,
+        torques_outside_bound: outside,
+        telemetry_dropped: dropped,
+        safe_reanswers: reanswers,
+        loop_rtt_ns: plant.as_ref().map(|p| p.loop_rtt_ns),
+        compute_ns: controller.as_ref().map(|c| c.compute_ns),
+        overruns: controller.as_ref().map(|c| c.overruns),
+        stale_states: controller.as_ref().map(|c| c.stale_states),
+        out_of_bounds_commands: plant.as_ref().map(|p| p.out_of_bounds_commands),
+        states_published: plant.as_ref().map(|p| p.states_published),
+    };
+    if let Some(dir) = &args.out {
+        pointwise::output::create_dir(dir)?;
+        let mut csv = Vec::new();
+        write_arm_trace_csv(&mut csv, arm.joint_count(), arm.task_dimension(), &rows)?;
+        pointwise::output::write_bytes(&dir.join("trace.csv"), &csv)?;
+        let json = serde_json::to_string_pretty(&summary)? + "\n";
+        pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
+    }
+    println!(
+        "{} ({} joints, {}): {} samples, tip error max {:.3} mm, mean {:.3} mm; overruns {}, \
+         torques outside the bound: {} traced, {} at the plant",
+        summary.robot,
+        summary.joints,
+        summary.clock,
+        summary.samples,
+        summary.max_tip_error_mm,
+        summary.mean_tip_error_mm,
+        summary.overruns.map_or("unknown".into(), |o| o.to_string()),
+        summary.torques_outside_bound,
+        summary
+            .out_of_bounds_commands
+            .map_or("unknown".into(), |o| o.to_string()),
+    );
+    let ok =
+        plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
+    if stop_requested() {
+        return Err(ExitWith {
+            code: INTERRUPTED_EXIT,
+            message: "launch interrupted".into(),
+        }
+        .into());
+    }
+    if !ok {
+        return Err(format!(
+            "launch failed: plant {}, controller {}",
+            describe(plant_status),
+            describe(controller_status)
+        )
+        .into());
+    }
+    if rows.is_empty() {
+        return Err("launch failed: the daemons ended without a single control step".into());
+    }
+    Ok(())
+}

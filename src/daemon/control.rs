@@ -282,7 +282,11 @@ pub struct ControlThread {
 /// What the control thread serves.
 struct Served {
     robot: String,
-    live: Config,
+    /// The live configuration of a SCARA scenario; `None` for an arm
+    /// scenario, which takes no parameter changes.
+    live: Option<Config>,
+    /// Name of the law running.
+    law_name: &'static str,
     clock: ClockMode,
     status: Arc<LoopStatus>,
     link: LoopLink,
@@ -299,15 +303,18 @@ impl ControlThread {
     pub fn start(
         names: &ServiceNames,
         node_name: &str,
-        live: Config,
+        clock: ClockMode,
+        live: Option<Config>,
+        law_name: &'static str,
         status: Arc<LoopStatus>,
         link: LoopLink,
     ) -> Result<Self, crate::ipc::SetupError> {
         let stop = Arc::new(AtomicBool::new(false));
         let served = Served {
             robot: names.robot.clone(),
-            clock: live.ipc.clock,
+            clock,
             live,
+            law_name,
             status,
             link,
             stop: stop.clone(),
@@ -354,6 +361,9 @@ fn serve(server: &mut ControlServer, mut s: Served) -> Vec<ControlChange> {
     s.log
 }
 
+/// Why an arm scenario's controller refuses parameter requests.
+const ARM_NO_PARAMETERS: &str = "an arm scenario's controller takes no parameter get/set or law switch: it runs the law and safety of its scenario file (restart it with another file)";
+
 impl Served {
     fn response(&self) -> ControlResponse {
         let mut r = ControlResponse {
@@ -366,7 +376,7 @@ impl Served {
             ..ControlResponse::default()
         };
         self.status.fill(&mut r);
-        write_text(&mut r.law, self.live.law.kind.name());
+        write_text(&mut r.law, self.law_name);
         r
     }
 
@@ -402,13 +412,20 @@ impl Served {
             request::ACTIVATE => self.transition(Transition::Activate),
             request::DEACTIVATE => self.transition(Transition::Deactivate),
             request::STOP => self.transition(Transition::Stop),
-            request::PARAM_GET => parameters::get(&self.live, key)
-                .map(|v| self.done(&v))
-                .map_err(|e| e.to_string()),
-            request::PARAM_DUMP => toml::to_string(&self.live)
-                .map(|t| self.done(&t))
-                .map_err(|e| e.to_string()),
+            request::PARAM_GET => match &self.live {
+                Some(live) => parameters::get(live, key)
+                    .map(|v| self.done(&v))
+                    .map_err(|e| e.to_string()),
+                None => Err(ARM_NO_PARAMETERS.into()),
+            },
+            request::PARAM_DUMP => match &self.live {
+                Some(live) => toml::to_string(live)
+                    .map(|t| self.done(&t))
+                    .map_err(|e| e.to_string()),
+                None => Err(ARM_NO_PARAMETERS.into()),
+            },
             request::PARAM_SET => self.set(key, value),
+            request::SWITCH if self.live.is_none() => Err(ARM_NO_PARAMETERS.into()),
             request::SWITCH => match LawKind::from_name(value) {
                 Some(kind) => self.set("law.kind", kind.name()),
                 None => Err(format!("unknown law {value:?}")),
@@ -456,8 +473,9 @@ impl Served {
     }
 
     fn set(&mut self, key: &str, value: &str) -> Result<ControlResponse, String> {
-        let candidate = parameters::set(&self.live, key, value).map_err(|e| e.to_string())?;
-        let old = parameters::get(&self.live, key).unwrap_or_else(|_| "(unset)".into());
+        let live = self.live.as_ref().ok_or(ARM_NO_PARAMETERS)?;
+        let candidate = parameters::set(live, key, value).map_err(|e| e.to_string())?;
+        let old = parameters::get(live, key).unwrap_or_else(|_| "(unset)".into());
         let new = parameters::get(&candidate, key).unwrap_or_default();
         let ack = self
             .link
@@ -469,7 +487,8 @@ impl Served {
                 &self.stop,
             )
             .map_err(|_| "the controller is stopping".to_string())?;
-        self.live = candidate;
+        self.law_name = candidate.law.kind.name();
+        self.live = Some(candidate);
         self.changes += 1;
         self.log.push(ControlChange {
             request: if key == "law.kind" {
@@ -488,7 +507,7 @@ impl Served {
             key,
             old = %old,
             new = %new,
-            law = self.live.law.kind.name(),
+            law = self.law_name,
             effective_after_state = ack.effective_after_state,
             "parameter changed"
         );

@@ -4,7 +4,7 @@
 //! Each cycle reads as read → decide → law → bound → publish: a pacer
 //! ([`LockstepPacer`] or [`RealtimePacer`]) hands over the next state, the
 //! pure [`StateSupervisor`] decides whether the law may run on it, the core's
-//! [`Controller`] runs the law and bounds the torque, and one function
+//! control core ([`ControlCore`]) runs the law and bounds the torque, and one function
 //! publishes it.
 //!
 //! * `lockstep`: answers every state as it arrives; the plant waits for it.
@@ -24,9 +24,10 @@
 //! function, `Loop::publish_command`, which takes only a
 //! [`BoundedArmTorque`]: the core's cycle or the safe action has bounded it.
 //!
-//! The loop's state checks, safe action and wire conversions are written
-//! for [`ARM_JOINTS`] joints (the SCARA's two); the law is the SCARA's
-//! [`Controller`]. The ports refuse states of another joint count.
+//! The loop is generic over the joint count N and over the control core
+//! ([`ControlCore`]): the SCARA's `Controller` (N = 2, [`run`]) or any
+//! URDF arm's `ArmController<N>` ([`run_arm`], N dispatched from the
+//! scenario). The ports refuse states of another joint count.
 //!
 //! Nothing is logged and nothing is allocated by this code inside a cycle;
 //! statistics go to preallocated storage and a once-per-second summary is
@@ -37,18 +38,21 @@ use super::control::{
     mailbox, ControlMailbox, ControlThread, CycleFigures, LoopAck, LoopCommand, LoopStatus,
 };
 use super::report::{ControllerReport, StopReason};
-use super::wire::{fill_telemetry, joint_state};
+use super::core::{ArmCore, ControlCore, LoopSafety, ScaraCore};
 use super::{stop_requested, DaemonError};
-use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
+use crate::config::{
+    dispatch, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig, Scenario,
+    WaitMode, WithJointCount,
+};
 use crate::control::lifecycle::{Lifecycle, Transition};
-use crate::control::safety::{safe_arm_torque, StateFault, StateGate, StateLimits};
+use crate::control::safety::{safe_arm_torque, StateFault, StateGate};
 use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
-use crate::control::Controller;
+use crate::control::tracking::TrackingSettings;
+use pointwise_core::control::{Joints, SupportedJoints};
 use crate::ipc::{
     fault, messages::padded, mode, monotonic_ns, status, ControllerPorts, JointState,
     ServiceNames, Telemetry, TorqueCommand, JOINTS,
 };
-use crate::law::{Fallback, TorqueLimits};
 use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
 use std::sync::Arc;
@@ -114,7 +118,7 @@ enum Tick {
 struct LockstepPacer;
 
 impl LockstepPacer {
-    fn tick(&mut self, lp: &mut Loop) -> Result<Tick, DaemonError> {
+    fn tick<const N: usize, C: ControlCore<N>>(&mut self, lp: &mut Loop<N, C>) -> Result<Tick, DaemonError> {
         Ok(match lp.next_state(None)? {
             Some((s, decision)) => Tick::State(s, decision, 0),
             None => Tick::Idle,
@@ -148,7 +152,10 @@ impl RealtimePacer {
         }
     }
 
-    fn tick(&mut self, lp: &mut Loop) -> Result<Tick, DaemonError> {
+    fn tick<const N: usize, C: ControlCore<N>>(
+        &mut self,
+        lp: &mut Loop<N, C>,
+    ) -> Result<Tick, DaemonError> {
         let Some(timer) = self.timer.as_mut() else {
             return Ok(match lp.next_state(None)? {
                 Some((s, decision)) => Tick::State(s, decision, 0),
@@ -205,7 +212,7 @@ enum Pacer {
 }
 
 impl Pacer {
-    fn tick(&mut self, lp: &mut Loop) -> Result<Tick, DaemonError> {
+    fn tick<const N: usize, C: ControlCore<N>>(&mut self, lp: &mut Loop<N, C>) -> Result<Tick, DaemonError> {
         match self {
             Self::Lockstep(p) => p.tick(lp),
             Self::Realtime(p) => p.tick(lp),
@@ -227,15 +234,49 @@ impl Pacer {
     }
 }
 
-struct Loop {
+/// What the loop needs of a scenario, for either kind (SCARA or arm).
+struct LoopSetup<const N: usize> {
+    /// Transport settings.
+    ipc: IpcConfig,
+    /// Real-time settings.
+    realtime: RealtimeConfig,
+    /// Robot name.
+    robot: String,
+    /// Name of the law (log, status).
+    law_name: &'static str,
+    /// Control period T (s).
+    control_period_s: f64,
+    /// Control steps (the run samples k = 0..=steps).
+    steps: u64,
+    /// Timeouts, safe action and recovery.
+    common_safety: SafetyConfig,
+    /// The loop's safety settings for N joints.
+    safety: LoopSafety<N>,
+    /// The torque bound per joint.
+    arm_limits: ArmTorqueLimits<N>,
+    /// When tracking counts as lost (for the warning).
+    tracking: TrackingSettings,
+    /// The SCARA's live configuration for the control service (None: arm).
+    live: Option<Config>,
+}
+
+struct Loop<const N: usize, C: ControlCore<N>> {
     ports: ControllerPorts,
-    controller: Controller,
-    scenario: Scenario,
-    safety: SafetyConfig,
-    torque_limits: TorqueLimits,
-    /// The same bound per joint, for the safe action and every command.
-    arm_limits: ArmTorqueLimits<ARM_JOINTS>,
-    supervisor: StateSupervisor<ARM_JOINTS>,
+    controller: C,
+    /// Control period T (s).
+    control_period_s: f64,
+    /// Control steps of the run.
+    steps: u64,
+    /// How waits for a state are done.
+    wait: WaitMode,
+    /// The clock mode.
+    clock: ClockMode,
+    /// When tracking counts as lost.
+    tracking: TrackingSettings,
+    safety: LoopSafety<N>,
+    /// The bound per joint, for the safe action and every command.
+    arm_limits: ArmTorqueLimits<N>,
+    supervisor: StateSupervisor<N>,
     report: ControllerReport,
     lateness: LatencyHistogram,
     compute: LatencyHistogram,
@@ -245,7 +286,7 @@ struct Loop {
     last: Option<JointState>,
     /// Sequence and joint rates (rad/s) of the last state the supervisor
     /// admitted: what a damping brake may use when a state is refused.
-    last_admitted: Option<(u64, [f64; ARM_JOINTS])>,
+    last_admitted: Option<(u64, [f64; N])>,
     /// Overruns already flagged in telemetry (`fault::OVERRUN`).
     overruns_flagged: u64,
     /// Whether the law may command the arm (the control service changes it).
@@ -262,15 +303,20 @@ struct Loop {
     state_service: String,
 }
 
-impl Loop {
+impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
+    /// Control time t_k = k T (s) of state `k`.
+    fn time_of_step(&self, k: u64) -> f64 {
+        k as f64 * self.control_period_s
+    }
+
     /// The one way a torque leaves the controller. Its type says it passed
     /// the limit check (the core's cycle or the safe action made it).
     fn publish_command(
         &mut self,
         answering: &JointState,
-        tau: BoundedArmTorque<ARM_JOINTS>,
+        tau: BoundedArmTorque<N>,
         flags: u32,
-    ) -> Result<BoundedArmTorque<ARM_JOINTS>, DaemonError> {
+    ) -> Result<BoundedArmTorque<N>, DaemonError> {
         self.sequence += 1;
         let mut cmd = TorqueCommand::new(self.sequence, flags, answering, tau);
         cmd.publish_time_ns = monotonic_ns();
@@ -305,12 +351,10 @@ impl Loop {
                     self.status.set_lifecycle(after);
                 }),
                 LoopCommand::Apply { law, safety } => {
-                    self.controller
-                        .set_law(law.build(self.torque_limits, self.scenario.control_period_s));
-                    self.safety = safety;
-                    self.supervisor.set_joint_limits(state_limits(&safety));
-                    self.scenario.config.law = law;
-                    self.scenario.config.safety = safety;
+                    if let Some(safety) = self.controller.apply(law, &safety) {
+                        self.safety = safety;
+                        self.supervisor.set_joint_limits(safety.limits);
+                    }
                     Ok(self.lifecycle)
                 }
             };
@@ -375,8 +419,8 @@ impl Loop {
         lateness_ns: i64,
     ) -> Result<(), DaemonError> {
         let started = monotonic_ns();
-        let measured = joint_state(state);
-        let qd_rad_s = state.velocities::<ARM_JOINTS>();
+        let q_rad = state.positions::<N>();
+        let qd_rad_s = state.velocities::<N>();
         let plant_fault = if state.status_flags & status::FAULT_MASK != 0 {
             fault::PLANT_FAULT
         } else {
@@ -406,27 +450,24 @@ impl Loop {
                     self.report.plant_restarts += 1;
                     self.controller.reset();
                 }
+                let t_s = self.time_of_step(state.sequence);
                 let step = self
                     .controller
-                    .step(self.scenario.time_of_step(state.sequence), &measured);
+                    .cycle(t_s, &q_rad, &qd_rad_s, &mut self.telemetry);
                 let mut flags = mode::ACTIVE;
-                if step.diagnostics.torque_at_bound != 0 {
+                if step.saturated {
                     flags |= mode::SATURATED;
                 }
-                if step.diagnostics.fallback != Fallback::None {
+                if step.fallback {
                     flags |= mode::FALLBACK;
                 }
-                // Bounding an already bounded torque again by the same
-                // bound changes no bit: it only changes its type.
-                let tau = self.arm_limits.bound(&step.tau.nm()).0;
-                let tau = self.publish_command(state, tau, flags)?;
+                let tau = self.publish_command(state, step.tau, flags)?;
                 self.last_admitted = Some((state.sequence, qd_rad_s));
                 let t = &mut self.telemetry;
                 t.state_sequence = state.sequence;
-                fill_telemetry(t, &step, &measured);
                 t.tau_nm = padded(tau.to_array());
                 t.fault_flags = plant_fault;
-                if step.diagnostics.fallback != Fallback::None {
+                if step.fallback {
                     t.fault_flags |= fault::QP_FAILED;
                 }
                 if step.tracking_lost {
@@ -488,7 +529,7 @@ impl Loop {
     fn command_safe(
         &mut self,
         state: &JointState,
-        qd: Option<&[f64; ARM_JOINTS]>,
+        qd: Option<&[f64; N]>,
         mode_flags: u32,
         bits: u32,
     ) -> Result<(), DaemonError> {
@@ -502,20 +543,16 @@ impl Loop {
         self.report.safe_commands += 1;
         // Telemetry describes the measured state of this cycle too: where the
         // tip is and where it should be, not the last controlled cycle's.
-        let t_s = self.scenario.time_of_step(state.sequence);
-        let (desired, tip, error) = self.controller.observe(t_s, &joint_state(state));
+        let t_s = self.time_of_step(state.sequence);
+        self.controller.observe(
+            t_s,
+            &state.positions::<N>(),
+            &state.velocities::<N>(),
+            &mut self.telemetry,
+        );
         let t = &mut self.telemetry;
         t.state_sequence = state.sequence;
-        t.time_s = t_s;
-        t.set_planar_tip(desired.position.into(), tip.into(), error.into());
-        t.q_rad = state.q_rad;
-        t.qd_rad_s = state.qd_rad_s;
         t.tau_nm = padded(tau.to_array());
-        t.set_scara_gains([0.0; 4]);
-        t.qp_iterations = 0;
-        t.qp_status = 0;
-        t.active_bounds = 0;
-        t.fallback = 0;
         t.fault_flags = bits;
         Ok(())
     }
@@ -537,7 +574,7 @@ impl Loop {
     }
 
     fn finished(&self, hold: bool) -> bool {
-        !hold && self.last.is_some_and(|s| s.sequence >= self.scenario.steps)
+        !hold && self.last.is_some_and(|s| s.sequence >= self.steps)
     }
 
     /// Waits for the next state that is not a re-send, until `until_ns` (or
@@ -572,22 +609,22 @@ impl Loop {
             }
             let left = until_ns.map_or(STOP_POLL, |u| Duration::from_nanos(u - now).min(STOP_POLL));
             // None after a signal too: the loop checks the stop flag.
-            let got = self.ports.next_state(self.scenario.config.ipc.wait, left)?;
+            let got = self.ports.next_state(self.wait, left)?;
             match got {
                 Some(s) => {
                     let decision = self.supervisor.decide_joints(
                         s.sequence,
                         s.publish_time_ns,
                         monotonic_ns(),
-                        &s.positions::<ARM_JOINTS>(),
-                        &s.velocities::<ARM_JOINTS>(),
+                        &s.positions::<N>(),
+                        &s.velocities::<N>(),
                         s.status_flags & status::FAULT_SENSOR != 0,
                     );
                     if let Some(decision) = decision {
                         return Ok(Some((s, decision)));
                     }
                 }
-                None if self.scenario.config.ipc.wait == WaitMode::BusyPoll => {
+                None if self.wait == WaitMode::BusyPoll => {
                     std::hint::spin_loop()
                 }
                 None => {}
@@ -618,7 +655,7 @@ impl Loop {
         warned: &mut bool,
     ) {
         if let (false, Some(t)) = (*warned, self.controller.tracking_lost_at_s()) {
-            let tracking = &self.scenario.config.tracking;
+            let tracking = &self.tracking;
             tracing::warn!(
                 "controller: tracking lost at t = {t:.3} s: the path error stayed above {} mm for {} s",
                 tracking.lost_error_m * 1e3,
@@ -638,7 +675,7 @@ impl Loop {
         // Realtime after the first state: no new state in a whole second
         // (an unbounded wait, in lockstep or before the first state, says
         // so itself in `next_state`).
-        let realtime = self.scenario.config.ipc.clock == ClockMode::Realtime;
+        let realtime = self.clock == ClockMode::Realtime;
         if realtime && newest.is_some() && newest == *last_seen {
             tracing::info!(
                 "waiting for plant: no new joint state on {} in the last second",
@@ -659,27 +696,97 @@ impl Loop {
     }
 }
 
-/// The joint limits a state of the arm must respect, from the scenario's
-/// safety settings.
-fn state_limits(safety: &SafetyConfig) -> StateLimits<ARM_JOINTS> {
-    StateLimits {
-        position_rad: safety.joint_position_limits_rad,
-        velocity_rad_s: safety.joint_velocity_limit_rad_s,
-    }
-}
-
-/// Runs the controller daemon until the path's end, a signal, or an error.
+/// Runs the controller daemon on a SCARA scenario until the path's end, a
+/// signal, or an error.
 pub fn run(
     scenario: &Scenario,
     options: &ControllerOptions,
 ) -> Result<ControllerReport, DaemonError> {
     let cfg = &scenario.config;
-    let names = ServiceNames::new(&cfg.ipc.prefix, &cfg.robot.name);
+    let arm_limits = ArmTorqueLimits::new(scenario.limits.max_nm().into())
+        .expect("a validated scenario's torque limits are finite and >= 0");
+    let setup = LoopSetup::<ARM_JOINTS> {
+        ipc: cfg.ipc.clone(),
+        realtime: cfg.realtime,
+        robot: cfg.robot.name.clone(),
+        law_name: cfg.law.kind.name(),
+        control_period_s: scenario.control_period_s,
+        steps: scenario.steps,
+        common_safety: cfg.safety,
+        safety: LoopSafety::scara(&cfg.safety),
+        arm_limits,
+        tracking: cfg.tracking,
+        live: Some(cfg.clone()),
+    };
+    let core = ScaraCore {
+        // A held controller has no last step: its plans run past the path's end.
+        controller: scenario
+            .make_controller()
+            .with_run_end_s((!options.hold).then(|| scenario.time_of_step(scenario.steps))),
+        torque_limits: scenario.limits,
+        arm_limits,
+        control_period_s: scenario.control_period_s,
+    };
+    run_loop(setup, core, options)
+}
+
+/// Runs the controller daemon on an arm scenario (any URDF arm, its joint
+/// count dispatched) until the path's end, a signal, or an error.
+pub fn run_arm(
+    scenario: &ArmScenario,
+    options: &ControllerOptions,
+) -> Result<ControllerReport, DaemonError> {
+    dispatch(scenario, ArmRun(options)).map_err(|e| DaemonError::Scenario(e.to_string()))?
+}
+
+struct ArmRun<'a>(&'a ControllerOptions);
+
+impl WithJointCount for ArmRun<'_> {
+    type Output = Result<ControllerReport, DaemonError>;
+    fn run<const N: usize>(self, scenario: &ArmScenario) -> Self::Output
+    where
+        Joints<N>: SupportedJoints<N>,
+    {
+        let bad = |e: pointwise_core::settings::SettingsError| DaemonError::Scenario(e.to_string());
+        let cfg = &scenario.config;
+        let safety = &scenario.safety;
+        let setup = LoopSetup::<N> {
+            ipc: cfg.ipc.clone(),
+            realtime: cfg.realtime,
+            robot: cfg.robot.name.clone(),
+            law_name: cfg.law.kind.name(),
+            control_period_s: scenario.control_period_s,
+            steps: scenario.steps,
+            common_safety: safety.common,
+            safety: LoopSafety {
+                safe_action: safety.common.safe_action,
+                damping_nm_s_rad: safety.damping::<N>(),
+                state_timeout_periods: safety.common.state_timeout_periods,
+                limits: safety.state_limits::<N>(),
+            },
+            arm_limits: scenario.limits::<N>().map_err(bad)?,
+            tracking: cfg.tracking,
+            live: None,
+        };
+        let core = ArmCore {
+            controller: scenario.make_controller::<N>().map_err(bad)?,
+        };
+        run_loop(setup, core, self.0)
+    }
+}
+
+/// The loop for `N` joints around the control core `core`.
+fn run_loop<const N: usize, C: ControlCore<N>>(
+    setup: LoopSetup<N>,
+    core: C,
+    options: &ControllerOptions,
+) -> Result<ControllerReport, DaemonError> {
+    let names = ServiceNames::new(&setup.ipc.prefix, &setup.robot);
     let node_name = options
         .node_name
         .as_deref()
         .unwrap_or("pointwise-controller");
-    let ports = ControllerPorts::open(&names, node_name, ARM_JOINTS)?;
+    let ports = ControllerPorts::open(&names, node_name, N)?;
     let start = if options.inactive {
         Lifecycle::Inactive
     } else {
@@ -687,46 +794,53 @@ pub fn run(
     };
     let status = Arc::new(LoopStatus::new(start));
     let (link, loop_side) = mailbox();
-    let control = ControlThread::start(&names, node_name, cfg.clone(), status.clone(), link)?;
+    let control = ControlThread::start(
+        &names,
+        node_name,
+        setup.ipc.clock,
+        setup.live.clone(),
+        setup.law_name,
+        status.clone(),
+        link,
+    )?;
     let grant = apply_realtime(
-        cfg.realtime.controller_core,
-        cfg.realtime.fifo_priority,
-        cfg.realtime.lock_memory,
+        setup.realtime.controller_core,
+        setup.realtime.fifo_priority,
+        setup.realtime.lock_memory,
     );
     for w in &grant.warnings {
         tracing::warn!("{w}");
     }
-    let clock = cfg.ipc.clock;
+    let clock = setup.ipc.clock;
     // Lockstep time is not wall-clock time: only realtime checks a state's age.
     let (gate, mut pacer) = match clock {
         ClockMode::Realtime => (
-            StateGate::from_config(&cfg.safety, scenario.control_period_s),
+            StateGate::from_config(&setup.common_safety, setup.control_period_s),
             Pacer::Realtime(RealtimePacer::new(
-                scenario.control_period_s,
-                cfg.realtime.spin_finish_s,
+                setup.control_period_s,
+                setup.realtime.spin_finish_s,
             )),
         ),
         ClockMode::Lockstep => (
-            StateGate::new(u64::MAX, u64::from(cfg.safety.state_timeout_periods)),
+            StateGate::new(u64::MAX, u64::from(setup.common_safety.state_timeout_periods)),
             Pacer::Lockstep(LockstepPacer),
         ),
     };
     let mut lp = Loop {
         ports,
-        // A held controller has no last step: its plans run past the path's end.
-        controller: scenario
-            .make_controller()
-            .with_run_end_s((!options.hold).then(|| scenario.time_of_step(scenario.steps))),
-        scenario: scenario.clone(),
-        safety: cfg.safety,
-        torque_limits: scenario.limits,
-        arm_limits: ArmTorqueLimits::new(scenario.limits.max_nm().into())
-            .expect("a validated scenario's torque limits are finite and >= 0"),
+        controller: core,
+        control_period_s: setup.control_period_s,
+        steps: setup.steps,
+        wait: setup.ipc.wait,
+        clock,
+        tracking: setup.tracking,
+        safety: setup.safety,
+        arm_limits: setup.arm_limits,
         supervisor: StateSupervisor::with_limits(
             gate,
-            state_limits(&cfg.safety),
-            cfg.safety.recovery,
-            cfg.safety.state_timeout_periods,
+            setup.safety.limits,
+            setup.common_safety.recovery,
+            setup.common_safety.state_timeout_periods,
         ),
         report: ControllerReport {
             clock,
@@ -750,8 +864,9 @@ pub fn run(
         state_service: names.joint_state.clone(),
     };
     tracing::info!(
-        robot = %cfg.robot.name,
-        law = scenario.config.law.kind.name(),
+        robot = %setup.robot,
+        joints = N,
+        law = setup.law_name,
         clock = %lp.report.clock,
         lifecycle = start.name(),
         "controller attached to {}",

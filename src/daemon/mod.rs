@@ -4,6 +4,7 @@
 
 pub mod control;
 pub mod controller;
+pub mod core;
 pub mod parameters;
 pub mod report;
 pub mod wire;
@@ -20,6 +21,8 @@ pub enum DaemonError {
     Ipc(crate::ipc::IpcError),
     /// Report file could not be written.
     Report(String),
+    /// The scenario could not build the controller (names the field).
+    Scenario(String),
 }
 
 impl std::fmt::Display for DaemonError {
@@ -27,6 +30,7 @@ impl std::fmt::Display for DaemonError {
         match self {
             Self::Ipc(e) => write!(f, "{e}"),
             Self::Report(e) => write!(f, "{e}"),
+            Self::Scenario(e) => write!(f, "{e}"),
         }
     }
 }

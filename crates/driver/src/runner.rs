@@ -81,6 +81,28 @@ impl RunnerConfig<2> {
     }
 }
 
+impl<const N: usize> RunnerConfig<N> {
+    /// The plant's settings of a validated arm scenario of `N` joints (node
+    /// `pointwise-plant`); `None` when the arm has another joint count.
+    pub fn from_arm_scenario(scenario: &crate::config::ArmScenario) -> Option<Self> {
+        let cfg = &scenario.config;
+        Some(Self {
+            names: ServiceNames::new(&cfg.ipc.prefix, &cfg.robot.name),
+            node_name: "pointwise-plant".into(),
+            wait: cfg.ipc.wait,
+            control_period_s: scenario.control_period_s,
+            steps: Some(scenario.steps),
+            limits: scenario.limits::<N>().ok()?,
+            safety: scenario.safety.common,
+            damping_nm_s_rad: (scenario.joint_count() == N).then(|| scenario.safety.damping::<N>())?,
+            core: cfg.realtime.plant_core,
+            fifo_priority: cfg.realtime.fifo_priority,
+            lock_memory: cfg.realtime.lock_memory,
+            spin_finish_s: cfg.realtime.spin_finish_s,
+        })
+    }
+}
+
 /// Why a driver run failed.
 #[derive(Debug)]
 #[non_exhaustive]

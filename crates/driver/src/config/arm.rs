@@ -9,7 +9,10 @@
 //! [`SUPPORTED_JOINT_COUNTS`], so that callers (sim, compare, later the
 //! daemons) are written once, generic over N.
 
-use super::{ConfigError, TimingConfig, TrackingSettings};
+use super::{
+    ConfigError, FaultRecovery, IpcConfig, RealtimeConfig, SafeAction, SafetyConfig, TimingConfig,
+    TrackingSettings,
+};
 use crate::urdf::{load_arm, Arm, STANDARD_GRAVITY_M_S2};
 use nalgebra::{UnitQuaternion, Vector3};
 use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
@@ -87,6 +90,161 @@ pub struct ArmConfig {
     /// When a run counts as having lost its path.
     #[serde(default)]
     pub tracking: TrackingSettings,
+    /// Shared-memory transport of the daemons (as the SCARA scenario's).
+    #[serde(default)]
+    pub ipc: IpcConfig,
+    /// Real-time settings of the daemons (as the SCARA scenario's).
+    #[serde(default)]
+    pub realtime: RealtimeConfig,
+    /// Timeouts, safe action, recovery, damping brake and state limits of
+    /// the daemons, per joint.
+    #[serde(default)]
+    pub safety: ArmSafetyConfig,
+}
+
+/// The `[safety]` table of an arm scenario: the SCARA's keys, per joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmSafetyConfig {
+    /// Plant watchdog: no fresh torque command for this many control
+    /// periods starts the safe action.
+    pub command_timeout_periods: u32,
+    /// Controller: a joint state older than this many control periods is
+    /// stale and never fed to the law.
+    pub state_timeout_periods: u32,
+    /// Safe action of both daemons.
+    pub safe_action: SafeAction,
+    /// How a fault is left.
+    pub recovery: FaultRecovery,
+    /// Damping of the damping brake (N·m·s/rad, N·s/m), one value or one per joint.
+    pub damping_nm_s_rad: PerAxis,
+    /// Lower and upper position per joint (rad, m); a state outside is
+    /// refused. Default: the URDF's position limits (none for a joint
+    /// without them).
+    pub joint_position_limits_rad: Option<Vec<[f64; 2]>>,
+    /// Largest |rate| per joint (rad/s, m/s), one value or one per joint; a
+    /// faster state is refused. Default: the URDF's velocity limits.
+    pub joint_velocity_limit_rad_s: Option<PerAxis>,
+}
+
+impl Default for ArmSafetyConfig {
+    fn default() -> Self {
+        let scara = SafetyConfig::default();
+        Self {
+            command_timeout_periods: scara.command_timeout_periods,
+            state_timeout_periods: scara.state_timeout_periods,
+            safe_action: scara.safe_action,
+            recovery: scara.recovery,
+            damping_nm_s_rad: PerAxis::Same(0.5),
+            joint_position_limits_rad: None,
+            joint_velocity_limit_rad_s: None,
+        }
+    }
+}
+
+/// The arm's safety settings resolved for its N joints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmSafety {
+    /// Timeouts, safe action and recovery (its per-joint arrays, written for
+    /// the SCARA's two joints, are not used for an arm).
+    pub common: SafetyConfig,
+    /// Damping of the damping brake per joint (N·m·s/rad, N·s/m).
+    pub damping_nm_s_rad: Vec<f64>,
+    /// Lower and upper position per joint (rad, m).
+    pub joint_position_limits_rad: Vec<[f64; 2]>,
+    /// Largest |rate| per joint (rad/s, m/s).
+    pub joint_velocity_limit_rad_s: Vec<f64>,
+}
+
+impl ArmSafety {
+    /// The damping per joint as an array of `N` (N = the arm's joint count).
+    pub fn damping<const N: usize>(&self) -> [f64; N] {
+        std::array::from_fn(|i| self.damping_nm_s_rad[i])
+    }
+
+    /// The state limits as arrays of `N` (N = the arm's joint count).
+    pub fn state_limits<const N: usize>(&self) -> pointwise_core::control::safety::StateLimits<N> {
+        pointwise_core::control::safety::StateLimits {
+            position_rad: std::array::from_fn(|i| self.joint_position_limits_rad[i]),
+            velocity_rad_s: std::array::from_fn(|i| self.joint_velocity_limit_rad_s[i]),
+        }
+    }
+}
+
+impl ArmSafetyConfig {
+    /// Checks every value (naming its field) and resolves the per-joint
+    /// values for `arm`, the URDF's limits where none are given.
+    pub fn resolve(&self, arm: &Arm) -> Result<ArmSafety, SettingsError> {
+        let n = arm.joints.len();
+        for (field, v) in [
+            ("command_timeout_periods", self.command_timeout_periods),
+            ("state_timeout_periods", self.state_timeout_periods),
+        ] {
+            if v < 1 {
+                return Err(invalid(field, format!("{v} must be at least 1")));
+            }
+        }
+        let damping = self.damping_nm_s_rad.resolve("damping_nm_s_rad", n)?;
+        for (i, d) in damping.iter().enumerate() {
+            if !(d.is_finite() && *d >= 0.0) {
+                return Err(invalid(
+                    format!("damping_nm_s_rad[{i}]"),
+                    format!("{d:?} must be a finite number >= 0"),
+                ));
+            }
+        }
+        let position = match &self.joint_position_limits_rad {
+            Some(p) if p.len() != n => {
+                return Err(invalid(
+                    "joint_position_limits_rad",
+                    format!("has {} pairs; the arm has {n} joints", p.len()),
+                ))
+            }
+            Some(p) => p.clone(),
+            None => arm
+                .joints
+                .iter()
+                .map(|j| j.limits.position.map_or([f64::MIN, f64::MAX], |(lo, hi)| [lo, hi]))
+                .collect(),
+        };
+        for (i, [lo, hi]) in position.iter().enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(invalid(
+                    format!("joint_position_limits_rad[{i}]"),
+                    format!("[{lo}, {hi}] must be finite with lower < upper"),
+                ));
+            }
+        }
+        let velocity = match &self.joint_velocity_limit_rad_s {
+            Some(v) => v.resolve("joint_velocity_limit_rad_s", n)?,
+            None => arm
+                .joints
+                .iter()
+                .map(|j| j.limits.velocity.filter(|v| *v > 0.0).unwrap_or(f64::MAX))
+                .collect(),
+        };
+        for (i, v) in velocity.iter().enumerate() {
+            if !(v.is_finite() && *v > 0.0) {
+                return Err(invalid(
+                    format!("joint_velocity_limit_rad_s[{i}]"),
+                    format!("{v:?} must be a finite number > 0"),
+                ));
+            }
+        }
+        let common = SafetyConfig {
+            command_timeout_periods: self.command_timeout_periods,
+            state_timeout_periods: self.state_timeout_periods,
+            safe_action: self.safe_action,
+            recovery: self.recovery,
+            ..SafetyConfig::default()
+        };
+        Ok(ArmSafety {
+            common,
+            damping_nm_s_rad: damping,
+            joint_position_limits_rad: position,
+            joint_velocity_limit_rad_s: velocity,
+        })
+    }
 }
 
 /// The `[robot]` table of an arm scenario.
@@ -415,6 +573,8 @@ pub struct ArmScenario {
     pub substeps: u32,
     /// Number of control steps N (the run samples k = 0..=N).
     pub steps: u64,
+    /// The daemons' safety settings per joint.
+    pub safety: ArmSafety,
     joint_count: usize,
     effects: [Vec<f64>; 5],
 }
@@ -525,6 +685,12 @@ impl ArmScenario {
             .validate()
             .map_err(|e| e.within("tracking"))?;
         let control_period_s = config.timing.control_period_s;
+        config.ipc.validate().map_err(|e| e.within("ipc"))?;
+        config
+            .realtime
+            .validate(control_period_s)
+            .map_err(|e| e.within("realtime"))?;
+        let safety = config.safety.resolve(&arm).map_err(|e| e.within("safety"))?;
         let start_q = start.q_rad.clone();
         let mut scenario = Self {
             config,
@@ -537,6 +703,7 @@ impl ArmScenario {
             control_period_s,
             substeps,
             steps: 0,
+            safety,
             joint_count: n,
             effects,
         };
