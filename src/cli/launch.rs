@@ -529,7 +529,10 @@ struct ArmLaunchSummary {
     /// Largest and mean tip error over the trace (mm).
     max_tip_error_mm: f64,
     mean_tip_error_mm: f64,
-    /// Traced torques outside the scenario's bound or not finite.
+    /// Telemetry records examined: one per published command (with
+    /// `telemetry_dropped` 0, every command the controller published).
+    commands_checked: u64,
+    /// Joint torques of those records outside the scenario's bound or not finite.
     torques_outside_bound: u64,
     telemetry_dropped: u64,
     safe_reanswers: u64,
@@ -624,13 +627,15 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     };
     let bound = arm.torque_max_nm.clone();
     let mut rows: Vec<ArmTraceRow> = Vec::with_capacity(arm.steps as usize + 1);
-    let (mut last_seq, mut dropped, mut reanswers, mut outside) = (0u64, 0u64, 0u64, 0u64);
+    let (mut last_seq, mut dropped, mut reanswers, mut outside, mut checked) =
+        (0u64, 0u64, 0u64, 0u64, 0u64);
     let mut last_state: Option<u64> = None;
     let mut absorb = |t: &pointwise::ipc::Telemetry| {
         if t.sequence > last_seq + 1 {
             dropped += t.sequence - last_seq - 1;
         }
         last_seq = t.sequence;
+        checked += 1;
         for (tau, max) in t.tau_nm.iter().zip(&bound) {
             if !(tau.is_finite() && tau.abs() <= *max) {
                 outside += 1;
@@ -685,6 +690,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         samples: rows.len() as u64,
         max_tip_error_mm: errors.iter().copied().fold(0.0, f64::max) * 1e3,
         mean_tip_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64 * 1e3,
+        commands_checked: checked,
         torques_outside_bound: outside,
         telemetry_dropped: dropped,
         safe_reanswers: reanswers,

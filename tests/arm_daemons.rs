@@ -1,0 +1,157 @@
+//! The daemons on a URDF arm: the Franka Panda of `config/panda.toml` run by
+//! `pointwise launch` (controller daemon + plant-sim as real processes over
+//! real iceoryx2 shared memory), against the offline simulator.
+
+mod common;
+
+use common::*;
+use std::path::{Path, PathBuf};
+
+/// `config/panda.toml` with this test's service prefix, clock and extra
+/// TOML, its URDF found by absolute path.
+fn panda_config(env: &TestEnv, clock: &str, extra: &str) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("config/panda.toml")).unwrap();
+    let urdf = root.join("config/robots/panda/panda.urdf");
+    let text = text.replace(
+        "urdf = \"robots/panda/panda.urdf\"",
+        &format!("urdf = {:?}", urdf.display().to_string()),
+    );
+    assert!(text.contains(&urdf.display().to_string()), "the URDF line moved");
+    let path = env.path(&format!("panda-{clock}.toml"));
+    let ipc = format!("\n[ipc]\nprefix = \"{}\"\nclock = \"{clock}\"\n", env.prefix);
+    std::fs::write(&path, text + &ipc + extra).unwrap();
+    path
+}
+
+/// The summary's promise that every published command was inside the
+/// Panda's limits: every telemetry record (one per command, none lost)
+/// checked by the launcher, and every command the plant received.
+fn assert_every_command_in_bounds(s: &serde_json::Value) {
+    assert_eq!(s["telemetry_dropped"], 0, "a command went unchecked");
+    let checked = s["commands_checked"].as_u64().unwrap();
+    assert!(checked >= s["samples"].as_u64().unwrap());
+    assert_eq!(s["torques_outside_bound"], 0);
+    assert_eq!(s["out_of_bounds_commands"], 0);
+}
+
+#[test]
+fn panda_lockstep_launch_equals_the_offline_simulator_byte_for_byte() {
+    let _turn = take_turn();
+    let env = TestEnv::new("panda-lockstep");
+    let cfg = panda_config(
+        &env,
+        "lockstep",
+        "[realtime]\nfifo_priority = 0\nlock_memory = false\n",
+    );
+    let (ipc, offline) = (env.path("ipc"), env.path("offline"));
+    run_pointwise(&["launch"], &cfg, &ipc);
+    run_pointwise(&["sim"], &cfg, &offline);
+    let a = std::fs::read(ipc.join("trace.csv")).unwrap();
+    let b = std::fs::read(offline.join("trace.csv")).unwrap();
+    let text = String::from_utf8(a.clone()).unwrap();
+    assert_eq!(text.lines().count(), 2515, "header + k = 0..=2513");
+    assert!(text.starts_with("time_s,xd_m"));
+    assert!(a == b, "the lockstep Panda trace differs from the offline one");
+    let s = read_json(&ipc.join("summary.json"));
+    assert_eq!(s["joints"], 7);
+    assert_eq!(s["samples"], 2514);
+    assert_every_command_in_bounds(&s);
+    let o = read_json(&offline.join("summary.json"));
+    assert_eq!(s["max_tip_error_mm"], o["max_tip_error_mm"]);
+    assert_eq!(s["mean_tip_error_mm"], o["mean_tip_error_mm"]);
+}
+
+#[test]
+fn panda_realtime_launch_tracks_within_twice_the_offline_error_inside_the_limits() {
+    let _turn = take_turn();
+    let env = TestEnv::new("panda-realtime");
+    let cfg = panda_config(&env, "realtime", "");
+    let (ipc, offline) = (env.path("ipc"), env.path("offline"));
+    run_pointwise(&["launch"], &cfg, &ipc);
+    run_pointwise(&["sim"], &cfg, &offline);
+    let s = read_json(&ipc.join("summary.json"));
+    let o = read_json(&offline.join("summary.json"));
+    let (rt, off) = (
+        s["mean_tip_error_mm"].as_f64().unwrap(),
+        o["mean_tip_error_mm"].as_f64().unwrap(),
+    );
+    assert!(off > 0.0 && rt.is_finite());
+    assert!(
+        rt <= 2.0 * off,
+        "realtime mean tip error {rt} mm is more than twice the offline {off} mm"
+    );
+    // Most steps are answered: a realtime run may skip a few periods.
+    assert!(s["samples"].as_u64().unwrap() >= 2400);
+    assert_every_command_in_bounds(&s);
+}
+
+/// `pointwise ARGS... --prefix P --json` for robot `panda`: exit status,
+/// the answer's JSON and stderr; retried while the control service is not
+/// up yet.
+fn operate(env: &TestEnv, args: &[&str]) -> (bool, serde_json::Value, String) {
+    // `status` lists every robot on the machine; the others ask one.
+    let scoped = ["--prefix", env.prefix.as_str(), "--json"];
+    let options = if args[0] == "status" { &scoped[2..] } else { &scoped[..] };
+    for _ in 0..100 {
+        let out = std::process::Command::new(pointwise_bin())
+            .args(args)
+            .args(options)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        if let Ok(json) = serde_json::from_str(text.trim()) {
+            return (out.status.success(), json, err);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    panic!("the Panda controller's control service never answered {args:?}");
+}
+
+#[test]
+fn an_arm_controller_serves_status_and_lifecycle_and_refuses_parameter_changes() {
+    let _turn = take_turn();
+    let env = TestEnv::new("panda-operate");
+    let cfg = panda_config(
+        &env,
+        "lockstep",
+        "[realtime]\nfifo_priority = 0\nlock_memory = false\n",
+    );
+    let _controller = spawn_controller(&cfg, &env.path("c.json"), true);
+    // `status` lists every robot on the machine: this test's Panda among them.
+    let started = std::time::Instant::now();
+    let panda = loop {
+        let (ok, status, err) = operate(&env, &["status"]);
+        assert!(ok, "status: {status} {err}");
+        let ours = status.as_array().unwrap().iter().find(|r| {
+            r["prefix"] == env.prefix.as_str() && r["robot"] == "panda" && r["controller"].is_object()
+        });
+        if let Some(p) = ours {
+            break p.clone();
+        }
+        assert!(
+            started.elapsed().as_secs() < 10,
+            "no Panda controller of this test in {status}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    assert_eq!(panda["controller"]["law"], "pd-optimal", "{panda}");
+    assert_eq!(panda["controller"]["lifecycle"], "active", "{panda}");
+    for (command, after) in [("deactivate", "inactive"), ("activate", "active"), ("stop", "stopped")] {
+        let (ok, json, err) = operate(&env, &[command, "panda"]);
+        assert!(ok, "{command}: {json} {err}");
+        assert_eq!(json["lifecycle"], after, "{command}: {json}");
+    }
+    for args in [
+        &["param", "set", "panda", "law.kv", "10"][..],
+        &["param", "get", "panda", "law.kv"],
+        &["switch", "panda", "--law", "rmac"],
+    ] {
+        let (ok, json, err) = operate(&env, args);
+        assert!(!ok, "{args:?}: {json}");
+        assert_eq!(json["outcome"], "refused", "{args:?}: {json}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains("arm scenario"), "{args:?}: {err}");
+    }
+}
