@@ -7,9 +7,20 @@ mod common;
 use common::*;
 use std::path::{Path, PathBuf};
 
-/// `config/panda.toml` with this test's service prefix, clock and extra
-/// TOML, its URDF found by absolute path.
-fn panda_config(env: &TestEnv, clock: &str, extra: &str) -> PathBuf {
+/// Sets `key = value` in the file's text, where the key's line starts with
+/// `key = `: the file's own line must be there.
+fn set(text: &str, key_line: &str, value: &str) -> String {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(key_line))
+        .unwrap_or_else(|| panic!("config/panda.toml has no {key_line:?} line"));
+    text.replace(line, &format!("{key_line}{value}"))
+}
+
+/// `config/panda.toml` with this test's service prefix and clock (lockstep
+/// without real-time privileges, so parallel tests do not starve each
+/// other), its URDF found by absolute path.
+fn panda_config(env: &TestEnv, clock: &str) -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(root.join("config/panda.toml")).unwrap();
     let urdf = root.join("config/robots/panda/panda.urdf");
@@ -18,9 +29,14 @@ fn panda_config(env: &TestEnv, clock: &str, extra: &str) -> PathBuf {
         &format!("urdf = {:?}", urdf.display().to_string()),
     );
     assert!(text.contains(&urdf.display().to_string()), "the URDF line moved");
+    let mut text = set(&text, "prefix = ", &format!("{:?}", env.prefix));
+    text = set(&text, "clock = ", &format!("{clock:?}"));
+    if clock == "lockstep" {
+        text = set(&text, "fifo_priority = ", "0");
+        text = set(&text, "lock_memory = ", "false");
+    }
     let path = env.path(&format!("panda-{clock}.toml"));
-    let ipc = format!("\n[ipc]\nprefix = \"{}\"\nclock = \"{clock}\"\n", env.prefix);
-    std::fs::write(&path, text + &ipc + extra).unwrap();
+    std::fs::write(&path, text).unwrap();
     path
 }
 
@@ -39,11 +55,7 @@ fn assert_every_command_in_bounds(s: &serde_json::Value) {
 fn panda_lockstep_launch_equals_the_offline_simulator_byte_for_byte() {
     let _turn = take_turn();
     let env = TestEnv::new("panda-lockstep");
-    let cfg = panda_config(
-        &env,
-        "lockstep",
-        "[realtime]\nfifo_priority = 0\nlock_memory = false\n",
-    );
+    let cfg = panda_config(&env, "lockstep");
     let (ipc, offline) = (env.path("ipc"), env.path("offline"));
     run_pointwise(&["launch"], &cfg, &ipc);
     run_pointwise(&["sim"], &cfg, &offline);
@@ -66,7 +78,7 @@ fn panda_lockstep_launch_equals_the_offline_simulator_byte_for_byte() {
 fn panda_realtime_launch_tracks_within_twice_the_offline_error_inside_the_limits() {
     let _turn = take_turn();
     let env = TestEnv::new("panda-realtime");
-    let cfg = panda_config(&env, "realtime", "");
+    let cfg = panda_config(&env, "realtime");
     let (ipc, offline) = (env.path("ipc"), env.path("offline"));
     run_pointwise(&["launch"], &cfg, &ipc);
     run_pointwise(&["sim"], &cfg, &offline);
@@ -113,11 +125,7 @@ fn operate(env: &TestEnv, args: &[&str]) -> (bool, serde_json::Value, String) {
 fn an_arm_controller_serves_status_and_lifecycle_and_refuses_parameter_changes() {
     let _turn = take_turn();
     let env = TestEnv::new("panda-operate");
-    let cfg = panda_config(
-        &env,
-        "lockstep",
-        "[realtime]\nfifo_priority = 0\nlock_memory = false\n",
-    );
+    let cfg = panda_config(&env, "lockstep");
     let _controller = spawn_controller(&cfg, &env.path("c.json"), true);
     // `status` lists every robot on the machine: this test's Panda among them.
     let started = std::time::Instant::now();

@@ -8,10 +8,23 @@ fn config_dir() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config"))
 }
 
+/// config/panda.toml without its daemon tables (`[ipc]`, `[realtime]`,
+/// `[safety]`, the file's last ones: their defaults), plus `extra`.
 fn panda_with(extra: &str) -> Result<ArmScenario, String> {
-    let text = std::fs::read_to_string(config_dir().join("panda.toml")).unwrap() + "\n" + extra;
+    let file = std::fs::read_to_string(config_dir().join("panda.toml")).unwrap();
+    let tables = file.find("\n[ipc]").expect("config/panda.toml has an [ipc] table");
+    let text = file[..tables].to_string() + "\n" + extra;
     let config = ArmConfig::parse(&text)?;
     ArmScenario::new(config, config_dir()).map_err(|e| e.to_string())
+}
+
+#[test]
+fn the_file_as_written_gives_the_defaults() {
+    let file = ArmScenario::load(&config_dir().join("panda.toml")).unwrap();
+    let defaults = panda_with("").unwrap();
+    assert_eq!(file.safety, defaults.safety);
+    assert_eq!(file.config.ipc, defaults.config.ipc);
+    assert_eq!(file.config.realtime, defaults.config.realtime);
 }
 
 #[test]
