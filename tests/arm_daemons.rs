@@ -28,7 +28,10 @@ fn panda_config(env: &TestEnv, clock: &str) -> PathBuf {
         "urdf = \"robots/panda/panda.urdf\"",
         &format!("urdf = {:?}", urdf.display().to_string()),
     );
-    assert!(text.contains(&urdf.display().to_string()), "the URDF line moved");
+    assert!(
+        text.contains(&urdf.display().to_string()),
+        "the URDF line moved"
+    );
     let mut text = set(&text, "prefix = ", &format!("{:?}", env.prefix));
     text = set(&text, "clock = ", &format!("{clock:?}"));
     if clock == "lockstep" {
@@ -64,7 +67,10 @@ fn panda_lockstep_launch_equals_the_offline_simulator_byte_for_byte() {
     let text = String::from_utf8(a.clone()).unwrap();
     assert_eq!(text.lines().count(), 2515, "header + k = 0..=2513");
     assert!(text.starts_with("time_s,xd_m"));
-    assert!(a == b, "the lockstep Panda trace differs from the offline one");
+    assert!(
+        a == b,
+        "the lockstep Panda trace differs from the offline one"
+    );
     let s = read_json(&ipc.join("summary.json"));
     assert_eq!(s["joints"], 7);
     assert_eq!(s["samples"], 2514);
@@ -104,7 +110,11 @@ fn panda_realtime_launch_tracks_within_twice_the_offline_error_inside_the_limits
 fn operate(env: &TestEnv, args: &[&str]) -> (bool, serde_json::Value, String) {
     // `status` lists every robot on the machine; the others ask one.
     let scoped = ["--prefix", env.prefix.as_str(), "--json"];
-    let options = if args[0] == "status" { &scoped[2..] } else { &scoped[..] };
+    let options = if args[0] == "status" {
+        &scoped[2..]
+    } else {
+        &scoped[..]
+    };
     for _ in 0..100 {
         let out = std::process::Command::new(pointwise_bin())
             .args(args)
@@ -133,7 +143,9 @@ fn an_arm_controller_serves_status_and_lifecycle_and_refuses_parameter_changes()
         let (ok, status, err) = operate(&env, &["status"]);
         assert!(ok, "status: {status} {err}");
         let ours = status.as_array().unwrap().iter().find(|r| {
-            r["prefix"] == env.prefix.as_str() && r["robot"] == "panda" && r["controller"].is_object()
+            r["prefix"] == env.prefix.as_str()
+                && r["robot"] == "panda"
+                && r["controller"].is_object()
         });
         if let Some(p) = ours {
             break p.clone();
@@ -146,7 +158,11 @@ fn an_arm_controller_serves_status_and_lifecycle_and_refuses_parameter_changes()
     };
     assert_eq!(panda["controller"]["law"], "pd-optimal", "{panda}");
     assert_eq!(panda["controller"]["lifecycle"], "active", "{panda}");
-    for (command, after) in [("deactivate", "inactive"), ("activate", "active"), ("stop", "stopped")] {
+    for (command, after) in [
+        ("deactivate", "inactive"),
+        ("activate", "active"),
+        ("stop", "stopped"),
+    ] {
         let (ok, json, err) = operate(&env, &[command, "panda"]);
         assert!(ok, "{command}: {json} {err}");
         assert_eq!(json["lifecycle"], after, "{command}: {json}");

@@ -13,14 +13,14 @@
 #![warn(missing_docs)]
 
 use pointwise_core::arm::BoundedArmTorque;
-use pointwise_core::law::BoundedTorque;
-use pointwise_core::plant::Plant;
 use pointwise_core::control::{Joints, SupportedJoints};
+use pointwise_core::law::BoundedTorque;
 use pointwise_core::plant::ArmPlant;
+use pointwise_core::plant::Plant;
 use pointwise_core::settings::SettingsError;
 use pointwise_driver::config::{dispatch, ArmScenario, Scenario, WithJointCount};
-use pointwise_driver::RunnerConfig;
 use pointwise_driver::PlantReport;
+use pointwise_driver::RunnerConfig;
 use pointwise_driver::{
     run_simulator, DriverError, Hardware, HardwareError, HardwareState, Simulator,
 };

@@ -37,8 +37,8 @@
 use super::control::{
     mailbox, ControlMailbox, ControlThread, CycleFigures, LoopAck, LoopCommand, LoopStatus,
 };
-use super::report::{ControllerReport, StopReason};
 use super::core::{ArmCore, ControlCore, LoopSafety, ScaraCore};
+use super::report::{ControllerReport, StopReason};
 use super::{stop_requested, DaemonError};
 use crate::config::{
     dispatch, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig, Scenario,
@@ -48,13 +48,13 @@ use crate::control::lifecycle::{Lifecycle, Transition};
 use crate::control::safety::{safe_arm_torque, StateFault, StateGate};
 use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
 use crate::control::tracking::TrackingSettings;
-use pointwise_core::control::{Joints, SupportedJoints};
 use crate::ipc::{
-    fault, messages::padded, mode, monotonic_ns, status, ControllerPorts, JointState,
-    ServiceNames, Telemetry, TorqueCommand, JOINTS,
+    fault, messages::padded, mode, monotonic_ns, status, ControllerPorts, JointState, ServiceNames,
+    Telemetry, TorqueCommand, JOINTS,
 };
-use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
+use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
+use pointwise_core::control::{Joints, SupportedJoints};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -118,7 +118,10 @@ enum Tick {
 struct LockstepPacer;
 
 impl LockstepPacer {
-    fn tick<const N: usize, C: ControlCore<N>>(&mut self, lp: &mut Loop<N, C>) -> Result<Tick, DaemonError> {
+    fn tick<const N: usize, C: ControlCore<N>>(
+        &mut self,
+        lp: &mut Loop<N, C>,
+    ) -> Result<Tick, DaemonError> {
         Ok(match lp.next_state(None)? {
             Some((s, decision)) => Tick::State(s, decision, 0),
             None => Tick::Idle,
@@ -212,7 +215,10 @@ enum Pacer {
 }
 
 impl Pacer {
-    fn tick<const N: usize, C: ControlCore<N>>(&mut self, lp: &mut Loop<N, C>) -> Result<Tick, DaemonError> {
+    fn tick<const N: usize, C: ControlCore<N>>(
+        &mut self,
+        lp: &mut Loop<N, C>,
+    ) -> Result<Tick, DaemonError> {
         match self {
             Self::Lockstep(p) => p.tick(lp),
             Self::Realtime(p) => p.tick(lp),
@@ -624,9 +630,7 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
                         return Ok(Some((s, decision)));
                     }
                 }
-                None if self.wait == WaitMode::BusyPoll => {
-                    std::hint::spin_loop()
-                }
+                None if self.wait == WaitMode::BusyPoll => std::hint::spin_loop(),
                 None => {}
             }
         }
@@ -822,7 +826,10 @@ fn run_loop<const N: usize, C: ControlCore<N>>(
             )),
         ),
         ClockMode::Lockstep => (
-            StateGate::new(u64::MAX, u64::from(setup.common_safety.state_timeout_periods)),
+            StateGate::new(
+                u64::MAX,
+                u64::from(setup.common_safety.state_timeout_periods),
+            ),
             Pacer::Lockstep(LockstepPacer),
         ),
     };

@@ -94,7 +94,8 @@ impl<const N: usize> RunnerConfig<N> {
             steps: Some(scenario.steps),
             limits: scenario.limits::<N>().ok()?,
             safety: scenario.safety.common,
-            damping_nm_s_rad: (scenario.joint_count() == N).then(|| scenario.safety.damping::<N>())?,
+            damping_nm_s_rad: (scenario.joint_count() == N)
+                .then(|| scenario.safety.damping::<N>())?,
             core: cfg.realtime.plant_core,
             fifo_priority: cfg.realtime.fifo_priority,
             lock_memory: cfg.realtime.lock_memory,
@@ -127,7 +128,10 @@ impl fmt::Display for DriverError {
                 write!(f, "control period {p} s must be a finite number > 0")
             }
             Self::JointCount(n) => {
-                write!(f, "an arm of {n} joints: the wire carries 1 to {MAX_JOINTS}")
+                write!(
+                    f,
+                    "an arm of {n} joints: the wire carries 1 to {MAX_JOINTS}"
+                )
             }
         }
     }

@@ -12,7 +12,9 @@ fn config_dir() -> &'static Path {
 /// `[safety]`, the file's last ones: their defaults), plus `extra`.
 fn panda_with(extra: &str) -> Result<ArmScenario, String> {
     let file = std::fs::read_to_string(config_dir().join("panda.toml")).unwrap();
-    let tables = file.find("\n[ipc]").expect("config/panda.toml has an [ipc] table");
+    let tables = file
+        .find("\n[ipc]")
+        .expect("config/panda.toml has an [ipc] table");
     let text = file[..tables].to_string() + "\n" + extra;
     let config = ArmConfig::parse(&text)?;
     ArmScenario::new(config, config_dir()).map_err(|e| e.to_string())
@@ -60,10 +62,7 @@ fn safety_values_can_be_given_per_joint_or_once() {
          [ipc]\nprefix = \"p/\"\n[realtime]\nfifo_priority = 0\n",
     )
     .unwrap();
-    assert_eq!(
-        s.safety.damping::<7>(),
-        [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
-    );
+    assert_eq!(s.safety.damping::<7>(), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
     assert_eq!(s.safety.joint_velocity_limit_rad_s, vec![1.5; 7]);
     assert_eq!(s.safety.joint_position_limits_rad[3], [-3.0, -0.1]);
     assert_eq!(s.safety.common.state_timeout_periods, 5);

@@ -51,7 +51,10 @@ impl PerAxis {
             Self::Each(values) if values.len() == count => Ok(values.clone()),
             Self::Each(values) => Err(SettingsError::new(
                 field,
-                format!("has {} values; expected {count} (or one number for all)", values.len()),
+                format!(
+                    "has {} values; expected {count} (or one number for all)",
+                    values.len()
+                ),
             )),
         }
     }
@@ -204,7 +207,11 @@ impl ArmSafetyConfig {
             None => arm
                 .joints
                 .iter()
-                .map(|j| j.limits.position.map_or([f64::MIN, f64::MAX], |(lo, hi)| [lo, hi]))
+                .map(|j| {
+                    j.limits
+                        .position
+                        .map_or([f64::MIN, f64::MAX], |(lo, hi)| [lo, hi])
+                })
                 .collect(),
         };
         for (i, [lo, hi]) in position.iter().enumerate() {
@@ -538,7 +545,10 @@ fn invalid(field: impl Into<String>, message: impl Into<String>) -> SettingsErro
 fn finite_each(field: &str, values: &[f64]) -> Result<(), SettingsError> {
     for (i, v) in values.iter().enumerate() {
         if !v.is_finite() {
-            return Err(invalid(format!("{field}[{i}]"), format!("{v:?} must be a finite number")));
+            return Err(invalid(
+                format!("{field}[{i}]"),
+                format!("{v:?} must be a finite number"),
+            ));
         }
     }
     Ok(())
@@ -619,7 +629,11 @@ impl ArmScenario {
                     j.limits.effort.filter(|e| *e > 0.0).ok_or_else(|| {
                         invalid(
                             "limits.torque_max_nm",
-                            format!("the URDF gives joint {} ({}) no effort limit; give the bound here", i + 1, j.name),
+                            format!(
+                                "the URDF gives joint {} ({}) no effort limit; give the bound here",
+                                i + 1,
+                                j.name
+                            ),
                         )
                     })
                 })
@@ -646,7 +660,11 @@ impl ArmScenario {
                 if !(lo..=hi).contains(q) {
                     return Err(invalid(
                         format!("start.q_rad[{i}]"),
-                        format!("{q:?} is outside joint {} ({})'s URDF limits [{lo}, {hi}]", i + 1, j.name),
+                        format!(
+                            "{q:?} is outside joint {} ({})'s URDF limits [{lo}, {hi}]",
+                            i + 1,
+                            j.name
+                        ),
                     ));
                 }
             }
@@ -675,10 +693,14 @@ impl ArmScenario {
         let effects = [
             p.viscous_friction_nm_s_rad
                 .resolve("plant.viscous_friction_nm_s_rad", n)?,
-            p.coulomb_friction_nm.resolve("plant.coulomb_friction_nm", n)?,
-            p.encoder_resolution_rad.resolve("plant.encoder_resolution_rad", n)?,
-            p.position_noise_rad.resolve("plant.position_noise_rad", n)?,
-            p.velocity_noise_rad_s.resolve("plant.velocity_noise_rad_s", n)?,
+            p.coulomb_friction_nm
+                .resolve("plant.coulomb_friction_nm", n)?,
+            p.encoder_resolution_rad
+                .resolve("plant.encoder_resolution_rad", n)?,
+            p.position_noise_rad
+                .resolve("plant.position_noise_rad", n)?,
+            p.velocity_noise_rad_s
+                .resolve("plant.velocity_noise_rad_s", n)?,
         ];
         config
             .tracking
@@ -690,7 +712,10 @@ impl ArmScenario {
             .realtime
             .validate(control_period_s)
             .map_err(|e| e.within("realtime"))?;
-        let safety = config.safety.resolve(&arm).map_err(|e| e.within("safety"))?;
+        let safety = config
+            .safety
+            .resolve(&arm)
+            .map_err(|e| e.within("safety"))?;
         let start_q = start.q_rad.clone();
         let mut scenario = Self {
             config,
@@ -827,12 +852,17 @@ impl ArmScenario {
                 let center = match center_m {
                     Some(c) => vector("path.center_m", c)?,
                     None => {
-                        let unit_n = n.try_normalize(1e-12).ok_or_else(|| {
-                            invalid("path.normal", "must not be the zero vector")
-                        })?;
-                        let u = (d - unit_n * unit_n.dot(&d)).try_normalize(1e-12).ok_or_else(
-                            || invalid("path.start_direction", "must not be parallel to path.normal"),
-                        )?;
+                        let unit_n = n
+                            .try_normalize(1e-12)
+                            .ok_or_else(|| invalid("path.normal", "must not be the zero vector"))?;
+                        let u = (d - unit_n * unit_n.dot(&d))
+                            .try_normalize(1e-12)
+                            .ok_or_else(|| {
+                                invalid(
+                                    "path.start_direction",
+                                    "must not be parallel to path.normal",
+                                )
+                            })?;
                         tip - u * *radius_m
                     }
                 };
@@ -988,7 +1018,10 @@ impl ArmScenario {
         if !(scale.is_finite() && scale >= MASS_SCALE_RANGE.0 && scale <= MASS_SCALE_RANGE.1) {
             return Err(invalid(
                 "controller_model.mass_scale",
-                format!("{scale:?} is outside [{:?}, {:?}]", MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1),
+                format!(
+                    "{scale:?} is outside [{:?}, {:?}]",
+                    MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1
+                ),
             ));
         }
         dispatch(&copy, Check)??;
