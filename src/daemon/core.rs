@@ -6,7 +6,7 @@
 use crate::config::SafetyConfig;
 use crate::control::safety::{SafeAction, StateLimits};
 use crate::control::Controller;
-use crate::ipc::{messages::padded, Telemetry, MAX_JOINTS};
+use crate::ipc::{messages::padded, Telemetry};
 use crate::law::{Fallback, LawSettings, TorqueLimits};
 use pointwise_core::arm::{ArmState, ArmTorqueLimits, BoundedArmTorque};
 use pointwise_core::control::{ArmController, Joints, SupportedJoints, MAX_TASK_DIMENSION};
@@ -235,4 +235,56 @@ where
     }
 }
 
-const _: () = assert!(MAX_JOINTS >= 2);
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ArmScenario;
+    use proptest::prelude::*;
+
+    fn panda_core() -> (ArmCore<7>, ArmTorqueLimits<7>) {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/panda.toml");
+        let scenario = ArmScenario::load(&path).unwrap();
+        let core = ArmCore {
+            controller: scenario.make_controller::<7>().unwrap(),
+        };
+        (core, scenario.limits::<7>().unwrap())
+    }
+
+    fn any_value() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            8 => -10.0f64..10.0,
+            1 => Just(f64::NAN),
+            1 => Just(f64::INFINITY),
+            1 => -1e9f64..1e9,
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Any measured state (NaN, infinite and huge values included), at
+        /// any time, through the arm core the daemon runs: the torque is
+        /// finite and inside the Panda's limits, and the telemetry says 7
+        /// joints with the unused entries 0.
+        #[test]
+        fn the_arm_core_never_gives_a_torque_outside_the_limits(
+            q in proptest::array::uniform7(any_value()),
+            qd in proptest::array::uniform7(any_value()),
+            t_s in -1.0f64..5.0,
+        ) {
+            let (mut core, limits) = panda_core();
+            let mut telemetry = Telemetry::default();
+            let step = core.cycle(t_s, &q, &qd, &mut telemetry);
+            let tau = step.tau.to_array();
+            let max = limits.max_nm();
+            for i in 0..7 {
+                prop_assert!(tau[i].is_finite() && tau[i].abs() <= max[i], "{tau:?}");
+            }
+            prop_assert_eq!(telemetry.joint_count, 7);
+            prop_assert_eq!(telemetry.q_rad[7], 0.0);
+            prop_assert!(telemetry.kv_per_s[3..].iter().all(|k| *k == 0.0));
+            core.observe(t_s, &q, &qd, &mut telemetry);
+            prop_assert_eq!(telemetry.kv_per_s, [0.0; MAX_TASK_DIMENSION]);
+        }
+    }
+}
