@@ -174,9 +174,8 @@ fn latency_and_throughput(args: &BenchArgs, dir: &Path) -> Result<(), BenchError
         "bridge-a",
     )?;
     let names = ServiceNames::new(&prefix, robot);
-    let mut ports =
-        ControllerPorts::open(&names, &format!("pointwise-bench-bridge-{pid}"), JOINTS)
-            .map_err(err)?;
+    let mut ports = ControllerPorts::open(&names, &format!("pointwise-bench-bridge-{pid}"), JOINTS)
+        .map_err(err)?;
     let session = session_to(port)?;
     let mut inbound = Inbound::open(&session, &frame::key(host, robot, "*")).map_err(err)?;
     wait_for_route(&mut inbound)?;

@@ -37,8 +37,8 @@ pub enum Received {
     JointState(JointState),
     /// A torque command.
     TorqueCmd(TorqueCommand),
-    /// A telemetry record.
-    Telemetry(Telemetry),
+    /// A telemetry record (boxed: 560 bytes against the others' 168 at most).
+    Telemetry(Box<Telemetry>),
     /// A bridge's status.
     Status(BridgeStatus),
 }
@@ -92,7 +92,7 @@ impl Inbound {
             let value = match topic {
                 JointState::TOPIC => decode_as(&sample).map(Received::JointState),
                 TorqueCommand::TOPIC => decode_as(&sample).map(Received::TorqueCmd),
-                Telemetry::TOPIC => decode_as(&sample).map(Received::Telemetry),
+                Telemetry::TOPIC => decode_as(&sample).map(|t| Received::Telemetry(Box::new(t))),
                 STATUS_TOPIC => {
                     let is_status = sample
                         .attachment()
