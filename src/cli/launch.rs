@@ -92,6 +92,49 @@ impl Children {
             super::interrupt(child);
         }
     }
+
+    /// Drains telemetry into `absorb` until both daemons have exited, and
+    /// returns their exit statuses (plant, controller). Once one side is gone
+    /// (done or failed), the other gets a moment to finish on its own, then
+    /// SIGINT (at once if something failed or the user asked), then SIGKILL.
+    fn run_to_exit(
+        &mut self,
+        telemetry: &mut TelemetrySubscriber,
+        absorb: &mut impl FnMut(&pointwise::ipc::Telemetry),
+    ) -> Result<(Option<ExitStatus>, Option<ExitStatus>), Box<dyn std::error::Error>> {
+        let (mut plant_status, mut controller_status) = (None, None);
+        let mut wind_down: Option<Instant> = None;
+        while plant_status.is_none() || controller_status.is_none() {
+            match telemetry.wait_drain(Duration::from_millis(5), &mut *absorb) {
+                Ok(_) | Err(pointwise::ipc::CycleError::Interrupted { .. }) => {}
+                Err(e) => return Err(e.into()),
+            }
+            if stop_requested() {
+                self.forward_stop();
+            }
+            if plant_status.is_none() {
+                plant_status = self.plant.try_wait()?;
+            }
+            if controller_status.is_none() {
+                controller_status = self.controller.try_wait()?;
+            }
+            let failed = [plant_status, controller_status]
+                .iter()
+                .any(|s| s.is_some_and(|s| !s.success()));
+            if plant_status.is_some() || controller_status.is_some() {
+                let since = wind_down.get_or_insert_with(Instant::now).elapsed();
+                if failed || stop_requested() || since > Duration::from_secs(2) {
+                    self.forward_stop();
+                }
+                if since > Duration::from_secs(5) {
+                    let _ = self.plant.kill();
+                    let _ = self.controller.kill();
+                }
+            }
+        }
+        while telemetry.drain(&mut *absorb)? > 0 {}
+        Ok((plant_status, controller_status))
+    }
 }
 
 /// The recorder child of `launch --record`: its own process group, so a Ctrl-C
@@ -319,41 +362,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         rows.push(row);
     };
 
-    let (mut plant_status, mut controller_status) = (None, None);
-    let mut wind_down: Option<Instant> = None;
-    while plant_status.is_none() || controller_status.is_none() {
-        match telemetry.wait_drain(Duration::from_millis(5), &mut absorb) {
-            Ok(_) | Err(pointwise::ipc::CycleError::Interrupted { .. }) => {}
-            Err(e) => return Err(e.into()),
-        }
-        if stop_requested() {
-            children.forward_stop();
-        }
-        if plant_status.is_none() {
-            plant_status = children.plant.try_wait()?;
-        }
-        if controller_status.is_none() {
-            controller_status = children.controller.try_wait()?;
-        }
-        // Once one side is gone (done or failed), the other gets a moment to
-        // finish on its own, then SIGINT (at once if something failed or the
-        // user asked), then SIGKILL.
-        let failed = [plant_status, controller_status]
-            .iter()
-            .any(|s| s.is_some_and(|s| !s.success()));
-        let one_gone = plant_status.is_some() || controller_status.is_some();
-        if one_gone {
-            let since = wind_down.get_or_insert_with(Instant::now).elapsed();
-            if failed || stop_requested() || since > Duration::from_secs(2) {
-                children.forward_stop();
-            }
-            if since > Duration::from_secs(5) {
-                let _ = children.plant.kill();
-                let _ = children.controller.kill();
-            }
-        }
-    }
-    while telemetry.drain(&mut absorb)? > 0 {}
+    let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, &mut absorb)?;
     let recorded = recorder.as_mut().map(RecorderChild::stop);
 
     let plant = read_report::<PlantReport>(&plant_report);
@@ -648,37 +657,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         last_state = Some(t.state_sequence);
         rows.push(arm_row(t));
     };
-    let (mut plant_status, mut controller_status) = (None, None);
-    let mut wind_down: Option<Instant> = None;
-    while plant_status.is_none() || controller_status.is_none() {
-        match telemetry.wait_drain(Duration::from_millis(5), &mut absorb) {
-            Ok(_) | Err(pointwise::ipc::CycleError::Interrupted { .. }) => {}
-            Err(e) => return Err(e.into()),
-        }
-        if stop_requested() {
-            children.forward_stop();
-        }
-        if plant_status.is_none() {
-            plant_status = children.plant.try_wait()?;
-        }
-        if controller_status.is_none() {
-            controller_status = children.controller.try_wait()?;
-        }
-        let failed = [plant_status, controller_status]
-            .iter()
-            .any(|s| s.is_some_and(|s| !s.success()));
-        if plant_status.is_some() || controller_status.is_some() {
-            let since = wind_down.get_or_insert_with(Instant::now).elapsed();
-            if failed || stop_requested() || since > Duration::from_secs(2) {
-                children.forward_stop();
-            }
-            if since > Duration::from_secs(5) {
-                let _ = children.plant.kill();
-                let _ = children.controller.kill();
-            }
-        }
-    }
-    while telemetry.drain(&mut absorb)? > 0 {}
+    let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, &mut absorb)?;
     let plant = read_report::<PlantReport>(&plant_report).ok();
     let controller = read_report::<ControllerReport>(&controller_report).ok();
     drop(work_dir);

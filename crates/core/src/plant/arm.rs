@@ -194,18 +194,11 @@ impl<const N: usize> ArmPlant<N> {
     }
 
     fn rk4(&self, s: &ArmState<N>, tau: &JointVector<N>, dt: f64) -> ArmState<N> {
-        let add = |a: &ArmState<N>, k: &ArmState<N>, h: f64| ArmState {
-            q: a.q + k.q * h,
-            qd: a.qd + k.qd * h,
-        };
-        let k1 = self.derivative(s, tau);
-        let k2 = self.derivative(&add(s, &k1, dt / 2.0), tau);
-        let k3 = self.derivative(&add(s, &k2, dt / 2.0), tau);
-        let k4 = self.derivative(&add(s, &k3, dt), tau);
-        ArmState {
-            q: s.q + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * (dt / 6.0),
-            qd: s.qd + (k1.qd + k2.qd * 2.0 + k3.qd * 2.0 + k4.qd) * (dt / 6.0),
-        }
+        let (q, qd) = super::rk4_step((s.q, s.qd), dt, |&(q, qd)| {
+            let d = self.derivative(&ArmState { q, qd }, tau);
+            (d.q, d.qd)
+        });
+        ArmState { q, qd }
     }
 }
 

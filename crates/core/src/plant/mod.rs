@@ -142,19 +142,33 @@ impl Plant {
     }
 
     fn rk4(&self, s: &JointState2, tau: &Joint2, dt: f64) -> JointState2 {
-        let add = |a: &JointState2, k: &JointState2, h: f64| JointState2 {
-            q: a.q + k.q * h,
-            qd: a.qd + k.qd * h,
-        };
-        let k1 = self.derivative(s, tau);
-        let k2 = self.derivative(&add(s, &k1, dt / 2.0), tau);
-        let k3 = self.derivative(&add(s, &k2, dt / 2.0), tau);
-        let k4 = self.derivative(&add(s, &k3, dt), tau);
-        JointState2 {
-            q: s.q + (k1.q + k2.q * 2.0 + k3.q * 2.0 + k4.q) * (dt / 6.0),
-            qd: s.qd + (k1.qd + k2.qd * 2.0 + k3.qd * 2.0 + k4.qd) * (dt / 6.0),
-        }
+        let (q, qd) = rk4_step((s.q, s.qd), dt, |&(q, qd)| {
+            let d = self.derivative(&JointState2 { q, qd }, tau);
+            (d.q, d.qd)
+        });
+        JointState2 { q, qd }
     }
+}
+
+/// A state (q, q̇) of N joints, or its time derivative (q̇, q̈).
+type StatePair<const N: usize> = (nalgebra::SVector<f64, N>, nalgebra::SVector<f64, N>);
+
+/// One classical Runge–Kutta step of length `dt` (s) from `s` under the
+/// derivative `f`; the SCARA plant and the N-joint plant share it.
+fn rk4_step<const N: usize>(
+    s: StatePair<N>,
+    dt: f64,
+    f: impl Fn(&StatePair<N>) -> StatePair<N>,
+) -> StatePair<N> {
+    let add = |a: &StatePair<N>, k: &StatePair<N>, h: f64| (a.0 + k.0 * h, a.1 + k.1 * h);
+    let k1 = f(&s);
+    let k2 = f(&add(&s, &k1, dt / 2.0));
+    let k3 = f(&add(&s, &k2, dt / 2.0));
+    let k4 = f(&add(&s, &k3, dt));
+    (
+        s.0 + (k1.0 + k2.0 * 2.0 + k3.0 * 2.0 + k4.0) * (dt / 6.0),
+        s.1 + (k1.1 + k2.1 * 2.0 + k3.1 * 2.0 + k4.1) * (dt / 6.0),
+    )
 }
 
 #[cfg(test)]
