@@ -4,7 +4,7 @@
 //! `config/robots/panda/panda.urdf` (built into the binary; the tip
 //! position on a 10 cm circle at 0.5 m/s in front of the ready posture, with
 //! the null-space posture term). Each law runs the closed loop against its
-//! own model (RK4 at a tenth of the 1 ms period) and each cycle's
+//! own model (the core's `ArmPlant`, RK4 at a tenth of the 1 ms period) and each cycle's
 //! `control_step` (task linearisation plus law) is timed.
 
 use pointwise::ipc::monotonic_ns;
@@ -17,6 +17,7 @@ use pointwise_core::arm::{
 use pointwise_core::model::chain::{JointVector, SerialChain};
 use pointwise_core::model::{scara_chain, Elbow, Scara, ScaraParams, Task2};
 use pointwise_core::path::{Circle, Circle3, Path, SpacePath};
+use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 use serde::Serialize;
 
 /// The Panda's URDF, as vendored.
@@ -44,29 +45,6 @@ pub struct ArmLawCompute {
     pub compute_ns: Percentiles,
 }
 
-/// One RK4 step of `dt_s` under constant `tau`; `None` when the mass
-/// matrix cannot be factored.
-fn rk4<const N: usize>(
-    chain: &SerialChain<N>,
-    s: &ArmState<N>,
-    tau: &JointVector<N>,
-    dt_s: f64,
-) -> Option<ArmState<N>> {
-    let f = |s: &ArmState<N>| Some((s.qd, chain.forward_dynamics(&s.q, &s.qd, tau)?));
-    let shift = |k: &(JointVector<N>, JointVector<N>), h: f64| ArmState {
-        q: s.q + k.0 * h,
-        qd: s.qd + k.1 * h,
-    };
-    let k1 = f(s)?;
-    let k2 = f(&shift(&k1, dt_s / 2.0))?;
-    let k3 = f(&shift(&k2, dt_s / 2.0))?;
-    let k4 = f(&shift(&k3, dt_s))?;
-    Some(ArmState {
-        q: s.q + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * (dt_s / 6.0),
-        qd: s.qd + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * (dt_s / 6.0),
-    })
-}
-
 /// Runs `law` `repeats` times over `steps` cycles in closed loop and times
 /// every cycle's `control_step`.
 #[allow(clippy::too_many_arguments)]
@@ -82,16 +60,22 @@ fn time_law<const N: usize, const M: usize, T: ArmTask<N, M>>(
     let mut samples = LatencySamples::with_capacity(steps * repeats as usize);
     for _ in 0..repeats {
         law.reset();
+        let options = ArmPlantOptions {
+            step_s: PERIOD_S / SUBSTEPS as f64,
+            substeps: SUBSTEPS as u32,
+            effects: ArmPlantEffects::default(),
+        };
+        let mut plant = ArmPlant::new(chain.clone(), options, start);
         let mut state = start;
         for k in 0..steps {
             let goal = desired(k as f64 * PERIOD_S);
             let t0 = monotonic_ns();
             let out = std::hint::black_box(control_step(law, chain, task, &state, &goal));
             samples.record((monotonic_ns() - t0) as i64);
-            let tau = out.torque.nm();
-            for _ in 0..SUBSTEPS {
-                state = rk4(chain, &state, &tau, PERIOD_S / SUBSTEPS as f64)
-                    .ok_or_else(|| "the arm's mass matrix became singular".to_string())?;
+            plant.step(&out.torque);
+            state = plant.true_state();
+            if !(state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite())) {
+                return Err("the arm's mass matrix became singular".to_string());
             }
         }
     }
