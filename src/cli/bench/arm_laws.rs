@@ -82,18 +82,74 @@ fn time_law<const N: usize, const M: usize, T: ArmTask<N, M>>(
     Ok(samples.percentiles())
 }
 
+/// One closed loop on one arm and task: what the three laws share.
+struct LoopSetup<'a, const N: usize, T, D> {
+    arm: &'static str,
+    task_name: &'static str,
+    chain: &'a SerialChain<N>,
+    task: T,
+    start: ArmState<N>,
+    steps: usize,
+    desired: D,
+    limits: ArmTorqueLimits<N>,
+    posture: Option<NullSpacePosture<N>>,
+    /// Reference gains of RMAC and pointwise optimal (1/s, 1/s²).
+    kv_kp: (f64, f64),
+}
+
+/// Times RMAC, pointwise optimal (QP rows `PO_ROWS`) and PD-optimal (gains
+/// `PD_GAINS`, rows `PD_ROWS`) on `setup`, `repeats` runs each.
+fn time_three_laws<
+    const N: usize,
+    const M: usize,
+    const PO_ROWS: usize,
+    const PD_GAINS: usize,
+    const PD_ROWS: usize,
+    T: ArmTask<N, M>,
+    D: Fn(f64) -> T::Desired + Copy,
+>(
+    setup: &LoopSetup<'_, N, T, D>,
+    repeats: u32,
+    out: &mut Vec<ArmLawCompute>,
+) -> Result<(), String> {
+    let s = setup;
+    let (kv, kp) = s.kv_kp;
+    let mut figures = Vec::with_capacity(3);
+    figures.push(("rmac", {
+        let mut law = ArmRmac::<N, M>::new(ArmRmacSettings::uniform(kv, kp), s.limits, s.posture);
+        time_law(
+            &mut law, s.chain, &s.task, s.start, s.steps, s.desired, repeats,
+        )
+    }?));
+    figures.push(("pointwise-optimal", {
+        let settings = ArmPointwiseOptimalSettings::uniform(kv, kp);
+        let mut law = ArmPointwiseOptimal::<N, M, PO_ROWS>::new(settings, s.limits, s.posture);
+        time_law(
+            &mut law, s.chain, &s.task, s.start, s.steps, s.desired, repeats,
+        )
+    }?));
+    figures.push(("pd-optimal", {
+        let settings = ArmPdOptimalSettings::default();
+        let mut law = ArmPdOptimal::<N, M, PD_GAINS, PD_ROWS>::new(settings, s.limits, s.posture);
+        time_law(
+            &mut law, s.chain, &s.task, s.start, s.steps, s.desired, repeats,
+        )
+    }?));
+    for (law, compute_ns) in figures {
+        out.push(ArmLawCompute {
+            joints: N,
+            arm: s.arm,
+            task: s.task_name,
+            law,
+            compute_ns,
+        });
+    }
+    Ok(())
+}
+
 /// The three laws' figures at N = 2 and N = 7, `repeats` runs each.
 pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
     let mut out = Vec::new();
-    let mut push = |joints, arm, task, law, compute_ns| {
-        out.push(ArmLawCompute {
-            joints,
-            arm,
-            task,
-            law,
-            compute_ns,
-        })
-    };
 
     // N = 2: the paper's arm and circle, the paper's gains and bounds.
     let params = ScaraParams::default();
@@ -110,58 +166,19 @@ pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
     };
     let limits2 = ArmTorqueLimits::new([4.0, 2.0]).map_err(|e| e.to_string())?;
     let steps2 = (circle.duration_s() / PERIOD_S).round() as usize;
-    let desired2 = |t: f64| circle.sample(t);
-    let (kv, kp) = (54.0, 300.0);
-    let task2 = PlanarTipTask;
-    push(
-        2,
-        "scara-chain",
-        "planar-tip",
-        "rmac",
-        time_law(
-            &mut ArmRmac::new(ArmRmacSettings::uniform(kv, kp), limits2, None),
-            &chain2,
-            &task2,
-            start2,
-            steps2,
-            desired2,
-            repeats,
-        )?,
-    );
-    push(
-        2,
-        "scara-chain",
-        "planar-tip",
-        "pointwise-optimal",
-        time_law(
-            &mut ArmPointwiseOptimal::<2, 2, 4>::new(
-                ArmPointwiseOptimalSettings::uniform(kv, kp),
-                limits2,
-                None,
-            ),
-            &chain2,
-            &task2,
-            start2,
-            steps2,
-            desired2,
-            repeats,
-        )?,
-    );
-    push(
-        2,
-        "scara-chain",
-        "planar-tip",
-        "pd-optimal",
-        time_law(
-            &mut ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), limits2, None),
-            &chain2,
-            &task2,
-            start2,
-            steps2,
-            desired2,
-            repeats,
-        )?,
-    );
+    let scara_loop = LoopSetup {
+        arm: "scara-chain",
+        task_name: "planar-tip",
+        chain: &chain2,
+        task: PlanarTipTask,
+        start: start2,
+        steps: steps2,
+        desired: |t: f64| circle.sample(t),
+        limits: limits2,
+        posture: None,
+        kv_kp: (54.0, 300.0),
+    };
+    time_three_laws::<2, 2, 4, 4, 8, _, _>(&scara_loop, repeats, &mut out)?;
 
     // N = 7: the Panda on a 3-D circle under its published limits.
     let panda = pointwise_driver::urdf::parse_arm(PANDA_URDF, Some("panda_hand_tcp"))
@@ -191,62 +208,19 @@ pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
         stiffness_1_s2: 25.0,
         damping_1_s: 10.0,
     });
-    let desired7 = |t: f64| circle3.sample(t);
-    let (kv, kp) = (40.0, 400.0);
-    let task7 = TipPositionTask;
-    push(
-        7,
-        "panda",
-        "tip-position",
-        "rmac",
-        time_law(
-            &mut ArmRmac::new(ArmRmacSettings::uniform(kv, kp), limits7, posture),
-            &panda,
-            &task7,
-            start7,
-            steps7,
-            desired7,
-            repeats,
-        )?,
-    );
-    push(
-        7,
-        "panda",
-        "tip-position",
-        "pointwise-optimal",
-        time_law(
-            &mut ArmPointwiseOptimal::<7, 3, 14>::new(
-                ArmPointwiseOptimalSettings::uniform(kv, kp),
-                limits7,
-                posture,
-            ),
-            &panda,
-            &task7,
-            start7,
-            steps7,
-            desired7,
-            repeats,
-        )?,
-    );
-    push(
-        7,
-        "panda",
-        "tip-position",
-        "pd-optimal",
-        time_law(
-            &mut ArmPdOptimal::<7, 3, 6, 20>::new(
-                ArmPdOptimalSettings::default(),
-                limits7,
-                posture,
-            ),
-            &panda,
-            &task7,
-            start7,
-            steps7,
-            desired7,
-            repeats,
-        )?,
-    );
+    let panda_loop = LoopSetup {
+        arm: "panda",
+        task_name: "tip-position",
+        chain: &panda,
+        task: TipPositionTask,
+        start: start7,
+        steps: steps7,
+        desired: |t: f64| circle3.sample(t),
+        limits: limits7,
+        posture,
+        kv_kp: (40.0, 400.0),
+    };
+    time_three_laws::<7, 3, 14, 6, 20, _, _>(&panda_loop, repeats, &mut out)?;
     Ok(out)
 }
 
