@@ -65,7 +65,7 @@ fn time_law<const N: usize, const M: usize, T: ArmTask<N, M>>(
             substeps: SUBSTEPS as u32,
             effects: ArmPlantEffects::default(),
         };
-        let mut plant = ArmPlant::new(chain.clone(), options, start);
+        let mut plant = ArmPlant::new(*chain, options, start);
         let mut state = start;
         for k in 0..steps {
             let goal = desired(k as f64 * PERIOD_S);
