@@ -83,6 +83,45 @@ struct Children {
 }
 
 impl Children {
+    /// Starts the controller (`me controller`) and then the plant
+    /// (`plant_bin` with `plant_args`), both on `config` and each writing its
+    /// report to `reports` (plant, controller); when the plant cannot start,
+    /// the controller is interrupted.
+    fn start(
+        me: &Path,
+        plant_bin: &Path,
+        plant_args: &[String],
+        config: &Path,
+        reports: (&Path, &Path),
+    ) -> Result<Self, String> {
+        let controller = dies_with_launcher(&mut Command::new(me))
+            .arg("controller")
+            .arg("--config")
+            .arg(config)
+            .arg("--report")
+            .arg(reports.1)
+            .spawn()
+            .map_err(|e| format!("cannot start the controller: {e}"))?;
+        let plant = dies_with_launcher(&mut Command::new(plant_bin))
+            .args(plant_args)
+            .arg("--config")
+            .arg(config)
+            .arg("--report")
+            .arg(reports.0)
+            .spawn();
+        match plant {
+            Ok(plant) => Ok(Self {
+                plant,
+                controller,
+                signalled: false,
+            }),
+            Err(e) => {
+                super::interrupt(&controller);
+                Err(format!("cannot start {}: {e}", plant_bin.display()))
+            }
+        }
+    }
+
     fn forward_stop(&mut self) {
         if self.signalled {
             return;
@@ -310,33 +349,13 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         None
     };
 
-    let controller = dies_with_launcher(&mut Command::new(&me))
-        .arg("controller")
-        .arg("--config")
-        .arg(&config_path)
-        .arg("--report")
-        .arg(&controller_report)
-        .spawn()
-        .map_err(|e| format!("cannot start the controller: {e}"))?;
-    let plant = dies_with_launcher(&mut Command::new(&plant_bin))
-        .args(&plant_args)
-        .arg("--config")
-        .arg(&config_path)
-        .arg("--report")
-        .arg(&plant_report)
-        .spawn();
-    let plant = match plant {
-        Ok(p) => p,
-        Err(e) => {
-            super::interrupt(&controller);
-            return Err(format!("cannot start {}: {e}", plant_bin.display()).into());
-        }
-    };
-    let mut children = Children {
-        plant,
-        controller,
-        signalled: false,
-    };
+    let mut children = Children::start(
+        &me,
+        &plant_bin,
+        &plant_args,
+        &config_path,
+        (&plant_report, &controller_report),
+    )?;
 
     let mut builder = SummaryBuilder::new(&scenario);
     let mut rows: Vec<TraceRow> = Vec::with_capacity(scenario.steps as usize + 1);
@@ -608,32 +627,13 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     pointwise::daemon::install_signal_handlers();
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
     let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
-    let controller = dies_with_launcher(&mut Command::new(&me))
-        .arg("controller")
-        .arg("--config")
-        .arg(&config_path)
-        .arg("--report")
-        .arg(&controller_report)
-        .spawn()
-        .map_err(|e| format!("cannot start the controller: {e}"))?;
-    let plant = match dies_with_launcher(&mut Command::new(&plant_bin))
-        .arg("--config")
-        .arg(&config_path)
-        .arg("--report")
-        .arg(&plant_report)
-        .spawn()
-    {
-        Ok(p) => p,
-        Err(e) => {
-            super::interrupt(&controller);
-            return Err(format!("cannot start {}: {e}", plant_bin.display()).into());
-        }
-    };
-    let mut children = Children {
-        plant,
-        controller,
-        signalled: false,
-    };
+    let mut children = Children::start(
+        &me,
+        &plant_bin,
+        &[],
+        &config_path,
+        (&plant_report, &controller_report),
+    )?;
     let bound = arm.torque_max_nm.clone();
     let mut rows: Vec<ArmTraceRow> = Vec::with_capacity(arm.steps as usize + 1);
     let (mut last_seq, mut dropped, mut reanswers, mut outside, mut checked) =
