@@ -68,6 +68,19 @@ pub(crate) struct GainProblem<const N: usize, const M: usize, const G: usize> {
 }
 
 impl<const N: usize, const M: usize, const G: usize> GainProblem<N, M, G> {
+    /// A problem with every weight, row and bound zero, to be filled in.
+    pub fn zeroed() -> Self {
+        Self {
+            w_vv: SVector::zeros(),
+            w_vp: SVector::zeros(),
+            w_pp: SVector::zeros(),
+            b: SVector::zeros(),
+            torque_map: SMatrix::zeros(),
+            upper: SVector::zeros(),
+            lower: SVector::zeros(),
+        }
+    }
+
     /// Axis of gain `j` and the index of its partner in the same 2 × 2 block.
     fn partner(j: usize) -> usize {
         if j < M {
@@ -584,15 +597,7 @@ mod tests {
     ) -> GainProblem<N, M, G> {
         let h = 0.005;
         let scale = 10f64.powf(rng.uniform(-4.0, 0.0));
-        let mut problem = GainProblem::<N, M, G> {
-            w_vv: SVector::zeros(),
-            w_vp: SVector::zeros(),
-            w_pp: SVector::zeros(),
-            b: SVector::zeros(),
-            torque_map: SMatrix::zeros(),
-            upper: SVector::zeros(),
-            lower: SVector::zeros(),
-        };
+        let mut problem = GainProblem::<N, M, G>::zeroed();
         let mut trace = 0.0;
         for i in 0..M {
             let e = scale * rng.uniform(-1.0, 1.0);

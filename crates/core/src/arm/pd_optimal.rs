@@ -151,15 +151,7 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
             }
             PdTarget::Literal => SVector::<f64, M>::zeros(),
         };
-        let mut problem = GainProblem::<N, M, G> {
-            w_vv: SVector::zeros(),
-            w_vp: SVector::zeros(),
-            w_pp: SVector::zeros(),
-            b: SVector::zeros(),
-            torque_map: SMatrix::zeros(),
-            upper: SVector::zeros(),
-            lower: SVector::zeros(),
-        };
+        let mut problem = GainProblem::<N, M, G>::zeroed();
         let mut trace = 0.0;
         for i in 0..M {
             let (ev, ep, q) = (task.edot[i] / h, task.e[i] / (h * h), s.q_weights[i]);
