@@ -296,12 +296,11 @@ fn leaves(v: &Value, prefix: &str, out: &mut BTreeSet<String>) {
     }
 }
 
-#[test]
-fn docs_driver_md_documents_exactly_the_keys_printed() {
+/// The keys of the first table after the line `heading` in docs/driver.md.
+fn documented_keys(heading: &str) -> BTreeSet<String> {
     let doc = std::fs::read_to_string(repo().join("docs/driver.md")).unwrap();
-    let documented: BTreeSet<String> = doc
-        .lines()
-        .skip_while(|l| *l != "## The resolved scenario")
+    doc.lines()
+        .skip_while(|l| *l != heading)
         .skip_while(|l| !l.starts_with("| key |"))
         .skip(2)
         .take_while(|l| l.starts_with('|'))
@@ -309,14 +308,165 @@ fn docs_driver_md_documents_exactly_the_keys_printed() {
             let key = l.trim_matches('|').split('|').next().unwrap();
             expand(key.trim().trim_matches('`'))
         })
-        .collect();
+        .collect()
+}
+
+/// The keys documented under `heading` are exactly the leaves of `printed`.
+fn assert_documented_exactly(heading: &str, printed: &Value) {
+    let documented = documented_keys(heading);
     assert!(documented.len() > 50, "table not found: {documented:?}");
-    let mut printed = BTreeSet::new();
-    leaves(&resolved(&[]), "", &mut printed);
-    let undocumented: Vec<_> = printed.difference(&documented).collect();
-    let missing: Vec<_> = documented.difference(&printed).collect();
+    let mut leaves_printed = BTreeSet::new();
+    leaves(printed, "", &mut leaves_printed);
+    let undocumented: Vec<_> = leaves_printed.difference(&documented).collect();
+    let missing: Vec<_> = documented.difference(&leaves_printed).collect();
     assert!(
         undocumented.is_empty() && missing.is_empty(),
-        "printed but not in docs/driver.md: {undocumented:?}; documented but not printed: {missing:?}"
+        "{heading}: printed but not in docs/driver.md: {undocumented:?}; documented but not printed: {missing:?}"
     );
+}
+
+#[test]
+fn docs_driver_md_documents_exactly_the_keys_printed() {
+    assert_documented_exactly("## The resolved scenario", &resolved(&[]));
+    let panda = repo().join("config/panda.toml");
+    assert_documented_exactly(
+        "### The resolved arm scenario",
+        &resolved(&["--config", panda.to_str().unwrap()]),
+    );
+}
+
+/// The Panda's scenario resolves to its file's values, one entry per joint,
+/// its URDF by absolute path; the filled-in configuration printed without
+/// `--resolved` reads back, from another directory, to the same document.
+#[test]
+fn the_panda_scenario_resolves_for_a_foreign_plant() {
+    let env = TestEnv::new("scenario-panda");
+    let panda = repo().join("config/panda.toml");
+    let cfg = panda.to_str().unwrap();
+    let r = resolved(&[
+        "--config",
+        cfg,
+        "--clock",
+        "lockstep",
+        "--prefix",
+        &env.prefix,
+    ]);
+    assert_eq!(r["schema"], "pointwise_arm_scenario_v1");
+    assert_eq!(r["robot"], "panda");
+    assert_eq!(r["ipc"]["clock"], "lockstep");
+    assert_eq!(
+        r["ipc"]["services"]["torque_cmd"],
+        format!("{}pointwise/panda/torque_cmd", env.prefix)
+    );
+    assert_eq!(r["wire"]["joints"], 7);
+    assert_eq!(r["wire"]["layout_version"], 2);
+    assert_eq!(r["timing"]["steps"], 2513);
+    assert_eq!(r["timing"]["substeps"], 10);
+    assert_eq!(r["task"]["kind"], "tip-position");
+    assert_eq!(r["task"]["dimension"], 3);
+    assert_eq!(r["path"]["kind"], "circle");
+    let limits: Vec<f64> = r["limits"]["torque_max_nm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f)
+        .collect();
+    assert_eq!(limits, [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]);
+    assert_eq!(r["initial_state"]["q_rad"][3], -2.356);
+    assert_eq!(r["initial_state"]["qd_rad_s"].as_array().unwrap().len(), 7);
+    assert_eq!(r["safety"]["damping_nm_s_rad"].as_array().unwrap().len(), 7);
+    // The URDF's limits: joint 4 of the Panda moves in [-3.0718, -0.0698] rad.
+    assert_eq!(
+        pair(&r["safety"]["joint_position_limits_rad"][3]),
+        [-3.0718, -0.0698]
+    );
+    let urdf = &r["urdf"];
+    let urdf_path = PathBuf::from(urdf["path"].as_str().unwrap());
+    assert!(urdf_path.is_absolute() && urdf_path.is_file(), "{urdf}");
+    assert_eq!(
+        urdf_path,
+        repo()
+            .join("config/robots/panda/panda.urdf")
+            .canonicalize()
+            .unwrap()
+    );
+    assert_eq!(urdf["tip_link"], "panda_hand_tcp");
+    assert_eq!(urdf["joint_names"][0], "panda_joint1");
+    assert_eq!(urdf["joint_names"].as_array().unwrap().len(), 7);
+    assert_eq!(f(&urdf["gravity_m_s2"][2]), -9.81);
+    assert_eq!(
+        r["plant"]["coulomb_friction_nm"].as_array().unwrap().len(),
+        7
+    );
+    assert_eq!(r["controller"]["law"], "pd-optimal");
+    assert_eq!(f(&r["controller"]["model"]["mass_scale"]), 1.0);
+    // The configuration with defaults filled in holds on its own elsewhere.
+    let out = scenario(&[
+        "--config",
+        cfg,
+        "--clock",
+        "lockstep",
+        "--prefix",
+        &env.prefix,
+    ]);
+    assert_success("scenario --config panda.toml", &out);
+    let filled = env.path("elsewhere.toml");
+    std::fs::write(&filled, &out.stdout).unwrap();
+    assert_eq!(r, resolved(&["--config", filled.to_str().unwrap()]));
+    // The sim overrides reach the document; the text form names the arm.
+    let rmac = resolved(&["--config", cfg, "--law", "rmac", "--model-scale", "1.5"]);
+    assert_eq!(rmac["controller"]["law"], "rmac");
+    assert_eq!(f(&rmac["controller"]["model"]["mass_scale"]), 1.5);
+    let short = scenario(&["--config", cfg, "--resolved"]);
+    assert_success("scenario --resolved (panda)", &short);
+    let short = String::from_utf8_lossy(&short.stdout);
+    assert!(short.contains("7 joints"), "{short}");
+    assert!(short.contains("tip panda_hand_tcp"), "{short}");
+    assert!(short.contains("N = 2513 steps"), "{short}");
+}
+
+/// A bad arm scenario gives one line naming its field, for each form.
+#[test]
+fn a_bad_arm_scenario_gives_one_error_line() {
+    let env = TestEnv::new("scenario-bad-arm");
+    let text = std::fs::read_to_string(repo().join("config/panda.toml")).unwrap();
+    let urdf = repo().join("config/robots/panda/panda.urdf");
+    let text = text.replace(
+        "urdf = \"robots/panda/panda.urdf\"",
+        &format!("urdf = {:?}", urdf.display().to_string()),
+    );
+    let cases = [
+        (
+            text.replace(
+                "torque_max_nm = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]",
+                "torque_max_nm = [87.0, 87.0]",
+            ),
+            "limits.torque_max_nm",
+        ),
+        (
+            text.replace("tip = \"panda_hand_tcp\"", "tip = \"no_such_link\""),
+            "robot.urdf",
+        ),
+    ];
+    let path = env.path("bad-arm.toml");
+    for (text, needle) in cases {
+        std::fs::write(&path, &text).unwrap();
+        for flags in [&["--resolved", "--json"][..], &["--resolved"], &[]] {
+            let out = scenario(&[flags, &["--config", path.to_str().unwrap()]].concat());
+            assert_eq!(out.status.code(), Some(1), "{needle} {flags:?}");
+            assert!(out.stdout.is_empty(), "{needle}: nothing on stdout");
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(err.lines().count(), 1, "{needle} gave {err:?}");
+            assert!(err.starts_with("error: ") && err.contains(needle), "{err}");
+        }
+    }
+    let out = scenario(&[
+        "--resolved",
+        "--config",
+        repo().join("config/panda.toml").to_str().unwrap(),
+        "--prefix",
+        "bad prefix/",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("ipc.prefix"));
 }

@@ -10,7 +10,10 @@
 
 use super::{clock_parser, CliResult, ScenarioArgs};
 use clap::Args;
-use pointwise::config::{ClockMode, Config, PlantEffects, RealtimeConfig, Scenario};
+use pointwise::config::arm::ArmPlantEffectsPerJoint;
+use pointwise::config::{
+    ArmScenario, ClockMode, Config, IpcConfig, PlantEffects, RealtimeConfig, SafetyConfig, Scenario,
+};
 use pointwise::ipc::services::{
     event_settings, joint_state_settings, telemetry_settings, torque_settings, EventSettings,
     PubSubSettings,
@@ -25,6 +28,10 @@ use serde::Serialize;
 /// Name and version of the `--resolved --json` document; a change that
 /// renames or removes a key bumps the version.
 pub const SCHEMA: &str = "pointwise_scenario_v1";
+
+/// Name and version of an arm scenario's `--resolved --json` document
+/// (docs/driver.md, "The resolved arm scenario"); versioned as [`SCHEMA`].
+pub const ARM_SCHEMA: &str = "pointwise_arm_scenario_v1";
 
 /// `pointwise scenario`.
 #[derive(Debug, Args)]
@@ -48,6 +55,9 @@ pub struct ScenarioShowArgs {
 
 /// Prints the configuration or the resolved scenario on stdout.
 pub fn run(args: &ScenarioShowArgs) -> CliResult {
+    if let Some(arm) = args.scenario.arm_scenario() {
+        return run_arm(args, arm?);
+    }
     let mut config = args.scenario.config()?;
     if let Some(c) = args.clock {
         config.ipc.clock = c;
@@ -64,6 +74,30 @@ pub fn run(args: &ScenarioShowArgs) -> CliResult {
             "{}",
             serde_json::to_string_pretty(&Resolved::of(&scenario))?
         ),
+    }
+    Ok(())
+}
+
+/// `pointwise scenario` on an arm scenario: the overrides applied and the
+/// scenario checked again; its URDF by absolute path, so the printed
+/// configuration and document hold wherever they are read.
+fn run_arm(args: &ScenarioShowArgs, arm: ArmScenario) -> CliResult {
+    let mut config = arm.config.clone();
+    if let Some(c) = args.clock {
+        config.ipc.clock = c;
+    }
+    if let Some(p) = &args.prefix {
+        config.ipc.prefix = p.clone();
+    }
+    config.robot.urdf = std::fs::canonicalize(&arm.urdf_path)
+        .map_err(|e| format!("{}: {e}", arm.urdf_path.display()))?;
+    let arm = ArmScenario::new(config, std::path::Path::new(""))
+        .map_err(pointwise::config::ConfigError::Invalid)?;
+    match (args.resolved, args.json) {
+        (false, false) => print!("{}", toml::to_string(&arm.config)?),
+        (false, true) => println!("{}", serde_json::to_string_pretty(&arm.config)?),
+        (true, false) => print!("{}", arm_text(&ArmResolved::of(&arm))),
+        (true, true) => println!("{}", serde_json::to_string_pretty(&ArmResolved::of(&arm))?),
     }
     Ok(())
 }
@@ -212,7 +246,7 @@ struct PathOut {
 
 #[derive(Debug, Serialize)]
 struct Limits {
-    torque_max_nm: [f64; 2],
+    torque_max_nm: Vec<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -222,16 +256,40 @@ struct Safety {
     state_timeout_periods: u32,
     state_timeout_s: f64,
     safe_action: pointwise::config::SafeAction,
-    damping_nm_s_rad: [f64; 2],
+    damping_nm_s_rad: Vec<f64>,
     recovery: pointwise::config::FaultRecovery,
-    joint_position_limits_rad: [[f64; 2]; 2],
-    joint_velocity_limit_rad_s: [f64; 2],
+    joint_position_limits_rad: Vec<[f64; 2]>,
+    joint_velocity_limit_rad_s: Vec<f64>,
+}
+
+impl Safety {
+    /// The common settings with the per-joint values `damping`, `position`
+    /// and `velocity`, the timeouts also in seconds at `period_s`.
+    fn of(
+        common: &SafetyConfig,
+        period_s: f64,
+        damping: &[f64],
+        position: &[[f64; 2]],
+        velocity: &[f64],
+    ) -> Self {
+        Self {
+            command_timeout_periods: common.command_timeout_periods,
+            command_timeout_s: common.command_timeout_periods as f64 * period_s,
+            state_timeout_periods: common.state_timeout_periods,
+            state_timeout_s: common.state_timeout_periods as f64 * period_s,
+            safe_action: common.safe_action,
+            damping_nm_s_rad: damping.to_vec(),
+            recovery: common.recovery,
+            joint_position_limits_rad: position.to_vec(),
+            joint_velocity_limit_rad_s: velocity.to_vec(),
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
 struct InitialState {
-    q_rad: [f64; 2],
-    qd_rad_s: [f64; 2],
+    q_rad: Vec<f64>,
+    qd_rad_s: Vec<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -240,11 +298,64 @@ struct Controller {
     model: ScaraParams,
 }
 
+impl Ipc {
+    fn of(ipc: &IpcConfig, robot: &str) -> Self {
+        let names = ServiceNames::new(&ipc.prefix, robot);
+        Self {
+            prefix: ipc.prefix.clone(),
+            clock: ipc.clock.name(),
+            wait: ipc.wait,
+            services: Services {
+                joint_state: names.joint_state,
+                joint_state_event: names.joint_state_event,
+                torque_cmd: names.torque_cmd,
+                torque_cmd_event: names.torque_cmd_event,
+                telemetry: names.telemetry,
+            },
+        }
+    }
+}
+
+impl Wire {
+    fn of(joints: usize) -> Self {
+        Self {
+            layout_version: LAYOUT_VERSION,
+            joints,
+            max_joints: MAX_JOINTS,
+            messages: Messages {
+                joint_state: MessageOut::of::<pointwise::ipc::JointState>(),
+                torque_cmd: MessageOut::of::<TorqueCommand>(),
+                telemetry: MessageOut::of::<Telemetry>(),
+            },
+            pubsub: PubSub {
+                joint_state: joint_state_settings().into(),
+                torque_cmd: torque_settings().into(),
+                telemetry: telemetry_settings().into(),
+            },
+            event: event_settings().into(),
+        }
+    }
+}
+
+impl Timing {
+    /// `steps` periods of `period_s`, each integrated in `substeps` steps.
+    fn of(period_s: f64, substeps: u32, steps: u64) -> Self {
+        Self {
+            control_period_s: period_s,
+            // What the plants integrate with: T divided into whole substeps.
+            plant_step_s: period_s / substeps as f64,
+            substeps,
+            steps,
+            samples: steps + 1,
+            time_of_step: "k * control_period_s",
+            last_step_time_s: steps as f64 * period_s,
+        }
+    }
+}
+
 impl<'a> Resolved<'a> {
     fn of(s: &'a Scenario) -> Self {
         let c: &Config = &s.config;
-        let names = ServiceNames::new(&c.ipc.prefix, &c.robot.name);
-        let period = s.control_period_s;
         let (kind, elbow) = match c.path {
             pointwise::config::PathConfig::Circle { elbow, .. } => ("circle", elbow),
             pointwise::config::PathConfig::Line { elbow, .. } => ("line", elbow),
@@ -253,44 +364,9 @@ impl<'a> Resolved<'a> {
         Self {
             schema: SCHEMA,
             robot: &c.robot.name,
-            ipc: Ipc {
-                prefix: c.ipc.prefix.clone(),
-                clock: c.ipc.clock.name(),
-                wait: c.ipc.wait,
-                services: Services {
-                    joint_state: names.joint_state,
-                    joint_state_event: names.joint_state_event,
-                    torque_cmd: names.torque_cmd,
-                    torque_cmd_event: names.torque_cmd_event,
-                    telemetry: names.telemetry,
-                },
-            },
-            wire: Wire {
-                layout_version: LAYOUT_VERSION,
-                joints: JOINTS,
-                max_joints: MAX_JOINTS,
-                messages: Messages {
-                    joint_state: MessageOut::of::<pointwise::ipc::JointState>(),
-                    torque_cmd: MessageOut::of::<TorqueCommand>(),
-                    telemetry: MessageOut::of::<Telemetry>(),
-                },
-                pubsub: PubSub {
-                    joint_state: joint_state_settings().into(),
-                    torque_cmd: torque_settings().into(),
-                    telemetry: telemetry_settings().into(),
-                },
-                event: event_settings().into(),
-            },
-            timing: Timing {
-                control_period_s: period,
-                // What the plants integrate with: T divided into whole substeps.
-                plant_step_s: period / s.substeps as f64,
-                substeps: s.substeps,
-                steps: s.steps,
-                samples: s.steps + 1,
-                time_of_step: "k * control_period_s",
-                last_step_time_s: s.time_of_step(s.steps),
-            },
+            ipc: Ipc::of(&c.ipc, &c.robot.name),
+            wire: Wire::of(JOINTS),
+            timing: Timing::of(s.control_period_s, s.substeps, s.steps),
             path: PathOut {
                 kind,
                 start_m: s.path.sample(0.0).position.into(),
@@ -298,22 +374,18 @@ impl<'a> Resolved<'a> {
                 elbow,
             },
             limits: Limits {
-                torque_max_nm: s.limits.max_nm().into(),
+                torque_max_nm: <[f64; 2]>::from(s.limits.max_nm()).to_vec(),
             },
-            safety: Safety {
-                command_timeout_periods: sf.command_timeout_periods,
-                command_timeout_s: sf.command_timeout_periods as f64 * period,
-                state_timeout_periods: sf.state_timeout_periods,
-                state_timeout_s: sf.state_timeout_periods as f64 * period,
-                safe_action: sf.safe_action,
-                damping_nm_s_rad: sf.damping_nm_s_rad,
-                recovery: sf.recovery,
-                joint_position_limits_rad: sf.joint_position_limits_rad,
-                joint_velocity_limit_rad_s: sf.joint_velocity_limit_rad_s,
-            },
+            safety: Safety::of(
+                sf,
+                s.control_period_s,
+                &sf.damping_nm_s_rad,
+                &sf.joint_position_limits_rad,
+                &sf.joint_velocity_limit_rad_s,
+            ),
             initial_state: InitialState {
-                q_rad: s.initial_state.q.into(),
-                qd_rad_s: s.initial_state.qd.into(),
+                q_rad: <[f64; 2]>::from(s.initial_state.q).to_vec(),
+                qd_rad_s: <[f64; 2]>::from(s.initial_state.qd).to_vec(),
             },
             arm: *s.true_model.params(),
             plant: &c.plant,
@@ -337,7 +409,7 @@ fn name<T: Serialize>(v: &T) -> String {
 /// The short human-readable form of `--resolved`.
 fn text(r: &Resolved) -> String {
     let t = &r.timing;
-    let q = r.initial_state.q_rad;
+    let q = &r.initial_state.q_rad;
     let sf = &r.safety;
     format!(
         "robot {} on {} and {} ({}, {} wait)\n\
@@ -371,5 +443,159 @@ fn text(r: &Resolved) -> String {
         q[0],
         q[1],
         r.controller.law,
+    )
+}
+
+/// An arm scenario resolved (`--resolved --json` on a `[robot] urdf = ...`
+/// file). The keys it shares with [`Resolved`] mean the same, with one entry
+/// per joint; docs/driver.md lists every key, `tests/scenario.rs` checks it.
+#[derive(Debug, Serialize)]
+struct ArmResolved<'a> {
+    schema: &'static str,
+    robot: &'a str,
+    ipc: Ipc,
+    wire: Wire,
+    timing: Timing,
+    task: TaskOut,
+    path: ArmPathOut,
+    limits: Limits,
+    safety: Safety,
+    initial_state: InitialState,
+    urdf: UrdfOut,
+    plant: &'a ArmPlantEffectsPerJoint,
+    realtime: &'a RealtimeConfig,
+    controller: ArmControllerOut,
+}
+
+#[derive(Debug, Serialize)]
+struct TaskOut {
+    kind: pointwise::config::arm::ArmTaskName,
+    dimension: usize,
+}
+
+#[derive(Debug, Serialize)]
+struct ArmPathOut {
+    kind: &'static str,
+}
+
+#[derive(Debug, Serialize)]
+struct UrdfOut {
+    path: String,
+    base_link: String,
+    tip_link: String,
+    joint_names: Vec<String>,
+    gravity_m_s2: [f64; 3],
+}
+
+#[derive(Debug, Serialize)]
+struct ArmControllerOut {
+    law: &'static str,
+    model: MassScaleOut,
+}
+
+#[derive(Debug, Serialize)]
+struct MassScaleOut {
+    mass_scale: f64,
+}
+
+impl<'a> ArmResolved<'a> {
+    fn of(s: &'a ArmScenario) -> Self {
+        use pointwise::config::arm::ArmPathConfig;
+        let c = &s.config;
+        let sf = &s.safety;
+        Self {
+            schema: ARM_SCHEMA,
+            robot: &c.robot.name,
+            ipc: Ipc::of(&c.ipc, &c.robot.name),
+            wire: Wire::of(s.joint_count()),
+            timing: Timing::of(s.control_period_s, s.substeps, s.steps),
+            task: TaskOut {
+                kind: c.task.kind,
+                dimension: s.task_dimension(),
+            },
+            path: ArmPathOut {
+                kind: match c.path {
+                    ArmPathConfig::Circle { .. } => "circle",
+                    ArmPathConfig::Line { .. } => "line",
+                    ArmPathConfig::JointQuintic { .. } => "joint-quintic",
+                    ArmPathConfig::JointTrajectory { .. } => "joint-trajectory",
+                },
+            },
+            limits: Limits {
+                torque_max_nm: s.torque_max_nm.clone(),
+            },
+            safety: Safety::of(
+                &sf.common,
+                s.control_period_s,
+                &sf.damping_nm_s_rad,
+                &sf.joint_position_limits_rad,
+                &sf.joint_velocity_limit_rad_s,
+            ),
+            initial_state: InitialState {
+                q_rad: s.start_q.clone(),
+                qd_rad_s: s.start_qd.clone(),
+            },
+            urdf: UrdfOut {
+                path: s.urdf_path.display().to_string(),
+                base_link: s.arm.base_link.clone(),
+                tip_link: s.arm.tip_link.clone(),
+                joint_names: s.arm.joints.iter().map(|j| j.name.clone()).collect(),
+                gravity_m_s2: c.robot.gravity_m_s2,
+            },
+            plant: &s.plant_effects,
+            realtime: &c.realtime,
+            controller: ArmControllerOut {
+                law: c.law.kind.name(),
+                model: MassScaleOut {
+                    mass_scale: c.controller_model.mass_scale,
+                },
+            },
+        }
+    }
+}
+
+/// Numbers as a short list: `(a, b, c)`.
+fn list(values: &[f64]) -> String {
+    let items: Vec<String> = values.iter().map(f64::to_string).collect();
+    format!("({})", items.join(", "))
+}
+
+/// The short human-readable form of `--resolved` for an arm scenario.
+fn arm_text(r: &ArmResolved) -> String {
+    let t = &r.timing;
+    let sf = &r.safety;
+    format!(
+        "robot {} ({} joints of {}, tip {}) on {} and {} ({}, {} wait)\n\
+         timing: T = {} s, plant step {} s ({} substeps), N = {} steps, t_k = k T up to {} s\n\
+         task: {} (dimension {}), path {}\n\
+         limits: |tau| <= {} N·m\n\
+         safety: command timeout {} periods, state timeout {} periods, safe action {}, recovery {}\n\
+         initial state: q = {} rad, qd = {} rad/s\n\
+         controller: {}, model masses x {}\n",
+        r.robot,
+        r.wire.joints,
+        r.urdf.path,
+        r.urdf.tip_link,
+        r.ipc.services.joint_state,
+        r.ipc.services.torque_cmd,
+        r.ipc.clock,
+        name(&r.ipc.wait),
+        t.control_period_s,
+        t.plant_step_s,
+        t.substeps,
+        t.steps,
+        t.last_step_time_s,
+        name(&r.task.kind),
+        r.task.dimension,
+        r.path.kind,
+        list(&r.limits.torque_max_nm),
+        sf.command_timeout_periods,
+        sf.state_timeout_periods,
+        name(&sf.safe_action),
+        name(&sf.recovery),
+        list(&r.initial_state.q_rad),
+        list(&r.initial_state.qd_rad_s),
+        r.controller.law,
+        r.controller.model.mass_scale,
     )
 }

@@ -608,8 +608,27 @@ pub struct ArmScenario {
     pub steps: u64,
     /// The daemons' safety settings per joint.
     pub safety: ArmSafety,
+    /// The plant's effects, one value per joint.
+    pub plant_effects: ArmPlantEffectsPerJoint,
     joint_count: usize,
-    effects: [Vec<f64>; 5],
+}
+
+/// The `[plant]` table resolved to one value per joint (the units of
+/// [`ArmPlantConfig`]), as `plant-sim` applies it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ArmPlantEffectsPerJoint {
+    /// Viscous friction per joint (N·m·s/rad, N·s/m).
+    pub viscous_friction_nm_s_rad: Vec<f64>,
+    /// Coulomb friction per joint (N·m, N).
+    pub coulomb_friction_nm: Vec<f64>,
+    /// Encoder resolution per joint (rad, m); 0: continuous.
+    pub encoder_resolution_rad: Vec<f64>,
+    /// Standard deviation of the position noise per joint (rad, m).
+    pub position_noise_rad: Vec<f64>,
+    /// Standard deviation of the rate noise per joint (rad/s, m/s).
+    pub velocity_noise_rad_s: Vec<f64>,
+    /// Seed of the noise.
+    pub noise_seed: u64,
 }
 
 impl ArmScenario {
@@ -713,18 +732,24 @@ impl ArmScenario {
             ));
         }
         let p = &config.plant;
-        let effects = [
-            p.viscous_friction_nm_s_rad
+        let plant_effects = ArmPlantEffectsPerJoint {
+            viscous_friction_nm_s_rad: p
+                .viscous_friction_nm_s_rad
                 .resolve("plant.viscous_friction_nm_s_rad", n)?,
-            p.coulomb_friction_nm
+            coulomb_friction_nm: p
+                .coulomb_friction_nm
                 .resolve("plant.coulomb_friction_nm", n)?,
-            p.encoder_resolution_rad
+            encoder_resolution_rad: p
+                .encoder_resolution_rad
                 .resolve("plant.encoder_resolution_rad", n)?,
-            p.position_noise_rad
+            position_noise_rad: p
+                .position_noise_rad
                 .resolve("plant.position_noise_rad", n)?,
-            p.velocity_noise_rad_s
+            velocity_noise_rad_s: p
+                .velocity_noise_rad_s
                 .resolve("plant.velocity_noise_rad_s", n)?,
-        ];
+            noise_seed: p.noise_seed,
+        };
         config
             .tracking
             .validate()
@@ -752,8 +777,8 @@ impl ArmScenario {
             substeps,
             steps: 0,
             safety,
+            plant_effects,
             joint_count: n,
-            effects,
         };
         // Everything that needs the chain (the path's placement, the
         // controller's checks, the plant's effects) by building them once.
@@ -1002,20 +1027,21 @@ impl ArmScenario {
 
     /// A fresh plant for `N` joints at the initial state.
     pub fn make_plant<const N: usize>(&self) -> Result<ArmPlant<N>, SettingsError> {
-        let each = |k: usize| -> [f64; N] { std::array::from_fn(|i| self.effects[k][i]) };
+        self.check_joints::<N>()?;
+        let e = &self.plant_effects;
+        let each = |v: &[f64]| -> [f64; N] { std::array::from_fn(|i| v[i]) };
         let options = ArmPlantOptions {
             step_s: self.control_period_s / self.substeps as f64,
             substeps: self.substeps,
             effects: ArmPlantEffects {
-                viscous_friction_nm_s_rad: each(0),
-                coulomb_friction_nm: each(1),
-                encoder_resolution_rad: each(2),
-                position_noise_rad: each(3),
-                velocity_noise_rad_s: each(4),
-                noise_seed: self.config.plant.noise_seed,
+                viscous_friction_nm_s_rad: each(&e.viscous_friction_nm_s_rad),
+                coulomb_friction_nm: each(&e.coulomb_friction_nm),
+                encoder_resolution_rad: each(&e.encoder_resolution_rad),
+                position_noise_rad: each(&e.position_noise_rad),
+                velocity_noise_rad_s: each(&e.velocity_noise_rad_s),
+                noise_seed: e.noise_seed,
             },
         };
-        self.check_joints::<N>()?;
         options.validate().map_err(|e| e.within("plant"))?;
         Ok(ArmPlant::new(
             self.true_chain::<N>()?,
