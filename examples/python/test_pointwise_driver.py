@@ -106,6 +106,23 @@ class ScenarioTest(unittest.TestCase):
             self.assertIn(needle, str(e.exception))
             self.assertNotIn("\n", str(e.exception))
 
+    def test_an_arm_scenario_has_its_urdf_and_one_value_per_joint(self):
+        panda = Path(__file__).resolve().parents[2] / "config" / "panda.toml"
+        s = load_scenario(None, panda, prefix="t-arm/", clock="lockstep")
+        self.assertEqual((s.robot, s.joints, s.steps, s.clock), ("panda", 7, 2513, "lockstep"))
+        self.assertEqual(s.torque_max_nm, (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0))
+        self.assertEqual(len(s.q0_rad), 7)
+        self.assertEqual(len(s.damping_nm_s_rad), 7)
+        self.assertEqual(s.arm, {})
+        self.assertTrue(Path(s.urdf["path"]).is_absolute() and Path(s.urdf["path"]).is_file())
+        self.assertEqual(s.urdf["tip_link"], "panda_hand_tcp")
+        self.assertEqual(s.urdf["joint_names"][6], "panda_joint7")
+        self.assertEqual(s.services["torque_cmd"], "t-arm/pointwise/panda/torque_cmd")
+        other = copy.deepcopy(s.raw)
+        del other["urdf"]
+        with self.assertRaisesRegex(DriverError, "urdf"):
+            Scenario.from_json(other)
+
     def test_another_wire_or_schema_is_refused(self):
         doc = load_scenario(None, None).raw
         other = copy.deepcopy(doc)

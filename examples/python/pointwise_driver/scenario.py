@@ -20,8 +20,11 @@ from pathlib import Path
 from .errors import DriverError
 from .messages import check_wire
 
-#: The `schema` this kit reads.
+#: The `schema` this kit reads for the SCARA format.
 SCHEMA = "pointwise_scenario_v1"
+
+#: The `schema` this kit reads for an arm scenario (`[robot] urdf = ...`).
+ARM_SCHEMA = "pointwise_arm_scenario_v1"
 
 #: Environment variable naming the `pointwise` binary when no path is given.
 BINARY_ENV = "POINTWISE_BIN"
@@ -77,8 +80,11 @@ class Scenario:
     q0_rad: tuple
     #: Initial joint rates (at rest).
     qd0_rad_s: tuple
-    #: The true arm: m1_kg, m2_kg, mt_kg, l1_m, l2_m.
+    #: The true SCARA: m1_kg, m2_kg, mt_kg, l1_m, l2_m (empty for an arm scenario).
     arm: dict
+    #: An arm scenario's URDF arm: path (absolute), base_link, tip_link,
+    #: joint_names, gravity_m_s2; None for the SCARA format.
+    urdf: dict | None
     #: Plant options (friction, encoder, noise); all zero in the paper scenario.
     plant: dict
     #: controller_core, plant_core (None: not pinned), fifo_priority, lock_memory, spin_finish_s.
@@ -89,8 +95,11 @@ class Scenario:
     @classmethod
     def from_json(cls, doc: dict) -> "Scenario":
         """Reads the document; a missing key or another schema is a DriverError."""
-        if doc.get("schema") != SCHEMA:
-            raise DriverError(f"the pointwise binary prints scenario schema {doc.get('schema')!r}, this kit reads {SCHEMA}")
+        schema = doc.get("schema")
+        if schema not in (SCHEMA, ARM_SCHEMA):
+            raise DriverError(
+                f"the pointwise binary prints scenario schema {schema!r}, this kit reads {SCHEMA} and {ARM_SCHEMA}"
+            )
         try:
             check_wire(doc["wire"])
             ipc, timing, safety, start = doc["ipc"], doc["timing"], doc["safety"], doc["initial_state"]
@@ -113,7 +122,8 @@ class Scenario:
                 recovery=safety["recovery"],
                 q0_rad=tuple(float(v) for v in start["q_rad"]),
                 qd0_rad_s=tuple(float(v) for v in start["qd_rad_s"]),
-                arm=dict(doc["arm"]),
+                arm=dict(doc["arm"]) if schema == SCHEMA else {},
+                urdf=dict(doc["urdf"]) if schema == ARM_SCHEMA else None,
                 plant=dict(doc["plant"]),
                 realtime=dict(doc["realtime"]),
                 law=doc["controller"]["law"],
