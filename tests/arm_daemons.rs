@@ -5,43 +5,6 @@
 mod common;
 
 use common::*;
-use std::path::{Path, PathBuf};
-
-/// Sets `key = value` in the file's text, where the key's line starts with
-/// `key = `: the file's own line must be there.
-fn set(text: &str, key_line: &str, value: &str) -> String {
-    let line = text
-        .lines()
-        .find(|l| l.starts_with(key_line))
-        .unwrap_or_else(|| panic!("config/panda.toml has no {key_line:?} line"));
-    text.replace(line, &format!("{key_line}{value}"))
-}
-
-/// `config/panda.toml` with this test's service prefix and clock (lockstep
-/// without real-time privileges, so parallel tests do not starve each
-/// other), its URDF found by absolute path.
-fn panda_config(env: &TestEnv, clock: &str) -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("config/panda.toml")).unwrap();
-    let urdf = root.join("config/robots/panda/panda.urdf");
-    let text = text.replace(
-        "urdf = \"robots/panda/panda.urdf\"",
-        &format!("urdf = {:?}", urdf.display().to_string()),
-    );
-    assert!(
-        text.contains(&urdf.display().to_string()),
-        "the URDF line moved"
-    );
-    let mut text = set(&text, "prefix = ", &format!("{:?}", env.prefix));
-    text = set(&text, "clock = ", &format!("{clock:?}"));
-    if clock == "lockstep" {
-        text = set(&text, "fifo_priority = ", "0");
-        text = set(&text, "lock_memory = ", "false");
-    }
-    let path = env.path(&format!("panda-{clock}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 /// The summary's promise that every published command was inside the
 /// Panda's limits: every telemetry record (one per command, none lost)

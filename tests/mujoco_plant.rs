@@ -116,17 +116,22 @@ fn the_plants_urdf_panda_equals_our_chain_at_random_states() {
     );
 }
 
+/// One torque command's used entries (its `joint_count` of them).
+fn used_torques(c: &pointwise::ipc::TorqueCommand) -> Vec<f64> {
+    c.tau_nm[..(c.joint_count as usize).min(c.tau_nm.len())].to_vec()
+}
+
 /// Records every torque command on the robot's service from a thread of its
 /// own (iceoryx2 ports stay on the thread that made them), from before the
 /// processes start until [`TorqueWatcher::stop`].
 struct TorqueWatcher {
     stop: Arc<AtomicBool>,
-    thread: std::thread::JoinHandle<Vec<[f64; 2]>>,
+    thread: std::thread::JoinHandle<Vec<Vec<f64>>>,
 }
 
 impl TorqueWatcher {
-    fn start(prefix: &str) -> Self {
-        let names = ServiceNames::new(prefix, "scara");
+    fn start(prefix: &str, robot: &str) -> Self {
+        let names = ServiceNames::new(prefix, robot);
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let flag = stop.clone();
@@ -136,17 +141,17 @@ impl TorqueWatcher {
             let mut torques = Vec::new();
             while !flag.load(Ordering::SeqCst) {
                 observer
-                    .wait_drain(Duration::from_millis(5), |c| torques.push(c.torques::<2>()))
+                    .wait_drain(Duration::from_millis(5), |c| torques.push(used_torques(c)))
                     .unwrap();
             }
-            observer.drain(|c| torques.push(c.torques::<2>())).unwrap();
+            observer.drain(|c| torques.push(used_torques(c))).unwrap();
             torques
         });
         ready_rx.recv().unwrap();
         Self { stop, thread }
     }
 
-    fn stop(self) -> Vec<[f64; 2]> {
+    fn stop(self) -> Vec<Vec<f64>> {
         self.stop.store(true, Ordering::SeqCst);
         self.thread.join().unwrap()
     }
@@ -158,9 +163,20 @@ fn run_against_mujoco(
     env: &TestEnv,
     clock: &str,
     extra: &str,
-) -> (serde_json::Value, serde_json::Value, Vec<[f64; 2]>) {
+) -> (serde_json::Value, serde_json::Value, Vec<Vec<f64>>) {
     let cfg = env.config(&format!("{clock}.toml"), clock, extra);
-    let observer = TorqueWatcher::start(&env.prefix);
+    run_config_against_mujoco(env, &cfg, "scara")
+}
+
+/// Runs `pointwise launch --plant <mujoco>` and `pointwise sim` on `cfg`
+/// (robot `robot`); returns (launch summary, sim summary, every torque
+/// command published).
+fn run_config_against_mujoco(
+    env: &TestEnv,
+    cfg: &std::path::Path,
+    robot: &str,
+) -> (serde_json::Value, serde_json::Value, Vec<Vec<f64>>) {
+    let observer = TorqueWatcher::start(&env.prefix, robot);
     let (mj, rs) = (env.path("mujoco"), env.path("rust"));
     let plant = format!(
         "python3 {} --pointwise {}",
@@ -169,7 +185,7 @@ fn run_against_mujoco(
     );
     let out = Command::new(pointwise_bin())
         .args(["launch", "--plant", &plant, "--config"])
-        .arg(&cfg)
+        .arg(cfg)
         .arg("--out")
         .arg(&mj)
         .output()
@@ -177,7 +193,7 @@ fn run_against_mujoco(
     assert_success("launch --plant mujoco", &out);
     let out = Command::new(pointwise_bin())
         .args(["sim", "--config"])
-        .arg(&cfg)
+        .arg(cfg)
         .arg("--out")
         .arg(&rs)
         .output()
@@ -191,9 +207,12 @@ fn run_against_mujoco(
     )
 }
 
-fn assert_within_bounds(torques: &[[f64; 2]], bound: [f64; 2]) {
+/// Every command has the arm's joint count and every entry is finite and
+/// inside the bound.
+fn assert_within_bounds(torques: &[Vec<f64>], bound: &[f64]) {
     for (i, tau) in torques.iter().enumerate() {
-        for j in 0..2 {
+        assert_eq!(tau.len(), bound.len(), "command {i}: joint count");
+        for j in 0..bound.len() {
             assert!(
                 tau[j].is_finite() && tau[j].abs() <= bound[j],
                 "command {i}: tau[{j}] = {} outside ±{}",
@@ -225,7 +244,7 @@ fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_lockstep() {
     assert_eq!(p["watchdog_trips"], 0, "{p}");
     assert_eq!(p["out_of_bounds_commands"], 0, "{p}");
     assert_eq!(torques.len(), 1983, "every state answered once");
-    assert_within_bounds(&torques, [4.0, 2.0]);
+    assert_within_bounds(&torques, &[4.0, 2.0]);
 }
 
 #[test]
@@ -248,7 +267,7 @@ fn the_controller_tracks_the_circle_against_the_mujoco_plant_in_realtime() {
     assert!(mean_mj <= 2.0 * mean_rs, "{s}");
     assert!(s["samples"].as_u64().unwrap() > 1500, "{s}");
     assert!(torques.len() > 1500, "{} commands", torques.len());
-    assert_within_bounds(&torques, [4.0, 2.0]);
+    assert_within_bounds(&torques, &[4.0, 2.0]);
     assert_eq!(s["plant"]["out_of_bounds_commands"], 0);
 }
 
@@ -331,4 +350,104 @@ fn the_mujoco_plant_brakes_when_the_controller_is_killed() {
         speed(last)
     );
     assert!(speed(last) < 0.2 * speed(first), "{first:?} -> {last:?}");
+}
+
+/// The Panda's published torque limits (config/panda.toml), N·m.
+const PANDA_LIMITS_NM: [f64; 7] = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
+
+/// Lockstep: the MuJoCo Panda's tip error may differ from our chain's by
+/// at most this much (mm): the same dynamics (checked to 1e-9 relative
+/// above), integrated by RK4 at the same step, differ only by rounding.
+const PANDA_LOCKSTEP_TOLERANCE_MM: f64 = 1e-6;
+
+/// The 7-joint Panda of config/panda.toml, its URDF loaded by MuJoCo from
+/// the resolved scenario (no `--model`), run by `launch --plant` in
+/// lockstep: it tracks the circle as our own plant does, every state is
+/// answered once, and every command is inside the Panda's limits.
+#[test]
+fn the_panda_tracks_its_circle_against_the_mujoco_plant_in_lockstep() {
+    let _turn = take_turn();
+    require_python!();
+    let env = TestEnv::new("mujoco-panda-lockstep");
+    let cfg = panda_config(&env, "lockstep");
+    let (s, o, torques) = run_config_against_mujoco(&env, &cfg, "panda");
+    let (max_mj, max_rs) = (f(&s["max_tip_error_mm"]), f(&o["max_tip_error_mm"]));
+    let (mean_mj, mean_rs) = (f(&s["mean_tip_error_mm"]), f(&o["mean_tip_error_mm"]));
+    eprintln!(
+        "Panda lockstep tip error: MuJoCo max {max_mj} mean {mean_mj} mm; our plant max {max_rs} mean {mean_rs} mm"
+    );
+    assert_eq!(s["joints"], 7, "{s}");
+    assert_eq!(s["samples"], 2514, "{s}");
+    assert!(
+        (max_mj - max_rs).abs() <= PANDA_LOCKSTEP_TOLERANCE_MM,
+        "{s}"
+    );
+    assert!(
+        (mean_mj - mean_rs).abs() <= PANDA_LOCKSTEP_TOLERANCE_MM,
+        "{s}"
+    );
+    assert_eq!(s["telemetry_dropped"], 0, "{s}");
+    assert_eq!(s["torques_outside_bound"], 0, "{s}");
+    assert_eq!(s["out_of_bounds_commands"], 0, "{s}");
+    assert_eq!(torques.len(), 2514, "every state answered once");
+    assert_within_bounds(&torques, &PANDA_LIMITS_NM);
+    // Step by step, the two arms move alike: measured 1.4e-14 rad.
+    let (mj, rs) = (
+        joint_angles(&env.path("mujoco").join("trace.csv")),
+        joint_angles(&env.path("rust").join("trace.csv")),
+    );
+    assert_eq!(mj.len(), rs.len());
+    let worst = mj
+        .iter()
+        .zip(&rs)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+        .fold(0.0, f64::max);
+    eprintln!("Panda lockstep: largest joint-angle difference {worst:e} rad");
+    assert!(worst <= 1e-9, "joint angles differ by {worst} rad");
+}
+
+/// The columns `q1_rad..q7_rad` of an arm trace, one row per step.
+fn joint_angles(trace: &std::path::Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(trace).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let columns: Vec<usize> = (1..=7)
+        .map(|i| {
+            header
+                .iter()
+                .position(|h| *h == format!("q{i}_rad"))
+                .unwrap_or_else(|| panic!("{}: no column q{i}_rad", trace.display()))
+        })
+        .collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            columns.iter().map(|&c| cells[c].parse().unwrap()).collect()
+        })
+        .collect()
+}
+
+/// The Panda against the MuJoCo plant in real time (pinned, SCHED_FIFO when
+/// granted): a Python plant on a shared machine misses a few deadlines, so
+/// the mean tip error must stay within twice the offline one, most steps
+/// answered, every command inside the Panda's limits.
+#[test]
+fn the_panda_tracks_its_circle_against_the_mujoco_plant_in_realtime() {
+    let _turn = take_turn();
+    require_python!();
+    let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
+    let env = TestEnv::new("mujoco-panda-realtime");
+    let cfg = panda_config(&env, "realtime");
+    let (s, o, torques) = run_config_against_mujoco(&env, &cfg, "panda");
+    let (mean_mj, mean_rs) = (f(&s["mean_tip_error_mm"]), f(&o["mean_tip_error_mm"]));
+    eprintln!(
+        "Panda realtime tip error: MuJoCo max {} mean {mean_mj} mm; offline mean {mean_rs} mm; overruns {}",
+        s["max_tip_error_mm"], s["overruns"]
+    );
+    assert!(mean_mj <= 2.0 * mean_rs, "{s}");
+    assert!(s["samples"].as_u64().unwrap() >= 2400, "{s}");
+    assert!(torques.len() >= 2400, "{} commands", torques.len());
+    assert_within_bounds(&torques, &PANDA_LIMITS_NM);
+    assert_eq!(s["torques_outside_bound"], 0, "{s}");
+    assert_eq!(s["out_of_bounds_commands"], 0, "{s}");
 }

@@ -7,14 +7,17 @@ the driver contract (docs/driver.md) through the kit in examples/python/
         [--pointwise target/release/pointwise] [--prefix P] [--clock lockstep] \\
         [--model config/scara.xml | --model ARM.urdf --tip TIP_LINK]
 
-It builds the arm from a model file ([`load_arm_model`]): the MJCF model
-config/scara.xml (the default; checked against the scenario's true SCARA
-arm), or any serial arm's URDF (for example config/robots/panda/panda.urdf)
+It builds the arm from a model file ([`load_arm_model`]): by default the
+scenario's own arm, that is the URDF and tip link of an arm scenario
+(`[robot] urdf = ...`, e.g. config/panda.toml) with its gravity, or the MJCF
+model config/scara.xml for the SCARA format (checked against the scenario's
+true SCARA arm). `--model` names another: an MJCF file, or any serial arm's
+URDF (for example config/robots/panda/panda.urdf) with `--tip`. A URDF goes
 through MuJoCo's URDF import, with the URDF's inertials as written, the
-joints on the chain from the base to `--tip` (the others, a gripper's
+joints on the chain from the base to the tip (the others, a gripper's
 fingers, held fixed), joint damping and friction off, one torque actuator
 per joint limited to the URDF's effort, gravity on and contacts off. The
-joint count comes from the model. It starts the arm at the scenario's
+joint count comes from the model, and must be the scenario's. It starts the arm at the scenario's
 initial state and steps MuJoCo's RK4 `timing.substeps` times per control
 period. The scenario comes resolved from the `pointwise` binary; the kit
 runs the loop.
@@ -39,6 +42,9 @@ from pointwise_driver import Arm, ArmState, DriverError, Scenario, run_driver  #
 DEFAULT_MODEL = HERE.parent.parent / "config" / "scara.xml"
 
 
+#: Gravity of a URDF arm unless the scenario gives its own (m/s², base frame).
+STANDARD_GRAVITY_M_S2 = (0.0, 0.0, -9.81)
+
 #: URDF joint types MuJoCo turns into a degree of freedom of the chain.
 MOVABLE = ("revolute", "continuous", "prismatic")
 
@@ -57,7 +63,7 @@ def chain_joints(robot: ET.Element, tip: str) -> list:
     return names[::-1]
 
 
-def load_urdf_arm(path: Path, tip: str) -> mujoco.MjModel:
+def load_urdf_arm(path: Path, tip: str, gravity_m_s2=STANDARD_GRAVITY_M_S2) -> mujoco.MjModel:
     """The serial arm of a URDF as a MuJoCo plant.
 
     The inertials exactly as written (no static fusing, no inertia
@@ -65,7 +71,8 @@ def load_urdf_arm(path: Path, tip: str) -> mujoco.MjModel:
     fixed; joint damping, friction and armature zero; a motor per chain
     joint (gear 1, so the control is the joint torque in N·m or force in
     N) whose control is limited to the URDF's `effort`; gravity
-    (0, 0, −9.81) m/s²; contacts off (the arm alone, no collisions).
+    `gravity_m_s2` in the base frame (default (0, 0, −9.81) m/s²); contacts
+    off (the arm alone, no collisions).
     """
     try:
         robot = ET.parse(path).getroot()
@@ -117,18 +124,18 @@ def load_urdf_arm(path: Path, tip: str) -> mujoco.MjModel:
     model.dof_damping[:] = 0.0
     model.dof_frictionloss[:] = 0.0
     model.dof_armature[:] = 0.0
-    model.opt.gravity[:] = (0.0, 0.0, -9.81)
+    model.opt.gravity[:] = gravity_m_s2
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     return model
 
 
-def load_arm_model(path: Path, tip: str | None = None) -> mujoco.MjModel:
+def load_arm_model(path: Path, tip: str | None = None, gravity_m_s2=STANDARD_GRAVITY_M_S2) -> mujoco.MjModel:
     """An MJCF model (`.xml`) as it is, or a URDF arm (`.urdf`, needs `tip`)
     through [`load_urdf_arm`]; either with one motor per degree of freedom."""
     if path.suffix.lower() == ".urdf":
         if not tip:
             raise DriverError(f"{path}: a URDF arm needs --tip LINK (the chain's last link)")
-        model = load_urdf_arm(path, tip)
+        model = load_urdf_arm(path, tip, gravity_m_s2)
     else:
         try:
             model = mujoco.MjModel.from_xml_path(str(path))
@@ -148,27 +155,47 @@ def is_scara_mjcf(model: mujoco.MjModel) -> bool:
     return model.nv == 2 and {"link1", "link2", "tip"} <= names
 
 
+def scenario_model(s: Scenario, model_path: Path | None, tip: str | None) -> mujoco.MjModel:
+    """The model to simulate: `model_path` (with `tip` for a URDF) when
+    given, else the scenario's own arm (its URDF, tip link and gravity; the
+    SCARA's MJCF for the SCARA format). A URDF model of an arm scenario must
+    move the scenario's joints, by name and in order."""
+    gravity = tuple(s.urdf["gravity_m_s2"]) if s.urdf else STANDARD_GRAVITY_M_S2
+    if model_path is None:
+        if s.urdf is None:
+            return load_arm_model(DEFAULT_MODEL)
+        model_path, tip = Path(s.urdf["path"]), tip or s.urdf["tip_link"]
+    model = load_arm_model(model_path, tip, gravity)
+    if s.urdf is not None and model_path.suffix.lower() == ".urdf":
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)]
+        if names != list(s.urdf["joint_names"]):
+            raise DriverError(
+                f"{model_path}: MuJoCo moves the joints {names}, the scenario's arm {s.urdf['joint_names']}"
+            )
+    return model
+
+
 class MujocoArm(Arm):
-    """The arm: a model from [`load_arm_model`], RK4 at the plant step."""
+    """The arm: a model from [`scenario_model`], RK4 at the plant step."""
 
     simulated = True
 
-    def __init__(self, model_path: Path, s: Scenario, tip: str | None = None):
+    def __init__(self, model_path: Path | None, s: Scenario, tip: str | None = None):
         effects = {k: v for k, v in s.plant.items() if k != "noise_seed"}
         for key, value in effects.items():
             if any(v != 0 for v in (value if isinstance(value, list) else [value])):
                 raise DriverError(f"plant.{key}: the MuJoCo plant models no friction or sensor effects")
-        self.model = load_arm_model(model_path, tip)
+        self.model = scenario_model(s, model_path, tip)
         m = self.model
         #: Joints of the arm (the message structs' joint count).
         self.joint_count = m.nv
         m.opt.timestep = s.plant_step_s
         m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
         if is_scara_mjcf(m) and {"l1_m", "l2_m"} <= set(s.arm):
-            self._check_against(s.arm, model_path)
+            self._check_against(s.arm, model_path or DEFAULT_MODEL)
         if len(s.q0_rad) != m.nv or len(s.qd0_rad_s) != m.nv:
             raise DriverError(
-                f"{model_path}: the model has {m.nv} joints, the scenario starts {len(s.q0_rad)}"
+                f"{model_path or 'the model'}: the model has {m.nv} joints, the scenario starts {len(s.q0_rad)}"
             )
         self.data = mujoco.MjData(m)
         self.data.qpos[:] = s.q0_rad
@@ -217,10 +244,11 @@ def add_model_arguments(ap) -> None:
     ap.add_argument(
         "--model",
         type=Path,
-        default=DEFAULT_MODEL,
-        help="MJCF model (.xml, default config/scara.xml) or URDF arm (.urdf, with --tip)",
+        default=None,
+        help="MJCF model (.xml) or URDF arm (.urdf, with --tip); default: the scenario's arm "
+        "(an arm scenario's URDF, else config/scara.xml)",
     )
-    ap.add_argument("--tip", help="a URDF arm's last link (e.g. panda_hand_tcp)")
+    ap.add_argument("--tip", help="a URDF arm's last link (e.g. panda_hand_tcp); default: the scenario's")
 
 
 def main(argv: list | None = None) -> int:

@@ -293,6 +293,19 @@ fn dies_with_launcher(command: &mut Command) -> &mut Command {
     }
 }
 
+/// The plant's program and arguments: `--plant`'s command split at
+/// whitespace, or this build's `plant-sim`.
+fn plant_command(plant: Option<&str>) -> Result<(PathBuf, Vec<String>), String> {
+    match plant {
+        Some(command) => {
+            let mut words = command.split_whitespace().map(str::to_owned);
+            let program = words.next().ok_or("--plant: empty command")?;
+            Ok((PathBuf::from(program), words.collect()))
+        }
+        None => Ok((sibling_binary("plant-sim")?, Vec::new())),
+    }
+}
+
 pub fn run(args: &LaunchArgs) -> CliResult {
     if let Some(arm) = args.scenario.arm_scenario() {
         return run_arm(args, arm?);
@@ -303,14 +316,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
-    let (plant_bin, plant_args): (PathBuf, Vec<String>) = match &args.plant {
-        Some(command) => {
-            let mut words = command.split_whitespace().map(str::to_owned);
-            let program = words.next().ok_or("--plant: empty command")?;
-            (PathBuf::from(program), words.collect())
-        }
-        None => (sibling_binary("plant-sim")?, Vec::new()),
-    };
+    let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
     if let Some(out) = &args.record {
         // Fail before anything starts, in one line, when the file cannot be
         // written (missing parent directories are made, as for --out).
@@ -608,10 +614,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     if let Some(dir) = &args.out {
         pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
     }
-    let plant_bin = match &args.plant {
-        Some(_) => return Err("--plant is not available for arm scenarios yet".into()),
-        None => sibling_binary("plant-sim")?,
-    };
+    let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
     let me = std::env::current_exe()?;
     let work_dir = WorkDir::create()?;
     let work = work_dir.0.clone();
@@ -630,7 +633,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     let mut children = Children::start(
         &me,
         &plant_bin,
-        &[],
+        &plant_args,
         &config_path,
         (&plant_report, &controller_report),
     )?;
