@@ -343,14 +343,15 @@ fn the_panda_scenario_resolves_for_a_foreign_plant() {
     let env = TestEnv::new("scenario-panda");
     let panda = repo().join("config/panda.toml");
     let cfg = panda.to_str().unwrap();
-    let r = resolved(&[
+    let lockstep = [
         "--config",
         cfg,
         "--clock",
         "lockstep",
         "--prefix",
         &env.prefix,
-    ]);
+    ];
+    let r = resolved(&lockstep);
     assert_eq!(r["schema"], "pointwise_arm_scenario_v1");
     assert_eq!(r["robot"], "panda");
     assert_eq!(r["ipc"]["clock"], "lockstep");
@@ -401,14 +402,7 @@ fn the_panda_scenario_resolves_for_a_foreign_plant() {
     assert_eq!(r["controller"]["law"], "pd-optimal");
     assert_eq!(f(&r["controller"]["model"]["mass_scale"]), 1.0);
     // The configuration with defaults filled in holds on its own elsewhere.
-    let out = scenario(&[
-        "--config",
-        cfg,
-        "--clock",
-        "lockstep",
-        "--prefix",
-        &env.prefix,
-    ]);
+    let out = scenario(&lockstep);
     assert_success("scenario --config panda.toml", &out);
     let filled = env.path("elsewhere.toml");
     std::fs::write(&filled, &out.stdout).unwrap();

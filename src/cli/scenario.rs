@@ -406,40 +406,57 @@ fn name<T: Serialize>(v: &T) -> String {
         .unwrap_or_default()
 }
 
+/// `on JOINT_STATE and TORQUE_CMD (CLOCK, WAIT wait)`.
+fn services_text(ipc: &Ipc) -> String {
+    format!(
+        "on {} and {} ({}, {} wait)",
+        ipc.services.joint_state,
+        ipc.services.torque_cmd,
+        ipc.clock,
+        name(&ipc.wait)
+    )
+}
+
+/// The `timing:` line.
+fn timing_text(t: &Timing) -> String {
+    format!(
+        "timing: T = {} s, plant step {} s ({} substeps), N = {} steps, t_k = k T up to {} s",
+        t.control_period_s, t.plant_step_s, t.substeps, t.steps, t.last_step_time_s
+    )
+}
+
+/// The `safety:` line.
+fn safety_text(sf: &Safety) -> String {
+    format!(
+        "safety: command timeout {} periods, state timeout {} periods, safe action {}, recovery {}",
+        sf.command_timeout_periods,
+        sf.state_timeout_periods,
+        name(&sf.safe_action),
+        name(&sf.recovery)
+    )
+}
+
 /// The short human-readable form of `--resolved`.
 fn text(r: &Resolved) -> String {
-    let t = &r.timing;
     let q = &r.initial_state.q_rad;
-    let sf = &r.safety;
+    let tau = &r.limits.torque_max_nm;
     format!(
-        "robot {} on {} and {} ({}, {} wait)\n\
-         timing: T = {} s, plant step {} s ({} substeps), N = {} steps, t_k = k T up to {} s\n\
+        "robot {} {}\n{}\n\
          path: {} from ({}, {}) m, {} s, {} elbow\n\
-         limits: |tau| <= ({}, {}) N·m\n\
-         safety: command timeout {} periods, state timeout {} periods, safe action {}, recovery {}\n\
+         limits: |tau| <= ({}, {}) N·m\n{}\n\
          initial state: q = ({}, {}) rad, at rest\n\
          controller: {}\n",
         r.robot,
-        r.ipc.services.joint_state,
-        r.ipc.services.torque_cmd,
-        r.ipc.clock,
-        name(&r.ipc.wait),
-        t.control_period_s,
-        t.plant_step_s,
-        t.substeps,
-        t.steps,
-        t.last_step_time_s,
+        services_text(&r.ipc),
+        timing_text(&r.timing),
         r.path.kind,
         r.path.start_m[0],
         r.path.start_m[1],
         r.path.duration_s,
         name(&r.path.elbow),
-        r.limits.torque_max_nm[0],
-        r.limits.torque_max_nm[1],
-        sf.command_timeout_periods,
-        sf.state_timeout_periods,
-        name(&sf.safe_action),
-        name(&sf.recovery),
+        tau[0],
+        tau[1],
+        safety_text(&r.safety),
         q[0],
         q[1],
         r.controller.law,
@@ -562,37 +579,23 @@ fn list(values: &[f64]) -> String {
 
 /// The short human-readable form of `--resolved` for an arm scenario.
 fn arm_text(r: &ArmResolved) -> String {
-    let t = &r.timing;
-    let sf = &r.safety;
     format!(
-        "robot {} ({} joints of {}, tip {}) on {} and {} ({}, {} wait)\n\
-         timing: T = {} s, plant step {} s ({} substeps), N = {} steps, t_k = k T up to {} s\n\
+        "robot {} ({} joints of {}, tip {}) {}\n{}\n\
          task: {} (dimension {}), path {}\n\
-         limits: |tau| <= {} N·m\n\
-         safety: command timeout {} periods, state timeout {} periods, safe action {}, recovery {}\n\
+         limits: |tau| <= {} N·m\n{}\n\
          initial state: q = {} rad, qd = {} rad/s\n\
          controller: {}, model masses x {}\n",
         r.robot,
         r.wire.joints,
         r.urdf.path,
         r.urdf.tip_link,
-        r.ipc.services.joint_state,
-        r.ipc.services.torque_cmd,
-        r.ipc.clock,
-        name(&r.ipc.wait),
-        t.control_period_s,
-        t.plant_step_s,
-        t.substeps,
-        t.steps,
-        t.last_step_time_s,
+        services_text(&r.ipc),
+        timing_text(&r.timing),
         name(&r.task.kind),
         r.task.dimension,
         r.path.kind,
         list(&r.limits.torque_max_nm),
-        sf.command_timeout_periods,
-        sf.state_timeout_periods,
-        name(&sf.safe_action),
-        name(&sf.recovery),
+        safety_text(&r.safety),
         list(&r.initial_state.q_rad),
         list(&r.initial_state.qd_rad_s),
         r.controller.law,
