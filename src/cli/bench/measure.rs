@@ -66,29 +66,100 @@ fn wait_for_answer(
     }
 }
 
-/// Pings `count` states at `period_ns` (sleep, then spin the last `spin_ns`)
-/// and records the round trips; with a `plant`, integrates it under each
-/// answer (the full loop).
-pub fn ping(
+/// The plant side of a [`ping`]: what the bench process integrates and
+/// publishes for an arm of `N` joints, whichever model it is.
+pub trait LoopPlant<const N: usize> {
+    /// A torque command that has passed the scenario's limit check (N·m, N).
+    type Command: Copy;
+    /// The command held until the first answer: zero torque.
+    fn zero_command(&self) -> Self::Command;
+    /// What the sensors report: joint positions (rad, m) and rates (rad/s, m/s).
+    fn measure(&mut self) -> ([f64; N], [f64; N]);
+    /// Integrates one control period under the held `command`.
+    fn step(&mut self, command: &Self::Command);
+    /// A received torque (N·m, N) bounded by the scenario's limits (zero when
+    /// not finite): a message on the wire is anybody's.
+    fn bound(&self, torque_nm: [f64; N]) -> Self::Command;
+    /// Control time of step k (s), the state's plant time.
+    fn time_of_step_s(&self, k: u64) -> f64;
+}
+
+/// The raw floor's plant side: the SCARA's two joints at rest at 0, time 0,
+/// nothing integrated, nothing bounded (the echo answers zero torque).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoPlant;
+
+impl LoopPlant<JOINTS> for NoPlant {
+    type Command = ();
+    fn zero_command(&self) {}
+    fn measure(&mut self) -> ([f64; JOINTS], [f64; JOINTS]) {
+        ([0.0; JOINTS], [0.0; JOINTS])
+    }
+    fn step(&mut self, _command: &()) {}
+    fn bound(&self, _torque_nm: [f64; JOINTS]) {}
+    fn time_of_step_s(&self, _k: u64) -> f64 {
+        0.0
+    }
+}
+
+/// The SCARA's full-loop plant side: the paper model of `scenario`
+/// (`pointwise::plant::Plant`) under the scenario's torque limits.
+pub struct ScaraLoop<'a> {
+    plant: pointwise::plant::Plant,
+    scenario: &'a Scenario,
+}
+
+impl<'a> ScaraLoop<'a> {
+    /// The plant of `scenario` at its initial state.
+    pub fn new(scenario: &'a Scenario) -> Self {
+        Self {
+            plant: scenario.make_plant(),
+            scenario,
+        }
+    }
+}
+
+impl LoopPlant<JOINTS> for ScaraLoop<'_> {
+    type Command = BoundedTorque;
+    fn zero_command(&self) -> BoundedTorque {
+        BoundedTorque::ZERO
+    }
+    fn measure(&mut self) -> ([f64; JOINTS], [f64; JOINTS]) {
+        let m = self.plant.measure();
+        (m.q.into(), m.qd.into())
+    }
+    fn step(&mut self, command: &BoundedTorque) {
+        self.plant.step(command);
+    }
+    fn bound(&self, torque_nm: [f64; JOINTS]) -> BoundedTorque {
+        self.scenario.limits.bound(&torque_nm.into()).0
+    }
+    fn time_of_step_s(&self, k: u64) -> f64 {
+        self.scenario.time_of_step(k)
+    }
+}
+
+/// Pings `count` states of `plant` (`N` joints) at `period_ns` (sleep, then
+/// spin the last `spin_ns`) and records the round trips; integrates the
+/// plant under each bounded answer before the next state (the full loop;
+/// [`NoPlant`] for the raw floor).
+pub fn ping<const N: usize, P: LoopPlant<N>>(
     names: &ServiceNames,
     mode: WaitMode,
     period_ns: u64,
     spin_ns: u64,
     count: u64,
-    mut plant: Option<(&mut pointwise::plant::Plant, &Scenario)>,
+    plant: &mut P,
 ) -> Result<Series, IpcError> {
-    let mut ports = PlantPorts::open(names, "pointwise-bench-ping", JOINTS)?;
+    let mut ports = PlantPorts::open(names, "pointwise-bench-ping", N)?;
     let mut samples = LatencySamples::with_capacity(count as usize);
     let mut lost = 0;
     // Wait until the peer answers, re-sending state 0 meanwhile.
     let warm_deadline = monotonic_ns() + 10_000_000_000;
     let mut answered = false;
     while !answered && monotonic_ns() < warm_deadline && !stop_requested() {
-        let mut s = JointState::new(0, 0, [0.0; 2], [0.0; 2]);
-        if let Some((p, _)) = plant.as_mut() {
-            let m = p.measure();
-            s = JointState::new(0, 0, m.q.into(), m.qd.into());
-        }
+        let (q, qd) = plant.measure();
+        let mut s = JointState::new(0, 0, q, qd);
         s.publish_time_ns = monotonic_ns();
         ports.publish_state(&s)?;
         answered = wait_for_answer(&mut ports, 0, mode, monotonic_ns() + 50_000_000)?.is_some();
@@ -101,34 +172,22 @@ pub fn ping(
     }
     let spin_ns = spin_ns.min(period_ns / 2);
     let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
-    let mut held = BoundedTorque::ZERO;
+    let mut held = plant.zero_command();
     for seq in 1..=count {
         if stop_requested() {
             break;
         }
         timer.wait();
-        if let Some((p, _)) = plant.as_mut() {
-            p.step(&held);
-        }
-        let mut s = JointState::new(seq, 0, [0.0; 2], [0.0; 2]);
-        if let Some((p, sc)) = plant.as_mut() {
-            let m = p.measure();
-            s = JointState::new(
-                seq,
-                (sc.time_of_step(seq) * 1e9) as u64,
-                m.q.into(),
-                m.qd.into(),
-            );
-        }
+        plant.step(&held);
+        let (q, qd) = plant.measure();
+        let mut s = JointState::new(seq, (plant.time_of_step_s(seq) * 1e9) as u64, q, qd);
         s.publish_time_ns = monotonic_ns();
         ports.publish_state(&s)?;
         let until = timer.next_deadline_ns().saturating_sub(spin_ns);
         match wait_for_answer(&mut ports, seq, mode, until)? {
             Some((at, c)) => {
                 samples.record(at.saturating_sub(s.publish_time_ns) as i64);
-                if let Some((_, sc)) = plant.as_ref() {
-                    held = sc.limits.bound(&c.torques::<JOINTS>().into()).0;
-                }
+                held = plant.bound(c.torques::<N>());
             }
             None => lost += 1,
         }

@@ -101,12 +101,21 @@ fn raw_floor(
     // process takes its core at SCHED_FIFO, or a busy-polling parent starves them.
     let mut child = spawn_echo(me, prefix, mode)?;
     measure::pin_self(PLANT_CORE, FIFO_PRIORITY);
-    let result = measure::ping(&names, mode, period_ns, spin_ns, count, None);
+    let result = measure::ping(
+        &names,
+        mode,
+        period_ns,
+        spin_ns,
+        count,
+        &mut measure::NoPlant,
+    );
     pointwise::rt::release_realtime();
     stop(&mut child);
     Ok(result?)
 }
 
+/// The full loop on the SCARA: `base` at `args.rate` for `args.duration`
+/// against the real `pointwise controller`, this process the plant.
 fn full_loop(
     me: &std::path::Path,
     base: &Config,
@@ -119,41 +128,77 @@ fn full_loop(
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
     let cfg_path = work.join("loop.toml");
-    let report_path = work.join("controller.json");
-    let _ = std::fs::remove_file(&report_path);
     std::fs::write(&cfg_path, toml::to_string(&config)?)?;
-    let mut child = Command::new(me)
-        .args(["controller", "--config"])
-        .arg(&cfg_path)
-        .arg("--report")
-        .arg(&report_path)
-        .env("POINTWISE_LOG", "warn")
-        .spawn()
-        .map_err(|e| format!("cannot start the controller: {e}"))?;
-    let names = ServiceNames::new(prefix, &config.robot.name);
-    let mut plant = scenario.make_plant();
-    let period_ns = (scenario.control_period_s * 1e9).round() as u64;
-    measure::pin_self(PLANT_CORE, FIFO_PRIORITY);
-    let spin_ns = (config.realtime.spin_finish_s * 1e9).round() as u64;
-    let series = measure::ping(
-        &names,
+    let run = LoopRun {
+        config: &cfg_path,
+        report: &work.join("controller.json"),
+        names: ServiceNames::new(prefix, &config.robot.name),
         mode,
-        period_ns,
-        spin_ns,
-        scenario.steps,
-        Some((&mut plant, &scenario)),
-    );
-    pointwise::rt::release_realtime();
-    let start = Instant::now();
-    while child.try_wait()?.is_none() && start.elapsed() < Duration::from_secs(3) {
-        std::thread::sleep(Duration::from_millis(10));
+        period_ns: (scenario.control_period_s * 1e9).round() as u64,
+        spin_ns: (config.realtime.spin_finish_s * 1e9).round() as u64,
+        steps: scenario.steps,
+    };
+    run.drive(me, &mut measure::ScaraLoop::new(&scenario))
+}
+
+/// One full-loop phase: the controller's scenario file and report, the
+/// services, and the pacing of this process's plant side.
+struct LoopRun<'a> {
+    /// The scenario file the controller reads.
+    config: &'a std::path::Path,
+    /// Where the controller writes its report.
+    report: &'a std::path::Path,
+    /// The loop's services.
+    names: ServiceNames,
+    /// How both sides wait.
+    mode: WaitMode,
+    /// Control period (ns).
+    period_ns: u64,
+    /// The last part of each period spun instead of slept (ns).
+    spin_ns: u64,
+    /// States published after the warm-up (count).
+    steps: u64,
+}
+
+impl LoopRun<'_> {
+    /// Spawns the real `pointwise controller` on the scenario file, plays
+    /// `plant` against it from the plant core, and returns the round trips
+    /// and the controller's report.
+    fn drive<const N: usize>(
+        &self,
+        me: &std::path::Path,
+        plant: &mut impl measure::LoopPlant<N>,
+    ) -> Result<(Series, ControllerReport), Box<dyn std::error::Error>> {
+        let _ = std::fs::remove_file(self.report);
+        let mut child = Command::new(me)
+            .args(["controller", "--config"])
+            .arg(self.config)
+            .arg("--report")
+            .arg(self.report)
+            .env("POINTWISE_LOG", "warn")
+            .spawn()
+            .map_err(|e| format!("cannot start the controller: {e}"))?;
+        measure::pin_self(PLANT_CORE, FIFO_PRIORITY);
+        let series = measure::ping(
+            &self.names,
+            self.mode,
+            self.period_ns,
+            self.spin_ns,
+            self.steps,
+            plant,
+        );
+        pointwise::rt::release_realtime();
+        let start = Instant::now();
+        while child.try_wait()?.is_none() && start.elapsed() < Duration::from_secs(3) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        stop(&mut child);
+        let series = series?;
+        // Without the report the overrun target cannot be judged: say so, never 0.
+        let report: ControllerReport = pointwise::daemon::report::read_report(self.report)
+            .map_err(|e| format!("the loop's controller left no usable report ({e})"))?;
+        Ok((series, report))
     }
-    stop(&mut child);
-    let series = series?;
-    // Without the report the overrun target cannot be judged: say so, never 0.
-    let report: ControllerReport = pointwise::daemon::report::read_report(&report_path)
-        .map_err(|e| format!("the loop's controller left no usable report ({e})"))?;
-    Ok((series, report))
 }
 
 fn us(p: &Percentiles) -> String {
