@@ -115,7 +115,7 @@ pub enum BenchCommand {
 /// `pointwise bench latency`.
 #[derive(Debug, Args)]
 pub struct LatencyArgs {
-    /// Seconds per measured phase (there are eight), at most 600.
+    /// Seconds per measured phase (there are eleven), at most 600.
     #[arg(long, default_value_t = 10.0, value_parser = parse_bench_duration, allow_hyphen_values = true)]
     pub duration: f64,
     /// Loop rate (Hz), 1 to 20000, e.g. 1000 or 10000.

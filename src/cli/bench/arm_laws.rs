@@ -21,7 +21,7 @@ use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 use serde::Serialize;
 
 /// The Panda's URDF, as vendored.
-const PANDA_URDF: &str = include_str!("../../../config/robots/panda/panda.urdf");
+pub(super) const PANDA_URDF: &str = include_str!("../../../config/robots/panda/panda.urdf");
 /// The Panda's published torque limits (N·m).
 const PANDA_LIMITS_NM: [f64; 7] = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
 /// The Panda's ready posture (rad).

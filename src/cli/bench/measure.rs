@@ -13,14 +13,20 @@
 //! * what stalls a pinned SCHED_FIFO thread on this machine, and who
 //!   (scheduler, interrupts, hypervisor): [`super::stalls`].
 
-use pointwise::config::{ClockMode, Config, Scenario, WaitMode};
+use pointwise::config::{
+    ArmConfig, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, Scenario, TimingConfig,
+    WaitMode,
+};
 use pointwise::daemon::stop_requested;
 use pointwise::ipc::{
     monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
     TorqueCommand, JOINTS,
 };
 use pointwise::law::{BoundedTorque, LawKind};
+use pointwise::plant::ArmPlant;
 use pointwise::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
+use pointwise::settings::SettingsError;
+use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use serde::Serialize;
 use std::time::Duration;
 
@@ -133,6 +139,46 @@ impl LoopPlant<JOINTS> for ScaraLoop<'_> {
     }
     fn bound(&self, torque_nm: [f64; JOINTS]) -> BoundedTorque {
         self.scenario.limits.bound(&torque_nm.into()).0
+    }
+    fn time_of_step_s(&self, k: u64) -> f64 {
+        self.scenario.time_of_step(k)
+    }
+}
+
+/// An arm scenario's full-loop plant side: the core's `ArmPlant<N>` of
+/// `scenario` under the scenario's torque limits.
+pub struct ArmLoop<'a, const N: usize> {
+    plant: ArmPlant<N>,
+    limits: ArmTorqueLimits<N>,
+    scenario: &'a ArmScenario,
+}
+
+impl<'a, const N: usize> ArmLoop<'a, N> {
+    /// The plant of `scenario` at its initial state; an error when the arm
+    /// has not `N` joints.
+    pub fn new(scenario: &'a ArmScenario) -> Result<Self, SettingsError> {
+        Ok(Self {
+            plant: scenario.make_plant::<N>()?,
+            limits: scenario.limits::<N>()?,
+            scenario,
+        })
+    }
+}
+
+impl<const N: usize> LoopPlant<N> for ArmLoop<'_, N> {
+    type Command = BoundedArmTorque<N>;
+    fn zero_command(&self) -> BoundedArmTorque<N> {
+        BoundedArmTorque::zero()
+    }
+    fn measure(&mut self) -> ([f64; N], [f64; N]) {
+        let m = self.plant.measure();
+        (m.q.into(), m.qd.into())
+    }
+    fn step(&mut self, command: &BoundedArmTorque<N>) {
+        self.plant.step(command);
+    }
+    fn bound(&self, torque_nm: [f64; N]) -> BoundedArmTorque<N> {
+        self.limits.bound(&torque_nm.into()).0
     }
     fn time_of_step_s(&self, k: u64) -> f64 {
         self.scenario.time_of_step(k)
@@ -309,8 +355,8 @@ pub fn pin_self(core: usize, fifo_priority: u8) -> pointwise::rt::RealtimeGrant 
     apply_realtime(Some(core), fifo_priority, true)
 }
 
-/// The full-loop scenario: the paper scenario at `rate_hz` for `duration_s`,
-/// real time, on `prefix`.
+/// The full-loop scenario: `base` (the paper scenario by default) at
+/// `rate_hz` for `duration_s`, real time, on `prefix`.
 pub fn loop_config(
     base: &Config,
     prefix: &str,
@@ -319,14 +365,54 @@ pub fn loop_config(
     wait: WaitMode,
 ) -> Config {
     let mut c = base.clone();
-    c.ipc.prefix = prefix.to_string();
-    c.ipc.clock = ClockMode::Realtime;
-    c.ipc.wait = wait;
-    c.timing.control_period_s = 1.0 / rate_hz;
-    c.timing.plant_step_s = c.timing.control_period_s / 10.0;
-    c.timing.duration_s = Some(duration_s);
-    c.realtime.spin_finish_s = base.realtime.spin_finish_s.min(0.5 / rate_hz);
+    loop_tables(
+        (&mut c.ipc, &mut c.timing, &mut c.realtime),
+        prefix,
+        rate_hz,
+        duration_s,
+        wait,
+    );
     c
+}
+
+/// The full-loop arm scenario: `base` at `rate_hz` for `duration_s`, real
+/// time, on `prefix`, as [`loop_config`] makes the SCARA's.
+pub fn arm_loop_config(
+    base: &ArmConfig,
+    prefix: &str,
+    rate_hz: f64,
+    duration_s: f64,
+    wait: WaitMode,
+) -> ArmConfig {
+    let mut c = base.clone();
+    loop_tables(
+        (&mut c.ipc, &mut c.timing, &mut c.realtime),
+        prefix,
+        rate_hz,
+        duration_s,
+        wait,
+    );
+    c
+}
+
+/// The tables both scenario formats share, set for a full loop: the
+/// services under `prefix`, the real-time clock, `wait`, a control period
+/// of 1/`rate_hz` (s) with ten plant steps in it, a run of `duration_s` (s),
+/// and the controller's spin capped at half a period.
+fn loop_tables(
+    (ipc, timing, realtime): (&mut IpcConfig, &mut TimingConfig, &mut RealtimeConfig),
+    prefix: &str,
+    rate_hz: f64,
+    duration_s: f64,
+    wait: WaitMode,
+) {
+    ipc.prefix = prefix.to_string();
+    ipc.clock = ClockMode::Realtime;
+    ipc.wait = wait;
+    timing.control_period_s = 1.0 / rate_hz;
+    timing.plant_step_s = timing.control_period_s / 10.0;
+    timing.duration_s = Some(duration_s);
+    realtime.spin_finish_s = realtime.spin_finish_s.min(0.5 / rate_hz);
 }
 
 #[cfg(test)]
@@ -339,6 +425,41 @@ mod tests {
         assert_eq!(w.lateness.count, 20);
         assert_eq!(w.period_error.count, 19, "one interval fewer than wake-ups");
         assert!(w.lateness.p50 >= 0.0 && w.period_error.p50 >= 0.0);
+    }
+
+    #[test]
+    fn the_panda_loop_runs_at_the_loop_rate_and_bounds_what_it_receives() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+        let base = ArmConfig::load(&dir.join("panda.toml")).unwrap();
+        let config = arm_loop_config(&base, "unit-n7/", 2000.0, 0.25, WaitMode::BusyPoll);
+        assert_eq!(config.ipc.prefix, "unit-n7/");
+        assert_eq!(config.ipc.clock, ClockMode::Realtime);
+        assert_eq!(config.ipc.wait, WaitMode::BusyPoll);
+        assert!(config.realtime.spin_finish_s <= 0.5 / 2000.0);
+        let scenario = ArmScenario::new(config, &dir).unwrap();
+        assert_eq!(scenario.steps, 500, "0.25 s at 2 kHz");
+        assert_eq!(scenario.substeps, 10);
+        assert!(
+            ArmLoop::<6>::new(&scenario).is_err(),
+            "the Panda has 7 joints"
+        );
+
+        let mut plant = ArmLoop::<7>::new(&scenario).unwrap();
+        let (q0, qd0) = plant.measure();
+        assert_eq!(q0.to_vec(), base.start.q_rad);
+        assert_eq!(qd0, [0.0; 7]);
+        assert_eq!(plant.time_of_step_s(500), 0.25);
+        // Clipped into (87, 87, 87, 87, 12, 12, 12) N·m; a NaN anywhere is zero.
+        let tau = plant.bound([1e3, -1e3, 5.0, 0.0, 20.0, -20.0, 1.0]);
+        assert_eq!(tau.to_array(), [87.0, -87.0, 5.0, 0.0, 12.0, -12.0, 1.0]);
+        let mut nan = [0.0; 7];
+        nan[3] = f64::NAN;
+        assert_eq!(plant.bound(nan).to_array(), [0.0; 7]);
+        // Unheld, the arm falls under gravity within one period.
+        plant.step(&plant.zero_command());
+        let (q1, qd1) = plant.measure();
+        assert_ne!(q1, q0);
+        assert!(qd1.iter().any(|v| v.abs() > 0.0));
     }
 
     #[test]

@@ -6,7 +6,7 @@ mod stalls;
 
 use super::{BenchEchoArgs, CliResult, LatencyArgs};
 use measure::{Series, WakeStrategy};
-use pointwise::config::{Config, Scenario, WaitMode};
+use pointwise::config::{ArmConfig, ArmScenario, Config, Scenario, WaitMode};
 use pointwise::daemon::ControllerReport;
 use pointwise::ipc::ServiceNames;
 use pointwise::output::{self, Staged, WriteError};
@@ -27,6 +27,12 @@ const FIFO_PRIORITY: u8 = 80;
 struct Ratios {
     loop_over_raw_p50: f64,
     loop_over_raw_p99: f64,
+    /// The N = 7 loop against the raw event floor.
+    loop_n7_over_raw_p50: f64,
+    loop_n7_over_raw_p99: f64,
+    /// The N = 7 loop against the N = 2 loop (event, same run).
+    loop_n7_over_loop_p50: f64,
+    loop_n7_over_loop_p99: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -49,17 +55,28 @@ struct LatencyReport {
     loop_rtt_ns: Percentiles,
     raw_rtt_busy_poll_ns: Percentiles,
     loop_rtt_busy_poll_ns: Percentiles,
+    /// The full loop at N = 7 (the Panda), event and busy-poll.
+    loop_rtt_n7_ns: Percentiles,
+    loop_rtt_n7_busy_poll_ns: Percentiles,
     wakeup_lateness_ns: Percentiles,
     wakeup_lateness_variants_ns: BTreeMap<String, Percentiles>,
     period_error_ns: Percentiles,
     period_error_variants_ns: BTreeMap<String, Percentiles>,
     controller_wakeup_lateness_ns: Percentiles,
+    /// The controller's own state-to-torque time (event loop), at N = 2 and N = 7.
+    controller_compute_ns: Percentiles,
+    controller_compute_n7_ns: Percentiles,
     law_compute_ns: BTreeMap<String, Percentiles>,
     /// The N-joint laws' per-cycle compute at N = 2 and N = 7 (in-process).
     arm_law_compute: Vec<arm_laws::ArmLawCompute>,
     overruns: u64,
     stale_states: u64,
     lost_answers: u64,
+    /// The N = 7 controller's overruns and stale states (event loop).
+    overruns_n7: u64,
+    stale_states_n7: u64,
+    /// Answers lost in the two N = 7 phases.
+    lost_answers_n7: u64,
     platform_stalls: StallReport,
     ratios: Ratios,
     targets: Vec<Target>,
@@ -139,6 +156,43 @@ fn full_loop(
         steps: scenario.steps,
     };
     run.drive(me, &mut measure::ScaraLoop::new(&scenario))
+}
+
+/// The Panda's scenario (`config/panda.toml`), built into the binary so the
+/// bench runs from any directory.
+const PANDA_SCENARIO: &str = include_str!("../../../config/panda.toml");
+
+/// The full loop at N = 7: the Panda scenario of `config/panda.toml` at
+/// `args.rate` for `args.duration` against the real `pointwise controller`
+/// (its PD-optimal law on the tip circle), this process the plant
+/// (`ArmPlant<7>`). The scenario and its URDF are written into `work`.
+fn full_loop_n7(
+    me: &std::path::Path,
+    prefix: &str,
+    mode: WaitMode,
+    args: &LatencyArgs,
+    work: &std::path::Path,
+) -> Result<(Series, ControllerReport), Box<dyn std::error::Error>> {
+    let mut base = ArmConfig::parse(PANDA_SCENARIO)
+        .map_err(|e| format!("the built-in Panda scenario does not parse: {e}"))?;
+    let urdf = "panda.urdf";
+    std::fs::write(work.join(urdf), arm_laws::PANDA_URDF)?;
+    base.robot.urdf = urdf.into();
+    let config = measure::arm_loop_config(&base, prefix, args.rate, args.duration, mode);
+    let scenario = ArmScenario::new(config.clone(), work)
+        .map_err(|e| format!("the Panda loop scenario: {e}"))?;
+    let cfg_path = work.join("loop-n7.toml");
+    std::fs::write(&cfg_path, toml::to_string(&config)?)?;
+    let run = LoopRun {
+        config: &cfg_path,
+        report: &work.join("controller-n7.json"),
+        names: ServiceNames::new(prefix, &config.robot.name),
+        mode,
+        period_ns: (scenario.control_period_s * 1e9).round() as u64,
+        spin_ns: (config.realtime.spin_finish_s * 1e9).round() as u64,
+        steps: scenario.steps,
+    };
+    run.drive(me, &mut measure::ArmLoop::<7>::new(&scenario)?)
 }
 
 /// One full-loop phase: the controller's scenario file and report, the
@@ -259,6 +313,63 @@ fn stage_histogram(path: &std::path::Path, samples: &[i64]) -> Result<Staged, Wr
     })
 }
 
+/// The measured phases, each `--duration` long: four wake-up variants, the
+/// stall probe, two raw floors, two SCARA loops and two N = 7 loops.
+const PHASES: u32 = 11;
+
+/// The N = 7 loop's targets, as the N = 2 loop's but with the N = 7 law's
+/// compute added, each against its own raw floor (`raw` and `loop7` are
+/// (event, busy-poll)):
+/// * p50 <= raw p50 + 2 µs + law p50: the N = 2 target's 2 µs budget holds
+///   the SCARA law (about a microsecond at p50) and the controller's own
+///   work; at N = 7 the law and its task linearisation alone take several
+///   µs (`law7`, the N = 7 PD-optimal law timed in-process in the same run,
+///   the law the Panda scenario runs), which a loop that adds nothing but
+///   its compute to the floor spends on top of that budget;
+/// * p99 <= 2 x raw p99 + law p99, with the N = 7 law's p99;
+/// * zero controller overruns in the event loop.
+fn n7_targets(
+    raw: (&Percentiles, &Percentiles),
+    loop7: (&Percentiles, &Percentiles),
+    law7: &Percentiles,
+    overruns_event: u64,
+) -> Vec<Target> {
+    let row = |name, limit_ns: f64, measured_ns: f64| Target {
+        name,
+        limit_ns,
+        measured_ns,
+        met: measured_ns <= limit_ns,
+    };
+    vec![
+        row(
+            "loop p50 <= raw p50 + 2 us + law p50 (event, N = 7)",
+            raw.0.p50 + 2000.0 + law7.p50,
+            loop7.0.p50,
+        ),
+        row(
+            "loop p99 <= 2 x raw p99 + law p99 (event, N = 7)",
+            2.0 * raw.0.p99 + law7.p99,
+            loop7.0.p99,
+        ),
+        row(
+            "loop p50 <= raw p50 + 2 us + law p50 (busy-poll, N = 7)",
+            raw.1.p50 + 2000.0 + law7.p50,
+            loop7.1.p50,
+        ),
+        row(
+            "loop p99 <= 2 x raw p99 + law p99 (busy-poll, N = 7)",
+            2.0 * raw.1.p99 + law7.p99,
+            loop7.1.p99,
+        ),
+        Target {
+            name: "zero deadline misses (controller overruns, event loop, N = 7)",
+            limit_ns: 0.0,
+            measured_ns: overruns_event as f64,
+            met: overruns_event == 0,
+        },
+    ]
+}
+
 /// Runs every measurement and prints (and with `--out` writes) the report.
 pub fn latency(args: &LatencyArgs) -> CliResult {
     let base = match &args.config {
@@ -278,10 +389,10 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     let count = (args.duration * args.rate).round() as u64;
     let spin_ns = ((base.realtime.spin_finish_s * 1e9).round() as u64).min(period_ns / 2);
     eprintln!(
-        "bench: {} s per phase at {} Hz, 9 phases (about {:.0} s)",
+        "bench: {} s per phase at {} Hz, {PHASES} phases (about {:.0} s)",
         args.duration,
         args.rate,
-        9.0 * args.duration + 2.0
+        PHASES as f64 * args.duration + 2.0
     );
 
     // 1. Each law's compute time, in-process.
@@ -360,6 +471,21 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         args,
         &work,
     )?;
+    // 5. The full loop at N = 7 (the Panda), busy-poll then event.
+    let (loop7_busy, report7_busy) = full_loop_n7(
+        &me,
+        &format!("{prefix}loop7-busy/"),
+        WaitMode::BusyPoll,
+        args,
+        &work,
+    )?;
+    let (loop7_event, report7_event) = full_loop_n7(
+        &me,
+        &format!("{prefix}loop7-event/"),
+        WaitMode::Event,
+        args,
+        &work,
+    )?;
     let _ = std::fs::remove_dir_all(&work);
 
     let pd_p99 = law
@@ -382,7 +508,13 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     let wake = headline(&variants);
     let period_error = headline(&period_errors);
     let (raw, lp) = (&raw_event.percentiles, &loop_event.percentiles);
-    let targets = vec![
+    let (lp7, lp7_busy) = (&loop7_event.percentiles, &loop7_busy.percentiles);
+    let law7 = arm_law
+        .iter()
+        .find(|f| f.joints == 7 && f.law == "pd-optimal")
+        .map(|f| f.compute_ns)
+        .ok_or("no N = 7 PD-optimal compute figure")?;
+    let mut targets = vec![
         Target {
             name: "loop p50 <= raw p50 + 2 us (event)",
             limit_ns: raw.p50 + 2000.0,
@@ -420,6 +552,12 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             met: report_event.overruns == 0,
         },
     ];
+    targets.extend(n7_targets(
+        (raw, &raw_busy.percentiles),
+        (lp7, lp7_busy),
+        &law7,
+        report7_event.overruns,
+    ));
 
     println!(
         "{:<40} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
@@ -430,6 +568,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     line("loop rtt, busy-poll", &loop_busy.percentiles);
     line("raw rtt, event", &raw_event.percentiles);
     line("loop rtt, event", &loop_event.percentiles);
+    line("loop rtt, busy-poll, N=7", lp7_busy);
+    line("loop rtt, event, N=7", lp7);
     for (k, p) in &variants {
         line(&format!("wake-up lateness, {k}"), p);
     }
@@ -439,6 +579,11 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     line(
         "controller wake-up (event loop)",
         &report_event.wakeup_lateness_ns,
+    );
+    line("controller compute (event loop)", &report_event.compute_ns);
+    line(
+        "controller compute (event loop), N=7",
+        &report7_event.compute_ns,
     );
     for (k, p) in &law {
         line(&format!("law compute, {}", k.name()), p);
@@ -457,6 +602,20 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         lp.p99 / raw.p99
     );
     println!(
+        "ratio loop N=7/raw: busy-poll p50 {:.2} p99 {:.2}; event p50 {:.2} p99 {:.2}",
+        lp7_busy.p50 / raw_busy.percentiles.p50,
+        lp7_busy.p99 / raw_busy.percentiles.p99,
+        lp7.p50 / raw.p50,
+        lp7.p99 / raw.p99
+    );
+    println!(
+        "ratio loop N=7/loop N=2: busy-poll p50 {:.2} p99 {:.2}; event p50 {:.2} p99 {:.2}",
+        lp7_busy.p50 / loop_busy.percentiles.p50,
+        lp7_busy.p99 / loop_busy.percentiles.p99,
+        lp7.p50 / lp.p50,
+        lp7.p99 / lp.p99
+    );
+    println!(
         "controller: overruns {} (busy-poll {}), stale states {} (busy-poll {}); lost answers {}; SCHED_FIFO {}",
         report_event.overruns,
         report_busy.overruns,
@@ -464,6 +623,14 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         report_busy.stale_states,
         raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
         if fifo_granted { "granted" } else { "refused" }
+    );
+    println!(
+        "controller N=7: overruns {} (busy-poll {}), stale states {} (busy-poll {}); lost answers {}",
+        report7_event.overruns,
+        report7_busy.overruns,
+        report7_event.stale_states,
+        report7_busy.stale_states,
+        loop7_busy.lost + loop7_event.lost,
     );
     print_stalls(&stalls);
     for t in &targets {
@@ -492,11 +659,15 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             loop_rtt_ns: loop_event.percentiles,
             raw_rtt_busy_poll_ns: raw_busy.percentiles,
             loop_rtt_busy_poll_ns: loop_busy.percentiles,
+            loop_rtt_n7_ns: *lp7,
+            loop_rtt_n7_busy_poll_ns: *lp7_busy,
             wakeup_lateness_ns: wake,
             wakeup_lateness_variants_ns: variants,
             period_error_ns: period_error,
             period_error_variants_ns: period_errors,
             controller_wakeup_lateness_ns: report_event.wakeup_lateness_ns,
+            controller_compute_ns: report_event.compute_ns,
+            controller_compute_n7_ns: report7_event.compute_ns,
             law_compute_ns: law
                 .iter()
                 .map(|(k, p)| (k.name().to_string(), *p))
@@ -505,10 +676,17 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             overruns: report_event.overruns,
             stale_states: report_event.stale_states,
             lost_answers: raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
+            overruns_n7: report7_event.overruns,
+            stale_states_n7: report7_event.stale_states,
+            lost_answers_n7: loop7_busy.lost + loop7_event.lost,
             platform_stalls: stalls,
             ratios: Ratios {
                 loop_over_raw_p50: lp.p50 / raw.p50,
                 loop_over_raw_p99: lp.p99 / raw.p99,
+                loop_n7_over_raw_p50: lp7.p50 / raw.p50,
+                loop_n7_over_raw_p99: lp7.p99 / raw.p99,
+                loop_n7_over_loop_p50: lp7.p50 / lp.p50,
+                loop_n7_over_loop_p99: lp7.p99 / lp.p99,
             },
             targets,
         };
@@ -533,6 +711,11 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             stage_histogram(
                 &dir.join("histogram_loop_rtt_busy_poll.csv"),
                 &loop_busy.samples,
+            )?,
+            stage_histogram(&dir.join("histogram_loop_rtt_n7.csv"), &loop7_event.samples)?,
+            stage_histogram(
+                &dir.join("histogram_loop_rtt_n7_busy_poll.csv"),
+                &loop7_busy.samples,
             )?,
         ])?;
         // The loop round-trip histogram as PNG and SVG (plotters), from the
