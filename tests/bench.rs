@@ -36,6 +36,11 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
     for line in [
         "raw rtt, event",
         "loop rtt, event",
+        "loop rtt, event, N=7",
+        "loop rtt, busy-poll, N=7",
+        "ratio loop N=7/raw",
+        "ratio loop N=7/loop N=2",
+        "controller N=7: overruns",
         "stalls of a pinned",
         "target ",
     ] {
@@ -89,11 +94,58 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
         stalls["gaps_over_10us"].as_u64().unwrap(),
     );
     assert_eq!(kept, counted.min(8 * 300), "{stalls}");
+    // The loop at N = 7 (the Panda against the real controller), both waits.
+    for key in [
+        "loop_rtt_n7_ns",
+        "loop_rtt_n7_busy_poll_ns",
+        "controller_compute_n7_ns",
+    ] {
+        assert_percentiles(key, &r[key], 150);
+    }
+    assert!(
+        r["overruns_n7"].is_u64() && r["stale_states_n7"].is_u64(),
+        "{r}"
+    );
+    // Every one of the two phases' 300 requests is answered or counted lost,
+    // and few are lost.
+    let lost7 = r["lost_answers_n7"].as_u64().unwrap();
+    let answered7: u64 = ["loop_rtt_n7_ns", "loop_rtt_n7_busy_poll_ns"]
+        .iter()
+        .map(|k| r[*k]["count"].as_u64().unwrap())
+        .sum();
+    assert_eq!(answered7 + lost7, 2 * 300, "{r}");
+    assert!(lost7 <= 60, "{lost7} of 600 N = 7 answers lost");
+    let ratios = &r["ratios"];
+    for key in [
+        "loop_n7_over_raw_p50",
+        "loop_n7_over_raw_p99",
+        "loop_n7_over_loop_p50",
+        "loop_n7_over_loop_p99",
+    ] {
+        let v = ratios[key].as_f64().unwrap_or(f64::NAN);
+        assert!(v.is_finite() && v > 0.0, "ratios.{key} = {v}: {ratios}");
+    }
     let targets = r["targets"].as_array().unwrap();
-    assert_eq!(targets.len(), 6);
+    assert_eq!(targets.len(), 11);
     assert!(targets.iter().all(|t| t["met"].is_boolean()));
+    for name in [
+        "loop p50 <= raw p50 + 2 us + law p50 (event, N = 7)",
+        "loop p99 <= 2 x raw p99 + law p99 (event, N = 7)",
+        "zero deadline misses (controller overruns, event loop, N = 7)",
+    ] {
+        assert!(
+            targets.iter().any(|t| t["name"] == name),
+            "no target '{name}' in {targets:?}"
+        );
+        assert!(stdout.contains(&format!("target {name}: ")), "{stdout}");
+    }
 
-    for csv in ["histogram_raw_rtt.csv", "histogram_loop_rtt.csv"] {
+    for csv in [
+        "histogram_raw_rtt.csv",
+        "histogram_loop_rtt.csv",
+        "histogram_loop_rtt_n7.csv",
+        "histogram_loop_rtt_n7_busy_poll.csv",
+    ] {
         let text = std::fs::read_to_string(out.join(csv)).unwrap();
         let mut lines = text.lines();
         assert_eq!(lines.next(), Some("bucket_ns,count"));
