@@ -63,7 +63,8 @@ struct LatencyReport {
     period_error_ns: Percentiles,
     period_error_variants_ns: BTreeMap<String, Percentiles>,
     controller_wakeup_lateness_ns: Percentiles,
-    /// The controller's own state-to-torque time (event loop), at N = 2 and N = 7.
+    /// The controller report's `compute_ns` (event loop: from taking the
+    /// state to the end of the cycle, publishing included), at N = 2 and N = 7.
     controller_compute_ns: Percentiles,
     controller_compute_n7_ns: Percentiles,
     law_compute_ns: BTreeMap<String, Percentiles>,
@@ -321,7 +322,7 @@ const PHASES: u32 = 11;
 /// compute added, each against its own raw floor (`raw` and `loop7` are
 /// (event, busy-poll)):
 /// * p50 <= raw p50 + 2 µs + law p50: the N = 2 target's 2 µs budget holds
-///   the SCARA law (about a microsecond at p50) and the controller's own
+///   the SCARA law (a microsecond or two at p50) and the controller's own
 ///   work; at N = 7 the law and its task linearisation alone take several
 ///   µs (`law7`, the N = 7 PD-optimal law timed in-process in the same run,
 ///   the law the Panda scenario runs), which a loop that adds nothing but
