@@ -13,14 +13,20 @@
 //! * what stalls a pinned SCHED_FIFO thread on this machine, and who
 //!   (scheduler, interrupts, hypervisor): [`super::stalls`].
 
-use pointwise::config::{ClockMode, Config, Scenario, WaitMode};
+use pointwise::config::{
+    ArmConfig, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, Scenario, TimingConfig,
+    WaitMode,
+};
 use pointwise::daemon::stop_requested;
 use pointwise::ipc::{
     monotonic_ns, ControllerPorts, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
     TorqueCommand, JOINTS,
 };
 use pointwise::law::{BoundedTorque, LawKind};
+use pointwise::plant::ArmPlant;
 use pointwise::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
+use pointwise::settings::SettingsError;
+use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use serde::Serialize;
 use std::time::Duration;
 
@@ -66,29 +72,140 @@ fn wait_for_answer(
     }
 }
 
-/// Pings `count` states at `period_ns` (sleep, then spin the last `spin_ns`)
-/// and records the round trips; with a `plant`, integrates it under each
-/// answer (the full loop).
-pub fn ping(
+/// The plant side of a [`ping`]: what the bench process integrates and
+/// publishes for an arm of `N` joints, whichever model it is.
+pub trait LoopPlant<const N: usize> {
+    /// A torque command that has passed the scenario's limit check (N·m, N).
+    type Command: Copy;
+    /// The command held until the first answer: zero torque.
+    fn zero_command(&self) -> Self::Command;
+    /// What the sensors report: joint positions (rad, m) and rates (rad/s, m/s).
+    fn measure(&mut self) -> ([f64; N], [f64; N]);
+    /// Integrates one control period under the held `command`.
+    fn step(&mut self, command: &Self::Command);
+    /// A received torque (N·m, N) bounded by the scenario's limits (zero when
+    /// not finite): a message on the wire is anybody's.
+    fn bound(&self, torque_nm: [f64; N]) -> Self::Command;
+    /// Control time of step k (s), the state's plant time.
+    fn time_of_step_s(&self, k: u64) -> f64;
+}
+
+/// The raw floor's plant side: the SCARA's two joints at rest at 0, time 0,
+/// nothing integrated, nothing bounded (the echo answers zero torque).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoPlant;
+
+impl LoopPlant<JOINTS> for NoPlant {
+    type Command = ();
+    fn zero_command(&self) {}
+    fn measure(&mut self) -> ([f64; JOINTS], [f64; JOINTS]) {
+        ([0.0; JOINTS], [0.0; JOINTS])
+    }
+    fn step(&mut self, _command: &()) {}
+    fn bound(&self, _torque_nm: [f64; JOINTS]) {}
+    fn time_of_step_s(&self, _k: u64) -> f64 {
+        0.0
+    }
+}
+
+/// The SCARA's full-loop plant side: the paper model of `scenario`
+/// (`pointwise::plant::Plant`) under the scenario's torque limits.
+pub struct ScaraLoop<'a> {
+    plant: pointwise::plant::Plant,
+    scenario: &'a Scenario,
+}
+
+impl<'a> ScaraLoop<'a> {
+    /// The plant of `scenario` at its initial state.
+    pub fn new(scenario: &'a Scenario) -> Self {
+        Self {
+            plant: scenario.make_plant(),
+            scenario,
+        }
+    }
+}
+
+impl LoopPlant<JOINTS> for ScaraLoop<'_> {
+    type Command = BoundedTorque;
+    fn zero_command(&self) -> BoundedTorque {
+        BoundedTorque::ZERO
+    }
+    fn measure(&mut self) -> ([f64; JOINTS], [f64; JOINTS]) {
+        let m = self.plant.measure();
+        (m.q.into(), m.qd.into())
+    }
+    fn step(&mut self, command: &BoundedTorque) {
+        self.plant.step(command);
+    }
+    fn bound(&self, torque_nm: [f64; JOINTS]) -> BoundedTorque {
+        self.scenario.limits.bound(&torque_nm.into()).0
+    }
+    fn time_of_step_s(&self, k: u64) -> f64 {
+        self.scenario.time_of_step(k)
+    }
+}
+
+/// An arm scenario's full-loop plant side: the core's `ArmPlant<N>` of
+/// `scenario` under the scenario's torque limits.
+pub struct ArmLoop<'a, const N: usize> {
+    plant: ArmPlant<N>,
+    limits: ArmTorqueLimits<N>,
+    scenario: &'a ArmScenario,
+}
+
+impl<'a, const N: usize> ArmLoop<'a, N> {
+    /// The plant of `scenario` at its initial state; an error when the arm
+    /// has not `N` joints.
+    pub fn new(scenario: &'a ArmScenario) -> Result<Self, SettingsError> {
+        Ok(Self {
+            plant: scenario.make_plant::<N>()?,
+            limits: scenario.limits::<N>()?,
+            scenario,
+        })
+    }
+}
+
+impl<const N: usize> LoopPlant<N> for ArmLoop<'_, N> {
+    type Command = BoundedArmTorque<N>;
+    fn zero_command(&self) -> BoundedArmTorque<N> {
+        BoundedArmTorque::zero()
+    }
+    fn measure(&mut self) -> ([f64; N], [f64; N]) {
+        let m = self.plant.measure();
+        (m.q.into(), m.qd.into())
+    }
+    fn step(&mut self, command: &BoundedArmTorque<N>) {
+        self.plant.step(command);
+    }
+    fn bound(&self, torque_nm: [f64; N]) -> BoundedArmTorque<N> {
+        self.limits.bound(&torque_nm.into()).0
+    }
+    fn time_of_step_s(&self, k: u64) -> f64 {
+        self.scenario.time_of_step(k)
+    }
+}
+
+/// Pings `count` states of `plant` (`N` joints) at `period_ns` (sleep, then
+/// spin the last `spin_ns`) and records the round trips; integrates the
+/// plant under each bounded answer before the next state (the full loop;
+/// [`NoPlant`] for the raw floor).
+pub fn ping<const N: usize, P: LoopPlant<N>>(
     names: &ServiceNames,
     mode: WaitMode,
     period_ns: u64,
     spin_ns: u64,
     count: u64,
-    mut plant: Option<(&mut pointwise::plant::Plant, &Scenario)>,
+    plant: &mut P,
 ) -> Result<Series, IpcError> {
-    let mut ports = PlantPorts::open(names, "pointwise-bench-ping", JOINTS)?;
+    let mut ports = PlantPorts::open(names, "pointwise-bench-ping", N)?;
     let mut samples = LatencySamples::with_capacity(count as usize);
     let mut lost = 0;
     // Wait until the peer answers, re-sending state 0 meanwhile.
     let warm_deadline = monotonic_ns() + 10_000_000_000;
     let mut answered = false;
     while !answered && monotonic_ns() < warm_deadline && !stop_requested() {
-        let mut s = JointState::new(0, 0, [0.0; 2], [0.0; 2]);
-        if let Some((p, _)) = plant.as_mut() {
-            let m = p.measure();
-            s = JointState::new(0, 0, m.q.into(), m.qd.into());
-        }
+        let (q, qd) = plant.measure();
+        let mut s = JointState::new(0, 0, q, qd);
         s.publish_time_ns = monotonic_ns();
         ports.publish_state(&s)?;
         answered = wait_for_answer(&mut ports, 0, mode, monotonic_ns() + 50_000_000)?.is_some();
@@ -101,34 +218,22 @@ pub fn ping(
     }
     let spin_ns = spin_ns.min(period_ns / 2);
     let mut timer = DeadlineTimer::new(monotonic_ns() + period_ns, period_ns, spin_ns);
-    let mut held = BoundedTorque::ZERO;
+    let mut held = plant.zero_command();
     for seq in 1..=count {
         if stop_requested() {
             break;
         }
         timer.wait();
-        if let Some((p, _)) = plant.as_mut() {
-            p.step(&held);
-        }
-        let mut s = JointState::new(seq, 0, [0.0; 2], [0.0; 2]);
-        if let Some((p, sc)) = plant.as_mut() {
-            let m = p.measure();
-            s = JointState::new(
-                seq,
-                (sc.time_of_step(seq) * 1e9) as u64,
-                m.q.into(),
-                m.qd.into(),
-            );
-        }
+        plant.step(&held);
+        let (q, qd) = plant.measure();
+        let mut s = JointState::new(seq, (plant.time_of_step_s(seq) * 1e9) as u64, q, qd);
         s.publish_time_ns = monotonic_ns();
         ports.publish_state(&s)?;
         let until = timer.next_deadline_ns().saturating_sub(spin_ns);
         match wait_for_answer(&mut ports, seq, mode, until)? {
             Some((at, c)) => {
                 samples.record(at.saturating_sub(s.publish_time_ns) as i64);
-                if let Some((_, sc)) = plant.as_ref() {
-                    held = sc.limits.bound(&c.torques::<JOINTS>().into()).0;
-                }
+                held = plant.bound(c.torques::<N>());
             }
             None => lost += 1,
         }
@@ -250,8 +355,8 @@ pub fn pin_self(core: usize, fifo_priority: u8) -> pointwise::rt::RealtimeGrant 
     apply_realtime(Some(core), fifo_priority, true)
 }
 
-/// The full-loop scenario: the paper scenario at `rate_hz` for `duration_s`,
-/// real time, on `prefix`.
+/// The full-loop scenario: `base` (the paper scenario by default) at
+/// `rate_hz` for `duration_s`, real time, on `prefix`.
 pub fn loop_config(
     base: &Config,
     prefix: &str,
@@ -260,14 +365,54 @@ pub fn loop_config(
     wait: WaitMode,
 ) -> Config {
     let mut c = base.clone();
-    c.ipc.prefix = prefix.to_string();
-    c.ipc.clock = ClockMode::Realtime;
-    c.ipc.wait = wait;
-    c.timing.control_period_s = 1.0 / rate_hz;
-    c.timing.plant_step_s = c.timing.control_period_s / 10.0;
-    c.timing.duration_s = Some(duration_s);
-    c.realtime.spin_finish_s = base.realtime.spin_finish_s.min(0.5 / rate_hz);
+    loop_tables(
+        (&mut c.ipc, &mut c.timing, &mut c.realtime),
+        prefix,
+        rate_hz,
+        duration_s,
+        wait,
+    );
     c
+}
+
+/// The full-loop arm scenario: `base` at `rate_hz` for `duration_s`, real
+/// time, on `prefix`, as [`loop_config`] makes the SCARA's.
+pub fn arm_loop_config(
+    base: &ArmConfig,
+    prefix: &str,
+    rate_hz: f64,
+    duration_s: f64,
+    wait: WaitMode,
+) -> ArmConfig {
+    let mut c = base.clone();
+    loop_tables(
+        (&mut c.ipc, &mut c.timing, &mut c.realtime),
+        prefix,
+        rate_hz,
+        duration_s,
+        wait,
+    );
+    c
+}
+
+/// The tables both scenario formats share, set for a full loop: the
+/// services under `prefix`, the real-time clock, `wait`, a control period
+/// of 1/`rate_hz` (s) with ten plant steps in it, a run of `duration_s` (s),
+/// and the controller's spin capped at half a period.
+fn loop_tables(
+    (ipc, timing, realtime): (&mut IpcConfig, &mut TimingConfig, &mut RealtimeConfig),
+    prefix: &str,
+    rate_hz: f64,
+    duration_s: f64,
+    wait: WaitMode,
+) {
+    ipc.prefix = prefix.to_string();
+    ipc.clock = ClockMode::Realtime;
+    ipc.wait = wait;
+    timing.control_period_s = 1.0 / rate_hz;
+    timing.plant_step_s = timing.control_period_s / 10.0;
+    timing.duration_s = Some(duration_s);
+    realtime.spin_finish_s = realtime.spin_finish_s.min(0.5 / rate_hz);
 }
 
 #[cfg(test)]
@@ -280,6 +425,41 @@ mod tests {
         assert_eq!(w.lateness.count, 20);
         assert_eq!(w.period_error.count, 19, "one interval fewer than wake-ups");
         assert!(w.lateness.p50 >= 0.0 && w.period_error.p50 >= 0.0);
+    }
+
+    #[test]
+    fn the_panda_loop_runs_at_the_loop_rate_and_bounds_what_it_receives() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
+        let base = ArmConfig::load(&dir.join("panda.toml")).unwrap();
+        let config = arm_loop_config(&base, "unit-n7/", 2000.0, 0.25, WaitMode::BusyPoll);
+        assert_eq!(config.ipc.prefix, "unit-n7/");
+        assert_eq!(config.ipc.clock, ClockMode::Realtime);
+        assert_eq!(config.ipc.wait, WaitMode::BusyPoll);
+        assert!(config.realtime.spin_finish_s <= 0.5 / 2000.0);
+        let scenario = ArmScenario::new(config, &dir).unwrap();
+        assert_eq!(scenario.steps, 500, "0.25 s at 2 kHz");
+        assert_eq!(scenario.substeps, 10);
+        assert!(
+            ArmLoop::<6>::new(&scenario).is_err(),
+            "the Panda has 7 joints"
+        );
+
+        let mut plant = ArmLoop::<7>::new(&scenario).unwrap();
+        let (q0, qd0) = plant.measure();
+        assert_eq!(q0.to_vec(), base.start.q_rad);
+        assert_eq!(qd0, [0.0; 7]);
+        assert_eq!(plant.time_of_step_s(500), 0.25);
+        // Clipped into (87, 87, 87, 87, 12, 12, 12) N·m; a NaN anywhere is zero.
+        let tau = plant.bound([1e3, -1e3, 5.0, 0.0, 20.0, -20.0, 1.0]);
+        assert_eq!(tau.to_array(), [87.0, -87.0, 5.0, 0.0, 12.0, -12.0, 1.0]);
+        let mut nan = [0.0; 7];
+        nan[3] = f64::NAN;
+        assert_eq!(plant.bound(nan).to_array(), [0.0; 7]);
+        // Unheld, the arm falls under gravity within one period.
+        plant.step(&plant.zero_command());
+        let (q1, qd1) = plant.measure();
+        assert_ne!(q1, q0);
+        assert!(qd1.iter().any(|v| v.abs() > 0.0));
     }
 
     #[test]
