@@ -137,7 +137,7 @@ struct RecordArgs {
     /// The robot (default: the scenario's `[robot] name`).
     #[arg(long, value_name = "NAME", value_parser = parse_chunk)]
     robot: Option<String>,
-    /// The robot's scenario: its clock, arm and path (default: the paper's).
+    /// The robot's scenario, SCARA or URDF arm: its clock, arm and path (default: the paper's).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// The MCAP file to write (replaced if it exists).
@@ -222,14 +222,8 @@ fn forward_cmd(args: &ForwardArgs) -> CliResult {
 fn record_cmd(args: &RecordArgs) -> CliResult {
     let link_options = args.link.options();
     let zconfig = link::zenoh_config(&link_options)?;
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
-    let robot = args
-        .robot
-        .clone()
-        .unwrap_or_else(|| config.robot.name.clone());
+    let target = pointwise_recorder::RecordTarget::load(args.config.as_deref())?;
+    let robot = args.robot.clone().unwrap_or_else(|| target.robot.clone());
     frame::check_key_chunk("robot", &robot)?;
     let options = remote::RemoteRecordOptions {
         host: args.host.clone(),
@@ -249,7 +243,7 @@ fn record_cmd(args: &RecordArgs) -> CliResult {
     };
     pointwise_driver::signals::install_signal_handlers();
     let session = link::open(zconfig)?;
-    let stats = remote::record(&session, &config, &options)?;
+    let stats = remote::record(&session, &target, &options)?;
     eprintln!(
         "record: {} to {}; link gaps marked {}, refused {} of another layout",
         stats.recorder.line(),

@@ -12,10 +12,10 @@
 use crate::forward::STATUS_TYPE_NAME;
 use crate::frame::{self, BridgeStatus, Forwarded, Refusal, TopicCounts, STATUS_TOPIC};
 use crate::link::LinkError;
-use pointwise_driver::config::{ClockMode, Config, Scenario};
+use pointwise_driver::config::ClockMode;
 use pointwise_driver::ipc::{fault, JointState, Telemetry, TorqueCommand};
 use pointwise_recorder::clock::{unix_now_ns, TimeBase};
-use pointwise_recorder::{ArmView, Outputs, RecordError, RecorderStats, Recording};
+use pointwise_recorder::{Outputs, RecordError, RecordTarget, RecorderStats, Recording};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashSet};
 use std::fmt;
@@ -381,15 +381,14 @@ impl GapWatch {
 }
 
 /// Records `options.robot` of `options.host` through `session` until
-/// SIGINT/SIGTERM (install the handlers first) or the duration. `config` is
-/// the robot's scenario (its clock and its arm and path for the 3-D view).
+/// SIGINT/SIGTERM (install the handlers first) or the duration. `target` is
+/// the robot's scenario, SCARA or URDF arm (its clock and its view in 3-D,
+/// as [`RecordTarget::load`] reads it for the local recorder).
 pub fn record(
     session: &Session,
-    config: &Config,
+    target: &RecordTarget,
     options: &RemoteRecordOptions,
 ) -> Result<LinkStats, RemoteRecordError> {
-    let scenario = Scenario::new(config.clone())
-        .map_err(|e| RemoteRecordError::Record(RecordError::Scenario(e.to_string())))?;
     let key = frame::key(&options.host, &options.robot, "*");
     let mut inbound = Inbound::open(session, &key)?;
     let stop = || pointwise_driver::signals::stop_requested();
@@ -411,7 +410,7 @@ pub fn record(
             None => {}
         }
     };
-    let time = match config.ipc.clock {
+    let time = match target.ipc.clock {
         ClockMode::Realtime => TimeBase::Realtime {
             unix_minus_monotonic_ns: status.unix_minus_monotonic_ns,
         },
@@ -426,7 +425,7 @@ pub fn record(
     run.insert("zenoh_key".into(), key.clone());
     run.insert("zenoh_endpoints".into(), options.endpoints.join(" "));
     run.insert("ipc_prefix".into(), status.prefix.clone());
-    run.insert("clock".into(), config.ipc.clock.name().into());
+    run.insert("clock".into(), target.ipc.clock.name().into());
     run.insert(
         "clock_domain".into(),
         "CLOCK_MONOTONIC of the bridge's host".into(),
@@ -444,18 +443,14 @@ pub fn record(
         "pointwise_version".into(),
         env!("CARGO_PKG_VERSION").to_string(),
     );
-    if let Ok(toml) = toml::to_string(config) {
-        run.insert("config_toml".into(), toml);
+    if let Some(toml) = &target.config_toml {
+        run.insert("config_toml".into(), toml.clone());
     }
     let outputs = Outputs {
         file: Some(options.out.clone()),
         live: None,
     };
-    let view = ArmView {
-        arm: *scenario.true_model.params(),
-        path: scenario.path,
-    };
-    let mut rec = Recording::create(&options.robot, &outputs, view, time, run)?;
+    let mut rec = Recording::create(&options.robot, &outputs, target.view.clone(), time, run)?;
     if let Some(ready) = &options.ready_file {
         std::fs::write(ready, b"").map_err(|source| RecordError::Io {
             path: ready.clone(),

@@ -59,10 +59,11 @@ pub mod messages;
 pub mod replay;
 pub mod scene;
 pub mod sink;
+pub mod view;
 
-pub use sink::{ArmView, Outputs, Recording, Topics};
+pub use sink::{Outputs, Recording, Topics};
+pub use view::{ArmView, RecordTarget};
 
-use pointwise_driver::config::{Config, Scenario};
 use pointwise_driver::ipc::{CycleError, IpcError, Observer, ServiceNames, SetupError, Topic};
 use pointwise_driver::signals::stop_requested;
 use std::collections::BTreeMap;
@@ -416,24 +417,22 @@ fn drain<T: Topic>(
     }
 }
 
-/// Records the robot of `config` (its `[robot] name` and `[ipc] prefix`)
-/// until SIGINT/SIGTERM (install the handlers first, e.g.
-/// [`pointwise_driver::signals::install_signal_handlers`]) or
+/// Records the robot of `target` (its `[robot] name` and `[ipc] prefix`;
+/// a SCARA or any URDF arm) until SIGINT/SIGTERM (install the handlers
+/// first, e.g. [`pointwise_driver::signals::install_signal_handlers`]) or
 /// `options.duration`. Returns the statistics, also written into the file.
-pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, RecordError> {
-    let scenario =
-        Scenario::new(config.clone()).map_err(|e| RecordError::Scenario(e.to_string()))?;
-    let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
+pub fn run(target: &RecordTarget, options: &RecordOptions) -> Result<RecorderStats, RecordError> {
+    let names = ServiceNames::new(&target.ipc.prefix, &target.robot);
     let node = |topic: &str| format!("pointwise-recorder-{}-{topic}", std::process::id());
     let mut js = Observer::open(&names, &node("js"), options.buffer)?;
     let mut tq = Observer::open(&names, &node("tq"), options.buffer)?;
     let mut tl = Observer::open(&names, &node("tl"), options.buffer)?;
 
-    let time = clock::TimeBase::new(config.ipc.clock);
+    let time = clock::TimeBase::new(target.ipc.clock);
     let mut run = BTreeMap::new();
-    run.insert("robot".into(), config.robot.name.clone());
-    run.insert("ipc_prefix".into(), config.ipc.prefix.clone());
-    run.insert("clock".into(), config.ipc.clock.name().into());
+    run.insert("robot".into(), target.robot.clone());
+    run.insert("ipc_prefix".into(), target.ipc.prefix.clone());
+    run.insert("clock".into(), target.ipc.clock.name().into());
     run.insert("clock_domain".into(), "CLOCK_MONOTONIC".into());
     run.insert(
         "unix_minus_monotonic_ns".into(),
@@ -450,18 +449,14 @@ pub fn run(config: &Config, options: &RecordOptions) -> Result<RecorderStats, Re
         "pointwise_version".into(),
         env!("CARGO_PKG_VERSION").to_string(),
     );
-    if let Ok(toml) = toml::to_string(config) {
-        run.insert("config_toml".into(), toml);
+    if let Some(toml) = &target.config_toml {
+        run.insert("config_toml".into(), toml.clone());
     }
     let outputs = Outputs {
         file: options.out.clone(),
         live: options.live,
     };
-    let view = ArmView {
-        arm: *scenario.true_model.params(),
-        path: scenario.path,
-    };
-    let mut rec = Recording::create(&config.robot.name, &outputs, view, time, run)?;
+    let mut rec = Recording::create(&target.robot, &outputs, target.view.clone(), time, run)?;
     if let Some(port) = rec.live_port() {
         eprintln!(
             "record: serving Foxglove live on ws://{}:{port} (Foxglove: Open connection, Foxglove WebSocket)",

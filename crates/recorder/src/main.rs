@@ -3,10 +3,9 @@
 //! replay` run this binary with their arguments.
 
 use clap::{Args, Parser, Subcommand};
-use pointwise_driver::config::Config;
 use pointwise_recorder::replay::{self, ReplayOptions};
 use pointwise_recorder::sink::DEFAULT_LIVE_ADDR;
-use pointwise_recorder::{RecordOptions, DEFAULT_BUFFER};
+use pointwise_recorder::{RecordOptions, RecordTarget, DEFAULT_BUFFER};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -71,7 +70,7 @@ struct RecordArgs {
     /// Also serve the channels live to Foxglove (WebSocket) on ADDR.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_LIVE_ADDR)]
     live: Option<SocketAddr>,
-    /// Scenario whose robot to record (`[robot] name`, `[ipc] prefix`, `[ipc] clock`; default: the paper's).
+    /// Scenario whose robot to record, SCARA or URDF arm (`[robot] name`, `[ipc] prefix`, `[ipc] clock`; default: the paper's).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Stop after this many seconds (default: until SIGINT/SIGTERM).
@@ -113,10 +112,7 @@ struct ReplayArgs {
 }
 
 fn record(args: &RecordArgs) -> Result<(), Box<dyn std::error::Error>> {
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let target = RecordTarget::load(args.config.as_deref())?;
     let mut options = RecordOptions::new(args.out.clone());
     options.duration = args.duration;
     options.flush_interval = Duration::from_millis(args.flush_ms);
@@ -126,7 +122,7 @@ fn record(args: &RecordArgs) -> Result<(), Box<dyn std::error::Error>> {
     options.from_start = args.from_start;
     options.live = args.live;
     pointwise_driver::signals::install_signal_handlers();
-    let stats = pointwise_recorder::run(&config, &options)?;
+    let stats = pointwise_recorder::run(&target, &options)?;
     match &args.out {
         Some(out) => eprintln!("record: {} to {}", stats.line(), out.display()),
         None => eprintln!("record: {} (live only)", stats.line()),

@@ -1,18 +1,19 @@
 //! The arm in Foxglove's well-known schemas (the SDK's `foxglove.*` types,
-//! protobuf-encoded with their descriptors embedded): frame transforms
-//! base → link1 → link2 → tip, a scene with the links and the desired path,
-//! tip poses and log lines.
+//! protobuf-encoded with their descriptors embedded): frame transforms from
+//! the base through each joint's link to the tip, a scene with the links and
+//! the desired path, tip poses and log lines.
 //!
-//! Frame names are the link names of `config/scara.urdf`, so Foxglove's URDF
-//! layer places that file's links on these transforms.
+//! Frame names are the URDF's link names (for the SCARA those of
+//! `config/scara.urdf`: base, link1, link2, tip; for an arm scenario its
+//! URDF's base link, joint links and tip link), so Foxglove's URDF layer
+//! places that file's links on these transforms.
 
+use crate::view::ArmView;
 use foxglove::messages::{
     line_primitive, log, Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Log,
     Point3, Pose, PoseInFrame, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
     Vector3,
 };
-use pointwise_core::model::ScaraParams;
-use pointwise_core::path::{AnyPath, Path};
 
 /// The arm's base frame (the URDF's root link).
 pub const BASE_FRAME: &str = "base";
@@ -63,33 +64,49 @@ fn finite_or_zero(v: f64) -> f64 {
     }
 }
 
-/// The SCARA's frames from joint angles `q_rad`: base → link1 (q1 about z),
-/// link1 → link2 (l1 along x, q2 about z), link2 → tip (l2 along x).
-pub fn frame_transforms(arm: &ScaraParams, q_rad: [f64; 2], time_ns: u64) -> FrameTransforms {
+/// The arm's frames at joint positions `q` (rad, m; the first
+/// `view.joints.len()` are used): one transform per joint, parent frame →
+/// its link, then the tip's fixed one. For the SCARA: base → link1 (q1 about
+/// z), link1 → link2 (l1 along x, q2 about z), link2 → tip (l2 along x).
+/// A non-finite entry of `q` gives that joint no motion.
+pub fn frame_transforms(view: &ArmView, q: &[f64], time_ns: u64) -> FrameTransforms {
     let at = timestamp(time_ns);
-    let transform = |parent: &str, child: &str, along_x_m: f64, angle_rad: f64| FrameTransform {
-        timestamp: Some(at),
-        parent_frame_id: parent.into(),
-        child_frame_id: child.into(),
-        translation: Some(vector(along_x_m, 0.0, 0.0)),
-        rotation: Some(about_z(angle_rad)),
-    };
     FrameTransforms {
-        transforms: vec![
-            transform(BASE_FRAME, LINK1_FRAME, 0.0, q_rad[0]),
-            transform(LINK1_FRAME, LINK2_FRAME, arm.l1_m, q_rad[1]),
-            transform(LINK2_FRAME, TIP_FRAME, arm.l2_m, 0.0),
-        ],
+        transforms: view
+            .frames()
+            .zip(view.frame_poses(q))
+            .map(|((parent, child), pose)| {
+                let d = pose.translation.vector;
+                let r = pose.rotation;
+                FrameTransform {
+                    timestamp: Some(at),
+                    parent_frame_id: parent.into(),
+                    child_frame_id: child.into(),
+                    translation: Some(vector(d.x, d.y, d.z)),
+                    rotation: Some(Quaternion {
+                        x: r.i,
+                        y: r.j,
+                        z: r.k,
+                        w: r.w,
+                    }),
+                }
+            })
+            .collect(),
     }
 }
 
-/// A tip point `p` (m, planar) as a pose in the base frame.
-pub fn tip_pose(p: [f64; 2], time_ns: u64) -> PoseInFrame {
+/// A tip point `p` (m) as a pose in the base frame `base_frame`; a
+/// non-finite coordinate shows as 0.
+pub fn tip_pose(base_frame: &str, p: [f64; 3], time_ns: u64) -> PoseInFrame {
     PoseInFrame {
         timestamp: Some(timestamp(time_ns)),
-        frame_id: BASE_FRAME.into(),
+        frame_id: base_frame.into(),
         pose: Some(Pose {
-            position: Some(vector(finite_or_zero(p[0]), finite_or_zero(p[1]), 0.0)),
+            position: Some(vector(
+                finite_or_zero(p[0]),
+                finite_or_zero(p[1]),
+                finite_or_zero(p[2]),
+            )),
             orientation: Some(about_z(0.0)),
         }),
     }
@@ -99,17 +116,45 @@ fn color(r: f64, g: f64, b: f64) -> Color {
     Color { r, g, b, a: 1.0 }
 }
 
-/// A link drawn as a box from its frame's origin `length_m` along x.
-fn link_entity(id: &str, frame: &str, length_m: f64, rgb: Color, time_ns: u64) -> SceneEntity {
+/// Shortest link drawn (m): a joint placed at its parent's origin (the
+/// SCARA's first) has no link of its own to draw.
+pub const MIN_LINK_LENGTH_M: f64 = 1e-9;
+
+/// Colours the links take in turn.
+const LINK_COLORS: [(f64, f64, f64); 4] = [
+    (0.2, 0.4, 0.9),
+    (0.9, 0.5, 0.1),
+    (0.3, 0.7, 0.7),
+    (0.7, 0.3, 0.7),
+];
+
+/// A link drawn as a box from its frame's origin to `to_m` (the next
+/// frame's origin, in this frame), with a joint sphere at the origin.
+fn link_entity(frame: &str, to_m: Vector3, rgb: Color, time_ns: u64) -> SceneEntity {
+    let length_m = (to_m.x * to_m.x + to_m.y * to_m.y + to_m.z * to_m.z).sqrt();
+    let toward = nalgebra::Vector3::new(to_m.x, to_m.y, to_m.z);
+    // The box's x axis along the link (a half turn about z when it points back).
+    let along = nalgebra::UnitQuaternion::rotation_between(&nalgebra::Vector3::x(), &toward)
+        .unwrap_or_else(|| {
+            nalgebra::UnitQuaternion::from_axis_angle(
+                &nalgebra::Vector3::z_axis(),
+                std::f64::consts::PI,
+            )
+        });
     SceneEntity {
         timestamp: Some(timestamp(time_ns)),
         frame_id: frame.into(),
-        id: id.into(),
+        id: frame.into(),
         frame_locked: true,
         cubes: vec![CubePrimitive {
             pose: Some(Pose {
-                position: Some(vector(0.5 * length_m, 0.0, 0.0)),
-                orientation: Some(about_z(0.0)),
+                position: Some(vector(0.5 * to_m.x, 0.5 * to_m.y, 0.5 * to_m.z)),
+                orientation: Some(Quaternion {
+                    x: along.i,
+                    y: along.j,
+                    z: along.k,
+                    w: along.w,
+                }),
             }),
             size: Some(vector(length_m, LINK_WIDTH_M, LINK_WIDTH_M)),
             color: Some(rgb),
@@ -130,25 +175,22 @@ fn link_entity(id: &str, frame: &str, length_m: f64, rgb: Color, time_ns: u64) -
     }
 }
 
-/// The scene: the two links (locked to their frames) and the desired path
-/// as a line strip in the base frame, sampled at [`PATH_POINTS`] instants
-/// over the path's duration.
-pub fn scene(arm: &ScaraParams, path: &AnyPath, time_ns: u64) -> SceneUpdate {
-    let duration = path.duration_s();
-    let points = (0..PATH_POINTS)
-        .map(|i| {
-            let t = duration * i as f64 / (PATH_POINTS - 1) as f64;
-            let p = path.sample(t).position;
-            Point3 {
-                x: p[0],
-                y: p[1],
-                z: 0.0,
-            }
+/// The scene: each link as a box from its frame's origin to the next
+/// frame's (locked to its frame, its id the frame's name) and the desired
+/// path as a line strip in the base frame.
+pub fn scene(view: &ArmView, time_ns: u64) -> SceneUpdate {
+    let points = view
+        .path_m
+        .iter()
+        .map(|p| Point3 {
+            x: p[0],
+            y: p[1],
+            z: p[2],
         })
         .collect();
     let desired_path = SceneEntity {
         timestamp: Some(timestamp(time_ns)),
-        frame_id: BASE_FRAME.into(),
+        frame_id: view.base_frame.clone(),
         id: "desired_path".into(),
         frame_locked: true,
         lines: vec![LinePrimitive {
@@ -165,25 +207,19 @@ pub fn scene(arm: &ScaraParams, path: &AnyPath, time_ns: u64) -> SceneUpdate {
         }],
         ..SceneEntity::default()
     };
+    let mut entities: Vec<SceneEntity> = view
+        .link_segments()
+        .filter(|(_, d)| d.norm() >= MIN_LINK_LENGTH_M)
+        .enumerate()
+        .map(|(i, (frame, d))| {
+            let (r, g, b) = LINK_COLORS[i % LINK_COLORS.len()];
+            link_entity(frame, vector(d.x, d.y, d.z), color(r, g, b), time_ns)
+        })
+        .collect();
+    entities.push(desired_path);
     SceneUpdate {
         deletions: Vec::new(),
-        entities: vec![
-            link_entity(
-                "link1",
-                LINK1_FRAME,
-                arm.l1_m,
-                color(0.2, 0.4, 0.9),
-                time_ns,
-            ),
-            link_entity(
-                "link2",
-                LINK2_FRAME,
-                arm.l2_m,
-                color(0.9, 0.5, 0.1),
-                time_ns,
-            ),
-            desired_path,
-        ],
+        entities,
     }
 }
 
@@ -214,7 +250,7 @@ pub fn log_line(severity: Severity, name: &str, message: String, time_ns: u64) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pointwise_core::model::Scara;
+    use pointwise_core::model::{Scara, ScaraParams};
 
     /// Composes the transforms into the tip position in the base frame.
     fn tip_of(t: &FrameTransforms) -> [f64; 2] {
@@ -229,12 +265,20 @@ mod tests {
         [x, y]
     }
 
+    fn scara_view() -> ArmView {
+        let scenario =
+            pointwise_driver::config::Scenario::new(pointwise_driver::config::Config::default())
+                .unwrap();
+        ArmView::of_scara(&scenario)
+    }
+
     #[test]
     fn the_transforms_put_the_tip_where_the_kinematics_do() {
         let arm = ScaraParams::PAPER;
+        let view = ArmView::scara(&arm, &scara_view_path());
         let model = Scara::new(arm).unwrap();
         for q in [[0.0, 0.0], [0.3, 1.2], [-2.0, 2.9], [3.0, -0.5]] {
-            let t = frame_transforms(&arm, q, 5);
+            let t = frame_transforms(&view, &q, 5);
             let tip = tip_of(&t);
             let expected =
                 model.forward_kinematics(&pointwise_core::model::Joint2::new(q[0], q[1]));
@@ -243,20 +287,62 @@ mod tests {
             assert_eq!(
                 t.transforms
                     .iter()
-                    .map(|f| f.child_frame_id.as_str())
+                    .map(|f| (f.parent_frame_id.as_str(), f.child_frame_id.as_str()))
                     .collect::<Vec<_>>(),
-                [LINK1_FRAME, LINK2_FRAME, TIP_FRAME]
+                [
+                    (BASE_FRAME, LINK1_FRAME),
+                    (LINK1_FRAME, LINK2_FRAME),
+                    (LINK2_FRAME, TIP_FRAME)
+                ]
             );
+            // Rotations about z only, translations along x only: the planar arm.
+            for f in &t.transforms {
+                let (d, r) = (f.translation.unwrap(), f.rotation.unwrap());
+                assert_eq!((d.y, d.z, r.x, r.y), (0.0, 0.0, 0.0, 0.0));
+            }
         }
+    }
+
+    fn scara_view_path() -> pointwise_core::path::AnyPath {
+        pointwise_driver::config::Scenario::new(pointwise_driver::config::Config::default())
+            .unwrap()
+            .path
+    }
+
+    #[test]
+    fn the_scara_scene_draws_its_two_links_along_x_and_the_path_at_z_0() {
+        let view = scara_view();
+        let arm = ScaraParams::PAPER;
+        let update = scene(&view, 7);
+        let ids: Vec<_> = update.entities.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["link1", "link2", "desired_path"]);
+        for (entity, length) in update.entities.iter().zip([arm.l1_m, arm.l2_m]) {
+            let cube = &entity.cubes[0];
+            let at = cube.pose.unwrap().position.unwrap();
+            let size = cube.size.unwrap();
+            assert_eq!((at.x, at.y, at.z), (0.5 * length, 0.0, 0.0));
+            assert_eq!(
+                (size.x, size.y, size.z),
+                (length, LINK_WIDTH_M, LINK_WIDTH_M)
+            );
+            let r = cube.pose.unwrap().orientation.unwrap();
+            assert_eq!((r.x, r.y, r.z, r.w), (0.0, 0.0, 0.0, 1.0));
+        }
+        let path = &update.entities[2].lines[0].points;
+        assert_eq!(path.len(), PATH_POINTS);
+        assert!(path.iter().all(|p| p.z == 0.0));
     }
 
     #[test]
     fn a_bad_angle_gives_an_identity_rotation_not_nan() {
-        let t = frame_transforms(&ScaraParams::PAPER, [f64::NAN, f64::INFINITY], 0);
+        let t = frame_transforms(&scara_view(), &[f64::NAN, f64::INFINITY], 0);
         for f in &t.transforms {
             let r = f.rotation.as_ref().unwrap();
             assert_eq!((r.z, r.w), (0.0, 1.0));
         }
+        // Too few positions: the missing joints do not move.
+        let t = frame_transforms(&scara_view(), &[], 0);
+        assert_eq!(t.transforms.len(), 3);
     }
 
     fn any_float() -> impl proptest::strategy::Strategy<Value = f64> {
@@ -277,7 +363,7 @@ mod tests {
         fn transforms_and_poses_are_finite_for_any_state(
             q1 in any_float(), q2 in any_float(), x in any_float(), y in any_float()
         ) {
-            let t = frame_transforms(&ScaraParams::PAPER, [q1, q2], 1);
+            let t = frame_transforms(&scara_view(), &[q1, q2], 1);
             for f in &t.transforms {
                 let r = f.rotation.as_ref().unwrap();
                 let d = f.translation.as_ref().unwrap();
@@ -285,8 +371,8 @@ mod tests {
                 let norm = (r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w).sqrt();
                 proptest::prop_assert!((norm - 1.0).abs() < 1e-12);
             }
-            let p = tip_pose([x, y], 1).pose.unwrap().position.unwrap();
-            proptest::prop_assert!(p.x.is_finite() && p.y.is_finite());
+            let p = tip_pose(BASE_FRAME, [x, y, q1], 1).pose.unwrap().position.unwrap();
+            proptest::prop_assert!(p.x.is_finite() && p.y.is_finite() && p.z.is_finite());
         }
     }
 

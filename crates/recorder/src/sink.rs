@@ -16,14 +16,13 @@ use crate::messages::{
     TorqueCommandMessage,
 };
 use crate::scene::{self, Severity};
+pub use crate::view::ArmView;
 use crate::{Flushed, RecordError, RecorderStats};
 use foxglove::messages::{FrameTransforms, Log, PoseInFrame, SceneUpdate};
 use foxglove::{
     Channel, Context, Encode, FoxgloveError, McapWriteOptions, McapWriter, McapWriterHandle,
     WebSocketServerHandle,
 };
-use pointwise_core::model::ScaraParams;
-use pointwise_core::path::AnyPath;
 use pointwise_driver::ipc::{status, JointState, Telemetry, TorqueCommand};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -141,15 +140,6 @@ pub struct Outputs {
     pub file: Option<PathBuf>,
     /// Serve the channels live (Foxglove WebSocket protocol) on this address.
     pub live: Option<SocketAddr>,
-}
-
-/// What the arm looks like, for the transforms and the scene.
-#[derive(Debug, Clone)]
-pub struct ArmView {
-    /// Link lengths (the true arm's).
-    pub arm: ScaraParams,
-    /// The desired path, drawn as a line.
-    pub path: AnyPath,
 }
 
 /// The last value of each bit set, to log its changes.
@@ -470,25 +460,20 @@ impl Recording {
             arrived_unix_ns,
         );
         self.log(|c| &c.telemetry, &TelemetryMessage::from(m), t)?;
-        // The scene is the SCARA's: its two joints, its planar tip.
-        let transforms = scene::frame_transforms(&self.view.arm, m.positions::<2>(), t);
+        // The view's joints: the arm it was built for, whatever the record says.
+        let joints = self.view.joints.len().min(m.q_rad.len());
+        let transforms = scene::frame_transforms(&self.view, &m.q_rad[..joints], t);
         self.log(|c| &c.transforms, &transforms, t)?;
-        let planar = |p: [f64; 3]| [p[0], p[1]];
-        self.log(
-            |c| &c.tip_actual,
-            &scene::tip_pose(planar(m.actual_tip_m), t),
-            t,
-        )?;
-        self.log(
-            |c| &c.tip_desired,
-            &scene::tip_pose(planar(m.desired_tip_m), t),
-            t,
-        )?;
+        let base = &self.view.base_frame;
+        let actual = scene::tip_pose(base, m.actual_tip_m, t);
+        let desired = scene::tip_pose(base, m.desired_tip_m, t);
+        self.log(|c| &c.tip_actual, &actual, t)?;
+        self.log(|c| &c.tip_desired, &desired, t)?;
         if self
             .last_scene_ns
             .is_none_or(|last| t.saturating_sub(last) >= SCENE_INTERVAL_NS)
         {
-            let update = scene::scene(&self.view.arm, &self.view.path, t);
+            let update = scene::scene(&self.view, t);
             self.log(|c| &c.scene, &update, t)?;
             self.last_scene_ns = Some(t);
         }

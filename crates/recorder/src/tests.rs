@@ -16,11 +16,7 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn view() -> ArmView {
-    let s = Scenario::new(Config::default()).unwrap();
-    ArmView {
-        arm: *s.true_model.params(),
-        path: s.path,
-    }
+    ArmView::of_scara(&pointwise_driver::config::Scenario::new(Default::default()).unwrap())
 }
 
 fn create(path: &Path, time: TimeBase) -> Result<Recording, RecordError> {
