@@ -260,6 +260,61 @@ impl Drop for RecorderChild {
     }
 }
 
+/// `--record FILE`: fails before anything starts, in one line, when the
+/// file cannot be written (missing parent directories are made, as for
+/// `--out`).
+fn check_record_file(args: &LaunchArgs) -> Result<(), String> {
+    if let Some(out) = &args.record {
+        let cannot = |e: std::io::Error| format!("cannot write {}: {e}", out.display());
+        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(cannot)?;
+        }
+        std::fs::File::create(out).map_err(cannot)?;
+    }
+    Ok(())
+}
+
+impl RecorderChild {
+    /// The recorder `--record` / `--foxglove` ask for, on the children's
+    /// scenario file `config` (SCARA or arm: the recorder reads either), or
+    /// `None`. Call it before the daemons start: it subscribes first, so it
+    /// misses nothing.
+    fn for_launch(args: &LaunchArgs, config: &Path, work: &Path) -> Result<Option<Self>, String> {
+        if args.record.is_none() && args.foxglove.is_none() {
+            return Ok(None);
+        }
+        Self::start(
+            &sibling_binary(RECORDER_BINARY)?,
+            config,
+            args.record.as_deref(),
+            args.foxglove,
+            work,
+        )
+        .map(Some)
+    }
+}
+
+/// The launch's verdict on how the recorder ended (`recorded`: its exit, if
+/// one ran): an error saying the file may be incomplete (or the live view
+/// stopped early) when it failed.
+fn recorder_outcome(
+    args: &LaunchArgs,
+    recorded: Option<Result<ExitStatus, String>>,
+) -> Result<(), String> {
+    let Some(result) = recorded else {
+        return Ok(());
+    };
+    let what = match &args.record {
+        Some(path) => format!("{} may be incomplete", path.display()),
+        None => "the live view stopped early".into(),
+    };
+    match result {
+        Ok(status) if status.success() => Ok(()),
+        Ok(status) => Err(format!("the recorder failed ({status}); {what}")),
+        Err(e) => Err(format!("{e}; {what}")),
+    }
+}
+
 fn describe(status: Option<ExitStatus>) -> String {
     match status {
         Some(s) => s.to_string(),
@@ -317,15 +372,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
     let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
-    if let Some(out) = &args.record {
-        // Fail before anything starts, in one line, when the file cannot be
-        // written (missing parent directories are made, as for --out).
-        let cannot = |e: std::io::Error| format!("cannot write {}: {e}", out.display());
-        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(cannot)?;
-        }
-        std::fs::File::create(out).map_err(cannot)?;
-    }
+    check_record_file(args)?;
     if let Some(dir) = &args.out {
         // Found before the run, not after it: the directory must be writable.
         pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
@@ -342,18 +389,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     pointwise::daemon::install_signal_handlers();
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
     let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
-    // The recorder subscribes before the daemons start, so it misses nothing.
-    let mut recorder = if args.record.is_some() || args.foxglove.is_some() {
-        Some(RecorderChild::start(
-            &sibling_binary(RECORDER_BINARY)?,
-            &config_path,
-            args.record.as_deref(),
-            args.foxglove,
-            &work,
-        )?)
-    } else {
-        None
-    };
+    let mut recorder = RecorderChild::for_launch(args, &config_path, &work)?;
 
     let mut children = Children::start(
         &me,
@@ -464,17 +500,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         )
         .into());
     }
-    if let Some(result) = recorded {
-        let what = match &args.record {
-            Some(path) => format!("{} may be incomplete", path.display()),
-            None => "the live view stopped early".into(),
-        };
-        match result {
-            Ok(status) if status.success() => {}
-            Ok(status) => return Err(format!("the recorder failed ({status}); {what}").into()),
-            Err(e) => return Err(format!("{e}; {what}").into()),
-        }
-    }
+    recorder_outcome(args, recorded)?;
     check_tracking(&summary, &scenario)
 }
 
@@ -602,12 +628,10 @@ fn arm_row(t: &pointwise::ipc::Telemetry) -> ArmTraceRow {
 }
 
 /// `pointwise launch` on an arm scenario: the controller and plant-sim on
-/// the arm, the arm trace from telemetry, the summary. The recorder is not
-/// started for arms (its decoded schema is the SCARA's).
+/// the arm, the arm trace from telemetry, the summary; with `--record` /
+/// `--foxglove` the recorder, as for the SCARA (frames by the URDF's link
+/// names).
 fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliResult {
-    if args.record.is_some() || args.foxglove.is_some() {
-        return Err("--record and --foxglove are not available for arm scenarios yet".into());
-    }
     if let Some(c) = args.clock {
         arm.config.ipc.clock = c;
     }
@@ -615,6 +639,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
     }
     let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
+    check_record_file(args)?;
     let me = std::env::current_exe()?;
     let work_dir = WorkDir::create()?;
     let work = work_dir.0.clone();
@@ -630,6 +655,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     pointwise::daemon::install_signal_handlers();
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
     let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
+    let mut recorder = RecorderChild::for_launch(args, &config_path, &work)?;
     let mut children = Children::start(
         &me,
         &plant_bin,
@@ -661,6 +687,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         rows.push(arm_row(t));
     };
     let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, &mut absorb)?;
+    let recorded = recorder.as_mut().map(RecorderChild::stop);
     let plant = read_report::<PlantReport>(&plant_report).ok();
     let controller = read_report::<ControllerReport>(&controller_report).ok();
     drop(work_dir);
@@ -726,5 +753,6 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     if rows.is_empty() {
         return Err("launch failed: the daemons ended without a single control step".into());
     }
+    recorder_outcome(args, recorded)?;
     Ok(())
 }
