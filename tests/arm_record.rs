@@ -173,14 +173,7 @@ fn check_panda_recording(path: &Path, commands: u64) {
 
 /// `None` when python3 has the three packages, else why not.
 fn python_packages_missing() -> Option<String> {
-    match Command::new("python3")
-        .args(["-c", "import mcap, jsonschema, google.protobuf"])
-        .output()
-    {
-        Ok(o) if o.status.success() => None,
-        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).trim().to_string()),
-        Err(e) => Some(format!("python3: {e}")),
-    }
+    python_imports_missing("mcap, jsonschema, google.protobuf")
 }
 
 #[test]

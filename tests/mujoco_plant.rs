@@ -37,14 +37,7 @@ fn plant_script() -> PathBuf {
 
 /// `None` when python3 can import iceoryx2 and mujoco, else why not.
 fn python_missing() -> Option<String> {
-    match Command::new("python3")
-        .args(["-c", "import iceoryx2, mujoco"])
-        .output()
-    {
-        Ok(o) if o.status.success() => None,
-        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).trim().to_owned()),
-        Err(e) => Some(format!("python3: {e}")),
-    }
+    python_imports_missing("iceoryx2, mujoco")
 }
 
 macro_rules! require_python {

@@ -15,14 +15,7 @@ use std::process::Command;
 
 /// `None` when python3 can import both engines, else why not.
 fn engines_missing() -> Option<String> {
-    match Command::new("python3")
-        .args(["-c", "import pinocchio, mujoco"])
-        .output()
-    {
-        Ok(o) if o.status.success() => None,
-        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).trim().to_string()),
-        Err(e) => Some(format!("python3: {e}")),
-    }
+    python_imports_missing("pinocchio, mujoco")
 }
 
 fn crosscheck(urdf: &str, tip: &str, engines: &str) {

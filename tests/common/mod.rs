@@ -302,3 +302,17 @@ pub fn panda_config(env: &TestEnv, clock: &str) -> PathBuf {
     std::fs::write(&path, text).unwrap();
     path
 }
+
+/// `None` when `python3 -c "import MODULES"` succeeds, else why not (its
+/// error, or why python3 did not run): the tests that need PyPI packages
+/// skip, or fail under `POINTWISE_REQUIRE_CROSSCHECKS=1`, with that reason.
+pub fn python_imports_missing(modules: &str) -> Option<String> {
+    match Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .output()
+    {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).trim().to_string()),
+        Err(e) => Some(format!("python3: {e}")),
+    }
+}
