@@ -73,6 +73,8 @@ fn connect(
 
 /// What a client received from a Foxglove server.
 struct Received {
+    /// The robot whose channels are subscribed to.
+    robot: String,
     /// The `serverInfo` message.
     server_info: Option<serde_json::Value>,
     /// Schema name of each subscribed topic suffix.
@@ -83,15 +85,17 @@ struct Received {
     subscriptions: BTreeMap<u32, String>,
 }
 
-/// Subscribes to `/pointwise/scara/{w}` for each `w` of `wanted` as the
+/// Subscribes to `/pointwise/ROBOT/{w}` for each `w` of `wanted` as the
 /// server advertises them and reads until each has `min_each` messages (or
 /// 30 s pass, or the server closes).
 fn receive(
     socket: &mut WebSocket<MaybeTlsStream<TcpStream>>,
+    robot: &str,
     wanted: &[&str],
     min_each: usize,
 ) -> Received {
     let mut out = Received {
+        robot: robot.to_owned(),
         server_info: None,
         schemas: BTreeMap::new(),
         received: BTreeMap::new(),
@@ -139,7 +143,7 @@ fn receive_more(
                         for c in v["channels"].as_array().unwrap() {
                             let topic = c["topic"].as_str().unwrap();
                             for w in wanted {
-                                if topic == format!("/pointwise/scara/{w}") {
+                                if topic == format!("/pointwise/{}/{w}", out.robot) {
                                     let id = subscriptions.len() as u32 + 1;
                                     subscriptions.insert(id, w.to_string());
                                     out.schemas.insert(
@@ -185,17 +189,20 @@ fn receive_more(
     }
 }
 
-#[test]
-fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_run() {
-    let _turn = take_turn();
-    let env = TestEnv::new("foxglove-live");
-    let cfg = env.config("live.toml", "realtime", LIVE_RUN);
+/// The channels a live client of these tests subscribes to.
+const LIVE_CHANNELS: [&str; 3] = ["joint_state", "transforms", "telemetry"];
+
+/// Runs `pointwise launch --config cfg --foxglove=127.0.0.1:PORT`, connects
+/// a Foxglove WebSocket client, takes at least 100 messages of each of
+/// [`LIVE_CHANNELS`] and checks the launch succeeds and what every live
+/// client must see: the server's name, each channel's schema, the counts.
+fn watch_live(cfg: &std::path::Path, robot: &str) -> Received {
     let port = free_port();
     let mut launch = Daemon::spawn(
         "launch --foxglove",
         Command::new(pointwise_bin())
             .args(["launch", "--config"])
-            .arg(&cfg)
+            .arg(cfg)
             .arg(format!("--foxglove=127.0.0.1:{port}")),
     );
     let mut socket = match connect(port, Duration::from_secs(20), &mut launch) {
@@ -205,45 +212,73 @@ fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_ru
             panic!("{e}; launch: {}", String::from_utf8_lossy(&out.stderr));
         }
     };
-
-    let wanted = ["joint_state", "transforms", "telemetry"];
-    let live = receive(&mut socket, &wanted, 100);
-    let (server_info, subscriptions, received) = (live.server_info, live.schemas, live.received);
+    let live = receive(&mut socket, robot, &LIVE_CHANNELS, 100);
     let _ = socket.close(None);
     let out = launch.wait(Duration::from_secs(30));
     assert_success("launch --foxglove", &out);
-
-    let info = server_info.expect("a serverInfo message");
+    let info = live.server_info.as_ref().expect("a serverInfo message");
     assert_eq!(info["name"], "pointwise");
-    let schemas = subscriptions;
-    assert_eq!(schemas["joint_state"], "pointwise.JointState");
-    let received = |w: &str| received.get(w).cloned().unwrap_or_default();
-    assert_eq!(schemas["transforms"], "foxglove.FrameTransforms");
-    assert_eq!(schemas["telemetry"], "pointwise.Telemetry");
-    for w in wanted {
-        let n = received(w).len();
+    assert_eq!(live.schemas["joint_state"], "pointwise.JointState");
+    assert_eq!(live.schemas["transforms"], "foxglove.FrameTransforms");
+    assert_eq!(live.schemas["telemetry"], "pointwise.Telemetry");
+    for w in LIVE_CHANNELS {
+        let n = live.received.get(w).map_or(0, Vec::len);
         assert!(n >= 100, "{w}: {n} messages");
     }
+    live
+}
+
+/// Every live telemetry record has one torque per joint of `bound`, each
+/// inside it, and the transforms name every frame of `frames`.
+fn assert_live_arm(live: &Received, bound: &[f64], frames: &[&str]) {
+    let received = |w: &str| live.received.get(w).cloned().unwrap_or_default();
     for payload in &received("telemetry") {
         let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
-        for j in 0..2 {
-            let tau = v["tau_nm"][j].as_f64().unwrap();
-            assert!(tau.abs() <= [4.0, 2.0][j], "torque {tau} out of bounds");
+        let tau = v["tau_nm"].as_array().expect("tau_nm");
+        assert_eq!(tau.len(), bound.len(), "one torque per joint: {v}");
+        for (t, max) in tau.iter().zip(bound) {
+            let t = t.as_f64().unwrap();
+            assert!(t.abs() <= *max, "torque {t} out of ±{max}");
         }
         assert!(v["faults"]["qp_failed"].is_boolean());
     }
     for payload in &received("joint_state") {
         let v: serde_json::Value = serde_json::from_slice(payload).unwrap();
-        assert!(v["q_rad"][1].as_f64().unwrap().is_finite());
+        let q = v["q_rad"].as_array().expect("q_rad");
+        assert_eq!(q.len(), bound.len(), "one angle per joint: {v}");
+        assert!(q.iter().all(|a| a.as_f64().unwrap().is_finite()), "{v}");
     }
     // The transforms are protobuf; their frame names are plain bytes in them.
     let t = &received("transforms")[0];
-    for frame in ["base", "link1", "link2", "tip"] {
+    for frame in frames {
         assert!(
             t.windows(frame.len()).any(|w| w == frame.as_bytes()),
             "frame {frame} in the transforms"
         );
     }
+}
+
+#[test]
+fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_run() {
+    let _turn = take_turn();
+    let env = TestEnv::new("foxglove-live");
+    let cfg = env.config("live.toml", "realtime", LIVE_RUN);
+    let live = watch_live(&cfg, "scara");
+    assert_live_arm(&live, &[4.0, 2.0], &["base", "link1", "link2", "tip"]);
+}
+
+/// The Panda live in Foxglove: 7-joint states and telemetry, every torque
+/// inside the Panda's limits, its frames by the URDF's link names.
+#[test]
+fn a_foxglove_client_sees_the_panda_live_by_its_urdf_link_names() {
+    let _turn = take_turn();
+    let env = TestEnv::new("foxglove-live-panda");
+    let cfg = panda_config(&env, "realtime");
+    let live = watch_live(&cfg, "panda");
+    let mut frames: Vec<String> = (0..=7).map(|i| format!("panda_link{i}")).collect();
+    frames.push("panda_hand_tcp".into());
+    let frames: Vec<&str> = frames.iter().map(String::as_str).collect();
+    assert_live_arm(&live, &[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0], &frames);
 }
 
 /// `None` when python3 has the three packages, else why not.
@@ -417,7 +452,7 @@ fn a_recording_is_read_back_by_info_plot_and_replay() {
             panic!("{e}; replay: {}", String::from_utf8_lossy(&out.stderr));
         }
     };
-    let mut live = receive(&mut socket, &["telemetry", "scene"], 1);
+    let mut live = receive(&mut socket, "scara", &["telemetry", "scene"], 1);
     // The replay goes on to the file's end; read what else comes.
     receive_more(&mut socket, &["telemetry"], 400, &mut live);
     let _ = socket.close(None);
