@@ -158,17 +158,7 @@ impl ArmView {
     pub fn frame_poses<'a>(&'a self, q: &'a [f64]) -> impl Iterator<Item = Isometry3<f64>> + 'a {
         let moving = self.joints.iter().enumerate().map(move |(i, j)| {
             let qi = q.get(i).copied().filter(|v| v.is_finite()).unwrap_or(0.0);
-            let motion = match j.joint.kind {
-                JointKind::Revolute => Isometry3::from_parts(
-                    Translation3::identity(),
-                    UnitQuaternion::from_axis_angle(&j.joint.axis, qi),
-                ),
-                JointKind::Prismatic => Isometry3::from_parts(
-                    Translation3::from(j.joint.axis.into_inner() * qi),
-                    UnitQuaternion::identity(),
-                ),
-            };
-            j.joint.origin * motion
+            j.joint.pose(qi)
         });
         moving.chain(self.tip.iter().map(|t| t.placement))
     }

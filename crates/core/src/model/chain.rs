@@ -42,6 +42,25 @@ pub struct ChainJoint {
     pub axis: Unit<Vector3<f64>>,
 }
 
+impl ChainJoint {
+    /// Pose of the link this joint moves in the parent link's frame at
+    /// joint position `q` (rad, m): the origin, then the rotation about (or
+    /// the slide along) the axis.
+    pub fn pose(&self, q: f64) -> Isometry3<f64> {
+        let motion = match self.kind {
+            JointKind::Revolute => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&self.axis, q),
+            ),
+            JointKind::Prismatic => Isometry3::from_parts(
+                Translation3::from(self.axis.into_inner() * q),
+                UnitQuaternion::identity(),
+            ),
+        };
+        self.origin * motion
+    }
+}
+
 /// Mass properties of one link in its own frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinkInertia {
@@ -313,18 +332,7 @@ impl<const N: usize> SerialChain<N> {
 
     /// Pose of link `i` in its parent's frame at joint position `qi`.
     fn joint_pose(&self, i: usize, qi: f64) -> Isometry3<f64> {
-        let joint = &self.joints[i];
-        let motion = match joint.kind {
-            JointKind::Revolute => Isometry3::from_parts(
-                Translation3::identity(),
-                UnitQuaternion::from_axis_angle(&joint.axis, qi),
-            ),
-            JointKind::Prismatic => Isometry3::from_parts(
-                Translation3::from(joint.axis.into_inner() * qi),
-                UnitQuaternion::identity(),
-            ),
-        };
-        joint.origin * motion
+        self.joints[i].pose(qi)
     }
 
     /// Pose of each link in its parent at joint positions `q`.
