@@ -248,17 +248,7 @@ fn a_lockstep_panda_launch_records_every_cycle_in_3d_by_urdf_link_names() {
         eprintln!("SKIPPED the Python check: needs `pip install mcap jsonschema protobuf` ({why})");
         return;
     }
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/python/validate_recording.py"
-    );
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert_success("validate_recording.py", &out);
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = validate_recording(&path);
     assert_eq!(v["by_schema"]["pointwise.Telemetry"], commands, "{v}");
     assert_eq!(v["by_schema"]["foxglove.FrameTransforms"], commands, "{v}");
     assert_eq!(v["by_schema"]["foxglove.PoseInFrame"], 2 * commands, "{v}");

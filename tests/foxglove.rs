@@ -310,17 +310,7 @@ fn every_message_of_a_recording_validates_against_its_schema_in_python() {
         .output()
         .unwrap();
     assert_success("launch --record", &out);
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/python/validate_recording.py"
-    );
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert_success("validate_recording.py", &out);
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = validate_recording(&path);
     let by_schema = &v["by_schema"];
     // 0.5 s at 1 kHz: 501 telemetry records, each with transforms and two poses.
     assert_eq!(by_schema["pointwise.Telemetry"], 501, "{v}");

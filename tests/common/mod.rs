@@ -316,3 +316,20 @@ pub fn python_imports_missing(modules: &str) -> Option<String> {
         Err(e) => Some(format!("python3: {e}")),
     }
 }
+
+/// `examples/python/validate_recording.py` on the MCAP file `path` (every
+/// message checked against its schema by packages this project did not
+/// write); asserts it succeeds and returns its JSON report.
+pub fn validate_recording(path: &Path) -> serde_json::Value {
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/python/validate_recording.py"
+    );
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(path)
+        .output()
+        .unwrap();
+    assert_success("validate_recording.py", &out);
+    serde_json::from_slice(&out.stdout).unwrap()
+}
