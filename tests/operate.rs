@@ -8,14 +8,10 @@ mod common;
 use common::*;
 use pointwise::ipc::services::ControlClient;
 use pointwise::ipc::{
-    fault, mode, request, status, ControlRequest, JointState, ServiceNames, StateObserver,
-    Telemetry, TelemetrySubscriber, TorqueCommand, TorqueObserver,
+    fault, mode, request, status, ControlRequest, ServiceNames, Telemetry, TorqueCommand,
 };
 use serde_json::Value;
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// `pointwise ARGS... --json` for robot `scara` of `env`; the answer's JSON
@@ -53,76 +49,6 @@ fn refused(env: &TestEnv, args: &[&str], reason: &str) -> Value {
     assert!(err.contains(reason), "{args:?}: {err}");
     assert_eq!(json["outcome"], "refused");
     json
-}
-
-/// Collects every message of a topic on a thread of its own until stopped.
-struct Collector<T: Send + 'static> {
-    stop: Arc<AtomicBool>,
-    handle: JoinHandle<Vec<T>>,
-}
-
-impl<T: Send + 'static> Collector<T> {
-    fn finish(self) -> Vec<T> {
-        self.stop.store(true, Ordering::Relaxed);
-        self.handle.join().unwrap()
-    }
-}
-
-fn collect_commands(names: &ServiceNames) -> Collector<TorqueCommand> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let (names, flag) = (names.clone(), stop.clone());
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let handle = std::thread::spawn(move || {
-        let mut observer = TorqueObserver::open(&names, "test-commands", 4096).unwrap();
-        ready_tx.send(()).unwrap();
-        let mut seen = Vec::new();
-        while !flag.load(Ordering::Relaxed) {
-            observer.drain(|c| seen.push(*c)).unwrap();
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        observer.drain(|c| seen.push(*c)).unwrap();
-        seen
-    });
-    ready_rx.recv().unwrap();
-    Collector { stop, handle }
-}
-
-fn collect_telemetry(names: &ServiceNames) -> Collector<Telemetry> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let (names, flag) = (names.clone(), stop.clone());
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let handle = std::thread::spawn(move || {
-        let mut sub = TelemetrySubscriber::open(&names, "test-telemetry", 4096).unwrap();
-        ready_tx.send(()).unwrap();
-        let mut seen = Vec::new();
-        while !flag.load(Ordering::Relaxed) {
-            sub.drain(|t| seen.push(*t)).unwrap();
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        sub.drain(|t| seen.push(*t)).unwrap();
-        seen
-    });
-    ready_rx.recv().unwrap();
-    Collector { stop, handle }
-}
-
-fn collect_states(names: &ServiceNames) -> Collector<JointState> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let (names, flag) = (names.clone(), stop.clone());
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let handle = std::thread::spawn(move || {
-        let mut sub = StateObserver::open(&names, "test-states", 4096).unwrap();
-        ready_tx.send(()).unwrap();
-        let mut seen = Vec::new();
-        while !flag.load(Ordering::Relaxed) {
-            sub.drain(|s| seen.push(*s)).unwrap();
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        sub.drain(|s| seen.push(*s)).unwrap();
-        seen
-    });
-    ready_rx.recv().unwrap();
-    Collector { stop, handle }
 }
 
 /// Waits until the controller of `env` has answered `cycles` states.

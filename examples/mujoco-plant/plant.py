@@ -38,6 +38,7 @@ import xml.etree.ElementTree as ET  # noqa: E402
 import mujoco  # noqa: E402
 
 from pointwise_driver import Arm, ArmState, DriverError, Scenario, run_driver  # noqa: E402
+from pointwise_driver.messages import JOINT_LIMIT  # noqa: E402
 
 DEFAULT_MODEL = HERE.parent.parent / "config" / "scara.xml"
 
@@ -72,7 +73,8 @@ def load_urdf_arm(path: Path, tip: str, gravity_m_s2=STANDARD_GRAVITY_M_S2) -> m
     joint (gear 1, so the control is the joint torque in N·m or force in
     N) whose control is limited to the URDF's `effort`; gravity
     `gravity_m_s2` in the base frame (default (0, 0, −9.81) m/s²); contacts
-    off (the arm alone, no collisions).
+    off (the arm alone, no collisions); the URDF's joint ranges kept as
+    MuJoCo's limit constraints (its end stops: soft, stiff and damped).
     """
     try:
         robot = ET.parse(path).getroot()
@@ -85,6 +87,7 @@ def load_urdf_arm(path: Path, tip: str, gravity_m_s2=STANDARD_GRAVITY_M_S2) -> m
     if not chain:
         raise DriverError(f"{path}: no movable joint between the base and {tip!r}")
     effort = {}
+    limited = set()
     for joint in robot.iter("joint"):
         name = joint.get("name")
         if joint.get("type") in MOVABLE and name not in chain:
@@ -92,6 +95,8 @@ def load_urdf_arm(path: Path, tip: str, gravity_m_s2=STANDARD_GRAVITY_M_S2) -> m
         for dynamics in joint.findall("dynamics"):
             joint.remove(dynamics)
         limit = joint.find("limit")
+        if name in chain and joint.get("type") != "continuous" and limit is not None and "lower" in limit.attrib:
+            limited.add(name)
         if name in chain:
             value = float(limit.get("effort", "nan")) if limit is not None else float("nan")
             if not value > 0:
@@ -126,6 +131,12 @@ def load_urdf_arm(path: Path, tip: str, gravity_m_s2=STANDARD_GRAVITY_M_S2) -> m
     model.dof_armature[:] = 0.0
     model.opt.gravity[:] = gravity_m_s2
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    # The end stops: MuJoCo's limit constraints on the URDF's joint ranges
+    # (contacts off, limits on), so no fault spins a joint through them.
+    for i in range(model.njnt):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, i)
+        if name in limited and not model.jnt_limited[i]:
+            raise DriverError(f"{path}: MuJoCo did not limit joint {name} to its URDF range")
     return model
 
 
@@ -198,6 +209,8 @@ class MujocoArm(Arm):
                 f"{model_path or 'the model'}: the model has {m.nv} joints, the scenario starts {len(s.q0_rad)}"
             )
         self.data = mujoco.MjData(m)
+        #: Workspace of `inverse_dynamics`, apart from the simulated state.
+        self.scratch = mujoco.MjData(m)
         self.data.qpos[:] = s.q0_rad
         self.data.qvel[:] = s.qd0_rad_s
         mujoco.mj_forward(m, self.data)
@@ -226,6 +239,13 @@ class MujocoArm(Arm):
             if abs(found - want) > 1e-12 * max(1.0, abs(want)):
                 raise DriverError(f"{model_path}: {what} is {found}, the scenario's [arm] needs {want}")
 
+    def status_flags(self) -> int:
+        """JOINT_LIMIT while MuJoCo's own joint range (the URDF's limits,
+        enforced by its limit constraints) holds a joint."""
+        d = self.data
+        at_limit = any(d.efc_type[i] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT for i in range(d.nefc))
+        return JOINT_LIMIT if at_limit else 0
+
     def read_state(self) -> ArmState:
         d = self.data
         t_ns = round(self.periods * self.period_s * 1e9)
@@ -237,6 +257,16 @@ class MujocoArm(Arm):
     def advance(self, period_s: float) -> None:
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         self.periods += 1
+
+    def inverse_dynamics(self, q_rad, qd_rad_s, qdd_rad_s2) -> tuple:
+        """MuJoCo's own inverse dynamics (mj_inverse, gravity included) on a
+        scratch copy of the data: the model the `hold` safe action uses."""
+        d = self.scratch
+        d.qpos[:] = q_rad
+        d.qvel[:] = qd_rad_s
+        d.qacc[:] = qdd_rad_s2
+        mujoco.mj_inverse(self.model, d)
+        return tuple(float(v) for v in d.qfrc_inverse)
 
 
 def add_model_arguments(ap) -> None:

@@ -124,6 +124,15 @@ impl<const N: usize> Hardware<N> for SimulatedUrdfArm<N> {
         self.held = tau;
         Ok(())
     }
+
+    /// `JOINT_LIMIT` while a joint sits on its end stop (the URDF's limits).
+    fn status_flags(&self) -> u32 {
+        if self.plant.at_end_stop() {
+            pointwise_driver::ipc::status::JOINT_LIMIT
+        } else {
+            0
+        }
+    }
 }
 
 impl<const N: usize> Simulator<N> for SimulatedUrdfArm<N> {

@@ -44,8 +44,9 @@ use crate::config::{
     dispatch, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig, Scenario,
     WaitMode, WithJointCount,
 };
-use crate::control::lifecycle::{Lifecycle, Transition};
-use crate::control::safety::{safe_arm_torque, StateFault, StateGate};
+use crate::control::hold::SafeResponse;
+use crate::control::lifecycle::{Lifecycle, PathClock, Transition};
+use crate::control::safety::{StateFault, StateGate};
 use crate::control::supervisor::{Decision, FaultClass, LatchedFaults, StateSupervisor};
 use crate::control::tracking::TrackingSettings;
 use crate::ipc::{
@@ -55,6 +56,7 @@ use crate::ipc::{
 use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
 use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
 use pointwise_core::control::{Joints, SupportedJoints};
+use pointwise_core::model::SerialChain;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -102,6 +104,24 @@ fn latched_bits(latched: LatchedFaults) -> u32 {
     .into_iter()
     .filter(|c| latched.contains(*c))
     .fold(fault::LATCHED, |bits, c| bits | class_bit(c))
+}
+
+/// The last state the supervisor admitted: its sequence and reading.
+#[derive(Debug, Clone, Copy)]
+struct Admitted<const N: usize> {
+    sequence: u64,
+    q_rad: [f64; N],
+    qd_rad_s: [f64; N],
+}
+
+impl<const N: usize> Admitted<N> {
+    fn of(state: &JointState) -> Self {
+        Self {
+            sequence: state.sequence,
+            q_rad: state.positions::<N>(),
+            qd_rad_s: state.velocities::<N>(),
+        }
+    }
 }
 
 /// What a pacer hands the loop for one cycle.
@@ -260,6 +280,9 @@ struct LoopSetup<const N: usize> {
     safety: LoopSafety<N>,
     /// The torque bound per joint.
     arm_limits: ArmTorqueLimits<N>,
+    /// The controller's model of the arm, which the `hold` safe action
+    /// compensates gravity with.
+    model: SerialChain<N>,
     /// When tracking counts as lost (for the warning).
     tracking: TrackingSettings,
     /// The SCARA's live configuration for the control service (None: arm).
@@ -282,6 +305,10 @@ struct Loop<const N: usize, C: ControlCore<N>> {
     safety: LoopSafety<N>,
     /// The bound per joint, for the safe action and every command.
     arm_limits: ArmTorqueLimits<N>,
+    /// The safe action and the pose it holds.
+    safe: SafeResponse<N>,
+    /// The path's clock: what the law is asked at each state.
+    path_clock: PathClock,
     supervisor: StateSupervisor<N>,
     report: ControllerReport,
     lateness: LatencyHistogram,
@@ -290,9 +317,9 @@ struct Loop<const N: usize, C: ControlCore<N>> {
     telemetry: Telemetry,
     /// The last state received (answered by the law or by the safe action).
     last: Option<JointState>,
-    /// Sequence and joint rates (rad/s) of the last state the supervisor
-    /// admitted: what a damping brake may use when a state is refused.
-    last_admitted: Option<(u64, [f64; N])>,
+    /// The last state the supervisor admitted: what the safe action may
+    /// use when a state is refused.
+    last_admitted: Option<Admitted<N>>,
     /// Overruns already flagged in telemetry (`fault::OVERRUN`).
     overruns_flagged: u64,
     /// Whether the law may command the arm (the control service changes it).
@@ -310,9 +337,40 @@ struct Loop<const N: usize, C: ControlCore<N>> {
 }
 
 impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
-    /// Control time t_k = k T (s) of state `k`.
+    /// Path time (s) of state `k`: t_k = k T less the time the path was
+    /// paused ([`PathClock`]).
     fn time_of_step(&self, k: u64) -> f64 {
-        k as f64 * self.control_period_s
+        self.path_clock.path_step(k) as f64 * self.control_period_s
+    }
+
+    /// What the safe action answering `state` may use of it: its own
+    /// reading when it was admitted, or refused only for being outside the
+    /// joint limits (a real arm beyond them is what must be braked; its
+    /// rates clamped to the rate limits unless a recent admitted state
+    /// gives them); otherwise the last admitted state's while it is recent
+    /// (within the state timeout), and nothing after that.
+    fn safe_reading(
+        &self,
+        state: &JointState,
+        fault: Option<&StateFault>,
+    ) -> (Option<[f64; N]>, Option<[f64; N]>) {
+        let recent = u64::from(self.safety.state_timeout_periods);
+        let admitted = self
+            .last_admitted
+            .filter(|a| state.sequence.abs_diff(a.sequence) <= recent);
+        match fault {
+            None => (Some(state.positions::<N>()), Some(state.velocities::<N>())),
+            Some(StateFault::PositionLimit { .. } | StateFault::VelocityLimit { .. }) => {
+                let limit = self.safety.limits.velocity_rad_s;
+                let own = state.velocities::<N>();
+                let qd = admitted.map_or_else(
+                    || std::array::from_fn(|i| own[i].clamp(-limit[i], limit[i])),
+                    |a| a.qd_rad_s,
+                );
+                (Some(state.positions::<N>()), Some(qd))
+            }
+            Some(_) => (admitted.map(|a| a.q_rad), admitted.map(|a| a.qd_rad_s)),
+        }
     }
 
     /// The one way a torque leaves the controller. Its type says it passed
@@ -353,6 +411,8 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
                         self.supervisor.clear_latch();
                         self.controller.reset();
                     }
+                    let last = self.last.map(|s| s.sequence);
+                    self.path_clock.lifecycle_changed(after, last);
                     self.lifecycle = after;
                     self.status.set_lifecycle(after);
                 }),
@@ -360,6 +420,12 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
                     if let Some(safety) = self.controller.apply(law, &safety) {
                         self.safety = safety;
                         self.supervisor.set_joint_limits(safety.limits);
+                        self.safe = self.safe.reconfigured(
+                            safety.safe_action,
+                            safety.damping_nm_s_rad,
+                            safety.hold_gains,
+                            self.arm_limits,
+                        );
                     }
                     Ok(self.lifecycle)
                 }
@@ -434,18 +500,22 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
         };
         self.last = Some(*state);
         self.report.last_state_sequence = Some(state.sequence);
+        let (Decision::Control { restart } | Decision::SafeAction { restart, .. }) = decision;
+        if restart {
+            // A new plant session: its path starts again (the law's carried
+            // state is reset before it runs).
+            self.report.plant_restarts += 1;
+            self.path_clock = PathClock::new(self.lifecycle);
+        }
         match decision {
-            Decision::Control { restart } if !self.lifecycle.is_active() => {
+            Decision::Control { .. } if !self.lifecycle.is_active() => {
                 // Inactive or stopped: the state is good, the safe action
-                // answers it (a damping brake on its own rates).
-                if restart {
-                    self.report.plant_restarts += 1;
-                }
-                self.last_admitted = Some((state.sequence, qd_rad_s));
+                // answers it on its own reading.
+                self.last_admitted = Some(Admitted::of(state));
                 let (hold_mode, hold_fault) = self.hold_bits();
                 self.command_safe(
                     state,
-                    Some(&qd_rad_s),
+                    None,
                     mode::SAFE_STOP | hold_mode,
                     fault::SAFE_STOP | hold_fault | plant_fault,
                 )?;
@@ -453,7 +523,6 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
             }
             Decision::Control { restart } => {
                 if restart {
-                    self.report.plant_restarts += 1;
                     self.controller.reset();
                 }
                 let t_s = self.time_of_step(state.sequence);
@@ -468,7 +537,8 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
                     flags |= mode::FALLBACK;
                 }
                 let tau = self.publish_command(state, step.tau, flags)?;
-                self.last_admitted = Some((state.sequence, qd_rad_s));
+                self.safe.release();
+                self.last_admitted = Some(Admitted::of(state));
                 let t = &mut self.telemetry;
                 t.state_sequence = state.sequence;
                 t.tau_nm = padded(tau.to_array());
@@ -480,34 +550,19 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
                     t.fault_flags |= fault::TRACKING_LOST;
                 }
             }
-            Decision::SafeAction { fault, restart } => {
-                if restart {
-                    self.report.plant_restarts += 1;
-                }
-                // A damping brake never uses a refused reading: it brakes on
-                // the last admitted state's rates while that state is recent
-                // (within the state timeout), and commands zero otherwise.
-                let brake_qd = match &fault {
-                    Some(f) => {
-                        self.count_refusal(f);
-                        let recent = u64::from(self.safety.state_timeout_periods);
-                        self.last_admitted
-                            .filter(|(seq, _)| state.sequence.abs_diff(*seq) <= recent)
-                            .map(|(_, qd)| qd)
-                    }
+            Decision::SafeAction { fault, .. } => {
+                match &fault {
+                    Some(f) => self.count_refusal(f),
                     // Latched, but this state itself passed every check.
-                    None => {
-                        self.last_admitted = Some((state.sequence, qd_rad_s));
-                        Some(qd_rad_s)
-                    }
-                };
+                    None => self.last_admitted = Some(Admitted::of(state)),
+                }
                 let bits = fault.map_or(0, |f| class_bit(f.class()))
                     | latched_bits(self.supervisor.latched())
                     | fault::SAFE_STOP
                     | plant_fault;
                 self.command_safe(
                     state,
-                    brake_qd.as_ref(),
+                    fault.as_ref(),
                     mode::SAFE_STOP | mode::FAULT | self.hold_bits().0,
                     bits,
                 )?;
@@ -530,21 +585,18 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
         }
     }
 
-    /// Commands the safe action answering `state`, with `mode_flags` on
-    /// the command and telemetry fault `bits`.
+    /// Commands the safe action answering `state` (refused for `fault`,
+    /// if it was), with `mode_flags` on the command and telemetry fault
+    /// `bits`.
     fn command_safe(
         &mut self,
         state: &JointState,
-        qd: Option<&[f64; N]>,
+        fault: Option<&StateFault>,
         mode_flags: u32,
         bits: u32,
     ) -> Result<(), DaemonError> {
-        let tau = safe_arm_torque(
-            self.safety.safe_action,
-            qd,
-            &self.safety.damping_nm_s_rad,
-            &self.arm_limits,
-        );
+        let (q, qd) = self.safe_reading(state, fault);
+        let tau = self.safe.torque(q.as_ref(), qd.as_ref());
         let tau = self.publish_command(state, tau, mode_flags)?;
         self.report.safe_commands += 1;
         // Telemetry describes the measured state of this cycle too: where the
@@ -571,7 +623,14 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
                 let bits =
                     fault::NO_STATE | fault::SAFE_STOP | latched_bits(self.supervisor.latched());
                 let flags = mode::SAFE_STOP | mode::FAULT | self.hold_bits().0;
-                self.command_safe(&last, None, flags, bits)?;
+                // No reading this period: the safe action holds on what it
+                // knew (the hold: gravity at its anchor).
+                let tau = self.safe.torque(None, None);
+                self.publish_command(&last, tau, flags)?;
+                self.report.safe_commands += 1;
+                let t = &mut self.telemetry;
+                t.tau_nm = padded(tau.to_array());
+                t.fault_flags = bits;
                 self.controller.reset();
                 self.publish_telemetry(lateness_ns);
             }
@@ -636,14 +695,15 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
         }
     }
 
-    /// Publishes the safe action answering the last state, on shutdown.
+    /// Publishes the safe action answering the last state, on shutdown:
+    /// on the last admitted reading, so that a hold begins where the arm
+    /// was (the plant's watchdog takes over from there).
     fn command_stop(&mut self) {
         if let Some(last) = self.last {
-            let tau = safe_arm_torque(
-                self.safety.safe_action,
-                None,
-                &self.safety.damping_nm_s_rad,
-                &self.arm_limits,
+            let admitted = self.last_admitted;
+            let tau = self.safe.torque(
+                admitted.as_ref().map(|a| &a.q_rad),
+                admitted.as_ref().map(|a| &a.qd_rad_s),
             );
             let _ = self.publish_command(&last, tau, mode::SAFE_STOP);
         }
@@ -707,8 +767,7 @@ pub fn run(
     options: &ControllerOptions,
 ) -> Result<ControllerReport, DaemonError> {
     let cfg = &scenario.config;
-    let arm_limits = ArmTorqueLimits::new(scenario.limits.max_nm().into())
-        .expect("a validated scenario's torque limits are finite and >= 0");
+    let arm_limits = scenario.arm_limits();
     let setup = LoopSetup::<ARM_JOINTS> {
         ipc: cfg.ipc.clone(),
         realtime: cfg.realtime,
@@ -719,6 +778,7 @@ pub fn run(
         common_safety: cfg.safety,
         safety: LoopSafety::scara(&cfg.safety),
         arm_limits,
+        model: scenario.controller_chain(),
         tracking: cfg.tracking,
         live: Some(cfg.clone()),
     };
@@ -765,10 +825,12 @@ impl WithJointCount for ArmRun<'_> {
             safety: LoopSafety {
                 safe_action: safety.common.safe_action,
                 damping_nm_s_rad: safety.damping::<N>(),
+                hold_gains: safety.common.hold_gains(),
                 state_timeout_periods: safety.common.state_timeout_periods,
                 limits: safety.state_limits::<N>(),
             },
             arm_limits: scenario.limits::<N>().map_err(bad)?,
+            model: scenario.controller_chain::<N>().map_err(bad)?,
             tracking: cfg.tracking,
             live: None,
         };
@@ -843,6 +905,14 @@ fn run_loop<const N: usize, C: ControlCore<N>>(
         tracking: setup.tracking,
         safety: setup.safety,
         arm_limits: setup.arm_limits,
+        safe: SafeResponse::new(
+            setup.safety.safe_action,
+            setup.safety.damping_nm_s_rad,
+            setup.safety.hold_gains,
+            setup.model,
+            setup.arm_limits,
+        ),
+        path_clock: PathClock::new(start),
         supervisor: StateSupervisor::with_limits(
             gate,
             setup.safety.limits,

@@ -4,6 +4,7 @@
 //! action, publishing) is written once, generic over the joint count.
 
 use crate::config::SafetyConfig;
+use crate::control::hold::HoldGains;
 use crate::control::safety::{SafeAction, StateLimits};
 use crate::control::Controller;
 use crate::ipc::{messages::padded, Telemetry};
@@ -15,10 +16,12 @@ use pointwise_driver::wire::{fallback_code, fill_telemetry, joint_state, qp_stat
 /// The safety settings the loop uses, resolved for its `N` joints.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopSafety<const N: usize> {
-    /// Safe action (zero torque or a damping brake).
+    /// Safe action (zero torque, a damping brake, or the hold).
     pub safe_action: SafeAction,
     /// Damping of the damping brake per joint (N·m·s/rad).
     pub damping_nm_s_rad: [f64; N],
+    /// Stiffness of the hold.
+    pub hold_gains: HoldGains,
     /// A state older than this many control periods is stale.
     pub state_timeout_periods: u32,
     /// The joint limits a state must respect.
@@ -31,6 +34,7 @@ impl LoopSafety<2> {
         Self {
             safe_action: safety.safe_action,
             damping_nm_s_rad: safety.damping_nm_s_rad,
+            hold_gains: safety.hold_gains(),
             state_timeout_periods: safety.state_timeout_periods,
             limits: StateLimits {
                 position_rad: safety.joint_position_limits_rad,

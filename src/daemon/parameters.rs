@@ -11,9 +11,11 @@ use crate::config::{Config, Scenario};
 /// The `[safety]` keys that may change while the controller runs; the
 /// others (timeouts, recovery) shape the supervisor and the plant's
 /// watchdog at start and are refused.
-pub const LIVE_SAFETY_KEYS: [&str; 4] = [
+pub const LIVE_SAFETY_KEYS: [&str; 6] = [
     "safety.safe_action",
     "safety.damping_nm_s_rad",
+    "safety.hold_frequency_rad_s",
+    "safety.hold_damping_ratio",
     "safety.joint_position_limits_rad",
     "safety.joint_velocity_limit_rad_s",
 ];

@@ -333,3 +333,92 @@ pub fn validate_recording(path: &Path) -> serde_json::Value {
     assert_success("validate_recording.py", &out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
+
+/// Collects every message of a topic on a thread of its own until
+/// finished; what arrived so far can be looked at meanwhile.
+pub struct Collector<T: Copy + Send + 'static> {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    seen: std::sync::Arc<std::sync::Mutex<Vec<T>>>,
+    handle: std::thread::JoinHandle<()>,
+}
+
+impl<T: Copy + Send + 'static> Collector<T> {
+    /// Starts a thread that opens the subscriber with `open` and drains it
+    /// with `drain` every 5 ms; returns once the subscriber is open.
+    fn start<S: 'static>(
+        open: impl FnOnce() -> S + Send + 'static,
+        drain: fn(&mut S, &mut dyn FnMut(&T)),
+    ) -> Self {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::{Arc, Mutex};
+        let stop = Arc::new(AtomicBool::new(false));
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let (flag, sink) = (stop.clone(), seen.clone());
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            let mut sub = open();
+            ready_tx.send(()).unwrap();
+            loop {
+                let last = flag.load(Ordering::Relaxed);
+                drain(&mut sub, &mut |m| sink.lock().unwrap().push(*m));
+                if last {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        });
+        ready_rx.recv().unwrap();
+        Self { stop, seen, handle }
+    }
+
+    /// The newest message so far, if any.
+    pub fn last(&self) -> Option<T> {
+        self.seen.lock().unwrap().last().copied()
+    }
+
+    /// Stops collecting; every message received, in order.
+    pub fn finish(self) -> Vec<T> {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.handle.join().unwrap();
+        std::mem::take(&mut *self.seen.lock().unwrap())
+    }
+}
+
+/// Every torque command published on the robot's service.
+pub fn collect_commands(
+    names: &pointwise::ipc::ServiceNames,
+) -> Collector<pointwise::ipc::TorqueCommand> {
+    let names = names.clone();
+    Collector::start(
+        move || pointwise::ipc::TorqueObserver::open(&names, "test-commands", 4096).unwrap(),
+        |o, f| {
+            o.drain(f).unwrap();
+        },
+    )
+}
+
+/// Every telemetry record published on the robot's service.
+pub fn collect_telemetry(
+    names: &pointwise::ipc::ServiceNames,
+) -> Collector<pointwise::ipc::Telemetry> {
+    let names = names.clone();
+    Collector::start(
+        move || pointwise::ipc::TelemetrySubscriber::open(&names, "test-telemetry", 4096).unwrap(),
+        |o, f| {
+            o.drain(f).unwrap();
+        },
+    )
+}
+
+/// Every joint state published on the robot's service.
+pub fn collect_states(
+    names: &pointwise::ipc::ServiceNames,
+) -> Collector<pointwise::ipc::JointState> {
+    let names = names.clone();
+    Collector::start(
+        move || pointwise::ipc::StateObserver::open(&names, "test-states", 4096).unwrap(),
+        |o, f| {
+            o.drain(f).unwrap();
+        },
+    )
+}

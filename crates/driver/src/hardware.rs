@@ -124,6 +124,21 @@ pub trait Hardware<const N: usize> {
         Ok(())
     }
 
+    /// Engages (`engaged = true`) or releases the arm's own brakes, if it
+    /// has any, and says whether they hold the arm now. The runner engages
+    /// them at the first period of its safe action (watchdog tripped, or the
+    /// lifecycle holding the arm) and releases them when commands apply
+    /// again; while they hold, it writes zero torque instead of its
+    /// configured safe action and sets [`status::BRAKED`](crate::ipc::status::BRAKED)
+    /// in every state. Runs inside the loop (the real-time rules apply: a
+    /// brake command is sent, not awaited). Default: no brakes (`false`):
+    /// the runner's safe action (`hold`, `damping` or `zero-torque`) is what
+    /// keeps the arm.
+    fn set_brakes(&mut self, engaged: bool) -> Result<bool, HardwareError> {
+        let _ = engaged;
+        Ok(false)
+    }
+
     /// Extra [`status`](crate::ipc::status) bits the device reports, OR-ed into
     /// every published state (e.g. `FAULT_SENSOR`, `JOINT_LIMIT`). Default none.
     fn status_flags(&self) -> u32 {

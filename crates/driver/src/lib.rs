@@ -17,7 +17,8 @@
 //!   received command is bounded once, into a
 //!   [`BoundedTorque`](pointwise_core::law::BoundedTorque)), the plant
 //!   watchdog with its safe action, and the [`PlantReport`].
-//! * [`CommandWatchdog`] and [`safe_torque`]: the watchdog's pure logic.
+//! * [`CommandWatchdog`]: the watchdog's pure logic; the safe action it
+//!   starts is the core's [`SafeResponse`](pointwise_core::control::hold::SafeResponse).
 //! * [`signals`], [`logging`], [`report`]: a daemon's shutdown flag, its log
 //!   set-up and its run report.
 //! * [`urdf`]: serial arms from URDF files, as the core's
@@ -49,7 +50,7 @@ pub use hardware::{Hardware, HardwareError, HardwareState, Simulator};
 pub use runner::{
     run, run_simulator, DriverError, RunnerConfig, FINAL_ANSWER_WAIT, RESEND_INTERVAL,
 };
-pub use watchdog::{safe_torque, CommandWatchdog, Verdict};
+pub use watchdog::{CommandWatchdog, Verdict};
 
 #[cfg(test)]
 mod contract_tests;

@@ -6,7 +6,7 @@ use std::fmt;
 use std::time::Duration;
 
 use super::hardware::{Hardware, HardwareError, HardwareState, Simulator};
-use super::watchdog::{safe_torque, CommandWatchdog, Verdict};
+use super::watchdog::{CommandWatchdog, Verdict};
 use crate::config::{ClockMode, SafetyConfig, Scenario, WaitMode};
 use crate::ipc::{
     monotonic_ns, status, CycleError, IpcError, JointState, PlantPorts, ServiceNames, SetupError,
@@ -17,6 +17,7 @@ use crate::report::{PlantReport, StopReason};
 use crate::rt::{apply_realtime, DeadlineTimer, LatencyHistogram};
 use crate::signals::stop_requested;
 use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
+use pointwise_core::control::hold::SafeResponse;
 use pointwise_core::control::lifecycle::Lifecycle;
 use std::sync::atomic::Ordering;
 
@@ -44,11 +45,14 @@ pub struct RunnerConfig<const N: usize> {
     pub steps: Option<u64>,
     /// The actuator bound every written torque is clipped to (N·m).
     pub limits: ArmTorqueLimits<N>,
-    /// Watchdog timeout, safe action and recovery rule (its per-joint
-    /// damping is the SCARA's; the runner brakes with `damping_nm_s_rad`).
+    /// Watchdog timeout and recovery rule (its safe action and per-joint
+    /// arrays are the SCARA's; the runner commands `safe_response`).
     pub safety: SafetyConfig,
-    /// Damping of the damping brake per joint (N·m·s/rad).
-    pub damping_nm_s_rad: [f64; N],
+    /// What the runner commands while the watchdog is tripped or the
+    /// lifecycle holds the arm: zero torque, the damping brake, or the hold
+    /// of the pose where the safe action began on the arm's own model
+    /// (gravity compensated).
+    pub safe_response: SafeResponse<N>,
     /// CPU core to pin the loop to.
     pub core: Option<usize>,
     /// SCHED_FIFO priority (0 = normal scheduler).
@@ -69,10 +73,9 @@ impl RunnerConfig<2> {
             wait: cfg.ipc.wait,
             control_period_s: scenario.control_period_s,
             steps: Some(scenario.steps),
-            limits: ArmTorqueLimits::new(scenario.limits.max_nm().into())
-                .expect("a validated scenario's torque limits are finite and >= 0"),
+            limits: scenario.arm_limits(),
             safety: cfg.safety,
-            damping_nm_s_rad: cfg.safety.damping_nm_s_rad,
+            safe_response: scenario.safe_response(scenario.true_chain()),
             core: cfg.realtime.plant_core,
             fifo_priority: cfg.realtime.fifo_priority,
             lock_memory: cfg.realtime.lock_memory,
@@ -94,8 +97,10 @@ impl<const N: usize> RunnerConfig<N> {
             steps: Some(scenario.steps),
             limits: scenario.limits::<N>().ok()?,
             safety: scenario.safety.common,
-            damping_nm_s_rad: (scenario.joint_count() == N)
-                .then(|| scenario.safety.damping::<N>())?,
+            safe_response: scenario.safety.response(
+                scenario.true_chain::<N>().ok()?,
+                scenario.limits::<N>().ok()?,
+            ),
             core: cfg.realtime.plant_core,
             fifo_priority: cfg.realtime.fifo_priority,
             lock_memory: cfg.realtime.lock_memory,
@@ -202,6 +207,10 @@ struct Runner<'h, const N: usize, H: Hardware<N>> {
     control: PlantControlLoopSide,
     /// Periods with the safe action written (watchdog or lifecycle).
     safe_periods: u64,
+    /// The safe action and the pose it holds.
+    safe: SafeResponse<N>,
+    /// The hardware's own brakes hold the arm (see [`Hardware::set_brakes`]).
+    braked: bool,
     /// Time (ns) and periods at the last rate measurement.
     rate_mark: (u64, u64),
 }
@@ -272,6 +281,9 @@ impl<const N: usize, H: Hardware<N>> Runner<'_, N, H> {
         if !self.lifecycle.is_active() {
             msg.status_flags |= status::HELD;
         }
+        if self.braked {
+            msg.status_flags |= status::BRAKED;
+        }
         if self.held.is_some() && !self.answers_last() {
             msg.status_flags |= status::STALE_COMMAND;
         }
@@ -330,14 +342,28 @@ impl<const N: usize, H: Hardware<N>> Runner<'_, N, H> {
         self.held_tau = tau;
         if cmd.state_sequence == last.sequence && self.lifecycle.is_active() {
             match self.watchdog.check(last.sequence, Some(cmd.state_sequence)) {
-                Verdict::Command => self.hw.write_torque(tau)?,
+                Verdict::Command => {
+                    self.release_safe_action()?;
+                    self.hw.write_torque(tau)?;
+                }
                 Verdict::Recovered => {
                     self.report.watchdog_recoveries += 1;
+                    self.release_safe_action()?;
                     self.hw.write_torque(tau)?;
                 }
                 Verdict::Tripped | Verdict::SafeAction => {}
             }
         }
+        Ok(())
+    }
+
+    /// Commands apply again: brakes released, and the next safe action
+    /// holds the pose it begins at.
+    fn release_safe_action(&mut self) -> Result<(), DriverError> {
+        if self.braked {
+            self.braked = self.hw.set_brakes(false)?;
+        }
+        self.safe.release();
         Ok(())
     }
 
@@ -402,16 +428,20 @@ impl<const N: usize, H: Hardware<N>> Runner<'_, N, H> {
         // whatever the controller commands.
         let tau = if verdict.is_safe_action() || !self.lifecycle.is_active() {
             self.safe_periods += 1;
-            safe_torque(
-                self.cfg.safety.safe_action,
-                &self.cfg.damping_nm_s_rad,
-                &self.reading.qd_rad_s,
-                &self.cfg.limits,
-            )
+            if !self.braked {
+                self.braked = self.hw.set_brakes(true)?;
+            }
+            if self.braked {
+                BoundedArmTorque::zero()
+            } else {
+                let r = &self.reading;
+                self.safe.torque(Some(&r.q_rad), Some(&r.qd_rad_s))
+            }
         } else {
             if verdict == Verdict::Recovered {
                 self.report.watchdog_recoveries += 1;
             }
+            self.release_safe_action()?;
             self.held_tau
         };
         self.hw.write_torque(tau)?;
@@ -639,6 +669,8 @@ fn run_with<const N: usize, H: Hardware<N>>(
         lifecycle: Lifecycle::Active,
         control,
         safe_periods: 0,
+        safe: config.safe_response,
+        braked: false,
         rate_mark: (monotonic_ns(), 0),
         cfg: config.clone(),
     };

@@ -9,6 +9,9 @@ use super::*;
 use crate::config::{ClockMode, SafetyConfig, WaitMode};
 use crate::ipc::{mode, ControllerPorts, Message, ServiceNames, TorqueCommand, MAX_JOINTS};
 use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
+use pointwise_core::control::hold::{HoldGains, SafeResponse};
+use pointwise_core::control::safety::SafeAction;
+use pointwise_core::model::{ChainJoint, JointKind, LinkInertia, SerialChain};
 use proptest::prelude::*;
 
 /// A simulated arm of `N` joints that records every torque written to it.
@@ -39,6 +42,23 @@ impl<const N: usize> Simulator<N> for RecordingArm<N> {
     }
 }
 
+/// `N` joints about vertical axes, 0.1 m apart, 1 kg at each joint.
+fn planar_chain<const N: usize>() -> SerialChain<N> {
+    let joint = ChainJoint {
+        kind: JointKind::Revolute,
+        origin: nalgebra::Isometry3::translation(0.1, 0.0, 0.0),
+        axis: nalgebra::Vector3::z_axis(),
+    };
+    let link = LinkInertia::point(1.0, nalgebra::Vector3::new(0.1, 0.0, 0.0));
+    SerialChain::new(
+        [joint; N],
+        [link; N],
+        nalgebra::Isometry3::identity(),
+        nalgebra::Vector3::zeros(),
+    )
+    .unwrap()
+}
+
 fn config<const N: usize>(tag: &str, steps: u64, limits: [f64; N]) -> RunnerConfig<N> {
     RunnerConfig {
         names: ServiceNames::new(
@@ -51,7 +71,13 @@ fn config<const N: usize>(tag: &str, steps: u64, limits: [f64; N]) -> RunnerConf
         steps: Some(steps),
         limits: ArmTorqueLimits::new(limits).unwrap(),
         safety: SafetyConfig::default(),
-        damping_nm_s_rad: [0.5; N],
+        safe_response: SafeResponse::new(
+            SafeAction::ZeroTorque,
+            [0.5; N],
+            HoldGains::default(),
+            planar_chain::<N>(),
+            ArmTorqueLimits::new(limits).unwrap(),
+        ),
         core: None,
         fifo_priority: 0,
         lock_memory: false,

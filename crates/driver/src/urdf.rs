@@ -390,6 +390,31 @@ impl Arm {
             UrdfError::Chain { joint, error }
         })
     }
+
+    /// True when gravity `gravity_m_s2` (base frame, m/s²) loads some joint
+    /// at some pose: a revolute joint whose axis is not parallel to gravity,
+    /// or a prismatic one not perpendicular to it. Judged at q = 0, which is
+    /// exact: while every joint before it turns about the vertical, a
+    /// joint's angle with gravity does not depend on the pose. The paper's
+    /// SCARA (vertical axes) is not loaded; the Panda and the UR5 are.
+    pub fn gravity_loads_a_joint(&self, gravity_m_s2: &Vector3<f64>) -> bool {
+        let g = gravity_m_s2.norm();
+        if !(g > 0.0) {
+            return false;
+        }
+        let down = gravity_m_s2 / g;
+        let mut frame = Isometry3::identity();
+        self.joints.iter().any(|j| {
+            // At q = 0 a joint's motion is the identity: its link's frame
+            // is its origin.
+            frame *= j.joint.origin;
+            let axis = frame.rotation * j.joint.axis.into_inner();
+            match j.joint.kind {
+                JointKind::Revolute => axis.cross(&down).norm() > 1e-9,
+                JointKind::Prismatic => axis.dot(&down).abs() > 1e-9,
+            }
+        })
+    }
 }
 
 #[cfg(test)]

@@ -7,8 +7,7 @@
 //! is not fresh (or there is none), the watchdog trips and the runner applies
 //! the safe action instead of the command.
 
-use crate::config::{FaultRecovery, SafeAction};
-use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
+use crate::config::FaultRecovery;
 
 /// What the watchdog decided for one check.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,24 +80,6 @@ impl CommandWatchdog {
     }
 }
 
-/// The safe torque of an `N`-joint arm (N·m): zero, or the damping brake
-/// `-D qd` clipped to the bound, inside `limits` by its type (a non-finite
-/// rate gives zero). The same rule as the controller's safe action
-/// ([`pointwise_core::control::safety::safe_arm_torque`]), on wire arrays.
-pub fn safe_torque<const N: usize>(
-    action: SafeAction,
-    damping_nm_s_rad: &[f64; N],
-    qd_rad_s: &[f64; N],
-    limits: &ArmTorqueLimits<N>,
-) -> BoundedArmTorque<N> {
-    pointwise_core::control::safety::safe_arm_torque(
-        action,
-        Some(qd_rad_s),
-        damping_nm_s_rad,
-        limits,
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,27 +121,5 @@ mod tests {
         assert_eq!(w.check(5, Some(3)), Verdict::Tripped);
         assert_eq!(w.check(6, Some(6)), Verdict::SafeAction);
         assert!(w.is_tripped());
-    }
-
-    #[test]
-    fn damping_brake_opposes_motion_within_the_bound() {
-        let limits = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
-        let d = [0.5, 0.2];
-        assert_eq!(
-            safe_torque(SafeAction::Damping, &d, &[2.0, -5.0], &limits).to_array(),
-            [-1.0, 1.0]
-        );
-        assert_eq!(
-            safe_torque(SafeAction::Damping, &d, &[100.0, -100.0], &limits).to_array(),
-            [-4.0, 2.0]
-        );
-        assert_eq!(
-            safe_torque(SafeAction::Damping, &d, &[f64::NAN, 1.0], &limits),
-            BoundedArmTorque::zero()
-        );
-        assert_eq!(
-            safe_torque(SafeAction::ZeroTorque, &d, &[3.0, 3.0], &limits),
-            BoundedArmTorque::zero()
-        );
     }
 }

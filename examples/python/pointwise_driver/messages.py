@@ -27,6 +27,7 @@ LOCKSTEP = 1 << 3
 STALE_COMMAND = 1 << 4
 JOINT_LIMIT = 1 << 5
 HELD = 1 << 6
+BRAKED = 1 << 7
 
 # TorqueCommand.mode_flags bits (docs/driver.md, "Mode flags").
 MODE_ACTIVE = 1 << 0

@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 from .errors import DriverError
 from .messages import (
+    BRAKED,
     FAULT_SENSOR,
     FAULT_WATCHDOG,
     LAYOUT_VERSION,
@@ -89,6 +90,19 @@ class Arm:
     def status_flags(self) -> int:
         """Extra JointState status bits (e.g. FAULT_SENSOR, JOINT_LIMIT) of the device."""
         return 0
+
+    def inverse_dynamics(self, q_rad: tuple, qd_rad_s: tuple, qdd_rad_s2: tuple) -> tuple:
+        """The torque (N·m) that gives the arm `qdd_rad_s2` at `q_rad`, `qd_rad_s`,
+        gravity included: what the `hold` safe action commands through. Needed
+        only when the scenario's safe action is `hold` (a driver without it is
+        refused at start); it runs inside the loop."""
+        raise NotImplementedError
+
+    def set_brakes(self, engaged: bool) -> bool:
+        """Engages or releases the arm's own brakes, if it has any; returns whether
+        they hold the arm now. While they do, the runner writes zero torque
+        instead of its safe action and sets BRAKED. Default: no brakes."""
+        return False
 
 
 def monotonic_ns() -> int:
@@ -214,7 +228,19 @@ class Runner:
         self.last: JointState | None = None
         #: N, the arm's joints: every state says so, commands for another N are refused.
         self.n = s.joints
+        self.q = (0.0,) * self.n
         self.qd = (0.0,) * self.n
+        #: The pose the hold keeps (set when a safe action begins).
+        self.anchor: tuple | None = None
+        #: The arm's own brakes hold it.
+        self.braked = False
+        if s.safe_action not in ("zero-torque", "damping", "hold"):
+            raise DriverError(f"safe action {s.safe_action!r}: this kit knows zero-torque, damping and hold")
+        if s.safe_action == "hold" and type(arm).inverse_dynamics is Arm.inverse_dynamics:
+            raise DriverError(
+                "the scenario's safe action is hold: the arm must implement inverse_dynamics "
+                "(or choose safety.safe_action = \"damping\" or \"zero-torque\")"
+            )
         self.saturated = False
         self.last_fresh_ns = monotonic_ns()
 
@@ -224,17 +250,25 @@ class Runner:
         return bound(tau, self.s.torque_max_nm)
 
     def safe_torque(self) -> tuple:
-        """The watchdog's safe action: zero, or the damping brake −D q̇ clipped."""
+        """The safe action: zero, the damping brake −D q̇, or the hold — the
+        computed torque M(q)(ω²(q₀ − q) − 2ζω q̇) + h(q, q̇) toward the pose q₀
+        where the safe action began — clipped to the bound (zero if not finite)."""
         if self.s.safe_action == "zero-torque":
             return (0.0,) * self.n
-        d = self.s.damping_nm_s_rad
-        return self.bound([-d[i] * self.qd[i] for i in range(self.n)])
+        if self.s.safe_action == "damping":
+            d = self.s.damping_nm_s_rad
+            return self.bound([-d[i] * self.qd[i] for i in range(self.n)])
+        if self.anchor is None:
+            self.anchor = self.q
+        w, z = self.s.hold_frequency_rad_s, self.s.hold_damping_ratio
+        qdd = tuple(w * w * (self.anchor[i] - self.q[i]) - 2.0 * z * w * self.qd[i] for i in range(self.n))
+        return self.bound(self.arm.inverse_dynamics(self.q, self.qd, qdd))
 
     # -- messages ---------------------------------------------------------------
     def publish(self, k: int) -> None:
         """Reads the arm and publishes state k."""
         q, qd, t_ns = self.arm.read_state()
-        self.qd = qd
+        self.q, self.qd = q, qd
         msg = JointState()
         msg.layout_version = LAYOUT_VERSION
         msg.sequence = k
@@ -252,6 +286,8 @@ class Runner:
             flags |= SATURATED_COMMAND
         if self.watchdog.tripped:
             flags |= FAULT_WATCHDOG
+        if self.braked:
+            flags |= BRAKED
         if self.held is not None and not self.answers_last():
             flags |= STALE_COMMAND
         msg.status_flags = flags
@@ -336,10 +372,15 @@ class Runner:
         verdict = self.watchdog.check(latest, None if self.held is None else self.held.state_sequence)
         if verdict in (Watchdog.TRIPPED, Watchdog.SAFE):
             self.report.watchdog_periods += 1
-            tau = self.safe_torque()
+            if not self.braked:
+                self.braked = self.arm.set_brakes(True)
+            tau = (0.0,) * self.n if self.braked else self.safe_torque()
         else:
             if verdict == Watchdog.RECOVERED:
                 self.report.watchdog_recoveries += 1
+            if self.braked:
+                self.braked = self.arm.set_brakes(False)
+            self.anchor = None
             tau = (0.0,) * self.n if self.held is None else self.bound(tuple(self.held.tau_nm))
         self.arm.write_torque(tau)
         if verdict == Watchdog.TRIPPED:

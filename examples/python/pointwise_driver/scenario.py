@@ -71,9 +71,14 @@ class Scenario:
     steps: int
     torque_max_nm: tuple
     command_timeout_periods: int
-    #: `zero-torque` or `damping`.
+    #: `zero-torque`, `damping` or `hold` (gravity compensation and a damped
+    #: joint hold of the pose where the safe action began; needs
+    #: `Arm.inverse_dynamics`).
     safe_action: str
     damping_nm_s_rad: tuple
+    #: The hold's natural frequency (rad/s) and damping ratio.
+    hold_frequency_rad_s: float
+    hold_damping_ratio: float
     #: `on-fresh-input` or `explicit-reset`.
     recovery: str
     #: Initial joint angles: the inverse kinematics of the path's start.
@@ -119,6 +124,8 @@ class Scenario:
                 command_timeout_periods=int(safety["command_timeout_periods"]),
                 safe_action=safety["safe_action"],
                 damping_nm_s_rad=tuple(float(v) for v in safety["damping_nm_s_rad"]),
+                hold_frequency_rad_s=float(safety["hold_frequency_rad_s"]),
+                hold_damping_ratio=float(safety["hold_damping_ratio"]),
                 recovery=safety["recovery"],
                 q0_rad=tuple(float(v) for v in start["q_rad"]),
                 qd0_rad_s=tuple(float(v) for v in start["qd_rad_s"]),

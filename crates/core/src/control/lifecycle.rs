@@ -42,6 +42,52 @@ impl Lifecycle {
     }
 }
 
+/// The path's clock under the lifecycle, by state sequence numbers: the
+/// path pauses while the law does not command (inactive or stopped) and, on
+/// `activate`, resumes at the point where it was left: re-timed, not
+/// skipped ahead, so the law picks up from a desired point next to the
+/// held arm rather than from wherever the path would have got to meanwhile.
+/// A run that starts inactive starts its path at the activation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PathClock {
+    /// Plant periods (sequence numbers) spent paused so far.
+    paused_steps: u64,
+    /// The sequence at which the pause in progress began.
+    paused_at: Option<u64>,
+}
+
+impl PathClock {
+    /// A clock for a run whose lifecycle starts as `start` (sequence 0).
+    pub fn new(start: Lifecycle) -> Self {
+        Self {
+            paused_steps: 0,
+            paused_at: (!start.is_active()).then_some(0),
+        }
+    }
+
+    /// The path step the law runs at state `sequence`: the sequence less
+    /// the periods paused (frozen at its last value while paused).
+    pub fn path_step(&self, sequence: u64) -> u64 {
+        self.paused_at
+            .map_or(sequence, |at| at.min(sequence))
+            .saturating_sub(self.paused_steps)
+    }
+
+    /// The lifecycle became `after`, the last state received being
+    /// `last_sequence` (`None`: none yet).
+    pub fn lifecycle_changed(&mut self, after: Lifecycle, last_sequence: Option<u64>) {
+        let now = last_sequence.unwrap_or(0);
+        match (self.paused_at, after.is_active()) {
+            (None, false) => self.paused_at = Some(now),
+            (Some(at), true) => {
+                self.paused_steps += now.saturating_sub(at);
+                self.paused_at = None;
+            }
+            _ => {}
+        }
+    }
+}
+
 /// A lifecycle request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Transition {
@@ -75,6 +121,25 @@ impl std::error::Error for TransitionRefused {}
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_path_pauses_while_not_active_and_resumes_where_it_was_left() {
+        let mut clock = PathClock::new(Lifecycle::Active);
+        assert_eq!(clock.path_step(100), 100);
+        clock.lifecycle_changed(Lifecycle::Stopped, Some(100));
+        assert_eq!(clock.path_step(101), 100, "frozen while stopped");
+        assert_eq!(clock.path_step(900), 100);
+        // A deactivate while stopped changes nothing.
+        clock.lifecycle_changed(Lifecycle::Inactive, Some(500));
+        clock.lifecycle_changed(Lifecycle::Active, Some(1000));
+        assert_eq!(clock.path_step(1001), 101, "resumes at the next path step");
+        assert_eq!(clock.path_step(1500), 600);
+        // A run that starts inactive starts its path at the activation.
+        let mut late = PathClock::new(Lifecycle::Inactive);
+        assert_eq!(late.path_step(40), 0);
+        late.lifecycle_changed(Lifecycle::Active, Some(40));
+        assert_eq!(late.path_step(41), 1);
+    }
 
     #[test]
     fn a_stop_is_left_only_by_activate() {

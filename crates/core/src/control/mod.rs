@@ -2,6 +2,7 @@
 //! sample the path at t_k, run the law on the measured state, check the torque.
 
 pub mod arm;
+pub mod hold;
 pub mod lifecycle;
 pub mod safety;
 pub mod supervisor;

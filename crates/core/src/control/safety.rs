@@ -1,11 +1,10 @@
 //! The controller's input checks and safe action, pure and allocation-free: a
 //! joint state is fed to the law only if it is fresh, in sequence, finite and
-//! inside the joint limits; otherwise the safe action is commanded.
+//! inside the joint limits; otherwise the safe action ([`super::hold`]) is
+//! commanded.
 
-use crate::arm::{ArmTorqueLimits, BoundedArmTorque};
-use crate::law::{BoundedTorque, TorqueLimits};
-use crate::model::chain::JointVector;
-use crate::model::{Joint2, JointState2};
+use super::hold::HoldGains;
+use crate::model::JointState2;
 use crate::settings::{at_least_one, non_negative_each, positive_each, SettingsError};
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +17,21 @@ pub enum SafeAction {
     ZeroTorque,
     /// Damping brake tau = −D qd, clipped to the torque bound.
     Damping,
+    /// Gravity compensation and a damped joint-space hold of the pose at
+    /// which the safe action began ([`super::hold`]): an arm under gravity
+    /// stays where it was.
+    Hold,
+}
+
+impl SafeAction {
+    /// The name in TOML and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ZeroTorque => "zero-torque",
+            Self::Damping => "damping",
+            Self::Hold => "hold",
+        }
+    }
 }
 
 /// How a watchdog fault is left.
@@ -46,6 +60,10 @@ pub struct SafetyConfig {
     /// Damping of the damping brake per joint (N·m·s/rad).
     #[serde(deserialize_with = "crate::settings::exact::array")]
     pub damping_nm_s_rad: [f64; 2],
+    /// Natural frequency of the `hold` safe action (rad/s).
+    pub hold_frequency_rad_s: f64,
+    /// Damping ratio of the `hold` safe action (1 = critically damped).
+    pub hold_damping_ratio: f64,
     /// How a watchdog fault is left.
     pub recovery: FaultRecovery,
     /// Joint angle limits, lower and upper per joint (rad); a state outside is refused.
@@ -63,6 +81,8 @@ impl Default for SafetyConfig {
             state_timeout_periods: 3,
             safe_action: SafeAction::ZeroTorque,
             damping_nm_s_rad: [0.5, 0.2],
+            hold_frequency_rad_s: HoldGains::default().frequency_rad_s,
+            hold_damping_ratio: HoldGains::default().damping_ratio,
             recovery: FaultRecovery::OnFreshInput,
             joint_position_limits_rad: [
                 [-2.0 * std::f64::consts::PI, 2.0 * std::f64::consts::PI],
@@ -82,6 +102,7 @@ impl SafetyConfig {
         at_least_one("command_timeout_periods", self.command_timeout_periods)?;
         at_least_one("state_timeout_periods", self.state_timeout_periods)?;
         non_negative_each("damping_nm_s_rad", &self.damping_nm_s_rad)?;
+        self.hold_gains().validate()?;
         positive_each(
             "joint_velocity_limit_rad_s",
             &self.joint_velocity_limit_rad_s,
@@ -95,6 +116,14 @@ impl SafetyConfig {
             }
         }
         Ok(())
+    }
+
+    /// The gains of the `hold` safe action.
+    pub fn hold_gains(&self) -> HoldGains {
+        HoldGains {
+            frequency_rad_s: self.hold_frequency_rad_s,
+            damping_ratio: self.hold_damping_ratio,
+        }
     }
 }
 
@@ -299,45 +328,10 @@ impl StateLimits {
     }
 }
 
-/// The safe torque (N·m): zero, or the damping brake −D qd clipped to the bound
-/// (zero when the rate is unknown or not finite). Always finite and in bounds.
-pub fn safe_torque(
-    action: SafeAction,
-    qd: Option<&Joint2>,
-    damping_nm_s_rad: &[f64; 2],
-    limits: &TorqueLimits,
-) -> BoundedTorque {
-    match (action, qd) {
-        (SafeAction::Damping, Some(qd)) => {
-            let brake = Joint2::new(-damping_nm_s_rad[0] * qd[0], -damping_nm_s_rad[1] * qd[1]);
-            limits.bound(&brake).0
-        }
-        _ => BoundedTorque::ZERO,
-    }
-}
-
-/// The safe torque of an `N`-joint arm (N·m): zero, or the damping brake
-/// −D q̇ clipped to the bound (zero when the rate is unknown or not finite).
-/// Always finite and in bounds; for `N = 2` the same numbers as
-/// [`safe_torque`].
-pub fn safe_arm_torque<const N: usize>(
-    action: SafeAction,
-    qd_rad_s: Option<&[f64; N]>,
-    damping_nm_s_rad: &[f64; N],
-    limits: &ArmTorqueLimits<N>,
-) -> BoundedArmTorque<N> {
-    match (action, qd_rad_s) {
-        (SafeAction::Damping, Some(qd)) if qd.iter().all(|v| v.is_finite()) => {
-            let brake = JointVector::<N>::from_fn(|i, _| -damping_nm_s_rad[i] * qd[i]);
-            limits.bound(&brake).0
-        }
-        _ => BoundedArmTorque::zero(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::Joint2;
     use proptest::prelude::*;
 
     const MS: u64 = 1_000_000;
@@ -454,41 +448,13 @@ mod tests {
     }
 
     proptest! {
+        /// A state the limits admit is finite and under the rate limits.
         #[test]
-        fn safe_torque_is_bounded_and_finite(
-            w1 in prop_oneof![-1e6..1e6f64, Just(f64::NAN), Just(f64::INFINITY)],
-            w2 in -1e6..1e6f64, d1 in 0.0..100.0f64, d2 in 0.0..100.0f64,
-            t1 in 0.0..10.0f64, t2 in 0.0..10.0f64, damping in any::<bool>(),
-        ) {
-            let limits = TorqueLimits::new([t1, t2]).unwrap();
-            let action = if damping { SafeAction::Damping } else { SafeAction::ZeroTorque };
-            let tau = safe_torque(action, Some(&Joint2::new(w1, w2)), &[d1, d2], &limits);
-            prop_assert!(limits.contains(&tau.nm()));
-            if !damping {
-                prop_assert_eq!(tau, BoundedTorque::ZERO);
-            }
-            // The N-joint brake gives the same numbers for the SCARA.
-            let arm_limits = ArmTorqueLimits::new([t1, t2]).unwrap();
-            let arm = safe_arm_torque(action, Some(&[w1, w2]), &[d1, d2], &arm_limits);
-            prop_assert_eq!(arm.to_array(), tau.to_array());
-        }
-
-        #[test]
-        fn safe_arm_torque_of_seven_joints_is_bounded_and_finite(
+        fn admitted_rates_are_finite_and_inside_the_limits(
             qd in proptest::array::uniform7(prop_oneof![-1e6..1e6f64, Just(f64::NAN), Just(f64::NEG_INFINITY)]),
-            d in proptest::array::uniform7(0.0..100.0f64),
-            t in proptest::array::uniform7(0.0..90.0f64),
-            damping in any::<bool>(),
         ) {
-            let limits = ArmTorqueLimits::new(t).unwrap();
-            let action = if damping { SafeAction::Damping } else { SafeAction::ZeroTorque };
-            let tau = safe_arm_torque(action, Some(&qd), &d, &limits);
-            prop_assert!(limits.contains(&tau.nm()));
-            if !damping || qd.iter().any(|v| !v.is_finite()) {
-                prop_assert_eq!(tau, BoundedArmTorque::zero());
-            }
-            let limits2 = StateLimits::<7> { position_rad: [[-1.0, 1.0]; 7], velocity_rad_s: [1.0; 7] };
-            if limits2.check_joints(&[0.0; 7], &qd).is_ok() {
+            let limits = StateLimits::<7> { position_rad: [[-1.0, 1.0]; 7], velocity_rad_s: [1.0; 7] };
+            if limits.check_joints(&[0.0; 7], &qd).is_ok() {
                 prop_assert!(qd.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
             }
         }

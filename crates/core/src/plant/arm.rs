@@ -7,8 +7,13 @@
 //! On the SCARA chain ([`scara_chain`](crate::model::scara_chain)) with the
 //! same effects it integrates the same sequence of steps as `Plant` and
 //! reproduces it to about 1e-12 (the chain's recursive dynamics round
-//! differently from the closed form; `tests` below checks it). Joint
-//! position limits are not enforced, as `Plant` does not enforce them.
+//! differently from the closed form; `tests` below checks it).
+//!
+//! End stops ([`ArmPlant::with_end_stops`], the URDF's position limits in a
+//! scenario's plant): a joint that reaches a stop is clamped to it and its
+//! rate into the stop set to zero after every RK4 step, an inelastic stop
+//! (the rate away from it is kept), so no torque or fault can drive a joint
+//! through its limits. Without them (the SCARA's `Plant`) joints are free.
 
 use crate::arm::{ArmState, BoundedArmTorque};
 use crate::model::chain::{JointVector, SerialChain};
@@ -100,6 +105,10 @@ impl<const N: usize> ArmPlantOptions<N> {
 pub struct ArmPlant<const N: usize> {
     chain: SerialChain<N>,
     options: ArmPlantOptions<N>,
+    /// Lower and upper end stop per joint (rad, m); infinite: none.
+    end_stops: [[f64; 2]; N],
+    /// Some joint sat on an end stop during the last control period.
+    at_end_stop: bool,
     state: ArmState<N>,
     periods: u64,
     rng: SplitMix64,
@@ -111,10 +120,25 @@ impl<const N: usize> ArmPlant<N> {
         Self {
             chain,
             options,
+            end_stops: [[f64::NEG_INFINITY, f64::INFINITY]; N],
+            at_end_stop: false,
             state: initial,
             periods: 0,
             rng: SplitMix64::new(options.effects.noise_seed),
         }
+    }
+
+    /// The same plant with end stops at `[lower, upper]` per joint (rad,
+    /// m; an infinite bound is no stop): see the module's documentation.
+    pub fn with_end_stops(mut self, end_stops: [[f64; 2]; N]) -> Self {
+        self.end_stops = end_stops;
+        self
+    }
+
+    /// True when some joint sat on an end stop during the last control
+    /// period (a driver reports it as `JOINT_LIMIT`).
+    pub fn at_end_stop(&self) -> bool {
+        self.at_end_stop
     }
 
     /// The true chain the plant integrates.
@@ -168,10 +192,30 @@ impl<const N: usize> ArmPlant<N> {
     pub fn step(&mut self, command: &BoundedArmTorque<N>) {
         let tau = command.nm();
         let dt = self.options.step_s;
+        self.at_end_stop = false;
         for _ in 0..self.options.substeps {
             self.state = self.rk4(&self.state, &tau, dt);
+            self.stop_at_the_ends();
         }
         self.periods += 1;
+    }
+
+    /// The inelastic end stops: a joint past one is put on it, its rate
+    /// into it zeroed.
+    fn stop_at_the_ends(&mut self) {
+        for i in 0..N {
+            let [lo, hi] = self.end_stops[i];
+            let (q, qd) = (&mut self.state.q[i], &mut self.state.qd[i]);
+            if *q < lo {
+                *q = lo;
+                *qd = qd.max(0.0);
+                self.at_end_stop = true;
+            } else if *q > hi {
+                *q = hi;
+                *qd = qd.min(0.0);
+                self.at_end_stop = true;
+            }
+        }
     }
 
     /// The state's rate under `tau` with friction. A state whose mass matrix
@@ -297,6 +341,49 @@ mod tests {
         // Settles hanging down (q1 ≈ −π/2), every rate near zero.
         let s = damped.true_state();
         assert!((s.q[0] + std::f64::consts::FRAC_PI_2).abs() < 0.3, "{s:?}");
+    }
+
+    #[test]
+    fn an_end_stop_holds_a_falling_joint_at_its_limit() {
+        let base = scara_chain(&ScaraParams::PAPER).unwrap();
+        let chain = SerialChain::new(
+            *base.joints(),
+            *base.links(),
+            nalgebra::Isometry3::translation(ScaraParams::PAPER.l2_m, 0.0, 0.0),
+            nalgebra::Vector3::new(0.0, -9.81, 0.0),
+        )
+        .unwrap();
+        let options = ArmPlantOptions {
+            step_s: 1e-4,
+            substeps: 10,
+            effects: ArmPlantEffects::default(),
+        };
+        let rest = ArmState {
+            q: JointVector::<2>::zeros(),
+            qd: JointVector::<2>::zeros(),
+        };
+        // Joint 1 may only swing down to -0.5 rad; joint 2 is free.
+        let inf = f64::INFINITY;
+        let mut arm =
+            ArmPlant::new(chain, options, rest).with_end_stops([[-0.5, 0.5], [-inf, inf]]);
+        let mut stopped = false;
+        for _ in 0..2000 {
+            arm.step(&BoundedArmTorque::zero());
+            let s = arm.true_state();
+            assert!(s.q[0] >= -0.5 && s.q[0] <= 0.5, "{s:?}");
+            stopped |= arm.at_end_stop();
+        }
+        assert!(stopped, "the pendulum reached its stop");
+        assert_eq!(arm.true_state().q[0], -0.5, "resting on the stop");
+        // Without stops the same arm swings through.
+        let mut free = ArmPlant::new(chain, options, rest);
+        let lowest = (0..2000)
+            .map(|_| {
+                free.step(&BoundedArmTorque::zero());
+                free.true_state().q[0]
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(lowest < -1.0 && !free.at_end_stop(), "{lowest}");
     }
 
     #[test]

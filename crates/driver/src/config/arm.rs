@@ -17,6 +17,7 @@ use crate::urdf::{load_arm, Arm, STANDARD_GRAVITY_M_S2};
 use nalgebra::{UnitQuaternion, Vector3};
 use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
 use pointwise_core::control::arm::{tip_orientation, MAX_JOINT_SEGMENTS};
+use pointwise_core::control::hold::SafeResponse;
 use pointwise_core::control::{
     ArmController, ArmLawChoice, ArmLawKind, ArmPath, ArmTaskKind, Joints, SupportedJoints,
     MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
@@ -117,12 +118,17 @@ pub struct ArmSafetyConfig {
     /// Controller: a joint state older than this many control periods is
     /// stale and never fed to the law.
     pub state_timeout_periods: u32,
-    /// Safe action of both daemons.
-    pub safe_action: SafeAction,
+    /// Safe action of both daemons. Default: `hold` when gravity loads a
+    /// joint of the arm ([`Arm::gravity_loads_a_joint`]), else `zero-torque`.
+    pub safe_action: Option<SafeAction>,
     /// How a fault is left.
     pub recovery: FaultRecovery,
     /// Damping of the damping brake (N·m·s/rad, N·s/m), one value or one per joint.
     pub damping_nm_s_rad: PerAxis,
+    /// Natural frequency of the `hold` safe action (rad/s).
+    pub hold_frequency_rad_s: f64,
+    /// Damping ratio of the `hold` safe action (1 = critically damped).
+    pub hold_damping_ratio: f64,
     /// Lower and upper position per joint (rad, m); a state outside is
     /// refused. Default: the URDF's position limits (none for a joint
     /// without them).
@@ -138,9 +144,11 @@ impl Default for ArmSafetyConfig {
         Self {
             command_timeout_periods: scara.command_timeout_periods,
             state_timeout_periods: scara.state_timeout_periods,
-            safe_action: scara.safe_action,
+            safe_action: None,
             recovery: scara.recovery,
             damping_nm_s_rad: PerAxis::Same(0.5),
+            hold_frequency_rad_s: scara.hold_frequency_rad_s,
+            hold_damping_ratio: scara.hold_damping_ratio,
             joint_position_limits_rad: None,
             joint_velocity_limit_rad_s: None,
         }
@@ -167,6 +175,22 @@ impl ArmSafety {
         std::array::from_fn(|i| self.damping_nm_s_rad[i])
     }
 
+    /// The safe action of `N` joints on `model` (the arm's dynamics, for
+    /// the hold) under `limits`.
+    pub fn response<const N: usize>(
+        &self,
+        model: SerialChain<N>,
+        limits: ArmTorqueLimits<N>,
+    ) -> SafeResponse<N> {
+        SafeResponse::new(
+            self.common.safe_action,
+            self.damping::<N>(),
+            self.common.hold_gains(),
+            model,
+            limits,
+        )
+    }
+
     /// The state limits as arrays of `N` (N = the arm's joint count).
     pub fn state_limits<const N: usize>(&self) -> pointwise_core::control::safety::StateLimits<N> {
         pointwise_core::control::safety::StateLimits {
@@ -178,8 +202,13 @@ impl ArmSafety {
 
 impl ArmSafetyConfig {
     /// Checks every value (naming its field) and resolves the per-joint
-    /// values for `arm`, the URDF's limits where none are given.
-    pub fn resolve(&self, arm: &Arm) -> Result<ArmSafety, SettingsError> {
+    /// values for `arm` in `gravity_m_s2`, the URDF's limits where none are
+    /// given and the safe action by the gravity load where none is named.
+    pub fn resolve(
+        &self,
+        arm: &Arm,
+        gravity_m_s2: &Vector3<f64>,
+    ) -> Result<ArmSafety, SettingsError> {
         let n = arm.joints.len();
         for (field, v) in [
             ("command_timeout_periods", self.command_timeout_periods),
@@ -240,13 +269,23 @@ impl ArmSafetyConfig {
                 ));
             }
         }
+        let safe_action = self
+            .safe_action
+            .unwrap_or(if arm.gravity_loads_a_joint(gravity_m_s2) {
+                SafeAction::Hold
+            } else {
+                SafeAction::ZeroTorque
+            });
         let common = SafetyConfig {
             command_timeout_periods: self.command_timeout_periods,
             state_timeout_periods: self.state_timeout_periods,
-            safe_action: self.safe_action,
+            safe_action,
             recovery: self.recovery,
+            hold_frequency_rad_s: self.hold_frequency_rad_s,
+            hold_damping_ratio: self.hold_damping_ratio,
             ..SafetyConfig::default()
         };
+        common.hold_gains().validate()?;
         Ok(ArmSafety {
             common,
             damping_nm_s_rad: damping,
@@ -762,7 +801,7 @@ impl ArmScenario {
             .map_err(|e| e.within("realtime"))?;
         let safety = config
             .safety
-            .resolve(&arm)
+            .resolve(&arm, &Vector3::from(config.robot.gravity_m_s2))
             .map_err(|e| e.within("safety"))?;
         let start_q = start.q_rad.clone();
         let mut scenario = Self {
@@ -1043,11 +1082,22 @@ impl ArmScenario {
             },
         };
         options.validate().map_err(|e| e.within("plant"))?;
-        Ok(ArmPlant::new(
-            self.true_chain::<N>()?,
-            options,
-            self.initial_state::<N>()?,
-        ))
+        Ok(
+            ArmPlant::new(self.true_chain::<N>()?, options, self.initial_state::<N>()?)
+                .with_end_stops(self.end_stops_rad::<N>()),
+        )
+    }
+
+    /// The arm's end stops per joint (rad, m): the URDF's position limits,
+    /// none (infinite) for a joint without them. The simulated plant stops
+    /// its joints there; the safety layer's position limits may be tighter.
+    pub fn end_stops_rad<const N: usize>(&self) -> [[f64; 2]; N] {
+        std::array::from_fn(|i| {
+            self.arm.joints[i]
+                .limits
+                .position
+                .map_or([f64::NEG_INFINITY, f64::INFINITY], |(lo, hi)| [lo, hi])
+        })
     }
 
     /// The same scenario with another law kind and model mass scale (for a

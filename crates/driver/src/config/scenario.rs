@@ -1,9 +1,13 @@
 //! A validated configuration turned into the parts a run needs.
 
 use super::{Config, PathConfig, StartMotion};
+use pointwise_core::arm::ArmTorqueLimits;
+use pointwise_core::control::hold::SafeResponse;
 use pointwise_core::control::Controller;
 use pointwise_core::law::{AnyLaw, TorqueLimits};
-use pointwise_core::model::{Elbow, Joint2, JointState2, Scara, ScaraParams, Task2};
+use pointwise_core::model::{
+    scara_chain, Elbow, Joint2, JointState2, Scara, ScaraParams, SerialChain, Task2,
+};
 use pointwise_core::path::{AnyPath, Circle, Path, QuinticLine};
 use pointwise_core::plant::{Plant, PlantOptions};
 use pointwise_core::settings::{positive, SettingsError};
@@ -170,6 +174,35 @@ impl Scenario {
             &self.limits,
             self.control_period_s,
         ))
+    }
+
+    /// The torque bound as the arm torque type (the same numbers).
+    pub fn arm_limits(&self) -> ArmTorqueLimits<2> {
+        ArmTorqueLimits::new(self.limits.max_nm().into())
+            .expect("a validated scenario's torque limits are finite and >= 0")
+    }
+
+    /// The true arm as a chain (vertical axes: no gravity load).
+    pub fn true_chain(&self) -> SerialChain<2> {
+        scara_chain(self.true_model.params()).expect("a validated SCARA is a valid chain")
+    }
+
+    /// The controller's model as a chain.
+    pub fn controller_chain(&self) -> SerialChain<2> {
+        scara_chain(self.controller_model.params()).expect("a validated SCARA is a valid chain")
+    }
+
+    /// The scenario's safe action on `model` (the arm's dynamics, for the
+    /// hold) under the scenario's torque bound.
+    pub fn safe_response(&self, model: SerialChain<2>) -> SafeResponse<2> {
+        let safety = &self.config.safety;
+        SafeResponse::new(
+            safety.safe_action,
+            safety.damping_nm_s_rad,
+            safety.hold_gains(),
+            model,
+            self.arm_limits(),
+        )
     }
 
     /// A fresh plant at the initial state.

@@ -62,6 +62,9 @@ pub mod status {
     /// commanded: inactive, or stopped by an operator through its control
     /// service (latched until activated).
     pub const HELD: u32 = 1 << 6;
+    /// The arm's own brakes hold it: the driver engaged them for its safe
+    /// action (watchdog or lifecycle) and writes zero torque meanwhile.
+    pub const BRAKED: u32 = 1 << 7;
     /// All bits that denote a fault (as opposed to informational bits).
     pub const FAULT_MASK: u32 = FAULT_WATCHDOG | FAULT_SENSOR;
 }
