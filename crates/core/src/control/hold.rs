@@ -107,11 +107,8 @@ impl<const N: usize> SafeResponse<N> {
         limits: ArmTorqueLimits<N>,
     ) -> Self {
         Self {
-            action,
-            damping_nm_s_rad,
-            gains,
-            limits,
-            ..self
+            anchor_rad: self.anchor_rad,
+            ..Self::new(action, damping_nm_s_rad, gains, self.model, limits)
         }
     }
 
@@ -170,23 +167,9 @@ impl<const N: usize> SafeResponse<N> {
 mod tests {
     use super::*;
     use crate::arm::ArmState;
-    use crate::model::{scara_chain, ScaraParams};
-    use crate::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
-    use nalgebra::{Isometry3, Vector3};
+    use crate::plant::arm::tests::{pendulum, pendulum_options};
+    use crate::plant::ArmPlant;
     use proptest::prelude::*;
-
-    /// The SCARA's links swinging in a vertical plane: a double pendulum
-    /// that gravity loads on both joints.
-    fn pendulum() -> SerialChain<2> {
-        let base = scara_chain(&ScaraParams::PAPER).unwrap();
-        SerialChain::new(
-            *base.joints(),
-            *base.links(),
-            Isometry3::translation(ScaraParams::PAPER.l2_m, 0.0, 0.0),
-            Vector3::new(0.0, -9.81, 0.0),
-        )
-        .unwrap()
-    }
 
     fn response(action: SafeAction, max_nm: [f64; 2]) -> SafeResponse<2> {
         SafeResponse::new(
@@ -199,19 +182,11 @@ mod tests {
     }
 
     fn plant(q: [f64; 2], qd: [f64; 2]) -> ArmPlant<2> {
-        let options = ArmPlantOptions {
-            step_s: 1e-4,
-            substeps: 10,
-            effects: ArmPlantEffects::default(),
+        let initial = ArmState {
+            q: q.into(),
+            qd: qd.into(),
         };
-        ArmPlant::new(
-            pendulum(),
-            options,
-            ArmState {
-                q: q.into(),
-                qd: qd.into(),
-            },
-        )
+        ArmPlant::new(pendulum(), pendulum_options(), initial)
     }
 
     #[test]

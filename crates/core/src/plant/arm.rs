@@ -247,12 +247,41 @@ impl<const N: usize> ArmPlant<N> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::arm::ArmTorqueLimits;
     use crate::law::TorqueLimits;
     use crate::model::{scara_chain, Joint2, JointState2, Scara, ScaraParams};
     use crate::plant::{Plant, PlantEffects, PlantOptions};
+
+    /// A double pendulum: the SCARA chain with gravity in its plane (−y),
+    /// which loads both joints.
+    pub(crate) fn pendulum() -> SerialChain<2> {
+        let base = scara_chain(&ScaraParams::PAPER).unwrap();
+        SerialChain::new(
+            *base.joints(),
+            *base.links(),
+            nalgebra::Isometry3::translation(ScaraParams::PAPER.l2_m, 0.0, 0.0),
+            nalgebra::Vector3::new(0.0, -9.81, 0.0),
+        )
+        .unwrap()
+    }
+
+    /// RK4 at 0.1 ms, ten steps per 1 ms period, no effects.
+    pub(crate) fn pendulum_options() -> ArmPlantOptions<2> {
+        ArmPlantOptions {
+            step_s: 1e-4,
+            substeps: 10,
+            effects: ArmPlantEffects::default(),
+        }
+    }
+
+    fn at_rest() -> ArmState<2> {
+        ArmState {
+            q: JointVector::<2>::zeros(),
+            qd: JointVector::<2>::zeros(),
+        }
+    }
 
     fn scara_pair(effects: PlantEffects) -> (Plant, ArmPlant<2>) {
         let start = JointState2 {
@@ -311,24 +340,7 @@ mod tests {
 
     #[test]
     fn gravity_pulls_an_unpowered_arm_down_and_friction_dissipates() {
-        // A pendulum: the SCARA chain with gravity in its plane.
-        let base = scara_chain(&ScaraParams::PAPER).unwrap();
-        let chain = SerialChain::new(
-            *base.joints(),
-            *base.links(),
-            nalgebra::Isometry3::translation(ScaraParams::PAPER.l2_m, 0.0, 0.0),
-            nalgebra::Vector3::new(0.0, -9.81, 0.0),
-        )
-        .unwrap();
-        let options = ArmPlantOptions {
-            step_s: 1e-4,
-            substeps: 10,
-            effects: ArmPlantEffects::default(),
-        };
-        let rest = ArmState {
-            q: JointVector::<2>::zeros(),
-            qd: JointVector::<2>::zeros(),
-        };
+        let (chain, options, rest) = (pendulum(), pendulum_options(), at_rest());
         let mut free = ArmPlant::new(chain, options, rest);
         free.step(&BoundedArmTorque::zero());
         assert!(free.true_state().qd[0] < 0.0, "falls toward −y");
@@ -345,36 +357,26 @@ mod tests {
 
     #[test]
     fn an_end_stop_holds_a_falling_joint_at_its_limit() {
-        let base = scara_chain(&ScaraParams::PAPER).unwrap();
-        let chain = SerialChain::new(
-            *base.joints(),
-            *base.links(),
-            nalgebra::Isometry3::translation(ScaraParams::PAPER.l2_m, 0.0, 0.0),
-            nalgebra::Vector3::new(0.0, -9.81, 0.0),
-        )
-        .unwrap();
-        let options = ArmPlantOptions {
-            step_s: 1e-4,
-            substeps: 10,
-            effects: ArmPlantEffects::default(),
-        };
-        let rest = ArmState {
-            q: JointVector::<2>::zeros(),
-            qd: JointVector::<2>::zeros(),
-        };
-        // Joint 1 may only swing down to -0.5 rad; joint 2 is free.
+        let (chain, options, rest) = (pendulum(), pendulum_options(), at_rest());
+        // Joint 1 may only swing down to -0.5 rad; joint 2 is free (and
+        // damped, so that the arm comes to rest).
         let inf = f64::INFINITY;
-        let mut arm =
-            ArmPlant::new(chain, options, rest).with_end_stops([[-0.5, 0.5], [-inf, inf]]);
+        let mut damped = options;
+        damped.effects.viscous_friction_nm_s_rad = [0.0, 0.5];
+        let mut arm = ArmPlant::new(chain, damped, rest).with_end_stops([[-0.5, 0.5], [-inf, inf]]);
         let mut stopped = false;
-        for _ in 0..2000 {
+        for _ in 0..5000 {
             arm.step(&BoundedArmTorque::zero());
             let s = arm.true_state();
             assert!(s.q[0] >= -0.5 && s.q[0] <= 0.5, "{s:?}");
             stopped |= arm.at_end_stop();
         }
         assert!(stopped, "the pendulum reached its stop");
-        assert_eq!(arm.true_state().q[0], -0.5, "resting on the stop");
+        let s = arm.true_state();
+        assert!(
+            s.q[0] == -0.5 && s.qd.amax() < 1e-3,
+            "resting on the stop: {s:?}"
+        );
         // Without stops the same arm swings through.
         let mut free = ArmPlant::new(chain, options, rest);
         let lowest = (0..2000)

@@ -6,7 +6,7 @@
 //! Used in-process by the offline simulator and wrapped by the `plant-sim` daemon,
 //! so both integrate the same floating-point sequence.
 
-mod arm;
+pub(crate) mod arm;
 
 pub use arm::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 
