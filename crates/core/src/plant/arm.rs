@@ -10,13 +10,13 @@
 //! differently from the closed form; `tests` below checks it).
 //!
 //! End stops ([`ArmPlant::with_end_stops`], the URDF's position limits in a
-//! scenario's plant): a joint that reaches a stop is clamped to it and its
-//! rate into the stop set to zero after every RK4 step, an inelastic stop
+//! scenario's plant): after every RK4 step a joint past a stop is put on it
+//! and its rate into the stop removed by an inelastic impulse on that joint
 //! (the rate away from it is kept), so no torque or fault can drive a joint
 //! through its limits. Without them (the SCARA's `Plant`) joints are free.
 
 use crate::arm::{ArmState, BoundedArmTorque};
-use crate::model::chain::{JointVector, SerialChain};
+use crate::model::chain::{JointMatrix, JointVector, SerialChain};
 use crate::rng::SplitMix64;
 use crate::settings::{non_negative_each, positive, SettingsError};
 
@@ -200,21 +200,39 @@ impl<const N: usize> ArmPlant<N> {
         self.periods += 1;
     }
 
-    /// The inelastic end stops: a joint past one is put on it, its rate
-    /// into it zeroed.
+    /// The inelastic end stops: a joint past one is put on it, and a rate
+    /// into it is removed by an impulse on that joint alone, Δq̇ = −M⁻¹ eᵢ
+    /// q̇ᵢ / (M⁻¹)ᵢᵢ: the arm's other joints feel the blow as a real arm's
+    /// would, and kinetic energy only ever drops (zeroing q̇ᵢ alone could
+    /// add energy through the coupling of the mass matrix).
     fn stop_at_the_ends(&mut self) {
+        let mut inverse_mass = None;
         for i in 0..N {
             let [lo, hi] = self.end_stops[i];
-            let (q, qd) = (&mut self.state.q[i], &mut self.state.qd[i]);
-            if *q < lo {
-                *q = lo;
-                *qd = qd.max(0.0);
-                self.at_end_stop = true;
-            } else if *q > hi {
-                *q = hi;
-                *qd = qd.min(0.0);
-                self.at_end_stop = true;
+            let q = self.state.q[i];
+            let into_stop = if q < lo {
+                self.state.q[i] = lo;
+                self.state.qd[i] < 0.0
+            } else if q > hi {
+                self.state.q[i] = hi;
+                self.state.qd[i] > 0.0
+            } else {
+                continue;
+            };
+            self.at_end_stop = true;
+            if !into_stop {
+                continue;
             }
+            let m_inv = inverse_mass.get_or_insert_with(|| {
+                self.chain
+                    .mass_matrix(&self.state.q)
+                    .try_inverse()
+                    .unwrap_or_else(JointMatrix::<N>::identity)
+            });
+            let column = m_inv.column(i) * (self.state.qd[i] / m_inv[(i, i)]);
+            self.state.qd -= column;
+            // Exactly at rest against the stop, whatever the rounding.
+            self.state.qd[i] = 0.0;
         }
     }
 
@@ -373,8 +391,10 @@ pub(crate) mod tests {
         }
         assert!(stopped, "the pendulum reached its stop");
         let s = arm.true_state();
+        // On the stop, link 2 hanging straight down, nearly at rest.
+        let hanging = (s.q[0] + s.q[1] + std::f64::consts::FRAC_PI_2).abs();
         assert!(
-            s.q[0] == -0.5 && s.qd.amax() < 1e-3,
+            s.q[0] == -0.5 && s.qd[0] == 0.0 && s.qd.amax() < 1e-2 && hanging < 1e-2,
             "resting on the stop: {s:?}"
         );
         // Without stops the same arm swings through.
