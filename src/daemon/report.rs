@@ -34,7 +34,8 @@ pub struct ControllerReport {
     pub safe_commands: u64,
     /// Telemetry records that could not be published.
     pub telemetry_errors: u64,
-    /// Joint states dropped for a foreign message layout version.
+    /// Joint states refused by the message checks: a foreign layout
+    /// version, another joint count, or a non-zero entry past the count.
     #[serde(default)]
     pub refused_messages: u64,
     /// Sequence of the last state answered.

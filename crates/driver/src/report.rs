@@ -56,7 +56,8 @@ pub struct PlantReport {
     /// Commands dropped because they answer a state this plant never published
     /// (e.g. queued for a previous plant instance).
     pub unmatched_commands: u64,
-    /// Torque commands dropped for a foreign message layout version.
+    /// Torque commands refused by the message checks: a foreign layout
+    /// version, another joint count, or a non-zero entry past the count.
     pub refused_messages: u64,
     /// Times the command watchdog fired (no fresh command for
     /// `safety.command_timeout_periods` periods).

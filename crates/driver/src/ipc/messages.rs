@@ -7,11 +7,13 @@
 //! of silently breaking a peer written in another language.
 //!
 //! Each struct carries an explicit, stable iceoryx2 type name that contains the
-//! layout version (`pointwise_<Type>_v<LAYOUT_VERSION>`). iceoryx2 refuses to
-//! connect ports whose type name, size or alignment differ, so a peer built
-//! with another layout normally cannot even open the service. The
-//! `layout_version` field is the second line of defence: receivers refuse
-//! messages whose version differs (see [`Message::check_layout`]).
+//! layout version (`pointwise_<Type>_v<LAYOUT_VERSION>`). iceoryx2 0.10 opens
+//! an existing service only for the same payload type name and size and an
+//! alignment no larger than the service's, so a peer built with another
+//! layout normally cannot even open the service. The `layout_version` field
+//! is the second line of defence: receivers refuse messages whose version
+//! differs (see [`Message::check_layout`]); the control service answers such
+//! a request with [`outcome::UNSUPPORTED_LAYOUT`].
 //!
 //! When the layout changes: bump [`LAYOUT_VERSION`], rename the `type_name`
 //! attributes to the new version and update the size/offset assertions.
@@ -171,6 +173,11 @@ pub mod outcome {
     pub const DONE: u32 = 0;
     /// Refused; `text` says why and nothing changed.
     pub const REFUSED: u32 = 1;
+    /// The request's `layout_version` is not this server's: nothing was
+    /// done, and the response's `layout_version` is the version the server
+    /// speaks (`text` says both). `layout_version` and `outcome` keep their
+    /// offsets (0 and 4) in every layout version.
+    pub const UNSUPPORTED_LAYOUT: u32 = 2;
 }
 
 /// Codes of [`ControlResponse::lifecycle`].
@@ -244,8 +251,8 @@ impl std::error::Error for LayoutMismatch {}
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ShapeMismatch {
     /// `joint_count` differs from the arm the receiver was configured for
-    /// (`expected`), or exceeds [`MAX_JOINTS`] (a receiver without an arm,
-    /// `expected == None`, refuses only that).
+    /// (`expected`), or is 0 or exceeds [`MAX_JOINTS`] (a receiver without
+    /// an arm, `expected == None`, refuses only that).
     JointCount {
         /// iceoryx2 type name of the refused message.
         message: &'static str,
@@ -283,7 +290,7 @@ impl fmt::Display for ShapeMismatch {
                 found,
                 expected: None,
                 ..
-            } => write!(f, "message for {found} joints, at most {MAX_JOINTS}"),
+            } => write!(f, "message for {found} joints, an arm has 1 to {MAX_JOINTS}"),
             Self::TaskDimension { found } => write!(
                 f,
                 "telemetry of task dimension {found}, at most {MAX_TASK_DIMENSION}"
@@ -420,7 +427,7 @@ fn check_joint_arrays(
         Some(expected) => found == expected,
         None => true,
     };
-    if !fits || found as usize > MAX_JOINTS {
+    if !fits || found == 0 || found as usize > MAX_JOINTS {
         return Err(ShapeMismatch::JointCount {
             message,
             found,
@@ -465,7 +472,8 @@ pub struct JointState {
     pub publish_time_ns: u64,
     /// Joints of the arm, 1..=[`MAX_JOINTS`] (count).
     pub joint_count: u32,
-    /// Reserved, 0.
+    /// Reserved: senders write 0, receivers ignore it (a layout that gives
+    /// it a meaning bumps [`LAYOUT_VERSION`]).
     pub reserved: u32,
     /// Joint positions q1..qN (rad, m for a prismatic joint); 0.0 past `joint_count`.
     pub q_rad: [f64; MAX_JOINTS],
@@ -558,7 +566,8 @@ pub struct TorqueCommand {
     pub publish_time_ns: u64,
     /// Joints of the arm, 1..=[`MAX_JOINTS`] (count).
     pub joint_count: u32,
-    /// Reserved, 0.
+    /// Reserved: senders write 0, receivers ignore it (a layout that gives
+    /// it a meaning bumps [`LAYOUT_VERSION`]).
     pub reserved: u32,
     /// Joint torques τ1..τN (N·m, N for a prismatic joint); 0.0 past `joint_count`.
     pub tau_nm: [f64; MAX_JOINTS],

@@ -22,7 +22,7 @@ pub mod topics;
 
 pub use control::{
     control_settings, list_robots, AttachedNode, ControlClient, ControlError, ControlServer,
-    ControlSettings, ReceivedRequest, RobotOnMachine,
+    ControlSettings, ReceivedRequest, RobotOnMachine, unsupported_layout,
 };
 pub use endpoint::{
     ControllerPorts, Endpoint, Observer, PlantPorts, StateObserver, TelemetrySubscriber,

@@ -34,7 +34,7 @@ use super::setup::{create_node, pinned_config, retry_while_in_creation};
 use super::topics::{IpcNode, IpcService, ServiceNames, MAX_NODES};
 use crate::ipc::error::SetupError;
 use crate::ipc::messages::{
-    monotonic_ns, ControlRequest, ControlResponse, LayoutMismatch, Message,
+    monotonic_ns, write_text, ControlRequest, ControlResponse, LayoutMismatch, Message,
 };
 
 /// Settings of the request-response control service (see [`control_settings`]).
@@ -198,16 +198,22 @@ impl ControlServer {
     }
 
     /// The next request, without blocking; `None` when none is waiting. A
-    /// request of a foreign layout version is answered by dropping it (the
-    /// client times out) and counted.
+    /// request of a foreign layout version is answered here, with
+    /// [`unsupported_layout`] (outcome
+    /// [`UNSUPPORTED_LAYOUT`](crate::ipc::outcome::UNSUPPORTED_LAYOUT)), and
+    /// counted; the caller never sees it.
     pub fn receive(&mut self) -> Result<Option<ReceivedRequest>, String> {
         loop {
             let Some(active) = self.server.receive().map_err(|e| e.to_string())? else {
                 return Ok(None);
             };
             let request = *active.payload();
-            if request.check_layout().is_err() {
+            if let Err(mismatch) = request.check_layout() {
                 self.refused += 1;
+                let received = ReceivedRequest { request, active };
+                if let Err(e) = self.respond(received, &unsupported_layout(&mismatch)) {
+                    tracing::warn!(error = %e, "cannot refuse a request of another layout");
+                }
                 continue;
             }
             return Ok(Some(ReceivedRequest { request, active }));
@@ -226,7 +232,8 @@ impl ControlServer {
         received.active.send_copy(r).map_err(|e| e.to_string())
     }
 
-    /// Requests dropped for a foreign layout version.
+    /// Requests of a foreign layout version (answered with
+    /// [`unsupported_layout`]).
     pub fn refused_requests(&self) -> u64 {
         self.refused
     }
@@ -304,6 +311,24 @@ impl ControlServer {
     }
 }
 
+/// The answer to a request of another layout version: outcome
+/// [`UNSUPPORTED_LAYOUT`](crate::ipc::outcome::UNSUPPORTED_LAYOUT), this
+/// server's `layout_version`, its process id, and `text` naming both
+/// versions; every other field keeps its default (it describes nothing).
+pub fn unsupported_layout(mismatch: &LayoutMismatch) -> ControlResponse {
+    let mut r = ControlResponse {
+        outcome: crate::ipc::outcome::UNSUPPORTED_LAYOUT,
+        server_pid: std::process::id(),
+        ..ControlResponse::default()
+    };
+    let text = format!(
+        "unsupported layout version {}: this server speaks {}",
+        mismatch.found, mismatch.expected
+    );
+    r.text_len = write_text(&mut r.text, &text) as u32;
+    r
+}
+
 /// Why a request to a robot's controller got no answer.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControlError {
@@ -330,6 +355,16 @@ pub enum ControlError {
     },
     /// The response speaks another layout version.
     Layout(LayoutMismatch),
+    /// The server answered that it does not speak the request's layout
+    /// version.
+    UnsupportedLayout {
+        /// The service.
+        service: String,
+        /// The server's own layout version (the response's `layout_version`).
+        server: u32,
+        /// The request's.
+        request: u32,
+    },
 }
 
 impl std::fmt::Display for ControlError {
@@ -346,6 +381,14 @@ impl std::fmt::Display for ControlError {
                 waited.as_secs_f64()
             ),
             Self::Layout(m) => write!(f, "controller's response: {m}"),
+            Self::UnsupportedLayout {
+                service,
+                server,
+                request,
+            } => write!(
+                f,
+                "{service} speaks layout version {server}, not the request's {request}"
+            ),
         }
     }
 }
@@ -420,6 +463,13 @@ impl ControlClient {
         loop {
             if let Some(response) = pending.receive().map_err(|e| transport(e.to_string()))? {
                 let r = *response.payload();
+                if r.outcome == crate::ipc::outcome::UNSUPPORTED_LAYOUT {
+                    return Err(ControlError::UnsupportedLayout {
+                        service: self.service.clone(),
+                        server: r.layout_version,
+                        request: request.layout_version,
+                    });
+                }
                 r.check_layout().map_err(ControlError::Layout)?;
                 if r.request_sequence == request.sequence {
                     return Ok(r);

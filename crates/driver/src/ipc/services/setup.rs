@@ -2,8 +2,9 @@
 //! retry while a peer is creating the same service, and the cleanup of nodes
 //! whose process died.
 //!
-//! A peer with another message layout cannot open a service (iceoryx2
-//! compares type name, size and alignment), and after opening the settings
+//! A peer with another message layout cannot open a service (iceoryx2 0.10
+//! requires the same type name and size, and an alignment no larger than the
+//! service's), and after opening the settings
 //! are read back and must match exactly ([`SetupError::SettingsMismatch`]):
 //! iceoryx2 itself only checks that an existing service offers at least what
 //! is requested.

@@ -106,6 +106,7 @@ fn command(seq: u64, answering: &JointState) -> TorqueCommand {
     c
 }
 
+mod control;
 mod endpoint;
 mod setup;
 mod topics;
