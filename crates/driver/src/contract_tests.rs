@@ -1,6 +1,7 @@
 //! docs/driver.md must say what the code does: every message table (offsets,
-//! types, sizes) and every service setting in the document is checked here
-//! against the Rust definitions.
+//! types, sizes, the layout version, the `reserved` rule), every service
+//! setting, the type names it quotes (here and in the README) and the
+//! refusals it describes are checked here against the Rust definitions.
 
 use core::mem::{align_of, offset_of, size_of};
 
@@ -13,13 +14,15 @@ use crate::ipc::{
 };
 
 const DOC: &str = include_str!("../../../docs/driver.md");
+const README: &str = include_str!("../../../README.md");
 
-/// One documented field: offset, name, type.
+/// One documented field: offset, name, type, meaning.
 #[derive(Debug, PartialEq, Eq)]
 struct Row {
     offset: usize,
     field: String,
     ty: String,
+    meaning: String,
 }
 
 fn cells(line: &str) -> Vec<String> {
@@ -66,6 +69,7 @@ fn message_table(type_name: &str) -> (Vec<Row>, usize, usize) {
                 offset: c[0].parse().unwrap_or_else(|_| panic!("bad offset in {l}")),
                 field: c[1].clone(),
                 ty: c[2].clone(),
+                meaning: c[4].clone(),
             }
         })
         .collect();
@@ -104,6 +108,18 @@ fn check(type_name: &str, size: usize, align: usize, fields: &[(&str, usize, usi
             row.ty
         );
         assert_eq!(row.offset, end, "{type_name}.{name}: padding before it");
+        match name {
+            "layout_version" => assert_eq!(
+                row.meaning,
+                LAYOUT_VERSION.to_string(),
+                "{type_name}.layout_version"
+            ),
+            "reserved" => assert_eq!(
+                row.meaning, "0; receivers ignore it",
+                "{type_name}.reserved"
+            ),
+            _ => {}
+        }
         end = offset + field_size;
     }
     assert_eq!(end, size, "{type_name}: padding at the end");
@@ -377,10 +393,27 @@ fn the_control_service_settings_and_request_kinds_match_the_code() {
         assert!(DOC.contains(&row), "docs/driver.md lacks the row {row:?}");
     }
     assert!(DOC.contains(&format!(
-        "{} done, {} refused",
+        "{} done, {} refused (nothing changed; `text` says why), {} unsupported layout version",
         outcome::DONE,
-        outcome::REFUSED
+        outcome::REFUSED,
+        outcome::UNSUPPORTED_LAYOUT
     )));
+    assert!(DOC.contains(&format!(
+        "with `outcome` **{}** (unsupported layout version)",
+        outcome::UNSUPPORTED_LAYOUT
+    )));
+    let old = ControlRequest {
+        layout_version: 1,
+        ..ControlRequest::new(request::STATUS, 0, "scara", "", "")
+    };
+    let refusal = crate::ipc::services::unsupported_layout(&old.check_layout().unwrap_err());
+    assert_eq!(refusal.layout_version, LAYOUT_VERSION);
+    assert_eq!(refusal.outcome, outcome::UNSUPPORTED_LAYOUT);
+    let text = crate::ipc::messages::read_text(&refusal.text).unwrap();
+    assert!(
+        DOC.contains(&format!("`{text}`")),
+        "docs/driver.md lacks {text:?}"
+    );
     assert!(DOC.contains(&format!(
         "{} active, {} inactive, {} stopped",
         lifecycle::ACTIVE,
@@ -499,4 +532,83 @@ fn the_documented_joint_count_refusal_is_the_codes() {
         DOC.contains(&format!("`{err}`")),
         "docs/driver.md lacks {err:?}"
     );
+}
+
+/// Every message type name the document or the README quotes (the bridge's
+/// attachments included) is this layout's: `..._v{LAYOUT_VERSION}`.
+#[test]
+fn every_quoted_type_name_carries_this_layout_version() {
+    let names = [
+        JointState::TYPE_NAME,
+        TorqueCommand::TYPE_NAME,
+        Telemetry::TYPE_NAME,
+        ControlRequest::TYPE_NAME,
+        ControlResponse::TYPE_NAME,
+    ];
+    for (file, text) in [("docs/driver.md", DOC), ("README.md", README)] {
+        for name in names {
+            let stem = name
+                .trim_start_matches("pointwise_")
+                .rsplit_once("_v")
+                .expect("versioned")
+                .0;
+            let quoted = format!("{stem}_v");
+            for (at, _) in text.match_indices(&quoted) {
+                let digits: String = text[at + quoted.len()..]
+                    .chars()
+                    .take_while(char::is_ascii_digit)
+                    .collect();
+                // A test's deliberately foreign name (`_v999`) is quoted as such.
+                if digits == "999" {
+                    continue;
+                }
+                assert_eq!(
+                    digits,
+                    LAYOUT_VERSION.to_string(),
+                    "{file} quotes {stem}_v{digits}"
+                );
+            }
+        }
+    }
+}
+
+/// `joint_count` 0 is refused by every receiver, an observer without an arm
+/// too, with the message the document quotes; `reserved` is ignored.
+#[test]
+fn joint_count_zero_is_refused_and_reserved_is_ignored_as_documented() {
+    let mut empty = JointState::new(0, 0, [0.0; 2], [0.0; 2]);
+    empty.joint_count = 0;
+    for joints in [None, Some(2)] {
+        assert!(empty.check(joints).is_err(), "{joints:?}");
+    }
+    let err = empty.check(None).unwrap_err().to_string();
+    assert!(
+        DOC.contains(&format!("`{err}`")),
+        "docs/driver.md lacks {err:?}"
+    );
+    let mut t = Telemetry::default();
+    t.joint_count = 0;
+    t.q_rad = [0.0; MAX_JOINTS];
+    assert!(t.check(None).is_err());
+    let mut s = JointState::new(0, 0, [0.5; 2], [0.0; 2]);
+    s.reserved = u32::MAX;
+    assert_eq!(s.check(Some(2)), Ok(()));
+    let mut c = TorqueCommand::default();
+    c.reserved = 7;
+    assert_eq!(c.check(None), Ok(()));
+}
+
+/// The reports' `refused_messages` rows say that every refusal counts.
+#[test]
+fn refused_messages_is_documented_as_every_refusal() {
+    let rows: Vec<&str> = DOC
+        .lines()
+        .filter(|l| l.starts_with("| `refused_messages` |"))
+        .collect();
+    assert_eq!(rows.len(), 2, "the plant's and the controller's report");
+    for row in rows {
+        assert!(row.contains("whatever the reason"), "{row}");
+        assert!(row.contains("joint count") || row.contains("`joint_count`"), "{row}");
+        assert!(row.contains("layout"), "{row}");
+    }
 }
