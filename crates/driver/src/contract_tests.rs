@@ -608,7 +608,10 @@ fn refused_messages_is_documented_as_every_refusal() {
     assert_eq!(rows.len(), 2, "the plant's and the controller's report");
     for row in rows {
         assert!(row.contains("whatever the reason"), "{row}");
-        assert!(row.contains("joint count") || row.contains("`joint_count`"), "{row}");
+        assert!(
+            row.contains("joint count") || row.contains("`joint_count`"),
+            "{row}"
+        );
         assert!(row.contains("layout"), "{row}");
     }
 }

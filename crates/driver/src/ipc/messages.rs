@@ -290,7 +290,10 @@ impl fmt::Display for ShapeMismatch {
                 found,
                 expected: None,
                 ..
-            } => write!(f, "message for {found} joints, an arm has 1 to {MAX_JOINTS}"),
+            } => write!(
+                f,
+                "message for {found} joints, an arm has 1 to {MAX_JOINTS}"
+            ),
             Self::TaskDimension { found } => write!(
                 f,
                 "telemetry of task dimension {found}, at most {MAX_TASK_DIMENSION}"

@@ -21,8 +21,8 @@ mod stale;
 pub mod topics;
 
 pub use control::{
-    control_settings, list_robots, AttachedNode, ControlClient, ControlError, ControlServer,
-    ControlSettings, ReceivedRequest, RobotOnMachine, unsupported_layout,
+    control_settings, list_robots, unsupported_layout, AttachedNode, ControlClient, ControlError,
+    ControlServer, ControlSettings, ReceivedRequest, RobotOnMachine,
 };
 pub use endpoint::{
     ControllerPorts, Endpoint, Observer, PlantPorts, StateObserver, TelemetrySubscriber,
