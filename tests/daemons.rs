@@ -60,6 +60,33 @@ fn lockstep_launch_equals_the_offline_simulator_bit_for_bit() {
         assert_eq!(s["telemetry_dropped"], 0);
         assert_eq!(s["out_of_bounds_commands"], 0);
         assert!(s["loop_rtt_ns"]["count"].as_u64().unwrap() >= 1982);
+        assert_report_keys_documented(&s);
+    }
+}
+
+/// The controller's report, as `launch` puts it under `controller`, has
+/// exactly the keys docs/driver.md lists for it, and the plant's under
+/// `plant` those of its table.
+fn assert_report_keys_documented(summary: &serde_json::Value) {
+    for (key, heading) in [
+        ("controller", "### The controller's report"),
+        ("plant", "### The plant's report"),
+    ] {
+        let report = summary[key]
+            .as_object()
+            .unwrap_or_else(|| panic!("summary.json has no {key} report: {summary}"));
+        let printed: std::collections::BTreeSet<String> = report.keys().cloned().collect();
+        let documented = driver_md_keys(heading);
+        assert_eq!(
+            printed.difference(&documented).collect::<Vec<_>>(),
+            Vec::<&String>::new(),
+            "{key} report keys missing from docs/driver.md"
+        );
+        assert_eq!(
+            documented.difference(&printed).collect::<Vec<_>>(),
+            Vec::<&String>::new(),
+            "{key} report keys documented but not written"
+        );
     }
 }
 
@@ -311,6 +338,24 @@ fn launch_fails_clearly_and_leaves_nothing_behind_when_no_run_happens() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("without a single control step"), "{err}");
+    // The plant finds its scenario as docs/driver.md says: `--config FILE`,
+    // resolved by the binary `$POINTWISE_BIN` names (launch's own).
+    let script = env.path("resolve.sh");
+    let resolved = env.path("resolved.json");
+    std::fs::write(
+        &script,
+        format!(
+            "[ \"$1\" = --config ] || exit 9\n\"$POINTWISE_BIN\" scenario --resolved --json --config \"$2\" > {}\n",
+            resolved.display()
+        ),
+    )
+    .unwrap();
+    let out = launch(&["--plant", &format!("sh {}", script.display())]);
+    assert_eq!(out.status.code(), Some(1), "the plant published nothing");
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&resolved).unwrap())
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    assert_eq!(doc["ipc"]["prefix"], env.prefix.as_str());
+    assert_eq!(doc["ipc"]["clock"], "lockstep");
 }
 
 #[test]

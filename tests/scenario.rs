@@ -212,7 +212,7 @@ fn the_filled_in_configuration_reads_back_to_the_same_scenario() {
     let short = scenario(&["--config", cfg, "--resolved"]);
     assert_success("scenario --resolved", &short);
     let short = String::from_utf8_lossy(&short.stdout);
-    assert!(short.contains("N = 1000 steps"), "{short}");
+    assert!(short.contains("K = 1000 steps"), "{short}");
     assert!(short.contains("pointwise/scara/joint_state"), "{short}");
 }
 
@@ -264,19 +264,6 @@ fn a_bad_scenario_gives_one_error_line_and_a_non_zero_exit() {
     );
 }
 
-/// Expands the one `{a,b,...}` group a documented key may hold (applied
-/// repeatedly, so several groups multiply).
-fn expand(key: &str) -> Vec<String> {
-    let Some(open) = key.find('{') else {
-        return vec![key.to_owned()];
-    };
-    let close = open + key[open..].find('}').expect("closing brace");
-    key[open + 1..close]
-        .split(',')
-        .flat_map(|alt| expand(&format!("{}{alt}{}", &key[..open], &key[close + 1..])))
-        .collect()
-}
-
 /// Dotted paths of every leaf (non-object value) of `v`.
 fn leaves(v: &Value, prefix: &str, out: &mut BTreeSet<String>) {
     match v {
@@ -296,24 +283,9 @@ fn leaves(v: &Value, prefix: &str, out: &mut BTreeSet<String>) {
     }
 }
 
-/// The keys of the first table after the line `heading` in docs/driver.md.
-fn documented_keys(heading: &str) -> BTreeSet<String> {
-    let doc = std::fs::read_to_string(repo().join("docs/driver.md")).unwrap();
-    doc.lines()
-        .skip_while(|l| *l != heading)
-        .skip_while(|l| !l.starts_with("| key |"))
-        .skip(2)
-        .take_while(|l| l.starts_with('|'))
-        .flat_map(|l| {
-            let key = l.trim_matches('|').split('|').next().unwrap();
-            expand(key.trim().trim_matches('`'))
-        })
-        .collect()
-}
-
 /// The keys documented under `heading` are exactly the leaves of `printed`.
 fn assert_documented_exactly(heading: &str, printed: &Value) {
-    let documented = documented_keys(heading);
+    let documented = driver_md_keys(heading);
     assert!(documented.len() > 50, "table not found: {documented:?}");
     let mut leaves_printed = BTreeSet::new();
     leaves(printed, "", &mut leaves_printed);
@@ -416,7 +388,7 @@ fn the_panda_scenario_resolves_for_a_foreign_plant() {
     let short = String::from_utf8_lossy(&short.stdout);
     assert!(short.contains("7 joints"), "{short}");
     assert!(short.contains("tip panda_hand_tcp"), "{short}");
-    assert!(short.contains("N = 2513 steps"), "{short}");
+    assert!(short.contains("K = 2513 steps"), "{short}");
 }
 
 /// A bad arm scenario gives one line naming its field, for each form.

@@ -54,6 +54,11 @@ struct LaunchSummary<'a> {
     plant: Option<&'a PlantReport>,
 }
 
+/// The environment variable naming the `pointwise` binary that runs the
+/// daemons, set for the plant so it resolves the scenario with the same
+/// build (docs/driver.md, "How a launched plant finds its scenario").
+pub const BINARY_ENV: &str = "POINTWISE_BIN";
+
 /// The recorder's binary (crate `pointwise-recorder`), beside this one.
 pub const RECORDER_BINARY: &str = "pointwise-recorder";
 
@@ -103,6 +108,7 @@ impl Children {
             .spawn()
             .map_err(|e| format!("cannot start the controller: {e}"))?;
         let plant = dies_with_launcher(&mut Command::new(plant_bin))
+            .env(BINARY_ENV, me)
             .args(plant_args)
             .arg("--config")
             .arg(config)

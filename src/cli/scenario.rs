@@ -15,11 +15,12 @@ use pointwise::config::{
     ArmScenario, ClockMode, Config, IpcConfig, PlantEffects, RealtimeConfig, SafetyConfig, Scenario,
 };
 use pointwise::ipc::services::{
-    event_settings, joint_state_settings, telemetry_settings, torque_settings, EventSettings,
-    PubSubSettings,
+    control_settings, event_settings, joint_state_settings, telemetry_settings, torque_settings,
+    ControlSettings, EventSettings, PubSubSettings,
 };
 use pointwise::ipc::{
-    Message, ServiceNames, Telemetry, TorqueCommand, JOINTS, LAYOUT_VERSION, MAX_JOINTS,
+    ControlRequest, ControlResponse, Message, ServiceNames, Telemetry, TorqueCommand, JOINTS,
+    LAYOUT_VERSION, MAX_JOINTS,
 };
 use pointwise::model::{Elbow, ScaraParams};
 use pointwise::path::Path;
@@ -136,6 +137,8 @@ struct Services {
     torque_cmd: String,
     torque_cmd_event: String,
     telemetry: String,
+    control: String,
+    plant_control: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -148,6 +151,8 @@ struct Wire {
     messages: Messages,
     pubsub: PubSub,
     event: EventOut,
+    /// Settings of both request-response services (control, plant_control).
+    request_response: RequestResponseOut,
 }
 
 #[derive(Debug, Serialize)]
@@ -155,6 +160,8 @@ struct Messages {
     joint_state: MessageOut,
     torque_cmd: MessageOut,
     telemetry: MessageOut,
+    control_request: MessageOut,
+    control_response: MessageOut,
 }
 
 #[derive(Debug, Serialize)]
@@ -221,6 +228,38 @@ impl From<EventSettings> for EventOut {
             max_listeners: s.max_listeners,
             max_nodes: s.max_nodes,
             event_id_max_value: s.event_id_max_value,
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct RequestResponseOut {
+    max_servers: usize,
+    max_clients: usize,
+    max_nodes: usize,
+    max_active_requests_per_client: usize,
+    max_loaned_requests: usize,
+    max_response_buffer_size: usize,
+    max_borrowed_responses_per_pending_response: usize,
+    enable_safe_overflow_for_requests: bool,
+    enable_safe_overflow_for_responses: bool,
+    enable_fire_and_forget_requests: bool,
+}
+
+impl From<ControlSettings> for RequestResponseOut {
+    fn from(s: ControlSettings) -> Self {
+        Self {
+            max_servers: s.max_servers,
+            max_clients: s.max_clients,
+            max_nodes: s.max_nodes,
+            max_active_requests_per_client: s.max_active_requests_per_client,
+            max_loaned_requests: s.max_loaned_requests,
+            max_response_buffer_size: s.max_response_buffer_size,
+            max_borrowed_responses_per_pending_response: s
+                .max_borrowed_responses_per_pending_response,
+            enable_safe_overflow_for_requests: s.enable_safe_overflow_for_requests,
+            enable_safe_overflow_for_responses: s.enable_safe_overflow_for_responses,
+            enable_fire_and_forget_requests: s.enable_fire_and_forget_requests,
         }
     }
 }
@@ -311,6 +350,8 @@ impl Ipc {
                 torque_cmd: names.torque_cmd,
                 torque_cmd_event: names.torque_cmd_event,
                 telemetry: names.telemetry,
+                control: names.control,
+                plant_control: names.plant_control,
             },
         }
     }
@@ -326,6 +367,8 @@ impl Wire {
                 joint_state: MessageOut::of::<pointwise::ipc::JointState>(),
                 torque_cmd: MessageOut::of::<TorqueCommand>(),
                 telemetry: MessageOut::of::<Telemetry>(),
+                control_request: MessageOut::of::<ControlRequest>(),
+                control_response: MessageOut::of::<ControlResponse>(),
             },
             pubsub: PubSub {
                 joint_state: joint_state_settings().into(),
@@ -333,6 +376,7 @@ impl Wire {
                 telemetry: telemetry_settings().into(),
             },
             event: event_settings().into(),
+            request_response: control_settings().into(),
         }
     }
 }
@@ -420,7 +464,7 @@ fn services_text(ipc: &Ipc) -> String {
 /// The `timing:` line.
 fn timing_text(t: &Timing) -> String {
     format!(
-        "timing: T = {} s, plant step {} s ({} substeps), N = {} steps, t_k = k T up to {} s",
+        "timing: T = {} s, plant step {} s ({} substeps), K = {} steps, t_k = k T up to {} s",
         t.control_period_s, t.plant_step_s, t.substeps, t.steps, t.last_step_time_s
     )
 }

@@ -333,3 +333,33 @@ pub fn validate_recording(path: &Path) -> serde_json::Value {
     assert_success("validate_recording.py", &out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
+
+/// Expands the `{a,b,...}` groups a documented key may hold (applied
+/// repeatedly, so several groups multiply).
+fn expand_key(key: &str) -> Vec<String> {
+    let Some(open) = key.find('{') else {
+        return vec![key.to_owned()];
+    };
+    let close = open + key[open..].find('}').expect("closing brace");
+    key[open + 1..close]
+        .split(',')
+        .flat_map(|alt| expand_key(&format!("{}{alt}{}", &key[..open], &key[close + 1..])))
+        .collect()
+}
+
+/// The keys (first column, `{a,b}` expanded) of the first `| key |` table
+/// after the line `heading` in docs/driver.md.
+pub fn driver_md_keys(heading: &str) -> std::collections::BTreeSet<String> {
+    let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/driver.md"))
+        .unwrap();
+    doc.lines()
+        .skip_while(|l| *l != heading)
+        .skip_while(|l| !l.starts_with("| key |"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .flat_map(|l| {
+            let key = l.trim_matches('|').split('|').next().unwrap();
+            expand_key(key.trim().trim_matches('`'))
+        })
+        .collect()
+}
