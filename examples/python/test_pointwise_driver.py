@@ -84,6 +84,8 @@ class ScenarioTest(unittest.TestCase):
         self.assertEqual((s.robot, s.clock, s.steps, s.substeps), ("scara", "realtime", 1982, 10))
         self.assertEqual(s.torque_max_nm, (4.0, 2.0))
         self.assertEqual(s.services["torque_cmd_event"], "pointwise/scara/torque_cmd/event")
+        self.assertEqual(s.services["control"], "pointwise/scara/control")
+        self.assertEqual(s.services["plant_control"], "pointwise/scara/plant_control")
         l1, l2 = s.arm["l1_m"], s.arm["l2_m"]
         q1, q2 = s.q0_rad
         tip = (l1 * math.cos(q1) + l2 * math.cos(q1 + q2), l1 * math.sin(q1) + l2 * math.sin(q1 + q2))
@@ -128,6 +130,10 @@ class ScenarioTest(unittest.TestCase):
         other = copy.deepcopy(doc)
         other["wire"]["messages"]["torque_cmd"]["type_name"] = "pointwise_TorqueCommand_v3"
         with self.assertRaisesRegex(DriverError, "torque_cmd"):
+            Scenario.from_json(other)
+        other = copy.deepcopy(doc)
+        other["wire"]["messages"]["control_response"]["size_bytes"] = 4248
+        with self.assertRaisesRegex(DriverError, "control_response"):
             Scenario.from_json(other)
         other = copy.deepcopy(doc)
         other["schema"] = "pointwise_scenario_v2"
@@ -217,14 +223,14 @@ class RunnerTest(unittest.TestCase):
         runner.publish(0)
         self.assertEqual((runner.last.joint_count, runner.last.q_rad[2]), (2, 0.0))
         ports.drain_torque()
-        for count, stray in ((7, 0.0), (2, math.nan), (2, 1.0)):
+        for count, stray in ((7, 0.0), (0, 0.0), (2, math.nan), (2, 1.0)):
             cmd = TorqueCommand()
             cmd.layout_version = messages.LAYOUT_VERSION
             cmd.joint_count = count
             cmd.tau_nm[0], cmd.tau_nm[1], cmd.tau_nm[5] = 1.0, 1.0, stray
             self.assertIsNotNone(messages.command_refusal(cmd, 2))
             runner.accept(cmd, 0)
-        self.assertEqual(report.refused_messages, 3)
+        self.assertEqual(report.refused_messages, 4)
         self.assertEqual(arm.written, [], "a refused command is never applied")
         self.assertIsNone(runner.held)
         self.assertEqual(

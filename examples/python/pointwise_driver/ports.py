@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import iceoryx2 as iox2
 
+from .control import CONTROL_SETTINGS
 from .errors import DriverError
 from .messages import LAYOUT_VERSION, JointState, TorqueCommand
 
@@ -34,6 +35,10 @@ def check_settings(wire: dict) -> None:
             raise DriverError(f"service {key}: the pointwise binary has {wire['pubsub'][key]}, this kit {want}")
     if wire["event"] != EVENT_SETTINGS:
         raise DriverError(f"event services: the pointwise binary has {wire['event']}, this kit {EVENT_SETTINGS}")
+    if wire["request_response"] != CONTROL_SETTINGS:
+        raise DriverError(
+            f"control services: the pointwise binary has {wire['request_response']}, this kit {CONTROL_SETTINGS}"
+        )
 
 
 def _open_pubsub(node, name: str, payload, history: int):
