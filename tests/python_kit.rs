@@ -243,3 +243,63 @@ fn the_inertia_plant_brakes_when_the_controller_is_killed() {
         seen[first]
     );
 }
+
+/// The kit's control client against the real controller: a status request
+/// is answered, and one of another layout version is refused with the
+/// controller's own version (it used to get no answer at all).
+#[test]
+fn the_kit_s_control_client_gets_a_status_and_a_refusal_of_another_layout() {
+    let _turn = take_turn();
+    require_python!("import iceoryx2", "`pip install iceoryx2==0.10.0`");
+    let env = TestEnv::new("kit-control");
+    let cfg = env.config("c.toml", "realtime", NO_FIFO);
+    let controller = spawn_controller(&cfg, &env.path("c.json"), true);
+    let script = r#"
+import sys, time
+sys.path.insert(0, sys.argv[1])
+from pointwise_driver import DriverError, load_scenario
+from pointwise_driver.control import ControlClient
+from pointwise_driver.messages import REQUEST_STATUS, control_request
+s = load_scenario(sys.argv[2], sys.argv[3])
+deadline = time.monotonic() + 10
+while True:
+    try:
+        client = ControlClient(s.services["control"], "test-kit-control-client")
+        break
+    except Exception:
+        if time.monotonic() > deadline:
+            raise
+        time.sleep(0.05)
+r = client.call(control_request(REQUEST_STATUS, s.robot))
+print("status", r.outcome, r.layout_version, r.server_pid)
+old = control_request(REQUEST_STATUS, s.robot)
+old.layout_version = 1
+try:
+    client.call(old)
+    print("answered")
+except DriverError as e:
+    print("refused:", e)
+"#;
+    let out = Command::new("python3")
+        .args(["-c", script])
+        .arg(repo().join("examples/python"))
+        .arg(pointwise_bin())
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let pid = controller.pid().to_string();
+    drop(controller);
+    assert_success("the kit's control client", &out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut lines = text.lines();
+    let status: Vec<&str> = lines.next().unwrap_or("").split(' ').collect();
+    assert_eq!(status, ["status", "0", "2", pid.as_str()], "{text}");
+    let refusal = lines.next().unwrap_or("");
+    assert!(
+        refusal.starts_with("refused: ")
+            && refusal.ends_with(
+                "speaks layout version 2: unsupported layout version 1: this server speaks 2"
+            ),
+        "{text}"
+    );
+}

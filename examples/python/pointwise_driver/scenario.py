@@ -67,7 +67,7 @@ class Scenario:
     substeps: int
     #: Joints of the arm (the scenario's model's); every message carries this joint_count.
     joints: int
-    #: N: states k = 0..N are published, N periods integrated.
+    #: K: states k = 0..K are published, K periods integrated (docs/driver.md, "Timing").
     steps: int
     torque_max_nm: tuple
     command_timeout_periods: int
