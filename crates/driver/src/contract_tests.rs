@@ -586,15 +586,18 @@ fn joint_count_zero_is_refused_and_reserved_is_ignored_as_documented() {
         DOC.contains(&format!("`{err}`")),
         "docs/driver.md lacks {err:?}"
     );
-    let mut t = Telemetry::default();
-    t.joint_count = 0;
-    t.q_rad = [0.0; MAX_JOINTS];
+    let t = Telemetry {
+        joint_count: 0,
+        ..Telemetry::default()
+    };
     assert!(t.check(None).is_err());
     let mut s = JointState::new(0, 0, [0.5; 2], [0.0; 2]);
     s.reserved = u32::MAX;
     assert_eq!(s.check(Some(2)), Ok(()));
-    let mut c = TorqueCommand::default();
-    c.reserved = 7;
+    let c = TorqueCommand {
+        reserved: 7,
+        ..TorqueCommand::default()
+    };
     assert_eq!(c.check(None), Ok(()));
 }
 
