@@ -421,6 +421,8 @@ pub fn collect_states(
             o.drain(f).unwrap();
         },
     )
+}
+
 /// Expands the `{a,b,...}` groups a documented key may hold (applied
 /// repeatedly, so several groups multiply).
 fn expand_key(key: &str) -> Vec<String> {
