@@ -334,6 +334,9 @@ pub fn validate_recording(path: &Path) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// How a [`Collector`] drains its subscriber `S` of messages `T`.
+type Drain<S, T> = fn(&mut S, &mut dyn FnMut(&T));
+
 /// Collects every message of a topic on a thread of its own until
 /// finished; what arrived so far can be looked at meanwhile.
 pub struct Collector<T: Copy + Send + 'static> {
@@ -345,10 +348,7 @@ pub struct Collector<T: Copy + Send + 'static> {
 impl<T: Copy + Send + 'static> Collector<T> {
     /// Starts a thread that opens the subscriber with `open` and drains it
     /// with `drain` every 5 ms; returns once the subscriber is open.
-    fn start<S: 'static>(
-        open: impl FnOnce() -> S + Send + 'static,
-        drain: fn(&mut S, &mut dyn FnMut(&T)),
-    ) -> Self {
+    fn start<S: 'static>(open: impl FnOnce() -> S + Send + 'static, drain: Drain<S, T>) -> Self {
         use std::sync::atomic::{AtomicBool, Ordering};
         use std::sync::{Arc, Mutex};
         let stop = Arc::new(AtomicBool::new(false));

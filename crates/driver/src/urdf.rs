@@ -398,8 +398,9 @@ impl Arm {
     /// joint's angle with gravity does not depend on the pose. The paper's
     /// SCARA (vertical axes) is not loaded; the Panda and the UR5 are.
     pub fn gravity_loads_a_joint(&self, gravity_m_s2: &Vector3<f64>) -> bool {
+        // A scenario's gravity is checked finite before it gets here.
         let g = gravity_m_s2.norm();
-        if !(g > 0.0) {
+        if g == 0.0 {
             return false;
         }
         let down = gravity_m_s2 / g;
