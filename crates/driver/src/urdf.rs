@@ -20,12 +20,35 @@
 //!   file with no single root, a tip that is not a link, a tree whose tip is
 //!   not named when it has more than one leaf.
 //!
+//! What is checked, before anything walks the tree, each refusal a
+//! [`UrdfError`] naming the link or joint:
+//!
+//! * the graph: names unique, every joint's links present, no link the child
+//!   of two joints, no loop (a link its own ancestor);
+//! * every number of every joint and link is finite (origins, axes,
+//!   inertials; a limit may be infinite, which URDF 1.2 uses for "none", but
+//!   not NaN), no moving joint has a zero axis, no limit is negative, no
+//!   `lower` exceeds its `upper`;
+//! * every link's `<inertial>` is a body ([`LinkInertia::is_body`]): mass ≥ 0,
+//!   rotational inertia symmetric positive semi-definite with principal
+//!   moments obeying the triangle inequality (a point mass or a thin rod is a
+//!   body), no inertia without mass;
+//! * every *moving* link — the link a moving joint of the path moves, with
+//!   everything fixed to it and every subtree off the path folded in — has a
+//!   positive mass and, for a revolute joint, a positive inertia about the
+//!   joint's axis ([`check_chain`]), so the mass matrix is positive definite
+//!   at every configuration. A massless link is fine where it is fixed to the
+//!   base (the base carries no dynamics) or fixed to a moving link with mass
+//!   (a flange, a TCP frame: it is folded in); a massless link between two
+//!   moving joints is refused (give it its mass, as MuJoCo also demands).
+//!
 //! Parsing uses the `urdf-rs` crate; the dynamics are the core's own
 //! ([`pointwise_core::model::chain`]).
 
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
+use pointwise_core::model::chain::check_chain;
 use pointwise_core::model::{ChainError, ChainJoint, JointKind, LinkInertia, SerialChain};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 /// Gravity of an arm standing on the ground: 9.81 m/s² along −z of its base.
@@ -70,10 +93,68 @@ pub enum UrdfError {
         /// Moving joints on the path.
         found: usize,
     },
-    /// The chain's numbers do not describe a body ([`ChainError`]).
-    Chain {
-        /// The joint whose link it is (or `tip`).
+    /// Two links, or two joints, have the same name.
+    DuplicateName {
+        /// `link` or `joint`.
+        element: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A joint names a link the file does not have.
+    UnknownLink {
+        /// The joint.
         joint: String,
+        /// The link it names.
+        link: String,
+    },
+    /// A link is the child of two joints: the links form no tree.
+    TwoParents {
+        /// The link.
+        link: String,
+        /// Two of the joints that name it as their child.
+        joints: [String; 2],
+    },
+    /// The joints form a loop: following the parents from a link comes back to it.
+    Loop {
+        /// The links of the loop, each the parent of the next (the last the
+        /// parent of the first).
+        links: Vec<String>,
+    },
+    /// A number of a joint or link is not finite (NaN or infinite).
+    NotFinite {
+        /// `joint "name"` or `link "name"`.
+        element: String,
+        /// Which number (`origin xyz`, `inertial mass`, `limit lower`, ...).
+        field: &'static str,
+        /// Its value(s), as read.
+        value: String,
+    },
+    /// A moving joint's axis is the zero vector.
+    ZeroAxis {
+        /// The joint.
+        joint: String,
+    },
+    /// A joint's `<limit>` is impossible: a NaN or negative effort or
+    /// velocity, a NaN position limit, or `lower` above `upper`.
+    Limit {
+        /// The joint.
+        joint: String,
+        /// What is wrong (one line, with the values).
+        problem: String,
+    },
+    /// A link's own `<inertial>` is no body ([`LinkInertia::is_body`]).
+    Inertial {
+        /// The link.
+        link: String,
+    },
+    /// A moving link (everything fixed to it folded in) is refused by the
+    /// chain ([`check_chain`]): no mass, no inertia about its axis, numbers
+    /// too large.
+    Chain {
+        /// The joint that moves it (`None`: the tip frame).
+        joint: Option<String>,
+        /// The URDF link (or the tip link).
+        link: String,
         /// What is wrong.
         error: ChainError,
     },
@@ -105,7 +186,53 @@ impl std::fmt::Display for UrdfError {
                 f,
                 "the URDF chain has {found} moving joints, not the {expected} this arm needs"
             ),
-            Self::Chain { joint, error } => write!(f, "joint {joint:?}: {error}"),
+            Self::DuplicateName { element, name } => {
+                write!(f, "two {element}s of the URDF are named {name:?}")
+            }
+            Self::UnknownLink { joint, link } => {
+                write!(f, "joint {joint:?} names the link {link:?}, which the URDF does not have")
+            }
+            Self::TwoParents { link, joints } => write!(
+                f,
+                "link {link:?} is the child of two joints ({:?} and {:?}): a serial arm's links form a tree",
+                joints[0], joints[1]
+            ),
+            Self::Loop { links } => {
+                let mut shown: Vec<String> = links.iter().take(8).map(|l| format!("{l:?}")).collect();
+                if links.len() > 8 {
+                    shown.push("…".into());
+                }
+                shown.push(format!("{:?}", links[0]));
+                write!(
+                    f,
+                    "the joints form a loop ({}): a serial arm's links form a tree",
+                    shown.join(" → ")
+                )
+            }
+            Self::NotFinite {
+                element,
+                field,
+                value,
+            } => write!(f, "{element}: {field} ({value}) is not finite"),
+            Self::ZeroAxis { joint } => {
+                write!(f, "joint {joint:?}: its axis is the zero vector")
+            }
+            Self::Limit { joint, problem } => write!(f, "joint {joint:?}: {problem}"),
+            Self::Inertial { link } => write!(
+                f,
+                "link {link:?}: its <inertial> is no body ({})",
+                ChainError::ImpossibleInertia { link: 0 }.problem()
+            ),
+            Self::Chain {
+                joint: Some(joint),
+                link,
+                error,
+            } => write!(f, "joint {joint:?} moves link {link:?}: {}", error.problem()),
+            Self::Chain {
+                joint: None,
+                link,
+                error,
+            } => write!(f, "the tip frame {link:?}: {}", error.problem()),
         }
     }
 }
@@ -119,7 +246,8 @@ pub struct JointLimits {
     pub effort: Option<f64>,
     /// Largest speed (rad/s or m/s).
     pub velocity: Option<f64>,
-    /// Lowest and highest position (rad or m).
+    /// Lowest and highest position (rad or m): `None` for a `continuous`
+    /// joint, and where the URDF gives none (both 0, or an infinite one).
     pub position: Option<(f64, f64)>,
 }
 
@@ -179,6 +307,155 @@ fn inertia(link: &urdf_rs::Link) -> LinkInertia {
         com_m: at.translation.vector,
         inertia_kg_m2: r.matrix() * local * r.matrix().transpose(),
     }
+}
+
+/// Refuses a NaN or infinite number `values` of `element` (its `field`).
+fn finite(
+    element: impl Fn() -> String,
+    field: &'static str,
+    values: &[f64],
+) -> Result<(), UrdfError> {
+    if values.iter().all(|v| v.is_finite()) {
+        return Ok(());
+    }
+    let value = values
+        .iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(" ");
+    Err(UrdfError::NotFinite {
+        element: element(),
+        field,
+        value,
+    })
+}
+
+/// The graph checks, before anything walks the tree: unique names, every
+/// joint's links present, one parent per link, no loop.
+fn check_graph(robot: &urdf_rs::Robot) -> Result<(), UrdfError> {
+    let mut links = HashSet::new();
+    for l in &robot.links {
+        if !links.insert(l.name.as_str()) {
+            return Err(UrdfError::DuplicateName {
+                element: "link",
+                name: l.name.clone(),
+            });
+        }
+    }
+    let mut joints = HashSet::new();
+    let mut parent_of: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
+    for j in &robot.joints {
+        if !joints.insert(j.name.as_str()) {
+            return Err(UrdfError::DuplicateName {
+                element: "joint",
+                name: j.name.clone(),
+            });
+        }
+        for link in [&j.parent.link, &j.child.link] {
+            if !links.contains(link.as_str()) {
+                return Err(UrdfError::UnknownLink {
+                    joint: j.name.clone(),
+                    link: link.clone(),
+                });
+            }
+        }
+        if let Some(first) = parent_of.insert(j.child.link.as_str(), j) {
+            return Err(UrdfError::TwoParents {
+                link: j.child.link.clone(),
+                joints: [first.name.clone(), j.name.clone()],
+            });
+        }
+    }
+    // One parent each: a link whose chain of parents does not end within
+    // as many steps as there are links is on, or below, a loop.
+    let parent = |link: &str| parent_of.get(link).map(|j| j.parent.link.as_str());
+    let mut rooted: HashSet<&str> = HashSet::new();
+    for l in &robot.links {
+        let mut walked = Vec::new();
+        let mut at = Some(l.name.as_str());
+        while let Some(link) = at {
+            if rooted.contains(link) || walked.len() > robot.links.len() {
+                break;
+            }
+            walked.push(link);
+            at = parent(link);
+        }
+        if walked.len() > robot.links.len() {
+            // `link` is on the loop now: go round it once.
+            let start = walked[walked.len() - 1];
+            let mut cycle = vec![start.to_string()];
+            let mut next = parent(start);
+            while let Some(link) = next.filter(|n| *n != start) {
+                cycle.push(link.to_string());
+                next = parent(link);
+            }
+            cycle.reverse();
+            return Err(UrdfError::Loop { links: cycle });
+        }
+        rooted.extend(walked);
+    }
+    Ok(())
+}
+
+/// The number checks of every joint and link: finite origins, axes and
+/// inertials, non-zero axes of moving joints, possible limits, inertials
+/// that are bodies.
+fn check_numbers(robot: &urdf_rs::Robot) -> Result<(), UrdfError> {
+    use urdf_rs::JointType as T;
+    for j in &robot.joints {
+        let element = || format!("joint {:?}", j.name);
+        finite(element, "origin xyz", &j.origin.xyz.0)?;
+        finite(element, "origin rpy", &j.origin.rpy.0)?;
+        if j.joint_type == T::Fixed {
+            continue;
+        }
+        finite(element, "axis xyz", &j.axis.xyz.0)?;
+        if j.axis.xyz.0.iter().all(|v| *v == 0.0) {
+            return Err(UrdfError::ZeroAxis {
+                joint: j.name.clone(),
+            });
+        }
+        let l = &j.limit;
+        let refuse = |problem: String| UrdfError::Limit {
+            joint: j.name.clone(),
+            problem,
+        };
+        for (name, v) in [("effort", l.effort), ("velocity", l.velocity)] {
+            if v.is_nan() || v < 0.0 {
+                return Err(refuse(format!("limit {name} {v} must be a number >= 0")));
+            }
+        }
+        for (name, v) in [("lower", l.lower), ("upper", l.upper)] {
+            if v.is_nan() {
+                return Err(refuse(format!("limit {name} is NaN")));
+            }
+        }
+        if j.joint_type != T::Continuous && l.lower > l.upper {
+            return Err(refuse(format!(
+                "limit lower {} is above limit upper {}",
+                l.lower, l.upper
+            )));
+        }
+    }
+    for l in &robot.links {
+        let element = || format!("link {:?}", l.name);
+        let i = &l.inertial;
+        finite(element, "inertial origin xyz", &i.origin.xyz.0)?;
+        finite(element, "inertial origin rpy", &i.origin.rpy.0)?;
+        finite(element, "inertial mass", &[i.mass.value])?;
+        let t = &i.inertia;
+        finite(
+            element,
+            "inertial inertia",
+            &[t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz],
+        )?;
+        if !inertia(l).is_body() {
+            return Err(UrdfError::Inertial {
+                link: l.name.clone(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The robot's tree: joints by their child link, children by parent link.
@@ -253,6 +530,8 @@ pub fn parse_arm(xml: &str, tip: Option<&str>) -> Result<Arm, UrdfError> {
 }
 
 fn arm_of(robot: &urdf_rs::Robot, tip: Option<&str>) -> Result<Arm, UrdfError> {
+    check_graph(robot)?;
+    check_numbers(robot)?;
     let tree = Tree::new(robot);
     let roots: Vec<String> = robot
         .links
@@ -325,16 +604,17 @@ fn arm_of(robot: &urdf_rs::Robot, tip: Option<&str>) -> Result<Arm, UrdfError> {
                 }
             }
             Some(kind) => {
-                let [x, y, z] = j.axis.xyz.0;
-                let axis = Unit::try_new(Vector3::new(x, y, z), 1e-12).ok_or_else(|| {
-                    UrdfError::Chain {
-                        joint: j.name.clone(),
-                        error: ChainError::NotFinite { link: joints.len() },
-                    }
-                })?;
+                // Finite and not zero (checked); scaled first where its norm
+                // would overflow or vanish.
+                let axis = Vector3::from(j.axis.xyz.0);
+                let axis = Unit::try_new(axis, 1e-12)
+                    .filter(|a| a.iter().all(|x| x.is_finite()))
+                    .unwrap_or_else(|| Unit::new_normalize(axis / axis.amax()));
                 let l = &j.limit;
                 let given = |v: f64| (v > 0.0 && v.is_finite()).then_some(v);
                 let position = (j.joint_type != urdf_rs::JointType::Continuous
+                    && l.lower.is_finite()
+                    && l.upper.is_finite()
                     && l.lower < l.upper)
                     .then_some((l.lower, l.upper));
                 joints.push(ArmJoint {
@@ -356,13 +636,19 @@ fn arm_of(robot: &urdf_rs::Robot, tip: Option<&str>) -> Result<Arm, UrdfError> {
             }
         }
     }
-    Ok(Arm {
+    let chain_joints: Vec<ChainJoint> = joints.iter().map(|j| j.joint).collect();
+    let links: Vec<LinkInertia> = joints.iter().map(|j| j.inertia).collect();
+    let arm = Arm {
         name: robot.name.clone(),
         base_link: root.clone(),
         tip_link: tip,
         joints,
         tip: pending,
-    })
+    };
+    // The moving links as the chain will see them (gravity comes later).
+    check_chain(&chain_joints, &links, &arm.tip, &Vector3::zeros())
+        .map_err(|error| arm.chain_error(error))?;
+    Ok(arm)
 }
 
 impl Arm {
@@ -380,15 +666,23 @@ impl Arm {
         }
         let joints = std::array::from_fn(|i| self.joints[i].joint);
         let links = std::array::from_fn(|i| self.joints[i].inertia);
-        SerialChain::new(joints, links, self.tip, gravity_m_s2).map_err(|error| {
-            let joint = match error {
-                ChainError::NotFinite { link } | ChainError::ImpossibleInertia { link } => self
-                    .joints
-                    .get(link)
-                    .map_or_else(|| "tip".to_string(), |j| j.name.clone()),
-            };
-            UrdfError::Chain { joint, error }
-        })
+        SerialChain::new(joints, links, self.tip, gravity_m_s2).map_err(|e| self.chain_error(e))
+    }
+
+    /// The chain's `error` with the joint and link it is about named.
+    fn chain_error(&self, error: ChainError) -> UrdfError {
+        match self.joints.get(error.link()) {
+            Some(j) => UrdfError::Chain {
+                joint: Some(j.name.clone()),
+                link: j.link.clone(),
+                error,
+            },
+            None => UrdfError::Chain {
+                joint: None,
+                link: self.tip_link.clone(),
+                error,
+            },
+        }
     }
 }
 

@@ -89,6 +89,23 @@ impl LinkInertia {
         }
     }
 
+    /// Whether every number is finite.
+    pub fn is_finite(&self) -> bool {
+        self.mass_kg.is_finite()
+            && self.com_m.iter().all(|x| x.is_finite())
+            && self.inertia_kg_m2.iter().all(|x| x.is_finite())
+    }
+
+    /// Whether these finite numbers describe a body: a mass ≥ 0 and a
+    /// rotational inertia that is symmetric positive *semi*-definite with
+    /// principal moments obeying the triangle inequality (a thin rod or a
+    /// point mass is a body), and no inertia without mass.
+    pub fn is_body(&self) -> bool {
+        self.mass_kg >= 0.0
+            && inertia_is_physical(&self.inertia_kg_m2)
+            && (self.mass_kg > 0.0 || self.inertia_kg_m2.iter().all(|x| *x == 0.0))
+    }
+
     /// Rotational inertia about the point `at_m` (link frame), by the
     /// parallel-axis theorem (kg·m²).
     pub fn inertia_about(&self, at_m: &Vector3<f64>) -> Matrix3<f64> {
@@ -184,33 +201,107 @@ impl SpatialInertia {
     }
 }
 
-/// Why a chain cannot be built.
+/// Why a chain cannot be built: what is wrong with which link.
+///
+/// The rule a chain's links must follow, checked by [`SerialChain::new`]:
+/// every number finite; every link a body ([`LinkInertia::is_body`]); and
+/// every link *moving*, so each has a positive mass and, when its joint is
+/// revolute, a positive rotational inertia about that joint's axis. Then the
+/// mass matrix is positive definite at every configuration: were q̇ ≠ 0 of
+/// zero kinetic energy, the first joint with q̇ᵢ ≠ 0 would turn (or slide)
+/// its link alone from a resting parent, and that link's kinetic energy is
+/// ½ I_axis q̇ᵢ² (or ½ m q̇ᵢ²) > 0. A massless frame belongs folded into the
+/// link it is fixed to (what the URDF reader does), not as a link of its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChainError {
-    /// A number of link `link` (0 = the first moving link) is not finite.
+    /// A number of link `link` (0 = the first moving link) or its joint is
+    /// not finite (`link` = N: the tip frame or the gravity).
     NotFinite {
         /// Which link (or its joint).
         link: usize,
     },
-    /// Link `link` has a negative mass or an inertia that is not symmetric
-    /// positive semi-definite with moments obeying the triangle inequality.
+    /// Link `link` is no body ([`LinkInertia::is_body`]).
     ImpossibleInertia {
+        /// Which link.
+        link: usize,
+    },
+    /// Link `link` has no mass: its joint would move nothing, and the mass
+    /// matrix would be singular.
+    NoMass {
+        /// Which link.
+        link: usize,
+    },
+    /// Link `link` has no rotational inertia about its revolute joint's axis
+    /// (a point mass or a thin rod on the axis): the joint would turn nothing.
+    NoInertiaAboutAxis {
+        /// Which link.
+        link: usize,
+    },
+    /// Link `link`'s mass or inertia, at the chain's distances, overflows the
+    /// dynamics (f64): absurdly large numbers.
+    TooLarge {
+        /// Which link.
+        link: usize,
+    },
+    /// Next to the rest of the chain, joint `link` moves almost nothing: the
+    /// mass matrix is singular in floating point (its Cholesky pivot of
+    /// joint `link` is below [`MIN_PIVOT_RELATIVE`] of its largest diagonal
+    /// entry at a configuration [`SerialChain::new`] tries), as when the
+    /// masses, inertias and lengths span too many orders of magnitude.
+    IllConditioned {
         /// Which link.
         link: usize,
     },
 }
 
+impl ChainError {
+    /// The link the error is about (0 = the first moving link; N = the tip
+    /// frame or the gravity).
+    pub fn link(&self) -> usize {
+        match *self {
+            Self::NotFinite { link }
+            | Self::ImpossibleInertia { link }
+            | Self::NoMass { link }
+            | Self::NoInertiaAboutAxis { link }
+            | Self::TooLarge { link }
+            | Self::IllConditioned { link } => link,
+        }
+    }
+
+    /// What is wrong, without the link's number (for callers that name the
+    /// link themselves).
+    pub fn problem(&self) -> &'static str {
+        match self {
+            Self::NotFinite { .. } => "a value is not finite",
+            Self::ImpossibleInertia { .. } => {
+                "no body has this mass and inertia (a negative mass, an inertia without mass, or \
+                 an inertia that is not symmetric positive semi-definite with principal moments \
+                 obeying the triangle inequality)"
+            }
+            Self::NoMass { .. } => {
+                "the link has no mass (no <inertial>, or mass 0), so its joint moves nothing and \
+                 the mass matrix is singular: give it its mass, or fix it to a link that has one"
+            }
+            Self::NoInertiaAboutAxis { .. } => {
+                "the link has no rotational inertia about its joint's axis (a point mass or a thin \
+                 rod on the axis), so the joint turns nothing and the mass matrix is singular"
+            }
+            Self::TooLarge { .. } => {
+                "the mass, inertia or distances are too large for the dynamics to be computed \
+                 (the mass matrix overflows)"
+            }
+            Self::IllConditioned { .. } => {
+                "next to the rest of the chain the joint moves almost nothing, so the mass \
+                 matrix is singular in floating point: the masses, inertias and lengths span \
+                 too many orders of magnitude"
+            }
+        }
+    }
+}
+
 impl std::fmt::Display for ChainError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::NotFinite { link } => write!(f, "link {link}: a value is not finite"),
-            Self::ImpossibleInertia { link } => write!(
-                f,
-                "link {link}: no body has this mass and inertia (negative mass, or an inertia \
-                 that is not symmetric positive semi-definite with principal moments obeying \
-                 the triangle inequality)"
-            ),
-        }
+        write!(f, "link {}: {}", self.link(), self.problem())
     }
 }
 
@@ -229,6 +320,86 @@ fn inertia_is_physical(inertia: &Matrix3<f64>) -> bool {
         && a + b >= c - tolerance
         && b + c >= a - tolerance
         && a + c >= b - tolerance
+}
+
+/// Smallest Cholesky pivot of the mass matrix, relative to its largest
+/// diagonal entry, that [`SerialChain::new`] accepts (1e-12: the Panda's
+/// and the UR5's are above 1e-3 everywhere; below it, forward dynamics
+/// keeps fewer than four significant digits).
+pub const MIN_PIVOT_RELATIVE: f64 = 1e-12;
+
+/// Smallest rotational inertia about a revolute joint's axis, relative to
+/// the link's own scale (half the trace of its inertia about the joint's
+/// origin), that still counts as turning a body: below it the inertia is
+/// rounding noise of a point or rod on the axis.
+const MIN_AXIAL_INERTIA_RELATIVE: f64 = 1e-9;
+
+/// Checks the numbers of a chain of `joints` moving `links` (base to tip,
+/// one link per joint), the tip frame `tip` on the last link and the gravity
+/// `gravity_m_s2`: the rule of [`ChainError`]. [`SerialChain::new`] runs it;
+/// a reader of a file with a joint count known only at run time (the URDF
+/// reader) runs it on its slices. `links` is as long as `joints`.
+pub fn check_chain(
+    joints: &[ChainJoint],
+    links: &[LinkInertia],
+    tip: &Isometry3<f64>,
+    gravity_m_s2: &Vector3<f64>,
+) -> Result<(), ChainError> {
+    for (i, (joint, link)) in joints.iter().zip(links).enumerate() {
+        let finite = joint
+            .origin
+            .translation
+            .vector
+            .iter()
+            .all(|x| x.is_finite())
+            && joint.origin.rotation.coords.iter().all(|x| x.is_finite())
+            && joint.axis.iter().all(|x| x.is_finite())
+            && link.is_finite();
+        if !finite {
+            return Err(ChainError::NotFinite { link: i });
+        }
+        if !link.is_body() {
+            return Err(ChainError::ImpossibleInertia { link: i });
+        }
+        if link.mass_kg <= 0.0 {
+            return Err(ChainError::NoMass { link: i });
+        }
+        if joint.kind == JointKind::Revolute {
+            // About the axis through the link frame's origin.
+            let about = link.inertia_about(&Vector3::zeros());
+            let axis = joint.axis.into_inner();
+            let axial = axis.dot(&(about * axis));
+            if !about.trace().is_finite() {
+                return Err(ChainError::TooLarge { link: i });
+            }
+            if !(axial.is_finite() && axial > MIN_AXIAL_INERTIA_RELATIVE * about.trace() / 2.0) {
+                return Err(ChainError::NoInertiaAboutAxis { link: i });
+            }
+        }
+    }
+    let tip_finite = tip.translation.vector.iter().all(|x| x.is_finite())
+        && tip.rotation.coords.iter().all(|x| x.is_finite());
+    if !tip_finite || !gravity_m_s2.iter().all(|x| x.is_finite()) {
+        return Err(ChainError::NotFinite { link: joints.len() });
+    }
+    // Every entry of M(q) is at most Σ (tr I + m (r + |c|)²) and every
+    // gravity torque at most Σ m |g| (r + |c|), with r the chain's length
+    // (prismatic travel aside): both must be finite.
+    let length_m: f64 = joints
+        .iter()
+        .map(|j| j.origin.translation.vector.norm())
+        .sum::<f64>()
+        + tip.translation.vector.norm();
+    let (mut inertia_sum, mut gravity_sum) = (0.0_f64, 0.0_f64);
+    for (i, link) in links.iter().enumerate() {
+        let arm_m = length_m + link.com_m.norm();
+        inertia_sum += link.inertia_kg_m2.trace() + link.mass_kg * arm_m * arm_m;
+        gravity_sum += link.mass_kg * gravity_m_s2.norm() * arm_m;
+        if !(inertia_sum.is_finite() && gravity_sum.is_finite()) {
+            return Err(ChainError::TooLarge { link: i });
+        }
+    }
+    Ok(())
 }
 
 /// Joint-space vector of an `N`-joint chain (rad or m, their rates, N·m or N).
@@ -265,43 +436,56 @@ struct LinkMotion<const N: usize> {
 impl<const N: usize> SerialChain<N> {
     /// A chain of `joints` moving `links`, with the tip frame at `tip` in the
     /// last link's frame and gravity `gravity_m_s2` in the base frame (e.g.
-    /// `(0, 0, -9.81)`; zero for an arm whose axes are vertical).
+    /// `(0, 0, -9.81)`; zero for an arm whose axes are vertical), refused
+    /// by [`check_chain`] when the numbers break the rule of [`ChainError`].
     pub fn new(
         joints: [ChainJoint; N],
         links: [LinkInertia; N],
         tip: Isometry3<f64>,
         gravity_m_s2: Vector3<f64>,
     ) -> Result<Self, ChainError> {
-        for (i, (joint, link)) in joints.iter().zip(&links).enumerate() {
-            let finite = joint
-                .origin
-                .translation
-                .vector
-                .iter()
-                .all(|x| x.is_finite())
-                && joint.origin.rotation.coords.iter().all(|x| x.is_finite())
-                && joint.axis.iter().all(|x| x.is_finite())
-                && link.mass_kg.is_finite()
-                && link.com_m.iter().all(|x| x.is_finite())
-                && link.inertia_kg_m2.iter().all(|x| x.is_finite());
-            if !finite {
-                return Err(ChainError::NotFinite { link: i });
-            }
-            if link.mass_kg < 0.0 || !inertia_is_physical(&link.inertia_kg_m2) {
-                return Err(ChainError::ImpossibleInertia { link: i });
-            }
-        }
-        let tip_finite = tip.translation.vector.iter().all(|x| x.is_finite())
-            && tip.rotation.coords.iter().all(|x| x.is_finite());
-        if !tip_finite || !gravity_m_s2.iter().all(|x| x.is_finite()) {
-            return Err(ChainError::NotFinite { link: N });
-        }
-        Ok(Self {
+        check_chain(&joints, &links, &tip, &gravity_m_s2)?;
+        let chain = Self {
             joints,
             links,
             tip,
             gravity_m_s2,
-        })
+        };
+        chain.check_conditioning()?;
+        Ok(chain)
+    }
+
+    /// Refuses a mass matrix that is singular in floating point
+    /// ([`ChainError::IllConditioned`]), judged at q = 0 and at three fixed
+    /// configurations with every revolute joint turned (prismatic joints at
+    /// 0), by the pivots of its Cholesky factorisation, base to tip.
+    fn check_conditioning(&self) -> Result<(), ChainError> {
+        let mut rng = crate::rng::SplitMix64::new(0x5eed);
+        for sample in 0..4 {
+            let q = JointVector::<N>::from_fn(|i, _| {
+                let turned = sample > 0 && self.joints[i].kind == JointKind::Revolute;
+                if turned {
+                    rng.uniform(-std::f64::consts::PI, std::f64::consts::PI)
+                } else {
+                    0.0
+                }
+            });
+            let m = self.mass_matrix(&q);
+            let largest = (0..N).map(|i| m[(i, i)]).fold(0.0, f64::max);
+            let mut l = JointMatrix::<N>::zeros();
+            for j in 0..N {
+                let pivot = m[(j, j)] - (0..j).map(|k| l[(j, k)] * l[(j, k)]).sum::<f64>();
+                if !(pivot.is_finite() && pivot > MIN_PIVOT_RELATIVE * largest) {
+                    return Err(ChainError::IllConditioned { link: j });
+                }
+                l[(j, j)] = pivot.sqrt();
+                for i in j + 1..N {
+                    let dot: f64 = (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum();
+                    l[(i, j)] = (m[(i, j)] - dot) / l[(j, j)];
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The joints, base to tip.

@@ -95,7 +95,13 @@ fn the_ur5_has_six_joints_from_its_world_link() {
 
 #[test]
 fn files_that_are_no_serial_arm_are_refused_by_name() {
-    let link = |name: &str| format!("<link name=\"{name}\"/>");
+    let link = |name: &str| {
+        format!(
+            "<link name=\"{name}\"><inertial><mass value=\"1\"/>\
+             <inertia ixx=\"0.01\" ixy=\"0\" ixz=\"0\" iyy=\"0.01\" iyz=\"0\" izz=\"0.01\"/>\
+             </inertial></link>"
+        )
+    };
     let joint = |name: &str, kind: &str, parent: &str, child: &str| {
         format!(
             "<joint name=\"{name}\" type=\"{kind}\"><parent link=\"{parent}\"/>\
@@ -141,4 +147,185 @@ fn files_that_are_no_serial_arm_are_refused_by_name() {
         parse_arm("<robot", None),
         Err(UrdfError::Parse { .. })
     ));
+}
+
+/// The Panda's URDF text.
+fn panda_text() -> String {
+    std::fs::read_to_string(config_file("robots/panda/panda.urdf")).unwrap()
+}
+
+/// The URDF `text` with the `<inertial>` of the link `link` removed.
+fn without_inertial(text: &str, link: &str) -> String {
+    let at = text.find(&format!("<link name=\"{link}\">")).unwrap();
+    let start = at + text[at..].find("<inertial>").unwrap();
+    let end = start + text[start..].find("</inertial>").unwrap() + "</inertial>".len();
+    assert!(
+        !text[at..start].contains("</link>"),
+        "{link} has an inertial"
+    );
+    format!("{}{}", &text[..start], &text[end..])
+}
+
+/// The Panda with `from` replaced by `to` (once; `from` must be there).
+fn panda_with(from: &str, to: &str) -> Result<Arm, UrdfError> {
+    let text = panda_text();
+    assert!(text.contains(from), "{from:?} is not in the Panda's URDF");
+    parse_arm(&text.replacen(from, to, 1), Some("panda_hand_tcp"))
+}
+
+#[test]
+fn graphs_that_are_no_tree_are_refused_before_any_walk() {
+    // A link with two parents: joint 7 also ends at link 3.
+    let second_parent = "<joint name=\"extra\" type=\"fixed\"><parent link=\"panda_link7\"/>\
+                         <child link=\"panda_link3\"/></joint></robot>";
+    assert_eq!(
+        panda_with("</robot>", second_parent),
+        Err(UrdfError::TwoParents {
+            link: "panda_link3".into(),
+            joints: ["panda_joint3".into(), "extra".into()]
+        })
+    );
+    // Re-parented: joint 3 hangs link 3 from link 5, its own descendant.
+    let looped = panda_with(
+        "<parent link=\"panda_link2\" />",
+        "<parent link=\"panda_link5\" />",
+    )
+    .unwrap_err();
+    assert_eq!(
+        looped,
+        UrdfError::Loop {
+            links: vec![
+                "panda_link3".into(),
+                "panda_link4".into(),
+                "panda_link5".into()
+            ]
+        }
+    );
+    assert!(
+        looped.to_string().contains(
+            "loop (\"panda_link3\" → \"panda_link4\" → \"panda_link5\" → \"panda_link3\")"
+        ),
+        "{looped}"
+    );
+    let own_parent = panda_with(
+        "<parent link=\"panda_link2\" />",
+        "<parent link=\"panda_link3\" />",
+    );
+    assert_eq!(
+        own_parent,
+        Err(UrdfError::Loop {
+            links: vec!["panda_link3".into()]
+        })
+    );
+    assert_eq!(
+        panda_with(
+            "<child link=\"panda_link4\" />",
+            "<child link=\"panda_link44\" />"
+        ),
+        Err(UrdfError::UnknownLink {
+            joint: "panda_joint4".into(),
+            link: "panda_link44".into()
+        })
+    );
+    assert_eq!(
+        panda_with("</robot>", "<link name=\"panda_link2\"/></robot>"),
+        Err(UrdfError::DuplicateName {
+            element: "link",
+            name: "panda_link2".into()
+        })
+    );
+}
+
+#[test]
+fn numbers_no_arm_has_are_refused_naming_their_joint_or_link() {
+    let not_finite = panda_with("xyz=\"0 -0.316 0\"", "xyz=\"0 NaN 0\"").unwrap_err();
+    assert_eq!(
+        not_finite.to_string(),
+        "joint \"panda_joint3\": origin xyz (0 NaN 0) is not finite"
+    );
+    assert!(matches!(
+        panda_with("<mass value=\"3.228604\" />", "<mass value=\"inf\" />"),
+        Err(UrdfError::NotFinite { element, field: "inertial mass", .. }) if element == "link \"panda_link3\""
+    ));
+    assert_eq!(
+        panda_with("<axis xyz=\"0 0 1\" />", "<axis xyz=\"0 0 0\" />"),
+        Err(UrdfError::ZeroAxis {
+            joint: "panda_joint1".into()
+        })
+    );
+    let upside_down = panda_with(
+        "lower=\"-3.0718\" upper=\"-0.0698\"",
+        "lower=\"-0.0698\" upper=\"-3.0718\"",
+    )
+    .unwrap_err();
+    assert_eq!(
+        upside_down.to_string(),
+        "joint \"panda_joint4\": limit lower -0.0698 is above limit upper -3.0718"
+    );
+    assert!(matches!(
+        panda_with("lower=\"-3.0718\"", "lower=\"nan\""),
+        Err(UrdfError::Limit { joint, .. }) if joint == "panda_joint4"
+    ));
+    assert!(matches!(
+        panda_with("effort=\"12.0\"", "effort=\"-12.0\""),
+        Err(UrdfError::Limit { joint, .. }) if joint == "panda_joint5"
+    ));
+    // Link 4: izz above ixx + iyy.
+    assert_eq!(
+        panda_with("izz=\"0.028323\"", "izz=\"0.5\""),
+        Err(UrdfError::Inertial {
+            link: "panda_link4".into()
+        })
+    );
+}
+
+#[test]
+fn a_moving_link_without_mass_is_refused_and_a_massless_flange_is_not() {
+    // No <inertial> anywhere: the first moving link has no mass.
+    let mut bare = panda_text();
+    while let Some(start) = bare.find("<inertial>") {
+        let end = bare.find("</inertial>").unwrap() + "</inertial>".len();
+        bare.replace_range(start..end, "");
+    }
+    assert!(bare.contains("<link name=\"panda_link7\">"));
+    let error = parse_arm(&bare, Some("panda_hand_tcp")).unwrap_err();
+    assert!(
+        matches!(&error, UrdfError::Chain { joint: Some(j), link, error: ChainError::NoMass { link: 0 } }
+            if j == "panda_joint1" && link == "panda_link1"),
+        "{error:?}"
+    );
+    assert!(
+        error
+            .to_string()
+            .starts_with("joint \"panda_joint1\" moves link \"panda_link1\": the link has no mass"),
+        "{error}"
+    );
+    // Link 5 alone massless: refused by name, though the links beyond it
+    // would keep the mass matrix regular.
+    let error = parse_arm(
+        &without_inertial(&panda_text(), "panda_link5"),
+        Some("panda_hand_tcp"),
+    );
+    assert!(
+        matches!(&error, Err(UrdfError::Chain { joint: Some(j), error: ChainError::NoMass { link: 4 }, .. })
+            if j == "panda_joint5"),
+        "{error:?}"
+    );
+    // A mass without its inertia is fine (a point); an inertia without mass is no body.
+    assert!(matches!(
+        panda_with("<mass value=\"1.225946\" />", "<mass value=\"0\" />"),
+        Err(UrdfError::Inertial { link }) if link == "panda_link5"
+    ));
+    // The flange (link 8) and the TCP frame have no mass, and without its
+    // inertial neither has the hand: all are fixed to link 7, which carries them.
+    let handless = parse_arm(
+        &without_inertial(&panda_text(), "panda_hand"),
+        Some("panda_hand_tcp"),
+    );
+    assert!(handless.is_ok(), "{handless:?}");
+    assert!(load_arm(
+        &config_file("robots/panda/panda.urdf"),
+        Some("panda_hand_tcp")
+    )
+    .is_ok());
 }

@@ -332,6 +332,83 @@ fn impossible_links_are_refused_with_the_link_named() {
     assert_eq!(build(skew), Err(ChainError::ImpossibleInertia { link: 1 }));
     let nan = LinkInertia::point(f64::NAN, Vector3::zeros());
     assert_eq!(build(nan), Err(ChainError::NotFinite { link: 1 }));
+    let ghost = LinkInertia {
+        mass_kg: 0.0,
+        ..triangle
+    };
+    assert_eq!(build(ghost), Err(ChainError::ImpossibleInertia { link: 1 }));
+}
+
+/// A joint must move something: a massless link, or a revolute joint that
+/// turns a point or a rod on its own axis, makes the mass matrix singular
+/// and is refused; the same point on a prismatic joint, or off the axis, is
+/// fine.
+#[test]
+fn a_joint_that_moves_nothing_is_refused_with_its_link_named() {
+    let joint = |kind| ChainJoint {
+        kind,
+        origin: Isometry3::identity(),
+        axis: Vector3::z_axis(),
+    };
+    let ok = LinkInertia::point(1.0, Vector3::new(0.1, 0.0, 0.0));
+    let build = |kind, second: LinkInertia| {
+        SerialChain::new(
+            [joint(JointKind::Revolute), joint(kind)],
+            [ok, second],
+            Isometry3::identity(),
+            Vector3::new(0.0, 0.0, -9.81),
+        )
+    };
+    let on_axis = LinkInertia::point(1.0, Vector3::new(0.0, 0.0, 0.3));
+    let rod_on_axis = LinkInertia {
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.0)),
+        ..on_axis
+    };
+    use JointKind::{Prismatic, Revolute};
+    assert_eq!(
+        build(Revolute, LinkInertia::ZERO),
+        Err(ChainError::NoMass { link: 1 })
+    );
+    assert_eq!(
+        build(Revolute, on_axis),
+        Err(ChainError::NoInertiaAboutAxis { link: 1 })
+    );
+    assert_eq!(
+        build(Revolute, rod_on_axis),
+        Err(ChainError::NoInertiaAboutAxis { link: 1 })
+    );
+    assert!(build(Prismatic, on_axis).is_ok());
+    let chain = build(
+        Revolute,
+        LinkInertia::point(1.0, Vector3::new(0.0, 0.01, 0.3)),
+    )
+    .unwrap();
+    let q = JointVector::<2>::new(0.3, -1.0);
+    assert!(Cholesky::new(chain.mass_matrix(&q)).is_some());
+    let huge = LinkInertia::point(1e300, Vector3::new(1e10, 0.0, 0.0));
+    assert_eq!(build(Revolute, huge), Err(ChainError::TooLarge { link: 1 }));
+    // A second link a thousand kilometres out: regular on paper, singular in f64.
+    let far = SerialChain::new(
+        [
+            joint(Revolute),
+            ChainJoint {
+                origin: Isometry3::translation(1e6, 0.0, 0.0),
+                ..joint(Revolute)
+            },
+        ],
+        [ok, ok],
+        Isometry3::identity(),
+        Vector3::zeros(),
+    );
+    assert_eq!(far, Err(ChainError::IllConditioned { link: 1 }));
+    let error = build(Revolute, LinkInertia::ZERO).unwrap_err();
+    assert_eq!(error.link(), 1);
+    assert!(
+        error
+            .to_string()
+            .starts_with("link 1: the link has no mass"),
+        "{error}"
+    );
 }
 
 /// The composite-rigid-body mass matrix equals the one built from N columns
