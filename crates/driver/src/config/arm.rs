@@ -795,6 +795,8 @@ impl ArmScenario {
             ));
         }
         scenario.steps = steps as u64;
+        // A path the arm certainly cannot follow, at its first such step.
+        dispatch(&scenario, Reach)??;
         Ok(scenario)
     }
 
@@ -1105,6 +1107,20 @@ pub fn dispatch<V: WithJointCount>(
             "robot.urdf",
             format!("arm scenarios run {SUPPORTED_JOINT_COUNTS:?} joints, not {n}"),
         )),
+    }
+}
+
+/// Refuses a path that leaves the arm's reach or its joint limits
+/// ([`super::reach`]), sampled at every control step of the run.
+struct Reach;
+
+impl WithJointCount for Reach {
+    type Output = Result<(), SettingsError>;
+    fn run<const N: usize>(self, scenario: &ArmScenario) -> Self::Output
+    where
+        Joints<N>: SupportedJoints<N>,
+    {
+        super::reach::check_reach(scenario, &scenario.path::<N>()?)
     }
 }
 

@@ -3,6 +3,7 @@
 //! [`Scenario`] of ready-to-run parts. Every error is one line naming the field.
 
 pub mod arm;
+mod reach;
 mod scenario;
 
 pub use arm::{dispatch, ArmConfig, ArmScenario, WithJointCount};

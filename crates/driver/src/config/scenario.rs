@@ -93,7 +93,7 @@ impl Scenario {
             ));
         }
         let steps = steps as u64;
-        check_reach(&true_model, &path, elbow, duration_s)?;
+        check_reach(&true_model, &path, elbow, control_period_s, steps)?;
         let initial_state = initial_state(&config, &true_model, &path, elbow)?;
         let q0 = initial_state.q;
         config
@@ -320,16 +320,19 @@ fn build_path(cfg: &PathConfig) -> Result<(AnyPath, Elbow), ScenarioError> {
     }
 }
 
-/// Rejects paths that leave the arm's reach or pass near a singularity.
+/// Rejects paths that leave the arm's reach (the annulus
+/// `|l1 − l2| ≤ r ≤ l1 + l2`) or pass near a singularity, at the first
+/// control step t_k = k T (k = 0..=steps) that does: the instants the
+/// controller asks the path for.
 fn check_reach(
     model: &Scara,
     path: &AnyPath,
     elbow: Elbow,
-    duration_s: f64,
+    control_period_s: f64,
+    steps: u64,
 ) -> Result<(), ScenarioError> {
-    let samples = 2000;
-    for i in 0..=samples {
-        let t = duration_s * i as f64 / samples as f64;
+    for k in 0..=steps {
+        let t = k as f64 * control_period_s;
         let x = path.sample(t).position;
         let q = model.inverse_kinematics(&x, elbow).map_err(|e| {
             invalid(
