@@ -1,5 +1,6 @@
 //! The `pointwise` command-line tool.
 
+#[macro_use]
 mod cli;
 
 use clap::Parser;
@@ -40,10 +41,11 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            cli::out::exit_quietly_on_broken_pipe(e.as_ref());
             let exit = e.downcast_ref::<cli::ExitWith>();
             if !exit.is_some_and(|x| x.message.is_empty()) {
                 let line = format!("error: {e}").replace('\n', " ");
-                eprintln!("{}", cli::cap_line(&line));
+                errln!("{}", cli::cap_line(&line));
             }
             match exit {
                 Some(exit) => ExitCode::from(exit.code),

@@ -419,3 +419,82 @@ fn rust_log_filters_the_daemons_logs_and_pointwise_log_is_its_alias() {
         "pointwise_driver stays at warn: {per_crate}"
     );
 }
+
+/// The commands that print on stdout, each with the arguments to print
+/// something (an MCAP file of no messages for `info`, made in `env`).
+fn printing_commands(env: &TestEnv) -> Vec<Vec<String>> {
+    let mcap = env.path("empty.mcap");
+    let mut writer = mcap::Writer::new(std::fs::File::create(&mcap).unwrap()).unwrap();
+    writer.finish().unwrap();
+    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml");
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/config/scara.urdf");
+    [
+        vec!["info", mcap.to_str().unwrap()],
+        vec!["completions", "bash"],
+        vec!["check", "--config", paper],
+        vec!["scenario", "--resolved"],
+        vec!["model", "--random", "3"],
+        vec!["dynamics", "--urdf", urdf],
+        vec!["sim", "--config", paper],
+    ]
+    .into_iter()
+    .map(|a| a.into_iter().map(String::from).collect())
+    .collect()
+}
+
+#[test]
+fn printing_commands_end_quietly_on_a_closed_pipe_as_coreutils_do() {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    use std::os::unix::process::ExitStatusExt;
+    let env = TestEnv::new("cli-pipe");
+    for args in printing_commands(&env) {
+        // A pipe whose reader is gone before the first line (`| head -1`
+        // after its line, without the race).
+        let mut fds = [0; 2];
+        // SAFETY: pipe2 fills two new descriptors, owned below.
+        assert_eq!(unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) }, 0);
+        // SAFETY: both descriptors are new and owned by nothing else.
+        let (reader, writer) =
+            unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+        drop(reader);
+        let out = Command::new(pointwise_bin())
+            .args(&args)
+            .stdout(writer)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.signal(),
+            Some(libc::SIGPIPE),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+        assert!(
+            !err.contains("panicked") && !err.contains("error"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
+#[test]
+fn printing_commands_on_a_full_stdout_say_so_in_one_line() {
+    let env = TestEnv::new("cli-full-stdout");
+    for args in printing_commands(&env) {
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let out = Command::new(pointwise_bin())
+            .args(&args)
+            .stdout(full)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(
+            err.trim_end(),
+            "error: cannot write to stdout: disk full",
+            "{args:?}"
+        );
+    }
+}

@@ -32,40 +32,43 @@ pub fn run(args: &BoundArgs) -> CliResult {
         |stage, report| {
             if stage != last_stage {
                 last_stage = stage;
-                eprintln!("stage {stage}:");
+                errln!("stage {stage}:");
             }
-            eprintln!(
+            errln!(
                 "  iteration {:3}: cost {:.9e}, step {}, regularisation {:.1e}",
-                report.iteration, report.cost, report.step, report.regularisation
+                report.iteration,
+                report.cost,
+                report.step,
+                report.regularisation
             );
         },
     )?;
     let seconds = began.elapsed().as_secs_f64();
     let s = &bound.start.summary;
-    println!(
+    outln!(
         "start ({}): path error max {:.4} mm mean {:.4} mm",
         args.start.name(),
         s.max_path_error_mm,
         s.mean_path_error_mm
-    );
+    )?;
     for (i, stage) in bound.solution.stages.iter().enumerate() {
-        println!(
+        outln!(
             "stage {i} {}: {} iterations, {}, {:.5} -> {:.5} mm",
             cost_name(&stage.cost),
             stage.iterations,
             status_name(stage.status),
             stage.start_figure_mm,
             stage.end_figure_mm
-        );
+        )?;
     }
-    println!(
+    outln!(
         "projected gradient max {:.2e} (gradient max {:.2e}, the bounds' multipliers included); {} iterations in {:.1} s",
         bound.solution.projected_gradient_max,
         bound.solution.gradient_max,
         iterations(&bound),
         seconds
-    );
-    println!("{}", summary_line(&bound.record.summary));
+    )?;
+    outln!("{}", summary_line(&bound.record.summary))?;
     write(args, &bound, seconds)?;
     Ok(())
 }

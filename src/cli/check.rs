@@ -21,7 +21,7 @@ pub struct CheckArgs {
 pub fn run(args: &CheckArgs) -> CliResult {
     if pointwise::config::arm::is_arm_file(&args.config) {
         let arm = pointwise::config::ArmScenario::load(&args.config)?;
-        println!(
+        outln!(
             "arm scenario {}: {} joints from {}, task {:?}, law {}, {} control steps of {} s",
             arm.config.robot.name,
             arm.joint_count(),
@@ -30,12 +30,12 @@ pub fn run(args: &CheckArgs) -> CliResult {
             arm.config.law.kind.name(),
             arm.steps,
             arm.control_period_s
-        );
+        )?;
         return Ok(());
     }
     let config = Config::load(&args.config)?;
     let scenario = Scenario::new(config).map_err(ConfigError::Invalid)?;
-    print!("{}", resolved_toml(&scenario)?);
+    out!("{}", resolved_toml(&scenario)?)?;
     Ok(())
 }
 

@@ -53,13 +53,13 @@ pub fn run(args: &CompareArgs) -> CliResult {
         &report.exact_tip_errors_mm,
         &report.sweep_lines(),
     )?;
-    println!(
+    outln!(
         "arm comparison: {} runs written to {}/compare.md, compare.csv, compare.json, tip_errors.{{png,svg}}, model_error.{{png,svg}}; {} torques checked, {} outside the bound",
         report.runs.len(),
         dir.display(),
         report.runs.iter().map(|r| r.torques_checked).sum::<u64>(),
         outside
-    );
+    )?;
     if outside > 0 {
         return Err(format!("{outside} torques outside the bound").into());
     }

@@ -142,6 +142,6 @@ pub fn run(args: &DynamicsArgs) -> CliResult {
         gravity_m_s2: args.gravity,
         states: evaluations,
     };
-    println!("{}", serde_json::to_string(&output)?);
+    outln!("{}", serde_json::to_string(&output)?)?;
     Ok(())
 }

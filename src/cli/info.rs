@@ -20,26 +20,26 @@ pub struct InfoArgs {
 /// recorder's statistics (drops) and the run's configuration.
 pub fn run(args: &InfoArgs) -> CliResult {
     let info = recording::info(&args.file)?;
-    println!("file:      {} ({} bytes)", args.file.display(), info.bytes);
-    println!(
+    outln!("file:      {} ({} bytes)", args.file.display(), info.bytes)?;
+    outln!(
         "complete:  {}",
         if info.has_summary {
             "yes (summary section)"
         } else {
             "no summary section: the recorder did not finish (read to its last flush)"
         }
-    );
+    )?;
     match info.log_time_ns {
-        Some((first, last)) => println!(
+        Some((first, last)) => outln!(
             "time:      {} to {} ({:.3} s of log time)",
             recording::utc(first),
             recording::utc(last),
             info.duration_s()
         ),
-        None => println!("time:      no messages"),
-    }
-    println!("messages:  {}", info.messages());
-    println!("channels:");
+        None => outln!("time:      no messages"),
+    }?;
+    outln!("messages:  {}", info.messages())?;
+    outln!("channels:")?;
     let width = info
         .channels
         .values()
@@ -47,27 +47,31 @@ pub fn run(args: &InfoArgs) -> CliResult {
         .max()
         .unwrap_or(0);
     for c in info.channels.values() {
-        println!(
+        outln!(
             "  {:width$}  {:>8}  {} ({} / {})",
-            c.topic, c.messages, c.schema, c.schema_encoding, c.message_encoding
-        );
+            c.topic,
+            c.messages,
+            c.schema,
+            c.schema_encoding,
+            c.message_encoding
+        )?;
     }
     let run = info.metadata.get(RUN_METADATA);
     let recorder = info.metadata.get(RECORDER_METADATA);
     if let Some(run) = run {
         let get = |k: &str| run.get(k).map_or("?", String::as_str);
-        println!(
+        outln!(
             "run:       robot {}, ipc prefix {}, clock {}, log time {}",
             get("robot"),
             get("ipc_prefix"),
             get("clock"),
             get("log_time")
-        );
+        )?;
     }
     match recorder {
         Some(r) => {
             let get = |k: &str| r.get(k).map_or("?", String::as_str);
-            println!(
+            outln!(
                 "recorder:  dropped {} (joint_state {}, torque_cmd {}, telemetry {}), received joint_state {}, torque_cmd {}, telemetry {}; stopped by {}",
                 get("dropped"),
                 get("joint_state.dropped"),
@@ -77,15 +81,15 @@ pub fn run(args: &InfoArgs) -> CliResult {
                 get("torque_cmd.received"),
                 get("telemetry.received"),
                 get("stop_reason"),
-            );
+            )?;
         }
-        None => println!("recorder:  no statistics (the recorder did not finish)"),
+        None => outln!("recorder:  no statistics (the recorder did not finish)")?,
     }
     if !args.no_config {
         if let Some(toml) = run.and_then(|r| r.get("config_toml")) {
-            println!("config:");
+            outln!("config:")?;
             for line in toml.lines() {
-                println!("  {line}");
+                outln!("  {line}")?;
             }
         }
     }

@@ -434,7 +434,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         ("controller", controller_status, controller.as_ref().err()),
     ] {
         if let Some(e) = report {
-            eprintln!("warning: {}", no_report(who, status, e));
+            errln!("warning: {}", no_report(who, status, e));
         }
     }
     let (plant, controller) = (plant.ok(), controller.ok());
@@ -476,8 +476,8 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         let json = serde_json::to_string_pretty(&launch)? + "\n";
         pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
     }
-    println!("{}", summary_line(&summary));
-    println!("{}", loop_line(&launch));
+    outln!("{}", summary_line(&summary))?;
+    outln!("{}", loop_line(&launch))?;
     if stop_requested() {
         return Err(ExitWith {
             code: INTERRUPTED_EXIT,
@@ -718,7 +718,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         let json = serde_json::to_string_pretty(&summary)? + "\n";
         pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
     }
-    println!(
+    outln!(
         "{} ({} joints, {}): {} samples, tip error max {:.3} mm, mean {:.3} mm; overruns {}, \
          torques outside the bound: {} traced, {} at the plant",
         summary.robot,
@@ -732,7 +732,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         summary
             .out_of_bounds_commands
             .map_or("unknown".into(), |o| o.to_string()),
-    );
+    )?;
     let ok =
         plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
     if stop_requested() {

@@ -1,5 +1,8 @@
 //! The `pointwise` command line: argument types and the commands they run.
 
+#[macro_use]
+pub mod out;
+
 pub mod bench;
 pub mod bound;
 pub mod check;
@@ -99,9 +102,10 @@ pub struct CompletionsArgs {
 pub fn completions(args: &CompletionsArgs) -> CliResult {
     use clap::CommandFactory;
     let mut command = Cli::command();
-    let mut out = std::io::stdout().lock();
-    clap_complete::generate(args.shell, &mut command, "pointwise", &mut out);
-    std::io::Write::flush(&mut out)?;
+    // Into memory first: clap_complete panics when its writer fails.
+    let mut script = Vec::new();
+    clap_complete::generate(args.shell, &mut command, "pointwise", &mut script);
+    out::stdout_bytes(&script)?;
     Ok(())
 }
 
@@ -630,7 +634,7 @@ pub fn usage_error(e: &clap::Error) -> std::process::ExitCode {
     } else {
         format!("error: {message}")
     };
-    eprintln!("{} (see --help)", cap_line(&message));
+    errln!("{} (see --help)", cap_line(&message));
     std::process::ExitCode::from(2)
 }
 
@@ -677,7 +681,7 @@ pub fn check_tracking(
 ) -> CliResult {
     match s.tracking_lost_warning(&scenario.config.tracking) {
         Some(line) => {
-            eprintln!("warning: {line}");
+            errln!("warning: {line}");
             Err(ExitWith {
                 code: TRACKING_LOST_EXIT,
                 message: String::new(),

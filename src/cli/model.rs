@@ -62,6 +62,6 @@ pub fn run(args: &ModelArgs) -> CliResult {
         arm: *model.params(),
         states,
     };
-    println!("{}", serde_json::to_string(&out)?);
+    outln!("{}", serde_json::to_string(&out)?)?;
     Ok(())
 }

@@ -234,13 +234,13 @@ fn call_raw(
 /// line and exit 1.
 fn report(robot: &RobotArgs, a: AnswerOut, plain: impl Fn(&AnswerOut) -> String) -> CliResult {
     if robot.json {
-        println!("{}", serde_json::to_string(&a)?);
+        outln!("{}", serde_json::to_string(&a)?)?;
     } else if a.outcome == "done" {
         let text = plain(&a);
         if text.ends_with('\n') {
-            print!("{text}");
+            out!("{text}")?;
         } else {
-            println!("{text}");
+            outln!("{text}")?;
         }
     }
     if a.outcome == "refused" {
@@ -496,11 +496,11 @@ pub fn status(args: &StatusArgs) -> CliResult {
             .map(|r| robot_status(r, args.timeout))
             .collect();
         if args.json {
-            println!("{}", serde_json::to_string(&robots)?);
+            outln!("{}", serde_json::to_string(&robots)?)?;
         } else if robots.is_empty() {
-            println!("no robot is running on this machine");
+            outln!("no robot is running on this machine")?;
         } else {
-            print!("{}", status_table(&robots));
+            out!("{}", status_table(&robots))?;
         }
         if !args.watch {
             return Ok(());
@@ -512,7 +512,7 @@ pub fn status(args: &StatusArgs) -> CliResult {
             std::thread::sleep(Duration::from_millis(50));
         }
         if !args.json {
-            println!();
+            outln!()?;
         }
     }
 }

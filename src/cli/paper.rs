@@ -22,7 +22,7 @@ pub fn run(args: &PaperArgs) -> CliResult {
     let mut report = report?;
     let began = std::time::Instant::now();
     report.bounds = pointwise::experiment::bounds(&base)?;
-    eprintln!(
+    errln!(
         "offline bounds (min of the max, min of the mean): {:.1} s",
         began.elapsed().as_secs_f64()
     );
@@ -36,10 +36,10 @@ pub fn run(args: &PaperArgs) -> CliResult {
     let json = serde_json::to_string_pretty(&report)? + "\n";
     let json = output::stage(&dir.join("paper.json"), |f| f.write_all(json.as_bytes()))?;
     output::commit_all([md, json])?;
-    println!(
+    outln!(
         "paper experiment: {} runs written to {}/paper.md and paper.json",
         report.runs.len(),
         dir.display()
-    );
+    )?;
     Ok(())
 }

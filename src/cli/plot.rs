@@ -6,15 +6,15 @@ use super::{CliResult, PlotArgs};
 pub fn run(args: &PlotArgs) -> CliResult {
     let report = pointwise::plot::plot_dir(&args.run, &args.out, args.latency.as_deref())?;
     for note in &report.notes {
-        eprintln!("note: {note}");
+        errln!("note: {note}");
     }
-    println!(
+    outln!(
         "plot: {} files written to {}",
         report.written.len(),
         args.out.display()
-    );
+    )?;
     for path in &report.written {
-        println!("  {}", path.display());
+        outln!("  {}", path.display())?;
     }
     Ok(())
 }

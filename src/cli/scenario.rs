@@ -67,14 +67,14 @@ pub fn run(args: &ScenarioShowArgs) -> CliResult {
     }
     let scenario = Scenario::new(config).map_err(pointwise::config::ConfigError::Invalid)?;
     match (args.resolved, args.json) {
-        (false, false) => print!("{}", toml::to_string(&scenario.config)?),
-        (false, true) => println!("{}", serde_json::to_string_pretty(&scenario.config)?),
-        (true, false) => print!("{}", text(&Resolved::of(&scenario))),
-        (true, true) => println!(
+        (false, false) => out!("{}", toml::to_string(&scenario.config)?),
+        (false, true) => outln!("{}", serde_json::to_string_pretty(&scenario.config)?),
+        (true, false) => out!("{}", text(&Resolved::of(&scenario))),
+        (true, true) => outln!(
             "{}",
             serde_json::to_string_pretty(&Resolved::of(&scenario))?
         ),
-    }
+    }?;
     Ok(())
 }
 
@@ -94,11 +94,11 @@ fn run_arm(args: &ScenarioShowArgs, arm: ArmScenario) -> CliResult {
     let arm = ArmScenario::new(config, std::path::Path::new(""))
         .map_err(pointwise::config::ConfigError::Invalid)?;
     match (args.resolved, args.json) {
-        (false, false) => print!("{}", toml::to_string(&arm.config)?),
-        (false, true) => println!("{}", serde_json::to_string_pretty(&arm.config)?),
-        (true, false) => print!("{}", arm_text(&ArmResolved::of(&arm))),
-        (true, true) => println!("{}", serde_json::to_string_pretty(&ArmResolved::of(&arm))?),
-    }
+        (false, false) => out!("{}", toml::to_string(&arm.config)?),
+        (false, true) => outln!("{}", serde_json::to_string_pretty(&arm.config)?),
+        (true, false) => out!("{}", arm_text(&ArmResolved::of(&arm))),
+        (true, true) => outln!("{}", serde_json::to_string_pretty(&ArmResolved::of(&arm))?),
+    }?;
     Ok(())
 }
 

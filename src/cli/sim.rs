@@ -13,7 +13,7 @@ pub fn run(args: &SimArgs) -> CliResult {
         // The error names the file and says when the disk is full.
         record.write_to(dir)?;
     }
-    println!("{}", summary_line(&record.summary));
+    outln!("{}", summary_line(&record.summary))?;
     check_tracking(&record.summary, &scenario)
 }
 
@@ -25,7 +25,7 @@ fn run_arm(scenario: &pointwise::config::ArmScenario, args: &SimArgs) -> CliResu
     if let Some(dir) = &args.out {
         record.write_to(dir)?;
     }
-    println!("{}", arm_summary_line(&record.summary));
+    outln!("{}", arm_summary_line(&record.summary))?;
     let s = &record.summary;
     if s.torques_outside_bound > 0 {
         return Err(format!(
@@ -35,7 +35,7 @@ fn run_arm(scenario: &pointwise::config::ArmScenario, args: &SimArgs) -> CliResu
         .into());
     }
     if let Some(t) = s.tracking_lost_at_s {
-        eprintln!(
+        errln!(
             "warning: tracking lost at t = {t:.3} s (error above {} mm for {} s)",
             scenario.config.tracking.lost_error_m * 1e3,
             scenario.config.tracking.lost_after_s

@@ -389,7 +389,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     let period_ns = (1e9 / args.rate).round() as u64;
     let count = (args.duration * args.rate).round() as u64;
     let spin_ns = ((base.realtime.spin_finish_s * 1e9).round() as u64).min(period_ns / 2);
-    eprintln!(
+    errln!(
         "bench: {} s per phase at {} Hz, {PHASES} phases (about {:.0} s)",
         args.duration,
         args.rate,
@@ -560,63 +560,69 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         report7_event.overruns,
     ));
 
-    println!(
+    outln!(
         "{:<40} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
-        "figure (us)", "p50", "p90", "p99", "p99.9", "max", "count"
-    );
-    let line = |name: &str, p: &Percentiles| println!("{name:<40} {}", us(p));
-    line("raw rtt, busy-poll", &raw_busy.percentiles);
-    line("loop rtt, busy-poll", &loop_busy.percentiles);
-    line("raw rtt, event", &raw_event.percentiles);
-    line("loop rtt, event", &loop_event.percentiles);
-    line("loop rtt, busy-poll, N=7", lp7_busy);
-    line("loop rtt, event, N=7", lp7);
+        "figure (us)",
+        "p50",
+        "p90",
+        "p99",
+        "p99.9",
+        "max",
+        "count"
+    )?;
+    let line = |name: &str, p: &Percentiles| outln!("{name:<40} {}", us(p));
+    line("raw rtt, busy-poll", &raw_busy.percentiles)?;
+    line("loop rtt, busy-poll", &loop_busy.percentiles)?;
+    line("raw rtt, event", &raw_event.percentiles)?;
+    line("loop rtt, event", &loop_event.percentiles)?;
+    line("loop rtt, busy-poll, N=7", lp7_busy)?;
+    line("loop rtt, event, N=7", lp7)?;
     for (k, p) in &variants {
-        line(&format!("wake-up lateness, {k}"), p);
+        line(&format!("wake-up lateness, {k}"), p)?;
     }
     for (k, p) in &period_errors {
-        line(&format!("period error, {k}"), p);
+        line(&format!("period error, {k}"), p)?;
     }
     line(
         "controller wake-up (event loop)",
         &report_event.wakeup_lateness_ns,
-    );
-    line("controller compute (event loop)", &report_event.compute_ns);
+    )?;
+    line("controller compute (event loop)", &report_event.compute_ns)?;
     line(
         "controller compute (event loop), N=7",
         &report7_event.compute_ns,
-    );
+    )?;
     for (k, p) in &law {
-        line(&format!("law compute, {}", k.name()), p);
+        line(&format!("law compute, {}", k.name()), p)?;
     }
     for f in &arm_law {
         line(
             &format!("arm N={} {} {}", f.joints, f.task, f.law),
             &f.compute_ns,
-        );
+        )?;
     }
-    println!(
+    outln!(
         "ratio loop/raw: busy-poll p50 {:.2} p99 {:.2}; event p50 {:.2} p99 {:.2}",
         loop_busy.percentiles.p50 / raw_busy.percentiles.p50,
         loop_busy.percentiles.p99 / raw_busy.percentiles.p99,
         lp.p50 / raw.p50,
         lp.p99 / raw.p99
-    );
-    println!(
+    )?;
+    outln!(
         "ratio loop N=7/raw: busy-poll p50 {:.2} p99 {:.2}; event p50 {:.2} p99 {:.2}",
         lp7_busy.p50 / raw_busy.percentiles.p50,
         lp7_busy.p99 / raw_busy.percentiles.p99,
         lp7.p50 / raw.p50,
         lp7.p99 / raw.p99
-    );
-    println!(
+    )?;
+    outln!(
         "ratio loop N=7/loop N=2: busy-poll p50 {:.2} p99 {:.2}; event p50 {:.2} p99 {:.2}",
         lp7_busy.p50 / loop_busy.percentiles.p50,
         lp7_busy.p99 / loop_busy.percentiles.p99,
         lp7.p50 / lp.p50,
         lp7.p99 / lp.p99
-    );
-    println!(
+    )?;
+    outln!(
         "controller: overruns {} (busy-poll {}), stale states {} (busy-poll {}); lost answers {}; SCHED_FIFO {}",
         report_event.overruns,
         report_busy.overruns,
@@ -624,29 +630,29 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         report_busy.stale_states,
         raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
         if fifo_granted { "granted" } else { "refused" }
-    );
-    println!(
+    )?;
+    outln!(
         "controller N=7: overruns {} (busy-poll {}), stale states {} (busy-poll {}); lost answers {}",
         report7_event.overruns,
         report7_busy.overruns,
         report7_event.stale_states,
         report7_busy.stale_states,
         loop7_busy.lost + loop7_event.lost,
-    );
-    print_stalls(&stalls);
+    )?;
+    print_stalls(&stalls)?;
     for t in &targets {
         let (unit, scale) = if t.name.starts_with("zero") {
             ("", 1.0)
         } else {
             (" us", 1e3)
         };
-        println!(
+        outln!(
             "target {}: {} (measured {:.1}{unit}, limit {:.1}{unit})",
             t.name,
             if t.met { "met" } else { "MISSED" },
             t.measured_ns / scale,
             t.limit_ns / scale
-        );
+        )?;
     }
 
     if let Some(dir) = &args.out {
@@ -723,20 +729,20 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         // samples, with the report's percentiles marked.
         let figures = pointwise::plot::plot_dir(dir, dir, Some(&dir.join("latency.json")))?;
         for note in &figures.notes {
-            eprintln!("{note}");
+            errln!("{note}");
         }
-        println!(
+        outln!(
             "wrote {}/latency.json, histogram_*.csv and {} figure file(s)",
             dir.display(),
             figures.written.len()
-        );
+        )?;
     }
     Ok(())
 }
 
 /// The stall probe's lines: how much time a spinning thread lost, and to whom.
-fn print_stalls(s: &StallReport) {
-    println!(
+fn print_stalls(s: &StallReport) -> Result<(), crate::cli::out::StdoutError> {
+    outln!(
         "stalls of a pinned {} spinner on core {} ({:.0} % of each period, {:.2} s spun): \
          {} over 10 us, {} over 100 us, {} over 1 ms, longest {:.1} us, {:.3} % of the time lost",
         if s.sched_fifo {
@@ -752,7 +758,7 @@ fn print_stalls(s: &StallReport) {
         s.gaps_over_1ms,
         s.gap_ns.max / 1e3,
         s.stalled_share() * 100.0
-    );
+    )?;
     let timers = s.local_timer_interrupts.map_or("unknown".to_string(), |n| {
         format!(
             "{n} ({:.0} per s, {:.1} us lost per interrupt)",
@@ -768,10 +774,11 @@ fn print_stalls(s: &StallReport) {
                 t.irq, t.softirq, t.steal
             )
         });
-    println!(
+    outln!(
         "  who: scheduler preemptions {}; core {} local timer interrupts {timers}; {ticks}",
-        s.involuntary_switches, s.core
-    );
+        s.involuntary_switches,
+        s.core
+    )
 }
 
 fn date_utc() -> String {
