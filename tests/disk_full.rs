@@ -1,7 +1,11 @@
 //! A full disk, for real: each test mounts a small tmpfs (as root; skipped
 //! with a message otherwise) and lets `sim`, `launch`, `paper`, `plot` and
 //! `record` write into it. Each must say in one line that the disk is full and
-//! name the file, and leave no partial file under a real name.
+//! name the file, and leave no partial file under a real name. A full
+//! device too: a private twin of `/dev/full` (made with mknod in the
+//! test's directory, so that a writer that removes what it cannot write
+//! removes nothing of the machine's) for `record --out` and the daemons'
+//! `--report`.
 
 mod common;
 
@@ -124,6 +128,122 @@ fn launch_on_a_full_disk_says_so_and_leaves_no_partial_trace() {
         format!("disk full: {} not written", run.join("trace.csv").display())
     );
     assert_eq!(entries(&run), Vec::<String>::new(), "nothing partial left");
+    // The run's summary is printed all the same.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.starts_with("pd-optimal: 301 of 301 samples, path error max ")
+            && stdout.contains("\nloop (lockstep): round trip "),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn launch_record_on_a_full_disk_says_so_in_one_line() {
+    let _turn = take_turn();
+    let env = TestEnv::new("disk-launch-record");
+    let cfg = env.config("c.toml", "realtime", SHORT);
+    let Some(disk) = FullDisk::mount(env.path("mnt"), 64) else {
+        return;
+    };
+    let path = disk.path("run.mcap");
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--record")
+        .arg(&path)
+        .output()
+        .unwrap();
+    // The recorder's line, and not the launcher's about the same cause.
+    let line = one_error_line("launch --record", &out);
+    assert!(
+        line.starts_with(&format!("disk full: {} ", path.display())),
+        "{line}"
+    );
+}
+
+/// A character device like `/dev/full` (every write: ENOSPC) in `dir`;
+/// `None` (after saying why) when mknod is refused.
+fn full_device(dir: &Path) -> Option<PathBuf> {
+    let path = dir.join("full");
+    let made = Command::new("mknod")
+        .arg(&path)
+        .args(["c", "1", "7"])
+        .output();
+    match made {
+        Ok(o) if o.status.success() => Some(path),
+        Ok(o) => {
+            eprintln!(
+                "skipped: cannot make a full device (needs root): {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
+            None
+        }
+        Err(e) => {
+            eprintln!("skipped: cannot run mknod: {e}");
+            None
+        }
+    }
+}
+
+/// Whether `path` is (still) a character device.
+fn is_char_device(path: &Path) -> bool {
+    use std::os::unix::fs::FileTypeExt;
+    std::fs::metadata(path).is_ok_and(|m| m.file_type().is_char_device())
+}
+
+#[test]
+fn record_to_a_full_device_says_so_every_time_and_leaves_the_device() {
+    let env = TestEnv::new("full-record");
+    let cfg = env.config("c.toml", "realtime", SHORT);
+    let Some(full) = full_device(&env.dir) else {
+        return;
+    };
+    // Twice: a recorder that removed the device after the first failure
+    // would write the second recording into a regular file in its place.
+    for attempt in 1..=2 {
+        let out = Command::new(pointwise_bin())
+            .args(["record", "--duration", "1", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&full)
+            .output()
+            .unwrap();
+        let line = one_error_line(&format!("record, attempt {attempt}"), &out);
+        assert_eq!(line, format!("disk full: {} not written", full.display()));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "only that line: {err}");
+        assert!(
+            is_char_device(&full),
+            "attempt {attempt} removed the device"
+        );
+    }
+}
+
+#[test]
+fn both_daemons_say_a_full_report_device_in_one_line() {
+    let _turn = take_turn();
+    let env = TestEnv::new("full-report");
+    let cfg = env.config("c.toml", "lockstep", SHORT);
+    let Some(full) = full_device(&env.dir) else {
+        return;
+    };
+    let controller = spawn_controller(&cfg, &full, false);
+    let plant = spawn_plant(&cfg, Some(&full));
+    let expected = format!("disk full: {} not written", full.display());
+    for (name, out) in [
+        ("plant-sim", plant.wait(Duration::from_secs(30))),
+        ("controller", controller.wait(Duration::from_secs(30))),
+    ] {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name}: {err}");
+        let errors: Vec<&str> = err.lines().filter(|l| l.contains("error: ")).collect();
+        assert_eq!(errors.len(), 1, "{name}: {err}");
+        assert!(
+            errors[0].ends_with(&format!("error: {expected}")),
+            "{name}: {err}"
+        );
+    }
+    assert!(is_char_device(&full));
 }
 
 #[test]

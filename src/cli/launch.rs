@@ -192,7 +192,7 @@ impl RecorderChild {
         out: Option<&Path>,
         live: Option<std::net::SocketAddr>,
         work: &Path,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Box<dyn std::error::Error>> {
         use std::os::unix::process::CommandExt;
         let ready = work.join("recorder.ready");
         let mut command = Command::new(recorder);
@@ -217,9 +217,11 @@ impl RecorderChild {
             let child = me.child.as_mut().expect("running");
             if let Ok(Some(status)) = child.try_wait() {
                 me.child = None;
-                return Err(format!(
-                    "the recorder stopped before it was ready: {status}"
-                ));
+                return Err(match status.code() {
+                    // It said why in its own error line.
+                    Some(code) if code != 0 => said_why(),
+                    _ => format!("the recorder stopped before it was ready: {status}").into(),
+                });
             }
             if started.elapsed() > Duration::from_secs(10) {
                 return Err("the recorder was not ready within 10 s".into());
@@ -279,7 +281,11 @@ impl RecorderChild {
     /// scenario file `config` (SCARA or arm: the recorder reads either), or
     /// `None`. Call it before the daemons start: it subscribes first, so it
     /// misses nothing.
-    fn for_launch(args: &LaunchArgs, config: &Path, work: &Path) -> Result<Option<Self>, String> {
+    fn for_launch(
+        args: &LaunchArgs,
+        config: &Path,
+        work: &Path,
+    ) -> Result<Option<Self>, Box<dyn std::error::Error>> {
         if args.record.is_none() && args.foxglove.is_none() {
             return Ok(None);
         }
@@ -295,12 +301,11 @@ impl RecorderChild {
 }
 
 /// The launch's verdict on how the recorder ended (`recorded`: its exit, if
-/// one ran): an error saying the file may be incomplete (or the live view
-/// stopped early) when it failed.
-fn recorder_outcome(
-    args: &LaunchArgs,
-    recorded: Option<Result<ExitStatus, String>>,
-) -> Result<(), String> {
+/// one ran): when it failed, exit 1 and an error saying the file may be
+/// incomplete (or the live view stopped early), unless the recorder said
+/// what happened itself (it exited with an error status after its own
+/// error line): one line per cause.
+fn recorder_outcome(args: &LaunchArgs, recorded: Option<Result<ExitStatus, String>>) -> CliResult {
     let Some(result) = recorded else {
         return Ok(());
     };
@@ -310,9 +315,20 @@ fn recorder_outcome(
     };
     match result {
         Ok(status) if status.success() => Ok(()),
-        Ok(status) => Err(format!("the recorder failed ({status}); {what}")),
-        Err(e) => Err(format!("{e}; {what}")),
+        Ok(status) if status.code().is_some() => Err(said_why()),
+        Ok(status) => Err(format!("the recorder failed ({status}); {what}").into()),
+        Err(e) => Err(format!("{e}; {what}").into()),
     }
+}
+
+/// A failure its process has already told in its own error line: exit 1,
+/// nothing more printed.
+fn said_why() -> Box<dyn std::error::Error> {
+    ExitWith {
+        code: 1,
+        message: String::new(),
+    }
+    .into()
 }
 
 fn describe(status: Option<ExitStatus>) -> String {
@@ -465,19 +481,15 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         controller: controller.as_ref(),
         plant: plant.as_ref(),
     };
-    if let Some(dir) = &args.out {
-        let record = RunRecord {
-            summary: summary.clone(),
-            rows,
-        };
-        // Each file whole or not at all; the error names the file and says
-        // when the disk is full.
-        record.write_to(dir)?;
-        let json = serde_json::to_string_pretty(&launch)? + "\n";
-        pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
-    }
+    // Each file whole or not at all; the error names the file and says when
+    // the disk is full. The summary is printed either way, then the error.
+    let written = match &args.out {
+        Some(dir) => write_launch(dir, &summary, rows, &launch),
+        None => Ok(()),
+    };
     outln!("{}", summary_line(&summary))?;
     outln!("{}", loop_line(&launch))?;
+    written?;
     if stop_requested() {
         return Err(ExitWith {
             code: INTERRUPTED_EXIT,
@@ -502,6 +514,24 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     recorder_outcome(args, recorded)?;
     check_tracking(&summary, &scenario)
+}
+
+/// Writes a SCARA launch's DIR/trace.csv and DIR/summary.json (the offline
+/// keys and the loop's).
+fn write_launch(
+    dir: &Path,
+    summary: &Summary,
+    rows: Vec<TraceRow>,
+    launch: &LaunchSummary,
+) -> CliResult {
+    let record = RunRecord {
+        summary: summary.clone(),
+        rows,
+    };
+    record.write_to(dir)?;
+    let json = serde_json::to_string_pretty(launch)? + "\n";
+    pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
+    Ok(())
 }
 
 /// `pointwise launch`'s exit status for a run stopped by SIGINT or SIGTERM
@@ -710,14 +740,10 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         out_of_bounds_commands: plant.as_ref().map(|p| p.out_of_bounds_commands),
         states_published: plant.as_ref().map(|p| p.states_published),
     };
-    if let Some(dir) = &args.out {
-        pointwise::output::create_dir(dir)?;
-        let mut csv = Vec::new();
-        write_arm_trace_csv(&mut csv, arm.joint_count(), arm.task_dimension(), &rows)?;
-        pointwise::output::write_bytes(&dir.join("trace.csv"), &csv)?;
-        let json = serde_json::to_string_pretty(&summary)? + "\n";
-        pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
-    }
+    let written = match &args.out {
+        Some(dir) => write_arm_launch(dir, &arm, &rows, &summary),
+        None => Ok(()),
+    };
     outln!(
         "{} ({} joints, {}): {} samples, tip error max {:.3} mm, mean {:.3} mm; overruns {}, \
          torques outside the bound: {} traced, {} at the plant",
@@ -733,6 +759,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
             .out_of_bounds_commands
             .map_or("unknown".into(), |o| o.to_string()),
     )?;
+    written?;
     let ok =
         plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
     if stop_requested() {
@@ -754,5 +781,21 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         return Err("launch failed: the daemons ended without a single control step".into());
     }
     recorder_outcome(args, recorded)?;
+    Ok(())
+}
+
+/// Writes an arm launch's DIR/trace.csv and DIR/summary.json.
+fn write_arm_launch(
+    dir: &Path,
+    arm: &pointwise::config::ArmScenario,
+    rows: &[ArmTraceRow],
+    summary: &ArmLaunchSummary,
+) -> CliResult {
+    pointwise::output::create_dir(dir)?;
+    let mut csv = Vec::new();
+    write_arm_trace_csv(&mut csv, arm.joint_count(), arm.task_dimension(), rows)?;
+    pointwise::output::write_bytes(&dir.join("trace.csv"), &csv)?;
+    let json = serde_json::to_string_pretty(summary)? + "\n";
+    pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
     Ok(())
 }

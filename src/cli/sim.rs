@@ -9,11 +9,11 @@ pub fn run(args: &SimArgs) -> CliResult {
     }
     let scenario = args.scenario.scenario()?;
     let record = pointwise::sim::run_offline(&scenario);
-    if let Some(dir) = &args.out {
-        // The error names the file and says when the disk is full.
-        record.write_to(dir)?;
-    }
+    // The error names the file and says when the disk is full; the summary
+    // is printed either way, then the error.
+    let written = args.out.as_ref().map_or(Ok(()), |dir| record.write_to(dir));
     outln!("{}", summary_line(&record.summary))?;
+    written?;
     check_tracking(&record.summary, &scenario)
 }
 
@@ -22,10 +22,9 @@ pub fn run(args: &SimArgs) -> CliResult {
 fn run_arm(scenario: &pointwise::config::ArmScenario, args: &SimArgs) -> CliResult {
     let record = pointwise::sim::run_arm_offline(scenario)
         .map_err(pointwise::config::ConfigError::Invalid)?;
-    if let Some(dir) = &args.out {
-        record.write_to(dir)?;
-    }
+    let written = args.out.as_ref().map_or(Ok(()), |dir| record.write_to(dir));
     outln!("{}", arm_summary_line(&record.summary))?;
+    written?;
     let s = &record.summary;
     if s.torques_outside_bound > 0 {
         return Err(format!(

@@ -174,11 +174,18 @@ pub struct ReportWriteError {
     pub path: PathBuf,
     /// Why, on one line.
     pub message: String,
+    /// The filesystem was full (ENOSPC) or the quota used up (EDQUOT).
+    pub disk_full: bool,
 }
 
 impl fmt::Display for ReportWriteError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "cannot write {}: {}", self.path.display(), self.message)
+        if self.disk_full {
+            // The form of every other writer's full disk.
+            write!(f, "disk full: {} not written", self.path.display())
+        } else {
+            write!(f, "cannot write {}: {}", self.path.display(), self.message)
+        }
     }
 }
 
@@ -186,12 +193,16 @@ impl std::error::Error for ReportWriteError {}
 
 /// Writes a report as pretty JSON.
 pub fn write_report<T: Serialize>(path: &Path, report: &T) -> Result<(), ReportWriteError> {
-    let fail = |message: String| ReportWriteError {
+    let fail = |message: String, disk_full: bool| ReportWriteError {
         path: path.to_path_buf(),
         message,
+        disk_full,
     };
-    let json = serde_json::to_string_pretty(report).map_err(|e| fail(e.to_string()))?;
-    std::fs::write(path, json + "\n").map_err(|e| fail(e.to_string()))
+    let json = serde_json::to_string_pretty(report).map_err(|e| fail(e.to_string(), false))?;
+    std::fs::write(path, json + "\n").map_err(|e| {
+        let full = matches!(e.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT));
+        fail(e.to_string(), full)
+    })
 }
 
 #[cfg(test)]

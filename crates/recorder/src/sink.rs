@@ -271,8 +271,12 @@ impl Recording {
         let file = File::create(path).map_err(io)?;
         let err = |source| {
             // Nothing readable reached the file: remove it rather than leave
-            // an empty or partial header.
-            let _ = std::fs::remove_file(path);
+            // an empty or partial header; a regular file only, never what
+            // else `--out` may name (as root, `--out /dev/full` would
+            // delete the device, and the next recording would then "work").
+            if std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+                let _ = std::fs::remove_file(path);
+            }
             write_err(path, None, source)
         };
         let flush_file = FlushFile::new(file, MAX_UNFLUSHED_BYTES + 64 * 1024);
@@ -289,8 +293,15 @@ impl Recording {
             .context(ctx)
             .create(flush_file)
             .map_err(&err)?;
-        handle.write_metadata(RUN_METADATA, run).map_err(&err)?;
-        handle.flush().map_err(&err)?;
+        let written = handle
+            .write_metadata(RUN_METADATA, run)
+            .and_then(|()| handle.flush());
+        if let Err(e) = written {
+            // Its close on drop could only fail again, with a warning of its
+            // own: one line says what happened (as `FileSink`'s drop does).
+            std::mem::forget(handle);
+            return Err(err(e));
+        }
         Ok(FileSink {
             handle: Some(handle),
             failed: false,
