@@ -67,6 +67,49 @@ fn panda_realtime_launch_tracks_within_twice_the_offline_error_inside_the_limits
     assert_every_command_in_bounds(&s);
 }
 
+#[test]
+fn a_panda_run_that_loses_the_path_says_so_and_exits_3_in_sim_and_launch_as_the_scara() {
+    let _turn = take_turn();
+    let env = TestEnv::new("panda-lost");
+    let cfg = panda_config(&env, "lockstep");
+    // RMAC with gains of 1 leaves the circle (about 205 mm mean error).
+    let weak = ["--law", "rmac", "--kv", "1", "--kp", "1"];
+    let steps: Vec<u64> = ["sim", "launch"]
+        .iter()
+        .map(|c| assert_lost_path(c, &cfg, &env.path(c), &weak))
+        .collect();
+    assert_eq!(
+        steps[0], steps[1],
+        "sim and launch lose it at the same step"
+    );
+}
+
+#[test]
+fn a_panda_run_that_goes_non_finite_fails_with_exit_4_in_sim_and_launch() {
+    let _turn = take_turn();
+    let env = TestEnv::new("panda-non-finite");
+    let cfg = panda_config(&env, "lockstep");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let noise = format!("0.0\nposition_noise_rad = {NON_FINITE_NOISE_RAD}\nnoise_seed = 3");
+    std::fs::write(&cfg, set_line(&text, "coulomb_friction_nm = ", &noise)).unwrap();
+    let key = "max_tip_error_mm";
+    // Offline, the law runs on the huge angles and its torque is not finite.
+    let (_, sim) = assert_non_finite_run("sim", &cfg, &env.path("sim"), &[], key);
+    assert_eq!(
+        (sim["cause"].as_str(), sim["reaction"].as_str()),
+        (Some("torque"), Some("zero-torque")),
+        "{sim}"
+    );
+    // The controller daemon refuses every such state before its law runs
+    // and answers the first infinite one with its safe action.
+    let (_, launch) = assert_non_finite_run("launch", &cfg, &env.path("launch"), &[], key);
+    assert_eq!(
+        (launch["cause"].as_str(), launch["reaction"].as_str()),
+        (Some("state"), Some("safe-action")),
+        "{launch}"
+    );
+}
+
 /// `pointwise ARGS... --prefix P --json` for robot `panda`: exit status,
 /// the answer's JSON and stderr; retried while the control service is not
 /// up yet.

@@ -576,34 +576,40 @@ fn a_start_off_the_path_is_the_same_in_plant_sim_and_sim() {
 }
 
 #[test]
+fn a_run_that_goes_non_finite_fails_with_exit_4_at_its_first_step_in_sim_and_launch() {
+    let _turn = take_turn();
+    let env = TestEnv::new("non-finite");
+    let noise = format!(
+        "[timing]\nduration_s = 0.1\n[plant]\nposition_noise_rad = {NON_FINITE_NOISE_RAD}\nnoise_seed = 3\n"
+    );
+    let cfg = env.config("nan.toml", "lockstep", &format!("{NO_FIFO}\n{noise}"));
+    let key = "max_path_error_mm";
+    let (sim_step, sim) = assert_non_finite_run("sim", &cfg, &env.path("sim"), &[], key);
+    let (launch_step, launch) =
+        assert_non_finite_run("launch", &cfg, &env.path("launch"), &[], key);
+    assert_eq!(
+        sim_step, launch_step,
+        "the same measured state goes non-finite"
+    );
+    assert_eq!(sim["cause"], launch["cause"]);
+    // The controller daemon refuses the state and answers it with its safe
+    // action; the offline loop has no supervisor, and the bound zeroes the
+    // law's non-finite torque.
+    assert_eq!(launch["reaction"], "safe-action", "{launch}");
+    assert_eq!(sim["reaction"], "zero-torque", "{sim}");
+}
+
+#[test]
 fn a_run_that_loses_the_path_says_so_and_exits_3_in_sim_and_launch() {
     let _turn = take_turn();
     let env = TestEnv::new("tracking-lost");
     // PD-optimal with the paper's 5 ms horizon loses the 250 mm/s circle.
     let fast = "[path]\nkind = \"circle\"\ncenter_m = [0.45, 0.13]\nradius_m = 0.03\nspeed_m_s = 0.25\nlaps = 1.0\n";
     let cfg = env.config("fast.toml", "lockstep", &format!("{NO_FIFO}\n{fast}"));
-    let mut steps = Vec::new();
-    for command in ["sim", "launch"] {
-        let out_dir = env.path(command);
-        let out = std::process::Command::new(pointwise_bin())
-            .args([command, "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&out_dir)
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(3), "{command}: {err}");
-        let warnings: Vec<&str> = err
-            .lines()
-            .filter(|l| l.starts_with("warning: tracking lost at step "))
-            .collect();
-        assert_eq!(warnings.len(), 1, "{command}: {err}");
-        assert!(!err.contains("error:"), "{command}: {err}");
-        let s = read_json(&out_dir.join("summary.json"));
-        assert_eq!(s["tracking_lost"], true, "{command}");
-        steps.push(s["tracking_lost_step"].as_u64().unwrap());
-    }
+    let steps: Vec<u64> = ["sim", "launch"]
+        .iter()
+        .map(|c| assert_lost_path(c, &cfg, &env.path(c), &[]))
+        .collect();
     assert_eq!(
         steps[0], steps[1],
         "sim and launch lose the path at the same step"

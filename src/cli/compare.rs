@@ -53,15 +53,17 @@ pub fn run(args: &CompareArgs) -> CliResult {
         &report.exact_tip_errors_mm,
         &report.sweep_lines(),
     )?;
+    let non_finite = report.non_finite_runs();
     outln!(
-        "arm comparison: {} runs written to {}/compare.md, compare.csv, compare.json, tip_errors.{{png,svg}}, model_error.{{png,svg}}; {} torques checked, {} outside the bound",
+        "arm comparison: {} runs written to {}/compare.md, compare.csv, compare.json, tip_errors.{{png,svg}}, model_error.{{png,svg}}; {} torques checked, {} outside the bound{}",
         report.runs.len(),
         dir.display(),
         report.runs.iter().map(|r| r.torques_checked).sum::<u64>(),
-        outside
+        outside,
+        super::non_finite_note(&non_finite)
     )?;
     if outside > 0 {
         return Err(format!("{outside} torques outside the bound").into());
     }
-    Ok(())
+    super::non_finite_runs_verdict(&non_finite, report.runs.len())
 }

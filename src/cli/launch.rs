@@ -11,11 +11,12 @@ use pointwise::config::{ClockMode, Scenario};
 use pointwise::daemon::report::{read_report, ReportReadError};
 use pointwise::daemon::wire::trace_row;
 use pointwise::daemon::{stop_requested, ControllerReport, PlantReport};
+use pointwise::ipc::messages::fault;
 use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
 use pointwise::ipc::{ServiceNames, TelemetrySubscriber};
 use pointwise::rt::Percentiles;
 use pointwise::sim::arm::{write_arm_trace_csv, ArmTraceRow};
-use pointwise::sim::{RunRecord, Summary, SummaryBuilder, TraceRow};
+use pointwise::sim::{ArmSummary, ArmSummaryBuilder, RunRecord, Summary, SummaryBuilder, TraceRow};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
@@ -435,7 +436,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         }
         last_state = Some(t.state_sequence);
         let (row, diagnostics) = trace_row(t);
-        builder.add(&row, &diagnostics);
+        builder.add_answer(&row, &diagnostics, t.fault_flags & fault::SAFE_STOP != 0);
         rows.push(row);
     };
 
@@ -608,22 +609,17 @@ fn loop_line(launch: &LaunchSummary) -> String {
 /// How a figure from a missing report is shown.
 const UNKNOWN: &str = "unknown";
 
-/// The summary of an arm launch (`summary.json` beside the arm trace).
+/// The summary of an arm launch (`summary.json` beside the arm trace): the
+/// offline run's keys ([`ArmSummary`], built the same way from the traced
+/// rows, its torques checked on every command) plus the loop's figures.
 #[derive(Debug, Serialize)]
-struct ArmLaunchSummary {
-    robot: String,
-    joints: usize,
+struct ArmLaunchSummary<'a> {
+    #[serde(flatten)]
+    summary: &'a ArmSummary,
     clock: ClockMode,
-    /// Traced control steps (one per state answered).
-    samples: u64,
-    /// Largest and mean tip error over the trace (mm).
-    max_tip_error_mm: f64,
-    mean_tip_error_mm: f64,
     /// Telemetry records examined: one per published command (with
     /// `telemetry_dropped` 0, every command the controller published).
     commands_checked: u64,
-    /// Joint torques of those records outside the scenario's bound or not finite.
-    torques_outside_bound: u64,
     telemetry_dropped: u64,
     safe_reanswers: u64,
     loop_rtt_ns: Option<Percentiles>,
@@ -693,10 +689,10 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         &config_path,
         (&plant_report, &controller_report),
     )?;
-    let bound = arm.torque_max_nm.clone();
+    let joints = arm.joint_count();
+    let mut builder = ArmSummaryBuilder::new(&arm);
     let mut rows: Vec<ArmTraceRow> = Vec::with_capacity(arm.steps as usize + 1);
-    let (mut last_seq, mut dropped, mut reanswers, mut outside, mut checked) =
-        (0u64, 0u64, 0u64, 0u64, 0u64);
+    let (mut last_seq, mut dropped, mut reanswers, mut checked) = (0u64, 0u64, 0u64, 0u64);
     let mut last_state: Option<u64> = None;
     let mut absorb = |t: &pointwise::ipc::Telemetry| {
         if t.sequence > last_seq + 1 {
@@ -704,33 +700,26 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         }
         last_seq = t.sequence;
         checked += 1;
-        for (tau, max) in t.tau_nm.iter().zip(&bound) {
-            if !(tau.is_finite() && tau.abs() <= *max) {
-                outside += 1;
-            }
-        }
+        builder.check_torque(&t.tau_nm[..joints.min(t.tau_nm.len())]);
         if last_state == Some(t.state_sequence) {
             reanswers += 1;
             return;
         }
         last_state = Some(t.state_sequence);
-        rows.push(arm_row(t));
+        let row = arm_row(t);
+        builder.add(&row, t.fault_flags & fault::SAFE_STOP != 0);
+        rows.push(row);
     };
     let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, &mut absorb)?;
     let recorded = recorder.as_mut().map(RecorderChild::stop);
     let plant = read_report::<PlantReport>(&plant_report).ok();
     let controller = read_report::<ControllerReport>(&controller_report).ok();
     drop(work_dir);
-    let errors: Vec<f64> = rows.iter().map(ArmTraceRow::tip_error_m).collect();
+    let arm_summary = builder.finish();
     let summary = ArmLaunchSummary {
-        robot: config.robot.name.clone(),
-        joints: arm.joint_count(),
+        summary: &arm_summary,
         clock: config.ipc.clock,
-        samples: rows.len() as u64,
-        max_tip_error_mm: errors.iter().copied().fold(0.0, f64::max) * 1e3,
-        mean_tip_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64 * 1e3,
         commands_checked: checked,
-        torques_outside_bound: outside,
         telemetry_dropped: dropped,
         safe_reanswers: reanswers,
         loop_rtt_ns: plant.as_ref().map(|p| p.loop_rtt_ns),
@@ -745,16 +734,15 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         None => Ok(()),
     };
     outln!(
-        "{} ({} joints, {}): {} samples, tip error max {:.3} mm, mean {:.3} mm; overruns {}, \
+        "{} ({} joints, {}): {} samples, {}; overruns {}, \
          torques outside the bound: {} traced, {} at the plant",
-        summary.robot,
-        summary.joints,
+        arm_summary.robot,
+        arm_summary.joints,
         summary.clock,
-        summary.samples,
-        summary.max_tip_error_mm,
-        summary.mean_tip_error_mm,
+        arm_summary.samples,
+        arm_summary.tip_error_text(),
         summary.overruns.map_or("unknown".into(), |o| o.to_string()),
-        summary.torques_outside_bound,
+        arm_summary.torques_outside_bound,
         summary
             .out_of_bounds_commands
             .map_or("unknown".into(), |o| o.to_string()),
@@ -781,7 +769,10 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         return Err("launch failed: the daemons ended without a single control step".into());
     }
     recorder_outcome(args, recorded)?;
-    Ok(())
+    super::run_verdict(
+        arm_summary.non_finite.as_ref(),
+        arm_summary.tracking_lost_warning(&config.tracking),
+    )
 }
 
 /// Writes an arm launch's DIR/trace.csv and DIR/summary.json.

@@ -673,23 +673,79 @@ impl std::error::Error for ExitWith {}
 /// written, summary printed, a `warning: tracking lost ...` line on stderr).
 pub const TRACKING_LOST_EXIT: u8 = 3;
 
-/// The exit of a run that lost its path: the warning line, then exit
-/// [`TRACKING_LOST_EXIT`] with no further line; `Ok` when it kept it.
+/// Exit status of `sim`, `launch`, `compare` and `paper` for a run that
+/// went non-finite (files written, summary printed, one `error: non-finite
+/// run: ...` line on stderr): a failed run, told apart from a bad config
+/// (1) and a lost path (3).
+pub const NON_FINITE_EXIT: u8 = 4;
+
+/// The verdict at the end of a run, one code path for the SCARA and every
+/// arm, offline or launched: a lost path (`tracking_lost`, its warning
+/// line) warns once; then a non-finite run fails with its error line and
+/// exit [`NON_FINITE_EXIT`], a lost one with exit [`TRACKING_LOST_EXIT`]
+/// and no further line; `Ok` when neither.
+pub fn run_verdict(
+    non_finite: Option<&pointwise::sim::NonFinite>,
+    tracking_lost: Option<String>,
+) -> CliResult {
+    let lost = tracking_lost.is_some();
+    if let Some(line) = tracking_lost {
+        errln!("warning: {line}");
+    }
+    if let Some(n) = non_finite {
+        return Err(ExitWith {
+            code: NON_FINITE_EXIT,
+            message: n.message(),
+        }
+        .into());
+    }
+    if lost {
+        return Err(ExitWith {
+            code: TRACKING_LOST_EXIT,
+            message: String::new(),
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// The part of a line of `compare` or `paper` that names its non-finite
+/// runs (`runs`, one phrase each; the first three, then how many in all):
+/// empty when there are none.
+pub fn non_finite_note(runs: &[String]) -> String {
+    const NAMED: usize = 3;
+    match runs.len() {
+        0 => String::new(),
+        n if n <= NAMED => format!("; non-finite: {}", runs.join(", ")),
+        n => format!("; non-finite: {}, ... ({n} runs)", runs[..NAMED].join(", ")),
+    }
+}
+
+/// The verdict of `compare` or `paper` on its non-finite runs (`runs` of
+/// `total`): exit [`NON_FINITE_EXIT`] with one line when there are any.
+pub fn non_finite_runs_verdict(runs: &[String], total: usize) -> CliResult {
+    match runs.first() {
+        None => Ok(()),
+        Some(first) => Err(ExitWith {
+            code: NON_FINITE_EXIT,
+            message: format!(
+                "{} of {total} runs went non-finite (first: {first}); their error figures are unknown",
+                runs.len()
+            ),
+        }
+        .into()),
+    }
+}
+
+/// The verdict of a SCARA run (see [`run_verdict`]).
 pub fn check_tracking(
     s: &pointwise::sim::Summary,
     scenario: &pointwise::config::Scenario,
 ) -> CliResult {
-    match s.tracking_lost_warning(&scenario.config.tracking) {
-        Some(line) => {
-            errln!("warning: {line}");
-            Err(ExitWith {
-                code: TRACKING_LOST_EXIT,
-                message: String::new(),
-            }
-            .into())
-        }
-        None => Ok(()),
-    }
+    run_verdict(
+        s.non_finite.as_ref(),
+        s.tracking_lost_warning(&scenario.config.tracking),
+    )
 }
 
 /// A command's failure, printed as one line.
@@ -703,13 +759,18 @@ pub fn summary_line(s: &pointwise::sim::Summary) -> String {
         }
         None => String::new(),
     };
+    let error = match &s.non_finite {
+        Some(n) => format!("path error unknown ({})", n.figure()),
+        None => format!(
+            "path error max {:.3} mm mean {:.3} mm",
+            s.max_path_error_mm, s.mean_path_error_mm
+        ),
+    };
     format!(
-        "{}: {} of {} samples, path error max {:.3} mm mean {:.3} mm, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}{}",
+        "{}: {} of {} samples, {error}, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}{}",
         s.law,
         s.samples,
         s.steps + 1,
-        s.max_path_error_mm,
-        s.mean_path_error_mm,
         s.max_abs_torque_nm[0],
         s.max_abs_torque_nm[1],
         s.torque_bound_nm[0],
@@ -744,6 +805,31 @@ mod tests {
             assert_eq!(name, ClockMode::from(*a).name(), "{a:?}");
         }
         assert_eq!(ClockArg::value_variants().len(), 2);
+    }
+
+    #[test]
+    fn compare_and_paper_name_their_non_finite_runs_and_fail_with_exit_4() {
+        let runs: Vec<String> = (1..=5)
+            .map(|k| format!("law{k} x1 (non-finite from step {k})"))
+            .collect();
+        assert_eq!(non_finite_note(&[]), "");
+        assert!(non_finite_runs_verdict(&[], 5).is_ok());
+        assert_eq!(
+            non_finite_note(&runs[..1]),
+            "; non-finite: law1 x1 (non-finite from step 1)"
+        );
+        assert_eq!(
+            non_finite_note(&runs),
+            "; non-finite: law1 x1 (non-finite from step 1), law2 x1 (non-finite from step 2), \
+             law3 x1 (non-finite from step 3), ... (5 runs)"
+        );
+        let e = non_finite_runs_verdict(&runs, 15).unwrap_err();
+        let exit = e.downcast_ref::<ExitWith>().unwrap();
+        assert_eq!(exit.code, NON_FINITE_EXIT);
+        assert_eq!(
+            exit.message,
+            "5 of 15 runs went non-finite (first: law1 x1 (non-finite from step 1)); their error figures are unknown"
+        );
     }
 
     #[test]

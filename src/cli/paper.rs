@@ -36,10 +36,24 @@ pub fn run(args: &PaperArgs) -> CliResult {
     let json = serde_json::to_string_pretty(&report)? + "\n";
     let json = output::stage(&dir.join("paper.json"), |f| f.write_all(json.as_bytes()))?;
     output::commit_all([md, json])?;
+    let non_finite: Vec<String> = report
+        .runs
+        .iter()
+        .filter_map(|r| {
+            let n = r.summary.non_finite?;
+            Some(format!(
+                "{} x{} ({})",
+                r.spec.label,
+                r.spec.model_scale,
+                n.figure()
+            ))
+        })
+        .collect();
     outln!(
-        "paper experiment: {} runs written to {}/paper.md and paper.json",
+        "paper experiment: {} runs written to {}/paper.md and paper.json{}",
         report.runs.len(),
-        dir.display()
+        dir.display(),
+        super::non_finite_note(&non_finite)
     )?;
-    Ok(())
+    super::non_finite_runs_verdict(&non_finite, report.runs.len())
 }

@@ -33,34 +33,27 @@ fn run_arm(scenario: &pointwise::config::ArmScenario, args: &SimArgs) -> CliResu
         )
         .into());
     }
-    if let Some(t) = s.tracking_lost_at_s {
-        errln!(
-            "warning: tracking lost at t = {t:.3} s (error above {} mm for {} s)",
-            scenario.config.tracking.lost_error_m * 1e3,
-            scenario.config.tracking.lost_after_s
-        );
-        return Err(super::ExitWith {
-            code: super::TRACKING_LOST_EXIT,
-            message: String::new(),
-        }
-        .into());
-    }
-    Ok(())
+    super::run_verdict(
+        s.non_finite.as_ref(),
+        s.tracking_lost_warning(&scenario.config.tracking),
+    )
 }
 
 /// One line describing an arm run.
 pub fn arm_summary_line(s: &pointwise::sim::ArmSummary) -> String {
     format!(
-        "{} ({} joints, {}), {} x{}: tip error max {:.3} mm, mean {:.3} mm, second half max {:.3} mm; \
+        "{} ({} joints, {}), {} x{}: {}{}; \
          peak |tau|/tau_max {:.3}, saturated {:.1}% of steps, {} torques checked, {} outside the bound",
         s.robot,
         s.joints,
         s.task,
         s.law,
         s.mass_scale,
-        s.max_tip_error_mm,
-        s.mean_tip_error_mm,
-        s.max_tip_error_second_half_mm,
+        s.tip_error_text(),
+        match s.non_finite {
+            None => format!(", second half max {:.3} mm", s.max_tip_error_second_half_mm),
+            Some(_) => String::new(),
+        },
         s.max_torque_ratio,
         s.saturated_fraction * 100.0,
         s.torques_checked,

@@ -107,12 +107,12 @@ impl ArmComparison {
     /// The results table as CSV, one line per run.
     pub fn to_csv(&self) -> String {
         let mut s = String::from(
-            "law,mass_scale,max_tip_error_mm,mean_tip_error_mm,max_tip_error_second_half_mm,max_torque_ratio,saturated_fraction,qp_iterations_mean,qp_iterations_max,fallbacks,torques_checked,torques_outside_bound,tracking_lost_at_s\n",
+            "law,mass_scale,max_tip_error_mm,mean_tip_error_mm,max_tip_error_second_half_mm,max_torque_ratio,saturated_fraction,qp_iterations_mean,qp_iterations_max,fallbacks,torques_checked,torques_outside_bound,tracking_lost_at_s,non_finite_step\n",
         );
         for r in &self.runs {
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.law,
                 r.mass_scale,
                 r.max_tip_error_mm,
@@ -126,10 +126,23 @@ impl ArmComparison {
                 r.torques_checked,
                 r.torques_outside_bound,
                 r.tracking_lost_at_s
-                    .map_or(String::new(), |t| t.to_string())
+                    .map_or(String::new(), |t| t.to_string()),
+                r.non_finite.map_or(String::new(), |n| n.step.to_string())
             );
         }
         s
+    }
+
+    /// The runs that went non-finite, one phrase each: `LAW xSCALE (non-finite
+    /// from step K)`.
+    pub fn non_finite_runs(&self) -> Vec<String> {
+        self.runs
+            .iter()
+            .filter_map(|r| {
+                let n = r.non_finite?;
+                Some(format!("{} x{} ({})", r.law, r.mass_scale, n.figure()))
+            })
+            .collect()
     }
 
     /// The results table as Markdown.

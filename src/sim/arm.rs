@@ -12,9 +12,12 @@
 //!   are written), floats in Rust's shortest round-trip form.
 //! * `summary.json`: [`ArmSummary`].
 
+use super::verdict::{self, NonFinite, NonFiniteMonitor, Sample};
 use crate::config::{dispatch, ArmScenario, WithJointCount};
 use crate::output::{self, WriteError};
 use pointwise_core::arm::ArmState;
+use pointwise_core::control::arm::tracked_error;
+use pointwise_core::control::tracking::{TrackingMonitor, TrackingSettings};
 use pointwise_core::control::{ArmControlStep, Joints, SupportedJoints, MAX_TASK_DIMENSION};
 use pointwise_core::law::Fallback;
 use pointwise_core::settings::SettingsError;
@@ -157,7 +160,8 @@ pub fn write_arm_trace_csv(
     Ok(())
 }
 
-/// The summary of an arm run (`summary.json`).
+/// The summary of an arm run (`summary.json`; a launch adds its loop
+/// figures beside these keys).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmSummary {
     /// Robot name.
@@ -172,7 +176,12 @@ pub struct ArmSummary {
     pub mass_scale: f64,
     /// Control steps N (samples k = 0..=N).
     pub steps: u64,
-    /// Largest tip error, 3-D distance (mm).
+    /// Samples summarised (N + 1 for a complete run; one per control step
+    /// answered for a launch).
+    pub samples: u64,
+    /// Largest tip error, 3-D distance (mm); unknown (NaN, `null` in JSON)
+    /// when the run went non-finite (see `non_finite`), as are the other
+    /// error figures.
     pub max_tip_error_mm: f64,
     /// Mean tip error (mm).
     pub mean_tip_error_mm: f64,
@@ -188,7 +197,8 @@ pub struct ArmSummary {
     pub max_torque_ratio: f64,
     /// Fraction of samples with some joint's torque at its bound.
     pub saturated_fraction: f64,
-    /// Commanded torques checked against the bound (every joint of every step).
+    /// Commanded torques checked against the bound (every joint of every
+    /// step; of a launch, of every command published).
     pub torques_checked: u64,
     /// Of those, outside the bound or not finite (0: every torque in bound).
     pub torques_outside_bound: u64,
@@ -198,8 +208,162 @@ pub struct ArmSummary {
     pub qp_iterations_max: u32,
     /// Steps that used a fallback answer.
     pub fallbacks: u64,
+    /// True when the run lost its path (the SCARA's rule and key: the
+    /// tracked tip error stayed above `tracking.lost_error_m` for
+    /// `tracking.lost_after_s`).
+    pub tracking_lost: bool,
+    /// The control step at which the path was lost; null when it was not.
+    pub tracking_lost_step: Option<u64>,
     /// When the path was lost (s), if it was.
     pub tracking_lost_at_s: Option<f64>,
+    /// Where the run first went non-finite and how the controller answered
+    /// it; null when it stayed finite (see [`crate::sim::verdict`]).
+    pub non_finite: Option<NonFinite>,
+}
+
+impl ArmSummary {
+    /// The warning line of a run that lost its path (without `warning: `),
+    /// in the SCARA's form, or `None` when it kept it.
+    pub fn tracking_lost_warning(&self, tracking: &TrackingSettings) -> Option<String> {
+        verdict::tracking_lost_warning(self.tracking_lost_step, tracking)
+    }
+
+    /// The tip error figures of a summary line: `tip error max X mm, mean Y
+    /// mm`, or where the run went non-finite.
+    pub fn tip_error_text(&self) -> String {
+        match &self.non_finite {
+            Some(n) => format!("tip error unknown ({})", n.figure()),
+            None => format!(
+                "tip error max {:.3} mm, mean {:.3} mm",
+                self.max_tip_error_mm, self.mean_tip_error_mm
+            ),
+        }
+    }
+}
+
+/// Accumulates an [`ArmSummary`] sample by sample, without storing the
+/// rows: the one summary of an arm run, offline ([`run_arm_offline`]) or
+/// launched (from telemetry).
+#[derive(Debug, Clone)]
+pub struct ArmSummaryBuilder {
+    summary: ArmSummary,
+    totals: Totals,
+    tracking: TrackingMonitor,
+    non_finite: NonFiniteMonitor,
+    planar: bool,
+    control_period_s: f64,
+}
+
+impl ArmSummaryBuilder {
+    /// An empty summary of this scenario.
+    pub fn new(scenario: &ArmScenario) -> Self {
+        use crate::config::arm::ArmTaskName;
+        let config = &scenario.config;
+        let n = scenario.joint_count();
+        Self {
+            summary: ArmSummary {
+                robot: config.robot.name.clone(),
+                joints: n,
+                task: task_name(scenario).into(),
+                law: config.law.kind.name().into(),
+                mass_scale: config.controller_model.mass_scale,
+                steps: scenario.steps,
+                samples: 0,
+                max_tip_error_mm: 0.0,
+                mean_tip_error_mm: 0.0,
+                max_tip_error_second_half_mm: 0.0,
+                max_abs_task_error: 0.0,
+                max_abs_torque_nm: vec![0.0; n],
+                torque_bound_nm: scenario.torque_max_nm.clone(),
+                max_torque_ratio: 0.0,
+                saturated_fraction: 0.0,
+                torques_checked: 0,
+                torques_outside_bound: 0,
+                qp_iterations_mean: 0.0,
+                qp_iterations_max: 0,
+                fallbacks: 0,
+                tracking_lost: false,
+                tracking_lost_step: None,
+                tracking_lost_at_s: None,
+                non_finite: None,
+            },
+            totals: Totals::default(),
+            tracking: TrackingMonitor::new(config.tracking),
+            non_finite: NonFiniteMonitor::default(),
+            planar: config.task.kind == ArmTaskName::PlanarTip,
+            control_period_s: scenario.control_period_s,
+        }
+    }
+
+    /// Checks one commanded torque (its first `joints` entries) against the
+    /// bound: every command, also those a launch does not trace.
+    pub fn check_torque(&mut self, tau_nm: &[f64]) {
+        let s = &mut self.summary;
+        for ((tau, bound), max) in tau_nm
+            .iter()
+            .zip(&s.torque_bound_nm)
+            .zip(&mut s.max_abs_torque_nm)
+        {
+            s.torques_checked += 1;
+            if !(tau.is_finite() && tau.abs() <= *bound) {
+                s.torques_outside_bound += 1;
+            }
+            *max = max.max(tau.abs());
+            if *bound > 0.0 {
+                s.max_torque_ratio = s.max_torque_ratio.max(tau.abs() / bound);
+            }
+        }
+    }
+
+    /// Adds one sample (a control step); `safe_action`: the controller
+    /// answered it with its safe action.
+    pub fn add(&mut self, row: &ArmTraceRow, safe_action: bool) {
+        let n = self.summary.joints.min(MAX_TRACE_JOINTS);
+        let step = verdict::step_of(row.time_s, self.control_period_s);
+        self.non_finite.observe(&Sample {
+            step,
+            time_s: row.time_s,
+            q: &row.q_rad[..n],
+            qd: &row.qd_rad_s[..n],
+            error_m: &row.error_m,
+            tau: &row.tau_nm[..n],
+            law_torque_zeroed: row.fallback == fallback_code(Fallback::ZeroTorque),
+            safe_action,
+        });
+        let s = &mut self.summary;
+        s.samples += 1;
+        self.totals.add(row, step * 2 >= s.steps);
+        let tracked = tracked_error(self.planar, &row.error_m);
+        if !s.tracking_lost && self.tracking.observe(row.time_s, tracked) {
+            s.tracking_lost = true;
+            s.tracking_lost_step = Some(step);
+            s.tracking_lost_at_s = Some(row.time_s);
+        }
+    }
+
+    /// The summary so far.
+    pub fn finish(&self) -> ArmSummary {
+        let t = &self.totals;
+        let mut s = self.summary.clone();
+        let samples = s.samples.max(1) as f64;
+        s.max_tip_error_mm = t.max_error_m * 1e3;
+        s.mean_tip_error_mm = t.error_sum_m / t.error_samples.max(1) as f64 * 1e3;
+        s.max_tip_error_second_half_mm = t.max_second_half_m * 1e3;
+        s.max_abs_task_error = t.max_task_error;
+        s.saturated_fraction = t.saturated as f64 / samples;
+        s.qp_iterations_mean = t.sweeps as f64 / samples;
+        s.qp_iterations_max = t.sweeps_max;
+        s.fallbacks = t.fallbacks;
+        s.non_finite = self.non_finite.first();
+        if s.non_finite.is_some() {
+            // Unknown, not the figures of the samples that stayed finite.
+            s.max_tip_error_mm = f64::NAN;
+            s.mean_tip_error_mm = f64::NAN;
+            s.max_tip_error_second_half_mm = f64::NAN;
+            s.max_abs_task_error = f64::NAN;
+        }
+        s
+    }
 }
 
 /// A finished arm run: its summary and trace.
@@ -248,56 +412,20 @@ impl WithJointCount for Offline {
     {
         let mut controller = scenario.make_controller::<N>()?;
         let mut plant = scenario.make_plant::<N>()?;
-        let limits = scenario.limits::<N>()?;
-        let bound = limits.max_nm();
         let mut rows = Vec::with_capacity(scenario.steps as usize + 1);
-        let mut s = Totals::default();
-        let mut max_tau = vec![0.0f64; N];
+        let mut summary = ArmSummaryBuilder::new(scenario);
         for k in 0..=scenario.steps {
             let measured = plant.measure();
             let step = controller.step(scenario.time_of_step(k), &measured);
-            let tau = step.tau.nm();
-            for i in 0..N {
-                s.checked += 1;
-                if !(tau[i].is_finite() && tau[i].abs() <= bound[i]) {
-                    s.outside += 1;
-                }
-                max_tau[i] = max_tau[i].max(tau[i].abs());
-                if bound[i] > 0.0 {
-                    s.max_ratio = s.max_ratio.max(tau[i].abs() / bound[i]);
-                }
-            }
+            summary.check_torque(&step.tau.to_array());
             let row = ArmTraceRow::new(&step, &measured);
-            s.add(&row, k * 2 >= scenario.steps);
+            summary.add(&row, false);
             rows.push(row);
             if k < scenario.steps {
                 plant.step(&step.tau);
             }
         }
-        let samples = rows.len() as f64;
-        let config = &scenario.config;
-        let summary = ArmSummary {
-            robot: config.robot.name.clone(),
-            joints: N,
-            task: task_name(scenario).into(),
-            law: config.law.kind.name().into(),
-            mass_scale: config.controller_model.mass_scale,
-            steps: scenario.steps,
-            max_tip_error_mm: s.max_error_m * 1e3,
-            mean_tip_error_mm: s.error_sum_m / s.error_samples.max(1) as f64 * 1e3,
-            max_tip_error_second_half_mm: s.max_second_half_m * 1e3,
-            max_abs_task_error: s.max_task_error,
-            max_abs_torque_nm: max_tau,
-            torque_bound_nm: bound.iter().copied().collect(),
-            max_torque_ratio: s.max_ratio,
-            saturated_fraction: s.saturated as f64 / samples,
-            torques_checked: s.checked,
-            torques_outside_bound: s.outside,
-            qp_iterations_mean: s.sweeps as f64 / samples,
-            qp_iterations_max: s.sweeps_max,
-            fallbacks: s.fallbacks,
-            tracking_lost_at_s: controller.tracking_lost_at_s(),
-        };
+        let summary = summary.finish();
         Ok(ArmRunRecord { summary, rows })
     }
 }
@@ -312,7 +440,7 @@ fn task_name(scenario: &ArmScenario) -> &'static str {
     }
 }
 
-#[derive(Default)]
+#[derive(Debug, Clone, Default)]
 struct Totals {
     max_error_m: f64,
     max_second_half_m: f64,
@@ -323,9 +451,6 @@ struct Totals {
     sweeps: u64,
     sweeps_max: u32,
     fallbacks: u64,
-    checked: u64,
-    outside: u64,
-    max_ratio: f64,
 }
 
 impl Totals {
@@ -352,5 +477,65 @@ impl Totals {
         if row.fallback != fallback_code(Fallback::None) {
             self.fallbacks += 1;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::verdict::{NonFiniteCause, NonFiniteReaction};
+
+    fn panda() -> ArmScenario {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/panda.toml");
+        ArmScenario::load(&path).unwrap()
+    }
+
+    #[test]
+    fn the_builder_over_a_run_s_rows_and_torques_gives_its_offline_summary() {
+        let scenario = panda();
+        let record = run_arm_offline(&scenario).unwrap();
+        let mut again = ArmSummaryBuilder::new(&scenario);
+        for row in &record.rows {
+            again.check_torque(&row.tau_nm[..7]);
+            again.add(row, false);
+        }
+        assert_eq!(again.finish(), record.summary);
+        assert_eq!(record.summary.samples, scenario.steps + 1);
+        assert_eq!(record.summary.non_finite, None);
+    }
+
+    #[test]
+    fn a_plant_state_set_to_nan_makes_a_non_finite_run_with_unknown_error_figures() {
+        let scenario = panda();
+        let mut controller = scenario.make_controller::<7>().unwrap();
+        let mut plant = scenario.make_plant::<7>().unwrap();
+        let mut summary = ArmSummaryBuilder::new(&scenario);
+        for k in 0..=100u64 {
+            if k == 40 {
+                let mut state = plant.true_state();
+                state.q[3] = f64::NAN;
+                plant.set_state(state);
+            }
+            let measured = plant.measure();
+            let step = controller.step(scenario.time_of_step(k), &measured);
+            summary.check_torque(&step.tau.to_array());
+            summary.add(&ArmTraceRow::new(&step, &measured), false);
+            plant.step(&step.tau);
+        }
+        let s = summary.finish();
+        let n = s.non_finite.expect("a verdict");
+        assert_eq!((n.step, n.cause), (40, NonFiniteCause::State));
+        // The bound replaced the law's non-finite torque by zero.
+        assert_eq!(n.reaction, NonFiniteReaction::ZeroTorque);
+        assert_eq!(s.torques_outside_bound, 0);
+        // Not the 0 mm (or the figures of steps 0..39) NaN comparisons leave.
+        assert!(s.max_tip_error_mm.is_nan() && s.mean_tip_error_mm.is_nan());
+        let json = serde_json::to_value(&s).unwrap();
+        assert!(json["max_tip_error_mm"].is_null() && json["mean_tip_error_mm"].is_null());
+        assert_eq!(json["non_finite"]["step"], 40);
+        assert_eq!(
+            s.tip_error_text(),
+            "tip error unknown (non-finite from step 40)"
+        );
     }
 }

@@ -6,6 +6,7 @@
 pub mod arm;
 mod record;
 mod trace;
+pub mod verdict;
 
 pub use record::{RunRecord, Summary, SummaryBuilder};
 pub use trace::{
@@ -13,7 +14,8 @@ pub use trace::{
     TraceRow, TRACE_HEADER,
 };
 
-pub use arm::{run_arm_offline, ArmRunRecord, ArmSummary, ArmTraceRow};
+pub use arm::{run_arm_offline, ArmRunRecord, ArmSummary, ArmSummaryBuilder, ArmTraceRow};
+pub use verdict::NonFinite;
 
 use crate::config::Scenario;
 
@@ -48,6 +50,40 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use crate::law::LawDiagnostics;
+
+    #[test]
+    fn a_run_whose_state_goes_non_finite_says_where_and_has_unknown_error_figures() {
+        use verdict::{NonFiniteCause, NonFiniteReaction};
+        let scenario = Scenario::new(Config::default()).unwrap();
+        let full = run_offline(&scenario);
+        let mut builder = SummaryBuilder::new(&scenario);
+        for (k, row) in full.rows.iter().enumerate() {
+            let mut row = *row;
+            // From step 10 on the measured q2 is NaN, and so is the tip; the
+            // controller daemon answers such a state with its safe action.
+            if k >= 10 {
+                row.q[1] = f64::NAN;
+                row.e = [f64::NAN; 2];
+            }
+            builder.add_answer(&row, &LawDiagnostics::default(), k >= 10);
+        }
+        let s = builder.finish();
+        assert_eq!(
+            s.non_finite,
+            Some(NonFinite {
+                step: 10,
+                time_s: full.rows[10].t,
+                cause: NonFiniteCause::State,
+                reaction: NonFiniteReaction::SafeAction,
+            })
+        );
+        assert!(s.max_path_error_mm.is_nan() && s.mean_path_error_mm.is_nan());
+        let json = serde_json::to_value(&s).unwrap();
+        assert!(json["max_path_error_mm"].is_null(), "{json}");
+        assert!(json["max_path_error_second_half_mm"].is_null(), "{json}");
+        assert_eq!(json["non_finite"]["cause"], "state");
+        assert_eq!(full.summary.non_finite, None);
+    }
 
     #[test]
     fn a_run_cut_before_its_second_half_has_no_second_half_figure() {

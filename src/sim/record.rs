@@ -2,6 +2,7 @@
 //! finished run: its summary and its trace.
 
 use super::trace::{write_trace_csv, TraceRow};
+use super::verdict::{self, NonFinite, NonFiniteMonitor, Sample};
 use crate::config::Scenario;
 use crate::law::{Fallback, LawDiagnostics, LawKind, PdTarget};
 use crate::output::{self, WriteError};
@@ -20,7 +21,8 @@ pub struct Summary {
     pub steps: u64,
     /// Samples summarised (N + 1 for a complete run).
     pub samples: u64,
-    /// Largest path error (mm).
+    /// Largest path error (mm); unknown (NaN, `null` in JSON) when the run
+    /// went non-finite (see `non_finite`), as are the other error figures.
     pub max_path_error_mm: f64,
     /// Mean path error (mm).
     pub mean_path_error_mm: f64,
@@ -67,6 +69,10 @@ pub struct Summary {
     pub tracking_lost: bool,
     /// The control step at which the path was lost; null when it was not.
     pub tracking_lost_step: Option<u64>,
+    /// Where the run first went non-finite (state, tip error or torque) and
+    /// how the controller answered it; null when it stayed finite. A
+    /// non-finite run failed (see [`crate::sim::verdict`]).
+    pub non_finite: Option<NonFinite>,
     /// The controller model's masses (m1, m2, mt) (kg) as identified online
     /// at the run's end (`[identification] method = "rls"`); omitted when
     /// identification is off or the run's figures came over IPC.
@@ -79,6 +85,7 @@ pub struct Summary {
 pub struct SummaryBuilder {
     summary: Summary,
     tracking: TrackingMonitor,
+    non_finite: NonFiniteMonitor,
     control_period_s: f64,
     error_sum_mm: f64,
     iterations_sum: u64,
@@ -116,9 +123,11 @@ impl SummaryBuilder {
                 model_scale: scenario.config.controller_model.mass_scale,
                 tracking_lost: false,
                 tracking_lost_step: None,
+                non_finite: None,
                 identified_masses_kg: None,
             },
             tracking: TrackingMonitor::new(scenario.config.tracking),
+            non_finite: NonFiniteMonitor::default(),
             control_period_s: scenario.control_period_s,
             error_sum_mm: 0.0,
             iterations_sum: 0,
@@ -126,8 +135,24 @@ impl SummaryBuilder {
         }
     }
 
-    /// Adds one sample.
+    /// Adds one sample that the law answered.
     pub fn add(&mut self, row: &TraceRow, diagnostics: &LawDiagnostics) {
+        self.add_answer(row, diagnostics, false);
+    }
+
+    /// Adds one sample; `safe_action`: the controller answered it with its
+    /// safe action (a launched run's telemetry says so).
+    pub fn add_answer(&mut self, row: &TraceRow, diagnostics: &LawDiagnostics, safe_action: bool) {
+        self.non_finite.observe(&Sample {
+            step: verdict::step_of(row.t, self.control_period_s),
+            time_s: row.t,
+            q: &row.q,
+            qd: &row.qd,
+            error_m: &row.e,
+            tau: &row.tau,
+            law_torque_zeroed: diagnostics.fallback == Fallback::ZeroTorque,
+            safe_action,
+        });
         let s = &mut self.summary;
         let err_mm = row.path_error_m() * 1e3;
         s.samples += 1;
@@ -160,7 +185,7 @@ impl SummaryBuilder {
         }
         if !s.tracking_lost && self.tracking.observe(row.t, row.path_error_m()) {
             s.tracking_lost = true;
-            s.tracking_lost_step = Some((row.t / self.control_period_s).round() as u64);
+            s.tracking_lost_step = Some(verdict::step_of(row.t, self.control_period_s));
         }
     }
 
@@ -177,6 +202,14 @@ impl SummaryBuilder {
         s.mean_path_error_mm = self.error_sum_mm / measured;
         s.bound_active_fraction = self.bound_active as f64 / n;
         s.qp_iterations_mean = self.iterations_sum as f64 / n;
+        s.non_finite = self.non_finite.first();
+        if s.non_finite.is_some() {
+            // Unknown, not the figures of the samples that stayed finite.
+            s.max_path_error_mm = f64::NAN;
+            s.mean_path_error_mm = f64::NAN;
+            s.final_path_error_mm = f64::NAN;
+            s.max_path_error_second_half_mm = s.max_path_error_second_half_mm.map(|_| f64::NAN);
+        }
         s
     }
 }
@@ -185,12 +218,7 @@ impl Summary {
     /// The warning line of a run that lost its path (without `warning: `),
     /// or `None` when it kept it.
     pub fn tracking_lost_warning(&self, tracking: &TrackingSettings) -> Option<String> {
-        let step = self.tracking_lost_step?;
-        Some(format!(
-            "tracking lost at step {step}: the path error stayed above {} mm for {} s (tracking.lost_error_m, tracking.lost_after_s)",
-            tracking.lost_error_m * 1e3,
-            tracking.lost_after_s
-        ))
+        verdict::tracking_lost_warning(self.tracking_lost_step, tracking)
     }
 }
 

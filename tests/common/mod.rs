@@ -333,3 +333,110 @@ pub fn validate_recording(path: &Path) -> serde_json::Value {
     assert_success("validate_recording.py", &out);
     serde_json::from_slice(&out.stdout).unwrap()
 }
+
+/// Runs `pointwise COMMAND --config CFG --out OUT ARGS...` to its end,
+/// whatever its exit.
+pub fn pointwise_run(command: &str, cfg: &Path, out: &Path, args: &[&str]) -> Output {
+    Command::new(pointwise_bin())
+        .arg(command)
+        .arg("--config")
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// A plant setting that drives a run non-finite: a sensor noise of 1e308
+/// (rad), whose every draw beyond 1.8 σ overflows the measured angle to
+/// ±inf. The true state stays finite; the measured one does not.
+pub const NON_FINITE_NOISE_RAD: &str = "1e308";
+
+/// Runs `COMMAND` (`sim` or `launch`) on `cfg`, a scenario that goes
+/// non-finite, into `out`, and asserts the verdict: exit 4, one
+/// `error: non-finite run: ...` line naming the step K, `non_finite` in
+/// summary.json, the error figures unknown (`null`, the key `error_key`)
+/// and the summary line saying so; every trace row before K finite, and
+/// row K not when the cause is the state or the tip error (a law's
+/// non-finite torque is traced as the zero the bound commanded). Returns
+/// (K, the `non_finite` object).
+pub fn assert_non_finite_run(
+    command: &str,
+    cfg: &Path,
+    out: &Path,
+    args: &[&str],
+    error_key: &str,
+) -> (u64, serde_json::Value) {
+    let run = pointwise_run(command, cfg, out, args);
+    let err = String::from_utf8_lossy(&run.stderr);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(run.status.code(), Some(4), "{command}: {stdout}\n{err}");
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error: ")).collect();
+    assert_eq!(errors.len(), 1, "{command}: {err}");
+    let s = read_json(&out.join("summary.json"));
+    let verdict = s["non_finite"].clone();
+    let step = verdict["step"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{command}: {s}"));
+    assert!(
+        errors[0].starts_with("error: non-finite run: ")
+            && errors[0].contains(&format!(" at step {step} ")),
+        "{command}: {err}"
+    );
+    assert!(
+        stdout.contains(&format!("unknown (non-finite from step {step})")),
+        "{command}: {stdout}"
+    );
+    assert!(
+        s[error_key].is_null(),
+        "{command}: {error_key} is {}",
+        s[error_key]
+    );
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let first = trace.lines().skip(1).position(|row| {
+        row.split(',')
+            .any(|cell| !cell.parse::<f64>().unwrap().is_finite())
+    });
+    if verdict["cause"] == "torque" {
+        assert!(
+            first.is_none_or(|k| k as u64 >= step),
+            "{command}: {first:?}"
+        );
+    } else {
+        assert_eq!(
+            first,
+            Some(step as usize),
+            "{command}: the first non-finite row"
+        );
+    }
+    (step, verdict)
+}
+
+/// Runs `COMMAND` (`sim` or `launch`) on `cfg`, a scenario that loses its
+/// path, into `out`, and asserts the verdict every arm shares: exit 3, one
+/// `warning: tracking lost at step K: ...` line and no error,
+/// `tracking_lost` true in summary.json. Returns K.
+pub fn assert_lost_path(command: &str, cfg: &Path, out: &Path, args: &[&str]) -> u64 {
+    let run = pointwise_run(command, cfg, out, args);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(3), "{command}: {err}");
+    let warnings: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("warning: tracking lost at step "))
+        .collect();
+    assert_eq!(warnings.len(), 1, "{command}: {err}");
+    assert!(!err.contains("error:"), "{command}: {err}");
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["tracking_lost"], true, "{command}");
+    let step = s["tracking_lost_step"].as_u64().unwrap();
+    assert_eq!(
+        warnings[0],
+        format!(
+            "warning: tracking lost at step {step}: the path error stayed above 20 mm for 0.1 s \
+             (tracking.lost_error_m, tracking.lost_after_s)"
+        ),
+        "{command}"
+    );
+    step
+}

@@ -453,8 +453,8 @@ pub struct ArmControlStep<const N: usize> {
 }
 
 /// The tip error the tracking monitor watches (m): the distance in x-y for
-/// the planar task, in 3-D for the others.
-fn tracked_error(planar: bool, e: &[f64; 3]) -> f64 {
+/// the planar task, in 3-D for the others. Run summaries watch the same.
+pub fn tracked_error(planar: bool, e: &[f64; 3]) -> f64 {
     if planar {
         e[0].hypot(e[1])
     } else {
