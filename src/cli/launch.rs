@@ -11,11 +11,12 @@ use pointwise::config::{ClockMode, Scenario};
 use pointwise::daemon::report::{read_report, ReportReadError};
 use pointwise::daemon::wire::trace_row;
 use pointwise::daemon::{stop_requested, ControllerReport, PlantReport};
+use pointwise::ipc::messages::fault;
 use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
 use pointwise::ipc::{ServiceNames, TelemetrySubscriber};
 use pointwise::rt::Percentiles;
 use pointwise::sim::arm::{write_arm_trace_csv, ArmTraceRow};
-use pointwise::sim::{RunRecord, Summary, SummaryBuilder, TraceRow};
+use pointwise::sim::{ArmSummary, ArmSummaryBuilder, RunRecord, Summary, SummaryBuilder, TraceRow};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
@@ -198,7 +199,7 @@ impl RecorderChild {
         out: Option<&Path>,
         live: Option<std::net::SocketAddr>,
         work: &Path,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Box<dyn std::error::Error>> {
         use std::os::unix::process::CommandExt;
         let ready = work.join("recorder.ready");
         let mut command = Command::new(recorder);
@@ -223,9 +224,11 @@ impl RecorderChild {
             let child = me.child.as_mut().expect("running");
             if let Ok(Some(status)) = child.try_wait() {
                 me.child = None;
-                return Err(format!(
-                    "the recorder stopped before it was ready: {status}"
-                ));
+                return Err(match status.code() {
+                    // It said why in its own error line.
+                    Some(code) if code != 0 => said_why(),
+                    _ => format!("the recorder stopped before it was ready: {status}").into(),
+                });
             }
             if started.elapsed() > Duration::from_secs(10) {
                 return Err("the recorder was not ready within 10 s".into());
@@ -285,7 +288,11 @@ impl RecorderChild {
     /// scenario file `config` (SCARA or arm: the recorder reads either), or
     /// `None`. Call it before the daemons start: it subscribes first, so it
     /// misses nothing.
-    fn for_launch(args: &LaunchArgs, config: &Path, work: &Path) -> Result<Option<Self>, String> {
+    fn for_launch(
+        args: &LaunchArgs,
+        config: &Path,
+        work: &Path,
+    ) -> Result<Option<Self>, Box<dyn std::error::Error>> {
         if args.record.is_none() && args.foxglove.is_none() {
             return Ok(None);
         }
@@ -301,12 +308,11 @@ impl RecorderChild {
 }
 
 /// The launch's verdict on how the recorder ended (`recorded`: its exit, if
-/// one ran): an error saying the file may be incomplete (or the live view
-/// stopped early) when it failed.
-fn recorder_outcome(
-    args: &LaunchArgs,
-    recorded: Option<Result<ExitStatus, String>>,
-) -> Result<(), String> {
+/// one ran): when it failed, exit 1 and an error saying the file may be
+/// incomplete (or the live view stopped early), unless the recorder said
+/// what happened itself (it exited with an error status after its own
+/// error line): one line per cause.
+fn recorder_outcome(args: &LaunchArgs, recorded: Option<Result<ExitStatus, String>>) -> CliResult {
     let Some(result) = recorded else {
         return Ok(());
     };
@@ -316,9 +322,20 @@ fn recorder_outcome(
     };
     match result {
         Ok(status) if status.success() => Ok(()),
-        Ok(status) => Err(format!("the recorder failed ({status}); {what}")),
-        Err(e) => Err(format!("{e}; {what}")),
+        Ok(status) if status.code().is_some() => Err(said_why()),
+        Ok(status) => Err(format!("the recorder failed ({status}); {what}").into()),
+        Err(e) => Err(format!("{e}; {what}").into()),
     }
+}
+
+/// A failure its process has already told in its own error line: exit 1,
+/// nothing more printed.
+fn said_why() -> Box<dyn std::error::Error> {
+    ExitWith {
+        code: 1,
+        message: String::new(),
+    }
+    .into()
 }
 
 fn describe(status: Option<ExitStatus>) -> String {
@@ -425,7 +442,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         }
         last_state = Some(t.state_sequence);
         let (row, diagnostics) = trace_row(t);
-        builder.add(&row, &diagnostics);
+        builder.add_answer(&row, &diagnostics, t.fault_flags & fault::SAFE_STOP != 0);
         rows.push(row);
     };
 
@@ -440,7 +457,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         ("controller", controller_status, controller.as_ref().err()),
     ] {
         if let Some(e) = report {
-            eprintln!("warning: {}", no_report(who, status, e));
+            errln!("warning: {}", no_report(who, status, e));
         }
     }
     let (plant, controller) = (plant.ok(), controller.ok());
@@ -471,19 +488,15 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         controller: controller.as_ref(),
         plant: plant.as_ref(),
     };
-    if let Some(dir) = &args.out {
-        let record = RunRecord {
-            summary: summary.clone(),
-            rows,
-        };
-        // Each file whole or not at all; the error names the file and says
-        // when the disk is full.
-        record.write_to(dir)?;
-        let json = serde_json::to_string_pretty(&launch)? + "\n";
-        pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
-    }
-    println!("{}", summary_line(&summary));
-    println!("{}", loop_line(&launch));
+    // Each file whole or not at all; the error names the file and says when
+    // the disk is full. The summary is printed either way, then the error.
+    let written = match &args.out {
+        Some(dir) => write_launch(dir, &summary, rows, &launch),
+        None => Ok(()),
+    };
+    outln!("{}", summary_line(&summary))?;
+    outln!("{}", loop_line(&launch))?;
+    written?;
     if stop_requested() {
         return Err(ExitWith {
             code: INTERRUPTED_EXIT,
@@ -508,6 +521,24 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     recorder_outcome(args, recorded)?;
     check_tracking(&summary, &scenario)
+}
+
+/// Writes a SCARA launch's DIR/trace.csv and DIR/summary.json (the offline
+/// keys and the loop's).
+fn write_launch(
+    dir: &Path,
+    summary: &Summary,
+    rows: Vec<TraceRow>,
+    launch: &LaunchSummary,
+) -> CliResult {
+    let record = RunRecord {
+        summary: summary.clone(),
+        rows,
+    };
+    record.write_to(dir)?;
+    let json = serde_json::to_string_pretty(launch)? + "\n";
+    pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
+    Ok(())
 }
 
 /// `pointwise launch`'s exit status for a run stopped by SIGINT or SIGTERM
@@ -584,22 +615,17 @@ fn loop_line(launch: &LaunchSummary) -> String {
 /// How a figure from a missing report is shown.
 const UNKNOWN: &str = "unknown";
 
-/// The summary of an arm launch (`summary.json` beside the arm trace).
+/// The summary of an arm launch (`summary.json` beside the arm trace): the
+/// offline run's keys ([`ArmSummary`], built the same way from the traced
+/// rows, its torques checked on every command) plus the loop's figures.
 #[derive(Debug, Serialize)]
-struct ArmLaunchSummary {
-    robot: String,
-    joints: usize,
+struct ArmLaunchSummary<'a> {
+    #[serde(flatten)]
+    summary: &'a ArmSummary,
     clock: ClockMode,
-    /// Traced control steps (one per state answered).
-    samples: u64,
-    /// Largest and mean tip error over the trace (mm).
-    max_tip_error_mm: f64,
-    mean_tip_error_mm: f64,
     /// Telemetry records examined: one per published command (with
     /// `telemetry_dropped` 0, every command the controller published).
     commands_checked: u64,
-    /// Joint torques of those records outside the scenario's bound or not finite.
-    torques_outside_bound: u64,
     telemetry_dropped: u64,
     safe_reanswers: u64,
     loop_rtt_ns: Option<Percentiles>,
@@ -669,10 +695,10 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         &config_path,
         (&plant_report, &controller_report),
     )?;
-    let bound = arm.torque_max_nm.clone();
+    let joints = arm.joint_count();
+    let mut builder = ArmSummaryBuilder::new(&arm);
     let mut rows: Vec<ArmTraceRow> = Vec::with_capacity(arm.steps as usize + 1);
-    let (mut last_seq, mut dropped, mut reanswers, mut outside, mut checked) =
-        (0u64, 0u64, 0u64, 0u64, 0u64);
+    let (mut last_seq, mut dropped, mut reanswers, mut checked) = (0u64, 0u64, 0u64, 0u64);
     let mut last_state: Option<u64> = None;
     let mut absorb = |t: &pointwise::ipc::Telemetry| {
         if t.sequence > last_seq + 1 {
@@ -680,33 +706,26 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         }
         last_seq = t.sequence;
         checked += 1;
-        for (tau, max) in t.tau_nm.iter().zip(&bound) {
-            if !(tau.is_finite() && tau.abs() <= *max) {
-                outside += 1;
-            }
-        }
+        builder.check_torque(&t.tau_nm[..joints.min(t.tau_nm.len())]);
         if last_state == Some(t.state_sequence) {
             reanswers += 1;
             return;
         }
         last_state = Some(t.state_sequence);
-        rows.push(arm_row(t));
+        let row = arm_row(t);
+        builder.add(&row, t.fault_flags & fault::SAFE_STOP != 0);
+        rows.push(row);
     };
     let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, &mut absorb)?;
     let recorded = recorder.as_mut().map(RecorderChild::stop);
     let plant = read_report::<PlantReport>(&plant_report).ok();
     let controller = read_report::<ControllerReport>(&controller_report).ok();
     drop(work_dir);
-    let errors: Vec<f64> = rows.iter().map(ArmTraceRow::tip_error_m).collect();
+    let arm_summary = builder.finish();
     let summary = ArmLaunchSummary {
-        robot: config.robot.name.clone(),
-        joints: arm.joint_count(),
+        summary: &arm_summary,
         clock: config.ipc.clock,
-        samples: rows.len() as u64,
-        max_tip_error_mm: errors.iter().copied().fold(0.0, f64::max) * 1e3,
-        mean_tip_error_mm: errors.iter().sum::<f64>() / errors.len().max(1) as f64 * 1e3,
         commands_checked: checked,
-        torques_outside_bound: outside,
         telemetry_dropped: dropped,
         safe_reanswers: reanswers,
         loop_rtt_ns: plant.as_ref().map(|p| p.loop_rtt_ns),
@@ -716,29 +735,25 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         out_of_bounds_commands: plant.as_ref().map(|p| p.out_of_bounds_commands),
         states_published: plant.as_ref().map(|p| p.states_published),
     };
-    if let Some(dir) = &args.out {
-        pointwise::output::create_dir(dir)?;
-        let mut csv = Vec::new();
-        write_arm_trace_csv(&mut csv, arm.joint_count(), arm.task_dimension(), &rows)?;
-        pointwise::output::write_bytes(&dir.join("trace.csv"), &csv)?;
-        let json = serde_json::to_string_pretty(&summary)? + "\n";
-        pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
-    }
-    println!(
-        "{} ({} joints, {}): {} samples, tip error max {:.3} mm, mean {:.3} mm; overruns {}, \
+    let written = match &args.out {
+        Some(dir) => write_arm_launch(dir, &arm, &rows, &summary),
+        None => Ok(()),
+    };
+    outln!(
+        "{} ({} joints, {}): {} samples, {}; overruns {}, \
          torques outside the bound: {} traced, {} at the plant",
-        summary.robot,
-        summary.joints,
+        arm_summary.robot,
+        arm_summary.joints,
         summary.clock,
-        summary.samples,
-        summary.max_tip_error_mm,
-        summary.mean_tip_error_mm,
+        arm_summary.samples,
+        arm_summary.tip_error_text(),
         summary.overruns.map_or("unknown".into(), |o| o.to_string()),
-        summary.torques_outside_bound,
+        arm_summary.torques_outside_bound,
         summary
             .out_of_bounds_commands
             .map_or("unknown".into(), |o| o.to_string()),
-    );
+    )?;
+    written?;
     let ok =
         plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
     if stop_requested() {
@@ -760,5 +775,24 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         return Err("launch failed: the daemons ended without a single control step".into());
     }
     recorder_outcome(args, recorded)?;
+    super::run_verdict(
+        arm_summary.non_finite.as_ref(),
+        arm_summary.tracking_lost_warning(&config.tracking),
+    )
+}
+
+/// Writes an arm launch's DIR/trace.csv and DIR/summary.json.
+fn write_arm_launch(
+    dir: &Path,
+    arm: &pointwise::config::ArmScenario,
+    rows: &[ArmTraceRow],
+    summary: &ArmLaunchSummary,
+) -> CliResult {
+    pointwise::output::create_dir(dir)?;
+    let mut csv = Vec::new();
+    write_arm_trace_csv(&mut csv, arm.joint_count(), arm.task_dimension(), rows)?;
+    pointwise::output::write_bytes(&dir.join("trace.csv"), &csv)?;
+    let json = serde_json::to_string_pretty(summary)? + "\n";
+    pointwise::output::write_bytes(&dir.join("summary.json"), json.as_bytes())?;
     Ok(())
 }
