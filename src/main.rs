@@ -36,6 +36,7 @@ fn main() -> ExitCode {
         Command::Stop(a) => cli::operate::lifecycle(a, pointwise::ipc::request::STOP),
         Command::Param(a) => cli::operate::param(a),
         Command::Switch(a) => cli::operate::switch(a),
+        Command::Topic(t) => cli::topic::run(t),
         Command::Completions(a) => cli::completions(a),
     };
     match result {

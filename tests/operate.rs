@@ -106,9 +106,12 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
         "[timing]\nduration_s = 30.0\n[safety]\nsafe_action = \"damping\"\ndamping_nm_s_rad = [2.0, 1.0]\n",
     );
     let names = ServiceNames::new(&env.prefix, "scara");
+    let report = env.path("controller.json");
     let mut cmd = Command::new(pointwise_bin());
     cmd.args(["controller", "--hold", "--inactive", "--config"])
-        .arg(&cfg);
+        .arg(&cfg)
+        .arg("--report")
+        .arg(&report);
     let controller = Daemon::spawn("controller", &mut cmd);
     let commands = collect_commands(&names);
     let states = collect_states(&names);
@@ -160,10 +163,34 @@ fn lifecycle_and_stop_change_the_command_at_the_next_state_checked_on_every_comm
         .collect();
     let cmds = commands.finish();
     let states = states.finish();
+    controller.signal(libc::SIGINT);
+    let out = controller.wait(Duration::from_secs(10));
+    assert_success("controller", &out);
     drop(plant);
-    drop(controller);
 
     assert_bounded(&cmds);
+    // The report logs each lifecycle change from the lifecycle it left.
+    let log: Vec<(String, String, String)> = read_json(&report)["control_log"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            let field = |k: &str| c[k].as_str().unwrap().to_owned();
+            (field("request"), field("old"), field("new"))
+        })
+        .collect();
+    let pairs = [
+        ("activate", "inactive", "active"),
+        ("deactivate", "active", "inactive"),
+        ("activate", "inactive", "active"),
+        ("stop", "active", "stopped"),
+        ("activate", "stopped", "active"),
+    ];
+    assert_eq!(
+        log,
+        pairs.map(|(r, o, n)| (r.to_owned(), o.to_owned(), n.to_owned())),
+        "control_log"
+    );
     println!(
         "{} commands, states {:?}..{:?}; boundaries {:?}",
         cmds.len(),

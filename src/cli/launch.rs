@@ -392,6 +392,9 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     if let Some(c) = args.clock {
         config.ipc.clock = c;
     }
+    if let Some(p) = &args.prefix {
+        config.ipc.prefix = p.clone();
+    }
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
     let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
@@ -666,6 +669,13 @@ fn arm_row(t: &pointwise::ipc::Telemetry) -> ArmTraceRow {
 fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliResult {
     if let Some(c) = args.clock {
         arm.config.ipc.clock = c;
+    }
+    if let Some(p) = &args.prefix {
+        arm.config.ipc.prefix = p.clone();
+        arm.config
+            .ipc
+            .validate()
+            .map_err(|e| pointwise::config::ConfigError::Invalid(e.within("ipc").into()))?;
     }
     if let Some(dir) = &args.out {
         pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;

@@ -19,6 +19,7 @@ pub mod progress;
 pub mod record;
 pub mod scenario;
 pub mod sim;
+pub mod topic;
 
 use clap::{Args, Parser, Subcommand};
 use pointwise::config::{ClockMode, Config, ConfigError, IdentificationMethod, Scenario};
@@ -86,6 +87,9 @@ pub enum Command {
     Param(operate::ParamCommand),
     /// Switch a running controller's law between two cycles.
     Switch(operate::SwitchArgs),
+    /// A robot's topics on this machine: list them, print one (`echo`), measure its rate (`hz`).
+    #[command(subcommand)]
+    Topic(topic::TopicCommand),
     /// Print a shell completion script, e.g. `pointwise completions bash > /etc/bash_completion.d/pointwise`.
     Completions(CompletionsArgs),
 }
@@ -443,6 +447,10 @@ pub struct LaunchArgs {
     /// Clock mode (overrides ipc.clock).
     #[arg(long, value_parser = clock_parser())]
     pub clock: Option<ClockMode>,
+    /// Service-name prefix (overrides ipc.prefix), e.g. to run a second
+    /// robot of the same name beside the first.
+    #[arg(long)]
+    pub prefix: Option<String>,
     /// Write DIR/summary.json and DIR/trace.csv from what crossed the shared memory.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,

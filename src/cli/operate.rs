@@ -8,6 +8,7 @@ use pointwise::ipc::messages::read_text;
 use pointwise::ipc::services::{list_robots, ControlClient, ControlError, RobotOnMachine};
 use pointwise::ipc::{
     fault, lifecycle, outcome, request, status, ControlRequest, ControlResponse, ServiceNames,
+    StateObserver,
 };
 use pointwise::law::LawKind;
 use serde::Serialize;
@@ -22,9 +23,10 @@ pub struct RobotArgs {
     /// The robot (`[robot] name` of its scenario).
     #[arg(value_name = "ROBOT")]
     pub robot: String,
-    /// Service-name prefix of the robot (`[ipc] prefix`; default none).
-    #[arg(long, default_value = "")]
-    pub prefix: String,
+    /// Service-name prefix of the robot (`[ipc] prefix`); without it, the
+    /// prefix of the one robot of that name running on this machine.
+    #[arg(long)]
+    pub prefix: Option<String>,
     /// Seconds to wait for the controller's answer (0 < S <= 60).
     #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = parse_timeout)]
     pub timeout: f64,
@@ -194,9 +196,64 @@ impl AnswerOut {
     }
 }
 
+/// The prefix of robot `robot`: `given`, or else found by discovery — the
+/// prefix of the one robot of that name on this machine, none (`""`) when
+/// no robot of that name runs (the request then says there is no
+/// controller), and an error listing them when several do.
+pub fn discover_prefix(robot: &str, given: Option<&str>) -> Result<String, String> {
+    if let Some(p) = given {
+        return Ok(p.to_owned());
+    }
+    let found: Vec<RobotOnMachine> = list_robots()
+        .map_err(|e| e.to_string())?
+        .into_iter()
+        .filter(|r| r.robot == robot)
+        .collect();
+    match found.as_slice() {
+        [] => Ok(String::new()),
+        [one] => Ok(one.prefix.clone()),
+        several => Err(format!(
+            "robot {robot:?} runs under {} prefixes ({}); choose one with --prefix",
+            several.len(),
+            several
+                .iter()
+                .map(|r| format!("{:?}", r.prefix))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )),
+    }
+}
+
 /// Sends one request to `robot` and returns its answer (refused or done).
-fn call(robot: &RobotArgs, kind: u32, key: &str, value: &str) -> Result<AnswerOut, ControlError> {
+fn call(robot: &RobotArgs, kind: u32, key: &str, value: &str) -> Result<AnswerOut, OperateError> {
     call_raw(robot, kind, key, value).map(|(a, _)| a)
+}
+
+/// Why a request got no answer: the robot's prefix could not be found, or
+/// the request failed on the wire.
+#[derive(Debug)]
+pub enum OperateError {
+    /// Discovery found the robot's name under several prefixes, or failed.
+    Prefix(String),
+    /// The control service did not answer.
+    Control(ControlError),
+}
+
+impl std::fmt::Display for OperateError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Prefix(why) => f.write_str(why),
+            Self::Control(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for OperateError {}
+
+impl From<ControlError> for OperateError {
+    fn from(e: ControlError) -> Self {
+        Self::Control(e)
+    }
 }
 
 /// [`call`], also returning the answer's raw `plant_status_flags`.
@@ -205,8 +262,10 @@ fn call_raw(
     kind: u32,
     key: &str,
     value: &str,
-) -> Result<(AnswerOut, u32), ControlError> {
-    let mut names = ServiceNames::new(&robot.prefix, &robot.robot);
+) -> Result<(AnswerOut, u32), OperateError> {
+    let prefix =
+        discover_prefix(&robot.robot, robot.prefix.as_deref()).map_err(OperateError::Prefix)?;
+    let mut names = ServiceNames::new(&prefix, &robot.robot);
     if robot.plant {
         names.control = names.plant_control.clone();
     }
@@ -215,7 +274,8 @@ fn call_raw(
             return Err(ControlError::Transport {
                 service,
                 reason: "no plant with a control service runs for this robot".into(),
-            })
+            }
+            .into())
         }
         other => other?,
     };
@@ -294,8 +354,12 @@ pub fn switch(args: &SwitchArgs) -> CliResult {
 struct RobotStatus {
     prefix: String,
     robot: String,
-    /// Processes attached to the joint-state service other than the
-    /// controller: the plant (or driver) and observers.
+    /// Joints of the arm as its plant reports them (`joint_count` of its
+    /// newest joint state), if a state arrived within the status window.
+    joints: Option<u32>,
+    /// The processes that run the robot's plant (or driver): those that
+    /// receive its torque commands and publish its joint states through one
+    /// node, other than the controller; observers are not listed.
     plant_processes: Vec<String>,
     /// The controller's answer, if one answered.
     controller: Option<AnswerOut>,
@@ -351,7 +415,7 @@ impl PlantOut {
 fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
     let args = RobotArgs {
         robot: found.robot.clone(),
-        prefix: found.prefix.clone(),
+        prefix: Some(found.prefix.clone()),
         timeout,
         json: false,
         plant: false,
@@ -377,7 +441,7 @@ fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
     };
     let server_pid = controller.as_ref().map(|c| c.server_pid as i32);
     let plant_processes = found
-        .state_nodes
+        .loop_nodes()
         .iter()
         .filter(|n| Some(n.pid) != server_pid)
         .map(|n| format!("{}:{}", n.name, n.pid))
@@ -385,6 +449,7 @@ fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
     RobotStatus {
         prefix: found.prefix.clone(),
         robot: found.robot.clone(),
+        joints: joint_count(found, timeout.min(JOINT_COUNT_WINDOW_S)),
         plant_processes,
         controller,
         controller_missing: missing,
@@ -392,10 +457,33 @@ fn robot_status(found: &RobotOnMachine, timeout: f64) -> RobotStatus {
     }
 }
 
+/// How long `status` waits for a robot's next joint state to read its joint
+/// count (s): a few periods of any plant that runs.
+const JOINT_COUNT_WINDOW_S: f64 = 0.1;
+
+/// `joint_count` of the next joint state of `found` within `window_s`
+/// seconds (its service keeps the newest state for a new subscriber), or
+/// `None` when none arrives or the service has no subscriber slot free.
+fn joint_count(found: &RobotOnMachine, window_s: f64) -> Option<u32> {
+    if found.state_nodes.is_empty() {
+        return None;
+    }
+    let names = ServiceNames::new(&found.prefix, &found.robot);
+    let mut observer = StateObserver::open(&names, "pointwise-cli-status", 1).ok()?;
+    let state = observer
+        .wait_latest(Duration::from_secs_f64(window_s))
+        .ok()??;
+    Some(state.joint_count)
+}
+
+/// Columns of `status`'s table.
+const COLUMNS: usize = 17;
+
 fn status_table(robots: &[RobotStatus]) -> String {
     let mut rows = vec![[
         "ROBOT",
         "PREFIX",
+        "JOINTS",
         "PLANT",
         "PLANT_STATE",
         "CONTROLLER",
@@ -419,6 +507,7 @@ fn status_table(robots: &[RobotStatus]) -> String {
             r.plant_processes.join(",")
         };
         let prefix = if r.prefix.is_empty() { "-" } else { &r.prefix };
+        let joints = r.joints.map_or("-".to_owned(), |n| n.to_string());
         let plant_state = r.plant.as_ref().map_or("-".to_owned(), |p| {
             format!("{}/trips:{}", p.lifecycle, p.watchdog_trips)
         });
@@ -426,6 +515,7 @@ fn status_table(robots: &[RobotStatus]) -> String {
             Some(c) => rows.push([
                 r.robot.clone(),
                 prefix.to_owned(),
+                joints,
                 plant,
                 plant_state,
                 format!("pid:{}", c.server_pid),
@@ -447,20 +537,21 @@ fn status_table(robots: &[RobotStatus]) -> String {
                 },
             ]),
             None => {
-                let mut row: [String; 16] = Default::default();
+                let mut row: [String; COLUMNS] = Default::default();
                 row[0] = r.robot.clone();
                 row[1] = prefix.to_owned();
-                row[2] = plant;
-                row[3] = plant_state;
-                row[4] = r.controller_missing.clone().unwrap_or_default();
-                for cell in row.iter_mut().skip(5) {
+                row[2] = joints;
+                row[3] = plant;
+                row[4] = plant_state;
+                row[5] = r.controller_missing.clone().unwrap_or_default();
+                for cell in row.iter_mut().skip(6) {
                     *cell = "-".into();
                 }
                 rows.push(row);
             }
         }
     }
-    let widths: Vec<usize> = (0..16)
+    let widths: Vec<usize> = (0..COLUMNS)
         .map(|i| rows.iter().map(|r| r[i].chars().count()).max().unwrap_or(0))
         .collect();
     let mut out = String::new();

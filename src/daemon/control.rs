@@ -439,11 +439,13 @@ impl Served {
     }
 
     fn transition(&mut self, t: Transition) -> Result<ControlResponse, String> {
+        // Read before the loop applies it: the loop sets the shared status
+        // itself, so after the ack it already holds the new lifecycle.
+        let before = self.status.lifecycle_name();
         let ack = self
             .link
             .send(LoopCommand::Transition(t), &self.stop)
             .map_err(|_| "the controller is stopping".to_string())?;
-        let before = self.status.lifecycle_name();
         let after = ack.outcome.map_err(|e| e.to_string())?;
         self.changes += 1;
         self.log.push(ControlChange {

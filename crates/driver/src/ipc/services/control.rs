@@ -510,10 +510,37 @@ pub struct RobotOnMachine {
     /// Living nodes attached to its joint-state service (plant, controller,
     /// observers), sorted by name.
     pub state_nodes: Vec<AttachedNode>,
+    /// Living nodes attached to its torque-command service (controller,
+    /// plant, observers), sorted by name.
+    pub command_nodes: Vec<AttachedNode>,
+    /// Living nodes attached to its telemetry service (controller,
+    /// subscribers), sorted by name.
+    pub telemetry_nodes: Vec<AttachedNode>,
     /// Living nodes attached to its control service.
     pub control_nodes: Vec<AttachedNode>,
     /// Living nodes attached to its plant control service.
     pub plant_control_nodes: Vec<AttachedNode>,
+}
+
+impl RobotOnMachine {
+    /// The nodes that both receive its joint states and its torque
+    /// commands through one node, as a plant's (driver's) ports and the
+    /// controller's do; observers (the recorder, `topic echo`, tests) open
+    /// one node per topic and are not among them. The controller is, when
+    /// one runs: tell it by its control service's process id.
+    pub fn loop_nodes(&self) -> Vec<AttachedNode> {
+        self.state_nodes
+            .iter()
+            .filter(|n| self.command_nodes.contains(n))
+            .cloned()
+            .collect()
+    }
+
+    /// `{prefix}pointwise/{robot}`: how an operator tool names this robot
+    /// in a list.
+    pub fn label(&self) -> String {
+        format!("{}pointwise/{}", self.prefix, self.robot)
+    }
 }
 
 /// `(prefix, robot, service)` of a pointwise service name
@@ -542,10 +569,13 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
         use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Pattern;
         let pattern = details.static_details.messaging_pattern();
         let is_state = service == "joint_state" && matches!(pattern, Pattern::PublishSubscribe(_));
+        let is_command = service == "torque_cmd" && matches!(pattern, Pattern::PublishSubscribe(_));
+        let is_telemetry =
+            service == "telemetry" && matches!(pattern, Pattern::PublishSubscribe(_));
         let is_control = service == "control" && matches!(pattern, Pattern::RequestResponse(_));
         let is_plant_control =
             service == "plant_control" && matches!(pattern, Pattern::RequestResponse(_));
-        if !(is_state || is_control || is_plant_control) {
+        if !(is_state || is_command || is_telemetry || is_control || is_plant_control) {
             return CallbackProgression::Continue;
         }
         let nodes: Vec<AttachedNode> = details
@@ -580,6 +610,8 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
                     has_control: false,
                     has_plant_control: false,
                     state_nodes: Vec::new(),
+                    command_nodes: Vec::new(),
+                    telemetry_nodes: Vec::new(),
                     control_nodes: Vec::new(),
                     plant_control_nodes: Vec::new(),
                 });
@@ -594,6 +626,12 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
             r.has_control = true;
             r.control_nodes = nodes;
             r.control_nodes.sort_by(|a, b| a.name.cmp(&b.name));
+        } else if is_command {
+            r.command_nodes = nodes;
+            r.command_nodes.sort_by(|a, b| a.name.cmp(&b.name));
+        } else if is_telemetry {
+            r.telemetry_nodes = nodes;
+            r.telemetry_nodes.sort_by(|a, b| a.name.cmp(&b.name));
         } else {
             r.state_nodes = nodes;
             r.state_nodes.sort_by(|a, b| a.name.cmp(&b.name));
@@ -605,6 +643,8 @@ pub fn list_robots() -> Result<Vec<RobotOnMachine>, SetupError> {
     // daemon's dead-node cleanup), not robots.
     robots.retain(|r| {
         !(r.state_nodes.is_empty()
+            && r.command_nodes.is_empty()
+            && r.telemetry_nodes.is_empty()
             && r.control_nodes.is_empty()
             && r.plant_control_nodes.is_empty())
     });
