@@ -2,7 +2,7 @@
 """Time one core spent in interrupt handlers, from a perf trace.
 
 Record the control core while `pointwise bench latency` runs its stall probe
-(see the README, "Latency and jitter on 2 cores"), then summarise:
+(see the book's dated results, docs/src/results/latency.md), then summarise:
 
     perf record -k mono -C 1 -o irq.data \
         -e irq:irq_handler_entry,irq:irq_handler_exit \

@@ -5,7 +5,8 @@
 //! arm) the tip stops within 30 mm of where the safe action began and drifts
 //! at most 0.5 mm over the next 5 s; after `activate` the law resumes on the
 //! re-timed path and the tip error is under 1 mm within 1 s of path time.
-//! Run with `--nocapture` to see the figures (the README quotes them).
+//! Run with `--nocapture` to see the figures (the book's dated results,
+//! docs/src/results/faults.md, quote them).
 
 mod common;
 

@@ -530,7 +530,8 @@ fn a_standard_python_reader_reads_a_recording_killed_mid_run_up_to_its_last_flus
 fn record_refuses_bad_arguments_in_one_line() {
     let _turn = take_turn();
     let env = TestEnv::new("record-bad");
-    // Usage errors: one line, exit 2 (as the README promises), never a panic.
+    // Usage errors: one line, exit 2 (as docs/src/reference/exit-codes.md
+    // promises), never a panic.
     for args in [
         vec!["record", "--duration=-1", "--out"],
         vec!["record", "--duration", "1e300", "--out"],

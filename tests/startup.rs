@@ -129,9 +129,10 @@ fn a_daemon_killed_during_start_up_never_blocks_the_next_start() {
     }) {
         last_launch(Duration::from_secs(10));
     }
-    // No node directory keeps a file. Left alone (see the README's fault
-    // table): an empty directory of a node killed while iceoryx2 created its
-    // monitor token, which iceoryx2 reports as already cleaned up.
+    // No node directory keeps a file. Left alone (see the fault table,
+    // docs/src/reference/faults.md): an empty directory of a node killed
+    // while iceoryx2 created its monitor token, which iceoryx2 reports as
+    // already cleaned up.
     let with_files: Vec<String> = node_dirs(&root)
         .into_iter()
         .flat_map(|d| {

@@ -32,7 +32,8 @@
 //! Nothing is logged and nothing is allocated by this code inside a cycle;
 //! statistics go to preallocated storage and a once-per-second summary is
 //! logged between cycles. (iceoryx2 0.10's `loan_uninit` itself makes one small
-//! heap allocation per published sample; see the README.)
+//! heap allocation per published sample; see the book's "Processes and
+//! layers", docs/src/concepts/architecture.md.)
 
 use super::control::{
     mailbox, ControlMailbox, ControlThread, CycleFigures, LoopAck, LoopCommand, LoopStatus,
