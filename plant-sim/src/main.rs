@@ -7,7 +7,7 @@ use pointwise_driver::config::{ArmScenario, Config, ConfigError, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Simulated SCARA plant: integrates the arm and speaks the driver messages over iceoryx2.
+/// Simulated plant (the SCARA or any URDF arm): integrates the arm and speaks the driver messages over iceoryx2.
 #[derive(Debug, Parser)]
 #[command(name = "plant-sim", version, about)]
 struct Args {
