@@ -2,8 +2,7 @@
 //! scenario) as a process of its own.
 
 use clap::Parser;
-use pointwise_driver::config::arm::is_arm_file;
-use pointwise_driver::config::{ArmScenario, Config, ConfigError, Scenario};
+use pointwise_driver::config::AnyScenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -48,32 +47,16 @@ fn main() -> ExitCode {
         }
     };
     let run = || -> Result<(), Box<dyn std::error::Error>> {
-        if let Some(path) = args.config.as_deref().filter(|p| is_arm_file(p)) {
-            let scenario = ArmScenario::load(path)?;
-            pointwise_driver::signals::install_signal_handlers();
-            let options = plant_sim::PlantRunOptions {
-                node_name: args.node_name.clone(),
-                hold: args.hold,
-            };
-            let report = plant_sim::run_arm(&scenario, &options)?;
-            if let Some(path) = &args.report {
-                pointwise_driver::report::write_report(path, &report)?;
-            }
-            return Ok(());
-        }
-        let config = match &args.config {
-            Some(p) => Config::load(p)?,
-            None => Config::default(),
-        };
-        let scenario = Scenario::new(config).map_err(ConfigError::Invalid)?;
+        let scenario = AnyScenario::load(args.config.as_deref(), None)?;
         pointwise_driver::signals::install_signal_handlers();
-        let report = plant_sim::run(
-            &scenario,
-            &plant_sim::PlantRunOptions {
-                node_name: args.node_name.clone(),
-                hold: args.hold,
-            },
-        )?;
+        let options = plant_sim::PlantRunOptions {
+            node_name: args.node_name.clone(),
+            hold: args.hold,
+        };
+        let report = match &scenario {
+            AnyScenario::Arm(arm) => plant_sim::run_arm(arm, &options)?,
+            AnyScenario::Scara(scara) => plant_sim::run(scara, &options)?,
+        };
         if let Some(path) = &args.report {
             pointwise_driver::report::write_report(path, &report)?;
         }

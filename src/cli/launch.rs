@@ -60,6 +60,10 @@ struct LaunchSummary<'a> {
 /// build (docs/driver.md, "How a launched plant finds its scenario").
 pub const BINARY_ENV: &str = "POINTWISE_BIN";
 
+/// The lean controller daemon's binary (`src/bin/pointwise-controller.rs`),
+/// beside this one.
+pub const CONTROLLER_BINARY: &str = "pointwise-controller";
+
 /// The recorder's binary (crate `pointwise-recorder`), beside this one.
 pub const RECORDER_BINARY: &str = "pointwise-recorder";
 
@@ -89,10 +93,11 @@ struct Children {
 }
 
 impl Children {
-    /// Starts the controller (`me controller`) and then the plant
-    /// (`plant_bin` with `plant_args`), both on `config` and each writing its
-    /// report to `reports` (plant, controller); when the plant cannot start,
-    /// the controller is interrupted.
+    /// Starts the controller ([`CONTROLLER_BINARY`]) and then the plant
+    /// (`plant_bin` with `plant_args`, told `me` in [`BINARY_ENV`]), both on
+    /// `config` and each writing its report to `reports` (plant,
+    /// controller); when the plant cannot start, the controller is
+    /// interrupted.
     fn start(
         me: &Path,
         plant_bin: &Path,
@@ -100,8 +105,8 @@ impl Children {
         config: &Path,
         reports: (&Path, &Path),
     ) -> Result<Self, String> {
-        let controller = dies_with_launcher(&mut Command::new(me))
-            .arg("controller")
+        let controller_bin = sibling_binary(CONTROLLER_BINARY)?;
+        let controller = dies_with_launcher(&mut Command::new(&controller_bin))
             .arg("--config")
             .arg(config)
             .arg("--report")

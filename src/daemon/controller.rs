@@ -42,7 +42,7 @@ use super::core::{ArmCore, ControlCore, LoopSafety, ScaraCore};
 use super::report::{ControllerReport, StopReason};
 use super::{stop_requested, DaemonError};
 use crate::config::{
-    dispatch, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig, Scenario,
+    dispatch, AnyScenario, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig, Scenario,
     WaitMode, WithJointCount,
 };
 use crate::control::hold::SafeResponse;
@@ -802,6 +802,26 @@ pub fn run_arm(
     options: &ControllerOptions,
 ) -> Result<ControllerReport, DaemonError> {
     dispatch(scenario, ArmRun(options)).map_err(|e| DaemonError::Scenario(e.to_string()))?
+}
+
+/// Runs the controller daemon on a scenario of either format until its end
+/// (signal handlers installed first), then writes its report to `report`
+/// (JSON) when given: the one entry point of `pointwise controller` and of
+/// the lean `pointwise-controller` binary.
+pub fn serve(
+    scenario: &AnyScenario,
+    options: &ControllerOptions,
+    report: Option<&std::path::Path>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    super::install_signal_handlers();
+    let done = match scenario {
+        AnyScenario::Arm(arm) => run_arm(arm, options)?,
+        AnyScenario::Scara(scara) => run(scara, options)?,
+    };
+    if let Some(path) = report {
+        super::report::write_report(path, &done)?;
+    }
+    Ok(())
 }
 
 struct ArmRun<'a>(&'a ControllerOptions);

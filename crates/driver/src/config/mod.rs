@@ -469,5 +469,40 @@ pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T
     }
 }
 
+/// A scenario of either format, as a daemon takes it from its `--config`.
+#[derive(Debug, Clone)]
+pub enum AnyScenario {
+    /// The SCARA format (the paper's arm).
+    Scara(Scenario),
+    /// An arm scenario: any URDF arm.
+    Arm(ArmScenario),
+}
+
+impl AnyScenario {
+    /// Loads `path` — an arm scenario when its `[robot]` table names a URDF
+    /// ([`arm::is_arm_file`]), else the SCARA format — or the built-in paper
+    /// scenario when `None`, with `clock` (when given) in place of its
+    /// `ipc.clock`; checked like any scenario.
+    pub fn load(path: Option<&Path>, clock: Option<ClockMode>) -> Result<Self, ConfigError> {
+        if let Some(path) = path.filter(|p| arm::is_arm_file(p)) {
+            let mut arm = ArmScenario::load(path)?;
+            if let Some(c) = clock {
+                arm.config.ipc.clock = c;
+            }
+            return Ok(Self::Arm(arm));
+        }
+        let mut config = match path {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        if let Some(c) = clock {
+            config.ipc.clock = c;
+        }
+        Scenario::new(config)
+            .map(Self::Scara)
+            .map_err(ConfigError::Invalid)
+    }
+}
+
 #[cfg(test)]
 mod tests;
