@@ -10,7 +10,9 @@
 //! dynamics is the recursive Newton–Euler algorithm with gravity entered as
 //! an acceleration of the base; the mass matrix comes from the
 //! composite-rigid-body algorithm (tested against N columns of the inverse
-//! dynamics with unit accelerations, `chain/tests.rs`).
+//! dynamics with unit accelerations, `chain/tests.rs`). The exact
+//! derivatives of both dynamics with respect to q, q̇ and τ are in
+//! `chain/derivatives.rs` ([`SerialChain::forward_dynamics_derivatives`]).
 //!
 //! The SCARA's closed form ([`Scara`](super::Scara)) stays the reference this
 //! module is tested against (`chain/tests.rs`): the same arm built as a
@@ -20,6 +22,9 @@ use nalgebra::{
     Cholesky, Isometry3, Matrix3, Point3, SMatrix, SVector, Translation3, Unit, UnitQuaternion,
     Vector3,
 };
+
+mod derivatives;
+pub use derivatives::{ForwardDynamicsDerivatives, InverseDynamicsDerivatives};
 
 /// How a joint moves its link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -636,7 +641,11 @@ impl<const N: usize> SerialChain<N> {
     /// everything beyond it, `I_j`, gives column j as the force `I_j S_j`
     /// carried back to the base, read by each joint on the way.
     pub fn mass_matrix(&self, q: &JointVector<N>) -> JointMatrix<N> {
-        let poses = self.link_poses(q);
+        self.mass_matrix_of(&self.link_poses(q))
+    }
+
+    /// [`SerialChain::mass_matrix`] at the link `poses` of a configuration.
+    fn mass_matrix_of(&self, poses: &LinkPoses<N>) -> JointMatrix<N> {
         let mut composite = [SpatialInertia::ZERO; N];
         for i in (0..N).rev() {
             composite[i] = SpatialInertia::of(&self.links[i]);

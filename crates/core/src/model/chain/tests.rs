@@ -2,8 +2,10 @@
 //! textbook torque, and — on random 7-joint arms with prismatic joints,
 //! offsets and tilted axes — against identities that do not share their
 //! code path: the links' kinetic energy, finite differences of the tip
-//! position and of J q̇, the Lagrangian form of the bias torque, and forward
-//! dynamics inverting inverse dynamics.
+//! position and of J q̇, the Lagrangian form of the bias torque, forward
+//! dynamics inverting inverse dynamics, and the exact derivatives of both
+//! dynamics against central differences (also on the SCARA, with and without
+//! a prismatic quill under gravity).
 
 use super::*;
 use crate::model::{JointState2, Scara, ScaraParams};
@@ -438,5 +440,180 @@ impl SerialChain<7> {
         let mut c = *self;
         c.gravity_m_s2 = Vector3::zeros();
         c
+    }
+}
+
+/// max |a − b| / max |b|: the relative difference the Pinocchio cross-check
+/// uses (`examples/crosscheck/rigid_body.py`).
+fn relative_difference<const R: usize, const C: usize>(
+    a: &SMatrix<f64, R, C>,
+    b: &SMatrix<f64, R, C>,
+) -> f64 {
+    (a - b).abs().max() / b.abs().max().max(f64::MIN_POSITIVE)
+}
+
+/// Central differences of `f` along every joint: column j is
+/// (f(x + h e_j) − f(x − h e_j)) / 2h.
+fn central_differences<const N: usize>(
+    x: &JointVector<N>,
+    h: f64,
+    f: impl Fn(&JointVector<N>) -> JointVector<N>,
+) -> JointMatrix<N> {
+    let mut d = JointMatrix::<N>::zeros();
+    for j in 0..N {
+        let mut up = *x;
+        let mut down = *x;
+        up[j] += h;
+        down[j] -= h;
+        d.set_column(j, &((f(&up) - f(&down)) / (2.0 * h)));
+    }
+    d
+}
+
+/// The exact derivatives of forward and inverse dynamics against central
+/// differences (step 1e-6) at `(q, qd, tau)`, to `tolerance` relative; returns
+/// the largest relative difference. Also checks that the comparison can fail:
+/// each reference is far from zero and not symmetric, so neither a zero
+/// matrix nor the transposed derivative would pass.
+fn check_derivatives_against_differences<const N: usize>(
+    chain: &SerialChain<N>,
+    q: &JointVector<N>,
+    qd: &JointVector<N>,
+    tau: &JointVector<N>,
+    tolerance: f64,
+) -> f64 {
+    let h = 1e-6;
+    let fd = |q: &JointVector<N>, qd: &JointVector<N>, tau: &JointVector<N>| {
+        chain.forward_dynamics(q, qd, tau).unwrap()
+    };
+    let exact = chain.forward_dynamics_derivatives(q, qd, tau).unwrap();
+    assert_eq!(exact.qdd, fd(q, qd, tau), "the same q̈ as forward_dynamics");
+    let id = chain.inverse_dynamics_derivatives(q, qd, &exact.qdd);
+    assert_close("τ = ID(q, q̇, FD(q, q̇, τ))", &id.tau, tau, 1e-9);
+    let pairs = [
+        (
+            "∂q̈/∂q",
+            exact.d_qdd_d_q,
+            central_differences(q, h, |x| fd(x, qd, tau)),
+        ),
+        (
+            "∂q̈/∂q̇",
+            exact.d_qdd_d_qd,
+            central_differences(qd, h, |x| fd(q, x, tau)),
+        ),
+        (
+            "∂q̈/∂τ",
+            exact.d_qdd_d_tau,
+            central_differences(tau, h, |x| fd(q, qd, x)),
+        ),
+        (
+            "∂τ/∂q",
+            id.d_tau_d_q,
+            central_differences(q, h, |x| chain.inverse_dynamics(x, qd, &exact.qdd)),
+        ),
+        (
+            "∂τ/∂q̇",
+            id.d_tau_d_qd,
+            central_differences(qd, h, |x| chain.inverse_dynamics(q, x, &exact.qdd)),
+        ),
+    ];
+    let mut worst = 0.0_f64;
+    for (what, exact, differences) in pairs {
+        let d = relative_difference(&exact, &differences);
+        assert!(
+            d <= tolerance,
+            "{what}: {exact} differs from central differences {differences} by {d:.2e}"
+        );
+        worst = worst.max(d);
+        assert!(differences.abs().max() > 1e-3, "{what} is not trivial");
+        if what != "∂q̈/∂τ" {
+            assert!(
+                relative_difference(&exact.transpose(), &differences) > 100.0 * tolerance,
+                "{what}: its transpose would pass too"
+            );
+        }
+    }
+    worst
+}
+
+#[test]
+fn dynamics_derivatives_of_random_seven_joint_arms_match_central_differences() {
+    let mut rng = SplitMix64::new(0xD1FF);
+    let mut worst = 0.0_f64;
+    for _ in 0..50 {
+        let arm = random_arm(&mut rng);
+        let (q, qd) = random_state::<7>(&mut rng, 2.0);
+        let tau = JointVector::<7>::from_fn(|_, _| rng.uniform(-20.0, 20.0));
+        worst = worst.max(check_derivatives_against_differences(
+            &arm, &q, &qd, &tau, 1e-6,
+        ));
+    }
+    eprintln!("largest relative difference from central differences: {worst:.2e}");
+}
+
+#[test]
+fn dynamics_derivatives_of_the_scara_match_central_differences() {
+    let mut rng = SplitMix64::new(0x5CA7A);
+    let paper = scara_chain(&ScaraParams::PAPER).unwrap();
+    // A SCARA with its vertical quill: a prismatic joint along z under
+    // gravity, and a wrist turning about it.
+    let rod = |mass_kg: f64, length_m: f64| LinkInertia {
+        mass_kg,
+        com_m: Vector3::new(length_m / 2.0, 0.0, 0.0),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(
+            1e-4,
+            mass_kg * length_m * length_m / 12.0,
+            mass_kg * length_m * length_m / 12.0,
+        )),
+    };
+    let joint = |kind, x_m: f64| ChainJoint {
+        kind,
+        origin: Isometry3::translation(x_m, 0.0, 0.0),
+        axis: Vector3::z_axis(),
+    };
+    let quill = LinkInertia {
+        mass_kg: 0.8,
+        com_m: Vector3::new(0.0, 0.0, -0.1),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(3e-3, 3e-3, 1e-4)),
+    };
+    let wrist = LinkInertia {
+        mass_kg: 0.5,
+        com_m: Vector3::new(0.02, 0.01, -0.03),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(8e-4, 6e-4, 5e-4)),
+    };
+    use JointKind::{Prismatic, Revolute};
+    let with_quill = SerialChain::new(
+        [
+            joint(Revolute, 0.0),
+            joint(Revolute, 0.4),
+            joint(Prismatic, 0.3),
+            joint(Revolute, 0.0),
+        ],
+        [rod(3.0, 0.4), rod(1.5, 0.3), quill, wrist],
+        Isometry3::translation(0.0, 0.0, -0.15),
+        Vector3::new(0.0, 0.0, -9.81),
+    )
+    .unwrap();
+    for _ in 0..50 {
+        let (q, qd) = random_state::<2>(&mut rng, 5.0);
+        let tau = JointVector::<2>::new(rng.uniform(-4.0, 4.0), rng.uniform(-2.0, 2.0));
+        check_derivatives_against_differences(&paper, &q, &qd, &tau, 1e-6);
+        let (mut q, qd) = random_state::<4>(&mut rng, 2.0);
+        q[2] = rng.uniform(-0.2, 0.0);
+        let tau = JointVector::<4>::from_fn(|_, _| rng.uniform(-5.0, 5.0));
+        check_derivatives_against_differences(&with_quill, &q, &qd, &tau, 1e-6);
+        // The quill slides along the turning axes: it carries 1.3 kg against
+        // gravity, decoupled from the rest, so q̈₃ = τ₃ / 1.3 kg − 9.81 m/s²
+        // whatever the other joints do.
+        let d = with_quill
+            .forward_dynamics_derivatives(&q, &qd, &tau)
+            .unwrap();
+        assert!((d.qdd[2] - (tau[2] / 1.3 - 9.81)).abs() < 1e-12);
+        assert!((d.d_qdd_d_tau[(2, 2)] - 1.0 / 1.3).abs() < 1e-12);
+        let others = d.d_qdd_d_q.row(2).abs().max() + d.d_qdd_d_qd.row(2).abs().max();
+        assert!(
+            others < 1e-12,
+            "the quill's q̈ depends on nothing but τ₃: {others}"
+        );
     }
 }
