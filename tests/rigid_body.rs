@@ -2,7 +2,9 @@
 //! Franka Panda and the UR5 (and the SCARA against Pinocchio: MuJoCo refuses
 //! its ideal rods, whose moment about their own axis is zero), on 1000
 //! random states each: `examples/crosscheck/rigid_body.py` fails above a
-//! relative difference of 1e-9.
+//! relative difference of 1e-9, and above 1e-8 for the derivatives of
+//! forward dynamics against Pinocchio's `computeABADerivatives` (∂q̈/∂q,
+//! ∂q̈/∂q̇, M⁻¹).
 //!
 //! Needs `python3` with the PyPI packages `pin` and `mujoco`. Without them
 //! the test says so and passes, unless `POINTWISE_REQUIRE_CROSSCHECKS=1`
@@ -38,7 +40,7 @@ fn crosscheck(urdf: &str, tip: &str, engines: &str) {
     eprintln!("{stdout}");
     assert!(
         out.status.success(),
-        "{urdf}: differences beyond 1e-9:\n{stdout}\n{}",
+        "{urdf}: differences beyond 1e-9 (1e-8 for the derivatives):\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
     // Every quantity was compared, by every engine asked for.
@@ -50,6 +52,16 @@ fn crosscheck(urdf: &str, tip: &str, engines: &str) {
             lines.count() >= 6,
             "{engine} compared too little:\n{stdout}"
         );
+    }
+    if engines.contains("pinocchio") {
+        for quantity in ["forward dynamics", "ddq/dq", "ddq/dv", "ddq/dtau (Minv)"] {
+            assert!(
+                stdout.lines().any(|l| l
+                    .trim_start()
+                    .starts_with(&format!("pinocchio {quantity} "))),
+                "{quantity} was not compared with Pinocchio:\n{stdout}"
+            );
+        }
     }
 }
 

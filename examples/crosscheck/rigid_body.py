@@ -8,6 +8,9 @@ and MuJoCo (PyPI `mujoco`):
 * Pinocchio: mass matrix (CRBA), bias torque with gravity (RNEA), gravity
   torque, tip position and orientation, the tip's Jacobian and J-dot q-dot
   (classical acceleration at zero joint acceleration), all in the base frame;
+  forward dynamics under a random torque within the effort limits (ABA) and
+  its derivatives by q, q-dot and the torque (`computeABADerivatives`:
+  ddq_dq, ddq_dv, Minv);
 * MuJoCo: mass matrix (`mj_fullM`), bias torque with gravity (`qfrc_bias`),
   tip position and orientation (`xpos`, `xmat` of the tip body), linear and
   angular tip Jacobian (`mj_jacBody`).
@@ -17,7 +20,8 @@ both engines, as pointwise folds them in: Pinocchio's reduced model, and in
 MuJoCo the arm's block of the full model with the fingers at rest.
 
 Prints, per engine and quantity, the largest relative difference
-max|a - b| / max|b| over the states, and exits 1 if one exceeds --tolerance.
+max|a - b| / max|b| over the states, and exits 1 if one exceeds --tolerance
+(--derivative-tolerance for the three derivatives).
 """
 
 import argparse
@@ -32,10 +36,14 @@ import numpy as np
 def pointwise_states(binary, urdf, tip, count, seed):
     out = subprocess.run(
         [binary, "dynamics", "--urdf", urdf, "--tip", tip,
-         "--random", str(count), "--seed", str(seed)],
+         "--random", str(count), "--seed", str(seed), "--derivatives"],
         check=True, capture_output=True, text=True,
     ).stdout
     return json.loads(out)
+
+
+# The quantities held to --derivative-tolerance instead of --tolerance.
+DERIVATIVES = ("ddq/dq", "ddq/dv", "ddq/dtau (Minv)")
 
 
 def relative(a, b):
@@ -86,6 +94,13 @@ def check_pinocchio(urdf, result):
         acc = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
         worst.add("jdot qdot, linear", s["jdot_qdot_linear"], acc.linear)
         worst.add("jdot qdot, angular", s["jdot_qdot_angular"], acc.angular)
+        fd = s["forward_dynamics"]
+        tau = np.array(fd["tau"])
+        worst.add("forward dynamics", fd["qdd"], pin.aba(model, data, q, v, tau))
+        ddq_dq, ddq_dv, minv = pin.computeABADerivatives(model, data, q, v, tau)
+        worst.add("ddq/dq", fd["d_qdd_d_q"], ddq_dq)
+        worst.add("ddq/dv", fd["d_qdd_d_qd"], ddq_dv)
+        worst.add("ddq/dtau (Minv)", fd["d_qdd_d_tau"], minv)
     return worst
 
 
@@ -136,6 +151,7 @@ def main():
     p.add_argument("--states", type=int, default=1000)
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--tolerance", type=float, default=1e-9)
+    p.add_argument("--derivative-tolerance", type=float, default=1e-8)
     p.add_argument("--engines", default="pinocchio,mujoco")
     args = p.parse_args()
 
@@ -147,10 +163,11 @@ def main():
     for engine in args.engines.split(","):
         worst = checks[engine](args.urdf, result)
         for name, d in worst.by_quantity.items():
-            ok = d <= args.tolerance
+            tolerance = args.derivative_tolerance if name in DERIVATIVES else args.tolerance
+            ok = d <= tolerance
             failed |= not ok
             print(f"  {engine:<9} {name:<20} max relative difference {d:.2e}"
-                  f"{'' if ok else '  > ' + format(args.tolerance, '.0e')}")
+                  f"{'' if ok else '  > ' + format(tolerance, '.0e')}")
     sys.exit(1 if failed else 0)
 
 

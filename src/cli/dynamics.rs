@@ -1,8 +1,9 @@
 //! `pointwise dynamics`: any serial arm of a URDF file evaluated at random
 //! joint states — mass matrix, bias and gravity torque, tip pose, Jacobian
-//! and J̇q̇ — as one JSON document, for cross-checks against other rigid-body
-//! engines (`examples/crosscheck/rigid_body.py` compares it with Pinocchio
-//! and MuJoCo).
+//! and J̇q̇, and with `--derivatives` forward dynamics under a random torque
+//! with its derivatives — as one JSON document, for cross-checks against
+//! other rigid-body engines (`examples/crosscheck/rigid_body.py` compares it
+//! with Pinocchio and MuJoCo).
 
 use super::{CliResult, DynamicsArgs};
 use pointwise::model::SerialChain;
@@ -12,6 +13,9 @@ use serde::Serialize;
 
 /// Most moving joints an arm may have here.
 pub const MAX_JOINTS: usize = 8;
+
+/// Largest random torque (N·m or N) of a joint whose URDF gives no effort limit.
+const DEFAULT_MAX_TORQUE: f64 = 10.0;
 
 /// Rows of a matrix.
 fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
@@ -45,6 +49,26 @@ struct Evaluation {
     jdot_qdot_linear: Vec<f64>,
     /// Angular J̇q̇ of the tip, base frame (rad/s²).
     jdot_qdot_angular: Vec<f64>,
+    /// With `--derivatives`: forward dynamics at this state and its derivatives.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    forward_dynamics: Option<ForwardDynamics>,
+}
+
+/// Forward dynamics under a random torque and its exact derivatives
+/// (`SerialChain::forward_dynamics_derivatives`; rows of matrices, entry
+/// (i, j) the derivative of q̈_i by joint j's variable).
+#[derive(Debug, Serialize)]
+struct ForwardDynamics {
+    /// The torque applied (N·m or N).
+    tau: Vec<f64>,
+    /// q̈ = FD(q, q̇, τ) (rad/s² or m/s²).
+    qdd: Vec<f64>,
+    /// ∂q̈/∂q (1/s² between like joints).
+    d_qdd_d_q: Vec<Vec<f64>>,
+    /// ∂q̈/∂q̇ (1/s between like joints).
+    d_qdd_d_qd: Vec<Vec<f64>>,
+    /// ∂q̈/∂τ = M(q)⁻¹.
+    d_qdd_d_tau: Vec<Vec<f64>>,
 }
 
 /// The whole output.
@@ -73,13 +97,52 @@ fn random_state(arm: &Arm, rng: &mut SplitMix64, max_rate: f64) -> (Vec<f64>, Ve
         .unzip()
 }
 
-fn evaluate<const N: usize>(chain: &SerialChain<N>, q: &[f64], qd: &[f64]) -> Evaluation {
+/// A random torque per joint, uniform within ± its URDF effort limit
+/// (± [`DEFAULT_MAX_TORQUE`] without one).
+fn random_torque(arm: &Arm, rng: &mut SplitMix64) -> Vec<f64> {
+    arm.joints
+        .iter()
+        .map(|j| {
+            let bound = j.limits.effort.unwrap_or(DEFAULT_MAX_TORQUE);
+            rng.uniform(-bound, bound)
+        })
+        .collect()
+}
+
+/// One random state: positions, rates and, with `--derivatives`, a torque.
+struct RandomState {
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau: Option<Vec<f64>>,
+}
+
+fn evaluate<const N: usize>(
+    chain: &SerialChain<N>,
+    state: &RandomState,
+) -> Result<Evaluation, Box<dyn std::error::Error>> {
+    let (q, qd) = (&state.q, &state.qd);
     let qv = nalgebra::SVector::<f64, N>::from_column_slice(q);
     let qdv = nalgebra::SVector::<f64, N>::from_column_slice(qd);
     let pose = chain.tip_pose(&qv);
     let (linear, angular) = chain.tip_jacobian(&qv);
     let (jl, ja) = chain.tip_jdot_qdot(&qv, &qdv);
-    Evaluation {
+    let forward_dynamics = match &state.tau {
+        None => None,
+        Some(tau) => {
+            let tauv = nalgebra::SVector::<f64, N>::from_column_slice(tau);
+            let d = chain
+                .forward_dynamics_derivatives(&qv, &qdv, &tauv)
+                .ok_or_else(|| format!("the mass matrix is not positive definite at q = {q:?}"))?;
+            Some(ForwardDynamics {
+                tau: tau.clone(),
+                qdd: d.qdd.iter().copied().collect(),
+                d_qdd_d_q: rows(&d.d_qdd_d_q),
+                d_qdd_d_qd: rows(&d.d_qdd_d_qd),
+                d_qdd_d_tau: rows(&d.d_qdd_d_tau),
+            })
+        }
+    };
+    Ok(Evaluation {
         q: q.to_vec(),
         qd: qd.to_vec(),
         mass_matrix: rows(&chain.mass_matrix(&qv)),
@@ -91,20 +154,18 @@ fn evaluate<const N: usize>(chain: &SerialChain<N>, q: &[f64], qd: &[f64]) -> Ev
         jacobian_angular: rows(&angular),
         jdot_qdot_linear: jl.iter().copied().collect(),
         jdot_qdot_angular: ja.iter().copied().collect(),
-    }
+        forward_dynamics,
+    })
 }
 
 /// Evaluates every state with the arm as a chain of `N` joints.
 fn evaluate_all<const N: usize>(
     arm: &Arm,
     gravity: nalgebra::Vector3<f64>,
-    states: &[(Vec<f64>, Vec<f64>)],
+    states: &[RandomState],
 ) -> Result<Vec<Evaluation>, Box<dyn std::error::Error>> {
     let chain = arm.chain::<N>(gravity)?;
-    Ok(states
-        .iter()
-        .map(|(q, qd)| evaluate(&chain, q, qd))
-        .collect())
+    states.iter().map(|s| evaluate(&chain, s)).collect()
 }
 
 /// Prints the evaluations as one JSON document on stdout.
@@ -120,9 +181,19 @@ pub fn run(args: &DynamicsArgs) -> CliResult {
         .into());
     }
     let mut rng = SplitMix64::new(args.seed);
-    let states: Vec<_> = (0..args.random)
-        .map(|_| random_state(&arm, &mut rng, args.max_rate))
+    let mut states: Vec<_> = (0..args.random)
+        .map(|_| {
+            let (q, qd) = random_state(&arm, &mut rng, args.max_rate);
+            RandomState { q, qd, tau: None }
+        })
         .collect();
+    // The torques are drawn after every state, so that the states do not
+    // depend on --derivatives.
+    if args.derivatives {
+        for state in &mut states {
+            state.tau = Some(random_torque(&arm, &mut rng));
+        }
+    }
     let gravity = nalgebra::Vector3::from(args.gravity);
     let evaluations = match n {
         1 => evaluate_all::<1>(&arm, gravity, &states),

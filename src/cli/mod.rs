@@ -580,6 +580,11 @@ pub struct DynamicsArgs {
     /// Largest random joint rate (rad/s or m/s; the URDF's speed limit if lower).
     #[arg(long, default_value_t = 2.0, allow_hyphen_values = true, value_parser = parse_rate)]
     pub max_rate: f64,
+    /// Also forward dynamics at each state under a random torque (within the
+    /// URDF's effort limits; ±10 N·m or N without one) and its exact
+    /// derivatives by q, q̇ and τ.
+    #[arg(long)]
+    pub derivatives: bool,
 }
 
 /// Parses `x,y,z` of finite numbers.
