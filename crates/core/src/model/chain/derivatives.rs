@@ -6,14 +6,16 @@
 //! Newton–Euler algorithm. Beside every quantity of the recursion (a link's
 //! spatial velocity and acceleration on the way out, the spatial force it
 //! passes to its parent on the way back) runs its derivative along every
-//! joint direction at once, as a 3-by-N matrix with one column per joint:
-//! the chain rule applied to each line of [`SerialChain::inverse_dynamics`],
-//! plus, at link j, the derivative of link j's own pose with respect to q_j
-//! (a revolute joint turns its frame about its axis a, so ∂Rᵀx/∂q_j =
-//! −a × Rᵀx; a prismatic joint slides its origin along R a). No finite
-//! differences and no truncation: the results are the derivatives of the
-//! same floating-point recursion, exact up to rounding. Cost: O(N²) (each of
-//! the N links carries N columns); the link poses are computed once per call.
+//! joint variable q_j and q̇_j: the chain rule applied to each line of
+//! [`SerialChain::inverse_dynamics`], plus, at link j, the derivative of
+//! link j's own pose with respect to q_j (a revolute joint turns its frame
+//! about its axis a, so ∂Rᵀx/∂q_j = −a × Rᵀx; a prismatic joint slides its
+//! origin along R a). No finite differences and no truncation: the results
+//! are the derivatives of the same floating-point recursion, exact up to
+//! rounding. Cost: O(N²); link i's motion depends on joints 0..=i only, so
+//! the outward pass carries i + 1 derivatives at link i, and on the way back
+//! a link adds its own terms to those i + 1 and only carries the others to
+//! its parent. The link poses are computed once per call.
 //!
 //! Forward dynamics q̈ = M(q)⁻¹ (τ − h(q, q̇)) is differentiated through the
 //! identity ID(q, q̇, FD(q, q̇, τ)) = τ: at q̈ = FD(q, q̇, τ),
@@ -26,12 +28,8 @@
 //! denominator's joint j, e.g. ∂τ_i/∂q_j in N·m/rad between two revolute
 //! joints, N/m between two prismatic ones, N·m/m or N/rad across.
 
-use super::{JointMatrix, JointVector, LinkInertia, LinkPoses, SerialChain};
-use nalgebra::{Cholesky, SMatrix, Vector3};
-
-/// Derivatives of one 3-vector of the recursion along every joint
-/// direction: column j is ∂x/∂(joint j's variable).
-type Tangents<const N: usize> = SMatrix<f64, 3, N>;
+use super::{JointKind, JointMatrix, JointVector, LinkPoses, SerialChain};
+use nalgebra::{Cholesky, Matrix3, Vector3};
 
 /// The inverse dynamics τ = ID(q, q̇, q̈) (gravity included) and its partial
 /// derivatives at one state; ∂τ/∂q̈ is the mass matrix
@@ -63,41 +61,41 @@ pub struct ForwardDynamicsDerivatives<const N: usize> {
     pub d_qdd_d_tau: JointMatrix<N>,
 }
 
-impl LinkInertia {
-    /// [`LinkInertia::momentum`] of every column of the velocity tangents
-    /// `(w, v)`: the momentum is linear in the velocity, so the tangents'
-    /// momenta are the momentum's tangents.
-    fn momentum_tangents<const N: usize>(
-        &self,
-        w: &Tangents<N>,
-        v: &Tangents<N>,
-    ) -> (Tangents<N>, Tangents<N>) {
-        let c = self.com_m.cross_matrix();
-        // m (v + w × c) = m (v − [c]× w); I w + c × linear.
-        let linear = (v - c * w) * self.mass_kg;
-        let angular = self.inertia_kg_m2 * w + c * linear;
-        (angular, linear)
-    }
+/// The derivatives of one link's velocity `(w, v)` (rad/s, m/s) and
+/// acceleration `(ẇ, v̇)` (rad/s², m/s²), in its own frame, by one joint
+/// variable.
+#[derive(Debug, Clone, Copy)]
+struct MotionTangent {
+    w: Vector3<f64>,
+    v: Vector3<f64>,
+    dw: Vector3<f64>,
+    dv: Vector3<f64>,
 }
 
-/// A link's motion `(w, v)` or `(ẇ, v̇)` and its tangents along q and q̇.
-#[derive(Clone, Copy)]
-struct MotionTangents<const N: usize> {
-    value: (Vector3<f64>, Vector3<f64>),
-    d_q: (Tangents<N>, Tangents<N>),
-    d_qd: (Tangents<N>, Tangents<N>),
-}
+impl MotionTangent {
+    const ZERO: Self = Self {
+        w: Vector3::new(0.0, 0.0, 0.0),
+        v: Vector3::new(0.0, 0.0, 0.0),
+        dw: Vector3::new(0.0, 0.0, 0.0),
+        dv: Vector3::new(0.0, 0.0, 0.0),
+    };
 
-impl<const N: usize> MotionTangents<N> {
-    fn zero() -> Self {
-        let zero = Tangents::<N>::zeros();
+    /// This tangent of a parent's motion seen from the child's frame, which
+    /// has rotation `r` (transposed: `rt`) and origin `p` in the parent's:
+    /// `rᵀ w`, `rᵀ (v + w × p)`.
+    fn seen_from(&self, rt: &Matrix3<f64>, p: &Vector3<f64>) -> Self {
         Self {
-            value: (Vector3::zeros(), Vector3::zeros()),
-            d_q: (zero, zero),
-            d_qd: (zero, zero),
+            w: rt * self.w,
+            v: rt * (self.v + self.w.cross(p)),
+            dw: rt * self.dw,
+            dv: rt * (self.dv + self.dw.cross(p)),
         }
     }
 }
+
+/// The derivative of a spatial force `(n, f)` (N·m about the frame's
+/// origin, N) by one joint variable.
+type ForceTangent = (Vector3<f64>, Vector3<f64>);
 
 impl<const N: usize> SerialChain<N> {
     /// The inverse dynamics with gravity, τ = ID(q, q̇, q̈), and its exact
@@ -141,8 +139,8 @@ impl<const N: usize> SerialChain<N> {
         })
     }
 
-    /// [`SerialChain::newton_euler`] with the tangents of every quantity
-    /// along every q_j and q̇_j carried beside it.
+    /// [`SerialChain::newton_euler`] with the derivatives of every quantity
+    /// by every q_k and q̇_k carried beside it.
     fn newton_euler_derivatives(
         &self,
         poses: &LinkPoses<N>,
@@ -150,70 +148,73 @@ impl<const N: usize> SerialChain<N> {
         qdd: &JointVector<N>,
         base_acceleration: Vector3<f64>,
     ) -> InverseDynamicsDerivatives<N> {
-        let zero = Tangents::<N>::zeros();
-        let mut velocity = [MotionTangents::<N>::zero(); N];
-        let mut acceleration = [MotionTangents::<N>::zero(); N];
-        // The parent's motion (the base: at rest, accelerating upwards).
-        let mut parent_velocity = MotionTangents::<N>::zero();
-        let mut parent_acceleration = MotionTangents::<N>::zero();
-        parent_acceleration.value.1 = base_acceleration;
+        // The links' motion, and its derivatives [link][k] by q_k and q̇_k
+        // (zero for k > link).
+        let motion = self.link_motion(poses, qd, qdd, base_acceleration);
+        let mut by_q = [[MotionTangent::ZERO; N]; N];
+        let mut by_qd = [[MotionTangent::ZERO; N]; N];
         for i in 0..N {
             let (r, p) = (&poses.rotation[i], &poses.position[i]);
             let rt = r.transpose();
-            let axis = self.joints[i].axis.into_inner();
-            let prismatic = self.joints[i].kind == super::JointKind::Prismatic;
-            // The parent's motion seen from this link's frame, and its
-            // tangents: rᵀ (v + w × p) = rᵀ (v − [p]× w).
-            let px = p.cross_matrix();
-            let seen = |m: &MotionTangents<N>| {
-                let (w, v) = &m.value;
-                let moved = |(tw, tv): &(Tangents<N>, Tangents<N>)| (rt * tw, rt * (tv - px * tw));
-                let mut out = MotionTangents {
-                    value: (rt * w, rt * (v + w.cross(p))),
-                    d_q: moved(&m.d_q),
-                    d_qd: moved(&m.d_qd),
-                };
-                // Joint i's own pose along q_i.
-                let (w_in, v_in) = out.value;
-                let (dw, dv) = (&mut out.d_q.0, &mut out.d_q.1);
-                if prismatic {
-                    // ∂p/∂q_i = r a: rᵀ (w × r a) = (rᵀ w) × a.
-                    let mut column = dv.column_mut(i);
-                    column += w_in.cross(&axis);
-                } else {
-                    // ∂rᵀ/∂q_i x = −a × (rᵀ x).
-                    let mut column = dw.column_mut(i);
-                    column -= axis.cross(&w_in);
-                    let mut column = dv.column_mut(i);
-                    column -= axis.cross(&v_in);
-                }
-                out
-            };
-            let mut vel = seen(&parent_velocity);
-            let mut acc = seen(&parent_acceleration);
+            let (w, v) = motion.velocity[i];
             let (s_w, s_v) = self.subspace(i);
             let (jw, jv) = (s_w * qd[i], s_v * qd[i]);
-            // v = X v_parent + S q̇_i.
-            vel.value.0 += jw;
-            vel.value.1 += jv;
-            add_to_column(&mut vel.d_qd.0, i, &s_w);
-            add_to_column(&mut vel.d_qd.1, i, &s_v);
-            let (w, v) = vel.value;
-            // a = X a_parent + S q̈_i + v × (S q̇_i); the tangent of w × jw is
-            // δw × jw + w × δjw = −[jw]× δw + w × S δq̇_i.
-            acc.value.0 += s_w * qdd[i] + w.cross(&jw);
-            acc.value.1 += s_v * qdd[i] + w.cross(&jv) + v.cross(&jw);
-            let (jwx, jvx) = (jw.cross_matrix(), jv.cross_matrix());
-            for (d_acc, d_vel) in [(&mut acc.d_q, &vel.d_q), (&mut acc.d_qd, &vel.d_qd)] {
-                d_acc.0 -= jwx * d_vel.0;
-                d_acc.1 -= jvx * d_vel.0 + jwx * d_vel.1;
+            // The parent's motion in this frame (before joint i adds its own).
+            let (parent_w, parent_v) = if i == 0 {
+                (Vector3::zeros(), Vector3::zeros())
+            } else {
+                motion.velocity[i - 1]
+            };
+            let (parent_dw, parent_dv) = if i == 0 {
+                (Vector3::zeros(), base_acceleration)
+            } else {
+                motion.acceleration[i - 1]
+            };
+            let w_in = rt * parent_w;
+            let v_in = rt * (parent_v + parent_w.cross(p));
+            let dw_in = rt * parent_dw;
+            let dv_in = rt * (parent_dv + parent_dw.cross(p));
+            let axis = self.joints[i].axis.into_inner();
+            for k in 0..=i {
+                let parent = |by: &[[MotionTangent; N]; N]| {
+                    if k < i {
+                        by[i - 1][k].seen_from(&rt, p)
+                    } else {
+                        MotionTangent::ZERO
+                    }
+                };
+                let (mut dq, mut dqd) = (parent(&by_q), parent(&by_qd));
+                if k == i {
+                    // Joint i's own pose by q_i.
+                    match self.joints[i].kind {
+                        JointKind::Revolute => {
+                            // ∂rᵀ/∂q_i x = −a × (rᵀ x).
+                            dq.w -= axis.cross(&w_in);
+                            dq.v -= axis.cross(&v_in);
+                            dq.dw -= axis.cross(&dw_in);
+                            dq.dv -= axis.cross(&dv_in);
+                        }
+                        JointKind::Prismatic => {
+                            // ∂p/∂q_i = r a: rᵀ (w × r a) = (rᵀ w) × a.
+                            dq.v += w_in.cross(&axis);
+                            dq.dv += dw_in.cross(&axis);
+                        }
+                    }
+                    // v = X v_parent + S q̇_i.
+                    dqd.w += s_w;
+                    dqd.v += s_v;
+                    // a = X a_parent + S q̈_i + v × (S q̇_i): its q̇_i term.
+                    dqd.dw += w.cross(&s_w);
+                    dqd.dv += w.cross(&s_v) + v.cross(&s_w);
+                }
+                // The rest of the derivative of v × (S q̇_i).
+                for t in [&mut dq, &mut dqd] {
+                    t.dw += t.w.cross(&jw);
+                    t.dv += t.w.cross(&jv) + t.v.cross(&jw);
+                }
+                by_q[i][k] = dq;
+                by_qd[i][k] = dqd;
             }
-            add_to_column(&mut acc.d_qd.0, i, &w.cross(&s_w));
-            add_to_column(&mut acc.d_qd.1, i, &(w.cross(&s_v) + v.cross(&s_w)));
-            velocity[i] = vel;
-            acceleration[i] = acc;
-            parent_velocity = vel;
-            parent_acceleration = acc;
         }
 
         let mut out = InverseDynamicsDerivatives {
@@ -222,69 +223,64 @@ impl<const N: usize> SerialChain<N> {
             d_tau_d_qd: JointMatrix::<N>::zeros(),
         };
         // The force the child exerts through its joint, in the child's
-        // frame, and its tangents along q and q̇.
+        // frame, and its derivatives by each q_k and q̇_k.
         let (mut n_child, mut f_child) = (Vector3::zeros(), Vector3::zeros());
-        let mut child_d_q = (zero, zero);
-        let mut child_d_qd = (zero, zero);
+        let zero: ForceTangent = (Vector3::zeros(), Vector3::zeros());
+        let mut child_by_q = [zero; N];
+        let mut child_by_qd = [zero; N];
         for i in (0..N).rev() {
-            let (vel, acc) = (&velocity[i], &acceleration[i]);
-            let (w, v) = &vel.value;
+            let (w, v) = &motion.velocity[i];
+            let (dw, dv) = &motion.acceleration[i];
             let link = &self.links[i];
-            let (ia_n, ia_f) = link.momentum(&acc.value.0, &acc.value.1);
+            let (ia_n, ia_f) = link.momentum(dw, dv);
             let (h_n, h_f) = link.momentum(w, v);
             // f = I a + v ×* (I v), plus what the child needs.
-            let mut n = ia_n + w.cross(&h_n) + v.cross(&h_f) + n_child;
-            let mut f = ia_f + w.cross(&h_f) + f_child;
-            // Its tangents: δ(w × h) = −[h]× δw + [w]× δh.
-            let (wx, vx) = (w.cross_matrix(), v.cross_matrix());
-            let (h_nx, h_fx) = (h_n.cross_matrix(), h_f.cross_matrix());
-            let force_tangents =
-                |d_vel: &(Tangents<N>, Tangents<N>),
-                 d_acc: &(Tangents<N>, Tangents<N>),
-                 child: &(Tangents<N>, Tangents<N>)| {
-                    let (ia_n, ia_f) = link.momentum_tangents(&d_acc.0, &d_acc.1);
-                    let (h_n, h_f) = link.momentum_tangents(&d_vel.0, &d_vel.1);
-                    let n = ia_n - h_nx * d_vel.0 + wx * h_n - h_fx * d_vel.1 + vx * h_f + child.0;
-                    let f = ia_f - h_fx * d_vel.0 + wx * h_f + child.1;
-                    (n, f)
-                };
-            let mut d_q = force_tangents(&vel.d_q, &acc.d_q, &child_d_q);
-            let d_qd = force_tangents(&vel.d_qd, &acc.d_qd, &child_d_qd);
+            let n = ia_n + w.cross(&h_n) + v.cross(&h_f) + n_child;
+            let f = ia_f + w.cross(&h_f) + f_child;
             let (s_w, s_v) = self.subspace(i);
             out.tau[i] = s_w.dot(&n) + s_v.dot(&f);
-            out.d_tau_d_q
-                .set_row(i, &(s_w.transpose() * d_q.0 + s_v.transpose() * d_q.1));
-            out.d_tau_d_qd
-                .set_row(i, &(s_w.transpose() * d_qd.0 + s_v.transpose() * d_qd.1));
-            // Joint i's own pose along q_i, in this frame: a revolute joint
-            // turns the force, δ(r x) = r (a × x); a prismatic one moves the
-            // point the moment is taken about, δp × (r f) = r (a × f).
-            let axis = self.joints[i].axis.into_inner();
-            if self.joints[i].kind == super::JointKind::Prismatic {
-                add_to_column(&mut d_q.0, i, &axis.cross(&f));
-            } else {
-                add_to_column(&mut d_q.0, i, &axis.cross(&n));
-                add_to_column(&mut d_q.1, i, &axis.cross(&f));
-            }
-            // Into the parent's frame.
             let (r, p) = (&poses.rotation[i], &poses.position[i]);
-            let px = p.cross_matrix();
-            f = r * f;
-            n = r * n + p.cross(&f);
-            (n_child, f_child) = (n, f);
-            let into_parent = |(tn, tf): (Tangents<N>, Tangents<N>)| {
-                let tf = r * tf;
-                (r * tn + px * tf, tf)
-            };
-            child_d_q = into_parent(d_q);
-            child_d_qd = into_parent(d_qd);
+            let axis = self.joints[i].axis.into_inner();
+            let prismatic = self.joints[i].kind == JointKind::Prismatic;
+            for k in 0..N {
+                for (by, child, d_tau, is_q) in [
+                    (&by_q, &mut child_by_q, &mut out.d_tau_d_q, true),
+                    (&by_qd, &mut child_by_qd, &mut out.d_tau_d_qd, false),
+                ] {
+                    let (mut tn, mut tf) = child[k];
+                    if k <= i {
+                        // This link's own terms (its motion depends on q_k).
+                        let t = &by[i][k];
+                        let (tia_n, tia_f) = link.momentum(&t.dw, &t.dv);
+                        let (th_n, th_f) = link.momentum(&t.w, &t.v);
+                        tn += tia_n
+                            + t.w.cross(&h_n)
+                            + w.cross(&th_n)
+                            + t.v.cross(&h_f)
+                            + v.cross(&th_f);
+                        tf += tia_f + t.w.cross(&h_f) + w.cross(&th_f);
+                    }
+                    d_tau[(i, k)] = s_w.dot(&tn) + s_v.dot(&tf);
+                    if is_q && k == i {
+                        // Joint i's own pose by q_i, in this frame: a revolute
+                        // joint turns the force, δ(r x) = r (a × x); a
+                        // prismatic one moves the point the moment is taken
+                        // about, δp × (r f) = r (a × f).
+                        if prismatic {
+                            tn += axis.cross(&f);
+                        } else {
+                            tn += axis.cross(&n);
+                            tf += axis.cross(&f);
+                        }
+                    }
+                    // Into the parent's frame.
+                    let tf = r * tf;
+                    child[k] = (r * tn + p.cross(&tf), tf);
+                }
+            }
+            f_child = r * f;
+            n_child = r * n + p.cross(&f_child);
         }
         out
     }
-}
-
-/// `m.column(j) += x`.
-fn add_to_column<const N: usize>(m: &mut Tangents<N>, j: usize, x: &Vector3<f64>) {
-    let mut column = m.column_mut(j);
-    column += x;
 }
