@@ -18,14 +18,16 @@ pub fn run(args: &ControllerArgs) -> CliResult {
             if let Some(c) = args.clock {
                 arm.config.ipc.clock = c;
             }
-            AnyScenario::Arm(arm)
+            AnyScenario::Arm(Box::new(arm))
         }
         None => {
             let mut config = args.scenario.config()?;
             if let Some(c) = args.clock {
                 config.ipc.clock = c;
             }
-            AnyScenario::Scara(Scenario::new(config).map_err(ConfigError::Invalid)?)
+            AnyScenario::Scara(Box::new(
+                Scenario::new(config).map_err(ConfigError::Invalid)?,
+            ))
         }
     };
     controller::serve(&scenario, &options, args.report.as_deref())

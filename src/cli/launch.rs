@@ -680,7 +680,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         arm.config
             .ipc
             .validate()
-            .map_err(|e| pointwise::config::ConfigError::Invalid(e.within("ipc").into()))?;
+            .map_err(|e| pointwise::config::ConfigError::Invalid(e.within("ipc")))?;
     }
     if let Some(dir) = &args.out {
         pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;

@@ -42,8 +42,8 @@ use super::core::{ArmCore, ControlCore, LoopSafety, ScaraCore};
 use super::report::{ControllerReport, StopReason};
 use super::{stop_requested, DaemonError};
 use crate::config::{
-    dispatch, AnyScenario, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig, Scenario,
-    WaitMode, WithJointCount,
+    dispatch, AnyScenario, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig,
+    Scenario, WaitMode, WithJointCount,
 };
 use crate::control::hold::SafeResponse;
 use crate::control::lifecycle::{Lifecycle, PathClock, Transition};

@@ -469,13 +469,14 @@ pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T
     }
 }
 
-/// A scenario of either format, as a daemon takes it from its `--config`.
+/// A scenario of either format, as a daemon takes it from its `--config`
+/// (boxed: both are large and loaded once).
 #[derive(Debug, Clone)]
 pub enum AnyScenario {
     /// The SCARA format (the paper's arm).
-    Scara(Scenario),
+    Scara(Box<Scenario>),
     /// An arm scenario: any URDF arm.
-    Arm(ArmScenario),
+    Arm(Box<ArmScenario>),
 }
 
 impl AnyScenario {
@@ -489,7 +490,7 @@ impl AnyScenario {
             if let Some(c) = clock {
                 arm.config.ipc.clock = c;
             }
-            return Ok(Self::Arm(arm));
+            return Ok(Self::Arm(Box::new(arm)));
         }
         let mut config = match path {
             Some(p) => Config::load(p)?,
@@ -499,7 +500,7 @@ impl AnyScenario {
             config.ipc.clock = c;
         }
         Scenario::new(config)
-            .map(Self::Scara)
+            .map(|s| Self::Scara(Box::new(s)))
             .map_err(ConfigError::Invalid)
     }
 }
