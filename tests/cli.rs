@@ -123,6 +123,43 @@ fn bad_input_gives_one_error_line_and_a_non_zero_exit() {
     );
 }
 
+/// `pointwise-controller ARGS...`, the lean controller daemon `launch` runs.
+fn lean_controller(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_pointwise-controller"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn the_lean_controller_says_a_bad_command_line_or_file_in_one_line() {
+    for (args, code, needle) in [
+        (vec!["--bogus"], 2, "--bogus"),
+        (
+            vec!["--clock", "sometimes"],
+            2,
+            "unknown clock \"sometimes\"",
+        ),
+        (
+            vec!["--config", "/nonexistent/scenario.toml"],
+            1,
+            "/nonexistent/scenario.toml",
+        ),
+    ] {
+        let out = lean_controller(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(
+            err.starts_with("pointwise-controller: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+    let help = lean_controller(&["--help"]);
+    assert!(help.status.success());
+    assert!(String::from_utf8_lossy(&help.stdout).contains("--report <FILE>"));
+}
+
 #[test]
 fn usage_errors_are_one_line_with_exit_2_and_help_still_prints() {
     for (args, needle) in [
