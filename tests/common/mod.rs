@@ -334,9 +334,6 @@ pub fn validate_recording(path: &Path) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// How a [`Collector`] drains its subscriber `S` of messages `T`.
-type Drain<S, T> = fn(&mut S, &mut dyn FnMut(&T));
-
 /// Collects every message of a topic on a thread of its own until
 /// finished; what arrived so far can be looked at meanwhile.
 pub struct Collector<T: Copy + Send + 'static> {
@@ -345,22 +342,22 @@ pub struct Collector<T: Copy + Send + 'static> {
     handle: std::thread::JoinHandle<()>,
 }
 
-impl<T: Copy + Send + 'static> Collector<T> {
-    /// Starts a thread that opens the subscriber with `open` and drains it
-    /// with `drain` every 5 ms; returns once the subscriber is open.
-    fn start<S: 'static>(open: impl FnOnce() -> S + Send + 'static, drain: Drain<S, T>) -> Self {
+impl<T: pointwise::ipc::Topic + Copy + Send + 'static> Collector<T> {
+    /// Starts a thread that observes the topic `T` of `names` with node
+    /// `node` and drains it every 5 ms; returns once the observer is open.
+    fn start(names: &pointwise::ipc::ServiceNames, node: &'static str) -> Self {
         use std::sync::atomic::{AtomicBool, Ordering};
         use std::sync::{Arc, Mutex};
         let stop = Arc::new(AtomicBool::new(false));
         let seen = Arc::new(Mutex::new(Vec::new()));
-        let (flag, sink) = (stop.clone(), seen.clone());
+        let (flag, sink, names) = (stop.clone(), seen.clone(), names.clone());
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let handle = std::thread::spawn(move || {
-            let mut sub = open();
+            let mut observer = pointwise::ipc::Observer::<T>::open(&names, node, 4096).unwrap();
             ready_tx.send(()).unwrap();
             loop {
                 let last = flag.load(Ordering::Relaxed);
-                drain(&mut sub, &mut |m| sink.lock().unwrap().push(*m));
+                observer.drain(|m| sink.lock().unwrap().push(*m)).unwrap();
                 if last {
                     break;
                 }
@@ -370,7 +367,9 @@ impl<T: Copy + Send + 'static> Collector<T> {
         ready_rx.recv().unwrap();
         Self { stop, seen, handle }
     }
+}
 
+impl<T: Copy + Send + 'static> Collector<T> {
     /// The newest message so far, if any.
     pub fn last(&self) -> Option<T> {
         self.seen.lock().unwrap().last().copied()
@@ -388,39 +387,21 @@ impl<T: Copy + Send + 'static> Collector<T> {
 pub fn collect_commands(
     names: &pointwise::ipc::ServiceNames,
 ) -> Collector<pointwise::ipc::TorqueCommand> {
-    let names = names.clone();
-    Collector::start(
-        move || pointwise::ipc::TorqueObserver::open(&names, "test-commands", 4096).unwrap(),
-        |o, f| {
-            o.drain(f).unwrap();
-        },
-    )
+    Collector::start(names, "test-commands")
 }
 
 /// Every telemetry record published on the robot's service.
 pub fn collect_telemetry(
     names: &pointwise::ipc::ServiceNames,
 ) -> Collector<pointwise::ipc::Telemetry> {
-    let names = names.clone();
-    Collector::start(
-        move || pointwise::ipc::TelemetrySubscriber::open(&names, "test-telemetry", 4096).unwrap(),
-        |o, f| {
-            o.drain(f).unwrap();
-        },
-    )
+    Collector::start(names, "test-telemetry")
 }
 
 /// Every joint state published on the robot's service.
 pub fn collect_states(
     names: &pointwise::ipc::ServiceNames,
 ) -> Collector<pointwise::ipc::JointState> {
-    let names = names.clone();
-    Collector::start(
-        move || pointwise::ipc::StateObserver::open(&names, "test-states", 4096).unwrap(),
-        |o, f| {
-            o.drain(f).unwrap();
-        },
-    )
+    Collector::start(names, "test-states")
 }
 
 /// Expands the `{a,b,...}` groups a documented key may hold (applied

@@ -535,12 +535,6 @@ impl RobotOnMachine {
             .cloned()
             .collect()
     }
-
-    /// `{prefix}pointwise/{robot}`: how an operator tool names this robot
-    /// in a list.
-    pub fn label(&self) -> String {
-        format!("{}pointwise/{}", self.prefix, self.robot)
-    }
 }
 
 /// `(prefix, robot, service)` of a pointwise service name
