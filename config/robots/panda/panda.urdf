@@ -1,7 +1,8 @@
 <?xml version="1.0"?>
-<!-- Franka Emika Panda, from example-robot-data 6.0.0 (PyPI), robots/panda_description/urdf/panda.urdf: kinematics, inertials and limits kept; visual and collision meshes removed. Licence: LICENSE beside this file. -->
+<!-- Franka Emika Panda, from example-robot-data 6.0.0 (PyPI), robots/panda_description/urdf/panda.urdf: kinematics, inertials, limits and visual meshes kept (meshes/visual/, the package's files unchanged, upstream franka_ros franka_description, Apache-2.0; mesh paths relative to this file); collision meshes removed. Licence: LICENSE beside this file. -->
 <robot name="panda">
   <link name="panda_link0">
+    <visual><geometry><mesh filename="meshes/visual/link0.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="-0.041018 -0.00014 0.049974" />
       <mass value="0.629769" />
@@ -9,6 +10,7 @@
     </inertial>
   </link>
   <link name="panda_link1">
+    <visual><geometry><mesh filename="meshes/visual/link1.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="0.003875 0.002081 -0.04762" />
       <mass value="4.970684" />
@@ -25,6 +27,7 @@
     <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16" />
   </joint>
   <link name="panda_link2">
+    <visual><geometry><mesh filename="meshes/visual/link2.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="-0.003141 -0.02872  0.003495" />
       <mass value="0.646926" />
@@ -41,6 +44,7 @@
     <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16" />
   </joint>
   <link name="panda_link3">
+    <visual><geometry><mesh filename="meshes/visual/link3.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="2.7518e-02 3.9252e-02 -6.6502e-02" />
       <mass value="3.228604" />
@@ -57,6 +61,7 @@
     <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16" />
   </joint>
   <link name="panda_link4">
+    <visual><geometry><mesh filename="meshes/visual/link4.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="-5.317e-02 1.04419e-01 2.7454e-02" />
       <mass value="3.587895" />
@@ -73,6 +78,7 @@
     <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16" />
   </joint>
   <link name="panda_link5">
+    <visual><geometry><mesh filename="meshes/visual/link5.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="-1.1953e-02 4.1065e-02 -3.8437e-02" />
       <mass value="1.225946" />
@@ -89,6 +95,7 @@
     <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16" />
   </joint>
   <link name="panda_link6">
+    <visual><geometry><mesh filename="meshes/visual/link6.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="6.0149e-02 -1.4117e-02 -1.0517e-02" />
       <mass value="1.666555" />
@@ -105,6 +112,7 @@
     <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16" />
   </joint>
   <link name="panda_link7">
+    <visual><geometry><mesh filename="meshes/visual/link7.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="1.0517e-02 -4.252e-03 6.1597e-02" />
       <mass value="0.735522" />
@@ -138,6 +146,7 @@
     <origin rpy="0 0 -0.7853981633974483" xyz="0 0 0" />
   </joint>
   <link name="panda_hand">
+    <visual><geometry><mesh filename="meshes/visual/hand.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="-0.01 0 0.03" />
       <mass value="0.73" />
@@ -157,6 +166,7 @@
     <child link="panda_hand_tcp" />
   </joint>
   <link name="panda_leftfinger">
+    <visual><geometry><mesh filename="meshes/visual/finger.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="0 0 0" />
       <mass value="0.015" />
@@ -164,6 +174,7 @@
     </inertial>
   </link>
   <link name="panda_rightfinger">
+    <visual><origin rpy="0 0 3.141592653589793" xyz="0 0 0"/><geometry><mesh filename="meshes/visual/finger.dae"/></geometry></visual>
     <inertial>
       <origin rpy="0 0 0" xyz="0 0 0" />
       <mass value="0.015" />

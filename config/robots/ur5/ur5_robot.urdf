@@ -1,7 +1,8 @@
 <?xml version="1.0"?>
-<!-- Universal Robots UR5, from example-robot-data 6.0.0 (PyPI), robots/ur_description/urdf/ur5_robot.urdf: kinematics, inertials and limits kept; visual and collision meshes removed. Licence: LICENSE beside this file (the package licence of example-robot-data). -->
+<!-- Universal Robots UR5, from example-robot-data 6.0.0 (PyPI), robots/ur_description/urdf/ur5_robot.urdf: kinematics, inertials, limits and visual meshes kept (meshes/visual/, the package's files unchanged, upstream ros-industrial universal_robot ur_description, BSD; mesh paths relative to this file); collision meshes removed. Licence: LICENSE beside this file (the package licence of example-robot-data). -->
 <robot name="ur5">
   <link name="base_link">
+    <visual><geometry><mesh filename="meshes/visual/base.dae"/></geometry></visual>
     <inertial>
       <mass value="4.0" />
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
@@ -17,6 +18,7 @@
     <dynamics damping="0.0" friction="0.0" />
   </joint>
   <link name="shoulder_link">
+    <visual><geometry><mesh filename="meshes/visual/shoulder.dae"/></geometry></visual>
     <inertial>
       <mass value="3.7" />
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
@@ -32,6 +34,7 @@
     <dynamics damping="0.0" friction="0.0" />
   </joint>
   <link name="upper_arm_link">
+    <visual><geometry><mesh filename="meshes/visual/upperarm.dae"/></geometry></visual>
     <inertial>
       <mass value="8.393" />
       <origin rpy="0 0 0" xyz="0.0 0.0 0.28" />
@@ -47,6 +50,7 @@
     <dynamics damping="0.0" friction="0.0" />
   </joint>
   <link name="forearm_link">
+    <visual><geometry><mesh filename="meshes/visual/forearm.dae"/></geometry></visual>
     <inertial>
       <mass value="2.275" />
       <origin rpy="0 0 0" xyz="0.0 0.0 0.25" />
@@ -62,6 +66,7 @@
     <dynamics damping="0.0" friction="0.0" />
   </joint>
   <link name="wrist_1_link">
+    <visual><geometry><mesh filename="meshes/visual/wrist1.dae"/></geometry></visual>
     <inertial>
       <mass value="1.219" />
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
@@ -77,6 +82,7 @@
     <dynamics damping="0.0" friction="0.0" />
   </joint>
   <link name="wrist_2_link">
+    <visual><geometry><mesh filename="meshes/visual/wrist2.dae"/></geometry></visual>
     <inertial>
       <mass value="1.219" />
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
@@ -92,6 +98,7 @@
     <dynamics damping="0.0" friction="0.0" />
   </joint>
   <link name="wrist_3_link">
+    <visual><geometry><mesh filename="meshes/visual/wrist3.dae"/></geometry></visual>
     <inertial>
       <mass value="0.1879" />
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />

@@ -16,6 +16,9 @@
 //! * `limit effort` → the torque bound (N·m or N), `limit velocity` → the
 //!   speed limit, `limit lower/upper` → the position limits (none for a
 //!   `continuous` joint);
+//! * every `<visual>` (mesh, box, cylinder, sphere) as a [`LinkVisual`] in
+//!   the arm frame it moves with, for a viewer; one with a non-finite pose or
+//!   size is left out (it draws nothing, the dynamics never see it);
 //! * refused: `floating` and `planar` joints, `mimic` joints on the path, a
 //!   file with no single root, a tip that is not a link, a tree whose tip is
 //!   not named when it has more than one leaf.
@@ -280,6 +283,56 @@ pub struct Arm {
     pub joints: Vec<ArmJoint>,
     /// Pose of the tip frame in the last moving link's frame.
     pub tip: Isometry3<f64>,
+    /// What the URDF's `<visual>` elements draw, each placed in one of the
+    /// arm's frames (for a viewer; the dynamics ignore them).
+    pub visuals: Vec<LinkVisual>,
+}
+
+/// The shape of one `<visual>` element (m).
+#[derive(Debug, Clone, PartialEq)]
+pub enum VisualShape {
+    /// A mesh file, its name as the URDF writes it (relative to the URDF's
+    /// directory, `file://…` or `package://…`), scaled per axis.
+    Mesh {
+        /// The `filename` attribute.
+        filename: String,
+        /// Scale along x, y, z (1 where the URDF gives none).
+        scale: [f64; 3],
+    },
+    /// A box of these edge lengths (m), centred on its origin.
+    Box {
+        /// Edge lengths along x, y, z (m).
+        size_m: [f64; 3],
+    },
+    /// A cylinder along z, centred on its origin.
+    Cylinder {
+        /// Radius (m).
+        radius_m: f64,
+        /// Length along z (m).
+        length_m: f64,
+    },
+    /// A sphere about its origin.
+    Sphere {
+        /// Radius (m).
+        radius_m: f64,
+    },
+}
+
+/// One `<visual>` of a link, placed in a frame a viewer sees: the base link,
+/// a moving joint's link or the tip link ([`Arm::frame_names`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkVisual {
+    /// The URDF link the visual belongs to.
+    pub link: String,
+    /// The arm frame it is drawn in: the link itself when it is one of the
+    /// arm's frames, else the nearest such ancestor (through fixed joints,
+    /// and off-path joints held at zero).
+    pub frame: String,
+    /// Pose of the shape in `frame` (the link's offset from the frame and
+    /// the visual's own origin composed).
+    pub pose: Isometry3<f64>,
+    /// What it draws.
+    pub shape: VisualShape,
 }
 
 /// A URDF pose (`xyz`, `rpy` as fixed-axis roll, pitch, yaw) as an isometry.
@@ -491,6 +544,69 @@ impl<'a> Tree<'a> {
             .map_or(LinkInertia::ZERO, |l| inertia(l))
     }
 
+    /// Every `<visual>` of the robot with a finite pose and size, placed in
+    /// the nearest of `frames` at or above its link (joints between held at
+    /// zero, so their motion is their origin).
+    fn visuals(&self, robot: &urdf_rs::Robot, frames: &HashSet<&str>) -> Vec<LinkVisual> {
+        let mut visuals = Vec::new();
+        for link in &robot.links {
+            if link.visual.is_empty() {
+                continue;
+            }
+            // The link's pose in the frame it is drawn in.
+            let mut at = link.name.as_str();
+            let mut offset = Isometry3::identity();
+            while !frames.contains(at) {
+                let Some(j) = self.parent_joint.get(at) else {
+                    break;
+                };
+                offset = pose(&j.origin) * offset;
+                at = j.parent.link.as_str();
+            }
+            if !frames.contains(at) {
+                continue;
+            }
+            for v in &link.visual {
+                let all_finite = |xs: &[f64]| xs.iter().all(|x| x.is_finite());
+                let shape = match &v.geometry {
+                    urdf_rs::Geometry::Mesh { filename, scale } => {
+                        let scale = scale.as_ref().map_or([1.0; 3], |s| s.0);
+                        all_finite(&scale).then(|| VisualShape::Mesh {
+                            filename: filename.clone(),
+                            scale,
+                        })
+                    }
+                    urdf_rs::Geometry::Box { size } => {
+                        all_finite(&size.0).then_some(VisualShape::Box { size_m: size.0 })
+                    }
+                    urdf_rs::Geometry::Cylinder { radius, length } => all_finite(&[
+                        *radius, *length,
+                    ])
+                    .then_some(VisualShape::Cylinder {
+                        radius_m: *radius,
+                        length_m: *length,
+                    }),
+                    urdf_rs::Geometry::Sphere { radius } => radius
+                        .is_finite()
+                        .then_some(VisualShape::Sphere { radius_m: *radius }),
+                    _ => None,
+                };
+                let placed = offset * pose(&v.origin);
+                let finite = all_finite(placed.translation.vector.as_slice())
+                    && all_finite(placed.rotation.coords.as_slice());
+                if let (Some(shape), true) = (shape, finite) {
+                    visuals.push(LinkVisual {
+                        link: link.name.clone(),
+                        frame: at.to_string(),
+                        pose: placed,
+                        shape,
+                    });
+                }
+            }
+        }
+        visuals
+    }
+
     /// The inertia of everything hanging from `link` except through the
     /// joint `skip`, joints held at zero, in `link`'s frame (the link itself
     /// not included).
@@ -638,12 +754,17 @@ fn arm_of(robot: &urdf_rs::Robot, tip: Option<&str>) -> Result<Arm, UrdfError> {
     }
     let chain_joints: Vec<ChainJoint> = joints.iter().map(|j| j.joint).collect();
     let links: Vec<LinkInertia> = joints.iter().map(|j| j.inertia).collect();
+    let mut frames: HashSet<&str> = joints.iter().map(|j| j.link.as_str()).collect();
+    frames.insert(root.as_str());
+    frames.insert(tip.as_str());
+    let visuals = tree.visuals(robot, &frames);
     let arm = Arm {
         name: robot.name.clone(),
         base_link: root.clone(),
         tip_link: tip,
         joints,
         tip: pending,
+        visuals,
     };
     // The moving links as the chain will see them (gravity comes later).
     check_chain(&chain_joints, &links, &arm.tip, &Vector3::zeros())

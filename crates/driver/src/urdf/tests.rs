@@ -94,6 +94,52 @@ fn the_ur5_has_six_joints_from_its_world_link() {
 }
 
 #[test]
+fn visuals_are_drawn_in_the_frame_of_the_nearest_arm_link() {
+    let arm = load_arm(
+        &config_file("robots/panda/panda.urdf"),
+        Some("panda_hand_tcp"),
+    )
+    .unwrap();
+    // link0..link7, the hand and two fingers: one mesh each.
+    assert_eq!(arm.visuals.len(), 11);
+    let of = |link: &str| arm.visuals.iter().find(|v| v.link == link).unwrap();
+    for i in 0..=7 {
+        let v = of(&format!("panda_link{i}"));
+        assert_eq!(v.frame, v.link);
+        assert_eq!(v.pose, Isometry3::identity());
+        assert_eq!(
+            v.shape,
+            VisualShape::Mesh {
+                filename: format!("meshes/visual/link{i}.dae"),
+                scale: [1.0; 3]
+            }
+        );
+    }
+    // The hand hangs from link7 through link8 (0.107 m along z) and the
+    // hand joint (-45° about z); the left finger 0.0584 m further along z.
+    let hand = of("panda_hand");
+    assert_eq!(hand.frame, "panda_link7");
+    assert!((hand.pose.translation.vector - Vector3::new(0.0, 0.0, 0.107)).norm() < 1e-12);
+    let turned = hand.pose.rotation * Vector3::x();
+    let expected = Vector3::new(1.0, -1.0, 0.0) / 2f64.sqrt();
+    assert!((turned - expected).norm() < 1e-12, "{turned}");
+    let finger = of("panda_leftfinger");
+    assert_eq!(finger.frame, "panda_link7");
+    assert!((finger.pose.translation.vector - Vector3::new(0.0, 0.0, 0.107 + 0.0584)).norm() < 1e-12);
+    // A primitive shape and a visual with a NaN origin (dropped, not drawn at NaN).
+    let boxed = panda_with(
+        "<visual><geometry><mesh filename=\"meshes/visual/link3.dae\"/></geometry></visual>",
+        "<visual><origin xyz=\"0 0 0.1\"/><geometry><box size=\"0.1 0.2 0.3\"/></geometry></visual>\
+         <visual><origin xyz=\"NaN 0 0\"/><geometry><sphere radius=\"0.05\"/></geometry></visual>",
+    )
+    .unwrap();
+    let link3: Vec<_> = boxed.visuals.iter().filter(|v| v.link == "panda_link3").collect();
+    assert_eq!(link3.len(), 1);
+    assert_eq!(link3[0].shape, VisualShape::Box { size_m: [0.1, 0.2, 0.3] });
+    assert_eq!(link3[0].pose.translation.vector, Vector3::new(0.0, 0.0, 0.1));
+}
+
+#[test]
 fn files_that_are_no_serial_arm_are_refused_by_name() {
     let link = |name: &str| {
         format!(
