@@ -84,7 +84,20 @@ fn base_to_tip(t: &FrameTransforms) -> Isometry3<f64> {
 /// sequences 1..=commands): every sequence once, 7-joint states, frames by
 /// link name composing to the telemetry's tip, tip poses and the scene in
 /// the base link's frame.
-fn check_panda_recording(path: &Path, commands: u64) {
+/// Nanoseconds of a Foxglove timestamp.
+fn ns(t: &foxglove::messages::Timestamp) -> u64 {
+    u64::from(t.sec()) * 1_000_000_000 + u64::from(t.nsec())
+}
+
+/// The mesh files of config/robots/panda, by name.
+fn panda_mesh(name: &str) -> Vec<u8> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/robots/panda/meshes/visual");
+    std::fs::read(dir.join(name)).unwrap()
+}
+
+/// Checks a Panda recording of `commands` control cycles whose transforms
+/// were recorded at `transform_hz` (`None`: every cycle, 1 kHz).
+fn check_panda_recording(path: &Path, commands: u64, transform_hz: Option<u64>) {
     let all = messages(path);
     let telemetry: Vec<serde_json::Value> = on(&all, "telemetry").into_iter().map(json).collect();
     let mut sequences: Vec<u64> = telemetry
@@ -107,16 +120,28 @@ fn check_panda_recording(path: &Path, commands: u64) {
     let transforms = on(&all, "transforms");
     let actual = on(&all, "tip/actual");
     let desired = on(&all, "tip/desired");
-    assert_eq!(transforms.len(), telemetry.len());
     assert_eq!(actual.len(), telemetry.len());
     assert_eq!(desired.len(), telemetry.len());
-    // One transforms message and two poses per telemetry record, in its order.
     let n = telemetry.len();
+    // One transforms message per telemetry record (or one per 1/HZ of
+    // control time, the first with the first record), the two poses always.
+    let every = transform_hz.map_or(1, |hz| 1000 / hz) as usize;
+    assert_eq!(transforms.len(), n.div_ceil(every), "every {every}th record");
+    let decoded: Vec<FrameTransforms> = transforms
+        .iter()
+        .map(|d| FrameTransforms::decode(*d).unwrap())
+        .collect();
+    let stamp = |f: &FrameTransforms| ns(f.transforms[0].timestamp.as_ref().unwrap());
+    let time_ns = |k: usize| (telemetry[k]["time_s"].as_f64().unwrap() * 1e9).round() as u64;
+    for (j, f) in decoded.iter().enumerate() {
+        let since_first = stamp(f) - stamp(&decoded[0]);
+        assert_eq!(since_first, time_ns(j * every) - time_ns(0), "transforms {j}");
+    }
+    let m = decoded.len();
     let mut moved = 0.0_f64;
-    for k in [0, n / 4, n / 2, 3 * n / 4, n - 1] {
+    for (j, k) in [0, m / 4, m / 2, 3 * m / 4, m - 1].map(|j| (j, j * every)) {
         let tip = xyz(&telemetry[k]["actual_tip_m"]);
-        let t = FrameTransforms::decode(transforms[k]).unwrap();
-        let composed = base_to_tip(&t).translation.vector;
+        let composed = base_to_tip(&decoded[j]).translation.vector;
         assert!(
             (composed - tip).norm() < 1e-9,
             "record {k}: frames give {composed}, telemetry {tip}"
@@ -149,26 +174,31 @@ fn check_panda_recording(path: &Path, commands: u64) {
         (lo.min(p.z), hi.max(p.z))
     });
     assert!(hi - lo > 0.05, "path z from {lo} to {hi}");
-    // A link drawn locked to each frame whose successor sits away from its
-    // origin: in the Panda's URDF joints 2 and 6 sit at the origins of links
-    // 1 and 5.
-    let drawn: Vec<&str> = scene
-        .entities
-        .iter()
-        .filter(|e| !e.cubes.is_empty())
-        .map(|e| e.frame_id.as_str())
-        .collect();
-    assert_eq!(
-        drawn,
-        [
-            "panda_link0",
-            "panda_link2",
-            "panda_link3",
-            "panda_link4",
-            "panda_link6",
-            "panda_link7"
-        ]
-    );
+    // The Panda is drawn by its meshes, so the scene has no link boxes.
+    assert!(scene.entities.iter().all(|e| e.cubes.is_empty()));
+
+    // Its true geometry, once: every URDF visual locked to its frame, the
+    // mesh files' bytes embedded as COLLADA.
+    let models = on(&all, "model");
+    assert_eq!(models.len(), 1, "the meshes are recorded once");
+    let model = SceneUpdate::decode(models[0]).unwrap();
+    assert_eq!(model.entities.len(), 11);
+    for e in &model.entities {
+        assert!(PANDA_FRAMES.contains(&e.frame_id.as_str()), "{}", e.frame_id);
+        assert!(e.frame_locked);
+        let [m] = e.models.as_slice() else {
+            panic!("{}: {} models", e.id, e.models.len())
+        };
+        assert_eq!(m.media_type, "model/vnd.collada+xml");
+        assert!(!m.override_color);
+        let link = e.id.split('/').next().unwrap();
+        let file = match link {
+            "panda_hand" => "hand.dae".to_string(),
+            "panda_leftfinger" | "panda_rightfinger" => "finger.dae".to_string(),
+            other => format!("{}.dae", other.trim_start_matches("panda_")),
+        };
+        assert!(m.data == panda_mesh(&file), "{}: not the bytes of {file}", e.id);
+    }
 }
 
 /// `None` when python3 has the three packages, else why not.
@@ -196,7 +226,7 @@ fn a_lockstep_panda_launch_records_every_cycle_in_3d_by_urdf_link_names() {
     assert_eq!(s["telemetry_dropped"], 0);
     assert_eq!(s["samples"], 2514);
     let commands = s["commands_checked"].as_u64().unwrap();
-    check_panda_recording(&path, commands);
+    check_panda_recording(&path, commands, None);
 
     // The run metadata names the arm's URDF by absolute path.
     let bytes = std::fs::read(&path).unwrap();
@@ -264,7 +294,7 @@ fn pointwise_record_loads_an_arm_scenario_and_records_its_launch() {
     let recorder = Daemon::spawn(
         "record",
         Command::new(pointwise_bin())
-            .args(["record", "--from-start", "--config"])
+            .args(["record", "--from-start", "--transform-hz", "250", "--config"])
             .arg(&cfg)
             .arg("--out")
             .arg(&path)
@@ -279,7 +309,7 @@ fn pointwise_record_loads_an_arm_scenario_and_records_its_launch() {
     assert_success("record", &out);
     let s = read_json(&dir.join("summary.json"));
     assert_eq!(s["telemetry_dropped"], 0);
-    check_panda_recording(&path, s["commands_checked"].as_u64().unwrap());
+    check_panda_recording(&path, s["commands_checked"].as_u64().unwrap(), Some(250));
 
     // A broken arm scenario is one line naming the field, nothing recorded.
     let bad = env.path("bad.toml");

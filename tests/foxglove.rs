@@ -12,6 +12,8 @@
 mod common;
 
 use common::*;
+use foxglove::messages::SceneUpdate;
+use foxglove::Decode;
 use std::collections::BTreeMap;
 use std::net::TcpStream;
 use std::process::Command;
@@ -115,9 +117,11 @@ fn receive_more(
     let subscriptions = &mut out.subscriptions;
     let started = Instant::now();
     while started.elapsed() < Duration::from_secs(30) {
-        let enough = wanted
-            .iter()
-            .all(|w| out.received.get(*w).is_some_and(|v| v.len() >= min_each));
+        let enough = wanted.iter().all(|w| {
+            out.received
+                .get(*w)
+                .is_some_and(|v| v.len() >= min_each.min(sent_at_most(w)))
+        });
         if enough {
             break;
         }
@@ -189,6 +193,16 @@ fn receive_more(
     }
 }
 
+/// Messages a viewer gets on the channel `w` at most: the arm's model goes
+/// to each viewer once.
+fn sent_at_most(w: &str) -> usize {
+    if w == "model" {
+        1
+    } else {
+        usize::MAX
+    }
+}
+
 /// The channels a live client of these tests subscribes to.
 const LIVE_CHANNELS: [&str; 3] = ["joint_state", "transforms", "telemetry"];
 
@@ -196,7 +210,7 @@ const LIVE_CHANNELS: [&str; 3] = ["joint_state", "transforms", "telemetry"];
 /// a Foxglove WebSocket client, takes at least 100 messages of each of
 /// [`LIVE_CHANNELS`] and checks the launch succeeds and what every live
 /// client must see: the server's name, each channel's schema, the counts.
-fn watch_live(cfg: &std::path::Path, robot: &str) -> Received {
+fn watch_live(cfg: &std::path::Path, robot: &str, extra: &[&str]) -> Received {
     let port = free_port();
     let mut launch = Daemon::spawn(
         "launch --foxglove",
@@ -212,7 +226,8 @@ fn watch_live(cfg: &std::path::Path, robot: &str) -> Received {
             panic!("{e}; launch: {}", String::from_utf8_lossy(&out.stderr));
         }
     };
-    let live = receive(&mut socket, robot, &LIVE_CHANNELS, 100);
+    let channels: Vec<&str> = LIVE_CHANNELS.iter().chain(extra).copied().collect();
+    let live = receive(&mut socket, robot, &channels, 100);
     let _ = socket.close(None);
     let out = launch.wait(Duration::from_secs(30));
     assert_success("launch --foxglove", &out);
@@ -263,7 +278,7 @@ fn a_foxglove_client_receives_joint_states_transforms_and_telemetry_of_a_live_ru
     let _turn = take_turn();
     let env = TestEnv::new("foxglove-live");
     let cfg = env.config("live.toml", "realtime", LIVE_RUN);
-    let live = watch_live(&cfg, "scara");
+    let live = watch_live(&cfg, "scara", &[]);
     assert_live_arm(&live, &[4.0, 2.0], &["base", "link1", "link2", "tip"]);
 }
 
@@ -274,11 +289,25 @@ fn a_foxglove_client_sees_the_panda_live_by_its_urdf_link_names() {
     let _turn = take_turn();
     let env = TestEnv::new("foxglove-live-panda");
     let cfg = panda_config(&env, "realtime");
-    let live = watch_live(&cfg, "panda");
+    let live = watch_live(&cfg, "panda", &["model"]);
     let mut frames: Vec<String> = (0..=7).map(|i| format!("panda_link{i}")).collect();
     frames.push("panda_hand_tcp".into());
     let frames: Vec<&str> = frames.iter().map(String::as_str).collect();
     assert_live_arm(&live, &[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0], &frames);
+    // The arm's meshes, once to this viewer, however late it subscribed.
+    assert_eq!(live.schemas["model"], "foxglove.SceneUpdate");
+    let models = &live.received["model"];
+    assert_eq!(models.len(), 1);
+    let model = SceneUpdate::decode(models[0].as_slice()).unwrap();
+    assert_eq!(model.entities.len(), 11);
+    let link0 = std::fs::read(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("config/robots/panda/meshes/visual/link0.dae"),
+    )
+    .unwrap();
+    let first = &model.entities[0];
+    assert_eq!(first.frame_id, "panda_link0");
+    assert!(first.models[0].data == link0, "link0.dae embedded");
 }
 
 /// `None` when python3 has the three packages, else why not.

@@ -449,6 +449,7 @@ pub fn record(
     let outputs = Outputs {
         file: Some(options.out.clone()),
         live: None,
+        transform_interval: None,
     };
     let mut rec = Recording::create(&options.robot, &outputs, target.view.clone(), time, run)?;
     if let Some(ready) = &options.ready_file {

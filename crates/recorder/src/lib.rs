@@ -13,10 +13,11 @@
 //! | `/pointwise/<robot>/joint_state` | `pointwise.JointState`    | joint state          |
 //! | `/pointwise/<robot>/torque_cmd`  | `pointwise.TorqueCommand` | torque command       |
 //! | `/pointwise/<robot>/telemetry`   | `pointwise.Telemetry`     | control cycle        |
-//! | `/pointwise/<robot>/transforms`  | `foxglove.FrameTransforms`| control cycle        |
+//! | `/pointwise/<robot>/transforms`  | `foxglove.FrameTransforms`| control cycle (or `--transform-hz`) |
 //! | `/pointwise/<robot>/tip/actual`  | `foxglove.PoseInFrame`    | control cycle        |
 //! | `/pointwise/<robot>/tip/desired` | `foxglove.PoseInFrame`    | control cycle        |
 //! | `/pointwise/<robot>/scene`       | `foxglove.SceneUpdate`    | first cycle, then 1/s|
+//! | `/pointwise/<robot>/model`       | `foxglove.SceneUpdate`    | first cycle (live: and each viewer that subscribes) |
 //! | `/pointwise/<robot>/log`         | `foxglove.Log`            | change of a bit set  |
 //!
 //! The `pointwise.*` channels are JSON with JSON Schemas derived from the
@@ -352,6 +353,9 @@ pub struct RecordOptions {
     pub from_start: bool,
     /// Also serve the channels live to Foxglove on this address.
     pub live: Option<std::net::SocketAddr>,
+    /// Least interval between two frame-transform messages; `None`: every
+    /// control cycle (see [`Outputs::transform_interval`]).
+    pub transform_interval: Option<Duration>,
 }
 
 impl RecordOptions {
@@ -367,6 +371,7 @@ impl RecordOptions {
             stop_with_parent: false,
             from_start: false,
             live: None,
+            transform_interval: None,
         }
     }
 }
@@ -428,6 +433,9 @@ pub fn run(target: &RecordTarget, options: &RecordOptions) -> Result<RecorderSta
     let mut tq = Observer::open(&names, &node("tq"), options.buffer)?;
     let mut tl = Observer::open(&names, &node("tl"), options.buffer)?;
 
+    for line in &target.view.model_warnings {
+        eprintln!("record: warning: {line}");
+    }
     let time = clock::TimeBase::new(target.ipc.clock);
     let mut run = BTreeMap::new();
     run.insert("robot".into(), target.robot.clone());
@@ -455,6 +463,7 @@ pub fn run(target: &RecordTarget, options: &RecordOptions) -> Result<RecorderSta
     let outputs = Outputs {
         file: options.out.clone(),
         live: options.live,
+        transform_interval: options.transform_interval,
     };
     let mut rec = Recording::create(&target.robot, &outputs, target.view.clone(), time, run)?;
     if let Some(port) = rec.live_port() {

@@ -52,6 +52,15 @@ fn parse_buffer(s: &str) -> Result<usize, String> {
     }
 }
 
+/// `--transform-hz`: a rate in (0, 1e6] Hz as the interval between two
+/// transform messages.
+fn parse_transform_hz(s: &str) -> Result<Duration, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1e6 => Ok(Duration::from_secs_f64(1.0 / v)),
+        _ => Err(format!("{s:?} must be a rate in Hz > 0 and <= 1e6")),
+    }
+}
+
 fn parse_rate(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 && v <= 1e6 => Ok(v),
@@ -92,6 +101,9 @@ struct RecordArgs {
     /// The daemons start after the recorder: count messages lost before the first received one.
     #[arg(long)]
     from_start: bool,
+    /// Record the arm's frame transforms at most this often (Hz; default: every control cycle): a smaller recording that a viewer scrubs further back.
+    #[arg(long, value_name = "HZ", value_parser = parse_transform_hz)]
+    transform_hz: Option<Duration>,
 }
 
 /// `replay`.
@@ -121,6 +133,7 @@ fn record(args: &RecordArgs) -> Result<(), Box<dyn std::error::Error>> {
     options.stop_with_parent = args.stop_with_parent;
     options.from_start = args.from_start;
     options.live = args.live;
+    options.transform_interval = args.transform_hz;
     pointwise_driver::signals::install_signal_handlers();
     let stats = pointwise_recorder::run(&target, &options)?;
     match &args.out {

@@ -8,12 +8,14 @@
 //! URDF's base link, joint links and tip link), so Foxglove's URDF layer
 //! places that file's links on these transforms.
 
-use crate::view::ArmView;
+use crate::view::{ArmView, ViewModel};
 use foxglove::messages::{
-    line_primitive, log, Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Log,
-    Point3, Pose, PoseInFrame, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
-    Vector3,
+    line_primitive, log, Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms,
+    LinePrimitive, Log, ModelPrimitive, Point3, Pose, PoseInFrame, Quaternion, SceneEntity,
+    SceneUpdate, SpherePrimitive, Timestamp, Vector3,
 };
+use nalgebra::Isometry3;
+use pointwise_driver::urdf::VisualShape;
 
 /// The arm's base frame (the URDF's root link).
 pub const BASE_FRAME: &str = "base";
@@ -175,9 +177,92 @@ fn link_entity(frame: &str, to_m: Vector3, rgb: Color, time_ns: u64) -> SceneEnt
     }
 }
 
-/// The scene: each link as a box from its frame's origin to the next
-/// frame's (locked to its frame, its id the frame's name) and the desired
-/// path as a line strip in the base frame.
+fn pose_of(at: &Isometry3<f64>) -> Pose {
+    let (d, r) = (at.translation.vector, at.rotation);
+    Pose {
+        position: Some(vector(d.x, d.y, d.z)),
+        orientation: Some(Quaternion {
+            x: r.i,
+            y: r.j,
+            z: r.k,
+            w: r.w,
+        }),
+    }
+}
+
+/// Colour of a URDF box, cylinder or sphere (a mesh keeps its own materials).
+const PRIMITIVE_GRAY: (f64, f64, f64) = (0.75, 0.75, 0.78);
+
+/// One URDF visual as a scene entity locked to its frame, its id the link's
+/// name and the visual's index among all of them.
+fn model_entity(index: usize, model: &ViewModel, time_ns: u64) -> SceneEntity {
+    let v = &model.visual;
+    let pose = Some(pose_of(&v.pose));
+    let (r, g, b) = PRIMITIVE_GRAY;
+    let gray = Some(color(r, g, b));
+    let mut entity = SceneEntity {
+        timestamp: Some(timestamp(time_ns)),
+        frame_id: v.frame.clone(),
+        id: format!("{}/visual{index}", v.link),
+        frame_locked: true,
+        ..SceneEntity::default()
+    };
+    match (&v.shape, &model.mesh) {
+        (VisualShape::Mesh { scale, .. }, Some(mesh)) => entity.models.push(ModelPrimitive {
+            pose,
+            scale: Some(vector(scale[0], scale[1], scale[2])),
+            color: gray,
+            override_color: false,
+            url: String::new(),
+            media_type: mesh.media_type.into(),
+            data: mesh.bytes.clone(),
+        }),
+        // A mesh whose file was not read is not a model of the view.
+        (VisualShape::Mesh { .. }, None) => {}
+        (VisualShape::Box { size_m }, _) => entity.cubes.push(CubePrimitive {
+            pose,
+            size: Some(vector(size_m[0], size_m[1], size_m[2])),
+            color: gray,
+        }),
+        (VisualShape::Cylinder { radius_m, length_m }, _) => {
+            entity.cylinders.push(CylinderPrimitive {
+                pose,
+                size: Some(vector(2.0 * radius_m, 2.0 * radius_m, *length_m)),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: gray,
+            })
+        }
+        (VisualShape::Sphere { radius_m }, _) => entity.spheres.push(SpherePrimitive {
+            pose,
+            size: Some(vector(2.0 * radius_m, 2.0 * radius_m, 2.0 * radius_m)),
+            color: gray,
+        }),
+    }
+    entity
+}
+
+/// The arm's true geometry (`/pointwise/<robot>/model`): every URDF visual
+/// as an entity locked to its frame, meshes embedded in the message, so a
+/// viewer draws the arm from the recording alone. Sent once (and to each
+/// live viewer that subscribes), since meshes are large; `None` when the
+/// view has no models (the SCARA, or a URDF without visuals).
+pub fn model(view: &ArmView, time_ns: u64) -> Option<SceneUpdate> {
+    (!view.models.is_empty()).then(|| SceneUpdate {
+        deletions: Vec::new(),
+        entities: view
+            .models
+            .iter()
+            .enumerate()
+            .map(|(i, m)| model_entity(i, m, time_ns))
+            .collect(),
+    })
+}
+
+/// The scene: the desired path as a line strip in the base frame and, when
+/// the view has no [`model`] of the arm, each link as a box from its
+/// frame's origin to the next frame's (locked to its frame, its id the
+/// frame's name).
 pub fn scene(view: &ArmView, time_ns: u64) -> SceneUpdate {
     let points = view
         .path_m
@@ -207,8 +292,10 @@ pub fn scene(view: &ArmView, time_ns: u64) -> SceneUpdate {
         }],
         ..SceneEntity::default()
     };
+    let boxes = view.models.is_empty();
     let mut entities: Vec<SceneEntity> = view
         .link_segments()
+        .filter(|_| boxes)
         .filter(|(_, d)| d.norm() >= MIN_LINK_LENGTH_M)
         .enumerate()
         .map(|(i, (frame, d))| {

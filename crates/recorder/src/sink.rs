@@ -19,9 +19,10 @@ use crate::scene::{self, Severity};
 pub use crate::view::ArmView;
 use crate::{Flushed, RecordError, RecorderStats};
 use foxglove::messages::{FrameTransforms, Log, PoseInFrame, SceneUpdate};
+use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{
     Channel, Context, Encode, FoxgloveError, McapWriteOptions, McapWriter, McapWriterHandle,
-    WebSocketServerHandle,
+    SinkId, WebSocketServerHandle,
 };
 use pointwise_driver::ipc::{status, JointState, Telemetry, TorqueCommand};
 use std::collections::BTreeMap;
@@ -29,7 +30,7 @@ use std::fs::File;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// MCAP profile written to the header (none of the ROS profiles apply).
 pub const PROFILE: &str = "";
@@ -65,6 +66,9 @@ pub struct Topics {
     pub transforms: String,
     /// `/pointwise/<robot>/scene` (`foxglove.SceneUpdate`).
     pub scene: String,
+    /// `/pointwise/<robot>/model` (`foxglove.SceneUpdate`): the arm's
+    /// meshes, once.
+    pub model: String,
     /// `/pointwise/<robot>/tip/actual` (`foxglove.PoseInFrame`).
     pub tip_actual: String,
     /// `/pointwise/<robot>/tip/desired` (`foxglove.PoseInFrame`).
@@ -83,6 +87,7 @@ impl Topics {
             telemetry: format!("{base}/telemetry"),
             transforms: format!("{base}/transforms"),
             scene: format!("{base}/scene"),
+            model: format!("{base}/model"),
             tip_actual: format!("{base}/tip/actual"),
             tip_desired: format!("{base}/tip/desired"),
             log: format!("{base}/log"),
@@ -96,6 +101,7 @@ struct Channels {
     telemetry: Channel<TelemetryMessage>,
     transforms: Channel<FrameTransforms>,
     scene: Channel<SceneUpdate>,
+    model: Channel<SceneUpdate>,
     tip_actual: Channel<PoseInFrame>,
     tip_desired: Channel<PoseInFrame>,
     log: Channel<Log>,
@@ -112,6 +118,7 @@ impl Channels {
             telemetry: build(ctx, &topics.telemetry),
             transforms: build(ctx, &topics.transforms),
             scene: build(ctx, &topics.scene),
+            model: build(ctx, &topics.model),
             tip_actual: build(ctx, &topics.tip_actual),
             tip_desired: build(ctx, &topics.tip_desired),
             log: build(ctx, &topics.log),
@@ -140,6 +147,9 @@ pub struct Outputs {
     pub file: Option<PathBuf>,
     /// Serve the channels live (Foxglove WebSocket protocol) on this address.
     pub live: Option<SocketAddr>,
+    /// Least interval between two frame-transform messages (log time);
+    /// `None`: one per telemetry record (every control cycle).
+    pub transform_interval: Option<std::time::Duration>,
 }
 
 /// The last value of each bit set, to log its changes.
@@ -180,8 +190,38 @@ pub struct Recording {
     state_times: BTreeMap<u64, u64>,
     last_flags: LastFlags,
     last_scene_ns: Option<u64>,
+    /// Least interval between two frame-transform messages (ns; 0: every
+    /// telemetry record), and the log time of the last one sent.
+    transform_interval_ns: u64,
+    last_transforms_ns: Option<u64>,
+    /// The arm's model ([`scene::model`]), built once; `None` without one.
+    model: Option<SceneUpdate>,
+    /// Whether the model has gone out to every sink (the file and the live
+    /// viewers connected then).
+    model_sent: bool,
+    /// Live viewers that subscribed to the model since.
+    model_requests: Arc<ModelRequests>,
     /// Log times of the first and the last message written (ns).
     log_times_ns: Option<(u64, u64)>,
+}
+
+/// The live viewers that subscribed to the model channel and have not had
+/// the model yet: the server's listener adds them, the recording sends it to
+/// each (to that viewer only, so the file holds the meshes once).
+#[derive(Debug, Default)]
+struct ModelRequests {
+    topic: String,
+    sinks: Mutex<Vec<SinkId>>,
+}
+
+impl ServerListener for ModelRequests {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        if channel.topic() == self.topic {
+            if let (Some(sink), Ok(mut sinks)) = (client.sink_id(), self.sinks.lock()) {
+                sinks.push(sink);
+            }
+        }
+    }
 }
 
 fn write_err(path: &Path, flushed: Option<Flushed>, source: FoxgloveError) -> RecordError {
@@ -231,16 +271,22 @@ impl Recording {
         mut run: BTreeMap<String, String>,
     ) -> Result<Self, RecordError> {
         let ctx = Context::new();
-        let channels = Channels::new(&ctx, &Topics::new(robot));
+        let topics = Topics::new(robot);
+        let channels = Channels::new(&ctx, &topics);
         run.insert("log_time".into(), time.name().into());
         let file = match &outputs.file {
             Some(path) => Some(Self::create_file(&ctx, path, run)?),
             None => None,
         };
+        let model_requests = Arc::new(ModelRequests {
+            topic: topics.model,
+            sinks: Mutex::default(),
+        });
         let live = match outputs.live {
-            Some(addr) => Some(start_live(&ctx, addr)?),
+            Some(addr) => Some(start_live_with(&ctx, addr, Some(model_requests.clone()))?),
             None => None,
         };
+        let model = scene::model(&view, 0);
         Ok(Self {
             ctx,
             channels,
@@ -252,6 +298,13 @@ impl Recording {
             state_times: BTreeMap::new(),
             last_flags: LastFlags::default(),
             last_scene_ns: None,
+            transform_interval_ns: outputs
+                .transform_interval
+                .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)),
+            last_transforms_ns: None,
+            model,
+            model_sent: false,
+            model_requests,
             log_times_ns: None,
         })
     }
@@ -473,8 +526,14 @@ impl Recording {
         self.log(|c| &c.telemetry, &TelemetryMessage::from(m), t)?;
         // The view's joints: the arm it was built for, whatever the record says.
         let joints = self.view.joints.len().min(m.q_rad.len());
-        let transforms = scene::frame_transforms(&self.view, &m.q_rad[..joints], t);
-        self.log(|c| &c.transforms, &transforms, t)?;
+        if self.last_transforms_ns.is_none_or(|last| {
+            t < last || t - last >= self.transform_interval_ns
+        }) {
+            let transforms = scene::frame_transforms(&self.view, &m.q_rad[..joints], t);
+            self.log(|c| &c.transforms, &transforms, t)?;
+            self.last_transforms_ns = Some(t);
+        }
+        self.send_model(t)?;
         let base = &self.view.base_frame;
         let actual = scene::tip_pose(base, m.actual_tip_m, t);
         let desired = scene::tip_pose(base, m.desired_tip_m, t);
@@ -496,6 +555,42 @@ impl Recording {
             self.last_flags.faults = Some(m.fault_flags);
             let now = ControllerFaults::from(m.fault_flags).set_names();
             self.log_flag_change("controller", "controller faults", before, now, true, t)?;
+        }
+        Ok(())
+    }
+
+    /// Sends the model with the first telemetry record to every sink, and
+    /// after that to each live viewer that subscribes to it (that viewer
+    /// only). Its entities carry the log time `t`.
+    fn send_model(&mut self, t: u64) -> Result<(), RecordError> {
+        let Some(model) = &mut self.model else {
+            return Ok(());
+        };
+        let requests: Vec<SinkId> = self
+            .model_requests
+            .sinks
+            .lock()
+            .map(|mut s| std::mem::take(&mut *s))
+            .unwrap_or_default();
+        if self.model_sent && requests.is_empty() {
+            return Ok(());
+        }
+        let stamp = scene::timestamp(t);
+        for e in &mut model.entities {
+            e.timestamp = Some(stamp);
+        }
+        let meta = foxglove::PartialMetadata::with_log_time(t);
+        if !self.model_sent {
+            // The file and every viewer connected now (one asking already
+            // gets it here).
+            self.channels.model.log_with_meta(model, meta);
+            self.model_sent = true;
+            return self.logged(t);
+        }
+        for sink in requests {
+            self.channels
+                .model
+                .log_with_meta_to_sink(model, meta, Some(sink));
         }
         Ok(())
     }
@@ -580,9 +675,22 @@ pub fn start_live(
     ctx: &Arc<Context>,
     addr: SocketAddr,
 ) -> Result<WebSocketServerHandle, RecordError> {
-    ctx.websocket_server()
+    start_live_with(ctx, addr, None)
+}
+
+fn start_live_with(
+    ctx: &Arc<Context>,
+    addr: SocketAddr,
+    listener: Option<Arc<ModelRequests>>,
+) -> Result<WebSocketServerHandle, RecordError> {
+    let mut server = ctx
+        .websocket_server()
         .name("pointwise")
-        .bind(addr.ip().to_string(), addr.port())
+        .bind(addr.ip().to_string(), addr.port());
+    if let Some(listener) = listener {
+        server = server.listener(listener);
+    }
+    server
         .start_blocking()
         .map_err(|source| RecordError::Live { addr, source })
 }

@@ -23,6 +23,7 @@ fn create(path: &Path, time: TimeBase) -> Result<Recording, RecordError> {
     let outputs = Outputs {
         file: Some(path.to_path_buf()),
         live: None,
+        transform_interval: None,
     };
     Recording::create("scara", &outputs, view(), time, BTreeMap::new())
 }
@@ -274,6 +275,7 @@ fn a_live_only_recording_writes_no_file_and_serves_on_a_port() {
     let outputs = Outputs {
         file: None,
         live: Some("127.0.0.1:0".parse().unwrap()),
+        transform_interval: None,
     };
     let mut rec =
         Recording::create("scara", &outputs, view(), realtime(), BTreeMap::new()).unwrap();

@@ -14,10 +14,12 @@ use pointwise_core::model::chain::{ChainJoint, JointKind, JointVector};
 use pointwise_core::model::ScaraParams;
 use pointwise_core::path::{AnyPath, JointPath, Path as _};
 use pointwise_driver::config::arm::is_arm_file;
+use pointwise_driver::urdf::{LinkVisual, VisualShape};
 use pointwise_driver::config::{
     dispatch, ArmScenario, Config, ConfigError, IpcConfig, Scenario, WithJointCount,
 };
-use std::path::Path;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
 /// One moving joint as the view draws it: the frame it moves (`child_frame`)
 /// relative to the frame it sits on (`parent_frame`).
@@ -56,6 +58,117 @@ pub struct ArmView {
     /// The desired tip path in the base frame (m), sampled at
     /// [`PATH_POINTS`] instants over the path's duration.
     pub path_m: Vec<[f64; 3]>,
+    /// The arm's true geometry: the URDF's visuals with their mesh files
+    /// read in (empty for the SCARA, drawn as boxes).
+    pub models: Vec<ViewModel>,
+    /// Why a URDF visual is not drawn (one line each: a mesh file missing,
+    /// too large, of a format Foxglove cannot embed, or a `package://` path).
+    pub model_warnings: Vec<String>,
+}
+
+/// One URDF visual as the viewer gets it: placed in one of the view's
+/// frames, a mesh with its file's bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewModel {
+    /// The visual, placed in its frame (see [`LinkVisual`]).
+    pub visual: LinkVisual,
+    /// For a mesh: its file's bytes and their media type (`None` for a box,
+    /// cylinder or sphere).
+    pub mesh: Option<MeshData>,
+}
+
+/// A mesh file's content as Foxglove's `ModelPrimitive` embeds it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshData {
+    /// The media type Foxglove loads it by (`model/vnd.collada+xml`, …).
+    pub media_type: &'static str,
+    /// The file's bytes (shared between the visuals that use one file).
+    pub bytes: foxglove::bytes::Bytes,
+}
+
+/// Largest mesh file embedded (bytes): a recording carries each mesh once.
+pub const MAX_MESH_BYTES: u64 = 32 * 1024 * 1024;
+
+/// The media type of a self-contained mesh file Foxglove's 3D panel loads
+/// from embedded data, by extension: COLLADA, STL, binary glTF, OBJ.
+/// (A `.gltf` refers to buffers beside it and cannot be embedded alone.)
+pub fn mesh_media_type(filename: &str) -> Option<&'static str> {
+    let extension = Path::new(filename).extension()?.to_str()?.to_ascii_lowercase();
+    match extension.as_str() {
+        "dae" => Some("model/vnd.collada+xml"),
+        "stl" => Some("model/stl"),
+        "glb" => Some("model/gltf-binary"),
+        "obj" => Some("model/obj"),
+        _ => None,
+    }
+}
+
+/// Where the mesh `filename` of a URDF in `urdf_dir` lives: relative to the
+/// URDF, or a `file://` path; a `package://` or other URL is not resolved.
+fn mesh_path(urdf_dir: &Path, filename: &str) -> Result<PathBuf, String> {
+    if let Some(path) = filename.strip_prefix("file://") {
+        return Ok(PathBuf::from(path));
+    }
+    if filename.contains("://") {
+        return Err("only paths relative to the URDF and file:// are read \
+                    (give the mesh a path relative to the URDF)"
+            .into());
+    }
+    Ok(urdf_dir.join(filename))
+}
+
+/// The view's models of the URDF visuals `visuals` of a URDF in
+/// `urdf_dir`, and a line for each one left out. Each mesh file is read
+/// once.
+fn read_models(urdf_dir: &Path, visuals: &[LinkVisual]) -> (Vec<ViewModel>, Vec<String>) {
+    let mut files: HashMap<PathBuf, Result<MeshData, String>> = HashMap::new();
+    let mut models = Vec::with_capacity(visuals.len());
+    let mut warnings = Vec::new();
+    for visual in visuals {
+        let VisualShape::Mesh { filename, .. } = &visual.shape else {
+            models.push(ViewModel {
+                visual: visual.clone(),
+                mesh: None,
+            });
+            continue;
+        };
+        let read = mesh_path(urdf_dir, filename).and_then(|path| {
+            files
+                .entry(path.clone())
+                .or_insert_with(|| read_mesh(&path, filename))
+                .clone()
+        });
+        match read {
+            Ok(mesh) => models.push(ViewModel {
+                visual: visual.clone(),
+                mesh: Some(mesh),
+            }),
+            Err(why) => warnings.push(format!(
+                "link {:?}: mesh {filename:?} not drawn: {why}",
+                visual.link
+            )),
+        }
+    }
+    (models, warnings)
+}
+
+fn read_mesh(path: &Path, filename: &str) -> Result<MeshData, String> {
+    let media_type = mesh_media_type(filename)
+        .ok_or("Foxglove embeds .dae, .stl, .glb and .obj meshes only")?;
+    let size = std::fs::metadata(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .len();
+    if size > MAX_MESH_BYTES {
+        return Err(format!(
+            "{}: {size} bytes, more than the {MAX_MESH_BYTES} a recording embeds",
+            path.display()
+        ));
+    }
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(MeshData {
+        media_type,
+        bytes: bytes.into(),
+    })
 }
 
 fn revolute_z(origin: Isometry3<f64>) -> ChainJoint {
@@ -110,6 +223,8 @@ impl ArmView {
                 placement: along_x(arm.l2_m),
             }),
             path_m,
+            models: Vec::new(),
+            model_warnings: Vec::new(),
         }
     }
 
@@ -119,8 +234,10 @@ impl ArmView {
     }
 
     /// The view of a URDF arm scenario: frames named after the URDF's links
-    /// (base link, each joint's link, the tip link), and the tip path (for
-    /// a joint-space path, the tip of the joint path).
+    /// (base link, each joint's link, the tip link), the tip path (for a
+    /// joint-space path, the tip of the joint path), and the URDF's visuals
+    /// with their mesh files (a visual whose file cannot be embedded is
+    /// left out with a line in [`ArmView::model_warnings`]).
     pub fn of_arm(scenario: &ArmScenario) -> Result<Self, RecordError> {
         let arm = &scenario.arm;
         let mut parent = arm.base_link.clone();
@@ -142,11 +259,15 @@ impl ArmView {
         let path_m = dispatch(scenario, TipPathPoints)
             .map_err(bad)?
             .map_err(bad)?;
+        let urdf_dir = scenario.urdf_path.parent().unwrap_or(Path::new("."));
+        let (models, model_warnings) = read_models(urdf_dir, &arm.visuals);
         Ok(Self {
             base_frame: arm.base_link.clone(),
             joints,
             tip,
             path_m,
+            models,
+            model_warnings,
         })
     }
 
@@ -287,6 +408,88 @@ mod tests {
 
     fn panda() -> ArmScenario {
         ArmScenario::load(&panda_file()).unwrap()
+    }
+
+    #[test]
+    fn the_panda_view_embeds_its_meshes_once_per_file_and_the_scene_draws_no_boxes() {
+        let view = ArmView::of_arm(&panda()).unwrap();
+        assert!(view.model_warnings.is_empty(), "{:?}", view.model_warnings);
+        assert_eq!(view.models.len(), 11);
+        let frames: Vec<&str> = view.frames().map(|(_, child)| child).collect();
+        for m in &view.models {
+            let mesh = m.mesh.as_ref().unwrap();
+            assert_eq!(mesh.media_type, "model/vnd.collada+xml");
+            assert!(m.visual.frame == view.base_frame || frames.contains(&m.visual.frame.as_str()));
+        }
+        let file = |name: &str| {
+            std::fs::read(
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../../config/robots/panda/meshes/visual")
+                    .join(name),
+            )
+            .unwrap()
+        };
+        let mesh = |link: &str| {
+            let m = view.models.iter().find(|m| m.visual.link == link).unwrap();
+            m.mesh.clone().unwrap().bytes
+        };
+        assert_eq!(mesh("panda_link3"), file("link3.dae"));
+        // The two fingers share one file's bytes (one read, no copy).
+        let (left, right) = (mesh("panda_leftfinger"), mesh("panda_rightfinger"));
+        assert_eq!(left, file("finger.dae"));
+        assert_eq!(left.as_ptr(), right.as_ptr());
+
+        let model = crate::scene::model(&view, 3).unwrap();
+        assert_eq!(model.entities.len(), 11);
+        assert_eq!(model.entities[0].id, "panda_link0/visual0");
+        let scene = crate::scene::scene(&view, 3);
+        assert!(scene.entities.iter().all(|e| e.cubes.is_empty()));
+        assert_eq!(scene.entities.len(), 1, "the path only");
+    }
+
+    #[test]
+    fn a_mesh_that_cannot_be_embedded_is_one_warning_and_the_rest_is_drawn() {
+        let visual = |link: &str, filename: &str| LinkVisual {
+            link: link.into(),
+            frame: "base".into(),
+            pose: Isometry3::identity(),
+            shape: VisualShape::Mesh {
+                filename: filename.into(),
+                scale: [1.0; 3],
+            },
+        };
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/robots/panda");
+        let visuals = [
+            visual("a", "package://franka_description/meshes/visual/link0.dae"),
+            visual("b", "meshes/visual/missing.dae"),
+            visual("c", "LICENSE"),
+            visual("d", "meshes/visual/link1.dae"),
+            LinkVisual {
+                shape: VisualShape::Sphere { radius_m: 0.1 },
+                ..visual("e", "")
+            },
+        ];
+        let (models, warnings) = read_models(&dir, &visuals);
+        let drawn: Vec<&str> = models.iter().map(|m| m.visual.link.as_str()).collect();
+        assert_eq!(drawn, ["d", "e"]);
+        assert!(models[1].mesh.is_none());
+        assert_eq!(warnings.len(), 3, "{warnings:?}");
+        assert!(warnings[0].contains("relative to the URDF"), "{}", warnings[0]);
+        assert!(warnings[1].contains("missing.dae"), "{}", warnings[1]);
+        assert!(warnings[2].contains(".dae, .stl, .glb and .obj"), "{}", warnings[2]);
+        // file:// is a path.
+        let absolute = format!("file://{}", dir.join("meshes/visual/link1.dae").display());
+        let (models, warnings) = read_models(Path::new("/nonexistent"), &[visual("f", &absolute)]);
+        assert!(warnings.is_empty() && models.len() == 1, "{warnings:?}");
+    }
+
+    #[test]
+    fn the_scara_has_no_model_and_keeps_its_boxes() {
+        let view = ArmView::of_scara(
+            &pointwise_driver::config::Scenario::new(Config::default()).unwrap(),
+        );
+        assert!(view.models.is_empty());
+        assert!(crate::scene::model(&view, 0).is_none());
     }
 
     /// The base → tip pose the transforms compose to, by frame name.
