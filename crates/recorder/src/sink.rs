@@ -165,10 +165,13 @@ struct LastFlags {
 ///
 /// * Log and publish time of every message are Unix-epoch ns ([`TimeBase`]);
 ///   the monotonic stamps stay fields of the messages.
-/// * Each telemetry record also gives the frame transforms, the actual and
-///   desired tip poses; the scene goes out with the first one and every
-///   [`SCENE_INTERVAL_NS`] after; changes of the plant's status, the
-///   controller's mode and its fault bits go out as log lines.
+/// * Each telemetry record also gives the frame transforms (at most one per
+///   [`Outputs::transform_interval`]), the actual and desired tip poses; the
+///   scene goes out with the first one and every [`SCENE_INTERVAL_NS`]
+///   after; the arm's model ([`scene::model`]) with the first one, and
+///   again to each live viewer that subscribes to it; changes of the
+///   plant's status, the controller's mode and its fault bits go out as log
+///   lines.
 /// * The file changes only on [`Recording::flush`] (the recorder calls it
 ///   every flush interval; the recording also flushes itself when
 ///   [`MAX_UNFLUSHED_BYTES`] wait): after a crash or SIGKILL it is a complete
