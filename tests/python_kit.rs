@@ -77,28 +77,64 @@ fn the_kit_s_own_tests_pass() {
 
 /// One row of trace.csv: the state the controller used at step k and the torque it answered with.
 struct Row {
-    q: [f64; 2],
-    qd: [f64; 2],
-    tau: [f64; 2],
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau: Vec<f64>,
 }
 
-fn read_trace(path: &std::path::Path) -> Vec<Row> {
+/// The header and rows of a trace of `n` joints whose columns are named
+/// `q{i}{units[0]}`, `qd{i}{units[1]}`, `tau{i}{units[2]}` (the SCARA's
+/// without units, an arm's `_rad`, `_rad_s`, `_nm`); every cell a number.
+fn read_trace(path: &std::path::Path, n: usize, units: [&str; 3]) -> (String, Vec<Row>) {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
-    assert_eq!(
-        lines.next().unwrap(),
-        "t,xd,yd,x,y,ex,ey,q1,q2,qd1,qd2,tau1,tau2,kv1,kv2,kp1,kp2,qp_iterations"
-    );
-    lines
+    let header = lines.next().unwrap().to_owned();
+    let columns: Vec<&str> = header.split(',').collect();
+    let find = |name: String| {
+        columns
+            .iter()
+            .position(|c| *c == name)
+            .unwrap_or_else(|| panic!("no column {name} in {header}"))
+    };
+    let pick = |v: &[f64], stem: &str, unit: &str| -> Vec<f64> {
+        (1..=n)
+            .map(|i| v[find(format!("{stem}{i}{unit}"))])
+            .collect()
+    };
+    let rows = lines
         .map(|l| {
             let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            assert_eq!(v.len(), columns.len(), "{l}");
             Row {
-                q: [v[7], v[8]],
-                qd: [v[9], v[10]],
-                tau: [v[11], v[12]],
+                q: pick(&v, "q", units[0]),
+                qd: pick(&v, "qd", units[1]),
+                tau: pick(&v, "tau", units[2]),
             }
         })
-        .collect()
+        .collect();
+    (header, rows)
+}
+
+/// Every state k + 1 is state k integrated for one period under the torque
+/// answering k: ten semi-implicit Euler steps of 0.1 ms per joint, the same
+/// floating point operations as the plant, so the same bits.
+fn assert_integrated_by_the_inertias(rows: &[Row], inertia: &[f64]) {
+    let h = 0.001 / 10.0;
+    for (k, w) in rows.windows(2).enumerate() {
+        let (mut q, mut qd) = (w[0].q.clone(), w[0].qd.clone());
+        for _ in 0..10 {
+            for i in 0..inertia.len() {
+                qd[i] += w[0].tau[i] / inertia[i] * h;
+                q[i] += qd[i] * h;
+            }
+        }
+        assert_eq!(
+            (&q, &qd),
+            (&w[1].q, &w[1].qd),
+            "state {} from state {k}",
+            k + 1
+        );
+    }
 }
 
 #[test]
@@ -130,25 +166,18 @@ fn the_inertia_plant_applies_each_answer_for_exactly_one_period_in_lockstep() {
     assert_eq!(p["watchdog_trips"], 0, "{p}");
     assert_eq!(p["out_of_bounds_commands"], 0, "{p}");
 
-    // Every state k + 1 is state k integrated for one period under the torque
-    // answering k: ten semi-implicit Euler steps of 0.1 ms, the same floating
-    // point operations as the plant, so the same bits.
-    let rows = read_trace(&out_dir.join("trace.csv"));
+    let (header, rows) = read_trace(&out_dir.join("trace.csv"), 2, ["", "", ""]);
+    assert_eq!(
+        header,
+        "t,xd,yd,x,y,ex,ey,q1,q2,qd1,qd2,tau1,tau2,kv1,kv2,kp1,kp2,qp_iterations"
+    );
     assert_eq!(rows.len(), 1983);
-    let h = 0.001 / 10.0;
-    for (k, w) in rows.windows(2).enumerate() {
-        let (mut q, mut qd) = (w[0].q, w[0].qd);
-        for _ in 0..10 {
-            for i in 0..2 {
-                qd[i] += w[0].tau[i] / INERTIA[i] * h;
-                q[i] += qd[i] * h;
-            }
-        }
-        assert_eq!((q, qd), (w[1].q, w[1].qd), "state {} from state {k}", k + 1);
-        assert!(w[0].tau[0].abs() <= 4.0 && w[0].tau[1].abs() <= 2.0);
+    assert_integrated_by_the_inertias(&rows, &INERTIA);
+    for r in &rows {
+        assert!(r.tau[0].abs() <= 4.0 && r.tau[1].abs() <= 2.0);
     }
     // The resolved initial state: the tip starts on the path's start.
-    let (q, l1, l2) = (rows[0].q, 0.4, 0.3);
+    let (q, l1, l2) = (&rows[0].q, 0.4, 0.3);
     let tip = [
         l1 * q[0].cos() + l2 * (q[0] + q[1]).cos(),
         l1 * q[0].sin() + l2 * (q[0] + q[1]).sin(),
@@ -157,6 +186,78 @@ fn the_inertia_plant_applies_each_answer_for_exactly_one_period_in_lockstep() {
     assert_eq!(rows[0].qd, [0.0, 0.0]);
     // Not the controller's model, yet it stays near the path (measured 5.8 mm).
     assert!(s["max_path_error_mm"].as_f64().unwrap() < 20.0, "{s}");
+}
+
+/// The inertias the plant defaults to for `joints` joints, read from the
+/// script itself.
+fn default_inertia(joints: usize) -> Vec<f64> {
+    let code = format!(
+        "import sys; sys.path.insert(0, sys.argv[1]); import inertia_plant; \
+         print(','.join(repr(v) for v in inertia_plant.DEFAULT_INERTIA_KG_M2[{joints}]))"
+    );
+    let out = Command::new("python3")
+        .args(["-c", &code])
+        .arg(repo().join("examples/python"))
+        .output()
+        .unwrap();
+    assert_success("inertia_plant.DEFAULT_INERTIA_KG_M2", &out);
+    let text = String::from_utf8(out.stdout).unwrap();
+    text.trim().split(',').map(|v| v.parse().unwrap()).collect()
+}
+
+/// The same plant on the Panda's seven joints with its default inertias: the
+/// contract on another joint count, not the Panda's dynamics (no gravity, no
+/// coupling), so the controller's model is wrong for it.
+#[test]
+fn the_inertia_plant_runs_the_panda_s_seven_joints_to_the_end_in_lockstep() {
+    let _turn = take_turn();
+    require_python!("import iceoryx2", "`pip install iceoryx2==0.10.0`");
+    let env = TestEnv::new("kit-panda");
+    let cfg = panda_config(&env, "lockstep");
+    let out_dir = env.path("run");
+    let plant = plant_words()[..4].join(" "); // without --inertia-kg-m2
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--plant", &plant, "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "launch --plant inertia_plant.py on the Panda:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = read_json(&out_dir.join("summary.json"));
+    eprintln!(
+        "inertia plant on the Panda, lockstep: tip error max {} mean {} mm",
+        s["max_tip_error_mm"], s["mean_tip_error_mm"]
+    );
+    assert_eq!(s["joints"], 7);
+    assert_eq!(s["samples"], 2514);
+    assert_eq!(s["states_published"], 2514, "{s}");
+    assert_eq!(s["tracking_lost"], false, "{s}");
+    assert_eq!(s["torques_outside_bound"], 0, "{s}");
+    assert_eq!(s["out_of_bounds_commands"], 0, "{s}");
+    let bound = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
+    assert_eq!(s["torque_bound_nm"], serde_json::json!(bound));
+
+    let (header, rows) = read_trace(&out_dir.join("trace.csv"), 7, ["_rad", "_rad_s", "_nm"]);
+    assert!(!header.contains("q8_rad"), "{header}");
+    assert_eq!(rows.len(), 2514);
+    for (k, r) in rows.iter().enumerate() {
+        assert!(
+            r.q.iter().chain(&r.qd).chain(&r.tau).all(|v| v.is_finite()),
+            "row {k}"
+        );
+        assert!(
+            r.tau.iter().zip(bound).all(|(t, b)| t.abs() <= b),
+            "row {k}: {:?}",
+            r.tau
+        );
+    }
+    assert_integrated_by_the_inertias(&rows, &default_inertia(7));
 }
 
 #[test]
