@@ -1,5 +1,6 @@
 //! The layering the compiler cannot see on its own: the core crate stays pure
-//! and the driver crate stays free of the application's heavy dependencies.
+//! and the driver crate stays free of the application's heavy dependencies
+//! (and of the URDF reader, unless its `urdf` feature asks for it).
 //! Read off `cargo tree`, so a new dependency anywhere below a crate counts.
 
 use std::process::Command;
@@ -7,6 +8,11 @@ use std::process::Command;
 /// The crates that `cargo tree` lists below `package` (normal and build
 /// dependencies, the package itself included), one name per entry.
 fn dependencies_of(package: &str) -> Vec<String> {
+    dependencies_with(package, &[])
+}
+
+/// [`dependencies_of`] with the package's `features` (none: its defaults).
+fn dependencies_with(package: &str, features: &[&str]) -> Vec<String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
         .args([
@@ -18,6 +24,7 @@ fn dependencies_of(package: &str) -> Vec<String> {
             "none",
         ])
         .args(["--format", "{p}", "--package", package])
+        .args(features.iter().flat_map(|f| ["--features", *f]))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("cargo tree runs");
@@ -89,6 +96,26 @@ fn the_driver_crate_has_nothing_for_plots_recordings_or_the_cli() {
             "pointwise",
         ],
     );
+}
+
+#[test]
+fn the_driver_crate_reads_urdf_only_with_its_urdf_feature() {
+    // What a hardware author's `pointwise-driver` (no features) brings: no
+    // URDF reader and none of the XML parsers below it.
+    let xml = ["urdf-rs", "serde-xml-rs", "xml-rs", "quick-xml", "RustyXML"];
+    assert_none_of("pointwise-driver", &xml);
+    let with = dependencies_with("pointwise-driver", &["urdf"]);
+    assert!(
+        with.iter().any(|d| d == "urdf-rs"),
+        "pointwise-driver --features urdf has no urdf-rs"
+    );
+    // Every package that loads arm scenarios asks for it.
+    for package in ["pointwise", "plant-sim", "pointwise-recorder"] {
+        assert!(
+            dependencies_of(package).iter().any(|d| d == "urdf-rs"),
+            "{package} reads arm scenarios: it needs pointwise-driver's `urdf` feature"
+        );
+    }
 }
 
 #[test]

@@ -24,6 +24,18 @@
 //! * [`urdf`]: serial arms from URDF files, as the core's
 //!   [`SerialChain`](pointwise_core::model::SerialChain).
 //!
+//! # Features
+//!
+//! * `urdf` (off by default): reading URDF files (`urdf::load_arm`,
+//!   `urdf::parse_arm`), and with it the arm scenarios (`[robot] urdf =
+//!   ...`). It brings `urdf-rs` and the three XML parsers below it. Without
+//!   it everything else is here — the wire messages, the services, the
+//!   SCARA scenario, the runner, [`Hardware`], the watchdog — and loading an
+//!   arm scenario fails with
+//!   [`ConfigError::UrdfFeatureMissing`](config::ConfigError::UrdfFeatureMissing).
+//!   A driver of a URDF arm depends on
+//!   `pointwise-driver = { ..., features = ["urdf"] }`.
+//!
 //! `plant-sim` is one implementation (the RK4 arm of
 //! [`pointwise_core::plant`]); a driver for a real arm is another, in a crate
 //! of its own that depends on this one and on `pointwise-core`.

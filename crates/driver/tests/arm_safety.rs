@@ -1,5 +1,8 @@
 //! The `[safety]`, `[ipc]` and `[realtime]` tables of an arm scenario:
 //! defaults from the URDF, overrides, and refusals naming their field.
+//! The Panda's URDF is read: these run with the crate's `urdf` feature
+//! (`cargo test --workspace` has it; so has `-p pointwise-driver --features urdf`).
+#![cfg(feature = "urdf")]
 
 use pointwise_driver::config::{ArmConfig, ArmScenario};
 use std::path::Path;

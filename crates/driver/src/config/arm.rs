@@ -13,7 +13,7 @@ use super::{
     ConfigError, FaultRecovery, IpcConfig, RealtimeConfig, SafeAction, SafetyConfig, TimingConfig,
     TrackingSettings,
 };
-use crate::urdf::{load_arm, Arm, STANDARD_GRAVITY_M_S2};
+use crate::urdf::{read_arm, Arm, STANDARD_GRAVITY_M_S2};
 use nalgebra::{UnitQuaternion, Vector3};
 use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
 use pointwise_core::control::arm::{tip_orientation, MAX_JOINT_SEGMENTS};
@@ -672,8 +672,14 @@ pub struct ArmPlantEffectsPerJoint {
 
 impl ArmScenario {
     /// Reads, parses and validates the arm scenario at `path`; the URDF is
-    /// found relative to the file's directory.
+    /// found relative to the file's directory. In a build without the
+    /// crate's `urdf` feature: [`ConfigError::UrdfFeatureMissing`].
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        if !cfg!(feature = "urdf") {
+            return Err(ConfigError::UrdfFeatureMissing {
+                path: path.to_path_buf(),
+            });
+        }
         let config = ArmConfig::load(path)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         Ok(Self::new(config, dir)?)
@@ -687,7 +693,7 @@ impl ArmScenario {
         .validate()
         .map_err(|e| e.within("robot"))?;
         let urdf_path = base_dir.join(&config.robot.urdf);
-        let arm = load_arm(&urdf_path, config.robot.tip.as_deref())
+        let arm = read_arm(&urdf_path, config.robot.tip.as_deref())
             .map_err(|e| invalid("robot.urdf", e.to_string()))?;
         let n = arm.joints.len();
         if !SUPPORTED_JOINT_COUNTS.contains(&n) {

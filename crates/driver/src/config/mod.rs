@@ -395,6 +395,12 @@ pub enum ConfigError {
     },
     /// A value is out of range.
     Invalid(ScenarioError),
+    /// An arm scenario (`[robot] urdf = ...`) given to a build of
+    /// pointwise-driver without its `urdf` feature, which reads no URDF.
+    UrdfFeatureMissing {
+        /// The scenario file.
+        path: PathBuf,
+    },
 }
 
 impl std::fmt::Display for ConfigError {
@@ -403,6 +409,11 @@ impl std::fmt::Display for ConfigError {
             Self::Read { path, source } => write!(f, "cannot read {}: {source}", path.display()),
             Self::Parse { path, message } => write!(f, "{}: {message}", path.display()),
             Self::Invalid(e) => write!(f, "invalid config: {e}"),
+            Self::UrdfFeatureMissing { path } => write!(
+                f,
+                "{}: an arm scenario ([robot] urdf = ...), and this build of pointwise-driver lacks its `urdf` feature, which reads URDF files (depend on it with features = [\"urdf\"])",
+                path.display()
+            ),
         }
     }
 }
@@ -483,7 +494,8 @@ impl AnyScenario {
     /// Loads `path` — an arm scenario when its `[robot]` table names a URDF
     /// ([`arm::is_arm_file`]), else the SCARA format — or the built-in paper
     /// scenario when `None`, with `clock` (when given) in place of its
-    /// `ipc.clock`; checked like any scenario.
+    /// `ipc.clock`; checked like any scenario. An arm scenario needs the
+    /// crate's `urdf` feature ([`ConfigError::UrdfFeatureMissing`] without).
     pub fn load(path: Option<&Path>, clock: Option<ClockMode>) -> Result<Self, ConfigError> {
         if let Some(path) = path.filter(|p| arm::is_arm_file(p)) {
             let mut arm = ArmScenario::load(path)?;

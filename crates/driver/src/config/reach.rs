@@ -196,7 +196,8 @@ pub(crate) fn check_reach<const N: usize>(
     Ok(())
 }
 
-#[cfg(test)]
+// The project's arms come from their URDF files: only with the reader.
+#[cfg(all(test, feature = "urdf"))]
 mod tests {
     use super::*;
     use crate::config::ArmConfig;

@@ -305,3 +305,32 @@ fn bad_start_and_tracking_values_name_their_field() {
         assert!(e.contains(field), "{text:?} gave {e}");
     }
 }
+
+/// Without the `urdf` feature (`cargo test -p pointwise-driver`; a workspace
+/// build turns it on): an arm scenario is refused with the typed error, in
+/// one line naming the feature, and the SCARA scenario still loads.
+#[cfg(not(feature = "urdf"))]
+#[test]
+fn without_the_urdf_feature_an_arm_scenario_is_refused_and_the_scara_loads() {
+    let config = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config"));
+    let panda = config.join("panda.toml");
+    let e = AnyScenario::load(Some(&panda), None).unwrap_err();
+    assert!(
+        matches!(&e, ConfigError::UrdfFeatureMissing { path } if *path == panda),
+        "{e:?}"
+    );
+    let line = e.to_string();
+    assert_eq!(line.lines().count(), 1, "{line}");
+    assert!(line.contains("lacks its `urdf` feature"), "{line}");
+    // The scenario built from parsed TOML says it in its `robot.urdf` field.
+    let text = std::fs::read_to_string(&panda).unwrap();
+    let e = ArmScenario::new(ArmConfig::parse(&text).unwrap(), config).unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("robot.urdf: cannot read the URDF")
+            && e.to_string().contains("lacks its `urdf` feature"),
+        "{e}"
+    );
+    let scara = AnyScenario::load(Some(&config.join("paper.toml")), None).unwrap();
+    assert!(matches!(scara, AnyScenario::Scara(s) if s.steps == 1982));
+}
