@@ -9,7 +9,7 @@ use crate::control::ControlStep;
 use crate::law::{BoundedTorque, LawDiagnostics, LawKind};
 use crate::model::Joint2;
 use crate::path::Path;
-use crate::sim::{run_offline, RunRecord, SummaryBuilder, TraceRow};
+use crate::sim::{run_offline, LawSpan, RunRecord, SummaryBuilder, TraceRow};
 use pointwise_core::offline::{
     IterationReport, Objective, OfflineError, OfflineProblem, OfflineSettings, OfflineSolution,
 };
@@ -132,6 +132,7 @@ pub fn replay(scenario: &Scenario, torques: &[BoundedTorque], name: &str) -> Run
     }
     let mut summary = builder.finish();
     summary.law = name.to_string();
+    summary.laws = vec![LawSpan::starting(name)];
     summary.kv = None;
     summary.kp = None;
     summary.pd_target = None;

@@ -1,6 +1,7 @@
 //! Operating a robot with the real daemons: `pointwise status` over two
 //! robots, lifecycle and stop checked on every command, live parameters and
-//! a law switch in a realtime run, refused requests that change nothing.
+//! a law switch in a realtime run (and in a launched run's summary), refused
+//! requests that change nothing.
 //! Run with `--nocapture` to see the measured timings.
 
 mod common;
@@ -527,6 +528,66 @@ fn live_gains_and_a_law_switch_in_a_realtime_run_keep_every_deadline_and_bound()
         ctl_report["overruns"],
         plant_report["watchdog_trips"]
     );
+}
+
+#[test]
+fn a_launched_run_s_summary_names_every_law_it_used_and_from_which_step() {
+    let _turn = take_turn();
+    let env = TestEnv::new("op-laws");
+    let cfg = env.config("rt.toml", "realtime", "");
+    let out = env.path("run");
+    let mut cmd = Command::new(pointwise_bin());
+    cmd.arg("launch")
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out);
+    let launch = Daemon::spawn("launch", &mut cmd);
+    wait_for_cycles(&env, 300);
+    let switch = done(&env, &["switch", "scara", "--law", "mpc"]);
+    let from = switch["effective_after_state"].as_u64().unwrap() + 1;
+    let run = launch.wait(Duration::from_secs(30));
+    assert_success("launch", &run);
+
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["law"], "pd-optimal", "`law` stays the starting law");
+    let laws: Vec<(&str, u64, f64)> = s["laws"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| {
+            (
+                l["law"].as_str().unwrap(),
+                l["from_step"].as_u64().unwrap(),
+                l["from_s"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        laws,
+        [("pd-optimal", 0, 0.0), ("mpc", from, from as f64 * 0.001)]
+    );
+    assert!(
+        from >= 300 && from <= s["steps"].as_u64().unwrap(),
+        "{from}"
+    );
+    let line = String::from_utf8_lossy(&run.stdout);
+    let at = format!("{:.3}", from as f64 * 0.001);
+    let at = at.trim_end_matches('0').trim_end_matches('.');
+    assert!(
+        line.contains(&format!("laws: pd-optimal (from 0 s), mpc (from {at} s)")),
+        "{line}"
+    );
+
+    // A run without a switch: the same key, one law.
+    let offline = env.path("offline");
+    let sim = run_pointwise(&["sim"], &cfg, &offline);
+    let o = read_json(&offline.join("summary.json"));
+    assert_eq!(
+        o["laws"],
+        serde_json::json!([{"law": "pd-optimal", "from_step": 0, "from_s": 0.0}])
+    );
+    assert!(!String::from_utf8_lossy(&sim.stdout).contains("laws:"));
 }
 
 #[test]

@@ -16,7 +16,9 @@ use pointwise::ipc::services::MAX_OBSERVER_BUFFER;
 use pointwise::ipc::{ServiceNames, TelemetrySubscriber};
 use pointwise::rt::Percentiles;
 use pointwise::sim::arm::{write_arm_trace_csv, ArmTraceRow};
-use pointwise::sim::{ArmSummary, ArmSummaryBuilder, RunRecord, Summary, SummaryBuilder, TraceRow};
+use pointwise::sim::{
+    laws_text, ArmSummary, ArmSummaryBuilder, RunRecord, Summary, SummaryBuilder, TraceRow,
+};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
@@ -474,7 +476,10 @@ pub fn run(args: &LaunchArgs) -> CliResult {
 
     // What was seen is written and shown even when a daemon failed: the trace
     // up to its end, and the figures of a daemon without a report as unknown.
-    let summary = builder.finish();
+    let mut summary = builder.finish();
+    if let Some(c) = &controller {
+        summary.laws = c.laws(&summary.law, scenario.control_period_s);
+    }
     let launch = LaunchSummary {
         summary: &summary,
         clock: config.ipc.clock,
@@ -736,7 +741,10 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     let plant = read_report::<PlantReport>(&plant_report).ok();
     let controller = read_report::<ControllerReport>(&controller_report).ok();
     drop(work_dir);
-    let arm_summary = builder.finish();
+    let mut arm_summary = builder.finish();
+    if let Some(c) = &controller {
+        arm_summary.laws = c.laws(&arm_summary.law, arm.control_period_s);
+    }
     let summary = ArmLaunchSummary {
         summary: &arm_summary,
         clock: config.ipc.clock,
@@ -756,7 +764,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     };
     outln!(
         "{} ({} joints, {}): {} samples, {}; overruns {}, \
-         torques outside the bound: {} traced, {} at the plant",
+         torques outside the bound: {} traced, {} at the plant{}",
         arm_summary.robot,
         arm_summary.joints,
         summary.clock,
@@ -767,6 +775,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         summary
             .out_of_bounds_commands
             .map_or("unknown".into(), |o| o.to_string()),
+        laws_text(&arm_summary.laws),
     )?;
     written?;
     let ok =

@@ -781,7 +781,7 @@ pub fn summary_line(s: &pointwise::sim::Summary) -> String {
         ),
     };
     format!(
-        "{}: {} of {} samples, {error}, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}{}",
+        "{}: {} of {} samples, {error}, |tau| max ({:.3}, {:.3}) N·m of ({}, {}), at bound {:.1} %, QP sweeps mean {:.1} max {}, capped {}, infeasible {}{}{}",
         s.law,
         s.samples,
         s.steps + 1,
@@ -794,7 +794,8 @@ pub fn summary_line(s: &pointwise::sim::Summary) -> String {
         s.qp_iterations_max,
         s.qp_capped,
         s.qp_infeasible,
-        identified
+        identified,
+        pointwise::sim::laws_text(&s.laws)
     )
 }
 

@@ -3,6 +3,7 @@
 
 use crate::config::ClockMode;
 use crate::rt::Percentiles;
+use crate::sim::LawSpan;
 use serde::{Deserialize, Serialize};
 
 pub use pointwise_driver::report::{
@@ -60,4 +61,85 @@ pub struct ControllerReport {
     pub control_log: Vec<super::control::ControlChange>,
     /// Why the loop stopped (`end-of-path`, `signal`); `None` until it has.
     pub stop_reason: Option<StopReason>,
+}
+
+impl ControllerReport {
+    /// Every law the run used, in order: `starting` from step 0, then each
+    /// law a switch (`law.kind` in the control log, by `switch` or `param
+    /// set`) put in place, from the step after the state it took effect
+    /// after. A switch to the law already running starts nothing.
+    /// `control_period_s`: T (s), for each entry's time.
+    pub fn laws(&self, starting: &str, control_period_s: f64) -> Vec<LawSpan> {
+        let mut laws = vec![LawSpan::starting(starting)];
+        for change in &self.control_log {
+            if change.key.as_deref() != Some("law.kind") {
+                continue;
+            }
+            // The log holds TOML values: a law is a quoted string.
+            let law = change.new.trim_matches('"');
+            if laws.last().is_some_and(|l| l.law == law) {
+                continue;
+            }
+            let from_step = change.effective_after_state.map_or(0, |s| s + 1);
+            laws.push(LawSpan {
+                law: law.to_string(),
+                from_step,
+                from_s: from_step as f64 * control_period_s,
+            });
+        }
+        laws
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::daemon::control::ControlChange;
+
+    fn change(request: &str, key: &str, old: &str, new: &str, after: Option<u64>) -> ControlChange {
+        ControlChange {
+            request: request.into(),
+            key: Some(key.into()),
+            old: old.into(),
+            new: new.into(),
+            effective_after_state: after,
+            applied_ns: 0,
+        }
+    }
+
+    #[test]
+    fn the_laws_of_a_run_are_read_off_its_control_log() {
+        let report = ControllerReport {
+            control_log: vec![
+                change("param set", "law.kv", "[1.0, 1.0]", "[2.0, 2.0]", Some(10)),
+                change("switch", "law.kind", "\"rmac\"", "\"mpc\"", Some(1999)),
+                change("switch", "law.kind", "\"mpc\"", "\"mpc\"", Some(2100)),
+                change(
+                    "switch",
+                    "law.kind",
+                    "\"mpc\"",
+                    "\"pd-optimal\"",
+                    Some(2344),
+                ),
+            ],
+            ..ControllerReport::default()
+        };
+        let laws = report.laws("rmac", 0.001);
+        let got: Vec<(&str, u64)> = laws.iter().map(|l| (l.law.as_str(), l.from_step)).collect();
+        assert_eq!(got, [("rmac", 0), ("mpc", 2000), ("pd-optimal", 2345)]);
+        assert_eq!(laws[2].from_s, 2345.0 * 0.001);
+        assert_eq!(
+            crate::sim::laws_text(&laws),
+            ", laws: rmac (from 0 s), mpc (from 2 s), pd-optimal (from 2.345 s)"
+        );
+        // A switch before the first state runs from step 0; no switch, one law.
+        let early = ControllerReport {
+            control_log: vec![change("switch", "law.kind", "\"rmac\"", "\"mpc\"", None)],
+            ..ControllerReport::default()
+        };
+        assert_eq!(early.laws("rmac", 0.001)[1].from_step, 0);
+        let none = ControllerReport::default().laws("rmac", 0.001);
+        assert_eq!(none, [LawSpan::starting("rmac")]);
+        assert_eq!(crate::sim::laws_text(&none), "");
+    }
 }

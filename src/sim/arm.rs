@@ -12,6 +12,7 @@
 //!   are written), floats in Rust's shortest round-trip form.
 //! * `summary.json`: [`ArmSummary`].
 
+use super::record::LawSpan;
 use super::verdict::{self, NonFinite, NonFiniteMonitor, Sample};
 use crate::config::{dispatch, ArmScenario, WithJointCount};
 use crate::output::{self, WriteError};
@@ -172,6 +173,11 @@ pub struct ArmSummary {
     pub task: String,
     /// Law name.
     pub law: String,
+    /// Every law the run used, in order, each from the step it first
+    /// answered (the SCARA's key; an arm's controller takes no switch, so
+    /// one entry).
+    #[serde(default)]
+    pub laws: Vec<LawSpan>,
     /// Factor on the masses of the controller's model.
     pub mass_scale: f64,
     /// Control steps N (samples k = 0..=N).
@@ -266,6 +272,7 @@ impl ArmSummaryBuilder {
                 joints: n,
                 task: task_name(scenario).into(),
                 law: config.law.kind.name().into(),
+                laws: vec![LawSpan::starting(config.law.kind.name())],
                 mass_scale: config.controller_model.mass_scale,
                 steps: scenario.steps,
                 samples: 0,

@@ -8,7 +8,7 @@ mod record;
 mod trace;
 pub mod verdict;
 
-pub use record::{RunRecord, Summary, SummaryBuilder};
+pub use record::{laws_text, LawSpan, RunRecord, Summary, SummaryBuilder};
 pub use trace::{
     io_error as csv_io_error, read_trace_csv, write_trace_csv, TraceCsvError, TraceCsvProblem,
     TraceRow, TRACE_HEADER,

@@ -17,6 +17,11 @@ pub struct Summary {
     /// Law name (`rmac`, `pointwise-optimal`, `pd-optimal`, `mpc`), or
     /// `bound-mean` / `bound-max` for the replay of `pointwise bound`.
     pub law: String,
+    /// Every law the run used, in order, each from the step it first
+    /// answered: one entry (the starting `law` from step 0) unless a
+    /// launched run was switched (`pointwise switch`).
+    #[serde(default)]
+    pub laws: Vec<LawSpan>,
     /// Control steps N (samples k = 0..=N).
     pub steps: u64,
     /// Samples summarised (N + 1 for a complete run).
@@ -80,6 +85,46 @@ pub struct Summary {
     pub identified_masses_kg: Option<[f64; 3]>,
 }
 
+/// One law of a run (`summary.json`'s `laws`) and the control step from
+/// which it ran.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LawSpan {
+    /// Law name (as the summary's `law`).
+    pub law: String,
+    /// The first control step k it answered.
+    pub from_step: u64,
+    /// That step's time t_k = k T (s).
+    pub from_s: f64,
+}
+
+impl LawSpan {
+    /// The law a run starts with: `law` from step 0.
+    pub fn starting(law: &str) -> Self {
+        Self {
+            law: law.to_string(),
+            from_step: 0,
+            from_s: 0.0,
+        }
+    }
+}
+
+/// The summary line's `, laws: pd-optimal (from 0 s), mpc (from 2.345 s)`,
+/// or nothing when the run used one law.
+pub fn laws_text(laws: &[LawSpan]) -> String {
+    if laws.len() < 2 {
+        return String::new();
+    }
+    let each: Vec<String> = laws
+        .iter()
+        .map(|l| {
+            let s = format!("{:.3}", l.from_s);
+            let s = s.trim_end_matches('0').trim_end_matches('.');
+            format!("{} (from {s} s)", l.law)
+        })
+        .collect();
+    format!(", laws: {}", each.join(", "))
+}
+
 /// Accumulates a [`Summary`] row by row, without storing the rows.
 #[derive(Debug, Clone)]
 pub struct SummaryBuilder {
@@ -101,6 +146,7 @@ impl SummaryBuilder {
         Self {
             summary: Summary {
                 law: law.kind.name().to_string(),
+                laws: vec![LawSpan::starting(law.kind.name())],
                 steps: scenario.steps,
                 samples: 0,
                 max_path_error_mm: 0.0,
