@@ -126,7 +126,11 @@ fn check_panda_recording(path: &Path, commands: u64, transform_hz: Option<u64>) 
     // One transforms message per telemetry record (or one per 1/HZ of
     // control time, the first with the first record), the two poses always.
     let every = transform_hz.map_or(1, |hz| 1000 / hz) as usize;
-    assert_eq!(transforms.len(), n.div_ceil(every), "every {every}th record");
+    assert_eq!(
+        transforms.len(),
+        n.div_ceil(every),
+        "every {every}th record"
+    );
     let decoded: Vec<FrameTransforms> = transforms
         .iter()
         .map(|d| FrameTransforms::decode(*d).unwrap())
@@ -135,7 +139,11 @@ fn check_panda_recording(path: &Path, commands: u64, transform_hz: Option<u64>) 
     let time_ns = |k: usize| (telemetry[k]["time_s"].as_f64().unwrap() * 1e9).round() as u64;
     for (j, f) in decoded.iter().enumerate() {
         let since_first = stamp(f) - stamp(&decoded[0]);
-        assert_eq!(since_first, time_ns(j * every) - time_ns(0), "transforms {j}");
+        assert_eq!(
+            since_first,
+            time_ns(j * every) - time_ns(0),
+            "transforms {j}"
+        );
     }
     let m = decoded.len();
     let mut moved = 0.0_f64;
@@ -184,7 +192,11 @@ fn check_panda_recording(path: &Path, commands: u64, transform_hz: Option<u64>) 
     let model = SceneUpdate::decode(models[0]).unwrap();
     assert_eq!(model.entities.len(), 11);
     for e in &model.entities {
-        assert!(PANDA_FRAMES.contains(&e.frame_id.as_str()), "{}", e.frame_id);
+        assert!(
+            PANDA_FRAMES.contains(&e.frame_id.as_str()),
+            "{}",
+            e.frame_id
+        );
         assert!(e.frame_locked);
         let [m] = e.models.as_slice() else {
             panic!("{}: {} models", e.id, e.models.len())
@@ -197,7 +209,11 @@ fn check_panda_recording(path: &Path, commands: u64, transform_hz: Option<u64>) 
             "panda_leftfinger" | "panda_rightfinger" => "finger.dae".to_string(),
             other => format!("{}.dae", other.trim_start_matches("panda_")),
         };
-        assert!(m.data == panda_mesh(&file), "{}: not the bytes of {file}", e.id);
+        assert!(
+            m.data == panda_mesh(&file),
+            "{}: not the bytes of {file}",
+            e.id
+        );
     }
 }
 
@@ -294,7 +310,13 @@ fn pointwise_record_loads_an_arm_scenario_and_records_its_launch() {
     let recorder = Daemon::spawn(
         "record",
         Command::new(pointwise_bin())
-            .args(["record", "--from-start", "--transform-hz", "250", "--config"])
+            .args([
+                "record",
+                "--from-start",
+                "--transform-hz",
+                "250",
+                "--config",
+            ])
             .arg(&cfg)
             .arg("--out")
             .arg(&path)

@@ -529,9 +529,10 @@ impl Recording {
         self.log(|c| &c.telemetry, &TelemetryMessage::from(m), t)?;
         // The view's joints: the arm it was built for, whatever the record says.
         let joints = self.view.joints.len().min(m.q_rad.len());
-        if self.last_transforms_ns.is_none_or(|last| {
-            t < last || t - last >= self.transform_interval_ns
-        }) {
+        if self
+            .last_transforms_ns
+            .is_none_or(|last| t < last || t - last >= self.transform_interval_ns)
+        {
             let transforms = scene::frame_transforms(&self.view, &m.q_rad[..joints], t);
             self.log(|c| &c.transforms, &transforms, t)?;
             self.last_transforms_ns = Some(t);

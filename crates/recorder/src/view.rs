@@ -14,10 +14,10 @@ use pointwise_core::model::chain::{ChainJoint, JointKind, JointVector};
 use pointwise_core::model::ScaraParams;
 use pointwise_core::path::{AnyPath, JointPath, Path as _};
 use pointwise_driver::config::arm::is_arm_file;
-use pointwise_driver::urdf::{LinkVisual, VisualShape};
 use pointwise_driver::config::{
     dispatch, ArmScenario, Config, ConfigError, IpcConfig, Scenario, WithJointCount,
 };
+use pointwise_driver::urdf::{LinkVisual, VisualShape};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -93,7 +93,10 @@ pub const MAX_MESH_BYTES: u64 = 32 * 1024 * 1024;
 /// from embedded data, by extension: COLLADA, STL, binary glTF, OBJ.
 /// (A `.gltf` refers to buffers beside it and cannot be embedded alone.)
 pub fn mesh_media_type(filename: &str) -> Option<&'static str> {
-    let extension = Path::new(filename).extension()?.to_str()?.to_ascii_lowercase();
+    let extension = Path::new(filename)
+        .extension()?
+        .to_str()?
+        .to_ascii_lowercase();
     match extension.as_str() {
         "dae" => Some("model/vnd.collada+xml"),
         "stl" => Some("model/stl"),
@@ -153,8 +156,8 @@ fn read_models(urdf_dir: &Path, visuals: &[LinkVisual]) -> (Vec<ViewModel>, Vec<
 }
 
 fn read_mesh(path: &Path, filename: &str) -> Result<MeshData, String> {
-    let media_type = mesh_media_type(filename)
-        .ok_or("Foxglove embeds .dae, .stl, .glb and .obj meshes only")?;
+    let media_type =
+        mesh_media_type(filename).ok_or("Foxglove embeds .dae, .stl, .glb and .obj meshes only")?;
     let size = std::fs::metadata(path)
         .map_err(|e| format!("{}: {e}", path.display()))?
         .len();
@@ -474,9 +477,17 @@ mod tests {
         assert_eq!(drawn, ["d", "e"]);
         assert!(models[1].mesh.is_none());
         assert_eq!(warnings.len(), 3, "{warnings:?}");
-        assert!(warnings[0].contains("relative to the URDF"), "{}", warnings[0]);
+        assert!(
+            warnings[0].contains("relative to the URDF"),
+            "{}",
+            warnings[0]
+        );
         assert!(warnings[1].contains("missing.dae"), "{}", warnings[1]);
-        assert!(warnings[2].contains(".dae, .stl, .glb and .obj"), "{}", warnings[2]);
+        assert!(
+            warnings[2].contains(".dae, .stl, .glb and .obj"),
+            "{}",
+            warnings[2]
+        );
         // file:// is a path.
         let absolute = format!("file://{}", dir.join("meshes/visual/link1.dae").display());
         let (models, warnings) = read_models(Path::new("/nonexistent"), &[visual("f", &absolute)]);
@@ -485,9 +496,8 @@ mod tests {
 
     #[test]
     fn the_scara_has_no_model_and_keeps_its_boxes() {
-        let view = ArmView::of_scara(
-            &pointwise_driver::config::Scenario::new(Config::default()).unwrap(),
-        );
+        let view =
+            ArmView::of_scara(&pointwise_driver::config::Scenario::new(Config::default()).unwrap());
         assert!(view.models.is_empty());
         assert!(crate::scene::model(&view, 0).is_none());
     }

@@ -253,13 +253,12 @@ impl<'a> Tree<'a> {
                     urdf_rs::Geometry::Box { size } => {
                         all_finite(&size.0).then_some(VisualShape::Box { size_m: size.0 })
                     }
-                    urdf_rs::Geometry::Cylinder { radius, length } => all_finite(&[
-                        *radius, *length,
-                    ])
-                    .then_some(VisualShape::Cylinder {
-                        radius_m: *radius,
-                        length_m: *length,
-                    }),
+                    urdf_rs::Geometry::Cylinder { radius, length } => {
+                        all_finite(&[*radius, *length]).then_some(VisualShape::Cylinder {
+                            radius_m: *radius,
+                            length_m: *length,
+                        })
+                    }
                     urdf_rs::Geometry::Sphere { radius } => radius
                         .is_finite()
                         .then_some(VisualShape::Sphere { radius_m: *radius }),

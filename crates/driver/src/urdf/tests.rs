@@ -125,7 +125,9 @@ fn visuals_are_drawn_in_the_frame_of_the_nearest_arm_link() {
     assert!((turned - expected).norm() < 1e-12, "{turned}");
     let finger = of("panda_leftfinger");
     assert_eq!(finger.frame, "panda_link7");
-    assert!((finger.pose.translation.vector - Vector3::new(0.0, 0.0, 0.107 + 0.0584)).norm() < 1e-12);
+    assert!(
+        (finger.pose.translation.vector - Vector3::new(0.0, 0.0, 0.107 + 0.0584)).norm() < 1e-12
+    );
     // A primitive shape and a visual with a NaN origin (dropped, not drawn at NaN).
     let boxed = panda_with(
         "<visual><geometry><mesh filename=\"meshes/visual/link3.dae\"/></geometry></visual>",
@@ -133,10 +135,22 @@ fn visuals_are_drawn_in_the_frame_of_the_nearest_arm_link() {
          <visual><origin xyz=\"NaN 0 0\"/><geometry><sphere radius=\"0.05\"/></geometry></visual>",
     )
     .unwrap();
-    let link3: Vec<_> = boxed.visuals.iter().filter(|v| v.link == "panda_link3").collect();
+    let link3: Vec<_> = boxed
+        .visuals
+        .iter()
+        .filter(|v| v.link == "panda_link3")
+        .collect();
     assert_eq!(link3.len(), 1);
-    assert_eq!(link3[0].shape, VisualShape::Box { size_m: [0.1, 0.2, 0.3] });
-    assert_eq!(link3[0].pose.translation.vector, Vector3::new(0.0, 0.0, 0.1));
+    assert_eq!(
+        link3[0].shape,
+        VisualShape::Box {
+            size_m: [0.1, 0.2, 0.3]
+        }
+    );
+    assert_eq!(
+        link3[0].pose.translation.vector,
+        Vector3::new(0.0, 0.0, 0.1)
+    );
 }
 
 #[test]
