@@ -487,3 +487,50 @@ fn a_recording_is_read_back_by_info_plot_and_replay() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("replay: "), "{stderr}");
 }
+
+/// A replayed Panda recording gives its meshes to the first viewer at their
+/// place in the file, and to a viewer that connects after that on its own
+/// subscription: once each.
+#[test]
+fn a_replay_gives_the_arm_model_to_a_viewer_that_connects_late() {
+    let _turn = take_turn();
+    let env = TestEnv::new("foxglove-replay-model");
+    let cfg = panda_config(&env, "lockstep");
+    let path = env.path("panda.mcap");
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(env.path("run"))
+        .arg("--record")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_success("launch --record", &out);
+    // A quarter speed: the 2.5 s run plays for about 10 s.
+    let port = free_port();
+    let mut replay = Daemon::spawn(
+        "replay",
+        Command::new(pointwise_bin())
+            .arg("replay")
+            .arg(&path)
+            .args(["--rate", "0.25"])
+            .arg(format!("--live=127.0.0.1:{port}")),
+    );
+    let mut first = connect(port, Duration::from_secs(20), &mut replay).unwrap();
+    let early = receive(&mut first, "panda", &["model", "telemetry"], 200);
+    assert_eq!(early.received["model"].len(), 1, "the first viewer");
+    // The model went out with the first cycle, 200 cycles ago.
+    let mut late = connect(port, Duration::from_secs(20), &mut replay).unwrap();
+    let later = receive(&mut late, "panda", &["model", "telemetry"], 100);
+    let models = &later.received["model"];
+    assert_eq!(models.len(), 1, "the late viewer gets the model once");
+    let model = SceneUpdate::decode(models[0].as_slice()).unwrap();
+    assert_eq!(model.entities.len(), 11);
+    assert!(later.received["telemetry"].len() >= 100);
+    let _ = first.close(None);
+    let _ = late.close(None);
+    replay.signal(libc::SIGINT);
+    let out = replay.wait(Duration::from_secs(30));
+    assert_success("replay, stopped by SIGINT", &out);
+}

@@ -1,8 +1,11 @@
 //! `replay`: re-publishes a recording to Foxglove over the SDK's WebSocket
 //! server, each channel with its own schema, each message at its log time
 //! (the original Unix-epoch stamps), paced by the log times scaled by a rate.
+//! The arm's model (`/pointwise/<robot>/model`, written once) goes out at its
+//! place in the file and, after that, to each viewer that subscribes to it,
+//! as the live recorder does.
 
-use crate::sink::start_live;
+use crate::sink::{start_live_with, ModelRequests};
 use foxglove::{Context, FoxgloveError, PartialMetadata, RawChannel, Schema};
 use mcap::MessageStream;
 use std::collections::BTreeMap;
@@ -132,7 +135,14 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
         })?;
         channels.insert(c.id, raw);
     }
-    let server = start_live(&ctx, options.live).map_err(ReplayError::Live)?;
+    let model_topic = channels
+        .values()
+        .map(|c| c.topic())
+        .find(|t| is_model_topic(t))
+        .map(str::to_owned);
+    let model_requests = Arc::new(ModelRequests::new(model_topic.unwrap_or_default()));
+    let server = start_live_with(&ctx, options.live, Some(model_requests.clone()))
+        .map_err(ReplayError::Live)?;
     eprintln!(
         "replay: serving {} ({} channels) on ws://{}:{} (Foxglove: Open connection, Foxglove WebSocket)",
         options.file.display(),
@@ -154,6 +164,8 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
     let mut stats = ReplayStats::default();
     let started = Instant::now();
     let mut first_log_ns: Option<u64> = None;
+    // The model message once it has gone out: (channel, data, log time).
+    let mut model: Option<(Arc<RawChannel>, Vec<u8>, u64)> = None;
     for message in MessageStream::new(&bytes).map_err(mcap_err)? {
         if pointwise_driver::signals::stop_requested() {
             break;
@@ -169,16 +181,35 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
         if let Some(wait) = due.checked_sub(started.elapsed()) {
             std::thread::sleep(wait);
         }
-        channel.log_with_meta(
-            &message.data,
-            PartialMetadata {
-                log_time: Some(message.log_time),
-            },
-        );
+        let meta = PartialMetadata {
+            log_time: Some(message.log_time),
+        };
+        channel.log_with_meta(&message.data, meta);
+        if model.is_none() && is_model_topic(&message.channel.topic) {
+            // Every viewer subscribed now has it.
+            model_requests.take();
+            model = Some((channel.clone(), message.data.to_vec(), message.log_time));
+        }
+        if let Some((channel, data, log_time)) = &model {
+            for sink in model_requests.take() {
+                let meta = PartialMetadata {
+                    log_time: Some(*log_time),
+                };
+                channel.log_with_meta_to_sink(data, meta, Some(sink));
+            }
+        }
         stats.messages += 1;
         stats.span_s = message.log_time.saturating_sub(first) as f64 * 1e-9;
     }
     stats.wall_s = started.elapsed().as_secs_f64();
     server.stop().wait_blocking();
     Ok(stats)
+}
+
+/// True for the recorder's model channel, `/pointwise/<robot>/model`.
+fn is_model_topic(topic: &str) -> bool {
+    topic
+        .strip_prefix("/pointwise/")
+        .and_then(|rest| rest.strip_suffix("/model"))
+        .is_some_and(|robot| !robot.is_empty() && !robot.contains('/'))
 }

@@ -212,9 +212,27 @@ pub struct Recording {
 /// the model yet: the server's listener adds them, the recording sends it to
 /// each (to that viewer only, so the file holds the meshes once).
 #[derive(Debug, Default)]
-struct ModelRequests {
+pub(crate) struct ModelRequests {
     topic: String,
     sinks: Mutex<Vec<SinkId>>,
+}
+
+impl ModelRequests {
+    /// Watches the subscriptions to `topic`.
+    pub(crate) fn new(topic: String) -> Self {
+        Self {
+            topic,
+            sinks: Mutex::default(),
+        }
+    }
+
+    /// The viewers that subscribed since the last call.
+    pub(crate) fn take(&self) -> Vec<SinkId> {
+        self.sinks
+            .lock()
+            .map(|mut s| std::mem::take(&mut *s))
+            .unwrap_or_default()
+    }
 }
 
 impl ServerListener for ModelRequests {
@@ -281,10 +299,7 @@ impl Recording {
             Some(path) => Some(Self::create_file(&ctx, path, run)?),
             None => None,
         };
-        let model_requests = Arc::new(ModelRequests {
-            topic: topics.model,
-            sinks: Mutex::default(),
-        });
+        let model_requests = Arc::new(ModelRequests::new(topics.model));
         let live = match outputs.live {
             Some(addr) => Some(start_live_with(&ctx, addr, Some(model_requests.clone()))?),
             None => None,
@@ -570,12 +585,7 @@ impl Recording {
         let Some(model) = &mut self.model else {
             return Ok(());
         };
-        let requests: Vec<SinkId> = self
-            .model_requests
-            .sinks
-            .lock()
-            .map(|mut s| std::mem::take(&mut *s))
-            .unwrap_or_default();
+        let requests = self.model_requests.take();
         if self.model_sent && requests.is_empty() {
             return Ok(());
         }
@@ -682,7 +692,8 @@ pub fn start_live(
     start_live_with(ctx, addr, None)
 }
 
-fn start_live_with(
+/// [`start_live`], with `listener` told of every subscription.
+pub(crate) fn start_live_with(
     ctx: &Arc<Context>,
     addr: SocketAddr,
     listener: Option<Arc<ModelRequests>>,
