@@ -379,6 +379,35 @@ fn every_message_of_a_recording_validates_against_its_schema_in_python() {
     );
 }
 
+/// `pointwise replay FILE ARGS... --live=127.0.0.1:PORT` on a free port.
+fn serve_replay(path: &std::path::Path, args: &[&str]) -> (Daemon, u16) {
+    let port = free_port();
+    let replay = Daemon::spawn(
+        "replay",
+        Command::new(pointwise_bin())
+            .arg("replay")
+            .arg(path)
+            .args(args)
+            .arg(format!("--live=127.0.0.1:{port}")),
+    );
+    (replay, port)
+}
+
+/// A client of `replay` on `port` (the replay handed back), or a panic with
+/// the replay's stderr.
+fn connect_to_replay(
+    port: u16,
+    mut replay: Daemon,
+) -> (Daemon, WebSocket<MaybeTlsStream<TcpStream>>) {
+    match connect(port, Duration::from_secs(20), &mut replay) {
+        Ok(s) => (replay, s),
+        Err(e) => {
+            let out = replay.wait(Duration::from_secs(30));
+            panic!("{e}; replay: {}", String::from_utf8_lossy(&out.stderr));
+        }
+    }
+}
+
 #[test]
 fn a_recording_is_read_back_by_info_plot_and_replay() {
     let _turn = take_turn();
@@ -456,21 +485,8 @@ fn a_recording_is_read_back_by_info_plot_and_replay() {
     }
 
     // replay: the same channels and messages, live.
-    let port = free_port();
-    let mut replay = Daemon::spawn(
-        "replay",
-        Command::new(pointwise_bin())
-            .arg("replay")
-            .arg(&path)
-            .arg(format!("--live=127.0.0.1:{port}")),
-    );
-    let mut socket = match connect(port, Duration::from_secs(20), &mut replay) {
-        Ok(s) => s,
-        Err(e) => {
-            let out = replay.wait(Duration::from_secs(30));
-            panic!("{e}; replay: {}", String::from_utf8_lossy(&out.stderr));
-        }
-    };
+    let (replay, port) = serve_replay(&path, &[]);
+    let (replay, mut socket) = connect_to_replay(port, replay);
     let mut live = receive(&mut socket, "scara", &["telemetry", "scene"], 1);
     // The replay goes on to the file's end; read what else comes.
     receive_more(&mut socket, &["telemetry"], 400, &mut live);
@@ -508,20 +524,12 @@ fn a_replay_gives_the_arm_model_to_a_viewer_that_connects_late() {
         .unwrap();
     assert_success("launch --record", &out);
     // A quarter speed: the 2.5 s run plays for about 10 s.
-    let port = free_port();
-    let mut replay = Daemon::spawn(
-        "replay",
-        Command::new(pointwise_bin())
-            .arg("replay")
-            .arg(&path)
-            .args(["--rate", "0.25"])
-            .arg(format!("--live=127.0.0.1:{port}")),
-    );
-    let mut first = connect(port, Duration::from_secs(20), &mut replay).unwrap();
+    let (replay, port) = serve_replay(&path, &["--rate", "0.25"]);
+    let (replay, mut first) = connect_to_replay(port, replay);
     let early = receive(&mut first, "panda", &["model", "telemetry"], 200);
     assert_eq!(early.received["model"].len(), 1, "the first viewer");
     // The model went out with the first cycle, 200 cycles ago.
-    let mut late = connect(port, Duration::from_secs(20), &mut replay).unwrap();
+    let (replay, mut late) = connect_to_replay(port, replay);
     let later = receive(&mut late, "panda", &["model", "telemetry"], 100);
     let models = &later.received["model"];
     assert_eq!(models.len(), 1, "the late viewer gets the model once");

@@ -5,7 +5,7 @@
 //! place in the file and, after that, to each viewer that subscribes to it,
 //! as the live recorder does.
 
-use crate::sink::{start_live_with, ModelRequests};
+use crate::sink::{start_live_with, ModelRequests, Topics};
 use foxglove::{Context, FoxgloveError, PartialMetadata, RawChannel, Schema};
 use mcap::MessageStream;
 use std::collections::BTreeMap;
@@ -138,7 +138,7 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
     let model_topic = channels
         .values()
         .map(|c| c.topic())
-        .find(|t| is_model_topic(t))
+        .find(|t| Topics::is_model(t))
         .map(str::to_owned);
     let model_requests = Arc::new(ModelRequests::new(model_topic.unwrap_or_default()));
     let server = start_live_with(&ctx, options.live, Some(model_requests.clone()))
@@ -185,7 +185,7 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
             log_time: Some(message.log_time),
         };
         channel.log_with_meta(&message.data, meta);
-        if model.is_none() && is_model_topic(&message.channel.topic) {
+        if model.is_none() && Topics::is_model(&message.channel.topic) {
             // Every viewer subscribed now has it.
             model_requests.take();
             model = Some((channel.clone(), message.data.to_vec(), message.log_time));
@@ -204,12 +204,4 @@ pub fn run(options: &ReplayOptions) -> Result<ReplayStats, ReplayError> {
     stats.wall_s = started.elapsed().as_secs_f64();
     server.stop().wait_blocking();
     Ok(stats)
-}
-
-/// True for the recorder's model channel, `/pointwise/<robot>/model`.
-fn is_model_topic(topic: &str) -> bool {
-    topic
-        .strip_prefix("/pointwise/")
-        .and_then(|rest| rest.strip_suffix("/model"))
-        .is_some_and(|robot| !robot.is_empty() && !robot.contains('/'))
 }

@@ -93,6 +93,14 @@ impl Topics {
             log: format!("{base}/log"),
         }
     }
+
+    /// True for the `model` topic of some robot, `/pointwise/<robot>/model`.
+    pub fn is_model(topic: &str) -> bool {
+        topic
+            .strip_prefix("/pointwise/")
+            .and_then(|rest| rest.strip_suffix("/model"))
+            .is_some_and(|robot| !robot.is_empty() && !robot.contains('/'))
+    }
 }
 
 struct Channels {

@@ -321,3 +321,16 @@ fn lockstep_commands_take_the_time_of_the_state_they_answer_even_drained_late() 
     assert_eq!(times, [0, 1_000_000, 2_000_000]);
     let _ = std::fs::remove_dir_all(path.parent().unwrap());
 }
+
+#[test]
+fn the_model_topic_is_known_by_its_name_alone() {
+    assert!(Topics::is_model(&Topics::new("panda").model));
+    for other in [
+        Topics::new("panda").scene,
+        "/pointwise//model".to_string(),
+        "/pointwise/a/b/model".to_string(),
+        "/other/panda/model".to_string(),
+    ] {
+        assert!(!Topics::is_model(&other), "{other}");
+    }
+}
