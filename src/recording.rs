@@ -6,8 +6,9 @@
 //! a finished file and on the file of a killed recorder (no summary section)
 //! alike.
 
-use crate::ipc::{messages::padded, Telemetry};
-use crate::sim::TraceRow;
+use crate::control::MAX_TASK_DIMENSION;
+use crate::sim::arm::MAX_TRACE_JOINTS;
+use crate::sim::ArmTraceRow;
 use mcap::read::ChunkFlattener;
 use mcap::records::Record;
 use std::collections::BTreeMap;
@@ -177,26 +178,32 @@ pub fn info(path: &Path) -> Result<RecordingInfo, RecordingError> {
     Ok(info)
 }
 
-fn field<'a>(v: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
-    &v[name]
-}
-
 fn real(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
 }
 
-fn pair(v: &serde_json::Value) -> [f64; 2] {
-    [real(&v[0]), real(&v[1])]
+/// A `{x, y, z}` point (a missing coordinate NaN).
+fn point(v: &serde_json::Value) -> [f64; 3] {
+    [real(&v["x"]), real(&v["y"]), real(&v["z"])]
 }
 
-fn point(v: &serde_json::Value) -> [f64; 2] {
-    [real(&v["x"]), real(&v["y"])]
+/// The first `count` entries of a JSON array into `to` (a missing one NaN).
+fn entries(v: &serde_json::Value, count: usize, to: &mut [f64]) {
+    for (i, slot) in to.iter_mut().take(count).enumerate() {
+        *slot = real(&v[i]);
+    }
+}
+
+/// An unsigned field (0 when absent).
+fn count(v: &serde_json::Value, name: &str) -> u32 {
+    v[name].as_u64().unwrap_or(0) as u32
 }
 
 /// The telemetry of the recording at `path` (channel `.../telemetry`,
-/// `pointwise.Telemetry`), as the trace rows a run directory's `trace.csv`
-/// holds, in the order recorded.
-pub fn telemetry_trace(path: &Path) -> Result<Vec<TraceRow>, RecordingError> {
+/// `pointwise.Telemetry`, of any arm) as trace rows, in the order recorded:
+/// each record's own joint count and task dimension, its arrays read to
+/// those lengths.
+pub fn telemetry_trace(path: &Path) -> Result<Vec<ArmTraceRow>, RecordingError> {
     let bytes = read(path)?;
     let mut telemetry_channels = Vec::new();
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
@@ -217,30 +224,28 @@ pub fn telemetry_trace(path: &Path) -> Result<Vec<TraceRow>, RecordingError> {
                         path: path.to_path_buf(),
                         message: e.to_string(),
                     })?;
-                let mut t = Telemetry::new(
-                    v["sequence"].as_u64().unwrap_or(0),
-                    v["state_sequence"].as_u64().unwrap_or(0),
-                    real(field(&v, "time_s")),
-                );
-                // The SCARA's recording: two joints, a planar tip, two task
-                // coordinates.
-                t.set_planar_tip(
-                    point(field(&v, "desired_tip_m")),
-                    point(field(&v, "actual_tip_m")),
-                    point(field(&v, "error_m")),
-                );
-                t.q_rad = padded(pair(field(&v, "q_rad")));
-                t.qd_rad_s = padded(pair(field(&v, "qd_rad_s")));
-                t.tau_nm = padded(pair(field(&v, "tau_nm")));
-                let [kv1, kv2] = pair(field(&v, "kv_per_s"));
-                let [kp1, kp2] = pair(field(&v, "kp_per_s2"));
-                t.set_scara_gains([kv1, kv2, kp1, kp2]);
-                t.qp_iterations = v["qp_iterations"].as_u64().unwrap_or(0) as u32;
-                t.qp_status = v["qp_status"].as_u64().unwrap_or(0) as u32;
-                t.active_bounds = v["active_bounds"].as_u64().unwrap_or(0) as u32;
-                t.fallback = v["fallback"].as_u64().unwrap_or(0) as u32;
-                t.fault_flags = v["fault_flags"].as_u64().unwrap_or(0) as u32;
-                rows.push(TraceRow::from(&t));
+                let joints = (count(&v, "joint_count") as usize).min(MAX_TRACE_JOINTS);
+                let task = (count(&v, "task_dimension") as usize).min(MAX_TASK_DIMENSION);
+                let mut r = ArmTraceRow {
+                    time_s: real(&v["time_s"]),
+                    desired_tip_m: point(&v["desired_tip_m"]),
+                    actual_tip_m: point(&v["actual_tip_m"]),
+                    error_m: point(&v["error_m"]),
+                    joint_count: joints as u32,
+                    task_dimension: task as u32,
+                    qp_iterations: count(&v, "qp_iterations"),
+                    qp_status: count(&v, "qp_status"),
+                    active_bounds: count(&v, "active_bounds"),
+                    fallback: count(&v, "fallback"),
+                    ..ArmTraceRow::default()
+                };
+                entries(&v["task_error"], task, &mut r.task_error);
+                entries(&v["q_rad"], joints, &mut r.q_rad);
+                entries(&v["qd_rad_s"], joints, &mut r.qd_rad_s);
+                entries(&v["tau_nm"], joints, &mut r.tau_nm);
+                entries(&v["kv_per_s"], task, &mut r.kv_per_s);
+                entries(&v["kp_per_s2"], task, &mut r.kp_per_s2);
+                rows.push(r);
             }
             _ => {}
         }

@@ -82,6 +82,93 @@ fn a_run_gets_figures_4_to_7_and_the_paper_figure_8() {
     }
 }
 
+/// The figure's SVG, whose text outlines carry their strings as titles.
+fn svg(dir: &Path, stem: &str) -> String {
+    std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap()
+}
+
+/// Fig. 4–7 of a URDF arm: the tip path in its own plane, x, y and z
+/// errors, a torque panel with its bound for every joint.
+fn assert_arm_figures(figs: &Path, joints: usize, bounds_nm: &[&str]) {
+    assert_figure(figs, "fig4_tip_path", 900, 860);
+    for stem in ["fig5_gains", "fig6_xy_errors"] {
+        assert_figure(figs, stem, 1100, 750);
+    }
+    let rows = joints.div_ceil(2) as u32;
+    assert_figure(figs, "fig7_torques", 1400, (230 * rows + 60).max(750));
+    let tip = svg(figs, "fig4_tip_path");
+    assert!(
+        tip.contains("in its plane") && tip.contains("along ("),
+        "Fig. 4 names its plane"
+    );
+    assert!(
+        svg(figs, "fig6_xy_errors").contains("e_z"),
+        "Fig. 6 draws z"
+    );
+    let gains = svg(figs, "fig5_gains");
+    assert!(
+        gains.contains("kv3 (z)") && !gains.contains("kv4"),
+        "Fig. 5: one gain per axis"
+    );
+    let torques = svg(figs, "fig7_torques");
+    let last = format!("joint {joints}");
+    assert!(torques.contains(&last), "Fig. 7 has a panel for {last}");
+    assert!(
+        !torques.contains(&format!("joint {}", joints + 1)),
+        "Fig. 7 draws no joint the arm lacks"
+    );
+    for bound in bounds_nm {
+        assert!(
+            torques.contains(&format!("bound ±{bound} N·m")),
+            "bound ±{bound}"
+        );
+    }
+}
+
+#[test]
+fn an_arm_run_and_its_recording_get_a_torque_panel_per_joint_and_the_path_in_its_plane() {
+    let env = TestEnv::new("plot-arm");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (file, joints, bounds) in [
+        ("config/panda.toml", 7, &["87", "12"][..]),
+        ("config/ur5.toml", 6, &["150", "28"][..]),
+    ] {
+        let (run, figs) = (env.path("run"), env.path("figs"));
+        let cfg = root.join(file);
+        assert_success(
+            file,
+            &pointwise(&["sim", "--config"], &[&cfg, Path::new("--out"), &run]),
+        );
+        assert_success(
+            "plot arm run",
+            &pointwise(&["plot"], &[&run, Path::new("--out"), &figs]),
+        );
+        assert_arm_figures(&figs, joints, bounds);
+        std::fs::remove_dir_all(&run).unwrap();
+        std::fs::remove_dir_all(&figs).unwrap();
+    }
+    // A recording of a launch: the same figures from its telemetry, the
+    // bound from its run configuration.
+    let (mcap, figs) = (env.path("panda.mcap"), env.path("rec-figs"));
+    let cfg = panda_config(&env, "lockstep");
+    let out = Command::new(pointwise_bin())
+        .args(["launch", "--config"])
+        .arg(&cfg)
+        .arg("--record")
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    assert_success("launch --record", &out);
+    let out = pointwise(&["plot"], &[&mcap, Path::new("--out"), &figs]);
+    assert_success("plot recording", &out);
+    assert!(
+        !String::from_utf8_lossy(&out.stderr).contains("no torque bounds"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_arm_figures(&figs, 7, &["87", "12"]);
+}
+
 #[test]
 fn latency_data_in_either_format_gives_a_histogram() {
     let env = TestEnv::new("plot-latency");

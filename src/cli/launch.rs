@@ -650,28 +650,6 @@ struct ArmLaunchSummary<'a> {
     states_published: Option<u64>,
 }
 
-/// The arm trace row a telemetry record describes (field for field).
-fn arm_row(t: &pointwise::ipc::Telemetry) -> ArmTraceRow {
-    ArmTraceRow {
-        time_s: t.time_s,
-        desired_tip_m: t.desired_tip_m,
-        actual_tip_m: t.actual_tip_m,
-        error_m: t.error_m,
-        joint_count: t.joint_count,
-        task_dimension: t.task_dimension,
-        task_error: t.task_error,
-        q_rad: t.q_rad,
-        qd_rad_s: t.qd_rad_s,
-        tau_nm: t.tau_nm,
-        kv_per_s: t.kv_per_s,
-        kp_per_s2: t.kp_per_s2,
-        qp_iterations: t.qp_iterations,
-        qp_status: t.qp_status,
-        active_bounds: t.active_bounds,
-        fallback: t.fallback,
-    }
-}
-
 /// `pointwise launch` on an arm scenario: the controller and plant-sim on
 /// the arm, the arm trace from telemetry, the summary; with `--record` /
 /// `--foxglove` the recorder, as for the SCARA (frames by the URDF's link
@@ -732,7 +710,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
             return;
         }
         last_state = Some(t.state_sequence);
-        let row = arm_row(t);
+        let row = ArmTraceRow::from(t);
         builder.add(&row, t.fault_flags & fault::SAFE_STOP != 0);
         rows.push(row);
     };

@@ -3,23 +3,142 @@
 
 use super::PlotError;
 use crate::rt::{LatencyHistogram, Percentiles};
-use crate::sim::{read_trace_csv, TraceRow};
+use crate::sim::arm::read_arm_trace_csv;
+use crate::sim::{read_trace_csv, ArmTraceRow};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use serde::Deserialize;
 use std::path::Path;
 
-/// A run's trace as the figures see it: the rows of `trace.csv`, read with
-/// the trace's own reader ([`crate::sim::read_trace_csv`]), so the plots know
-/// no column of their own.
+/// A run's trace as the figures see it, of any arm: one row per control
+/// step in the arm trace's shape ([`ArmTraceRow`]; a SCARA trace's rows
+/// converted to it), read with the traces' own readers, so the plots know no
+/// column of their own.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trace {
     /// One row per control step.
-    pub rows: Vec<TraceRow>,
+    pub rows: Vec<ArmTraceRow>,
 }
 
 impl Trace {
-    /// One value of every row, in time order, e.g. `trace.column(|r| r.x[0])`.
-    pub fn column(&self, value: impl Fn(&TraceRow) -> f64) -> Vec<f64> {
+    /// One value of every row, in time order, e.g. `trace.column(|r| r.tau_nm[0])`.
+    pub fn column(&self, value: impl Fn(&ArmTraceRow) -> f64) -> Vec<f64> {
         self.rows.iter().map(value).collect()
+    }
+
+    /// The arm's joint count (of the first row).
+    pub fn joints(&self) -> usize {
+        self.rows.first().map_or(0, |r| r.joint_count as usize)
+    }
+
+    /// The task's dimension: how many gains per kind each row holds.
+    pub fn task_dimension(&self) -> usize {
+        self.rows.first().map_or(0, |r| r.task_dimension as usize)
+    }
+
+    /// True when every desired and actual tip point lies in the base's x-y
+    /// plane (z = 0 exactly, as the SCARA's): the figures then draw x and y.
+    pub fn in_base_plane(&self) -> bool {
+        self.rows
+            .iter()
+            .all(|r| r.desired_tip_m[2] == 0.0 && r.actual_tip_m[2] == 0.0)
+    }
+
+    /// The plane the tip path is drawn in ([`TipPlane`]).
+    pub fn tip_plane(&self) -> TipPlane {
+        if self.in_base_plane() {
+            return TipPlane::BASE_XY;
+        }
+        TipPlane::fitted(
+            self.rows
+                .iter()
+                .flat_map(|r| [r.desired_tip_m, r.actual_tip_m])
+                .map(Vector3::from),
+        )
+    }
+}
+
+/// The plane a 3-D tip path is drawn in: through `origin_m`, spanned by the
+/// unit vectors `u` and `v` (base frame), `u × v` its normal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TipPlane {
+    /// A point of the plane (m).
+    pub origin_m: Vector3<f64>,
+    /// The first in-plane axis.
+    pub u: Vector3<f64>,
+    /// The second in-plane axis.
+    pub v: Vector3<f64>,
+    /// True for the base's own x-y plane (u = x, v = y, origin at the base).
+    pub base_xy: bool,
+}
+
+impl TipPlane {
+    /// The base's x-y plane.
+    pub const BASE_XY: Self = Self {
+        origin_m: Vector3::new(0.0, 0.0, 0.0),
+        u: Vector3::new(1.0, 0.0, 0.0),
+        v: Vector3::new(0.0, 1.0, 0.0),
+        base_xy: true,
+    };
+
+    /// The plane that fits `points` best (least squares: through their
+    /// centroid, normal to the direction they scatter least in). Its `u` is
+    /// the base axis (x, then y, then z) that lies most in the plane,
+    /// projected into it, so a circle is drawn the same way up in every run;
+    /// for a path close to a line (one scatter direction 10× the next) `u`
+    /// is that direction. `v` completes the right-handed `u, v, normal`,
+    /// every axis signed so that its largest component is positive.
+    pub fn fitted(points: impl Iterator<Item = Vector3<f64>> + Clone) -> Self {
+        let count = points.clone().count().max(1) as f64;
+        let origin_m = points.clone().sum::<Vector3<f64>>() / count;
+        let scatter: Matrix3<f64> = points
+            .map(|p| (p - origin_m) * (p - origin_m).transpose())
+            .sum();
+        let eigen = SymmetricEigen::new(scatter);
+        let mut order = [0, 1, 2];
+        order.sort_by(|&a, &b| eigen.eigenvalues[b].total_cmp(&eigen.eigenvalues[a]));
+        let signed = |a: Vector3<f64>| {
+            let largest = a.iter().copied().max_by(|x, y| x.abs().total_cmp(&y.abs()));
+            if largest.unwrap_or(0.0) < 0.0 {
+                -a
+            } else {
+                a
+            }
+        };
+        let direction = |i: usize| -> Vector3<f64> { eigen.eigenvectors.column(order[i]).into() };
+        let (first, second) = (eigen.eigenvalues[order[0]], eigen.eigenvalues[order[1]]);
+        let (u, normal) = if first > 10.0 * second {
+            let u = signed(direction(0));
+            (u, signed(u.cross(&direction(1))))
+        } else {
+            let normal = signed(direction(2));
+            let in_plane = |a: Vector3<f64>| a - normal * normal.dot(&a);
+            let u =
+                (0..3)
+                    .map(|i| in_plane(Vector3::ith(i, 1.0)))
+                    .fold(Vector3::zeros(), |best, a| {
+                        if a.norm() > best.norm() + 1e-9 {
+                            a
+                        } else {
+                            best
+                        }
+                    });
+            (signed(u.normalize()), normal)
+        };
+        Self {
+            origin_m,
+            u,
+            v: normal.cross(&u),
+            base_xy: false,
+        }
+    }
+
+    /// The in-plane coordinates of `p_m` (mm): x and y for the base plane.
+    pub fn project_mm(&self, p_m: &[f64; 3]) -> (f64, f64) {
+        if self.base_xy {
+            return (p_m[0] * 1e3, p_m[1] * 1e3);
+        }
+        let d = Vector3::from(*p_m) - self.origin_m;
+        (d.dot(&self.u) * 1e3, d.dot(&self.v) * 1e3)
     }
 }
 
@@ -31,8 +150,10 @@ fn read_text(path: &Path) -> Result<String, PlotError> {
     })
 }
 
-/// Reads `trace.csv` (header [`crate::sim::TRACE_HEADER`]; columns are found by
-/// name, extra columns are ignored); a trace without rows is refused.
+/// Reads `trace.csv` of any run: an arm's (header with `time_s`, read by
+/// [`read_arm_trace_csv`]) or the SCARA's ([`crate::sim::TRACE_HEADER`],
+/// read by [`read_trace_csv`]); columns are found by name, extra columns are
+/// ignored; a trace without rows is refused.
 pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
     let text = read_text(path)?;
     let csv = |line: usize, message: String| PlotError::Csv {
@@ -40,20 +161,48 @@ pub fn read_trace(path: &Path) -> Result<Trace, PlotError> {
         line,
         message,
     };
-    let rows = read_trace_csv(&text).map_err(|e| csv(e.line, e.problem.to_string()))?;
+    let header = text.lines().next().unwrap_or_default();
+    let rows = if header
+        .split(',')
+        .any(|c| c.trim().trim_matches('"') == "time_s")
+    {
+        read_arm_trace_csv(&text)
+    } else {
+        read_trace_csv(&text).map(|rows| rows.iter().map(ArmTraceRow::from).collect())
+    }
+    .map_err(|e| csv(e.line, e.problem.to_string()))?;
     if rows.is_empty() {
         return Err(csv(2, "no data rows".into()));
     }
     Ok(Trace { rows })
 }
 
-/// What the figures take from `summary.json`.
+/// What the figures take from `summary.json` (or a recording's
+/// configuration).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RunInfo {
     /// A label for titles, e.g. `pd-optimal` or `rmac kv=12 kp=36`.
     pub label: String,
     /// Torque bound per joint (N·m), when known.
-    pub torque_bound_nm: Option<[f64; 2]>,
+    pub torque_bound_nm: Option<Vec<f64>>,
+    /// The task (`joint`, `planar-tip`, `tip-position`, `pose`), when known:
+    /// names the gains' axes.
+    pub task: Option<String>,
+}
+
+impl RunInfo {
+    /// The name of task axis `i` (0-based) of a task of `dimension`: x, y
+    /// (z) for a tip task, then rx, ry, rz for a pose, q1.. for joints;
+    /// x and y for an unknown task of two (the SCARA's summary names none).
+    pub fn axis_name(&self, i: usize, dimension: usize) -> String {
+        const TIP: [&str; 6] = ["x", "y", "z", "rx", "ry", "rz"];
+        match self.task.as_deref() {
+            Some("joint") => format!("q{}", i + 1),
+            Some(_) => TIP.get(i).map_or_else(String::new, |s| s.to_string()),
+            None if dimension == 2 => TIP[i].to_string(),
+            None => String::new(),
+        }
+    }
 }
 
 fn read_json(path: &Path) -> Result<serde_json::Value, PlotError> {
@@ -64,7 +213,8 @@ fn read_json(path: &Path) -> Result<serde_json::Value, PlotError> {
     })
 }
 
-/// Reads the label and torque bound from `summary.json`.
+/// Reads the label, torque bound and task from `summary.json` (a SCARA's
+/// or an arm's).
 pub fn read_summary(path: &Path) -> Result<RunInfo, PlotError> {
     let v = read_json(path)?;
     let law = v["law"].as_str().unwrap_or("run").to_string();
@@ -72,20 +222,22 @@ pub fn read_summary(path: &Path) -> Result<RunInfo, PlotError> {
         (Some(kv), Some(kp)) => format!(" kv={kv} kp={kp}"),
         _ => String::new(),
     };
-    let scale = match v["model_scale"].as_f64() {
+    let scale = match v["model_scale"].as_f64().or(v["mass_scale"].as_f64()) {
         Some(s) if s != 1.0 => format!(", model x{s}"),
         _ => String::new(),
     };
-    let bound = match (
-        v["torque_bound_nm"][0].as_f64(),
-        v["torque_bound_nm"][1].as_f64(),
-    ) {
-        (Some(a), Some(b)) => Some([a, b]),
-        _ => None,
-    };
+    let bound = v["torque_bound_nm"]
+        .as_array()
+        .and_then(|b| {
+            b.iter()
+                .map(serde_json::Value::as_f64)
+                .collect::<Option<Vec<f64>>>()
+        })
+        .filter(|b| !b.is_empty());
     Ok(RunInfo {
         label: format!("{law}{gains}{scale}"),
         torque_bound_nm: bound,
+        task: v["task"].as_str().map(String::from),
     })
 }
 
@@ -431,6 +583,39 @@ pub fn find_latency(dir: &Path) -> Option<std::path::PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tilted_circle_is_drawn_in_its_own_plane_the_same_way_up() {
+        // The Panda's plane: normal 30 degrees up from +x; base y lies in it.
+        let normal = Vector3::new(0.75f64.sqrt(), 0.0, 0.5);
+        let (a, b) = (Vector3::y(), normal.cross(&Vector3::y()));
+        let centre = Vector3::new(0.4, -0.1, 0.5);
+        let circle = (0..400).map(|i| {
+            let phi = f64::from(i) * std::f64::consts::TAU / 400.0;
+            centre + (a * phi.cos() + b * phi.sin()) * 0.1
+        });
+        let plane = TipPlane::fitted(circle.clone());
+        assert!((plane.origin_m - centre).norm() < 1e-12);
+        assert!((plane.u - Vector3::y()).norm() < 1e-9, "u = {}", plane.u);
+        assert!(
+            (plane.u.cross(&plane.v) - normal).norm() < 1e-9,
+            "v = {}",
+            plane.v
+        );
+        for p in circle {
+            let (x, y) = plane.project_mm(&p.into());
+            assert!((x.hypot(y) - 100.0).abs() < 1e-9);
+        }
+        // A line: u along it, whatever the base axes.
+        let dir = Vector3::new(1.0, 2.0, 2.0) / 3.0;
+        let line = (0..50).map(|i| centre + dir * (f64::from(i) * 1e-3));
+        assert!((TipPlane::fitted(line).u - dir).norm() < 1e-9);
+        // The base plane keeps the coordinates as they are.
+        assert_eq!(
+            TipPlane::BASE_XY.project_mm(&[0.1, -0.2, 0.0]),
+            (100.0, -200.0)
+        );
+    }
 
     #[test]
     fn bucket_widths_are_one_two_or_five_times_a_power_of_ten() {

@@ -3,6 +3,7 @@
 use super::data::{Histogram, RunInfo, SweepLine, Trace};
 use super::{PlotError, PlotReport};
 use crate::output;
+use crate::sim::ArmTraceRow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -47,7 +48,7 @@ pub(super) enum Figure<'a> {
     TipPath(&'a Trace, &'a RunInfo),
     /// Fig. 5: gains over time.
     Gains(&'a Trace, &'a RunInfo),
-    /// Fig. 6: x and y errors over time.
+    /// Fig. 6: the tip's x and y (and z) errors over time.
     XyErrors(&'a Trace, &'a RunInfo),
     /// Fig. 7: torques against their bounds.
     Torques(&'a Trace, &'a RunInfo),
@@ -128,6 +129,30 @@ pub(super) fn save(
     output::commit_all([staged_png, staged_svg])?;
     report.written.push(png_path);
     report.written.push(svg_path);
+    Ok(())
+}
+
+/// Fig. 4–7 of one run into `out`, each as PNG and SVG.
+pub(super) fn save_run(
+    out: &Path,
+    trace: &Trace,
+    info: &RunInfo,
+    report: &mut PlotReport,
+) -> Result<(), PlotError> {
+    use super::{SIZE_PX, SQUARE_PX};
+    use Figure::*;
+    for (stem, size, fig) in [
+        ("fig4_tip_path", SQUARE_PX, TipPath(trace, info)),
+        ("fig5_gains", SIZE_PX, Gains(trace, info)),
+        ("fig6_xy_errors", SIZE_PX, XyErrors(trace, info)),
+        (
+            "fig7_torques",
+            torques_size(trace.joints()),
+            Torques(trace, info),
+        ),
+    ] {
+        save(out, stem, size, &fig, report)?;
+    }
     Ok(())
 }
 
@@ -269,17 +294,38 @@ fn tip_path<DB: DrawingBackend>(
     tr: &Trace,
     info: &RunInfo,
 ) -> DrawResult {
-    let area = title_area(
-        root,
-        &format!("Fig. 4  Tip path, desired vs actual ({})", info.label),
-    )?;
-    let (dx, dy) = (tr.column(|r| r.xd[0] * 1e3), tr.column(|r| r.xd[1] * 1e3));
-    let (ax, ay) = (tr.column(|r| r.x[0] * 1e3), tr.column(|r| r.x[1] * 1e3));
+    let plane = tr.tip_plane();
+    let title = if plane.base_xy {
+        format!("Fig. 4  Tip path, desired vs actual ({})", info.label)
+    } else {
+        format!(
+            "Fig. 4  Tip path in its plane, desired vs actual ({})",
+            info.label
+        )
+    };
+    let area = title_area(root, &title)?;
+    let project = |p: fn(&ArmTraceRow) -> [f64; 3]| -> (Vec<f64>, Vec<f64>) {
+        tr.rows.iter().map(|r| plane.project_mm(&p(r))).unzip()
+    };
+    let (dx, dy) = project(|r| r.desired_tip_m);
+    let (ax, ay) = project(|r| r.actual_tip_m);
     let (x0, x1) = range(dx.iter().chain(&ax), 0.0);
     let (y0, y1) = range(dy.iter().chain(&ay), 0.0);
     // Equal scales: a square range around the centre of both paths.
     let half = 0.5 * (x1 - x0).max(y1 - y0) * 1.12;
     let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let axis = |name: &str, a: &nalgebra::Vector3<f64>| {
+        if plane.base_xy {
+            format!("{name} (mm)")
+        } else {
+            format!("{name} (mm), along ({:.2}, {:.2}, {:.2})", a[0], a[1], a[2])
+        }
+    };
+    let (x_desc, y_desc) = if plane.base_xy {
+        (axis("x", &plane.u), axis("y", &plane.v))
+    } else {
+        (axis("u", &plane.u), axis("v", &plane.v))
+    };
     let mut chart = ChartBuilder::on(&area)
         .margin(16)
         .x_label_area_size(52)
@@ -288,8 +334,8 @@ fn tip_path<DB: DrawingBackend>(
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_desc("x (mm)")
-        .y_desc("y (mm)")
+        .x_desc(x_desc)
+        .y_desc(y_desc)
         .x_label_formatter(&tick)
         .y_label_formatter(&tick)
         .label_style((FONT, TICK_PT))
@@ -337,17 +383,24 @@ fn gains<DB: DrawingBackend>(
 ) -> DrawResult {
     let area = title_area(root, &format!("Fig. 5  Gains over time ({})", info.label))?;
     let panels = area.split_evenly((2, 1));
-    let t = tr.column(|r| r.t);
-    let gain = |i: usize| tr.column(|r| r.gains[i]);
+    let t = tr.column(|r| r.time_s);
+    let m = tr.task_dimension();
+    let label = |kind: &str, i: usize| match info.axis_name(i, m) {
+        name if name.is_empty() => format!("{kind}{}", i + 1),
+        name => format!("{kind}{} ({name})", i + 1),
+    };
+    let kv: Vec<(String, Vec<f64>)> = (0..m)
+        .map(|i| (label("kv", i), tr.column(|r| r.kv_per_s[i])))
+        .collect();
+    let kp: Vec<(String, Vec<f64>)> = (0..m)
+        .map(|i| (label("kp", i), tr.column(|r| r.kp_per_s2[i])))
+        .collect();
     time_panel(
         &panels[0],
         "velocity gains",
         "kv (1/s)",
         &t,
-        &[
-            ("kv1 (x)", &gain(0), PALETTE[0]),
-            ("kv2 (y)", &gain(1), PALETTE[1]),
-        ],
+        &colored(&kv),
         &[],
         SeriesLabelPosition::UpperRight,
         false,
@@ -357,14 +410,20 @@ fn gains<DB: DrawingBackend>(
         "position gains",
         "kp (1/s²)",
         &t,
-        &[
-            ("kp1 (x)", &gain(2), PALETTE[0]),
-            ("kp2 (y)", &gain(3), PALETTE[1]),
-        ],
+        &colored(&kp),
         &[],
         SeriesLabelPosition::UpperRight,
         true,
     )
+}
+
+/// Each named series with the palette's colour of its place.
+fn colored(series: &[(String, Vec<f64>)]) -> Vec<(&str, &[f64], RGBColor)> {
+    series
+        .iter()
+        .enumerate()
+        .map(|(i, (l, ys))| (l.as_str(), ys.as_slice(), PALETTE[i % PALETTE.len()]))
+        .collect()
 }
 
 fn xy_errors<DB: DrawingBackend>(
@@ -374,14 +433,29 @@ fn xy_errors<DB: DrawingBackend>(
 ) -> DrawResult {
     let area = title_area(root, &format!("Fig. 6  Tip errors ({})", info.label))?;
     let panels = area.split_evenly((2, 1));
-    let t = tr.column(|r| r.t);
-    let (ex, ey) = (tr.column(|r| r.e[0] * 1e3), tr.column(|r| r.e[1] * 1e3));
+    let t = tr.column(|r| r.time_s);
+    // x and y for a path in the base's plane (the SCARA's), x, y and z else.
+    let axes: &[(usize, &str)] = if tr.in_base_plane() {
+        &[(0, "x"), (1, "y")]
+    } else {
+        &[(0, "x"), (1, "y"), (2, "z")]
+    };
+    let errors: Vec<(String, Vec<f64>)> = axes
+        .iter()
+        .map(|&(i, name)| (format!("e_{name}"), tr.column(|r| r.error_m[i] * 1e3)))
+        .collect();
+    let title = if axes.len() == 2 {
+        "x and y errors, desired − actual"
+    } else {
+        "x, y and z errors, desired − actual"
+    };
+    let lines = colored(&errors);
     time_panel(
         &panels[0],
-        "x and y errors, desired − actual",
+        title,
         "error (mm)",
         &t,
-        &[("e_x", &ex, PALETTE[0]), ("e_y", &ey, PALETTE[1])],
+        &lines,
         &[],
         SeriesLabelPosition::UpperRight,
         false,
@@ -389,11 +463,17 @@ fn xy_errors<DB: DrawingBackend>(
     // The same errors on a log scale: the transient and the steady state.
     const FLOOR_MM: f64 = 1e-6;
     let abs = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| x.abs().max(FLOOR_MM)).collect() };
-    let (ax, ay) = (abs(&ex), abs(&ey));
-    let path: Vec<f64> = ex
+    let magnitudes: Vec<(String, Vec<f64>)> = errors
         .iter()
-        .zip(&ey)
-        .map(|(a, b)| a.hypot(*b).max(FLOOR_MM))
+        .map(|(l, ys)| (format!("|{l}|"), abs(ys)))
+        .collect();
+    let path: Vec<f64> = tr
+        .rows
+        .iter()
+        .map(|r| {
+            let e = r.error_m.map(|v| v * 1e3);
+            (e[0].hypot(e[1]).hypot(e[2])).max(FLOOR_MM)
+        })
         .collect();
     let (_, hi) = range(&path, 0.0);
     let (t0, t1) = range(&t, 0.0);
@@ -415,11 +495,12 @@ fn xy_errors<DB: DrawingBackend>(
         .light_line_style(BLACK.mix(0.05))
         .draw()
         .map_err(e)?;
-    for (label, ys, color) in [
-        ("|e_x|", &ax, PALETTE[0]),
-        ("|e_y|", &ay, PALETTE[1]),
-        ("path error |e|", &path, DESIRED),
-    ] {
+    let all = magnitudes
+        .iter()
+        .enumerate()
+        .map(|(i, (l, ys))| (l.as_str(), ys, PALETTE[i]))
+        .chain(std::iter::once(("path error |e|", &path, DESIRED)));
+    for (label, ys, color) in all {
         let style = line_style(color, if label.starts_with("path") { 2 } else { 1 });
         chart
             .draw_series(LineSeries::new(
@@ -508,6 +589,20 @@ fn tip_errors<DB: DrawingBackend>(
     legend_box(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
+/// Size of Fig. 7 for `joints` joints (pixels): one panel per joint, two
+/// stacked for two joints, two columns for more.
+pub(super) fn torques_size(joints: usize) -> (u32, u32) {
+    if joints <= 2 {
+        super::SIZE_PX
+    } else {
+        let rows = joints.div_ceil(2) as u32;
+        (
+            super::SIZE_PX.0 + 300,
+            (230 * rows + 60).max(super::SIZE_PX.1),
+        )
+    }
+}
+
 fn torques<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     tr: &Trace,
@@ -517,24 +612,39 @@ fn torques<DB: DrawingBackend>(
         root,
         &format!("Fig. 7  Joint torques and their bounds ({})", info.label),
     )?;
-    let panels = area.split_evenly((2, 1));
-    let t = tr.column(|r| r.t);
-    for j in 0..2 {
-        let bound = info.torque_bound_nm.map(|b| b[j]);
+    let n = tr.joints();
+    let (rows, cols) = if n <= 2 {
+        (n.max(1), 1)
+    } else {
+        (n.div_ceil(2), 2)
+    };
+    let panels = area.split_evenly((rows, cols));
+    let t = tr.column(|r| r.time_s);
+    for (j, panel) in panels.iter().enumerate().take(n) {
+        let bound = info
+            .torque_bound_nm
+            .as_ref()
+            .and_then(|b| b.get(j).copied());
         let label = format!("bound ±{} N·m", bound.unwrap_or(0.0));
         let bounds: Vec<(f64, &str)> = match bound {
             Some(b) => vec![(b, label.as_str()), (-b, label.as_str())],
             None => vec![],
         };
+        // The time axis is named under the lowest panel of each column.
+        let lowest = j + cols >= n;
         time_panel(
-            &panels[j],
+            panel,
             &format!("joint {}", j + 1),
             &format!("τ{} (N·m)", j + 1),
             &t,
-            &[(&format!("τ{}", j + 1), &tr.column(|r| r.tau[j]), PALETTE[j])],
+            &[(
+                &format!("τ{}", j + 1),
+                &tr.column(|r| r.tau_nm[j]),
+                PALETTE[j % PALETTE.len()],
+            )],
             &bounds,
             SeriesLabelPosition::UpperRight,
-            j == 1,
+            lowest,
         )?;
     }
     Ok(())

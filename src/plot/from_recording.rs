@@ -1,9 +1,10 @@
-//! `pointwise plot FILE.mcap`: Fig. 4–7 from a recording's telemetry, with
-//! the torque bound and the law from the run's configuration (the
-//! `pointwise.run` metadata record's `config_toml`).
+//! `pointwise plot FILE.mcap`: Fig. 4–7 from a recording's telemetry (any
+//! arm), with the torque bound, the law and the task from the run's
+//! configuration (the `pointwise.run` metadata record's `config_toml`; an
+//! arm's URDF where the recording says it was).
 
-use super::{data, figures, PlotError, PlotReport, SIZE_PX, SQUARE_PX};
-use crate::config::Config;
+use super::{data, figures, PlotError, PlotReport};
+use crate::config::AnyScenario;
 use crate::recording::{self, RecordingError, RUN_METADATA};
 use std::path::Path;
 
@@ -23,33 +24,44 @@ pub fn plot(input: &Path, out: &Path) -> Result<PlotReport, PlotError> {
         });
     }
     let info = recording::info(input).map_err(|e| unreadable(input, e))?;
-    let config = info
+    let base_dir = input.parent().unwrap_or(Path::new("."));
+    let scenario = info
         .metadata
         .get(RUN_METADATA)
         .and_then(|m| m.get("config_toml"))
-        .and_then(|toml| Config::parse(toml).ok());
-    let run = data::RunInfo {
-        label: config
-            .as_ref()
-            .map_or_else(|| "recording".into(), |c| c.law.kind.name().to_string()),
-        torque_bound_nm: config.as_ref().map(|c| c.limits.torque_max_nm),
+        .map(|toml| AnyScenario::parse(toml, base_dir));
+    let mut notes = Vec::new();
+    let run = match &scenario {
+        Some(Ok(s)) => data::RunInfo {
+            label: s.law_name().to_string(),
+            torque_bound_nm: Some(s.torque_max_nm()),
+            task: Some(s.task_name().to_string()),
+        },
+        Some(Err(why)) => {
+            notes.push(format!(
+                "the recording's run configuration does not load ({why}): Fig. 7 shows no torque bounds"
+            ));
+            data::RunInfo {
+                label: "recording".into(),
+                ..data::RunInfo::default()
+            }
+        }
+        None => {
+            notes.push(
+                "the recording has no run configuration: Fig. 7 shows no torque bounds".into(),
+            );
+            data::RunInfo {
+                label: "recording".into(),
+                ..data::RunInfo::default()
+            }
+        }
     };
     let trace = data::Trace { rows };
     crate::output::create_dir(out)?;
-    let mut report = PlotReport::default();
-    if run.torque_bound_nm.is_none() {
-        report
-            .notes
-            .push("the recording has no run configuration: Fig. 7 shows no torque bounds".into());
-    }
-    use figures::Figure::*;
-    for (stem, size, fig) in [
-        ("fig4_tip_path", SQUARE_PX, TipPath(&trace, &run)),
-        ("fig5_gains", SIZE_PX, Gains(&trace, &run)),
-        ("fig6_xy_errors", SIZE_PX, XyErrors(&trace, &run)),
-        ("fig7_torques", SIZE_PX, Torques(&trace, &run)),
-    ] {
-        figures::save(out, stem, size, &fig, &mut report)?;
-    }
+    let mut report = PlotReport {
+        notes,
+        ..PlotReport::default()
+    };
+    figures::save_run(out, &trace, &run, &mut report)?;
     Ok(report)
 }

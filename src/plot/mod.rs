@@ -9,11 +9,17 @@
 //! | file                    | from          | shows (after Hyun et al. 1988)                  |
 //! |-------------------------|---------------|-------------------------------------------------|
 //! | `fig4_tip_path`         | `trace.csv`   | desired vs actual tip path, mm (Fig. 4)         |
-//! | `fig5_gains`            | `trace.csv`   | the gains kv (1/s) and kp (1/s²) over time (Fig. 5) |
-//! | `fig6_xy_errors`        | `trace.csv`   | x and y tip errors over time, mm (Fig. 6)       |
-//! | `fig7_torques`          | `trace.csv`   | joint torques against their bounds, N·m (Fig. 7)|
+//! | `fig5_gains`            | `trace.csv`   | the gains kv (1/s) and kp (1/s²) per task axis over time (Fig. 5) |
+//! | `fig6_xy_errors`        | `trace.csv`   | x and y (and z) tip errors over time, mm (Fig. 6) |
+//! | `fig7_torques`          | `trace.csv`   | every joint's torque against its bound, N·m (Fig. 7)|
 //! | `fig8_model_error`      | `paper.json`  | max and mean path error against model scale, every law (Fig. 8) |
 //! | `latency_histogram`     | latency file  | loop round trip histogram, µs                   |
+//!
+//! Any arm's run or recording is drawn (its trace read into the arm trace's
+//! row shape, [`data::Trace`]): Fig. 7 has a panel per joint (two columns
+//! beyond two joints), and a tip path outside the base's x-y plane is drawn
+//! in the plane that fits it ([`data::TipPlane`]), its axes named in base
+//! coordinates. The SCARA's figures are those of the paper, unchanged.
 //!
 //! The latency figure needs a histogram CSV (`bucket_ns,count`:
 //! `histogram_loop_rtt.csv` as `pointwise bench latency --out` writes it, or
@@ -187,7 +193,7 @@ pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<Plot
         } else {
             data::RunInfo {
                 label: "run".into(),
-                torque_bound_nm: None,
+                ..data::RunInfo::default()
             }
         };
         Some((trace, info))
@@ -212,15 +218,7 @@ pub fn plot_dir(input: &Path, out: &Path, latency: Option<&Path>) -> Result<Plot
                 .notes
                 .push("no summary.json beside trace.csv: Fig. 7 shows no torque bounds".into());
         }
-        use figures::Figure::*;
-        for (stem, size, fig) in [
-            ("fig4_tip_path", SQUARE_PX, TipPath(trace, info)),
-            ("fig5_gains", SIZE_PX, Gains(trace, info)),
-            ("fig6_xy_errors", SIZE_PX, XyErrors(trace, info)),
-            ("fig7_torques", SIZE_PX, Torques(trace, info)),
-        ] {
-            figures::save(out, stem, size, &fig, &mut report)?;
-        }
+        figures::save_run(out, trace, info, &mut report)?;
     }
     if let Some(lines) = &sweep {
         let fig = figures::Figure::ModelError(lines);

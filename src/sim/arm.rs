@@ -13,8 +13,10 @@
 //! * `summary.json`: [`ArmSummary`].
 
 use super::record::LawSpan;
+use super::trace::{cell, read_named_columns, TraceCsvError, TraceCsvProblem, TraceRow};
 use super::verdict::{self, NonFinite, NonFiniteMonitor, Sample};
 use crate::config::{dispatch, ArmScenario, WithJointCount};
+use crate::ipc::Telemetry;
 use crate::output::{self, WriteError};
 use pointwise_core::arm::ArmState;
 use pointwise_core::control::arm::tracked_error;
@@ -161,6 +163,120 @@ pub fn write_arm_trace_csv(
     Ok(())
 }
 
+/// Reads an arm `trace.csv` (the columns of [`arm_trace_header`]; the joint
+/// count and task dimension are those of the header's `q{i}_rad` and
+/// `task_error{i}` columns): exactly the rows [`write_arm_trace_csv`] wrote,
+/// found by name like the SCARA's trace (extra columns ignored).
+pub fn read_arm_trace_csv(text: &str) -> Result<Vec<ArmTraceRow>, TraceCsvError> {
+    let shape = std::cell::Cell::new((0, 0));
+    read_named_columns(
+        text,
+        |header| {
+            let count = |name: &dyn Fn(usize) -> String| {
+                (1..)
+                    .take_while(|i| header.contains(&name(*i).as_str()))
+                    .count()
+            };
+            let joints = count(&|i| format!("q{i}_rad")).min(MAX_TRACE_JOINTS);
+            let task_dimension = count(&|i| format!("task_error{i}")).min(MAX_TASK_DIMENSION);
+            shape.set((joints, task_dimension));
+            if joints == 0 {
+                return Err(TraceCsvProblem::MissingColumn("q1_rad".into()));
+            }
+            Ok(arm_trace_header(joints, task_dimension))
+        },
+        |cells| {
+            let (joints, task_dimension) = shape.get();
+            let mut next = |row: &mut f64| -> Result<(), TraceCsvProblem> {
+                let (name, text) = cells.next().unwrap_or_default();
+                *row = cell(name, Some(text))?;
+                Ok(())
+            };
+            let mut r = ArmTraceRow {
+                joint_count: joints as u32,
+                task_dimension: task_dimension as u32,
+                ..ArmTraceRow::default()
+            };
+            next(&mut r.time_s)?;
+            for v in [&mut r.desired_tip_m, &mut r.actual_tip_m, &mut r.error_m] {
+                v.iter_mut().try_for_each(&mut next)?;
+            }
+            r.task_error[..task_dimension]
+                .iter_mut()
+                .try_for_each(&mut next)?;
+            for v in [&mut r.q_rad, &mut r.qd_rad_s, &mut r.tau_nm] {
+                v[..joints].iter_mut().try_for_each(&mut next)?;
+            }
+            r.kv_per_s[..task_dimension]
+                .iter_mut()
+                .try_for_each(&mut next)?;
+            r.kp_per_s2[..task_dimension]
+                .iter_mut()
+                .try_for_each(&mut next)?;
+            drop(next);
+            for v in [
+                &mut r.qp_iterations,
+                &mut r.qp_status,
+                &mut r.active_bounds,
+                &mut r.fallback,
+            ] {
+                let (name, text) = cells.next().unwrap_or_default();
+                *v = cell(name, Some(text))?;
+            }
+            Ok(r)
+        },
+    )
+}
+
+impl From<&Telemetry> for ArmTraceRow {
+    /// The arm trace row a telemetry record describes (field for field).
+    fn from(t: &Telemetry) -> Self {
+        Self {
+            time_s: t.time_s,
+            desired_tip_m: t.desired_tip_m,
+            actual_tip_m: t.actual_tip_m,
+            error_m: t.error_m,
+            joint_count: t.joint_count,
+            task_dimension: t.task_dimension,
+            task_error: t.task_error,
+            q_rad: t.q_rad,
+            qd_rad_s: t.qd_rad_s,
+            tau_nm: t.tau_nm,
+            kv_per_s: t.kv_per_s,
+            kp_per_s2: t.kp_per_s2,
+            qp_iterations: t.qp_iterations,
+            qp_status: t.qp_status,
+            active_bounds: t.active_bounds,
+            fallback: t.fallback,
+        }
+    }
+}
+
+impl From<&TraceRow> for ArmTraceRow {
+    /// A SCARA trace row in the arm's shape: two joints, the tip in the
+    /// plane z = 0, two task coordinates (x, y) with their gains (QP status,
+    /// bounds and fallback, which the SCARA's trace does not hold, 0).
+    fn from(r: &TraceRow) -> Self {
+        let mut row = Self {
+            time_s: r.t,
+            desired_tip_m: [r.xd[0], r.xd[1], 0.0],
+            actual_tip_m: [r.x[0], r.x[1], 0.0],
+            error_m: [r.e[0], r.e[1], 0.0],
+            joint_count: 2,
+            task_dimension: 2,
+            qp_iterations: r.qp_iterations,
+            ..Self::default()
+        };
+        row.task_error[..2].copy_from_slice(&r.e);
+        row.q_rad[..2].copy_from_slice(&r.q);
+        row.qd_rad_s[..2].copy_from_slice(&r.qd);
+        row.tau_nm[..2].copy_from_slice(&r.tau);
+        row.kv_per_s[..2].copy_from_slice(&r.gains[..2]);
+        row.kp_per_s2[..2].copy_from_slice(&r.gains[2..]);
+        row
+    }
+}
+
 /// The summary of an arm run (`summary.json`; a launch adds its loop
 /// figures beside these keys).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -270,7 +386,7 @@ impl ArmSummaryBuilder {
             summary: ArmSummary {
                 robot: config.robot.name.clone(),
                 joints: n,
-                task: task_name(scenario).into(),
+                task: scenario.config.task.kind.name().into(),
                 law: config.law.kind.name().into(),
                 laws: vec![LawSpan::starting(config.law.kind.name())],
                 mass_scale: config.controller_model.mass_scale,
@@ -437,16 +553,6 @@ impl WithJointCount for Offline {
     }
 }
 
-fn task_name(scenario: &ArmScenario) -> &'static str {
-    use crate::config::arm::ArmTaskName;
-    match scenario.config.task.kind {
-        ArmTaskName::Joint => "joint",
-        ArmTaskName::PlanarTip => "planar-tip",
-        ArmTaskName::TipPosition => "tip-position",
-        ArmTaskName::Pose => "pose",
-    }
-}
-
 #[derive(Debug, Clone, Default)]
 struct Totals {
     max_error_m: f64,
@@ -491,6 +597,83 @@ impl Totals {
 mod tests {
     use super::*;
     use crate::sim::verdict::{NonFiniteCause, NonFiniteReaction};
+
+    /// A row whose every written value differs, with long shortest forms.
+    fn distinct_row(joints: usize, task_dimension: usize, k: u32) -> ArmTraceRow {
+        let mut v = (0..)
+            .map(|i: u32| (f64::from(k) + 1.0) * std::f64::consts::PI / f64::from(i + 2) - 0.5);
+        let mut r = ArmTraceRow {
+            time_s: v.next().unwrap(),
+            joint_count: joints as u32,
+            task_dimension: task_dimension as u32,
+            qp_iterations: 3 + k,
+            qp_status: 1,
+            active_bounds: 5,
+            fallback: 2,
+            ..ArmTraceRow::default()
+        };
+        for a in [&mut r.desired_tip_m, &mut r.actual_tip_m, &mut r.error_m] {
+            a.iter_mut().for_each(|x| *x = v.next().unwrap());
+        }
+        for a in [&mut r.task_error, &mut r.kv_per_s, &mut r.kp_per_s2] {
+            a[..task_dimension]
+                .iter_mut()
+                .for_each(|x| *x = v.next().unwrap());
+        }
+        for a in [&mut r.q_rad, &mut r.qd_rad_s, &mut r.tau_nm] {
+            a[..joints].iter_mut().for_each(|x| *x = -v.next().unwrap());
+        }
+        r
+    }
+
+    #[test]
+    fn arm_traces_of_any_shape_read_back_bit_for_bit() {
+        for (joints, task_dimension) in [(7, 3), (6, 6), (2, 2), (3, 3)] {
+            let rows: Vec<ArmTraceRow> = (0..4)
+                .map(|k| distinct_row(joints, task_dimension, k))
+                .collect();
+            let mut text = Vec::new();
+            write_arm_trace_csv(&mut text, joints, task_dimension, &rows).unwrap();
+            let back = read_arm_trace_csv(std::str::from_utf8(&text).unwrap()).unwrap();
+            assert_eq!(back, rows, "{joints} joints, task {task_dimension}");
+        }
+        let err = read_arm_trace_csv("time_s,x_m\n0,1\n").unwrap_err();
+        assert_eq!(err.to_string(), "line 1: missing column \"q1_rad\"");
+        let mut text = Vec::new();
+        write_arm_trace_csv(&mut text, 2, 2, &[distinct_row(2, 2, 0)]).unwrap();
+        let text = String::from_utf8(text).unwrap();
+        let bad = text.replacen("\n", "\nnope,", 1);
+        let bad = bad.replacen(&format!("nope,{}", distinct_row(2, 2, 0).time_s), "nope", 1);
+        assert_eq!(
+            read_arm_trace_csv(&bad).unwrap_err().to_string(),
+            "line 2: column \"time_s\": not a number: \"nope\""
+        );
+    }
+
+    #[test]
+    fn a_scara_row_in_the_arm_shape_keeps_every_value() {
+        let scara = TraceRow {
+            t: 0.25,
+            xd: [1.0, 2.0],
+            x: [3.0, 4.0],
+            e: [5.0, 6.0],
+            q: [7.0, 8.0],
+            qd: [9.0, 10.0],
+            tau: [11.0, 12.0],
+            gains: [13.0, 14.0, 15.0, 16.0],
+            qp_iterations: 17,
+        };
+        let r = ArmTraceRow::from(&scara);
+        assert_eq!((r.joint_count, r.task_dimension), (2, 2));
+        assert_eq!(r.time_s, 0.25);
+        assert_eq!(r.desired_tip_m, [1.0, 2.0, 0.0]);
+        assert_eq!(r.actual_tip_m, [3.0, 4.0, 0.0]);
+        assert_eq!(&r.task_error[..2], &[5.0, 6.0]);
+        assert_eq!(&r.tau_nm[..3], &[11.0, 12.0, 0.0]);
+        assert_eq!(&r.kv_per_s[..2], &[13.0, 14.0]);
+        assert_eq!(&r.kp_per_s2[..2], &[15.0, 16.0]);
+        assert_eq!(r.qp_iterations, 17);
+    }
 
     fn panda() -> ArmScenario {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/panda.toml");

@@ -133,13 +133,13 @@ trace_columns! {
 }
 
 /// Parses the cell of `column`.
-fn cell<T: std::str::FromStr>(
-    column: &'static str,
+pub(crate) fn cell<T: std::str::FromStr>(
+    column: &str,
     text: Option<&str>,
 ) -> Result<T, TraceCsvProblem> {
     let text = text.unwrap_or_default().trim();
     text.parse().map_err(|_| TraceCsvProblem::NotANumber {
-        column,
+        column: column.to_string(),
         text: text.to_string(),
     })
 }
@@ -178,8 +178,8 @@ pub enum TraceCsvProblem {
     Empty,
     /// The CSV reader refused the text (its message).
     Malformed(String),
-    /// The header lacks one of [`TRACE_HEADER`]'s columns.
-    MissingColumn(&'static str),
+    /// The header lacks a column the format needs.
+    MissingColumn(String),
     /// A row has another number of fields than the header.
     FieldCount {
         /// Fields in the row.
@@ -190,7 +190,7 @@ pub enum TraceCsvProblem {
     /// A cell does not parse as its column's type.
     NotANumber {
         /// The column.
-        column: &'static str,
+        column: String,
         /// The cell, trimmed.
         text: String,
     },
@@ -234,6 +234,23 @@ impl std::error::Error for TraceCsvError {}
 /// the header (extra columns are ignored), blank lines are skipped. Gives
 /// back exactly the rows [`write_trace_csv`] wrote.
 pub fn read_trace_csv(text: &str) -> Result<Vec<TraceRow>, TraceCsvError> {
+    read_named_columns(
+        text,
+        |_| Ok(COLUMNS.iter().map(|c| c.to_string()).collect()),
+        |cells| parse_row(cells.map(|(_, text)| text)),
+    )
+}
+
+/// The one CSV reader behind every trace format: `columns` names, from the
+/// header, the columns a row is read from (each looked up by name; extra
+/// columns are ignored); `parse` makes a row of their `(name, cell)` pairs
+/// in that order. Blank lines are skipped; a row with another field count
+/// than the header is refused.
+pub(crate) fn read_named_columns<R>(
+    text: &str,
+    columns: impl FnOnce(&[&str]) -> Result<Vec<String>, TraceCsvProblem>,
+    mut parse: impl FnMut(&mut dyn Iterator<Item = (&str, &str)>) -> Result<R, TraceCsvProblem>,
+) -> Result<Vec<R>, TraceCsvError> {
     let at = |line: usize| move |problem| TraceCsvError { line, problem };
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(false)
@@ -249,16 +266,19 @@ pub fn read_trace_csv(text: &str) -> Result<Vec<TraceRow>, TraceCsvError> {
         Some(h) => h.map_err(malformed)?,
         None => return Err(at(1)(TraceCsvProblem::Empty)),
     };
-    let index = COLUMNS
+    let header_line = header.position().map_or(1, |p| p.line() as usize);
+    let header_names: Vec<&str> = header.iter().collect();
+    let names = columns(&header_names).map_err(at(header_line))?;
+    let index = names
         .iter()
-        .map(|&name| {
+        .map(|name| {
             header
                 .iter()
                 .position(|h| h == name)
-                .ok_or(TraceCsvProblem::MissingColumn(name))
+                .ok_or_else(|| TraceCsvProblem::MissingColumn(name.clone()))
         })
         .collect::<Result<Vec<usize>, _>>()
-        .map_err(at(header.position().map_or(1, |p| p.line() as usize)))?;
+        .map_err(at(header_line))?;
     let mut rows = Vec::new();
     for record in records {
         let record = record.map_err(malformed)?;
@@ -272,7 +292,11 @@ pub fn read_trace_csv(text: &str) -> Result<Vec<TraceRow>, TraceCsvError> {
                 header: header.len(),
             }));
         }
-        rows.push(parse_row(index.iter().map(|&c| &record[c])).map_err(at(line))?);
+        let mut cells = names
+            .iter()
+            .zip(&index)
+            .map(|(n, &c)| (n.as_str(), &record[c]));
+        rows.push(parse(&mut cells).map_err(at(line))?);
     }
     Ok(rows)
 }
@@ -405,7 +429,7 @@ mod tests {
         assert_eq!(
             read_trace_csv(&fraction).unwrap_err().problem,
             TraceCsvProblem::NotANumber {
-                column: "qp_iterations",
+                column: "qp_iterations".into(),
                 text: "1.5".into()
             }
         );

@@ -337,6 +337,18 @@ pub enum ArmTaskName {
     Pose,
 }
 
+impl ArmTaskName {
+    /// The name in scenario files and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Joint => "joint",
+            Self::PlanarTip => "planar-tip",
+            Self::TipPosition => "tip-position",
+            Self::Pose => "pose",
+        }
+    }
+}
+
 /// The `[task]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

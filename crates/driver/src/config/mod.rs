@@ -515,6 +515,50 @@ impl AnyScenario {
             .map(|s| Self::Scara(Box::new(s)))
             .map_err(ConfigError::Invalid)
     }
+
+    /// A scenario from TOML `text` of either format, checked as
+    /// [`load`](Self::load) checks a file (an arm's URDF found relative to
+    /// `base_dir`): for a run's configuration kept beside its data, such as
+    /// a recording's metadata. The error is one line.
+    pub fn parse(text: &str, base_dir: &Path) -> Result<Self, String> {
+        if arm::is_arm_text(text) {
+            if !cfg!(feature = "urdf") {
+                return Err("an arm scenario, and this build reads no URDF".into());
+            }
+            let config = ArmConfig::parse(text)?;
+            return ArmScenario::new(config, base_dir)
+                .map(|a| Self::Arm(Box::new(a)))
+                .map_err(|e| e.to_string());
+        }
+        Scenario::new(Config::parse(text)?)
+            .map(|s| Self::Scara(Box::new(s)))
+            .map_err(|e| e.to_string())
+    }
+
+    /// The torque bound of every joint (N·m, N).
+    pub fn torque_max_nm(&self) -> Vec<f64> {
+        match self {
+            Self::Scara(s) => s.config.limits.torque_max_nm.to_vec(),
+            Self::Arm(a) => a.torque_max_nm.clone(),
+        }
+    }
+
+    /// The name of the law the scenario starts with (`pd-optimal`, ...).
+    pub fn law_name(&self) -> &'static str {
+        match self {
+            Self::Scara(s) => s.config.law.kind.name(),
+            Self::Arm(a) => a.config.law.kind.name(),
+        }
+    }
+
+    /// The task's name: `joint`, `planar-tip` (the SCARA's),
+    /// `tip-position` or `pose`.
+    pub fn task_name(&self) -> &'static str {
+        match self {
+            Self::Scara(_) => "planar-tip",
+            Self::Arm(a) => a.config.task.kind.name(),
+        }
+    }
 }
 
 #[cfg(test)]
