@@ -1,7 +1,7 @@
 //! The smooth per-sample costs the solver minimises, as functions of the tip
 //! error e (mm) of one sample, with their gradient and (convex) Hessian in e.
 
-use crate::model::{Mat2, Task2};
+use nalgebra::{SMatrix, SVector};
 
 /// A smooth per-sample cost of the tip error; the objective is its mean over
 /// the samples k = 0..=N.
@@ -25,15 +25,18 @@ pub enum SampleCost {
 }
 
 impl SampleCost {
-    /// The cost of the error `e_mm` (mm), its gradient (per mm) and a
-    /// positive semi-definite Hessian (per mm²; exact, since both costs are
-    /// convex in e).
-    pub fn evaluate(&self, e_mm: &Task2) -> (f64, Task2, Mat2) {
+    /// The cost of the error `e_mm` (mm; the tip's x-y, or x-y-z), its
+    /// gradient (per mm) and a positive semi-definite Hessian (per mm²;
+    /// exact, since both costs are convex in e).
+    pub fn evaluate<const D: usize>(
+        &self,
+        e_mm: &SVector<f64, D>,
+    ) -> (f64, SVector<f64, D>, SMatrix<f64, D, D>) {
         match *self {
             Self::SmoothedError { smoothing_mm } => {
                 let v = (e_mm.norm_squared() + smoothing_mm * smoothing_mm).sqrt();
                 let grad = e_mm / v;
-                let hess = (Mat2::identity() - grad * grad.transpose()) / v;
+                let hess = (SMatrix::<f64, D, D>::identity() - grad * grad.transpose()) / v;
                 (v, grad, hess)
             }
             Self::PowerError { power, scale_mm } => {
@@ -50,7 +53,7 @@ impl SampleCost {
                     0.0
                 };
                 let grad = e_mm * (2.0 * d1 / s2);
-                let hess = Mat2::identity() * (2.0 * d1 / s2)
+                let hess = SMatrix::<f64, D, D>::identity() * (2.0 * d1 / s2)
                     + e_mm * e_mm.transpose() * (4.0 * d2 / (s2 * s2));
                 (value, grad, hess)
             }

@@ -31,12 +31,15 @@
 //! Sensor effects are ignored (the bound is on the true state); friction is
 //! integrated as the plant does. Deterministic; allocates (offline only).
 
+pub mod arm;
 mod cost;
 mod ddp;
+mod dense;
 mod dynamics;
 #[cfg(test)]
 mod tests;
 
+pub use arm::{ArmOfflineProblem, ArmOfflineSolution};
 pub use cost::SampleCost;
 pub use ddp::{IterationReport, StageStatus};
 pub use dynamics::{PeriodMap, StateJacobian, TorqueJacobian};
@@ -373,20 +376,7 @@ impl OfflineProblem {
             return Err(OfflineError::Diverged { step });
         }
         let mut stages = Vec::new();
-        let schedule: Vec<SampleCost> = match objective {
-            Objective::MeanPathError => [0.05, 0.005, 0.0005]
-                .iter()
-                .map(|&smoothing_mm| SampleCost::SmoothedError { smoothing_mm })
-                .collect(),
-            // The scale is set from the errors at each stage's start.
-            Objective::MaxPathError => [4, 16, 64, 256, 1024, 4096]
-                .iter()
-                .map(|&power| SampleCost::PowerError {
-                    power,
-                    scale_mm: 1.0,
-                })
-                .collect(),
-        };
+        let schedule = schedule(objective);
         let mut final_cost = schedule[0];
         let last = schedule.len() - 1;
         for (index, mut cost) in schedule.into_iter().enumerate() {
@@ -429,6 +419,24 @@ impl OfflineProblem {
             stages,
             final_cost,
         })
+    }
+}
+
+/// The continuation stages of `objective`, in order; a power stage's scale
+/// is set from the errors at its start.
+fn schedule(objective: Objective) -> Vec<SampleCost> {
+    match objective {
+        Objective::MeanPathError => [0.05, 0.005, 0.0005]
+            .iter()
+            .map(|&smoothing_mm| SampleCost::SmoothedError { smoothing_mm })
+            .collect(),
+        Objective::MaxPathError => [4, 16, 64, 256, 1024, 4096]
+            .iter()
+            .map(|&power| SampleCost::PowerError {
+                power,
+                scale_mm: 1.0,
+            })
+            .collect(),
     }
 }
 

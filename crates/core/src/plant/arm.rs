@@ -146,6 +146,11 @@ impl<const N: usize> ArmPlant<N> {
         &self.chain
     }
 
+    /// How it integrates, and its hardware effects.
+    pub fn options(&self) -> &ArmPlantOptions<N> {
+        &self.options
+    }
+
     /// The true state (no sensor effects).
     pub fn true_state(&self) -> ArmState<N> {
         self.state
