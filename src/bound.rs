@@ -4,14 +4,20 @@
 //! through the simulated plant so that the trace and the summary are made
 //! exactly as every other run's.
 
-use crate::config::Scenario;
+use crate::config::arm::ArmTaskName;
+use crate::config::{dispatch, ArmScenario, Scenario, WithJointCount};
 use crate::control::ControlStep;
 use crate::law::{BoundedTorque, LawDiagnostics, LawKind};
 use crate::model::Joint2;
 use crate::path::Path;
+use crate::sim::arm::{run_arm_offline, ArmRunRecord, ArmSummaryBuilder, ArmTraceRow};
 use crate::sim::{run_offline, LawSpan, RunRecord, SummaryBuilder, TraceRow};
+use pointwise_core::arm::{ArmState, BoundedArmTorque};
+use pointwise_core::control::{Joints, SupportedJoints};
+use pointwise_core::model::chain::JointVector;
 use pointwise_core::offline::{
-    IterationReport, Objective, OfflineError, OfflineProblem, OfflineSettings, OfflineSolution,
+    ArmOfflineProblem, IterationReport, Objective, OfflineError, OfflineProblem, OfflineSettings,
+    OfflineSolution, StageReport,
 };
 use pointwise_core::plant::PlantOptions;
 
@@ -147,6 +153,11 @@ pub enum BoundError {
     Config(crate::config::ConfigError),
     /// The optimiser refused the problem.
     Offline(OfflineError),
+    /// The start asked for needs a law this scenario's arm lacks.
+    StartUnavailable {
+        /// The start's name.
+        start: &'static str,
+    },
 }
 
 impl std::fmt::Display for BoundError {
@@ -154,6 +165,10 @@ impl std::fmt::Display for BoundError {
         match self {
             Self::Config(e) => write!(f, "{e}"),
             Self::Offline(e) => write!(f, "offline bound: {e}"),
+            Self::StartUnavailable { start } => write!(
+                f,
+                "--start {start}: this arm has no {start} law yet; start from the scenario's law (--start law) or zero"
+            ),
         }
     }
 }
@@ -181,6 +196,169 @@ pub fn run_bound(
         solution,
         start,
     })
+}
+
+/// A solved bound of a URDF arm: the replay of its torques, the run it
+/// started from, and the optimiser's report.
+#[derive(Debug, Clone)]
+pub struct ArmBoundRun {
+    /// The replay of the optimal torques through the scenario's plant; its
+    /// summary's `law` is `bound-mean` or `bound-max`.
+    pub record: ArmRunRecord,
+    /// The run whose torques the optimiser started from.
+    pub start: ArmRunRecord,
+    /// The continuation stages.
+    pub stages: Vec<StageReport>,
+    /// Largest |projected gradient| of the last stage's cost (per N·m).
+    pub projected_gradient_max: f64,
+    /// Largest |gradient| component of the same cost (per N·m).
+    pub gradient_max: f64,
+    /// Largest |q̇_i| / v_i of the replay's samples (the scenario's joint
+    /// rate limits; 1 = at a limit).
+    pub rate_ratio_max: f64,
+}
+
+/// Computes the bound of the arm `scenario` for `objective` from `start`
+/// (the scenario's law or zero; arms have no mpc law yet), calling
+/// `on_iteration(stage, report)` after every optimiser iteration. The
+/// bound keeps every joint within the scenario's rate limits.
+pub fn run_arm_bound(
+    scenario: &ArmScenario,
+    objective: Objective,
+    start: BoundStart,
+    settings: &OfflineSettings,
+    on_iteration: &mut dyn FnMut(usize, &IterationReport),
+) -> Result<ArmBoundRun, BoundError> {
+    dispatch(
+        scenario,
+        ArmBound {
+            objective,
+            start,
+            settings,
+            on_iteration,
+        },
+    )
+    .map_err(|e| BoundError::Config(crate::config::ConfigError::Invalid(e)))?
+}
+
+struct ArmBound<'a> {
+    objective: Objective,
+    start: BoundStart,
+    settings: &'a OfflineSettings,
+    on_iteration: &'a mut dyn FnMut(usize, &IterationReport),
+}
+
+impl WithJointCount for ArmBound<'_> {
+    type Output = Result<ArmBoundRun, BoundError>;
+
+    fn run<const N: usize>(self, scenario: &ArmScenario) -> Self::Output
+    where
+        Joints<N>: SupportedJoints<N>,
+    {
+        let invalid = |e| BoundError::Config(crate::config::ConfigError::Invalid(e));
+        let controller = scenario.make_controller::<N>().map_err(invalid)?;
+        let rest = ArmState {
+            q: JointVector::<N>::zeros(),
+            qd: JointVector::<N>::zeros(),
+        };
+        let desired = (0..=scenario.steps)
+            .map(|k| controller.observe(scenario.time_of_step(k), &rest).0)
+            .collect();
+        let rate_limits = scenario.safety.state_limits::<N>().velocity_rad_s;
+        let problem = ArmOfflineProblem::new(
+            scenario.make_plant::<N>().map_err(invalid)?,
+            scenario.limits::<N>().map_err(invalid)?,
+            rate_limits,
+            scenario.initial_state::<N>().map_err(invalid)?,
+            desired,
+            scenario.config.task.kind == ArmTaskName::PlanarTip,
+        )
+        .map_err(BoundError::Offline)?;
+        let steps = scenario.steps as usize;
+        let start = match self.start {
+            BoundStart::Mpc => return Err(BoundError::StartUnavailable { start: "mpc" }),
+            BoundStart::ScenarioLaw => run_arm_offline(scenario).map_err(invalid)?,
+            BoundStart::Zero => {
+                replay_arm::<N>(scenario, &vec![BoundedArmTorque::zero(); steps], "zero")
+                    .map_err(invalid)?
+            }
+        };
+        let torques: Vec<JointVector<N>> = start.rows[..steps]
+            .iter()
+            .map(|r| JointVector::<N>::from_fn(|i, _| r.tau_nm[i]))
+            .collect();
+        let on_iteration = self.on_iteration;
+        let solution = problem
+            .solve(self.objective, self.settings, &torques, |stage, report| {
+                on_iteration(stage, report)
+            })
+            .map_err(BoundError::Offline)?;
+        let name = format!("bound-{}", self.objective.name());
+        let record = replay_arm::<N>(scenario, &solution.torques, &name).map_err(invalid)?;
+        let rate_ratio_max = record
+            .rows
+            .iter()
+            .flat_map(|r| (0..N).map(move |i| r.qd_rad_s[i].abs() / rate_limits[i]))
+            .fold(0.0, f64::max);
+        Ok(ArmBoundRun {
+            record,
+            start,
+            stages: solution.stages,
+            projected_gradient_max: solution.projected_gradient_max,
+            gradient_max: solution.gradient_max,
+            rate_ratio_max,
+        })
+    }
+}
+
+/// Replays `torques` (one per control step) through the arm scenario's
+/// plant, sampling k = 0..=N as [`run_arm_offline`] does (the tip and its
+/// error from the controller's model, as a run's); the summary's `law` is
+/// `name`.
+pub fn replay_arm<const N: usize>(
+    scenario: &ArmScenario,
+    torques: &[BoundedArmTorque<N>],
+    name: &str,
+) -> Result<ArmRunRecord, pointwise_core::settings::SettingsError>
+where
+    Joints<N>: SupportedJoints<N>,
+{
+    let controller = scenario.make_controller::<N>()?;
+    let mut plant = scenario.make_plant::<N>()?;
+    let limits = scenario.limits::<N>()?;
+    let mut builder = ArmSummaryBuilder::new(scenario);
+    let mut rows = Vec::with_capacity(scenario.steps as usize + 1);
+    for k in 0..=scenario.steps as usize {
+        let measured = plant.measure();
+        let t_s = scenario.time_of_step(k as u64);
+        let (desired_tip_m, actual_tip_m, error_m) = controller.observe(t_s, &measured);
+        // The last sample has no period after it: it holds zero torque.
+        let tau = torques.get(k).copied().unwrap_or(BoundedArmTorque::zero());
+        builder.check_torque(&tau.to_array());
+        let mut row = ArmTraceRow {
+            time_s: t_s,
+            desired_tip_m,
+            actual_tip_m,
+            error_m,
+            joint_count: N as u32,
+            active_bounds: limits.bound(&tau.nm()).1,
+            ..ArmTraceRow::default()
+        };
+        for i in 0..N {
+            row.q_rad[i] = measured.q[i];
+            row.qd_rad_s[i] = measured.qd[i];
+            row.tau_nm[i] = tau.nm()[i];
+        }
+        builder.add(&row, false);
+        rows.push(row);
+        if k < scenario.steps as usize {
+            plant.step(&tau);
+        }
+    }
+    let mut summary = builder.finish();
+    summary.law = name.to_string();
+    summary.laws = vec![LawSpan::starting(name)];
+    Ok(ArmRunRecord { summary, rows })
 }
 
 #[cfg(test)]

@@ -359,9 +359,9 @@ pub struct BoundArgs {
     /// What to minimise: mean or max (path error).
     #[arg(long, default_value = "mean", value_parser = parse_objective)]
     pub objective: pointwise_core::offline::Objective,
-    /// Start torques: mpc (an mpc run's), law (the scenario's law's run) or zero.
-    #[arg(long, default_value = "mpc", value_parser = parse_bound_start)]
-    pub start: pointwise::bound::BoundStart,
+    /// Start torques: mpc (an mpc run's), law (the scenario's law's run) or zero [default: mpc for the SCARA, law for a URDF arm].
+    #[arg(long, value_parser = parse_bound_start)]
+    pub start: Option<pointwise::bound::BoundStart>,
     /// Optimiser iterations per continuation stage, at least 1.
     #[arg(long, default_value_t = 60)]
     pub max_iterations: u32,

@@ -265,9 +265,8 @@ impl<const N: usize> ArmOfflineProblem<N> {
             final_cost = cost;
         }
         let states = self.rollout(&torques);
-        let lin: Vec<_> = (0..torques.len())
-            .map(|k| self.linearise(&states[k], &torques[k]))
-            .collect();
+        let mut lin = Vec::new();
+        dense::linearise_all(self, &states, &torques, &mut lin);
         let gradient = dense::adjoint_gradient(self, &final_cost, &states, &lin);
         let fixed = from_dense(&torques);
         Ok(ArmOfflineSolution {
@@ -345,6 +344,17 @@ impl<const N: usize> DenseProblem for ArmOfflineProblem<N> {
         )
     }
 
+    fn sample_value(&self, cost: &SampleCost, k: usize, x: &DVector<f64>) -> f64 {
+        let (q, qd) = joints(x);
+        let e = self.error_mm(k, &q);
+        let value = if self.planar {
+            cost.evaluate(&SVector::<f64, 2>::new(e[0], e[1])).0
+        } else {
+            cost.evaluate(&e).0
+        };
+        (value + self.rate_penalty(&qd)) / self.desired_tip_m.len() as f64
+    }
+
     fn sample(
         &self,
         cost: &SampleCost,
@@ -373,17 +383,34 @@ impl<const N: usize> DenseProblem for ArmOfflineProblem<N> {
                 .copy_from(&(jacobian.transpose() * he * jacobian * weight));
             v
         };
-        let mut penalty = 0.0;
         for i in 0..N {
-            let start = (1.0 - RATE_MARGIN) * self.rate_limit_rad_s[i];
-            let excess = qd[i].abs() - start;
-            if start.is_finite() && excess > 0.0 {
-                penalty += RATE_PENALTY * excess * excess;
+            let excess = self.rate_excess(i, qd[i]);
+            if excess > 0.0 {
                 g[N + i] += 2.0 * RATE_PENALTY * excess * qd[i].signum() * weight;
                 h[(N + i, N + i)] += 2.0 * RATE_PENALTY * weight;
             }
         }
-        ((value + penalty) * weight, g, h)
+        ((value + self.rate_penalty(&qd)) * weight, g, h)
+    }
+}
+
+impl<const N: usize> ArmOfflineProblem<N> {
+    /// How far joint i's |rate| is past where its penalty starts (rad/s;
+    /// 0 or less inside, and for a joint without a limit).
+    fn rate_excess(&self, i: usize, qd: f64) -> f64 {
+        let start = (1.0 - RATE_MARGIN) * self.rate_limit_rad_s[i];
+        if start.is_finite() {
+            qd.abs() - start
+        } else {
+            0.0
+        }
+    }
+
+    /// The rate penalty of a sample with joint rates `qd` (unweighted).
+    fn rate_penalty(&self, qd: &JointVector<N>) -> f64 {
+        (0..N)
+            .map(|i| self.rate_excess(i, qd[i]).max(0.0).powi(2) * RATE_PENALTY)
+            .sum()
     }
 }
 

@@ -44,12 +44,18 @@ pub(crate) trait DenseProblem {
         states
     }
 
+    /// Sample k's share of the mean cost alone (what [`Self::sample`]
+    /// returns first; a problem may compute it without the derivatives).
+    fn sample_value(&self, cost: &SampleCost, k: usize, x: &DVector<f64>) -> f64 {
+        self.sample(cost, k, x).0
+    }
+
     /// The mean cost of the samples of `states`.
     fn mean_cost(&self, cost: &SampleCost, states: &[DVector<f64>]) -> f64 {
         states
             .iter()
             .enumerate()
-            .map(|(k, x)| self.sample(cost, k, x).0)
+            .map(|(k, x)| self.sample_value(cost, k, x))
             .sum()
     }
 }
@@ -66,7 +72,7 @@ pub(crate) struct DenseSettings {
 
 /// Minimises the mean of `cost` from (and into) `torques`.
 pub(crate) fn minimise(
-    problem: &impl DenseProblem,
+    problem: &(impl DenseProblem + Sync),
     cost: &SampleCost,
     settings: DenseSettings,
     torques: &mut [DVector<f64>],
@@ -83,8 +89,7 @@ pub(crate) fn minimise(
     const MIN_REGULARISATION: f64 = 1e-9;
     let mut small_decrease = false;
     for iteration in 1..=settings.max_iterations {
-        lin.clear();
-        lin.extend((0..n).map(|k| problem.linearise(&states[k], &torques[k])));
+        linearise_all(problem, &states, torques, &mut lin);
         if small_decrease {
             if settings.kkt_tolerance.is_infinite() {
                 return (StageStatus::Converged, iteration - 1);
@@ -166,6 +171,39 @@ pub(crate) fn minimise(
         }
     }
     (StageStatus::IterationCap, settings.max_iterations)
+}
+
+/// The linearisation of every period along (`states`, `torques`) into
+/// `lin`, split over the machine's cores (each period's is independent; the
+/// result does not depend on the split).
+pub(crate) fn linearise_all<P: DenseProblem + Sync>(
+    problem: &P,
+    states: &[DVector<f64>],
+    torques: &[DVector<f64>],
+    lin: &mut Vec<(DMatrix<f64>, DMatrix<f64>)>,
+) {
+    let n = torques.len();
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |t| t.get())
+        .clamp(1, 8);
+    let chunk = n.div_ceil(threads).max(1);
+    lin.clear();
+    std::thread::scope(|scope| {
+        let parts: Vec<_> = (0..n)
+            .step_by(chunk)
+            .map(|from| {
+                let to = (from + chunk).min(n);
+                scope.spawn(move || {
+                    (from..to)
+                        .map(|k| problem.linearise(&states[k], &torques[k]))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for part in parts {
+            lin.extend(part.join().expect("a linearisation thread panicked"));
+        }
+    });
 }
 
 /// The exact gradient of the mean cost with respect to every torque, by the
