@@ -388,6 +388,35 @@ impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>> ArmLaw<
     }
 }
 
+/// The law `$law` (an [`ArmLawChoice`]) for a task of dimension `$m`,
+/// PD-optimal built by `SupportedJoints::$pd`; `?` on a setting the law's
+/// own check refuses (named `law.<field>`). Used where `N` is in scope.
+macro_rules! law_of {
+    ($law:expr, $limits:expr, $posture:expr, $m:tt, $pd:ident) => {{
+        let law: &ArmLawChoice = $law;
+        let within = |e: SettingsError| e.within("law");
+        match law.kind {
+            ArmLawKind::Rmac => LawOf::Rmac(ArmRmac::new(
+                law.rmac::<$m>().map_err(within)?,
+                $limits,
+                $posture,
+            )),
+            ArmLawKind::PointwiseOptimal => {
+                LawOf::PointwiseOptimal(<Joints<N> as SupportedJoints<N>>::pointwise_optimal(
+                    law.pointwise_optimal::<$m>().map_err(within)?,
+                    $limits,
+                    $posture,
+                ))
+            }
+            ArmLawKind::PdOptimal => LawOf::PdOptimal(<Joints<N> as SupportedJoints<N>>::$pd(
+                law.pd_optimal::<$m>().map_err(within)?,
+                $limits,
+                $posture,
+            )),
+        }
+    }};
+}
+
 type PoOf<const N: usize, const M: usize> = <Joints<N> as SupportedJoints<N>>::PointwiseOptimal<M>;
 
 /// The task, its path and its law.
@@ -473,6 +502,9 @@ where
     model: SerialChain<N>,
     task: TaskLaw<N>,
     limits: ArmTorqueLimits<N>,
+    /// The null-space posture term every law of this controller gets.
+    posture: Option<NullSpacePosture<N>>,
+    law_kind: ArmLawKind,
     tracking: TrackingMonitor,
 }
 
@@ -512,7 +544,6 @@ where
             p.validate().map_err(|e| e.within("posture"))?;
         }
         tracking.validate().map_err(|e| e.within("tracking"))?;
-        let within = |e: SettingsError| e.within("law");
         let tip_path = match path {
             ArmPath::Joint(_) => None,
             ArmPath::Line(p) => Some(TipPath::Line(p)),
@@ -524,31 +555,6 @@ where
                 format!("the {} task needs {wanted}", task.name()),
             )
         };
-        macro_rules! law_of {
-            ($m:tt, $pd:ident) => {
-                match law.kind {
-                    ArmLawKind::Rmac => LawOf::Rmac(ArmRmac::new(
-                        law.rmac::<$m>().map_err(within)?,
-                        limits,
-                        posture,
-                    )),
-                    ArmLawKind::PointwiseOptimal => LawOf::PointwiseOptimal(
-                        <Joints<N> as SupportedJoints<N>>::pointwise_optimal(
-                            law.pointwise_optimal::<$m>().map_err(within)?,
-                            limits,
-                            posture,
-                        ),
-                    ),
-                    ArmLawKind::PdOptimal => {
-                        LawOf::PdOptimal(<Joints<N> as SupportedJoints<N>>::$pd(
-                            law.pd_optimal::<$m>().map_err(within)?,
-                            limits,
-                            posture,
-                        ))
-                    }
-                }
-            };
-        }
         let task = match task {
             ArmTaskKind::Joint => {
                 let ArmPath::Joint(path) = path else {
@@ -558,16 +564,16 @@ where
                 };
                 TaskLaw::Joint {
                     path,
-                    law: law_of!(N, pd_optimal_joint),
+                    law: law_of!(law, limits, posture, N, pd_optimal_joint),
                 }
             }
             ArmTaskKind::PlanarTip => TaskLaw::Planar {
                 path: tip_path.ok_or_else(|| wrong_path("a tip path (circle or line)"))?,
-                law: law_of!(2, pd_optimal_planar),
+                law: law_of!(law, limits, posture, 2, pd_optimal_planar),
             },
             ArmTaskKind::TipPosition => TaskLaw::Position {
                 path: tip_path.ok_or_else(|| wrong_path("a tip path (circle or line)"))?,
-                law: law_of!(3, pd_optimal_position),
+                law: law_of!(law, limits, posture, 3, pd_optimal_position),
             },
             ArmTaskKind::Pose { orientation } => {
                 if !orientation.coords.iter().all(|v| v.is_finite()) {
@@ -579,7 +585,7 @@ where
                 TaskLaw::Pose {
                     path: tip_path.ok_or_else(|| wrong_path("a tip path (circle or line)"))?,
                     orientation,
-                    law: law_of!(6, pd_optimal_pose),
+                    law: law_of!(law, limits, posture, 6, pd_optimal_pose),
                 }
             }
         };
@@ -587,8 +593,42 @@ where
             model,
             task,
             limits,
+            posture,
+            law_kind: law.kind,
             tracking: TrackingMonitor::new(tracking),
         })
+    }
+
+    /// Replaces the law between two cycles by a fresh one built from `law`
+    /// (any kind; checked here, naming the field `law.<field>`): the next
+    /// [`step`](Self::step) runs it. The model, path, task, posture term,
+    /// bound and tracking monitor stay; the new law starts without a warm
+    /// start, as after [`reset`](Self::reset). On a refusal the running law
+    /// is untouched. No allocation when `law` is valid (every law is
+    /// fixed-size).
+    pub fn set_law(&mut self, law: &ArmLawChoice) -> Result<(), SettingsError> {
+        let (limits, posture) = (self.limits, self.posture);
+        match &mut self.task {
+            TaskLaw::Joint { law: running, .. } => {
+                *running = law_of!(law, limits, posture, N, pd_optimal_joint);
+            }
+            TaskLaw::Planar { law: running, .. } => {
+                *running = law_of!(law, limits, posture, 2, pd_optimal_planar);
+            }
+            TaskLaw::Position { law: running, .. } => {
+                *running = law_of!(law, limits, posture, 3, pd_optimal_position);
+            }
+            TaskLaw::Pose { law: running, .. } => {
+                *running = law_of!(law, limits, posture, 6, pd_optimal_pose);
+            }
+        }
+        self.law_kind = law.kind;
+        Ok(())
+    }
+
+    /// The kind of the law running.
+    pub fn law_kind(&self) -> ArmLawKind {
+        self.law_kind
     }
 
     /// The torque bound this controller enforces.

@@ -354,3 +354,63 @@ proptest! {
         }
     }
 }
+
+/// A law switched between two cycles runs exactly as a controller built
+/// with that law from that cycle on (same torque, bit for bit: no bump
+/// beyond what the new law commands), for a switch to RMAC and one back to
+/// PD-optimal with changed weights; a refused law changes nothing.
+#[test]
+fn a_law_set_between_two_cycles_runs_as_a_fresh_controller_of_that_law() {
+    let truth = seven_joint_arm();
+    let options = ArmPlantOptions {
+        step_s: 1e-4,
+        substeps: 10,
+        effects: ArmPlantEffects::default(),
+    };
+    let mut plant = ArmPlant::new(truth, options, ready());
+    let task = ArmTaskKind::TipPosition;
+    let mut running = controller(ArmLawKind::PdOptimal, task, truth);
+    let mut bad = choice(ArmLawKind::Rmac);
+    bad.kv_per_s[1] = f64::NAN;
+    let untouched = running.clone();
+    let e = running.set_law(&bad).unwrap_err();
+    assert!(e.to_string().starts_with("law."), "{e}");
+    assert_eq!(running.law_kind(), ArmLawKind::PdOptimal);
+    let weighted = ArmLawChoice {
+        q_weights: [2.0; MAX_TASK_DIMENSION],
+        ..choice(ArmLawKind::PdOptimal)
+    };
+    let switches = [(200, choice(ArmLawKind::Rmac)), (400, weighted)];
+    let mut fresh: Option<ArmController<7>> = None;
+    let mut reference = untouched;
+    for k in 0..600u32 {
+        let t_s = f64::from(k) * 1e-3;
+        if let Some((_, law)) = switches.iter().find(|(at, _)| *at == k) {
+            running.set_law(law).unwrap();
+            assert_eq!(running.law_kind(), law.kind);
+            let mut c = ArmController::new(
+                truth,
+                ArmPath::Circle(circle(&truth)),
+                task,
+                law,
+                Some(posture()),
+                ArmTorqueLimits::new(LIMITS).unwrap(),
+                TrackingSettings::default(),
+            )
+            .unwrap();
+            // The fresh one has its own tracking monitor; only the law
+            // is compared.
+            c.reset();
+            fresh = Some(c);
+        }
+        let measured = plant.measure();
+        let step = running.step(t_s, &measured);
+        let expected = match fresh.as_mut() {
+            Some(c) => c.step(t_s, &measured),
+            None => reference.step(t_s, &measured),
+        };
+        assert_eq!(step.tau, expected.tau, "step {k}");
+        assert_eq!(step.qp_status.is_none(), (200..400).contains(&k));
+        plant.step(&step.tau);
+    }
+}
