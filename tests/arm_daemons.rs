@@ -138,7 +138,7 @@ fn operate(env: &TestEnv, args: &[&str]) -> (bool, serde_json::Value, String) {
 }
 
 #[test]
-fn an_arm_controller_serves_status_and_lifecycle_and_refuses_parameter_changes() {
+fn an_arm_controller_serves_status_and_lifecycle() {
     let _turn = take_turn();
     let env = TestEnv::new("panda-operate");
     let cfg = panda_config(&env, "lockstep");
@@ -172,16 +172,5 @@ fn an_arm_controller_serves_status_and_lifecycle_and_refuses_parameter_changes()
         let (ok, json, err) = operate(&env, &[command, "panda"]);
         assert!(ok, "{command}: {json} {err}");
         assert_eq!(json["lifecycle"], after, "{command}: {json}");
-    }
-    for args in [
-        &["param", "set", "panda", "law.kv", "10"][..],
-        &["param", "get", "panda", "law.kv"],
-        &["switch", "panda", "--law", "rmac"],
-    ] {
-        let (ok, json, err) = operate(&env, args);
-        assert!(!ok, "{args:?}: {json}");
-        assert_eq!(json["outcome"], "refused", "{args:?}: {json}");
-        assert_eq!(err.lines().count(), 1, "{err}");
-        assert!(err.contains("arm scenario"), "{args:?}: {err}");
     }
 }

@@ -2,7 +2,9 @@
 //! `Controller::step` (law, QP, model, path, bound check and the online
 //! identification of the model's masses) for every law, every serial-chain
 //! algorithm of the core for N = 2 and N = 7, and every N-joint arm law
-//! (`pointwise_core::arm`) at N = 2 and N = 7.
+//! (`pointwise_core::arm`) at N = 2 and N = 7, and a change through the
+//! control service's mailbox (a law rebuilt between two cycles) for the
+//! SCARA and for the Panda.
 
 use nalgebra::{Isometry3, Matrix3, SVector, Translation3, UnitQuaternion, Vector3};
 use pointwise::config::{Config, IdentificationMethod, Scenario};
@@ -158,6 +160,7 @@ fn the_chain_algorithms_allocate_nothing_for_two_and_seven_joints() {
 fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
     use pointwise::control::lifecycle::{Lifecycle, Transition};
     use pointwise::daemon::control::{mailbox, LoopAck, LoopCommand};
+    use pointwise::daemon::core::LiveChange;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     let scenario = Scenario::new(Config::default()).unwrap();
@@ -175,9 +178,11 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
             kp: [300.0, 300.0],
             ..Default::default()
         };
-        let apply = |law| LoopCommand::Apply {
-            law,
-            safety: Default::default(),
+        let apply = |law| {
+            LoopCommand::Apply(LiveChange::Scara {
+                law,
+                safety: Default::default(),
+            })
         };
         let first = link.send(apply(settings), &sender_stop);
         settings.kind = LawKind::PdOptimal;
@@ -196,10 +201,11 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
         // Between two cycles, as the controller's loop does.
         if let Some(command) = loop_side.next() {
             let outcome = match command {
-                LoopCommand::Apply { law, .. } => {
+                LoopCommand::Apply(LiveChange::Scara { law, .. }) => {
                     controller.set_law(law.build(scenario.limits, scenario.control_period_s));
                     Ok(lifecycle)
                 }
+                LoopCommand::Apply(LiveChange::Arm { .. }) => unreachable!("a SCARA run"),
                 LoopCommand::Transition(t) => lifecycle.after(t).inspect(|l| lifecycle = *l),
             };
             loop_side.ack(LoopAck {
@@ -226,6 +232,96 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
     assert!(first.is_ok() && second.is_ok());
     assert_eq!(third.unwrap().outcome, Ok(Lifecycle::Stopped));
     assert_eq!(controller.law().kind(), LawKind::PdOptimal);
+    assert_eq!(used, 0, "{used} allocations in the loop thread");
+}
+
+/// The Panda's controller as the daemon runs it (`ArmCore`), taking a gain
+/// change, a law switch and a safety change from the control thread's
+/// side (checked there by the arm scenario's validation) through the
+/// mailbox between two cycles: the loop's thread allocates nothing.
+#[test]
+fn an_arm_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
+    use pointwise::config::ArmScenario;
+    use pointwise::daemon::control::{mailbox, LoopAck, LoopCommand};
+    use pointwise::daemon::core::{ArmCore, ControlCore};
+    use pointwise::daemon::parameters::ArmParameters;
+    use pointwise_core::control::ArmLawKind;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/panda.toml");
+    let scenario = ArmScenario::load(&path).unwrap();
+    let mut core = ArmCore {
+        controller: scenario.make_controller::<7>().unwrap(),
+    };
+    let limits = scenario.limits::<7>().unwrap();
+    let mut safe = scenario
+        .safety
+        .response(scenario.controller_chain::<7>().unwrap(), limits);
+    let mut plant = scenario.make_plant::<7>().unwrap();
+    let parameters = ArmParameters::new(scenario.clone());
+    let (link, loop_side) = mailbox();
+    let stop = Arc::new(AtomicBool::new(false));
+    let sender_stop = stop.clone();
+    let sender = std::thread::spawn(move || {
+        let mut p = parameters;
+        let mut acks = Vec::new();
+        for (key, value) in [
+            ("law.kv_per_s", "50"),
+            ("law.kind", "rmac"),
+            ("safety.damping_nm_s_rad", "2.0"),
+        ] {
+            p = p.set(key, value).unwrap();
+            acks.push(
+                link.send(LoopCommand::Apply(p.change()), &sender_stop)
+                    .is_ok(),
+            );
+        }
+        acks
+    });
+    let mut telemetry = pointwise::ipc::Telemetry::default();
+    let before = allocations();
+    let mut applied = 0;
+    let started = std::time::Instant::now();
+    let mut k = 0u64;
+    let mut damping = [0.0; 7];
+    while (k <= scenario.steps || applied < 3) && started.elapsed().as_secs() < 30 {
+        if let Some(command) = loop_side.next() {
+            let LoopCommand::Apply(change) = command else {
+                unreachable!("only changes are sent")
+            };
+            let safety = core.apply(&change).expect("an arm change");
+            safe = safe.reconfigured(
+                safety.safe_action,
+                safety.damping_nm_s_rad,
+                safety.hold_gains,
+                limits,
+            );
+            damping = safety.damping_nm_s_rad;
+            loop_side.ack(LoopAck {
+                outcome: Ok(pointwise::control::lifecycle::Lifecycle::Active),
+                effective_after_state: k,
+            });
+            applied += 1;
+        }
+        let state = plant.measure();
+        let q: [f64; 7] = std::array::from_fn(|i| state.q[i]);
+        let qd: [f64; 7] = std::array::from_fn(|i| state.qd[i]);
+        let step = core.cycle(scenario.time_of_step(k), &q, &qd, &mut telemetry);
+        plant.step(&step.tau);
+        if applied < 3 {
+            std::thread::yield_now();
+        }
+        k += 1;
+    }
+    let used = allocations() - before;
+    stop.store(true, Ordering::Relaxed);
+    drop(loop_side);
+    let acks = sender.join().unwrap();
+    assert_eq!(applied, 3, "the three changes arrived during the run");
+    assert_eq!(acks, [true; 3]);
+    assert_eq!(core.controller.law_kind(), ArmLawKind::Rmac);
+    assert_eq!(telemetry.kv_per_s[..3], [50.0; 3], "RMAC runs the new gain");
+    assert_eq!(damping, [2.0; 7]);
     assert_eq!(used, 0, "{used} allocations in the loop thread");
 }
 

@@ -1,7 +1,8 @@
 //! Operating a robot with the real daemons: `pointwise status` over two
 //! robots, lifecycle and stop checked on every command, live parameters and
 //! a law switch in a realtime run (and in a launched run's summary), refused
-//! requests that change nothing.
+//! requests that change nothing; the same parameters and switch on a
+//! launched URDF arm (the Panda, the UR5).
 //! Run with `--nocapture` to see the measured timings.
 
 mod common;
@@ -52,13 +53,18 @@ fn refused(env: &TestEnv, args: &[&str], reason: &str) -> Value {
     json
 }
 
-/// Waits until the controller of `env` has answered `cycles` states.
+/// Waits until the SCARA controller of `env` has answered `cycles` states.
 fn wait_for_cycles(env: &TestEnv, cycles: u64) {
+    wait_for_robot_cycles(env, "scara", cycles);
+}
+
+/// Waits until the controller of `robot` in `env` has answered `cycles` states.
+fn wait_for_robot_cycles(env: &TestEnv, robot: &str, cycles: u64) {
     let start = Instant::now();
     loop {
         // Until the controller's service exists the answer is an error line.
         let out = Command::new(pointwise_bin())
-            .args(["param", "get", "scara", "law.kind", "--json"])
+            .args(["param", "get", robot, "law.kind", "--json"])
             .args(["--prefix", &env.prefix])
             .output()
             .unwrap();
@@ -832,4 +838,185 @@ fn status_watch_prints_once_a_second_until_interrupted() {
         assert_eq!(mine["controller"]["last_state_sequence"], Value::Null);
     }
     drop(controller);
+}
+
+/// Live parameters and a law switch on a launched URDF arm (`robot`, from
+/// `cfg`, of `joints` joints tracking a task of `m` coordinates), realtime:
+/// `param dump` lists the live keys with per-axis values as arrays, `param
+/// set` takes effect and `param get` shows it, bad values and keys are
+/// refused in one line without changing the run, `--law mpc` is refused,
+/// and `switch --law rmac` starts RMAC, with the new gain, between two
+/// cycles: the summary names both laws, the trace's gains change from that
+/// step on, and every traced torque is finite and inside the arm's bound.
+fn arm_parameters_and_a_switch(
+    env: &TestEnv,
+    cfg: &std::path::Path,
+    robot: &str,
+    joints: usize,
+    m: usize,
+) {
+    let out = env.path("run");
+    let mut cmd = Command::new(pointwise_bin());
+    cmd.arg("launch")
+        .arg("--config")
+        .arg(cfg)
+        .arg("--out")
+        .arg(&out);
+    let launch = Daemon::spawn("launch", &mut cmd);
+    wait_for_robot_cycles(env, robot, 300);
+
+    let dump = done(env, &["param", "dump", robot]);
+    let text = dump["text"].as_str().unwrap();
+    let table: toml::Table = text.parse().unwrap_or_else(|e| panic!("{e}: {text}"));
+    let law = table["law"].as_table().unwrap();
+    assert_eq!(law["kind"].as_str(), Some("pd-optimal"), "{text}");
+    for key in ["kv_per_s", "kp_per_s2", "q_weights"] {
+        assert_eq!(law[key].as_array().map(Vec::len), Some(m), "{key}: {text}");
+    }
+    let safety = table["safety"].as_table().unwrap();
+    let live: Vec<&str> = safety.keys().map(String::as_str).collect();
+    assert_eq!(
+        live,
+        [
+            "damping_nm_s_rad",
+            "hold_damping_ratio",
+            "hold_frequency_rad_s",
+            "joint_position_limits_rad",
+            "joint_velocity_limit_rad_s",
+            "safe_action"
+        ],
+        "{text}"
+    );
+    assert_eq!(
+        safety["joint_position_limits_rad"].as_array().map(Vec::len),
+        Some(joints)
+    );
+
+    let set = done(env, &["param", "set", robot, "law.kv_per_s", "50"]);
+    let fifty = format!("[{}]", vec!["50.0"; m].join(", "));
+    assert_eq!(set["text"], format!("law.kv_per_s = {fifty}"), "{set}");
+    let get = done(env, &["param", "get", robot, "law.kv_per_s"]);
+    assert_eq!(get["text"], fifty.as_str());
+    done(
+        env,
+        &["param", "set", robot, "safety.damping_nm_s_rad", "1.5"],
+    );
+    let damping = done(env, &["param", "get", robot, "safety.damping_nm_s_rad"]);
+    assert_eq!(
+        damping["text"],
+        format!("[{}]", vec!["1.5"; joints].join(", "))
+    );
+
+    let before = done(env, &["param", "dump", robot]);
+    refused(
+        env,
+        &["param", "set", robot, "law.kv_per_s", "-1"],
+        "invalid value: law.kv_per_s[0]",
+    );
+    refused(
+        env,
+        &[
+            "param",
+            "set",
+            robot,
+            "law.q_weights",
+            "[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]",
+        ],
+        "law.q_weights: has 9 values",
+    );
+    refused(
+        env,
+        &["param", "set", robot, "law.kv", "1"],
+        "unknown key \"law.kv\"",
+    );
+    refused(
+        env,
+        &["param", "set", robot, "timing.control_period_s", "0.002"],
+        "fixed while the controller runs",
+    );
+    refused(
+        env,
+        &["switch", robot, "--law", "mpc"],
+        "mpc does not run on an arm scenario",
+    );
+    let after = done(env, &["param", "dump", robot]);
+    assert_eq!(before["text"], after["text"], "a refusal changed the run");
+    assert_eq!(after["law"], "pd-optimal");
+
+    let switch = done(env, &["switch", robot, "--law", "rmac"]);
+    assert_eq!(switch["law"], "rmac", "{switch}");
+    let from = switch["effective_after_state"].as_u64().unwrap() + 1;
+    let run = launch.wait(Duration::from_secs(60));
+    assert_success("launch", &run);
+
+    let s = read_json(&out.join("summary.json"));
+    let laws: Vec<(&str, u64)> = s["laws"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| (l["law"].as_str().unwrap(), l["from_step"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(laws, [("pd-optimal", 0), ("rmac", from)], "{}", s["laws"]);
+    assert_eq!(s["torques_outside_bound"], 0);
+    let bound: Vec<f64> = s["torque_bound_nm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b.as_f64().unwrap())
+        .collect();
+    assert_eq!(bound.len(), joints);
+
+    // The trace: RMAC reports its fixed gain, so every row the law
+    // answered from the switch on has kv = 50 (a safe-action row 0), and
+    // PD-optimal's gains before it are its own.
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let mut lines = trace.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (time, kv1) = (col("time_s"), col("kv1_per_s"));
+    let tau: Vec<usize> = (1..=joints).map(|j| col(&format!("tau{j}_nm"))).collect();
+    let (mut rmac_rows, mut rows) = (0, 0);
+    for line in lines {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        for (j, &c) in tau.iter().enumerate() {
+            assert!(
+                v[c].is_finite() && v[c].abs() <= bound[j],
+                "tau{} = {} at t = {} s outside ±{}",
+                j + 1,
+                v[c],
+                v[time],
+                bound[j]
+            );
+        }
+        let step = (v[time] / 0.001).round() as u64;
+        if step >= from {
+            assert!(
+                v[kv1] == 50.0 || v[kv1] == 0.0,
+                "kv1 {} at step {step}",
+                v[kv1]
+            );
+            rmac_rows += usize::from(v[kv1] == 50.0);
+        }
+        rows += 1;
+    }
+    assert!(
+        rows >= 300 && rmac_rows > 0,
+        "{rows} rows, {rmac_rows} after the switch"
+    );
+}
+
+#[test]
+fn a_running_panda_takes_live_parameters_and_a_law_switch() {
+    let _turn = take_turn();
+    let env = TestEnv::new("op-panda");
+    let cfg = panda_config(&env, "realtime");
+    arm_parameters_and_a_switch(&env, &cfg, "panda", 7, 3);
+}
+
+#[test]
+fn a_running_ur5_takes_live_parameters_and_a_law_switch() {
+    let _turn = take_turn();
+    let env = TestEnv::new("op-ur5");
+    let cfg = ur5_config(&env, "realtime");
+    arm_parameters_and_a_switch(&env, &cfg, "ur5", 6, 3);
 }

@@ -19,13 +19,14 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use super::parameters;
-use crate::config::{ClockMode, Config, SafetyConfig};
+use super::core::LiveChange;
+use super::parameters::{self, ArmParameters};
+use crate::config::{ClockMode, Config};
 use crate::control::lifecycle::{Lifecycle, Transition, TransitionRefused};
 use crate::ipc::messages::{read_text, write_text};
 use crate::ipc::services::{ControlServer, ReceivedRequest};
 use crate::ipc::{lifecycle, monotonic_ns, outcome, request, ControlResponse, ServiceNames};
-use crate::law::{LawKind, LawSettings};
+use crate::law::LawKind;
 
 /// One change made through the control service, as the controller's
 /// report lists it (`control_log`).
@@ -55,12 +56,7 @@ pub enum LoopCommand {
     Transition(Transition),
     /// Run with these law and safety settings from the next cycle on (both
     /// already checked; the law is rebuilt from them).
-    Apply {
-        /// The law settings (any kind: a switch changes `kind`).
-        law: LawSettings,
-        /// The safety settings; only the live keys can differ.
-        safety: SafetyConfig,
-    },
+    Apply(LiveChange),
 }
 
 /// The loop's answer to a [`LoopCommand`].
@@ -279,12 +275,73 @@ pub struct ControlThread {
     handle: Option<JoinHandle<Option<Vec<ControlChange>>>>,
 }
 
+/// The live configuration the control thread reads and changes.
+pub enum Live {
+    /// A SCARA scenario's whole configuration.
+    Scara(Config),
+    /// An arm scenario's live parameters.
+    Arm(Box<ArmParameters>),
+}
+
+impl Live {
+    fn get(&self, key: &str) -> Result<String, String> {
+        match self {
+            Self::Scara(c) => parameters::get(c, key),
+            Self::Arm(a) => a.get(key),
+        }
+        .map_err(|e| e.to_string())
+    }
+
+    fn dump(&self) -> Result<String, String> {
+        match self {
+            Self::Scara(c) => toml::to_string(c).map_err(|e| e.to_string()),
+            Self::Arm(a) => Ok(a.dump()),
+        }
+    }
+
+    /// The configuration with `key` set to `text`, checked, and what the
+    /// loop applies for it.
+    fn set(&self, key: &str, text: &str) -> Result<(Self, LiveChange), String> {
+        match self {
+            Self::Scara(c) => {
+                let candidate = parameters::set(c, key, text).map_err(|e| e.to_string())?;
+                let change = LiveChange::Scara {
+                    law: candidate.law,
+                    safety: candidate.safety,
+                };
+                Ok((Self::Scara(candidate), change))
+            }
+            Self::Arm(a) => {
+                let candidate = a.set(key, text).map_err(|e| e.to_string())?;
+                let change = candidate.change();
+                Ok((Self::Arm(Box::new(candidate)), change))
+            }
+        }
+    }
+
+    /// The name of the law `name` names, as `law.kind` takes it.
+    fn law_named(&self, name: &str) -> Result<&'static str, String> {
+        match self {
+            Self::Scara(_) => LawKind::from_name(name)
+                .map(LawKind::name)
+                .ok_or_else(|| format!("unknown law {name:?}")),
+            Self::Arm(_) => ArmParameters::law_named(name).map(|k| k.name()),
+        }
+    }
+
+    fn law_name(&self) -> &'static str {
+        match self {
+            Self::Scara(c) => c.law.kind.name(),
+            Self::Arm(a) => a.law_name(),
+        }
+    }
+}
+
 /// What the control thread serves.
 struct Served {
     robot: String,
-    /// The live configuration of a SCARA scenario; `None` for an arm
-    /// scenario, which takes no parameter changes.
-    live: Option<Config>,
+    /// The live configuration.
+    live: Live,
     /// Name of the law running.
     law_name: &'static str,
     clock: ClockMode,
@@ -304,7 +361,7 @@ impl ControlThread {
         names: &ServiceNames,
         node_name: &str,
         clock: ClockMode,
-        live: Option<Config>,
+        live: Live,
         law_name: &'static str,
         status: Arc<LoopStatus>,
         link: LoopLink,
@@ -361,9 +418,6 @@ fn serve(server: &mut ControlServer, mut s: Served) -> Vec<ControlChange> {
     s.log
 }
 
-/// Why an arm scenario's controller refuses parameter requests.
-const ARM_NO_PARAMETERS: &str = "an arm scenario's controller takes no parameter get/set or law switch: it runs the law and safety of its scenario file (restart it with another file)";
-
 impl Served {
     fn response(&self) -> ControlResponse {
         let mut r = ControlResponse {
@@ -412,23 +466,12 @@ impl Served {
             request::ACTIVATE => self.transition(Transition::Activate),
             request::DEACTIVATE => self.transition(Transition::Deactivate),
             request::STOP => self.transition(Transition::Stop),
-            request::PARAM_GET => match &self.live {
-                Some(live) => parameters::get(live, key)
-                    .map(|v| self.done(&v))
-                    .map_err(|e| e.to_string()),
-                None => Err(ARM_NO_PARAMETERS.into()),
-            },
-            request::PARAM_DUMP => match &self.live {
-                Some(live) => toml::to_string(live)
-                    .map(|t| self.done(&t))
-                    .map_err(|e| e.to_string()),
-                None => Err(ARM_NO_PARAMETERS.into()),
-            },
+            request::PARAM_GET => self.live.get(key).map(|v| self.done(&v)),
+            request::PARAM_DUMP => self.live.dump().map(|t| self.done(&t)),
             request::PARAM_SET => self.set(key, value),
-            request::SWITCH if self.live.is_none() => Err(ARM_NO_PARAMETERS.into()),
-            request::SWITCH => match LawKind::from_name(value) {
-                Some(kind) => self.set("law.kind", kind.name()),
-                None => Err(format!("unknown law {value:?}")),
+            request::SWITCH => match self.live.law_named(value) {
+                Ok(name) => self.set("law.kind", name),
+                Err(reason) => Err(reason),
             },
             other => Err(format!("unknown request kind {other}")),
         };
@@ -475,22 +518,15 @@ impl Served {
     }
 
     fn set(&mut self, key: &str, value: &str) -> Result<ControlResponse, String> {
-        let live = self.live.as_ref().ok_or(ARM_NO_PARAMETERS)?;
-        let candidate = parameters::set(live, key, value).map_err(|e| e.to_string())?;
-        let old = parameters::get(live, key).unwrap_or_else(|_| "(unset)".into());
-        let new = parameters::get(&candidate, key).unwrap_or_default();
+        let (candidate, change) = self.live.set(key, value)?;
+        let old = self.live.get(key).unwrap_or_else(|_| "(unset)".into());
+        let new = candidate.get(key).unwrap_or_default();
         let ack = self
             .link
-            .send(
-                LoopCommand::Apply {
-                    law: candidate.law,
-                    safety: candidate.safety,
-                },
-                &self.stop,
-            )
+            .send(LoopCommand::Apply(change), &self.stop)
             .map_err(|_| "the controller is stopping".to_string())?;
-        self.law_name = candidate.law.kind.name();
-        self.live = Some(candidate);
+        self.law_name = candidate.law_name();
+        self.live = candidate;
         self.changes += 1;
         self.log.push(ControlChange {
             request: if key == "law.kind" {

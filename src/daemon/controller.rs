@@ -36,13 +36,14 @@
 //! layers", docs/src/concepts/architecture.md.)
 
 use super::control::{
-    mailbox, ControlMailbox, ControlThread, CycleFigures, LoopAck, LoopCommand, LoopStatus,
+    mailbox, ControlMailbox, ControlThread, CycleFigures, Live, LoopAck, LoopCommand, LoopStatus,
 };
 use super::core::{ArmCore, ControlCore, LoopSafety, ScaraCore};
+use super::parameters::ArmParameters;
 use super::report::{ControllerReport, StopReason};
 use super::{stop_requested, DaemonError};
 use crate::config::{
-    dispatch, AnyScenario, ArmScenario, ClockMode, Config, IpcConfig, RealtimeConfig, SafetyConfig,
+    dispatch, AnyScenario, ArmScenario, ClockMode, IpcConfig, RealtimeConfig, SafetyConfig,
     Scenario, WaitMode, WithJointCount,
 };
 use crate::control::hold::SafeResponse;
@@ -286,8 +287,8 @@ struct LoopSetup<const N: usize> {
     model: SerialChain<N>,
     /// When tracking counts as lost (for the warning).
     tracking: TrackingSettings,
-    /// The SCARA's live configuration for the control service (None: arm).
-    live: Option<Config>,
+    /// The live configuration for the control service.
+    live: Live,
 }
 
 struct Loop<const N: usize, C: ControlCore<N>> {
@@ -417,8 +418,8 @@ impl<const N: usize, C: ControlCore<N>> Loop<N, C> {
                     self.lifecycle = after;
                     self.status.set_lifecycle(after);
                 }),
-                LoopCommand::Apply { law, safety } => {
-                    if let Some(safety) = self.controller.apply(law, &safety) {
+                LoopCommand::Apply(change) => {
+                    if let Some(safety) = self.controller.apply(&change) {
                         self.safety = safety;
                         self.supervisor.set_joint_limits(safety.limits);
                         self.safe = self.safe.reconfigured(
@@ -781,7 +782,7 @@ pub fn run(
         arm_limits,
         model: scenario.controller_chain(),
         tracking: cfg.tracking,
-        live: Some(cfg.clone()),
+        live: Live::Scara(cfg.clone()),
     };
     let core = ScaraCore {
         // A held controller has no last step: its plans run past the path's end.
@@ -843,17 +844,11 @@ impl WithJointCount for ArmRun<'_> {
             control_period_s: scenario.control_period_s,
             steps: scenario.steps,
             common_safety: safety.common,
-            safety: LoopSafety {
-                safe_action: safety.common.safe_action,
-                damping_nm_s_rad: safety.damping::<N>(),
-                hold_gains: safety.common.hold_gains(),
-                state_timeout_periods: safety.common.state_timeout_periods,
-                limits: safety.state_limits::<N>(),
-            },
+            safety: LoopSafety::arm(safety),
             arm_limits: scenario.limits::<N>().map_err(bad)?,
             model: scenario.controller_chain::<N>().map_err(bad)?,
             tracking: cfg.tracking,
-            live: None,
+            live: Live::Arm(Box::new(ArmParameters::new(scenario.clone()))),
         };
         let core = ArmCore {
             controller: scenario.make_controller::<N>().map_err(bad)?,
@@ -885,7 +880,7 @@ fn run_loop<const N: usize, C: ControlCore<N>>(
         &names,
         node_name,
         setup.ipc.clock,
-        setup.live.clone(),
+        setup.live,
         setup.law_name,
         status.clone(),
         link,

@@ -3,14 +3,16 @@
 //! trait, [`ControlCore`], so that the loop (pacing, state checks, safe
 //! action, publishing) is written once, generic over the joint count.
 
-use crate::config::SafetyConfig;
+use crate::config::{arm::ArmSafety, SafetyConfig};
 use crate::control::hold::HoldGains;
 use crate::control::safety::{SafeAction, StateLimits};
 use crate::control::Controller;
-use crate::ipc::{messages::padded, Telemetry};
+use crate::ipc::{messages::padded, Telemetry, MAX_JOINTS};
 use crate::law::{Fallback, LawSettings, TorqueLimits};
 use pointwise_core::arm::{ArmState, ArmTorqueLimits, BoundedArmTorque};
-use pointwise_core::control::{ArmController, Joints, SupportedJoints, MAX_TASK_DIMENSION};
+use pointwise_core::control::{
+    ArmController, ArmLawChoice, Joints, SupportedJoints, MAX_TASK_DIMENSION,
+};
 use pointwise_driver::wire::{fallback_code, fill_telemetry, joint_state, qp_status_code};
 
 /// The safety settings the loop uses, resolved for its `N` joints.
@@ -42,6 +44,69 @@ impl LoopSafety<2> {
             },
         }
     }
+}
+
+impl<const N: usize> LoopSafety<N> {
+    /// An arm scenario's safety settings for its first `N` joints; joints
+    /// beyond the arm's (when `N` is [`MAX_JOINTS`], the control service's
+    /// padded copy) get 0 and empty limits, which no loop reads.
+    pub fn arm(safety: &ArmSafety) -> Self {
+        let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(0.0);
+        Self {
+            safe_action: safety.common.safe_action,
+            damping_nm_s_rad: std::array::from_fn(|i| at(&safety.damping_nm_s_rad, i)),
+            hold_gains: safety.common.hold_gains(),
+            state_timeout_periods: safety.common.state_timeout_periods,
+            limits: StateLimits {
+                position_rad: std::array::from_fn(|i| {
+                    safety
+                        .joint_position_limits_rad
+                        .get(i)
+                        .copied()
+                        .unwrap_or([0.0; 2])
+                }),
+                velocity_rad_s: std::array::from_fn(|i| at(&safety.joint_velocity_limit_rad_s, i)),
+            },
+        }
+    }
+
+    /// The same settings for the first `K` joints (`K <= N`).
+    pub fn first<const K: usize>(&self) -> LoopSafety<K> {
+        const { assert!(K <= N, "more joints than the settings hold") };
+        LoopSafety {
+            safe_action: self.safe_action,
+            damping_nm_s_rad: std::array::from_fn(|i| self.damping_nm_s_rad[i]),
+            hold_gains: self.hold_gains,
+            state_timeout_periods: self.state_timeout_periods,
+            limits: StateLimits {
+                position_rad: std::array::from_fn(|i| self.limits.position_rad[i]),
+                velocity_rad_s: std::array::from_fn(|i| self.limits.velocity_rad_s[i]),
+            },
+        }
+    }
+}
+
+/// Checked law and safety settings the control service hands the loop,
+/// held inline (no heap: the loop copies them and rebuilds the law).
+#[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
+pub enum LiveChange {
+    /// The SCARA's law (any kind: a switch changes `kind`) and safety;
+    /// only the live keys differ from the running ones.
+    Scara {
+        /// The law settings.
+        law: LawSettings,
+        /// The safety settings.
+        safety: SafetyConfig,
+    },
+    /// An arm's law (any kind) and safety settings, per joint for up to
+    /// [`MAX_JOINTS`] joints of which the arm's first N are used.
+    Arm {
+        /// The law, resolved for the task's dimension.
+        law: ArmLawChoice,
+        /// The loop's safety settings.
+        safety: LoopSafety<MAX_JOINTS>,
+    },
 }
 
 /// What one law cycle tells the loop beyond the telemetry it filled.
@@ -82,10 +147,11 @@ pub trait ControlCore<const N: usize> {
     /// When the tracking monitor declared the path lost (s), if it did.
     fn tracking_lost_at_s(&self) -> Option<f64>;
 
-    /// Rebuilds the law from `law` and returns the loop's new safety
-    /// settings from `safety`; `None` when this core takes no live changes
-    /// (the control service refuses them before they get here).
-    fn apply(&mut self, law: LawSettings, safety: &SafetyConfig) -> Option<LoopSafety<N>>;
+    /// Rebuilds the law from `change` (between two cycles, without heap
+    /// allocation) and returns the loop's new safety settings; `None`, and
+    /// nothing changed, for a change of the other kind of scenario (the
+    /// control service only sends its own).
+    fn apply(&mut self, change: &LiveChange) -> Option<LoopSafety<N>>;
 }
 
 /// The SCARA: the paper's controller, exactly as before.
@@ -142,7 +208,10 @@ impl ControlCore<2> for ScaraCore {
         self.controller.tracking_lost_at_s()
     }
 
-    fn apply(&mut self, law: LawSettings, safety: &SafetyConfig) -> Option<LoopSafety<2>> {
+    fn apply(&mut self, change: &LiveChange) -> Option<LoopSafety<2>> {
+        let LiveChange::Scara { law, safety } = change else {
+            return None;
+        };
         self.controller
             .set_law(law.build(self.torque_limits, self.control_period_s));
         Some(LoopSafety::scara(safety))
@@ -234,8 +303,15 @@ where
         self.controller.tracking_lost_at_s()
     }
 
-    fn apply(&mut self, _law: LawSettings, _safety: &SafetyConfig) -> Option<LoopSafety<N>> {
-        None
+    fn apply(&mut self, change: &LiveChange) -> Option<LoopSafety<N>> {
+        let LiveChange::Arm { law, safety } = change else {
+            return None;
+        };
+        // Checked on the control thread by the same checks (the arm
+        // scenario's validation builds this law): a refusal here keeps the
+        // running law and safety.
+        self.controller.set_law(law).ok()?;
+        Some(safety.first::<N>())
     }
 }
 

@@ -1,12 +1,18 @@
 //! Live parameters: a scenario key (`law.kv`, `law.pd_optimal.horizon_s`,
 //! `safety.damping_nm_s_rad`, …) read or changed on a running controller,
 //! the new value checked exactly as the same value in a `--config` file
-//! would be (parsed as TOML into the scenario, then [`Scenario::new`]).
+//! would be (parsed as TOML into the scenario, then [`Scenario::new`] for
+//! the SCARA, [`ArmScenario::new`] for an arm: [`ArmParameters`]).
 //!
 //! Everything here allocates; it runs on the control thread, never in the
-//! cycle. The loop only receives the checked law and safety settings.
+//! cycle. The loop only receives the checked law and safety settings
+//! ([`LiveChange`]).
 
-use crate::config::{Config, Scenario};
+use super::core::{LiveChange, LoopSafety};
+use crate::config::arm::{ArmConfig, ArmSafetyConfig, PerAxis};
+use crate::config::{ArmScenario, Config, Scenario};
+use pointwise_core::control::{ArmLawKind, MAX_TASK_DIMENSION};
+use serde::{de::DeserializeOwned, Serialize};
 
 /// The `[safety]` keys that may change while the controller runs; the
 /// others (timeouts, recovery) shape the supervisor and the plant's
@@ -60,13 +66,18 @@ pub fn is_live(key: &str) -> bool {
     key.starts_with("law.") || LIVE_SAFETY_KEYS.contains(&key)
 }
 
-fn as_table(config: &Config) -> toml::Table {
+fn as_table<T: Serialize>(config: &T) -> toml::Table {
     toml::Table::try_from(config).expect("a scenario serialises to a TOML table")
 }
 
 /// The value of `key` in `config` as TOML text (`[12.0, 12.0]`, `"rmac"`,
 /// or a whole table for a table's key).
 pub fn get(config: &Config, key: &str) -> Result<String, ParameterError> {
+    get_in(config, key)
+}
+
+/// [`get`] in any scenario format.
+fn get_in<T: Serialize>(config: &T, key: &str) -> Result<String, ParameterError> {
     let table = as_table(config);
     let mut at = &toml::Value::Table(table);
     for part in key.split('.') {
@@ -108,6 +119,19 @@ fn parse_value(key: &str, text: &str) -> Result<toml::Value, ParameterError> {
 /// file: the key must exist (or be an optional key of an existing table),
 /// be live, and the resulting scenario must validate.
 pub fn set(config: &Config, key: &str, text: &str) -> Result<Config, ParameterError> {
+    let candidate = set_in(config, key, text)?;
+    Scenario::new(candidate.clone()).map_err(|e| ParameterError::Invalid(e.to_string()))?;
+    Ok(candidate)
+}
+
+/// `config` with `key` set to `text`, in any scenario format: the key must
+/// exist (or be an optional key of an existing table), the value be of its
+/// type and the key live. Not yet checked as a scenario.
+fn set_in<T: Serialize + DeserializeOwned>(
+    config: &T,
+    key: &str,
+    text: &str,
+) -> Result<T, ParameterError> {
     let mut root = toml::Value::Table(as_table(config));
     let parts: Vec<&str> = key.split('.').collect();
     let unknown = || ParameterError::UnknownKey(key.to_owned());
@@ -132,7 +156,7 @@ pub fn set(config: &Config, key: &str, text: &str) -> Result<Config, ParameterEr
     let existed = table.contains_key(*leaf);
     let value = parse_value(key, text)?;
     table.insert((*leaf).to_owned(), value);
-    let candidate: Config = root.try_into().map_err(|e: toml::de::Error| {
+    let candidate: T = root.try_into().map_err(|e: toml::de::Error| {
         let m = e.message().replace('\n', " ");
         if existed {
             ParameterError::BadValue {
@@ -146,8 +170,108 @@ pub fn set(config: &Config, key: &str, text: &str) -> Result<Config, ParameterEr
     if !is_live(key) {
         return Err(ParameterError::NotLive(key.to_owned()));
     }
-    Scenario::new(candidate.clone()).map_err(|e| ParameterError::Invalid(e.to_string()))?;
     Ok(candidate)
+}
+
+/// The live parameters of an arm scenario's controller: the scenario it
+/// runs and its configuration with every live value resolved (per-axis
+/// values as arrays of the task's m or the arm's N, the safety limits and
+/// safe action as the scenario resolved them), so that `get` shows what
+/// runs. The live keys are the SCARA's: `law.*` and [`LIVE_SAFETY_KEYS`].
+#[derive(Debug, Clone)]
+pub struct ArmParameters {
+    scenario: ArmScenario,
+    live: ArmConfig,
+}
+
+/// The `[safety]` keys of [`LIVE_SAFETY_KEYS`] (without `safety.`).
+fn live_safety_table(safety: &ArmSafetyConfig) -> toml::Table {
+    let mut table = as_table(safety);
+    table.retain(|k, _| LIVE_SAFETY_KEYS.contains(&format!("safety.{k}").as_str()));
+    table
+}
+
+impl ArmParameters {
+    /// The parameters of `scenario` as it starts.
+    pub fn new(scenario: ArmScenario) -> Self {
+        let mut live = scenario.config.clone();
+        let m = scenario.task_dimension();
+        let law = &scenario.law;
+        let each = |v: &[f64; MAX_TASK_DIMENSION]| PerAxis::Each(v[..m].to_vec());
+        live.law.kv_per_s = each(&law.kv_per_s);
+        live.law.kp_per_s2 = each(&law.kp_per_s2);
+        live.law.q_weights = each(&law.q_weights);
+        let safety = &scenario.safety;
+        live.safety.safe_action = Some(safety.common.safe_action);
+        live.safety.damping_nm_s_rad = PerAxis::Each(safety.damping_nm_s_rad.clone());
+        live.safety.joint_position_limits_rad = Some(safety.joint_position_limits_rad.clone());
+        live.safety.joint_velocity_limit_rad_s =
+            Some(PerAxis::Each(safety.joint_velocity_limit_rad_s.clone()));
+        Self { scenario, live }
+    }
+
+    /// The value of `key` as TOML text (as [`get`]).
+    pub fn get(&self, key: &str) -> Result<String, ParameterError> {
+        get_in(&self.live, key)
+    }
+
+    /// Every live key with its value, as TOML: the `[law]` table and the
+    /// live keys of `[safety]` (a file's tables, which `--config` reads).
+    pub fn dump(&self) -> String {
+        let mut table = toml::Table::new();
+        table.insert("law".into(), toml::Value::Table(as_table(&self.live.law)));
+        table.insert(
+            "safety".into(),
+            toml::Value::Table(live_safety_table(&self.live.safety)),
+        );
+        toml::to_string(&table).unwrap_or_default()
+    }
+
+    /// The parameters with `key` set to the TOML value `text`, checked as
+    /// the scenario file would be: the key live and of its type, then the
+    /// whole scenario validated again by [`ArmScenario::new`] (the URDF
+    /// read again from where the running scenario found it).
+    pub fn set(&self, key: &str, text: &str) -> Result<Self, ParameterError> {
+        let mut candidate = set_in(&self.live, key, text)?;
+        let as_written =
+            std::mem::replace(&mut candidate.robot.urdf, self.scenario.urdf_path.clone());
+        // The URDF's path is the resolved one: relative to nothing.
+        let mut scenario = ArmScenario::new(candidate, std::path::Path::new(""))
+            .map_err(|e| ParameterError::Invalid(e.to_string()))?;
+        scenario.config.robot.urdf = as_written;
+        Ok(Self::new(scenario))
+    }
+
+    /// The law's kind named `name` for a switch, or why not (one line).
+    pub fn law_named(name: &str) -> Result<ArmLawKind, String> {
+        let names: Vec<&str> = ArmLawKind::ALL.iter().map(|k| k.name()).collect();
+        ArmLawKind::ALL
+            .into_iter()
+            .find(|k| k.name() == name)
+            .ok_or_else(|| {
+                if name == "mpc" {
+                    format!(
+                        "mpc does not run on an arm scenario yet; an arm switches to {}",
+                        names.join(", ")
+                    )
+                } else {
+                    format!("unknown law {name:?} (an arm runs {})", names.join(", "))
+                }
+            })
+    }
+
+    /// The name of the law the parameters run.
+    pub fn law_name(&self) -> &'static str {
+        self.scenario.law.kind.name()
+    }
+
+    /// What the loop applies to run these parameters.
+    pub fn change(&self) -> LiveChange {
+        LiveChange::Arm {
+            law: self.scenario.law,
+            safety: LoopSafety::arm(&self.scenario.safety),
+        }
+    }
 }
 
 #[cfg(test)]

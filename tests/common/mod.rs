@@ -273,7 +273,7 @@ pub fn set_line(text: &str, key_line: &str, value: &str) -> String {
     let line = text
         .lines()
         .find(|l| l.starts_with(key_line))
-        .unwrap_or_else(|| panic!("config/panda.toml has no {key_line:?} line"));
+        .unwrap_or_else(|| panic!("the scenario file has no {key_line:?} line"));
     text.replace(line, &format!("{key_line}{value}"))
 }
 
@@ -281,15 +281,26 @@ pub fn set_line(text: &str, key_line: &str, value: &str) -> String {
 /// without real-time privileges, so parallel tests do not starve each
 /// other), its URDF found by absolute path.
 pub fn panda_config(env: &TestEnv, clock: &str) -> PathBuf {
+    arm_config(env, "panda", "robots/panda/panda.urdf", clock)
+}
+
+/// `config/ur5.toml` as [`panda_config`] makes the Panda's.
+pub fn ur5_config(env: &TestEnv, clock: &str) -> PathBuf {
+    arm_config(env, "ur5", "robots/ur5/ur5_robot.urdf", clock)
+}
+
+/// `config/NAME.toml`, whose URDF line is `urdf = "URDF"`, as
+/// [`panda_config`] makes the Panda's.
+fn arm_config(env: &TestEnv, name: &str, urdf: &str, clock: &str) -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("config/panda.toml")).unwrap();
-    let urdf = root.join("config/robots/panda/panda.urdf");
+    let text = std::fs::read_to_string(root.join(format!("config/{name}.toml"))).unwrap();
+    let absolute = root.join("config").join(urdf);
     let text = text.replace(
-        "urdf = \"robots/panda/panda.urdf\"",
-        &format!("urdf = {:?}", urdf.display().to_string()),
+        &format!("urdf = {urdf:?}"),
+        &format!("urdf = {:?}", absolute.display().to_string()),
     );
     assert!(
-        text.contains(&urdf.display().to_string()),
+        text.contains(&absolute.display().to_string()),
         "the URDF line moved"
     );
     let mut text = set_line(&text, "prefix = ", &format!("{:?}", env.prefix));
@@ -298,7 +309,7 @@ pub fn panda_config(env: &TestEnv, clock: &str) -> PathBuf {
         text = set_line(&text, "fifo_priority = ", "0");
         text = set_line(&text, "lock_memory = ", "false");
     }
-    let path = env.path(&format!("panda-{clock}.toml"));
+    let path = env.path(&format!("{name}-{clock}.toml"));
     std::fs::write(&path, text).unwrap();
     path
 }
