@@ -5,11 +5,14 @@
 //! The split keeps the cycle clean. Everything that allocates or takes
 //! unknown time — receiving requests, parsing TOML values, validating the
 //! changed scenario with [`Scenario::new`](crate::config::Scenario::new),
-//! formatting answers, logging — happens on the control thread. The loop,
+//! formatting answers, logging — happens on the control thread (an arm's
+//! change is validated by [`ArmScenario::new`](crate::config::ArmScenario::new),
+//! [`ArmParameters`]). The loop,
 //! between two cycles, only takes a [`LoopCommand`] out of the mailbox
 //! without blocking (`try_recv` on a preallocated bounded channel), applies
 //! it (a lifecycle transition, or copies of checked law and safety
-//! settings and a law built inline, without heap allocation) and answers
+//! settings, [`LiveChange`], and a law built inline, without heap
+//! allocation) and answers
 //! with a [`LoopAck`] (`try_send`). It publishes its figures once per cycle
 //! into [`LoopStatus`], a set of atomics the control thread reads.
 
