@@ -371,4 +371,70 @@ mod tests {
             "{e}"
         );
     }
+
+    fn ur5() -> ArmParameters {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/ur5.toml");
+        ArmParameters::new(ArmScenario::load(&path).unwrap())
+    }
+
+    #[test]
+    fn an_arm_s_live_keys_are_resolved_set_and_sent_padded() {
+        let p = ur5();
+        assert_eq!(p.get("law.kv_per_s").unwrap(), "[40.0, 40.0, 40.0]");
+        assert_eq!(
+            p.get("safety.damping_nm_s_rad").unwrap(),
+            "[0.5, 0.5, 0.5, 0.5, 0.5, 0.5]"
+        );
+        assert_eq!(p.get("safety.safe_action").unwrap(), "\"hold\"");
+        let dump: toml::Table = p.dump().parse().unwrap();
+        assert_eq!(dump.len(), 2, "[law] and [safety]");
+        assert_eq!(
+            dump["safety"].as_table().unwrap().len(),
+            LIVE_SAFETY_KEYS.len()
+        );
+        let n = p.set("law.horizon_s", "0.01").unwrap();
+        let n = n.set("law.kind", "pointwise-optimal").unwrap();
+        let n = n
+            .set("safety.damping_nm_s_rad", "[1, 2, 3, 4, 5, 6]")
+            .unwrap();
+        assert_eq!(n.get("law.horizon_s").unwrap(), "0.01");
+        assert_eq!(n.law_name(), "pointwise-optimal");
+        let LiveChange::Arm { law, safety } = n.change() else {
+            panic!("an arm's change")
+        };
+        assert_eq!(law.pd_horizon_s, 0.01);
+        assert_eq!(law.kind, ArmLawKind::PointwiseOptimal);
+        assert_eq!(
+            safety.damping_nm_s_rad,
+            [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 0.0, 0.0]
+        );
+        assert_eq!(safety.first::<6>().damping_nm_s_rad[5], 6.0);
+        // The running parameters stay as they were.
+        assert_eq!(p.get("law.horizon_s").unwrap(), "0.005");
+    }
+
+    #[test]
+    fn an_arm_s_refusals_name_the_key_like_its_file_check() {
+        let p = ur5();
+        let e = |key: &str, value: &str| p.set(key, value).unwrap_err().to_string();
+        assert_eq!(
+            e("law.horizon_s", "0"),
+            "invalid value: law.horizon_s: 0.0 must be a finite number > 0"
+        );
+        assert!(e("law.target", "feasible-horizon").contains("law.target"));
+        assert!(e("law.q_weights", "[1.0, 1.0]").starts_with("invalid value: law.q_weights"));
+        assert!(
+            e("safety.joint_velocity_limit_rad_s", "-1").contains("joint_velocity_limit_rad_s[0]")
+        );
+        assert_eq!(e("law.kv", "1"), "unknown key \"law.kv\"");
+        assert!(e("robot.name", "arm2").starts_with("robot.name is fixed"));
+        assert!(e("safety.state_timeout_periods", "5").contains("fixed"));
+        assert!(ArmParameters::law_named("mpc")
+            .unwrap_err()
+            .contains("mpc does not run"));
+        assert!(ArmParameters::law_named("bogus")
+            .unwrap_err()
+            .starts_with("unknown law"));
+        assert_eq!(ArmParameters::law_named("rmac"), Ok(ArmLawKind::Rmac));
+    }
 }
