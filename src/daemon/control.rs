@@ -278,12 +278,14 @@ pub struct ControlThread {
     handle: Option<JoinHandle<Option<Vec<ControlChange>>>>,
 }
 
-/// The live configuration the control thread reads and changes.
+/// The live configuration the control thread reads and changes (one
+/// value, held by the control thread: its size does not matter).
+#[allow(clippy::large_enum_variant)]
 pub enum Live {
     /// A SCARA scenario's whole configuration.
     Scara(Config),
     /// An arm scenario's live parameters.
-    Arm(Box<ArmParameters>),
+    Arm(ArmParameters),
 }
 
 impl Live {
@@ -317,7 +319,7 @@ impl Live {
             Self::Arm(a) => {
                 let candidate = a.set(key, text).map_err(|e| e.to_string())?;
                 let change = candidate.change();
-                Ok((Self::Arm(Box::new(candidate)), change))
+                Ok((Self::Arm(candidate), change))
             }
         }
     }

@@ -848,7 +848,7 @@ impl WithJointCount for ArmRun<'_> {
             arm_limits: scenario.limits::<N>().map_err(bad)?,
             model: scenario.controller_chain::<N>().map_err(bad)?,
             tracking: cfg.tracking,
-            live: Live::Arm(Box::new(ArmParameters::new(scenario.clone()))),
+            live: Live::Arm(ArmParameters::new(scenario.clone())),
         };
         let core = ArmCore {
             controller: scenario.make_controller::<N>().map_err(bad)?,
