@@ -10,7 +10,7 @@
 
 use super::{clock_parser, CliResult, ScenarioArgs};
 use clap::Args;
-use pointwise::config::arm::ArmPlantEffectsPerJoint;
+use pointwise::config::arm::{ArmModelError, ArmPlantEffectsPerJoint};
 use pointwise::config::{
     ArmScenario, ClockMode, Config, IpcConfig, PlantEffects, RealtimeConfig, SafetyConfig, Scenario,
 };
@@ -529,7 +529,7 @@ struct ArmResolved<'a> {
     urdf: UrdfOut,
     plant: &'a ArmPlantEffectsPerJoint,
     realtime: &'a RealtimeConfig,
-    controller: ArmControllerOut,
+    controller: ArmControllerOut<'a>,
 }
 
 #[derive(Debug, Serialize)]
@@ -553,14 +553,9 @@ struct UrdfOut {
 }
 
 #[derive(Debug, Serialize)]
-struct ArmControllerOut {
+struct ArmControllerOut<'a> {
     law: &'static str,
-    model: MassScaleOut,
-}
-
-#[derive(Debug, Serialize)]
-struct MassScaleOut {
-    mass_scale: f64,
+    model: &'a ArmModelError,
 }
 
 impl<'a> ArmResolved<'a> {
@@ -611,9 +606,7 @@ impl<'a> ArmResolved<'a> {
             realtime: &c.realtime,
             controller: ArmControllerOut {
                 law: c.law.kind.name(),
-                model: MassScaleOut {
-                    mass_scale: c.controller_model.mass_scale,
-                },
+                model: &s.model_error,
             },
         }
     }
@@ -632,7 +625,8 @@ fn arm_text(r: &ArmResolved) -> String {
          task: {} (dimension {}), path {}\n\
          limits: |tau| <= {} N·m\n{}\n\
          initial state: q = {} rad, qd = {} rad/s\n\
-         controller: {}, model masses x {}\n",
+         controller: {}, model masses x {}, link masses x {}, link inertias x {}, payload {} kg\n\
+         plant payload: {} kg\n",
         r.robot,
         r.wire.joints,
         r.urdf.path,
@@ -648,5 +642,9 @@ fn arm_text(r: &ArmResolved) -> String {
         list(&r.initial_state.qd_rad_s),
         r.controller.law,
         r.controller.model.mass_scale,
+        list(&r.controller.model.link_mass_scale),
+        list(&r.controller.model.link_inertia_scale),
+        r.controller.model.payload.mass_kg,
+        r.plant.payload.mass_kg,
     )
 }

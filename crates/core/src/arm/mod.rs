@@ -48,6 +48,7 @@
 //! a step; the QP scratch space lives in the law.
 
 mod gain_qp;
+pub mod ik;
 mod limits;
 mod pd_optimal;
 mod pointwise_optimal;

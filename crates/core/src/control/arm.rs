@@ -10,6 +10,9 @@
 //! count in [`SUPPORTED_JOINT_COUNTS`], so an [`ArmController<N>`] exists
 //! for exactly those `N`.
 
+mod start;
+pub use start::{start_state, StartError};
+
 use super::tracking::{TrackingMonitor, TrackingSettings};
 use crate::arm::{
     ArmLaw, ArmLawOutput, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal,

@@ -519,6 +519,48 @@ impl<const N: usize> SerialChain<N> {
         scaled
     }
 
+    /// This chain with link `i`'s mass multiplied by `mass_factor[i]` and
+    /// its rotational inertia about its centre of mass by
+    /// `inertia_factor[i]` (a model error per link; the centres of mass and
+    /// the kinematics stay), checked again by [`check_chain`]. Any factors
+    /// > 0 keep every link a body; factors of 1 give this chain exactly.
+    pub fn with_links_scaled(
+        &self,
+        mass_factor: &[f64; N],
+        inertia_factor: &[f64; N],
+    ) -> Result<Self, ChainError> {
+        let mut scaled = *self;
+        for ((link, m), i) in scaled.links.iter_mut().zip(mass_factor).zip(inertia_factor) {
+            link.mass_kg *= m;
+            link.inertia_kg_m2 *= *i;
+        }
+        Self::new(scaled.joints, scaled.links, scaled.tip, scaled.gravity_m_s2)
+    }
+
+    /// This chain carrying `payload`, a rigid body given in the tip frame
+    /// (its centre of mass in tip-frame coordinates, its inertia about that
+    /// centre in tip-frame axes), merged into the last link at the tip
+    /// frame's pose ([`LinkInertia::merged`]), checked again by
+    /// [`check_chain`]. A chain of no joints carries nothing.
+    pub fn with_tip_payload(&self, payload: &LinkInertia) -> Result<Self, ChainError> {
+        if !payload.is_finite() {
+            return Err(ChainError::NotFinite { link: N });
+        }
+        if !payload.is_body() {
+            return Err(ChainError::ImpossibleInertia { link: N });
+        }
+        let mut carried = *self;
+        if let Some(last) = carried.links.last_mut() {
+            *last = last.merged(payload, &self.tip);
+        }
+        Self::new(
+            carried.joints,
+            carried.links,
+            carried.tip,
+            carried.gravity_m_s2,
+        )
+    }
+
     /// Pose of link `i` in its parent's frame at joint position `qi`.
     fn joint_pose(&self, i: usize, qi: f64) -> Isometry3<f64> {
         self.joints[i].pose(qi)

@@ -16,14 +16,14 @@ use super::{
 use crate::urdf::{read_arm, Arm, STANDARD_GRAVITY_M_S2};
 use nalgebra::{UnitQuaternion, Vector3};
 use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
-use pointwise_core::control::arm::{tip_orientation, MAX_JOINT_SEGMENTS};
+use pointwise_core::control::arm::{start_state, tip_orientation, MAX_JOINT_SEGMENTS};
 use pointwise_core::control::hold::SafeResponse;
 use pointwise_core::control::{
     ArmController, ArmLawChoice, ArmLawKind, ArmPath, ArmTaskKind, Joints, SupportedJoints,
     MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
 };
 use pointwise_core::law::{PdTarget, SingularityDamping};
-use pointwise_core::model::chain::{JointVector, SerialChain};
+use pointwise_core::model::chain::{ChainError, JointVector, SerialChain};
 use pointwise_core::path::{Circle3, JointTrajectory, Line3};
 use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 use pointwise_core::qp::HildrethSettings;
@@ -33,7 +33,10 @@ use pointwise_core::settings::{
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-use super::scenario::{MASS_SCALE_RANGE, MAX_STEPS, MAX_TORQUE_NM};
+use super::arm_model::{check_scale, resolve_payload};
+pub use super::arm_model::{ArmModelConfig, ArmModelError, PayloadConfig, TipPayload};
+use super::scenario::{MAX_STEPS, MAX_TORQUE_NM};
+use super::StartMotion;
 
 /// One value for every joint or axis, or one per joint or axis.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -509,11 +512,23 @@ pub struct ArmPostureConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ArmStartConfig {
-    /// Joint positions at t = 0 (rad, m).
+    /// Joint positions at t = 0 (rad, m). With `tip_offset_m`, the posture
+    /// the path is placed from and the inverse kinematics' initial guess.
     pub q_rad: Vec<f64>,
     /// Joint rates at t = 0 (rad/s, m/s); default 0.
     #[serde(default = "zero")]
     pub qd_rad_s: PerAxis,
+    /// Tip tasks: the start tip's offset from the path's start point (base
+    /// frame, m; x and y for `planar-tip`, x, y and z otherwise). The path
+    /// stays where `q_rad` places it; the start posture is found by inverse
+    /// kinematics from `q_rad`. Default none: the posture `q_rad`.
+    #[serde(default)]
+    pub tip_offset_m: Option<Vec<f64>>,
+    /// `at-rest` (rates zero) or `with-path` (the rates that give the task
+    /// the path's start rate, J# ẋ_d(0)); default none: the rates `qd_rad_s`
+    /// (which must then be zero).
+    #[serde(default)]
+    pub motion: Option<StartMotion>,
 }
 
 fn zero() -> PerAxis {
@@ -537,6 +552,11 @@ pub struct ArmPlantConfig {
     pub velocity_noise_rad_s: PerAxis,
     /// Seed of the sensor noise.
     pub noise_seed: u64,
+    /// A body the true arm carries at its tip frame, which the controller's
+    /// model does not know (unless `[controller_model] payload` gives it):
+    /// mass, centre of mass and inertia in the tip frame
+    /// ([`PayloadConfig`]); default none.
+    pub payload: Option<PayloadConfig>,
 }
 
 impl Default for ArmPlantConfig {
@@ -548,22 +568,8 @@ impl Default for ArmPlantConfig {
             position_noise_rad: zero(),
             velocity_noise_rad_s: zero(),
             noise_seed: 0,
+            payload: None,
         }
-    }
-}
-
-/// The `[controller_model]` table of an arm scenario.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ArmModelConfig {
-    /// Factor on every link mass and inertia of the URDF arm in the
-    /// controller's model (dimensionless; 1 = exact).
-    pub mass_scale: f64,
-}
-
-impl Default for ArmModelConfig {
-    fn default() -> Self {
-        Self { mass_scale: 1.0 }
     }
 }
 
@@ -649,6 +655,8 @@ pub struct ArmScenario {
     pub safety: ArmSafety,
     /// The plant's effects, one value per joint.
     pub plant_effects: ArmPlantEffectsPerJoint,
+    /// The controller's model error per link and its payload.
+    pub model_error: ArmModelError,
     joint_count: usize,
 }
 
@@ -668,6 +676,12 @@ pub struct ArmPlantEffectsPerJoint {
     pub velocity_noise_rad_s: Vec<f64>,
     /// Seed of the noise.
     pub noise_seed: u64,
+    /// The body the true arm carries at its tip (zero mass: none).
+    pub payload: TipPayload,
+    /// Whether a payload was given (a zero one is not merged: the chain
+    /// stays bit for bit the URDF's).
+    #[serde(skip)]
+    pub has_payload: bool,
 }
 
 impl ArmScenario {
@@ -758,6 +772,35 @@ impl ArmScenario {
         }
         let start_qd = start.qd_rad_s.resolve("start.qd_rad_s", n)?;
         finite_each("start.qd_rad_s", &start_qd)?;
+        if start.motion.is_some() && start_qd.iter().any(|v| *v != 0.0) {
+            return Err(invalid(
+                "start.motion",
+                "sets the start rates itself: leave start.qd_rad_s out (or 0)",
+            ));
+        }
+        if let Some(offset) = &start.tip_offset_m {
+            let dims = match config.task.kind {
+                ArmTaskName::Joint => {
+                    return Err(invalid(
+                        "start.tip_offset_m",
+                        "the joint task has no tip target to offset; give start.q_rad",
+                    ))
+                }
+                ArmTaskName::PlanarTip => 2,
+                ArmTaskName::TipPosition | ArmTaskName::Pose => 3,
+            };
+            if offset.len() != dims {
+                return Err(invalid(
+                    "start.tip_offset_m",
+                    format!(
+                        "has {} values; the {} task takes {dims} (m, base frame)",
+                        offset.len(),
+                        if dims == 2 { "planar-tip" } else { "tip-position or pose" }
+                    ),
+                ));
+            }
+            finite_each("start.tip_offset_m", offset)?;
+        }
         let m = match config.task.kind {
             ArmTaskName::Joint => n,
             ArmTaskName::PlanarTip => 2,
@@ -766,17 +809,9 @@ impl ArmScenario {
         };
         let law = config.law.choice(m).map_err(|e| e.within("law"))?;
         let substeps = config.timing.validate().map_err(|e| e.within("timing"))?;
-        let scale = config.controller_model.mass_scale;
-        if !(scale.is_finite() && scale >= MASS_SCALE_RANGE.0 && scale <= MASS_SCALE_RANGE.1) {
-            return Err(invalid(
-                "controller_model.mass_scale",
-                format!(
-                    "{scale:?} must be a finite number in [{:?}, {:?}]",
-                    MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1
-                ),
-            ));
-        }
+        let model_error = config.controller_model.resolve(n)?;
         let p = &config.plant;
+        let plant_payload = resolve_payload(p.payload.as_ref(), "plant.payload")?;
         let plant_effects = ArmPlantEffectsPerJoint {
             viscous_friction_nm_s_rad: p
                 .viscous_friction_nm_s_rad
@@ -794,6 +829,8 @@ impl ArmScenario {
                 .velocity_noise_rad_s
                 .resolve("plant.velocity_noise_rad_s", n)?,
             noise_seed: p.noise_seed,
+            payload: plant_payload.unwrap_or_default(),
+            has_payload: plant_payload.is_some(),
         };
         config
             .tracking
@@ -823,8 +860,14 @@ impl ArmScenario {
             steps: 0,
             safety,
             plant_effects,
+            model_error,
             joint_count: n,
         };
+        // The start state: inverse kinematics for a tip offset, the path's
+        // rates for `with-path` (it needs the chain and the path).
+        let (start_q, start_qd) = dispatch(&scenario, StartState)??;
+        scenario.start_q = start_q;
+        scenario.start_qd = start_qd;
         // Everything that needs the chain (the path's placement, the
         // controller's checks, the plant's effects) by building them once.
         let duration_s = dispatch(&scenario, Check)??;
@@ -884,12 +927,41 @@ impl ArmScenario {
             .map_err(|e| invalid("robot.urdf", e.to_string()))
     }
 
-    /// The controller's model: the true arm with its masses scaled by
-    /// `controller_model.mass_scale`.
+    /// The controller's model: the true arm (the URDF's; not the plant's
+    /// payload) with `[controller_model]`'s error applied
+    /// ([`ArmModelError::apply`]).
     pub fn controller_chain<const N: usize>(&self) -> Result<SerialChain<N>, SettingsError> {
-        Ok(self
-            .true_chain::<N>()?
-            .with_masses_scaled(self.config.controller_model.mass_scale))
+        self.model_error
+            .apply(&self.true_chain::<N>()?)
+            .map_err(|e| self.model_chain_error("controller_model", e))
+    }
+
+    /// The arm the plant simulates: the URDF's, carrying `[plant] payload`.
+    pub fn plant_chain<const N: usize>(&self) -> Result<SerialChain<N>, SettingsError> {
+        let chain = self.true_chain::<N>()?;
+        if !self.plant_effects.has_payload {
+            return Ok(chain);
+        }
+        chain
+            .with_tip_payload(&self.plant_effects.payload.inertia())
+            .map_err(|e| self.model_chain_error("plant.payload", e))
+    }
+
+    /// A chain error of a model built under `field`, its link named.
+    fn model_chain_error(&self, field: &str, e: ChainError) -> SettingsError {
+        let link = self
+            .arm
+            .joints
+            .get(e.link())
+            .map_or(self.arm.tip_link.as_str(), |j| j.link.as_str());
+        invalid(field, format!("link {link:?}: {}", e.problem()))
+    }
+
+    /// The posture the path is placed from: `[start] q_rad` (the start
+    /// posture itself unless `tip_offset_m` moves the tip away from it).
+    fn placement_posture<const N: usize>(&self) -> Result<JointVector<N>, SettingsError> {
+        self.check_joints::<N>()?;
+        Ok(JointVector::<N>::from_fn(|i, _| self.config.start.q_rad[i]))
     }
 
     /// The torque bound of `N` joints.
@@ -908,14 +980,15 @@ impl ArmScenario {
         })
     }
 
-    /// The desired motion, placed against the start posture of the true arm.
+    /// The desired motion, placed against the posture `[start] q_rad` of
+    /// the true arm (a `tip_offset_m` moves the arm's start, not the path).
     pub fn path<const N: usize>(&self) -> Result<ArmPath<N>, SettingsError> {
         let chain = self.true_chain::<N>()?;
-        let start = self.initial_state::<N>()?;
-        let tip = chain.tip_position(&start.q);
+        let placement = self.placement_posture::<N>()?;
+        let tip = chain.tip_position(&placement);
         let bad = |e: pointwise_core::path::SpacePathError| invalid("path", e.to_string());
         let joint_path = |waypoints: &[Vec<f64>], durations: &[f64], field: &str| {
-            let mut points = vec![start.q];
+            let mut points = vec![placement];
             for (k, w) in waypoints.iter().enumerate() {
                 if w.len() != N {
                     return Err(invalid(
@@ -1024,9 +1097,10 @@ impl ArmScenario {
                         "task.orientation_rotation_vector_rad",
                         &v,
                     )?),
-                    None => {
-                        tip_orientation(&self.true_chain::<N>()?, &self.initial_state::<N>()?.q)
-                    }
+                    None => tip_orientation(
+                        &self.true_chain::<N>()?,
+                        &self.placement_posture::<N>()?,
+                    ),
                 },
             },
         })
@@ -1091,7 +1165,7 @@ impl ArmScenario {
         };
         options.validate().map_err(|e| e.within("plant"))?;
         Ok(
-            ArmPlant::new(self.true_chain::<N>()?, options, self.initial_state::<N>()?)
+            ArmPlant::new(self.plant_chain::<N>()?, options, self.initial_state::<N>()?)
                 .with_end_stops(self.end_stops_rad::<N>()),
         )
     }
@@ -1121,16 +1195,8 @@ impl ArmScenario {
         let mut copy = self.clone();
         copy.config = config;
         copy.law.kind = kind;
-        let scale = mass_scale;
-        if !(scale.is_finite() && scale >= MASS_SCALE_RANGE.0 && scale <= MASS_SCALE_RANGE.1) {
-            return Err(invalid(
-                "controller_model.mass_scale",
-                format!(
-                    "{scale:?} is outside [{:?}, {:?}]",
-                    MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1
-                ),
-            ));
-        }
+        check_scale("controller_model.mass_scale", mass_scale)?;
+        copy.model_error.mass_scale = mass_scale;
         dispatch(&copy, Check)??;
         Ok(copy)
     }
@@ -1177,6 +1243,71 @@ impl WithJointCount for Reach {
         Joints<N>: SupportedJoints<N>,
     {
         super::reach::check_reach(scenario, &scenario.path::<N>()?)
+    }
+}
+
+/// The start posture and rates (rad, m; rad/s, m/s) of `[start]`: `q_rad`
+/// itself, or the posture inverse kinematics finds for `tip_offset_m`
+/// (inside the URDF's and the safety layer's position limits); the rates
+/// `qd_rad_s`, zero, or the path's (`motion`), inside the velocity limits.
+struct StartState;
+
+impl WithJointCount for StartState {
+    type Output = Result<(Vec<f64>, Vec<f64>), SettingsError>;
+    fn run<const N: usize>(self, scenario: &ArmScenario) -> Self::Output
+    where
+        Joints<N>: SupportedJoints<N>,
+    {
+        let start = &scenario.config.start;
+        if start.tip_offset_m.is_none() && start.motion.is_none() {
+            return Ok((start.q_rad.clone(), scenario.start_qd.clone()));
+        }
+        let offset = start.tip_offset_m.as_ref().map(|o| match o.as_slice() {
+            &[x, y] => Vector3::new(x, y, 0.0),
+            o => Vector3::new(o[0], o[1], o[2]),
+        });
+        let end_stops = scenario.end_stops_rad::<N>();
+        let limits: [[f64; 2]; N] = std::array::from_fn(|i| {
+            let [lo, hi] = scenario.safety.joint_position_limits_rad[i];
+            [lo.max(end_stops[i][0]), hi.min(end_stops[i][1])]
+        });
+        let field = if offset.is_some() {
+            "start.tip_offset_m"
+        } else {
+            "start.motion"
+        };
+        let state = start_state(
+            &scenario.true_chain::<N>()?,
+            &scenario.path::<N>()?,
+            scenario.task::<N>()?,
+            &scenario.placement_posture::<N>()?,
+            offset,
+            start.motion == Some(StartMotion::WithPath),
+            &limits,
+            &scenario.law.damping,
+        )
+        .map_err(|e| invalid(field, e.to_string()))?;
+        for (i, (qd, limit)) in state
+            .qd
+            .iter()
+            .zip(&scenario.safety.joint_velocity_limit_rad_s)
+            .enumerate()
+        {
+            if !(qd.abs() <= *limit) {
+                return Err(invalid(
+                    "start.motion",
+                    format!(
+                        "with-path needs joint {} at {qd:.4} rad/s, beyond its velocity limit {limit}",
+                        i + 1
+                    ),
+                ));
+            }
+        }
+        let qd = match start.motion {
+            None => scenario.start_qd.clone(),
+            Some(_) => state.qd.iter().copied().collect(),
+        };
+        Ok((state.q.iter().copied().collect(), qd))
     }
 }
 

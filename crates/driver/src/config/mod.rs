@@ -3,6 +3,7 @@
 //! [`Scenario`] of ready-to-run parts. Every error is one line naming the field.
 
 pub mod arm;
+mod arm_model;
 mod reach;
 mod scenario;
 

@@ -617,3 +617,118 @@ fn dynamics_derivatives_of_the_scara_match_central_differences() {
         );
     }
 }
+
+/// The base-frame Jacobian `(linear, angular)` of the point `at_m` of link
+/// `link` (its own frame), column by column from the joint axes.
+fn point_jacobian<const N: usize>(
+    chain: &SerialChain<N>,
+    q: &JointVector<N>,
+    link: usize,
+    at_m: &Vector3<f64>,
+) -> (Jacobian3<N>, Jacobian3<N>) {
+    let frames = chain.link_frames(q);
+    let point = (frames[link] * Point3::from(*at_m)).coords;
+    let mut linear = Jacobian3::<N>::zeros();
+    let mut angular = Jacobian3::<N>::zeros();
+    for j in 0..=link {
+        let axis = frames[j].rotation * chain.joints()[j].axis.into_inner();
+        match chain.joints()[j].kind {
+            JointKind::Revolute => {
+                linear.set_column(j, &axis.cross(&(point - frames[j].translation.vector)));
+                angular.set_column(j, &axis);
+            }
+            JointKind::Prismatic => linear.set_column(j, &axis),
+        }
+    }
+    (linear, angular)
+}
+
+#[test]
+fn scaling_one_links_mass_or_inertia_changes_the_mass_matrix_by_that_links_share() {
+    let mut rng = SplitMix64::new(23);
+    let chain = random_arm(&mut rng);
+    let ones = [1.0; 7];
+    assert_eq!(chain.with_links_scaled(&ones, &ones).unwrap(), chain);
+    // Link 3 (index 2): its mass times 1.5, then its inertia times 0.4.
+    let mut mass = ones;
+    mass[2] = 1.5;
+    let mut inertia = ones;
+    inertia[2] = 0.4;
+    let heavier = chain.with_links_scaled(&mass, &ones).unwrap();
+    let rounder = chain.with_links_scaled(&ones, &inertia).unwrap();
+    let link = chain.links()[2];
+    for _ in 0..20 {
+        let (q, _) = random_state::<7>(&mut rng, 0.0);
+        let (jc, jw) = point_jacobian(&chain, &q, 2, &link.com_m);
+        let m = chain.mass_matrix(&q);
+        // A link's share: m J_cᵀ J_c (its mass at its centre) plus
+        // J_ωᵀ R I Rᵀ J_ω (its inertia about the centre).
+        let expected = m + jc.transpose() * jc * (0.5 * link.mass_kg);
+        assert_close("mass x1.5", &heavier.mass_matrix(&q), &expected, 1e-12);
+        let r = chain.link_frames(&q)[2].rotation.to_rotation_matrix();
+        let turned = r.matrix() * link.inertia_kg_m2 * r.matrix().transpose();
+        let expected = m - jw.transpose() * turned * jw * 0.6;
+        assert_close("inertia x0.4", &rounder.mass_matrix(&q), &expected, 1e-12);
+        // Neither changes the kinematics, and the inertia alone not gravity.
+        assert_eq!(heavier.tip_pose(&q), chain.tip_pose(&q));
+        assert_close(
+            "gravity",
+            &rounder.gravity_torque(&q),
+            &chain.gravity_torque(&q),
+            1e-12,
+        );
+    }
+}
+
+#[test]
+fn a_tip_payload_adds_its_weight_through_the_tip_jacobian_and_its_inertia() {
+    let mut rng = SplitMix64::new(29);
+    let chain = random_arm(&mut rng);
+    let gravity = chain.gravity_m_s2();
+    // A 2 kg point mass at the tip frame's origin.
+    let point = chain
+        .with_tip_payload(&LinkInertia::point(2.0, Vector3::zeros()))
+        .unwrap();
+    // A 1.3 kg body off the tip frame's origin, with its own inertia (tip axes).
+    let body = LinkInertia {
+        mass_kg: 1.3,
+        com_m: Vector3::new(0.02, -0.01, 0.05),
+        inertia_kg_m2: random_inertia(&mut rng),
+    };
+    let carrying = chain.with_tip_payload(&body).unwrap();
+    let tip = chain.tip;
+    for _ in 0..20 {
+        let (q, _) = random_state::<7>(&mut rng, 0.0);
+        let (jt, _) = chain.tip_jacobian(&q);
+        // Holding 2 kg more at the tip takes −J_tipᵀ (2 kg g).
+        let expected = chain.gravity_torque(&q) - jt.transpose() * (gravity * 2.0);
+        assert_close("gravity", &point.gravity_torque(&q), &expected, 1e-12);
+        let expected = chain.mass_matrix(&q) + jt.transpose() * jt * 2.0;
+        assert_close("point mass", &point.mass_matrix(&q), &expected, 1e-12);
+        // The body: its mass at its centre and its inertia, turned into the base.
+        let centre = (tip * Point3::from(body.com_m)).coords;
+        let (jc, jw) = point_jacobian(&chain, &q, 6, &centre);
+        let r = (chain.link_frames(&q)[6] * tip).rotation.to_rotation_matrix();
+        let turned = r.matrix() * body.inertia_kg_m2 * r.matrix().transpose();
+        let expected = chain.mass_matrix(&q)
+            + jc.transpose() * jc * body.mass_kg
+            + jw.transpose() * turned * jw;
+        assert_close("body", &carrying.mass_matrix(&q), &expected, 1e-12);
+        let expected = chain.gravity_torque(&q) - jc.transpose() * (gravity * body.mass_kg);
+        assert_close("body gravity", &carrying.gravity_torque(&q), &expected, 1e-12);
+    }
+    // No body has moments (1, 1, 3): the triangle inequality fails.
+    let impossible = LinkInertia {
+        mass_kg: 1.0,
+        com_m: Vector3::zeros(),
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 3.0)),
+    };
+    assert_eq!(
+        chain.with_tip_payload(&impossible),
+        Err(ChainError::ImpossibleInertia { link: 7 })
+    );
+    assert_eq!(
+        chain.with_tip_payload(&LinkInertia::point(f64::NAN, Vector3::zeros())),
+        Err(ChainError::NotFinite { link: 7 })
+    );
+}
