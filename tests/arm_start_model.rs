@@ -213,7 +213,11 @@ fn a_start_tip_off_the_path_starts_there_and_converges() {
             .collect();
         for (i, q) in q0.iter().enumerate() {
             let traced = first[column(&header, &format!("q{}_rad", i + 1))];
-            assert!((traced - q).abs() < 1e-12, "{file}: q{} {traced} vs {q}", i + 1);
+            assert!(
+                (traced - q).abs() < 1e-12,
+                "{file}: q{} {traced} vs {q}",
+                i + 1
+            );
         }
     }
 }

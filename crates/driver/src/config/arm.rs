@@ -795,7 +795,11 @@ impl ArmScenario {
                     format!(
                         "has {} values; the {} task takes {dims} (m, base frame)",
                         offset.len(),
-                        if dims == 2 { "planar-tip" } else { "tip-position or pose" }
+                        if dims == 2 {
+                            "planar-tip"
+                        } else {
+                            "tip-position or pose"
+                        }
                     ),
                 ));
             }
@@ -1097,10 +1101,9 @@ impl ArmScenario {
                         "task.orientation_rotation_vector_rad",
                         &v,
                     )?),
-                    None => tip_orientation(
-                        &self.true_chain::<N>()?,
-                        &self.placement_posture::<N>()?,
-                    ),
+                    None => {
+                        tip_orientation(&self.true_chain::<N>()?, &self.placement_posture::<N>()?)
+                    }
                 },
             },
         })
@@ -1164,10 +1167,12 @@ impl ArmScenario {
             },
         };
         options.validate().map_err(|e| e.within("plant"))?;
-        Ok(
-            ArmPlant::new(self.plant_chain::<N>()?, options, self.initial_state::<N>()?)
-                .with_end_stops(self.end_stops_rad::<N>()),
+        Ok(ArmPlant::new(
+            self.plant_chain::<N>()?,
+            options,
+            self.initial_state::<N>()?,
         )
+        .with_end_stops(self.end_stops_rad::<N>()))
     }
 
     /// The arm's end stops per joint (rad, m): the URDF's position limits,

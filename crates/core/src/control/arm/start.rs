@@ -215,7 +215,10 @@ mod tests {
             let tip_velocity = linear * state.qd;
             let dims = if task == ArmTaskKind::PlanarTip { 2 } else { 3 };
             for i in 0..dims {
-                assert!((tip_velocity[i] - v[i]).abs() < 1e-9, "{task:?}: {tip_velocity} vs {v}");
+                assert!(
+                    (tip_velocity[i] - v[i]).abs() < 1e-9,
+                    "{task:?}: {tip_velocity} vs {v}"
+                );
             }
         }
     }
@@ -235,7 +238,10 @@ mod tests {
             &FREE,
             &SingularityDamping::default(),
         );
-        assert!(matches!(far, Err(StartError::Ik(IkError::NotConverged { .. }))), "{far:?}");
+        assert!(
+            matches!(far, Err(StartError::Ik(IkError::NotConverged { .. }))),
+            "{far:?}"
+        );
         // Joint 1 may not turn at all: an offset sideways needs it.
         let mut limits = FREE;
         limits[0] = [0.1, 0.1];

@@ -708,14 +708,21 @@ fn a_tip_payload_adds_its_weight_through_the_tip_jacobian_and_its_inertia() {
         // The body: its mass at its centre and its inertia, turned into the base.
         let centre = (tip * Point3::from(body.com_m)).coords;
         let (jc, jw) = point_jacobian(&chain, &q, 6, &centre);
-        let r = (chain.link_frames(&q)[6] * tip).rotation.to_rotation_matrix();
+        let r = (chain.link_frames(&q)[6] * tip)
+            .rotation
+            .to_rotation_matrix();
         let turned = r.matrix() * body.inertia_kg_m2 * r.matrix().transpose();
         let expected = chain.mass_matrix(&q)
             + jc.transpose() * jc * body.mass_kg
             + jw.transpose() * turned * jw;
         assert_close("body", &carrying.mass_matrix(&q), &expected, 1e-12);
         let expected = chain.gravity_torque(&q) - jc.transpose() * (gravity * body.mass_kg);
-        assert_close("body gravity", &carrying.gravity_torque(&q), &expected, 1e-12);
+        assert_close(
+            "body gravity",
+            &carrying.gravity_torque(&q),
+            &expected,
+            1e-12,
+        );
     }
     // No body has moments (1, 1, 3): the triangle inequality fails.
     let impossible = LinkInertia {
