@@ -261,12 +261,15 @@ fn starting_with_the_path_gives_a_smaller_start_up_error_than_at_rest() {
     }
 }
 
+/// A bad variant: text replaced, text appended, the field its error names.
+type BadCase<'a> = (&'a [(&'a str, &'a str)], &'a str, &'a str);
+
 #[test]
 fn bad_payloads_scales_and_offsets_are_refused_with_one_line_naming_the_field() {
     let env = TestEnv::new("arm-model-bad");
     let out = env.path("out");
     let arm = (ARMS[0].0, ARMS[0].1);
-    let cases: [(&[(&str, &str)], &str, &str); 7] = [
+    let cases: [BadCase; 7] = [
         (
             &[],
             "\n[plant.payload]\nmass_kg = 2.0\ninertia_kg_m2 = [0.1, 0.1, 0.3]\n",

@@ -98,7 +98,10 @@ pub fn solve<const N: usize, const M: usize, T: ArmTask<N, M>>(
     let mut lin = error_at(&q);
     let mut residual = lin.e.norm();
     let mut iterations = 0;
-    while !(residual <= TOLERANCE) {
+    loop {
+        if residual <= TOLERANCE {
+            break;
+        }
         if iterations == MAX_ITERATIONS || !residual.is_finite() {
             return Err(IkError::NotConverged { residual });
         }

@@ -1298,7 +1298,7 @@ impl WithJointCount for StartState {
             .zip(&scenario.safety.joint_velocity_limit_rad_s)
             .enumerate()
         {
-            if !(qd.abs() <= *limit) {
+            if qd.is_nan() || qd.abs() > *limit {
                 return Err(invalid(
                     "start.motion",
                     format!(

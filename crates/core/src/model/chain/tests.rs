@@ -630,11 +630,11 @@ fn point_jacobian<const N: usize>(
     let point = (frames[link] * Point3::from(*at_m)).coords;
     let mut linear = Jacobian3::<N>::zeros();
     let mut angular = Jacobian3::<N>::zeros();
-    for j in 0..=link {
-        let axis = frames[j].rotation * chain.joints()[j].axis.into_inner();
+    for (j, frame) in frames.iter().enumerate().take(link + 1) {
+        let axis = frame.rotation * chain.joints()[j].axis.into_inner();
         match chain.joints()[j].kind {
             JointKind::Revolute => {
-                linear.set_column(j, &axis.cross(&(point - frames[j].translation.vector)));
+                linear.set_column(j, &axis.cross(&(point - frame.translation.vector)));
                 angular.set_column(j, &axis);
             }
             JointKind::Prismatic => linear.set_column(j, &axis),
