@@ -2,12 +2,13 @@
 //! `pointwise` binary on the Panda and the UR5: an unknown 2 kg payload in
 //! the plant (larger tip error than the exact model, every torque inside
 //! the bound), a start tip 1 cm off the path (the first row's tip error is
-//! 1 cm, and the arm converges), `motion = "with-path"` against at rest, and
+//! 1 cm, and the arm converges), `motion = "with-path"` against at rest,
+//! the daemons in lockstep running both as the offline simulator does, and
 //! bad payloads and offsets refused with one line naming the field.
 
 mod common;
 
-use common::{assert_success, pointwise_bin, read_json, TestEnv};
+use common::{assert_success, pointwise_bin, read_json, run_pointwise, take_turn, TestEnv};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -258,6 +259,42 @@ fn starting_with_the_path_gives_a_smaller_start_up_error_than_at_rest() {
             number(&moving, "max_tip_error_mm"),
         );
         assert!(m < 0.5 * r, "{file}: {m} mm with the path, {r} mm at rest");
+    }
+}
+
+#[test]
+fn the_daemons_in_lockstep_run_a_payload_and_an_offset_start_as_sim_does() {
+    let _turn = take_turn();
+    let env = TestEnv::new("arm-model-launch");
+    for (file, urdf, _) in ARMS {
+        let prefix = format!("prefix = \"{}\"", env.prefix);
+        let config = variant(
+            &env,
+            (file, urdf),
+            "launch.toml",
+            &[
+                SHORT,
+                ("prefix = \"\"", &prefix),
+                ("clock = \"realtime\"", "clock = \"lockstep\""),
+                (
+                    "qd_rad_s = 0.0",
+                    "tip_offset_m = [0.0, 0.0, 0.01]\nmotion = \"with-path\"",
+                ),
+            ],
+            PAYLOAD,
+        );
+        let (ipc, offline) = (env.path("ipc"), env.path("offline"));
+        run_pointwise(&["launch"], &config, &ipc);
+        run_pointwise(&["sim"], &config, &offline);
+        let a = std::fs::read(ipc.join("trace.csv")).unwrap();
+        assert!(
+            a == std::fs::read(offline.join("trace.csv")).unwrap(),
+            "{file}: the lockstep trace differs from the offline one"
+        );
+        assert_eq!(
+            read_json(&ipc.join("summary.json"))["torques_outside_bound"],
+            0
+        );
     }
 }
 
