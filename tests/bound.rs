@@ -111,3 +111,84 @@ fn bad_arguments_are_one_line_errors() {
     assert!(err.contains("max_iterations_per_stage"), "{err}");
     assert!(!env.path("out").join("summary.json").exists());
 }
+
+/// The bound of a short run of a URDF arm (the first 5 % of its circle, a
+/// few iterations): written as an arm run, never worse than the law's run
+/// it starts from, inside the torque bound and within every joint's rate
+/// limit.
+#[test]
+fn an_arm_bound_improves_on_its_law_inside_both_limits() {
+    let env = TestEnv::new("bound-arm");
+    for (robot, cfg, joints, limits) in [
+        (
+            "panda",
+            panda_config(&env, "lockstep"),
+            7,
+            &[87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0][..],
+        ),
+        (
+            "ur5",
+            ur5_config(&env, "lockstep"),
+            6,
+            &[150.0, 150.0, 150.0, 28.0, 28.0, 28.0][..],
+        ),
+    ] {
+        let text = std::fs::read_to_string(&cfg).unwrap();
+        std::fs::write(&cfg, set_line(&text, "laps = ", "0.05")).unwrap();
+        let out = env.path(robot);
+        let output = Command::new(pointwise_bin())
+            .args(["bound", "--max-iterations", "4", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_success(&format!("bound {robot}"), &output);
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(stdout.contains("start (law)"), "{stdout}");
+        assert!(stdout.contains("of its limit"), "{stdout}");
+        let summary = read_json(&out.join("summary.json"));
+        let report = read_json(&out.join("bound.json"));
+        assert_eq!(summary["law"], "bound-mean");
+        assert_eq!(summary["joints"], joints);
+        assert_eq!(summary["torques_outside_bound"], 0);
+        let (start, mean) = (
+            report["start_mean_path_error_mm"].as_f64().unwrap(),
+            report["mean_path_error_mm"].as_f64().unwrap(),
+        );
+        assert!(
+            mean < start,
+            "{robot}: bound {mean} mm, its start {start} mm"
+        );
+        assert_eq!(summary["mean_tip_error_mm"].as_f64().unwrap(), mean);
+        let ratio = report["joint_rate_ratio_max"].as_f64().unwrap();
+        assert!(
+            ratio <= 1.0,
+            "{robot}: a joint at {ratio} of its rate limit"
+        );
+        let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+        let rows = pointwise::sim::arm::read_arm_trace_csv(&text).unwrap();
+        assert_eq!(rows.len() as u64, summary["samples"].as_u64().unwrap());
+        for r in &rows {
+            for (tau, max) in r.tau_nm.iter().zip(limits) {
+                assert!(
+                    tau.is_finite() && tau.abs() <= *max,
+                    "{robot}: {:?}",
+                    r.tau_nm
+                );
+            }
+        }
+        // An arm has no mpc law to start from: one line, exit 1.
+        let output = Command::new(pointwise_bin())
+            .args(["bound", "--start", "mpc", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(env.path("mpc"))
+            .output()
+            .unwrap();
+        assert_eq!(output.status.code(), Some(1), "{robot}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains("--start law"), "{stderr}");
+    }
+}

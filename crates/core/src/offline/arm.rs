@@ -31,9 +31,9 @@ use nalgebra::{DMatrix, DVector, SVector};
 
 /// Weight of the joint-rate penalty (per (rad/s)², in the cost's units: the
 /// cost of a sample is of the order of its tip error in mm).
-pub const RATE_PENALTY: f64 = 1e3;
+pub const RATE_PENALTY: f64 = 1e5;
 /// The penalty starts this fraction below each joint's rate limit.
-pub const RATE_MARGIN: f64 = 0.005;
+pub const RATE_MARGIN: f64 = 0.01;
 
 /// The optimum found for an arm, and how it was reached.
 #[derive(Debug, Clone, PartialEq)]
