@@ -192,7 +192,10 @@ class MujocoArm(Arm):
     simulated = True
 
     def __init__(self, model_path: Path | None, s: Scenario, tip: str | None = None):
-        effects = {k: v for k, v in s.plant.items() if k != "noise_seed"}
+        payload = s.plant.get("payload", {})
+        if payload.get("mass_kg", 0.0) != 0.0:
+            raise DriverError("plant.payload: the MuJoCo plant carries no payload (add it to the model)")
+        effects = {k: v for k, v in s.plant.items() if k not in ("noise_seed", "payload")}
         for key, value in effects.items():
             if any(v != 0 for v in (value if isinstance(value, list) else [value])):
                 raise DriverError(f"plant.{key}: the MuJoCo plant models no friction or sensor effects")

@@ -91,23 +91,10 @@ impl<const N: usize> ArmOfflineProblem<N> {
         desired_tip_m: Vec<[f64; 3]>,
         planar: bool,
     ) -> Result<Self, OfflineError> {
-        if desired_tip_m.len() < 2 {
-            return Err(OfflineError::EmptyRun);
-        }
-        if let Some(step) = desired_tip_m
-            .iter()
-            .position(|x| !x.iter().all(|v| v.is_finite()))
-        {
-            return Err(OfflineError::NonFiniteDesired { step });
-        }
-        if !initial
-            .q
-            .iter()
-            .chain(initial.qd.iter())
-            .all(|v| v.is_finite())
-        {
-            return Err(OfflineError::NonFiniteInitialState);
-        }
+        super::check_run(
+            desired_tip_m.iter().map(|x| x.as_slice()),
+            initial.q.iter().chain(initial.qd.iter()),
+        )?;
         Ok(Self {
             plant,
             max: DVector::from_column_slice(limits.max_nm().as_slice()),
@@ -209,16 +196,7 @@ impl<const N: usize> ArmOfflineProblem<N> {
         start: &[JointVector<N>],
         mut on_iteration: impl FnMut(usize, &super::IterationReport),
     ) -> Result<ArmOfflineSolution<N>, OfflineError> {
-        settings.validate().map_err(OfflineError::Settings)?;
-        if start.len() != self.steps() {
-            return Err(OfflineError::StartLength {
-                expected: self.steps(),
-                given: start.len(),
-            });
-        }
-        if let Some(step) = start.iter().position(|t| !t.iter().all(|v| v.is_finite())) {
-            return Err(OfflineError::NonFiniteStart { step });
-        }
+        super::check_start(settings, self.steps(), start.iter().map(|t| t.as_slice()))?;
         let mut torques: Vec<DVector<f64>> = to_dense(start)
             .into_iter()
             .map(|u| u.zip_map(&self.max, |v, m| v.clamp(-m, m)))

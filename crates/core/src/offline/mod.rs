@@ -236,18 +236,10 @@ impl OfflineProblem {
         initial: JointState2,
         desired: Vec<Task2>,
     ) -> Result<Self, OfflineError> {
-        if desired.len() < 2 {
-            return Err(OfflineError::EmptyRun);
-        }
-        if let Some(step) = desired
-            .iter()
-            .position(|x| !x.iter().all(|v| v.is_finite()))
-        {
-            return Err(OfflineError::NonFiniteDesired { step });
-        }
-        if !finite_state(&initial) {
-            return Err(OfflineError::NonFiniteInitialState);
-        }
+        check_run(
+            desired.iter().map(|x| x.as_slice()),
+            initial.q.iter().chain(initial.qd.iter()),
+        )?;
         Ok(Self {
             model,
             options,
@@ -360,16 +352,7 @@ impl OfflineProblem {
         start: &[Joint2],
         mut on_iteration: impl FnMut(usize, &IterationReport),
     ) -> Result<OfflineSolution, OfflineError> {
-        settings.validate().map_err(OfflineError::Settings)?;
-        if start.len() != self.steps() {
-            return Err(OfflineError::StartLength {
-                expected: self.steps(),
-                given: start.len(),
-            });
-        }
-        if let Some(step) = start.iter().position(|t| !t.iter().all(|v| v.is_finite())) {
-            return Err(OfflineError::NonFiniteStart { step });
-        }
+        check_start(settings, self.steps(), start.iter().map(|t| t.as_slice()))?;
         let mut torques: Vec<Joint2> = start.iter().map(|t| self.limits.clamp(t).0).collect();
         let states = self.rollout(&torques);
         if let Some(step) = states.iter().position(|s| !finite_state(s)) {
@@ -420,6 +403,44 @@ impl OfflineProblem {
             final_cost,
         })
     }
+}
+
+/// Checks a run's desired points (one per sample, at least two) and its
+/// initial state are finite.
+fn check_run<'a>(
+    desired: impl ExactSizeIterator<Item = &'a [f64]>,
+    mut initial: impl Iterator<Item = &'a f64>,
+) -> Result<(), OfflineError> {
+    if desired.len() < 2 {
+        return Err(OfflineError::EmptyRun);
+    }
+    let mut desired = desired;
+    if let Some(step) = desired.position(|x| !x.iter().all(|v| v.is_finite())) {
+        return Err(OfflineError::NonFiniteDesired { step });
+    }
+    if !initial.all(|v| v.is_finite()) {
+        return Err(OfflineError::NonFiniteInitialState);
+    }
+    Ok(())
+}
+
+/// Checks the settings and the start torques: one per control step, finite.
+fn check_start<'a>(
+    settings: &OfflineSettings,
+    steps: usize,
+    mut start: impl ExactSizeIterator<Item = &'a [f64]>,
+) -> Result<(), OfflineError> {
+    settings.validate().map_err(OfflineError::Settings)?;
+    if start.len() != steps {
+        return Err(OfflineError::StartLength {
+            expected: steps,
+            given: start.len(),
+        });
+    }
+    if let Some(step) = start.position(|t| !t.iter().all(|v| v.is_finite())) {
+        return Err(OfflineError::NonFiniteStart { step });
+    }
+    Ok(())
 }
 
 /// The continuation stages of `objective`, in order; a power stage's scale
