@@ -213,7 +213,6 @@ pub fn read_arm_trace_csv(text: &str) -> Result<Vec<ArmTraceRow>, TraceCsvError>
             r.kp_per_s2[..task_dimension]
                 .iter_mut()
                 .try_for_each(&mut next)?;
-            drop(next);
             for v in [
                 &mut r.qp_iterations,
                 &mut r.qp_status,
