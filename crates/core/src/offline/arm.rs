@@ -22,7 +22,7 @@
 //! them (zero derivative wherever defined).
 
 use super::cost::SampleCost;
-use super::dense::{self, DenseProblem, DenseSettings};
+use super::dense::{self, DenseProblem};
 use super::{schedule, Objective, OfflineError, OfflineSettings, StageReport};
 use crate::arm::{ArmState, ArmTorqueLimits, BoundedArmTorque};
 use crate::model::chain::{JointVector, SerialChain};
@@ -219,15 +219,7 @@ impl<const N: usize> ArmOfflineProblem<N> {
                     .max(1e-6);
                 cost = SampleCost::PowerError { power, scale_mm };
             }
-            let dense_settings = DenseSettings {
-                max_iterations: settings.max_iterations_per_stage,
-                relative_tolerance: settings.relative_tolerance,
-                kkt_tolerance: if index == last {
-                    settings.kkt_tolerance
-                } else {
-                    f64::INFINITY
-                },
-            };
+            let dense_settings = settings.stage(index == last);
             let start_figure_mm = cost.figure_mm(self.mean_cost(&cost, &self.rollout(&torques)));
             let (status, iterations) =
                 dense::minimise(self, &cost, dense_settings, &mut torques, &mut |report| {

@@ -9,7 +9,7 @@
 //! only: it allocates.
 
 use super::cost::SampleCost;
-use super::ddp::{IterationReport, StageStatus};
+use super::ddp::{DdpSettings, IterationReport, StageStatus};
 use nalgebra::{DMatrix, DVector};
 
 /// A run as the dense solver sees it.
@@ -60,21 +60,11 @@ pub(crate) trait DenseProblem {
     }
 }
 
-/// The solver's knobs for one cost.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct DenseSettings {
-    pub max_iterations: u32,
-    pub relative_tolerance: f64,
-    /// Converged also needs the projected gradient at most this fraction of
-    /// the largest gradient component (infinite: not checked).
-    pub kkt_tolerance: f64,
-}
-
 /// Minimises the mean of `cost` from (and into) `torques`.
 pub(crate) fn minimise(
     problem: &(impl DenseProblem + Sync),
     cost: &SampleCost,
-    settings: DenseSettings,
+    settings: DdpSettings,
     torques: &mut [DVector<f64>],
     on_iteration: &mut dyn FnMut(&IterationReport),
 ) -> (StageStatus, u32) {

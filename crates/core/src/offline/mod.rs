@@ -95,6 +95,20 @@ impl Default for OfflineSettings {
 }
 
 impl OfflineSettings {
+    /// The solver's settings for one continuation stage: the KKT test only
+    /// in the `last` one.
+    fn stage(&self, last: bool) -> ddp::DdpSettings {
+        ddp::DdpSettings {
+            max_iterations: self.max_iterations_per_stage,
+            relative_tolerance: self.relative_tolerance,
+            kkt_tolerance: if last {
+                self.kkt_tolerance
+            } else {
+                f64::INFINITY
+            },
+        }
+    }
+
     /// Checks both fields.
     pub fn validate(&self) -> Result<(), SettingsError> {
         if self.max_iterations_per_stage == 0 {
@@ -363,15 +377,7 @@ impl OfflineProblem {
         let mut final_cost = schedule[0];
         let last = schedule.len() - 1;
         for (index, mut cost) in schedule.into_iter().enumerate() {
-            let ddp_settings = ddp::DdpSettings {
-                max_iterations: settings.max_iterations_per_stage,
-                relative_tolerance: settings.relative_tolerance,
-                kkt_tolerance: if index == last {
-                    settings.kkt_tolerance
-                } else {
-                    f64::INFINITY
-                },
-            };
+            let ddp_settings = settings.stage(index == last);
             if let SampleCost::PowerError { power, .. } = cost {
                 let errors = self.path_errors_mm(&torques);
                 let scale_mm = errors.iter().copied().fold(0.0, f64::max).max(1e-6);
