@@ -229,7 +229,7 @@ fn main() {
     );
 
     let (times, visited) = closed_loop_then_time(
-        &mut ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), limits2, None),
+        &mut ArmPdOptimal::<2, 2, 4, 12>::new(ArmPdOptimalSettings::default(), limits2, None),
         &PlanarTipTask,
         &chain2,
         &limits2,
@@ -252,8 +252,8 @@ fn main() {
         Some(p50_p99(&base.0)),
     );
     let (fast, dense) = replay_pair(
-        &mut ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), limits2, None),
-        &mut ArmPdOptimal::<2, 2, 4, 8>::dense_reference(
+        &mut ArmPdOptimal::<2, 2, 4, 12>::new(ArmPdOptimalSettings::default(), limits2, None),
+        &mut ArmPdOptimal::<2, 2, 4, 12>::dense_reference(
             ArmPdOptimalSettings::default(),
             limits2,
             None,
@@ -351,7 +351,7 @@ fn main() {
         position,
         position_error,
         ArmPointwiseOptimal<7, 3, 14>,
-        ArmPdOptimal<7, 3, 6, 20>
+        ArmPdOptimal<7, 3, 6, 34>
     );
     let orientation = panda.tip_pose(&ready).rotation;
     let pose = |t: f64| PoseSample::fixed_orientation(circle3.sample(t), orientation);
@@ -361,7 +361,7 @@ fn main() {
         pose,
         position_error,
         ArmPointwiseOptimal<7, 6, 14>,
-        ArmPdOptimal<7, 6, 12, 26>
+        ArmPdOptimal<7, 6, 12, 40>
     );
     let mut bent = ready;
     bent[0] += 0.8;
@@ -376,6 +376,6 @@ fn main() {
         joints,
         joint_error,
         ArmPointwiseOptimal<7, 7, 14>,
-        ArmPdOptimal<7, 7, 14, 28>
+        ArmPdOptimal<7, 7, 14, 42>
     );
 }

@@ -379,15 +379,15 @@ fn the_arm_laws_allocate_nothing_for_two_and_seven_joints() {
         l2,
         None,
     );
-    let mut pd2 = ArmPdOptimal::<2, 2, 4, 8>::new(ArmPdOptimalSettings::default(), l2, None);
+    let mut pd2 = ArmPdOptimal::<2, 2, 4, 12>::new(ArmPdOptimalSettings::default(), l2, None);
     let mut rmac7 = ArmRmac::new(ArmRmacSettings::uniform(40.0, 400.0), l7, posture);
     let mut po7 = ArmPointwiseOptimal::<7, 3, 14>::new(
         ArmPointwiseOptimalSettings::uniform(40.0, 400.0),
         l7,
         posture,
     );
-    let mut pd7 = ArmPdOptimal::<7, 3, 6, 20>::new(ArmPdOptimalSettings::default(), l7, posture);
-    let mut pose7 = ArmPdOptimal::<7, 6, 12, 26>::new(ArmPdOptimalSettings::default(), l7, posture);
+    let mut pd7 = ArmPdOptimal::<7, 3, 6, 34>::new(ArmPdOptimalSettings::default(), l7, posture);
+    let mut pose7 = ArmPdOptimal::<7, 6, 12, 40>::new(ArmPdOptimalSettings::default(), l7, posture);
     let orientation = panda
         .tip_pose(&SVector::<f64, 7>::from_element(0.3))
         .rotation;

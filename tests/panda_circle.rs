@@ -124,7 +124,7 @@ fn every_law_tracks_the_circle_with_the_panda_within_its_torque_limits() {
             &model,
         );
         let pd = position_run(
-            &mut ArmPdOptimal::<7, 3, 6, 20>::new(
+            &mut ArmPdOptimal::<7, 3, 6, 34>::new(
                 ArmPdOptimalSettings::default(),
                 limits(),
                 Some(posture()),
@@ -175,7 +175,7 @@ fn every_law_tracks_the_circle_and_holds_the_hand_orientation() {
         &panda,
     );
     let pd = pose_run(
-        &mut ArmPdOptimal::<7, 6, 12, 26>::new(
+        &mut ArmPdOptimal::<7, 6, 12, 40>::new(
             ArmPdOptimalSettings::default(),
             limits(),
             Some(posture()),

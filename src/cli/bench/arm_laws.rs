@@ -178,7 +178,7 @@ pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
         posture: None,
         kv_kp: (54.0, 300.0),
     };
-    time_three_laws::<2, 2, 4, 4, 8, _, _>(&scara_loop, repeats, &mut out)?;
+    time_three_laws::<2, 2, 4, 4, 12, _, _>(&scara_loop, repeats, &mut out)?;
 
     // N = 7: the Panda on a 3-D circle under its published limits.
     let panda = pointwise_driver::urdf::parse_arm(PANDA_URDF, Some("panda_hand_tcp"))
@@ -220,7 +220,7 @@ pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
         posture,
         kv_kp: (40.0, 400.0),
     };
-    time_three_laws::<7, 3, 14, 6, 20, _, _>(&panda_loop, repeats, &mut out)?;
+    time_three_laws::<7, 3, 14, 6, 34, _, _>(&panda_loop, repeats, &mut out)?;
     Ok(out)
 }
 

@@ -9,7 +9,12 @@
 //! minimise 1/2 kᵀ W k − bᵀ k
 //! subject to  g_i k <= u_i,  −g_i k <= l_i   (i < N, the torque rows)
 //!             −k_j <= 0                      (j < 2M)
+//!             v_i k <= p_i,  −v_i k <= o_i   (i < N, the velocity rows; optional)
 //! ```
+//!
+//! The velocity rows (a joint rate one period ahead within its limit) are
+//! a second block of ± pairs and are solved the same way; without them the
+//! solver does exactly what it did before they existed.
 //!
 //! Three facts make it cheap. `W = Esᵀ Q Es + ε I` with a diagonal `Q` and
 //! `Es = [diag(ė)/h diag(e)/h²]` couples only the pair `(kv_i, kp_i)` of
@@ -48,7 +53,8 @@ const FEASIBILITY_ROUNDING: f64 = 1e-12;
 const SINGULAR_PIVOT: f64 = f64::EPSILON;
 
 /// One PD-optimal gain QP in its structured form: `M` task axes
-/// (`G = 2 M` gains, `kv` first, then `kp`) and `N` two-sided torque rows.
+/// (`G = 2 M` gains, `kv` first, then `kp`), `N` two-sided torque rows and,
+/// when `velocity_rows` is set, `N` two-sided joint-velocity rows.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct GainProblem<const N: usize, const M: usize, const G: usize> {
     /// `W[i, i]` of each axis (the kv-kv entry, ridge included).
@@ -65,6 +71,14 @@ pub(crate) struct GainProblem<const N: usize, const M: usize, const G: usize> {
     pub upper: SVector<f64, N>,
     /// Right-hand side of the lower torque rows, `τ_max + r` (N·m).
     pub lower: SVector<f64, N>,
+    /// Whether the velocity rows are part of the problem.
+    pub velocity_rows: bool,
+    /// The velocity map `q̇_next = velocity_map k + q̇_r` (rad/s per unit gain).
+    pub velocity_map: SMatrix<f64, N, G>,
+    /// Right-hand side of the upper velocity rows, `v_max − q̇_r` (rad/s).
+    pub velocity_upper: SVector<f64, N>,
+    /// Right-hand side of the lower velocity rows, `v_max + q̇_r` (rad/s).
+    pub velocity_lower: SVector<f64, N>,
 }
 
 impl<const N: usize, const M: usize, const G: usize> GainProblem<N, M, G> {
@@ -78,7 +92,16 @@ impl<const N: usize, const M: usize, const G: usize> GainProblem<N, M, G> {
             torque_map: SMatrix::zeros(),
             upper: SVector::zeros(),
             lower: SVector::zeros(),
+            velocity_rows: false,
+            velocity_map: SMatrix::zeros(),
+            velocity_upper: SVector::zeros(),
+            velocity_lower: SVector::zeros(),
         }
+    }
+
+    /// Rows in use: `2 N + G`, plus `2 N` with the velocity rows.
+    pub fn rows(&self) -> usize {
+        2 * N + G + if self.velocity_rows { 2 * N } else { 0 }
     }
 
     /// Axis of gain `j` and the index of its partner in the same 2 × 2 block.
@@ -91,8 +114,38 @@ impl<const N: usize, const M: usize, const G: usize> GainProblem<N, M, G> {
     }
 }
 
-/// The structured solver's scratch space and warm start: `R = 2 N + G`
-/// multipliers, in the dense solver's row order.
+/// Which row index `i` is, in the dense solver's order: the upper torque
+/// rows, the lower ones, the gains' sign rows, then the upper and the lower
+/// velocity rows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Row {
+    /// Joint `t`'s torque row, `sign` +1 (upper) or −1 (lower).
+    Torque(usize, f64),
+    /// Gain `j >= 0`.
+    Sign(usize),
+    /// Joint `t`'s velocity row, `sign` +1 (upper) or −1 (lower).
+    Velocity(usize, f64),
+}
+
+impl Row {
+    fn of<const N: usize, const G: usize>(i: usize) -> Self {
+        if i < N {
+            Self::Torque(i, 1.0)
+        } else if i < 2 * N {
+            Self::Torque(i - N, -1.0)
+        } else if i < 2 * N + G {
+            Self::Sign(i - 2 * N)
+        } else if i < 3 * N + G {
+            Self::Velocity(i - 2 * N - G, 1.0)
+        } else {
+            Self::Velocity(i - 3 * N - G, -1.0)
+        }
+    }
+}
+
+/// The structured solver's scratch space and warm start: room for
+/// `R = 4 N + G` multipliers (of which [`GainProblem::rows`] are used), in
+/// the dense solver's row order.
 #[derive(Debug, Clone)]
 pub(crate) struct GainQp<const N: usize, const M: usize, const G: usize, const R: usize> {
     settings: HildrethSettings,
@@ -110,6 +163,10 @@ pub(crate) struct GainQp<const N: usize, const M: usize, const G: usize, const R
     inv_pp: SVector<f64, M>,
     /// Column i: `W⁻¹ g_iᵀ` (the lower row's is its negative).
     h_torque: SMatrix<f64, G, N>,
+    /// Column i: `W⁻¹ v_iᵀ` (the lower row's is its negative).
+    h_velocity: SMatrix<f64, G, N>,
+    /// Rows of the problem being solved.
+    rows: usize,
     /// `z = W⁻¹ Aᵀ β`.
     z: SVector<f64, G>,
     /// `d = c − A x_u`.
@@ -145,6 +202,8 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
             inv_vp: SVector::zeros(),
             inv_pp: SVector::zeros(),
             h_torque: SMatrix::zeros(),
+            h_velocity: SMatrix::zeros(),
+            rows: 2 * N + G,
             z: SVector::zeros(),
             d: SVector::zeros(),
             pivot: SVector::zeros(),
@@ -193,6 +252,12 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
         for j in 0..G {
             out[j] -= y[2 * N + j];
         }
+        if problem.velocity_rows {
+            for i in 0..N {
+                net[i] = y[2 * N + G + i] - y[3 * N + G + i];
+            }
+            out += problem.velocity_map.tr_mul(&net);
+        }
         out
     }
 
@@ -203,26 +268,25 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
         i: usize,
         z: &SVector<f64, G>,
     ) -> (f64, f64) {
-        if i < 2 * N {
-            let t = i % N;
-            let sign = if i < N { 1.0 } else { -1.0 };
-            let mut sum = 0.0;
-            let mut magnitude = 0.0;
-            for j in 0..G {
-                let term = problem.torque_map[(t, j)] * z[j];
-                sum += term;
-                magnitude += term.abs();
-            }
-            (sign * sum, magnitude)
-        } else {
-            let v = z[i - 2 * N];
-            (-v, v.abs())
+        let (map, t, sign) = match Row::of::<N, G>(i) {
+            Row::Sign(j) => return (-z[j], z[j].abs()),
+            Row::Torque(t, sign) => (&problem.torque_map, t, sign),
+            Row::Velocity(t, sign) => (&problem.velocity_map, t, sign),
+        };
+        let mut sum = 0.0;
+        let mut magnitude = 0.0;
+        for j in 0..G {
+            let term = map[(t, j)] * z[j];
+            sum += term;
+            magnitude += term.abs();
         }
+        (sign * sum, magnitude)
     }
 
     /// Solves `problem` into `x` (the gains), with the dense solver's
     /// statuses and output conventions: `x` is always finite.
     pub fn solve(&mut self, problem: &GainProblem<N, M, G>, x: &mut SVector<f64, G>) -> QpReport {
+        self.rows = problem.rows();
         if !finite(problem) {
             return self.fail(QpStatus::NonFinite, 0, x);
         }
@@ -237,7 +301,7 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
         if !self.d.iter().all(|v| v.is_finite()) {
             return self.fail(QpStatus::NonFinite, 0, x);
         }
-        if (0..R).all(|i| self.d[i] >= -self.allowance[i]) {
+        if (0..self.rows).all(|i| self.d[i] >= -self.allowance[i]) {
             x.copy_from(&x_u);
             self.beta.fill(0.0);
             self.warm = true;
@@ -299,6 +363,21 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
             self.d[2 * N + j] = x_u[j];
             self.allowance[2 * N + j] = tol + FEASIBILITY_ROUNDING * x_u[j].abs();
         }
+        if problem.velocity_rows {
+            for t in 0..N {
+                let (upper, lower) = (2 * N + G + t, 3 * N + G + t);
+                let (ax, magnitude) = self.row_times(problem, upper, x_u);
+                let rows = [
+                    (upper, problem.velocity_upper[t], ax),
+                    (lower, problem.velocity_lower[t], -ax),
+                ];
+                for (row, c, ax) in rows {
+                    self.d[row] = c - ax;
+                    self.allowance[row] =
+                        tol * (1.0 + c.abs()) + FEASIBILITY_ROUNDING * (c.abs() + magnitude);
+                }
+            }
+        }
     }
 
     /// `W⁻¹ g_iᵀ`, the pivots `P_ii`, the floor, the row norms and the scale
@@ -315,9 +394,20 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
         for j in 0..G {
             self.pivot[2 * N + j] = self.inverse_column(j).0;
         }
+        if problem.velocity_rows {
+            for t in 0..N {
+                let row: SVector<f64, G> = problem.velocity_map.row(t).transpose();
+                let h = self.apply_inverse(&row);
+                let p = row.dot(&h);
+                self.h_velocity.set_column(t, &h);
+                self.pivot[2 * N + G + t] = p;
+                self.pivot[3 * N + G + t] = p;
+            }
+        }
         if !self
             .h_torque
             .iter()
+            .chain(self.h_velocity.iter())
             .chain(self.pivot.iter())
             .all(|v| v.is_finite())
         {
@@ -325,7 +415,7 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
         }
         let floor = PIVOT_FLOOR * self.pivot.max();
         let mut max_violation_distance = 0.0_f64;
-        for i in 0..R {
+        for i in 0..self.rows {
             self.row_norm[i] = self.pivot[i].sqrt();
             if self.pivot[i] > floor && self.d[i] < 0.0 {
                 max_violation_distance = max_violation_distance.max(-self.d[i] / self.row_norm[i]);
@@ -345,15 +435,20 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
 
     /// Adds `delta` times row `i`'s `W⁻¹ a_iᵀ` to `z`.
     fn move_z(&mut self, i: usize, delta: f64) {
-        if i < 2 * N {
-            let sign = if i < N { delta } else { -delta };
-            let column = self.h_torque.column(i % N);
-            self.z.axpy(sign, &column, 1.0);
-        } else {
-            let j = i - 2 * N;
-            let (own, other) = self.inverse_column(j);
-            self.z[j] -= delta * own;
-            self.z[GainProblem::<N, M, G>::partner(j)] -= delta * other;
+        match Row::of::<N, G>(i) {
+            Row::Torque(t, sign) => {
+                let column = self.h_torque.column(t);
+                self.z.axpy(sign * delta, &column, 1.0);
+            }
+            Row::Velocity(t, sign) => {
+                let column = self.h_velocity.column(t);
+                self.z.axpy(sign * delta, &column, 1.0);
+            }
+            Row::Sign(j) => {
+                let (own, other) = self.inverse_column(j);
+                self.z[j] -= delta * own;
+                self.z[GainProblem::<N, M, G>::partner(j)] -= delta * other;
+            }
         }
     }
 
@@ -387,7 +482,7 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
     fn sweep(&mut self, problem: &GainProblem<N, M, G>, dual: &Dual) -> Option<f64> {
         self.beta_prev.copy_from(&self.beta);
         let mut max_delta = 0.0_f64;
-        for i in 0..R {
+        for i in 0..self.rows {
             let p_ii = self.pivot[i];
             let old = self.beta[i];
             if p_ii <= dual.floor {
@@ -418,7 +513,7 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
     /// holds at the current `z`: slack `d_i + a_i z` at least
     /// `−(allowance_i + 1e-12 Σ_j |a_ij z_j|)`.
     fn rows_hold(&self, problem: &GainProblem<N, M, G>, floor: f64, skipped: bool) -> bool {
-        (0..R)
+        (0..self.rows)
             .filter(|&i| (self.pivot[i] > floor) != skipped)
             .all(|i| {
                 let (az, magnitude) = self.row_times(problem, i, &self.z);
@@ -495,7 +590,7 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> GainQp<N, M
             x.copy_from(x_u);
         }
         let mut active_rows = 0_u32;
-        for i in 0..R.min(32) {
+        for i in 0..self.rows.min(32) {
             if self.beta[i] > 0.0 {
                 active_rows |= 1 << i;
             }
@@ -537,7 +632,18 @@ fn finite<const N: usize, const M: usize, const G: usize>(problem: &GainProblem<
         torque_map,
         upper,
         lower,
+        velocity_rows,
+        velocity_map,
+        velocity_upper,
+        velocity_lower,
     } = problem;
+    let velocity = || {
+        velocity_map
+            .iter()
+            .chain(velocity_upper.iter())
+            .chain(velocity_lower.iter())
+            .all(|v| v.is_finite())
+    };
     w_vv.iter()
         .chain(w_vp.iter())
         .chain(w_pp.iter())
@@ -546,6 +652,7 @@ fn finite<const N: usize, const M: usize, const G: usize>(problem: &GainProblem<
         .chain(upper.iter())
         .chain(lower.iter())
         .all(|v| v.is_finite())
+        && (!velocity_rows || velocity())
 }
 
 #[cfg(test)]
@@ -581,12 +688,22 @@ mod tests {
         for j in 0..G {
             a[(2 * N + j, j)] = -1.0;
         }
+        if problem.velocity_rows {
+            for k in 0..N {
+                for j in 0..G {
+                    a[(2 * N + G + k, j)] = problem.velocity_map[(k, j)];
+                    a[(3 * N + G + k, j)] = -problem.velocity_map[(k, j)];
+                }
+                c[2 * N + G + k] = problem.velocity_upper[k];
+                c[3 * N + G + k] = problem.velocity_lower[k];
+            }
+        }
         QpProblem {
             w,
             b: problem.b,
             a,
             c,
-            rows: R,
+            rows: problem.rows(),
         }
     }
 
@@ -594,6 +711,7 @@ mod tests {
     /// map, a feed-forward torque that sometimes exceeds the bound.
     fn random_problem<const N: usize, const M: usize, const G: usize>(
         rng: &mut SplitMix64,
+        velocity_rows: bool,
     ) -> GainProblem<N, M, G> {
         let h = 0.005;
         let scale = 10f64.powf(rng.uniform(-4.0, 0.0));
@@ -625,13 +743,30 @@ mod tests {
             problem.upper[k] = tmax - r;
             problem.lower[k] = tmax + r;
         }
+        if velocity_rows {
+            problem.velocity_rows = true;
+            for k in 0..N {
+                let period_per_mass = 1e-3 * rng.uniform(0.05, 2.0);
+                for j in 0..G {
+                    problem.velocity_map[(k, j)] =
+                        problem.torque_map[(k, j)] * period_per_mass * rng.uniform(0.5, 1.5);
+                }
+                let vmax = rng.uniform(0.5, 3.0);
+                let v = vmax * rng.uniform(-1.05, 1.05);
+                problem.velocity_upper[k] = vmax - v;
+                problem.velocity_lower[k] = vmax + v;
+            }
+        }
         problem
     }
 
     /// `count` random problems (and a warm-started sequence of each) solved
     /// by both solvers: same status on all but a few borderline cases, and
     /// where both are `Solved` the same gains to 1e-6 of their size.
-    fn agree<const N: usize, const M: usize, const G: usize, const R: usize>(seed: u64) {
+    fn agree<const N: usize, const M: usize, const G: usize, const R: usize>(
+        seed: u64,
+        velocity_rows: bool,
+    ) {
         let mut rng = SplitMix64::new(seed);
         let settings = HildrethSettings::default();
         let mut structured = GainQp::<N, M, G, R>::new(settings);
@@ -639,7 +774,7 @@ mod tests {
         let (mut solved, mut constrained, mut differing_status) = (0, 0, 0);
         let count = 2000;
         for _ in 0..count {
-            let problem = random_problem::<N, M, G>(&mut rng);
+            let problem = random_problem::<N, M, G>(&mut rng, velocity_rows);
             let mut x = SVector::<f64, G>::zeros();
             let mut want = SVector::<f64, G>::zeros();
             let got = structured.solve(&problem, &mut x);
@@ -674,22 +809,29 @@ mod tests {
 
     #[test]
     fn the_structured_solver_matches_the_dense_one_at_every_arm_size() {
-        agree::<2, 2, 4, 8>(1);
-        agree::<7, 3, 6, 20>(2);
-        agree::<7, 6, 12, 26>(3);
-        agree::<7, 7, 14, 28>(4);
+        for velocity_rows in [false, true] {
+            let seed = u64::from(velocity_rows) * 10;
+            agree::<2, 2, 4, 12>(seed + 1, velocity_rows);
+            agree::<7, 3, 6, 34>(seed + 2, velocity_rows);
+            agree::<7, 6, 12, 40>(seed + 3, velocity_rows);
+            agree::<7, 7, 14, 42>(seed + 4, velocity_rows);
+        }
     }
 
     #[test]
     fn non_finite_or_singular_problems_fail_with_zero_gains() {
         let mut rng = SplitMix64::new(9);
-        let mut solver = GainQp::<7, 3, 6, 20>::new(HildrethSettings::default());
-        let mut problem = random_problem::<7, 3, 6>(&mut rng);
+        let mut solver = GainQp::<7, 3, 6, 34>::new(HildrethSettings::default());
+        let mut problem = random_problem::<7, 3, 6>(&mut rng, false);
         problem.upper[2] = f64::NAN;
         let mut x = SVector::<f64, 6>::repeat(1.0);
         assert_eq!(solver.solve(&problem, &mut x).status, QpStatus::NonFinite);
         assert_eq!(x, SVector::<f64, 6>::zeros());
-        let mut problem = random_problem::<7, 3, 6>(&mut rng);
+        let mut problem = random_problem::<7, 3, 6>(&mut rng, true);
+        problem.velocity_upper[4] = f64::INFINITY;
+        x.fill(1.0);
+        assert_eq!(solver.solve(&problem, &mut x).status, QpStatus::NonFinite);
+        let mut problem = random_problem::<7, 3, 6>(&mut rng, false);
         problem.w_vv[1] = -1.0;
         x.fill(1.0);
         assert_eq!(

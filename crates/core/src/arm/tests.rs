@@ -36,7 +36,7 @@ struct Bridge {
     chain: SerialChain<2>,
     rmac: (Rmac, ArmRmac<2, 2>),
     pointwise: (PointwiseOptimal, ArmPointwiseOptimal<2, 2, 4>),
-    pd: (PdOptimal, ArmPdOptimal<2, 2, 4, 8>),
+    pd: (PdOptimal, ArmPdOptimal<2, 2, 4, 12>),
 }
 
 impl Bridge {
@@ -350,6 +350,15 @@ macro_rules! check_all_laws {
         let mut pd =
             ArmPdOptimal::<7, $m, $g, $r>::new(ArmPdOptimalSettings::default(), $limits, $posture);
         closed_loop_is_bounded(&mut pd, &$task, $truth, $model, &$limits, $start, $desired)?;
+        // With the feasible-horizon target and both rate rows.
+        let rows = ArmPdOptimalSettings {
+            target: crate::law::PdTarget::FeasibleHorizon,
+            joint_velocity_limit_rad_s: Some([2.0; 7]),
+            torque_rate_limit_nm_s: Some([5000.0; 7]),
+            ..ArmPdOptimalSettings::default()
+        };
+        let mut pd = ArmPdOptimal::<7, $m, $g, $r>::new(rows, $limits, $posture);
+        closed_loop_is_bounded(&mut pd, &$task, $truth, $model, &$limits, $start, $desired)?;
     }};
 }
 
@@ -387,11 +396,11 @@ proptest! {
         let point = random_point(&mut rng, pose.translation.vector);
         let pose_goal = random_pose(&mut rng, &pose);
         for with_posture in [None, Some(posture)] {
-            check_all_laws!(7, 14, 28, JointSpaceTask, &joint_goal, &truth, &model, limits,
+            check_all_laws!(7, 14, 42, JointSpaceTask, &joint_goal, &truth, &model, limits,
                 start, (kv, kp), with_posture);
-            check_all_laws!(3, 6, 20, TipPositionTask, &point, &truth, &model, limits,
+            check_all_laws!(3, 6, 34, TipPositionTask, &point, &truth, &model, limits,
                 start, (kv, kp), with_posture);
-            check_all_laws!(6, 12, 26, TipPoseTask, &pose_goal, &truth, &model, limits,
+            check_all_laws!(6, 12, 40, TipPoseTask, &pose_goal, &truth, &model, limits,
                 start, (kv, kp), with_posture);
         }
     }
@@ -411,7 +420,7 @@ proptest! {
             control_step(&mut ArmPointwiseOptimal::<7, 3, 14>::new(
                 ArmPointwiseOptimalSettings::uniform(10.0, 100.0), limits, None),
                 &chain, &TipPositionTask, &state, &point),
-            control_step(&mut ArmPdOptimal::<7, 3, 6, 20>::new(
+            control_step(&mut ArmPdOptimal::<7, 3, 6, 34>::new(
                 ArmPdOptimalSettings::default(), limits, None),
                 &chain, &TipPositionTask, &state, &point),
         ];
@@ -461,7 +470,7 @@ fn at_rest_on_the_path_every_law_holds_the_arm_against_gravity() {
                 &here,
             ),
             control_step(
-                &mut ArmPdOptimal::<7, 3, 6, 20>::new(
+                &mut ArmPdOptimal::<7, 3, 6, 34>::new(
                     ArmPdOptimalSettings::default(),
                     limits,
                     None,
@@ -559,10 +568,28 @@ fn bad_arm_settings_are_refused_naming_the_field() {
     po.null_space_weight = 1.0;
     po.qp.max_sweeps = 0;
     assert_eq!(po.validate().unwrap_err().field, "qp.max_sweeps");
-    let mut pd = ArmPdOptimalSettings::<6>::default();
+    let mut pd = ArmPdOptimalSettings::<7, 6>::default();
     assert!(pd.validate().is_ok());
     pd.target = crate::law::PdTarget::FeasibleHorizon;
-    assert_eq!(pd.validate().unwrap_err().field, "target");
+    assert!(pd.validate().is_ok());
+    pd.max_horizon_s = 0.001;
+    assert_eq!(pd.validate().unwrap_err().field, "max_horizon_s");
+    pd.max_horizon_s = 0.2;
+    pd.target_overdrive = 0.9;
+    assert_eq!(pd.validate().unwrap_err().field, "target_overdrive");
+    pd.target_overdrive = 1.25;
+    pd.joint_velocity_limit_rad_s = Some([1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0]);
+    assert_eq!(
+        pd.validate().unwrap_err().field,
+        "joint_velocity_limit_rad_s[2]"
+    );
+    pd.joint_velocity_limit_rad_s = None;
+    pd.torque_rate_limit_nm_s = Some([f64::NAN; 7]);
+    assert_eq!(
+        pd.validate().unwrap_err().field,
+        "torque_rate_limit_nm_s[0]"
+    );
+    pd.torque_rate_limit_nm_s = None;
     pd.target = crate::law::PdTarget::Literal;
     pd.horizon_s = 0.0;
     assert_eq!(pd.validate().unwrap_err().field, "horizon_s");
@@ -578,15 +605,18 @@ fn bad_arm_settings_are_refused_naming_the_field() {
 /// same closed loop (driven by the structured law's torques, warm starts
 /// carried in both) from 40 random arms and states: the QP statuses agree
 /// on all but a few borderline steps and, where both solved, the torques
-/// agree to 1e-6 of the bound.
+/// agree to 1e-6 of the bound. With `rows`, the law runs the
+/// `feasible-horizon` target with velocity and torque-rate rows that bind.
 fn structured_matches_dense<const M: usize, const G: usize, const R: usize, T: ArmTask<7, M>>(
     seed: u64,
     task: &T,
     desired: impl Fn(&mut SplitMix64, &SerialChain<7>, &ArmState<7>) -> T::Desired,
     posture: bool,
+    rows: bool,
 ) {
     let mut rng = SplitMix64::new(seed);
     let (mut steps, mut constrained, mut differing, mut solved) = (0, 0, 0, 0);
+    let mut binding = 0_usize;
     for _ in 0..40 {
         let chain = random_chain::<7>(&mut rng);
         let limits =
@@ -599,11 +629,22 @@ fn structured_matches_dense<const M: usize, const G: usize, const R: usize, T: A
             damping_1_s: 10.0,
         });
         let goal = desired(&mut rng, &chain, &state);
-        let settings = ArmPdOptimalSettings::<M>::default();
+        let mut settings = ArmPdOptimalSettings::<7, M>::default();
+        if rows {
+            settings.target = crate::law::PdTarget::FeasibleHorizon;
+            settings.joint_velocity_limit_rad_s = Some(std::array::from_fn(|i| {
+                state.qd[i].abs() + rng.uniform(0.05, 1.0)
+            }));
+            settings.torque_rate_limit_nm_s = Some(std::array::from_fn(|i| {
+                limits.max_nm()[i] * rng.uniform(5.0, 60.0)
+            }));
+        }
         let mut fast = ArmPdOptimal::<7, M, G, R>::new(settings, limits, posture);
         let mut slow = ArmPdOptimal::<7, M, G, R>::dense_reference(settings, limits, posture);
+        let mut previous: Option<JointVector<7>> = None;
         for _ in 0..25 {
             let got = control_step(&mut fast, &chain, task, &state, &goal);
+            let mut solved_here = false;
             let want = control_step(&mut slow, &chain, task, &state, &goal);
             steps += 1;
             if got.diagnostics.qp_iterations > 0 {
@@ -614,7 +655,9 @@ fn structured_matches_dense<const M: usize, const G: usize, const R: usize, T: A
                 // Out of step: restart both from the same (cold) state.
                 fast.reset();
                 slow.reset();
+                previous = None;
             } else if got.diagnostics.qp_status == Some(QpStatus::Solved) {
+                solved_here = true;
                 // (An infeasible or capped solve returns the iterate it
                 // stopped at, which depends on that sweep: not compared.)
                 solved += 1;
@@ -634,6 +677,40 @@ fn structured_matches_dense<const M: usize, const G: usize, const R: usize, T: A
             let Some(qdd) = chain.forward_dynamics(&state.q, &state.qd, &got.torque.nm()) else {
                 break;
             };
+            if let (true, Some(vmax), Some(rate)) = (
+                solved_here,
+                settings.joint_velocity_limit_rad_s,
+                settings.torque_rate_limit_nm_s,
+            ) {
+                // A solved step keeps both limits (to the solver's tolerance).
+                let next = state.qd + qdd * 1e-3;
+                let mut binds = false;
+                for i in 0..7 {
+                    let slack = settings.qp.tolerance * (1.0 + 3.0 * vmax[i]);
+                    assert!(
+                        next[i].abs() <= vmax[i] + slack + 1e-9,
+                        "M={M}: rate {i}: {} > {}",
+                        next[i].abs(),
+                        vmax[i]
+                    );
+                    binds |= next[i].abs() >= 0.99 * vmax[i];
+                    if let Some(p) = previous {
+                        let change = (got.torque.nm()[i] - p[i]).abs();
+                        let step = rate[i] * 1e-3;
+                        // The solver's row tolerance, tol (1 + |c|), |c| <= 3 τ_max.
+                        let slack = settings.qp.tolerance * (1.0 + 3.0 * limits.max_nm()[i]);
+                        assert!(
+                            change <= step + slack,
+                            "M={M}: torque rate {i}: {change} > {step}"
+                        );
+                        binds |= change >= 0.99 * step;
+                    }
+                }
+                binding += usize::from(binds);
+            }
+            if previous.is_some() || got.diagnostics.qp_status == want.diagnostics.qp_status {
+                previous = Some(got.torque.nm());
+            }
             state.qd += qdd * 1e-3;
             state.q += state.qd * 1e-3;
         }
@@ -646,25 +723,35 @@ fn structured_matches_dense<const M: usize, const G: usize, const R: usize, T: A
         constrained * 10 >= steps,
         "M={M}: only {constrained} of {steps} steps swept"
     );
+    // Binding rate rows (with k >= 0) leave many steps infeasible.
+    let share = if rows { 10 } else { 5 };
     assert!(
-        solved * 5 >= steps,
+        solved * share >= steps,
         "M={M}: only {solved} of {steps} steps solved"
     );
-    eprintln!("M={M}: {solved} solved, {constrained} swept, {differing} differing of {steps}");
+    eprintln!(
+        "M={M}: {solved} solved, {constrained} swept, {differing} differing, \
+         {binding} at a rate limit of {steps}"
+    );
+    assert!(
+        !rows || binding * 20 >= steps,
+        "M={M}: the rate rows rarely bind"
+    );
 }
 
 #[test]
 fn the_structured_pd_optimal_qp_gives_the_dense_solvers_torques() {
     for posture in [false, true] {
-        structured_matches_dense::<3, 6, 20, _>(
+        structured_matches_dense::<3, 6, 34, _>(
             21,
             &TipPositionTask,
             |rng, chain, s| random_point(rng, chain.tip_position(&s.q)),
             posture,
+            false,
         );
         // A pose close to the tip's (a random one is mostly out of reach of
         // a random chain's torques: the solves end at their sweep cap).
-        structured_matches_dense::<6, 12, 26, _>(
+        structured_matches_dense::<6, 12, 40, _>(
             22,
             &TipPoseTask,
             |rng, chain, s| {
@@ -684,9 +771,10 @@ fn the_structured_pd_optimal_qp_gives_the_dense_solvers_torques() {
                 }
             },
             posture,
+            false,
         );
     }
-    structured_matches_dense::<7, 14, 28, _>(
+    structured_matches_dense::<7, 14, 42, _>(
         23,
         &JointSpaceTask,
         |rng, _, s| JointSample {
@@ -695,5 +783,30 @@ fn the_structured_pd_optimal_qp_gives_the_dense_solvers_torques() {
             acceleration: random_state::<7>(rng).qd * 0.2,
         },
         false,
+        false,
+    );
+}
+
+#[test]
+fn the_structured_pd_optimal_qp_with_velocity_and_rate_rows_gives_the_dense_torques() {
+    for posture in [false, true] {
+        structured_matches_dense::<3, 6, 34, _>(
+            24,
+            &TipPositionTask,
+            |rng, chain, s| random_point(rng, chain.tip_position(&s.q)),
+            posture,
+            true,
+        );
+    }
+    structured_matches_dense::<7, 14, 42, _>(
+        25,
+        &JointSpaceTask,
+        |rng, _, s| JointSample {
+            position: s.q + random_state::<7>(rng).q * 0.02,
+            velocity: random_state::<7>(rng).qd * 0.05,
+            acceleration: random_state::<7>(rng).qd * 0.2,
+        },
+        false,
+        true,
     );
 }

@@ -171,10 +171,25 @@ pub struct ArmLawChoice {
     pub q_weights: [f64; MAX_TASK_DIMENSION],
     /// Inverse-Jacobian damping near singularities.
     pub damping: SingularityDamping,
-    /// PD-optimal's target (`horizon` or `literal`).
+    /// PD-optimal's target (`horizon`, `literal` or `feasible-horizon`).
     pub pd_target: PdTarget,
-    /// PD-optimal's horizon (s).
+    /// PD-optimal's horizon (s); the shortest of `feasible-horizon`.
     pub pd_horizon_s: f64,
+    /// PD-optimal `feasible-horizon`: the longest horizon (s).
+    pub pd_max_horizon_s: f64,
+    /// PD-optimal `feasible-horizon`: the target torque's reach beyond the
+    /// bound (factor >= 1).
+    pub pd_target_overdrive: f64,
+    /// PD-optimal `feasible-horizon`: the horizon's release time constant (s).
+    pub pd_horizon_release_s: f64,
+    /// PD-optimal's optional joint rate limit one period ahead, per joint
+    /// (rad/s, m/s; the first N entries are used).
+    pub pd_joint_velocity_limit_rad_s: Option<[f64; MAX_TASK_DIMENSION]>,
+    /// PD-optimal's optional torque rate limit, per joint (N·m/s, N/s; the
+    /// first N entries are used).
+    pub pd_torque_rate_limit_nm_s: Option<[f64; MAX_TASK_DIMENSION]>,
+    /// Control period T of PD-optimal's rate rows and horizon release (s).
+    pub control_period_s: f64,
     /// PD-optimal's ridge relative to the Hessian's trace.
     pub pd_ridge_relative: f64,
     /// Pointwise optimal's ridge relative to the Hessian's trace.
@@ -189,7 +204,7 @@ impl Default for ArmLawChoice {
     /// PD-optimal with its defaults; reference gains kv = 40 /s, kp = 400 /s²
     /// (critically damped at 20 rad/s) for the fixed-gain laws.
     fn default() -> Self {
-        let pd = ArmPdOptimalSettings::<1>::default();
+        let pd = ArmPdOptimalSettings::<1, 1>::default();
         let po = ArmPointwiseOptimalSettings::<1>::uniform(40.0, 400.0);
         Self {
             kind: ArmLawKind::PdOptimal,
@@ -199,6 +214,12 @@ impl Default for ArmLawChoice {
             damping: SingularityDamping::default(),
             pd_target: pd.target,
             pd_horizon_s: pd.horizon_s,
+            pd_max_horizon_s: pd.max_horizon_s,
+            pd_target_overdrive: pd.target_overdrive,
+            pd_horizon_release_s: pd.horizon_release_s,
+            pd_joint_velocity_limit_rad_s: None,
+            pd_torque_rate_limit_nm_s: None,
+            control_period_s: pd.control_period_s,
             pd_ridge_relative: pd.ridge_relative,
             pointwise_ridge_relative: po.ridge_relative,
             null_space_weight: po.null_space_weight,
@@ -236,12 +257,20 @@ impl ArmLawChoice {
         s.validate().map(|_| s)
     }
 
-    fn pd_optimal<const M: usize>(&self) -> Result<ArmPdOptimalSettings<M>, SettingsError> {
+    fn pd_optimal<const N: usize, const M: usize>(
+        &self,
+    ) -> Result<ArmPdOptimalSettings<N, M>, SettingsError> {
         let s = ArmPdOptimalSettings {
             q_weights: first(&self.q_weights),
             target: self.pd_target,
             horizon_s: self.pd_horizon_s,
+            max_horizon_s: self.pd_max_horizon_s,
+            target_overdrive: self.pd_target_overdrive,
+            horizon_release_s: self.pd_horizon_release_s,
             ridge_relative: self.pd_ridge_relative,
+            control_period_s: self.control_period_s,
+            joint_velocity_limit_rad_s: self.pd_joint_velocity_limit_rad_s.as_ref().map(first),
+            torque_rate_limit_nm_s: self.pd_torque_rate_limit_nm_s.as_ref().map(first),
             damping: self.damping,
             qp: self.qp,
         };
@@ -273,25 +302,25 @@ pub trait SupportedJoints<const N: usize> {
     ) -> Self::PointwiseOptimal<M>;
     /// A PD-optimal law for the joint task.
     fn pd_optimal_joint(
-        settings: ArmPdOptimalSettings<N>,
+        settings: ArmPdOptimalSettings<N, N>,
         limits: ArmTorqueLimits<N>,
         posture: Option<NullSpacePosture<N>>,
     ) -> Self::PdOptimalJoint;
     /// A PD-optimal law for the planar tip task.
     fn pd_optimal_planar(
-        settings: ArmPdOptimalSettings<2>,
+        settings: ArmPdOptimalSettings<N, 2>,
         limits: ArmTorqueLimits<N>,
         posture: Option<NullSpacePosture<N>>,
     ) -> Self::PdOptimalPlanar;
     /// A PD-optimal law for the tip-position task.
     fn pd_optimal_position(
-        settings: ArmPdOptimalSettings<3>,
+        settings: ArmPdOptimalSettings<N, 3>,
         limits: ArmTorqueLimits<N>,
         posture: Option<NullSpacePosture<N>>,
     ) -> Self::PdOptimalPosition;
     /// A PD-optimal law for the pose task.
     fn pd_optimal_pose(
-        settings: ArmPdOptimalSettings<6>,
+        settings: ArmPdOptimalSettings<N, 6>,
         limits: ArmTorqueLimits<N>,
         posture: Option<NullSpacePosture<N>>,
     ) -> Self::PdOptimalPose;
@@ -318,28 +347,28 @@ macro_rules! supported_joints {
                 ArmPointwiseOptimal::new(settings, limits, posture)
             }
             fn pd_optimal_joint(
-                settings: ArmPdOptimalSettings<$n>,
+                settings: ArmPdOptimalSettings<$n, $n>,
                 limits: ArmTorqueLimits<$n>,
                 posture: Option<NullSpacePosture<$n>>,
             ) -> Self::PdOptimalJoint {
                 ArmPdOptimal::new(settings, limits, posture)
             }
             fn pd_optimal_planar(
-                settings: ArmPdOptimalSettings<2>,
+                settings: ArmPdOptimalSettings<$n, 2>,
                 limits: ArmTorqueLimits<$n>,
                 posture: Option<NullSpacePosture<$n>>,
             ) -> Self::PdOptimalPlanar {
                 ArmPdOptimal::new(settings, limits, posture)
             }
             fn pd_optimal_position(
-                settings: ArmPdOptimalSettings<3>,
+                settings: ArmPdOptimalSettings<$n, 3>,
                 limits: ArmTorqueLimits<$n>,
                 posture: Option<NullSpacePosture<$n>>,
             ) -> Self::PdOptimalPosition {
                 ArmPdOptimal::new(settings, limits, posture)
             }
             fn pd_optimal_pose(
-                settings: ArmPdOptimalSettings<6>,
+                settings: ArmPdOptimalSettings<$n, 6>,
                 limits: ArmTorqueLimits<$n>,
                 posture: Option<NullSpacePosture<$n>>,
             ) -> Self::PdOptimalPose {
@@ -349,13 +378,14 @@ macro_rules! supported_joints {
     )*};
 }
 
-// N: pointwise rows 2N; joint-task gains 2N, rows 4N; PD-optimal rows
-// 2N + 4 (planar), 2N + 6 (position), 2N + 12 (pose).
+// N: pointwise rows 2N; joint-task gains 2N, rows 6N; PD-optimal rows
+// 4N + 4 (planar), 4N + 6 (position), 4N + 12 (pose) (2N torque, 2M sign,
+// 2N optional velocity rows).
 supported_joints! {
-    2: 4, 4, 8, 8, 10, 16;
-    3: 6, 6, 12, 10, 12, 18;
-    6: 12, 12, 24, 16, 18, 24;
-    7: 14, 14, 28, 18, 20, 26;
+    2: 4, 4, 12, 12, 14, 20;
+    3: 6, 6, 18, 16, 18, 24;
+    6: 12, 12, 36, 28, 30, 36;
+    7: 14, 14, 42, 32, 34, 40;
 }
 
 /// One of the three laws for a task of dimension `M`.
@@ -412,7 +442,7 @@ macro_rules! law_of {
                 ))
             }
             ArmLawKind::PdOptimal => LawOf::PdOptimal(<Joints<N> as SupportedJoints<N>>::$pd(
-                law.pd_optimal::<$m>().map_err(within)?,
+                law.pd_optimal::<N, $m>().map_err(within)?,
                 $limits,
                 $posture,
             )),

@@ -425,10 +425,26 @@ pub struct ArmLawConfig {
     pub kp_per_s2: PerAxis,
     /// Objective weights of the QP laws (> 0).
     pub q_weights: PerAxis,
-    /// PD-optimal's target: `horizon` or `literal`.
+    /// PD-optimal's target: `horizon`, `literal` or `feasible-horizon`.
     pub target: PdTarget,
-    /// PD-optimal's horizon (s).
+    /// PD-optimal's horizon (s); the shortest of `feasible-horizon`.
     pub horizon_s: f64,
+    /// `feasible-horizon`: the longest horizon (s, >= `horizon_s`).
+    pub max_horizon_s: f64,
+    /// `feasible-horizon`: how far beyond the bound the target torque may
+    /// reach (factor >= 1).
+    pub target_overdrive: f64,
+    /// `feasible-horizon`: time constant at which the horizon shortens
+    /// again (s).
+    pub horizon_release_s: f64,
+    /// PD-optimal's optional joint rate limit one period ahead (rad/s, m/s;
+    /// per joint or one for all): 2N more rows in its QP.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joint_velocity_limit_rad_s: Option<PerAxis>,
+    /// PD-optimal's optional torque rate limit (N·m/s, N/s; per joint or one
+    /// for all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque_rate_limit_nm_s: Option<PerAxis>,
     /// PD-optimal's ridge relative to the Hessian's trace.
     pub pd_ridge_relative: f64,
     /// Pointwise optimal's ridge relative to the Hessian's trace.
@@ -451,6 +467,11 @@ impl Default for ArmLawConfig {
             q_weights: PerAxis::Same(d.q_weights[0]),
             target: d.pd_target,
             horizon_s: d.pd_horizon_s,
+            max_horizon_s: d.pd_max_horizon_s,
+            target_overdrive: d.pd_target_overdrive,
+            horizon_release_s: d.pd_horizon_release_s,
+            joint_velocity_limit_rad_s: None,
+            torque_rate_limit_nm_s: None,
             pd_ridge_relative: d.pd_ridge_relative,
             pointwise_ridge_relative: d.pointwise_ridge_relative,
             null_space_weight: d.null_space_weight,
@@ -461,8 +482,14 @@ impl Default for ArmLawConfig {
 }
 
 impl ArmLawConfig {
-    /// The law for a task of dimension `m` (values beyond m are not used).
-    fn choice(&self, m: usize) -> Result<ArmLawChoice, SettingsError> {
+    /// The law for `n` joints, a task of dimension `m` (values beyond m are
+    /// not used) and the control period `control_period_s`.
+    fn choice(
+        &self,
+        n: usize,
+        m: usize,
+        control_period_s: f64,
+    ) -> Result<ArmLawChoice, SettingsError> {
         let axes = |field: &str, v: &PerAxis| -> Result<[f64; MAX_TASK_DIMENSION], SettingsError> {
             let values = v.resolve(field, m)?;
             let mut out = [0.0; MAX_TASK_DIMENSION];
@@ -480,12 +507,37 @@ impl ArmLawConfig {
         non_negative("pd_ridge_relative", self.pd_ridge_relative)?;
         non_negative("pointwise_ridge_relative", self.pointwise_ridge_relative)?;
         positive("null_space_weight", self.null_space_weight)?;
-        if self.target == PdTarget::FeasibleHorizon {
+        positive("max_horizon_s", self.max_horizon_s)?;
+        positive("horizon_release_s", self.horizon_release_s)?;
+        if !(self.target_overdrive.is_finite() && self.target_overdrive >= 1.0) {
             return Err(SettingsError::new(
-                "target",
-                "feasible-horizon is only implemented by the two-joint SCARA law; use horizon or literal",
+                "target_overdrive",
+                format!("{:?} must be a finite number >= 1", self.target_overdrive),
             ));
         }
+        if self.max_horizon_s < self.horizon_s {
+            return Err(SettingsError::new(
+                "max_horizon_s",
+                format!("{:?} s must be >= horizon_s", self.max_horizon_s),
+            ));
+        }
+        let per_joint = |field: &str,
+                         v: &Option<PerAxis>|
+         -> Result<Option<[f64; MAX_TASK_DIMENSION]>, SettingsError> {
+            let Some(v) = v else {
+                return Ok(None);
+            };
+            let values = v.resolve(field, n)?;
+            positive_each(field, &values)?;
+            let mut out = [0.0; MAX_TASK_DIMENSION];
+            out[..n].copy_from_slice(&values);
+            Ok(Some(out))
+        };
+        let joint_velocity_limit = per_joint(
+            "joint_velocity_limit_rad_s",
+            &self.joint_velocity_limit_rad_s,
+        )?;
+        let torque_rate_limit = per_joint("torque_rate_limit_nm_s", &self.torque_rate_limit_nm_s)?;
         self.damping.validate().map_err(|e| e.within("damping"))?;
         self.qp
             .validate()
@@ -498,6 +550,12 @@ impl ArmLawConfig {
             damping: self.damping,
             pd_target: self.target,
             pd_horizon_s: self.horizon_s,
+            pd_max_horizon_s: self.max_horizon_s,
+            pd_target_overdrive: self.target_overdrive,
+            pd_horizon_release_s: self.horizon_release_s,
+            pd_joint_velocity_limit_rad_s: joint_velocity_limit,
+            pd_torque_rate_limit_nm_s: torque_rate_limit,
+            control_period_s,
             pd_ridge_relative: self.pd_ridge_relative,
             pointwise_ridge_relative: self.pointwise_ridge_relative,
             null_space_weight: self.null_space_weight,
@@ -823,7 +881,10 @@ impl ArmScenario {
             ArmTaskName::TipPosition => 3,
             ArmTaskName::Pose => 6,
         };
-        let law = config.law.choice(m).map_err(|e| e.within("law"))?;
+        let law = config
+            .law
+            .choice(n, m, config.timing.control_period_s)
+            .map_err(|e| e.within("law"))?;
         let substeps = config.timing.validate().map_err(|e| e.within("timing"))?;
         let model_error = config.controller_model.resolve(n)?;
         let p = &config.plant;
