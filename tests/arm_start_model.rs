@@ -4,7 +4,8 @@
 //! the bound), a start tip 1 cm off the path (the first row's tip error is
 //! 1 cm, and the arm converges), `motion = "with-path"` against at rest,
 //! the daemons in lockstep running both as the offline simulator does, and
-//! bad payloads and offsets refused with one line naming the field.
+//! bad payloads and offsets refused with one line naming the field. Also
+//! PD-optimal's rate rows and `feasible-horizon` target on both arms.
 
 mod common;
 
@@ -362,5 +363,148 @@ fn bad_payloads_scales_and_offsets_are_refused_with_one_line_naming_the_field() 
         assert!(!run.status.success(), "{needle}: succeeded");
         assert!(stderr.contains(needle), "{needle}: {stderr}");
         assert_eq!(stderr.trim().lines().count(), 1, "{needle}: {stderr}");
+    }
+}
+
+/// The largest |value| of each `prefix{i}{suffix}` column (i = 1..=joints)
+/// of a trace, and the largest change of each between two rows.
+fn peaks(header: &[String], rows: &[Vec<f64>], name: impl Fn(usize) -> String) -> Vec<(f64, f64)> {
+    let joints = (1..).take_while(|i| header.contains(&name(*i))).count();
+    (1..=joints)
+        .map(|i| {
+            let c = column(header, &name(i));
+            let peak = rows.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
+            let change = rows
+                .windows(2)
+                .map(|w| (w[1][c] - w[0][c]).abs())
+                .fold(0.0, f64::max);
+            (peak, change)
+        })
+        .collect()
+}
+
+/// The rates of the joints (`qd{i}_rad_s`): peak per joint.
+fn rate_peaks(header: &[String], rows: &[Vec<f64>]) -> Vec<f64> {
+    peaks(header, rows, |i| format!("qd{i}_rad_s"))
+        .iter()
+        .map(|p| p.0)
+        .collect()
+}
+
+/// The torques (`tau{i}_nm`): largest change per period per joint.
+fn torque_steps(header: &[String], rows: &[Vec<f64>]) -> Vec<f64> {
+    peaks(header, rows, |i| format!("tau{i}_nm"))
+        .iter()
+        .map(|p| p.1)
+        .collect()
+}
+
+#[test]
+fn pd_optimal_rate_rows_hold_their_limits_and_feasible_horizon_runs_on_both_arms() {
+    let env = TestEnv::new("arm-pd-rows");
+    // Per arm: the start (the UR5's 2 cm off the path, so that joint 3
+    // overshoots; the Panda's joint 2 overshoots from its ready posture),
+    // the joint whose rate is limited and the limit (rad/s) — above what
+    // the path itself needs, below the start-up overshoot.
+    let cases = [
+        (ARMS[0], ("qd_rad_s = 0.0", "qd_rad_s = 0.0"), 1, "1.6", 1.6),
+        (
+            ARMS[1],
+            (
+                "qd_rad_s = 0.0",
+                "qd_rad_s = 0.0\ntip_offset_m = [0.0, 0.0, -0.02]",
+            ),
+            2,
+            "[10.0, 10.0, 1.0, 10.0, 10.0, 10.0]",
+            1.0,
+        ),
+    ];
+    let horizon = ("horizon_s = 0.005", "horizon_s = 0.005");
+    for ((file, urdf, limits), start, joint, rows_key, limit) in cases {
+        let arm = (file, urdf);
+        let free = variant(&env, arm, "free.toml", &[SHORT, start], "");
+        let (header, rows, _) = sim(&free, &env.path("free"));
+        let free_rate = rate_peaks(&header, &rows)[joint];
+        let free_step = torque_steps(&header, &rows)
+            .iter()
+            .copied()
+            .fold(0.0, f64::max);
+        assert!(
+            free_rate > 1.1 * limit,
+            "{file}: joint {} peaks at {free_rate}",
+            joint + 1
+        );
+        assert!(
+            free_step > 40.0,
+            "{file}: torque steps up to {free_step} N·m"
+        );
+
+        let velocity_row = format!("horizon_s = 0.005\njoint_velocity_limit_rad_s = {rows_key}");
+        let config = variant(
+            &env,
+            arm,
+            "velocity.toml",
+            &[SHORT, start, (horizon.0, &velocity_row)],
+            "",
+        );
+        let (header, rows, summary) = sim(&config, &env.path("velocity"));
+        assert_torques_within(&header, &rows, &summary, limits);
+        let rate = rate_peaks(&header, &rows)[joint];
+        // The rows limit the rate one period ahead by the controller's
+        // (here exact) model, integrated by Euler: the plant's RK4 lands
+        // within a fraction of a per cent of it.
+        assert!(
+            rate <= limit * 1.002,
+            "{file}: joint {} at {rate} rad/s",
+            joint + 1
+        );
+        assert!(summary["tracking_lost_at_s"].is_null(), "{file}: {summary}");
+
+        let rate_row = "horizon_s = 0.005\ntorque_rate_limit_nm_s = 20000.0";
+        let config = variant(
+            &env,
+            arm,
+            "rate.toml",
+            &[SHORT, start, (horizon.0, rate_row)],
+            "",
+        );
+        let (header, rows, summary) = sim(&config, &env.path("rate"));
+        assert_torques_within(&header, &rows, &summary, limits);
+        // Every step whose QP was solved changes each torque by at most
+        // 20 N·m (one 1 ms period at 20 000 N·m/s), to the solver's
+        // tolerance; a step at the sweep cap or infeasible may not (a few
+        // during the start-up).
+        let status = column(&header, "qp_status");
+        let solved: Vec<bool> = rows.iter().map(|r| r[status] == 1.0).collect();
+        let unsolved = solved.iter().filter(|s| !**s).count();
+        assert!(
+            unsolved * 20 <= rows.len(),
+            "{file}: {unsolved} of {} QPs not solved",
+            rows.len()
+        );
+        for i in 0..limits.len() {
+            let c = column(&header, &format!("tau{}_nm", i + 1));
+            for k in 1..rows.len() {
+                let step = (rows[k][c] - rows[k - 1][c]).abs();
+                assert!(
+                    !solved[k] || step <= 20.0 + 1e-4,
+                    "{file}: row {k}: tau{} steps by {step} N·m",
+                    i + 1
+                );
+            }
+        }
+        assert!(summary["tracking_lost_at_s"].is_null(), "{file}: {summary}");
+
+        let target = ("target = \"horizon\"", "target = \"feasible-horizon\"");
+        let config = variant(&env, arm, "feasible.toml", &[SHORT, start, target], "");
+        let (header, rows, summary) = sim(&config, &env.path("feasible"));
+        assert_torques_within(&header, &rows, &summary, limits);
+        assert!(summary["tracking_lost_at_s"].is_null(), "{file}: {summary}");
+        assert!(
+            number(&summary, "max_tip_error_second_half_mm") < 0.01,
+            "{file}: {summary}"
+        );
+        let kv = column(&header, "kv1_per_s");
+        assert!(rows.iter().any(|r| r[kv] > 0.0), "{file}: no feedback");
     }
 }
