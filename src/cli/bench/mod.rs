@@ -372,6 +372,8 @@ fn n7_targets(
 }
 
 /// Runs every measurement and prints (and with `--out` writes) the report.
+/// `pointwise bench latency`: every phase measured, then the figures
+/// printed and, with `--out`, written.
 pub fn latency(args: &LatencyArgs) -> CliResult {
     let base = match &args.config {
         Some(p) => Config::load(p)?,
@@ -382,6 +384,44 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         output::check_writable_dir(dir)?;
     }
     pointwise::daemon::install_signal_handlers();
+    let m = measure_all(&base, args)?;
+    let targets = targets(&m)?;
+    print_figures(&m, &targets)?;
+    if let Some(dir) = &args.out {
+        write_outputs(dir, args, &m, targets)?;
+    }
+    Ok(())
+}
+
+/// Every figure of one bench run.
+struct Measured {
+    /// Each SCARA law's compute (in-process).
+    law: Vec<(pointwise::law::LawKind, Percentiles)>,
+    /// The N-joint laws at N = 2 and N = 7 (in-process).
+    arm_law: Vec<arm_laws::ArmLawCompute>,
+    /// Wake-up lateness per strategy (and SCHED_FIFO).
+    variants: BTreeMap<String, Percentiles>,
+    /// Period error per strategy.
+    period_errors: BTreeMap<String, Percentiles>,
+    /// Whether SCHED_FIFO was granted.
+    fifo_granted: bool,
+    /// What stalls a pinned SCHED_FIFO thread.
+    stalls: StallReport,
+    raw_busy: Series,
+    raw_event: Series,
+    loop_busy: Series,
+    report_busy: ControllerReport,
+    loop_event: Series,
+    report_event: ControllerReport,
+    loop7_busy: Series,
+    report7_busy: ControllerReport,
+    loop7_event: Series,
+    report7_event: ControllerReport,
+}
+
+/// The phases, in order: law compute, wake-up lateness, stalls, the
+/// transport's floor and the full loop at N = 2 and N = 7.
+fn measure_all(base: &Config, args: &LatencyArgs) -> Result<Measured, Box<dyn std::error::Error>> {
     let me = std::env::current_exe()?;
     let prefix = format!("bench-{}/", std::process::id());
     let work = std::env::temp_dir().join(format!("pointwise-bench-{}", std::process::id()));
@@ -397,12 +437,73 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     );
 
     // 1. Each law's compute time, in-process.
-    let law = measure::law_compute(&base, 5)?;
+    let law = measure::law_compute(base, 5)?;
     // 1b. The N-joint laws at N = 2 (SCARA chain) and N = 7 (Panda).
     let arm_law = arm_laws::arm_law_compute(5)?;
 
     // 2. Wake-up lateness on the controller's core, four ways.
-    let grant = measure::pin_self(CONTROLLER_CORE, 0);
+    let (variants, period_errors, fifo_granted) = wakeup_variants(period_ns, spin_ns, count);
+
+    // 2b. What stalls a pinned SCHED_FIFO thread on this machine, and who takes the time.
+    let probe_fifo = measure::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
+    let stalls = stalls::probe_stalls(CONTROLLER_CORE, probe_fifo, period_ns, count);
+    pointwise::rt::release_realtime();
+
+    // 3. Transport floor and 4. full loop, busy-poll then event, plant side on core 0.
+    let raw = |name: &str, mode| {
+        raw_floor(
+            &me,
+            &format!("{prefix}{name}/"),
+            mode,
+            period_ns,
+            spin_ns,
+            count,
+        )
+    };
+    let raw_busy = raw("raw-busy", WaitMode::BusyPoll)?;
+    let raw_event = raw("raw-event", WaitMode::Event)?;
+    let full =
+        |name: &str, mode| full_loop(&me, base, &format!("{prefix}{name}/"), mode, args, &work);
+    let (loop_busy, report_busy) = full("loop-busy", WaitMode::BusyPoll)?;
+    let (loop_event, report_event) = full("loop-event", WaitMode::Event)?;
+    // 5. The full loop at N = 7 (the Panda), busy-poll then event.
+    let full7 =
+        |name: &str, mode| full_loop_n7(&me, &format!("{prefix}{name}/"), mode, args, &work);
+    let (loop7_busy, report7_busy) = full7("loop7-busy", WaitMode::BusyPoll)?;
+    let (loop7_event, report7_event) = full7("loop7-event", WaitMode::Event)?;
+    let _ = std::fs::remove_dir_all(&work);
+    Ok(Measured {
+        law,
+        arm_law,
+        variants,
+        period_errors,
+        fifo_granted,
+        stalls,
+        raw_busy,
+        raw_event,
+        loop_busy,
+        report_busy,
+        loop_event,
+        report_event,
+        loop7_busy,
+        report7_busy,
+        loop7_event,
+        report7_event,
+    })
+}
+
+/// Wake-up lateness and period error on the controller's core for both
+/// wake strategies, without and with SCHED_FIFO; and whether FIFO was granted.
+fn wakeup_variants(
+    period_ns: u64,
+    spin_ns: u64,
+    count: u64,
+) -> (
+    BTreeMap<String, Percentiles>,
+    BTreeMap<String, Percentiles>,
+    bool,
+) {
+    let _grant = measure::pin_self(CONTROLLER_CORE, 0);
     let mut variants = BTreeMap::new();
     let mut period_errors = BTreeMap::new();
     let mut fifo_granted = false;
@@ -431,86 +532,39 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         }
         pointwise::rt::release_realtime();
     }
-    let _ = grant;
     pointwise::rt::release_realtime();
+    (variants, period_errors, fifo_granted)
+}
 
-    // 2b. What stalls a pinned SCHED_FIFO thread on this machine, and who takes the time.
-    let probe_fifo = measure::pin_self(CONTROLLER_CORE, FIFO_PRIORITY).sched_fifo;
-    let stalls = stalls::probe_stalls(CONTROLLER_CORE, probe_fifo, period_ns, count);
-    pointwise::rt::release_realtime();
+/// The headline variant of a wake-up figure: sleep-then-spin under
+/// SCHED_FIFO when granted.
+fn headline(figures: &BTreeMap<String, Percentiles>) -> Percentiles {
+    figures
+        .get("sleep-then-spin+fifo")
+        .or_else(|| {
+            figures
+                .iter()
+                .find(|(k, _)| k.starts_with("sleep-then-spin"))
+                .map(|(_, p)| p)
+        })
+        .copied()
+        .unwrap_or_default()
+}
 
-    // 3. Transport floor and 4. full loop, busy-poll then event, plant side on core 0.
-    let raw_busy = raw_floor(
-        &me,
-        &format!("{prefix}raw-busy/"),
-        WaitMode::BusyPoll,
-        period_ns,
-        spin_ns,
-        count,
-    )?;
-    let raw_event = raw_floor(
-        &me,
-        &format!("{prefix}raw-event/"),
-        WaitMode::Event,
-        period_ns,
-        spin_ns,
-        count,
-    )?;
-    let (loop_busy, report_busy) = full_loop(
-        &me,
-        &base,
-        &format!("{prefix}loop-busy/"),
-        WaitMode::BusyPoll,
-        args,
-        &work,
-    )?;
-    let (loop_event, report_event) = full_loop(
-        &me,
-        &base,
-        &format!("{prefix}loop-event/"),
-        WaitMode::Event,
-        args,
-        &work,
-    )?;
-    // 5. The full loop at N = 7 (the Panda), busy-poll then event.
-    let (loop7_busy, report7_busy) = full_loop_n7(
-        &me,
-        &format!("{prefix}loop7-busy/"),
-        WaitMode::BusyPoll,
-        args,
-        &work,
-    )?;
-    let (loop7_event, report7_event) = full_loop_n7(
-        &me,
-        &format!("{prefix}loop7-event/"),
-        WaitMode::Event,
-        args,
-        &work,
-    )?;
-    let _ = std::fs::remove_dir_all(&work);
-
-    let pd_p99 = law
+/// The bench's targets, each with its limit and what was measured.
+fn targets(m: &Measured) -> Result<Vec<Target>, String> {
+    let pd_p99 = m
+        .law
         .iter()
         .find(|(k, _)| k.name() == "pd-optimal")
         .map_or(0.0, |(_, p)| p.p99);
-    // The headline variant: sleep-then-spin under SCHED_FIFO when granted.
-    let headline = |figures: &BTreeMap<String, Percentiles>| {
-        figures
-            .get("sleep-then-spin+fifo")
-            .or_else(|| {
-                figures
-                    .iter()
-                    .find(|(k, _)| k.starts_with("sleep-then-spin"))
-                    .map(|(_, p)| p)
-            })
-            .copied()
-            .unwrap_or_default()
-    };
-    let wake = headline(&variants);
-    let period_error = headline(&period_errors);
-    let (raw, lp) = (&raw_event.percentiles, &loop_event.percentiles);
-    let (lp7, lp7_busy) = (&loop7_event.percentiles, &loop7_busy.percentiles);
-    let law7 = arm_law
+    let wake = headline(&m.variants);
+    let (raw, lp) = (&m.raw_event.percentiles, &m.loop_event.percentiles);
+    let (raw_busy, loop_busy) = (&m.raw_busy, &m.loop_busy);
+    let report_event = &m.report_event;
+    let (lp7, lp7_busy) = (&m.loop7_event.percentiles, &m.loop7_busy.percentiles);
+    let law7 = m
+        .arm_law
         .iter()
         .find(|f| f.joints == 7 && f.law == "pd-optimal")
         .map(|f| f.compute_ns)
@@ -557,9 +611,33 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         (raw, &raw_busy.percentiles),
         (lp7, lp7_busy),
         &law7,
-        report7_event.overruns,
+        m.report7_event.overruns,
     ));
+    Ok(targets)
+}
 
+/// The figures and the targets, one line each, to stdout.
+fn print_figures(m: &Measured, targets: &[Target]) -> Result<(), crate::cli::out::StdoutError> {
+    let Measured {
+        law,
+        arm_law,
+        variants,
+        period_errors,
+        fifo_granted,
+        stalls,
+        raw_busy,
+        raw_event,
+        loop_busy,
+        report_busy,
+        loop_event,
+        report_event,
+        loop7_busy,
+        report7_busy,
+        loop7_event,
+        report7_event,
+    } = m;
+    let (raw, lp) = (&raw_event.percentiles, &loop_event.percentiles);
+    let (lp7, lp7_busy) = (&loop7_event.percentiles, &loop7_busy.percentiles);
     outln!(
         "{:<40} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
         "figure (us)",
@@ -577,10 +655,10 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
     line("loop rtt, event", &loop_event.percentiles)?;
     line("loop rtt, busy-poll, N=7", lp7_busy)?;
     line("loop rtt, event, N=7", lp7)?;
-    for (k, p) in &variants {
+    for (k, p) in variants {
         line(&format!("wake-up lateness, {k}"), p)?;
     }
-    for (k, p) in &period_errors {
+    for (k, p) in period_errors {
         line(&format!("period error, {k}"), p)?;
     }
     line(
@@ -592,10 +670,10 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         "controller compute (event loop), N=7",
         &report7_event.compute_ns,
     )?;
-    for (k, p) in &law {
+    for (k, p) in law {
         line(&format!("law compute, {}", k.name()), p)?;
     }
-    for f in &arm_law {
+    for f in arm_law {
         line(
             &format!("arm N={} {} {}", f.joints, f.task, f.law),
             &f.compute_ns,
@@ -629,7 +707,7 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         report_event.stale_states,
         report_busy.stale_states,
         raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
-        if fifo_granted { "granted" } else { "refused" }
+        if *fifo_granted { "granted" } else { "refused" }
     )?;
     outln!(
         "controller N=7: overruns {} (busy-poll {}), stale states {} (busy-poll {}); lost answers {}",
@@ -639,8 +717,8 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
         report7_busy.stale_states,
         loop7_busy.lost + loop7_event.lost,
     )?;
-    print_stalls(&stalls)?;
-    for t in &targets {
+    print_stalls(stalls)?;
+    for t in targets {
         let (unit, scale) = if t.name.starts_with("zero") {
             ("", 1.0)
         } else {
@@ -654,89 +732,104 @@ pub fn latency(args: &LatencyArgs) -> CliResult {
             t.limit_ns / scale
         )?;
     }
+    Ok(())
+}
 
-    if let Some(dir) = &args.out {
-        let report = LatencyReport {
-            date: date_utc(),
-            duration_s: args.duration,
-            rate_hz: args.rate,
-            sched_fifo: fifo_granted,
-            wait_mode: "event",
-            raw_rtt_ns: raw_event.percentiles,
-            loop_rtt_ns: loop_event.percentiles,
-            raw_rtt_busy_poll_ns: raw_busy.percentiles,
-            loop_rtt_busy_poll_ns: loop_busy.percentiles,
-            loop_rtt_n7_ns: *lp7,
-            loop_rtt_n7_busy_poll_ns: *lp7_busy,
-            wakeup_lateness_ns: wake,
-            wakeup_lateness_variants_ns: variants,
-            period_error_ns: period_error,
-            period_error_variants_ns: period_errors,
-            controller_wakeup_lateness_ns: report_event.wakeup_lateness_ns,
-            controller_compute_ns: report_event.compute_ns,
-            controller_compute_n7_ns: report7_event.compute_ns,
-            law_compute_ns: law
-                .iter()
-                .map(|(k, p)| (k.name().to_string(), *p))
-                .collect(),
-            arm_law_compute: arm_law,
-            overruns: report_event.overruns,
-            stale_states: report_event.stale_states,
-            lost_answers: raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
-            overruns_n7: report7_event.overruns,
-            stale_states_n7: report7_event.stale_states,
-            lost_answers_n7: loop7_busy.lost + loop7_event.lost,
-            platform_stalls: stalls,
-            ratios: Ratios {
-                loop_over_raw_p50: lp.p50 / raw.p50,
-                loop_over_raw_p99: lp.p99 / raw.p99,
-                loop_n7_over_raw_p50: lp7.p50 / raw.p50,
-                loop_n7_over_raw_p99: lp7.p99 / raw.p99,
-                loop_n7_over_loop_p50: lp7.p50 / lp.p50,
-                loop_n7_over_loop_p99: lp7.p99 / lp.p99,
-            },
-            targets,
-        };
-        // Every file is written in full before any is put in place: a full
-        // disk leaves none of them half-new (see `pointwise::output`).
-        let json = serde_json::to_string_pretty(&report)? + "\n";
-        output::commit_all([
-            output::stage(&dir.join("latency.json"), |f| f.write_all(json.as_bytes()))?,
-            stage_histogram(&dir.join("histogram_raw_rtt.csv"), &raw_event.samples)?,
-            stage_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?,
-            // The loop's round trips in cycle order, to see when the slow ones happen.
-            output::stage(&dir.join("samples_loop_rtt.csv"), |f| {
-                write_csv(
-                    f,
-                    loop_event.samples.iter().map(|&rtt_ns| RttRow { rtt_ns }),
-                )
-            })?,
-            stage_histogram(
-                &dir.join("histogram_raw_rtt_busy_poll.csv"),
-                &raw_busy.samples,
-            )?,
-            stage_histogram(
-                &dir.join("histogram_loop_rtt_busy_poll.csv"),
-                &loop_busy.samples,
-            )?,
-            stage_histogram(&dir.join("histogram_loop_rtt_n7.csv"), &loop7_event.samples)?,
-            stage_histogram(
-                &dir.join("histogram_loop_rtt_n7_busy_poll.csv"),
-                &loop7_busy.samples,
-            )?,
-        ])?;
-        // The loop round-trip histogram as PNG and SVG (plotters), from the
-        // samples, with the report's percentiles marked.
-        let figures = pointwise::plot::plot_dir(dir, dir, Some(&dir.join("latency.json")))?;
-        for note in &figures.notes {
-            errln!("{note}");
-        }
-        outln!(
-            "wrote {}/latency.json, histogram_*.csv and {} figure file(s)",
-            dir.display(),
-            figures.written.len()
-        )?;
+/// `latency.json`, the histograms and the round-trip samples as CSV (all
+/// staged before any is put in place), and the histogram figures, in `dir`.
+fn write_outputs(
+    dir: &std::path::Path,
+    args: &LatencyArgs,
+    m: &Measured,
+    targets: Vec<Target>,
+) -> CliResult {
+    let (raw, lp) = (&m.raw_event.percentiles, &m.loop_event.percentiles);
+    let (lp7, lp7_busy) = (&m.loop7_event.percentiles, &m.loop7_busy.percentiles);
+    let (raw_busy, raw_event, loop_busy, loop_event) =
+        (&m.raw_busy, &m.raw_event, &m.loop_busy, &m.loop_event);
+    let (loop7_busy, loop7_event) = (&m.loop7_busy, &m.loop7_event);
+    let (report_event, report7_event) = (&m.report_event, &m.report7_event);
+    let report = LatencyReport {
+        date: date_utc(),
+        duration_s: args.duration,
+        rate_hz: args.rate,
+        sched_fifo: m.fifo_granted,
+        wait_mode: "event",
+        raw_rtt_ns: raw_event.percentiles,
+        loop_rtt_ns: loop_event.percentiles,
+        raw_rtt_busy_poll_ns: raw_busy.percentiles,
+        loop_rtt_busy_poll_ns: loop_busy.percentiles,
+        loop_rtt_n7_ns: *lp7,
+        loop_rtt_n7_busy_poll_ns: *lp7_busy,
+        wakeup_lateness_ns: headline(&m.variants),
+        wakeup_lateness_variants_ns: m.variants.clone(),
+        period_error_ns: headline(&m.period_errors),
+        period_error_variants_ns: m.period_errors.clone(),
+        controller_wakeup_lateness_ns: report_event.wakeup_lateness_ns,
+        controller_compute_ns: report_event.compute_ns,
+        controller_compute_n7_ns: report7_event.compute_ns,
+        law_compute_ns: m
+            .law
+            .iter()
+            .map(|(k, p)| (k.name().to_string(), *p))
+            .collect(),
+        arm_law_compute: m.arm_law.clone(),
+        overruns: report_event.overruns,
+        stale_states: report_event.stale_states,
+        lost_answers: raw_busy.lost + raw_event.lost + loop_busy.lost + loop_event.lost,
+        overruns_n7: report7_event.overruns,
+        stale_states_n7: report7_event.stale_states,
+        lost_answers_n7: loop7_busy.lost + loop7_event.lost,
+        platform_stalls: m.stalls,
+        ratios: Ratios {
+            loop_over_raw_p50: lp.p50 / raw.p50,
+            loop_over_raw_p99: lp.p99 / raw.p99,
+            loop_n7_over_raw_p50: lp7.p50 / raw.p50,
+            loop_n7_over_raw_p99: lp7.p99 / raw.p99,
+            loop_n7_over_loop_p50: lp7.p50 / lp.p50,
+            loop_n7_over_loop_p99: lp7.p99 / lp.p99,
+        },
+        targets,
+    };
+    // Every file is written in full before any is put in place: a full
+    // disk leaves none of them half-new (see `pointwise::output`).
+    let json = serde_json::to_string_pretty(&report)? + "\n";
+    output::commit_all([
+        output::stage(&dir.join("latency.json"), |f| f.write_all(json.as_bytes()))?,
+        stage_histogram(&dir.join("histogram_raw_rtt.csv"), &raw_event.samples)?,
+        stage_histogram(&dir.join("histogram_loop_rtt.csv"), &loop_event.samples)?,
+        // The loop's round trips in cycle order, to see when the slow ones happen.
+        output::stage(&dir.join("samples_loop_rtt.csv"), |f| {
+            write_csv(
+                f,
+                loop_event.samples.iter().map(|&rtt_ns| RttRow { rtt_ns }),
+            )
+        })?,
+        stage_histogram(
+            &dir.join("histogram_raw_rtt_busy_poll.csv"),
+            &raw_busy.samples,
+        )?,
+        stage_histogram(
+            &dir.join("histogram_loop_rtt_busy_poll.csv"),
+            &loop_busy.samples,
+        )?,
+        stage_histogram(&dir.join("histogram_loop_rtt_n7.csv"), &loop7_event.samples)?,
+        stage_histogram(
+            &dir.join("histogram_loop_rtt_n7_busy_poll.csv"),
+            &loop7_busy.samples,
+        )?,
+    ])?;
+    // The loop round-trip histogram as PNG and SVG (plotters), from the
+    // samples, with the report's percentiles marked.
+    let figures = pointwise::plot::plot_dir(dir, dir, Some(&dir.join("latency.json")))?;
+    for note in &figures.notes {
+        errln!("{note}");
     }
+    outln!(
+        "wrote {}/latency.json, histogram_*.csv and {} figure file(s)",
+        dir.display(),
+        figures.written.len()
+    )?;
     Ok(())
 }
 
