@@ -352,7 +352,6 @@ fn describe(status: Option<ExitStatus>) -> String {
     }
 }
 
-/// Runs the launch.
 /// Makes the child receive SIGTERM when this launcher dies, however it dies
 /// (`kill -9` included, via `PR_SET_PDEATHSIG`): the daemons then stop as on
 /// Ctrl-C, the controller with its safe action, so no child outlives its
@@ -391,6 +390,109 @@ fn plant_command(plant: Option<&str>) -> Result<(PathBuf, Vec<String>), String> 
     }
 }
 
+/// How the daemons of a launch ended: each one's exit, the recorder's
+/// outcome and the two reports (`None` for a daemon that left none, with a
+/// warning saying why).
+struct DaemonsEnded {
+    plant_status: Option<ExitStatus>,
+    controller_status: Option<ExitStatus>,
+    recorded: Option<Result<ExitStatus, String>>,
+    plant: Option<PlantReport>,
+    controller: Option<ControllerReport>,
+}
+
+impl DaemonsEnded {
+    /// The launch's verdict once its trace and summary are written and
+    /// shown: interrupted (exit 130, how far it got of `expected` samples),
+    /// a daemon that failed, no control step at all (`samples` 0), then the
+    /// recorder's outcome.
+    fn verdict(self, args: &LaunchArgs, samples: u64, expected: u64) -> CliResult {
+        if stop_requested() {
+            return Err(ExitWith {
+                code: INTERRUPTED_EXIT,
+                message: format!(
+                    "launch interrupted: the run stopped after {samples} of {expected} samples"
+                ),
+            }
+            .into());
+        }
+        let ok = self.plant_status.is_some_and(|s| s.success())
+            && self.controller_status.is_some_and(|s| s.success());
+        if !ok {
+            return Err(format!(
+                "launch failed: plant {}, controller {}",
+                describe(self.plant_status),
+                describe(self.controller_status)
+            )
+            .into());
+        }
+        if samples == 0 {
+            return Err("launch failed: the daemons ended without a single control step".into());
+        }
+        recorder_outcome(args, self.recorded)
+    }
+}
+
+/// The one orchestration of a launch, for a scenario of either format: the
+/// plant's command, `--record` and `--out` checked first; the children's
+/// scenario (`config_text`, TOML) written to a work directory; the
+/// telemetry subscribed and the recorder started before the daemons, so
+/// that nothing is missed; then the controller and the plant run to their
+/// exit, every telemetry record handed to `absorb`, and their reports read.
+fn run_daemons(
+    args: &LaunchArgs,
+    config_text: &str,
+    names: &ServiceNames,
+    absorb: &mut impl FnMut(&pointwise::ipc::Telemetry),
+) -> Result<DaemonsEnded, Box<dyn std::error::Error>> {
+    let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
+    check_record_file(args)?;
+    if let Some(dir) = &args.out {
+        // Found before the run, not after it: the directory must be writable.
+        pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
+    }
+    let me = std::env::current_exe()?;
+    let work_dir = WorkDir::create()?;
+    let work = work_dir.0.clone();
+    let config_path = work.join("scenario.toml");
+    std::fs::write(&config_path, config_text)?;
+    let plant_report = work.join("plant.json");
+    let controller_report = work.join("controller.json");
+
+    pointwise::daemon::install_signal_handlers();
+    let mut telemetry = TelemetrySubscriber::open(names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
+    let mut recorder = RecorderChild::for_launch(args, &config_path, &work)?;
+    let mut children = Children::start(
+        &me,
+        &plant_bin,
+        &plant_args,
+        &config_path,
+        (&plant_report, &controller_report),
+    )?;
+    let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, absorb)?;
+    let recorded = recorder.as_mut().map(RecorderChild::stop);
+    let plant = read_report::<PlantReport>(&plant_report);
+    let controller = read_report::<ControllerReport>(&controller_report);
+    drop(work_dir);
+    for (who, status, report) in [
+        ("plant", plant_status, plant.as_ref().err()),
+        ("controller", controller_status, controller.as_ref().err()),
+    ] {
+        if let Some(e) = report {
+            errln!("warning: {}", no_report(who, status, e));
+        }
+    }
+    Ok(DaemonsEnded {
+        plant_status,
+        controller_status,
+        recorded,
+        plant: plant.ok(),
+        controller: controller.ok(),
+    })
+}
+
+/// `pointwise launch`: a SCARA scenario here, an arm scenario by
+/// [`run_arm`]; both through [`run_daemons`].
 pub fn run(args: &LaunchArgs) -> CliResult {
     if let Some(arm) = args.scenario.arm_scenario() {
         return run_arm(args, arm?);
@@ -404,34 +506,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     }
     let scenario =
         Scenario::new(config.clone()).map_err(pointwise::config::ConfigError::Invalid)?;
-    let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
-    check_record_file(args)?;
-    if let Some(dir) = &args.out {
-        // Found before the run, not after it: the directory must be writable.
-        pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
-    }
-    let me = std::env::current_exe()?;
-
-    let work_dir = WorkDir::create()?;
-    let work = work_dir.0.clone();
-    let config_path = work.join("scenario.toml");
-    std::fs::write(&config_path, toml::to_string(&config)?)?;
-    let plant_report = work.join("plant.json");
-    let controller_report = work.join("controller.json");
-
-    pointwise::daemon::install_signal_handlers();
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
-    let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
-    let mut recorder = RecorderChild::for_launch(args, &config_path, &work)?;
-
-    let mut children = Children::start(
-        &me,
-        &plant_bin,
-        &plant_args,
-        &config_path,
-        (&plant_report, &controller_report),
-    )?;
-
     let mut builder = SummaryBuilder::new(&scenario);
     let mut rows: Vec<TraceRow> = Vec::with_capacity(scenario.steps as usize + 1);
     let mut last_seq = 0u64;
@@ -456,28 +531,13 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         rows.push(row);
     };
 
-    let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, &mut absorb)?;
-    let recorded = recorder.as_mut().map(RecorderChild::stop);
-
-    let plant = read_report::<PlantReport>(&plant_report);
-    let controller = read_report::<ControllerReport>(&controller_report);
-    drop(work_dir);
-    for (who, status, report) in [
-        ("plant", plant_status, plant.as_ref().err()),
-        ("controller", controller_status, controller.as_ref().err()),
-    ] {
-        if let Some(e) = report {
-            errln!("warning: {}", no_report(who, status, e));
-        }
-    }
-    let (plant, controller) = (plant.ok(), controller.ok());
-    let ok =
-        plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
+    let ended = run_daemons(args, &toml::to_string(&config)?, &names, &mut absorb)?;
+    let (plant, controller) = (ended.plant.as_ref(), ended.controller.as_ref());
 
     // What was seen is written and shown even when a daemon failed: the trace
     // up to its end, and the figures of a daemon without a report as unknown.
     let mut summary = builder.finish();
-    if let Some(c) = &controller {
+    if let Some(c) = controller {
         summary.laws = c.laws(&summary.law, scenario.control_period_s);
     }
     let launch = LaunchSummary {
@@ -485,21 +545,21 @@ pub fn run(args: &LaunchArgs) -> CliResult {
         clock: config.ipc.clock,
         telemetry_dropped: dropped,
         safe_reanswers: reanswers,
-        loop_rtt_ns: plant.as_ref().map(|p| p.loop_rtt_ns),
-        wakeup_lateness_ns: controller.as_ref().map(|c| c.wakeup_lateness_ns),
-        compute_ns: controller.as_ref().map(|c| c.compute_ns),
-        overruns: controller.as_ref().map(|c| c.overruns),
-        stale_states: controller.as_ref().map(|c| c.stale_states),
-        late_commands: plant.as_ref().map(|p| p.late_commands),
-        out_of_bounds_commands: plant.as_ref().map(|p| p.out_of_bounds_commands),
-        sched_fifo: match (controller.as_ref(), plant.as_ref()) {
+        loop_rtt_ns: plant.map(|p| p.loop_rtt_ns),
+        wakeup_lateness_ns: controller.map(|c| c.wakeup_lateness_ns),
+        compute_ns: controller.map(|c| c.compute_ns),
+        overruns: controller.map(|c| c.overruns),
+        stale_states: controller.map(|c| c.stale_states),
+        late_commands: plant.map(|p| p.late_commands),
+        out_of_bounds_commands: plant.map(|p| p.out_of_bounds_commands),
+        sched_fifo: match (controller, plant) {
             (Some(c), Some(p)) => Some(c.sched_fifo && p.sched_fifo),
             (Some(r), None) if !r.sched_fifo => Some(false),
             (None, Some(r)) if !r.sched_fifo => Some(false),
             _ => None,
         },
-        controller: controller.as_ref(),
-        plant: plant.as_ref(),
+        controller,
+        plant,
     };
     // Each file whole or not at all; the error names the file and says when
     // the disk is full. The summary is printed either way, then the error.
@@ -510,29 +570,7 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     outln!("{}", summary_line(&summary))?;
     outln!("{}", loop_line(&launch))?;
     written?;
-    if stop_requested() {
-        return Err(ExitWith {
-            code: INTERRUPTED_EXIT,
-            message: format!(
-                "launch interrupted: the run stopped after {} of {} samples",
-                summary.samples,
-                scenario.steps + 1
-            ),
-        }
-        .into());
-    }
-    if ok && summary.samples == 0 {
-        return Err("launch failed: the daemons ended without a single control step".into());
-    }
-    if !ok {
-        return Err(format!(
-            "launch failed: plant {}, controller {}",
-            describe(plant_status),
-            describe(controller_status)
-        )
-        .into());
-    }
-    recorder_outcome(args, recorded)?;
+    ended.verdict(args, summary.samples, scenario.steps + 1)?;
     check_tracking(&summary, &scenario)
 }
 
@@ -665,34 +703,11 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
             .validate()
             .map_err(|e| pointwise::config::ConfigError::Invalid(e.within("ipc")))?;
     }
-    if let Some(dir) = &args.out {
-        pointwise::output::check_writable_dir(dir).map_err(|e| e.to_string())?;
-    }
-    let (plant_bin, plant_args) = plant_command(args.plant.as_deref())?;
-    check_record_file(args)?;
-    let me = std::env::current_exe()?;
-    let work_dir = WorkDir::create()?;
-    let work = work_dir.0.clone();
     // The children read the scenario from the work directory: its URDF by
     // the absolute path it was found at.
     let mut config = arm.config.clone();
     config.robot.urdf = std::fs::canonicalize(&arm.urdf_path)?;
-    let config_path = work.join("scenario.toml");
-    std::fs::write(&config_path, toml::to_string(&config)?)?;
-    let plant_report = work.join("plant.json");
-    let controller_report = work.join("controller.json");
-
-    pointwise::daemon::install_signal_handlers();
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
-    let mut telemetry = TelemetrySubscriber::open(&names, "pointwise-launch", MAX_OBSERVER_BUFFER)?;
-    let mut recorder = RecorderChild::for_launch(args, &config_path, &work)?;
-    let mut children = Children::start(
-        &me,
-        &plant_bin,
-        &plant_args,
-        &config_path,
-        (&plant_report, &controller_report),
-    )?;
     let joints = arm.joint_count();
     let mut builder = ArmSummaryBuilder::new(&arm);
     let mut rows: Vec<ArmTraceRow> = Vec::with_capacity(arm.steps as usize + 1);
@@ -714,13 +729,10 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         builder.add(&row, t.fault_flags & fault::SAFE_STOP != 0);
         rows.push(row);
     };
-    let (plant_status, controller_status) = children.run_to_exit(&mut telemetry, &mut absorb)?;
-    let recorded = recorder.as_mut().map(RecorderChild::stop);
-    let plant = read_report::<PlantReport>(&plant_report).ok();
-    let controller = read_report::<ControllerReport>(&controller_report).ok();
-    drop(work_dir);
+    let ended = run_daemons(args, &toml::to_string(&config)?, &names, &mut absorb)?;
+    let (plant, controller) = (ended.plant.as_ref(), ended.controller.as_ref());
     let mut arm_summary = builder.finish();
-    if let Some(c) = &controller {
+    if let Some(c) = controller {
         arm_summary.laws = c.laws(&arm_summary.law, arm.control_period_s);
     }
     let summary = ArmLaunchSummary {
@@ -729,12 +741,12 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         commands_checked: checked,
         telemetry_dropped: dropped,
         safe_reanswers: reanswers,
-        loop_rtt_ns: plant.as_ref().map(|p| p.loop_rtt_ns),
-        compute_ns: controller.as_ref().map(|c| c.compute_ns),
-        overruns: controller.as_ref().map(|c| c.overruns),
-        stale_states: controller.as_ref().map(|c| c.stale_states),
-        out_of_bounds_commands: plant.as_ref().map(|p| p.out_of_bounds_commands),
-        states_published: plant.as_ref().map(|p| p.states_published),
+        loop_rtt_ns: plant.map(|p| p.loop_rtt_ns),
+        compute_ns: controller.map(|c| c.compute_ns),
+        overruns: controller.map(|c| c.overruns),
+        stale_states: controller.map(|c| c.stale_states),
+        out_of_bounds_commands: plant.map(|p| p.out_of_bounds_commands),
+        states_published: plant.map(|p| p.states_published),
     };
     let written = match &args.out {
         Some(dir) => write_arm_launch(dir, &arm, &rows, &summary),
@@ -756,27 +768,7 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         laws_text(&arm_summary.laws),
     )?;
     written?;
-    let ok =
-        plant_status.is_some_and(|s| s.success()) && controller_status.is_some_and(|s| s.success());
-    if stop_requested() {
-        return Err(ExitWith {
-            code: INTERRUPTED_EXIT,
-            message: "launch interrupted".into(),
-        }
-        .into());
-    }
-    if !ok {
-        return Err(format!(
-            "launch failed: plant {}, controller {}",
-            describe(plant_status),
-            describe(controller_status)
-        )
-        .into());
-    }
-    if rows.is_empty() {
-        return Err("launch failed: the daemons ended without a single control step".into());
-    }
-    recorder_outcome(args, recorded)?;
+    ended.verdict(args, rows.len() as u64, arm.steps + 1)?;
     super::run_verdict(
         arm_summary.non_finite.as_ref(),
         arm_summary.tracking_lost_warning(&config.tracking),
