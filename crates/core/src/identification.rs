@@ -38,6 +38,9 @@
 //! skipped; information that is not positive definite restarts from the
 //! prior. Everything is fixed-size: no allocation per cycle.
 
+pub mod payload;
+pub use payload::{ArmIdentificationSettings, RlsPayload};
+
 use crate::law::TorqueLimits;
 use crate::model::{Joint2, JointState2, Scara, ScaraParams};
 use crate::model::{LINK_MASS_RANGE_KG, PAYLOAD_RANGE_KG};

@@ -503,6 +503,11 @@ impl<const N: usize> SerialChain<N> {
         &self.links
     }
 
+    /// The tip frame's pose in the last link's frame (m).
+    pub fn tip(&self) -> &Isometry3<f64> {
+        &self.tip
+    }
+
     /// Gravity in the base frame (m/s²).
     pub fn gravity_m_s2(&self) -> Vector3<f64> {
         self.gravity_m_s2
@@ -849,4 +854,4 @@ pub fn scara_chain(params: &super::ScaraParams) -> Result<SerialChain<2>, ChainE
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

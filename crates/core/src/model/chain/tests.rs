@@ -164,7 +164,7 @@ fn random_vector(rng: &mut SplitMix64, size: f64) -> Vector3<f64> {
 
 /// A 7-joint arm with random offsets, tilted axes, two prismatic joints and
 /// random links, under gravity along a random direction.
-fn random_arm(rng: &mut SplitMix64) -> SerialChain<7> {
+pub(crate) fn random_arm(rng: &mut SplitMix64) -> SerialChain<7> {
     let joints = std::array::from_fn(|i| ChainJoint {
         kind: if i == 2 || i == 5 {
             JointKind::Prismatic
