@@ -167,7 +167,7 @@ pub struct ScenarioArgs {
     /// Factor on every mass of the controller's model (overrides controller_model.mass_scale).
     #[arg(long, allow_hyphen_values = true)]
     pub model_scale: Option<f64>,
-    /// Online identification of the model's masses, off or rls (overrides identification.method).
+    /// Online identification, off or rls: the SCARA model's masses, an arm's tip payload (overrides identification.method).
     #[arg(long, value_parser = parse_identification)]
     pub identification: Option<IdentificationMethod>,
 }
@@ -284,7 +284,8 @@ impl ScenarioArgs {
 
     /// The validated arm scenario with the overrides applied, when the file
     /// is an arm scenario (`[robot] urdf = ...`); `None` for the SCARA format.
-    /// `--law mpc` and `--identification rls` are SCARA-only and refused.
+    /// `--law mpc` is SCARA-only and refused; `--identification rls`
+    /// identifies the arm's tip payload.
     pub fn arm_scenario(&self) -> Option<Result<pointwise::config::ArmScenario, ConfigError>> {
         let path = self.config.as_ref()?;
         if !pointwise::config::arm::is_arm_file(path) {
@@ -325,14 +326,8 @@ impl ScenarioArgs {
         if let Some(s) = self.model_scale {
             c.controller_model.mass_scale = s;
         }
-        if self
-            .identification
-            .is_some_and(|m| m != IdentificationMethod::Off)
-        {
-            return Err(refuse(
-                "identification.method",
-                "online identification runs the SCARA scenario only",
-            ));
+        if let Some(m) = self.identification {
+            c.identification.method = m;
         }
         let dir = path.parent().unwrap_or(std::path::Path::new("."));
         Ok(pointwise::config::ArmScenario::new(c, dir)?)

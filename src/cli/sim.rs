@@ -43,7 +43,7 @@ fn run_arm(scenario: &pointwise::config::ArmScenario, args: &SimArgs) -> CliResu
 pub fn arm_summary_line(s: &pointwise::sim::ArmSummary) -> String {
     format!(
         "{} ({} joints, {}), {} x{}: {}{}; \
-         peak |tau|/tau_max {:.3}, saturated {:.1}% of steps, {} torques checked, {} outside the bound",
+         peak |tau|/tau_max {:.3}, saturated {:.1}% of steps, {} torques checked, {} outside the bound{}",
         s.robot,
         s.joints,
         s.task,
@@ -57,6 +57,13 @@ pub fn arm_summary_line(s: &pointwise::sim::ArmSummary) -> String {
         s.max_torque_ratio,
         s.saturated_fraction * 100.0,
         s.torques_checked,
-        s.torques_outside_bound
+        s.torques_outside_bound,
+        match &s.identified_payload {
+            Some(p) => format!(
+                ", identified payload {:.4} kg at ({:.4}, {:.4}, {:.4}) m",
+                p.mass_kg, p.com_m[0], p.com_m[1], p.com_m[2]
+            ),
+            None => String::new(),
+        }
     )
 }

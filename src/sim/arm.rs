@@ -15,6 +15,7 @@
 use super::record::LawSpan;
 use super::trace::{cell, read_named_columns, TraceCsvError, TraceCsvProblem, TraceRow};
 use super::verdict::{self, NonFinite, NonFiniteMonitor, Sample};
+use crate::config::arm::TipPayload;
 use crate::config::{dispatch, ArmScenario, WithJointCount};
 use crate::ipc::Telemetry;
 use crate::output::{self, WriteError};
@@ -340,6 +341,12 @@ pub struct ArmSummary {
     /// Where the run first went non-finite and how the controller answered
     /// it; null when it stayed finite (see [`crate::sim::verdict`]).
     pub non_finite: Option<NonFinite>,
+    /// The payload on the tip (mass, centre of mass and inertia about it,
+    /// tip frame) as identified online at the run's end (`[identification]
+    /// method = "rls"`); omitted when identification is off or the run's
+    /// figures came over IPC.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identified_payload: Option<TipPayload>,
 }
 
 impl ArmSummary {
@@ -408,6 +415,7 @@ impl ArmSummaryBuilder {
                 tracking_lost_step: None,
                 tracking_lost_at_s: None,
                 non_finite: None,
+                identified_payload: None,
             },
             totals: Totals::default(),
             tracking: TrackingMonitor::new(config.tracking),
@@ -461,6 +469,11 @@ impl ArmSummaryBuilder {
             s.tracking_lost_step = Some(step);
             s.tracking_lost_at_s = Some(row.time_s);
         }
+    }
+
+    /// Records the payload the controller identified online.
+    pub fn set_identified_payload(&mut self, payload: Option<TipPayload>) {
+        self.summary.identified_payload = payload;
     }
 
     /// The summary so far.
@@ -547,6 +560,11 @@ impl WithJointCount for Offline {
                 plant.step(&step.tau);
             }
         }
+        summary.set_identified_payload(
+            controller
+                .identification()
+                .map(|id| TipPayload::from(id.payload())),
+        );
         let summary = summary.finish();
         Ok(ArmRunRecord { summary, rows })
     }

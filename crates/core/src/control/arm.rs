@@ -20,6 +20,7 @@ use crate::arm::{
     BoundedArmTorque, JointSpaceTask, NullSpacePosture, PlanarTipTask, TaskLinearisation,
     TipPoseTask, TipPositionTask,
 };
+use crate::identification::RlsPayload;
 use crate::law::{Fallback, PdTarget, SingularityDamping};
 use crate::model::chain::{JointVector, SerialChain};
 use crate::path::{
@@ -509,6 +510,8 @@ where
     posture: Option<NullSpacePosture<N>>,
     law_kind: ArmLawKind,
     tracking: TrackingMonitor,
+    /// Online estimate of the tip payload; `None`: the model as configured.
+    identification: Option<RlsPayload<N>>,
 }
 
 impl<const N: usize> ArmController<N>
@@ -599,7 +602,22 @@ where
             posture,
             law_kind: law.kind,
             tracking: TrackingMonitor::new(tracking),
+            identification: None,
         })
+    }
+
+    /// The same controller with an online estimate of the payload on its
+    /// tip (`None`, the default: the model as configured). Every law then
+    /// runs on the estimator's model ([`RlsPayload::model`]), which is
+    /// always valid; the kinematics stays the configured model's.
+    pub fn with_identification(mut self, identification: Option<RlsPayload<N>>) -> Self {
+        self.identification = identification;
+        self
+    }
+
+    /// The online estimate of the tip payload, if the controller identifies it.
+    pub fn identification(&self) -> Option<&RlsPayload<N>> {
+        self.identification.as_ref()
     }
 
     /// Replaces the law between two cycles by a fresh one built from `law`
@@ -639,9 +657,12 @@ where
         &self.limits
     }
 
-    /// The controller's model of the arm.
+    /// The controller's model of the arm the laws run on: the configured
+    /// one, or the identified one when the controller identifies its payload.
     pub fn model(&self) -> &SerialChain<N> {
-        &self.model
+        self.identification
+            .as_ref()
+            .map_or(&self.model, |id| id.model())
     }
 
     /// The task dimension m.
@@ -672,7 +693,13 @@ where
     /// Runs one cycle at time `t_s` on the measured `state`.
     pub fn step(&mut self, t_s: f64, state: &ArmState<N>) -> ArmControlStep<N> {
         let (desired_tip_m, actual_tip_m, error_m) = self.observe(t_s, state);
-        let model = &self.model;
+        if let Some(id) = &mut self.identification {
+            id.observe(t_s, state);
+        }
+        let model = self
+            .identification
+            .as_ref()
+            .map_or(&self.model, |id| id.model());
         let (task_error, kv, kp, diagnostics, torque) = match &mut self.task {
             TaskLaw::Joint { path, law } => {
                 let desired: JointSample<N> = path.sample(t_s);
@@ -707,6 +734,9 @@ where
         } else {
             Fallback::ZeroTorque
         };
+        if let Some(id) = &mut self.identification {
+            id.commanded(t_s, state, &tau.nm());
+        }
         let gains_finite = kv.iter().chain(kp.iter()).all(|g| g.is_finite());
         let (kv_per_s, kp_per_s2) = if gains_finite {
             (kv, kp)
@@ -740,8 +770,13 @@ where
     }
 
     /// Forgets the law's carried state (the QP's warm start), e.g. after a
-    /// fault or a restart.
+    /// fault or a restart; an identified payload stays, but its next
+    /// equation starts at the next state (the torque applied in between is
+    /// not the law's).
     pub fn reset(&mut self) {
+        if let Some(id) = &mut self.identification {
+            id.break_chain();
+        }
         match &mut self.task {
             TaskLaw::Joint { law, .. } => law.reset(),
             TaskLaw::Planar { law, .. } => law.reset(),

@@ -22,8 +22,9 @@ use pointwise_core::control::{
     ArmController, ArmLawChoice, ArmLawKind, ArmPath, ArmTaskKind, Joints, SupportedJoints,
     MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
 };
+use pointwise_core::identification::{ArmIdentificationSettings, RlsPayload};
 use pointwise_core::law::{PdTarget, SingularityDamping};
-use pointwise_core::model::chain::{ChainError, JointVector, SerialChain};
+use pointwise_core::model::chain::{ChainError, JointVector, LinkInertia, SerialChain};
 use pointwise_core::path::{Circle3, JointTrajectory, Line3};
 use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 use pointwise_core::qp::HildrethSettings;
@@ -99,6 +100,9 @@ pub struct ArmConfig {
     /// When a run counts as having lost its path.
     #[serde(default)]
     pub tracking: TrackingSettings,
+    /// Online identification of the payload on the tip (off by default).
+    #[serde(default)]
+    pub identification: ArmIdentificationSettings,
     /// Shared-memory transport of the daemons (as the SCARA scenario's).
     #[serde(default)]
     pub ipc: IpcConfig,
@@ -852,6 +856,10 @@ impl ArmScenario {
             .tracking
             .validate()
             .map_err(|e| e.within("tracking"))?;
+        config
+            .identification
+            .validate()
+            .map_err(|e| e.within("identification"))?;
         let control_period_s = config.timing.control_period_s;
         config.ipc.validate().map_err(|e| e.within("ipc"))?;
         config
@@ -1145,12 +1153,13 @@ impl ArmScenario {
         Ok(Some(posture))
     }
 
-    /// A fresh controller for `N` joints.
+    /// A fresh controller for `N` joints (identifying its payload when
+    /// `[identification]` asks for it).
     pub fn make_controller<const N: usize>(&self) -> Result<ArmController<N>, SettingsError>
     where
         Joints<N>: SupportedJoints<N>,
     {
-        ArmController::new(
+        Ok(ArmController::new(
             self.controller_chain::<N>()?,
             self.path::<N>()?,
             self.task::<N>()?,
@@ -1158,7 +1167,30 @@ impl ArmScenario {
             self.posture::<N>()?,
             self.limits::<N>()?,
             self.config.tracking,
-        )
+        )?
+        .with_identification(self.identification::<N>()?))
+    }
+
+    /// When `[identification]` asks for it, a fresh estimate of the tip
+    /// payload: on the controller's links (`[controller_model]`'s scales),
+    /// starting at `[controller_model] payload` (none when absent).
+    pub fn identification<const N: usize>(&self) -> Result<Option<RlsPayload<N>>, SettingsError> {
+        if self.config.identification.method == super::IdentificationMethod::Off {
+            return Ok(None);
+        }
+        let base = self
+            .model_error
+            .apply_to_links(&self.true_chain::<N>()?)
+            .map_err(|e| self.model_chain_error("controller_model", e))?;
+        let prior = if self.model_error.has_payload {
+            self.model_error.payload.inertia()
+        } else {
+            LinkInertia::ZERO
+        };
+        self.config
+            .identification
+            .build(&base, &prior, &self.limits::<N>()?, self.control_period_s)
+            .map_err(|e| self.model_chain_error("controller_model.payload", e))
     }
 
     /// A fresh plant for `N` joints at the initial state.

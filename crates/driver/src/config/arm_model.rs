@@ -75,7 +75,7 @@ pub struct PayloadConfig {
 }
 
 /// A payload resolved: the body, its inertia as a full matrix.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct TipPayload {
     /// Mass (kg).
     pub mass_kg: f64,
@@ -92,6 +92,18 @@ impl TipPayload {
             mass_kg: self.mass_kg,
             com_m: Vector3::from(self.com_m),
             inertia_kg_m2: Matrix3::from_fn(|r, c| self.inertia_kg_m2[r][c]),
+        }
+    }
+}
+
+impl From<&LinkInertia> for TipPayload {
+    /// The body's numbers (an identified payload, for a summary).
+    fn from(body: &LinkInertia) -> Self {
+        let i = &body.inertia_kg_m2;
+        Self {
+            mass_kg: body.mass_kg,
+            com_m: body.com_m.into(),
+            inertia_kg_m2: std::array::from_fn(|r| std::array::from_fn(|c| i[(r, c)])),
         }
     }
 }
@@ -201,18 +213,28 @@ impl ArmModelError {
         &self,
         true_arm: &SerialChain<N>,
     ) -> Result<SerialChain<N>, ChainError> {
-        let each = |v: &[f64]| -> [f64; N] { std::array::from_fn(|i| v[i]) };
-        let scaled = true_arm
-            .with_masses_scaled(self.mass_scale)
-            .with_links_scaled(
-                &each(&self.link_mass_scale),
-                &each(&self.link_inertia_scale),
-            )?;
+        let scaled = self.apply_to_links(true_arm)?;
         if self.has_payload {
             scaled.with_tip_payload(&self.payload.inertia())
         } else {
             Ok(scaled)
         }
+    }
+
+    /// `true_arm`'s links as the controller's model sees them (the scales
+    /// of [`apply`](Self::apply)), without the payload: what an online
+    /// identification of the payload starts from.
+    pub fn apply_to_links<const N: usize>(
+        &self,
+        true_arm: &SerialChain<N>,
+    ) -> Result<SerialChain<N>, ChainError> {
+        let each = |v: &[f64]| -> [f64; N] { std::array::from_fn(|i| v[i]) };
+        true_arm
+            .with_masses_scaled(self.mass_scale)
+            .with_links_scaled(
+                &each(&self.link_mass_scale),
+                &each(&self.link_inertia_scale),
+            )
     }
 }
 
