@@ -3,8 +3,10 @@
 //! the plant (larger tip error than the exact model, every torque inside
 //! the bound), a start tip 1 cm off the path (the first row's tip error is
 //! 1 cm, and the arm converges), `motion = "with-path"` against at rest,
-//! the daemons in lockstep running both as the offline simulator does, and
-//! bad payloads and offsets refused with one line naming the field.
+//! the daemons in lockstep running both as the offline simulator does, the
+//! payload identified online (`--identification rls`: a lower tip error,
+//! its 2 kg found), and bad payloads, offsets and identification settings
+//! refused with one line naming the field.
 
 mod common;
 
@@ -64,13 +66,20 @@ fn variant(
 /// Runs `pointwise sim` on `config` into `out`: the trace's header and
 /// rows, and the summary.
 fn sim(config: &Path, out: &Path) -> (Vec<String>, Vec<Vec<f64>>, Value) {
-    let run = pointwise(&[
+    sim_with(config, out, &[])
+}
+
+/// [`sim`] with the options `extra`.
+fn sim_with(config: &Path, out: &Path, extra: &[&str]) -> (Vec<String>, Vec<Vec<f64>>, Value) {
+    let mut args = vec![
         "sim",
         "--config",
         config.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let run = pointwise(&args);
     assert_success("pointwise sim", &run);
     let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     let mut lines = text.lines();
@@ -161,6 +170,27 @@ fn an_unknown_payload_makes_the_tip_error_larger_and_every_torque_stays_bounded(
             told[key],
             loaded[key]
         );
+    }
+}
+
+#[test]
+fn identifying_an_unknown_payload_online_lowers_the_tip_error_and_finds_its_mass() {
+    let env = TestEnv::new("arm-identify");
+    for (file, urdf, limits) in ARMS {
+        let loaded = variant(&env, (file, urdf), "loaded.toml", &[SHORT], PAYLOAD);
+        let (_, _, off) = sim(&loaded, &env.path("off"));
+        let (header, rows, on) = sim_with(&loaded, &env.path("on"), &["--identification", "rls"]);
+        assert_torques_within(&header, &rows, &on, limits);
+        let key = "mean_tip_error_mm";
+        assert!(
+            number(&on, key) < 0.7 * number(&off, key),
+            "{file}: {key} {} identified, {} not",
+            on[key],
+            off[key]
+        );
+        let mass = on["identified_payload"]["mass_kg"].as_f64().unwrap();
+        assert!((mass - 2.0).abs() < 0.1, "{file}: identified {mass} kg");
+        assert!(off["identified_payload"].is_null(), "{file}: {off}");
     }
 }
 
@@ -306,7 +336,17 @@ fn bad_payloads_scales_and_offsets_are_refused_with_one_line_naming_the_field() 
     let env = TestEnv::new("arm-model-bad");
     let out = env.path("out");
     let arm = (ARMS[0].0, ARMS[0].1);
-    let cases: [BadCase; 7] = [
+    let cases: [BadCase; 9] = [
+        (
+            &[],
+            "\n[identification]\nmethod = \"rls\"\npayload_radius_m = 0.0\n",
+            "identification.payload_radius_m",
+        ),
+        (
+            &[],
+            "\n[identification]\nmethod = \"kalman\"\n",
+            "(method = \"kalman\"): unknown variant `kalman`, expected `off` or `rls`",
+        ),
         (
             &[],
             "\n[plant.payload]\nmass_kg = 2.0\ninertia_kg_m2 = [0.1, 0.1, 0.3]\n",
