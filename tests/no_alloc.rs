@@ -4,7 +4,8 @@
 //! algorithm of the core for N = 2 and N = 7, and every N-joint arm law
 //! (`pointwise_core::arm`) at N = 2 and N = 7, and a change through the
 //! control service's mailbox (a law rebuilt between two cycles) for the
-//! SCARA and for the Panda.
+//! SCARA and for the Panda, and the Panda's cycle identifying its tip
+//! payload online.
 
 use nalgebra::{Isometry3, Matrix3, SVector, Translation3, UnitQuaternion, Vector3};
 use pointwise::config::{Config, IdentificationMethod, Scenario};
@@ -554,4 +555,37 @@ fn the_arm_controller_and_plant_allocate_nothing_for_two_and_seven_joints() {
     }
     assert!(checksum.is_finite());
     assert_eq!(used, 0, "{used} allocations");
+}
+
+#[test]
+fn an_arm_cycle_identifying_its_payload_allocates_nothing() {
+    use pointwise::config::arm::PayloadConfig;
+    use pointwise::config::{ArmConfig, ArmScenario};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/panda.toml");
+    let mut config = ArmConfig::load(&path).unwrap();
+    config.identification.method = IdentificationMethod::Rls;
+    // An unknown payload, so that the estimate moves.
+    config.plant.payload = Some(PayloadConfig {
+        mass_kg: 2.0,
+        com_m: [0.0, 0.0, 0.05],
+        inertia_kg_m2: Some(vec![0.002, 0.002, 0.001]),
+    });
+    let scenario = ArmScenario::new(config, path.parent().unwrap()).unwrap();
+    let mut controller = scenario.make_controller::<7>().unwrap();
+    let mut plant = scenario.make_plant::<7>().unwrap();
+    let before = allocations();
+    for k in 0..=scenario.steps {
+        let state = plant.measure();
+        let step = controller.step(scenario.time_of_step(k), &state);
+        plant.step(&step.tau);
+    }
+    let used = allocations() - before;
+    assert_eq!(
+        used,
+        0,
+        "{used} allocations in {} cycles",
+        scenario.steps + 1
+    );
+    let mass = controller.identification().unwrap().payload().mass_kg;
+    assert!((mass - 2.0).abs() < 0.1, "identified {mass} kg");
 }
