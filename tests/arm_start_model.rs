@@ -3,10 +3,10 @@
 //! the plant (larger tip error than the exact model, every torque inside
 //! the bound), a start tip 1 cm off the path (the first row's tip error is
 //! 1 cm, and the arm converges), `motion = "with-path"` against at rest,
-//! the daemons in lockstep running both as the offline simulator does, the
-//! payload identified online (`--identification rls`: a lower tip error,
-//! its 2 kg found), and bad payloads, offsets and identification settings
-//! refused with one line naming the field.
+//! the daemons in lockstep running both (and the identification) as the
+//! offline simulator does, the payload identified online (`--identification
+//! rls`: a lower tip error, its 2 kg found), and bad payloads, offsets and
+//! identification settings refused with one line naming the field.
 
 mod common;
 
@@ -293,7 +293,7 @@ fn starting_with_the_path_gives_a_smaller_start_up_error_than_at_rest() {
 }
 
 #[test]
-fn the_daemons_in_lockstep_run_a_payload_and_an_offset_start_as_sim_does() {
+fn the_daemons_in_lockstep_run_a_payload_identified_online_and_an_offset_start_as_sim_does() {
     let _turn = take_turn();
     let env = TestEnv::new("arm-model-launch");
     for (file, urdf, _) in ARMS {
@@ -311,7 +311,7 @@ fn the_daemons_in_lockstep_run_a_payload_and_an_offset_start_as_sim_does() {
                     "tip_offset_m = [0.0, 0.0, 0.01]\nmotion = \"with-path\"",
                 ),
             ],
-            PAYLOAD,
+            &format!("{PAYLOAD}\n[identification]\nmethod = \"rls\"\n"),
         );
         let (ipc, offline) = (env.path("ipc"), env.path("offline"));
         run_pointwise(&["launch"], &config, &ipc);
