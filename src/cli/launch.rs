@@ -390,6 +390,37 @@ fn plant_command(plant: Option<&str>) -> Result<(PathBuf, Vec<String>), String> 
     }
 }
 
+/// What a launch counts of the telemetry it reads, either format.
+#[derive(Debug, Default)]
+struct TelemetryTally {
+    /// Sequence number of the last record.
+    last_sequence: u64,
+    /// Records lost between controller and launcher.
+    dropped: u64,
+    /// Safe-action answers to a state already answered.
+    reanswers: u64,
+    /// The state the last record answered.
+    last_state: Option<u64>,
+}
+
+impl TelemetryTally {
+    /// Counts `t`; true when it is the first answer to its state: one trace
+    /// row per control step. The safe action that answers the same state
+    /// again (no newer state came) is counted, not traced a second time.
+    fn first_answer(&mut self, t: &pointwise::ipc::Telemetry) -> bool {
+        if t.sequence > self.last_sequence + 1 {
+            self.dropped += t.sequence - self.last_sequence - 1;
+        }
+        self.last_sequence = t.sequence;
+        if self.last_state == Some(t.state_sequence) {
+            self.reanswers += 1;
+            return false;
+        }
+        self.last_state = Some(t.state_sequence);
+        true
+    }
+}
+
 /// How the daemons of a launch ended: each one's exit, the recorder's
 /// outcome and the two reports (`None` for a daemon that left none, with a
 /// warning saying why).
@@ -509,23 +540,11 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let names = ServiceNames::new(&config.ipc.prefix, &config.robot.name);
     let mut builder = SummaryBuilder::new(&scenario);
     let mut rows: Vec<TraceRow> = Vec::with_capacity(scenario.steps as usize + 1);
-    let mut last_seq = 0u64;
-    let mut dropped = 0u64;
-    let mut reanswers = 0u64;
-    let mut last_state: Option<u64> = None;
+    let mut tally = TelemetryTally::default();
     let mut absorb = |t: &pointwise::ipc::Telemetry| {
-        if t.sequence > last_seq + 1 {
-            dropped += t.sequence - last_seq - 1;
-        }
-        last_seq = t.sequence;
-        // One row per control step: the first answer to a state. The safe
-        // action that answers the same state again (no newer state came) is
-        // counted, not traced a second time.
-        if last_state == Some(t.state_sequence) {
-            reanswers += 1;
+        if !tally.first_answer(t) {
             return;
         }
-        last_state = Some(t.state_sequence);
         let (row, diagnostics) = trace_row(t);
         builder.add_answer(&row, &diagnostics, t.fault_flags & fault::SAFE_STOP != 0);
         rows.push(row);
@@ -543,8 +562,8 @@ pub fn run(args: &LaunchArgs) -> CliResult {
     let launch = LaunchSummary {
         summary: &summary,
         clock: config.ipc.clock,
-        telemetry_dropped: dropped,
-        safe_reanswers: reanswers,
+        telemetry_dropped: tally.dropped,
+        safe_reanswers: tally.reanswers,
         loop_rtt_ns: plant.map(|p| p.loop_rtt_ns),
         wakeup_lateness_ns: controller.map(|c| c.wakeup_lateness_ns),
         compute_ns: controller.map(|c| c.compute_ns),
@@ -711,20 +730,14 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
     let joints = arm.joint_count();
     let mut builder = ArmSummaryBuilder::new(&arm);
     let mut rows: Vec<ArmTraceRow> = Vec::with_capacity(arm.steps as usize + 1);
-    let (mut last_seq, mut dropped, mut reanswers, mut checked) = (0u64, 0u64, 0u64, 0u64);
-    let mut last_state: Option<u64> = None;
+    let mut tally = TelemetryTally::default();
+    let mut checked = 0u64;
     let mut absorb = |t: &pointwise::ipc::Telemetry| {
-        if t.sequence > last_seq + 1 {
-            dropped += t.sequence - last_seq - 1;
-        }
-        last_seq = t.sequence;
         checked += 1;
         builder.check_torque(&t.tau_nm[..joints.min(t.tau_nm.len())]);
-        if last_state == Some(t.state_sequence) {
-            reanswers += 1;
+        if !tally.first_answer(t) {
             return;
         }
-        last_state = Some(t.state_sequence);
         let row = ArmTraceRow::from(t);
         builder.add(&row, t.fault_flags & fault::SAFE_STOP != 0);
         rows.push(row);
@@ -739,8 +752,8 @@ fn run_arm(args: &LaunchArgs, mut arm: pointwise::config::ArmScenario) -> CliRes
         summary: &arm_summary,
         clock: config.ipc.clock,
         commands_checked: checked,
-        telemetry_dropped: dropped,
-        safe_reanswers: reanswers,
+        telemetry_dropped: tally.dropped,
+        safe_reanswers: tally.reanswers,
         loop_rtt_ns: plant.map(|p| p.loop_rtt_ns),
         compute_ns: controller.map(|c| c.compute_ns),
         overruns: controller.map(|c| c.overruns),

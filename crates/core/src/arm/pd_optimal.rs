@@ -32,15 +32,13 @@ use super::{
     after_bound, check_each, ArmDiagnostics, ArmLaw, ArmLawOutput, ArmLinearisation, ArmState,
     ArmTorqueLimits, NullSpacePosture, TaskLinearisation,
 };
+use crate::law::check_horizons;
+use crate::law::pd_optimal::feasible_horizon_on_grid;
 use crate::law::{Fallback, PdTarget, SingularityDamping};
 use crate::model::chain::SerialChain;
 use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use crate::settings::{non_negative, positive, SettingsError};
 use nalgebra::{SMatrix, SVector};
-
-/// Factor between neighbouring horizons the `feasible-horizon` target
-/// tries (as the SCARA law's).
-const HORIZON_GROWTH: f64 = 1.0 / 0.95;
 
 /// Settings of the N-joint PD-optimal law for `N` joints and a task of
 /// dimension `M`.
@@ -103,24 +101,12 @@ impl<const N: usize, const M: usize> ArmPdOptimalSettings<N, M> {
     /// damping and the solver.
     pub fn validate(&self) -> Result<(), SettingsError> {
         check_each("q_weights", &self.q_weights, true)?;
-        positive("horizon_s", self.horizon_s)?;
-        positive("max_horizon_s", self.max_horizon_s)?;
-        positive("horizon_release_s", self.horizon_release_s)?;
-        if !(self.target_overdrive.is_finite() && self.target_overdrive >= 1.0) {
-            return Err(SettingsError::new(
-                "target_overdrive",
-                format!("{:?} must be a finite number >= 1", self.target_overdrive),
-            ));
-        }
-        if self.max_horizon_s < self.horizon_s {
-            return Err(SettingsError::new(
-                "max_horizon_s",
-                format!(
-                    "{:?} s must be >= horizon_s = {:?} s",
-                    self.max_horizon_s, self.horizon_s
-                ),
-            ));
-        }
+        check_horizons(
+            self.horizon_s,
+            self.max_horizon_s,
+            self.horizon_release_s,
+            self.target_overdrive,
+        )?;
         non_negative("ridge_relative", self.ridge_relative)?;
         positive("control_period_s", self.control_period_s)?;
         if let Some(v) = &self.joint_velocity_limit_rad_s {
@@ -265,14 +251,13 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
                 tau.abs() <= f * tmax[k]
             })
         };
-        let mut h = s.horizon_s;
-        while h < s.max_horizon_s && !fits(h) {
-            h *= HORIZON_GROWTH;
-        }
-        let counted_down = self
-            .previous_horizon_s
-            .map_or(s.horizon_s, |p| p * (1.0 - decay));
-        h.max(counted_down).clamp(s.horizon_s, s.max_horizon_s)
+        feasible_horizon_on_grid(
+            s.horizon_s,
+            s.max_horizon_s,
+            decay,
+            self.previous_horizon_s,
+            fits,
+        )
     }
 
     /// `Es`, the task acceleration per unit of scaled gain at horizon `h`.

@@ -7,7 +7,7 @@
 
 mod limits;
 mod mpc;
-mod pd_optimal;
+pub(crate) mod pd_optimal;
 mod pointwise_optimal;
 mod rmac;
 mod settings;
@@ -15,7 +15,7 @@ mod task_space;
 
 pub use limits::{BoundedTorque, TorqueLimits, TorqueLimitsError};
 pub use mpc::{Mpc, MpcProblem, MpcQp, MpcSettings, INTERVALS, INTERVAL_PERIODS, VARIABLES};
-pub use pd_optimal::{PdOptimal, PdOptimalSettings, PdProblem, PdQp, PdTarget};
+pub use pd_optimal::{check_horizons, PdOptimal, PdOptimalSettings, PdProblem, PdQp, PdTarget};
 pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
 pub use rmac::{Rmac, RmacSettings};
 pub use settings::LawSettings;

@@ -120,24 +120,12 @@ impl PdOptimalSettings {
     /// Checks the law's own keys: a horizon > 0, a ridge >= 0, and optional
     /// velocity and rate limits > 0.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        positive("horizon_s", self.horizon_s)?;
-        positive("max_horizon_s", self.max_horizon_s)?;
-        positive("horizon_release_s", self.horizon_release_s)?;
-        if !(self.target_overdrive.is_finite() && self.target_overdrive >= 1.0) {
-            return Err(SettingsError::new(
-                "target_overdrive",
-                format!("{:?} must be a finite number >= 1", self.target_overdrive),
-            ));
-        }
-        if self.max_horizon_s < self.horizon_s {
-            return Err(SettingsError::new(
-                "max_horizon_s",
-                format!(
-                    "{:?} s must be >= horizon_s = {:?} s",
-                    self.max_horizon_s, self.horizon_s
-                ),
-            ));
-        }
+        check_horizons(
+            self.horizon_s,
+            self.max_horizon_s,
+            self.horizon_release_s,
+            self.target_overdrive,
+        )?;
         non_negative("ridge_relative", self.ridge_relative)?;
         if let Some(v) = &self.joint_velocity_limit_rad_s {
             positive_each("joint_velocity_limit_rad_s", v)?;
@@ -147,6 +135,55 @@ impl PdOptimalSettings {
         }
         Ok(())
     }
+}
+
+/// Checks the horizons of PD-optimal's targets (the SCARA's law and the
+/// arm law alike): `horizon_s`, `max_horizon_s` and `horizon_release_s`
+/// finite and > 0, `max_horizon_s >= horizon_s`, and `target_overdrive`
+/// finite and >= 1.
+pub fn check_horizons(
+    horizon_s: f64,
+    max_horizon_s: f64,
+    horizon_release_s: f64,
+    target_overdrive: f64,
+) -> Result<(), SettingsError> {
+    positive("horizon_s", horizon_s)?;
+    positive("max_horizon_s", max_horizon_s)?;
+    positive("horizon_release_s", horizon_release_s)?;
+    if !(target_overdrive.is_finite() && target_overdrive >= 1.0) {
+        return Err(SettingsError::new(
+            "target_overdrive",
+            format!("{target_overdrive:?} must be a finite number >= 1"),
+        ));
+    }
+    if max_horizon_s < horizon_s {
+        return Err(SettingsError::new(
+            "max_horizon_s",
+            format!("{max_horizon_s:?} s must be >= horizon_s = {horizon_s:?} s"),
+        ));
+    }
+    Ok(())
+}
+
+/// The `feasible-horizon` target's horizon, for any arm: the shortest h on
+/// the grid `horizon_s · 1.0526^i` (up to `max_horizon_s`) for which
+/// `fits(h)` (the target torque within the overdriven bound; the longest
+/// when none fits), but never shorter than the previous cycle's horizon
+/// times `1 − decay` (`decay = T / horizon_release_s`, at most 1), clamped
+/// to `[horizon_s, max_horizon_s]`.
+pub(crate) fn feasible_horizon_on_grid(
+    horizon_s: f64,
+    max_horizon_s: f64,
+    decay: f64,
+    previous_horizon_s: Option<f64>,
+    fits: impl Fn(f64) -> bool,
+) -> f64 {
+    let mut h = horizon_s;
+    while h < max_horizon_s && !fits(h) {
+        h *= HORIZON_GROWTH;
+    }
+    let counted_down = previous_horizon_s.map_or(horizon_s, |p| p * (1.0 - decay));
+    h.max(counted_down).clamp(horizon_s, max_horizon_s)
 }
 
 /// One cycle's QP with the torque map that turns its answer into a torque.
@@ -167,7 +204,7 @@ pub struct PdProblem {
 }
 
 /// Factor between neighbouring horizons the `feasible-horizon` target tries.
-const HORIZON_GROWTH: f64 = 1.0 / 0.95;
+pub(crate) const HORIZON_GROWTH: f64 = 1.0 / 0.95;
 
 /// The PD-optimal law with its solver and the previous torque (for the rate rows).
 #[derive(Debug, Clone)]
@@ -315,14 +352,13 @@ impl PdOptimal {
             let tau = r + per_rate * sigma + per_rate2 * (sigma * sigma);
             (0..2).all(|i| tau[i].abs() <= f * tmax[i])
         };
-        let mut h = s.horizon_s;
-        while h < s.max_horizon_s && !fits(h) {
-            h *= HORIZON_GROWTH;
-        }
-        let counted_down = self
-            .previous_horizon_s
-            .map_or(s.horizon_s, |p| p * (1.0 - decay));
-        h.max(counted_down).clamp(s.horizon_s, s.max_horizon_s)
+        feasible_horizon_on_grid(
+            s.horizon_s,
+            s.max_horizon_s,
+            decay,
+            self.previous_horizon_s,
+            fits,
+        )
     }
 }
 

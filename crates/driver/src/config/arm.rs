@@ -23,7 +23,7 @@ use pointwise_core::control::{
     MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
 };
 use pointwise_core::identification::{ArmIdentificationSettings, RlsPayload};
-use pointwise_core::law::{PdTarget, SingularityDamping};
+use pointwise_core::law::{check_horizons, PdTarget, SingularityDamping};
 use pointwise_core::model::chain::{ChainError, JointVector, LinkInertia, SerialChain};
 use pointwise_core::path::{Circle3, JointTrajectory, Line3};
 use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
@@ -511,20 +511,12 @@ impl ArmLawConfig {
         non_negative("pd_ridge_relative", self.pd_ridge_relative)?;
         non_negative("pointwise_ridge_relative", self.pointwise_ridge_relative)?;
         positive("null_space_weight", self.null_space_weight)?;
-        positive("max_horizon_s", self.max_horizon_s)?;
-        positive("horizon_release_s", self.horizon_release_s)?;
-        if !(self.target_overdrive.is_finite() && self.target_overdrive >= 1.0) {
-            return Err(SettingsError::new(
-                "target_overdrive",
-                format!("{:?} must be a finite number >= 1", self.target_overdrive),
-            ));
-        }
-        if self.max_horizon_s < self.horizon_s {
-            return Err(SettingsError::new(
-                "max_horizon_s",
-                format!("{:?} s must be >= horizon_s", self.max_horizon_s),
-            ));
-        }
+        check_horizons(
+            self.horizon_s,
+            self.max_horizon_s,
+            self.horizon_release_s,
+            self.target_overdrive,
+        )?;
         let per_joint = |field: &str,
                          v: &Option<PerAxis>|
          -> Result<Option<[f64; MAX_TASK_DIMENSION]>, SettingsError> {
