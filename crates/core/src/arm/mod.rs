@@ -41,6 +41,10 @@
 //!   method specialised to the QP's structure (`gain_qp`; the dense
 //!   [`Hildreth`](crate::qp::Hildreth) path stays as
 //!   [`ArmPdOptimal::dense_reference`]).
+//! * [`ArmMpc`]: a model-predictive law over a 100 ms plan, one
+//!   box-constrained DDP iteration per cycle (`mpc`), which needs the
+//!   desired motion ahead ([`ArmPreview`], through
+//!   [`ArmLaw::step_with_preview`]).
 //!
 //! Every torque leaves through [`ArmTorqueLimits::bound`] as a
 //! [`BoundedArmTorque`]: finite and within the bound whatever the state,
@@ -50,12 +54,17 @@
 mod gain_qp;
 pub mod ik;
 mod limits;
+mod mpc;
 mod pd_optimal;
 mod pointwise_optimal;
 mod rmac;
 pub mod task;
 
 pub use limits::{ArmTorqueLimits, ArmTorqueLimitsError, BoundedArmTorque};
+pub use mpc::{
+    ArmMpc, ArmMpcSettings, ArmPreview, LinearisedPreview, TaskPreview, MAX_MPC_ITERATIONS,
+    MPC_INTERVALS, MPC_INTERVAL_PERIODS,
+};
 pub use pd_optimal::{ArmPdOptimal, ArmPdOptimalSettings};
 pub use pointwise_optimal::{ArmPointwiseOptimal, ArmPointwiseOptimalSettings};
 pub use rmac::{ArmRmac, ArmRmacSettings};
@@ -154,6 +163,19 @@ pub trait ArmLaw<const N: usize, const M: usize> {
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) -> ArmLawOutput<N, M>;
+
+    /// The same with the desired motion ahead of the control time, for a
+    /// law that plans ([`ArmMpc`]); the others ignore `preview`.
+    fn step_with_preview(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+        preview: &dyn ArmPreview<N, M>,
+    ) -> ArmLawOutput<N, M> {
+        let _ = preview;
+        self.step(chain, state, task)
+    }
 
     /// Forgets state carried between cycles (the QP's warm start).
     fn reset(&mut self) {}

@@ -697,3 +697,185 @@ fn the_structured_pd_optimal_qp_gives_the_dense_solvers_torques() {
         false,
     );
 }
+
+/// The rate limits of the MPC tests (rad/s, m/s).
+const MPC_RATE_LIMITS: [f64; 7] = [2.0, 2.0, 2.0, 2.0, 2.5, 2.5, 2.5];
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    /// The MPC on random 7-joint arms, states, bounds and model errors, on
+    /// the joint, tip-position and pose tasks with and without a posture:
+    /// every torque finite and within the bound; a non-finite state gets
+    /// zero torque and the fallback flag.
+    #[test]
+    fn the_mpc_keeps_every_torque_in_its_bound(
+        seed in any::<u64>(),
+        mass_error in 0.3..1.5f64,
+        joint in 0..7usize,
+    ) {
+        let mut rng = SplitMix64::new(seed);
+        let truth = random_chain::<7>(&mut rng);
+        let model = truth.with_masses_scaled(mass_error);
+        let limits = ArmTorqueLimits::new(std::array::from_fn(|_| rng.uniform(0.0, 50.0))).unwrap();
+        let start = random_state::<7>(&mut rng);
+        let posture = NullSpacePosture {
+            posture: random_state::<7>(&mut rng).q,
+            stiffness_1_s2: 25.0,
+            damping_1_s: 10.0,
+        };
+        let joint_goal = JointSample {
+            position: random_state::<7>(&mut rng).q,
+            velocity: random_state::<7>(&mut rng).qd,
+            acceleration: random_state::<7>(&mut rng).qd * 5.0,
+        };
+        let pose = truth.tip_pose(&start.q);
+        let point = random_point(&mut rng, pose.translation.vector);
+        let pose_goal = random_pose(&mut rng, &pose);
+        for with_posture in [None, Some(posture)] {
+            let mut law = ArmMpc::<7, 7, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, with_posture);
+            closed_loop_is_bounded(&mut law, &JointSpaceTask, &truth, &model, &limits, start, &joint_goal)?;
+            let mut law = ArmMpc::<7, 3, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, with_posture);
+            closed_loop_is_bounded(&mut law, &TipPositionTask, &truth, &model, &limits, start, &point)?;
+            let mut law = ArmMpc::<7, 6, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, with_posture);
+            closed_loop_is_bounded(&mut law, &TipPoseTask, &truth, &model, &limits, start, &pose_goal)?;
+        }
+        let mut bad = start;
+        bad.qd[joint] = f64::NAN;
+        let mut law = ArmMpc::<7, 3, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, None);
+        let out = control_step(&mut law, &model, &TipPositionTask, &bad, &point);
+        prop_assert!(limits.contains(&out.torque.nm()));
+        prop_assert!(out.diagnostics.fallback != Fallback::None);
+        // The next cycle starts cold, and a finite state gets a finite plan again.
+        let out = control_step(&mut law, &model, &TipPositionTask, &start, &point);
+        prop_assert!(limits.contains(&out.torque.nm()));
+    }
+}
+
+/// On a small arm off its path, the iteration's plan predicts a lower cost
+/// than the plan it started from (the cold start, then the shifted plan),
+/// cycle after cycle.
+#[test]
+fn the_mpc_plan_improves_on_the_plan_it_starts_from() {
+    let mut rng = SplitMix64::new(5);
+    let mut strict = 0;
+    for _ in 0..5 {
+        let chain = random_chain::<3>(&mut rng);
+        let limits = ArmTorqueLimits::new([30.0; 3]).unwrap();
+        let mut law = ArmMpc::<3, 3, 6>::new(ArmMpcSettings::default(), limits, [10.0; 3], None);
+        let mut state = ArmState {
+            q: random_state::<3>(&mut rng).q,
+            qd: JointVector::<3>::zeros(),
+        };
+        let centre = chain.tip_position(&state.q) + Vector3::new(0.02, -0.01, 0.01);
+        let path = |t: f64| PointSample {
+            position: centre + Vector3::new(0.05 * (3.0 * t).sin(), 0.0, 0.05 * (3.0 * t).cos()),
+            velocity: Vector3::new(0.15 * (3.0 * t).cos(), 0.0, -0.15 * (3.0 * t).sin()),
+            acceleration: Vector3::new(-0.45 * (3.0 * t).sin(), 0.0, -0.45 * (3.0 * t).cos()),
+        };
+        for k in 0..10 {
+            let t = k as f64 * 1e-3;
+            let preview = TaskPreview {
+                task: &TipPositionTask,
+                sample: |ahead: f64| path(t + ahead),
+            };
+            let task = TipPositionTask.linearise(&chain, &state, &path(t));
+            let out = law.step_with_preview(&chain, &state, &task, &preview);
+            let (nominal, kept) = law.predicted_costs();
+            assert!(
+                nominal.is_finite() && kept <= nominal,
+                "{kept} vs {nominal}"
+            );
+            if kept < nominal * (1.0 - 1e-6) {
+                strict += 1;
+            }
+            assert_eq!(out.diagnostics.fallback, Fallback::None);
+            let qdd = chain
+                .forward_dynamics(&state.q, &state.qd, &out.torque.nm())
+                .unwrap();
+            state.qd += qdd * 1e-3;
+            state.q += state.qd * 1e-3;
+        }
+    }
+    assert!(strict >= 25, "only {strict} of 50 cycles improved the plan");
+}
+
+/// At rest on the desired point, the MPC holds the arm against gravity.
+#[test]
+fn at_rest_on_the_path_the_mpc_holds_the_arm_against_gravity() {
+    let mut rng = SplitMix64::new(3);
+    for _ in 0..10 {
+        let chain = random_chain::<7>(&mut rng);
+        let q = random_state::<7>(&mut rng).q;
+        let state = ArmState {
+            q,
+            qd: JointVector::<7>::zeros(),
+        };
+        let gravity = chain.gravity_torque(&q);
+        let limits = ArmTorqueLimits::new([1e3; 7]).unwrap();
+        let here = PointSample {
+            position: chain.tip_position(&q),
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+        };
+        let mut law = ArmMpc::<7, 3, 14>::new(ArmMpcSettings::default(), limits, [10.0; 7], None);
+        for _ in 0..3 {
+            let out = control_step(&mut law, &chain, &TipPositionTask, &state, &here);
+            let diff = (out.torque.nm() - gravity).amax();
+            assert!(
+                diff < 1e-6 * (1.0 + gravity.amax()),
+                "{} vs gravity {gravity} ({diff:e})",
+                out.torque.nm()
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_mpc_settings_are_refused_naming_the_field() {
+    let ok = ArmMpcSettings::<3>::default();
+    assert!(ok.validate().is_ok());
+    let field = |s: ArmMpcSettings<3>| s.validate().unwrap_err().field;
+    assert_eq!(
+        field(ArmMpcSettings {
+            q_weights: [1.0, 0.0, 1.0],
+            ..ok
+        }),
+        "q_weights[1]"
+    );
+    assert_eq!(
+        field(ArmMpcSettings {
+            velocity_weight_s: -1.0,
+            ..ok
+        }),
+        "velocity_weight_s"
+    );
+    assert_eq!(
+        field(ArmMpcSettings {
+            rate_margin: 1.0,
+            ..ok
+        }),
+        "rate_margin"
+    );
+    assert_eq!(
+        field(ArmMpcSettings {
+            iterations: 0,
+            ..ok
+        }),
+        "iterations"
+    );
+    assert_eq!(
+        field(ArmMpcSettings {
+            iterations: 11,
+            ..ok
+        }),
+        "iterations"
+    );
+    assert_eq!(
+        field(ArmMpcSettings {
+            control_period_s: 0.0,
+            ..ok
+        }),
+        "control_period_s"
+    );
+}

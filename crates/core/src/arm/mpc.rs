@@ -1,0 +1,811 @@
+//! A model-predictive law for any serial arm of `N` joints and a task of
+//! dimension `M`: one box-constrained DDP (iLQR) iteration per cycle over a
+//! 100 ms plan, warm-started from the previous plan.
+//!
+//! # The plan
+//!
+//! The horizon is cut into [`MPC_INTERVALS`] intervals of
+//! [`MPC_INTERVAL_PERIODS`] control periods (ten of one period, then nine
+//! of ten: 100 periods, 100 ms at 1 kHz). The torque is held on each
+//! interval and boxed by the bound; the first interval's torque is the one
+//! commanded. Decision variables are torques in units of their bound,
+//! `z = τ / τ_max` in [-1, 1].
+//!
+//! # Prediction
+//!
+//! The controller's model `SerialChain<N>` with the acceleration of the
+//! interval's start held over the interval (a second-order Taylor step:
+//! `q' = q + h q̇ + h²/2 q̈`, `q̇' = q̇ + h q̈`), one forward-dynamics call
+//! per interval; its tangent comes from the chain's exact forward-dynamics
+//! derivatives ([`SerialChain::forward_dynamics_derivatives`]). The SCARA's
+//! law discretises the same way.
+//!
+//! # Cost
+//!
+//! At the end of every interval, weighted by its length in periods, the
+//! task error and its rate against the desired motion at that time (the
+//! [`ArmPreview`]), in mm (mrad for an orientation):
+//! `Σ Q_a (e_a² + w_v² ė_a²)`; the joint-rate penalty of the offline bound
+//! (`rate_penalty (|q̇_i| − (1 − rate_margin) v_i)²` beyond 99 % of each
+//! rate limit v_i: the safety layer refuses a state beyond it); for a
+//! redundant arm (N > M) the joint-rate damping `null_damping_s2 |q̇|²` and,
+//! with a [`NullSpacePosture`], `posture_weight |q − q_posture|²`. Per
+//! interval the torque-rate penalty `torque_rate_weight_s |Δz|² / h`, Δz
+//! counted from the torque commanded last cycle on the first interval and
+//! from the nominal plan's previous interval on the others (decoupled so
+//! that the recursion needs no extra state; exact on the first interval).
+//!
+//! # One iteration per cycle
+//!
+//! 1. **Shift.** The previous plan moved on by one period is the nominal
+//!    plan; without one (first cycle, after a reset or a fallback), every
+//!    interval takes RMAC's torque (kv = 40 /s, kp = 400 /s²) at the
+//!    measured state, clipped.
+//! 2. **Roll out** the nominal plan from the measured state, with the
+//!    tangent (A_k, B_k) of every interval and the Gauss–Newton derivatives
+//!    of the cost at every node (the task Jacobian of
+//!    [`TaskLinearisation`]; the rate-error term's dependence on q dropped).
+//! 3. **Backward pass**: the Riccati recursion of the value function's
+//!    quadratic model; at each interval a box QP in the torque step
+//!    ([`ProjectedNewton`], N variables), its feedback gain on the joints
+//!    left free (clamped ones get none, as in Tassa, Mansard and Todorov's
+//!    box-DDP, 2014).
+//! 4. **Forward pass** with the feedback, the torques clipped into the box,
+//!    steps α = 1, 1/2, 1/4: the first that lowers the predicted cost is the
+//!    new plan; none does: the nominal plan stays.
+//!
+//! Cost per cycle: O(K N³) with K = 19 intervals, instead of the condensed
+//! QP's O((K N)³).
+//!
+//! # Outcomes
+//!
+//! Every torque leaves through [`ArmTorqueLimits::bound`]. Non-finite data
+//! (state, model terms, a failed factorisation): the nominal plan's first
+//! torque clipped, [`Fallback::ShiftedPlan`], and the next cycle starts
+//! cold. Nothing allocates in a step: the plan and the recursion's arrays
+//! live in the law (boxed at construction).
+
+use super::rmac::reference_acceleration;
+use super::{
+    after_bound, check_each, ArmDiagnostics, ArmLaw, ArmLawOutput, ArmLinearisation, ArmState,
+    ArmTask, ArmTorqueLimits, NullSpacePosture, TaskLinearisation,
+};
+use crate::law::{Fallback, SingularityDamping};
+use crate::model::chain::{JointMatrix, JointVector, SerialChain};
+use crate::qp::{BoxQp, BoxQpSettings, BoxQpStatus, ProjectedNewton, QpStatus};
+use crate::settings::{at_least_one, non_negative, positive, SettingsError};
+use nalgebra::{Cholesky, SMatrix, SVector};
+
+/// Number of plan intervals.
+pub const MPC_INTERVALS: usize = 19;
+/// Length of each plan interval in control periods (100 in all).
+pub const MPC_INTERVAL_PERIODS: [u32; MPC_INTERVALS] = [
+    1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 10, 10, 10, 10, 10, 10, 10, 10, 10,
+];
+/// Most DDP iterations per cycle.
+pub const MAX_MPC_ITERATIONS: u32 = 10;
+/// Task errors enter the cost in mm (and mrad): metres times this.
+const COST_SCALE: f64 = 1e3;
+/// Levenberg–Marquardt term added to every interval's torque Hessian
+/// (per unit of bound squared).
+const REGULARISATION: f64 = 1e-9;
+/// Line-search steps tried.
+const STEPS: [f64; 3] = [1.0, 0.5, 0.25];
+
+const K: usize = MPC_INTERVALS;
+
+/// Start of each interval in control periods (the last entry: 100).
+const fn interval_starts() -> [u32; K + 1] {
+    let mut s = [0; K + 1];
+    let mut j = 0;
+    while j < K {
+        s[j + 1] = s[j] + MPC_INTERVAL_PERIODS[j];
+        j += 1;
+    }
+    s
+}
+const STARTS: [u32; K + 1] = interval_starts();
+
+/// The desired motion ahead of the control time, as the task sees it at a
+/// predicted state.
+pub trait ArmPreview<const N: usize, const M: usize> {
+    /// The task linearised at `state` against the desired motion `ahead_s`
+    /// seconds after the control time.
+    fn task_at(
+        &self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        ahead_s: f64,
+    ) -> TaskLinearisation<N, M>;
+}
+
+/// A preview from a task and a sampler of its desired motion: `sample(t)`
+/// is the desired motion at `t` seconds after the control time.
+#[derive(Debug, Clone, Copy)]
+pub struct TaskPreview<'a, T, F> {
+    /// The task.
+    pub task: &'a T,
+    /// The desired motion `t` seconds ahead.
+    pub sample: F,
+}
+
+impl<const N: usize, const M: usize, T, F> ArmPreview<N, M> for TaskPreview<'_, T, F>
+where
+    T: ArmTask<N, M>,
+    F: Fn(f64) -> T::Desired,
+{
+    fn task_at(
+        &self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        ahead_s: f64,
+    ) -> TaskLinearisation<N, M> {
+        self.task.linearise(chain, state, &(self.sample)(ahead_s))
+    }
+}
+
+/// The preview of a law stepped without a path ([`ArmLaw::step`]): the
+/// desired motion moved on at constant acceleration, the task's output
+/// linear in q about the measured state (`x(q) ≈ x₀ + J (q − q₀)`).
+#[derive(Debug, Clone, Copy)]
+pub struct LinearisedPreview<const N: usize, const M: usize> {
+    /// The task at the measured state.
+    pub task: TaskLinearisation<N, M>,
+    /// The measured state.
+    pub state: ArmState<N>,
+}
+
+impl<const N: usize, const M: usize> ArmPreview<N, M> for LinearisedPreview<N, M> {
+    fn task_at(
+        &self,
+        _chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        ahead_s: f64,
+    ) -> TaskLinearisation<N, M> {
+        let t = &self.task;
+        let desired_velocity = t.edot + t.jacobian * self.state.qd;
+        TaskLinearisation {
+            e: t.e
+                + desired_velocity * ahead_s
+                + t.desired_acceleration * (0.5 * ahead_s * ahead_s)
+                - t.jacobian * (state.q - self.state.q),
+            edot: desired_velocity + t.desired_acceleration * ahead_s - t.jacobian * state.qd,
+            desired_acceleration: t.desired_acceleration,
+            jacobian: t.jacobian,
+            jdot_qdot: SVector::zeros(),
+        }
+    }
+}
+
+/// Settings of [`ArmMpc`] for a task of dimension `M`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmMpcSettings<const M: usize> {
+    /// Weight of each task axis's error (dimensionless, > 0).
+    pub q_weights: [f64; M],
+    /// Weight of the task rate error against the position error (s, >= 0):
+    /// `e² + w_v² ė²`.
+    pub velocity_weight_s: f64,
+    /// Torque-rate penalty, torques in units of their bound (s, >= 0).
+    pub torque_rate_weight_s: f64,
+    /// Joint-rate damping of a redundant arm (mm²·s²/rad², >= 0).
+    pub null_damping_s2: f64,
+    /// Weight toward the null-space posture, when one is given (mm²/rad², >= 0).
+    pub posture_weight: f64,
+    /// Weight of a joint rate beyond its limit's margin (mm²·s²/rad², >= 0).
+    pub rate_penalty: f64,
+    /// The rate penalty starts this fraction below each limit (in [0, 1)).
+    pub rate_margin: f64,
+    /// DDP iterations per cycle (1 to [`MAX_MPC_ITERATIONS`]).
+    pub iterations: u32,
+    /// Control period (s, > 0).
+    pub control_period_s: f64,
+    /// Each interval's box QP.
+    pub qp: BoxQpSettings,
+    /// Inverse-Jacobian damping of the cold start's RMAC torque.
+    pub damping: SingularityDamping,
+}
+
+impl<const M: usize> Default for ArmMpcSettings<M> {
+    fn default() -> Self {
+        Self {
+            q_weights: [1.0; M],
+            velocity_weight_s: 0.01,
+            torque_rate_weight_s: 1e-6,
+            null_damping_s2: 1e-2,
+            posture_weight: 1e-3,
+            rate_penalty: crate::offline::arm::RATE_PENALTY,
+            rate_margin: crate::offline::arm::RATE_MARGIN,
+            iterations: 1,
+            control_period_s: 0.001,
+            qp: BoxQpSettings::default(),
+            damping: SingularityDamping::default(),
+        }
+    }
+}
+
+impl<const M: usize> ArmMpcSettings<M> {
+    /// Checks every weight is finite and >= 0 (the axis weights > 0), the
+    /// margin in [0, 1), the iterations in 1..=[`MAX_MPC_ITERATIONS`], the
+    /// period > 0 and the solver settings.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        check_each("q_weights", &self.q_weights, true)?;
+        non_negative("velocity_weight_s", self.velocity_weight_s)?;
+        non_negative("torque_rate_weight_s", self.torque_rate_weight_s)?;
+        non_negative("null_damping_s2", self.null_damping_s2)?;
+        non_negative("posture_weight", self.posture_weight)?;
+        non_negative("rate_penalty", self.rate_penalty)?;
+        if !(self.rate_margin >= 0.0 && self.rate_margin < 1.0) {
+            return Err(SettingsError::new(
+                "rate_margin",
+                format!("{:?} must be a number in [0, 1)", self.rate_margin),
+            ));
+        }
+        at_least_one("iterations", self.iterations)?;
+        if self.iterations > MAX_MPC_ITERATIONS {
+            return Err(SettingsError::new(
+                "iterations",
+                format!("{} must be at most {MAX_MPC_ITERATIONS}", self.iterations),
+            ));
+        }
+        positive("control_period_s", self.control_period_s)?;
+        self.qp.validate().map_err(|e| e.within("qp"))?;
+        self.damping.validate().map_err(|e| e.within("damping"))
+    }
+}
+
+/// The plan, the nominal trajectory and the recursion's arrays (`S` = 2N).
+#[derive(Debug, Clone)]
+struct Work<const N: usize, const S: usize> {
+    /// The plan, per interval, in units of the bound (inside [-1, 1]).
+    plan: [JointVector<N>; K],
+    /// Whether `plan` holds a previous cycle's plan.
+    warm: bool,
+    /// The torque commanded last cycle, in units of the bound.
+    previous: Option<JointVector<N>>,
+    /// Nominal states at the interval starts and at the end.
+    xs: [SVector<f64, S>; K + 1],
+    a: [SMatrix<f64, S, S>; K],
+    b: [SMatrix<f64, S, N>; K],
+    lx: [SVector<f64, S>; K + 1],
+    lxx: [SMatrix<f64, S, S>; K + 1],
+    lu: [JointVector<N>; K],
+    luu: [JointMatrix<N>; K],
+    feedforward: [JointVector<N>; K],
+    feedback: [SMatrix<f64, N, S>; K],
+    trial: [JointVector<N>; K],
+    /// (nominal, accepted) predicted cost of the last cycle.
+    costs: (f64, f64),
+}
+
+/// The model-predictive law for `N` joints and a task of dimension `M`;
+/// `S` must be 2 N (the state's size, which stable Rust cannot compute
+/// from `N`).
+#[derive(Debug, Clone)]
+pub struct ArmMpc<const N: usize, const M: usize, const S: usize> {
+    settings: ArmMpcSettings<M>,
+    limits: ArmTorqueLimits<N>,
+    /// Where the rate penalty starts per joint (rad/s, m/s).
+    rate_threshold: JointVector<N>,
+    posture: Option<NullSpacePosture<N>>,
+    solver: ProjectedNewton,
+    work: Box<Work<N, S>>,
+}
+
+fn state_of<const N: usize, const S: usize>(x: &SVector<f64, S>) -> ArmState<N> {
+    ArmState {
+        q: x.fixed_rows::<N>(0).into_owned(),
+        qd: x.fixed_rows::<N>(N).into_owned(),
+    }
+}
+
+fn vector_of<const N: usize, const S: usize>(s: &ArmState<N>) -> SVector<f64, S> {
+    let mut x = SVector::<f64, S>::zeros();
+    x.fixed_rows_mut::<N>(0).copy_from(&s.q);
+    x.fixed_rows_mut::<N>(N).copy_from(&s.qd);
+    x
+}
+
+fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
+    m.iter().all(|v| v.is_finite())
+}
+
+impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
+    /// The law with `settings` (checked by the caller,
+    /// [`ArmMpcSettings::validate`]), the torque bound, each joint's rate
+    /// limit (rad/s, m/s; infinite: none) and the null-space `posture` of a
+    /// redundant arm (ignored when N equals M).
+    ///
+    /// # Panics
+    /// When `S` is not 2 N (a programming error, caught by every test).
+    pub fn new(
+        settings: ArmMpcSettings<M>,
+        limits: ArmTorqueLimits<N>,
+        rate_limit_rad_s: [f64; N],
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self {
+        assert_eq!(S, 2 * N, "ArmMpc's state size S must be 2 N");
+        let margin = 1.0 - settings.rate_margin;
+        let rate_threshold = JointVector::<N>::from_fn(|i, _| {
+            let v = rate_limit_rad_s[i];
+            if v.is_finite() && v > 0.0 {
+                v * margin
+            } else {
+                f64::INFINITY
+            }
+        });
+        let work = Box::new(Work {
+            plan: [JointVector::zeros(); K],
+            warm: false,
+            previous: None,
+            xs: [SVector::zeros(); K + 1],
+            a: [SMatrix::zeros(); K],
+            b: [SMatrix::zeros(); K],
+            lx: [SVector::zeros(); K + 1],
+            lxx: [SMatrix::zeros(); K + 1],
+            lu: [JointVector::zeros(); K],
+            luu: [JointMatrix::zeros(); K],
+            feedforward: [JointVector::zeros(); K],
+            feedback: [SMatrix::zeros(); K],
+            trial: [JointVector::zeros(); K],
+            costs: (f64::NAN, f64::NAN),
+        });
+        Self {
+            solver: ProjectedNewton::new(settings.qp),
+            settings,
+            limits,
+            rate_threshold,
+            posture: if N > M { posture } else { None },
+            work,
+        }
+    }
+
+    /// The predicted cost of the last cycle's nominal (shifted) plan and of
+    /// the plan it kept (equal when no step lowered it; NaN before the
+    /// first step or after a fallback).
+    pub fn predicted_costs(&self) -> (f64, f64) {
+        self.work.costs
+    }
+
+    /// The plan's torques per interval (N·m, N), inside the bound.
+    pub fn plan_nm(&self) -> [JointVector<N>; K] {
+        let max = self.limits.max_nm();
+        std::array::from_fn(|j| self.work.plan[j].component_mul(&max))
+    }
+
+    /// Interval lengths (s).
+    fn length_s(&self, j: usize) -> f64 {
+        MPC_INTERVAL_PERIODS[j] as f64 * self.settings.control_period_s
+    }
+
+    /// The state after interval `j` from `x` under the torque `z` (units of
+    /// the bound), and the acceleration used; `None` when the forward
+    /// dynamics fail.
+    fn advance(
+        &self,
+        chain: &SerialChain<N>,
+        j: usize,
+        x: &SVector<f64, S>,
+        z: &JointVector<N>,
+    ) -> Option<SVector<f64, S>> {
+        let s = state_of::<N, S>(x);
+        let tau = z.component_mul(&self.limits.max_nm());
+        let qdd = chain.forward_dynamics(&s.q, &s.qd, &tau)?;
+        Some(self.taylor(j, &s, &qdd))
+    }
+
+    fn taylor(&self, j: usize, s: &ArmState<N>, qdd: &JointVector<N>) -> SVector<f64, S> {
+        let h = self.length_s(j);
+        vector_of::<N, S>(&ArmState {
+            q: s.q + s.qd * h + qdd * (0.5 * h * h),
+            qd: s.qd + qdd * h,
+        })
+    }
+
+    /// The node cost of state `x` at `ahead_s` (weight `w`), with its
+    /// Gauss–Newton gradient and Hessian when `derivatives` is given.
+    fn node_cost(
+        &self,
+        chain: &SerialChain<N>,
+        preview: &dyn ArmPreview<N, M>,
+        x: &SVector<f64, S>,
+        ahead_s: f64,
+        w: f64,
+        derivatives: Option<(&mut SVector<f64, S>, &mut SMatrix<f64, S, S>)>,
+    ) -> f64 {
+        let s = state_of::<N, S>(x);
+        let t = preview.task_at(chain, &s, ahead_s);
+        let st = &self.settings;
+        let q = SVector::<f64, M>::from(st.q_weights);
+        let e = t.e * COST_SCALE;
+        let ed = t.edot * COST_SCALE;
+        let wv2 = st.velocity_weight_s * st.velocity_weight_s;
+        let mut cost = e.dot(&q.component_mul(&e)) + wv2 * ed.dot(&q.component_mul(&ed));
+        let redundant = N > M;
+        if redundant {
+            cost += st.null_damping_s2 * s.qd.norm_squared();
+        }
+        if let Some(p) = &self.posture {
+            cost += st.posture_weight * (s.q - p.posture).norm_squared();
+        }
+        let mut excess = JointVector::<N>::zeros();
+        for i in 0..N {
+            let over = s.qd[i].abs() - self.rate_threshold[i];
+            if over > 0.0 {
+                excess[i] = over * s.qd[i].signum();
+                cost += st.rate_penalty * over * over;
+            }
+        }
+        if let Some((gx, hxx)) = derivatives {
+            let jq = t.jacobian.transpose() * SMatrix::<f64, M, M>::from_diagonal(&q);
+            let jqj = jq * t.jacobian * (2.0 * COST_SCALE * COST_SCALE);
+            let mut gq = -(jq * e) * (2.0 * COST_SCALE);
+            let mut gv = -(jq * ed) * (2.0 * COST_SCALE * wv2);
+            let mut hqq = jqj;
+            let mut hvv = jqj * wv2;
+            if redundant {
+                gv += s.qd * (2.0 * st.null_damping_s2);
+                hvv += JointMatrix::<N>::identity() * (2.0 * st.null_damping_s2);
+            }
+            if let Some(p) = &self.posture {
+                gq += (s.q - p.posture) * (2.0 * st.posture_weight);
+                hqq += JointMatrix::<N>::identity() * (2.0 * st.posture_weight);
+            }
+            for i in 0..N {
+                if excess[i] != 0.0 {
+                    gv[i] += 2.0 * st.rate_penalty * excess[i];
+                    hvv[(i, i)] += 2.0 * st.rate_penalty;
+                }
+            }
+            gx.fixed_rows_mut::<N>(0).copy_from(&(gq * w));
+            gx.fixed_rows_mut::<N>(N).copy_from(&(gv * w));
+            hxx.fill(0.0);
+            hxx.fixed_view_mut::<N, N>(0, 0).copy_from(&(hqq * w));
+            hxx.fixed_view_mut::<N, N>(N, N).copy_from(&(hvv * w));
+        }
+        cost * w
+    }
+
+    /// The torque-rate cost of `z` on interval `j` against `reference`.
+    fn rate_cost(&self, j: usize, z: &JointVector<N>, reference: &JointVector<N>) -> f64 {
+        self.settings.torque_rate_weight_s * (z - reference).norm_squared() / self.length_s(j)
+    }
+
+    /// What interval `j`'s torque-rate term counts from.
+    fn rate_reference(&self, j: usize, plan: &[JointVector<N>; K]) -> JointVector<N> {
+        if j == 0 {
+            self.work.previous.unwrap_or(plan[0])
+        } else {
+            plan[j - 1]
+        }
+    }
+
+    /// Rolls the nominal plan out from `x0`, filling the tangents and cost
+    /// derivatives; the predicted cost, `None` on non-finite data.
+    fn linearise(
+        &mut self,
+        chain: &SerialChain<N>,
+        preview: &dyn ArmPreview<N, M>,
+        x0: &SVector<f64, S>,
+    ) -> Option<f64> {
+        let max = self.limits.max_nm();
+        let period = self.settings.control_period_s;
+        self.work.xs[0] = *x0;
+        let mut total = 0.0;
+        for j in 0..K {
+            let s = state_of::<N, S>(&self.work.xs[j]);
+            let z = self.work.plan[j];
+            let tau = z.component_mul(&max);
+            let d = chain.forward_dynamics_derivatives(&s.q, &s.qd, &tau)?;
+            let h = self.length_s(j);
+            let (h2, i) = (0.5 * h * h, JointMatrix::<N>::identity());
+            let mut a = SMatrix::<f64, S, S>::zeros();
+            a.fixed_view_mut::<N, N>(0, 0)
+                .copy_from(&(i + d.d_qdd_d_q * h2));
+            a.fixed_view_mut::<N, N>(0, N)
+                .copy_from(&(i * h + d.d_qdd_d_qd * h2));
+            a.fixed_view_mut::<N, N>(N, 0).copy_from(&(d.d_qdd_d_q * h));
+            a.fixed_view_mut::<N, N>(N, N)
+                .copy_from(&(i + d.d_qdd_d_qd * h));
+            let minv = d.d_qdd_d_tau * JointMatrix::<N>::from_diagonal(&max);
+            let mut b = SMatrix::<f64, S, N>::zeros();
+            b.fixed_view_mut::<N, N>(0, 0).copy_from(&(minv * h2));
+            b.fixed_view_mut::<N, N>(N, 0).copy_from(&(minv * h));
+            let next = self.taylor(j, &s, &d.qdd);
+            let reference = self.rate_reference(j, &self.work.plan);
+            let r = self.settings.torque_rate_weight_s / h;
+            total += r * (z - reference).norm_squared();
+            let ahead = STARTS[j + 1] as f64 * period;
+            let weight = MPC_INTERVAL_PERIODS[j] as f64;
+            let mut g = SVector::<f64, S>::zeros();
+            let mut hh = SMatrix::<f64, S, S>::zeros();
+            total += self.node_cost(
+                chain,
+                preview,
+                &next,
+                ahead,
+                weight,
+                Some((&mut g, &mut hh)),
+            );
+            if !(finite(&a) && finite(&b) && finite(&next) && finite(&g) && finite(&hh)) {
+                return None;
+            }
+            let w = &mut *self.work;
+            w.a[j] = a;
+            w.b[j] = b;
+            w.xs[j + 1] = next;
+            w.lu[j] = (z - reference) * (2.0 * r);
+            w.luu[j] = JointMatrix::<N>::identity() * (2.0 * r + REGULARISATION);
+            w.lx[j + 1] = g;
+            w.lxx[j + 1] = hh;
+        }
+        total.is_finite().then_some(total)
+    }
+
+    /// The backward pass: feed-forward steps and feedback gains; `false` on
+    /// a failed factorisation or non-finite data. Returns the box QPs'
+    /// iterations.
+    fn backward(&mut self) -> Option<u32> {
+        let w = &mut *self.work;
+        let mut vx = w.lx[K];
+        let mut vxx = w.lxx[K];
+        let mut iterations = 0;
+        for j in (0..K).rev() {
+            let (a, b) = (&w.a[j], &w.b[j]);
+            let qx = a.transpose() * vx;
+            let qu = b.transpose() * vx + w.lu[j];
+            let vb = vxx * b;
+            let qxx = a.transpose() * vxx * a;
+            let quu = b.transpose() * vb + w.luu[j];
+            let qux = vb.transpose() * a;
+            let quu = (quu + quu.transpose()) * 0.5;
+            let qp = BoxQp {
+                h: quu,
+                g: qu,
+                lower: -JointVector::<N>::repeat(1.0) - w.plan[j],
+                upper: JointVector::<N>::repeat(1.0) - w.plan[j],
+            };
+            let mut step = JointVector::<N>::zeros();
+            let report = self.solver.solve(&qp, &mut step);
+            iterations += report.iterations;
+            if matches!(
+                report.status,
+                BoxQpStatus::NonFinite | BoxQpStatus::NotPositiveDefinite
+            ) {
+                return None;
+            }
+            // The feedback acts on the joints left free.
+            let mut hf = quu;
+            let mut rf = qux;
+            for i in 0..N {
+                let clamped = i < 32 && report.at_bound & (1 << i) != 0;
+                if clamped {
+                    for c in 0..N {
+                        hf[(i, c)] = 0.0;
+                        hf[(c, i)] = 0.0;
+                    }
+                    hf[(i, i)] = 1.0;
+                    rf.row_mut(i).fill(0.0);
+                }
+            }
+            let gain = -Cholesky::new(hf)?.solve(&rf);
+            let k = step;
+            vx = qx + gain.transpose() * (quu * k) + gain.transpose() * qu + qux.transpose() * k;
+            vxx = qxx
+                + gain.transpose() * quu * gain
+                + gain.transpose() * qux
+                + qux.transpose() * gain;
+            vxx = (vxx + vxx.transpose()) * 0.5;
+            w.feedforward[j] = k;
+            w.feedback[j] = gain;
+            if j > 0 {
+                vx += w.lx[j];
+                vxx += w.lxx[j];
+            }
+            if !(finite(&vx) && finite(&vxx)) {
+                return None;
+            }
+        }
+        Some(iterations)
+    }
+
+    /// The forward pass with step `alpha` from `x0`: the trial plan in
+    /// `work.trial` and its predicted cost (NaN on failure).
+    fn forward(
+        &mut self,
+        chain: &SerialChain<N>,
+        preview: &dyn ArmPreview<N, M>,
+        x0: &SVector<f64, S>,
+        alpha: f64,
+    ) -> f64 {
+        let period = self.settings.control_period_s;
+        let mut x = *x0;
+        let mut total = 0.0;
+        for j in 0..K {
+            let w = &self.work;
+            let dz = w.feedforward[j] * alpha + w.feedback[j] * (x - w.xs[j]);
+            let z = (w.plan[j] + dz).map(|v| v.clamp(-1.0, 1.0));
+            let reference = if j == 0 {
+                w.previous.unwrap_or(z)
+            } else {
+                self.work.trial[j - 1]
+            };
+            total += self.rate_cost(j, &z, &reference);
+            self.work.trial[j] = z;
+            let Some(next) = self.advance(chain, j, &x, &z) else {
+                return f64::NAN;
+            };
+            x = next;
+            let ahead = STARTS[j + 1] as f64 * period;
+            total += self.node_cost(
+                chain,
+                preview,
+                &x,
+                ahead,
+                MPC_INTERVAL_PERIODS[j] as f64,
+                None,
+            );
+        }
+        total
+    }
+
+    /// The previous plan moved on by one period.
+    fn shift(&mut self) {
+        let old = self.work.plan;
+        for j in 0..K {
+            let t = STARTS[j] + 1;
+            let i = (0..K).rfind(|&i| STARTS[i] <= t).unwrap_or(K - 1);
+            self.work.plan[j] = old[i];
+        }
+    }
+
+    /// The cold start: RMAC's torque at the measured state, clipped, on
+    /// every interval.
+    fn cold_start(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+    ) {
+        let lin = ArmLinearisation::new(chain, state, task, &self.settings.damping, None);
+        let a = reference_acceleration(
+            task,
+            &SVector::<f64, M>::repeat(40.0),
+            &SVector::<f64, M>::repeat(400.0),
+        );
+        let z = self.to_units(&lin.torque_for(&a));
+        self.work.plan = [z; K];
+    }
+
+    /// A torque in units of the bound, clipped into [-1, 1] (0 where not
+    /// finite or the bound is 0).
+    fn to_units(&self, tau: &JointVector<N>) -> JointVector<N> {
+        let max = self.limits.max_nm();
+        JointVector::<N>::from_fn(|i, _| {
+            let z = tau[i] / max[i];
+            if z.is_finite() {
+                z.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// One cycle with the desired motion ahead from `preview`.
+    fn plan_step(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+        preview: &dyn ArmPreview<N, M>,
+    ) -> ArmLawOutput<N, M> {
+        if self.work.warm {
+            self.shift();
+        } else {
+            self.cold_start(chain, state, task);
+        }
+        let x0 = vector_of::<N, S>(state);
+        let mut fallback = Fallback::None;
+        let mut iterations = 0;
+        let mut improved = false;
+        let mut ok = finite(&x0);
+        let mut first_cost = f64::NAN;
+        let mut cost = f64::NAN;
+        if ok {
+            for _ in 0..self.settings.iterations {
+                let Some(nominal) = self.linearise(chain, preview, &x0) else {
+                    ok = false;
+                    break;
+                };
+                if first_cost.is_nan() {
+                    first_cost = nominal;
+                }
+                cost = nominal;
+                let Some(qp_iterations) = self.backward() else {
+                    ok = false;
+                    break;
+                };
+                iterations += qp_iterations;
+                let accepted = STEPS.iter().find_map(|&alpha| {
+                    let c = self.forward(chain, preview, &x0, alpha);
+                    (c < nominal).then_some(c)
+                });
+                match accepted {
+                    Some(c) => {
+                        self.work.plan = self.work.trial;
+                        cost = c;
+                        improved = true;
+                    }
+                    None => break,
+                }
+            }
+        }
+        if !ok {
+            fallback = Fallback::ShiftedPlan;
+        }
+        let z = self.work.plan[0];
+        let (torque, at_bound, finite_torque) =
+            self.limits.bound(&z.component_mul(&self.limits.max_nm()));
+        if ok && finite_torque {
+            self.work.warm = true;
+            self.work.previous = Some(z);
+            self.work.costs = (first_cost, cost);
+        } else {
+            self.work.warm = false;
+            self.work.previous = None;
+            self.work.costs = (f64::NAN, f64::NAN);
+        }
+        let status = if !ok {
+            QpStatus::NotPositiveDefinite
+        } else if improved {
+            QpStatus::Solved
+        } else {
+            QpStatus::IterationCap
+        };
+        ArmLawOutput {
+            torque,
+            kv: SVector::zeros(),
+            kp: SVector::zeros(),
+            diagnostics: ArmDiagnostics {
+                qp_iterations: iterations,
+                qp_status: Some(status),
+                qp_active_rows: 0,
+                torque_at_bound: at_bound,
+                fallback: after_bound(fallback, finite_torque),
+                jacobian_damping: 0.0,
+            },
+        }
+    }
+}
+
+impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, M, S> {
+    /// A step without a path: the desired motion extrapolated at constant
+    /// acceleration, the task linear about the measured state
+    /// ([`LinearisedPreview`]).
+    fn step(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+    ) -> ArmLawOutput<N, M> {
+        let preview = LinearisedPreview {
+            task: *task,
+            state: *state,
+        };
+        self.plan_step(chain, state, task, &preview)
+    }
+
+    fn step_with_preview(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+        preview: &dyn ArmPreview<N, M>,
+    ) -> ArmLawOutput<N, M> {
+        self.plan_step(chain, state, task, preview)
+    }
+
+    fn reset(&mut self) {
+        self.work.warm = false;
+        self.work.previous = None;
+    }
+}
