@@ -336,7 +336,21 @@ fn bad_arm_scenarios_are_refused_with_one_line_naming_the_field() {
     }
     let panda = repo("config/panda.toml");
     let panda = panda.to_str().unwrap();
-    refused(&["sim", "--config", panda, "--law", "mpc"], "law.kind");
+    // The MPC's own table is checked like the others.
+    let config = panda_variant(
+        &env,
+        "mpc.toml",
+        &[(
+            "horizon_s = 0.005",
+            "horizon_s = 0.005
+[law.mpc]
+iterations = 0",
+        )],
+    );
+    refused(
+        &["sim", "--config", config.to_str().unwrap(), "--law", "mpc"],
+        "law.mpc.iterations",
+    );
     // The SCARA-only commands name the arm scenario instead of an unknown key.
     refused(
         &["paper", "--config", panda, "--out", out],

@@ -936,8 +936,8 @@ fn arm_parameters_and_a_switch(
     );
     refused(
         env,
-        &["switch", robot, "--law", "mpc"],
-        "mpc does not run on an arm scenario",
+        &["param", "set", robot, "law.mpc.iterations", "0"],
+        "law.mpc.iterations",
     );
     let after = done(env, &["param", "dump", robot]);
     assert_eq!(before["text"], after["text"], "a refusal changed the run");

@@ -24,7 +24,7 @@ pub fn run(args: &CompareArgs) -> CliResult {
         .into());
     }
     let scenario = ArmScenario::load(&args.config)?;
-    let total = (pointwise_core::control::ArmLawKind::ALL.len()
+    let total = (pointwise_core::control::ArmLawKind::PAPER.len()
         * pointwise::experiment::arm::ARM_MASS_SCALES.len()) as u64;
     let progress = Progress::new("arm comparison", total);
     let report = compare(&scenario, |done, _| progress.update(done as u64, "runs"));

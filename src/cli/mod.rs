@@ -308,12 +308,7 @@ impl ScenarioArgs {
                 LawKind::Rmac => ArmLawKind::Rmac,
                 LawKind::PointwiseOptimal => ArmLawKind::PointwiseOptimal,
                 LawKind::PdOptimal => ArmLawKind::PdOptimal,
-                LawKind::Mpc => {
-                    return Err(refuse(
-                        "law.kind",
-                        "mpc runs the SCARA scenario only; an arm runs rmac, pointwise-optimal or pd-optimal",
-                    ))
-                }
+                LawKind::Mpc => ArmLawKind::Mpc,
             };
         }
         if let Some(v) = self.kv {

@@ -248,16 +248,7 @@ impl ArmParameters {
         ArmLawKind::ALL
             .into_iter()
             .find(|k| k.name() == name)
-            .ok_or_else(|| {
-                if name == "mpc" {
-                    format!(
-                        "mpc does not run on an arm scenario yet; an arm switches to {}",
-                        names.join(", ")
-                    )
-                } else {
-                    format!("unknown law {name:?} (an arm runs {})", names.join(", "))
-                }
-            })
+            .ok_or_else(|| format!("unknown law {name:?} (an arm runs {})", names.join(", ")))
     }
 
     /// The name of the law the parameters run.
@@ -429,9 +420,7 @@ mod tests {
         assert_eq!(e("law.kv", "1"), "unknown key \"law.kv\"");
         assert!(e("robot.name", "arm2").starts_with("robot.name is fixed"));
         assert!(e("safety.state_timeout_periods", "5").contains("fixed"));
-        assert!(ArmParameters::law_named("mpc")
-            .unwrap_err()
-            .contains("mpc does not run"));
+        assert_eq!(ArmParameters::law_named("mpc"), Ok(ArmLawKind::Mpc));
         assert!(ArmParameters::law_named("bogus")
             .unwrap_err()
             .starts_with("unknown law"));

@@ -45,11 +45,11 @@ pub fn compare(
     scenario: &ArmScenario,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<ArmComparison, SettingsError> {
-    let total = ArmLawKind::ALL.len() * ARM_MASS_SCALES.len();
+    let total = ArmLawKind::PAPER.len() * ARM_MASS_SCALES.len();
     let mut runs = Vec::with_capacity(total);
     let mut t_s = Vec::new();
     let mut exact = Vec::new();
-    for kind in ArmLawKind::ALL {
+    for kind in ArmLawKind::PAPER {
         for scale in ARM_MASS_SCALES {
             let variant = scenario.with_law_and_mass_scale(kind, scale)?;
             let record = run_arm_offline(&variant)?;

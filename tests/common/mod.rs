@@ -289,6 +289,19 @@ pub fn ur5_config(env: &TestEnv, clock: &str) -> PathBuf {
     arm_config(env, "ur5", "robots/ur5/ur5_robot.urdf", clock)
 }
 
+/// `config/NAME.toml` (`panda` or `ur5`, lockstep) with `laps` laps of its
+/// circle instead of its own.
+pub fn arm_config_laps(env: &TestEnv, name: &str, laps: f64) -> PathBuf {
+    let urdf = match name {
+        "panda" => "robots/panda/panda.urdf",
+        _ => "robots/ur5/ur5_robot.urdf",
+    };
+    let path = arm_config(env, name, urdf, "lockstep");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, set_line(&text, "laps = ", &format!("{laps:?}"))).unwrap();
+    path
+}
+
 /// `config/NAME.toml`, whose URDF line is `urdf = "URDF"`, as
 /// [`panda_config`] makes the Panda's.
 fn arm_config(env: &TestEnv, name: &str, urdf: &str, clock: &str) -> PathBuf {

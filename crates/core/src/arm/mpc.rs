@@ -51,8 +51,12 @@
 //!    left free (clamped ones get none, as in Tassa, Mansard and Todorov's
 //!    box-DDP, 2014).
 //! 4. **Forward pass** with the feedback, the torques clipped into the box,
-//!    steps α = 1, 1/2, 1/4: the first that lowers the predicted cost is the
-//!    new plan; none does: the nominal plan stays.
+//!    steps α = 1, 1/2, … 1/128: the first that lowers the predicted cost
+//!    is the new plan; none does: the nominal plan stays. A
+//!    Levenberg–Marquardt term (relative to each interval's torque Hessian)
+//!    carried from cycle to cycle shortens the Newton step after a cycle
+//!    whose full step failed and lengthens it after one whose full step
+//!    succeeded.
 //!
 //! Cost per cycle: O(K N³) with K = 19 intervals, instead of the condensed
 //! QP's O((K N)³).
@@ -89,8 +93,13 @@ const COST_SCALE: f64 = 1e3;
 /// Levenberg–Marquardt term added to every interval's torque Hessian
 /// (per unit of bound squared).
 const REGULARISATION: f64 = 1e-9;
-/// Line-search steps tried.
-const STEPS: [f64; 3] = [1.0, 0.5, 0.25];
+/// Line-search steps tried, longest first.
+const STEPS: [f64; 8] = [1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125, 0.015625, 0.0078125];
+/// The adaptive Levenberg–Marquardt factor's range (relative to the mean
+/// diagonal of each interval's torque Hessian) and its change per cycle.
+const MU_MIN: f64 = 1e-8;
+const MU_MAX: f64 = 1.0;
+const MU_FACTOR: f64 = 4.0;
 
 const K: usize = MPC_INTERVALS;
 
@@ -117,6 +126,14 @@ pub trait ArmPreview<const N: usize, const M: usize> {
         state: &ArmState<N>,
         ahead_s: f64,
     ) -> TaskLinearisation<N, M>;
+
+    /// Whether the instant `ahead_s` after the control time is inside the
+    /// run (a planning law counts no error after the run's end, so that a
+    /// run that ends with its path does not brake for the path's hold).
+    fn within_run(&self, ahead_s: f64) -> bool {
+        let _ = ahead_s;
+        true
+    }
 }
 
 /// A preview from a task and a sampler of its desired motion: `sample(t)`
@@ -127,6 +144,8 @@ pub struct TaskPreview<'a, T, F> {
     pub task: &'a T,
     /// The desired motion `t` seconds ahead.
     pub sample: F,
+    /// How long after the control time the run goes on (s; infinite: no end).
+    pub remaining_s: f64,
 }
 
 impl<const N: usize, const M: usize, T, F> ArmPreview<N, M> for TaskPreview<'_, T, F>
@@ -141,6 +160,10 @@ where
         ahead_s: f64,
     ) -> TaskLinearisation<N, M> {
         self.task.linearise(chain, state, &(self.sample)(ahead_s))
+    }
+
+    fn within_run(&self, ahead_s: f64) -> bool {
+        ahead_s <= self.remaining_s + 1e-9
     }
 }
 
@@ -275,6 +298,9 @@ struct Work<const N: usize, const S: usize> {
     trial: [JointVector<N>; K],
     /// (nominal, accepted) predicted cost of the last cycle.
     costs: (f64, f64),
+    /// The Levenberg–Marquardt factor: raised after a cycle whose full step
+    /// did not lower the cost, lowered after one whose full step did.
+    mu: f64,
 }
 
 /// The model-predictive law for `N` joints and a task of dimension `M`;
@@ -348,6 +374,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             feedback: [SMatrix::zeros(); K],
             trial: [JointVector::zeros(); K],
             costs: (f64::NAN, f64::NAN),
+            mu: MU_MIN,
         });
         Self {
             solver: ProjectedNewton::new(settings.qp),
@@ -412,6 +439,13 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         w: f64,
         derivatives: Option<(&mut SVector<f64, S>, &mut SMatrix<f64, S, S>)>,
     ) -> f64 {
+        if !preview.within_run(ahead_s) {
+            if let Some((gx, hxx)) = derivatives {
+                gx.fill(0.0);
+                hxx.fill(0.0);
+            }
+            return 0.0;
+        }
         let s = state_of::<N, S>(x);
         let t = preview.task_at(chain, &s, ahead_s);
         let st = &self.settings;
@@ -557,7 +591,9 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             let qxx = a.transpose() * vxx * a;
             let quu = b.transpose() * vb + w.luu[j];
             let qux = vb.transpose() * a;
-            let quu = (quu + quu.transpose()) * 0.5;
+            let mean_diagonal = quu.trace() / N as f64;
+            let quu = (quu + quu.transpose()) * 0.5
+                + JointMatrix::<N>::identity() * (w.mu * mean_diagonal.max(0.0));
             let qp = BoxQp {
                 h: quu,
                 g: qu,
@@ -727,10 +763,16 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                 iterations += qp_iterations;
                 let accepted = STEPS.iter().find_map(|&alpha| {
                     let c = self.forward(chain, preview, &x0, alpha);
-                    (c < nominal).then_some(c)
+                    (c < nominal).then_some((alpha, c))
                 });
+                let mu = &mut self.work.mu;
+                *mu = if accepted.is_some_and(|(alpha, _)| alpha == 1.0) {
+                    (*mu / MU_FACTOR).max(MU_MIN)
+                } else {
+                    (*mu * MU_FACTOR).min(MU_MAX)
+                };
                 match accepted {
-                    Some(c) => {
+                    Some((_, c)) => {
                         self.work.plan = self.work.trial;
                         cost = c;
                         improved = true;
@@ -753,6 +795,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             self.work.warm = false;
             self.work.previous = None;
             self.work.costs = (f64::NAN, f64::NAN);
+            self.work.mu = MU_MIN;
         }
         let status = if !ok {
             QpStatus::NotPositiveDefinite
@@ -807,5 +850,6 @@ impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, 
     fn reset(&mut self) {
         self.work.warm = false;
         self.work.previous = None;
+        self.work.mu = MU_MIN;
     }
 }

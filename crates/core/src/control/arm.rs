@@ -1,8 +1,8 @@
 //! One control cycle of an `N`-joint arm: the N-joint twin of
 //! [`Controller`](super::Controller). Sample the path at t_k, linearise the
 //! task at the measured state with the controller's model, run the law
-//! (RMAC, pointwise optimal or PD-optimal, [`crate::arm`]), bound the torque
-//! and watch the tracking.
+//! (RMAC, pointwise optimal, PD-optimal or the MPC, [`crate::arm`], the
+//! MPC with the path ahead), bound the torque and watch the tracking.
 //!
 //! The laws are const-generic in the task dimension and in the sizes of
 //! their QPs (`2 M` gains, `2 N + 2 M` rows), which stable Rust cannot
@@ -15,10 +15,10 @@ pub use start::{start_state, StartError};
 
 use super::tracking::{TrackingMonitor, TrackingSettings};
 use crate::arm::{
-    ArmLaw, ArmLawOutput, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal,
-    ArmPointwiseOptimalSettings, ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits,
-    BoundedArmTorque, JointSpaceTask, NullSpacePosture, PlanarTipTask, TaskLinearisation,
-    TipPoseTask, TipPositionTask,
+    ArmLaw, ArmLawOutput, ArmMpc, ArmMpcSettings, ArmPdOptimal, ArmPdOptimalSettings,
+    ArmPointwiseOptimal, ArmPointwiseOptimalSettings, ArmPreview, ArmRmac, ArmRmacSettings,
+    ArmState, ArmTask, ArmTorqueLimits, BoundedArmTorque, JointSpaceTask, NullSpacePosture,
+    PlanarTipTask, TaskLinearisation, TaskPreview, TipPoseTask, TipPositionTask,
 };
 use crate::law::{Fallback, PdTarget, SingularityDamping};
 use crate::model::chain::{JointVector, SerialChain};
@@ -26,7 +26,7 @@ use crate::path::{
     Circle3, JointPath, JointSample, JointTrajectory, Line3, PathSample, PointSample, PoseSample,
     SpacePath,
 };
-use crate::qp::{HildrethSettings, QpStatus};
+use crate::qp::{BoxQpSettings, HildrethSettings, QpStatus};
 use crate::settings::SettingsError;
 use nalgebra::{UnitQuaternion, Vector2};
 use serde::{Deserialize, Serialize};
@@ -128,7 +128,7 @@ impl TipPath {
     }
 }
 
-/// Which of the three laws.
+/// Which law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum ArmLawKind {
@@ -139,11 +139,21 @@ pub enum ArmLawKind {
     /// The paper's pointwise PD-optimal control (the default).
     #[default]
     PdOptimal,
+    /// The model-predictive law ([`ArmMpc`]).
+    Mpc,
 }
 
 impl ArmLawKind {
-    /// Every kind, in the paper's order.
-    pub const ALL: [Self; 3] = [Self::Rmac, Self::PointwiseOptimal, Self::PdOptimal];
+    /// The paper's three laws, in its order (what `compare` sweeps).
+    pub const PAPER: [Self; 3] = [Self::Rmac, Self::PointwiseOptimal, Self::PdOptimal];
+
+    /// Every kind: the paper's three, then the MPC.
+    pub const ALL: [Self; 4] = [
+        Self::Rmac,
+        Self::PointwiseOptimal,
+        Self::PdOptimal,
+        Self::Mpc,
+    ];
 
     /// The name used in config files.
     pub fn name(self) -> &'static str {
@@ -151,6 +161,7 @@ impl ArmLawKind {
             Self::Rmac => "rmac",
             Self::PointwiseOptimal => "pointwise-optimal",
             Self::PdOptimal => "pd-optimal",
+            Self::Mpc => "mpc",
         }
     }
 }
@@ -183,6 +194,48 @@ pub struct ArmLawChoice {
     pub null_space_weight: f64,
     /// Hildreth solver settings of the QP laws.
     pub qp: HildrethSettings,
+    /// The model-predictive law's settings (it shares `q_weights` and
+    /// `damping`).
+    pub mpc: ArmMpcChoice,
+}
+
+/// The model-predictive law's settings for any task dimension and joint
+/// count (see [`ArmMpcSettings`]); the scenario fills in the control
+/// period and the joints' rate limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmMpcChoice {
+    /// Weight of the task rate error against the position error (s).
+    pub velocity_weight_s: f64,
+    /// Torque-rate penalty, torques in units of their bound (s).
+    pub torque_rate_weight_s: f64,
+    /// Joint-rate damping of a redundant arm (mm²·s²/rad²).
+    pub null_damping_s2: f64,
+    /// Weight toward the null-space posture, when one is given (mm²/rad²).
+    pub posture_weight: f64,
+    /// DDP iterations per cycle.
+    pub iterations: u32,
+    /// Each interval's box QP.
+    pub qp: BoxQpSettings,
+    /// Control period (s).
+    pub control_period_s: f64,
+    /// Each joint's rate limit (rad/s, m/s; infinite: none), first N used.
+    pub rate_limit_rad_s: [f64; MAX_TASK_DIMENSION],
+}
+
+impl Default for ArmMpcChoice {
+    fn default() -> Self {
+        let d = ArmMpcSettings::<1>::default();
+        Self {
+            velocity_weight_s: d.velocity_weight_s,
+            torque_rate_weight_s: d.torque_rate_weight_s,
+            null_damping_s2: d.null_damping_s2,
+            posture_weight: d.posture_weight,
+            iterations: d.iterations,
+            qp: d.qp,
+            control_period_s: d.control_period_s,
+            rate_limit_rad_s: [f64::INFINITY; MAX_TASK_DIMENSION],
+        }
+    }
 }
 
 impl Default for ArmLawChoice {
@@ -203,6 +256,7 @@ impl Default for ArmLawChoice {
             pointwise_ridge_relative: po.ridge_relative,
             null_space_weight: po.null_space_weight,
             qp: HildrethSettings::default(),
+            mpc: ArmMpcChoice::default(),
         }
     }
 }
@@ -247,12 +301,30 @@ impl ArmLawChoice {
         };
         s.validate().map(|_| s)
     }
+
+    fn mpc<const M: usize>(&self) -> Result<ArmMpcSettings<M>, SettingsError> {
+        let m = &self.mpc;
+        let s = ArmMpcSettings {
+            q_weights: first(&self.q_weights),
+            velocity_weight_s: m.velocity_weight_s,
+            torque_rate_weight_s: m.torque_rate_weight_s,
+            null_damping_s2: m.null_damping_s2,
+            posture_weight: m.posture_weight,
+            iterations: m.iterations,
+            control_period_s: m.control_period_s,
+            qp: m.qp,
+            damping: self.damping,
+            ..ArmMpcSettings::default()
+        };
+        s.validate().map_err(|e| e.within("mpc")).map(|_| s)
+    }
 }
 
 /// The joint counts an [`ArmController`] exists for: `Joints<N>` implements
 /// this for each `N` in [`SUPPORTED_JOINT_COUNTS`], naming the law types
 /// whose QP sizes depend on `N` (pointwise optimal: `2 N` rows; PD-optimal:
-/// `2 m` gains and `2 N + 2 m` rows for each task dimension m).
+/// `2 m` gains and `2 N + 2 m` rows for each task dimension m; the MPC:
+/// its state of 2 N).
 pub trait SupportedJoints<const N: usize> {
     /// Pointwise optimal for a task of dimension `M`.
     type PointwiseOptimal<const M: usize>: ArmLaw<N, M> + Clone + std::fmt::Debug;
@@ -264,6 +336,16 @@ pub trait SupportedJoints<const N: usize> {
     type PdOptimalPosition: ArmLaw<N, 3> + Clone + std::fmt::Debug;
     /// PD-optimal for the pose task (m = 6).
     type PdOptimalPose: ArmLaw<N, 6> + Clone + std::fmt::Debug;
+    /// The MPC for a task of dimension `M`.
+    type Mpc<const M: usize>: ArmLaw<N, M> + Clone + std::fmt::Debug;
+
+    /// An MPC law with each joint's rate limit (rad/s, m/s).
+    fn mpc<const M: usize>(
+        settings: ArmMpcSettings<M>,
+        limits: ArmTorqueLimits<N>,
+        rate_limit_rad_s: [f64; N],
+        posture: Option<NullSpacePosture<N>>,
+    ) -> Self::Mpc<M>;
 
     /// A pointwise optimal law.
     fn pointwise_optimal<const M: usize>(
@@ -309,6 +391,16 @@ macro_rules! supported_joints {
             type PdOptimalPlanar = ArmPdOptimal<$n, 2, 4, $planar>;
             type PdOptimalPosition = ArmPdOptimal<$n, 3, 6, $position>;
             type PdOptimalPose = ArmPdOptimal<$n, 6, 12, $pose>;
+            type Mpc<const M: usize> = ArmMpc<$n, M, $po>;
+
+            fn mpc<const M: usize>(
+                settings: ArmMpcSettings<M>,
+                limits: ArmTorqueLimits<$n>,
+                rate_limit_rad_s: [f64; $n],
+                posture: Option<NullSpacePosture<$n>>,
+            ) -> Self::Mpc<M> {
+                ArmMpc::new(settings, limits, rate_limit_rad_s, posture)
+            }
 
             fn pointwise_optimal<const M: usize>(
                 settings: ArmPointwiseOptimalSettings<M>,
@@ -349,7 +441,7 @@ macro_rules! supported_joints {
     )*};
 }
 
-// N: pointwise rows 2N; joint-task gains 2N, rows 4N; PD-optimal rows
+// N: pointwise rows 2N (also the MPC's state size); joint-task gains 2N, rows 4N; PD-optimal rows
 // 2N + 4 (planar), 2N + 6 (position), 2N + 12 (pose).
 supported_joints! {
     2: 4, 4, 8, 8, 10, 16;
@@ -358,16 +450,17 @@ supported_joints! {
     7: 14, 14, 28, 18, 20, 26;
 }
 
-/// One of the three laws for a task of dimension `M`.
+/// One of the four laws for a task of dimension `M`.
 #[derive(Debug, Clone)]
-enum LawOf<const N: usize, const M: usize, Po, Pd> {
+enum LawOf<const N: usize, const M: usize, Po, Pd, Mp> {
     Rmac(ArmRmac<N, M>),
     PointwiseOptimal(Po),
     PdOptimal(Pd),
+    Mpc(Mp),
 }
 
-impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>> ArmLaw<N, M>
-    for LawOf<N, M, Po, Pd>
+impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>, Mp: ArmLaw<N, M>>
+    ArmLaw<N, M> for LawOf<N, M, Po, Pd, Mp>
 {
     fn step(
         &mut self,
@@ -379,6 +472,22 @@ impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>> ArmLaw<
             Self::Rmac(l) => l.step(chain, state, task),
             Self::PointwiseOptimal(l) => l.step(chain, state, task),
             Self::PdOptimal(l) => l.step(chain, state, task),
+            Self::Mpc(l) => l.step(chain, state, task),
+        }
+    }
+
+    fn step_with_preview(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+        preview: &dyn ArmPreview<N, M>,
+    ) -> ArmLawOutput<N, M> {
+        match self {
+            Self::Rmac(l) => l.step_with_preview(chain, state, task, preview),
+            Self::PointwiseOptimal(l) => l.step_with_preview(chain, state, task, preview),
+            Self::PdOptimal(l) => l.step_with_preview(chain, state, task, preview),
+            Self::Mpc(l) => l.step_with_preview(chain, state, task, preview),
         }
     }
 
@@ -387,6 +496,7 @@ impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>> ArmLaw<
             Self::Rmac(l) => l.reset(),
             Self::PointwiseOptimal(l) => l.reset(),
             Self::PdOptimal(l) => l.reset(),
+            Self::Mpc(l) => l.reset(),
         }
     }
 }
@@ -416,11 +526,18 @@ macro_rules! law_of {
                 $limits,
                 $posture,
             )),
+            ArmLawKind::Mpc => LawOf::Mpc(<Joints<N> as SupportedJoints<N>>::mpc(
+                law.mpc::<$m>().map_err(within)?,
+                $limits,
+                first(&law.mpc.rate_limit_rad_s),
+                $posture,
+            )),
         }
     }};
 }
 
 type PoOf<const N: usize, const M: usize> = <Joints<N> as SupportedJoints<N>>::PointwiseOptimal<M>;
+type MpOf<const N: usize, const M: usize> = <Joints<N> as SupportedJoints<N>>::Mpc<M>;
 
 /// The task, its path and its law.
 #[derive(Debug, Clone)]
@@ -431,20 +548,27 @@ where
 {
     Joint {
         path: JointTrajectory<N, MAX_JOINT_SEGMENTS>,
-        law: LawOf<N, N, PoOf<N, N>, <Joints<N> as SupportedJoints<N>>::PdOptimalJoint>,
+        law: LawOf<N, N, PoOf<N, N>, <Joints<N> as SupportedJoints<N>>::PdOptimalJoint, MpOf<N, N>>,
     },
     Planar {
         path: TipPath,
-        law: LawOf<N, 2, PoOf<N, 2>, <Joints<N> as SupportedJoints<N>>::PdOptimalPlanar>,
+        law:
+            LawOf<N, 2, PoOf<N, 2>, <Joints<N> as SupportedJoints<N>>::PdOptimalPlanar, MpOf<N, 2>>,
     },
     Position {
         path: TipPath,
-        law: LawOf<N, 3, PoOf<N, 3>, <Joints<N> as SupportedJoints<N>>::PdOptimalPosition>,
+        law: LawOf<
+            N,
+            3,
+            PoOf<N, 3>,
+            <Joints<N> as SupportedJoints<N>>::PdOptimalPosition,
+            MpOf<N, 3>,
+        >,
     },
     Pose {
         path: TipPath,
         orientation: UnitQuaternion<f64>,
-        law: LawOf<N, 6, PoOf<N, 6>, <Joints<N> as SupportedJoints<N>>::PdOptimalPose>,
+        law: LawOf<N, 6, PoOf<N, 6>, <Joints<N> as SupportedJoints<N>>::PdOptimalPose, MpOf<N, 6>>,
     },
 }
 
@@ -509,6 +633,8 @@ where
     posture: Option<NullSpacePosture<N>>,
     law_kind: ArmLawKind,
     tracking: TrackingMonitor,
+    /// When the run ends (s; infinite: no end): the MPC counts no error after it.
+    run_end_s: f64,
 }
 
 impl<const N: usize> ArmController<N>
@@ -599,7 +725,16 @@ where
             posture,
             law_kind: law.kind,
             tracking: TrackingMonitor::new(tracking),
+            run_end_s: f64::INFINITY,
         })
+    }
+
+    /// The same controller for a run that ends at `run_end_s` (s): a
+    /// planning law ([`ArmMpc`]) counts no error after it. Without it the
+    /// run has no end.
+    pub fn with_run_end(mut self, run_end_s: f64) -> Self {
+        self.run_end_s = run_end_s;
+        self
     }
 
     /// Replaces the law between two cycles by a fresh one built from `law`
@@ -673,31 +808,40 @@ where
     pub fn step(&mut self, t_s: f64, state: &ArmState<N>) -> ArmControlStep<N> {
         let (desired_tip_m, actual_tip_m, error_m) = self.observe(t_s, state);
         let model = &self.model;
+        let remaining_s = self.run_end_s - t_s;
         let (task_error, kv, kp, diagnostics, torque) = match &mut self.task {
             TaskLaw::Joint { path, law } => {
-                let desired: JointSample<N> = path.sample(t_s);
-                unpack(law, model, state, &JointSpaceTask, &desired)
+                let path = &*path;
+                let sample = |ahead: f64| -> JointSample<N> { path.sample(t_s + ahead) };
+                unpack(law, model, state, &JointSpaceTask, sample, remaining_s)
             }
             TaskLaw::Planar { path, law } => {
-                let p = path.sample(t_s);
-                let desired = PathSample {
-                    position: Vector2::new(p.position.x, p.position.y),
-                    velocity: Vector2::new(p.velocity.x, p.velocity.y),
-                    acceleration: Vector2::new(p.acceleration.x, p.acceleration.y),
+                let path = &*path;
+                let sample = |ahead: f64| {
+                    let p = path.sample(t_s + ahead);
+                    PathSample {
+                        position: Vector2::new(p.position.x, p.position.y),
+                        velocity: Vector2::new(p.velocity.x, p.velocity.y),
+                        acceleration: Vector2::new(p.acceleration.x, p.acceleration.y),
+                    }
                 };
-                unpack(law, model, state, &PlanarTipTask, &desired)
+                unpack(law, model, state, &PlanarTipTask, sample, remaining_s)
             }
             TaskLaw::Position { path, law } => {
-                let desired = path.sample(t_s);
-                unpack(law, model, state, &TipPositionTask, &desired)
+                let path = &*path;
+                let sample = |ahead: f64| path.sample(t_s + ahead);
+                unpack(law, model, state, &TipPositionTask, sample, remaining_s)
             }
             TaskLaw::Pose {
                 path,
                 orientation,
                 law,
             } => {
-                let desired = PoseSample::fixed_orientation(path.sample(t_s), *orientation);
-                unpack(law, model, state, &TipPoseTask, &desired)
+                let (path, orientation) = (&*path, *orientation);
+                let sample = |ahead: f64| {
+                    PoseSample::fixed_orientation(path.sample(t_s + ahead), orientation)
+                };
+                unpack(law, model, state, &TipPoseTask, sample, remaining_s)
             }
         };
         // The one check before the torque leaves the core, whatever the law returned.
@@ -761,15 +905,24 @@ type Unpacked<const N: usize> = (
     JointVector<N>,
 );
 
+/// Steps `law` on `task` with the desired motion `sample(ahead_s)` (the
+/// path `ahead_s` after the control time; at 0 the current sample), the
+/// run going on for `remaining_s`.
 fn unpack<const N: usize, const M: usize, T: ArmTask<N, M>>(
     law: &mut impl ArmLaw<N, M>,
     model: &SerialChain<N>,
     state: &ArmState<N>,
     task: &T,
-    desired: &T::Desired,
+    sample: impl Fn(f64) -> T::Desired,
+    remaining_s: f64,
 ) -> Unpacked<N> {
-    let linearised = task.linearise(model, state, desired);
-    let out = law.step(model, state, &linearised);
+    let linearised = task.linearise(model, state, &sample(0.0));
+    let preview = TaskPreview {
+        task,
+        sample,
+        remaining_s,
+    };
+    let out = law.step_with_preview(model, state, &linearised, &preview);
     let mut e = [0.0; MAX_TASK_DIMENSION];
     let mut kv = [0.0; MAX_TASK_DIMENSION];
     let mut kp = [0.0; MAX_TASK_DIMENSION];

@@ -15,18 +15,18 @@ use super::{
 };
 use crate::urdf::{read_arm, Arm, STANDARD_GRAVITY_M_S2};
 use nalgebra::{UnitQuaternion, Vector3};
-use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
+use pointwise_core::arm::{ArmMpcSettings, ArmState, ArmTorqueLimits, NullSpacePosture};
 use pointwise_core::control::arm::{start_state, tip_orientation, MAX_JOINT_SEGMENTS};
 use pointwise_core::control::hold::SafeResponse;
 use pointwise_core::control::{
-    ArmController, ArmLawChoice, ArmLawKind, ArmPath, ArmTaskKind, Joints, SupportedJoints,
-    MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
+    ArmController, ArmLawChoice, ArmLawKind, ArmMpcChoice, ArmPath, ArmTaskKind, Joints,
+    SupportedJoints, MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
 };
 use pointwise_core::law::{PdTarget, SingularityDamping};
 use pointwise_core::model::chain::{ChainError, JointVector, SerialChain};
 use pointwise_core::path::{Circle3, JointTrajectory, Line3};
 use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
-use pointwise_core::qp::HildrethSettings;
+use pointwise_core::qp::{BoxQpSettings, HildrethSettings};
 use pointwise_core::settings::{
     non_negative, non_negative_each, positive, positive_each, SettingsError,
 };
@@ -417,7 +417,7 @@ pub enum ArmPathConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmLawConfig {
-    /// `rmac`, `pointwise-optimal` or `pd-optimal` (default).
+    /// `rmac`, `pointwise-optimal`, `pd-optimal` (default) or `mpc`.
     pub kind: ArmLawKind,
     /// Reference velocity gains of RMAC and pointwise optimal (1/s).
     pub kv_per_s: PerAxis,
@@ -439,6 +439,69 @@ pub struct ArmLawConfig {
     pub damping: SingularityDamping,
     /// Hildreth solver settings.
     pub qp: HildrethSettings,
+    /// The model-predictive law (`[law.mpc]`).
+    pub mpc: ArmMpcConfig,
+}
+
+/// The `[law.mpc]` table of an arm scenario: the model-predictive law's
+/// weights and solver (it shares `q_weights` and `damping` with the other
+/// laws; the control period and the joints' rate limits come from
+/// `[timing]` and `[safety]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmMpcConfig {
+    /// Weight of the task rate error against the position error (s, >= 0).
+    pub velocity_weight_s: f64,
+    /// Torque-rate penalty, torques in units of their bound (s, >= 0).
+    pub torque_rate_weight_s: f64,
+    /// Joint-rate damping of a redundant arm (mm²·s²/rad², >= 0).
+    pub null_damping_s2: f64,
+    /// Weight toward the `[posture]`, when one is given (mm²/rad², >= 0).
+    pub posture_weight: f64,
+    /// DDP iterations per control cycle (1 to 10).
+    pub iterations: u32,
+    /// Each interval's box QP (`[law.mpc.qp]`).
+    pub qp: BoxQpSettings,
+}
+
+impl Default for ArmMpcConfig {
+    fn default() -> Self {
+        let d = ArmMpcChoice::default();
+        Self {
+            velocity_weight_s: d.velocity_weight_s,
+            torque_rate_weight_s: d.torque_rate_weight_s,
+            null_damping_s2: d.null_damping_s2,
+            posture_weight: d.posture_weight,
+            iterations: d.iterations,
+            qp: d.qp,
+        }
+    }
+}
+
+impl ArmMpcConfig {
+    /// The law's choice, checked (fields named without the `mpc.` prefix);
+    /// the period and rate limits at their defaults.
+    fn choice(&self) -> Result<ArmMpcChoice, SettingsError> {
+        let settings = ArmMpcSettings::<1> {
+            velocity_weight_s: self.velocity_weight_s,
+            torque_rate_weight_s: self.torque_rate_weight_s,
+            null_damping_s2: self.null_damping_s2,
+            posture_weight: self.posture_weight,
+            iterations: self.iterations,
+            qp: self.qp,
+            ..ArmMpcSettings::default()
+        };
+        settings.validate()?;
+        Ok(ArmMpcChoice {
+            velocity_weight_s: self.velocity_weight_s,
+            torque_rate_weight_s: self.torque_rate_weight_s,
+            null_damping_s2: self.null_damping_s2,
+            posture_weight: self.posture_weight,
+            iterations: self.iterations,
+            qp: self.qp,
+            ..ArmMpcChoice::default()
+        })
+    }
 }
 
 impl Default for ArmLawConfig {
@@ -456,6 +519,7 @@ impl Default for ArmLawConfig {
             null_space_weight: d.null_space_weight,
             damping: d.damping,
             qp: d.qp,
+            mpc: ArmMpcConfig::default(),
         }
     }
 }
@@ -490,6 +554,7 @@ impl ArmLawConfig {
         self.qp
             .validate()
             .map_err(|e| SettingsError::from(e).within("qp"))?;
+        let mpc = self.mpc.choice().map_err(|e| e.within("mpc"))?;
         Ok(ArmLawChoice {
             kind: self.kind,
             kv_per_s: axes("kv_per_s", &self.kv_per_s)?,
@@ -502,6 +567,7 @@ impl ArmLawConfig {
             pointwise_ridge_relative: self.pointwise_ridge_relative,
             null_space_weight: self.null_space_weight,
             qp: self.qp,
+            mpc,
         })
     }
 }
@@ -823,7 +889,7 @@ impl ArmScenario {
             ArmTaskName::TipPosition => 3,
             ArmTaskName::Pose => 6,
         };
-        let law = config.law.choice(m).map_err(|e| e.within("law"))?;
+        let mut law = config.law.choice(m).map_err(|e| e.within("law"))?;
         let substeps = config.timing.validate().map_err(|e| e.within("timing"))?;
         let model_error = config.controller_model.resolve(n)?;
         let p = &config.plant;
@@ -862,6 +928,17 @@ impl ArmScenario {
             .safety
             .resolve(&arm, &Vector3::from(config.robot.gravity_m_s2))
             .map_err(|e| e.within("safety"))?;
+        // The MPC plans in control periods and keeps the joints within the
+        // rates the safety layer allows.
+        law.mpc.control_period_s = control_period_s;
+        for (limit, v) in law
+            .mpc
+            .rate_limit_rad_s
+            .iter_mut()
+            .zip(&safety.joint_velocity_limit_rad_s)
+        {
+            *limit = *v;
+        }
         let start_q = start.q_rad.clone();
         let mut scenario = Self {
             config,
@@ -1159,6 +1236,7 @@ impl ArmScenario {
             self.limits::<N>()?,
             self.config.tracking,
         )
+        .map(|c| c.with_run_end(self.time_of_step(self.steps)))
     }
 
     /// A fresh plant for `N` joints at the initial state.
