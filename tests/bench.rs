@@ -69,7 +69,7 @@ fn a_short_latency_run_writes_every_figure_under_its_stable_name() {
     // closed-loop runs of 1982 or 1257 cycles.
     let arm = r["arm_law_compute"].as_array().unwrap();
     for joints in [2, 7] {
-        for law in ["rmac", "pointwise-optimal", "pd-optimal"] {
+        for law in ["rmac", "pointwise-optimal", "pd-optimal", "mpc"] {
             let f = arm
                 .iter()
                 .find(|f| f["joints"] == joints && f["law"] == law)

@@ -5,14 +5,15 @@
 //! position on a 10 cm circle at 0.5 m/s in front of the ready posture, with
 //! the null-space posture term). Each law runs the closed loop against its
 //! own model (the core's `ArmPlant`, RK4 at a tenth of the 1 ms period) and each cycle's
-//! `control_step` (task linearisation plus law) is timed.
+//! task linearisation plus law step (with the path ahead, which only the
+//! MPC reads) is timed.
 
 use pointwise::ipc::monotonic_ns;
 use pointwise::rt::{LatencySamples, Percentiles};
 use pointwise_core::arm::{
-    control_step, ArmLaw, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal,
+    ArmLaw, ArmMpc, ArmMpcSettings, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal,
     ArmPointwiseOptimalSettings, ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits,
-    NullSpacePosture, PlanarTipTask, TipPositionTask,
+    NullSpacePosture, PlanarTipTask, TaskPreview, TipPositionTask,
 };
 use pointwise_core::model::chain::{JointVector, SerialChain};
 use pointwise_core::model::{scara_chain, Elbow, Scara, ScaraParams, Task2};
@@ -39,14 +40,14 @@ pub struct ArmLawCompute {
     pub arm: &'static str,
     /// The task (`planar-tip` or `tip-position`).
     pub task: &'static str,
-    /// The law (`rmac`, `pointwise-optimal`, `pd-optimal`).
+    /// The law (`rmac`, `pointwise-optimal`, `pd-optimal`, `mpc`).
     pub law: &'static str,
     /// Per-cycle compute (ns).
     pub compute_ns: Percentiles,
 }
 
 /// Runs `law` `repeats` times over `steps` cycles in closed loop and times
-/// every cycle's `control_step`.
+/// every cycle's linearisation and step.
 #[allow(clippy::too_many_arguments)]
 fn time_law<const N: usize, const M: usize, T: ArmTask<N, M>>(
     law: &mut impl ArmLaw<N, M>,
@@ -68,9 +69,16 @@ fn time_law<const N: usize, const M: usize, T: ArmTask<N, M>>(
         let mut plant = ArmPlant::new(*chain, options, start);
         let mut state = start;
         for k in 0..steps {
-            let goal = desired(k as f64 * PERIOD_S);
+            let t_s = k as f64 * PERIOD_S;
             let t0 = monotonic_ns();
-            let out = std::hint::black_box(control_step(law, chain, task, &state, &goal));
+            let linearised = task.linearise(chain, &state, &desired(t_s));
+            let preview = TaskPreview {
+                task,
+                sample: |ahead: f64| desired(t_s + ahead),
+                remaining_s: f64::INFINITY,
+            };
+            let out =
+                std::hint::black_box(law.step_with_preview(chain, &state, &linearised, &preview));
             samples.record((monotonic_ns() - t0) as i64);
             plant.step(&out.torque);
             state = plant.true_state();
@@ -93,12 +101,15 @@ struct LoopSetup<'a, const N: usize, T, D> {
     desired: D,
     limits: ArmTorqueLimits<N>,
     posture: Option<NullSpacePosture<N>>,
+    /// Each joint's rate limit (rad/s; infinite: none), for the MPC.
+    rate_limits: [f64; N],
     /// Reference gains of RMAC and pointwise optimal (1/s, 1/s²).
     kv_kp: (f64, f64),
 }
 
-/// Times RMAC, pointwise optimal (QP rows `PO_ROWS`) and PD-optimal (gains
-/// `PD_GAINS`, rows `PD_ROWS`) on `setup`, `repeats` runs each.
+/// Times RMAC, pointwise optimal (QP rows `PO_ROWS` = 2 N, also the MPC's
+/// state size), PD-optimal (gains `PD_GAINS`, rows `PD_ROWS`) and the MPC
+/// on `setup`, `repeats` runs each.
 fn time_three_laws<
     const N: usize,
     const M: usize,
@@ -114,7 +125,7 @@ fn time_three_laws<
 ) -> Result<(), String> {
     let s = setup;
     let (kv, kp) = s.kv_kp;
-    let mut figures = Vec::with_capacity(3);
+    let mut figures = Vec::with_capacity(4);
     figures.push(("rmac", {
         let mut law = ArmRmac::<N, M>::new(ArmRmacSettings::uniform(kv, kp), s.limits, s.posture);
         time_law(
@@ -131,6 +142,17 @@ fn time_three_laws<
     figures.push(("pd-optimal", {
         let settings = ArmPdOptimalSettings::default();
         let mut law = ArmPdOptimal::<N, M, PD_GAINS, PD_ROWS>::new(settings, s.limits, s.posture);
+        time_law(
+            &mut law, s.chain, &s.task, s.start, s.steps, s.desired, repeats,
+        )
+    }?));
+    figures.push(("mpc", {
+        let mut law = ArmMpc::<N, M, PO_ROWS>::new(
+            ArmMpcSettings::default(),
+            s.limits,
+            s.rate_limits,
+            s.posture,
+        );
         time_law(
             &mut law, s.chain, &s.task, s.start, s.steps, s.desired, repeats,
         )
@@ -176,15 +198,24 @@ pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
         desired: |t: f64| circle.sample(t),
         limits: limits2,
         posture: None,
+        rate_limits: [f64::INFINITY; 2],
         kv_kp: (54.0, 300.0),
     };
     time_three_laws::<2, 2, 4, 4, 8, _, _>(&scara_loop, repeats, &mut out)?;
 
     // N = 7: the Panda on a 3-D circle under its published limits.
-    let panda = pointwise_driver::urdf::parse_arm(PANDA_URDF, Some("panda_hand_tcp"))
-        .map_err(|e| e.to_string())?
+    let arm = pointwise_driver::urdf::parse_arm(PANDA_URDF, Some("panda_hand_tcp"))
+        .map_err(|e| e.to_string())?;
+    let panda = arm
         .chain::<7>(nalgebra::Vector3::new(0.0, 0.0, -9.81))
         .map_err(|e| e.to_string())?;
+    let rate_limits: [f64; 7] = std::array::from_fn(|i| {
+        arm.joints[i]
+            .limits
+            .velocity
+            .filter(|v| *v > 0.0)
+            .unwrap_or(f64::INFINITY)
+    });
     let ready = JointVector::<7>::from(PANDA_READY_RAD);
     let start7 = ArmState {
         q: ready,
@@ -218,6 +249,7 @@ pub fn arm_law_compute(repeats: u32) -> Result<Vec<ArmLawCompute>, String> {
         desired: |t: f64| circle3.sample(t),
         limits: limits7,
         posture,
+        rate_limits,
         kv_kp: (40.0, 400.0),
     };
     time_three_laws::<7, 3, 14, 6, 20, _, _>(&panda_loop, repeats, &mut out)?;
@@ -231,7 +263,7 @@ mod tests {
     #[test]
     fn every_arm_law_is_timed_at_two_and_seven_joints() {
         let figures = arm_law_compute(1).unwrap();
-        assert_eq!(figures.len(), 6);
+        assert_eq!(figures.len(), 8);
         for f in &figures {
             // One closed loop: two laps of the paper's circle (1.98 s) or
             // one lap of the Panda's (1.26 s), at 1 kHz.
@@ -239,6 +271,6 @@ mod tests {
             assert_eq!(f.compute_ns.count, steps, "{f:?}");
             assert!(f.compute_ns.p50 > 0.0 && f.compute_ns.p99 >= f.compute_ns.p50);
         }
-        assert_eq!(figures.iter().filter(|f| f.joints == 7).count(), 3);
+        assert_eq!(figures.iter().filter(|f| f.joints == 7).count(), 4);
     }
 }

@@ -233,8 +233,8 @@ impl<const M: usize> Default for ArmMpcSettings<M> {
         Self {
             q_weights: [1.0; M],
             velocity_weight_s: 0.01,
-            torque_rate_weight_s: 1e-6,
-            null_damping_s2: 1e-2,
+            torque_rate_weight_s: 1e-4,
+            null_damping_s2: 0.1,
             posture_weight: 1e-3,
             rate_penalty: crate::offline::arm::RATE_PENALTY,
             rate_margin: crate::offline::arm::RATE_MARGIN,
@@ -687,8 +687,8 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
     /// The previous plan moved on by one period.
     fn shift(&mut self) {
         let old = self.work.plan;
-        for j in 0..K {
-            let t = STARTS[j] + 1;
+        for (j, start) in STARTS[..K].iter().enumerate() {
+            let t = start + 1;
             let i = (0..K).rfind(|&i| STARTS[i] <= t).unwrap_or(K - 1);
             self.work.plan[j] = old[i];
         }

@@ -778,6 +778,7 @@ fn the_mpc_plan_improves_on_the_plan_it_starts_from() {
             let preview = TaskPreview {
                 task: &TipPositionTask,
                 sample: |ahead: f64| path(t + ahead),
+                remaining_s: f64::INFINITY,
             };
             let task = TipPositionTask.linearise(&chain, &state, &path(t));
             let out = law.step_with_preview(&chain, &state, &task, &preview);
