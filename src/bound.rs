@@ -13,7 +13,7 @@ use crate::path::Path;
 use crate::sim::arm::{run_arm_offline, ArmRunRecord, ArmSummaryBuilder, ArmTraceRow};
 use crate::sim::{run_offline, LawSpan, RunRecord, SummaryBuilder, TraceRow};
 use pointwise_core::arm::{ArmState, BoundedArmTorque};
-use pointwise_core::control::{Joints, SupportedJoints};
+use pointwise_core::control::{ArmLawKind, Joints, SupportedJoints};
 use pointwise_core::model::chain::JointVector;
 use pointwise_core::offline::{
     ArmOfflineProblem, IterationReport, Objective, OfflineError, OfflineProblem, OfflineSettings,
@@ -153,11 +153,6 @@ pub enum BoundError {
     Config(crate::config::ConfigError),
     /// The optimiser refused the problem.
     Offline(OfflineError),
-    /// The start asked for needs a law this scenario's arm lacks.
-    StartUnavailable {
-        /// The start's name.
-        start: &'static str,
-    },
 }
 
 impl std::fmt::Display for BoundError {
@@ -165,10 +160,6 @@ impl std::fmt::Display for BoundError {
         match self {
             Self::Config(e) => write!(f, "{e}"),
             Self::Offline(e) => write!(f, "offline bound: {e}"),
-            Self::StartUnavailable { start } => write!(
-                f,
-                "--start {start}: this arm has no {start} law yet; start from the scenario's law (--start law) or zero"
-            ),
         }
     }
 }
@@ -276,7 +267,13 @@ impl WithJointCount for ArmBound<'_> {
         .map_err(BoundError::Offline)?;
         let steps = scenario.steps as usize;
         let start = match self.start {
-            BoundStart::Mpc => return Err(BoundError::StartUnavailable { start: "mpc" }),
+            BoundStart::Mpc => {
+                let mass_scale = scenario.config.controller_model.mass_scale;
+                let mpc = scenario
+                    .with_law_and_mass_scale(ArmLawKind::Mpc, mass_scale)
+                    .map_err(invalid)?;
+                run_arm_offline(&mpc).map_err(invalid)?
+            }
             BoundStart::ScenarioLaw => run_arm_offline(scenario).map_err(invalid)?,
             BoundStart::Zero => {
                 replay_arm::<N>(scenario, &vec![BoundedArmTorque::zero(); steps], "zero")

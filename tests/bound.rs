@@ -178,17 +178,29 @@ fn an_arm_bound_improves_on_its_law_inside_both_limits() {
                 );
             }
         }
-        // An arm has no mpc law to start from: one line, exit 1.
+        // From the arm's mpc run: no worse than it, inside both limits.
+        let mpc_out = env.path("mpc");
         let output = Command::new(pointwise_bin())
-            .args(["bound", "--start", "mpc", "--config"])
+            .args([
+                "bound",
+                "--start",
+                "mpc",
+                "--max-iterations",
+                "2",
+                "--config",
+            ])
             .arg(&cfg)
             .arg("--out")
-            .arg(env.path("mpc"))
+            .arg(&mpc_out)
             .output()
             .unwrap();
-        assert_eq!(output.status.code(), Some(1), "{robot}");
-        let stderr = String::from_utf8_lossy(&output.stderr);
-        assert_eq!(stderr.lines().count(), 1, "{stderr}");
-        assert!(stderr.contains("--start law"), "{stderr}");
+        assert_success(&format!("bound --start mpc {robot}"), &output);
+        let report = read_json(&mpc_out.join("bound.json"));
+        let (start, mean) = (
+            report["start_mean_path_error_mm"].as_f64().unwrap(),
+            report["mean_path_error_mm"].as_f64().unwrap(),
+        );
+        assert!(mean <= start, "{robot}: bound {mean} mm, mpc {start} mm");
+        assert!(report["joint_rate_ratio_max"].as_f64().unwrap() <= 1.0);
     }
 }

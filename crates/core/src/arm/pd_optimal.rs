@@ -393,10 +393,13 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmLaw<N, M
         let frame = self.frame(&lin);
         let r = frame.feed_forward;
         let mut ks = SVector::<f64, G>::zeros();
-        let (report, g) = if self.dense.is_some() {
+        // The reference path moves its solver out while the problem borrows
+        // the law (a move, not an allocation).
+        let (report, g) = if let Some(mut dense) = self.dense.take() {
             let (problem, g) = self.dense_problem(&lin, state, &frame);
-            let dense = self.dense.as_mut().expect("checked above");
-            (dense.solve(&problem, &mut ks), g)
+            let report = dense.solve(&problem, &mut ks);
+            self.dense = Some(dense);
+            (report, g)
         } else {
             let problem = self.structured_problem(&lin, state, &frame);
             let report = self.structured.solve(&problem, &mut ks);
