@@ -189,7 +189,7 @@ pub enum LawArg {
     PointwiseOptimal,
     /// The paper's pointwise PD-optimal control: a QP in the four gains.
     PdOptimal,
-    /// Model-predictive control: a 100 ms torque plan, one box QP per cycle.
+    /// Model-predictive control: a 100 ms torque plan re-planned every cycle (the SCARA by one box QP, an arm by one box-DDP iteration).
     Mpc,
 }
 
@@ -284,8 +284,8 @@ impl ScenarioArgs {
 
     /// The validated arm scenario with the overrides applied, when the file
     /// is an arm scenario (`[robot] urdf = ...`); `None` for the SCARA format.
-    /// `--law mpc` is SCARA-only and refused; `--identification rls`
-    /// identifies the arm's tip payload.
+    /// `--law mpc` runs the N-joint model-predictive law; `--identification
+    /// rls` identifies the arm's tip payload.
     pub fn arm_scenario(&self) -> Option<Result<pointwise::config::ArmScenario, ConfigError>> {
         let path = self.config.as_ref()?;
         if !pointwise::config::arm::is_arm_file(path) {
@@ -300,9 +300,6 @@ impl ScenarioArgs {
     ) -> Result<pointwise::config::ArmScenario, ConfigError> {
         use pointwise::config::arm::PerAxis;
         use pointwise_core::control::ArmLawKind;
-        let refuse = |field: &str, message: &str| {
-            ConfigError::Invalid(pointwise::settings::SettingsError::new(field, message))
-        };
         let mut c = pointwise::config::ArmConfig::load(path)?;
         if let Some(l) = self.law {
             c.law.kind = match l {
