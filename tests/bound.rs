@@ -178,7 +178,9 @@ fn an_arm_bound_improves_on_its_law_inside_both_limits() {
                 );
             }
         }
-        // From the arm's mpc run: no worse than it, inside both limits.
+        // From the arm's mpc run: no worse than it, inside both limits
+        // (the rate penalty needs a few iterations: after 2 the Panda's
+        // bound was at 1.028 of a rate limit, after 6 at 0.991).
         let mpc_out = env.path("mpc");
         let output = Command::new(pointwise_bin())
             .args([
@@ -186,7 +188,7 @@ fn an_arm_bound_improves_on_its_law_inside_both_limits() {
                 "--start",
                 "mpc",
                 "--max-iterations",
-                "2",
+                "6",
                 "--config",
             ])
             .arg(&cfg)

@@ -412,7 +412,7 @@ mod tests {
             e("law.horizon_s", "0"),
             "invalid value: law.horizon_s: 0.0 must be a finite number > 0"
         );
-        assert!(e("law.target", "feasible-horizon").contains("law.target"));
+        assert!(e("law.target_overdrive", "0.5").contains("law.target_overdrive"));
         assert!(e("law.q_weights", "[1.0, 1.0]").starts_with("invalid value: law.q_weights"));
         assert!(
             e("safety.joint_velocity_limit_rad_s", "-1").contains("joint_velocity_limit_rad_s[0]")
