@@ -36,6 +36,13 @@ impl<const N: usize> BoundedArmTorque<N> {
     }
 }
 
+impl From<crate::law::BoundedTorque> for BoundedArmTorque<2> {
+    /// The same two torques: finite and inside the bound that made them.
+    fn from(tau: crate::law::BoundedTorque) -> Self {
+        Self(tau.nm())
+    }
+}
+
 impl<const N: usize> Default for BoundedArmTorque<N> {
     fn default() -> Self {
         Self::zero()

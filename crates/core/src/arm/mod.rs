@@ -74,6 +74,7 @@ pub use task::{
 
 use crate::law::{Fallback, SingularityDamping};
 use crate::model::chain::{JointMatrix, JointVector, SerialChain};
+use crate::model::ArmDynamics;
 use crate::qp::QpStatus;
 use crate::settings::{non_negative, SettingsError};
 use nalgebra::{Cholesky, SMatrix, SVector};
@@ -152,14 +153,15 @@ pub struct ArmLawOutput<const N: usize, const M: usize> {
     pub diagnostics: ArmDiagnostics,
 }
 
-/// A bounded-torque law for an `N`-joint arm and a task of dimension `M`:
-/// pure, deterministic, allocation-free per step.
-pub trait ArmLaw<const N: usize, const M: usize> {
+/// A bounded-torque law for an `N`-joint arm and a task of dimension `M`
+/// over the controller's model `D` (any [`ArmDynamics`]; a serial chain
+/// unless said otherwise): pure, deterministic, allocation-free per step.
+pub trait ArmLaw<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized = SerialChain<N>> {
     /// The torque for the measured `state`, given the `task` linearised at
-    /// it, with the controller's model `chain`.
+    /// it, with the controller's model `model`.
     fn step(
         &mut self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) -> ArmLawOutput<N, M>;
@@ -168,13 +170,13 @@ pub trait ArmLaw<const N: usize, const M: usize> {
     /// law that plans ([`ArmMpc`]); the others ignore `preview`.
     fn step_with_preview(
         &mut self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
         preview: &dyn ArmPreview<N, M>,
     ) -> ArmLawOutput<N, M> {
         let _ = preview;
-        self.step(chain, state, task)
+        self.step(model, state, task)
     }
 
     /// Forgets state carried between cycles (the QP's warm start).
@@ -183,15 +185,15 @@ pub trait ArmLaw<const N: usize, const M: usize> {
 
 /// One control step: linearise `task` against `desired` at `state`, then
 /// step `law`.
-pub fn control_step<const N: usize, const M: usize, T: ArmTask<N, M>>(
-    law: &mut impl ArmLaw<N, M>,
-    chain: &SerialChain<N>,
+pub fn control_step<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M, D>,
+    model: &D,
     task: &T,
     state: &ArmState<N>,
     desired: &T::Desired,
 ) -> ArmLawOutput<N, M> {
-    let linearised = task.linearise(chain, state, desired);
-    law.step(chain, state, &linearised)
+    let linearised = task.linearise(model, state, desired);
+    law.step(model, state, &linearised)
 }
 
 /// Checks per-axis weights or gains: every entry finite and > 0 (`positive`)
@@ -236,9 +238,9 @@ pub(crate) struct ArmLinearisation<const N: usize, const M: usize> {
 }
 
 impl<const N: usize, const M: usize> ArmLinearisation<N, M> {
-    /// The model terms of `chain` at `state` for `task`.
-    pub fn new(
-        chain: &SerialChain<N>,
+    /// The model terms of `model` at `state` for `task`.
+    pub fn new<D: ArmDynamics<N> + ?Sized>(
+        model: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
         damping: &SingularityDamping,
@@ -251,10 +253,11 @@ impl<const N: usize, const M: usize> ArmLinearisation<N, M> {
             (Some(p), Some(projector)) => projector * p.acceleration(state),
             _ => JointVector::<N>::zeros(),
         };
+        let (mass, bias) = model.mass_and_bias(&state.q, &state.qd);
         Self {
             task: *task,
-            mass: chain.mass_matrix(&state.q),
-            bias: chain.bias(&state.q, &state.qd),
+            mass,
+            bias,
             jacobian_inverse,
             damping: lambda,
             null_acceleration,

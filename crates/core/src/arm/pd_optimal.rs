@@ -35,7 +35,7 @@ use super::{
 use crate::law::check_horizons;
 use crate::law::pd_optimal::feasible_horizon_on_grid;
 use crate::law::{Fallback, PdTarget, SingularityDamping};
-use crate::model::chain::SerialChain;
+use crate::model::ArmDynamics;
 use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use crate::settings::{non_negative, positive, SettingsError};
 use nalgebra::{SMatrix, SVector};
@@ -379,17 +379,17 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
     }
 }
 
-impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmLaw<N, M>
-    for ArmPdOptimal<N, M, G, R>
+impl<const N: usize, const M: usize, const G: usize, const R: usize, D: ArmDynamics<N> + ?Sized>
+    ArmLaw<N, M, D> for ArmPdOptimal<N, M, G, R>
 {
     fn step(
         &mut self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) -> ArmLawOutput<N, M> {
         let s = self.settings;
-        let lin = ArmLinearisation::new(chain, state, task, &s.damping, self.posture.as_ref());
+        let lin = ArmLinearisation::new(model, state, task, &s.damping, self.posture.as_ref());
         let frame = self.frame(&lin);
         let r = frame.feed_forward;
         let mut ks = SVector::<f64, G>::zeros();

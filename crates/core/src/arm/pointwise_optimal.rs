@@ -8,7 +8,8 @@ use super::{
     ArmTorqueLimits, NullSpacePosture, TaskLinearisation,
 };
 use crate::law::{Fallback, SingularityDamping};
-use crate::model::chain::{JointMatrix, JointVector, SerialChain};
+use crate::model::ArmDynamics;
+use crate::model::chain::{JointMatrix, JointVector};
 use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use crate::settings::{non_negative, positive, SettingsError};
 use nalgebra::{Cholesky, SMatrix, SVector};
@@ -98,15 +99,17 @@ impl<const N: usize, const M: usize, const R: usize> ArmPointwiseOptimal<N, M, R
     }
 }
 
-impl<const N: usize, const M: usize, const R: usize> ArmLaw<N, M> for ArmPointwiseOptimal<N, M, R> {
+impl<const N: usize, const M: usize, const R: usize, D: ArmDynamics<N> + ?Sized>
+    ArmLaw<N, M, D> for ArmPointwiseOptimal<N, M, R>
+{
     fn step(
         &mut self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) -> ArmLawOutput<N, M> {
         let s = &self.settings;
-        let lin = ArmLinearisation::new(chain, state, task, &s.damping, self.posture.as_ref());
+        let lin = ArmLinearisation::new(model, state, task, &s.damping, self.posture.as_ref());
         let (kv, kp) = (SVector::from(s.kv), SVector::from(s.kp));
         let a = reference_acceleration(task, &kv, &kp);
         // Predicted task acceleration D τ + (J̇q̇ − D h^), D = J M^⁻¹.

@@ -6,7 +6,7 @@ use super::{
     ArmTorqueLimits, NullSpacePosture, TaskLinearisation,
 };
 use crate::law::{Fallback, SingularityDamping};
-use crate::model::chain::SerialChain;
+use crate::model::ArmDynamics;
 use crate::settings::SettingsError;
 use nalgebra::SVector;
 
@@ -83,14 +83,16 @@ impl<const N: usize, const M: usize> ArmRmac<N, M> {
     }
 }
 
-impl<const N: usize, const M: usize> ArmLaw<N, M> for ArmRmac<N, M> {
+impl<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized> ArmLaw<N, M, D>
+    for ArmRmac<N, M>
+{
     fn step(
         &mut self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) -> ArmLawOutput<N, M> {
-        let lin = ArmLinearisation::new(chain, state, task, &self.damping, self.posture.as_ref());
+        let lin = ArmLinearisation::new(model, state, task, &self.damping, self.posture.as_ref());
         let a = reference_acceleration(task, &self.kv, &self.kp);
         let (torque, torque_at_bound, finite) = self.limits.bound(&lin.torque_for(&a));
         ArmLawOutput {

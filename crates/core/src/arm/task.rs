@@ -13,7 +13,7 @@
 //! errors its rate is ω_d − ω, which is the rate the task uses.
 
 use super::ArmState;
-use crate::model::chain::SerialChain;
+use crate::model::ArmDynamics;
 use crate::path::{JointSample, PathSample, PointSample, PoseSample};
 use nalgebra::{SMatrix, SVector};
 
@@ -37,10 +37,11 @@ pub trait ArmTask<const N: usize, const M: usize> {
     /// The desired motion the task follows.
     type Desired;
 
-    /// The task error and kinematics of `chain` at `state` against `desired`.
-    fn linearise(
+    /// The task error and kinematics of `model` at `state` against
+    /// `desired` (one evaluation of the model's tip kinematics).
+    fn linearise<D: ArmDynamics<N> + ?Sized>(
         &self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         desired: &Self::Desired,
     ) -> TaskLinearisation<N, M>;
@@ -53,9 +54,9 @@ pub struct JointSpaceTask;
 impl<const N: usize> ArmTask<N, N> for JointSpaceTask {
     type Desired = JointSample<N>;
 
-    fn linearise(
+    fn linearise<D: ArmDynamics<N> + ?Sized>(
         &self,
-        _chain: &SerialChain<N>,
+        _model: &D,
         state: &ArmState<N>,
         desired: &JointSample<N>,
     ) -> TaskLinearisation<N, N> {
@@ -77,22 +78,20 @@ pub struct PlanarTipTask;
 impl<const N: usize> ArmTask<N, 2> for PlanarTipTask {
     type Desired = PathSample;
 
-    fn linearise(
+    fn linearise<D: ArmDynamics<N> + ?Sized>(
         &self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         desired: &PathSample,
     ) -> TaskLinearisation<N, 2> {
-        let (linear, _) = chain.tip_jacobian(&state.q);
-        let jacobian = linear.fixed_rows::<2>(0).into_owned();
-        let tip = chain.tip_position(&state.q).xy();
-        let (jdot_qdot, _) = chain.tip_jdot_qdot(&state.q, &state.qd);
+        let tip = model.tip_kinematics(&state.q, &state.qd);
+        let jacobian = tip.jacobian_linear.fixed_rows::<2>(0).into_owned();
         TaskLinearisation {
-            e: desired.position - tip,
+            e: desired.position - tip.pose.translation.vector.xy(),
             edot: desired.velocity - jacobian * state.qd,
             desired_acceleration: desired.acceleration,
             jacobian,
-            jdot_qdot: jdot_qdot.xy(),
+            jdot_qdot: tip.jdot_qdot_linear.xy(),
         }
     }
 }
@@ -104,20 +103,20 @@ pub struct TipPositionTask;
 impl<const N: usize> ArmTask<N, 3> for TipPositionTask {
     type Desired = PointSample;
 
-    fn linearise(
+    fn linearise<D: ArmDynamics<N> + ?Sized>(
         &self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         desired: &PointSample,
     ) -> TaskLinearisation<N, 3> {
-        let (jacobian, _) = chain.tip_jacobian(&state.q);
-        let (jdot_qdot, _) = chain.tip_jdot_qdot(&state.q, &state.qd);
+        let tip = model.tip_kinematics(&state.q, &state.qd);
+        let jacobian = tip.jacobian_linear;
         TaskLinearisation {
-            e: desired.position - chain.tip_position(&state.q),
+            e: desired.position - tip.pose.translation.vector,
             edot: desired.velocity - jacobian * state.qd,
             desired_acceleration: desired.acceleration,
             jacobian,
-            jdot_qdot,
+            jdot_qdot: tip.jdot_qdot_linear,
         }
     }
 }
@@ -129,18 +128,17 @@ pub struct TipPoseTask;
 impl<const N: usize> ArmTask<N, 6> for TipPoseTask {
     type Desired = PoseSample;
 
-    fn linearise(
+    fn linearise<D: ArmDynamics<N> + ?Sized>(
         &self,
-        chain: &SerialChain<N>,
+        model: &D,
         state: &ArmState<N>,
         desired: &PoseSample,
     ) -> TaskLinearisation<N, 6> {
-        let (linear, angular) = chain.tip_jacobian(&state.q);
-        let (jdq_linear, jdq_angular) = chain.tip_jdot_qdot(&state.q, &state.qd);
-        let pose = chain.tip_pose(&state.q);
+        let tip = model.tip_kinematics(&state.q, &state.qd);
+        let pose = tip.pose;
         let mut jacobian = SMatrix::<f64, 6, N>::zeros();
-        jacobian.fixed_rows_mut::<3>(0).copy_from(&linear);
-        jacobian.fixed_rows_mut::<3>(3).copy_from(&angular);
+        jacobian.fixed_rows_mut::<3>(0).copy_from(&tip.jacobian_linear);
+        jacobian.fixed_rows_mut::<3>(3).copy_from(&tip.jacobian_angular);
         let velocity = jacobian * state.qd;
         let orientation_error = (desired.orientation * pose.rotation.inverse()).scaled_axis();
         let stack = |a: nalgebra::Vector3<f64>, b: nalgebra::Vector3<f64>| {
@@ -155,7 +153,7 @@ impl<const N: usize> ArmTask<N, 6> for TipPoseTask {
             edot: desired_velocity - velocity,
             desired_acceleration: stack(desired.point.acceleration, desired.angular_acceleration),
             jacobian,
-            jdot_qdot: stack(jdq_linear, jdq_angular),
+            jdot_qdot: stack(tip.jdot_qdot_linear, tip.jdot_qdot_angular),
         }
     }
 }

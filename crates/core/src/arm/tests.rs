@@ -653,8 +653,8 @@ fn structured_matches_dense<const M: usize, const G: usize, const R: usize, T: A
             if got.diagnostics.qp_status != want.diagnostics.qp_status {
                 differing += 1;
                 // Out of step: restart both from the same (cold) state.
-                fast.reset();
-                slow.reset();
+                ArmLaw::<7, M>::reset(&mut fast);
+                ArmLaw::<7, M>::reset(&mut slow);
                 previous = None;
             } else if got.diagnostics.qp_status == Some(QpStatus::Solved) {
                 solved_here = true;

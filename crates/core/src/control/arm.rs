@@ -524,7 +524,7 @@ impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>, Mp: Arm
 
     fn reset(&mut self) {
         match self {
-            Self::Rmac(l) => l.reset(),
+            Self::Rmac(l) => ArmLaw::<N, M>::reset(l),
             Self::PointwiseOptimal(l) => l.reset(),
             Self::PdOptimal(l) => l.reset(),
             Self::Mpc(l) => l.reset(),

@@ -24,6 +24,7 @@ use nalgebra::{
 };
 
 mod derivatives;
+use super::dynamics::TipKinematics;
 pub use derivatives::{ForwardDynamicsDerivatives, InverseDynamicsDerivatives};
 
 /// How a joint moves its link.
@@ -733,13 +734,54 @@ impl<const N: usize> SerialChain<N> {
 
     /// Pose of every link frame in the base frame at `q`.
     pub fn link_frames(&self, q: &JointVector<N>) -> [Isometry3<f64>; N] {
+        self.poses_and_frames(q).1
+    }
+
+    /// Each link's pose in its parent ([`SerialChain::link_poses`]) and in
+    /// the base ([`SerialChain::link_frames`]), from one evaluation of each
+    /// joint's pose: bit for bit what the two give apart.
+    fn poses_and_frames(&self, q: &JointVector<N>) -> (LinkPoses<N>, [Isometry3<f64>; N]) {
+        let mut rotation = [Matrix3::identity(); N];
+        let mut position = [Vector3::zeros(); N];
         let mut frames = [Isometry3::identity(); N];
         let mut parent = Isometry3::identity();
-        for (i, frame) in frames.iter_mut().enumerate() {
-            parent *= self.joint_pose(i, q[i]);
-            *frame = parent;
+        for i in 0..N {
+            let pose = self.joint_pose(i, q[i]);
+            rotation[i] = *pose.rotation.to_rotation_matrix().matrix();
+            position[i] = pose.translation.vector;
+            parent *= pose;
+            frames[i] = parent;
         }
-        frames
+        (LinkPoses { rotation, position }, frames)
+    }
+
+    /// Mass matrix and bias at `(q, q̇)` with the link poses computed once;
+    /// each is bit for bit [`SerialChain::mass_matrix`] and
+    /// [`SerialChain::bias`].
+    pub fn mass_and_bias(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+    ) -> (JointMatrix<N>, JointVector<N>) {
+        let poses = self.link_poses(q);
+        let bias = self.newton_euler(&poses, qd, &JointVector::<N>::zeros(), -self.gravity_m_s2);
+        (self.mass_matrix_of(&poses), bias)
+    }
+
+    /// The tip's pose, Jacobian and J̇q̇ at `(q, q̇)` from one pass over the
+    /// links: bit for bit [`SerialChain::tip_pose`],
+    /// [`SerialChain::tip_jacobian`] and [`SerialChain::tip_jdot_qdot`].
+    pub fn tip_kinematics(&self, q: &JointVector<N>, qd: &JointVector<N>) -> TipKinematics<N> {
+        let (poses, frames) = self.poses_and_frames(q);
+        let (jacobian_linear, jacobian_angular) = self.tip_jacobian_of(&frames);
+        let (jdot_qdot_linear, jdot_qdot_angular) = self.tip_jdot_qdot_of(&poses, &frames, qd);
+        TipKinematics {
+            pose: self.tip_in_base(&frames),
+            jacobian_linear,
+            jacobian_angular,
+            jdot_qdot_linear,
+            jdot_qdot_angular,
+        }
     }
 
     /// Pose of the tip frame in the base frame at `q`.
@@ -764,8 +806,12 @@ impl<const N: usize> SerialChain<N> {
     /// so that the tip's velocity is `linear q̇` (m/s) and its angular
     /// velocity `angular q̇` (rad/s).
     pub fn tip_jacobian(&self, q: &JointVector<N>) -> (Jacobian3<N>, Jacobian3<N>) {
-        let frames = self.link_frames(q);
-        let tip = self.tip_in_base(&frames).translation.vector;
+        self.tip_jacobian_of(&self.link_frames(q))
+    }
+
+    /// [`SerialChain::tip_jacobian`] from the link `frames` in the base.
+    fn tip_jacobian_of(&self, frames: &[Isometry3<f64>; N]) -> (Jacobian3<N>, Jacobian3<N>) {
+        let tip = self.tip_in_base(frames).translation.vector;
         let mut linear = Jacobian3::<N>::zeros();
         let mut angular = Jacobian3::<N>::zeros();
         for (i, frame) in frames.iter().enumerate() {
@@ -788,12 +834,23 @@ impl<const N: usize> SerialChain<N> {
         q: &JointVector<N>,
         qd: &JointVector<N>,
     ) -> (Vector3<f64>, Vector3<f64>) {
+        let (poses, frames) = self.poses_and_frames(q);
+        self.tip_jdot_qdot_of(&poses, &frames, qd)
+    }
+
+    /// [`SerialChain::tip_jdot_qdot`] from the link `poses` in their
+    /// parents and `frames` in the base.
+    fn tip_jdot_qdot_of(
+        &self,
+        poses: &LinkPoses<N>,
+        frames: &[Isometry3<f64>; N],
+        qd: &JointVector<N>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         if N == 0 {
             return (Vector3::zeros(), Vector3::zeros());
         }
-        let poses = self.link_poses(q);
         let zero = JointVector::<N>::zeros();
-        let motion = self.link_motion(&poses, qd, &zero, Vector3::zeros());
+        let motion = self.link_motion(poses, qd, &zero, Vector3::zeros());
         let (w, v) = motion.velocity[N - 1];
         let (dw, dv) = motion.acceleration[N - 1];
         // From the spatial acceleration of the frame to the classical
@@ -801,7 +858,7 @@ impl<const N: usize> SerialChain<N> {
         let r = self.tip.translation.vector;
         let tip_velocity = v + w.cross(&r);
         let linear = dv + dw.cross(&r) + w.cross(&tip_velocity);
-        let to_base = self.link_frames(q)[N - 1].rotation;
+        let to_base = frames[N - 1].rotation;
         (to_base * linear, to_base * dw)
     }
 

@@ -4,9 +4,11 @@
 //! Everything here is pure, allocation-free and in SI units (kg, m, rad, s, N·m).
 
 pub mod chain;
+mod dynamics;
 mod scara;
 
 pub use chain::{scara_chain, ChainError, ChainJoint, JointKind, LinkInertia, SerialChain};
+pub use dynamics::{ArmDynamics, TipKinematics};
 pub use scara::{
     Elbow, InverseKinematicsError, Scara, ScaraParams, ScaraParamsError, LINK_LENGTH_RANGE_M,
     LINK_MASS_RANGE_KG, PAYLOAD_RANGE_KG,

@@ -194,6 +194,12 @@ impl Scara {
         &self.params
     }
 
+    /// `(b11, b12, g)`: the coefficients of cos q2 in M11 and M12 and of
+    /// sin q2 in the velocity products (kg·m²), for the derivatives.
+    pub(crate) fn coefficients(&self) -> (f64, f64, f64) {
+        (self.b11, self.b12, self.g)
+    }
+
     /// Mass matrix M(q) (kg·m²), symmetric positive definite.
     pub fn mass_matrix(&self, q: &Joint2) -> Mat2 {
         let c2 = q[1].cos();

@@ -17,6 +17,7 @@
 
 use crate::arm::{ArmState, BoundedArmTorque};
 use crate::model::chain::{JointMatrix, JointVector, SerialChain};
+use crate::model::ArmDynamics;
 use crate::rng::SplitMix64;
 use crate::settings::{non_negative_each, positive, SettingsError};
 
@@ -102,8 +103,8 @@ impl<const N: usize> ArmPlantOptions<N> {
 /// The simulated N-joint arm and its clock. Pure, deterministic and
 /// allocation-free.
 #[derive(Debug, Clone)]
-pub struct ArmPlant<const N: usize> {
-    chain: SerialChain<N>,
+pub struct ArmPlant<const N: usize, D = SerialChain<N>> {
+    chain: D,
     options: ArmPlantOptions<N>,
     /// Lower and upper end stop per joint (rad, m); infinite: none.
     end_stops: [[f64; 2]; N],
@@ -114,9 +115,10 @@ pub struct ArmPlant<const N: usize> {
     rng: SplitMix64,
 }
 
-impl<const N: usize> ArmPlant<N> {
-    /// A plant of the true `chain` at `initial` state, time 0.
-    pub fn new(chain: SerialChain<N>, options: ArmPlantOptions<N>, initial: ArmState<N>) -> Self {
+impl<const N: usize, D: ArmDynamics<N>> ArmPlant<N, D> {
+    /// A plant of the true model `chain` (any [`ArmDynamics`]: a serial
+    /// chain, or the SCARA's closed form) at `initial` state, time 0.
+    pub fn new(chain: D, options: ArmPlantOptions<N>, initial: ArmState<N>) -> Self {
         Self {
             chain,
             options,
@@ -141,8 +143,8 @@ impl<const N: usize> ArmPlant<N> {
         self.at_end_stop
     }
 
-    /// The true chain the plant integrates.
-    pub fn chain(&self) -> &SerialChain<N> {
+    /// The true model the plant integrates.
+    pub fn chain(&self) -> &D {
         &self.chain
     }
 

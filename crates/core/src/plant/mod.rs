@@ -10,9 +10,9 @@ pub(crate) mod arm;
 
 pub use arm::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 
+use crate::arm::ArmState;
 use crate::law::BoundedTorque;
-use crate::model::{Joint2, JointState2, Scara};
-use crate::rng::SplitMix64;
+use crate::model::{JointState2, Scara};
 use crate::settings::{non_negative, non_negative_each, SettingsError};
 use serde::{Deserialize, Serialize};
 
@@ -61,93 +61,62 @@ impl PlantEffects {
     }
 }
 
-/// The simulated arm and its clock.
+/// The simulated SCARA and its clock: the N-joint plant ([`ArmPlant`]) over
+/// the SCARA's closed-form model, in the SCARA's own types. One plant
+/// integrates every arm; this is its two-joint face.
 #[derive(Debug, Clone)]
 pub struct Plant {
-    model: Scara,
-    options: PlantOptions,
-    state: JointState2,
-    periods: u64,
-    rng: SplitMix64,
+    arm: ArmPlant<2, Scara>,
 }
 
 impl Plant {
     /// A plant at `initial` state, time 0.
     pub fn new(model: Scara, options: PlantOptions, initial: JointState2) -> Self {
+        let options = ArmPlantOptions {
+            step_s: options.step_s,
+            substeps: options.substeps,
+            effects: options.effects.into(),
+        };
         Self {
-            model,
-            options,
-            state: initial,
-            periods: 0,
-            rng: SplitMix64::new(options.effects.noise_seed),
+            arm: ArmPlant::new(model, options, arm_state(&initial)),
         }
     }
 
     /// The true state (no sensor effects).
     pub fn true_state(&self) -> JointState2 {
-        self.state
+        scara_state(&self.arm.true_state())
     }
 
     /// Resets the true state (e.g. a hardware stand-in re-homed).
     pub fn set_state(&mut self, state: JointState2) {
-        self.state = state;
+        self.arm.set_state(arm_state(&state));
     }
 
     /// Control periods integrated so far.
     pub fn periods(&self) -> u64 {
-        self.periods
+        self.arm.periods()
     }
 
     /// What the sensors report: the true state quantised and with noise.
     pub fn measure(&mut self) -> JointState2 {
-        let o = self.options.effects;
-        let mut m = self.state;
-        if o.encoder_resolution_rad > 0.0 {
-            let r = o.encoder_resolution_rad;
-            m.q = m.q.map(|v| (v / r).round() * r);
-        }
-        if o.position_noise_rad > 0.0 {
-            m.q += Joint2::new(self.rng.gaussian(), self.rng.gaussian()) * o.position_noise_rad;
-        }
-        if o.velocity_noise_rad_s > 0.0 {
-            m.qd += Joint2::new(self.rng.gaussian(), self.rng.gaussian()) * o.velocity_noise_rad_s;
-        }
-        m
+        scara_state(&self.arm.measure())
     }
 
     /// Integrates one control period under the held `command` (N·m), which its
     /// type keeps inside the drives' bound.
     pub fn step(&mut self, command: &BoundedTorque) {
-        let tau = command.nm();
-        let dt = self.options.step_s;
-        for _ in 0..self.options.substeps {
-            self.state = self.rk4(&self.state, &tau, dt);
-        }
-        self.periods += 1;
+        self.arm.step(&(*command).into());
     }
+}
 
-    fn derivative(&self, s: &JointState2, tau: &Joint2) -> JointState2 {
-        let o = &self.options.effects;
-        let mut applied = *tau;
-        for i in 0..2 {
-            applied[i] -= o.viscous_friction_nm_s_rad[i] * s.qd[i];
-            if o.coulomb_friction_nm[i] > 0.0 && s.qd[i] != 0.0 {
-                applied[i] -= o.coulomb_friction_nm[i] * s.qd[i].signum();
-            }
-        }
-        JointState2 {
-            q: s.qd,
-            qd: self.model.forward_dynamics(&s.q, &s.qd, &applied),
-        }
-    }
+/// The SCARA's joint state as the N-joint arm's.
+fn arm_state(s: &JointState2) -> ArmState<2> {
+    ArmState { q: s.q, qd: s.qd }
+}
 
-    fn rk4(&self, s: &JointState2, tau: &Joint2, dt: f64) -> JointState2 {
-        let (q, qd) = rk4_step((s.q, s.qd), dt, |&(q, qd)| {
-            let d = self.derivative(&JointState2 { q, qd }, tau);
-            (d.q, d.qd)
-        });
-        JointState2 { q, qd }
-    }
+/// The N-joint arm's two-joint state as the SCARA's.
+fn scara_state(s: &ArmState<2>) -> JointState2 {
+    JointState2 { q: s.q, qd: s.qd }
 }
 
 /// A state (q, q̇) of N joints, or its time derivative (q̇, q̈).
@@ -174,7 +143,7 @@ fn rk4_step<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::ScaraParams;
+    use crate::model::{Joint2, ScaraParams};
 
     fn options() -> PlantOptions {
         PlantOptions {
