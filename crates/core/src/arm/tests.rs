@@ -30,17 +30,19 @@ fn the_smallest_eigenvalue_matches_nalgebras_eigen_decomposition() {
     assert_eq!(smallest_eigenvalue(&SMatrix::<f64, 2, 2>::zeros()), 0.0);
 }
 
-/// The SCARA laws and their arm twins on `scara_chain`, fed the same states.
+/// The SCARA laws and their arm twins on `scara_chain` or on the SCARA's
+/// closed form (`closed_form`) as the arm laws' model, fed the same states.
 struct Bridge {
     scara: Scara,
     chain: SerialChain<2>,
+    closed_form: bool,
     rmac: (Rmac, ArmRmac<2, 2>),
     pointwise: (PointwiseOptimal, ArmPointwiseOptimal<2, 2, 4>),
     pd: (PdOptimal, ArmPdOptimal<2, 2, 4, 12>),
 }
 
 impl Bridge {
-    fn new(kv: f64, kp: f64, tau_max: [f64; 2]) -> Self {
+    fn new(kv: f64, kp: f64, tau_max: [f64; 2], closed_form: bool) -> Self {
         let params = ScaraParams::default();
         let limits = TorqueLimits::new(tau_max).unwrap();
         let arm_limits = ArmTorqueLimits::new(tau_max).unwrap();
@@ -57,6 +59,7 @@ impl Bridge {
         Self {
             scara: Scara::new(params).unwrap(),
             chain: scara_chain(&params).unwrap(),
+            closed_form,
             rmac: (
                 Rmac::new(rmac, limits),
                 ArmRmac::new(ArmRmacSettings::uniform(kv, kp), arm_limits, None),
@@ -87,7 +90,12 @@ impl Bridge {
             q: state.q,
             qd: state.qd,
         };
-        let task = PlanarTipTask.linearise(&self.chain, &arm_state, desired);
+        let model: &dyn ArmDynamics<2> = if self.closed_form {
+            &self.scara
+        } else {
+            &self.chain
+        };
+        let task = PlanarTipTask.linearise(model, &arm_state, desired);
         let mut worst = 0.0_f64;
         let mut compared = 0;
         let limits = ArmTorqueLimits::new(self.rmac.1.limits().max_nm().into()).unwrap();
@@ -116,7 +124,7 @@ impl Bridge {
             );
             assert_eq!(scara.diagnostics.fallback, arm.diagnostics.fallback);
         };
-        let c = &self.chain;
+        let c = model;
         check(
             self.rmac.0.step(&self.scara, state, desired),
             self.rmac.1.step(c, &arm_state, &task),
@@ -185,7 +193,8 @@ fn random_scara_case(rng: &mut SplitMix64, scara: &Scara, i: usize) -> (JointSta
 
 use crate::model::Joint2;
 
-/// The bridge the daemons will cross: on the SCARA as a chain, the generic
+/// The bridge the daemons will cross: on the SCARA as a chain and on its
+/// closed form through [`ArmDynamics`], the generic
 /// laws give the SCARA laws' torques to 1e-9 (1 + |τ|∞) N·m, at the paper's
 /// bound and gains (1, 1), (12, 36), (54, 300), and at a bound so loose that
 /// it never binds, wherever the QP ends solved (the fast path included).
@@ -198,8 +207,11 @@ fn the_arm_laws_on_the_scara_chain_reproduce_the_scara_laws() {
     let (mut regular, mut singular, mut worst_gains) = (0.0_f64, 0.0_f64, 0.0_f64);
     let (mut compared, mut steps) = (0, 0);
     for (kv, kp) in [(1.0, 1.0), (12.0, 36.0), (54.0, 300.0)] {
-        for tau_max in [[4.0, 2.0], [1e6, 1e6]] {
-            let mut bridge = Bridge::new(kv, kp, tau_max);
+        for (tau_max, closed_form) in [[4.0, 2.0], [1e6, 1e6]]
+            .into_iter()
+            .flat_map(|t| [(t, false), (t, true)])
+        {
+            let mut bridge = Bridge::new(kv, kp, tau_max, closed_form);
             for i in 0..2000 {
                 let (state, desired) = random_scara_case(&mut rng, &bridge.scara, i);
                 let (torque, gains, n) = bridge.compare(&state, &desired);
@@ -207,7 +219,8 @@ fn the_arm_laws_on_the_scara_chain_reproduce_the_scara_laws() {
                 let allowed = if near_singular { 1e-8 } else { 1e-9 };
                 assert!(
                     torque < allowed,
-                    "kv {kv} kp {kp} bound {tau_max:?}: torque differs by {torque:e} \
+                    "kv {kv} kp {kp} bound {tau_max:?} closed form {closed_form}: \
+                     torque differs by {torque:e} \
                      (relative to 1 + |τ|) at {state:?} {desired:?}"
                 );
                 if near_singular {
