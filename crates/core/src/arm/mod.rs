@@ -185,7 +185,12 @@ pub trait ArmLaw<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized = Se
 
 /// One control step: linearise `task` against `desired` at `state`, then
 /// step `law`.
-pub fn control_step<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized, T: ArmTask<N, M>>(
+pub fn control_step<
+    const N: usize,
+    const M: usize,
+    D: ArmDynamics<N> + ?Sized,
+    T: ArmTask<N, M>,
+>(
     law: &mut impl ArmLaw<N, M, D>,
     model: &D,
     task: &T,

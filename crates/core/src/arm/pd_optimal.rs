@@ -379,8 +379,13 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
     }
 }
 
-impl<const N: usize, const M: usize, const G: usize, const R: usize, D: ArmDynamics<N> + ?Sized>
-    ArmLaw<N, M, D> for ArmPdOptimal<N, M, G, R>
+impl<
+        const N: usize,
+        const M: usize,
+        const G: usize,
+        const R: usize,
+        D: ArmDynamics<N> + ?Sized,
+    > ArmLaw<N, M, D> for ArmPdOptimal<N, M, G, R>
 {
     fn step(
         &mut self,

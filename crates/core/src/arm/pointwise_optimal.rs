@@ -8,8 +8,8 @@ use super::{
     ArmTorqueLimits, NullSpacePosture, TaskLinearisation,
 };
 use crate::law::{Fallback, SingularityDamping};
-use crate::model::ArmDynamics;
 use crate::model::chain::{JointMatrix, JointVector};
+use crate::model::ArmDynamics;
 use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use crate::settings::{non_negative, positive, SettingsError};
 use nalgebra::{Cholesky, SMatrix, SVector};
@@ -99,8 +99,8 @@ impl<const N: usize, const M: usize, const R: usize> ArmPointwiseOptimal<N, M, R
     }
 }
 
-impl<const N: usize, const M: usize, const R: usize, D: ArmDynamics<N> + ?Sized>
-    ArmLaw<N, M, D> for ArmPointwiseOptimal<N, M, R>
+impl<const N: usize, const M: usize, const R: usize, D: ArmDynamics<N> + ?Sized> ArmLaw<N, M, D>
+    for ArmPointwiseOptimal<N, M, R>
 {
     fn step(
         &mut self,

@@ -83,9 +83,7 @@ impl<const N: usize, const M: usize> ArmRmac<N, M> {
     }
 }
 
-impl<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized> ArmLaw<N, M, D>
-    for ArmRmac<N, M>
-{
+impl<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized> ArmLaw<N, M, D> for ArmRmac<N, M> {
     fn step(
         &mut self,
         model: &D,

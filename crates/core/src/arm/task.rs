@@ -137,8 +137,12 @@ impl<const N: usize> ArmTask<N, 6> for TipPoseTask {
         let tip = model.tip_kinematics(&state.q, &state.qd);
         let pose = tip.pose;
         let mut jacobian = SMatrix::<f64, 6, N>::zeros();
-        jacobian.fixed_rows_mut::<3>(0).copy_from(&tip.jacobian_linear);
-        jacobian.fixed_rows_mut::<3>(3).copy_from(&tip.jacobian_angular);
+        jacobian
+            .fixed_rows_mut::<3>(0)
+            .copy_from(&tip.jacobian_linear);
+        jacobian
+            .fixed_rows_mut::<3>(3)
+            .copy_from(&tip.jacobian_angular);
         let velocity = jacobian * state.qd;
         let orientation_error = (desired.orientation * pose.rotation.inverse()).scaled_axis();
         let stack = |a: nalgebra::Vector3<f64>, b: nalgebra::Vector3<f64>| {

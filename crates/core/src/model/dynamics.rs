@@ -13,9 +13,7 @@
 //! over the links, because a task needs the pose, the Jacobian and J̇q̇ at
 //! the same state; likewise [`ArmDynamics::mass_and_bias`].
 
-use super::chain::{
-    ForwardDynamicsDerivatives, Jacobian3, JointMatrix, JointVector, SerialChain,
-};
+use super::chain::{ForwardDynamicsDerivatives, Jacobian3, JointMatrix, JointVector, SerialChain};
 use super::Scara;
 use nalgebra::{Cholesky, Isometry3, Matrix2, Translation3, UnitQuaternion, Vector2, Vector3};
 
@@ -169,12 +167,8 @@ impl ArmDynamics<2> for Scara {
         let d_bias_d_q2 = velocity_products * (g * c2);
         let mut d_tau_d_q = Matrix2::zeros();
         d_tau_d_q.set_column(1, &(d_mass_d_q2 * qdd + d_bias_d_q2));
-        let d_tau_d_qd = Matrix2::new(
-            -2.0 * qd[1],
-            -2.0 * (qd[0] + qd[1]),
-            2.0 * qd[0],
-            0.0,
-        ) * (g * s2);
+        let d_tau_d_qd =
+            Matrix2::new(-2.0 * qd[1], -2.0 * (qd[0] + qd[1]), 2.0 * qd[0], 0.0) * (g * s2);
         Some(ForwardDynamicsDerivatives {
             qdd,
             d_qdd_d_q: -(minv * d_tau_d_q),

@@ -23,7 +23,10 @@ fn random_joints<const N: usize>(rng: &mut SplitMix64, size: f64) -> JointVector
 fn the_scara_closed_form_matches_its_chain_through_the_trait() {
     let mut rng = SplitMix64::new(24);
     let mut worst = 0.0_f64;
-    for params in [ScaraParams::PAPER, ScaraParams::PAPER.with_masses_scaled(1.7)] {
+    for params in [
+        ScaraParams::PAPER,
+        ScaraParams::PAPER.with_masses_scaled(1.7),
+    ] {
         let closed = Scara::new(params).unwrap();
         let chain = scara_chain(&params).unwrap();
         for _ in 0..500 {
@@ -32,7 +35,10 @@ fn the_scara_closed_form_matches_its_chain_through_the_trait() {
                 random_joints::<2>(&mut rng, 4.0),
                 random_joints::<2>(&mut rng, 20.0),
             );
-            let (a, b) = (&closed as &dyn ArmDynamics<2>, &chain as &dyn ArmDynamics<2>);
+            let (a, b) = (
+                &closed as &dyn ArmDynamics<2>,
+                &chain as &dyn ArmDynamics<2>,
+            );
             worst = worst.max(relative(&a.mass_matrix(&q), &b.mass_matrix(&q)));
             worst = worst.max(relative(&a.bias(&q, &qd), &b.bias(&q, &qd)));
             let (fa, fb) = (
@@ -107,13 +113,22 @@ fn the_chains_one_pass_terms_are_bit_for_bit_its_separate_ones() {
     let mut rng = SplitMix64::new(26);
     for _ in 0..50 {
         let chain = random_arm(&mut rng);
-        let (q, qd) = (random_joints::<7>(&mut rng, 2.0), random_joints::<7>(&mut rng, 3.0));
+        let (q, qd) = (
+            random_joints::<7>(&mut rng, 2.0),
+            random_joints::<7>(&mut rng, 3.0),
+        );
         let tip = chain.tip_kinematics(&q, &qd);
         let (linear, angular) = chain.tip_jacobian(&q);
         let (jdq_linear, jdq_angular) = chain.tip_jdot_qdot(&q, &qd);
         assert_eq!(tip.pose, chain.tip_pose(&q));
-        assert_eq!((tip.jacobian_linear, tip.jacobian_angular), (linear, angular));
-        assert_eq!((tip.jdot_qdot_linear, tip.jdot_qdot_angular), (jdq_linear, jdq_angular));
+        assert_eq!(
+            (tip.jacobian_linear, tip.jacobian_angular),
+            (linear, angular)
+        );
+        assert_eq!(
+            (tip.jdot_qdot_linear, tip.jdot_qdot_angular),
+            (jdq_linear, jdq_angular)
+        );
         let (mass, bias) = chain.mass_and_bias(&q, &qd);
         assert_eq!(mass, chain.mass_matrix(&q));
         assert_eq!(bias, chain.bias(&q, &qd));
