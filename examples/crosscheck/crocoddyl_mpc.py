@@ -144,7 +144,8 @@ except ImportError:
         os.environ["CROCODDYL_MPC_REEXEC"] = "1"
         os.execv(other, [other, os.path.abspath(__file__)] + sys.argv[1:])
     sys.exit("error: crocoddyl and pinocchio are not importable: run this with a Python "
-             "that has crocoddyl 3.2.1 (pip install crocoddyl==3.2.1), or set "
+             "that has crocoddyl 3.2.1 (pip install crocoddyl==3.2.1 pin==4.0.0 "
+             "libpinocchio==4.0.0, in a virtual environment), or set "
              "CROCODDYL_PYTHON to one")
 
 try:
@@ -473,7 +474,9 @@ def run_crocoddyl(task, rate_barrier=True, step="euler"):
         times.append(elapsed)
         q, v = task.plant_period(q, v, tau)
         if not np.all(np.isfinite(q)) or not np.all(np.isfinite(v)):
-            break
+            out = figures(errors, rates, times)
+            out["non_finite_at_step"] = k
+            return out
     observe(task.steps, q, v)
     return figures(errors, rates, times)
 
@@ -491,6 +494,14 @@ def figures(errors, rates, times=None):
         out["solve_us"] = {"p50": float(np.percentile(t, 50)), "p99": float(np.percentile(t, 99)),
                            "max": float(t.max()), "count": len(t)}
     return out
+
+
+def run(*command):
+    """Runs a pointwise command; one error line if it fails."""
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["(no output)"])[-1]
+        sys.exit(f"error: `{' '.join(command)}` exited {done.returncode}: {last}")
 
 
 def run_pointwise(task, binary, work):
@@ -513,8 +524,7 @@ def run_pointwise(task, binary, work):
         with open(cfg_path, "w") as f:
             f.write("\n".join(out) + "\n")
     run_dir = os.path.join(work, "run")
-    subprocess.run([binary, "sim", "--config", cfg_path, "--law", "mpc", "--out", run_dir],
-                   check=True, capture_output=True, text=True)
+    run(binary, "sim", "--config", cfg_path, "--law", "mpc", "--out", run_dir)
     with open(os.path.join(run_dir, "summary.json")) as f:
         summary = json.load(f)
     with open(os.path.join(run_dir, "trace.csv")) as f:
@@ -554,8 +564,7 @@ def pointwise_timing(binary, latency_json, bench, work):
         return None
     if latency_json is None:
         out = os.path.join(work, "bench")
-        subprocess.run([binary, "bench", "latency", "--duration", "1", "--out", out],
-                       check=True, capture_output=True, text=True)
+        run(binary, "bench", "latency", "--duration", "1", "--out", out)
         latency_json = os.path.join(out, "latency.json")
     with open(latency_json) as f:
         data = json.load(f)
