@@ -38,6 +38,7 @@
 //! skipped; information that is not positive definite restarts from the
 //! prior. Everything is fixed-size: no allocation per cycle.
 
+mod information;
 pub mod payload;
 pub use payload::{ArmIdentificationSettings, RlsPayload};
 
@@ -45,6 +46,7 @@ use crate::law::TorqueLimits;
 use crate::model::{Joint2, JointState2, Scara, ScaraParams};
 use crate::model::{LINK_MASS_RANGE_KG, PAYLOAD_RANGE_KG};
 use crate::settings::{positive, SettingsError};
+use information::InformationRls;
 use nalgebra::{Matrix3, RowVector3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -159,12 +161,9 @@ pub struct RlsInertia {
     a: Matrix3<f64>,
     /// Torque bound per joint (N·m), each joint's equation scale.
     tau_scale: Joint2,
-    /// Prior masses (kg) and prior information (1/kg²).
-    prior_masses: Vector3<f64>,
-    prior_information: Matrix3<f64>,
-    /// Information matrix R (1/kg²) and information vector R m (1/kg) of the estimate.
-    information: Matrix3<f64>,
-    information_vector: Vector3<f64>,
+    /// The least squares in the masses (kg; information in 1/kg²), from
+    /// the prior masses.
+    rls: InformationRls<3>,
     /// Least-squares masses (m1, m2, mt) (kg) before the projection.
     estimate: Vector3<f64>,
     /// Filtered regressor rows (one per joint, in masses) and filtered torque impulses.
@@ -174,8 +173,6 @@ pub struct RlsInertia {
     held: Option<Held>,
     /// The model with the projected estimate.
     model: Scara,
-    /// Equations used so far.
-    updates: u64,
 }
 
 impl RlsInertia {
@@ -212,16 +209,12 @@ impl RlsInertia {
             prior: *model,
             a,
             tau_scale,
-            prior_masses,
-            prior_information,
-            information: prior_information,
-            information_vector: prior_information * prior_masses,
+            rls: InformationRls::new(prior_masses, prior_information),
             estimate: prior_masses,
             filtered_rows: [RowVector3::zeros(); 2],
             filtered_impulse: Joint2::zeros(),
             held: None,
             model: *model,
-            updates: 0,
         }
     }
 
@@ -241,7 +234,8 @@ impl RlsInertia {
     /// never above the prior's.
     pub fn masses_std_kg(&self) -> [f64; 3] {
         let cov = self
-            .information
+            .rls
+            .information()
             .cholesky()
             .map_or(Matrix3::zeros(), |c| c.inverse());
         [0, 1, 2].map(|i| cov[(i, i)].max(0.0).sqrt())
@@ -249,7 +243,7 @@ impl RlsInertia {
 
     /// How many joint equations have updated the estimate.
     pub fn updates(&self) -> u64 {
-        self.updates
+        self.rls.updates()
     }
 
     /// Forgets the last sample (the torque applied after it is not known:
@@ -287,25 +281,14 @@ impl RlsInertia {
             self.filtered_impulse[i] = self.filtered_impulse[i] * alpha + held.tau[i] * dt;
         }
         // Forgetting towards the prior: old equations fade, the prior stays.
-        let keep = (-dt / self.settings.forgetting_time_constant_s).exp();
-        self.information = self.information * keep + self.prior_information * (1.0 - keep);
-        self.information_vector = self.information_vector * keep
-            + self.prior_information * self.prior_masses * (1.0 - keep);
+        self.rls
+            .forget((-dt / self.settings.forgetting_time_constant_s).exp());
         // The filter's gain at constant input: each equation in units of bound·T_f.
         let gain = dt / (1.0 - alpha);
         for i in 0..2 {
             let scale = self.tau_scale[i] * gain * self.settings.residual_std_relative;
-            let phi = self.filtered_rows[i] / scale;
-            let y = self.filtered_impulse[i] / scale;
-            if scale.is_finite()
-                && scale > 0.0
-                && phi.iter().all(|v| v.is_finite())
-                && y.is_finite()
-            {
-                self.information += phi.transpose() * phi;
-                self.information_vector += phi.transpose() * y;
-                self.updates += 1;
-            }
+            self.rls
+                .add(&self.filtered_rows[i], self.filtered_impulse[i], scale);
         }
         self.solve();
     }
@@ -349,19 +332,7 @@ impl RlsInertia {
     /// masses an arm may have, and the model built from them. Information
     /// that is not finite or not positive definite restarts from the prior.
     fn solve(&mut self) {
-        let solved = self
-            .information
-            .cholesky()
-            .map(|c| c.solve(&self.information_vector))
-            .filter(|m| m.iter().all(|v| v.is_finite()));
-        self.estimate = match solved {
-            Some(m) => m,
-            None => {
-                self.information = self.prior_information;
-                self.information_vector = self.prior_information * self.prior_masses;
-                self.prior_masses
-            }
-        };
+        self.estimate = self.rls.solve();
         let (lo, hi) = LINK_MASS_RANGE_KG;
         let (plo, phi) = PAYLOAD_RANGE_KG;
         let params = ScaraParams {

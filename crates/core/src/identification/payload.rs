@@ -59,6 +59,7 @@
 //! positive definite restarts from the prior. Everything is fixed-size: no
 //! allocation per cycle.
 
+use super::information::InformationRls;
 use super::IdentificationMethod;
 use crate::arm::{ArmState, ArmTorqueLimits};
 use crate::model::chain::{ChainError, JointKind, JointVector, LinkInertia, SerialChain};
@@ -395,10 +396,8 @@ pub struct RlsPayload<const N: usize> {
     base: SerialChain<N>,
     /// Torque bound per joint (N·m, N), each joint's equation scale.
     tau_scale: JointVector<N>,
-    prior_parameters: PayloadParameters,
-    prior_information: Information,
-    information: Information,
-    information_vector: PayloadParameters,
+    /// The least squares in π, from the prior payload's parameters.
+    rls: InformationRls<PAYLOAD_PARAMETERS>,
     /// Least-squares parameters before the projection.
     estimate: PayloadParameters,
     filtered_rows: Regressor<N>,
@@ -408,7 +407,6 @@ pub struct RlsPayload<const N: usize> {
     /// The projected estimate and the model carrying it.
     payload: LinkInertia,
     model: SerialChain<N>,
-    updates: u64,
 }
 
 impl<const N: usize> RlsPayload<N> {
@@ -439,10 +437,7 @@ impl<const N: usize> RlsPayload<N> {
             control_period_s,
             base: *base,
             tau_scale,
-            prior_parameters,
-            prior_information,
-            information: prior_information,
-            information_vector: prior_information * prior_parameters,
+            rls: InformationRls::new(prior_parameters, prior_information),
             estimate: prior_parameters,
             filtered_rows: Regressor::zeros(),
             filtered_rhs: JointVector::zeros(),
@@ -450,7 +445,6 @@ impl<const N: usize> RlsPayload<N> {
             observed: None,
             payload: *prior,
             model,
-            updates: 0,
         })
     }
 
@@ -473,14 +467,15 @@ impl<const N: usize> RlsPayload<N> {
     /// Standard deviation of the estimated mass by the information (kg);
     /// never above the prior's.
     pub fn mass_std_kg(&self) -> f64 {
-        self.information
+        self.rls
+            .information()
             .cholesky()
             .map_or(0.0, |c| c.inverse()[(0, 0)].max(0.0).sqrt())
     }
 
     /// How many joint equations have updated the estimate.
     pub fn updates(&self) -> u64 {
-        self.updates
+        self.rls.updates()
     }
 
     /// Forgets the last sample (the torque applied after it is not known):
@@ -532,25 +527,14 @@ impl<const N: usize> RlsPayload<N> {
         self.filtered_rows = self.filtered_rows * alpha + rows;
         self.filtered_rhs = self.filtered_rhs * alpha + rhs;
         // Forgetting towards the prior: old equations fade, the prior stays.
-        let keep = (-dt / self.settings.forgetting_time_constant_s).exp();
-        self.information = self.information * keep + self.prior_information * (1.0 - keep);
-        self.information_vector = self.information_vector * keep
-            + self.prior_information * self.prior_parameters * (1.0 - keep);
+        self.rls
+            .forget((-dt / self.settings.forgetting_time_constant_s).exp());
         // The filter's gain at constant input: each equation in units of bound·T_f.
         let gain = dt / (1.0 - alpha);
         for i in 0..N {
             let scale = self.tau_scale[i] * gain * self.settings.residual_std_relative;
-            let phi = self.filtered_rows.row(i) / scale;
-            let y = self.filtered_rhs[i] / scale;
-            if scale.is_finite()
-                && scale > 0.0
-                && phi.iter().all(|v| v.is_finite())
-                && y.is_finite()
-            {
-                self.information += phi.transpose() * phi;
-                self.information_vector += phi.transpose() * y;
-                self.updates += 1;
-            }
+            self.rls
+                .add(&self.filtered_rows.row(i).into_owned(), self.filtered_rhs[i], scale);
         }
         self.solve();
     }
@@ -585,19 +569,7 @@ impl<const N: usize> RlsPayload<N> {
     /// positive definite restarts from the prior; a model the chain refuses
     /// (never, for a body) keeps the previous one.
     fn solve(&mut self) {
-        let solved = self
-            .information
-            .cholesky()
-            .map(|c| c.solve(&self.information_vector))
-            .filter(|p| p.iter().all(|v| v.is_finite()));
-        self.estimate = match solved {
-            Some(p) => p,
-            None => {
-                self.information = self.prior_information;
-                self.information_vector = self.prior_information * self.prior_parameters;
-                self.prior_parameters
-            }
-        };
+        self.estimate = self.rls.solve();
         let payload = project(&self.estimate, self.settings.payload_radius_m);
         if let Ok(model) = self.base.with_tip_payload(&payload) {
             self.payload = payload;
