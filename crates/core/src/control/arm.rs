@@ -215,30 +215,29 @@ pub struct ArmLawChoice {
     pub mpc: ArmMpcChoice,
 }
 
-/// The model-predictive law's settings for any task dimension and joint
-/// count (see [`ArmMpcSettings`]); the scenario fills in the control
-/// period and the joints' rate limits.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ArmMpcChoice {
-    /// Weight of the task rate error against the position error (s).
+/// The model-predictive law's weights and solver, for any task dimension
+/// and joint count (the `[law.mpc]` table of an arm scenario; see
+/// [`ArmMpcSettings`]). It shares `q_weights` and `damping` with the other
+/// laws; the control period and the joints' rate limits come from the
+/// scenario's `[timing]` and `[safety]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmMpcWeights {
+    /// Weight of the task rate error against the position error (s, >= 0).
     pub velocity_weight_s: f64,
-    /// Torque-rate penalty, torques in units of their bound (s).
+    /// Torque-rate penalty, torques in units of their bound (s, >= 0).
     pub torque_rate_weight_s: f64,
-    /// Joint-rate damping of a redundant arm (mm²·s²/rad²).
+    /// Joint-rate damping of a redundant arm (mm²·s²/rad², >= 0).
     pub null_damping_s2: f64,
-    /// Weight toward the null-space posture, when one is given (mm²/rad²).
+    /// Weight toward the `[posture]`, when one is given (mm²/rad², >= 0).
     pub posture_weight: f64,
-    /// DDP iterations per cycle.
+    /// DDP iterations per control cycle (1 to 10).
     pub iterations: u32,
-    /// Each interval's box QP.
+    /// Each interval's box QP (`[law.mpc.qp]`).
     pub qp: BoxQpSettings,
-    /// Control period (s).
-    pub control_period_s: f64,
-    /// Each joint's rate limit (rad/s, m/s; infinite: none), first N used.
-    pub rate_limit_rad_s: [f64; MAX_TASK_DIMENSION],
 }
 
-impl Default for ArmMpcChoice {
+impl Default for ArmMpcWeights {
     fn default() -> Self {
         let d = ArmMpcSettings::<1>::default();
         Self {
@@ -248,7 +247,50 @@ impl Default for ArmMpcChoice {
             posture_weight: d.posture_weight,
             iterations: d.iterations,
             qp: d.qp,
-            control_period_s: d.control_period_s,
+        }
+    }
+}
+
+impl ArmMpcWeights {
+    /// The law's settings of a task of dimension `M` with these weights,
+    /// the other settings at their defaults.
+    pub fn settings<const M: usize>(&self) -> ArmMpcSettings<M> {
+        ArmMpcSettings {
+            velocity_weight_s: self.velocity_weight_s,
+            torque_rate_weight_s: self.torque_rate_weight_s,
+            null_damping_s2: self.null_damping_s2,
+            posture_weight: self.posture_weight,
+            iterations: self.iterations,
+            qp: self.qp,
+            ..ArmMpcSettings::default()
+        }
+    }
+
+    /// Checks every weight and the solver settings, as the law does (a
+    /// field named without a prefix).
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        self.settings::<1>().validate()
+    }
+}
+
+/// The model-predictive law's settings for any task dimension and joint
+/// count: its weights, and what the scenario fills in (the control period
+/// and the joints' rate limits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmMpcChoice {
+    /// The weights and solver.
+    pub weights: ArmMpcWeights,
+    /// Control period (s).
+    pub control_period_s: f64,
+    /// Each joint's rate limit (rad/s, m/s; infinite: none), first N used.
+    pub rate_limit_rad_s: [f64; MAX_TASK_DIMENSION],
+}
+
+impl Default for ArmMpcChoice {
+    fn default() -> Self {
+        Self {
+            weights: ArmMpcWeights::default(),
+            control_period_s: ArmMpcSettings::<1>::default().control_period_s,
             rate_limit_rad_s: [f64::INFINITY; MAX_TASK_DIMENSION],
         }
     }
@@ -333,18 +375,11 @@ impl ArmLawChoice {
     }
 
     fn mpc<const M: usize>(&self) -> Result<ArmMpcSettings<M>, SettingsError> {
-        let m = &self.mpc;
         let s = ArmMpcSettings {
             q_weights: first(&self.q_weights),
-            velocity_weight_s: m.velocity_weight_s,
-            torque_rate_weight_s: m.torque_rate_weight_s,
-            null_damping_s2: m.null_damping_s2,
-            posture_weight: m.posture_weight,
-            iterations: m.iterations,
-            control_period_s: m.control_period_s,
-            qp: m.qp,
+            control_period_s: self.mpc.control_period_s,
             damping: self.damping,
-            ..ArmMpcSettings::default()
+            ..self.mpc.weights.settings()
         };
         s.validate().map_err(|e| e.within("mpc")).map(|_| s)
     }

@@ -17,8 +17,8 @@ use crate::path::{AnyPath, Path, PathPreview, PathSample};
 use tracking::{TrackingMonitor, TrackingSettings};
 
 pub use arm::{
-    ArmControlStep, ArmController, ArmLawChoice, ArmLawKind, ArmMpcChoice, ArmPath, ArmTaskKind,
-    Joints, SupportedJoints, MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
+    ArmControlStep, ArmController, ArmLawChoice, ArmLawKind, ArmMpcChoice, ArmMpcWeights, ArmPath,
+    ArmTaskKind, Joints, SupportedJoints, MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
 };
 
 /// What one cycle computed.

@@ -533,8 +533,11 @@ impl<const N: usize> RlsPayload<N> {
         let gain = dt / (1.0 - alpha);
         for i in 0..N {
             let scale = self.tau_scale[i] * gain * self.settings.residual_std_relative;
-            self.rls
-                .add(&self.filtered_rows.row(i).into_owned(), self.filtered_rhs[i], scale);
+            self.rls.add(
+                &self.filtered_rows.row(i).into_owned(),
+                self.filtered_rhs[i],
+                scale,
+            );
         }
         self.solve();
     }

@@ -27,12 +27,12 @@ use super::{
 };
 use crate::urdf::{read_arm, Arm, STANDARD_GRAVITY_M_S2};
 use nalgebra::{UnitQuaternion, Vector3};
-use pointwise_core::arm::{ArmMpcSettings, ArmState, ArmTorqueLimits, NullSpacePosture};
+use pointwise_core::arm::{ArmState, ArmTorqueLimits, NullSpacePosture};
 use pointwise_core::control::arm::{start_state, tip_orientation, MAX_JOINT_SEGMENTS};
 use pointwise_core::control::hold::SafeResponse;
 use pointwise_core::control::{
-    ArmController, ArmLawChoice, ArmLawKind, ArmMpcChoice, ArmPath, ArmTaskKind, Joints,
-    SupportedJoints, MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
+    ArmController, ArmLawChoice, ArmLawKind, ArmMpcChoice, ArmMpcWeights, ArmPath, ArmTaskKind,
+    Joints, SupportedJoints, MAX_TASK_DIMENSION, SUPPORTED_JOINT_COUNTS,
 };
 use pointwise_core::identification::{ArmIdentificationSettings, RlsPayload};
 use pointwise_core::law::{check_horizons, PdTarget, SingularityDamping};

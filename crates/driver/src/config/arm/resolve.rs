@@ -433,32 +433,6 @@ impl ArmSafetyConfig {
     }
 }
 
-impl ArmMpcConfig {
-    /// The law's choice, checked (fields named without the `mpc.` prefix);
-    /// the period and rate limits at their defaults.
-    fn choice(&self) -> Result<ArmMpcChoice, SettingsError> {
-        let settings = ArmMpcSettings::<1> {
-            velocity_weight_s: self.velocity_weight_s,
-            torque_rate_weight_s: self.torque_rate_weight_s,
-            null_damping_s2: self.null_damping_s2,
-            posture_weight: self.posture_weight,
-            iterations: self.iterations,
-            qp: self.qp,
-            ..ArmMpcSettings::default()
-        };
-        settings.validate()?;
-        Ok(ArmMpcChoice {
-            velocity_weight_s: self.velocity_weight_s,
-            torque_rate_weight_s: self.torque_rate_weight_s,
-            null_damping_s2: self.null_damping_s2,
-            posture_weight: self.posture_weight,
-            iterations: self.iterations,
-            qp: self.qp,
-            ..ArmMpcChoice::default()
-        })
-    }
-}
-
 impl ArmLawConfig {
     /// The law for `n` joints, a task of dimension `m` (values beyond m are
     /// not used) and the control period `control_period_s`.
@@ -512,7 +486,11 @@ impl ArmLawConfig {
         self.qp
             .validate()
             .map_err(|e| SettingsError::from(e).within("qp"))?;
-        let mpc = self.mpc.choice().map_err(|e| e.within("mpc"))?;
+        self.mpc.validate().map_err(|e| e.within("mpc"))?;
+        let mpc = ArmMpcChoice {
+            weights: self.mpc,
+            ..ArmMpcChoice::default()
+        };
         Ok(ArmLawChoice {
             kind: self.kind,
             kv_per_s: axes("kv_per_s", &self.kv_per_s)?,

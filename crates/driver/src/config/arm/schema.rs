@@ -288,39 +288,8 @@ pub struct ArmLawConfig {
 }
 
 /// The `[law.mpc]` table of an arm scenario: the model-predictive law's
-/// weights and solver (it shares `q_weights` and `damping` with the other
-/// laws; the control period and the joints' rate limits come from
-/// `[timing]` and `[safety]`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ArmMpcConfig {
-    /// Weight of the task rate error against the position error (s, >= 0).
-    pub velocity_weight_s: f64,
-    /// Torque-rate penalty, torques in units of their bound (s, >= 0).
-    pub torque_rate_weight_s: f64,
-    /// Joint-rate damping of a redundant arm (mm²·s²/rad², >= 0).
-    pub null_damping_s2: f64,
-    /// Weight toward the `[posture]`, when one is given (mm²/rad², >= 0).
-    pub posture_weight: f64,
-    /// DDP iterations per control cycle (1 to 10).
-    pub iterations: u32,
-    /// Each interval's box QP (`[law.mpc.qp]`).
-    pub qp: BoxQpSettings,
-}
-
-impl Default for ArmMpcConfig {
-    fn default() -> Self {
-        let d = ArmMpcChoice::default();
-        Self {
-            velocity_weight_s: d.velocity_weight_s,
-            torque_rate_weight_s: d.torque_rate_weight_s,
-            null_damping_s2: d.null_damping_s2,
-            posture_weight: d.posture_weight,
-            iterations: d.iterations,
-            qp: d.qp,
-        }
-    }
-}
+/// weights and solver, the core's own settings type.
+pub type ArmMpcConfig = ArmMpcWeights;
 
 impl Default for ArmLawConfig {
     fn default() -> Self {
