@@ -39,7 +39,7 @@ use pointwise_core::law::{check_horizons, PdTarget, SingularityDamping};
 use pointwise_core::model::chain::{ChainError, JointVector, LinkInertia, SerialChain};
 use pointwise_core::path::{Circle3, JointTrajectory, Line3};
 use pointwise_core::plant::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
-use pointwise_core::qp::{BoxQpSettings, HildrethSettings};
+use pointwise_core::qp::HildrethSettings;
 use pointwise_core::settings::{
     non_negative, non_negative_each, positive, positive_each, SettingsError,
 };
