@@ -287,8 +287,13 @@ struct Work<const N: usize, const S: usize> {
     previous: Option<JointVector<N>>,
     /// Nominal states at the interval starts and at the end.
     xs: [SVector<f64, S>; K + 1],
-    a: [SMatrix<f64, S, S>; K],
-    b: [SMatrix<f64, S, N>; K],
+    /// The tangent of each interval's step, in the structure of the
+    /// Taylor step: `A = E + G [∂q̈/∂q  ∂q̈/∂q̇]` and `B = G (∂q̈/∂τ) diag(τ_max)`
+    /// with `E = [[1, h], [0, 1]]` and `G = [h²/2; h]` (blocks of N), so that
+    /// the backward pass multiplies N-wide blocks instead of 2N-square ones.
+    d_q: [JointMatrix<N>; K],
+    d_qd: [JointMatrix<N>; K],
+    d_z: [JointMatrix<N>; K],
     lx: [SVector<f64, S>; K + 1],
     lxx: [SMatrix<f64, S, S>; K + 1],
     lu: [JointVector<N>; K],
@@ -331,6 +336,60 @@ fn vector_of<const N: usize, const S: usize>(s: &ArmState<N>) -> SVector<f64, S>
     x
 }
 
+/// The quadratic model of one interval's Q function from the value
+/// function's `(vx, vxx)` at its end, for the tangent stored in [`Work`]
+/// (`A = E + G F`, `B = G D`, `F = [f_q f_qd]`, `D = d_z`, `E = [[1, h],
+/// [0, 1]]`, `G = [h²/2; h]`): `(Aᵀ v, Bᵀ v, Aᵀ V A, Bᵀ V B, Bᵀ V A)`, the
+/// products with E and G done as block sums.
+#[allow(clippy::type_complexity)]
+fn expand<const N: usize, const S: usize>(
+    h: f64,
+    f_q: &JointMatrix<N>,
+    f_qd: &JointMatrix<N>,
+    d_z: &JointMatrix<N>,
+    vx: &SVector<f64, S>,
+    vxx: &SMatrix<f64, S, S>,
+) -> (
+    SVector<f64, S>,
+    JointVector<N>,
+    SMatrix<f64, S, S>,
+    JointMatrix<N>,
+    SMatrix<f64, N, S>,
+) {
+    let h2 = 0.5 * h * h;
+    // Gᵀ x for a column block x of 2N rows.
+    let vq = vx.fixed_rows::<N>(0);
+    let vv = vx.fixed_rows::<N>(N);
+    let gv = vq * h2 + vv * h;
+    let mut qx = SVector::<f64, S>::zeros();
+    qx.fixed_rows_mut::<N>(0)
+        .copy_from(&(vq + f_q.transpose() * gv));
+    qx.fixed_rows_mut::<N>(N)
+        .copy_from(&(vq * h + vv + f_qd.transpose() * gv));
+    let qu = d_z.transpose() * gv;
+    // V G (2N × N) and V A = V E + (V G) F (2N × 2N).
+    let v_left = vxx.fixed_columns::<N>(0);
+    let v_right = vxx.fixed_columns::<N>(N);
+    let vg: SMatrix<f64, S, N> = v_left * h2 + v_right * h;
+    let mut va = SMatrix::<f64, S, S>::zeros();
+    va.fixed_columns_mut::<N>(0).copy_from(&(v_left + vg * f_q));
+    va.fixed_columns_mut::<N>(N)
+        .copy_from(&(v_left * h + v_right + vg * f_qd));
+    // Gᵀ V A (N × 2N) and Gᵀ V G (N × N).
+    let gva: SMatrix<f64, N, S> = va.fixed_rows::<N>(0) * h2 + va.fixed_rows::<N>(N) * h;
+    let gvg: JointMatrix<N> = vg.fixed_rows::<N>(0) * h2 + vg.fixed_rows::<N>(N) * h;
+    // Aᵀ V A = Eᵀ (V A) + Fᵀ (Gᵀ V A).
+    let mut qxx = SMatrix::<f64, S, S>::zeros();
+    let va_top = va.fixed_rows::<N>(0);
+    qxx.fixed_rows_mut::<N>(0)
+        .copy_from(&(va_top + f_q.transpose() * gva));
+    qxx.fixed_rows_mut::<N>(N)
+        .copy_from(&(va_top * h + va.fixed_rows::<N>(N) + f_qd.transpose() * gva));
+    let quu = d_z.transpose() * gvg * d_z;
+    let qux = d_z.transpose() * gva;
+    (qx, qu, qxx, quu, qux)
+}
+
 fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
     m.iter().all(|v| v.is_finite())
 }
@@ -364,8 +423,9 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             warm: false,
             previous: None,
             xs: [SVector::zeros(); K + 1],
-            a: [SMatrix::zeros(); K],
-            b: [SMatrix::zeros(); K],
+            d_q: [JointMatrix::zeros(); K],
+            d_qd: [JointMatrix::zeros(); K],
+            d_z: [JointMatrix::zeros(); K],
             lx: [SVector::zeros(); K + 1],
             lxx: [SMatrix::zeros(); K + 1],
             lu: [JointVector::zeros(); K],
@@ -531,19 +591,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             let tau = z.component_mul(&max);
             let d = chain.forward_dynamics_derivatives(&s.q, &s.qd, &tau)?;
             let h = self.length_s(j);
-            let (h2, i) = (0.5 * h * h, JointMatrix::<N>::identity());
-            let mut a = SMatrix::<f64, S, S>::zeros();
-            a.fixed_view_mut::<N, N>(0, 0)
-                .copy_from(&(i + d.d_qdd_d_q * h2));
-            a.fixed_view_mut::<N, N>(0, N)
-                .copy_from(&(i * h + d.d_qdd_d_qd * h2));
-            a.fixed_view_mut::<N, N>(N, 0).copy_from(&(d.d_qdd_d_q * h));
-            a.fixed_view_mut::<N, N>(N, N)
-                .copy_from(&(i + d.d_qdd_d_qd * h));
-            let minv = d.d_qdd_d_tau * JointMatrix::<N>::from_diagonal(&max);
-            let mut b = SMatrix::<f64, S, N>::zeros();
-            b.fixed_view_mut::<N, N>(0, 0).copy_from(&(minv * h2));
-            b.fixed_view_mut::<N, N>(N, 0).copy_from(&(minv * h));
+            let mut d_z = d.d_qdd_d_tau;
+            for c in 0..N {
+                d_z.column_mut(c).scale_mut(max[c]);
+            }
             let next = self.taylor(j, &s, &d.qdd);
             let reference = self.rate_reference(j, &self.work.plan);
             let r = self.settings.torque_rate_weight_s / h;
@@ -560,12 +611,19 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                 weight,
                 Some((&mut g, &mut hh)),
             );
-            if !(finite(&a) && finite(&b) && finite(&next) && finite(&g) && finite(&hh)) {
+            if !(finite(&d.d_qdd_d_q)
+                && finite(&d.d_qdd_d_qd)
+                && finite(&d_z)
+                && finite(&next)
+                && finite(&g)
+                && finite(&hh))
+            {
                 return None;
             }
             let w = &mut *self.work;
-            w.a[j] = a;
-            w.b[j] = b;
+            w.d_q[j] = d.d_qdd_d_q;
+            w.d_qd[j] = d.d_qdd_d_qd;
+            w.d_z[j] = d_z;
             w.xs[j + 1] = next;
             w.lu[j] = (z - reference) * (2.0 * r);
             w.luu[j] = JointMatrix::<N>::identity() * (2.0 * r + REGULARISATION);
@@ -579,18 +637,17 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
     /// a failed factorisation or non-finite data. Returns the box QPs'
     /// iterations.
     fn backward(&mut self) -> Option<u32> {
+        let period = self.settings.control_period_s;
         let w = &mut *self.work;
         let mut vx = w.lx[K];
         let mut vxx = w.lxx[K];
         let mut iterations = 0;
         for j in (0..K).rev() {
-            let (a, b) = (&w.a[j], &w.b[j]);
-            let qx = a.transpose() * vx;
-            let qu = b.transpose() * vx + w.lu[j];
-            let vb = vxx * b;
-            let qxx = a.transpose() * vxx * a;
-            let quu = b.transpose() * vb + w.luu[j];
-            let qux = vb.transpose() * a;
+            let h = MPC_INTERVAL_PERIODS[j] as f64 * period;
+            let (f_q, f_qd, d_z) = (&w.d_q[j], &w.d_qd[j], &w.d_z[j]);
+            let (qx, qu, qxx, quu, qux) = expand(h, f_q, f_qd, d_z, &vx, &vxx);
+            let qu = qu + w.lu[j];
+            let quu = quu + w.luu[j];
             let mean_diagonal = quu.trace() / N as f64;
             let quu = (quu + quu.transpose()) * 0.5
                 + JointMatrix::<N>::identity() * (w.mu * mean_diagonal.max(0.0));
@@ -625,12 +682,12 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             }
             let gain = -Cholesky::new(hf)?.solve(&rf);
             let k = step;
-            vx = qx + gain.transpose() * (quu * k) + gain.transpose() * qu + qux.transpose() * k;
-            vxx = qxx
-                + gain.transpose() * quu * gain
-                + gain.transpose() * qux
-                + qux.transpose() * gain;
-            vxx = (vxx + vxx.transpose()) * 0.5;
+            vx = qx + gain.transpose() * (quu * k + qu) + qux.transpose() * k;
+            // Kᵀ Q_uu K + Kᵀ Q_ux = 0 (the gain solves Q_uu K = −Q_ux on the
+            // free rows and is 0 on the clamped ones): what stays of
+            // Q_xx + Kᵀ Q_uu K + Kᵀ Q_ux + Q_uxᵀ K, symmetrised.
+            let cross = qux.transpose() * gain;
+            vxx = qxx + (cross + cross.transpose()) * 0.5;
             w.feedforward[j] = k;
             w.feedback[j] = gain;
             if j > 0 {
@@ -726,6 +783,23 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         })
     }
 
+    /// [`ArmLaw::step_with_preview`], telling `probe` each time a phase of
+    /// the cycle ends: `"linearise"` (the roll-out with its tangents and
+    /// cost derivatives), `"backward"` (the Riccati recursion and its box
+    /// QPs), once per iteration each, and `"forward"` (a trial step of the line
+    /// search) after each step tried. The law
+    /// reads no clock; a benchmark's probe can, to split the cycle's time.
+    pub fn step_probed(
+        &mut self,
+        chain: &SerialChain<N>,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+        preview: &dyn ArmPreview<N, M>,
+        probe: &mut impl FnMut(&'static str),
+    ) -> ArmLawOutput<N, M> {
+        self.plan_step(chain, state, task, preview, probe)
+    }
+
     /// One cycle with the desired motion ahead from `preview`.
     fn plan_step(
         &mut self,
@@ -733,6 +807,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
         preview: &dyn ArmPreview<N, M>,
+        probe: &mut impl FnMut(&'static str),
     ) -> ArmLawOutput<N, M> {
         if self.work.warm {
             self.shift();
@@ -748,7 +823,9 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         let mut cost = f64::NAN;
         if ok {
             for _ in 0..self.settings.iterations {
-                let Some(nominal) = self.linearise(chain, preview, &x0) else {
+                let linearised = self.linearise(chain, preview, &x0);
+                probe("linearise");
+                let Some(nominal) = linearised else {
                     ok = false;
                     break;
                 };
@@ -756,13 +833,16 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                     first_cost = nominal;
                 }
                 cost = nominal;
-                let Some(qp_iterations) = self.backward() else {
+                let backward = self.backward();
+                probe("backward");
+                let Some(qp_iterations) = backward else {
                     ok = false;
                     break;
                 };
                 iterations += qp_iterations;
                 let accepted = STEPS.iter().find_map(|&alpha| {
                     let c = self.forward(chain, preview, &x0, alpha);
+                    probe("forward");
                     (c < nominal).then_some((alpha, c))
                 });
                 let mu = &mut self.work.mu;
@@ -834,7 +914,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, 
             task: *task,
             state: *state,
         };
-        self.plan_step(chain, state, task, &preview)
+        self.plan_step(chain, state, task, &preview, &mut |_| {})
     }
 
     fn step_with_preview(
@@ -844,7 +924,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, 
         task: &TaskLinearisation<N, M>,
         preview: &dyn ArmPreview<N, M>,
     ) -> ArmLawOutput<N, M> {
-        self.plan_step(chain, state, task, preview)
+        self.plan_step(chain, state, task, preview, &mut |_| {})
     }
 
     fn reset(&mut self) {
