@@ -294,12 +294,14 @@ struct Work<const N: usize, const S: usize> {
     d_q: [JointMatrix<N>; K],
     d_qd: [JointMatrix<N>; K],
     d_z: [JointMatrix<N>; K],
-    lx: [SVector<f64, S>; K + 1],
-    lxx: [SMatrix<f64, S, S>; K + 1],
+    /// Each node's cost model (node 0, the measured state, unused).
+    l: [NodeQuadratic<N>; K + 1],
     lu: [JointVector<N>; K],
     luu: [JointMatrix<N>; K],
     feedforward: [JointVector<N>; K],
-    feedback: [SMatrix<f64, N, S>; K],
+    /// The feedback gains on the joint positions and on the rates.
+    feedback_q: [JointMatrix<N>; K],
+    feedback_qd: [JointMatrix<N>; K],
     trial: [JointVector<N>; K],
     /// (nominal, accepted) predicted cost of the last cycle.
     costs: (f64, f64),
@@ -336,58 +338,32 @@ fn vector_of<const N: usize, const S: usize>(s: &ArmState<N>) -> SVector<f64, S>
     x
 }
 
-/// The quadratic model of one interval's Q function from the value
-/// function's `(vx, vxx)` at its end, for the tangent stored in [`Work`]
-/// (`A = E + G F`, `B = G D`, `F = [f_q f_qd]`, `D = d_z`, `E = [[1, h],
-/// [0, 1]]`, `G = [h²/2; h]`): `(Aᵀ v, Bᵀ v, Aᵀ V A, Bᵀ V B, Bᵀ V A)`, the
-/// products with E and G done as block sums.
-#[allow(clippy::type_complexity)]
-fn expand<const N: usize, const S: usize>(
-    h: f64,
-    f_q: &JointMatrix<N>,
-    f_qd: &JointMatrix<N>,
-    d_z: &JointMatrix<N>,
-    vx: &SVector<f64, S>,
-    vxx: &SMatrix<f64, S, S>,
-) -> (
-    SVector<f64, S>,
-    JointVector<N>,
-    SMatrix<f64, S, S>,
-    JointMatrix<N>,
-    SMatrix<f64, N, S>,
-) {
-    let h2 = 0.5 * h * h;
-    // Gᵀ x for a column block x of 2N rows.
-    let vq = vx.fixed_rows::<N>(0);
-    let vv = vx.fixed_rows::<N>(N);
-    let gv = vq * h2 + vv * h;
-    let mut qx = SVector::<f64, S>::zeros();
-    qx.fixed_rows_mut::<N>(0)
-        .copy_from(&(vq + f_q.transpose() * gv));
-    qx.fixed_rows_mut::<N>(N)
-        .copy_from(&(vq * h + vv + f_qd.transpose() * gv));
-    let qu = d_z.transpose() * gv;
-    // V G (2N × N) and V A = V E + (V G) F (2N × 2N).
-    let v_left = vxx.fixed_columns::<N>(0);
-    let v_right = vxx.fixed_columns::<N>(N);
-    let vg: SMatrix<f64, S, N> = v_left * h2 + v_right * h;
-    let mut va = SMatrix::<f64, S, S>::zeros();
-    va.fixed_columns_mut::<N>(0).copy_from(&(v_left + vg * f_q));
-    va.fixed_columns_mut::<N>(N)
-        .copy_from(&(v_left * h + v_right + vg * f_qd));
-    // Gᵀ V A (N × 2N) and Gᵀ V G (N × N).
-    let gva: SMatrix<f64, N, S> = va.fixed_rows::<N>(0) * h2 + va.fixed_rows::<N>(N) * h;
-    let gvg: JointMatrix<N> = vg.fixed_rows::<N>(0) * h2 + vg.fixed_rows::<N>(N) * h;
-    // Aᵀ V A = Eᵀ (V A) + Fᵀ (Gᵀ V A).
-    let mut qxx = SMatrix::<f64, S, S>::zeros();
-    let va_top = va.fixed_rows::<N>(0);
-    qxx.fixed_rows_mut::<N>(0)
-        .copy_from(&(va_top + f_q.transpose() * gva));
-    qxx.fixed_rows_mut::<N>(N)
-        .copy_from(&(va_top * h + va.fixed_rows::<N>(N) + f_qd.transpose() * gva));
-    let quu = d_z.transpose() * gvg * d_z;
-    let qux = d_z.transpose() * gva;
-    (qx, qu, qxx, quu, qux)
+/// A node cost's Gauss–Newton gradient and Hessian by the joint positions
+/// and rates, in blocks of N (the cost has no position–rate cross term).
+#[derive(Debug, Clone, Copy)]
+struct NodeQuadratic<const N: usize> {
+    gq: JointVector<N>,
+    gv: JointVector<N>,
+    hqq: JointMatrix<N>,
+    hvv: JointMatrix<N>,
+}
+
+impl<const N: usize> NodeQuadratic<N> {
+    const ZERO: Self = Self {
+        gq: JointVector::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; 1])),
+        gv: JointVector::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; 1])),
+        hqq: JointMatrix::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; N])),
+        hvv: JointMatrix::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; N])),
+    };
+
+    fn is_finite(&self) -> bool {
+        finite(&self.gq) && finite(&self.gv) && finite(&self.hqq) && finite(&self.hvv)
+    }
+}
+
+/// (A + Aᵀ) / 2.
+fn symmetric<const N: usize>(a: JointMatrix<N>) -> JointMatrix<N> {
+    (a + a.transpose()) * 0.5
 }
 
 fn finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
@@ -426,12 +402,12 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             d_q: [JointMatrix::zeros(); K],
             d_qd: [JointMatrix::zeros(); K],
             d_z: [JointMatrix::zeros(); K],
-            lx: [SVector::zeros(); K + 1],
-            lxx: [SMatrix::zeros(); K + 1],
+            l: [NodeQuadratic::ZERO; K + 1],
             lu: [JointVector::zeros(); K],
             luu: [JointMatrix::zeros(); K],
             feedforward: [JointVector::zeros(); K],
-            feedback: [SMatrix::zeros(); K],
+            feedback_q: [JointMatrix::zeros(); K],
+            feedback_qd: [JointMatrix::zeros(); K],
             trial: [JointVector::zeros(); K],
             costs: (f64::NAN, f64::NAN),
             mu: MU_MIN,
@@ -497,12 +473,11 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         x: &SVector<f64, S>,
         ahead_s: f64,
         w: f64,
-        derivatives: Option<(&mut SVector<f64, S>, &mut SMatrix<f64, S, S>)>,
+        derivatives: Option<&mut NodeQuadratic<N>>,
     ) -> f64 {
         if !preview.within_run(ahead_s) {
-            if let Some((gx, hxx)) = derivatives {
-                gx.fill(0.0);
-                hxx.fill(0.0);
+            if let Some(l) = derivatives {
+                *l = NodeQuadratic::ZERO;
             }
             return 0.0;
         }
@@ -529,7 +504,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                 cost += st.rate_penalty * over * over;
             }
         }
-        if let Some((gx, hxx)) = derivatives {
+        if let Some(l) = derivatives {
             let jq = t.jacobian.transpose() * SMatrix::<f64, M, M>::from_diagonal(&q);
             let jqj = jq * t.jacobian * (2.0 * COST_SCALE * COST_SCALE);
             let mut gq = -(jq * e) * (2.0 * COST_SCALE);
@@ -550,11 +525,12 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                     hvv[(i, i)] += 2.0 * st.rate_penalty;
                 }
             }
-            gx.fixed_rows_mut::<N>(0).copy_from(&(gq * w));
-            gx.fixed_rows_mut::<N>(N).copy_from(&(gv * w));
-            hxx.fill(0.0);
-            hxx.fixed_view_mut::<N, N>(0, 0).copy_from(&(hqq * w));
-            hxx.fixed_view_mut::<N, N>(N, N).copy_from(&(hvv * w));
+            *l = NodeQuadratic {
+                gq: gq * w,
+                gv: gv * w,
+                hqq: hqq * w,
+                hvv: hvv * w,
+            };
         }
         cost * w
     }
@@ -601,22 +577,13 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             total += r * (z - reference).norm_squared();
             let ahead = STARTS[j + 1] as f64 * period;
             let weight = MPC_INTERVAL_PERIODS[j] as f64;
-            let mut g = SVector::<f64, S>::zeros();
-            let mut hh = SMatrix::<f64, S, S>::zeros();
-            total += self.node_cost(
-                chain,
-                preview,
-                &next,
-                ahead,
-                weight,
-                Some((&mut g, &mut hh)),
-            );
+            let mut l = NodeQuadratic::ZERO;
+            total += self.node_cost(chain, preview, &next, ahead, weight, Some(&mut l));
             if !(finite(&d.d_qdd_d_q)
                 && finite(&d.d_qdd_d_qd)
                 && finite(&d_z)
                 && finite(&next)
-                && finite(&g)
-                && finite(&hh))
+                && l.is_finite())
             {
                 return None;
             }
@@ -627,8 +594,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             w.xs[j + 1] = next;
             w.lu[j] = (z - reference) * (2.0 * r);
             w.luu[j] = JointMatrix::<N>::identity() * (2.0 * r + REGULARISATION);
-            w.lx[j + 1] = g;
-            w.lxx[j + 1] = hh;
+            w.l[j + 1] = l;
         }
         total.is_finite().then_some(total)
     }
@@ -639,18 +605,45 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
     fn backward(&mut self) -> Option<u32> {
         let period = self.settings.control_period_s;
         let w = &mut *self.work;
-        let mut vx = w.lx[K];
-        let mut vxx = w.lxx[K];
+        // The value function's gradient (vq, vv) and Hessian [[p, r], [rᵀ, t]]
+        // by (q, q̇), in blocks of N.
+        let end = &w.l[K];
+        let (mut vq, mut vv) = (end.gq, end.gv);
+        let (mut p, mut r, mut t) = (end.hqq, JointMatrix::<N>::zeros(), end.hvv);
         let mut iterations = 0;
         for j in (0..K).rev() {
+            // The interval's tangent is A = E + G [f_q f_qd], B = G d with
+            // E = [[1, h], [0, 1]] and G = [h²/2; h]: its products with the
+            // value function are sums of N-square blocks.
             let h = MPC_INTERVAL_PERIODS[j] as f64 * period;
-            let (f_q, f_qd, d_z) = (&w.d_q[j], &w.d_qd[j], &w.d_z[j]);
-            let (qx, qu, qxx, quu, qux) = expand(h, f_q, f_qd, d_z, &vx, &vxx);
-            let qu = qu + w.lu[j];
-            let quu = quu + w.luu[j];
+            let h2 = 0.5 * h * h;
+            let (f_q, f_qd, d) = (&w.d_q[j], &w.d_qd[j], &w.d_z[j]);
+            let g_v = vq * h2 + vv * h;
+            let qx_q = vq + f_q.tr_mul(&g_v);
+            let qx_v = vq * h + vv + f_qd.tr_mul(&g_v);
+            let qu = d.tr_mul(&g_v) + w.lu[j];
+            // V G, then V A = V E + (V G) [f_q f_qd].
+            let rt = r.transpose();
+            let vg_q = p * h2 + r * h;
+            let vg_v = rt * h2 + t * h;
+            let va_qq = p + vg_q * f_q;
+            let va_qv = p * h + r + vg_q * f_qd;
+            let va_vq = rt + vg_v * f_q;
+            let va_vv = rt * h + t + vg_v * f_qd;
+            // Gᵀ V A and Gᵀ V G.
+            let gva_q = va_qq * h2 + va_vq * h;
+            let gva_v = va_qv * h2 + va_vv * h;
+            let gvg = vg_q * h2 + vg_v * h;
+            // Aᵀ V A = Eᵀ (V A) + [f_q f_qd]ᵀ (Gᵀ V A).
+            let qxx_qq = va_qq + f_q.tr_mul(&gva_q);
+            let qxx_qv = va_qv + f_q.tr_mul(&gva_v);
+            let qxx_vq = va_qq * h + va_vq + f_qd.tr_mul(&gva_q);
+            let qxx_vv = va_qv * h + va_vv + f_qd.tr_mul(&gva_v);
+            let quu = d.tr_mul(&(gvg * d)) + w.luu[j];
+            let (qux_q, qux_v) = (d.tr_mul(&gva_q), d.tr_mul(&gva_v));
             let mean_diagonal = quu.trace() / N as f64;
-            let quu = (quu + quu.transpose()) * 0.5
-                + JointMatrix::<N>::identity() * (w.mu * mean_diagonal.max(0.0));
+            let quu =
+                symmetric(quu) + JointMatrix::<N>::identity() * (w.mu * mean_diagonal.max(0.0));
             let qp = BoxQp {
                 h: quu,
                 g: qu,
@@ -668,7 +661,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             }
             // The feedback acts on the joints left free.
             let mut hf = quu;
-            let mut rf = qux;
+            let (mut rf_q, mut rf_v) = (qux_q, qux_v);
             for i in 0..N {
                 let clamped = i < 32 && report.at_bound & (1 << i) != 0;
                 if clamped {
@@ -677,24 +670,35 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                         hf[(c, i)] = 0.0;
                     }
                     hf[(i, i)] = 1.0;
-                    rf.row_mut(i).fill(0.0);
+                    rf_q.row_mut(i).fill(0.0);
+                    rf_v.row_mut(i).fill(0.0);
                 }
             }
-            let gain = -Cholesky::new(hf)?.solve(&rf);
+            let factor = Cholesky::new(hf)?;
+            let gain_q = -factor.solve(&rf_q);
+            let gain_v = -factor.solve(&rf_v);
             let k = step;
-            vx = qx + gain.transpose() * (quu * k + qu) + qux.transpose() * k;
+            let c = quu * k + qu;
+            vq = qx_q + gain_q.tr_mul(&c) + qux_q.tr_mul(&k);
+            vv = qx_v + gain_v.tr_mul(&c) + qux_v.tr_mul(&k);
             // Kᵀ Q_uu K + Kᵀ Q_ux = 0 (the gain solves Q_uu K = −Q_ux on the
             // free rows and is 0 on the clamped ones): what stays of
             // Q_xx + Kᵀ Q_uu K + Kᵀ Q_ux + Q_uxᵀ K, symmetrised.
-            let cross = qux.transpose() * gain;
-            vxx = qxx + (cross + cross.transpose()) * 0.5;
+            p = symmetric(qxx_qq + qux_q.tr_mul(&gain_q));
+            t = symmetric(qxx_vv + qux_v.tr_mul(&gain_v));
+            r = (qxx_qv + qux_q.tr_mul(&gain_v) + (qxx_vq + qux_v.tr_mul(&gain_q)).transpose())
+                * 0.5;
             w.feedforward[j] = k;
-            w.feedback[j] = gain;
+            w.feedback_q[j] = gain_q;
+            w.feedback_qd[j] = gain_v;
             if j > 0 {
-                vx += w.lx[j];
-                vxx += w.lxx[j];
+                let l = &w.l[j];
+                vq += l.gq;
+                vv += l.gv;
+                p += l.hqq;
+                t += l.hvv;
             }
-            if !(finite(&vx) && finite(&vxx)) {
+            if !(finite(&vq) && finite(&vv) && finite(&p) && finite(&r) && finite(&t)) {
                 return None;
             }
         }
@@ -715,7 +719,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         let mut total = 0.0;
         for j in 0..K {
             let w = &self.work;
-            let dz = w.feedforward[j] * alpha + w.feedback[j] * (x - w.xs[j]);
+            let dx = x - w.xs[j];
+            let dz = w.feedforward[j] * alpha
+                + w.feedback_q[j] * dx.fixed_rows::<N>(0)
+                + w.feedback_qd[j] * dx.fixed_rows::<N>(N);
             let z = (w.plan[j] + dz).map(|v| v.clamp(-1.0, 1.0));
             let reference = if j == 0 {
                 w.previous.unwrap_or(z)
