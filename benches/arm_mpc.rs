@@ -89,15 +89,9 @@ fn panda_mpc(scenario: &ArmScenario) -> ArmMpc<7, 3, 14> {
     let m = &scenario.law.mpc;
     let settings = ArmMpcSettings::<3> {
         q_weights: std::array::from_fn(|i| scenario.law.q_weights[i]),
-        velocity_weight_s: m.velocity_weight_s,
-        torque_rate_weight_s: m.torque_rate_weight_s,
-        null_damping_s2: m.null_damping_s2,
-        posture_weight: m.posture_weight,
-        iterations: m.iterations,
         control_period_s: m.control_period_s,
-        qp: m.qp,
         damping: scenario.law.damping,
-        ..ArmMpcSettings::default()
+        ..m.weights.settings()
     };
     settings.validate().expect("valid settings");
     ArmMpc::new(
