@@ -804,18 +804,6 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         preview: &dyn ArmPreview<N, M>,
         probe: &mut impl FnMut(&'static str),
     ) -> ArmLawOutput<N, M> {
-        self.plan_step(chain, state, task, preview, probe)
-    }
-
-    /// One cycle with the desired motion ahead from `preview`.
-    fn plan_step(
-        &mut self,
-        chain: &SerialChain<N>,
-        state: &ArmState<N>,
-        task: &TaskLinearisation<N, M>,
-        preview: &dyn ArmPreview<N, M>,
-        probe: &mut impl FnMut(&'static str),
-    ) -> ArmLawOutput<N, M> {
         if self.work.warm {
             self.shift();
         } else {
@@ -921,7 +909,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, 
             task: *task,
             state: *state,
         };
-        self.plan_step(chain, state, task, &preview, &mut |_| {})
+        self.step_probed(chain, state, task, &preview, &mut |_| {})
     }
 
     fn step_with_preview(
@@ -931,7 +919,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, 
         task: &TaskLinearisation<N, M>,
         preview: &dyn ArmPreview<N, M>,
     ) -> ArmLawOutput<N, M> {
-        self.plan_step(chain, state, task, preview, &mut |_| {})
+        self.step_probed(chain, state, task, preview, &mut |_| {})
     }
 
     fn reset(&mut self) {
