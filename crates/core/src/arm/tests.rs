@@ -444,25 +444,33 @@ proptest! {
     }
 }
 
+/// A random 7-joint arm at rest at a random posture, the model's gravity
+/// torque there, and the desired point at its tip, at rest too.
+fn at_rest_on_the_path(
+    rng: &mut SplitMix64,
+) -> (SerialChain<7>, ArmState<7>, JointVector<7>, PointSample) {
+    let chain = random_chain::<7>(rng);
+    let q = random_state::<7>(rng).q;
+    let state = ArmState {
+        q,
+        qd: JointVector::<7>::zeros(),
+    };
+    let here = PointSample {
+        position: chain.tip_position(&q),
+        velocity: Vector3::zeros(),
+        acceleration: Vector3::zeros(),
+    };
+    (chain, state, chain.gravity_torque(&q), here)
+}
+
 /// At rest on the desired point with no error, every law commands the
 /// model's gravity torque: gravity is compensated through the bias.
 #[test]
 fn at_rest_on_the_path_every_law_holds_the_arm_against_gravity() {
     let mut rng = SplitMix64::new(3);
     for _ in 0..50 {
-        let chain = random_chain::<7>(&mut rng);
-        let q = random_state::<7>(&mut rng).q;
-        let state = ArmState {
-            q,
-            qd: JointVector::<7>::zeros(),
-        };
-        let gravity = chain.gravity_torque(&q);
+        let (chain, state, gravity, here) = at_rest_on_the_path(&mut rng);
         let limits = ArmTorqueLimits::new([1e6; 7]).unwrap();
-        let here = PointSample {
-            position: chain.tip_position(&q),
-            velocity: Vector3::zeros(),
-            acceleration: Vector3::zeros(),
-        };
         let torques = [
             control_step(
                 &mut ArmRmac::<7, 3>::new(ArmRmacSettings::uniform(10.0, 100.0), limits, None),
@@ -932,19 +940,8 @@ fn the_mpc_plan_improves_on_the_plan_it_starts_from() {
 fn at_rest_on_the_path_the_mpc_holds_the_arm_against_gravity() {
     let mut rng = SplitMix64::new(3);
     for _ in 0..10 {
-        let chain = random_chain::<7>(&mut rng);
-        let q = random_state::<7>(&mut rng).q;
-        let state = ArmState {
-            q,
-            qd: JointVector::<7>::zeros(),
-        };
-        let gravity = chain.gravity_torque(&q);
+        let (chain, state, gravity, here) = at_rest_on_the_path(&mut rng);
         let limits = ArmTorqueLimits::new([1e3; 7]).unwrap();
-        let here = PointSample {
-            position: chain.tip_position(&q),
-            velocity: Vector3::zeros(),
-            acceleration: Vector3::zeros(),
-        };
         let mut law = ArmMpc::<7, 3, 14>::new(ArmMpcSettings::default(), limits, [10.0; 7], None);
         for _ in 0..3 {
             let out = control_step(&mut law, &chain, &TipPositionTask, &state, &here);
