@@ -2,8 +2,9 @@
 //! SCARA as a chain, tracking the paper's circle) and N = 7 (the Franka
 //! Panda from its URDF tracking a 10 cm circle at 0.5 m/s in 3-D, with the
 //! tip-position task, the tip-pose task and a joint-space trajectory), next
-//! to the two-joint SCARA laws (closed-form model) measured in the same run
-//! as the baseline. Each law first runs the closed loop once (RK4 plant at
+//! to the paper's laws as the paper's scenario runs them (the same laws on
+//! the SCARA's closed-form model, through the SCARA's `AnyLaw`) measured in
+//! the same run as the baseline. Each law first runs the closed loop once (RK4 plant at
 //! 0.1 ms, controller at 1 kHz); then its step (task linearisation plus
 //! law, as the controller would run it) is timed on every state that run
 //! visited, `PASSES` times over (default 5; `POINTWISE_BENCH_PASSES`).
@@ -12,7 +13,7 @@
 //! law's default) and with the dense Hildreth solver it used before
 //! ([`ArmPdOptimal::dense_reference`], row "dense QP"), whose p50 and p99
 //! are the baseline of the ratio column on those rows (at N = 2 the
-//! baseline is the SCARA law).
+//! baseline is the law on the closed form).
 //!
 //! `cargo bench --bench n_joint_laws`
 
@@ -25,10 +26,7 @@ use pointwise_core::arm::{
     ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits, JointSpaceTask, NullSpacePosture,
     PlanarTipTask, TipPoseTask, TipPositionTask,
 };
-use pointwise_core::law::{
-    ControlLaw, PdOptimal, PdOptimalSettings, PointwiseOptimal, PointwiseOptimalSettings, Rmac,
-    RmacSettings, SingularityDamping, TorqueLimits,
-};
+use pointwise_core::law::{ControlLaw, LawKind, LawSettings, TorqueLimits};
 use pointwise_core::model::chain::{JointVector, SerialChain};
 use pointwise_core::model::{scara_chain, Elbow, JointState2, Scara, ScaraParams, Task2};
 use pointwise_core::path::{Circle, JointPath, JointTrajectory, Path, PoseSample, SpacePath};
@@ -130,7 +128,8 @@ fn main() {
     );
     println!("|---|---|---|---:|---:|---:|---:|---:|---:|");
 
-    // N = 2: the paper's scenario, with the SCARA laws as the baseline.
+    // N = 2: the paper's scenario, with the laws on the closed form as the
+    // baseline.
     let params = ScaraParams::default();
     let scara = Scara::new(params).unwrap();
     let chain2 = scara_chain(&params).unwrap();
@@ -149,6 +148,15 @@ fn main() {
     };
     let desired2 = |t: f64| circle.sample(t);
     let (kv, kp) = (54.0, 300.0);
+    let paper_law = |kind: LawKind| {
+        LawSettings {
+            kind,
+            kv: [kv; 2],
+            kp: [kp; 2],
+            ..LawSettings::default()
+        }
+        .build(scara_limits, CONTROL_PERIOD_S)
+    };
     let time_scara = |law: &mut dyn ControlLaw, visited: &[ArmState<2>]| {
         let mut times = Vec::with_capacity(visited.len() * passes);
         let mut sweeps = Vec::with_capacity(visited.len() * passes);
@@ -179,17 +187,7 @@ fn main() {
         planar_error,
         passes,
     );
-    let base = time_scara(
-        &mut Rmac::new(
-            RmacSettings {
-                kv: [kv; 2],
-                kp: [kp; 2],
-                damping: SingularityDamping::default(),
-            },
-            scara_limits,
-        ),
-        &visited,
-    );
+    let base = time_scara(&mut paper_law(LawKind::Rmac), &visited);
     print_row(2, "SCARA closed form", "rmac", &base, None);
     print_row(2, "planar tip", "rmac", &times, Some(p50_p99(&base.0)));
 
@@ -208,17 +206,7 @@ fn main() {
         planar_error,
         passes,
     );
-    let base = time_scara(
-        &mut PointwiseOptimal::new(
-            PointwiseOptimalSettings {
-                kv: [kv; 2],
-                kp: [kp; 2],
-                ..PointwiseOptimalSettings::default()
-            },
-            scara_limits,
-        ),
-        &visited,
-    );
+    let base = time_scara(&mut paper_law(LawKind::PointwiseOptimal), &visited);
     print_row(2, "SCARA closed form", "pointwise-optimal", &base, None);
     print_row(
         2,
@@ -239,10 +227,7 @@ fn main() {
         planar_error,
         passes,
     );
-    let base = time_scara(
-        &mut PdOptimal::new(PdOptimalSettings::default(), scara_limits),
-        &visited,
-    );
+    let base = time_scara(&mut paper_law(LawKind::PdOptimal), &visited);
     print_row(2, "SCARA closed form", "pd-optimal", &base, None);
     print_row(
         2,

@@ -11,13 +11,16 @@ use clarabel::solver::{
 use criterion::{criterion_group, Criterion};
 use nalgebra::SVector;
 use pointwise::config::{Config, Scenario};
-use pointwise::law::{AnyLaw, LawKind, PdQp};
+use pointwise::law::{AnyLaw, LawKind};
 use pointwise::path::Path;
-use pointwise::qp::{Hildreth, HildrethSettings, QpStatus};
+use pointwise::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
+use pointwise_core::arm::{ArmState, ArmTask, PlanarTipTask};
 use std::hint::black_box;
 use std::time::Instant;
 
 type X = SVector<f64, 4>;
+/// PD-optimal's QP on the SCARA: four scaled gains, up to twelve rows.
+type PdQp = QpProblem<4, 12>;
 
 /// Every QP PD-optimal solved on the paper's circle (exact model, bound (4, 2) N·m).
 fn record_problems() -> Vec<PdQp> {
@@ -34,7 +37,13 @@ fn record_problems() -> Vec<PdQp> {
         // measured state and the path sample at t_k, as in Controller::step.
         let desired = scenario.path.sample(t);
         if let AnyLaw::PdOptimal(law) = controller.law() {
-            let problem = law.build_problem(&scenario.controller_model, &state, &desired);
+            let arm_state = ArmState {
+                q: state.q,
+                qd: state.qd,
+            };
+            let model = &scenario.controller_model;
+            let task = PlanarTipTask.linearise(model, &arm_state, &desired);
+            let problem = law.problem_at(model, &arm_state, &task);
             problems.push(problem.qp);
         }
         let step = controller.step(t, &state);
@@ -52,7 +61,7 @@ fn hildreth_cold(p: &PdQp) -> (X, QpStatus) {
 }
 
 fn hildreth_with(p: &PdQp, settings: HildrethSettings) -> (X, QpStatus) {
-    let mut s = Hildreth::<4, 16>::new(settings);
+    let mut s = Hildreth::<4, 12>::new(settings);
     let mut x = X::zeros();
     let r = s.solve(p, &mut x);
     (x, r.status)
@@ -174,7 +183,7 @@ fn report(problems: &[PdQp]) {
         }
         th.push(t.elapsed().as_secs_f64() / problems.len() as f64);
         let t = Instant::now();
-        let mut warm = Hildreth::<4, 16>::new(HildrethSettings::default());
+        let mut warm = Hildreth::<4, 12>::new(HildrethSettings::default());
         let mut x = X::zeros();
         for p in problems {
             let _ = black_box(warm.solve(black_box(p), &mut x));
@@ -206,7 +215,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("pd_optimal_qp");
     g.bench_function("hildreth_warm_sequence", |b| {
         b.iter(|| {
-            let mut s = Hildreth::<4, 16>::new(HildrethSettings::default());
+            let mut s = Hildreth::<4, 12>::new(HildrethSettings::default());
             let mut x = X::zeros();
             for p in &problems {
                 let _ = black_box(s.solve(black_box(p), &mut x));

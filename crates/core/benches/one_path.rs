@@ -1,14 +1,17 @@
-//! What the one path costs the paper's SCARA: each of its three laws timed
-//! three ways on the same states, interleaved state by state so that all
-//! three see the same machine load —
+//! What the SCARA's closed form saves: each of the paper's three laws (the
+//! N-joint laws of `pointwise_core::arm` at N = 2, with the planar tip
+//! task's linearisation, as the paper's experiment runs them) timed over
+//! two models on the same states, interleaved state by state so that both
+//! see the same machine load —
 //!
-//! * `closed-form law`: today's two-joint law of `pointwise_core::law` with
-//!   the SCARA's closed-form model (the baseline);
-//! * `one path, closed form`: the N-joint law of `pointwise_core::arm` at
-//!   N = 2 over the same closed form through `ArmDynamics`, with the planar
-//!   tip task's linearisation (as the arm controller runs it);
-//! * `one path, chain`: the same N-joint law over the SCARA as a serial
-//!   chain (`scara_chain`), the recursive algorithms.
+//! * `closed form`: the SCARA's closed-form model through `ArmDynamics`
+//!   (the baseline; what the paper's scenario runs);
+//! * `chain`: the SCARA as a serial chain (`scara_chain`), the recursive
+//!   algorithms any URDF arm runs.
+//!
+//! (Until the paper's laws became these laws, this bench also timed the
+//! SCARA's own two-joint laws; the figures of that comparison are in the
+//! book's compute results.)
 //!
 //! The states are those the closed-form law visits on the paper's circle in
 //! closed loop with the RK4 plant (0.1 ms, 1 kHz control), `PASSES` times
@@ -21,12 +24,8 @@ use pointwise_core::arm::{
     ArmLaw, ArmPdOptimal, ArmPdOptimalSettings, ArmPointwiseOptimal, ArmPointwiseOptimalSettings,
     ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits, PlanarTipTask,
 };
-use pointwise_core::law::{
-    ControlLaw, PdOptimal, PdOptimalSettings, PointwiseOptimal, PointwiseOptimalSettings, Rmac,
-    RmacSettings, SingularityDamping, TorqueLimits,
-};
 use pointwise_core::model::{
-    scara_chain, ArmDynamics, Elbow, JointState2, Scara, ScaraParams, SerialChain, Task2,
+    scara_chain, ArmDynamics, Elbow, Scara, ScaraParams, SerialChain, Task2,
 };
 use pointwise_core::path::{Circle, Path};
 use pointwise_core::plant::{Plant, PlantEffects, PlantOptions};
@@ -44,13 +43,16 @@ fn percentiles_us(times: &mut [Duration]) -> (f64, f64, f64) {
     (us(at(0.5)), us(at(0.99)), us(times[times.len() - 1]))
 }
 
-/// The states the closed-form `law` visits on `circle` in closed loop.
-fn visited_states(law: &mut dyn ControlLaw, scara: &Scara, circle: &Circle) -> Vec<JointState2> {
-    let limits = TorqueLimits::new(TAU_MAX_NM).unwrap();
+/// The states `law` over the closed form visits on `circle` in closed loop.
+fn visited_states(
+    law: &mut impl ArmLaw<2, 2, Scara>,
+    scara: &Scara,
+    circle: &Circle,
+) -> Vec<ArmState<2>> {
     let q = scara
         .inverse_kinematics(&circle.sample(0.0).position, Elbow::Positive)
         .expect("the circle's start is reachable");
-    let start = JointState2 {
+    let start = pointwise_core::model::JointState2 {
         q,
         qd: Task2::zeros(),
     };
@@ -63,9 +65,15 @@ fn visited_states(law: &mut dyn ControlLaw, scara: &Scara, circle: &Circle) -> V
     let steps = (circle.duration_s() / CONTROL_PERIOD_S).round() as usize;
     let mut visited = Vec::with_capacity(steps);
     for k in 0..steps {
-        let state = plant.measure();
-        let out = law.step(scara, &state, &circle.sample(k as f64 * CONTROL_PERIOD_S));
-        plant.step(&limits.bound(&out.tau).0);
+        let measured = plant.measure();
+        let state = ArmState {
+            q: measured.q,
+            qd: measured.qd,
+        };
+        let task =
+            PlanarTipTask.linearise(scara, &state, &circle.sample(k as f64 * CONTROL_PERIOD_S));
+        let out = law.step(scara, &state, &task);
+        plant.step(&pointwise_core::law::BoundedTorque::from(out.torque));
         visited.push(state);
     }
     visited
@@ -84,13 +92,10 @@ fn time_arm<D: ArmDynamics<2> + ?Sized>(
     began.elapsed()
 }
 
-/// Times `baseline` (closed-form law), `closed` (arm law over `Scara`) and
-/// `chain_law` (arm law over the chain) on every state, interleaved, and
-/// prints one row per variant.
-#[allow(clippy::too_many_arguments)]
+/// Times `closed` (the law over `Scara`) and `chain_law` (the same law over
+/// the chain) on every state, interleaved, and prints one row per model.
 fn compare(
     name: &str,
-    baseline: &mut dyn ControlLaw,
     closed: &mut impl ArmLaw<2, 2, Scara>,
     chain_law: &mut impl ArmLaw<2, 2, SerialChain<2>>,
     scara: &Scara,
@@ -98,29 +103,20 @@ fn compare(
     circle: &Circle,
     passes: usize,
 ) {
-    let visited = visited_states(baseline, scara, circle);
-    let mut times: [Vec<Duration>; 3] =
+    let visited = visited_states(closed, scara, circle);
+    let mut times: [Vec<Duration>; 2] =
         std::array::from_fn(|_| Vec::with_capacity(visited.len() * passes));
     for _ in 0..passes {
-        baseline.reset();
         ArmLaw::<2, 2, Scara>::reset(closed);
         ArmLaw::<2, 2, SerialChain<2>>::reset(chain_law);
-        for (k, s) in visited.iter().enumerate() {
+        for (k, state) in visited.iter().enumerate() {
             let goal = circle.sample(k as f64 * CONTROL_PERIOD_S);
-            let began = Instant::now();
-            black_box(baseline.step(scara, s, &goal));
-            times[0].push(began.elapsed());
-            let arm_state = ArmState { q: s.q, qd: s.qd };
-            times[1].push(time_arm(closed, scara, &arm_state, &goal));
-            times[2].push(time_arm(chain_law, chain, &arm_state, &goal));
+            times[0].push(time_arm(closed, scara, state, &goal));
+            times[1].push(time_arm(chain_law, chain, state, &goal));
         }
     }
-    let [base, one_closed, one_chain] = times.each_mut().map(|t| percentiles_us(t));
-    for (variant, (p50, p99, max)) in [
-        ("closed-form law", base),
-        ("one path, closed form", one_closed),
-        ("one path, chain", one_chain),
-    ] {
+    let [base, on_chain] = times.each_mut().map(|t| percentiles_us(t));
+    for (variant, (p50, p99, max)) in [("closed form", base), ("chain", on_chain)] {
         println!(
             "| {name} | {variant} | {p50:.3} | {p99:.3} | {max:.1} | {:.2} / {:.2} | {} |",
             p50 / base.0,
@@ -140,22 +136,13 @@ fn main() {
     let chain = scara_chain(&params).unwrap();
     // The paper's circle: 3 cm radius about (0.45, 0.13) m at 0.1902 m/s, two laps.
     let circle = Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap();
-    let limits = TorqueLimits::new(TAU_MAX_NM).unwrap();
     let arm_limits = ArmTorqueLimits::new(TAU_MAX_NM).unwrap();
     let (kv, kp) = (54.0, 300.0);
-    println!("| law | model path | p50 µs | p99 µs | max µs | p50 / p99 vs closed-form law | steps timed |");
+    println!("| law | model | p50 µs | p99 µs | max µs | p50 / p99 vs closed form | steps timed |");
     println!("|---|---|---:|---:|---:|---:|---:|");
     let rmac = || ArmRmac::new(ArmRmacSettings::uniform(kv, kp), arm_limits, None);
     compare(
         "rmac",
-        &mut Rmac::new(
-            RmacSettings {
-                kv: [kv; 2],
-                kp: [kp; 2],
-                damping: SingularityDamping::default(),
-            },
-            limits,
-        ),
         &mut rmac(),
         &mut rmac(),
         &scara,
@@ -172,14 +159,6 @@ fn main() {
     };
     compare(
         "pointwise-optimal",
-        &mut PointwiseOptimal::new(
-            PointwiseOptimalSettings {
-                kv: [kv; 2],
-                kp: [kp; 2],
-                ..PointwiseOptimalSettings::default()
-            },
-            limits,
-        ),
         &mut pointwise(),
         &mut pointwise(),
         &scara,
@@ -190,7 +169,6 @@ fn main() {
     let pd = || ArmPdOptimal::<2, 2, 4, 12>::new(ArmPdOptimalSettings::default(), arm_limits, None);
     compare(
         "pd-optimal",
-        &mut PdOptimal::new(PdOptimalSettings::default(), limits),
         &mut pd(),
         &mut pd(),
         &scara,

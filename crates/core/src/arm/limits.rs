@@ -43,6 +43,16 @@ impl From<crate::law::BoundedTorque> for BoundedArmTorque<2> {
     }
 }
 
+impl From<crate::law::TorqueLimits> for ArmTorqueLimits<2> {
+    /// The same bound on the SCARA's two joints (already checked finite and
+    /// >= 0).
+    fn from(limits: crate::law::TorqueLimits) -> Self {
+        Self {
+            max_nm: limits.max_nm(),
+        }
+    }
+}
+
 impl<const N: usize> Default for BoundedArmTorque<N> {
     fn default() -> Self {
         Self::zero()

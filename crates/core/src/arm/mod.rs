@@ -1,10 +1,12 @@
 //! The paper's three bounded-torque laws for any serial arm of `N` joints
 //! ([`SerialChain`]), tracking a task of dimension `M`: a joint-space
 //! trajectory (M = N), the tip's x-y (M = 2), the tip position in 3-D
-//! (M = 3) or the full tip pose (M = 6). The two-joint SCARA laws of
-//! [`law`](crate::law) stay as they are (the paper's experiment runs them);
-//! these are their generalisation, tested to reproduce them on
-//! [`scara_chain`](crate::model::scara_chain) to 1e-9 N·m (`tests.rs`).
+//! (M = 3) or the full tip pose (M = 6). The paper's experiment runs these
+//! same laws on the SCARA's closed form ([`Rmac`](crate::law::Rmac),
+//! [`PointwiseOptimal`](crate::law::PointwiseOptimal) and
+//! [`PdOptimal`](crate::law::PdOptimal) name them with its sizes); on
+//! [`scara_chain`](crate::model::scara_chain) they give its torques to
+//! 3e-9 N·m (`tests.rs`).
 //!
 //! # The shared linearisation
 //!
@@ -65,7 +67,7 @@ pub use mpc::{
     ArmMpc, ArmMpcSettings, ArmPreview, LinearisedPreview, TaskPreview, MAX_MPC_ITERATIONS,
     MPC_INTERVALS, MPC_INTERVAL_PERIODS,
 };
-pub use pd_optimal::{ArmPdOptimal, ArmPdOptimalSettings};
+pub use pd_optimal::{check_horizons, ArmPdOptimal, ArmPdOptimalSettings, ArmPdProblem, PdTarget};
 pub use pointwise_optimal::{ArmPointwiseOptimal, ArmPointwiseOptimalSettings};
 pub use rmac::{ArmRmac, ArmRmacSettings};
 pub use task::{

@@ -9,8 +9,8 @@
 //! `−G ks <= τ_max + r`, `−ks <= 0` (2N + 2M rows, the paper's eq. 22
 //! order), with the horizon target `t = (2/h) ė + (1/h²) e` or the literal
 //! `t = 0`, and `ε = ridge_relative · trace + 1e-12`: the same choices as
-//! the SCARA law ([`PdOptimal`](crate::law::PdOptimal)). As there, the
-//! `feasible-horizon` target picks h per cycle (the shortest on a 5 % grid
+//! paper's SCARA (which runs this law on its closed form, two joints and
+//! the tip's x-y). The `feasible-horizon` target picks h per cycle (the shortest on a 5 % grid
 //! from `horizon_s` to `max_horizon_s` whose target torque is within
 //! `target_overdrive` times the bound, released slowly), and two optional
 //! row sets keep each joint's rate one period ahead,
@@ -32,13 +32,81 @@ use super::{
     after_bound, check_each, ArmDiagnostics, ArmLaw, ArmLawOutput, ArmLinearisation, ArmState,
     ArmTorqueLimits, NullSpacePosture, TaskLinearisation,
 };
-use crate::law::check_horizons;
-use crate::law::pd_optimal::feasible_horizon_on_grid;
-use crate::law::{Fallback, PdTarget, SingularityDamping};
+use crate::law::{Fallback, SingularityDamping};
 use crate::model::ArmDynamics;
 use crate::qp::{Hildreth, HildrethSettings, QpProblem};
 use crate::settings::{non_negative, positive, SettingsError};
 use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+/// The acceleration the PD-optimal objective aims for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PdTarget {
+    /// `ẍ_d + (2/h) ė + (1/h²) e`: critically damped over the horizon h.
+    #[default]
+    Horizon,
+    /// The paper read literally, `ẍ_d`: the optimum is k = 0 (no feedback).
+    Literal,
+    /// The horizon target with the horizon chosen per cycle: the shortest h
+    /// from `horizon_s` up to `max_horizon_s` whose target acceleration the
+    /// controller's model can produce within the torque bound (on a geometric
+    /// grid, 5 % per step); `max_horizon_s` when none can. With a small error
+    /// it is the `horizon` target; when the bound binds, the target slows
+    /// down to what the bound allows instead of winding up.
+    FeasibleHorizon,
+}
+
+/// Checks the horizons of PD-optimal's targets: `horizon_s`,
+/// `max_horizon_s` and `horizon_release_s` finite and > 0,
+/// `max_horizon_s >= horizon_s`, and `target_overdrive` finite and >= 1.
+pub fn check_horizons(
+    horizon_s: f64,
+    max_horizon_s: f64,
+    horizon_release_s: f64,
+    target_overdrive: f64,
+) -> Result<(), SettingsError> {
+    positive("horizon_s", horizon_s)?;
+    positive("max_horizon_s", max_horizon_s)?;
+    positive("horizon_release_s", horizon_release_s)?;
+    if !(target_overdrive.is_finite() && target_overdrive >= 1.0) {
+        return Err(SettingsError::new(
+            "target_overdrive",
+            format!("{target_overdrive:?} must be a finite number >= 1"),
+        ));
+    }
+    if max_horizon_s < horizon_s {
+        return Err(SettingsError::new(
+            "max_horizon_s",
+            format!("{max_horizon_s:?} s must be >= horizon_s = {horizon_s:?} s"),
+        ));
+    }
+    Ok(())
+}
+
+/// Factor between neighbouring horizons the `feasible-horizon` target tries.
+const HORIZON_GROWTH: f64 = 1.0 / 0.95;
+
+/// The `feasible-horizon` target's horizon: the shortest h on the grid
+/// `horizon_s · 1.0526^i` (up to `max_horizon_s`) for which `fits(h)` (the
+/// target torque within the overdriven bound; the longest when none fits),
+/// but never shorter than the previous cycle's horizon times `1 − decay`
+/// (`decay = T / horizon_release_s`, at most 1), clamped to
+/// `[horizon_s, max_horizon_s]`.
+fn feasible_horizon_on_grid(
+    horizon_s: f64,
+    max_horizon_s: f64,
+    decay: f64,
+    previous_horizon_s: Option<f64>,
+    fits: impl Fn(f64) -> bool,
+) -> f64 {
+    let mut h = horizon_s;
+    while h < max_horizon_s && !fits(h) {
+        h *= HORIZON_GROWTH;
+    }
+    let counted_down = previous_horizon_s.map_or(horizon_s, |p| p * (1.0 - decay));
+    h.max(counted_down).clamp(horizon_s, max_horizon_s)
+}
 
 /// Settings of the N-joint PD-optimal law for `N` joints and a task of
 /// dimension `M`.
@@ -142,6 +210,21 @@ pub struct ArmPdOptimal<const N: usize, const M: usize, const G: usize, const R:
     previous_horizon_s: Option<f64>,
 }
 
+/// One step's PD-optimal problem ([`ArmPdOptimal::problem_at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmPdProblem<const N: usize, const G: usize, const R: usize> {
+    /// The QP in scaled gains `ks = (h kv, h² kp)`: rows 2N torque (upper
+    /// then lower, each the tighter of the bound and the rate limit), 2M
+    /// sign, then the 2N velocity rows when limited.
+    pub qp: QpProblem<G, R>,
+    /// `G`: the torque per unit of scaled gain, `τ(ks) = G ks + r`.
+    pub torque_gain: SMatrix<f64, N, G>,
+    /// `r`: the torque with zero gains, the feed-forward (N·m, N).
+    pub torque_offset: SVector<f64, N>,
+    /// The horizon h of the target and the gain scaling (s).
+    pub horizon_s: f64,
+}
+
 /// One step's QP data common to both solver paths: the horizon, the target,
 /// the feed-forward torque and the right-hand sides of the torque rows
 /// (the tighter of the bound and the rate limit).
@@ -194,6 +277,29 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
         }
     }
 
+    /// The problem the next step solves at `state` with the controller's
+    /// `model` and the `task` linearised there, its QP written out densely.
+    /// Pure: calling it changes nothing (the torque-rate limit and the
+    /// `feasible-horizon` target depend on the previous step), so the same
+    /// problems can be handed to another solver.
+    pub fn problem_at<D: ArmDynamics<N> + ?Sized>(
+        &self,
+        model: &D,
+        state: &ArmState<N>,
+        task: &TaskLinearisation<N, M>,
+    ) -> ArmPdProblem<N, G, R> {
+        let s = &self.settings;
+        let lin = ArmLinearisation::new(model, state, task, &s.damping, self.posture.as_ref());
+        let frame = self.frame(&lin);
+        let (qp, torque_gain) = self.dense_problem(&lin, state, &frame);
+        ArmPdProblem {
+            qp,
+            torque_gain,
+            torque_offset: frame.feed_forward,
+            horizon_s: frame.horizon_s,
+        }
+    }
+
     /// The horizon, target, feed-forward torque and torque-row bounds of
     /// one step at the linearisation `lin`.
     fn frame(&self, lin: &ArmLinearisation<N, M>) -> StepFrame<N, M> {
@@ -229,13 +335,15 @@ impl<const N: usize, const M: usize, const G: usize, const R: usize> ArmPdOptima
         }
     }
 
-    /// The `feasible-horizon` target's horizon, as the SCARA law's: the
-    /// shortest h on the grid `horizon_s · 1.0526^i` (up to
+    /// The `feasible-horizon` target's horizon: the shortest h on the grid `horizon_s · 1.0526^i` (up to
     /// `max_horizon_s`) whose target torque
     /// `r + M^ J# ((2/h) ė + (1/h²) e)` is within `target_overdrive` times
     /// the bound on every joint (the longest when none is), but never
     /// shorter than the previous step's horizon times
-    /// `1 − T / horizon_release_s`.
+    /// `1 − T / horizon_release_s`: a horizon that had to grow because the
+    /// bound binds is released slowly, so that an approach planned over a
+    /// long horizon is not stiffened halfway into an overshoot (which is how
+    /// the 5 ms horizon loses the SCARA's faster circle).
     fn feasible_horizon(&self, lin: &ArmLinearisation<N, M>, r: &SVector<f64, N>) -> f64 {
         let s = &self.settings;
         let mass_inverse = lin.mass * lin.jacobian_inverse;

@@ -1,12 +1,8 @@
-//! The arm laws: the bridge to the SCARA laws (the same torques on
-//! `scara_chain`), the bound under random states, gains and model errors,
+//! The arm laws: the bridge between the SCARA's closed form and
+//! `scara_chain` (the same torques), the bound under random states, gains and model errors,
 //! gravity compensation, the null-space term, and settings validation.
 
 use super::*;
-use crate::law::{
-    ControlLaw, PdOptimal, PdOptimalSettings, PointwiseOptimal, PointwiseOptimalSettings, Rmac,
-    RmacSettings, TorqueLimits,
-};
 use crate::model::chain::{ChainJoint, JointKind, LinkInertia};
 use crate::model::{scara_chain, JointState2, Scara, ScaraParams, Task2};
 use crate::path::{JointSample, PathSample, PointSample, PoseSample};
@@ -30,52 +26,32 @@ fn the_smallest_eigenvalue_matches_nalgebras_eigen_decomposition() {
     assert_eq!(smallest_eigenvalue(&SMatrix::<f64, 2, 2>::zeros()), 0.0);
 }
 
-/// The SCARA laws and their arm twins on `scara_chain` or on the SCARA's
-/// closed form (`closed_form`) as the arm laws' model, fed the same states.
+/// The paper's three laws on the SCARA's closed form (what the paper's
+/// experiment runs) and on `scara_chain`, fed the same states.
 struct Bridge {
     scara: Scara,
     chain: SerialChain<2>,
-    closed_form: bool,
-    rmac: (Rmac, ArmRmac<2, 2>),
-    pointwise: (PointwiseOptimal, ArmPointwiseOptimal<2, 2, 4>),
-    pd: (PdOptimal, ArmPdOptimal<2, 2, 4, 12>),
+    rmac: [ArmRmac<2, 2>; 2],
+    pointwise: [ArmPointwiseOptimal<2, 2, 4>; 2],
+    pd: [ArmPdOptimal<2, 2, 4, 12>; 2],
 }
 
 impl Bridge {
-    fn new(kv: f64, kp: f64, tau_max: [f64; 2], closed_form: bool) -> Self {
+    fn new(kv: f64, kp: f64, tau_max: [f64; 2]) -> Self {
         let params = ScaraParams::default();
-        let limits = TorqueLimits::new(tau_max).unwrap();
-        let arm_limits = ArmTorqueLimits::new(tau_max).unwrap();
-        let rmac = RmacSettings {
-            kv: [kv; 2],
-            kp: [kp; 2],
-            damping: SingularityDamping::default(),
-        };
-        let pointwise = PointwiseOptimalSettings {
-            kv: [kv; 2],
-            kp: [kp; 2],
-            ..PointwiseOptimalSettings::default()
-        };
+        let limits = ArmTorqueLimits::new(tau_max).unwrap();
         Self {
             scara: Scara::new(params).unwrap(),
             chain: scara_chain(&params).unwrap(),
-            closed_form,
-            rmac: (
-                Rmac::new(rmac, limits),
-                ArmRmac::new(ArmRmacSettings::uniform(kv, kp), arm_limits, None),
-            ),
-            pointwise: (
-                PointwiseOptimal::new(pointwise, limits),
-                ArmPointwiseOptimal::new(
-                    ArmPointwiseOptimalSettings::uniform(kv, kp),
-                    arm_limits,
-                    None,
-                ),
-            ),
-            pd: (
-                PdOptimal::new(PdOptimalSettings::default(), limits),
-                ArmPdOptimal::new(ArmPdOptimalSettings::default(), arm_limits, None),
-            ),
+            rmac: std::array::from_fn(|_| {
+                ArmRmac::new(ArmRmacSettings::uniform(kv, kp), limits, None)
+            }),
+            pointwise: std::array::from_fn(|_| {
+                ArmPointwiseOptimal::new(ArmPointwiseOptimalSettings::uniform(kv, kp), limits, None)
+            }),
+            pd: std::array::from_fn(|_| {
+                ArmPdOptimal::new(ArmPdOptimalSettings::default(), limits, None)
+            }),
         }
     }
 
@@ -90,66 +66,55 @@ impl Bridge {
             q: state.q,
             qd: state.qd,
         };
-        let model: &dyn ArmDynamics<2> = if self.closed_form {
-            &self.scara
-        } else {
-            &self.chain
-        };
-        let task = PlanarTipTask.linearise(model, &arm_state, desired);
+        let closed = PlanarTipTask.linearise(&self.scara, &arm_state, desired);
+        let chained = PlanarTipTask.linearise(&self.chain, &arm_state, desired);
         let mut worst = 0.0_f64;
         let mut compared = 0;
-        let limits = ArmTorqueLimits::new(self.rmac.1.limits().max_nm().into()).unwrap();
+        let limits = *self.rmac[0].limits();
         // Torque difference relative to 1 + |τ|∞ (N·m).
-        let mut check = |scara: crate::law::LawOutput, arm: ArmLawOutput<2, 2>| {
-            assert!(limits.contains(&arm.torque.nm()));
-            let solved = matches!(scara.diagnostics.qp_status, None | Some(QpStatus::Solved));
+        let mut check = |closed: ArmLawOutput<2, 2>, chained: ArmLawOutput<2, 2>| {
+            assert!(limits.contains(&closed.torque.nm()));
+            assert!(limits.contains(&chained.torque.nm()));
+            let (a, b) = (closed.diagnostics, chained.diagnostics);
+            let solved = matches!(a.qp_status, None | Some(QpStatus::Solved));
             if !solved {
                 return;
             }
             compared += 1;
-            worst = worst.max((scara.tau - arm.torque.nm()).amax() / (1.0 + scara.tau.amax()));
-            assert_eq!(arm.diagnostics.qp_status, scara.diagnostics.qp_status);
+            let (ta, tb) = (closed.torque.nm(), chained.torque.nm());
+            worst = worst.max((ta - tb).amax() / (1.0 + ta.amax()));
+            assert_eq!(b.qp_status, a.qp_status);
             assert!(
-                at_bound_agrees(
-                    scara.diagnostics.torque_at_bound,
-                    arm.diagnostics.torque_at_bound,
-                    &arm.torque.nm(),
-                    &limits
-                ),
+                at_bound_agrees(a.torque_at_bound, b.torque_at_bound, &tb, &limits),
                 "at {state:?}"
             );
-            assert!(
-                (scara.diagnostics.jacobian_damping_m - arm.diagnostics.jacobian_damping).abs()
-                    < 1e-9
-            );
-            assert_eq!(scara.diagnostics.fallback, arm.diagnostics.fallback);
+            assert!((a.jacobian_damping - b.jacobian_damping).abs() < 1e-9);
+            assert_eq!(a.fallback, b.fallback);
         };
-        let c = model;
+        let [r0, r1] = &mut self.rmac;
         check(
-            self.rmac.0.step(&self.scara, state, desired),
-            self.rmac.1.step(c, &arm_state, &task),
+            ArmLaw::<2, 2, Scara>::step(r0, &self.scara, &arm_state, &closed),
+            r1.step(&self.chain, &arm_state, &chained),
         );
+        let [p0, p1] = &mut self.pointwise;
         check(
-            self.pointwise.0.step(&self.scara, state, desired),
-            self.pointwise.1.step(c, &arm_state, &task),
+            ArmLaw::<2, 2, Scara>::step(p0, &self.scara, &arm_state, &closed),
+            p1.step(&self.chain, &arm_state, &chained),
         );
-        let scara_pd = self.pd.0.step(&self.scara, state, desired);
-        let arm_pd = self.pd.1.step(c, &arm_state, &task);
-        let arm_gains = [arm_pd.kv[0], arm_pd.kv[1], arm_pd.kp[0], arm_pd.kp[1]];
-        let gain_scale = 1.0
-            + scara_pd
-                .diagnostics
-                .gains
-                .iter()
-                .fold(0.0_f64, |a, g| a.max(g.abs()));
-        let gains = if scara_pd.diagnostics.qp_status == Some(QpStatus::Solved) {
+        let [d0, d1] = &mut self.pd;
+        let closed_pd = ArmLaw::<2, 2, Scara>::step(d0, &self.scara, &arm_state, &closed);
+        let chained_pd = d1.step(&self.chain, &arm_state, &chained);
+        let gains_of = |o: &ArmLawOutput<2, 2>| [o.kv[0], o.kv[1], o.kp[0], o.kp[1]];
+        let (ga, gb) = (gains_of(&closed_pd), gains_of(&chained_pd));
+        let gain_scale = 1.0 + ga.iter().fold(0.0_f64, |a, g| a.max(g.abs()));
+        let gains = if closed_pd.diagnostics.qp_status == Some(QpStatus::Solved) {
             (0..4)
-                .map(|i| (scara_pd.diagnostics.gains[i] - arm_gains[i]).abs() / gain_scale)
+                .map(|i| (ga[i] - gb[i]).abs() / gain_scale)
                 .fold(0.0, f64::max)
         } else {
             0.0
         };
-        check(scara_pd, arm_pd);
+        check(closed_pd, chained_pd);
         (worst, gains, compared)
     }
 }
@@ -193,33 +158,32 @@ fn random_scara_case(rng: &mut SplitMix64, scara: &Scara, i: usize) -> (JointSta
 
 use crate::model::Joint2;
 
-/// The bridge the daemons will cross: on the SCARA as a chain and on its
-/// closed form through [`ArmDynamics`], the generic
-/// laws give the SCARA laws' torques to 1e-9 (1 + |τ|∞) N·m, at the paper's
+/// The paper's laws on the SCARA's closed form through [`ArmDynamics`]
+/// (what the paper's experiment runs) and on the SCARA as a chain give the
+/// same torques to 3e-9 (1 + |τ|∞) N·m (the QPs are solved to their
+/// tolerance, so model terms that differ by rounding move the answer more
+/// than rounding; the largest seen over the 72 000 steps is 1.5e-9), at the paper's
 /// bound and gains (1, 1), (12, 36), (54, 300), and at a bound so loose that
 /// it never binds, wherever the QP ends solved (the fast path included).
 /// Within 0.02 rad of the stretched arm (one state in ten), where the
 /// Jacobian is damped and the QPs are ill-conditioned, rounding is
 /// amplified: there the test allows 1e-8.
 #[test]
-fn the_arm_laws_on_the_scara_chain_reproduce_the_scara_laws() {
+fn the_laws_on_the_scara_chain_reproduce_the_laws_on_its_closed_form() {
     let mut rng = SplitMix64::new(0x5CA7A);
     let (mut regular, mut singular, mut worst_gains) = (0.0_f64, 0.0_f64, 0.0_f64);
     let (mut compared, mut steps) = (0, 0);
     for (kv, kp) in [(1.0, 1.0), (12.0, 36.0), (54.0, 300.0)] {
-        for (tau_max, closed_form) in [[4.0, 2.0], [1e6, 1e6]]
-            .into_iter()
-            .flat_map(|t| [(t, false), (t, true)])
-        {
-            let mut bridge = Bridge::new(kv, kp, tau_max, closed_form);
-            for i in 0..2000 {
+        for tau_max in [[4.0, 2.0], [1e6, 1e6]] {
+            let mut bridge = Bridge::new(kv, kp, tau_max);
+            for i in 0..4000 {
                 let (state, desired) = random_scara_case(&mut rng, &bridge.scara, i);
                 let (torque, gains, n) = bridge.compare(&state, &desired);
                 let near_singular = state.q[1].abs() < 0.02;
-                let allowed = if near_singular { 1e-8 } else { 1e-9 };
+                let allowed = if near_singular { 1e-8 } else { 3e-9 };
                 assert!(
                     torque < allowed,
-                    "kv {kv} kp {kp} bound {tau_max:?} closed form {closed_form}: \
+                    "kv {kv} kp {kp} bound {tau_max:?}: \
                      torque differs by {torque:e} \
                      (relative to 1 + |τ|) at {state:?} {desired:?}"
                 );

@@ -1,30 +1,51 @@
-//! The bounded-torque control laws behind one trait: the paper's three and
-//! a model-predictive law.
+//! The paper's SCARA's laws behind one trait: the paper's three and a
+//! model-predictive law.
 //!
 //! Every law maps (desired tip motion, measured joint state) to a torque with
 //! `|tau_i| <= tau_max_i`, plus diagnostics. Laws are pure and deterministic and
 //! allocate nothing in [`ControlLaw::step`]; the QP scratch space lives in the law.
+//!
+//! The paper's three laws are the N-joint laws of [`arm`](crate::arm) on the
+//! SCARA's closed form ([`Scara`] as [`ArmDynamics`](crate::model::ArmDynamics)),
+//! tracking the tip's x-y ([`PlanarTipTask`]): [`Rmac`], [`PointwiseOptimal`]
+//! and [`PdOptimal`] name them with the SCARA's sizes. This module keeps
+//! what is the SCARA's own: its `[law]` tables, its model-predictive law
+//! ([`Mpc`], a condensed QP) and the trait the SCARA's controller steps.
 
 mod limits;
 mod mpc;
-pub(crate) mod pd_optimal;
+mod pd_optimal;
 mod pointwise_optimal;
-mod rmac;
 mod settings;
 mod task_space;
 
+pub use crate::arm::{check_horizons, PdTarget};
 pub use limits::{BoundedTorque, TorqueLimits, TorqueLimitsError};
 pub use mpc::{Mpc, MpcProblem, MpcQp, MpcSettings, INTERVALS, INTERVAL_PERIODS, VARIABLES};
-pub use pd_optimal::{check_horizons, PdOptimal, PdOptimalSettings, PdProblem, PdQp, PdTarget};
-pub use pointwise_optimal::{PointwiseOptimal, PointwiseOptimalSettings};
-pub use rmac::{Rmac, RmacSettings};
+pub use pd_optimal::PdOptimalSettings;
+pub use pointwise_optimal::PointwiseOptimalSettings;
 pub use settings::LawSettings;
 pub use task_space::{SingularityDamping, TaskSpace};
 
+use crate::arm::{
+    ArmLaw, ArmLawOutput, ArmPdOptimal, ArmPointwiseOptimal, ArmRmac, ArmState, ArmTask,
+    PlanarTipTask,
+};
 use crate::model::{Joint2, JointState2, Scara};
 use crate::path::{PathPreview, PathSample};
 use crate::qp::QpStatus;
 use serde::{Deserialize, Serialize};
+
+/// Resolved motion acceleration control (Luh, Walker, Paul 1980) on the
+/// SCARA: [`ArmRmac`] with two joints and the tip's x-y.
+pub type Rmac = ArmRmac<2, 2>;
+/// Spong's pointwise optimal control (1986) on the SCARA:
+/// [`ArmPointwiseOptimal`] with two joints, the tip's x-y and its four
+/// torque rows.
+pub type PointwiseOptimal = ArmPointwiseOptimal<2, 2, 4>;
+/// The paper's pointwise PD-optimal control on the SCARA: [`ArmPdOptimal`]
+/// with two joints, the tip's x-y, four gains and room for twelve rows.
+pub type PdOptimal = ArmPdOptimal<2, 2, 4, 12>;
 
 /// Which law to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -168,10 +189,19 @@ impl AnyLaw {
 
 impl ControlLaw for AnyLaw {
     fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
+        let arm_state = ArmState {
+            q: state.q,
+            qd: state.qd,
+        };
+        let planar = || PlanarTipTask.linearise(model, &arm_state, desired);
         match self {
-            Self::Rmac(l) => l.step(model, state, desired),
-            Self::PointwiseOptimal(l) => l.step(model, state, desired),
-            Self::PdOptimal(l) => l.step(model, state, desired),
+            Self::Rmac(l) => ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into(),
+            Self::PointwiseOptimal(l) => {
+                ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into()
+            }
+            Self::PdOptimal(l) => {
+                ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into()
+            }
             Self::Mpc(l) => l.step(model, state, desired),
         }
     }
@@ -184,19 +214,38 @@ impl ControlLaw for AnyLaw {
         preview: &PathPreview<'_>,
     ) -> LawOutput {
         match self {
-            Self::Rmac(l) => l.step_with_preview(model, state, desired, preview),
-            Self::PointwiseOptimal(l) => l.step_with_preview(model, state, desired, preview),
-            Self::PdOptimal(l) => l.step_with_preview(model, state, desired, preview),
             Self::Mpc(l) => l.step_with_preview(model, state, desired, preview),
+            // The paper's three laws look at the present only.
+            _ => self.step(model, state, desired),
         }
     }
 
     fn reset(&mut self) {
         match self {
-            Self::Rmac(l) => l.reset(),
-            Self::PointwiseOptimal(l) => l.reset(),
-            Self::PdOptimal(l) => l.reset(),
+            Self::Rmac(l) => ArmLaw::<2, 2, Scara>::reset(l),
+            Self::PointwiseOptimal(l) => ArmLaw::<2, 2, Scara>::reset(l),
+            Self::PdOptimal(l) => ArmLaw::<2, 2, Scara>::reset(l),
             Self::Mpc(l) => l.reset(),
+        }
+    }
+}
+
+impl From<ArmLawOutput<2, 2>> for LawOutput {
+    /// An arm law's step on the SCARA in the SCARA's terms: the gains as
+    /// (kv1, kv2, kp1, kp2).
+    fn from(out: ArmLawOutput<2, 2>) -> Self {
+        let d = out.diagnostics;
+        Self {
+            tau: out.torque.nm(),
+            diagnostics: LawDiagnostics {
+                gains: [out.kv[0], out.kv[1], out.kp[0], out.kp[1]],
+                qp_iterations: d.qp_iterations,
+                qp_status: d.qp_status,
+                qp_active_rows: d.qp_active_rows,
+                torque_at_bound: d.torque_at_bound,
+                fallback: d.fallback,
+                jacobian_damping_m: d.jacobian_damping,
+            },
         }
     }
 }
@@ -217,11 +266,6 @@ pub(crate) fn qp_fallback(status: QpStatus) -> Fallback {
         QpStatus::IterationCap | QpStatus::Infeasible => Fallback::ClippedIterate,
         QpStatus::NotPositiveDefinite | QpStatus::NonFinite => Fallback::Saturated,
     }
-}
-
-/// Gains vector (kv1, kv2, kp1, kp2) from per-axis kv and kp.
-pub(crate) fn gains(kv: &[f64; 2], kp: &[f64; 2]) -> [f64; 4] {
-    [kv[0], kv[1], kp[0], kp[1]]
 }
 
 #[cfg(test)]

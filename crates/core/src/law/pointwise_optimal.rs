@@ -1,17 +1,13 @@
-//! Spong's pointwise optimal control (1986): the torque inside the box
-//! |tau| <= tau_max whose predicted tip acceleration is closest to the fixed-gain
-//! PD reference, `min || a − (J M^-1 (tau − c^) + Jdot qd) ||²_Q`.
+//! The `[law.pointwise_optimal]` table of the SCARA's scenario: Spong's
+//! pointwise optimal control (1986), which runs as
+//! [`ArmPointwiseOptimal`](crate::arm::ArmPointwiseOptimal) on the SCARA's
+//! closed form (two joints, the tip's x-y; the law and its QP are described
+//! there).
 
-use super::rmac::reference_acceleration;
-use super::{
-    gains, qp_fallback, ControlLaw, Fallback, LawDiagnostics, LawOutput, SingularityDamping,
-    TaskSpace, TorqueLimits,
-};
-use crate::model::{Joint2, JointState2, Mat2, Scara};
-use crate::path::PathSample;
-use crate::qp::{Hildreth, HildrethSettings, QpProblem};
+use crate::arm::ArmPointwiseOptimalSettings;
+use crate::law::SingularityDamping;
+use crate::qp::HildrethSettings;
 use crate::settings::{non_negative, SettingsError};
-use nalgebra::{Matrix2, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the pointwise optimal law. As the `[law.pointwise_optimal]`
@@ -60,78 +56,18 @@ impl PointwiseOptimalSettings {
     pub fn validate(&self) -> Result<(), SettingsError> {
         non_negative("ridge_relative", self.ridge_relative).map(|_| ())
     }
-}
 
-/// The pointwise optimal law, holding its QP solver (warm-started each cycle).
-#[derive(Debug, Clone)]
-pub struct PointwiseOptimal {
-    settings: PointwiseOptimalSettings,
-    limits: TorqueLimits,
-    solver: Hildreth<2, 4>,
-}
-
-impl PointwiseOptimal {
-    /// A law with these settings and this torque bound.
-    pub fn new(settings: PointwiseOptimalSettings, limits: TorqueLimits) -> Self {
-        Self {
-            settings,
-            limits,
-            solver: Hildreth::new(settings.qp),
+    /// The arm law's settings for the SCARA (two joints, the tip's x-y; no
+    /// null space, so no null-space weight).
+    pub(crate) fn arm(&self) -> ArmPointwiseOptimalSettings<2> {
+        ArmPointwiseOptimalSettings {
+            kv: self.kv,
+            kp: self.kp,
+            q_weights: self.q_weights,
+            ridge_relative: self.ridge_relative,
+            damping: self.damping,
+            qp: self.qp,
+            ..ArmPointwiseOptimalSettings::uniform(0.0, 0.0)
         }
-    }
-}
-
-impl ControlLaw for PointwiseOptimal {
-    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
-        let s = &self.settings;
-        let ts = TaskSpace::new(model, state, desired, &s.damping);
-        let a = reference_acceleration(&ts, desired, &s.kv, &s.kp);
-        // Predicted acceleration D tau + (Jdot qd − D c^), D = J M^-1.
-        let m_inv = ts.mass.try_inverse().unwrap_or_else(Mat2::zeros);
-        let d = ts.jacobian * m_inv;
-        let y = a - ts.jdot_qdot + d * ts.bias;
-        let q = Matrix2::from_diagonal(&Joint2::from(s.q_weights));
-        let mut w = d.transpose() * q * d;
-        w += Mat2::identity() * (s.ridge_relative * w.trace() + 1e-12);
-        let b = d.transpose() * q * y;
-        let tmax = self.limits.max_nm();
-        let problem = QpProblem::<2, 4> {
-            w,
-            b,
-            a: SMatrix::<f64, 4, 2>::new(1.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, -1.0),
-            c: SVector::<f64, 4>::new(tmax[0], tmax[1], tmax[0], tmax[1]),
-            rows: 4,
-        };
-        let mut x = Joint2::zeros();
-        let report = self.solver.solve(&problem, &mut x);
-        let fallback = qp_fallback(report.status);
-        let candidate = if fallback == Fallback::Saturated {
-            // The QP could not be set up: saturate the unconstrained answer (RMAC).
-            ts.torque_for(&a)
-        } else {
-            x
-        };
-        let (tau, torque_at_bound, finite) = self.limits.clamp(&candidate);
-        let fallback = if finite {
-            fallback
-        } else {
-            Fallback::ZeroTorque
-        };
-        LawOutput {
-            tau,
-            diagnostics: LawDiagnostics {
-                gains: gains(&s.kv, &s.kp),
-                qp_iterations: report.sweeps,
-                qp_status: Some(report.status),
-                qp_active_rows: report.active_rows,
-                torque_at_bound,
-                fallback,
-                jacobian_damping_m: ts.damping_m,
-            },
-        }
-    }
-
-    fn reset(&mut self) {
-        self.solver.reset();
     }
 }

@@ -3,9 +3,9 @@
 
 use super::{
     check_weights, AnyLaw, LawKind, Mpc, MpcSettings, PdOptimal, PdOptimalSettings,
-    PointwiseOptimal, PointwiseOptimalSettings, Rmac, RmacSettings, SingularityDamping,
-    TorqueLimits,
+    PointwiseOptimal, PointwiseOptimalSettings, Rmac, SingularityDamping, TorqueLimits,
 };
+use crate::arm::ArmRmacSettings;
 use crate::qp::HildrethSettings;
 use crate::settings::{non_negative_each, SettingsError};
 use serde::{Deserialize, Serialize};
@@ -87,12 +87,13 @@ impl LawSettings {
     pub fn build(&self, limits: TorqueLimits, control_period_s: f64) -> AnyLaw {
         match self.kind {
             LawKind::Rmac => AnyLaw::Rmac(Rmac::new(
-                RmacSettings {
+                ArmRmacSettings {
                     kv: self.kv,
                     kp: self.kp,
                     damping: self.singularity,
                 },
-                limits,
+                limits.into(),
+                None,
             )),
             LawKind::PointwiseOptimal => AnyLaw::PointwiseOptimal(PointwiseOptimal::new(
                 PointwiseOptimalSettings {
@@ -102,8 +103,10 @@ impl LawSettings {
                     damping: self.singularity,
                     qp: self.qp,
                     ..self.pointwise_optimal
-                },
-                limits,
+                }
+                .arm(),
+                limits.into(),
+                None,
             )),
             LawKind::PdOptimal => AnyLaw::PdOptimal(PdOptimal::new(
                 PdOptimalSettings {
@@ -112,8 +115,10 @@ impl LawSettings {
                     damping: self.singularity,
                     qp: self.qp,
                     ..self.pd_optimal
-                },
-                limits,
+                }
+                .arm(),
+                limits.into(),
+                None,
             )),
             LawKind::Mpc => AnyLaw::Mpc(Mpc::new(
                 MpcSettings {

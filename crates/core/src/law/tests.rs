@@ -36,6 +36,48 @@ fn po_settings(kv: f64, kp: f64) -> PointwiseOptimalSettings {
     }
 }
 
+/// The paper's PD-optimal law on the SCARA with these settings and bound.
+fn pd(settings: PdOptimalSettings, t: [f64; 2]) -> AnyLaw {
+    AnyLaw::PdOptimal(PdOptimal::new(settings.arm(), limits(t).into(), None))
+}
+
+/// Spong's law on the SCARA with these reference gains and bound.
+fn po(kv: f64, kp: f64, t: [f64; 2]) -> AnyLaw {
+    AnyLaw::PointwiseOptimal(PointwiseOptimal::new(
+        po_settings(kv, kp).arm(),
+        limits(t).into(),
+        None,
+    ))
+}
+
+/// RMAC on the SCARA with these gains and bound.
+fn rmac(kv: f64, kp: f64, t: [f64; 2]) -> AnyLaw {
+    AnyLaw::Rmac(Rmac::new(
+        crate::arm::ArmRmacSettings::uniform(kv, kp),
+        limits(t).into(),
+        None,
+    ))
+}
+
+/// The problem PD-optimal's next step solves at `state` for `desired`.
+fn pd_problem(
+    law: &AnyLaw,
+    model: &Scara,
+    state: &JointState2,
+    desired: &PathSample,
+) -> crate::arm::ArmPdProblem<2, 4, 12> {
+    let AnyLaw::PdOptimal(law) = law else {
+        panic!("not PD-optimal: {:?}", law.kind());
+    };
+    let state = crate::arm::ArmState {
+        q: state.q,
+        qd: state.qd,
+    };
+    use crate::arm::ArmTask;
+    let task = crate::arm::PlanarTipTask.linearise(model, &state, desired);
+    law.problem_at(model, &state, &task)
+}
+
 fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 7] {
     let mut literal = pd_settings();
     literal.target = PdTarget::Literal;
@@ -45,19 +87,12 @@ fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 7] {
     constrained.joint_velocity_limit_rad_s = Some([3.0, 3.0]);
     constrained.torque_rate_limit_nm_s = Some([500.0, 500.0]);
     [
-        AnyLaw::Rmac(Rmac::new(
-            RmacSettings {
-                kv: [kv; 2],
-                kp: [kp; 2],
-                damping: SingularityDamping::default(),
-            },
-            limits(t),
-        )),
-        AnyLaw::PointwiseOptimal(PointwiseOptimal::new(po_settings(kv, kp), limits(t))),
-        AnyLaw::PdOptimal(PdOptimal::new(pd_settings(), limits(t))),
-        AnyLaw::PdOptimal(PdOptimal::new(constrained, limits(t))),
-        AnyLaw::PdOptimal(PdOptimal::new(literal, limits(t))),
-        AnyLaw::PdOptimal(PdOptimal::new(feasible, limits(t))),
+        rmac(kv, kp, t),
+        po(kv, kp, t),
+        pd(pd_settings(), t),
+        pd(constrained, t),
+        pd(literal, t),
+        pd(feasible, t),
         AnyLaw::Mpc(Mpc::new(MpcSettings::default(), limits(t))),
     ]
 }
@@ -145,7 +180,7 @@ fn literal_target_switches_feedback_off() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let mut s = pd_settings();
     s.target = PdTarget::Literal;
-    let mut law = PdOptimal::new(s, limits([100.0, 100.0]));
+    let mut law = pd(s, [100.0, 100.0]);
     let out = law.step(&model, &start_state(&model), &paper_desired());
     assert!(
         out.diagnostics.gains.iter().all(|g| g.abs() < 1e-9),
@@ -158,7 +193,7 @@ fn unbounded_pd_optimal_realises_the_horizon_target() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let state = start_state(&model);
     let desired = paper_desired();
-    let mut law = PdOptimal::new(pd_settings(), limits([1e6, 1e6]));
+    let mut law = pd(pd_settings(), [1e6, 1e6]);
     let out = law.step(&model, &state, &desired);
     let ts = TaskSpace::new(&model, &state, &desired, &SingularityDamping::default());
     let g = out.diagnostics.gains;
@@ -179,16 +214,9 @@ fn unbounded_pd_optimal_realises_the_horizon_target() {
 fn unbounded_pointwise_optimal_equals_rmac() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let state = start_state(&model);
-    let big = limits([1e6, 1e6]);
-    let mut po = PointwiseOptimal::new(po_settings(12.0, 36.0), big);
-    let mut rmac = Rmac::new(
-        RmacSettings {
-            kv: [12.0; 2],
-            kp: [36.0; 2],
-            damping: SingularityDamping::default(),
-        },
-        big,
-    );
+    let big = [1e6, 1e6];
+    let mut po = po(12.0, 36.0, big);
+    let mut rmac = rmac(12.0, 36.0, big);
     let a = po.step(&model, &state, &paper_desired()).tau;
     let b = rmac.step(&model, &state, &paper_desired()).tau;
     assert!((a - b).norm() < 1e-6 * b.norm(), "{a:?} vs {b:?}");
@@ -201,18 +229,11 @@ fn pointwise_optimal_beats_clipping_on_its_own_objective() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let state = start_state(&model);
     let desired = paper_desired();
-    let tight = limits([0.3, 5.0]);
-    let mut po = PointwiseOptimal::new(po_settings(54.0, 300.0), tight);
-    let mut rmac = Rmac::new(
-        RmacSettings {
-            kv: [54.0; 2],
-            kp: [300.0; 2],
-            damping: SingularityDamping::default(),
-        },
-        tight,
-    );
+    let tight = [0.3, 5.0];
+    let mut po = po(54.0, 300.0, tight);
+    let mut rmac = rmac(54.0, 300.0, tight);
     let ts = TaskSpace::new(&model, &state, &desired, &SingularityDamping::default());
-    let a_ref = rmac::reference_acceleration(&ts, &desired, &[54.0; 2], &[300.0; 2]);
+    let a_ref = desired.acceleration + ts.edot * 54.0 + ts.e * 300.0;
     let predicted = |tau: &Joint2| {
         ts.jacobian * model.forward_dynamics(&state.q, &state.qd, tau) + ts.jdot_qdot
     };
@@ -238,7 +259,7 @@ fn velocity_rows_keep_the_predicted_joint_speed_inside_the_limit() {
     // A large error asks for a large acceleration.
     let mut desired = paper_desired();
     desired.position += Task2::new(0.02, 0.02);
-    let mut law = PdOptimal::new(s, limits([50.0, 50.0]));
+    let mut law = pd(s, [50.0, 50.0]);
     let out = law.step(&model, &state, &desired);
     assert_eq!(
         out.diagnostics.qp_status,
@@ -256,31 +277,31 @@ fn infeasible_bounds_fall_back_inside_the_bound() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let mut state = start_state(&model);
     state.qd = Joint2::new(3.0, 3.0);
-    let mut law = PdOptimal::new(pd_settings(), limits([0.0, 0.0]));
+    let mut law = pd(pd_settings(), [0.0, 0.0]);
     let out = law.step(&model, &state, &paper_desired());
     assert_eq!(out.tau, Joint2::zeros());
     assert_ne!(out.diagnostics.fallback, Fallback::None, "{out:?}");
 }
 
 #[test]
-fn build_problem_is_the_problem_that_step_solves() {
-    // Velocity and rate rows included; the rate rows appear once there is a
-    // previous torque, so several cycles are compared.
+fn problem_at_is_the_problem_that_step_solves() {
+    // Velocity and rate rows included; the rate limit tightens the torque
+    // rows once there is a previous torque, so several cycles are compared.
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let mut s = pd_settings();
     s.joint_velocity_limit_rad_s = Some([3.0, 3.0]);
     s.torque_rate_limit_nm_s = Some([500.0, 500.0]);
     let bound = limits([4.0, 2.0]);
-    let mut law = PdOptimal::new(s, bound);
-    // A solver of its own, warm-started across cycles as the law's is.
-    let mut solver =
-        crate::qp::Hildreth::<{ pd_optimal::GAINS }, { pd_optimal::MAX_ROWS }>::new(s.qp);
+    // The dense solver path, so that a Hildreth of its own takes the same
+    // iterates (warm-started across cycles as the law's is).
+    let mut law = AnyLaw::PdOptimal(PdOptimal::dense_reference(s.arm(), bound.into(), None));
+    let mut solver = crate::qp::Hildreth::<4, 12>::new(s.qp);
     let mut state = start_state(&model);
     let desired = paper_desired();
     for k in 0..5 {
-        let problem = law.build_problem(&model, &state, &desired);
-        assert_eq!(law.build_problem(&model, &state, &desired), problem);
-        assert_eq!(problem.qp.rows, if k == 0 { 12 } else { 16 });
+        let problem = pd_problem(&law, &model, &state, &desired);
+        assert_eq!(pd_problem(&law, &model, &state, &desired), problem);
+        assert_eq!(problem.qp.rows, 12);
         let mut ks = nalgebra::SVector::<f64, 4>::zeros();
         let report = solver.solve(&problem.qp, &mut ks);
         ks.iter_mut().for_each(|v| *v = v.max(0.0));
@@ -299,7 +320,7 @@ fn feasible_horizon_lengthens_the_horizon_only_while_the_bound_binds() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let mut s = pd_settings();
     s.target = PdTarget::FeasibleHorizon;
-    let law = PdOptimal::new(s, limits([4.0, 2.0]));
+    let law = pd(s, [4.0, 2.0]);
     // On the path with a tiny error, the 5 ms target fits: the horizon mode's problem.
     let desired = paper_desired();
     let q = model
@@ -310,9 +331,8 @@ fn feasible_horizon_lengthens_the_horizon_only_while_the_bound_binds() {
         .unwrap();
     let qd = model.jacobian(&q).try_inverse().unwrap() * desired.velocity;
     let near = JointState2 { q, qd };
-    let p = law.build_problem(&model, &near, &desired);
-    let horizon =
-        PdOptimal::new(pd_settings(), limits([4.0, 2.0])).build_problem(&model, &near, &desired);
+    let p = pd_problem(&law, &model, &near, &desired);
+    let horizon = pd_problem(&pd(pd_settings(), [4.0, 2.0]), &model, &near, &desired);
     assert_eq!(p.horizon_s, 0.005);
     assert_eq!(p, horizon);
     // At rest on the start point (a 190 mm/s velocity error) it does not: the
@@ -321,7 +341,7 @@ fn feasible_horizon_lengthens_the_horizon_only_while_the_bound_binds() {
         q,
         qd: Joint2::zeros(),
     };
-    let p = law.build_problem(&model, &rest, &desired);
+    let p = pd_problem(&law, &model, &rest, &desired);
     assert!(p.horizon_s > 0.02 && p.horizon_s < 0.2, "{}", p.horizon_s);
     let ts = TaskSpace::new(&model, &rest, &desired, &SingularityDamping::default());
     let target_torque =
@@ -336,21 +356,21 @@ fn feasible_horizon_is_released_at_most_at_its_rate() {
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let mut s = pd_settings();
     s.target = PdTarget::FeasibleHorizon;
-    let mut law = PdOptimal::new(s, limits([4.0, 2.0]));
+    let mut law = pd(s, [4.0, 2.0]);
     let desired = paper_desired();
     let q = model
         .inverse_kinematics(&desired.position, crate::model::Elbow::Positive)
         .unwrap();
-    let long = law
-        .build_problem(
-            &model,
-            &JointState2 {
-                q,
-                qd: Joint2::zeros(),
-            },
-            &desired,
-        )
-        .horizon_s;
+    let long = pd_problem(
+        &law,
+        &model,
+        &JointState2 {
+            q,
+            qd: Joint2::zeros(),
+        },
+        &desired,
+    )
+    .horizon_s;
     law.step(
         &model,
         &JointState2 {
@@ -365,10 +385,10 @@ fn feasible_horizon_is_released_at_most_at_its_rate() {
         q,
         qd: model.jacobian(&q).try_inverse().unwrap() * desired.velocity,
     };
-    let next = law.build_problem(&model, &on, &desired).horizon_s;
+    let next = pd_problem(&law, &model, &on, &desired).horizon_s;
     assert!((next - long * 0.98).abs() < 1e-12, "{long} -> {next}");
     law.reset();
-    assert_eq!(law.build_problem(&model, &on, &desired).horizon_s, 0.005);
+    assert_eq!(pd_problem(&law, &model, &on, &desired).horizon_s, 0.005);
 }
 
 proptest! {
