@@ -62,7 +62,9 @@
 use super::information::InformationRls;
 use super::IdentificationMethod;
 use crate::arm::{ArmState, ArmTorqueLimits};
-use crate::model::chain::{ChainError, JointKind, JointVector, LinkInertia, SerialChain};
+use crate::model::chain::{
+    cross_force, cross_motion, ChainError, JointKind, JointVector, LinkInertia, SerialChain,
+};
 use crate::settings::{positive, SettingsError};
 use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
@@ -202,25 +204,6 @@ pub fn project(pi: &PayloadParameters, radius_m: f64) -> LinkInertia {
         com_m: c,
         inertia_kg_m2: (inertia + inertia.transpose()) * 0.5,
     }
-}
-
-/// The spatial motion cross product `x × y` of `(angular, linear)` vectors.
-fn cross_motion(x: &Vector6<f64>, y: &Vector6<f64>) -> Vector6<f64> {
-    let (xw, xv) = (x.fixed_rows::<3>(0), x.fixed_rows::<3>(3));
-    let (yw, yv) = (y.fixed_rows::<3>(0), y.fixed_rows::<3>(3));
-    let w = xw.cross(&yw);
-    let v = xw.cross(&yv) + xv.cross(&yw);
-    Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
-}
-
-/// The spatial force cross product `x ×* f` of a motion and a force
-/// `(moment, force)`.
-fn cross_force(x: &Vector6<f64>, f: &Vector6<f64>) -> Vector6<f64> {
-    let (xw, xv) = (x.fixed_rows::<3>(0), x.fixed_rows::<3>(3));
-    let (n, f) = (f.fixed_rows::<3>(0), f.fixed_rows::<3>(3));
-    let moment = xw.cross(&n) + xv.cross(&f);
-    let force = xw.cross(&f);
-    Vector6::new(moment.x, moment.y, moment.z, force.x, force.y, force.z)
 }
 
 /// The spatial momentum `(about the origin, linear)` of the body with

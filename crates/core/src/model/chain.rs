@@ -20,7 +20,7 @@
 
 use nalgebra::{
     Cholesky, Isometry3, Matrix3, Point3, SMatrix, SVector, Translation3, Unit, UnitQuaternion,
-    Vector3,
+    Vector3, Vector6,
 };
 
 mod derivatives;
@@ -205,6 +205,32 @@ impl SpatialInertia {
         let angular = self.about_origin * w + self.first_moment.cross(v);
         (angular, linear)
     }
+}
+
+/// A spatial vector `(angular, linear)` from its two halves.
+pub(crate) fn spatial(angular: &Vector3<f64>, linear: &Vector3<f64>) -> Vector6<f64> {
+    Vector6::new(
+        angular.x, angular.y, angular.z, linear.x, linear.y, linear.z,
+    )
+}
+
+/// The spatial motion cross product `x × y` of `(angular, linear)` vectors.
+pub(crate) fn cross_motion(x: &Vector6<f64>, y: &Vector6<f64>) -> Vector6<f64> {
+    let (xw, xv) = (x.fixed_rows::<3>(0), x.fixed_rows::<3>(3));
+    let (yw, yv) = (y.fixed_rows::<3>(0), y.fixed_rows::<3>(3));
+    let w = xw.cross(&yw);
+    let v = xw.cross(&yv) + xv.cross(&yw);
+    Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
+}
+
+/// The spatial force cross product `x ×* f` of a motion and a force
+/// `(moment, force)`.
+pub(crate) fn cross_force(x: &Vector6<f64>, f: &Vector6<f64>) -> Vector6<f64> {
+    let (xw, xv) = (x.fixed_rows::<3>(0), x.fixed_rows::<3>(3));
+    let (n, f) = (f.fixed_rows::<3>(0), f.fixed_rows::<3>(3));
+    let moment = xw.cross(&n) + xv.cross(&f);
+    let force = xw.cross(&f);
+    Vector6::new(moment.x, moment.y, moment.z, force.x, force.y, force.z)
 }
 
 /// Why a chain cannot be built: what is wrong with which link.

@@ -2,34 +2,58 @@
 //! respect to the joint positions, rates and torques, for the offline bound's
 //! DDP and a model-predictive law.
 //!
-//! Method: forward-mode differentiation by hand of the recursive
-//! Newton–Euler algorithm. Beside every quantity of the recursion (a link's
-//! spatial velocity and acceleration on the way out, the spatial force it
-//! passes to its parent on the way back) runs its derivative along every
-//! joint variable q_j and q̇_j: the chain rule applied to each line of
-//! [`SerialChain::inverse_dynamics`], plus, at link j, the derivative of
-//! link j's own pose with respect to q_j (a revolute joint turns its frame
-//! about its axis a, so ∂Rᵀx/∂q_j = −a × Rᵀx; a prismatic joint slides its
-//! origin along R a). No finite differences and no truncation: the results
-//! are the derivatives of the same floating-point recursion, exact up to
-//! rounding. Cost: O(N²); link i's motion depends on joints 0..=i only, so
-//! the outward pass carries i + 1 derivatives at link i, and on the way back
-//! a link adds its own terms to those i + 1 and only carries the others to
-//! its parent. The link poses are computed once per call.
+//! Method: the recursive Newton–Euler algorithm written in the base frame
+//! (spatial vectors `(angular, linear)` about the base origin) and
+//! differentiated by hand, after Carpentier and Mansard 2018, *Analytical
+//! derivatives of rigid body dynamics algorithms*. In the base frame joint
+//! j's motion subspace S_j depends on the joints before it, and moving q_j
+//! carries everything beyond joint j along rigidly: the derivative by q_j
+//! of what links ≥ j owe to their geometry alone is a spatial cross
+//! product with S_j (∂S_k/∂q_j = S_j × S_k for k ≥ j, ∂I_i/∂q_j =
+//! S_j ×* I_i − I_i S_j ×: a revolute joint turns about its axis, a
+//! prismatic one slides along it). With v_i = Σ_{k≤i} S_k q̇_k,
+//! a_i = a_0 + Σ_{k≤i} S_k q̈_k + Ψ̇_k q̇_k (Ψ̇_k = v_{k−1} × S_k, a_0 the
+//! base's acceleration −g) and the force link i needs,
+//! f_i = I_i a_i + v_i ×* I_i v_i, the chain rule gives for i ≥ j
+//!
+//! * ∂f_i/∂q_j = S_j ×* f_i + I_i Ψ̈_j + B_i Ψ̇_j, with
+//!   Ψ̈_j = a_{j−1} × S_j + v_{j−1} × Ψ̇_j;
+//! * ∂f_i/∂q̇_j = 2 I_i Ψ̇_j + B_i S_j,
+//!
+//! where B_i u = v_i ×* I_i u − I_i (v_i × u) + u ×* I_i v_i (zero for
+//! i < j). All of these are in one frame, so the links beyond joint l just
+//! add up: F_l = Σ_{i≥l} f_i, Y_l = Σ_{i≥l} I_i, B̄_l = Σ_{i≥l} B_i. Then
+//! τ_l = S_lᵀ F_l; its derivative by q_j for l ≥ j has the term
+//! (S_j × S_l)ᵀ F_l, which cancels S_lᵀ (S_j ×* F_l), and
+//!
+//! * ∂τ_l/∂q_j = S_lᵀ (S_j ×* F_j + Y_j Ψ̈_j + B̄_j Ψ̇_j) for l ≤ j, and
+//!   S_lᵀ (Y_l Ψ̈_j + B̄_l Ψ̇_j) for l > j;
+//! * ∂τ_l/∂q̇_j = S_lᵀ (2 Y_m Ψ̇_j + B̄_m S_j), m = max(l, j).
+//!
+//! One outward pass computes S_j, Ψ̇_j, Ψ̈_j and each link's terms; one inward
+//! pass sums them and fills column j above the diagonal from one vector
+//! per joint and row l below it from the two rows S_lᵀ Y_l and S_lᵀ B̄_l:
+//! O(N²), a few 6-vector dot products per entry, and no transform of a
+//! derivative from frame to frame. No finite differences and no
+//! truncation: the results are the derivatives of the same dynamics, exact
+//! up to rounding.
 //!
 //! Forward dynamics q̈ = M(q)⁻¹ (τ − h(q, q̇)) is differentiated through the
 //! identity ID(q, q̇, FD(q, q̇, τ)) = τ: at q̈ = FD(q, q̇, τ),
 //! ∂q̈/∂q = −M⁻¹ ∂ID/∂q, ∂q̈/∂q̇ = −M⁻¹ ∂ID/∂q̇ and ∂q̈/∂τ = M⁻¹
-//! (the route of Carpentier and Mansard 2018, *Analytical derivatives of
-//! rigid body dynamics algorithms*, §IV, with the inverse-dynamics
-//! derivatives obtained by forward mode instead of their recursions).
+//! (the route of Carpentier and Mansard 2018, §IV). q̈ and M come from
+//! [`SerialChain::forward_dynamics`]'s own algorithms (link frames, bias
+//! and the composite-rigid-body mass matrix), so q̈ is bit for bit its.
 //!
 //! Units: an entry (i, j) has the unit of the numerator's joint i over the
 //! denominator's joint j, e.g. ∂τ_i/∂q_j in N·m/rad between two revolute
 //! joints, N/m between two prismatic ones, N·m/m or N/rad across.
 
-use super::{JointKind, JointMatrix, JointVector, LinkPoses, SerialChain};
-use nalgebra::{Cholesky, Matrix3, Vector3};
+use super::{
+    cross_force, cross_motion, spatial, JointKind, JointMatrix, JointVector, LinkPoses,
+    SerialChain, SpatialInertia,
+};
+use nalgebra::{Cholesky, Matrix3, Vector3, Vector6};
 
 /// The inverse dynamics τ = ID(q, q̇, q̈) (gravity included) and its partial
 /// derivatives at one state; ∂τ/∂q̈ is the mass matrix
@@ -61,46 +85,98 @@ pub struct ForwardDynamicsDerivatives<const N: usize> {
     pub d_qdd_d_tau: JointMatrix<N>,
 }
 
-/// The derivatives of one link's velocity `(w, v)` (rad/s, m/s) and
-/// acceleration `(ẇ, v̇)` (rad/s², m/s²), in its own frame, by one joint
-/// variable.
-#[derive(Debug, Clone, Copy)]
-struct MotionTangent {
-    w: Vector3<f64>,
-    v: Vector3<f64>,
-    dw: Vector3<f64>,
-    dv: Vector3<f64>,
+/// What the links beyond a joint add up to, in the base frame: their
+/// spatial inertia Y, their momentum Σ I_i v_i and force Σ f_i, and
+/// Σ v_i ×* I_i − I_i v_i ×, a symmetric 6 × 6 matrix of the form
+/// `[[t, k×], [−k×, 0]]` kept as its blocks `t` (symmetric) and `k`.
+#[derive(Clone, Copy)]
+struct Beyond {
+    inertia: SpatialInertia,
+    momentum: Vector6<f64>,
+    force: Vector6<f64>,
+    t: Matrix3<f64>,
+    k: Vector3<f64>,
 }
 
-impl MotionTangent {
+impl Beyond {
     const ZERO: Self = Self {
-        w: Vector3::new(0.0, 0.0, 0.0),
-        v: Vector3::new(0.0, 0.0, 0.0),
-        dw: Vector3::new(0.0, 0.0, 0.0),
-        dv: Vector3::new(0.0, 0.0, 0.0),
+        inertia: SpatialInertia::ZERO,
+        momentum: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        force: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        t: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        k: Vector3::new(0.0, 0.0, 0.0),
     };
 
-    /// This tangent of a parent's motion seen from the child's frame, which
-    /// has rotation `r` (transposed: `rt`) and origin `p` in the parent's:
-    /// `rᵀ w`, `rᵀ (v + w × p)`.
-    fn seen_from(&self, rt: &Matrix3<f64>, p: &Vector3<f64>) -> Self {
+    /// One link of inertia `inertia` (base frame) moving with spatial
+    /// velocity `v` and acceleration `a`. With I = `[[j, h×], [−h×, m]]` and
+    /// v = (w, u): v ×* I − I v × has t = w× j − j w× − u× h× − h× u× and
+    /// k = w × h + m u.
+    fn link(inertia: SpatialInertia, v: &Vector6<f64>, a: &Vector6<f64>) -> Self {
+        let (w, u) = halves(v);
+        let momentum = inertia_times(&inertia, v);
+        let force = inertia_times(&inertia, a) + cross_force(v, &momentum);
+        let h = inertia.first_moment;
+        let wj = w.cross_matrix() * inertia.about_origin;
+        let hu = h * u.transpose();
+        let t = wj + wj.transpose() - hu - hu.transpose()
+            + Matrix3::from_diagonal_element(2.0 * u.dot(&h));
         Self {
-            w: rt * self.w,
-            v: rt * (self.v + self.w.cross(p)),
-            dw: rt * self.dw,
-            dv: rt * (self.dv + self.dw.cross(p)),
+            inertia,
+            momentum,
+            force,
+            t,
+            k: w.cross(&h) + u * inertia.mass_kg,
         }
+    }
+
+    fn add(&mut self, other: &Self) {
+        self.inertia.add(&other.inertia);
+        self.momentum += other.momentum;
+        self.force += other.force;
+        self.t += other.t;
+        self.k += other.k;
+    }
+
+    /// B̄ x = Σ v_i ×* I_i x − I_i (v_i × x) + x ×* I_i v_i.
+    fn b_times(&self, x: &Vector6<f64>) -> Vector6<f64> {
+        let (alpha, beta) = halves(x);
+        let (n, f) = halves(&self.momentum);
+        spatial(
+            &(self.t * alpha + alpha.cross(&n) + (self.k - f).cross(&beta)),
+            &(-(self.k + f).cross(&alpha)),
+        )
+    }
+
+    /// B̄ᵀ x.
+    fn b_transposed_times(&self, x: &Vector6<f64>) -> Vector6<f64> {
+        let (alpha, beta) = halves(x);
+        let (n, f) = halves(&self.momentum);
+        spatial(
+            &(self.t * alpha + n.cross(&alpha) + (self.k + f).cross(&beta)),
+            &(f - self.k).cross(&alpha),
+        )
     }
 }
 
-/// The derivative of a spatial force `(n, f)` (N·m about the frame's
-/// origin, N) by one joint variable.
-type ForceTangent = (Vector3<f64>, Vector3<f64>);
+/// The angular and linear halves of a spatial vector.
+fn halves(x: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        Vector3::new(x[0], x[1], x[2]),
+        Vector3::new(x[3], x[4], x[5]),
+    )
+}
+
+/// The spatial momentum of a body of inertia `inertia` at velocity `x`.
+fn inertia_times(inertia: &SpatialInertia, x: &Vector6<f64>) -> Vector6<f64> {
+    let (w, v) = halves(x);
+    let (angular, linear) = inertia.momentum(&w, &v);
+    spatial(&angular, &linear)
+}
 
 impl<const N: usize> SerialChain<N> {
     /// The inverse dynamics with gravity, τ = ID(q, q̇, q̈), and its exact
-    /// partial derivatives ∂τ/∂q and ∂τ/∂q̇ (forward-mode differentiation of
-    /// the Newton–Euler recursion; see the module's documentation).
+    /// partial derivatives ∂τ/∂q and ∂τ/∂q̇ (the Newton–Euler recursion in
+    /// the base frame, differentiated; see the module's documentation).
     pub fn inverse_dynamics_derivatives(
         &self,
         q: &JointVector<N>,
@@ -139,8 +215,8 @@ impl<const N: usize> SerialChain<N> {
         })
     }
 
-    /// [`SerialChain::newton_euler`] with the derivatives of every quantity
-    /// by every q_k and q̇_k carried beside it.
+    /// [`SerialChain::newton_euler`] with the derivatives of the torques by
+    /// every q_j and q̇_j, in the base frame (see the module's documentation).
     fn newton_euler_derivatives(
         &self,
         poses: &LinkPoses<N>,
@@ -148,138 +224,59 @@ impl<const N: usize> SerialChain<N> {
         qdd: &JointVector<N>,
         base_acceleration: Vector3<f64>,
     ) -> InverseDynamicsDerivatives<N> {
-        // The links' motion, and its derivatives [link][k] by q_k and q̇_k
-        // (zero for k > link).
-        let motion = self.link_motion(poses, qd, qdd, base_acceleration);
-        let mut by_q = [[MotionTangent::ZERO; N]; N];
-        let mut by_qd = [[MotionTangent::ZERO; N]; N];
+        // Outward, in the base frame: each joint's motion subspace S_j, its
+        // rate Ψ̇_j = v_{j−1} × S_j and Ψ̈_j = a_{j−1} × S_j + v_{j−1} × Ψ̇_j,
+        // and each link's own terms.
+        let mut s = [Vector6::zeros(); N];
+        let mut psi_d = [Vector6::zeros(); N];
+        let mut psi_dd = [Vector6::zeros(); N];
+        let mut links = [Beyond::ZERO; N];
+        let (mut rotation, mut origin) = (Matrix3::identity(), Vector3::zeros());
+        let mut v = Vector6::zeros();
+        let mut a = spatial(&Vector3::zeros(), &base_acceleration);
         for i in 0..N {
-            let (r, p) = (&poses.rotation[i], &poses.position[i]);
-            let rt = r.transpose();
-            let (w, v) = motion.velocity[i];
-            let (s_w, s_v) = self.subspace(i);
-            let (jw, jv) = (s_w * qd[i], s_v * qd[i]);
-            // The parent's motion in this frame (before joint i adds its own).
-            let (parent_w, parent_v) = if i == 0 {
-                (Vector3::zeros(), Vector3::zeros())
-            } else {
-                motion.velocity[i - 1]
+            origin += rotation * poses.position[i];
+            rotation *= poses.rotation[i];
+            let axis = rotation * self.joints[i].axis.into_inner();
+            s[i] = match self.joints[i].kind {
+                JointKind::Revolute => spatial(&axis, &origin.cross(&axis)),
+                JointKind::Prismatic => spatial(&Vector3::zeros(), &axis),
             };
-            let (parent_dw, parent_dv) = if i == 0 {
-                (Vector3::zeros(), base_acceleration)
-            } else {
-                motion.acceleration[i - 1]
-            };
-            let w_in = rt * parent_w;
-            let v_in = rt * (parent_v + parent_w.cross(p));
-            let dw_in = rt * parent_dw;
-            let dv_in = rt * (parent_dv + parent_dw.cross(p));
-            let axis = self.joints[i].axis.into_inner();
-            for k in 0..=i {
-                let parent = |by: &[[MotionTangent; N]; N]| {
-                    if k < i {
-                        by[i - 1][k].seen_from(&rt, p)
-                    } else {
-                        MotionTangent::ZERO
-                    }
-                };
-                let (mut dq, mut dqd) = (parent(&by_q), parent(&by_qd));
-                if k == i {
-                    // Joint i's own pose by q_i.
-                    match self.joints[i].kind {
-                        JointKind::Revolute => {
-                            // ∂rᵀ/∂q_i x = −a × (rᵀ x).
-                            dq.w -= axis.cross(&w_in);
-                            dq.v -= axis.cross(&v_in);
-                            dq.dw -= axis.cross(&dw_in);
-                            dq.dv -= axis.cross(&dv_in);
-                        }
-                        JointKind::Prismatic => {
-                            // ∂p/∂q_i = r a: rᵀ (w × r a) = (rᵀ w) × a.
-                            dq.v += w_in.cross(&axis);
-                            dq.dv += dw_in.cross(&axis);
-                        }
-                    }
-                    // v = X v_parent + S q̇_i.
-                    dqd.w += s_w;
-                    dqd.v += s_v;
-                    // a = X a_parent + S q̈_i + v × (S q̇_i): its q̇_i term.
-                    dqd.dw += w.cross(&s_w);
-                    dqd.dv += w.cross(&s_v) + v.cross(&s_w);
-                }
-                // The rest of the derivative of v × (S q̇_i).
-                for t in [&mut dq, &mut dqd] {
-                    t.dw += t.w.cross(&jw);
-                    t.dv += t.w.cross(&jv) + t.v.cross(&jw);
-                }
-                by_q[i][k] = dq;
-                by_qd[i][k] = dqd;
-            }
+            psi_d[i] = cross_motion(&v, &s[i]);
+            psi_dd[i] = cross_motion(&a, &s[i]) + cross_motion(&v, &psi_d[i]);
+            v += s[i] * qd[i];
+            a += s[i] * qdd[i] + psi_d[i] * qd[i];
+            let inertia = SpatialInertia::of(&self.links[i]).moved(&rotation, &origin);
+            links[i] = Beyond::link(inertia, &v, &a);
         }
 
+        // Inward: the links beyond joint l summed, then column l on and
+        // above the diagonal and row l below it.
         let mut out = InverseDynamicsDerivatives {
             tau: JointVector::<N>::zeros(),
             d_tau_d_q: JointMatrix::<N>::zeros(),
             d_tau_d_qd: JointMatrix::<N>::zeros(),
         };
-        // The force the child exerts through its joint, in the child's
-        // frame, and its derivatives by each q_k and q̇_k.
-        let (mut n_child, mut f_child) = (Vector3::zeros(), Vector3::zeros());
-        let zero: ForceTangent = (Vector3::zeros(), Vector3::zeros());
-        let mut child_by_q = [zero; N];
-        let mut child_by_qd = [zero; N];
-        for i in (0..N).rev() {
-            let (w, v) = &motion.velocity[i];
-            let (dw, dv) = &motion.acceleration[i];
-            let link = &self.links[i];
-            let (ia_n, ia_f) = link.momentum(dw, dv);
-            let (h_n, h_f) = link.momentum(w, v);
-            // f = I a + v ×* (I v), plus what the child needs.
-            let n = ia_n + w.cross(&h_n) + v.cross(&h_f) + n_child;
-            let f = ia_f + w.cross(&h_f) + f_child;
-            let (s_w, s_v) = self.subspace(i);
-            out.tau[i] = s_w.dot(&n) + s_v.dot(&f);
-            let (r, p) = (&poses.rotation[i], &poses.position[i]);
-            let axis = self.joints[i].axis.into_inner();
-            let prismatic = self.joints[i].kind == JointKind::Prismatic;
-            for k in 0..N {
-                for (by, child, d_tau, is_q) in [
-                    (&by_q, &mut child_by_q, &mut out.d_tau_d_q, true),
-                    (&by_qd, &mut child_by_qd, &mut out.d_tau_d_qd, false),
-                ] {
-                    let (mut tn, mut tf) = child[k];
-                    if k <= i {
-                        // This link's own terms (its motion depends on q_k).
-                        let t = &by[i][k];
-                        let (tia_n, tia_f) = link.momentum(&t.dw, &t.dv);
-                        let (th_n, th_f) = link.momentum(&t.w, &t.v);
-                        tn += tia_n
-                            + t.w.cross(&h_n)
-                            + w.cross(&th_n)
-                            + t.v.cross(&h_f)
-                            + v.cross(&th_f);
-                        tf += tia_f + t.w.cross(&h_f) + w.cross(&th_f);
-                    }
-                    d_tau[(i, k)] = s_w.dot(&tn) + s_v.dot(&tf);
-                    if is_q && k == i {
-                        // Joint i's own pose by q_i, in this frame: a revolute
-                        // joint turns the force, δ(r x) = r (a × x); a
-                        // prismatic one moves the point the moment is taken
-                        // about, δp × (r f) = r (a × f).
-                        if prismatic {
-                            tn += axis.cross(&f);
-                        } else {
-                            tn += axis.cross(&n);
-                            tf += axis.cross(&f);
-                        }
-                    }
-                    // Into the parent's frame.
-                    let tf = r * tf;
-                    child[k] = (r * tn + p.cross(&tf), tf);
-                }
+        let mut beyond = Beyond::ZERO;
+        for l in (0..N).rev() {
+            beyond.add(&links[l]);
+            let y = &beyond.inertia;
+            out.tau[l] = s[l].dot(&beyond.force);
+            let by_q = cross_force(&s[l], &beyond.force)
+                + inertia_times(y, &psi_dd[l])
+                + beyond.b_times(&psi_d[l]);
+            let by_qd = inertia_times(y, &(psi_d[l] * 2.0)) + beyond.b_times(&s[l]);
+            for r in 0..=l {
+                out.d_tau_d_q[(r, l)] = s[r].dot(&by_q);
+                out.d_tau_d_qd[(r, l)] = s[r].dot(&by_qd);
             }
-            f_child = r * f;
-            n_child = r * n + p.cross(&f_child);
+            // Y and B̄ are those of link l's joint: S_lᵀ Y_l = (Y_l S_l)ᵀ.
+            let ys = inertia_times(y, &s[l]);
+            let bs = beyond.b_transposed_times(&s[l]);
+            for j in 0..l {
+                out.d_tau_d_q[(l, j)] = ys.dot(&psi_dd[j]) + bs.dot(&psi_d[j]);
+                out.d_tau_d_qd[(l, j)] = 2.0 * ys.dot(&psi_d[j]) + bs.dot(&s[j]);
+            }
         }
         out
     }
