@@ -20,9 +20,13 @@
 //!   Ψ̈_j = a_{j−1} × S_j + v_{j−1} × Ψ̇_j;
 //! * ∂f_i/∂q̇_j = 2 I_i Ψ̇_j + B_i S_j,
 //!
-//! where B_i u = v_i ×* I_i u − I_i (v_i × u) + u ×* I_i v_i (zero for
-//! i < j). All of these are in one frame, so the links beyond joint l just
-//! add up: F_l = Σ_{i≥l} f_i, Y_l = Σ_{i≥l} I_i, B̄_l = Σ_{i≥l} B_i. Then
+//! where B_i u = v_i ×* I_i u − I_i (v_i × u) + u ×* I_i v_i (for i < j,
+//! link i does not depend on joint j at all). All of these are in one
+//! frame, so the links beyond joint l just add up: F_l = Σ_{i≥l} f_i,
+//! Y_l = Σ_{i≥l} I_i, B̄_l = Σ_{i≥l} B_i, where B̄_l needs no 6 × 6 matrix:
+//! its part v_i ×* I_i − I_i v_i × is symmetric with a zero linear-linear
+//! block (a symmetric 3 × 3 and a 3-vector summed over the links), the rest
+//! is the cross product with the summed momentum Σ I_i v_i. Then
 //! τ_l = S_lᵀ F_l; its derivative by q_j for l ≥ j has the term
 //! (S_j × S_l)ᵀ F_l, which cancels S_lᵀ (S_j ×* F_l), and
 //!
