@@ -270,9 +270,9 @@ impl<const N: usize> SerialChain<N> {
                 + inertia_times(y, &psi_dd[l])
                 + beyond.b_times(&psi_d[l]);
             let by_qd = inertia_times(y, &(psi_d[l] * 2.0)) + beyond.b_times(&s[l]);
-            for r in 0..=l {
-                out.d_tau_d_q[(r, l)] = s[r].dot(&by_q);
-                out.d_tau_d_qd[(r, l)] = s[r].dot(&by_qd);
+            for (r, s_r) in s.iter().enumerate().take(l + 1) {
+                out.d_tau_d_q[(r, l)] = s_r.dot(&by_q);
+                out.d_tau_d_qd[(r, l)] = s_r.dot(&by_qd);
             }
             // Y and B̄ are those of link l's joint: S_lᵀ Y_l = (Y_l S_l)ᵀ.
             let ys = inertia_times(y, &s[l]);
