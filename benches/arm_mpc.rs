@@ -187,7 +187,7 @@ fn main() {
     let mut tries: Vec<u32> = Vec::new();
     let mut qp_iterations: Vec<u32> = Vec::new();
     for _ in 0..passes {
-        law.reset();
+        ArmLaw::<7, 3>::reset(&mut law);
         along(
             &panda,
             &chain,
@@ -270,7 +270,7 @@ fn main() {
         b.iter(|| {
             if k == panda_visited.len() {
                 k = 0;
-                law.reset();
+                ArmLaw::<7, 3>::reset(&mut law);
             }
             let state = &panda_visited[k];
             let t = panda.time_of_step(k as u64);

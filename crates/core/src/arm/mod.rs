@@ -175,7 +175,7 @@ pub trait ArmLaw<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized = Se
         model: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
-        preview: &dyn ArmPreview<N, M>,
+        preview: &dyn ArmPreview<N, M, D>,
     ) -> ArmLawOutput<N, M> {
         let _ = preview;
         self.step(model, state, task)

@@ -13,11 +13,12 @@
 //!
 //! # Prediction
 //!
-//! The controller's model `SerialChain<N>` with the acceleration of the
+//! The controller's model (any [`ArmDynamics`]: a [`SerialChain`] or the
+//! SCARA's closed form) with the acceleration of the
 //! interval's start held over the interval (a second-order Taylor step:
 //! `q' = q + h q̇ + h²/2 q̈`, `q̇' = q̇ + h q̈`), one forward-dynamics call
-//! per interval; its tangent comes from the chain's exact forward-dynamics
-//! derivatives ([`SerialChain::forward_dynamics_derivatives`]). The SCARA's
+//! per interval; its tangent comes from the model's exact forward-dynamics
+//! derivatives ([`ArmDynamics::forward_dynamics_derivatives`]). The SCARA's
 //! law discretises the same way.
 //!
 //! # Cost
@@ -76,6 +77,7 @@ use super::{
 };
 use crate::law::{Fallback, SingularityDamping};
 use crate::model::chain::{JointMatrix, JointVector, SerialChain};
+use crate::model::ArmDynamics;
 use crate::qp::{BoxQp, BoxQpSettings, BoxQpStatus, ProjectedNewton, QpStatus};
 use crate::settings::{at_least_one, non_negative, positive, SettingsError};
 use nalgebra::{Cholesky, SMatrix, SVector};
@@ -116,16 +118,11 @@ const fn interval_starts() -> [u32; K + 1] {
 const STARTS: [u32; K + 1] = interval_starts();
 
 /// The desired motion ahead of the control time, as the task sees it at a
-/// predicted state.
-pub trait ArmPreview<const N: usize, const M: usize> {
-    /// The task linearised at `state` against the desired motion `ahead_s`
-    /// seconds after the control time.
-    fn task_at(
-        &self,
-        chain: &SerialChain<N>,
-        state: &ArmState<N>,
-        ahead_s: f64,
-    ) -> TaskLinearisation<N, M>;
+/// predicted state of the controller's model `D`.
+pub trait ArmPreview<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized = SerialChain<N>> {
+    /// The task linearised at `state` of `model` against the desired motion
+    /// `ahead_s` seconds after the control time.
+    fn task_at(&self, model: &D, state: &ArmState<N>, ahead_s: f64) -> TaskLinearisation<N, M>;
 
     /// Whether the instant `ahead_s` after the control time is inside the
     /// run (a planning law counts no error after the run's end, so that a
@@ -148,18 +145,14 @@ pub struct TaskPreview<'a, T, F> {
     pub remaining_s: f64,
 }
 
-impl<const N: usize, const M: usize, T, F> ArmPreview<N, M> for TaskPreview<'_, T, F>
+impl<const N: usize, const M: usize, T, F, D> ArmPreview<N, M, D> for TaskPreview<'_, T, F>
 where
     T: ArmTask<N, M>,
     F: Fn(f64) -> T::Desired,
+    D: ArmDynamics<N> + ?Sized,
 {
-    fn task_at(
-        &self,
-        chain: &SerialChain<N>,
-        state: &ArmState<N>,
-        ahead_s: f64,
-    ) -> TaskLinearisation<N, M> {
-        self.task.linearise(chain, state, &(self.sample)(ahead_s))
+    fn task_at(&self, model: &D, state: &ArmState<N>, ahead_s: f64) -> TaskLinearisation<N, M> {
+        self.task.linearise(model, state, &(self.sample)(ahead_s))
     }
 
     fn within_run(&self, ahead_s: f64) -> bool {
@@ -178,13 +171,10 @@ pub struct LinearisedPreview<const N: usize, const M: usize> {
     pub state: ArmState<N>,
 }
 
-impl<const N: usize, const M: usize> ArmPreview<N, M> for LinearisedPreview<N, M> {
-    fn task_at(
-        &self,
-        _chain: &SerialChain<N>,
-        state: &ArmState<N>,
-        ahead_s: f64,
-    ) -> TaskLinearisation<N, M> {
+impl<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized> ArmPreview<N, M, D>
+    for LinearisedPreview<N, M>
+{
+    fn task_at(&self, _model: &D, state: &ArmState<N>, ahead_s: f64) -> TaskLinearisation<N, M> {
         let t = &self.task;
         let desired_velocity = t.edot + t.jacobian * self.state.qd;
         TaskLinearisation {
@@ -443,9 +433,9 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
     /// The state after interval `j` from `x` under the torque `z` (units of
     /// the bound), and the acceleration used; `None` when the forward
     /// dynamics fail.
-    fn advance(
+    fn advance<D: ArmDynamics<N> + ?Sized>(
         &self,
-        chain: &SerialChain<N>,
+        chain: &D,
         j: usize,
         x: &SVector<f64, S>,
         z: &JointVector<N>,
@@ -466,10 +456,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
 
     /// The node cost of state `x` at `ahead_s` (weight `w`), with its
     /// Gauss–Newton gradient and Hessian when `derivatives` is given.
-    fn node_cost(
+    fn node_cost<D: ArmDynamics<N> + ?Sized>(
         &self,
-        chain: &SerialChain<N>,
-        preview: &dyn ArmPreview<N, M>,
+        chain: &D,
+        preview: &dyn ArmPreview<N, M, D>,
         x: &SVector<f64, S>,
         ahead_s: f64,
         w: f64,
@@ -551,10 +541,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
 
     /// Rolls the nominal plan out from `x0`, filling the tangents and cost
     /// derivatives; the predicted cost, `None` on non-finite data.
-    fn linearise(
+    fn linearise<D: ArmDynamics<N> + ?Sized>(
         &mut self,
-        chain: &SerialChain<N>,
-        preview: &dyn ArmPreview<N, M>,
+        chain: &D,
+        preview: &dyn ArmPreview<N, M, D>,
         x0: &SVector<f64, S>,
     ) -> Option<f64> {
         let max = self.limits.max_nm();
@@ -707,10 +697,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
 
     /// The forward pass with step `alpha` from `x0`: the trial plan in
     /// `work.trial` and its predicted cost (NaN on failure).
-    fn forward(
+    fn forward<D: ArmDynamics<N> + ?Sized>(
         &mut self,
-        chain: &SerialChain<N>,
-        preview: &dyn ArmPreview<N, M>,
+        chain: &D,
+        preview: &dyn ArmPreview<N, M, D>,
         x0: &SVector<f64, S>,
         alpha: f64,
     ) -> f64 {
@@ -760,9 +750,9 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
 
     /// The cold start: RMAC's torque at the measured state, clipped, on
     /// every interval.
-    fn cold_start(
+    fn cold_start<D: ArmDynamics<N> + ?Sized>(
         &mut self,
-        chain: &SerialChain<N>,
+        chain: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) {
@@ -796,12 +786,12 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
     /// QPs), once per iteration each, and `"forward"` (a trial step of the line
     /// search) after each step tried. The law
     /// reads no clock; a benchmark's probe can, to split the cycle's time.
-    pub fn step_probed(
+    pub fn step_probed<D: ArmDynamics<N> + ?Sized>(
         &mut self,
-        chain: &SerialChain<N>,
+        chain: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
-        preview: &dyn ArmPreview<N, M>,
+        preview: &dyn ArmPreview<N, M, D>,
         probe: &mut impl FnMut(&'static str),
     ) -> ArmLawOutput<N, M> {
         if self.work.warm {
@@ -895,13 +885,15 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
     }
 }
 
-impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, M, S> {
+impl<const N: usize, const M: usize, const S: usize, D: ArmDynamics<N> + ?Sized> ArmLaw<N, M, D>
+    for ArmMpc<N, M, S>
+{
     /// A step without a path: the desired motion extrapolated at constant
     /// acceleration, the task linear about the measured state
     /// ([`LinearisedPreview`]).
     fn step(
         &mut self,
-        chain: &SerialChain<N>,
+        chain: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) -> ArmLawOutput<N, M> {
@@ -914,10 +906,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmLaw<N, M> for ArmMpc<N, 
 
     fn step_with_preview(
         &mut self,
-        chain: &SerialChain<N>,
+        chain: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
-        preview: &dyn ArmPreview<N, M>,
+        preview: &dyn ArmPreview<N, M, D>,
     ) -> ArmLawOutput<N, M> {
         self.step_probed(chain, state, task, preview, &mut |_| {})
     }
