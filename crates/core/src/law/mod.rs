@@ -8,28 +8,28 @@
 //! The paper's three laws are the N-joint laws of [`arm`](crate::arm) on the
 //! SCARA's closed form ([`Scara`] as [`ArmDynamics`](crate::model::ArmDynamics)),
 //! tracking the tip's x-y ([`PlanarTipTask`]): [`Rmac`], [`PointwiseOptimal`]
-//! and [`PdOptimal`] name them with the SCARA's sizes. This module keeps
-//! what is the SCARA's own: its `[law]` tables, its model-predictive law
-//! ([`Mpc`], a condensed QP) and the trait the SCARA's controller steps.
+//! and [`PdOptimal`] name them with the SCARA's sizes, and so does the
+//! model-predictive law [`Mpc`]. This module keeps what is the SCARA's own:
+//! its `[law]` tables and the trait the SCARA's controller steps.
 
 mod limits;
 mod mpc;
 mod pd_optimal;
 mod pointwise_optimal;
 mod settings;
-mod task_space;
+mod singularity;
 
 pub use crate::arm::{check_horizons, PdTarget};
 pub use limits::{BoundedTorque, TorqueLimits, TorqueLimitsError};
-pub use mpc::{Mpc, MpcProblem, MpcQp, MpcSettings, INTERVALS, INTERVAL_PERIODS, VARIABLES};
+pub use mpc::MpcSettings;
 pub use pd_optimal::PdOptimalSettings;
 pub use pointwise_optimal::PointwiseOptimalSettings;
 pub use settings::LawSettings;
-pub use task_space::{SingularityDamping, TaskSpace};
+pub use singularity::SingularityDamping;
 
 use crate::arm::{
-    ArmLaw, ArmLawOutput, ArmPdOptimal, ArmPointwiseOptimal, ArmRmac, ArmState, ArmTask,
-    PlanarTipTask,
+    ArmLaw, ArmLawOutput, ArmMpc, ArmPdOptimal, ArmPointwiseOptimal, ArmPreview, ArmRmac, ArmState,
+    ArmTask, PlanarTipTask, TaskLinearisation,
 };
 use crate::model::{Joint2, JointState2, Scara};
 use crate::path::{PathPreview, PathSample};
@@ -46,6 +46,9 @@ pub type PointwiseOptimal = ArmPointwiseOptimal<2, 2, 4>;
 /// The paper's pointwise PD-optimal control on the SCARA: [`ArmPdOptimal`]
 /// with two joints, the tip's x-y, four gains and room for twelve rows.
 pub type PdOptimal = ArmPdOptimal<2, 2, 4, 12>;
+/// The model-predictive law on the SCARA: [`ArmMpc`] with two joints, the
+/// tip's x-y and a state of four.
+pub type Mpc = ArmMpc<2, 2, 4>;
 
 /// Which law to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -202,7 +205,7 @@ impl ControlLaw for AnyLaw {
             Self::PdOptimal(l) => {
                 ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into()
             }
-            Self::Mpc(l) => l.step(model, state, desired),
+            Self::Mpc(l) => ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into(),
         }
     }
 
@@ -214,7 +217,15 @@ impl ControlLaw for AnyLaw {
         preview: &PathPreview<'_>,
     ) -> LawOutput {
         match self {
-            Self::Mpc(l) => l.step_with_preview(model, state, desired, preview),
+            Self::Mpc(l) => {
+                let arm_state = ArmState {
+                    q: state.q,
+                    qd: state.qd,
+                };
+                let task = PlanarTipTask.linearise(model, &arm_state, desired);
+                ArmLaw::<2, 2, Scara>::step_with_preview(l, model, &arm_state, &task, preview)
+                    .into()
+            }
             // The paper's three laws look at the present only.
             _ => self.step(model, state, desired),
         }
@@ -225,8 +236,20 @@ impl ControlLaw for AnyLaw {
             Self::Rmac(l) => ArmLaw::<2, 2, Scara>::reset(l),
             Self::PointwiseOptimal(l) => ArmLaw::<2, 2, Scara>::reset(l),
             Self::PdOptimal(l) => ArmLaw::<2, 2, Scara>::reset(l),
-            Self::Mpc(l) => l.reset(),
+            Self::Mpc(l) => ArmLaw::<2, 2, Scara>::reset(l),
         }
+    }
+}
+
+impl ArmPreview<2, 2, Scara> for PathPreview<'_> {
+    /// The planar tip task at `state` against the path `ahead_s` after the
+    /// control time.
+    fn task_at(&self, model: &Scara, state: &ArmState<2>, ahead_s: f64) -> TaskLinearisation<2, 2> {
+        PlanarTipTask.linearise(model, state, &self.ahead(ahead_s))
+    }
+
+    fn within_run(&self, ahead_s: f64) -> bool {
+        PathPreview::within_run(self, ahead_s)
     }
 }
 

@@ -125,8 +125,12 @@ impl LawSettings {
                     control_period_s,
                     damping: self.singularity,
                     ..self.mpc
-                },
-                limits,
+                }
+                .arm(),
+                limits.into(),
+                // The SCARA's laws keep no joint rate limit.
+                [f64::INFINITY; 2],
+                None,
             )),
         }
     }

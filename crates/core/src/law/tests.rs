@@ -1,5 +1,5 @@
 use super::*;
-use crate::model::{JointState2, Scara, ScaraParams, Task2};
+use crate::model::{JointState2, Mat2, Scara, ScaraParams, Task2};
 use crate::path::PathSample;
 use crate::qp::HildrethSettings;
 use proptest::prelude::*;
@@ -59,6 +59,23 @@ fn rmac(kv: f64, kp: f64, t: [f64; 2]) -> AnyLaw {
     ))
 }
 
+/// The model-predictive law on the SCARA as its scenario builds it.
+fn mpc(t: [f64; 2]) -> AnyLaw {
+    LawSettings {
+        kind: LawKind::Mpc,
+        ..LawSettings::default()
+    }
+    .build(limits(t), 1e-3)
+}
+
+/// The plan of an MPC law (N·m per interval).
+fn plan_of(law: &AnyLaw) -> [Joint2; crate::arm::MPC_INTERVALS] {
+    let AnyLaw::Mpc(law) = law else {
+        panic!("not mpc: {:?}", law.kind());
+    };
+    law.plan_nm()
+}
+
 /// The problem PD-optimal's next step solves at `state` for `desired`.
 fn pd_problem(
     law: &AnyLaw,
@@ -93,7 +110,7 @@ fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 7] {
         pd(constrained, t),
         pd(literal, t),
         pd(feasible, t),
-        AnyLaw::Mpc(Mpc::new(MpcSettings::default(), limits(t))),
+        mpc(t),
     ]
 }
 
@@ -409,7 +426,7 @@ proptest! {
         use crate::path::{AnyPath, Circle, Path, PathPreview};
         let model = Scara::new(ScaraParams::PAPER.with_masses_scaled(scale)).unwrap();
         let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.25, 0.0, 2.0).unwrap());
-        let mut law = Mpc::new(MpcSettings::default(), limits([t1, t2]));
+        let mut law = mpc([t1, t2]);
         let mut state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
         for k in 0..steps {
             let t = t0 + k as f64 * 1e-3;
@@ -439,7 +456,7 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
         q,
         qd: model.jacobian(&q).try_inverse().unwrap() * desired.velocity,
     };
-    let mut law = Mpc::new(MpcSettings::default(), limits([4.0, 2.0]));
+    let mut law = mpc([4.0, 2.0]);
     let options = crate::plant::PlantOptions {
         step_s: 1e-4,
         substeps: 10,
@@ -476,7 +493,7 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
     };
     // At rest on the start point: the first torque pushes the tip along the
     // path's velocity, joint 1 at its bound.
-    let mut cold = Mpc::new(MpcSettings::default(), limits([4.0, 2.0]));
+    let mut cold = mpc([4.0, 2.0]);
     let rest = JointState2 {
         q,
         qd: Joint2::zeros(),
@@ -485,10 +502,8 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
     assert_eq!(first.diagnostics.torque_at_bound & 1, 1, "{first:?}");
     let push = model.jacobian(&q) * model.forward_dynamics(&q, &Joint2::zeros(), &first.tau);
     assert!(push.dot(&desired.velocity) > 0.0);
-    // The next problem starts from the shifted plan: its warm start is the
-    // answer of the previous cycle, so the solver needs few iterations.
-    let problem = cold.build_problem(&model, &rest, &desired, &preview);
-    assert!((problem.start[0] * 4.0 - first.tau[0]).abs() < 1e-12);
+    // The plan kept for the next cycle starts with the torque commanded.
+    assert_eq!(plan_of(&cold)[0], first.tau);
     // A reset forgets the plan.
     cold.reset();
     let again = cold.step_with_preview(&model, &rest, &desired, &preview);
@@ -496,7 +511,7 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
 }
 
 #[test]
-fn mpc_falls_back_to_its_shifted_plan_when_the_qp_cannot_be_set_up() {
+fn mpc_falls_back_to_its_shifted_plan_on_a_non_finite_state() {
     use crate::path::{AnyPath, Circle, Path, PathPreview};
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let path =
@@ -505,7 +520,7 @@ fn mpc_falls_back_to_its_shifted_plan_when_the_qp_cannot_be_set_up() {
     let q = model
         .inverse_kinematics(&desired.position, crate::model::Elbow::Positive)
         .unwrap();
-    let mut law = Mpc::new(MpcSettings::default(), limits([4.0, 2.0]));
+    let mut law = mpc([4.0, 2.0]);
     let preview = PathPreview::Along {
         path: &path,
         t_s: 0.0,
@@ -520,30 +535,98 @@ fn mpc_falls_back_to_its_shifted_plan_when_the_qp_cannot_be_set_up() {
         &desired,
         &preview,
     );
-    let shifted = law
-        .build_problem(
-            &model,
-            &JointState2 {
-                q,
-                qd: Joint2::zeros(),
-            },
-            &desired,
-            &preview,
-        )
-        .start;
+    // The next cycle's nominal plan: the kept plan moved on by one period
+    // (its first intervals are one period long).
+    let shifted = plan_of(&law)[1];
     let bad = JointState2 {
         q: Joint2::new(f64::NAN, q[1]),
         qd: Joint2::zeros(),
     };
     let out = law.step_with_preview(&model, &bad, &desired, &preview);
     assert_eq!(out.diagnostics.fallback, Fallback::ShiftedPlan);
-    assert_eq!(
-        out.diagnostics.qp_status,
-        Some(crate::qp::QpStatus::NonFinite)
-    );
-    assert!(
-        (out.tau[0] - shifted[0] * 4.0).abs() < 1e-12
-            && (out.tau[1] - shifted[1] * 2.0).abs() < 1e-12
-    );
+    assert_eq!(out.tau, shifted);
     assert!(good.tau.iter().all(|v| v.is_finite()));
+}
+
+/// The SCARA's task linearisation written out from its closed form, apart
+/// from the laws' own (the laws run the planar tip task over `Scara`): the
+/// reference these tests check the laws against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TaskSpace {
+    /// Tip position x (m).
+    tip: Task2,
+    /// Tip velocity J qd (m/s).
+    tip_velocity: Task2,
+    /// Position error e = x_d − x (m).
+    e: Task2,
+    /// Velocity error edot = xdot_d − J qd (m/s).
+    edot: Task2,
+    /// Jacobian J (m/rad).
+    jacobian: Mat2,
+    /// Damped inverse Jacobian J# (rad/m).
+    jacobian_inverse: Mat2,
+    /// Damping used (m/rad); 0 away from singularities.
+    damping_m: f64,
+    /// Jdot qd (m/s²).
+    jdot_qdot: Task2,
+    /// Controller-model mass matrix M^ (kg·m²).
+    mass: Mat2,
+    /// Controller-model Coriolis/centripetal torque c^ (N·m).
+    bias: Task2,
+}
+
+impl TaskSpace {
+    /// Linearises `model` at `state` against the `desired` tip motion.
+    fn new(
+        model: &Scara,
+        state: &JointState2,
+        desired: &PathSample,
+        damping: &SingularityDamping,
+    ) -> Self {
+        let j = model.jacobian(&state.q);
+        let tip = model.forward_kinematics(&state.q);
+        let tip_velocity = j * state.qd;
+        let (jacobian_inverse, damping_m) = damped_inverse(&j, damping);
+        Self {
+            tip,
+            tip_velocity,
+            e: desired.position - tip,
+            edot: desired.velocity - tip_velocity,
+            jacobian: j,
+            jacobian_inverse,
+            damping_m,
+            jdot_qdot: model.jdot_qdot(&state.q, &state.qd),
+            mass: model.mass_matrix(&state.q),
+            bias: model.bias(&state.q, &state.qd),
+        }
+    }
+
+    /// The torque `M^ J# (a − Jdot qd) + c^` that realises tip acceleration `a`
+    /// under the controller's model (N·m).
+    fn torque_for(&self, a: &Task2) -> Task2 {
+        self.mass * (self.jacobian_inverse * (a - self.jdot_qdot)) + self.bias
+    }
+}
+
+/// Returns (J#, lambda) for a 2x2 Jacobian.
+fn damped_inverse(j: &Mat2, damping: &SingularityDamping) -> (Mat2, f64) {
+    let jjt = j * j.transpose();
+    let tr = jjt.trace();
+    let det = jjt.determinant();
+    let disc = (tr * tr - 4.0 * det).max(0.0).sqrt();
+    let sigma_min = ((tr - disc) / 2.0).max(0.0).sqrt();
+    let ratio = sigma_min / damping.threshold_m;
+    let lambda2 = if ratio < 1.0 {
+        damping.max_damping_m * damping.max_damping_m * (1.0 - ratio * ratio)
+    } else {
+        0.0
+    };
+    if lambda2 == 0.0 {
+        if let Some(inv) = j.try_inverse() {
+            return (inv, 0.0);
+        }
+    }
+    let reg = jjt + Mat2::identity() * lambda2.max(f64::MIN_POSITIVE);
+    let inv = reg.try_inverse().unwrap_or_else(Mat2::zeros);
+    (j.transpose() * inv, lambda2.sqrt())
 }
