@@ -163,8 +163,9 @@ pub trait ControlLaw {
     fn reset(&mut self) {}
 }
 
-/// Any of the three laws, dispatched statically. Built once per run and held
-/// inline (PD-optimal carries its QP scratch space), so no variant is boxed.
+/// Any of the four laws, dispatched statically. Built once per run and held
+/// inline (PD-optimal carries its QP scratch space; the MPC boxes its plan
+/// once, when it is built).
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum AnyLaw {
@@ -190,23 +191,31 @@ impl AnyLaw {
     }
 }
 
+/// The measured state as the arm laws take it, and the planar tip task
+/// linearised there against `desired`.
+fn planar_task(
+    model: &Scara,
+    state: &JointState2,
+    desired: &PathSample,
+) -> (ArmState<2>, TaskLinearisation<2, 2>) {
+    let arm_state = ArmState {
+        q: state.q,
+        qd: state.qd,
+    };
+    let task = PlanarTipTask.linearise(model, &arm_state, desired);
+    (arm_state, task)
+}
+
 impl ControlLaw for AnyLaw {
     fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> LawOutput {
-        let arm_state = ArmState {
-            q: state.q,
-            qd: state.qd,
-        };
-        let planar = || PlanarTipTask.linearise(model, &arm_state, desired);
+        let (s, task) = planar_task(model, state, desired);
         match self {
-            Self::Rmac(l) => ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into(),
-            Self::PointwiseOptimal(l) => {
-                ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into()
-            }
-            Self::PdOptimal(l) => {
-                ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into()
-            }
-            Self::Mpc(l) => ArmLaw::<2, 2, Scara>::step(l, model, &arm_state, &planar()).into(),
+            Self::Rmac(l) => ArmLaw::<2, 2, Scara>::step(l, model, &s, &task),
+            Self::PointwiseOptimal(l) => ArmLaw::<2, 2, Scara>::step(l, model, &s, &task),
+            Self::PdOptimal(l) => ArmLaw::<2, 2, Scara>::step(l, model, &s, &task),
+            Self::Mpc(l) => ArmLaw::<2, 2, Scara>::step(l, model, &s, &task),
         }
+        .into()
     }
 
     fn step_with_preview(
@@ -216,19 +225,12 @@ impl ControlLaw for AnyLaw {
         desired: &PathSample,
         preview: &PathPreview<'_>,
     ) -> LawOutput {
-        match self {
-            Self::Mpc(l) => {
-                let arm_state = ArmState {
-                    q: state.q,
-                    qd: state.qd,
-                };
-                let task = PlanarTipTask.linearise(model, &arm_state, desired);
-                ArmLaw::<2, 2, Scara>::step_with_preview(l, model, &arm_state, &task, preview)
-                    .into()
-            }
+        let Self::Mpc(l) = self else {
             // The paper's three laws look at the present only.
-            _ => self.step(model, state, desired),
-        }
+            return self.step(model, state, desired);
+        };
+        let (s, task) = planar_task(model, state, desired);
+        ArmLaw::<2, 2, Scara>::step_with_preview(l, model, &s, &task, preview).into()
     }
 
     fn reset(&mut self) {

@@ -218,9 +218,7 @@ pub(crate) fn spatial(angular: &Vector3<f64>, linear: &Vector3<f64>) -> Vector6<
 pub(crate) fn cross_motion(x: &Vector6<f64>, y: &Vector6<f64>) -> Vector6<f64> {
     let (xw, xv) = (x.fixed_rows::<3>(0), x.fixed_rows::<3>(3));
     let (yw, yv) = (y.fixed_rows::<3>(0), y.fixed_rows::<3>(3));
-    let w = xw.cross(&yw);
-    let v = xw.cross(&yv) + xv.cross(&yw);
-    Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
+    spatial(&xw.cross(&yw), &(xw.cross(&yv) + xv.cross(&yw)))
 }
 
 /// The spatial force cross product `x ×* f` of a motion and a force
@@ -228,9 +226,7 @@ pub(crate) fn cross_motion(x: &Vector6<f64>, y: &Vector6<f64>) -> Vector6<f64> {
 pub(crate) fn cross_force(x: &Vector6<f64>, f: &Vector6<f64>) -> Vector6<f64> {
     let (xw, xv) = (x.fixed_rows::<3>(0), x.fixed_rows::<3>(3));
     let (n, f) = (f.fixed_rows::<3>(0), f.fixed_rows::<3>(3));
-    let moment = xw.cross(&n) + xv.cross(&f);
-    let force = xw.cross(&f);
-    Vector6::new(moment.x, moment.y, moment.z, force.x, force.y, force.z)
+    spatial(&(xw.cross(&n) + xv.cross(&f)), &xw.cross(&f))
 }
 
 /// Why a chain cannot be built: what is wrong with which link.
