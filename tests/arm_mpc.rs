@@ -2,7 +2,8 @@
 //! binary: `pointwise sim` of a shortened Panda circle and UR5 circle (the
 //! repository's files with fewer laps) with the MPC and with PD-optimal;
 //! the MPC's run exits 0, keeps every torque inside the bound, never loses
-//! the path, and its tip error is finite and of the order of PD-optimal's.
+//! the path, and its tip error is finite and of the order of PD-optimal's;
+//! on the Panda its joint rates stay within the URDF's limits.
 
 mod common;
 
@@ -51,4 +52,62 @@ fn the_mpc_tracks_the_pandas_circle_within_its_bound() {
 #[test]
 fn the_mpc_tracks_the_ur5s_circle_within_its_bound() {
     check_arm("ur5");
+}
+
+/// The Panda URDF's joint rate limits (rad/s), base to tip.
+const PANDA_RATE_LIMITS_RAD_S: [f64; 7] = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61];
+
+/// The largest |q̇_i| per joint of a run's `trace.csv`.
+fn rate_peaks(trace: &std::path::Path, joints: usize) -> Vec<f64> {
+    let text = std::fs::read_to_string(trace).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let columns: Vec<usize> = (1..=joints)
+        .map(|i| {
+            let name = format!("qd{i}_rad_s");
+            header.iter().position(|h| *h == name).unwrap()
+        })
+        .collect();
+    let mut peaks = vec![0.0_f64; joints];
+    for line in lines {
+        let row: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        for (peak, c) in peaks.iter_mut().zip(&columns) {
+            *peak = peak.max(row[*c].abs());
+        }
+    }
+    peaks
+}
+
+/// The MPC's rate penalty is soft; its rate guard keeps the Panda's joints
+/// within their limits through the start-up, at the default margin and at
+/// a wider one (with the soft penalty alone, a margin of 0.02 put joints 5
+/// and 7 5 % past their limits). The plant's RK4 may land a fraction of a
+/// per cent beyond the guard's Euler prediction.
+#[test]
+fn the_mpc_keeps_the_pandas_joint_rates_within_their_limits() {
+    let env = TestEnv::new("arm-mpc-rates");
+    let cfg = arm_config_laps(&env, "panda", 0.25);
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    for margin in ["0.01", "0.02"] {
+        let variant = env.path(&format!("panda-{margin}.toml"));
+        std::fs::write(
+            &variant,
+            format!("{text}\n[law.mpc]\nrate_margin = {margin}\n"),
+        )
+        .unwrap();
+        let out = env.path(&format!("rates-{margin}"));
+        let run = run_pointwise(&["sim", "--law", "mpc"], &variant, &out);
+        assert_success(
+            &format!("pointwise sim --law mpc, rate_margin {margin}"),
+            &run,
+        );
+        let peaks = rate_peaks(&out.join("trace.csv"), 7);
+        for (i, (peak, limit)) in peaks.iter().zip(PANDA_RATE_LIMITS_RAD_S).enumerate() {
+            assert!(
+                *peak <= limit * 1.002,
+                "rate_margin {margin}: joint {} peaks at {peak} rad/s, limit {limit}",
+                i + 1
+            );
+        }
+    }
 }

@@ -29,7 +29,9 @@
 //! `Σ Q_a (e_a² + w_v² ė_a²)`; the joint-rate penalty of the offline bound
 //! (`rate_penalty (|q̇_i| − (1 − rate_margin) v_i)²` beyond 99 % of each
 //! rate limit v_i: the safety layer refuses a state beyond it); for a
-//! redundant arm (N > M) the joint-rate damping `null_damping_s2 |q̇|²` and,
+//! redundant arm (N > M) the joint-rate damping `null_damping_s2 |q̇|²`,
+//! the optional null-space damping `null_space_damping_s2 |P q̇|²` (`P` the
+//! task Jacobian's null-space projector) and,
 //! with a [`NullSpacePosture`], `posture_weight |q − q_posture|²`. Per
 //! interval the torque-rate penalty `torque_rate_weight_s |Δz|² / h`, Δz
 //! counted from the torque commanded last cycle on the first interval and
@@ -64,9 +66,19 @@
 //!
 //! # Outcomes
 //!
+//! The cost's rate penalty is soft; a **rate guard** then keeps each
+//! joint's rate one period ahead, as the controller's model predicts it
+//! under the first interval's torque, within `(1 − rate_margin)` of its
+//! limit: where it is not, the first torque moves by the least that brings
+//! the predicted rates inside (a box QP in the rate change, then clipped
+//! into the torque box, which wins where the two conflict; the joints held
+//! are reported as `qp_active_rows`). It holds exactly for the model: a
+//! plant that differs from it (model error) can still cross a limit.
+//!
 //! Every torque leaves through [`ArmTorqueLimits::bound`]. Non-finite data
 //! (state, model terms, a failed factorisation): the nominal plan's first
-//! torque clipped, [`Fallback::ShiftedPlan`], and the next cycle starts
+//! torque clipped (and guarded, when the state is finite),
+//! [`Fallback::ShiftedPlan`], and the next cycle starts
 //! cold. Nothing allocates in a step: the plan and the recursion's arrays
 //! live in the law (boxed at construction).
 
@@ -200,8 +212,13 @@ pub struct ArmMpcSettings<const M: usize> {
     pub velocity_weight_s: f64,
     /// Torque-rate penalty, torques in units of their bound (s, >= 0).
     pub torque_rate_weight_s: f64,
-    /// Joint-rate damping of a redundant arm (mm²·s²/rad², >= 0).
+    /// Joint-rate damping of a redundant arm, `|q̇|²` (mm²·s²/rad², >= 0):
+    /// it also resists the task's own joint motion, so it costs a small lag.
     pub null_damping_s2: f64,
+    /// Damping of a redundant arm's null-space joint rates alone, `|P q̇|²`
+    /// with `P` the task Jacobian's null-space projector (mm²·s²/rad²,
+    /// >= 0; 0, the default: off): damps the self-motion without the lag.
+    pub null_space_damping_s2: f64,
     /// Weight toward the null-space posture, when one is given (mm²/rad², >= 0).
     pub posture_weight: f64,
     /// Weight of a joint rate beyond its limit's margin (mm²·s²/rad², >= 0).
@@ -225,6 +242,7 @@ impl<const M: usize> Default for ArmMpcSettings<M> {
             velocity_weight_s: 0.01,
             torque_rate_weight_s: 1e-4,
             null_damping_s2: 0.1,
+            null_space_damping_s2: 0.0,
             posture_weight: 1e-3,
             rate_penalty: crate::offline::arm::RATE_PENALTY,
             rate_margin: crate::offline::arm::RATE_MARGIN,
@@ -244,6 +262,7 @@ impl<const M: usize> ArmMpcSettings<M> {
         check_each("q_weights", &self.q_weights, true)?;
         non_negative("velocity_weight_s", self.velocity_weight_s)?;
         non_negative("torque_rate_weight_s", self.torque_rate_weight_s)?;
+        non_negative("null_space_damping_s2", self.null_space_damping_s2)?;
         non_negative("null_damping_s2", self.null_damping_s2)?;
         non_negative("posture_weight", self.posture_weight)?;
         non_negative("rate_penalty", self.rate_penalty)?;
@@ -348,6 +367,20 @@ impl<const N: usize> NodeQuadratic<N> {
 
     fn is_finite(&self) -> bool {
         finite(&self.gq) && finite(&self.gv) && finite(&self.hqq) && finite(&self.hvv)
+    }
+}
+
+/// The projector `P = I − J⁺ J` onto the null space of the task Jacobian
+/// `J` (M × N, M < N), with `J⁺ = Jᵀ (J Jᵀ + ε I)⁻¹` and ε = 1e-9 of J Jᵀ's
+/// mean diagonal, so that it stays bounded (eigenvalues in [0, 1]) near a
+/// singularity; the identity when even that system cannot be solved (a
+/// non-finite J).
+fn null_space_projector<const N: usize, const M: usize>(j: &SMatrix<f64, M, N>) -> JointMatrix<N> {
+    let jjt = j * j.transpose();
+    let epsilon = 1e-9 * (jjt.trace() / M as f64) + f64::MIN_POSITIVE;
+    match Cholesky::new(jjt + SMatrix::<f64, M, M>::identity() * epsilon) {
+        Some(c) if epsilon.is_finite() => JointMatrix::<N>::identity() - j.transpose() * c.solve(j),
+        _ => JointMatrix::<N>::identity(),
     }
 }
 
@@ -483,6 +516,12 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         if redundant {
             cost += st.null_damping_s2 * s.qd.norm_squared();
         }
+        let null_space = (redundant && st.null_space_damping_s2 > 0.0).then(|| {
+            let p = null_space_projector(&t.jacobian);
+            let pqd = p * s.qd;
+            cost += st.null_space_damping_s2 * pqd.norm_squared();
+            (p, pqd)
+        });
         if let Some(p) = &self.posture {
             cost += st.posture_weight * (s.q - p.posture).norm_squared();
         }
@@ -504,6 +543,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             if redundant {
                 gv += s.qd * (2.0 * st.null_damping_s2);
                 hvv += JointMatrix::<N>::identity() * (2.0 * st.null_damping_s2);
+            }
+            if let Some((p, pqd)) = &null_space {
+                gv += p.tr_mul(pqd) * (2.0 * st.null_space_damping_s2);
+                hvv += p.tr_mul(p) * (2.0 * st.null_space_damping_s2);
             }
             if let Some(p) = &self.posture {
                 gq += (s.q - p.posture) * (2.0 * st.posture_weight);
@@ -766,6 +809,58 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         self.work.plan = [z; K];
     }
 
+    /// The rate guard: keeps every joint's rate one period ahead, as the
+    /// controller's model predicts it under the first interval's torque,
+    /// within `(1 − rate_margin)` of its limit, where the cost's soft
+    /// penalty alone did not (the safety layer refuses a state beyond a
+    /// limit). The plan's first torque moves by the least (in units of the
+    /// bound) that brings the predicted rates inside: a box QP in the rate
+    /// change, then clipped into the torque box (the bound wins where the
+    /// two conflict). Returns how many joints the guard held at their
+    /// margin (0 when it changed nothing).
+    fn guard_rates<D: ArmDynamics<N> + ?Sized>(&mut self, chain: &D, state: &ArmState<N>) -> u32 {
+        let period = self.settings.control_period_s;
+        let max = self.limits.max_nm();
+        let z = self.work.plan[0];
+        let Some(qdd) = chain.forward_dynamics(&state.q, &state.qd, &z.component_mul(&max)) else {
+            return 0;
+        };
+        let rates = state.qd + qdd * period;
+        let over = (0..N).any(|i| rates[i].abs() > self.rate_threshold[i]);
+        if !over || !finite(&rates) {
+            return 0;
+        }
+        // z = z₀ + G⁻¹ Δr with G⁻¹ = diag(1/τ_max) M / T: the torque change
+        // that changes the rates one period ahead by Δr.
+        let mut inverse_gain = chain.mass_matrix(&state.q) / period;
+        for r in 0..N {
+            inverse_gain.row_mut(r).scale_mut(1.0 / max[r]);
+        }
+        /// Finite stand-in for the bound of a joint without a rate limit.
+        const UNLIMITED_RAD_S: f64 = 1e9;
+        let limit = self.rate_threshold.map(|v| v.min(UNLIMITED_RAD_S));
+        let qp = BoxQp {
+            h: symmetric(inverse_gain.tr_mul(&inverse_gain)),
+            g: JointVector::<N>::zeros(),
+            lower: -limit - rates,
+            upper: limit - rates,
+        };
+        let mut change = JointVector::<N>::zeros().sup(&qp.lower).inf(&qp.upper);
+        let report = self.solver.solve(&qp, &mut change);
+        if !matches!(
+            report.status,
+            BoxQpStatus::Solved | BoxQpStatus::IterationCap
+        ) {
+            return 0;
+        }
+        let guarded = (z + inverse_gain * change).map(|v| v.clamp(-1.0, 1.0));
+        if !finite(&guarded) {
+            return 0;
+        }
+        self.work.plan[0] = guarded;
+        report.at_bound.count_ones()
+    }
+
     /// A torque in units of the bound, clipped into [-1, 1] (0 where not
     /// finite or the bound is 0).
     fn to_units(&self, tau: &JointVector<N>) -> JointVector<N> {
@@ -849,6 +944,11 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         if !ok {
             fallback = Fallback::ShiftedPlan;
         }
+        let guarded_joints = if finite(&x0) {
+            self.guard_rates(chain, state)
+        } else {
+            0
+        };
         let z = self.work.plan[0];
         let (torque, at_bound, finite_torque) =
             self.limits.bound(&z.component_mul(&self.limits.max_nm()));
@@ -876,7 +976,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             diagnostics: ArmDiagnostics {
                 qp_iterations: iterations,
                 qp_status: Some(status),
-                qp_active_rows: 0,
+                qp_active_rows: guarded_joints,
                 torque_at_bound: at_bound,
                 fallback: after_bound(fallback, finite_torque),
                 jacobian_damping: 0.0,
@@ -918,5 +1018,33 @@ impl<const N: usize, const M: usize, const S: usize, D: ArmDynamics<N> + ?Sized>
         self.work.warm = false;
         self.work.previous = None;
         self.work.mu = MU_MIN;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SplitMix64;
+
+    /// The null-space projector of random 3 × 7 Jacobians: J P = 0, P
+    /// symmetric and idempotent, and it keeps a null-space rate and removes
+    /// a task-space one (the damping it weighs costs the task nothing).
+    #[test]
+    fn the_null_space_projector_removes_the_task_and_keeps_the_self_motion() {
+        let mut rng = SplitMix64::new(7);
+        for _ in 0..100 {
+            let j = SMatrix::<f64, 3, 7>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+            let p = null_space_projector(&j);
+            assert!((j * p).amax() < 1e-6, "J P = {}", j * p);
+            assert!((p - p.transpose()).amax() < 1e-12);
+            assert!((p * p - p).amax() < 1e-6);
+            let v = JointVector::<7>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+            let self_motion = p * v;
+            assert!((p * self_motion - self_motion).amax() < 1e-8);
+            let task_motion = j.transpose() * nalgebra::Vector3::new(1.0, -2.0, 0.5);
+            assert!((p * task_motion).amax() < 1e-6 * task_motion.amax());
+        }
+        let broken = SMatrix::<f64, 3, 7>::from_element(f64::NAN);
+        assert_eq!(null_space_projector(&broken), JointMatrix::<7>::identity());
     }
 }

@@ -838,6 +838,9 @@ proptest! {
             let mut law = ArmMpc::<7, 6, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, with_posture);
             closed_loop_is_bounded(&mut law, &TipPoseTask, &truth, &model, &limits, start, &pose_goal)?;
         }
+        let null_space = ArmMpcSettings { null_space_damping_s2: 0.1, ..ArmMpcSettings::default() };
+        let mut law = ArmMpc::<7, 3, 14>::new(null_space, limits, MPC_RATE_LIMITS, Some(posture));
+        closed_loop_is_bounded(&mut law, &TipPositionTask, &truth, &model, &limits, start, &point)?;
         let mut bad = start;
         bad.qd[joint] = f64::NAN;
         let mut law = ArmMpc::<7, 3, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, None);
@@ -897,6 +900,72 @@ fn the_mpc_plan_improves_on_the_plan_it_starts_from() {
         }
     }
     assert!(strict >= 25, "only {strict} of 50 cycles improved the plan");
+}
+
+/// The rate guard: random 7-joint arms moving at 98 % of their rate
+/// limits toward a goal that runs away faster, under a torque box too wide
+/// to matter. The MPC's torque keeps every joint's rate one period ahead
+/// (by the exact model, q̇ + T q̈) within (1 − rate_margin) of its limit,
+/// and it is the guard that holds them: it acts in most cases, and the
+/// same law without rate limits lets the rates past them.
+#[test]
+fn the_mpcs_rate_guard_keeps_every_rate_one_period_ahead_within_its_margin() {
+    let mut rng = SplitMix64::new(11);
+    let settings = ArmMpcSettings::<7>::default();
+    let limits = ArmTorqueLimits::new([1e4; 7]).unwrap();
+    let rate_limit = [1.0, 1.5, 0.5, 1.0, 2.0, 1.0, 0.8];
+    let (mut guarded, mut crossed_unguarded) = (0, 0);
+    for _ in 0..20 {
+        let chain = random_chain::<7>(&mut rng);
+        let mut state = random_state::<7>(&mut rng);
+        state.qd = JointVector::<7>::from_fn(|i, _| {
+            0.98 * rate_limit[i]
+                * if rng.uniform(-1.0, 1.0) < 0.0 {
+                    -1.0
+                } else {
+                    1.0
+                }
+        });
+        let goal = JointSample {
+            position: state.q + state.qd * 0.05,
+            velocity: state.qd * 3.0,
+            acceleration: JointVector::<7>::zeros(),
+        };
+        let next_rates = |torque: &JointVector<7>| {
+            let qdd = chain.forward_dynamics(&state.q, &state.qd, torque).unwrap();
+            state.qd + qdd * settings.control_period_s
+        };
+        let mut law = ArmMpc::<7, 7, 14>::new(settings, limits, rate_limit, None);
+        let out = control_step(&mut law, &chain, &JointSpaceTask, &state, &goal);
+        let next = next_rates(&out.torque.nm());
+        for i in 0..7 {
+            let margin = (1.0 - settings.rate_margin) * rate_limit[i];
+            assert!(
+                next[i].abs() <= margin * (1.0 + 1e-9) + 1e-12,
+                "joint {i}: {} rad/s one period ahead, margin {margin} ({:?}, torque {})",
+                next[i],
+                out.diagnostics,
+                out.torque.nm()
+            );
+        }
+        if out.diagnostics.qp_active_rows > 0 {
+            guarded += 1;
+        }
+        let mut unguarded = ArmMpc::<7, 7, 14>::new(settings, limits, [f64::INFINITY; 7], None);
+        let free = next_rates(
+            &control_step(&mut unguarded, &chain, &JointSpaceTask, &state, &goal)
+                .torque
+                .nm(),
+        );
+        if (0..7).any(|i| free[i].abs() > rate_limit[i]) {
+            crossed_unguarded += 1;
+        }
+    }
+    assert!(guarded >= 15, "the guard acted in {guarded} of 20 cases");
+    assert!(
+        crossed_unguarded >= 15,
+        "without limits the law crossed one in {crossed_unguarded} of 20 cases"
+    );
 }
 
 /// At rest on the desired point, the MPC holds the arm against gravity.

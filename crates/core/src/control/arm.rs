@@ -229,8 +229,14 @@ pub struct ArmMpcWeights {
     pub torque_rate_weight_s: f64,
     /// Joint-rate damping of a redundant arm (mm²·s²/rad², >= 0).
     pub null_damping_s2: f64,
+    /// Null-space joint-rate damping of a redundant arm (mm²·s²/rad², >= 0;
+    /// 0: off).
+    pub null_space_damping_s2: f64,
     /// Weight toward the `[posture]`, when one is given (mm²/rad², >= 0).
     pub posture_weight: f64,
+    /// The joint-rate penalty starts this fraction below each joint's rate
+    /// limit (in [0, 1)).
+    pub rate_margin: f64,
     /// DDP iterations per control cycle (1 to 10).
     pub iterations: u32,
     /// Each interval's box QP (`[law.mpc.qp]`).
@@ -244,7 +250,9 @@ impl Default for ArmMpcWeights {
             velocity_weight_s: d.velocity_weight_s,
             torque_rate_weight_s: d.torque_rate_weight_s,
             null_damping_s2: d.null_damping_s2,
+            null_space_damping_s2: d.null_space_damping_s2,
             posture_weight: d.posture_weight,
+            rate_margin: d.rate_margin,
             iterations: d.iterations,
             qp: d.qp,
         }
@@ -259,7 +267,9 @@ impl ArmMpcWeights {
             velocity_weight_s: self.velocity_weight_s,
             torque_rate_weight_s: self.torque_rate_weight_s,
             null_damping_s2: self.null_damping_s2,
+            null_space_damping_s2: self.null_space_damping_s2,
             posture_weight: self.posture_weight,
+            rate_margin: self.rate_margin,
             iterations: self.iterations,
             qp: self.qp,
             ..ArmMpcSettings::default()
