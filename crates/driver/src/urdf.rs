@@ -382,7 +382,12 @@ impl Arm {
         }
         let joints = std::array::from_fn(|i| self.joints[i].joint);
         let links = std::array::from_fn(|i| self.joints[i].inertia);
-        SerialChain::new(joints, links, self.tip, gravity_m_s2).map_err(|e| self.chain_error(e))
+        let chain = SerialChain::new(joints, links, self.tip, gravity_m_s2)
+            .map_err(|e| self.chain_error(e))?;
+        chain
+            .check_dynamics_self_consistent()
+            .map_err(|e| self.chain_error(e))?;
+        Ok(chain)
     }
 
     /// The chain's `error` with the joint and link it is about named.

@@ -280,6 +280,18 @@ pub enum ChainError {
         /// Which link.
         link: usize,
     },
+    /// The mass matrix's column of joint `link` differs from what inverse
+    /// dynamics gives for a unit acceleration of that joint (beyond
+    /// [`MAX_SELF_CHECK_RELATIVE`]), at a configuration
+    /// [`SerialChain::check_dynamics_self_consistent`] tries: two
+    /// algorithms over the same model
+    /// disagree, which no model can cause; a miscompiled build can (with
+    /// rustc 1.95 and `-C target-feature=+avx2`, 2026-12-24, the mass matrix
+    /// of a 7-joint chain came out wrong by 3e-4).
+    Inconsistent {
+        /// Which link.
+        link: usize,
+    },
 }
 
 impl ChainError {
@@ -292,7 +304,8 @@ impl ChainError {
             | Self::NoMass { link }
             | Self::NoInertiaAboutAxis { link }
             | Self::TooLarge { link }
-            | Self::IllConditioned { link } => link,
+            | Self::IllConditioned { link }
+            | Self::Inconsistent { link } => link,
         }
     }
 
@@ -323,6 +336,11 @@ impl ChainError {
                  matrix is singular in floating point: the masses, inertias and lengths span \
                  too many orders of magnitude"
             }
+            Self::Inconsistent { .. } => {
+                "the mass matrix and inverse dynamics of the chain disagree, which no model can \
+                 cause: this build computes the dynamics wrongly (was it compiled with \
+                 -C target-cpu=native or target features the tests never ran with?)"
+            }
         }
     }
 }
@@ -349,6 +367,12 @@ fn inertia_is_physical(inertia: &Matrix3<f64>) -> bool {
         && b + c >= a - tolerance
         && a + c >= b - tolerance
 }
+
+/// Largest difference between a mass-matrix column and the inverse
+/// dynamics of a unit joint acceleration that
+/// [`SerialChain::check_dynamics_self_consistent`] accepts, relative to the largest diagonal entry plus the largest
+/// gravity torque (rounding leaves about 1e-15).
+pub const MAX_SELF_CHECK_RELATIVE: f64 = 1e-9;
 
 /// Smallest Cholesky pivot of the mass matrix, relative to its largest
 /// diagonal entry, that [`SerialChain::new`] accepts (1e-12: the Panda's
@@ -488,16 +512,7 @@ impl<const N: usize> SerialChain<N> {
     /// configurations with every revolute joint turned (prismatic joints at
     /// 0), by the pivots of its Cholesky factorisation, base to tip.
     fn check_conditioning(&self) -> Result<(), ChainError> {
-        let mut rng = crate::rng::SplitMix64::new(0x5eed);
-        for sample in 0..4 {
-            let q = JointVector::<N>::from_fn(|i, _| {
-                let turned = sample > 0 && self.joints[i].kind == JointKind::Revolute;
-                if turned {
-                    rng.uniform(-std::f64::consts::PI, std::f64::consts::PI)
-                } else {
-                    0.0
-                }
-            });
+        for q in self.check_configurations() {
             let m = self.mass_matrix(&q);
             let largest = (0..N).map(|i| m[(i, i)]).fold(0.0, f64::max);
             let mut l = JointMatrix::<N>::zeros();
@@ -511,6 +526,63 @@ impl<const N: usize> SerialChain<N> {
                     let dot: f64 = (0..j).map(|k| l[(i, k)] * l[(j, k)]).sum();
                     l[(i, j)] = (m[(i, j)] - dot) / l[(j, j)];
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// The configurations the construction's checks try: q = 0 and three
+    /// fixed ones with every revolute joint turned (prismatic joints at 0).
+    fn check_configurations(&self) -> [JointVector<N>; 4] {
+        let mut rng = crate::rng::SplitMix64::new(0x5eed);
+        std::array::from_fn(|sample| {
+            JointVector::<N>::from_fn(|i, _| {
+                let turned = sample > 0 && self.joints[i].kind == JointKind::Revolute;
+                if turned {
+                    rng.uniform(-std::f64::consts::PI, std::f64::consts::PI)
+                } else {
+                    0.0
+                }
+            })
+        })
+    }
+
+    /// Refuses a build that computes this chain's dynamics wrongly
+    /// ([`ChainError::Inconsistent`]): at the configurations
+    /// [`SerialChain::new`] tries, the mass matrix must be what inverse
+    /// dynamics gives. Two algorithms over one model that disagree mean a
+    /// miscompiled build, not a bad model. A loader runs it once (the URDF
+    /// loader does); [`SerialChain::new`] does not, since a controller
+    /// identifying its payload builds a chain every cycle.
+    pub fn check_dynamics_self_consistent(&self) -> Result<(), ChainError> {
+        for q in self.check_configurations() {
+            let m = self.mass_matrix(&q);
+            let largest = (0..N).map(|i| m[(i, i)]).fold(0.0, f64::max);
+            self.check_mass_matrix_against_inverse_dynamics(&q, &m, largest)?;
+        }
+        Ok(())
+    }
+
+    /// Refuses a build whose mass matrix `m` at `q` (largest diagonal
+    /// entry `largest`) is not what inverse dynamics gives
+    /// ([`ChainError::Inconsistent`]): column j is the torque of a unit
+    /// acceleration of joint j at rest, less the torque at rest.
+    fn check_mass_matrix_against_inverse_dynamics(
+        &self,
+        q: &JointVector<N>,
+        m: &JointMatrix<N>,
+        largest: f64,
+    ) -> Result<(), ChainError> {
+        let zero = JointVector::<N>::zeros();
+        let at_rest = self.inverse_dynamics(q, &zero, &zero);
+        let scale = 1.0 + largest + at_rest.amax();
+        for j in 0..N {
+            let mut unit = zero;
+            unit[j] = 1.0;
+            let column = self.inverse_dynamics(q, &zero, &unit) - at_rest;
+            let difference = (column - m.column(j)).amax();
+            if !(difference <= MAX_SELF_CHECK_RELATIVE * scale) {
+                return Err(ChainError::Inconsistent { link: j });
             }
         }
         Ok(())

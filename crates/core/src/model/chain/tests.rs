@@ -739,3 +739,29 @@ fn a_tip_payload_adds_its_weight_through_the_tip_jacobian_and_its_inertia() {
         Err(ChainError::NotFinite { link: 7 })
     );
 }
+
+/// The construction's self-check compares the mass matrix with inverse
+/// dynamics: the true matrix passes, and one entry off by 1e-6 of the
+/// largest diagonal entry is refused, naming its column's joint.
+#[test]
+fn the_self_check_refuses_a_mass_matrix_that_inverse_dynamics_contradicts() {
+    let mut rng = SplitMix64::new(0x5e1f);
+    for _ in 0..20 {
+        let arm = random_arm(&mut rng);
+        assert_eq!(arm.check_dynamics_self_consistent(), Ok(()));
+        let (q, _) = random_state::<7>(&mut rng, 0.0);
+        let m = arm.mass_matrix(&q);
+        let largest = (0..7).map(|i| m[(i, i)]).fold(0.0, f64::max);
+        assert_eq!(
+            arm.check_mass_matrix_against_inverse_dynamics(&q, &m, largest),
+            Ok(())
+        );
+        let j = (rng.uniform(0.0, 7.0) as usize).min(6);
+        let mut wrong = m;
+        wrong[(j, j)] += 1e-6 * largest;
+        assert_eq!(
+            arm.check_mass_matrix_against_inverse_dynamics(&q, &wrong, largest),
+            Err(ChainError::Inconsistent { link: j })
+        );
+    }
+}
