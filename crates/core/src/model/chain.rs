@@ -581,7 +581,7 @@ impl<const N: usize> SerialChain<N> {
             unit[j] = 1.0;
             let column = self.inverse_dynamics(q, &zero, &unit) - at_rest;
             let difference = (column - m.column(j)).amax();
-            if !(difference <= MAX_SELF_CHECK_RELATIVE * scale) {
+            if difference.is_nan() || difference > MAX_SELF_CHECK_RELATIVE * scale {
                 return Err(ChainError::Inconsistent { link: j });
             }
         }
