@@ -262,8 +262,8 @@ impl<const M: usize> ArmMpcSettings<M> {
         check_each("q_weights", &self.q_weights, true)?;
         non_negative("velocity_weight_s", self.velocity_weight_s)?;
         non_negative("torque_rate_weight_s", self.torque_rate_weight_s)?;
-        non_negative("null_space_damping_s2", self.null_space_damping_s2)?;
         non_negative("null_damping_s2", self.null_damping_s2)?;
+        non_negative("null_space_damping_s2", self.null_space_damping_s2)?;
         non_negative("posture_weight", self.posture_weight)?;
         non_negative("rate_penalty", self.rate_penalty)?;
         if !(self.rate_margin >= 0.0 && self.rate_margin < 1.0) {
@@ -819,6 +819,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
     /// two conflict). Returns how many joints the guard held at their
     /// margin (0 when it changed nothing).
     fn guard_rates<D: ArmDynamics<N> + ?Sized>(&mut self, chain: &D, state: &ArmState<N>) -> u32 {
+        if self.rate_threshold.iter().all(|v| v.is_infinite()) {
+            // No joint has a rate limit (the SCARA): nothing to predict.
+            return 0;
+        }
         let period = self.settings.control_period_s;
         let max = self.limits.max_nm();
         let z = self.work.plan[0];

@@ -234,8 +234,8 @@ pub struct ArmMpcWeights {
     pub null_space_damping_s2: f64,
     /// Weight toward the `[posture]`, when one is given (mm²/rad², >= 0).
     pub posture_weight: f64,
-    /// The joint-rate penalty starts this fraction below each joint's rate
-    /// limit (in [0, 1)).
+    /// The joint-rate penalty and the rate guard start this fraction below
+    /// each joint's rate limit (in [0, 1)).
     pub rate_margin: f64,
     /// DDP iterations per control cycle (1 to 10).
     pub iterations: u32,

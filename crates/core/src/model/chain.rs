@@ -370,8 +370,9 @@ fn inertia_is_physical(inertia: &Matrix3<f64>) -> bool {
 
 /// Largest difference between a mass-matrix column and the inverse
 /// dynamics of a unit joint acceleration that
-/// [`SerialChain::check_dynamics_self_consistent`] accepts, relative to the largest diagonal entry plus the largest
-/// gravity torque (rounding leaves about 1e-15).
+/// [`SerialChain::check_dynamics_self_consistent`] accepts, relative to
+/// the largest diagonal entry plus the largest gravity torque (rounding
+/// leaves about 1e-15).
 pub const MAX_SELF_CHECK_RELATIVE: f64 = 1e-9;
 
 /// Smallest Cholesky pivot of the mass matrix, relative to its largest
@@ -556,23 +557,21 @@ impl<const N: usize> SerialChain<N> {
     /// identifying its payload builds a chain every cycle.
     pub fn check_dynamics_self_consistent(&self) -> Result<(), ChainError> {
         for q in self.check_configurations() {
-            let m = self.mass_matrix(&q);
-            let largest = (0..N).map(|i| m[(i, i)]).fold(0.0, f64::max);
-            self.check_mass_matrix_against_inverse_dynamics(&q, &m, largest)?;
+            self.check_mass_matrix_against_inverse_dynamics(&q, &self.mass_matrix(&q))?;
         }
         Ok(())
     }
 
-    /// Refuses a build whose mass matrix `m` at `q` (largest diagonal
-    /// entry `largest`) is not what inverse dynamics gives
-    /// ([`ChainError::Inconsistent`]): column j is the torque of a unit
-    /// acceleration of joint j at rest, less the torque at rest.
+    /// Refuses a build whose mass matrix `m` at `q` is not what inverse
+    /// dynamics gives ([`ChainError::Inconsistent`]): column j is the
+    /// torque of a unit acceleration of joint j at rest, less the torque at
+    /// rest.
     fn check_mass_matrix_against_inverse_dynamics(
         &self,
         q: &JointVector<N>,
         m: &JointMatrix<N>,
-        largest: f64,
     ) -> Result<(), ChainError> {
+        let largest = m.diagonal().max();
         let zero = JointVector::<N>::zeros();
         let at_rest = self.inverse_dynamics(q, &zero, &zero);
         let scale = 1.0 + largest + at_rest.amax();

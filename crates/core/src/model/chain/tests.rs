@@ -751,16 +751,16 @@ fn the_self_check_refuses_a_mass_matrix_that_inverse_dynamics_contradicts() {
         assert_eq!(arm.check_dynamics_self_consistent(), Ok(()));
         let (q, _) = random_state::<7>(&mut rng, 0.0);
         let m = arm.mass_matrix(&q);
-        let largest = (0..7).map(|i| m[(i, i)]).fold(0.0, f64::max);
+        let largest = m.diagonal().max();
         assert_eq!(
-            arm.check_mass_matrix_against_inverse_dynamics(&q, &m, largest),
+            arm.check_mass_matrix_against_inverse_dynamics(&q, &m),
             Ok(())
         );
         let j = (rng.uniform(0.0, 7.0) as usize).min(6);
         let mut wrong = m;
         wrong[(j, j)] += 1e-6 * largest;
         assert_eq!(
-            arm.check_mass_matrix_against_inverse_dynamics(&q, &wrong, largest),
+            arm.check_mass_matrix_against_inverse_dynamics(&q, &wrong),
             Err(ChainError::Inconsistent { link: j })
         );
     }
