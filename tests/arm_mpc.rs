@@ -7,7 +7,9 @@
 
 mod common;
 
-use common::{arm_config_laps, assert_success, read_json, run_pointwise, TestEnv};
+use common::{
+    arm_config_laps, assert_success, rate_peaks, read_json, read_trace, run_pointwise, TestEnv,
+};
 
 /// The summary of `pointwise sim --law LAW` on `cfg`.
 fn sim(env: &TestEnv, cfg: &std::path::Path, law: &str) -> serde_json::Value {
@@ -57,27 +59,6 @@ fn the_mpc_tracks_the_ur5s_circle_within_its_bound() {
 /// The Panda URDF's joint rate limits (rad/s), base to tip.
 const PANDA_RATE_LIMITS_RAD_S: [f64; 7] = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61];
 
-/// The largest |q̇_i| per joint of a run's `trace.csv`.
-fn rate_peaks(trace: &std::path::Path, joints: usize) -> Vec<f64> {
-    let text = std::fs::read_to_string(trace).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let columns: Vec<usize> = (1..=joints)
-        .map(|i| {
-            let name = format!("qd{i}_rad_s");
-            header.iter().position(|h| *h == name).unwrap()
-        })
-        .collect();
-    let mut peaks = vec![0.0_f64; joints];
-    for line in lines {
-        let row: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
-        for (peak, c) in peaks.iter_mut().zip(&columns) {
-            *peak = peak.max(row[*c].abs());
-        }
-    }
-    peaks
-}
-
 /// The MPC's rate penalty is soft; its rate guard keeps the Panda's joints
 /// within their limits through the start-up, at the default margin and at
 /// a wider one (with the soft penalty alone, a margin of 0.02 put joints 5
@@ -101,7 +82,9 @@ fn the_mpc_keeps_the_pandas_joint_rates_within_their_limits() {
             &format!("pointwise sim --law mpc, rate_margin {margin}"),
             &run,
         );
-        let peaks = rate_peaks(&out.join("trace.csv"), 7);
+        let (header, rows) = read_trace(&out.join("trace.csv"));
+        let peaks = rate_peaks(&header, &rows);
+        assert_eq!(peaks.len(), 7);
         for (i, (peak, limit)) in peaks.iter().zip(PANDA_RATE_LIMITS_RAD_S).enumerate() {
             assert!(
                 *peak <= limit * 1.002,

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{assert_success, pointwise_bin, read_json, TestEnv};
+use common::{assert_success, pointwise_bin, read_json, read_trace, TestEnv};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -19,24 +19,6 @@ fn repo(path: &str) -> PathBuf {
 
 fn pointwise(args: &[&str]) -> Output {
     Command::new(pointwise_bin()).args(args).output().unwrap()
-}
-
-/// The trace's header and rows as numbers.
-fn read_trace(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|c| c.parse::<f64>().unwrap())
-                .collect::<Vec<_>>()
-        })
-        .collect::<Vec<_>>();
-    for r in &rows {
-        assert_eq!(r.len(), header.len());
-    }
-    (header, rows)
 }
 
 /// Asserts every torque column `tau{i}_nm` of every row is within `limits`.

@@ -11,7 +11,10 @@
 
 mod common;
 
-use common::{assert_success, pointwise_bin, read_json, run_pointwise, take_turn, TestEnv};
+use common::{
+    assert_success, column, peaks, pointwise_bin, rate_peaks, read_json, read_trace, run_pointwise,
+    take_turn, TestEnv,
+};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -82,17 +85,8 @@ fn sim_with(config: &Path, out: &Path, extra: &[&str]) -> (Vec<String>, Vec<Vec<
     args.extend_from_slice(extra);
     let run = pointwise(&args);
     assert_success("pointwise sim", &run);
-    let text = std::fs::read_to_string(out.join("trace.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap()).collect())
-        .collect();
+    let (header, rows) = read_trace(&out.join("trace.csv"));
     (header, rows, read_json(&out.join("summary.json")))
-}
-
-fn column(header: &[String], name: &str) -> usize {
-    header.iter().position(|h| h == name).unwrap()
 }
 
 /// The tip error |x_d − x| of `row` (m).
@@ -404,31 +398,6 @@ fn bad_payloads_scales_and_offsets_are_refused_with_one_line_naming_the_field() 
         assert!(stderr.contains(needle), "{needle}: {stderr}");
         assert_eq!(stderr.trim().lines().count(), 1, "{needle}: {stderr}");
     }
-}
-
-/// The largest |value| of each `prefix{i}{suffix}` column (i = 1..=joints)
-/// of a trace, and the largest change of each between two rows.
-fn peaks(header: &[String], rows: &[Vec<f64>], name: impl Fn(usize) -> String) -> Vec<(f64, f64)> {
-    let joints = (1..).take_while(|i| header.contains(&name(*i))).count();
-    (1..=joints)
-        .map(|i| {
-            let c = column(header, &name(i));
-            let peak = rows.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
-            let change = rows
-                .windows(2)
-                .map(|w| (w[1][c] - w[0][c]).abs())
-                .fold(0.0, f64::max);
-            (peak, change)
-        })
-        .collect()
-}
-
-/// The rates of the joints (`qd{i}_rad_s`): peak per joint.
-fn rate_peaks(header: &[String], rows: &[Vec<f64>]) -> Vec<f64> {
-    peaks(header, rows, |i| format!("qd{i}_rad_s"))
-        .iter()
-        .map(|p| p.0)
-        .collect()
 }
 
 /// The torques (`tau{i}_nm`): largest change per period per joint.

@@ -564,3 +564,56 @@ pub fn assert_lost_path(command: &str, cfg: &Path, out: &Path, args: &[&str]) ->
     );
     step
 }
+
+/// A `trace.csv`'s header and rows as numbers (every row as long as the
+/// header).
+pub fn read_trace(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|c| c.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect::<Vec<_>>();
+    for r in &rows {
+        assert_eq!(r.len(), header.len());
+    }
+    (header, rows)
+}
+
+/// The index of column `name` of a trace's header.
+pub fn column(header: &[String], name: &str) -> usize {
+    header.iter().position(|h| h == name).unwrap()
+}
+
+/// Per joint i = 1, 2, … while column `name(i)` exists: its peak |value|
+/// and its largest change from one row to the next.
+pub fn peaks(
+    header: &[String],
+    rows: &[Vec<f64>],
+    name: impl Fn(usize) -> String,
+) -> Vec<(f64, f64)> {
+    let joints = (1..).take_while(|i| header.contains(&name(*i))).count();
+    (1..=joints)
+        .map(|i| {
+            let c = column(header, &name(i));
+            let peak = rows.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
+            let change = rows
+                .windows(2)
+                .map(|w| (w[1][c] - w[0][c]).abs())
+                .fold(0.0, f64::max);
+            (peak, change)
+        })
+        .collect()
+}
+
+/// The rates of the joints (`qd{i}_rad_s`): peak per joint.
+pub fn rate_peaks(header: &[String], rows: &[Vec<f64>]) -> Vec<f64> {
+    peaks(header, rows, |i| format!("qd{i}_rad_s"))
+        .iter()
+        .map(|p| p.0)
+        .collect()
+}
