@@ -133,7 +133,8 @@ const STARTS: [u32; K + 1] = interval_starts();
 /// predicted state of the controller's model `D`.
 pub trait ArmPreview<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized = SerialChain<N>> {
     /// The task linearised at `state` of `model` against the desired motion
-    /// `ahead_s` seconds after the control time.
+    /// `ahead_s` seconds after the control time (the plan's cost uses e, ė
+    /// and J only: `jdot_qdot` may be zero).
     fn task_at(&self, model: &D, state: &ArmState<N>, ahead_s: f64) -> TaskLinearisation<N, M>;
 
     /// Whether the instant `ahead_s` after the control time is inside the
@@ -164,7 +165,8 @@ where
     D: ArmDynamics<N> + ?Sized,
 {
     fn task_at(&self, model: &D, state: &ArmState<N>, ahead_s: f64) -> TaskLinearisation<N, M> {
-        self.task.linearise(model, state, &(self.sample)(ahead_s))
+        self.task
+            .linearise_without_jdot(model, state, &(self.sample)(ahead_s))
     }
 
     fn within_run(&self, ahead_s: f64) -> bool {
@@ -651,10 +653,14 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             let h = MPC_INTERVAL_PERIODS[j] as f64 * period;
             let h2 = 0.5 * h * h;
             let (f_q, f_qd, d) = (&w.d_q[j], &w.d_qd[j], &w.d_z[j]);
+            // Products with a transposed factor as plain products with its
+            // transpose: nalgebra's `tr_mul` of two N × N matrices takes
+            // about 1.7 times as long here.
+            let (f_qt, f_qdt, dt) = (f_q.transpose(), f_qd.transpose(), d.transpose());
             let g_v = vq * h2 + vv * h;
-            let qx_q = vq + f_q.tr_mul(&g_v);
-            let qx_v = vq * h + vv + f_qd.tr_mul(&g_v);
-            let qu = d.tr_mul(&g_v) + w.lu[j];
+            let qx_q = vq + f_qt * g_v;
+            let qx_v = vq * h + vv + f_qdt * g_v;
+            let qu = dt * g_v + w.lu[j];
             // V G, then V A = V E + (V G) [f_q f_qd].
             let rt = r.transpose();
             let vg_q = p * h2 + r * h;
@@ -668,12 +674,12 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             let gva_v = va_qv * h2 + va_vv * h;
             let gvg = vg_q * h2 + vg_v * h;
             // Aᵀ V A = Eᵀ (V A) + [f_q f_qd]ᵀ (Gᵀ V A).
-            let qxx_qq = va_qq + f_q.tr_mul(&gva_q);
-            let qxx_qv = va_qv + f_q.tr_mul(&gva_v);
-            let qxx_vq = va_qq * h + va_vq + f_qd.tr_mul(&gva_q);
-            let qxx_vv = va_qv * h + va_vv + f_qd.tr_mul(&gva_v);
-            let quu = d.tr_mul(&(gvg * d)) + w.luu[j];
-            let (qux_q, qux_v) = (d.tr_mul(&gva_q), d.tr_mul(&gva_v));
+            let qxx_qq = va_qq + f_qt * gva_q;
+            let qxx_qv = va_qv + f_qt * gva_v;
+            let qxx_vq = va_qq * h + va_vq + f_qdt * gva_q;
+            let qxx_vv = va_qv * h + va_vv + f_qdt * gva_v;
+            let quu = dt * (gvg * d) + w.luu[j];
+            let (qux_q, qux_v) = (dt * gva_q, dt * gva_v);
             let mean_diagonal = quu.trace() / N as f64;
             let quu =
                 symmetric(quu) + JointMatrix::<N>::identity() * (w.mu * mean_diagonal.max(0.0));
@@ -717,10 +723,10 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             // Kᵀ Q_uu K + Kᵀ Q_ux = 0 (the gain solves Q_uu K = −Q_ux on the
             // free rows and is 0 on the clamped ones): what stays of
             // Q_xx + Kᵀ Q_uu K + Kᵀ Q_ux + Q_uxᵀ K, symmetrised.
-            p = symmetric(qxx_qq + qux_q.tr_mul(&gain_q));
-            t = symmetric(qxx_vv + qux_v.tr_mul(&gain_v));
-            r = (qxx_qv + qux_q.tr_mul(&gain_v) + (qxx_vq + qux_v.tr_mul(&gain_q)).transpose())
-                * 0.5;
+            let (qux_qt, qux_vt) = (qux_q.transpose(), qux_v.transpose());
+            p = symmetric(qxx_qq + qux_qt * gain_q);
+            t = symmetric(qxx_vv + qux_vt * gain_v);
+            r = (qxx_qv + qux_qt * gain_v + (qxx_vq + qux_vt * gain_q).transpose()) * 0.5;
             w.feedforward[j] = k;
             w.feedback_q[j] = gain_q;
             w.feedback_qd[j] = gain_v;

@@ -13,7 +13,7 @@
 //! errors its rate is ω_d − ω, which is the rate the task uses.
 
 use super::ArmState;
-use crate::model::ArmDynamics;
+use crate::model::{ArmDynamics, TipKinematics};
 use crate::path::{JointSample, PathSample, PointSample, PoseSample};
 use nalgebra::{SMatrix, SVector};
 
@@ -45,6 +45,19 @@ pub trait ArmTask<const N: usize, const M: usize> {
         state: &ArmState<N>,
         desired: &Self::Desired,
     ) -> TaskLinearisation<N, M>;
+
+    /// [`ArmTask::linearise`] with the tip's kinematics taken at rest
+    /// ([`ArmDynamics::tip_kinematics_at_rest`]), so `jdot_qdot` is zero:
+    /// for a cost that uses only e, ė and J (a model-predictive law's), at
+    /// less cost. The default is [`ArmTask::linearise`].
+    fn linearise_without_jdot<D: ArmDynamics<N> + ?Sized>(
+        &self,
+        model: &D,
+        state: &ArmState<N>,
+        desired: &Self::Desired,
+    ) -> TaskLinearisation<N, M> {
+        self.linearise(model, state, desired)
+    }
 }
 
 /// Track a joint-space trajectory (m = N).
@@ -84,15 +97,32 @@ impl<const N: usize> ArmTask<N, 2> for PlanarTipTask {
         state: &ArmState<N>,
         desired: &PathSample,
     ) -> TaskLinearisation<N, 2> {
-        let tip = model.tip_kinematics(&state.q, &state.qd);
-        let jacobian = tip.jacobian_linear.fixed_rows::<2>(0).into_owned();
-        TaskLinearisation {
-            e: desired.position - tip.pose.translation.vector.xy(),
-            edot: desired.velocity - jacobian * state.qd,
-            desired_acceleration: desired.acceleration,
-            jacobian,
-            jdot_qdot: tip.jdot_qdot_linear.xy(),
-        }
+        planar_tip(&model.tip_kinematics(&state.q, &state.qd), state, desired)
+    }
+
+    fn linearise_without_jdot<D: ArmDynamics<N> + ?Sized>(
+        &self,
+        model: &D,
+        state: &ArmState<N>,
+        desired: &PathSample,
+    ) -> TaskLinearisation<N, 2> {
+        planar_tip(&model.tip_kinematics_at_rest(&state.q), state, desired)
+    }
+}
+
+/// [`PlanarTipTask`] from the tip's kinematics `tip` at `state`.
+fn planar_tip<const N: usize>(
+    tip: &TipKinematics<N>,
+    state: &ArmState<N>,
+    desired: &PathSample,
+) -> TaskLinearisation<N, 2> {
+    let jacobian = tip.jacobian_linear.fixed_rows::<2>(0).into_owned();
+    TaskLinearisation {
+        e: desired.position - tip.pose.translation.vector.xy(),
+        edot: desired.velocity - jacobian * state.qd,
+        desired_acceleration: desired.acceleration,
+        jacobian,
+        jdot_qdot: tip.jdot_qdot_linear.xy(),
     }
 }
 
@@ -109,15 +139,32 @@ impl<const N: usize> ArmTask<N, 3> for TipPositionTask {
         state: &ArmState<N>,
         desired: &PointSample,
     ) -> TaskLinearisation<N, 3> {
-        let tip = model.tip_kinematics(&state.q, &state.qd);
-        let jacobian = tip.jacobian_linear;
-        TaskLinearisation {
-            e: desired.position - tip.pose.translation.vector,
-            edot: desired.velocity - jacobian * state.qd,
-            desired_acceleration: desired.acceleration,
-            jacobian,
-            jdot_qdot: tip.jdot_qdot_linear,
-        }
+        tip_position(&model.tip_kinematics(&state.q, &state.qd), state, desired)
+    }
+
+    fn linearise_without_jdot<D: ArmDynamics<N> + ?Sized>(
+        &self,
+        model: &D,
+        state: &ArmState<N>,
+        desired: &PointSample,
+    ) -> TaskLinearisation<N, 3> {
+        tip_position(&model.tip_kinematics_at_rest(&state.q), state, desired)
+    }
+}
+
+/// [`TipPositionTask`] from the tip's kinematics `tip` at `state`.
+fn tip_position<const N: usize>(
+    tip: &TipKinematics<N>,
+    state: &ArmState<N>,
+    desired: &PointSample,
+) -> TaskLinearisation<N, 3> {
+    let jacobian = tip.jacobian_linear;
+    TaskLinearisation {
+        e: desired.position - tip.pose.translation.vector,
+        edot: desired.velocity - jacobian * state.qd,
+        desired_acceleration: desired.acceleration,
+        jacobian,
+        jdot_qdot: tip.jdot_qdot_linear,
     }
 }
 
@@ -134,30 +181,47 @@ impl<const N: usize> ArmTask<N, 6> for TipPoseTask {
         state: &ArmState<N>,
         desired: &PoseSample,
     ) -> TaskLinearisation<N, 6> {
-        let tip = model.tip_kinematics(&state.q, &state.qd);
-        let pose = tip.pose;
-        let mut jacobian = SMatrix::<f64, 6, N>::zeros();
-        jacobian
-            .fixed_rows_mut::<3>(0)
-            .copy_from(&tip.jacobian_linear);
-        jacobian
-            .fixed_rows_mut::<3>(3)
-            .copy_from(&tip.jacobian_angular);
-        let velocity = jacobian * state.qd;
-        let orientation_error = (desired.orientation * pose.rotation.inverse()).scaled_axis();
-        let stack = |a: nalgebra::Vector3<f64>, b: nalgebra::Vector3<f64>| {
-            SVector::<f64, 6>::new(a.x, a.y, a.z, b.x, b.y, b.z)
-        };
-        let desired_velocity = stack(desired.point.velocity, desired.angular_velocity);
-        TaskLinearisation {
-            e: stack(
-                desired.point.position - pose.translation.vector,
-                orientation_error,
-            ),
-            edot: desired_velocity - velocity,
-            desired_acceleration: stack(desired.point.acceleration, desired.angular_acceleration),
-            jacobian,
-            jdot_qdot: stack(tip.jdot_qdot_linear, tip.jdot_qdot_angular),
-        }
+        tip_pose(&model.tip_kinematics(&state.q, &state.qd), state, desired)
+    }
+
+    fn linearise_without_jdot<D: ArmDynamics<N> + ?Sized>(
+        &self,
+        model: &D,
+        state: &ArmState<N>,
+        desired: &PoseSample,
+    ) -> TaskLinearisation<N, 6> {
+        tip_pose(&model.tip_kinematics_at_rest(&state.q), state, desired)
+    }
+}
+
+/// [`TipPoseTask`] from the tip's kinematics `tip` at `state`.
+fn tip_pose<const N: usize>(
+    tip: &TipKinematics<N>,
+    state: &ArmState<N>,
+    desired: &PoseSample,
+) -> TaskLinearisation<N, 6> {
+    let pose = tip.pose;
+    let mut jacobian = SMatrix::<f64, 6, N>::zeros();
+    jacobian
+        .fixed_rows_mut::<3>(0)
+        .copy_from(&tip.jacobian_linear);
+    jacobian
+        .fixed_rows_mut::<3>(3)
+        .copy_from(&tip.jacobian_angular);
+    let velocity = jacobian * state.qd;
+    let orientation_error = (desired.orientation * pose.rotation.inverse()).scaled_axis();
+    let stack = |a: nalgebra::Vector3<f64>, b: nalgebra::Vector3<f64>| {
+        SVector::<f64, 6>::new(a.x, a.y, a.z, b.x, b.y, b.z)
+    };
+    let desired_velocity = stack(desired.point.velocity, desired.angular_velocity);
+    TaskLinearisation {
+        e: stack(
+            desired.point.position - pose.translation.vector,
+            orientation_error,
+        ),
+        edot: desired_velocity - velocity,
+        desired_acceleration: stack(desired.point.acceleration, desired.angular_acceleration),
+        jacobian,
+        jdot_qdot: stack(tip.jdot_qdot_linear, tip.jdot_qdot_angular),
     }
 }

@@ -1036,3 +1036,63 @@ fn bad_mpc_settings_are_refused_naming_the_field() {
         "control_period_s"
     );
 }
+
+/// `linearise_without_jdot` (what the MPC's plan cost evaluates) is
+/// `linearise` bit for bit with J̇q̇ zero, for every tip task on the chain
+/// (its own pass without J̇q̇) and on the SCARA's closed form (the default).
+#[test]
+fn the_linearisation_without_jdot_is_the_full_one_with_jdot_zero() {
+    fn agrees<const N: usize, const M: usize>(
+        full: TaskLinearisation<N, M>,
+        cheap: TaskLinearisation<N, M>,
+    ) {
+        assert_eq!(cheap.e, full.e);
+        assert_eq!(cheap.edot, full.edot);
+        assert_eq!(cheap.desired_acceleration, full.desired_acceleration);
+        assert_eq!(cheap.jacobian, full.jacobian);
+        assert_eq!(cheap.jdot_qdot, SVector::<f64, M>::zeros());
+    }
+    let mut rng = SplitMix64::new(23);
+    let scara = Scara::new(ScaraParams::default()).unwrap();
+    for _ in 0..50 {
+        let chain = random_chain::<7>(&mut rng);
+        let state = random_state::<7>(&mut rng);
+        let near = chain.tip_pose(&state.q);
+        let point = random_point(&mut rng, near.translation.vector);
+        assert_ne!(
+            TipPositionTask.linearise(&chain, &state, &point).jdot_qdot,
+            SVector::<f64, 3>::zeros(),
+            "a moving arm has a J̇q̇ to drop"
+        );
+        agrees(
+            TipPositionTask.linearise(&chain, &state, &point),
+            TipPositionTask.linearise_without_jdot(&chain, &state, &point),
+        );
+        let pose = random_pose(&mut rng, &near);
+        agrees(
+            TipPoseTask.linearise(&chain, &state, &pose),
+            TipPoseTask.linearise_without_jdot(&chain, &state, &pose),
+        );
+        let planar = PathSample {
+            position: point.position.xy(),
+            velocity: point.velocity.xy(),
+            acceleration: point.acceleration.xy(),
+        };
+        agrees(
+            PlanarTipTask.linearise(&chain, &state, &planar),
+            PlanarTipTask.linearise_without_jdot(&chain, &state, &planar),
+        );
+        let two = random_state::<2>(&mut rng);
+        let at_rest = ArmState {
+            q: two.q,
+            qd: JointVector::<2>::zeros(),
+        };
+        let moving = PlanarTipTask.linearise_without_jdot(&scara, &two, &planar);
+        let full = PlanarTipTask.linearise(&scara, &two, &planar);
+        agrees(full, moving);
+        assert_eq!(
+            moving.jacobian,
+            PlanarTipTask.linearise(&scara, &at_rest, &planar).jacobian
+        );
+    }
+}

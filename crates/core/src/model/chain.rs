@@ -877,6 +877,20 @@ impl<const N: usize> SerialChain<N> {
         }
     }
 
+    /// [`SerialChain::tip_kinematics`] at rest (q̇ = 0) without the pass
+    /// for J̇q̇, which is zero there: the same pose and Jacobian bit for bit.
+    pub fn tip_kinematics_at_rest(&self, q: &JointVector<N>) -> TipKinematics<N> {
+        let frames = self.link_frames(q);
+        let (jacobian_linear, jacobian_angular) = self.tip_jacobian_of(&frames);
+        TipKinematics {
+            pose: self.tip_in_base(&frames),
+            jacobian_linear,
+            jacobian_angular,
+            jdot_qdot_linear: Vector3::zeros(),
+            jdot_qdot_angular: Vector3::zeros(),
+        }
+    }
+
     /// Pose of the tip frame in the base frame at `q`.
     pub fn tip_pose(&self, q: &JointVector<N>) -> Isometry3<f64> {
         self.tip_in_base(&self.link_frames(q))

@@ -74,6 +74,14 @@ pub trait ArmDynamics<const N: usize> {
     /// The tip frame's pose, Jacobian and J̇q̇ at `(q, q̇)`, in one pass.
     fn tip_kinematics(&self, q: &JointVector<N>, qd: &JointVector<N>) -> TipKinematics<N>;
 
+    /// [`ArmDynamics::tip_kinematics`] at rest (q̇ = 0): the pose and the
+    /// Jacobian, with J̇q̇ zero, for a cost that needs no J̇q̇; a model may
+    /// skip J̇q̇'s pass over the links. The default calls
+    /// [`ArmDynamics::tip_kinematics`] with q̇ = 0.
+    fn tip_kinematics_at_rest(&self, q: &JointVector<N>) -> TipKinematics<N> {
+        self.tip_kinematics(q, &JointVector::<N>::zeros())
+    }
+
     /// The tip frame's pose in the base frame at `q`.
     fn tip_pose(&self, q: &JointVector<N>) -> Isometry3<f64>;
 }
@@ -115,6 +123,10 @@ impl<const N: usize> ArmDynamics<N> for SerialChain<N> {
 
     fn tip_kinematics(&self, q: &JointVector<N>, qd: &JointVector<N>) -> TipKinematics<N> {
         SerialChain::tip_kinematics(self, q, qd)
+    }
+
+    fn tip_kinematics_at_rest(&self, q: &JointVector<N>) -> TipKinematics<N> {
+        SerialChain::tip_kinematics_at_rest(self, q)
     }
 
     fn tip_pose(&self, q: &JointVector<N>) -> Isometry3<f64> {
