@@ -60,37 +60,83 @@ fn the_mpc_tracks_the_ur5s_circle_within_its_bound() {
 const PANDA_RATE_LIMITS_RAD_S: [f64; 7] = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61];
 
 /// The MPC's rate penalty is soft; its rate guard keeps the Panda's joints
-/// within their limits through the start-up, at the default margin and at
-/// a wider one (with the soft penalty alone, a margin of 0.02 put joints 5
-/// and 7 5 % past their limits). The plant's RK4 may land a fraction of a
-/// per cent beyond the guard's Euler prediction.
+/// within their limits through the start-up. Checked with the joint
+/// damping about rest (the law before 2026-12-25, whose start-up brought
+/// the rates to 0.99 of their limits) at the default margin and at a wider
+/// one (with the soft penalty alone, a margin of 0.02 put joints 5 and 7
+/// 5 % past their limits), and at the defaults. The plant's RK4 may land a
+/// fraction of a per cent beyond the guard's Euler prediction.
 #[test]
 fn the_mpc_keeps_the_pandas_joint_rates_within_their_limits() {
     let env = TestEnv::new("arm-mpc-rates");
     let cfg = arm_config_laps(&env, "panda", 0.25);
     let text = std::fs::read_to_string(&cfg).unwrap();
-    for margin in ["0.01", "0.02"] {
-        let variant = env.path(&format!("panda-{margin}.toml"));
-        std::fs::write(
-            &variant,
-            format!("{text}\n[law.mpc]\nrate_margin = {margin}\n"),
-        )
-        .unwrap();
-        let out = env.path(&format!("rates-{margin}"));
+    let about_rest = "null_damping_reference = \"rest\"\nnull_damping_s2 = 0.1";
+    for (name, keys) in [
+        ("rest-0.01", format!("{about_rest}\nrate_margin = 0.01")),
+        ("rest-0.02", format!("{about_rest}\nrate_margin = 0.02")),
+        ("defaults", String::new()),
+    ] {
+        let variant = env.path(&format!("panda-{name}.toml"));
+        std::fs::write(&variant, format!("{text}\n[law.mpc]\n{keys}\n")).unwrap();
+        let out = env.path(&format!("rates-{name}"));
         let run = run_pointwise(&["sim", "--law", "mpc"], &variant, &out);
-        assert_success(
-            &format!("pointwise sim --law mpc, rate_margin {margin}"),
-            &run,
-        );
+        assert_success(&format!("pointwise sim --law mpc, {name}"), &run);
         let (header, rows) = read_trace(&out.join("trace.csv"));
         let peaks = rate_peaks(&header, &rows);
         assert_eq!(peaks.len(), 7);
         for (i, (peak, limit)) in peaks.iter().zip(PANDA_RATE_LIMITS_RAD_S).enumerate() {
             assert!(
                 *peak <= limit * 1.002,
-                "rate_margin {margin}: joint {} peaks at {peak} rad/s, limit {limit}",
+                "{name}: joint {} peaks at {peak} rad/s, limit {limit}",
                 i + 1
             );
         }
+    }
+}
+
+/// The joint damping about the task's least-norm joint rate (the default)
+/// does not resist the task's own motion: on the Panda's and the UR5's
+/// circles (a quarter lap) it tracks closer than the damping about rest,
+/// on the mean and the max, with no torque outside the bound.
+#[test]
+fn damping_about_the_task_rate_tracks_closer_than_damping_about_rest() {
+    let env = TestEnv::new("arm-mpc-damping");
+    for arm in ["panda", "ur5"] {
+        let cfg = arm_config_laps(&env, arm, 0.25);
+        let text = std::fs::read_to_string(&cfg).unwrap();
+        let about_rest = env.path(&format!("{arm}-rest.toml"));
+        std::fs::write(
+            &about_rest,
+            format!(
+                "{text}\n[law.mpc]\nnull_damping_reference = \"rest\"\nnull_damping_s2 = 0.1\n"
+            ),
+        )
+        .unwrap();
+        let run = |cfg: &std::path::Path, name: &str| {
+            let out = env.path(&format!("{arm}-{name}"));
+            let run = run_pointwise(&["sim", "--law", "mpc"], cfg, &out);
+            assert_success(&format!("{arm}: pointwise sim --law mpc, {name}"), &run);
+            read_json(&out.join("summary.json"))
+        };
+        let rest = run(&about_rest, "rest");
+        let task_rate = run(&cfg, "task-rate");
+        let f = |s: &serde_json::Value, k: &str| s[k].as_f64().unwrap();
+        eprintln!(
+            "{arm}: about the task rate max {:.4} mean {:.4} mm; about rest max {:.4} mean {:.4} mm",
+            f(&task_rate, "max_tip_error_mm"),
+            f(&task_rate, "mean_tip_error_mm"),
+            f(&rest, "max_tip_error_mm"),
+            f(&rest, "mean_tip_error_mm"),
+        );
+        assert_eq!(task_rate["torques_outside_bound"], 0, "{task_rate}");
+        assert!(
+            f(&task_rate, "mean_tip_error_mm") < 0.95 * f(&rest, "mean_tip_error_mm"),
+            "{arm}: {task_rate} against {rest}"
+        );
+        assert!(
+            f(&task_rate, "max_tip_error_mm") <= f(&rest, "max_tip_error_mm"),
+            "{arm}: {task_rate} against {rest}"
+        );
     }
 }

@@ -39,8 +39,13 @@ pointwise binary (`pointwise sim --config ... --law mpc`); the script checks
 that its own circle equals the desired path in pointwise's trace and that
 its own plant, fed pointwise's torques, reproduces pointwise's trajectory.
 
-crocoddyl's MPC, mirroring crates/core/src/arm/mpc.rs with the default
-weights (pointwise's `[law.mpc]` defaults; `config/panda.toml` sets none):
+crocoddyl's MPC, mirroring crates/core/src/arm/mpc.rs with pointwise's
+`[law.mpc]` defaults (`config/panda.toml` sets none) but one: pointwise
+damps a redundant arm's joint rates about the task's least-norm joint rate
+J+(q) xd_dot by default, a residual crocoddyl's standard models do not
+have, so both run with the damping about rest (pointwise's
+`null_damping_reference = "rest"`, `null_damping_s2 = 0.1`, which this
+script writes into the scenario it gives pointwise):
 
 Mirrored exactly
   * the horizon: 19 nodes, 10 x 1 ms then 9 x 10 ms; the costs sit at the
@@ -507,22 +512,28 @@ def run(*command):
 def run_pointwise(task, binary, work):
     """pointwise's MPC on the same task: its summary, and checks of this
     script's circle and plant against its trace."""
-    cfg_path = task.config_path
-    if task.laps != task.cfg["path"]["laps"]:
-        # The same scenario with fewer laps, the URDF path made absolute.
-        with open(task.config_path) as f:
-            lines = f.read().splitlines()
-        out = []
-        for line in lines:
-            key = line.split("=")[0].strip()
-            if key == "laps":
-                line = f"laps = {task.laps!r}"
-            elif key == "urdf":
-                line = f"urdf = {json.dumps(task.urdf)}"
-            out.append(line)
-        cfg_path = os.path.join(work, "panda.toml")
-        with open(cfg_path, "w") as f:
-            f.write("\n".join(out) + "\n")
+    # The same scenario (with this run's laps, the URDF path made
+    # absolute) and the joint-rate damping this script mirrors: about rest,
+    # at NULL_DAMPING_S2.
+    with open(task.config_path) as f:
+        lines = f.read().splitlines()
+    out = []
+    for line in lines:
+        key = line.split("=")[0].strip()
+        if key == "laps":
+            line = f"laps = {task.laps!r}"
+        elif key == "urdf":
+            line = f"urdf = {json.dumps(task.urdf)}"
+        out.append(line)
+    out += [
+        "",
+        "[law.mpc]",
+        'null_damping_reference = "rest"',
+        f"null_damping_s2 = {NULL_DAMPING_S2!r}",
+    ]
+    cfg_path = os.path.join(work, "panda.toml")
+    with open(cfg_path, "w") as f:
+        f.write("\n".join(out) + "\n")
     run_dir = os.path.join(work, "run")
     run(binary, "sim", "--config", cfg_path, "--law", "mpc", "--out", run_dir)
     with open(os.path.join(run_dir, "summary.json")) as f:

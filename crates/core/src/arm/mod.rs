@@ -64,8 +64,8 @@ pub mod task;
 
 pub use limits::{ArmTorqueLimits, ArmTorqueLimitsError, BoundedArmTorque};
 pub use mpc::{
-    ArmMpc, ArmMpcSettings, ArmPreview, LinearisedPreview, TaskPreview, MAX_MPC_ITERATIONS,
-    MPC_INTERVALS, MPC_INTERVAL_PERIODS,
+    ArmMpc, ArmMpcSettings, ArmPreview, JointDampingReference, LinearisedPreview, TaskPreview,
+    MAX_MPC_ITERATIONS, MPC_INTERVALS, MPC_INTERVAL_PERIODS,
 };
 pub use pd_optimal::{check_horizons, ArmPdOptimal, ArmPdOptimalSettings, ArmPdProblem, PdTarget};
 pub use pointwise_optimal::{ArmPointwiseOptimal, ArmPointwiseOptimalSettings};

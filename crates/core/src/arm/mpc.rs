@@ -93,6 +93,7 @@ use crate::model::ArmDynamics;
 use crate::qp::{BoxQp, BoxQpSettings, BoxQpStatus, ProjectedNewton, QpStatus};
 use crate::settings::{at_least_one, non_negative, positive, SettingsError};
 use nalgebra::{Cholesky, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
 
 /// Number of plan intervals.
 pub const MPC_INTERVALS: usize = 19;
@@ -204,6 +205,22 @@ impl<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized> ArmPreview<N, M
     }
 }
 
+/// What the joint-rate damping of a redundant arm (`null_damping_s2`)
+/// measures the joint rates against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum JointDampingReference {
+    /// The task's least-norm joint rate J⁺ẋ_d (ẋ_d the desired task rate,
+    /// J⁺ the damped right inverse of [`null_space_projector`]'s): damps the
+    /// self-motion and the joints' departures from the task's own motion
+    /// without resisting that motion (the default).
+    #[default]
+    TaskRate,
+    /// Rest, `|q̇|²`: also resists the task's own joint motion, a steady
+    /// lag (the law before 2026-12-25).
+    Rest,
+}
+
 /// Settings of [`ArmMpc`] for a task of dimension `M`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmMpcSettings<const M: usize> {
@@ -214,13 +231,15 @@ pub struct ArmMpcSettings<const M: usize> {
     pub velocity_weight_s: f64,
     /// Torque-rate penalty, torques in units of their bound (s, >= 0).
     pub torque_rate_weight_s: f64,
-    /// Joint-rate damping of a redundant arm, `|q̇|²` (mm²·s²/rad², >= 0):
-    /// it also resists the task's own joint motion, so it costs a small lag.
+    /// Joint-rate damping of a redundant arm, `|q̇ − r|²` with `r` set by
+    /// `null_damping_reference` (mm²·s²/rad², >= 0).
     pub null_damping_s2: f64,
     /// Damping of a redundant arm's null-space joint rates alone, `|P q̇|²`
     /// with `P` the task Jacobian's null-space projector (mm²·s²/rad²,
     /// >= 0; 0, the default: off): damps the self-motion without the lag.
     pub null_space_damping_s2: f64,
+    /// What `null_damping_s2` damps the joint rates toward.
+    pub null_damping_reference: JointDampingReference,
     /// Weight toward the null-space posture, when one is given (mm²/rad², >= 0).
     pub posture_weight: f64,
     /// Weight of a joint rate beyond its limit's margin (mm²·s²/rad², >= 0).
@@ -243,8 +262,9 @@ impl<const M: usize> Default for ArmMpcSettings<M> {
             q_weights: [1.0; M],
             velocity_weight_s: 0.01,
             torque_rate_weight_s: 1e-4,
-            null_damping_s2: 0.1,
+            null_damping_s2: 0.3,
             null_space_damping_s2: 0.0,
+            null_damping_reference: JointDampingReference::TaskRate,
             posture_weight: 1e-3,
             rate_penalty: crate::offline::arm::RATE_PENALTY,
             rate_margin: crate::offline::arm::RATE_MARGIN,
@@ -378,11 +398,35 @@ impl<const N: usize> NodeQuadratic<N> {
 /// singularity; the identity when even that system cannot be solved (a
 /// non-finite J).
 fn null_space_projector<const N: usize, const M: usize>(j: &SMatrix<f64, M, N>) -> JointMatrix<N> {
+    match right_inverse_factor(j) {
+        Some(c) => JointMatrix::<N>::identity() - j.transpose() * c.solve(j),
+        None => JointMatrix::<N>::identity(),
+    }
+}
+
+/// The factor of `J Jᵀ + ε I` behind [`null_space_projector`]'s `J⁺`;
+/// `None` when it cannot be solved (a non-finite J).
+fn right_inverse_factor<const N: usize, const M: usize>(
+    j: &SMatrix<f64, M, N>,
+) -> Option<Cholesky<f64, nalgebra::Const<M>>> {
     let jjt = j * j.transpose();
     let epsilon = 1e-9 * (jjt.trace() / M as f64) + f64::MIN_POSITIVE;
-    match Cholesky::new(jjt + SMatrix::<f64, M, M>::identity() * epsilon) {
-        Some(c) if epsilon.is_finite() => JointMatrix::<N>::identity() - j.transpose() * c.solve(j),
-        _ => JointMatrix::<N>::identity(),
+    if !epsilon.is_finite() {
+        return None;
+    }
+    Cholesky::new(jjt + SMatrix::<f64, M, M>::identity() * epsilon)
+}
+
+/// The task's least-norm joint rate J⁺ ẋ_d for the task rate ẋ_d =
+/// ė + J q̇ of `t` at joint rate `qd` (zero when J⁺ cannot be formed).
+fn task_joint_rate<const N: usize, const M: usize>(
+    t: &TaskLinearisation<N, M>,
+    qd: &JointVector<N>,
+) -> JointVector<N> {
+    let desired = t.edot + t.jacobian * qd;
+    match right_inverse_factor(&t.jacobian) {
+        Some(c) => t.jacobian.transpose() * c.solve(&desired),
+        None => JointVector::<N>::zeros(),
     }
 }
 
@@ -515,8 +559,13 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         let wv2 = st.velocity_weight_s * st.velocity_weight_s;
         let mut cost = e.dot(&q.component_mul(&e)) + wv2 * ed.dot(&q.component_mul(&ed));
         let redundant = N > M;
+        let damped = if redundant && st.null_damping_reference == JointDampingReference::TaskRate {
+            s.qd - task_joint_rate(&t, &s.qd)
+        } else {
+            s.qd
+        };
         if redundant {
-            cost += st.null_damping_s2 * s.qd.norm_squared();
+            cost += st.null_damping_s2 * damped.norm_squared();
         }
         let null_space = (redundant && st.null_space_damping_s2 > 0.0).then(|| {
             let p = null_space_projector(&t.jacobian);
@@ -543,7 +592,7 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
             let mut hqq = jqj;
             let mut hvv = jqj * wv2;
             if redundant {
-                gv += s.qd * (2.0 * st.null_damping_s2);
+                gv += damped * (2.0 * st.null_damping_s2);
                 hvv += JointMatrix::<N>::identity() * (2.0 * st.null_damping_s2);
             }
             if let Some((p, pqd)) = &null_space {
@@ -1056,5 +1105,53 @@ mod tests {
         }
         let broken = SMatrix::<f64, 3, 7>::from_element(f64::NAN);
         assert_eq!(null_space_projector(&broken), JointMatrix::<7>::identity());
+    }
+
+    /// The task-rate reference of the joint damping: J⁺ẋ_d gives the task
+    /// rate ẋ_d and has no self-motion, so an arm moving with it plus a
+    /// self-motion is damped for the self-motion alone.
+    #[test]
+    fn the_task_joint_rate_gives_the_task_rate_without_self_motion() {
+        let mut rng = SplitMix64::new(11);
+        for _ in 0..100 {
+            let jacobian = SMatrix::<f64, 3, 7>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+            let vector =
+                |rng: &mut SplitMix64| JointVector::<7>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+            let task_rate = nalgebra::Vector3::new(0.3, -0.2, 0.1);
+            let p = null_space_projector(&jacobian);
+            let self_motion = p * vector(&mut rng);
+            let least_norm = jacobian.transpose()
+                * (jacobian * jacobian.transpose())
+                    .try_inverse()
+                    .expect("a random Jacobian has full rank")
+                * task_rate;
+            let qd = least_norm + self_motion;
+            let t = TaskLinearisation {
+                e: nalgebra::Vector3::zeros(),
+                edot: task_rate - jacobian * qd,
+                desired_acceleration: nalgebra::Vector3::zeros(),
+                jacobian,
+                jdot_qdot: nalgebra::Vector3::zeros(),
+            };
+            let r = task_joint_rate(&t, &qd);
+            assert!(
+                (jacobian * r - task_rate).amax() < 1e-8,
+                "J r = {}",
+                jacobian * r
+            );
+            assert!((p * r).amax() < 1e-8, "P r = {}", p * r);
+            assert!((qd - r - self_motion).amax() < 1e-8);
+        }
+        let broken = TaskLinearisation::<7, 3> {
+            e: nalgebra::Vector3::zeros(),
+            edot: nalgebra::Vector3::zeros(),
+            desired_acceleration: nalgebra::Vector3::zeros(),
+            jacobian: SMatrix::<f64, 3, 7>::from_element(f64::NAN),
+            jdot_qdot: nalgebra::Vector3::zeros(),
+        };
+        assert_eq!(
+            task_joint_rate(&broken, &JointVector::<7>::repeat(1.0)),
+            JointVector::<7>::zeros()
+        );
     }
 }

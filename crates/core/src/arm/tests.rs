@@ -841,6 +841,12 @@ proptest! {
         let null_space = ArmMpcSettings { null_space_damping_s2: 0.1, ..ArmMpcSettings::default() };
         let mut law = ArmMpc::<7, 3, 14>::new(null_space, limits, MPC_RATE_LIMITS, Some(posture));
         closed_loop_is_bounded(&mut law, &TipPositionTask, &truth, &model, &limits, start, &point)?;
+        let about_rest = ArmMpcSettings {
+            null_damping_reference: JointDampingReference::Rest,
+            ..ArmMpcSettings::default()
+        };
+        let mut law = ArmMpc::<7, 6, 14>::new(about_rest, limits, MPC_RATE_LIMITS, Some(posture));
+        closed_loop_is_bounded(&mut law, &TipPoseTask, &truth, &model, &limits, start, &pose_goal)?;
         let mut bad = start;
         bad.qd[joint] = f64::NAN;
         let mut law = ArmMpc::<7, 3, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, None);

@@ -17,8 +17,8 @@ use super::tracking::{TrackingMonitor, TrackingSettings};
 use crate::arm::{
     ArmLaw, ArmLawOutput, ArmMpc, ArmMpcSettings, ArmPdOptimal, ArmPdOptimalSettings,
     ArmPointwiseOptimal, ArmPointwiseOptimalSettings, ArmPreview, ArmRmac, ArmRmacSettings,
-    ArmState, ArmTask, ArmTorqueLimits, BoundedArmTorque, JointSpaceTask, NullSpacePosture,
-    PlanarTipTask, TaskLinearisation, TaskPreview, TipPoseTask, TipPositionTask,
+    ArmState, ArmTask, ArmTorqueLimits, BoundedArmTorque, JointDampingReference, JointSpaceTask,
+    NullSpacePosture, PlanarTipTask, TaskLinearisation, TaskPreview, TipPoseTask, TipPositionTask,
 };
 use crate::identification::RlsPayload;
 use crate::law::{Fallback, PdTarget, SingularityDamping};
@@ -232,6 +232,10 @@ pub struct ArmMpcWeights {
     /// Null-space joint-rate damping of a redundant arm (mm²·s²/rad², >= 0;
     /// 0: off).
     pub null_space_damping_s2: f64,
+    /// What `null_damping_s2` measures the joint rates against: the
+    /// task's least-norm joint rate (`"task-rate"`, the default) or rest
+    /// (`"rest"`).
+    pub null_damping_reference: JointDampingReference,
     /// Weight toward the `[posture]`, when one is given (mm²/rad², >= 0).
     pub posture_weight: f64,
     /// The joint-rate penalty and the rate guard start this fraction below
@@ -251,6 +255,7 @@ impl Default for ArmMpcWeights {
             torque_rate_weight_s: d.torque_rate_weight_s,
             null_damping_s2: d.null_damping_s2,
             null_space_damping_s2: d.null_space_damping_s2,
+            null_damping_reference: d.null_damping_reference,
             posture_weight: d.posture_weight,
             rate_margin: d.rate_margin,
             iterations: d.iterations,
@@ -268,6 +273,7 @@ impl ArmMpcWeights {
             torque_rate_weight_s: self.torque_rate_weight_s,
             null_damping_s2: self.null_damping_s2,
             null_space_damping_s2: self.null_space_damping_s2,
+            null_damping_reference: self.null_damping_reference,
             posture_weight: self.posture_weight,
             rate_margin: self.rate_margin,
             iterations: self.iterations,
