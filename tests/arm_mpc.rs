@@ -60,9 +60,9 @@ fn the_mpc_tracks_the_ur5s_circle_within_its_bound() {
 const PANDA_RATE_LIMITS_RAD_S: [f64; 7] = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61];
 
 /// The MPC's rate penalty is soft; its rate guard keeps the Panda's joints
-/// within their limits through the start-up. Checked with the joint
-/// damping about rest (the law before 2026-12-25, whose start-up brought
-/// the rates to 0.99 of their limits) at the default margin and at a wider
+/// within their limits through the start-up. Checked with the cost before
+/// 2026-12-25 (the joint damping about rest, whose start-up brought the
+/// rates to 0.99 of their limits) at the default margin and at a wider
 /// one (with the soft penalty alone, a margin of 0.02 put joints 5 and 7
 /// 5 % past their limits), and at the defaults. The plant's RK4 may land a
 /// fraction of a per cent beyond the guard's Euler prediction.
@@ -71,7 +71,8 @@ fn the_mpc_keeps_the_pandas_joint_rates_within_their_limits() {
     let env = TestEnv::new("arm-mpc-rates");
     let cfg = arm_config_laps(&env, "panda", 0.25);
     let text = std::fs::read_to_string(&cfg).unwrap();
-    let about_rest = "null_damping_reference = \"rest\"\nnull_damping_s2 = 0.1";
+    let about_rest = "null_damping_reference = \"rest\"\nnull_damping_s2 = 0.1\n\
+                      null_space_damping_s2 = 0.0\nvelocity_weight_s = 0.01";
     for (name, keys) in [
         ("rest-0.01", format!("{about_rest}\nrate_margin = 0.01")),
         ("rest-0.02", format!("{about_rest}\nrate_margin = 0.02")),
@@ -95,12 +96,14 @@ fn the_mpc_keeps_the_pandas_joint_rates_within_their_limits() {
     }
 }
 
-/// The joint damping about the task's least-norm joint rate (the default)
-/// does not resist the task's own motion: on the Panda's and the UR5's
-/// circles (a quarter lap) it tracks closer than the damping about rest,
-/// on the mean and the max, with no torque outside the bound.
+/// The MPC's default cost (the joint damping about the task's least-norm
+/// joint rate, some null-space damping, velocity weight 0.005 s) tracks the
+/// Panda's and the UR5's circles (a quarter lap) closer than its cost
+/// before 2026-12-25 (the damping about rest, which resists the task's own
+/// joint motion, and velocity weight 0.01 s), on the mean and the max,
+/// with no torque outside the bound.
 #[test]
-fn damping_about_the_task_rate_tracks_closer_than_damping_about_rest() {
+fn the_mpcs_default_cost_tracks_closer_than_its_cost_damping_about_rest() {
     let env = TestEnv::new("arm-mpc-damping");
     for arm in ["panda", "ur5"] {
         let cfg = arm_config_laps(&env, arm, 0.25);
@@ -109,7 +112,8 @@ fn damping_about_the_task_rate_tracks_closer_than_damping_about_rest() {
         std::fs::write(
             &about_rest,
             format!(
-                "{text}\n[law.mpc]\nnull_damping_reference = \"rest\"\nnull_damping_s2 = 0.1\n"
+                "{text}\n[law.mpc]\nnull_damping_reference = \"rest\"\nnull_damping_s2 = 0.1\n\
+                 null_space_damping_s2 = 0.0\nvelocity_weight_s = 0.01\n"
             ),
         )
         .unwrap();
@@ -123,7 +127,7 @@ fn damping_about_the_task_rate_tracks_closer_than_damping_about_rest() {
         let task_rate = run(&cfg, "task-rate");
         let f = |s: &serde_json::Value, k: &str| s[k].as_f64().unwrap();
         eprintln!(
-            "{arm}: about the task rate max {:.4} mean {:.4} mm; about rest max {:.4} mean {:.4} mm",
+            "{arm}: default cost max {:.4} mean {:.4} mm; damping about rest max {:.4} mean {:.4} mm",
             f(&task_rate, "max_tip_error_mm"),
             f(&task_rate, "mean_tip_error_mm"),
             f(&rest, "max_tip_error_mm"),

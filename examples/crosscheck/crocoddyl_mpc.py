@@ -39,13 +39,12 @@ pointwise binary (`pointwise sim --config ... --law mpc`); the script checks
 that its own circle equals the desired path in pointwise's trace and that
 its own plant, fed pointwise's torques, reproduces pointwise's trajectory.
 
-crocoddyl's MPC, mirroring crates/core/src/arm/mpc.rs with pointwise's
-`[law.mpc]` defaults (`config/panda.toml` sets none) but one: pointwise
+crocoddyl's MPC, mirroring crates/core/src/arm/mpc.rs with the weights
+below, which this script writes into the scenario it gives pointwise
+(pointwise's `[law.mpc]` defaults until 2026-12-25; since then pointwise
 damps a redundant arm's joint rates about the task's least-norm joint rate
-J+(q) xd_dot by default, a residual crocoddyl's standard models do not
-have, so both run with the damping about rest (pointwise's
-`null_damping_reference = "rest"`, `null_damping_s2 = 0.1`, which this
-script writes into the scenario it gives pointwise):
+J+(q) xd_dot, a residual crocoddyl's standard models do not have, with a
+smaller velocity weight and some null-space damping):
 
 Mirrored exactly
   * the horizon: 19 nodes, 10 x 1 ms then 9 x 10 ms; the costs sit at the
@@ -513,8 +512,8 @@ def run_pointwise(task, binary, work):
     """pointwise's MPC on the same task: its summary, and checks of this
     script's circle and plant against its trace."""
     # The same scenario (with this run's laps, the URDF path made
-    # absolute) and the joint-rate damping this script mirrors: about rest,
-    # at NULL_DAMPING_S2.
+    # absolute) and the weights this script mirrors, written out (the
+    # joint damping about rest at NULL_DAMPING_S2, not pointwise's default).
     with open(task.config_path) as f:
         lines = f.read().splitlines()
     out = []
@@ -528,8 +527,13 @@ def run_pointwise(task, binary, work):
     out += [
         "",
         "[law.mpc]",
+        f"velocity_weight_s = {VELOCITY_WEIGHT_S!r}",
+        f"torque_rate_weight_s = {TORQUE_RATE_WEIGHT_S!r}",
         'null_damping_reference = "rest"',
         f"null_damping_s2 = {NULL_DAMPING_S2!r}",
+        "null_space_damping_s2 = 0.0",
+        f"posture_weight = {POSTURE_WEIGHT!r}",
+        f"rate_margin = {RATE_MARGIN!r}",
     ]
     cfg_path = os.path.join(work, "panda.toml")
     with open(cfg_path, "w") as f:

@@ -236,7 +236,7 @@ pub struct ArmMpcSettings<const M: usize> {
     pub null_damping_s2: f64,
     /// Damping of a redundant arm's null-space joint rates alone, `|P q̇|²`
     /// with `P` the task Jacobian's null-space projector (mm²·s²/rad²,
-    /// >= 0; 0, the default: off): damps the self-motion without the lag.
+    /// >= 0; 0: off): damps the self-motion without the lag.
     pub null_space_damping_s2: f64,
     /// What `null_damping_s2` damps the joint rates toward.
     pub null_damping_reference: JointDampingReference,
@@ -260,10 +260,10 @@ impl<const M: usize> Default for ArmMpcSettings<M> {
     fn default() -> Self {
         Self {
             q_weights: [1.0; M],
-            velocity_weight_s: 0.01,
+            velocity_weight_s: 0.005,
             torque_rate_weight_s: 1e-4,
             null_damping_s2: 0.3,
-            null_space_damping_s2: 0.0,
+            null_space_damping_s2: 0.3,
             null_damping_reference: JointDampingReference::TaskRate,
             posture_weight: 1e-3,
             rate_penalty: crate::offline::arm::RATE_PENALTY,
