@@ -211,7 +211,7 @@ impl<const N: usize, const M: usize, D: ArmDynamics<N> + ?Sized> ArmPreview<N, M
 #[serde(rename_all = "kebab-case")]
 pub enum JointDampingReference {
     /// The task's least-norm joint rate J⁺ẋ_d (ẋ_d the desired task rate,
-    /// J⁺ the damped right inverse of [`null_space_projector`]'s): damps the
+    /// J⁺ the task Jacobian's right inverse, damped by 1e-9 of J Jᵀ's mean diagonal): damps the
     /// self-motion and the joints' departures from the task's own motion
     /// without resisting that motion (the default).
     #[default]
@@ -392,41 +392,54 @@ impl<const N: usize> NodeQuadratic<N> {
     }
 }
 
-/// The projector `P = I − J⁺ J` onto the null space of the task Jacobian
-/// `J` (M × N, M < N), with `J⁺ = Jᵀ (J Jᵀ + ε I)⁻¹` and ε = 1e-9 of J Jᵀ's
-/// mean diagonal, so that it stays bounded (eigenvalues in [0, 1]) near a
-/// singularity; the identity when even that system cannot be solved (a
-/// non-finite J).
-fn null_space_projector<const N: usize, const M: usize>(j: &SMatrix<f64, M, N>) -> JointMatrix<N> {
-    match right_inverse_factor(j) {
-        Some(c) => JointMatrix::<N>::identity() - j.transpose() * c.solve(j),
-        None => JointMatrix::<N>::identity(),
-    }
+/// The damped right inverse `J⁺ = Jᵀ (J Jᵀ + ε I)⁻¹` of a task Jacobian `J`
+/// (M × N, M < N), ε = 1e-9 of J Jᵀ's mean diagonal so that it stays
+/// bounded near a singularity, through one factor of `J Jᵀ + ε I`; when
+/// even that cannot be solved (a non-finite J), J⁺ is taken as zero and
+/// the null-space projector as the identity.
+struct RightInverse<'a, const N: usize, const M: usize> {
+    jacobian: &'a SMatrix<f64, M, N>,
+    factor: Option<Cholesky<f64, nalgebra::Const<M>>>,
 }
 
-/// The factor of `J Jᵀ + ε I` behind [`null_space_projector`]'s `J⁺`;
-/// `None` when it cannot be solved (a non-finite J).
-fn right_inverse_factor<const N: usize, const M: usize>(
-    j: &SMatrix<f64, M, N>,
-) -> Option<Cholesky<f64, nalgebra::Const<M>>> {
-    let jjt = j * j.transpose();
-    let epsilon = 1e-9 * (jjt.trace() / M as f64) + f64::MIN_POSITIVE;
-    if !epsilon.is_finite() {
-        return None;
+impl<'a, const N: usize, const M: usize> RightInverse<'a, N, M> {
+    fn new(jacobian: &'a SMatrix<f64, M, N>) -> Self {
+        let jjt = jacobian * jacobian.transpose();
+        let epsilon = 1e-9 * (jjt.trace() / M as f64) + f64::MIN_POSITIVE;
+        let factor = epsilon
+            .is_finite()
+            .then(|| Cholesky::new(jjt + SMatrix::<f64, M, M>::identity() * epsilon))
+            .flatten();
+        Self { jacobian, factor }
     }
-    Cholesky::new(jjt + SMatrix::<f64, M, M>::identity() * epsilon)
-}
 
-/// The task's least-norm joint rate J⁺ ẋ_d for the task rate ẋ_d =
-/// ė + J q̇ of `t` at joint rate `qd` (zero when J⁺ cannot be formed).
-fn task_joint_rate<const N: usize, const M: usize>(
-    t: &TaskLinearisation<N, M>,
-    qd: &JointVector<N>,
-) -> JointVector<N> {
-    let desired = t.edot + t.jacobian * qd;
-    match right_inverse_factor(&t.jacobian) {
-        Some(c) => t.jacobian.transpose() * c.solve(&desired),
-        None => JointVector::<N>::zeros(),
+    /// J⁺ x.
+    fn times(&self, x: &SVector<f64, M>) -> JointVector<N> {
+        match &self.factor {
+            Some(c) => self.jacobian.transpose() * c.solve(x),
+            None => JointVector::<N>::zeros(),
+        }
+    }
+
+    /// P v = v − J⁺ J v, the part of `v` in the null space of J.
+    fn null_space_part(&self, v: &JointVector<N>) -> JointVector<N> {
+        v - self.times(&(self.jacobian * v))
+    }
+
+    /// The projector `P = I − J⁺ J` (eigenvalues in [0, 1]).
+    fn projector(&self) -> JointMatrix<N> {
+        match &self.factor {
+            Some(c) => {
+                JointMatrix::<N>::identity() - self.jacobian.transpose() * c.solve(self.jacobian)
+            }
+            None => JointMatrix::<N>::identity(),
+        }
+    }
+
+    /// The task's least-norm joint rate J⁺ ẋ_d for the task rate ẋ_d =
+    /// ė + J q̇ of `t` at joint rate `qd`.
+    fn task_joint_rate(&self, t: &TaskLinearisation<N, M>, qd: &JointVector<N>) -> JointVector<N> {
+        self.times(&(t.edot + self.jacobian * qd))
     }
 }
 
@@ -559,19 +572,23 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         let wv2 = st.velocity_weight_s * st.velocity_weight_s;
         let mut cost = e.dot(&q.component_mul(&e)) + wv2 * ed.dot(&q.component_mul(&ed));
         let redundant = N > M;
-        let damped = if redundant && st.null_damping_reference == JointDampingReference::TaskRate {
-            s.qd - task_joint_rate(&t, &s.qd)
-        } else {
-            s.qd
+        let about_task_rate = redundant
+            && st.null_damping_s2 > 0.0
+            && st.null_damping_reference == JointDampingReference::TaskRate;
+        let null_space = redundant && st.null_space_damping_s2 > 0.0;
+        // One factor of J Jᵀ serves both terms.
+        let inverse = (about_task_rate || null_space).then(|| RightInverse::new(&t.jacobian));
+        let damped = match &inverse {
+            Some(inverse) if about_task_rate => s.qd - inverse.task_joint_rate(&t, &s.qd),
+            _ => s.qd,
         };
         if redundant {
             cost += st.null_damping_s2 * damped.norm_squared();
         }
-        let null_space = (redundant && st.null_space_damping_s2 > 0.0).then(|| {
-            let p = null_space_projector(&t.jacobian);
-            let pqd = p * s.qd;
+        let null_space = inverse.as_ref().filter(|_| null_space).map(|inverse| {
+            let pqd = inverse.null_space_part(&s.qd);
             cost += st.null_space_damping_s2 * pqd.norm_squared();
-            (p, pqd)
+            (inverse, pqd)
         });
         if let Some(p) = &self.posture {
             cost += st.posture_weight * (s.q - p.posture).norm_squared();
@@ -595,9 +612,12 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                 gv += damped * (2.0 * st.null_damping_s2);
                 hvv += JointMatrix::<N>::identity() * (2.0 * st.null_damping_s2);
             }
-            if let Some((p, pqd)) = &null_space {
-                gv += p.tr_mul(pqd) * (2.0 * st.null_space_damping_s2);
-                hvv += p.tr_mul(p) * (2.0 * st.null_space_damping_s2);
+            if let Some((inverse, pqd)) = &null_space {
+                // P is symmetric and (up to its damping, 1e-9) idempotent:
+                // Pᵀ P = P.
+                let p = symmetric(inverse.projector());
+                gv += p * pqd * (2.0 * st.null_space_damping_s2);
+                hvv += p * (2.0 * st.null_space_damping_s2);
             }
             if let Some(p) = &self.posture {
                 gq += (s.q - p.posture) * (2.0 * st.posture_weight);
@@ -1093,7 +1113,7 @@ mod tests {
         let mut rng = SplitMix64::new(7);
         for _ in 0..100 {
             let j = SMatrix::<f64, 3, 7>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
-            let p = null_space_projector(&j);
+            let p = RightInverse::new(&j).projector();
             assert!((j * p).amax() < 1e-6, "J P = {}", j * p);
             assert!((p - p.transpose()).amax() < 1e-12);
             assert!((p * p - p).amax() < 1e-6);
@@ -1104,7 +1124,10 @@ mod tests {
             assert!((p * task_motion).amax() < 1e-6 * task_motion.amax());
         }
         let broken = SMatrix::<f64, 3, 7>::from_element(f64::NAN);
-        assert_eq!(null_space_projector(&broken), JointMatrix::<7>::identity());
+        assert_eq!(
+            RightInverse::new(&broken).projector(),
+            JointMatrix::<7>::identity()
+        );
     }
 
     /// The task-rate reference of the joint damping: J⁺ẋ_d gives the task
@@ -1118,7 +1141,7 @@ mod tests {
             let vector =
                 |rng: &mut SplitMix64| JointVector::<7>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
             let task_rate = nalgebra::Vector3::new(0.3, -0.2, 0.1);
-            let p = null_space_projector(&jacobian);
+            let p = RightInverse::new(&jacobian).projector();
             let self_motion = p * vector(&mut rng);
             let least_norm = jacobian.transpose()
                 * (jacobian * jacobian.transpose())
@@ -1133,7 +1156,11 @@ mod tests {
                 jacobian,
                 jdot_qdot: nalgebra::Vector3::zeros(),
             };
-            let r = task_joint_rate(&t, &qd);
+            let r = RightInverse::new(&jacobian).task_joint_rate(&t, &qd);
+            assert_eq!(
+                RightInverse::new(&jacobian).null_space_part(&qd),
+                qd - RightInverse::new(&jacobian).times(&(jacobian * qd))
+            );
             assert!(
                 (jacobian * r - task_rate).amax() < 1e-8,
                 "J r = {}",
@@ -1149,8 +1176,9 @@ mod tests {
             jacobian: SMatrix::<f64, 3, 7>::from_element(f64::NAN),
             jdot_qdot: nalgebra::Vector3::zeros(),
         };
+        let inverse = RightInverse::new(&broken.jacobian);
         assert_eq!(
-            task_joint_rate(&broken, &JointVector::<7>::repeat(1.0)),
+            inverse.task_joint_rate(&broken, &JointVector::<7>::repeat(1.0)),
             JointVector::<7>::zeros()
         );
     }
