@@ -63,7 +63,10 @@ fn panda_realtime_launch_tracks_within_twice_the_offline_error_inside_the_limits
         "realtime mean tip error {rt} mm is more than twice the offline {off} mm"
     );
     // Most steps are answered: a realtime run may skip a few periods.
-    assert!(s["samples"].as_u64().unwrap() >= 2400);
+    assert!(
+        s["samples"].as_u64().unwrap() >= 2400,
+        "a realtime run answered too few of its 2514 steps: {s}"
+    );
     assert_every_command_in_bounds(&s);
 }
 
