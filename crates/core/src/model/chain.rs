@@ -573,12 +573,16 @@ impl<const N: usize> SerialChain<N> {
     ) -> Result<(), ChainError> {
         let largest = m.diagonal().max();
         let zero = JointVector::<N>::zeros();
-        let at_rest = self.inverse_dynamics(q, &zero, &zero);
+        // Inverse dynamics at q with the link poses computed once.
+        let poses = self.link_poses(q);
+        let torque_for =
+            |qdd: &JointVector<N>| self.newton_euler(&poses, &zero, qdd, -self.gravity_m_s2);
+        let at_rest = torque_for(&zero);
         let scale = 1.0 + largest + at_rest.amax();
         for j in 0..N {
             let mut unit = zero;
             unit[j] = 1.0;
-            let column = self.inverse_dynamics(q, &zero, &unit) - at_rest;
+            let column = torque_for(&unit) - at_rest;
             let difference = (column - m.column(j)).amax();
             if difference.is_nan() || difference > MAX_SELF_CHECK_RELATIVE * scale {
                 return Err(ChainError::Inconsistent { link: j });
@@ -827,7 +831,7 @@ impl<const N: usize> SerialChain<N> {
 
     /// Pose of every link frame in the base frame at `q`.
     pub fn link_frames(&self, q: &JointVector<N>) -> [Isometry3<f64>; N] {
-        self.poses_and_frames(q).1
+        self.frames_seeing_poses(q, |_, _| {})
     }
 
     /// Each link's pose in its parent ([`SerialChain::link_poses`]) and in
@@ -836,16 +840,30 @@ impl<const N: usize> SerialChain<N> {
     fn poses_and_frames(&self, q: &JointVector<N>) -> (LinkPoses<N>, [Isometry3<f64>; N]) {
         let mut rotation = [Matrix3::identity(); N];
         let mut position = [Vector3::zeros(); N];
-        let mut frames = [Isometry3::identity(); N];
-        let mut parent = Isometry3::identity();
-        for i in 0..N {
-            let pose = self.joint_pose(i, q[i]);
+        let frames = self.frames_seeing_poses(q, |i, pose| {
             rotation[i] = *pose.rotation.to_rotation_matrix().matrix();
             position[i] = pose.translation.vector;
-            parent *= pose;
-            frames[i] = parent;
-        }
+        });
         (LinkPoses { rotation, position }, frames)
+    }
+
+    /// The link frames in the base at `q`, handing each link's pose in its
+    /// parent to `see` on the way (the one pass behind
+    /// [`SerialChain::link_frames`] and `poses_and_frames`).
+    fn frames_seeing_poses(
+        &self,
+        q: &JointVector<N>,
+        mut see: impl FnMut(usize, &Isometry3<f64>),
+    ) -> [Isometry3<f64>; N] {
+        let mut frames = [Isometry3::identity(); N];
+        let mut parent = Isometry3::identity();
+        for (i, frame) in frames.iter_mut().enumerate() {
+            let pose = self.joint_pose(i, q[i]);
+            see(i, &pose);
+            parent *= pose;
+            *frame = parent;
+        }
+        frames
     }
 
     /// Mass matrix and bias at `(q, q̇)` with the link poses computed once;
