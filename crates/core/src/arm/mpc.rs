@@ -575,9 +575,9 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         let about_task_rate = redundant
             && st.null_damping_s2 > 0.0
             && st.null_damping_reference == JointDampingReference::TaskRate;
-        let null_space = redundant && st.null_space_damping_s2 > 0.0;
+        let damps_null_space = redundant && st.null_space_damping_s2 > 0.0;
         // One factor of J Jᵀ serves both terms.
-        let inverse = (about_task_rate || null_space).then(|| RightInverse::new(&t.jacobian));
+        let inverse = (about_task_rate || damps_null_space).then(|| RightInverse::new(&t.jacobian));
         let damped = match &inverse {
             Some(inverse) if about_task_rate => s.qd - inverse.task_joint_rate(&t, &s.qd),
             _ => s.qd,
@@ -585,11 +585,14 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
         if redundant {
             cost += st.null_damping_s2 * damped.norm_squared();
         }
-        let null_space = inverse.as_ref().filter(|_| null_space).map(|inverse| {
-            let pqd = inverse.null_space_part(&s.qd);
-            cost += st.null_space_damping_s2 * pqd.norm_squared();
-            (inverse, pqd)
-        });
+        let null_space = inverse
+            .as_ref()
+            .filter(|_| damps_null_space)
+            .map(|inverse| {
+                let pqd = inverse.null_space_part(&s.qd);
+                cost += st.null_space_damping_s2 * pqd.norm_squared();
+                (inverse, pqd)
+            });
         if let Some(p) = &self.posture {
             cost += st.posture_weight * (s.q - p.posture).norm_squared();
         }
