@@ -12,14 +12,14 @@ use crate::model::Joint2;
 use crate::path::Path;
 use crate::sim::arm::{run_arm_offline, ArmRunRecord, ArmSummaryBuilder, ArmTraceRow};
 use crate::sim::{run_offline, LawSpan, RunRecord, SummaryBuilder, TraceRow};
-use pointwise_core::arm::{ArmState, BoundedArmTorque};
+use pointwise_core::arm::{ArmState, ArmTorqueLimits, BoundedArmTorque};
 use pointwise_core::control::{ArmLawKind, Joints, SupportedJoints};
 use pointwise_core::model::chain::JointVector;
+use pointwise_core::model::Scara;
 use pointwise_core::offline::{
-    ArmOfflineProblem, IterationReport, Objective, OfflineError, OfflineProblem, OfflineSettings,
-    OfflineSolution, StageReport,
+    ArmOfflineProblem, ArmOfflineSolution, IterationReport, Objective, OfflineError,
+    OfflineSettings, StageReport,
 };
-use pointwise_core::plant::PlantOptions;
 
 /// Where the optimiser starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,28 +52,30 @@ pub struct BoundRun {
     /// summary's `law` is `bound-mean` or `bound-max`.
     pub record: RunRecord,
     /// The optimiser's answer.
-    pub solution: OfflineSolution,
+    pub solution: ArmOfflineSolution<2>,
     /// The run whose torques the optimiser started from (its summary).
     pub start: RunRecord,
 }
 
-/// The offline problem of `scenario`: the true arm, its plant options and
-/// initial state, the torque bound and the desired tip position at every
-/// control step t_0 … t_N.
-pub fn problem(scenario: &Scenario) -> Result<OfflineProblem, OfflineError> {
+/// The offline problem of the SCARA `scenario`: the arms' one problem over
+/// the SCARA's closed form, on its true plant from its initial state, with
+/// its torque bound, its joint rate limits and the desired tip position (in
+/// the plane) at every control step t_0 … t_N.
+pub fn problem(scenario: &Scenario) -> Result<ArmOfflineProblem<2, Scara>, OfflineError> {
     let desired = (0..=scenario.steps)
-        .map(|k| scenario.path.sample(scenario.time_of_step(k)).position)
+        .map(|k| {
+            let x = scenario.path.sample(scenario.time_of_step(k)).position;
+            [x[0], x[1], 0.0]
+        })
         .collect();
-    OfflineProblem::new(
-        scenario.true_model,
-        PlantOptions {
-            step_s: scenario.control_period_s / scenario.substeps as f64,
-            substeps: scenario.substeps,
-            effects: scenario.config.plant,
-        },
-        scenario.limits,
-        scenario.initial_state,
+    let s = scenario.initial_state;
+    ArmOfflineProblem::new(
+        scenario.make_plant().arm().clone(),
+        ArmTorqueLimits::from(scenario.limits),
+        scenario.config.safety.joint_velocity_limit_rad_s,
+        ArmState { q: s.q, qd: s.qd },
         desired,
+        true,
     )
 }
 
@@ -181,7 +183,12 @@ pub fn run_bound(
         .solve(objective, settings, &torques, on_iteration)
         .map_err(BoundError::Offline)?;
     let name = format!("bound-{}", objective.name());
-    let record = replay(scenario, &solution.torques, &name);
+    let optimum: Vec<BoundedTorque> = solution
+        .torques
+        .iter()
+        .map(|t| scenario.limits.bound(&t.nm()).0)
+        .collect();
+    let record = replay(scenario, &optimum, &name);
     Ok(BoundRun {
         record,
         solution,

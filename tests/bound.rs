@@ -23,7 +23,8 @@ fn solve(env: &TestEnv, objective: &str, dir: &str) -> (serde_json::Value, serde
     let cfg = env.config("paper.toml", "lockstep", "");
     let out = env.path(dir);
     let output = Command::new(pointwise_bin())
-        .args(["bound", "--objective", objective, "--config"])
+        .args(["bound", "--objective", objective, "--max-iterations", "120"])
+        .arg("--config")
         .arg(&cfg)
         .arg("--out")
         .arg(&out)
@@ -43,7 +44,8 @@ fn solve(env: &TestEnv, objective: &str, dir: &str) -> (serde_json::Value, serde
     // A box KKT point of the last stage's cost.
     let pg = report["projected_gradient_max"].as_f64().unwrap();
     let g0 = report["gradient_max"].as_f64().unwrap();
-    // (1e-3: the last stage stops on its relative cost decrease, 1e-7.)
+    // (120 iterations a stage, not the default 60: the mean's last stage
+    // then ends on its own KKT test, 1e-4, after 84, not at the cap.)
     assert!(
         pg <= 1e-3 * g0,
         "projected gradient {pg} against the gradient {g0}"

@@ -1,6 +1,6 @@
-//! The offline bound of any serial arm ([`SerialChain`] of `N` joints): the
-//! problem of the SCARA's [`OfflineProblem`](super::OfflineProblem) on the
-//! arm's own plant, solved by the dense DDP ([`super::dense`]).
+//! The offline bound of any arm of `N` joints, over any model of it
+//! ([`ArmDynamics`]: a [`SerialChain`] read from a URDF, or the paper's
+//! SCARA in closed form), solved by the dense DDP ([`super::dense`]).
 //!
 //! **Problem.** Torques τ_0 … τ_{N−1}, each held over one control period and
 //! boxed by the bound; the state follows the true arm's [`ArmPlant`] (the
@@ -17,8 +17,8 @@
 //!
 //! **Derivatives.** The tangent of the RK4 period map, propagated through
 //! every stage of every substep with the chain's exact forward-dynamics
-//! derivatives ([`SerialChain::forward_dynamics_derivatives`], checked
-//! against Pinocchio). Coulomb friction and the end stops add nothing to
+//! derivatives ([`ArmDynamics::forward_dynamics_derivatives`]; the chain's
+//! are checked against Pinocchio). Coulomb friction and the end stops add nothing to
 //! them (zero derivative wherever defined).
 
 use super::cost::SampleCost;
@@ -26,6 +26,7 @@ use super::dense::{self, DenseProblem};
 use super::{schedule, Objective, OfflineError, OfflineSettings, StageReport};
 use crate::arm::{ArmState, ArmTorqueLimits, BoundedArmTorque};
 use crate::model::chain::{JointVector, SerialChain};
+use crate::model::ArmDynamics;
 use crate::plant::ArmPlant;
 use nalgebra::{DMatrix, DVector, SVector};
 
@@ -65,10 +66,11 @@ impl<const N: usize> ArmOfflineSolution<N> {
     }
 }
 
-/// The offline optimal-control problem of one run of an `N`-joint arm.
+/// The offline optimal-control problem of one run of an `N`-joint arm
+/// whose true model is `D`.
 #[derive(Debug, Clone)]
-pub struct ArmOfflineProblem<const N: usize> {
-    plant: ArmPlant<N>,
+pub struct ArmOfflineProblem<const N: usize, D = SerialChain<N>> {
+    plant: ArmPlant<N, D>,
     limits: ArmTorqueLimits<N>,
     max: DVector<f64>,
     rate_limit_rad_s: [f64; N],
@@ -77,14 +79,14 @@ pub struct ArmOfflineProblem<const N: usize> {
     planar: bool,
 }
 
-impl<const N: usize> ArmOfflineProblem<N> {
+impl<const N: usize, D: ArmDynamics<N> + Clone + Sync> ArmOfflineProblem<N, D> {
     /// The run from `initial` along the desired tip positions (m, base
     /// frame) at t_0 … t_N on the true arm `plant` (its state is set at
     /// every step), torques boxed by `limits`, joint rates within
     /// `rate_limit_rad_s` (infinite: none); the error in the x-y plane when
     /// `planar`.
     pub fn new(
-        plant: ArmPlant<N>,
+        plant: ArmPlant<N, D>,
         limits: ArmTorqueLimits<N>,
         rate_limit_rad_s: [f64; N],
         initial: ArmState<N>,
@@ -114,7 +116,7 @@ impl<const N: usize> ArmOfflineProblem<N> {
         }
     }
 
-    fn chain(&self) -> &SerialChain<N> {
+    fn chain(&self) -> &D {
         self.plant.chain()
     }
 
@@ -149,7 +151,9 @@ impl<const N: usize> ArmOfflineProblem<N> {
 
     /// x_d(t_k) − x(q) of sample k (mm, 3-D).
     fn error_mm(&self, k: usize, q: &JointVector<N>) -> nalgebra::Vector3<f64> {
-        (nalgebra::Vector3::from(self.desired_tip_m[k]) - self.chain().tip_position(q)) * 1e3
+        (nalgebra::Vector3::from(self.desired_tip_m[k])
+            - self.chain().tip_pose(q).translation.vector)
+            * 1e3
     }
 
     /// The state's rate under `tau` with the plant's friction, its Jacobian
@@ -250,7 +254,7 @@ impl<const N: usize> ArmOfflineProblem<N> {
     }
 }
 
-impl<const N: usize> DenseProblem for ArmOfflineProblem<N> {
+impl<const N: usize, D: ArmDynamics<N> + Clone + Sync> DenseProblem for ArmOfflineProblem<N, D> {
     fn steps(&self) -> usize {
         self.desired_tip_m.len() - 1
     }
@@ -335,7 +339,7 @@ impl<const N: usize> DenseProblem for ArmOfflineProblem<N> {
         let weight = 1.0 / self.desired_tip_m.len() as f64;
         let e = self.error_mm(k, &q);
         // e_mm = 1000 (x_d − x(q)): d e_mm / d q = −1000 J(q).
-        let jacobian = self.chain().tip_jacobian(&q).0 * -1e3;
+        let jacobian = self.chain().tip_kinematics_at_rest(&q).jacobian_linear * -1e3;
         let mut g = DVector::zeros(2 * N);
         let mut h = DMatrix::zeros(2 * N, 2 * N);
         let value = if self.planar {
@@ -364,7 +368,7 @@ impl<const N: usize> DenseProblem for ArmOfflineProblem<N> {
     }
 }
 
-impl<const N: usize> ArmOfflineProblem<N> {
+impl<const N: usize, D> ArmOfflineProblem<N, D> {
     /// How far joint i's |rate| is past where its penalty starts (rad/s;
     /// 0 or less inside, and for a joint without a limit).
     fn rate_excess(&self, i: usize, qd: f64) -> f64 {

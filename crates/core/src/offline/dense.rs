@@ -1,7 +1,14 @@
-//! Box-constrained DDP (iterative LQR in Gauss–Newton form) over states and
-//! torques of any dimension, for the bound of any arm ([`super::arm`]): the
-//! same method as the SCARA's fixed-size solver (`ddp`), on dense matrices
-//! of run-time size, with a projected-Newton box QP per step.
+//! Box-constrained DDP (iterative LQR in Gauss–Newton form: the dynamics'
+//! second derivatives left out) over states and torques of any dimension,
+//! for the bound of any arm ([`super::arm`]), on dense matrices of run-time
+//! size.
+//!
+//! Each iteration linearises every period along the current torques, sweeps
+//! back through the run solving at each step a box QP in the torque
+//! correction (projected Newton) with its feedback on the state, then rolls
+//! the corrected law forward with a backtracking line search on the true
+//! cost. A Levenberg–Marquardt term on the torque Hessian grows when no
+//! step lowers the cost and shrinks after one that does.
 //!
 //! A problem says what one period does ([`DenseProblem::step`]), its exact
 //! linearisation, and the cost of a sample with its gradient and
@@ -9,8 +16,43 @@
 //! only: it allocates.
 
 use super::cost::SampleCost;
-use super::ddp::{DdpSettings, IterationReport, StageStatus};
 use nalgebra::{DMatrix, DVector};
+
+/// How one cost's iterations ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageStatus {
+    /// The cost fell by less than the relative tolerance in an iteration
+    /// (and, in the last stage, the projected gradient passed its test).
+    Converged,
+    /// The iteration cap was reached.
+    IterationCap,
+    /// No step along the torque correction lowered the cost, even with the
+    /// largest regularisation: a (local) optimum to the solver's precision.
+    NoProgress,
+}
+
+/// What one iteration did (for a progress line).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationReport {
+    /// Iterations so far within this cost.
+    pub iteration: u32,
+    /// The mean cost after the iteration.
+    pub cost: f64,
+    /// The step length taken (0 when the step was refused).
+    pub step: f64,
+    /// The regularisation factor used.
+    pub regularisation: f64,
+}
+
+/// The solver's knobs for one cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct DdpSettings {
+    pub max_iterations: u32,
+    pub relative_tolerance: f64,
+    /// Converged also needs the projected gradient at most this fraction
+    /// of the largest gradient component (infinite: not checked).
+    pub kkt_tolerance: f64,
+}
 
 /// A run as the dense solver sees it.
 pub(crate) trait DenseProblem {

@@ -1,7 +1,14 @@
-use super::ddp::box_qp_2;
+//! The one offline problem on the paper's SCARA in closed form: its rollout
+//! is the SCARA plant's, its gradient the objective's, and its optima
+//! improve their start inside the torque bound.
+
+use super::dense::{self, DenseProblem};
 use super::*;
-use crate::model::{Mat2, ScaraParams};
-use crate::plant::{Plant, PlantEffects};
+use crate::arm::{ArmState, ArmTorqueLimits};
+use crate::model::chain::JointVector;
+use crate::model::{Elbow, Joint2, JointState2, Scara, ScaraParams, Task2};
+use crate::plant::{ArmPlant, Plant, PlantEffects, PlantOptions};
+use nalgebra::DVector;
 use proptest::prelude::*;
 
 fn options(effects: PlantEffects) -> PlantOptions {
@@ -16,106 +23,131 @@ fn model() -> Scara {
     Scara::new(ScaraParams::PAPER).unwrap()
 }
 
-fn limits() -> TorqueLimits {
-    TorqueLimits::new([4.0, 2.0]).unwrap()
+const LIMITS_NM: [f64; 2] = [4.0, 2.0];
+
+fn limits() -> ArmTorqueLimits<2> {
+    ArmTorqueLimits::new(LIMITS_NM).unwrap()
+}
+
+/// The paper's kind of start: the arm at rest with the tip at (480, 130) mm.
+fn initial() -> JointState2 {
+    JointState2 {
+        q: model()
+            .inverse_kinematics(&Task2::new(0.48, 0.13), Elbow::Positive)
+            .unwrap(),
+        qd: Joint2::zeros(),
+    }
+}
+
+/// The SCARA's true plant as the N-joint plant over its closed form.
+fn plant(effects: PlantEffects) -> ArmPlant<2, Scara> {
+    Plant::new(model(), options(effects), initial())
+        .arm()
+        .clone()
 }
 
 /// A short run of the paper's kind: a circle of radius 30 mm about
-/// (450, 130) mm at 190.2 mm/s from (480, 130) mm, the arm at rest there.
-fn circle_problem(steps: usize, effects: PlantEffects) -> OfflineProblem {
-    let m = model();
+/// (450, 130) mm at 190.2 mm/s from (480, 130) mm.
+fn circle(steps: usize) -> Vec<[f64; 3]> {
     let (cx, cy, r, w) = (0.45, 0.13, 0.03, 0.1902 / 0.03);
-    let desired = (0..=steps)
+    (0..=steps)
         .map(|k| {
             let a = w * k as f64 * 1e-3;
-            Task2::new(cx + r * a.cos(), cy + r * a.sin())
+            [cx + r * a.cos(), cy + r * a.sin(), 0.0]
         })
-        .collect();
-    let q = m
-        .inverse_kinematics(&Task2::new(0.48, 0.13), crate::model::Elbow::Positive)
-        .unwrap();
-    let initial = JointState2 {
-        q,
-        qd: Joint2::zeros(),
-    };
-    OfflineProblem::new(m, options(effects), limits(), initial, desired).unwrap()
+        .collect()
+}
+
+fn circle_problem(steps: usize, effects: PlantEffects) -> ArmOfflineProblem<2, Scara> {
+    let s = initial();
+    ArmOfflineProblem::new(
+        plant(effects),
+        limits(),
+        [f64::INFINITY; 2],
+        ArmState { q: s.q, qd: s.qd },
+        circle(steps),
+        true,
+    )
+    .unwrap()
 }
 
 /// Torques that roughly follow the circle: a fixed-gain joint PD on the
 /// inverse kinematics of the path, clipped (a cheap, non-optimal start).
-fn pd_start(problem: &OfflineProblem) -> Vec<Joint2> {
+fn pd_start(steps: usize) -> Vec<JointVector<2>> {
     let m = model();
-    let mut map = problem.period_map();
-    let mut s = problem.initial;
+    let desired = circle(steps);
+    let mut plant = Plant::new(m, options(PlantEffects::default()), initial());
+    let bound = crate::law::TorqueLimits::new(LIMITS_NM).unwrap();
     let mut out = Vec::new();
-    for k in 0..problem.steps() {
-        let qd = m
-            .inverse_kinematics(&problem.desired[k + 1], crate::model::Elbow::Positive)
+    for x in &desired[1..] {
+        let s = plant.true_state();
+        let q = m
+            .inverse_kinematics(&Task2::new(x[0], x[1]), Elbow::Positive)
             .unwrap();
-        let tau = (qd - s.q) * 400.0 - s.qd * 20.0;
-        let tau = problem.limits.clamp(&tau).0;
-        out.push(tau);
-        s = map.step(&s, &tau);
+        let (tau, _, _) = bound.bound(&((q - s.q) * 400.0 - s.qd * 20.0));
+        out.push(tau.nm());
+        plant.step(&tau);
     }
     out
 }
 
+fn dense(torques: &[JointVector<2>]) -> Vec<DVector<f64>> {
+    torques
+        .iter()
+        .map(|t| DVector::from_column_slice(t.as_slice()))
+        .collect()
+}
+
 #[test]
-fn the_period_map_is_the_plants_step() {
+fn the_rollout_is_the_scara_plants_bit_for_bit() {
     let effects = PlantEffects {
         viscous_friction_nm_s_rad: [0.1, 0.05],
         coulomb_friction_nm: [0.02, 0.01],
         ..PlantEffects::default()
     };
     let problem = circle_problem(50, effects);
-    let torques = pd_start(&problem);
-    let states = problem.rollout(&torques);
-    let mut plant = Plant::new(model(), options(effects), problem.initial);
+    let torques = pd_start(50);
+    let states = problem.rollout(&dense(&torques));
+    let mut plant = Plant::new(model(), options(effects), initial());
+    let bound = crate::law::TorqueLimits::new(LIMITS_NM).unwrap();
     for (k, tau) in torques.iter().enumerate() {
-        assert_eq!(plant.true_state(), states[k]);
-        plant.step(&limits().bound(tau).0);
+        let s = plant.true_state();
+        assert_eq!(states[k].as_slice(), &[s.q[0], s.q[1], s.qd[0], s.qd[1]]);
+        plant.step(&bound.bound(tau).0);
     }
-    assert_eq!(plant.true_state(), states[torques.len()]);
 }
 
 #[test]
-fn the_linearisation_matches_central_differences_of_the_plant() {
+fn the_closed_forms_tangent_matches_central_differences() {
     let effects = PlantEffects {
         viscous_friction_nm_s_rad: [0.1, 0.05],
         ..PlantEffects::default()
     };
-    let problem = circle_problem(1, effects);
-    let mut map = problem.period_map();
-    let s = JointState2 {
-        q: Joint2::new(0.3, 1.2),
-        qd: Joint2::new(2.0, -3.0),
-    };
-    let tau = Joint2::new(1.5, -0.7);
-    let (a, b) = map.linearise(&s, &tau);
+    let p = circle_problem(1, effects);
+    let x = DVector::from_row_slice(&[0.3, 1.2, 2.0, -3.0]);
+    let u = DVector::from_row_slice(&[1.5, -0.7]);
+    let (a, b) = p.linearise(&x, &u);
     let h = 1e-4;
     for j in 0..4 {
-        let mut plus = dynamics::to_vector(&s);
-        let mut minus = plus;
+        let (mut plus, mut minus) = (x.clone(), x.clone());
         plus[j] += h;
         minus[j] -= h;
-        let fd = (dynamics::to_vector(&map.step(&dynamics::from_vector(&plus), &tau))
-            - dynamics::to_vector(&map.step(&dynamics::from_vector(&minus), &tau)))
-            / (2.0 * h);
-        let err = (fd - a.column(j)).amax();
-        assert!(err < 1e-7 * (1.0 + a.column(j).amax()), "column {j}: {err}");
+        let column = (p.step(&plus, &u) - p.step(&minus, &u)) / (2.0 * h);
+        let err = (column - a.column(j)).amax();
+        assert!(
+            err < 1e-7 * (1.0 + a.column(j).amax()),
+            "A column {j}: {err}"
+        );
     }
     for j in 0..2 {
-        let mut tp = tau;
-        let mut tm = tau;
-        tp[j] += h;
-        tm[j] -= h;
-        let fd = (dynamics::to_vector(&map.step(&s, &tp))
-            - dynamics::to_vector(&map.step(&s, &tm)))
-            / (2.0 * h);
-        let err = (fd - b.column(j)).amax();
+        let (mut plus, mut minus) = (u.clone(), u.clone());
+        plus[j] += h;
+        minus[j] -= h;
+        let column = (p.step(&x, &plus) - p.step(&x, &minus)) / (2.0 * h);
+        let err = (column - b.column(j)).amax();
         assert!(
             err < 1e-9 * (1.0 + b.column(j).amax()),
-            "torque column {j}: {err}"
+            "B column {j}: {err}"
         );
     }
 }
@@ -123,7 +155,10 @@ fn the_linearisation_matches_central_differences_of_the_plant() {
 #[test]
 fn the_adjoint_gradient_matches_finite_differences_of_the_objective() {
     let problem = circle_problem(120, PlantEffects::default());
-    let torques = pd_start(&problem);
+    let torques = dense(&pd_start(120));
+    let states = problem.rollout(&torques);
+    let mut lin = Vec::new();
+    dense::linearise_all(&problem, &states, &torques, &mut lin);
     for cost in [
         SampleCost::SmoothedError { smoothing_mm: 0.01 },
         SampleCost::PowerError {
@@ -131,7 +166,7 @@ fn the_adjoint_gradient_matches_finite_differences_of_the_objective() {
             scale_mm: 5.0,
         },
     ] {
-        let (value, gradient) = problem.gradient(&cost, &torques);
+        let gradient = dense::adjoint_gradient(&problem, &cost, &states, &lin);
         let scale = gradient.iter().map(|g| g.amax()).fold(0.0, f64::max);
         assert!(scale > 0.0);
         for &k in &[0usize, 7, 40, 119] {
@@ -139,16 +174,15 @@ fn the_adjoint_gradient_matches_finite_differences_of_the_objective() {
                 // Small enough for the O(h²) error, large enough that the
                 // rollouts' rounding (1e-16 rad) stays far below h's effect.
                 let h = 1e-4;
-                let mut plus = torques.clone();
-                let mut minus = torques.clone();
+                let (mut plus, mut minus) = (torques.clone(), torques.clone());
                 plus[k][i] += h;
                 minus[k][i] -= h;
-                let f = |t: &[Joint2]| problem.mean_cost(&cost, &problem.rollout(t));
+                let f = |t: &[DVector<f64>]| problem.mean_cost(&cost, &problem.rollout(t));
                 let fd = (f(&plus) - f(&minus)) / (2.0 * h);
                 let err = (fd - gradient[k][i]).abs();
                 assert!(
                     err <= 1e-6 * scale + 1e-6 * gradient[k][i].abs(),
-                    "{cost:?} step {k} joint {i}: adjoint {} fd {fd} (value {value})",
+                    "{cost:?} step {k} joint {i}: adjoint {} fd {fd}",
                     gradient[k][i]
                 );
             }
@@ -159,8 +193,8 @@ fn the_adjoint_gradient_matches_finite_differences_of_the_objective() {
 #[test]
 fn the_mean_optimum_improves_its_start_and_is_a_box_kkt_point() {
     let problem = circle_problem(150, PlantEffects::default());
-    let start = pd_start(&problem);
-    let before = problem.path_errors_mm(&start);
+    let start = pd_start(150);
+    let before = problem.tip_errors_mm(&start);
     let solution = problem
         .solve(
             Objective::MeanPathError,
@@ -171,15 +205,15 @@ fn the_mean_optimum_improves_its_start_and_is_a_box_kkt_point() {
         .unwrap();
     let mean_before = before.iter().sum::<f64>() / before.len() as f64;
     assert!(
-        solution.mean_path_error_mm() < mean_before,
+        solution.mean_tip_error_mm() < mean_before,
         "{} >= {mean_before}",
-        solution.mean_path_error_mm()
+        solution.mean_tip_error_mm()
     );
-    // Every torque inside the bound.
     for t in &solution.torques {
-        assert!(limits().contains(&t.nm()));
+        for (v, m) in t.nm().iter().zip(LIMITS_NM) {
+            assert!(v.abs() <= m);
+        }
     }
-    // Box KKT: the projected gradient vanishes next to the start's gradient.
     assert!(
         solution.projected_gradient_max <= 1e-3 * solution.gradient_max,
         "projected gradient {} against the gradient {}",
@@ -191,9 +225,9 @@ fn the_mean_optimum_improves_its_start_and_is_a_box_kkt_point() {
 #[test]
 fn the_max_optimum_lowers_the_largest_error() {
     let problem = circle_problem(150, PlantEffects::default());
-    let start = pd_start(&problem);
+    let start = pd_start(150);
     let before = problem
-        .path_errors_mm(&start)
+        .tip_errors_mm(&start)
         .into_iter()
         .fold(0.0, f64::max);
     let solution = problem
@@ -204,7 +238,7 @@ fn the_max_optimum_lowers_the_largest_error() {
             |_, _| {},
         )
         .unwrap();
-    assert!(solution.max_path_error_mm() < before);
+    assert!(solution.max_tip_error_mm() < before);
     for stage in &solution.stages {
         assert!(stage.end_figure_mm <= stage.start_figure_mm);
     }
@@ -213,7 +247,7 @@ fn the_max_optimum_lowers_the_largest_error() {
 #[test]
 fn bad_inputs_are_typed_errors() {
     let problem = circle_problem(10, PlantEffects::default());
-    let start = vec![Joint2::zeros(); 10];
+    let start = vec![JointVector::<2>::zeros(); 10];
     let settings = OfflineSettings::default();
     assert_eq!(
         problem
@@ -248,51 +282,23 @@ fn bad_inputs_are_typed_errors() {
         problem.solve(Objective::MeanPathError, &bad, &start, |_, _| {}),
         Err(OfflineError::Settings(e)) if e.field == "kkt_tolerance"
     ));
-    let m = model();
-    let o = options(PlantEffects::default());
-    assert_eq!(
-        OfflineProblem::new(m, o, limits(), problem.initial, vec![Task2::zeros()]).unwrap_err(),
-        OfflineError::EmptyRun
-    );
-    assert_eq!(
-        OfflineProblem::new(
-            m,
-            o,
+    let s = initial();
+    let new = |desired: Vec<[f64; 3]>| {
+        let state = ArmState { q: s.q, qd: s.qd };
+        ArmOfflineProblem::new(
+            plant(PlantEffects::default()),
             limits(),
-            problem.initial,
-            vec![Task2::zeros(), Task2::new(f64::INFINITY, 0.0)]
+            [f64::INFINITY; 2],
+            state,
+            desired,
+            true,
         )
-        .unwrap_err(),
+    };
+    assert_eq!(new(vec![[0.0; 3]]).unwrap_err(), OfflineError::EmptyRun);
+    assert_eq!(
+        new(vec![[0.0; 3], [f64::INFINITY, 0.0, 0.0]]).unwrap_err(),
         OfflineError::NonFiniteDesired { step: 1 }
     );
-}
-
-#[test]
-fn the_two_variable_box_qp_matches_brute_force() {
-    let h = Mat2::new(2.0, 0.9, 0.9, 1.0);
-    let lo = Joint2::new(-1.0, -0.5);
-    let hi = Joint2::new(0.3, 2.0);
-    for g in [
-        Joint2::new(0.1, 0.1),
-        Joint2::new(-5.0, 1.0),
-        Joint2::new(3.0, -4.0),
-        Joint2::new(-1.0, -9.0),
-    ] {
-        let (d, _) = box_qp_2(&h, &g, &lo, &hi);
-        let f = |d: &Joint2| 0.5 * d.dot(&(h * d)) + g.dot(d);
-        let mut best = f64::INFINITY;
-        for i in 0..=400 {
-            for j in 0..=400 {
-                let x = Joint2::new(
-                    lo[0] + (hi[0] - lo[0]) * i as f64 / 400.0,
-                    lo[1] + (hi[1] - lo[1]) * j as f64 / 400.0,
-                );
-                best = best.min(f(&x));
-            }
-        }
-        assert!(f(&d) <= best + 1e-12, "g = {g:?}");
-        assert!((0..2).all(|i| d[i] >= lo[i] && d[i] <= hi[i]));
-    }
 }
 
 proptest! {
@@ -306,12 +312,15 @@ proptest! {
         objective in prop_oneof![Just(Objective::MeanPathError), Just(Objective::MaxPathError)],
     ) {
         let problem = circle_problem(30, PlantEffects::default());
-        let start: Vec<Joint2> = raw.iter().map(|&(a, b)| Joint2::new(a, b)).collect();
+        let start: Vec<JointVector<2>> =
+            raw.iter().map(|&(a, b)| JointVector::<2>::new(a, b)).collect();
         let settings = OfflineSettings { max_iterations_per_stage: 5, ..OfflineSettings::default() };
         let solution = problem.solve(objective, &settings, &start, |_, _| {}).unwrap();
         prop_assert_eq!(solution.torques.len(), 30);
         for t in &solution.torques {
-            prop_assert!(limits().contains(&t.nm()));
+            for (v, m) in t.nm().iter().zip(LIMITS_NM) {
+                prop_assert!(v.is_finite() && v.abs() <= m);
+            }
         }
     }
 }

@@ -82,6 +82,11 @@ impl Plant {
         }
     }
 
+    /// The N-joint plant over the SCARA's closed form that this plant is.
+    pub fn arm(&self) -> &ArmPlant<2, Scara> {
+        &self.arm
+    }
+
     /// The true state (no sensor effects).
     pub fn true_state(&self) -> JointState2 {
         scara_state(&self.arm.true_state())
