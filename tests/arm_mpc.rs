@@ -144,3 +144,39 @@ fn the_mpcs_default_cost_tracks_closer_than_its_cost_damping_about_rest() {
         );
     }
 }
+
+/// An unknown 2 kg payload on the Panda's tip, identified online: with up
+/// to three DDP iterations a cycle (`iterations = 3`, which stops a cycle
+/// once an iteration gains little) the MPC tracks it as well as a payload
+/// known from the start, and better than with one iteration, whose plan
+/// lags the estimate while it settles (a quarter lap: the start-up).
+#[test]
+fn with_three_iterations_the_mpc_tracks_an_identified_payload_as_a_known_one() {
+    let env = TestEnv::new("arm-mpc-payload");
+    let text = std::fs::read_to_string(arm_config_laps(&env, "panda", 0.25)).unwrap();
+    let body = "mass_kg = 2.0\ncom_m = [0.0, 0.0, 0.05]\ninertia_kg_m2 = [0.002, 0.002, 0.001]\n";
+    let unknown = format!("{text}\n[plant.payload]\n{body}");
+    let three = "\n[law.mpc]\niterations = 3\n";
+    let run = |name: &str, extra: &str| {
+        let cfg = env.path(&format!("{name}.toml"));
+        std::fs::write(&cfg, format!("{unknown}{extra}")).unwrap();
+        let out = env.path(name);
+        let run = run_pointwise(&["sim", "--law", "mpc"], &cfg, &out);
+        assert_success(&format!("pointwise sim --law mpc, {name}"), &run);
+        let summary = read_json(&out.join("summary.json"));
+        assert_eq!(summary["torques_outside_bound"], 0, "{name}: {summary}");
+        summary["mean_tip_error_mm"].as_f64().unwrap()
+    };
+    let identified = "\n[identification]\nmethod = \"rls\"\n";
+    let one = run("identified-one", identified);
+    let iterated = run("identified-three", &format!("{identified}{three}"));
+    let known = run(
+        "known-three",
+        &format!("\n[controller_model.payload]\n{body}{three}"),
+    );
+    eprintln!(
+        "mean tip error: identified, one iteration {one:.4} mm, three {iterated:.4} mm; known, three {known:.4} mm"
+    );
+    assert!(iterated <= 1.10 * known, "{iterated} against {known}");
+    assert!(iterated < 0.8 * one, "{iterated} against {one}");
+}

@@ -246,8 +246,17 @@ pub struct ArmMpcSettings<const M: usize> {
     pub rate_penalty: f64,
     /// The rate penalty starts this fraction below each limit (in [0, 1)).
     pub rate_margin: f64,
-    /// DDP iterations per cycle (1 to [`MAX_MPC_ITERATIONS`]).
+    /// Most DDP iterations per cycle (1 to [`MAX_MPC_ITERATIONS`]).
     pub iterations: u32,
+    /// With more than one iteration, a cycle stops after an iteration
+    /// that lowered the plan's predicted cost by at most this (in the
+    /// cost's units, mm² times control periods; >= 0; 0: every cycle runs
+    /// all `iterations`). A steady cycle's warm-started plan then takes one
+    /// iteration, a transient (the start, a model that changed under
+    /// identification) more. Stopping early matters beyond compute: under
+    /// a wrong model a cycle that converges its plan tracks worse than one
+    /// that carries the corrections of the cycles before it.
+    pub converged_decrease: f64,
     /// Control period (s, > 0).
     pub control_period_s: f64,
     /// Each interval's box QP.
@@ -269,6 +278,7 @@ impl<const M: usize> Default for ArmMpcSettings<M> {
             rate_penalty: crate::offline::arm::RATE_PENALTY,
             rate_margin: crate::offline::arm::RATE_MARGIN,
             iterations: 1,
+            converged_decrease: 30.0,
             control_period_s: 0.001,
             qp: BoxQpSettings::default(),
             damping: SingularityDamping::default(),
@@ -295,6 +305,7 @@ impl<const M: usize> ArmMpcSettings<M> {
             ));
         }
         at_least_one("iterations", self.iterations)?;
+        non_negative("converged_decrease", self.converged_decrease)?;
         if self.iterations > MAX_MPC_ITERATIONS {
             return Err(SettingsError::new(
                 "iterations",
@@ -1018,6 +1029,9 @@ impl<const N: usize, const M: usize, const S: usize> ArmMpc<N, M, S> {
                         self.work.plan = self.work.trial;
                         cost = c;
                         improved = true;
+                        if nominal - c <= self.settings.converged_decrease {
+                            break;
+                        }
                     }
                     None => break,
                 }

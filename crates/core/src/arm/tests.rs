@@ -847,6 +847,9 @@ proptest! {
         };
         let mut law = ArmMpc::<7, 6, 14>::new(about_rest, limits, MPC_RATE_LIMITS, Some(posture));
         closed_loop_is_bounded(&mut law, &TipPoseTask, &truth, &model, &limits, start, &pose_goal)?;
+        let iterating = ArmMpcSettings { iterations: 3, converged_decrease: 0.0, ..ArmMpcSettings::default() };
+        let mut law = ArmMpc::<7, 3, 14>::new(iterating, limits, MPC_RATE_LIMITS, Some(posture));
+        closed_loop_is_bounded(&mut law, &TipPositionTask, &truth, &model, &limits, start, &point)?;
         let mut bad = start;
         bad.qd[joint] = f64::NAN;
         let mut law = ArmMpc::<7, 3, 14>::new(ArmMpcSettings::default(), limits, MPC_RATE_LIMITS, None);
@@ -1040,6 +1043,68 @@ fn bad_mpc_settings_are_refused_naming_the_field() {
             ..ok
         }),
         "control_period_s"
+    );
+    for bad in [-1.0, f64::NAN] {
+        assert_eq!(
+            field(ArmMpcSettings {
+                converged_decrease: bad,
+                ..ok
+            }),
+            "converged_decrease"
+        );
+    }
+}
+
+/// More iterations a cycle: an unreachable `converged_decrease` stops every
+/// cycle after its first, the same torques bit for bit as one iteration;
+/// with none (0) each cycle runs all three and its plan ends at a predicted
+/// cost no higher than one iteration's, from the same nominal.
+#[test]
+fn the_mpcs_iterations_stop_once_an_iteration_lowers_the_cost_by_little() {
+    let mut rng = SplitMix64::new(21);
+    let limits = ArmTorqueLimits::new([1e3; 7]).unwrap();
+    let one = ArmMpcSettings::<7>::default();
+    let every = |decrease: f64| ArmMpcSettings {
+        iterations: 3,
+        converged_decrease: decrease,
+        ..one
+    };
+    let mut further = 0;
+    for _ in 0..5 {
+        let chain = random_chain::<7>(&mut rng);
+        let start = random_state::<7>(&mut rng);
+        let goal = JointSample {
+            position: start.q + JointVector::<7>::repeat(0.05),
+            velocity: JointVector::<7>::repeat(0.5),
+            acceleration: JointVector::<7>::zeros(),
+        };
+        let mut single = ArmMpc::<7, 7, 14>::new(one, limits, [10.0; 7], None);
+        let mut stopped = ArmMpc::<7, 7, 14>::new(every(f64::INFINITY), limits, [10.0; 7], None);
+        let mut full = ArmMpc::<7, 7, 14>::new(every(0.0), limits, [10.0; 7], None);
+        for cycle in 0..3 {
+            let state = ArmState {
+                q: start.q + start.qd * (cycle as f64 * 1e-3),
+                qd: start.qd,
+            };
+            let a = control_step(&mut single, &chain, &JointSpaceTask, &state, &goal);
+            let b = control_step(&mut stopped, &chain, &JointSpaceTask, &state, &goal);
+            assert_eq!(a.torque.nm(), b.torque.nm(), "cycle {cycle}");
+            assert_eq!(single.plan_nm(), stopped.plan_nm(), "cycle {cycle}");
+            if cycle == 0 {
+                control_step(&mut full, &chain, &JointSpaceTask, &state, &goal);
+                let (nominal_1, end_1) = single.predicted_costs();
+                let (nominal_3, end_3) = full.predicted_costs();
+                assert_eq!(nominal_1, nominal_3);
+                assert!(end_3 <= end_1, "three iterations {end_3} > one {end_1}");
+                if end_3 < end_1 {
+                    further += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        further >= 3,
+        "more iterations lowered the cost in {further} of 5"
     );
 }
 

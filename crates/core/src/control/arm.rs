@@ -241,8 +241,12 @@ pub struct ArmMpcWeights {
     /// The joint-rate penalty and the rate guard start this fraction below
     /// each joint's rate limit (in [0, 1)).
     pub rate_margin: f64,
-    /// DDP iterations per control cycle (1 to 10).
+    /// Most DDP iterations per control cycle (1 to 10).
     pub iterations: u32,
+    /// With more than one iteration, a cycle stops after an iteration that
+    /// lowered the plan's cost by at most this (mm² times control periods,
+    /// >= 0; 0: always `iterations`).
+    pub converged_decrease: f64,
     /// Each interval's box QP (`[law.mpc.qp]`).
     pub qp: BoxQpSettings,
 }
@@ -259,6 +263,7 @@ impl Default for ArmMpcWeights {
             posture_weight: d.posture_weight,
             rate_margin: d.rate_margin,
             iterations: d.iterations,
+            converged_decrease: d.converged_decrease,
             qp: d.qp,
         }
     }
@@ -277,6 +282,7 @@ impl ArmMpcWeights {
             posture_weight: self.posture_weight,
             rate_margin: self.rate_margin,
             iterations: self.iterations,
+            converged_decrease: self.converged_decrease,
             qp: self.qp,
             ..ArmMpcSettings::default()
         }
