@@ -22,7 +22,7 @@ use pointwise_core::offline::{
 };
 
 /// Where the optimiser starts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum BoundStart {
     /// The torques of a `law.kind = "mpc"` run of the scenario (the default:
     /// the closest law to the optimum, so the fewest iterations).
@@ -31,6 +31,10 @@ pub enum BoundStart {
     ScenarioLaw,
     /// Zero torque at every step.
     Zero,
+    /// The torques of an earlier run of the same scenario: the `trace.csv`
+    /// in this directory (of `sim`, lockstep `launch`, or `bound` itself,
+    /// to go on from an earlier bound or from the other objective's).
+    Run(std::path::PathBuf),
 }
 
 impl BoundStart {
@@ -40,6 +44,7 @@ impl BoundStart {
             Self::Mpc => "mpc",
             Self::ScenarioLaw => "law",
             Self::Zero => "zero",
+            Self::Run(_) => "run",
         }
     }
 }
@@ -82,13 +87,23 @@ pub fn problem(scenario: &Scenario) -> Result<ArmOfflineProblem<2, Scara>, Offli
 /// The start run and its torques (one per control step).
 pub fn start_run(
     scenario: &Scenario,
-    start: BoundStart,
-) -> Result<(RunRecord, Vec<Joint2>), crate::config::ConfigError> {
+    start: &BoundStart,
+) -> Result<(RunRecord, Vec<Joint2>), BoundError> {
     let record = match start {
         BoundStart::Mpc => {
             let mut config = scenario.config.clone();
             config.law.kind = LawKind::Mpc;
-            run_offline(&Scenario::new(config)?)
+            run_offline(&Scenario::new(config).map_err(|e| BoundError::Config(e.into()))?)
+        }
+        BoundStart::Run(dir) => {
+            let text = start_trace(dir, scenario.steps, 2)?;
+            let rows = crate::sim::read_trace_csv(&text)
+                .map_err(|e| BoundError::StartRun(format!("{}: {e}", dir.display())))?;
+            let torques: Vec<BoundedTorque> = rows[..scenario.steps as usize]
+                .iter()
+                .map(|r| scenario.limits.bound(&Joint2::from(r.tau)).0)
+                .collect();
+            replay(scenario, &torques, "run")
         }
         BoundStart::ScenarioLaw => run_offline(scenario),
         BoundStart::Zero => replay(
@@ -148,6 +163,36 @@ pub fn replay(scenario: &Scenario, torques: &[BoundedTorque], name: &str) -> Run
     RunRecord { summary, rows }
 }
 
+/// The text of `dir/trace.csv` when it is a run of `steps` control steps
+/// (`steps + 1` samples) of an arm of `joints` joints, read from its header
+/// (`tau1…` columns); else why not, in one line.
+fn start_trace(dir: &std::path::Path, steps: u64, joints: usize) -> Result<String, BoundError> {
+    let path = dir.join("trace.csv");
+    let refuse = |why: String| BoundError::StartRun(format!("{}: {why}", path.display()));
+    let text = std::fs::read_to_string(&path).map_err(|e| refuse(e.to_string()))?;
+    let header = text.lines().next().unwrap_or("");
+    let torques = (1..)
+        .take_while(|i| {
+            header
+                .split(',')
+                .any(|c| c == format!("tau{i}") || c == format!("tau{i}_nm"))
+        })
+        .count();
+    if torques != joints {
+        return Err(refuse(format!(
+            "a run of {torques} joints' torques; this scenario's arm has {joints}"
+        )));
+    }
+    let samples = text.lines().count().saturating_sub(1) as u64;
+    if samples != steps + 1 {
+        return Err(refuse(format!(
+            "{samples} samples; this scenario's run has {} (a realtime run that skipped periods cannot start a bound)",
+            steps + 1
+        )));
+    }
+    Ok(text)
+}
+
 /// Why a bound could not be computed.
 #[derive(Debug)]
 pub enum BoundError {
@@ -155,6 +200,8 @@ pub enum BoundError {
     Config(crate::config::ConfigError),
     /// The optimiser refused the problem.
     Offline(OfflineError),
+    /// The start run's trace could not be read or is not of this scenario.
+    StartRun(String),
 }
 
 impl std::fmt::Display for BoundError {
@@ -162,6 +209,7 @@ impl std::fmt::Display for BoundError {
         match self {
             Self::Config(e) => write!(f, "{e}"),
             Self::Offline(e) => write!(f, "offline bound: {e}"),
+            Self::StartRun(e) => write!(f, "start run: {e}"),
         }
     }
 }
@@ -178,7 +226,7 @@ pub fn run_bound(
     on_iteration: impl FnMut(usize, &IterationReport),
 ) -> Result<BoundRun, BoundError> {
     let problem = problem(scenario).map_err(BoundError::Offline)?;
-    let (start, torques) = start_run(scenario, start).map_err(BoundError::Config)?;
+    let (start, torques) = start_run(scenario, &start)?;
     let solution = problem
         .solve(objective, settings, &torques, on_iteration)
         .map_err(BoundError::Offline)?;
@@ -286,6 +334,21 @@ impl WithJointCount for ArmBound<'_> {
                 replay_arm::<N>(scenario, &vec![BoundedArmTorque::zero(); steps], "zero")
                     .map_err(invalid)?
             }
+            BoundStart::Run(dir) => {
+                let text = start_trace(&dir, scenario.steps, N)?;
+                let rows = crate::sim::arm::read_arm_trace_csv(&text)
+                    .map_err(|e| BoundError::StartRun(format!("{}: {e}", dir.display())))?;
+                let limits = scenario.limits::<N>().map_err(invalid)?;
+                let torques: Vec<BoundedArmTorque<N>> = rows[..steps]
+                    .iter()
+                    .map(|r| {
+                        limits
+                            .bound(&JointVector::<N>::from_fn(|i, _| r.tau_nm[i]))
+                            .0
+                    })
+                    .collect();
+                replay_arm::<N>(scenario, &torques, "run").map_err(invalid)?
+            }
         };
         let torques: Vec<JointVector<N>> = start.rows[..steps]
             .iter()
@@ -373,7 +436,7 @@ mod tests {
     #[test]
     fn replaying_a_runs_torques_reproduces_the_run() {
         let scenario = Scenario::new(Config::default()).unwrap();
-        let (start, torques) = start_run(&scenario, BoundStart::ScenarioLaw).unwrap();
+        let (start, torques) = start_run(&scenario, &BoundStart::ScenarioLaw).unwrap();
         let bounded: Vec<BoundedTorque> =
             torques.iter().map(|t| scenario.limits.bound(t).0).collect();
         let replayed = replay(&scenario, &bounded, "replay");

@@ -208,3 +208,69 @@ fn an_arm_bound_improves_on_its_law_inside_both_limits() {
         assert!(report["joint_rate_ratio_max"].as_f64().unwrap() <= 1.0);
     }
 }
+
+/// `--start DIR`: a bound goes on from an earlier run of the same scenario
+/// (here an earlier bound), never worse than it, and a run of another
+/// arm, or one with samples missing, is refused in one line.
+#[test]
+fn a_bound_goes_on_from_an_earlier_run_and_refuses_another_scenarios() {
+    let env = TestEnv::new("bound-from-run");
+    let cfg = env.config("paper.toml", "lockstep", "");
+    let solve = |start: Option<&std::path::Path>, dir: &str| {
+        let out = env.path(dir);
+        let mut cmd = Command::new(pointwise_bin());
+        cmd.args(["bound", "--max-iterations", "5", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out);
+        if let Some(s) = start {
+            cmd.arg("--start").arg(s);
+        }
+        let output = cmd.output().unwrap();
+        (output, out)
+    };
+    let (first, first_dir) = solve(None, "first");
+    assert_success("bound", &first);
+    let (second, second_dir) = solve(Some(&first_dir), "second");
+    assert_success("bound --start DIR", &second);
+    let before = read_json(&first_dir.join("summary.json"));
+    let report = read_json(&second_dir.join("bound.json"));
+    let after = read_json(&second_dir.join("summary.json"));
+    assert_eq!(report["start"], "run");
+    assert_eq!(
+        report["start_mean_path_error_mm"], before["mean_path_error_mm"],
+        "the start is the earlier bound's own replay"
+    );
+    let (b, a) = (
+        before["mean_path_error_mm"].as_f64().unwrap(),
+        after["mean_path_error_mm"].as_f64().unwrap(),
+    );
+    assert!(a <= b, "{a} after {b}");
+
+    let refused = |out: std::process::Output, words: &[&str]| {
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        for w in words {
+            assert!(err.contains(w), "{w:?} not in {err}");
+        }
+    };
+    let panda = panda_config(&env, "lockstep");
+    let output = Command::new(pointwise_bin())
+        .args(["bound", "--max-iterations", "1", "--config"])
+        .arg(&panda)
+        .arg("--start")
+        .arg(&first_dir)
+        .arg("--out")
+        .arg(env.path("panda"))
+        .output()
+        .unwrap();
+    refused(output, &["trace.csv", "2 joints", "has 7"]);
+    let short = env.path("short");
+    std::fs::create_dir_all(&short).unwrap();
+    let text = std::fs::read_to_string(first_dir.join("trace.csv")).unwrap();
+    let cut: Vec<&str> = text.lines().take(1000).collect();
+    std::fs::write(short.join("trace.csv"), cut.join("\n") + "\n").unwrap();
+    let (output, _) = solve(Some(&short), "from-short");
+    refused(output, &["999 samples", "1983"]);
+}

@@ -52,8 +52,14 @@ pub fn run(args: &BoundArgs) -> CliResult {
     };
     match AnyScenario::load(args.config.as_deref(), None)? {
         AnyScenario::Scara(scenario) => {
-            let start = args.start.unwrap_or(BoundStart::Mpc);
-            let bound = run_bound(&scenario, args.objective, start, &settings, progress)?;
+            let start = args.start.clone().unwrap_or(BoundStart::Mpc);
+            let bound = run_bound(
+                &scenario,
+                args.objective,
+                start.clone(),
+                &settings,
+                progress,
+            )?;
             let seconds = began.elapsed().as_secs_f64();
             let outcome = Outcome {
                 start,
@@ -72,8 +78,14 @@ pub fn run(args: &BoundArgs) -> CliResult {
             write_report(args, &outcome, seconds)
         }
         AnyScenario::Arm(scenario) => {
-            let start = args.start.unwrap_or(BoundStart::ScenarioLaw);
-            let bound = run_arm_bound(&scenario, args.objective, start, &settings, &mut progress)?;
+            let start = args.start.clone().unwrap_or(BoundStart::ScenarioLaw);
+            let bound = run_arm_bound(
+                &scenario,
+                args.objective,
+                start.clone(),
+                &settings,
+                &mut progress,
+            )?;
             let seconds = began.elapsed().as_secs_f64();
             let outcome = Outcome {
                 start,

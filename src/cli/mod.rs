@@ -346,7 +346,7 @@ pub struct BoundArgs {
     /// What to minimise: mean or max (path error).
     #[arg(long, default_value = "mean", value_parser = parse_objective)]
     pub objective: pointwise_core::offline::Objective,
-    /// Start torques: mpc (an mpc run's), law (the scenario's law's run) or zero [default: mpc for the SCARA, law for a URDF arm].
+    /// Start torques: mpc (an mpc run's), law (the scenario's law's run), zero, or a DIR holding an earlier run's trace.csv of the same scenario (a sim, a lockstep launch, a bound) [default: mpc for the SCARA, law for a URDF arm].
     #[arg(long, value_parser = parse_bound_start)]
     pub start: Option<pointwise::bound::BoundStart>,
     /// Optimiser iterations per continuation stage, at least 1.
@@ -372,7 +372,11 @@ fn parse_bound_start(s: &str) -> Result<pointwise::bound::BoundStart, String> {
         "mpc" => Ok(BoundStart::Mpc),
         "law" => Ok(BoundStart::ScenarioLaw),
         "zero" => Ok(BoundStart::Zero),
-        _ => Err(format!("unknown start {s:?}; expected mpc, law or zero")),
+        // A directory named like a keyword is reached as ./mpc.
+        _ if std::path::Path::new(s).is_dir() => Ok(BoundStart::Run(PathBuf::from(s))),
+        _ => Err(format!(
+            "unknown start {s:?}; expected mpc, law, zero or a run's directory"
+        )),
     }
 }
 
