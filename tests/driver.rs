@@ -171,11 +171,15 @@ fn the_damping_brake_stops_the_arm_after_the_controller_dies() {
     );
     let r = &run.report;
     assert_eq!(r["watchdog_tripped_at_end"], true, "{r}");
+    // The trip the kill at state 600 causes. A controller slow to start on
+    // a loaded host can let the plant trip before its first answer too (a
+    // fresh CI clone, 2026-12-25: a trip at state 7, the arm nearly at
+    // rest), which is not the one this test is about.
     let first = run
         .states
         .iter()
-        .find(|s| s.status_flags & status::FAULT_WATCHDOG != 0)
-        .expect("a state with FAULT_WATCHDOG");
+        .find(|s| s.sequence >= 600 && s.status_flags & status::FAULT_WATCHDOG != 0)
+        .expect("a state with FAULT_WATCHDOG after the kill");
     let last = run.states.last().unwrap();
     eprintln!(
         "joint speed {} rad/s at the trip, {} rad/s at the end",
