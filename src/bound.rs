@@ -221,12 +221,12 @@ impl std::error::Error for BoundError {}
 pub fn run_bound(
     scenario: &Scenario,
     objective: Objective,
-    start: BoundStart,
+    start: &BoundStart,
     settings: &OfflineSettings,
     on_iteration: impl FnMut(usize, &IterationReport),
 ) -> Result<BoundRun, BoundError> {
     let problem = problem(scenario).map_err(BoundError::Offline)?;
-    let (start, torques) = start_run(scenario, &start)?;
+    let (start, torques) = start_run(scenario, start)?;
     let solution = problem
         .solve(objective, settings, &torques, on_iteration)
         .map_err(BoundError::Offline)?;
@@ -271,7 +271,7 @@ pub struct ArmBoundRun {
 pub fn run_arm_bound(
     scenario: &ArmScenario,
     objective: Objective,
-    start: BoundStart,
+    start: &BoundStart,
     settings: &OfflineSettings,
     on_iteration: &mut dyn FnMut(usize, &IterationReport),
 ) -> Result<ArmBoundRun, BoundError> {
@@ -289,7 +289,7 @@ pub fn run_arm_bound(
 
 struct ArmBound<'a> {
     objective: Objective,
-    start: BoundStart,
+    start: &'a BoundStart,
     settings: &'a OfflineSettings,
     on_iteration: &'a mut dyn FnMut(usize, &IterationReport),
 }
@@ -335,7 +335,7 @@ impl WithJointCount for ArmBound<'_> {
                     .map_err(invalid)?
             }
             BoundStart::Run(dir) => {
-                let text = start_trace(&dir, scenario.steps, N)?;
+                let text = start_trace(dir, scenario.steps, N)?;
                 let rows = crate::sim::arm::read_arm_trace_csv(&text)
                     .map_err(|e| BoundError::StartRun(format!("{}: {e}", dir.display())))?;
                 let limits = scenario.limits::<N>().map_err(invalid)?;

@@ -53,13 +53,7 @@ pub fn run(args: &BoundArgs) -> CliResult {
     match AnyScenario::load(args.config.as_deref(), None)? {
         AnyScenario::Scara(scenario) => {
             let start = args.start.clone().unwrap_or(BoundStart::Mpc);
-            let bound = run_bound(
-                &scenario,
-                args.objective,
-                start.clone(),
-                &settings,
-                progress,
-            )?;
+            let bound = run_bound(&scenario, args.objective, &start, &settings, progress)?;
             let seconds = began.elapsed().as_secs_f64();
             let outcome = Outcome {
                 start,
@@ -79,13 +73,7 @@ pub fn run(args: &BoundArgs) -> CliResult {
         }
         AnyScenario::Arm(scenario) => {
             let start = args.start.clone().unwrap_or(BoundStart::ScenarioLaw);
-            let bound = run_arm_bound(
-                &scenario,
-                args.objective,
-                start.clone(),
-                &settings,
-                &mut progress,
-            )?;
+            let bound = run_arm_bound(&scenario, args.objective, &start, &settings, &mut progress)?;
             let seconds = began.elapsed().as_secs_f64();
             let outcome = Outcome {
                 start,

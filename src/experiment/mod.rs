@@ -95,7 +95,7 @@ pub fn bounds(base: &Config) -> Result<Vec<BoundResult>, BoundError> {
         let b = run_bound(
             &scenario,
             objective,
-            BoundStart::Mpc,
+            &BoundStart::Mpc,
             &OfflineSettings::default(),
             |_, _| {},
         )?;

@@ -3,7 +3,7 @@
 //! for what any controller can reach on a scenario. One problem for every
 //! arm and every model of it ([`ArmOfflineProblem`], over
 //! [`ArmDynamics`](crate::model::ArmDynamics): a URDF arm's chain or the
-//! paper's SCARA in closed form), one solver ([`dense`]).
+//! paper's SCARA in closed form), one solver (the dense DDP, `dense.rs`).
 //!
 //! **Problem.** Torques τ_0 … τ_{N−1}, each held over one control period
 //! (zero-order hold) and boxed by the torque bound; the state at t_k follows
@@ -20,7 +20,7 @@
 //! smooth and separable over the samples (an epigraph variable would couple
 //! them). Every stage starts where the last one ended.
 //!
-//! **Method.** Box-constrained DDP in Gauss–Newton form ([`dense`]). A
+//! **Method.** Box-constrained DDP in Gauss–Newton form (`dense.rs`). A
 //! nonconvex problem: the answer is a local optimum from the given start
 //! torques, and never worse than them for the cost minimised. The solution
 //! reports the projected gradient of its last cost (the box KKT test).
@@ -30,7 +30,7 @@
 
 pub mod arm;
 mod cost;
-pub mod dense;
+mod dense;
 #[cfg(test)]
 mod tests;
 
