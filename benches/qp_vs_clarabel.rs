@@ -14,7 +14,8 @@ use pointwise::config::{Config, Scenario};
 use pointwise::law::{AnyLaw, LawKind};
 use pointwise::path::Path;
 use pointwise::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
-use pointwise_core::arm::{ArmState, ArmTask, PlanarTipTask};
+use pointwise_core::arm::{ArmLaw, ArmState, ArmTask, PlanarTipTask};
+use pointwise_core::model::Scara;
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -27,31 +28,28 @@ fn record_problems() -> Vec<PdQp> {
     let mut config = Config::default();
     config.law.kind = LawKind::PdOptimal;
     let scenario = Scenario::new(config).expect("paper scenario");
-    let mut controller = scenario.make_controller();
+    let AnyLaw::PdOptimal(mut law) = scenario
+        .config
+        .law
+        .build(scenario.limits, scenario.control_period_s)
+    else {
+        unreachable!("the scenario's law is PD-optimal")
+    };
     let mut plant = scenario.make_plant();
     let mut problems = Vec::new();
     for k in 0..=scenario.steps {
         let t = scenario.time_of_step(k);
         let state = plant.measure();
         // The problem the law is about to solve: the controller's model, the
-        // measured state and the path sample at t_k, as in Controller::step.
+        // measured state and the path sample at t_k, as the controller
+        // linearises the planar task before it steps the law.
         let desired = scenario.path.sample(t);
-        if let AnyLaw::PdOptimal(law) = controller.law() {
-            let arm_state = ArmState {
-                q: state.q,
-                qd: state.qd,
-            };
-            let model = &scenario.controller_model;
-            let task = PlanarTipTask.linearise(model, &arm_state, &desired);
-            let problem = law.problem_at(model, &arm_state, &task);
-            problems.push(problem.qp);
-        }
-        let step = controller.step(t, &state);
-        assert_eq!(
-            step.desired, desired,
-            "the controller sampled another path point"
-        );
-        plant.step(&step.tau);
+        let arm_state = ArmState::from(state);
+        let model = &scenario.controller_model;
+        let task = PlanarTipTask.linearise(model, &arm_state, &desired);
+        problems.push(law.problem_at(model, &arm_state, &task).qp);
+        let out = ArmLaw::<2, 2, Scara>::step(&mut law, model, &arm_state, &task);
+        plant.step(&scenario.limits.bound(&out.torque.nm()).0);
     }
     problems
 }

@@ -6,12 +6,11 @@
 
 use crate::config::arm::ArmTaskName;
 use crate::config::{dispatch, ArmScenario, Scenario, WithJointCount};
-use crate::control::ControlStep;
-use crate::law::{BoundedTorque, LawDiagnostics, LawKind};
+use crate::law::{BoundedTorque, LawKind};
 use crate::model::Joint2;
 use crate::path::Path;
 use crate::sim::arm::{run_arm_offline, ArmRunRecord, ArmSummaryBuilder, ArmTraceRow};
-use crate::sim::{run_offline, LawSpan, RunRecord, SummaryBuilder, TraceRow};
+use crate::sim::{run_offline, CycleOutcome, LawSpan, RunRecord, SummaryBuilder, TraceRow};
 use pointwise_core::arm::{ArmState, ArmTorqueLimits, BoundedArmTorque};
 use pointwise_core::control::{ArmLawKind, Joints, SupportedJoints};
 use pointwise_core::model::chain::JointVector;
@@ -134,20 +133,22 @@ pub fn replay(scenario: &Scenario, torques: &[BoundedTorque], name: &str) -> Run
         // The last sample has no period after it: it holds zero torque.
         let tau = torques.get(k).copied().unwrap_or(BoundedTorque::ZERO);
         let (tau, at_bound, _) = scenario.limits.bound(&tau.nm());
-        let step = ControlStep {
-            t_s,
-            desired,
-            tip,
-            error: desired.position - tip,
-            tau,
-            diagnostics: LawDiagnostics {
-                torque_at_bound: at_bound,
-                ..LawDiagnostics::default()
-            },
-            tracking_lost: false,
+        let row = TraceRow {
+            t: t_s,
+            xd: desired.position.into(),
+            x: tip.into(),
+            e: (desired.position - tip).into(),
+            q: measured.q.into(),
+            qd: measured.qd.into(),
+            tau: tau.to_array(),
+            gains: [0.0; 4],
+            qp_iterations: 0,
         };
-        let row = TraceRow::new(&step, &measured);
-        builder.add(&row, &step.diagnostics);
+        let outcome = CycleOutcome {
+            torque_at_bound: at_bound,
+            ..CycleOutcome::default()
+        };
+        builder.add(&row, &outcome);
         rows.push(row);
         if k < scenario.steps as usize {
             plant.step(&tau);

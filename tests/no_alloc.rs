@@ -84,9 +84,9 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
         let mut bounded = 0;
         for k in 0..=scenario.steps {
             let state = plant.measure();
-            let step = controller.step(scenario.time_of_step(k), &state);
+            let step = controller.step(scenario.time_of_step(k), &state.into());
             bounded += usize::from(controller.limits().contains(&step.tau.nm()));
-            plant.step(&step.tau);
+            plant.step(&step.tau.into());
         }
         let used = allocations() - before;
         assert_eq!(
@@ -161,7 +161,8 @@ fn the_chain_algorithms_allocate_nothing_for_two_and_seven_joints() {
 fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
     use pointwise::control::lifecycle::{Lifecycle, Transition};
     use pointwise::daemon::control::{mailbox, LoopAck, LoopCommand};
-    use pointwise::daemon::core::LiveChange;
+    use pointwise::daemon::core::{LiveChange, LoopSafety};
+    use pointwise_core::control::ArmLawKind;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     let scenario = Scenario::new(Config::default()).unwrap();
@@ -179,10 +180,10 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
             kp: [300.0, 300.0],
             ..Default::default()
         };
-        let apply = |law| {
-            LoopCommand::Apply(LiveChange::Scara {
-                law,
-                safety: Default::default(),
+        let apply = |law: pointwise::law::LawSettings| {
+            LoopCommand::Apply(LiveChange {
+                law: law.choice(0.001),
+                safety: LoopSafety::scara(&Default::default()),
             })
         };
         let first = link.send(apply(settings), &sender_stop);
@@ -202,11 +203,10 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
         // Between two cycles, as the controller's loop does.
         if let Some(command) = loop_side.next() {
             let outcome = match command {
-                LoopCommand::Apply(LiveChange::Scara { law, .. }) => {
-                    controller.set_law(law.build(scenario.limits, scenario.control_period_s));
+                LoopCommand::Apply(LiveChange { law, .. }) => {
+                    controller.set_law(&law).expect("a checked law");
                     Ok(lifecycle)
                 }
-                LoopCommand::Apply(LiveChange::Arm { .. }) => unreachable!("a SCARA run"),
                 LoopCommand::Transition(t) => lifecycle.after(t).inspect(|l| lifecycle = *l),
             };
             loop_side.ack(LoopAck {
@@ -216,8 +216,8 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
             applied += 1;
         }
         let state = plant.measure();
-        let step = controller.step(scenario.time_of_step(k), &state);
-        plant.step(&step.tau);
+        let step = controller.step(scenario.time_of_step(k), &state.into());
+        plant.step(&step.tau.into());
         if applied < 3 {
             // Give the sender time to queue the next command.
             std::thread::yield_now();
@@ -232,7 +232,7 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
     assert_eq!(applied, 3, "the three commands arrived during the run");
     assert!(first.is_ok() && second.is_ok());
     assert_eq!(third.unwrap().outcome, Ok(Lifecycle::Stopped));
-    assert_eq!(controller.law().kind(), LawKind::PdOptimal);
+    assert_eq!(controller.law_kind(), ArmLawKind::PdOptimal);
     assert_eq!(used, 0, "{used} allocations in the loop thread");
 }
 

@@ -22,7 +22,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use super::core::LiveChange;
+use super::core::{LiveChange, LoopSafety};
 use super::parameters::{self, ArmParameters};
 use crate::config::{ClockMode, Config};
 use crate::control::lifecycle::{Lifecycle, Transition, TransitionRefused};
@@ -310,9 +310,9 @@ impl Live {
         match self {
             Self::Scara(c) => {
                 let candidate = parameters::set(c, key, text).map_err(|e| e.to_string())?;
-                let change = LiveChange::Scara {
-                    law: candidate.law,
-                    safety: candidate.safety,
+                let change = LiveChange {
+                    law: candidate.law.choice(candidate.timing.control_period_s),
+                    safety: LoopSafety::scara(&candidate.safety),
                 };
                 Ok((Self::Scara(candidate), change))
             }

@@ -1,19 +1,21 @@
-//! The control cores the controller daemon's loop runs: the SCARA's
-//! [`Controller`] and any URDF arm's [`ArmController<N>`], behind one small
-//! trait, [`ControlCore`], so that the loop (pacing, state checks, safe
-//! action, publishing) is written once, generic over the joint count.
+//! The control core the controller daemon's loop runs: the one controller
+//! core, [`ArmController<N, D>`], on any arm's model (the SCARA's closed
+//! form or a URDF arm's chain), behind one small trait, [`ControlCore`], so
+//! that the loop (pacing, state checks, safe action, publishing) is written
+//! once, generic over the joint count.
 
 use crate::config::{arm::ArmSafety, SafetyConfig};
 use crate::control::hold::HoldGains;
 use crate::control::safety::{SafeAction, StateLimits};
-use crate::control::Controller;
 use crate::ipc::{messages::padded, Telemetry, MAX_JOINTS};
-use crate::law::{Fallback, LawSettings, TorqueLimits};
-use pointwise_core::arm::{ArmState, ArmTorqueLimits, BoundedArmTorque};
+use crate::law::Fallback;
+use pointwise_core::arm::{ArmState, BoundedArmTorque};
 use pointwise_core::control::{
     ArmController, ArmLawChoice, Joints, SupportedJoints, MAX_TASK_DIMENSION,
 };
-use pointwise_driver::wire::{fallback_code, fill_telemetry, joint_state, qp_status_code};
+use pointwise_core::identification::IdentifiableModel;
+use pointwise_core::model::SerialChain;
+use pointwise_driver::wire::fill_telemetry;
 
 /// The safety settings the loop uses, resolved for its `N` joints.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,23 +32,30 @@ pub struct LoopSafety<const N: usize> {
     pub limits: StateLimits<N>,
 }
 
-impl LoopSafety<2> {
-    /// The SCARA scenario's safety settings.
+impl<const N: usize> LoopSafety<N> {
+    /// The SCARA scenario's safety settings for its two joints; joints
+    /// beyond them (when `N` is [`MAX_JOINTS`], the control service's
+    /// padded copy) get 0 and empty limits, which no loop reads.
     pub fn scara(safety: &SafetyConfig) -> Self {
+        let at = |v: &[f64; 2], i: usize| v.get(i).copied().unwrap_or(0.0);
         Self {
             safe_action: safety.safe_action,
-            damping_nm_s_rad: safety.damping_nm_s_rad,
+            damping_nm_s_rad: std::array::from_fn(|i| at(&safety.damping_nm_s_rad, i)),
             hold_gains: safety.hold_gains(),
             state_timeout_periods: safety.state_timeout_periods,
             limits: StateLimits {
-                position_rad: safety.joint_position_limits_rad,
-                velocity_rad_s: safety.joint_velocity_limit_rad_s,
+                position_rad: std::array::from_fn(|i| {
+                    safety
+                        .joint_position_limits_rad
+                        .get(i)
+                        .copied()
+                        .unwrap_or([0.0; 2])
+                }),
+                velocity_rad_s: std::array::from_fn(|i| at(&safety.joint_velocity_limit_rad_s, i)),
             },
         }
     }
-}
 
-impl<const N: usize> LoopSafety<N> {
     /// An arm scenario's safety settings for its first `N` joints; joints
     /// beyond the arm's (when `N` is [`MAX_JOINTS`], the control service's
     /// padded copy) get 0 and empty limits, which no loop reads.
@@ -89,24 +98,13 @@ impl<const N: usize> LoopSafety<N> {
 /// Checked law and safety settings the control service hands the loop,
 /// held inline (no heap: the loop copies them and rebuilds the law).
 #[derive(Debug, Clone, Copy)]
-#[allow(clippy::large_enum_variant)]
-pub enum LiveChange {
-    /// The SCARA's law (any kind: a switch changes `kind`) and safety;
-    /// only the live keys differ from the running ones.
-    Scara {
-        /// The law settings.
-        law: LawSettings,
-        /// The safety settings.
-        safety: SafetyConfig,
-    },
-    /// An arm's law (any kind) and safety settings, per joint for up to
-    /// [`MAX_JOINTS`] joints of which the arm's first N are used.
-    Arm {
-        /// The law, resolved for the task's dimension.
-        law: ArmLawChoice,
-        /// The loop's safety settings.
-        safety: LoopSafety<MAX_JOINTS>,
-    },
+pub struct LiveChange {
+    /// The law (any kind: a switch changes `kind`), resolved for the
+    /// task's dimension; only the live keys differ from the running ones.
+    pub law: ArmLawChoice,
+    /// The loop's safety settings, per joint for up to [`MAX_JOINTS`]
+    /// joints of which the arm's first N are used.
+    pub safety: LoopSafety<MAX_JOINTS>,
 }
 
 /// What one law cycle tells the loop beyond the telemetry it filled.
@@ -149,90 +147,21 @@ pub trait ControlCore<const N: usize> {
 
     /// Rebuilds the law from `change` (between two cycles, without heap
     /// allocation) and returns the loop's new safety settings; `None`, and
-    /// nothing changed, for a change of the other kind of scenario (the
-    /// control service only sends its own).
+    /// nothing changed, for a law the controller refuses (the control
+    /// service has checked it by the same checks).
     fn apply(&mut self, change: &LiveChange) -> Option<LoopSafety<N>>;
 }
 
-/// The SCARA: the paper's controller, exactly as before.
-pub struct ScaraCore {
-    /// The core's controller.
-    pub controller: Controller,
-    /// The scenario's torque bound (a new law is built for it).
-    pub torque_limits: TorqueLimits,
-    /// The same bound per joint, as the arm torque type.
-    pub arm_limits: ArmTorqueLimits<2>,
-    /// Control period T (s).
-    pub control_period_s: f64,
-}
-
-impl ControlCore<2> for ScaraCore {
-    fn cycle(
-        &mut self,
-        t_s: f64,
-        q_rad: &[f64; 2],
-        qd_rad_s: &[f64; 2],
-        telemetry: &mut Telemetry,
-    ) -> CoreCycle<2> {
-        let measured = scara_state(q_rad, qd_rad_s);
-        let step = self.controller.step(t_s, &measured);
-        fill_telemetry(telemetry, &step, &measured);
-        CoreCycle {
-            // Bounding an already bounded torque again by the same bound
-            // changes no bit: it only changes its type.
-            tau: self.arm_limits.bound(&step.tau.nm()).0,
-            saturated: step.diagnostics.torque_at_bound != 0,
-            fallback: step.diagnostics.fallback != Fallback::None,
-            tracking_lost: step.tracking_lost,
-        }
-    }
-
-    fn observe(&self, t_s: f64, q_rad: &[f64; 2], qd_rad_s: &[f64; 2], t: &mut Telemetry) {
-        let (desired, tip, error) = self.controller.observe(t_s, &scara_state(q_rad, qd_rad_s));
-        t.time_s = t_s;
-        t.set_planar_tip(desired.position.into(), tip.into(), error.into());
-        t.q_rad = padded(*q_rad);
-        t.qd_rad_s = padded(*qd_rad_s);
-        t.set_scara_gains([0.0; 4]);
-        t.qp_iterations = 0;
-        t.qp_status = 0;
-        t.active_bounds = 0;
-        t.fallback = 0;
-    }
-
-    fn reset(&mut self) {
-        self.controller.reset();
-    }
-
-    fn tracking_lost_at_s(&self) -> Option<f64> {
-        self.controller.tracking_lost_at_s()
-    }
-
-    fn apply(&mut self, change: &LiveChange) -> Option<LoopSafety<2>> {
-        let LiveChange::Scara { law, safety } = change else {
-            return None;
-        };
-        self.controller
-            .set_law(law.build(self.torque_limits, self.control_period_s));
-        Some(LoopSafety::scara(safety))
-    }
-}
-
-/// The SCARA's state from the wire's first two joints.
-fn scara_state(q_rad: &[f64; 2], qd_rad_s: &[f64; 2]) -> pointwise_core::model::JointState2 {
-    let mut msg = crate::ipc::JointState::default();
-    msg.q_rad[..2].copy_from_slice(q_rad);
-    msg.qd_rad_s[..2].copy_from_slice(qd_rad_s);
-    joint_state(&msg)
-}
-
-/// Any URDF arm of `N` joints: the core's [`ArmController<N>`].
-pub struct ArmCore<const N: usize>
+/// Any arm of `N` joints on its controller's model `D` (the SCARA's
+/// closed form, a URDF arm's chain): the one controller core,
+/// [`ArmController<N, D>`].
+pub struct ArmCore<const N: usize, D = SerialChain<N>>
 where
-    Joints<N>: SupportedJoints<N>,
+    D: IdentifiableModel<N>,
+    Joints<N>: SupportedJoints<N, D>,
 {
     /// The core's controller.
-    pub controller: ArmController<N>,
+    pub controller: ArmController<N, D>,
 }
 
 fn arm_state<const N: usize>(q_rad: &[f64; N], qd_rad_s: &[f64; N]) -> ArmState<N> {
@@ -242,9 +171,10 @@ fn arm_state<const N: usize>(q_rad: &[f64; N], qd_rad_s: &[f64; N]) -> ArmState<
     }
 }
 
-impl<const N: usize> ControlCore<N> for ArmCore<N>
+impl<const N: usize, D> ControlCore<N> for ArmCore<N, D>
 where
-    Joints<N>: SupportedJoints<N>,
+    D: IdentifiableModel<N>,
+    Joints<N>: SupportedJoints<N, D>,
 {
     fn cycle(
         &mut self,
@@ -254,21 +184,7 @@ where
         t: &mut Telemetry,
     ) -> CoreCycle<N> {
         let step = self.controller.step(t_s, &arm_state(q_rad, qd_rad_s));
-        t.time_s = step.t_s;
-        t.joint_count = N as u32;
-        t.task_dimension = step.task_dimension;
-        t.desired_tip_m = step.desired_tip_m;
-        t.actual_tip_m = step.actual_tip_m;
-        t.error_m = step.error_m;
-        t.task_error = step.task_error;
-        t.q_rad = padded(*q_rad);
-        t.qd_rad_s = padded(*qd_rad_s);
-        t.kv_per_s = step.kv_per_s;
-        t.kp_per_s2 = step.kp_per_s2;
-        t.qp_iterations = step.qp_iterations;
-        t.qp_status = qp_status_code(step.qp_status);
-        t.active_bounds = step.active_bounds;
-        t.fallback = fallback_code(step.fallback);
+        fill_telemetry(t, &step, q_rad, qd_rad_s);
         CoreCycle {
             tau: step.tau,
             saturated: step.active_bounds != 0,
@@ -304,14 +220,11 @@ where
     }
 
     fn apply(&mut self, change: &LiveChange) -> Option<LoopSafety<N>> {
-        let LiveChange::Arm { law, safety } = change else {
-            return None;
-        };
-        // Checked on the control thread by the same checks (the arm
-        // scenario's validation builds this law): a refusal here keeps the
-        // running law and safety.
-        self.controller.set_law(law).ok()?;
-        Some(safety.first::<N>())
+        // Checked on the control thread by the same checks (the scenario's
+        // validation builds this law): a refusal here keeps the running
+        // law and safety.
+        self.controller.set_law(&change.law).ok()?;
+        Some(change.safety.first::<N>())
     }
 }
 
@@ -319,6 +232,7 @@ where
 mod tests {
     use super::*;
     use crate::config::ArmScenario;
+    use pointwise_core::arm::ArmTorqueLimits;
     use proptest::prelude::*;
 
     fn panda_core() -> (ArmCore<7>, ArmTorqueLimits<7>) {

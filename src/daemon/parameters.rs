@@ -258,7 +258,7 @@ impl ArmParameters {
 
     /// What the loop applies to run these parameters.
     pub fn change(&self) -> LiveChange {
-        LiveChange::Arm {
+        LiveChange {
             law: self.scenario.law,
             safety: LoopSafety::arm(&self.scenario.safety),
         }
@@ -390,9 +390,7 @@ mod tests {
             .unwrap();
         assert_eq!(n.get("law.horizon_s").unwrap(), "0.01");
         assert_eq!(n.law_name(), "pointwise-optimal");
-        let LiveChange::Arm { law, safety } = n.change() else {
-            panic!("an arm's change")
-        };
+        let LiveChange { law, safety } = n.change();
         assert_eq!(law.pd_horizon_s, 0.01);
         assert_eq!(law.kind, ArmLawKind::PointwiseOptimal);
         assert_eq!(

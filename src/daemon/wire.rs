@@ -1,4 +1,4 @@
-//! The trace row and law diagnostics a telemetry record describes (how
+//! The trace row and cycle outcome a telemetry record describes (how
 //! `pointwise launch` sees a run); the row's conversion is
 //! [`TraceRow::from`], the wire conversions themselves live in
 //! [`pointwise_driver::wire`].
@@ -6,19 +6,14 @@
 pub use pointwise_driver::wire::*;
 
 use crate::ipc::Telemetry;
-use crate::law::LawDiagnostics;
-use crate::sim::TraceRow;
+use crate::sim::{CycleOutcome, TraceRow};
 
 /// The trace row and diagnostics a telemetry record describes.
-pub fn trace_row(t: &Telemetry) -> (TraceRow, LawDiagnostics) {
-    let diagnostics = LawDiagnostics {
-        gains: t.scara_gains(),
-        qp_iterations: t.qp_iterations,
-        qp_status: qp_status_from_code(t.qp_status),
-        qp_active_rows: 0,
+pub fn trace_row(t: &Telemetry) -> (TraceRow, CycleOutcome) {
+    let outcome = CycleOutcome {
         torque_at_bound: t.active_bounds,
+        qp_status: qp_status_from_code(t.qp_status),
         fallback: fallback_from_code(t.fallback),
-        jacobian_damping_m: 0.0,
     };
-    (TraceRow::from(t), diagnostics)
+    (TraceRow::from(t), outcome)
 }

@@ -8,7 +8,7 @@ mod record;
 mod trace;
 pub mod verdict;
 
-pub use record::{laws_text, LawSpan, RunRecord, Summary, SummaryBuilder};
+pub use record::{laws_text, CycleOutcome, LawSpan, RunRecord, Summary, SummaryBuilder};
 pub use trace::{
     io_error as csv_io_error, read_trace_csv, write_trace_csv, TraceCsvError, TraceCsvProblem,
     TraceRow, TRACE_HEADER,
@@ -30,12 +30,12 @@ pub fn run_offline(scenario: &Scenario) -> RunRecord {
     let mut rows = Vec::with_capacity(scenario.steps as usize + 1);
     for k in 0..=scenario.steps {
         let measured = plant.measure();
-        let step = controller.step(scenario.time_of_step(k), &measured);
+        let step = controller.step(scenario.time_of_step(k), &measured.into());
         let row = TraceRow::new(&step, &measured);
-        builder.add(&row, &step.diagnostics);
+        builder.add(&row, &CycleOutcome::from(&step));
         rows.push(row);
         if k < scenario.steps {
-            plant.step(&step.tau);
+            plant.step(&step.tau.into());
         }
     }
     builder.set_identified_masses_kg(controller.identification().map(|id| id.masses_kg()));
@@ -49,7 +49,6 @@ pub fn run_offline(scenario: &Scenario) -> RunRecord {
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::law::LawDiagnostics;
 
     #[test]
     fn a_run_whose_state_goes_non_finite_says_where_and_has_unknown_error_figures() {
@@ -65,7 +64,7 @@ mod tests {
                 row.q[1] = f64::NAN;
                 row.e = [f64::NAN; 2];
             }
-            builder.add_answer(&row, &LawDiagnostics::default(), k >= 10);
+            builder.add_answer(&row, &CycleOutcome::default(), k >= 10);
         }
         let s = builder.finish();
         assert_eq!(
@@ -99,7 +98,7 @@ mod tests {
         let kept = full.rows.len() * 2 / 5;
         let mut cut = SummaryBuilder::new(&scenario);
         for row in &full.rows[..kept] {
-            cut.add(row, &LawDiagnostics::default());
+            cut.add(row, &CycleOutcome::default());
         }
         let s = cut.finish();
         assert_eq!(s.samples, kept as u64);

@@ -4,10 +4,11 @@
 use super::trace::{write_trace_csv, TraceRow};
 use super::verdict::{self, NonFinite, NonFiniteMonitor, Sample};
 use crate::config::Scenario;
-use crate::law::{Fallback, LawDiagnostics, LawKind, PdTarget};
+use crate::law::{Fallback, LawKind, PdTarget};
 use crate::output::{self, WriteError};
 use crate::qp::QpStatus;
 use pointwise_core::control::tracking::{TrackingMonitor, TrackingSettings};
+use pointwise_core::control::ArmControlStep;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 
@@ -125,6 +126,28 @@ pub fn laws_text(laws: &[LawSpan]) -> String {
     format!(", laws: {}", each.join(", "))
 }
 
+/// What a summary counts of one cycle beyond its trace row: whether a
+/// torque was at its bound, the QP's outcome and the law's fallback.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CycleOutcome {
+    /// Bit i set when joint i's torque is at its bound.
+    pub torque_at_bound: u32,
+    /// The QP's outcome; `None` for RMAC (or a cycle without a law).
+    pub qp_status: Option<QpStatus>,
+    /// The fallback the law used, if any.
+    pub fallback: Fallback,
+}
+
+impl<const N: usize> From<&ArmControlStep<N>> for CycleOutcome {
+    fn from(step: &ArmControlStep<N>) -> Self {
+        Self {
+            torque_at_bound: step.active_bounds,
+            qp_status: step.qp_status,
+            fallback: step.fallback,
+        }
+    }
+}
+
 /// Accumulates a [`Summary`] row by row, without storing the rows.
 #[derive(Debug, Clone)]
 pub struct SummaryBuilder {
@@ -182,13 +205,13 @@ impl SummaryBuilder {
     }
 
     /// Adds one sample that the law answered.
-    pub fn add(&mut self, row: &TraceRow, diagnostics: &LawDiagnostics) {
+    pub fn add(&mut self, row: &TraceRow, diagnostics: &CycleOutcome) {
         self.add_answer(row, diagnostics, false);
     }
 
     /// Adds one sample; `safe_action`: the controller answered it with its
     /// safe action (a launched run's telemetry says so).
-    pub fn add_answer(&mut self, row: &TraceRow, diagnostics: &LawDiagnostics, safe_action: bool) {
+    pub fn add_answer(&mut self, row: &TraceRow, diagnostics: &CycleOutcome, safe_action: bool) {
         self.non_finite.observe(&Sample {
             step: verdict::step_of(row.t, self.control_period_s),
             time_s: row.t,

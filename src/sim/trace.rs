@@ -3,7 +3,7 @@
 //!
 //! The per-cycle values travel through a few shapes, each written down once:
 //!
-//! * [`ControlStep`] (the core) is what a cycle computes;
+//! * [`ArmControlStep`] (the core) is what a cycle computes;
 //!   [`fill_telemetry`] is the one conversion from it to the wire.
 //! * [`Telemetry`] (the wire, `#[repr(C)]`, layout pinned and versioned) is
 //!   what crosses the shared memory; the recorder's JSON form of it is a table
@@ -23,7 +23,7 @@
 //! struct with its documentation, and the table reads like the format's
 //! documentation.
 
-use crate::control::ControlStep;
+use crate::control::ArmControlStep;
 use crate::ipc::Telemetry;
 use crate::model::JointState2;
 use pointwise_driver::wire::fill_telemetry;
@@ -57,9 +57,14 @@ pub struct TraceRow {
 impl TraceRow {
     /// The row for one cycle on the measured state: the row of the telemetry
     /// record the controller daemon would publish for it.
-    pub fn new(step: &ControlStep, measured: &JointState2) -> Self {
+    pub fn new(step: &ArmControlStep<2>, measured: &JointState2) -> Self {
         let mut telemetry = Telemetry::default();
-        fill_telemetry(&mut telemetry, step, measured);
+        fill_telemetry(
+            &mut telemetry,
+            step,
+            &measured.q.into(),
+            &measured.qd.into(),
+        );
         Self::from(&telemetry)
     }
 

@@ -42,7 +42,10 @@ mod information;
 pub mod payload;
 pub use payload::{ArmIdentificationSettings, RlsPayload};
 
+use crate::arm::ArmState;
 use crate::law::TorqueLimits;
+use crate::model::chain::{JointVector, SerialChain};
+use crate::model::ArmDynamics;
 use crate::model::{Joint2, JointState2, Scara, ScaraParams};
 use crate::model::{LINK_MASS_RANGE_KG, PAYLOAD_RANGE_KG};
 use crate::settings::{positive, SettingsError};
@@ -343,6 +346,70 @@ impl RlsInertia {
         };
         // Inside the ranges by construction; the prior if it ever were not.
         self.model = Scara::new(params).unwrap_or(self.prior);
+    }
+}
+
+/// An online estimate of some of the controller's model's parameters, as
+/// the controller runs it every cycle: [`observe`](Self::observe) the
+/// measured state before the law runs, tell it the torque
+/// [`commanded`](Self::commanded) after, and the law runs on
+/// [`model`](Self::model). Fixed-size: no allocation per cycle.
+pub trait OnlineIdentification<const N: usize, D> {
+    /// The controller's model with the current estimate: always valid.
+    fn model(&self) -> &D;
+    /// Takes the sample at `t_s` (s) measured as `state`.
+    fn observe(&mut self, t_s: f64, state: &ArmState<N>);
+    /// The torque (N·m, N) commanded on the sample last observed at `t_s`
+    /// (s), held until the next one.
+    fn commanded(&mut self, t_s: f64, state: &ArmState<N>, tau: &JointVector<N>);
+    /// Forgets the last sample (the torque applied after it is not the
+    /// law's); the estimate stays.
+    fn break_chain(&mut self);
+}
+
+/// A controller's model of the arm and the online identification it has:
+/// the SCARA's closed form its three masses ([`RlsInertia`]), a serial
+/// chain the payload on its tip ([`RlsPayload`]).
+pub trait IdentifiableModel<const N: usize>: ArmDynamics<N> + Clone + std::fmt::Debug {
+    /// The estimator of this model's parameters.
+    type Identification: OnlineIdentification<N, Self> + Clone + std::fmt::Debug;
+}
+
+impl IdentifiableModel<2> for Scara {
+    type Identification = RlsInertia;
+}
+
+impl OnlineIdentification<2, Scara> for RlsInertia {
+    fn model(&self) -> &Scara {
+        RlsInertia::model(self)
+    }
+    fn observe(&mut self, t_s: f64, state: &ArmState<2>) {
+        RlsInertia::observe(self, t_s, &(*state).into());
+    }
+    fn commanded(&mut self, t_s: f64, state: &ArmState<2>, tau: &Joint2) {
+        RlsInertia::commanded(self, t_s, &(*state).into(), tau);
+    }
+    fn break_chain(&mut self) {
+        RlsInertia::break_chain(self);
+    }
+}
+
+impl<const N: usize> IdentifiableModel<N> for SerialChain<N> {
+    type Identification = RlsPayload<N>;
+}
+
+impl<const N: usize> OnlineIdentification<N, SerialChain<N>> for RlsPayload<N> {
+    fn model(&self) -> &SerialChain<N> {
+        RlsPayload::model(self)
+    }
+    fn observe(&mut self, t_s: f64, state: &ArmState<N>) {
+        RlsPayload::observe(self, t_s, state);
+    }
+    fn commanded(&mut self, t_s: f64, state: &ArmState<N>, tau: &JointVector<N>) {
+        RlsPayload::commanded(self, t_s, state, tau);
+    }
+    fn break_chain(&mut self) {
+        RlsPayload::break_chain(self);
     }
 }
 

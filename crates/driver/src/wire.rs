@@ -2,8 +2,8 @@
 //! every process encodes and decodes them the same way.
 
 use crate::ipc::messages::padded;
-use crate::ipc::{JointState, Telemetry, JOINTS, SCARA_TASK_DIMENSION};
-use pointwise_core::control::ControlStep;
+use crate::ipc::{JointState, Telemetry, JOINTS};
+use pointwise_core::control::ArmControlStep;
 use pointwise_core::law::Fallback;
 use pointwise_core::model::{Joint2, JointState2};
 use pointwise_core::qp::QpStatus;
@@ -58,26 +58,33 @@ pub fn joint_state(msg: &JointState) -> JointState2 {
     }
 }
 
-/// Fills the per-cycle fields of a SCARA telemetry record (2 joints, task
-/// dimension 2, tip z = 0) from one control step.
-pub fn fill_telemetry(t: &mut Telemetry, step: &ControlStep, state: &JointState2) {
-    let d = &step.diagnostics;
+/// Fills the per-cycle fields of a telemetry record of an `N`-joint arm
+/// from one control step on the measured joint positions `q_rad` (rad, m)
+/// and rates `qd_rad_s` (rad/s, m/s): time, joint count, task dimension,
+/// tips, task error, q, q̇, the torque, gains and QP figures. Entries beyond
+/// N joints and the task's dimension are 0.
+pub fn fill_telemetry<const N: usize>(
+    t: &mut Telemetry,
+    step: &ArmControlStep<N>,
+    q_rad: &[f64; N],
+    qd_rad_s: &[f64; N],
+) {
     t.time_s = step.t_s;
-    t.joint_count = JOINTS as u32;
-    t.task_dimension = SCARA_TASK_DIMENSION as u32;
-    t.set_planar_tip(
-        step.desired.position.into(),
-        step.tip.into(),
-        step.error.into(),
-    );
-    t.q_rad = padded::<JOINTS>(state.q.into());
-    t.qd_rad_s = padded::<JOINTS>(state.qd.into());
+    t.joint_count = N as u32;
+    t.task_dimension = step.task_dimension;
+    t.desired_tip_m = step.desired_tip_m;
+    t.actual_tip_m = step.actual_tip_m;
+    t.error_m = step.error_m;
+    t.task_error = step.task_error;
+    t.q_rad = padded(*q_rad);
+    t.qd_rad_s = padded(*qd_rad_s);
     t.tau_nm = padded(step.tau.to_array());
-    t.set_scara_gains(d.gains);
-    t.qp_iterations = d.qp_iterations;
-    t.qp_status = qp_status_code(d.qp_status);
-    t.active_bounds = d.torque_at_bound;
-    t.fallback = fallback_code(d.fallback);
+    t.kv_per_s = step.kv_per_s;
+    t.kp_per_s2 = step.kp_per_s2;
+    t.qp_iterations = step.qp_iterations;
+    t.qp_status = qp_status_code(step.qp_status);
+    t.active_bounds = step.active_bounds;
+    t.fallback = fallback_code(step.fallback);
 }
 
 #[cfg(test)]
@@ -104,7 +111,7 @@ mod tests {
             let state = joint_state(&msg);
             let mut controller = scenario.make_controller();
             let t = scenario.time_of_step(msg.sequence);
-            let step = controller.step(t, &state);
+            let step = controller.step(t, &state.into());
             prop_assert!(scenario.limits.contains(&step.tau.nm()), "{:?} -> {:?}", msg, step.tau);
             // What the daemon feeds the law passes the limits check first.
             if StateLimits::from_config(&scenario.config.safety).check(&state).is_ok() {

@@ -316,7 +316,7 @@ pub fn wakeup_lateness(
 }
 
 /// Each law's compute time per cycle (ns) on `config`'s scenario, in-process:
-/// `Controller::step` timed on the states of an offline run, `repeats` runs.
+/// `ScaraController::step` timed on the states of an offline run, `repeats` runs.
 pub fn law_compute(
     config: &Config,
     repeats: u32,
@@ -339,9 +339,10 @@ pub fn law_compute(
             for k in 0..=scenario.steps {
                 let state = plant.measure();
                 let t0 = monotonic_ns();
-                let step = std::hint::black_box(controller.step(scenario.time_of_step(k), &state));
+                let step =
+                    std::hint::black_box(controller.step(scenario.time_of_step(k), &state.into()));
                 samples.record((monotonic_ns() - t0) as i64);
-                plant.step(&step.tau);
+                plant.step(&step.tau.into());
             }
         }
         out.push((law, samples.percentiles()));

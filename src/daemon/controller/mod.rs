@@ -24,10 +24,11 @@
 //! function, `Loop::publish_command`, which takes only a
 //! [`BoundedArmTorque`]: the core's cycle or the safe action has bounded it.
 //!
-//! The loop is generic over the joint count N and over the control core
-//! ([`ControlCore`]): the SCARA's `Controller` (N = 2, [`run`]) or any
-//! URDF arm's `ArmController<N>` ([`run_arm`], N dispatched from the
-//! scenario). The ports refuse states of another joint count.
+//! The loop is generic over the joint count N; its control core
+//! ([`ControlCore`]) is the one controller core, `ArmController<N, D>`, on
+//! the SCARA's closed form (N = 2, [`run`]) or any URDF arm's chain
+//! ([`run_arm`], N dispatched from the scenario). The ports refuse states
+//! of another joint count.
 //!
 //! Nothing is logged and nothing is allocated by this code inside a cycle;
 //! statistics go to preallocated storage and a once-per-second summary is
@@ -47,7 +48,7 @@ use pacer::{LockstepPacer, Pacer, RealtimePacer, Tick};
 use super::control::{
     mailbox, ControlMailbox, ControlThread, CycleFigures, Live, LoopAck, LoopCommand, LoopStatus,
 };
-use super::core::{ArmCore, ControlCore, LoopSafety, ScaraCore};
+use super::core::{ArmCore, ControlCore, LoopSafety};
 use super::parameters::ArmParameters;
 use super::report::{ControllerReport, StopReason};
 use super::{stop_requested, DaemonError};
@@ -209,14 +210,14 @@ pub fn run(
         tracking: cfg.tracking,
         live: Live::Scara(cfg.clone()),
     };
-    let core = ScaraCore {
-        // A held controller has no last step: its plans run past the path's end.
-        controller: scenario
-            .make_controller()
-            .with_run_end_s((!options.hold).then(|| scenario.time_of_step(scenario.steps))),
-        torque_limits: scenario.limits,
-        arm_limits,
-        control_period_s: scenario.control_period_s,
+    // A held controller has no last step: its plans run past the path's end.
+    let run_end_s = if options.hold {
+        f64::INFINITY
+    } else {
+        scenario.time_of_step(scenario.steps)
+    };
+    let core = ArmCore {
+        controller: scenario.make_controller().with_run_end(run_end_s),
     };
     run_loop(setup, core, options)
 }

@@ -90,6 +90,20 @@ pub struct ArmState<const N: usize> {
     pub qd: JointVector<N>,
 }
 
+impl From<crate::model::JointState2> for ArmState<2> {
+    /// The SCARA's state as an arm's (the same numbers).
+    fn from(s: crate::model::JointState2) -> Self {
+        Self { q: s.q, qd: s.qd }
+    }
+}
+
+impl From<ArmState<2>> for crate::model::JointState2 {
+    /// A two-joint arm's state as the SCARA's (the same numbers).
+    fn from(s: ArmState<2>) -> Self {
+        Self { q: s.q, qd: s.qd }
+    }
+}
+
 /// The null-space term of a redundant arm: joint damping toward a posture,
 /// `q̈₀ = k_p (q_posture − q) − k_d q̇`, applied through the projector
 /// `P = I − J# J` so that the task does not see it. Ignored when N equals

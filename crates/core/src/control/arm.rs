@@ -1,5 +1,6 @@
-//! One control cycle of an `N`-joint arm: the N-joint twin of
-//! [`Controller`](super::Controller). Sample the path at t_k, linearise the
+//! One control cycle of an `N`-joint arm, over any model of it (a serial
+//! chain, or the SCARA's closed form: [`ScaraController`](super::ScaraController)).
+//! Sample the path at t_k, linearise the
 //! task at the measured state with the controller's model, run the law
 //! (RMAC, pointwise optimal, PD-optimal or the MPC, [`crate::arm`], the
 //! MPC with the path ahead), bound the torque and watch the tracking.
@@ -20,12 +21,13 @@ use crate::arm::{
     ArmState, ArmTask, ArmTorqueLimits, BoundedArmTorque, JointDampingReference, JointSpaceTask,
     NullSpacePosture, PlanarTipTask, TaskLinearisation, TaskPreview, TipPoseTask, TipPositionTask,
 };
-use crate::identification::RlsPayload;
+use crate::identification::{IdentifiableModel, OnlineIdentification};
 use crate::law::{Fallback, PdTarget, SingularityDamping};
 use crate::model::chain::{JointVector, SerialChain};
+use crate::model::ArmDynamics;
 use crate::path::{
-    Circle3, JointPath, JointSample, JointTrajectory, Line3, PathSample, PointSample, PoseSample,
-    SpacePath,
+    AnyPath, Circle3, JointPath, JointSample, JointTrajectory, Line3, Path, PathSample,
+    PointSample, PoseSample, SpacePath,
 };
 use crate::qp::{BoxQpSettings, HildrethSettings, QpStatus};
 use crate::settings::SettingsError;
@@ -91,6 +93,9 @@ pub enum ArmPath<const N: usize> {
     Line(Line3),
     /// A tip circle in any plane.
     Circle(Circle3),
+    /// A tip path in the base's x-y plane (z = 0): the SCARA scenario's
+    /// circle or line.
+    Planar(AnyPath),
 }
 
 impl<const N: usize> ArmPath<N> {
@@ -100,15 +105,22 @@ impl<const N: usize> ArmPath<N> {
             Self::Joint(p) => p.duration_s(),
             Self::Line(p) => p.duration_s(),
             Self::Circle(p) => p.duration_s(),
+            Self::Planar(p) => p.duration_s(),
         }
     }
 
     /// The tip path's sample at `t_s`; `None` for a joint trajectory.
     pub fn point(&self, t_s: f64) -> Option<PointSample> {
-        match self {
+        self.tip().map(|p| p.sample(t_s))
+    }
+
+    /// The tip path; `None` for a joint trajectory.
+    fn tip(&self) -> Option<TipPath> {
+        match *self {
             Self::Joint(_) => None,
-            Self::Line(p) => Some(p.sample(t_s)),
-            Self::Circle(p) => Some(p.sample(t_s)),
+            Self::Line(p) => Some(TipPath::Line(p)),
+            Self::Circle(p) => Some(TipPath::Circle(p)),
+            Self::Planar(p) => Some(TipPath::Planar(p)),
         }
     }
 }
@@ -118,6 +130,7 @@ impl<const N: usize> ArmPath<N> {
 enum TipPath {
     Line(Line3),
     Circle(Circle3),
+    Planar(AnyPath),
 }
 
 impl TipPath {
@@ -125,6 +138,29 @@ impl TipPath {
         match self {
             Self::Line(p) => p.sample(t_s),
             Self::Circle(p) => p.sample(t_s),
+            Self::Planar(p) => {
+                let s = p.sample(t_s);
+                let lift = |v: Vector2<f64>| nalgebra::Vector3::new(v.x, v.y, 0.0);
+                PointSample {
+                    position: lift(s.position),
+                    velocity: lift(s.velocity),
+                    acceleration: lift(s.acceleration),
+                }
+            }
+        }
+    }
+
+    /// The sample at `t_s` in the x-y plane, for the planar tip task (a
+    /// planar path's own sample, bit for bit).
+    fn planar_sample(&self, t_s: f64) -> PathSample {
+        if let Self::Planar(p) = self {
+            return p.sample(t_s);
+        }
+        let p = self.sample(t_s);
+        PathSample {
+            position: Vector2::new(p.position.x, p.position.y),
+            velocity: Vector2::new(p.velocity.x, p.velocity.y),
+            acceleration: Vector2::new(p.acceleration.x, p.acceleration.y),
         }
     }
 }
@@ -412,19 +448,19 @@ impl ArmLawChoice {
 /// whose QP sizes depend on `N` (pointwise optimal: `2 N` rows; PD-optimal:
 /// `2 m` gains and `2 N + 2 m` rows for each task dimension m; the MPC:
 /// its state of 2 N).
-pub trait SupportedJoints<const N: usize> {
+pub trait SupportedJoints<const N: usize, D: ArmDynamics<N> + ?Sized = SerialChain<N>> {
     /// Pointwise optimal for a task of dimension `M`.
-    type PointwiseOptimal<const M: usize>: ArmLaw<N, M> + Clone + std::fmt::Debug;
+    type PointwiseOptimal<const M: usize>: ArmLaw<N, M, D> + Clone + std::fmt::Debug;
     /// PD-optimal for the joint task (m = N).
-    type PdOptimalJoint: ArmLaw<N, N> + Clone + std::fmt::Debug;
+    type PdOptimalJoint: ArmLaw<N, N, D> + Clone + std::fmt::Debug;
     /// PD-optimal for the planar tip task (m = 2).
-    type PdOptimalPlanar: ArmLaw<N, 2> + Clone + std::fmt::Debug;
+    type PdOptimalPlanar: ArmLaw<N, 2, D> + Clone + std::fmt::Debug;
     /// PD-optimal for the tip-position task (m = 3).
-    type PdOptimalPosition: ArmLaw<N, 3> + Clone + std::fmt::Debug;
+    type PdOptimalPosition: ArmLaw<N, 3, D> + Clone + std::fmt::Debug;
     /// PD-optimal for the pose task (m = 6).
-    type PdOptimalPose: ArmLaw<N, 6> + Clone + std::fmt::Debug;
+    type PdOptimalPose: ArmLaw<N, 6, D> + Clone + std::fmt::Debug;
     /// The MPC for a task of dimension `M`.
-    type Mpc<const M: usize>: ArmLaw<N, M> + Clone + std::fmt::Debug;
+    type Mpc<const M: usize>: ArmLaw<N, M, D> + Clone + std::fmt::Debug;
 
     /// An MPC law with each joint's rate limit (rad/s, m/s).
     fn mpc<const M: usize>(
@@ -472,7 +508,7 @@ pub struct Joints<const N: usize>;
 
 macro_rules! supported_joints {
     ($($n:literal: $po:literal, $jg:literal, $jr:literal, $planar:literal, $position:literal, $pose:literal;)*) => {$(
-        impl SupportedJoints<$n> for Joints<$n> {
+        impl<D: ArmDynamics<$n> + ?Sized> SupportedJoints<$n, D> for Joints<$n> {
             type PointwiseOptimal<const M: usize> = ArmPointwiseOptimal<$n, M, $po>;
             type PdOptimalJoint = ArmPdOptimal<$n, $n, $jg, $jr>;
             type PdOptimalPlanar = ArmPdOptimal<$n, 2, 4, $planar>;
@@ -547,12 +583,16 @@ enum LawOf<const N: usize, const M: usize, Po, Pd, Mp> {
     Mpc(Mp),
 }
 
-impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>, Mp: ArmLaw<N, M>>
-    ArmLaw<N, M> for LawOf<N, M, Po, Pd, Mp>
+impl<const N: usize, const M: usize, D, Po, Pd, Mp> ArmLaw<N, M, D> for LawOf<N, M, Po, Pd, Mp>
+where
+    D: ArmDynamics<N> + ?Sized,
+    Po: ArmLaw<N, M, D>,
+    Pd: ArmLaw<N, M, D>,
+    Mp: ArmLaw<N, M, D>,
 {
     fn step(
         &mut self,
-        chain: &SerialChain<N>,
+        chain: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
     ) -> ArmLawOutput<N, M> {
@@ -566,10 +606,10 @@ impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>, Mp: Arm
 
     fn step_with_preview(
         &mut self,
-        chain: &SerialChain<N>,
+        chain: &D,
         state: &ArmState<N>,
         task: &TaskLinearisation<N, M>,
-        preview: &dyn ArmPreview<N, M>,
+        preview: &dyn ArmPreview<N, M, D>,
     ) -> ArmLawOutput<N, M> {
         match self {
             Self::Rmac(l) => l.step_with_preview(chain, state, task, preview),
@@ -581,7 +621,7 @@ impl<const N: usize, const M: usize, Po: ArmLaw<N, M>, Pd: ArmLaw<N, M>, Mp: Arm
 
     fn reset(&mut self) {
         match self {
-            Self::Rmac(l) => ArmLaw::<N, M>::reset(l),
+            Self::Rmac(l) => ArmLaw::<N, M, D>::reset(l),
             Self::PointwiseOptimal(l) => l.reset(),
             Self::PdOptimal(l) => l.reset(),
             Self::Mpc(l) => l.reset(),
@@ -603,18 +643,18 @@ macro_rules! law_of {
                 $posture,
             )),
             ArmLawKind::PointwiseOptimal => {
-                LawOf::PointwiseOptimal(<Joints<N> as SupportedJoints<N>>::pointwise_optimal(
+                LawOf::PointwiseOptimal(<Joints<N> as SupportedJoints<N, D>>::pointwise_optimal(
                     law.pointwise_optimal::<$m>().map_err(within)?,
                     $limits,
                     $posture,
                 ))
             }
-            ArmLawKind::PdOptimal => LawOf::PdOptimal(<Joints<N> as SupportedJoints<N>>::$pd(
+            ArmLawKind::PdOptimal => LawOf::PdOptimal(<Joints<N> as SupportedJoints<N, D>>::$pd(
                 law.pd_optimal::<N, $m>().map_err(within)?,
                 $limits,
                 $posture,
             )),
-            ArmLawKind::Mpc => LawOf::Mpc(<Joints<N> as SupportedJoints<N>>::mpc(
+            ArmLawKind::Mpc => LawOf::Mpc(<Joints<N> as SupportedJoints<N, D>>::mpc(
                 law.mpc::<$m>().map_err(within)?,
                 $limits,
                 first(&law.mpc.rate_limit_rad_s),
@@ -624,39 +664,38 @@ macro_rules! law_of {
     }};
 }
 
-type PoOf<const N: usize, const M: usize> = <Joints<N> as SupportedJoints<N>>::PointwiseOptimal<M>;
-type MpOf<const N: usize, const M: usize> = <Joints<N> as SupportedJoints<N>>::Mpc<M>;
+type PoOf<const N: usize, const M: usize, D> =
+    <Joints<N> as SupportedJoints<N, D>>::PointwiseOptimal<M>;
+type MpOf<const N: usize, const M: usize, D> = <Joints<N> as SupportedJoints<N, D>>::Mpc<M>;
+type PdOf<const N: usize, D> = <Joints<N> as SupportedJoints<N, D>>::PdOptimalJoint;
+type PlanarOf<const N: usize, D> = <Joints<N> as SupportedJoints<N, D>>::PdOptimalPlanar;
+type PositionOf<const N: usize, D> = <Joints<N> as SupportedJoints<N, D>>::PdOptimalPosition;
+type PoseOf<const N: usize, D> = <Joints<N> as SupportedJoints<N, D>>::PdOptimalPose;
 
-/// The task, its path and its law.
+/// The task, its path and its law, over the controller's model `D`.
 #[derive(Debug, Clone)]
 #[allow(clippy::large_enum_variant)]
-enum TaskLaw<const N: usize>
+enum TaskLaw<const N: usize, D>
 where
-    Joints<N>: SupportedJoints<N>,
+    D: ArmDynamics<N>,
+    Joints<N>: SupportedJoints<N, D>,
 {
     Joint {
         path: JointTrajectory<N, MAX_JOINT_SEGMENTS>,
-        law: LawOf<N, N, PoOf<N, N>, <Joints<N> as SupportedJoints<N>>::PdOptimalJoint, MpOf<N, N>>,
+        law: LawOf<N, N, PoOf<N, N, D>, PdOf<N, D>, MpOf<N, N, D>>,
     },
     Planar {
         path: TipPath,
-        law:
-            LawOf<N, 2, PoOf<N, 2>, <Joints<N> as SupportedJoints<N>>::PdOptimalPlanar, MpOf<N, 2>>,
+        law: LawOf<N, 2, PoOf<N, 2, D>, PlanarOf<N, D>, MpOf<N, 2, D>>,
     },
     Position {
         path: TipPath,
-        law: LawOf<
-            N,
-            3,
-            PoOf<N, 3>,
-            <Joints<N> as SupportedJoints<N>>::PdOptimalPosition,
-            MpOf<N, 3>,
-        >,
+        law: LawOf<N, 3, PoOf<N, 3, D>, PositionOf<N, D>, MpOf<N, 3, D>>,
     },
     Pose {
         path: TipPath,
         orientation: UnitQuaternion<f64>,
-        law: LawOf<N, 6, PoOf<N, 6>, <Joints<N> as SupportedJoints<N>>::PdOptimalPose, MpOf<N, 6>>,
+        law: LawOf<N, 6, PoOf<N, 6, D>, PoseOf<N, D>, MpOf<N, 6, D>>,
     },
 }
 
@@ -706,30 +745,34 @@ pub fn tracked_error(planar: bool, e: &[f64; 3]) -> f64 {
     }
 }
 
-/// The controller's pure core for an `N`-joint arm: the controller's model,
-/// path, task, law, bound and tracking monitor. No IPC, no logging, no
-/// allocation in [`ArmController::step`].
+/// The controller's pure core for an `N`-joint arm: the controller's model
+/// `D` (a serial chain, or the SCARA's closed form), path, task, law, bound
+/// and tracking monitor. No IPC, no logging, no allocation in
+/// [`ArmController::step`].
 #[derive(Debug, Clone)]
-pub struct ArmController<const N: usize>
+pub struct ArmController<const N: usize, D = SerialChain<N>>
 where
-    Joints<N>: SupportedJoints<N>,
+    D: IdentifiableModel<N>,
+    Joints<N>: SupportedJoints<N, D>,
 {
-    model: SerialChain<N>,
-    task: TaskLaw<N>,
+    model: D,
+    task: TaskLaw<N, D>,
     limits: ArmTorqueLimits<N>,
     /// The null-space posture term every law of this controller gets.
     posture: Option<NullSpacePosture<N>>,
     law_kind: ArmLawKind,
     tracking: TrackingMonitor,
-    /// Online estimate of the tip payload; `None`: the model as configured.
-    identification: Option<RlsPayload<N>>,
+    /// Online estimate of the model's parameters (a chain's tip payload,
+    /// the SCARA's masses); `None`: the model as configured.
+    identification: Option<D::Identification>,
     /// When the run ends (s; infinite: no end): the MPC counts no error after it.
     run_end_s: f64,
 }
 
-impl<const N: usize> ArmController<N>
+impl<const N: usize, D> ArmController<N, D>
 where
-    Joints<N>: SupportedJoints<N>,
+    D: IdentifiableModel<N>,
+    Joints<N>: SupportedJoints<N, D>,
 {
     /// A controller from its parts: the controller's `model` of the arm,
     /// the desired `path`, the `task` and `law` (checked here), the
@@ -740,7 +783,7 @@ where
     /// for the joint task, naming the field (`task.kind`, `path.kind`,
     /// `law.<field>`).
     pub fn new(
-        model: SerialChain<N>,
+        model: D,
         path: ArmPath<N>,
         task: ArmTaskKind,
         law: &ArmLawChoice,
@@ -763,11 +806,7 @@ where
             p.validate().map_err(|e| e.within("posture"))?;
         }
         tracking.validate().map_err(|e| e.within("tracking"))?;
-        let tip_path = match path {
-            ArmPath::Joint(_) => None,
-            ArmPath::Line(p) => Some(TipPath::Line(p)),
-            ArmPath::Circle(p) => Some(TipPath::Circle(p)),
-        };
+        let tip_path = path.tip();
         let wrong_path = |wanted: &str| {
             SettingsError::new(
                 "path.kind",
@@ -828,17 +867,18 @@ where
         self
     }
 
-    /// The same controller with an online estimate of the payload on its
-    /// tip (`None`, the default: the model as configured). Every law then
-    /// runs on the estimator's model ([`RlsPayload::model`]), which is
-    /// always valid; the kinematics stays the configured model's.
-    pub fn with_identification(mut self, identification: Option<RlsPayload<N>>) -> Self {
+    /// The same controller with an online estimate of its model's
+    /// parameters (a chain's tip payload, the SCARA's masses; `None`, the
+    /// default: the model as configured). Every law then runs on the
+    /// estimator's model ([`OnlineIdentification::model`]), which is always
+    /// valid; the kinematics stays the configured model's.
+    pub fn with_identification(mut self, identification: Option<D::Identification>) -> Self {
         self.identification = identification;
         self
     }
 
-    /// The online estimate of the tip payload, if the controller identifies it.
-    pub fn identification(&self) -> Option<&RlsPayload<N>> {
+    /// The online estimate, if the controller identifies its model.
+    pub fn identification(&self) -> Option<&D::Identification> {
         self.identification.as_ref()
     }
 
@@ -881,7 +921,7 @@ where
 
     /// The controller's model of the arm the laws run on: the configured
     /// one, or the identified one when the controller identifies its payload.
-    pub fn model(&self) -> &SerialChain<N> {
+    pub fn model(&self) -> &D {
         self.identification
             .as_ref()
             .map_or(&self.model, |id| id.model())
@@ -902,13 +942,14 @@ where
     /// positions (m). Also for the cycles the law does not run; a
     /// non-finite state gives a non-finite tip and error.
     pub fn observe(&self, t_s: f64, state: &ArmState<N>) -> ([f64; 3], [f64; 3], [f64; 3]) {
+        let tip = |q: &JointVector<N>| self.model.tip_pose(q).translation.vector;
         let desired = match &self.task {
-            TaskLaw::Joint { path, .. } => self.model.tip_position(&path.sample(t_s).position),
+            TaskLaw::Joint { path, .. } => tip(&path.sample(t_s).position),
             TaskLaw::Planar { path, .. }
             | TaskLaw::Position { path, .. }
             | TaskLaw::Pose { path, .. } => path.sample(t_s).position,
         };
-        let actual = self.model.tip_position(&state.q);
+        let actual = tip(&state.q);
         (desired.into(), actual.into(), (desired - actual).into())
     }
 
@@ -931,14 +972,7 @@ where
             }
             TaskLaw::Planar { path, law } => {
                 let path = &*path;
-                let sample = |ahead: f64| {
-                    let p = path.sample(t_s + ahead);
-                    PathSample {
-                        position: Vector2::new(p.position.x, p.position.y),
-                        velocity: Vector2::new(p.velocity.x, p.velocity.y),
-                        acceleration: Vector2::new(p.acceleration.x, p.acceleration.y),
-                    }
-                };
+                let sample = |ahead: f64| path.planar_sample(t_s + ahead);
                 unpack(law, model, state, &PlanarTipTask, sample, remaining_s)
             }
             TaskLaw::Position { path, law } => {
@@ -1030,9 +1064,9 @@ type Unpacked<const N: usize> = (
 /// Steps `law` on `task` with the desired motion `sample(ahead_s)` (the
 /// path `ahead_s` after the control time; at 0 the current sample), the
 /// run going on for `remaining_s`.
-fn unpack<const N: usize, const M: usize, T: ArmTask<N, M>>(
-    law: &mut impl ArmLaw<N, M>,
-    model: &SerialChain<N>,
+fn unpack<const N: usize, const M: usize, D: ArmDynamics<N>, T: ArmTask<N, M>>(
+    law: &mut impl ArmLaw<N, M, D>,
+    model: &D,
     state: &ArmState<N>,
     task: &T,
     sample: impl Fn(f64) -> T::Desired,

@@ -1,10 +1,27 @@
 //! Property tests of the cycle with a law changed while it runs.
 
 use super::*;
-use crate::law::{LawKind, LawSettings};
-use crate::model::{Joint2, JointState2, Scara, ScaraParams, Task2};
+use crate::arm::ArmState;
+use crate::law::{LawKind, LawSettings, TorqueLimits};
+use crate::model::{Joint2, ScaraParams, Task2};
 use crate::path::{AnyPath, Circle};
 use proptest::prelude::*;
+
+/// The SCARA's controller of `model` on the paper's circle with `settings`.
+fn scara_controller(model: Scara, settings: &LawSettings, limits: TorqueLimits) -> ScaraController {
+    let path =
+        AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
+    ArmController::new(
+        model,
+        ArmPath::Planar(path),
+        ArmTaskKind::PlanarTip,
+        &settings.choice(0.001),
+        None,
+        limits.into(),
+        tracking::TrackingSettings::default(),
+    )
+    .unwrap()
+}
 
 fn law_kind() -> impl Strategy<Value = LawKind> {
     prop_oneof![
@@ -33,22 +50,15 @@ proptest! {
     ) {
         let limits = TorqueLimits::new([t1, t2]).unwrap();
         let model = Scara::new(ScaraParams::PAPER).unwrap();
-        let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
-        let mut controller = Controller::new(
-            model,
-            path,
-            LawSettings::default().build(limits, 0.001),
-            limits,
-            tracking::TrackingSettings::default(),
-        );
-        let mut state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
+        let mut controller = scara_controller(model, &LawSettings::default(), limits);
+        let mut state = ArmState { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
         let mut k = 0u64;
         for (kind, kv, kp, horizon_s, cycles) in changes {
             let mut settings = LawSettings { kind, kv: [kv; 2], kp: [kp; 2], ..LawSettings::default() };
             settings.pd_optimal.horizon_s = horizon_s;
             prop_assert!(settings.validate().is_ok());
-            controller.set_law(settings.build(limits, 0.001));
-            prop_assert_eq!(controller.law().kind(), kind);
+            prop_assert!(controller.set_law(&settings.choice(0.001)).is_ok());
+            prop_assert_eq!(controller.law_kind().name(), kind.name());
             for _ in 0..cycles {
                 let step = controller.step(k as f64 * 0.001, &state);
                 let tau = step.tau.nm();
@@ -76,23 +86,16 @@ proptest! {
         use crate::identification::{IdentificationMethod, IdentificationSettings};
         let limits = TorqueLimits::new([t1, t2]).unwrap();
         let model = Scara::new(ScaraParams::PAPER.with_masses_scaled(scale)).unwrap();
-        let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
         let identification = IdentificationSettings {
             method: IdentificationMethod::Rls,
             ..IdentificationSettings::default()
         }
         .build(&model, &limits, 0.001);
         let settings = LawSettings { kind, ..LawSettings::default() };
-        let mut controller = Controller::new(
-            model,
-            path,
-            settings.build(limits, 0.001),
-            limits,
-            tracking::TrackingSettings::default(),
-        )
-        .with_identification(identification);
+        let mut controller =
+            scara_controller(model, &settings, limits).with_identification(identification);
         for (k, (q1, q2, w1, w2)) in states.into_iter().enumerate() {
-            let state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
+            let state = ArmState { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
             let step = controller.step(k as f64 * 0.001, &state);
             let tau = step.tau.nm();
             prop_assert!(tau.iter().all(|v| v.is_finite()), "{:?}", step);

@@ -2,7 +2,7 @@
 //! sensor noise), its projection on arbitrary inputs, its settings.
 
 use super::*;
-use crate::control::{tracking::TrackingSettings, Controller};
+use crate::control::{tracking::TrackingSettings, ArmController, ArmPath, ArmTaskKind};
 use crate::law::{LawKind, LawSettings};
 use crate::model::Task2;
 use crate::path::{AnyPath, Circle};
@@ -179,13 +179,16 @@ fn mpc_with_identification_finds_the_masses_in_closed_loop() {
             kind: LawKind::Mpc,
             ..LawSettings::default()
         };
-        let mut controller = Controller::new(
+        let mut controller = ArmController::new(
             model,
-            path,
-            settings.build(limits(), PERIOD_S),
-            limits(),
+            ArmPath::Planar(path),
+            ArmTaskKind::PlanarTip,
+            &settings.choice(PERIOD_S),
+            None,
+            limits().into(),
             TrackingSettings::default(),
         )
+        .unwrap()
         .with_identification(rls().build(&model, &limits(), PERIOD_S));
         let mut arm = Plant::new(
             truth,
@@ -201,11 +204,11 @@ fn mpc_with_identification_finds_the_masses_in_closed_loop() {
         );
         let mut late_error_m: f64 = 0.0;
         for k in 0..1000u64 {
-            let step = controller.step(k as f64 * PERIOD_S, &arm.measure());
+            let step = controller.step(k as f64 * PERIOD_S, &arm.measure().into());
             if k >= 500 {
-                late_error_m = late_error_m.max(step.error.norm());
+                late_error_m = late_error_m.max(step.error_m[0].hypot(step.error_m[1]));
             }
-            arm.step(&step.tau);
+            arm.step(&step.tau.into());
         }
         let errors = relative_errors(controller.identification().unwrap().masses_kg());
         assert!(

@@ -4,6 +4,7 @@
 //! iteration are described there).
 
 use crate::arm::ArmMpcSettings;
+use crate::control::ArmMpcWeights;
 use crate::law::SingularityDamping;
 use crate::qp::BoxQpSettings;
 use crate::settings::{non_negative, SettingsError};
@@ -64,6 +65,22 @@ impl MpcSettings {
             qp: self.qp,
             damping: self.damping,
             ..ArmMpcSettings::default()
+        }
+    }
+
+    /// The arm law's weights of these settings for a loop of period
+    /// `control_period_s` (s), as [`arm`](Self::arm) converts them.
+    pub(crate) fn arm_weights(&self, control_period_s: f64) -> ArmMpcWeights {
+        let arm = MpcSettings {
+            control_period_s,
+            ..*self
+        }
+        .arm();
+        ArmMpcWeights {
+            velocity_weight_s: arm.velocity_weight_s,
+            torque_rate_weight_s: arm.torque_rate_weight_s,
+            qp: arm.qp,
+            ..ArmMpcWeights::default()
         }
     }
 }

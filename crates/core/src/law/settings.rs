@@ -5,7 +5,8 @@ use super::{
     check_weights, AnyLaw, LawKind, Mpc, MpcSettings, PdOptimal, PdOptimalSettings,
     PointwiseOptimal, PointwiseOptimalSettings, Rmac, SingularityDamping, TorqueLimits,
 };
-use crate::arm::ArmRmacSettings;
+use crate::arm::{ArmPointwiseOptimalSettings, ArmRmacSettings};
+use crate::control::{ArmLawChoice, ArmLawKind, ArmMpcChoice, MAX_TASK_DIMENSION};
 use crate::qp::HildrethSettings;
 use crate::settings::{non_negative_each, SettingsError};
 use serde::{Deserialize, Serialize};
@@ -132,6 +133,52 @@ impl LawSettings {
                 [f64::INFINITY; 2],
                 None,
             )),
+        }
+    }
+
+    /// The same law and settings as the arm controller takes them (the
+    /// SCARA's controller is [`ArmController<2, Scara>`](crate::control::ArmController)),
+    /// for a loop of period `control_period_s` (s). Each law gets exactly
+    /// the settings [`build`](Self::build) gives it; the MPC also weighs
+    /// the task's axes by `q_weights`, as every arm's does.
+    pub fn choice(&self, control_period_s: f64) -> ArmLawChoice {
+        let axes = |v: [f64; 2], rest: f64| {
+            let mut a = [rest; MAX_TASK_DIMENSION];
+            a[..2].copy_from_slice(&v);
+            a
+        };
+        let pd = &self.pd_optimal;
+        let mpc = self.mpc.arm_weights(control_period_s);
+        ArmLawChoice {
+            kind: match self.kind {
+                LawKind::Rmac => ArmLawKind::Rmac,
+                LawKind::PointwiseOptimal => ArmLawKind::PointwiseOptimal,
+                LawKind::PdOptimal => ArmLawKind::PdOptimal,
+                LawKind::Mpc => ArmLawKind::Mpc,
+            },
+            kv_per_s: axes(self.kv, 0.0),
+            kp_per_s2: axes(self.kp, 0.0),
+            q_weights: axes(self.q_weights, 1.0),
+            damping: self.singularity,
+            pd_target: pd.target,
+            pd_horizon_s: pd.horizon_s,
+            pd_max_horizon_s: pd.max_horizon_s,
+            pd_target_overdrive: pd.target_overdrive,
+            pd_horizon_release_s: pd.horizon_release_s,
+            pd_joint_velocity_limit_rad_s: pd.joint_velocity_limit_rad_s.map(|v| axes(v, 0.0)),
+            pd_torque_rate_limit_nm_s: pd.torque_rate_limit_nm_s.map(|v| axes(v, 0.0)),
+            control_period_s,
+            pd_ridge_relative: pd.ridge_relative,
+            pointwise_ridge_relative: self.pointwise_optimal.ridge_relative,
+            null_space_weight: ArmPointwiseOptimalSettings::<2>::uniform(0.0, 0.0)
+                .null_space_weight,
+            qp: self.qp,
+            mpc: ArmMpcChoice {
+                weights: mpc,
+                control_period_s,
+                // The SCARA's laws keep no joint rate limit.
+                rate_limit_rad_s: [f64::INFINITY; MAX_TASK_DIMENSION],
+            },
         }
     }
 }

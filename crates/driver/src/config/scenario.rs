@@ -3,8 +3,8 @@
 use super::{Config, PathConfig, StartMotion};
 use pointwise_core::arm::ArmTorqueLimits;
 use pointwise_core::control::hold::SafeResponse;
-use pointwise_core::control::Controller;
-use pointwise_core::law::{AnyLaw, TorqueLimits};
+use pointwise_core::control::{ArmController, ArmPath, ArmTaskKind, ScaraController};
+use pointwise_core::law::TorqueLimits;
 use pointwise_core::model::{
     scara_chain, Elbow, Joint2, JointState2, Scara, ScaraParams, SerialChain, Task2,
 };
@@ -134,7 +134,7 @@ impl Scenario {
             .map_err(|e| e.within("realtime"))?;
         config.ipc.validate().map_err(|e| e.within("ipc"))?;
 
-        Ok(Self {
+        let scenario = Self {
             true_model,
             controller_model,
             path,
@@ -144,7 +144,11 @@ impl Scenario {
             steps,
             initial_state,
             config,
-        })
+        };
+        // The one controller core checks the law again, as it will at
+        // every start: a law it refuses is refused here, naming its field.
+        scenario.controller()?;
+        Ok(scenario)
     }
 
     /// Control time t_k = k T (s), computed the same way by every process.
@@ -152,28 +156,33 @@ impl Scenario {
         k as f64 * self.control_period_s
     }
 
-    /// A fresh instance of the configured law.
-    pub fn make_law(&self) -> AnyLaw {
-        self.config.law.build(self.limits, self.control_period_s)
-    }
-
-    /// A fresh controller: the controller's model, the path, a fresh law, the
+    /// A fresh controller: the one controller core on the controller's
+    /// model, tracking the tip's x-y on the path, with a fresh law, the
     /// bound, the tracking verdict, the run's end (t_N) and, when
     /// `[identification]` asks for it, a fresh estimate of the model's masses.
-    pub fn make_controller(&self) -> Controller {
-        Controller::new(
+    pub fn make_controller(&self) -> ScaraController {
+        self.controller()
+            .expect("Scenario::new has built this scenario's controller")
+    }
+
+    /// [`make_controller`](Self::make_controller), or the setting the
+    /// controller refuses (`law.<field>`, `tracking.<field>`).
+    fn controller(&self) -> Result<ScaraController, ScenarioError> {
+        Ok(ArmController::new(
             self.controller_model,
-            self.path,
-            self.make_law(),
-            self.limits,
+            ArmPath::Planar(self.path),
+            ArmTaskKind::PlanarTip,
+            &self.config.law.choice(self.control_period_s),
+            None,
+            self.arm_limits(),
             self.config.tracking,
-        )
-        .with_run_end_s(Some(self.time_of_step(self.steps)))
+        )?
+        .with_run_end(self.time_of_step(self.steps))
         .with_identification(self.config.identification.build(
             &self.controller_model,
             &self.limits,
             self.control_period_s,
-        ))
+        )))
     }
 
     /// The torque bound as the arm torque type (the same numbers).

@@ -247,7 +247,7 @@ mod fuzz {
             match Scenario::new(config) {
                 Ok(s) => {
                     let mut c = s.make_controller();
-                    let step = c.step(0.0, &s.initial_state);
+                    let step = c.step(0.0, &s.initial_state.into());
                     prop_assert!(s.limits.contains(&step.tau.nm()));
                 }
                 Err(e) => {

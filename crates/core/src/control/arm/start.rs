@@ -69,11 +69,13 @@ pub fn start_state<const N: usize>(
             };
             return Ok(ArmState { q: *guess, qd });
         }
-        ArmPath::Line(_) | ArmPath::Circle(_) => path.point(0.0).unwrap_or(PointSample {
-            position: Vector3::zeros(),
-            velocity: Vector3::zeros(),
-            acceleration: Vector3::zeros(),
-        }),
+        ArmPath::Line(_) | ArmPath::Circle(_) | ArmPath::Planar(_) => {
+            path.point(0.0).unwrap_or(PointSample {
+                position: Vector3::zeros(),
+                velocity: Vector3::zeros(),
+                acceleration: Vector3::zeros(),
+            })
+        }
     };
     let target = PointSample {
         position: point.position + tip_offset_m.unwrap_or_else(Vector3::zeros),
