@@ -3,7 +3,7 @@
 //! Panda from its URDF tracking a 10 cm circle at 0.5 m/s in 3-D, with the
 //! tip-position task, the tip-pose task and a joint-space trajectory), next
 //! to the paper's laws as the paper's scenario runs them (the same laws on
-//! the SCARA's closed-form model, through the SCARA's `AnyLaw`) measured in
+//! the SCARA's closed-form model, [`Scara`] as their model) measured in
 //! the same run as the baseline. Each law first runs the closed loop once (RK4 plant at
 //! 0.1 ms, controller at 1 kHz); then its step (task linearisation plus
 //! law, as the controller would run it) is timed on every state that run
@@ -26,9 +26,9 @@ use pointwise_core::arm::{
     ArmRmac, ArmRmacSettings, ArmState, ArmTask, ArmTorqueLimits, JointSpaceTask, NullSpacePosture,
     PlanarTipTask, TipPoseTask, TipPositionTask,
 };
-use pointwise_core::law::{ControlLaw, LawKind, LawSettings, TorqueLimits};
+use pointwise_core::law::{LawSettings, PdOptimal, PointwiseOptimal, Rmac};
 use pointwise_core::model::chain::{JointVector, SerialChain};
-use pointwise_core::model::{scara_chain, Elbow, JointState2, Scara, ScaraParams, Task2};
+use pointwise_core::model::{scara_chain, Elbow, Scara, ScaraParams, Task2};
 use pointwise_core::path::{Circle, JointPath, JointTrajectory, Path, PoseSample, SpacePath};
 use std::time::{Duration, Instant};
 
@@ -142,31 +142,28 @@ fn main() {
         qd: JointVector::<2>::zeros(),
     };
     let limits2 = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
-    let scara_limits = TorqueLimits::new([4.0, 2.0]).unwrap();
     let planar_error = |s: &ArmState<2>, t: f64| {
         (chain2.tip_position(&s.q).xy() - circle.sample(t).position).norm()
     };
     let desired2 = |t: f64| circle.sample(t);
     let (kv, kp) = (54.0, 300.0);
-    let paper_law = |kind: LawKind| {
-        LawSettings {
-            kind,
-            kv: [kv; 2],
-            kp: [kp; 2],
-            ..LawSettings::default()
-        }
-        .build(scara_limits, CONTROL_PERIOD_S)
-    };
-    let time_scara = |law: &mut dyn ControlLaw, visited: &[ArmState<2>]| {
+    // The paper scenario's law choice with these reference gains.
+    let paper = LawSettings {
+        kv: [kv; 2],
+        kp: [kp; 2],
+        ..LawSettings::default()
+    }
+    .choice(CONTROL_PERIOD_S);
+    let time_scara = |law: &mut dyn ArmLaw<2, 2, Scara>, visited: &[ArmState<2>]| {
         let mut times = Vec::with_capacity(visited.len() * passes);
         let mut sweeps = Vec::with_capacity(visited.len() * passes);
         for _ in 0..passes {
             law.reset();
             for (k, s) in visited.iter().enumerate() {
-                let state = JointState2 { q: s.q, qd: s.qd };
                 let goal = circle.sample(k as f64 * CONTROL_PERIOD_S);
                 let began = Instant::now();
-                let out = law.step(&scara, &state, &goal);
+                let task = PlanarTipTask.linearise(&scara, s, &goal);
+                let out = law.step(&scara, s, &task);
                 times.push(began.elapsed());
                 sweeps.push(out.diagnostics.qp_iterations);
                 std::hint::black_box(out);
@@ -187,7 +184,10 @@ fn main() {
         planar_error,
         passes,
     );
-    let base = time_scara(&mut paper_law(LawKind::Rmac), &visited);
+    let base = time_scara(
+        &mut Rmac::new(paper.rmac().unwrap(), limits2, None),
+        &visited,
+    );
     print_row(2, "SCARA closed form", "rmac", &base, None);
     print_row(2, "planar tip", "rmac", &times, Some(p50_p99(&base.0)));
 
@@ -206,7 +206,10 @@ fn main() {
         planar_error,
         passes,
     );
-    let base = time_scara(&mut paper_law(LawKind::PointwiseOptimal), &visited);
+    let base = time_scara(
+        &mut PointwiseOptimal::new(paper.pointwise_optimal().unwrap(), limits2, None),
+        &visited,
+    );
     print_row(2, "SCARA closed form", "pointwise-optimal", &base, None);
     print_row(
         2,
@@ -227,7 +230,10 @@ fn main() {
         planar_error,
         passes,
     );
-    let base = time_scara(&mut paper_law(LawKind::PdOptimal), &visited);
+    let base = time_scara(
+        &mut PdOptimal::new(paper.pd_optimal().unwrap(), limits2, None),
+        &visited,
+    );
     print_row(2, "SCARA closed form", "pd-optimal", &base, None);
     print_row(
         2,

@@ -11,7 +11,7 @@ use clarabel::solver::{
 use criterion::{criterion_group, Criterion};
 use nalgebra::SVector;
 use pointwise::config::{Config, Scenario};
-use pointwise::law::{AnyLaw, LawKind};
+use pointwise::law::{LawKind, PdOptimal};
 use pointwise::path::Path;
 use pointwise::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
 use pointwise_core::arm::{ArmLaw, ArmState, ArmTask, PlanarTipTask};
@@ -28,13 +28,13 @@ fn record_problems() -> Vec<PdQp> {
     let mut config = Config::default();
     config.law.kind = LawKind::PdOptimal;
     let scenario = Scenario::new(config).expect("paper scenario");
-    let AnyLaw::PdOptimal(mut law) = scenario
+    let settings = scenario
         .config
         .law
-        .build(scenario.limits, scenario.control_period_s)
-    else {
-        unreachable!("the scenario's law is PD-optimal")
-    };
+        .choice(scenario.control_period_s)
+        .pd_optimal::<2, 2>()
+        .expect("the paper scenario's PD-optimal settings");
+    let mut law = PdOptimal::new(settings, scenario.arm_limits(), None);
     let mut plant = scenario.make_plant();
     let mut problems = Vec::new();
     for k in 0..=scenario.steps {

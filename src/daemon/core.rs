@@ -37,44 +37,46 @@ impl<const N: usize> LoopSafety<N> {
     /// beyond them (when `N` is [`MAX_JOINTS`], the control service's
     /// padded copy) get 0 and empty limits, which no loop reads.
     pub fn scara(safety: &SafetyConfig) -> Self {
-        let at = |v: &[f64; 2], i: usize| v.get(i).copied().unwrap_or(0.0);
-        Self {
-            safe_action: safety.safe_action,
-            damping_nm_s_rad: std::array::from_fn(|i| at(&safety.damping_nm_s_rad, i)),
-            hold_gains: safety.hold_gains(),
-            state_timeout_periods: safety.state_timeout_periods,
-            limits: StateLimits {
-                position_rad: std::array::from_fn(|i| {
-                    safety
-                        .joint_position_limits_rad
-                        .get(i)
-                        .copied()
-                        .unwrap_or([0.0; 2])
-                }),
-                velocity_rad_s: std::array::from_fn(|i| at(&safety.joint_velocity_limit_rad_s, i)),
-            },
-        }
+        Self::padded(
+            safety,
+            &safety.damping_nm_s_rad,
+            &safety.joint_position_limits_rad,
+            &safety.joint_velocity_limit_rad_s,
+        )
     }
 
     /// An arm scenario's safety settings for its first `N` joints; joints
     /// beyond the arm's (when `N` is [`MAX_JOINTS`], the control service's
     /// padded copy) get 0 and empty limits, which no loop reads.
     pub fn arm(safety: &ArmSafety) -> Self {
+        Self::padded(
+            &safety.common,
+            &safety.damping_nm_s_rad,
+            &safety.joint_position_limits_rad,
+            &safety.joint_velocity_limit_rad_s,
+        )
+    }
+
+    /// The `common` settings with the per-joint damping (N·m·s/rad),
+    /// position limits (rad) and rate limits (rad/s) of the joints given,
+    /// the joints beyond them 0 and empty.
+    fn padded(
+        common: &SafetyConfig,
+        damping_nm_s_rad: &[f64],
+        position_rad: &[[f64; 2]],
+        velocity_rad_s: &[f64],
+    ) -> Self {
         let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(0.0);
         Self {
-            safe_action: safety.common.safe_action,
-            damping_nm_s_rad: std::array::from_fn(|i| at(&safety.damping_nm_s_rad, i)),
-            hold_gains: safety.common.hold_gains(),
-            state_timeout_periods: safety.common.state_timeout_periods,
+            safe_action: common.safe_action,
+            damping_nm_s_rad: std::array::from_fn(|i| at(damping_nm_s_rad, i)),
+            hold_gains: common.hold_gains(),
+            state_timeout_periods: common.state_timeout_periods,
             limits: StateLimits {
                 position_rad: std::array::from_fn(|i| {
-                    safety
-                        .joint_position_limits_rad
-                        .get(i)
-                        .copied()
-                        .unwrap_or([0.0; 2])
+                    position_rad.get(i).copied().unwrap_or([0.0; 2])
                 }),
-                velocity_rad_s: std::array::from_fn(|i| at(&safety.joint_velocity_limit_rad_s, i)),
+                velocity_rad_s: std::array::from_fn(|i| at(velocity_rad_s, i)),
             },
         }
     }

@@ -388,7 +388,9 @@ fn first<const M: usize>(values: &[f64; MAX_TASK_DIMENSION]) -> [f64; M] {
 }
 
 impl ArmLawChoice {
-    fn rmac<const M: usize>(&self) -> Result<ArmRmacSettings<M>, SettingsError> {
+    /// RMAC's settings for a task of dimension `M`, checked by the law's
+    /// own check.
+    pub fn rmac<const M: usize>(&self) -> Result<ArmRmacSettings<M>, SettingsError> {
         let s = ArmRmacSettings {
             kv: first(&self.kv_per_s),
             kp: first(&self.kp_per_s2),
@@ -397,7 +399,8 @@ impl ArmLawChoice {
         s.validate().map(|_| s)
     }
 
-    fn pointwise_optimal<const M: usize>(
+    /// Pointwise optimal's settings for a task of dimension `M`, checked.
+    pub fn pointwise_optimal<const M: usize>(
         &self,
     ) -> Result<ArmPointwiseOptimalSettings<M>, SettingsError> {
         let s = ArmPointwiseOptimalSettings {
@@ -412,7 +415,9 @@ impl ArmLawChoice {
         s.validate().map(|_| s)
     }
 
-    fn pd_optimal<const N: usize, const M: usize>(
+    /// PD-optimal's settings for `N` joints and a task of dimension `M`,
+    /// checked.
+    pub fn pd_optimal<const N: usize, const M: usize>(
         &self,
     ) -> Result<ArmPdOptimalSettings<N, M>, SettingsError> {
         let s = ArmPdOptimalSettings {
@@ -432,7 +437,9 @@ impl ArmLawChoice {
         s.validate().map(|_| s)
     }
 
-    fn mpc<const M: usize>(&self) -> Result<ArmMpcSettings<M>, SettingsError> {
+    /// The model-predictive law's settings for a task of dimension `M`,
+    /// checked (a refusal named `mpc.<field>`).
+    pub fn mpc<const M: usize>(&self) -> Result<ArmMpcSettings<M>, SettingsError> {
         let s = ArmMpcSettings {
             q_weights: first(&self.q_weights),
             control_period_s: self.mpc.control_period_s,

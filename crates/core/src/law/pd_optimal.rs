@@ -1,9 +1,9 @@
 //! The `[law.pd_optimal]` table of the SCARA's scenario: the keys of the
 //! paper's pointwise PD-optimal control (Hyun, Suh, Suh, Lim, Kim 1988),
-//! which runs as [`ArmPdOptimal`] on the SCARA's closed form (two joints,
+//! which runs as [`ArmPdOptimal`](crate::arm::ArmPdOptimal) on the SCARA's closed form (two joints,
 //! the tip's x-y; the law and its QP are described there).
 
-use crate::arm::{check_horizons, ArmPdOptimalSettings, PdTarget};
+use crate::arm::{check_horizons, PdTarget};
 use crate::law::SingularityDamping;
 use crate::qp::HildrethSettings;
 use crate::settings::{non_negative, positive_each, SettingsError};
@@ -92,23 +92,5 @@ impl PdOptimalSettings {
             positive_each("torque_rate_limit_nm_s", v)?;
         }
         Ok(())
-    }
-
-    /// The arm law's settings for the SCARA (two joints, the tip's x-y).
-    pub(crate) fn arm(&self) -> ArmPdOptimalSettings<2, 2> {
-        ArmPdOptimalSettings {
-            q_weights: self.q_weights,
-            target: self.target,
-            horizon_s: self.horizon_s,
-            max_horizon_s: self.max_horizon_s,
-            target_overdrive: self.target_overdrive,
-            horizon_release_s: self.horizon_release_s,
-            ridge_relative: self.ridge_relative,
-            control_period_s: self.control_period_s,
-            joint_velocity_limit_rad_s: self.joint_velocity_limit_rad_s,
-            torque_rate_limit_nm_s: self.torque_rate_limit_nm_s,
-            damping: self.damping,
-            qp: self.qp,
-        }
     }
 }

@@ -4,7 +4,6 @@
 //! closed form (two joints, the tip's x-y; the law and its QP are described
 //! there).
 
-use crate::arm::ArmPointwiseOptimalSettings;
 use crate::law::SingularityDamping;
 use crate::qp::HildrethSettings;
 use crate::settings::{non_negative, SettingsError};
@@ -55,19 +54,5 @@ impl PointwiseOptimalSettings {
     /// Checks the law's own key: a ridge >= 0.
     pub fn validate(&self) -> Result<(), SettingsError> {
         non_negative("ridge_relative", self.ridge_relative).map(|_| ())
-    }
-
-    /// The arm law's settings for the SCARA (two joints, the tip's x-y; no
-    /// null space, so no null-space weight).
-    pub(crate) fn arm(&self) -> ArmPointwiseOptimalSettings<2> {
-        ArmPointwiseOptimalSettings {
-            kv: self.kv,
-            kp: self.kp,
-            q_weights: self.q_weights,
-            ridge_relative: self.ridge_relative,
-            damping: self.damping,
-            qp: self.qp,
-            ..ArmPointwiseOptimalSettings::uniform(0.0, 0.0)
-        }
     }
 }

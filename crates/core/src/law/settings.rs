@@ -1,11 +1,12 @@
 //! The `[law]` table of a scenario: which law runs and the settings of all
-//! three, each checking itself, and the one place that turns them into a law.
+//! four, each checking itself, and the one place that turns them into the
+//! controller's choice of law.
 
 use super::{
-    check_weights, AnyLaw, LawKind, Mpc, MpcSettings, PdOptimal, PdOptimalSettings,
-    PointwiseOptimal, PointwiseOptimalSettings, Rmac, SingularityDamping, TorqueLimits,
+    check_weights, LawKind, MpcSettings, PdOptimalSettings, PointwiseOptimalSettings,
+    SingularityDamping,
 };
-use crate::arm::{ArmPointwiseOptimalSettings, ArmRmacSettings};
+use crate::arm::ArmPointwiseOptimalSettings;
 use crate::control::{ArmLawChoice, ArmLawKind, ArmMpcChoice, MAX_TASK_DIMENSION};
 use crate::qp::HildrethSettings;
 use crate::settings::{non_negative_each, SettingsError};
@@ -83,64 +84,11 @@ impl LawSettings {
             .map_err(|e| e.within("singularity"))
     }
 
-    /// A fresh instance of the law `kind`, enforcing `limits`, for a loop of
-    /// period `control_period_s` (s). Call [`validate`](Self::validate) first.
-    pub fn build(&self, limits: TorqueLimits, control_period_s: f64) -> AnyLaw {
-        match self.kind {
-            LawKind::Rmac => AnyLaw::Rmac(Rmac::new(
-                ArmRmacSettings {
-                    kv: self.kv,
-                    kp: self.kp,
-                    damping: self.singularity,
-                },
-                limits.into(),
-                None,
-            )),
-            LawKind::PointwiseOptimal => AnyLaw::PointwiseOptimal(PointwiseOptimal::new(
-                PointwiseOptimalSettings {
-                    kv: self.kv,
-                    kp: self.kp,
-                    q_weights: self.q_weights,
-                    damping: self.singularity,
-                    qp: self.qp,
-                    ..self.pointwise_optimal
-                }
-                .arm(),
-                limits.into(),
-                None,
-            )),
-            LawKind::PdOptimal => AnyLaw::PdOptimal(PdOptimal::new(
-                PdOptimalSettings {
-                    q_weights: self.q_weights,
-                    control_period_s,
-                    damping: self.singularity,
-                    qp: self.qp,
-                    ..self.pd_optimal
-                }
-                .arm(),
-                limits.into(),
-                None,
-            )),
-            LawKind::Mpc => AnyLaw::Mpc(Mpc::new(
-                MpcSettings {
-                    control_period_s,
-                    damping: self.singularity,
-                    ..self.mpc
-                }
-                .arm(),
-                limits.into(),
-                // The SCARA's laws keep no joint rate limit.
-                [f64::INFINITY; 2],
-                None,
-            )),
-        }
-    }
-
-    /// The same law and settings as the arm controller takes them (the
-    /// SCARA's controller is [`ArmController<2, Scara>`](crate::control::ArmController)),
-    /// for a loop of period `control_period_s` (s). Each law gets exactly
-    /// the settings [`build`](Self::build) gives it; the MPC also weighs
-    /// the task's axes by `q_weights`, as every arm's does.
+    /// The same law and settings as the one controller core takes them
+    /// (the SCARA's controller is [`ArmController<2, Scara>`](crate::control::ArmController)),
+    /// for a loop of period `control_period_s` (s): the shared gains,
+    /// weights, solver and damping with each law's own table. The MPC
+    /// weighs the task's axes by `q_weights`, as every arm's does.
     pub fn choice(&self, control_period_s: f64) -> ArmLawChoice {
         let axes = |v: [f64; 2], rest: f64| {
             let mut a = [rest; MAX_TASK_DIMENSION];

@@ -1,8 +1,103 @@
 use super::*;
-use crate::model::{JointState2, Mat2, Scara, ScaraParams, Task2};
-use crate::path::PathSample;
+use crate::arm::{
+    ArmDiagnostics, ArmLaw, ArmLawOutput, ArmPdOptimalSettings, ArmState, ArmTask, PlanarTipTask,
+    TaskPreview,
+};
+use crate::model::{Joint2, JointState2, Mat2, Scara, ScaraParams, Task2};
+use crate::path::{AnyPath, Path, PathSample};
 use crate::qp::HildrethSettings;
 use proptest::prelude::*;
+
+/// One of the SCARA's laws as these tests step it: the arm law on the
+/// closed form, tracking the tip's x-y, as the controller steps it.
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
+enum Law {
+    Rmac(Rmac),
+    PointwiseOptimal(PointwiseOptimal),
+    PdOptimal(PdOptimal),
+    Mpc(Mpc),
+}
+
+/// A law's step in the SCARA's terms: the torque (N·m), the gains (kv1,
+/// kv2 in 1/s, kp1, kp2 in 1/s²) and the law's diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Out {
+    tau: Joint2,
+    gains: [f64; 4],
+    diagnostics: ArmDiagnostics,
+}
+
+impl From<ArmLawOutput<2, 2>> for Out {
+    fn from(out: ArmLawOutput<2, 2>) -> Self {
+        Self {
+            tau: out.torque.nm(),
+            gains: [out.kv[0], out.kv[1], out.kp[0], out.kp[1]],
+            diagnostics: out.diagnostics,
+        }
+    }
+}
+
+impl Law {
+    fn arm(&mut self) -> &mut dyn ArmLaw<2, 2, Scara> {
+        match self {
+            Self::Rmac(l) => l,
+            Self::PointwiseOptimal(l) => l,
+            Self::PdOptimal(l) => l,
+            Self::Mpc(l) => l,
+        }
+    }
+
+    /// One step at `state` against `desired`, without the path ahead.
+    fn step(&mut self, model: &Scara, state: &JointState2, desired: &PathSample) -> Out {
+        let s = ArmState::from(*state);
+        let task = PlanarTipTask.linearise(model, &s, desired);
+        self.arm().step(model, &s, &task).into()
+    }
+
+    /// One step at `state` at time `t_s` on `path`, the path ahead in view
+    /// until the run's end `until_s` (s).
+    fn step_along(
+        &mut self,
+        model: &Scara,
+        state: &JointState2,
+        path: &AnyPath,
+        t_s: f64,
+        until_s: f64,
+    ) -> Out {
+        let s = ArmState::from(*state);
+        let sample = |ahead_s: f64| path.sample(t_s + ahead_s);
+        let task = PlanarTipTask.linearise(model, &s, &sample(0.0));
+        let preview = TaskPreview {
+            task: &PlanarTipTask,
+            sample,
+            remaining_s: until_s - t_s,
+        };
+        self.arm()
+            .step_with_preview(model, &s, &task, &preview)
+            .into()
+    }
+
+    fn reset(&mut self) {
+        self.arm().reset();
+    }
+}
+
+/// The arm law's settings of the SCARA's PD-optimal `settings`, through
+/// the scenario's `[law]` table as the controller takes it.
+fn pd_arm(settings: PdOptimalSettings) -> ArmPdOptimalSettings<2, 2> {
+    LawSettings {
+        kind: LawKind::PdOptimal,
+        q_weights: settings.q_weights,
+        pd_optimal: settings,
+        qp: settings.qp,
+        singularity: settings.damping,
+        ..LawSettings::default()
+    }
+    .choice(settings.control_period_s)
+    .pd_optimal::<2, 2>()
+    .unwrap()
+}
 
 fn limits(t: [f64; 2]) -> TorqueLimits {
     TorqueLimits::new(t).unwrap()
@@ -37,22 +132,28 @@ fn po_settings(kv: f64, kp: f64) -> PointwiseOptimalSettings {
 }
 
 /// The paper's PD-optimal law on the SCARA with these settings and bound.
-fn pd(settings: PdOptimalSettings, t: [f64; 2]) -> AnyLaw {
-    AnyLaw::PdOptimal(PdOptimal::new(settings.arm(), limits(t).into(), None))
+fn pd(settings: PdOptimalSettings, t: [f64; 2]) -> Law {
+    Law::PdOptimal(PdOptimal::new(pd_arm(settings), limits(t).into(), None))
 }
 
 /// Spong's law on the SCARA with these reference gains and bound.
-fn po(kv: f64, kp: f64, t: [f64; 2]) -> AnyLaw {
-    AnyLaw::PointwiseOptimal(PointwiseOptimal::new(
-        po_settings(kv, kp).arm(),
-        limits(t).into(),
-        None,
-    ))
+fn po(kv: f64, kp: f64, t: [f64; 2]) -> Law {
+    let settings = LawSettings {
+        kind: LawKind::PointwiseOptimal,
+        kv: [kv; 2],
+        kp: [kp; 2],
+        pointwise_optimal: po_settings(kv, kp),
+        ..LawSettings::default()
+    }
+    .choice(1e-3)
+    .pointwise_optimal::<2>()
+    .unwrap();
+    Law::PointwiseOptimal(PointwiseOptimal::new(settings, limits(t).into(), None))
 }
 
 /// RMAC on the SCARA with these gains and bound.
-fn rmac(kv: f64, kp: f64, t: [f64; 2]) -> AnyLaw {
-    AnyLaw::Rmac(Rmac::new(
+fn rmac(kv: f64, kp: f64, t: [f64; 2]) -> Law {
+    Law::Rmac(Rmac::new(
         crate::arm::ArmRmacSettings::uniform(kv, kp),
         limits(t).into(),
         None,
@@ -60,31 +161,40 @@ fn rmac(kv: f64, kp: f64, t: [f64; 2]) -> AnyLaw {
 }
 
 /// The model-predictive law on the SCARA as its scenario builds it.
-fn mpc(t: [f64; 2]) -> AnyLaw {
-    LawSettings {
+fn mpc(t: [f64; 2]) -> Law {
+    let settings = LawSettings {
         kind: LawKind::Mpc,
         ..LawSettings::default()
     }
-    .build(limits(t), 1e-3)
+    .choice(1e-3)
+    .mpc::<2>()
+    .unwrap();
+    // The SCARA's laws keep no joint rate limit.
+    Law::Mpc(Mpc::new(
+        settings,
+        limits(t).into(),
+        [f64::INFINITY; 2],
+        None,
+    ))
 }
 
 /// The plan of an MPC law (N·m per interval).
-fn plan_of(law: &AnyLaw) -> [Joint2; crate::arm::MPC_INTERVALS] {
-    let AnyLaw::Mpc(law) = law else {
-        panic!("not mpc: {:?}", law.kind());
+fn plan_of(law: &Law) -> [Joint2; crate::arm::MPC_INTERVALS] {
+    let Law::Mpc(law) = law else {
+        panic!("not mpc: {law:?}");
     };
     law.plan_nm()
 }
 
 /// The problem PD-optimal's next step solves at `state` for `desired`.
 fn pd_problem(
-    law: &AnyLaw,
+    law: &Law,
     model: &Scara,
     state: &JointState2,
     desired: &PathSample,
 ) -> crate::arm::ArmPdProblem<2, 4, 12> {
-    let AnyLaw::PdOptimal(law) = law else {
-        panic!("not PD-optimal: {:?}", law.kind());
+    let Law::PdOptimal(law) = law else {
+        panic!("not PD-optimal: {law:?}");
     };
     let state = crate::arm::ArmState {
         q: state.q,
@@ -95,7 +205,7 @@ fn pd_problem(
     law.problem_at(model, &state, &task)
 }
 
-fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [AnyLaw; 7] {
+fn all_laws(t: [f64; 2], kv: f64, kp: f64) -> [Law; 7] {
     let mut literal = pd_settings();
     literal.target = PdTarget::Literal;
     let mut feasible = pd_settings();
@@ -163,7 +273,7 @@ proptest! {
                 let out = law.step(&model, &state, &desired);
                 prop_assert!(out.tau.iter().all(|v| v.is_finite()), "{:?}", out);
                 prop_assert!(out.tau[0].abs() <= t1 && out.tau[1].abs() <= t2, "{:?}", out);
-                prop_assert!(out.diagnostics.gains.iter().all(|g| *g >= 0.0 || g.is_nan()));
+                prop_assert!(out.gains.iter().all(|g| *g >= 0.0 || g.is_nan()));
             }
         }
     }
@@ -199,10 +309,7 @@ fn literal_target_switches_feedback_off() {
     s.target = PdTarget::Literal;
     let mut law = pd(s, [100.0, 100.0]);
     let out = law.step(&model, &start_state(&model), &paper_desired());
-    assert!(
-        out.diagnostics.gains.iter().all(|g| g.abs() < 1e-9),
-        "{out:?}"
-    );
+    assert!(out.gains.iter().all(|g| g.abs() < 1e-9), "{out:?}");
 }
 
 #[test]
@@ -213,7 +320,7 @@ fn unbounded_pd_optimal_realises_the_horizon_target() {
     let mut law = pd(pd_settings(), [1e6, 1e6]);
     let out = law.step(&model, &state, &desired);
     let ts = TaskSpace::new(&model, &state, &desired, &SingularityDamping::default());
-    let g = out.diagnostics.gains;
+    let g = out.gains;
     let fb = Task2::new(
         g[0] * ts.edot[0] + g[2] * ts.e[0],
         g[1] * ts.edot[1] + g[3] * ts.e[1],
@@ -311,7 +418,7 @@ fn problem_at_is_the_problem_that_step_solves() {
     let bound = limits([4.0, 2.0]);
     // The dense solver path, so that a Hildreth of its own takes the same
     // iterates (warm-started across cycles as the law's is).
-    let mut law = AnyLaw::PdOptimal(PdOptimal::dense_reference(s.arm(), bound.into(), None));
+    let mut law = Law::PdOptimal(PdOptimal::dense_reference(pd_arm(s), bound.into(), None));
     let mut solver = crate::qp::Hildreth::<4, 12>::new(s.qp);
     let mut state = start_state(&model);
     let desired = paper_desired();
@@ -423,15 +530,14 @@ proptest! {
         t1 in 0.0..10.0f64, t2 in 0.0..10.0f64,
         steps in 1usize..5,
     ) {
-        use crate::path::{AnyPath, Circle, Path, PathPreview};
+        use crate::path::Circle;
         let model = Scara::new(ScaraParams::PAPER.with_masses_scaled(scale)).unwrap();
         let path = AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.25, 0.0, 2.0).unwrap());
         let mut law = mpc([t1, t2]);
         let mut state = JointState2 { q: Joint2::new(q1, q2), qd: Joint2::new(w1, w2) };
         for k in 0..steps {
             let t = t0 + k as f64 * 1e-3;
-            let preview = PathPreview::Along { path: &path, t_s: t, until_s: 1.5 };
-            let out = law.step_with_preview(&model, &state, &path.sample(t), &preview);
+            let out = law.step_along(&model, &state, &path, t, 1.5);
             prop_assert!(out.tau.iter().all(|v| v.is_finite()), "{:?}", out);
             prop_assert!(out.tau[0].abs() <= t1 && out.tau[1].abs() <= t2, "{:?}", out);
             state.qd += Joint2::new(0.01, -0.02);
@@ -441,7 +547,7 @@ proptest! {
 
 #[test]
 fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
-    use crate::path::{AnyPath, Circle, Path, PathPreview};
+    use crate::path::Circle;
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let path =
         AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
@@ -468,12 +574,7 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
         let t = k as f64 * 1e-3;
         let state = plant.true_state();
         let d = path.sample(t);
-        let preview = PathPreview::Along {
-            path: &path,
-            t_s: t,
-            until_s: f64::INFINITY,
-        };
-        let out = law.step_with_preview(&model, &state, &d, &preview);
+        let out = law.step_along(&model, &state, &path, t, f64::INFINITY);
         assert_eq!(
             out.diagnostics.qp_status,
             Some(crate::qp::QpStatus::Solved),
@@ -486,11 +587,6 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
         plant.step(&limits([4.0, 2.0]).bound(&out.tau).0);
     }
     assert!((last.0 - last.1).amax() < 5e-3, "{} vs {}", last.0, last.1);
-    let preview = PathPreview::Along {
-        path: &path,
-        t_s: 0.0,
-        until_s: f64::INFINITY,
-    };
     // At rest on the start point: the first torque pushes the tip along the
     // path's velocity, joint 1 at its bound.
     let mut cold = mpc([4.0, 2.0]);
@@ -498,7 +594,7 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
         q,
         qd: Joint2::zeros(),
     };
-    let first = cold.step_with_preview(&model, &rest, &desired, &preview);
+    let first = cold.step_along(&model, &rest, &path, 0.0, f64::INFINITY);
     assert_eq!(first.diagnostics.torque_at_bound & 1, 1, "{first:?}");
     let push = model.jacobian(&q) * model.forward_dynamics(&q, &Joint2::zeros(), &first.tau);
     assert!(push.dot(&desired.velocity) > 0.0);
@@ -506,13 +602,13 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
     assert_eq!(plan_of(&cold)[0], first.tau);
     // A reset forgets the plan.
     cold.reset();
-    let again = cold.step_with_preview(&model, &rest, &desired, &preview);
+    let again = cold.step_along(&model, &rest, &path, 0.0, f64::INFINITY);
     assert_eq!(again, first);
 }
 
 #[test]
 fn mpc_falls_back_to_its_shifted_plan_on_a_non_finite_state() {
-    use crate::path::{AnyPath, Circle, Path, PathPreview};
+    use crate::path::Circle;
     let model = Scara::new(ScaraParams::PAPER).unwrap();
     let path =
         AnyPath::Circle(Circle::new(Task2::new(0.45, 0.13), 0.03, 0.1902, 0.0, 2.0).unwrap());
@@ -521,19 +617,15 @@ fn mpc_falls_back_to_its_shifted_plan_on_a_non_finite_state() {
         .inverse_kinematics(&desired.position, crate::model::Elbow::Positive)
         .unwrap();
     let mut law = mpc([4.0, 2.0]);
-    let preview = PathPreview::Along {
-        path: &path,
-        t_s: 0.0,
-        until_s: f64::INFINITY,
-    };
-    let good = law.step_with_preview(
+    let good = law.step_along(
         &model,
         &JointState2 {
             q,
             qd: Joint2::zeros(),
         },
-        &desired,
-        &preview,
+        &path,
+        0.0,
+        f64::INFINITY,
     );
     // The next cycle's nominal plan: the kept plan moved on by one period
     // (its first intervals are one period long).
@@ -542,7 +634,7 @@ fn mpc_falls_back_to_its_shifted_plan_on_a_non_finite_state() {
         q: Joint2::new(f64::NAN, q[1]),
         qd: Joint2::zeros(),
     };
-    let out = law.step_with_preview(&model, &bad, &desired, &preview);
+    let out = law.step_along(&model, &bad, &path, 0.0, f64::INFINITY);
     assert_eq!(out.diagnostics.fallback, Fallback::ShiftedPlan);
     assert_eq!(out.tau, shifted);
     assert!(good.tau.iter().all(|v| v.is_finite()));

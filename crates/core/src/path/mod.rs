@@ -60,50 +60,6 @@ impl Path for AnyPath {
     }
 }
 
-/// The path ahead of the control time t_k, for a law that plans: either the
-/// path itself from t_k on, or (when a law is stepped without a path, as by
-/// [`ControlLaw::step`](crate::law::ControlLaw::step)) the sample at t_k
-/// extrapolated with its acceleration held.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum PathPreview<'a> {
-    /// The path, sampled at `t_s + ahead`.
-    Along {
-        /// The path.
-        path: &'a AnyPath,
-        /// The control time t_k (s).
-        t_s: f64,
-        /// When the run ends (s; infinite for a run without an end): a
-        /// planning law counts no error after it.
-        until_s: f64,
-    },
-    /// The sample at t_k, moved on at constant acceleration.
-    Extrapolated(PathSample),
-}
-
-impl PathPreview<'_> {
-    /// Whether the instant `ahead_s` after t_k is still inside the run.
-    pub fn within_run(&self, ahead_s: f64) -> bool {
-        match self {
-            Self::Along { t_s, until_s, .. } => t_s + ahead_s <= *until_s + 1e-9,
-            Self::Extrapolated(_) => true,
-        }
-    }
-
-    /// The desired motion `ahead_s` seconds after t_k.
-    pub fn ahead(&self, ahead_s: f64) -> PathSample {
-        match self {
-            Self::Along { path, t_s, .. } => path.sample(t_s + ahead_s),
-            Self::Extrapolated(s) => PathSample {
-                position: s.position
-                    + s.velocity * ahead_s
-                    + s.acceleration * (0.5 * ahead_s * ahead_s),
-                velocity: s.velocity + s.acceleration * ahead_s,
-                acceleration: s.acceleration,
-            },
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -328,7 +328,7 @@ impl Telemetry {
     }
 
     /// The SCARA's gains kv1, kv2 (1/s), kp1, kp2 (1/s²), in the order of
-    /// the core's `LawDiagnostics::gains`.
+    /// the SCARA trace's `gains` columns.
     #[inline]
     pub const fn scara_gains(&self) -> [f64; 4] {
         [
