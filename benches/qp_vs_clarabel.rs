@@ -14,7 +14,7 @@ use pointwise::config::{Config, Scenario};
 use pointwise::law::{LawKind, PdOptimal};
 use pointwise::path::Path;
 use pointwise::qp::{Hildreth, HildrethSettings, QpProblem, QpStatus};
-use pointwise_core::arm::{ArmLaw, ArmState, ArmTask, PlanarTipTask};
+use pointwise_core::arm::{ArmLaw, ArmTask, PlanarTipTask};
 use pointwise_core::model::Scara;
 use std::hint::black_box;
 use std::time::Instant;
@@ -39,17 +39,16 @@ fn record_problems() -> Vec<PdQp> {
     let mut problems = Vec::new();
     for k in 0..=scenario.steps {
         let t = scenario.time_of_step(k);
-        let state = plant.measure();
+        let arm_state = plant.measure();
         // The problem the law is about to solve: the controller's model, the
         // measured state and the path sample at t_k, as the controller
         // linearises the planar task before it steps the law.
         let desired = scenario.path.sample(t);
-        let arm_state = ArmState::from(state);
         let model = &scenario.controller_model;
         let task = PlanarTipTask.linearise(model, &arm_state, &desired);
         problems.push(law.problem_at(model, &arm_state, &task).qp);
         let out = ArmLaw::<2, 2, Scara>::step(&mut law, model, &arm_state, &task);
-        plant.step(&scenario.limits.bound(&out.torque.nm()).0);
+        plant.step(&scenario.arm_limits().bound(&out.torque.nm()).0);
     }
     problems
 }

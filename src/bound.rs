@@ -74,7 +74,7 @@ pub fn problem(scenario: &Scenario) -> Result<ArmOfflineProblem<2, Scara>, Offli
         .collect();
     let s = scenario.initial_state;
     ArmOfflineProblem::new(
-        scenario.make_plant().arm().clone(),
+        scenario.make_plant(),
         ArmTorqueLimits::from(scenario.limits),
         scenario.config.safety.joint_velocity_limit_rad_s,
         ArmState { q: s.q, qd: s.qd },
@@ -151,7 +151,7 @@ pub fn replay(scenario: &Scenario, torques: &[BoundedTorque], name: &str) -> Run
         builder.add(&row, &outcome);
         rows.push(row);
         if k < scenario.steps as usize {
-            plant.step(&tau);
+            plant.step(&tau.into());
         }
     }
     let mut summary = builder.finish();

@@ -84,9 +84,9 @@ fn a_control_cycle_allocates_nothing_for_any_law() {
         let mut bounded = 0;
         for k in 0..=scenario.steps {
             let state = plant.measure();
-            let step = controller.step(scenario.time_of_step(k), &state.into());
+            let step = controller.step(scenario.time_of_step(k), &state);
             bounded += usize::from(controller.limits().contains(&step.tau.nm()));
-            plant.step(&step.tau.into());
+            plant.step(&step.tau);
         }
         let used = allocations() - before;
         assert_eq!(
@@ -216,8 +216,8 @@ fn a_change_through_the_control_mailbox_allocates_nothing_in_the_loop() {
             applied += 1;
         }
         let state = plant.measure();
-        let step = controller.step(scenario.time_of_step(k), &state.into());
-        plant.step(&step.tau.into());
+        let step = controller.step(scenario.time_of_step(k), &state);
+        plant.step(&step.tau);
         if applied < 3 {
             // Give the sender time to queue the next command.
             std::thread::yield_now();

@@ -1,7 +1,8 @@
 //! The plant daemon: the simulated arm as one [`Hardware`] implementation run
 //! by the library's driver runner ([`pointwise_driver::run_simulator`]).
 //!
-//! [`SimulatedArm`] wraps the pure plant model ([`pointwise_core::plant::Plant`]):
+//! [`SimulatedArm`] wraps the pure plant model ([`pointwise_core::plant::ArmPlant`],
+//! a URDF arm's chain or the SCARA's closed form):
 //! `write_torque` holds the command (zero-order hold), `advance` integrates
 //! one control period with RK4 at the plant step, and `read_state` returns
 //! what the (optionally quantised and noisy) sensors measure. Everything
@@ -14,9 +15,8 @@
 
 use pointwise_core::arm::BoundedArmTorque;
 use pointwise_core::control::{Joints, SupportedJoints};
-use pointwise_core::law::BoundedTorque;
+use pointwise_core::model::{ArmDynamics, Scara, SerialChain};
 use pointwise_core::plant::ArmPlant;
-use pointwise_core::plant::Plant;
 use pointwise_core::settings::SettingsError;
 use pointwise_driver::config::{dispatch, ArmScenario, Scenario, WithJointCount};
 use pointwise_driver::PlantReport;
@@ -35,69 +35,29 @@ pub struct PlantRunOptions {
     pub hold: bool,
 }
 
-/// The simulated SCARA arm as hardware: RK4 integration under a held torque.
+/// A simulated arm of `N` joints as hardware: the core's [`ArmPlant`] over
+/// the true arm's model `D` (a URDF arm's chain: RK4 on its forward
+/// dynamics, gravity, per-joint friction and sensor effects; or the SCARA's
+/// closed form) under a held torque.
 #[derive(Debug, Clone)]
-pub struct SimulatedArm {
-    plant: Plant,
-    held: BoundedTorque,
-    control_period_s: f64,
-}
-
-impl SimulatedArm {
-    /// The scenario's true arm at its initial state, holding zero torque.
-    pub fn new(scenario: &Scenario) -> Self {
-        Self {
-            plant: scenario.make_plant(),
-            held: BoundedTorque::ZERO,
-            control_period_s: scenario.control_period_s,
-        }
-    }
-
-    /// The wrapped plant model.
-    pub fn plant(&self) -> &Plant {
-        &self.plant
-    }
-}
-
-/// The SCARA: two joints.
-impl Hardware<2> for SimulatedArm {
-    fn read_state(&mut self) -> Result<HardwareState<2>, HardwareError> {
-        let m = self.plant.measure();
-        // Simulated time, computed as the controller computes t_k = k T.
-        let t_s = self.plant.periods() as f64 * self.control_period_s;
-        Ok(HardwareState {
-            q_rad: m.q.into(),
-            qd_rad_s: m.qd.into(),
-            time_ns: (t_s * 1e9).round() as u64,
-        })
-    }
-
-    fn write_torque(&mut self, tau: BoundedArmTorque<2>) -> Result<(), HardwareError> {
-        self.held = BoundedTorque::from(tau);
-        Ok(())
-    }
-}
-
-impl Simulator<2> for SimulatedArm {
-    /// Integrates one control period (the plant's substeps are fixed by the
-    /// scenario, so `period_s` equals the scenario's control period).
-    fn advance(&mut self, _period_s: f64) -> Result<(), HardwareError> {
-        self.plant.step(&self.held);
-        Ok(())
-    }
-}
-
-/// A simulated URDF arm of `N` joints as hardware: the core's
-/// [`ArmPlant`] (RK4 on the chain's forward dynamics, gravity, per-joint
-/// friction and sensor effects) under a held torque.
-#[derive(Debug, Clone)]
-pub struct SimulatedUrdfArm<const N: usize> {
-    plant: ArmPlant<N>,
+pub struct SimulatedArm<const N: usize, D = SerialChain<N>> {
+    plant: ArmPlant<N, D>,
     held: BoundedArmTorque<N>,
     control_period_s: f64,
 }
 
-impl<const N: usize> SimulatedUrdfArm<N> {
+impl SimulatedArm<2, Scara> {
+    /// The SCARA scenario's true arm at its initial state, holding zero torque.
+    pub fn scara(scenario: &Scenario) -> Self {
+        Self {
+            plant: scenario.make_plant(),
+            held: BoundedArmTorque::zero(),
+            control_period_s: scenario.control_period_s,
+        }
+    }
+}
+
+impl<const N: usize> SimulatedArm<N> {
     /// The arm scenario's true arm at its initial state, holding zero torque.
     pub fn new(scenario: &ArmScenario) -> Result<Self, SettingsError> {
         Ok(Self {
@@ -108,7 +68,14 @@ impl<const N: usize> SimulatedUrdfArm<N> {
     }
 }
 
-impl<const N: usize> Hardware<N> for SimulatedUrdfArm<N> {
+impl<const N: usize, D> SimulatedArm<N, D> {
+    /// The wrapped plant model.
+    pub fn plant(&self) -> &ArmPlant<N, D> {
+        &self.plant
+    }
+}
+
+impl<const N: usize, D: ArmDynamics<N>> Hardware<N> for SimulatedArm<N, D> {
     fn read_state(&mut self) -> Result<HardwareState<N>, HardwareError> {
         let m = self.plant.measure();
         // Simulated time, computed as the controller computes t_k = k T.
@@ -125,7 +92,8 @@ impl<const N: usize> Hardware<N> for SimulatedUrdfArm<N> {
         Ok(())
     }
 
-    /// `JOINT_LIMIT` while a joint sits on its end stop (the URDF's limits).
+    /// `JOINT_LIMIT` while a joint sits on its end stop (a URDF arm's
+    /// limits; the SCARA's plant has none).
     fn status_flags(&self) -> u32 {
         if self.plant.at_end_stop() {
             pointwise_driver::ipc::status::JOINT_LIMIT
@@ -135,7 +103,7 @@ impl<const N: usize> Hardware<N> for SimulatedUrdfArm<N> {
     }
 }
 
-impl<const N: usize> Simulator<N> for SimulatedUrdfArm<N> {
+impl<const N: usize, D: ArmDynamics<N>> Simulator<N> for SimulatedArm<N, D> {
     /// Integrates one control period (the scenario fixes the substeps).
     fn advance(&mut self, _period_s: f64) -> Result<(), HardwareError> {
         self.plant.step(&self.held);
@@ -180,7 +148,7 @@ impl WithJointCount for ArmRun<'_> {
         if self.0.hold {
             config.steps = None;
         }
-        let mut arm = SimulatedUrdfArm::<N>::new(scenario).map_err(ArmPlantError::Settings)?;
+        let mut arm = SimulatedArm::<N>::new(scenario).map_err(ArmPlantError::Settings)?;
         run_simulator(&mut arm, scenario.config.ipc.clock, &config).map_err(ArmPlantError::Driver)
     }
 }
@@ -203,6 +171,6 @@ pub fn run(scenario: &Scenario, options: &PlantRunOptions) -> Result<PlantReport
     if options.hold {
         config.steps = None;
     }
-    let mut arm = SimulatedArm::new(scenario);
+    let mut arm = SimulatedArm::scara(scenario);
     run_simulator(&mut arm, scenario.config.ipc.clock, &config)
 }

@@ -30,12 +30,12 @@ pub fn run_offline(scenario: &Scenario) -> RunRecord {
     let mut rows = Vec::with_capacity(scenario.steps as usize + 1);
     for k in 0..=scenario.steps {
         let measured = plant.measure();
-        let step = controller.step(scenario.time_of_step(k), &measured.into());
+        let step = controller.step(scenario.time_of_step(k), &measured);
         let row = TraceRow::new(&step, &measured);
         builder.add(&row, &CycleOutcome::from(&step));
         rows.push(row);
         if k < scenario.steps {
-            plant.step(&step.tau.into());
+            plant.step(&step.tau);
         }
     }
     builder.set_identified_masses_kg(controller.identification().map(|id| id.masses_kg()));

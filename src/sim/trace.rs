@@ -25,7 +25,7 @@
 
 use crate::control::ArmControlStep;
 use crate::ipc::Telemetry;
-use crate::model::JointState2;
+use pointwise_core::arm::ArmState;
 use pointwise_driver::wire::fill_telemetry;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -57,7 +57,7 @@ pub struct TraceRow {
 impl TraceRow {
     /// The row for one cycle on the measured state: the row of the telemetry
     /// record the controller daemon would publish for it.
-    pub fn new(step: &ArmControlStep<2>, measured: &JointState2) -> Self {
+    pub fn new(step: &ArmControlStep<2>, measured: &ArmState<2>) -> Self {
         let mut telemetry = Telemetry::default();
         fill_telemetry(
             &mut telemetry,

@@ -28,7 +28,7 @@ use pointwise_core::model::{
     scara_chain, ArmDynamics, Elbow, Scara, ScaraParams, SerialChain, Task2,
 };
 use pointwise_core::path::{Circle, Path};
-use pointwise_core::plant::{Plant, PlantEffects, PlantOptions};
+use pointwise_core::plant::{ArmPlant, PlantEffects, PlantOptions};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -61,19 +61,15 @@ fn visited_states(
         substeps: 10,
         effects: PlantEffects::default(),
     };
-    let mut plant = Plant::new(*scara, options, start);
+    let mut plant = ArmPlant::new(*scara, options.into(), start.into());
     let steps = (circle.duration_s() / CONTROL_PERIOD_S).round() as usize;
     let mut visited = Vec::with_capacity(steps);
     for k in 0..steps {
-        let measured = plant.measure();
-        let state = ArmState {
-            q: measured.q,
-            qd: measured.qd,
-        };
+        let state = plant.measure();
         let task =
             PlanarTipTask.linearise(scara, &state, &circle.sample(k as f64 * CONTROL_PERIOD_S));
         let out = law.step(scara, &state, &task);
-        plant.step(&pointwise_core::law::BoundedTorque::from(out.torque));
+        plant.step(&out.torque);
         visited.push(state);
     }
     visited

@@ -27,6 +27,7 @@ use pointwise::plant::ArmPlant;
 use pointwise::rt::{apply_realtime, DeadlineTimer, LatencySamples, Percentiles};
 use pointwise::settings::SettingsError;
 use pointwise_core::arm::{ArmTorqueLimits, BoundedArmTorque};
+use pointwise_core::model::{ArmDynamics, Scara, SerialChain};
 use serde::Serialize;
 use std::time::Duration;
 
@@ -108,64 +109,39 @@ impl LoopPlant<JOINTS> for NoPlant {
     }
 }
 
-/// The SCARA's full-loop plant side: the paper model of `scenario`
-/// (`pointwise::plant::Plant`) under the scenario's torque limits.
-pub struct ScaraLoop<'a> {
-    plant: pointwise::plant::Plant,
-    scenario: &'a Scenario,
+/// A scenario's full-loop plant side: the core's `ArmPlant<N, D>` of the
+/// scenario's true arm (a URDF arm's chain; the SCARA's closed form,
+/// [`ArmLoop::scara`]) under the scenario's torque limits.
+pub struct ArmLoop<const N: usize, D = SerialChain<N>> {
+    plant: ArmPlant<N, D>,
+    limits: ArmTorqueLimits<N>,
+    control_period_s: f64,
 }
 
-impl<'a> ScaraLoop<'a> {
-    /// The plant of `scenario` at its initial state.
-    pub fn new(scenario: &'a Scenario) -> Self {
+impl ArmLoop<2, Scara> {
+    /// The SCARA scenario's plant at its initial state.
+    pub fn scara(scenario: &Scenario) -> Self {
         Self {
             plant: scenario.make_plant(),
-            scenario,
+            limits: scenario.arm_limits(),
+            control_period_s: scenario.control_period_s,
         }
     }
 }
 
-impl LoopPlant<JOINTS> for ScaraLoop<'_> {
-    type Command = BoundedTorque;
-    fn zero_command(&self) -> BoundedTorque {
-        BoundedTorque::ZERO
-    }
-    fn measure(&mut self) -> ([f64; JOINTS], [f64; JOINTS]) {
-        let m = self.plant.measure();
-        (m.q.into(), m.qd.into())
-    }
-    fn step(&mut self, command: &BoundedTorque) {
-        self.plant.step(command);
-    }
-    fn bound(&self, torque_nm: [f64; JOINTS]) -> BoundedTorque {
-        self.scenario.limits.bound(&torque_nm.into()).0
-    }
-    fn time_of_step_s(&self, k: u64) -> f64 {
-        self.scenario.time_of_step(k)
-    }
-}
-
-/// An arm scenario's full-loop plant side: the core's `ArmPlant<N>` of
-/// `scenario` under the scenario's torque limits.
-pub struct ArmLoop<'a, const N: usize> {
-    plant: ArmPlant<N>,
-    limits: ArmTorqueLimits<N>,
-    scenario: &'a ArmScenario,
-}
-
-impl<'a, const N: usize> ArmLoop<'a, N> {
+impl<const N: usize> ArmLoop<N> {
     /// The plant of `scenario` at its initial state; an error when the arm
     /// has not `N` joints.
-    pub fn new(scenario: &'a ArmScenario) -> Result<Self, SettingsError> {
+    pub fn new(scenario: &ArmScenario) -> Result<Self, SettingsError> {
         Ok(Self {
             plant: scenario.make_plant::<N>()?,
             limits: scenario.limits::<N>()?,
-            scenario,
+            control_period_s: scenario.control_period_s,
         })
     }
 }
 
-impl<const N: usize> LoopPlant<N> for ArmLoop<'_, N> {
+impl<const N: usize, D: ArmDynamics<N>> LoopPlant<N> for ArmLoop<N, D> {
     type Command = BoundedArmTorque<N>;
     fn zero_command(&self) -> BoundedArmTorque<N> {
         BoundedArmTorque::zero()
@@ -180,8 +156,9 @@ impl<const N: usize> LoopPlant<N> for ArmLoop<'_, N> {
     fn bound(&self, torque_nm: [f64; N]) -> BoundedArmTorque<N> {
         self.limits.bound(&torque_nm.into()).0
     }
+    /// t_k = k T, computed as every process computes it.
     fn time_of_step_s(&self, k: u64) -> f64 {
-        self.scenario.time_of_step(k)
+        k as f64 * self.control_period_s
     }
 }
 
@@ -339,10 +316,9 @@ pub fn law_compute(
             for k in 0..=scenario.steps {
                 let state = plant.measure();
                 let t0 = monotonic_ns();
-                let step =
-                    std::hint::black_box(controller.step(scenario.time_of_step(k), &state.into()));
+                let step = std::hint::black_box(controller.step(scenario.time_of_step(k), &state));
                 samples.record((monotonic_ns() - t0) as i64);
-                plant.step(&step.tau.into());
+                plant.step(&step.tau);
             }
         }
         out.push((law, samples.percentiles()));

@@ -156,7 +156,7 @@ fn full_loop(
         spin_ns: (config.realtime.spin_finish_s * 1e9).round() as u64,
         steps: scenario.steps,
     };
-    run.drive(me, &mut measure::ScaraLoop::new(&scenario))
+    run.drive(me, &mut measure::ArmLoop::scara(&scenario))
 }
 
 /// The Panda's scenario (`config/panda.toml`), built into the binary so the

@@ -138,29 +138,40 @@ impl TipPath {
         match self {
             Self::Line(p) => p.sample(t_s),
             Self::Circle(p) => p.sample(t_s),
-            Self::Planar(p) => {
-                let s = p.sample(t_s);
-                let lift = |v: Vector2<f64>| nalgebra::Vector3::new(v.x, v.y, 0.0);
-                PointSample {
-                    position: lift(s.position),
-                    velocity: lift(s.velocity),
-                    acceleration: lift(s.acceleration),
-                }
-            }
+            Self::Planar(_) => self.sample_with_planar(t_s).0,
         }
     }
 
     /// The sample at `t_s` in the x-y plane, for the planar tip task (a
     /// planar path's own sample, bit for bit).
     fn planar_sample(&self, t_s: f64) -> PathSample {
-        if let Self::Planar(p) = self {
-            return p.sample(t_s);
-        }
-        let p = self.sample(t_s);
-        PathSample {
-            position: Vector2::new(p.position.x, p.position.y),
-            velocity: Vector2::new(p.velocity.x, p.velocity.y),
-            acceleration: Vector2::new(p.acceleration.x, p.acceleration.y),
+        self.sample_with_planar(t_s).1
+    }
+
+    /// The sample at `t_s` in 3-D and in the x-y plane, the path sampled
+    /// once.
+    fn sample_with_planar(&self, t_s: f64) -> (PointSample, PathSample) {
+        let lift = |v: Vector2<f64>| nalgebra::Vector3::new(v.x, v.y, 0.0);
+        let drop = |v: nalgebra::Vector3<f64>| Vector2::new(v.x, v.y);
+        match self {
+            Self::Planar(p) => {
+                let s = p.sample(t_s);
+                let point = PointSample {
+                    position: lift(s.position),
+                    velocity: lift(s.velocity),
+                    acceleration: lift(s.acceleration),
+                };
+                (point, s)
+            }
+            Self::Line(_) | Self::Circle(_) => {
+                let p = self.sample(t_s);
+                let planar = PathSample {
+                    position: drop(p.position),
+                    velocity: drop(p.velocity),
+                    acceleration: drop(p.acceleration),
+                };
+                (p, planar)
+            }
         }
     }
 }
@@ -949,7 +960,7 @@ where
     /// positions (m). Also for the cycles the law does not run; a
     /// non-finite state gives a non-finite tip and error.
     pub fn observe(&self, t_s: f64, state: &ArmState<N>) -> ([f64; 3], [f64; 3], [f64; 3]) {
-        let tip = |q: &JointVector<N>| self.model.tip_pose(q).translation.vector;
+        let tip = |q: &JointVector<N>| self.model.tip_position(q);
         let desired = match &self.task {
             TaskLaw::Joint { path, .. } => tip(&path.sample(t_s).position),
             TaskLaw::Planar { path, .. }
@@ -962,30 +973,48 @@ where
 
     /// Runs one cycle at time `t_s` on the measured `state`.
     pub fn step(&mut self, t_s: f64, state: &ArmState<N>) -> ArmControlStep<N> {
-        let (desired_tip_m, actual_tip_m, error_m) = self.observe(t_s, state);
         if let Some(id) = &mut self.identification {
             id.observe(t_s, state);
         }
+        let configured = &self.model;
         let model = self
             .identification
             .as_ref()
-            .map_or(&self.model, |id| id.model());
+            .map_or(configured, |id| id.model());
+        let tip = |q: &JointVector<N>| configured.tip_position(q);
         let remaining_s = self.run_end_s - t_s;
-        let (task_error, kv, kp, diagnostics, torque) = match &mut self.task {
+        // The path is sampled once at t_k: the same sample is the law's
+        // desired motion and the telemetry's desired tip.
+        let (desired, (task_error, kv, kp, diagnostics, torque)) = match &mut self.task {
             TaskLaw::Joint { path, law } => {
                 let path = &*path;
+                let now = path.sample(t_s);
                 let sample = |ahead: f64| -> JointSample<N> { path.sample(t_s + ahead) };
-                unpack(law, model, state, &JointSpaceTask, sample, remaining_s)
+                let desired = tip(&now.position);
+                let out = unpack(law, model, state, &JointSpaceTask, now, sample, remaining_s);
+                (desired, out)
             }
             TaskLaw::Planar { path, law } => {
                 let path = &*path;
+                let (point, now) = path.sample_with_planar(t_s);
                 let sample = |ahead: f64| path.planar_sample(t_s + ahead);
-                unpack(law, model, state, &PlanarTipTask, sample, remaining_s)
+                let out = unpack(law, model, state, &PlanarTipTask, now, sample, remaining_s);
+                (point.position, out)
             }
             TaskLaw::Position { path, law } => {
                 let path = &*path;
+                let now = path.sample(t_s);
                 let sample = |ahead: f64| path.sample(t_s + ahead);
-                unpack(law, model, state, &TipPositionTask, sample, remaining_s)
+                let out = unpack(
+                    law,
+                    model,
+                    state,
+                    &TipPositionTask,
+                    now,
+                    sample,
+                    remaining_s,
+                );
+                (now.position, out)
             }
             TaskLaw::Pose {
                 path,
@@ -993,12 +1022,18 @@ where
                 law,
             } => {
                 let (path, orientation) = (&*path, *orientation);
+                let point = path.sample(t_s);
+                let now = PoseSample::fixed_orientation(point, orientation);
                 let sample = |ahead: f64| {
                     PoseSample::fixed_orientation(path.sample(t_s + ahead), orientation)
                 };
-                unpack(law, model, state, &TipPoseTask, sample, remaining_s)
+                let out = unpack(law, model, state, &TipPoseTask, now, sample, remaining_s);
+                (point.position, out)
             }
         };
+        let actual = tip(&state.q);
+        let (desired_tip_m, actual_tip_m, error_m) =
+            (desired.into(), actual.into(), (desired - actual).into());
         // The one check before the torque leaves the core, whatever the law returned.
         let (tau, active_bounds, finite) = self.limits.bound(&torque);
         let fallback = if finite {
@@ -1068,18 +1103,19 @@ type Unpacked<const N: usize> = (
     JointVector<N>,
 );
 
-/// Steps `law` on `task` with the desired motion `sample(ahead_s)` (the
-/// path `ahead_s` after the control time; at 0 the current sample), the
-/// run going on for `remaining_s`.
+/// Steps `law` on `task` with the desired motion `now` at the control time
+/// and `sample(ahead_s)` the path `ahead_s` after it, the run going on for
+/// `remaining_s`.
 fn unpack<const N: usize, const M: usize, D: ArmDynamics<N>, T: ArmTask<N, M>>(
     law: &mut impl ArmLaw<N, M, D>,
     model: &D,
     state: &ArmState<N>,
     task: &T,
+    now: T::Desired,
     sample: impl Fn(f64) -> T::Desired,
     remaining_s: f64,
 ) -> Unpacked<N> {
-    let linearised = task.linearise(model, state, &sample(0.0));
+    let linearised = task.linearise(model, state, &now);
     let preview = TaskPreview {
         task,
         sample,

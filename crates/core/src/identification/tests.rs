@@ -6,7 +6,7 @@ use crate::control::{tracking::TrackingSettings, ArmController, ArmPath, ArmTask
 use crate::law::{LawKind, LawSettings};
 use crate::model::Task2;
 use crate::path::{AnyPath, Circle};
-use crate::plant::{Plant, PlantEffects, PlantOptions};
+use crate::plant::{ArmPlant, PlantEffects, PlantOptions};
 use proptest::prelude::*;
 
 const PERIOD_S: f64 = 0.001;
@@ -22,18 +22,20 @@ fn rls() -> IdentificationSettings {
     }
 }
 
-fn plant(effects: PlantEffects) -> Plant {
-    Plant::new(
+fn plant(effects: PlantEffects) -> ArmPlant<2, Scara> {
+    ArmPlant::new(
         Scara::new(ScaraParams::PAPER).unwrap(),
         PlantOptions {
             step_s: PERIOD_S / 10.0,
             substeps: 10,
             effects,
-        },
+        }
+        .into(),
         JointState2 {
             q: Joint2::new(0.1, 1.2),
             qd: Joint2::zeros(),
-        },
+        }
+        .into(),
     )
 }
 
@@ -60,7 +62,7 @@ fn identify_open_loop(
     let mut arm = plant(effects);
     for k in 0..steps {
         let t = k as f64 * PERIOD_S;
-        let state = arm.measure();
+        let state: JointState2 = arm.measure().into();
         id.observe(t, &state);
         // Damping on the true rates keeps the arm in a bounded swing.
         let qd = arm.true_state().qd;
@@ -70,7 +72,7 @@ fn identify_open_loop(
         );
         let (tau, _, _) = limits().bound(&wish);
         id.commanded(t, &state, &tau.nm());
-        arm.step(&tau);
+        arm.step(&tau.into());
     }
     id.masses_kg()
 }
@@ -190,25 +192,26 @@ fn mpc_with_identification_finds_the_masses_in_closed_loop() {
         )
         .unwrap()
         .with_identification(rls().build(&model, &limits(), PERIOD_S));
-        let mut arm = Plant::new(
+        let mut arm = ArmPlant::new(
             truth,
             PlantOptions {
                 step_s: PERIOD_S / 10.0,
                 substeps: 10,
                 effects: PlantEffects::default(),
-            },
-            JointState2 {
+            }
+            .into(),
+            crate::arm::ArmState {
                 q: q0,
                 qd: Joint2::zeros(),
             },
         );
         let mut late_error_m: f64 = 0.0;
         for k in 0..1000u64 {
-            let step = controller.step(k as f64 * PERIOD_S, &arm.measure().into());
+            let step = controller.step(k as f64 * PERIOD_S, &arm.measure());
             if k >= 500 {
                 late_error_m = late_error_m.max(step.error_m[0].hypot(step.error_m[1]));
             }
-            arm.step(&step.tau.into());
+            arm.step(&step.tau);
         }
         let errors = relative_errors(controller.identification().unwrap().masses_kg());
         assert!(

@@ -568,11 +568,11 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
         substeps: 10,
         effects: Default::default(),
     };
-    let mut plant = crate::plant::Plant::new(model, options, on);
+    let mut plant = crate::plant::ArmPlant::new(model, options.into(), on.into());
     let mut last = (Joint2::zeros(), Joint2::zeros());
     for k in 0..60 {
         let t = k as f64 * 1e-3;
-        let state = plant.true_state();
+        let state: JointState2 = plant.true_state().into();
         let d = path.sample(t);
         let out = law.step_along(&model, &state, &path, t, f64::INFINITY);
         assert_eq!(
@@ -584,7 +584,7 @@ fn mpc_follows_the_path_ahead_and_warm_starts_from_its_plan() {
         assert!(error < 2e-6, "k = {k}: {error} m off the path");
         let ts = TaskSpace::new(&model, &state, &d, &SingularityDamping::default());
         last = (out.tau, ts.torque_for(&d.acceleration));
-        plant.step(&limits([4.0, 2.0]).bound(&out.tau).0);
+        plant.step(&limits([4.0, 2.0]).bound(&out.tau).0.into());
     }
     assert!((last.0 - last.1).amax() < 5e-3, "{} vs {}", last.0, last.1);
     // At rest on the start point: the first torque pushes the tip along the

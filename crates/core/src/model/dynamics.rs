@@ -84,6 +84,13 @@ pub trait ArmDynamics<const N: usize> {
 
     /// The tip frame's pose in the base frame at `q`.
     fn tip_pose(&self, q: &JointVector<N>) -> Isometry3<f64>;
+
+    /// The tip frame's origin in the base frame at `q` (m): the translation
+    /// of [`ArmDynamics::tip_pose`], for a model that finds it without the
+    /// orientation.
+    fn tip_position(&self, q: &JointVector<N>) -> Vector3<f64> {
+        self.tip_pose(q).translation.vector
+    }
 }
 
 impl<const N: usize> ArmDynamics<N> for SerialChain<N> {
@@ -131,6 +138,10 @@ impl<const N: usize> ArmDynamics<N> for SerialChain<N> {
 
     fn tip_pose(&self, q: &JointVector<N>) -> Isometry3<f64> {
         SerialChain::tip_pose(self, q)
+    }
+
+    fn tip_position(&self, q: &JointVector<N>) -> Vector3<f64> {
+        SerialChain::tip_position(self, q)
     }
 }
 
@@ -211,6 +222,11 @@ impl ArmDynamics<2> for Scara {
             Translation3::new(tip.x, tip.y, 0.0),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[0] + q[1]),
         )
+    }
+
+    fn tip_position(&self, q: &Vector2<f64>) -> Vector3<f64> {
+        let tip = Scara::forward_kinematics(self, q);
+        Vector3::new(tip.x, tip.y, 0.0)
     }
 }
 

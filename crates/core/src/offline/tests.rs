@@ -7,7 +7,7 @@ use super::*;
 use crate::arm::{ArmState, ArmTorqueLimits};
 use crate::model::chain::JointVector;
 use crate::model::{Elbow, Joint2, JointState2, Scara, ScaraParams, Task2};
-use crate::plant::{ArmPlant, Plant, PlantEffects, PlantOptions};
+use crate::plant::{ArmPlant, PlantEffects, PlantOptions};
 use nalgebra::DVector;
 use proptest::prelude::*;
 
@@ -41,9 +41,7 @@ fn initial() -> JointState2 {
 
 /// The SCARA's true plant as the N-joint plant over its closed form.
 fn plant(effects: PlantEffects) -> ArmPlant<2, Scara> {
-    Plant::new(model(), options(effects), initial())
-        .arm()
-        .clone()
+    ArmPlant::new(model(), options(effects).into(), initial().into())
 }
 
 /// A short run of the paper's kind: a circle of radius 30 mm about
@@ -76,7 +74,7 @@ fn circle_problem(steps: usize, effects: PlantEffects) -> ArmOfflineProblem<2, S
 fn pd_start(steps: usize) -> Vec<JointVector<2>> {
     let m = model();
     let desired = circle(steps);
-    let mut plant = Plant::new(m, options(PlantEffects::default()), initial());
+    let mut plant = ArmPlant::new(m, options(PlantEffects::default()).into(), initial().into());
     let bound = crate::law::TorqueLimits::new(LIMITS_NM).unwrap();
     let mut out = Vec::new();
     for x in &desired[1..] {
@@ -86,7 +84,7 @@ fn pd_start(steps: usize) -> Vec<JointVector<2>> {
             .unwrap();
         let (tau, _, _) = bound.bound(&((q - s.q) * 400.0 - s.qd * 20.0));
         out.push(tau.nm());
-        plant.step(&tau);
+        plant.step(&tau.into());
     }
     out
 }
@@ -108,12 +106,12 @@ fn the_rollout_is_the_scara_plants_bit_for_bit() {
     let problem = circle_problem(50, effects);
     let torques = pd_start(50);
     let states = problem.rollout(&dense(&torques));
-    let mut plant = Plant::new(model(), options(effects), initial());
+    let mut plant = plant(effects);
     let bound = crate::law::TorqueLimits::new(LIMITS_NM).unwrap();
     for (k, tau) in torques.iter().enumerate() {
         let s = plant.true_state();
         assert_eq!(states[k].as_slice(), &[s.q[0], s.q[1], s.qd[0], s.qd[1]]);
-        plant.step(&bound.bound(tau).0);
+        plant.step(&bound.bound(tau).0.into());
     }
 }
 

@@ -275,9 +275,8 @@ impl<const N: usize, D: ArmDynamics<N>> ArmPlant<N, D> {
 pub(crate) mod tests {
     use super::*;
     use crate::arm::ArmTorqueLimits;
-    use crate::law::TorqueLimits;
-    use crate::model::{scara_chain, Joint2, JointState2, Scara, ScaraParams};
-    use crate::plant::{Plant, PlantEffects, PlantOptions};
+    use crate::model::{scara_chain, Joint2, Scara, ScaraParams};
+    use crate::plant::{PlantEffects, PlantOptions};
 
     /// A double pendulum: the SCARA chain with gravity in its plane (−y),
     /// which loads both joints.
@@ -308,8 +307,9 @@ pub(crate) mod tests {
         }
     }
 
-    fn scara_pair(effects: PlantEffects) -> (Plant, ArmPlant<2>) {
-        let start = JointState2 {
+    /// The SCARA's plant over its closed form and over its chain.
+    fn scara_pair(effects: PlantEffects) -> (ArmPlant<2, Scara>, ArmPlant<2>) {
+        let start = ArmState {
             q: Joint2::new(0.2, 1.5),
             qd: Joint2::new(1.0, -1.0),
         };
@@ -318,18 +318,15 @@ pub(crate) mod tests {
             substeps: 10,
             effects,
         };
-        let plant = Plant::new(Scara::new(ScaraParams::PAPER).unwrap(), options, start);
+        let plant = ArmPlant::new(
+            Scara::new(ScaraParams::PAPER).unwrap(),
+            options.into(),
+            start,
+        );
         let arm = ArmPlant::new(
             scara_chain(&ScaraParams::PAPER).unwrap(),
-            ArmPlantOptions {
-                step_s: 1e-4,
-                substeps: 10,
-                effects: effects.into(),
-            },
-            ArmState {
-                q: start.q,
-                qd: start.qd,
-            },
+            options.into(),
+            start,
         );
         (plant, arm)
     }
@@ -345,8 +342,7 @@ pub(crate) mod tests {
             noise_seed: 11,
         };
         let (mut plant, mut arm) = scara_pair(effects);
-        let limits = TorqueLimits::new([4.0, 2.0]).unwrap();
-        let arm_limits = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
+        let limits = ArmTorqueLimits::new([4.0, 2.0]).unwrap();
         let mut worst: f64 = 0.0;
         for k in 0..2000 {
             let (a, b) = (plant.measure(), arm.measure());
@@ -355,7 +351,7 @@ pub(crate) mod tests {
             let t = k as f64 * 1e-3;
             let wish = Joint2::new(5.0 * (3.0 * t).sin(), -2.5 * (5.0 * t).cos());
             plant.step(&limits.bound(&wish).0);
-            arm.step(&arm_limits.bound(&wish).0);
+            arm.step(&limits.bound(&wish).0);
         }
         let (a, b) = (plant.true_state(), arm.true_state());
         worst = worst.max((a.q - b.q).amax()).max((a.qd - b.qd).amax());

@@ -1,7 +1,9 @@
-//! The simulated arm: the true model integrated with RK4 at a fine step under a
-//! zero-order-held torque that its type keeps inside the actuator limits
-//! ([`BoundedTorque`]: whoever hands the plant a torque has bounded it), with
-//! optional friction, encoder quantisation and seeded sensor noise.
+//! The simulated arm, any arm: the true model (a chain, or the SCARA's
+//! closed form: `ArmPlant<2, Scara>`) integrated with
+//! RK4 at a fine step under a zero-order-held torque that its type keeps
+//! inside the actuator limits ([`BoundedArmTorque`](crate::arm::BoundedArmTorque):
+//! whoever hands the plant a torque has bounded it), with optional friction,
+//! encoder quantisation and seeded sensor noise.
 //!
 //! Used in-process by the offline simulator and wrapped by the `plant-sim` daemon,
 //! so both integrate the same floating-point sequence.
@@ -10,13 +12,12 @@ pub(crate) mod arm;
 
 pub use arm::{ArmPlant, ArmPlantEffects, ArmPlantOptions};
 
-use crate::arm::ArmState;
-use crate::law::BoundedTorque;
-use crate::model::{JointState2, Scara};
 use crate::settings::{non_negative, non_negative_each, SettingsError};
 use serde::{Deserialize, Serialize};
 
-/// How the plant integrates, and the hardware effects it adds.
+/// How the SCARA's plant integrates, and the hardware effects it adds (the
+/// same on both joints): the SCARA scenario's terms for
+/// [`ArmPlantOptions<2>`], which it converts into.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantOptions {
     /// RK4 step (s).
@@ -25,6 +26,16 @@ pub struct PlantOptions {
     pub substeps: u32,
     /// Friction and sensor effects.
     pub effects: PlantEffects,
+}
+
+impl From<PlantOptions> for ArmPlantOptions<2> {
+    fn from(o: PlantOptions) -> Self {
+        Self {
+            step_s: o.step_s,
+            substeps: o.substeps,
+            effects: o.effects.into(),
+        }
+    }
 }
 
 /// Non-ideal hardware effects of the simulated arm (the `[plant]` table of a
@@ -61,69 +72,6 @@ impl PlantEffects {
     }
 }
 
-/// The simulated SCARA and its clock: the N-joint plant ([`ArmPlant`]) over
-/// the SCARA's closed-form model, in the SCARA's own types. One plant
-/// integrates every arm; this is its two-joint face.
-#[derive(Debug, Clone)]
-pub struct Plant {
-    arm: ArmPlant<2, Scara>,
-}
-
-impl Plant {
-    /// A plant at `initial` state, time 0.
-    pub fn new(model: Scara, options: PlantOptions, initial: JointState2) -> Self {
-        let options = ArmPlantOptions {
-            step_s: options.step_s,
-            substeps: options.substeps,
-            effects: options.effects.into(),
-        };
-        Self {
-            arm: ArmPlant::new(model, options, arm_state(&initial)),
-        }
-    }
-
-    /// The N-joint plant over the SCARA's closed form that this plant is.
-    pub fn arm(&self) -> &ArmPlant<2, Scara> {
-        &self.arm
-    }
-
-    /// The true state (no sensor effects).
-    pub fn true_state(&self) -> JointState2 {
-        scara_state(&self.arm.true_state())
-    }
-
-    /// Resets the true state (e.g. a hardware stand-in re-homed).
-    pub fn set_state(&mut self, state: JointState2) {
-        self.arm.set_state(arm_state(&state));
-    }
-
-    /// Control periods integrated so far.
-    pub fn periods(&self) -> u64 {
-        self.arm.periods()
-    }
-
-    /// What the sensors report: the true state quantised and with noise.
-    pub fn measure(&mut self) -> JointState2 {
-        scara_state(&self.arm.measure())
-    }
-
-    /// Integrates one control period under the held `command` (N·m), which its
-    /// type keeps inside the drives' bound.
-    pub fn step(&mut self, command: &BoundedTorque) {
-        self.arm.step(&(*command).into());
-    }
-}
-
-/// The SCARA's joint state as the N-joint arm's.
-fn arm_state(s: &JointState2) -> ArmState<2> {
-    ArmState { q: s.q, qd: s.qd }
-}
-
-/// The N-joint arm's two-joint state as the SCARA's.
-fn scara_state(s: &ArmState<2>) -> JointState2 {
-    JointState2 { q: s.q, qd: s.qd }
-}
-
 /// A state (q, q̇) of N joints, or its time derivative (q̇, q̈).
 type StatePair<const N: usize> = (nalgebra::SVector<f64, N>, nalgebra::SVector<f64, N>);
 
@@ -148,7 +96,8 @@ fn rk4_step<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{Joint2, ScaraParams};
+    use crate::arm::{ArmState, BoundedArmTorque};
+    use crate::model::{Joint2, Scara, ScaraParams};
 
     fn options() -> PlantOptions {
         PlantOptions {
@@ -161,22 +110,22 @@ mod tests {
         }
     }
 
-    fn plant(o: PlantOptions) -> Plant {
-        let start = JointState2 {
+    fn plant(o: PlantOptions) -> ArmPlant<2, Scara> {
+        let start = ArmState {
             q: Joint2::new(0.2, 1.5),
             qd: Joint2::new(1.0, -1.0),
         };
-        Plant::new(Scara::new(ScaraParams::PAPER).unwrap(), o, start)
+        ArmPlant::new(Scara::new(ScaraParams::PAPER).unwrap(), o.into(), start)
     }
 
     #[test]
     fn each_step_integrates_one_control_period_under_the_held_torque() {
         let mut coasting = plant(options());
         let mut pushed = plant(options());
-        let limits = crate::law::TorqueLimits::new([4.0, 2.0]).unwrap();
+        let limits = crate::arm::ArmTorqueLimits::new([4.0, 2.0]).unwrap();
         let (tau, _, _) = limits.bound(&Joint2::new(4.0, 0.0));
         for _ in 0..3 {
-            coasting.step(&BoundedTorque::ZERO);
+            coasting.step(&BoundedArmTorque::zero());
             pushed.step(&tau);
         }
         assert_eq!(coasting.periods(), 3);
@@ -192,7 +141,7 @@ mod tests {
         let m = Scara::new(ScaraParams::PAPER).unwrap();
         let e0 = m.kinetic_energy(&p.true_state().q, &p.true_state().qd);
         for _ in 0..300 {
-            p.step(&BoundedTorque::ZERO);
+            p.step(&BoundedArmTorque::zero());
         }
         let s = p.true_state();
         assert!(m.kinetic_energy(&s.q, &s.qd) < 0.9 * e0);

@@ -9,7 +9,7 @@ use pointwise_core::model::{
     scara_chain, Elbow, Joint2, JointState2, Scara, ScaraParams, SerialChain, Task2,
 };
 use pointwise_core::path::{AnyPath, Circle, Path, QuinticLine};
-use pointwise_core::plant::{Plant, PlantOptions};
+use pointwise_core::plant::{ArmPlant, PlantOptions};
 use pointwise_core::settings::{positive, SettingsError};
 
 /// Smallest |sin q2| allowed along the path: closer to the stretched or folded
@@ -214,17 +214,15 @@ impl Scenario {
         )
     }
 
-    /// A fresh plant at the initial state.
-    pub fn make_plant(&self) -> Plant {
-        Plant::new(
-            self.true_model,
-            PlantOptions {
-                step_s: self.control_period_s / self.substeps as f64,
-                substeps: self.substeps,
-                effects: self.config.plant,
-            },
-            self.initial_state,
-        )
+    /// A fresh plant at the initial state: the one arm plant over the true
+    /// SCARA's closed form.
+    pub fn make_plant(&self) -> ArmPlant<2, Scara> {
+        let options = PlantOptions {
+            step_s: self.control_period_s / self.substeps as f64,
+            substeps: self.substeps,
+            effects: self.config.plant,
+        };
+        ArmPlant::new(self.true_model, options.into(), self.initial_state.into())
     }
 }
 

@@ -283,7 +283,7 @@ fn the_start_table_moves_the_tip_off_the_path_and_sets_it_moving() {
     );
     assert!(s.initial_state.q[1] > 0.0, "on the path's elbow branch");
     // The plant starts there.
-    assert_eq!(s.make_plant().true_state(), s.initial_state);
+    assert_eq!(s.make_plant().true_state(), s.initial_state.into());
 }
 
 #[test]

@@ -72,6 +72,11 @@ fn the_scara_closed_form_matches_its_chain_through_the_trait() {
                 kb.pose.rotation.to_rotation_matrix().matrix(),
             ));
             assert_eq!(ka.pose, a.tip_pose(&q));
+            assert_eq!(
+                a.tip_position(&q),
+                a.tip_pose(&q).translation.vector,
+                "the closed form's tip position is its pose's, bit for bit"
+            );
         }
     }
     assert!(worst < 1e-12, "closed form vs chain: {worst:e}");
