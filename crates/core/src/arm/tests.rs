@@ -1144,11 +1144,7 @@ fn the_linearisation_without_jdot_is_the_full_one_with_jdot_zero() {
             TipPoseTask.linearise(&chain, &state, &pose),
             TipPoseTask.linearise_without_jdot(&chain, &state, &pose),
         );
-        let planar = PathSample {
-            position: point.position.xy(),
-            velocity: point.velocity.xy(),
-            acceleration: point.acceleration.xy(),
-        };
+        let planar = PathSample::from(point);
         agrees(
             PlanarTipTask.linearise(&chain, &state, &planar),
             PlanarTipTask.linearise_without_jdot(&chain, &state, &planar),

@@ -31,7 +31,7 @@ use crate::path::{
 };
 use crate::qp::{BoxQpSettings, HildrethSettings, QpStatus};
 use crate::settings::SettingsError;
-use nalgebra::{UnitQuaternion, Vector2};
+use nalgebra::UnitQuaternion;
 use serde::{Deserialize, Serialize};
 
 /// Most task coordinates a step reports (the wire's `MAX_TASK_DIMENSION`).
@@ -138,7 +138,7 @@ impl TipPath {
         match self {
             Self::Line(p) => p.sample(t_s),
             Self::Circle(p) => p.sample(t_s),
-            Self::Planar(_) => self.sample_with_planar(t_s).0,
+            Self::Planar(p) => p.sample(t_s).into(),
         }
     }
 
@@ -151,26 +151,14 @@ impl TipPath {
     /// The sample at `t_s` in 3-D and in the x-y plane, the path sampled
     /// once.
     fn sample_with_planar(&self, t_s: f64) -> (PointSample, PathSample) {
-        let lift = |v: Vector2<f64>| nalgebra::Vector3::new(v.x, v.y, 0.0);
-        let drop = |v: nalgebra::Vector3<f64>| Vector2::new(v.x, v.y);
         match self {
             Self::Planar(p) => {
                 let s = p.sample(t_s);
-                let point = PointSample {
-                    position: lift(s.position),
-                    velocity: lift(s.velocity),
-                    acceleration: lift(s.acceleration),
-                };
-                (point, s)
+                (s.into(), s)
             }
             Self::Line(_) | Self::Circle(_) => {
                 let p = self.sample(t_s);
-                let planar = PathSample {
-                    position: drop(p.position),
-                    velocity: drop(p.velocity),
-                    acceleration: drop(p.acceleration),
-                };
-                (p, planar)
+                (p, p.into())
             }
         }
     }

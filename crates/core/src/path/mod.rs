@@ -26,6 +26,29 @@ pub struct PathSample {
     pub acceleration: Task2,
 }
 
+impl From<PointSample> for PathSample {
+    /// The point's motion in the base's x-y plane (its z dropped).
+    fn from(p: PointSample) -> Self {
+        Self {
+            position: p.position.xy(),
+            velocity: p.velocity.xy(),
+            acceleration: p.acceleration.xy(),
+        }
+    }
+}
+
+impl From<PathSample> for PointSample {
+    /// The planar motion as a point's in 3-D, at z = 0.
+    fn from(s: PathSample) -> Self {
+        let lift = |v: Task2| nalgebra::Vector3::new(v.x, v.y, 0.0);
+        Self {
+            position: lift(s.position),
+            velocity: lift(s.velocity),
+            acceleration: lift(s.acceleration),
+        }
+    }
+}
+
 /// A tip path parameterised by time. Implementations are pure and allocation-free.
 pub trait Path {
     /// The desired motion at time `t_s` (s) after the path's start. Before 0 and

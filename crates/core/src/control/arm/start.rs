@@ -9,7 +9,7 @@ use crate::arm::{ArmState, PlanarTipTask, TipPoseTask, TipPositionTask};
 use crate::law::SingularityDamping;
 use crate::model::chain::{JointVector, SerialChain};
 use crate::path::{JointPath, PathSample, PointSample, PoseSample};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
 /// Why no start state was found.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,14 +101,7 @@ pub fn start_state<const N: usize>(
             q: *guess,
             qd: JointVector::<N>::zeros(),
         },
-        ArmTaskKind::PlanarTip => solve!(
-            PlanarTipTask,
-            PathSample {
-                position: target.position.xy(),
-                velocity: Vector2::new(target.velocity.x, target.velocity.y),
-                acceleration: Vector2::new(target.acceleration.x, target.acceleration.y),
-            }
-        ),
+        ArmTaskKind::PlanarTip => solve!(PlanarTipTask, PathSample::from(target)),
         ArmTaskKind::TipPosition => solve!(TipPositionTask, target),
         ArmTaskKind::Pose { orientation } => solve!(
             TipPoseTask,
