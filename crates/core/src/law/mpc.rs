@@ -3,16 +3,14 @@
 //! form (two joints, the tip's x-y; its plan, prediction, cost and
 //! iteration are described there).
 
-use crate::arm::ArmMpcSettings;
 use crate::control::ArmMpcWeights;
-use crate::law::SingularityDamping;
 use crate::qp::BoxQpSettings;
 use crate::settings::{non_negative, SettingsError};
 use serde::{Deserialize, Serialize};
 
-/// Settings of the model-predictive law (`[law.mpc]`); the period and the
-/// singularity damping are filled in by
-/// [`LawSettings::build`](super::LawSettings::build).
+/// Settings of the model-predictive law (`[law.mpc]`). The control period
+/// and the singularity damping come from the scenario
+/// ([`LawSettings::choice`](super::LawSettings::choice)).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MpcSettings {
@@ -25,12 +23,6 @@ pub struct MpcSettings {
     pub rate_weight_m2_s2: f64,
     /// The box-QP solver (`[law.mpc.qp]`).
     pub qp: BoxQpSettings,
-    /// Control period (s).
-    #[serde(skip)]
-    pub control_period_s: f64,
-    /// Inverse-Jacobian damping of the cold start's feed-forward.
-    #[serde(skip)]
-    pub damping: SingularityDamping,
 }
 
 impl Default for MpcSettings {
@@ -39,8 +31,6 @@ impl Default for MpcSettings {
             velocity_weight_s: 0.01,
             rate_weight_m2_s2: 1e-13,
             qp: BoxQpSettings::default(),
-            control_period_s: 0.001,
-            damping: SingularityDamping::default(),
         }
     }
 }
@@ -53,33 +43,16 @@ impl MpcSettings {
         self.qp.validate().map_err(|e| e.within("qp"))
     }
 
-    /// The arm law's settings for the SCARA: the same velocity weight, and
-    /// the torque-rate weight in the arm law's units (its cost counts the
-    /// tip error in mm² per control period where this table's counts m²
-    /// per second, so the weight scales by 1e6 / T).
-    pub(crate) fn arm(&self) -> ArmMpcSettings<2> {
-        ArmMpcSettings {
-            velocity_weight_s: self.velocity_weight_s,
-            torque_rate_weight_s: self.rate_weight_m2_s2 * 1e6 / self.control_period_s,
-            control_period_s: self.control_period_s,
-            qp: self.qp,
-            damping: self.damping,
-            ..ArmMpcSettings::default()
-        }
-    }
-
     /// The arm law's weights of these settings for a loop of period
-    /// `control_period_s` (s), as [`arm`](Self::arm) converts them.
+    /// `control_period_s` (s): the same velocity weight, and the
+    /// torque-rate weight in the arm law's units (its cost counts the tip
+    /// error in mm² per control period where this table's counts m² per
+    /// second, so the weight scales by 1e6 / T).
     pub(crate) fn arm_weights(&self, control_period_s: f64) -> ArmMpcWeights {
-        let arm = MpcSettings {
-            control_period_s,
-            ..*self
-        }
-        .arm();
         ArmMpcWeights {
-            velocity_weight_s: arm.velocity_weight_s,
-            torque_rate_weight_s: arm.torque_rate_weight_s,
-            qp: arm.qp,
+            velocity_weight_s: self.velocity_weight_s,
+            torque_rate_weight_s: self.rate_weight_m2_s2 * 1e6 / control_period_s,
+            qp: self.qp,
             ..ArmMpcWeights::default()
         }
     }

@@ -4,22 +4,17 @@
 //! the tip's x-y; the law and its QP are described there).
 
 use crate::arm::{check_horizons, PdTarget};
-use crate::law::SingularityDamping;
-use crate::qp::HildrethSettings;
 use crate::settings::{non_negative, positive_each, SettingsError};
 use serde::{Deserialize, Serialize};
 
-/// Settings of the PD-optimal law. As the `[law.pd_optimal]` table it holds
-/// the law's own keys; the fields shared with the other laws (weights,
-/// period, damping, solver) are not read from that table but filled in by
-/// [`LawSettings::build`](super::LawSettings::build).
-/// The law itself is [`ArmPdOptimal`](crate::arm::ArmPdOptimal).
+/// The `[law.pd_optimal]` table: the PD-optimal law's own keys. The keys it
+/// shares with the other laws (weights, damping, solver) and the control
+/// period come from [`LawSettings`](super::LawSettings) and the scenario's
+/// timing ([`LawSettings::choice`](super::LawSettings::choice)). The law
+/// itself is [`ArmPdOptimal`](crate::arm::ArmPdOptimal).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PdOptimalSettings {
-    /// Diagonal of the objective weight Q (dimensionless, > 0).
-    #[serde(skip)]
-    pub q_weights: [f64; 2],
     /// Which target acceleration: `horizon` (default) or `literal`.
     pub target: PdTarget,
     /// Horizon h of the target and of the gain scaling (s); default 5 ms.
@@ -38,38 +33,25 @@ pub struct PdOptimalSettings {
     pub horizon_release_s: f64,
     /// Ridge relative to the trace of the scaled Hessian (dimensionless); default 1e-4.
     pub ridge_relative: f64,
-    /// Control period, used to predict the joint velocity and the torque rate (s).
-    #[serde(skip)]
-    pub control_period_s: f64,
     /// Optional joint speed limit one period ahead (rad/s per joint).
     #[serde(deserialize_with = "crate::settings::exact::option_array")]
     pub joint_velocity_limit_rad_s: Option<[f64; 2]>,
     /// Optional torque rate limit (N·m/s per joint).
     #[serde(deserialize_with = "crate::settings::exact::option_array")]
     pub torque_rate_limit_nm_s: Option<[f64; 2]>,
-    /// Inverse-Jacobian damping near singularities.
-    #[serde(skip)]
-    pub damping: SingularityDamping,
-    /// Hildreth solver settings.
-    #[serde(skip)]
-    pub qp: HildrethSettings,
 }
 
 impl Default for PdOptimalSettings {
     fn default() -> Self {
         Self {
-            q_weights: [1.0, 1.0],
             target: PdTarget::Horizon,
             horizon_s: 0.005,
             max_horizon_s: 0.2,
             target_overdrive: 1.25,
             horizon_release_s: 0.05,
             ridge_relative: 1e-4,
-            control_period_s: 0.001,
             joint_velocity_limit_rad_s: None,
             torque_rate_limit_nm_s: None,
-            damping: SingularityDamping::default(),
-            qp: HildrethSettings::default(),
         }
     }
 }

@@ -83,18 +83,16 @@ impl Law {
     }
 }
 
-/// The arm law's settings of the SCARA's PD-optimal `settings`, through
-/// the scenario's `[law]` table as the controller takes it.
+/// The arm law's settings of the SCARA's PD-optimal `settings` (the shared
+/// keys at their defaults, 1 kHz), through the scenario's `[law]` table as
+/// the controller takes it.
 fn pd_arm(settings: PdOptimalSettings) -> ArmPdOptimalSettings<2, 2> {
     LawSettings {
         kind: LawKind::PdOptimal,
-        q_weights: settings.q_weights,
         pd_optimal: settings,
-        qp: settings.qp,
-        singularity: settings.damping,
         ..LawSettings::default()
     }
-    .choice(settings.control_period_s)
+    .choice(1e-3)
     .pd_optimal::<2, 2>()
     .unwrap()
 }
@@ -105,29 +103,14 @@ fn limits(t: [f64; 2]) -> TorqueLimits {
 
 fn pd_settings() -> PdOptimalSettings {
     PdOptimalSettings {
-        q_weights: [1.0, 1.0],
         target: PdTarget::Horizon,
         horizon_s: 0.005,
         max_horizon_s: 0.2,
         target_overdrive: 1.25,
         horizon_release_s: 0.05,
         ridge_relative: 1e-4,
-        control_period_s: 0.001,
         joint_velocity_limit_rad_s: None,
         torque_rate_limit_nm_s: None,
-        damping: SingularityDamping::default(),
-        qp: HildrethSettings::default(),
-    }
-}
-
-fn po_settings(kv: f64, kp: f64) -> PointwiseOptimalSettings {
-    PointwiseOptimalSettings {
-        kv: [kv; 2],
-        kp: [kp; 2],
-        q_weights: [1.0, 1.0],
-        ridge_relative: 1e-9,
-        damping: SingularityDamping::default(),
-        qp: HildrethSettings::default(),
     }
 }
 
@@ -142,7 +125,9 @@ fn po(kv: f64, kp: f64, t: [f64; 2]) -> Law {
         kind: LawKind::PointwiseOptimal,
         kv: [kv; 2],
         kp: [kp; 2],
-        pointwise_optimal: po_settings(kv, kp),
+        pointwise_optimal: PointwiseOptimalSettings {
+            ridge_relative: 1e-9,
+        },
         ..LawSettings::default()
     }
     .choice(1e-3)
@@ -419,7 +404,7 @@ fn problem_at_is_the_problem_that_step_solves() {
     // The dense solver path, so that a Hildreth of its own takes the same
     // iterates (warm-started across cycles as the law's is).
     let mut law = Law::PdOptimal(PdOptimal::dense_reference(pd_arm(s), bound.into(), None));
-    let mut solver = crate::qp::Hildreth::<4, 12>::new(s.qp);
+    let mut solver = crate::qp::Hildreth::<4, 12>::new(HildrethSettings::default());
     let mut state = start_state(&model);
     let desired = paper_desired();
     for k in 0..5 {
