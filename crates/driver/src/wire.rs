@@ -2,10 +2,9 @@
 //! every process encodes and decodes them the same way.
 
 use crate::ipc::messages::padded;
-use crate::ipc::{JointState, Telemetry, JOINTS};
+use crate::ipc::Telemetry;
 use pointwise_core::control::ArmControlStep;
 use pointwise_core::law::Fallback;
-use pointwise_core::model::{Joint2, JointState2};
 use pointwise_core::qp::QpStatus;
 
 /// Wire code of a QP outcome (`Telemetry::qp_status`): 0 no QP (RMAC),
@@ -49,15 +48,6 @@ pub fn fallback_from_code(code: u32) -> Fallback {
     }
 }
 
-/// The SCARA joint state a message carries: its first two joints (the
-/// receiving port has refused any other joint count).
-pub fn joint_state(msg: &JointState) -> JointState2 {
-    JointState2 {
-        q: Joint2::from(msg.positions::<JOINTS>()),
-        qd: Joint2::from(msg.velocities::<JOINTS>()),
-    }
-}
-
 /// Fills the per-cycle fields of a telemetry record of an `N`-joint arm
 /// from one control step on the measured joint positions `q_rad` (rad, m)
 /// and rates `qd_rad_s` (rad/s, m/s): time, joint count, task dimension,
@@ -89,8 +79,9 @@ pub fn fill_telemetry<const N: usize>(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use crate::config::{Config, Scenario};
+    use crate::ipc::JointState;
+    use pointwise_core::arm::ArmState;
     use pointwise_core::control::safety::StateLimits;
     use proptest::prelude::*;
 
@@ -108,13 +99,14 @@ mod tests {
             let msg: JointState = unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast()) };
             let _ = crate::ipc::Message::check(&msg, Some(2));
             let scenario = Scenario::new(Config::default()).unwrap();
-            let state = joint_state(&msg);
+            let (q, qd) = (msg.positions::<2>(), msg.velocities::<2>());
+            let state = ArmState { q: q.into(), qd: qd.into() };
             let mut controller = scenario.make_controller();
             let t = scenario.time_of_step(msg.sequence);
-            let step = controller.step(t, &state.into());
+            let step = controller.step(t, &state);
             prop_assert!(scenario.limits.contains(&step.tau.nm()), "{:?} -> {:?}", msg, step.tau);
             // What the daemon feeds the law passes the limits check first.
-            if StateLimits::from_config(&scenario.config.safety).check(&state).is_ok() {
+            if StateLimits::from_config(&scenario.config.safety).check_joints(&q, &qd).is_ok() {
                 prop_assert!(state.q.iter().all(|v| v.is_finite()));
             }
         }
