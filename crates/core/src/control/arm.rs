@@ -948,15 +948,13 @@ where
     /// positions (m). Also for the cycles the law does not run; a
     /// non-finite state gives a non-finite tip and error.
     pub fn observe(&self, t_s: f64, state: &ArmState<N>) -> ([f64; 3], [f64; 3], [f64; 3]) {
-        let tip = |q: &JointVector<N>| self.model.tip_position(q);
         let desired = match &self.task {
-            TaskLaw::Joint { path, .. } => tip(&path.sample(t_s).position),
+            TaskLaw::Joint { path, .. } => self.model.tip_position(&path.sample(t_s).position),
             TaskLaw::Planar { path, .. }
             | TaskLaw::Position { path, .. }
             | TaskLaw::Pose { path, .. } => path.sample(t_s).position,
         };
-        let actual = tip(&state.q);
-        (desired.into(), actual.into(), (desired - actual).into())
+        tips(&self.model, desired, &state.q)
     }
 
     /// Runs one cycle at time `t_s` on the measured `state`.
@@ -969,7 +967,6 @@ where
             .identification
             .as_ref()
             .map_or(configured, |id| id.model());
-        let tip = |q: &JointVector<N>| configured.tip_position(q);
         let remaining_s = self.run_end_s - t_s;
         // The path is sampled once at t_k: the same sample is the law's
         // desired motion and the telemetry's desired tip.
@@ -978,7 +975,7 @@ where
                 let path = &*path;
                 let now = path.sample(t_s);
                 let sample = |ahead: f64| -> JointSample<N> { path.sample(t_s + ahead) };
-                let desired = tip(&now.position);
+                let desired = configured.tip_position(&now.position);
                 let out = unpack(law, model, state, &JointSpaceTask, now, sample, remaining_s);
                 (desired, out)
             }
@@ -1019,9 +1016,7 @@ where
                 (point.position, out)
             }
         };
-        let actual = tip(&state.q);
-        let (desired_tip_m, actual_tip_m, error_m) =
-            (desired.into(), actual.into(), (desired - actual).into());
+        let (desired_tip_m, actual_tip_m, error_m) = tips(configured, desired, &state.q);
         // The one check before the torque leaves the core, whatever the law returned.
         let (tau, active_bounds, finite) = self.limits.bound(&torque);
         let fallback = if finite {
@@ -1079,6 +1074,17 @@ where
             TaskLaw::Pose { law, .. } => law.reset(),
         }
     }
+}
+
+/// The telemetry's tip positions (m): `desired`, the tip of `model` at
+/// `q`, and the error desired − actual.
+fn tips<const N: usize, D: ArmDynamics<N>>(
+    model: &D,
+    desired: nalgebra::Vector3<f64>,
+    q: &JointVector<N>,
+) -> ([f64; 3], [f64; 3], [f64; 3]) {
+    let actual = model.tip_position(q);
+    (desired.into(), actual.into(), (desired - actual).into())
 }
 
 /// What a law step gives, in the fixed-size form of [`ArmControlStep`]:
